@@ -1,0 +1,31 @@
+# kinegrade: `make grade` and `make test` set everything up on a fresh clone.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+SUBMISSIONS ?= examples/submissions
+OUT ?= grades
+JOBS ?= 2
+PYTEST_ARGS ?=
+
+.PHONY: install test release check grade report clean
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	touch $@
+
+install: $(VENV)/.installed
+
+test: install
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+release: install
+	$(PY) -m grader release
+
+check: install
+	$(PY) -m grader check assignments/*.ipynb
+
+grade: install
+	$(PY) -m grader grade $(SUBMISSIONS) --out $(OUT) --jobs $(JOBS)
+
+clean:
+	rm -rf $(VENV) grades .pytest_cache .hypothesis *.egg-info

@@ -1,0 +1,120 @@
+"""Stage 1: read a submitted notebook from disk and validate it, before anything runs.
+
+Every way a file can fail to be a notebook ends in a :class:`NotebookInvalidError` (or
+:class:`NotebookMissingError`) whose message says what is wrong, where, and what to do; nothing
+here executes code.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import nbformat
+
+from .errors import NotebookInvalidError, NotebookMissingError
+
+__all__ = ["Limits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells"]
+
+_FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .ipynb file."
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Bounds on what the loader accepts."""
+
+    max_bytes: int = 20 * 1024 * 1024
+    max_cells: int = 2000
+
+
+def read_notebook(path: Path, root: Path | None = None, limits: Limits = Limits()) -> nbformat.NotebookNode:
+    """Read and validate the notebook at ``path``.
+
+    ``root`` is the submission folder: a path that resolves outside it (a symlink) is refused.
+    """
+    if not path.exists() and not path.is_symlink():
+        raise NotebookMissingError(f"{path.name} was not submitted. Submit your {path.name} from assignments/.")
+    if path.is_symlink():
+        target = path.resolve()
+        if root is None or not target.is_relative_to(root.resolve()):
+            raise NotebookInvalidError(f"{path.name} is a symbolic link to a file outside the submission. "
+                                       f"Submit the notebook file itself.")
+    if not path.is_file():
+        raise NotebookInvalidError(f"{path.name} is not a regular file. {_FIX}")
+    size = path.stat().st_size
+    if size > limits.max_bytes:
+        raise NotebookInvalidError(f"{path.name} is {size / 2**20:.1f} MiB, over the limit of "
+                                   f"{limits.max_bytes / 2**20:.0f} MiB. Clear the outputs "
+                                   f"(Kernel > Restart & Clear Output), save and submit again.")
+    with path.open("rb") as f:
+        raw = f.read(limits.max_bytes + 1)
+    return parse_notebook(raw, path.name, limits)
+
+
+def parse_notebook(raw: bytes, name: str, limits: Limits = Limits()) -> nbformat.NotebookNode:
+    """Validate notebook bytes: UTF-8, JSON, nbformat 4, schema, cell count."""
+    if len(raw) > limits.max_bytes:
+        raise NotebookInvalidError(f"{name} is over the limit of {limits.max_bytes / 2**20:.0f} MiB. "
+                                   f"Clear the outputs, save and submit again.")
+    if b"\x00" in raw[:8192]:
+        raise NotebookInvalidError(f"{name} is a binary file, not a notebook (.ipynb files are JSON text). {_FIX}")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise NotebookInvalidError(f"{name} is not UTF-8 text: byte {exc.start} is {raw[exc.start]:#04x}. "
+                                   f"{_FIX}") from exc
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise NotebookInvalidError(f"{name} is not valid JSON: {exc.msg} at line {exc.lineno}, column "
+                                   f"{exc.colno}. The file was probably edited outside Jupyter or cut "
+                                   f"short. {_FIX}") from exc
+    except RecursionError as exc:
+        raise NotebookInvalidError(f"{name} nests JSON too deeply to be a notebook. {_FIX}") from exc
+    if not isinstance(data, dict) or "cells" not in data and "worksheets" not in data:
+        raise NotebookInvalidError(f"{name} is JSON but not a notebook (no 'cells'). {_FIX}")
+    major = data.get("nbformat")
+    if major != 4:
+        raise NotebookInvalidError(f"{name} is in notebook format {major!r}; the grader reads format 4. "
+                                   f"Open it in a current Jupyter and save it to convert it.")
+    cells = data.get("cells")
+    if isinstance(cells, list) and len(cells) > limits.max_cells:
+        raise NotebookInvalidError(f"{name} has {len(cells)} cells, over the limit of {limits.max_cells}.")
+    try:
+        nb = nbformat.reads(text, as_version=4)  # joins multi-line sources as nbformat.read does
+        nbformat.validate(nb, relax_add_props=True)
+    except nbformat.ValidationError as exc:
+        where = "/".join(str(p) for p in getattr(exc, "absolute_path", [])) or "the top level"
+        raise NotebookInvalidError(f"{name} does not follow the notebook format at {where}: "
+                                   f"{getattr(exc, 'message', exc)}. {_FIX}") from exc
+    except (TypeError, ValueError, AttributeError, KeyError, RecursionError) as exc:
+        raise NotebookInvalidError(f"{name} does not follow the notebook format ({type(exc).__name__}). "
+                                   f"{_FIX}") from exc
+    for index, cell in enumerate(nb.cells):
+        if cell.get("cell_type") == "code" and not isinstance(cell.get("source"), str):
+            raise NotebookInvalidError(f"{name}: cell {index} has no source text. {_FIX}")
+    return nb
+
+
+def code_cells(nb: nbformat.NotebookNode) -> list[tuple[int, str]]:
+    """(index, source) of every code cell."""
+    return [(i, cell.source) for i, cell in enumerate(nb.cells) if cell.cell_type == "code"]
+
+
+def clear_outputs(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """A copy of ``nb`` with outputs, execution counts and execution metadata removed."""
+    nb = nbformat.from_dict(json.loads(json.dumps(nb)))
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs = []
+            cell.execution_count = None
+        cell.metadata.pop("execution", None)
+        cell.metadata.pop("collapsed", None)
+        cell.metadata.pop("scrolled", None)
+    return nb
+
+
+def normalized_text(nb: nbformat.NotebookNode) -> str:
+    """The stable JSON text a notebook is committed as (sorted keys, one-space indent, final newline)."""
+    text = nbformat.writes(nb, version=4)
+    return text if text.endswith("\n") else text + "\n"

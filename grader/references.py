@@ -1,0 +1,62 @@
+"""The reference implementations: the master notebooks' own functions, loaded in the grader's process.
+
+The masters are trusted (they are the instructor's). Only their definitions are executed: the
+imports, functions and classes of each code cell, not the checks or figures between them.
+"""
+from __future__ import annotations
+
+import ast
+import inspect
+import types
+from dataclasses import dataclass
+from typing import Callable
+
+from .errors import SolutionError
+from .layout import Layout
+from .notebook import code_cells, read_notebook
+from .rubric import NotebookRubric
+
+__all__ = ["References", "load_references", "definitions_only"]
+
+_DEFINITIONS = (ast.Import, ast.ImportFrom, ast.FunctionDef, ast.ClassDef)
+
+
+def definitions_only(source: str, filename: str) -> types.CodeType:
+    """Compile only the imports and definitions of a cell's source."""
+    tree = ast.parse(source, filename=filename)
+    tree.body = [node for node in tree.body if isinstance(node, _DEFINITIONS)]
+    return compile(tree, filename, "exec")
+
+
+@dataclass(frozen=True)
+class References:
+    """The reference functions of one notebook, by name."""
+
+    notebook: str
+    functions: dict[str, Callable]
+
+    def __getitem__(self, name: str) -> Callable:
+        return self.functions[name]
+
+    def signature(self, name: str) -> str:
+        return f"{name}{inspect.signature(self.functions[name])}"
+
+
+def load_references(layout: Layout, rubric: NotebookRubric) -> References:
+    """Load the master notebook for ``rubric`` and return its graded functions."""
+    path = layout.solution(rubric.notebook)
+    try:
+        nb = read_notebook(path)
+    except Exception as exc:
+        raise SolutionError(f"cannot read the master notebook {path}: {exc}") from exc
+    namespace: dict = {"__name__": f"kinegrade_reference_{rubric.notebook}"}
+    for index, source in code_cells(nb):
+        where = f"{path.name}, cell {index}"
+        try:
+            exec(definitions_only(source, where), namespace)  # noqa: S102 - trusted master code
+        except Exception as exc:
+            raise SolutionError(f"{where} does not run: {type(exc).__name__}: {exc}") from exc
+    missing = [f.name for f in rubric.functions if not callable(namespace.get(f.name))]
+    if missing:
+        raise SolutionError(f"{path.name} does not define {', '.join(missing)}, which the rubric grades")
+    return References(rubric.notebook, {f.name: namespace[f.name] for f in rubric.functions})

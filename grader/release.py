@@ -1,0 +1,143 @@
+"""Release: write the student notebooks, their data and the example submissions from the masters.
+
+Everything this module writes is generated: ``build_release`` computes every file's text from
+``solutions/`` and example-robot-data, ``write_release`` writes it, ``stale_files`` says which files
+on disk differ (``kinegrade release --check``).
+"""
+from __future__ import annotations
+
+import ast
+import json
+import re
+from pathlib import Path
+
+import nbformat
+import numpy as np
+
+from .errors import SolutionError
+from .layout import NOTEBOOKS, Layout
+from .notebook import clear_outputs, normalized_text, read_notebook
+from .robots import STUDENT_ROBOTS, RobotLibrary, pin_fk, random_configuration
+
+__all__ = ["strip_solutions", "graded_functions", "release_notebook", "export_robot", "fk_checks",
+           "build_release", "write_release", "stale_files", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
+
+BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
+#: Example students generated from the masters (the others under examples/ are written by hand).
+COMPLETE_STUDENT, UNTOUCHED_STUDENT = "ada_complete", "ben_untouched"
+_FK_CHECK_SEED = 20261214
+
+
+def strip_solutions(source: str) -> str:
+    """Replace each BEGIN/END SOLUTION region by ``raise NotImplementedError()`` at its indentation."""
+    out, inside = [], False
+    for number, line in enumerate(source.splitlines(), 1):
+        stripped = line.strip()
+        if stripped == BEGIN:
+            if inside:
+                raise SolutionError(f"line {number}: {BEGIN} inside another solution region")
+            inside = True
+            out.append(line[: len(line) - len(line.lstrip())] + "raise NotImplementedError()")
+        elif stripped == END:
+            if not inside:
+                raise SolutionError(f"line {number}: {END} without {BEGIN}")
+            inside = False
+        elif not inside:
+            out.append(line)
+    if inside:
+        raise SolutionError(f"{BEGIN} is never closed by {END}")
+    return "\n".join(out)
+
+
+def graded_functions(source: str) -> list[str]:
+    """Public top-level functions defined in a cell that holds a solution region."""
+    if BEGIN not in source:
+        return []
+    tree = ast.parse(source)
+    return [node.name for node in tree.body if isinstance(node, ast.FunctionDef) and not node.name.startswith("_")]
+
+
+def release_notebook(master: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """The student version of a master notebook: solutions stripped, outputs cleared, ids kept.
+
+    Each cell that defines graded functions carries ``metadata.kinegrade.functions``.
+    """
+    nb = clear_outputs(master)
+    for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        names = graded_functions(cell.source)
+        if names:
+            cell.source = strip_solutions(cell.source)
+            cell.metadata["kinegrade"] = {"functions": names}
+    return nb
+
+
+def _rounded(value, ndigits: int):
+    """JSON data with floats rounded, so that files stay byte-stable across library versions."""
+    if isinstance(value, float):
+        return round(value, ndigits) + 0.0  # + 0.0 turns -0.0 into 0.0
+    if isinstance(value, dict):
+        return {k: _rounded(v, ndigits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_rounded(v, ndigits) for v in value]
+    return value
+
+
+def _json_text(data) -> str:
+    return json.dumps(data, indent=1, sort_keys=True, ensure_ascii=False) + "\n"
+
+
+def export_robot(name: str, library: RobotLibrary) -> str:
+    """The JSON text of a robot's kinematic tree (``kinegrade export-robot``)."""
+    return _json_text(_rounded(library.tree(name), 12))
+
+
+def fk_checks(library: RobotLibrary, robots=STUDENT_ROBOTS) -> list[dict]:
+    """Expected joint placements (Pinocchio's ``oMi[1:]``) at one seeded configuration per robot."""
+    rng = np.random.default_rng(_FK_CHECK_SEED)
+    checks = []
+    for name in robots:
+        tree = library.tree(name)
+        q = random_configuration(tree, rng)
+        rotations, translations = pin_fk(library.model(name), q)
+        checks.append({"robot": name, "q": q.tolist(), "rotations": rotations.tolist(),
+                       "translations": translations.tolist()})
+    return _rounded(checks, 10)
+
+
+def build_release(layout: Layout, library: RobotLibrary | None = None) -> dict[Path, str]:
+    """Every generated file and its text: assignments, their data, the generated example students."""
+    library = library or RobotLibrary()
+    files: dict[Path, str] = {}
+    for name in NOTEBOOKS:
+        master = read_notebook(layout.solution(name))
+        released = normalized_text(release_notebook(master))
+        files[layout.assignment(name)] = released
+        files[layout.examples / UNTOUCHED_STUDENT / f"{name}.ipynb"] = released
+        files[layout.examples / COMPLETE_STUDENT / f"{name}.ipynb"] = normalized_text(clear_outputs(master))
+    for robot in STUDENT_ROBOTS:
+        files[layout.data / f"{robot}.json"] = export_robot(robot, library)
+    files[layout.data / "fk_checks.json"] = _json_text(fk_checks(library))
+    return files
+
+
+def write_release(files: dict[Path, str]) -> list[Path]:
+    """Write the files that differ from disk; returns those written."""
+    written = []
+    for path, text in files.items():
+        if not path.exists() or path.read_text(encoding="utf-8") != text:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8")
+            written.append(path)
+    return written
+
+
+def stale_files(files: dict[Path, str]) -> list[Path]:
+    """Generated files that are missing or differ from what ``build_release`` makes."""
+    return [p for p, text in files.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
+
+
+def solution_regions(source: str) -> int:
+    """How many solution regions a cell holds (for checks that every graded cell has one)."""
+    return len(re.findall(rf"^\s*{re.escape(BEGIN)}\s*$", source, flags=re.M))

@@ -1,0 +1,129 @@
+"""Stage 2a: where a student's kernel runs: inside bubblewrap where it works, else a plain process.
+
+Under bubblewrap the kernel sees a read-only system and Python, a private ``/tmp``, its own PID,
+network, IPC and UTS namespaces, and exactly two writable folders: its private copy of the
+submission and the folder holding its connection file and IPC sockets (the kernel talks to the
+grader over jupyter_client's ``ipc`` transport, so no network is needed). ``solutions/``, the rubric,
+the output folder and other students' copies are simply not there. Forbidden packages are hidden
+by empty mounts over their folders. When the grader runs as root the kernel drops to an
+unprivileged uid, so that the process limit applies to it.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["KernelLaunch", "Sandbox", "BOOT_SCRIPT", "package_dirs"]
+
+BOOT_SCRIPT = Path(__file__).with_name("kernel_boot.py")
+_BOOT_INSIDE = "/kinegrade/kernel_boot.py"
+_PASS_ENV = ("LANG", "LC_ALL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "TZ")
+
+
+@dataclass(frozen=True)
+class KernelLaunch:
+    """What one kernel needs: its folders, the modules it may not import, its limits (rlimit names)."""
+
+    workdir: Path
+    conn_dir: Path
+    forbidden: tuple[str, ...] = ()
+    limits: dict = field(default_factory=dict)
+    uid: int | None = None
+
+
+def package_dirs(names: tuple[str, ...]) -> list[Path]:
+    """Folders of the installed packages among ``names`` (dotted names allowed), found without importing them."""
+    found = []
+    for name in names:
+        top, *rest = name.split(".")
+        try:
+            spec = importlib.util.find_spec(top)
+        except (ImportError, ValueError):
+            continue
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        for location in spec.submodule_search_locations:
+            path = Path(location, *rest)
+            if path.is_dir():
+                found.append(path.resolve())
+    return found
+
+
+def _python_roots() -> list[Path]:
+    roots = {Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(),
+             Path(os.path.realpath(sys.executable)).parent.parent}
+    for entry in sys.path:
+        path = Path(entry or ".").resolve()
+        if path.is_dir() and not any(path.is_relative_to(r) for r in roots):
+            roots.add(path)
+    return sorted(roots)
+
+
+@dataclass(frozen=True)
+class Sandbox:
+    """How kernels are isolated: ``kind`` is ``"bubblewrap"`` or ``"none"``."""
+
+    kind: str
+    reason: str = ""
+
+    @classmethod
+    def detect(cls, want: str = "auto") -> "Sandbox":
+        """Bubblewrap if it is installed and can start Python here; else no sandbox, with the reason."""
+        if want == "none":
+            return cls("none", "disabled on request")
+        bwrap = shutil.which("bwrap")
+        if bwrap is None:
+            return cls("none", "bubblewrap (bwrap) is not installed; on Debian: apt-get install bubblewrap")
+        probe = cls("bubblewrap")
+        cmd = probe._bwrap_args(KernelLaunch(Path("/"), Path("/"))) + [sys.executable, "-c", "print('ok')"]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return cls("none", f"bubblewrap failed to start: {exc}")
+        if done.returncode != 0 or done.stdout.strip() != "ok":
+            return cls("none", f"bubblewrap cannot create a sandbox here: {done.stderr.strip()[:300]}")
+        return probe
+
+    def kernel_command(self, launch: KernelLaunch, config_json: str, connection_file: str) -> list[str]:
+        """The full command that starts one kernel."""
+        if self.kind == "bubblewrap":
+            return self._bwrap_args(launch) + [sys.executable, _BOOT_INSIDE, config_json, "-f", connection_file]
+        return [sys.executable, str(BOOT_SCRIPT), config_json, "-f", connection_file]
+
+    def environment(self, launch: KernelLaunch) -> dict[str, str]:
+        """The kernel's whole environment: nothing of the grader's leaks in."""
+        home = "/tmp" if self.kind == "bubblewrap" else str(launch.workdir)
+        env = {k: os.environ[k] for k in _PASS_ENV if k in os.environ}
+        env.update({
+            "PATH": f"{Path(sys.executable).parent}:/usr/local/bin:/usr/bin:/bin",
+            "HOME": home, "IPYTHONDIR": f"{home}/.ipython", "MPLCONFIGDIR": f"{home}/.matplotlib",
+            "MPLBACKEND": "Agg", "PYTHONDONTWRITEBYTECODE": "1", "PYTHONNOUSERSITE": "1",
+            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+        })
+        return env
+
+    def _bwrap_args(self, launch: KernelLaunch) -> list[str]:
+        args = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--ro-bind", "/usr", "/usr"]
+        for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc"):
+            path = Path("/", top)
+            if path.is_symlink():
+                args += ["--symlink", os.readlink(path), str(path)]
+            elif path.is_dir():
+                args += ["--ro-bind", str(path), str(path)]
+        for root in _python_roots():
+            args += ["--ro-bind", str(root), str(root)]
+        for hidden in package_dirs(launch.forbidden):
+            args += ["--tmpfs", str(hidden), "--remount-ro", str(hidden)]
+        # /tmp first: binds below it would otherwise be covered by the tmpfs.
+        args += ["--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp"]
+        if launch.workdir != Path("/"):
+            args += ["--bind", str(launch.workdir), str(launch.workdir),
+                     "--bind", str(launch.conn_dir), str(launch.conn_dir),
+                     "--chdir", str(launch.workdir)]
+        args += ["--ro-bind", str(BOOT_SCRIPT), _BOOT_INSIDE]
+        return args
