@@ -26,6 +26,7 @@ from .errors import RobotModelError
 __all__ = [
     "STUDENT_ROBOTS", "ORACLE_ROBOTS", "JOINT_NQ", "RobotLibrary", "model_to_tree",
     "kit_to_pin_configuration", "pin_fk", "random_configuration", "tree_from_joints",
+    "SYNTHETIC_ROBOTS", "synthetic_model",
 ]
 
 #: Robots whose trees ship to students in ``assignments/data/``.
@@ -170,7 +171,7 @@ class RobotLibrary:
 
     def model(self, name: str) -> Any:
         if name not in self._models:
-            self._models[name] = _load_model(name)
+            self._models[name] = synthetic_model(name) if name in SYNTHETIC_ROBOTS else _load_model(name)
         return self._models[name]
 
     def tree(self, name: str) -> dict:
@@ -201,3 +202,32 @@ def _load_model(name: str) -> Any:
         raise RobotModelError(f"cannot build robot {name!r} from {relative}: {exc}") from exc
     model_to_tree(model, name)  # fail here, with the joint named, if a joint type is unsupported
     return model
+
+
+#: Synthetic trees for the joint types no example-robot-data robot has (spherical, planar, translation).
+SYNTHETIC_ROBOTS = ("synthetic_mixed",)
+
+
+def synthetic_model(name: str) -> Any:
+    """A fixed synthetic Pinocchio model with every joint type of the tree format."""
+    import pinocchio as pin
+
+    if name != "synthetic_mixed":
+        raise RobotModelError(f"unknown synthetic robot {name!r}; known: {', '.join(SYNTHETIC_ROBOTS)}")
+    rng = np.random.default_rng(7)
+
+    def placement() -> Any:
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        return pin.SE3(pin.Quaternion(*quat).matrix(), rng.uniform(-0.3, 0.3, size=3))
+
+    axis = np.array([1.0, 2.0, -2.0]) / 3.0
+    rows = [("planar_base", -1, pin.JointModelPlanar(), placement()),
+            ("ball", 0, pin.JointModelSpherical(), placement()),
+            ("slider", 1, pin.JointModelTranslation(), placement()),
+            ("tilted_hinge", 2, pin.JointModelRevoluteUnaligned(axis), placement()),
+            ("tilted_rail", 3, pin.JointModelPrismaticUnaligned(axis[::-1].copy()), placement()),
+            ("branch_hinge", 1, pin.JointModelRZ(), placement()),
+            ("floating", 5, pin.JointModelFreeFlyer(), placement()),
+            ("wheel", 6, pin.JointModelRUBY(), placement())]
+    return tree_from_joints(name, rows)

@@ -55,12 +55,13 @@ def package_dirs(names: tuple[str, ...]) -> list[Path]:
 
 
 def _python_roots() -> list[Path]:
+    """The Python installation the kernel needs: the environment and its base interpreter.
+
+    Other ``sys.path`` entries (the current folder, a test runner's root) are deliberately left
+    out: they may be the project checkout with ``solutions/`` in it.
+    """
     roots = {Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(),
              Path(os.path.realpath(sys.executable)).parent.parent}
-    for entry in sys.path:
-        path = Path(entry or ".").resolve()
-        if path.is_dir() and not any(path.is_relative_to(r) for r in roots):
-            roots.add(path)
     return sorted(roots)
 
 
@@ -108,22 +109,40 @@ class Sandbox:
         return env
 
     def _bwrap_args(self, launch: KernelLaunch) -> list[str]:
-        args = ["bwrap", "--unshare-all", "--die-with-parent", "--new-session", "--ro-bind", "/usr", "/usr"]
+        # As root no user namespace: the kernel boot script then drops to its own uid, which needs
+        # setgroups/setuid (refused inside a user namespace). As a normal user bwrap needs one.
+        user_ns = [] if os.geteuid() == 0 else ["--unshare-user"]
+        args = ["bwrap", *user_ns, "--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts",
+                "--unshare-cgroup-try", "--die-with-parent", "--new-session", "--ro-bind", "/usr", "/usr"]
+        made = {Path("/"), Path("/usr")}
+
+        def bind(kind: str, source: Path, target: Path | None = None) -> None:
+            target = target or source
+            # bwrap makes missing parents mode 0700; the kernel's unprivileged uid must traverse them
+            for parent in reversed(target.parents):
+                if parent not in made:
+                    args.extend(["--perms", "0755", "--dir", str(parent)])
+                    made.add(parent)
+            args.extend([kind, str(source), str(target)])
+            made.add(target)
+
         for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc"):
             path = Path("/", top)
             if path.is_symlink():
-                args += ["--symlink", os.readlink(path), str(path)]
+                args.extend(["--symlink", os.readlink(path), str(path)])
+                made.add(path)
             elif path.is_dir():
-                args += ["--ro-bind", str(path), str(path)]
+                bind("--ro-bind", path)
         for root in _python_roots():
-            args += ["--ro-bind", str(root), str(root)]
+            bind("--ro-bind", root)
         for hidden in package_dirs(launch.forbidden):
-            args += ["--tmpfs", str(hidden), "--remount-ro", str(hidden)]
+            args.extend(["--tmpfs", str(hidden), "--remount-ro", str(hidden)])
         # /tmp first: binds below it would otherwise be covered by the tmpfs.
-        args += ["--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp"]
+        args.extend(["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--tmpfs", "/tmp"])
+        made.add(Path("/tmp"))
         if launch.workdir != Path("/"):
-            args += ["--bind", str(launch.workdir), str(launch.workdir),
-                     "--bind", str(launch.conn_dir), str(launch.conn_dir),
-                     "--chdir", str(launch.workdir)]
-        args += ["--ro-bind", str(BOOT_SCRIPT), _BOOT_INSIDE]
+            bind("--bind", launch.workdir)
+            bind("--bind", launch.conn_dir)
+            args.extend(["--chdir", str(launch.workdir)])
+        bind("--ro-bind", BOOT_SCRIPT, Path(_BOOT_INSIDE))
         return args

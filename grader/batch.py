@@ -1,0 +1,143 @@
+"""A class of submissions: discover student folders, grade them (in parallel), write every file.
+
+Results of students whose submission, seed and grader are unchanged are reused unless ``force``.
+The gradebook is rebuilt from the result files at the end, so a batch that was killed and rerun
+ends with the same files as one that never stopped.
+"""
+from __future__ import annotations
+
+import concurrent.futures as futures
+import json
+import multiprocessing
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+from .errors import KinegradeError, UsageError
+from .grade import GradingContext, grade_student, submission_hash
+from .layout import NOTEBOOKS
+from .report import Writer, gradebook_csv, read_result
+from .results import StudentResult
+
+__all__ = ["Submission", "BatchOutcome", "discover", "grade_batch"]
+
+
+@dataclass(frozen=True)
+class Submission:
+    student: str
+    folder: Path
+    notebooks: tuple[str, ...] = NOTEBOOKS
+
+
+@dataclass
+class BatchOutcome:
+    results: list[StudentResult] = field(default_factory=list)
+    graded: list[str] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    failures: list[tuple[str, str]] = field(default_factory=list)
+
+
+def discover(path: Path) -> list[Submission]:
+    """Submissions under ``path``: a folder of student folders, one student folder, or one notebook."""
+    if not path.exists():
+        raise UsageError(f"{path} does not exist. Give a folder of student folders "
+                         f"(SUBMISSIONS/<student>/<notebook>.ipynb), one student folder, or one notebook.")
+    if path.is_file():
+        if path.suffix != ".ipynb" or path.stem not in NOTEBOOKS:
+            raise UsageError(f"{path.name} is not one of the course notebooks ({', '.join(n + '.ipynb' for n in NOTEBOOKS)})")
+        return [Submission(path.resolve().parent.name, path.resolve().parent, (path.stem,))]
+    if any(p.suffix == ".ipynb" for p in path.iterdir()):
+        return [Submission(path.resolve().name, path.resolve())]
+    students = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+    if not students:
+        raise UsageError(f"no submissions found in {path}: expected {path}/<student>/<notebook>.ipynb")
+    return [Submission(p.name, p.resolve()) for p in students]
+
+
+def _is_current(writer: Writer, sub: Submission, ctx: GradingContext) -> StudentResult | None:
+    path = writer.out / sub.student / "result.json"
+    if not path.is_file():
+        return None
+    try:
+        old = read_result(path)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    same = (old.submission_hash == submission_hash(sub.folder, sub.notebooks) and old.seed == ctx.seed_label
+            and old.grader_version == ctx.fingerprint and tuple(n.name for n in old.notebooks) == sub.notebooks)
+    return old if same else None
+
+
+# One grading context per worker process, made once by the pool's initializer.
+_WORKER: dict[str, GradingContext] = {}
+
+
+def _init_worker(ctx: GradingContext) -> None:
+    _WORKER["ctx"] = ctx
+
+
+def _grade_in_worker(sub: Submission) -> dict:
+    ctx = replace(_WORKER["ctx"], notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else _WORKER["ctx"]
+    return grade_student(ctx, sub.student, sub.folder).to_json()
+
+
+def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
+                force: bool = False, progress: Callable[[str, int, int], None] | None = None) -> BatchOutcome:
+    """Grade ``submissions`` into ``out``; see the module docstring."""
+    writer = Writer(out)
+    outcome = BatchOutcome()
+    todo = []
+    for sub in submissions:
+        current = None if force else _is_current(writer, sub, ctx)
+        if current is not None:
+            outcome.results.append(current)
+            outcome.reused.append(sub.student)
+        else:
+            todo.append(sub)
+    done = 0
+
+    def finish(sub: Submission, result: StudentResult) -> None:
+        nonlocal done
+        writer.write_student(result)
+        outcome.results.append(result)
+        outcome.graded.append(sub.student)
+        done += 1
+        if progress:
+            progress(sub.student, done, len(todo))
+
+    if jobs <= 1 or len(todo) <= 1:
+        for sub in todo:
+            sub_ctx = replace(ctx, notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else ctx
+            finish(sub, grade_student(sub_ctx, sub.student, sub.folder))
+    else:
+        _grade_parallel(ctx, todo, jobs, finish, outcome)
+    results = sorted(outcome.results, key=lambda r: r.student)
+    outcome.results = results
+    writer.write("gradebook.csv", gradebook_csv(results))
+    return outcome
+
+
+def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
+                    finish: Callable[[Submission, StudentResult], None], outcome: BatchOutcome) -> None:
+    """Grade in worker processes; a worker that dies is replaced and its student retried once."""
+    pending, attempts = list(todo), {s.student: 0 for s in todo}
+    method = "forkserver" if sys.platform.startswith("linux") else "spawn"
+    while pending:
+        retry = []
+        with futures.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_init_worker,
+                                         initargs=(ctx,), mp_context=multiprocessing.get_context(method)) as pool:
+            running = {pool.submit(_grade_in_worker, sub): sub for sub in pending}
+            for future in futures.as_completed(running):
+                sub = running[future]
+                try:
+                    finish(sub, StudentResult.from_json(future.result()))
+                except futures.process.BrokenProcessPool:
+                    attempts[sub.student] += 1
+                    if attempts[sub.student] < 2:
+                        retry.append(sub)
+                    else:
+                        outcome.failures.append((sub.student, "the grading worker died twice on this submission"))
+                except KinegradeError as exc:
+                    outcome.failures.append((sub.student, str(exc)))
+        pending = retry

@@ -1,0 +1,439 @@
+"""Test cases: the inputs each graded function is called with.
+
+Public cases are fixed (``kinegrade check`` runs them). Hidden cases are drawn from a
+``numpy.random.Generator`` made from the grading seed, plus fixed edge cases (gimbal lock, angles 0
+and pi, trace near -1, non-unit and antipodal quaternions, batched points, unseen robots). Each case
+carries tags (``gimbal``, ``pi``, ``flip`` ...) that feedback and tests use to tell cases apart.
+
+Conventions as everywhere in the kit: column vectors, active rotations, radians, quaternions
+``[w, x, y, z]``.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from .geometry import axis_angle_to_matrix as _axis_angle
+from .geometry import elementary as _elementary
+from .geometry import euler_to_matrix as _euler
+from .geometry import quat_to_matrix as _quat_matrix
+from .geometry import random_rotation as _rotation
+from .geometry import random_unit as _unit
+from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, RobotLibrary, random_configuration
+
+__all__ = ["Case", "CaseContext", "generate_cases", "case_seed", "EULER_ORDERS", "GENERATORS"]
+
+EULER_ORDERS = tuple("".join(p) for p in itertools.permutations("XYZ")) + (
+    "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
+ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One call: ``function(*args, **kwargs)``."""
+
+    function: str
+    label: str
+    args: tuple
+    kwargs: dict = field(default_factory=dict)
+    public: bool = False
+    tags: tuple[str, ...] = ()
+
+
+@dataclass
+class CaseContext:
+    """What generators need besides randomness: robot models for FK cases."""
+
+    robots: RobotLibrary
+
+
+def case_seed(seed: int | str, student: str, notebook: str) -> int:
+    """A 64-bit seed from the course seed (or secret), the student id and the notebook."""
+    digest = hashlib.sha256(f"{seed}\x00{student}\x00{notebook}".encode()).digest()
+    return int.from_bytes(digest[:8], "little")
+
+
+# --- random inputs -------------------------------------------------------------------------------
+
+def _angle(rng: np.random.Generator) -> float:
+    return float(rng.uniform(-np.pi, np.pi))
+
+
+def _nonunit_quat(rng: np.random.Generator) -> np.ndarray:
+    return rng.normal(size=4) * rng.uniform(0.3, 3.0)
+
+
+# --- generators: each yields (label, args, kwargs, public, tags) ---------------------------------
+
+Row = tuple[str, tuple, dict, bool, tuple]
+Generator = Callable[[np.random.Generator, int, CaseContext], Iterator[Row]]
+
+
+def _elementary_rotation(rng, n, ctx) -> Iterator[Row]:
+    for angle in (np.pi / 2, 0.3):
+        yield f"angle {angle:.4f}", (angle,), {}, True, ()
+    for angle, tag in ((0.0, "zero"), (np.pi, "pi"), (-np.pi / 2, "negative"), (2 * np.pi + 0.3, "wrap"),
+                       (1e-9, "small")):
+        yield f"angle {angle:g}", (angle,), {}, False, (tag,)
+    for i in range(n):
+        yield f"random angle {i}", (_angle(rng),), {}, False, ("random",)
+
+
+def _scale_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "uniform 2", (2.0,), {}, True, ()
+    yield "per-axis [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), {}, True, ()
+    yield "negative per-axis", (np.array([-1.0, 0.5, 2.0]),), {}, False, ("negative",)
+    yield "zero", (0.0,), {}, False, ("zero",)
+    for i in range(n // 2):
+        yield f"random uniform {i}", (float(rng.uniform(-3, 3)),), {}, False, ("random",)
+        yield f"random per-axis {i}", (rng.uniform(-3, 3, size=3),), {}, False, ("random",)
+
+
+def _shear_matrix(rng, n, ctx) -> Iterator[Row]:
+    names = ("hxy", "hxz", "hyx", "hyz", "hzx", "hzy")
+    yield "hxy=0.5", (), {"hxy": 0.5}, True, ()
+    yield "no shear", (), {}, False, ("zero",)
+    for name in names:
+        yield f"only {name}", (), {name: 0.7}, False, ("single",)
+    for i in range(n):
+        chosen = [m for m in names if rng.random() < 0.5] or ["hzy"]
+        yield f"random {i}", (), {m: float(rng.uniform(-2, 2)) for m in chosen}, False, ("random",)
+
+
+def _is_rotation_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "a rotation", (_euler([0.3, 1.2, 0.0], "XYZ"),), {}, True, ()
+    yield "a reflection", (np.diag([1.0, 1.0, -1.0]),), {}, True, ()
+    yield "identity", (np.eye(3),), {}, False, ()
+    yield "scaled by 2", (2.0 * np.eye(3),), {}, False, ()
+    yield "rotation with a mirrored column", (_rotation(rng) @ np.diag([1.0, -1.0, 1.0]),), {}, False, ("reflection",)
+    yield "rotation off by 1e-9", (_rotation(rng) + 1e-9,), {}, False, ("tolerance",)
+    yield "rotation off by 1e-3", (_rotation(rng) + 1e-3,), {}, False, ("tolerance",)
+    yield "off by 1e-3 with tol=1e-2", (_rotation(rng) + 1e-3,), {"tol": 1e-2}, False, ("tolerance",)
+    yield "a shear", (np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, False, ()
+    for i in range(n // 2):
+        yield f"random rotation {i}", (_rotation(rng),), {}, False, ("random",)
+        yield f"random matrix {i}", (rng.normal(size=(3, 3)),), {}, False, ("random",)
+
+
+def _euler_to_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "lecture example ZYX (72°, 45°, 60°)", (np.radians([72.0, 45.0, 60.0]), "ZYX"), {}, True, ()
+    yield "extrinsic xyz", (np.array([0.1, 0.2, 0.3]), "xyz"), {}, True, ()
+    for order in ALL_ORDERS:
+        kind = "intrinsic" if order.isupper() else "extrinsic"
+        yield f"{kind} {order}", (rng.uniform(-np.pi, np.pi, size=3), order), {}, False, (kind,)
+    yield "gimbal lock ZYX", (np.array([0.4, np.pi / 2, -0.7]), "ZYX"), {}, False, ("gimbal",)
+
+
+def _gimbal_angles(order: str, rng) -> np.ndarray:
+    proper = order[0].lower() == order[2].lower()
+    middle = rng.choice([0.0, np.pi]) if proper else rng.choice([np.pi / 2, -np.pi / 2])
+    return np.array([_angle(rng), middle, _angle(rng)])
+
+
+def _matrix_to_euler(rng, n, ctx) -> Iterator[Row]:
+    yield "lecture example ZYX", (_euler(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), {}, True, ()
+    yield "gimbal lock ZYX (pitch 90°)", (_euler([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), {}, True, ("gimbal",)
+    for order in ALL_ORDERS:
+        kind = "intrinsic" if order.isupper() else "extrinsic"
+        yield f"{kind} {order}", (_rotation(rng), order), {}, False, (kind,)
+    for order in ("ZYX", "XYZ", "zyx", "ZXZ", "zyz", "YXY"):
+        yield f"gimbal lock {order}", (_euler(_gimbal_angles(order, rng), order), order), {}, False, ("gimbal",)
+    yield "identity XYZ", (np.eye(3), "XYZ"), {}, False, ("identity",)
+
+
+def _skew(rng, n, ctx) -> Iterator[Row]:
+    yield "v = [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), {}, True, ()
+    yield "zero", (np.zeros(3),), {}, False, ("zero",)
+    for i in range(n):
+        yield f"random {i}", (rng.normal(size=3),), {}, False, ("random",)
+
+
+def _axis_angle_to_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "z axis, 0.7", (np.array([0.0, 0.0, 1.0]), 0.7), {}, True, ()
+    yield "non-unit z axis", (np.array([0.0, 0.0, 2.0]), 0.7), {}, True, ("nonunit",)
+    yield "angle 0", (_unit(rng), 0.0), {}, False, ("zero",)
+    yield "angle pi", (_unit(rng), np.pi), {}, False, ("pi",)
+    yield "negative angle", (_unit(rng), -1.1), {}, False, ("negative",)
+    yield "zero axis raises ValueError", (np.zeros(3), 0.5), {}, False, ("raises",)
+    for i in range(n):
+        axis = _unit(rng) * rng.uniform(0.2, 5.0)
+        yield f"random {i}", (axis, _angle(rng)), {}, False, ("random", "nonunit")
+
+
+def _rotation_inputs(rng, n) -> Iterator[Row]:
+    """Rotation matrices covering the hard spots of matrix -> axis-angle / rotvec / quaternion."""
+    yield "identity", (np.eye(3),), {}, False, ("identity",)
+    yield "small angle 1e-8", (_axis_angle(_unit(rng), 1e-8),), {}, False, ("small",)
+    for axis in (np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.array([1.0, 1.0, 0.0]), _unit(rng)):
+        yield f"angle pi about {np.round(axis, 3).tolist()}", (_axis_angle(axis, np.pi),), {}, False, ("pi",)
+    for i in range(2):
+        yield f"angle pi - 1e-6 #{i}", (_axis_angle(_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
+    for i in range(n):
+        yield f"random {i}", (_rotation(rng),), {}, False, ("random",)
+
+
+def _matrix_to_axis_angle(rng, n, ctx) -> Iterator[Row]:
+    yield "lecture example Rz(72°)Ry(45°)Rx(60°)", (_euler(np.radians([72.0, 45.0, 60.0]), "ZYX"),), {}, True, ()
+    yield "angle pi about [1, 1, 0]", (_axis_angle([1.0, 1.0, 0.0], np.pi),), {}, True, ("pi",)
+    yield from _rotation_inputs(rng, n)
+
+
+def _rotvec_to_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "0.7 about z", (np.array([0.0, 0.0, 0.7]),), {}, True, ()
+    yield "zero", (np.zeros(3),), {}, False, ("zero",)
+    yield "norm pi", (np.pi * _unit(rng),), {}, False, ("pi",)
+    yield "norm 1e-9", (1e-9 * _unit(rng),), {}, False, ("small",)
+    for i in range(n):
+        yield f"random {i}", (_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
+
+
+def _matrix_to_rotvec(rng, n, ctx) -> Iterator[Row]:
+    yield "0.7 about z", (_elementary("z", 0.7),), {}, True, ()
+    yield from _rotation_inputs(rng, n)
+
+
+def _matrix_to_sixd(rng, n, ctx) -> Iterator[Row]:
+    yield "XYZ (0.4, -1.1, 2.0)", (_euler([0.4, -1.1, 2.0], "XYZ"),), {}, True, ()
+    yield "identity", (np.eye(3),), {}, False, ("identity",)
+    for i in range(n):
+        yield f"random {i}", (_rotation(rng),), {}, False, ("random",)
+
+
+def _sixd_to_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), {}, True, ("nonunit",)
+    for i in range(3):
+        R = _rotation(rng)
+        yield f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), {}, False, ("orthonormal",)
+    for i in range(n):
+        yield f"random 6-vector {i}", (rng.normal(size=6) * rng.uniform(0.2, 4.0),), {}, False, ("random", "nonunit")
+
+
+def _decompose_linear(rng, n, ctx) -> Iterator[Row]:
+    yield "shear hxy=0.8", (np.array([[1.0, 0.0, 0.0], [0.8, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, True, ()
+    yield "diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), {}, True, ("negative_det",)
+    yield "a rotation", (_rotation(rng),), {}, False, ()
+    yield "a reflection", (_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), {}, False, ("negative_det",)
+    for i in range(n):
+        M = rng.normal(size=(3, 3))
+        tags = ("random", "negative_det") if np.linalg.det(M) < 0 else ("random",)
+        yield f"random {i}", (M,), {}, False, tags
+
+
+def _complex_rotate(rng, n, ctx) -> Iterator[Row]:
+    yield "[1, 0] by 90°", (np.array([1.0, 0.0]), np.pi / 2), {}, True, ()
+    yield "angle 0", (rng.normal(size=2), 0.0), {}, False, ("zero",)
+    yield "angle pi", (rng.normal(size=2), np.pi), {}, False, ("pi",)
+    yield "negative angle", (rng.normal(size=2), -0.8), {}, False, ("negative",)
+    for i in range(n):
+        yield f"random {i}", (rng.normal(size=2) * 2, _angle(rng)), {}, False, ("random",)
+
+
+_BASIS = {"1": [1.0, 0, 0, 0], "i": [0, 1.0, 0, 0], "j": [0, 0, 1.0, 0], "k": [0, 0, 0, 1.0]}
+
+
+def _quat_mul(rng, n, ctx) -> Iterator[Row]:
+    yield "i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), {}, True, ("basis",)
+    yield "non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), {}, True, ("nonunit",)
+    for a, b in (("j", "i"), ("k", "k"), ("j", "k"), ("k", "i")):
+        yield f"{a} {b}", (np.array(_BASIS[a]), np.array(_BASIS[b])), {}, False, ("basis",)
+    yield "with zero", (np.zeros(4), _nonunit_quat(rng)), {}, False, ("zero",)
+    for i in range(n):
+        yield f"random non-unit {i}", (_nonunit_quat(rng), _nonunit_quat(rng)), {}, False, ("random", "nonunit")
+
+
+def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = False) -> Generator:
+    def generate(rng, n, ctx) -> Iterator[Row]:
+        yield f"q = {public_q}", (np.array(public_q),), {}, True, ()
+        yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
+        if zero_raises:
+            yield "zero raises ValueError", (np.zeros(4),), {}, False, ("raises",)
+        for i in range(n):
+            q = _unit(rng, 4) if unit else _nonunit_quat(rng)
+            yield f"random {i}", (q,), {}, False, ("random",) if unit else ("random", "nonunit")
+    return generate
+
+
+def _quat_from_axis_angle(rng, n, ctx) -> Iterator[Row]:
+    yield "90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), {}, True, ()
+    yield "angle 0", (_unit(rng), 0.0), {}, False, ("zero",)
+    yield "angle pi", (_unit(rng), np.pi), {}, False, ("pi",)
+    yield "angle 2 pi", (_unit(rng), 2 * np.pi), {}, False, ("wrap",)
+    yield "negative angle", (_unit(rng), -0.9), {}, False, ("negative",)
+    yield "zero axis raises ValueError", (np.zeros(3), 0.5), {}, False, ("raises",)
+    for i in range(n):
+        yield f"random {i}", (_unit(rng) * rng.uniform(0.2, 5.0), _angle(rng)), {}, False, ("random", "nonunit")
+
+
+def _unit_quats(rng, n) -> Iterator[Row]:
+    yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
+    yield "180° about x", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
+    yield "180° about (0.6, 0.8, 0)", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
+    for i in range(n):
+        q = _unit(rng, 4)
+        yield f"random {i}", (q if i % 2 else -q,), {}, False, ("random",) if i % 2 else ("random", "negative_w")
+
+
+def _quat_to_axis_angle(rng, n, ctx) -> Iterator[Row]:
+    q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+    yield "-(90° about z)", (-q,), {}, True, ("negative_w",)
+    yield from _unit_quats(rng, n)
+
+
+def _quat_rotate(rng, n, ctx) -> Iterator[Row]:
+    q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+    yield "90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), {}, True, ()
+    yield "identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), {}, False, ("identity",)
+    yield "zero vector", (_unit(rng, 4), np.zeros(3)), {}, False, ("zero",)
+    for i in range(n):
+        yield f"random {i}", (_unit(rng, 4), rng.normal(size=3)), {}, False, ("random",)
+
+
+def _quat_to_matrix(rng, n, ctx) -> Iterator[Row]:
+    yield "q = normalize([0.4, -0.2, 0.8, 0.1])", (np.array([0.4, -0.2, 0.8, 0.1]) / np.linalg.norm([0.4, -0.2, 0.8, 0.1]),), {}, True, ()
+    yield from _unit_quats(rng, n)
+
+
+def _matrix_to_quat(rng, n, ctx) -> Iterator[Row]:
+    yield "180° about (0.6, 0.8, 0): trace -1", (_quat_matrix(np.array([0.0, 0.6, 0.8, 0.0])),), {}, True, ("pi",)
+    for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
+        yield f"180° about {'xyz'[i]}", (_axis_angle(axis, np.pi),), {}, False, ("pi",)
+    for i in range(3):
+        yield f"trace near -1 #{i}", (_axis_angle(_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
+    yield "identity", (np.eye(3),), {}, False, ("identity",)
+    for i in range(n):
+        yield f"random {i}", (_rotation(rng),), {}, False, ("random",)
+
+
+def _quat_slerp(rng, n, ctx) -> Iterator[Row]:
+    z0 = np.array([1.0, 0.0, 0.0, 0.0])
+    z1 = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])
+    yield "about z, t = 0.5", (z0, z1, 0.5), {}, True, ()
+    yield "about z, -q1 (shorter arc)", (z0, -z1, 0.5), {}, True, ("flip",)
+    q = _unit(rng, 4)
+    yield "equal inputs", (q, q.copy(), 0.3), {}, False, ("equal",)
+    yield "nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), {}, False, ("equal",)
+    yield "antipodal (q, -q)", (q, -q, 0.4), {}, False, ("flip", "antipodal")
+    yield "nearly antipodal", (q, -_unit_near(q, 1e-6, rng), 0.6), {}, False, ("flip", "antipodal")
+    yield "t = 0", (_unit(rng, 4), _unit(rng, 4), 0.0), {}, False, ("ends",)
+    yield "t = 1", (_unit(rng, 4), _unit(rng, 4), 1.0), {}, False, ("ends",)
+    for i in range(n):
+        q0, q1 = _unit(rng, 4), _unit(rng, 4)
+        tags = ("random", "flip") if q0 @ q1 < 0 else ("random",)
+        yield f"random {i}", (q0, q1, float(rng.uniform(0, 1))), {}, False, tags
+
+
+def _unit_near(q: np.ndarray, eps: float, rng) -> np.ndarray:
+    p = q + eps * rng.normal(size=4)
+    return p / np.linalg.norm(p)
+
+
+def _transform_inputs(rng) -> tuple[np.ndarray, np.ndarray]:
+    return _rotation(rng), rng.uniform(-2.0, 2.0, size=3)
+
+
+def _make_transform(rng, n, ctx) -> Iterator[Row]:
+    yield "Rz(0.5), t = [1, 2, 3]", (_elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), {}, True, ()
+    for i in range(n):
+        yield f"random {i}", _transform_inputs(rng), {}, False, ("random",)
+
+
+def _homogeneous(R, t) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def _invert_transform(rng, n, ctx) -> Iterator[Row]:
+    yield "Rz(0.5), t = [1, 2, 3]", (_homogeneous(_elementary("z", 0.5), [1.0, 2.0, 3.0]),), {}, True, ()
+    yield "pure translation", (_homogeneous(np.eye(3), rng.normal(size=3)),), {}, False, ("translation",)
+    for i in range(n):
+        yield f"random {i}", (_homogeneous(*_transform_inputs(rng)),), {}, False, ("random",)
+
+
+def _transform_points(rng, n, ctx) -> Iterator[Row]:
+    points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    yield "two points", (_homogeneous(_elementary("z", 0.5), [1.0, 2.0, 3.0]), points), {}, True, ("batch",)
+    yield "one point as (1, 3)", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))), {}, False, ("batch",)
+    for i in range(n):
+        size = int(rng.integers(2, 40))
+        yield f"random batch of {size}", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(size, 3))), {}, False, ("random", "batch")
+
+
+def _frame_points(public_args: tuple) -> Generator:
+    def generate(rng, n, ctx) -> Iterator[Row]:
+        yield "public", public_args, {}, True, ("batch",)
+        yield "a single point (3,)", (*_transform_inputs(rng), rng.normal(size=3)), {}, False, ("single",)
+        for i in range(n):
+            size = int(rng.integers(1, 30))
+            tags = ("random", "batch")
+            yield f"random batch of {size}", (*_transform_inputs(rng), rng.normal(size=(size, 3))), {}, False, tags
+    return generate
+
+
+def _fk_chain(rng, n, ctx) -> Iterator[Row]:
+    offsets = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]])
+    rots = np.array([_elementary("z", np.pi / 2), _elementary("z", -np.pi / 2), np.eye(3)])
+    yield "planar L-shape", (offsets, rots), {}, True, ()
+    yield "one link", (rng.normal(size=(1, 3)), np.array([_rotation(rng)])), {}, False, ("single",)
+    yield "straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), {}, False, ("identity",)
+    for i in range(n):
+        links = int(rng.integers(2, 8))
+        rotations = np.array([_rotation(rng) for _ in range(links)])
+        yield f"random chain of {links}", (rng.normal(size=(links, 3)), rotations), {}, False, ("random",)
+
+
+def _forward_kinematics(rng, n, ctx) -> Iterator[Row]:
+    public = np.random.default_rng(0)  # public cases must not depend on the grading seed
+    for name in ("double_pendulum", "ur5"):
+        tree = ctx.robots.tree(name)
+        yield f"{name} (public)", (tree, random_configuration(tree, public)), {}, True, ("shipped",)
+    tree = ctx.robots.tree("ur5")
+    yield "ur5 at q = 0", (tree, np.zeros(tree["nq"])), {}, False, ("shipped", "zero")
+    robots = [(name, "shipped") for name in STUDENT_ROBOTS] + [(name, "unseen") for name in ORACLE_ROBOTS] + [
+        (name, "synthetic") for name in SYNTHETIC_ROBOTS]
+    for name, kind in robots:
+        tree = ctx.robots.tree(name)
+        yield f"{name}", (tree, random_configuration(tree, rng)), {}, False, (kind,)
+    for i in range(max(0, n - len(robots))):
+        name, kind = robots[int(rng.integers(len(robots)))]
+        tree = ctx.robots.tree(name)
+        yield f"{name} #{i}", (tree, random_configuration(tree, rng)), {}, False, (kind,)
+
+
+GENERATORS: dict[str, Generator] = {
+    "rot_x": _elementary_rotation, "rot_y": _elementary_rotation, "rot_z": _elementary_rotation,
+    "scale_matrix": _scale_matrix, "shear_matrix": _shear_matrix, "is_rotation_matrix": _is_rotation_matrix,
+    "euler_to_matrix": _euler_to_matrix, "matrix_to_euler": _matrix_to_euler, "skew": _skew,
+    "axis_angle_to_matrix": _axis_angle_to_matrix, "matrix_to_axis_angle": _matrix_to_axis_angle,
+    "rotvec_to_matrix": _rotvec_to_matrix, "matrix_to_rotvec": _matrix_to_rotvec,
+    "matrix_to_sixd": _matrix_to_sixd, "sixd_to_matrix": _sixd_to_matrix, "decompose_linear": _decompose_linear,
+    "complex_rotate": _complex_rotate, "quat_mul": _quat_mul,
+    "quat_left_matrix": _one_quat([1.0, 2.0, -1.0, 0.5]), "quat_right_matrix": _one_quat([0.3, -0.2, 2.0, 1.0]),
+    "quat_conj": _one_quat([1.0, 2.0, -1.0, 0.5]), "quat_norm": _one_quat([1.0, 2.0, -1.0, 0.5]),
+    "quat_inv": _one_quat([1.0, 2.0, -1.0, 0.5], zero_raises=True),
+    "quat_normalize": _one_quat([1.0, 2.0, -1.0, 0.5], zero_raises=True),
+    "quat_from_axis_angle": _quat_from_axis_angle, "quat_to_axis_angle": _quat_to_axis_angle,
+    "quat_rotate": _quat_rotate, "quat_to_matrix": _quat_to_matrix, "matrix_to_quat": _matrix_to_quat,
+    "quat_slerp": _quat_slerp,
+    "make_transform": _make_transform, "invert_transform": _invert_transform,
+    "transform_points": _transform_points,
+    "local_to_global": _frame_points((_elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
+                                      np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]))),
+    "global_to_local": _frame_points((_elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
+                                      np.array([[1.0, 1.0, 0.0], [2.0, 3.0, 0.0]]))),
+    "fk_chain": _fk_chain, "forward_kinematics": _forward_kinematics,
+}
+
+
+def generate_cases(function: str, hidden: int, rng: np.random.Generator, ctx: CaseContext,
+                   *, public_only: bool = False) -> list[Case]:
+    """The cases of one function: its public cases first, then (unless ``public_only``) the hidden ones."""
+    cases = []
+    for label, args, kwargs, public, tags in GENERATORS[function](rng, hidden, ctx):
+        if public or not public_only:
+            cases.append(Case(function, label, tuple(args), dict(kwargs), public, tuple(tags)))
+    return cases

@@ -1,0 +1,160 @@
+"""The command line: a thin layer over the API. Exit 0 when the work was done (whatever the
+scores), 2 for usage errors, 1 only when the grader itself failed."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .errors import KinegradeError, UsageError
+from .layout import NOTEBOOKS, Layout
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kinegrade", description="Autograder for 3D transforms, rotations and FK.")
+    parser.add_argument("--version", action="version", version=f"kinegrade {__version__}")
+    parser.add_argument("--root", help="the kit's checkout (default: the one holding this package)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    grade = sub.add_parser("grade", help="grade a folder of submissions")
+    grade.add_argument("submissions", type=Path, help="SUBMISSIONS/<student>/<notebook>.ipynb, one student folder, or one notebook")
+    grade.add_argument("--out", type=Path, default=Path("grades"), help="output folder (default: grades/)")
+    grade.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="students graded in parallel (default: CPUs)")
+    grade.add_argument("--seed", help="seed for hidden cases (default: $KINEGRADE_SECRET, else a public default)")
+    grade.add_argument("--public-only", action="store_true", help="run only the public cases")
+    grade.add_argument("--force", action="store_true", help="regrade students whose results are current")
+    grade.add_argument("--timeout", type=float, help="per-cell timeout in seconds (default: the rubric's)")
+    grade.add_argument("--sandbox", choices=("auto", "none"), default="auto",
+                       help="auto: bubblewrap where it works (default); none: plain kernels")
+    grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files (default: the kit's)")
+
+    check = sub.add_parser("check", help="run the public cases on your notebooks")
+    check.add_argument("notebooks", type=Path, nargs="+")
+    check.add_argument("--timeout", type=float, help="per-cell timeout in seconds")
+
+    release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
+    release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
+
+    export = sub.add_parser("export-robot", help="write a robot's kinematic tree as JSON")
+    export.add_argument("name", help="an example-robot-data robot, e.g. ur5")
+    export.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    return parser
+
+
+def _context(args: argparse.Namespace, layout: Layout, **overrides):
+    from .grade import DEFAULT_SEED, GradingContext
+    from .rubric import DEFAULT_RUBRICS
+    from .sandbox import Sandbox
+
+    sandbox = Sandbox.detect(getattr(args, "sandbox", "auto"))
+    if sandbox.kind == "none":
+        print(f"warning: kernels run without a sandbox ({sandbox.reason}); student code can read and write "
+              f"whatever this user can. See the threat model in README.md.", file=sys.stderr)
+    seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
+    return GradingContext(layout, sandbox, seed=seed, rubrics_dir=getattr(args, "rubrics", None) or DEFAULT_RUBRICS,
+                          cell_timeout=getattr(args, "timeout", None), **overrides)
+
+
+def _grade(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import discover, grade_batch
+    from .grade import DEFAULT_SEED
+    from .report import summary_table
+
+    if args.jobs < 1:
+        raise UsageError("--jobs must be at least 1")
+    submissions = discover(args.submissions)
+    ctx = _context(args, layout, public_only=args.public_only)
+    if ctx.seed == DEFAULT_SEED:
+        print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
+              "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
+    started = time.monotonic()
+
+    def progress(student: str, done: int, total: int) -> None:
+        elapsed = time.monotonic() - started
+        eta = elapsed / done * (total - done)
+        print(f"[{done}/{total}] {student} graded ({elapsed:.0f} s, about {eta:.0f} s left)", file=sys.stderr)
+
+    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress)
+    print(summary_table(outcome.results))
+    print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run; "
+          f"results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'})")
+    for student, reason in outcome.failures:
+        print(f"error: {student} could not be graded: {reason}", file=sys.stderr)
+    return 1 if outcome.failures else 0
+
+
+def _check(args: argparse.Namespace, layout: Layout) -> int:
+    from .grade import grade_notebook
+
+    ctx = _context(args, layout, public_only=True)
+    for path in args.notebooks:
+        if path.suffix != ".ipynb" or path.stem not in NOTEBOOKS:
+            raise UsageError(f"{path} is not a course notebook; expected one of "
+                             f"{', '.join(n + '.ipynb' for n in NOTEBOOKS)}")
+        result = grade_notebook(ctx, "student", path.resolve().parent, path.stem)
+        print(f"\n{path}: {result.status}" + (f": {result.message}" if result.message else ""))
+        for err in result.cell_errors:
+            print(f"  cell {err['cell']} raised {err['ename']}: {err['evalue']}")
+        for fn in result.functions:
+            mark = "ok  " if fn.cases and fn.passed == len(fn.cases) else "FAIL"
+            print(f"  {mark} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases")
+            for case in [c for c in fn.cases if not c.passed][:2]:
+                print(f"         {case.label}: {case.message}")
+                if case.hint:
+                    print(f"         hint: {case.hint}")
+    return 0
+
+
+def _release(args: argparse.Namespace, layout: Layout) -> int:
+    from .release import build_release, stale_files, write_release
+
+    files = build_release(layout)
+    if args.check:
+        stale = stale_files(files)
+        for path in stale:
+            print(f"stale: {path.relative_to(layout.root)}", file=sys.stderr)
+        if stale:
+            print("run `make release` (kinegrade release) and commit the result", file=sys.stderr)
+            return 1
+        print(f"{len(files)} generated files are current")
+        return 0
+    written = write_release(files)
+    for path in written:
+        print(f"wrote {path.relative_to(layout.root)}")
+    print(f"{len(files) - len(written)} files were already current")
+    return 0
+
+
+def _export(args: argparse.Namespace, layout: Layout) -> int:
+    from .release import export_robot
+    from .robots import RobotLibrary
+
+    text = export_robot(args.name, RobotLibrary())
+    if args.out:
+        args.out.write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    layout = Layout.discover(args.root)
+    commands = {"grade": _grade, "check": _check, "release": _release, "export-robot": _export}
+    try:
+        return commands[args.command](args, layout)
+    except UsageError as exc:
+        print(f"kinegrade {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KinegradeError as exc:
+        print(f"kinegrade {args.command}: error: {exc}", file=sys.stderr)
+        return 1

@@ -1,0 +1,238 @@
+"""Stage 4: judge one case: the student's output against the reference, knowing what rotations are.
+
+Pure functions of (case, expected, received, rubric). Rotation matrices are compared by the
+geodesic angle of ``R_ref^T R`` plus orthonormality; quaternions up to sign where they stand for
+rotations and exactly where they are algebra; Euler angles and axis-angle by the rotation they
+produce (every valid decomposition is right) and their stated ranges; FK positions in metres and
+orientations in radians, each with its own tolerance. A wrong shape, NaN, Inf or wrong type fails
+the case with a message saying what was expected.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from . import geometry as geo
+from .cases import Case
+from .harness import Missing, Opaque, Raised
+from .rubric import FunctionRubric
+
+__all__ = ["Verdict", "judge", "describe", "COMPARATORS"]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome of one case. ``error`` is the size of the mistake in ``unit``, when it has one."""
+
+    passed: bool
+    message: str = ""
+    error: float | None = None
+    unit: str = ""
+
+
+class _Mismatch(Exception):
+    """Raised inside comparators to fail a case with a message."""
+
+
+def describe(value: Any) -> str:
+    """A short description of a received value's type and shape, for messages."""
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape}" if value.ndim else "a number"
+    if isinstance(value, (float, int, np.floating)):
+        return "a number"
+    if isinstance(value, bool):
+        return "a bool"
+    if isinstance(value, tuple):
+        return f"a tuple of {len(value)}"
+    if value is None:
+        return "None (did the function forget to return?)"
+    if isinstance(value, Opaque):
+        return value.description
+    return type(value).__name__
+
+
+def _array(value: Any, shape: tuple[int, ...], what: str = "the result") -> np.ndarray:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (np.ndarray, float, int, np.floating)):
+        raise _Mismatch(f"{what} should be an array of shape {shape}, got {describe(value)}")
+    array = np.asarray(value, dtype=float)
+    if array.shape != shape:
+        raise _Mismatch(f"{what} should have shape {shape}, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise _Mismatch(f"{what} contains NaN or Inf")
+    return array
+
+
+def _scalar(value: Any, what: str) -> float:
+    return float(_array(value, (), what))
+
+
+def _parts(value: Any, n: int, names: str) -> tuple:
+    if not isinstance(value, tuple) or len(value) != n:
+        raise _Mismatch(f"should return a tuple ({names}), got {describe(value)}")
+    return value
+
+
+def _close(expected: np.ndarray, received: np.ndarray, tol: float, what: str = "the result") -> Verdict:
+    error = float(np.max(np.abs(expected - received))) if expected.size else 0.0
+    scale = 1.0 + float(np.max(np.abs(expected))) if expected.size else 1.0
+    if error <= tol * scale:
+        return Verdict(True, error=error)
+    return Verdict(False, f"{what} is off by up to {error:.3g}", error=error)
+
+
+def _rotation(value: Any, tol: float, what: str = "the result") -> np.ndarray:
+    R = _array(value, (3, 3), what)
+    if geo.orthonormality_error(R) > max(tol, 1e-6) * 10:
+        raise _Mismatch(f"{what} is not orthonormal (max |R^T R - I| = {geo.orthonormality_error(R):.2g})")
+    if np.linalg.det(R) < 0:
+        raise _Mismatch(f"{what} has det -1: a reflection, not a rotation")
+    return R
+
+
+def _same_rotation(expected: np.ndarray, received: np.ndarray, tol: float, what: str = "the rotation") -> Verdict:
+    angle = float(geo.geodesic_angle(expected, received))
+    if angle <= tol:
+        return Verdict(True, error=angle, unit="rad")
+    return Verdict(False, f"{what} is off by {np.degrees(angle):.4g}° (geodesic angle)", error=angle, unit="rad")
+
+
+# --- comparators ---------------------------------------------------------------------------------
+
+def _cmp_array(case, expected, received, rubric) -> Verdict:
+    expected = np.asarray(expected, dtype=float)
+    return _close(expected, _array(received, expected.shape), rubric.tol)
+
+
+def _cmp_scalar(case, expected, received, rubric) -> Verdict:
+    return _close(np.asarray(float(expected)), np.asarray(_scalar(received, "the result")), rubric.tol)
+
+
+def _cmp_bool(case, expected, received, rubric) -> Verdict:
+    if not isinstance(received, bool):
+        raise _Mismatch(f"should return True or False, got {describe(received)}")
+    return Verdict(received == bool(expected), "" if received == bool(expected) else f"expected {bool(expected)}")
+
+
+def _cmp_rotation(case, expected, received, rubric) -> Verdict:
+    return _same_rotation(np.asarray(expected, dtype=float), _rotation(received, rubric.tol), rubric.tol)
+
+
+def _cmp_euler(case, expected, received, rubric) -> Verdict:
+    R, order = case.args[0], case.args[1]
+    angles = _array(received, (3,), "the angles")
+    verdict = _same_rotation(R, geo.euler_to_matrix(angles, order), rubric.tol,
+                             f"euler_to_matrix(angles, {order!r})")
+    return verdict if verdict.passed else Verdict(False, verdict.message + " from the input matrix",
+                                                  verdict.error, verdict.unit)
+
+
+def _axis_angle_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    return np.eye(3) if np.linalg.norm(axis) == 0 else geo.axis_angle_to_matrix(axis, angle)
+
+
+def _cmp_axis_angle(case, expected, received, rubric) -> Verdict:
+    axis_r, angle_r = _parts(received, 2, "axis, angle")
+    axis = _array(axis_r, (3,), "the axis")
+    angle = _scalar(angle_r, "the angle")
+    if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+        raise _Mismatch(f"the axis should be a unit vector, its norm is {np.linalg.norm(axis):.6g}")
+    if not -rubric.tol <= angle <= np.pi + rubric.tol:
+        raise _Mismatch(f"the angle should be in [0, pi], got {angle:.6g}")
+    return _same_rotation(_axis_angle_rotation(*expected), geo.axis_angle_to_matrix(axis, angle), rubric.tol)
+
+
+def _cmp_rotvec(case, expected, received, rubric) -> Verdict:
+    rotvec = _array(received, (3,), "the rotation vector")
+    norm = float(np.linalg.norm(rotvec))
+    if norm > np.pi + rubric.tol:
+        raise _Mismatch(f"the rotation vector's norm should be at most pi, got {norm:.6g}")
+    expected = np.asarray(expected, dtype=float)
+    return _same_rotation(_axis_angle_rotation(expected, np.linalg.norm(expected)),
+                          _axis_angle_rotation(rotvec, norm), rubric.tol)
+
+
+def _cmp_quat_rotation(case, expected, received, rubric) -> Verdict:
+    q = _array(received, (4,), "the quaternion")
+    if abs(np.linalg.norm(q) - 1.0) > 1e-6:
+        raise _Mismatch(f"the quaternion should be unit, its norm is {np.linalg.norm(q):.6g}")
+    expected = np.asarray(expected, dtype=float)
+    error = float(min(np.abs(q - expected).max(), np.abs(q + expected).max()))
+    if error <= rubric.tol:
+        return Verdict(True, error=error)
+    return Verdict(False, f"the quaternion is off by up to {error:.3g} (q and -q both accepted)", error=error)
+
+
+def _cmp_decomposition(case, expected, received, rubric) -> Verdict:
+    M = np.asarray(case.args[0], dtype=float)
+    R1r, sr, R2r = _parts(received, 3, "R1, s, R2")
+    R1, R2 = _rotation(R1r, rubric.tol, "R1"), _rotation(R2r, rubric.tol, "R2")
+    s = _array(sr, (3,), "s")
+    verdict = _close(M, R1 @ np.diag(s) @ R2, rubric.tol, "R1 @ diag(s) @ R2 compared with M")
+    if verdict.passed and np.linalg.det(M) < 0 and np.sum(s < 0) != 1:
+        return Verdict(False, f"det M < 0, so exactly one entry of s should be negative; s = {np.round(s, 6).tolist()}")
+    return verdict
+
+
+def _positions(expected: np.ndarray, received: np.ndarray, tol: float, labels: list[str]) -> Verdict:
+    error = np.linalg.norm(received - expected, axis=-1)
+    worst = int(np.argmax(error)) if error.size else 0
+    if error.size and error[worst] > tol:
+        return Verdict(False, f"{labels[worst]} is {error[worst]:.4g} m from where it should be",
+                       float(error[worst]), "m")
+    return Verdict(True, error=float(error.max(initial=0.0)), unit="m")
+
+
+def _orientations(expected: np.ndarray, received: np.ndarray, tol: float, labels: list[str]) -> Verdict:
+    error = geo.geodesic_angle(expected, received)
+    worst = int(np.argmax(error)) if error.size else 0
+    if error.size and error[worst] > tol:
+        return Verdict(False, f"the orientation of {labels[worst]} is off by {np.degrees(error[worst]):.4g}°",
+                       float(error[worst]), "rad")
+    return Verdict(True, error=float(error.max(initial=0.0)), unit="rad")
+
+
+def _cmp_fk_chain(case, expected, received, rubric) -> Verdict:
+    positions_e, orientations_e = (np.asarray(x, dtype=float) for x in expected)
+    positions_r, orientations_r = _parts(received, 2, "positions, orientations")
+    positions = _array(positions_r, positions_e.shape, "positions")
+    orientations = _array(orientations_r, orientations_e.shape, "orientations")
+    labels = [f"joint {i}" for i in range(len(positions_e))]
+    verdict = _positions(positions_e, positions, rubric.tol, labels)
+    return _orientations(orientations_e, orientations, rubric.angle_tol, labels) if verdict.passed else verdict
+
+
+def _cmp_fk_tree(case, expected, received, rubric) -> Verdict:
+    rotations_e, translations_e = (np.asarray(x, dtype=float) for x in expected)
+    rotations_r, translations_r = _parts(received, 2, "rotations, translations")
+    rotations = _array(rotations_r, rotations_e.shape, "rotations")
+    translations = _array(translations_r, translations_e.shape, "translations")
+    labels = [f"joint {i} ({j['name']})" for i, j in enumerate(case.args[0]["joints"])]
+    verdict = _positions(translations_e, translations, rubric.tol, labels)
+    return _orientations(rotations_e, rotations, rubric.angle_tol, labels) if verdict.passed else verdict
+
+
+COMPARATORS: dict[str, Callable[[Case, Any, Any, FunctionRubric], Verdict]] = {
+    "array": _cmp_array, "scalar": _cmp_scalar, "bool": _cmp_bool, "rotation": _cmp_rotation,
+    "euler": _cmp_euler, "axis_angle": _cmp_axis_angle, "rotvec": _cmp_rotvec,
+    "quat_rotation": _cmp_quat_rotation, "decomposition": _cmp_decomposition,
+    "fk_chain": _cmp_fk_chain, "fk_tree": _cmp_fk_tree,
+}
+
+
+def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised."""
+    if isinstance(received, Missing):
+        return Verdict(False, received.reason)
+    if isinstance(expected, Raised):
+        if isinstance(received, Raised) and received.value_error:
+            return Verdict(True)
+        got = f"it raised {received.ename}" if isinstance(received, Raised) else f"it returned {describe(received)}"
+        return Verdict(False, f"this input is invalid and should raise ValueError; {got}")
+    if isinstance(received, Raised):
+        return Verdict(False, f"raised {received.ename}: {received.evalue}")
+    try:
+        return COMPARATORS[rubric.compare](case, expected, received, rubric)
+    except _Mismatch as exc:
+        return Verdict(False, str(exc))

@@ -1,0 +1,269 @@
+"""Stage 2b: run one notebook in a fresh kernel, then its harness cells, and collect the raw outputs.
+
+One small core over nbclient: a kernel manager whose command is the sandbox's, a notebook client
+that caps output, and a loop over the notebook's code cells (a cell that raises does not stop the
+notebook) followed by one harness cell per graded function. A cell past its timeout, the whole
+notebook past its deadline, or a dead kernel ends the run: the kernel's process tree is killed and
+the status says why. Nothing here judges outputs.
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import nbformat
+from jupyter_client.manager import AsyncKernelManager
+from nbclient import NotebookClient
+from nbclient.exceptions import CellTimeoutError, DeadKernelError
+
+from .cases import Case
+from .errors import KernelStartError
+from .harness import Missing, decode_outputs, harness_source, new_token
+from .rubric import Limits, NotebookRubric
+from .sandbox import KernelLaunch, Sandbox
+
+__all__ = ["CellError", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+_HARNESS_OUTPUT_CAP = 64 * 2**20
+
+
+@dataclass(frozen=True)
+class CellError:
+    """An exception raised by one of the student's cells (the notebook went on)."""
+
+    index: int
+    ename: str
+    evalue: str
+    traceback: str
+
+
+@dataclass(frozen=True)
+class Execution:
+    """What running one notebook produced. ``status`` is ``ran``, ``timeout`` or ``crashed``."""
+
+    status: str
+    message: str
+    outputs: dict[str, list[Any]]
+    cell_errors: tuple[CellError, ...] = ()
+    truncated: bool = False
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class WorkspaceNote:
+    """Something left out while copying a submission folder (a symlink, a huge file)."""
+
+    path: str
+    reason: str
+
+
+def prepare_workspace(source: Path, data: Path, target: Path, *, max_bytes: int = 50 * 2**20,
+                      max_files: int = 500) -> list[WorkspaceNote]:
+    """Copy the regular files of a submission folder into ``target``, then the course's ``data/``.
+
+    Symbolic links are never followed or copied, so nothing outside the submission gets in.
+    """
+    notes, total, count = [], 0, 0
+    target.mkdir(parents=True, exist_ok=True)
+    for folder, dirs, files in os.walk(source, followlinks=False):
+        rel = Path(folder).relative_to(source)
+        for name in list(dirs):
+            if (Path(folder) / name).is_symlink():
+                notes.append(WorkspaceNote(str(rel / name), "a symbolic link; not copied"))
+                dirs.remove(name)
+        for name in files:
+            path = Path(folder) / name
+            if path.is_symlink() or not path.is_file():
+                notes.append(WorkspaceNote(str(rel / name), "a symbolic link or special file; not copied"))
+                continue
+            size = path.stat().st_size
+            if total + size > max_bytes or count >= max_files:
+                notes.append(WorkspaceNote(str(rel / name), "over the size limit of the submission; not copied"))
+                continue
+            (target / rel).mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(path, target / rel / name)
+            total, count = total + size, count + 1
+    if data.is_dir():
+        shutil.rmtree(target / "data", ignore_errors=True)
+        shutil.copytree(data, target / "data", symlinks=False)
+    return notes
+
+
+class _SandboxedKernelManager(AsyncKernelManager):
+    """An async kernel manager whose kernel command comes from the sandbox."""
+
+    def __init__(self, sandbox: Sandbox, launch: KernelLaunch, config_json: str, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._sandbox, self._launch, self._config_json = sandbox, launch, config_json
+
+    def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
+        if self._launch.uid is not None:  # the kernel drops to this uid and must read its connection file
+            os.chown(self.connection_file, self._launch.uid, self._launch.uid)
+        return self._sandbox.kernel_command(self._launch, self._config_json, self.connection_file)
+
+
+class _CappedClient(NotebookClient):
+    """A notebook client that keeps at most ``cell_cap`` bytes of output per cell and ``total_cap`` in all."""
+
+    def __init__(self, nb: nbformat.NotebookNode, km: AsyncKernelManager, limits: Limits, **kwargs: Any) -> None:
+        super().__init__(nb, km=km, **kwargs)
+        self.cell_cap, self.total_cap = limits.output_bytes_per_cell, limits.output_bytes
+        self.total, self.truncated = 0, False
+        self._cell_bytes: dict[int, int] = {}
+
+    def output(self, outs, msg, display_id, cell_index):  # noqa: ANN001 - nbclient's signature
+        size = len(json.dumps(msg.get("content", {}), default=str))
+        used = self._cell_bytes.get(cell_index, 0)
+        if used + size > self.cell_cap or self.total + size > self.total_cap:
+            if used <= self.cell_cap:  # one note per cell
+                self.truncated = True
+                self._cell_bytes[cell_index] = self.cell_cap + 1
+                outs.append(nbformat.v4.new_output("stream", name="stderr",
+                                                   text="[kinegrade: output truncated: over the output limit]\n"))
+            return None
+        self._cell_bytes[cell_index] = used + size
+        self.total += size
+        return super().output(outs, msg, display_id, cell_index)
+
+
+def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
+    for output in cell.get("outputs", []):
+        if output.get("output_type") == "error":
+            tb = _ANSI.sub("", "\n".join(output.get("traceback", [])))
+            return CellError(index, str(output.get("ename")), str(output.get("evalue"))[:500], tb[-2500:])
+    return None
+
+
+def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
+                 sandbox: Sandbox, launch: KernelLaunch) -> Execution:
+    """Run ``nb`` and then the harness for ``cases`` (by function); see the module docstring."""
+    return asyncio.run(_run(nb, rubric, cases, sandbox, launch))
+
+
+async def _run(nb, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
+               launch: KernelLaunch) -> Execution:
+    started = time.monotonic()
+    config = json.dumps({"limits": rubric.limits.rlimits(), "uid": launch.uid,
+                         "forbidden": list(rubric.forbidden_imports)})
+    km = _SandboxedKernelManager(sandbox, launch, config, transport="ipc",
+                                 ip=str(launch.conn_dir / "kernel"),
+                                 connection_file=str(launch.conn_dir / "kernel.json"))
+    client = _CappedClient(nbformat.from_dict(json.loads(json.dumps(nb))), km, rubric.limits,
+                           timeout=int(rubric.cell_timeout), allow_errors=True, startup_timeout=60,
+                           shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
+    run = _Run(client, rubric, cases, started + rubric.notebook_timeout)
+    log_path = launch.conn_dir / "kernel.log"
+    try:
+        with log_path.open("wb") as log:  # the kernel's own stdout/stderr, bounded by its file-size limit
+            async with client.async_setup_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
+                                                 stdout=log, stderr=log):
+                await run.cells()
+                await run.harness()
+    except _NotebookDeadline as exc:
+        run.stop("timeout", f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
+                            f"(at cell {exc.index})")
+    except CellTimeoutError:
+        run.stop("timeout", f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s "
+                            f"(an endless loop, or waiting for input?)")
+    except DeadKernelError:
+        run.stop("crashed", f"the kernel died while running cell {run.current} (over the memory limit of "
+                            f"{rubric.limits.memory_mb} MB, os._exit, or a crash)")
+    except (RuntimeError, OSError, TimeoutError) as exc:
+        if run.current is None:
+            tail = log_path.read_text(errors="replace")[-1500:] if log_path.exists() else ""
+            raise KernelStartError(f"the kernel did not start ({type(exc).__name__}: {exc}). "
+                                   f"Its last output:\n{tail}") from exc
+        run.stop("crashed", f"the kernel stopped responding at cell {run.current}: {type(exc).__name__}: {exc}")
+    finally:
+        await _ensure_stopped(km)
+    return Execution(run.status, run.message, run.outputs, tuple(run.errors), client.truncated,
+                     time.monotonic() - started)
+
+
+class _Run:
+    """The state of one notebook run: which cell is running, what came back, how it ended."""
+
+    def __init__(self, client: _CappedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
+                 deadline: float) -> None:
+        self.client, self.rubric, self.cases, self.deadline = client, rubric, cases, deadline
+        self.outputs: dict[str, list[Any]] = {}
+        self.errors: list[CellError] = []
+        self.status, self.message = "ran", ""
+        self.current: int | None = None
+
+    def stop(self, status: str, message: str) -> None:
+        """End the run: every function without outputs yet gets none, with the reason."""
+        self.status, self.message = status, message
+        for function, function_cases in self.cases.items():
+            self.outputs.setdefault(function, [Missing(f"not tested: {message}")] * len(function_cases))
+
+    async def cells(self) -> None:
+        """Run the student's code cells in order; an exception in one does not stop the others."""
+        for index, cell in enumerate(self.client.nb.cells):
+            if cell.cell_type != "code":
+                continue
+            self.current = index
+            remaining = self.deadline - time.monotonic()
+            if remaining <= 0:
+                raise _NotebookDeadline(index)
+            self.client.timeout = int(max(1, min(self.rubric.cell_timeout, remaining)))
+            try:
+                await self.client.async_execute_cell(cell, index)
+            except CellTimeoutError:
+                if remaining < self.rubric.cell_timeout:
+                    raise _NotebookDeadline(index) from None
+                raise
+            error = _cell_error(index, cell)
+            if error:
+                self.errors.append(error)
+
+    async def harness(self) -> None:
+        """One harness cell per function, each with the function's own time limit."""
+        client = self.client
+        client.cell_cap = client.total_cap = _HARNESS_OUTPUT_CAP
+        token = new_token()
+        for function, function_cases in self.cases.items():
+            if not function_cases:
+                self.outputs[function] = []
+                continue
+            cell = nbformat.v4.new_code_cell(harness_source(function, function_cases, token))
+            client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
+            client.timeout = int(max(1, self.rubric.function(function).timeout))
+            self.current = len(client.nb.cells) - 1
+            try:
+                await client.async_execute_cell(cell, self.current, store_history=False)
+            except CellTimeoutError:
+                self.outputs[function] = [Missing(f"{function} ran past its time limit of {client.timeout} s "
+                                                  f"on its test cases")] * len(function_cases)
+                self.stop("timeout", f"{function} ran past its time limit of {client.timeout} s")
+                return
+            except DeadKernelError:
+                self.outputs[function] = [Missing(f"the kernel died while running {function} (over the memory "
+                                                  f"limit of {self.rubric.limits.memory_mb} MB, or the process "
+                                                  f"exited)")] * len(function_cases)
+                self.stop("crashed", f"the kernel died while running {function}")
+                return
+            self.outputs[function] = decode_outputs(cell.outputs, token, function, len(function_cases))
+
+
+class _NotebookDeadline(Exception):
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
+
+
+async def _ensure_stopped(km: AsyncKernelManager) -> None:
+    """Kill the kernel's process group if anything of it is left (nbclient usually did already)."""
+    try:
+        if km.has_kernel and await km.is_alive():
+            await km.shutdown_kernel(now=True)
+    except (RuntimeError, OSError):
+        pass

@@ -1,0 +1,191 @@
+"""One student through the pipeline: load -> policy -> run in the sandbox -> judge -> results.
+
+``GradingContext`` carries everything a worker loads once (rubrics, references, robot models, the
+sandbox choice, the seed); ``grade_student`` is the whole path of one submission.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .cases import Case, CaseContext, case_seed, generate_cases
+from .diagnose import diagnose
+from .errors import SubmissionError
+from .execute import prepare_workspace, run_notebook
+from .layout import NOTEBOOKS, Layout
+from .notebook import Limits as LoaderLimits
+from .notebook import read_notebook
+from .policy import find_forbidden_imports
+from .references import References, load_references
+from .results import FunctionResult, NotebookResult, StudentResult
+from .robots import RobotLibrary
+from .rubric import DEFAULT_RUBRICS, NotebookRubric, load_rubrics
+from .sandbox import KernelLaunch, Sandbox
+from .score import expected_outputs, score_function
+
+__all__ = ["GradingContext", "grade_student", "submission_hash", "grader_fingerprint", "DEFAULT_SEED"]
+
+#: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
+DEFAULT_SEED = "kinegrade-public-default"
+
+
+def submission_hash(folder: Path, notebooks: tuple[str, ...] = NOTEBOOKS) -> str:
+    """sha256 over the submitted notebooks' bytes (a missing one counts as missing)."""
+    digest = hashlib.sha256()
+    for name in notebooks:
+        path = folder / f"{name}.ipynb"
+        digest.update(name.encode() + b"\x00")
+        if path.is_symlink():
+            digest.update(b"link:" + os.readlink(path).encode())
+        elif path.is_file():
+            with path.open("rb") as f:
+                for block in iter(lambda: f.read(1 << 20), b""):
+                    digest.update(block)
+        else:
+            digest.update(b"missing")
+    return digest.hexdigest()
+
+
+def grader_fingerprint(layout: Layout, rubrics_dir: Path) -> str:
+    """The kit's version plus a hash of everything that decides a grade: code, rubrics, masters, data."""
+    digest = hashlib.sha256()
+    paths = sorted(Path(__file__).parent.glob("*.py")) + sorted(rubrics_dir.glob("*.toml"))
+    paths += [layout.solution(n) for n in NOTEBOOKS] + sorted(layout.data.glob("*.json"))
+    for path in paths:
+        if path.is_file():
+            digest.update(path.name.encode() + b"\x00" + path.read_bytes())
+    return f"{__version__}+{digest.hexdigest()[:12]}"
+
+
+@dataclass
+class GradingContext:
+    """What one worker loads once and reuses for every student."""
+
+    layout: Layout
+    sandbox: Sandbox
+    seed: str = DEFAULT_SEED
+    public_only: bool = False
+    rubrics_dir: Path = DEFAULT_RUBRICS
+    cell_timeout: float | None = None
+    notebooks: tuple[str, ...] = NOTEBOOKS
+    loader_limits: LoaderLimits = LoaderLimits()
+    robots: RobotLibrary = field(default_factory=RobotLibrary)
+    _rubrics: dict[str, NotebookRubric] | None = None
+    _references: dict[str, References] = field(default_factory=dict)
+    _fingerprint: str | None = None
+
+    @property
+    def rubrics(self) -> dict[str, NotebookRubric]:
+        if self._rubrics is None:
+            rubrics = load_rubrics(self.rubrics_dir)
+            if self.cell_timeout is not None:
+                from dataclasses import replace
+                rubrics = {k: replace(r, cell_timeout=self.cell_timeout) for k, r in rubrics.items()}
+            self._rubrics = rubrics
+        return self._rubrics
+
+    def references(self, notebook: str) -> References:
+        if notebook not in self._references:
+            self._references[notebook] = load_references(self.layout, self.rubrics[notebook])
+        return self._references[notebook]
+
+    @property
+    def fingerprint(self) -> str:
+        if self._fingerprint is None:
+            self._fingerprint = grader_fingerprint(self.layout, self.rubrics_dir)
+        return self._fingerprint
+
+    @property
+    def seed_label(self) -> str:
+        """What result files say about the seed: a fingerprint, never the secret itself."""
+        if self.seed == DEFAULT_SEED:
+            return "default (hidden cases are predictable from the kit's source)"
+        return "sha256:" + hashlib.sha256(self.seed.encode()).hexdigest()[:12]
+
+    def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
+        rng = np.random.default_rng(case_seed(self.seed, student, rubric.notebook))
+        ctx = CaseContext(self.robots)
+        return {f.name: generate_cases(f.name, f.hidden, rng, ctx, public_only=self.public_only)
+                for f in rubric.functions}
+
+
+def _zero(rubric: NotebookRubric, status: str, message: str, refs: References | None = None,
+          **extra) -> NotebookResult:
+    functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), refs.signature(f.name) if refs else "")
+                      for f in rubric.functions)
+    return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
+
+
+def _kernel_uid(sandbox: Sandbox) -> int | None:
+    """As root under bubblewrap, kernels run as an unprivileged uid of their own (one per worker)."""
+    if sandbox.kind == "bubblewrap" and os.geteuid() == 0:
+        return 60000 + os.getpid() % 5000
+    return None
+
+
+def _chown_tree(root: Path, uid: int) -> None:
+    for folder, dirs, files in os.walk(root):
+        os.chown(folder, uid, uid)
+        for name in files:
+            os.lchown(os.path.join(folder, name), uid, uid)
+
+
+def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
+    """Grade one notebook of one student; never raises for anything the student did."""
+    rubric = ctx.rubrics[notebook]
+    refs = ctx.references(notebook)
+    path = folder / f"{notebook}.ipynb"
+    try:
+        nb = read_notebook(path, folder, ctx.loader_limits)
+    except SubmissionError as exc:
+        return _zero(rubric, exc.status, str(exc), refs)
+    violations = find_forbidden_imports(nb, rubric.forbidden_imports)
+    if violations:
+        return _zero(rubric, "forbidden", " ".join(v.message() for v in violations), refs)
+    cases = ctx.cases(student, rubric)
+    tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
+    try:
+        work, conn = tmp / "work", tmp / "conn"
+        conn.mkdir()
+        notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(folder, ctx.layout.data, work)]
+        uid = _kernel_uid(ctx.sandbox)
+        if uid is not None:
+            _chown_tree(work, uid)
+            _chown_tree(conn, uid)
+        launch = KernelLaunch(work, conn, rubric.forbidden_imports, {}, uid)
+        execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if execution.truncated:
+        notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
+                     f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
+    functions = []
+    for function in rubric.functions:
+        function_cases = cases[function.name]
+        expected = expected_outputs(function, function_cases, refs, ctx.robots)
+        functions.append(score_function(function, function_cases, expected, execution.outputs[function.name],
+                                        refs.signature(function.name), diagnose))
+    status = "graded" if execution.status == "ran" else execution.status
+    cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
+                        for e in execution.cell_errors)
+    return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
+                          execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3))
+
+
+def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:
+    """Grade every notebook of one student folder."""
+    started = time.monotonic()
+    notebooks = tuple(grade_notebook(ctx, student, folder, name) for name in ctx.notebooks)
+    expected = {f"{n}.ipynb" for n in NOTEBOOKS}
+    extra = tuple(f"{p.name} is not part of the course and was not graded (expected "
+                  f"{', '.join(sorted(expected))})" for p in sorted(folder.glob("*.ipynb")) if p.name not in expected)
+    return StudentResult(student, notebooks, ctx.seed_label, ctx.sandbox.kind, submission_hash(folder, ctx.notebooks),
+                         ctx.fingerprint, round(time.monotonic() - started, 3), extra)

@@ -1,0 +1,201 @@
+"""Stage 3: call the student's functions inside their kernel and bring the outputs back as data.
+
+After the notebook ran, the grader sends one fixed harness cell per graded function. The cell's
+code is this module's ``_KERNEL_SOURCE`` with three values filled in by ``repr``: the function
+name, the cases as a JSON string, and a random token made for this run. Nothing from the
+student's notebook is ever pasted into it. The cell calls the function once per case, catches each
+case's exception, and publishes the encoded outputs as ``display_data`` under the MIME type
+``application/x.kinegrade.<token>``. The grader reads only that MIME type, only from its own harness
+cells, and decodes the JSON with bounds (:func:`decode_outputs`); all judging happens in the
+grader's process. Output printed by student code, even if it imitates the channel, is never read.
+"""
+from __future__ import annotations
+
+import json
+import math
+import secrets
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .cases import Case
+
+__all__ = ["Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
+           "encode_value", "MAX_ELEMENTS"]
+
+#: Largest number of floats accepted in one case's output.
+MAX_ELEMENTS = 200_000
+
+
+@dataclass(frozen=True)
+class Raised:
+    """The student's function raised: exception name, message, traceback tail."""
+
+    ename: str
+    evalue: str
+    traceback: str = ""
+    value_error: bool = False
+
+
+@dataclass(frozen=True)
+class Opaque:
+    """A returned value that is not numbers (e.g. a string), or could not be encoded."""
+
+    description: str
+
+
+@dataclass(frozen=True)
+class Missing:
+    """No output arrived for this case (the function is not defined, or the kernel stopped)."""
+
+    reason: str
+
+
+def new_token() -> str:
+    return secrets.token_hex(16)
+
+
+def mime_type(token: str) -> str:
+    return f"application/x.kinegrade.{token}"
+
+
+def encode_value(value: Any) -> Any:
+    """JSON form of a case argument: arrays become ``{"__ndarray__": nested lists}``."""
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.tolist()}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [encode_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: encode_value(v) for k, v in value.items()}
+    return value
+
+
+# The code below runs in the student's kernel. Every name it binds lives inside the function, whose
+# own name carries the token, so student code cannot pre-define or shadow it.
+_KERNEL_SOURCE = r'''
+def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements):
+    import json, math, sys, traceback
+    import numpy
+    from IPython.display import publish_display_data
+
+    def decode(v):
+        if isinstance(v, dict) and "__ndarray__" in v:
+            return numpy.array(v["__ndarray__"], dtype=float)
+        if isinstance(v, dict):
+            return {k: decode(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [decode(x) for x in v]
+        return v
+
+    def encode(value, depth=0):
+        if depth > 3:
+            return {"t": "opaque", "d": "nested too deeply"}
+        if value is None:
+            return {"t": "none"}
+        if isinstance(value, (bool, numpy.bool_)):
+            return {"t": "bool", "v": bool(value)}
+        if isinstance(value, tuple):
+            return {"t": "tuple", "items": [encode(v, depth + 1) for v in value[:8]], "n": len(value)}
+        if isinstance(value, (str, bytes, dict, set)):
+            return {"t": "opaque", "d": type(value).__name__}
+        try:
+            array = numpy.asarray(value, dtype=float)
+        except Exception as exc:
+            return {"t": "opaque", "d": f"{type(value).__name__} (not convertible to numbers: {type(exc).__name__})"}
+        if array.size > max_elements:
+            return {"t": "opaque", "d": f"an array of {array.size} numbers, far more than expected"}
+        if isinstance(value, list) and any(isinstance(v, tuple) for v in value):
+            return {"t": "opaque", "d": "list of tuples"}
+        data = [x if math.isfinite(x) else repr(x) for x in array.reshape(-1).tolist()]
+        return {"t": "array", "shape": list(array.shape), "data": data, "type": type(value).__name__}
+
+    function = get_ipython().user_ns.get(function_name)
+    if not callable(function):
+        publish_display_data({mime: json.dumps({"function": function_name, "missing": True})})
+        return
+    results = []
+    for case in json.loads(cases_json):
+        try:
+            value = function(*decode(case["args"]), **decode(case["kwargs"]))
+            results.append({"ok": encode(value)})
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
+            results.append({"raised": {"ename": type(exc).__name__, "evalue": str(exc)[:500],
+                                       "traceback": "".join(tb[-3:])[-2000:],
+                                       "value_error": isinstance(exc, ValueError)}})
+    publish_display_data({mime: json.dumps({"function": function_name, "results": results})})
+'''
+
+
+def harness_source(function: str, cases: list[Case], token: str) -> str:
+    """The harness cell for one function's cases."""
+    payload = json.dumps([{"args": encode_value(list(c.args)), "kwargs": encode_value(c.kwargs)} for c in cases])
+    name = f"__kinegrade_harness_{token}"
+    return (_KERNEL_SOURCE.replace("TOKEN", token)
+            + f"{name}({function!r}, {payload!r}, {mime_type(token)!r}, {MAX_ELEMENTS})\n"
+            + f"del {name}\n")
+
+
+def _decode_value(item: Any) -> Any:
+    if not isinstance(item, dict):
+        return Opaque("malformed output")
+    kind = item.get("t")
+    if kind == "none":
+        return None
+    if kind == "bool":
+        return bool(item.get("v"))
+    if kind == "tuple":
+        items = item.get("items")
+        if not isinstance(items, list) or item.get("n") != len(items):
+            return Opaque(f"a tuple of {item.get('n')} items")
+        return tuple(_decode_value(v) for v in items)
+    if kind == "array":
+        shape, data = item.get("shape"), item.get("data")
+        if (not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape)
+                or not isinstance(data, list) or math.prod(shape) != len(data) or len(data) > MAX_ELEMENTS):
+            return Opaque("malformed array")
+        try:
+            values = [float(x) for x in data]  # "nan", "inf" arrive as strings
+        except (TypeError, ValueError):
+            return Opaque("malformed array")
+        array = np.array(values, dtype=float).reshape(shape)
+        return array[()] if array.ndim == 0 and item.get("type") in ("float", "int", "float64") else array
+    if kind == "opaque":
+        return Opaque(str(item.get("d"))[:200])
+    return Opaque("malformed output")
+
+
+def decode_outputs(outputs: list, token: str, function: str, n_cases: int) -> list[Any]:
+    """The per-case values (or :class:`Raised` / :class:`Missing`) from one harness cell's outputs."""
+    mime = mime_type(token)
+    for output in outputs:
+        if output.get("output_type") != "display_data" or mime not in output.get("data", {}):
+            continue
+        try:
+            message = json.loads(output["data"][mime])
+        except (TypeError, ValueError, RecursionError):
+            return [Missing("the harness output was corrupted")] * n_cases
+        if not isinstance(message, dict) or message.get("function") != function:
+            continue
+        if message.get("missing"):
+            return [Missing(f"the notebook does not define a function named {function}")] * n_cases
+        results = message.get("results")
+        if not isinstance(results, list) or len(results) != n_cases:
+            return [Missing("the harness output was incomplete")] * n_cases
+        decoded = []
+        for result in results:
+            if isinstance(result, dict) and isinstance(result.get("raised"), dict):
+                r = result["raised"]
+                decoded.append(Raised(str(r.get("ename"))[:100], str(r.get("evalue"))[:500],
+                                      str(r.get("traceback"))[:2000], bool(r.get("value_error"))))
+            elif isinstance(result, dict) and "ok" in result:
+                decoded.append(_decode_value(result["ok"]))
+            else:
+                decoded.append(Opaque("malformed output"))
+        return decoded
+    return [Missing("no result came back from the kernel")] * n_cases

@@ -1,0 +1,239 @@
+"""Stage 5: the files people read: result.json, feedback.md / .html per student, gradebook.csv.
+
+Every file is written atomically: its text goes to a staging folder beside the output folder
+(never inside it), then is renamed into place, so the output folder never holds a partly written file.
+"""
+from __future__ import annotations
+
+import csv
+import html
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from .layout import NOTEBOOKS
+from .results import FunctionResult, NotebookResult, StudentResult
+
+__all__ = ["Writer", "gradescope_json", "feedback_markdown", "feedback_html", "gradebook_csv",
+           "summary_table", "read_result", "MAX_FAILURES_SHOWN"]
+
+MAX_FAILURES_SHOWN = 3
+
+
+class Writer:
+    """Atomic writes below one output folder."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        out.mkdir(parents=True, exist_ok=True)
+        self.staging = out.parent / f".{out.name}.staging"
+        try:
+            self.staging.mkdir(exist_ok=True)
+        except OSError:  # parent not writable: fall back to a hidden folder inside
+            self.staging = out / ".staging"
+            self.staging.mkdir(exist_ok=True)
+        for leftover in self.staging.glob("*.tmp"):  # from a run that was killed mid-write
+            leftover.unlink(missing_ok=True)
+
+    def write(self, relative: str, text: str) -> Path:
+        target = self.out / relative
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.staging, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return target
+
+    def write_student(self, result: StudentResult) -> None:
+        """result.json last: its presence marks the student's files as complete."""
+        self.write(f"{result.student}/feedback.md", feedback_markdown(result))
+        self.write(f"{result.student}/feedback.html", feedback_html(result))
+        self.write(f"{result.student}/result.json", json.dumps(gradescope_json(result), indent=1, sort_keys=True) + "\n")
+
+
+def read_result(path: Path) -> StudentResult:
+    """A StudentResult back from a result.json written by :func:`gradescope_json`."""
+    data = json.loads(path.read_text(encoding="utf-8"))
+    return StudentResult.from_json(data["extra_data"]["kinegrade"])
+
+
+def _function_summary(fn: FunctionResult) -> str:
+    if not fn.cases:
+        return "not tested"
+    public = sum(c.public for c in fn.cases)
+    return f"{fn.passed}/{len(fn.cases)} cases passed ({public} public, {len(fn.cases) - public} hidden)"
+
+
+def _first_failure(fn: FunctionResult) -> str:
+    failed = [c for c in fn.cases if not c.passed]
+    if not failed:
+        return ""
+    c = failed[0]
+    text = f"First failing case: {c.label}: {c.message}"
+    return text + (f"\nHint: {c.hint}" if c.hint else "")
+
+
+def gradescope_json(result: StudentResult) -> dict:
+    """Gradescope's results.json schema, with the kit's fields under ``extra_data``."""
+    tests = []
+    for nb in result.notebooks:
+        for fn in nb.functions:
+            output = _function_summary(fn) if fn.cases else (nb.message or "not tested")
+            failure = _first_failure(fn)
+            tests.append({
+                "name": f"{nb.name}:{fn.name}", "score": fn.score, "max_score": fn.max_score,
+                "status": "passed" if fn.cases and fn.passed == len(fn.cases) else "failed",
+                "output": output + (f"\n{failure}" if failure else ""),
+                "tags": [nb.name, fn.name], "visibility": "visible",
+            })
+    lines = [f"{nb.name}: {nb.score:g} / {nb.max_score:g} ({nb.status})" + (f": {nb.message}" if nb.message else "")
+             for nb in result.notebooks]
+    return {
+        "score": result.score,
+        "execution_time": result.execution_time,
+        "output": "\n".join(lines),
+        "tests": tests,
+        "extra_data": {
+            "student": result.student, "max_score": result.max_score, "seed": result.seed,
+            "sandbox": result.sandbox, "submission_hash": result.submission_hash,
+            "grader_version": result.grader_version,
+            "notebooks": {nb.name: {"score": nb.score, "max_score": nb.max_score, "status": nb.status,
+                                    "message": nb.message} for nb in result.notebooks},
+            "kinegrade": result.to_json(),
+        },
+    }
+
+
+def _indent(text: str, prefix: str = "    ") -> str:
+    return "\n".join(prefix + line for line in text.splitlines())
+
+
+def feedback_markdown(result: StudentResult) -> str:
+    """Readable feedback: per notebook and function the points, what was tested, and what went wrong."""
+    out = [f"# Feedback for {result.student}", "",
+           f"**Total: {result.score:g} / {result.max_score:g}**", ""]
+    out += [f"- {note}" for note in result.extra_notes]
+    for nb in result.notebooks:
+        out += ["", f"## {nb.name}: {nb.score:g} / {nb.max_score:g} ({nb.status})", ""]
+        if nb.message:
+            out += [nb.message, ""]
+        out += [f"- Note: {note}" for note in nb.notes]
+        for err in nb.cell_errors:
+            out += [f"- Cell {err['cell']} raised {err['ename']}: {err['evalue']}"]
+        if nb.functions:
+            out += ["", "| function | points | cases |", "|---|---:|---|"]
+            out += [f"| `{fn.name}` | {fn.score:g} / {fn.max_score:g} | {_function_summary(fn)} |" for fn in nb.functions]
+        for fn in nb.functions:
+            failed = [c for c in fn.cases if not c.passed]
+            if not failed:
+                continue
+            out += ["", f"### `{fn.signature or fn.name}`: {fn.score:g} / {fn.max_score:g}", "",
+                    f"{_function_summary(fn)}."]
+            for case in failed[:MAX_FAILURES_SHOWN]:
+                kind = "public" if case.public else "hidden"
+                out += ["", f"- **{case.label}** ({kind}): {case.message}"]
+                if case.hint:
+                    out += [f"  - Hint: {case.hint}"]
+                out += ["", "  Input:", "", "  ```", _indent(case.inputs, "  "), "  ```",
+                        "  Expected:", "", "  ```", _indent(case.expected, "  "), "  ```",
+                        "  Received:", "", "  ```", _indent(case.received, "  "), "  ```"]
+                if case.traceback:
+                    out += ["  Traceback (last lines):", "", "  ```", _indent(case.traceback.rstrip(), "  "), "  ```"]
+            if len(failed) > MAX_FAILURES_SHOWN:
+                out += ["", f"- ... and {len(failed) - MAX_FAILURES_SHOWN} more failing cases."]
+    return "\n".join(out) + "\n"
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;color:#222}
+table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.25rem .6rem}pre{background:#f5f5f5;padding:.5rem;
+overflow-x:auto}.passed{color:#1a7f37}.failed{color:#c62828}.hint{background:#fff8e1;padding:.3rem .6rem;
+border-left:4px solid #f9a825}.status{font-weight:bold}img{max-width:100%}"""
+
+
+def _h(text: object) -> str:
+    return html.escape(str(text))
+
+
+def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
+    out = [f"<h2>{_h(nb.name)}: {nb.score:g} / {nb.max_score:g} <span class='status'>({_h(nb.status)})</span></h2>"]
+    if nb.message:
+        out.append(f"<p>{_h(nb.message)}</p>")
+    items = [f"<li>Note: {_h(n)}</li>" for n in nb.notes]
+    items += [f"<li>Cell {_h(e['cell'])} raised {_h(e['ename'])}: {_h(e['evalue'])}</li>" for e in nb.cell_errors]
+    if items:
+        out.append("<ul>" + "".join(items) + "</ul>")
+    if nb.functions:
+        out.append("<table><tr><th>function</th><th>points</th><th>cases</th></tr>")
+        for fn in nb.functions:
+            cls = "passed" if fn.cases and fn.passed == len(fn.cases) else "failed"
+            out.append(f"<tr><td><code>{_h(fn.name)}</code></td><td class='{cls}'>{fn.score:g} / {fn.max_score:g}</td>"
+                       f"<td>{_h(_function_summary(fn))}</td></tr>")
+        out.append("</table>")
+    for fn in nb.functions:
+        failed = [c for c in fn.cases if not c.passed]
+        if not failed:
+            continue
+        out.append(f"<h3><code>{_h(fn.signature or fn.name)}</code>: {fn.score:g} / {fn.max_score:g}</h3>")
+        for case in failed[:MAX_FAILURES_SHOWN]:
+            kind = "public" if case.public else "hidden"
+            out.append(f"<p class='failed'><b>{_h(case.label)}</b> ({kind}): {_h(case.message)}</p>")
+            if case.hint:
+                out.append(f"<p class='hint'>Hint: {_h(case.hint)}</p>")
+            out.append(f"<p>Input</p><pre>{_h(case.inputs)}</pre><p>Expected</p><pre>{_h(case.expected)}</pre>"
+                       f"<p>Received</p><pre>{_h(case.received)}</pre>")
+            if case.traceback:
+                out.append(f"<p>Traceback (last lines)</p><pre>{_h(case.traceback)}</pre>")
+        picture = pictures.get(f"{nb.name}:{fn.name}")
+        if picture:
+            out.append(f"<img alt='{_h(fn.name)}: expected and received' src='data:image/png;base64,{picture}'>")
+        if len(failed) > MAX_FAILURES_SHOWN:
+            out.append(f"<p>... and {len(failed) - MAX_FAILURES_SHOWN} more failing cases.</p>")
+    return out
+
+
+def feedback_html(result: StudentResult, pictures: dict[str, str] | None = None) -> str:
+    """A self-contained page (no network needed): the same content as the Markdown, plus pictures."""
+    pictures = pictures or {}
+    out = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+           f"<title>Feedback for {_h(result.student)}</title><style>{_CSS}</style></head><body>",
+           f"<h1>Feedback for {_h(result.student)}</h1>",
+           f"<p class='status'>Total: {result.score:g} / {result.max_score:g}</p>"]
+    if result.extra_notes:
+        out.append("<ul>" + "".join(f"<li>{_h(n)}</li>" for n in result.extra_notes) + "</ul>")
+    for nb in result.notebooks:
+        out += _notebook_html(nb, pictures)
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def gradebook_csv(results: list[StudentResult]) -> str:
+    """One row per student: student, one column per notebook, total, max_total, status."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["student", *NOTEBOOKS, "total", "max_total", "status"])
+    for result in sorted(results, key=lambda r: r.student):
+        scores = {nb.name: nb.score for nb in result.notebooks}
+        writer.writerow([result.student, *(f"{scores[n]:g}" if n in scores else "" for n in NOTEBOOKS),
+                         f"{result.score:g}", f"{result.max_score:g}", result.status])
+    return buffer.getvalue()
+
+
+def summary_table(results: list[StudentResult]) -> str:
+    """A plain-text table for the terminal."""
+    headers = ["student", *NOTEBOOKS, "total", "status"]
+    rows = []
+    for r in sorted(results, key=lambda r: r.student):
+        scores = {nb.name: f"{nb.score:g}/{nb.max_score:g}" for nb in r.notebooks}
+        rows.append([r.student, *(scores.get(n, "-") for n in NOTEBOOKS), f"{r.score:g}/{r.max_score:g}", r.status])
+    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)), "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
+    return "\n".join(lines)

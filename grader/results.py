@@ -1,0 +1,97 @@
+"""Results: frozen dataclasses, from one case up to one student, and their JSON round trip.
+
+``StudentResult.to_json`` / ``from_json`` is the ``extra_data`` the kit keeps in each
+``result.json``, so that gradebooks, merges and class reports are rebuilt from result files alone.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "NOTEBOOK_STATUSES"]
+
+#: ``graded``: ran and was scored; the others score 0 for the functions not tested, with the reason.
+NOTEBOOK_STATUSES = ("graded", "missing", "invalid", "forbidden", "timeout", "crashed")
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    label: str
+    public: bool
+    passed: bool
+    message: str = ""
+    tags: tuple[str, ...] = ()
+    inputs: str = ""
+    expected: str = ""
+    received: str = ""
+    error: float | None = None
+    unit: str = ""
+    #: Name of a recognised misconception, and the hint shown for it.
+    diagnosis: str = ""
+    hint: str = ""
+    #: An error of the student's own code (traceback tail), when the case raised.
+    traceback: str = ""
+
+
+@dataclass(frozen=True)
+class FunctionResult:
+    name: str
+    score: float
+    max_score: float
+    cases: tuple[CaseResult, ...] = ()
+    signature: str = ""
+
+    @property
+    def passed(self) -> int:
+        return sum(c.passed for c in self.cases)
+
+
+@dataclass(frozen=True)
+class NotebookResult:
+    name: str
+    status: str
+    score: float
+    max_score: float
+    message: str = ""
+    functions: tuple[FunctionResult, ...] = ()
+    cell_errors: tuple[dict, ...] = ()
+    notes: tuple[str, ...] = ()
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class StudentResult:
+    student: str
+    notebooks: tuple[NotebookResult, ...]
+    seed: str
+    sandbox: str
+    submission_hash: str
+    grader_version: str
+    execution_time: float = 0.0
+    extra_notes: tuple[str, ...] = field(default=())
+
+    @property
+    def score(self) -> float:
+        return round(sum(n.score for n in self.notebooks), 4)
+
+    @property
+    def max_score(self) -> float:
+        return sum(n.max_score for n in self.notebooks)
+
+    @property
+    def status(self) -> str:
+        """``graded`` when every notebook was; else the first other status."""
+        return next((n.status for n in self.notebooks if n.status != "graded"), "graded")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict) -> "StudentResult":
+        notebooks = []
+        for nb in data["notebooks"]:
+            functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c["tags"])})
+                                                                   for c in f["cases"])})
+                              for f in nb["functions"])
+            notebooks.append(NotebookResult(**{**nb, "functions": functions,
+                                               "cell_errors": tuple(nb["cell_errors"]), "notes": tuple(nb["notes"])}))
+        return cls(**{**data, "notebooks": tuple(notebooks), "extra_notes": tuple(data.get("extra_notes", ()))})

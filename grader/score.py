@@ -1,0 +1,88 @@
+"""Stage 4b: expected outputs from the oracles, and a function's points from its judged cases.
+
+``expected_outputs`` calls the trusted references (or Pinocchio) in the grader's process;
+``score_function`` is a pure function of (rubric, cases, expected, received).
+"""
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+
+from .cases import Case
+from .compare import describe, judge
+from .harness import Missing, Opaque, Raised
+from .references import References
+from .robots import RobotLibrary, pin_fk
+from .results import CaseResult, FunctionResult
+from .rubric import FunctionRubric
+
+__all__ = ["expected_outputs", "score_function", "format_value", "Diagnoser"]
+
+
+def expected_outputs(rubric: FunctionRubric, cases: list[Case], refs: References,
+                     robots: RobotLibrary) -> list[Any]:
+    """The oracle's output for each case (:class:`Raised` where the reference raises)."""
+    outputs = []
+    for case in cases:
+        if rubric.oracle == "pinocchio":
+            tree, q = case.args
+            outputs.append(pin_fk(robots.model(tree["name"]), q))
+            continue
+        try:
+            args, kwargs = copy.deepcopy(case.args), copy.deepcopy(case.kwargs)
+            outputs.append(refs[rubric.name](*args, **kwargs))
+        except Exception as exc:  # the reference's own validation, e.g. ValueError for a zero axis
+            outputs.append(Raised(type(exc).__name__, str(exc), value_error=isinstance(exc, ValueError)))
+    return outputs
+
+
+def format_value(value: Any) -> str:
+    """A readable, bounded rendering of an input or output for feedback."""
+    if isinstance(value, Raised):
+        return f"raised {value.ename}: {value.evalue}"
+    if isinstance(value, (Missing, Opaque)):
+        return describe(value) if isinstance(value, Opaque) else value.reason
+    if isinstance(value, dict) and "joints" in value:
+        return f"<tree {value.get('name')}: {len(value['joints'])} joints, nq = {value.get('nq')}>"
+    if isinstance(value, tuple):
+        return "(" + ",\n ".join(format_value(v) for v in value) + ")"
+    if isinstance(value, np.ndarray) or isinstance(value, (float, np.floating)):
+        array = np.asarray(value)
+        text = np.array2string(array, precision=5, suppress_small=True, max_line_width=100, threshold=60)
+        return text
+    return repr(value)[:400]
+
+
+def _format_inputs(case: Case) -> str:
+    parts = [format_value(a) for a in case.args] + [f"{k}={format_value(v)}" for k, v in case.kwargs.items()]
+    return ",\n".join(parts)
+
+
+class Diagnoser:
+    """Interface of the misconception detector: (case, expected, received) -> (name, hint) or None."""
+
+    def __call__(self, rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str] | None:
+        return None
+
+
+def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
+                   signature: str = "", diagnose: Diagnoser | None = None) -> FunctionResult:
+    """Judge every case; points = rubric points x the share of cases passed (+ diagnosed share)."""
+    results, credit = [], 0.0
+    for case, exp, got in zip(cases, expected, received):
+        verdict = judge(case, exp, got, rubric)
+        diagnosis = ("", "")
+        if not verdict.passed and diagnose is not None:
+            diagnosis = diagnose(rubric, case, exp, got) or ("", "")
+        credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
+        results.append(CaseResult(
+            label=case.label, public=case.public, passed=verdict.passed, message=verdict.message,
+            tags=case.tags, inputs="" if verdict.passed else _format_inputs(case),
+            expected="" if verdict.passed else format_value(exp),
+            received="" if verdict.passed else format_value(got),
+            error=verdict.error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
+            traceback=got.traceback if isinstance(got, Raised) else ""))
+    score = rubric.points * credit / len(cases) if cases else 0.0
+    return FunctionResult(rubric.name, round(score, 4), float(rubric.points), tuple(results), signature)
