@@ -128,6 +128,13 @@ def _euler_to_matrix(rng, n, ctx) -> Iterator[Row]:
     yield "gimbal lock ZYX", (np.array([0.4, np.pi / 2, -0.7]), "ZYX"), {}, False, ("gimbal",)
 
 
+def _snapped(R: np.ndarray) -> np.ndarray:
+    """R with entries below 1e-12 set to exactly 0, as gimbal-lock matrices from a rig or a file arrive."""
+    R = R.copy()
+    R[np.abs(R) < 1e-12] = 0.0
+    return R
+
+
 def _gimbal_angles(order: str, rng) -> np.ndarray:
     proper = order[0].lower() == order[2].lower()
     middle = rng.choice([0.0, np.pi]) if proper else rng.choice([np.pi / 2, -np.pi / 2])
@@ -141,7 +148,8 @@ def _matrix_to_euler(rng, n, ctx) -> Iterator[Row]:
         kind = "intrinsic" if order.isupper() else "extrinsic"
         yield f"{kind} {order}", (_rotation(rng), order), {}, False, (kind,)
     for order in ("ZYX", "XYZ", "zyx", "ZXZ", "zyz", "YXY"):
-        yield f"gimbal lock {order}", (_euler(_gimbal_angles(order, rng), order), order), {}, False, ("gimbal",)
+        R = _snapped(_euler(_gimbal_angles(order, rng), order))
+        yield f"gimbal lock {order}", (R, order), {}, False, ("gimbal",)
     yield "identity XYZ", (np.eye(3), "XYZ"), {}, False, ("identity",)
 
 

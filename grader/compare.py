@@ -231,6 +231,8 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> V
         got = f"it raised {received.ename}" if isinstance(received, Raised) else f"it returned {describe(received)}"
         return Verdict(False, f"this input is invalid and should raise ValueError; {got}")
     if isinstance(received, Raised):
+        if received.ename == "NotImplementedError":
+            return Verdict(False, "not implemented yet: replace `raise NotImplementedError()` with your code")
         return Verdict(False, f"raised {received.ename}: {received.evalue}")
     try:
         return COMPARATORS[rubric.compare](case, expected, received, rubric)

@@ -42,6 +42,7 @@ class Writer:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.staging, suffix=".tmp")
         try:
+            os.fchmod(fd, 0o644)
             with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
                 f.write(text)
                 f.flush()
@@ -63,6 +64,13 @@ def read_result(path: Path) -> StudentResult:
     """A StudentResult back from a result.json written by :func:`gradescope_json`."""
     data = json.loads(path.read_text(encoding="utf-8"))
     return StudentResult.from_json(data["extra_data"]["kinegrade"])
+
+
+def _cell_error_text(err: dict) -> str:
+    text = f"Cell {err['cell']} raised {err['ename']}"
+    if err["ename"] == "AssertionError":
+        return text + (f" (a check failed: {err['evalue']})" if err["evalue"] else " (a check failed)")
+    return text + (f": {err['evalue']}" if err["evalue"] else "")
 
 
 def _function_summary(fn: FunctionResult) -> str:
@@ -127,7 +135,7 @@ def feedback_markdown(result: StudentResult) -> str:
             out += [nb.message, ""]
         out += [f"- Note: {note}" for note in nb.notes]
         for err in nb.cell_errors:
-            out += [f"- Cell {err['cell']} raised {err['ename']}: {err['evalue']}"]
+            out += [f"- {_cell_error_text(err)}"]
         if nb.functions:
             out += ["", "| function | points | cases |", "|---|---:|---|"]
             out += [f"| `{fn.name}` | {fn.score:g} / {fn.max_score:g} | {_function_summary(fn)} |" for fn in nb.functions]
@@ -137,6 +145,9 @@ def feedback_markdown(result: StudentResult) -> str:
                 continue
             out += ["", f"### `{fn.signature or fn.name}`: {fn.score:g} / {fn.max_score:g}", "",
                     f"{_function_summary(fn)}."]
+            if len({c.message for c in failed}) == 1 and failed[0].message.startswith("not implemented"):
+                out += ["", f"- {failed[0].message}."]
+                continue
             for case in failed[:MAX_FAILURES_SHOWN]:
                 kind = "public" if case.public else "hidden"
                 out += ["", f"- **{case.label}** ({kind}): {case.message}"]
@@ -167,7 +178,7 @@ def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
     if nb.message:
         out.append(f"<p>{_h(nb.message)}</p>")
     items = [f"<li>Note: {_h(n)}</li>" for n in nb.notes]
-    items += [f"<li>Cell {_h(e['cell'])} raised {_h(e['ename'])}: {_h(e['evalue'])}</li>" for e in nb.cell_errors]
+    items += [f"<li>{_h(_cell_error_text(e))}</li>" for e in nb.cell_errors]
     if items:
         out.append("<ul>" + "".join(items) + "</ul>")
     if nb.functions:
@@ -182,6 +193,9 @@ def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
         if not failed:
             continue
         out.append(f"<h3><code>{_h(fn.signature or fn.name)}</code>: {fn.score:g} / {fn.max_score:g}</h3>")
+        if failed[0].message.startswith("not implemented") and len({c.message for c in failed}) == 1:
+            out.append(f"<p class='failed'>{_h(failed[0].message)}.</p>")
+            continue
         for case in failed[:MAX_FAILURES_SHOWN]:
             kind = "public" if case.public else "hidden"
             out.append(f"<p class='failed'><b>{_h(case.label)}</b> ({kind}): {_h(case.message)}</p>")

@@ -5,7 +5,7 @@
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 __all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "NOTEBOOK_STATUSES"]
 
@@ -83,13 +83,19 @@ class StudentResult:
         return next((n.status for n in self.notebooks if n.status != "graded"), "graded")
 
     def to_json(self) -> dict:
-        return asdict(self)
+        data = asdict(self)
+        defaults = {f.name: f.default for f in fields(CaseResult)}
+        for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
+            for fn in nb["functions"]:
+                fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or v != defaults[k]
+                                and not (k == "tags" and v == ())} for case in fn["cases"]]
+        return data
 
     @classmethod
     def from_json(cls, data: dict) -> "StudentResult":
         notebooks = []
         for nb in data["notebooks"]:
-            functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c["tags"])})
+            functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c.get("tags", ()))})
                                                                    for c in f["cases"])})
                               for f in nb["functions"])
             notebooks.append(NotebookResult(**{**nb, "functions": functions,

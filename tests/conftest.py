@@ -1,0 +1,63 @@
+"""Shared fixtures: the kit's layout, the references loaded from the masters, robots, the sandbox."""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grader.layout import Layout
+from grader.references import load_references
+from grader.robots import RobotLibrary
+from grader.rubric import load_rubrics
+from grader.sandbox import Sandbox
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def layout() -> Layout:
+    return Layout.discover(ROOT)
+
+
+@pytest.fixture(scope="session")
+def rubrics():
+    return load_rubrics()
+
+
+@pytest.fixture(scope="session")
+def refs(layout, rubrics):
+    """The three notebooks' reference functions merged into one namespace-like dict."""
+    merged = {}
+    for rubric in rubrics.values():
+        merged.update(load_references(layout, rubric).functions)
+    return merged
+
+
+@pytest.fixture(scope="session")
+def robots() -> RobotLibrary:
+    return RobotLibrary()
+
+
+@pytest.fixture(scope="session")
+def sandbox() -> Sandbox:
+    return Sandbox.detect()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def make_student(tmp_path, layout):
+    """Make SUBMISSIONS/<student>/ with notebooks copied from an example student, then edited."""
+    def make(student: str, source: str = "ada_complete", notebooks=None, root: Path | None = None) -> Path:
+        folder = (root or tmp_path / "submissions") / student
+        folder.mkdir(parents=True, exist_ok=True)
+        for path in sorted((layout.examples / source).glob("*.ipynb")):
+            if notebooks is None or path.stem in notebooks:
+                shutil.copyfile(path, folder / path.name)
+        return folder
+    return make
