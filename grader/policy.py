@@ -61,13 +61,16 @@ def _scan(tree: ast.AST, forbidden: tuple[str, ...], depth: int = 0) -> list[tup
                        and isinstance(node.args[0].value, str) else None)
             if literal is not None and callee in ("__import__", "importlib.import_module", "import_module"):
                 names = [literal]
-            elif literal is not None and callee in ("exec", "eval", "compile") and depth < 3:
-                try:
-                    inner = ast.parse(literal)
-                except SyntaxError:
-                    inner = None
-                if inner is not None:
-                    found += [(node.lineno, m) for _, m in _scan(inner, forbidden, depth + 1)]
+            elif depth < 3 and (callee in ("exec", "eval", "compile") or (
+                    isinstance(node.func, ast.Attribute) and node.func.attr in ("run_line_magic", "run_cell_magic"))):
+                # code inside strings: exec("..."), and magics such as %time, which IPython turns into calls
+                for arg in node.args:
+                    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                        try:
+                            inner = ast.parse(arg.value)
+                        except SyntaxError:
+                            continue
+                        found += [(node.lineno, m) for _, m in _scan(inner, forbidden, depth + 1)]
         for name in names:
             module = _matches(name, forbidden)
             if module:

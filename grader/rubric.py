@@ -85,11 +85,11 @@ def _checked(cls, table: dict, where: str, **fixed):
     for key, value in table.items():
         if key not in known or key in fixed:
             raise RubricError(f"{where}: unknown key {key!r}; allowed: {', '.join(sorted(set(known) - set(fixed)))}")
-        default = known[key].default
-        if isinstance(default, (int, float)) and not isinstance(default, bool):
+        kind = str(known[key].type)
+        if kind in ("int", "float"):
             if not isinstance(value, (int, float)) or isinstance(value, bool) or value < 0:
                 raise RubricError(f"{where}: {key} must be a non-negative number, got {value!r}")
-        elif isinstance(default, str) and not isinstance(value, str):
+        elif kind == "str" and not isinstance(value, str):
             raise RubricError(f"{where}: {key} must be a string, got {value!r}")
         values[key] = value
     return cls(**values)

@@ -1,0 +1,116 @@
+"""Loading and validating submitted notebooks: every bad file gets a specific, actionable message."""
+from __future__ import annotations
+
+import json
+import os
+
+import nbformat
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from grader.errors import NotebookInvalidError, NotebookMissingError, SubmissionError
+from grader.notebook import Limits, parse_notebook, read_notebook
+
+
+def good_bytes(layout) -> bytes:
+    return (layout.examples / "ada_complete" / "01_rotations.ipynb").read_bytes()
+
+
+def test_reads_a_good_notebook(layout):
+    nb = read_notebook(layout.examples / "ada_complete" / "01_rotations.ipynb")
+    assert nb.nbformat == 4 and len(nb.cells) > 10
+
+
+@pytest.mark.parametrize("raw,pattern", [
+    (b'{"cells": [', r"not valid JSON: .* line 1, column"),
+    (b"\x89PNG\r\n\x1a\n\x00\x00", "binary file"),
+    (b'{"cells": [], "text": "caf\xe9"}', r"not UTF-8 text: byte 26 is 0xe9"),
+    (b"[1, 2, 3]", "JSON but not a notebook"),
+    (json.dumps({"nbformat": 3, "nbformat_minor": 0, "worksheets": [], "metadata": {}}).encode(),
+     "notebook format 3.*save it to convert"),
+    (json.dumps({"nbformat": 4, "nbformat_minor": 5, "metadata": {}, "cells": [{"cell_type": "code"}]}).encode(),
+     "does not follow the notebook format"),
+])
+def test_bad_files_get_specific_messages(raw, pattern):
+    with pytest.raises(NotebookInvalidError, match=pattern):
+        parse_notebook(raw, "01_rotations.ipynb")
+
+
+def test_too_big_and_too_many_cells(tmp_path, layout):
+    big = tmp_path / "01_rotations.ipynb"
+    big.write_bytes(good_bytes(layout) + b" " * 2000)
+    with pytest.raises(NotebookInvalidError, match="MiB, over the limit"):
+        read_notebook(big, tmp_path, Limits(max_bytes=1000))
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x = 1") for _ in range(30)])
+    with pytest.raises(NotebookInvalidError, match="30 cells, over the limit of 20"):
+        parse_notebook(nbformat.writes(nb).encode(), "x.ipynb", Limits(max_cells=20))
+
+
+def test_missing_notebook(tmp_path):
+    with pytest.raises(NotebookMissingError, match="01_rotations.ipynb was not submitted"):
+        read_notebook(tmp_path / "01_rotations.ipynb", tmp_path)
+
+
+def test_symlink_out_of_the_submission_is_refused(tmp_path, layout):
+    folder = tmp_path / "student"
+    folder.mkdir()
+    os.symlink(layout.solution("01_rotations"), folder / "01_rotations.ipynb")
+    with pytest.raises(NotebookInvalidError, match="symbolic link to a file outside"):
+        read_notebook(folder / "01_rotations.ipynb", folder)
+
+
+def test_directory_named_like_a_notebook(tmp_path):
+    (tmp_path / "01_rotations.ipynb").mkdir()
+    with pytest.raises(NotebookInvalidError, match="not a regular file"):
+        read_notebook(tmp_path / "01_rotations.ipynb", tmp_path)
+
+
+def _mutations():
+    leaf = st.one_of(st.none(), st.booleans(), st.integers(-5, 5), st.text(max_size=5), st.floats(allow_nan=False))
+    value = st.recursive(leaf, lambda inner: st.one_of(st.lists(inner, max_size=3),
+                                                      st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+                         max_leaves=8)
+    return st.lists(st.tuples(st.integers(0, 10_000), value, st.sampled_from(["replace", "delete", "insert"])),
+                    min_size=1, max_size=4)
+
+
+def _mutate(data, edits):
+    """Apply random edits at random places of the notebook's JSON tree."""
+    for position, value, action in edits:
+        containers, stack = [], [data]
+        while stack:
+            node = stack.pop()
+            if isinstance(node, (dict, list)):
+                containers.append(node)
+                stack.extend(node.values() if isinstance(node, dict) else node)
+        target = containers[position % len(containers)]
+        if isinstance(target, dict) and target:
+            key = sorted(target)[position % len(target)]
+            if action == "delete":
+                del target[key]
+            else:
+                target[key] = value
+        elif isinstance(target, list):
+            if action == "insert" or not target:
+                target.insert(position % (len(target) + 1), value)
+            elif action == "delete":
+                del target[position % len(target)]
+            else:
+                target[position % len(target)] = value
+    return data
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edits=_mutations(), cut=st.one_of(st.none(), st.integers(0, 5000)))
+def test_mutated_notebooks_give_a_clean_error_or_a_notebook(layout, edits, cut):
+    data = _mutate(json.loads(good_bytes(layout)), edits)
+    raw = json.dumps(data).encode()
+    if cut is not None:
+        raw = raw[:cut]
+    try:
+        nb = parse_notebook(raw, "01_rotations.ipynb")
+    except SubmissionError as exc:
+        assert "01_rotations.ipynb" in str(exc)
+    else:
+        assert all(isinstance(c.source, str) for c in nb.cells if c.get("cell_type") == "code")

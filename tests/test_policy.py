@@ -1,0 +1,36 @@
+"""The static half of the import policy."""
+from __future__ import annotations
+
+import nbformat
+import pytest
+
+from grader.policy import find_forbidden_imports
+from grader.rubric import DEFAULT_FORBIDDEN
+
+
+def nb_of(*sources):
+    return nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(s) for s in sources])
+
+
+@pytest.mark.parametrize("source,module", [
+    ("from scipy.spatial.transform import Rotation", "scipy.spatial.transform"),
+    ("from scipy.spatial import transform", "scipy.spatial.transform"),
+    ("import scipy.spatial.transform as t", "scipy.spatial.transform"),
+    ("import scipy\nR = scipy.spatial.transform.Rotation", "scipy.spatial.transform"),
+    ("import pinocchio as pin", "pinocchio"),
+    ("def f():\n    import pyquaternion\n", "pyquaternion"),
+    ("m = __import__('transforms3d')", "transforms3d"),
+    ("import importlib\nm = importlib.import_module('pytransform3d.rotations')", "pytransform3d"),
+    ("exec('import roma')", "roma"),
+    ("%time import kornia", "kornia"),
+])
+def test_forbidden_uses_are_found_with_their_cell(source, module):
+    violations = find_forbidden_imports(nb_of("import numpy as np", source), DEFAULT_FORBIDDEN)
+    assert [(v.cell, v.module) for v in violations] == [(1, module)]
+    assert module in violations[0].message() and "cell 1" in violations[0].message()
+
+
+@pytest.mark.parametrize("source", ["import numpy as np", "from scipy import linalg", "import math",
+                                    "quaternion_table = 1", "x = 'import pinocchio'", "def (broken"])
+def test_allowed_code_passes(source):
+    assert find_forbidden_imports(nb_of(source), DEFAULT_FORBIDDEN) == []
