@@ -225,14 +225,14 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> V
     """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised."""
     if isinstance(received, Missing):
         return Verdict(False, received.reason)
+    if isinstance(received, Raised) and received.ename == "NotImplementedError":
+        return Verdict(False, "not implemented yet: replace `raise NotImplementedError()` with your code")
     if isinstance(expected, Raised):
         if isinstance(received, Raised) and received.value_error:
             return Verdict(True)
         got = f"it raised {received.ename}" if isinstance(received, Raised) else f"it returned {describe(received)}"
         return Verdict(False, f"this input is invalid and should raise ValueError; {got}")
     if isinstance(received, Raised):
-        if received.ename == "NotImplementedError":
-            return Verdict(False, "not implemented yet: replace `raise NotImplementedError()` with your code")
         return Verdict(False, f"raised {received.ename}: {received.evalue}")
     try:
         return COMPARATORS[rubric.compare](case, expected, received, rubric)

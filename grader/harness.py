@@ -124,7 +124,8 @@ def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements):
         except BaseException as exc:
             if isinstance(exc, KeyboardInterrupt):
                 raise
-            tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
+            # from the student's frame on: the harness's own frame would only show its token
+            tb = traceback.format_exception(type(exc), exc, exc.__traceback__.tb_next)
             results.append({"raised": {"ename": type(exc).__name__, "evalue": str(exc)[:500],
                                        "traceback": "".join(tb[-3:])[-2000:],
                                        "value_error": isinstance(exc, ValueError)}})

@@ -1,0 +1,165 @@
+"""`kinegrade grade` on the bundled examples: full marks, zero, exact partial scores, bad files, timeouts."""
+from __future__ import annotations
+
+import csv
+import json
+import re
+
+import numpy as np
+import pytest
+
+from grader.cli import main
+from grader.layout import NOTEBOOKS
+from grader.report import read_result
+
+pytestmark = pytest.mark.slow
+ARGS = ["--jobs", "2", "--timeout", "5", "--seed", "examples-test"]
+
+
+@pytest.fixture(scope="session")
+def graded(tmp_path_factory, layout):
+    out = tmp_path_factory.mktemp("grades")
+    assert main(["grade", str(layout.examples), "--out", str(out), *ARGS]) == 0
+    return out
+
+
+def result(out, student):
+    return read_result(out / student / "result.json")
+
+
+def functions(res, notebook):
+    return {f.name: f for nb in res.notebooks if nb.name == notebook for f in nb.functions}
+
+
+def test_complete_student_gets_full_marks(graded):
+    res = result(graded, "ada_complete")
+    assert res.score == res.max_score == 300 and res.status == "graded"
+    assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
+
+
+def test_untouched_skeleton_gets_zero_with_not_implemented(graded):
+    res = result(graded, "ben_untouched")
+    assert res.score == 0 and res.status == "graded"
+    messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
+    assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
+    assert "not implemented yet" in (graded / "ben_untouched" / "feedback.md").read_text()
+
+
+def _expected_passes(robots):
+    """Which cases each of carla's bugs must pass, reasoned from the bug, not from the grader."""
+    def identity_placements(label):
+        tree = robots.tree(label.split()[0])
+        return all(np.allclose(j["placement"]["rotation"], np.eye(3)) for j in tree["joints"])
+    tait_bryan = {"ZYX", "XYZ", "zyx"}
+    return {
+        # sign of sin flipped in R_y: right only where sin(angle) = 0 (to 1e-6)
+        ("01_rotations", "rot_y"): lambda c: bool({"zero", "pi", "small"} & set(c.tags)),
+        # built on that R_y: right only for sequences without a y rotation
+        ("01_rotations", "euler_to_matrix"): lambda c: c.label.split()[-1].lower() in ("xzx", "zxz"),
+        # no gimbal-lock branch for Tait-Bryan orders: wrong where exact zeros hide the angles
+        ("01_rotations", "matrix_to_euler"): lambda c: not (c.label.startswith("gimbal lock ") and not c.public
+                                                             and c.label.split()[-1] in tait_bryan),
+        # v2 x v1 for v1 x v2: right only when the vector parts are parallel (or zero)
+        ("02_quaternions", "quat_mul"): lambda c: c.label in ("k k", "with zero"),
+        # the sandwich with that product rotates by the inverse: right for identity or a zero vector
+        ("02_quaternions", "quat_rotate"): lambda c: c.label in ("identity", "zero vector"),
+        # Q_i = R_i Q_{i-1}: right when the rotations commute
+        ("03_forward_kinematics", "fk_chain"): lambda c: c.label in ("planar L-shape", "one link",
+                                                                    "straight, no rotation"),
+        # placement rotation ignored: right only for trees whose placements are all identity
+        ("03_forward_kinematics", "forward_kinematics"): lambda c: identity_placements(c.label),
+    }
+
+
+def test_buggy_student_gets_exactly_the_expected_partial_scores(graded, rubrics, robots):
+    res = result(graded, "carla_buggy")
+    expected = _expected_passes(robots)
+    for nb in res.notebooks:
+        assert nb.status == "graded"
+        for fn in nb.functions:
+            rule = expected.get((nb.name, fn.name), lambda c: True)
+            assert [c.passed for c in fn.cases] == [rule(c) for c in fn.cases], (nb.name, fn.name)
+            points = rubrics[nb.name].function(fn.name).points
+            assert fn.score == pytest.approx(points * sum(map(rule, fn.cases)) / len(fn.cases), abs=1e-4)
+            if (nb.name, fn.name) in expected:
+                assert 0 <= fn.score < points
+            else:
+                assert fn.score == points
+    assert 0 < res.score < 300
+
+
+def test_invalid_and_missing_notebooks(graded):
+    res = result(graded, "dan_invalid")
+    status = {nb.name: nb for nb in res.notebooks}
+    assert status["01_rotations"].status == "invalid" and status["01_rotations"].score == 0
+    assert "not valid JSON" in status["01_rotations"].message and "line" in status["01_rotations"].message
+    assert status["02_quaternions"].status == "graded" and status["02_quaternions"].score == 100
+    assert status["03_forward_kinematics"].status == "missing"
+    assert "was not submitted" in status["03_forward_kinematics"].message
+
+
+def test_endless_loop_times_out_and_the_rest_is_graded(graded):
+    res = result(graded, "eve_loops")
+    status = {nb.name: nb for nb in res.notebooks}
+    assert status["01_rotations"].status == "timeout" and status["01_rotations"].score == 0
+    assert re.search(r"cell 3 ran past the time limit of 5 s", status["01_rotations"].message)
+    assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
+    assert res.status == "timeout"
+    missing = {c.message for f in status["01_rotations"].functions for c in f.cases}
+    assert all(m.startswith("not tested: cell 3 ran past") for m in missing)
+
+
+def test_gradebook(graded):
+    rows = list(csv.DictReader((graded / "gradebook.csv").open()))
+    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
+    by_student = {r["student"]: r for r in rows}
+    assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
+    assert by_student["ada_complete"]["total"] == "300" and by_student["eve_loops"]["status"] == "timeout"
+    assert by_student["dan_invalid"]["02_quaternions"] == "100"
+
+
+def test_result_json_follows_gradescopes_schema(graded, rubrics):
+    data = json.loads((graded / "carla_buggy" / "result.json").read_text())
+    assert set(data) >= {"score", "execution_time", "output", "tests", "extra_data"}
+    assert len(data["tests"]) == sum(len(r.functions) for r in rubrics.values())
+    test = next(t for t in data["tests"] if t["name"] == "02_quaternions:quat_mul")
+    assert test["tags"] == ["02_quaternions", "quat_mul"] and test["status"] == "failed"
+    assert set(test) >= {"name", "score", "max_score", "status", "output", "tags", "visibility"}
+    assert data["score"] == pytest.approx(sum(t["score"] for t in data["tests"]), abs=1e-3)
+    extra = data["extra_data"]
+    assert extra["student"] == "carla_buggy" and extra["max_score"] == 300
+    assert extra["sandbox"] in ("bubblewrap", "none") and extra["seed"].startswith("sha256:")
+    assert "examples-test" not in json.dumps(data), "the seed itself must never reach a student"
+    assert set(extra["notebooks"]["01_rotations"]) == {"score", "max_score", "status", "message"}
+
+
+def test_feedback_shows_inputs_expected_received_and_errors(graded):
+    text = (graded / "carla_buggy" / "feedback.md").read_text()
+    assert "### `quat_mul(q1, q2)`" in text and "Input:" in text and "Expected:" in text and "Received:" in text
+    assert "off by" in text and "°" in text and " m from where it should be" in text
+    page = (graded / "carla_buggy" / "feedback.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") and "quat_mul" in page and "http" not in page
+    eve = (graded / "eve_loops" / "feedback.md").read_text()
+    assert "(timeout)" in eve and "cell 3 ran past" in eve
+
+
+def test_rerun_skips_current_results_and_force_reproduces_them(graded, layout, capsys):
+    before = {p: p.read_bytes() for p in graded.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main(["grade", str(layout.examples), "--out", str(graded), *ARGS]) == 0
+    assert "0 graded, 5 unchanged" in capsys.readouterr().out
+    assert {p: p.read_bytes() for p in graded.rglob("*") if p.is_file()} == before
+    assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(graded), *ARGS, "--force"]) == 0
+    old = json.loads(before[graded / "carla_buggy" / "result.json"])
+    new = json.loads((graded / "carla_buggy" / "result.json").read_text())
+    assert _without_timing(old) == _without_timing(new)
+
+
+def _without_timing(data):
+    """result.json minus its two wall-clock fields, the only ones that differ between runs."""
+    data = json.loads(json.dumps(data))
+    data.pop("execution_time")
+    data["extra_data"]["kinegrade"].pop("execution_time")
+    for nb in data["extra_data"]["kinegrade"]["notebooks"]:
+        nb.pop("seconds")
+    return data
