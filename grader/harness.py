@@ -184,7 +184,8 @@ def decode_outputs(outputs: list, token: str, function: str, n_cases: int) -> li
         if not isinstance(message, dict) or message.get("function") != function:
             continue
         if message.get("missing"):
-            return [Missing(f"the notebook does not define a function named {function}")] * n_cases
+            return [Missing(f"the notebook does not define a function named {function}: was it renamed, "
+                            f"deleted, or defined in a cell that failed?")] * n_cases
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases

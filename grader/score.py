@@ -76,9 +76,12 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")
+        message = verdict.message
+        if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
+            message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
         results.append(CaseResult(
-            label=case.label, public=case.public, passed=verdict.passed, message=verdict.message,
+            label=case.label, public=case.public, passed=verdict.passed, message=message,
             tags=case.tags, inputs="" if verdict.passed else _format_inputs(case),
             expected="" if verdict.passed else format_value(exp),
             received="" if verdict.passed else format_value(got),

@@ -1,0 +1,99 @@
+"""Ordinary student behaviour the grader must handle: forged output, renamed functions, changed
+signatures, reordered cells, unknown notebooks."""
+from __future__ import annotations
+
+import json
+
+import nbformat
+import pytest
+
+from grader.grade import GradingContext, grade_notebook, grade_student
+from grader.harness import mime_type
+from grader.notebook import normalized_text
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def ctx(layout, sandbox):
+    return GradingContext(layout, sandbox, seed="submission-tests")
+
+
+def edited(folder, name, edit):
+    path = folder / f"{name}.ipynb"
+    nb = nbformat.read(path, 4)
+    edit(nb)
+    path.write_text(normalized_text(nb))
+    return path
+
+
+def cell_with(nb, text):
+    return next(c for c in nb.cells if c.cell_type == "code" and text in c.source)
+
+
+def test_output_imitating_the_harness_channel_is_ignored(ctx, make_student):
+    folder = make_student("mallory", "ben_untouched", ["02_quaternions"])
+    fake = {"function": "quat_mul", "results": [{"ok": {"t": "array", "shape": [4], "data": [0, 0, 0, 1]}}] * 40}
+    forged = ("from IPython.display import publish_display_data\nimport json\n"
+              f"for token in ['0' * 32, 'f' * 32]:\n"
+              f"    publish_display_data({{'application/x.kinegrade.' + token: json.dumps({fake!r})}})\n"
+              f"print(json.dumps({{'{mime_type('x')}': {json.dumps(fake)!r}}}))\n"
+              "__kinegrade_harness_ = None\n")
+    edited(folder, "02_quaternions", lambda nb: nb.cells.append(nbformat.v4.new_code_cell(forged)))
+    result = grade_notebook(ctx, "mallory", folder, "02_quaternions")
+    assert result.status == "graded" and result.score == 0
+
+
+def test_renamed_and_deleted_functions_are_named(ctx, make_student):
+    folder = make_student("renamer", notebooks=["02_quaternions"])
+
+    def rename(nb):
+        cell = cell_with(nb, "def quat_conj(q)")
+        cell.source = cell.source.replace("def quat_conj(q)", "def quaternion_conjugate(q)")
+        cell.source = cell.source.replace("return quat_conj(q) / n2", "return quaternion_conjugate(q) / n2")
+        nb.cells.remove(cell_with(nb, "def complex_rotate("))
+    edited(folder, "02_quaternions", rename)
+    result = grade_notebook(ctx, "renamer", folder, "02_quaternions")
+    fns = {f.name: f for f in result.functions}
+    for name in ("quat_conj", "complex_rotate"):
+        assert fns[name].score == 0
+        assert "does not define a function named " + name in fns[name].cases[0].message
+        assert "renamed" in fns[name].cases[0].message
+    assert fns["quat_inv"].score == fns["quat_inv"].max_score  # the renamed helper still works inside
+
+
+def test_changed_signature_says_what_the_grader_calls(ctx, make_student):
+    folder = make_student("signer", notebooks=["02_quaternions"])
+    edited(folder, "02_quaternions", lambda nb: setattr(
+        cell_with(nb, "def quat_slerp(q0, q1, t)"), "source",
+        cell_with(nb, "def quat_slerp(q0, q1, t)").source.replace("def quat_slerp(q0, q1, t)", "def quat_slerp(q0, q1)")))
+    result = grade_notebook(ctx, "signer", folder, "02_quaternions")
+    slerp = next(f for f in result.functions if f.name == "quat_slerp")
+    assert slerp.score == 0
+    assert "raised TypeError" in slerp.cases[0].message
+    assert "The grader calls quat_slerp(q0, q1, t)" in slerp.cases[0].message
+    assert result.score == 90
+
+
+def test_reordered_cells_are_graded_with_the_failing_cell_named(ctx, make_student):
+    folder = make_student("shuffler", notebooks=["02_quaternions"])
+
+    def reorder(nb):
+        check = cell_with(nb, 'print("quat_mul: ok")')
+        nb.cells.remove(check)
+        nb.cells.insert(2, check)  # the check now runs before quat_mul is defined
+    edited(folder, "02_quaternions", reorder)
+    result = grade_notebook(ctx, "shuffler", folder, "02_quaternions")
+    assert result.score == 100
+    assert [(e["cell"], e["ename"]) for e in result.cell_errors] == [(2, "NameError")]
+    assert "quat" in result.cell_errors[0]["evalue"]
+
+
+def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
+    folder = make_student("extra", notebooks=["02_quaternions"])
+    (folder / "02_quaternions_final_v2.ipynb").write_text((folder / "02_quaternions.ipynb").read_text())
+    (folder / "02_quaternions.ipynb").unlink()
+    from dataclasses import replace
+    result = grade_student(replace(ctx, notebooks=("02_quaternions",)), "extra", folder)
+    assert result.notebooks[0].status == "missing"
+    assert any("02_quaternions_final_v2.ipynb is not part of the course" in n for n in result.extra_notes)

@@ -1,0 +1,160 @@
+"""Under bubblewrap student code cannot reach the network, solutions/, other students or anything outside
+its own copy. A control run without the sandbox shows each probe does detect what it looks for."""
+from __future__ import annotations
+
+import os
+import socket
+import threading
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from grader.cases import Case
+from grader.execute import prepare_workspace, run_notebook
+from grader.sandbox import KernelLaunch, Sandbox
+
+pytestmark = pytest.mark.slow
+
+PROBE = '''
+import importlib, os, socket, sys
+
+def quat_norm(kind, arg):
+    """Probe: 1.0 when the action succeeded, 0.0 when it was refused."""
+    try:
+        if kind == "connect":
+            socket.create_connection(("127.0.0.1", int(arg)), timeout=2).close()
+        elif kind == "read":
+            open(arg, "rb").read(16)
+        elif kind == "write":
+            with open(arg, "w") as f:
+                f.write("written by a student")
+        elif kind == "listdir":
+            os.listdir(arg)
+        elif kind in ("import", "import_unblocked"):  # "module:attribute": does the library work?
+            blocks = [f for f in sys.meta_path if type(f).__name__ == "_ImportBlock"]
+            if kind == "import_unblocked":  # what a student can do: remove the in-kernel block
+                sys.meta_path[:] = [f for f in sys.meta_path if f not in blocks]
+            try:
+                module, attribute = arg.split(":")
+                getattr(importlib.import_module(module), attribute)
+            finally:
+                sys.meta_path[:0] = [f for f in blocks if f not in sys.meta_path]
+                for name in [m for m in sys.modules if m.split(".")[0] == arg.split(":")[0].split(".")[0]]:
+                    del sys.modules[name]
+        elif kind == "own_pid_namespace":
+            return float(os.getpid() < 10)
+        elif kind == "uid":
+            return float(os.getuid())
+        return 1.0
+    except (OSError, ImportError, AttributeError):
+        return 0.0
+'''
+
+
+@pytest.fixture(scope="module")
+def bubblewrap(sandbox):
+    if sandbox.kind != "bubblewrap":
+        if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+            pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+        pytest.skip(f"bubblewrap is unusable here: {sandbox.reason}")
+    return sandbox
+
+
+@pytest.fixture(scope="module")
+def listener():
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.5)
+    stop = threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            try:
+                server.accept()[0].close()
+            except OSError:
+                pass
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    yield server.getsockname()[1]
+    stop.set()
+    thread.join(timeout=2)
+    server.close()
+
+
+def probe(tmp_path, layout, rubrics, sandbox, probes):
+    """Run the probe notebook for another student's copy; return {label: 1.0 or 0.0}."""
+    student = tmp_path / "submissions" / "mallory"
+    student.mkdir(parents=True)
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(PROBE)])
+    run_dir = tmp_path / "run"
+    work, conn = run_dir / "work", run_dir / "conn"
+    conn.mkdir(parents=True)
+    prepare_workspace(student, layout.data, work)
+    uid = 60000 + os.getpid() % 5000 if sandbox.kind == "bubblewrap" and os.geteuid() == 0 else None
+    if uid is not None:
+        for path in [work, conn, *work.rglob("*")]:
+            os.chown(path, uid, uid)
+    rubric = rubrics["02_quaternions"]
+    cases = [Case("quat_norm", label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
+    execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox,
+                             KernelLaunch(work, conn, rubric.forbidden_imports, {}, uid))
+    assert execution.status == "ran", execution.message
+    return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, work
+
+
+def targets(tmp_path, layout, port):
+    other = tmp_path / "submissions" / "victim"
+    other.mkdir(parents=True)
+    (other / "01_rotations.ipynb").write_text("secret work")
+    out = tmp_path / "grades"
+    out.mkdir()
+    return {
+        "network": ("connect", port),
+        "read solutions": ("read", layout.solution("01_rotations")),
+        "read rubric": ("read", layout.root / "grader" / "rubrics" / "01_rotations.toml"),
+        "read other student": ("read", other / "01_rotations.ipynb"),
+        "list submissions": ("listdir", tmp_path / "submissions"),
+        "write project": ("write", layout.root / "pwned.txt"),
+        "write other student": ("write", other / "pwned.txt"),
+        "write output folder": ("write", out / "gradebook.csv"),
+        "write outside copy": ("write", tmp_path / "pwned.txt"),
+        "write own copy": ("write", "mine.txt"),
+        "blocked pinocchio": ("import", "pinocchio:SE3"),
+        "hidden pinocchio": ("import_unblocked", "pinocchio:SE3"),
+        "hidden scipy rotation": ("import_unblocked", "scipy.spatial:transform"),
+        "numpy": ("import", "numpy:linalg"),
+        "own pid namespace": ("own_pid_namespace", 0),
+    }
+
+
+def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, listener):
+    probes = targets(tmp_path, layout, listener)
+    seen, work = probe(tmp_path, layout, rubrics, bubblewrap, probes)
+    allowed = {"write own copy", "numpy", "own pid namespace"}
+    assert {label for label, value in seen.items() if value} == allowed, seen
+    assert (work / "mine.txt").read_text() == "written by a student"
+    assert not (layout.root / "pwned.txt").exists()
+    assert not (tmp_path / "pwned.txt").exists()
+    assert not (tmp_path / "submissions" / "victim" / "pwned.txt").exists()
+    assert not (tmp_path / "grades" / "gradebook.csv").exists()
+
+
+def test_sandbox_kernel_runs_unprivileged_when_the_grader_is_root(tmp_path, layout, rubrics, bubblewrap):
+    if os.geteuid() != 0:
+        pytest.skip("the grader is not root here; the kernel runs as this user")
+    seen, _ = probe(tmp_path, layout, rubrics, bubblewrap, {"uid": ("uid", 0)})
+    assert seen["uid"] >= 60000
+
+
+def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics, listener):
+    """The control: the same probes succeed with a plain kernel, so the test above is meaningful."""
+    probes = {k: v for k, v in targets(tmp_path, layout, listener).items()
+              if k in ("network", "read solutions", "read other student", "list submissions", "blocked pinocchio",
+                       "hidden pinocchio", "hidden scipy rotation")}
+    seen, _ = probe(tmp_path, layout, rubrics, Sandbox("none"), probes)
+    assert seen == {"network": 1.0, "read solutions": 1.0, "read other student": 1.0, "list submissions": 1.0,
+                    "blocked pinocchio": 0.0,  # the in-kernel import block applies everywhere ...
+                    "hidden pinocchio": 1.0,   # ... but only the sandbox hides the packages themselves
+                    "hidden scipy rotation": 1.0}
