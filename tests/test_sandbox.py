@@ -123,7 +123,7 @@ def targets(tmp_path, layout, port):
         "write own copy": ("write", "mine.txt"),
         "blocked pinocchio": ("import", "pinocchio:SE3"),
         "hidden pinocchio": ("import_unblocked", "pinocchio:SE3"),
-        "hidden scipy rotation": ("import_unblocked", "scipy.spatial:transform"),
+        "hidden scipy rotation": ("import_unblocked", "scipy.spatial.transform:Rotation"),
         "numpy": ("import", "numpy:linalg"),
         "own pid namespace": ("own_pid_namespace", 0),
     }
