@@ -1,0 +1,57 @@
+"""Exit statuses and messages of the command line."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from grader.cli import main
+
+
+def test_no_command_prints_help_and_exits_2(capsys):
+    assert main([]) == 2
+    assert "grade" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv,pattern", [
+    (["grade", "/no/such/folder"], "does not exist"),
+    (["grade", "examples/submissions", "--jobs", "0"], "--jobs must be at least 1"),
+    (["check", "README.md"], "is not a course notebook"),
+])
+def test_usage_errors_exit_2_with_what_to_type(argv, pattern, capsys, layout, monkeypatch):
+    monkeypatch.chdir(layout.root)
+    assert main(argv) == 2
+    assert pattern in capsys.readouterr().err
+
+
+def test_empty_submissions_folder_is_a_usage_error(tmp_path, capsys):
+    assert main(["grade", str(tmp_path)]) == 2
+    assert "no submissions found" in capsys.readouterr().err
+
+
+def test_a_broken_rubric_is_a_grader_failure(tmp_path, layout, capsys):
+    rubrics = tmp_path / "rubrics"
+    shutil.copytree(layout.root / "grader" / "rubrics", rubrics)
+    (rubrics / "02_quaternions.toml").write_text("notebook = [")
+    code = main(["grade", str(layout.examples / "ada_complete" / "02_quaternions.ipynb"),
+                 "--out", str(tmp_path / "out"), "--rubrics", str(rubrics)])
+    assert code == 1
+    assert "02_quaternions.toml is not valid TOML" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_check_reports_public_cases_per_function(layout, capsys):
+    assert main(["check", str(layout.assignment("02_quaternions"))]) == 0
+    out = capsys.readouterr().out
+    assert "FAIL quat_mul" in out and "0/2 public cases" in out and "not implemented yet" in out
+    assert main(["check", str(layout.examples / "ada_complete" / "02_quaternions.ipynb")]) == 0
+    out = capsys.readouterr().out
+    assert "FAIL" not in out and "ok   quat_slerp               2/2 public cases" in out
+
+
+def test_module_entry_point(layout):
+    done = subprocess.run([sys.executable, "-m", "grader", "--version"], capture_output=True, text=True,
+                          cwd=layout.root)
+    assert done.returncode == 0 and done.stdout.startswith("kinegrade ")
