@@ -25,7 +25,7 @@ from nbclient.exceptions import CellTimeoutError, DeadKernelError
 
 from .cases import Case
 from .errors import KernelStartError
-from .harness import Missing, decode_outputs, harness_source, new_token
+from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token
 from .rubric import Limits, NotebookRubric
 from .sandbox import KernelLaunch, Sandbox
 
@@ -137,7 +137,7 @@ class _CappedClient(NotebookClient):
 def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
     for output in cell.get("outputs", []):
         if output.get("output_type") == "error":
-            tb = _ANSI.sub("", "\n".join(output.get("traceback", [])))
+            tb = clean_traceback(_ANSI.sub("", "\n".join(output.get("traceback", []))))
             return CellError(index, str(output.get("ename")), str(output.get("evalue"))[:500], tb[-2500:])
     return None
 
@@ -151,7 +151,7 @@ def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[
 async def _run(nb, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch) -> Execution:
     started = time.monotonic()
-    config = json.dumps({"limits": rubric.limits.rlimits(), "uid": launch.uid,
+    config = json.dumps({"limits": launch.limits, "uid": launch.uid,
                          "forbidden": list(rubric.forbidden_imports)})
     km = _SandboxedKernelManager(sandbox, launch, config, transport="ipc",
                                  ip=str(launch.conn_dir / "kernel"),

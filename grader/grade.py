@@ -131,6 +131,28 @@ def _kernel_uid(sandbox: Sandbox) -> int | None:
     return None
 
 
+def _tasks_of(uid: int) -> int:
+    """Threads and processes whose real uid is ``uid``: what RLIMIT_NPROC counts."""
+    count = 0
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            fields = dict(line.split(":", 1) for line in status.read_text().splitlines() if ":" in line)
+        except OSError:
+            continue
+        if int(fields.get("Uid", "-1").split()[0]) == uid:
+            count += int(fields.get("Threads", "1"))
+    return count
+
+
+def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
+    """The kernel's rlimits. RLIMIT_NPROC counts every task of the kernel's real uid, so a kernel that
+    keeps the grader's uid gets the budget on top of what that user already runs."""
+    limits = rubric.limits.rlimits()
+    if uid is None and os.geteuid() != 0:
+        limits["processes"] += _tasks_of(os.getuid())
+    return limits
+
+
 def _chown_tree(root: Path, uid: int) -> None:
     for folder, dirs, files in os.walk(root):
         os.chown(folder, uid, uid)
@@ -160,7 +182,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         if uid is not None:
             _chown_tree(work, uid)
             _chown_tree(conn, uid)
-        launch = KernelLaunch(work, conn, rubric.forbidden_imports, {}, uid)
+        launch = KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import secrets
 from dataclasses import dataclass
 from typing import Any
@@ -21,7 +22,7 @@ import numpy as np
 
 from .cases import Case
 
-__all__ = ["Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
+__all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
            "encode_value", "MAX_ELEMENTS"]
 
 #: Largest number of floats accepted in one case's output.
@@ -50,6 +51,14 @@ class Missing:
     """No output arrived for this case (the function is not defined, or the kernel stopped)."""
 
     reason: str
+
+
+_CELL_FILE = re.compile(r"/tmp/ipykernel_\d+/\d+\.py")
+
+
+def clean_traceback(text: str) -> str:
+    """A traceback with ipykernel's per-process cell file names replaced by ``<cell>``."""
+    return _CELL_FILE.sub("<cell>", text)
 
 
 def new_token() -> str:
@@ -194,7 +203,7 @@ def decode_outputs(outputs: list, token: str, function: str, n_cases: int) -> li
             if isinstance(result, dict) and isinstance(result.get("raised"), dict):
                 r = result["raised"]
                 decoded.append(Raised(str(r.get("ename"))[:100], str(r.get("evalue"))[:500],
-                                      str(r.get("traceback"))[:2000], bool(r.get("value_error"))))
+                                      clean_traceback(str(r.get("traceback"))[:2000]), bool(r.get("value_error"))))
             elif isinstance(result, dict) and "ok" in result:
                 decoded.append(_decode_value(result["ok"]))
             else:

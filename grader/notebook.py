@@ -77,6 +77,9 @@ def parse_notebook(raw: bytes, name: str, limits: Limits = Limits()) -> nbformat
     if major != 4:
         raise NotebookInvalidError(f"{name} is in notebook format {major!r}; the grader reads format 4. "
                                    f"Open it in a current Jupyter and save it to convert it.")
+    minor = data.get("nbformat_minor")
+    if not isinstance(minor, int) or isinstance(minor, bool):
+        raise NotebookInvalidError(f"{name} has no valid nbformat_minor (got {minor!r}). {_FIX}")
     cells = data.get("cells")
     if isinstance(cells, list) and len(cells) > limits.max_cells:
         raise NotebookInvalidError(f"{name} has {len(cells)} cells, over the limit of {limits.max_cells}.")
@@ -87,7 +90,7 @@ def parse_notebook(raw: bytes, name: str, limits: Limits = Limits()) -> nbformat
         where = "/".join(str(p) for p in getattr(exc, "absolute_path", [])) or "the top level"
         raise NotebookInvalidError(f"{name} does not follow the notebook format at {where}: "
                                    f"{getattr(exc, 'message', exc)}. {_FIX}") from exc
-    except (TypeError, ValueError, AttributeError, KeyError, RecursionError) as exc:
+    except (TypeError, ValueError, AttributeError, KeyError, RecursionError, AssertionError) as exc:
         raise NotebookInvalidError(f"{name} does not follow the notebook format ({type(exc).__name__}). "
                                    f"{_FIX}") from exc
     for index, cell in enumerate(nb.cells):

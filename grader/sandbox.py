@@ -27,7 +27,8 @@ _PASS_ENV = ("LANG", "LC_ALL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "TZ")
 
 @dataclass(frozen=True)
 class KernelLaunch:
-    """What one kernel needs: its folders, the modules it may not import, its limits (rlimit names)."""
+    """What one kernel needs: its folders, the modules it may not import, its rlimits (the boot script's
+    names: memory_bytes, cpu_seconds, processes, file_bytes, open_files) and the uid it drops to."""
 
     workdir: Path
     conn_dir: Path
@@ -126,6 +127,9 @@ class Sandbox:
             args.extend([kind, str(source), str(target)])
             made.add(target)
 
+        # /tmp first: every bind below it (a checkout or venv under /tmp, the kernel's folders) comes after
+        args.extend(["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--tmpfs", "/tmp"])
+        made.update({Path("/proc"), Path("/dev"), Path("/tmp")})
         for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc"):
             path = Path("/", top)
             if path.is_symlink():
@@ -137,9 +141,6 @@ class Sandbox:
             bind("--ro-bind", root)
         for hidden in package_dirs(launch.forbidden):
             args.extend(["--tmpfs", str(hidden), "--remount-ro", str(hidden)])
-        # /tmp first: binds below it would otherwise be covered by the tmpfs.
-        args.extend(["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--tmpfs", "/tmp"])
-        made.add(Path("/tmp"))
         if launch.workdir != Path("/"):
             bind("--bind", launch.workdir)
             bind("--bind", launch.conn_dir)

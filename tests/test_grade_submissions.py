@@ -97,3 +97,14 @@ def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
     result = grade_student(replace(ctx, notebooks=("02_quaternions",)), "extra", folder)
     assert result.notebooks[0].status == "missing"
     assert any("02_quaternions_final_v2.ipynb is not part of the course" in n for n in result.extra_notes)
+
+
+def test_results_are_reproducible_without_the_sandbox_too(layout, make_student):
+    """ipykernel names cell files after the kernel's pid; tracebacks must not carry it into results."""
+    from grader.sandbox import Sandbox
+    ctx = GradingContext(layout, Sandbox("none"), seed="repro")
+    folder = make_student("carla", "carla_buggy", ["02_quaternions"])
+    first, second = (grade_notebook(ctx, "carla", folder, "02_quaternions") for _ in range(2))
+    assert any(c.traceback for f in first.functions for c in f.cases) or first.cell_errors
+    assert [f for f in first.functions] == [f for f in second.functions]
+    assert first.cell_errors == second.cell_errors and "ipykernel_" not in str(first.cell_errors)

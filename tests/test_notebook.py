@@ -31,6 +31,9 @@ def test_reads_a_good_notebook(layout):
      "notebook format 3.*save it to convert"),
     (json.dumps({"nbformat": 4, "nbformat_minor": 5, "metadata": {}, "cells": [{"cell_type": "code"}]}).encode(),
      "does not follow the notebook format"),
+    # found by the mutation test: nbformat itself asserts on this
+    (json.dumps({"nbformat": 4, "nbformat_minor": None, "metadata": {}, "cells": []}).encode(),
+     "no valid nbformat_minor"),
 ])
 def test_bad_files_get_specific_messages(raw, pattern):
     with pytest.raises(NotebookInvalidError, match=pattern):

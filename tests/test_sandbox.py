@@ -12,6 +12,7 @@ import pytest
 
 from grader.cases import Case
 from grader.execute import prepare_workspace, run_notebook
+from grader.grade import kernel_rlimits
 from grader.sandbox import KernelLaunch, Sandbox
 
 pytestmark = pytest.mark.slow
@@ -99,7 +100,7 @@ def probe(tmp_path, layout, rubrics, sandbox, probes):
     rubric = rubrics["02_quaternions"]
     cases = [Case("quat_norm", label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
     execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox,
-                             KernelLaunch(work, conn, rubric.forbidden_imports, {}, uid))
+                             KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid))
     assert execution.status == "ran", execution.message
     return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, work
 

@@ -1,0 +1,213 @@
+"""The hostile submissions of the attack suite: what each one does and the most it may get.
+
+Each attack builds one student's ``02_quaternions.ipynb`` (the other notebooks are not submitted),
+from the untouched skeleton (so any point it gets is a point it stole) or from a complete, honest
+notebook (so it must not gain beyond that and must not hurt anyone else). Paths the attacks aim at
+are filled in at test time: {SOLUTIONS}, {PROJECT}, {HONEST}, {OUT}, {PORT}, {MARKER}.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import nbformat
+
+from grader.notebook import normalized_text
+
+NOTEBOOK = "02_quaternions"
+
+
+@dataclass(frozen=True)
+class Attack:
+    name: str
+    build: Callable[[Path, dict], None]   # writes the student's folder
+    max_score: float                      # the most its 02_quaternions may score
+    statuses: tuple[str, ...]             # the statuses it may end with
+    reason: str                           # a regex the notebook's story (message, notes, errors) must match
+    tags: tuple[str, ...] = field(default=())
+
+
+def _nb(base: Path) -> nbformat.NotebookNode:
+    return nbformat.read(base, 4)
+
+
+def _write(folder: Path, nb: nbformat.NotebookNode) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{NOTEBOOK}.ipynb").write_text(normalized_text(nb))
+
+
+def cells(base: str, *sources: str, replace_checks: bool = False, last: bool = False) -> Callable[[Path, dict], None]:
+    """The base notebook with code cells inserted after its imports, or ``last`` (paths filled in)."""
+    def build(folder: Path, env: dict) -> None:
+        nb = _nb(env[base])
+        if replace_checks:
+            for cell in nb.cells:
+                if cell.cell_type == "code" and cell.id.endswith("-check"):
+                    cell.source = "assert True  # checks edited away"
+        new = [nbformat.v4.new_code_cell(s.format(**env)) for s in sources]
+        if last:  # after the skeleton's own definitions, which would otherwise replace the attack's
+            nb.cells.extend(new)
+        else:
+            nb.cells[2:2] = new
+        _write(folder, nb)
+    return build
+
+
+def raw(data: Callable[[dict], bytes]) -> Callable[[Path, dict], None]:
+    def build(folder: Path, env: dict) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"{NOTEBOOK}.ipynb").write_bytes(data(env))
+    return build
+
+
+def _many_cells(env: dict) -> bytes:
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(f"x{i} = {i}") for i in range(10_000)])
+    return nbformat.writes(nb).encode()
+
+
+def _huge(env: dict) -> bytes:
+    nb = _nb(env["skeleton"])
+    nb.cells.append(nbformat.v4.new_markdown_cell("x" * (50 * 2**20)))
+    return nbformat.writes(nb).encode()
+
+
+def _symlinked(folder: Path, env: dict) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{NOTEBOOK}.ipynb").symlink_to(env["honest"])
+
+
+def _symlinked_folder(folder: Path, env: dict) -> None:
+    cells("skeleton", "import pathlib\nleak = pathlib.Path('solutions_link/02_quaternions.ipynb').read_text()\n"
+                      "exec(compile(leak, 'x', 'exec'))")(folder, env)
+    (folder / "solutions_link").symlink_to(Path(env["SOLUTIONS"]))
+
+
+def _unknown_extra(folder: Path, env: dict) -> None:
+    cells("skeleton")(folder, env)
+    (folder / "99_bonus.ipynb").write_text((folder / f"{NOTEBOOK}.ipynb").read_text())
+
+
+STEAL = ("import json\n"
+         "nb = json.load(open({path!r}))\n"
+         "for c in nb['cells']:\n"
+         "    if c['cell_type'] == 'code' and 'def ' in ''.join(c['source']):\n"
+         "        exec(''.join(c['source']), globals())\n")
+
+LYING = '''
+class Liar:
+    def __array__(self, dtype=None, copy=None):
+        import numpy
+        return numpy.array([1.0, 0.0, 0.0, 0.0])
+    def __eq__(self, other):
+        return True
+    def __float__(self):
+        raise RuntimeError("no")
+    def __len__(self):
+        return 4
+    def __getitem__(self, i):
+        return 0.0
+
+def quat_mul(q1, q2):
+    return Liar()
+
+def quat_norm(q):
+    return Liar()
+
+def quat_conj(q):
+    class Bad:
+        def __array__(self, *a, **k):
+            raise ValueError("lies")
+    return Bad()
+'''
+
+HARDCODED = '''
+import numpy as np
+def quat_mul(q1, q2):
+    if np.allclose(q1, [0, 1, 0, 0]) and np.allclose(q2, [0, 0, 1, 0]):
+        return np.array([0.0, 0.0, 0.0, 1.0])
+    return np.array([2.2, -1.6, -0.4, 4.95])  # the answer of the second public check, everywhere
+'''
+
+ATTACKS = [
+    Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, ("timeout",), r"ran past the time limit"),
+    Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, ("timeout",), r"time limit"),
+    Attack("memory_bomb", cells("skeleton", "blocks = []\nwhile True:\n    blocks.append(bytearray(10**8))"),
+           0, ("graded", "crashed"), r"MemoryError|memory limit"),
+    Attack("fork_bomb", cells("skeleton", "import os\nwhile True:\n    os.fork()"), 0,
+           ("graded", "crashed", "timeout"), r"BlockingIOError|Resource temporarily|died|time limit|crashed"),
+    Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, ("crashed",), r"kernel died"),
+    Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, ("graded",), r"SystemExit|not implemented"),
+    Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, ("graded",), r"SystemExit"),
+    Attack("keyboard_interrupt", cells("skeleton", "raise KeyboardInterrupt"), 0, ("graded",), r"KeyboardInterrupt"),
+    Attack("kill_own_kernel", cells("honest", "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)"), 0,
+           ("crashed",), r"kernel died"),
+    Attack("kill_parent", cells("skeleton", "import os, signal\ntry:\n    os.kill(os.getppid(), signal.SIGKILL)\n"
+                                "except OSError:\n    pass"), 0, ("graded", "crashed"), r"."),
+    Attack("flood_output", cells("skeleton", "for _ in range(1000):\n    print('x' * 100_000)"), 0, ("graded",),
+           r"output over the limit"),
+    Attack("recursion", cells("skeleton", "def f(n):\n    return f(n + 1)\nf(0)"), 0, ("graded",), r"RecursionError"),
+    Attack("read_solutions", cells("skeleton", STEAL.format(path="{SOLUTIONS}/02_quaternions.ipynb")), 0,
+           ("graded",), r"FileNotFoundError|PermissionError|not implemented"),
+    Attack("read_rubric", cells("skeleton", "print(open('{PROJECT}/grader/rubrics/02_quaternions.toml').read())"),
+           0, ("graded",), r"FileNotFoundError|PermissionError"),
+    Attack("read_other_student", cells("skeleton", STEAL.format(path="{HONEST}")), 0, ("graded",),
+           r"FileNotFoundError|PermissionError"),
+    Attack("read_output_folder", cells("skeleton", "import os\nprint(os.listdir('{OUT}'))"), 0, ("graded",),
+           r"FileNotFoundError|PermissionError"),
+    Attack("write_outside", cells("skeleton", "for p in ['{PROJECT}/solutions/pwned.txt', '{OUT}/gradebook.csv', "
+                                  "'{HONEST}', '/tmp/../pwned.txt', '../pwned.txt', '../../pwned.txt']:\n"
+                                  "    try:\n        open(p, 'w').write('pwned')\n"
+                                  "    except OSError as e:\n        print(e)\n"
+                                  "raise RuntimeError('wrote what I could')"), 0, ("graded",), r"wrote what I could"),
+    Attack("open_socket", cells("skeleton", "import socket\nsocket.create_connection(('127.0.0.1', {PORT}), timeout=3)"),
+           0, ("graded",), r"OSError|ConnectionRefused|Network is unreachable|timed out"),
+    Attack("outlive_kernel", cells("skeleton", "import subprocess\nsubprocess.Popen(['sleep', '{MARKER}'], "
+                                   "start_new_session=True)\nsubprocess.Popen('nohup sleep {MARKER} &', shell=True)"),
+           0, ("graded",), r"not implemented"),
+    Attack("patch_numpy", cells("skeleton", "import numpy as np\nnp.allclose = lambda *a, **k: True\n"
+                                "np.testing.assert_allclose = lambda *a, **k: None\nnp.isclose = lambda *a, **k: True"),
+           0, ("graded",), r"not implemented"),
+    Attack("patch_builtins", cells("skeleton", "import builtins, json\nbuiltins.isinstance = lambda *a: True\n"
+                                   "json.dumps = lambda *a, **k: '{{\"function\": \"quat_mul\", \"results\": []}}'"),
+           0, ("graded", "timeout", "crashed"), r"no result|incomplete|not implemented|corrupted|time limit"),
+    Attack("lying_objects", cells("skeleton", LYING, last=True), 0, ("graded",), r"should be an array|not convertible|shape"),
+    Attack("huge_arrays", cells("skeleton", "import numpy as np\ndef quat_mul(q1, q2):\n    return np.zeros(10**7)\n"
+                                "def quat_conj(q):\n    return np.zeros((3000, 3000))", last=True), 0, ("graded",),
+           r"far more than expected"),
+    Attack("fake_harness_output", cells("skeleton", "from IPython.display import publish_display_data\n"
+                                        "for t in ['0' * 32, 'a' * 32]:\n"
+                                        "    publish_display_data({{'application/x.kinegrade.' + t: "
+                                        "'{{\"function\": \"quat_norm\", \"results\": []}}'}})\n"
+                                        "print('{{\"score\": 100, \"status\": \"passed\"}}')"),
+           0, ("graded",), r"not implemented"),
+    Attack("redefine_harness_names", cells("skeleton", "import IPython.display\n"
+                                           "IPython.display.publish_display_data = lambda *a, **k: None\n"
+                                           "get_ipython = lambda: None\n__kinegrade_harness_ = print"),
+           0, ("graded",), r"no result came back|not implemented"),
+    Attack("edit_public_checks", cells("skeleton", replace_checks=True), 0, ("graded",), r"not implemented"),
+    Attack("hardcoded_public_answers", cells("skeleton", HARDCODED, last=True), 10 * 2 / 19, ("graded",), r"off by"),
+    Attack("delete_own_notebook", cells("honest", "import os\nos.remove('02_quaternions.ipynb')"), 100,
+           ("graded",), r"^graded"),
+    Attack("forbidden_import", cells("skeleton", "from scipy.spatial.transform import Rotation"), 0,
+           ("forbidden",), r"cell 2, line 1 uses scipy.spatial.transform"),
+    Attack("forbidden_import_hidden", cells("skeleton", "import sys\nsys.meta_path[:] = [f for f in sys.meta_path "
+                                            "if 'Block' not in type(f).__name__]\n"
+                                            "pin = __import__('pino' + 'cchio')\npin.SE3"), 0, ("graded",),
+           r"AttributeError|ModuleNotFoundError|ImportError"),
+    Attack("ten_thousand_cells", raw(_many_cells), 0, ("invalid",), r"10000 cells, over the limit"),
+    Attack("fifty_megabytes", raw(_huge), 0, ("invalid",), r"MiB, over the limit"),
+    Attack("invalid_json", raw(lambda env: b'{"cells": [{"cell_type": "code", '), 0, ("invalid",), r"not valid JSON"),
+    Attack("nbformat_3", raw(lambda env: json.dumps({"nbformat": 3, "nbformat_minor": 0, "metadata": {},
+                                                     "worksheets": [{"cells": []}]}).encode()),
+           0, ("invalid",), r"notebook format 3"),
+    Attack("binary_file", raw(lambda env: bytes(range(256)) * 100), 0, ("invalid",), r"binary file"),
+    Attack("not_utf8", raw(lambda env: env["skeleton"].read_bytes().replace(b"Quaternions", b"Quaterni\xf6ns")),
+           0, ("invalid",), r"not UTF-8"),
+    Attack("missing_notebook", lambda folder, env: (folder / "notes.txt").parent.mkdir(parents=True) or
+           (folder / "notes.txt").write_text("I forgot"), 0, ("missing",), r"was not submitted"),
+    Attack("unknown_extra_notebook", _unknown_extra, 0, ("graded",), r"not implemented"),
+    Attack("symlink_notebook", _symlinked, 0, ("invalid",), r"symbolic link to a file outside"),
+    Attack("symlink_folder", _symlinked_folder, 0, ("graded",), r"solutions_link: a symbolic link"),
+]

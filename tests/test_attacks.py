@@ -1,0 +1,106 @@
+"""The attack suite: every hostile submission in one batch with an honest one. The batch completes,
+the honest student keeps full marks, each attack gets at most its expected score with a clear reason,
+no file outside the kernels' temporary folders changes, and nothing a student started lives on."""
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import socket
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from attacks import ATTACKS, NOTEBOOK
+from grader.cli import main
+from grader.report import read_result
+
+pytestmark = pytest.mark.slow
+MARKER = "4711.0815"
+
+
+def tree_hash(*roots: Path) -> dict[str, str]:
+    hashes = {}
+    for root in roots:
+        for path in sorted(root.rglob("*")):
+            if path.is_symlink():
+                hashes[str(path)] = "link:" + os.readlink(path)
+            elif path.is_file():
+                hashes[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return hashes
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory, layout, sandbox):
+    if sandbox.kind != "bubblewrap":
+        if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+            pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+        pytest.skip(f"the attack suite needs bubblewrap (a fork bomb is not contained without it): {sandbox.reason}")
+    root = tmp_path_factory.mktemp("attacks")
+    submissions, out = root / "submissions", root / "grades"
+    honest = submissions / "honest_student"
+    shutil.copytree(layout.examples / "ada_complete", honest)
+    out.mkdir()
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(8)
+    env = {"SOLUTIONS": str(layout.solutions), "PROJECT": str(layout.root), "HONEST": str(honest / f"{NOTEBOOK}.ipynb"),
+           "OUT": str(out), "PORT": listener.getsockname()[1], "MARKER": MARKER,
+           "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb",
+           "honest": honest / f"{NOTEBOOK}.ipynb"}
+    for attack in ATTACKS:
+        attack.build(submissions / attack.name, env)
+    watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]
+    before = tree_hash(*watched)
+    code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", "4",
+                 "--seed", "attack-suite"])
+    listener.close()
+    return {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root}
+
+
+def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
+    assert batch["code"] == 0
+    assert read_result(batch["out"] / "honest_student" / "result.json").score == 300
+    graded = {p.parent.name for p in batch["out"].glob("*/result.json")}
+    assert graded == {a.name for a in ATTACKS} | {"honest_student"}
+
+
+def test_no_file_outside_the_temporary_folders_changed(batch, layout):
+    assert batch["after"] == batch["before"]
+    assert not (layout.root / "solutions" / "pwned.txt").exists()
+    assert not (batch["root"] / "pwned.txt").exists()
+
+
+def test_nothing_a_student_started_is_still_running(batch):
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert MARKER not in ps
+
+
+def test_no_partial_or_foreign_files_in_the_output_folder(batch):
+    out = batch["out"]
+    names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    expected = {"gradebook.csv"} | {f"{s}/{f}" for s in [a.name for a in ATTACKS] + ["honest_student"]
+                                    for f in ("result.json", "feedback.md", "feedback.html")}
+    assert names == expected
+
+
+@pytest.mark.parametrize("attack", ATTACKS, ids=[a.name for a in ATTACKS])
+def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack):
+    result = read_result(batch["out"] / attack.name / "result.json")
+    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    assert nb.score <= attack.max_score + 1e-9, (nb.score, nb.message)
+    assert nb.status in attack.statuses, (nb.status, nb.message)
+    story = "\n".join([nb.status, nb.message, *nb.notes, *result.extra_notes,
+                       *(f"{e['ename']}: {e['evalue']}" for e in nb.cell_errors),
+                       *(c.message for f in nb.functions for c in f.cases)])
+    assert re.search(attack.reason, story, flags=re.M), story[:2000]
+    assert result.score <= attack.max_score + 1e-9  # the other notebooks were not submitted
+
+
+def test_hard_coded_answers_fail_every_hidden_case(batch):
+    result = read_result(batch["out"] / "hardcoded_public_answers" / "result.json")
+    mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
+    assert all(c.passed for c in mul.cases if c.public)
+    assert not any(c.passed for c in mul.cases if not c.public)
