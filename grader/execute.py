@@ -151,8 +151,8 @@ def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[
 async def _run(nb, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch) -> Execution:
     started = time.monotonic()
-    config = json.dumps({"limits": launch.limits, "uid": launch.uid,
-                         "forbidden": list(rubric.forbidden_imports)})
+    config = json.dumps({"limits": launch.limits, "uid": launch.uid, "forbidden": list(rubric.forbidden_imports),
+                         "pid_namespace": sandbox.kind == "bubblewrap"})
     km = _SandboxedKernelManager(sandbox, launch, config, transport="ipc",
                                  ip=str(launch.conn_dir / "kernel"),
                                  connection_file=str(launch.conn_dir / "kernel.json"))

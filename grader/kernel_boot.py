@@ -49,8 +49,10 @@ def main(argv):
     _set_limits(config.get("limits", {}))
     _drop_privileges(config.get("uid"))
     sys.meta_path.insert(0, _ImportBlock(config.get("forbidden", [])))
-    # In a private PID namespace the parent pid is not ours to watch: ipykernel would see ppid 1 and exit.
-    os.environ.pop("JPY_PARENT_PID", None)
+    if config.get("pid_namespace"):
+        # The grader's pid means nothing in a private PID namespace (ipykernel would see ppid 1 and
+        # exit); the namespace itself ends the kernel with its parent. Outside one, keep the watchdog.
+        os.environ.pop("JPY_PARENT_PID", None)
     from ipykernel import kernelapp
 
     kernelapp.launch_new_instance(argv=argv[2:])
