@@ -88,6 +88,23 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded, rubrics,
     assert 0 < res.score < 300
 
 
+def test_buggy_students_feedback_names_each_mistake(graded):
+    res = result(graded, "carla_buggy")
+    named = {(nb.name, f.name): {c.diagnosis for c in f.cases if not c.passed} - {""}
+             for nb in res.notebooks for f in nb.functions if f.score < f.max_score}
+    assert named == {
+        ("01_rotations", "rot_y"): {"negative_angle"},
+        ("01_rotations", "euler_to_matrix"): {"negative_angle"},
+        ("01_rotations", "matrix_to_euler"): {"gimbal_lock"},
+        ("02_quaternions", "quat_mul"): {"order_reversed"},
+        ("02_quaternions", "quat_rotate"): {"order_reversed"},
+        ("03_forward_kinematics", "fk_chain"): {"fk_order"},
+        ("03_forward_kinematics", "forward_kinematics"): {"fk_placement_rotation"},
+    }
+    text = (graded / "carla_buggy" / "feedback.md").read_text()
+    assert text.count("Hint:") >= 7 and "Gimbal lock is not handled" in text
+
+
 def test_invalid_and_missing_notebooks(graded):
     res = result(graded, "dan_invalid")
     status = {nb.name: nb for nb in res.notebooks}

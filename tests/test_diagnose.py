@@ -1,0 +1,129 @@
+"""The misconception detector: one notebook per classic mistake, each mistake named with its hint."""
+from __future__ import annotations
+
+import numpy as np
+import nbformat
+import pytest
+
+from grader.batch import Submission, grade_batch
+from grader.cases import Case
+from grader.diagnose import MISCONCEPTIONS, fk_chain_variant, fk_tree_variant
+from grader.grade import GradingContext
+from grader.notebook import normalized_text
+from grader.report import read_result
+from grader.robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, pin_fk, random_configuration
+from grader.rubric import FunctionRubric
+from grader.score import score_function
+
+
+def wrap(function: str, body: str) -> str:
+    """A last cell that keeps the student's right function and returns it with one mistake."""
+    return f"_right_{function} = {function}\n\n" + body.replace("RIGHT", f"_right_{function}")
+
+
+# (mistake, notebook, function, edit): an edit is a final cell, or (old, new) text in the notebook
+MISTAKES = [
+    ("transposed", "02_quaternions", "quat_to_matrix", wrap("quat_to_matrix", "def quat_to_matrix(q):\n    return RIGHT(q).T")),
+    ("order_reversed", "02_quaternions", "quat_mul", ("np.cross(v1, v2)", "np.cross(v2, v1)")),
+    ("intrinsic_extrinsic", "01_rotations", "euler_to_matrix",
+     wrap("euler_to_matrix", "def euler_to_matrix(angles, order):\n    return RIGHT(angles, order.swapcase())")),
+    ("degrees", "01_rotations", "rot_z", wrap("rot_z", "def rot_z(angle):\n    return RIGHT(np.radians(angle))")),
+    ("xyzw", "02_quaternions", "matrix_to_quat", wrap("matrix_to_quat", "def matrix_to_quat(R):\n    w, x, y, z = RIGHT(R)\n    return np.array([x, y, z, w])")),
+    ("conjugate", "02_quaternions", "quat_from_axis_angle",
+     wrap("quat_from_axis_angle", "def quat_from_axis_angle(axis, angle):\n    return quat_conj(RIGHT(axis, angle))")),
+    ("half_angle", "02_quaternions", "quat_from_axis_angle",
+     ("[[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis / n]", "[[np.cos(angle)], np.sin(angle) * axis / n]")),
+    ("negative_angle", "01_rotations", "rot_y",
+     ("return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])", "return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])")),
+    ("axis_not_normalized", "01_rotations", "axis_angle_to_matrix",
+     "def axis_angle_to_matrix(axis, angle):\n    K = skew(axis)\n    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K"),
+    ("not_normalized", "01_rotations", "sixd_to_matrix",
+     "def sixd_to_matrix(x):\n    x = np.asarray(x, dtype=float)\n    b1 = x[:3]\n    b2 = x[3:] - (b1 @ x[3:]) / (b1 @ b1) * b1\n"
+     "    return np.column_stack([b1, b2, np.cross(b1, b2)])"),
+    ("long_arc", "02_quaternions", "quat_slerp", ("    if d < 0.0:\n        q1, d = -q1, -d\n", "")),
+    ("axis_angle_range", "01_rotations", "matrix_to_axis_angle",
+     wrap("matrix_to_axis_angle", "def matrix_to_axis_angle(R):\n    axis, angle = RIGHT(R)\n    return -axis, 2 * np.pi - angle")),
+    ("axis_flipped", "02_quaternions", "quat_to_axis_angle",
+     wrap("quat_to_axis_angle", "def quat_to_axis_angle(q):\n    axis, angle = RIGHT(q)\n    return -axis, angle")),
+    ("gimbal_lock", "01_rotations", "matrix_to_euler",
+     ("        locked = abs(np.cos(b)) < 1e-7\n        if not locked:\n            a = np.arctan2(-e * R[j, k], R[k, k])\n"
+      "            c = np.arctan2(-e * R[i, j], R[i, i])",
+      "        locked = False\n        a = np.arctan2(-e * R[j, k], R[k, k])\n        c = np.arctan2(-e * R[i, j], R[i, i])")),
+    ("fk_order", "03_forward_kinematics", "fk_chain", ("        Q = Q @ rotations[i]\n", "        Q = rotations[i] @ Q\n")),
+    ("fk_child_rotation", "03_forward_kinematics", "fk_chain",
+     "def fk_chain(offsets, rotations):\n    offsets, rotations = np.asarray(offsets, float), np.asarray(rotations, float)\n"
+     "    n = len(offsets)\n    Q = [np.eye(3)]\n    for R in rotations:\n        Q.append(Q[-1] @ R)\n"
+     "    positions = np.zeros((n + 1, 3))\n    for i in range(n):\n"
+     "        child = Q[i + 2] if i + 1 < n else Q[i + 1]  # the next joint's orientation\n"
+     "        positions[i + 1] = positions[i] + child @ offsets[i]\n    return positions, np.array(Q[1:])"),
+    ("fk_placement_rotation", "03_forward_kinematics", "forward_kinematics",
+     ("R_local, t_local = Rp @ Rq, Rp @ tq + tp", "R_local, t_local = Rq, tq + tp")),
+    ("fk_world_axis", "03_forward_kinematics", "forward_kinematics",
+     ("        rotations[k] = R_parent @ R_local\n        translations[k] = R_parent @ t_local + t_parent",
+      "        rotations[k] = Rq @ R_parent @ Rp\n        translations[k] = Rq @ (R_parent @ tp + t_parent) + tq")),
+    ("fk_freeflyer_order", "03_forward_kinematics", "forward_kinematics",
+     ("tq, Rq = v[:3], quaternion_matrix(v[3:])", "tq, Rq = v[:3], quaternion_matrix([v[6], v[3], v[4], v[5]])")),
+]
+
+
+def test_every_misconception_has_a_notebook():
+    assert {m[0] for m in MISTAKES} == set(MISCONCEPTIONS)
+
+
+@pytest.fixture(scope="module")
+def diagnosed(tmp_path_factory, layout, sandbox):
+    root = tmp_path_factory.mktemp("mistakes")
+    submissions = []
+    for mistake, notebook, function, edit in MISTAKES:
+        folder = root / "submissions" / mistake
+        folder.mkdir(parents=True)
+        nb = nbformat.read(layout.examples / "ada_complete" / f"{notebook}.ipynb", 4)
+        if isinstance(edit, tuple):
+            hits = [c for c in nb.cells if c.cell_type == "code" and edit[0] in c.source]
+            assert len(hits) == 1, mistake
+            hits[0].source = hits[0].source.replace(*edit)
+        else:
+            nb.cells.append(nbformat.v4.new_code_cell(edit))
+        (folder / f"{notebook}.ipynb").write_text(normalized_text(nb))
+        submissions.append(Submission(mistake, folder, (notebook,)))
+    ctx = GradingContext(layout, sandbox, seed="diagnose-tests")
+    grade_batch(ctx, submissions, root / "grades", jobs=2)
+    return root / "grades"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
+def test_the_mistake_is_named_with_its_hint(diagnosed, mistake, notebook, function, edit):
+    result = read_result(diagnosed / mistake / "result.json")
+    fn = next(f for nb in result.notebooks for f in nb.functions if f.name == function)
+    failed = [c for c in fn.cases if not c.passed]
+    assert failed, "the mistake should fail some cases"
+    assert any(c.diagnosis == mistake for c in failed), {c.diagnosis for c in failed}
+    # never a wrong name: the cases it names are named for this mistake
+    assert {c.diagnosis for c in failed} - {"", mistake} == set()
+    assert MISCONCEPTIONS[mistake] in (diagnosed / mistake / "feedback.md").read_text()
+
+
+@pytest.mark.parametrize("robot", STUDENT_ROBOTS + ORACLE_ROBOTS[:4] + SYNTHETIC_ROBOTS)
+def test_fk_variant_without_a_bug_is_pinocchio(robots, robot):
+    tree = robots.tree(robot)
+    q = random_configuration(tree, np.random.default_rng(3))
+    for got, want in zip(fk_tree_variant(tree, q), pin_fk(robots.model(robot), q)):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_fk_chain_variant_without_a_bug_is_the_reference(refs, rng):
+    offsets, rotations = rng.normal(size=(4, 3)), np.array([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(4)])
+    for got, want in zip(fk_chain_variant(offsets, rotations), refs["fk_chain"](offsets, rotations)):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_a_diagnosis_gives_points_only_when_the_rubric_says_so():
+    cases = [Case("f", "c", ())] * 4
+    expected, received = [np.eye(3)] * 4, [np.eye(3)] * 2 + [np.diag([1.0, -1.0, -1.0])] * 2
+    always = lambda *args: ("transposed", "hint")  # noqa: E731
+    plain = score_function(FunctionRubric("f", 8, "rotation"), cases, expected, received, diagnose=always)
+    assert plain.score == 4 and [c.diagnosis for c in plain.cases] == ["", "", "transposed", "transposed"]
+    shared = score_function(FunctionRubric("f", 8, "rotation", diagnosed_share=0.5), cases, expected, received,
+                            diagnose=always)
+    assert shared.score == 6
