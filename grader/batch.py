@@ -21,7 +21,7 @@ from .layout import NOTEBOOKS
 from .report import Writer, gradebook_csv, read_result
 from .results import StudentResult
 
-__all__ = ["Submission", "BatchOutcome", "discover", "grade_batch"]
+__all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,21 @@ def _is_current(writer: Writer, sub: Submission, ctx: GradingContext) -> Student
     return old if same else None
 
 
+def read_results(out: Path) -> list[StudentResult]:
+    """Every student's result in an output folder."""
+    if not out.is_dir():
+        raise UsageError(f"{out} is not a folder of grading results")
+    results = []
+    for path in sorted(out.glob("*/result.json")):
+        try:
+            results.append(read_result(path))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise UsageError(f"{path} is not a kinegrade result file: {exc}") from exc
+    if not results:
+        raise UsageError(f"no results in {out}: expected {out}/<student>/result.json (run `kinegrade grade` first)")
+    return results
+
+
 # One grading context per worker process, made once by the pool's initializer.
 _WORKER: dict[str, GradingContext] = {}
 
@@ -79,7 +94,7 @@ def _init_worker(ctx: GradingContext) -> None:
 
 def _grade_in_worker(sub: Submission) -> dict:
     ctx = replace(_WORKER["ctx"], notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else _WORKER["ctx"]
-    return grade_student(ctx, sub.student, sub.folder).to_json()
+    return grade_student(ctx, sub.student, sub.folder).to_json(pictures=True)
 
 
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
@@ -112,10 +127,32 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
             finish(sub, grade_student(sub_ctx, sub.student, sub.folder))
     else:
         _grade_parallel(ctx, todo, jobs, finish, outcome)
-    results = sorted(outcome.results, key=lambda r: r.student)
-    outcome.results = results
-    writer.write("gradebook.csv", gradebook_csv(results))
+    outcome.results = sorted(outcome.results, key=lambda r: r.student)
+    # The output folder is the class's store: students graded in earlier runs stay in the gradebook.
+    batch = {r.student for r in outcome.results}
+    earlier = [r for r in _readable_results(out) if r.student not in batch]
+    everyone = sorted(outcome.results + earlier, key=lambda r: r.student)
+    writer.write("gradebook.csv", gradebook_csv(everyone))
+    write_class_report(writer, everyone)
     return outcome
+
+
+def _readable_results(out: Path) -> list[StudentResult]:
+    results = []
+    for path in sorted(out.glob("*/result.json")):
+        try:
+            results.append(read_result(path))
+        except (OSError, ValueError, KeyError, TypeError):
+            continue  # not ours, or from an older kit: it is not part of this gradebook
+    return results
+
+
+def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
+    from .class_report import class_report_html, class_report_markdown, summarize
+
+    summary = summarize(results)
+    writer.write("class_report.md", class_report_markdown(summary))
+    writer.write("class_report.html", class_report_html(summary))
 
 
 def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,

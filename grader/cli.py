@@ -40,6 +40,9 @@ def _parser() -> argparse.ArgumentParser:
     release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
     release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
 
+    report = sub.add_parser("report", help="write class_report.html and .md for a folder of results")
+    report.add_argument("out", type=Path, help="the folder `kinegrade grade` wrote")
+
     export = sub.add_parser("export-robot", help="write a robot's kinematic tree as JSON")
     export.add_argument("name", help="an example-robot-data robot, e.g. ur5")
     export.add_argument("--out", type=Path, help="file to write (default: standard output)")
@@ -82,7 +85,8 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
     outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress)
     print(summary_table(outcome.results))
     print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run; "
-          f"results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'})")
+          f"results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
+          f"{args.out / 'class_report.html'})")
     for student, reason in outcome.failures:
         print(f"error: {student} could not be graded: {reason}", file=sys.stderr)
     return 1 if outcome.failures else 0
@@ -130,6 +134,16 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import read_results, write_class_report
+    from .report import Writer
+
+    results = read_results(args.out)
+    write_class_report(Writer(args.out), results)
+    print(f"wrote {args.out / 'class_report.html'} and class_report.md ({len(results)} students)")
+    return 0
+
+
 def _export(args: argparse.Namespace, layout: Layout) -> int:
     from .release import export_robot
     from .robots import RobotLibrary
@@ -149,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     layout = Layout.discover(args.root)
-    commands = {"grade": _grade, "check": _check, "release": _release, "export-robot": _export}
+    commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "export-robot": _export}
     try:
         return commands[args.command](args, layout)
     except UsageError as exc:

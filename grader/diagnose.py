@@ -15,7 +15,7 @@ import numpy as np
 
 from . import geometry as geo
 from .cases import Case
-from .harness import Raised
+from .harness import Missing, Opaque, Raised
 from .rubric import FunctionRubric
 
 __all__ = ["diagnose", "MISCONCEPTIONS", "fk_tree_variant", "fk_chain_variant"]
@@ -290,7 +290,7 @@ _QUAT_ROTATION = ("quat_from_axis_angle", "matrix_to_quat", "quat_slerp")
 def _structural(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
     """Mistakes seen in the shape of the answer rather than by recomputation."""
     name = rubric.name
-    if name == "matrix_to_euler" and "gimbal" in case.tags:
+    if name == "matrix_to_euler" and "gimbal" in case.tags and np.shape(received) == (3,):
         return "gimbal_lock"
     if name == "matrix_to_euler" and _close(np.shape(received), (3,), 0):
         R, order = case.args
@@ -332,8 +332,8 @@ def _structural(rubric: FunctionRubric, case: Case, expected: Any, received: Any
 
 def diagnose(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str] | None:
     """(name, hint) of the mistake that explains ``received``, or None."""
-    if isinstance(expected, Raised) or isinstance(received, Raised):
-        return None
+    if isinstance(expected, Raised) or isinstance(received, (Raised, Missing, Opaque)) or received is None:
+        return None  # only an actual answer can show a misconception
     try:
         name = _structural(rubric, case, expected, received)
         if name is None and rubric.name in _VARIANTS:

@@ -27,7 +27,7 @@ from .policy import find_forbidden_imports
 from .references import References, load_references
 from .results import FunctionResult, NotebookResult, StudentResult
 from .robots import RobotLibrary
-from .rubric import DEFAULT_RUBRICS, NotebookRubric, load_rubrics
+from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
 from .sandbox import KernelLaunch, Sandbox
 from .score import expected_outputs, score_function
 
@@ -189,17 +189,49 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
-    functions = []
+    functions, pictures = [], []
     for function in rubric.functions:
         function_cases = cases[function.name]
         expected = expected_outputs(function, function_cases, refs, ctx.robots)
-        functions.append(score_function(function, function_cases, expected, execution.outputs[function.name],
-                                        refs.signature(function.name), diagnose))
+        received = execution.outputs[function.name]
+        scored = score_function(function, function_cases, expected, received, refs.signature(function.name), diagnose)
+        functions.append(scored)
+        picture = picture_of_failure(function, function_cases, expected, received, scored)
+        if picture:
+            pictures.append((function.name, picture))
     status = "graded" if execution.status == "ran" else execution.status
     cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
-                          execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3))
+                          execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
+                          tuple(pictures))
+
+
+def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
+                       scored: FunctionResult) -> str | None:
+    """A picture of the first failed case that has a well-formed answer: frames or a skeleton."""
+    from . import pictures
+
+    for case, exp, got, result in zip(cases, expected, received, scored.cases):
+        if result.passed:
+            continue
+        title = f"{rubric.name}: {case.label}"
+        try:
+            if rubric.compare == "rotation" and np.shape(got) == (3, 3) and np.all(np.isfinite(got)):
+                return pictures.frames_png(np.asarray(exp), np.asarray(got), title)
+            if rubric.compare == "fk_tree" and isinstance(got, tuple) and len(got) == 2:
+                positions = np.asarray(got[1], dtype=float)
+                if positions.shape == np.shape(exp[1]) and np.all(np.isfinite(positions)):
+                    parents = [j["parent"] for j in case.args[0]["joints"]]
+                    return pictures.skeleton_png(parents, np.asarray(exp[1]), positions, title)
+            if rubric.compare == "fk_chain" and isinstance(got, tuple) and len(got) == 2:
+                positions = np.asarray(got[0], dtype=float)
+                if positions.shape == np.shape(exp[0]) and np.all(np.isfinite(positions)):
+                    parents = list(range(-1, len(positions) - 1))
+                    return pictures.skeleton_png(parents, np.asarray(exp[0]), positions, title)
+        except (TypeError, ValueError):
+            continue
+    return None
 
 
 def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:

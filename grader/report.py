@@ -56,7 +56,8 @@ class Writer:
     def write_student(self, result: StudentResult) -> None:
         """result.json last: its presence marks the student's files as complete."""
         self.write(f"{result.student}/feedback.md", feedback_markdown(result))
-        self.write(f"{result.student}/feedback.html", feedback_html(result))
+        pictures = {f"{nb.name}:{name}": png for nb in result.notebooks for name, png in nb.pictures}
+        self.write(f"{result.student}/feedback.html", feedback_html(result, pictures))
         self.write(f"{result.student}/result.json", json.dumps(gradescope_json(result), indent=1, sort_keys=True) + "\n")
 
 
@@ -64,6 +65,11 @@ def read_result(path: Path) -> StudentResult:
     """A StudentResult back from a result.json written by :func:`gradescope_json`."""
     data = json.loads(path.read_text(encoding="utf-8"))
     return StudentResult.from_json(data["extra_data"]["kinegrade"])
+
+
+def _points(value: float) -> str:
+    """Points for people: at most two decimals."""
+    return f"{value:.2f}".rstrip("0").rstrip(".")
 
 
 def _cell_error_text(err: dict) -> str:
@@ -102,7 +108,7 @@ def gradescope_json(result: StudentResult) -> dict:
                 "output": output + (f"\n{failure}" if failure else ""),
                 "tags": [nb.name, fn.name], "visibility": "visible",
             })
-    lines = [f"{nb.name}: {nb.score:g} / {nb.max_score:g} ({nb.status})" + (f": {nb.message}" if nb.message else "")
+    lines = [f"{nb.name}: {_points(nb.score)} / {_points(nb.max_score)} ({nb.status})" + (f": {nb.message}" if nb.message else "")
              for nb in result.notebooks]
     return {
         "score": result.score,
@@ -127,10 +133,10 @@ def _indent(text: str, prefix: str = "    ") -> str:
 def feedback_markdown(result: StudentResult) -> str:
     """Readable feedback: per notebook and function the points, what was tested, and what went wrong."""
     out = [f"# Feedback for {result.student}", "",
-           f"**Total: {result.score:g} / {result.max_score:g}**", ""]
+           f"**Total: {_points(result.score)} / {_points(result.max_score)}**", ""]
     out += [f"- {note}" for note in result.extra_notes]
     for nb in result.notebooks:
-        out += ["", f"## {nb.name}: {nb.score:g} / {nb.max_score:g} ({nb.status})", ""]
+        out += ["", f"## {nb.name}: {_points(nb.score)} / {_points(nb.max_score)} ({nb.status})", ""]
         if nb.message:
             out += [nb.message, ""]
         out += [f"- Note: {note}" for note in nb.notes]
@@ -138,12 +144,12 @@ def feedback_markdown(result: StudentResult) -> str:
             out += [f"- {_cell_error_text(err)}"]
         if nb.functions:
             out += ["", "| function | points | cases |", "|---|---:|---|"]
-            out += [f"| `{fn.name}` | {fn.score:g} / {fn.max_score:g} | {_function_summary(fn)} |" for fn in nb.functions]
+            out += [f"| `{fn.name}` | {_points(fn.score)} / {_points(fn.max_score)} | {_function_summary(fn)} |" for fn in nb.functions]
         for fn in nb.functions:
             failed = [c for c in fn.cases if not c.passed]
             if not failed:
                 continue
-            out += ["", f"### `{fn.signature or fn.name}`: {fn.score:g} / {fn.max_score:g}", "",
+            out += ["", f"### `{fn.signature or fn.name}`: {_points(fn.score)} / {_points(fn.max_score)}", "",
                     f"{_function_summary(fn)}."]
             if len({c.message for c in failed}) == 1 and failed[0].message.startswith("not implemented"):
                 out += ["", f"- {failed[0].message}."]
@@ -174,7 +180,7 @@ def _h(text: object) -> str:
 
 
 def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
-    out = [f"<h2>{_h(nb.name)}: {nb.score:g} / {nb.max_score:g} <span class='status'>({_h(nb.status)})</span></h2>"]
+    out = [f"<h2>{_h(nb.name)}: {_points(nb.score)} / {_points(nb.max_score)} <span class='status'>({_h(nb.status)})</span></h2>"]
     if nb.message:
         out.append(f"<p>{_h(nb.message)}</p>")
     items = [f"<li>Note: {_h(n)}</li>" for n in nb.notes]
@@ -185,14 +191,14 @@ def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
         out.append("<table><tr><th>function</th><th>points</th><th>cases</th></tr>")
         for fn in nb.functions:
             cls = "passed" if fn.cases and fn.passed == len(fn.cases) else "failed"
-            out.append(f"<tr><td><code>{_h(fn.name)}</code></td><td class='{cls}'>{fn.score:g} / {fn.max_score:g}</td>"
+            out.append(f"<tr><td><code>{_h(fn.name)}</code></td><td class='{cls}'>{_points(fn.score)} / {_points(fn.max_score)}</td>"
                        f"<td>{_h(_function_summary(fn))}</td></tr>")
         out.append("</table>")
     for fn in nb.functions:
         failed = [c for c in fn.cases if not c.passed]
         if not failed:
             continue
-        out.append(f"<h3><code>{_h(fn.signature or fn.name)}</code>: {fn.score:g} / {fn.max_score:g}</h3>")
+        out.append(f"<h3><code>{_h(fn.signature or fn.name)}</code>: {_points(fn.score)} / {_points(fn.max_score)}</h3>")
         if failed[0].message.startswith("not implemented") and len({c.message for c in failed}) == 1:
             out.append(f"<p class='failed'>{_h(failed[0].message)}.</p>")
             continue
@@ -219,7 +225,7 @@ def feedback_html(result: StudentResult, pictures: dict[str, str] | None = None)
     out = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
            f"<title>Feedback for {_h(result.student)}</title><style>{_CSS}</style></head><body>",
            f"<h1>Feedback for {_h(result.student)}</h1>",
-           f"<p class='status'>Total: {result.score:g} / {result.max_score:g}</p>"]
+           f"<p class='status'>Total: {_points(result.score)} / {_points(result.max_score)}</p>"]
     if result.extra_notes:
         out.append("<ul>" + "".join(f"<li>{_h(n)}</li>" for n in result.extra_notes) + "</ul>")
     for nb in result.notebooks:
@@ -236,7 +242,7 @@ def gradebook_csv(results: list[StudentResult]) -> str:
     for result in sorted(results, key=lambda r: r.student):
         scores = {nb.name: nb.score for nb in result.notebooks}
         writer.writerow([result.student, *(f"{scores[n]:g}" if n in scores else "" for n in NOTEBOOKS),
-                         f"{result.score:g}", f"{result.max_score:g}", result.status])
+                         f"{_points(result.score)}", f"{_points(result.max_score)}", result.status])
     return buffer.getvalue()
 
 
@@ -245,7 +251,7 @@ def summary_table(results: list[StudentResult]) -> str:
     headers = ["student", *NOTEBOOKS, "total", "status"]
     rows = []
     for r in sorted(results, key=lambda r: r.student):
-        scores = {nb.name: f"{nb.score:g}/{nb.max_score:g}" for nb in r.notebooks}
+        scores = {nb.name: f"{_points(nb.score)}/{_points(nb.max_score)}" for nb in r.notebooks}
         rows.append([r.student, *(scores.get(n, "-") for n in NOTEBOOKS), f"{r.score:g}/{r.max_score:g}", r.status])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)), "  ".join("-" * w for w in widths)]

@@ -56,6 +56,8 @@ class NotebookResult:
     cell_errors: tuple[dict, ...] = ()
     notes: tuple[str, ...] = ()
     seconds: float = 0.0
+    #: (function, base64 PNG) pictures for feedback.html; kept out of result.json.
+    pictures: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -82,13 +84,16 @@ class StudentResult:
         """``graded`` when every notebook was; else the first other status."""
         return next((n.status for n in self.notebooks if n.status != "graded"), "graded")
 
-    def to_json(self) -> dict:
+    def to_json(self, *, pictures: bool = False) -> dict:
+        """The JSON record; ``pictures`` only for handing a result between processes."""
         data = asdict(self)
         defaults = {f.name: f.default for f in fields(CaseResult)}
         for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
             for fn in nb["functions"]:
                 fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or v != defaults[k]
                                 and not (k == "tags" and v == ())} for case in fn["cases"]]
+            if not pictures:
+                nb.pop("pictures")
         return data
 
     @classmethod
@@ -98,6 +103,7 @@ class StudentResult:
             functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c.get("tags", ()))})
                                                                    for c in f["cases"])})
                               for f in nb["functions"])
-            notebooks.append(NotebookResult(**{**nb, "functions": functions,
-                                               "cell_errors": tuple(nb["cell_errors"]), "notes": tuple(nb["notes"])}))
+            notebooks.append(NotebookResult(**{**nb, "functions": functions, "cell_errors": tuple(nb["cell_errors"]),
+                                               "notes": tuple(nb["notes"]),
+                                               "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))}))
         return cls(**{**data, "notebooks": tuple(notebooks), "extra_notes": tuple(data.get("extra_notes", ()))})

@@ -170,6 +170,8 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded, layout, c
     old = json.loads(before[graded / "carla_buggy" / "result.json"])
     new = json.loads((graded / "carla_buggy" / "result.json").read_text())
     assert _without_timing(old) == _without_timing(new)
+    # regrading one student keeps the whole class in the gradebook
+    assert (graded / "gradebook.csv").read_bytes() == before[graded / "gradebook.csv"]
 
 
 def _without_timing(data):
@@ -180,3 +182,24 @@ def _without_timing(data):
     for nb in data["extra_data"]["kinegrade"]["notebooks"]:
         nb.pop("seconds")
     return data
+
+
+def test_class_report(graded, capsys):
+    text = (graded / "class_report.md").read_text()
+    assert "5 students." in text
+    assert "| dan_invalid | 01_rotations | invalid |" in text and "| dan_invalid | 03_forward_kinematics | missing |" in text
+    assert "| eve_loops | 01_rotations | timeout |" in text
+    # only an actual wrong answer counts: carla made these mistakes, nobody else
+    assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
+    assert "| 02_quaternions | `quat_mul` | 62% | 60% |" in text  # 3 of 5 full marks, carla 2/19 of 10 points
+    page = (graded / "class_report.html").read_text()
+    assert page.count("data:image/png;base64,") == 3
+    before = text
+    (graded / "class_report.md").unlink()
+    assert main(["report", str(graded)]) == 0
+    assert (graded / "class_report.md").read_text() == before
+
+
+def test_report_on_a_folder_without_results_is_a_usage_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no results in" in capsys.readouterr().err
