@@ -7,6 +7,7 @@ ends with the same files as one that never stopped.
 from __future__ import annotations
 
 import concurrent.futures as futures
+import hashlib
 import json
 import multiprocessing
 import sys
@@ -21,7 +22,11 @@ from .layout import NOTEBOOKS
 from .report import Writer, gradebook_csv, read_result
 from .results import StudentResult
 
-__all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results"]
+__all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",
+           "shard_of", "parse_shard", "merge"]
+
+#: Where a shard index can come from when ``--shard auto/N`` is given, in order.
+SHARD_VARIABLES = ("KINEGRADE_SHARD_INDEX", "JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID")
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,56 @@ def discover(path: Path) -> list[Submission]:
     if not students:
         raise UsageError(f"no submissions found in {path}: expected {path}/<student>/<notebook>.ipynb")
     return [Submission(p.name, p.resolve()) for p in students]
+
+
+def shard_of(student: str, shards: int) -> int:
+    """The shard (0 <= k < shards) a student belongs to: stable as students are added or removed."""
+    return int(hashlib.sha256(student.encode()).hexdigest()[:12], 16) % shards
+
+
+def parse_shard(text: str, environ: dict[str, str]) -> tuple[int, int]:
+    """``K/N`` (0 <= K < N) or ``auto/N``, K then read from the environment (Kubernetes Indexed Jobs set
+    JOB_COMPLETION_INDEX, SLURM job arrays SLURM_ARRAY_TASK_ID, offset by SLURM_ARRAY_TASK_MIN)."""
+    index, _, count = text.partition("/")
+    if not count.isdigit() or int(count) < 1:
+        raise UsageError(f"--shard {text}: expected K/N with N >= 1, e.g. --shard 0/4 or --shard auto/4")
+    if index == "auto":
+        variable = next((v for v in SHARD_VARIABLES if environ.get(v, "").strip()), None)
+        if variable is None:
+            raise UsageError(f"--shard auto/{count}: none of {', '.join(SHARD_VARIABLES)} is set")
+        index = environ[variable].strip()
+        if variable == "SLURM_ARRAY_TASK_ID" and environ.get("SLURM_ARRAY_TASK_MIN", "").strip().isdigit():
+            index = str(int(index) - int(environ["SLURM_ARRAY_TASK_MIN"]))
+    if not index.isdigit() or not 0 <= int(index) < int(count):
+        raise UsageError(f"--shard {text}: the index must be a whole number from 0 to {int(count) - 1}, got {index!r}")
+    return int(index), int(count)
+
+
+def merge(sources: list[Path], out: Path) -> list[StudentResult]:
+    """Combine shard outputs into ``out``; refuses a student graded twice or shards graded differently."""
+    owners: dict[str, Path] = {}
+    results: list[StudentResult] = []
+    for source in sources:
+        for result in read_results(source):
+            if result.student in owners:
+                raise UsageError(f"{result.student} is in both {owners[result.student]} and {source}: the shards "
+                                 f"overlap. Merge outputs of one `--shard K/N` run each.")
+            owners[result.student] = source
+            results.append(result)
+    for field_name, label in (("seed", "seeds"), ("grader_version", "grader versions")):
+        values = {getattr(r, field_name): owners[r.student] for r in results}
+        if len(values) > 1:
+            raise UsageError(f"the shards were graded with different {label} ({', '.join(sorted(map(str, values)))}): "
+                             f"their results cannot be combined; regrade with one seed and one kit")
+    writer = Writer(out)
+    for result in results:
+        folder = owners[result.student] / result.student
+        for name in ("feedback.md", "feedback.html", "result.json"):  # result.json last: it marks completion
+            writer.write(f"{result.student}/{name}", (folder / name).read_text(encoding="utf-8"))
+    everyone = sorted(results, key=lambda r: r.student)
+    writer.write("gradebook.csv", gradebook_csv(everyone))
+    write_class_report(writer, everyone)
+    return everyone
 
 
 def _is_current(writer: Writer, sub: Submission, ctx: GradingContext) -> StudentResult | None:

@@ -32,6 +32,12 @@ def _parser() -> argparse.ArgumentParser:
     grade.add_argument("--sandbox", choices=("auto", "none"), default="auto",
                        help="auto: bubblewrap where it works (default); none: plain kernels")
     grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files (default: the kit's)")
+    grade.add_argument("--shard", help="grade only shard K of N (K/N, 0 <= K < N; auto/N reads the index from "
+                                       "KINEGRADE_SHARD_INDEX, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID)")
+
+    merge = sub.add_parser("merge", help="combine the output folders of several shards")
+    merge.add_argument("sources", type=Path, nargs="+", help="output folders of `kinegrade grade --shard`")
+    merge.add_argument("--out", type=Path, required=True, help="the combined output folder")
 
     check = sub.add_parser("check", help="run the public cases on your notebooks")
     check.add_argument("notebooks", type=Path, nargs="+")
@@ -71,18 +77,35 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
     submissions = discover(args.submissions)
+    if args.shard:
+        from .batch import parse_shard, shard_of
+        index, count = parse_shard(args.shard, dict(os.environ))
+        submissions = [s for s in submissions if shard_of(s.student, count) == index]
+        print(f"shard {index}/{count}: {len(submissions)} students", file=sys.stderr)
     ctx = _context(args, layout, public_only=args.public_only)
     if ctx.seed == DEFAULT_SEED:
         print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
               "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
     started = time.monotonic()
 
+    bar = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+        bar = tqdm(total=0, unit="student", desc="grading", file=sys.stderr)
+
     def progress(student: str, done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.set_postfix_str(student, refresh=False)
+            bar.update(1)
+            return
         elapsed = time.monotonic() - started
         eta = elapsed / done * (total - done)
         print(f"[{done}/{total}] {student} graded ({elapsed:.0f} s, about {eta:.0f} s left)", file=sys.stderr)
 
     outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress)
+    if bar is not None:
+        bar.close()
     print(summary_table(outcome.results))
     print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run; "
           f"results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
@@ -134,6 +157,16 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _merge(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import merge
+    from .report import summary_table
+
+    results = merge(args.sources, args.out)
+    print(summary_table(results))
+    print(f"\n{len(results)} students from {len(args.sources)} folders merged into {args.out}/")
+    return 0
+
+
 def _report(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import read_results, write_class_report
     from .report import Writer
@@ -163,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     layout = Layout.discover(args.root)
-    commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "export-robot": _export}
+    commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
+                "export-robot": _export}
     try:
         return commands[args.command](args, layout)
     except UsageError as exc:
