@@ -46,6 +46,13 @@ def _parser() -> argparse.ArgumentParser:
     release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
     release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
 
+    zip_ = sub.add_parser("gradescope-zip", help="build a Gradescope autograder zip")
+    zip_.add_argument("--out", type=Path, default=Path("autograder.zip"))
+    zip_.add_argument("--no-secret", action="store_true", help="leave $KINEGRADE_SECRET out of the zip")
+
+    gs_run = sub.add_parser("gradescope-run", help="(inside Gradescope) grade /autograder/submission")
+    gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"))
+
     report = sub.add_parser("report", help="write class_report.html and .md for a folder of results")
     report.add_argument("out", type=Path, help="the folder `kinegrade grade` wrote")
 
@@ -157,6 +164,32 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
+    from .gradescope import build_zip
+
+    secret = None if args.no_secret else os.environ.get("KINEGRADE_SECRET")
+    members = build_zip(layout, args.out, secret)
+    print(f"wrote {args.out} ({len(members)} files{', with the course secret' if secret else ', no secret'}). "
+          f"Upload it as the assignment's autograder; keep it away from students.")
+    if not secret:
+        print("warning: no KINEGRADE_SECRET: hidden cases will be predictable from the kit's source", file=sys.stderr)
+    return 0
+
+
+def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import grade_batch, discover
+    from .gradescope import run
+
+    ctx = _context(args, layout)
+
+    def grade_folder(folder: Path, out: Path) -> None:
+        grade_batch(ctx, discover(folder), out, jobs=1, force=True)
+
+    results = run(args.autograder, grade_folder)
+    print(f"wrote {results}")
+    return 0
+
+
 def _merge(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import merge
     from .report import summary_table
@@ -197,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     layout = Layout.discover(args.root)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
+                "gradescope-zip": _gradescope_zip, "gradescope-run": _gradescope_run,
                 "export-robot": _export}
     try:
         return commands[args.command](args, layout)

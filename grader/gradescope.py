@@ -1,0 +1,98 @@
+"""Gradescope: build the autograder zip, and grade one submission inside Gradescope's container.
+
+Gradescope unpacks the zip into ``/autograder/source``, runs ``setup.sh`` once, then for each
+submission runs ``run_autograder``, which grades ``/autograder/submission`` and must write
+``/autograder/results/results.json``. The student id (for the hidden-case seed) comes from
+``/autograder/submission_metadata.json``. ``root`` replaces ``/autograder`` in tests.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import stat
+import tempfile
+import zipfile
+from pathlib import Path
+
+from .errors import UsageError
+from .layout import NOTEBOOKS, Layout
+
+__all__ = ["build_zip", "student_id", "SETUP_SH", "RUN_AUTOGRADER"]
+
+SETUP_SH = """#!/usr/bin/env bash
+# Gradescope runs this once, as root, when the autograder image is built.
+set -euo pipefail
+apt-get update -qq
+DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3 python3-venv bubblewrap >/dev/null
+python3 -m venv /autograder/venv
+/autograder/venv/bin/pip install --quiet /autograder/source
+"""
+
+RUN_AUTOGRADER = """#!/usr/bin/env bash
+# Gradescope runs this for every submission. AUTOGRADER_ROOT and KINEGRADE_PYTHON exist for tests.
+set -uo pipefail
+ROOT="${AUTOGRADER_ROOT:-/autograder}"
+PY="${KINEGRADE_PYTHON:-$ROOT/venv/bin/python}"
+if [ -f "$ROOT/source/secret.txt" ]; then export KINEGRADE_SECRET="$(cat "$ROOT/source/secret.txt")"; fi
+cd "$ROOT/source" && exec "$PY" -m grader --root "$ROOT/source" gradescope-run --autograder "$ROOT"
+"""
+
+_KIT = ("pyproject.toml", "README.md")
+
+
+def build_zip(layout: Layout, out: Path, secret: str | None = None) -> list[str]:
+    """Write the autograder zip; returns its member names. The secret, if any, goes in ``secret.txt``."""
+    members: dict[str, bytes] = {name: (layout.root / name).read_bytes() for name in _KIT}
+    for path in sorted((layout.root / "grader").rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts:
+            members[path.relative_to(layout.root).as_posix()] = path.read_bytes()
+    for name in NOTEBOOKS:
+        members[f"solutions/{name}.ipynb"] = layout.solution(name).read_bytes()
+    for path in sorted(layout.data.glob("*.json")):
+        members[f"assignments/data/{path.name}"] = path.read_bytes()
+    members["setup.sh"], members["run_autograder"] = SETUP_SH.encode(), RUN_AUTOGRADER.encode()
+    if secret:
+        members["secret.txt"] = secret.encode()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, data in members.items():
+            info = zipfile.ZipInfo(name, date_time=(2026, 1, 1, 0, 0, 0))
+            executable = name in ("setup.sh", "run_autograder")
+            info.external_attr = ((0o755 if executable else 0o644) | stat.S_IFREG) << 16
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, data)
+    return list(members)
+
+
+def student_id(autograder: Path) -> str:
+    """The submitter's id from submission_metadata.json (sid, else email, else the submission id)."""
+    path = autograder / "submission_metadata.json"
+    try:
+        metadata = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "submission"
+    users = metadata.get("users") or [{}]
+    raw = str(users[0].get("sid") or users[0].get("email") or metadata.get("id") or "submission")
+    return "".join(c if c.isalnum() or c in "-_.@" else "_" for c in raw)[:100] or "submission"
+
+
+def run(autograder: Path, grade_folder) -> Path:
+    """Grade ``autograder/submission``; ``grade_folder(folder, out)`` is the grading call. Returns results.json."""
+    submission = autograder / "submission"
+    if not submission.is_dir():
+        raise UsageError(f"{submission} does not exist: is this Gradescope's /autograder tree?")
+    student = student_id(autograder)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "submissions" / student
+        # Gradescope may nest uploads in a folder: take the course notebooks wherever they are
+        folder.mkdir(parents=True)
+        for name in NOTEBOOKS:
+            found = sorted(submission.rglob(f"{name}.ipynb"), key=lambda p: len(p.parts))
+            if found and not found[0].is_symlink():
+                shutil.copyfile(found[0], folder / found[0].name)
+        out = Path(tmp) / "out"
+        grade_folder(folder, out)
+        results = autograder / "results" / "results.json"
+        results.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out / student / "result.json", results)
+    return results
