@@ -46,6 +46,17 @@ def _parser() -> argparse.ArgumentParser:
     release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
     release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
 
+    collect = sub.add_parser("collect", help="turn an LMS bulk download (Canvas, Moodle) into SUBMISSIONS/<student>/")
+    collect.add_argument("archive", type=Path)
+    collect.add_argument("--out", type=Path, required=True, help="the submissions folder to write")
+
+    export = sub.add_parser("export", help="the gradebook as a Canvas or Moodle import CSV, or JSON lines")
+    export.add_argument("results", type=Path, help="the folder `kinegrade grade` wrote")
+    export.add_argument("--format", choices=("canvas", "moodle", "jsonl"), required=True)
+    export.add_argument("--assignment", default="Transforms and rotations", help="the assignment's column name")
+    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect`, for names")
+    export.add_argument("--out", type=Path, help="file to write (default: standard output)")
+
     zip_ = sub.add_parser("gradescope-zip", help="build a Gradescope autograder zip")
     zip_.add_argument("--out", type=Path, default=Path("autograder.zip"))
     zip_.add_argument("--no-secret", action="store_true", help="leave $KINEGRADE_SECRET out of the zip")
@@ -56,9 +67,9 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="write class_report.html and .md for a folder of results")
     report.add_argument("out", type=Path, help="the folder `kinegrade grade` wrote")
 
-    export = sub.add_parser("export-robot", help="write a robot's kinematic tree as JSON")
-    export.add_argument("name", help="an example-robot-data robot, e.g. ur5")
-    export.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    robot = sub.add_parser("export-robot", help="write a robot's kinematic tree as JSON")
+    robot.add_argument("name", help="an example-robot-data robot, e.g. ur5")
+    robot.add_argument("--out", type=Path, help="file to write (default: standard output)")
     return parser
 
 
@@ -164,6 +175,33 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _collect(args: argparse.Namespace, layout: Layout) -> int:
+    from .lms import collect
+
+    placed, unplaced = collect(args.archive, args.out)
+    students = sorted({p.student for p in placed})
+    print(f"placed {len(placed)} notebooks of {len(students)} students in {args.out}/ (names in roster.csv)")
+    for item in unplaced:
+        print(f"not placed: {item.source}: {item.reason}", file=sys.stderr)
+    return 0
+
+
+def _export_grades(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import read_results
+    from .lms import canvas_csv, jsonl, moodle_csv, read_roster
+
+    results = read_results(args.results)
+    roster = read_roster(args.roster)
+    text = {"canvas": lambda: canvas_csv(results, args.assignment, roster),
+            "moodle": lambda: moodle_csv(results, args.assignment, roster),
+            "jsonl": lambda: jsonl(results)}[args.format]()
+    if args.out:
+        args.out.write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
     from .gradescope import build_zip
 
@@ -230,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     layout = Layout.discover(args.root)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
-                "gradescope-zip": _gradescope_zip, "gradescope-run": _gradescope_run,
+                "collect": _collect, "export": _export_grades, "gradescope-zip": _gradescope_zip, "gradescope-run": _gradescope_run,
                 "export-robot": _export}
     try:
         return commands[args.command](args, layout)

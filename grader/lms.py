@@ -1,0 +1,170 @@
+"""LMS bulk downloads in, gradebooks out.
+
+``collect`` turns a zip of submissions as Canvas or Moodle export them into the submissions layout
+``SUBMISSIONS/<student id>/<notebook>.ipynb`` plus ``roster.csv`` (id, name, source file); files it
+cannot place are reported, never guessed. Names recognised:
+
+- Canvas:  ``<name>_<user id>_<submission id>_<file>``, ``<name>_LATE_<user id>_<submission id>_<file>``;
+  Canvas appends ``-1``, ``-2`` ... to a file submitted again, and the highest number is the latest.
+- Moodle:  ``<Full Name>_<participant id>_assignsubmission_file_/<file>`` (a folder per student), or the
+  same prefix on the file name itself when the download is flattened.
+- Already laid out: ``<student>/<file>``.
+
+Archive paths are only read, never used to write: a member such as ``../../x`` cannot escape.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+
+from .errors import UsageError
+from .layout import NOTEBOOKS
+from .results import StudentResult
+
+__all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
+
+_CANVAS = re.compile(r"^(?P<name>[^_/]+?)_(?:LATE_)?(?P<id>\d+)_(?P<sub>\d+)_(?P<file>.+)$")
+_MOODLE = re.compile(r"^(?P<name>[^/]+?)_(?P<id>\d+)_assignsubmission_(?:file|onlinetext)_/?(?P<file>.*)$")
+_VERSION = re.compile(r"^(?P<base>.+?)(?:-(?P<n>\d+))?\.ipynb$")
+MAX_MEMBER_BYTES = 64 * 2**20
+MAX_TOTAL_BYTES = 4 * 2**30
+
+
+@dataclass(frozen=True)
+class Placed:
+    student: str
+    name: str
+    notebook: str
+    source: str
+
+
+@dataclass(frozen=True)
+class Unplaced:
+    source: str
+    reason: str
+
+
+def _identify(member: str) -> tuple[str, str, str] | None:
+    """(student id, student name, file name) from an archive member's path."""
+    path = PurePosixPath(member)
+    parts = [p for p in path.parts if p not in ("", ".")]
+    for index, part in enumerate(parts):  # a Moodle folder anywhere in the path
+        match = _MOODLE.match("/".join(parts[index:]))
+        if match and match["file"]:
+            return match["id"], match["name"], PurePosixPath(match["file"]).name
+    match = _CANVAS.match(parts[-1])
+    if match:
+        return match["id"], match["name"], match["file"]
+    if len(parts) >= 2:
+        return parts[-2], parts[-2], parts[-1]
+    return None
+
+
+def _notebook_of(filename: str) -> tuple[str, int] | None:
+    match = _VERSION.match(filename)
+    if not match or match["base"] not in NOTEBOOKS:
+        return None
+    return match["base"], int(match["n"] or 0)
+
+
+def collect(archive: Path, out: Path) -> tuple[list[Placed], list[Unplaced]]:
+    """Unpack an LMS bulk download into ``out``; returns what was placed and what was not."""
+    try:
+        zf = zipfile.ZipFile(archive)
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise UsageError(f"{archive} is not a readable zip archive: {exc}") from exc
+    chosen: dict[tuple[str, str], tuple[int, zipfile.ZipInfo, str]] = {}
+    unplaced: list[Unplaced] = []
+    total = 0
+    with zf:
+        for info in zf.infolist():
+            if info.is_dir() or "__MACOSX" in info.filename:
+                continue
+            who = _identify(info.filename)
+            if who is None:
+                unplaced.append(Unplaced(info.filename, "no student id in the name (not a Canvas or Moodle export?)"))
+                continue
+            student, name, filename = who
+            if not re.fullmatch(r"[A-Za-z0-9._@-]+", student) or student.startswith("."):
+                unplaced.append(Unplaced(info.filename, f"the student id {student!r} is not a safe folder name"))
+                continue
+            notebook = _notebook_of(filename)
+            if notebook is None:
+                unplaced.append(Unplaced(info.filename, f"{filename} is not a course notebook "
+                                                        f"({', '.join(n + '.ipynb' for n in NOTEBOOKS)})"))
+                continue
+            if info.file_size > MAX_MEMBER_BYTES or total + info.file_size > MAX_TOTAL_BYTES:
+                unplaced.append(Unplaced(info.filename, "too large to be a notebook"))
+                continue
+            total += info.file_size
+            key = (student, notebook[0])
+            if key not in chosen or notebook[1] > chosen[key][0]:
+                if key in chosen:
+                    unplaced.append(Unplaced(chosen[key][1].filename, "an older version; the latest was kept"))
+                chosen[key] = (notebook[1], info, name)
+            else:
+                unplaced.append(Unplaced(info.filename, "an older version; the latest was kept"))
+        placed = []
+        for (student, notebook), (_, info, name) in sorted(chosen.items()):
+            folder = out / student
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / f"{notebook}.ipynb").write_bytes(zf.read(info))
+            placed.append(Placed(student, name, notebook, info.filename))
+    roster: dict[str, tuple[str, str]] = {}
+    for p in placed:
+        roster.setdefault(p.student, (p.name, p.source))
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["student", "name", "source"])
+    writer.writerows([s, n, src] for s, (n, src) in sorted(roster.items()))
+    (out / "roster.csv").write_text(buffer.getvalue(), encoding="utf-8")
+    return placed, unplaced
+
+
+def read_roster(path: Path | None) -> dict[str, str]:
+    """student id -> name, from a roster.csv written by ``collect`` (empty when there is none)."""
+    if path is None or not path.is_file():
+        return {}
+    with path.open(encoding="utf-8") as f:
+        return {row["student"]: row.get("name", "") for row in csv.DictReader(f)}
+
+
+def _csv(rows: list[list[str]]) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
+
+
+def canvas_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:
+    """Canvas's gradebook import: Student, ID, SIS User ID, SIS Login ID, Section, then the assignment,
+    with a 'Points Possible' row. ID is the Canvas user id (the student folder name from ``collect``)."""
+    rows = [["Student", "ID", "SIS User ID", "SIS Login ID", "Section", assignment]]
+    if results:
+        rows.append(["Points Possible", "", "", "", "", f"{results[0].max_score:g}"])
+    rows += [[roster.get(r.student, r.student), r.student, "", "", "", f"{r.score:g}"]
+             for r in sorted(results, key=lambda r: r.student)]
+    return _csv(rows)
+
+
+def moodle_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:
+    """Moodle's grade import (CSV): Identifier (map it to 'ID number' or the participant id when
+    importing), Full name, the assignment's grade, and its feedback."""
+    rows = [["Identifier", "Full name", assignment, f"{assignment} (feedback)"]]
+    for r in sorted(results, key=lambda r: r.student):
+        summary = "; ".join(f"{nb.name}: {nb.score:g}/{nb.max_score:g} ({nb.status})" for nb in r.notebooks)
+        rows.append([r.student, roster.get(r.student, ""), f"{r.score:g}", summary])
+    return _csv(rows)
+
+
+def jsonl(results: list[StudentResult]) -> str:
+    """One JSON object per line and student: scores per notebook, total, status."""
+    lines = [json.dumps({"student": r.student, "total": r.score, "max_total": r.max_score, "status": r.status,
+                         "notebooks": {nb.name: {"score": nb.score, "max_score": nb.max_score, "status": nb.status}
+                                       for nb in r.notebooks}}, sort_keys=True)
+             for r in sorted(results, key=lambda r: r.student)]
+    return "\n".join(lines) + ("\n" if lines else "")

@@ -1,0 +1,80 @@
+"""LMS bulk downloads in (Canvas, Moodle), gradebooks out (Canvas, Moodle CSV, JSON lines)."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import zipfile
+
+import pytest
+
+from grader.cli import main
+
+
+@pytest.fixture
+def notebook_bytes(layout):
+    return (layout.examples / "ada_complete" / "02_quaternions.ipynb").read_bytes()
+
+
+def make_zip(path, members):
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return path
+
+
+def test_collect_canvas_and_moodle(tmp_path, notebook_bytes, capsys):
+    archive = make_zip(tmp_path / "bulk.zip", {
+        "doejane_1234_5678_01_rotations.ipynb": b"old",
+        "doejane_1234_5679_01_rotations-1.ipynb": b"newer",
+        "doejane_LATE_1234_5680_02_quaternions.ipynb": notebook_bytes,
+        "smithbob_2222_9999_notes.pdf": b"%PDF",
+        "Ana Li_77_assignsubmission_file_/03_forward_kinematics.ipynb": b"ana",
+        "Ana Li_77_assignsubmission_file_02_quaternions.ipynb": b"ana2",
+        "../../etc/evil_3_4_01_rotations.ipynb": b"evil",
+        "readme.txt": b"x",
+    })
+    out = tmp_path / "submissions"
+    assert main(["collect", str(archive), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert (out / "1234" / "01_rotations.ipynb").read_bytes() == b"newer"
+    assert (out / "1234" / "02_quaternions.ipynb").read_bytes() == notebook_bytes
+    assert (out / "77" / "03_forward_kinematics.ipynb").read_bytes() == b"ana"
+    assert (out / "77" / "02_quaternions.ipynb").read_bytes() == b"ana2"
+    # a path in the archive never decides where a file goes: "evil" lands as student 3, inside out/
+    assert (out / "3" / "01_rotations.ipynb").read_bytes() == b"evil"
+    assert not (tmp_path / "etc").exists()
+    assert "notes.pdf is not a course notebook" in err and "readme.txt" in err and "an older version" in err
+    roster = {r["student"]: r["name"] for r in csv.DictReader((out / "roster.csv").open())}
+    assert roster["1234"] == "doejane" and roster["77"] == "Ana Li"
+
+
+def test_collect_rejects_a_non_zip(tmp_path, capsys):
+    (tmp_path / "x.zip").write_text("not a zip")
+    assert main(["collect", str(tmp_path / "x.zip"), "--out", str(tmp_path / "s")]) == 2
+    assert "not a readable zip" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys):
+    archive = make_zip(tmp_path / "bulk.zip", {"doejane_1234_5678_02_quaternions.ipynb": notebook_bytes,
+                                               "Ana Li_77_assignsubmission_file_/02_quaternions.ipynb": b"{bad"})
+    subs, out = tmp_path / "submissions", tmp_path / "grades"
+    assert main(["collect", str(archive), "--out", str(subs)]) == 0
+    assert main(["grade", str(subs), "--out", str(out), "--seed", "lms"]) == 0
+    capsys.readouterr()
+    assert main(["export", str(out), "--format", "canvas", "--assignment", "Unit 1", "--roster",
+                 str(subs / "roster.csv")]) == 0
+    rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
+    assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "Unit 1"]
+    assert rows[1][0] == "Points Possible" and rows[1][5] == "300"
+    assert ["doejane", "1234", "", "", "", "100"] in rows and ["Ana Li", "77", "", "", "", "0"] in rows
+    assert main(["export", str(out), "--format", "moodle", "--roster", str(subs / "roster.csv")]) == 0
+    rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
+    assert rows[0][0] == "Identifier" and rows[1][:3] == ["1234", "doejane", "100"]
+    assert "02_quaternions: 100/100 (graded)" in rows[1][3]
+    target = tmp_path / "grades.jsonl"
+    assert main(["export", str(out), "--format", "jsonl", "--out", str(target)]) == 0
+    lines = [json.loads(line) for line in target.read_text().splitlines()]
+    assert [(x["student"], x["total"], x["status"]) for x in lines] == [("1234", 100, "missing"), ("77", 0, "missing")]
+    assert lines[1]["notebooks"]["02_quaternions"]["status"] == "invalid"
