@@ -42,6 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="run the public cases on your notebooks")
     check.add_argument("notebooks", type=Path, nargs="+")
     check.add_argument("--timeout", type=float, help="per-cell timeout in seconds")
+    check.add_argument("--summary", type=Path, help="append a Markdown summary to this file "
+                                                    "(in GitHub Actions: $GITHUB_STEP_SUMMARY)")
 
     release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
     release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
@@ -134,24 +136,42 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _check(args: argparse.Namespace, layout: Layout) -> int:
+    from dataclasses import replace
+
     from .grade import grade_notebook
 
-    ctx = _context(args, layout, public_only=True)
     for path in args.notebooks:
         if path.suffix != ".ipynb" or path.stem not in NOTEBOOKS:
             raise UsageError(f"{path} is not a course notebook; expected one of "
                              f"{', '.join(n + '.ipynb' for n in NOTEBOOKS)}")
+        if not path.is_file():
+            raise UsageError(f"{path} does not exist")
+    if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
+        layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
+    ctx = _context(args, layout, public_only=True)
+    summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
+               "|---|---|---:|---:|"]
+    earned = possible = 0.0
+    for path in args.notebooks:
         result = grade_notebook(ctx, "student", path.resolve().parent, path.stem)
         print(f"\n{path}: {result.status}" + (f": {result.message}" if result.message else ""))
         for err in result.cell_errors:
             print(f"  cell {err['cell']} raised {err['ename']}: {err['evalue']}")
         for fn in result.functions:
-            mark = "ok  " if fn.cases and fn.passed == len(fn.cases) else "FAIL"
-            print(f"  {mark} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases")
+            ok = bool(fn.cases) and fn.passed == len(fn.cases)
+            print(f"  {'ok  ' if ok else 'FAIL'} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases")
             for case in [c for c in fn.cases if not c.passed][:2]:
                 print(f"         {case.label}: {case.message}")
                 if case.hint:
                     print(f"         hint: {case.hint}")
+            summary.append(f"| {path.stem} | `{fn.name}` | {fn.passed}/{len(fn.cases)} {'✅' if ok else '❌'} | "
+                           f"{fn.score:.2f} / {fn.max_score:g} |")
+            earned, possible = earned + fn.score, possible + fn.max_score
+    summary += ["", f"**{earned:.2f} / {possible:g} points on the public cases.** Hidden cases are graded later."]
+    print(f"\n{earned:.2f} / {possible:g} points on the public cases (hidden cases are graded later)")
+    if args.summary:
+        with args.summary.open("a", encoding="utf-8") as f:
+            f.write("\n".join(summary) + "\n")
     return 0
 
 

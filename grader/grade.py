@@ -24,12 +24,13 @@ from .layout import NOTEBOOKS, Layout
 from .notebook import Limits as LoaderLimits
 from .notebook import read_notebook
 from .policy import find_forbidden_imports
-from .references import References, load_references
+from .oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
+from .references import load_references
 from .results import FunctionResult, NotebookResult, StudentResult
 from .robots import RobotLibrary
 from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
 from .sandbox import KernelLaunch, Sandbox
-from .score import expected_outputs, score_function
+from .score import score_function
 
 __all__ = ["GradingContext", "grade_student", "submission_hash", "grader_fingerprint", "DEFAULT_SEED"]
 
@@ -79,7 +80,7 @@ class GradingContext:
     loader_limits: LoaderLimits = LoaderLimits()
     robots: RobotLibrary = field(default_factory=RobotLibrary)
     _rubrics: dict[str, NotebookRubric] | None = None
-    _references: dict[str, References] = field(default_factory=dict)
+    _oracles: dict[str, Oracle] = field(default_factory=dict)
     _fingerprint: str | None = None
 
     @property
@@ -92,10 +93,15 @@ class GradingContext:
             self._rubrics = rubrics
         return self._rubrics
 
-    def references(self, notebook: str) -> References:
-        if notebook not in self._references:
-            self._references[notebook] = load_references(self.layout, self.rubrics[notebook])
-        return self._references[notebook]
+    def oracle(self, notebook: str) -> Oracle:
+        """The masters' references with Pinocchio; for public cases without solutions/, the stored outputs."""
+        if notebook not in self._oracles:
+            if self.layout.solution(notebook).exists() or not self.public_only:
+                refs = load_references(self.layout, self.rubrics[notebook])
+                self._oracles[notebook] = LiveOracle(refs, self.robots)
+            else:
+                self._oracles[notebook] = StoredOracle.load(self.layout.data / PUBLIC_EXPECTED, notebook)
+        return self._oracles[notebook]
 
     @property
     def fingerprint(self) -> str:
@@ -117,9 +123,8 @@ class GradingContext:
                 for f in rubric.functions}
 
 
-def _zero(rubric: NotebookRubric, status: str, message: str, refs: References | None = None,
-          **extra) -> NotebookResult:
-    functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), refs.signature(f.name) if refs else "")
+def _zero(rubric: NotebookRubric, status: str, message: str, oracle: Oracle, **extra) -> NotebookResult:
+    functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), oracle.signature(f.name))
                       for f in rubric.functions)
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
 
@@ -163,15 +168,15 @@ def _chown_tree(root: Path, uid: int) -> None:
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """Grade one notebook of one student; never raises for anything the student did."""
     rubric = ctx.rubrics[notebook]
-    refs = ctx.references(notebook)
+    oracle = ctx.oracle(notebook)
     path = folder / f"{notebook}.ipynb"
     try:
         nb = read_notebook(path, folder, ctx.loader_limits)
     except SubmissionError as exc:
-        return _zero(rubric, exc.status, str(exc), refs)
+        return _zero(rubric, exc.status, str(exc), oracle)
     violations = find_forbidden_imports(nb, rubric.forbidden_imports)
     if violations:
-        return _zero(rubric, "forbidden", " ".join(v.message() for v in violations), refs)
+        return _zero(rubric, "forbidden", " ".join(v.message() for v in violations), oracle)
     cases = ctx.cases(student, rubric)
     tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
     try:
@@ -192,9 +197,9 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     functions, pictures = [], []
     for function in rubric.functions:
         function_cases = cases[function.name]
-        expected = expected_outputs(function, function_cases, refs, ctx.robots)
+        expected = oracle.expected(function, function_cases)
         received = execution.outputs[function.name]
-        scored = score_function(function, function_cases, expected, received, refs.signature(function.name), diagnose)
+        scored = score_function(function, function_cases, expected, received, oracle.signature(function.name), diagnose)
         functions.append(scored)
         picture = picture_of_failure(function, function_cases, expected, received, scored)
         if picture:

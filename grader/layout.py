@@ -16,6 +16,9 @@ class Layout:
     """The kit's folders below one root (the repository checkout)."""
 
     root: Path
+    #: The course data folder, when it is not ``assignments/data`` (a student's copy keeps it beside
+    #: the notebooks).
+    data_dir: Path | None = None
 
     @classmethod
     def discover(cls, root: str | os.PathLike | None = None) -> "Layout":
@@ -33,7 +36,7 @@ class Layout:
 
     @property
     def data(self) -> Path:
-        return self.assignments / "data"
+        return self.data_dir or self.assignments / "data"
 
     @property
     def examples(self) -> Path:

@@ -17,6 +17,7 @@ import numpy as np
 from .errors import SolutionError
 from .layout import NOTEBOOKS, Layout
 from .notebook import clear_outputs, normalized_text, read_notebook
+from .oracle import PUBLIC_EXPECTED
 from .robots import STUDENT_ROBOTS, RobotLibrary, pin_fk, random_configuration
 
 __all__ = ["strip_solutions", "graded_functions", "release_notebook", "export_robot", "fk_checks",
@@ -119,7 +120,30 @@ def build_release(layout: Layout, library: RobotLibrary | None = None) -> dict[P
     for robot in STUDENT_ROBOTS:
         files[layout.data / f"{robot}.json"] = export_robot(robot, library)
     files[layout.data / "fk_checks.json"] = _json_text(fk_checks(library))
+    files[layout.data / PUBLIC_EXPECTED] = _json_text(public_expectations(layout, library))
     return files
+
+
+def public_expectations(layout: Layout, library: RobotLibrary) -> dict:
+    """Expected outputs of every public case, by notebook, function and case label; and signatures.
+
+    ``kinegrade check`` uses them where ``solutions/`` is absent (a student's copy)."""
+    from .cases import CaseContext, generate_cases
+    from .oracle import LiveOracle, encode_expected
+    from .references import load_references
+    from .rubric import load_rubrics
+
+    exported = {}
+    for name, rubric in load_rubrics().items():
+        oracle = LiveOracle(load_references(layout, rubric), library)
+        expected, signatures = {}, {}
+        for function in rubric.functions:
+            cases = generate_cases(function.name, 0, np.random.default_rng(0), CaseContext(library), public_only=True)
+            outputs = oracle.expected(function, cases)
+            expected[function.name] = {c.label: encode_expected(v) for c, v in zip(cases, outputs)}
+            signatures[function.name] = oracle.signature(function.name)
+        exported[name] = {"expected": _rounded(expected, 12), "signatures": signatures}
+    return exported
 
 
 def write_release(files: dict[Path, str]) -> list[Path]:

@@ -1,11 +1,9 @@
-"""Stage 4b: expected outputs from the oracles, and a function's points from its judged cases.
+"""Stage 4b: a function's points from its judged cases (expected outputs come from ``oracle``).
 
-``expected_outputs`` calls the trusted references (or Pinocchio) in the grader's process;
 ``score_function`` is a pure function of (rubric, cases, expected, received).
 """
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
@@ -13,29 +11,10 @@ import numpy as np
 from .cases import Case
 from .compare import describe, judge
 from .harness import Missing, Opaque, Raised
-from .references import References
-from .robots import RobotLibrary, pin_fk
 from .results import CaseResult, FunctionResult
 from .rubric import FunctionRubric
 
-__all__ = ["expected_outputs", "score_function", "format_value", "Diagnoser"]
-
-
-def expected_outputs(rubric: FunctionRubric, cases: list[Case], refs: References,
-                     robots: RobotLibrary) -> list[Any]:
-    """The oracle's output for each case (:class:`Raised` where the reference raises)."""
-    outputs = []
-    for case in cases:
-        if rubric.oracle == "pinocchio":
-            tree, q = case.args
-            outputs.append(pin_fk(robots.model(tree["name"]), q))
-            continue
-        try:
-            args, kwargs = copy.deepcopy(case.args), copy.deepcopy(case.kwargs)
-            outputs.append(refs[rubric.name](*args, **kwargs))
-        except Exception as exc:  # the reference's own validation, e.g. ValueError for a zero axis
-            outputs.append(Raised(type(exc).__name__, str(exc), value_error=isinstance(exc, ValueError)))
-    return outputs
+__all__ = ["score_function", "format_value", "Diagnoser"]
 
 
 def format_value(value: Any) -> str:

@@ -55,3 +55,23 @@ def test_module_entry_point(layout):
     done = subprocess.run([sys.executable, "-m", "grader", "--version"], capture_output=True, text=True,
                           cwd=layout.root)
     assert done.returncode == 0 and done.stdout.startswith("kinegrade ")
+
+
+@pytest.mark.slow
+def test_check_works_in_a_students_copy_without_solutions(tmp_path, layout, capsys):
+    repo = tmp_path / "student-repo"  # what a GitHub Classroom repository holds: notebooks and data/
+    shutil.copytree(layout.data, repo / "data")
+    for path in (layout.examples / "ada_complete").glob("*.ipynb"):
+        shutil.copyfile(path, repo / path.name)
+    shutil.copyfile(layout.examples / "carla_buggy" / "02_quaternions.ipynb", repo / "02_quaternions.ipynb")
+    kit = tmp_path / "installed-kit"  # no solutions/, no assignments/
+    kit.mkdir()
+    summary = tmp_path / "summary.md"
+    notebooks = sorted(str(p) for p in repo.glob("*.ipynb"))
+    assert main(["--root", str(kit), "check", *notebooks, "--summary", str(summary)]) == 0
+    out = capsys.readouterr().out
+    assert "FAIL quat_mul" in out and "ok   forward_kinematics" in out
+    text = summary.read_text()
+    assert "| 02_quaternions | `quat_mul` | 0/2 ❌ | 0.00 / 10 |" in text and "282.00 / 300 points" in text
+    assert "| 03_forward_kinematics | `forward_kinematics` | 2/2 ✅ | 36.00 / 36 |" in text
+    assert "points on the public cases" in text

@@ -1,0 +1,104 @@
+"""Oracles: where expected outputs come from.
+
+``LiveOracle`` calls the trusted references from ``solutions/`` (or Pinocchio, where the rubric says
+``oracle = "pinocchio"``) in the grader's process. ``StoredOracle`` reads the expected outputs of the
+public cases that ``kinegrade release`` exports to ``assignments/data/public_expected.json``, so that
+``kinegrade check`` works in a student's copy, which has no ``solutions/``.
+"""
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from .cases import Case
+from .errors import SolutionError
+from .harness import Raised, encode_value
+from .references import References
+from .robots import RobotLibrary, pin_fk
+from .rubric import FunctionRubric
+
+__all__ = ["Oracle", "LiveOracle", "StoredOracle", "encode_expected", "decode_expected", "PUBLIC_EXPECTED"]
+
+PUBLIC_EXPECTED = "public_expected.json"
+
+
+class Oracle(Protocol):
+    def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]: ...
+
+    def signature(self, name: str) -> str: ...
+
+
+@dataclass(frozen=True)
+class LiveOracle:
+    refs: References
+    robots: RobotLibrary
+
+    def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]:
+        """The oracle's output for each case (:class:`Raised` where the reference raises)."""
+        outputs = []
+        for case in cases:
+            if rubric.oracle == "pinocchio":
+                tree, q = case.args
+                outputs.append(pin_fk(self.robots.model(tree["name"]), q))
+                continue
+            try:
+                outputs.append(self.refs[rubric.name](*copy.deepcopy(case.args), **copy.deepcopy(case.kwargs)))
+            except Exception as exc:  # the reference's own validation, e.g. ValueError for a zero axis
+                outputs.append(Raised(type(exc).__name__, str(exc), value_error=isinstance(exc, ValueError)))
+        return outputs
+
+    def signature(self, name: str) -> str:
+        return self.refs.signature(name)
+
+
+def encode_expected(value: Any) -> Any:
+    if isinstance(value, Raised):
+        return {"__raises__": value.ename, "value_error": value.value_error}
+    if isinstance(value, tuple):
+        return {"__tuple__": [encode_expected(v) for v in value]}
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    return encode_value(np.asarray(value) if isinstance(value, (np.ndarray, np.generic)) else value)
+
+
+def decode_expected(value: Any) -> Any:
+    if isinstance(value, dict) and "__raises__" in value:
+        return Raised(value["__raises__"], "", value_error=bool(value.get("value_error")))
+    if isinstance(value, dict) and "__tuple__" in value:
+        return tuple(decode_expected(v) for v in value["__tuple__"])
+    if isinstance(value, dict) and "__ndarray__" in value:
+        return np.array(value["__ndarray__"], dtype=float)
+    return value
+
+
+@dataclass(frozen=True)
+class StoredOracle:
+    """Public cases' expected outputs by function and case label, and the functions' signatures."""
+
+    table: dict[str, dict[str, Any]]
+    signatures: dict[str, str]
+
+    @classmethod
+    def load(cls, path: Path, notebook: str) -> "StoredOracle":
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))[notebook]
+        except (OSError, ValueError, KeyError) as exc:
+            raise SolutionError(f"no reference for {notebook}: neither solutions/{notebook}.ipynb nor the public "
+                                f"expectations in {path} are there ({exc}). Run `kinegrade release`.") from exc
+        return cls(data["expected"], data["signatures"])
+
+    def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]:
+        known = self.table.get(rubric.name, {})
+        missing = [c.label for c in cases if c.label not in known]
+        if missing:
+            raise SolutionError(f"{PUBLIC_EXPECTED} has no expected output for {rubric.name}: {missing}; "
+                                f"it is stale: run `kinegrade release`")
+        return [decode_expected(known[c.label]) for c in cases]
+
+    def signature(self, name: str) -> str:
+        return self.signatures.get(name, name)
