@@ -1,0 +1,77 @@
+"""The CI and cluster examples are valid and call the kit the way its command line expects."""
+from __future__ import annotations
+
+import re
+import shlex
+
+import pytest
+import yaml
+
+from grader.cli import _parser
+
+FILES = [".github/workflows/grade-class.yml", "assignments/.github/workflows/check.yml",
+         "examples/cluster/kubernetes-indexed-job.yaml", "examples/cluster/slurm-array.sbatch"]
+PLACEHOLDERS = [(r"\$\{\{\s*matrix\.shard\s*\}\}", "0"), (r"\$\{\{[^}]*\}\}", "placeholder"),
+                (r"\$\(JOB_COMPLETION_INDEX\)", "0"), (r"\$SLURM_ARRAY_TASK_ID", "0"),
+                (r"\$SLURM_CPUS_PER_TASK", "2"), (r"\$GITHUB_STEP_SUMMARY", "summary.md"), (r"\$jobid", "1")]
+
+
+def commands(text: str) -> list[list[str]]:
+    """Every `kinegrade ...` invocation in a file, with CI placeholders filled in."""
+    found = []
+    for line in text.splitlines():
+        match = re.search(r"(?:\.venv/bin/)?kinegrade (grade|merge|check|collect|export|report)\s[^`\n]*", line)
+        if match:  # prose mentions such as `kinegrade collect` have backticks and are skipped
+            command = match.group(0)
+            for pattern, value in PLACEHOLDERS:
+                command = re.sub(pattern, value, command)
+            if command.count('"') % 2:  # the closing quote of an enclosing --wrap "..."
+                command = command[: command.rindex('"')]
+            found.append(shlex.split(command)[1:])
+    return found
+
+
+@pytest.mark.parametrize("path", FILES)
+def test_every_kinegrade_command_parses(layout, path):
+    found = commands((layout.root / path).read_text())
+    assert found, f"{path} should run kinegrade"
+    for argv in found:
+        args = _parser().parse_args(argv)  # SystemExit (a failed test) on any unknown option
+        assert args.command in ("grade", "merge", "check")
+
+
+def test_github_matrix_shards_and_merge(layout):
+    workflow = yaml.safe_load((layout.root / ".github/workflows/grade-class.yml").read_text())
+    jobs = workflow["jobs"]
+    shards = jobs["grade"]["strategy"]["matrix"]["shard"]
+    assert shards == list(range(len(shards)))
+    text = (layout.root / ".github/workflows/grade-class.yml").read_text()
+    assert f"--shard ${{{{ matrix.shard }}}}/{len(shards)}" in text
+    assert jobs["merge"]["needs"] == "grade"
+    merge = next(s["run"] for s in jobs["merge"]["steps"] if "merge" in str(s.get("run", "")))
+    assert all(f"grades-{k}" in merge for k in shards)
+
+
+def test_student_workflow_writes_the_job_summary(layout):
+    workflow = yaml.safe_load((layout.root / "assignments/.github/workflows/check.yml").read_text())
+    assert "push" in workflow[True]  # YAML reads the key `on` as True
+    steps = workflow["jobs"]["check"]["steps"]
+    assert any("--summary \"$GITHUB_STEP_SUMMARY\"" in str(s.get("run", "")) for s in steps)
+
+
+def test_kubernetes_indexed_job(layout):
+    grade, merge = yaml.safe_load_all((layout.root / "examples/cluster/kubernetes-indexed-job.yaml").read_text())
+    assert grade["kind"] == merge["kind"] == "Job"
+    spec = grade["spec"]
+    assert spec["completionMode"] == "Indexed" and spec["completions"] == spec["parallelism"]
+    args = " ".join(spec["template"]["spec"]["containers"][0]["args"])
+    assert f"--shard auto/{spec['completions']}" in args and "$(JOB_COMPLETION_INDEX)" in args
+    merged = " ".join(merge["spec"]["template"]["spec"]["containers"][0]["args"])
+    assert all(f"shard-{k}" in merged for k in range(spec["completions"]))
+
+
+def test_slurm_array(layout):
+    text = (layout.root / "examples/cluster/slurm-array.sbatch").read_text()
+    low, high = map(int, re.search(r"#SBATCH --array=(\d+)-(\d+)", text).groups())
+    assert low == 0 and f"--shard auto/{high + 1}" in text
+    assert "--dependency=afterok" in text
