@@ -1,0 +1,83 @@
+"""Each resource limit of the rubric bites in the kernel: memory, CPU seconds, file size, open files,
+processes; and output beyond the caps is cut with a note."""
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import nbformat
+import pytest
+
+from grader.cases import Case
+from grader.execute import prepare_workspace, run_notebook
+from grader.grade import _chown_tree, _kernel_uid, kernel_rlimits
+from grader.rubric import Limits
+from grader.sandbox import KernelLaunch
+
+pytestmark = pytest.mark.slow
+
+PROBE = '''
+import os, subprocess
+
+def quat_norm(kind):
+    """1.0 when the action succeeded, 0.0 when a limit stopped it."""
+    try:
+        if kind == "memory":
+            block = bytearray(600 * 2**20)
+        elif kind == "file":
+            with open("big.bin", "wb") as f:
+                f.write(b"x" * (3 * 2**20))
+        elif kind == "files":
+            handles = [open(os.devnull) for _ in range(200)]
+        elif kind == "processes":
+            children = [subprocess.Popen(["sleep", "5"]) for _ in range(40)]
+            for child in children:
+                child.kill()
+        return 1.0
+    except (MemoryError, OSError):
+        return 0.0
+'''
+
+
+def run(tmp_path, layout, rubrics, sandbox, source, cases, **limits):
+    rubric = rubrics["02_quaternions"]
+    rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, **limits))
+    work, conn = tmp_path / "work", tmp_path / "conn"
+    conn.mkdir(parents=True)
+    (tmp_path / "student").mkdir()
+    prepare_workspace(tmp_path / "student", layout.data, work)
+    uid = _kernel_uid(sandbox)
+    if uid is not None:
+        _chown_tree(work, uid)
+        _chown_tree(conn, uid)
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(s) for s in source])
+    launch = KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid)
+    return run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
+
+
+def test_memory_file_size_open_files_and_processes(tmp_path, layout, rubrics, sandbox):
+    if os.geteuid() == 0 and sandbox.kind != "bubblewrap":
+        pytest.skip("as root without bubblewrap the process limit cannot apply (root is exempt)")
+    kinds = ["memory", "file", "files", "processes"]
+    cases = [Case("quat_norm", k, (k,)) for k in kinds]
+    limited = run(tmp_path / "a", layout, rubrics, sandbox, [PROBE], cases,
+                  memory_mb=1024, file_size_mb=1, open_files=100, processes=30)
+    assert limited.status == "ran"
+    assert dict(zip(kinds, map(float, limited.outputs["quat_norm"]))) == dict.fromkeys(kinds, 0.0)
+    roomy = run(tmp_path / "b", layout, rubrics, sandbox, [PROBE], cases,
+                memory_mb=4096, file_size_mb=16, open_files=1024, processes=256)
+    assert dict(zip(kinds, map(float, roomy.outputs["quat_norm"]))) == dict.fromkeys(kinds, 1.0)
+
+
+def test_cpu_seconds_end_the_kernel(tmp_path, layout, rubrics, sandbox):
+    burn = "import time\nstart = time.process_time()\nwhile True:\n    pass"
+    execution = run(tmp_path, layout, rubrics, sandbox, [burn], [Case("quat_norm", "x", ("memory",))],
+                    cpu_seconds=2)
+    assert execution.status == "crashed" and "kernel died" in execution.message
+
+
+def test_output_caps_per_cell_and_in_all(tmp_path, layout, rubrics, sandbox):
+    source = ["print('a' * 5000)", "for i in range(50):\n    print('b' * 1000)", "print('c' * 100)"]
+    execution = run(tmp_path, layout, rubrics, sandbox, source, [Case("quat_norm", "x", ("memory",))],
+                    output_bytes_per_cell=20_000, output_bytes=30_000)
+    assert execution.truncated and execution.status == "ran"
