@@ -6,7 +6,7 @@ OUT ?= grades
 JOBS ?= 2
 PYTEST_ARGS ?=
 
-.PHONY: install test release check grade report clean
+.PHONY: install test release check grade bench clean
 
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
@@ -26,6 +26,9 @@ check: install
 
 grade: install
 	$(PY) -m grader grade $(SUBMISSIONS) --out $(OUT) --jobs $(JOBS)
+
+bench: install
+	$(PY) benchmarks/bench.py
 
 clean:
 	rm -rf $(VENV) grades .pytest_cache .hypothesis *.egg-info

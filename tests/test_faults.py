@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+from helpers import without_timing
 
 pytestmark = pytest.mark.slow
 STUDENTS = ("ada_complete", "ben_untouched", "carla_buggy", "eve_loops")
@@ -20,15 +21,6 @@ def grade(submissions, out, layout, **popen):
     cmd = [sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", "2",
            "--timeout", "3", "--seed", "faults"]
     return subprocess.Popen(cmd, cwd=layout.root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
-
-
-def without_timing(text: str) -> dict:
-    data = json.loads(text)
-    data.pop("execution_time")
-    data["extra_data"]["kinegrade"].pop("execution_time")
-    for nb in data["extra_data"]["kinegrade"]["notebooks"]:
-        nb.pop("seconds")
-    return data
 
 
 def test_sigkill_mid_batch_then_rerun_equals_an_uninterrupted_run(tmp_path, layout):

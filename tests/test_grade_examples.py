@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from grader.cli import main
+from helpers import without_timing
 from grader.layout import NOTEBOOKS
 from grader.report import read_result
 
@@ -169,19 +170,9 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded, layout, c
     assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(graded), *ARGS, "--force"]) == 0
     old = json.loads(before[graded / "carla_buggy" / "result.json"])
     new = json.loads((graded / "carla_buggy" / "result.json").read_text())
-    assert _without_timing(old) == _without_timing(new)
+    assert without_timing(old) == without_timing(new)
     # regrading one student keeps the whole class in the gradebook
     assert (graded / "gradebook.csv").read_bytes() == before[graded / "gradebook.csv"]
-
-
-def _without_timing(data):
-    """result.json minus its two wall-clock fields, the only ones that differ between runs."""
-    data = json.loads(json.dumps(data))
-    data.pop("execution_time")
-    data["extra_data"]["kinegrade"].pop("execution_time")
-    for nb in data["extra_data"]["kinegrade"]["notebooks"]:
-        nb.pop("seconds")
-    return data
 
 
 def test_class_report(graded, capsys):

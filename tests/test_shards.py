@@ -9,6 +9,7 @@ import pytest
 
 from grader.batch import parse_shard, shard_of
 from grader.cli import main
+from helpers import without_timing
 from grader.errors import UsageError
 
 STUDENTS = ("ada_complete", "ben_untouched", "carla_buggy", "dan_invalid")
@@ -36,15 +37,6 @@ def test_parse_shard(text, env, expected):
 def test_parse_shard_errors(text, env):
     with pytest.raises(UsageError, match="--shard"):
         parse_shard(text, env)
-
-
-def without_timing(path):
-    data = json.loads(path.read_text())
-    data.pop("execution_time")
-    data["extra_data"]["kinegrade"].pop("execution_time")
-    for nb in data["extra_data"]["kinegrade"]["notebooks"]:
-        nb.pop("seconds")
-    return data
 
 
 @pytest.fixture(scope="module")
