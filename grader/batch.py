@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import concurrent.futures as futures
 import hashlib
-import json
 import multiprocessing
 import sys
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import ast
 import json
-import re
 from pathlib import Path
 
 import nbformat
@@ -161,7 +160,3 @@ def stale_files(files: dict[Path, str]) -> list[Path]:
     """Generated files that are missing or differ from what ``build_release`` makes."""
     return [p for p, text in files.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
 
-
-def solution_regions(source: str) -> int:
-    """How many solution regions a cell holds (for checks that every graded cell has one)."""
-    return len(re.findall(rf"^\s*{re.escape(BEGIN)}\s*$", source, flags=re.M))

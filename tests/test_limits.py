@@ -11,7 +11,6 @@ import pytest
 from grader.cases import Case
 from grader.execute import prepare_workspace, run_notebook
 from grader.grade import _chown_tree, _kernel_uid, kernel_rlimits
-from grader.rubric import Limits
 from grader.sandbox import KernelLaunch
 
 pytestmark = pytest.mark.slow

@@ -2,7 +2,6 @@
 does not change results."""
 from __future__ import annotations
 
-import json
 import shutil
 
 import pytest
