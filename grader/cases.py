@@ -17,12 +17,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .geometry import axis_angle_to_matrix as _axis_angle
-from .geometry import elementary as _elementary
-from .geometry import euler_to_matrix as _euler
-from .geometry import quat_to_matrix as _quat_matrix
-from .geometry import random_rotation as _rotation
-from .geometry import random_unit as _unit
+from . import geometry as geo
 from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, RobotLibrary, random_configuration
 
 __all__ = ["Case", "CaseContext", "generate_cases", "case_seed", "EULER_ORDERS", "GENERATORS"]
@@ -105,17 +100,17 @@ def _shear_matrix(rng, n, ctx) -> Iterator[Row]:
 
 
 def _is_rotation_matrix(rng, n, ctx) -> Iterator[Row]:
-    yield "a rotation", (_euler([0.3, 1.2, 0.0], "XYZ"),), {}, True, ()
+    yield "a rotation", (geo.euler_to_matrix([0.3, 1.2, 0.0], "XYZ"),), {}, True, ()
     yield "a reflection", (np.diag([1.0, 1.0, -1.0]),), {}, True, ()
     yield "identity", (np.eye(3),), {}, False, ()
     yield "scaled by 2", (2.0 * np.eye(3),), {}, False, ()
-    yield "rotation with a mirrored column", (_rotation(rng) @ np.diag([1.0, -1.0, 1.0]),), {}, False, ("reflection",)
-    yield "rotation off by 1e-9", (_rotation(rng) + 1e-9,), {}, False, ("tolerance",)
-    yield "rotation off by 1e-3", (_rotation(rng) + 1e-3,), {}, False, ("tolerance",)
-    yield "off by 1e-3 with tol=1e-2", (_rotation(rng) + 1e-3,), {"tol": 1e-2}, False, ("tolerance",)
+    yield "rotation with a mirrored column", (geo.random_rotation(rng) @ np.diag([1.0, -1.0, 1.0]),), {}, False, ("reflection",)
+    yield "rotation off by 1e-9", (geo.random_rotation(rng) + 1e-9,), {}, False, ("tolerance",)
+    yield "rotation off by 1e-3", (geo.random_rotation(rng) + 1e-3,), {}, False, ("tolerance",)
+    yield "off by 1e-3 with tol=1e-2", (geo.random_rotation(rng) + 1e-3,), {"tol": 1e-2}, False, ("tolerance",)
     yield "a shear", (np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, False, ()
     for i in range(n // 2):
-        yield f"random rotation {i}", (_rotation(rng),), {}, False, ("random",)
+        yield f"random rotation {i}", (geo.random_rotation(rng),), {}, False, ("random",)
         yield f"random matrix {i}", (rng.normal(size=(3, 3)),), {}, False, ("random",)
 
 
@@ -142,13 +137,13 @@ def _gimbal_angles(order: str, rng) -> np.ndarray:
 
 
 def _matrix_to_euler(rng, n, ctx) -> Iterator[Row]:
-    yield "lecture example ZYX", (_euler(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), {}, True, ()
-    yield "gimbal lock ZYX (pitch 90°)", (_euler([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), {}, True, ("gimbal",)
+    yield "lecture example ZYX", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), {}, True, ()
+    yield "gimbal lock ZYX (pitch 90°)", (geo.euler_to_matrix([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), {}, True, ("gimbal",)
     for order in ALL_ORDERS:
         kind = "intrinsic" if order.isupper() else "extrinsic"
-        yield f"{kind} {order}", (_rotation(rng), order), {}, False, (kind,)
+        yield f"{kind} {order}", (geo.random_rotation(rng), order), {}, False, (kind,)
     for order in ("ZYX", "XYZ", "zyx", "ZXZ", "zyz", "YXY"):
-        R = _snapped(_euler(_gimbal_angles(order, rng), order))
+        R = _snapped(geo.euler_to_matrix(_gimbal_angles(order, rng), order))
         yield f"gimbal lock {order}", (R, order), {}, False, ("gimbal",)
     yield "identity XYZ", (np.eye(3), "XYZ"), {}, False, ("identity",)
 
@@ -163,58 +158,58 @@ def _skew(rng, n, ctx) -> Iterator[Row]:
 def _axis_angle_to_matrix(rng, n, ctx) -> Iterator[Row]:
     yield "z axis, 0.7", (np.array([0.0, 0.0, 1.0]), 0.7), {}, True, ()
     yield "non-unit z axis", (np.array([0.0, 0.0, 2.0]), 0.7), {}, True, ("nonunit",)
-    yield "angle 0", (_unit(rng), 0.0), {}, False, ("zero",)
-    yield "angle pi", (_unit(rng), np.pi), {}, False, ("pi",)
-    yield "negative angle", (_unit(rng), -1.1), {}, False, ("negative",)
+    yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
+    yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
+    yield "negative angle", (geo.random_unit(rng), -1.1), {}, False, ("negative",)
     yield "zero axis raises ValueError", (np.zeros(3), 0.5), {}, False, ("raises",)
     for i in range(n):
-        axis = _unit(rng) * rng.uniform(0.2, 5.0)
+        axis = geo.random_unit(rng) * rng.uniform(0.2, 5.0)
         yield f"random {i}", (axis, _angle(rng)), {}, False, ("random", "nonunit")
 
 
 def _rotation_inputs(rng, n) -> Iterator[Row]:
     """Rotation matrices covering the hard spots of matrix -> axis-angle / rotvec / quaternion."""
     yield "identity", (np.eye(3),), {}, False, ("identity",)
-    yield "small angle 1e-8", (_axis_angle(_unit(rng), 1e-8),), {}, False, ("small",)
-    for axis in (np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.array([1.0, 1.0, 0.0]), _unit(rng)):
-        yield f"angle pi about {np.round(axis, 3).tolist()}", (_axis_angle(axis, np.pi),), {}, False, ("pi",)
+    yield "small angle 1e-8", (geo.axis_angle_to_matrix(geo.random_unit(rng), 1e-8),), {}, False, ("small",)
+    for axis in (np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.array([1.0, 1.0, 0.0]), geo.random_unit(rng)):
+        yield f"angle pi about {np.round(axis, 3).tolist()}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
     for i in range(2):
-        yield f"angle pi - 1e-6 #{i}", (_axis_angle(_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
+        yield f"angle pi - 1e-6 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
     for i in range(n):
-        yield f"random {i}", (_rotation(rng),), {}, False, ("random",)
+        yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
 
 def _matrix_to_axis_angle(rng, n, ctx) -> Iterator[Row]:
-    yield "lecture example Rz(72°)Ry(45°)Rx(60°)", (_euler(np.radians([72.0, 45.0, 60.0]), "ZYX"),), {}, True, ()
-    yield "angle pi about [1, 1, 0]", (_axis_angle([1.0, 1.0, 0.0], np.pi),), {}, True, ("pi",)
+    yield "lecture example Rz(72°)Ry(45°)Rx(60°)", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"),), {}, True, ()
+    yield "angle pi about [1, 1, 0]", (geo.axis_angle_to_matrix([1.0, 1.0, 0.0], np.pi),), {}, True, ("pi",)
     yield from _rotation_inputs(rng, n)
 
 
 def _rotvec_to_matrix(rng, n, ctx) -> Iterator[Row]:
     yield "0.7 about z", (np.array([0.0, 0.0, 0.7]),), {}, True, ()
     yield "zero", (np.zeros(3),), {}, False, ("zero",)
-    yield "norm pi", (np.pi * _unit(rng),), {}, False, ("pi",)
-    yield "norm 1e-9", (1e-9 * _unit(rng),), {}, False, ("small",)
+    yield "norm pi", (np.pi * geo.random_unit(rng),), {}, False, ("pi",)
+    yield "norm 1e-9", (1e-9 * geo.random_unit(rng),), {}, False, ("small",)
     for i in range(n):
-        yield f"random {i}", (_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
+        yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
 
 
 def _matrix_to_rotvec(rng, n, ctx) -> Iterator[Row]:
-    yield "0.7 about z", (_elementary("z", 0.7),), {}, True, ()
+    yield "0.7 about z", (geo.elementary("z", 0.7),), {}, True, ()
     yield from _rotation_inputs(rng, n)
 
 
 def _matrix_to_sixd(rng, n, ctx) -> Iterator[Row]:
-    yield "XYZ (0.4, -1.1, 2.0)", (_euler([0.4, -1.1, 2.0], "XYZ"),), {}, True, ()
+    yield "XYZ (0.4, -1.1, 2.0)", (geo.euler_to_matrix([0.4, -1.1, 2.0], "XYZ"),), {}, True, ()
     yield "identity", (np.eye(3),), {}, False, ("identity",)
     for i in range(n):
-        yield f"random {i}", (_rotation(rng),), {}, False, ("random",)
+        yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
 
 def _sixd_to_matrix(rng, n, ctx) -> Iterator[Row]:
     yield "[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), {}, True, ("nonunit",)
     for i in range(3):
-        R = _rotation(rng)
+        R = geo.random_rotation(rng)
         yield f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), {}, False, ("orthonormal",)
     for i in range(n):
         yield f"random 6-vector {i}", (rng.normal(size=6) * rng.uniform(0.2, 4.0),), {}, False, ("random", "nonunit")
@@ -223,8 +218,8 @@ def _sixd_to_matrix(rng, n, ctx) -> Iterator[Row]:
 def _decompose_linear(rng, n, ctx) -> Iterator[Row]:
     yield "shear hxy=0.8", (np.array([[1.0, 0.0, 0.0], [0.8, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, True, ()
     yield "diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), {}, True, ("negative_det",)
-    yield "a rotation", (_rotation(rng),), {}, False, ()
-    yield "a reflection", (_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), {}, False, ("negative_det",)
+    yield "a rotation", (geo.random_rotation(rng),), {}, False, ()
+    yield "a reflection", (geo.random_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), {}, False, ("negative_det",)
     for i in range(n):
         M = rng.normal(size=(3, 3))
         tags = ("random", "negative_det") if np.linalg.det(M) < 0 else ("random",)
@@ -260,20 +255,20 @@ def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = 
         if zero_raises:
             yield "zero raises ValueError", (np.zeros(4),), {}, False, ("raises",)
         for i in range(n):
-            q = _unit(rng, 4) if unit else _nonunit_quat(rng)
+            q = geo.random_unit(rng, 4) if unit else _nonunit_quat(rng)
             yield f"random {i}", (q,), {}, False, ("random",) if unit else ("random", "nonunit")
     return generate
 
 
 def _quat_from_axis_angle(rng, n, ctx) -> Iterator[Row]:
     yield "90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), {}, True, ()
-    yield "angle 0", (_unit(rng), 0.0), {}, False, ("zero",)
-    yield "angle pi", (_unit(rng), np.pi), {}, False, ("pi",)
-    yield "angle 2 pi", (_unit(rng), 2 * np.pi), {}, False, ("wrap",)
-    yield "negative angle", (_unit(rng), -0.9), {}, False, ("negative",)
+    yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
+    yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
+    yield "angle 2 pi", (geo.random_unit(rng), 2 * np.pi), {}, False, ("wrap",)
+    yield "negative angle", (geo.random_unit(rng), -0.9), {}, False, ("negative",)
     yield "zero axis raises ValueError", (np.zeros(3), 0.5), {}, False, ("raises",)
     for i in range(n):
-        yield f"random {i}", (_unit(rng) * rng.uniform(0.2, 5.0), _angle(rng)), {}, False, ("random", "nonunit")
+        yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.2, 5.0), _angle(rng)), {}, False, ("random", "nonunit")
 
 
 def _unit_quats(rng, n) -> Iterator[Row]:
@@ -281,7 +276,7 @@ def _unit_quats(rng, n) -> Iterator[Row]:
     yield "180° about x", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
     yield "180° about (0.6, 0.8, 0)", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
     for i in range(n):
-        q = _unit(rng, 4)
+        q = geo.random_unit(rng, 4)
         yield f"random {i}", (q if i % 2 else -q,), {}, False, ("random",) if i % 2 else ("random", "negative_w")
 
 
@@ -295,9 +290,9 @@ def _quat_rotate(rng, n, ctx) -> Iterator[Row]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield "90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), {}, True, ()
     yield "identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), {}, False, ("identity",)
-    yield "zero vector", (_unit(rng, 4), np.zeros(3)), {}, False, ("zero",)
+    yield "zero vector", (geo.random_unit(rng, 4), np.zeros(3)), {}, False, ("zero",)
     for i in range(n):
-        yield f"random {i}", (_unit(rng, 4), rng.normal(size=3)), {}, False, ("random",)
+        yield f"random {i}", (geo.random_unit(rng, 4), rng.normal(size=3)), {}, False, ("random",)
 
 
 def _quat_to_matrix(rng, n, ctx) -> Iterator[Row]:
@@ -306,14 +301,14 @@ def _quat_to_matrix(rng, n, ctx) -> Iterator[Row]:
 
 
 def _matrix_to_quat(rng, n, ctx) -> Iterator[Row]:
-    yield "180° about (0.6, 0.8, 0): trace -1", (_quat_matrix(np.array([0.0, 0.6, 0.8, 0.0])),), {}, True, ("pi",)
+    yield "180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),), {}, True, ("pi",)
     for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
-        yield f"180° about {'xyz'[i]}", (_axis_angle(axis, np.pi),), {}, False, ("pi",)
+        yield f"180° about {'xyz'[i]}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
     for i in range(3):
-        yield f"trace near -1 #{i}", (_axis_angle(_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
+        yield f"trace near -1 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
     yield "identity", (np.eye(3),), {}, False, ("identity",)
     for i in range(n):
-        yield f"random {i}", (_rotation(rng),), {}, False, ("random",)
+        yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
 
 def _quat_slerp(rng, n, ctx) -> Iterator[Row]:
@@ -321,15 +316,15 @@ def _quat_slerp(rng, n, ctx) -> Iterator[Row]:
     z1 = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])
     yield "about z, t = 0.5", (z0, z1, 0.5), {}, True, ()
     yield "about z, -q1 (shorter arc)", (z0, -z1, 0.5), {}, True, ("flip",)
-    q = _unit(rng, 4)
+    q = geo.random_unit(rng, 4)
     yield "equal inputs", (q, q.copy(), 0.3), {}, False, ("equal",)
     yield "nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), {}, False, ("equal",)
     yield "antipodal (q, -q)", (q, -q, 0.4), {}, False, ("flip", "antipodal")
     yield "nearly antipodal", (q, -_unit_near(q, 1e-6, rng), 0.6), {}, False, ("flip", "antipodal")
-    yield "t = 0", (_unit(rng, 4), _unit(rng, 4), 0.0), {}, False, ("ends",)
-    yield "t = 1", (_unit(rng, 4), _unit(rng, 4), 1.0), {}, False, ("ends",)
+    yield "t = 0", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 0.0), {}, False, ("ends",)
+    yield "t = 1", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 1.0), {}, False, ("ends",)
     for i in range(n):
-        q0, q1 = _unit(rng, 4), _unit(rng, 4)
+        q0, q1 = geo.random_unit(rng, 4), geo.random_unit(rng, 4)
         tags = ("random", "flip") if q0 @ q1 < 0 else ("random",)
         yield f"random {i}", (q0, q1, float(rng.uniform(0, 1))), {}, False, tags
 
@@ -340,11 +335,11 @@ def _unit_near(q: np.ndarray, eps: float, rng) -> np.ndarray:
 
 
 def _transform_inputs(rng) -> tuple[np.ndarray, np.ndarray]:
-    return _rotation(rng), rng.uniform(-2.0, 2.0, size=3)
+    return geo.random_rotation(rng), rng.uniform(-2.0, 2.0, size=3)
 
 
 def _make_transform(rng, n, ctx) -> Iterator[Row]:
-    yield "Rz(0.5), t = [1, 2, 3]", (_elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), {}, True, ()
+    yield "Rz(0.5), t = [1, 2, 3]", (geo.elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), {}, True, ()
     for i in range(n):
         yield f"random {i}", _transform_inputs(rng), {}, False, ("random",)
 
@@ -356,7 +351,7 @@ def _homogeneous(R, t) -> np.ndarray:
 
 
 def _invert_transform(rng, n, ctx) -> Iterator[Row]:
-    yield "Rz(0.5), t = [1, 2, 3]", (_homogeneous(_elementary("z", 0.5), [1.0, 2.0, 3.0]),), {}, True, ()
+    yield "Rz(0.5), t = [1, 2, 3]", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]),), {}, True, ()
     yield "pure translation", (_homogeneous(np.eye(3), rng.normal(size=3)),), {}, False, ("translation",)
     for i in range(n):
         yield f"random {i}", (_homogeneous(*_transform_inputs(rng)),), {}, False, ("random",)
@@ -364,7 +359,7 @@ def _invert_transform(rng, n, ctx) -> Iterator[Row]:
 
 def _transform_points(rng, n, ctx) -> Iterator[Row]:
     points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    yield "two points", (_homogeneous(_elementary("z", 0.5), [1.0, 2.0, 3.0]), points), {}, True, ("batch",)
+    yield "two points", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]), points), {}, True, ("batch",)
     yield "one point as (1, 3)", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))), {}, False, ("batch",)
     for i in range(n):
         size = int(rng.integers(2, 40))
@@ -384,13 +379,13 @@ def _frame_points(public_args: tuple) -> Generator:
 
 def _fk_chain(rng, n, ctx) -> Iterator[Row]:
     offsets = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]])
-    rots = np.array([_elementary("z", np.pi / 2), _elementary("z", -np.pi / 2), np.eye(3)])
+    rots = np.array([geo.elementary("z", np.pi / 2), geo.elementary("z", -np.pi / 2), np.eye(3)])
     yield "planar L-shape", (offsets, rots), {}, True, ()
-    yield "one link", (rng.normal(size=(1, 3)), np.array([_rotation(rng)])), {}, False, ("single",)
+    yield "one link", (rng.normal(size=(1, 3)), np.array([geo.random_rotation(rng)])), {}, False, ("single",)
     yield "straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), {}, False, ("identity",)
     for i in range(n):
         links = int(rng.integers(2, 8))
-        rotations = np.array([_rotation(rng) for _ in range(links)])
+        rotations = np.array([geo.random_rotation(rng) for _ in range(links)])
         yield f"random chain of {links}", (rng.normal(size=(links, 3)), rotations), {}, False, ("random",)
 
 
@@ -429,9 +424,9 @@ GENERATORS: dict[str, Generator] = {
     "quat_slerp": _quat_slerp,
     "make_transform": _make_transform, "invert_transform": _invert_transform,
     "transform_points": _transform_points,
-    "local_to_global": _frame_points((_elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
+    "local_to_global": _frame_points((geo.elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
                                       np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]))),
-    "global_to_local": _frame_points((_elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
+    "global_to_local": _frame_points((geo.elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
                                       np.array([[1.0, 1.0, 0.0], [2.0, 3.0, 0.0]]))),
     "fk_chain": _fk_chain, "forward_kinematics": _forward_kinematics,
 }

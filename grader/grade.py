@@ -10,7 +10,7 @@ import os
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -88,7 +88,6 @@ class GradingContext:
         if self._rubrics is None:
             rubrics = load_rubrics(self.rubrics_dir)
             if self.cell_timeout is not None:
-                from dataclasses import replace
                 rubrics = {k: replace(r, cell_timeout=self.cell_timeout) for k, r in rubrics.items()}
             self._rubrics = rubrics
         return self._rubrics
