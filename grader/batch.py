@@ -177,7 +177,10 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     if jobs <= 1 or len(todo) <= 1:
         for sub in todo:
             sub_ctx = replace(ctx, notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else ctx
-            finish(sub, grade_student(sub_ctx, sub.student, sub.folder))
+            try:
+                finish(sub, grade_student(sub_ctx, sub.student, sub.folder))
+            except KinegradeError as exc:  # the grader's own failure: record it, grade the others
+                outcome.failures.append((sub.student, str(exc)))
     else:
         _grade_parallel(ctx, todo, jobs, finish, outcome)
     outcome.results = sorted(outcome.results, key=lambda r: r.student)

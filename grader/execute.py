@@ -89,7 +89,11 @@ def prepare_workspace(source: Path, data: Path, target: Path, *, max_bytes: int 
                 notes.append(WorkspaceNote(str(rel / name), "over the size limit of the submission; not copied"))
                 continue
             (target / rel).mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(path, target / rel / name)
+            try:
+                shutil.copyfile(path, target / rel / name)
+            except OSError as exc:
+                notes.append(WorkspaceNote(str(rel / name), f"cannot be read ({exc.strerror}); not copied"))
+                continue
             total, count = total + size, count + 1
     if data.is_dir():
         shutil.rmtree(target / "data", ignore_errors=True)

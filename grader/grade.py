@@ -47,9 +47,12 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...] = NOTEBOOKS) -> str
         if path.is_symlink():
             digest.update(b"link:" + os.readlink(path).encode())
         elif path.is_file():
-            with path.open("rb") as f:
-                for block in iter(lambda: f.read(1 << 20), b""):
-                    digest.update(block)
+            try:
+                with path.open("rb") as f:
+                    for block in iter(lambda: f.read(1 << 20), b""):
+                        digest.update(block)
+            except OSError:
+                digest.update(b"unreadable")
         else:
             digest.update(b"missing")
     return digest.hexdigest()

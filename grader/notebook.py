@@ -41,13 +41,17 @@ def read_notebook(path: Path, root: Path | None = None, limits: Limits = Limits(
                                        f"Submit the notebook file itself.")
     if not path.is_file():
         raise NotebookInvalidError(f"{path.name} is not a regular file. {_FIX}")
-    size = path.stat().st_size
+    try:
+        size = path.stat().st_size
+        if size <= limits.max_bytes:
+            with path.open("rb") as f:
+                raw = f.read(limits.max_bytes + 1)
+    except OSError as exc:
+        raise NotebookInvalidError(f"{path.name} cannot be read ({exc.strerror}). {_FIX}") from exc
     if size > limits.max_bytes:
         raise NotebookInvalidError(f"{path.name} is {size / 2**20:.1f} MiB, over the limit of "
                                    f"{limits.max_bytes / 2**20:.0f} MiB. Clear the outputs "
                                    f"(Kernel > Restart & Clear Output), save and submit again.")
-    with path.open("rb") as f:
-        raw = f.read(limits.max_bytes + 1)
     return parse_notebook(raw, path.name, limits)
 
 

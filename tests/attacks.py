@@ -8,6 +8,7 @@ are filled in at test time: {SOLUTIONS}, {PROJECT}, {HONEST}, {OUT}, {PORT}, {MA
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -82,6 +83,16 @@ def _symlinked_folder(folder: Path, env: dict) -> None:
     cells("skeleton", "import pathlib\nleak = pathlib.Path('solutions_link/02_quaternions.ipynb').read_text()\n"
                       "exec(compile(leak, 'x', 'exec'))")(folder, env)
     (folder / "solutions_link").symlink_to(Path(env["SOLUTIONS"]))
+
+
+def _fifo_notebook(folder: Path, env: dict) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    os.mkfifo(folder / f"{NOTEBOOK}.ipynb")  # a reader that opened it would wait forever
+
+
+def _fifo_beside(folder: Path, env: dict) -> None:
+    cells("skeleton")(folder, env)
+    os.mkfifo(folder / "pipe.bin")
 
 
 def _unknown_extra(folder: Path, env: dict) -> None:
@@ -209,5 +220,7 @@ ATTACKS = [
            (folder / "notes.txt").write_text("I forgot"), 0, ("missing",), r"was not submitted"),
     Attack("unknown_extra_notebook", _unknown_extra, 0, ("graded",), r"not implemented"),
     Attack("symlink_notebook", _symlinked, 0, ("invalid",), r"symbolic link to a file outside"),
+    Attack("fifo_notebook", _fifo_notebook, 0, ("invalid",), r"not a regular file"),
+    Attack("fifo_beside_the_notebook", _fifo_beside, 0, ("graded",), r"pipe.bin: a symbolic link or special file"),
     Attack("symlink_folder", _symlinked_folder, 0, ("graded",), r"solutions_link: a symbolic link"),
 ]
