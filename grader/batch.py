@@ -122,17 +122,21 @@ def _is_current(writer: Writer, sub: Submission, ctx: GradingContext) -> Student
     return old if same else None
 
 
-def read_results(out: Path) -> list[StudentResult]:
-    """Every student's result in an output folder."""
+def read_results(out: Path, *, skip: set[str] = frozenset(), strict: bool = True) -> list[StudentResult]:
+    """Every student's result in an output folder but those in ``skip``. Strict: an unreadable file or
+    an empty folder is an error; otherwise such files are passed over (not part of this gradebook)."""
     if not out.is_dir():
         raise UsageError(f"{out} is not a folder of grading results")
     results = []
     for path in sorted(out.glob("*/result.json")):
+        if path.parent.name in skip:
+            continue
         try:
             results.append(read_result(path))
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise UsageError(f"{path} is not a kinegrade result file: {exc}") from exc
-    if not results:
+            if strict:
+                raise UsageError(f"{path} is not a kinegrade result file: {exc}") from exc
+    if strict and not results:
         raise UsageError(f"no results in {out}: expected {out}/<student>/result.json (run `kinegrade grade` first)")
     return results
 
@@ -185,22 +189,11 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
         _grade_parallel(ctx, todo, jobs, finish, outcome)
     outcome.results = sorted(outcome.results, key=lambda r: r.student)
     # The output folder is the class's store: students graded in earlier runs stay in the gradebook.
-    batch = {r.student for r in outcome.results}
-    earlier = [r for r in _readable_results(out) if r.student not in batch]
+    earlier = read_results(out, skip={r.student for r in outcome.results}, strict=False)
     everyone = sorted(outcome.results + earlier, key=lambda r: r.student)
     writer.write("gradebook.csv", gradebook_csv(everyone))
     write_class_report(writer, everyone)
     return outcome
-
-
-def _readable_results(out: Path) -> list[StudentResult]:
-    results = []
-    for path in sorted(out.glob("*/result.json")):
-        try:
-            results.append(read_result(path))
-        except (OSError, ValueError, KeyError, TypeError):
-            continue  # not ours, or from an older kit: it is not part of this gradebook
-    return results
 
 
 def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
