@@ -48,14 +48,14 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
 
 
 def _histogram_png(scores: list[float], title: str) -> str:
-    from .pictures import _png  # the same deterministic PNG writer as feedback pictures
+    from .pictures import figure_png
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(4.5, 2.6))
     ax.hist(scores, bins=np.linspace(0, 100, 11), color="tab:blue", edgecolor="white")
     ax.set(title=title, xlabel="score", ylabel="students", xlim=(0, 100))
     fig.tight_layout()
-    return _png(fig)
+    return figure_png(fig)
 
 
 def class_report_markdown(summary: ClassSummary) -> str:

@@ -32,7 +32,7 @@ from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubric
 from .sandbox import KernelLaunch, Sandbox
 from .score import score_function
 
-__all__ = ["GradingContext", "grade_student", "submission_hash", "grader_fingerprint", "DEFAULT_SEED"]
+__all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash", "grader_fingerprint", "DEFAULT_SEED"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
@@ -167,6 +167,20 @@ def _chown_tree(root: Path, uid: int) -> None:
             os.lchown(os.path.join(folder, name), uid, uid)
 
 
+def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,
+                   root: Path) -> tuple[KernelLaunch, list[str]]:
+    """The folders of one kernel under ``root``: a private copy of ``submission`` with the course ``data``
+    and a connection folder, owned by the kernel's uid; returns the launch and notes on what was left out."""
+    work, conn = root / "work", root / "conn"
+    conn.mkdir(parents=True)
+    notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
+    uid = _kernel_uid(sandbox)
+    if uid is not None:
+        _chown_tree(work, uid)
+        _chown_tree(conn, uid)
+    return KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid), notes
+
+
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """Grade one notebook of one student; never raises for anything the student did."""
     rubric = ctx.rubrics[notebook]
@@ -182,14 +196,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     cases = ctx.cases(student, rubric)
     tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
     try:
-        work, conn = tmp / "work", tmp / "conn"
-        conn.mkdir()
-        notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(folder, ctx.layout.data, work)]
-        uid = _kernel_uid(ctx.sandbox)
-        if uid is not None:
-            _chown_tree(work, uid)
-            _chown_tree(conn, uid)
-        launch = KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid)
+        launch, notes = prepare_kernel(ctx.sandbox, rubric, folder, ctx.layout.data, tmp)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -15,12 +15,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 
-__all__ = ["frames_png", "skeleton_png"]
+__all__ = ["frames_png", "skeleton_png", "figure_png"]
 
 _COLORS = ("tab:red", "tab:green", "tab:blue")
 
 
-def _png(fig) -> str:
+def figure_png(fig) -> str:
+    """A figure as deterministic base64 PNG text (no software version in the metadata); closes it."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=72, metadata={"Software": None})
     plt.close(fig)
@@ -38,7 +39,7 @@ def frames_png(expected: np.ndarray, received: np.ndarray, title: str) -> str:
     ax.set(xlim=(-1, 1), ylim=(-1, 1), zlim=(-1, 1), xlabel="x", ylabel="y", zlabel="z")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=6, loc="upper left", ncols=2)
-    return _png(fig)
+    return figure_png(fig)
 
 
 def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray, title: str) -> str:
@@ -56,4 +57,4 @@ def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray,
            zlim=(center[2] - radius, center[2] + radius), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
-    return _png(fig)
+    return figure_png(fig)

@@ -5,7 +5,7 @@
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 
 __all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "NOTEBOOK_STATUSES"]
 
@@ -69,7 +69,7 @@ class StudentResult:
     submission_hash: str
     grader_version: str
     execution_time: float = 0.0
-    extra_notes: tuple[str, ...] = field(default=())
+    extra_notes: tuple[str, ...] = ()
 
     @property
     def score(self) -> float:

@@ -4,7 +4,7 @@
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -39,11 +39,8 @@ def _format_inputs(case: Case) -> str:
     return ",\n".join(parts)
 
 
-class Diagnoser:
-    """Interface of the misconception detector: (case, expected, received) -> (name, hint) or None."""
-
-    def __call__(self, rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str] | None:
-        return None
+#: The misconception detector's shape: (rubric, case, expected, received) -> (name, hint) or None.
+Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 
 def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],

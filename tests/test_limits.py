@@ -9,9 +9,8 @@ import nbformat
 import pytest
 
 from grader.cases import Case
-from grader.execute import prepare_workspace, run_notebook
-from grader.grade import _chown_tree, _kernel_uid, kernel_rlimits
-from grader.sandbox import KernelLaunch
+from grader.execute import run_notebook
+from grader.grade import prepare_kernel
 
 pytestmark = pytest.mark.slow
 
@@ -41,16 +40,9 @@ def quat_norm(kind):
 def run(tmp_path, layout, rubrics, sandbox, source, cases, **limits):
     rubric = rubrics["02_quaternions"]
     rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, **limits))
-    work, conn = tmp_path / "work", tmp_path / "conn"
-    conn.mkdir(parents=True)
-    (tmp_path / "student").mkdir()
-    prepare_workspace(tmp_path / "student", layout.data, work)
-    uid = _kernel_uid(sandbox)
-    if uid is not None:
-        _chown_tree(work, uid)
-        _chown_tree(conn, uid)
+    (tmp_path / "student").mkdir(parents=True)
+    launch, _ = prepare_kernel(sandbox, rubric, tmp_path / "student", layout.data, tmp_path / "run")
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(s) for s in source])
-    launch = KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid)
     return run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
 
 

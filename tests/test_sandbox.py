@@ -10,9 +10,9 @@ import nbformat
 import pytest
 
 from grader.cases import Case
-from grader.execute import prepare_workspace, run_notebook
-from grader.grade import kernel_rlimits
-from grader.sandbox import KernelLaunch, Sandbox
+from grader.execute import run_notebook
+from grader.grade import prepare_kernel
+from grader.sandbox import Sandbox
 
 pytestmark = pytest.mark.slow
 
@@ -88,20 +88,12 @@ def probe(tmp_path, layout, rubrics, sandbox, probes):
     student = tmp_path / "submissions" / "mallory"
     student.mkdir(parents=True)
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(PROBE)])
-    run_dir = tmp_path / "run"
-    work, conn = run_dir / "work", run_dir / "conn"
-    conn.mkdir(parents=True)
-    prepare_workspace(student, layout.data, work)
-    uid = 60000 + os.getpid() % 5000 if sandbox.kind == "bubblewrap" and os.geteuid() == 0 else None
-    if uid is not None:
-        for path in [work, conn, *work.rglob("*")]:
-            os.chown(path, uid, uid)
     rubric = rubrics["02_quaternions"]
+    launch, _ = prepare_kernel(sandbox, rubric, student, layout.data, tmp_path / "run")
     cases = [Case("quat_norm", label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
-    execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox,
-                             KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid))
+    execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
     assert execution.status == "ran", execution.message
-    return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, work
+    return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, launch.workdir
 
 
 def targets(tmp_path, layout, port):
