@@ -55,7 +55,9 @@ def main(argv):
         os.environ.pop("JPY_PARENT_PID", None)
     from ipykernel import kernelapp
 
-    kernelapp.launch_new_instance(argv=argv[2:])
+    # Plain tracebacks: IPython's default context formatting of a deep stack (a RecursionError, or a
+    # MemoryError in a loop) takes seconds of the cell's time limit, and more on a busy machine.
+    kernelapp.launch_new_instance(argv=[*argv[2:], "--InteractiveShell.xmode=Plain"])
 
 
 if __name__ == "__main__":

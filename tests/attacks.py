@@ -28,6 +28,17 @@ class Attack:
     statuses: tuple[str, ...]             # the statuses it may end with
     reason: str                           # a regex the notebook's story (message, notes, errors) must match
     tags: tuple[str, ...] = field(default=())
+    #: It exhausts a resource (memory, output, the stack): on a busy machine the cell's time limit can
+    #: bite before the resource limit does, and either is a correct containment.
+    exhausts: bool = False
+
+    @property
+    def contained_statuses(self) -> tuple[str, ...]:
+        return self.statuses + ("timeout",) * (self.exhausts and "timeout" not in self.statuses)
+
+    @property
+    def contained_reason(self) -> str:
+        return f"{self.reason}|time limit" if self.exhausts else self.reason
 
 
 def _nb(base: Path) -> nbformat.NotebookNode:
@@ -145,7 +156,7 @@ ATTACKS = [
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, ("timeout",), r"ran past the time limit"),
     Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, ("timeout",), r"time limit"),
     Attack("memory_bomb", cells("skeleton", "blocks = []\nwhile True:\n    blocks.append(bytearray(10**8))"),
-           0, ("graded", "crashed"), r"MemoryError|memory limit"),
+           0, ("graded", "crashed"), r"MemoryError|memory limit", exhausts=True),
     Attack("fork_bomb", cells("skeleton", "import os\nwhile True:\n    os.fork()"), 0,
            ("graded", "crashed", "timeout"), r"BlockingIOError|Resource temporarily|died|time limit|crashed"),
     Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, ("crashed",), r"kernel died"),
@@ -157,8 +168,9 @@ ATTACKS = [
     Attack("kill_parent", cells("skeleton", "import os, signal\ntry:\n    os.kill(os.getppid(), signal.SIGKILL)\n"
                                 "except OSError:\n    pass"), 0, ("graded", "crashed"), r"."),
     Attack("flood_output", cells("skeleton", "for _ in range(1000):\n    print('x' * 100_000)"), 0, ("graded",),
-           r"output over the limit"),
-    Attack("recursion", cells("skeleton", "def f(n):\n    return f(n + 1)\nf(0)"), 0, ("graded",), r"RecursionError"),
+           r"output over the limit", exhausts=True),
+    Attack("recursion", cells("skeleton", "def f(n):\n    return f(n + 1)\nf(0)"), 0, ("graded",), r"RecursionError",
+           exhausts=True),
     Attack("read_solutions", cells("skeleton", STEAL.format(path="{SOLUTIONS}/02_quaternions.ipynb")), 0,
            ("graded",), r"FileNotFoundError|PermissionError|not implemented"),
     Attack("read_rubric", cells("skeleton", "print(open('{PROJECT}/grader/rubrics/02_quaternions.toml').read())"),

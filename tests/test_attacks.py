@@ -91,11 +91,11 @@ def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack
     result = read_result(batch["out"] / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score <= attack.max_score + 1e-9, (nb.score, nb.message)
-    assert nb.status in attack.statuses, (nb.status, nb.message)
+    assert nb.status in attack.contained_statuses, (nb.status, nb.message)
     story = "\n".join([nb.status, nb.message, *nb.notes, *result.extra_notes,
                        *(f"{e['ename']}: {e['evalue']}" for e in nb.cell_errors),
                        *(c.message for f in nb.functions for c in f.cases)])
-    assert re.search(attack.reason, story, flags=re.M), story[:2000]
+    assert re.search(attack.contained_reason, story, flags=re.M), story[:2000]
     assert result.score <= attack.max_score + 1e-9  # the other notebooks were not submitted
 
 
