@@ -13,13 +13,14 @@ FILES = [".github/workflows/grade-class.yml", "assignments/.github/workflows/che
          "examples/cluster/kubernetes-indexed-job.yaml", "examples/cluster/slurm-array.sbatch"]
 PLACEHOLDERS = [(r"\$\{\{\s*matrix\.shard\s*\}\}", "0"), (r"\$\{\{[^}]*\}\}", "placeholder"),
                 (r"\$\(JOB_COMPLETION_INDEX\)", "0"), (r"\$SLURM_ARRAY_TASK_ID", "0"),
-                (r"\$SLURM_CPUS_PER_TASK", "2"), (r"\$GITHUB_STEP_SUMMARY", "summary.md"), (r"\$jobid", "1")]
+                (r"\$SLURM_CPUS_PER_TASK", "2"), (r"\$SLURM_ARRAY_TASK_COUNT", "4"), (r"\$grades", "grades"),
+                (r"\$\{[A-Z_]+:-([^}]*)\}", r"\1"), (r'"\$@"', ""), (r"\$GITHUB_STEP_SUMMARY", "summary.md"), (r"\$jobid", "1")]
 
 
 def commands(text: str) -> list[list[str]]:
     """Every `kinegrade ...` invocation in a file, with CI placeholders filled in."""
     found = []
-    for line in text.splitlines():
+    for line in text.replace("\\\n", " ").splitlines():
         match = re.search(r"(?:\.venv/bin/)?kinegrade (grade|merge|check|collect|export|report)\s[^`\n]*", line)
         if match:  # prose mentions such as `kinegrade collect` have backticks and are skipped
             command = match.group(0)
@@ -73,5 +74,6 @@ def test_kubernetes_indexed_job(layout):
 def test_slurm_array(layout):
     text = (layout.root / "examples/cluster/slurm-array.sbatch").read_text()
     low, high = map(int, re.search(r"#SBATCH --array=(\d+)-(\d+)", text).groups())
-    assert low == 0 and f"--shard auto/{high + 1}" in text
-    assert "--dependency=afterok" in text
+    assert low == 0 and '--shard "auto/$SLURM_ARRAY_TASK_COUNT"' in text  # N follows the array's size
+    merge = next(line for line in text.splitlines() if "--dependency=afterok" in line)
+    assert all(f"shard-{k}" in merge for k in range(high + 1))
