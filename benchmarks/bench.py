@@ -26,9 +26,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from grader.batch import discover, grade_batch  # noqa: E402
+from grader.engine.sandbox import Sandbox  # noqa: E402
 from grader.grade import GradingContext, grade_student  # noqa: E402
 from grader.layout import NOTEBOOKS, Layout  # noqa: E402
-from grader.sandbox import Sandbox  # noqa: E402
 
 
 def median_time(fn, repeat: int) -> float:
@@ -66,7 +66,7 @@ def worker_peak_rss_mb(layout: Layout) -> tuple[float, float]:
         "from pathlib import Path\n"
         "from grader.grade import GradingContext, grade_student\n"
         "from grader.layout import Layout\n"
-        "from grader.sandbox import Sandbox\n"
+        "from grader.engine.sandbox import Sandbox\n"
         f"layout = Layout.discover({str(ROOT)!r})\n"
         "ctx = GradingContext(layout, Sandbox.detect(), seed='bench')\n"
         "for s in ['ada_complete', 'carla_buggy', 'ben_untouched']:\n"

@@ -17,8 +17,8 @@ from typing import Callable
 from .errors import KinegradeError, UsageError
 from .grade import GradingContext, grade_student, submission_hash
 from .layout import NOTEBOOKS
-from .report import Writer, gradebook_csv, read_result
-from .results import StudentResult
+from .reports.feedback import Writer, gradebook_csv, read_result
+from .reports.results import StudentResult
 
 __all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",
            "shard_of", "parse_shard", "merge"]
@@ -197,7 +197,11 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
 
 
 def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
-    from .class_report import class_report_html, class_report_markdown, summarize
+    from .reports.class_report import (
+        class_report_html,
+        class_report_markdown,
+        summarize,
+    )
 
     summary = summarize(results)
     writer.write("class_report.md", class_report_markdown(summary))

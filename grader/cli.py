@@ -76,9 +76,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _context(args: argparse.Namespace, layout: Layout, **overrides):
+    from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
     from .rubric import DEFAULT_RUBRICS
-    from .sandbox import Sandbox
 
     sandbox = Sandbox.detect(getattr(args, "sandbox", "auto"))
     if sandbox.kind == "none":
@@ -92,7 +92,7 @@ def _context(args: argparse.Namespace, layout: Layout, **overrides):
 def _grade(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover, grade_batch
     from .grade import DEFAULT_SEED
-    from .report import summary_table
+    from .reports.feedback import summary_table
 
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
@@ -176,7 +176,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _release(args: argparse.Namespace, layout: Layout) -> int:
-    from .release import build_release, stale_files, write_release
+    from .course.release import build_release, stale_files, write_release
 
     files = build_release(layout)
     if args.check:
@@ -196,7 +196,7 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _collect(args: argparse.Namespace, layout: Layout) -> int:
-    from .lms import collect
+    from .integrations.lms import collect
 
     placed, unplaced = collect(args.archive, args.out)
     students = sorted({p.student for p in placed})
@@ -208,7 +208,7 @@ def _collect(args: argparse.Namespace, layout: Layout) -> int:
 
 def _export_grades(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import read_results
-    from .lms import canvas_csv, jsonl, moodle_csv, read_roster
+    from .integrations.lms import canvas_csv, jsonl, moodle_csv, read_roster
 
     results = read_results(args.results)
     roster = read_roster(args.roster)
@@ -223,7 +223,7 @@ def _export_grades(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
-    from .gradescope import build_zip
+    from .integrations.gradescope import build_zip
 
     secret = None if args.no_secret else os.environ.get("KINEGRADE_SECRET")
     members = build_zip(layout, args.out, secret)
@@ -235,8 +235,8 @@ def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import grade_batch, discover
-    from .gradescope import run
+    from .batch import discover, grade_batch
+    from .integrations.gradescope import run
 
     ctx = _context(args, layout)
 
@@ -250,7 +250,7 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
 
 def _merge(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import merge
-    from .report import summary_table
+    from .reports.feedback import summary_table
 
     results = merge(args.sources, args.out)
     print(summary_table(results))
@@ -260,7 +260,7 @@ def _merge(args: argparse.Namespace, layout: Layout) -> int:
 
 def _report(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import read_results, write_class_report
-    from .report import Writer
+    from .reports.feedback import Writer
 
     results = read_results(args.out)
     write_class_report(Writer(args.out), results)
@@ -269,8 +269,8 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _export(args: argparse.Namespace, layout: Layout) -> int:
-    from .release import export_robot
-    from .robots import RobotLibrary
+    from .course.release import export_robot
+    from .course.robots import RobotLibrary
 
     text = export_robot(args.name, RobotLibrary())
     if args.out:

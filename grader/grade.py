@@ -16,21 +16,21 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .cases import Case, CaseContext, case_seed, generate_cases
-from .diagnose import diagnose
+from .course.robots import RobotLibrary
+from .engine.execute import prepare_workspace, run_notebook
+from .engine.notebook import Limits as LoaderLimits
+from .engine.notebook import read_notebook
+from .engine.policy import find_forbidden_imports
+from .engine.sandbox import KernelLaunch, Sandbox
 from .errors import SubmissionError
-from .execute import prepare_workspace, run_notebook
+from .judge.cases import Case, CaseContext, case_seed, generate_cases
+from .judge.diagnose import diagnose
+from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
+from .judge.references import load_references
+from .judge.score import score_function
 from .layout import NOTEBOOKS, Layout
-from .notebook import Limits as LoaderLimits
-from .notebook import read_notebook
-from .policy import find_forbidden_imports
-from .oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
-from .references import load_references
-from .results import FunctionResult, NotebookResult, StudentResult
-from .robots import RobotLibrary
+from .reports.results import FunctionResult, NotebookResult, StudentResult
 from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
-from .sandbox import KernelLaunch, Sandbox
-from .score import score_function
 
 __all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash", "grader_fingerprint", "DEFAULT_SEED"]
 
@@ -61,11 +61,15 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...] = NOTEBOOKS) -> str
 def grader_fingerprint(layout: Layout, rubrics_dir: Path) -> str:
     """The kit's version plus a hash of everything that decides a grade: code, rubrics, masters, data."""
     digest = hashlib.sha256()
-    paths = sorted(Path(__file__).parent.glob("*.py")) + sorted(rubrics_dir.glob("*.toml"))
-    paths += [layout.solution(n) for n in NOTEBOOKS] + sorted(layout.data.glob("*.json"))
-    for path in paths:
+    package = Path(__file__).parent
+    # The whole package, subpackages included, named by relative path so that a moved module counts.
+    named = [(p.relative_to(package).as_posix(), p) for p in sorted(package.rglob("*.py"))]
+    named += [(f"rubrics/{p.name}", p) for p in sorted(rubrics_dir.glob("*.toml"))]
+    named += [(f"solutions/{n}.ipynb", layout.solution(n)) for n in NOTEBOOKS]
+    named += [(f"data/{p.name}", p) for p in sorted(layout.data.glob("*.json"))]
+    for name, path in named:
         if path.is_file():
-            digest.update(path.name.encode() + b"\x00" + path.read_bytes())
+            digest.update(name.encode() + b"\x00" + path.read_bytes())
     return f"{__version__}+{digest.hexdigest()[:12]}"
 
 
@@ -224,7 +228,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
 def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
                        scored: FunctionResult) -> str | None:
     """A picture of the first failed case that has a well-formed answer: frames or a skeleton."""
-    from . import pictures
+    from .reports import pictures
 
     for case, exp, got, result in zip(cases, expected, received, scored.cases):
         if result.passed:

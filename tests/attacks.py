@@ -15,7 +15,7 @@ from typing import Callable
 
 import nbformat
 
-from grader.notebook import normalized_text
+from grader.engine.notebook import normalized_text
 
 NOTEBOOK = "02_quaternions"
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from grader.course.robots import RobotLibrary
+from grader.engine.sandbox import Sandbox
+from grader.judge.references import load_references
 from grader.layout import Layout
-from grader.references import load_references
-from grader.robots import RobotLibrary
 from grader.rubric import load_rubrics
-from grader.sandbox import Sandbox
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -12,10 +12,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from attacks import ATTACKS, NOTEBOOK
+
 from grader.cli import main
-from grader.report import read_result
+from grader.reports.feedback import read_result
 
 pytestmark = pytest.mark.slow
 MARKER = "4711.0815"

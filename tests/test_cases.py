@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from grader.cases import GENERATORS, CaseContext, case_seed, generate_cases
+from grader.judge.cases import GENERATORS, CaseContext, case_seed, generate_cases
 
 
 def inputs(cases):

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from grader.cases import Case
-from grader.compare import judge
-from grader.harness import Missing, Opaque, Raised
+from grader.engine.harness import Missing, Opaque, Raised
+from grader.judge.cases import Case
+from grader.judge.compare import judge
 from grader.rubric import FunctionRubric
 
 

@@ -1,19 +1,25 @@
 """The misconception detector: one notebook per classic mistake, each mistake named with its hint."""
 from __future__ import annotations
 
-import numpy as np
 import nbformat
+import numpy as np
 import pytest
 
 from grader.batch import Submission, grade_batch
-from grader.cases import Case
-from grader.diagnose import MISCONCEPTIONS, fk_chain_variant, fk_tree_variant
+from grader.course.robots import (
+    ORACLE_ROBOTS,
+    STUDENT_ROBOTS,
+    SYNTHETIC_ROBOTS,
+    pin_fk,
+    random_configuration,
+)
+from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext
-from grader.notebook import normalized_text
-from grader.report import read_result
-from grader.robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, pin_fk, random_configuration
+from grader.judge.cases import Case
+from grader.judge.diagnose import MISCONCEPTIONS, fk_chain_variant, fk_tree_variant
+from grader.judge.score import score_function
+from grader.reports.feedback import read_result
 from grader.rubric import FunctionRubric
-from grader.score import score_function
 
 
 def wrap(function: str, body: str) -> str:

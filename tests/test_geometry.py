@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from grader import geometry as geo
-from grader.cases import ALL_ORDERS
+from grader.judge.cases import ALL_ORDERS
 
 
 @pytest.mark.parametrize("order", ALL_ORDERS)

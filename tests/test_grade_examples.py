@@ -7,11 +7,11 @@ import re
 
 import numpy as np
 import pytest
+from helpers import without_timing
 
 from grader.cli import main
-from helpers import without_timing
 from grader.layout import NOTEBOOKS
-from grader.report import read_result
+from grader.reports.feedback import read_result
 
 pytestmark = pytest.mark.slow
 ARGS = ["--jobs", "2", "--timeout", "5", "--seed", "examples-test"]

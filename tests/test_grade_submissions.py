@@ -7,9 +7,9 @@ import json
 import nbformat
 import pytest
 
+from grader.engine.harness import mime_type
+from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext, grade_notebook, grade_student
-from grader.harness import mime_type
-from grader.notebook import normalized_text
 
 pytestmark = pytest.mark.slow
 
@@ -101,7 +101,7 @@ def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
 
 def test_results_are_reproducible_without_the_sandbox_too(layout, make_student):
     """ipykernel names cell files after the kernel's pid; tracebacks must not carry it into results."""
-    from grader.sandbox import Sandbox
+    from grader.engine.sandbox import Sandbox
     ctx = GradingContext(layout, Sandbox("none"), seed="repro")
     folder = make_student("carla", "carla_buggy", ["02_quaternions"])
     first, second = (grade_notebook(ctx, "carla", folder, "02_quaternions") for _ in range(2))

@@ -11,7 +11,7 @@ import zipfile
 import pytest
 
 from grader.cli import main
-from grader.gradescope import student_id
+from grader.integrations.gradescope import student_id
 
 
 def test_zip_holds_the_kit_and_executable_scripts(tmp_path, monkeypatch):

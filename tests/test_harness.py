@@ -5,8 +5,16 @@ import json
 
 import numpy as np
 
-from grader.cases import Case
-from grader.harness import MAX_ELEMENTS, Missing, Opaque, Raised, decode_outputs, harness_source, mime_type
+from grader.engine.harness import (
+    MAX_ELEMENTS,
+    Missing,
+    Opaque,
+    Raised,
+    decode_outputs,
+    harness_source,
+    mime_type,
+)
+from grader.judge.cases import Case
 
 
 def display(token: str, payload) -> dict:

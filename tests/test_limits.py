@@ -8,9 +8,9 @@ import os
 import nbformat
 import pytest
 
-from grader.cases import Case
-from grader.execute import run_notebook
+from grader.engine.execute import run_notebook
 from grader.grade import prepare_kernel
+from grader.judge.cases import Case
 
 pytestmark = pytest.mark.slow
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from grader.engine.notebook import Limits, parse_notebook, read_notebook
 from grader.errors import NotebookInvalidError, NotebookMissingError, SubmissionError
-from grader.notebook import Limits, parse_notebook, read_notebook
 
 
 def good_bytes(layout) -> bytes:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import nbformat
 import pytest
 
-from grader.policy import find_forbidden_imports
+from grader.engine.policy import find_forbidden_imports
 from grader.rubric import DEFAULT_FORBIDDEN
 
 

@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from grader.robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, pin_fk, random_configuration
+from grader.course.robots import (
+    ORACLE_ROBOTS,
+    STUDENT_ROBOTS,
+    SYNTHETIC_ROBOTS,
+    pin_fk,
+    random_configuration,
+)
 
 ALL_ROBOTS = STUDENT_ROBOTS + ORACLE_ROBOTS + SYNTHETIC_ROBOTS
 

@@ -9,10 +9,16 @@ import nbformat
 import pytest
 
 from grader.cli import main
+from grader.course.release import (
+    build_release,
+    graded_functions,
+    release_notebook,
+    stale_files,
+    strip_solutions,
+)
+from grader.engine.notebook import normalized_text
 from grader.errors import SolutionError
 from grader.layout import NOTEBOOKS, Layout
-from grader.notebook import normalized_text
-from grader.release import build_release, graded_functions, release_notebook, stale_files, strip_solutions
 
 
 def test_strip_keeps_indentation_and_code_around():
@@ -105,8 +111,9 @@ def test_headings_carry_the_lectures_terms(layout):
 
 
 def test_public_fk_checks_come_from_pinocchio(layout, robots):
-    from grader.robots import pin_fk
     import numpy as np
+
+    from grader.course.robots import pin_fk
     checks = json.loads((layout.data / "fk_checks.json").read_text())
     assert {c["robot"] for c in checks} >= {"ur5", "solo12", "panda"}
     for check in checks:

@@ -8,8 +8,13 @@ import pinocchio as pin
 import pytest
 
 from grader.cli import main
+from grader.course.robots import (
+    STUDENT_ROBOTS,
+    kit_to_pin_configuration,
+    pin_fk,
+    random_configuration,
+)
 from grader.errors import RobotModelError
-from grader.robots import STUDENT_ROBOTS, kit_to_pin_configuration, pin_fk, random_configuration
 
 
 def test_unbounded_revolute_becomes_one_angle(robots):

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from grader.cases import GENERATORS
 from grader.errors import RubricError
+from grader.judge.cases import GENERATORS
 from grader.layout import NOTEBOOKS
 from grader.rubric import DEFAULT_FORBIDDEN, DEFAULT_RUBRICS, load_rubric
 

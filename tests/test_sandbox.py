@@ -9,10 +9,10 @@ import threading
 import nbformat
 import pytest
 
-from grader.cases import Case
-from grader.execute import run_notebook
+from grader.engine.execute import run_notebook
+from grader.engine.sandbox import Sandbox
 from grader.grade import prepare_kernel
-from grader.sandbox import Sandbox
+from grader.judge.cases import Case
 
 pytestmark = pytest.mark.slow
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import shutil
 
 import pytest
+from helpers import without_timing
 
 from grader.batch import parse_shard, shard_of
 from grader.cli import main
-from helpers import without_timing
 from grader.errors import UsageError
 
 STUDENTS = ("ada_complete", "ben_untouched", "carla_buggy", "dan_invalid")

@@ -17,8 +17,14 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from . import geometry as geo
-from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, RobotLibrary, random_configuration
+from ..course import geometry as geo
+from ..course.robots import (
+    ORACLE_ROBOTS,
+    STUDENT_ROBOTS,
+    SYNTHETIC_ROBOTS,
+    RobotLibrary,
+    random_configuration,
+)
 
 __all__ = ["Case", "CaseContext", "generate_cases", "case_seed", "EULER_ORDERS", "GENERATORS"]
 

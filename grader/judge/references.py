@@ -11,10 +11,10 @@ import types
 from dataclasses import dataclass
 from typing import Callable
 
-from .errors import SolutionError
-from .layout import Layout
-from .notebook import code_cells, read_notebook
-from .rubric import NotebookRubric
+from ..engine.notebook import code_cells, read_notebook
+from ..errors import SolutionError
+from ..layout import Layout
+from ..rubric import NotebookRubric
 
 __all__ = ["References", "load_references", "definitions_only"]
 

@@ -13,10 +13,10 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from . import geometry as geo
+from ..course import geometry as geo
+from ..engine.harness import Missing, Opaque, Raised
+from ..rubric import FunctionRubric
 from .cases import Case
-from .harness import Missing, Opaque, Raised
-from .rubric import FunctionRubric
 
 __all__ = ["diagnose", "MISCONCEPTIONS", "fk_tree_variant", "fk_chain_variant"]
 

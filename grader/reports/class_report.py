@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .diagnose import MISCONCEPTIONS
-from .layout import NOTEBOOKS
+from ..judge.diagnose import MISCONCEPTIONS
+from ..layout import NOTEBOOKS
 from .results import StudentResult
 
 __all__ = ["ClassSummary", "summarize", "class_report_markdown", "class_report_html"]
@@ -48,8 +48,9 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
 
 
 def _histogram_png(scores: list[float], title: str) -> str:
-    from .pictures import figure_png
     import matplotlib.pyplot as plt
+
+    from .pictures import figure_png
 
     fig, ax = plt.subplots(figsize=(4.5, 2.6))
     ax.hist(scores, bins=np.linspace(0, 100, 11), color="tab:blue", edgecolor="white")

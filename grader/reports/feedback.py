@@ -13,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .layout import NOTEBOOKS
+from ..layout import NOTEBOOKS
 from .results import FunctionResult, NotebookResult, StudentResult
 
 __all__ = ["Writer", "gradescope_json", "feedback_markdown", "feedback_html", "gradebook_csv",

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import RobotModelError
+from ..errors import RobotModelError
 
 __all__ = [
     "STUDENT_ROBOTS", "ORACLE_ROBOTS", "JOINT_NQ", "RobotLibrary", "model_to_tree",

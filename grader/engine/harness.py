@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .cases import Case
+from ..judge.cases import Case
 
 __all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
            "encode_value", "MAX_ELEMENTS"]

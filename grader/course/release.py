@@ -13,10 +13,10 @@ from pathlib import Path
 import nbformat
 import numpy as np
 
-from .errors import SolutionError
-from .layout import NOTEBOOKS, Layout
-from .notebook import clear_outputs, normalized_text, read_notebook
-from .oracle import PUBLIC_EXPECTED
+from ..engine.notebook import clear_outputs, normalized_text, read_notebook
+from ..errors import SolutionError
+from ..judge.oracle import PUBLIC_EXPECTED
+from ..layout import NOTEBOOKS, Layout
 from .robots import STUDENT_ROBOTS, RobotLibrary, pin_fk, random_configuration
 
 __all__ = ["strip_solutions", "graded_functions", "release_notebook", "export_robot", "fk_checks",
@@ -127,10 +127,10 @@ def public_expectations(layout: Layout, library: RobotLibrary) -> dict:
     """Expected outputs of every public case, by notebook, function and case label; and signatures.
 
     ``kinegrade check`` uses them where ``solutions/`` is absent (a student's copy)."""
-    from .cases import CaseContext, generate_cases
-    from .oracle import LiveOracle, encode_expected
-    from .references import load_references
-    from .rubric import load_rubrics
+    from ..judge.cases import CaseContext, generate_cases
+    from ..judge.oracle import LiveOracle, encode_expected
+    from ..judge.references import load_references
+    from ..rubric import load_rubrics
 
     exported = {}
     for name, rubric in load_rubrics().items():

@@ -14,10 +14,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import geometry as geo
+from ..course import geometry as geo
+from ..engine.harness import Missing, Opaque, Raised
+from ..rubric import FunctionRubric
 from .cases import Case
-from .harness import Missing, Opaque, Raised
-from .rubric import FunctionRubric
 
 __all__ = ["Verdict", "judge", "describe", "COMPARATORS"]
 

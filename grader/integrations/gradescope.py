@@ -14,8 +14,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .errors import UsageError
-from .layout import NOTEBOOKS, Layout
+from ..errors import UsageError
+from ..layout import NOTEBOOKS, Layout
 
 __all__ = ["build_zip", "student_id", "SETUP_SH", "RUN_AUTOGRADER"]
 

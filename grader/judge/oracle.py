@@ -15,12 +15,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..course.robots import RobotLibrary, pin_fk
+from ..engine.harness import Raised, encode_value
+from ..errors import SolutionError
+from ..rubric import FunctionRubric
 from .cases import Case
-from .errors import SolutionError
-from .harness import Raised, encode_value
 from .references import References
-from .robots import RobotLibrary, pin_fk
-from .rubric import FunctionRubric
 
 __all__ = ["Oracle", "LiveOracle", "StoredOracle", "encode_expected", "decode_expected", "PUBLIC_EXPECTED"]
 

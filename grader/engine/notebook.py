@@ -12,7 +12,7 @@ from pathlib import Path
 
 import nbformat
 
-from .errors import NotebookInvalidError, NotebookMissingError
+from ..errors import NotebookInvalidError, NotebookMissingError
 
 __all__ = ["Limits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells"]
 

@@ -23,10 +23,10 @@ from jupyter_client.manager import AsyncKernelManager
 from nbclient import NotebookClient
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 
-from .cases import Case
-from .errors import KernelStartError
+from ..errors import KernelStartError
+from ..judge.cases import Case
+from ..rubric import Limits, NotebookRubric
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token
-from .rubric import Limits, NotebookRubric
 from .sandbox import KernelLaunch, Sandbox
 
 __all__ = ["CellError", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]

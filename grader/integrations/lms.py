@@ -22,9 +22,9 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from .errors import UsageError
-from .layout import NOTEBOOKS
-from .results import StudentResult
+from ..errors import UsageError
+from ..layout import NOTEBOOKS
+from ..reports.results import StudentResult
 
 __all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
 

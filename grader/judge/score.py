@@ -8,11 +8,11 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..engine.harness import Missing, Opaque, Raised
+from ..reports.results import CaseResult, FunctionResult
+from ..rubric import FunctionRubric
 from .cases import Case
 from .compare import describe, judge
-from .harness import Missing, Opaque, Raised
-from .results import CaseResult, FunctionResult
-from .rubric import FunctionRubric
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
 
