@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from grader import geometry as geo
+from grader.course import geometry as geo
 from grader.judge.cases import ALL_ORDERS
 
 
