@@ -11,10 +11,12 @@ from grader.cli import _parser
 
 FILES = [".github/workflows/grade-class.yml", "assignments/.github/workflows/check.yml",
          "examples/cluster/kubernetes-indexed-job.yaml", "examples/cluster/slurm-array.sbatch"]
-PLACEHOLDERS = [(r"\$\{\{\s*matrix\.shard\s*\}\}", "0"), (r"\$\{\{[^}]*\}\}", "placeholder"),
+PLACEHOLDERS = [(r"\$\{\{\s*matrix\.shard\s*\}\}", "0"), (r"\$\{\{\s*strategy\.job-total\s*\}\}", "4"),
+                (r"\$\{\{[^}]*\}\}", "placeholder"),
                 (r"\$\(JOB_COMPLETION_INDEX\)", "0"), (r"\$SLURM_ARRAY_TASK_ID", "0"),
                 (r"\$SLURM_CPUS_PER_TASK", "2"), (r"\$SLURM_ARRAY_TASK_COUNT", "4"), (r"\$grades", "grades"),
-                (r"\$\{[A-Z_]+:-([^}]*)\}", r"\1"), (r'"\$@"', ""), (r"\$GITHUB_STEP_SUMMARY", "summary.md"), (r"\$jobid", "1")]
+                (r"\$\{[A-Z_]+:-([^}]*)\}", r"\1"), (r'"\$@"', ""), (r"\$GITHUB_STEP_SUMMARY", "summary.md"),
+                (r"\$jobid", "1")]
 
 
 def commands(text: str) -> list[list[str]]:
@@ -47,10 +49,10 @@ def test_github_matrix_shards_and_merge(layout):
     shards = jobs["grade"]["strategy"]["matrix"]["shard"]
     assert shards == list(range(len(shards)))
     text = (layout.root / ".github/workflows/grade-class.yml").read_text()
-    assert f"--shard ${{{{ matrix.shard }}}}/{len(shards)}" in text
+    assert "--shard ${{ matrix.shard }}/${{ strategy.job-total }}" in text
     assert jobs["merge"]["needs"] == "grade"
     merge = next(s["run"] for s in jobs["merge"]["steps"] if "merge" in str(s.get("run", "")))
-    assert all(f"grades-{k}" in merge for k in shards)
+    assert "merge grades-* " in merge
 
 
 def test_student_workflow_writes_the_job_summary(layout):

@@ -1,7 +1,8 @@
 # Instructor workflow: grade a class in parallel shards, then merge them into one gradebook.
 # Run it from the Actions tab ("Run workflow"); the submissions folder is in the repository (e.g.
 # written by `kinegrade collect`), or fetched in the "submissions" step. Set the repository secret
-# KINEGRADE_SECRET: hidden cases are seeded from it.
+# KINEGRADE_SECRET: hidden cases are seeded from it. More shards: lengthen the matrix list (at most 256
+# jobs); the shard count and the merge follow it.
 name: grade-class
 on:
   workflow_dispatch:
@@ -27,10 +28,10 @@ jobs:
         run: |
           sudo apt-get update -qq && sudo apt-get install -y -qq bubblewrap
           make install
-      - name: grade shard ${{ matrix.shard }} of 4
+      - name: grade shard ${{ matrix.shard }} of ${{ strategy.job-total }}
         env:
           KINEGRADE_SECRET: ${{ secrets.KINEGRADE_SECRET }}
-        run: .venv/bin/kinegrade grade "${{ inputs.submissions }}" --shard ${{ matrix.shard }}/4 --out grades-${{ matrix.shard }} --jobs 2
+        run: .venv/bin/kinegrade grade "${{ inputs.submissions }}" --shard ${{ matrix.shard }}/${{ strategy.job-total }} --out grades-${{ matrix.shard }} --jobs 2
       - uses: actions/upload-artifact@v4
         with:
           name: grades-${{ matrix.shard }}
@@ -49,7 +50,7 @@ jobs:
         with:
           pattern: grades-*
       - name: merge the shards
-        run: .venv/bin/kinegrade merge grades-0 grades-1 grades-2 grades-3 --out grades
+        run: .venv/bin/kinegrade merge grades-* --out grades
       - uses: actions/upload-artifact@v4
         with:
           name: grades
