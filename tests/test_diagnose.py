@@ -46,15 +46,13 @@ MISTAKES = [
     ("not_normalized", "01_rotations", "sixd_to_matrix",
      "def sixd_to_matrix(x):\n    x = np.asarray(x, dtype=float)\n    b1 = x[:3]\n    b2 = x[3:] - (b1 @ x[3:]) / (b1 @ b1) * b1\n"
      "    return np.column_stack([b1, b2, np.cross(b1, b2)])"),
-    ("long_arc", "02_quaternions", "quat_slerp", ("    if d < 0.0:\n        q1, d = -q1, -d\n", "")),
+    ("long_arc", "02_quaternions", "quat_slerp", ("    if q0 @ q1 < 0.0:\n        q1 = -q1\n", "")),
     ("axis_angle_range", "01_rotations", "matrix_to_axis_angle",
      wrap("matrix_to_axis_angle", "def matrix_to_axis_angle(R):\n    axis, angle = RIGHT(R)\n    return -axis, 2 * np.pi - angle")),
     ("axis_flipped", "02_quaternions", "quat_to_axis_angle",
      wrap("quat_to_axis_angle", "def quat_to_axis_angle(q):\n    axis, angle = RIGHT(q)\n    return -axis, angle")),
     ("gimbal_lock", "01_rotations", "matrix_to_euler",
-     ("        locked = abs(np.cos(b)) < 1e-7\n        if not locked:\n            a = np.arctan2(-e * R[j, k], R[k, k])\n"
-      "            c = np.arctan2(-e * R[i, j], R[i, i])",
-      "        locked = False\n        a = np.arctan2(-e * R[j, k], R[k, k])\n        c = np.arctan2(-e * R[i, j], R[i, i])")),
+     ("    if abs(np.cos(b)) < 1e-7:\n        return np.array([_first_angle_at_lock(R, i, j, b), b, 0.0])\n", "")),
     ("fk_order", "03_forward_kinematics", "fk_chain", ("        Q = Q @ rotations[i]\n", "        Q = rotations[i] @ Q\n")),
     ("fk_child_rotation", "03_forward_kinematics", "fk_chain",
      "def fk_chain(offsets, rotations):\n    offsets, rotations = np.asarray(offsets, float), np.asarray(rotations, float)\n"

@@ -195,3 +195,27 @@ def test_composition_order(refs, a, b):
     Ra, Rb = refs[f"rot_{a}"](0.7), refs[f"rot_{b}"](-0.4)
     expected = (Rotation.from_euler(a, 0.7) * Rotation.from_euler(b, -0.4)).as_matrix()
     np.testing.assert_allclose(Ra @ Rb, expected, atol=1e-12)
+
+
+# The errata cell of 01_rotations: each claim as written there, and the rotation it must equal.
+ERRATA = [
+    (r"$R_y(69.2°)\,R_x(-3.9°)\,R_z(42.4°)$", "YXZ", [69.2, -3.9, 42.4]),
+    (r"$R_x(-11.0°)\,R_y(68.9°)\,R_z(52.6°)$", "XYZ", [-11.0, 68.9, 52.6]),
+]
+
+
+def test_errata_numbers_are_the_lecture_examples_decompositions_to_the_printed_digits(layout):
+    import nbformat
+    from scipy.spatial.transform import Rotation
+
+    errata = next(c.source for c in nbformat.read(layout.solution("01_rotations"), 4).cells if c.id == "errata-euler-md")
+    example = Rotation.from_euler("ZYX", [72, 45, 60], degrees=True)
+    for text, order, angles in ERRATA:
+        assert text in errata
+        np.testing.assert_allclose(example.as_euler(order, degrees=True), angles, atol=0.05)
+    assert r"R_x(69.2°)\,R_y(4.0°)\,R_z(42.4°)" in errata  # the slide's version, named as wrong
+    assert not Rotation.from_euler("XYZ", [69.2, 4.0, 42.4], degrees=True).approx_equal(example, atol=0.1).any()
+    rotvec = example.as_rotvec()
+    np.testing.assert_allclose(np.round(rotvec / np.linalg.norm(rotvec), 2), [0.28, 0.83, 0.49])
+    assert "(0.28, 0.83, 0.49)" in errata and "81.1°" in errata
+    assert round(float(np.degrees(np.linalg.norm(rotvec))), 1) == 81.1

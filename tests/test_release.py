@@ -128,3 +128,22 @@ def test_complete_example_student_is_the_masters(layout):
         example = nbformat.read(layout.examples / "ada_complete" / f"{name}.ipynb", 4)
         assert [c.source for c in master.cells] == [c.source for c in example.cells]
         assert release_notebook(master).cells[0].source == example.cells[0].source
+
+
+def test_exercises_without_graded_functions_are_stripped_too():
+    master = nbformat.v4.new_notebook()
+    master.cells = [nbformat.v4.new_code_cell("x = 1\n### BEGIN SOLUTION\ny = 2 * x\n### END SOLUTION\nprint(y)"),
+                    nbformat.v4.new_code_cell("def _helper():\n    ### BEGIN SOLUTION\n    return 1\n    ### END SOLUTION")]
+    released = release_notebook(master)
+    assert released.cells[0].source == "x = 1\nraise NotImplementedError()\nprint(y)"
+    assert released.cells[1].source == "def _helper():\n    raise NotImplementedError()"
+    assert all("kinegrade" not in c.metadata for c in released.cells)
+
+
+def test_the_public_tree_has_every_joint_type_and_a_free_flyer_below_its_root(layout):
+    tree = json.loads((layout.data / "mixed_joints.json").read_text())
+    types = {j["type"] for j in tree["joints"]}
+    assert types >= {"spherical", "planar", "translation", "free_flyer", "revolute", "prismatic"}
+    flyer = next(j for j in tree["joints"] if j["type"] == "free_flyer")
+    assert flyer["parent"] >= 0 and tree["joints"][flyer["parent"]]["parent"] == -1
+    assert "mixed_joints" in {c["robot"] for c in json.loads((layout.data / "fk_checks.json").read_text())}

@@ -60,15 +60,17 @@ def graded_functions(source: str) -> list[str]:
 def release_notebook(master: nbformat.NotebookNode) -> nbformat.NotebookNode:
     """The student version of a master notebook: solutions stripped, outputs cleared, ids kept.
 
-    Each cell that defines graded functions carries ``metadata.kinegrade.functions``.
+    Every solution region is stripped, also in exercises that define no graded function (private
+    helpers, a line to complete); each cell that defines graded functions carries
+    ``metadata.kinegrade.functions``.
     """
     nb = clear_outputs(master)
     for cell in nb.cells:
-        if cell.cell_type != "code":
+        if cell.cell_type != "code" or BEGIN not in cell.source:
             continue
         names = graded_functions(cell.source)
+        cell.source = strip_solutions(cell.source)
         if names:
-            cell.source = strip_solutions(cell.source)
             cell.metadata["kinegrade"] = {"functions": names}
     return nb
 

@@ -11,7 +11,7 @@ Tree format (one dict per robot)::
 ``parent`` indexes the list (-1 is the world); joint k is Pinocchio's joint k+1; ``placement`` is the
 joint frame in its parent joint's frame (``model.jointPlacements``). Configuration layout per joint
 type (the kit's, not Pinocchio's): revolute ``[theta]``, prismatic ``[d]``, spherical ``[w, x, y, z]``,
-free_flyer ``[x, y, z, w, qx, qy, qz]``, planar ``[x, y, theta]``, translation ``[x, y, z]``.
+free_flyer ``[t_x, t_y, t_z, q_w, q_x, q_y, q_z]``, planar ``[x, y, theta]``, translation ``[x, y, z]``.
 """
 from __future__ import annotations
 
@@ -29,8 +29,8 @@ __all__ = [
     "SYNTHETIC_ROBOTS", "synthetic_model",
 ]
 
-#: Robots whose trees ship to students in ``assignments/data/``.
-STUDENT_ROBOTS = ("double_pendulum", "ur5", "panda", "solo12", "kinova", "finger_edu")
+#: Robots whose trees ship to students in ``assignments/data/``; ``mixed_joints`` is synthetic.
+STUDENT_ROBOTS = ("double_pendulum", "ur5", "panda", "solo12", "kinova", "finger_edu", "mixed_joints")
 #: Robots only the grader uses for hidden cases.
 ORACLE_ROBOTS = ("pr2", "tiago", "talos", "anymal_c", "baxter", "icub", "double_pendulum_continuous",
                  "hyq", "romeo", "z1")
@@ -171,7 +171,7 @@ class RobotLibrary:
 
     def model(self, name: str) -> Any:
         if name not in self._models:
-            self._models[name] = synthetic_model(name) if name in SYNTHETIC_ROBOTS else _load_model(name)
+            self._models[name] = synthetic_model(name) if name in _SYNTHETIC_SEEDS else _load_model(name)
         return self._models[name]
 
     def tree(self, name: str) -> dict:
@@ -204,17 +204,23 @@ def _load_model(name: str) -> Any:
     return model
 
 
-#: Synthetic trees for the joint types no example-robot-data robot has (spherical, planar, translation).
+#: Synthetic trees for the joint types no example-robot-data robot has (spherical, planar, translation),
+#: used only by the grader; ``mixed_joints`` is the public one students get.
 SYNTHETIC_ROBOTS = ("synthetic_mixed",)
+_SYNTHETIC_SEEDS = {"synthetic_mixed": 7, "mixed_joints": 3}
 
 
 def synthetic_model(name: str) -> Any:
-    """A fixed synthetic Pinocchio model with every joint type of the tree format."""
+    """A fixed synthetic Pinocchio model with every joint type of the tree format.
+
+    ``mixed_joints`` (public) has a free-flyer right below the root; ``synthetic_mixed`` (hidden) has
+    one deeper in the tree and also unbounded and unaligned joints.
+    """
     import pinocchio as pin
 
-    if name != "synthetic_mixed":
-        raise RobotModelError(f"unknown synthetic robot {name!r}; known: {', '.join(SYNTHETIC_ROBOTS)}")
-    rng = np.random.default_rng(7)
+    if name not in _SYNTHETIC_SEEDS:
+        raise RobotModelError(f"unknown synthetic robot {name!r}; known: {', '.join(_SYNTHETIC_SEEDS)}")
+    rng = np.random.default_rng(_SYNTHETIC_SEEDS[name])
 
     def placement() -> Any:
         quat = rng.normal(size=4)
@@ -222,6 +228,14 @@ def synthetic_model(name: str) -> Any:
         return pin.SE3(pin.Quaternion(*quat).matrix(), rng.uniform(-0.3, 0.3, size=3))
 
     axis = np.array([1.0, 2.0, -2.0]) / 3.0
+    if name == "mixed_joints":
+        rows = [("planar_base", -1, pin.JointModelPlanar(), placement()),
+                ("ball", 0, pin.JointModelSpherical(), placement()),
+                ("slider", 1, pin.JointModelTranslation(), placement()),
+                ("hinge", 2, pin.JointModelRevoluteUnaligned(axis[::-1].copy()), placement()),
+                ("floating", 0, pin.JointModelFreeFlyer(), placement()),
+                ("rail", 4, pin.JointModelPY(), placement())]
+        return tree_from_joints(name, rows)
     rows = [("planar_base", -1, pin.JointModelPlanar(), placement()),
             ("ball", 0, pin.JointModelSpherical(), placement()),
             ("slider", 1, pin.JointModelTranslation(), placement()),

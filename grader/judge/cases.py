@@ -145,6 +145,9 @@ def _gimbal_angles(order: str, rng) -> np.ndarray:
 def _matrix_to_euler(rng, n, ctx) -> Iterator[Row]:
     yield "lecture example ZYX", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), {}, True, ()
     yield "gimbal lock ZYX (pitch 90°)", (geo.euler_to_matrix([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), {}, True, ("gimbal",)
+    yield "gimbal lock ZXZ (middle angle 0)", (geo.euler_to_matrix([0.3, 0.0, 0.5], "ZXZ"), "ZXZ"), {}, True, ("gimbal",)
+    yield "gimbal lock extrinsic xyz (pitch -90°)", (geo.euler_to_matrix([0.3, -np.pi / 2, 0.5], "xyz"), "xyz"), {}, True, (
+        "gimbal",)
     for order in ALL_ORDERS:
         kind = "intrinsic" if order.isupper() else "extrinsic"
         yield f"{kind} {order}", (geo.random_rotation(rng), order), {}, False, (kind,)

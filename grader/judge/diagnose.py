@@ -55,8 +55,8 @@ MISCONCEPTIONS = {
                              "and the placement has a rotation as well as a translation.",
     "fk_world_axis": "The joint axis is taken in the world frame; it is given in the joint's own frame, so the "
                      "joint motion T_q comes after the parent and the placement: T_parent * placement * T_q.",
-    "fk_freeflyer_order": "The free-flyer quaternion is read in Pinocchio's order [x, y, z, qx, qy, qz, qw]; the "
-                          "course's layout is [x, y, z, w, qx, qy, qz].",
+    "fk_freeflyer_order": "The free-flyer quaternion is read in Pinocchio's order [t_x, t_y, t_z, q_x, q_y, q_z, q_w]; "
+                          "the course's layout is [t_x, t_y, t_z, q_w, q_x, q_y, q_z] (scalar first).",
 }
 
 
