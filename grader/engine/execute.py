@@ -123,7 +123,8 @@ class _CappedClient(NotebookClient):
         self.total, self.truncated = 0, False
         self._cell_bytes: dict[int, int] = {}
 
-    def output(self, outs, msg, display_id, cell_index):  # noqa: ANN001 - nbclient's signature
+    def output(self, outs: list[nbformat.NotebookNode], msg: dict[str, Any], display_id: str | None,
+               cell_index: int) -> nbformat.NotebookNode | None:
         size = len(json.dumps(msg.get("content", {}), default=str))
         used = self._cell_bytes.get(cell_index, 0)
         if used + size > self.cell_cap or self.total + size > self.total_cap:
@@ -152,7 +153,7 @@ def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[
     return asyncio.run(_run(nb, rubric, cases, sandbox, launch))
 
 
-async def _run(nb, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
+async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch) -> Execution:
     started = time.monotonic()
     config = json.dumps({"limits": launch.limits, "uid": launch.uid, "forbidden": list(rubric.forbidden_imports),

@@ -180,7 +180,7 @@ def _decode_value(item: Any) -> Any:
     return Opaque("malformed output")
 
 
-def decode_outputs(outputs: list, token: str, function: str, n_cases: int) -> list[Any]:
+def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_cases: int) -> list[Any]:
     """The per-case values (or :class:`Raised` / :class:`Missing`) from one harness cell's outputs."""
     mime = mime_type(token)
     for output in outputs:
@@ -198,7 +198,7 @@ def decode_outputs(outputs: list, token: str, function: str, n_cases: int) -> li
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases
-        decoded = []
+        decoded: list[Any] = []
         for result in results:
             if isinstance(result, dict) and isinstance(result.get("raised"), dict):
                 r = result["raised"]

@@ -6,13 +6,18 @@ the given uid, installs the import block, removes what would make ipykernel exit
 namespace, and starts ipykernel. The grader never trusts anything this process says about scores;
 the limits and the import block only make cheating and accidents harder.
 """
+from __future__ import annotations
+
 import json
 import os
 import resource
 import sys
+from collections.abc import Iterable, Sequence
+from importlib.machinery import ModuleSpec
+from typing import Any
 
 
-def _set_limits(limits):
+def _set_limits(limits: dict[str, Any]) -> None:
     names = {"memory_bytes": resource.RLIMIT_AS, "cpu_seconds": resource.RLIMIT_CPU,
              "processes": resource.RLIMIT_NPROC, "file_bytes": resource.RLIMIT_FSIZE,
              "open_files": resource.RLIMIT_NOFILE}
@@ -22,7 +27,7 @@ def _set_limits(limits):
             resource.setrlimit(which, (int(value), int(value)))
 
 
-def _drop_privileges(uid):
+def _drop_privileges(uid: int | None) -> None:
     if uid is not None and os.getuid() == 0:
         os.setgroups([])
         os.setgid(uid)
@@ -32,10 +37,10 @@ def _drop_privileges(uid):
 class _ImportBlock:
     """A meta path finder refusing the forbidden modules and their submodules."""
 
-    def __init__(self, names):
+    def __init__(self, names: Iterable[str]) -> None:
         self.names = tuple(names)
 
-    def find_spec(self, fullname, path=None, target=None):
+    def find_spec(self, fullname: str, path: Sequence[str] | None = None, target: Any = None) -> ModuleSpec | None:
         for name in self.names:
             if fullname == name or fullname.startswith(name + "."):
                 raise ModuleNotFoundError(
@@ -44,7 +49,7 @@ class _ImportBlock:
         return None
 
 
-def main(argv):
+def main(argv: list[str]) -> None:
     config = json.loads(argv[1])
     _set_limits(config.get("limits", {}))
     _drop_privileges(config.get("uid"))

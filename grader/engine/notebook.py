@@ -75,7 +75,7 @@ def parse_notebook(raw: bytes, name: str, limits: Limits = Limits()) -> nbformat
                                    f"short. {_FIX}") from exc
     except RecursionError as exc:
         raise NotebookInvalidError(f"{name} nests JSON too deeply to be a notebook. {_FIX}") from exc
-    if not isinstance(data, dict) or "cells" not in data and "worksheets" not in data:
+    if not isinstance(data, dict) or ("cells" not in data and "worksheets" not in data):
         raise NotebookInvalidError(f"{name} is JSON but not a notebook (no 'cells'). {_FIX}")
     major = data.get("nbformat")
     if major != 4:
@@ -88,7 +88,7 @@ def parse_notebook(raw: bytes, name: str, limits: Limits = Limits()) -> nbformat
     if isinstance(cells, list) and len(cells) > limits.max_cells:
         raise NotebookInvalidError(f"{name} has {len(cells)} cells, over the limit of {limits.max_cells}.")
     try:
-        nb = nbformat.reads(text, as_version=4)  # joins multi-line sources as nbformat.read does
+        nb: nbformat.NotebookNode = nbformat.reads(text, as_version=4)  # joins multi-line sources as nbformat.read does
         nbformat.validate(nb, relax_add_props=True)
     except nbformat.ValidationError as exc:
         where = "/".join(str(p) for p in getattr(exc, "absolute_path", [])) or "the top level"
@@ -123,5 +123,5 @@ def clear_outputs(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
 
 def normalized_text(nb: nbformat.NotebookNode) -> str:
     """The stable JSON text a notebook is committed as (sorted keys, one-space indent, final newline)."""
-    text = nbformat.writes(nb, version=4)
+    text: str = nbformat.writes(nb, version=4)
     return text if text.endswith("\n") else text + "\n"

@@ -84,7 +84,7 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, forbidden: tuple[str, ...]
         return []
     from IPython.core.inputtransformer2 import TransformerManager
 
-    transformer = TransformerManager()
+    transformer = TransformerManager()  # type: ignore[no-untyped-call]  # IPython's is unannotated
     violations = []
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":

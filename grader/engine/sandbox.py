@@ -33,7 +33,7 @@ class KernelLaunch:
     workdir: Path
     conn_dir: Path
     forbidden: tuple[str, ...] = ()
-    limits: dict = field(default_factory=dict)
+    limits: dict[str, int] = field(default_factory=dict)
     uid: int | None = None
 
 
@@ -74,7 +74,7 @@ class Sandbox:
     reason: str = ""
 
     @classmethod
-    def detect(cls, want: str = "auto") -> "Sandbox":
+    def detect(cls, want: str = "auto") -> Sandbox:
         """Bubblewrap if it is installed and can start Python here; else no sandbox, with the reason."""
         if want == "none":
             return cls("none", "disabled on request")
@@ -82,7 +82,7 @@ class Sandbox:
         if bwrap is None:
             return cls("none", "bubblewrap (bwrap) is not installed; on Debian: apt-get install bubblewrap")
         probe = cls("bubblewrap")
-        cmd = probe._bwrap_args(KernelLaunch(Path("/"), Path("/"))) + [sys.executable, "-c", "print('ok')"]
+        cmd = [*probe._bwrap_args(KernelLaunch(Path("/"), Path("/"))), sys.executable, "-c", "print('ok')"]
         try:
             done = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
         except (OSError, subprocess.TimeoutExpired) as exc:
@@ -94,7 +94,7 @@ class Sandbox:
     def kernel_command(self, launch: KernelLaunch, config_json: str, connection_file: str) -> list[str]:
         """The full command that starts one kernel."""
         if self.kind == "bubblewrap":
-            return self._bwrap_args(launch) + [sys.executable, _BOOT_INSIDE, config_json, "-f", connection_file]
+            return [*self._bwrap_args(launch), sys.executable, _BOOT_INSIDE, config_json, "-f", connection_file]
         return [sys.executable, str(BOOT_SCRIPT), config_json, "-f", connection_file]
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
@@ -133,7 +133,7 @@ class Sandbox:
         for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc"):
             path = Path("/", top)
             if path.is_symlink():
-                args.extend(["--symlink", os.readlink(path), str(path)])
+                args.extend(["--symlink", str(path.readlink()), str(path)])
                 made.add(path)
             elif path.is_dir():
                 bind("--ro-bind", path)
