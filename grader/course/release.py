@@ -9,6 +9,7 @@ from __future__ import annotations
 import ast
 import json
 from pathlib import Path
+from typing import Any
 
 import nbformat
 import numpy as np
@@ -75,7 +76,7 @@ def release_notebook(master: nbformat.NotebookNode) -> nbformat.NotebookNode:
     return nb
 
 
-def _rounded(value, ndigits: int):
+def _rounded(value: Any, ndigits: int) -> Any:
     """JSON data with floats rounded, so that files stay byte-stable across library versions."""
     if isinstance(value, float):
         return round(value, ndigits) + 0.0  # + 0.0 turns -0.0 into 0.0
@@ -86,7 +87,7 @@ def _rounded(value, ndigits: int):
     return value
 
 
-def _json_text(data) -> str:
+def _json_text(data: Any) -> str:
     return json.dumps(data, indent=1, sort_keys=True, ensure_ascii=False) + "\n"
 
 
@@ -95,7 +96,7 @@ def export_robot(name: str, library: RobotLibrary) -> str:
     return _json_text(_rounded(library.tree(name), 12))
 
 
-def fk_checks(library: RobotLibrary, robots=STUDENT_ROBOTS) -> list[dict]:
+def fk_checks(library: RobotLibrary, robots: tuple[str, ...] = STUDENT_ROBOTS) -> list[dict[str, Any]]:
     """Expected joint placements (Pinocchio's ``oMi[1:]``) at one seeded configuration per robot."""
     rng = np.random.default_rng(_FK_CHECK_SEED)
     checks = []

@@ -15,8 +15,8 @@ free_flyer ``[t_x, t_y, t_z, q_w, q_x, q_y, q_z]``, planar ``[x, y, theta]``, tr
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -191,13 +191,11 @@ def _load_model(name: str) -> Any:
         raise RobotModelError(f"unknown robot {name!r}; example-robot-data has: {', '.join(sorted(erd.ROBOTS))}")
     if not loader.urdf_filename:
         raise RobotModelError(f"robot {name!r} is described by SDF only; the kit reads URDF models")
-    relative = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    relative = Path(loader.path, loader.urdf_subpath, loader.urdf_filename)
     try:
-        path = os.path.join(getModelPath(relative), relative)
-        if loader.free_flyer:
-            model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
-        else:
-            model = pin.buildModelFromUrdf(path)
+        path = Path(getModelPath(str(relative))) / relative
+        root_joint = (pin.JointModelFreeFlyer(),) if loader.free_flyer else ()
+        model = pin.buildModelFromUrdf(str(path), *root_joint)
     except (OSError, ValueError, RuntimeError) as exc:
         raise RobotModelError(f"cannot build robot {name!r} from {relative}: {exc}") from exc
     model_to_tree(model, name)  # fail here, with the joint named, if a joint type is unsupported

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -28,8 +29,7 @@ from ..course.robots import (
 
 __all__ = ["Case", "CaseContext", "generate_cases", "case_seed", "EULER_ORDERS", "GENERATORS"]
 
-EULER_ORDERS = tuple("".join(p) for p in itertools.permutations("XYZ")) + (
-    "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
+EULER_ORDERS = (*("".join(p) for p in itertools.permutations("XYZ")), "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
 ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
 
 
@@ -39,8 +39,8 @@ class Case:
 
     function: str
     label: str
-    args: tuple
-    kwargs: dict = field(default_factory=dict)
+    args: tuple[Any, ...]
+    kwargs: dict[str, Any] = field(default_factory=dict)
     public: bool = False
     tags: tuple[str, ...] = ()
 
@@ -70,11 +70,11 @@ def _nonunit_quat(rng: np.random.Generator) -> np.ndarray:
 
 # --- generators: each yields (label, args, kwargs, public, tags) ---------------------------------
 
-Row = tuple[str, tuple, dict, bool, tuple]
+Row = tuple[str, tuple[Any, ...], dict[str, Any], bool, tuple[str, ...]]
 Generator = Callable[[np.random.Generator, int, CaseContext], Iterator[Row]]
 
 
-def _elementary_rotation(rng, n, ctx) -> Iterator[Row]:
+def _elementary_rotation(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     for angle in (np.pi / 2, 0.3):
         yield f"angle {angle:.4f}", (angle,), {}, True, ()
     for angle, tag in ((0.0, "zero"), (np.pi, "pi"), (-np.pi / 2, "negative"), (2 * np.pi + 0.3, "wrap"),
@@ -84,7 +84,7 @@ def _elementary_rotation(rng, n, ctx) -> Iterator[Row]:
         yield f"random angle {i}", (_angle(rng),), {}, False, ("random",)
 
 
-def _scale_matrix(rng, n, ctx) -> Iterator[Row]:
+def _scale_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "uniform 2", (2.0,), {}, True, ()
     yield "per-axis [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), {}, True, ()
     yield "negative per-axis", (np.array([-1.0, 0.5, 2.0]),), {}, False, ("negative",)
@@ -94,7 +94,7 @@ def _scale_matrix(rng, n, ctx) -> Iterator[Row]:
         yield f"random per-axis {i}", (rng.uniform(-3, 3, size=3),), {}, False, ("random",)
 
 
-def _shear_matrix(rng, n, ctx) -> Iterator[Row]:
+def _shear_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     names = ("hxy", "hxz", "hyx", "hyz", "hzx", "hzy")
     yield "hxy=0.5", (), {"hxy": 0.5}, True, ()
     yield "no shear", (), {}, False, ("zero",)
@@ -105,7 +105,7 @@ def _shear_matrix(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (), {m: float(rng.uniform(-2, 2)) for m in chosen}, False, ("random",)
 
 
-def _is_rotation_matrix(rng, n, ctx) -> Iterator[Row]:
+def _is_rotation_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "a rotation", (geo.euler_to_matrix([0.3, 1.2, 0.0], "XYZ"),), {}, True, ()
     yield "a reflection", (np.diag([1.0, 1.0, -1.0]),), {}, True, ()
     yield "identity", (np.eye(3),), {}, False, ()
@@ -120,7 +120,7 @@ def _is_rotation_matrix(rng, n, ctx) -> Iterator[Row]:
         yield f"random matrix {i}", (rng.normal(size=(3, 3)),), {}, False, ("random",)
 
 
-def _euler_to_matrix(rng, n, ctx) -> Iterator[Row]:
+def _euler_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "lecture example ZYX (72°, 45°, 60°)", (np.radians([72.0, 45.0, 60.0]), "ZYX"), {}, True, ()
     yield "extrinsic xyz", (np.array([0.1, 0.2, 0.3]), "xyz"), {}, True, ()
     for order in ALL_ORDERS:
@@ -136,13 +136,13 @@ def _snapped(R: np.ndarray) -> np.ndarray:
     return R
 
 
-def _gimbal_angles(order: str, rng) -> np.ndarray:
+def _gimbal_angles(order: str, rng: np.random.Generator) -> np.ndarray:
     proper = order[0].lower() == order[2].lower()
     middle = rng.choice([0.0, np.pi]) if proper else rng.choice([np.pi / 2, -np.pi / 2])
     return np.array([_angle(rng), middle, _angle(rng)])
 
 
-def _matrix_to_euler(rng, n, ctx) -> Iterator[Row]:
+def _matrix_to_euler(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "lecture example ZYX", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), {}, True, ()
     yield "gimbal lock ZYX (pitch 90°)", (geo.euler_to_matrix([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), {}, True, ("gimbal",)
     yield "gimbal lock ZXZ (middle angle 0)", (geo.euler_to_matrix([0.3, 0.0, 0.5], "ZXZ"), "ZXZ"), {}, True, ("gimbal",)
@@ -157,14 +157,14 @@ def _matrix_to_euler(rng, n, ctx) -> Iterator[Row]:
     yield "identity XYZ", (np.eye(3), "XYZ"), {}, False, ("identity",)
 
 
-def _skew(rng, n, ctx) -> Iterator[Row]:
+def _skew(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "v = [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), {}, True, ()
     yield "zero", (np.zeros(3),), {}, False, ("zero",)
     for i in range(n):
         yield f"random {i}", (rng.normal(size=3),), {}, False, ("random",)
 
 
-def _axis_angle_to_matrix(rng, n, ctx) -> Iterator[Row]:
+def _axis_angle_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "z axis, 0.7", (np.array([0.0, 0.0, 1.0]), 0.7), {}, True, ()
     yield "non-unit z axis", (np.array([0.0, 0.0, 2.0]), 0.7), {}, True, ("nonunit",)
     yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
@@ -176,7 +176,7 @@ def _axis_angle_to_matrix(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (axis, _angle(rng)), {}, False, ("random", "nonunit")
 
 
-def _rotation_inputs(rng, n) -> Iterator[Row]:
+def _rotation_inputs(rng: np.random.Generator, n: int) -> Iterator[Row]:
     """Rotation matrices covering the hard spots of matrix -> axis-angle / rotvec / quaternion."""
     yield "identity", (np.eye(3),), {}, False, ("identity",)
     yield "small angle 1e-8", (geo.axis_angle_to_matrix(geo.random_unit(rng), 1e-8),), {}, False, ("small",)
@@ -188,13 +188,13 @@ def _rotation_inputs(rng, n) -> Iterator[Row]:
         yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
 
-def _matrix_to_axis_angle(rng, n, ctx) -> Iterator[Row]:
+def _matrix_to_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "lecture example Rz(72°)Ry(45°)Rx(60°)", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"),), {}, True, ()
     yield "angle pi about [1, 1, 0]", (geo.axis_angle_to_matrix([1.0, 1.0, 0.0], np.pi),), {}, True, ("pi",)
     yield from _rotation_inputs(rng, n)
 
 
-def _rotvec_to_matrix(rng, n, ctx) -> Iterator[Row]:
+def _rotvec_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "0.7 about z", (np.array([0.0, 0.0, 0.7]),), {}, True, ()
     yield "zero", (np.zeros(3),), {}, False, ("zero",)
     yield "norm pi", (np.pi * geo.random_unit(rng),), {}, False, ("pi",)
@@ -203,19 +203,19 @@ def _rotvec_to_matrix(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
 
 
-def _matrix_to_rotvec(rng, n, ctx) -> Iterator[Row]:
+def _matrix_to_rotvec(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "0.7 about z", (geo.elementary("z", 0.7),), {}, True, ()
     yield from _rotation_inputs(rng, n)
 
 
-def _matrix_to_sixd(rng, n, ctx) -> Iterator[Row]:
+def _matrix_to_sixd(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "XYZ (0.4, -1.1, 2.0)", (geo.euler_to_matrix([0.4, -1.1, 2.0], "XYZ"),), {}, True, ()
     yield "identity", (np.eye(3),), {}, False, ("identity",)
     for i in range(n):
         yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
 
-def _sixd_to_matrix(rng, n, ctx) -> Iterator[Row]:
+def _sixd_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), {}, True, ("nonunit",)
     for i in range(3):
         R = geo.random_rotation(rng)
@@ -224,7 +224,7 @@ def _sixd_to_matrix(rng, n, ctx) -> Iterator[Row]:
         yield f"random 6-vector {i}", (rng.normal(size=6) * rng.uniform(0.2, 4.0),), {}, False, ("random", "nonunit")
 
 
-def _decompose_linear(rng, n, ctx) -> Iterator[Row]:
+def _decompose_linear(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "shear hxy=0.8", (np.array([[1.0, 0.0, 0.0], [0.8, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, True, ()
     yield "diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), {}, True, ("negative_det",)
     yield "a rotation", (geo.random_rotation(rng),), {}, False, ()
@@ -235,7 +235,7 @@ def _decompose_linear(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (M,), {}, False, tags
 
 
-def _complex_rotate(rng, n, ctx) -> Iterator[Row]:
+def _complex_rotate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "[1, 0] by 90°", (np.array([1.0, 0.0]), np.pi / 2), {}, True, ()
     yield "angle 0", (rng.normal(size=2), 0.0), {}, False, ("zero",)
     yield "angle pi", (rng.normal(size=2), np.pi), {}, False, ("pi",)
@@ -247,7 +247,7 @@ def _complex_rotate(rng, n, ctx) -> Iterator[Row]:
 _BASIS = {"1": [1.0, 0, 0, 0], "i": [0, 1.0, 0, 0], "j": [0, 0, 1.0, 0], "k": [0, 0, 0, 1.0]}
 
 
-def _quat_mul(rng, n, ctx) -> Iterator[Row]:
+def _quat_mul(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), {}, True, ("basis",)
     yield "non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), {}, True, ("nonunit",)
     for a, b in (("j", "i"), ("k", "k"), ("j", "k"), ("k", "i")):
@@ -258,7 +258,7 @@ def _quat_mul(rng, n, ctx) -> Iterator[Row]:
 
 
 def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = False) -> Generator:
-    def generate(rng, n, ctx) -> Iterator[Row]:
+    def generate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
         yield f"q = {public_q}", (np.array(public_q),), {}, True, ()
         yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
         if zero_raises:
@@ -269,7 +269,7 @@ def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = 
     return generate
 
 
-def _quat_from_axis_angle(rng, n, ctx) -> Iterator[Row]:
+def _quat_from_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), {}, True, ()
     yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
     yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
@@ -280,7 +280,7 @@ def _quat_from_axis_angle(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.2, 5.0), _angle(rng)), {}, False, ("random", "nonunit")
 
 
-def _unit_quats(rng, n) -> Iterator[Row]:
+def _unit_quats(rng: np.random.Generator, n: int) -> Iterator[Row]:
     yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
     yield "180° about x", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
     yield "180° about (0.6, 0.8, 0)", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
@@ -289,13 +289,13 @@ def _unit_quats(rng, n) -> Iterator[Row]:
         yield f"random {i}", (q if i % 2 else -q,), {}, False, ("random",) if i % 2 else ("random", "negative_w")
 
 
-def _quat_to_axis_angle(rng, n, ctx) -> Iterator[Row]:
+def _quat_to_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield "-(90° about z)", (-q,), {}, True, ("negative_w",)
     yield from _unit_quats(rng, n)
 
 
-def _quat_rotate(rng, n, ctx) -> Iterator[Row]:
+def _quat_rotate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield "90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), {}, True, ()
     yield "identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), {}, False, ("identity",)
@@ -304,12 +304,13 @@ def _quat_rotate(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (geo.random_unit(rng, 4), rng.normal(size=3)), {}, False, ("random",)
 
 
-def _quat_to_matrix(rng, n, ctx) -> Iterator[Row]:
-    yield "q = normalize([0.4, -0.2, 0.8, 0.1])", (np.array([0.4, -0.2, 0.8, 0.1]) / np.linalg.norm([0.4, -0.2, 0.8, 0.1]),), {}, True, ()
+def _quat_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    q = np.array([0.4, -0.2, 0.8, 0.1])
+    yield "q = normalize([0.4, -0.2, 0.8, 0.1])", (q / np.linalg.norm(q),), {}, True, ()
     yield from _unit_quats(rng, n)
 
 
-def _matrix_to_quat(rng, n, ctx) -> Iterator[Row]:
+def _matrix_to_quat(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),), {}, True, ("pi",)
     for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
         yield f"180° about {'xyz'[i]}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
@@ -320,7 +321,7 @@ def _matrix_to_quat(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
 
-def _quat_slerp(rng, n, ctx) -> Iterator[Row]:
+def _quat_slerp(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     z0 = np.array([1.0, 0.0, 0.0, 0.0])
     z1 = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])
     yield "about z, t = 0.5", (z0, z1, 0.5), {}, True, ()
@@ -338,67 +339,68 @@ def _quat_slerp(rng, n, ctx) -> Iterator[Row]:
         yield f"random {i}", (q0, q1, float(rng.uniform(0, 1))), {}, False, tags
 
 
-def _unit_near(q: np.ndarray, eps: float, rng) -> np.ndarray:
+def _unit_near(q: np.ndarray, eps: float, rng: np.random.Generator) -> np.ndarray:
     p = q + eps * rng.normal(size=4)
     return p / np.linalg.norm(p)
 
 
-def _transform_inputs(rng) -> tuple[np.ndarray, np.ndarray]:
+def _transform_inputs(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return geo.random_rotation(rng), rng.uniform(-2.0, 2.0, size=3)
 
 
-def _make_transform(rng, n, ctx) -> Iterator[Row]:
+def _make_transform(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "Rz(0.5), t = [1, 2, 3]", (geo.elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), {}, True, ()
     for i in range(n):
         yield f"random {i}", _transform_inputs(rng), {}, False, ("random",)
 
 
-def _homogeneous(R, t) -> np.ndarray:
+def _homogeneous(R: np.ndarray, t: np.ndarray | list[float]) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
     return T
 
 
-def _invert_transform(rng, n, ctx) -> Iterator[Row]:
+def _invert_transform(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "Rz(0.5), t = [1, 2, 3]", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]),), {}, True, ()
     yield "pure translation", (_homogeneous(np.eye(3), rng.normal(size=3)),), {}, False, ("translation",)
     for i in range(n):
         yield f"random {i}", (_homogeneous(*_transform_inputs(rng)),), {}, False, ("random",)
 
 
-def _transform_points(rng, n, ctx) -> Iterator[Row]:
+def _transform_points(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     yield "two points", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]), points), {}, True, ("batch",)
     yield "one point as (1, 3)", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))), {}, False, ("batch",)
-    for i in range(n):
+    for _ in range(n):
         size = int(rng.integers(2, 40))
-        yield f"random batch of {size}", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(size, 3))), {}, False, ("random", "batch")
+        transform = _homogeneous(*_transform_inputs(rng))
+        yield f"random batch of {size}", (transform, rng.normal(size=(size, 3))), {}, False, ("random", "batch")
 
 
-def _frame_points(public_args: tuple) -> Generator:
-    def generate(rng, n, ctx) -> Iterator[Row]:
+def _frame_points(public_args: tuple[np.ndarray, ...]) -> Generator:
+    def generate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
         yield "public", public_args, {}, True, ("batch",)
         yield "a single point (3,)", (*_transform_inputs(rng), rng.normal(size=3)), {}, False, ("single",)
-        for i in range(n):
+        for _ in range(n):
             size = int(rng.integers(1, 30))
             tags = ("random", "batch")
             yield f"random batch of {size}", (*_transform_inputs(rng), rng.normal(size=(size, 3))), {}, False, tags
     return generate
 
 
-def _fk_chain(rng, n, ctx) -> Iterator[Row]:
+def _fk_chain(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     offsets = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]])
     rots = np.array([geo.elementary("z", np.pi / 2), geo.elementary("z", -np.pi / 2), np.eye(3)])
     yield "planar L-shape", (offsets, rots), {}, True, ()
     yield "one link", (rng.normal(size=(1, 3)), np.array([geo.random_rotation(rng)])), {}, False, ("single",)
     yield "straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), {}, False, ("identity",)
-    for i in range(n):
+    for _ in range(n):
         links = int(rng.integers(2, 8))
         rotations = np.array([geo.random_rotation(rng) for _ in range(links)])
         yield f"random chain of {links}", (rng.normal(size=(links, 3)), rotations), {}, False, ("random",)
 
 
-def _forward_kinematics(rng, n, ctx) -> Iterator[Row]:
+def _forward_kinematics(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     public = np.random.default_rng(0)  # public cases must not depend on the grading seed
     for name in ("double_pendulum", "ur5"):
         tree = ctx.robots.tree(name)

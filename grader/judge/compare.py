@@ -9,8 +9,9 @@ the case with a message saying what was expected.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,7 @@ def _scalar(value: Any, what: str) -> float:
     return float(_array(value, (), what))
 
 
-def _parts(value: Any, n: int, names: str) -> tuple:
+def _parts(value: Any, n: int, names: str) -> tuple[Any, ...]:
     if not isinstance(value, tuple) or len(value) != n:
         raise _Mismatch(f"should return a tuple ({names}), got {describe(value)}")
     return value
@@ -100,26 +101,26 @@ def _same_rotation(expected: np.ndarray, received: np.ndarray, tol: float, what:
 
 # --- comparators ---------------------------------------------------------------------------------
 
-def _cmp_array(case, expected, received, rubric) -> Verdict:
+def _cmp_array(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     expected = np.asarray(expected, dtype=float)
     return _close(expected, _array(received, expected.shape), rubric.tol)
 
 
-def _cmp_scalar(case, expected, received, rubric) -> Verdict:
+def _cmp_scalar(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     return _close(np.asarray(float(expected)), np.asarray(_scalar(received, "the result")), rubric.tol)
 
 
-def _cmp_bool(case, expected, received, rubric) -> Verdict:
+def _cmp_bool(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     if not isinstance(received, bool):
         raise _Mismatch(f"should return True or False, got {describe(received)}")
     return Verdict(received == bool(expected), "" if received == bool(expected) else f"expected {bool(expected)}")
 
 
-def _cmp_rotation(case, expected, received, rubric) -> Verdict:
+def _cmp_rotation(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     return _same_rotation(np.asarray(expected, dtype=float), _rotation(received, rubric.tol), rubric.tol)
 
 
-def _cmp_euler(case, expected, received, rubric) -> Verdict:
+def _cmp_euler(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     R, order = case.args[0], case.args[1]
     angles = _array(received, (3,), "the angles")
     verdict = _same_rotation(R, geo.euler_to_matrix(angles, order), rubric.tol,
@@ -132,7 +133,7 @@ def _axis_angle_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) if np.linalg.norm(axis) == 0 else geo.axis_angle_to_matrix(axis, angle)
 
 
-def _cmp_axis_angle(case, expected, received, rubric) -> Verdict:
+def _cmp_axis_angle(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     axis_r, angle_r = _parts(received, 2, "axis, angle")
     axis = _array(axis_r, (3,), "the axis")
     angle = _scalar(angle_r, "the angle")
@@ -143,17 +144,17 @@ def _cmp_axis_angle(case, expected, received, rubric) -> Verdict:
     return _same_rotation(_axis_angle_rotation(*expected), geo.axis_angle_to_matrix(axis, angle), rubric.tol)
 
 
-def _cmp_rotvec(case, expected, received, rubric) -> Verdict:
+def _cmp_rotvec(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     rotvec = _array(received, (3,), "the rotation vector")
     norm = float(np.linalg.norm(rotvec))
     if norm > np.pi + rubric.tol:
         raise _Mismatch(f"the rotation vector's norm should be at most pi, got {norm:.6g}")
     expected = np.asarray(expected, dtype=float)
-    return _same_rotation(_axis_angle_rotation(expected, np.linalg.norm(expected)),
+    return _same_rotation(_axis_angle_rotation(expected, float(np.linalg.norm(expected))),
                           _axis_angle_rotation(rotvec, norm), rubric.tol)
 
 
-def _cmp_quat_rotation(case, expected, received, rubric) -> Verdict:
+def _cmp_quat_rotation(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     q = _array(received, (4,), "the quaternion")
     if abs(np.linalg.norm(q) - 1.0) > 1e-6:
         raise _Mismatch(f"the quaternion should be unit, its norm is {np.linalg.norm(q):.6g}")
@@ -164,7 +165,7 @@ def _cmp_quat_rotation(case, expected, received, rubric) -> Verdict:
     return Verdict(False, f"the quaternion is off by up to {error:.3g} (q and -q both accepted)", error=error)
 
 
-def _cmp_decomposition(case, expected, received, rubric) -> Verdict:
+def _cmp_decomposition(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     M = np.asarray(case.args[0], dtype=float)
     R1r, sr, R2r = _parts(received, 3, "R1, s, R2")
     R1, R2 = _rotation(R1r, rubric.tol, "R1"), _rotation(R2r, rubric.tol, "R2")
@@ -193,7 +194,7 @@ def _orientations(expected: np.ndarray, received: np.ndarray, tol: float, labels
     return Verdict(True, error=float(error.max(initial=0.0)), unit="rad")
 
 
-def _cmp_fk_chain(case, expected, received, rubric) -> Verdict:
+def _cmp_fk_chain(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     positions_e, orientations_e = (np.asarray(x, dtype=float) for x in expected)
     positions_r, orientations_r = _parts(received, 2, "positions, orientations")
     positions = _array(positions_r, positions_e.shape, "positions")
@@ -203,7 +204,7 @@ def _cmp_fk_chain(case, expected, received, rubric) -> Verdict:
     return _orientations(orientations_e, orientations, rubric.angle_tol, labels) if verdict.passed else verdict
 
 
-def _cmp_fk_tree(case, expected, received, rubric) -> Verdict:
+def _cmp_fk_tree(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     rotations_e, translations_e = (np.asarray(x, dtype=float) for x in expected)
     rotations_r, translations_r = _parts(received, 2, "rotations, translations")
     rotations = _array(rotations_r, rotations_e.shape, "rotations")

@@ -9,7 +9,8 @@ Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, 
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -102,7 +103,7 @@ def fk_chain_variant(offsets: np.ndarray, rotations: np.ndarray, bug: str = "") 
     return positions, orientations
 
 
-def _joint_motion(joint: dict, v: np.ndarray, bug: str) -> tuple[np.ndarray, np.ndarray]:
+def _joint_motion(joint: dict[str, Any], v: np.ndarray, bug: str) -> tuple[np.ndarray, np.ndarray]:
     kind = joint["type"]
     if kind == "revolute":
         return geo.axis_angle_to_matrix(joint["axis"], v[0]), np.zeros(3)
@@ -118,7 +119,7 @@ def _joint_motion(joint: dict, v: np.ndarray, bug: str) -> tuple[np.ndarray, np.
     return np.eye(3), np.asarray(v, dtype=float)
 
 
-def fk_tree_variant(tree: dict, q: np.ndarray, bug: str = "") -> tuple[np.ndarray, np.ndarray]:
+def fk_tree_variant(tree: dict[str, Any], q: np.ndarray, bug: str = "") -> tuple[np.ndarray, np.ndarray]:
     """World placement of every joint, right (``bug=""``) or with one FK mistake of MISCONCEPTIONS."""
     q = np.asarray(q, dtype=float)
     n = len(tree["joints"])

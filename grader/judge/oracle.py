@@ -40,7 +40,7 @@ class LiveOracle:
 
     def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]:
         """The oracle's output for each case (:class:`Raised` where the reference raises)."""
-        outputs = []
+        outputs: list[Any] = []
         for case in cases:
             if rubric.oracle == "pinocchio":
                 tree, q = case.args
@@ -84,7 +84,7 @@ class StoredOracle:
     signatures: dict[str, str]
 
     @classmethod
-    def load(cls, path: Path, notebook: str) -> "StoredOracle":
+    def load(cls, path: Path, notebook: str) -> StoredOracle:
         try:
             data = json.loads(path.read_text(encoding="utf-8"))[notebook]
         except (OSError, ValueError, KeyError) as exc:

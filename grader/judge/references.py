@@ -8,8 +8,9 @@ from __future__ import annotations
 import ast
 import inspect
 import types
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any
 
 from ..engine.notebook import code_cells, read_notebook
 from ..errors import SolutionError
@@ -33,9 +34,9 @@ class References:
     """The reference functions of one notebook, by name."""
 
     notebook: str
-    functions: dict[str, Callable]
+    functions: dict[str, Callable[..., Any]]
 
-    def __getitem__(self, name: str) -> Callable:
+    def __getitem__(self, name: str) -> Callable[..., Any]:
         return self.functions[name]
 
     def signature(self, name: str) -> str:
@@ -49,11 +50,11 @@ def load_references(layout: Layout, rubric: NotebookRubric) -> References:
         nb = read_notebook(path)
     except Exception as exc:
         raise SolutionError(f"cannot read the master notebook {path}: {exc}") from exc
-    namespace: dict = {"__name__": f"kinegrade_reference_{rubric.notebook}"}
+    namespace: dict[str, Any] = {"__name__": f"kinegrade_reference_{rubric.notebook}"}
     for index, source in code_cells(nb):
         where = f"{path.name}, cell {index}"
         try:
-            exec(definitions_only(source, where), namespace)  # noqa: S102 - trusted master code
+            exec(definitions_only(source, where), namespace)  # trusted master code
         except Exception as exc:
             raise SolutionError(f"{where} does not run: {type(exc).__name__}: {exc}") from exc
     missing = [f.name for f in rubric.functions if not callable(namespace.get(f.name))]

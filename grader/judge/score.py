@@ -4,7 +4,8 @@
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -27,10 +28,8 @@ def format_value(value: Any) -> str:
         return f"<tree {value.get('name')}: {len(value['joints'])} joints, nq = {value.get('nq')}>"
     if isinstance(value, tuple):
         return "(" + ",\n ".join(format_value(v) for v in value) + ")"
-    if isinstance(value, np.ndarray) or isinstance(value, (float, np.floating)):
-        array = np.asarray(value)
-        text = np.array2string(array, precision=5, suppress_small=True, max_line_width=100, threshold=60)
-        return text
+    if isinstance(value, (np.ndarray, float, np.floating)):
+        return np.array2string(np.asarray(value), precision=5, suppress_small=True, max_line_width=100, threshold=60)
     return repr(value)[:400]
 
 
