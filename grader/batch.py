@@ -10,9 +10,10 @@ import concurrent.futures as futures
 import hashlib
 import multiprocessing
 import sys
+from collections.abc import Callable
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable
 
 from .errors import KinegradeError, UsageError
 from .grade import GradingContext, grade_student, submission_hash
@@ -122,7 +123,7 @@ def _is_current(writer: Writer, sub: Submission, ctx: GradingContext) -> Student
     return old if same else None
 
 
-def read_results(out: Path, *, skip: set[str] = frozenset(), strict: bool = True) -> list[StudentResult]:
+def read_results(out: Path, *, skip: AbstractSet[str] = frozenset(), strict: bool = True) -> list[StudentResult]:
     """Every student's result in an output folder but those in ``skip``. Strict: an unreadable file or
     an empty folder is an error; otherwise such files are passed over (not part of this gradebook)."""
     if not out.is_dir():

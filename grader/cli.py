@@ -7,10 +7,14 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from . import __version__
 from .errors import KinegradeError, UsageError
 from .layout import NOTEBOOKS, Layout
+
+if TYPE_CHECKING:
+    from .grade import GradingContext
 
 __all__ = ["main"]
 
@@ -22,7 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     grade = sub.add_parser("grade", help="grade a folder of submissions")
-    grade.add_argument("submissions", type=Path, help="SUBMISSIONS/<student>/<notebook>.ipynb, one student folder, or one notebook")
+    grade.add_argument("submissions", type=Path,
+                       help="SUBMISSIONS/<student>/<notebook>.ipynb, one student folder, or one notebook")
     grade.add_argument("--out", type=Path, default=Path("grades"), help="output folder (default: grades/)")
     grade.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="students graded in parallel (default: CPUs)")
     grade.add_argument("--seed", help="seed for hidden cases (default: $KINEGRADE_SECRET, else a public default)")
@@ -75,7 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _context(args: argparse.Namespace, layout: Layout, **overrides):
+def _context(args: argparse.Namespace, layout: Layout, **overrides: Any) -> GradingContext:
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
     from .rubric import DEFAULT_RUBRICS
@@ -288,8 +293,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     layout = Layout.discover(args.root)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
-                "collect": _collect, "export": _export_grades, "gradescope-zip": _gradescope_zip, "gradescope-run": _gradescope_run,
-                "export-robot": _export}
+                "collect": _collect, "export": _export_grades, "gradescope-zip": _gradescope_zip,
+                "gradescope-run": _gradescope_run, "export-robot": _export}
     try:
         return commands[args.command](args, layout)
     except UsageError as exc:

@@ -12,6 +12,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,8 @@ from .layout import NOTEBOOKS, Layout
 from .reports.results import FunctionResult, NotebookResult, StudentResult
 from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
 
-__all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash", "grader_fingerprint", "DEFAULT_SEED"]
+__all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash",
+           "grader_fingerprint", "DEFAULT_SEED"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
@@ -45,7 +47,7 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...] = NOTEBOOKS) -> str
         path = folder / f"{name}.ipynb"
         digest.update(name.encode() + b"\x00")
         if path.is_symlink():
-            digest.update(b"link:" + os.readlink(path).encode())
+            digest.update(b"link:" + str(path.readlink()).encode())
         elif path.is_file():
             try:
                 with path.open("rb") as f:
@@ -84,7 +86,7 @@ class GradingContext:
     rubrics_dir: Path = DEFAULT_RUBRICS
     cell_timeout: float | None = None
     notebooks: tuple[str, ...] = NOTEBOOKS
-    loader_limits: LoaderLimits = LoaderLimits()
+    loader_limits: LoaderLimits = field(default_factory=LoaderLimits)
     robots: RobotLibrary = field(default_factory=RobotLibrary)
     _rubrics: dict[str, NotebookRubric] | None = None
     _oracles: dict[str, Oracle] = field(default_factory=dict)
@@ -129,7 +131,7 @@ class GradingContext:
                 for f in rubric.functions}
 
 
-def _zero(rubric: NotebookRubric, status: str, message: str, oracle: Oracle, **extra) -> NotebookResult:
+def _zero(rubric: NotebookRubric, status: str, message: str, oracle: Oracle, **extra: Any) -> NotebookResult:
     functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), oracle.signature(f.name))
                       for f in rubric.functions)
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
@@ -165,10 +167,10 @@ def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
 
 
 def _chown_tree(root: Path, uid: int) -> None:
-    for folder, dirs, files in os.walk(root):
+    for folder, _, files in os.walk(root):
         os.chown(folder, uid, uid)
         for name in files:
-            os.lchown(os.path.join(folder, name), uid, uid)
+            os.lchown(Path(folder, name), uid, uid)
 
 
 def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,

@@ -21,7 +21,7 @@ class Layout:
     data_dir: Path | None = None
 
     @classmethod
-    def discover(cls, root: str | os.PathLike | None = None) -> "Layout":
+    def discover(cls, root: str | os.PathLike | None = None) -> Layout:
         """The layout at ``root``, else ``$KINEGRADE_ROOT``, else the checkout holding this package."""
         chosen = root or os.environ.get("KINEGRADE_ROOT") or Path(__file__).resolve().parent.parent
         return cls(Path(chosen).resolve())

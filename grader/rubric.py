@@ -8,6 +8,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -16,6 +17,9 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 from .errors import RubricError
 from .layout import NOTEBOOKS
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 __all__ = ["Limits", "FunctionRubric", "NotebookRubric", "load_rubric", "load_rubrics",
            "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "COMPARISONS"]
@@ -79,7 +83,10 @@ class NotebookRubric:
         return next(f for f in self.functions if f.name == name)
 
 
-def _checked(cls, table: dict, where: str, **fixed):
+_T = TypeVar("_T", bound="DataclassInstance")
+
+
+def _checked(cls: type[_T], table: dict[str, Any], where: str, **fixed: Any) -> _T:
     known = {f.name: f for f in fields(cls)}
     values = dict(fixed)
     for key, value in table.items():

@@ -12,6 +12,7 @@ import shutil
 import stat
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import UsageError
@@ -76,7 +77,7 @@ def student_id(autograder: Path) -> str:
     return "".join(c if c.isalnum() or c in "-_.@" else "_" for c in raw)[:100] or "submission"
 
 
-def run(autograder: Path, grade_folder) -> Path:
+def run(autograder: Path, grade_folder: Callable[[Path, Path], object]) -> Path:
     """Grade ``autograder/submission``; ``grade_folder(folder, out)`` is the grading call. Returns results.json."""
     submission = autograder / "submission"
     if not submission.is_dir():

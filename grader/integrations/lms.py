@@ -53,7 +53,7 @@ def _identify(member: str) -> tuple[str, str, str] | None:
     """(student id, student name, file name) from an archive member's path."""
     path = PurePosixPath(member)
     parts = [p for p in path.parts if p not in ("", ".")]
-    for index, part in enumerate(parts):  # a Moodle folder anywhere in the path
+    for index in range(len(parts)):  # a Moodle folder anywhere in the path
         match = _MOODLE.match("/".join(parts[index:]))
         if match and match["file"]:
             return match["id"], match["name"], PurePosixPath(match["file"]).name
@@ -110,11 +110,11 @@ def collect(archive: Path, out: Path) -> tuple[list[Placed], list[Unplaced]]:
             else:
                 unplaced.append(Unplaced(info.filename, "an older version; the latest was kept"))
         placed = []
-        for (student, notebook), (_, info, name) in sorted(chosen.items()):
+        for (student, stem), (_, info, name) in sorted(chosen.items()):
             folder = out / student
             folder.mkdir(parents=True, exist_ok=True)
-            (folder / f"{notebook}.ipynb").write_bytes(zf.read(info))
-            placed.append(Placed(student, name, notebook, info.filename))
+            (folder / f"{stem}.ipynb").write_bytes(zf.read(info))
+            placed.append(Placed(student, name, stem, info.filename))
     roster: dict[str, tuple[str, str]] = {}
     for p in placed:
         roster.setdefault(p.student, (p.name, p.source))

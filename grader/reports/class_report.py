@@ -53,7 +53,7 @@ def _histogram_png(scores: list[float], title: str) -> str:
     from .pictures import figure_png
 
     fig, ax = plt.subplots(figsize=(4.5, 2.6))
-    ax.hist(scores, bins=np.linspace(0, 100, 11), color="tab:blue", edgecolor="white")
+    ax.hist(scores, bins=np.linspace(0, 100, 11).tolist(), color="tab:blue", edgecolor="white")
     ax.set(title=title, xlabel="score", ylabel="students", xlim=(0, 100))
     fig.tight_layout()
     return figure_png(fig)

@@ -47,7 +47,7 @@ class Writer:
                 f.write(text)
                 f.flush()
                 os.fsync(f.fileno())
-            os.replace(tmp, target)
+            Path(tmp).replace(target)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
@@ -144,7 +144,8 @@ def feedback_markdown(result: StudentResult) -> str:
             out += [f"- {_cell_error_text(err)}"]
         if nb.functions:
             out += ["", "| function | points | cases |", "|---|---:|---|"]
-            out += [f"| `{fn.name}` | {_points(fn.score)} / {_points(fn.max_score)} | {_function_summary(fn)} |" for fn in nb.functions]
+            out += [f"| `{fn.name}` | {_points(fn.score)} / {_points(fn.max_score)} | {_function_summary(fn)} |"
+                    for fn in nb.functions]
         for fn in nb.functions:
             failed = [c for c in fn.cases if not c.passed]
             if not failed:
@@ -191,7 +192,8 @@ def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
         out.append("<table><tr><th>function</th><th>points</th><th>cases</th></tr>")
         for fn in nb.functions:
             cls = "passed" if fn.cases and fn.passed == len(fn.cases) else "failed"
-            out.append(f"<tr><td><code>{_h(fn.name)}</code></td><td class='{cls}'>{_points(fn.score)} / {_points(fn.max_score)}</td>"
+            out.append(f"<tr><td><code>{_h(fn.name)}</code></td>"
+                       f"<td class='{cls}'>{_points(fn.score)} / {_points(fn.max_score)}</td>"
                        f"<td>{_h(_function_summary(fn))}</td></tr>")
         out.append("</table>")
     for fn in nb.functions:

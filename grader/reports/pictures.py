@@ -11,16 +11,17 @@ import io
 
 import matplotlib
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
-import numpy as np  # noqa: E402
+matplotlib.use("Agg")  # before pyplot is imported
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["frames_png", "skeleton_png", "figure_png"]
 
 _COLORS = ("tab:red", "tab:green", "tab:blue")
 
 
-def figure_png(fig) -> str:
+def figure_png(fig: Figure) -> str:
     """A figure as deterministic base64 PNG text (no software version in the metadata); closes it."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=72, metadata={"Software": None})

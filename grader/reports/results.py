@@ -90,14 +90,14 @@ class StudentResult:
         defaults = {f.name: f.default for f in fields(CaseResult)}
         for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
             for fn in nb["functions"]:
-                fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or v != defaults[k]
-                                and not (k == "tags" and v == ())} for case in fn["cases"]]
+                fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or (v != defaults[k]
+                                and not (k == "tags" and v == ()))} for case in fn["cases"]]
             if not pictures:
                 nb.pop("pictures")
         return data
 
     @classmethod
-    def from_json(cls, data: dict) -> "StudentResult":
+    def from_json(cls, data: dict) -> StudentResult:
         notebooks = []
         for nb in data["notebooks"]:
             functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c.get("tags", ()))})
