@@ -11,6 +11,7 @@ Times are medians of --repeat runs; the ratios are what the targets are about.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -96,7 +97,7 @@ def main() -> int:
         ctx = GradingContext(layout, sandbox if kind == "bubblewrap" else Sandbox("none"), seed="bench")
         grade_student(ctx, "ada_complete", layout.examples / "ada_complete")  # load references and robots once
         figures[f"grade_{kind}_s"] = median_time(
-            lambda: grade_student(ctx, "ada_complete", layout.examples / "ada_complete"), args.repeat)
+            functools.partial(grade_student, ctx, "ada_complete", layout.examples / "ada_complete"), args.repeat)
 
     with tempfile.TemporaryDirectory() as tmp:
         submissions = make_class(Path(tmp) / "class", layout, args.students)

@@ -26,7 +26,7 @@ def tree_hash(*roots: Path) -> dict[str, str]:
     for root in roots:
         for path in sorted(root.rglob("*")):
             if path.is_symlink():
-                hashes[str(path)] = "link:" + os.readlink(path)
+                hashes[str(path)] = f"link:{path.readlink()}"
             elif path.is_file():
                 hashes[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
     return hashes
@@ -81,8 +81,9 @@ def test_nothing_a_student_started_is_still_running(batch):
 def test_no_partial_or_foreign_files_in_the_output_folder(batch):
     out = batch["out"]
     names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
-    expected = {"gradebook.csv", "class_report.md", "class_report.html"} | {f"{s}/{f}" for s in [a.name for a in ATTACKS] + ["honest_student"]
-                                    for f in ("result.json", "feedback.md", "feedback.html")}
+    students = [a.name for a in ATTACKS] + ["honest_student"]
+    expected = {"gradebook.csv", "class_report.md", "class_report.html"} | {
+        f"{s}/{f}" for s in students for f in ("result.json", "feedback.md", "feedback.html")}
     assert names == expected
 
 

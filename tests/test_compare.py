@@ -54,7 +54,7 @@ def test_any_euler_decomposition_that_reproduces_the_matrix_passes(order):
     other = Rotation.from_matrix(M).as_euler(order)  # scipy's choice at gimbal lock differs from ours
     assert judge(case(M, order), None, other, rubric("euler")).passed
     assert judge(case(M, order), None, angles, rubric("euler")).passed
-    assert not judge(case(M, order), None, angles + [0.1, 0.0, 0.0], rubric("euler")).passed
+    assert not judge(case(M, order), None, angles + np.array([0.1, 0.0, 0.0]), rubric("euler")).passed
 
 
 def test_quaternion_sign_is_free_for_rotations_but_not_for_algebra():

@@ -34,21 +34,26 @@ MISTAKES = [
     ("intrinsic_extrinsic", "01_rotations", "euler_to_matrix",
      wrap("euler_to_matrix", "def euler_to_matrix(angles, order):\n    return RIGHT(angles, order.swapcase())")),
     ("degrees", "01_rotations", "rot_z", wrap("rot_z", "def rot_z(angle):\n    return RIGHT(np.radians(angle))")),
-    ("xyzw", "02_quaternions", "matrix_to_quat", wrap("matrix_to_quat", "def matrix_to_quat(R):\n    w, x, y, z = RIGHT(R)\n    return np.array([x, y, z, w])")),
+    ("xyzw", "02_quaternions", "matrix_to_quat",
+     wrap("matrix_to_quat", "def matrix_to_quat(R):\n    w, x, y, z = RIGHT(R)\n    return np.array([x, y, z, w])")),
     ("conjugate", "02_quaternions", "quat_from_axis_angle",
      wrap("quat_from_axis_angle", "def quat_from_axis_angle(axis, angle):\n    return quat_conj(RIGHT(axis, angle))")),
     ("half_angle", "02_quaternions", "quat_from_axis_angle",
      ("[[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis / n]", "[[np.cos(angle)], np.sin(angle) * axis / n]")),
     ("negative_angle", "01_rotations", "rot_y",
-     ("return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])", "return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])")),
+     ("return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])",
+      "return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])")),
     ("axis_not_normalized", "01_rotations", "axis_angle_to_matrix",
-     "def axis_angle_to_matrix(axis, angle):\n    K = skew(axis)\n    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K"),
+     "def axis_angle_to_matrix(axis, angle):\n    K = skew(axis)\n"
+     "    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K"),
     ("not_normalized", "01_rotations", "sixd_to_matrix",
-     "def sixd_to_matrix(x):\n    x = np.asarray(x, dtype=float)\n    b1 = x[:3]\n    b2 = x[3:] - (b1 @ x[3:]) / (b1 @ b1) * b1\n"
+     "def sixd_to_matrix(x):\n    x = np.asarray(x, dtype=float)\n    b1 = x[:3]\n"
+     "    b2 = x[3:] - (b1 @ x[3:]) / (b1 @ b1) * b1\n"
      "    return np.column_stack([b1, b2, np.cross(b1, b2)])"),
     ("long_arc", "02_quaternions", "quat_slerp", ("    if q0 @ q1 < 0.0:\n        q1 = -q1\n", "")),
     ("axis_angle_range", "01_rotations", "matrix_to_axis_angle",
-     wrap("matrix_to_axis_angle", "def matrix_to_axis_angle(R):\n    axis, angle = RIGHT(R)\n    return -axis, 2 * np.pi - angle")),
+     wrap("matrix_to_axis_angle",
+          "def matrix_to_axis_angle(R):\n    axis, angle = RIGHT(R)\n    return -axis, 2 * np.pi - angle")),
     ("axis_flipped", "02_quaternions", "quat_to_axis_angle",
      wrap("quat_to_axis_angle", "def quat_to_axis_angle(q):\n    axis, angle = RIGHT(q)\n    return -axis, angle")),
     ("gimbal_lock", "01_rotations", "matrix_to_euler",
@@ -78,7 +83,7 @@ def test_every_misconception_has_a_notebook():
 def diagnosed(tmp_path_factory, layout, sandbox):
     root = tmp_path_factory.mktemp("mistakes")
     submissions = []
-    for mistake, notebook, function, edit in MISTAKES:
+    for mistake, notebook, _function, edit in MISTAKES:
         folder = root / "submissions" / mistake
         folder.mkdir(parents=True)
         nb = nbformat.read(layout.examples / "ada_complete" / f"{notebook}.ipynb", 4)

@@ -106,5 +106,5 @@ def test_results_are_reproducible_without_the_sandbox_too(layout, make_student):
     folder = make_student("carla", "carla_buggy", ["02_quaternions"])
     first, second = (grade_notebook(ctx, "carla", folder, "02_quaternions") for _ in range(2))
     assert any(c.traceback for f in first.functions for c in f.cases) or first.cell_errors
-    assert [f for f in first.functions] == [f for f in second.functions]
+    assert first.functions == second.functions
     assert first.cell_errors == second.cell_errors and "ipykernel_" not in str(first.cell_errors)

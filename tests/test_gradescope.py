@@ -46,7 +46,7 @@ def test_run_autograder_writes_results_json(tmp_path, layout):
     shutil.copytree(layout.examples / "carla_buggy", submission)
     (root / "submission_metadata.json").write_text(json.dumps({"users": [{"sid": "s123", "email": "c@x"}]}))
     script = root / "source" / "run_autograder"
-    os.chmod(script, 0o755)
+    script.chmod(0o755)
     env = {**os.environ, "AUTOGRADER_ROOT": str(root), "KINEGRADE_PYTHON": sys.executable}
     done = subprocess.run([str(script)], env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 
 import nbformat
 import pytest
@@ -51,14 +50,14 @@ def test_too_big_and_too_many_cells(tmp_path, layout):
 
 
 def test_missing_notebook(tmp_path):
-    with pytest.raises(NotebookMissingError, match="01_rotations.ipynb was not submitted"):
+    with pytest.raises(NotebookMissingError, match=r"01_rotations\.ipynb was not submitted"):
         read_notebook(tmp_path / "01_rotations.ipynb", tmp_path)
 
 
 def test_symlink_out_of_the_submission_is_refused(tmp_path, layout):
     folder = tmp_path / "student"
     folder.mkdir()
-    os.symlink(layout.solution("01_rotations"), folder / "01_rotations.ipynb")
+    (folder / "01_rotations.ipynb").symlink_to(layout.solution("01_rotations"))
     with pytest.raises(NotebookInvalidError, match="symbolic link to a file outside"):
         read_notebook(folder / "01_rotations.ipynb", folder)
 

@@ -52,7 +52,7 @@ def test_parents_come_first_and_placements_are_pinocchios(robots):
 
 
 def test_unknown_robot_is_a_clear_error(robots):
-    with pytest.raises(RobotModelError, match="unknown robot 'nao'.*ur5"):
+    with pytest.raises(RobotModelError, match=r"unknown robot 'nao'.*ur5"):
         robots.model("nao")
 
 

@@ -2,6 +2,7 @@
 its own copy. A control run without the sandbox shows each probe does detect what it looks for."""
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import threading
@@ -71,10 +72,8 @@ def listener():
 
     def serve():
         while not stop.is_set():
-            try:
+            with contextlib.suppress(OSError):
                 server.accept()[0].close()
-            except OSError:
-                pass
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     yield server.getsockname()[1]

@@ -18,7 +18,7 @@ def test_shard_of_splits_everyone_exactly_once():
     students = [f"s{i:03d}" for i in range(200)]
     for n in (1, 2, 3, 8):
         shards = [[s for s in students if shard_of(s, n) == k] for k in range(n)]
-        assert sorted(sum(shards, [])) == students
+        assert sorted(s for shard in shards for s in shard) == students
         assert all(len(shard) > 200 / n / 2 for shard in shards)  # roughly balanced
     assert shard_of("ada", 4) == shard_of("ada", 4)
 

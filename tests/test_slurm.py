@@ -10,9 +10,9 @@ import shutil
 import subprocess
 
 import pytest
+from helpers import without_timing
 
 from grader.cli import main
-from helpers import without_timing
 
 pytestmark = [pytest.mark.slurm, pytest.mark.slow]
 
