@@ -16,8 +16,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from grader.layout import Layout  # noqa: E402
 from grader.judge.references import load_references  # noqa: E402
+from grader.layout import Layout  # noqa: E402
 from grader.rubric import FunctionRubric, NotebookRubric  # noqa: E402
 
 

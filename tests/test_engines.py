@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import without_timing
 
 from grader.batch import shard_of
 from grader.cli import main
-from helpers import without_timing
 
 pytestmark = pytest.mark.slow
 

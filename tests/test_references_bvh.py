@@ -98,7 +98,7 @@ class PinocchioSkeleton:
 
 def matrices(quaternions_wxyz: np.ndarray) -> np.ndarray:
     q = np.asarray(quaternions_wxyz)
-    return Rotation.from_quat(q.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(q.shape[:-1] + (3, 3))
+    return Rotation.from_quat(q.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape((*q.shape[:-1], 3, 3))
 
 
 # --- skeletons the clips do not have -----------------------------------------------------------
@@ -147,7 +147,7 @@ def to_bvh(skeleton: dict, motion: np.ndarray, frame_time: float) -> str:
             lines.append(pad + f"  CHANNELS {len(skeleton['channels'][j])} " + " ".join(skeleton["channels"][j]))
         for c in children[j]:
             lines += block(c, depth + 1)
-        return lines + [pad + "}"]
+        return [*lines, pad + "}"]
 
     rows = [" ".join(repr(float(v)) for v in row) for row in motion]
     return "\n".join(["HIERARCHY", *block(0, 0), "MOTION", f"Frames: {len(motion)}", f"Frame Time: {frame_time}", *rows])
@@ -226,13 +226,13 @@ def test_parse_rejects_malformed_text_with_a_message(bvh, text, words):
 
 def test_channel_rotation_is_intrinsic_in_listed_order_in_degrees(bvh):
     rng = np.random.default_rng(5)
-    for order in TAIT_BRYAN + ("ZX", "Y"):
+    for order in (*TAIT_BRYAN, "ZX", "Y"):
         for _ in range(5):
             angles = rng.uniform(-180, 180, size=len(order))
             channels = [a + "rotation" for a in order]
             expected = Rotation.from_euler(order, angles, degrees=True).as_matrix()
             np.testing.assert_allclose(bvh["channel_rotation"](channels, angles), expected, atol=1e-12)
-            mixed = ["Xposition"] + channels + ["Zposition"]
+            mixed = ["Xposition", *channels, "Zposition"]
             np.testing.assert_allclose(bvh["channel_rotation"](mixed, [5.0, *angles, -2.0]), expected, atol=1e-12)
 
 
@@ -287,7 +287,7 @@ def test_fk_agrees_with_pinocchio_on_unseen_skeletons(bvh, depth_first):
             expected_positions, expected_rotations = oracle.placements(frame)
             assert np.abs(positions[f] - expected_positions).max() <= 1e-9
             assert np.abs(matrices(orientations[f]) - expected_rotations).max() <= 1e-9
-            frame_positions, frame_orientations = bvh["fk_frame"](skeleton, frame)
+            frame_positions, _frame_orientations = bvh["fk_frame"](skeleton, frame)
             np.testing.assert_allclose(frame_positions, positions[f], atol=1e-12)
 
 
