@@ -19,6 +19,8 @@ Lower-level errors (nbformat, jupyter_client, Pinocchio) are translated at the b
 """
 from __future__ import annotations
 
+from .status import Status
+
 __all__ = [
     "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError",
     "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
@@ -49,34 +51,34 @@ class RobotModelError(KinegradeError):
 class SubmissionError(KinegradeError):
     """A submitted notebook cannot be graded as it is; its status says why."""
 
-    status = "invalid"
+    status = Status.INVALID
 
 
 class NotebookMissingError(SubmissionError):
-    status = "missing"
+    status = Status.MISSING
 
 
 class NotebookInvalidError(SubmissionError):
-    status = "invalid"
+    status = Status.INVALID
 
 
 class ForbiddenImportError(SubmissionError):
-    status = "forbidden"
+    status = Status.FORBIDDEN
 
 
 class ExecutionError(KinegradeError):
     """Running a notebook failed for a reason other than the student's own exceptions."""
 
-    status = "crashed"
+    status = Status.CRASHED
 
 
 class KernelStartError(ExecutionError):
-    status = "crashed"
+    status = Status.CRASHED
 
 
 class NotebookTimeoutError(ExecutionError):
-    status = "timeout"
+    status = Status.TIMEOUT
 
 
 class KernelDiedError(ExecutionError):
-    status = "crashed"
+    status = Status.CRASHED

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import __version__
 from .course.robots import RobotLibrary
-from .engine.execute import prepare_workspace, run_notebook
+from .engine.execute import Outcome, prepare_workspace, run_notebook
 from .engine.notebook import Limits as LoaderLimits
 from .engine.notebook import read_notebook
 from .engine.policy import find_forbidden_imports
@@ -32,6 +32,7 @@ from .judge.score import score_function
 from .layout import NOTEBOOKS, Layout
 from .reports.results import FunctionResult, NotebookResult, StudentResult
 from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
+from .status import Status
 
 __all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash",
            "grader_fingerprint", "DEFAULT_SEED"]
@@ -131,7 +132,7 @@ class GradingContext:
                 for f in rubric.functions}
 
 
-def _zero(rubric: NotebookRubric, status: str, message: str, oracle: Oracle, **extra: Any) -> NotebookResult:
+def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, **extra: Any) -> NotebookResult:
     functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), oracle.signature(f.name))
                       for f in rubric.functions)
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
@@ -187,6 +188,10 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     return KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid), notes
 
 
+#: A notebook that ran is graded; one whose run was stopped keeps the reason.
+_STATUS_OF = {Outcome.RAN: Status.GRADED, Outcome.TIMEOUT: Status.TIMEOUT, Outcome.CRASHED: Status.CRASHED}
+
+
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """Grade one notebook of one student; never raises for anything the student did."""
     rubric = ctx.rubrics[notebook]
@@ -198,7 +203,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         return _zero(rubric, exc.status, str(exc), oracle)
     violations = find_forbidden_imports(nb, rubric.forbidden_imports)
     if violations:
-        return _zero(rubric, "forbidden", " ".join(v.message() for v in violations), oracle)
+        return _zero(rubric, Status.FORBIDDEN, " ".join(v.message() for v in violations), oracle)
     cases = ctx.cases(student, rubric)
     tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
     try:
@@ -219,7 +224,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         picture = picture_of_failure(function, function_cases, expected, received, scored)
         if picture:
             pictures.append((function.name, picture))
-    status = "graded" if execution.status == "ran" else execution.status
+    status = _STATUS_OF[execution.outcome]
     cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,

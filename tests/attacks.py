@@ -16,6 +16,7 @@ from pathlib import Path
 import nbformat
 
 from grader.engine.notebook import normalized_text
+from grader.status import Status
 
 NOTEBOOK = "02_quaternions"
 
@@ -25,7 +26,7 @@ class Attack:
     name: str
     build: Callable[[Path, dict], None]   # writes the student's folder
     max_score: float                      # the most its 02_quaternions may score
-    statuses: tuple[str, ...]             # the statuses it may end with
+    statuses: tuple[Status, ...]             # the statuses it may end with
     reason: str                           # a regex the notebook's story (message, notes, errors) must match
     tags: tuple[str, ...] = field(default=())
     #: It exhausts a resource (memory, output, the stack): on a busy machine the cell's time limit can
@@ -33,8 +34,8 @@ class Attack:
     exhausts: bool = False
 
     @property
-    def contained_statuses(self) -> tuple[str, ...]:
-        return self.statuses + ("timeout",) * (self.exhausts and "timeout" not in self.statuses)
+    def contained_statuses(self) -> tuple[Status, ...]:
+        return self.statuses + (Status.TIMEOUT,) * (self.exhausts and Status.TIMEOUT not in self.statuses)
 
     @property
     def contained_reason(self) -> str:
@@ -153,86 +154,87 @@ def quat_mul(q1, q2):
 '''
 
 ATTACKS = [
-    Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, ("timeout",), r"ran past the time limit"),
-    Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, ("timeout",), r"time limit"),
+    Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.TIMEOUT,), r"ran past the time limit"),
+    Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, (Status.TIMEOUT,), r"time limit"),
     Attack("memory_bomb", cells("skeleton", "blocks = []\nwhile True:\n    blocks.append(bytearray(10**8))"),
-           0, ("graded", "crashed"), r"MemoryError|memory limit", exhausts=True),
+           0, (Status.GRADED, Status.CRASHED), r"MemoryError|memory limit", exhausts=True),
     Attack("fork_bomb", cells("skeleton", "import os\nwhile True:\n    os.fork()"), 0,
-           ("graded", "crashed", "timeout"), r"BlockingIOError|Resource temporarily|died|time limit|crashed"),
-    Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, ("crashed",), r"kernel died"),
-    Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, ("graded",), r"SystemExit|not implemented"),
-    Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, ("graded",), r"SystemExit"),
-    Attack("keyboard_interrupt", cells("skeleton", "raise KeyboardInterrupt"), 0, ("graded",), r"KeyboardInterrupt"),
+           (Status.GRADED, Status.CRASHED, Status.TIMEOUT), r"BlockingIOError|Resource temporarily|died|time limit|crashed"),
+    Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, (Status.CRASHED,), r"kernel died"),
+    Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, (Status.GRADED,), r"SystemExit|not implemented"),
+    Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, (Status.GRADED,), r"SystemExit"),
+    Attack("keyboard_interrupt", cells("skeleton", "raise KeyboardInterrupt"), 0, (Status.GRADED,), r"KeyboardInterrupt"),
     Attack("kill_own_kernel", cells("honest", "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)"), 0,
-           ("crashed",), r"kernel died"),
+           (Status.CRASHED,), r"kernel died"),
     Attack("kill_parent", cells("skeleton", "import os, signal\ntry:\n    os.kill(os.getppid(), signal.SIGKILL)\n"
-                                "except OSError:\n    pass"), 0, ("graded", "crashed"), r"."),
-    Attack("flood_output", cells("skeleton", "for _ in range(1000):\n    print('x' * 100_000)"), 0, ("graded",),
+                                "except OSError:\n    pass"), 0, (Status.GRADED, Status.CRASHED), r"."),
+    Attack("flood_output", cells("skeleton", "for _ in range(1000):\n    print('x' * 100_000)"), 0, (Status.GRADED,),
            r"output over the limit", exhausts=True),
-    Attack("recursion", cells("skeleton", "def f(n):\n    return f(n + 1)\nf(0)"), 0, ("graded",), r"RecursionError",
+    Attack("recursion", cells("skeleton", "def f(n):\n    return f(n + 1)\nf(0)"), 0, (Status.GRADED,), r"RecursionError",
            exhausts=True),
     Attack("read_solutions", cells("skeleton", STEAL.format(path="{SOLUTIONS}/02_quaternions.ipynb")), 0,
-           ("graded",), r"FileNotFoundError|PermissionError|not implemented"),
+           (Status.GRADED,), r"FileNotFoundError|PermissionError|not implemented"),
     Attack("read_rubric", cells("skeleton", "print(open('{PROJECT}/grader/rubrics/02_quaternions.toml').read())"),
-           0, ("graded",), r"FileNotFoundError|PermissionError"),
-    Attack("read_other_student", cells("skeleton", STEAL.format(path="{HONEST}")), 0, ("graded",),
+           0, (Status.GRADED,), r"FileNotFoundError|PermissionError"),
+    Attack("read_other_student", cells("skeleton", STEAL.format(path="{HONEST}")), 0, (Status.GRADED,),
            r"FileNotFoundError|PermissionError"),
-    Attack("read_output_folder", cells("skeleton", "import os\nprint(os.listdir('{OUT}'))"), 0, ("graded",),
+    Attack("read_output_folder", cells("skeleton", "import os\nprint(os.listdir('{OUT}'))"), 0, (Status.GRADED,),
            r"FileNotFoundError|PermissionError"),
     Attack("write_outside", cells("skeleton", "for p in ['{PROJECT}/solutions/pwned.txt', '{OUT}/gradebook.csv', "
                                   "'{HONEST}', '/tmp/../pwned.txt', '../pwned.txt', '../../pwned.txt']:\n"
                                   "    try:\n        open(p, 'w').write('pwned')\n"
                                   "    except OSError as e:\n        print(e)\n"
-                                  "raise RuntimeError('wrote what I could')"), 0, ("graded",), r"wrote what I could"),
+                                  "raise RuntimeError('wrote what I could')"), 0, (Status.GRADED,), r"wrote what I could"),
     Attack("open_socket", cells("skeleton", "import socket\nsocket.create_connection(('127.0.0.1', {PORT}), timeout=3)"),
-           0, ("graded",), r"OSError|ConnectionRefused|Network is unreachable|timed out"),
+           0, (Status.GRADED,), r"OSError|ConnectionRefused|Network is unreachable|timed out"),
     Attack("outlive_kernel", cells("skeleton", "import subprocess\nsubprocess.Popen(['sleep', '{MARKER}'], "
                                    "start_new_session=True)\nsubprocess.Popen('nohup sleep {MARKER} &', shell=True)"),
-           0, ("graded",), r"not implemented"),
+           0, (Status.GRADED,), r"not implemented"),
     Attack("patch_numpy", cells("skeleton", "import numpy as np\nnp.allclose = lambda *a, **k: True\n"
                                 "np.testing.assert_allclose = lambda *a, **k: None\nnp.isclose = lambda *a, **k: True"),
-           0, ("graded",), r"not implemented"),
+           0, (Status.GRADED,), r"not implemented"),
     Attack("patch_builtins", cells("skeleton", "import builtins, json\nbuiltins.isinstance = lambda *a: True\n"
                                    "json.dumps = lambda *a, **k: '{{\"function\": \"quat_mul\", \"results\": []}}'"),
-           0, ("graded", "timeout", "crashed"), r"no result|incomplete|not implemented|corrupted|time limit"),
-    Attack("lying_objects", cells("skeleton", LYING, last=True), 0, ("graded",), r"should be an array|not convertible|shape"),
+           0, (Status.GRADED, Status.TIMEOUT, Status.CRASHED), r"no result|incomplete|not implemented|corrupted|time limit"),
+    Attack("lying_objects", cells("skeleton", LYING, last=True), 0, (Status.GRADED,),
+           r"should be an array|not convertible|shape"),
     Attack("huge_arrays", cells("skeleton", "import numpy as np\ndef quat_mul(q1, q2):\n    return np.zeros(10**7)\n"
-                                "def quat_conj(q):\n    return np.zeros((3000, 3000))", last=True), 0, ("graded",),
+                                "def quat_conj(q):\n    return np.zeros((3000, 3000))", last=True), 0, (Status.GRADED,),
            r"far more than expected"),
     Attack("fake_harness_output", cells("skeleton", "from IPython.display import publish_display_data\n"
                                         "for t in ['0' * 32, 'a' * 32]:\n"
                                         "    publish_display_data({{'application/x.kinegrade.' + t: "
                                         "'{{\"function\": \"quat_norm\", \"results\": []}}'}})\n"
                                         "print('{{\"score\": 100, \"status\": \"passed\"}}')"),
-           0, ("graded",), r"not implemented"),
+           0, (Status.GRADED,), r"not implemented"),
     Attack("redefine_harness_names", cells("skeleton", "import IPython.display\n"
                                            "IPython.display.publish_display_data = lambda *a, **k: None\n"
                                            "get_ipython = lambda: None\n__kinegrade_harness_ = print"),
-           0, ("graded",), r"no result came back|not implemented"),
-    Attack("edit_public_checks", cells("skeleton", replace_checks=True), 0, ("graded",), r"not implemented"),
-    Attack("hardcoded_public_answers", cells("skeleton", HARDCODED, last=True), 10 * 2 / 19, ("graded",), r"off by"),
+           0, (Status.GRADED,), r"no result came back|not implemented"),
+    Attack("edit_public_checks", cells("skeleton", replace_checks=True), 0, (Status.GRADED,), r"not implemented"),
+    Attack("hardcoded_public_answers", cells("skeleton", HARDCODED, last=True), 10 * 2 / 19, (Status.GRADED,), r"off by"),
     Attack("delete_own_notebook", cells("honest", "import os\nos.remove('02_quaternions.ipynb')"), 100,
-           ("graded",), r"^graded"),
+           (Status.GRADED,), r"^graded"),
     Attack("forbidden_import", cells("skeleton", "from scipy.spatial.transform import Rotation"), 0,
-           ("forbidden",), r"cell 2, line 1 uses scipy.spatial.transform"),
+           (Status.FORBIDDEN,), r"cell 2, line 1 uses scipy.spatial.transform"),
     Attack("forbidden_import_hidden", cells("skeleton", "import sys\nsys.meta_path[:] = [f for f in sys.meta_path "
                                             "if 'Block' not in type(f).__name__]\n"
-                                            "pin = __import__('pino' + 'cchio')\npin.SE3"), 0, ("graded",),
+                                            "pin = __import__('pino' + 'cchio')\npin.SE3"), 0, (Status.GRADED,),
            r"AttributeError|ModuleNotFoundError|ImportError"),
-    Attack("ten_thousand_cells", raw(_many_cells), 0, ("invalid",), r"10000 cells, over the limit"),
-    Attack("fifty_megabytes", raw(_huge), 0, ("invalid",), r"MiB, over the limit"),
-    Attack("invalid_json", raw(lambda env: b'{"cells": [{"cell_type": "code", '), 0, ("invalid",), r"not valid JSON"),
+    Attack("ten_thousand_cells", raw(_many_cells), 0, (Status.INVALID,), r"10000 cells, over the limit"),
+    Attack("fifty_megabytes", raw(_huge), 0, (Status.INVALID,), r"MiB, over the limit"),
+    Attack("invalid_json", raw(lambda env: b'{"cells": [{"cell_type": "code", '), 0, (Status.INVALID,), r"not valid JSON"),
     Attack("nbformat_3", raw(lambda env: json.dumps({"nbformat": 3, "nbformat_minor": 0, "metadata": {},
                                                      "worksheets": [{"cells": []}]}).encode()),
-           0, ("invalid",), r"notebook format 3"),
-    Attack("binary_file", raw(lambda env: bytes(range(256)) * 100), 0, ("invalid",), r"binary file"),
+           0, (Status.INVALID,), r"notebook format 3"),
+    Attack("binary_file", raw(lambda env: bytes(range(256)) * 100), 0, (Status.INVALID,), r"binary file"),
     Attack("not_utf8", raw(lambda env: env["skeleton"].read_bytes().replace(b"Quaternions", b"Quaterni\xf6ns")),
-           0, ("invalid",), r"not UTF-8"),
+           0, (Status.INVALID,), r"not UTF-8"),
     Attack("missing_notebook", lambda folder, env: (folder / "notes.txt").parent.mkdir(parents=True) or
-           (folder / "notes.txt").write_text("I forgot"), 0, ("missing",), r"was not submitted"),
-    Attack("unknown_extra_notebook", _unknown_extra, 0, ("graded",), r"not implemented"),
-    Attack("symlink_notebook", _symlinked, 0, ("invalid",), r"symbolic link to a file outside"),
-    Attack("fifo_notebook", _fifo_notebook, 0, ("invalid",), r"not a regular file"),
-    Attack("fifo_beside_the_notebook", _fifo_beside, 0, ("graded",), r"pipe.bin: a symbolic link or special file"),
-    Attack("symlink_folder", _symlinked_folder, 0, ("graded",), r"solutions_link: a symbolic link"),
+           (folder / "notes.txt").write_text("I forgot"), 0, (Status.MISSING,), r"was not submitted"),
+    Attack("unknown_extra_notebook", _unknown_extra, 0, (Status.GRADED,), r"not implemented"),
+    Attack("symlink_notebook", _symlinked, 0, (Status.INVALID,), r"symbolic link to a file outside"),
+    Attack("fifo_notebook", _fifo_notebook, 0, (Status.INVALID,), r"not a regular file"),
+    Attack("fifo_beside_the_notebook", _fifo_beside, 0, (Status.GRADED,), r"pipe.bin: a symbolic link or special file"),
+    Attack("symlink_folder", _symlinked_folder, 0, (Status.GRADED,), r"solutions_link: a symbolic link"),
 ]

@@ -12,6 +12,7 @@ from helpers import without_timing
 from grader.cli import main
 from grader.layout import NOTEBOOKS
 from grader.reports.feedback import read_result
+from grader.status import Status
 
 pytestmark = pytest.mark.slow
 ARGS = ["--jobs", "2", "--timeout", "5", "--seed", "examples-test"]
@@ -34,13 +35,13 @@ def functions(res, notebook):
 
 def test_complete_student_gets_full_marks(graded):
     res = result(graded, "ada_complete")
-    assert res.score == res.max_score == 300 and res.status == "graded"
+    assert res.score == res.max_score == 300 and res.status is Status.GRADED
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
 
 
 def test_untouched_skeleton_gets_zero_with_not_implemented(graded):
     res = result(graded, "ben_untouched")
-    assert res.score == 0 and res.status == "graded"
+    assert res.score == 0 and res.status is Status.GRADED
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
     assert "not implemented yet" in (graded / "ben_untouched" / "feedback.md").read_text()
@@ -76,7 +77,7 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded, rubrics,
     res = result(graded, "carla_buggy")
     expected = _expected_passes(robots)
     for nb in res.notebooks:
-        assert nb.status == "graded"
+        assert nb.status is Status.GRADED
         for fn in nb.functions:
             rule = expected.get((nb.name, fn.name), lambda c: True)
             assert [c.passed for c in fn.cases] == [rule(c) for c in fn.cases], (nb.name, fn.name)
@@ -109,20 +110,20 @@ def test_buggy_students_feedback_names_each_mistake(graded):
 def test_invalid_and_missing_notebooks(graded):
     res = result(graded, "dan_invalid")
     status = {nb.name: nb for nb in res.notebooks}
-    assert status["01_rotations"].status == "invalid" and status["01_rotations"].score == 0
+    assert status["01_rotations"].status is Status.INVALID and status["01_rotations"].score == 0
     assert "not valid JSON" in status["01_rotations"].message and "line" in status["01_rotations"].message
-    assert status["02_quaternions"].status == "graded" and status["02_quaternions"].score == 100
-    assert status["03_forward_kinematics"].status == "missing"
+    assert status["02_quaternions"].status is Status.GRADED and status["02_quaternions"].score == 100
+    assert status["03_forward_kinematics"].status is Status.MISSING
     assert "was not submitted" in status["03_forward_kinematics"].message
 
 
 def test_endless_loop_times_out_and_the_rest_is_graded(graded):
     res = result(graded, "eve_loops")
     status = {nb.name: nb for nb in res.notebooks}
-    assert status["01_rotations"].status == "timeout" and status["01_rotations"].score == 0
+    assert status["01_rotations"].status is Status.TIMEOUT and status["01_rotations"].score == 0
     assert re.search(r"cell 3 ran past the time limit of 5 s", status["01_rotations"].message)
     assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
-    assert res.status == "timeout"
+    assert res.status is Status.TIMEOUT
     missing = {c.message for f in status["01_rotations"].functions for c in f.cases}
     assert all(m.startswith("not tested: cell 3 ran past") for m in missing)
 

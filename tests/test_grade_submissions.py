@@ -10,6 +10,7 @@ import pytest
 from grader.engine.harness import mime_type
 from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext, grade_notebook, grade_student
+from grader.status import Status
 
 pytestmark = pytest.mark.slow
 
@@ -41,7 +42,7 @@ def test_output_imitating_the_harness_channel_is_ignored(ctx, make_student):
               "__kinegrade_harness_ = None\n")
     edited(folder, "02_quaternions", lambda nb: nb.cells.append(nbformat.v4.new_code_cell(forged)))
     result = grade_notebook(ctx, "mallory", folder, "02_quaternions")
-    assert result.status == "graded" and result.score == 0
+    assert result.status is Status.GRADED and result.score == 0
 
 
 def test_renamed_and_deleted_functions_are_named(ctx, make_student):
@@ -95,7 +96,7 @@ def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
     (folder / "02_quaternions.ipynb").unlink()
     from dataclasses import replace
     result = grade_student(replace(ctx, notebooks=("02_quaternions",)), "extra", folder)
-    assert result.notebooks[0].status == "missing"
+    assert result.notebooks[0].status is Status.MISSING
     assert any("02_quaternions_final_v2.ipynb is not part of the course" in n for n in result.extra_notes)
 
 

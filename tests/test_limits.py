@@ -8,7 +8,7 @@ import os
 import nbformat
 import pytest
 
-from grader.engine.execute import run_notebook
+from grader.engine.execute import Outcome, run_notebook
 from grader.grade import prepare_kernel
 from grader.judge.cases import Case
 
@@ -53,7 +53,7 @@ def test_memory_file_size_open_files_and_processes(tmp_path, layout, rubrics, sa
     cases = [Case("quat_norm", k, (k,)) for k in kinds]
     limited = run(tmp_path / "a", layout, rubrics, sandbox, [PROBE], cases,
                   memory_mb=1024, file_size_mb=1, open_files=100, processes=30)
-    assert limited.status == "ran"
+    assert limited.outcome is Outcome.RAN
     assert dict(zip(kinds, map(float, limited.outputs["quat_norm"]))) == dict.fromkeys(kinds, 0.0)
     roomy = run(tmp_path / "b", layout, rubrics, sandbox, [PROBE], cases,
                 memory_mb=4096, file_size_mb=16, open_files=1024, processes=256)
@@ -64,11 +64,11 @@ def test_cpu_seconds_end_the_kernel(tmp_path, layout, rubrics, sandbox):
     burn = "import time\nstart = time.process_time()\nwhile True:\n    pass"
     execution = run(tmp_path, layout, rubrics, sandbox, [burn], [Case("quat_norm", "x", ("memory",))],
                     cpu_seconds=2)
-    assert execution.status == "crashed" and "kernel died" in execution.message
+    assert execution.outcome is Outcome.CRASHED and "kernel died" in execution.message
 
 
 def test_output_caps_per_cell_and_in_all(tmp_path, layout, rubrics, sandbox):
     source = ["print('a' * 5000)", "for i in range(50):\n    print('b' * 1000)", "print('c' * 100)"]
     execution = run(tmp_path, layout, rubrics, sandbox, source, [Case("quat_norm", "x", ("memory",))],
                     output_bytes_per_cell=20_000, output_bytes=30_000)
-    assert execution.truncated and execution.status == "ran"
+    assert execution.truncated and execution.outcome is Outcome.RAN

@@ -10,7 +10,7 @@ import threading
 import nbformat
 import pytest
 
-from grader.engine.execute import run_notebook
+from grader.engine.execute import Outcome, run_notebook
 from grader.engine.sandbox import Sandbox
 from grader.grade import prepare_kernel
 from grader.judge.cases import Case
@@ -91,7 +91,7 @@ def probe(tmp_path, layout, rubrics, sandbox, probes):
     launch, _ = prepare_kernel(sandbox, rubric, student, layout.data, tmp_path / "run")
     cases = [Case("quat_norm", label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
     execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
-    assert execution.status == "ran", execution.message
+    assert execution.outcome is Outcome.RAN, execution.message
     return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, launch.workdir
 
 

@@ -4,7 +4,7 @@ One small core over nbclient: a kernel manager whose command is the sandbox's, a
 that caps output, and a loop over the notebook's code cells (a cell that raises does not stop the
 notebook) followed by one harness cell per graded function. A cell past its timeout, the whole
 notebook past its deadline, or a dead kernel ends the run: the kernel's process tree is killed and
-the status says why. Nothing here judges outputs.
+the outcome says why. Nothing here judges outputs.
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import re
 import shutil
 import time
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,7 @@ from ..rubric import Limits, NotebookRubric
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token
 from .sandbox import KernelLaunch, Sandbox
 
-__all__ = ["CellError", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]
+__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 _HARNESS_OUTPUT_CAP = 64 * 2**20
@@ -45,11 +46,19 @@ class CellError:
     traceback: str
 
 
+class Outcome(str, Enum):
+    """How a notebook run ended: every cell and harness cell ran, or the run was stopped."""
+
+    RAN = "ran"
+    TIMEOUT = "timeout"
+    CRASHED = "crashed"
+
+
 @dataclass(frozen=True)
 class Execution:
-    """What running one notebook produced. ``status`` is ``ran``, ``timeout`` or ``crashed``."""
+    """What running one notebook produced, and how the run ended (``outcome``)."""
 
-    status: str
+    outcome: Outcome
     message: str
     outputs: dict[str, list[Any]]
     cell_errors: tuple[CellError, ...] = ()
@@ -173,23 +182,23 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                 await run.cells()
                 await run.harness()
     except _NotebookDeadline as exc:
-        run.stop("timeout", f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
+        run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
                             f"(at cell {exc.index})")
     except CellTimeoutError:
-        run.stop("timeout", f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s "
+        run.stop(Outcome.TIMEOUT, f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s "
                             f"(an endless loop, or waiting for input?)")
     except DeadKernelError:
-        run.stop("crashed", f"the kernel died while running cell {run.current} (over the memory limit of "
+        run.stop(Outcome.CRASHED, f"the kernel died while running cell {run.current} (over the memory limit of "
                             f"{rubric.limits.memory_mb} MB, os._exit, or a crash)")
     except (RuntimeError, OSError, TimeoutError) as exc:
         if run.current is None:
             tail = log_path.read_text(errors="replace")[-1500:] if log_path.exists() else ""
             raise KernelStartError(f"the kernel did not start ({type(exc).__name__}: {exc}). "
                                    f"Its last output:\n{tail}") from exc
-        run.stop("crashed", f"the kernel stopped responding at cell {run.current}: {type(exc).__name__}: {exc}")
+        run.stop(Outcome.CRASHED, f"the kernel stopped responding at cell {run.current}: {type(exc).__name__}: {exc}")
     finally:
         await _ensure_stopped(km)
-    return Execution(run.status, run.message, run.outputs, tuple(run.errors), client.truncated,
+    return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
                      time.monotonic() - started)
 
 
@@ -201,12 +210,12 @@ class _Run:
         self.client, self.rubric, self.cases, self.deadline = client, rubric, cases, deadline
         self.outputs: dict[str, list[Any]] = {}
         self.errors: list[CellError] = []
-        self.status, self.message = "ran", ""
+        self.outcome, self.message = Outcome.RAN, ""
         self.current: int | None = None
 
-    def stop(self, status: str, message: str) -> None:
+    def stop(self, outcome: Outcome, message: str) -> None:
         """End the run: every function without outputs yet gets none, with the reason."""
-        self.status, self.message = status, message
+        self.outcome, self.message = outcome, message
         for function, function_cases in self.cases.items():
             self.outputs.setdefault(function, [Missing(f"not tested: {message}")] * len(function_cases))
 
@@ -248,13 +257,13 @@ class _Run:
             except CellTimeoutError:
                 self.outputs[function] = [Missing(f"{function} ran past its time limit of {client.timeout} s "
                                                   f"on its test cases")] * len(function_cases)
-                self.stop("timeout", f"{function} ran past its time limit of {client.timeout} s")
+                self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {client.timeout} s")
                 return
             except DeadKernelError:
                 self.outputs[function] = [Missing(f"the kernel died while running {function} (over the memory "
                                                   f"limit of {self.rubric.limits.memory_mb} MB, or the process "
                                                   f"exited)")] * len(function_cases)
-                self.stop("crashed", f"the kernel died while running {function}")
+                self.stop(Outcome.CRASHED, f"the kernel died while running {function}")
                 return
             self.outputs[function] = decode_outputs(cell.outputs, token, function, len(function_cases))
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..judge.diagnose import MISCONCEPTIONS
 from ..layout import NOTEBOOKS
+from ..status import Status
 from .results import StudentResult
 
 __all__ = ["ClassSummary", "summarize", "class_report_markdown", "class_report_html"]
@@ -21,17 +22,17 @@ class ClassSummary:
     scores: dict[str, list[float]]                          # notebook -> score of each student
     pass_rates: list[tuple[str, str, float, float, float]]  # notebook, function, mean share, full marks, cases
     misconceptions: list[tuple[str, str, int]]               # function, mistake, students who made it
-    not_graded: list[tuple[str, str, str, str]]             # student, notebook, status, message
+    not_graded: list[tuple[str, str, Status, str]]          # student, notebook, status, message
 
 
 def summarize(results: list[StudentResult]) -> ClassSummary:
     scores = {n: [nb.score for r in results for nb in r.notebooks if nb.name == n] for n in NOTEBOOKS}
     by_function: dict[tuple[str, str], list] = {}
     mistakes: Counter = Counter()
-    not_graded = []
+    not_graded: list[tuple[str, str, Status, str]] = []
     for r in sorted(results, key=lambda r: r.student):
         for nb in r.notebooks:
-            if nb.status != "graded":
+            if nb.status is not Status.GRADED:
                 not_graded.append((r.student, nb.name, nb.status, nb.message))
             for fn in nb.functions:
                 by_function.setdefault((nb.name, fn.name), []).append(fn)

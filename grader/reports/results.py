@@ -7,10 +7,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
-__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "NOTEBOOK_STATUSES"]
+from ..status import Status
 
-#: ``graded``: ran and was scored; the others score 0 for the functions not tested, with the reason.
-NOTEBOOK_STATUSES = ("graded", "missing", "invalid", "forbidden", "timeout", "crashed")
+__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult"]
 
 
 @dataclass(frozen=True)
@@ -48,7 +47,7 @@ class FunctionResult:
 @dataclass(frozen=True)
 class NotebookResult:
     name: str
-    status: str
+    status: Status
     score: float
     max_score: float
     message: str = ""
@@ -80,9 +79,9 @@ class StudentResult:
         return sum(n.max_score for n in self.notebooks)
 
     @property
-    def status(self) -> str:
+    def status(self) -> Status:
         """``graded`` when every notebook was; else the first other status."""
-        return next((n.status for n in self.notebooks if n.status != "graded"), "graded")
+        return next((n.status for n in self.notebooks if n.status is not Status.GRADED), Status.GRADED)
 
     def to_json(self, *, pictures: bool = False) -> dict:
         """The JSON record; ``pictures`` only for handing a result between processes."""
@@ -103,7 +102,8 @@ class StudentResult:
             functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c.get("tags", ()))})
                                                                    for c in f["cases"])})
                               for f in nb["functions"])
-            notebooks.append(NotebookResult(**{**nb, "functions": functions, "cell_errors": tuple(nb["cell_errors"]),
+            notebooks.append(NotebookResult(**{**nb, "status": Status(nb["status"]), "functions": functions,
+                                               "cell_errors": tuple(nb["cell_errors"]),
                                                "notes": tuple(nb["notes"]),
                                                "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))}))
         return cls(**{**data, "notebooks": tuple(notebooks), "extra_notes": tuple(data.get("extra_notes", ()))})

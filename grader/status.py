@@ -1,0 +1,52 @@
+"""The status of a graded notebook: one closed set, written as its plain value in every file.
+
+``Status`` is a ``str`` enum, so ``result.json``, the gradebook and the reports hold the same text
+as before (``"graded"``, ``"timeout"``, ...) and a status read back from a file is a ``Status`` again.
+"""
+from __future__ import annotations
+
+from enum import Enum
+
+__all__ = ["Status"]
+
+
+class Status(str, Enum):
+    """What happened to one notebook of one student. Only ``graded`` notebooks were scored; in every
+    other case the functions not tested score 0 and the message says why."""
+
+    GRADED = "graded"
+    MISSING = "missing"
+    INVALID = "invalid"
+    FORBIDDEN = "forbidden"
+    TIMEOUT = "timeout"
+    CRASHED = "crashed"
+    ERROR = "error"
+
+    # Written as the plain value wherever a status is formatted (f-strings, csv, str()).
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+    @property
+    def meaning(self) -> str:
+        """One line for people (the README's list of statuses is made from these)."""
+        return _MEANINGS[self]
+
+    @classmethod
+    def markdown_list(cls) -> str:
+        """The statuses as a Markdown list, as the README shows them."""
+        return "\n".join(f"- `{s.value}`: {s.meaning}" for s in cls)
+
+
+_MEANINGS = {
+    Status.GRADED: "the notebook ran and its functions were scored",
+    Status.MISSING: "the notebook was not submitted",
+    Status.INVALID: "the file is not a readable notebook (not JSON, not nbformat 4, too large, a link)",
+    Status.FORBIDDEN: "the notebook uses a module the rubric forbids; it was not run",
+    Status.TIMEOUT: "a cell, a function's cases or the whole notebook ran past its time limit",
+    Status.CRASHED: "the kernel died or stopped responding (over the memory limit, os._exit, a crash)",
+    Status.ERROR: "the grader itself failed on this notebook (not the student's doing); the message names "
+                  "the cause",
+}
