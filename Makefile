@@ -5,6 +5,7 @@ SUBMISSIONS ?= examples/submissions
 OUT ?= grades
 JOBS ?= 2
 PYTEST_ARGS ?=
+BENCH_ARGS ?=
 
 .PHONY: install lint test test-fast release check grade bench clean
 
@@ -32,7 +33,7 @@ grade: install
 	$(PY) -m grader grade $(SUBMISSIONS) --out $(OUT) --jobs $(JOBS)
 
 bench: install
-	$(PY) benchmarks/bench.py
+	$(PY) benchmarks/bench.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) grades .pytest_cache .hypothesis *.egg-info

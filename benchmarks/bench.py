@@ -1,17 +1,24 @@
-"""Benchmark: what grading costs over plain execution, with and without the sandbox, in parallel.
+"""Benchmark: the cost of grading against its targets, with a verdict for each.
 
-Run from the checkout: ``.venv/bin/python benchmarks/bench.py [--students 40] [--repeat 3]``.
-Measures in one run:
-  (a) the floor: plain nbclient execution of the three solution notebooks, one after the other;
-  (b) grading the same notebooks as one submission, with bubblewrap and without;
-  (c) a batch of N submissions with --jobs 1 and --jobs 2 (speed-up);
-  (d) peak RSS of one grading worker process (kernels are separate processes, reported apart).
-Times are medians of --repeat runs; the ratios are what the targets are about.
+Run from the checkout: ``.venv/bin/python benchmarks/bench.py`` (``make bench``). Configurations that are
+compared run alternately (A B A B ...) in one run, so that a change in the machine's load hits both;
+each figure is a median with its spread. Measures:
+  (1) one complete submission as whole processes: ``kinegrade grade <student>`` against a plain
+      nbclient process executing the same three notebooks (target: ratio <= 1.0);
+  (2) a class of complete, buggy, untouched and timing-out students (one in ten), ``--jobs 1`` against
+      ``--jobs 2`` as ``kinegrade grade`` processes: seconds per student, wall time, speed-up (>= 1.8);
+  (3) from (2): a timing-out student costs its timeout once, and no worker idles while another waits
+      one out;
+  (4) peak RSS of a process that grades students, the way a worker does (<= 400 MB; kernels apart);
+  (5) a profile of one worker: wall time per stage of grading, and cProfile's busiest functions.
+Writes the figures, with the machine, the versions and the date, between the markers in
+benchmarks/README.md (``--quick``: fewer runs, printed only). ``--class-size 200`` grades one class of
+that size once per ``--jobs`` and writes its own block: the full-size check of the extrapolation in (2).
 """
 from __future__ import annotations
 
 import argparse
-import functools
+import datetime
 import json
 import os
 import platform
@@ -23,103 +30,416 @@ import tempfile
 import time
 from pathlib import Path
 
+# Standard library only up here: `--plain` children must not pay for importing the grader.
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from grader.batch import discover, grade_batch  # noqa: E402
-from grader.engine.sandbox import Sandbox  # noqa: E402
-from grader.grade import GradingContext, grade_student  # noqa: E402
-from grader.layout import NOTEBOOKS, Layout  # noqa: E402
-
-
-def median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+README = ROOT / "benchmarks" / "README.md"
+MARKERS = {"main": ("<!-- bench:begin (written by benchmarks/bench.py; do not edit by hand) -->",
+                    "<!-- bench:end -->"),
+           "class": ("<!-- bench-class:begin (written by benchmarks/bench.py --class-size; do not edit by hand) -->",
+                     "<!-- bench-class:end -->")}
+#: One in ten times out, as in a real class; it sits mid-decade so that no sample ends on it.
+PATTERN = ("ada_complete", "carla_buggy", "ben_untouched", "ada_complete", "eve_loops",
+           "carla_buggy", "ben_untouched", "ada_complete", "carla_buggy", "ben_untouched")
+KINDS = {"ada_complete": "complete", "carla_buggy": "buggy", "ben_untouched": "untouched", "eve_loops": "timing-out"}
+SEED = "bench"
+CELL_TIMEOUT = 10  # seconds: what the timing-out student waits out, per --timeout
 
 
-def plain_execution(layout: Layout) -> None:
+def plain_execute(folder: Path) -> None:
+    """The floor: nbclient executing a student's notebooks one after the other, as a bare process would."""
     import nbformat
     from nbclient import NotebookClient
 
-    with tempfile.TemporaryDirectory() as tmp:
-        shutil.copytree(layout.data, Path(tmp) / "data")
-        for name in NOTEBOOKS:
-            nb = nbformat.read(layout.solution(name), 4)
-            NotebookClient(nb, timeout=120, resources={"metadata": {"path": tmp}}).execute()
+    for path in sorted(folder.glob("*.ipynb")):
+        nb = nbformat.read(path, 4)
+        NotebookClient(nb, timeout=120, resources={"metadata": {"path": str(folder)}}).execute()
 
 
-def make_class(root: Path, layout: Layout, students: int) -> Path:
-    sources = ["ada_complete", "carla_buggy", "ben_untouched"]
+def say(text: str) -> None:
+    """Progress on stderr, so that a long run shows where it is."""
+    print(f"[{time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
+
+
+def timed(argv: list[str]) -> float:
+    start = time.perf_counter()
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    return time.perf_counter() - start
+
+
+def alternate(configs: dict[str, list[str]], rounds: int, before=None) -> dict[str, list[float]]:
+    """Wall times of each configuration's command, run A B A B ... for ``rounds`` rounds."""
+    times: dict[str, list[float]] = {name: [] for name in configs}
+    for round_ in range(rounds):
+        for name, argv in configs.items():
+            if before:
+                before(name)
+            times[name].append(timed(argv))
+            say(f"round {round_ + 1}/{rounds} {name}: {times[name][-1]:.1f} s")
+    return times
+
+
+def spread(values: list[float]) -> str:
+    return f"{min(values):.2f}-{max(values):.2f}" if len(values) > 1 else "one run"
+
+
+def grade_argv(path: Path, out: Path, jobs: int, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "grader", "grade", str(path), "--out", str(out), "--jobs", str(jobs),
+            "--force", "--seed", SEED, *extra]
+
+
+def make_class(root: Path, students: int) -> dict[str, str]:
+    """``students`` copies of the example students in PATTERN's mix; returns student -> kind."""
+    examples = ROOT / "examples" / "submissions"
+    kinds = {}
     for i in range(students):
-        shutil.copytree(layout.examples / sources[i % len(sources)], root / f"student_{i:03d}")
-    return root
+        source = PATTERN[i % len(PATTERN)]
+        shutil.copytree(examples / source, root / f"student_{i:03d}")
+        kinds[f"student_{i:03d}"] = KINDS[source]
+    return kinds
 
 
-def worker_peak_rss_mb(layout: Layout) -> tuple[float, float]:
-    """Peak RSS of a process that grades three students (its own, and the largest kernel's)."""
-    code = (
-        "import resource, sys\n"
-        f"sys.path.insert(0, {str(ROOT)!r})\n"
-        "from pathlib import Path\n"
-        "from grader.grade import GradingContext, grade_student\n"
-        "from grader.layout import Layout\n"
-        "from grader.engine.sandbox import Sandbox\n"
-        f"layout = Layout.discover({str(ROOT)!r})\n"
-        "ctx = GradingContext(layout, Sandbox.detect(), seed='bench')\n"
-        "for s in ['ada_complete', 'carla_buggy', 'ben_untouched']:\n"
-        "    grade_student(ctx, s, layout.examples / s)\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    return int(out[-2]) / 1024, int(out[-1]) / 1024
+def read_class(out: Path) -> dict[str, dict]:
+    return {p.parent.name: json.loads(p.read_text()) for p in sorted(out.glob("*/result.json"))}
+
+
+# ---------------------------------------------------------------------------------------------- (1)
+def single_submission(tmp: Path, rounds: int) -> dict:
+    student = ROOT / "examples" / "submissions" / "ada_complete"
+    plain_dir = tmp / "plain"
+
+    def fresh_copy(name: str) -> None:  # each plain run starts from the submission and the course data
+        if name == "plain":
+            shutil.rmtree(plain_dir, ignore_errors=True)
+            shutil.copytree(student, plain_dir)
+            shutil.copytree(ROOT / "assignments" / "data", plain_dir / "data")
+
+    configs = {"plain": [sys.executable, __file__, "--plain", str(plain_dir)],
+               "grade": grade_argv(student, tmp / "single", 1)}
+    fresh_copy("plain")
+    for argv in configs.values():  # warm the file cache and the bytecode
+        timed(argv)
+    times = alternate(configs, rounds, before=fresh_copy)
+    ratios = [g / p for g, p in zip(times["grade"], times["plain"])]
+    imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"]) for _ in range(3)]
+    return {"times": times, "paired_ratios": ratios, "imports_s": statistics.median(imports),
+            "ratio": statistics.median(times["grade"]) / statistics.median(times["plain"])}
+
+
+# ---------------------------------------------------------------------------------------- (2), (3)
+def batch(tmp: Path, students: int, rounds: int) -> dict:
+    kinds = make_class(tmp / "class", students)
+    configs = {f"jobs{j}": grade_argv(tmp / "class", tmp / f"out{j}", j, "--timeout", str(CELL_TIMEOUT))
+               for j in (1, 2)}
+    times = alternate(configs, rounds)
+    return {"students": students, "kinds": kinds, "times": times,
+            "paired_speedups": [a / b for a, b in zip(times["jobs1"], times["jobs2"])],
+            "speedup": statistics.median(times["jobs1"]) / statistics.median(times["jobs2"]),
+            "results": {j: read_class(tmp / f"out{j}") for j in (1, 2)},
+            "bytes_per_student": sum(p.stat().st_size for p in (tmp / "out2").glob("*/*")) / students}
+
+
+def timeout_figures(run: dict) -> dict:
+    """What the last --jobs 2 run of (2) says about timing-out students (from its result files)."""
+    results, kinds = run["results"], run["kinds"]
+    wall1, wall2 = run["times"]["jobs1"][-1], run["times"]["jobs2"][-1]
+    busy1 = sum(r["execution_time"] for r in results[1].values())
+    busy2 = [r["execution_time"] for r in results[2].values()]
+    fixed = max(0.0, wall1 - busy1)  # the process's own start and the gradebook: no student in it
+    seconds = {}  # notebook -> seconds of the complete students' runs of it
+    overheads = []
+    for student, result in results[2].items():
+        for nb in result["extra_data"]["kinegrade"]["notebooks"]:
+            if kinds[student] == "complete":
+                seconds.setdefault(nb["name"], []).append(nb["seconds"])
+            elif nb["status"] == "timeout":
+                overheads.append((nb["name"], nb["seconds"] - CELL_TIMEOUT))
+    normal = {name: statistics.median(values) for name, values in seconds.items()}
+    worst = max(overheads, key=lambda o: o[1] - normal[o[0]]) if overheads else None
+    # Greedy scheduling (a free worker takes the next student) bounds the wall time by the work shared
+    # out plus one student's tail: a worker idling while another waits out a timeout breaks the bound.
+    bound = sum(busy2) / 2 + max(busy2) / 2 + fixed
+    return {"timed_out": len(overheads), "overhead_s": worst[1] if worst else None,
+            "normal_s": normal[worst[0]] if worst else None, "notebook": worst[0] if worst else None,
+            "wall2_s": wall2, "bound_s": bound, "busy2_s": sum(busy2), "fixed_s": fixed}
+
+
+# ---------------------------------------------------------------------------------------------- (4)
+RSS_CODE = """
+import resource, sys
+from dataclasses import replace
+from grader.engine.sandbox import Sandbox
+from grader.grade import GradingContext, grade_student
+from grader.layout import Layout
+layout = Layout.discover(sys.argv[1])
+ctx = GradingContext(layout, Sandbox.detect(), seed="bench", cell_timeout=float(sys.argv[2]))
+for student in sys.argv[3:]:
+    grade_student(ctx, student, layout.examples / student)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+"""
+
+
+def peak_rss() -> dict:
+    argv = [sys.executable, "-c", RSS_CODE, str(ROOT), str(CELL_TIMEOUT), *dict.fromkeys(PATTERN)]
+    own, kernels = subprocess.run(argv, capture_output=True, text=True, check=True, cwd=ROOT).stdout.split()[-2:]
+    return {"worker_mb": int(own) / 1024, "kernel_mb": int(kernels) / 1024}
+
+
+# ---------------------------------------------------------------------------------------------- (5)
+#: (stage, module, attribute): wall time spent in each while one worker grades a student.
+STAGES = (
+    ("load and validate the notebook", "grader.grade", "read_notebook"),
+    ("import scan", "grader.grade", "find_forbidden_imports"),
+    ("hidden cases", "grader.grade", "GradingContext.cases"),
+    ("private copy, kernel folders", "grader.grade", "prepare_kernel"),
+    ("run the notebook (all below)", "grader.grade", "run_notebook"),
+    ("  kernel start: process", "nbclient.client", "NotebookClient.async_start_new_kernel"),
+    ("  kernel start: until ready", "nbclient.client", "NotebookClient.async_start_new_kernel_client"),
+    ("  the student's cells", "grader.engine.execute", "_Run.cells"),
+    ("  harness cells", "grader.engine.execute", "_Run.harness"),
+    ("  kernel shutdown", "grader.engine.execute", "_ensure_stopped"),
+    ("expected outputs (references, Pinocchio)", "grader.judge.oracle", "LiveOracle.expected"),
+    ("scoring and misconceptions", "grader.grade", "score_function"),
+    ("pictures of failures (PNG)", "grader.grade", "picture_of_failure"),
+    ("feedback and result files", "grader.reports.feedback", "Writer.write_student"),
+)
+
+
+def _timer(fn, totals: dict, stage: str):
+    import functools
+    import inspect
+
+    if inspect.iscoroutinefunction(fn):
+        @functools.wraps(fn)
+        async def timed_async(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return await fn(*args, **kwargs)
+            finally:
+                totals[stage] = totals.get(stage, 0.0) + time.perf_counter() - start
+        return timed_async
+
+    @functools.wraps(fn)
+    def timed_sync(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            totals[stage] = totals.get(stage, 0.0) + time.perf_counter() - start
+    return timed_sync
+
+
+def profile(tmp: Path) -> dict:
+    """Stage times of one worker grading a complete and a buggy student, then cProfile on the buggy one."""
+    import cProfile
+    import importlib
+    import pstats
+
+    sys.path.insert(0, str(ROOT))
+    from grader.engine.sandbox import Sandbox
+    from grader.grade import GradingContext, grade_student
+    from grader.layout import Layout
+    from grader.reports.feedback import Writer
+
+    layout = Layout.discover(ROOT)
+    ctx = GradingContext(layout, Sandbox.detect(), seed=SEED)
+    writer = Writer(tmp / "profile")
+
+    def grade(student: str) -> None:
+        writer.write_student(grade_student(ctx, student, layout.examples / student))
+
+    grade("ada_complete")  # the worker's first student loads references and robots: not per student
+    missing, patched = [], []
+    stages: dict[str, dict[str, float]] = {}
+    for student in ("ada_complete", "carla_buggy"):
+        totals: dict[str, float] = {}
+        for stage, module, attribute in STAGES:
+            owner_name, _, name = attribute.rpartition(".")
+            owner = importlib.import_module(module)
+            if owner_name:
+                owner = getattr(owner, owner_name, None)
+            if owner is None or not hasattr(owner, name):
+                missing.append(f"{module}.{attribute}")
+                continue
+            original = getattr(owner, name)
+            setattr(owner, name, _timer(original, totals, stage))
+            patched.append((owner, name, original))
+        start = time.perf_counter()
+        try:
+            grade(student)
+        finally:
+            for owner, name, original in reversed(patched):
+                setattr(owner, name, original)
+            patched.clear()
+        totals["total"] = time.perf_counter() - start
+        stages[KINDS[student]] = totals
+    profiler = cProfile.Profile()
+    profiler.runcall(grade, "carla_buggy")
+    stats = pstats.Stats(profiler)
+    busiest = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:10]
+    top = [(f"{_short(path)}:{line} {name}", tottime, cumtime)
+           for (path, line, name), (_, _, tottime, cumtime, _) in busiest]
+    return {"stages": stages, "missing": sorted(set(missing)), "top": top}
+
+
+def _short(path: str) -> str:
+    for marker in ("site-packages/", str(ROOT) + "/"):
+        if marker in path:
+            return path.split(marker, 1)[1]
+    return path
+
+
+# ------------------------------------------------------------------------------------------- report
+def machine() -> dict:
+    import importlib.metadata as metadata
+
+    model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                  if line.startswith("model name")), platform.processor() or "unknown CPU")
+    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    try:
+        bwrap = subprocess.run(["bwrap", "--version"], capture_output=True, text=True).stdout.split()[-1]
+    except (OSError, IndexError):
+        bwrap = "not installed"
+    versions = {name: metadata.version(package) for name, package in
+                (("kinegrade", "kinegrade"), ("nbclient", "nbclient"), ("jupyter_client", "jupyter_client"),
+                 ("ipykernel", "ipykernel"), ("Pinocchio", "pin"), ("numpy", "numpy"), ("matplotlib", "matplotlib"))}
+    return {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs ({model}), {memory:.0f} GiB, "
+                       f"{platform.system()} {platform.release()}",
+            "versions": f"Python {platform.python_version()}, bubblewrap {bwrap}, "
+                        + ", ".join(f"{k} {v}" for k, v in versions.items()),
+            "load": os.getloadavg()}
+
+
+def verdict(met: bool) -> str:
+    return "**met**" if met else "**not met**"
+
+
+def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof: dict, args) -> str:
+    s, b = single["times"], run["times"]
+    n = run["students"]
+    per1, per2 = statistics.median(b["jobs1"]) / n, statistics.median(b["jobs2"]) / n
+    mix = ", ".join(f"{list(run['kinds'].values()).count(k)} {k}" for k in KINDS.values())
+    lines = [
+        f"Recorded {info['date']} by `benchmarks/bench.py --rounds {args.rounds} --students {n}`.",
+        f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
+        f"{os.getloadavg()[0]:.2f} at the end.",
+        f"Versions: {info['versions']}.",
+        "",
+        "| | measured (median, min-max of the runs) | target | verdict |",
+        "|---|---|---|---|",
+        f"| (1) plain nbclient process, the 3 notebooks of a complete submission | {statistics.median(s['plain']):.2f} s "
+        f"({spread(s['plain'])}) | | |",
+        f"| (1) `kinegrade grade` process, the same submission | {statistics.median(s['grade']):.2f} s "
+        f"({spread(s['grade'])}) | | |",
+        f"| (1) grading / plain execution | {single['ratio']:.2f} (paired runs {spread(single['paired_ratios'])}) "
+        f"| <= 1.0 | {verdict(single['ratio'] <= 1.0)} |",
+        f"| (2) {n} students ({mix}), `--jobs 1` | {statistics.median(b['jobs1']):.1f} s ({spread(b['jobs1'])}), "
+        f"{per1:.2f} s per student | | |",
+        f"| (2) the same, `--jobs 2` | {statistics.median(b['jobs2']):.1f} s ({spread(b['jobs2'])}), "
+        f"{per2:.2f} s per student | | |",
+        f"| (2) speed-up `--jobs 2` over `--jobs 1` | {run['speedup']:.2f} (paired runs "
+        f"{spread(run['paired_speedups'])}) | >= 1.8 | {verdict(run['speedup'] >= 1.8)} |",
+        f"| (2) result files per student (result.json, feedback.md, feedback.html) | "
+        f"{run['bytes_per_student'] / 1024:.0f} KB on average | | |",
+        f"| (2) a class of 200, extrapolated (seconds per student x 200) | `--jobs 1` {per1 * 200 / 60:.1f} min, "
+        f"`--jobs 2` {per2 * 200 / 60:.1f} min | | |",
+    ]
+    if timeouts["timed_out"]:
+        once = timeouts["overhead_s"] <= timeouts["normal_s"]
+        lines.append(
+            f"| (3) a timed-out notebook beyond its {CELL_TIMEOUT} s timeout (worst of {timeouts['timed_out']}) | "
+            f"{timeouts['overhead_s']:.2f} s; a complete run of `{timeouts['notebook']}` takes "
+            f"{timeouts['normal_s']:.2f} s | its timeout once: no more than a normal run on top | {verdict(once)} |")
+        idle = timeouts["wall2_s"] <= timeouts["bound_s"]
+        lines.append(
+            f"| (3) `--jobs 2` wall time against greedy scheduling | {timeouts['wall2_s']:.1f} s; bound "
+            f"{timeouts['bound_s']:.1f} s (work {timeouts['busy2_s']:.1f} s / 2 + longest student / 2 + "
+            f"{timeouts['fixed_s']:.1f} s start) | no worker idles while another waits | {verdict(idle)} |")
+    lines += [
+        f"| (4) peak RSS of a grading worker | {rss['worker_mb']:.0f} MB (largest kernel {rss['kernel_mb']:.0f} MB) "
+        f"| <= 400 MB | {verdict(rss['worker_mb'] <= 400)} |",
+        "",
+        f"(5) Where one worker's time goes (a warm worker, sandbox as detected; `python -c \"import grader.grade\"` "
+        f"alone takes {single['imports_s']:.2f} s in a new process):",
+        "",
+        "| stage | complete student | buggy student |",
+        "|---|---:|---:|",
+    ]
+    complete, buggy = prof["stages"]["complete"], prof["stages"]["buggy"]
+    for stage, _, _ in STAGES:
+        if stage in complete or stage in buggy:
+            lines.append(f"| {stage} | {complete.get(stage, 0):.3f} s | {buggy.get(stage, 0):.3f} s |")
+    lines.append(f"| **grading the student** | {complete['total']:.3f} s | {buggy['total']:.3f} s |")
+    if prof["missing"]:
+        lines.append(f"\nNot measured (not found in this version of the kit): {', '.join(prof['missing'])}.")
+    lines += ["", "cProfile of the worker grading the buggy student, the 10 functions with the most time of their "
+              "own (waiting for the kernel shows as the event loop's `poll`):", "",
+              "| function | own time | with callees |", "|---|---:|---:|"]
+    lines += [f"| `{name}` | {own:.3f} s | {cumulative:.3f} s |" for name, own, cumulative in prof["top"]]
+    return "\n".join(lines)
+
+
+def class_report(info: dict, size: int, times: dict[int, float]) -> str:
+    return "\n".join([
+        f"Recorded {info['date']} by `benchmarks/bench.py --class-size {size}` (one run per configuration).",
+        f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
+        f"{os.getloadavg()[0]:.2f} at the end.", f"Versions: {info['versions']}.", "",
+        "| | wall time | per student |", "|---|---:|---:|",
+        *(f"| {size} students, `--jobs {j}` | {t / 60:.1f} min | {t / size:.2f} s |" for j, t in times.items()),
+        f"| speed-up `--jobs 2` over `--jobs 1` | {times[1] / times[2]:.2f} | |"])
+
+
+def write_block(kind: str, text: str) -> None:
+    begin, end = MARKERS[kind]
+    readme = README.read_text()
+    if begin not in readme or end not in readme:
+        raise SystemExit(f"bench: {README} has no {begin} ... {end} block to write the figures into")
+    head, rest = readme.split(begin, 1)
+    tail = rest.split(end, 1)[1]
+    staged = README.with_suffix(".md.tmp")
+    staged.write_text(f"{head}{begin}\n{text}\n{end}{tail}")
+    staged.replace(README)
+    print(f"\nwritten to {README.relative_to(ROOT)}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--students", type=int, default=40)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--rounds", type=int, help="alternations of (1) (default 5; (2) gets half, at least 2)")
+    parser.add_argument("--students", type=int, help="size of the class in (2) (default 20)")
+    parser.add_argument("--quick", action="store_true", help="by default 2 rounds and 10 students; print, write nothing")
+    parser.add_argument("--class-size", type=int, help="only grade one class of this size per --jobs, once")
+    parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1)
     args = parser.parse_args()
-    layout = Layout.discover(ROOT)
-    sandbox = Sandbox.detect()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
-          f"sandbox available: {sandbox.kind}")
-
-    plain_execution(layout)  # warm the file cache and imports
-    floor = median_time(lambda: plain_execution(layout), args.repeat)
-    figures = {"floor_s": floor}
-    for kind in ("bubblewrap", "none"):
-        if kind == "bubblewrap" and sandbox.kind != "bubblewrap":
-            continue
-        ctx = GradingContext(layout, sandbox if kind == "bubblewrap" else Sandbox("none"), seed="bench")
-        grade_student(ctx, "ada_complete", layout.examples / "ada_complete")  # load references and robots once
-        figures[f"grade_{kind}_s"] = median_time(
-            functools.partial(grade_student, ctx, "ada_complete", layout.examples / "ada_complete"), args.repeat)
-
-    with tempfile.TemporaryDirectory() as tmp:
-        submissions = make_class(Path(tmp) / "class", layout, args.students)
-        for jobs in (1, 2):
-            out = Path(tmp) / f"out{jobs}"
-            ctx = GradingContext(layout, sandbox, seed="bench")
-            start = time.perf_counter()
-            grade_batch(ctx, discover(submissions), out, jobs=jobs, force=True)
-            figures[f"batch_jobs{jobs}_s"] = time.perf_counter() - start
-    figures["worker_peak_rss_mb"], figures["kernel_peak_rss_mb"] = worker_peak_rss_mb(layout)
-
-    print(f"(a) plain execution of the 3 solution notebooks: {floor:.2f} s")
-    for kind in ("bubblewrap", "none"):
-        if f"grade_{kind}_s" in figures:
-            t = figures[f"grade_{kind}_s"]
-            print(f"(b) grading them as one submission, sandbox {kind:10s}: {t:.2f} s   ratio to (a): {t / floor:.2f}")
-    speedup = figures["batch_jobs1_s"] / figures["batch_jobs2_s"]
-    print(f"(c) {args.students} submissions: --jobs 1 {figures['batch_jobs1_s']:.1f} s, --jobs 2 "
-          f"{figures['batch_jobs2_s']:.1f} s   speed-up: {speedup:.2f}")
-    print(f"(d) peak RSS of a grading worker: {figures['worker_peak_rss_mb']:.0f} MB "
-          f"(largest kernel: {figures['kernel_peak_rss_mb']:.0f} MB)")
-    print(json.dumps({k: round(v, 3) for k, v in figures.items()}))
+    if args.plain:
+        plain_execute(args.plain)
+        return 0
+    default_rounds, default_students = (2, 10) if args.quick else (5, 20)
+    args.rounds, args.students = args.rounds or default_rounds, args.students or default_students
+    info = machine()
+    print(f"{info['date']}\n{info['machine']}\n{info['versions']}\nload average {info['load'][0]:.2f}\n")
+    with tempfile.TemporaryDirectory(prefix="kinegrade-bench-") as tmp_name:
+        tmp = Path(tmp_name)
+        if args.class_size:
+            say(f"a class of {args.class_size}, --jobs 1 then --jobs 2")
+            make_class(tmp / "class", args.class_size)
+            times = alternate({j: grade_argv(tmp / "class", tmp / f"out{j}", j, "--timeout", str(CELL_TIMEOUT))
+                               for j in (1, 2)}, 1)
+            text = class_report(info, args.class_size, {j: t[0] for j, t in times.items()})
+            print(text)
+            write_block("class", text)
+            return 0
+        say("(1) one submission, plain execution and grading as processes")
+        single = single_submission(tmp, args.rounds)
+        say(f"(2) a class of {args.students}, --jobs 1 and --jobs 2")
+        run = batch(tmp, args.students, max(2, args.rounds // 2))
+        say("(4) peak RSS of a worker")
+        rss = peak_rss()
+        say("(5) profile of a worker")
+        prof = profile(tmp)
+    text = report(info, single, run, timeout_figures(run), rss, prof, args)
+    print(text)
+    if not args.quick:
+        write_block("main", text)
     return 0
 
 
