@@ -302,6 +302,12 @@ def machine() -> dict:
     versions = {name: metadata.version(package) for name, package in
                 (("kinegrade", "kinegrade"), ("nbclient", "nbclient"), ("jupyter_client", "jupyter_client"),
                  ("ipykernel", "ipykernel"), ("Pinocchio", "pin"), ("numpy", "numpy"), ("matplotlib", "matplotlib"))}
+    try:
+        commit = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True, text=True,
+                                cwd=ROOT, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    versions["kinegrade"] += f" (commit {commit})"
     return {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{platform.machine()}, {os.cpu_count()} CPUs ({model}), {memory:.0f} GiB, "
                        f"{platform.system()} {platform.release()}",
