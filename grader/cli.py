@@ -74,6 +74,14 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="write class_report.html and .md for a folder of results")
     report.add_argument("out", type=Path, help="the folder `kinegrade grade` wrote")
 
+    audit = sub.add_parser("audit", help="mutation-test the hidden cases against mutants of the masters")
+    audit.add_argument("--out", type=Path, default=Path("audit.md"), help="the report to write (default: audit.md)")
+    audit.add_argument("--seed", help="seed of the audited student's random cases (default: $KINEGRADE_SECRET, "
+                                      "else the public default)")
+    audit.add_argument("--function", action="append", default=[], help="audit only this function (repeatable)")
+    audit.add_argument("--sample", type=int, default=0, help="judge at most N mutants per function, every k-th "
+                                                             "in a fixed order (default: all)")
+
     robot = sub.add_parser("export-robot", help="write a robot's kinematic tree as JSON")
     robot.add_argument("name", help="an example-robot-data robot, e.g. ur5")
     robot.add_argument("--out", type=Path, help="file to write (default: standard output)")
@@ -241,9 +249,9 @@ def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
 
 def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover, grade_batch
-    from .integrations.gradescope import run
+    from .integrations.gradescope import attempt_id, run
 
-    ctx = _context(args, layout)
+    ctx = _context(args, layout, attempt=attempt_id(args.autograder))
 
     def grade_folder(folder: Path, out: Path) -> None:
         grade_batch(ctx, discover(folder), out, jobs=1, force=True)
@@ -273,6 +281,26 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _audit(args: argparse.Namespace, layout: Layout) -> int:
+    from .audit import audit, audit_markdown, audit_table
+    from .engine.sandbox import Sandbox
+    from .grade import DEFAULT_SEED, GradingContext
+
+    if args.sample < 0:
+        raise UsageError("--sample must be 0 (all mutants) or a positive number")
+    ctx = GradingContext(layout, Sandbox.detect("none"), seed=args.seed or os.environ.get("KINEGRADE_SECRET")
+                         or DEFAULT_SEED)
+    known = {f.name for r in ctx.rubrics.values() for f in r.functions}
+    unknown = sorted(set(args.function) - known)
+    if unknown:
+        raise UsageError(f"--function {', '.join(unknown)}: not a graded function; graded: {', '.join(sorted(known))}")
+    results = audit(ctx, only=args.function, sample=args.sample)
+    print(audit_table(results))
+    args.out.write_text(audit_markdown(results), encoding="utf-8")
+    print(f"\nwrote {args.out}")
+    return 0
+
+
 def _export(args: argparse.Namespace, layout: Layout) -> int:
     from .course.release import export_robot
     from .course.robots import RobotLibrary
@@ -294,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     layout = Layout.discover(args.root)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
                 "collect": _collect, "export": _export_grades, "gradescope-zip": _gradescope_zip,
-                "gradescope-run": _gradescope_run, "export-robot": _export}
+                "gradescope-run": _gradescope_run, "export-robot": _export, "audit": _audit}
     try:
         return commands[args.command](args, layout)
     except UsageError as exc:

@@ -12,13 +12,14 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from . import __version__
 from .course.robots import RobotLibrary
 from .engine.execute import Outcome, prepare_workspace, run_notebook
+from .engine.harness import Missing, call_in_process
 from .engine.notebook import Limits as LoaderLimits
 from .engine.notebook import read_notebook
 from .engine.policy import find_forbidden_imports
@@ -35,7 +36,8 @@ from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubric
 from .status import Status
 
 __all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash",
-           "grader_fingerprint", "DEFAULT_SEED"]
+           "grader_fingerprint", "DEFAULT_SEED", "judge_outputs",
+           "grade_in_process"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
@@ -89,6 +91,8 @@ class GradingContext:
     notebooks: tuple[str, ...] = NOTEBOOKS
     loader_limits: LoaderLimits = field(default_factory=LoaderLimits)
     robots: RobotLibrary = field(default_factory=RobotLibrary)
+    #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
+    attempt: str = ""
     _rubrics: dict[str, NotebookRubric] | None = None
     _oracles: dict[str, Oracle] = field(default_factory=dict)
     _fingerprint: str | None = None
@@ -121,12 +125,13 @@ class GradingContext:
     @property
     def seed_label(self) -> str:
         """What result files say about the seed: a fingerprint, never the secret itself."""
+        attempt = f", attempt {self.attempt}" if self.attempt else ""
         if self.seed == DEFAULT_SEED:
-            return "default (hidden cases are predictable from the kit's source)"
-        return "sha256:" + hashlib.sha256(self.seed.encode()).hexdigest()[:12]
+            return "default (hidden cases are predictable from the kit's source)" + attempt
+        return "sha256:" + hashlib.sha256(self.seed.encode()).hexdigest()[:12] + attempt
 
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
-        rng = np.random.default_rng(case_seed(self.seed, student, rubric.notebook))
+        rng = np.random.default_rng(case_seed(self.seed, student, rubric.notebook, self.attempt))
         ctx = CaseContext(self.robots)
         return {f.name: generate_cases(f.name, f.hidden, rng, ctx, public_only=self.public_only)
                 for f in rubric.functions}
@@ -214,22 +219,44 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
-    functions, pictures = [], []
-    for function in rubric.functions:
-        function_cases = cases[function.name]
-        expected = oracle.expected(function, function_cases)
-        received = execution.outputs[function.name]
-        scored = score_function(function, function_cases, expected, received, oracle.signature(function.name), diagnose)
-        functions.append(scored)
-        picture = picture_of_failure(function, function_cases, expected, received, scored)
-        if picture:
-            pictures.append((function.name, picture))
+    functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle)
     status = _STATUS_OF[execution.outcome]
     cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
                           execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
                           tuple(pictures))
+
+
+def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],
+                  oracle: Oracle, *, pictures: bool = True) -> tuple[list[FunctionResult], list[tuple[str, str]]]:
+    """Every function's result from its outputs (as the harness returns them), and pictures of failures."""
+    functions, drawn = [], []
+    for function in rubric.functions:
+        function_cases = cases[function.name]
+        expected = oracle.expected(function, function_cases)
+        received = outputs[function.name]
+        scored = score_function(function, function_cases, expected, received, oracle.signature(function.name), diagnose,
+                                rubric.hidden_feedback)
+        functions.append(scored)
+        picture = picture_of_failure(function, function_cases, expected, received, scored) if pictures else None
+        if picture:
+            drawn.append((function.name, picture))
+    return functions, drawn
+
+
+def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Callable],
+                     notebook: str) -> list[FunctionResult]:
+    """Judge trusted functions (a master's, a mutant's, the kit's test functions) on ``student``'s cases,
+    called in this process instead of a sandboxed kernel; a missing function fails like a student's."""
+    rubric = ctx.rubrics[notebook]
+    cases = ctx.cases(student, rubric)
+    outputs = {}
+    for f in rubric.functions:
+        function = functions.get(f.name)
+        outputs[f.name] = (call_in_process(function, cases[f.name], f.timeout) if callable(function) else
+                           [Missing(f"the notebook does not define a function named {f.name}")] * len(cases[f.name]))
+    return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), pictures=False)[0]
 
 
 def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,

@@ -22,12 +22,15 @@ if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
 __all__ = ["Limits", "FunctionRubric", "NotebookRubric", "load_rubric", "load_rubrics",
-           "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "COMPARISONS"]
+           "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "COMPARISONS", "HIDDEN_FEEDBACK"]
 
 DEFAULT_RUBRICS = Path(__file__).with_name("rubrics")
 #: Modules that would do the assignment's work for the student.
 DEFAULT_FORBIDDEN = ("scipy.spatial.transform", "pinocchio", "transforms3d", "pytransform3d", "quaternion",
                      "pyquaternion", "roma", "kornia", "pytorch3d", "spatialmath")
+#: What feedback shows of a failed hidden case: the label (with pass/fail, error size, diagnosis), also
+#: the input and the student's output, or everything including the expected value.
+HIDDEN_FEEDBACK = ("label", "input", "full")
 COMPARISONS = ("array", "scalar", "bool", "rotation", "euler", "axis_angle", "rotvec", "quat_rotation",
                "decomposition", "fk_chain", "fk_tree")
 
@@ -74,6 +77,8 @@ class NotebookRubric:
     notebook_timeout: float = 300.0
     forbidden_imports: tuple[str, ...] = DEFAULT_FORBIDDEN
     limits: Limits = field(default_factory=Limits)
+    #: What feedback shows of failed hidden cases: "label" (default), "input" or "full".
+    hidden_feedback: str = "label"
 
     @property
     def max_score(self) -> float:
@@ -130,6 +135,9 @@ def load_rubric(path: Path) -> NotebookRubric:
         if not isinstance(forbidden, list) or not all(isinstance(m, str) for m in forbidden):
             raise RubricError(f"{path}: forbidden_imports must be a list of module names")
         data["forbidden_imports"] = tuple(forbidden)
+    if data.get("hidden_feedback", "label") not in HIDDEN_FEEDBACK:
+        raise RubricError(f"{path}: hidden_feedback = {data['hidden_feedback']!r} is unknown; use one of "
+                          f"{', '.join(map(repr, HIDDEN_FEEDBACK))} (what feedback shows of failed hidden cases)")
     for key in ("notebook", "title"):
         if not isinstance(data.get(key), str):
             raise RubricError(f"{path}: `{key}` (a string) is required")

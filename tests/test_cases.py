@@ -43,7 +43,7 @@ def test_edge_cases_are_there(robots):
     assert {"gimbal"} <= tags["matrix_to_euler"]
     assert {"zero", "pi"} <= tags["rot_x"] and {"pi", "near_pi", "small"} <= tags["matrix_to_axis_angle"]
     assert {"near_pi", "pi"} <= tags["matrix_to_quat"] and {"antipodal", "equal", "flip"} <= tags["quat_slerp"]
-    assert {"nonunit"} <= tags["quat_mul"] and {"raises"} <= tags["quat_inv"] and {"batch"} <= tags["transform_points"]
+    assert {"nonunit"} <= tags["quat_mul"] and {"invalid"} <= tags["quat_inv"] and {"batch"} <= tags["transform_points"]
     assert {"unseen", "synthetic", "shipped"} <= tags["forward_kinematics"]
     labels = {c.label for c in generate_cases("euler_to_matrix", 1, np.random.default_rng(0), ctx)}
     assert {"intrinsic XYZ", "extrinsic zxz"} <= labels

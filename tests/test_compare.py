@@ -76,9 +76,19 @@ def test_axis_angle_checks_ranges_and_rotation():
 
 def test_expected_value_error():
     expected = Raised("ValueError", "zero axis", value_error=True)
-    assert judge(case(), expected, Raised("ValueError", "x", value_error=True), rubric("rotation")).passed
-    verdict = judge(case(), expected, np.eye(3), rubric("rotation"))
+    public = Case("f", "c", (), public=True)
+    assert judge(public, expected, Raised("ValueError", "x", value_error=True), rubric("rotation")).passed
+    verdict = judge(public, expected, np.eye(3), rubric("rotation"))
     assert not verdict.passed and "should raise ValueError" in verdict.message
+
+
+def test_hidden_messages_never_state_the_expected_value():
+    hidden = case()
+    raises = judge(hidden, Raised("ValueError", "zero axis", value_error=True), np.eye(3), rubric("rotation"))
+    assert not raises.passed and "raise" not in raises.message.split("(")[0] and "ValueError" not in raises.message
+    wrong_bool = judge(hidden, True, False, rubric("bool"))
+    assert not wrong_bool.passed and "True" not in wrong_bool.message and "False" not in wrong_bool.message
+    assert judge(Case("f", "c", (), public=True), True, False, rubric("bool")).message == "expected True"
 
 
 def test_decomposition_accepts_any_valid_factorisation():

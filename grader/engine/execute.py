@@ -27,7 +27,7 @@ from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import Limits, NotebookRubric
-from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token
+from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .sandbox import KernelLaunch, Sandbox
 
 __all__ = ["CellError", "Outcome", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]
@@ -248,7 +248,8 @@ class _Run:
             if not function_cases:
                 self.outputs[function] = []
                 continue
-            cell = nbformat.v4.new_code_cell(harness_source(function, function_cases, token))
+            order = send_order(len(function_cases))  # a fresh order on every run, mapped back below
+            cell = nbformat.v4.new_code_cell(harness_source(function, [function_cases[i] for i in order], token))
             client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
             client.timeout = int(max(1, self.rubric.function(function).timeout))
             self.current = len(client.nb.cells) - 1
@@ -265,7 +266,8 @@ class _Run:
                                                   f"exited)")] * len(function_cases)
                 self.stop(Outcome.CRASHED, f"the kernel died while running {function}")
                 return
-            self.outputs[function] = decode_outputs(cell.outputs, token, function, len(function_cases))
+            self.outputs[function] = restore_order(decode_outputs(cell.outputs, token, function, len(function_cases)),
+                                                   order)
 
 
 class _NotebookDeadline(Exception):

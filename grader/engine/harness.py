@@ -11,19 +11,23 @@ grader's process. Output printed by student code, even if it imitates the channe
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
 import secrets
+import signal
+import textwrap
+import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from ..judge.cases import Case
 
 __all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
-           "encode_value", "MAX_ELEMENTS"]
+           "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process"]
 
 #: Largest number of floats accepted in one case's output.
 MAX_ELEMENTS = 200_000
@@ -82,6 +86,41 @@ def encode_value(value: Any) -> Any:
     return value
 
 
+# The value codec: the same text runs in the student's kernel (inside the tokened harness function)
+# and, for trusted code judged in the grader's process (audit, fairness), in the grader.
+_CODEC_SOURCE = r'''
+def decode(v):
+    if isinstance(v, dict) and "__ndarray__" in v:
+        return numpy.array(v["__ndarray__"], dtype=float)
+    if isinstance(v, dict):
+        return {k: decode(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [decode(x) for x in v]
+    return v
+
+def encode(value, max_elements, depth=0):
+    if depth > 3:
+        return {"t": "opaque", "d": "nested too deeply"}
+    if value is None:
+        return {"t": "none"}
+    if isinstance(value, (bool, numpy.bool_)):
+        return {"t": "bool", "v": bool(value)}
+    if isinstance(value, tuple):
+        return {"t": "tuple", "items": [encode(v, max_elements, depth + 1) for v in value[:8]], "n": len(value)}
+    if isinstance(value, (str, bytes, dict, set)):
+        return {"t": "opaque", "d": type(value).__name__}
+    try:
+        array = numpy.asarray(value, dtype=float)
+    except Exception as exc:
+        return {"t": "opaque", "d": f"{type(value).__name__} (not convertible to numbers: {type(exc).__name__})"}
+    if array.size > max_elements:
+        return {"t": "opaque", "d": f"an array of {array.size} numbers, far more than expected"}
+    if isinstance(value, list) and any(isinstance(v, tuple) for v in value):
+        return {"t": "opaque", "d": "list of tuples"}
+    data = [x if math.isfinite(x) else repr(x) for x in array.reshape(-1).tolist()]
+    return {"t": "array", "shape": list(array.shape), "data": data, "type": type(value).__name__}
+'''
+
 # The code below runs in the student's kernel. Every name it binds lives inside the function, whose
 # own name carries the token, so student code cannot pre-define or shadow it.
 _KERNEL_SOURCE = r'''
@@ -89,38 +128,7 @@ def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements):
     import json, math, sys, traceback
     import numpy
     from IPython.display import publish_display_data
-
-    def decode(v):
-        if isinstance(v, dict) and "__ndarray__" in v:
-            return numpy.array(v["__ndarray__"], dtype=float)
-        if isinstance(v, dict):
-            return {k: decode(x) for k, x in v.items()}
-        if isinstance(v, list):
-            return [decode(x) for x in v]
-        return v
-
-    def encode(value, depth=0):
-        if depth > 3:
-            return {"t": "opaque", "d": "nested too deeply"}
-        if value is None:
-            return {"t": "none"}
-        if isinstance(value, (bool, numpy.bool_)):
-            return {"t": "bool", "v": bool(value)}
-        if isinstance(value, tuple):
-            return {"t": "tuple", "items": [encode(v, depth + 1) for v in value[:8]], "n": len(value)}
-        if isinstance(value, (str, bytes, dict, set)):
-            return {"t": "opaque", "d": type(value).__name__}
-        try:
-            array = numpy.asarray(value, dtype=float)
-        except Exception as exc:
-            return {"t": "opaque", "d": f"{type(value).__name__} (not convertible to numbers: {type(exc).__name__})"}
-        if array.size > max_elements:
-            return {"t": "opaque", "d": f"an array of {array.size} numbers, far more than expected"}
-        if isinstance(value, list) and any(isinstance(v, tuple) for v in value):
-            return {"t": "opaque", "d": "list of tuples"}
-        data = [x if math.isfinite(x) else repr(x) for x in array.reshape(-1).tolist()]
-        return {"t": "array", "shape": list(array.shape), "data": data, "type": type(value).__name__}
-
+CODEC
     function = get_ipython().user_ns.get(function_name)
     if not callable(function):
         publish_display_data({mime: json.dumps({"function": function_name, "missing": True})})
@@ -129,7 +137,7 @@ def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements):
     for case in json.loads(cases_json):
         try:
             value = function(*decode(case["args"]), **decode(case["kwargs"]))
-            results.append({"ok": encode(value)})
+            results.append({"ok": encode(value, max_elements)})
         except BaseException as exc:
             if isinstance(exc, KeyboardInterrupt):
                 raise
@@ -139,7 +147,23 @@ def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements):
                                        "traceback": "".join(tb[-3:])[-2000:],
                                        "value_error": isinstance(exc, ValueError)}})
     publish_display_data({mime: json.dumps({"function": function_name, "results": results})})
-'''
+'''.replace("CODEC", textwrap.indent(_CODEC_SOURCE, "    "))
+
+
+def send_order(n: int) -> list[int]:
+    """A fresh random order (from ``secrets``, not the grading seed) to send ``n`` cases in, so that a
+    case's position in the calls identifies nothing across runs."""
+    order = list(range(n))
+    secrets.SystemRandom().shuffle(order)
+    return order
+
+
+def restore_order(values: list[Any], order: list[int]) -> list[Any]:
+    """Values received in ``order`` (see :func:`send_order`) back in the cases' own order."""
+    restored: list[Any] = [None] * len(order)
+    for value, index in zip(values, order):
+        restored[index] = value
+    return restored
 
 
 def harness_source(function: str, cases: list[Case], token: str) -> str:
@@ -198,15 +222,65 @@ def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_c
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases
-        decoded: list[Any] = []
-        for result in results:
-            if isinstance(result, dict) and isinstance(result.get("raised"), dict):
-                r = result["raised"]
-                decoded.append(Raised(str(r.get("ename"))[:100], str(r.get("evalue"))[:500],
-                                      clean_traceback(str(r.get("traceback"))[:2000]), bool(r.get("value_error"))))
-            elif isinstance(result, dict) and "ok" in result:
-                decoded.append(_decode_value(result["ok"]))
-            else:
-                decoded.append(Opaque("malformed output"))
-        return decoded
+        return [_decode_result(result) for result in results]
     return [Missing("no result came back from the kernel")] * n_cases
+
+
+def _decode_result(result: Any) -> Any:
+    if isinstance(result, dict) and isinstance(result.get("raised"), dict):
+        r = result["raised"]
+        return Raised(str(r.get("ename"))[:100], str(r.get("evalue"))[:500],
+                      clean_traceback(str(r.get("traceback"))[:2000]), bool(r.get("value_error")))
+    if isinstance(result, dict) and "ok" in result:
+        return _decode_value(result["ok"])
+    return Opaque("malformed output")
+
+
+class _OutOfTime(Exception):
+    pass
+
+
+def _alarm(signum: int, frame: Any) -> None:
+    raise _OutOfTime()
+
+
+@functools.lru_cache(maxsize=1)
+def _codec() -> dict[str, Any]:
+    codec: dict[str, Any] = {"numpy": np, "math": math}
+    exec(_CODEC_SOURCE, codec)  # noqa: S102 - the kit's own codec text
+    return codec
+
+
+def call_in_process(function: Callable, cases: list[Case], time_limit: float) -> list[Any]:
+    """What the harness would bring back for ``cases``, computed in the grader's own process.
+
+    Only for trusted code (the masters, their mutants, the kit's own test functions): the values go
+    through the same codec and JSON as in the kernel, so they are judged exactly as a student's are.
+    Past ``time_limit`` seconds for all cases (main thread only), every case is :class:`Missing`.
+    """
+    codec = _codec()
+    results = []
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGALRM, _alarm) if main else None
+    try:
+        if main:
+            signal.setitimer(signal.ITIMER_REAL, time_limit)
+        for case in cases:
+            sent = json.loads(json.dumps({"args": encode_value(list(case.args)), "kwargs": encode_value(case.kwargs)}))
+            try:
+                with np.errstate(all="ignore"):
+                    value = function(*codec["decode"](sent["args"]), **codec["decode"](sent["kwargs"]))
+                item = {"ok": codec["encode"](value, MAX_ELEMENTS)}
+            except _OutOfTime:
+                raise
+            except Exception as exc:  # trusted code: everything it raises is a case outcome
+                item = {"raised": {"ename": type(exc).__name__, "evalue": str(exc)[:500], "traceback": "",
+                                   "value_error": isinstance(exc, ValueError)}}
+            results.append(_decode_result(json.loads(json.dumps(item))))
+    except _OutOfTime:
+        return [Missing(f"ran past its time limit of {time_limit:g} s on its test cases")] * len(cases)
+    finally:
+        if main:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+    return results

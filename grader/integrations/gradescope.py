@@ -18,7 +18,7 @@ from pathlib import Path
 from ..errors import UsageError
 from ..layout import NOTEBOOKS, Layout
 
-__all__ = ["build_zip", "student_id", "SETUP_SH", "RUN_AUTOGRADER"]
+__all__ = ["build_zip", "student_id", "attempt_id", "SETUP_SH", "RUN_AUTOGRADER"]
 
 SETUP_SH = """#!/usr/bin/env bash
 # Gradescope runs this once, as root, when the autograder image is built.
@@ -75,6 +75,17 @@ def student_id(autograder: Path) -> str:
     users = metadata.get("users") or [{}]
     raw = str(users[0].get("sid") or users[0].get("email") or metadata.get("id") or "submission")
     return "".join(c if c.isalnum() or c in "-_.@" else "_" for c in raw)[:100] or "submission"
+
+
+def attempt_id(autograder: Path) -> str:
+    """This submission's id from submission_metadata.json ("" when there is none): each attempt gets
+    random hidden cases of its own, so cases collected from one attempt are worth nothing in the next."""
+    try:
+        metadata = json.loads((autograder / "submission_metadata.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return ""
+    raw = str(metadata.get("id") or "") if isinstance(metadata, dict) else ""
+    return "".join(c for c in raw if c.isalnum() or c in "-_")[:100]
 
 
 def run(autograder: Path, grade_folder: Callable[[Path, Path], object]) -> Path:

@@ -52,9 +52,11 @@ class CaseContext:
     robots: RobotLibrary
 
 
-def case_seed(seed: int | str, student: str, notebook: str) -> int:
-    """A 64-bit seed from the course seed (or secret), the student id and the notebook."""
-    digest = hashlib.sha256(f"{seed}\x00{student}\x00{notebook}".encode()).digest()
+def case_seed(seed: int | str, student: str, notebook: str, attempt: str = "") -> int:
+    """A 64-bit seed for the random cases from the course seed (or secret), the student id, the notebook
+    and, where the LMS names one (Gradescope's submission id), the attempt."""
+    text = f"{seed}\x00{student}\x00{notebook}" + (f"\x00{attempt}" if attempt else "")
+    digest = hashlib.sha256(text.encode()).digest()
     return int.from_bytes(digest[:8], "little")
 
 
@@ -170,7 +172,7 @@ def _axis_angle_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) ->
     yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
     yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
     yield "negative angle", (geo.random_unit(rng), -1.1), {}, False, ("negative",)
-    yield "zero axis raises ValueError", (np.zeros(3), 0.5), {}, False, ("raises",)
+    yield "zero axis", (np.zeros(3), 0.5), {}, False, ("invalid",)
     for i in range(n):
         axis = geo.random_unit(rng) * rng.uniform(0.2, 5.0)
         yield f"random {i}", (axis, _angle(rng)), {}, False, ("random", "nonunit")
@@ -262,7 +264,7 @@ def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = 
         yield f"q = {public_q}", (np.array(public_q),), {}, True, ()
         yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
         if zero_raises:
-            yield "zero raises ValueError", (np.zeros(4),), {}, False, ("raises",)
+            yield "zero quaternion", (np.zeros(4),), {}, False, ("invalid",)
         for i in range(n):
             q = geo.random_unit(rng, 4) if unit else _nonunit_quat(rng)
             yield f"random {i}", (q,), {}, False, ("random",) if unit else ("random", "nonunit")
@@ -275,7 +277,7 @@ def _quat_from_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) ->
     yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
     yield "angle 2 pi", (geo.random_unit(rng), 2 * np.pi), {}, False, ("wrap",)
     yield "negative angle", (geo.random_unit(rng), -0.9), {}, False, ("negative",)
-    yield "zero axis raises ValueError", (np.zeros(3), 0.5), {}, False, ("raises",)
+    yield "zero axis", (np.zeros(3), 0.5), {}, False, ("invalid",)
     for i in range(n):
         yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.2, 5.0), _angle(rng)), {}, False, ("random", "nonunit")
 

@@ -113,7 +113,10 @@ def _cmp_scalar(case: Case, expected: Any, received: Any, rubric: FunctionRubric
 def _cmp_bool(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     if not isinstance(received, bool):
         raise _Mismatch(f"should return True or False, got {describe(received)}")
-    return Verdict(received == bool(expected), "" if received == bool(expected) else f"expected {bool(expected)}")
+    if received == bool(expected):
+        return Verdict(True)
+    # a hidden case's message must not state the answer: for a bool, the answer is all there is
+    return Verdict(False, f"expected {bool(expected)}" if case.public else "the answer is wrong")
 
 
 def _cmp_rotation(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
@@ -232,6 +235,8 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> V
         if isinstance(received, Raised) and received.value_error:
             return Verdict(True)
         got = f"it raised {received.ename}" if isinstance(received, Raised) else f"it returned {describe(received)}"
+        if not case.public:  # saying what should happen would give the answer of a hidden case
+            return Verdict(False, f"wrong for this input ({got}); the docstring says how invalid input is handled")
         return Verdict(False, f"this input is invalid and should raise ValueError; {got}")
     if isinstance(received, Raised):
         return Verdict(False, f"raised {received.ename}: {received.evalue}")

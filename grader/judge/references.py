@@ -17,7 +17,7 @@ from ..errors import SolutionError
 from ..layout import Layout
 from ..rubric import NotebookRubric
 
-__all__ = ["References", "load_references", "definitions_only"]
+__all__ = ["References", "load_references", "definitions_only", "trusted_namespace"]
 
 _DEFINITIONS = (ast.Import, ast.ImportFrom, ast.FunctionDef, ast.ClassDef)
 
@@ -43,6 +43,19 @@ class References:
         return f"{name}{inspect.signature(self.functions[name])}"
 
 
+def trusted_namespace(nb, where: str, module: str) -> dict:
+    """The namespace made by running the imports and definitions of a trusted notebook's code cells
+    (a master, or the kit's own test notebooks); never for students' notebooks."""
+    namespace: dict = {"__name__": module}
+    for index, source in code_cells(nb):
+        cell = f"{where}, cell {index}"
+        try:
+            exec(definitions_only(source, cell), namespace)  # noqa: S102 - trusted code
+        except Exception as exc:
+            raise SolutionError(f"{cell} does not run: {type(exc).__name__}: {exc}") from exc
+    return namespace
+
+
 def load_references(layout: Layout, rubric: NotebookRubric) -> References:
     """Load the master notebook for ``rubric`` and return its graded functions."""
     path = layout.solution(rubric.notebook)
@@ -50,13 +63,7 @@ def load_references(layout: Layout, rubric: NotebookRubric) -> References:
         nb = read_notebook(path)
     except Exception as exc:
         raise SolutionError(f"cannot read the master notebook {path}: {exc}") from exc
-    namespace: dict[str, Any] = {"__name__": f"kinegrade_reference_{rubric.notebook}"}
-    for index, source in code_cells(nb):
-        where = f"{path.name}, cell {index}"
-        try:
-            exec(definitions_only(source, where), namespace)  # trusted master code
-        except Exception as exc:
-            raise SolutionError(f"{where} does not run: {type(exc).__name__}: {exc}") from exc
+    namespace = trusted_namespace(nb, path.name, f"kinegrade_reference_{rubric.notebook}")
     missing = [f.name for f in rubric.functions if not callable(namespace.get(f.name))]
     if missing:
         raise SolutionError(f"{path.name} does not define {', '.join(missing)}, which the rubric grades")

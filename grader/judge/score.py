@@ -43,24 +43,36 @@ Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 
 def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
-                   signature: str = "", diagnose: Diagnoser | None = None) -> FunctionResult:
-    """Judge every case; points = rubric points x the share of cases passed (+ diagnosed share)."""
+                   signature: str = "", diagnose: Diagnoser | None = None,
+                   hidden_feedback: str = "label") -> FunctionResult:
+    """Judge every case; points = rubric points x the share of cases passed (+ diagnosed share).
+
+    ``hidden_feedback`` (a rubric's, see ``rubric.HIDDEN_FEEDBACK``) decides what the record of a failed
+    hidden case keeps: always its label, pass or fail, error size and diagnosis; ``input`` adds the
+    input, what came back and the traceback; ``full`` the expected value. Public cases keep everything.
+    """
     results, credit = [], 0.0
     for case, exp, got in zip(cases, expected, received):
         verdict = judge(case, exp, got, rubric)
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")
+        shown = "full" if case.public else hidden_feedback
         message = verdict.message
+        if shown == "label" and isinstance(got, Raised) and message == f"raised {got.ename}: {got.evalue}":
+            # the exception's text is the student's own and could carry the hidden input out
+            message = f"raised {got.ename}"
         if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
+        failed = not verdict.passed
         results.append(CaseResult(
             label=case.label, public=case.public, passed=verdict.passed, message=message,
-            tags=case.tags, inputs="" if verdict.passed else _format_inputs(case),
-            expected="" if verdict.passed else format_value(exp),
-            received="" if verdict.passed else format_value(got),
+            tags=case.tags, inputs=_format_inputs(case) if failed and shown != "label" else "",
+            expected=format_value(exp) if failed and shown == "full" else "",
+            received=format_value(got) if failed and shown != "label" else "",
             error=verdict.error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
-            traceback=got.traceback if isinstance(got, Raised) else ""))
+            traceback=got.traceback if isinstance(got, Raised) and shown != "label" else "",
+            ran=not isinstance(got, Missing)))
     score = rubric.points * credit / len(cases) if cases else 0.0
     return FunctionResult(rubric.name, round(score, 4), float(rubric.points), tuple(results), signature)

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 from ..layout import NOTEBOOKS
-from .results import FunctionResult, NotebookResult, StudentResult
+from .results import CaseResult, FunctionResult, NotebookResult, StudentResult
 
 __all__ = ["Writer", "gradescope_json", "feedback_markdown", "feedback_html", "gradebook_csv",
            "summary_table", "read_result", "MAX_FAILURES_SHOWN"]
@@ -87,12 +87,34 @@ def _function_summary(fn: FunctionResult) -> str:
 
 
 def _first_failure(fn: FunctionResult) -> str:
-    failed = [c for c in fn.cases if not c.passed]
-    if not failed:
-        return ""
-    c = failed[0]
-    text = f"First failing case: {c.label}: {c.message}"
-    return text + (f"\nHint: {c.hint}" if c.hint else "")
+    failed = [c for c in fn.cases if not c.passed and c.ran]
+    lines = _not_run(fn)
+    if failed:
+        c = failed[0]
+        lines.insert(0, f"First failing case: {c.label}: {c.message}" + (f"\nHint: {c.hint}" if c.hint else ""))
+    return "\n".join(lines)
+
+
+def _not_run(fn: FunctionResult) -> list[str]:
+    """Cases never run, as counts only: their labels, inputs and expected values stay out of feedback."""
+    lines = []
+    for reason in dict.fromkeys(c.message for c in fn.cases if not c.ran):
+        group = [c for c in fn.cases if not c.ran and c.message == reason]
+        public, hidden = sum(c.public for c in group), sum(not c.public for c in group)
+        counts = " and ".join(f"{n} {kind} case{'s' if n != 1 else ''}" for n, kind in ((public, "public"),
+                                                                                      (hidden, "hidden")) if n)
+        lines.append(f"{counts} not run: {reason.removeprefix('not tested: ')}")
+    return lines
+
+
+def _hidden_detail(fn: FunctionResult) -> str:
+    """The inputs (and expected values) of failed hidden cases, where the rubric's hidden_feedback keeps them."""
+    out = []
+    for c in fn.cases:
+        if not c.public and not c.passed and c.inputs:
+            out.append(f"{c.label}: {c.message}\nInput:\n{c.inputs}\nReceived:\n{c.received}"
+                       + (f"\nExpected:\n{c.expected}" if c.expected else ""))
+    return "\n\n".join(out)
 
 
 def gradescope_json(result: StudentResult) -> dict:
@@ -108,6 +130,11 @@ def gradescope_json(result: StudentResult) -> dict:
                 "output": output + (f"\n{failure}" if failure else ""),
                 "tags": [nb.name, fn.name], "visibility": "visible",
             })
+            detail = _hidden_detail(fn)
+            if detail:  # only when the rubric's hidden_feedback keeps inputs: shown once grades are published
+                tests.append({"name": f"{nb.name}:{fn.name} (hidden cases)", "score": 0.0, "max_score": 0.0,
+                              "output": detail, "tags": [nb.name, fn.name, "hidden"],
+                              "visibility": "after_published"})
     lines = [f"{nb.name}: {_points(nb.score)} / {_points(nb.max_score)} ({nb.status})" + (f": {nb.message}" if nb.message else "")
              for nb in result.notebooks]
     return {
@@ -124,6 +151,17 @@ def gradescope_json(result: StudentResult) -> dict:
             "kinegrade": result.to_json(),
         },
     }
+
+
+def _kind(case: CaseResult) -> str:
+    return "public" if case.public else "hidden"
+
+
+def _shown(case: CaseResult) -> list[tuple[str, str]]:
+    """The blocks a failed case shows: a hidden case's input and expected value only if its record has them."""
+    blocks = [("Input", case.inputs), ("Expected", case.expected), ("Received", case.received),
+              ("Traceback (last lines)", case.traceback)]
+    return [(title, text) for title, text in blocks if text]
 
 
 def _indent(text: str, prefix: str = "    ") -> str:
@@ -155,18 +193,16 @@ def feedback_markdown(result: StudentResult) -> str:
             if len({c.message for c in failed}) == 1 and failed[0].message.startswith("not implemented"):
                 out += ["", f"- {failed[0].message}."]
                 continue
-            for case in failed[:MAX_FAILURES_SHOWN]:
-                kind = "public" if case.public else "hidden"
-                out += ["", f"- **{case.label}** ({kind}): {case.message}"]
+            ran = [c for c in failed if c.ran]
+            for case in ran[:MAX_FAILURES_SHOWN]:
+                out += ["", f"- **{case.label}** ({_kind(case)}): {case.message}"]
                 if case.hint:
                     out += [f"  - Hint: {case.hint}"]
-                out += ["", "  Input:", "", "  ```", _indent(case.inputs, "  "), "  ```",
-                        "  Expected:", "", "  ```", _indent(case.expected, "  "), "  ```",
-                        "  Received:", "", "  ```", _indent(case.received, "  "), "  ```"]
-                if case.traceback:
-                    out += ["  Traceback (last lines):", "", "  ```", _indent(case.traceback.rstrip(), "  "), "  ```"]
-            if len(failed) > MAX_FAILURES_SHOWN:
-                out += ["", f"- ... and {len(failed) - MAX_FAILURES_SHOWN} more failing cases."]
+                for title, text in _shown(case):
+                    out += ["", f"  {title}:", "", "  ```", _indent(text.rstrip(), "  "), "  ```"]
+            if len(ran) > MAX_FAILURES_SHOWN:
+                out += ["", f"- ... and {len(ran) - MAX_FAILURES_SHOWN} more failing cases."]
+            out += ["", *(f"- {line}." for line in _not_run(fn))] if _not_run(fn) else []
     return "\n".join(out) + "\n"
 
 
@@ -204,20 +240,18 @@ def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
         if failed[0].message.startswith("not implemented") and len({c.message for c in failed}) == 1:
             out.append(f"<p class='failed'>{_h(failed[0].message)}.</p>")
             continue
-        for case in failed[:MAX_FAILURES_SHOWN]:
-            kind = "public" if case.public else "hidden"
-            out.append(f"<p class='failed'><b>{_h(case.label)}</b> ({kind}): {_h(case.message)}</p>")
+        ran = [c for c in failed if c.ran]
+        for case in ran[:MAX_FAILURES_SHOWN]:
+            out.append(f"<p class='failed'><b>{_h(case.label)}</b> ({_h(_kind(case))}): {_h(case.message)}</p>")
             if case.hint:
                 out.append(f"<p class='hint'>Hint: {_h(case.hint)}</p>")
-            out.append(f"<p>Input</p><pre>{_h(case.inputs)}</pre><p>Expected</p><pre>{_h(case.expected)}</pre>"
-                       f"<p>Received</p><pre>{_h(case.received)}</pre>")
-            if case.traceback:
-                out.append(f"<p>Traceback (last lines)</p><pre>{_h(case.traceback)}</pre>")
+            out += [f"<p>{_h(title)}</p><pre>{_h(text)}</pre>" for title, text in _shown(case)]
         picture = pictures.get(f"{nb.name}:{fn.name}")
         if picture:
             out.append(f"<img alt='{_h(fn.name)}: expected and received' src='data:image/png;base64,{picture}'>")
-        if len(failed) > MAX_FAILURES_SHOWN:
-            out.append(f"<p>... and {len(failed) - MAX_FAILURES_SHOWN} more failing cases.</p>")
+        if len(ran) > MAX_FAILURES_SHOWN:
+            out.append(f"<p>... and {len(ran) - MAX_FAILURES_SHOWN} more failing cases.</p>")
+        out += [f"<p>{_h(line)}.</p>" for line in _not_run(fn)]
     return out
 
 

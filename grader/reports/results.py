@@ -29,6 +29,8 @@ class CaseResult:
     hint: str = ""
     #: An error of the student's own code (traceback tail), when the case raised.
     traceback: str = ""
+    #: False when the function was never called on this case (timeout, crash, function missing).
+    ran: bool = True
 
 
 @dataclass(frozen=True)

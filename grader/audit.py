@@ -1,0 +1,188 @@
+"""``kinegrade audit``: how strong are the hidden cases? Mutation testing of the masters.
+
+Each graded function of each master notebook is mutated (``judge.mutants``: one small mistake per
+mutant). A mutant is judged exactly as a student would be, with the grader's comparison on the
+public and hidden cases of one student (in this process: masters and their mutants are trusted):
+*killed* when any case fails. A survivor is judged again on a dense independent test (many random
+inputs of every kind plus the edge families, expected values from scipy's ``Rotation``, Pinocchio
+and other formulas, ``course.independent``): if it passes that too it is counted *equivalent*
+(it computes the right thing), otherwise it is a *gap* in the hidden cases. The mutation score of a
+function is killed / (killed + gaps).
+"""
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from .course.independent import independent_expected
+from .engine.harness import call_in_process
+from .engine.notebook import code_cells, read_notebook
+from .grade import GradingContext
+from .judge.cases import Case, CaseContext, generate_cases
+from .judge.compare import judge
+from .judge.mutants import Mutant, mutants_of
+from .judge.references import trusted_namespace
+from .rubric import FunctionRubric
+
+__all__ = ["MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "DENSE_SEEDS", "DENSE_RANDOM"]
+
+#: The dense test: this many random cases from each of these generator seeds, with the edge families.
+DENSE_SEEDS = (101, 202, 303)
+DENSE_RANDOM = 60
+#: Seconds a mutant may take for one case (a mutated loop bound or recursion can run away).
+CALL_LIMIT = 5.0
+
+
+@dataclass(frozen=True)
+class MutantOutcome:
+    mutant: Mutant
+    #: "killed", "equivalent" or "gap"
+    status: str
+    #: The case that killed it (a hidden case's label), or for a gap the dense case it fails.
+    case: str = ""
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class FunctionAudit:
+    notebook: str
+    function: str
+    outcomes: tuple[MutantOutcome, ...] = field(default_factory=tuple)
+
+    def count(self, status: str) -> int:
+        return sum(o.status == status for o in self.outcomes)
+
+    @property
+    def score(self) -> float:
+        """Share of the non-equivalent mutants that the cases kill (1.0 when there are none)."""
+        relevant = self.count("killed") + self.count("gap")
+        return self.count("killed") / relevant if relevant else 1.0
+
+    @property
+    def gaps(self) -> list[MutantOutcome]:
+        return [o for o in self.outcomes if o.status == "gap"]
+
+
+def _sources(layout_nb) -> dict[str, str]:
+    """Cell source that defines each top-level function of a notebook."""
+    found = {}
+    for _, source in code_cells(layout_nb):
+        try:
+            tree = ast.parse(source)
+        except SyntaxError:
+            continue
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef):
+                found[node.name] = source
+    return found
+
+
+def _first_failure(function: Callable, rubric: FunctionRubric, cases: list[Case], expected: list[Any]) -> tuple[str, str] | None:
+    """(label, message) of the first case ``function`` fails, or None."""
+    for case, exp in zip(cases, expected):
+        got = call_in_process(function, [case], CALL_LIMIT)[0]
+        verdict = judge(case, exp, got, rubric)
+        if not verdict.passed:
+            return case.label, verdict.message
+    return None
+
+
+def _dense(ctx: GradingContext, name: str) -> tuple[list[Case], list[Any]]:
+    cases = [c for seed in DENSE_SEEDS
+             for c in generate_cases(name, DENSE_RANDOM, np.random.default_rng(seed), CaseContext(ctx.robots))]
+    return cases, [independent_expected(name, c.args, c.kwargs, ctx.robots) for c in cases]
+
+
+def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = (),
+          sample: int = 0) -> list[FunctionAudit]:
+    """Audit every graded function (or those named in ``only``) of the masters; ``sample`` > 0 keeps
+    every k-th mutant of a function so that at most ``sample`` are judged (deterministic)."""
+    wanted = set(only)
+    results = []
+    for notebook in ctx.notebooks:
+        rubric = ctx.rubrics[notebook]
+        nb = read_notebook(ctx.layout.solution(notebook))
+        namespace = trusted_namespace(nb, notebook, f"kinegrade_audit_{notebook}")
+        sources = _sources(nb)
+        cases = ctx.cases(student, rubric)
+        oracle = ctx.oracle(notebook)
+        for frub in rubric.functions:
+            if wanted and frub.name not in wanted:
+                continue
+            mutants = list(mutants_of(sources[frub.name], frub.name))
+            if sample and len(mutants) > sample:
+                step = -(-len(mutants) // sample)
+                mutants = mutants[::step]
+            expected = oracle.expected(frub, cases[frub.name])
+            dense: tuple[list[Case], list[Any]] | None = None
+            outcomes = []
+            for mutant in mutants:
+                space = dict(namespace)
+                try:
+                    exec(compile(mutant.source, f"<mutant {frub.name} #{mutant.index}>", "exec"), space)  # noqa: S102
+                except SyntaxError as exc:  # a mutant that does not compile cannot be submitted either
+                    outcomes.append(MutantOutcome(mutant, "killed", "compile", str(exc)))
+                    continue
+                killed = _first_failure(space[frub.name], frub, cases[frub.name], expected)
+                if killed:
+                    outcomes.append(MutantOutcome(mutant, "killed", *killed))
+                    continue
+                dense = dense or _dense(ctx, frub.name)
+                gap = _first_failure(space[frub.name], frub, *dense)
+                outcomes.append(MutantOutcome(mutant, "gap", *gap) if gap else MutantOutcome(mutant, "equivalent"))
+            results.append(FunctionAudit(notebook, frub.name, tuple(outcomes)))
+    return results
+
+
+def _rows(results: list[FunctionAudit]) -> list[list[str]]:
+    return [[r.notebook, r.function, str(len(r.outcomes)), str(r.count("killed")), str(r.count("equivalent")),
+             str(r.count("gap")), f"{100 * r.score:.1f}%"] for r in results]
+
+
+_HEADERS = ["notebook", "function", "mutants", "killed", "equivalent", "gaps", "score"]
+
+
+def _totals(results: list[FunctionAudit]) -> str:
+    killed = sum(r.count("killed") for r in results)
+    gaps = sum(r.count("gap") for r in results)
+    total = sum(len(r.outcomes) for r in results)
+    score = killed / (killed + gaps) if killed + gaps else 1.0
+    worst = min(results, key=lambda r: r.score) if results else None
+    text = (f"{total} mutants of {len(results)} functions: {killed} killed, "
+            f"{sum(r.count('equivalent') for r in results)} equivalent, {gaps} gaps; "
+            f"mutation score {100 * score:.1f}%")
+    return text + (f" (lowest: {worst.function} {100 * worst.score:.1f}%)" if worst else "")
+
+
+def audit_table(results: list[FunctionAudit]) -> str:
+    """The per-function table for the terminal, with the totals and the surviving gaps."""
+    rows = _rows(results)
+    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(_HEADERS)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(_HEADERS, widths)), "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
+    lines += ["", _totals(results)]
+    for r in results:
+        for o in r.gaps:
+            lines.append(f"gap: {r.function} line {o.mutant.line} ({o.mutant.operator}): {o.mutant.change}")
+    return "\n".join(lines)
+
+
+def audit_markdown(results: list[FunctionAudit]) -> str:
+    """audit.md: the table, the totals, and every surviving non-equivalent mutant with the dense case it fails."""
+    out = ["# Mutation audit of the hidden cases", "", _totals(results) + ".", "",
+           "| " + " | ".join(_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5]
+    out += ["| " + " | ".join(row[:1] + [f"`{row[1]}`"] + row[2:]) + " |" for row in _rows(results)]
+    gaps = [(r, o) for r in results for o in r.gaps]
+    out += ["", "## Surviving non-equivalent mutants (gaps in the cases)", ""]
+    if not gaps:
+        out.append("None: every mutant that the cases let through computes the right answer on the dense test.")
+    for r, o in gaps:
+        out.append(f"- `{r.function}` line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`; "
+                   f"fails the dense case {o.case!r}: {o.message}")
+    out += ["", "## Equivalent mutants (right on the dense test too; for review)", ""]
+    out += [f"- `{r.function}` line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`"
+            for r in results for o in r.outcomes if o.status == "equivalent"]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,175 @@
+"""Hidden cases stay hidden: feedback and result.json show a failed hidden case's label, pass or fail,
+error size and diagnosis, never its input or expected value (unless the rubric says otherwise); cases
+not run appear as a count; cases reach the kernel in a fresh order on every run."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import nbformat
+import numpy as np
+import pytest
+
+from grader.engine.execute import prepare_workspace, run_notebook
+from grader.engine.harness import Missing, Raised, restore_order, send_order
+from grader.engine.sandbox import KernelLaunch
+from grader.errors import RubricError
+from grader.grade import GradingContext, grade_in_process
+from grader.integrations.gradescope import attempt_id
+from grader.judge.cases import Case
+from grader.judge.references import trusted_namespace
+from grader.judge.score import format_value, score_function
+from grader.reports.feedback import feedback_html, feedback_markdown, gradescope_json
+from grader.reports.results import NotebookResult, StudentResult
+from grader.rubric import FunctionRubric, NotebookRubric, load_rubric
+from grader.engine.notebook import read_notebook
+
+ROTATION = FunctionRubric("rot_z", 10, "rotation")
+
+
+def cases_and_outputs():
+    """One public and three hidden cases of a rotation function, each answered with a wrong matrix."""
+    hidden_input = np.array([0.123456, -0.654321, 0.5])
+    cases = [Case("rot_z", "public one", (0.3,), public=True),
+             Case("rot_z", "angle pi about a tilted axis", (hidden_input,)),
+             Case("rot_z", "near gimbal lock, ZYX", (hidden_input * 2,)),
+             Case("rot_z", "angle 0", (hidden_input * 3,))]
+    expected = [np.diag([1.0, 1.0, 1.0]), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.eye(3)]
+    received = [np.diag([1.0, -1.0, -1.0]), np.eye(3),
+                Raised("ValueError", f"got {hidden_input.tolist()}", "  File <cell>\nValueError: got [...]", True),
+                Missing("not tested: the notebook ran past its time limit of 300 s")]
+    return cases, expected, received
+
+
+def student(function_result) -> StudentResult:
+    nb = NotebookResult("01_rotations", "graded", function_result.score, 10.0, functions=(function_result,))
+    return StudentResult("s", (nb,), "seed", "none", "hash", "v")
+
+
+def every_output(result: StudentResult) -> str:
+    return feedback_markdown(result) + feedback_html(result) + json.dumps(gradescope_json(result))
+
+
+def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expected():
+    cases, expected, received = cases_and_outputs()
+    fn = score_function(ROTATION, cases, expected, received)
+    public, pi, lock, zero = fn.cases
+    assert public.inputs and public.expected and public.received  # public cases keep everything
+    assert not any(c.inputs or c.expected or c.received or c.traceback for c in (pi, lock, zero))
+    assert pi.label == "angle pi about a tilted axis" and not pi.passed and pi.error == pytest.approx(np.pi)
+    assert "180°" in pi.message  # the error size, in degrees
+    assert lock.message == "raised ValueError"  # the exception's own text could carry the input out
+    text = every_output(student(fn))
+    for case in cases[1:]:
+        assert format_value(case.args[0]) not in text
+        assert "0.123" not in text and "0.654" not in text and "0.246" not in text
+    assert format_value(expected[1]) not in text.replace(format_value(received[0]), "")
+    assert "angle pi about a tilted axis" in text and "near gimbal lock, ZYX" in text
+
+
+def test_input_and_full_modes_show_more_and_gradescope_keeps_it_until_published():
+    cases, expected, received = cases_and_outputs()
+    shown = score_function(ROTATION, cases, expected, received, hidden_feedback="input").cases[1]
+    assert shown.inputs == format_value(cases[1].args[0]) and shown.received and not shown.expected
+    full = score_function(ROTATION, cases, expected, received, hidden_feedback="full")
+    assert full.cases[1].expected == format_value(expected[1])
+    tests = gradescope_json(student(full))["tests"]
+    detail = [t for t in tests if t["visibility"] == "after_published"]
+    assert len(detail) == 1 and format_value(cases[1].args[0]) in detail[0]["output"]
+    assert all(format_value(cases[1].args[0]) not in t["output"] for t in tests if t["visibility"] == "visible")
+    label = gradescope_json(student(score_function(ROTATION, cases, expected, received)))["tests"]
+    assert [t["visibility"] for t in label] == ["visible"]
+
+
+def test_cases_not_run_are_only_counted():
+    cases = [Case("rot_z", f"hidden family {i}", (float(i),)) for i in range(22)]
+    expected = [np.eye(3)] * 22
+    received = [Missing("not tested: the notebook ran past its time limit of 300 s")] * 22
+    result = student(score_function(ROTATION, cases, expected, received, hidden_feedback="full"))
+    md, html = feedback_markdown(result), feedback_html(result)
+    for text in (md, html):
+        assert "22 hidden cases not run: the notebook ran past its time limit of 300 s" in text
+        assert "hidden family 3" not in text and "Expected" not in text
+    assert "hidden family" not in gradescope_json(result)["tests"][0]["output"]
+
+
+def test_rubric_hidden_feedback_is_validated(tmp_path):
+    path = tmp_path / "r.toml"
+    path.write_text('notebook = "01_rotations"\ntitle = "t"\nhidden_feedback = "input"\n'
+                    '[functions.rot_x]\npoints = 1\ncompare = "rotation"\n')
+    assert load_rubric(path).hidden_feedback == "input"
+    path.write_text(path.read_text().replace('"input"', '"everything"'))
+    with pytest.raises(RubricError, match="hidden_feedback.*'label', 'input', 'full'"):
+        load_rubric(path)
+
+
+def test_the_kits_rubrics_hide_by_default(rubrics):
+    assert {r.hidden_feedback for r in rubrics.values()} == {"label"}
+
+
+def test_hidden_labels_and_tags_never_state_the_answer(ctx_all):
+    for rubric in ctx_all.rubrics.values():
+        for function, cases in ctx_all.cases("ada", rubric).items():
+            for case in cases:
+                if not case.public:
+                    words = (case.label + " " + " ".join(case.tags)).lower()
+                    assert not {"raise", "raises", "expected", "should", "true", "false"} & set(words.split()), \
+                        (function, case.label, case.tags)
+
+
+@pytest.fixture(scope="module")
+def ctx_all(layout, sandbox):
+    return GradingContext(layout, sandbox, seed="hidden-tests")
+
+
+def test_send_order_is_fresh_and_restored():
+    orders = [send_order(40) for _ in range(5)]
+    assert all(sorted(o) == list(range(40)) for o in orders)
+    assert len({tuple(o) for o in orders}) == 5  # 40! orders: equal ones would mean a fixed order
+    values = [f"case {i}" for i in range(40)]
+    for order in orders:
+        assert restore_order([values[i] for i in order], order) == values
+
+
+def test_attempt_id_redraws_the_random_cases_only(tmp_path, layout, sandbox):
+    assert attempt_id(tmp_path) == ""
+    (tmp_path / "submission_metadata.json").write_text(json.dumps({"id": 1234567, "users": [{"sid": "s"}]}))
+    assert attempt_id(tmp_path) == "1234567"
+    rubric = GradingContext(layout, sandbox).rubrics["01_rotations"]
+    first = GradingContext(layout, sandbox, seed="k", attempt="1").cases("ada", rubric)["matrix_to_euler"]
+    second = GradingContext(layout, sandbox, seed="k", attempt="2").cases("ada", rubric)["matrix_to_euler"]
+    assert [c.label for c in first] == [c.label for c in second]
+    differ = [not np.array_equal(a.args[0], b.args[0]) for a, b in zip(first, second)]
+    assert all(d for d, a in zip(differ, first) if "random" in a.tags)
+    assert not any(d for d, a in zip(differ, first) if a.public)
+
+
+@pytest.mark.slow
+def test_the_kernel_gets_the_cases_in_a_fresh_order_every_run(tmp_path, layout, sandbox, rubrics):
+    """A function that answers with its call count: mapped back, the counts differ between two runs,
+    so a table of answers by call position is worth nothing."""
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("calls = []\n\ndef quat_norm(q):\n    calls.append(1)\n"
+                                          "    return float(len(calls))\n")]
+    rubric = replace(rubrics["02_quaternions"], functions=(rubrics["02_quaternions"].function("quat_norm"),))
+    cases = {"quat_norm": [Case("quat_norm", f"c{i}", (np.full(4, float(i)),)) for i in range(30)]}
+    runs = []
+    for run in range(2):
+        root = tmp_path / f"run{run}"
+        (root / "sub").mkdir(parents=True)
+        work, conn = root / "work", root / "conn"
+        conn.mkdir()
+        prepare_workspace(root / "sub", layout.data, work)
+        launch = KernelLaunch(work, conn, rubric.forbidden_imports, rubric.limits.rlimits(), None)
+        execution = run_notebook(nb, rubric, cases, sandbox, launch)
+        runs.append([float(v) for v in execution.outputs["quat_norm"]])
+    assert sorted(runs[0]) == sorted(runs[1]) == [float(i) for i in range(1, 31)]
+    assert runs[0] != runs[1]
+
+
+def test_in_process_judging_equals_the_masters_full_marks(layout, sandbox):
+    ctx = GradingContext(layout, sandbox, seed="in-process")
+    for notebook in ctx.notebooks:
+        functions = trusted_namespace(read_notebook(layout.solution(notebook)), notebook, "master")
+        results = grade_in_process(ctx, "ada", functions, notebook)
+        assert all(f.score == f.max_score for f in results), [(f.name, f.score) for f in results]
