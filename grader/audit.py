@@ -12,9 +12,11 @@ function is killed / (killed + gaps).
 from __future__ import annotations
 
 import ast
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import Any
 
+import nbformat
 import numpy as np
 
 from .course.independent import independent_expected
@@ -66,10 +68,10 @@ class FunctionAudit:
         return [o for o in self.outcomes if o.status == "gap"]
 
 
-def _sources(layout_nb) -> dict[str, str]:
+def _sources(nb: nbformat.NotebookNode) -> dict[str, str]:
     """Cell source that defines each top-level function of a notebook."""
     found = {}
-    for _, source in code_cells(layout_nb):
+    for _, source in code_cells(nb):
         try:
             tree = ast.parse(source)
         except SyntaxError:
@@ -80,7 +82,8 @@ def _sources(layout_nb) -> dict[str, str]:
     return found
 
 
-def _first_failure(function: Callable, rubric: FunctionRubric, cases: list[Case], expected: list[Any]) -> tuple[str, str] | None:
+def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, cases: list[Case],
+                   expected: list[Any]) -> tuple[str, str] | None:
     """(label, message) of the first case ``function`` fails, or None."""
     for case, exp in zip(cases, expected):
         got = call_in_process(function, [case], CALL_LIMIT)[0]
@@ -122,7 +125,7 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
             for mutant in mutants:
                 space = dict(namespace)
                 try:
-                    exec(compile(mutant.source, f"<mutant {frub.name} #{mutant.index}>", "exec"), space)  # noqa: S102
+                    exec(compile(mutant.source, f"<mutant {frub.name} #{mutant.index}>", "exec"), space)
                 except SyntaxError as exc:  # a mutant that does not compile cannot be submitted either
                     outcomes.append(MutantOutcome(mutant, "killed", "compile", str(exc)))
                     continue
@@ -174,7 +177,7 @@ def audit_markdown(results: list[FunctionAudit]) -> str:
     """audit.md: the table, the totals, and every surviving non-equivalent mutant with the dense case it fails."""
     out = ["# Mutation audit of the hidden cases", "", _totals(results) + ".", "",
            "| " + " | ".join(_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5]
-    out += ["| " + " | ".join(row[:1] + [f"`{row[1]}`"] + row[2:]) + " |" for row in _rows(results)]
+    out += ["| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _rows(results)]
     gaps = [(r, o) for r in results for o in r.gaps]
     out += ["", "## Surviving non-equivalent mutants (gaps in the cases)", ""]
     if not gaps:

@@ -12,6 +12,7 @@ import pytest
 
 from grader.engine.execute import prepare_workspace, run_notebook
 from grader.engine.harness import Missing, Raised, restore_order, send_order
+from grader.engine.notebook import read_notebook
 from grader.engine.sandbox import KernelLaunch
 from grader.errors import RubricError
 from grader.grade import GradingContext, grade_in_process
@@ -21,8 +22,7 @@ from grader.judge.references import trusted_namespace
 from grader.judge.score import format_value, score_function
 from grader.reports.feedback import feedback_html, feedback_markdown, gradescope_json
 from grader.reports.results import NotebookResult, StudentResult
-from grader.rubric import FunctionRubric, NotebookRubric, load_rubric
-from grader.engine.notebook import read_notebook
+from grader.rubric import FunctionRubric, load_rubric
 
 ROTATION = FunctionRubric("rot_z", 10, "rotation")
 
@@ -99,7 +99,7 @@ def test_rubric_hidden_feedback_is_validated(tmp_path):
                     '[functions.rot_x]\npoints = 1\ncompare = "rotation"\n')
     assert load_rubric(path).hidden_feedback == "input"
     path.write_text(path.read_text().replace('"input"', '"everything"'))
-    with pytest.raises(RubricError, match="hidden_feedback.*'label', 'input', 'full'"):
+    with pytest.raises(RubricError, match=r"hidden_feedback.*'label', 'input', 'full'"):
         load_rubric(path)
 
 

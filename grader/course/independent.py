@@ -9,7 +9,8 @@ Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, 
 from __future__ import annotations
 
 import warnings
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 

@@ -19,8 +19,9 @@ import secrets
 import signal
 import textwrap
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -247,11 +248,11 @@ def _alarm(signum: int, frame: Any) -> None:
 @functools.lru_cache(maxsize=1)
 def _codec() -> dict[str, Any]:
     codec: dict[str, Any] = {"numpy": np, "math": math}
-    exec(_CODEC_SOURCE, codec)  # noqa: S102 - the kit's own codec text
+    exec(_CODEC_SOURCE, codec)
     return codec
 
 
-def call_in_process(function: Callable, cases: list[Case], time_limit: float) -> list[Any]:
+def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit: float) -> list[Any]:
     """What the harness would bring back for ``cases``, computed in the grader's own process.
 
     Only for trusted code (the masters, their mutants, the kit's own test functions): the values go

@@ -3,16 +3,18 @@
 The operators are the mistakes students make in this unit: arithmetic and comparison operators,
 sign flips, off-by-one constants and indices, swapped indices and arguments, transposes and swapped
 matrix products, a dropped normalization (``x / n`` -> ``x``), ``|x|`` for ``|x|^2`` and back,
-``arctan`` for ``arctan2``, a branch always or never taken, and a dropped statement. Mutation libraries (mutmut, cosmic-ray) mutate
-files of a package and rerun a test command per mutant; here the code lives in notebook cells and
-each mutant is judged in the grader's process, so a small mutator over ``ast`` fits better.
+``arctan`` for ``arctan2``, a branch always or never taken, and a dropped statement. Mutation
+libraries (mutmut, cosmic-ray) mutate files of a package and rerun a test command per mutant; here
+the code lives in notebook cells and each mutant is judged in the grader's process, so a small
+mutator over ``ast`` fits better.
 """
 from __future__ import annotations
 
 import ast
 import copy
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Any
 
 __all__ = ["Mutant", "mutants_of", "function_def"]
 
@@ -36,25 +38,40 @@ class Mutant:
     source: str
 
 
-Make = Callable[[ast.AST], ast.AST]
+#: Makes the mutated node from a copy of the original (typed Any: each operator knows its node type).
+Make = Callable[[Any], ast.AST]
 
 
 def _const(node: ast.Constant) -> list[tuple[str, Make]]:
     value = node.value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return []
-    out: list[tuple[str, Make]] = [("off by one", lambda n, v=value: ast.Constant(v + 1)),
-                                   ("off by one", lambda n, v=value: ast.Constant(v - 1))]
+    out = [("off by one", _constant(value + 1)), ("off by one", _constant(value - 1))]
     if value != 0:
-        out.append(("sign flip", lambda n, v=value: ast.Constant(-v)))
+        out.append(("sign flip", _constant(-value)))
     return out
+
+
+def _constant(value: float) -> Make:
+    return lambda n: ast.Constant(value)
+
+
+def _swapped_op(kind: type, new: type) -> Make:
+    """The node with operator ``new`` in place of its own (a BinOp, Compare or BoolOp)."""
+    def make(n: Any) -> ast.AST:
+        if kind is ast.Compare:
+            return ast.Compare(n.left, [new()], n.comparators)
+        if kind is ast.BoolOp:
+            return ast.BoolOp(new(), n.values)
+        return ast.BinOp(n.left, new(), n.right)
+    return make
 
 
 def _call(node: ast.Call) -> list[tuple[str, Make]]:
     out: list[tuple[str, Make]] = []
     name = ast.unparse(node.func)
     if len(node.args) >= 2 and not any(isinstance(a, ast.Starred) for a in node.args[:2]):
-        def swap(n: ast.Call) -> ast.AST:
+        def swap(n: Any) -> ast.AST:
             n.args[0], n.args[1] = n.args[1], n.args[0]
             return n
         out.append(("swapped arguments", swap))
@@ -77,7 +94,7 @@ def _candidates(node: ast.AST, docstring: ast.AST | None) -> list[tuple[str, Mak
     out: list[tuple[str, Make]] = []
     if isinstance(node, ast.BinOp):
         for new in _SWAPS.get(type(node.op), ()):
-            out.append(("arithmetic operator", lambda n, new=new: ast.BinOp(n.left, new(), n.right)))
+            out.append(("arithmetic operator", _swapped_op(ast.BinOp, new)))
         if isinstance(node.op, ast.Div):
             out.append(("dropped normalization", lambda n: n.left))
         if isinstance(node.op, ast.MatMult):
@@ -85,10 +102,10 @@ def _candidates(node: ast.AST, docstring: ast.AST | None) -> list[tuple[str, Mak
             out.append(("transpose", lambda n: ast.BinOp(ast.Attribute(n.left, "T", ast.Load()), ast.MatMult(), n.right)))
     elif isinstance(node, ast.Compare) and len(node.ops) == 1:
         for new in _SWAPS.get(type(node.ops[0]), ()):
-            out.append(("comparison operator", lambda n, new=new: ast.Compare(n.left, [new()], n.comparators)))
+            out.append(("comparison operator", _swapped_op(ast.Compare, new)))
     elif isinstance(node, ast.BoolOp):
         for new in _SWAPS.get(type(node.op), ()):
-            out.append(("boolean operator", lambda n, new=new: ast.BoolOp(new(), n.values)))
+            out.append(("boolean operator", _swapped_op(ast.BoolOp, new)))
     elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.Not)):
         out.append(("sign flip" if isinstance(node.op, ast.USub) else "negated condition", lambda n: n.operand))
     elif isinstance(node, ast.Constant):
@@ -98,7 +115,7 @@ def _candidates(node: ast.AST, docstring: ast.AST | None) -> list[tuple[str, Mak
     elif isinstance(node, ast.Attribute) and node.attr == "T":
         out.append(("transpose", lambda n: n.value))
     elif isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Tuple) and len(node.slice.elts) == 2:
-        def swap_index(n: ast.Subscript) -> ast.AST:
+        def swap_index(n: Any) -> ast.AST:
             n.slice.elts.reverse()
             return n
         out.append(("swapped indices", swap_index))

@@ -12,6 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import nbformat
+
 from ..engine.notebook import code_cells, read_notebook
 from ..errors import SolutionError
 from ..layout import Layout
@@ -43,14 +45,14 @@ class References:
         return f"{name}{inspect.signature(self.functions[name])}"
 
 
-def trusted_namespace(nb, where: str, module: str) -> dict:
+def trusted_namespace(nb: nbformat.NotebookNode, where: str, module: str) -> dict[str, Any]:
     """The namespace made by running the imports and definitions of a trusted notebook's code cells
     (a master, or the kit's own test notebooks); never for students' notebooks."""
-    namespace: dict = {"__name__": module}
+    namespace: dict[str, Any] = {"__name__": module}
     for index, source in code_cells(nb):
         cell = f"{where}, cell {index}"
         try:
-            exec(definitions_only(source, cell), namespace)  # noqa: S102 - trusted code
+            exec(definitions_only(source, cell), namespace)
         except Exception as exc:
             raise SolutionError(f"{cell} does not run: {type(exc).__name__}: {exc}") from exc
     return namespace
