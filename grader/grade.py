@@ -246,12 +246,15 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
     return functions, drawn
 
 
-def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Callable],
-                     notebook: str) -> list[FunctionResult]:
+def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Callable[..., Any]],
+                     notebook: str, only: tuple[str, ...] = ()) -> list[FunctionResult]:
     """Judge trusted functions (a master's, a mutant's, the kit's test functions) on ``student``'s cases,
-    called in this process instead of a sandboxed kernel; a missing function fails like a student's."""
+    called in this process instead of a sandboxed kernel; a missing function fails like a student's.
+    ``only`` names the graded functions to judge (default: all)."""
     rubric = ctx.rubrics[notebook]
-    cases = ctx.cases(student, rubric)
+    cases = ctx.cases(student, rubric)  # all of them: the random draws of one function follow the others'
+    if only:
+        rubric = replace(rubric, functions=tuple(f for f in rubric.functions if f.name in only))
     outputs = {}
     for f in rubric.functions:
         function = functions.get(f.name)

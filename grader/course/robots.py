@@ -26,7 +26,7 @@ from ..errors import RobotModelError
 __all__ = [
     "STUDENT_ROBOTS", "ORACLE_ROBOTS", "JOINT_NQ", "RobotLibrary", "model_to_tree",
     "kit_to_pin_configuration", "pin_fk", "random_configuration", "tree_from_joints",
-    "SYNTHETIC_ROBOTS", "synthetic_model",
+    "SYNTHETIC_ROBOTS", "synthetic_model", "limit_configuration",
 ]
 
 #: Robots whose trees ship to students in ``assignments/data/``; ``mixed_joints`` is synthetic.
@@ -142,6 +142,34 @@ def random_configuration(tree: dict, rng: np.random.Generator) -> np.ndarray:
             q[k:k + 3] = [*rng.uniform(-1.0, 1.0, size=2), rng.uniform(-np.pi, np.pi)]
         else:
             q[k:k + 3] = rng.uniform(-1.0, 1.0, size=3)
+    return q
+
+
+def limit_configuration(tree: dict[str, Any], model: Any, side: int) -> np.ndarray:
+    """A configuration (nq,) of ``tree`` in the kit's layout: ``side`` 0 is q = 0 (identity quaternions);
+    -1 / +1 put every bounded revolute and prismatic joint at its lower / upper limit, unbounded
+    revolute joints at -+pi, other joints' coordinates at -+0.5 with identity rotations."""
+    q = np.zeros(tree["nq"])
+    for i, joint in enumerate(tree["joints"], start=1):
+        k, kind = joint["idx_q"], joint["type"]
+        if kind in ("spherical", "free_flyer"):
+            q[k + (3 if kind == "free_flyer" else 0)] = 1.0
+            if kind == "free_flyer":
+                q[k:k + 3] = 0.5 * side
+            continue
+        if side == 0:
+            continue
+        j = model.joints[i].idx_q
+        lower, upper = float(model.lowerPositionLimit[j]), float(model.upperPositionLimit[j])
+        limit = upper if side > 0 else lower
+        # no limits in the URDF (both 0, or huge): a continuous joint, turned half round
+        bounded = lower < upper and abs(limit) < 1e3 and not _joint_kind(model.joints[i])[2]
+        if kind == "revolute":
+            q[k] = limit if bounded else side * np.pi
+        elif kind == "prismatic":
+            q[k] = limit if bounded else 0.5 * side
+        else:
+            q[k:k + joint["nq"]] = 0.5 * side
     return q
 
 

@@ -1,0 +1,192 @@
+"""Edge-case families: hidden cases that every student gets, chosen to separate right code from wrong.
+
+A family is fixed: it takes no random generator (the few "arbitrary" values it needs come from a
+generator with a constant seed), so the grading seed decides only the random part of a student's
+cases and two students with the same code get the same verdict on every family. Each function
+yields the case generators' rows ``(label, args, kwargs, public, tags)``; every row is hidden and
+tagged ``family`` plus what it probes. Labels name the kind of case, never its answer.
+
+Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, z]``; Euler
+sequences named as in scipy (uppercase intrinsic, lowercase extrinsic).
+"""
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from . import geometry as geo
+from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, RobotLibrary, limit_configuration
+
+__all__ = ["ALL_ORDERS", "NEAR_LOCK", "PI_AXES", "euler_lock", "euler_lock_angles", "rotation_edges",
+           "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges", "fk_edges"]
+
+Row = tuple[str, tuple[Any, ...], dict[str, Any], bool, tuple[str, ...]]
+
+_TAIT_BRYAN = tuple("".join(p) for p in itertools.permutations("XYZ"))
+_PROPER = ("XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
+ALL_ORDERS = _TAIT_BRYAN + _PROPER + tuple(o.lower() for o in _TAIT_BRYAN + _PROPER)
+#: Distances from gimbal lock of the middle angle.
+NEAR_LOCK = (1e-13, 1e-9, 1e-6, 1e-3)
+#: Axes for angles near pi: the coordinate axes, axes with a zero, a tiny and negative components.
+PI_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 0.0), (1.0, -1.0, 0.0), (0.0, 1.0, -1.0),
+           (-1.0, 0.0, 1.0), (1e-9, 1.0, 1.0), (1.0, 1e-12, -1.0), (-0.3, 0.5, -0.8), (0.6, -0.48, 0.64),
+           (-1.0, -1.0, -1.0), (1.0, 2.0, 3.0), (-2.0, 1.0, -0.5), (0.1, -0.7, -0.7))
+
+
+def _fixed(name: str) -> np.random.Generator:
+    """A generator with a constant seed per family: arbitrary-looking values, the same for everyone."""
+    return np.random.default_rng(int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "little"))
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.concatenate([[a[0] * b[0] - a[1:] @ b[1:]], a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])])
+
+
+def _matrix(q: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a unit quaternion [w, x, y, z] as it is, not normalized again: the way
+    scipy's Rotation builds matrices, so that they carry the same rounding noise (at gimbal lock,
+    ``from_euler('ZYX', [-2.71, pi/2, 3.0])`` has R[2, 0] = -0.9999999999999997, not -1)."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def euler_matrix(angles: np.ndarray, order: str) -> np.ndarray:
+    """Rotation (3, 3) of Euler angles built as scipy builds it: elementary quaternions multiplied."""
+    quats = [np.concatenate([[np.cos(t / 2)], np.sin(t / 2) * np.eye(3)["xyz".index(a.lower())]])
+             for a, t in zip(order, angles)]
+    if order.islower():
+        quats = quats[::-1]
+    return _matrix(_qmul(_qmul(quats[0], quats[1]), quats[2]))
+
+
+def axis_angle_matrix(axis: Any, angle: float) -> np.ndarray:
+    """Rotation (3, 3) by ``angle`` about ``axis``, built as scipy's ``from_rotvec(...).as_matrix()``."""
+    u = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    return _matrix(np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * u]))
+
+
+def _kind(order: str) -> str:
+    return "intrinsic" if order.isupper() else "extrinsic"
+
+
+def euler_lock_angles(order: str, middle_offset: float = 0.0, sign: int = 1,
+                      outer: tuple[float, float] = (-2.71, 3.0)) -> np.ndarray:
+    """Angles at (offset 0) or near gimbal lock of ``order``: the middle angle +-pi/2 (Tait-Bryan) or
+    0 / pi (proper Euler), moved by ``middle_offset`` towards the unlocked side."""
+    if order[0].lower() == order[2].lower():  # proper Euler: locked at 0 and pi
+        return np.array([outer[0], middle_offset if sign > 0 else np.pi - middle_offset, outer[1]])
+    return np.array([outer[0], sign * (np.pi / 2 - middle_offset), outer[1]])
+
+
+def _snapped(R: np.ndarray) -> np.ndarray:
+    """R with entries below 1e-12 set to exactly 0 and +-1 entries exact, as a rig or a file gives them."""
+    R = R.copy()
+    R[np.abs(R) < 1e-12] = 0.0
+    R[np.abs(np.abs(R) - 1.0) < 1e-12] = np.sign(R[np.abs(np.abs(R) - 1.0) < 1e-12])
+    return R
+
+
+def euler_lock() -> Iterator[Row]:
+    """matrix_to_euler at and near gimbal lock, every sequence, intrinsic and extrinsic."""
+    outers = ((-2.71, 3.0), (0.4, 1.1), (2.2, -0.9))
+    for order in ALL_ORDERS:
+        kind = _kind(order)
+        for sign, outer in itertools.product((1, -1), outers[:2]):
+            R = euler_matrix(euler_lock_angles(order, 0.0, sign, outer), order)
+            yield (f"gimbal lock, {order} ({kind}), built from angles", (R, order), {}, False,
+                   ("family", "gimbal", kind))
+        R = _snapped(euler_matrix(euler_lock_angles(order, 0.0, -1, outers[2]), order))
+        yield f"gimbal lock, {order} ({kind}), exact entries", (R, order), {}, False, ("family", "gimbal", kind)
+        for distance in NEAR_LOCK:
+            R = euler_matrix(euler_lock_angles(order, distance, 1, outers[1]), order)
+            yield (f"near gimbal lock ({distance:g}), {order} ({kind})", (R, order), {}, False,
+                   ("family", "near_gimbal", kind))
+
+
+def rotation_edges() -> Iterator[Row]:
+    """Rotation matrices where matrix -> axis-angle / rotation vector / quaternion is hard: angle pi and
+    just below it about many axes, angle 0 and tiny, trace near -1 with noise."""
+    yield "identity", (np.eye(3),), {}, False, ("family", "identity")
+    yield "angle 1e-9", (axis_angle_matrix([0.3, -0.5, 0.8], 1e-9),), {}, False, ("family", "small")
+    yield "angle 1e-6", (axis_angle_matrix([-0.6, 0.0, 0.8], 1e-6),), {}, False, ("family", "small")
+    for axis in PI_AXES:
+        name = np.round(axis, 3).tolist()
+        for gap, tag in ((0.0, "pi"), (1e-9, "near_pi"), (1e-6, "near_pi")):
+            label = f"angle pi about {name}" if gap == 0 else f"angle pi - {gap:g} about {name}"
+            yield label, (axis_angle_matrix(axis, np.pi - gap),), {}, False, ("family", tag)
+    noise = _fixed("trace near -1")
+    for axis in PI_AXES[3:9]:
+        R = axis_angle_matrix(axis, np.pi) + 1e-13 * noise.normal(size=(3, 3))
+        yield f"trace near -1 with noise, about {np.round(axis, 3).tolist()}", (R,), {}, False, ("family", "pi")
+
+
+def quaternion_edges(scales: tuple[float, ...] = (1.0, 2.5, 0.3, 1e-8)) -> Iterator[tuple[str, np.ndarray, tuple[str, ...]]]:
+    """(label, q, tags): rotations as quaternions, unit and not, with both signs, at angles 0 and pi."""
+    fixed = _fixed("quaternions")
+    quats = [("identity", np.array([1.0, 0.0, 0.0, 0.0])), ("angle pi about x", np.array([0.0, 1.0, 0.0, 0.0])),
+             ("angle pi about (0.6, 0, -0.8)", np.array([0.0, 0.6, 0.0, -0.8]))]
+    quats += [(f"arbitrary #{i}", geo.random_unit(fixed, 4)) for i in range(2)]
+    for (name, q), scale in itertools.product(quats, scales):
+        for sign in (1.0, -1.0):
+            tags = ("family",) + (("nonunit",) if scale != 1.0 else ()) + (("negative_w",) if sign * q[0] < 0 else ())
+            norm = "unit" if scale == 1.0 else f"norm {scale:g}"
+            yield f"{'-' if sign < 0 else ''}q, {name}, {norm}", sign * scale * q, tags
+
+
+def slerp_edges() -> Iterator[Row]:
+    """Slerp at its ends and midpoint with q1 close to q0, close to -q0, and nearly opposite rotations."""
+    fixed = _fixed("slerp")
+    q0 = geo.random_unit(fixed, 4)
+    near = q0 + 1e-9 * fixed.normal(size=4)
+    near /= np.linalg.norm(near)
+    turn = np.concatenate([[np.cos((np.pi - 1e-3) / 2)], np.sin((np.pi - 1e-3) / 2) * geo.random_unit(fixed)])
+    w0, v0, w1, v1 = q0[0], q0[1:], turn[0], turn[1:]
+    opposite = np.concatenate([[w0 * w1 - v0 @ v1], w0 * v1 + w1 * v0 + np.cross(v0, v1)])  # q0 * turn
+    for t in (0.0, 0.5, 1.0):
+        yield f"q1 close to q0, t = {t:g}", (q0, near, t), {}, False, ("family", "equal")
+        yield f"q1 close to -q0, t = {t:g}", (q0, -near, t), {}, False, ("family", "flip")
+        yield f"rotations nearly opposite (angle pi - 1e-3), t = {t:g}", (q0, opposite, t), {}, False, ("family",)
+        yield f"the same rotation as -q1, t = {t:g}", (q0, -opposite, t), {}, False, ("family", "flip")
+
+
+def sixd_edges() -> Iterator[Row]:
+    """6D vectors whose columns are close to parallel (or antiparallel), or of very different lengths."""
+    fixed = _fixed("sixd")
+    a = geo.random_unit(fixed)
+    perpendicular = np.cross(a, geo.random_unit(fixed))
+    perpendicular /= np.linalg.norm(perpendicular)
+    for gap in (1e-6, 1e-3):
+        for sign, kind in ((1.0, "parallel"), (-1.0, "antiparallel")):
+            b = sign * a + gap * perpendicular
+            yield f"columns close to {kind} ({gap:g})", (np.concatenate([3.0 * a, b]),), {}, False, ("family", "nonunit")
+    yield "columns of lengths 1e-3 and 1e3", (np.concatenate([1e-3 * a, 1e3 * perpendicular + 5.0 * a]),), {}, False, (
+        "family", "nonunit")
+
+
+def decompose_edges() -> Iterator[Row]:
+    """decompose_linear with repeated singular values, det < 0 and nearly singular matrices."""
+    fixed = _fixed("decompose")
+    R1, R2 = geo.random_rotation(fixed), geo.random_rotation(fixed)
+    for name, s in (("repeated singular values (2, 2, 1)", [2.0, 2.0, 1.0]), ("all singular values 3", [3.0, 3.0, 3.0]),
+                    ("repeated singular values, det < 0", [1.5, 1.5, -0.5]), ("det < 0", [3.0, 1.0, -0.2]),
+                    ("nearly singular (1e-9)", [2.0, 1.0, 1e-9]), ("nearly singular, det < 0", [2.0, 1.0, -1e-9]),
+                    ("a rotation times -1", [-1.0, -1.0, -1.0])):
+        yield name, (R1 @ np.diag(s) @ R2,), {}, False, ("family", "negative_det") if np.prod(s) < 0 else ("family",)
+
+
+def fk_edges(robots: RobotLibrary) -> Iterator[Row]:
+    """Every robot at q = 0 and at its joint limits (unbounded joints at +-pi, free flyers unit)."""
+    names = (*STUDENT_ROBOTS, *ORACLE_ROBOTS, *SYNTHETIC_ROBOTS)
+    for name in names:
+        tree = robots.tree(name)
+        kind = "unseen" if name in ORACLE_ROBOTS else "synthetic" if name in SYNTHETIC_ROBOTS else "shipped"
+        yield f"{name} at q = 0", (tree, limit_configuration(tree, robots.model(name), 0)), {}, False, (
+            "family", "zero", kind)
+        for side, text in ((-1, "lower"), (1, "upper")):
+            yield f"{name} at its {text} joint limits", (tree, limit_configuration(tree, robots.model(name), side)), {}, \
+                False, ("family", "limits", kind)
