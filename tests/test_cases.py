@@ -1,27 +1,34 @@
 """Case generation: seeded, reproducible, public cases fixed, edge cases present."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
+import pytest
 
-from grader.judge.cases import GENERATORS, CaseContext, case_seed, generate_cases
-
-
-def inputs(cases):
-    return [np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in c.args if not isinstance(a, (str, dict))]
-                           or [np.zeros(0)]) for c in cases]
+from grader.engine.harness import encode_value
+from grader.judge.cases import GENERATORS, Case, CaseContext, case_seed, generate_cases
 
 
-def test_same_seed_same_cases_other_seed_other_cases(robots):
+def text(case: Case) -> str:
+    """Everything a case calls its function with, arrays, strings and robot trees alike, as JSON."""
+    return json.dumps([case.label, encode_value(list(case.args)), encode_value(case.kwargs)], sort_keys=True)
+
+
+@pytest.mark.parametrize("function", ["rot_x", "matrix_to_euler", "quat_slerp", "transform_points",
+                                      "forward_kinematics"])
+def test_same_seed_same_cases_other_seed_other_cases(robots, function):
     ctx = CaseContext(robots)
-    for function in ("rot_x", "matrix_to_euler", "quat_slerp", "transform_points"):
-        a = generate_cases(function, 12, np.random.default_rng(case_seed("s", "ada", "n")), ctx)
-        b = generate_cases(function, 12, np.random.default_rng(case_seed("s", "ada", "n")), ctx)
-        c = generate_cases(function, 12, np.random.default_rng(case_seed("s", "bob", "n")), ctx)
-        assert all(np.array_equal(x, y) for x, y in zip(inputs(a), inputs(b)))
-        assert not all(np.array_equal(x, y) for x, y in zip(inputs(a), inputs(c)))
-        public_a = [x for case, x in zip(a, inputs(a)) if case.public]
-        public_c = [x for case, x in zip(c, inputs(c)) if case.public]
-        assert public_a and all(np.array_equal(x, y) for x, y in zip(public_a, public_c))
+    a, b, c = (generate_cases(function, 12, np.random.default_rng(case_seed("s", student, "n")), ctx)
+               for student in ("ada", "ada", "bob"))
+    assert len(a) == len(b) == len(c) > 12
+    assert [text(x) for x in a] == [text(x) for x in b]
+    hidden_a, hidden_c = ([text(x) for x in cases if not x.public] for cases in (a, c))
+    assert len(hidden_a) == len(hidden_c) >= 12
+    differ = sum(x != y for x, y in zip(hidden_a, hidden_c, strict=True))
+    assert differ >= len(hidden_a) // 2, f"only {differ} of {len(hidden_a)} hidden cases differ between students"
+    public_a, public_c = ([text(x) for x in cases if x.public] for cases in (a, c))
+    assert public_a and public_a == public_c
 
 
 def test_case_seed_mixes_all_three_parts():

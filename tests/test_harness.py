@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import json
+import types
 
 import numpy as np
+import pytest
 
 from grader.engine.harness import (
     MAX_ELEMENTS,
@@ -59,6 +61,129 @@ def test_malformed_payloads_never_raise():
 def test_harness_cell_holds_only_data_and_a_tokened_name():
     cases = [Case("rot_x", "c", (np.array([1.0, 2.0]),), {"tol": 0.1})]
     source = harness_source("rot_x", cases, "d" * 32)
-    compile(source, "harness", "exec")
     assert "__kinegrade_harness_" + "d" * 32 in source
     assert "__ndarray__" in source and "'rot_x'" in source
+
+
+# --- the in-kernel half, run here: the harness cell's source executed in a namespace that plays the
+# kernel (the student's functions in user_ns, IPython's publish_display_data captured), then decoded by
+# the grader's half. Expected values are written out by hand.
+
+TOKEN = "e" * 32
+
+
+@pytest.fixture
+def kernel(monkeypatch):
+    """``run(function, cases)``: execute the harness for ``function`` (or for a name that is not defined,
+    when ``function`` is a string) and decode what it published."""
+    published = []
+    monkeypatch.setattr("IPython.display.publish_display_data", lambda data, *a, **k: published.append(data))
+
+    def run(function, cases):
+        name = function if isinstance(function, str) else "student_function"
+        user_ns = {} if isinstance(function, str) else {name: function}
+        namespace = {"get_ipython": lambda: types.SimpleNamespace(user_ns=user_ns)}
+        published.clear()
+        exec(harness_source(name, [Case(name, f"case {i}", *c) for i, c in enumerate(cases)], TOKEN), namespace)
+        assert not [k for k in namespace if k.startswith("__kinegrade_harness_")], "the harness must remove itself"
+        outputs = [{"output_type": "display_data", "data": data, "metadata": {}} for data in published]
+        return decode_outputs(outputs, TOKEN, name, len(cases))
+    return run
+
+
+def test_arguments_arrive_as_float_arrays_lists_dicts_and_strings(kernel):
+    seen = []
+
+    def f(*args, **kwargs):
+        seen.append((args, kwargs))
+        return 1.0
+    tree = {"name": "t", "joints": [{"axis": np.array([0, 0, 1])}]}
+    kernel(f, [((np.array([[1, 2], [3, 4]]), [np.array([0.5])], "ZYX", tree, 3, None), {"tol": np.float64(0.25)})])
+    (args, kwargs), = seen
+    assert args[0].dtype == np.float64 and args[0].tolist() == [[1.0, 2.0], [3.0, 4.0]]
+    assert isinstance(args[1], list) and args[1][0].tolist() == [0.5]
+    axis = args[3]["joints"][0]["axis"]
+    assert args[2] == "ZYX" and args[3]["name"] == "t" and axis.dtype == np.float64 and axis.tolist() == [0.0, 0.0, 1.0]
+    assert args[4] == 3 and args[5] is None and kwargs == {"tol": 0.25}
+
+
+@pytest.mark.parametrize("value,expected", [
+    (np.array([[1.0, 2.0], [3.0, 4.0]]), [[1.0, 2.0], [3.0, 4.0]]),
+    ([1, 2, 3], [1.0, 2.0, 3.0]),
+    (np.array([np.nan, np.inf, -np.inf]), [np.nan, np.inf, -np.inf]),
+    (np.zeros((0, 3)), np.zeros((0, 3))),
+])
+def test_arrays_come_back_as_float_arrays(kernel, value, expected):
+    out, = kernel(lambda: value, [((), {})])
+    assert isinstance(out, np.ndarray) and out.dtype == np.float64
+    np.testing.assert_array_equal(out, np.asarray(expected, dtype=float))
+
+
+@pytest.mark.parametrize("value,expected", [(np.float64(0.5), 0.5), (2.5, 2.5), (7, 7.0), (-0.0, 0.0)])
+def test_scalars_come_back_as_floats(kernel, value, expected):
+    out, = kernel(lambda: value, [((), {})])
+    assert isinstance(out, float) and out == expected
+
+
+@pytest.mark.parametrize("value,expected", [(True, True), (np.bool_(False), False), (None, None)])
+def test_booleans_and_none_come_back_as_themselves(kernel, value, expected):
+    out, = kernel(lambda: value, [((), {})])
+    assert out is expected
+
+
+def test_tuples_come_back_as_tuples(kernel):
+    (axis, angle), = kernel(lambda: (np.array([0.0, 0.0, 1.0]), np.float64(np.pi)), [((), {})])
+    assert axis.tolist() == [0.0, 0.0, 1.0] and angle == np.pi
+
+
+@pytest.mark.parametrize("value,description", [
+    ("a string", "str"),
+    ({"a": 1}, "dict"),
+    ({1, 2}, "set"),
+    (b"bytes", "bytes"),
+    ([(1, 2), (3, 4)], "list of tuples"),
+    (np.zeros(MAX_ELEMENTS + 1), f"an array of {MAX_ELEMENTS + 1} numbers, far more than expected"),
+    (object(), "object (not convertible to numbers: TypeError)"),
+    ([[1.0, 2.0], [3.0]], "list (not convertible to numbers: ValueError)"),
+])
+def test_values_that_are_not_numbers_come_back_described(kernel, value, description):
+    out, = kernel(lambda: value, [((), {})])
+    assert out == Opaque(description)
+
+
+def test_nesting_is_cut_below_four_tuples(kernel):
+    out, = kernel(lambda: ((((1.0,),),),), [((), {})])
+    assert out == ((((Opaque("nested too deeply"),),),),)
+
+
+def test_a_long_tuple_is_refused_not_cut():
+    assert decode_outputs([display(TOKEN, {"function": "f", "results": [
+        {"ok": {"t": "tuple", "n": 9, "items": [{"t": "none"}] * 8}}]})], TOKEN, "f", 1) == [Opaque("a tuple of 9 items")]
+
+
+def test_each_case_raises_on_its_own(kernel):
+    def f(x):
+        if x == 0:
+            raise ValueError("zero axis")
+        if x == 1:
+            return 1 / 0
+        return float(x)
+    zero, division, fine = kernel(f, [((0,), {}), ((1,), {}), ((2,), {})])
+    assert (zero.ename, zero.evalue, zero.value_error) == ("ValueError", "zero axis", True)
+    assert "raise ValueError" in zero.traceback and "__kinegrade_harness" not in zero.traceback
+    assert (division.ename, division.value_error) == ("ZeroDivisionError", False)
+    assert "return 1 / 0" in division.traceback
+    assert fine == 2.0
+
+
+def test_keyboard_interrupt_is_not_swallowed(kernel):
+    def f():
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        kernel(f, [((), {})])
+
+
+def test_an_undefined_function_is_reported_as_missing(kernel):
+    out = kernel("quat_mul", [((), {}), ((), {})])
+    assert len(out) == 2 and all(isinstance(o, Missing) and "does not define a function named quat_mul" in o.reason
+                                 for o in out)

@@ -56,13 +56,47 @@ def test_unknown_robot_is_a_clear_error(robots):
         robots.model("nao")
 
 
-@pytest.mark.parametrize("robot", ["ur5", "solo12", "panda"])
-def test_export_robot_round_trip(tmp_path, robots, refs, robot, capsys):
+# Pinocchio's joint models, as the kit's tree format names them (type, axis, the kit's nq); written out
+# here rather than taken from the code under test.
+KIT_JOINT = {"JointModelRX": ("revolute", [1, 0, 0], 1), "JointModelRY": ("revolute", [0, 1, 0], 1),
+             "JointModelRZ": ("revolute", [0, 0, 1], 1), "JointModelRUBZ": ("revolute", [0, 0, 1], 1),
+             "JointModelPY": ("prismatic", [0, 1, 0], 1), "JointModelFreeFlyer": ("free_flyer", None, 7),
+             "JointModelSpherical": ("spherical", None, 4), "JointModelPlanar": ("planar", None, 3),
+             "JointModelTranslation": ("translation", None, 3)}
+UNALIGNED = {"JointModelRevoluteUnaligned": "revolute", "JointModelPrismaticUnaligned": "prismatic"}
+
+
+def assert_tree_is_the_model(tree: dict, model) -> None:
+    """Every joint of ``tree`` is Pinocchio's joint k + 1: name, parent, type, axis, placement, q slot."""
+    assert len(tree["joints"]) == model.njoints - 1
+    idx_q = 0
+    for k, joint in enumerate(tree["joints"]):
+        pin_joint = model.joints[k + 1]
+        assert joint["name"] == model.names[k + 1] and joint["parent"] == model.parents[k + 1] - 1
+        kind = pin_joint.shortname()
+        if kind in UNALIGNED:
+            expected_type, axis, nq = UNALIGNED[kind], pin_joint.extract().axis, 1
+        else:
+            expected_type, axis, nq = KIT_JOINT[kind]
+        assert (joint["type"], joint["nq"], joint["idx_q"]) == (expected_type, nq, idx_q), joint["name"]
+        if axis is None:
+            assert "axis" not in joint
+        else:
+            np.testing.assert_allclose(joint["axis"], axis, atol=1e-12)
+        placement = model.jointPlacements[k + 1]
+        np.testing.assert_allclose(joint["placement"]["rotation"], placement.rotation, atol=1e-12)
+        np.testing.assert_allclose(joint["placement"]["translation"], placement.translation, atol=1e-12)
+        idx_q += nq
+    assert tree["nq"] == idx_q
+
+
+@pytest.mark.parametrize("robot", ["ur5", "solo12", "panda", "kinova", "mixed_joints"])
+def test_export_robot_writes_pinocchios_model(tmp_path, robots, refs, robot):
     out = tmp_path / f"{robot}.json"
     assert main(["export-robot", robot, "--out", str(out)]) == 0
     tree = json.loads(out.read_text())
-    assert tree == json.loads(json.dumps(tree))
-    assert tree["name"] == robot and tree["nq"] == robots.tree(robot)["nq"]
+    assert tree["name"] == robot
+    assert_tree_is_the_model(tree, robots.model(robot))
     q = random_configuration(tree, np.random.default_rng(1))
     rotations, translations = refs["forward_kinematics"](tree, q)
     pin_rotations, pin_translations = pin_fk(robots.model(robot), q)
@@ -70,8 +104,9 @@ def test_export_robot_round_trip(tmp_path, robots, refs, robot, capsys):
     np.testing.assert_allclose(rotations, pin_rotations, atol=1e-9)
 
 
-def test_shipped_trees_are_current(layout, robots):
-    for robot in STUDENT_ROBOTS:
-        tree = json.loads((layout.data / f"{robot}.json").read_text())
-        fresh = robots.tree(robot)
-        assert [j["name"] for j in tree["joints"]] == [j["name"] for j in fresh["joints"]]
+@pytest.mark.parametrize("robot", STUDENT_ROBOTS)
+def test_shipped_trees_are_pinocchios_models(layout, robots, robot):
+    """The trees students get in assignments/data/ describe the robots the grader checks them against."""
+    tree = json.loads((layout.data / f"{robot}.json").read_text())
+    assert tree["name"] == robot
+    assert_tree_is_the_model(tree, robots.model(robot))
