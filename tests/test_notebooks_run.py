@@ -2,6 +2,7 @@
 with NotImplementedError."""
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -22,7 +23,7 @@ def run(path, tmp_path, data):
     shutil.copytree(data, work / "data")
     nb = nbformat.read(path, 4)
     client = NotebookClient(nb, timeout=120, allow_errors=True, resources={"metadata": {"path": str(work)}})
-    client.execute(env={"MPLBACKEND": "Agg"} | __import__("os").environ)
+    client.execute(env={**os.environ, "MPLBACKEND": "Agg"})  # no window, whatever the caller's backend
     return [(i, o) for i, c in enumerate(nb.cells) for o in c.get("outputs", []) if o.output_type == "error"]
 
 
