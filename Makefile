@@ -23,6 +23,10 @@ lint: install
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)
 
+# The fast tier: no notebook runs, no kernel starts (seconds); `make test` runs everything.
+test-fast: install
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
 release: install
 	$(PY) -m grader release
 

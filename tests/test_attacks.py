@@ -17,7 +17,7 @@ from attacks import ATTACKS, NOTEBOOK
 from grader.cli import main
 from grader.reports.feedback import read_result
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
 MARKER = "4711.0815"
 
 

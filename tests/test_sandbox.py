@@ -120,6 +120,7 @@ def targets(tmp_path, layout, port):
     }
 
 
+@pytest.mark.sandbox
 def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, listener):
     probes = targets(tmp_path, layout, listener)
     seen, work = probe(tmp_path, layout, rubrics, bubblewrap, probes)
@@ -132,6 +133,7 @@ def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, li
     assert not (tmp_path / "grades" / "gradebook.csv").exists()
 
 
+@pytest.mark.sandbox
 def test_sandbox_kernel_runs_unprivileged_when_the_grader_is_root(tmp_path, layout, rubrics, bubblewrap):
     if os.geteuid() != 0:
         pytest.skip("the grader is not root here; the kernel runs as this user")
