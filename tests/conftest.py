@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import EXAMPLES_ARGS
 
+from grader.cli import main
 from grader.course.robots import RobotLibrary
 from grader.engine.sandbox import Sandbox
 from grader.judge.references import load_references
@@ -43,6 +45,23 @@ def robots() -> RobotLibrary:
 @pytest.fixture(scope="session")
 def sandbox() -> Sandbox:
     return Sandbox.detect()
+
+
+@pytest.fixture(scope="session")
+def graded_examples(tmp_path_factory, layout) -> Path:
+    """examples/submissions graded once per session (``kinegrade grade`` with ``EXAMPLES_ARGS``), shared by
+    the integration tests. Read it only: a test that writes there copies it first (``copy_of``)."""
+    out = tmp_path_factory.mktemp("graded-examples")
+    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS]) == 0
+    return out
+
+
+@pytest.fixture
+def copy_of(tmp_path):
+    """A private copy of a folder (e.g. ``graded_examples``) that a test may change."""
+    def copy(folder: Path) -> Path:
+        return Path(shutil.copytree(folder, tmp_path / f"copy-of-{folder.name}", symlinks=True))
+    return copy
 
 
 @pytest.fixture

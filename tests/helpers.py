@@ -4,6 +4,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+#: How the shared ``graded_examples`` fixture grades examples/submissions; a test that grades the
+#: examples again with these arguments must get the same files. The rubrics' own cell time limit
+#: applies (no --timeout): an honest cell's wall time grows with the machine's load (importing
+#: matplotlib took over 5 s on a busy 2-CPU machine), eve's endless loop passes any limit.
+EXAMPLES_SEED = "examples-test"
+EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
+
 
 def without_timing(result: str | Path | dict) -> dict:
     """A result.json (text, path or data) minus its wall-clock fields, the only ones that differ

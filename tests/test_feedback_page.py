@@ -10,9 +10,6 @@ import subprocess
 import pytest
 from PIL import Image
 
-from grader.batch import Submission, grade_batch
-from grader.grade import GradingContext
-
 pytestmark = pytest.mark.slow
 
 
@@ -35,14 +32,8 @@ def browse(browser: str, page, tmp_path, *args: str) -> subprocess.CompletedProc
 
 
 @pytest.fixture(scope="module")
-def pages(tmp_path_factory, layout, sandbox):
-    root = tmp_path_factory.mktemp("pages")
-    out = root / "grades"
-    ctx = GradingContext(layout, sandbox, seed="page-tests")
-    subs = [Submission("carla_buggy", layout.examples / "carla_buggy", ("01_rotations", "03_forward_kinematics")),
-            Submission("ada_complete", layout.examples / "ada_complete", ("03_forward_kinematics",))]
-    grade_batch(ctx, subs, out, jobs=2)
-    return out
+def pages(graded_examples):
+    return graded_examples
 
 
 def test_feedback_page_is_self_contained(pages):

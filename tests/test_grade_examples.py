@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import csv
 import json
-import re
 
 import numpy as np
 import pytest
-from helpers import without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, without_timing
 
 from grader.cli import main
 from grader.layout import NOTEBOOKS
@@ -15,14 +14,6 @@ from grader.reports.feedback import read_result
 from grader.status import Status
 
 pytestmark = pytest.mark.slow
-ARGS = ["--jobs", "2", "--timeout", "5", "--seed", "examples-test"]
-
-
-@pytest.fixture(scope="session")
-def graded(tmp_path_factory, layout):
-    out = tmp_path_factory.mktemp("grades")
-    assert main(["grade", str(layout.examples), "--out", str(out), *ARGS]) == 0
-    return out
 
 
 def result(out, student):
@@ -33,18 +24,18 @@ def functions(res, notebook):
     return {f.name: f for nb in res.notebooks if nb.name == notebook for f in nb.functions}
 
 
-def test_complete_student_gets_full_marks(graded):
-    res = result(graded, "ada_complete")
+def test_complete_student_gets_full_marks(graded_examples):
+    res = result(graded_examples, "ada_complete")
     assert res.score == res.max_score == 300 and res.status is Status.GRADED
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
 
 
-def test_untouched_skeleton_gets_zero_with_not_implemented(graded):
-    res = result(graded, "ben_untouched")
+def test_untouched_skeleton_gets_zero_with_not_implemented(graded_examples):
+    res = result(graded_examples, "ben_untouched")
     assert res.score == 0 and res.status is Status.GRADED
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
-    assert "not implemented yet" in (graded / "ben_untouched" / "feedback.md").read_text()
+    assert "not implemented yet" in (graded_examples / "ben_untouched" / "feedback.md").read_text()
 
 
 def _expected_passes(robots):
@@ -73,8 +64,8 @@ def _expected_passes(robots):
     }
 
 
-def test_buggy_student_gets_exactly_the_expected_partial_scores(graded, rubrics, robots):
-    res = result(graded, "carla_buggy")
+def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots):
+    res = result(graded_examples, "carla_buggy")
     expected = _expected_passes(robots)
     for nb in res.notebooks:
         assert nb.status is Status.GRADED
@@ -90,8 +81,8 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded, rubrics,
     assert 0 < res.score < 300
 
 
-def test_buggy_students_feedback_names_each_mistake(graded):
-    res = result(graded, "carla_buggy")
+def test_buggy_students_feedback_names_each_mistake(graded_examples):
+    res = result(graded_examples, "carla_buggy")
     named = {(nb.name, f.name): {c.diagnosis for c in f.cases if not c.passed} - {""}
              for nb in res.notebooks for f in nb.functions if f.score < f.max_score}
     assert named == {
@@ -103,12 +94,12 @@ def test_buggy_students_feedback_names_each_mistake(graded):
         ("03_forward_kinematics", "fk_chain"): {"fk_order"},
         ("03_forward_kinematics", "forward_kinematics"): {"fk_placement_rotation"},
     }
-    text = (graded / "carla_buggy" / "feedback.md").read_text()
+    text = (graded_examples / "carla_buggy" / "feedback.md").read_text()
     assert text.count("Hint:") >= 7 and "Gimbal lock is not handled" in text
 
 
-def test_invalid_and_missing_notebooks(graded):
-    res = result(graded, "dan_invalid")
+def test_invalid_and_missing_notebooks(graded_examples):
+    res = result(graded_examples, "dan_invalid")
     status = {nb.name: nb for nb in res.notebooks}
     assert status["01_rotations"].status is Status.INVALID and status["01_rotations"].score == 0
     assert "not valid JSON" in status["01_rotations"].message and "line" in status["01_rotations"].message
@@ -117,19 +108,20 @@ def test_invalid_and_missing_notebooks(graded):
     assert "was not submitted" in status["03_forward_kinematics"].message
 
 
-def test_endless_loop_times_out_and_the_rest_is_graded(graded):
-    res = result(graded, "eve_loops")
+def test_endless_loop_times_out_and_the_rest_is_graded(graded_examples, rubrics):
+    res = result(graded_examples, "eve_loops")
     status = {nb.name: nb for nb in res.notebooks}
     assert status["01_rotations"].status is Status.TIMEOUT and status["01_rotations"].score == 0
-    assert re.search(r"cell 3 ran past the time limit of 5 s", status["01_rotations"].message)
+    limit = rubrics["01_rotations"].cell_timeout
+    assert f"cell 3 ran past the time limit of {limit:g} s" in status["01_rotations"].message
     assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
     assert res.status is Status.TIMEOUT
     missing = {c.message for f in status["01_rotations"].functions for c in f.cases}
     assert all(m.startswith("not tested: cell 3 ran past") for m in missing)
 
 
-def test_gradebook(graded):
-    rows = list(csv.DictReader((graded / "gradebook.csv").open()))
+def test_gradebook(graded_examples):
+    rows = list(csv.DictReader((graded_examples / "gradebook.csv").open()))
     assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
@@ -137,8 +129,8 @@ def test_gradebook(graded):
     assert by_student["dan_invalid"]["02_quaternions"] == "100"
 
 
-def test_result_json_follows_gradescopes_schema(graded, rubrics):
-    data = json.loads((graded / "carla_buggy" / "result.json").read_text())
+def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
+    data = json.loads((graded_examples / "carla_buggy" / "result.json").read_text())
     assert set(data) >= {"score", "execution_time", "output", "tests", "extra_data"}
     assert len(data["tests"]) == sum(len(r.functions) for r in rubrics.values())
     test = next(t for t in data["tests"] if t["name"] == "02_quaternions:quat_mul")
@@ -148,48 +140,49 @@ def test_result_json_follows_gradescopes_schema(graded, rubrics):
     extra = data["extra_data"]
     assert extra["student"] == "carla_buggy" and extra["max_score"] == 300
     assert extra["sandbox"] in ("bubblewrap", "none") and extra["seed"].startswith("sha256:")
-    assert "examples-test" not in json.dumps(data), "the seed itself must never reach a student"
+    assert EXAMPLES_SEED not in json.dumps(data), "the seed itself must never reach a student"
     assert set(extra["notebooks"]["01_rotations"]) == {"score", "max_score", "status", "message"}
 
 
-def test_feedback_shows_inputs_expected_received_and_errors(graded):
-    text = (graded / "carla_buggy" / "feedback.md").read_text()
+def test_feedback_shows_inputs_expected_received_and_errors(graded_examples):
+    text = (graded_examples / "carla_buggy" / "feedback.md").read_text()
     assert "### `quat_mul(q1, q2)`" in text and "Input:" in text and "Expected:" in text and "Received:" in text
     assert "off by" in text and "°" in text and " m from where it should be" in text
-    page = (graded / "carla_buggy" / "feedback.html").read_text()
+    page = (graded_examples / "carla_buggy" / "feedback.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "quat_mul" in page and "http" not in page
-    eve = (graded / "eve_loops" / "feedback.md").read_text()
+    eve = (graded_examples / "eve_loops" / "feedback.md").read_text()
     assert "(timeout)" in eve and "cell 3 ran past" in eve
 
 
-def test_rerun_skips_current_results_and_force_reproduces_them(graded, layout, capsys):
-    before = {p: p.read_bytes() for p in graded.rglob("*") if p.is_file()}
+def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, copy_of, layout, capsys):
+    out = copy_of(graded_examples)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     capsys.readouterr()
-    assert main(["grade", str(layout.examples), "--out", str(graded), *ARGS]) == 0
+    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS]) == 0
     assert "0 graded, 5 unchanged" in capsys.readouterr().out
-    assert {p: p.read_bytes() for p in graded.rglob("*") if p.is_file()} == before
-    assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(graded), *ARGS, "--force"]) == 0
-    old = json.loads(before[graded / "carla_buggy" / "result.json"])
-    new = json.loads((graded / "carla_buggy" / "result.json").read_text())
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(out), *EXAMPLES_ARGS, "--force"]) == 0
+    old = json.loads(before[out / "carla_buggy" / "result.json"])
+    new = json.loads((out / "carla_buggy" / "result.json").read_text())
     assert without_timing(old) == without_timing(new)
     # regrading one student keeps the whole class in the gradebook
-    assert (graded / "gradebook.csv").read_bytes() == before[graded / "gradebook.csv"]
+    assert (out / "gradebook.csv").read_bytes() == before[out / "gradebook.csv"]
 
 
-def test_class_report(graded, capsys):
-    text = (graded / "class_report.md").read_text()
+def test_class_report(graded_examples, copy_of):
+    text = (graded_examples / "class_report.md").read_text()
     assert "5 students." in text
     assert "| dan_invalid | 01_rotations | invalid |" in text and "| dan_invalid | 03_forward_kinematics | missing |" in text
     assert "| eve_loops | 01_rotations | timeout |" in text
     # only an actual wrong answer counts: carla made these mistakes, nobody else
     assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
     assert "| 02_quaternions | `quat_mul` | 62% | 60% |" in text  # 3 of 5 full marks, carla 2/19 of 10 points
-    page = (graded / "class_report.html").read_text()
+    page = (graded_examples / "class_report.html").read_text()
     assert page.count("data:image/png;base64,") == 3
-    before = text
-    (graded / "class_report.md").unlink()
-    assert main(["report", str(graded)]) == 0
-    assert (graded / "class_report.md").read_text() == before
+    out = copy_of(graded_examples)
+    (out / "class_report.md").unlink()
+    assert main(["report", str(out)]) == 0
+    assert (out / "class_report.md").read_text() == text
 
 
 def test_report_on_a_folder_without_results_is_a_usage_error(tmp_path, capsys):

@@ -68,7 +68,10 @@ def test_cpu_seconds_end_the_kernel(tmp_path, layout, rubrics, sandbox):
 
 
 def test_output_caps_per_cell_and_in_all(tmp_path, layout, rubrics, sandbox):
-    source = ["print('a' * 5000)", "for i in range(50):\n    print('b' * 1000)", "print('c' * 100)"]
-    execution = run(tmp_path, layout, rubrics, sandbox, source, [Case("quat_norm", "x", ("memory",))],
+    """A notebook that floods its output is still graded: the caps cut the student's cells, never the harness."""
+    source = ["print('a' * 5000)", "for i in range(50):\n    print('b' * 1000)", "print('c' * 100)",
+              "def quat_norm(q):\n    return 2.0 * len(q)"]
+    execution = run(tmp_path, layout, rubrics, sandbox, source, [Case("quat_norm", "x", ("four",))],
                     output_bytes_per_cell=20_000, output_bytes=30_000)
     assert execution.truncated and execution.outcome is Outcome.RAN
+    assert [float(x) for x in execution.outputs["quat_norm"]] == [8.0]

@@ -3,15 +3,15 @@ does not change results."""
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 
 import pytest
-from helpers import without_timing
+from helpers import EXAMPLES_ARGS, without_timing
 
 from grader.batch import parse_shard, shard_of
 from grader.cli import main
 from grader.errors import UsageError
-
-STUDENTS = ("ada_complete", "ben_untouched", "carla_buggy", "dan_invalid")
 
 
 def test_shard_of_splits_everyone_exactly_once():
@@ -20,7 +20,26 @@ def test_shard_of_splits_everyone_exactly_once():
         shards = [[s for s in students if shard_of(s, n) == k] for k in range(n)]
         assert sorted(s for shard in shards for s in shard) == students
         assert all(len(shard) > 200 / n / 2 for shard in shards)  # roughly balanced
-    assert shard_of("ada", 4) == shard_of("ada", 4)
+
+
+# The first 12 hex digits of each id's SHA-256, modulo N, worked out with coreutils' sha256sum
+# (e.g. `printf ada | sha256sum` starts fdee430d40bd): a shard never depends on the kit's version.
+KNOWN_SHARDS = [("ada", 4, 1), ("ada", 3, 2), ("ada", 7, 1), ("ben_untouched", 4, 0), ("ben_untouched", 7, 2),
+                ("carla_buggy", 4, 3), ("carla_buggy", 3, 0), ("s042", 4, 3), ("s042", 7, 0)]
+
+
+@pytest.mark.parametrize("student,n,expected", KNOWN_SHARDS)
+def test_shard_of_is_the_ids_sha256(student, n, expected):
+    assert shard_of(student, n) == expected
+
+
+def test_shard_of_is_the_same_in_every_process():
+    """Python's own hash() of a string changes per process; the shard must not."""
+    students = [f"student-{i}" for i in range(40)]
+    code = f"from grader.batch import shard_of; print([shard_of(s, 5) for s in {students!r}])"
+    seen = {subprocess.run([sys.executable, "-c", code], env={"PYTHONHASHSEED": seed}, capture_output=True,
+                           text=True, check=True).stdout for seed in ("1", "2")}
+    assert seen == {f"{[shard_of(s, 5) for s in students]}\n"}
 
 
 @pytest.mark.parametrize("text,env,expected", [
@@ -38,44 +57,37 @@ def test_parse_shard_errors(text, env):
         parse_shard(text, env)
 
 
-@pytest.fixture(scope="module")
-def quick_class(tmp_path_factory, layout):
-    """Students with only 02_quaternions submitted: the whole batch runs in seconds."""
-    root = tmp_path_factory.mktemp("class")
-    for student in STUDENTS:
-        (root / student).mkdir()
-        source = layout.examples / student / "02_quaternions.ipynb"
-        if source.exists():
-            shutil.copyfile(source, root / student / "02_quaternions.ipynb")
-    return root
+@pytest.mark.slow
+def test_shards_graded_one_at_a_time_merge_into_the_unsharded_parallel_run(tmp_path, layout, graded_examples):
+    """Three shards, each with --jobs 1, merged: the same files as the shared run of the whole class
+    with --jobs 2 (graded_examples), so neither sharding nor parallelism changes a result."""
+    shards = [tmp_path / f"shard{k}" for k in range(3)]
+    for k, out in enumerate(shards):
+        assert main(["grade", str(layout.examples), "--out", str(out), "--shard", f"{k}/3", *EXAMPLES_ARGS,
+                     "--jobs", "1"]) == 0
+        assert list(out.glob("*/result.json")), f"shard {k} graded no one: the split is not real"
+    merged = tmp_path / "merged"
+    assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0
+    whole = graded_examples
+    students = sorted(p.parent.name for p in whole.glob("*/result.json"))
+    assert sorted(p.parent.name for p in merged.glob("*/result.json")) == students
+    for name in ("gradebook.csv", "class_report.md"):
+        assert (merged / name).read_text() == (whole / name).read_text(), name
+    for student in students:
+        assert without_timing(merged / student / "result.json") == without_timing(whole / student / "result.json")
+        for name in ("feedback.md", "feedback.html"):
+            assert (merged / student / name).read_text() == (whole / student / name).read_text(), (student, name)
 
 
 @pytest.mark.slow
-def test_shards_merged_equal_one_unsharded_run_and_jobs_do_not_matter(tmp_path, quick_class):
-    common = ["--seed", "shards", "--timeout", "5"]
-    assert main(["grade", str(quick_class), "--out", str(tmp_path / "whole"), "--jobs", "2", *common]) == 0
-    assert main(["grade", str(quick_class), "--out", str(tmp_path / "serial"), "--jobs", "1", *common]) == 0
-    for k in range(3):
-        assert main(["grade", str(quick_class), "--out", str(tmp_path / f"shard{k}"), "--shard", f"{k}/3", *common]) == 0
-    assert main(["merge", *(str(tmp_path / f"shard{k}") for k in range(3)), "--out", str(tmp_path / "merged")]) == 0
-    whole = tmp_path / "whole"
-    for other in ("serial", "merged"):
-        assert (tmp_path / other / "gradebook.csv").read_text() == (whole / "gradebook.csv").read_text()
-        assert (tmp_path / other / "class_report.md").read_text() == (whole / "class_report.md").read_text()
-        for student in STUDENTS:
-            assert without_timing(tmp_path / other / student / "result.json") == without_timing(
-                whole / student / "result.json")
-            assert (tmp_path / other / student / "feedback.md").read_text() == (whole / student / "feedback.md").read_text()
-
-
-@pytest.mark.slow
-def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, quick_class, capsys):
-    a, b = tmp_path / "a", tmp_path / "b"
-    assert main(["grade", str(quick_class / "ada_complete"), "--out", str(a), "--seed", "one"]) == 0
-    shutil.copytree(a, b)
-    assert main(["merge", str(a), str(b), "--out", str(tmp_path / "m")]) == 2
+def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, layout, graded_examples, copy_of, capsys):
+    assert main(["merge", str(graded_examples), str(copy_of(graded_examples)), "--out", str(tmp_path / "m")]) == 2
     assert "ada_complete is in both" in capsys.readouterr().err
-    c = tmp_path / "c"
-    assert main(["grade", str(quick_class / "ben_untouched"), "--out", str(c), "--seed", "two"]) == 0
-    assert main(["merge", str(a), str(c), "--out", str(tmp_path / "m")]) == 2
+    ada = tmp_path / "ada"
+    shutil.copytree(graded_examples / "ada_complete", ada / "ada_complete")
+    other = tmp_path / "other"
+    assert main(["grade", str(layout.examples / "ben_untouched" / "02_quaternions.ipynb"), "--out", str(other),
+                 "--seed", "another-seed"]) == 0
+    assert main(["merge", str(ada), str(other), "--out", str(tmp_path / "m")]) == 2
     assert "different seeds" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()

@@ -10,13 +10,11 @@ import shutil
 import subprocess
 
 import pytest
-from helpers import without_timing
-
-from grader.cli import main
+from helpers import EXAMPLES_SEED, without_timing
 
 pytestmark = [pytest.mark.slurm, pytest.mark.slow]
 
-SEED = "slurm-test"
+SEED = EXAMPLES_SEED  # the shared graded_examples is the unsharded run
 SHARDS = 2
 #: Bounds the whole array and the merge job: the example class takes well under a minute per shard.
 WAIT_S = 900
@@ -62,13 +60,13 @@ def logs(folder) -> str:
     return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in sorted(folder.glob("*.log")))
 
 
-def test_slurm_array_merged_equals_one_unsharded_run(slurm, layout, tmp_path):
+def test_slurm_array_merged_equals_one_unsharded_run(slurm, layout, tmp_path, graded_examples):
     grades, log_dir = tmp_path / "slurm", tmp_path / "logs"
     log_dir.mkdir()
     env = dict(os.environ, KINEGRADE_SECRET=SEED, SUBMISSIONS=str(layout.examples), GRADES=str(grades))
     # The commands the script's header gives, from the checkout (wherever it is), with a bounded timeout.
     array = sbatch([f"--array=0-{SHARDS - 1}", *TASK_OPTIONS, f"--output={log_dir}/array-%A_%a.log",
-                    "examples/cluster/slurm-array.sbatch", "--timeout", "5"], layout.root, env)
+                    "examples/cluster/slurm-array.sbatch"], layout.root, env)
     shards = " ".join(str(grades / f"shard-{k}") for k in range(SHARDS))
     merge = [f"--dependency=afterok:{array}", "--kill-on-invalid-dep=yes", *TASK_OPTIONS, "--wait",
              f"--output={log_dir}/merge-%j.log", "--wrap", f".venv/bin/kinegrade merge {shards} --out {grades}/class"]
@@ -80,9 +78,7 @@ def test_slurm_array_merged_equals_one_unsharded_run(slurm, layout, tmp_path):
         pytest.fail(f"the SLURM jobs did not finish within {WAIT_S} s\n{logs(log_dir)}")
     assert waited.returncode == 0, f"the merge job failed or never ran: {waited.stderr}\n{logs(log_dir)}"
 
-    whole = tmp_path / "whole"
-    assert main(["grade", str(layout.examples), "--out", str(whole), "--seed", SEED, "--timeout", "5",
-                 "--jobs", "2"]) == 0
+    whole = graded_examples
     merged = grades / "class"
     students = sorted(p.name for p in layout.examples.iterdir() if p.is_dir())
     assert sorted(p.parent.name for p in merged.glob("*/result.json")) == students
