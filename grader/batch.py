@@ -88,12 +88,16 @@ def merge(sources: list[Path], out: Path) -> list[StudentResult]:
     owners: dict[str, Path] = {}
     results: list[StudentResult] = []
     for source in sources:
-        for result in read_results(source):
+        # A shard that got no students (more shards than students in it) wrote only its empty gradebook.
+        empty = (source / "gradebook.csv").is_file() and not any(source.glob("*/result.json"))
+        for result in [] if empty else read_results(source):
             if result.student in owners:
                 raise UsageError(f"{result.student} is in both {owners[result.student]} and {source}: the shards "
                                  f"overlap. Merge outputs of one `--shard K/N` run each.")
             owners[result.student] = source
             results.append(result)
+    if not results:
+        raise UsageError(f"no results in {', '.join(map(str, sources))}: every shard is empty")
     for field_name, label in (("seed", "seeds"), ("grader_version", "grader versions")):
         values = {getattr(r, field_name): owners[r.student] for r in results}
         if len(values) > 1:

@@ -91,3 +91,26 @@ def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, layout, graded_examples
     assert main(["merge", str(ada), str(other), "--out", str(tmp_path / "m")]) == 2
     assert "different seeds" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()
+
+
+@pytest.mark.slow
+def test_more_shards_than_students_merge_with_their_empty_shards(tmp_path, layout, graded_examples):
+    """One student in four shards: the three empty shards' folders merge like the others."""
+    shards = [tmp_path / f"shard{k}" for k in range(4)]
+    for k, out in enumerate(shards):
+        assert main(["grade", str(layout.examples / "dan_invalid"), "--out", str(out), "--shard", f"{k}/4",
+                     *EXAMPLES_ARGS]) == 0
+    assert sum(not list(out.glob("*/result.json")) for out in shards) == 3
+    merged = tmp_path / "merged"
+    assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0
+    assert [p.parent.name for p in merged.glob("*/result.json")] == ["dan_invalid"]
+    assert without_timing(merged / "dan_invalid" / "result.json") == without_timing(
+        graded_examples / "dan_invalid" / "result.json")
+
+
+def test_merge_of_only_empty_shards_is_refused(tmp_path, capsys):
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "gradebook.csv").write_text("student,total,max_total,status\n")
+    assert main(["merge", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "m")]) == 2
+    assert "every shard is empty" in capsys.readouterr().err
