@@ -179,7 +179,9 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(res
 
 
 def peak_rss() -> dict:
-    argv = [sys.executable, "-c", RSS_CODE, str(ROOT), str(CELL_TIMEOUT), *dict.fromkeys(PATTERN)]
+    # One student of each kind but the timing-out one: waiting out a loop allocates nothing.
+    students = [s for s in dict.fromkeys(PATTERN) if KINDS[s] != "timing-out"]
+    argv = [sys.executable, "-c", RSS_CODE, str(ROOT), str(CELL_TIMEOUT), *students]
     own, kernels = subprocess.run(argv, capture_output=True, text=True, check=True, cwd=ROOT).stdout.split()[-2:]
     return {"worker_mb": int(own) / 1024, "kernel_mb": int(kernels) / 1024}
 
@@ -313,7 +315,7 @@ def machine() -> dict:
                        f"{platform.system()} {platform.release()}",
             "versions": f"Python {platform.python_version()}, bubblewrap {bwrap}, "
                         + ", ".join(f"{k} {v}" for k, v in versions.items()),
-            "load": os.getloadavg()}
+            "load": os.getloadavg(), "started": time.monotonic()}
 
 
 def verdict(met: bool) -> str:
@@ -330,6 +332,7 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
         f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
         f"{os.getloadavg()[0]:.2f} at the end.",
         f"Versions: {info['versions']}.",
+        f"The run took {(time.monotonic() - info['started']) / 60:.1f} min.",
         "",
         "| | measured (median, min-max of the runs) | target | verdict |",
         "|---|---|---|---|",
