@@ -80,7 +80,7 @@ def test_reordered_cells_are_graded_with_the_failing_cell_named(ctx, make_studen
     folder = make_student("shuffler", notebooks=["02_quaternions"])
 
     def reorder(nb):
-        check = cell_with(nb, 'print("quat_mul: ok")')
+        check = cell_with(nb, 'check("i j = k", quat_mul(i, j), k)')
         nb.cells.remove(check)
         nb.cells.insert(2, check)  # the check now runs before quat_mul is defined
     edited(folder, "02_quaternions", reorder)
