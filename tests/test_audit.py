@@ -60,6 +60,7 @@ def shipped(layout, sandbox):
     return audit(GradingContext(layout, sandbox, seed="audit-test"))
 
 
+@pytest.mark.slow  # judges every mutant of every function: a minute
 def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, rubrics):
     assert {r.function for r in shipped} == {f.name for r in rubrics.values() for f in r.functions}
     assert sum(len(r.outcomes) for r in shipped) > 1000
@@ -70,6 +71,7 @@ def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, ru
     assert sum(r.count("equivalent") for r in shipped) < 0.15 * sum(len(r.outcomes) for r in shipped)
 
 
+@pytest.mark.slow
 def test_weak_cases_are_reported_as_gaps(layout, sandbox):
     """With the public cases only, mutants survive that the dense test shows to be wrong."""
     ctx = GradingContext(layout, sandbox, seed="audit-test", public_only=True)

@@ -293,6 +293,7 @@ def test_fk_agrees_with_pinocchio_on_unseen_skeletons(bvh, depth_first):
 
 # --- retargeting, blending, resampling -------------------------------------------------------------
 
+@pytest.mark.slow  # seconds of numerics over a whole clip
 def test_retargeting_the_a_pose_walk_gives_back_walk60s_positions(bvh, clips):
     walk, walk_motion, _ = clips["walk60"]
     run = clips["run_forward"][0]

@@ -33,6 +33,7 @@ def test_shard_of_is_the_ids_sha256(student, n, expected):
     assert shard_of(student, n) == expected
 
 
+@pytest.mark.slow  # two interpreters importing the kit
 def test_shard_of_is_the_same_in_every_process():
     """Python's own hash() of a string changes per process; the shard must not."""
     students = [f"student-{i}" for i in range(40)]
