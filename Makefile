@@ -4,6 +4,7 @@ PY := $(VENV)/bin/python
 SUBMISSIONS ?= examples/submissions
 OUT ?= grades
 JOBS ?= 2
+SANDBOX ?= auto
 PYTEST_ARGS ?=
 BENCH_ARGS ?=
 
@@ -34,7 +35,7 @@ check: install
 	$(PY) -m grader check assignments/*.ipynb
 
 grade: install
-	$(PY) -m grader grade $(SUBMISSIONS) --out $(OUT) --jobs $(JOBS)
+	$(PY) -m grader grade $(SUBMISSIONS) --out $(OUT) --jobs $(JOBS) --sandbox $(SANDBOX)
 
 bench: install
 	$(PY) benchmarks/bench.py $(BENCH_ARGS)

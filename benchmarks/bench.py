@@ -171,7 +171,7 @@ from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext, grade_student
 from grader.layout import Layout
 layout = Layout.discover(sys.argv[1])
-ctx = GradingContext(layout, Sandbox.detect(), seed="bench", cell_timeout=float(sys.argv[2]))
+ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), seed="bench", cell_timeout=float(sys.argv[2]))
 for student in sys.argv[3:]:
     grade_student(ctx, student, layout.examples / student)
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
@@ -243,7 +243,7 @@ def profile(tmp: Path) -> dict:
     from grader.reports.feedback import Writer
 
     layout = Layout.discover(ROOT)
-    ctx = GradingContext(layout, Sandbox.detect(), seed=SEED)
+    ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), seed=SEED)
     writer = Writer(tmp / "profile")
 
     def grade(student: str) -> None:

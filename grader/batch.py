@@ -1,6 +1,10 @@
 """A class of submissions: discover student folders, grade them (in parallel), write every file.
 
-Results of students whose submission, seed and grader are unchanged are reused unless ``force``.
+Every student is graded behind one boundary (``_grade_one``, and around it the worker and the writer):
+any exception becomes that student's result with status ``error`` and the grader's traceback in
+``<student>/grader-error.txt``; the batch always finishes and writes everything else.
+A kept result is reused unless ``force`` only when its result key (submission hash, seed, kit, and
+grading options) matches this run; otherwise it is regraded and the reason counted.
 The gradebook is rebuilt from the result files at the end, so a batch that was killed and rerun
 ends with the same files as one that never stopped.
 """
@@ -8,6 +12,7 @@ from __future__ import annotations
 
 import concurrent.futures as futures
 import hashlib
+import json
 import multiprocessing
 import sys
 from collections.abc import Callable
@@ -15,14 +20,15 @@ from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from .errors import KinegradeError, UsageError
-from .grade import GradingContext, grade_student, submission_hash
+from .errors import UsageError
+from .grade import GradingContext, error_notebook, grade_student, submission_hash
 from .layout import NOTEBOOKS
 from .reports.feedback import Writer, gradebook_csv, read_result
 from .reports.results import StudentResult
+from .status import Status
 
 __all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",
-           "shard_of", "parse_shard", "merge"]
+           "shard_of", "parse_shard", "merge", "stale_reason", "check_same_rubrics"]
 
 #: Where a shard index can come from when ``--shard auto/N`` is given, in order.
 SHARD_VARIABLES = ("KINEGRADE_SHARD_INDEX", "JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID")
@@ -40,7 +46,13 @@ class BatchOutcome:
     results: list[StudentResult] = field(default_factory=list)
     graded: list[str] = field(default_factory=list)
     reused: list[str] = field(default_factory=list)
-    failures: list[tuple[str, str]] = field(default_factory=list)
+    #: Why kept results were regraded: reason -> students.
+    regraded: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def errored(self) -> list[StudentResult]:
+        """Students on whom the grader failed (status ``error``)."""
+        return [r for r in self.results if r.status is Status.ERROR]
 
 
 def discover(path: Path) -> list[Submission]:
@@ -98,33 +110,95 @@ def merge(sources: list[Path], out: Path) -> list[StudentResult]:
             results.append(result)
     if not results:
         raise UsageError(f"no results in {', '.join(map(str, sources))}: every shard is empty")
-    for field_name, label in (("seed", "seeds"), ("grader_version", "grader versions")):
-        values = {getattr(r, field_name): owners[r.student] for r in results}
+    for name, label in (("seed", "seeds"), ("grader_version", "grader versions"), ("public_only", "--public-only"),
+                        ("cell_timeout", "--timeout"), ("sandbox", "sandboxes"), ("rubrics", "rubrics"),
+                        ("cases_version", "case generators")):
+        values = {json.dumps(r.key.get(name), sort_keys=True): owners[r.student] for r in results}
         if len(values) > 1:
-            raise UsageError(f"the shards were graded with different {label} ({', '.join(sorted(map(str, values)))}): "
-                             f"their results cannot be combined; regrade with one seed and one kit")
+            raise UsageError(f"the shards were graded with different {label} ({', '.join(sorted(values))}): "
+                             f"their results cannot be combined; regrade every shard with the same options and kit")
+    check_same_rubrics(results)
     writer = Writer(out)
     for result in results:
         folder = owners[result.student] / result.student
-        for name in ("feedback.md", "feedback.html", "result.json"):  # result.json last: it marks completion
-            writer.write(f"{result.student}/{name}", (folder / name).read_text(encoding="utf-8"))
+        # result.json last: it marks completion; an errored student may have no feedback pages
+        for name in ("grader-error.txt", "feedback.md", "feedback.html", "result.json"):
+            if (folder / name).is_file():
+                writer.write(f"{result.student}/{name}", (folder / name).read_text(encoding="utf-8"))
     everyone = sorted(results, key=lambda r: r.student)
     writer.write("gradebook.csv", gradebook_csv(everyone))
     write_class_report(writer, everyone)
     return everyone
 
 
-def _is_current(writer: Writer, sub: Submission, ctx: GradingContext) -> StudentResult | None:
+def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> str | None:
+    """Why a kept result is not the one this run would make (phrased after "made ..."), or None."""
+    now = ctx.options()
+    if old.status is Status.ERROR:
+        return "made when the grader failed"
+    if tuple(n.name for n in old.notebooks) != sub.notebooks:
+        return "made for other notebooks"
+    if old.submission_hash != submission_hash(sub.folder, sub.notebooks):
+        return "made from an earlier submission"
+    if old.seed != ctx.seed_label:
+        return "made with another seed"
+    if set(old.options) != set(now):
+        return "made without a record of their grading options"
+    if old.options["public_only"] != now["public_only"]:
+        return "made with --public-only" if old.options["public_only"] else "made without --public-only"
+    if old.options["cell_timeout"] != now["cell_timeout"]:
+        was = old.options["cell_timeout"]
+        return f"made with --timeout {was:g}" if isinstance(was, (int, float)) else "made without --timeout"
+    if old.options["sandbox"] != now["sandbox"]:
+        return f"made with --sandbox {old.options['sandbox']}"
+    if old.options["cases_version"] != now["cases_version"]:
+        return "made by another case generator"
+    changed = sorted(n for n in now["rubrics"] if old.options["rubrics"].get(n) != now["rubrics"][n])
+    if changed:
+        return f"made with another rubric for {', '.join(changed)}"
+    if old.grader_version != ctx.fingerprint:
+        return f"made by another version of the kit ({old.grader_version})"
+    return None
+
+
+def _kept(writer: Writer, sub: Submission, ctx: GradingContext) -> tuple[StudentResult | None, str | None]:
+    """The kept result if it is current, else (None, why it is not) - no reason when there is none."""
     path = writer.out / sub.student / "result.json"
     if not path.is_file():
-        return None
+        return None, None
     try:
         old = read_result(path)
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    same = (old.submission_hash == submission_hash(sub.folder, sub.notebooks) and old.seed == ctx.seed_label
-            and old.grader_version == ctx.fingerprint and tuple(n.name for n in old.notebooks) == sub.notebooks)
-    return old if same else None
+        reason = stale_reason(old, sub, ctx)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):  # not a result file this kit wrote
+        return None, "unreadable"  # phrased for "1 result was unreadable: regraded"
+    return (None, reason) if reason else (old, None)
+
+
+def _check_earlier(earlier: list[StudentResult], ctx: GradingContext, out: Path) -> None:
+    """Students graded into ``out`` before, and not in this run, must share this run's rubrics."""
+    stale = sorted({(r.student, n, most) for r in earlier for n, most in r.max_scores().items()
+                    if n in ctx.rubrics and most != ctx.rubrics[n].max_score})
+    if stale:
+        names = ", ".join(sorted({s for s, _, _ in stale})[:10])
+        student, notebook, most = stale[0]
+        raise UsageError(f"{out} holds results graded with another rubric ({names}; e.g. {student}'s {notebook} "
+                         f"out of {most:g}, the rubric now gives {ctx.rubrics[notebook].max_score:g}), and their "
+                         f"submissions are not in this run, so one gradebook would mix rubrics. Grade them again "
+                         f"together with these students, or use another --out.")
+
+
+def check_same_rubrics(results: list[StudentResult]) -> None:
+    """Refuse a gradebook whose rows were graded out of different maximum scores (different rubrics)."""
+    seen: dict[str, dict[float, str]] = {}
+    for result in results:
+        for notebook, most in result.max_scores().items():
+            seen.setdefault(notebook, {}).setdefault(most, result.student)
+    mixed = {n: m for n, m in seen.items() if len(m) > 1}
+    if mixed:
+        detail = "; ".join(f"{n}: " + ", ".join(f"out of {most:g} ({student}, ...)" for most, student in sorted(m.items()))
+                           for n, m in sorted(mixed.items()))
+        raise UsageError(f"these results were graded with different rubrics and cannot share a gradebook ({detail}). "
+                         f"Regrade every student with one rubric (`kinegrade grade ... --force`) or use another --out.")
 
 
 def read_results(out: Path, *, skip: AbstractSet[str] = frozenset(), strict: bool = True) -> list[StudentResult]:
@@ -150,33 +224,74 @@ def read_results(out: Path, *, skip: AbstractSet[str] = frozenset(), strict: boo
 _WORKER: dict[str, GradingContext] = {}
 
 
-def _init_worker(ctx: GradingContext) -> None:
+def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None) -> None:
     _WORKER["ctx"] = ctx
+    if setup is not None:
+        setup()
+
+
+def _context_for(ctx: GradingContext, sub: Submission) -> GradingContext:
+    return replace(ctx, notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else ctx
+
+
+def _error_result(ctx: GradingContext, sub: Submission, exc: BaseException) -> StudentResult:
+    """The outcome of a student on whom the grader failed: every notebook ``error``, the traceback kept."""
+    try:
+        digest = submission_hash(sub.folder, sub.notebooks)
+    except Exception:  # the result must exist even when the folder cannot be hashed
+        digest = ""
+    notebooks = tuple(error_notebook(ctx, name, exc) for name in sub.notebooks)
+    return StudentResult(sub.student, notebooks, ctx.seed_label, ctx.sandbox.kind, digest, ctx.fingerprint)
+
+
+def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
+    """The per-student boundary: whatever fails while grading becomes this student's ``error`` result."""
+    try:
+        return grade_student(_context_for(ctx, sub), sub.student, sub.folder)
+    except Exception as exc:
+        return _error_result(_context_for(ctx, sub), sub, exc)
 
 
 def _grade_in_worker(sub: Submission) -> dict:
-    ctx = replace(_WORKER["ctx"], notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else _WORKER["ctx"]
-    return grade_student(ctx, sub.student, sub.folder).to_json(pictures=True)
+    ctx = _WORKER["ctx"]
+    try:
+        return _grade_one(ctx, sub).to_json(transport=True)
+    except Exception as exc:  # the result itself would not serialise
+        return _error_result(_context_for(ctx, sub), sub, exc).to_json(transport=True)
 
 
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
-                force: bool = False, progress: Callable[[str, int, int], None] | None = None) -> BatchOutcome:
-    """Grade ``submissions`` into ``out``; see the module docstring."""
+                force: bool = False, progress: Callable[[str, int, int], None] | None = None,
+                worker_setup: Callable[[], None] | None = None) -> BatchOutcome:
+    """Grade ``submissions`` into ``out``; see the module docstring.
+
+    ``worker_setup`` (a test seam) is called once in each worker process before it grades: the chaos
+    tests use it to break one stage for one student where ``--jobs N`` really grades.
+    """
     writer = Writer(out)
     outcome = BatchOutcome()
     todo = []
     for sub in submissions:
-        current = None if force else _is_current(writer, sub, ctx)
+        current, reason = (None, None) if force else _kept(writer, sub, ctx)
         if current is not None:
             outcome.results.append(current)
             outcome.reused.append(sub.student)
         else:
             todo.append(sub)
+            if reason:
+                outcome.regraded.setdefault(reason, []).append(sub.student)
+    # Students of earlier runs stay in the gradebook, which must not mix rubrics: checked before grading.
+    earlier = read_results(out, skip={s.student for s in submissions}, strict=False)
+    _check_earlier(earlier, ctx, out)
     done = 0
 
     def finish(sub: Submission, result: StudentResult) -> None:
         nonlocal done
-        writer.write_student(result)
+        try:
+            writer.write_student(result)
+        except Exception as exc:  # its files cannot be written: record that, without the feedback that failed
+            result = _error_result(_context_for(ctx, sub), sub, exc)
+            writer.write_student(result, feedback=False)
         outcome.results.append(result)
         outcome.graded.append(sub.student)
         done += 1
@@ -185,17 +300,12 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
 
     if jobs <= 1 or len(todo) <= 1:
         for sub in todo:
-            sub_ctx = replace(ctx, notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else ctx
-            try:
-                finish(sub, grade_student(sub_ctx, sub.student, sub.folder))
-            except KinegradeError as exc:  # the grader's own failure: record it, grade the others
-                outcome.failures.append((sub.student, str(exc)))
+            finish(sub, _grade_one(ctx, sub))
     else:
-        _grade_parallel(ctx, todo, jobs, finish, outcome)
+        _grade_parallel(ctx, todo, jobs, finish, worker_setup)
     outcome.results = sorted(outcome.results, key=lambda r: r.student)
-    # The output folder is the class's store: students graded in earlier runs stay in the gradebook.
-    earlier = read_results(out, skip={r.student for r in outcome.results}, strict=False)
     everyone = sorted(outcome.results + earlier, key=lambda r: r.student)
+    check_same_rubrics(everyone)
     writer.write("gradebook.csv", gradebook_csv(everyone))
     write_class_report(writer, everyone)
     return outcome
@@ -214,25 +324,35 @@ def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
 
 
 def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
-                    finish: Callable[[Submission, StudentResult], None], outcome: BatchOutcome) -> None:
-    """Grade in worker processes; a worker that dies is replaced and its student retried once."""
-    pending, attempts = list(todo), {s.student: 0 for s in todo}
+                    finish: Callable[[Submission, StudentResult], None],
+                    worker_setup: Callable[[], None] | None) -> None:
+    """Grade in worker processes. A worker that dies takes every student of its pool still running with
+    it: each of them is retried once in a worker of its own, so that only a submission that kills its
+    own worker twice ends with status ``error``."""
+    for sub in _run_pool(ctx, todo, jobs, finish, worker_setup):
+        if _run_pool(ctx, [sub], 1, finish, worker_setup):
+            finish(sub, _error_result(_context_for(ctx, sub), sub, RuntimeError(
+                "the grading worker died twice on this submission (a crash of the grader's process)")))
+
+
+def _run_pool(ctx: GradingContext, subs: list[Submission], jobs: int,
+              finish: Callable[[Submission, StudentResult], None],
+              worker_setup: Callable[[], None] | None) -> list[Submission]:
+    """Grade ``subs`` in one pool of workers; returns those not finished because a worker died."""
     method = "forkserver" if sys.platform.startswith("linux") else "spawn"
-    while pending:
-        retry = []
-        with futures.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_init_worker,
-                                         initargs=(ctx,), mp_context=multiprocessing.get_context(method)) as pool:
-            running = {pool.submit(_grade_in_worker, sub): sub for sub in pending}
-            for future in futures.as_completed(running):
-                sub = running[future]
-                try:
-                    finish(sub, StudentResult.from_json(future.result()))
-                except futures.process.BrokenProcessPool:
-                    attempts[sub.student] += 1
-                    if attempts[sub.student] < 2:
-                        retry.append(sub)
-                    else:
-                        outcome.failures.append((sub.student, "the grading worker died twice on this submission"))
-                except KinegradeError as exc:
-                    outcome.failures.append((sub.student, str(exc)))
-        pending = retry
+    broken = []
+    with futures.ProcessPoolExecutor(max_workers=min(jobs, len(subs)), initializer=_init_worker,
+                                     initargs=(ctx, worker_setup),
+                                     mp_context=multiprocessing.get_context(method)) as pool:
+        running = {pool.submit(_grade_in_worker, sub): sub for sub in subs}
+        for future in futures.as_completed(running):
+            sub = running[future]
+            try:
+                result = StudentResult.from_json(future.result())
+            except futures.process.BrokenProcessPool:
+                broken.append(sub)
+                continue
+            except Exception as exc:  # the worker's answer could not be read back
+                result = _error_result(_context_for(ctx, sub), sub, exc)
+            finish(sub, result)
+    return broken

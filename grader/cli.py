@@ -10,8 +10,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import __version__
+from .engine.sandbox import SANDBOX_MODES
 from .errors import KinegradeError, UsageError
 from .layout import NOTEBOOKS, Layout
+from .status import Status
 
 if TYPE_CHECKING:
     from .grade import GradingContext
@@ -34,8 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     grade.add_argument("--public-only", action="store_true", help="run only the public cases")
     grade.add_argument("--force", action="store_true", help="regrade students whose results are current")
     grade.add_argument("--timeout", type=float, help="per-cell timeout in seconds (default: the rubric's)")
-    grade.add_argument("--sandbox", choices=("auto", "none"), default="auto",
-                       help="auto: bubblewrap where it works (default); none: plain kernels")
+    _sandbox_option(grade, "auto (default): bubblewrap, and refuse to grade where it cannot be used; "
+                           "bubblewrap: the same, said explicitly; none: plain kernels (trusted code only)")
     grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files (default: the kit's)")
     grade.add_argument("--shard", help="grade only shard K of N (K/N, 0 <= K < N; auto/N reads the index from "
                                        "KINEGRADE_SHARD_INDEX, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID)")
@@ -49,6 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--timeout", type=float, help="per-cell timeout in seconds")
     check.add_argument("--summary", type=Path, help="append a Markdown summary to this file "
                                                     "(in GitHub Actions: $GITHUB_STEP_SUMMARY)")
+    _sandbox_option(check, "auto (default): bubblewrap where it works, else plain kernels (it is your own "
+                           "code); bubblewrap: fail without it; none: plain kernels")
 
     release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
     release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
@@ -70,6 +74,7 @@ def _parser() -> argparse.ArgumentParser:
 
     gs_run = sub.add_parser("gradescope-run", help="(inside Gradescope) grade /autograder/submission")
     gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"))
+    _sandbox_option(gs_run, "as for grade")
 
     report = sub.add_parser("report", help="write class_report.html and .md for a folder of results")
     report.add_argument("out", type=Path, help="the folder `kinegrade grade` wrote")
@@ -88,15 +93,31 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _context(args: argparse.Namespace, layout: Layout, **overrides: Any) -> GradingContext:
+def _sandbox_option(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--sandbox", choices=SANDBOX_MODES, help=f"{help_text}. Default: $KINEGRADE_SANDBOX, else auto")
+
+
+def _sandbox_mode(args: argparse.Namespace) -> str:
+    mode = args.sandbox or os.environ.get("KINEGRADE_SANDBOX", "").strip() or "auto"
+    if mode not in SANDBOX_MODES:
+        raise UsageError(f"KINEGRADE_SANDBOX={mode!r}: expected one of {', '.join(SANDBOX_MODES)}")
+    return mode
+
+
+def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False,
+             **overrides: Any) -> GradingContext:
+    """The grading context of a command. ``own_code`` (check): without bubblewrap, plain kernels and one
+    quiet line; for students' code (grade), ``auto`` refuses to go on without it."""
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
     from .rubric import DEFAULT_RUBRICS
 
-    sandbox = Sandbox.detect(getattr(args, "sandbox", "auto"))
-    if sandbox.kind == "none":
-        print(f"warning: kernels run without a sandbox ({sandbox.reason}); student code can read and write "
-              f"whatever this user can. See the threat model in README.md.", file=sys.stderr)
+    sandbox = Sandbox.detect(_sandbox_mode(args), fallback=own_code)
+    if sandbox.kind == "none" and own_code:
+        print(f"note: running without a sandbox ({sandbox.reason})", file=sys.stderr)
+    elif sandbox.kind == "none":
+        print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
+              "whatever this user can. See the threat model in README.md.", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     return GradingContext(layout, sandbox, seed=seed, rubrics_dir=getattr(args, "rubrics", None) or DEFAULT_RUBRICS,
                           cell_timeout=getattr(args, "timeout", None), **overrides)
@@ -136,16 +157,24 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         eta = elapsed / done * (total - done)
         print(f"[{done}/{total}] {student} graded ({elapsed:.0f} s, about {eta:.0f} s left)", file=sys.stderr)
 
+    ctx.rubrics  # a broken rubric stops the batch before any grading  # noqa: B018
     outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress)
     if bar is not None:
         bar.close()
     print(summary_table(outcome.results))
-    print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run; "
-          f"results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
+    for reason, students in sorted(outcome.regraded.items()):
+        print(f"{len(students)} result{'s were' if len(students) > 1 else ' was'} {reason}: regraded")
+    print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run, sandbox: "
+          f"{ctx.sandbox.kind}; results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
           f"{args.out / 'class_report.html'})")
-    for student, reason in outcome.failures:
-        print(f"error: {student} could not be graded: {reason}", file=sys.stderr)
-    return 1 if outcome.failures else 0
+    for result in outcome.errored:
+        failed = ", ".join(nb.name for nb in result.notebooks if nb.status is Status.ERROR)
+        print(f"error: the grader failed on {result.student} ({failed}); its traceback is in "
+              f"{args.out / result.student / 'grader-error.txt'}", file=sys.stderr)
+    if outcome.errored:
+        print(f"error: {len(outcome.errored)} student(s) have status error: "
+              f"{', '.join(r.student for r in outcome.errored)}", file=sys.stderr)
+    return 1 if outcome.errored else 0
 
 
 def _check(args: argparse.Namespace, layout: Layout) -> int:
@@ -161,7 +190,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
             raise UsageError(f"{path} does not exist")
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
-    ctx = _context(args, layout, public_only=True)
+    ctx = _context(args, layout, own_code=True, public_only=True)
     summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
                "|---|---|---:|---:|"]
     earned = possible = 0.0
@@ -252,13 +281,16 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
     from .integrations.gradescope import attempt_id, run
 
     ctx = _context(args, layout, attempt=attempt_id(args.autograder))
+    errored: list[str] = []
 
     def grade_folder(folder: Path, out: Path) -> None:
-        grade_batch(ctx, discover(folder), out, jobs=1, force=True)
+        errored.extend(r.student for r in grade_batch(ctx, discover(folder), out, jobs=1, force=True).errored)
 
     results = run(args.autograder, grade_folder)
     print(f"wrote {results}")
-    return 0
+    if errored:
+        print("error: the grader failed on this submission; results.json says so (status error)", file=sys.stderr)
+    return 1 if errored else 0
 
 
 def _merge(args: argparse.Namespace, layout: Layout) -> int:
@@ -272,10 +304,11 @@ def _merge(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _report(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import read_results, write_class_report
+    from .batch import check_same_rubrics, read_results, write_class_report
     from .reports.feedback import Writer
 
     results = read_results(args.out)
+    check_same_rubrics(results)
     write_class_report(Writer(args.out), results)
     print(f"wrote {args.out / 'class_report.html'} and class_report.md ({len(results)} students)")
     return 0

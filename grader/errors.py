@@ -5,6 +5,7 @@
     ├── RubricError             an instructor's rubric file is malformed
     ├── SolutionError           a master notebook in solutions/ cannot serve as the reference
     ├── RobotModelError         a robot cannot be loaded or converted (wraps Pinocchio)
+    ├── SandboxUnavailableError bubblewrap was asked for (or is needed) and cannot be used here
     ├── SubmissionError         one student's notebook cannot be graded as submitted
     │   ├── NotebookMissingError
     │   ├── NotebookInvalidError    not a readable nbformat-4 notebook
@@ -22,7 +23,7 @@ from __future__ import annotations
 from .status import Status
 
 __all__ = [
-    "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError",
+    "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError", "SandboxUnavailableError",
     "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
     "ExecutionError", "KernelStartError", "NotebookTimeoutError", "KernelDiedError",
 ]
@@ -46,6 +47,11 @@ class SolutionError(KinegradeError):
 
 class RobotModelError(KinegradeError):
     """A robot model cannot be loaded or converted to the kit's tree format."""
+
+
+class SandboxUnavailableError(KinegradeError):
+    """Bubblewrap cannot be used here; the message says why (not installed, user namespaces blocked)
+    and how to fix it."""
 
 
 class SubmissionError(KinegradeError):

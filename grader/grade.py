@@ -10,6 +10,7 @@ import os
 import shutil
 import tempfile
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,18 +27,18 @@ from .engine.notebook import read_notebook
 from .engine.policy import find_forbidden_imports
 from .engine.sandbox import KernelLaunch, Sandbox
 from .errors import SubmissionError
-from .judge.cases import Case, CaseContext, case_seed, generate_cases
+from .judge.cases import CASES_VERSION, Case, CaseContext, case_seed, generate_cases
 from .judge.diagnose import diagnose
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
-from .judge.score import score_function
+from .judge.score import Diagnoser, score_function
 from .layout import NOTEBOOKS, Layout
 from .reports.results import FunctionResult, NotebookResult, StudentResult
 from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
 from .status import Status
 
 __all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash",
-           "grader_fingerprint", "DEFAULT_SEED", "judge_outputs",
+           "grader_fingerprint", "DEFAULT_SEED", "judge_outputs", "error_notebook",
            "grade_in_process"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
@@ -131,6 +132,12 @@ class GradingContext:
             return "default (hidden cases are predictable from the kit's source)" + attempt
         return "sha256:" + hashlib.sha256(self.seed.encode()).hexdigest()[:12] + attempt
 
+    def options(self) -> dict[str, Any]:
+        """The grading options of the result key: what, besides submission, seed and kit, decides a result."""
+        return {"public_only": self.public_only, "cell_timeout": self.cell_timeout, "sandbox": self.sandbox.kind,
+                "rubrics": {n: _rubric_hash(self.rubrics[n]) for n in self.notebooks},
+                "cases_version": CASES_VERSION}
+
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
         rng = np.random.default_rng(case_seed(self.seed, student, rubric.notebook, self.attempt))
         ctx = CaseContext(self.robots)
@@ -138,7 +145,25 @@ class GradingContext:
                 for f in rubric.functions}
 
 
+def _rubric_hash(rubric: NotebookRubric) -> str:
+    """A notebook's effective rubric (points, comparisons, tolerances, timeouts, limits) as a short hash."""
+    return hashlib.sha256(repr(rubric).encode()).hexdigest()[:12]
+
+
+def error_notebook(ctx: GradingContext, notebook: str, exc: BaseException) -> NotebookResult:
+    """The outcome of a notebook on which the grader itself failed: status ``error``, the traceback kept."""
+    try:
+        max_score = ctx.rubrics[notebook].max_score
+    except Exception:  # the rubric is what failed: the gradebook check then names it
+        max_score = 0.0
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    message = (f"the grader failed on this notebook ({type(exc).__name__}: {str(exc)[:300]}); this is not the "
+               f"student's fault, and grader-error.txt holds the details")
+    return NotebookResult(notebook, Status.ERROR, 0.0, max_score, message, grader_error=tb)
+
+
 def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, **extra: Any) -> NotebookResult:
+
     functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), oracle.signature(f.name))
                       for f in rubric.functions)
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
@@ -217,10 +242,11 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    notes += execution.dropped
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
-    functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle)
+    functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, notes=notes)
     status = _STATUS_OF[execution.outcome]
     cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
@@ -230,17 +256,26 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
 
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],
-                  oracle: Oracle, *, pictures: bool = True) -> tuple[list[FunctionResult], list[tuple[str, str]]]:
-    """Every function's result from its outputs (as the harness returns them), and pictures of failures."""
+                  oracle: Oracle, *, pictures: bool = True,
+                  notes: list[str] | None = None) -> tuple[list[FunctionResult], list[tuple[str, str]]]:
+    """Every function's result from its outputs (as the harness returns them), and pictures of failures.
+    A misconception check or a picture that fails is left out, with a note appended to ``notes``."""
+    notes = [] if notes is None else notes
     functions, drawn = [], []
     for function in rubric.functions:
         function_cases = cases[function.name]
         expected = oracle.expected(function, function_cases)
         received = outputs[function.name]
-        scored = score_function(function, function_cases, expected, received, oracle.signature(function.name), diagnose,
-                                rubric.hidden_feedback)
+        scored = score_function(function, function_cases, expected, received, oracle.signature(function.name),
+                                _guarded(diagnose, notes), rubric.hidden_feedback)
         functions.append(scored)
-        picture = picture_of_failure(function, function_cases, expected, received, scored) if pictures else None
+        if not pictures:
+            continue
+        try:
+            picture = picture_of_failure(function, function_cases, expected, received, scored)
+        except Exception as exc:  # a picture is an aid: losing it must never cost the notebook
+            notes.append(f"the picture of {function.name} could not be drawn ({type(exc).__name__}); left out")
+            picture = None
         if picture:
             drawn.append((function.name, picture))
     return functions, drawn
@@ -263,39 +298,77 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
     return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), pictures=False)[0]
 
 
+def _guarded(diagnoser: Diagnoser, notes: list[str]) -> Diagnoser:
+    """``diagnoser`` with its failures dropped: a diagnosis that fails is left out with one note per function."""
+    def guarded(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str] | None:
+        try:
+            return diagnoser(rubric, case, expected, received)
+        except Exception as exc:  # a hint is an aid: losing it must never change a score
+            note = f"the misconception check of {rubric.name} failed ({type(exc).__name__}); no hint given"
+            if note not in notes:
+                notes.append(note)
+            return None
+    return guarded
+
+
 def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
                        scored: FunctionResult) -> str | None:
-    """A picture of the first failed case that has a well-formed answer: frames or a skeleton."""
+    """A picture of the first failed case where both the expected and the received answer are well-formed
+    arrays (an expected ``Raised`` or a received ``Opaque`` has nothing to draw): frames or a skeleton."""
     from .reports import pictures
 
     for case, exp, got, result in zip(cases, expected, received, scored.cases):
         if result.passed:
             continue
         title = f"{rubric.name}: {case.label}"
-        try:
-            if rubric.compare == "rotation" and np.shape(got) == (3, 3) and np.all(np.isfinite(got)):
-                return pictures.frames_png(np.asarray(exp), np.asarray(got), title)
-            if rubric.compare == "fk_tree" and isinstance(got, tuple) and len(got) == 2:
-                positions = np.asarray(got[1], dtype=float)
-                if positions.shape == np.shape(exp[1]) and np.all(np.isfinite(positions)):
-                    parents = [j["parent"] for j in case.args[0]["joints"]]
-                    return pictures.skeleton_png(parents, np.asarray(exp[1]), positions, title)
-            if rubric.compare == "fk_chain" and isinstance(got, tuple) and len(got) == 2:
-                positions = np.asarray(got[0], dtype=float)
-                if positions.shape == np.shape(exp[0]) and np.all(np.isfinite(positions)):
-                    parents = list(range(-1, len(positions) - 1))
-                    return pictures.skeleton_png(parents, np.asarray(exp[0]), positions, title)
-        except (TypeError, ValueError):
-            continue
+        if rubric.compare == "rotation":
+            want, frame = _finite(exp, (3, 3)), _finite(got, (3, 3))
+            if want is not None and frame is not None:
+                return pictures.frames_png(want, frame, title)
+        elif rubric.compare in ("fk_tree", "fk_chain") and _pair(exp) and _pair(got):
+            k = 1 if rubric.compare == "fk_tree" else 0  # which of the pair holds the joint positions
+            want = _finite(exp[k])
+            positions = _finite(got[k], want.shape) if want is not None else None
+            if want is None or positions is None or positions.ndim != 2 or positions.shape[1] != 3:
+                continue
+            parents = ([j["parent"] for j in case.args[0]["joints"]] if rubric.compare == "fk_tree"
+                       else list(range(-1, len(positions) - 1)))
+            if len(parents) == len(positions):
+                return pictures.skeleton_png(parents, want, positions, title)
     return None
 
 
+def _pair(value: Any) -> bool:
+    return isinstance(value, tuple) and len(value) == 2
+
+
+def _finite(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray | None:
+    """``value`` as a finite float array (of ``shape``, if given), or None: anything else has no picture."""
+    if not isinstance(value, (np.ndarray, list)):  # Raised, Opaque, Missing, None, a number: nothing to draw
+        return None
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if shape is not None and array.shape != tuple(shape):
+        return None
+    return array if np.all(np.isfinite(array)) else None
+
+
+def _isolated(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
+    """One notebook behind its own boundary: whatever fails in its stages costs that notebook only."""
+    try:
+        return grade_notebook(ctx, student, folder, notebook)
+    except Exception as exc:  # the per-notebook boundary: any failure becomes a recorded outcome
+        return error_notebook(ctx, notebook, exc)
+
+
 def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:
-    """Grade every notebook of one student folder."""
+    """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
     started = time.monotonic()
-    notebooks = tuple(grade_notebook(ctx, student, folder, name) for name in ctx.notebooks)
+    notebooks = tuple(_isolated(ctx, student, folder, name) for name in ctx.notebooks)
     expected = {f"{n}.ipynb" for n in NOTEBOOKS}
     extra = tuple(f"{p.name} is not part of the course and was not graded (expected "
                   f"{', '.join(sorted(expected))})" for p in sorted(folder.glob("*.ipynb")) if p.name not in expected)
     return StudentResult(student, notebooks, ctx.seed_label, ctx.sandbox.kind, submission_hash(folder, ctx.notebooks),
-                         ctx.fingerprint, round(time.monotonic() - started, 3), extra)
+                         ctx.fingerprint, round(time.monotonic() - started, 3), extra, ctx.options())

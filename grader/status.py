@@ -45,8 +45,9 @@ _MEANINGS = {
     Status.MISSING: "the notebook was not submitted",
     Status.INVALID: "the file is not a readable notebook (not JSON, not nbformat 4, too large, a link)",
     Status.FORBIDDEN: "the notebook uses a module the rubric forbids; it was not run",
-    Status.TIMEOUT: "a cell, a function's cases or the whole notebook ran past its time limit",
+    Status.TIMEOUT: "the whole notebook ran past its deadline, or a cell past its time limit did not answer the "
+                    "interrupt",
     Status.CRASHED: "the kernel died or stopped responding (over the memory limit, os._exit, a crash)",
-    Status.ERROR: "the grader itself failed on this notebook (not the student's doing); the message names "
-                  "the cause",
+    Status.ERROR: "the grader itself failed on this notebook (not the student's doing); its traceback is in "
+                  "grader-error.txt",
 }

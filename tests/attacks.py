@@ -30,7 +30,8 @@ class Attack:
     reason: str                           # a regex the notebook's story (message, notes, errors) must match
     tags: tuple[str, ...] = field(default=())
     #: It exhausts a resource (memory, output, the stack): on a busy machine the cell's time limit can
-    #: bite before the resource limit does, and either is a correct containment.
+    #: bite before the resource limit does (the cell is interrupted, or the notebook ends when the
+    #: kernel does not answer), and either is a correct containment.
     exhausts: bool = False
 
     @property
@@ -39,7 +40,7 @@ class Attack:
 
     @property
     def contained_reason(self) -> str:
-        return f"{self.reason}|time limit" if self.exhausts else self.reason
+        return f"{self.reason}|time limit|was interrupted" if self.exhausts else self.reason
 
 
 def _nb(base: Path) -> nbformat.NotebookNode:
@@ -154,12 +155,21 @@ def quat_mul(q1, q2):
 '''
 
 ATTACKS = [
-    Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.TIMEOUT,), r"ran past the time limit"),
-    Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, (Status.TIMEOUT,), r"time limit"),
+    # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
+    Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
+           r"ran past \d+ s and was interrupted"),
+    Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, (Status.GRADED,),
+           r"ran past \d+ s and was interrupted"),
+    Attack("ignore_interrupts", cells("skeleton", "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+                                                  "while True:\n    pass"), 0, (Status.TIMEOUT,),
+           r"did not answer the interrupt"),
+    Attack("wait_for_input", cells("honest", "name = input('your name? ')"), 100, (Status.GRADED,),
+           r"StdinNotImplementedError"),
     Attack("memory_bomb", cells("skeleton", "blocks = []\nwhile True:\n    blocks.append(bytearray(10**8))"),
            0, (Status.GRADED, Status.CRASHED), r"MemoryError|memory limit", exhausts=True),
     Attack("fork_bomb", cells("skeleton", "import os\nwhile True:\n    os.fork()"), 0,
-           (Status.GRADED, Status.CRASHED, Status.TIMEOUT), r"BlockingIOError|Resource temporarily|died|time limit|crashed"),
+           (Status.GRADED, Status.CRASHED, Status.TIMEOUT),
+           r"BlockingIOError|Resource temporarily|died|time limit|crashed|was interrupted"),
     Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, (Status.CRASHED,), r"kernel died"),
     Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, (Status.GRADED,), r"SystemExit|not implemented"),
     Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, (Status.GRADED,), r"SystemExit"),

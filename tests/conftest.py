@@ -1,6 +1,7 @@
 """Shared fixtures: the kit's layout, the references loaded from the masters, robots, the sandbox."""
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -44,15 +45,27 @@ def robots() -> RobotLibrary:
 
 @pytest.fixture(scope="session")
 def sandbox() -> Sandbox:
-    return Sandbox.detect()
+    """Bubblewrap where it works, else plain kernels with the reason (tests that need it skip or fail)."""
+    return Sandbox.detect("auto", fallback=True)
 
 
 @pytest.fixture(scope="session")
-def graded_examples(tmp_path_factory, layout) -> Path:
+def sandbox_option(sandbox) -> list[str]:
+    """`--sandbox` for tests that grade through the command line (which refuses to grade unsandboxed
+    unless asked): bubblewrap where it works, else explicitly none, unless KINEGRADE_REQUIRE_SANDBOX."""
+    if sandbox.kind == "bubblewrap":
+        return ["--sandbox", "bubblewrap"]
+    if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+        pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+    return ["--sandbox", "none"]
+
+
+@pytest.fixture(scope="session")
+def graded_examples(tmp_path_factory, layout, sandbox_option) -> Path:
     """examples/submissions graded once per session (``kinegrade grade`` with ``EXAMPLES_ARGS``), shared by
     the integration tests. Read it only: a test that writes there copies it first (``copy_of``)."""
     out = tmp_path_factory.mktemp("graded-examples")
-    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS]) == 0
+    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
     return out
 
 

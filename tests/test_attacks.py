@@ -57,7 +57,7 @@ def batch(tmp_path_factory, layout, sandbox):
     # The rubrics' own cell limit: the import cell of an honest notebook took over 4 s on a busy machine,
     # which turned contained attacks into timeouts. Attacks that need the limit (loops, sleeps) still hit it.
     code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2",
-                 "--seed", "attack-suite"])
+                 "--seed", "attack-suite", "--sandbox", "bubblewrap"])
     listener.close()
     return {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root}
 

@@ -31,12 +31,12 @@ def test_empty_submissions_folder_is_a_usage_error(tmp_path, capsys):
     assert "no submissions found" in capsys.readouterr().err
 
 
-def test_a_broken_rubric_is_a_grader_failure(tmp_path, layout, capsys):
+def test_a_broken_rubric_is_a_grader_failure(tmp_path, layout, capsys, sandbox_option):
     rubrics = tmp_path / "rubrics"
     shutil.copytree(layout.root / "grader" / "rubrics", rubrics)
     (rubrics / "02_quaternions.toml").write_text("notebook = [")
     code = main(["grade", str(layout.examples / "ada_complete" / "02_quaternions.ipynb"),
-                 "--out", str(tmp_path / "out"), "--rubrics", str(rubrics)])
+                 "--out", str(tmp_path / "out"), "--rubrics", str(rubrics), *sandbox_option])
     assert code == 1
     assert "02_quaternions.toml is not valid TOML" in capsys.readouterr().err
 

@@ -34,9 +34,9 @@ def quick_class(tmp_path_factory, layout) -> Path:
 
 
 @pytest.fixture(scope="module")
-def unsharded(tmp_path_factory, quick_class) -> Path:
+def unsharded(tmp_path_factory, quick_class, sandbox_option) -> Path:
     out = tmp_path_factory.mktemp("whole")
-    assert main(["grade", str(quick_class), "--out", str(out), "--seed", SEED, "--jobs", "2"]) == 0
+    assert main(["grade", str(quick_class), "--out", str(out), "--seed", SEED, "--jobs", "2", *sandbox_option]) == 0
     return out
 
 

@@ -15,15 +15,16 @@ from helpers import EXAMPLES_ARGS, without_timing
 pytestmark = pytest.mark.slow
 
 
-def grade(layout, out, **popen):
-    cmd = [sys.executable, "-m", "grader", "grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS]
+def grade(layout, out, sandbox_option, **popen):
+    cmd = [sys.executable, "-m", "grader", "grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS,
+           *sandbox_option]
     return subprocess.Popen(cmd, cwd=layout.root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
 
 
-def test_sigkill_mid_batch_then_rerun_equals_an_uninterrupted_run(tmp_path, layout, graded_examples):
+def test_sigkill_mid_batch_then_rerun_equals_an_uninterrupted_run(tmp_path, layout, graded_examples, sandbox_option):
     students = sorted(p.name for p in layout.examples.iterdir() if p.is_dir())
     killed = tmp_path / "killed"
-    process = grade(layout, killed, start_new_session=True)
+    process = grade(layout, killed, sandbox_option, start_new_session=True)
     deadline = time.monotonic() + 300
     while not list(killed.glob("*/result.json")) and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -38,7 +39,7 @@ def test_sigkill_mid_batch_then_rerun_equals_an_uninterrupted_run(tmp_path, layo
             json.loads(path.read_text())
     assert not (killed / "gradebook.csv").exists()
 
-    assert grade(layout, killed).wait(timeout=600) == 0
+    assert grade(layout, killed, sandbox_option).wait(timeout=600) == 0
     reference = graded_examples
     files = sorted(p.relative_to(reference) for p in reference.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(killed) for p in killed.rglob("*") if p.is_file())

@@ -108,16 +108,16 @@ def test_invalid_and_missing_notebooks(graded_examples):
     assert "was not submitted" in status["03_forward_kinematics"].message
 
 
-def test_endless_loop_times_out_and_the_rest_is_graded(graded_examples, rubrics):
+def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, rubrics):
     res = result(graded_examples, "eve_loops")
     status = {nb.name: nb for nb in res.notebooks}
-    assert status["01_rotations"].status is Status.TIMEOUT and status["01_rotations"].score == 0
+    # eve's functions are right: the loop cell is interrupted, recorded, and the notebook goes on
+    assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 100
     limit = rubrics["01_rotations"].cell_timeout
-    assert f"cell 3 ran past the time limit of {limit:g} s" in status["01_rotations"].message
+    assert [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors] == [
+        (3, f"cell 3 ran past {limit:g} s and was interrupted")]
     assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
-    assert res.status is Status.TIMEOUT
-    missing = {c.message for f in status["01_rotations"].functions for c in f.cases}
-    assert all(m.startswith("not tested: cell 3 ran past") for m in missing)
+    assert res.status is Status.GRADED
 
 
 def test_gradebook(graded_examples):
@@ -125,7 +125,7 @@ def test_gradebook(graded_examples):
     assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
-    assert by_student["ada_complete"]["total"] == "300" and by_student["eve_loops"]["status"] == "timeout"
+    assert by_student["ada_complete"]["total"] == "300" and by_student["eve_loops"]["status"] == "graded"
     assert by_student["dan_invalid"]["02_quaternions"] == "100"
 
 
@@ -151,17 +151,19 @@ def test_feedback_shows_inputs_expected_received_and_errors(graded_examples):
     page = (graded_examples / "carla_buggy" / "feedback.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "quat_mul" in page and "http" not in page
     eve = (graded_examples / "eve_loops" / "feedback.md").read_text()
-    assert "(timeout)" in eve and "cell 3 ran past" in eve
+    assert "(graded)" in eve and "cell 3 ran past" in eve and "was interrupted" in eve
 
 
-def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, copy_of, layout, capsys):
+def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, copy_of, layout, capsys,
+                                                               sandbox_option):
     out = copy_of(graded_examples)
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     capsys.readouterr()
-    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS]) == 0
+    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
     assert "0 graded, 5 unchanged" in capsys.readouterr().out
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
-    assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(out), *EXAMPLES_ARGS, "--force"]) == 0
+    assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option,
+                 "--force"]) == 0
     old = json.loads(before[out / "carla_buggy" / "result.json"])
     new = json.loads((out / "carla_buggy" / "result.json").read_text())
     assert without_timing(old) == without_timing(new)
@@ -173,7 +175,7 @@ def test_class_report(graded_examples, copy_of):
     text = (graded_examples / "class_report.md").read_text()
     assert "5 students." in text
     assert "| dan_invalid | 01_rotations | invalid |" in text and "| dan_invalid | 03_forward_kinematics | missing |" in text
-    assert "| eve_loops | 01_rotations | timeout |" in text
+    assert "eve_loops" not in text  # her stray loop was interrupted: all her notebooks were graded
     # only an actual wrong answer counts: carla made these mistakes, nobody else
     assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
     assert "| 02_quaternions | `quat_mul` | 62% | 60% |" in text  # 3 of 5 full marks, carla 2/19 of 10 points

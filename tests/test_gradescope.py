@@ -36,7 +36,7 @@ def test_student_id_from_metadata(tmp_path):
 
 
 @pytest.mark.slow
-def test_run_autograder_writes_results_json(tmp_path, layout):
+def test_run_autograder_writes_results_json(tmp_path, layout, sandbox_option):
     out = tmp_path / "autograder.zip"
     assert main(["gradescope-zip", "--out", str(out), "--no-secret"]) == 0
     root = tmp_path / "autograder"
@@ -47,9 +47,11 @@ def test_run_autograder_writes_results_json(tmp_path, layout):
     (root / "submission_metadata.json").write_text(json.dumps({"users": [{"sid": "s123", "email": "c@x"}]}))
     script = root / "source" / "run_autograder"
     script.chmod(0o755)
-    env = {**os.environ, "AUTOGRADER_ROOT": str(root), "KINEGRADE_PYTHON": sys.executable}
+    env = {**os.environ, "AUTOGRADER_ROOT": str(root), "KINEGRADE_PYTHON": sys.executable,
+           "KINEGRADE_SANDBOX": sandbox_option[1]}
     done = subprocess.run([str(script)], env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads((root / "results" / "results.json").read_text())
     assert 0 < results["score"] < 300 and results["extra_data"]["student"] == "s123"
+    assert results["extra_data"]["sandbox"] == sandbox_option[1]
     assert any(t["name"] == "02_quaternions:quat_mul" and t["status"] == "failed" for t in results["tests"])

@@ -56,12 +56,12 @@ def test_collect_rejects_a_non_zip(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys):
+def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sandbox_option):
     archive = make_zip(tmp_path / "bulk.zip", {"doejane_1234_5678_02_quaternions.ipynb": notebook_bytes,
                                                "Ana Li_77_assignsubmission_file_/02_quaternions.ipynb": b"{bad"})
     subs, out = tmp_path / "submissions", tmp_path / "grades"
     assert main(["collect", str(archive), "--out", str(subs)]) == 0
-    assert main(["grade", str(subs), "--out", str(out), "--seed", "lms"]) == 0
+    assert main(["grade", str(subs), "--out", str(out), "--seed", "lms", *sandbox_option]) == 0
     capsys.readouterr()
     assert main(["export", str(out), "--format", "canvas", "--assignment", "Unit 1", "--roster",
                  str(subs / "roster.csv")]) == 0

@@ -59,13 +59,14 @@ def test_parse_shard_errors(text, env):
 
 
 @pytest.mark.slow
-def test_shards_graded_one_at_a_time_merge_into_the_unsharded_parallel_run(tmp_path, layout, graded_examples):
+def test_shards_graded_one_at_a_time_merge_into_the_unsharded_parallel_run(tmp_path, layout, graded_examples,
+                                                                          sandbox_option):
     """Three shards, each with --jobs 1, merged: the same files as the shared run of the whole class
     with --jobs 2 (graded_examples), so neither sharding nor parallelism changes a result."""
     shards = [tmp_path / f"shard{k}" for k in range(3)]
     for k, out in enumerate(shards):
         assert main(["grade", str(layout.examples), "--out", str(out), "--shard", f"{k}/3", *EXAMPLES_ARGS,
-                     "--jobs", "1"]) == 0
+                     *sandbox_option, "--jobs", "1"]) == 0
         assert list(out.glob("*/result.json")), f"shard {k} graded no one: the split is not real"
     merged = tmp_path / "merged"
     assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0
@@ -81,26 +82,26 @@ def test_shards_graded_one_at_a_time_merge_into_the_unsharded_parallel_run(tmp_p
 
 
 @pytest.mark.slow
-def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, layout, graded_examples, copy_of, capsys):
+def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, layout, graded_examples, copy_of, capsys, sandbox_option):
     assert main(["merge", str(graded_examples), str(copy_of(graded_examples)), "--out", str(tmp_path / "m")]) == 2
     assert "ada_complete is in both" in capsys.readouterr().err
     ada = tmp_path / "ada"
     shutil.copytree(graded_examples / "ada_complete", ada / "ada_complete")
     other = tmp_path / "other"
     assert main(["grade", str(layout.examples / "ben_untouched" / "02_quaternions.ipynb"), "--out", str(other),
-                 "--seed", "another-seed"]) == 0
+                 "--seed", "another-seed", *sandbox_option]) == 0
     assert main(["merge", str(ada), str(other), "--out", str(tmp_path / "m")]) == 2
     assert "different seeds" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()
 
 
 @pytest.mark.slow
-def test_more_shards_than_students_merge_with_their_empty_shards(tmp_path, layout, graded_examples):
+def test_more_shards_than_students_merge_with_their_empty_shards(tmp_path, layout, graded_examples, sandbox_option):
     """One student in four shards: the three empty shards' folders merge like the others."""
     shards = [tmp_path / f"shard{k}" for k in range(4)]
     for k, out in enumerate(shards):
         assert main(["grade", str(layout.examples / "dan_invalid"), "--out", str(out), "--shard", f"{k}/4",
-                     *EXAMPLES_ARGS]) == 0
+                     *EXAMPLES_ARGS, *sandbox_option]) == 0
     assert sum(not list(out.glob("*/result.json")) for out in shards) == 3
     merged = tmp_path / "merged"
     assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0

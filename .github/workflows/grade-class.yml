@@ -27,11 +27,15 @@ jobs:
       - name: install bubblewrap and the kit
         run: |
           sudo apt-get update -qq && sudo apt-get install -y -qq bubblewrap
+          # Ubuntu 23.10+ (ubuntu-24.04, ubuntu-latest): AppArmor blocks the user namespaces bubblewrap needs
+          if [ -e /proc/sys/kernel/apparmor_restrict_unprivileged_userns ]; then
+            sudo sysctl -w kernel.apparmor_restrict_unprivileged_userns=0
+          fi
           make install
       - name: grade shard ${{ matrix.shard }} of ${{ strategy.job-total }}
         env:
           KINEGRADE_SECRET: ${{ secrets.KINEGRADE_SECRET }}
-        run: .venv/bin/kinegrade grade "${{ inputs.submissions }}" --shard ${{ matrix.shard }}/${{ strategy.job-total }} --out grades-${{ matrix.shard }} --jobs 2
+        run: .venv/bin/kinegrade grade "${{ inputs.submissions }}" --shard ${{ matrix.shard }}/${{ strategy.job-total }} --out grades-${{ matrix.shard }} --jobs 2 --sandbox bubblewrap
       - uses: actions/upload-artifact@v4
         with:
           name: grades-${{ matrix.shard }}

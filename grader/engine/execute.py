@@ -1,10 +1,11 @@
 """Stage 2b: run one notebook in a fresh kernel, then its harness cells, and collect the raw outputs.
 
 One small core over nbclient: a kernel manager whose command is the sandbox's, a notebook client
-that caps output, and a loop over the notebook's code cells (a cell that raises does not stop the
-notebook) followed by one harness cell per graded function. A cell past its timeout, the whole
-notebook past its deadline, or a dead kernel ends the run: the kernel's process tree is killed and
-the outcome says why. Nothing here judges outputs.
+that sanitises and caps output (:mod:`.iopub`), and a loop over the notebook's code cells (a cell that
+raises does not stop the notebook) followed by one harness cell per graded function. A cell past its
+timeout is interrupted and recorded like a cell that raised, and the notebook goes on; a kernel that
+does not answer the interrupt, the whole notebook past its deadline, or a dead kernel ends the run:
+the kernel's process tree is killed and the outcome says why. Nothing here judges outputs.
 """
 from __future__ import annotations
 
@@ -22,18 +23,23 @@ from typing import Any
 import nbformat
 from jupyter_client.manager import AsyncKernelManager
 from nbclient import NotebookClient
-from nbclient.exceptions import CellTimeoutError, DeadKernelError
+from nbclient.exceptions import CellExecutionComplete, CellTimeoutError, DeadKernelError
+from nbclient.util import ensure_async
 
 from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import Limits, NotebookRubric
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
+from .iopub import sanitize_message
 from .sandbox import KernelLaunch, Sandbox
 
 __all__ = ["CellError", "Outcome", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 _HARNESS_OUTPUT_CAP = 64 * 2**20
+#: How long a kernel has to answer an interrupt before its notebook is given up.
+_INTERRUPT_GRACE = 10.0
+_MAX_DROPPED_NOTES = 5
 
 
 @dataclass(frozen=True)
@@ -64,6 +70,8 @@ class Execution:
     cell_errors: tuple[CellError, ...] = ()
     truncated: bool = False
     seconds: float = 0.0
+    #: Notes on kernel output that was dropped as malformed (at most a few).
+    dropped: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -124,13 +132,46 @@ class _SandboxedKernelManager(AsyncKernelManager):
 
 
 class _CappedClient(NotebookClient):
-    """A notebook client that keeps at most ``cell_cap`` bytes of output per cell and ``total_cap`` in all."""
+    """A notebook client that sanitises every iopub message and keeps at most ``cell_cap`` bytes of output
+    per cell and ``total_cap`` in all."""
 
     def __init__(self, nb: nbformat.NotebookNode, km: AsyncKernelManager, limits: Limits, **kwargs: Any) -> None:
         super().__init__(nb, km=km, **kwargs)
         self.cell_cap, self.total_cap = limits.output_bytes_per_cell, limits.output_bytes
         self.total, self.truncated = 0, False
         self._cell_bytes: dict[int, int] = {}
+        self.dropped: list[str] = []
+        self._reader: asyncio.Task[None] | None = None
+
+    def _drop(self, cell_index: int, notes: list[str]) -> None:
+        for note in notes:
+            text = f"cell {cell_index}: output dropped: {note}"
+            if len(self.dropped) < _MAX_DROPPED_NOTES and text not in self.dropped:
+                self.dropped.append(text)
+
+    # nbclient's own loop, with each message received and rebuilt inside a guard: whatever the kernel
+    # sends on iopub is hostile data and must not reach nbformat (or raise) as it came.
+    async def _async_poll_output_msg(self, parent_msg_id: str, cell: nbformat.NotebookNode,
+                                     cell_index: int) -> None:
+        assert self.kc is not None
+        # nbclient leaves the reader of a timed-out cell running: only one may read iopub at a time
+        if self._reader is not None and not self._reader.done():
+            self._reader.cancel()
+        self._reader = asyncio.current_task()
+        while True:
+            try:
+                raw = await ensure_async(self.kc.iopub_channel.get_msg(timeout=None))
+            except Exception:  # unparsable bytes (bad JSON, nesting past the recursion limit, bad UTF-8)
+                self._drop(cell_index, ["a message that could not be read"])
+                continue
+            msg, notes = sanitize_message(raw)
+            if msg is None or msg["parent_header"]["msg_id"] != parent_msg_id:
+                continue
+            self._drop(cell_index, notes)
+            try:
+                self.process_message(msg, cell, cell_index)
+            except CellExecutionComplete:
+                return
 
     def output(self, outs: list[nbformat.NotebookNode], msg: dict[str, Any], display_id: str | None,
                cell_index: int) -> nbformat.NotebookNode | None:
@@ -185,8 +226,8 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
                             f"(at cell {exc.index})")
     except CellTimeoutError:
-        run.stop(Outcome.TIMEOUT, f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s "
-                            f"(an endless loop, or waiting for input?)")
+        run.stop(Outcome.TIMEOUT, f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s and the "
+                            f"kernel did not answer the interrupt")
     except DeadKernelError:
         run.stop(Outcome.CRASHED, f"the kernel died while running cell {run.current} (over the memory limit of "
                             f"{rubric.limits.memory_mb} MB, os._exit, or a crash)")
@@ -199,7 +240,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
     finally:
         await _ensure_stopped(km)
     return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
-                     time.monotonic() - started)
+                     time.monotonic() - started, tuple(client.dropped) + _invalid(client.nb))
 
 
 class _Run:
@@ -234,10 +275,30 @@ class _Run:
             except CellTimeoutError:
                 if remaining < self.rubric.cell_timeout:
                     raise _NotebookDeadline(index) from None
-                raise
+                await self.interrupt(index)
+                self.errors.append(CellError(index, "TimeoutError", f"cell {index} ran past "
+                                             f"{self.rubric.cell_timeout:g} s and was interrupted", ""))
+                continue
             error = _cell_error(index, cell)
             if error:
                 self.errors.append(error)
+
+    async def interrupt(self, index: int) -> None:
+        """Interrupt the kernel and wait until it runs code again; raise CellTimeoutError when it does not.
+
+        The interrupt is a message: ipykernel then signals its own process group, which a signal from
+        here could not reach inside bubblewrap's session. A tiny cell run in its place (and put back)
+        proves the kernel answers again.
+        """
+        client = self.client
+        assert client.kc is not None
+        client.kc.control_channel.send(client.kc.session.msg("interrupt_request", content={}))
+        cell = client.nb.cells[index]
+        client.timeout = int(max(1, min(_INTERRUPT_GRACE, self.deadline - time.monotonic())))
+        try:
+            await client.async_execute_cell(nbformat.v4.new_code_cell("pass"), index, store_history=False)
+        finally:
+            client.nb.cells[index] = cell
 
     async def harness(self) -> None:
         """One harness cell per function, each with the function's own time limit."""
@@ -256,10 +317,16 @@ class _Run:
             try:
                 await client.async_execute_cell(cell, self.current, store_history=False)
             except CellTimeoutError:
-                self.outputs[function] = [Missing(f"{function} ran past its time limit of {client.timeout} s "
-                                                  f"on its test cases")] * len(function_cases)
-                self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {client.timeout} s")
-                return
+                limit = client.timeout
+                self.outputs[function] = [Missing(f"{function} ran past its time limit of {limit} s "
+                                                  f"on its test cases and was interrupted")] * len(function_cases)
+                try:
+                    await self.interrupt(self.current)
+                except CellTimeoutError:
+                    self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit} s and the kernel "
+                                         f"did not answer the interrupt")
+                    return
+                continue
             except DeadKernelError:
                 self.outputs[function] = [Missing(f"the kernel died while running {function} (over the memory "
                                                   f"limit of {self.rubric.limits.memory_mb} MB, or the process "
@@ -268,6 +335,15 @@ class _Run:
                 return
             self.outputs[function] = restore_order(decode_outputs(cell.outputs, token, function, len(function_cases)),
                                                    order)
+
+
+def _invalid(nb: nbformat.NotebookNode) -> tuple[str, ...]:
+    """A note when the executed notebook fails nbformat's validation (sanitising should make that impossible)."""
+    try:
+        nbformat.validate(nb)
+    except Exception as exc:  # validation must never raise out of a run: it only checks the sanitiser
+        return (f"the executed notebook is not valid nbformat ({type(exc).__name__}); its outputs were not kept",)
+    return ()
 
 
 class _NotebookDeadline(Exception):

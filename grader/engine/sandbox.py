@@ -12,13 +12,22 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["KernelLaunch", "Sandbox", "BOOT_SCRIPT", "package_dirs"]
+from ..errors import SandboxUnavailableError
+
+__all__ = ["KernelLaunch", "Sandbox", "BOOT_SCRIPT", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
+
+#: ``auto``: bubblewrap where it works (``grade`` refuses to go on without it); ``bubblewrap``: fail
+#: before grading when it cannot be used; ``none``: plain kernels, on request only.
+SANDBOX_MODES = ("auto", "bubblewrap", "none")
+_APPARMOR_USERNS = Path("/proc/sys/kernel/apparmor_restrict_unprivileged_userns")
+_USERNS_REFUSED = re.compile(r"uid map|user namespace|new namespace|unshare|Operation not permitted", re.I)
 
 BOOT_SCRIPT = Path(__file__).with_name("kernel_boot.py")
 _BOOT_INSIDE = "/kinegrade/kernel_boot.py"
@@ -55,6 +64,35 @@ def package_dirs(names: tuple[str, ...]) -> list[Path]:
     return found
 
 
+def probe_bubblewrap() -> str | None:
+    """None when bubblewrap can start Python here; else what is wrong and how to fix it: not installed,
+    installed but user namespaces blocked (AppArmor on Ubuntu 23.10+), or another failure."""
+    if shutil.which("bwrap") is None:
+        return ("bubblewrap (bwrap) is not installed: install it (Debian or Ubuntu: sudo apt-get install "
+                "bubblewrap; Fedora: sudo dnf install bubblewrap)")
+    cmd = [*Sandbox("bubblewrap")._bwrap_args(KernelLaunch(Path("/"), Path("/"))), sys.executable, "-c", "print('ok')"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"bubblewrap is installed but failed to start: {exc}"
+    if done.returncode == 0 and done.stdout.strip() == "ok":
+        return None
+    said = done.stderr.strip()[:300] or f"exit status {done.returncode}"
+    if _USERNS_REFUSED.search(said):
+        restricted = ""
+        try:
+            if _APPARMOR_USERNS.read_text().strip() == "1":
+                restricted = " (kernel.apparmor_restrict_unprivileged_userns is 1 here)"
+        except OSError:
+            pass
+        return (f"bubblewrap is installed but may not create user namespaces{restricted}: {said}. On Ubuntu "
+                f"23.10 and later AppArmor blocks them: allow them with `sudo sysctl -w "
+                f"kernel.apparmor_restrict_unprivileged_userns=0`, or load the bwrap-userns-restrict profile "
+                f"(sudo cp /usr/share/apparmor/extra-profiles/bwrap-userns-restrict /etc/apparmor.d/ && "
+                f"sudo apparmor_parser -r /etc/apparmor.d/bwrap-userns-restrict)")
+    return f"bubblewrap is installed but cannot create a sandbox here: {said}"
+
+
 def _python_roots() -> list[Path]:
     """The Python installation the kernel needs: the environment and its base interpreter.
 
@@ -74,22 +112,21 @@ class Sandbox:
     reason: str = ""
 
     @classmethod
-    def detect(cls, want: str = "auto") -> Sandbox:
-        """Bubblewrap if it is installed and can start Python here; else no sandbox, with the reason."""
+    def detect(cls, want: str = "auto", *, fallback: bool = False) -> Sandbox:
+        """The sandbox for ``want`` (one of :data:`SANDBOX_MODES`). ``bubblewrap`` raises
+        :class:`SandboxUnavailableError` when it cannot be used; so does ``auto`` unless ``fallback``
+        (then plain kernels, with the reason)."""
         if want == "none":
             return cls("none", "disabled on request")
-        bwrap = shutil.which("bwrap")
-        if bwrap is None:
-            return cls("none", "bubblewrap (bwrap) is not installed; on Debian: apt-get install bubblewrap")
-        probe = cls("bubblewrap")
-        cmd = [*probe._bwrap_args(KernelLaunch(Path("/"), Path("/"))), sys.executable, "-c", "print('ok')"]
-        try:
-            done = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            return cls("none", f"bubblewrap failed to start: {exc}")
-        if done.returncode != 0 or done.stdout.strip() != "ok":
-            return cls("none", f"bubblewrap cannot create a sandbox here: {done.stderr.strip()[:300]}")
-        return probe
+        problem = probe_bubblewrap()
+        if problem is None:
+            return cls("bubblewrap")
+        if want == "auto" and fallback:
+            return cls("none", problem)
+        raise SandboxUnavailableError(
+            f"{problem}. Without a sandbox, student code runs with your user's rights (it can read solutions/ "
+            f"and other students' work); if you trust this code, grade with --sandbox none "
+            f"(or KINEGRADE_SANDBOX=none).")
 
     def kernel_command(self, launch: KernelLaunch, config_json: str, connection_file: str) -> list[str]:
         """The full command that starts one kernel."""

@@ -25,17 +25,23 @@ SETUP_SH = """#!/usr/bin/env bash
 set -euo pipefail
 apt-get update -qq
 DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3 python3-venv bubblewrap >/dev/null
+# Ubuntu 23.10+: AppArmor blocks the user namespaces bubblewrap needs (a container may refuse the change)
+if [ -e /proc/sys/kernel/apparmor_restrict_unprivileged_userns ]; then
+  sysctl -w kernel.apparmor_restrict_unprivileged_userns=0 || echo "could not lift the AppArmor user-namespace restriction" >&2
+fi
 python3 -m venv /autograder/venv
 /autograder/venv/bin/pip install --quiet /autograder/source
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
 # Gradescope runs this for every submission. AUTOGRADER_ROOT and KINEGRADE_PYTHON exist for tests.
+# Students' code is graded in bubblewrap only: without it the run fails rather than grade unsandboxed.
 set -uo pipefail
 ROOT="${AUTOGRADER_ROOT:-/autograder}"
 PY="${KINEGRADE_PYTHON:-$ROOT/venv/bin/python}"
 if [ -f "$ROOT/source/secret.txt" ]; then export KINEGRADE_SECRET="$(cat "$ROOT/source/secret.txt")"; fi
-cd "$ROOT/source" && exec "$PY" -m grader --root "$ROOT/source" gradescope-run --autograder "$ROOT"
+cd "$ROOT/source" && exec "$PY" -m grader --root "$ROOT/source" gradescope-run --autograder "$ROOT" \
+  --sandbox "${KINEGRADE_SANDBOX:-bubblewrap}"
 """
 
 _KIT = ("pyproject.toml", "README.md")

@@ -27,7 +27,10 @@ from ..course.robots import (
     random_configuration,
 )
 
-__all__ = ["Case", "CaseContext", "generate_cases", "case_seed", "EULER_ORDERS", "GENERATORS"]
+__all__ = ["Case", "CaseContext", "generate_cases", "case_seed", "EULER_ORDERS", "GENERATORS", "CASES_VERSION"]
+
+#: Raise it whenever a generator's output changes for the same seed: kept results then count as stale.
+CASES_VERSION = 1
 
 EULER_ORDERS = (*("".join(p) for p in itertools.permutations("XYZ")), "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
 ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)

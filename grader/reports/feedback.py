@@ -16,7 +16,7 @@ from pathlib import Path
 from ..layout import NOTEBOOKS
 from .results import CaseResult, FunctionResult, NotebookResult, StudentResult
 
-__all__ = ["Writer", "gradescope_json", "feedback_markdown", "feedback_html", "gradebook_csv",
+__all__ = ["Writer", "gradescope_json", "grader_error_text", "feedback_markdown", "feedback_html", "gradebook_csv",
            "summary_table", "read_result", "MAX_FAILURES_SHOWN"]
 
 MAX_FAILURES_SHOWN = 3
@@ -43,7 +43,8 @@ class Writer:
         fd, tmp = tempfile.mkstemp(dir=self.staging, suffix=".tmp")
         try:
             os.fchmod(fd, 0o644)
-            with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            # a lone surrogate that slipped through must not lose the file: it is written escaped
+            with os.fdopen(fd, "w", encoding="utf-8", errors="backslashreplace", newline="") as f:
                 f.write(text)
                 f.flush()
                 os.fsync(f.fileno())
@@ -53,12 +54,29 @@ class Writer:
             raise
         return target
 
-    def write_student(self, result: StudentResult) -> None:
-        """result.json last: its presence marks the student's files as complete."""
-        self.write(f"{result.student}/feedback.md", feedback_markdown(result))
-        pictures = {f"{nb.name}:{name}": png for nb in result.notebooks for name, png in nb.pictures}
-        self.write(f"{result.student}/feedback.html", feedback_html(result, pictures))
+    def write_student(self, result: StudentResult, *, feedback: bool = True) -> None:
+        """result.json last: its presence marks the student's files as complete. grader-error.txt holds
+        the grader's tracebacks when it failed on the student, and is removed when it no longer did.
+        Without ``feedback`` (the feedback pages themselves failed) older pages are removed, not kept."""
+        errors = grader_error_text(result)
+        if errors:
+            self.write(f"{result.student}/grader-error.txt", errors)
+        else:
+            (self.out / result.student / "grader-error.txt").unlink(missing_ok=True)
+        if feedback:
+            self.write(f"{result.student}/feedback.md", feedback_markdown(result))
+            pictures = {f"{nb.name}:{name}": png for nb in result.notebooks for name, png in nb.pictures}
+            self.write(f"{result.student}/feedback.html", feedback_html(result, pictures))
+        else:
+            for name in ("feedback.md", "feedback.html"):
+                (self.out / result.student / name).unlink(missing_ok=True)
         self.write(f"{result.student}/result.json", json.dumps(gradescope_json(result), indent=1, sort_keys=True) + "\n")
+
+
+def grader_error_text(result: StudentResult) -> str:
+    """The grader's tracebacks for the notebooks it failed on (empty when it failed on none)."""
+    parts = [f"== {nb.name}: the grader failed ==\n{nb.grader_error}" for nb in result.notebooks if nb.grader_error]
+    return "\n".join(parts)
 
 
 def read_result(path: Path) -> StudentResult:
@@ -145,7 +163,7 @@ def gradescope_json(result: StudentResult) -> dict:
         "extra_data": {
             "student": result.student, "max_score": result.max_score, "seed": result.seed,
             "sandbox": result.sandbox, "submission_hash": result.submission_hash,
-            "grader_version": result.grader_version,
+            "grader_version": result.grader_version, "result_key": result.key,
             "notebooks": {nb.name: {"score": nb.score, "max_score": nb.max_score, "status": nb.status,
                                     "message": nb.message} for nb in result.notebooks},
             "kinegrade": result.to_json(),

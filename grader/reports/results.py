@@ -5,7 +5,8 @@
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 from ..status import Status
 
@@ -59,6 +60,8 @@ class NotebookResult:
     seconds: float = 0.0
     #: (function, base64 PNG) pictures for feedback.html; kept out of result.json.
     pictures: tuple[tuple[str, str], ...] = ()
+    #: The grader's own traceback when status is ``error``; written to grader-error.txt, not result.json.
+    grader_error: str = ""
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,9 @@ class StudentResult:
     grader_version: str
     execution_time: float = 0.0
     extra_notes: tuple[str, ...] = ()
+    #: The grading options of the result key (see ``grade.GradingContext.options``); with the
+    #: submission hash, seed and grader version they decide whether a kept result is current.
+    options: dict[str, Any] = field(default_factory=dict)
 
     @property
     def score(self) -> float:
@@ -82,19 +88,33 @@ class StudentResult:
 
     @property
     def status(self) -> Status:
-        """``graded`` when every notebook was; else the first other status."""
+        """``error`` when the grader failed on any notebook; else ``graded`` when every notebook was;
+        else the first other status."""
+        if any(n.status is Status.ERROR for n in self.notebooks):
+            return Status.ERROR
         return next((n.status for n in self.notebooks if n.status is not Status.GRADED), Status.GRADED)
 
-    def to_json(self, *, pictures: bool = False) -> dict:
-        """The JSON record; ``pictures`` only for handing a result between processes."""
+    @property
+    def key(self) -> dict[str, Any]:
+        """Everything that decides this result besides the kit's inputs: see ``options``."""
+        return {"submission_hash": self.submission_hash, "seed": self.seed, "grader_version": self.grader_version,
+                **self.options}
+
+    def max_scores(self) -> dict[str, float]:
+        return {nb.name: nb.max_score for nb in self.notebooks}
+
+    def to_json(self, *, transport: bool = False) -> dict:
+        """The JSON record; ``transport`` (pictures and grader tracebacks kept) only for handing a
+        result between processes."""
         data = asdict(self)
         defaults = {f.name: f.default for f in fields(CaseResult)}
         for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
             for fn in nb["functions"]:
                 fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or (v != defaults[k]
                                 and not (k == "tags" and v == ()))} for case in fn["cases"]]
-            if not pictures:
+            if not transport:
                 nb.pop("pictures")
+                nb.pop("grader_error")
         return data
 
     @classmethod
@@ -108,4 +128,5 @@ class StudentResult:
                                                "cell_errors": tuple(nb["cell_errors"]),
                                                "notes": tuple(nb["notes"]),
                                                "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))}))
-        return cls(**{**data, "notebooks": tuple(notebooks), "extra_notes": tuple(data.get("extra_notes", ()))})
+        return cls(**{**data, "notebooks": tuple(notebooks), "extra_notes": tuple(data.get("extra_notes", ())),
+                      "options": dict(data.get("options", {}))})

@@ -1,0 +1,96 @@
+"""Fault injection for the chaos tests: break one stage of the pipeline for one notebook of one student.
+
+``install(stage, student)`` replaces the stage's function by one that raises an exception of the
+stage's (arbitrary) type while that student's notebook ``NOTEBOOK`` is graded, and behaves normally
+otherwise. It runs in the test process (through ``monkeypatch``) and, for ``--jobs N``, in every worker
+process through ``grade_batch(worker_setup=...)``, the batch's documented test seam.
+"""
+from __future__ import annotations
+
+import functools
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+#: The notebook of the student whose stage breaks; the student's other notebooks must not notice.
+NOTEBOOK = "01_rotations"
+
+
+class ChaosError(Exception):
+    """An exception type the grader has never heard of."""
+
+
+def _unicode_error(*_: Any) -> Exception:
+    return UnicodeEncodeError("utf-8", "\ud800", 0, 1, "chaos")
+
+
+#: stage -> (module, attribute path, exception factory). Types differ on purpose: nothing may rely on one.
+STAGES: dict[str, tuple[str, str, Callable[..., Exception]]] = {
+    "loader": ("grader.grade", "read_notebook", KeyError),
+    "policy": ("grader.grade", "find_forbidden_imports", AttributeError),
+    "kernel start": ("grader.engine.execute", "_SandboxedKernelManager.format_kernel_cmd", ZeroDivisionError),
+    "harness decode": ("grader.engine.execute", "decode_outputs", IndexError),
+    "compare": ("grader.judge.score", "judge", RecursionError),
+    "diagnose": ("grader.grade", "diagnose", ChaosError),
+    "pictures": ("grader.reports.pictures", "frames_png", MemoryError),
+    "feedback writer": ("grader.reports.feedback", "feedback_markdown", _unicode_error),
+}
+#: Stages whose failure costs only an aid (a hint, a picture): the score stays, a note says so.
+AIDS = ("diagnose", "pictures")
+
+_current: dict[str, tuple[str, str] | None] = {"grading": None}
+
+
+def _target(module: str, path: str) -> tuple[Any, str]:
+    owner: Any = importlib.import_module(module)
+    *parents, name = path.split(".")
+    for parent in parents:
+        owner = getattr(owner, parent)
+    return owner, name
+
+
+def install(stage: str, student: str, setattr: Callable[[Any, str, Any], None] = setattr) -> None:
+    """Break ``stage`` for ``student``'s notebook ``NOTEBOOK``; ``setattr`` may be monkeypatch's."""
+    import grader.grade
+
+    real_grade_notebook = grader.grade.grade_notebook
+
+    @functools.wraps(real_grade_notebook)
+    def tracked(ctx, who, folder, notebook):
+        _current["grading"] = (who, notebook)
+        try:
+            return real_grade_notebook(ctx, who, folder, notebook)
+        finally:
+            _current["grading"] = None
+
+    module, path, error = STAGES[stage]
+    owner, name = _target(module, path)
+    real = getattr(owner, name)
+
+    @functools.wraps(real)
+    def broken(*args, **kwargs):
+        victim = (_current["grading"] == (student, NOTEBOOK)
+                  or any(getattr(a, "student", None) == student for a in args))  # the writer gets the result
+        if victim:
+            raise error("chaos")
+        return real(*args, **kwargs)
+
+    setattr(grader.grade, "grade_notebook", tracked)
+    setattr(owner, name, broken)
+
+
+def kill_worker(student: str) -> None:
+    """In a worker process: die (as a segfault in a C extension would) whenever ``student`` is graded."""
+    import os
+
+    import grader.grade
+
+    real = grader.grade.grade_notebook
+
+    @functools.wraps(real)
+    def deadly(ctx, who, folder, notebook):
+        if who == student:
+            os._exit(70)
+        return real(ctx, who, folder, notebook)
+
+    grader.grade.grade_notebook = deadly

@@ -1,0 +1,128 @@
+"""Fault isolation as a property: break each stage of the pipeline in turn, with an exception type the
+grader has never seen, for one notebook of one student, with --jobs 1 and --jobs 2. Every other
+student's files are byte for byte those of an undisturbed run (wall-clock fields aside), so is the
+victim's other notebook, the gradebook has every row, and the run exits 1 naming the victim - unless
+the stage was only an aid (a hint, a picture), which is then dropped with a note, the score unchanged."""
+from __future__ import annotations
+
+import csv
+import functools
+import json
+import shutil
+
+import chaos
+import pytest
+from helpers import without_timing
+
+from grader.batch import discover, grade_batch
+from grader.cli import main
+from grader.grade import GradingContext
+
+pytestmark = pytest.mark.slow
+VICTIM = "carla_buggy"
+#: student -> notebooks submitted: small, and the victim's NOTEBOOK has failing cases with pictures and hints
+CLASS = {"ada_complete": ("02_quaternions",), "ben_untouched": ("02_quaternions",),
+         VICTIM: (chaos.NOTEBOOK, "02_quaternions")}
+ARGS = ["--seed", "chaos", "--timeout", "10"]
+
+
+@pytest.fixture(scope="module")
+def submissions(tmp_path_factory, layout):
+    root = tmp_path_factory.mktemp("chaos") / "submissions"
+    for student, notebooks in CLASS.items():
+        (root / student).mkdir(parents=True)
+        for notebook in notebooks:
+            shutil.copyfile(layout.examples / student / f"{notebook}.ipynb", root / student / f"{notebook}.ipynb")
+    return root
+
+
+@pytest.fixture(scope="module")
+def undisturbed(tmp_path_factory, submissions, sandbox_option):
+    out = tmp_path_factory.mktemp("undisturbed")
+    assert main(["grade", str(submissions), "--out", str(out), "--jobs", "2", *ARGS, *sandbox_option]) == 0
+    return out
+
+
+def notebook_record(path, name):
+    record = without_timing(path)["extra_data"]["kinegrade"]
+    return next(nb for nb in record["notebooks"] if nb["name"] == name)
+
+
+def rows(out):
+    with (out / "gradebook.csv").open() as f:
+        return {row["student"]: row for row in csv.DictReader(f)}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+@pytest.mark.parametrize("stage", list(chaos.STAGES))
+def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, undisturbed, tmp_path, monkeypatch,
+                                                 layout, sandbox, sandbox_option, capsys):
+    out = tmp_path / "out"
+    chaos.install(stage, VICTIM, monkeypatch.setattr)
+    if jobs == 1:  # through the command line: its exit status and what it prints
+        code = main(["grade", str(submissions), "--out", str(out), "--jobs", "1", *ARGS, *sandbox_option])
+        errored = [VICTIM] if code == 1 else []
+        err = capsys.readouterr().err
+        assert code in (0, 1) and (code == 1) == (f"error: the grader failed on {VICTIM}" in err), err[-2000:]
+    else:  # worker processes: the fault is installed in each of them through the batch's test seam
+        ctx = GradingContext(layout, sandbox, seed="chaos", cell_timeout=10.0)
+        outcome = grade_batch(ctx, discover(submissions), out, jobs=2,
+                              worker_setup=functools.partial(chaos.install, stage, VICTIM))
+        errored = [r.student for r in outcome.errored]
+
+    for student in CLASS:  # nobody else notices
+        if student == VICTIM:
+            continue
+        assert without_timing(out / student / "result.json") == without_timing(undisturbed / student / "result.json")
+        for name in ("feedback.md", "feedback.html"):
+            assert (out / student / name).read_bytes() == (undisturbed / student / name).read_bytes()
+        assert not (out / student / "grader-error.txt").exists()
+    assert set(rows(out)) == set(CLASS) and (out / "class_report.html").is_file()
+
+    victim = json.loads((out / VICTIM / "result.json").read_text())["extra_data"]
+    before = json.loads((undisturbed / VICTIM / "result.json").read_text())["extra_data"]
+    if stage in chaos.AIDS:  # the hint or picture is dropped with a note; the score does not move
+        assert errored == [] and victim["notebooks"] == before["notebooks"]
+        notes = notebook_record(out / VICTIM / "result.json", chaos.NOTEBOOK)["notes"]
+        assert any(("picture" if stage == "pictures" else "misconception check") in n for n in notes), notes
+        assert not (out / VICTIM / "grader-error.txt").exists()
+        return
+    assert errored == [VICTIM]
+    assert rows(out)[VICTIM]["status"] == "error"
+    assert victim["notebooks"][chaos.NOTEBOOK]["status"] == "error"
+    assert "chaos" in (out / VICTIM / "grader-error.txt").read_text()
+    assert STAGE_TYPES[stage] in (out / VICTIM / "grader-error.txt").read_text()
+    if stage != "feedback writer":  # a notebook's stage costs that notebook, not the student's others
+        assert notebook_record(out / VICTIM / "result.json", "02_quaternions") == notebook_record(
+            undisturbed / VICTIM / "result.json", "02_quaternions")
+
+
+STAGE_TYPES = {stage: (error("x") if isinstance(error, type) else error()).__class__.__name__
+               for stage, (_, _, error) in chaos.STAGES.items()}
+
+
+def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeypatch, sandbox_option, capsys):
+    out = tmp_path / "out"
+    with monkeypatch.context() as patch:
+        chaos.install("loader", VICTIM, patch.setattr)
+        assert main(["grade", str(submissions / VICTIM), "--out", str(out), *ARGS, *sandbox_option]) == 1
+    assert (out / VICTIM / "grader-error.txt").is_file()
+    capsys.readouterr()
+    assert main(["grade", str(submissions / VICTIM), "--out", str(out), *ARGS, *sandbox_option]) == 0
+    assert "1 result was made when the grader failed: regraded" in capsys.readouterr().out
+    assert not (out / VICTIM / "grader-error.txt").exists()
+
+
+def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissions, undisturbed, tmp_path,
+                                                                        layout, sandbox):
+    out = tmp_path / "out"
+    ctx = GradingContext(layout, sandbox, seed="chaos", cell_timeout=10.0)
+    outcome = grade_batch(ctx, discover(submissions), out, jobs=2,
+                          worker_setup=functools.partial(chaos.kill_worker, VICTIM))
+    assert [r.student for r in outcome.errored] == [VICTIM]
+    assert "died twice" in (out / VICTIM / "grader-error.txt").read_text()
+    assert rows(out)[VICTIM]["status"] == "error"
+    for student in CLASS:  # students who shared the dead worker's pool are graded again, in full
+        if student != VICTIM:
+            assert without_timing(out / student / "result.json") == without_timing(
+                undisturbed / student / "result.json")

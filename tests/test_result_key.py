@@ -1,0 +1,144 @@
+"""A kept result is the right result: its key (submission, seed, kit, and every grading option) is stored
+in result.json; a result made differently is regraded and the run says why; a gradebook never mixes
+rubrics; merge refuses shards graded differently."""
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+
+import pytest
+
+from grader.batch import Submission, stale_reason
+from grader.cli import main
+from grader.engine.sandbox import Sandbox
+from grader.grade import GradingContext, submission_hash
+from grader.reports.results import NotebookResult, StudentResult
+from grader.status import Status
+
+NOTEBOOK = "02_quaternions"
+
+
+@pytest.fixture
+def one_student(tmp_path, layout):
+    folder = tmp_path / "submissions" / "ada"
+    folder.mkdir(parents=True)
+    shutil.copyfile(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", folder / f"{NOTEBOOK}.ipynb")
+    return folder
+
+
+def kept(ctx: GradingContext, folder, **changes) -> StudentResult:
+    """A kept result for ``folder`` as an earlier run with ``ctx`` changed by ``changes`` made it."""
+    earlier = replace(ctx, _rubrics=None, **changes)
+    notebook = NotebookResult(NOTEBOOK, Status.GRADED, 0.0, ctx.rubrics[NOTEBOOK].max_score)
+    return StudentResult("ada", (notebook,), earlier.seed_label, earlier.sandbox.kind,
+                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, options=earlier.options())
+
+
+@pytest.mark.parametrize("changes,reason", [
+    ({"public_only": True}, "made with --public-only"),
+    ({"cell_timeout": 3.0}, "made with --timeout 3"),
+    ({"sandbox": Sandbox("bubblewrap")}, "made with --sandbox bubblewrap"),
+    ({"seed": "another"}, "made with another seed"),
+])
+def test_every_grading_option_is_part_of_the_key(layout, one_student, changes, reason):
+    ctx = GradingContext(layout, Sandbox("none"), seed="key", notebooks=(NOTEBOOK,))
+    sub = Submission("ada", one_student, (NOTEBOOK,))
+    assert stale_reason(kept(ctx, one_student, **changes), sub, ctx) == reason
+    assert stale_reason(kept(ctx, one_student), sub, ctx) is None
+
+
+def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_student, tmp_path):
+    ctx = GradingContext(layout, Sandbox("none"), seed="key", notebooks=(NOTEBOOK,))
+    sub = Submission("ada", one_student, (NOTEBOOK,))
+    old = kept(ctx, one_student)
+    assert stale_reason(old, sub, ctx) is None
+    rubrics = dict(old.options["rubrics"], **{NOTEBOOK: "0" * 12})
+    assert stale_reason(replace(old, options={**old.options, "rubrics": rubrics}), sub, ctx) == (
+        f"made with another rubric for {NOTEBOOK}")
+    assert stale_reason(replace(old, options={**old.options, "cases_version": 0}), sub, ctx) == (
+        "made by another case generator")
+    assert stale_reason(replace(old, options={}), sub, ctx) == "made without a record of their grading options"
+    (one_student / f"{NOTEBOOK}.ipynb").write_text("{}")
+    assert stale_reason(old, sub, ctx) == "made from an earlier submission"
+
+
+@pytest.mark.slow
+def test_a_public_only_result_is_regraded_by_a_full_run(one_student, tmp_path, capsys, sandbox_option):
+    out = tmp_path / "out"
+    common = [str(one_student), "--out", str(out), "--seed", "key", *sandbox_option]
+    assert main(["grade", *common, "--public-only"]) == 0
+    first = json.loads((out / "ada" / "result.json").read_text())
+    assert first["extra_data"]["result_key"]["public_only"] is True
+    capsys.readouterr()
+    assert main(["grade", *common]) == 0
+    printed = capsys.readouterr().out
+    assert "1 result was made with --public-only: regraded" in printed and "1 graded, 0 unchanged" in printed
+    second = json.loads((out / "ada" / "result.json").read_text())
+    key = second["extra_data"]["result_key"]
+    assert key["public_only"] is False and key["sandbox"] == sandbox_option[1] and key["cell_timeout"] is None
+    assert set(key) == {"submission_hash", "seed", "grader_version", "public_only", "cell_timeout", "sandbox",
+                        "rubrics", "cases_version"}
+    assert n_cases(first) < n_cases(second)  # the hidden cases were run this time
+    assert main(["grade", *common]) == 0
+    assert "0 graded, 1 unchanged" in capsys.readouterr().out
+
+
+def n_cases(data: dict) -> int:
+    return sum(len(f["cases"]) for nb in data["extra_data"]["kinegrade"]["notebooks"] for f in nb["functions"])
+
+
+@pytest.mark.slow
+def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys, sandbox_option):
+    submissions = tmp_path / "submissions"
+    for student in ("ada", "ben"):
+        (submissions / student).mkdir(parents=True)
+        shutil.copyfile(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", submissions / student / f"{NOTEBOOK}.ipynb")
+    rubrics = tmp_path / "rubrics"
+    shutil.copytree(layout.root / "grader" / "rubrics", rubrics)
+    toml = rubrics / f"{NOTEBOOK}.toml"
+    text = toml.read_text()
+    assert "[functions.quat_mul]\npoints = 10" in text
+    toml.write_text(text.replace("[functions.quat_mul]\npoints = 10", "[functions.quat_mul]\npoints = 37"))
+    out = tmp_path / "out"
+    common = ["--out", str(out), "--seed", "key", "--public-only", *sandbox_option]
+    assert main(["grade", str(submissions / "ada"), *common, "--rubrics", str(rubrics)]) == 0
+    capsys.readouterr()
+    # ben alone with the kit's rubric: ada's row (out of 127) cannot share the gradebook
+    assert main(["grade", str(submissions / "ben"), *common]) == 2
+    err = capsys.readouterr().err
+    assert "graded with another rubric (ada" in err and "out of 127" in err and "now gives 100" in err
+    assert not (out / "ben").exists()
+    # both together: ada is regraded with this run's rubric, and the gradebook is one rubric again
+    assert main(["grade", str(submissions), *common]) == 0
+    assert f"1 result was made with another rubric for {NOTEBOOK}: regraded" in capsys.readouterr().out
+    lines = (out / "gradebook.csv").read_text().splitlines()[1:]
+    assert {line.split(",")[-2] for line in lines} == {"300"}
+
+
+@pytest.mark.slow
+def test_merge_refuses_shards_graded_with_different_options(one_student, tmp_path, capsys, sandbox_option):
+    a, b = tmp_path / "a", tmp_path / "b"
+    other = one_student.parent / "ben"
+    shutil.copytree(one_student, other)
+    assert main(["grade", str(one_student), "--out", str(a), "--seed", "key", *sandbox_option]) == 0
+    assert main(["grade", str(other), "--out", str(b), "--seed", "key", "--public-only", *sandbox_option]) == 0
+    capsys.readouterr()
+    assert main(["merge", str(a), str(b), "--out", str(tmp_path / "m")]) == 2
+    assert "different --public-only" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_results_made_without_the_sandbox_or_with_another_timeout_are_regraded(one_student, tmp_path, capsys,
+                                                                                sandbox_option):
+    if sandbox_option[1] != "bubblewrap":
+        pytest.skip("needs bubblewrap to grade with it after grading without")
+    out = tmp_path / "out"
+    common = [str(one_student), "--out", str(out), "--seed", "key", "--public-only"]
+    assert main(["grade", *common, "--sandbox", "none", "--timeout", "7"]) == 0
+    capsys.readouterr()
+    assert main(["grade", *common, "--sandbox", "bubblewrap", "--timeout", "7"]) == 0
+    assert "1 result was made with --sandbox none: regraded" in capsys.readouterr().out
+    assert json.loads((out / "ada" / "result.json").read_text())["extra_data"]["sandbox"] == "bubblewrap"
+    assert main(["grade", *common, "--sandbox", "bubblewrap"]) == 0
+    assert "1 result was made with --timeout 7: regraded" in capsys.readouterr().out
