@@ -78,7 +78,7 @@ def test_the_batch_of_past_failures_finishes_with_every_result(tmp_path, cases_c
     zero = read_result(out / "zero_axis" / "result.json")
     fn = next(f for nb in zero.notebooks for f in nb.functions if f.name == "axis_angle_to_matrix")
     failed = [c for c in fn.cases if not c.passed]
-    assert failed and all("should raise ValueError" in c.message for c in failed)
+    assert failed and all("invalid" in c.tags for c in failed), failed
     # a stray endless loop or input() costs its own cell, not the notebook
     for student, story in (("stray_loop", "ran past 10 s and was interrupted"), ("stray_input", "")):
         nb = submitted(read_result(out / student / "result.json"))
