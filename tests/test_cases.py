@@ -23,10 +23,10 @@ def test_same_seed_same_cases_other_seed_other_cases(robots, function):
                for student in ("ada", "ada", "bob"))
     assert len(a) == len(b) == len(c) > 12
     assert [text(x) for x in a] == [text(x) for x in b]
-    hidden_a, hidden_c = ([text(x) for x in cases if not x.public] for cases in (a, c))
-    assert len(hidden_a) == len(hidden_c) >= 12
-    differ = sum(x != y for x, y in zip(hidden_a, hidden_c, strict=True))
-    assert differ >= len(hidden_a) // 2, f"only {differ} of {len(hidden_a)} hidden cases differ between students"
+    random_a, random_c = ([text(x) for x in cases if "random" in x.tags] for cases in (a, c))
+    assert len(random_a) == len(random_c) >= 12
+    differ = sum(x != y for x, y in zip(random_a, random_c, strict=True))
+    assert differ >= len(random_a) // 2, f"only {differ} of {len(random_a)} random cases differ between students"
     public_a, public_c = ([text(x) for x in cases if x.public] for cases in (a, c))
     assert public_a and public_a == public_c
 
@@ -54,3 +54,28 @@ def test_edge_cases_are_there(robots):
     assert {"unseen", "synthetic", "shipped"} <= tags["forward_kinematics"]
     labels = {c.label for c in generate_cases("euler_to_matrix", 1, np.random.default_rng(0), ctx)}
     assert {"intrinsic XYZ", "extrinsic zxz"} <= labels
+
+
+def test_the_seed_decides_only_the_random_part(robots):
+    """Every case not tagged random (public cases, edge families) is the same for every student; the random
+    ones differ, and there are as many as the rubric asks."""
+    ctx = CaseContext(robots)
+    for function in GENERATORS:
+        a = generate_cases(function, 8, np.random.default_rng(case_seed("s", "ada", "n")), ctx)
+        b = generate_cases(function, 8, np.random.default_rng(case_seed("s", "bob", "n")), ctx)
+        assert [c.label for c in a if "random" not in c.tags] == [c.label for c in b if "random" not in c.tags]
+        assert len(a) == len(b), function
+        for case, other in zip(a, b):
+            assert (text(case) == text(other)) != ("random" in case.tags), (function, case.label)
+        assert sum("random" in c.tags for c in a) >= 8, function
+
+
+def test_every_family_case_is_fixed_and_hidden(robots):
+    ctx = CaseContext(robots)
+    families = [c for f in GENERATORS for c in generate_cases(f, 2, np.random.default_rng(0), ctx) if "family" in c.tags]
+    assert len(families) > 500 and not any(c.public or "random" in c.tags for c in families)
+    labels = {c.label for c in families}
+    for expected in ("near gimbal lock (1e-13), ZYX (intrinsic)", "near gimbal lock (0.001), zxz (extrinsic)",
+                     "gimbal lock, xyz (extrinsic), exact entries", "angle pi - 1e-06 about [-0.3, 0.5, -0.8]",
+                     "q1 close to -q0, t = 0.5", "talos at its upper joint limits", "nearly singular, det < 0"):
+        assert expected in labels, expected

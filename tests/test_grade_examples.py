@@ -43,19 +43,38 @@ def _expected_passes(robots):
     def identity_placements(label):
         tree = robots.tree(label.split()[0])
         return all(np.allclose(j["placement"]["rotation"], np.eye(3)) for j in tree["joints"])
-    tait_bryan = {"ZYX", "XYZ", "zyx"}
+    def order_of(case):
+        return case.args[1]
+
+    def tait_bryan(case):
+        return order_of(case)[0].lower() != order_of(case)[2].lower()
+
+    def parallel_vector_parts(case):
+        v1, v2 = (np.asarray(q, dtype=float)[1:] for q in case.args)
+        return np.linalg.norm(np.cross(v1, v2)) <= 1e-6 * (1 + np.linalg.norm(v1) * np.linalg.norm(v2))
+
+    def self_inverse(case):  # rotations by 0 or pi, or the zero vector: the inverse rotation gives the same
+        q, v = (np.asarray(a, dtype=float) for a in case.args)
+        return abs(q[0]) < 1e-12 or np.linalg.norm(q[1:]) < 1e-12 or not v.any()
+
+    def y_angles_zero(case):
+        angles, order = case.args
+        return all(abs(np.sin(a)) < 1e-6 for a, axis in zip(angles, order.lower()) if axis == "y")
+
     return {
         # sign of sin flipped in R_y: right only where sin(angle) = 0 (to 1e-6)
         ("01_rotations", "rot_y"): lambda c: bool({"zero", "pi", "small"} & set(c.tags)),
-        # built on that R_y: right only for sequences without a y rotation
-        ("01_rotations", "euler_to_matrix"): lambda c: c.label.split()[-1].lower() in ("xzx", "zxz"),
-        # no gimbal-lock branch for Tait-Bryan orders: wrong where exact zeros hide the angles
-        ("01_rotations", "matrix_to_euler"): lambda c: not (c.label.startswith("gimbal lock ") and not c.public
-                                                             and c.label.split()[-1] in tait_bryan),
+        # built on that R_y: right only where every y rotation is by 0 (or there is none)
+        ("01_rotations", "euler_to_matrix"): y_angles_zero,
+        # arcsin and no gimbal-lock branch for Tait-Bryan orders: wrong at lock (the first and third
+        # angles come from atan2 of exact zeros or of rounding noise) and 1e-13 from it (entries of 1e-13
+        # carry relative rounding errors of 1e-3); the public lock cases have exact zeros that atan2 reads as 0
+        ("01_rotations", "matrix_to_euler"): lambda c: c.public or not (
+            tait_bryan(c) and ("gimbal" in c.tags or c.label.startswith("near gimbal lock (1e-13)"))),
         # v2 x v1 for v1 x v2: right only when the vector parts are parallel (or zero)
-        ("02_quaternions", "quat_mul"): lambda c: c.label in ("k k", "with zero"),
-        # the sandwich with that product rotates by the inverse: right for identity or a zero vector
-        ("02_quaternions", "quat_rotate"): lambda c: c.label in ("identity", "zero vector"),
+        ("02_quaternions", "quat_mul"): parallel_vector_parts,
+        # the sandwich with that product rotates by the inverse: right where that is the same rotation
+        ("02_quaternions", "quat_rotate"): self_inverse,
         # Q_i = R_i Q_{i-1}: right when the rotations commute
         ("03_forward_kinematics", "fk_chain"): lambda c: c.label in ("planar L-shape", "one link",
                                                                     "straight, no rotation"),
@@ -87,7 +106,8 @@ def test_buggy_students_feedback_names_each_mistake(graded_examples):
              for nb in res.notebooks for f in nb.functions if f.score < f.max_score}
     assert named == {
         ("01_rotations", "rot_y"): {"negative_angle"},
-        ("01_rotations", "euler_to_matrix"): {"negative_angle"},
+        # at lock, YXY collapses to one R_y, whose flipped sign is its transpose: both names are right
+        ("01_rotations", "euler_to_matrix"): {"negative_angle", "transposed"},
         ("01_rotations", "matrix_to_euler"): {"gimbal_lock"},
         ("02_quaternions", "quat_mul"): {"order_reversed"},
         ("02_quaternions", "quat_rotate"): {"order_reversed"},

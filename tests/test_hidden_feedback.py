@@ -140,8 +140,7 @@ def test_attempt_id_redraws_the_random_cases_only(tmp_path, layout, sandbox):
     second = GradingContext(layout, sandbox, seed="k", attempt="2").cases("ada", rubric)["matrix_to_euler"]
     assert [c.label for c in first] == [c.label for c in second]
     differ = [not np.array_equal(a.args[0], b.args[0]) for a, b in zip(first, second)]
-    assert all(d for d, a in zip(differ, first) if "random" in a.tags)
-    assert not any(d for d, a in zip(differ, first) if a.public)
+    assert differ == ["random" in a.tags for a in first]  # families and public cases stay the same
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ sequences named as in scipy (uppercase intrinsic, lowercase extrinsic).
 """
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Iterator
 from typing import Any
@@ -70,6 +71,16 @@ def axis_angle_matrix(axis: Any, angle: float) -> np.ndarray:
     return _matrix(np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * u]))
 
 
+def _frozen(rows: Iterator[Row]) -> tuple[Row, ...]:
+    """The rows with their arrays made read-only: cached rows are shared by every student's cases."""
+    kept = tuple(rows)
+    for _, args, _, _, _ in kept:
+        for value in args:
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+    return kept
+
+
 def _kind(order: str) -> str:
     return "intrinsic" if order.isupper() else "extrinsic"
 
@@ -91,7 +102,12 @@ def _snapped(R: np.ndarray) -> np.ndarray:
     return R
 
 
-def euler_lock() -> Iterator[Row]:
+@functools.cache  # fixed data, built once: the rows are read, never changed
+def euler_lock() -> tuple[Row, ...]:
+    return _frozen(_euler_lock())
+
+
+def _euler_lock() -> Iterator[Row]:
     """matrix_to_euler at and near gimbal lock, every sequence, intrinsic and extrinsic."""
     outers = ((-2.71, 3.0), (0.4, 1.1), (2.2, -0.9))
     for order in ALL_ORDERS:
@@ -108,7 +124,12 @@ def euler_lock() -> Iterator[Row]:
                    ("family", "near_gimbal", kind))
 
 
-def rotation_edges() -> Iterator[Row]:
+@functools.cache  # fixed data, built once: the rows are read, never changed
+def rotation_edges() -> tuple[Row, ...]:
+    return _frozen(_rotation_edges())
+
+
+def _rotation_edges() -> Iterator[Row]:
     """Rotation matrices where matrix -> axis-angle / rotation vector / quaternion is hard: angle pi and
     just below it about many axes, angle 0 and tiny, trace near -1 with noise."""
     yield "identity", (np.eye(3),), {}, False, ("family", "identity")
@@ -125,7 +146,18 @@ def rotation_edges() -> Iterator[Row]:
         yield f"trace near -1 with noise, about {np.round(axis, 3).tolist()}", (R,), {}, False, ("family", "pi")
 
 
-def quaternion_edges(scales: tuple[float, ...] = (1.0, 2.5, 0.3, 1e-8)) -> Iterator[tuple[str, np.ndarray, tuple[str, ...]]]:
+QuatRow = tuple[str, np.ndarray, tuple[str, ...]]
+
+
+@functools.cache  # fixed data, built once: the rows are read, never changed
+def quaternion_edges(scales: tuple[float, ...] = (1.0, 2.5, 0.3, 1e-8)) -> tuple[QuatRow, ...]:
+    rows = tuple(_quaternion_edges(scales))
+    for _, q, _ in rows:
+        q.setflags(write=False)
+    return rows
+
+
+def _quaternion_edges(scales: tuple[float, ...]) -> Iterator[QuatRow]:
     """(label, q, tags): rotations as quaternions, unit and not, with both signs, at angles 0 and pi."""
     fixed = _fixed("quaternions")
     quats = [("identity", np.array([1.0, 0.0, 0.0, 0.0])), ("angle pi about x", np.array([0.0, 1.0, 0.0, 0.0])),
@@ -138,7 +170,12 @@ def quaternion_edges(scales: tuple[float, ...] = (1.0, 2.5, 0.3, 1e-8)) -> Itera
             yield f"{'-' if sign < 0 else ''}q, {name}, {norm}", sign * scale * q, tags
 
 
-def slerp_edges() -> Iterator[Row]:
+@functools.cache  # fixed data, built once: the rows are read, never changed
+def slerp_edges() -> tuple[Row, ...]:
+    return _frozen(_slerp_edges())
+
+
+def _slerp_edges() -> Iterator[Row]:
     """Slerp at its ends and midpoint with q1 close to q0, close to -q0, and nearly opposite rotations."""
     fixed = _fixed("slerp")
     q0 = geo.random_unit(fixed, 4)
@@ -154,7 +191,12 @@ def slerp_edges() -> Iterator[Row]:
         yield f"the same rotation as -q1, t = {t:g}", (q0, -opposite, t), {}, False, ("family", "flip")
 
 
-def sixd_edges() -> Iterator[Row]:
+@functools.cache  # fixed data, built once: the rows are read, never changed
+def sixd_edges() -> tuple[Row, ...]:
+    return _frozen(_sixd_edges())
+
+
+def _sixd_edges() -> Iterator[Row]:
     """6D vectors whose columns are close to parallel (or antiparallel), or of very different lengths."""
     fixed = _fixed("sixd")
     a = geo.random_unit(fixed)
@@ -168,7 +210,12 @@ def sixd_edges() -> Iterator[Row]:
         "family", "nonunit")
 
 
-def decompose_edges() -> Iterator[Row]:
+@functools.cache  # fixed data, built once: the rows are read, never changed
+def decompose_edges() -> tuple[Row, ...]:
+    return _frozen(_decompose_edges())
+
+
+def _decompose_edges() -> Iterator[Row]:
     """decompose_linear with repeated singular values, det < 0 and nearly singular matrices."""
     fixed = _fixed("decompose")
     R1, R2 = geo.random_rotation(fixed), geo.random_rotation(fixed)

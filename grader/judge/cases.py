@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..course import families
 from ..course import geometry as geo
 from ..course.robots import (
     ORACLE_ROBOTS,
@@ -130,8 +131,10 @@ def _euler_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iter
     yield "extrinsic xyz", (np.array([0.1, 0.2, 0.3]), "xyz"), {}, True, ()
     for order in ALL_ORDERS:
         kind = "intrinsic" if order.isupper() else "extrinsic"
-        yield f"{kind} {order}", (rng.uniform(-np.pi, np.pi, size=3), order), {}, False, (kind,)
+        yield f"{kind} {order}", (rng.uniform(-np.pi, np.pi, size=3), order), {}, False, ("random", kind)
     yield "gimbal lock ZYX", (np.array([0.4, np.pi / 2, -0.7]), "ZYX"), {}, False, ("gimbal",)
+    for order in families.ALL_ORDERS:
+        yield f"gimbal lock angles, {order}", (families.euler_lock_angles(order), order), {}, False, ("family", "gimbal")
 
 
 def _snapped(R: np.ndarray) -> np.ndarray:
@@ -155,11 +158,12 @@ def _matrix_to_euler(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iter
         "gimbal",)
     for order in ALL_ORDERS:
         kind = "intrinsic" if order.isupper() else "extrinsic"
-        yield f"{kind} {order}", (geo.random_rotation(rng), order), {}, False, (kind,)
+        yield f"{kind} {order}", (geo.random_rotation(rng), order), {}, False, ("random", kind)
     for order in ("ZYX", "XYZ", "zyx", "ZXZ", "zyz", "YXY"):
         R = _snapped(geo.euler_to_matrix(_gimbal_angles(order, rng), order))
         yield f"gimbal lock {order}", (R, order), {}, False, ("gimbal",)
     yield "identity XYZ", (np.eye(3), "XYZ"), {}, False, ("identity",)
+    yield from families.euler_lock()
 
 
 def _skew(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
@@ -176,14 +180,23 @@ def _axis_angle_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) ->
     yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
     yield "negative angle", (geo.random_unit(rng), -1.1), {}, False, ("negative",)
     yield "zero axis", (np.zeros(3), 0.5), {}, False, ("invalid",)
+    yield from _axis_angle_family()
     for i in range(n):
         axis = geo.random_unit(rng) * rng.uniform(0.2, 5.0)
         yield f"random {i}", (axis, _angle(rng)), {}, False, ("random", "nonunit")
 
 
+def _axis_angle_family() -> Iterator[Row]:
+    for axis in families.PI_AXES[::3]:
+        name = np.round(axis, 3).tolist()
+        for angle, tag in ((0.0, "zero"), (1e-9, "small"), (np.pi, "pi"), (np.pi - 1e-6, "near_pi")):
+            yield f"angle {angle:g} about {name}", (np.array(axis), angle), {}, False, ("family", tag)
+    yield "tiny axis (norm 1e-9)", (1e-9 * np.array([0.6, 0.0, -0.8]), 0.5), {}, False, ("family", "nonunit")
+
+
 def _rotation_inputs(rng: np.random.Generator, n: int) -> Iterator[Row]:
     """Rotation matrices covering the hard spots of matrix -> axis-angle / rotvec / quaternion."""
-    yield "identity", (np.eye(3),), {}, False, ("identity",)
+    yield from families.rotation_edges()
     yield "small angle 1e-8", (geo.axis_angle_to_matrix(geo.random_unit(rng), 1e-8),), {}, False, ("small",)
     for axis in (np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.array([1.0, 1.0, 0.0]), geo.random_unit(rng)):
         yield f"angle pi about {np.round(axis, 3).tolist()}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
@@ -204,6 +217,10 @@ def _rotvec_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Ite
     yield "zero", (np.zeros(3),), {}, False, ("zero",)
     yield "norm pi", (np.pi * geo.random_unit(rng),), {}, False, ("pi",)
     yield "norm 1e-9", (1e-9 * geo.random_unit(rng),), {}, False, ("small",)
+    for axis in families.PI_AXES[::2]:
+        u = np.array(axis) / np.linalg.norm(axis)
+        for norm, tag in ((np.pi, "pi"), (np.pi - 1e-6, "near_pi")):
+            yield f"norm {norm:g} along {np.round(axis, 3).tolist()}", (norm * u,), {}, False, ("family", tag)
     for i in range(n):
         yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
 
@@ -225,6 +242,7 @@ def _sixd_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Itera
     for i in range(3):
         R = geo.random_rotation(rng)
         yield f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), {}, False, ("orthonormal",)
+    yield from families.sixd_edges()
     for i in range(n):
         yield f"random 6-vector {i}", (rng.normal(size=6) * rng.uniform(0.2, 4.0),), {}, False, ("random", "nonunit")
 
@@ -234,6 +252,7 @@ def _decompose_linear(rng: np.random.Generator, n: int, ctx: CaseContext) -> Ite
     yield "diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), {}, True, ("negative_det",)
     yield "a rotation", (geo.random_rotation(rng),), {}, False, ()
     yield "a reflection", (geo.random_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), {}, False, ("negative_det",)
+    yield from families.decompose_edges()
     for i in range(n):
         M = rng.normal(size=(3, 3))
         tags = ("random", "negative_det") if np.linalg.det(M) < 0 else ("random",)
@@ -258,6 +277,9 @@ def _quat_mul(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Ro
     for a, b in (("j", "i"), ("k", "k"), ("j", "k"), ("k", "i")):
         yield f"{a} {b}", (np.array(_BASIS[a]), np.array(_BASIS[b])), {}, False, ("basis",)
     yield "with zero", (np.zeros(4), _nonunit_quat(rng)), {}, False, ("zero",)
+    edges = [q for _, q, _ in families.quaternion_edges()]
+    for i, (first, second) in enumerate(zip(edges[::3], edges[1::3])):
+        yield f"non-unit and tiny-norm quaternions #{i}", (first, second), {}, False, ("family", "nonunit")
     for i in range(n):
         yield f"random non-unit {i}", (_nonunit_quat(rng), _nonunit_quat(rng)), {}, False, ("random", "nonunit")
 
@@ -268,6 +290,9 @@ def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = 
         yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
         if zero_raises:
             yield "zero quaternion", (np.zeros(4),), {}, False, ("invalid",)
+        for label, q, tags in families.quaternion_edges():
+            if not unit or "nonunit" not in tags:
+                yield label, (q,), {}, False, tags
         for i in range(n):
             q = geo.random_unit(rng, 4) if unit else _nonunit_quat(rng)
             yield f"random {i}", (q,), {}, False, ("random",) if unit else ("random", "nonunit")
@@ -281,6 +306,7 @@ def _quat_from_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) ->
     yield "angle 2 pi", (geo.random_unit(rng), 2 * np.pi), {}, False, ("wrap",)
     yield "negative angle", (geo.random_unit(rng), -0.9), {}, False, ("negative",)
     yield "zero axis", (np.zeros(3), 0.5), {}, False, ("invalid",)
+    yield from _axis_angle_family()
     for i in range(n):
         yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.2, 5.0), _angle(rng)), {}, False, ("random", "nonunit")
 
@@ -289,6 +315,8 @@ def _unit_quats(rng: np.random.Generator, n: int) -> Iterator[Row]:
     yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
     yield "180° about x", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
     yield "180° about (0.6, 0.8, 0)", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
+    for label, q, tags in families.quaternion_edges():
+        yield label, (q,), {}, False, tags
     for i in range(n):
         q = geo.random_unit(rng, 4)
         yield f"random {i}", (q if i % 2 else -q,), {}, False, ("random",) if i % 2 else ("random", "negative_w")
@@ -305,6 +333,8 @@ def _quat_rotate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator
     yield "90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), {}, True, ()
     yield "identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), {}, False, ("identity",)
     yield "zero vector", (geo.random_unit(rng, 4), np.zeros(3)), {}, False, ("zero",)
+    for label, quat, tags in families.quaternion_edges(scales=(1.0,)):  # the contract: unit quaternions
+        yield label, (quat, np.array([0.3, -1.2, 2.0])), {}, False, tags
     for i in range(n):
         yield f"random {i}", (geo.random_unit(rng, 4), rng.normal(size=3)), {}, False, ("random",)
 
@@ -322,6 +352,7 @@ def _matrix_to_quat(rng: np.random.Generator, n: int, ctx: CaseContext) -> Itera
     for i in range(3):
         yield f"trace near -1 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
     yield "identity", (np.eye(3),), {}, False, ("identity",)
+    yield from families.rotation_edges()
     for i in range(n):
         yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
 
@@ -338,6 +369,7 @@ def _quat_slerp(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[
     yield "nearly antipodal", (q, -_unit_near(q, 1e-6, rng), 0.6), {}, False, ("flip", "antipodal")
     yield "t = 0", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 0.0), {}, False, ("ends",)
     yield "t = 1", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 1.0), {}, False, ("ends",)
+    yield from families.slerp_edges()
     for i in range(n):
         q0, q1 = geo.random_unit(rng, 4), geo.random_unit(rng, 4)
         tags = ("random", "flip") if q0 @ q1 < 0 else ("random",)
@@ -399,6 +431,8 @@ def _fk_chain(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Ro
     yield "planar L-shape", (offsets, rots), {}, True, ()
     yield "one link", (rng.normal(size=(1, 3)), np.array([geo.random_rotation(rng)])), {}, False, ("single",)
     yield "straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), {}, False, ("identity",)
+    yield ("half turns about tilted axes", (rng.normal(size=(5, 3)), np.array(
+        [geo.axis_angle_to_matrix(np.array(axis), np.pi) for axis in families.PI_AXES[5:10]])), {}, False, ("pi",))
     for _ in range(n):
         links = int(rng.integers(2, 8))
         rotations = np.array([geo.random_rotation(rng) for _ in range(links)])
@@ -410,17 +444,16 @@ def _forward_kinematics(rng: np.random.Generator, n: int, ctx: CaseContext) -> I
     for name in ("double_pendulum", "ur5"):
         tree = ctx.robots.tree(name)
         yield f"{name} (public)", (tree, random_configuration(tree, public)), {}, True, ("shipped",)
-    tree = ctx.robots.tree("ur5")
-    yield "ur5 at q = 0", (tree, np.zeros(tree["nq"])), {}, False, ("shipped", "zero")
+    yield from families.fk_edges(ctx.robots)
     robots = [(name, "shipped") for name in STUDENT_ROBOTS] + [(name, "unseen") for name in ORACLE_ROBOTS] + [
         (name, "synthetic") for name in SYNTHETIC_ROBOTS]
     for name, kind in robots:
         tree = ctx.robots.tree(name)
-        yield f"{name}", (tree, random_configuration(tree, rng)), {}, False, (kind,)
+        yield f"{name}", (tree, random_configuration(tree, rng)), {}, False, ("random", kind)
     for i in range(max(0, n - len(robots))):
         name, kind = robots[int(rng.integers(len(robots)))]
         tree = ctx.robots.tree(name)
-        yield f"{name} #{i}", (tree, random_configuration(tree, rng)), {}, False, (kind,)
+        yield f"{name} #{i}", (tree, random_configuration(tree, rng)), {}, False, ("random", kind)
 
 
 GENERATORS: dict[str, Generator] = {
@@ -448,11 +481,20 @@ GENERATORS: dict[str, Generator] = {
 }
 
 
+#: The generator every student's fixed cases (public cases and edge families) are drawn from.
+FIXED_SEED = 20260101
+
+
 def generate_cases(function: str, hidden: int, rng: np.random.Generator, ctx: CaseContext,
                    *, public_only: bool = False) -> list[Case]:
-    """The cases of one function: its public cases first, then (unless ``public_only``) the hidden ones."""
-    cases = []
-    for label, args, kwargs, public, tags in GENERATORS[function](rng, hidden, ctx):
-        if public or not public_only:
-            cases.append(Case(function, label, tuple(args), dict(kwargs), public, tuple(tags)))
-    return cases
+    """The cases of one function: its public cases first, then (unless ``public_only``) the hidden ones.
+
+    Rows tagged ``random`` come from ``rng`` (the grading seed's); every other row, public or an edge
+    case, comes from a run of the same generator on a generator with a constant seed, so it is the
+    same for every student: the seed decides only the random part.
+    """
+    fixed = [row for row in GENERATORS[function](np.random.default_rng(FIXED_SEED), hidden, ctx)
+             if "random" not in row[4]]
+    drawn = [] if public_only else [row for row in GENERATORS[function](rng, hidden, ctx) if "random" in row[4]]
+    return [Case(function, label, tuple(args), dict(kwargs), public, tuple(tags))
+            for label, args, kwargs, public, tags in fixed + drawn if public or not public_only]

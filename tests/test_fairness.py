@@ -1,0 +1,86 @@
+"""The same code gets the same grade: per function, the same verdict for 20 student ids (each with its
+own random cases), for the master, every shipped buggy example and every test variant; real buggy
+implementations lose points for every id, correct alternatives keep full marks for every id.
+
+Judged in this process (the variants are the kit's own, trusted code): the same codec, cases and
+comparison as in a kernel, which one test checks against a sandboxed run.
+"""
+from __future__ import annotations
+
+import pytest
+from real_bugs import BUGGY, CORRECT, Variant
+from test_diagnose import MISTAKES
+
+from grader.engine.notebook import read_notebook
+from grader.grade import GradingContext, grade_in_process, grade_notebook
+from grader.judge.references import trusted_namespace
+
+IDS = tuple(f"student-{i:02d}" for i in range(20))
+NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
+
+
+@pytest.fixture(scope="module")
+def ctx(layout, sandbox):
+    return GradingContext(layout, sandbox, seed="fairness-secret")
+
+
+def functions_of(layout, student: str, notebook: str, edit=None) -> dict:
+    """The functions of an example student's notebook, with an edit: a final cell, or (old, new) text."""
+    nb = read_notebook(layout.examples / student / f"{notebook}.ipynb")
+    if isinstance(edit, tuple):
+        cell = next(c for c in nb.cells if c.cell_type == "code" and edit[0] in c.source)
+        cell.source = cell.source.replace(*edit)
+    namespace = trusted_namespace(nb, f"{student}/{notebook}", "kinegrade_fairness")
+    if isinstance(edit, str):  # the whole cell, as a kernel runs it (it renames the right function first)
+        exec(edit, namespace)
+    return namespace
+
+
+def full_marks(ctx, functions: dict, notebook: str, only: tuple[str, ...] = ()) -> dict[str, set[bool]]:
+    """Per function: the set of 'full marks?' verdicts over the 20 ids (one element when fair)."""
+    verdicts: dict[str, set[bool]] = {}
+    for student in IDS:
+        for result in grade_in_process(ctx, student, functions, notebook, only):
+            verdicts.setdefault(result.name, set()).add(result.score == result.max_score)
+    return verdicts
+
+
+@pytest.mark.parametrize("student,notebook", [(s, n) for s in ("ada_complete", "carla_buggy") for n in NOTEBOOKS]
+                         + [("eve_loops", "01_rotations")])
+def test_shipped_examples_get_the_same_verdicts_for_every_id(ctx, layout, student, notebook):
+    verdicts = full_marks(ctx, functions_of(layout, student, notebook), notebook)
+    unfair = {name: v for name, v in verdicts.items() if len(v) > 1}
+    assert not unfair, f"{student}/{notebook}: verdicts depend on the student id: {unfair}"
+    if student == "carla_buggy":  # eve's arcsin is within tolerance everywhere: she only loops
+        assert any(v == {False} for v in verdicts.values())
+    else:
+        assert all(v == {True} for v in verdicts.values())
+
+
+@pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
+def test_every_misconception_notebook_loses_points_for_every_id(ctx, layout, mistake, notebook, function, edit):
+    verdicts = full_marks(ctx, functions_of(layout, "ada_complete", notebook, edit), notebook, (function,))
+    assert verdicts[function] == {False}
+
+
+@pytest.mark.parametrize("variant", BUGGY, ids=[v.name for v in BUGGY])
+def test_real_buggy_implementations_lose_points_for_every_id(ctx, layout, variant: Variant):
+    functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)
+    assert full_marks(ctx, functions, variant.notebook, (variant.function,))[variant.function] == {False}
+
+
+@pytest.mark.parametrize("variant", CORRECT, ids=[v.name for v in CORRECT])
+def test_correct_alternatives_keep_full_marks_for_every_id(ctx, layout, variant: Variant):
+    functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)
+    assert full_marks(ctx, functions, variant.notebook, (variant.function,))[variant.function] == {True}
+
+
+@pytest.mark.slow
+def test_judging_in_process_equals_a_sandboxed_kernel_run(ctx, layout):
+    for notebook in ("01_rotations", "02_quaternions"):
+        kernel = grade_notebook(ctx, "student-07", layout.examples / "carla_buggy", notebook)
+        local = grade_in_process(ctx, "student-07", functions_of(layout, "carla_buggy", notebook), notebook)
+        for a, b in zip(kernel.functions, local):
+            assert a.score == b.score, (notebook, a.name)
+            assert [(c.label, c.passed, c.diagnosis) for c in a.cases] == [(c.label, c.passed, c.diagnosis)
+                                                                        for c in b.cases]
