@@ -116,12 +116,48 @@ def quat_to_matrix(q):
     ])
 '''
 
+# The inverse of a hobbyist's quaternion helpers: conjugate over the norm, not the squared norm.
+INVERSE_BY_NORM = '''
+def quat_inv(q):
+    q = np.asarray(q, dtype=float)
+    n = np.linalg.norm(q)
+    if n == 0:
+        raise ValueError("zero quaternion")
+    return quat_conj(q) / n
+'''
+
+# Normalizing into the hemisphere w >= 0 where the contract asks for q / |q|.
+NORMALIZE_FLIPS_SIGN = '''
+def quat_normalize(q):
+    q = np.asarray(q, dtype=float)
+    n = np.linalg.norm(q)
+    if n == 0:
+        raise ValueError("zero quaternion")
+    return -q / n if q[0] < 0 else q / n
+'''
+
+# 2 atan2(|v|, w) without taking -q for w < 0: the angle comes out as 2 pi - theta, in (pi, 2 pi).
+AXIS_ANGLE_WITHOUT_FLIP = '''
+def quat_to_axis_angle(q):
+    q = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    s = np.linalg.norm(q[1:])
+    if s < 1e-15:
+        return np.array([1.0, 0.0, 0.0]), 0.0
+    return q[1:] / s, float(2.0 * np.arctan2(s, q[0]))
+'''
+
 BUGGY = (
     Variant("tf euler_from_matrix", "01_rotations", "matrix_to_euler", TF_EULER),
-    Variant("exact-equality lock test", "01_rotations", "matrix_to_euler", EXACT_LOCK_EULER),
-    Variant("axis signs from R - R^T at pi", "01_rotations", "matrix_to_axis_angle", SIGNS_FROM_ANTISYMMETRIC),
+    Variant("exact-equality lock test", "01_rotations", "matrix_to_euler", EXACT_LOCK_EULER, "gimbal_exact_test"),
+    Variant("axis signs from R - R^T at pi", "01_rotations", "matrix_to_axis_angle", SIGNS_FROM_ANTISYMMETRIC,
+            "pi_axis_sign"),
     Variant("clipped arccos near pi", "01_rotations", "matrix_to_axis_angle", CLIPPED_ARCCOS),
-    Variant("quat_to_matrix without normalizing", "02_quaternions", "quat_to_matrix", QUAT_TO_MATRIX_UNNORMALIZED),
+    Variant("quat_to_matrix without normalizing", "02_quaternions", "quat_to_matrix", QUAT_TO_MATRIX_UNNORMALIZED,
+            "input_not_normalized"),
+    Variant("inverse divided by |q|", "02_quaternions", "quat_inv", INVERSE_BY_NORM, "inverse_norm"),
+    Variant("normalizing flips the sign", "02_quaternions", "quat_normalize", NORMALIZE_FLIPS_SIGN,
+            "normalize_sign_flip"),
+    Variant("angle 2 pi - theta", "02_quaternions", "quat_to_axis_angle", AXIS_ANGLE_WITHOUT_FLIP, "axis_angle_range"),
 )
 
 # The other solution at gimbal lock: the third angle carries the sum (or difference), the first is 0.

@@ -4,6 +4,7 @@ from __future__ import annotations
 import nbformat
 import numpy as np
 import pytest
+from real_bugs import BUGGY
 
 from grader.batch import Submission, grade_batch
 from grader.course.robots import (
@@ -75,8 +76,13 @@ MISTAKES = [
 ]
 
 
+#: Names that may appear beside a mistake's own: code without a gimbal-lock branch misses the noisy locks too.
+ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
+
+
 def test_every_misconception_has_a_notebook():
-    assert {m[0] for m in MISTAKES} == set(MISCONCEPTIONS)
+    """A notebook here, or real code in real_bugs (judged in test_fairness), for every named mistake."""
+    assert {m[0] for m in MISTAKES} | {v.diagnosis for v in BUGGY if v.diagnosis} == set(MISCONCEPTIONS)
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +115,7 @@ def test_the_mistake_is_named_with_its_hint(diagnosed, mistake, notebook, functi
     assert failed, "the mistake should fail some cases"
     assert any(c.diagnosis == mistake for c in failed), {c.diagnosis for c in failed}
     # never a wrong name: the cases it names are named for this mistake
-    assert {c.diagnosis for c in failed} - {"", mistake} == set()
+    assert {c.diagnosis for c in failed} - {"", mistake} - ALSO.get(mistake, set()) == set()
     assert MISCONCEPTIONS[mistake] in (diagnosed / mistake / "feedback.md").read_text()
 
 

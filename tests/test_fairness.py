@@ -13,6 +13,7 @@ from test_diagnose import MISTAKES
 
 from grader.engine.notebook import read_notebook
 from grader.grade import GradingContext, grade_in_process, grade_notebook
+from grader.judge.diagnose import MISCONCEPTIONS
 from grader.judge.references import trusted_namespace
 
 IDS = tuple(f"student-{i:02d}" for i in range(20))
@@ -84,3 +85,14 @@ def test_judging_in_process_equals_a_sandboxed_kernel_run(ctx, layout):
             assert a.score == b.score, (notebook, a.name)
             assert [(c.label, c.passed, c.diagnosis) for c in a.cases] == [(c.label, c.passed, c.diagnosis)
                                                                         for c in b.cases]
+
+
+@pytest.mark.parametrize("variant", [v for v in BUGGY if v.diagnosis], ids=[v.name for v in BUGGY if v.diagnosis])
+def test_mistakes_found_in_real_code_are_named(ctx, layout, variant: Variant):
+    """The detector names the mistake, with its hint, on the cases it fails, and names nothing else."""
+    functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)
+    result = grade_in_process(ctx, "student-03", functions, variant.notebook, (variant.function,))[0]
+    failed = [c for c in result.cases if not c.passed]
+    assert failed and any(c.diagnosis == variant.diagnosis for c in failed)
+    assert {c.diagnosis for c in failed} - {"", variant.diagnosis} == set(), {c.diagnosis for c in failed}
+    assert all(c.hint == MISCONCEPTIONS[c.diagnosis] for c in failed if c.diagnosis)

@@ -108,7 +108,7 @@ def test_buggy_students_feedback_names_each_mistake(graded_examples):
         ("01_rotations", "rot_y"): {"negative_angle"},
         # at lock, YXY collapses to one R_y, whose flipped sign is its transpose: both names are right
         ("01_rotations", "euler_to_matrix"): {"negative_angle", "transposed"},
-        ("01_rotations", "matrix_to_euler"): {"gimbal_lock"},
+        ("01_rotations", "matrix_to_euler"): {"gimbal_lock", "gimbal_exact_test"},
         ("02_quaternions", "quat_mul"): {"order_reversed"},
         ("02_quaternions", "quat_rotate"): {"order_reversed"},
         ("03_forward_kinematics", "fk_chain"): {"fk_order"},

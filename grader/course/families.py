@@ -140,6 +140,12 @@ def _rotation_edges() -> Iterator[Row]:
         for gap, tag in ((0.0, "pi"), (1e-9, "near_pi"), (1e-6, "near_pi")):
             label = f"angle pi about {name}" if gap == 0 else f"angle pi - {gap:g} about {name}"
             yield label, (axis_angle_matrix(axis, np.pi - gap),), {}, False, ("family", tag)
+    # large angles about axes near x, y and z: the trace is not the largest diagonal candidate, and the
+    # antisymmetric part is still large, so every branch of the largest-diagonal method is exercised
+    for axis, near in (((0.9, 0.3, -0.3), "x"), ((0.2, -0.95, 0.25), "y"), ((-0.3, 0.2, 0.93), "z")):
+        for angle in (2.0, 2.8):
+            yield (f"angle {angle:g} about an axis near {near}", (axis_angle_matrix(axis, angle),), {}, False,
+                   ("family", "large_angle"))
     noise = _fixed("trace near -1")
     for axis in PI_AXES[3:9]:
         R = axis_angle_matrix(axis, np.pi) + 1e-13 * noise.normal(size=(3, 3))

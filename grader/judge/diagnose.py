@@ -46,6 +46,19 @@ MISCONCEPTIONS = {
                         "(u, theta) and (-u, 2 pi - theta) are the same rotation.",
     "axis_flipped": "The axis points the wrong way (the rotation is inverted): R - R^T = 2 sin(theta) [u]x fixes "
                     "its sign.",
+    "gimbal_exact_test": "The gimbal-lock branch misses this matrix: built from angles, it is at lock only up to "
+                         "rounding (R[2, 0] = -0.9999999999999997 for 'ZYX' [-2.71, pi/2, 3.0]), so a test for exactly "
+                         "+-1 (or no test) lets atan2 read the first and third angles from rounding noise. Test with "
+                         "a tolerance, e.g. |cos b| < 1e-7.",
+    "pi_axis_sign": "At angle pi, R - R^T = 2 sin(theta) [u]x is zero up to rounding, so the signs taken from it are "
+                    "noise. Take the axis from the column of R + R^T - (tr R - 1) I = 2 (1 - cos theta) u u^T with "
+                    "the largest diagonal entry: it fixes the relative signs (u and -u are both right at pi).",
+    "inverse_norm": "The inverse divides by |q|; it must divide by |q|^2: q^-1 = q* / |q|^2, so that q q^-1 = 1 "
+                    "(the two agree only for unit quaternions).",
+    "normalize_sign_flip": "Normalizing changed the sign: q / |q| keeps the sign of w. -q is the same rotation, but "
+                           "quat_normalize's contract is q / |q|, not the hemisphere w >= 0.",
+    "input_not_normalized": "q is used without normalizing it: the matrix formula is a rotation only for a unit "
+                            "quaternion. Divide q by |q| first, as the docstring says.",
     "gimbal_lock": "Gimbal lock is not handled: when the middle angle makes the first and third axes line up, "
                    "only their sum or difference is defined. Set the third angle to 0 and solve for the first.",
     "fk_order": "The chain is composed in the wrong order: the parent's orientation stands on the left, "
@@ -235,9 +248,19 @@ def _quat_from_axis_angle(case: Case, expected: Any) -> Variants:
 
 def _quat_to_matrix(case: Case, expected: Any) -> Variants:
     q = np.asarray(case.args[0], dtype=float)
+    if abs(q @ q - 1.0) > 1e-9:  # first: with a tiny q, a reordered one may look right by accident
+        yield "input_not_normalized", _unit_quat_formula(q)
     yield "xyzw", geo.quat_to_matrix(np.roll(q, 1))
     yield "xyzw", geo.quat_to_matrix(np.roll(q, -1))
     yield "transposed", np.asarray(expected).T
+
+
+def _unit_quat_formula(q: np.ndarray) -> np.ndarray:
+    """The unit-quaternion matrix formula applied to q as it is (no rotation unless |q| = 1)."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def _matrix_to_quat(case: Case, expected: Any) -> Variants:
@@ -252,8 +275,16 @@ def _quat_conj(case: Case, expected: Any) -> Variants:
 
 def _quat_inv(case: Case, expected: Any) -> Variants:
     q = np.asarray(case.args[0], dtype=float)
+    if abs(q @ q - 1.0) > 1e-9:
+        yield "inverse_norm", _qconj(q) / np.sqrt(q @ q)
     yield "not_normalized", _qconj(q)
     yield "conjugate", q / (q @ q) if q @ q else q
+
+
+def _quat_normalize(case: Case, expected: Any) -> Variants:
+    q = np.asarray(case.args[0], dtype=float)
+    if q[0] < 0:
+        yield "normalize_sign_flip", -q / np.linalg.norm(q)
 
 
 def _quat_slerp(case: Case, expected: Any) -> Variants:
@@ -281,6 +312,7 @@ _VARIANTS: dict[str, Callable[[Case, Any], Variants]] = {
     "rotvec_to_matrix": _transposed, "quat_mul": _quat_mul, "quat_rotate": _quat_rotate,
     "quat_from_axis_angle": _quat_from_axis_angle, "quat_to_matrix": _quat_to_matrix,
     "matrix_to_quat": _matrix_to_quat, "quat_conj": _quat_conj, "quat_inv": _quat_inv,
+    "quat_normalize": _quat_normalize,
     "quat_slerp": _quat_slerp, "fk_chain": _fk_chain, "forward_kinematics": _forward_kinematics,
 }
 
@@ -292,7 +324,10 @@ def _structural(rubric: FunctionRubric, case: Case, expected: Any, received: Any
     """Mistakes seen in the shape of the answer rather than by recomputation."""
     name = rubric.name
     if name == "matrix_to_euler" and "gimbal" in case.tags and np.shape(received) == (3,):
-        return "gimbal_lock"
+        R = np.asarray(case.args[0], dtype=float)
+        near_one = np.abs(np.abs(R) - 1.0) < 1e-12
+        # at lock with rounding noise (no entry exactly +-1): a lock test for exact equality misses it
+        return "gimbal_exact_test" if near_one.any() and not np.all(np.abs(R[near_one]) == 1.0) else "gimbal_lock"
     if name == "matrix_to_euler" and _close(np.shape(received), (3,), 0):
         R, order = case.args
         if _close(geo.euler_to_matrix(received, order.swapcase()), R, 1e-6):
@@ -314,6 +349,12 @@ def _structural(rubric: FunctionRubric, case: Case, expected: Any, received: Any
             return "axis_angle_range"
         if geo.geodesic_angle(expected_R.T, got_R) < 1e-6:
             return "axis_flipped"
+        exp_axis = np.asarray(exp_axis, dtype=float)
+        if (exp_angle > np.pi - 1e-6 and abs(angle - exp_angle) < 1e-6 and _close(np.abs(axis), np.abs(exp_axis), 1e-6)
+                and not _close(axis, exp_axis, 1e-6) and not _close(axis, -exp_axis, 1e-6)):
+            return "pi_axis_sign"
+        if exp_angle < 1e-3:  # tiny angles: degrees, half and double angles all look alike
+            return None
         if abs(angle - np.degrees(exp_angle)) < 1e-6:
             return "degrees"
         if abs(angle - exp_angle / 2) < 1e-6 or abs(angle - 2 * exp_angle) < 1e-6:
