@@ -1,9 +1,9 @@
 """``kinegrade audit``: how strong are the hidden cases? Mutation testing of the masters.
 
-Each graded function of each master notebook is mutated (``judge.mutants``: one small mistake per
-mutant). A mutant is judged exactly as a student would be, with the grader's comparison on the
-public and hidden cases of one student (in this process: masters and their mutants are trusted):
-*killed* when any case fails. A survivor is judged again on a dense independent test (many random
+Each graded function of each master notebook is mutated, with the private helpers (``_name``) it
+calls (``judge.mutants``: one small mistake per mutant). A mutant is judged exactly as a student
+would be, with the grader's comparison on the public and hidden cases of one student (in this
+process: masters and their mutants are trusted): *killed* when any case fails. A survivor is judged again on a dense independent test (many random
 inputs of every kind plus the edge families, expected values from scipy's ``Rotation``, Pinocchio
 and other formulas, ``course.independent``): if it passes that too it is counted *equivalent*
 (it computes the right thing), otherwise it is a *gap* in the hidden cases. The mutation score of a
@@ -25,7 +25,7 @@ from .engine.notebook import code_cells, read_notebook
 from .grade import GradingContext
 from .judge.cases import Case, CaseContext, generate_cases
 from .judge.compare import judge
-from .judge.mutants import Mutant, mutants_of
+from .judge.mutants import Mutant, function_def, mutants_of
 from .judge.references import trusted_namespace
 from .rubric import FunctionRubric
 
@@ -82,6 +82,21 @@ def _sources(nb: nbformat.NotebookNode) -> dict[str, str]:
     return found
 
 
+def _helpers(sources: dict[str, str], name: str) -> list[str]:
+    """The notebook's private functions (``_name``) that ``name`` calls, directly or through each other:
+    a master may split a graded function into steps, and their mistakes are the function's."""
+    found: list[str] = []
+    todo = [name]
+    while todo:
+        current = todo.pop()
+        for node in ast.walk(function_def(sources[current], current)):
+            if isinstance(node, ast.Name) and node.id.startswith("_") and node.id in sources and node.id != name \
+                    and node.id not in found:
+                found.append(node.id)
+                todo.append(node.id)
+    return sorted(found)
+
+
 def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, cases: list[Case],
                    expected: list[Any]) -> tuple[str, str] | None:
     """(label, message) of the first case ``function`` fails, or None."""
@@ -115,7 +130,10 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
         for frub in rubric.functions:
             if wanted and frub.name not in wanted:
                 continue
-            mutants = list(mutants_of(sources[frub.name], frub.name))
+            helpers = _helpers(sources, frub.name)
+            mutants = [m for name in (frub.name, *helpers) for m in mutants_of(sources[name], name)]
+            # the function and its helpers are defined again beside each mutant, so that calls reach it
+            originals = "\n\n".join(ast.unparse(function_def(sources[name], name)) for name in (frub.name, *helpers))
             if sample and len(mutants) > sample:
                 step = -(-len(mutants) // sample)
                 mutants = mutants[::step]
@@ -124,8 +142,9 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
             outcomes = []
             for mutant in mutants:
                 space = dict(namespace)
+                exec(compile(originals, f"<{frub.name}>", "exec"), space)  # the trusted master's own code
                 try:
-                    exec(compile(mutant.source, f"<mutant {frub.name} #{mutant.index}>", "exec"), space)
+                    exec(compile(mutant.source, f"<mutant {mutant.function} #{mutant.index}>", "exec"), space)
                 except SyntaxError as exc:  # a mutant that does not compile cannot be submitted either
                     outcomes.append(MutantOutcome(mutant, "killed", "compile", str(exc)))
                     continue
@@ -160,6 +179,10 @@ def _totals(results: list[FunctionAudit]) -> str:
     return text + (f" (lowest: {worst.function} {100 * worst.score:.1f}%)" if worst else "")
 
 
+def _within(result: FunctionAudit, outcome: MutantOutcome) -> str:
+    return f" (in {outcome.mutant.function})" if outcome.mutant.function != result.function else ""
+
+
 def audit_table(results: list[FunctionAudit]) -> str:
     """The per-function table for the terminal, with the totals and the surviving gaps."""
     rows = _rows(results)
@@ -169,7 +192,7 @@ def audit_table(results: list[FunctionAudit]) -> str:
     lines += ["", _totals(results)]
     for r in results:
         for o in r.gaps:
-            lines.append(f"gap: {r.function} line {o.mutant.line} ({o.mutant.operator}): {o.mutant.change}")
+            lines.append(f"gap: {r.function}{_within(r, o)} line {o.mutant.line} ({o.mutant.operator}): {o.mutant.change}")
     return "\n".join(lines)
 
 
@@ -183,9 +206,9 @@ def audit_markdown(results: list[FunctionAudit]) -> str:
     if not gaps:
         out.append("None: every mutant that the cases let through computes the right answer on the dense test.")
     for r, o in gaps:
-        out.append(f"- `{r.function}` line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`; "
+        out.append(f"- `{r.function}`{_within(r, o)} line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`; "
                    f"fails the dense case {o.case!r}: {o.message}")
     out += ["", "## Equivalent mutants (right on the dense test too; for review)", ""]
-    out += [f"- `{r.function}` line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`"
+    out += [f"- `{r.function}`{_within(r, o)} line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`"
             for r in results for o in r.outcomes if o.status == "equivalent"]
     return "\n".join(out) + "\n"

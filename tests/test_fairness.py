@@ -46,6 +46,7 @@ def full_marks(ctx, functions: dict, notebook: str, only: tuple[str, ...] = ()) 
     return verdicts
 
 
+@pytest.mark.slow  # 140 whole notebooks judged: the heaviest part of the fairness check
 @pytest.mark.parametrize("student,notebook", [(s, n) for s in ("ada_complete", "carla_buggy") for n in NOTEBOOKS]
                          + [("eve_loops", "01_rotations")])
 def test_shipped_examples_get_the_same_verdicts_for_every_id(ctx, layout, student, notebook):
