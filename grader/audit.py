@@ -3,11 +3,11 @@
 Each graded function of each master notebook is mutated, with the private helpers (``_name``) it
 calls (``judge.mutants``: one small mistake per mutant). A mutant is judged exactly as a student
 would be, with the grader's comparison on the public and hidden cases of one student (in this
-process: masters and their mutants are trusted): *killed* when any case fails. A survivor is judged again on a dense independent test (many random
-inputs of every kind plus the edge families, expected values from scipy's ``Rotation``, Pinocchio
-and other formulas, ``course.independent``): if it passes that too it is counted *equivalent*
-(it computes the right thing), otherwise it is a *gap* in the hidden cases. The mutation score of a
-function is killed / (killed + gaps).
+process: masters and their mutants are trusted): *killed* when any case fails. A survivor is judged
+again on a dense independent test (many random inputs of every kind plus the edge families,
+expected values from scipy's ``Rotation``, Pinocchio and other formulas, ``course.independent``):
+if it passes that too it is counted *equivalent* (it computes the right thing), otherwise it is a
+*gap* in the hidden cases. The mutation score of a function is killed / (killed + gaps).
 """
 from __future__ import annotations
 
