@@ -59,6 +59,7 @@ def test_shipped_examples_get_the_same_verdicts_for_every_id(ctx, layout, studen
         assert all(v == {True} for v in verdicts.values())
 
 
+@pytest.mark.slow  # 19 notebooks x 20 ids
 @pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
 def test_every_misconception_notebook_loses_points_for_every_id(ctx, layout, mistake, notebook, function, edit):
     verdicts = full_marks(ctx, functions_of(layout, "ada_complete", notebook, edit), notebook, (function,))
