@@ -9,6 +9,7 @@ import pytest
 from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, without_timing
 
 from grader.cli import main
+from grader.grade import GradingContext
 from grader.layout import NOTEBOOKS
 from grader.reports.feedback import read_result
 from grader.status import Status
@@ -83,16 +84,19 @@ def _expected_passes(robots):
     }
 
 
-def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots):
+def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots, layout, sandbox):
     res = result(graded_examples, "carla_buggy")
     expected = _expected_passes(robots)
+    ctx = GradingContext(layout, sandbox, seed=EXAMPLES_SEED)  # the same cases again, to reason about
     for nb in res.notebooks:
         assert nb.status is Status.GRADED
+        cases = ctx.cases("carla_buggy", ctx.rubrics[nb.name])
         for fn in nb.functions:
             rule = expected.get((nb.name, fn.name), lambda c: True)
-            assert [c.passed for c in fn.cases] == [rule(c) for c in fn.cases], (nb.name, fn.name)
+            assert [c.label for c in cases[fn.name]] == [c.label for c in fn.cases], (nb.name, fn.name)
+            assert [c.passed for c in fn.cases] == [rule(c) for c in cases[fn.name]], (nb.name, fn.name)
             points = rubrics[nb.name].function(fn.name).points
-            assert fn.score == pytest.approx(points * sum(map(rule, fn.cases)) / len(fn.cases), abs=1e-4)
+            assert fn.score == pytest.approx(points * sum(map(rule, cases[fn.name])) / len(fn.cases), abs=1e-4)
             if (nb.name, fn.name) in expected:
                 assert 0 <= fn.score < points
             else:

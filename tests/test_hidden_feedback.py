@@ -85,6 +85,9 @@ def test_cases_not_run_are_only_counted():
     cases = [Case("rot_z", f"hidden family {i}", (float(i),)) for i in range(22)]
     expected = [np.eye(3)] * 22
     received = [Missing("not tested: the notebook ran past its time limit of 300 s")] * 22
+    counted = score_function(ROTATION, cases, expected, received)
+    assert [c.label for c in counted.cases] == [""] * 22 and not any(c.ran for c in counted.cases)
+    assert "hidden family" not in json.dumps(gradescope_json(student(counted)))
     result = student(score_function(ROTATION, cases, expected, received, hidden_feedback="full"))
     md, html = feedback_markdown(result), feedback_html(result)
     for text in (md, html):

@@ -66,13 +66,15 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
         failed = not verdict.passed
+        ran = not isinstance(got, Missing)
         results.append(CaseResult(
-            label=case.label, public=case.public, passed=verdict.passed, message=message,
+            # a hidden case never run is only counted: not even its label is kept
+            label=case.label if ran or shown == "full" else "", public=case.public, passed=verdict.passed, message=message,
             tags=case.tags, inputs=_format_inputs(case) if failed and shown != "label" else "",
             expected=format_value(exp) if failed and shown == "full" else "",
             received=format_value(got) if failed and shown != "label" else "",
             error=verdict.error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
             traceback=got.traceback if isinstance(got, Raised) and shown != "label" else "",
-            ran=not isinstance(got, Missing)))
+            ran=ran))
     score = rubric.points * credit / len(cases) if cases else 0.0
     return FunctionResult(rubric.name, round(score, 4), float(rubric.points), tuple(results), signature)
