@@ -24,7 +24,7 @@ from grader.judge.score import score_function
 from grader.rubric import Limits
 
 TOKEN = "e" * 32
-SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 texts = st.text(alphabet=st.characters(min_codepoint=0, max_codepoint=0x10FFFF, blacklist_categories=()),
                 max_size=30)  # surrogates included: JSON can carry them, UTF-8 cannot
@@ -118,11 +118,14 @@ received_values = st.recursive(leaf_values, lambda inner: st.tuples(inner, inner
                                max_leaves=4)
 
 
-@SETTINGS
+@settings(SETTINGS, max_examples=200)
 @given(data=st.data())
 def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
-    function, case, expected = data.draw(st.sampled_from(judged))
-    received = data.draw(received_values)
+    # half of the draws are invalid inputs (the reference raised); half of the answers are well-formed
+    # outputs of some function (the right shape, but for another case or another function)
+    raised = [row for row in judged if isinstance(row[2], Raised)]
+    function, case, expected = data.draw(st.sampled_from(judged) | st.sampled_from(raised))
+    received = data.draw(received_values | st.sampled_from([row[2] for row in judged]))
     verdict = judge(case, expected, received, function)
     assert isinstance(verdict, Verdict) and isinstance(verdict.message, str)
     hint = diagnose(function, case, expected, received)
