@@ -202,7 +202,7 @@ def test_class_report(graded_examples, copy_of):
     assert "eve_loops" not in text  # her stray loop was interrupted: all her notebooks were graded
     # only an actual wrong answer counts: carla made these mistakes, nobody else
     assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
-    assert "| 02_quaternions | `quat_mul` | 62% | 60% |" in text  # 3 of 5 full marks, carla 2/19 of 10 points
+    assert "| 02_quaternions | `quat_mul` | 69% | 60% |" in text  # 3 of 5 full marks, carla 15/32 of 10 points
     page = (graded_examples / "class_report.html").read_text()
     assert page.count("data:image/png;base64,") == 3
     out = copy_of(graded_examples)
