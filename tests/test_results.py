@@ -7,6 +7,7 @@ import json
 
 from grader.reports.feedback import Writer, read_result
 from grader.reports.results import CaseResult, FunctionResult, NotebookResult, StudentResult
+from grader.status import Status
 
 FAILED = CaseResult(label="gimbal lock ZYX", public=False, passed=False, message="the rotation is off by 90°",
                     tags=("gimbal", "hidden"), inputs="R = [[0, 0, 1], ...]", expected="[0.3, 1.5708, 0.5]",
@@ -45,6 +46,9 @@ def test_passed_cases_keep_only_label_and_verdict():
     assert "pictures" not in data["notebooks"][0]
 
 
-def test_pictures_travel_between_processes():
-    data = json.loads(json.dumps(RESULT.to_json(pictures=True)))  # as a worker process hands it over
-    assert StudentResult.from_json(data) == RESULT
+def test_pictures_and_grader_errors_travel_between_processes():
+    failed = dataclasses.replace(RESULT, notebooks=(*RESULT.notebooks, NotebookResult(
+        "02_quaternions", Status.ERROR, 0.0, 100.0, "the grader failed", grader_error="Traceback ...")))
+    data = json.loads(json.dumps(failed.to_json(transport=True)))  # as a worker process hands it over
+    assert StudentResult.from_json(data) == failed
+    assert "grader_error" not in failed.to_json()["notebooks"][-1]  # result.json never holds the traceback
