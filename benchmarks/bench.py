@@ -168,10 +168,12 @@ RSS_CODE = """
 import resource, sys
 from dataclasses import replace
 from grader.engine.sandbox import Sandbox
+from grader.course.registry import load_course
 from grader.grade import GradingContext, grade_student
 from grader.layout import Layout
 layout = Layout.discover(sys.argv[1])
-ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), seed="bench", cell_timeout=float(sys.argv[2]))
+ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), load_course(layout), seed="bench",
+                     cell_timeout=float(sys.argv[2]))
 for student in sys.argv[3:]:
     grade_student(ctx, student, layout.examples / student)
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
@@ -190,7 +192,7 @@ def peak_rss() -> dict:
 #: (stage, module, attribute): wall time spent in each while one worker grades a student.
 STAGES = (
     ("load and validate the notebook", "grader.grade", "read_notebook"),
-    ("import scan", "grader.grade", "find_forbidden_imports"),
+    ("import scan", "grader.grade", "check_imports"),
     ("hidden cases", "grader.grade", "GradingContext.cases"),
     ("private copy, kernel folders", "grader.grade", "prepare_kernel"),
     ("run the notebook (all below)", "grader.grade", "run_notebook"),
@@ -237,13 +239,14 @@ def profile(tmp: Path) -> dict:
     import pstats
 
     sys.path.insert(0, str(ROOT))
+    from grader.course.registry import load_course
     from grader.engine.sandbox import Sandbox
     from grader.grade import GradingContext, grade_student
     from grader.layout import Layout
     from grader.reports.feedback import Writer
 
     layout = Layout.discover(ROOT)
-    ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), seed=SEED)
+    ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), load_course(layout), seed=SEED)
     writer = Writer(tmp / "profile")
 
     def grade(student: str) -> None:

@@ -108,9 +108,10 @@ def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, cases: 
     return None
 
 
-def _dense(ctx: GradingContext, name: str) -> tuple[list[Case], list[Any]]:
+def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], list[Any]]:
+    generator = ctx.course.module(notebook).cases[name]
     cases = [c for seed in DENSE_SEEDS
-             for c in generate_cases(name, DENSE_RANDOM, np.random.default_rng(seed), CaseContext(ctx.robots))]
+             for c in generate_cases(generator, DENSE_RANDOM, np.random.default_rng(seed), CaseContext(ctx.robots))]
     return cases, [independent_expected(name, c.args, c.kwargs, ctx.robots) for c in cases]
 
 
@@ -152,7 +153,7 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
                 if killed:
                     outcomes.append(MutantOutcome(mutant, "killed", *killed))
                     continue
-                dense = dense or _dense(ctx, frub.name)
+                dense = dense or _dense(ctx, notebook, frub.name)
                 gap = _first_failure(space[frub.name], frub, *dense)
                 outcomes.append(MutantOutcome(mutant, "gap", *gap) if gap else MutantOutcome(mutant, "equivalent"))
             results.append(FunctionAudit(notebook, frub.name, tuple(outcomes)))

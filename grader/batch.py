@@ -20,9 +20,9 @@ from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from .cache import submission_hash
 from .errors import UsageError
-from .grade import GradingContext, error_notebook, grade_student, submission_hash
-from .layout import NOTEBOOKS
+from .grade import GradingContext, error_notebook, grade_student
 from .reports.feedback import Writer, gradebook_csv, read_result
 from .reports.results import StudentResult
 from .status import Status
@@ -36,9 +36,11 @@ SHARD_VARIABLES = ("KINEGRADE_SHARD_INDEX", "JOB_COMPLETION_INDEX", "SLURM_ARRAY
 
 @dataclass(frozen=True)
 class Submission:
+    """One student's folder; ``only`` names the notebooks to grade when not all of the course's."""
+
     student: str
     folder: Path
-    notebooks: tuple[str, ...] = NOTEBOOKS
+    only: tuple[str, ...] | None = None
 
 
 @dataclass
@@ -55,14 +57,15 @@ class BatchOutcome:
         return [r for r in self.results if r.status is Status.ERROR]
 
 
-def discover(path: Path) -> list[Submission]:
-    """Submissions under ``path``: a folder of student folders, one student folder, or one notebook."""
+def discover(path: Path, notebooks: tuple[str, ...]) -> list[Submission]:
+    """Submissions under ``path``: a folder of student folders, one student folder, or one notebook
+    (one of the course's ``notebooks``)."""
     if not path.exists():
         raise UsageError(f"{path} does not exist. Give a folder of student folders "
                          f"(SUBMISSIONS/<student>/<notebook>.ipynb), one student folder, or one notebook.")
     if path.is_file():
-        if path.suffix != ".ipynb" or path.stem not in NOTEBOOKS:
-            raise UsageError(f"{path.name} is not one of the course notebooks ({', '.join(n + '.ipynb' for n in NOTEBOOKS)})")
+        if path.suffix != ".ipynb" or path.stem not in notebooks:
+            raise UsageError(f"{path.name} is not one of the course notebooks ({', '.join(n + '.ipynb' for n in notebooks)})")
         return [Submission(path.resolve().parent.name, path.resolve().parent, (path.stem,))]
     if any(p.suffix == ".ipynb" for p in path.iterdir()):
         return [Submission(path.resolve().name, path.resolve())]
@@ -134,13 +137,14 @@ def merge(sources: list[Path], out: Path) -> list[StudentResult]:
 def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> str | None:
     """Why a kept result is not the one this run would make (phrased after "made ..."), or None."""
     now = ctx.options()
+    notebooks = _context_for(ctx, sub).notebooks
     if old.status is Status.ERROR:
         return "made when the grader failed"
-    if tuple(n.name for n in old.notebooks) != sub.notebooks:
+    if tuple(n.name for n in old.notebooks) != notebooks:
         return "made for other notebooks"
-    if old.submission_hash != submission_hash(sub.folder, sub.notebooks):
+    if old.submission_hash != submission_hash(sub.folder, notebooks):
         return "made from an earlier submission"
-    if old.seed != ctx.seed_label:
+    if old.seed_fingerprint != ctx.seed_fingerprint:
         return "made with another seed"
     if set(old.options) != set(now):
         return "made without a record of their grading options"
@@ -231,17 +235,17 @@ def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None) -> None:
 
 
 def _context_for(ctx: GradingContext, sub: Submission) -> GradingContext:
-    return replace(ctx, notebooks=sub.notebooks) if sub.notebooks != NOTEBOOKS else ctx
+    return ctx if sub.only is None else replace(ctx, only=sub.only)
 
 
 def _error_result(ctx: GradingContext, sub: Submission, exc: BaseException) -> StudentResult:
     """The outcome of a student on whom the grader failed: every notebook ``error``, the traceback kept."""
     try:
-        digest = submission_hash(sub.folder, sub.notebooks)
+        digest = submission_hash(sub.folder, ctx.notebooks)
     except Exception:  # the result must exist even when the folder cannot be hashed
         digest = ""
-    notebooks = tuple(error_notebook(ctx, name, exc) for name in sub.notebooks)
-    return StudentResult(sub.student, notebooks, ctx.seed_label, ctx.sandbox.kind, digest, ctx.fingerprint)
+    notebooks = tuple(error_notebook(ctx, name, exc) for name in ctx.notebooks)
+    return StudentResult(sub.student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind, digest, ctx.fingerprint)
 
 
 def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:

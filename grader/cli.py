@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING, Any
 from . import __version__
 from .engine.sandbox import SANDBOX_MODES
 from .errors import KinegradeError, UsageError
-from .layout import NOTEBOOKS, Layout
+from .layout import Layout
 from .status import Status
 
 if TYPE_CHECKING:
+    from .course.registry import Course
     from .grade import GradingContext
 
 __all__ = ["main"]
@@ -104,14 +105,20 @@ def _sandbox_mode(args: argparse.Namespace) -> str:
     return mode
 
 
+def _course(args: argparse.Namespace, layout: Layout) -> Course:
+    from .course.registry import load_course
+
+    return load_course(layout, getattr(args, "rubrics", None))
+
+
 def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False,
              **overrides: Any) -> GradingContext:
     """The grading context of a command. ``own_code`` (check): without bubblewrap, plain kernels and one
     quiet line; for students' code (grade), ``auto`` refuses to go on without it."""
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
-    from .rubric import DEFAULT_RUBRICS
 
+    course = overrides.pop("course", None) or _course(args, layout)
     sandbox = Sandbox.detect(_sandbox_mode(args), fallback=own_code)
     if sandbox.kind == "none" and own_code:
         print(f"note: running without a sandbox ({sandbox.reason})", file=sys.stderr)
@@ -119,8 +126,8 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
               "whatever this user can. See the threat model in README.md.", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
-    return GradingContext(layout, sandbox, seed=seed, rubrics_dir=getattr(args, "rubrics", None) or DEFAULT_RUBRICS,
-                          cell_timeout=getattr(args, "timeout", None), **overrides)
+    return GradingContext(layout, sandbox, course, seed=seed, cell_timeout=getattr(args, "timeout", None),
+                          **overrides)
 
 
 def _grade(args: argparse.Namespace, layout: Layout) -> int:
@@ -130,13 +137,14 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
 
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
-    submissions = discover(args.submissions)
+    course = _course(args, layout)
+    submissions = discover(args.submissions, course.names)
     if args.shard:
         from .batch import parse_shard, shard_of
         index, count = parse_shard(args.shard, dict(os.environ))
         submissions = [s for s in submissions if shard_of(s.student, count) == index]
         print(f"shard {index}/{count}: {len(submissions)} students", file=sys.stderr)
-    ctx = _context(args, layout, public_only=args.public_only)
+    ctx = _context(args, layout, course=course, public_only=args.public_only)
     if ctx.seed == DEFAULT_SEED:
         print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
               "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
@@ -182,15 +190,16 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
 
     from .grade import grade_notebook
 
+    course = _course(args, layout)
     for path in args.notebooks:
-        if path.suffix != ".ipynb" or path.stem not in NOTEBOOKS:
+        if path.suffix != ".ipynb" or path.stem not in course.names:
             raise UsageError(f"{path} is not a course notebook; expected one of "
-                             f"{', '.join(n + '.ipynb' for n in NOTEBOOKS)}")
+                             f"{', '.join(n + '.ipynb' for n in course.names)}")
         if not path.is_file():
             raise UsageError(f"{path} does not exist")
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
-    ctx = _context(args, layout, own_code=True, public_only=True)
+    ctx = _context(args, layout, own_code=True, course=course, public_only=True)
     summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
                "|---|---|---:|---:|"]
     earned = possible = 0.0
@@ -220,7 +229,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
 def _release(args: argparse.Namespace, layout: Layout) -> int:
     from .course.release import build_release, stale_files, write_release
 
-    files = build_release(layout)
+    files = build_release(layout, _course(args, layout))
     if args.check:
         stale = stale_files(files)
         for path in stale:
@@ -240,7 +249,7 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
 def _collect(args: argparse.Namespace, layout: Layout) -> int:
     from .integrations.lms import collect
 
-    placed, unplaced = collect(args.archive, args.out)
+    placed, unplaced = collect(args.archive, args.out, _course(args, layout).names)
     students = sorted({p.student for p in placed})
     print(f"placed {len(placed)} notebooks of {len(students)} students in {args.out}/ (names in roster.csv)")
     for item in unplaced:
@@ -248,7 +257,7 @@ def _collect(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
-def _export_grades(args: argparse.Namespace, layout: Layout) -> int:
+def _export(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import read_results
     from .integrations.lms import canvas_csv, jsonl, moodle_csv, read_roster
 
@@ -268,7 +277,7 @@ def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
     from .integrations.gradescope import build_zip
 
     secret = None if args.no_secret else os.environ.get("KINEGRADE_SECRET")
-    members = build_zip(layout, args.out, secret)
+    members = build_zip(layout, _course(args, layout), args.out, secret)
     print(f"wrote {args.out} ({len(members)} files{', with the course secret' if secret else ', no secret'}). "
           f"Upload it as the assignment's autograder; keep it away from students.")
     if not secret:
@@ -284,9 +293,10 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
     errored: list[str] = []
 
     def grade_folder(folder: Path, out: Path) -> None:
-        errored.extend(r.student for r in grade_batch(ctx, discover(folder), out, jobs=1, force=True).errored)
+        errored.extend(r.student for r in grade_batch(ctx, discover(folder, ctx.notebooks), out, jobs=1,
+                                                      force=True).errored)
 
-    results = run(args.autograder, grade_folder)
+    results = run(args.autograder, ctx.notebooks, grade_folder)
     print(f"wrote {results}")
     if errored:
         print("error: the grader failed on this submission; results.json says so (status error)", file=sys.stderr)
@@ -321,8 +331,8 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
 
     if args.sample < 0:
         raise UsageError("--sample must be 0 (all mutants) or a positive number")
-    ctx = GradingContext(layout, Sandbox.detect("none"), seed=args.seed or os.environ.get("KINEGRADE_SECRET")
-                         or DEFAULT_SEED)
+    ctx = GradingContext(layout, Sandbox.detect("none"), _course(args, layout),
+                         seed=args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED)
     known = {f.name for r in ctx.rubrics.values() for f in r.functions}
     unknown = sorted(set(args.function) - known)
     if unknown:
@@ -334,7 +344,7 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
-def _export(args: argparse.Namespace, layout: Layout) -> int:
+def _export_robot(args: argparse.Namespace, layout: Layout) -> int:
     from .course.release import export_robot
     from .course.robots import RobotLibrary
 
@@ -354,8 +364,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     layout = Layout.discover(args.root)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
-                "collect": _collect, "export": _export_grades, "gradescope-zip": _gradescope_zip,
-                "gradescope-run": _gradescope_run, "export-robot": _export, "audit": _audit}
+                "collect": _collect, "export": _export, "gradescope-zip": _gradescope_zip,
+                "gradescope-run": _gradescope_run, "export-robot": _export_robot, "audit": _audit}
     try:
         return commands[args.command](args, layout)
     except UsageError as exc:

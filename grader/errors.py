@@ -1,22 +1,22 @@
 """The grader's exceptions: one tree, each leaf with a message that says what to do.
 
-    KinegradeError
-    ├── UsageError              the command line or a path given to it is wrong (exit status 2)
-    ├── RubricError             an instructor's rubric file is malformed
-    ├── SolutionError           a master notebook in solutions/ cannot serve as the reference
-    ├── RobotModelError         a robot cannot be loaded or converted (wraps Pinocchio)
-    ├── SandboxUnavailableError bubblewrap was asked for (or is needed) and cannot be used here
-    ├── SubmissionError         one student's notebook cannot be graded as submitted
-    │   ├── NotebookMissingError
-    │   ├── NotebookInvalidError    not a readable nbformat-4 notebook
-    │   └── ForbiddenImportError    the notebook imports a module the rubric forbids
-    └── ExecutionError          running a notebook failed (never the student's exceptions)
-        ├── KernelStartError
-        ├── NotebookTimeoutError
-        └── KernelDiedError
+    KinegradeError                  every error the grader raises on purpose
+    ├── UsageError                  the command line or a path on it is wrong (exit 2): fix the command
+    ├── RubricError                 a rubric or course module is malformed: fix the file, table and key named
+    ├── SolutionError               a master in solutions/ cannot be the reference: fix or release the master
+    ├── RobotModelError             a robot cannot be loaded or is not a valid tree: fix the robot or its name
+    ├── SandboxUnavailableError     bubblewrap was asked for (or is needed) and cannot be used: the message says how
+    ├── SubmissionError             a student's notebook cannot be graded as submitted (it scores 0, with why)
+    │   ├── NotebookMissingError        not submitted: submit it            (status ``missing``)
+    │   ├── NotebookInvalidError        not a readable notebook: re-save it (status ``invalid``)
+    │   └── ForbiddenImportError        uses a forbidden module: remove it  (status ``forbidden``)
+    └── ExecutionError              the grader could not run a notebook
+        └── KernelStartError            the kernel did not start: the message has its last output
 
-Lower-level errors (nbformat, jupyter_client, Pinocchio) are translated at the boundary with
-``raise X(...) from exc``; callers see only these.
+A notebook that runs past its time limit or whose kernel dies is not an error of the grader: the
+run ends with an :class:`~grader.engine.execute.Outcome` and the notebook gets status ``timeout``
+or ``crashed``. Lower-level errors (nbformat, jupyter_client, Pinocchio) are translated at the
+boundary with ``raise X(...) from exc``; callers see only these.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from .status import Status
 __all__ = [
     "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError", "SandboxUnavailableError",
     "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
-    "ExecutionError", "KernelStartError", "NotebookTimeoutError", "KernelDiedError",
+    "ExecutionError", "KernelStartError",
 ]
 
 
@@ -34,19 +34,19 @@ class KinegradeError(Exception):
 
 
 class UsageError(KinegradeError):
-    """The command line, or a path named on it, is wrong."""
+    """The command line, or a path named on it, is wrong; the message says what was expected."""
 
 
 class RubricError(KinegradeError):
-    """A rubric file is malformed; the message names the file and the key."""
+    """A rubric file or the course module it names is malformed; the message names the file, table and key."""
 
 
 class SolutionError(KinegradeError):
-    """A master notebook is missing a function or does not run."""
+    """A master notebook is missing a function or does not run; the message names the notebook and cell."""
 
 
 class RobotModelError(KinegradeError):
-    """A robot model cannot be loaded or converted to the kit's tree format."""
+    """A robot model cannot be loaded, or a tree is not in the course's format; the message names the joint."""
 
 
 class SandboxUnavailableError(KinegradeError):
@@ -55,36 +55,35 @@ class SandboxUnavailableError(KinegradeError):
 
 
 class SubmissionError(KinegradeError):
-    """A submitted notebook cannot be graded as it is; its status says why."""
+    """A submitted notebook cannot be graded as it is; ``status`` is the notebook's status, the message
+    tells the student what to do."""
 
     status = Status.INVALID
 
 
 class NotebookMissingError(SubmissionError):
+    """The notebook was not submitted."""
+
     status = Status.MISSING
 
 
 class NotebookInvalidError(SubmissionError):
+    """The file is not a readable nbformat-4 notebook (or is too large, or a link out of the submission)."""
+
     status = Status.INVALID
 
 
 class ForbiddenImportError(SubmissionError):
+    """The notebook uses a module the rubric forbids (found by the static scan; it is not run)."""
+
     status = Status.FORBIDDEN
 
 
 class ExecutionError(KinegradeError):
-    """Running a notebook failed for a reason other than the student's own exceptions."""
+    """The grader could not run a notebook (never the student's own exceptions, time limits or crashes)."""
 
-    status = Status.CRASHED
+    status = Status.ERROR
 
 
 class KernelStartError(ExecutionError):
-    status = Status.CRASHED
-
-
-class NotebookTimeoutError(ExecutionError):
-    status = Status.TIMEOUT
-
-
-class KernelDiedError(ExecutionError):
-    status = Status.CRASHED
+    """The kernel did not start; the message carries the kernel's last output."""

@@ -5,8 +5,8 @@ sandbox choice, the seed); ``grade_student`` is the whole path of one submission
 """
 from __future__ import annotations
 
+import functools
 import hashlib
-import os
 import shutil
 import tempfile
 import time
@@ -18,79 +18,46 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from .cache import grader_fingerprint, seed_fingerprint, submission_hash
+from .course.registry import Course, CourseModule
 from .course.robots import RobotLibrary
-from .engine.execute import Outcome, prepare_workspace, run_notebook
+from .engine.execute import Outcome, run_notebook
 from .engine.harness import Missing, call_in_process
-from .engine.notebook import Limits as LoaderLimits
-from .engine.notebook import read_notebook
-from .engine.policy import find_forbidden_imports
-from .engine.sandbox import KernelLaunch, Sandbox
+from .engine.kernel import prepare_kernel
+from .engine.notebook import LoaderLimits, read_notebook
+from .engine.policy import check_imports
+from .engine.sandbox import Sandbox
 from .errors import SubmissionError
 from .judge.cases import CASES_VERSION, Case, CaseContext, case_seed, generate_cases
 from .judge.diagnose import diagnose
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
 from .judge.score import Diagnoser, score_function
-from .layout import NOTEBOOKS, Layout
+from .layout import Layout
 from .reports.results import FunctionResult, NotebookResult, StudentResult
-from .rubric import DEFAULT_RUBRICS, FunctionRubric, NotebookRubric, load_rubrics
+from .rubric import FunctionRubric, NotebookRubric
 from .status import Status
 
-__all__ = ["GradingContext", "grade_student", "grade_notebook", "prepare_kernel", "kernel_rlimits", "submission_hash",
-           "grader_fingerprint", "DEFAULT_SEED", "judge_outputs", "error_notebook",
+__all__ = ["GradingContext", "grade_student", "grade_notebook", "DEFAULT_SEED", "judge_outputs", "error_notebook",
            "grade_in_process"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
 
 
-def submission_hash(folder: Path, notebooks: tuple[str, ...] = NOTEBOOKS) -> str:
-    """sha256 over the submitted notebooks' bytes (a missing one counts as missing)."""
-    digest = hashlib.sha256()
-    for name in notebooks:
-        path = folder / f"{name}.ipynb"
-        digest.update(name.encode() + b"\x00")
-        if path.is_symlink():
-            digest.update(b"link:" + str(path.readlink()).encode())
-        elif path.is_file():
-            try:
-                with path.open("rb") as f:
-                    for block in iter(lambda: f.read(1 << 20), b""):
-                        digest.update(block)
-            except OSError:
-                digest.update(b"unreadable")
-        else:
-            digest.update(b"missing")
-    return digest.hexdigest()
-
-
-def grader_fingerprint(layout: Layout, rubrics_dir: Path) -> str:
-    """The kit's version plus a hash of everything that decides a grade: code, rubrics, masters, data."""
-    digest = hashlib.sha256()
-    package = Path(__file__).parent
-    # The whole package, subpackages included, named by relative path so that a moved module counts.
-    named = [(p.relative_to(package).as_posix(), p) for p in sorted(package.rglob("*.py"))]
-    named += [(f"rubrics/{p.name}", p) for p in sorted(rubrics_dir.glob("*.toml"))]
-    named += [(f"solutions/{n}.ipynb", layout.solution(n)) for n in NOTEBOOKS]
-    named += [(f"data/{p.name}", p) for p in sorted(layout.data.glob("*.json"))]
-    for name, path in named:
-        if path.is_file():
-            digest.update(name.encode() + b"\x00" + path.read_bytes())
-    return f"{__version__}+{digest.hexdigest()[:12]}"
-
-
 @dataclass
 class GradingContext:
-    """What one worker loads once and reuses for every student."""
+    """What one worker loads once and reuses for every student: the course (built once with
+    :func:`~grader.course.registry.load_course`), the sandbox, the seed; ``only`` restricts grading
+    to some of the course's notebooks."""
 
     layout: Layout
     sandbox: Sandbox
+    course: Course
     seed: str = DEFAULT_SEED
     public_only: bool = False
-    rubrics_dir: Path = DEFAULT_RUBRICS
     cell_timeout: float | None = None
-    notebooks: tuple[str, ...] = NOTEBOOKS
+    only: tuple[str, ...] | None = None
     loader_limits: LoaderLimits = field(default_factory=LoaderLimits)
     robots: RobotLibrary = field(default_factory=RobotLibrary)
     #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
@@ -100,9 +67,15 @@ class GradingContext:
     _fingerprint: str | None = None
 
     @property
+    def notebooks(self) -> tuple[str, ...]:
+        """The notebooks graded: ``only``, else every notebook of the course."""
+        return self.only if self.only is not None else self.course.names
+
+    @property
     def rubrics(self) -> dict[str, NotebookRubric]:
+        """The course's rubrics by notebook, with ``cell_timeout`` applied when it is given."""
         if self._rubrics is None:
-            rubrics = load_rubrics(self.rubrics_dir)
+            rubrics = {n.name: n.rubric for n in self.course.notebooks}
             if self.cell_timeout is not None:
                 rubrics = {k: replace(r, cell_timeout=self.cell_timeout) for k, r in rubrics.items()}
             self._rubrics = rubrics
@@ -121,16 +94,14 @@ class GradingContext:
     @property
     def fingerprint(self) -> str:
         if self._fingerprint is None:
-            self._fingerprint = grader_fingerprint(self.layout, self.rubrics_dir)
+            self._fingerprint = grader_fingerprint(self.layout, self.course)
         return self._fingerprint
 
     @property
-    def seed_label(self) -> str:
+    def seed_fingerprint(self) -> str:
         """What result files say about the seed: a fingerprint, never the secret itself."""
         attempt = f", attempt {self.attempt}" if self.attempt else ""
-        if self.seed == DEFAULT_SEED:
-            return "default (hidden cases are predictable from the kit's source)" + attempt
-        return "sha256:" + hashlib.sha256(self.seed.encode()).hexdigest()[:12] + attempt
+        return seed_fingerprint(self.seed, DEFAULT_SEED) + attempt
 
     def options(self) -> dict[str, Any]:
         """The grading options of the result key: what, besides submission, seed and kit, decides a result."""
@@ -139,9 +110,11 @@ class GradingContext:
                 "cases_version": CASES_VERSION}
 
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
+        """Every function's cases, drawn in rubric order from one generator seeded for this student."""
         rng = np.random.default_rng(case_seed(self.seed, student, rubric.notebook, self.attempt))
         ctx = CaseContext(self.robots)
-        return {f.name: generate_cases(f.name, f.hidden, rng, ctx, public_only=self.public_only)
+        generators = self.course.module(rubric.notebook).cases
+        return {f.name: generate_cases(generators[f.name], f.hidden, rng, ctx, public_only=self.public_only)
                 for f in rubric.functions}
 
 
@@ -169,56 +142,6 @@ def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, 
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
 
 
-def _kernel_uid(sandbox: Sandbox) -> int | None:
-    """As root under bubblewrap, kernels run as an unprivileged uid of their own (one per worker)."""
-    if sandbox.kind == "bubblewrap" and os.geteuid() == 0:
-        return 60000 + os.getpid() % 5000
-    return None
-
-
-def _tasks_of(uid: int) -> int:
-    """Threads and processes whose real uid is ``uid``: what RLIMIT_NPROC counts."""
-    count = 0
-    for status in Path("/proc").glob("[0-9]*/status"):
-        try:
-            fields = dict(line.split(":", 1) for line in status.read_text().splitlines() if ":" in line)
-        except OSError:
-            continue
-        if int(fields.get("Uid", "-1").split()[0]) == uid:
-            count += int(fields.get("Threads", "1"))
-    return count
-
-
-def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
-    """The kernel's rlimits. RLIMIT_NPROC counts every task of the kernel's real uid, so a kernel that
-    keeps the grader's uid gets the budget on top of what that user already runs."""
-    limits = rubric.limits.rlimits()
-    if uid is None and os.geteuid() != 0:
-        limits["processes"] += _tasks_of(os.getuid())
-    return limits
-
-
-def _chown_tree(root: Path, uid: int) -> None:
-    for folder, _, files in os.walk(root):
-        os.chown(folder, uid, uid)
-        for name in files:
-            os.lchown(Path(folder, name), uid, uid)
-
-
-def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,
-                   root: Path) -> tuple[KernelLaunch, list[str]]:
-    """The folders of one kernel under ``root``: a private copy of ``submission`` with the course ``data``
-    and a connection folder, owned by the kernel's uid; returns the launch and notes on what was left out."""
-    work, conn = root / "work", root / "conn"
-    conn.mkdir(parents=True)
-    notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
-    uid = _kernel_uid(sandbox)
-    if uid is not None:
-        _chown_tree(work, uid)
-        _chown_tree(conn, uid)
-    return KernelLaunch(work, conn, rubric.forbidden_imports, kernel_rlimits(rubric, uid), uid), notes
-
-
 #: A notebook that ran is graded; one whose run was stopped keeps the reason.
 _STATUS_OF = {Outcome.RAN: Status.GRADED, Outcome.TIMEOUT: Status.TIMEOUT, Outcome.CRASHED: Status.CRASHED}
 
@@ -230,11 +153,9 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     path = folder / f"{notebook}.ipynb"
     try:
         nb = read_notebook(path, folder, ctx.loader_limits)
-    except SubmissionError as exc:
+        check_imports(nb, rubric.forbidden_imports)
+    except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
         return _zero(rubric, exc.status, str(exc), oracle)
-    violations = find_forbidden_imports(nb, rubric.forbidden_imports)
-    if violations:
-        return _zero(rubric, Status.FORBIDDEN, " ".join(v.message() for v in violations), oracle)
     cases = ctx.cases(student, rubric)
     tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
     try:
@@ -246,7 +167,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
-    functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, notes=notes)
+    functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
+                                        notes=notes)
     status = _STATUS_OF[execution.outcome]
     cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
@@ -256,18 +178,20 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
 
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],
-                  oracle: Oracle, *, pictures: bool = True,
+                  oracle: Oracle, module: CourseModule, *, pictures: bool = True,
                   notes: list[str] | None = None) -> tuple[list[FunctionResult], list[tuple[str, str]]]:
-    """Every function's result from its outputs (as the harness returns them), and pictures of failures.
-    A misconception check or a picture that fails is left out, with a note appended to ``notes``."""
+    """Every function's result from its outputs (as the harness returns them), and pictures of failures;
+    misconceptions are named by the notebook's course ``module``. A misconception check or a picture
+    that fails is left out, with a note appended to ``notes``."""
     notes = [] if notes is None else notes
     functions, drawn = [], []
+    diagnoser = _guarded(functools.partial(diagnose, module), notes)
     for function in rubric.functions:
         function_cases = cases[function.name]
         expected = oracle.expected(function, function_cases)
         received = outputs[function.name]
         scored = score_function(function, function_cases, expected, received, oracle.signature(function.name),
-                                _guarded(diagnose, notes), rubric.hidden_feedback)
+                                diagnoser, rubric.hidden_feedback)
         functions.append(scored)
         if not pictures:
             continue
@@ -295,7 +219,7 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
         function = functions.get(f.name)
         outputs[f.name] = (call_in_process(function, cases[f.name], f.timeout) if callable(function) else
                            [Missing(f"the notebook does not define a function named {f.name}")] * len(cases[f.name]))
-    return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), pictures=False)[0]
+    return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), ctx.course.module(notebook), pictures=False)[0]
 
 
 def _guarded(diagnoser: Diagnoser, notes: list[str]) -> Diagnoser:
@@ -331,7 +255,7 @@ def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list
             positions = _finite(got[k], want.shape) if want is not None else None
             if want is None or positions is None or positions.ndim != 2 or positions.shape[1] != 3:
                 continue
-            parents = ([j["parent"] for j in case.args[0]["joints"]] if rubric.compare == "fk_tree"
+            parents = (case.args[0].parents if rubric.compare == "fk_tree"
                        else list(range(-1, len(positions) - 1)))
             if len(parents) == len(positions):
                 return pictures.skeleton_png(parents, want, positions, title)
@@ -367,8 +291,9 @@ def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentRes
     """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
     started = time.monotonic()
     notebooks = tuple(_isolated(ctx, student, folder, name) for name in ctx.notebooks)
-    expected = {f"{n}.ipynb" for n in NOTEBOOKS}
+    expected = {f"{n}.ipynb" for n in ctx.course.names}
     extra = tuple(f"{p.name} is not part of the course and was not graded (expected "
                   f"{', '.join(sorted(expected))})" for p in sorted(folder.glob("*.ipynb")) if p.name not in expected)
-    return StudentResult(student, notebooks, ctx.seed_label, ctx.sandbox.kind, submission_hash(folder, ctx.notebooks),
-                         ctx.fingerprint, round(time.monotonic() - started, 3), extra, ctx.options())
+    return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind,
+                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, round(time.monotonic() - started, 3),
+                         extra, ctx.options())

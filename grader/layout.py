@@ -5,10 +5,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Layout", "NOTEBOOKS"]
-
-#: The assignment notebooks, in course order; file names are ``<name>.ipynb``.
-NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
+__all__ = ["Layout"]
 
 
 @dataclass(frozen=True)

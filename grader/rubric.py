@@ -1,14 +1,16 @@
 """Rubrics: per notebook, the graded functions, their points, comparisons, tolerances and limits.
 
 Rubrics are TOML files in ``grader/rubrics/`` (or a folder given with ``--rubrics``), one per
-notebook, edited by instructors. Loading validates every key and says which file and key is wrong.
+notebook, edited by instructors. Loading checks the type and range of every key, refuses unknown
+keys, and says which file, table and key is wrong and what it should be.
 """
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -16,28 +18,31 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 from .errors import RubricError
-from .layout import NOTEBOOKS
 
-if TYPE_CHECKING:
-    from _typeshed import DataclassInstance
-
-__all__ = ["Limits", "FunctionRubric", "NotebookRubric", "load_rubric", "load_rubrics",
-           "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "COMPARISONS", "HIDDEN_FEEDBACK"]
+__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "comparisons",
+           "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "ORACLES", "HIDDEN_FEEDBACK"]
 
 DEFAULT_RUBRICS = Path(__file__).with_name("rubrics")
 #: Modules that would do the assignment's work for the student.
 DEFAULT_FORBIDDEN = ("scipy.spatial.transform", "pinocchio", "transforms3d", "pytransform3d", "quaternion",
                      "pyquaternion", "roma", "kornia", "pytorch3d", "spatialmath")
+#: Where expected outputs come from: the master's function, or Pinocchio's FK (``compare = "fk_tree"``).
+ORACLES = ("reference", "pinocchio")
 #: What feedback shows of a failed hidden case: the label (with pass/fail, error size, diagnosis), also
 #: the input and the student's output, or everything including the expected value.
 HIDDEN_FEEDBACK = ("label", "input", "full")
-COMPARISONS = ("array", "scalar", "bool", "rotation", "euler", "axis_angle", "rotvec", "quat_rotation",
-               "decomposition", "fk_chain", "fk_tree")
+
+
+def comparisons() -> tuple[str, ...]:
+    """The names ``compare`` may take: exactly the comparators of ``judge/compare.py``."""
+    from .judge.compare import COMPARATORS  # the judge imports this module: look it up when needed
+
+    return tuple(COMPARATORS)
 
 
 @dataclass(frozen=True)
-class Limits:
-    """Resource limits of one kernel and everything it starts."""
+class KernelLimits:
+    """Resource limits of one kernel and everything it starts (the rubric's ``[limits]`` table)."""
 
     memory_mb: int = 2048
     cpu_seconds: int = 600
@@ -56,12 +61,22 @@ class Limits:
 
 @dataclass(frozen=True)
 class FunctionRubric:
+    """How one graded function is judged (a ``[functions.<name>]`` table)."""
+
     name: str
     points: float
+    #: The comparator in ``judge/compare.py`` that judges each case.
     compare: str
+    #: The tolerance, in the comparison's own terms: radians (geodesic angle) for ``rotation``,
+    #: ``euler``, ``axis_angle`` and ``rotvec``; metres for FK positions (``fk_chain``, ``fk_tree``);
+    #: absolute per entry, up to sign, for ``quat_rotation``; and for ``array``, ``scalar`` and
+    #: ``decomposition`` relative to the size of the answer: max |error| <= tol * (1 + max |expected|).
     tol: float = 1e-6
+    #: Radians, for the orientations of FK comparisons.
     angle_tol: float = 1e-6
+    #: Number of random hidden cases (fixed edge cases come on top).
     hidden: int = 12
+    #: Seconds for all of the function's cases together.
     timeout: float = 20.0
     oracle: str = "reference"
     #: Share of a failed case's points granted when a misconception is diagnosed (0 by default).
@@ -73,10 +88,12 @@ class NotebookRubric:
     notebook: str
     title: str
     functions: tuple[FunctionRubric, ...]
+    #: Where the notebook's case generators and misconception detectors live (see ``course/registry.py``).
+    course_module: str = ""
     cell_timeout: float = 30.0
     notebook_timeout: float = 300.0
     forbidden_imports: tuple[str, ...] = DEFAULT_FORBIDDEN
-    limits: Limits = field(default_factory=Limits)
+    limits: KernelLimits = field(default_factory=KernelLimits)
     #: What feedback shows of failed hidden cases: "label" (default), "input" or "full".
     hidden_feedback: str = "label"
 
@@ -88,27 +105,76 @@ class NotebookRubric:
         return next(f for f in self.functions if f.name == name)
 
 
-_T = TypeVar("_T", bound="DataclassInstance")
+# --- validation: one check per key, each returning what the value should be, or None when it is fine ---
+
+Check = Callable[[Any], "str | None"]
 
 
-def _checked(cls: type[_T], table: dict[str, Any], where: str, **fixed: Any) -> _T:
-    known = {f.name: f for f in fields(cls)}
-    values = dict(fixed)
+def _number(low: float, *, above: bool = False, high: float | None = None) -> Check:
+    wanted = f"a number {'>' if above else '>='} {low:g}" + (f" and <= {high:g}" if high is not None else "")
+
+    def check(value: Any) -> str | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return wanted
+        ok = (value > low if above else value >= low) and (high is None or value <= high)
+        return None if ok else wanted
+    return check
+
+
+def _whole(low: int) -> Check:
+    def check(value: Any) -> str | None:
+        ok = isinstance(value, int) and not isinstance(value, bool) and value >= low
+        return None if ok else f"a whole number >= {low}"
+    return check
+
+
+def _text(value: Any) -> str | None:
+    return None if isinstance(value, str) and value.strip() else "a non-empty string"
+
+
+def _one_of(names: Callable[[], tuple[str, ...]]) -> Check:
+    def check(value: Any) -> str | None:
+        return None if value in names() else f"one of {', '.join(repr(n) for n in names())}"
+    return check
+
+
+def _modules(value: Any) -> str | None:
+    ok = isinstance(value, list) and all(isinstance(m, str) and m.strip() for m in value)
+    return None if ok else "a list of module names (strings)"
+
+
+_FUNCTION_KEYS: dict[str, Check] = {
+    "points": _number(0), "compare": _one_of(comparisons), "tol": _number(0, above=True),
+    "angle_tol": _number(0, above=True), "hidden": _whole(0), "timeout": _number(0, above=True),
+    "oracle": _one_of(lambda: ORACLES), "diagnosed_share": _number(0, high=1),
+}
+_LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
+    "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes")}
+_NOTEBOOK_KEYS: dict[str, Check] = {
+    "notebook": _text, "title": _text, "course_module": _text, "cell_timeout": _number(0, above=True),
+    "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules,
+    "hidden_feedback": _one_of(lambda: HIDDEN_FEEDBACK),
+}
+
+
+def _checked(table: Any, checks: dict[str, Check], where: str, required: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``table``'s keys, each checked; unknown keys and missing required ones are errors."""
+    if not isinstance(table, dict):
+        raise RubricError(f"{where}: should be a table of keys, got {table!r}")
+    for key in required:
+        if key not in table:
+            raise RubricError(f"{where}: `{key}` is required ({checks[key](None)})")
     for key, value in table.items():
-        if key not in known or key in fixed:
-            raise RubricError(f"{where}: unknown key {key!r}; allowed: {', '.join(sorted(set(known) - set(fixed)))}")
-        kind = str(known[key].type)
-        if kind in ("int", "float"):
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or value < 0:
-                raise RubricError(f"{where}: {key} must be a non-negative number, got {value!r}")
-        elif kind == "str" and not isinstance(value, str):
-            raise RubricError(f"{where}: {key} must be a string, got {value!r}")
-        values[key] = value
-    return cls(**values)
+        if key not in checks:
+            raise RubricError(f"{where}: unknown key {key!r}; allowed: {', '.join(checks)}")
+        wanted = checks[key](value)
+        if wanted:
+            raise RubricError(f"{where} {key}: must be {wanted}, got {value!r}")
+    return dict(table)
 
 
 def load_rubric(path: Path) -> NotebookRubric:
-    """Read and validate one rubric file."""
+    """Read and validate one rubric file; a :class:`RubricError` names the file, table and key."""
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -121,41 +187,13 @@ def load_rubric(path: Path) -> NotebookRubric:
     functions = []
     for name, table in functions_table.items():
         where = f"{path} [functions.{name}]"
-        if not isinstance(table, dict) or "points" not in table or "compare" not in table:
-            raise RubricError(f"{where}: needs at least `points` and `compare`")
-        rubric = _checked(FunctionRubric, table, where, name=name)
-        if rubric.compare not in COMPARISONS:
-            raise RubricError(f"{where}: compare = {rubric.compare!r} is unknown; use one of {', '.join(COMPARISONS)}")
-        if rubric.oracle not in ("reference", "pinocchio"):
-            raise RubricError(f"{where}: oracle must be 'reference' or 'pinocchio'")
+        rubric = FunctionRubric(name=name, **_checked(table, _FUNCTION_KEYS, where, ("points", "compare")))
+        if rubric.oracle == "pinocchio" and rubric.compare != "fk_tree":
+            raise RubricError(f"{where} oracle: 'pinocchio' computes FK of a (tree, q) case; it needs "
+                              f"compare = 'fk_tree', not {rubric.compare!r}")
         functions.append(rubric)
-    limits = _checked(Limits, data.pop("limits", {}), f"{path} [limits]")
-    if "forbidden_imports" in data:
-        forbidden = data.pop("forbidden_imports")
-        if not isinstance(forbidden, list) or not all(isinstance(m, str) for m in forbidden):
-            raise RubricError(f"{path}: forbidden_imports must be a list of module names")
-        data["forbidden_imports"] = tuple(forbidden)
-    if data.get("hidden_feedback", "label") not in HIDDEN_FEEDBACK:
-        raise RubricError(f"{path}: hidden_feedback = {data['hidden_feedback']!r} is unknown; use one of "
-                          f"{', '.join(map(repr, HIDDEN_FEEDBACK))} (what feedback shows of failed hidden cases)")
-    for key in ("notebook", "title"):
-        if not isinstance(data.get(key), str):
-            raise RubricError(f"{path}: `{key}` (a string) is required")
-    try:
-        return NotebookRubric(functions=tuple(functions), limits=limits, **data)
-    except TypeError as exc:
-        raise RubricError(f"{path}: {exc}") from exc
-
-
-def load_rubrics(folder: Path = DEFAULT_RUBRICS) -> dict[str, NotebookRubric]:
-    """The rubric of every course notebook, keyed by notebook name."""
-    rubrics = {}
-    for name in NOTEBOOKS:
-        path = folder / f"{name}.toml"
-        if not path.is_file():
-            raise RubricError(f"no rubric for {name}: expected {path}")
-        rubric = load_rubric(path)
-        if rubric.notebook != name:
-            raise RubricError(f"{path}: notebook = {rubric.notebook!r} but the file is for {name!r}")
-        rubrics[name] = rubric
-    return rubrics
+    limits = KernelLimits(**_checked(data.pop("limits", {}), _LIMIT_KEYS, f"{path} [limits]"))
+    top = _checked(data, _NOTEBOOK_KEYS, f"{path} (top level)", ("notebook", "title", "course_module"))
+    if "forbidden_imports" in top:
+        top["forbidden_imports"] = tuple(top["forbidden_imports"])
+    return NotebookRubric(functions=tuple(functions), limits=limits, **top)

@@ -27,7 +27,7 @@ def _unicode_error(*_: Any) -> Exception:
 #: stage -> (module, attribute path, exception factory). Types differ on purpose: nothing may rely on one.
 STAGES: dict[str, tuple[str, str, Callable[..., Exception]]] = {
     "loader": ("grader.grade", "read_notebook", KeyError),
-    "policy": ("grader.grade", "find_forbidden_imports", AttributeError),
+    "policy": ("grader.grade", "check_imports", AttributeError),
     "kernel start": ("grader.engine.execute", "_SandboxedKernelManager.format_kernel_cmd", ZeroDivisionError),
     "harness decode": ("grader.engine.execute", "decode_outputs", IndexError),
     "compare": ("grader.judge.score", "judge", RecursionError),

@@ -10,11 +10,11 @@ import pytest
 from helpers import EXAMPLES_ARGS
 
 from grader.cli import main
+from grader.course.registry import Course, load_course
 from grader.course.robots import RobotLibrary
 from grader.engine.sandbox import Sandbox
 from grader.judge.references import load_references
 from grader.layout import Layout
-from grader.rubric import load_rubrics
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -25,8 +25,14 @@ def layout() -> Layout:
 
 
 @pytest.fixture(scope="session")
-def rubrics():
-    return load_rubrics()
+def course(layout) -> Course:
+    return load_course(layout)
+
+
+@pytest.fixture(scope="session")
+def rubrics(course):
+    """The course's rubrics by notebook name."""
+    return {n.name: n.rubric for n in course.notebooks}
 
 
 @pytest.fixture(scope="session")

@@ -4,12 +4,20 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from grader.course.registry import load_course
+from grader.layout import Layout
+
 #: How the shared ``graded_examples`` fixture grades examples/submissions; a test that grades the
 #: examples again with these arguments must get the same files. The rubrics' own cell time limit
 #: applies (no --timeout): an honest cell's wall time grows with the machine's load (importing
 #: matplotlib took over 5 s on a busy 2-CPU machine), eve's endless loop passes any limit.
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
+_COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))
+#: The kit's course notebooks (from its rubrics), for parametrizing tests at collection time.
+NOTEBOOKS = _COURSE.names
+#: Every graded function's case generator, from the course modules.
+GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
 
 
 def without_timing(result: str | Path | dict) -> dict:

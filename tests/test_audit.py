@@ -42,22 +42,23 @@ def test_the_mutator_makes_the_mistakes_students_make():
     assert [m.index for m in mutants_of(SOURCE, "f")] == list(range(len(sources)))  # a fixed order
 
 
-def test_the_masters_pass_the_independent_check(layout, sandbox):
+def test_the_masters_pass_the_independent_check(layout, sandbox, course):
     """scipy, Pinocchio and other formulas agree with every master on dense random and edge inputs."""
-    ctx = GradingContext(layout, sandbox, seed="independent")
+    ctx = GradingContext(layout, sandbox, course, seed="independent")
     warnings.simplefilter("ignore")
     for notebook, rubric in ctx.rubrics.items():
         oracle = ctx.oracle(notebook)
         for function in rubric.functions:
-            cases = generate_cases(function.name, 40, np.random.default_rng(5), CaseContext(ctx.robots))
+            generator = ctx.course.module(notebook).cases[function.name]
+            cases = generate_cases(generator, 40, np.random.default_rng(5), CaseContext(ctx.robots))
             for case, got in zip(cases, oracle.expected(function, cases)):
                 want = independent_expected(function.name, case.args, case.kwargs, ctx.robots)
                 assert judge(case, want, got, function).passed, (function.name, case.label)
 
 
 @pytest.fixture(scope="module")
-def shipped(layout, sandbox):
-    return audit(GradingContext(layout, sandbox, seed="audit-test"))
+def shipped(layout, sandbox, course):
+    return audit(GradingContext(layout, sandbox, course, seed="audit-test"))
 
 
 @pytest.mark.slow  # judges every mutant of every function: a minute
@@ -72,9 +73,9 @@ def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, ru
 
 
 @pytest.mark.slow
-def test_weak_cases_are_reported_as_gaps(layout, sandbox):
+def test_weak_cases_are_reported_as_gaps(layout, sandbox, course):
     """With the public cases only, mutants survive that the dense test shows to be wrong."""
-    ctx = GradingContext(layout, sandbox, seed="audit-test", public_only=True)
+    ctx = GradingContext(layout, sandbox, course, seed="audit-test", public_only=True)
     results = audit(ctx, only=["matrix_to_euler", "quat_slerp"])
     assert all(r.score < 0.95 and r.gaps for r in results)
     text = audit_markdown(results)

@@ -5,9 +5,10 @@ import json
 
 import numpy as np
 import pytest
+from helpers import GENERATORS
 
 from grader.engine.harness import encode_value
-from grader.judge.cases import GENERATORS, Case, CaseContext, case_seed, generate_cases
+from grader.judge.cases import Case, CaseContext, case_seed, generate_cases
 
 
 def text(case: Case) -> str:
@@ -19,7 +20,7 @@ def text(case: Case) -> str:
                                       "forward_kinematics"])
 def test_same_seed_same_cases_other_seed_other_cases(robots, function):
     ctx = CaseContext(robots)
-    a, b, c = (generate_cases(function, 12, np.random.default_rng(case_seed("s", student, "n")), ctx)
+    a, b, c = (generate_cases(GENERATORS[function], 12, np.random.default_rng(case_seed("s", student, "n")), ctx)
                for student in ("ada", "ada", "bob"))
     assert len(a) == len(b) == len(c) > 12
     assert [text(x) for x in a] == [text(x) for x in b]
@@ -39,20 +40,20 @@ def test_case_seed_mixes_all_three_parts():
 def test_every_function_has_public_and_hidden_cases(robots):
     ctx = CaseContext(robots)
     for function in GENERATORS:
-        cases = generate_cases(function, 6, np.random.default_rng(0), ctx)
+        cases = generate_cases(GENERATORS[function], 6, np.random.default_rng(0), ctx)
         assert any(c.public for c in cases) and sum(not c.public for c in cases) >= 6, function
-        assert len(generate_cases(function, 6, np.random.default_rng(0), ctx, public_only=True)) < len(cases)
+        assert len(generate_cases(GENERATORS[function], 6, np.random.default_rng(0), ctx, public_only=True)) < len(cases)
 
 
 def test_edge_cases_are_there(robots):
     ctx = CaseContext(robots)
-    tags = {f: {t for c in generate_cases(f, 4, np.random.default_rng(0), ctx) for t in c.tags} for f in GENERATORS}
+    tags = {f: {t for c in generate_cases(GENERATORS[f], 4, np.random.default_rng(0), ctx) for t in c.tags} for f in GENERATORS}
     assert {"gimbal"} <= tags["matrix_to_euler"]
     assert {"zero", "pi"} <= tags["rot_x"] and {"pi", "near_pi", "small"} <= tags["matrix_to_axis_angle"]
     assert {"near_pi", "pi"} <= tags["matrix_to_quat"] and {"antipodal", "equal", "flip"} <= tags["quat_slerp"]
     assert {"nonunit"} <= tags["quat_mul"] and {"invalid"} <= tags["quat_inv"] and {"batch"} <= tags["transform_points"]
     assert {"unseen", "synthetic", "shipped"} <= tags["forward_kinematics"]
-    labels = {c.label for c in generate_cases("euler_to_matrix", 1, np.random.default_rng(0), ctx)}
+    labels = {c.label for c in generate_cases(GENERATORS["euler_to_matrix"], 1, np.random.default_rng(0), ctx)}
     assert {"intrinsic XYZ", "extrinsic zxz"} <= labels
 
 
@@ -61,8 +62,8 @@ def test_the_seed_decides_only_the_random_part(robots):
     ones differ, and there are as many as the rubric asks."""
     ctx = CaseContext(robots)
     for function in GENERATORS:
-        a = generate_cases(function, 8, np.random.default_rng(case_seed("s", "ada", "n")), ctx)
-        b = generate_cases(function, 8, np.random.default_rng(case_seed("s", "bob", "n")), ctx)
+        a = generate_cases(GENERATORS[function], 8, np.random.default_rng(case_seed("s", "ada", "n")), ctx)
+        b = generate_cases(GENERATORS[function], 8, np.random.default_rng(case_seed("s", "bob", "n")), ctx)
         assert [c.label for c in a if "random" not in c.tags] == [c.label for c in b if "random" not in c.tags]
         assert len(a) == len(b), function
         for case, other in zip(a, b):
@@ -72,7 +73,8 @@ def test_the_seed_decides_only_the_random_part(robots):
 
 def test_every_family_case_is_fixed_and_hidden(robots):
     ctx = CaseContext(robots)
-    families = [c for f in GENERATORS for c in generate_cases(f, 2, np.random.default_rng(0), ctx) if "family" in c.tags]
+    families = [c for f in GENERATORS for c in generate_cases(GENERATORS[f], 2, np.random.default_rng(0), ctx)
+                if "family" in c.tags]
     assert len(families) > 500 and not any(c.public or "random" in c.tags for c in families)
     labels = {c.label for c in families}
     for expected in ("near gimbal lock (1e-13), ZYX (intrinsic)", "near gimbal lock (0.001), zxz (extrinsic)",

@@ -16,6 +16,7 @@ from helpers import without_timing
 
 from grader.batch import discover, grade_batch
 from grader.cli import main
+from grader.course.registry import load_course
 from grader.grade import GradingContext
 
 pytestmark = pytest.mark.slow
@@ -65,8 +66,8 @@ def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, undist
         err = capsys.readouterr().err
         assert code in (0, 1) and (code == 1) == (f"error: the grader failed on {VICTIM}" in err), err[-2000:]
     else:  # worker processes: the fault is installed in each of them through the batch's test seam
-        ctx = GradingContext(layout, sandbox, seed="chaos", cell_timeout=10.0)
-        outcome = grade_batch(ctx, discover(submissions), out, jobs=2,
+        ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
+        outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                               worker_setup=functools.partial(chaos.install, stage, VICTIM))
         errored = [r.student for r in outcome.errored]
 
@@ -116,8 +117,8 @@ def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeyp
 def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissions, undisturbed, tmp_path,
                                                                         layout, sandbox):
     out = tmp_path / "out"
-    ctx = GradingContext(layout, sandbox, seed="chaos", cell_timeout=10.0)
-    outcome = grade_batch(ctx, discover(submissions), out, jobs=2,
+    ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
+    outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=functools.partial(chaos.kill_worker, VICTIM))
     assert [r.student for r in outcome.errored] == [VICTIM]
     assert "died twice" in (out / VICTIM / "grader-error.txt").read_text()

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from grader.course.tree import Joint, KinematicTree
 from grader.engine.harness import Missing, Opaque, Raised
 from grader.judge.cases import Case
 from grader.judge.compare import judge
@@ -16,7 +17,7 @@ def rubric(compare: str, **kw) -> FunctionRubric:
 
 
 def case(*args) -> Case:
-    return Case("f", "c", args)
+    return Case("c", args)
 
 
 R = Rotation.from_rotvec([0.3, -0.2, 0.9]).as_matrix()
@@ -76,7 +77,7 @@ def test_axis_angle_checks_ranges_and_rotation():
 
 def test_expected_value_error():
     expected = Raised("ValueError", "zero axis", value_error=True)
-    public = Case("f", "c", (), public=True)
+    public = Case("c", (), public=True)
     assert judge(public, expected, Raised("ValueError", "x", value_error=True), rubric("rotation")).passed
     verdict = judge(public, expected, np.eye(3), rubric("rotation"))
     assert not verdict.passed and "should raise ValueError" in verdict.message
@@ -88,7 +89,7 @@ def test_hidden_messages_never_state_the_expected_value():
     assert not raises.passed and "raise" not in raises.message.split("(")[0] and "ValueError" not in raises.message
     wrong_bool = judge(hidden, True, False, rubric("bool"))
     assert not wrong_bool.passed and "True" not in wrong_bool.message and "False" not in wrong_bool.message
-    assert judge(Case("f", "c", (), public=True), True, False, rubric("bool")).message == "expected True"
+    assert judge(Case("c", (), public=True), True, False, rubric("bool")).message == "expected True"
 
 
 def test_decomposition_accepts_any_valid_factorisation():
@@ -106,7 +107,9 @@ def test_decomposition_accepts_any_valid_factorisation():
 
 
 def test_fk_names_the_joint_and_uses_separate_tolerances():
-    tree = {"name": "t", "joints": [{"name": "hip"}, {"name": "knee"}]}
+    joints = tuple(Joint(name, k - 1, "spherical", tuple(map(tuple, np.eye(3))), (0.0, 0.0, 0.0), 4 * k, 4)
+                   for k, name in enumerate(("hip", "knee")))
+    tree = KinematicTree("t", 8, joints)
     rotations, translations = np.array([np.eye(3), R]), np.zeros((2, 3))
     moved = translations.copy()
     moved[1, 0] = 0.01

@@ -7,17 +7,18 @@ import pytest
 from real_bugs import BUGGY
 
 from grader.batch import Submission, grade_batch
+from grader.course.forward_kinematics import fk_chain_variant, fk_tree_variant
+from grader.course.misconceptions import HINTS
 from grader.course.robots import (
     ORACLE_ROBOTS,
     STUDENT_ROBOTS,
     SYNTHETIC_ROBOTS,
     pin_fk,
-    random_configuration,
 )
+from grader.course.tree import random_configuration
 from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext
 from grader.judge.cases import Case
-from grader.judge.diagnose import MISCONCEPTIONS, fk_chain_variant, fk_tree_variant
 from grader.judge.score import score_function
 from grader.reports.feedback import read_result
 from grader.rubric import FunctionRubric
@@ -80,13 +81,17 @@ MISTAKES = [
 ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 
 
-def test_every_misconception_has_a_notebook():
-    """A notebook here, or real code in real_bugs (judged in test_fairness), for every named mistake."""
-    assert {m[0] for m in MISTAKES} | {v.diagnosis for v in BUGGY if v.diagnosis} == set(MISCONCEPTIONS)
+def test_every_misconception_has_a_notebook(course):
+    """A notebook here, or real code in real_bugs (judged in test_fairness), for every named mistake; each
+    course module has the hints of the mistakes it names."""
+    named = {name for n in course.notebooks for name in n.module.hints}
+    assert {m[0] for m in MISTAKES} | {v.diagnosis for v in BUGGY if v.diagnosis} == named == set(HINTS)
+    for mistake, notebook, _, _ in MISTAKES:
+        assert course.module(notebook).hints[mistake] == HINTS[mistake]
 
 
 @pytest.fixture(scope="module")
-def diagnosed(tmp_path_factory, layout, sandbox):
+def diagnosed(tmp_path_factory, layout, sandbox, course):
     root = tmp_path_factory.mktemp("mistakes")
     submissions = []
     for mistake, notebook, _function, edit in MISTAKES:
@@ -100,8 +105,8 @@ def diagnosed(tmp_path_factory, layout, sandbox):
         else:
             nb.cells.append(nbformat.v4.new_code_cell(edit))
         (folder / f"{notebook}.ipynb").write_text(normalized_text(nb))
-        submissions.append(Submission(mistake, folder, (notebook,)))
-    ctx = GradingContext(layout, sandbox, seed="diagnose-tests")
+        submissions.append(Submission(mistake, folder, only=(notebook,)))
+    ctx = GradingContext(layout, sandbox, course, seed="diagnose-tests")
     grade_batch(ctx, submissions, root / "grades", jobs=2)
     return root / "grades"
 
@@ -116,7 +121,7 @@ def test_the_mistake_is_named_with_its_hint(diagnosed, mistake, notebook, functi
     assert any(c.diagnosis == mistake for c in failed), {c.diagnosis for c in failed}
     # never a wrong name: the cases it names are named for this mistake
     assert {c.diagnosis for c in failed} - {"", mistake} - ALSO.get(mistake, set()) == set()
-    assert MISCONCEPTIONS[mistake] in (diagnosed / mistake / "feedback.md").read_text()
+    assert HINTS[mistake] in (diagnosed / mistake / "feedback.md").read_text()
 
 
 @pytest.mark.parametrize("robot", STUDENT_ROBOTS + ORACLE_ROBOTS[:4] + SYNTHETIC_ROBOTS)
@@ -134,7 +139,7 @@ def test_fk_chain_variant_without_a_bug_is_the_reference(refs, rng):
 
 
 def test_a_diagnosis_gives_points_only_when_the_rubric_says_so():
-    cases = [Case("f", "c", ())] * 4
+    cases = [Case("c", ())] * 4
     expected, received = [np.eye(3)] * 4, [np.eye(3)] * 2 + [np.diag([1.0, -1.0, -1.0])] * 2
     always = lambda *args: ("transposed", "hint")  # noqa: E731
     plain = score_function(FunctionRubric("f", 8, "rotation"), cases, expected, received, diagnose=always)

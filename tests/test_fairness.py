@@ -11,9 +11,9 @@ import pytest
 from real_bugs import BUGGY, CORRECT, Variant
 from test_diagnose import MISTAKES
 
+from grader.course.misconceptions import HINTS
 from grader.engine.notebook import read_notebook
 from grader.grade import GradingContext, grade_in_process, grade_notebook
-from grader.judge.diagnose import MISCONCEPTIONS
 from grader.judge.references import trusted_namespace
 
 IDS = tuple(f"student-{i:02d}" for i in range(20))
@@ -21,8 +21,8 @@ NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
 
 
 @pytest.fixture(scope="module")
-def ctx(layout, sandbox):
-    return GradingContext(layout, sandbox, seed="fairness-secret")
+def ctx(layout, sandbox, course):
+    return GradingContext(layout, sandbox, course, seed="fairness-secret")
 
 
 def functions_of(layout, student: str, notebook: str, edit=None) -> dict:
@@ -97,4 +97,4 @@ def test_mistakes_found_in_real_code_are_named(ctx, layout, variant: Variant):
     failed = [c for c in result.cases if not c.passed]
     assert failed and any(c.diagnosis == variant.diagnosis for c in failed)
     assert {c.diagnosis for c in failed} - {"", variant.diagnosis} == set(), {c.diagnosis for c in failed}
-    assert all(c.hint == MISCONCEPTIONS[c.diagnosis] for c in failed if c.diagnosis)
+    assert all(c.hint == HINTS[c.diagnosis] for c in failed if c.diagnosis)

@@ -104,17 +104,17 @@ def test_fk_family_puts_every_joint_at_its_limits(robots):
     names = {label.split()[0] for label, *_ in rows}
     assert len(rows) == 3 * len(names) and {"synthetic_mixed", "talos", "double_pendulum_continuous"} <= names
     for label, (tree, q), *_ in rows:
-        model = robots.model(tree["name"])
-        for i, joint in enumerate(tree["joints"], start=1):
-            value = q[joint["idx_q"]:joint["idx_q"] + joint["nq"]]
-            if joint["type"] in ("spherical", "free_flyer"):
+        model = robots.model(tree.name)
+        for i, joint in enumerate(tree.joints, start=1):
+            value = q[joint.idx_q:joint.idx_q + joint.nq]
+            if joint.type in ("spherical", "free_flyer"):
                 assert np.linalg.norm(value[-4:]) == pytest.approx(1.0)
             if model.joints[i].nq == 1:  # one coordinate in Pinocchio too: a bounded hinge or slider
                 j = model.joints[i].idx_q
                 low, high = model.lowerPositionLimit[j], model.upperPositionLimit[j]
                 want = {"lower": low, "upper": high}.get(label.split()[-3], 0.0)
                 if low < high and abs(want) < 1e3:
-                    assert value[0] == want, (label, joint["name"])
+                    assert value[0] == want, (label, joint.name)
         rotations, translations = pin_fk(model, q)
         assert np.all(np.isfinite(translations)) and np.allclose(np.linalg.det(rotations), 1.0)
     ur5 = next(q for label, (tree, q), *_ in rows if label == "ur5 at its upper joint limits")

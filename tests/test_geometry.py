@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from grader.course import geometry as geo
-from grader.judge.cases import ALL_ORDERS
+from grader.course.rotations import ALL_ORDERS
 
 
 @pytest.mark.parametrize("order", ALL_ORDERS)

@@ -6,11 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, without_timing
 
 from grader.cli import main
 from grader.grade import GradingContext
-from grader.layout import NOTEBOOKS
 from grader.reports.feedback import read_result
 from grader.status import Status
 
@@ -43,7 +42,7 @@ def _expected_passes(robots):
     """Which cases each of carla's bugs must pass, reasoned from the bug, not from the grader."""
     def identity_placements(label):
         tree = robots.tree(label.split()[0])
-        return all(np.allclose(j["placement"]["rotation"], np.eye(3)) for j in tree["joints"])
+        return all(np.allclose(j.placement[0], np.eye(3)) for j in tree.joints)
     def order_of(case):
         return case.args[1]
 
@@ -84,10 +83,11 @@ def _expected_passes(robots):
     }
 
 
-def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots, layout, sandbox):
+def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots, layout, sandbox,
+                                                                course):
     res = result(graded_examples, "carla_buggy")
     expected = _expected_passes(robots)
-    ctx = GradingContext(layout, sandbox, seed=EXAMPLES_SEED)  # the same cases again, to reason about
+    ctx = GradingContext(layout, sandbox, course, seed=EXAMPLES_SEED)  # the same cases again, to reason about
     for nb in res.notebooks:
         assert nb.status is Status.GRADED
         cases = ctx.cases("carla_buggy", ctx.rubrics[nb.name])

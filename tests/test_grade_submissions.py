@@ -16,8 +16,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def ctx(layout, sandbox):
-    return GradingContext(layout, sandbox, seed="submission-tests")
+def ctx(layout, sandbox, course):
+    return GradingContext(layout, sandbox, course, seed="submission-tests")
 
 
 def edited(folder, name, edit):
@@ -95,15 +95,15 @@ def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
     (folder / "02_quaternions_final_v2.ipynb").write_text((folder / "02_quaternions.ipynb").read_text())
     (folder / "02_quaternions.ipynb").unlink()
     from dataclasses import replace
-    result = grade_student(replace(ctx, notebooks=("02_quaternions",)), "extra", folder)
+    result = grade_student(replace(ctx, only=("02_quaternions",)), "extra", folder)
     assert result.notebooks[0].status is Status.MISSING
     assert any("02_quaternions_final_v2.ipynb is not part of the course" in n for n in result.extra_notes)
 
 
-def test_results_are_reproducible_without_the_sandbox_too(layout, make_student):
+def test_results_are_reproducible_without_the_sandbox_too(layout, course, make_student):
     """ipykernel names cell files after the kernel's pid; tracebacks must not carry it into results."""
     from grader.engine.sandbox import Sandbox
-    ctx = GradingContext(layout, Sandbox("none"), seed="repro")
+    ctx = GradingContext(layout, Sandbox("none"), course, seed="repro")
     folder = make_student("carla", "carla_buggy", ["02_quaternions"])
     first, second = (grade_notebook(ctx, "carla", folder, "02_quaternions") for _ in range(2))
     assert any(c.traceback for f in first.functions for c in f.cases) or first.cell_errors

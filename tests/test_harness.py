@@ -59,7 +59,7 @@ def test_malformed_payloads_never_raise():
 
 
 def test_harness_cell_holds_only_data_and_a_tokened_name():
-    cases = [Case("rot_x", "c", (np.array([1.0, 2.0]),), {"tol": 0.1})]
+    cases = [Case("c", (np.array([1.0, 2.0]),), {"tol": 0.1})]
     source = harness_source("rot_x", cases, "d" * 32)
     assert "__kinegrade_harness_" + "d" * 32 in source
     assert "__ndarray__" in source and "'rot_x'" in source
@@ -84,7 +84,7 @@ def kernel(monkeypatch):
         user_ns = {} if isinstance(function, str) else {name: function}
         namespace = {"get_ipython": lambda: types.SimpleNamespace(user_ns=user_ns)}
         published.clear()
-        exec(harness_source(name, [Case(name, f"case {i}", *c) for i, c in enumerate(cases)], TOKEN), namespace)
+        exec(harness_source(name, [Case(f"case {i}", *c) for i, c in enumerate(cases)], TOKEN), namespace)
         assert not [k for k in namespace if k.startswith("__kinegrade_harness_")], "the harness must remove itself"
         outputs = [{"output_type": "display_data", "data": data, "metadata": {}} for data in published]
         return decode_outputs(outputs, TOKEN, name, len(cases))

@@ -10,10 +10,10 @@ import nbformat
 import numpy as np
 import pytest
 
-from grader.engine.execute import prepare_workspace, run_notebook
+from grader.engine.execute import run_notebook
 from grader.engine.harness import Missing, Raised, restore_order, send_order
+from grader.engine.kernel import KernelConfig, KernelLaunch, prepare_workspace
 from grader.engine.notebook import read_notebook
-from grader.engine.sandbox import KernelLaunch
 from grader.errors import RubricError
 from grader.grade import GradingContext, grade_in_process
 from grader.integrations.gradescope import attempt_id
@@ -30,10 +30,10 @@ ROTATION = FunctionRubric("rot_z", 10, "rotation")
 def cases_and_outputs():
     """One public and three hidden cases of a rotation function, each answered with a wrong matrix."""
     hidden_input = np.array([0.123456, -0.654321, 0.5])
-    cases = [Case("rot_z", "public one", (0.3,), public=True),
-             Case("rot_z", "angle pi about a tilted axis", (hidden_input,)),
-             Case("rot_z", "near gimbal lock, ZYX", (hidden_input * 2,)),
-             Case("rot_z", "angle 0", (hidden_input * 3,))]
+    cases = [Case("public one", (0.3,), public=True),
+             Case("angle pi about a tilted axis", (hidden_input,)),
+             Case("near gimbal lock, ZYX", (hidden_input * 2,)),
+             Case("angle 0", (hidden_input * 3,))]
     expected = [np.diag([1.0, 1.0, 1.0]), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.eye(3)]
     received = [np.diag([1.0, -1.0, -1.0]), np.eye(3),
                 Raised("ValueError", f"got {hidden_input.tolist()}", "  File <cell>\nValueError: got [...]", True),
@@ -82,7 +82,7 @@ def test_input_and_full_modes_show_more_and_gradescope_keeps_it_until_published(
 
 
 def test_cases_not_run_are_only_counted():
-    cases = [Case("rot_z", f"hidden family {i}", (float(i),)) for i in range(22)]
+    cases = [Case(f"hidden family {i}", (float(i),)) for i in range(22)]
     expected = [np.eye(3)] * 22
     received = [Missing("not tested: the notebook ran past its time limit of 300 s")] * 22
     counted = score_function(ROTATION, cases, expected, received)
@@ -98,7 +98,7 @@ def test_cases_not_run_are_only_counted():
 
 def test_rubric_hidden_feedback_is_validated(tmp_path):
     path = tmp_path / "r.toml"
-    path.write_text('notebook = "01_rotations"\ntitle = "t"\nhidden_feedback = "input"\n'
+    path.write_text('notebook = "01_rotations"\ntitle = "t"\ncourse_module = "m"\nhidden_feedback = "input"\n'
                     '[functions.rot_x]\npoints = 1\ncompare = "rotation"\n')
     assert load_rubric(path).hidden_feedback == "input"
     path.write_text(path.read_text().replace('"input"', '"everything"'))
@@ -121,8 +121,8 @@ def test_hidden_labels_and_tags_never_state_the_answer(ctx_all):
 
 
 @pytest.fixture(scope="module")
-def ctx_all(layout, sandbox):
-    return GradingContext(layout, sandbox, seed="hidden-tests")
+def ctx_all(layout, sandbox, course):
+    return GradingContext(layout, sandbox, course, seed="hidden-tests")
 
 
 def test_send_order_is_fresh_and_restored():
@@ -134,13 +134,13 @@ def test_send_order_is_fresh_and_restored():
         assert restore_order([values[i] for i in order], order) == values
 
 
-def test_attempt_id_redraws_the_random_cases_only(tmp_path, layout, sandbox):
+def test_attempt_id_redraws_the_random_cases_only(tmp_path, layout, sandbox, course):
     assert attempt_id(tmp_path) == ""
     (tmp_path / "submission_metadata.json").write_text(json.dumps({"id": 1234567, "users": [{"sid": "s"}]}))
     assert attempt_id(tmp_path) == "1234567"
-    rubric = GradingContext(layout, sandbox).rubrics["01_rotations"]
-    first = GradingContext(layout, sandbox, seed="k", attempt="1").cases("ada", rubric)["matrix_to_euler"]
-    second = GradingContext(layout, sandbox, seed="k", attempt="2").cases("ada", rubric)["matrix_to_euler"]
+    rubric = GradingContext(layout, sandbox, course).rubrics["01_rotations"]
+    first = GradingContext(layout, sandbox, course, seed="k", attempt="1").cases("ada", rubric)["matrix_to_euler"]
+    second = GradingContext(layout, sandbox, course, seed="k", attempt="2").cases("ada", rubric)["matrix_to_euler"]
     assert [c.label for c in first] == [c.label for c in second]
     differ = [not np.array_equal(a.args[0], b.args[0]) for a, b in zip(first, second)]
     assert differ == ["random" in a.tags for a in first]  # families and public cases stay the same
@@ -154,7 +154,7 @@ def test_the_kernel_gets_the_cases_in_a_fresh_order_every_run(tmp_path, layout, 
     nb.cells = [nbformat.v4.new_code_cell("calls = []\n\ndef quat_norm(q):\n    calls.append(1)\n"
                                           "    return float(len(calls))\n")]
     rubric = replace(rubrics["02_quaternions"], functions=(rubrics["02_quaternions"].function("quat_norm"),))
-    cases = {"quat_norm": [Case("quat_norm", f"c{i}", (np.full(4, float(i)),)) for i in range(30)]}
+    cases = {"quat_norm": [Case(f"c{i}", (np.full(4, float(i)),)) for i in range(30)]}
     runs = []
     for run in range(2):
         root = tmp_path / f"run{run}"
@@ -162,15 +162,16 @@ def test_the_kernel_gets_the_cases_in_a_fresh_order_every_run(tmp_path, layout, 
         work, conn = root / "work", root / "conn"
         conn.mkdir()
         prepare_workspace(root / "sub", layout.data, work)
-        launch = KernelLaunch(work, conn, rubric.forbidden_imports, rubric.limits.rlimits(), None)
+        config = KernelConfig(rubric.limits.rlimits(), None, rubric.forbidden_imports, sandbox.kind == "bubblewrap")
+        launch = KernelLaunch(work, conn, config)
         execution = run_notebook(nb, rubric, cases, sandbox, launch)
         runs.append([float(v) for v in execution.outputs["quat_norm"]])
     assert sorted(runs[0]) == sorted(runs[1]) == [float(i) for i in range(1, 31)]
     assert runs[0] != runs[1]
 
 
-def test_in_process_judging_equals_the_masters_full_marks(layout, sandbox):
-    ctx = GradingContext(layout, sandbox, seed="in-process")
+def test_in_process_judging_equals_the_masters_full_marks(layout, sandbox, course):
+    ctx = GradingContext(layout, sandbox, course, seed="in-process")
     for notebook in ctx.notebooks:
         functions = trusted_namespace(read_notebook(layout.solution(notebook)), notebook, "master")
         results = grade_in_process(ctx, "ada", functions, notebook)

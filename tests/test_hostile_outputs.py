@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from grader.course.registry import load_course
 from grader.engine.execute import _CappedClient
 from grader.engine.harness import Missing, Opaque, Raised, _decode_value, decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
@@ -21,7 +22,7 @@ from grader.grade import GradingContext, picture_of_failure
 from grader.judge.compare import Verdict, judge
 from grader.judge.diagnose import diagnose
 from grader.judge.score import score_function
-from grader.rubric import Limits
+from grader.rubric import KernelLimits
 
 TOKEN = "e" * 32
 SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -59,7 +60,7 @@ messages = st.fixed_dictionaries({
 
 @pytest.fixture(scope="module")
 def client():
-    return _CappedClient(nbformat.v4.new_notebook(), None, Limits(), record_timing=False)  # as run_notebook makes it
+    return _CappedClient(nbformat.v4.new_notebook(), None, KernelLimits(), record_timing=False)  # as run_notebook makes it
 
 
 @SETTINGS
@@ -97,7 +98,7 @@ def test_random_harness_payloads_decode_to_values_or_clean_failures(results, mes
 @pytest.fixture(scope="module")
 def judged(layout, robots):
     """Per graded function: its rubric, a few real cases (valid and invalid inputs) and their expected outputs."""
-    ctx = GradingContext(layout, Sandbox("none"), seed="hostile", robots=robots)
+    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="hostile", robots=robots)
     table = []
     for notebook, rubric in ctx.rubrics.items():
         cases = ctx.cases("hostile", rubric)

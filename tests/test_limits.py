@@ -9,7 +9,7 @@ import nbformat
 import pytest
 
 from grader.engine.execute import Outcome, run_notebook
-from grader.grade import prepare_kernel
+from grader.engine.kernel import prepare_kernel
 from grader.judge.cases import Case
 
 pytestmark = pytest.mark.slow
@@ -50,7 +50,7 @@ def test_memory_file_size_open_files_and_processes(tmp_path, layout, rubrics, sa
     if os.geteuid() == 0 and sandbox.kind != "bubblewrap":
         pytest.skip("as root without bubblewrap the process limit cannot apply (root is exempt)")
     kinds = ["memory", "file", "files", "processes"]
-    cases = [Case("quat_norm", k, (k,)) for k in kinds]
+    cases = [Case(k, (k,)) for k in kinds]
     limited = run(tmp_path / "a", layout, rubrics, sandbox, [PROBE], cases,
                   memory_mb=1024, file_size_mb=1, open_files=100, processes=30)
     assert limited.outcome is Outcome.RAN
@@ -62,7 +62,7 @@ def test_memory_file_size_open_files_and_processes(tmp_path, layout, rubrics, sa
 
 def test_cpu_seconds_end_the_kernel(tmp_path, layout, rubrics, sandbox):
     burn = "import time\nstart = time.process_time()\nwhile True:\n    pass"
-    execution = run(tmp_path, layout, rubrics, sandbox, [burn], [Case("quat_norm", "x", ("memory",))],
+    execution = run(tmp_path, layout, rubrics, sandbox, [burn], [Case("x", ("memory",))],
                     cpu_seconds=2)
     assert execution.outcome is Outcome.CRASHED and "kernel died" in execution.message
 
@@ -71,7 +71,7 @@ def test_output_caps_per_cell_and_in_all(tmp_path, layout, rubrics, sandbox):
     """A notebook that floods its output is still graded: the caps cut the student's cells, never the harness."""
     source = ["print('a' * 5000)", "for i in range(50):\n    print('b' * 1000)", "print('c' * 100)",
               "def quat_norm(q):\n    return 2.0 * len(q)"]
-    execution = run(tmp_path, layout, rubrics, sandbox, source, [Case("quat_norm", "x", ("four",))],
+    execution = run(tmp_path, layout, rubrics, sandbox, source, [Case("x", ("four",))],
                     output_bytes_per_cell=20_000, output_bytes=30_000)
     assert execution.truncated and execution.outcome is Outcome.RAN
     assert [float(x) for x in execution.outputs["quat_norm"]] == [8.0]

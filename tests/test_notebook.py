@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grader.engine.notebook import Limits, parse_notebook, read_notebook
+from grader.engine.notebook import LoaderLimits, parse_notebook, read_notebook
 from grader.errors import NotebookInvalidError, NotebookMissingError, SubmissionError
 
 
@@ -43,10 +43,10 @@ def test_too_big_and_too_many_cells(tmp_path, layout):
     big = tmp_path / "01_rotations.ipynb"
     big.write_bytes(good_bytes(layout) + b" " * 2000)
     with pytest.raises(NotebookInvalidError, match="MiB, over the limit"):
-        read_notebook(big, tmp_path, Limits(max_bytes=1000))
+        read_notebook(big, tmp_path, LoaderLimits(max_bytes=1000))
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x = 1") for _ in range(30)])
     with pytest.raises(NotebookInvalidError, match="30 cells, over the limit of 20"):
-        parse_notebook(nbformat.writes(nb).encode(), "x.ipynb", Limits(max_cells=20))
+        parse_notebook(nbformat.writes(nb).encode(), "x.ipynb", LoaderLimits(max_cells=20))
 
 
 def test_missing_notebook(tmp_path):

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import nbformat
 import pytest
+from helpers import NOTEBOOKS
 from nbclient import NotebookClient
 
 from grader.course.release import release_notebook
 from grader.engine.notebook import normalized_text
-from grader.layout import NOTEBOOKS
 
 pytestmark = pytest.mark.slow
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 import nbformat
 import pytest
 
-from grader.engine.policy import find_forbidden_imports
+from grader.engine.policy import check_imports, find_forbidden_imports
+from grader.errors import ForbiddenImportError
 from grader.rubric import DEFAULT_FORBIDDEN
+from grader.status import Status
 
 
 def nb_of(*sources):
@@ -34,3 +36,12 @@ def test_forbidden_uses_are_found_with_their_cell(source, module):
                                     "quaternion_table = 1", "x = 'import pinocchio'", "def (broken"])
 def test_allowed_code_passes(source):
     assert find_forbidden_imports(nb_of(source), DEFAULT_FORBIDDEN) == []
+
+
+def test_a_forbidden_notebook_raises_with_every_use_named():
+    nb = nb_of("import numpy as np", "import pinocchio as pin", "from scipy.spatial.transform import Rotation")
+    with pytest.raises(ForbiddenImportError) as info:
+        check_imports(nb, DEFAULT_FORBIDDEN)
+    assert info.value.status is Status.FORBIDDEN
+    assert "cell 1, line 1 uses pinocchio" in str(info.value) and "cell 2, line 1 uses scipy.spatial.transform" in str(info.value)
+    check_imports(nb_of("import numpy as np"), DEFAULT_FORBIDDEN)  # allowed code: no error

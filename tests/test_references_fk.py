@@ -10,8 +10,8 @@ from grader.course.robots import (
     STUDENT_ROBOTS,
     SYNTHETIC_ROBOTS,
     pin_fk,
-    random_configuration,
 )
+from grader.course.tree import random_configuration
 
 ALL_ROBOTS = STUDENT_ROBOTS + ORACLE_ROBOTS + SYNTHETIC_ROBOTS
 
@@ -74,16 +74,16 @@ def test_forward_kinematics_matches_pinocchio(refs, robots, robot):
     worst = 0.0
     for _ in range(5):
         q = random_configuration(tree, rng)
-        rotations, translations = refs["forward_kinematics"](tree, q)
+        rotations, translations = refs["forward_kinematics"](tree.to_json(), q)
         pin_rotations, pin_translations = pin_fk(robots.model(robot), q)
         worst = max(worst, np.abs(rotations - pin_rotations).max(), np.abs(translations - pin_translations).max())
     assert worst <= 1e-9
 
 
 def test_the_robot_set_covers_every_joint_kind(robots):
-    kinds = {j["type"] for name in ALL_ROBOTS for j in robots.tree(name)["joints"]}
+    kinds = {j.type for name in ALL_ROBOTS for j in robots.tree(name).joints}
     assert kinds == {"revolute", "prismatic", "spherical", "free_flyer", "planar", "translation"}
     assert len(ALL_ROBOTS) >= 10
-    unaligned = [j for name in ALL_ROBOTS for j in robots.tree(name)["joints"]
-                 if "axis" in j and np.count_nonzero(j["axis"]) > 1]
+    unaligned = [j for name in ALL_ROBOTS for j in robots.tree(name).joints
+                 if j.axis is not None and np.count_nonzero(j.axis) > 1]
     assert unaligned, "some robot should have a joint axis that is not a coordinate axis"

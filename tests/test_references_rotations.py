@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from grader.judge.cases import ALL_ORDERS, EULER_ORDERS
+from grader.course.rotations import ALL_ORDERS, EULER_ORDERS
 
 ANGLE = st.floats(-np.pi, np.pi, allow_nan=False)
 VECTOR = st.lists(st.floats(-10, 10, allow_nan=False), min_size=3, max_size=3).filter(

@@ -7,18 +7,15 @@ import shutil
 
 import nbformat
 import pytest
+from helpers import NOTEBOOKS
 
 from grader.cli import main
-from grader.course.release import (
-    build_release,
-    graded_functions,
-    release_notebook,
-    stale_files,
-    strip_solutions,
-)
+from grader.course.masters import graded_functions, strip_solutions
+from grader.course.registry import load_course
+from grader.course.release import build_release, release_notebook, stale_files
 from grader.engine.notebook import normalized_text
 from grader.errors import SolutionError
-from grader.layout import NOTEBOOKS, Layout
+from grader.layout import Layout
 
 
 def test_strip_keeps_indentation_and_code_around():
@@ -50,7 +47,7 @@ def test_release_check_fails_when_stale(tmp_path, layout):
     nb = nbformat.read(copy / "solutions" / "01_rotations.ipynb", 4)
     nb.cells[0].source += "\n\nA new paragraph."
     (copy / "solutions" / "01_rotations.ipynb").write_text(normalized_text(nb))
-    stale = stale_files(build_release(Layout(copy)))
+    stale = stale_files(build_release(Layout(copy), load_course(Layout(copy))))
     assert copy / "assignments" / "01_rotations.ipynb" in stale
     assert main(["--root", str(copy), "release", "--check"]) == 1
 

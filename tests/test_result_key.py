@@ -10,9 +10,11 @@ from dataclasses import replace
 import pytest
 
 from grader.batch import Submission, stale_reason
+from grader.cache import submission_hash
 from grader.cli import main
+from grader.course.registry import load_course
 from grader.engine.sandbox import Sandbox
-from grader.grade import GradingContext, submission_hash
+from grader.grade import GradingContext
 from grader.reports.results import NotebookResult, StudentResult
 from grader.status import Status
 
@@ -31,7 +33,7 @@ def kept(ctx: GradingContext, folder, **changes) -> StudentResult:
     """A kept result for ``folder`` as an earlier run with ``ctx`` changed by ``changes`` made it."""
     earlier = replace(ctx, _rubrics=None, **changes)
     notebook = NotebookResult(NOTEBOOK, Status.GRADED, 0.0, ctx.rubrics[NOTEBOOK].max_score)
-    return StudentResult("ada", (notebook,), earlier.seed_label, earlier.sandbox.kind,
+    return StudentResult("ada", (notebook,), earlier.seed_fingerprint, earlier.sandbox.kind,
                          submission_hash(folder, ctx.notebooks), ctx.fingerprint, options=earlier.options())
 
 
@@ -42,15 +44,15 @@ def kept(ctx: GradingContext, folder, **changes) -> StudentResult:
     ({"seed": "another"}, "made with another seed"),
 ])
 def test_every_grading_option_is_part_of_the_key(layout, one_student, changes, reason):
-    ctx = GradingContext(layout, Sandbox("none"), seed="key", notebooks=(NOTEBOOK,))
-    sub = Submission("ada", one_student, (NOTEBOOK,))
+    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="key", only=(NOTEBOOK,))
+    sub = Submission("ada", one_student, only=(NOTEBOOK,))
     assert stale_reason(kept(ctx, one_student, **changes), sub, ctx) == reason
     assert stale_reason(kept(ctx, one_student), sub, ctx) is None
 
 
 def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_student, tmp_path):
-    ctx = GradingContext(layout, Sandbox("none"), seed="key", notebooks=(NOTEBOOK,))
-    sub = Submission("ada", one_student, (NOTEBOOK,))
+    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="key", only=(NOTEBOOK,))
+    sub = Submission("ada", one_student, only=(NOTEBOOK,))
     old = kept(ctx, one_student)
     assert stale_reason(old, sub, ctx) is None
     rubrics = dict(old.options["rubrics"], **{NOTEBOOK: "0" * 12})

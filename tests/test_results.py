@@ -15,7 +15,7 @@ FAILED = CaseResult(label="gimbal lock ZYX", public=False, passed=False, message
                     hint="Gimbal lock is not handled", traceback="ZeroDivisionError: float division by zero")
 PASSED = CaseResult(label="angle 0.3000", public=True, passed=True)
 RESULT = StudentResult(
-    student="ada", seed="sha256:0123456789ab", sandbox="bubblewrap", submission_hash="f" * 64,
+    student="ada", seed_fingerprint="sha256:0123456789ab", sandbox="bubblewrap", submission_hash="f" * 64,
     grader_version="0.1.0+abcdef012345", execution_time=12.5, extra_notes=("notes.txt is not part of the course",),
     notebooks=(
         NotebookResult(name="01_rotations", status="graded", score=7.5, max_score=10.0, seconds=3.25,

@@ -8,18 +8,14 @@ import pinocchio as pin
 import pytest
 
 from grader.cli import main
-from grader.course.robots import (
-    STUDENT_ROBOTS,
-    kit_to_pin_configuration,
-    pin_fk,
-    random_configuration,
-)
+from grader.course.robots import STUDENT_ROBOTS, kit_to_pin_configuration, pin_fk
+from grader.course.tree import KinematicTree, random_configuration
 from grader.errors import RobotModelError
 
 
 def test_unbounded_revolute_becomes_one_angle(robots):
     model, tree = robots.model("kinova"), robots.tree("kinova")
-    assert model.nq == 9 and tree["nq"] == 6
+    assert model.nq == 9 and tree.nq == 6
     q = np.full(6, 0.3)
     pin_q = kit_to_pin_configuration(model, q)
     unbounded = [i for i in range(1, model.njoints) if model.joints[i].nq == 2]
@@ -30,9 +26,9 @@ def test_unbounded_revolute_becomes_one_angle(robots):
 
 def test_free_flyer_quaternion_order(robots):
     model, tree = robots.model("solo12"), robots.tree("solo12")
-    root = tree["joints"][0]
-    assert root["type"] == "free_flyer" and root["nq"] == 7
-    q = np.zeros(tree["nq"])
+    root = tree.joints[0]
+    assert root.type == "free_flyer" and root.nq == 7
+    q = np.zeros(tree.nq)
     q[:3] = [1.0, 2.0, 3.0]
     q[3:7] = [np.cos(0.4), 0.0, 0.0, np.sin(0.4)]  # kit: [w, x, y, z] after the position
     pin_q = kit_to_pin_configuration(model, q)
@@ -45,10 +41,10 @@ def test_free_flyer_quaternion_order(robots):
 def test_parents_come_first_and_placements_are_pinocchios(robots):
     for name in STUDENT_ROBOTS:
         model, tree = robots.model(name), robots.tree(name)
-        for k, joint in enumerate(tree["joints"]):
-            assert joint["parent"] < k
-            assert joint["parent"] == model.parents[k + 1] - 1
-            np.testing.assert_allclose(joint["placement"]["rotation"], model.jointPlacements[k + 1].rotation)
+        for k, joint in enumerate(tree.joints):
+            assert joint.parent < k
+            assert joint.parent == model.parents[k + 1] - 1
+            np.testing.assert_allclose(joint.placement[0], model.jointPlacements[k + 1].rotation)
 
 
 def test_unknown_robot_is_a_clear_error(robots):
@@ -97,7 +93,7 @@ def test_export_robot_writes_pinocchios_model(tmp_path, robots, refs, robot):
     tree = json.loads(out.read_text())
     assert tree["name"] == robot
     assert_tree_is_the_model(tree, robots.model(robot))
-    q = random_configuration(tree, np.random.default_rng(1))
+    q = random_configuration(KinematicTree.from_json(tree), np.random.default_rng(1))
     rotations, translations = refs["forward_kinematics"](tree, q)
     pin_rotations, pin_translations = pin_fk(robots.model(robot), q)
     np.testing.assert_allclose(translations, pin_translations, atol=1e-9)

@@ -11,8 +11,8 @@ import nbformat
 import pytest
 
 from grader.engine.execute import Outcome, run_notebook
+from grader.engine.kernel import prepare_kernel
 from grader.engine.sandbox import Sandbox
-from grader.grade import prepare_kernel
 from grader.judge.cases import Case
 
 pytestmark = pytest.mark.slow
@@ -89,7 +89,7 @@ def probe(tmp_path, layout, rubrics, sandbox, probes):
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(PROBE)])
     rubric = rubrics["02_quaternions"]
     launch, _ = prepare_kernel(sandbox, rubric, student, layout.data, tmp_path / "run")
-    cases = [Case("quat_norm", label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
+    cases = [Case(label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
     execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
     assert execution.outcome is Outcome.RAN, execution.message
     return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, launch.workdir

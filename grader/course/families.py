@@ -243,3 +243,12 @@ def fk_edges(robots: RobotLibrary) -> Iterator[Row]:
         for side, text in ((-1, "lower"), (1, "upper")):
             yield f"{name} at its {text} joint limits", (tree, limit_configuration(tree, robots.model(name), side)), {}, \
                 False, ("family", "limits", kind)
+
+
+def axis_angle_family() -> Iterator[Row]:
+    """(axis, angle) inputs at the hard angles 0, 1e-9, pi and just below, about tilted axes, and a tiny axis."""
+    for axis in PI_AXES[::3]:
+        name = np.round(axis, 3).tolist()
+        for angle, tag in ((0.0, "zero"), (1e-9, "small"), (np.pi, "pi"), (np.pi - 1e-6, "near_pi")):
+            yield f"angle {angle:g} about {name}", (np.array(axis), angle), {}, False, ("family", tag)
+    yield "tiny axis (norm 1e-9)", (1e-9 * np.array([0.6, 0.0, -0.8]), 0.5), {}, False, ("family", "nonunit")

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 __all__ = ["quat_to_matrix", "axis_angle_to_matrix", "elementary", "euler_to_matrix", "geodesic_angle",
-           "orthonormality_error", "random_rotation", "random_unit"]
+           "orthonormality_error", "random_angle", "random_rotation", "random_unit"]
 
 
 def quat_to_matrix(q: ArrayLike) -> np.ndarray:
@@ -50,6 +50,11 @@ def orthonormality_error(R: ArrayLike) -> np.ndarray:
     """max |R^T R - I| for (..., 3, 3)."""
     R = np.asarray(R)
     return np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
+
+
+def random_angle(rng: np.random.Generator) -> float:
+    """A uniformly random angle in [-pi, pi) radians."""
+    return float(rng.uniform(-np.pi, np.pi))
 
 
 def random_unit(rng: np.random.Generator, n: int = 3) -> np.ndarray:

@@ -183,7 +183,7 @@ def independent_expected(function: str, args: tuple, kwargs: dict, robots: Robot
     computed without the masters."""
     if function == "forward_kinematics":
         tree, q = args
-        return pin_fk(robots.model(tree["name"]), q)
+        return pin_fk(robots.model(tree.name), q)
     if function not in INDEPENDENT:
         raise UsageError(f"no independent check for {function!r}; known: {', '.join(INDEPENDENT)}")
     with np.errstate(all="ignore"), warnings.catch_warnings():

@@ -6,7 +6,6 @@ on disk differ (``kinegrade release --check``).
 """
 from __future__ import annotations
 
-import ast
 import json
 from pathlib import Path
 from typing import Any
@@ -15,47 +14,19 @@ import nbformat
 import numpy as np
 
 from ..engine.notebook import clear_outputs, normalized_text, read_notebook
-from ..errors import SolutionError
 from ..judge.oracle import PUBLIC_EXPECTED
-from ..layout import NOTEBOOKS, Layout
-from .robots import STUDENT_ROBOTS, RobotLibrary, pin_fk, random_configuration
+from ..layout import Layout
+from .masters import BEGIN, graded_functions, strip_solutions
+from .registry import Course
+from .robots import STUDENT_ROBOTS, RobotLibrary, pin_fk
+from .tree import random_configuration
 
-__all__ = ["strip_solutions", "graded_functions", "release_notebook", "export_robot", "fk_checks",
+__all__ = ["release_notebook", "export_robot", "fk_checks",
            "build_release", "write_release", "stale_files", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
 
-BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
 #: Example students generated from the masters (the others under examples/ are written by hand).
 COMPLETE_STUDENT, UNTOUCHED_STUDENT = "ada_complete", "ben_untouched"
 _FK_CHECK_SEED = 20261214
-
-
-def strip_solutions(source: str) -> str:
-    """Replace each BEGIN/END SOLUTION region by ``raise NotImplementedError()`` at its indentation."""
-    out, inside = [], False
-    for number, line in enumerate(source.splitlines(), 1):
-        stripped = line.strip()
-        if stripped == BEGIN:
-            if inside:
-                raise SolutionError(f"line {number}: {BEGIN} inside another solution region")
-            inside = True
-            out.append(line[: len(line) - len(line.lstrip())] + "raise NotImplementedError()")
-        elif stripped == END:
-            if not inside:
-                raise SolutionError(f"line {number}: {END} without {BEGIN}")
-            inside = False
-        elif not inside:
-            out.append(line)
-    if inside:
-        raise SolutionError(f"{BEGIN} is never closed by {END}")
-    return "\n".join(out)
-
-
-def graded_functions(source: str) -> list[str]:
-    """Public top-level functions defined in a cell that holds a solution region."""
-    if BEGIN not in source:
-        return []
-    tree = ast.parse(source)
-    return [node.name for node in tree.body if isinstance(node, ast.FunctionDef) and not node.name.startswith("_")]
 
 
 def release_notebook(master: nbformat.NotebookNode) -> nbformat.NotebookNode:
@@ -93,7 +64,7 @@ def _json_text(data: Any) -> str:
 
 def export_robot(name: str, library: RobotLibrary) -> str:
     """The JSON text of a robot's kinematic tree (``kinegrade export-robot``)."""
-    return _json_text(_rounded(library.tree(name), 12))
+    return _json_text(_rounded(library.tree(name).to_json(), 12))
 
 
 def fk_checks(library: RobotLibrary, robots: tuple[str, ...] = STUDENT_ROBOTS) -> list[dict[str, Any]]:
@@ -109,11 +80,11 @@ def fk_checks(library: RobotLibrary, robots: tuple[str, ...] = STUDENT_ROBOTS) -
     return _rounded(checks, 10)
 
 
-def build_release(layout: Layout, library: RobotLibrary | None = None) -> dict[Path, str]:
+def build_release(layout: Layout, course: Course, library: RobotLibrary | None = None) -> dict[Path, str]:
     """Every generated file and its text: assignments, their data, the generated example students."""
     library = library or RobotLibrary()
     files: dict[Path, str] = {}
-    for name in NOTEBOOKS:
+    for name in course.names:
         master = read_notebook(layout.solution(name))
         released = normalized_text(release_notebook(master))
         files[layout.assignment(name)] = released
@@ -122,25 +93,26 @@ def build_release(layout: Layout, library: RobotLibrary | None = None) -> dict[P
     for robot in STUDENT_ROBOTS:
         files[layout.data / f"{robot}.json"] = export_robot(robot, library)
     files[layout.data / "fk_checks.json"] = _json_text(fk_checks(library))
-    files[layout.data / PUBLIC_EXPECTED] = _json_text(public_expectations(layout, library))
+    files[layout.data / PUBLIC_EXPECTED] = _json_text(public_expectations(layout, course, library))
     return files
 
 
-def public_expectations(layout: Layout, library: RobotLibrary) -> dict:
+def public_expectations(layout: Layout, course: Course, library: RobotLibrary) -> dict:
     """Expected outputs of every public case, by notebook, function and case label; and signatures.
 
     ``kinegrade check`` uses them where ``solutions/`` is absent (a student's copy)."""
     from ..judge.cases import CaseContext, generate_cases
     from ..judge.oracle import LiveOracle, encode_expected
     from ..judge.references import load_references
-    from ..rubric import load_rubrics
 
     exported = {}
-    for name, rubric in load_rubrics().items():
+    for notebook in course.notebooks:
+        name, rubric = notebook.name, notebook.rubric
         oracle = LiveOracle(load_references(layout, rubric), library)
         expected, signatures = {}, {}
         for function in rubric.functions:
-            cases = generate_cases(function.name, 0, np.random.default_rng(0), CaseContext(library), public_only=True)
+            cases = generate_cases(notebook.module.cases[function.name], 0, np.random.default_rng(0),
+                                   CaseContext(library), public_only=True)
             outputs = oracle.expected(function, cases)
             expected[function.name] = {c.label: encode_expected(v) for c, v in zip(cases, outputs)}
             signatures[function.name] = oracle.signature(function.name)

@@ -1,17 +1,10 @@
-"""Robots: Pinocchio models from example-robot-data, the kit's tree format, and the FK oracle.
+"""Robots: Pinocchio models from example-robot-data as the course's kinematic trees, and the FK oracle.
 
-This module is the only place that touches Pinocchio. Everything leaving it is numpy or plain
-JSON-able data in the kit's conventions: column vectors, active rotations, radians, quaternions
-``[w, x, y, z]`` (Pinocchio stores ``[x, y, z, w]``; the conversion happens here and nowhere else).
-
-Tree format (one dict per robot)::
-
-    {"name": str, "nq": int, "joints": [{"name", "parent", "type", "axis", "placement", "idx_q", "nq"}]}
-
-``parent`` indexes the list (-1 is the world); joint k is Pinocchio's joint k+1; ``placement`` is the
-joint frame in its parent joint's frame (``model.jointPlacements``). Configuration layout per joint
-type (the kit's, not Pinocchio's): revolute ``[theta]``, prismatic ``[d]``, spherical ``[w, x, y, z]``,
-free_flyer ``[t_x, t_y, t_z, q_w, q_x, q_y, q_z]``, planar ``[x, y, theta]``, translation ``[x, y, z]``.
+This module is the only place that touches Pinocchio. Everything leaving it is numpy or a
+:class:`~grader.course.tree.KinematicTree` in the kit's conventions: column vectors, active
+rotations, radians, quaternions ``[w, x, y, z]`` (Pinocchio stores ``[x, y, z, w]``; the joint
+table in ``course/tree.py`` says how each joint's configuration converts, and this module applies
+it). Joint k of a tree is Pinocchio's joint k+1; its placement is ``model.jointPlacements[k+1]``.
 """
 from __future__ import annotations
 
@@ -22,10 +15,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import RobotModelError
+from .tree import JOINT_TYPES, Joint, KinematicTree
 
 __all__ = [
-    "STUDENT_ROBOTS", "ORACLE_ROBOTS", "JOINT_NQ", "RobotLibrary", "model_to_tree",
-    "kit_to_pin_configuration", "pin_fk", "random_configuration", "tree_from_joints",
+    "STUDENT_ROBOTS", "ORACLE_ROBOTS", "RobotLibrary", "model_to_tree",
+    "kit_to_pin_configuration", "pin_fk", "tree_from_joints",
     "SYNTHETIC_ROBOTS", "synthetic_model", "limit_configuration",
 ]
 
@@ -34,8 +28,6 @@ STUDENT_ROBOTS = ("double_pendulum", "ur5", "panda", "solo12", "kinova", "finger
 #: Robots only the grader uses for hidden cases.
 ORACLE_ROBOTS = ("pr2", "tiago", "talos", "anymal_c", "baxter", "icub", "double_pendulum_continuous",
                  "hyq", "romeo", "z1")
-
-JOINT_NQ = {"revolute": 1, "prismatic": 1, "spherical": 4, "free_flyer": 7, "planar": 3, "translation": 3}
 
 _AXES = {"X": [1.0, 0.0, 0.0], "Y": [0.0, 1.0, 0.0], "Z": [0.0, 0.0, 1.0]}
 
@@ -61,26 +53,19 @@ def _joint_kind(joint: Any) -> tuple[str, list[float] | None, bool]:
                           f"supported: revolute, prismatic, spherical, free_flyer, planar, translation")
 
 
-def model_to_tree(model: Any, name: str) -> dict:
-    """The kit's tree dict of a Pinocchio model (see the module docstring)."""
+def model_to_tree(model: Any, name: str) -> KinematicTree:
+    """The course's kinematic tree of a Pinocchio model."""
     joints, idx_q = [], 0
     for i in range(1, model.njoints):
         kind, axis, _ = _joint_kind(model.joints[i])
         M = model.jointPlacements[i]
-        entry = {
-            "name": str(model.names[i]),
-            "parent": int(model.parents[i]) - 1,
-            "type": kind,
-            "placement": {"rotation": np.asarray(M.rotation).tolist(),
-                          "translation": np.asarray(M.translation).tolist()},
-            "idx_q": idx_q,
-            "nq": JOINT_NQ[kind],
-        }
-        if axis is not None:
-            entry["axis"] = axis
-        joints.append(entry)
-        idx_q += JOINT_NQ[kind]
-    return {"name": name, "nq": idx_q, "joints": joints}
+        nq = JOINT_TYPES[kind].nq
+        joints.append(Joint(str(model.names[i]), int(model.parents[i]) - 1, kind,
+                            tuple(tuple(row) for row in np.asarray(M.rotation).tolist()),
+                            tuple(np.asarray(M.translation).tolist()), idx_q, nq,
+                            None if axis is None else (axis[0], axis[1], axis[2])))
+        idx_q += nq
+    return KinematicTree(name, idx_q, tuple(joints))
 
 
 def kit_to_pin_configuration(model: Any, q: np.ndarray) -> np.ndarray:
@@ -91,18 +76,9 @@ def kit_to_pin_configuration(model: Any, q: np.ndarray) -> np.ndarray:
     for i in range(1, model.njoints):
         joint = model.joints[i]
         kind, _, unbounded = _joint_kind(joint)
-        n, j = JOINT_NQ[kind], joint.idx_q
-        v = q[k:k + n]
-        if kind == "revolute" and unbounded:
-            out[j:j + 2] = [np.cos(v[0]), np.sin(v[0])]
-        elif kind == "spherical":
-            out[j:j + 4] = [v[1], v[2], v[3], v[0]]
-        elif kind == "free_flyer":
-            out[j:j + 7] = [v[0], v[1], v[2], v[4], v[5], v[6], v[3]]
-        elif kind == "planar":
-            out[j:j + 4] = [v[0], v[1], np.cos(v[2]), np.sin(v[2])]
-        else:
-            out[j:j + n] = v
+        n, j = JOINT_TYPES[kind].nq, joint.idx_q
+        values = JOINT_TYPES[kind].to_pinocchio(q[k:k + n], unbounded)
+        out[j:j + len(values)] = values
         k += n
     return out
 
@@ -121,55 +97,20 @@ def pin_fk(model: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rotations, translations
 
 
-def random_configuration(tree: dict, rng: np.random.Generator) -> np.ndarray:
-    """A random configuration (nq,) of ``tree`` in the kit's layout; quaternions are unit."""
-    q = np.zeros(tree["nq"])
-    for joint in tree["joints"]:
-        k, kind = joint["idx_q"], joint["type"]
-        if kind == "revolute":
-            q[k] = rng.uniform(-np.pi, np.pi)
-        elif kind == "prismatic":
-            q[k] = rng.uniform(-0.5, 0.5)
-        elif kind in ("spherical", "free_flyer"):
-            quat = rng.normal(size=4)
-            quat /= np.linalg.norm(quat)
-            if kind == "spherical":
-                q[k:k + 4] = quat
-            else:
-                q[k:k + 3] = rng.uniform(-1.0, 1.0, size=3)
-                q[k + 3:k + 7] = quat
-        elif kind == "planar":
-            q[k:k + 3] = [*rng.uniform(-1.0, 1.0, size=2), rng.uniform(-np.pi, np.pi)]
-        else:
-            q[k:k + 3] = rng.uniform(-1.0, 1.0, size=3)
-    return q
-
-
-def limit_configuration(tree: dict[str, Any], model: Any, side: int) -> np.ndarray:
+def limit_configuration(tree: KinematicTree, model: Any, side: int) -> np.ndarray:
     """A configuration (nq,) of ``tree`` in the kit's layout: ``side`` 0 is q = 0 (identity quaternions);
     -1 / +1 put every bounded revolute and prismatic joint at its lower / upper limit, unbounded
     revolute joints at -+pi, other joints' coordinates at -+0.5 with identity rotations."""
-    q = np.zeros(tree["nq"])
-    for i, joint in enumerate(tree["joints"], start=1):
-        k, kind = joint["idx_q"], joint["type"]
-        if kind in ("spherical", "free_flyer"):
-            q[k + (3 if kind == "free_flyer" else 0)] = 1.0
-            if kind == "free_flyer":
-                q[k:k + 3] = 0.5 * side
-            continue
-        if side == 0:
-            continue
-        j = model.joints[i].idx_q
-        lower, upper = float(model.lowerPositionLimit[j]), float(model.upperPositionLimit[j])
-        limit = upper if side > 0 else lower
-        # no limits in the URDF (both 0, or huge): a continuous joint, turned half round
-        bounded = lower < upper and abs(limit) < 1e3 and not _joint_kind(model.joints[i])[2]
-        if kind == "revolute":
-            q[k] = limit if bounded else side * np.pi
-        elif kind == "prismatic":
-            q[k] = limit if bounded else 0.5 * side
-        else:
-            q[k:k + joint["nq"]] = 0.5 * side
+    q = np.zeros(tree.nq)
+    for i, joint in enumerate(tree.joints, start=1):
+        limit = None
+        if JOINT_TYPES[joint.type].has_axis and side != 0:
+            j = model.joints[i].idx_q
+            lower, upper = float(model.lowerPositionLimit[j]), float(model.upperPositionLimit[j])
+            # no limits in the URDF (both 0, or huge): a continuous joint, turned half round
+            if lower < upper and abs(upper if side > 0 else lower) < 1e3 and not _joint_kind(model.joints[i])[2]:
+                limit = upper if side > 0 else lower
+        q[joint.idx_q:joint.idx_q + joint.nq] = JOINT_TYPES[joint.type].extreme(side, limit)
     return q
 
 
@@ -202,7 +143,7 @@ class RobotLibrary:
             self._models[name] = synthetic_model(name) if name in _SYNTHETIC_SEEDS else _load_model(name)
         return self._models[name]
 
-    def tree(self, name: str) -> dict:
+    def tree(self, name: str) -> KinematicTree:
         return model_to_tree(self.model(name), name)
 
 

@@ -13,11 +13,9 @@ import asyncio
 import json
 import os
 import re
-import shutil
 import time
 from dataclasses import dataclass
 from enum import Enum
-from pathlib import Path
 from typing import Any
 
 import nbformat
@@ -28,12 +26,13 @@ from nbclient.util import ensure_async
 
 from ..errors import KernelStartError
 from ..judge.cases import Case
-from ..rubric import Limits, NotebookRubric
+from ..rubric import KernelLimits, NotebookRubric
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import sanitize_message
-from .sandbox import KernelLaunch, Sandbox
+from .kernel import KernelLaunch
+from .sandbox import Sandbox
 
-__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "prepare_workspace", "WorkspaceNote"]
+__all__ = ["CellError", "Outcome", "Execution", "run_notebook"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 _HARNESS_OUTPUT_CAP = 64 * 2**20
@@ -74,68 +73,25 @@ class Execution:
     dropped: tuple[str, ...] = ()
 
 
-@dataclass(frozen=True)
-class WorkspaceNote:
-    """Something left out while copying a submission folder (a symlink, a huge file)."""
-
-    path: str
-    reason: str
-
-
-def prepare_workspace(source: Path, data: Path, target: Path, *, max_bytes: int = 50 * 2**20,
-                      max_files: int = 500) -> list[WorkspaceNote]:
-    """Copy the regular files of a submission folder into ``target``, then the course's ``data/``.
-
-    Symbolic links are never followed or copied, so nothing outside the submission gets in.
-    """
-    notes, total, count = [], 0, 0
-    target.mkdir(parents=True, exist_ok=True)
-    for folder, dirs, files in os.walk(source, followlinks=False):
-        rel = Path(folder).relative_to(source)
-        for name in list(dirs):
-            if (Path(folder) / name).is_symlink():
-                notes.append(WorkspaceNote(str(rel / name), "a symbolic link; not copied"))
-                dirs.remove(name)
-        for name in files:
-            path = Path(folder) / name
-            if path.is_symlink() or not path.is_file():
-                notes.append(WorkspaceNote(str(rel / name), "a symbolic link or special file; not copied"))
-                continue
-            size = path.stat().st_size
-            if total + size > max_bytes or count >= max_files:
-                notes.append(WorkspaceNote(str(rel / name), "over the size limit of the submission; not copied"))
-                continue
-            (target / rel).mkdir(parents=True, exist_ok=True)
-            try:
-                shutil.copyfile(path, target / rel / name)
-            except OSError as exc:
-                notes.append(WorkspaceNote(str(rel / name), f"cannot be read ({exc.strerror}); not copied"))
-                continue
-            total, count = total + size, count + 1
-    if data.is_dir():
-        shutil.rmtree(target / "data", ignore_errors=True)
-        shutil.copytree(data, target / "data", symlinks=False)
-    return notes
-
-
 class _SandboxedKernelManager(AsyncKernelManager):
     """An async kernel manager whose kernel command comes from the sandbox."""
 
-    def __init__(self, sandbox: Sandbox, launch: KernelLaunch, config_json: str, **kwargs: Any) -> None:
+    def __init__(self, sandbox: Sandbox, launch: KernelLaunch, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self._sandbox, self._launch, self._config_json = sandbox, launch, config_json
+        self._sandbox, self._launch = sandbox, launch
 
     def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
-        if self._launch.uid is not None:  # the kernel drops to this uid and must read its connection file
-            os.chown(self.connection_file, self._launch.uid, self._launch.uid)
-        return self._sandbox.kernel_command(self._launch, self._config_json, self.connection_file)
+        uid = self._launch.config.uid
+        if uid is not None:  # the kernel drops to this uid and must read its connection file
+            os.chown(self.connection_file, uid, uid)
+        return self._sandbox.kernel_command(self._launch, self.connection_file)
 
 
 class _CappedClient(NotebookClient):
     """A notebook client that sanitises every iopub message and keeps at most ``cell_cap`` bytes of output
     per cell and ``total_cap`` in all."""
 
-    def __init__(self, nb: nbformat.NotebookNode, km: AsyncKernelManager, limits: Limits, **kwargs: Any) -> None:
+    def __init__(self, nb: nbformat.NotebookNode, km: AsyncKernelManager, limits: KernelLimits, **kwargs: Any) -> None:
         super().__init__(nb, km=km, **kwargs)
         self.cell_cap, self.total_cap = limits.output_bytes_per_cell, limits.output_bytes
         self.total, self.truncated = 0, False
@@ -206,9 +162,7 @@ def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[
 async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch) -> Execution:
     started = time.monotonic()
-    config = json.dumps({"limits": launch.limits, "uid": launch.uid, "forbidden": list(rubric.forbidden_imports),
-                         "pid_namespace": sandbox.kind == "bubblewrap"})
-    km = _SandboxedKernelManager(sandbox, launch, config, transport="ipc",
+    km = _SandboxedKernelManager(sandbox, launch, transport="ipc",
                                  ip=str(launch.conn_dir / "kernel"),
                                  connection_file=str(launch.conn_dir / "kernel.json"))
     client = _CappedClient(nbformat.from_dict(json.loads(json.dumps(nb))), km, rubric.limits,

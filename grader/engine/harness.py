@@ -75,7 +75,10 @@ def mime_type(token: str) -> str:
 
 
 def encode_value(value: Any) -> Any:
-    """JSON form of a case argument: arrays become ``{"__ndarray__": nested lists}``."""
+    """JSON form of a case argument: arrays become ``{"__ndarray__": nested lists}``; values with a
+    ``to_json()`` (a kinematic tree) are sent as that data."""
+    if hasattr(value, "to_json"):
+        return encode_value(value.to_json())
     if isinstance(value, np.ndarray):
         return {"__ndarray__": value.tolist()}
     if isinstance(value, np.generic):

@@ -5,6 +5,15 @@ package (the sandbox does not show it). In order it: sets resource limits, drops
 the given uid, installs the import block, removes what would make ipykernel exit inside a PID
 namespace, and starts ipykernel. The grader never trusts anything this process says about scores;
 the limits and the import block only make cheating and accidents harder.
+
+CONFIG_JSON is one JSON object with exactly the keys of ``CONFIG_KEYS`` (the grader writes it from
+``grader.engine.kernel.KernelConfig``; a test keeps the two in agreement)::
+
+    limits         {name: value}, names from LIMITS: memory_bytes, cpu_seconds, processes,
+                   file_bytes, open_files (each applied as both soft and hard limit)
+    uid            the uid to drop to when started as root, or null to keep the uid
+    forbidden      module names the import block refuses, with their submodules
+    pid_namespace  true inside bubblewrap's PID namespace (the parent watchdog is removed)
 """
 from __future__ import annotations
 
@@ -16,15 +25,27 @@ from collections.abc import Iterable, Sequence
 from importlib.machinery import ModuleSpec
 from typing import Any
 
+CONFIG_KEYS = ("limits", "uid", "forbidden", "pid_namespace")
+LIMITS = {"memory_bytes": resource.RLIMIT_AS, "cpu_seconds": resource.RLIMIT_CPU,
+          "processes": resource.RLIMIT_NPROC, "file_bytes": resource.RLIMIT_FSIZE,
+          "open_files": resource.RLIMIT_NOFILE}
+
+
+def read_config(text: str) -> dict[str, Any]:
+    """The configuration object, checked against the schema above; anything else stops the kernel."""
+    config = json.loads(text)
+    if not isinstance(config, dict) or sorted(config) != sorted(CONFIG_KEYS):
+        raise SystemExit(f"kinegrade kernel_boot: the configuration needs exactly {', '.join(CONFIG_KEYS)}")
+    unknown = set(config["limits"]) - set(LIMITS)
+    if unknown:
+        raise SystemExit(f"kinegrade kernel_boot: unknown limits {', '.join(sorted(unknown))}")
+    return config
+
 
 def _set_limits(limits: dict[str, Any]) -> None:
-    names = {"memory_bytes": resource.RLIMIT_AS, "cpu_seconds": resource.RLIMIT_CPU,
-             "processes": resource.RLIMIT_NPROC, "file_bytes": resource.RLIMIT_FSIZE,
-             "open_files": resource.RLIMIT_NOFILE}
-    for key, which in names.items():
-        value = limits.get(key)
+    for key, value in limits.items():
         if value:
-            resource.setrlimit(which, (int(value), int(value)))
+            resource.setrlimit(LIMITS[key], (int(value), int(value)))
 
 
 def _drop_privileges(uid: int | None) -> None:
@@ -50,11 +71,11 @@ class _ImportBlock:
 
 
 def main(argv: list[str]) -> None:
-    config = json.loads(argv[1])
-    _set_limits(config.get("limits", {}))
-    _drop_privileges(config.get("uid"))
-    sys.meta_path.insert(0, _ImportBlock(config.get("forbidden", [])))
-    if config.get("pid_namespace"):
+    config = read_config(argv[1])
+    _set_limits(config["limits"])
+    _drop_privileges(config["uid"])
+    sys.meta_path.insert(0, _ImportBlock(config["forbidden"]))
+    if config["pid_namespace"]:
         # The grader's pid means nothing in a private PID namespace (ipykernel would see ppid 1 and
         # exit); the namespace itself ends the kernel with its parent. Outside one, keep the watchdog.
         os.environ.pop("JPY_PARENT_PID", None)

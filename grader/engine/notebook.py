@@ -14,20 +14,20 @@ import nbformat
 
 from ..errors import NotebookInvalidError, NotebookMissingError
 
-__all__ = ["Limits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells"]
+__all__ = ["LoaderLimits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells"]
 
 _FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .ipynb file."
 
 
 @dataclass(frozen=True)
-class Limits:
+class LoaderLimits:
     """Bounds on what the loader accepts."""
 
     max_bytes: int = 20 * 1024 * 1024
     max_cells: int = 2000
 
 
-def read_notebook(path: Path, root: Path | None = None, limits: Limits = Limits()) -> nbformat.NotebookNode:
+def read_notebook(path: Path, root: Path | None = None, limits: LoaderLimits = LoaderLimits()) -> nbformat.NotebookNode:
     """Read and validate the notebook at ``path``.
 
     ``root`` is the submission folder: a path that resolves outside it (a symlink) is refused.
@@ -55,7 +55,7 @@ def read_notebook(path: Path, root: Path | None = None, limits: Limits = Limits(
     return parse_notebook(raw, path.name, limits)
 
 
-def parse_notebook(raw: bytes, name: str, limits: Limits = Limits()) -> nbformat.NotebookNode:
+def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits()) -> nbformat.NotebookNode:
     """Validate notebook bytes: UTF-8, JSON, nbformat 4, schema, cell count."""
     if len(raw) > limits.max_bytes:
         raise NotebookInvalidError(f"{name} is over the limit of {limits.max_bytes / 2**20:.0f} MiB. "

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 import nbformat
 
-__all__ = ["Violation", "find_forbidden_imports"]
+from ..errors import ForbiddenImportError
+
+__all__ = ["Violation", "find_forbidden_imports", "check_imports"]
 
 
 @dataclass(frozen=True)
@@ -99,3 +101,10 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, forbidden: tuple[str, ...]
                 seen.add(module)
                 violations.append(Violation(index, line, module))
     return violations
+
+
+def check_imports(nb: nbformat.NotebookNode, forbidden: tuple[str, ...]) -> None:
+    """Raise :class:`ForbiddenImportError`, naming every use, if the notebook uses a forbidden module."""
+    violations = find_forbidden_imports(nb, forbidden)
+    if violations:
+        raise ForbiddenImportError(" ".join(v.message() for v in violations))

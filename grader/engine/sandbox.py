@@ -1,9 +1,10 @@
 """Stage 2a: where a student's kernel runs: inside bubblewrap where it works, else a plain process.
 
-Under bubblewrap the kernel sees a read-only system and Python, a private ``/tmp``, its own PID,
-network, IPC and UTS namespaces, and exactly two writable folders: its private copy of the
-submission and the folder holding its connection file and IPC sockets (the kernel talks to the
-grader over jupyter_client's ``ipc`` transport, so no network is needed). ``solutions/``, the rubric,
+Under bubblewrap the kernel sees a read-only system and Python, its own PID, network, IPC and UTS
+namespaces, and three writable places: a private ``/tmp`` (an empty tmpfs that disappears with the
+kernel), its private copy of the submission, and the folder holding its connection file and IPC
+sockets (the kernel talks to the grader over jupyter_client's ``ipc`` transport, so no network is
+needed). Nothing the kernel writes reaches the grader's own files. ``solutions/``, the rubric,
 the output folder and other students' copies are simply not there. Forbidden packages are hidden
 by empty mounts over their folders. When the grader runs as root the kernel drops to an
 unprivileged uid, so that the process limit applies to it.
@@ -16,12 +17,13 @@ import re
 import shutil
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SandboxUnavailableError
+from .kernel import KernelLaunch
 
-__all__ = ["KernelLaunch", "Sandbox", "BOOT_SCRIPT", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
+__all__ = ["Sandbox", "BOOT_SCRIPT", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
 
 #: ``auto``: bubblewrap where it works (``grade`` refuses to go on without it); ``bubblewrap``: fail
 #: before grading when it cannot be used; ``none``: plain kernels, on request only.
@@ -32,18 +34,6 @@ _USERNS_REFUSED = re.compile(r"uid map|user namespace|new namespace|unshare|Oper
 BOOT_SCRIPT = Path(__file__).with_name("kernel_boot.py")
 _BOOT_INSIDE = "/kinegrade/kernel_boot.py"
 _PASS_ENV = ("LANG", "LC_ALL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "TZ")
-
-
-@dataclass(frozen=True)
-class KernelLaunch:
-    """What one kernel needs: its folders, the modules it may not import, its rlimits (the boot script's
-    names: memory_bytes, cpu_seconds, processes, file_bytes, open_files) and the uid it drops to."""
-
-    workdir: Path
-    conn_dir: Path
-    forbidden: tuple[str, ...] = ()
-    limits: dict[str, int] = field(default_factory=dict)
-    uid: int | None = None
 
 
 def package_dirs(names: tuple[str, ...]) -> list[Path]:
@@ -128,11 +118,12 @@ class Sandbox:
             f"and other students' work); if you trust this code, grade with --sandbox none "
             f"(or KINEGRADE_SANDBOX=none).")
 
-    def kernel_command(self, launch: KernelLaunch, config_json: str, connection_file: str) -> list[str]:
-        """The full command that starts one kernel."""
+    def kernel_command(self, launch: KernelLaunch, connection_file: str) -> list[str]:
+        """The full command that starts one kernel (the boot script with its configuration, then ipykernel)."""
+        config = launch.config.to_json()
         if self.kind == "bubblewrap":
-            return [*self._bwrap_args(launch), sys.executable, _BOOT_INSIDE, config_json, "-f", connection_file]
-        return [sys.executable, str(BOOT_SCRIPT), config_json, "-f", connection_file]
+            return [*self._bwrap_args(launch), sys.executable, _BOOT_INSIDE, config, "-f", connection_file]
+        return [sys.executable, str(BOOT_SCRIPT), config, "-f", connection_file]
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
         """The kernel's whole environment: nothing of the grader's leaks in."""
@@ -176,7 +167,7 @@ class Sandbox:
                 bind("--ro-bind", path)
         for root in _python_roots():
             bind("--ro-bind", root)
-        for hidden in package_dirs(launch.forbidden):
+        for hidden in package_dirs(launch.config.forbidden):
             args.extend(["--tmpfs", str(hidden), "--remount-ro", str(hidden)])
         if launch.workdir != Path("/"):
             bind("--bind", launch.workdir)

@@ -15,8 +15,9 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+from ..course.registry import Course
 from ..errors import UsageError
-from ..layout import NOTEBOOKS, Layout
+from ..layout import Layout
 
 __all__ = ["build_zip", "student_id", "attempt_id", "SETUP_SH", "RUN_AUTOGRADER"]
 
@@ -47,13 +48,14 @@ cd "$ROOT/source" && exec "$PY" -m grader --root "$ROOT/source" gradescope-run -
 _KIT = ("pyproject.toml", "README.md")
 
 
-def build_zip(layout: Layout, out: Path, secret: str | None = None) -> list[str]:
-    """Write the autograder zip; returns its member names. The secret, if any, goes in ``secret.txt``."""
+def build_zip(layout: Layout, course: Course, out: Path, secret: str | None = None) -> list[str]:
+    """Write the autograder zip for ``course``; returns its member names. The secret, if any, goes in
+    ``secret.txt``."""
     members: dict[str, bytes] = {name: (layout.root / name).read_bytes() for name in _KIT}
     for path in sorted((layout.root / "grader").rglob("*")):
         if path.is_file() and "__pycache__" not in path.parts:
             members[path.relative_to(layout.root).as_posix()] = path.read_bytes()
-    for name in NOTEBOOKS:
+    for name in course.names:
         members[f"solutions/{name}.ipynb"] = layout.solution(name).read_bytes()
     for path in sorted(layout.data.glob("*.json")):
         members[f"assignments/data/{path.name}"] = path.read_bytes()
@@ -94,8 +96,9 @@ def attempt_id(autograder: Path) -> str:
     return "".join(c for c in raw if c.isalnum() or c in "-_")[:100]
 
 
-def run(autograder: Path, grade_folder: Callable[[Path, Path], object]) -> Path:
-    """Grade ``autograder/submission``; ``grade_folder(folder, out)`` is the grading call. Returns results.json."""
+def run(autograder: Path, notebooks: tuple[str, ...], grade_folder: Callable[[Path, Path], object]) -> Path:
+    """Grade the course's ``notebooks`` in ``autograder/submission``; ``grade_folder(folder, out)`` is the
+    grading call. Returns results.json."""
     submission = autograder / "submission"
     if not submission.is_dir():
         raise UsageError(f"{submission} does not exist: is this Gradescope's /autograder tree?")
@@ -104,7 +107,7 @@ def run(autograder: Path, grade_folder: Callable[[Path, Path], object]) -> Path:
         folder = Path(tmp) / "submissions" / student
         # Gradescope may nest uploads in a folder: take the course notebooks wherever they are
         folder.mkdir(parents=True)
-        for name in NOTEBOOKS:
+        for name in notebooks:
             found = sorted(submission.rglob(f"{name}.ipynb"), key=lambda p: len(p.parts))
             if found and not found[0].is_symlink():
                 shutil.copyfile(found[0], folder / found[0].name)

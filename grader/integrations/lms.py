@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from ..errors import UsageError
-from ..layout import NOTEBOOKS
 from ..reports.results import StudentResult
 
 __all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
@@ -65,15 +64,16 @@ def _identify(member: str) -> tuple[str, str, str] | None:
     return None
 
 
-def _notebook_of(filename: str) -> tuple[str, int] | None:
+def _notebook_of(filename: str, notebooks: tuple[str, ...]) -> tuple[str, int] | None:
     match = _VERSION.match(filename)
-    if not match or match["base"] not in NOTEBOOKS:
+    if not match or match["base"] not in notebooks:
         return None
     return match["base"], int(match["n"] or 0)
 
 
-def collect(archive: Path, out: Path) -> tuple[list[Placed], list[Unplaced]]:
-    """Unpack an LMS bulk download into ``out``; returns what was placed and what was not."""
+def collect(archive: Path, out: Path, notebooks: tuple[str, ...]) -> tuple[list[Placed], list[Unplaced]]:
+    """Unpack an LMS bulk download of the course's ``notebooks`` into ``out``; returns what was placed
+    and what was not."""
     try:
         zf = zipfile.ZipFile(archive)
     except (OSError, zipfile.BadZipFile) as exc:
@@ -93,10 +93,10 @@ def collect(archive: Path, out: Path) -> tuple[list[Placed], list[Unplaced]]:
             if not re.fullmatch(r"[A-Za-z0-9._@-]+", student) or student.startswith("."):
                 unplaced.append(Unplaced(info.filename, f"the student id {student!r} is not a safe folder name"))
                 continue
-            notebook = _notebook_of(filename)
+            notebook = _notebook_of(filename, notebooks)
             if notebook is None:
                 unplaced.append(Unplaced(info.filename, f"{filename} is not a course notebook "
-                                                        f"({', '.join(n + '.ipynb' for n in NOTEBOOKS)})"))
+                                                        f"({', '.join(n + '.ipynb' for n in notebooks)})"))
                 continue
             if info.file_size > MAX_MEMBER_BYTES or total + info.file_size > MAX_TOTAL_BYTES:
                 unplaced.append(Unplaced(info.filename, "too large to be a notebook"))

@@ -75,7 +75,8 @@ def _parts(value: Any, n: int, names: str) -> tuple[Any, ...]:
     return value
 
 
-def _close(expected: np.ndarray, received: np.ndarray, tol: float, what: str = "the result") -> Verdict:
+def _within_tolerance(expected: np.ndarray, received: np.ndarray, tol: float, what: str = "the result") -> Verdict:
+    """Entry by entry: max |error| <= tol * (1 + max |expected|), absolute near zero, relative for large values."""
     error = float(np.max(np.abs(expected - received))) if expected.size else 0.0
     scale = 1.0 + float(np.max(np.abs(expected))) if expected.size else 1.0
     if error <= tol * scale:
@@ -103,11 +104,11 @@ def _same_rotation(expected: np.ndarray, received: np.ndarray, tol: float, what:
 
 def _cmp_array(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     expected = np.asarray(expected, dtype=float)
-    return _close(expected, _array(received, expected.shape), rubric.tol)
+    return _within_tolerance(expected, _array(received, expected.shape), rubric.tol)
 
 
 def _cmp_scalar(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
-    return _close(np.asarray(float(expected)), np.asarray(_scalar(received, "the result")), rubric.tol)
+    return _within_tolerance(np.asarray(float(expected)), np.asarray(_scalar(received, "the result")), rubric.tol)
 
 
 def _cmp_bool(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
@@ -173,7 +174,7 @@ def _cmp_decomposition(case: Case, expected: Any, received: Any, rubric: Functio
     R1r, sr, R2r = _parts(received, 3, "R1, s, R2")
     R1, R2 = _rotation(R1r, rubric.tol, "R1"), _rotation(R2r, rubric.tol, "R2")
     s = _array(sr, (3,), "s")
-    verdict = _close(M, R1 @ np.diag(s) @ R2, rubric.tol, "R1 @ diag(s) @ R2 compared with M")
+    verdict = _within_tolerance(M, R1 @ np.diag(s) @ R2, rubric.tol, "R1 @ diag(s) @ R2 compared with M")
     if verdict.passed and np.linalg.det(M) < 0 and np.sum(s < 0) != 1:
         return Verdict(False, f"det M < 0, so exactly one entry of s should be negative; s = {np.round(s, 6).tolist()}")
     return verdict
@@ -212,7 +213,7 @@ def _cmp_fk_tree(case: Case, expected: Any, received: Any, rubric: FunctionRubri
     rotations_r, translations_r = _parts(received, 2, "rotations, translations")
     rotations = _array(rotations_r, rotations_e.shape, "rotations")
     translations = _array(translations_r, translations_e.shape, "translations")
-    labels = [f"joint {i} ({j['name']})" for i, j in enumerate(case.args[0]["joints"])]
+    labels = [f"joint {i} ({j.name})" for i, j in enumerate(case.args[0].joints)]
     verdict = _positions(translations_e, translations, rubric.tol, labels)
     return _orientations(rotations_e, rotations, rubric.angle_tol, labels) if verdict.passed else verdict
 

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..course.robots import RobotLibrary, pin_fk
+from ..course.tree import KinematicTree
 from ..engine.harness import Raised, encode_value
 from ..errors import SolutionError
 from ..rubric import FunctionRubric
@@ -44,10 +45,11 @@ class LiveOracle:
         for case in cases:
             if rubric.oracle == "pinocchio":
                 tree, q = case.args
-                outputs.append(pin_fk(self.robots.model(tree["name"]), q))
+                outputs.append(pin_fk(self.robots.model(tree.name), q))
                 continue
+            args = [a.to_json() if isinstance(a, KinematicTree) else a for a in case.args]  # as students get it
             try:
-                outputs.append(self.refs[rubric.name](*copy.deepcopy(case.args), **copy.deepcopy(case.kwargs)))
+                outputs.append(self.refs[rubric.name](*copy.deepcopy(args), **copy.deepcopy(case.kwargs)))
             except Exception as exc:  # the reference's own validation, e.g. ValueError for a zero axis
                 outputs.append(Raised(type(exc).__name__, str(exc), value_error=isinstance(exc, ValueError)))
         return outputs

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..course.tree import KinematicTree
 from ..engine.harness import Missing, Opaque, Raised
 from ..reports.results import CaseResult, FunctionResult
 from ..rubric import FunctionRubric
@@ -24,8 +25,8 @@ def format_value(value: Any) -> str:
         return f"raised {value.ename}: {value.evalue}"
     if isinstance(value, (Missing, Opaque)):
         return describe(value) if isinstance(value, Opaque) else value.reason
-    if isinstance(value, dict) and "joints" in value:
-        return f"<tree {value.get('name')}: {len(value['joints'])} joints, nq = {value.get('nq')}>"
+    if isinstance(value, KinematicTree):
+        return f"<tree {value.name}: {len(value.joints)} joints, nq = {value.nq}>"
     if isinstance(value, tuple):
         return "(" + ",\n ".join(format_value(v) for v in value) + ")"
     if isinstance(value, (np.ndarray, float, np.floating)):

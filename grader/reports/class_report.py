@@ -8,10 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..judge.diagnose import MISCONCEPTIONS
-from ..layout import NOTEBOOKS
 from ..status import Status
-from .results import StudentResult
+from .results import StudentResult, notebook_names
 
 __all__ = ["ClassSummary", "summarize", "class_report_markdown", "class_report_html"]
 
@@ -21,14 +19,15 @@ class ClassSummary:
     students: int
     scores: dict[str, list[float]]                          # notebook -> score of each student
     pass_rates: list[tuple[str, str, float, float, float]]  # notebook, function, mean share, full marks, cases
-    misconceptions: list[tuple[str, str, int]]               # function, mistake, students who made it
+    misconceptions: list[tuple[str, str, int, str]]          # function, mistake, students who made it, hint
     not_graded: list[tuple[str, str, Status, str]]          # student, notebook, status, message
 
 
 def summarize(results: list[StudentResult]) -> ClassSummary:
-    scores = {n: [nb.score for r in results for nb in r.notebooks if nb.name == n] for n in NOTEBOOKS}
+    scores = {n: [nb.score for r in results for nb in r.notebooks if nb.name == n] for n in notebook_names(results)}
     by_function: dict[tuple[str, str], list] = {}
     mistakes: Counter = Counter()
+    hints: dict[str, str] = {}
     not_graded: list[tuple[str, str, Status, str]] = []
     for r in sorted(results, key=lambda r: r.student):
         for nb in r.notebooks:
@@ -36,8 +35,9 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
                 not_graded.append((r.student, nb.name, nb.status, nb.message))
             for fn in nb.functions:
                 by_function.setdefault((nb.name, fn.name), []).append(fn)
-                for diagnosis in {c.diagnosis for c in fn.cases if c.diagnosis}:
+                for diagnosis, hint in {(c.diagnosis, c.hint) for c in fn.cases if c.diagnosis}:
                     mistakes[(fn.name, diagnosis)] += 1
+                    hints[diagnosis] = hint
     pass_rates = []
     for (notebook, function), fns in by_function.items():
         share = float(np.mean([f.score / f.max_score for f in fns if f.max_score]))
@@ -45,7 +45,7 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
         cases = sum(f.passed for f in fns) / max(1, sum(len(f.cases) for f in fns))
         pass_rates.append((notebook, function, share, full, cases))
     ordered = sorted(mistakes.items(), key=lambda item: (-item[1], item[0]))
-    return ClassSummary(len(results), scores, pass_rates, [(f, m, n) for (f, m), n in ordered], not_graded)
+    return ClassSummary(len(results), scores, pass_rates, [(f, m, n, hints[m]) for (f, m), n in ordered], not_graded)
 
 
 def _histogram_png(scores: list[float], title: str) -> str:
@@ -72,7 +72,7 @@ def class_report_markdown(summary: ClassSummary) -> str:
     out += ["", "## Most frequent misconceptions", ""]
     if summary.misconceptions:
         out += ["| function | mistake | students | hint |", "|---|---|---:|---|"]
-        out += [f"| `{f}` | {m} | {n} | {MISCONCEPTIONS[m]} |" for f, m, n in summary.misconceptions]
+        out += [f"| `{f}` | {m} | {n} | {hint} |" for f, m, n, hint in summary.misconceptions]
     else:
         out.append("None recognised.")
     out += ["", "## Not graded", ""]
@@ -101,8 +101,8 @@ def class_report_html(summary: ClassSummary) -> str:
     out.append("</table><h2>Most frequent misconceptions</h2>")
     if summary.misconceptions:
         out.append("<table><tr><th>function</th><th>mistake</th><th>students</th><th>hint</th></tr>")
-        out += [f"<tr><td><code>{h(f)}</code></td><td>{h(m)}</td><td>{n}</td><td>{h(MISCONCEPTIONS[m])}</td></tr>"
-                for f, m, n in summary.misconceptions]
+        out += [f"<tr><td><code>{h(f)}</code></td><td>{h(m)}</td><td>{n}</td><td>{h(hint)}</td></tr>"
+                for f, m, n, hint in summary.misconceptions]
         out.append("</table>")
     else:
         out.append("<p>None recognised.</p>")

@@ -13,8 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..layout import NOTEBOOKS
-from .results import CaseResult, FunctionResult, NotebookResult, StudentResult
+from .results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names
 
 __all__ = ["Writer", "gradescope_json", "grader_error_text", "feedback_markdown", "feedback_html", "gradebook_csv",
            "summary_table", "read_result", "MAX_FAILURES_SHOWN"]
@@ -161,7 +160,7 @@ def gradescope_json(result: StudentResult) -> dict:
         "output": "\n".join(lines),
         "tests": tests,
         "extra_data": {
-            "student": result.student, "max_score": result.max_score, "seed": result.seed,
+            "student": result.student, "max_score": result.max_score, "seed": result.seed_fingerprint,
             "sandbox": result.sandbox, "submission_hash": result.submission_hash,
             "grader_version": result.grader_version, "result_key": result.key,
             "notebooks": {nb.name: {"score": nb.score, "max_score": nb.max_score, "status": nb.status,
@@ -289,24 +288,27 @@ def feedback_html(result: StudentResult, pictures: dict[str, str] | None = None)
 
 
 def gradebook_csv(results: list[StudentResult]) -> str:
-    """One row per student: student, one column per notebook, total, max_total, status."""
+    """One row per student: student, one column per notebook (every notebook of ``results``), total,
+    max_total, status."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["student", *NOTEBOOKS, "total", "max_total", "status"])
+    notebooks = notebook_names(results)
+    writer.writerow(["student", *notebooks, "total", "max_total", "status"])
     for result in sorted(results, key=lambda r: r.student):
         scores = {nb.name: nb.score for nb in result.notebooks}
-        writer.writerow([result.student, *(f"{scores[n]:g}" if n in scores else "" for n in NOTEBOOKS),
+        writer.writerow([result.student, *(f"{scores[n]:g}" if n in scores else "" for n in notebooks),
                          f"{_points(result.score)}", f"{_points(result.max_score)}", result.status])
     return buffer.getvalue()
 
 
 def summary_table(results: list[StudentResult]) -> str:
     """A plain-text table for the terminal."""
-    headers = ["student", *NOTEBOOKS, "total", "status"]
+    notebooks = notebook_names(results)
+    headers = ["student", *notebooks, "total", "status"]
     rows = []
     for r in sorted(results, key=lambda r: r.student):
         scores = {nb.name: f"{_points(nb.score)}/{_points(nb.max_score)}" for nb in r.notebooks}
-        rows.append([r.student, *(scores.get(n, "-") for n in NOTEBOOKS), f"{r.score:g}/{r.max_score:g}", r.status])
+        rows.append([r.student, *(scores.get(n, "-") for n in notebooks), f"{r.score:g}/{r.max_score:g}", r.status])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]

@@ -10,7 +10,7 @@ from typing import Any
 
 from ..status import Status
 
-__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult"]
+__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "notebook_names"]
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,9 @@ class NotebookResult:
 class StudentResult:
     student: str
     notebooks: tuple[NotebookResult, ...]
-    seed: str
+    #: What the result file says about the seed: a fingerprint of it, never the seed itself
+    #: (written as ``seed`` in the JSON).
+    seed_fingerprint: str
     sandbox: str
     submission_hash: str
     grader_version: str
@@ -97,7 +99,7 @@ class StudentResult:
     @property
     def key(self) -> dict[str, Any]:
         """Everything that decides this result besides the kit's inputs: see ``options``."""
-        return {"submission_hash": self.submission_hash, "seed": self.seed, "grader_version": self.grader_version,
+        return {"submission_hash": self.submission_hash, "seed": self.seed_fingerprint, "grader_version": self.grader_version,
                 **self.options}
 
     def max_scores(self) -> dict[str, float]:
@@ -107,6 +109,7 @@ class StudentResult:
         """The JSON record; ``transport`` (pictures and grader tracebacks kept) only for handing a
         result between processes."""
         data = asdict(self)
+        data["seed"] = data.pop("seed_fingerprint")
         defaults = {f.name: f.default for f in fields(CaseResult)}
         for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
             for fn in nb["functions"]:
@@ -128,5 +131,11 @@ class StudentResult:
                                                "cell_errors": tuple(nb["cell_errors"]),
                                                "notes": tuple(nb["notes"]),
                                                "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))}))
-        return cls(**{**data, "notebooks": tuple(notebooks), "extra_notes": tuple(data.get("extra_notes", ())),
-                      "options": dict(data.get("options", {}))})
+        plain = {k: v for k, v in data.items() if k != "seed"}
+        return cls(**{**plain, "seed_fingerprint": data["seed"], "notebooks": tuple(notebooks),
+                      "extra_notes": tuple(data.get("extra_notes", ())), "options": dict(data.get("options", {}))})
+
+
+def notebook_names(results: list[StudentResult]) -> list[str]:
+    """Every notebook any of ``results`` has, in course order (file-name order: ``01_...``, ``02_...``)."""
+    return sorted({nb.name for r in results for nb in r.notebooks})

@@ -1,0 +1,58 @@
+"""What makes a kept result current: a hash of the submission and a fingerprint of the grader.
+
+A rerun keeps a student's result when both are unchanged and the seed's fingerprint is the same
+(``batch.py``); anything that can change a grade must therefore be in one of them.
+"""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from . import __version__
+from .course.registry import Course
+from .layout import Layout
+
+__all__ = ["submission_hash", "grader_fingerprint", "seed_fingerprint"]
+
+
+def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
+    """sha256 over the submitted notebooks' bytes (a missing one counts as missing)."""
+    digest = hashlib.sha256()
+    for name in notebooks:
+        path = folder / f"{name}.ipynb"
+        digest.update(name.encode() + b"\x00")
+        if path.is_symlink():
+            digest.update(b"link:" + str(path.readlink()).encode())
+        elif path.is_file():
+            try:
+                with path.open("rb") as f:
+                    for block in iter(lambda: f.read(1 << 20), b""):
+                        digest.update(block)
+            except OSError:
+                digest.update(b"unreadable")
+        else:
+            digest.update(b"missing")
+    return digest.hexdigest()
+
+
+def grader_fingerprint(layout: Layout, course: Course) -> str:
+    """The kit's version plus a hash of everything that decides a grade: code, rubrics, course modules,
+    masters, data."""
+    digest = hashlib.sha256()
+    package = Path(__file__).parent
+    # The whole package, subpackages included, named by relative path so that a moved module counts.
+    named = [(p.relative_to(package).as_posix(), p) for p in sorted(package.rglob("*.py"))]
+    named += course.files
+    named += [(f"solutions/{n}.ipynb", layout.solution(n)) for n in course.names]
+    named += [(f"data/{p.name}", p) for p in sorted(layout.data.glob("*.json"))]
+    for name, path in named:
+        if path.is_file():
+            digest.update(name.encode() + b"\x00" + path.read_bytes())
+    return f"{__version__}+{digest.hexdigest()[:12]}"
+
+
+def seed_fingerprint(seed: str, default: str) -> str:
+    """What result files say about the seed: a fingerprint, never the secret itself."""
+    if seed == default:
+        return "default (hidden cases are predictable from the kit's source)"
+    return "sha256:" + hashlib.sha256(seed.encode()).hexdigest()[:12]

@@ -1,0 +1,107 @@
+"""Misconceptions shared by the course's notebooks: their hints, and detectors used by more than one.
+
+A detector (see ``judge/diagnose.py``) names the mistake that explains a failed case; the hint is
+what the student reads. Conventions: column vectors, active rotations, radians, quaternions
+``[w, x, y, z]``.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..judge.cases import Case
+from ..judge.diagnose import close
+from ..rubric import FunctionRubric
+from . import geometry as geo
+
+__all__ = ["HINTS", "hints", "axis_angle_shape"]
+
+#: name -> the hint shown to the student.
+HINTS = {
+    "transposed": "Your matrix is the transpose (the inverse) of the right one. The columns of R are the "
+                  "images of the x, y, z axes; R^T undoes R.",
+    "order_reversed": "The factors are multiplied in the wrong order. Products of rotations do not commute: "
+                      "q1 q2 != q2 q1 (the v1 x v2 term changes sign) and R1 R2 != R2 R1.",
+    "intrinsic_extrinsic": "Intrinsic and extrinsic are swapped. Uppercase 'ZYX' (a, b, c) is intrinsic: "
+                           "R = Rz(a) Ry(b) Rx(c); lowercase 'xyz' (a, b, c) is extrinsic: R = Rz(c) Ry(b) Rx(a), "
+                           "the first rotation rightmost.",
+    "degrees": "Degrees and radians are mixed up: the course works in radians (np.radians / np.degrees "
+               "convert at the boundary only).",
+    "xyzw": "The quaternion is in [x, y, z, w] order; the course uses [w, x, y, z] (scalar first, q = [w, v]).",
+    "conjugate": "That is the conjugate / inverse of the right quaternion: q* = [w, -v] rotates the other way.",
+    "half_angle": "The half angle is off: q = [cos(theta/2), sin(theta/2) u] rotates by theta.",
+    "negative_angle": "The rotation goes the wrong way: the sign of sin(theta) is flipped (check where the "
+                      "minus sign sits; for R_y it is in the bottom-left entry).",
+    "axis_not_normalized": "The axis is not normalized: Rodrigues' formula and q = [cos, sin u] need a unit axis "
+                           "u = axis / |axis|.",
+    "not_normalized": "The result is not normalized: divide by the norm (Gram-Schmidt normalizes each column; "
+                      "a rotation quaternion has |q| = 1).",
+    "long_arc": "Slerp went the long way round: if q0 . q1 < 0, use -q1 (the same rotation) to take the shorter arc.",
+    "axis_angle_range": "Axis and angle describe the right rotation, but the angle must be in [0, pi]: "
+                        "(u, theta) and (-u, 2 pi - theta) are the same rotation.",
+    "axis_flipped": "The axis points the wrong way (the rotation is inverted): R - R^T = 2 sin(theta) [u]x fixes "
+                    "its sign.",
+    "gimbal_exact_test": "The gimbal-lock branch misses this matrix: built from angles, it is at lock only up to "
+                         "rounding (R[2, 0] = -0.9999999999999997 for 'ZYX' [-2.71, pi/2, 3.0]), so a test for exactly "
+                         "+-1 (or no test) lets atan2 read the first and third angles from rounding noise. Test with "
+                         "a tolerance, e.g. |cos b| < 1e-7.",
+    "pi_axis_sign": "At angle pi, R - R^T = 2 sin(theta) [u]x is zero up to rounding, so the signs taken from it are "
+                    "noise. Take the axis from the column of R + R^T - (tr R - 1) I = 2 (1 - cos theta) u u^T with "
+                    "the largest diagonal entry: it fixes the relative signs (u and -u are both right at pi).",
+    "inverse_norm": "The inverse divides by |q|; it must divide by |q|^2: q^-1 = q* / |q|^2, so that q q^-1 = 1 "
+                    "(the two agree only for unit quaternions).",
+    "normalize_sign_flip": "Normalizing changed the sign: q / |q| keeps the sign of w. -q is the same rotation, but "
+                           "quat_normalize's contract is q / |q|, not the hemisphere w >= 0.",
+    "input_not_normalized": "q is used without normalizing it: the matrix formula is a rotation only for a unit "
+                            "quaternion. Divide q by |q| first, as the docstring says.",
+    "gimbal_lock": "Gimbal lock is not handled: when the middle angle makes the first and third axes line up, "
+                   "only their sum or difference is defined. Set the third angle to 0 and solve for the first.",
+    "fk_order": "The chain is composed in the wrong order: the parent's orientation stands on the left, "
+                "Q_i = Q_{i-1} R_i (not R_i Q_{i-1}).",
+    "fk_child_rotation": "Each link's offset is rotated by the wrong joint: p_{i+1} = p_i + Q_i o_i uses the "
+                         "orientation of joint i, the link's parent.",
+    "fk_placement_rotation": "The joint placement's rotation is ignored: T_k = T_parent * placement * T_q(q_k), "
+                             "and the placement has a rotation as well as a translation.",
+    "fk_world_axis": "The joint axis is taken in the world frame; it is given in the joint's own frame, so the "
+                     "joint motion T_q comes after the parent and the placement: T_parent * placement * T_q.",
+    "fk_freeflyer_order": "The free-flyer quaternion is read in Pinocchio's order [t_x, t_y, t_z, q_x, q_y, q_z, q_w]; "
+                          "the course's layout is [t_x, t_y, t_z, q_w, q_x, q_y, q_z] (scalar first).",
+}
+
+
+def hints(*names: str) -> dict[str, str]:
+    """The hints of ``names``, for a course module's ``MISCONCEPTIONS``."""
+    return {name: HINTS[name] for name in names}
+
+
+def axis_angle_shape(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """An (axis, angle) answer for the right rotation outside [0, pi], for the inverse, in degrees or
+    with the half or double angle."""
+    if not (isinstance(received, tuple) and len(received) == 2):
+        return None
+    axis, angle = received
+    exp_axis, exp_angle = expected
+    try:
+        axis, angle = np.asarray(axis, dtype=float), float(np.asarray(angle))
+    except (TypeError, ValueError):
+        return None
+    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or not np.isfinite(angle) or np.linalg.norm(axis) == 0:
+        return None
+    expected_R = np.eye(3) if np.linalg.norm(exp_axis) == 0 else geo.axis_angle_to_matrix(exp_axis, exp_angle)
+    got_R = geo.axis_angle_to_matrix(axis, angle)
+    if (angle < 0 or angle > np.pi + 1e-9) and geo.geodesic_angle(expected_R, got_R) < 1e-6:
+        return "axis_angle_range"
+    if geo.geodesic_angle(expected_R.T, got_R) < 1e-6:
+        return "axis_flipped"
+    exp_axis = np.asarray(exp_axis, dtype=float)
+    if (exp_angle > np.pi - 1e-6 and abs(angle - exp_angle) < 1e-6 and close(np.abs(axis), np.abs(exp_axis), 1e-6)
+            and not close(axis, exp_axis, 1e-6) and not close(axis, -exp_axis, 1e-6)):
+        return "pi_axis_sign"
+    if exp_angle < 1e-3:  # tiny angles: degrees, half and double angles all look alike
+        return None
+    if abs(angle - np.degrees(exp_angle)) < 1e-6:
+        return "degrees"
+    if abs(angle - exp_angle / 2) < 1e-6 or abs(angle - 2 * exp_angle) < 1e-6:
+        return "half_angle"
+    return None

@@ -1,0 +1,192 @@
+"""The course as data: which notebooks are graded, their functions, and where their course code lives.
+
+A course is a folder of rubrics (``grader/rubrics/`` or ``--rubrics DIR``, one ``<notebook>.toml``
+each) and the masters in ``solutions/``. Each rubric names its *course module* with
+``course_module``: a dotted module name (``"grader.course.rotations"``) or a ``.py`` file relative to
+the rubric's folder (``"tiny.py"``). A course module holds the course knowledge of its notebook,
+keyed by graded function name::
+
+    CASES: dict[str, CaseGenerator]          # required: one generator per graded function
+    DETECTORS: dict[str, tuple[Detector]]    # optional: misconception detectors, tried in order
+    MISCONCEPTIONS: dict[str, str]           # optional: name -> hint, for every name a detector returns
+
+The engine and the judge only look these up; adding a notebook means adding its master, its
+rubric and its course module, and no edit anywhere else. :func:`load_course` builds the
+:class:`Course` once; it travels in the grading context (and to worker processes, where it is
+loaded again from the same folders).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import sys
+import types
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import RubricError, SolutionError
+from ..layout import Layout
+from ..rubric import DEFAULT_RUBRICS, NotebookRubric, load_rubric
+from .masters import master_functions
+
+__all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_course_module"]
+
+
+@dataclass(frozen=True)
+class CourseModule:
+    """The course code of one notebook: case generators, misconception detectors and hints by name."""
+
+    name: str
+    path: Path
+    cases: Mapping[str, Any]
+    detectors: Mapping[str, tuple[Any, ...]]
+    hints: Mapping[str, str]
+
+
+@dataclass(frozen=True)
+class CourseNotebook:
+    """One graded notebook: its rubric (with the graded functions) and its course module."""
+
+    rubric: NotebookRubric
+    module: CourseModule
+
+    @property
+    def name(self) -> str:
+        return self.rubric.notebook
+
+
+@dataclass(frozen=True)
+class Course:
+    """Every graded notebook of the course, in file-name order (``01_...``, ``02_...``)."""
+
+    rubrics_dir: Path
+    solutions: Path
+    notebooks: tuple[CourseNotebook, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n.name for n in self.notebooks)
+
+    def notebook(self, name: str) -> CourseNotebook:
+        for notebook in self.notebooks:
+            if notebook.name == name:
+                return notebook
+        raise KeyError(name)
+
+    def rubric(self, name: str) -> NotebookRubric:
+        return self.notebook(name).rubric
+
+    def module(self, name: str) -> CourseModule:
+        return self.notebook(name).module
+
+    @property
+    def files(self) -> list[tuple[str, Path]]:
+        """(label, path) of every course file that decides a grade: rubrics and course modules."""
+        named = [(f"rubrics/{p.name}", p) for p in sorted(self.rubrics_dir.glob("*.toml"))]
+        named += [(f"course/{n.module.name}", n.module.path) for n in self.notebooks]
+        return named
+
+    def __reduce__(self) -> tuple:
+        # Module objects do not pickle: a worker process loads the course again from its folders.
+        return _reload, (self.rubrics_dir, self.solutions)
+
+
+def _reload(rubrics_dir: Path, solutions: Path) -> Course:
+    return _load(rubrics_dir, solutions)
+
+
+def load_course(layout: Layout, rubrics_dir: Path | None = None) -> Course:
+    """The course of ``layout``: the rubrics in ``rubrics_dir`` (default: the kit's), checked against
+    the masters in ``layout.solutions`` where those exist (a student's copy has none)."""
+    return _load((rubrics_dir or DEFAULT_RUBRICS).resolve(), layout.solutions)
+
+
+def _load(rubrics_dir: Path, solutions: Path) -> Course:
+    if not rubrics_dir.is_dir():
+        raise RubricError(f"the rubrics folder {rubrics_dir} does not exist; give a folder of "
+                          f"<notebook>.toml files with --rubrics")
+    paths = sorted(rubrics_dir.glob("*.toml"))
+    if not paths:
+        raise RubricError(f"no rubrics in {rubrics_dir}: expected one <notebook>.toml per graded notebook")
+    notebooks = []
+    for path in paths:
+        rubric = load_rubric(path)
+        if rubric.notebook != path.stem:
+            raise RubricError(f"{path}: notebook = {rubric.notebook!r} but the file is for {path.stem!r}; "
+                              f"name the file <notebook>.toml")
+        module = load_course_module(rubric.course_module, path)
+        missing = [f.name for f in rubric.functions if f.name not in module.cases]
+        if missing:
+            raise RubricError(f"{path}: the course module {module.name} has no case generator for "
+                              f"{', '.join(missing)}; add them to its CASES")
+        master = solutions / f"{rubric.notebook}.ipynb"
+        if master.is_file():
+            _check_master(master, rubric, path)
+        notebooks.append(CourseNotebook(rubric, module))
+    return Course(rubrics_dir, solutions, tuple(notebooks))
+
+
+def _check_master(master: Path, rubric: NotebookRubric, path: Path) -> None:
+    """The master's graded functions (those with a solution region) and the rubric's must be the same."""
+    defined = master_functions(master)
+    graded = [f.name for f in rubric.functions]
+    unrated = [name for name in defined if name not in graded]
+    if unrated:
+        raise RubricError(f"{path}: {master.name} has graded functions with no [functions.<name>] table: "
+                          f"{', '.join(unrated)}; give each its points and compare")
+    absent = [name for name in graded if name not in defined]
+    if absent:
+        raise SolutionError(f"{master.name} has no solution region defining {', '.join(absent)}, which "
+                            f"{path.name} grades; define them between ### BEGIN SOLUTION and ### END SOLUTION")
+
+
+def load_course_module(spec: str, rubric_path: Path) -> CourseModule:
+    """Import the course module a rubric names: a ``.py`` file beside the rubric, or a dotted name."""
+    where = f"{rubric_path}: course_module = {spec!r}"
+    if spec.endswith(".py"):
+        path = (rubric_path.parent / spec).resolve()
+        if not path.is_file():
+            raise RubricError(f"{where}: {path} does not exist")
+        # A private name per file, so that two courses' modules of the same name never meet.
+        digest = hashlib.sha256(str(path).encode()).hexdigest()[:12]
+        name = f"kinegrade_course_{path.stem}_{digest}"
+        module = sys.modules.get(name) or _import_file(name, path, where)
+    else:
+        try:
+            module = importlib.import_module(spec)
+        except ImportError as exc:
+            raise RubricError(f"{where} cannot be imported: {exc}") from exc
+        path = Path(module.__file__ or spec)
+    return _course_module(module, spec, path, where)
+
+
+def _import_file(name: str, path: Path, where: str) -> types.ModuleType:
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise RubricError(f"{where}: {path} cannot be loaded as a Python module")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # the instructor's course code: any failure is a broken course
+        del sys.modules[name]
+        raise RubricError(f"{where}: importing {path} failed: {type(exc).__name__}: {exc}") from exc
+    return module
+
+
+def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) -> CourseModule:
+    cases = getattr(module, "CASES", None)
+    detectors = getattr(module, "DETECTORS", {})
+    hints = getattr(module, "MISCONCEPTIONS", {})
+    if not isinstance(cases, dict) or not all(callable(g) for g in cases.values()):
+        raise RubricError(f"{where}: the module needs CASES, a dict of function name -> case generator")
+    if not isinstance(detectors, dict) or not all(
+            isinstance(d, tuple) and all(callable(x) for x in d) for d in detectors.values()):
+        raise RubricError(f"{where}: DETECTORS must be a dict of function name -> tuple of detectors")
+    if not isinstance(hints, dict) or not all(isinstance(h, str) for h in hints.values()):
+        raise RubricError(f"{where}: MISCONCEPTIONS must be a dict of misconception name -> hint")
+    return CourseModule(spec, path, types.MappingProxyType(dict(cases)),
+                        types.MappingProxyType(dict(detectors)), types.MappingProxyType(dict(hints)))

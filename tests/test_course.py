@@ -1,0 +1,154 @@
+"""The course as data: a notebook is added with its master, rubric and course module alone."""
+from __future__ import annotations
+
+import csv
+import textwrap
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from grader.cache import grader_fingerprint
+from grader.cli import main
+from grader.course.registry import load_course
+from grader.engine.notebook import normalized_text
+from grader.errors import RubricError, SolutionError
+from grader.layout import Layout
+from grader.reports.feedback import read_result
+from grader.status import Status
+
+MASTER = '''import numpy as np
+
+
+def double(x):
+    """2 x for an array x (n,)."""
+    ### BEGIN SOLUTION
+    return 2.0 * np.asarray(x, dtype=float)
+    ### END SOLUTION
+'''
+
+RUBRIC = '''notebook = "01_tiny"
+title = "A throwaway notebook"
+course_module = "tiny_course.py"
+cell_timeout = 20
+
+[functions.double]
+points = 10
+compare = "array"
+hidden = 3
+'''
+
+MODULE = '''
+import numpy as np
+
+from grader.judge.diagnose import from_variants
+
+
+def _double(rng, n, ctx):
+    yield "[1, 2]", (np.array([1.0, 2.0]),), {}, True, ()
+    for i in range(n):
+        yield f"random {i}", (rng.normal(size=3),), {}, False, ("random",)
+
+
+def _wrong_double(case, expected):
+    yield "unchanged", np.asarray(case.args[0], dtype=float)
+
+
+CASES = {"double": _double}
+DETECTORS = {"double": (from_variants(_wrong_double),)}
+MISCONCEPTIONS = {"unchanged": "Multiply by 2: the input is returned unchanged."}
+'''
+
+
+def notebook(source: str) -> str:
+    return normalized_text(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(source)]))
+
+
+def make_course(root: Path, *, rubric: str = RUBRIC, module: str = MODULE, master: str = MASTER) -> Path:
+    (root / "solutions").mkdir(parents=True)
+    (root / "rubrics").mkdir()
+    (root / "solutions" / "01_tiny.ipynb").write_text(notebook(master))
+    (root / "rubrics" / "01_tiny.toml").write_text(rubric)
+    (root / "rubrics" / "tiny_course.py").write_text(textwrap.dedent(module))
+    return root / "rubrics"
+
+
+def test_a_new_notebook_is_graded_end_to_end_from_its_course_files(tmp_path):
+    rubrics = make_course(tmp_path / "course")
+    submissions = tmp_path / "submissions"
+    for student, body in (("amy", "return 2 * np.asarray(x, dtype=float)"), ("bo", "return np.asarray(x)")):
+        (submissions / student).mkdir(parents=True)
+        source = MASTER.split("    ### BEGIN")[0] + f"    {body}\n"
+        (submissions / student / "01_tiny.ipynb").write_text(notebook(source))
+    out = tmp_path / "grades"
+    code = main(["--root", str(tmp_path / "course"), "grade", str(submissions), "--rubrics", str(rubrics),
+                 "--out", str(out), "--jobs", "2", "--seed", "tiny"])
+    assert code == 0
+    amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
+    assert [nb.name for nb in amy.notebooks] == ["01_tiny"]
+    assert amy.status is Status.GRADED and amy.score == amy.max_score == 10
+    (double,) = bo.notebooks[0].functions
+    assert bo.status is Status.GRADED and bo.score == 0 and len(double.cases) == 1 + 3
+    assert {c.diagnosis for c in double.cases} == {"unchanged"}
+    assert "Multiply by 2" in (out / "bo" / "feedback.md").read_text()
+    with (out / "gradebook.csv").open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["student", "01_tiny", "total", "max_total", "status"]
+    assert rows[1:] == [["amy", "10", "10", "10", "graded"], ["bo", "0", "0", "10", "graded"]]
+
+
+def test_the_course_comes_from_the_rubrics_folder(tmp_path):
+    rubrics = make_course(tmp_path)
+    course = load_course(Layout(tmp_path), rubrics)
+    assert course.names == ("01_tiny",)
+    assert [f.name for f in course.rubric("01_tiny").functions] == ["double"]
+    assert set(course.module("01_tiny").cases) == {"double"}
+    assert course.module("01_tiny").path == rubrics / "tiny_course.py"
+
+
+def test_the_kits_course_names_its_modules_in_the_rubrics(course):
+    assert {n.name: n.module.name for n in course.notebooks} == {
+        "01_rotations": "grader.course.rotations", "02_quaternions": "grader.course.quaternions",
+        "03_forward_kinematics": "grader.course.forward_kinematics"}
+    for notebook in course.notebooks:
+        assert [f.name for f in notebook.rubric.functions] == [f for f in notebook.module.cases
+                                                               if f in {g.name for g in notebook.rubric.functions}]
+
+
+def test_editing_a_course_module_changes_the_grader_fingerprint(tmp_path):
+    rubrics = make_course(tmp_path)
+    layout = Layout(tmp_path)
+    before = grader_fingerprint(layout, load_course(layout, rubrics))
+    (rubrics / "tiny_course.py").write_text(textwrap.dedent(MODULE) + "\n# a comment\n")
+    assert grader_fingerprint(layout, load_course(layout, rubrics)) != before
+
+
+@pytest.mark.parametrize("change,error,pattern", [
+    ({"rubric": RUBRIC.replace('course_module = "tiny_course.py"\n', "")}, RubricError,
+     r"01_tiny.toml \(top level\): `course_module` is required"),
+    ({"rubric": RUBRIC.replace("tiny_course.py", "nowhere.py")}, RubricError, r"nowhere.py does not exist"),
+    ({"rubric": RUBRIC.replace("tiny_course.py", "no.such.module")}, RubricError, r"cannot be imported"),
+    ({"module": MODULE.replace('CASES = {"double": _double}', "CASES = {}")}, RubricError,
+     r"tiny_course.py has no case generator for double; add them to its CASES"),
+    ({"module": MODULE.replace('CASES = {"double": _double}', "")}, RubricError, r"needs CASES"),
+    ({"module": MODULE + "\nraise ValueError('broken course code')\n"}, RubricError,
+     r"importing .*tiny_course.py failed: ValueError: broken course code"),
+    ({"master": MASTER + "\n\ndef triple(x):\n    ### BEGIN SOLUTION\n    return 3 * x\n    ### END SOLUTION\n"},
+     RubricError, r"01_tiny.ipynb has graded functions with no \[functions.<name>\] table: triple"),
+    ({"master": MASTER.replace("    ### BEGIN SOLUTION\n", "").replace("    ### END SOLUTION\n", "")}, SolutionError,
+     r"01_tiny.ipynb has no solution region defining double, which 01_tiny.toml grades"),
+    ({"rubric": RUBRIC.replace('notebook = "01_tiny"', 'notebook = "02_other"')}, RubricError,
+     r"notebook = '02_other' but the file is for '01_tiny'"),
+])
+def test_a_broken_course_is_reported_with_the_file_to_fix(tmp_path, change, error, pattern):
+    rubrics = make_course(tmp_path, **change)
+    with pytest.raises(error, match=pattern):
+        load_course(Layout(tmp_path), rubrics)
+
+
+def test_an_empty_or_absent_rubrics_folder_is_an_error(tmp_path):
+    with pytest.raises(RubricError, match="does not exist"):
+        load_course(Layout(tmp_path), tmp_path / "nowhere")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RubricError, match="no rubrics in"):
+        load_course(Layout(tmp_path), tmp_path / "empty")

@@ -1,0 +1,48 @@
+"""One kernel configuration: what the launcher writes is exactly what the boot script reads."""
+from __future__ import annotations
+
+import ast
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from grader.engine import kernel_boot
+from grader.engine.kernel import KernelConfig
+from grader.rubric import KernelLimits
+
+
+def test_the_config_object_and_the_boot_scripts_schema_agree():
+    assert tuple(f.name for f in dataclasses.fields(KernelConfig)) == kernel_boot.CONFIG_KEYS
+    assert set(KernelLimits().rlimits()) == set(kernel_boot.LIMITS)
+    for key in kernel_boot.CONFIG_KEYS:  # every key is documented in the boot script's docstring
+        assert f"\n    {key} " in kernel_boot.__doc__
+
+
+def test_the_boot_script_reads_what_the_launcher_writes():
+    config = KernelConfig(KernelLimits(memory_mb=512).rlimits(), 60001, ("pinocchio", "scipy.spatial.transform"), True)
+    read = kernel_boot.read_config(config.to_json())
+    assert read == {"limits": KernelLimits(memory_mb=512).rlimits(), "uid": 60001,
+                    "forbidden": ["pinocchio", "scipy.spatial.transform"], "pid_namespace": True}
+    assert read["limits"]["memory_bytes"] == 512 * 2**20
+
+
+@pytest.mark.parametrize("data,pattern", [
+    ({"limits": {}, "uid": None, "forbidden": []}, "needs exactly limits, uid, forbidden, pid_namespace"),
+    ({"limits": {}, "uid": None, "forbidden": [], "pid_namespace": False, "extra": 1}, "needs exactly"),
+    ({"limits": {"stack_bytes": 1}, "uid": None, "forbidden": [], "pid_namespace": False}, "unknown limits stack_bytes"),
+])
+def test_a_configuration_off_the_schema_stops_the_kernel(data, pattern):
+    with pytest.raises(SystemExit, match=pattern):
+        kernel_boot.read_config(json.dumps(data))
+
+
+def test_the_boot_script_imports_nothing_of_the_grader():
+    tree = ast.parse(Path(kernel_boot.__file__).read_text(encoding="utf-8"))
+    imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    imported |= {node.module.split(".")[0] for node in ast.walk(tree)
+                 if isinstance(node, ast.ImportFrom) and node.module and not node.level}
+    assert not any(isinstance(node, ast.ImportFrom) and node.level for node in ast.walk(tree))
+    assert "grader" not in imported
+    assert imported <= {"__future__", "json", "os", "resource", "sys", "collections", "importlib", "typing", "ipykernel"}
