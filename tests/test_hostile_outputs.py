@@ -5,6 +5,7 @@ wrong shapes, raised records, None) through compare, diagnose and the pictures: 
 valid notebook and a clean verdict, hint and picture (or none), never an exception."""
 from __future__ import annotations
 
+import functools
 import json
 
 import nbformat
@@ -105,7 +106,8 @@ def judged(layout, robots):
         oracle = ctx.oracle(notebook)
         for function in rubric.functions:
             chosen = cases[function.name][:2] + [c for c in cases[function.name] if set(c.tags) & {"invalid", "zero"}][:2]
-            table += [(function, case, exp) for case, exp in zip(chosen, oracle.expected(function, chosen))]
+            module = ctx.course.module(notebook)
+            table += [(function, case, exp, module) for case, exp in zip(chosen, oracle.expected(function, chosen))]
     return table
 
 
@@ -125,13 +127,14 @@ def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
     # half of the draws are invalid inputs (the reference raised); half of the answers are well-formed
     # outputs of some function (the right shape, but for another case or another function)
     raised = [row for row in judged if isinstance(row[2], Raised)]
-    function, case, expected = data.draw(st.sampled_from(judged) | st.sampled_from(raised))
+    function, case, expected, module = data.draw(st.sampled_from(judged) | st.sampled_from(raised))
+    diagnoser = functools.partial(diagnose, module)
     received = data.draw(received_values | st.sampled_from([row[2] for row in judged]))
     verdict = judge(case, expected, received, function)
     assert isinstance(verdict, Verdict) and isinstance(verdict.message, str)
-    hint = diagnose(function, case, expected, received)
+    hint = diagnoser(function, case, expected, received)
     assert hint is None or (isinstance(hint, tuple) and all(isinstance(h, str) for h in hint))
-    scored = score_function(function, [case], [expected], [received], "", diagnose)
+    scored = score_function(function, [case], [expected], [received], "", diagnoser)
     assert 0 <= scored.score <= function.points
     picture = picture_of_failure(function, [case], [expected], [received], scored)
     assert picture is None or (isinstance(picture, str) and not verdict.passed)
