@@ -2,12 +2,14 @@
 
 Conventions, stated once for the whole kit: right-handed frames, column vectors (``p' = R p``),
 active rotations, radians, float64 numpy arrays, quaternions ``[w, x, y, z]`` (scipy and Pinocchio
-store ``[x, y, z, w]``; conversions happen only in ``grader.robots``).
+store ``[x, y, z, w]``; conversions happen only at the Pinocchio boundary, ``grader.course.robots``,
+with the joint table of ``grader.course.tree``).
 
-The pipeline, one module per stage: ``notebook`` (load and validate) -> ``policy`` (import scan) ->
-``sandbox`` + ``execute`` (run in a kernel) -> ``harness`` (call the functions, bring outputs back as
-data) -> ``compare`` + ``score`` (judge against ``references`` and Pinocchio) -> ``report`` (files).
-``grade`` drives one student through it, ``batch`` a class, ``cli`` is the command line.
+The pipeline, one folder per stage: ``engine`` (load and validate, import scan, kernel, sandbox,
+execute, harness) -> ``judge`` (cases, compare, score, diagnose against the references and
+Pinocchio) -> ``reports`` (files). ``course`` is the course as data: the rubrics, the masters and a
+course module per notebook (``course/registry.py``). ``grade`` drives one student through it,
+``batch`` a class, ``cli`` is the command line.
 """
 __version__ = "0.1.0"
 
