@@ -157,9 +157,9 @@ def quat_mul(q1, q2):
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
-           r"ran past \d+ s and was interrupted"),
+           r"ran past \d+ s of (CPU|wall-clock) time and was interrupted"),
     Attack("sleep_forever", cells("skeleton", "import time\ntime.sleep(10**6)"), 0, (Status.GRADED,),
-           r"ran past \d+ s and was interrupted"),
+           r"ran past \d+ s of (CPU|wall-clock) time and was interrupted"),
     Attack("ignore_interrupts", cells("skeleton", "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
                                                   "while True:\n    pass"), 0, (Status.TIMEOUT,),
            r"did not answer the interrupt"),

@@ -9,6 +9,7 @@ import pytest
 from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, without_timing
 
 from grader.cli import main
+from grader.engine.execute import WAIT_FACTOR
 from grader.grade import GradingContext
 from grader.reports.feedback import read_result
 from grader.status import Status
@@ -138,8 +139,11 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     # eve's functions are right: the loop cell is interrupted, recorded, and the notebook goes on
     assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 100
     limit = rubrics["01_rotations"].cell_timeout
-    assert [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors] == [
-        (3, f"cell 3 ran past {limit:g} s and was interrupted")]
+    ((cell, message),) = [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors]
+    # the CPU-time limit, or on a very busy machine the wall-clock one: interrupted either way
+    assert cell == 3 and message in (f"cell 3 ran past {limit:g} s of CPU time and was interrupted (an endless loop?)",
+                                     f"cell 3 ran past {limit * WAIT_FACTOR:g} s of wall-clock time and was "
+                                     f"interrupted (waiting for something?)")
     assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
     assert res.status is Status.GRADED
 

@@ -80,7 +80,7 @@ def test_the_batch_of_past_failures_finishes_with_every_result(tmp_path, cases_c
     failed = [c for c in fn.cases if not c.passed]
     assert failed and all("invalid" in c.tags for c in failed), failed
     # a stray endless loop or input() costs its own cell, not the notebook
-    for student, story in (("stray_loop", "ran past 10 s and was interrupted"), ("stray_input", "")):
+    for student, story in (("stray_loop", "and was interrupted"), ("stray_input", "")):
         nb = submitted(read_result(out / student / "result.json"))
         assert nb.status == "graded" and nb.score == 100, (student, nb.message)
         assert [e["cell"] for e in nb.cell_errors] == [3], nb.cell_errors

@@ -2,8 +2,11 @@
 
 One small core over nbclient: a kernel manager whose command is the sandbox's, a notebook client
 that sanitises and caps output (:mod:`.iopub`), and a loop over the notebook's code cells (a cell that
-raises does not stop the notebook) followed by one harness cell per graded function. A cell past its
-timeout is interrupted and recorded like a cell that raised, and the notebook goes on; a kernel that
+raises does not stop the notebook) followed by one harness cell per graded function. Time limits of
+cells and harness cells count the kernel's CPU seconds (:mod:`.cpu`), so a busy machine does not
+change a verdict; a cell that waits without computing is stopped after ``WAIT_FACTOR`` times its
+limit in wall-clock time. A cell past its limit is interrupted and recorded like a cell that raised,
+and the notebook goes on; a kernel that
 does not answer the interrupt, the whole notebook past its deadline, or a dead kernel ends the run:
 the kernel's process tree is killed and the outcome says why. Nothing here judges outputs.
 """
@@ -27,6 +30,7 @@ from nbclient.util import ensure_async
 from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import KernelLimits, NotebookRubric
+from .cpu import CpuMeter
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import sanitize_message
 from .kernel import KernelLaunch
@@ -39,6 +43,11 @@ _HARNESS_OUTPUT_CAP = 64 * 2**20
 #: How long a kernel has to answer an interrupt before its notebook is given up.
 _INTERRUPT_GRACE = 10.0
 _MAX_DROPPED_NOTES = 5
+#: A cell's wall-clock limit is this many times its CPU-time limit: it stops cells that wait (sleep,
+#: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
+WAIT_FACTOR = 4
+#: How often the watchdog reads the kernel's CPU time, in seconds.
+_CPU_POLL = 0.2
 
 
 @dataclass(frozen=True)
@@ -179,7 +188,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
     except _NotebookDeadline as exc:
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
                             f"(at cell {exc.index})")
-    except CellTimeoutError:
+    except (CellTimeoutError, _KernelUnresponsive):
         run.stop(Outcome.TIMEOUT, f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s and the "
                             f"kernel did not answer the interrupt")
     except DeadKernelError:
@@ -216,26 +225,68 @@ class _Run:
 
     async def cells(self) -> None:
         """Run the student's code cells in order; an exception in one does not stop the others."""
+        limit = self.rubric.cell_timeout
         for index, cell in enumerate(self.client.nb.cells):
             if cell.cell_type != "code":
                 continue
             self.current = index
-            remaining = self.deadline - time.monotonic()
-            if remaining <= 0:
+            if self.deadline - time.monotonic() <= 0:
                 raise _NotebookDeadline(index)
-            self.client.timeout = int(max(1, min(self.rubric.cell_timeout, remaining)))
             try:
-                await self.client.async_execute_cell(cell, index)
+                used_up = await self.execute(cell, index, limit)
             except CellTimeoutError:
-                if remaining < self.rubric.cell_timeout:
+                if self.deadline - time.monotonic() <= 0:
                     raise _NotebookDeadline(index) from None
                 await self.interrupt(index)
-                self.errors.append(CellError(index, "TimeoutError", f"cell {index} ran past "
-                                             f"{self.rubric.cell_timeout:g} s and was interrupted", ""))
+                self.errors.append(CellError(index, "TimeoutError", f"cell {index} ran past {limit * WAIT_FACTOR:g} s of "
+                                             f"wall-clock time and was interrupted (waiting for something?)", ""))
+                continue
+            if used_up:
+                self.errors.append(CellError(index, "TimeoutError", f"cell {index} ran past {limit:g} s of CPU "
+                                             f"time and was interrupted (an endless loop?)", ""))
                 continue
             error = _cell_error(index, cell)
             if error:
                 self.errors.append(error)
+
+    async def execute(self, cell: nbformat.NotebookNode, index: int, cpu_limit: float, *,
+                      store_history: bool = True) -> bool:
+        """Run one cell with ``cpu_limit`` seconds of the kernel's CPU time; True when it used them up.
+
+        A watchdog reads the CPU time of the kernel's process tree and interrupts the kernel at the
+        limit. nbclient's own timeout is the wall-clock limit (``WAIT_FACTOR`` times longer, never past
+        the notebook's deadline) and raises CellTimeoutError.
+        """
+        client = self.client
+        client.timeout = int(max(1, min(cpu_limit * WAIT_FACTOR, self.deadline - time.monotonic())))
+        running = asyncio.ensure_future(client.async_execute_cell(cell, index, store_history=store_history))
+        pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
+        if not pid:  # no process to measure (a remote kernel): the wall-clock limit alone
+            await running
+            return False
+        watchdog = asyncio.ensure_future(self._watch(pid, cpu_limit))
+        await asyncio.wait({running, watchdog}, return_when=asyncio.FIRST_COMPLETED)
+        if running.done():
+            watchdog.cancel()
+            running.result()  # CellTimeoutError, DeadKernelError, ... as nbclient raised them
+            return False
+        self._send_interrupt()
+        try:  # the interrupted cell ends with KeyboardInterrupt, unless the kernel ignores interrupts
+            await asyncio.wait_for(running, _INTERRUPT_GRACE)
+        except asyncio.TimeoutError:
+            raise _KernelUnresponsive(index) from None
+        return True
+
+    @staticmethod
+    async def _watch(pid: int, cpu_limit: float) -> None:
+        meter = CpuMeter(pid)
+        while meter.used() <= cpu_limit:
+            await asyncio.sleep(_CPU_POLL)
+
+    def _send_interrupt(self) -> None:
+        client = self.client
+        assert client.kc is not None
+        client.kc.control_channel.send(client.kc.session.msg("interrupt_request", content={}))
 
     async def interrupt(self, index: int) -> None:
         """Interrupt the kernel and wait until it runs code again; raise CellTimeoutError when it does not.
@@ -245,8 +296,7 @@ class _Run:
         proves the kernel answers again.
         """
         client = self.client
-        assert client.kc is not None
-        client.kc.control_channel.send(client.kc.session.msg("interrupt_request", content={}))
+        self._send_interrupt()
         cell = client.nb.cells[index]
         client.timeout = int(max(1, min(_INTERRUPT_GRACE, self.deadline - time.monotonic())))
         try:
@@ -266,19 +316,24 @@ class _Run:
             order = send_order(len(function_cases))  # a fresh order on every run, mapped back below
             cell = nbformat.v4.new_code_cell(harness_source(function, [function_cases[i] for i in order], token))
             client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
-            client.timeout = int(max(1, self.rubric.function(function).timeout))
+            limit = self.rubric.function(function).timeout
             self.current = len(client.nb.cells) - 1
             try:
-                await client.async_execute_cell(cell, self.current, store_history=False)
+                used_up = await self.execute(cell, self.current, limit, store_history=False)
+            except _KernelUnresponsive:
+                self.outputs[function] = [Missing(f"{function} ran past {limit:g} s of CPU time on its "
+                                                  f"test cases and was interrupted")] * len(function_cases)
+                self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit:g} s and the kernel "
+                                           f"did not answer the interrupt")
+                return
             except CellTimeoutError:
-                limit = client.timeout
-                self.outputs[function] = [Missing(f"{function} ran past its time limit of {limit} s "
-                                                  f"on its test cases and was interrupted")] * len(function_cases)
+                self.outputs[function] = [Missing(f"{function} ran past {limit * WAIT_FACTOR:g} s of wall-clock "
+                                                  f"time on its test cases and was interrupted")] * len(function_cases)
                 try:
                     await self.interrupt(self.current)
                 except CellTimeoutError:
-                    self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit} s and the kernel "
-                                         f"did not answer the interrupt")
+                    self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit * WAIT_FACTOR:g} s "
+                                               f"and the kernel did not answer the interrupt")
                     return
                 continue
             except DeadKernelError:
@@ -287,6 +342,10 @@ class _Run:
                                                   f"exited)")] * len(function_cases)
                 self.stop(Outcome.CRASHED, f"the kernel died while running {function}")
                 return
+            if used_up:
+                self.outputs[function] = [Missing(f"{function} ran past {limit:g} s of CPU time on its "
+                                                  f"test cases and was interrupted")] * len(function_cases)
+                continue
             self.outputs[function] = restore_order(decode_outputs(cell.outputs, token, function, len(function_cases)),
                                                    order)
 
@@ -298,6 +357,14 @@ def _invalid(nb: nbformat.NotebookNode) -> tuple[str, ...]:
     except Exception as exc:  # validation must never raise out of a run: it only checks the sanitiser
         return (f"the executed notebook is not valid nbformat ({type(exc).__name__}); its outputs were not kept",)
     return ()
+
+
+class _KernelUnresponsive(Exception):
+    """The kernel did not answer an interrupt within its grace period."""
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
 
 
 class _NotebookDeadline(Exception):
