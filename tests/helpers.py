@@ -9,8 +9,7 @@ from grader.layout import Layout
 
 #: How the shared ``graded_examples`` fixture grades examples/submissions; a test that grades the
 #: examples again with these arguments must get the same files. The rubrics' own cell time limit
-#: applies (no --timeout): an honest cell's wall time grows with the machine's load (importing
-#: matplotlib took over 5 s on a busy 2-CPU machine), eve's endless loop passes any limit.
+#: applies (no --timeout).
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
 _COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))

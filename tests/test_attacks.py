@@ -54,9 +54,9 @@ def batch(tmp_path_factory, layout, sandbox):
         attack.build(submissions / attack.name, env)
     watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]
     before = tree_hash(*watched)
-    # The rubrics' own cell limit: the import cell of an honest notebook took over 4 s on a busy machine,
-    # which turned contained attacks into timeouts. Attacks that need the limit (loops, sleeps) still hit it.
-    code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2",
+    # 4 s of CPU time per cell: an honest cell needs a fraction of that however busy the machine is
+    # (the limit counts CPU, not wall-clock time), and loops and sleeps are stopped quickly.
+    code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", "4",
                  "--seed", "attack-suite", "--sandbox", "bubblewrap"])
     listener.close()
     return {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root}
