@@ -15,7 +15,7 @@ import pytest
 
 from grader.engine.cpu import CpuMeter, tree_cpu_seconds
 from grader.engine.execute import WAIT_FACTOR, Outcome, run_notebook
-from grader.grade import prepare_kernel
+from grader.engine.kernel import prepare_kernel
 from grader.judge.cases import Case
 
 # A child that burns CPU in a grandchild and in itself, then reports the CPU time each measured of
@@ -72,7 +72,7 @@ def run(tmp_path, layout, rubrics, sandbox, source, *, cell_timeout, function_ti
     (tmp_path / "student").mkdir(parents=True)
     launch, _ = prepare_kernel(sandbox, rubric, tmp_path / "student", layout.data, tmp_path / "run")
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(s) for s in source])
-    return run_notebook(nb, rubric, {"quat_norm": [Case("quat_norm", "x", ([3.0, 4.0, 0.0, 0.0],))]},
+    return run_notebook(nb, rubric, {"quat_norm": [Case("x", ([3.0, 4.0, 0.0, 0.0],))]},
                         sandbox, launch)
 
 
