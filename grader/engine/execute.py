@@ -13,6 +13,7 @@ the kernel's process tree is killed and the outcome says why. Nothing here judge
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import re
@@ -271,10 +272,15 @@ class _Run:
             running.result()  # CellTimeoutError, DeadKernelError, ... as nbclient raised them
             return False
         self._send_interrupt()
-        try:  # the interrupted cell ends with KeyboardInterrupt, unless the kernel ignores interrupts
-            await asyncio.wait_for(running, _INTERRUPT_GRACE)
-        except asyncio.TimeoutError:
-            raise _KernelUnresponsive(index) from None
+        # The interrupted cell ends with KeyboardInterrupt, unless the kernel ignores interrupts.
+        await asyncio.wait({running}, timeout=_INTERRUPT_GRACE)
+        if not running.done():
+            running.cancel()
+            # nbclient reports its own cancellation as DeadKernelError: the kernel is alive, only deaf
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await running
+            raise _KernelUnresponsive(index)
+        running.result()
         return True
 
     @staticmethod
