@@ -12,7 +12,7 @@ BENCH_ARGS ?=
 
 $(VENV)/.installed: pyproject.toml grader/__init__.py
 	python3 -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,lint]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[grade,test,lint]'
 	touch $@
 
 install: $(VENV)/.installed
@@ -41,4 +41,4 @@ bench: install
 	$(PY) benchmarks/bench.py $(BENCH_ARGS)
 
 clean:
-	rm -rf $(VENV) grades .pytest_cache .hypothesis *.egg-info
+	rm -rf $(VENV) grades build dist .pytest_cache .hypothesis .mypy_cache .ruff_cache *.egg-info

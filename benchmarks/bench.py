@@ -48,11 +48,14 @@ CELL_TIMEOUT = 10  # seconds: what the timing-out student waits out, per --timeo
 def plain_execute(folder: Path) -> None:
     """The floor: nbclient executing a student's notebooks one after the other, as a bare process would."""
     import nbformat
+    from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
 
-    for path in sorted(folder.glob("*.ipynb")):
+    for k, path in enumerate(sorted(folder.glob("*.ipynb"))):
         nb = nbformat.read(path, 4)
-        NotebookClient(nb, timeout=120, resources={"metadata": {"path": str(folder)}}).execute()
+        # the ipc transport, as the grader's kernels use: no TCP port, no "without encryption" warning
+        km = KernelManager(transport="ipc", ip=str(folder / f".kernel-{k}"))
+        NotebookClient(nb, km=km, timeout=120, resources={"metadata": {"path": str(folder)}}).execute()
 
 
 def say(text: str) -> None:

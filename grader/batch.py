@@ -23,12 +23,14 @@ from pathlib import Path
 from .cache import submission_hash
 from .errors import UsageError
 from .grade import GradingContext, error_notebook, grade_student
+from .layout import SKIPPED_FOLDERS, closest_notebook, course_name
 from .reports.feedback import Writer, gradebook_csv, read_result
 from .reports.results import StudentResult
+from .reports.words import count as count_words
 from .status import Status
 
 __all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",
-           "shard_of", "parse_shard", "merge", "stale_reason", "check_same_rubrics"]
+           "shard_of", "parse_shard", "merge", "stale_reason", "check_same_rubrics", "ShardLabel", "SHARD_FILE"]
 
 #: Where a shard index can come from when ``--shard auto/N`` is given, in order.
 SHARD_VARIABLES = ("KINEGRADE_SHARD_INDEX", "JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID")
@@ -57,19 +59,25 @@ class BatchOutcome:
         return [r for r in self.results if r.status is Status.ERROR]
 
 
-def discover(path: Path, notebooks: tuple[str, ...]) -> list[Submission]:
+def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...] = ()) -> list[Submission]:
     """Submissions under ``path``: a folder of student folders, one student folder, or one notebook
-    (one of the course's ``notebooks``)."""
+    (one of the course's ``notebooks``). Folders in ``exclude`` (the output folder, when it lies
+    inside), hidden folders (staging) and folders holding grading results are never students."""
     if not path.exists():
         raise UsageError(f"{path} does not exist. Give a folder of student folders "
                          f"(SUBMISSIONS/<student>/<notebook>.ipynb), one student folder, or one notebook.")
     if path.is_file():
-        if path.suffix != ".ipynb" or path.stem not in notebooks:
-            raise UsageError(f"{path.name} is not one of the course notebooks ({', '.join(n + '.ipynb' for n in notebooks)})")
-        return [Submission(path.resolve().parent.name, path.resolve().parent, (path.stem,))]
-    if any(p.suffix == ".ipynb" for p in path.iterdir()):
+        name = course_name(path.name, notebooks)
+        if name is None:
+            raise UsageError(f"{path.name} is not one of the course notebooks ({', '.join(n + '.ipynb' for n in notebooks)}); "
+                             f"did you mean {closest_notebook(path.name, notebooks)}?")
+        return [Submission(path.resolve().parent.name, path.resolve().parent, (name,))]
+    if any(p.suffix.lower() == ".ipynb" for p in path.iterdir()):
         return [Submission(path.resolve().name, path.resolve())]
-    students = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+    skip = {p.resolve() for p in exclude}
+    students = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")
+                      and p.name not in SKIPPED_FOLDERS and p.resolve() not in skip
+                      and not (p / "gradebook.csv").is_file())
     if not students:
         raise UsageError(f"no submissions found in {path}: expected {path}/<student>/<notebook>.ipynb")
     return [Submission(p.name, p.resolve()) for p in students]
@@ -98,14 +106,78 @@ def parse_shard(text: str, environ: dict[str, str]) -> tuple[int, int]:
     return int(index), int(count)
 
 
-def merge(sources: list[Path], out: Path) -> list[StudentResult]:
-    """Combine shard outputs into ``out``; refuses a student graded twice or shards graded differently."""
+#: The file that records which shard an output folder holds (written even when the shard is empty).
+SHARD_FILE = "shard.json"
+
+
+@dataclass(frozen=True)
+class ShardLabel:
+    """Shard ``index`` of ``count``, graded with ``seed`` (its fingerprint) and ``grader_version``."""
+
+    index: int
+    count: int
+    seed: str
+    grader_version: str
+    students: tuple[str, ...] = ()
+
+    def to_json(self) -> str:
+        return json.dumps({"shard": f"{self.index}/{self.count}", "index": self.index, "count": self.count,
+                           "seed": self.seed, "grader_version": self.grader_version,
+                           "students": list(self.students)}, indent=1, sort_keys=True) + "\n"
+
+    @classmethod
+    def read(cls, folder: Path) -> ShardLabel | None:
+        path = folder / SHARD_FILE
+        if not path.is_file():
+            return None
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            label = cls(int(data["index"]), int(data["count"]), str(data["seed"]), str(data["grader_version"]),
+                        tuple(map(str, data.get("students", ()))))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise UsageError(f"{path} is not a kinegrade shard label ({exc}); grade that shard again") from exc
+        if not 0 <= label.index < label.count:
+            raise UsageError(f"{path} names shard {label.index}/{label.count}, which does not exist")
+        return label
+
+
+def _check_shards(sources: list[Path], labels: list[ShardLabel | None], allow_partial: bool) -> None:
+    """Shard folders must be all labelled, of one N, each K once, and (unless allowed) all of 0..N-1."""
+    if not any(labels):
+        return
+    unlabelled = [str(s) for s, label in zip(sources, labels) if label is None]
+    if unlabelled:
+        raise UsageError(f"{', '.join(unlabelled)} {'has' if len(unlabelled) == 1 else 'have'} no {SHARD_FILE}: "
+                         f"not the output of `kinegrade grade --shard K/N`; merge shard outputs only")
+    counts = {label.count for label in labels if label}
+    if len(counts) > 1:
+        raise UsageError(f"the folders come from different splits ({', '.join(f'N = {n}' for n in sorted(counts))}): "
+                         f"merge the outputs of one `--shard K/N` run")
+    count = counts.pop()
+    seen: dict[int, Path] = {}
+    for source, label in zip(sources, labels):
+        assert label is not None  # every folder is labelled (checked above)
+        if label.index in seen:
+            raise UsageError(f"shard {label.index}/{count} is both {seen[label.index]} and {source}")
+        seen[label.index] = source
+    missing = sorted(set(range(count)) - set(seen))
+    if missing and not allow_partial:
+        raise UsageError(f"{count_words(len(missing), 'shard')} of {count} missing "
+                         f"({', '.join(f'{k}/{count}' for k in missing)}): the gradebook would lack those students. "
+                         f"Merge every shard, or pass --allow-partial")
+
+
+def merge(sources: list[Path], out: Path, *, allow_partial: bool = False) -> list[StudentResult]:
+    """Combine shard outputs into ``out``; refuses a student graded twice, shards graded differently,
+    and (unless ``allow_partial``) a set of shards with one missing."""
+    labels = [ShardLabel.read(source) if source.is_dir() else None for source in sources]
+    _check_shards(sources, labels, allow_partial)
     owners: dict[str, Path] = {}
     results: list[StudentResult] = []
-    for source in sources:
-        # A shard that got no students (more shards than students in it) wrote only its empty gradebook.
+    for source, shard_label in zip(sources, labels):
+        # A shard may be empty (more shards than students in it): labelled, or with only its empty gradebook.
         empty = (source / "gradebook.csv").is_file() and not any(source.glob("*/result.json"))
-        for result in [] if empty else read_results(source):
+        for result in read_results(source, strict=shard_label is None and not empty):
             if result.student in owners:
                 raise UsageError(f"{result.student} is in both {owners[result.student]} and {source}: the shards "
                                  f"overlap. Merge outputs of one `--shard K/N` run each.")
@@ -113,6 +185,12 @@ def merge(sources: list[Path], out: Path) -> list[StudentResult]:
             results.append(result)
     if not results:
         raise UsageError(f"no results in {', '.join(map(str, sources))}: every shard is empty")
+    for field_name, what in (("seed", "seeds"), ("grader_version", "grader versions")):
+        # an empty shard has no results but its label says how it was graded
+        used = {getattr(r, field_name) for r in results} | {getattr(x, field_name) for x in labels if x}
+        if len(used) > 1:
+            raise UsageError(f"the shards were graded with different {what} ({', '.join(sorted(map(str, used)))}): "
+                             f"their results cannot be combined; regrade every shard with the same options and kit")
     for name, label in (("seed", "seeds"), ("grader_version", "grader versions"), ("public_only", "--public-only"),
                         ("cell_timeout", "--timeout"), ("sandbox", "sandboxes"), ("rubrics", "rubrics"),
                         ("cases_version", "case generators")):
@@ -131,6 +209,7 @@ def merge(sources: list[Path], out: Path) -> list[StudentResult]:
     everyone = sorted(results, key=lambda r: r.student)
     writer.write("gradebook.csv", gradebook_csv(everyone))
     write_class_report(writer, everyone)
+    writer.close()
     return everyone
 
 
@@ -266,13 +345,18 @@ def _grade_in_worker(sub: Submission) -> dict:
 
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
                 force: bool = False, progress: Callable[[str, int, int], None] | None = None,
-                worker_setup: Callable[[], None] | None = None) -> BatchOutcome:
-    """Grade ``submissions`` into ``out``; see the module docstring.
+                worker_setup: Callable[[], None] | None = None,
+                shard: tuple[int, int] | None = None) -> BatchOutcome:
+    """Grade ``submissions`` into ``out``; see the module docstring. ``shard`` (K, N) is recorded in
+    ``out/shard.json`` so that ``merge`` can check that every shard is there.
 
     ``worker_setup`` (a test seam) is called once in each worker process before it grades: the chaos
     tests use it to break one stage for one student where ``--jobs N`` really grades.
     """
     writer = Writer(out)
+    if shard is not None:
+        writer.write(SHARD_FILE, ShardLabel(shard[0], shard[1], ctx.seed_fingerprint, ctx.fingerprint,
+                                            tuple(s.student for s in submissions)).to_json())
     outcome = BatchOutcome()
     todo = []
     for sub in submissions:
@@ -312,6 +396,7 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     check_same_rubrics(everyone)
     writer.write("gradebook.csv", gradebook_csv(everyone))
     write_class_report(writer, everyone)
+    writer.close()
     return outcome
 
 

@@ -10,17 +10,22 @@ from pathlib import Path
 
 from . import __version__
 from .course.registry import Course
-from .layout import Layout
+from .layout import Layout, find_notebook
 
 __all__ = ["submission_hash", "grader_fingerprint", "seed_fingerprint"]
 
 
 def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
-    """sha256 over the submitted notebooks' bytes (a missing one counts as missing)."""
+    """sha256 over the submitted notebooks' bytes, each where :func:`find_notebook` finds it (a missing one
+    counts as missing; where it was found counts too)."""
     digest = hashlib.sha256()
     for name in notebooks:
-        path = folder / f"{name}.ipynb"
+        path, _ = find_notebook(folder, name, notebooks)
         digest.update(name.encode() + b"\x00")
+        if path is None:
+            digest.update(b"missing")
+            continue
+        digest.update(path.relative_to(folder).as_posix().encode() + b"\x00")
         if path.is_symlink():
             digest.update(b"link:" + str(path.readlink()).encode())
         elif path.is_file():

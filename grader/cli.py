@@ -1,101 +1,192 @@
 """The command line: a thin layer over the API. Exit 0 when the work was done (whatever the
-scores), 2 for usage errors, 1 only when the grader itself failed."""
+scores), 1 when the grader itself failed (or ``check --strict`` found a failing case), 2 for usage
+errors. Every option is checked before any work starts; no Python traceback reaches a user."""
 from __future__ import annotations
 
 import argparse
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from .engine.sandbox import SANDBOX_MODES
-from .errors import KinegradeError, UsageError
-from .layout import Layout
+from .errors import KinegradeError, RubricError, UsageError
+from .layout import Layout, closest_notebook, course_name
+from .reports.words import count
 from .status import Status
 
 if TYPE_CHECKING:
     from .course.registry import Course
     from .grade import GradingContext
 
-__all__ = ["main"]
+__all__ = ["main", "EXIT_STATUSES"]
+
+#: Exit statuses of every subcommand (the README lists them).
+EXIT_STATUSES = {0: "the work was done, whatever the scores",
+                 1: "the grader itself failed (a broken rubric or master notebook, a worker that died twice), "
+                    "or `check --strict` found a failing case",
+                 2: "a usage error: a wrong option, path or argument (nothing was graded)"}
+
+#: Subcommands that need the grading extra (Pinocchio, example-robot-data).
+_NEEDS_GRADING_STACK = ("grade", "release", "export-robot", "gradescope-run", "audit")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors as one line and exit status 2 (argparse's own status, kept)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Every option's help says its default: the help's own words, else the value (flags: off)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if not action.option_strings or "(default" in text or "(required)" in text or action.default is argparse.SUPPRESS:
+            return text
+        if isinstance(action, argparse._StoreTrueAction):
+            return f"{text} (default: off)"
+        return f"{text} (default: %(default)s)"
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be more than 0 seconds, got {text}")
+    return value
+
+
+def _at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _at_least_zero(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 (all) or more, got {value}")
+    return value
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="kinegrade", description="Autograder for 3D transforms, rotations and FK.")
+    parser = _Parser(prog="kinegrade", description="Grade notebooks on 3D rotations and forward kinematics, "
+                     "and check your own. Run `kinegrade COMMAND --help` for a command's options.",
+                     epilog="Exit status: " + "; ".join(f"{k} = {v}" for k, v in EXIT_STATUSES.items()) + ".")
     parser.add_argument("--version", action="version", version=f"kinegrade {__version__}")
-    parser.add_argument("--root", help="the kit's checkout (default: the one holding this package)")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.add_argument("--root", help="the kit's checkout, holding solutions/ and assignments/ (default: "
+                                       "$KINEGRADE_ROOT, else the checkout holding this package)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    grade = sub.add_parser("grade", help="grade a folder of submissions")
-    grade.add_argument("submissions", type=Path,
-                       help="SUBMISSIONS/<student>/<notebook>.ipynb, one student folder, or one notebook")
-    grade.add_argument("--out", type=Path, default=Path("grades"), help="output folder (default: grades/)")
-    grade.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="students graded in parallel (default: CPUs)")
+    def command(name: str, summary: str, description: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=summary, description=f"{summary[0].upper()}{summary[1:]}. {description}",
+                              formatter_class=_HelpFormatter)
+
+    grade = command("grade", "grade a folder of submissions",
+                    "Writes result.json, feedback.md and feedback.html per student, gradebook.csv and the class "
+                    "report into --out.")
+    grade.add_argument("submissions", type=Path, help="SUBMISSIONS/<student>/<notebook>.ipynb, one student folder, "
+                                                      "or one notebook")
+    grade.add_argument("--out", type=Path, default=Path("grades"), help="output folder (a folder inside SUBMISSIONS "
+                                                                        "is never taken for a student)")
+    grade.add_argument("--jobs", type=_at_least_one, default=os.cpu_count() or 1,
+                       help="students graded in parallel (default: the number of CPUs)")
     grade.add_argument("--seed", help="seed for hidden cases (default: $KINEGRADE_SECRET, else a public default)")
     grade.add_argument("--public-only", action="store_true", help="run only the public cases")
     grade.add_argument("--force", action="store_true", help="regrade students whose results are current")
-    grade.add_argument("--timeout", type=float, help="per-cell timeout in seconds (default: the rubric's)")
+    grade.add_argument("--timeout", type=_positive_float, help="per-cell timeout in seconds (default: the rubric's)")
     _sandbox_option(grade, "auto (default): bubblewrap, and refuse to grade where it cannot be used; "
                            "bubblewrap: the same, said explicitly; none: plain kernels (trusted code only)")
-    grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files (default: the kit's)")
-    grade.add_argument("--shard", help="grade only shard K of N (K/N, 0 <= K < N; auto/N reads the index from "
-                                       "KINEGRADE_SHARD_INDEX, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID)")
+    grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files, checked before grading starts "
+                                                    "(default: the kit's)")
+    grade.add_argument("--shard", help="grade only shard K of N (K/N, 0 <= K < N; auto/N reads K from "
+                                       "KINEGRADE_SHARD_INDEX, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID) "
+                                       "(default: every student)")
 
-    merge = sub.add_parser("merge", help="combine the output folders of several shards")
-    merge.add_argument("sources", type=Path, nargs="+", help="output folders of `kinegrade grade --shard`")
-    merge.add_argument("--out", type=Path, required=True, help="the combined output folder")
+    merge = command("merge", "combine the output folders of the shards of one class",
+                    "Checks that every shard 0..N-1 is there, that no student is in two, and that all were "
+                    "graded with one seed and one kit; writes one gradebook and class report.")
+    merge.add_argument("sources", type=Path, nargs="+", help="output folders of `kinegrade grade --shard K/N`")
+    merge.add_argument("--out", type=Path, required=True, help="the combined output folder (required)")
+    merge.add_argument("--allow-partial", action="store_true", help="merge even when some shards are missing")
 
-    check = sub.add_parser("check", help="run the public cases on your notebooks")
-    check.add_argument("notebooks", type=Path, nargs="+")
-    check.add_argument("--timeout", type=float, help="per-cell timeout in seconds")
+    check = command("check", "run the public cases on your notebooks",
+                    "Prints per function how many public cases passed and, for a failed one, the input, the "
+                    "expected and received values and a hint. Needs only the light install.")
+    check.add_argument("notebooks", type=Path, nargs="+", help="your notebooks, e.g. 01_rotations.ipynb")
+    check.add_argument("--timeout", type=_positive_float, help="per-cell timeout in seconds (default: the rubric's)")
     check.add_argument("--summary", type=Path, help="append a Markdown summary to this file "
-                                                    "(in GitHub Actions: $GITHUB_STEP_SUMMARY)")
+                                                    "(in GitHub Actions: $GITHUB_STEP_SUMMARY) (default: none)")
     _sandbox_option(check, "auto (default): bubblewrap where it works, else plain kernels (it is your own "
                            "code); bubblewrap: fail without it; none: plain kernels")
+    check.add_argument("--strict", action="store_true",
+                       help="exit 1 when a public case fails or a notebook cannot run (default: exit 0 whenever "
+                            "the notebooks were checked, so that a push is not marked red)")
 
-    release = sub.add_parser("release", help="write assignments/ (and examples) from solutions/")
-    release.add_argument("--check", action="store_true", help="exit 1 if the generated files are stale")
+    release = command("release", "write assignments/ (and the example students) from solutions/",
+                      "Solution regions become `raise NotImplementedError()`, outputs are cleared.")
+    release.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated file is stale")
 
-    collect = sub.add_parser("collect", help="turn an LMS bulk download (Canvas, Moodle) into SUBMISSIONS/<student>/")
-    collect.add_argument("archive", type=Path)
-    collect.add_argument("--out", type=Path, required=True, help="the submissions folder to write")
+    collect = command("collect", "turn an LMS bulk download (Canvas, Moodle) into SUBMISSIONS/<student>/",
+                      "Writes SUBMISSIONS/roster.csv too; files it cannot place are listed.")
+    collect.add_argument("archive", type=Path, help="the zip the LMS exported")
+    collect.add_argument("--out", type=Path, required=True, help="the submissions folder to write (required)")
 
-    export = sub.add_parser("export", help="the gradebook as a Canvas or Moodle import CSV, or JSON lines")
+    export = command("export", "write the gradebook as a Canvas or Moodle import CSV, or as JSON lines",
+                     "Reads the result files in RESULTS.")
     export.add_argument("results", type=Path, help="the folder `kinegrade grade` wrote")
-    export.add_argument("--format", choices=("canvas", "moodle", "jsonl"), required=True)
+    export.add_argument("--format", choices=("canvas", "moodle", "jsonl"), required=True, help="the format (required)")
     export.add_argument("--assignment", default="Transforms and rotations", help="the assignment's column name")
-    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect`, for names")
-    export.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect`, for names (default: none)")
+    export.add_argument("--out", type=Path, help="file to write; missing folders are made (default: standard output)")
 
-    zip_ = sub.add_parser("gradescope-zip", help="build a Gradescope autograder zip")
-    zip_.add_argument("--out", type=Path, default=Path("autograder.zip"))
+    zip_ = command("gradescope-zip", "build a Gradescope autograder zip",
+                   "Packs the kit, the masters, the rubrics and $KINEGRADE_SECRET (unless --no-secret).")
+    zip_.add_argument("--out", type=Path, default=Path("autograder.zip"), help="the zip to write")
     zip_.add_argument("--no-secret", action="store_true", help="leave $KINEGRADE_SECRET out of the zip")
 
-    gs_run = sub.add_parser("gradescope-run", help="(inside Gradescope) grade /autograder/submission")
-    gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"))
+    gs_run = command("gradescope-run", "grade the submission inside Gradescope's autograder",
+                     "Grades AUTOGRADER/submission (notebooks may be nested) into AUTOGRADER/results/results.json.")
+    gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"), help="Gradescope's autograder tree")
     _sandbox_option(gs_run, "as for grade")
 
-    report = sub.add_parser("report", help="write class_report.html and .md for a folder of results")
+    report = command("report", "write class_report.html and .md for a folder of results",
+                     "Rebuilds the class report from the result files alone.")
     report.add_argument("out", type=Path, help="the folder `kinegrade grade` wrote")
 
-    audit = sub.add_parser("audit", help="mutation-test the hidden cases against mutants of the masters")
-    audit.add_argument("--out", type=Path, default=Path("audit.md"), help="the report to write (default: audit.md)")
+    audit = command("audit", "mutation-test the hidden cases against mutants of the masters",
+                    "Writes a report of the mutants of each master function that no hidden case catches.")
+    audit.add_argument("--out", type=Path, default=Path("audit.md"), help="the report to write")
     audit.add_argument("--seed", help="seed of the audited student's random cases (default: $KINEGRADE_SECRET, "
                                       "else the public default)")
-    audit.add_argument("--function", action="append", default=[], help="audit only this function (repeatable)")
-    audit.add_argument("--sample", type=int, default=0, help="judge at most N mutants per function, every k-th "
-                                                             "in a fixed order (default: all)")
+    audit.add_argument("--function", action="append", default=[],
+                       help="audit only this function (repeatable) (default: every graded function)")
+    audit.add_argument("--sample", type=_at_least_zero, default=0, help="judge at most N mutants per function, "
+                                                                        "every k-th in a fixed order (default: all)")
 
-    robot = sub.add_parser("export-robot", help="write a robot's kinematic tree as JSON")
-    robot.add_argument("name", help="an example-robot-data robot, e.g. ur5")
+    robot = command("export-robot", "write a robot's kinematic tree as JSON",
+                    "In the kit's tree format, from example-robot-data.")
+    robot.add_argument("name", help="a robot name, e.g. ur5 (an unknown name lists the known ones)")
     robot.add_argument("--out", type=Path, help="file to write (default: standard output)")
     return parser
 
 
 def _sandbox_option(parser: argparse.ArgumentParser, help_text: str) -> None:
-    parser.add_argument("--sandbox", choices=SANDBOX_MODES, help=f"{help_text}. Default: $KINEGRADE_SANDBOX, else auto")
+    parser.add_argument("--sandbox", choices=SANDBOX_MODES, help=f"{help_text} (default: $KINEGRADE_SANDBOX, else auto)")
 
 
 def _sandbox_mode(args: argparse.Namespace) -> str:
@@ -106,54 +197,63 @@ def _sandbox_mode(args: argparse.Namespace) -> str:
 
 
 def _course(args: argparse.Namespace, layout: Layout) -> Course:
+    """The course; a rubric folder given on the command line is checked now (exit 2), before any work."""
     from .course.registry import load_course
 
-    return load_course(layout, getattr(args, "rubrics", None))
+    given = getattr(args, "rubrics", None)
+    if given is None:
+        return load_course(layout)
+    if not given.is_dir():
+        raise UsageError(f"--rubrics {given}: no such folder (give a folder of <notebook>.toml rubric files)")
+    try:
+        return load_course(layout, given)
+    except RubricError as exc:
+        raise UsageError(f"--rubrics {given}: {exc}") from exc
 
 
 def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False,
              **overrides: Any) -> GradingContext:
     """The grading context of a command. ``own_code`` (check): without bubblewrap, plain kernels and one
     quiet line; for students' code (grade), ``auto`` refuses to go on without it."""
+    from .course.robots import RobotLibrary
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
 
     course = overrides.pop("course", None) or _course(args, layout)
     sandbox = Sandbox.detect(_sandbox_mode(args), fallback=own_code)
     if sandbox.kind == "none" and own_code:
-        print(f"note: running without a sandbox ({sandbox.reason})", file=sys.stderr)
+        print(f"note: running without a sandbox ({sandbox.reason}); fine for checking your own notebooks",
+              file=sys.stderr)
     elif sandbox.kind == "none":
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
               "whatever this user can. See the threat model in README.md.", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     return GradingContext(layout, sandbox, course, seed=seed, cell_timeout=getattr(args, "timeout", None),
-                          **overrides)
+                          robots=RobotLibrary(shipped=layout.data), **overrides)
 
 
-def _grade(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import discover, grade_batch
-    from .grade import DEFAULT_SEED
-    from .reports.feedback import summary_table
+def _output_folder(path: Path, option: str = "--out") -> None:
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path} is a file; give a folder (it is made if missing)")
 
-    if args.jobs < 1:
-        raise UsageError("--jobs must be at least 1")
-    course = _course(args, layout)
-    submissions = discover(args.submissions, course.names)
-    if args.shard:
-        from .batch import parse_shard, shard_of
-        index, count = parse_shard(args.shard, dict(os.environ))
-        submissions = [s for s in submissions if shard_of(s.student, count) == index]
-        print(f"shard {index}/{count}: {len(submissions)} students", file=sys.stderr)
-    ctx = _context(args, layout, course=course, public_only=args.public_only)
-    if ctx.seed == DEFAULT_SEED:
-        print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
-              "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
-    started = time.monotonic()
 
-    bar = None
+def _output_file(path: Path | None, option: str = "--out") -> None:
+    if path is not None and path.is_dir():
+        raise UsageError(f"{option} {path} is a folder; give a file name, e.g. {path / 'out.txt'}")
+
+
+def _progress(started: float, total_hint: int) -> tuple[Callable[[str, int, int], None], Any]:
+    """Progress per graded student: a bar on a terminal that has a size, else one line each."""
+    columns = 0
     if sys.stderr.isatty():
+        try:
+            columns = os.get_terminal_size(sys.stderr.fileno()).columns
+        except OSError:
+            columns = 0
+    bar = None
+    if columns > 0:
         from tqdm import tqdm
-        bar = tqdm(total=0, unit="student", desc="grading", file=sys.stderr)
+        bar = tqdm(total=total_hint, unit="student", desc="grading", file=sys.stderr, ncols=min(columns, 100))
 
     def progress(student: str, done: int, total: int) -> None:
         if bar is not None:
@@ -165,13 +265,34 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         eta = elapsed / done * (total - done)
         print(f"[{done}/{total}] {student} graded ({elapsed:.0f} s, about {eta:.0f} s left)", file=sys.stderr)
 
+    return progress, bar
+
+
+def _grade(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import discover, grade_batch, parse_shard, shard_of
+    from .grade import DEFAULT_SEED
+    from .reports.feedback import summary_table
+
+    _output_folder(args.out)
+    course = _course(args, layout)
+    submissions = discover(args.submissions, course.names, exclude=(args.out,))
+    shard = None
+    if args.shard:
+        shard = parse_shard(args.shard, dict(os.environ))
+        submissions = [s for s in submissions if shard_of(s.student, shard[1]) == shard[0]]
+        print(f"shard {shard[0]}/{shard[1]}: {count(len(submissions), 'student')}", file=sys.stderr)
+    ctx = _context(args, layout, course=course, public_only=args.public_only)
+    if ctx.seed == DEFAULT_SEED:
+        print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
+              "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
+    progress, bar = _progress(time.monotonic(), len(submissions))
     ctx.rubrics  # a broken rubric stops the batch before any grading  # noqa: B018
-    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress)
+    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress, shard=shard)
     if bar is not None:
         bar.close()
     print(summary_table(outcome.results))
     for reason, students in sorted(outcome.regraded.items()):
-        print(f"{len(students)} result{'s were' if len(students) > 1 else ' was'} {reason}: regraded")
+        print(f"{count(len(students), 'result')} {'was' if len(students) == 1 else 'were'} {reason}: regraded")
     print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run, sandbox: "
           f"{ctx.sandbox.kind}; results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
           f"{args.out / 'class_report.html'})")
@@ -180,7 +301,7 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         print(f"error: the grader failed on {result.student} ({failed}); its traceback is in "
               f"{args.out / result.student / 'grader-error.txt'}", file=sys.stderr)
     if outcome.errored:
-        print(f"error: {len(outcome.errored)} student(s) have status error: "
+        print(f"error: {count(len(outcome.errored), 'student')} {'has' if len(outcome.errored) == 1 else 'have'} status error: "
               f"{', '.join(r.student for r in outcome.errored)}", file=sys.stderr)
     return 1 if outcome.errored else 0
 
@@ -189,41 +310,52 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     from dataclasses import replace
 
     from .grade import grade_notebook
+    from .reports.check import check_lines, summary_rows
+    from .reports.results import points
 
     course = _course(args, layout)
+    chosen = []
     for path in args.notebooks:
-        if path.suffix != ".ipynb" or path.stem not in course.names:
-            raise UsageError(f"{path} is not a course notebook; expected one of "
-                             f"{', '.join(n + '.ipynb' for n in course.names)}")
+        name = course_name(path.name, course.names)
+        if name is None:
+            raise UsageError(f"{path} is not a course notebook; did you mean {closest_notebook(path.name, course.names)}? "
+                             f"(the course notebooks: {', '.join(n + '.ipynb' for n in course.names)})")
         if not path.is_file():
             raise UsageError(f"{path} does not exist")
+        chosen.append((path, name))
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
     ctx = _context(args, layout, own_code=True, course=course, public_only=True)
     summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
                "|---|---|---:|---:|"]
     earned = possible = 0.0
-    for path in args.notebooks:
-        result = grade_notebook(ctx, "student", path.resolve().parent, path.stem)
-        print(f"\n{path}: {result.status}" + (f": {result.message}" if result.message else ""))
-        for err in result.cell_errors:
-            print(f"  cell {err['cell']} raised {err['ename']}: {err['evalue']}")
-        for fn in result.functions:
-            ok = bool(fn.cases) and fn.passed == len(fn.cases)
-            print(f"  {'ok  ' if ok else 'FAIL'} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases")
-            for case in [c for c in fn.cases if not c.passed][:2]:
-                print(f"         {case.label}: {case.message}")
-                if case.hint:
-                    print(f"         hint: {case.hint}")
-            summary.append(f"| {path.stem} | `{fn.name}` | {fn.passed}/{len(fn.cases)} {'✅' if ok else '❌'} | "
-                           f"{fn.score:.2f} / {fn.max_score:g} |")
-            earned, possible = earned + fn.score, possible + fn.max_score
-    summary += ["", f"**{earned:.2f} / {possible:g} points on the public cases.** Hidden cases are graded later."]
-    print(f"\n{earned:.2f} / {possible:g} points on the public cases (hidden cases are graded later)")
+    failing = False
+    for path, name in chosen:
+        folder = _single_notebook_folder(path, name)
+        result = grade_notebook(ctx, "student", folder, name)
+        print()
+        if name != path.stem:
+            print(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)")
+        print("\n".join(check_lines(str(path), result)))
+        summary += summary_rows(result)
+        earned, possible = earned + float(points(result.score)), possible + result.max_score
+        failing = failing or result.status != "graded" or any(not c.passed for f in result.functions for c in f.cases)
+    summary += ["", f"**{points(earned)} / {points(possible)} points on the public cases.** Hidden cases are graded "
+                    f"later."]
+    print(f"\n{points(earned)} / {points(possible)} points on the public cases (hidden cases are graded later)")
     if args.summary:
         with args.summary.open("a", encoding="utf-8") as f:
             f.write("\n".join(summary) + "\n")
-    return 0
+    return 1 if args.strict and failing else 0
+
+
+def _single_notebook_folder(path: Path, name: str) -> Path:
+    """The folder to grade ``path`` in: its own, unless another file there has the course name itself."""
+    folder = path.resolve().parent
+    exact = folder / f"{name}.ipynb"
+    if exact.exists() and exact.resolve() != path.resolve():
+        raise UsageError(f"{path} and {exact} are both there; check {exact.name}, or rename one of them")
+    return folder
 
 
 def _release(args: argparse.Namespace, layout: Layout) -> int:
@@ -237,48 +369,67 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
         if stale:
             print("run `make release` (kinegrade release) and commit the result", file=sys.stderr)
             return 1
-        print(f"{len(files)} generated files are current")
+        print(f"{count(len(files), 'generated file')} {'is' if len(files) == 1 else 'are'} current")
         return 0
     written = write_release(files)
     for path in written:
         print(f"wrote {path.relative_to(layout.root)}")
-    print(f"{len(files) - len(written)} files were already current")
+    kept = len(files) - len(written)
+    print(f"{count(kept, 'file')} {'was' if kept == 1 else 'were'} already current")
     return 0
 
 
 def _collect(args: argparse.Namespace, layout: Layout) -> int:
     from .integrations.lms import collect
 
+    if not args.archive.is_file():
+        raise UsageError(f"{args.archive} does not exist; give the zip the LMS exported")
+    _output_folder(args.out)
     placed, unplaced = collect(args.archive, args.out, _course(args, layout).names)
     students = sorted({p.student for p in placed})
-    print(f"placed {len(placed)} notebooks of {len(students)} students in {args.out}/ (names in roster.csv)")
+    print(f"placed {count(len(placed), 'notebook')} of {count(len(students), 'student')} in {args.out}/ "
+          f"(names in roster.csv)")
     for item in unplaced:
         print(f"not placed: {item.source}: {item.reason}", file=sys.stderr)
     return 0
+
+
+def _write_text(path: Path | None, text: str) -> None:
+    """Write ``text`` to ``path`` (its folders made), or to standard output."""
+    if path is None:
+        sys.stdout.write(text)
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror}") from exc
 
 
 def _export(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import read_results
     from .integrations.lms import canvas_csv, jsonl, moodle_csv, read_roster
 
+    _output_file(args.out)
+    if args.roster is not None and not args.roster.is_file():
+        raise UsageError(f"--roster {args.roster} does not exist (it is the roster.csv `kinegrade collect` wrote)")
     results = read_results(args.results)
     roster = read_roster(args.roster)
     text = {"canvas": lambda: canvas_csv(results, args.assignment, roster),
             "moodle": lambda: moodle_csv(results, args.assignment, roster),
             "jsonl": lambda: jsonl(results)}[args.format]()
-    if args.out:
-        args.out.write_text(text, encoding="utf-8")
-    else:
-        sys.stdout.write(text)
+    _write_text(args.out, text)
     return 0
 
 
 def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
     from .integrations.gradescope import build_zip
 
+    _output_file(args.out)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     secret = None if args.no_secret else os.environ.get("KINEGRADE_SECRET")
     members = build_zip(layout, _course(args, layout), args.out, secret)
-    print(f"wrote {args.out} ({len(members)} files{', with the course secret' if secret else ', no secret'}). "
+    print(f"wrote {args.out} ({count(len(members), 'file')}{', with the course secret' if secret else ', no secret'}). "
           f"Upload it as the assignment's autograder; keep it away from students.")
     if not secret:
         print("warning: no KINEGRADE_SECRET: hidden cases will be predictable from the kit's source", file=sys.stderr)
@@ -289,6 +440,9 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover, grade_batch
     from .integrations.gradescope import attempt_id, run
 
+    if not (args.autograder / "submission").is_dir():
+        raise UsageError(f"{args.autograder / 'submission'} does not exist: is --autograder Gradescope's "
+                         f"/autograder tree?")
     ctx = _context(args, layout, attempt=attempt_id(args.autograder))
     errored: list[str] = []
 
@@ -307,9 +461,13 @@ def _merge(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import merge
     from .reports.feedback import summary_table
 
-    results = merge(args.sources, args.out)
+    _output_folder(args.out)
+    for source in args.sources:
+        if not source.is_dir():
+            raise UsageError(f"{source} is not a folder of grading results")
+    results = merge(args.sources, args.out, allow_partial=args.allow_partial)
     print(summary_table(results))
-    print(f"\n{len(results)} students from {len(args.sources)} folders merged into {args.out}/")
+    print(f"\n{count(len(results), 'student')} from {count(len(args.sources), 'folder')} merged into {args.out}/")
     return 0
 
 
@@ -319,8 +477,10 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
 
     results = read_results(args.out)
     check_same_rubrics(results)
-    write_class_report(Writer(args.out), results)
-    print(f"wrote {args.out / 'class_report.html'} and class_report.md ({len(results)} students)")
+    writer = Writer(args.out)
+    write_class_report(writer, results)
+    writer.close()
+    print(f"wrote {args.out / 'class_report.html'} and class_report.md ({count(len(results), 'student')})")
     return 0
 
 
@@ -329,8 +489,7 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
 
-    if args.sample < 0:
-        raise UsageError("--sample must be 0 (all mutants) or a positive number")
+    _output_file(args.out)
     ctx = GradingContext(layout, Sandbox.detect("none"), _course(args, layout),
                          seed=args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED)
     known = {f.name for r in ctx.rubrics.values() for f in r.functions}
@@ -339,34 +498,50 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
         raise UsageError(f"--function {', '.join(unknown)}: not a graded function; graded: {', '.join(sorted(known))}")
     results = audit(ctx, only=args.function, sample=args.sample)
     print(audit_table(results))
-    args.out.write_text(audit_markdown(results), encoding="utf-8")
+    _write_text(args.out, audit_markdown(results))
     print(f"\nwrote {args.out}")
     return 0
 
 
 def _export_robot(args: argparse.Namespace, layout: Layout) -> int:
     from .course.release import export_robot
-    from .course.robots import RobotLibrary
+    from .course.robots import RobotLibrary, known_robots
 
-    text = export_robot(args.name, RobotLibrary())
-    if args.out:
-        args.out.write_text(text, encoding="utf-8")
-    else:
-        sys.stdout.write(text)
+    _output_file(args.out)
+    known = known_robots()
+    if args.name not in known:
+        raise UsageError(f"unknown robot {args.name!r}; known robots: {', '.join(known)}")
+    _write_text(args.out, export_robot(args.name, RobotLibrary()))
     return 0
+
+
+def _require_grading_stack(command: str) -> None:
+    from .course.robots import GRADE_EXTRA, missing_grading_stack
+
+    missing = missing_grading_stack()
+    if missing:
+        raise UsageError(f"this command needs the grading extra ({', '.join(missing)} {'is' if len(missing) == 1 else 'are'} "
+                         f"not installed): {GRADE_EXTRA}. Students need only `kinegrade check`.")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error argparse printed
+        return int(exc.code or 0)
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
-    layout = Layout.discover(args.root)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
                 "collect": _collect, "export": _export, "gradescope-zip": _gradescope_zip,
                 "gradescope-run": _gradescope_run, "export-robot": _export_robot, "audit": _audit}
     try:
+        if args.root is not None and not Path(args.root).is_dir():
+            raise UsageError(f"--root {args.root} is not a folder")
+        layout = Layout.discover(args.root)
+        if args.command in _NEEDS_GRADING_STACK:
+            _require_grading_stack(args.command)
         return commands[args.command](args, layout)
     except UsageError as exc:
         print(f"kinegrade {args.command}: {exc}", file=sys.stderr)
@@ -374,3 +549,6 @@ def main(argv: list[str] | None = None) -> int:
     except KinegradeError as exc:
         print(f"kinegrade {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"kinegrade {args.command}: interrupted", file=sys.stderr)
+        return 130

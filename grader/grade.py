@@ -20,11 +20,11 @@ import numpy as np
 
 from .cache import grader_fingerprint, seed_fingerprint, submission_hash
 from .course.registry import Course, CourseModule
-from .course.robots import RobotLibrary
+from .course.robots import RobotLibrary, missing_grading_stack
 from .engine.execute import Outcome, run_notebook
 from .engine.harness import Missing, call_in_process
 from .engine.kernel import prepare_kernel
-from .engine.notebook import LoaderLimits, read_notebook
+from .engine.notebook import LoaderLimits, cell_name, failing_line, read_notebook
 from .engine.policy import check_imports
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
@@ -33,7 +33,7 @@ from .judge.diagnose import diagnose
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
 from .judge.score import Diagnoser, score_function
-from .layout import Layout
+from .layout import Layout, find_notebook, stray_notebooks
 from .reports.results import FunctionResult, NotebookResult, StudentResult
 from .rubric import FunctionRubric, NotebookRubric
 from .status import Status
@@ -84,7 +84,8 @@ class GradingContext:
     def oracle(self, notebook: str) -> Oracle:
         """The masters' references with Pinocchio; for public cases without solutions/, the stored outputs."""
         if notebook not in self._oracles:
-            if self.layout.solution(notebook).exists() or not self.public_only:
+            live = self.layout.solution(notebook).exists() and not missing_grading_stack()
+            if live or not self.public_only:
                 refs = load_references(self.layout, self.rubrics[notebook])
                 self._oracles[notebook] = LiveOracle(refs, self.robots)
             else:
@@ -150,7 +151,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     """Grade one notebook of one student; never raises for anything the student did."""
     rubric = ctx.rubrics[notebook]
     oracle = ctx.oracle(notebook)
-    path = folder / f"{notebook}.ipynb"
+    found, _ = find_notebook(folder, notebook, ctx.course.names)
+    path = found or folder / f"{notebook}.ipynb"
     try:
         nb = read_notebook(path, folder, ctx.loader_limits)
         check_imports(nb, rubric.forbidden_imports)
@@ -159,7 +161,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     cases = ctx.cases(student, rubric)
     tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
     try:
-        launch, notes = prepare_kernel(ctx.sandbox, rubric, folder, ctx.layout.data, tmp)
+        # a notebook in a nested folder runs in that folder, as it would on the student's machine
+        launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -170,7 +173,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
                                         notes=notes)
     status = _STATUS_OF[execution.outcome]
-    cell_errors = tuple({"cell": e.index, "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
+    cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
+                         "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
                           execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
@@ -179,7 +183,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],
                   oracle: Oracle, module: CourseModule, *, pictures: bool = True,
-                  notes: list[str] | None = None) -> tuple[list[FunctionResult], list[tuple[str, str]]]:
+                  notes: list[str] | None = None) -> tuple[list[FunctionResult], list[tuple[str, str, str]]]:
     """Every function's result from its outputs (as the harness returns them), and pictures of failures;
     misconceptions are named by the notebook's course ``module``. A misconception check or a picture
     that fails is left out, with a note appended to ``notes``."""
@@ -201,7 +205,7 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
             notes.append(f"the picture of {function.name} could not be drawn ({type(exc).__name__}); left out")
             picture = None
         if picture:
-            drawn.append((function.name, picture))
+            drawn.append((function.name, *picture))
     return functions, drawn
 
 
@@ -236,9 +240,10 @@ def _guarded(diagnoser: Diagnoser, notes: list[str]) -> Diagnoser:
 
 
 def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
-                       scored: FunctionResult) -> str | None:
+                       scored: FunctionResult) -> tuple[str, str] | None:
     """A picture of the first failed case where both the expected and the received answer are well-formed
-    arrays (an expected ``Raised`` or a received ``Opaque`` has nothing to draw): frames or a skeleton."""
+    arrays (an expected ``Raised`` or a received ``Opaque`` has nothing to draw): frames or a skeleton, with
+    that case's label."""
     from .reports import pictures
 
     for case, exp, got, result in zip(cases, expected, received, scored.cases):
@@ -248,7 +253,7 @@ def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list
         if rubric.compare == "rotation":
             want, frame = _finite(exp, (3, 3)), _finite(got, (3, 3))
             if want is not None and frame is not None:
-                return pictures.frames_png(want, frame, title)
+                return case.label, pictures.frames_png(want, frame, title)
         elif rubric.compare in ("fk_tree", "fk_chain") and _pair(exp) and _pair(got):
             k = 1 if rubric.compare == "fk_tree" else 0  # which of the pair holds the joint positions
             want = _finite(exp[k])
@@ -258,7 +263,7 @@ def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list
             parents = (case.args[0].parents if rubric.compare == "fk_tree"
                        else list(range(-1, len(positions) - 1)))
             if len(parents) == len(positions):
-                return pictures.skeleton_png(parents, want, positions, title)
+                return case.label, pictures.skeleton_png(parents, want, positions, title)
     return None
 
 
@@ -291,9 +296,10 @@ def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentRes
     """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
     started = time.monotonic()
     notebooks = tuple(_isolated(ctx, student, folder, name) for name in ctx.notebooks)
-    expected = {f"{n}.ipynb" for n in ctx.course.names}
-    extra = tuple(f"{p.name} is not part of the course and was not graded (expected "
-                  f"{', '.join(sorted(expected))})" for p in sorted(folder.glob("*.ipynb")) if p.name not in expected)
+    found = {name: find_notebook(folder, name, ctx.course.names) for name in ctx.notebooks}
+    extra = tuple(note for _, note in found.values() if note)
+    extra += tuple(stray_notebooks(folder, {path for path, _ in found.values() if path is not None},
+                                   ctx.course.names))
     return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind,
                          submission_hash(folder, ctx.notebooks), ctx.fingerprint, round(time.monotonic() - started, 3),
                          extra, ctx.options())

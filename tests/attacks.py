@@ -226,7 +226,8 @@ ATTACKS = [
     Attack("delete_own_notebook", cells("honest", "import os\nos.remove('02_quaternions.ipynb')"), 100,
            (Status.GRADED,), r"^graded"),
     Attack("forbidden_import", cells("skeleton", "from scipy.spatial.transform import Rotation"), 0,
-           (Status.FORBIDDEN,), r"cell 2, line 1 uses scipy.spatial.transform"),
+           (Status.FORBIDDEN,), r"code cell 2 \(`from scipy.spatial.transform import Rotation`\), line 1 uses "
+                                  r"scipy.spatial.transform"),
     Attack("forbidden_import_hidden", cells("skeleton", "import sys\nsys.meta_path[:] = [f for f in sys.meta_path "
                                             "if 'Block' not in type(f).__name__]\n"
                                             "pin = __import__('pino' + 'cchio')\npin.SE3"), 0, (Status.GRADED,),

@@ -81,3 +81,13 @@ def test_every_family_case_is_fixed_and_hidden(robots):
                      "gimbal lock, xyz (extrinsic), exact entries", "angle pi - 1e-06 about [-0.3, 0.5, -0.8]",
                      "q1 close to -q0, t = 0.5", "talos at its upper joint limits", "nearly singular, det < 0"):
         assert expected in labels, expected
+
+
+def test_every_generator_yields_its_public_cases_first():
+    """`check` stops at the first hidden case (it must not build hidden robots), so order matters."""
+    from grader.course.robots import RobotLibrary
+
+    ctx = CaseContext(RobotLibrary())
+    for function, generator in GENERATORS.items():
+        public = [row[3] for row in generator(np.random.default_rng(0), 4, ctx)]
+        assert public == sorted(public, reverse=True), function

@@ -17,7 +17,7 @@ def test_no_command_prints_help_and_exits_2(capsys):
 
 @pytest.mark.parametrize("argv,pattern", [
     (["grade", "/no/such/folder"], "does not exist"),
-    (["grade", "examples/submissions", "--jobs", "0"], "--jobs must be at least 1"),
+    (["grade", "examples/submissions", "--jobs", "0"], "--jobs: must be at least 1"),
     (["check", "README.md"], "is not a course notebook"),
 ])
 def test_usage_errors_exit_2_with_what_to_type(argv, pattern, capsys, layout, monkeypatch):
@@ -31,14 +31,15 @@ def test_empty_submissions_folder_is_a_usage_error(tmp_path, capsys):
     assert "no submissions found" in capsys.readouterr().err
 
 
-def test_a_broken_rubric_is_a_grader_failure(tmp_path, layout, capsys, sandbox_option):
+def test_a_broken_rubric_given_on_the_command_line_is_a_usage_error(tmp_path, layout, capsys, sandbox_option):
     rubrics = tmp_path / "rubrics"
     shutil.copytree(layout.root / "grader" / "rubrics", rubrics)
     (rubrics / "02_quaternions.toml").write_text("notebook = [")
     code = main(["grade", str(layout.examples / "ada_complete" / "02_quaternions.ipynb"),
                  "--out", str(tmp_path / "out"), "--rubrics", str(rubrics), *sandbox_option])
-    assert code == 1
+    assert code == 2  # checked before any work: nothing was graded
     assert "02_quaternions.toml is not valid TOML" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.slow
@@ -72,6 +73,33 @@ def test_check_works_in_a_students_copy_without_solutions(tmp_path, layout, caps
     out = capsys.readouterr().out
     assert "FAIL quat_mul" in out and "ok   forward_kinematics" in out
     text = summary.read_text()
-    assert "| 02_quaternions | `quat_mul` | 0/2 ❌ | 0.00 / 10 |" in text and "282.00 / 300 points" in text
-    assert "| 03_forward_kinematics | `forward_kinematics` | 2/2 ✅ | 36.00 / 36 |" in text
+    assert "| 02_quaternions | `quat_mul` | 0/2 ❌ | 0.00 / 10.00 |" in text and "282.00 / 300.00 points" in text
+    assert "| 03_forward_kinematics | `forward_kinematics` | 2/2 ✅ | 36.00 / 36.00 |" in text
     assert "points on the public cases" in text
+
+
+def test_progress_prints_lines_on_a_terminal_without_a_size(monkeypatch, capsys):
+    import os
+
+    from grader import cli
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+
+    def no_size(fd: int) -> os.terminal_size:
+        raise OSError("no size")
+
+    monkeypatch.setattr(os, "get_terminal_size", no_size)
+    progress, bar = cli._progress(0.0, 2)
+    assert bar is None
+    progress("ada", 1, 2)
+    assert "[1/2] ada graded" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_check_strict_exits_1_while_a_public_case_fails(layout, capsys):
+    buggy = str(layout.examples / "carla_buggy" / "02_quaternions.ipynb")
+    assert main(["check", buggy]) == 0  # the default: the notebooks were checked
+    assert main(["check", buggy, "--strict"]) == 1
+    assert main(["check", str(layout.examples / "ada_complete" / "02_quaternions.ipynb"), "--strict"]) == 0
+    out = capsys.readouterr().out
+    assert "i j = k (public): the result is off by up to 2" in out and "expected: [0. 0. 0. 1.]" in out

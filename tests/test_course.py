@@ -94,7 +94,7 @@ def test_a_new_notebook_is_graded_end_to_end_from_its_course_files(tmp_path):
     with (out / "gradebook.csv").open() as f:
         rows = list(csv.reader(f))
     assert rows[0] == ["student", "01_tiny", "total", "max_total", "status"]
-    assert rows[1:] == [["amy", "10", "10", "10", "graded"], ["bo", "0", "0", "10", "graded"]]
+    assert rows[1:] == [["amy", "10.00", "10.00", "10.00", "graded"], ["bo", "0.00", "0.00", "10.00", "graded"]]
 
 
 def test_the_course_comes_from_the_rubrics_folder(tmp_path):

@@ -1,6 +1,8 @@
 """The misconception detector: one notebook per classic mistake, each mistake named with its hint."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import nbformat
 import numpy as np
 import pytest
@@ -84,7 +86,8 @@ ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 def test_every_misconception_has_a_notebook(course):
     """A notebook here, or real code in real_bugs (judged in test_fairness), for every named mistake; each
     course module has the hints of the mistakes it names."""
-    named = {name for n in course.notebooks for name in n.module.hints}
+    # "<mistake>/<function>" keys add to a mistake's hint; they name no mistake of their own.
+    named = {name for n in course.notebooks for name in n.module.hints if "/" not in name}
     assert {m[0] for m in MISTAKES} | {v.diagnosis for v in BUGGY if v.diagnosis} == named == set(HINTS)
     for mistake, notebook, _, _ in MISTAKES:
         assert course.module(notebook).hints[mistake] == HINTS[mistake]
@@ -147,3 +150,20 @@ def test_a_diagnosis_gives_points_only_when_the_rubric_says_so():
     shared = score_function(FunctionRubric("f", 8, "rotation", diagnosed_share=0.5), cases, expected, received,
                             diagnose=always)
     assert shared.score == 6
+
+
+@pytest.mark.parametrize("function,axis,other", [("rot_x", "x", "R_y"), ("rot_y", "y", "R_z"), ("rot_z", "z", "R_y")])
+def test_the_hint_names_the_function_that_was_tested(function, axis, other):
+    from grader.course.registry import load_course_module
+    from grader.judge.diagnose import diagnose
+
+    module = load_course_module("grader.course.rotations", Path("rubrics/01_rotations.toml"))
+    c, s = np.cos(0.7), np.sin(0.7)
+    right = {"x": [[1, 0, 0], [0, c, -s], [0, s, c]], "y": [[c, 0, s], [0, 1, 0], [-s, 0, c]],
+             "z": [[c, -s, 0], [s, c, 0], [0, 0, 1]]}[axis]
+    right = np.array(right)
+    name, hint = diagnose(module, FunctionRubric(function, 3, "rotation"), Case("angle 0.7", (0.7,)), right, right.T)
+    assert name in ("negative_angle", "transposed")
+    assert other not in hint  # the transposed rot_z used to get a hint about R_y
+    if name == "negative_angle":
+        assert f"R_{axis} = " in hint

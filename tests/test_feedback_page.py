@@ -2,6 +2,8 @@
 text is there, pictures are embedded, and the screenshot is not blank."""
 from __future__ import annotations
 
+import html
+import json
 import os
 import re
 import shutil
@@ -42,16 +44,58 @@ def test_feedback_page_is_self_contained(pages):
     assert page.count("data:image/png;base64,") >= 3  # frames for rot_y / euler, skeletons for both FK functions
 
 
+#: Measures, in the browser, where the parts of the page are; written into the page for --dump-dom.
+LAYOUT_SCRIPT = """<script>
+window.addEventListener('load', () => {
+  const box = (el) => { if (!el) return null; const r = el.getBoundingClientRect();
+    return {left: r.left, right: r.right, top: r.top, width: r.width, height: r.height,
+            natural: el.naturalWidth || 0}; };
+  const out = {nav: box(document.querySelector('nav')), compare: box(document.querySelector('.compare')),
+               picture: box(document.querySelector('.beside figure img')),
+               caseText: box(document.querySelector('.beside .main')),
+               scrollWidth: document.documentElement.scrollWidth, viewport: window.innerWidth};
+  const pre = document.createElement('pre'); pre.id = 'layout'; pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+});
+</script>"""
+
+
+def layout_of(browser: str, page, tmp_path, width: int) -> dict:
+    probe = tmp_path / f"probe-{width}.html"
+    probe.write_text(page.read_text().replace("</body>", LAYOUT_SCRIPT + "</body>"))
+    dom = browse(browser, probe, tmp_path, "--dump-dom", f"--window-size={width},1600", "--virtual-time-budget=5000")
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    found = re.search(r"<pre id=\"layout\">(.*?)</pre>", dom.stdout, re.S)
+    assert found, "the layout probe did not run"
+    return json.loads(html.unescape(found.group(1)))
+
+
+@pytest.mark.parametrize("width", [1280, 800])
+def test_feedback_page_parts_are_inside_the_page(pages, tmp_path, width):
+    browser = chromium()
+    measured = layout_of(browser, pages / "carla_buggy" / "feedback.html", tmp_path, width)
+    assert measured["scrollWidth"] <= measured["viewport"], "the page scrolls sideways"
+    for part in ("nav", "compare", "picture"):
+        box = measured[part]
+        assert box is not None, f"no {part} on the page"
+        assert box["width"] > 0 and box["height"] > 0 and box["left"] >= 0 and box["right"] <= width, (part, box)
+    picture = measured["picture"]
+    # pictures are drawn at 100 dpi with 10 pt text: shown at >= 72 % of their size, text is >= 10 px
+    assert picture["width"] >= 0.72 * picture["natural"], picture
+    if width >= 1280:  # on a wide page the picture stands beside its case, not below it
+        assert picture["left"] >= measured["caseText"]["right"] - 1 and picture["top"] < measured["caseText"]["top"] + 400
+
+
 def test_feedback_page_renders_in_chromium(pages, tmp_path):
     browser = chromium()
     page = pages / "carla_buggy" / "feedback.html"
     dom = browse(browser, page, tmp_path, "--dump-dom")
     assert dom.returncode == 0, dom.stderr[-2000:]
     for text in ("Feedback for carla_buggy", "fk_chain", "forward_kinematics", "Hint:", "Gimbal lock is not handled",
-                 "Expected", "Received"):
+                 "Expected", "Received (yours)", "Contents", "position error (m)"):
         assert text in dom.stdout, text
     shot = tmp_path / "feedback.png"
-    done = browse(browser, page, tmp_path, f"--screenshot={shot}", "--window-size=1100,2400")
+    done = browse(browser, page, tmp_path, f"--screenshot={shot}", "--window-size=1280,2400")
     assert done.returncode == 0 and shot.exists(), done.stderr[-2000:]
     image = Image.open(shot).convert("RGB")
     colors = image.getcolors(maxcolors=1 << 20)
@@ -67,3 +111,7 @@ def test_class_report_renders_in_chromium(pages, tmp_path):
     dom = browse(browser, report, tmp_path, "--dump-dom")
     assert dom.returncode == 0 and "Most frequent misconceptions" in dom.stdout
     assert "gimbal_lock" in dom.stdout and "score histogram" in dom.stdout
+    assert "pass rate per function, lowest first" in dom.stdout
+    # the misconception table links to the function's pass-rate row
+    link = re.search(r"<a href=\"#(rate-01_rotations-matrix_to_euler)\">", dom.stdout)
+    assert link and f'id="{link.group(1)}"' in dom.stdout

@@ -153,8 +153,10 @@ def test_gradebook(graded_examples):
     assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
-    assert by_student["ada_complete"]["total"] == "300" and by_student["eve_loops"]["status"] == "graded"
-    assert by_student["dan_invalid"]["02_quaternions"] == "100"
+    assert by_student["ada_complete"]["total"] == "300.00" and by_student["eve_loops"]["status"] == "graded"
+    assert by_student["dan_invalid"]["02_quaternions"] == "100.00"
+    for row in rows:  # the total is the sum of the notebook scores as shown
+        assert f"{sum(float(row[n]) for n in NOTEBOOKS):.2f}" == row["total"]
 
 
 def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
@@ -174,7 +176,7 @@ def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
 
 def test_feedback_shows_inputs_expected_received_and_errors(graded_examples):
     text = (graded_examples / "carla_buggy" / "feedback.md").read_text()
-    assert "### `quat_mul(q1, q2)`" in text and "Input:" in text and "Expected:" in text and "Received:" in text
+    assert "### `quat_mul(q1, q2)`" in text and "Input:" in text and "Expected" in text and "Received (yours)" in text
     assert "off by" in text and "°" in text and " m from where it should be" in text
     page = (graded_examples / "carla_buggy" / "feedback.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "quat_mul" in page and "http" not in page
@@ -208,7 +210,7 @@ def test_class_report(graded_examples, copy_of):
     assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
     assert "| 02_quaternions | `quat_mul` | 69% | 60% |" in text  # 3 of 5 full marks, carla 15/32 of 10 points
     page = (graded_examples / "class_report.html").read_text()
-    assert page.count("data:image/png;base64,") == 3
+    assert page.count("data:image/png;base64,") == 4  # a histogram per notebook and the pass-rate bars
     out = copy_of(graded_examples)
     (out / "class_report.md").unlink()
     assert main(["report", str(out)]) == 0

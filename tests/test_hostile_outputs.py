@@ -137,4 +137,5 @@ def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
     scored = score_function(function, [case], [expected], [received], "", diagnoser)
     assert 0 <= scored.score <= function.points
     picture = picture_of_failure(function, [case], [expected], [received], scored)
-    assert picture is None or (isinstance(picture, str) and not verdict.passed)
+    # a picture comes with the label of the case it shows
+    assert picture is None or (picture[0] == case.label and isinstance(picture[1], str) and not verdict.passed)

@@ -67,12 +67,13 @@ def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sa
                  str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
     assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "Unit 1"]
-    assert rows[1][0] == "Points Possible" and rows[1][5] == "300"
-    assert ["doejane", "1234", "", "", "", "100"] in rows and ["Ana Li", "77", "", "", "", "0"] in rows
+    assert rows[1][0] == "Points Possible" and rows[1][5] == "300.00"
+    # points as shown everywhere: two decimals
+    assert ["doejane", "1234", "", "", "", "100.00"] in rows and ["Ana Li", "77", "", "", "", "0.00"] in rows
     assert main(["export", str(out), "--format", "moodle", "--roster", str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
-    assert rows[0][0] == "Identifier" and rows[1][:3] == ["1234", "doejane", "100"]
-    assert "02_quaternions: 100/100 (graded)" in rows[1][3]
+    assert rows[0][0] == "Identifier" and rows[1][:3] == ["1234", "doejane", "100.00"]
+    assert "02_quaternions: 100.00/100.00 (graded)" in rows[1][3]
     target = tmp_path / "grades.jsonl"
     assert main(["export", str(out), "--format", "jsonl", "--out", str(target)]) == 0
     lines = [json.loads(line) for line in target.read_text().splitlines()]

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grader.engine.notebook import LoaderLimits, parse_notebook, read_notebook
+from grader.engine.notebook import LoaderLimits, cell_name, failing_line, parse_notebook, read_notebook
 from grader.errors import NotebookInvalidError, NotebookMissingError, SubmissionError
 
 
@@ -23,6 +23,9 @@ def test_reads_a_good_notebook(layout):
 
 @pytest.mark.parametrize("raw,pattern", [
     (b'{"cells": [', r"not valid JSON: .* line 1, column"),
+    (b"", r"the file is empty"),
+    (b"  \n", r"the file is empty"),
+    (b'{"cells": "abc', r"not valid JSON: Unterminated string starting at line 1, column 11"),
     (b"\x89PNG\r\n\x1a\n\x00\x00", "binary file"),
     (b'{"cells": [], "text": "caf\xe9"}', r"not UTF-8 text: byte 26 is 0xe9"),
     (b"[1, 2, 3]", "JSON but not a notebook"),
@@ -116,3 +119,30 @@ def test_mutated_notebooks_give_a_clean_error_or_a_notebook(layout, edits, cut):
         assert "01_rotations.ipynb" in str(exc)
     else:
         assert all(isinstance(c.source, str) for c in nb.cells if c.get("cell_type") == "code")
+
+
+def test_cells_are_named_as_jupyter_shows_them():
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_markdown_cell("# Rotations"),
+        nbformat.v4.new_code_cell("import numpy as np", execution_count=3),
+        nbformat.v4.new_markdown_cell("R_y"),
+        nbformat.v4.new_code_cell("\n\ndef rot_y(angle):\n    pass"),
+        nbformat.v4.new_code_cell(""),
+    ])
+    assert cell_name(nb, 1) == "code cell 1, In [3] (`import numpy as np`)"
+    assert cell_name(nb, 3) == "code cell 2 (`def rot_y(angle):`)"  # index 3 over all cells, 2nd code cell
+    assert cell_name(nb, 4) == "code cell 3 (empty)"
+    assert cell_name(nb, 2) == "cell 3"
+    assert cell_name(nb, 9) == "the grader's test cell"
+
+
+@pytest.mark.parametrize("traceback,line", [
+    ("Traceback (most recent call last):\n\n  Cell In[3], line 3\n    assert np.allclose(R, I)   # z\n\nAssertionError\n",
+     "assert np.allclose(R, I)   # z"),
+    ('Traceback (most recent call last):\n  File "<cell>", line 2, in <module>\n    x = f()\n'
+     '  File "<cell>", line 7, in f\n    return 1 / 0\nZeroDivisionError: division by zero\n', "return 1 / 0"),
+    ("Traceback (most recent call last):\n  Cell In[1], line 1\nAssertionError\n", ""),
+    ("", ""),
+])
+def test_the_failing_line_of_a_traceback(traceback, line):
+    assert failing_line(traceback) == line

@@ -79,9 +79,11 @@ def test_the_package_imports_only_declared_dependencies():
 def test_the_tests_import_only_declared_test_dependencies():
     files = sorted((ROOT / "tests").glob("*.py"))
     modules = third_party(imported_modules(files), {"grader"} | {p.stem for p in files})
-    deps = declared(PROJECT["dependencies"]) | declared(PROJECT["optional-dependencies"]["test"])
+    # the suite runs where `make install` put the grading extra too (the Pinocchio stack)
+    extras = PROJECT["optional-dependencies"]
+    deps = declared(PROJECT["dependencies"]) | declared(extras["test"]) | declared(extras["grade"])
     missing = {m: sorted(distributions(m)) for m in modules if not distributions(m) & deps}
-    assert not missing, f"imported by the tests but in neither dependencies nor the test extra: {missing}"
+    assert not missing, f"imported by the tests but in neither dependencies nor the test or grade extra: {missing}"
 
 
 def test_the_version_is_written_once():

@@ -29,7 +29,9 @@ def nb_of(*sources):
 def test_forbidden_uses_are_found_with_their_cell(source, module):
     violations = find_forbidden_imports(nb_of("import numpy as np", source), DEFAULT_FORBIDDEN)
     assert [(v.cell, v.module) for v in violations] == [(1, module)]
-    assert module in violations[0].message() and "cell 1" in violations[0].message()
+    # named as Jupyter shows it: code cells counted from 1, with the cell's first line
+    first = source.splitlines()[0]
+    assert module in violations[0].message() and f"code cell 2 (`{first}`), line" in violations[0].message()
 
 
 @pytest.mark.parametrize("source", ["import numpy as np", "from scipy import linalg", "import math",
@@ -43,5 +45,7 @@ def test_a_forbidden_notebook_raises_with_every_use_named():
     with pytest.raises(ForbiddenImportError) as info:
         check_imports(nb, DEFAULT_FORBIDDEN)
     assert info.value.status is Status.FORBIDDEN
-    assert "cell 1, line 1 uses pinocchio" in str(info.value) and "cell 2, line 1 uses scipy.spatial.transform" in str(info.value)
+    assert "code cell 2 (`import pinocchio as pin`), line 1 uses pinocchio" in str(info.value)
+    assert "code cell 3 (`from scipy.spatial.transform import Rotation`), line 1 uses scipy.spatial.transform" in str(
+        info.value)
     check_imports(nb_of("import numpy as np"), DEFAULT_FORBIDDEN)  # allowed code: no error

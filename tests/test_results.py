@@ -12,7 +12,8 @@ from grader.status import Status
 FAILED = CaseResult(label="gimbal lock ZYX", public=False, passed=False, message="the rotation is off by 90°",
                     tags=("gimbal", "hidden"), inputs="R = [[0, 0, 1], ...]", expected="[0.3, 1.5708, 0.5]",
                     received="[nan, 1.5708, nan]", error=1.5707963267948966, unit="rad", diagnosis="gimbal_lock",
-                    hint="Gimbal lock is not handled", traceback="ZeroDivisionError: float division by zero")
+                    hint="Gimbal lock is not handled", traceback="ZeroDivisionError: float division by zero",
+                    joints=(("shoulder", 0.0, 0.0), ("elbow", 0.25, 90.0)))
 PASSED = CaseResult(label="angle 0.3000", public=True, passed=True)
 RESULT = StudentResult(
     student="ada", seed_fingerprint="sha256:0123456789ab", sandbox="bubblewrap", submission_hash="f" * 64,
@@ -22,7 +23,7 @@ RESULT = StudentResult(
                        functions=(FunctionResult("matrix_to_euler", 7.5, 10.0, (PASSED, FAILED),
                                                  "matrix_to_euler(R, order)"),),
                        cell_errors=({"cell": 4, "ename": "AssertionError", "evalue": "", "traceback": "tb"},),
-                       notes=("output truncated",), pictures=(("matrix_to_euler", "iVBORw0KGgo="),)),
+                       notes=("output truncated",), pictures=(("matrix_to_euler", "gimbal lock ZYX", "iVBORw0KGgo="),)),
         NotebookResult(name="02_quaternions", status="timeout", score=0.0, max_score=100.0,
                        message="cell 3 ran past the time limit of 5 s"),
     ))

@@ -35,7 +35,7 @@ def test_files_hold_the_plain_value_and_read_back_as_status():
     text = json.dumps(gradescope_json(result), sort_keys=True)
     data = json.loads(text)
     assert data["extra_data"]["notebooks"]["02_nb"]["status"] == "timeout"
-    assert "02_nb: 0 / 10 (timeout): why" in data["output"]
+    assert "02_nb: 0.00 / 10.00 (timeout): why" in data["output"]  # points as shown everywhere
     again = StudentResult.from_json(data["extra_data"]["kinegrade"])
     assert [nb.status for nb in again.notebooks] == [Status.GRADED, Status.TIMEOUT]
     assert all(type(nb.status) is Status for nb in again.notebooks)

@@ -79,3 +79,14 @@ def test_slurm_array(layout):
     assert low == 0 and '--shard "auto/$SLURM_ARRAY_TASK_COUNT"' in text  # N follows the array's size
     merge = next(line for line in text.splitlines() if "--dependency=afterok" in line)
     assert all(f"shard-{k}" in merge for k in range(high + 1))
+
+
+def test_student_workflow_installs_the_light_kit_from_one_marked_line(layout):
+    text = (layout.root / "assignments/.github/workflows/check.yml").read_text()
+    workflow = yaml.safe_load(text)
+    package_lines = [line for line in text.splitlines() if "KINEGRADE_PACKAGE:" in line]
+    assert len(package_lines) == 1 and "INSTRUCTOR: edit this line" in package_lines[0]
+    assert "[grade]" not in workflow["env"]["KINEGRADE_PACKAGE"]
+    runs = " ".join(str(s.get("run", "")) for s in workflow["jobs"]["check"]["steps"])
+    assert 'pip install --quiet "$KINEGRADE_PACKAGE"' in runs
+    assert "bubblewrap" not in runs and "[grade]" not in runs  # a student's check needs neither

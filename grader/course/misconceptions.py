@@ -15,7 +15,7 @@ from ..judge.diagnose import close
 from ..rubric import FunctionRubric
 from . import geometry as geo
 
-__all__ = ["HINTS", "hints", "axis_angle_shape"]
+__all__ = ["HINTS", "FUNCTION_HINTS", "hints", "axis_angle_shape"]
 
 #: name -> the hint shown to the student.
 HINTS = {
@@ -32,7 +32,7 @@ HINTS = {
     "conjugate": "That is the conjugate / inverse of the right quaternion: q* = [w, -v] rotates the other way.",
     "half_angle": "The half angle is off: q = [cos(theta/2), sin(theta/2) u] rotates by theta.",
     "negative_angle": "The rotation goes the wrong way: the sign of sin(theta) is flipped (check where the "
-                      "minus sign sits; for R_y it is in the bottom-left entry).",
+                      "minus sign sits).",
     "axis_not_normalized": "The axis is not normalized: Rodrigues' formula and q = [cos, sin u] need a unit axis "
                            "u = axis / |axis|.",
     "not_normalized": "The result is not normalized: divide by the norm (Gram-Schmidt normalizes each column; "
@@ -67,6 +67,15 @@ HINTS = {
                      "joint motion T_q comes after the parent and the placement: T_parent * placement * T_q.",
     "fk_freeflyer_order": "The free-flyer quaternion is read in Pinocchio's order [t_x, t_y, t_z, q_x, q_y, q_z, q_w]; "
                           "the course's layout is [t_x, t_y, t_z, q_w, q_x, q_y, q_z] (scalar first).",
+}
+
+#: "<mistake>/<function>" -> what the hint adds for the function tested, where the general hint would
+#: leave the student looking.
+FUNCTION_HINTS = {
+    "negative_angle/rot_x": " In R_x = [[1, 0, 0], [0, c, -s], [0, s, c]] the minus sign is in row 2, column 3.",
+    "negative_angle/rot_y": " In R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]] the minus sign is in the bottom-left entry.",
+    "negative_angle/rot_z": " In R_z = [[c, -s, 0], [s, c, 0], [0, 0, 1]] the minus sign is in row 1, column 2.",
+    "negative_angle/euler_to_matrix": " Check the elementary rotations R_x, R_y, R_z it is built from.",
 }
 
 

@@ -8,6 +8,7 @@ it). Joint k of a tree is Pinocchio's joint k+1; its placement is ``model.jointP
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,8 @@ from .tree import JOINT_TYPES, Joint, KinematicTree
 __all__ = [
     "STUDENT_ROBOTS", "ORACLE_ROBOTS", "RobotLibrary", "model_to_tree",
     "kit_to_pin_configuration", "pin_fk", "tree_from_joints",
-    "SYNTHETIC_ROBOTS", "synthetic_model", "limit_configuration",
+    "SYNTHETIC_ROBOTS", "synthetic_model", "limit_configuration", "GRADE_EXTRA", "missing_grading_stack",
+    "known_robots",
 ]
 
 #: Robots whose trees ship to students in ``assignments/data/``; ``mixed_joints`` is synthetic.
@@ -137,6 +139,9 @@ class RobotLibrary:
     """
 
     _models: dict[str, Any] = field(default_factory=dict)
+    #: The course data folder: its ``<robot>.json`` trees serve where Pinocchio is not installed (a
+    #: student's light install checks the public cases on the shipped robots).
+    shipped: Path | None = None
 
     def model(self, name: str) -> Any:
         if name not in self._models:
@@ -144,7 +149,27 @@ class RobotLibrary:
         return self._models[name]
 
     def tree(self, name: str) -> KinematicTree:
+        if self.shipped is not None and (self.shipped / f"{name}.json").is_file() and missing_grading_stack():
+            return KinematicTree.from_json(json.loads((self.shipped / f"{name}.json").read_text(encoding="utf-8")))
         return model_to_tree(self.model(name), name)
+
+
+#: What installs the Pinocchio stack that grading, releasing and exporting robots need.
+GRADE_EXTRA = "pip install 'kinegrade[grade]'"
+
+
+def missing_grading_stack() -> list[str]:
+    """The modules of the grading extra (Pinocchio, example-robot-data) that are not installed."""
+    import importlib.util
+
+    return [name for name in ("pinocchio", "example_robot_data") if importlib.util.find_spec(name) is None]
+
+
+def known_robots() -> list[str]:
+    """Every robot name the kit can load: example-robot-data's and the synthetic ones."""
+    import example_robot_data as erd
+
+    return sorted([*erd.ROBOTS, *_SYNTHETIC_SEEDS])
 
 
 def _load_model(name: str) -> Any:
@@ -153,11 +178,11 @@ def _load_model(name: str) -> Any:
         import pinocchio as pin
         from example_robot_data.robots_loader import getModelPath
     except ImportError as exc:
-        raise RobotModelError(f"Pinocchio and example-robot-data are needed to load {name!r}: "
-                              f"run `make install` ({exc})") from exc
+        raise RobotModelError(f"Pinocchio and example-robot-data are needed to load {name!r}; they are the "
+                              f"grading extra: {GRADE_EXTRA} (or `make install` in the kit's checkout)") from exc
     loader = erd.ROBOTS.get(name)
     if loader is None:
-        raise RobotModelError(f"unknown robot {name!r}; example-robot-data has: {', '.join(sorted(erd.ROBOTS))}")
+        raise RobotModelError(f"unknown robot {name!r}; known robots: {', '.join(known_robots())}")
     if not loader.urdf_filename:
         raise RobotModelError(f"robot {name!r} is described by SDF only; the kit reads URDF models")
     relative = Path(loader.path, loader.urdf_subpath, loader.urdf_filename)

@@ -18,7 +18,7 @@ from ..judge.diagnose import Variants, close, from_variants
 from ..rubric import FunctionRubric
 from . import families
 from . import geometry as geo
-from .misconceptions import axis_angle_shape, hints
+from .misconceptions import FUNCTION_HINTS, axis_angle_shape, hints
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "EULER_ORDERS", "ALL_ORDERS"]
 
@@ -291,4 +291,4 @@ DETECTORS = {
 
 MISCONCEPTIONS = hints("transposed", "intrinsic_extrinsic", "degrees", "half_angle", "negative_angle",
                        "axis_not_normalized", "not_normalized", "axis_angle_range", "axis_flipped", "gimbal_lock",
-                       "gimbal_exact_test", "pi_axis_sign")
+                       "gimbal_exact_test", "pi_axis_sign") | FUNCTION_HINTS

@@ -35,6 +35,7 @@ from .cpu import CpuMeter
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import sanitize_message
 from .kernel import KernelLaunch
+from .notebook import cell_name
 from .sandbox import Sandbox
 
 __all__ = ["CellError", "Outcome", "Execution", "run_notebook"]
@@ -172,8 +173,9 @@ def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[
 async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch) -> Execution:
     started = time.monotonic()
-    km = _SandboxedKernelManager(sandbox, launch, transport="ipc",
-                                 ip=str(launch.conn_dir / "kernel"),
+    ipc = os.name == "posix"  # Unix sockets in the connection folder; Windows has only TCP (on localhost)
+    km = _SandboxedKernelManager(sandbox, launch, transport="ipc" if ipc else "tcp",
+                                 ip=str(launch.conn_dir / "kernel") if ipc else "127.0.0.1",
                                  connection_file=str(launch.conn_dir / "kernel.json"))
     client = _CappedClient(nbformat.from_dict(json.loads(json.dumps(nb))), km, rubric.limits,
                            timeout=int(rubric.cell_timeout), allow_errors=True, startup_timeout=60,
@@ -188,19 +190,20 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                 await run.harness()
     except _NotebookDeadline as exc:
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
-                            f"(at cell {exc.index})")
+                                  f"(at {cell_name(nb, exc.index)})")
     except (CellTimeoutError, _KernelUnresponsive):
-        run.stop(Outcome.TIMEOUT, f"cell {run.current} ran past the time limit of {rubric.cell_timeout:g} s and the "
-                            f"kernel did not answer the interrupt")
+        run.stop(Outcome.TIMEOUT, f"{cell_name(nb, run.at)} ran past the time limit of {rubric.cell_timeout:g} s and "
+                                  f"the kernel did not answer the interrupt")
     except DeadKernelError:
-        run.stop(Outcome.CRASHED, f"the kernel died while running cell {run.current} (over the memory limit of "
-                            f"{rubric.limits.memory_mb} MB, os._exit, or a crash)")
+        run.stop(Outcome.CRASHED, f"the kernel died while running {cell_name(nb, run.at)} (over the memory limit "
+                                  f"of {rubric.limits.memory_mb} MB, os._exit, or a crash)")
     except (RuntimeError, OSError, TimeoutError) as exc:
         if run.current is None:
             tail = log_path.read_text(errors="replace")[-1500:] if log_path.exists() else ""
             raise KernelStartError(f"the kernel did not start ({type(exc).__name__}: {exc}). "
                                    f"Its last output:\n{tail}") from exc
-        run.stop(Outcome.CRASHED, f"the kernel stopped responding at cell {run.current}: {type(exc).__name__}: {exc}")
+        run.stop(Outcome.CRASHED, f"the kernel stopped responding at {cell_name(nb, run.at)}: "
+                                  f"{type(exc).__name__}: {exc}")
     finally:
         await _ensure_stopped(km)
     return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
@@ -217,6 +220,11 @@ class _Run:
         self.errors: list[CellError] = []
         self.outcome, self.message = Outcome.RAN, ""
         self.current: int | None = None
+
+    @property
+    def at(self) -> int:
+        """The cell running now (-1 before the first)."""
+        return -1 if self.current is None else self.current
 
     def stop(self, outcome: Outcome, message: str) -> None:
         """End the run: every function without outputs yet gets none, with the reason."""

@@ -98,7 +98,7 @@ def prepare_workspace(source: Path, data: Path, target: Path, *, max_bytes: int 
 
 def _kernel_uid(sandbox: Sandbox) -> int | None:
     """As root under bubblewrap, kernels run as an unprivileged uid of their own (one per worker)."""
-    if sandbox.kind == "bubblewrap" and os.geteuid() == 0:
+    if sandbox.kind == "bubblewrap" and hasattr(os, "geteuid") and os.geteuid() == 0:
         return 60000 + os.getpid() % 5000
     return None
 
@@ -120,7 +120,7 @@ def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
     """The kernel's rlimits. RLIMIT_NPROC counts every task of the kernel's real uid, so a kernel that
     keeps the grader's uid gets the budget on top of what that user already runs."""
     limits = rubric.limits.rlimits()
-    if uid is None and os.geteuid() != 0:
+    if uid is None and hasattr(os, "geteuid") and os.geteuid() != 0:  # no rlimits on Windows at all
         limits["processes"] += _tasks_of(os.getuid())
     return limits
 

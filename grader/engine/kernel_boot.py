@@ -19,16 +19,20 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import sys
 from collections.abc import Iterable, Sequence
 from importlib.machinery import ModuleSpec
 from typing import Any
 
+try:
+    import resource
+except ImportError:  # Windows: no rlimits (a student's own machine, checking their own code)
+    resource = None  # type: ignore[assignment]
+
 CONFIG_KEYS = ("limits", "uid", "forbidden", "pid_namespace")
-LIMITS = {"memory_bytes": resource.RLIMIT_AS, "cpu_seconds": resource.RLIMIT_CPU,
-          "processes": resource.RLIMIT_NPROC, "file_bytes": resource.RLIMIT_FSIZE,
-          "open_files": resource.RLIMIT_NOFILE}
+LIMIT_NAMES = ("memory_bytes", "cpu_seconds", "processes", "file_bytes", "open_files")
+LIMITS = {} if resource is None else dict(zip(LIMIT_NAMES, (
+    resource.RLIMIT_AS, resource.RLIMIT_CPU, resource.RLIMIT_NPROC, resource.RLIMIT_FSIZE, resource.RLIMIT_NOFILE)))
 
 
 def read_config(text: str) -> dict[str, Any]:
@@ -36,13 +40,15 @@ def read_config(text: str) -> dict[str, Any]:
     config = json.loads(text)
     if not isinstance(config, dict) or sorted(config) != sorted(CONFIG_KEYS):
         raise SystemExit(f"kinegrade kernel_boot: the configuration needs exactly {', '.join(CONFIG_KEYS)}")
-    unknown = set(config["limits"]) - set(LIMITS)
+    unknown = set(config["limits"]) - set(LIMIT_NAMES)
     if unknown:
         raise SystemExit(f"kinegrade kernel_boot: unknown limits {', '.join(sorted(unknown))}")
     return config
 
 
 def _set_limits(limits: dict[str, Any]) -> None:
+    if resource is None:
+        return
     for key, value in limits.items():
         if value:
             resource.setrlimit(LIMITS[key], (int(value), int(value)))

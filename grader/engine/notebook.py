@@ -7,6 +7,7 @@ here executes code.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +15,8 @@ import nbformat
 
 from ..errors import NotebookInvalidError, NotebookMissingError
 
-__all__ = ["LoaderLimits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells"]
+__all__ = ["LoaderLimits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells",
+           "cell_name", "failing_line"]
 
 _FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .ipynb file."
 
@@ -67,10 +69,13 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
     except UnicodeDecodeError as exc:
         raise NotebookInvalidError(f"{name} is not UTF-8 text: byte {exc.start} is {raw[exc.start]:#04x}. "
                                    f"{_FIX}") from exc
+    if not text.strip():
+        raise NotebookInvalidError(f"{name}: the file is empty. {_FIX}")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise NotebookInvalidError(f"{name} is not valid JSON: {exc.msg} at line {exc.lineno}, column "
+        what = exc.msg.removesuffix(" at")  # "Unterminated string starting at": the position follows
+        raise NotebookInvalidError(f"{name} is not valid JSON: {what} at line {exc.lineno}, column "
                                    f"{exc.colno}. The file was probably edited outside Jupyter or cut "
                                    f"short. {_FIX}") from exc
     except RecursionError as exc:
@@ -99,13 +104,42 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
                                    f"{_FIX}") from exc
     for index, cell in enumerate(nb.cells):
         if cell.get("cell_type") == "code" and not isinstance(cell.get("source"), str):
-            raise NotebookInvalidError(f"{name}: cell {index} has no source text. {_FIX}")
+            raise NotebookInvalidError(f"{name}: cell {index + 1} has no source text. {_FIX}")
     return nb
 
 
 def code_cells(nb: nbformat.NotebookNode) -> list[tuple[int, str]]:
     """(index, source) of every code cell."""
     return [(i, cell.source) for i, cell in enumerate(nb.cells) if cell.cell_type == "code"]
+
+
+def cell_name(nb: nbformat.NotebookNode, index: int) -> str:
+    """Cell ``index`` (over all cells) named as Jupyter shows it: "code cell 2 (`def rot_y(angle):`)",
+    counting code cells from 1, with the saved execution count ("In [5]") where there is one."""
+    if not 0 <= index < len(nb.cells):
+        return "the grader's test cell"
+    cell = nb.cells[index]
+    if cell.get("cell_type") != "code":
+        return f"cell {index + 1}"
+    number = sum(c.get("cell_type") == "code" for c in nb.cells[:index + 1])
+    first = next((line.strip() for line in str(cell.get("source", "")).splitlines() if line.strip()), "")
+    count = cell.get("execution_count")
+    label = f"code cell {number}" + (f", In [{count}]" if isinstance(count, int) else "")
+    return label + (f" (`{first[:60]}{'...' if len(first) > 60 else ''}`)" if first else " (empty)")
+
+
+_TRACE_LINE = re.compile(r"(?:Cell In\[\d*\]|File \"[^\"]*\"), line (\d+)")
+_EXCEPTION_LINE = re.compile(r"^(Traceback|\w+(Error|Exception|Exit|Interrupt)\b)")
+
+
+def failing_line(traceback: str) -> str:
+    """The source line a traceback ends at (the assert that failed), as written; "" if none is shown."""
+    lines = traceback.splitlines()
+    for k in range(len(lines) - 1, -1, -1):
+        if _TRACE_LINE.search(lines[k]):
+            following = next((line.strip() for line in lines[k + 1:] if line.strip()), "")
+            return "" if _EXCEPTION_LINE.match(following) else following
+    return ""
 
 
 def clear_outputs(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import nbformat
 
 from ..errors import ForbiddenImportError
+from .notebook import cell_name
 
 __all__ = ["Violation", "find_forbidden_imports", "check_imports"]
 
@@ -23,9 +24,12 @@ class Violation:
     cell: int
     line: int
     module: str
+    #: The cell as Jupyter shows it ("code cell 2 (`import scipy`)").
+    where: str = ""
 
     def message(self) -> str:
-        return (f"cell {self.cell}, line {self.line} uses {self.module}, which this assignment does not allow. "
+        where = self.where or f"cell {self.cell}"
+        return (f"{where}, line {self.line} uses {self.module}, which this assignment does not allow. "
                 f"Write the functions with numpy; the libraries that solve them for you are off limits.")
 
 
@@ -99,7 +103,7 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, forbidden: tuple[str, ...]
         for line, module in _scan(tree, forbidden):
             if module not in seen:
                 seen.add(module)
-                violations.append(Violation(index, line, module))
+                violations.append(Violation(index, line, module, cell_name(nb, index)))
     return violations
 
 

@@ -57,6 +57,8 @@ def package_dirs(names: tuple[str, ...]) -> list[Path]:
 def probe_bubblewrap() -> str | None:
     """None when bubblewrap can start Python here; else what is wrong and how to fix it: not installed,
     installed but user namespaces blocked (AppArmor on Ubuntu 23.10+), or another failure."""
+    if not sys.platform.startswith("linux"):
+        return "bubblewrap exists only on Linux"
     if shutil.which("bwrap") is None:
         return ("bubblewrap (bwrap) is not installed: install it (Debian or Ubuntu: sudo apt-get install "
                 "bubblewrap; Fedora: sudo dnf install bubblewrap)")
@@ -130,7 +132,7 @@ class Sandbox:
         home = "/tmp" if self.kind == "bubblewrap" else str(launch.workdir)
         env = {k: os.environ[k] for k in _PASS_ENV if k in os.environ}
         env.update({
-            "PATH": f"{Path(sys.executable).parent}:/usr/local/bin:/usr/bin:/bin",
+            "PATH": os.pathsep.join([str(Path(sys.executable).parent), "/usr/local/bin", "/usr/bin", "/bin"]),
             "HOME": home, "IPYTHONDIR": f"{home}/.ipython", "MPLCONFIGDIR": f"{home}/.matplotlib",
             "MPLBACKEND": "Agg", "PYTHONDONTWRITEBYTECODE": "1", "PYTHONNOUSERSITE": "1",
             "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",

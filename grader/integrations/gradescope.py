@@ -31,7 +31,7 @@ if [ -e /proc/sys/kernel/apparmor_restrict_unprivileged_userns ]; then
   sysctl -w kernel.apparmor_restrict_unprivileged_userns=0 || echo "could not lift the AppArmor user-namespace restriction" >&2
 fi
 python3 -m venv /autograder/venv
-/autograder/venv/bin/pip install --quiet /autograder/source
+/autograder/venv/bin/pip install --quiet '/autograder/source[grade]'
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash

@@ -15,7 +15,6 @@ Archive paths are only read, never used to write: a member such as ``../../x`` c
 from __future__ import annotations
 
 import csv
-import io
 import json
 import re
 import zipfile
@@ -23,7 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from ..errors import UsageError
-from ..reports.results import StudentResult
+from ..reports.document import csv_text
+from ..reports.results import StudentResult, points
 
 __all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
 
@@ -118,11 +118,8 @@ def collect(archive: Path, out: Path, notebooks: tuple[str, ...]) -> tuple[list[
     roster: dict[str, tuple[str, str]] = {}
     for p in placed:
         roster.setdefault(p.student, (p.name, p.source))
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["student", "name", "source"])
-    writer.writerows([s, n, src] for s, (n, src) in sorted(roster.items()))
-    (out / "roster.csv").write_text(buffer.getvalue(), encoding="utf-8")
+    rows = [["student", "name", "source"], *([s, n, src] for s, (n, src) in sorted(roster.items()))]
+    (out / "roster.csv").write_text(csv_text(rows), encoding="utf-8")
     return placed, unplaced
 
 
@@ -134,21 +131,15 @@ def read_roster(path: Path | None) -> dict[str, str]:
         return {row["student"]: row.get("name", "") for row in csv.DictReader(f)}
 
 
-def _csv(rows: list[list[str]]) -> str:
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows(rows)
-    return buffer.getvalue()
-
-
 def canvas_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:
     """Canvas's gradebook import: Student, ID, SIS User ID, SIS Login ID, Section, then the assignment,
     with a 'Points Possible' row. ID is the Canvas user id (the student folder name from ``collect``)."""
     rows = [["Student", "ID", "SIS User ID", "SIS Login ID", "Section", assignment]]
     if results:
-        rows.append(["Points Possible", "", "", "", "", f"{results[0].max_score:g}"])
-    rows += [[roster.get(r.student, r.student), r.student, "", "", "", f"{r.score:g}"]
+        rows.append(["Points Possible", "", "", "", "", points(results[0].max_score)])
+    rows += [[roster.get(r.student, r.student), r.student, "", "", "", points(r.shown_score)]
              for r in sorted(results, key=lambda r: r.student)]
-    return _csv(rows)
+    return csv_text(rows)
 
 
 def moodle_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:
@@ -156,9 +147,9 @@ def moodle_csv(results: list[StudentResult], assignment: str, roster: dict[str, 
     importing), Full name, the assignment's grade, and its feedback."""
     rows = [["Identifier", "Full name", assignment, f"{assignment} (feedback)"]]
     for r in sorted(results, key=lambda r: r.student):
-        summary = "; ".join(f"{nb.name}: {nb.score:g}/{nb.max_score:g} ({nb.status})" for nb in r.notebooks)
-        rows.append([r.student, roster.get(r.student, ""), f"{r.score:g}", summary])
-    return _csv(rows)
+        summary = "; ".join(f"{nb.name}: {points(nb.score)}/{points(nb.max_score)} ({nb.status})" for nb in r.notebooks)
+        rows.append([r.student, roster.get(r.student, ""), points(r.shown_score), summary])
+    return csv_text(rows)
 
 
 def jsonl(results: list[StudentResult]) -> str:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..course.robots import RobotLibrary
+from ..errors import RobotModelError
 
 __all__ = ["Case", "CaseContext", "Row", "CaseGenerator", "generate_cases", "case_seed", "CASES_VERSION"]
 
@@ -67,8 +68,27 @@ def generate_cases(generator: CaseGenerator, hidden: int, rng: np.random.Generat
     Rows tagged ``random`` come from ``rng`` (the grading seed's); every other row, public or an edge
     case, comes from a run of the same generator on a generator with a constant seed, so it is the
     same for every student: the seed decides only the random part.
+
+    Generators yield their public cases first; ``public_only`` stops at the first hidden one, so that a
+    student's check never builds hidden inputs (robots only the grader has).
     """
-    fixed = [row for row in generator(np.random.default_rng(FIXED_SEED), hidden, ctx) if "random" not in row[4]]
-    drawn = [] if public_only else [row for row in generator(rng, hidden, ctx) if "random" in row[4]]
+    def rows(seeded: np.random.Generator) -> list[Row]:
+        found: list[Row] = []
+        produced = iter(generator(seeded, hidden, ctx))
+        while True:
+            try:
+                row = next(produced)
+            except StopIteration:
+                return found
+            except RobotModelError:
+                if public_only and found:  # building the first hidden row needed the grading extra
+                    return found
+                raise
+            if public_only and not row[3]:
+                return found
+            found.append(row)
+
+    fixed = [row for row in rows(np.random.default_rng(FIXED_SEED)) if "random" not in row[4]]
+    drawn = [] if public_only else [row for row in rows(rng) if "random" in row[4]]
     return [Case(label, tuple(args), dict(kwargs), public, tuple(tags))
             for label, args, kwargs, public, tags in fixed + drawn if public or not public_only]

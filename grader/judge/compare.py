@@ -218,6 +218,28 @@ def _cmp_fk_tree(case: Case, expected: Any, received: Any, rubric: FunctionRubri
     return _orientations(rotations_e, rotations, rubric.angle_tol, labels) if verdict.passed else verdict
 
 
+def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> tuple[tuple[str, float, float], ...]:
+    """Per joint of a forward-kinematics case: (name, position error in m, rotation error in degrees);
+    empty when the comparison is not FK or the received value does not have the expected shapes."""
+    if compare not in ("fk_chain", "fk_tree") or isinstance(expected, Raised):
+        return ()
+    try:
+        first, second = (np.asarray(x, dtype=float) for x in expected)
+        got = _parts(received, 2, "")
+        got_first, got_second = _array(got[0], first.shape), _array(got[1], second.shape)
+    except (_Mismatch, TypeError, ValueError):
+        return ()
+    if compare == "fk_chain":
+        positions, rotations, got_positions, got_rotations = first, second, got_first, got_second
+        names = [f"joint {i}" for i in range(len(positions))]
+    else:
+        rotations, positions, got_rotations, got_positions = first, second, got_first, got_second
+        names = [str(j.get("name", i)) for i, j in enumerate(case.args[0]["joints"])]
+    position_error = np.linalg.norm(got_positions - positions, axis=-1)
+    rotation_error = np.degrees(geo.geodesic_angle(rotations, got_rotations))
+    return tuple((name, float(p), float(r)) for name, p, r in zip(names, position_error, rotation_error))
+
+
 COMPARATORS: dict[str, Callable[[Case, Any, Any, FunctionRubric], Verdict]] = {
     "array": _cmp_array, "scalar": _cmp_scalar, "bool": _cmp_bool, "rotation": _cmp_rotation,
     "euler": _cmp_euler, "axis_angle": _cmp_axis_angle, "rotvec": _cmp_rotvec,

@@ -101,4 +101,5 @@ def diagnose(module: Misconceptions, rubric: FunctionRubric, case: Case, expecte
     if name not in module.hints:
         raise SolutionError(f"course module {module.name}: a detector of {rubric.name} named {name!r}, "
                             f"which has no hint in its MISCONCEPTIONS")
-    return name, module.hints[name]
+    # A key "<mistake>/<function>" adds what is specific to the function tested.
+    return name, module.hints[name] + module.hints.get(f"{name}/{rubric.name}", "")

@@ -14,7 +14,7 @@ from ..engine.harness import Missing, Opaque, Raised
 from ..reports.results import CaseResult, FunctionResult
 from ..rubric import FunctionRubric
 from .cases import Case
-from .compare import describe, judge
+from .compare import describe, fk_joint_errors, judge
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
 
@@ -76,6 +76,7 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
             received=format_value(got) if failed and shown != "label" else "",
             error=verdict.error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
             traceback=got.traceback if isinstance(got, Raised) and shown != "label" else "",
-            ran=ran))
+            ran=ran,
+            joints=fk_joint_errors(rubric.compare, case, exp, got) if failed and shown != "label" else ()))
     score = rubric.points * credit / len(cases) if cases else 0.0
     return FunctionResult(rubric.name, round(score, 4), float(rubric.points), tuple(results), signature)

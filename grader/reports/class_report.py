@@ -2,16 +2,17 @@
 students whose notebooks were not graded. Built from result files alone (``kinegrade report DIR``)."""
 from __future__ import annotations
 
-import html
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..status import Status
-from .results import StudentResult, notebook_names
+from .document import Block, Document, Heading, Link, Para, Picture, Table, html_page, markdown
+from .results import StudentResult, notebook_names, points
+from .words import plural
 
-__all__ = ["ClassSummary", "summarize", "class_report_markdown", "class_report_html"]
+__all__ = ["ClassSummary", "summarize", "class_report_document", "class_report_markdown", "class_report_html"]
 
 
 @dataclass(frozen=True)
@@ -50,68 +51,83 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
 
 def _histogram_png(scores: list[float], title: str) -> str:
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     from .pictures import figure_png
 
-    fig, ax = plt.subplots(figsize=(4.5, 2.6))
+    fig, ax = plt.subplots(figsize=(4.6, 2.8))
     ax.hist(scores, bins=np.linspace(0, 100, 11).tolist(), color="tab:blue", edgecolor="white")
-    ax.set(title=title, xlabel="score", ylabel="students", xlim=(0, 100))
+    ax.set(xlim=(0, 100))
+    ax.set_title(title, fontsize=11)
+    ax.set_xlabel("score", fontsize=10)
+    ax.set_ylabel("students", fontsize=10)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # whole students
+    ax.tick_params(labelsize=10)
     fig.tight_layout()
     return figure_png(fig)
 
 
-def class_report_markdown(summary: ClassSummary) -> str:
-    out = ["# Class report", "", f"{summary.students} students.", "", "## Scores", "",
-           "| notebook | mean | median | min | max |", "|---|---:|---:|---:|---:|"]
-    for notebook, scores in summary.scores.items():
-        if scores:
-            out.append(f"| {notebook} | {np.mean(scores):.1f} | {np.median(scores):.1f} | {min(scores):g} | {max(scores):g} |")
-    out += ["", "## Pass rate per function", "",
-            "| notebook | function | mean share of points | full marks | cases passed |", "|---|---|---:|---:|---:|"]
-    out += [f"| {n} | `{f}` | {s:.0%} | {full:.0%} | {c:.0%} |" for n, f, s, full, c in summary.pass_rates]
-    out += ["", "## Most frequent misconceptions", ""]
+def _pass_rate_png(rates: list[tuple[str, float]]) -> str:
+    """Horizontal bars of the mean share of points per function, lowest first (at the top)."""
+    import matplotlib.pyplot as plt
+
+    from .pictures import figure_png
+
+    ordered = sorted(rates, key=lambda item: (item[1], item[0]))
+    fig, ax = plt.subplots(figsize=(6.4, 0.9 + 0.26 * len(ordered)))
+    y = np.arange(len(ordered))[::-1]
+    shares = [100 * share for _, share in ordered]
+    ax.barh(y, shares, color=["tab:red" if v < 50 else "tab:orange" if v < 80 else "tab:green" for v in shares])
+    ax.set_yticks(y, [name for name, _ in ordered], fontsize=10)
+    ax.set_xlim(0, 100)
+    ax.set_ylim(-0.6, len(ordered) - 0.4)
+    ax.set_xlabel("mean share of points (%)", fontsize=10)
+    ax.tick_params(axis="x", labelsize=10)
+    fig.tight_layout()
+    return figure_png(fig)
+
+
+def _anchor(notebook: str, function: str) -> str:
+    return f"rate-{notebook}-{function}"
+
+
+def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Document:
+    """The class report's content; ``pictures`` False skips drawing them (the Markdown has none)."""
+    blocks: list[Block] = [Para((f"{summary.students} {plural(summary.students, 'student')}.",)),
+                           Heading(2, "Scores", "scores")]
+    rows = tuple((notebook, f"{np.mean(scores):.1f}", f"{np.median(scores):.1f}", points(min(scores)),
+                  points(max(scores))) for notebook, scores in summary.scores.items() if scores)
+    blocks.append(Table(("notebook", "mean", "median", "min", "max"), rows, numeric=(1, 2, 3, 4)))
+    if pictures:
+        blocks += [Picture(_histogram_png(scores, notebook), f"score histogram of {notebook}")
+                   for notebook, scores in summary.scores.items() if scores]
+    blocks.append(Heading(2, "Pass rate per function", "pass-rates"))
+    if pictures and summary.pass_rates:
+        blocks.append(Picture(_pass_rate_png([(f, s) for _, f, s, _, _ in summary.pass_rates]),
+                              "pass rate per function, lowest first"))
+    rates = sorted(summary.pass_rates, key=lambda r: (r[2], r[0], r[1]))
+    blocks.append(Table(("notebook", "function", "mean share of points", "full marks", "cases passed"),
+                        tuple((n, f"`{f}`", f"{s:.0%}", f"{full:.0%}", f"{c:.0%}") for n, f, s, full, c in rates),
+                        numeric=(2, 3, 4), anchors=tuple(_anchor(n, f) for n, f, *_ in rates)))
+    blocks.append(Heading(2, "Most frequent misconceptions", "misconceptions"))
+    notebook_of = {f: n for n, f, *_ in summary.pass_rates}
     if summary.misconceptions:
-        out += ["| function | mistake | students | hint |", "|---|---|---:|---|"]
-        out += [f"| `{f}` | {m} | {n} | {hint} |" for f, m, n, hint in summary.misconceptions]
+        blocks.append(Table(("function", "mistake", "students", "hint"), tuple(
+            (Link(f"`{f}`", _anchor(notebook_of[f], f)) if f in notebook_of else f"`{f}`", m, str(n), hint)
+            for f, m, n, hint in summary.misconceptions), numeric=(2,)))
     else:
-        out.append("None recognised.")
-    out += ["", "## Not graded", ""]
+        blocks.append(Para(("None recognised.",)))
+    blocks.append(Heading(2, "Not graded", "not-graded"))
     if summary.not_graded:
-        out += ["| student | notebook | status | reason |", "|---|---|---|---|"]
-        out += [f"| {s} | {n} | {st} | {m.replace('|', '/')} |" for s, n, st, m in summary.not_graded]
+        blocks.append(Table(("student", "notebook", "status", "reason"), tuple(summary.not_graded)))
     else:
-        out.append("Every notebook of every student was graded.")
-    return "\n".join(out) + "\n"
+        blocks.append(Para(("Every notebook of every student was graded.",)))
+    return Document("Class report", tuple(blocks))
+
+
+def class_report_markdown(summary: ClassSummary) -> str:
+    return markdown(class_report_document(summary, pictures=False))
 
 
 def class_report_html(summary: ClassSummary) -> str:
-    h = html.escape
-    out = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'><title>Class report</title>",
-           "<style>body{font-family:system-ui,sans-serif;max-width:64rem;margin:2rem auto;padding:0 1rem}"
-           "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.2rem .5rem}</style></head><body>",
-           f"<h1>Class report</h1><p>{summary.students} students.</p><h2>Scores</h2>"]
-    for notebook, scores in summary.scores.items():
-        if scores:
-            png = _histogram_png(scores, notebook)
-            out.append(f"<img alt='score histogram of {h(notebook)}' src='data:image/png;base64,{png}'>")
-    out.append("<h2>Pass rate per function</h2><table><tr><th>notebook</th><th>function</th>"
-               "<th>mean share of points</th><th>full marks</th><th>cases passed</th></tr>")
-    out += [f"<tr><td>{h(n)}</td><td><code>{h(f)}</code></td><td>{s:.0%}</td><td>{full:.0%}</td><td>{c:.0%}</td></tr>"
-            for n, f, s, full, c in summary.pass_rates]
-    out.append("</table><h2>Most frequent misconceptions</h2>")
-    if summary.misconceptions:
-        out.append("<table><tr><th>function</th><th>mistake</th><th>students</th><th>hint</th></tr>")
-        out += [f"<tr><td><code>{h(f)}</code></td><td>{h(m)}</td><td>{n}</td><td>{h(hint)}</td></tr>"
-                for f, m, n, hint in summary.misconceptions]
-        out.append("</table>")
-    else:
-        out.append("<p>None recognised.</p>")
-    out.append("<h2>Not graded</h2>")
-    if summary.not_graded:
-        out.append("<table><tr><th>student</th><th>notebook</th><th>status</th><th>reason</th></tr>")
-        out += [f"<tr><td>{h(s)}</td><td>{h(n)}</td><td>{h(st)}</td><td>{h(m)}</td></tr>" for s, n, st, m in summary.not_graded]
-        out.append("</table>")
-    else:
-        out.append("<p>Every notebook of every student was graded.</p>")
-    out.append("</body></html>")
-    return "\n".join(out) + "\n"
+    return html_page(class_report_document(summary))

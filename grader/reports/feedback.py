@@ -5,18 +5,40 @@ Every file is written atomically: its text goes to a staging folder beside the o
 """
 from __future__ import annotations
 
-import csv
-import html
-import io
+import contextlib
 import json
+import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
-from .results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names
+from .document import (
+    Beside,
+    Block,
+    Bullets,
+    Code,
+    Compare,
+    Document,
+    Fold,
+    Heading,
+    Inline,
+    Link,
+    Para,
+    Picture,
+    Span,
+    Styled,
+    Table,
+    csv_text,
+    html_page,
+    markdown,
+)
+from .results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names, points
+from .words import count
 
-__all__ = ["Writer", "gradescope_json", "grader_error_text", "feedback_markdown", "feedback_html", "gradebook_csv",
-           "summary_table", "read_result", "MAX_FAILURES_SHOWN"]
+__all__ = ["Writer", "gradescope_json", "grader_error_text", "feedback_document", "feedback_markdown", "feedback_html",
+           "gradebook_csv", "summary_table", "read_result", "function_state", "not_run", "case_title", "error_text",
+           "error_note", "diff_spans", "cell_error_text", "cell_error_texts", "MAX_FAILURES_SHOWN"]
 
 MAX_FAILURES_SHOWN = 3
 
@@ -35,6 +57,12 @@ class Writer:
             self.staging.mkdir(exist_ok=True)
         for leftover in self.staging.glob("*.tmp"):  # from a run that was killed mid-write
             leftover.unlink(missing_ok=True)
+
+    def close(self) -> None:
+        """Remove the staging folder if nothing is left in it (a killed run may leave files; they are
+        cleared the next time)."""
+        with contextlib.suppress(OSError):
+            self.staging.rmdir()
 
     def write(self, relative: str, text: str) -> Path:
         target = self.out / relative
@@ -64,8 +92,7 @@ class Writer:
             (self.out / result.student / "grader-error.txt").unlink(missing_ok=True)
         if feedback:
             self.write(f"{result.student}/feedback.md", feedback_markdown(result))
-            pictures = {f"{nb.name}:{name}": png for nb in result.notebooks for name, png in nb.pictures}
-            self.write(f"{result.student}/feedback.html", feedback_html(result, pictures))
+            self.write(f"{result.student}/feedback.html", feedback_html(result))
         else:
             for name in ("feedback.md", "feedback.html"):
                 (self.out / result.student / name).unlink(missing_ok=True)
@@ -84,16 +111,38 @@ def read_result(path: Path) -> StudentResult:
     return StudentResult.from_json(data["extra_data"]["kinegrade"])
 
 
-def _points(value: float) -> str:
-    """Points for people: at most two decimals."""
-    return f"{value:.2f}".rstrip("0").rstrip(".")
-
-
-def _cell_error_text(err: dict) -> str:
-    text = f"Cell {err['cell']} raised {err['ename']}"
+def cell_error_text(err: dict) -> str:
+    """A cell's exception as the student sees it: which cell, and for a failed check which line."""
+    where = err.get("where") or f"cell {err['cell']}"
+    line = err.get("line", "")
     if err["ename"] == "AssertionError":
-        return text + (f" (a check failed: {err['evalue']})" if err["evalue"] else " (a check failed)")
-    return text + (f": {err['evalue']}" if err["evalue"] else "")
+        text = f"The check in {where} failed"
+        text += f" at `{line}`" if line else ""
+        return text + (f" ({err['evalue']})" if err["evalue"] else "")
+    text = f"{where[0].upper()}{where[1:]} raised {err['ename']}" + (f": {err['evalue']}" if err["evalue"] else "")
+    return text + (f" at `{line}`" if line else "")
+
+
+def cell_error_texts(errors: tuple[dict, ...]) -> list[str]:
+    """One line per cell error; the cells that stopped at a function not written yet share one line."""
+    pending = [e for e in errors if e["ename"] == "NotImplementedError"]
+    lines = [cell_error_text(e) for e in errors if e["ename"] != "NotImplementedError"]
+    if pending:
+        lines.append(f"{count(len(pending), 'check cell')} stopped at a function not written yet "
+                     f"(`raise NotImplementedError()`)")
+    return lines
+
+
+def function_state(fn: FunctionResult) -> str:
+    """``passed``, ``failed``, ``not implemented`` or ``not tested`` (no outputs came back)."""
+    failed = [c for c in fn.cases if not c.passed]
+    if not fn.cases or not any(c.ran for c in fn.cases):
+        return "not tested"
+    if not failed:
+        return "passed"
+    if len(failed) == len(fn.cases) and all(c.message.startswith("not implemented") for c in failed):
+        return "not implemented"
+    return "failed"
 
 
 def _function_summary(fn: FunctionResult) -> str:
@@ -105,21 +154,20 @@ def _function_summary(fn: FunctionResult) -> str:
 
 def _first_failure(fn: FunctionResult) -> str:
     failed = [c for c in fn.cases if not c.passed and c.ran]
-    lines = _not_run(fn)
+    lines = not_run(fn)
     if failed:
         c = failed[0]
-        lines.insert(0, f"First failing case: {c.label}: {c.message}" + (f"\nHint: {c.hint}" if c.hint else ""))
+        lines.insert(0, f"First failing case: {case_title(c)}: {c.message}" + (f"\nHint: {c.hint}" if c.hint else ""))
     return "\n".join(lines)
 
 
-def _not_run(fn: FunctionResult) -> list[str]:
+def not_run(fn: FunctionResult) -> list[str]:
     """Cases never run, as counts only: their labels, inputs and expected values stay out of feedback."""
     lines = []
     for reason in dict.fromkeys(c.message for c in fn.cases if not c.ran):
         group = [c for c in fn.cases if not c.ran and c.message == reason]
         public, hidden = sum(c.public for c in group), sum(not c.public for c in group)
-        counts = " and ".join(f"{n} {kind} case{'s' if n != 1 else ''}" for n, kind in ((public, "public"),
-                                                                                      (hidden, "hidden")) if n)
+        counts = " and ".join(count(n, f"{kind} case") for n, kind in ((public, "public"), (hidden, "hidden")) if n)
         lines.append(f"{counts} not run: {reason.removeprefix('not tested: ')}")
     return lines
 
@@ -152,7 +200,7 @@ def gradescope_json(result: StudentResult) -> dict:
                 tests.append({"name": f"{nb.name}:{fn.name} (hidden cases)", "score": 0.0, "max_score": 0.0,
                               "output": detail, "tags": [nb.name, fn.name, "hidden"],
                               "visibility": "after_published"})
-    lines = [f"{nb.name}: {_points(nb.score)} / {_points(nb.max_score)} ({nb.status})" + (f": {nb.message}" if nb.message else "")
+    lines = [f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})" + (f": {nb.message}" if nb.message else "")
              for nb in result.notebooks]
     return {
         "score": result.score,
@@ -170,146 +218,201 @@ def gradescope_json(result: StudentResult) -> dict:
     }
 
 
-def _kind(case: CaseResult) -> str:
-    return "public" if case.public else "hidden"
+def case_title(case: CaseResult) -> str:
+    """The case's label with public/hidden said once (public labels may already say it)."""
+    kind = "public" if case.public else "hidden"
+    return case.label if f"({kind})" in case.label else f"{case.label} ({kind})"
 
 
-def _shown(case: CaseResult) -> list[tuple[str, str]]:
-    """The blocks a failed case shows: a hidden case's input and expected value only if its record has them."""
-    blocks = [("Input", case.inputs), ("Expected", case.expected), ("Received", case.received),
-              ("Traceback (last lines)", case.traceback)]
-    return [(title, text) for title, text in blocks if text]
+def error_text(case: CaseResult) -> str:
+    """The size of the error in the unit people think in: degrees for angles, metres for positions."""
+    if case.error is None or not math.isfinite(case.error):
+        return ""
+    if case.unit == "rad":
+        return f"{math.degrees(case.error):.3g}°"
+    return f"{case.error:.3g} m" if case.unit == "m" else f"{case.error:.3g}"
 
 
-def _indent(text: str, prefix: str = "    ") -> str:
-    return "\n".join(prefix + line for line in text.splitlines())
+_NUMBER = re.compile(r"-?(?:\d+\.?\d*(?:e[+-]?\d+)?|nan|inf)")
+
+
+def diff_spans(left: str, right: str, tol: float = 1e-4) -> tuple[tuple[Span, ...], tuple[Span, ...]]:
+    """Both texts as spans, the numbers that differ (entry by entry) marked; unmarked when the two
+    do not have the same number of entries."""
+    a, b = list(_NUMBER.finditer(left)), list(_NUMBER.finditer(right))
+    if len(a) != len(b) or not a:
+        return (Span(left),), (Span(right),)
+    differs = []
+    for x, y in zip(a, b):
+        u, v = float(x.group()), float(y.group())
+        same = (math.isnan(u) and math.isnan(v)) or u == v or abs(u - v) <= tol * max(1.0, abs(u))
+        differs.append(not same)
+
+    def spans(text: str, matches: list) -> tuple[Span, ...]:
+        out, at = [], 0
+        for m, marked in zip(matches, differs):
+            out += [Span(text[at:m.start()]), Span(m.group(), marked)]
+            at = m.end()
+        out.append(Span(text[at:]))
+        return tuple(s for s in out if s.text)
+
+    return spans(left, a), spans(right, b)
+
+
+def error_note(case: CaseResult) -> str:
+    """The error in degrees or metres, when the message does not say it already."""
+    error = error_text(case)
+    if case.unit in ("rad", "m") and error and ("°" if case.unit == "rad" else " m") not in case.message:
+        return f"error {error}"
+    return ""
+
+
+def _case_blocks(case: CaseResult) -> list[Block]:
+    head: list = [Styled(case_title(case), "failed"), f": {case.message}"]
+    if error_note(case):
+        head.append(f" ({error_note(case)})")
+    blocks: list[Block] = [Para(tuple(head))]
+    if case.hint:
+        blocks.append(Para((f"Hint: {case.hint}",), "hint"))
+    values: list[Block] = [Code("Input", case.inputs)] if case.inputs else []
+    if case.expected or case.received:
+        left, right = diff_spans(case.expected, case.received)
+        values.append(Compare("Expected", left, "Received (yours)", right))
+    if case.joints:  # forward kinematics: per joint what is off; the arrays are folded away
+        rows = tuple((name, f"{position:.4g}", f"{rotation:.3g}") for name, position, rotation in case.joints)
+        blocks.append(Table(("joint", "position error (m)", "rotation error (°)"), rows, numeric=(1, 2)))
+        if values:
+            blocks.append(Fold("Input and full arrays (expected and yours)", tuple(values)))
+    else:
+        blocks += values
+    if case.traceback:
+        blocks.append(Code("Your code raised (last lines)", case.traceback.rstrip()))
+    return blocks
+
+
+def _anchor(*parts: str) -> str:
+    return "-".join(re.sub(r"[^A-Za-z0-9_]+", "-", p) for p in parts)
+
+
+def _state_text(fn: FunctionResult) -> Styled:
+    state = function_state(fn)
+    return Styled({"passed": "✓ passed", "failed": "✗ failed", "not implemented": "✗ not implemented",
+                   "not tested": "not tested"}[state], "passed" if state == "passed" else "failed")
+
+
+def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str, str] | None) -> list[Block]:
+    state = function_state(fn)
+    blocks: list[Block] = [Heading(3, f"`{fn.signature or fn.name}`: {points(fn.score)} / {points(fn.max_score)}",
+                                   _anchor(nb.name, fn.name))]
+    if state == "not implemented":
+        return [*blocks, Para((f"{fn.cases[0].message}.",), "failed")]  # "not implemented yet: ..."
+    if state == "not tested":
+        reason = next((c.message for c in fn.cases), "")
+        if nb.message and nb.message in reason:  # the notebook's reason is shown once, above
+            return [*blocks, Para(("Not tested (see above).",), "failed")]
+        return [*blocks, *(Para((f"{line}.",), "failed") for line in not_run(fn) or ["Not tested"])]
+    failed = [c for c in fn.cases if not c.passed and c.ran]
+    blocks.append(Para((f"{_function_summary(fn)}.",)))
+    placed = False
+    for case in failed[:MAX_FAILURES_SHOWN]:
+        shown = None
+        if picture is not None and picture[0] == case.label:
+            shown, placed = Picture(picture[1], f"{fn.name}, {case.label}: expected and yours"), True
+        blocks.append(Beside(tuple(_case_blocks(case)), shown))
+    if len(failed) > MAX_FAILURES_SHOWN:
+        blocks.append(Para((f"... and {len(failed) - MAX_FAILURES_SHOWN} more failing cases.",)))
+    blocks += [Para((f"{line}.",)) for line in not_run(fn)]
+    if picture is not None and not placed:
+        blocks.append(Beside((Para((f"Picture of the case {picture[0]}.",)),),
+                             Picture(picture[1], f"{fn.name}, {picture[0]}: expected and yours")))
+    return blocks
+
+
+def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -> list[Block]:
+    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})",
+                                   _anchor(nb.name))]
+    if nb.message:
+        blocks.append(Para((nb.message,), "" if nb.status == "graded" else "failed"))
+    items = [(f"Note: {n}",) for n in nb.notes] + [(text,) for text in cell_error_texts(nb.cell_errors)]
+    if items:
+        blocks.append(Bullets(tuple(items)))
+    # a notebook that was not graded gets no section per function: its reason above says it for all
+    with_section = [fn for fn in nb.functions if function_state(fn) != "passed"] if nb.status == "graded" else []
+    if nb.functions:
+        rows: list[tuple[Inline, ...]] = []
+        for fn in nb.functions:
+            name: Inline = Link(f"`{fn.name}`", _anchor(nb.name, fn.name)) if fn in with_section else f"`{fn.name}`"
+            cases = "" if function_state(fn) == "not tested" and nb.status != "graded" else _function_summary(fn)
+            rows.append((name, f"{points(fn.score)} / {points(fn.max_score)}", _state_text(fn), cases))
+        blocks.append(Table(("function", "points", "result", "cases"), tuple(rows), numeric=(1,)))
+    for fn in with_section:
+        blocks += _function_blocks(nb, fn, pictures.get(f"{nb.name}:{fn.name}"))
+    return blocks
+
+
+def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]] | None = None) -> Document:
+    """The feedback page: total, contents, then per notebook its table and each function that did not
+    pass. ``pictures``: ``notebook:function`` -> (case label, base64 PNG)."""
+    pictures = pictures or {}
+    contents = []
+    for nb in result.notebooks:
+        failing = [fn for fn in nb.functions if function_state(fn) != "passed"]
+        item: list = [Link(nb.name, _anchor(nb.name)), f": {points(nb.score)} / {points(nb.max_score)} ({nb.status})"]
+        if failing and nb.status == "graded":
+            item.append("; to look at: ")
+            for k, fn in enumerate(failing):
+                item += ([", "] if k else []) + [Link(f"`{fn.name}`", _anchor(nb.name, fn.name))]
+        contents.append(tuple(item))
+    blocks: list[Block] = [Para(("Contents",), "note"), Bullets(tuple(contents)),
+                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}",), "total")]
+    if result.extra_notes:
+        blocks.append(Bullets(tuple((n,) for n in result.extra_notes)))
+    for nb in result.notebooks:
+        blocks += _notebook_blocks(nb, pictures)
+    return Document(f"Feedback for {result.student}", tuple(blocks))
+
+
+def _pictures(result: StudentResult) -> dict[str, tuple[str, str]]:
+    return {f"{nb.name}:{function}": (label, png) for nb in result.notebooks for function, label, png in nb.pictures}
 
 
 def feedback_markdown(result: StudentResult) -> str:
     """Readable feedback: per notebook and function the points, what was tested, and what went wrong."""
-    out = [f"# Feedback for {result.student}", "",
-           f"**Total: {_points(result.score)} / {_points(result.max_score)}**", ""]
-    out += [f"- {note}" for note in result.extra_notes]
-    for nb in result.notebooks:
-        out += ["", f"## {nb.name}: {_points(nb.score)} / {_points(nb.max_score)} ({nb.status})", ""]
-        if nb.message:
-            out += [nb.message, ""]
-        out += [f"- Note: {note}" for note in nb.notes]
-        for err in nb.cell_errors:
-            out += [f"- {_cell_error_text(err)}"]
-        if nb.functions:
-            out += ["", "| function | points | cases |", "|---|---:|---|"]
-            out += [f"| `{fn.name}` | {_points(fn.score)} / {_points(fn.max_score)} | {_function_summary(fn)} |"
-                    for fn in nb.functions]
-        for fn in nb.functions:
-            failed = [c for c in fn.cases if not c.passed]
-            if not failed:
-                continue
-            out += ["", f"### `{fn.signature or fn.name}`: {_points(fn.score)} / {_points(fn.max_score)}", "",
-                    f"{_function_summary(fn)}."]
-            if len({c.message for c in failed}) == 1 and failed[0].message.startswith("not implemented"):
-                out += ["", f"- {failed[0].message}."]
-                continue
-            ran = [c for c in failed if c.ran]
-            for case in ran[:MAX_FAILURES_SHOWN]:
-                out += ["", f"- **{case.label}** ({_kind(case)}): {case.message}"]
-                if case.hint:
-                    out += [f"  - Hint: {case.hint}"]
-                for title, text in _shown(case):
-                    out += ["", f"  {title}:", "", "  ```", _indent(text.rstrip(), "  "), "  ```"]
-            if len(ran) > MAX_FAILURES_SHOWN:
-                out += ["", f"- ... and {len(ran) - MAX_FAILURES_SHOWN} more failing cases."]
-            out += ["", *(f"- {line}." for line in _not_run(fn))] if _not_run(fn) else []
-    return "\n".join(out) + "\n"
+    return markdown(feedback_document(result))
 
 
-_CSS = """body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;color:#222}
-table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.25rem .6rem}pre{background:#f5f5f5;padding:.5rem;
-overflow-x:auto}.passed{color:#1a7f37}.failed{color:#c62828}.hint{background:#fff8e1;padding:.3rem .6rem;
-border-left:4px solid #f9a825}.status{font-weight:bold}img{max-width:100%}"""
-
-
-def _h(text: object) -> str:
-    return html.escape(str(text))
-
-
-def _notebook_html(nb: NotebookResult, pictures: dict[str, str]) -> list[str]:
-    out = [f"<h2>{_h(nb.name)}: {_points(nb.score)} / {_points(nb.max_score)} <span class='status'>({_h(nb.status)})</span></h2>"]
-    if nb.message:
-        out.append(f"<p>{_h(nb.message)}</p>")
-    items = [f"<li>Note: {_h(n)}</li>" for n in nb.notes]
-    items += [f"<li>{_h(_cell_error_text(e))}</li>" for e in nb.cell_errors]
-    if items:
-        out.append("<ul>" + "".join(items) + "</ul>")
-    if nb.functions:
-        out.append("<table><tr><th>function</th><th>points</th><th>cases</th></tr>")
-        for fn in nb.functions:
-            cls = "passed" if fn.cases and fn.passed == len(fn.cases) else "failed"
-            out.append(f"<tr><td><code>{_h(fn.name)}</code></td>"
-                       f"<td class='{cls}'>{_points(fn.score)} / {_points(fn.max_score)}</td>"
-                       f"<td>{_h(_function_summary(fn))}</td></tr>")
-        out.append("</table>")
-    for fn in nb.functions:
-        failed = [c for c in fn.cases if not c.passed]
-        if not failed:
-            continue
-        out.append(f"<h3><code>{_h(fn.signature or fn.name)}</code>: {_points(fn.score)} / {_points(fn.max_score)}</h3>")
-        if failed[0].message.startswith("not implemented") and len({c.message for c in failed}) == 1:
-            out.append(f"<p class='failed'>{_h(failed[0].message)}.</p>")
-            continue
-        ran = [c for c in failed if c.ran]
-        for case in ran[:MAX_FAILURES_SHOWN]:
-            out.append(f"<p class='failed'><b>{_h(case.label)}</b> ({_h(_kind(case))}): {_h(case.message)}</p>")
-            if case.hint:
-                out.append(f"<p class='hint'>Hint: {_h(case.hint)}</p>")
-            out += [f"<p>{_h(title)}</p><pre>{_h(text)}</pre>" for title, text in _shown(case)]
-        picture = pictures.get(f"{nb.name}:{fn.name}")
-        if picture:
-            out.append(f"<img alt='{_h(fn.name)}: expected and received' src='data:image/png;base64,{picture}'>")
-        if len(ran) > MAX_FAILURES_SHOWN:
-            out.append(f"<p>... and {len(ran) - MAX_FAILURES_SHOWN} more failing cases.</p>")
-        out += [f"<p>{_h(line)}.</p>" for line in _not_run(fn)]
-    return out
-
-
-def feedback_html(result: StudentResult, pictures: dict[str, str] | None = None) -> str:
-    """A self-contained page (no network needed): the same content as the Markdown, plus pictures."""
-    pictures = pictures or {}
-    out = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
-           f"<title>Feedback for {_h(result.student)}</title><style>{_CSS}</style></head><body>",
-           f"<h1>Feedback for {_h(result.student)}</h1>",
-           f"<p class='status'>Total: {_points(result.score)} / {_points(result.max_score)}</p>"]
-    if result.extra_notes:
-        out.append("<ul>" + "".join(f"<li>{_h(n)}</li>" for n in result.extra_notes) + "</ul>")
-    for nb in result.notebooks:
-        out += _notebook_html(nb, pictures)
-    out.append("</body></html>")
-    return "\n".join(out) + "\n"
+def feedback_html(result: StudentResult) -> str:
+    """A self-contained page (no network needed): the Markdown's content, with pictures beside their case."""
+    return html_page(feedback_document(result, _pictures(result)), nav=2)
 
 
 def gradebook_csv(results: list[StudentResult]) -> str:
     """One row per student: student, one column per notebook (every notebook of ``results``), total,
-    max_total, status."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
+    max_total, status (points as shown everywhere: two decimals; the total is the sum of the shown
+    notebook scores)."""
     notebooks = notebook_names(results)
-    writer.writerow(["student", *notebooks, "total", "max_total", "status"])
+    rows = [["student", *notebooks, "total", "max_total", "status"]]
     for result in sorted(results, key=lambda r: r.student):
         scores = {nb.name: nb.score for nb in result.notebooks}
-        writer.writerow([result.student, *(f"{scores[n]:g}" if n in scores else "" for n in notebooks),
-                         f"{_points(result.score)}", f"{_points(result.max_score)}", result.status])
-    return buffer.getvalue()
+        rows.append([result.student, *(points(scores[n]) if n in scores else "" for n in notebooks),
+                     points(result.shown_score), points(result.max_score), result.status])
+    return csv_text(rows)
 
 
 def summary_table(results: list[StudentResult]) -> str:
-    """A plain-text table for the terminal."""
+    """A plain-text table for the terminal, then the notes on files found under other names or in
+    nested folders (the student should hear about them, and so should the instructor)."""
     notebooks = notebook_names(results)
     headers = ["student", *notebooks, "total", "status"]
     rows = []
     for r in sorted(results, key=lambda r: r.student):
-        scores = {nb.name: f"{_points(nb.score)}/{_points(nb.max_score)}" for nb in r.notebooks}
-        rows.append([r.student, *(scores.get(n, "-") for n in notebooks), f"{r.score:g}/{r.max_score:g}", r.status])
+        scores = {nb.name: f"{points(nb.score)}/{points(nb.max_score)}" for nb in r.notebooks}
+        rows.append([r.student, *(scores.get(n, "-") for n in notebooks),
+                     f"{points(r.shown_score)}/{points(r.max_score)}", ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)), "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
+    notes = [f"  {r.student}: {note}" for r in sorted(results, key=lambda r: r.student) for note in r.extra_notes]
+    if notes:
+        lines += ["", "notes:", *notes]
     return "\n".join(lines)

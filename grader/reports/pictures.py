@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import io
+from typing import Any, Literal
 
 import matplotlib
 
@@ -15,47 +16,83 @@ matplotlib.use("Agg")  # before pyplot is imported
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 __all__ = ["frames_png", "skeleton_png", "figure_png"]
 
 _COLORS = ("tab:red", "tab:green", "tab:blue")
 
 
+#: Pixels per inch of every picture: with fonts of at least 10 pt, text is at least 10 px high
+#: wherever the page shows the picture at half its natural size or more.
+DPI = 100
+FONT = 10
+
+
 def figure_png(fig: Figure) -> str:
     """A figure as deterministic base64 PNG text (no software version in the metadata); closes it."""
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=72, metadata={"Software": None})
+    fig.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
     plt.close(fig)
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
+def _style_axes(ax: Any, title: str, unit: str = "") -> None:
+    ax.set_title(title, fontsize=FONT + 1)
+    for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y"), (ax.zaxis, "z")):
+        axis.set_label_text(f"{name}{unit}", fontsize=FONT)
+    ax.tick_params(labelsize=FONT)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # few ticks: labels that do not run into each other
+        axis.set_major_locator(MaxNLocator(3))
+    ax.set_box_aspect((1, 1, 1))
+
+
+def _style_legend(ax: Any, handles: list) -> None:
+    """A legend of the line styles actually drawn (solid: expected, dashed: yours)."""
+    if handles:
+        ax.legend(handles=handles, fontsize=FONT, loc="upper left", frameon=False)
+
+
 def frames_png(expected: np.ndarray, received: np.ndarray, title: str) -> str:
-    """Expected axes solid, received axes dashed, both at the origin. R (3, 3) each."""
-    fig = plt.figure(figsize=(4.2, 4.2))
+    """Expected axes solid, received axes dashed, both at the origin; axis tips labelled x, y, z in their
+    colour. R (3, 3) each."""
+    fig = plt.figure(figsize=(4.2, 4.4))
     ax = fig.add_subplot(projection="3d")
-    for R, style, label in ((expected, "-", "expected"), (received, "--", "yours")):
+    handles = []
+    styles: tuple[tuple[np.ndarray, Literal["-", "--"], str], ...] = ((expected, "-", "expected"), (received, "--", "yours"))
+    for R, style, label in styles:
         for k, color in enumerate(_COLORS):
-            ax.plot(*np.array([[0, 0, 0], R[:, k]]).T, style, color=color, lw=2.5 if style == "-" else 1.8,
-                    label=f"{label} {'xyz'[k]}")
-    ax.set(xlim=(-1, 1), ylim=(-1, 1), zlim=(-1, 1), xlabel="x", ylabel="y", zlabel="z")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=6, loc="upper left", ncols=2)
+            ax.plot(*np.array([[0, 0, 0], R[:, k]]).T, style, color=color, lw=2.5 if style == "-" else 1.8)
+            ax.text(*(R[:, k] * 1.12), "xyz"[k], color=color, fontsize=FONT, ha="center", va="center")
+        handles.append(plt.Line2D([], [], color="0.2", linestyle=style, lw=2, label=label))
+    ax.set(xlim=(-1, 1), ylim=(-1, 1), zlim=(-1, 1))
+    _style_axes(ax, title)
+    _style_legend(ax, handles)
+    fig.tight_layout()
     return figure_png(fig)
 
 
 def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray, title: str) -> str:
-    """Skeletons of joint positions (n, 3): expected (Pinocchio's) solid, received dashed."""
-    fig = plt.figure(figsize=(4.8, 4.8))
+    """Skeletons of joint positions (n, 3): expected (Pinocchio's) solid, received dashed; the view
+    frames both skeletons whole, with equal scales on the three axes."""
+    fig = plt.figure(figsize=(4.6, 4.6))
     ax = fig.add_subplot(projection="3d")
-    for points, style, color, label in ((expected, "-", "tab:blue", "expected"), (received, "--", "tab:red", "yours")):
-        for k, parent in enumerate(parents):
-            if parent >= 0:
-                ax.plot(*np.array([points[parent], points[k]]).T, style, color=color, marker="o", ms=3,
-                        label=label if k == next(i for i, p in enumerate(parents) if p >= 0) else None)
+    handles = []
+    links = [(parent, k) for k, parent in enumerate(parents) if parent >= 0]
+    skeletons: tuple[tuple[np.ndarray, Literal["-", "--"], str, str], ...] = (
+        (expected, "-", "tab:blue", "expected"), (received, "--", "tab:red", "yours"))
+    for points, style, color, label in skeletons:
+        for parent, k in links:
+            ax.plot(*np.array([points[parent], points[k]]).T, style, color=color, marker="o", ms=3.5, lw=2)
+        if links:
+            handles.append(plt.Line2D([], [], color=color, linestyle=style, marker="o", ms=3.5, lw=2, label=label))
     both = np.concatenate([expected, received])
-    center, radius = both.mean(axis=0), max(float(np.ptp(both, axis=0).max()) / 2, 0.05)
+    low, high = both.min(axis=0), both.max(axis=0)
+    center, radius = (low + high) / 2, max(float((high - low).max()) / 2 * 1.1, 0.05)
     ax.set(xlim=(center[0] - radius, center[0] + radius), ylim=(center[1] - radius, center[1] + radius),
-           zlim=(center[2] - radius, center[2] + radius), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
+           zlim=(center[2] - radius, center[2] + radius))
+    ax.view_init(elev=22, azim=-55)
+    _style_axes(ax, title, " (m)")
+    _style_legend(ax, handles)
+    fig.tight_layout()
     return figure_png(fig)

@@ -10,7 +10,18 @@ from typing import Any
 
 from ..status import Status
 
-__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "notebook_names"]
+__all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "notebook_names", "shown", "points"]
+
+
+def shown(value: float) -> float:
+    """The one rounding policy for points people read (terminal, gradebook, feedback, LMS exports,
+    check): two decimals. JSON keeps the unrounded value."""
+    return round(value + 0.0, 2) + 0.0
+
+
+def points(value: float) -> str:
+    """Points as text, always with two decimals (``12.50``)."""
+    return f"{shown(value):.2f}"
 
 
 @dataclass(frozen=True)
@@ -32,6 +43,13 @@ class CaseResult:
     traceback: str = ""
     #: False when the function was never called on this case (timeout, crash, function missing).
     ran: bool = True
+    #: Forward kinematics: (joint name, position error in m, rotation error in degrees) per joint.
+    joints: tuple[tuple[str, float, float], ...] = ()
+
+
+def _case_from_json(data: dict) -> CaseResult:
+    return CaseResult(**{**data, "tags": tuple(data.get("tags", ())),
+                         "joints": tuple(tuple(j) for j in data.get("joints", ()))})
 
 
 @dataclass(frozen=True)
@@ -58,8 +76,8 @@ class NotebookResult:
     cell_errors: tuple[dict, ...] = ()
     notes: tuple[str, ...] = ()
     seconds: float = 0.0
-    #: (function, base64 PNG) pictures for feedback.html; kept out of result.json.
-    pictures: tuple[tuple[str, str], ...] = ()
+    #: (function, case label, base64 PNG) pictures for feedback.html; kept out of result.json.
+    pictures: tuple[tuple[str, str, str], ...] = ()
     #: The grader's own traceback when status is ``error``; written to grader-error.txt, not result.json.
     grader_error: str = ""
 
@@ -89,6 +107,11 @@ class StudentResult:
         return sum(n.max_score for n in self.notebooks)
 
     @property
+    def shown_score(self) -> float:
+        """The total people read: the sum of the shown (rounded) notebook scores."""
+        return shown(sum(shown(n.score) for n in self.notebooks))
+
+    @property
     def status(self) -> Status:
         """``error`` when the grader failed on any notebook; else ``graded`` when every notebook was;
         else the first other status."""
@@ -105,6 +128,12 @@ class StudentResult:
     def max_scores(self) -> dict[str, float]:
         return {nb.name: nb.max_score for nb in self.notebooks}
 
+    @property
+    def statuses(self) -> tuple[Status, ...]:
+        """Every status other than ``graded``, in notebook order, once each (``(GRADED,)`` when none)."""
+        others = tuple(dict.fromkeys(n.status for n in self.notebooks if n.status is not Status.GRADED))
+        return others or (Status.GRADED,)
+
     def to_json(self, *, transport: bool = False) -> dict:
         """The JSON record; ``transport`` (pictures and grader tracebacks kept) only for handing a
         result between processes."""
@@ -114,7 +143,7 @@ class StudentResult:
         for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
             for fn in nb["functions"]:
                 fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or (v != defaults[k]
-                                and not (k == "tags" and v == ()))} for case in fn["cases"]]
+                                and not (k in ("tags", "joints") and v == ()))} for case in fn["cases"]]
             if not transport:
                 nb.pop("pictures")
                 nb.pop("grader_error")
@@ -124,8 +153,7 @@ class StudentResult:
     def from_json(cls, data: dict) -> StudentResult:
         notebooks = []
         for nb in data["notebooks"]:
-            functions = tuple(FunctionResult(**{**f, "cases": tuple(CaseResult(**{**c, "tags": tuple(c.get("tags", ()))})
-                                                                   for c in f["cases"])})
+            functions = tuple(FunctionResult(**{**f, "cases": tuple(_case_from_json(c) for c in f["cases"])})
                               for f in nb["functions"])
             notebooks.append(NotebookResult(**{**nb, "status": Status(nb["status"]), "functions": functions,
                                                "cell_errors": tuple(nb["cell_errors"]),

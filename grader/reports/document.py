@@ -1,0 +1,288 @@
+"""The view model of every page people read, and its two thin renderers (Markdown and HTML).
+
+A page is a :class:`Document`: a title and a list of blocks. Builders (``feedback``, ``class_report``)
+decide what a page says; the renderers here decide only how it looks, so feedback.md and
+feedback.html (and class_report.md and .html) never say different things. Inline text marks code
+with backticks, as Markdown does; the HTML renderer turns them into ``<code>``. CSV, the third text
+format of the kit, is written here too (:func:`csv_text`), for the gradebook and the LMS exports.
+"""
+from __future__ import annotations
+
+import csv
+import html
+import io
+import re
+from dataclasses import dataclass, field
+
+__all__ = ["Document", "Heading", "Para", "Bullets", "Table", "Link", "Styled", "Code", "Compare", "Span",
+           "Picture", "Fold", "Beside", "Block", "markdown", "html_page", "csv_text"]
+
+
+@dataclass(frozen=True)
+class Link:
+    """Inline text pointing at an anchor of the same page (``#anchor``)."""
+
+    text: str
+    anchor: str
+
+
+@dataclass(frozen=True)
+class Styled:
+    """Inline text with a meaning the HTML shows by colour: ``passed``, ``failed``, ``muted``."""
+
+    text: str
+    style: str
+
+
+Inline = str | Link | Styled
+
+
+@dataclass(frozen=True)
+class Heading:
+    level: int
+    text: str
+    anchor: str = ""
+
+
+@dataclass(frozen=True)
+class Para:
+    """A paragraph; ``style`` is "", ``failed``, ``passed``, ``hint``, ``note`` or ``total``."""
+
+    parts: tuple[Inline, ...]
+    style: str = ""
+
+
+@dataclass(frozen=True)
+class Bullets:
+    items: tuple[tuple[Inline, ...], ...]
+
+
+@dataclass(frozen=True)
+class Table:
+    headers: tuple[str, ...]
+    rows: tuple[tuple[Inline, ...], ...]
+    #: Indexes of numeric columns (right-aligned).
+    numeric: tuple[int, ...] = ()
+    #: An anchor per row (HTML ``id``), so that other parts of the page can link to a row.
+    anchors: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Code:
+    """Preformatted text under a caption."""
+
+    caption: str
+    text: str
+
+
+@dataclass(frozen=True)
+class Span:
+    """A piece of preformatted text; ``marked`` where it differs from the other side."""
+
+    text: str
+    marked: bool = False
+
+
+@dataclass(frozen=True)
+class Compare:
+    """Two preformatted values side by side (expected, received), differing entries marked."""
+
+    left_caption: str
+    left: tuple[Span, ...]
+    right_caption: str
+    right: tuple[Span, ...]
+
+
+@dataclass(frozen=True)
+class Picture:
+    """A base64 PNG (shown in HTML only: Markdown pages are text)."""
+
+    png: str
+    alt: str
+
+
+@dataclass(frozen=True)
+class Fold:
+    """Blocks folded away under a one-line summary (``<details>`` in HTML)."""
+
+    summary: str
+    blocks: tuple[Block, ...]
+
+
+@dataclass(frozen=True)
+class Beside:
+    """Blocks with a picture beside them (below them on a narrow page)."""
+
+    blocks: tuple[Block, ...]
+    picture: Picture | None = None
+
+
+Block = Heading | Para | Bullets | Table | Code | Compare | Picture | Fold | Beside
+
+
+@dataclass(frozen=True)
+class Document:
+    title: str
+    blocks: tuple[Block, ...] = field(default_factory=tuple)
+
+
+# --- Markdown ---------------------------------------------------------------------------------------
+
+def _md_inline(part: Inline, *, in_table: bool = False) -> str:
+    if isinstance(part, Link):  # plain text: .md files are read where in-page anchors do not exist
+        text = part.text
+    elif isinstance(part, Styled):
+        text = f"**{part.text}**" if part.style == "failed" else part.text
+    else:
+        text = part
+    return text.replace("|", "/").replace("\n", " ") if in_table else text
+
+
+def _md_parts(parts: tuple[Inline, ...], **kw: bool) -> str:
+    return "".join(_md_inline(p, **kw) for p in parts)
+
+
+def _fence(text: str) -> list[str]:
+    return ["```", *text.rstrip("\n").splitlines(), "```"]
+
+
+def _side_by_side(left: str, right: str, captions: tuple[str, str]) -> list[str]:
+    """Two texts as aligned columns of one code block."""
+    a, b = [captions[0], *left.splitlines()], [captions[1], *right.splitlines()]
+    width = max(len(line) for line in a)
+    rows = [f"{x.ljust(width)}   {y}".rstrip() for x, y in zip(a + [""] * (len(b) - len(a)), b + [""] * (len(a) - len(b)))]
+    return ["```", *rows, "```"]
+
+
+def _md_block(block: Block) -> list[str]:
+    if isinstance(block, Heading):
+        return ["#" * block.level + " " + block.text, ""]
+    if isinstance(block, Para):
+        text = _md_parts(block.parts)
+        if block.style == "hint":
+            text = "> " + text
+        elif block.style == "total":
+            text = f"**{text}**"
+        return [text, ""]
+    if isinstance(block, Bullets):
+        return [*(f"- {_md_parts(item)}" for item in block.items), ""]
+    if isinstance(block, Table):
+        aligns = ["---:" if i in block.numeric else "---" for i in range(len(block.headers))]
+        lines = ["| " + " | ".join(block.headers) + " |", "|" + "|".join(aligns) + "|"]
+        lines += ["| " + " | ".join(_md_inline(c, in_table=True) for c in row) + " |" for row in block.rows]
+        return [*lines, ""]
+    if isinstance(block, Code):
+        return [f"{block.caption}:", "", *_fence(block.text), ""]
+    if isinstance(block, Compare):
+        left, right = "".join(s.text for s in block.left), "".join(s.text for s in block.right)
+        return [*_side_by_side(left, right, (block.left_caption, block.right_caption)), ""]
+    if isinstance(block, Picture):
+        return []
+    if isinstance(block, Fold):
+        return [f"{block.summary}:", "", *(line for b in block.blocks for line in _md_block(b))]
+    if isinstance(block, Beside):
+        return [line for b in block.blocks for line in _md_block(b)]
+    raise TypeError(f"not a block: {block!r}")
+
+
+def markdown(doc: Document) -> str:
+    """The page as Markdown (pictures left out)."""
+    lines = [f"# {doc.title}", ""]
+    for block in doc.blocks:
+        lines += _md_block(block)
+    while lines and lines[-1] == "":
+        lines.pop()
+    return "\n".join(lines) + "\n"
+
+
+# --- HTML -------------------------------------------------------------------------------------------
+
+_CODE = re.compile(r"`([^`]+)`")
+
+CSS = """body{font-family:system-ui,sans-serif;max-width:62rem;margin:1.5rem auto;padding:0 1rem;color:#222;
+line-height:1.4}table{border-collapse:collapse;margin:.4rem 0}td,th{border:1px solid #ccc;padding:.2rem .55rem;
+vertical-align:top}th{background:#f3f3f3}td.num{text-align:right;font-variant-numeric:tabular-nums}
+pre{background:#f5f5f5;padding:.45rem .6rem;margin:.2rem 0;overflow-x:auto;font-size:.85rem}
+.passed{color:#1a7f37}.failed{color:#c62828}.muted{color:#666}.total{font-weight:bold;font-size:1.1rem}
+.hint{background:#fff8e1;padding:.3rem .6rem;border-left:4px solid #f9a825}.note{color:#555}
+.compare{display:flex;gap:.8rem;flex-wrap:wrap}.compare>div{flex:1 1 14rem;min-width:0}
+.compare .cap{font-size:.85rem;color:#555;margin:0}mark{background:#ffd7d7;color:#8b0000}
+.beside{display:flex;gap:1rem;flex-wrap:wrap;align-items:flex-start;border-top:1px solid #eee;padding-top:.4rem}
+.beside>.main{flex:1 1 26rem;min-width:0}.beside>figure{flex:0 0 auto;margin:0}
+img{max-width:100%;height:auto}details{margin:.3rem 0}summary{cursor:pointer;color:#444}
+nav{background:#fafafa;border:1px solid #e5e5e5;padding:.3rem .9rem;margin:.6rem 0}nav ul{margin:.2rem 0}
+h2{border-bottom:1px solid #ddd;padding-bottom:.15rem;margin-top:1.8rem}"""
+
+
+def _h_text(text: str) -> str:
+    return _CODE.sub(lambda m: f"<code>{m.group(1)}</code>", html.escape(text))
+
+
+def _h_inline(part: Inline) -> str:
+    if isinstance(part, Link):
+        return f"<a href='#{html.escape(part.anchor)}'>{_h_text(part.text)}</a>"
+    if isinstance(part, Styled):
+        return f"<span class='{html.escape(part.style)}'>{_h_text(part.text)}</span>"
+    return _h_text(part)
+
+
+def _h_parts(parts: tuple[Inline, ...]) -> str:
+    return "".join(_h_inline(p) for p in parts)
+
+
+def _h_spans(spans: tuple[Span, ...]) -> str:
+    return "".join(f"<mark>{html.escape(s.text)}</mark>" if s.marked else html.escape(s.text) for s in spans)
+
+
+def _h_block(block: Block) -> str:
+    if isinstance(block, Heading):
+        anchor = f" id='{html.escape(block.anchor)}'" if block.anchor else ""
+        return f"<h{block.level}{anchor}>{_h_text(block.text)}</h{block.level}>"
+    if isinstance(block, Para):
+        style = f" class='{block.style}'" if block.style else ""
+        return f"<p{style}>{_h_parts(block.parts)}</p>"
+    if isinstance(block, Bullets):
+        return "<ul>" + "".join(f"<li>{_h_parts(item)}</li>" for item in block.items) + "</ul>"
+    if isinstance(block, Table):
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in block.headers)
+        ids = [f" id='{html.escape(a)}'" if a else "" for a in block.anchors] or [""] * len(block.rows)
+        rows = "".join(f"<tr{ident}>" + "".join(f"<td{' class=num' if i in block.numeric else ''}>{_h_inline(c)}</td>"
+                                                for i, c in enumerate(row)) + "</tr>" for ident, row in zip(ids, block.rows))
+        return f"<table><tr>{head}</tr>{rows}</table>"
+    if isinstance(block, Code):
+        return f"<p class='cap'>{_h_text(block.caption)}</p><pre>{html.escape(block.text)}</pre>"
+    if isinstance(block, Compare):
+        return (f"<div class='compare'><div><p class='cap'>{_h_text(block.left_caption)}</p><pre>{_h_spans(block.left)}"
+                f"</pre></div><div><p class='cap'>{_h_text(block.right_caption)}</p><pre>{_h_spans(block.right)}</pre>"
+                f"</div></div>")
+    if isinstance(block, Picture):
+        return f"<img alt='{html.escape(block.alt)}' src='data:image/png;base64,{block.png}'>"
+    if isinstance(block, Fold):
+        return f"<details><summary>{_h_text(block.summary)}</summary>{''.join(map(_h_block, block.blocks))}</details>"
+    if isinstance(block, Beside):
+        figure = f"<figure>{_h_block(block.picture)}</figure>" if block.picture else ""
+        return f"<div class='beside'><div class='main'>{''.join(map(_h_block, block.blocks))}</div>{figure}</div>"
+    raise TypeError(f"not a block: {block!r}")
+
+
+def html_page(doc: Document, *, nav: int = 0) -> str:
+    """The page as self-contained HTML (no network needed). The first ``nav`` blocks form the
+    navigation box (the table of contents)."""
+    body = [f"<h1>{_h_text(doc.title)}</h1>"]
+    blocks = list(doc.blocks)
+    if nav:
+        body.append("<nav>" + "".join(_h_block(b) for b in blocks[:nav]) + "</nav>")
+    body += [_h_block(b) for b in blocks[nav:]]
+    return "\n".join(["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+                      "<meta name='viewport' content='width=device-width, initial-scale=1'>",
+                      f"<title>{html.escape(doc.title)}</title><style>{CSS}</style></head><body>",
+                      *body, "</body></html>"]) + "\n"
+
+
+# --- CSV --------------------------------------------------------------------------------------------
+
+def csv_text(rows: list[list[str]]) -> str:
+    """Rows as CSV text (``\\n`` line ends): the kit's one CSV writer."""
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
