@@ -339,7 +339,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
         print("\n".join(check_lines(str(path), result)))
         summary += summary_rows(result)
         earned, possible = earned + float(points(result.score)), possible + result.max_score
-        failing = failing or result.status != "graded" or any(not c.passed for f in result.functions for c in f.cases)
+        failing = failing or result.status != Status.GRADED or any(not c.passed for f in result.functions for c in f.cases)
     summary += ["", f"**{points(earned)} / {points(possible)} points on the public cases.** Hidden cases are graded "
                     f"later."]
     print(f"\n{points(earned)} / {points(possible)} points on the public cases (hidden cases are graded later)")

@@ -3,6 +3,7 @@ but shorter. An unimplemented function is one line; a notebook that could not ru
 from __future__ import annotations
 
 from ..engine.notebook import failing_line
+from ..status import Status
 from .feedback import case_title, cell_error_texts, error_note, function_state
 from .results import FunctionResult, NotebookResult, points
 
@@ -53,7 +54,7 @@ def _function_lines(fn: FunctionResult) -> list[str]:
 
 def check_lines(label: str, nb: NotebookResult) -> list[str]:
     """The terminal lines for one checked notebook."""
-    if nb.status != "graded":
+    if nb.status != Status.GRADED:
         return [f"{label}: {nb.status}: {nb.message}"]
     lines = [f"{label}: {points(nb.score)} / {points(nb.max_score)} points on the public cases"]
     if nb.message:
@@ -67,7 +68,7 @@ def check_lines(label: str, nb: NotebookResult) -> list[str]:
 
 def summary_rows(nb: NotebookResult) -> list[str]:
     """Markdown table rows for a CI job summary (one per function, or one for a notebook that did not run)."""
-    if nb.status != "graded":
+    if nb.status != Status.GRADED:
         return [f"| {nb.name} | ({nb.status}) | {nb.message.replace('|', '/')} | {points(0)} / {points(nb.max_score)} |"]
     rows = []
     for fn in nb.functions:

@@ -13,6 +13,7 @@ import re
 import tempfile
 from pathlib import Path
 
+from ..status import Status
 from .document import (
     Beside,
     Block,
@@ -332,17 +333,17 @@ def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -
     blocks: list[Block] = [Heading(2, f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})",
                                    _anchor(nb.name))]
     if nb.message:
-        blocks.append(Para((nb.message,), "" if nb.status == "graded" else "failed"))
+        blocks.append(Para((nb.message,), "" if nb.status == Status.GRADED else "failed"))
     items = [(f"Note: {n}",) for n in nb.notes] + [(text,) for text in cell_error_texts(nb.cell_errors)]
     if items:
         blocks.append(Bullets(tuple(items)))
     # a notebook that was not graded gets no section per function: its reason above says it for all
-    with_section = [fn for fn in nb.functions if function_state(fn) != "passed"] if nb.status == "graded" else []
+    with_section = [fn for fn in nb.functions if function_state(fn) != "passed"] if nb.status == Status.GRADED else []
     if nb.functions:
         rows: list[tuple[Inline, ...]] = []
         for fn in nb.functions:
             name: Inline = Link(f"`{fn.name}`", _anchor(nb.name, fn.name)) if fn in with_section else f"`{fn.name}`"
-            cases = "" if function_state(fn) == "not tested" and nb.status != "graded" else _function_summary(fn)
+            cases = "" if function_state(fn) == "not tested" and nb.status != Status.GRADED else _function_summary(fn)
             rows.append((name, f"{points(fn.score)} / {points(fn.max_score)}", _state_text(fn), cases))
         blocks.append(Table(("function", "points", "result", "cases"), tuple(rows), numeric=(1,)))
     for fn in with_section:
@@ -358,7 +359,7 @@ def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]
     for nb in result.notebooks:
         failing = [fn for fn in nb.functions if function_state(fn) != "passed"]
         item: list = [Link(nb.name, _anchor(nb.name)), f": {points(nb.score)} / {points(nb.max_score)} ({nb.status})"]
-        if failing and nb.status == "graded":
+        if failing and nb.status == Status.GRADED:
             item.append("; to look at: ")
             for k, fn in enumerate(failing):
                 item += ([", "] if k else []) + [Link(f"`{fn.name}`", _anchor(nb.name, fn.name))]
