@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..course import geometry as geo
+from ..course.tree import KinematicTree
 from ..engine.harness import Missing, Opaque, Raised
 from ..rubric import FunctionRubric
 from .cases import Case
@@ -234,7 +235,9 @@ def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> t
         names = [f"joint {i}" for i in range(len(positions))]
     else:
         rotations, positions, got_rotations, got_positions = first, second, got_first, got_second
-        names = [str(j.get("name", i)) for i, j in enumerate(case.args[0]["joints"])]
+        tree = case.args[0]
+        names = [j.name for j in tree.joints] if isinstance(tree, KinematicTree) else [
+            str(j.get("name", i)) for i, j in enumerate(tree["joints"])]
     position_error = np.linalg.norm(got_positions - positions, axis=-1)
     rotation_error = np.degrees(geo.geodesic_angle(rotations, got_rotations))
     return tuple((name, float(p), float(r)) for name, p, r in zip(names, position_error, rotation_error))
