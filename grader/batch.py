@@ -185,9 +185,10 @@ def merge(sources: list[Path], out: Path, *, allow_partial: bool = False) -> lis
             results.append(result)
     if not results:
         raise UsageError(f"no results in {', '.join(map(str, sources))}: every shard is empty")
-    for field_name, what in (("seed", "seeds"), ("grader_version", "grader versions")):
+    for result_field, label_field, what in (("seed_fingerprint", "seed", "seeds"),
+                                            ("grader_version", "grader_version", "grader versions")):
         # an empty shard has no results but its label says how it was graded
-        used = {getattr(r, field_name) for r in results} | {getattr(x, field_name) for x in labels if x}
+        used = {getattr(r, result_field) for r in results} | {getattr(x, label_field) for x in labels if x}
         if len(used) > 1:
             raise UsageError(f"the shards were graded with different {what} ({', '.join(sorted(map(str, used)))}): "
                              f"their results cannot be combined; regrade every shard with the same options and kit")
