@@ -76,7 +76,7 @@ def run(tmp_path, layout, rubrics, sandbox, source, *, cell_timeout, function_ti
                         sandbox, launch)
 
 
-INTERRUPTED = r"cell 0 ran past (2 s of CPU|8 s of wall-clock) time and was interrupted \(.*\)"
+INTERRUPTED = r"code cell 1 \(`while True:`\) ran past (2 s of CPU|8 s of wall-clock) time and was interrupted \(.*\)"
 QUAT_NORM = "import numpy as np\ndef quat_norm(q):\n    return float(np.linalg.norm(q))"
 # One CPU-second of work, measured by the kernel process itself.
 ONE_CPU_SECOND = "import time\nstart = time.process_time()\nwhile time.process_time() - start < 1.0:\n    pass"
@@ -100,7 +100,8 @@ def test_a_waiting_cell_is_stopped_by_the_wall_clock_limit(tmp_path, layout, rub
     assert execution.outcome is Outcome.RAN
     assert [float(v) for v in execution.outputs["quat_norm"]] == [5.0]
     (error,) = execution.cell_errors
-    assert error.evalue.startswith(f"cell 0 ran past {WAIT_FACTOR:g} s of wall-clock time and was interrupted")
+    assert error.evalue.startswith(f"code cell 1 (`import time`) ran past {WAIT_FACTOR:g} s of wall-clock time and "
+                                   f"was interrupted")
 
 
 @pytest.mark.slow

@@ -141,8 +141,9 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     limit = rubrics["01_rotations"].cell_timeout
     ((cell, message),) = [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors]
     # the CPU-time limit, or on a very busy machine the wall-clock one: interrupted either way
-    assert cell == 3 and message in (f"cell 3 ran past {limit:g} s of CPU time and was interrupted (an endless loop?)",
-                                     f"cell 3 ran past {limit * WAIT_FACTOR:g} s of wall-clock time and was "
+    named = "code cell 2 (`# wait until the plot looks right`)"  # as Jupyter shows it to eve
+    assert cell == 3 and message in (f"{named} ran past {limit:g} s of CPU time and was interrupted (an endless loop?)",
+                                     f"{named} ran past {limit * WAIT_FACTOR:g} s of wall-clock time and was "
                                      f"interrupted (waiting for something?)")
     assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
     assert res.status is Status.GRADED
@@ -181,7 +182,8 @@ def test_feedback_shows_inputs_expected_received_and_errors(graded_examples):
     page = (graded_examples / "carla_buggy" / "feedback.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "quat_mul" in page and "http" not in page
     eve = (graded_examples / "eve_loops" / "feedback.md").read_text()
-    assert "(graded)" in eve and "cell 3 ran past" in eve and "was interrupted" in eve
+    assert "(graded)" in eve and "code cell 2 (`# wait until the plot looks right`) ran past" in eve
+    assert "was interrupted" in eve
 
 
 def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, copy_of, layout, capsys,

@@ -180,7 +180,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
     client = _CappedClient(nbformat.from_dict(json.loads(json.dumps(nb))), km, rubric.limits,
                            timeout=int(rubric.cell_timeout), allow_errors=True, startup_timeout=60,
                            shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
-    run = _Run(client, rubric, cases, started + rubric.notebook_timeout)
+    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, nb)
     log_path = launch.conn_dir / "kernel.log"
     try:
         with log_path.open("wb") as log:  # the kernel's own stdout/stderr, bounded by its file-size limit
@@ -214,8 +214,9 @@ class _Run:
     """The state of one notebook run: which cell is running, what came back, how it ended."""
 
     def __init__(self, client: _CappedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                 deadline: float) -> None:
+                 deadline: float, submitted: nbformat.NotebookNode) -> None:
         self.client, self.rubric, self.cases, self.deadline = client, rubric, cases, deadline
+        self.submitted = submitted  # as the student saved it: cells are named by their saved counts
         self.outputs: dict[str, list[Any]] = {}
         self.errors: list[CellError] = []
         self.outcome, self.message = Outcome.RAN, ""
@@ -247,11 +248,13 @@ class _Run:
                 if self.deadline - time.monotonic() <= 0:
                     raise _NotebookDeadline(index) from None
                 await self.interrupt(index)
-                self.errors.append(CellError(index, "TimeoutError", f"cell {index} ran past {limit * WAIT_FACTOR:g} s of "
+                name = cell_name(self.submitted, index)
+                self.errors.append(CellError(index, "TimeoutError", f"{name} ran past {limit * WAIT_FACTOR:g} s of "
                                              f"wall-clock time and was interrupted (waiting for something?)", ""))
                 continue
             if used_up:
-                self.errors.append(CellError(index, "TimeoutError", f"cell {index} ran past {limit:g} s of CPU "
+                name = cell_name(self.submitted, index)
+                self.errors.append(CellError(index, "TimeoutError", f"{name} ran past {limit:g} s of CPU "
                                              f"time and was interrupted (an endless loop?)", ""))
                 continue
             error = _cell_error(index, cell)
