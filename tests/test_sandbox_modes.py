@@ -85,7 +85,7 @@ def test_check_on_your_own_code_falls_back_with_one_quiet_line(no_bwrap, layout,
     err = capsys.readouterr().err.strip().splitlines()
     assert [line for line in err if "sandbox" in line] == [
         "note: running without a sandbox (bubblewrap (bwrap) is not installed: install it (Debian or Ubuntu: "
-        "sudo apt-get install bubblewrap; Fedora: sudo dnf install bubblewrap))"]
+        "sudo apt-get install bubblewrap; Fedora: sudo dnf install bubblewrap)); fine for checking your own notebooks"]
     assert not any("warning" in line for line in err)
 
 
