@@ -78,8 +78,9 @@ def test_every_family_case_is_fixed_and_hidden(robots):
     assert len(families) > 500 and not any(c.public or "random" in c.tags for c in families)
     labels = {c.label for c in families}
     for expected in ("near gimbal lock (1e-13), ZYX (intrinsic)", "near gimbal lock (0.001), zxz (extrinsic)",
-                     "gimbal lock, xyz (extrinsic), exact entries", "angle pi - 1e-06 about [-0.3, 0.5, -0.8]",
-                     "q1 close to -q0, t = 0.5", "talos at its upper joint limits", "nearly singular, det < 0"):
+                     "gimbal lock, xyz (extrinsic), exact entries",
+                     "angle pi - 1e-06 about a tilted axis with a negative component",
+                     "q1 close to -q0, midway", "talos at its upper joint limits", "nearly singular, det < 0"):
         assert expected in labels, expected
 
 

@@ -4,6 +4,7 @@ not run appear as a count; cases reach the kernel in a fresh order on every run.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 
 import nbformat
@@ -118,6 +119,30 @@ def test_hidden_labels_and_tags_never_state_the_answer(ctx_all):
                     words = (case.label + " " + " ".join(case.tags)).lower()
                     assert not {"raise", "raises", "expected", "should", "true", "false"} & set(words.split()), \
                         (function, case.label, case.tags)
+
+
+#: A vector written out, e.g. "[0.6, 0, -0.8]" or "(1, 2)".
+_VECTOR = re.compile(r"[\[(]\s*-?\d[^\])]*,")
+_NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e-?\d+)?")
+
+
+def _states_input(label: str) -> bool:
+    """True if ``label`` writes out a vector or a number other than a count or a power of ten: region
+    markers ("1e-9 below pi", "(0.001)", "#3") are kinds of case, "angle 6.58319" is an input."""
+    numbers = [float(n) for n in _NUMBER.findall(label)]
+    return bool(_VECTOR.search(label)) or any(n != int(n) and not float(np.log10(n)).is_integer() for n in numbers)
+
+
+def test_hidden_labels_never_state_the_input(ctx_all):
+    """A label says what kind of case it is ("angle pi about an axis with a zero component"), never its
+    values: fixed families are the same for every student, so stated inputs could be answered offline."""
+    assert _states_input("angle 6.58319") and _states_input("about [1.0, 0.0, 0.0]") and _states_input("norm 2.5")
+    assert not _states_input("near gimbal lock (1e-06), ZYX") and not _states_input("angle pi - 0.001 about x #2")
+    for student in ("ada", "bo"):
+        for rubric in ctx_all.rubrics.values():
+            for function, cases in ctx_all.cases(student, rubric).items():
+                stated = [case.label for case in cases if not case.public and _states_input(case.label)]
+                assert not stated, (function, stated)
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ import numpy as np
 from . import geometry as geo
 from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, RobotLibrary, limit_configuration
 
-__all__ = ["ALL_ORDERS", "NEAR_LOCK", "PI_AXES", "euler_lock", "euler_lock_angles", "rotation_edges",
+__all__ = ["ALL_ORDERS", "NEAR_LOCK", "PI_AXES", "axis_kind", "euler_lock", "euler_lock_angles", "rotation_edges",
            "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges", "fk_edges"]
 
 Row = tuple[str, tuple[Any, ...], dict[str, Any], bool, tuple[str, ...]]
@@ -40,6 +40,22 @@ PI_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 0.0), (
 def _fixed(name: str) -> np.random.Generator:
     """A generator with a constant seed per family: arbitrary-looking values, the same for everyone."""
     return np.random.default_rng(int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "little"))
+
+
+def axis_kind(axis: Any) -> str:
+    """What kind of axis ``axis`` is, for a hidden case's label: its components are never written out,
+    since fixed families are the same for every student and stated inputs could be answered offline."""
+    a = np.asarray(axis, dtype=float)
+    nonzero = a[a != 0]
+    if len(nonzero) == 1:
+        return "a coordinate axis"
+    if np.any(np.abs(nonzero) < 1e-6 * np.max(np.abs(a))):
+        return "an axis with a tiny component"
+    if len(nonzero) < len(a):
+        return "an axis with a zero component"
+    if np.all(nonzero < 0):
+        return "an axis with only negative components"
+    return "a tilted axis with a negative component" if np.any(nonzero < 0) else "a tilted axis"
 
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -136,20 +152,20 @@ def _rotation_edges() -> Iterator[Row]:
     yield "angle 1e-9", (axis_angle_matrix([0.3, -0.5, 0.8], 1e-9),), {}, False, ("family", "small")
     yield "angle 1e-6", (axis_angle_matrix([-0.6, 0.0, 0.8], 1e-6),), {}, False, ("family", "small")
     for axis in PI_AXES:
-        name = np.round(axis, 3).tolist()
+        name = axis_kind(axis)
         for gap, tag in ((0.0, "pi"), (1e-9, "near_pi"), (1e-6, "near_pi")):
             label = f"angle pi about {name}" if gap == 0 else f"angle pi - {gap:g} about {name}"
             yield label, (axis_angle_matrix(axis, np.pi - gap),), {}, False, ("family", tag)
     # large angles about axes near x, y and z: the trace is not the largest diagonal candidate, and the
     # antisymmetric part is still large, so every branch of the largest-diagonal method is exercised
     for axis, near in (((0.9, 0.3, -0.3), "x"), ((0.2, -0.95, 0.25), "y"), ((-0.3, 0.2, 0.93), "z")):
-        for angle in (2.0, 2.8):
-            yield (f"angle {angle:g} about an axis near {near}", (axis_angle_matrix(axis, angle),), {}, False,
+        for angle, size in ((2.0, "large angle"), (2.8, "angle close to pi")):
+            yield (f"{size} about an axis near {near}", (axis_angle_matrix(axis, angle),), {}, False,
                    ("family", "large_angle"))
     noise = _fixed("trace near -1")
     for axis in PI_AXES[3:9]:
         R = axis_angle_matrix(axis, np.pi) + 1e-13 * noise.normal(size=(3, 3))
-        yield f"trace near -1 with noise, about {np.round(axis, 3).tolist()}", (R,), {}, False, ("family", "pi")
+        yield f"trace near -1 with noise, about {axis_kind(axis)}", (R,), {}, False, ("family", "pi")
 
 
 QuatRow = tuple[str, np.ndarray, tuple[str, ...]]
@@ -166,13 +182,14 @@ def quaternion_edges(scales: tuple[float, ...] = (1.0, 2.5, 0.3, 1e-8)) -> tuple
 def _quaternion_edges(scales: tuple[float, ...]) -> Iterator[QuatRow]:
     """(label, q, tags): rotations as quaternions, unit and not, with both signs, at angles 0 and pi."""
     fixed = _fixed("quaternions")
-    quats = [("identity", np.array([1.0, 0.0, 0.0, 0.0])), ("angle pi about x", np.array([0.0, 1.0, 0.0, 0.0])),
-             ("angle pi about (0.6, 0, -0.8)", np.array([0.0, 0.6, 0.0, -0.8]))]
+    quats = [("identity", np.array([1.0, 0.0, 0.0, 0.0])),
+             *((f"angle pi about {axis_kind(q[1:])}", q) for q in (np.array([0.0, 1.0, 0.0, 0.0]),
+                                                                   np.array([0.0, 0.6, 0.0, -0.8])))]
     quats += [(f"arbitrary #{i}", geo.random_unit(fixed, 4)) for i in range(2)]
     for (name, q), scale in itertools.product(quats, scales):
         for sign in (1.0, -1.0):
             tags = ("family",) + (("nonunit",) if scale != 1.0 else ()) + (("negative_w",) if sign * q[0] < 0 else ())
-            norm = "unit" if scale == 1.0 else f"norm {scale:g}"
+            norm = "unit" if scale == 1.0 else "tiny norm" if scale < 1e-3 else f"norm {'above' if scale > 1 else 'below'} 1"
             yield f"{'-' if sign < 0 else ''}q, {name}, {norm}", sign * scale * q, tags
 
 
@@ -190,11 +207,11 @@ def _slerp_edges() -> Iterator[Row]:
     turn = np.concatenate([[np.cos((np.pi - 1e-3) / 2)], np.sin((np.pi - 1e-3) / 2) * geo.random_unit(fixed)])
     w0, v0, w1, v1 = q0[0], q0[1:], turn[0], turn[1:]
     opposite = np.concatenate([[w0 * w1 - v0 @ v1], w0 * v1 + w1 * v0 + np.cross(v0, v1)])  # q0 * turn
-    for t in (0.0, 0.5, 1.0):
-        yield f"q1 close to q0, t = {t:g}", (q0, near, t), {}, False, ("family", "equal")
-        yield f"q1 close to -q0, t = {t:g}", (q0, -near, t), {}, False, ("family", "flip")
-        yield f"rotations nearly opposite (angle pi - 1e-3), t = {t:g}", (q0, opposite, t), {}, False, ("family",)
-        yield f"the same rotation as -q1, t = {t:g}", (q0, -opposite, t), {}, False, ("family", "flip")
+    for t, at in ((0.0, "t = 0"), (0.5, "midway"), (1.0, "t = 1")):
+        yield f"q1 close to q0, {at}", (q0, near, t), {}, False, ("family", "equal")
+        yield f"q1 close to -q0, {at}", (q0, -near, t), {}, False, ("family", "flip")
+        yield f"rotations nearly opposite (angle pi - 1e-3), {at}", (q0, opposite, t), {}, False, ("family",)
+        yield f"the same rotation as -q1, {at}", (q0, -opposite, t), {}, False, ("family", "flip")
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed
@@ -225,7 +242,7 @@ def _decompose_edges() -> Iterator[Row]:
     """decompose_linear with repeated singular values, det < 0 and nearly singular matrices."""
     fixed = _fixed("decompose")
     R1, R2 = geo.random_rotation(fixed), geo.random_rotation(fixed)
-    for name, s in (("repeated singular values (2, 2, 1)", [2.0, 2.0, 1.0]), ("all singular values 3", [3.0, 3.0, 3.0]),
+    for name, s in (("two equal singular values", [2.0, 2.0, 1.0]), ("all singular values 3", [3.0, 3.0, 3.0]),
                     ("repeated singular values, det < 0", [1.5, 1.5, -0.5]), ("det < 0", [3.0, 1.0, -0.2]),
                     ("nearly singular (1e-9)", [2.0, 1.0, 1e-9]), ("nearly singular, det < 0", [2.0, 1.0, -1e-9]),
                     ("a rotation times -1", [-1.0, -1.0, -1.0])):
@@ -248,7 +265,7 @@ def fk_edges(robots: RobotLibrary) -> Iterator[Row]:
 def axis_angle_family() -> Iterator[Row]:
     """(axis, angle) inputs at the hard angles 0, 1e-9, pi and just below, about tilted axes, and a tiny axis."""
     for axis in PI_AXES[::3]:
-        name = np.round(axis, 3).tolist()
-        for angle, tag in ((0.0, "zero"), (1e-9, "small"), (np.pi, "pi"), (np.pi - 1e-6, "near_pi")):
-            yield f"angle {angle:g} about {name}", (np.array(axis), angle), {}, False, ("family", tag)
+        for angle, tag, size in ((0.0, "zero", "0"), (1e-9, "small", "1e-9"), (np.pi, "pi", "pi"),
+                                 (np.pi - 1e-6, "near_pi", "pi - 1e-6")):
+            yield f"angle {size} about {axis_kind(axis)}", (np.array(axis), angle), {}, False, ("family", tag)
     yield "tiny axis (norm 1e-9)", (1e-9 * np.array([0.6, 0.0, -0.8]), 0.5), {}, False, ("family", "nonunit")

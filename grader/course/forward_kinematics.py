@@ -50,7 +50,7 @@ def _invert_transform(rng: np.random.Generator, n: int, ctx: CaseContext) -> Ite
 def _transform_points(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     yield "two points", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]), points), {}, True, ("batch",)
-    yield "one point as (1, 3)", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))), {}, False, ("batch",)
+    yield "one point as a 1 x 3 array", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))), {}, False, ("batch",)
     for _ in range(n):
         size = int(rng.integers(2, 40))
         transform = _homogeneous(*_transform_inputs(rng))
@@ -60,7 +60,7 @@ def _transform_points(rng: np.random.Generator, n: int, ctx: CaseContext) -> Ite
 def _frame_points(public_args: tuple[np.ndarray, ...]) -> CaseGenerator:
     def generate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
         yield "public", public_args, {}, True, ("batch",)
-        yield "a single point (3,)", (*_transform_inputs(rng), rng.normal(size=3)), {}, False, ("single",)
+        yield "a single point, not a stack", (*_transform_inputs(rng), rng.normal(size=3)), {}, False, ("single",)
         for _ in range(n):
             size = int(rng.integers(1, 30))
             tags = ("random", "batch")

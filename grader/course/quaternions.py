@@ -42,8 +42,8 @@ _BASIS = {"1": [1.0, 0, 0, 0], "i": [0, 1.0, 0, 0], "j": [0, 0, 1.0, 0], "k": [0
 def _quat_mul(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), {}, True, ("basis",)
     yield "non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), {}, True, ("nonunit",)
-    for a, b in (("j", "i"), ("k", "k"), ("j", "k"), ("k", "i")):
-        yield f"{a} {b}", (np.array(_BASIS[a]), np.array(_BASIS[b])), {}, False, ("basis",)
+    for i, (a, b) in enumerate((("j", "i"), ("k", "k"), ("j", "k"), ("k", "i"))):
+        yield f"a product of basis quaternions #{i}", (np.array(_BASIS[a]), np.array(_BASIS[b])), {}, False, ("basis",)
     yield "with zero", (np.zeros(4), _nonunit_quat(rng)), {}, False, ("zero",)
     edges = [q for _, q, _ in families.quaternion_edges()]
     for i, (first, second) in enumerate(zip(edges[::3], edges[1::3])):
@@ -82,8 +82,8 @@ def _quat_from_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) ->
 
 def _unit_quats(rng: np.random.Generator, n: int) -> Iterator[Row]:
     yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
-    yield "180° about x", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
-    yield "180° about (0.6, 0.8, 0)", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
+    yield "180° about a coordinate axis", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
+    yield "180° about an axis with a zero component", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
     for label, q, tags in families.quaternion_edges():
         yield label, (q,), {}, False, tags
     for i in range(n):
@@ -117,7 +117,7 @@ def _quat_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Itera
 def _matrix_to_quat(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     yield "180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),), {}, True, ("pi",)
     for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
-        yield f"180° about {'xyz'[i]}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
+        yield f"180° about a coordinate axis #{i}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
     for i in range(3):
         yield f"trace near -1 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
     yield "identity", (np.eye(3),), {}, False, ("identity",)

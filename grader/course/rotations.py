@@ -31,9 +31,9 @@ ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
 def _elementary_rotation(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
     for angle in (np.pi / 2, 0.3):
         yield f"angle {angle:.4f}", (angle,), {}, True, ()
-    for angle, tag in ((0.0, "zero"), (np.pi, "pi"), (-np.pi / 2, "negative"), (2 * np.pi + 0.3, "wrap"),
-                       (1e-9, "small")):
-        yield f"angle {angle:g}", (angle,), {}, False, (tag,)
+    for angle, tag, label in ((0.0, "zero", "angle 0"), (np.pi, "pi", "angle pi"), (-np.pi / 2, "negative", "negative angle"),
+                              (2 * np.pi + 0.3, "wrap", "angle beyond 2 pi"), (1e-9, "small", "angle 1e-9")):
+        yield label, (angle,), {}, False, (tag,)
     for i in range(n):
         yield f"random angle {i}", (geo.random_angle(rng),), {}, False, ("random",)
 
@@ -139,7 +139,7 @@ def _rotation_inputs(rng: np.random.Generator, n: int) -> Iterator[Row]:
     yield from families.rotation_edges()
     yield "small angle 1e-8", (geo.axis_angle_to_matrix(geo.random_unit(rng), 1e-8),), {}, False, ("small",)
     for axis in (np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.array([1.0, 1.0, 0.0]), geo.random_unit(rng)):
-        yield f"angle pi about {np.round(axis, 3).tolist()}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
+        yield f"angle pi about {families.axis_kind(axis)}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
     for i in range(2):
         yield f"angle pi - 1e-6 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
     for i in range(n):
@@ -159,8 +159,8 @@ def _rotvec_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Ite
     yield "norm 1e-9", (1e-9 * geo.random_unit(rng),), {}, False, ("small",)
     for axis in families.PI_AXES[::2]:
         u = np.array(axis) / np.linalg.norm(axis)
-        for norm, tag in ((np.pi, "pi"), (np.pi - 1e-6, "near_pi")):
-            yield f"norm {norm:g} along {np.round(axis, 3).tolist()}", (norm * u,), {}, False, ("family", tag)
+        for norm, tag, size in ((np.pi, "pi", "pi"), (np.pi - 1e-6, "near_pi", "pi - 1e-6")):
+            yield f"norm {size} along {families.axis_kind(axis)}", (norm * u,), {}, False, ("family", tag)
     for i in range(n):
         yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
 
