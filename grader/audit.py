@@ -20,6 +20,7 @@ import nbformat
 import numpy as np
 
 from .course.independent import independent_expected
+from .course.registry import CourseModule
 from .engine.harness import call_in_process
 from .engine.notebook import code_cells, read_notebook
 from .grade import GradingContext
@@ -97,12 +98,12 @@ def _helpers(sources: dict[str, str], name: str) -> list[str]:
     return sorted(found)
 
 
-def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, cases: list[Case],
+def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module: CourseModule, cases: list[Case],
                    expected: list[Any]) -> tuple[str, str] | None:
     """(label, message) of the first case ``function`` fails, or None."""
     for case, exp in zip(cases, expected):
-        got = call_in_process(function, [case], CALL_LIMIT)[0]
-        verdict = judge(case, exp, got, rubric)
+        got = call_in_process(function, [case], CALL_LIMIT, module.codecs.get(rubric.name, "numbers"))[0]
+        verdict = judge(case, exp, got, rubric, module.comparators)
         if not verdict.passed:
             return case.label, verdict.message
     return None
@@ -128,6 +129,7 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
         sources = _sources(nb)
         cases = ctx.cases(student, rubric)
         oracle = ctx.oracle(notebook)
+        module = ctx.course.module(notebook)
         for frub in rubric.functions:
             if wanted and frub.name not in wanted:
                 continue
@@ -149,12 +151,12 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
                 except SyntaxError as exc:  # a mutant that does not compile cannot be submitted either
                     outcomes.append(MutantOutcome(mutant, "killed", "compile", str(exc)))
                     continue
-                killed = _first_failure(space[frub.name], frub, cases[frub.name], expected)
+                killed = _first_failure(space[frub.name], frub, module, cases[frub.name], expected)
                 if killed:
                     outcomes.append(MutantOutcome(mutant, "killed", *killed))
                     continue
                 dense = dense or _dense(ctx, notebook, frub.name)
-                gap = _first_failure(space[frub.name], frub, *dense)
+                gap = _first_failure(space[frub.name], frub, module, *dense)
                 outcomes.append(MutantOutcome(mutant, "gap", *gap) if gap else MutantOutcome(mutant, "equivalent"))
             results.append(FunctionAudit(notebook, frub.name, tuple(outcomes)))
     return results

@@ -49,7 +49,8 @@ def grader_fingerprint(layout: Layout, course: Course) -> str:
     named = [(p.relative_to(package).as_posix(), p) for p in sorted(package.rglob("*.py"))]
     named += course.files
     named += [(f"solutions/{n}.ipynb", layout.solution(n)) for n in course.names]
-    named += [(f"data/{p.name}", p) for p in sorted(layout.data.glob("*.json"))]
+    # every data file at any depth (robots, public checks, the BVH clips in data/bvh/)
+    named += [(f"data/{p.relative_to(layout.data).as_posix()}", p) for p in sorted(layout.data.rglob("*"))]
     for name, path in named:
         if path.is_file():
             digest.update(name.encode() + b"\x00" + path.read_bytes())

@@ -163,7 +163,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     try:
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
         launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp)
-        execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch)
+        execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     notes += execution.dropped
@@ -187,6 +187,8 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
     """Every function's result from its outputs (as the harness returns them), and pictures of failures;
     misconceptions are named by the notebook's course ``module``. A misconception check or a picture
     that fails is left out, with a note appended to ``notes``."""
+    from .reports.pictures import picture_of_failure  # matplotlib, only where pictures are drawn
+
     notes = [] if notes is None else notes
     functions, drawn = [], []
     diagnoser = _guarded(functools.partial(diagnose, module), notes)
@@ -195,12 +197,13 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
         expected = oracle.expected(function, function_cases)
         received = outputs[function.name]
         scored = score_function(function, function_cases, expected, received, oracle.signature(function.name),
-                                diagnoser, rubric.hidden_feedback)
+                                diagnoser, rubric.hidden_feedback, module.comparators)
         functions.append(scored)
         if not pictures:
             continue
         try:
-            picture = picture_of_failure(function, function_cases, expected, received, scored)
+            picture = picture_of_failure(function, function_cases, expected, received, scored,
+                                         module.pictures.get(function.name))
         except Exception as exc:  # a picture is an aid: losing it must never cost the notebook
             notes.append(f"the picture of {function.name} could not be drawn ({type(exc).__name__}); left out")
             picture = None
@@ -221,7 +224,8 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
     outputs = {}
     for f in rubric.functions:
         function = functions.get(f.name)
-        outputs[f.name] = (call_in_process(function, cases[f.name], f.timeout) if callable(function) else
+        codec = ctx.course.module(notebook).codecs.get(f.name, "numbers")
+        outputs[f.name] = (call_in_process(function, cases[f.name], f.timeout, codec) if callable(function) else
                            [Missing(f"the notebook does not define a function named {f.name}")] * len(cases[f.name]))
     return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), ctx.course.module(notebook), pictures=False)[0]
 
@@ -237,51 +241,6 @@ def _guarded(diagnoser: Diagnoser, notes: list[str]) -> Diagnoser:
                 notes.append(note)
             return None
     return guarded
-
-
-def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
-                       scored: FunctionResult) -> tuple[str, str] | None:
-    """A picture of the first failed case where both the expected and the received answer are well-formed
-    arrays (an expected ``Raised`` or a received ``Opaque`` has nothing to draw): frames or a skeleton, with
-    that case's label."""
-    from .reports import pictures
-
-    for case, exp, got, result in zip(cases, expected, received, scored.cases):
-        if result.passed:
-            continue
-        title = f"{rubric.name}: {case.label}"
-        if rubric.compare == "rotation":
-            want, frame = _finite(exp, (3, 3)), _finite(got, (3, 3))
-            if want is not None and frame is not None:
-                return case.label, pictures.frames_png(want, frame, title)
-        elif rubric.compare in ("fk_tree", "fk_chain") and _pair(exp) and _pair(got):
-            k = 1 if rubric.compare == "fk_tree" else 0  # which of the pair holds the joint positions
-            want = _finite(exp[k])
-            positions = _finite(got[k], want.shape) if want is not None else None
-            if want is None or positions is None or positions.ndim != 2 or positions.shape[1] != 3:
-                continue
-            parents = (case.args[0].parents if rubric.compare == "fk_tree"
-                       else list(range(-1, len(positions) - 1)))
-            if len(parents) == len(positions):
-                return case.label, pictures.skeleton_png(parents, want, positions, title)
-    return None
-
-
-def _pair(value: Any) -> bool:
-    return isinstance(value, tuple) and len(value) == 2
-
-
-def _finite(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray | None:
-    """``value`` as a finite float array (of ``shape``, if given), or None: anything else has no picture."""
-    if not isinstance(value, (np.ndarray, list)):  # Raised, Opaque, Missing, None, a number: nothing to draw
-        return None
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return None
-    if shape is not None and array.shape != tuple(shape):
-        return None
-    return array if np.all(np.isfinite(array)) else None
 
 
 def _isolated(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:

@@ -34,7 +34,8 @@ HIDDEN_FEEDBACK = ("label", "input", "full")
 
 
 def comparisons() -> tuple[str, ...]:
-    """The names ``compare`` may take: exactly the comparators of ``judge/compare.py``."""
+    """The built-in names ``compare`` may take: exactly the comparators of ``judge/compare.py`` (a
+    course module adds its own, see ``course/registry.py``)."""
     from .judge.compare import COMPARATORS  # the judge imports this module: look it up when needed
 
     return tuple(COMPARATORS)
@@ -65,7 +66,8 @@ class FunctionRubric:
 
     name: str
     points: float
-    #: The comparator in ``judge/compare.py`` that judges each case.
+    #: The comparator that judges each case: one of ``judge/compare.py`` or of the course module's
+    #: ``COMPARATORS``.
     compare: str
     #: The tolerance, in the comparison's own terms: radians (geodesic angle) for ``rotation``,
     #: ``euler``, ``axis_angle`` and ``rotvec``; metres for FK positions (``fk_chain``, ``fk_tree``);
@@ -138,6 +140,17 @@ def _one_of(names: Callable[[], tuple[str, ...]]) -> Check:
     return check
 
 
+def _comparison(course: tuple[str, ...], module: str) -> Check:
+    """``compare``: a built-in comparator or one of the course module's ``COMPARATORS``."""
+    def check(value: Any) -> str | None:
+        if value in comparisons() or value in course:
+            return None
+        added = f"; the course module {module} adds {', '.join(map(repr, course))}" if course else (
+            f"; the course module {module} adds none (a COMPARATORS dict adds them)")
+        return f"a built-in comparison ({', '.join(map(repr, comparisons()))}){added}"
+    return check
+
+
 def _modules(value: Any) -> str | None:
     ok = isinstance(value, list) and all(isinstance(m, str) and m.strip() for m in value)
     return None if ok else "a list of module names (strings)"
@@ -173,8 +186,12 @@ def _checked(table: Any, checks: dict[str, Check], where: str, required: tuple[s
     return dict(table)
 
 
-def load_rubric(path: Path) -> NotebookRubric:
-    """Read and validate one rubric file; a :class:`RubricError` names the file, table and key."""
+def load_rubric(path: Path, course_comparisons: Callable[[str], tuple[str, ...]] | None = None) -> NotebookRubric:
+    """Read and validate one rubric file; a :class:`RubricError` names the file, table and key.
+
+    ``compare`` may name a built-in comparator or one of ``course_comparisons(course_module)``, the
+    comparators the rubric's course module adds (the course registry passes it; without it, built-in
+    names only)."""
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -184,16 +201,18 @@ def load_rubric(path: Path) -> NotebookRubric:
     functions_table = data.pop("functions", None)
     if not isinstance(functions_table, dict) or not functions_table:
         raise RubricError(f"{path}: needs a [functions.<name>] table for each graded function")
-    functions = []
-    for name, table in functions_table.items():
-        where = f"{path} [functions.{name}]"
-        rubric = FunctionRubric(name=name, **_checked(table, _FUNCTION_KEYS, where, ("points", "compare")))
-        if rubric.oracle == "pinocchio" and rubric.compare != "fk_tree":
-            raise RubricError(f"{where} oracle: 'pinocchio' computes FK of a (tree, q) case; it needs "
-                              f"compare = 'fk_tree', not {rubric.compare!r}")
-        functions.append(rubric)
     limits = KernelLimits(**_checked(data.pop("limits", {}), _LIMIT_KEYS, f"{path} [limits]"))
     top = _checked(data, _NOTEBOOK_KEYS, f"{path} (top level)", ("notebook", "title", "course_module"))
     if "forbidden_imports" in top:
         top["forbidden_imports"] = tuple(top["forbidden_imports"])
+    course = course_comparisons(top["course_module"]) if course_comparisons else ()
+    function_keys = {**_FUNCTION_KEYS, "compare": _comparison(course, top["course_module"])}
+    functions = []
+    for name, table in functions_table.items():
+        where = f"{path} [functions.{name}]"
+        rubric = FunctionRubric(name=name, **_checked(table, function_keys, where, ("points", "compare")))
+        if rubric.oracle == "pinocchio" and rubric.compare != "fk_tree":
+            raise RubricError(f"{where} oracle: 'pinocchio' computes FK of a (tree, q) case; it needs "
+                              f"compare = 'fk_tree', not {rubric.compare!r}")
+        functions.append(rubric)
     return NotebookRubric(functions=tuple(functions), limits=limits, **top)

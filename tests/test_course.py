@@ -152,3 +152,110 @@ def test_an_empty_or_absent_rubrics_folder_is_an_error(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(RubricError, match="no rubrics in"):
         load_course(Layout(tmp_path), tmp_path / "empty")
+
+
+# A course module that supplies what its notebook needs: a comparator the engine does not have, a codec for
+# a dict of strings, and the picture of a failed case.
+LABEL_MASTER = MASTER + '''
+
+def label(x):
+    """{"name": "v<n>", "total": sum of x} for an array x (n,)."""
+    ### BEGIN SOLUTION
+    return {"name": f"v{len(x)}", "total": float(np.sum(x))}
+    ### END SOLUTION
+'''
+
+LABEL_RUBRIC = RUBRIC + '''
+[functions.label]
+points = 10
+compare = "same_label"
+hidden = 2
+'''
+
+LABEL_MODULE = MODULE + '''
+from grader.judge.compare import Verdict, array_of
+from grader.reports.pictures import figure_png
+
+
+def _label(rng, n, ctx):
+    yield "[1, 2]", (np.array([1.0, 2.0]),), {}, True, ()
+    for i in range(n):
+        yield f"random {i}", (rng.normal(size=4),), {}, False, ("random",)
+
+
+def same_label(case, expected, received, rubric):
+    if not isinstance(received, dict):
+        return Verdict(False, f"should return a dict, got {type(received).__name__}")
+    if received.get("name") != expected["name"]:
+        return Verdict(False, f"the name should be {expected['name']!r}")
+    total = array_of(received.get("total"), (), "the total")
+    return Verdict(abs(total - expected["total"]) <= rubric.tol, "the total is wrong")
+
+
+def _picture(rubric, case, expected, received):
+    import matplotlib.pyplot as plt
+    fig = plt.figure(figsize=(1, 1))
+    return figure_png(fig)
+
+
+CASES["label"] = _label
+COMPARATORS = {"same_label": same_label}
+CODECS = {"label": "data"}
+PICTURES = {"label": _picture}
+'''
+
+
+def test_a_course_module_supplies_a_comparator_a_codec_and_a_picture(tmp_path):
+    rubrics = make_course(tmp_path / "course", rubric=LABEL_RUBRIC, module=LABEL_MODULE, master=LABEL_MASTER)
+    course = load_course(Layout(tmp_path / "course"), rubrics)
+    assert set(course.module("01_tiny").comparators) == {"same_label"}
+    submissions = tmp_path / "submissions"
+    bodies = {"amy": ('return 2 * np.asarray(x, dtype=float)', 'return {"name": f"v{len(x)}", "total": float(np.sum(x))}'),
+              "bo": ('return 2 * np.asarray(x, dtype=float)', 'return {"name": "v", "total": float(np.sum(x))}')}
+    for student, (double, label) in bodies.items():
+        (submissions / student).mkdir(parents=True)
+        source = (MASTER.split("    ### BEGIN")[0] + f"    {double}\n\n\ndef label(x):\n    {label}\n")
+        (submissions / student / "01_tiny.ipynb").write_text(notebook(source))
+    out = tmp_path / "grades"
+    code = main(["--root", str(tmp_path / "course"), "grade", str(submissions), "--rubrics", str(rubrics),
+                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"])
+    assert code == 0
+    amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
+    assert amy.score == amy.max_score == 20
+    label = next(f for f in bo.notebooks[0].functions if f.name == "label")
+    assert label.score == 0 and {c.message for c in label.cases} == {"the name should be 'v2'", "the name should be 'v4'"}
+    # the course's picture of label (double passes: no built-in picture either)
+    assert "data:image/png;base64," in (out / "bo" / "feedback.html").read_text()
+    assert "data:image/png;base64," not in (out / "amy" / "feedback.html").read_text()
+
+
+@pytest.mark.parametrize("change,pattern", [
+    ({"module": MODULE + "\nCOMPARATORS = {'array': lambda *a: None}\n"},
+     r"tiny_course.py'?: COMPARATORS redefines the built-in comparison 'array'"),
+    ({"module": MODULE + "\nCOMPARATORS = {'mine': 3}\n"}, r"tiny_course.py'?: COMPARATORS must be a dict"),
+    ({"rubric": RUBRIC.replace('compare = "array"', 'compare = "mine"')},
+     r"\[functions.double\] compare: must be a built-in comparison \('array', .*\); the course module "
+     r"tiny_course.py adds none"),
+    ({"rubric": RUBRIC.replace('compare = "array"', 'compare = "theirs"'),
+      "module": MODULE + "\nCOMPARATORS = {'mine': lambda *a: None}\n"},
+     r"compare: must be a built-in comparison .*; the course module tiny_course.py adds 'mine', got 'theirs'"),
+    ({"module": MODULE + "\nCODECS = {'double': 'text'}\n"},
+     r"CODECS must be a dict of function name -> one of 'numbers', 'data'"),
+    ({"module": MODULE + "\nCODECS = {'triple': 'data'}\n"}, r"has CODECS for triple, which the rubric does not grade"),
+    ({"module": MODULE + "\nPICTURES = {'double': 'a picture'}\n"}, r"PICTURES must be a dict of function name -> picture"),
+])
+def test_what_a_course_module_adds_is_checked_at_load(tmp_path, change, pattern):
+    rubrics = make_course(tmp_path, **change)
+    with pytest.raises(RubricError, match=pattern):
+        load_course(Layout(tmp_path), rubrics)
+
+
+def test_a_nested_data_file_is_in_the_grader_fingerprint(tmp_path):
+    rubrics = make_course(tmp_path)
+    layout = Layout(tmp_path)
+    (tmp_path / "assignments" / "data" / "bvh").mkdir(parents=True)
+    clip = tmp_path / "assignments" / "data" / "bvh" / "walk.bvh"
+    clip.write_text("HIERARCHY\n")
+    before = grader_fingerprint(layout, load_course(layout, rubrics))
+    clip.write_text("HIERARCHY\nROOT hips\n")
+    assert grader_fingerprint(layout, load_course(layout, rubrics)) != before

@@ -8,10 +8,14 @@ import numpy as np
 import pytest
 
 from grader.engine.harness import (
+    MAX_DATA_DEPTH,
     MAX_ELEMENTS,
+    MAX_ITEMS,
+    MAX_TEXT,
     Missing,
     Opaque,
     Raised,
+    call_in_process,
     decode_outputs,
     harness_source,
     mime_type,
@@ -79,15 +83,15 @@ def kernel(monkeypatch):
     published = []
     monkeypatch.setattr("IPython.display.publish_display_data", lambda data, *a, **k: published.append(data))
 
-    def run(function, cases):
+    def run(function, cases, codec="numbers"):
         name = function if isinstance(function, str) else "student_function"
         user_ns = {} if isinstance(function, str) else {name: function}
         namespace = {"get_ipython": lambda: types.SimpleNamespace(user_ns=user_ns)}
         published.clear()
-        exec(harness_source(name, [Case(f"case {i}", *c) for i, c in enumerate(cases)], TOKEN), namespace)
+        exec(harness_source(name, [Case(f"case {i}", *c) for i, c in enumerate(cases)], TOKEN, codec), namespace)
         assert not [k for k in namespace if k.startswith("__kinegrade_harness_")], "the harness must remove itself"
         outputs = [{"output_type": "display_data", "data": data, "metadata": {}} for data in published]
-        return decode_outputs(outputs, TOKEN, name, len(cases))
+        return decode_outputs(outputs, TOKEN, name, len(cases), codec)
     return run
 
 
@@ -187,3 +191,56 @@ def test_an_undefined_function_is_reported_as_missing(kernel):
     out = kernel("quat_mul", [((), {}), ((), {})])
     assert len(out) == 2 and all(isinstance(o, Missing) and "does not define a function named quat_mul" in o.reason
                                  for o in out)
+
+
+#: What a BVH parser returns: a dict of a list of names, parents, an array and lists of channel names.
+PARSED = ({"names": ["hips", "hips_end"], "parents": [-1, 0], "offsets": np.array([[0.0, 1.0, 0.0], [0.0, 0.5, 0.0]]),
+           "channels": [["Xposition", "Zrotation"], []]}, np.array([[0.5, 90.0]]), 0.0333)
+
+
+def assert_parsed(out):
+    skeleton, motion, frame_time = out
+    assert skeleton["names"] == ["hips", "hips_end"] and skeleton["channels"] == [["Xposition", "Zrotation"], []]
+    assert skeleton["parents"].tolist() == [-1.0, 0.0] and skeleton["offsets"].tolist() == [[0.0, 1.0, 0.0], [0.0, 0.5, 0.0]]
+    assert motion.tolist() == [[0.5, 90.0]] and frame_time == 0.0333
+
+
+def test_the_data_codec_brings_back_strings_dicts_and_lists(kernel):
+    assert_parsed(kernel(lambda: PARSED, [((), {})], "data")[0])
+    out, = kernel(lambda: ["a", ["b", {"c": None}], True], [((), {})], "data")
+    assert out == ["a", ["b", {"c": None}], True]
+
+
+def test_the_data_codec_is_the_same_in_the_grader_process():
+    assert_parsed(call_in_process(lambda: PARSED, [Case("c", ())], 5.0, "data")[0])
+    assert call_in_process(lambda: PARSED, [Case("c", ())], 5.0)[0][0] == Opaque("dict")
+
+
+@pytest.mark.parametrize("value,description", [
+    ("x" * (MAX_TEXT + 1), f"a str of {MAX_TEXT + 1} items, far more than expected"),
+    (["x"] * (MAX_ITEMS + 1), f"a list of {MAX_ITEMS + 1} items, far more than expected"),
+    ({1: "a"}, "a dict with keys that are not strings"),
+    ({"a", "b"}, "set"),
+])
+def test_the_data_codec_is_bounded(kernel, value, description):
+    out, = kernel(lambda: value, [((), {})], "data")
+    assert out == Opaque(description)
+
+
+def test_the_data_codec_cuts_deep_nesting(kernel):
+    value = "leaf"
+    for _ in range(MAX_DATA_DEPTH + 2):
+        value = [value]
+    out, = kernel(lambda: value, [((), {})], "data")
+    for _ in range(MAX_DATA_DEPTH):
+        out = out[0]
+    assert out == [Opaque("nested too deeply")]
+
+
+def test_strings_arrive_only_for_a_function_whose_codec_carries_them():
+    forged = display(TOKEN, {"function": "f", "results": [{"ok": {"t": "str", "v": "hello"}},
+                                                           {"ok": {"t": "dict", "items": {"a": {"t": "none"}}}}]})
+    assert decode_outputs([forged], TOKEN, "f", 2) == [Opaque("malformed output")] * 2
+    assert decode_outputs([forged], TOKEN, "f", 2, "data") == ["hello", {"a": None}]
+    with pytest.raises(ValueError, match="unknown harness codec 'text'"):
+        decode_outputs([forged], TOKEN, "f", 2, "text")

@@ -19,10 +19,11 @@ from grader.engine.execute import _CappedClient
 from grader.engine.harness import Missing, Opaque, Raised, _decode_value, decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
 from grader.engine.sandbox import Sandbox
-from grader.grade import GradingContext, picture_of_failure
+from grader.grade import GradingContext
 from grader.judge.compare import Verdict, judge
 from grader.judge.diagnose import diagnose
 from grader.judge.score import score_function
+from grader.reports.pictures import picture_of_failure
 from grader.rubric import KernelLimits
 
 TOKEN = "e" * 32

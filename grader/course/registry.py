@@ -9,6 +9,12 @@ keyed by graded function name::
     CASES: dict[str, CaseGenerator]          # required: one generator per graded function
     DETECTORS: dict[str, tuple[Detector]]    # optional: misconception detectors, tried in order
     MISCONCEPTIONS: dict[str, str]           # optional: name -> hint, for every name a detector returns
+    COMPARATORS: dict[str, Comparator]       # optional: comparisons the rubric's `compare` may name,
+                                             #   besides the built-in ones of judge/compare.py
+    CODECS: dict[str, str]                   # optional: function -> the harness codec its outputs need
+                                             #   (engine/harness.py CODECS; default "numbers")
+    PICTURES: dict[str, Picture]             # optional: function -> the picture of a failed case
+                                             #   (reports/pictures.py Picture), instead of the built-in one
 
 The engine and the judge only look these up; adding a notebook means adding its master, its
 rubric and its course module, and no edit anywhere else. :func:`load_course` builds the
@@ -27,9 +33,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..engine.harness import CODECS
 from ..errors import RubricError, SolutionError
 from ..layout import Layout
-from ..rubric import DEFAULT_RUBRICS, NotebookRubric, load_rubric
+from ..rubric import DEFAULT_RUBRICS, NotebookRubric, comparisons, load_rubric
 from .masters import master_functions
 
 __all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_course_module"]
@@ -37,13 +44,17 @@ __all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_cour
 
 @dataclass(frozen=True)
 class CourseModule:
-    """The course code of one notebook: case generators, misconception detectors and hints by name."""
+    """The course code of one notebook: case generators, misconception detectors and hints by name;
+    the comparators it adds, the harness codec and the failure picture of some functions."""
 
     name: str
     path: Path
     cases: Mapping[str, Any]
     detectors: Mapping[str, tuple[Any, ...]]
     hints: Mapping[str, str]
+    comparators: Mapping[str, Any]
+    codecs: Mapping[str, str]
+    pictures: Mapping[str, Any]
 
 
 @dataclass(frozen=True)
@@ -113,15 +124,28 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
         raise RubricError(f"no rubrics in {rubrics_dir}: expected one <notebook>.toml per graded notebook")
     notebooks = []
     for path in paths:
-        rubric = load_rubric(path)
+        modules: dict[str, CourseModule] = {}
+
+        def course_comparisons(spec: str, path: Path = path, modules: dict[str, CourseModule] = modules
+                               ) -> tuple[str, ...]:
+            modules[spec] = load_course_module(spec, path)
+            return tuple(modules[spec].comparators)
+
+        rubric = load_rubric(path, course_comparisons)
         if rubric.notebook != path.stem:
             raise RubricError(f"{path}: notebook = {rubric.notebook!r} but the file is for {path.stem!r}; "
                               f"name the file <notebook>.toml")
-        module = load_course_module(rubric.course_module, path)
+        module = modules[rubric.course_module]
         missing = [f.name for f in rubric.functions if f.name not in module.cases]
         if missing:
             raise RubricError(f"{path}: the course module {module.name} has no case generator for "
                               f"{', '.join(missing)}; add them to its CASES")
+        graded = {f.name for f in rubric.functions}
+        for table in ("CODECS", "PICTURES"):
+            strays = sorted(set(getattr(module, table.lower())) - graded)
+            if strays:
+                raise RubricError(f"{path}: the course module {module.name} has {table} for "
+                                  f"{', '.join(strays)}, which the rubric does not grade")
         master = solutions / f"{rubric.notebook}.ipynb"
         if master.is_file():
             _check_master(master, rubric, path)
@@ -188,5 +212,23 @@ def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) 
         raise RubricError(f"{where}: DETECTORS must be a dict of function name -> tuple of detectors")
     if not isinstance(hints, dict) or not all(isinstance(h, str) for h in hints.values()):
         raise RubricError(f"{where}: MISCONCEPTIONS must be a dict of misconception name -> hint")
-    return CourseModule(spec, path, types.MappingProxyType(dict(cases)),
-                        types.MappingProxyType(dict(detectors)), types.MappingProxyType(dict(hints)))
+    comparators = _callables(module, "COMPARATORS", "comparison name -> comparator", where)
+    clashes = sorted(set(comparators) & set(comparisons()))
+    if clashes:
+        raise RubricError(f"{where}: COMPARATORS redefines the built-in comparison {', '.join(map(repr, clashes))}; "
+                          f"give the course's own comparator another name")
+    codecs = getattr(module, "CODECS", {})
+    if not isinstance(codecs, dict) or not all(c in CODECS for c in codecs.values()):
+        raise RubricError(f"{where}: CODECS must be a dict of function name -> one of "
+                          f"{', '.join(map(repr, CODECS))}, got {codecs!r}"[:400])
+    pictures = _callables(module, "PICTURES", "function name -> picture", where)
+    return CourseModule(spec, path, *(types.MappingProxyType(dict(table)) for table in (
+        cases, detectors, hints, comparators, codecs, pictures)))
+
+
+def _callables(module: types.ModuleType, table: str, what: str, where: str) -> dict[str, Any]:
+    """The module's optional ``table``: a dict of names (strings) to callables."""
+    value = getattr(module, table, {})
+    if not isinstance(value, dict) or not all(isinstance(k, str) and callable(v) for k, v in value.items()):
+        raise RubricError(f"{where}: {table} must be a dict of {what} (a function)")
+    return value

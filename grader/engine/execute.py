@@ -18,6 +18,7 @@ import json
 import os
 import re
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -165,13 +166,14 @@ def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
 
 
 def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                 sandbox: Sandbox, launch: KernelLaunch) -> Execution:
-    """Run ``nb`` and then the harness for ``cases`` (by function); see the module docstring."""
-    return asyncio.run(_run(nb, rubric, cases, sandbox, launch))
+                 sandbox: Sandbox, launch: KernelLaunch, codecs: Mapping[str, str] | None = None) -> Execution:
+    """Run ``nb`` and then the harness for ``cases`` (by function, each function's outputs brought back
+    with its codec in ``codecs``, default ``"numbers"``); see the module docstring."""
+    return asyncio.run(_run(nb, rubric, cases, sandbox, launch, codecs or {}))
 
 
 async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
-               launch: KernelLaunch) -> Execution:
+               launch: KernelLaunch, codecs: Mapping[str, str]) -> Execution:
     started = time.monotonic()
     ipc = os.name == "posix"  # Unix sockets in the connection folder; Windows has only TCP (on localhost)
     km = _SandboxedKernelManager(sandbox, launch, transport="ipc" if ipc else "tcp",
@@ -180,7 +182,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
     client = _CappedClient(nbformat.from_dict(json.loads(json.dumps(nb))), km, rubric.limits,
                            timeout=int(rubric.cell_timeout), allow_errors=True, startup_timeout=60,
                            shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
-    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, nb)
+    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, nb, codecs)
     log_path = launch.conn_dir / "kernel.log"
     try:
         with log_path.open("wb") as log:  # the kernel's own stdout/stderr, bounded by its file-size limit
@@ -214,8 +216,8 @@ class _Run:
     """The state of one notebook run: which cell is running, what came back, how it ended."""
 
     def __init__(self, client: _CappedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                 deadline: float, submitted: nbformat.NotebookNode) -> None:
-        self.client, self.rubric, self.cases, self.deadline = client, rubric, cases, deadline
+                 deadline: float, submitted: nbformat.NotebookNode, codecs: Mapping[str, str]) -> None:
+        self.client, self.rubric, self.cases, self.deadline, self.codecs = client, rubric, cases, deadline, codecs
         self.submitted = submitted  # as the student saved it: cells are named by their saved counts
         self.outputs: dict[str, list[Any]] = {}
         self.errors: list[CellError] = []
@@ -331,7 +333,8 @@ class _Run:
                 self.outputs[function] = []
                 continue
             order = send_order(len(function_cases))  # a fresh order on every run, mapped back below
-            cell = nbformat.v4.new_code_cell(harness_source(function, [function_cases[i] for i in order], token))
+            codec = self.codecs.get(function, "numbers")
+            cell = nbformat.v4.new_code_cell(harness_source(function, [function_cases[i] for i in order], token, codec))
             client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
             limit = self.rubric.function(function).timeout
             self.current = len(client.nb.cells) - 1
@@ -363,8 +366,8 @@ class _Run:
                 self.outputs[function] = [Missing(f"{function} ran past {limit:g} s of CPU time on its "
                                                   f"test cases and was interrupted")] * len(function_cases)
                 continue
-            self.outputs[function] = restore_order(decode_outputs(cell.outputs, token, function, len(function_cases)),
-                                                   order)
+            self.outputs[function] = restore_order(
+                decode_outputs(cell.outputs, token, function, len(function_cases), codec), order)
 
 
 def _invalid(nb: nbformat.NotebookNode) -> tuple[str, ...]:

@@ -8,6 +8,12 @@ case's exception, and publishes the encoded outputs as ``display_data`` under th
 ``application/x.kinegrade.<token>``. The grader reads only that MIME type, only from its own harness
 cells, and decodes the JSON with bounds (:func:`decode_outputs`); all judging happens in the
 grader's process. Output printed by student code, even if it imitates the channel, is never read.
+
+What comes back is decided per function by its *codec* (a course module's ``CODECS`` names it):
+``"numbers"`` (the default) carries numbers, arrays, bools, None and tuples of them; ``"data"`` also
+strings, dicts with string keys and lists of any of these (a parsed file's names and channels), each
+bounded (:data:`MAX_TEXT`, :data:`MAX_ITEMS`, :data:`MAX_DATA_DEPTH`). Anything else comes back as
+:class:`Opaque`.
 """
 from __future__ import annotations
 
@@ -28,10 +34,15 @@ import numpy as np
 from ..judge.cases import Case
 
 __all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
-           "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process"]
+           "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "CODECS", "MAX_TEXT",
+           "MAX_ITEMS", "MAX_DATA_DEPTH"]
 
 #: Largest number of floats accepted in one case's output.
 MAX_ELEMENTS = 200_000
+#: The codecs a function's outputs may travel with (see the module docstring).
+CODECS = ("numbers", "data")
+#: Bounds of the ``"data"`` codec: characters of one string, items of one list or dict, nesting depth.
+MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = 10_000, 10_000, 6
 
 
 @dataclass(frozen=True)
@@ -102,15 +113,27 @@ def decode(v):
         return [decode(x) for x in v]
     return v
 
-def encode(value, max_elements, depth=0):
-    if depth > 3:
+def encode(value, max_elements, depth=0, rich=False):
+    if depth > (MAX_DATA_DEPTH if rich else 3):
         return {"t": "opaque", "d": "nested too deeply"}
     if value is None:
         return {"t": "none"}
     if isinstance(value, (bool, numpy.bool_)):
         return {"t": "bool", "v": bool(value)}
     if isinstance(value, tuple):
-        return {"t": "tuple", "items": [encode(v, max_elements, depth + 1) for v in value[:8]], "n": len(value)}
+        return {"t": "tuple", "items": [encode(v, max_elements, depth + 1, rich) for v in value[:8]], "n": len(value)}
+    if rich and isinstance(value, (str, dict, list)):
+        if len(value) > (MAX_TEXT if isinstance(value, str) else MAX_ITEMS):
+            return {"t": "opaque", "d": f"a {type(value).__name__} of {len(value)} items, far more than expected"}
+        if isinstance(value, str):
+            return {"t": "str", "v": str(value)}
+        if isinstance(value, dict):
+            if not all(isinstance(k, str) for k in value):
+                return {"t": "opaque", "d": "a dict with keys that are not strings"}
+            return {"t": "dict", "items": {str(k): encode(v, max_elements, depth + 1, rich) for k, v in value.items()}}
+        # a list of numbers is an array (below); an empty list stays a list (an End Site's channels)
+        if not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            return {"t": "list", "items": [encode(v, max_elements, depth + 1, rich) for v in value]}
     if isinstance(value, (str, bytes, dict, set)):
         return {"t": "opaque", "d": type(value).__name__}
     try:
@@ -128,10 +151,11 @@ def encode(value, max_elements, depth=0):
 # The code below runs in the student's kernel. Every name it binds lives inside the function, whose
 # own name carries the token, so student code cannot pre-define or shadow it.
 _KERNEL_SOURCE = r'''
-def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements):
+def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements, rich):
     import json, math, sys, traceback
     import numpy
     from IPython.display import publish_display_data
+    MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = BOUNDS
 CODEC
     function = get_ipython().user_ns.get(function_name)
     if not callable(function):
@@ -141,7 +165,7 @@ CODEC
     for case in json.loads(cases_json):
         try:
             value = function(*decode(case["args"]), **decode(case["kwargs"]))
-            results.append({"ok": encode(value, max_elements)})
+            results.append({"ok": encode(value, max_elements, 0, rich)})
         except BaseException as exc:
             if isinstance(exc, KeyboardInterrupt):
                 raise
@@ -151,7 +175,7 @@ CODEC
                                        "traceback": "".join(tb[-3:])[-2000:],
                                        "value_error": isinstance(exc, ValueError)}})
     publish_display_data({mime: json.dumps({"function": function_name, "results": results})})
-'''.replace("CODEC", textwrap.indent(_CODEC_SOURCE, "    "))
+'''.replace("CODEC", textwrap.indent(_CODEC_SOURCE, "    ")).replace("BOUNDS", repr((MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH)))
 
 
 def send_order(n: int) -> list[int]:
@@ -170,16 +194,35 @@ def restore_order(values: list[Any], order: list[int]) -> list[Any]:
     return restored
 
 
-def harness_source(function: str, cases: list[Case], token: str) -> str:
-    """The harness cell for one function's cases."""
+def harness_source(function: str, cases: list[Case], token: str, codec: str = "numbers") -> str:
+    """The harness cell for one function's cases, its outputs encoded with ``codec`` (one of :data:`CODECS`)."""
     payload = json.dumps([{"args": encode_value(list(c.args)), "kwargs": encode_value(c.kwargs)} for c in cases])
     name = f"__kinegrade_harness_{token}"
     return (_KERNEL_SOURCE.replace("TOKEN", token)
-            + f"{name}({function!r}, {payload!r}, {mime_type(token)!r}, {MAX_ELEMENTS})\n"
+            + f"{name}({function!r}, {payload!r}, {mime_type(token)!r}, {MAX_ELEMENTS}, {_rich(codec)})\n"
             + f"del {name}\n")
 
 
-def _decode_value(item: Any) -> Any:
+def _rich(codec: str) -> bool:
+    """Whether ``codec`` carries strings, dicts and lists (an unknown codec is the grader's own mistake)."""
+    if codec not in CODECS:
+        raise ValueError(f"unknown harness codec {codec!r}; known: {', '.join(CODECS)}")
+    return codec == "data"
+
+
+def _decode_data(kind: str, item: dict[str, Any], depth: int) -> Any:
+    """A string, dict or list of the ``"data"`` codec, within its bounds; anything else is :class:`Opaque`."""
+    value = item.get("v") if kind == "str" else item.get("items")
+    if kind == "str":
+        return value if isinstance(value, str) and len(value) <= MAX_TEXT else Opaque("malformed string")
+    if depth > MAX_DATA_DEPTH or not isinstance(value, dict if kind == "dict" else list) or len(value) > MAX_ITEMS:
+        return Opaque(f"malformed {kind}")
+    if isinstance(value, dict):
+        return {str(k): _decode_value(v, True, depth + 1) for k, v in value.items()}
+    return [_decode_value(v, True, depth + 1) for v in value]
+
+
+def _decode_value(item: Any, rich: bool = False, depth: int = 0) -> Any:
     if not isinstance(item, dict):
         return Opaque("malformed output")
     kind = item.get("t")
@@ -187,11 +230,13 @@ def _decode_value(item: Any) -> Any:
         return None
     if kind == "bool":
         return bool(item.get("v"))
+    if rich and kind in ("str", "dict", "list"):
+        return _decode_data(kind, item, depth)
     if kind == "tuple":
         items = item.get("items")
-        if not isinstance(items, list) or item.get("n") != len(items):
+        if not isinstance(items, list) or item.get("n") != len(items) or depth > MAX_DATA_DEPTH:
             return Opaque(f"a tuple of {item.get('n')} items")
-        return tuple(_decode_value(v) for v in items)
+        return tuple(_decode_value(v, rich, depth + 1) for v in items)
     if kind == "array":
         shape, data = item.get("shape"), item.get("data")
         if (not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape)
@@ -208,8 +253,11 @@ def _decode_value(item: Any) -> Any:
     return Opaque("malformed output")
 
 
-def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_cases: int) -> list[Any]:
-    """The per-case values (or :class:`Raised` / :class:`Missing`) from one harness cell's outputs."""
+def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_cases: int,
+                   codec: str = "numbers") -> list[Any]:
+    """The per-case values (or :class:`Raised` / :class:`Missing`) from one harness cell's outputs; strings,
+    dicts and lists only when ``codec`` is ``"data"``."""
+    rich = _rich(codec)
     mime = mime_type(token)
     for output in outputs:
         if output.get("output_type") != "display_data" or mime not in output.get("data", {}):
@@ -226,17 +274,17 @@ def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_c
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases
-        return [_decode_result(result) for result in results]
+        return [_decode_result(result, rich) for result in results]
     return [Missing("no result came back from the kernel")] * n_cases
 
 
-def _decode_result(result: Any) -> Any:
+def _decode_result(result: Any, rich: bool = False) -> Any:
     if isinstance(result, dict) and isinstance(result.get("raised"), dict):
         r = result["raised"]
         return Raised(str(r.get("ename"))[:100], str(r.get("evalue"))[:500],
                       clean_traceback(str(r.get("traceback"))[:2000]), bool(r.get("value_error")))
     if isinstance(result, dict) and "ok" in result:
-        return _decode_value(result["ok"])
+        return _decode_value(result["ok"], rich)
     return Opaque("malformed output")
 
 
@@ -250,19 +298,22 @@ def _alarm(signum: int, frame: Any) -> None:
 
 @functools.lru_cache(maxsize=1)
 def _codec() -> dict[str, Any]:
-    codec: dict[str, Any] = {"numpy": np, "math": math}
+    codec: dict[str, Any] = {"numpy": np, "math": math, "MAX_TEXT": MAX_TEXT, "MAX_ITEMS": MAX_ITEMS,
+                             "MAX_DATA_DEPTH": MAX_DATA_DEPTH}
     exec(_CODEC_SOURCE, codec)
     return codec
 
 
-def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit: float) -> list[Any]:
+def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit: float,
+                    codec: str = "numbers") -> list[Any]:
     """What the harness would bring back for ``cases``, computed in the grader's own process.
 
     Only for trusted code (the masters, their mutants, the kit's own test functions): the values go
     through the same codec and JSON as in the kernel, so they are judged exactly as a student's are.
     Past ``time_limit`` seconds for all cases (main thread only), every case is :class:`Missing`.
     """
-    codec = _codec()
+    rich = _rich(codec)
+    codec_functions = _codec()
     results = []
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGALRM, _alarm) if main else None
@@ -273,14 +324,14 @@ def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit:
             sent = json.loads(json.dumps({"args": encode_value(list(case.args)), "kwargs": encode_value(case.kwargs)}))
             try:
                 with np.errstate(all="ignore"):
-                    value = function(*codec["decode"](sent["args"]), **codec["decode"](sent["kwargs"]))
-                item = {"ok": codec["encode"](value, MAX_ELEMENTS)}
+                    value = function(*codec_functions["decode"](sent["args"]), **codec_functions["decode"](sent["kwargs"]))
+                item = {"ok": codec_functions["encode"](value, MAX_ELEMENTS, 0, rich)}
             except _OutOfTime:
                 raise
             except Exception as exc:  # trusted code: everything it raises is a case outcome
                 item = {"raised": {"ename": type(exc).__name__, "evalue": str(exc)[:500], "traceback": "",
                                    "value_error": isinstance(exc, ValueError)}}
-            results.append(_decode_result(json.loads(json.dumps(item))))
+            results.append(_decode_result(json.loads(json.dumps(item)), rich))
     except _OutOfTime:
         return [Missing(f"ran past its time limit of {time_limit:g} s on its test cases")] * len(cases)
     finally:

@@ -9,7 +9,7 @@ the case with a message saying what was expected.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +21,7 @@ from ..engine.harness import Missing, Opaque, Raised
 from ..rubric import FunctionRubric
 from .cases import Case
 
-__all__ = ["Verdict", "judge", "describe", "COMPARATORS"]
+__all__ = ["Verdict", "judge", "describe", "COMPARATORS", "Comparator", "Mismatch", "array_of"]
 
 
 @dataclass(frozen=True)
@@ -34,8 +34,8 @@ class Verdict:
     unit: str = ""
 
 
-class _Mismatch(Exception):
-    """Raised inside comparators to fail a case with a message."""
+class Mismatch(Exception):
+    """Raised inside comparators (the built-in ones and a course module's) to fail a case with a message."""
 
 
 def describe(value: Any) -> str:
@@ -55,24 +55,25 @@ def describe(value: Any) -> str:
     return type(value).__name__
 
 
-def _array(value: Any, shape: tuple[int, ...], what: str = "the result") -> np.ndarray:
+def array_of(value: Any, shape: tuple[int, ...], what: str = "the result") -> np.ndarray:
+    """``value`` as a finite float array of ``shape``; else :class:`Mismatch` saying what came instead."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (np.ndarray, float, int, np.floating)):
-        raise _Mismatch(f"{what} should be an array of shape {shape}, got {describe(value)}")
+        raise Mismatch(f"{what} should be an array of shape {shape}, got {describe(value)}")
     array = np.asarray(value, dtype=float)
     if array.shape != shape:
-        raise _Mismatch(f"{what} should have shape {shape}, got shape {array.shape}")
+        raise Mismatch(f"{what} should have shape {shape}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
-        raise _Mismatch(f"{what} contains NaN or Inf")
+        raise Mismatch(f"{what} contains NaN or Inf")
     return array
 
 
 def _scalar(value: Any, what: str) -> float:
-    return float(_array(value, (), what))
+    return float(array_of(value, (), what))
 
 
 def _parts(value: Any, n: int, names: str) -> tuple[Any, ...]:
     if not isinstance(value, tuple) or len(value) != n:
-        raise _Mismatch(f"should return a tuple ({names}), got {describe(value)}")
+        raise Mismatch(f"should return a tuple ({names}), got {describe(value)}")
     return value
 
 
@@ -86,11 +87,11 @@ def _within_tolerance(expected: np.ndarray, received: np.ndarray, tol: float, wh
 
 
 def _rotation(value: Any, tol: float, what: str = "the result") -> np.ndarray:
-    R = _array(value, (3, 3), what)
+    R = array_of(value, (3, 3), what)
     if geo.orthonormality_error(R) > max(tol, 1e-6) * 10:
-        raise _Mismatch(f"{what} is not orthonormal (max |R^T R - I| = {geo.orthonormality_error(R):.2g})")
+        raise Mismatch(f"{what} is not orthonormal (max |R^T R - I| = {geo.orthonormality_error(R):.2g})")
     if np.linalg.det(R) < 0:
-        raise _Mismatch(f"{what} has det -1: a reflection, not a rotation")
+        raise Mismatch(f"{what} has det -1: a reflection, not a rotation")
     return R
 
 
@@ -105,7 +106,7 @@ def _same_rotation(expected: np.ndarray, received: np.ndarray, tol: float, what:
 
 def _cmp_array(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     expected = np.asarray(expected, dtype=float)
-    return _within_tolerance(expected, _array(received, expected.shape), rubric.tol)
+    return _within_tolerance(expected, array_of(received, expected.shape), rubric.tol)
 
 
 def _cmp_scalar(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
@@ -114,7 +115,7 @@ def _cmp_scalar(case: Case, expected: Any, received: Any, rubric: FunctionRubric
 
 def _cmp_bool(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     if not isinstance(received, bool):
-        raise _Mismatch(f"should return True or False, got {describe(received)}")
+        raise Mismatch(f"should return True or False, got {describe(received)}")
     if received == bool(expected):
         return Verdict(True)
     # a hidden case's message must not state the answer: for a bool, the answer is all there is
@@ -127,7 +128,7 @@ def _cmp_rotation(case: Case, expected: Any, received: Any, rubric: FunctionRubr
 
 def _cmp_euler(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     R, order = case.args[0], case.args[1]
-    angles = _array(received, (3,), "the angles")
+    angles = array_of(received, (3,), "the angles")
     verdict = _same_rotation(R, geo.euler_to_matrix(angles, order), rubric.tol,
                              f"euler_to_matrix(angles, {order!r})")
     return verdict if verdict.passed else Verdict(False, verdict.message + " from the input matrix",
@@ -140,29 +141,29 @@ def _axis_angle_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 
 def _cmp_axis_angle(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     axis_r, angle_r = _parts(received, 2, "axis, angle")
-    axis = _array(axis_r, (3,), "the axis")
+    axis = array_of(axis_r, (3,), "the axis")
     angle = _scalar(angle_r, "the angle")
     if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
-        raise _Mismatch(f"the axis should be a unit vector, its norm is {np.linalg.norm(axis):.6g}")
+        raise Mismatch(f"the axis should be a unit vector, its norm is {np.linalg.norm(axis):.6g}")
     if not -rubric.tol <= angle <= np.pi + rubric.tol:
-        raise _Mismatch(f"the angle should be in [0, pi], got {angle:.6g}")
+        raise Mismatch(f"the angle should be in [0, pi], got {angle:.6g}")
     return _same_rotation(_axis_angle_rotation(*expected), geo.axis_angle_to_matrix(axis, angle), rubric.tol)
 
 
 def _cmp_rotvec(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
-    rotvec = _array(received, (3,), "the rotation vector")
+    rotvec = array_of(received, (3,), "the rotation vector")
     norm = float(np.linalg.norm(rotvec))
     if norm > np.pi + rubric.tol:
-        raise _Mismatch(f"the rotation vector's norm should be at most pi, got {norm:.6g}")
+        raise Mismatch(f"the rotation vector's norm should be at most pi, got {norm:.6g}")
     expected = np.asarray(expected, dtype=float)
     return _same_rotation(_axis_angle_rotation(expected, float(np.linalg.norm(expected))),
                           _axis_angle_rotation(rotvec, norm), rubric.tol)
 
 
 def _cmp_quat_rotation(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
-    q = _array(received, (4,), "the quaternion")
+    q = array_of(received, (4,), "the quaternion")
     if abs(np.linalg.norm(q) - 1.0) > 1e-6:
-        raise _Mismatch(f"the quaternion should be unit, its norm is {np.linalg.norm(q):.6g}")
+        raise Mismatch(f"the quaternion should be unit, its norm is {np.linalg.norm(q):.6g}")
     expected = np.asarray(expected, dtype=float)
     error = float(min(np.abs(q - expected).max(), np.abs(q + expected).max()))
     if error <= rubric.tol:
@@ -174,7 +175,7 @@ def _cmp_decomposition(case: Case, expected: Any, received: Any, rubric: Functio
     M = np.asarray(case.args[0], dtype=float)
     R1r, sr, R2r = _parts(received, 3, "R1, s, R2")
     R1, R2 = _rotation(R1r, rubric.tol, "R1"), _rotation(R2r, rubric.tol, "R2")
-    s = _array(sr, (3,), "s")
+    s = array_of(sr, (3,), "s")
     verdict = _within_tolerance(M, R1 @ np.diag(s) @ R2, rubric.tol, "R1 @ diag(s) @ R2 compared with M")
     if verdict.passed and np.linalg.det(M) < 0 and np.sum(s < 0) != 1:
         return Verdict(False, f"det M < 0, so exactly one entry of s should be negative; s = {np.round(s, 6).tolist()}")
@@ -202,8 +203,8 @@ def _orientations(expected: np.ndarray, received: np.ndarray, tol: float, labels
 def _cmp_fk_chain(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     positions_e, orientations_e = (np.asarray(x, dtype=float) for x in expected)
     positions_r, orientations_r = _parts(received, 2, "positions, orientations")
-    positions = _array(positions_r, positions_e.shape, "positions")
-    orientations = _array(orientations_r, orientations_e.shape, "orientations")
+    positions = array_of(positions_r, positions_e.shape, "positions")
+    orientations = array_of(orientations_r, orientations_e.shape, "orientations")
     labels = [f"joint {i}" for i in range(len(positions_e))]
     verdict = _positions(positions_e, positions, rubric.tol, labels)
     return _orientations(orientations_e, orientations, rubric.angle_tol, labels) if verdict.passed else verdict
@@ -212,8 +213,8 @@ def _cmp_fk_chain(case: Case, expected: Any, received: Any, rubric: FunctionRubr
 def _cmp_fk_tree(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     rotations_e, translations_e = (np.asarray(x, dtype=float) for x in expected)
     rotations_r, translations_r = _parts(received, 2, "rotations, translations")
-    rotations = _array(rotations_r, rotations_e.shape, "rotations")
-    translations = _array(translations_r, translations_e.shape, "translations")
+    rotations = array_of(rotations_r, rotations_e.shape, "rotations")
+    translations = array_of(translations_r, translations_e.shape, "translations")
     labels = [f"joint {i} ({j.name})" for i, j in enumerate(case.args[0].joints)]
     verdict = _positions(translations_e, translations, rubric.tol, labels)
     return _orientations(rotations_e, rotations, rubric.angle_tol, labels) if verdict.passed else verdict
@@ -227,8 +228,8 @@ def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> t
     try:
         first, second = (np.asarray(x, dtype=float) for x in expected)
         got = _parts(received, 2, "")
-        got_first, got_second = _array(got[0], first.shape), _array(got[1], second.shape)
-    except (_Mismatch, TypeError, ValueError):
+        got_first, got_second = array_of(got[0], first.shape), array_of(got[1], second.shape)
+    except (Mismatch, TypeError, ValueError):
         return ()
     if compare == "fk_chain":
         positions, rotations, got_positions, got_rotations = first, second, got_first, got_second
@@ -243,7 +244,10 @@ def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> t
     return tuple((name, float(p), float(r)) for name, p, r in zip(names, position_error, rotation_error))
 
 
-COMPARATORS: dict[str, Callable[[Case, Any, Any, FunctionRubric], Verdict]] = {
+#: A comparator: (case, expected, received, rubric) -> Verdict; it may raise :class:`Mismatch`.
+Comparator = Callable[[Case, Any, Any, FunctionRubric], Verdict]
+
+COMPARATORS: dict[str, Comparator] = {
     "array": _cmp_array, "scalar": _cmp_scalar, "bool": _cmp_bool, "rotation": _cmp_rotation,
     "euler": _cmp_euler, "axis_angle": _cmp_axis_angle, "rotvec": _cmp_rotvec,
     "quat_rotation": _cmp_quat_rotation, "decomposition": _cmp_decomposition,
@@ -251,8 +255,10 @@ COMPARATORS: dict[str, Callable[[Case, Any, Any, FunctionRubric], Verdict]] = {
 }
 
 
-def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
-    """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised."""
+def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
+          course: Mapping[str, Comparator] | None = None) -> Verdict:
+    """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised;
+    ``rubric.compare`` names a built-in comparator or one of ``course`` (a course module's)."""
     if isinstance(received, Missing):
         return Verdict(False, received.reason)
     if isinstance(received, Raised) and received.ename == "NotImplementedError":
@@ -267,6 +273,10 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> V
     if isinstance(received, Raised):
         return Verdict(False, f"raised {received.ename}: {received.evalue}")
     try:
-        return COMPARATORS[rubric.compare](case, expected, received, rubric)
-    except _Mismatch as exc:
+        comparator = COMPARATORS.get(rubric.compare) or (course or {})[rubric.compare]
+        verdict = comparator(case, expected, received, rubric)
+    except Mismatch as exc:
         return Verdict(False, str(exc))
+    # plain Python values: a course comparator's numpy bool or float must not reach the result files
+    return Verdict(bool(verdict.passed), str(verdict.message),
+                   None if verdict.error is None else float(verdict.error), str(verdict.unit))

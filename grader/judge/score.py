@@ -4,7 +4,7 @@
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -14,7 +14,7 @@ from ..engine.harness import Missing, Opaque, Raised
 from ..reports.results import CaseResult, FunctionResult
 from ..rubric import FunctionRubric
 from .cases import Case
-from .compare import describe, fk_joint_errors, judge
+from .compare import Comparator, describe, fk_joint_errors, judge
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
 
@@ -45,8 +45,10 @@ Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
                    signature: str = "", diagnose: Diagnoser | None = None,
-                   hidden_feedback: str = "label") -> FunctionResult:
+                   hidden_feedback: str = "label", comparators: Mapping[str, Comparator] | None = None
+                   ) -> FunctionResult:
     """Judge every case; points = rubric points x the share of cases passed (+ diagnosed share).
+    ``comparators`` are the course module's, for a ``compare`` that is not built in.
 
     ``hidden_feedback`` (a rubric's, see ``rubric.HIDDEN_FEEDBACK``) decides what the record of a failed
     hidden case keeps: always its label, pass or fail, error size and diagnosis; ``input`` adds the
@@ -54,7 +56,7 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
     """
     results, credit = [], 0.0
     for case, exp, got in zip(cases, expected, received):
-        verdict = judge(case, exp, got, rubric)
+        verdict = judge(case, exp, got, rubric, comparators)
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")

@@ -1,4 +1,5 @@
-"""Pictures for feedback: coordinate frames of a failing rotation, a robot skeleton for failing FK.
+"""Pictures for feedback: coordinate frames of a failing rotation, a robot skeleton for failing FK, and
+the pictures course modules add (their ``PICTURES``, see ``course/registry.py``).
 
 Pure functions from arrays to base64 PNG text (embedded in feedback.html, so the page opens offline).
 Output is deterministic: same arrays, same bytes. Conventions: column vectors; the columns of R are
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import io
+from collections.abc import Callable
 from typing import Any, Literal
 
 import matplotlib
@@ -18,7 +20,15 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-__all__ = ["frames_png", "skeleton_png", "figure_png"]
+from ..judge.cases import Case
+from ..rubric import FunctionRubric
+from .results import FunctionResult
+
+__all__ = ["frames_png", "skeleton_png", "figure_png", "picture_of_failure", "Picture", "finite", "pair"]
+
+#: A course module's picture of a failed case: (rubric, case, expected, received) -> base64 PNG, or None
+#: when this case has nothing to draw.
+Picture = Callable[[FunctionRubric, Case, Any, Any], "str | None"]
 
 _COLORS = ("tab:red", "tab:green", "tab:blue")
 
@@ -96,3 +106,54 @@ def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray,
     _style_legend(ax, handles)
     fig.tight_layout()
     return figure_png(fig)
+
+
+def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
+                       scored: FunctionResult, course: Picture | None = None) -> tuple[str, str] | None:
+    """(label, base64 PNG) of the first failed case that has a picture, or None. ``course`` is the course
+    module's picture of this function (its ``PICTURES``), tried instead of the built-in ones: frames for
+    ``compare = "rotation"``, a skeleton for ``fk_tree`` and ``fk_chain``, drawn only where both the
+    expected and the received answer are well-formed arrays (an expected ``Raised`` or a received
+    ``Opaque`` has nothing to draw)."""
+    for case, exp, got, result in zip(cases, expected, received, scored.cases):
+        if result.passed:
+            continue
+        title = f"{rubric.name}: {case.label}"
+        if course is not None:
+            png = course(rubric, case, exp, got)
+            if png:
+                return case.label, png
+            continue
+        if rubric.compare == "rotation":
+            want, frame = finite(exp, (3, 3)), finite(got, (3, 3))
+            if want is not None and frame is not None:
+                return case.label, frames_png(want, frame, title)
+        elif rubric.compare in ("fk_tree", "fk_chain") and pair(exp) and pair(got):
+            k = 1 if rubric.compare == "fk_tree" else 0  # which of the pair holds the joint positions
+            want = finite(exp[k])
+            positions = finite(got[k], want.shape) if want is not None else None
+            if want is None or positions is None or positions.ndim != 2 or positions.shape[1] != 3:
+                continue
+            parents = (case.args[0].parents if rubric.compare == "fk_tree"
+                       else list(range(-1, len(positions) - 1)))
+            if len(parents) == len(positions):
+                return case.label, skeleton_png(parents, want, positions, title)
+    return None
+
+
+def pair(value: Any) -> bool:
+    """Whether ``value`` is a tuple of two (an FK answer's shape)."""
+    return isinstance(value, tuple) and len(value) == 2
+
+
+def finite(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray | None:
+    """``value`` as a finite float array (of ``shape``, if given), or None: anything else has no picture."""
+    if not isinstance(value, (np.ndarray, list)):  # Raised, Opaque, Missing, None, a number: nothing to draw
+        return None
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if shape is not None and array.shape != tuple(shape):
+        return None
+    return array if np.all(np.isfinite(array)) else None
