@@ -137,6 +137,18 @@ def test_slerp_matches_scipy_along_the_shorter_arc(refs, kind, rng):
             assert same_rotation(got, wxyz(slerp(t).as_quat()), atol=1e-7)
 
 
+@settings(max_examples=60, deadline=None)
+@given(QUAT, QUAT, st.floats(0, 1), st.lists(st.floats(-3, 3, allow_nan=False), min_size=3, max_size=3))
+def test_rotate_and_slerp_normalize_their_inputs_as_scipy_does(refs, q0, q1, t, v):
+    """scipy's from_quat normalizes: the contracts of quat_rotate and quat_slerp do the same."""
+    q0, q1, v = np.array(q0), np.array(q1), np.array(v)
+    np.testing.assert_allclose(refs["quat_rotate"](q0, v), Rotation.from_quat(xyzw(q0)).apply(v), atol=1e-9)
+    got = refs["quat_slerp"](q0, q1, t)
+    slerp = Slerp([0, 1], Rotation.from_quat([xyzw(q0), xyzw(q1)]))
+    assert np.isclose(np.linalg.norm(got), 1.0)
+    assert same_rotation(got, wxyz(slerp(t).as_quat()), atol=1e-7)
+
+
 def test_q_and_minus_q_are_the_same_rotation(refs, rng):
     for x in Rotation.random(5, random_state=8).as_quat():
         np.testing.assert_allclose(refs["quat_to_matrix"](wxyz(x)), refs["quat_to_matrix"](-wxyz(x)), atol=1e-12)

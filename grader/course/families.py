@@ -212,6 +212,8 @@ def _slerp_edges() -> Iterator[Row]:
         yield f"q1 close to -q0, {at}", (q0, -near, t), {}, False, ("family", "flip")
         yield f"rotations nearly opposite (angle pi - 1e-3), {at}", (q0, opposite, t), {}, False, ("family",)
         yield f"the same rotation as -q1, {at}", (q0, -opposite, t), {}, False, ("family", "flip")
+        yield f"q0 and q1 not unit, {at}", (2.5 * q0, 0.3 * opposite, t), {}, False, ("family", "nonunit")
+        yield f"q0 not unit, q1 on the other side, {at}", (0.3 * q0, -4.0 * near, t), {}, False, ("family", "nonunit", "flip")
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed

@@ -53,8 +53,8 @@ HINTS = {
                     "(the two agree only for unit quaternions).",
     "normalize_sign_flip": "Normalizing changed the sign: q / |q| keeps the sign of w. -q is the same rotation, but "
                            "quat_normalize's contract is q / |q|, not the hemisphere w >= 0.",
-    "input_not_normalized": "q is used without normalizing it: the matrix formula is a rotation only for a unit "
-                            "quaternion. Divide q by |q| first, as the docstring says.",
+    "input_not_normalized": "q is used without normalizing it: the rotation formulas (the matrix of q, q v q*, "
+                            "slerp's angle) hold only for unit quaternions. Divide q by |q| first, as the docstring says.",
     "gimbal_lock": "Gimbal lock is not handled: when the middle angle makes the first and third axes line up, "
                    "only their sum or difference is defined. Set the third angle to 0 and solve for the first.",
     "fk_order": "The chain is composed in the wrong order: the parent's orientation stands on the left, "

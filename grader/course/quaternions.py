@@ -102,10 +102,11 @@ def _quat_rotate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator
     yield "90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), {}, True, ()
     yield "identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), {}, False, ("identity",)
     yield "zero vector", (geo.random_unit(rng, 4), np.zeros(3)), {}, False, ("zero",)
-    for label, quat, tags in families.quaternion_edges(scales=(1.0,)):  # the contract: unit quaternions
+    for label, quat, tags in families.quaternion_edges():  # the contract normalizes q first
         yield label, (quat, np.array([0.3, -1.2, 2.0])), {}, False, tags
     for i in range(n):
-        yield f"random {i}", (geo.random_unit(rng, 4), rng.normal(size=3)), {}, False, ("random",)
+        q, tags = (_nonunit_quat(rng), ("random", "nonunit")) if i % 2 else (geo.random_unit(rng, 4), ("random",))
+        yield f"random {i}", (q, rng.normal(size=3)), {}, False, tags
 
 
 def _quat_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
@@ -142,6 +143,8 @@ def _quat_slerp(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[
     for i in range(n):
         q0, q1 = geo.random_unit(rng, 4), geo.random_unit(rng, 4)
         tags = ("random", "flip") if q0 @ q1 < 0 else ("random",)
+        if i % 3 == 2:  # the contract normalizes both inputs first
+            q0, q1, tags = q0 * rng.uniform(0.3, 3.0), q1 * rng.uniform(0.3, 3.0), (*tags, "nonunit")
         yield f"random {i}", (q0, q1, float(rng.uniform(0, 1))), {}, False, tags
 
 
@@ -189,8 +192,12 @@ def _wrong_quat_mul(case: Case, expected: Any) -> Variants:
 
 def _wrong_quat_rotate(case: Case, expected: Any) -> Variants:
     q, v = (np.asarray(a, dtype=float) for a in case.args)
-    yield "order_reversed", _qmul(_qmul(_qconj(q), np.concatenate([[0.0], v])), q)[1:]
-    yield "xyzw", _qmul(_qmul(np.roll(q, 1), np.concatenate([[0.0], v])), _qconj(np.roll(q, 1)))[1:]
+    p = np.concatenate([[0.0], v])
+    if abs(q @ q - 1.0) > 1e-9:  # q v q* of a non-unit q scales the vector by |q|^2
+        yield "input_not_normalized", _qmul(_qmul(q, p), _qconj(q))[1:]
+    u = q / np.linalg.norm(q)
+    yield "order_reversed", _qmul(_qmul(_qconj(u), p), u)[1:]
+    yield "xyzw", _qmul(_qmul(np.roll(u, 1), p), _qconj(np.roll(u, 1)))[1:]
 
 
 def _quat_out(expected: Any) -> Variants:
@@ -253,6 +260,9 @@ def _wrong_quat_inv(case: Case, expected: Any) -> Variants:
 
 def _wrong_quat_slerp(case: Case, expected: Any) -> Variants:
     q0, q1, t = np.asarray(case.args[0], dtype=float), np.asarray(case.args[1], dtype=float), float(case.args[2])
+    if abs(q0 @ q0 - 1.0) > 1e-9 or abs(q1 @ q1 - 1.0) > 1e-9:  # the unit-quaternion formula on q0, q1 as given
+        yield "input_not_normalized", _slerp(q0, -q1 if q0 @ q1 < 0 else q1, t)
+    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
     if q0 @ q1 < 0:
         yield "long_arc", _slerp(q0, q1, t)
     yield "xyzw", np.roll(np.asarray(expected, dtype=float), -1)
