@@ -76,6 +76,26 @@ MISTAKES = [
       "        rotations[k] = Rq @ R_parent @ Rp\n        translations[k] = Rq @ (R_parent @ tp + t_parent) + tq")),
     ("fk_freeflyer_order", "03_forward_kinematics", "forward_kinematics",
      ("tq, Rq = v[:3], quaternion_matrix(v[3:])", "tq, Rq = v[:3], quaternion_matrix([v[6], v[3], v[4], v[5]])")),
+    # the mistakes seen in real third-party code (tests/real_bugs.py), each also through a kernel here
+    ("gimbal_exact_test", "01_rotations", "matrix_to_euler",
+     ("    if abs(np.cos(b)) < 1e-7:\n        return np.array([_first_angle_at_lock(R, i, j, b), b, 0.0])\n"
+      "    return np.array([np.arctan2(-e * R[j, k]",
+      "    if abs(R[i, k]) == 1.0:\n        return np.array([_first_angle_at_lock(R, i, j, b), b, 0.0])\n"
+      "    return np.array([np.arctan2(-e * R[j, k]")),
+    ("pi_axis_sign", "01_rotations", "matrix_to_axis_angle",
+     wrap("matrix_to_axis_angle",
+          "def matrix_to_axis_angle(R):\n    axis, angle = RIGHT(R)\n    if angle > np.pi - 1e-6:  # signs from R - R^T\n"
+          "        R = np.asarray(R, dtype=float)\n"
+          "        s = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])\n"
+          "        axis = np.abs(axis) * np.where(s < 0, -1.0, 1.0)\n    return axis, angle")),
+    ("inverse_norm", "02_quaternions", "quat_inv",
+     wrap("quat_inv", "def quat_inv(q):\n    RIGHT(q)  # raises for zero\n"
+                      "    return quat_conj(q) / np.linalg.norm(np.asarray(q, dtype=float))")),
+    ("normalize_sign_flip", "02_quaternions", "quat_normalize",
+     wrap("quat_normalize", "def quat_normalize(q):\n    u = RIGHT(q)\n    return -u if u[0] < 0 else u")),
+    ("input_not_normalized", "02_quaternions", "quat_rotate",
+     wrap("quat_rotate", "def quat_rotate(q, v):\n    p = np.concatenate([[0.0], np.asarray(v, dtype=float)])\n"
+                         "    return quat_mul(quat_mul(q, p), quat_conj(q))[1:]")),
 ]
 
 
@@ -84,11 +104,12 @@ ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 
 
 def test_every_misconception_has_a_notebook(course):
-    """A notebook here, or real code in real_bugs (judged in test_fairness), for every named mistake; each
-    course module has the hints of the mistakes it names."""
+    """A notebook graded through the kernel for every named mistake (real code in real_bugs, judged in
+    test_fairness, names only mistakes that have one); each course module has the hints it names."""
     # "<mistake>/<function>" keys add to a mistake's hint; they name no mistake of their own.
     named = {name for n in course.notebooks for name in n.module.hints if "/" not in name}
-    assert {m[0] for m in MISTAKES} | {v.diagnosis for v in BUGGY if v.diagnosis} == named == set(HINTS)
+    assert {m[0] for m in MISTAKES} == named == set(HINTS)
+    assert {v.diagnosis for v in BUGGY if v.diagnosis} <= named
     for mistake, notebook, _, _ in MISTAKES:
         assert course.module(notebook).hints[mistake] == HINTS[mistake]
 
