@@ -437,7 +437,7 @@ def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import discover, grade_batch
+    from .batch import Submission, grade_batch
     from .integrations.gradescope import attempt_id, run
 
     if not (args.autograder / "submission").is_dir():
@@ -447,7 +447,8 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
     errored: list[str] = []
 
     def grade_folder(folder: Path, out: Path) -> None:
-        errored.extend(r.student for r in grade_batch(ctx, discover(folder, ctx.notebooks), out, jobs=1,
+        # one student, whatever the folder holds (a nested upload is that student's, not another student)
+        errored.extend(r.student for r in grade_batch(ctx, [Submission(folder.name, folder)], out, jobs=1,
                                                       force=True).errored)
 
     results = run(args.autograder, ctx.notebooks, grade_folder)

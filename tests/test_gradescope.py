@@ -44,6 +44,7 @@ def test_run_autograder_writes_results_json(tmp_path, layout, sandbox_option):
         archive.extractall(root / "source")
     submission = root / "submission" / "upload"  # nested, as a drag-and-drop folder upload arrives
     shutil.copytree(layout.examples / "carla_buggy", submission)
+    (submission / "02_quaternions.ipynb").rename(submission / "02_quaternions (1).ipynb")  # a browser's copy
     (root / "submission_metadata.json").write_text(json.dumps({"users": [{"sid": "s123", "email": "c@x"}]}))
     script = root / "source" / "run_autograder"
     script.chmod(0o755)
@@ -55,3 +56,6 @@ def test_run_autograder_writes_results_json(tmp_path, layout, sandbox_option):
     assert 0 < results["score"] < 300 and results["extra_data"]["student"] == "s123"
     assert results["extra_data"]["sandbox"] == sandbox_option[1]
     assert any(t["name"] == "02_quaternions:quat_mul" and t["status"] == "failed" for t in results["tests"])
+    # the renamed copy in the nested folder is graded, and the student is told where it was found
+    assert "upload/02_quaternions (1).ipynb was found in a subfolder and graded as 02_quaternions.ipynb" in \
+        json.dumps(results)

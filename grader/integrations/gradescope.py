@@ -16,8 +16,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..course.registry import Course
-from ..errors import UsageError
-from ..layout import Layout
+from ..errors import KinegradeError, UsageError
+from ..layout import Layout, find_notebook
 
 __all__ = ["build_zip", "student_id", "attempt_id", "SETUP_SH", "RUN_AUTOGRADER"]
 
@@ -105,15 +105,21 @@ def run(autograder: Path, notebooks: tuple[str, ...], grade_folder: Callable[[Pa
     student = student_id(autograder)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "submissions" / student
-        # Gradescope may nest uploads in a folder: take the course notebooks wherever they are
+        # Gradescope may nest uploads in a folder or rename a copy ("02_quaternions (1).ipynb"): each course
+        # notebook is found as `grade` finds it and copied to the same place, so that grading notes it alike
         folder.mkdir(parents=True)
         for name in notebooks:
-            found = sorted(submission.rglob(f"{name}.ipynb"), key=lambda p: len(p.parts))
-            if found and not found[0].is_symlink():
-                shutil.copyfile(found[0], folder / found[0].name)
+            found, _ = find_notebook(submission, name, notebooks)
+            if found is not None and stat.S_ISREG(found.lstat().st_mode):
+                target = folder / found.relative_to(submission)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(found, target)
         out = Path(tmp) / "out"
         grade_folder(folder, out)
         results = autograder / "results" / "results.json"
         results.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(out / student / "result.json", results)
+        graded = out / student / "result.json"
+        if not graded.is_file():  # grade_batch writes one for every student, status error included
+            raise KinegradeError(f"grading wrote no {graded.name} for {student}: see the messages above")
+        shutil.copyfile(graded, results)
     return results
