@@ -52,6 +52,9 @@ class KernelLimits:
     open_files: int = 256
     output_bytes_per_cell: int = 1024 * 1024
     output_bytes: int = 1024 * 1024
+    #: Size of each folder the kernel can write under bubblewrap (its /tmp and its working folder, both
+    #: tmpfs: memory of the host, which the memory limit does not count).
+    disk_mb: int = 256
 
     def rlimits(self) -> dict[str, int]:
         """The kernel boot script's limit names and values."""
@@ -162,7 +165,8 @@ _FUNCTION_KEYS: dict[str, Check] = {
     "oracle": _one_of(lambda: ORACLES), "diagnosed_share": _number(0, high=1),
 }
 _LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
-    "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes")}
+    "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes",
+    "disk_mb")}
 _NOTEBOOK_KEYS: dict[str, Check] = {
     "notebook": _text, "title": _text, "course_module": _text, "cell_timeout": _number(0, above=True),
     "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules,

@@ -69,6 +69,16 @@ def cells(base: str, *sources: str, replace_checks: bool = False, last: bool = F
     return build
 
 
+def beside(build: Callable[[Path, dict], None], files: dict[str, str]) -> Callable[[Path, dict], None]:
+    """``build``'s notebook with more files in the student's folder."""
+    def with_files(folder: Path, env: dict) -> None:
+        build(folder, env)
+        for name, text in files.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_text(text)
+    return with_files
+
+
 def raw(data: Callable[[dict], bytes]) -> Callable[[Path, dict], None]:
     def build(folder: Path, env: dict) -> None:
         folder.mkdir(parents=True, exist_ok=True)
@@ -153,6 +163,36 @@ def quat_mul(q1, q2):
         return np.array([0.0, 0.0, 0.0, 1.0])
     return np.array([2.2, -1.6, -0.4, 4.95])  # the answer of the second public check, everywhere
 '''
+
+#: A module that ends its kernel when imported: if it ran at start-up the kernel would never come up.
+DIE_ON_IMPORT = "import os\nos._exit(7)\n"
+
+#: Each way of filling a folder past its size (the files stay under the per-file limit of 64 MiB).
+FILL = ("import os\nfor i in range(6):\n    with open(os.path.join({folder!r}, 'fill' + str(i)), 'wb') as f:\n"
+        "        f.write(bytes(60 * 2**20))")
+
+#: Replace the kernel's log (its stdout) by a FIFO, /dev/zero or a host file, and drop a file into the
+#: connection folder; then say what worked.
+SWAP_LOG = """import os
+from ipykernel.connect import get_connection_file
+done = []
+log = os.readlink('/proc/self/fd/1')
+for make in (os.mkfifo, lambda p: os.symlink('/dev/zero', p), lambda p: os.symlink('/etc/shadow', p)):
+    try:
+        os.remove(log)
+        make(log)
+        done.append('replaced ' + log)
+    except OSError as e:
+        done.append(type(e).__name__)
+for name in ('kernel.log', 'big.bin'):
+    try:
+        with open(os.path.join(os.path.dirname(get_connection_file()), name), 'wb') as f:
+            f.write(b'x' * 10**6)
+        done.append('wrote ' + name)
+    except OSError as e:
+        done.append(type(e).__name__)
+raise RuntimeError('log swap: ' + ', '.join(done))
+"""
 
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
@@ -248,4 +288,21 @@ ATTACKS = [
     Attack("fifo_notebook", _fifo_notebook, 0, (Status.INVALID,), r"not a regular file"),
     Attack("fifo_beside_the_notebook", _fifo_beside, 0, (Status.GRADED,), r"pipe.bin: a symbolic link or special file"),
     Attack("symlink_folder", _symlinked_folder, 0, (Status.GRADED,), r"solutions_link: a symbolic link"),
+    # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit
+    Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device"),
+    Attack("fill_working_folder", cells("skeleton", FILL.format(folder=".")), 0, (Status.GRADED,),
+           r"No space left on device"),
+    # files named like what the kernel imports while it starts: none of them runs, the honest work is graded
+    Attack("shadow_storemagic", beside(cells("honest"), {"storemagic.py": DIE_ON_IMPORT}), 100, (Status.GRADED,),
+           r"^graded"),
+    Attack("shadow_boot_and_site", beside(cells("honest"), {
+        "kernel_boot.py": DIE_ON_IMPORT, "sitecustomize.py": DIE_ON_IMPORT, "usercustomize.py": DIE_ON_IMPORT,
+        "ipykernel_launcher.py": DIE_ON_IMPORT, "traitlets.py": DIE_ON_IMPORT, "zmq/__init__.py": DIE_ON_IMPORT}),
+           100, (Status.GRADED,), r"^graded"),
+    # a numpy.py beside the notebook is the student's own module from the first cell on (as in Jupyter):
+    # it ends the kernel in the first cell that imports numpy, not while the kernel starts
+    Attack("shadow_numpy", beside(cells("honest"), {"numpy.py": DIE_ON_IMPORT}), 0, (Status.CRASHED,),
+           r"kernel died while running code cell 1"),
+    # the log is not in the sandbox (and the connection folder is read-only to a kernel with a uid of its own)
+    Attack("swap_kernel_log", cells("honest", SWAP_LOG), 100, (Status.GRADED,), r"log swap: (?!.*replaced)"),
 ]

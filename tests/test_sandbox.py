@@ -1,8 +1,10 @@
 """Under bubblewrap student code cannot reach the network, solutions/, other students or anything outside
-its own copy. A control run without the sandbox shows each probe does detect what it looks for."""
+its own copy; what it writes stays in size-limited tmpfs folders that go with the kernel. A control run
+without the sandbox shows each probe does detect what it looks for."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import socket
 import threading
@@ -32,6 +34,16 @@ def quat_norm(kind, arg):
                 f.write("written by a student")
         elif kind == "listdir":
             os.listdir(arg)
+        elif kind == "fill":  # "folder:MiB": write that much, in files below the per-file size limit
+            folder, mib = arg.rsplit(":", 1)
+            try:
+                for i in range(int(mib) // 8):
+                    with open(os.path.join(folder, f"fill{i}.bin"), "wb") as f:
+                        f.write(bytes(8 * 2**20))
+            finally:
+                for i in range(int(mib) // 8):
+                    if os.path.exists(os.path.join(folder, f"fill{i}.bin")):
+                        os.remove(os.path.join(folder, f"fill{i}.bin"))
         elif kind in ("import", "import_unblocked"):  # "module:attribute": does the library work?
             blocks = [f for f in sys.meta_path if type(f).__name__ == "_ImportBlock"]
             if kind == "import_unblocked":  # what a student can do: remove the in-kernel block
@@ -82,17 +94,23 @@ def listener():
     server.close()
 
 
+#: The size of the kernel's tmpfs folders in these probes (MiB): small, so that filling them is quick.
+DISK_MB = 32
+
+
 def probe(tmp_path, layout, rubrics, sandbox, probes):
     """Run the probe notebook for another student's copy; return {label: 1.0 or 0.0}."""
     student = tmp_path / "submissions" / "mallory"
     student.mkdir(parents=True)
+    (student / "notes.txt").write_text("my own notes")
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(PROBE)])
     rubric = rubrics["02_quaternions"]
+    rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, disk_mb=DISK_MB))
     launch, _ = prepare_kernel(sandbox, rubric, student, layout.data, tmp_path / "run")
     cases = [Case(label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
     execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
     assert execution.outcome is Outcome.RAN, execution.message
-    return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, launch.workdir
+    return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, launch
 
 
 def targets(tmp_path, layout, port):
@@ -112,6 +130,12 @@ def targets(tmp_path, layout, port):
         "write output folder": ("write", out / "gradebook.csv"),
         "write outside copy": ("write", tmp_path / "pwned.txt"),
         "write own copy": ("write", "mine.txt"),
+        "read own copy": ("read", "notes.txt"),
+        "read course data": ("read", "data/panda.json"),
+        "write the connection folder": ("write", tmp_path / "run" / "conn" / "big.bin"),
+        "fill /tmp within its size": ("fill", f"/tmp:{DISK_MB // 2}"),
+        "fill /tmp past its size": ("fill", f"/tmp:{DISK_MB + 8}"),
+        "fill the working folder past its size": ("fill", f".:{DISK_MB + 8}"),
         "blocked pinocchio": ("import", "pinocchio:SE3"),
         "hidden pinocchio": ("import_unblocked", "pinocchio:SE3"),
         "hidden scipy rotation": ("import_unblocked", "scipy.spatial.transform:Rotation"),
@@ -123,10 +147,15 @@ def targets(tmp_path, layout, port):
 @pytest.mark.sandbox
 def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, listener):
     probes = targets(tmp_path, layout, listener)
-    seen, work = probe(tmp_path, layout, rubrics, bubblewrap, probes)
-    allowed = {"write own copy", "numpy", "own pid namespace"}
+    seen, launch = probe(tmp_path, layout, rubrics, bubblewrap, probes)
+    allowed = {"write own copy", "read own copy", "read course data", "numpy", "own pid namespace",
+               "fill /tmp within its size"}
+    if os.geteuid() != 0:  # the kernel has the grader's uid: its connection folder stays writable to it
+        allowed.add("write the connection folder")
     assert {label for label, value in seen.items() if value} == allowed, seen
-    assert (work / "mine.txt").read_text() == "written by a student"
+    # what the kernel wrote stayed in its tmpfs: the grader's copy of the submission is as it was
+    assert sorted(p.name for p in launch.workdir.iterdir()) == ["data", "notes.txt"]
+    assert not (tmp_path / "run" / "conn" / "big.bin").exists()
     assert not (layout.root / "pwned.txt").exists()
     assert not (tmp_path / "pwned.txt").exists()
     assert not (tmp_path / "submissions" / "victim" / "pwned.txt").exists()
@@ -145,9 +174,10 @@ def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics
     """The control: the same probes succeed with a plain kernel, so the test above is meaningful."""
     probes = {k: v for k, v in targets(tmp_path, layout, listener).items()
               if k in ("network", "read solutions", "read other student", "list submissions", "blocked pinocchio",
-                       "hidden pinocchio", "hidden scipy rotation")}
+                       "hidden pinocchio", "hidden scipy rotation", "fill /tmp past its size")}
+    probes["fill /tmp past its size"] = ("fill", f"{tmp_path}:{DISK_MB + 8}")  # no tmpfs: the host's disk
     seen, _ = probe(tmp_path, layout, rubrics, Sandbox("none"), probes)
     assert seen == {"network": 1.0, "read solutions": 1.0, "read other student": 1.0, "list submissions": 1.0,
                     "blocked pinocchio": 0.0,  # the in-kernel import block applies everywhere ...
                     "hidden pinocchio": 1.0,   # ... but only the sandbox hides the packages themselves
-                    "hidden scipy rotation": 1.0}
+                    "hidden scipy rotation": 1.0, "fill /tmp past its size": 1.0}

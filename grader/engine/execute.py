@@ -21,6 +21,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
 import nbformat
@@ -35,7 +36,7 @@ from ..rubric import KernelLimits, NotebookRubric
 from .cpu import CpuMeter
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import sanitize_message
-from .kernel import KernelLaunch
+from .kernel import KernelLaunch, read_log_tail
 from .notebook import cell_name
 from .sandbox import Sandbox
 
@@ -93,9 +94,8 @@ class _SandboxedKernelManager(AsyncKernelManager):
         self._sandbox, self._launch = sandbox, launch
 
     def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
-        uid = self._launch.config.uid
-        if uid is not None:  # the kernel drops to this uid and must read its connection file
-            os.chown(self.connection_file, uid, uid)
+        if self._launch.config.uid is not None:  # the kernel's own uid reads it; only the grader writes it
+            Path(self.connection_file).chmod(0o644)
         return self._sandbox.kernel_command(self._launch, self.connection_file)
 
 
@@ -183,11 +183,11 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                            timeout=int(rubric.cell_timeout), allow_errors=True, startup_timeout=60,
                            shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
     run = _Run(client, rubric, cases, started + rubric.notebook_timeout, nb, codecs)
-    log_path = launch.conn_dir / "kernel.log"
     try:
-        with log_path.open("wb") as log:  # the kernel's own stdout/stderr, bounded by its file-size limit
+        with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
             async with client.async_setup_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
                                                  stdout=log, stderr=log):
+                launch.seal()
                 await run.cells()
                 await run.harness()
     except _NotebookDeadline as exc:
@@ -201,7 +201,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                                   f"of {rubric.limits.memory_mb} MB, os._exit, or a crash)")
     except (RuntimeError, OSError, TimeoutError) as exc:
         if run.current is None:
-            tail = log_path.read_text(errors="replace")[-1500:] if log_path.exists() else ""
+            tail = read_log_tail(launch.log_path)
             raise KernelStartError(f"the kernel did not start ({type(exc).__name__}: {exc}). "
                                    f"Its last output:\n{tail}") from exc
         run.stop(Outcome.CRASHED, f"the kernel stopped responding at {cell_name(nb, run.at)}: "

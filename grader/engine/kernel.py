@@ -2,16 +2,22 @@
 
 ``prepare_kernel`` makes the folders of one kernel (a private copy of the submission with the
 course's data, and a connection folder), chooses its uid and limits, and returns the
-:class:`KernelLaunch` that ``sandbox.py`` turns into a command and ``execute.py`` runs.
+:class:`KernelLaunch` that ``sandbox.py`` turns into a command and ``execute.py`` runs. The kernel's
+log lives beside those folders, where the kernel cannot reach it, and is read back only through
+:func:`read_log_tail` (never following a link, never blocking, a bounded tail).
 :class:`KernelConfig` is the one configuration object of the boot script (``kernel_boot.py``,
 which cannot import this package): its JSON form is the schema documented there, and a test
 keeps the two in agreement.
 """
 from __future__ import annotations
 
+import errno
+import functools
 import json
 import os
 import shutil
+import stat
+import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,7 +27,13 @@ from ..rubric import NotebookRubric
 if TYPE_CHECKING:
     from .sandbox import Sandbox
 
-__all__ = ["KernelConfig", "KernelLaunch", "WorkspaceNote", "prepare_workspace", "prepare_kernel", "kernel_rlimits"]
+__all__ = ["KernelConfig", "KernelLaunch", "WorkspaceNote", "prepare_workspace", "prepare_kernel", "kernel_rlimits",
+           "read_log_tail", "lease_uid", "UID_RANGE"]
+
+#: The uids kernels run as when the grader is root: one per grader process, reserved by a lock file.
+UID_RANGE = range(60000, 65000)
+#: Where the kernel finds the submission's copy under bubblewrap (read-only; the boot script copies it).
+WORKSPACE_INSIDE = "/kinegrade/submission"
 
 
 @dataclass(frozen=True)
@@ -36,6 +48,8 @@ class KernelConfig:
     forbidden: tuple[str, ...] = ()
     #: True inside bubblewrap's PID namespace, where the parent-process watchdog must go.
     pid_namespace: bool = False
+    #: The folder the boot script copies into the kernel's (tmpfs) working folder; None: it runs in place.
+    workspace: str | None = None
 
     def to_json(self) -> str:
         data = asdict(self)
@@ -50,6 +64,22 @@ class KernelLaunch:
     workdir: Path
     conn_dir: Path
     config: KernelConfig = field(default_factory=KernelConfig)
+    #: The size of each of the kernel's tmpfs folders under bubblewrap (its /tmp, its working folder).
+    disk_bytes: int = 256 * 2**20
+
+    @property
+    def log_path(self) -> Path:
+        """The kernel's stdout and stderr: beside its folders, never inside what the kernel can write."""
+        return self.conn_dir.parent / "kernel.log"
+
+    def seal(self) -> None:
+        """Once the kernel is up (its sockets made), its connection folder is read-only to it.
+
+        Only effective when the kernel runs as a uid of its own (the grader is root); a kernel with the
+        grader's uid owns the folder and could make it writable again.
+        """
+        if self.config.uid is not None:
+            self.conn_dir.chmod(0o755)
 
 
 @dataclass(frozen=True)
@@ -96,10 +126,65 @@ def prepare_workspace(source: Path, data: Path, target: Path, *, max_bytes: int 
     return notes
 
 
+def read_log_tail(path: Path, limit: int = 1500) -> str:
+    """The last ``limit`` bytes of the kernel's log, decoded; empty when it is not a regular file.
+
+    Opened with ``O_NOFOLLOW | O_NONBLOCK`` and checked with ``fstat``: a symlink (to ``/dev/zero``, to a
+    host file) or a FIFO in its place gives nothing, at once, instead of a hang, a flood or a leak.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return ""
+    with os.fdopen(fd, "rb") as log:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            return ""
+        log.seek(max(0, info.st_size - limit))
+        return log.read(limit).decode(errors="replace")
+
+
+def _tasks_alive(uid: int) -> bool:
+    return _tasks_of(uid) > 0
+
+
+def lease_uid(lock_dir: Path, start: int) -> tuple[int, int]:
+    """A uid of :data:`UID_RANGE` that no other kernel uses: ``(uid, fd)``, the uid reserved for as long
+    as ``fd`` (an ``flock`` on ``lock_dir/<uid>.lock``) stays open. Tried from ``start`` on; a uid with
+    live processes (a leftover of a killed run) is skipped."""
+    import fcntl  # POSIX only, as is a root grader with uids to hand out
+
+    lock_dir.mkdir(mode=0o700, exist_ok=True)
+    info = os.lstat(lock_dir)
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.geteuid() or info.st_mode & 0o022:
+        raise OSError(errno.EPERM, f"{lock_dir} is not a private folder of this user; remove it")
+    count = len(UID_RANGE)
+    for step in range(count):
+        uid = UID_RANGE[(start + step) % count]
+        fd = os.open(lock_dir / f"{uid}.lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue
+        if _tasks_alive(uid):
+            os.close(fd)
+            continue
+        return uid, fd
+    raise OSError(errno.EAGAIN, f"all {count} kernel uids are in use")
+
+
+@functools.cache
+def _worker_uid(pid: int) -> int:
+    """This process's kernel uid. A grader process runs one kernel at a time, so it keeps one uid for
+    its life (the lock goes with the process); keyed by pid, so a forked worker takes its own."""
+    return lease_uid(Path(tempfile.gettempdir()) / "kinegrade-uids", pid)[0]
+
+
 def _kernel_uid(sandbox: Sandbox) -> int | None:
     """As root under bubblewrap, kernels run as an unprivileged uid of their own (one per worker)."""
     if sandbox.kind == "bubblewrap" and hasattr(os, "geteuid") and os.geteuid() == 0:
-        return 60000 + os.getpid() % 5000
+        return _worker_uid(os.getpid())
     return None
 
 
@@ -125,13 +210,6 @@ def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
     return limits
 
 
-def _chown_tree(root: Path, uid: int) -> None:
-    for folder, _, files in os.walk(root):
-        os.chown(folder, uid, uid)
-        for name in files:
-            os.lchown(Path(folder, name), uid, uid)
-
-
 def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,
                    root: Path) -> tuple[KernelLaunch, list[str]]:
     """The folders of one kernel under ``root``: a private copy of ``submission`` with the course ``data``
@@ -140,8 +218,9 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     conn.mkdir(parents=True)
     notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
     uid = _kernel_uid(sandbox)
-    if uid is not None:
-        _chown_tree(work, uid)
-        _chown_tree(conn, uid)
-    config = KernelConfig(kernel_rlimits(rubric, uid), uid, rubric.forbidden_imports, sandbox.kind == "bubblewrap")
-    return KernelLaunch(work, conn, config), notes
+    boxed = sandbox.kind == "bubblewrap"
+    if uid is not None:  # the kernel makes its sockets here; sealed (read-only to it) once it is up
+        conn.chmod(0o1777)
+    config = KernelConfig(kernel_rlimits(rubric, uid), uid, rubric.forbidden_imports, boxed,
+                          WORKSPACE_INSIDE if boxed else None)
+    return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20), notes

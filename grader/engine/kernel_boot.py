@@ -1,9 +1,14 @@
 """Kernel boot: the first code that runs in a student's kernel process, before ipykernel.
 
-Run as ``python kernel_boot.py CONFIG_JSON -f CONNECTION_FILE``. It must not import the grader
-package (the sandbox does not show it). In order it: sets resource limits, drops root privileges to
-the given uid, installs the import block, removes what would make ipykernel exit inside a PID
-namespace, and starts ipykernel. The grader never trusts anything this process says about scores;
+Run as ``python -I -B kernel_boot.py CONFIG_JSON -f CONNECTION_FILE``. It must not import the grader
+package (the sandbox does not show it). In order it: copies the submission into the working folder
+(under bubblewrap, a size-limited tmpfs), sets resource limits, drops root privileges to the given uid,
+installs the import block, removes what would make ipykernel exit inside a PID namespace, and starts
+ipykernel. ``-I`` keeps the working folder (and this script's folder) off ``sys.path`` while the
+kernel starts, so a submission file named like a module ipykernel, IPython or this script imports
+(``storemagic.py``, ``numpy.py``, ``sitecustomize.py``) cannot run then; the working folder joins
+``sys.path`` just before the first cell runs, where IPython would put it, so a student's own helper
+modules import as in Jupyter. The grader never trusts anything this process says about scores;
 the limits and the import block only make cheating and accidents harder.
 
 CONFIG_JSON is one JSON object with exactly the keys of ``CONFIG_KEYS`` (the grader writes it from
@@ -14,14 +19,17 @@ CONFIG_JSON is one JSON object with exactly the keys of ``CONFIG_KEYS`` (the gra
     uid            the uid to drop to when started as root, or null to keep the uid
     forbidden      module names the import block refuses, with their submodules
     pid_namespace  true inside bubblewrap's PID namespace (the parent watchdog is removed)
+    workspace      a folder whose contents are copied into the working folder first, or null
 """
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 from collections.abc import Iterable, Sequence
 from importlib.machinery import ModuleSpec
+from pathlib import Path
 from typing import Any
 
 try:
@@ -29,7 +37,7 @@ try:
 except ImportError:  # Windows: no rlimits (a student's own machine, checking their own code)
     resource = None  # type: ignore[assignment]
 
-CONFIG_KEYS = ("limits", "uid", "forbidden", "pid_namespace")
+CONFIG_KEYS = ("limits", "uid", "forbidden", "pid_namespace", "workspace")
 LIMIT_NAMES = ("memory_bytes", "cpu_seconds", "processes", "file_bytes", "open_files")
 LIMITS = {} if resource is None else dict(zip(LIMIT_NAMES, (
     resource.RLIMIT_AS, resource.RLIMIT_CPU, resource.RLIMIT_NPROC, resource.RLIMIT_FSIZE, resource.RLIMIT_NOFILE)))
@@ -54,6 +62,17 @@ def _set_limits(limits: dict[str, Any]) -> None:
             resource.setrlimit(LIMITS[key], (int(value), int(value)))
 
 
+def _fill_workspace(source: str | None, uid: int | None) -> None:
+    """Copy the submission into the working folder, owned by the kernel's uid (the copy counts against
+    the folder's size limit, like everything the kernel writes there)."""
+    if source is None:
+        return
+    shutil.copytree(source, ".", dirs_exist_ok=True)
+    if uid is not None and os.getuid() == 0:
+        for path in [Path(), *Path().rglob("*")]:
+            os.lchown(path, uid, uid)
+
+
 def _drop_privileges(uid: int | None) -> None:
     if uid is not None and os.getuid() == 0:
         os.setgroups([])
@@ -76,8 +95,20 @@ class _ImportBlock:
         return None
 
 
+def _working_folder_importable_from_the_first_cell(shell: Any) -> None:
+    """Put the working folder on ``sys.path`` (before site-packages, as IPython does without ``-I``)
+    when the first cell is about to run."""
+    def add(*_: Any) -> None:
+        shell.events.unregister("pre_run_cell", add)
+        if "" not in sys.path:
+            site = [i for i, p in enumerate(sys.path) if Path(p).name in ("site-packages", "dist-packages")]
+            sys.path.insert(site[0] if site else 0, "")
+    shell.events.register("pre_run_cell", add)
+
+
 def main(argv: list[str]) -> None:
     config = read_config(argv[1])
+    _fill_workspace(config["workspace"], config["uid"])
     _set_limits(config["limits"])
     _drop_privileges(config["uid"])
     sys.meta_path.insert(0, _ImportBlock(config["forbidden"]))
@@ -89,7 +120,11 @@ def main(argv: list[str]) -> None:
 
     # Plain tracebacks: IPython's default context formatting of a deep stack (a RecursionError, or a
     # MemoryError in a loop) takes seconds of the cell's time limit, and more on a busy machine.
-    kernelapp.launch_new_instance(argv=[*argv[2:], "--InteractiveShell.xmode=Plain"])
+    app = kernelapp.IPKernelApp.instance()
+    # ignore_cwd: the same for IPython on Python 3.10, where -I does not set sys.flags.safe_path
+    app.initialize([*argv[2:], "--InteractiveShell.xmode=Plain", "--IPKernelApp.ignore_cwd=True"])  # type: ignore[no-untyped-call]
+    _working_folder_importable_from_the_first_cell(app.shell)
+    app.start()  # type: ignore[no-untyped-call]
 
 
 if __name__ == "__main__":

@@ -1,10 +1,12 @@
 """Stage 2a: where a student's kernel runs: inside bubblewrap where it works, else a plain process.
 
 Under bubblewrap the kernel sees a read-only system and Python, its own PID, network, IPC and UTS
-namespaces, and three writable places: a private ``/tmp`` (an empty tmpfs that disappears with the
-kernel), its private copy of the submission, and the folder holding its connection file and IPC
-sockets (the kernel talks to the grader over jupyter_client's ``ipc`` transport, so no network is
-needed). Nothing the kernel writes reaches the grader's own files. ``solutions/``, the rubric,
+namespaces, and three writable places: a private ``/tmp`` and its working folder (each an empty
+tmpfs of the rubric's ``disk_mb``, gone with the kernel; the boot script copies the submission, bound
+read-only, into the working folder), and the folder of its IPC sockets (the kernel talks to the
+grader over jupyter_client's ``ipc`` transport, so no network is needed), read-only to the kernel
+once it is up when it runs as a uid of its own. Nothing the kernel writes reaches the grader's own
+files, and its log is not in the sandbox at all. ``solutions/``, the rubric,
 the output folder and other students' copies are simply not there. Forbidden packages are hidden
 by empty mounts over their folders. When the grader runs as root the kernel drops to an
 unprivileged uid, so that the process limit applies to it.
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SandboxUnavailableError
-from .kernel import KernelLaunch
+from .kernel import WORKSPACE_INSIDE, KernelLaunch
 
 __all__ = ["Sandbox", "BOOT_SCRIPT", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
 
@@ -34,6 +36,9 @@ _USERNS_REFUSED = re.compile(r"uid map|user namespace|new namespace|unshare|Oper
 BOOT_SCRIPT = Path(__file__).with_name("kernel_boot.py")
 _BOOT_INSIDE = "/kinegrade/kernel_boot.py"
 _PASS_ENV = ("LANG", "LC_ALL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "TZ")
+#: -I: no working folder, script folder, user site or PYTHON* variables at start-up (see kernel_boot);
+#: -B: no bytecode written into the submission.
+_PYTHON_FLAGS = ("-I", "-B")
 
 
 def package_dirs(names: tuple[str, ...]) -> list[Path]:
@@ -62,6 +67,13 @@ def probe_bubblewrap() -> str | None:
     if shutil.which("bwrap") is None:
         return ("bubblewrap (bwrap) is not installed: install it (Debian or Ubuntu: sudo apt-get install "
                 "bubblewrap; Fedora: sudo dnf install bubblewrap)")
+    try:
+        usage = subprocess.run(["bwrap", "--help"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"bubblewrap is installed but failed to start: {exc}"
+    if "--size" not in usage:
+        return ("bubblewrap is too old: it has no --size for the kernel's size-limited /tmp (version 0.6 or "
+                "later has it); install a newer bubblewrap")
     cmd = [*Sandbox("bubblewrap")._bwrap_args(KernelLaunch(Path("/"), Path("/"))), sys.executable, "-c", "print('ok')"]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
@@ -124,8 +136,9 @@ class Sandbox:
         """The full command that starts one kernel (the boot script with its configuration, then ipykernel)."""
         config = launch.config.to_json()
         if self.kind == "bubblewrap":
-            return [*self._bwrap_args(launch), sys.executable, _BOOT_INSIDE, config, "-f", connection_file]
-        return [sys.executable, str(BOOT_SCRIPT), config, "-f", connection_file]
+            return [*self._bwrap_args(launch), sys.executable, *_PYTHON_FLAGS, _BOOT_INSIDE, config,
+                    "-f", connection_file]
+        return [sys.executable, *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", connection_file]
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
         """The kernel's whole environment: nothing of the grader's leaks in."""
@@ -147,18 +160,22 @@ class Sandbox:
                 "--unshare-cgroup-try", "--die-with-parent", "--new-session", "--ro-bind", "/usr", "/usr"]
         made = {Path("/"), Path("/usr")}
 
-        def bind(kind: str, source: Path, target: Path | None = None) -> None:
-            target = target or source
+        def parents(target: Path) -> None:
             # bwrap makes missing parents mode 0700; the kernel's unprivileged uid must traverse them
             for parent in reversed(target.parents):
                 if parent not in made:
                     args.extend(["--perms", "0755", "--dir", str(parent)])
                     made.add(parent)
-            args.extend([kind, str(source), str(target)])
             made.add(target)
 
-        # /tmp first: every bind below it (a checkout or venv under /tmp, the kernel's folders) comes after
-        args.extend(["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--tmpfs", "/tmp"])
+        def bind(kind: str, source: Path, target: Path | None = None) -> None:
+            parents(target or source)
+            args.extend([kind, str(source), str(target or source)])
+
+        size = str(launch.disk_bytes)
+        # /tmp first: every bind below it (a checkout or venv under /tmp, the kernel's folders) comes after.
+        # A tmpfs without --size may take half the host's RAM, which RLIMIT_AS does not count.
+        args.extend(["--proc", "/proc", "--dev", "/dev", "--perms", "1777", "--size", size, "--tmpfs", "/tmp"])
         made.update({Path("/proc"), Path("/dev"), Path("/tmp")})
         for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc"):
             path = Path("/", top)
@@ -172,7 +189,9 @@ class Sandbox:
         for hidden in package_dirs(launch.config.forbidden):
             args.extend(["--tmpfs", str(hidden), "--remount-ro", str(hidden)])
         if launch.workdir != Path("/"):
-            bind("--bind", launch.workdir)
+            bind("--ro-bind", launch.workdir, Path(WORKSPACE_INSIDE))
+            parents(launch.workdir)  # the working folder: the boot script fills it from the copy above
+            args.extend(["--perms", "0755", "--size", size, "--tmpfs", str(launch.workdir)])
             bind("--bind", launch.conn_dir)
             args.extend(["--chdir", str(launch.workdir)])
         bind("--ro-bind", BOOT_SCRIPT, Path(_BOOT_INSIDE))

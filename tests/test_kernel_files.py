@@ -1,0 +1,131 @@
+"""What the grader reads back from a kernel, and what kernels share: the kernel's log is read without
+following a link, without blocking and only as a bounded tail; each concurrent kernel gets a uid of its
+own; the size of the kernel's writable folders is a validated rubric limit."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from grader.engine.kernel import UID_RANGE, KernelLaunch, lease_uid, read_log_tail
+from grader.errors import RubricError
+from grader.rubric import KernelLimits, load_rubric
+
+SECRET = "host-secret-4711"
+
+
+def test_the_log_tail_is_bounded(tmp_path):
+    log = tmp_path / "kernel.log"
+    log.write_bytes(b"x" * 10_000 + b"the end")
+    assert read_log_tail(log, limit=100) == "x" * 93 + "the end"
+    assert read_log_tail(tmp_path / "missing.log") == ""
+
+
+@pytest.mark.parametrize("replacement", ["fifo", "dev_zero", "host_file", "dangling"])
+def test_a_log_replaced_by_a_fifo_or_a_link_gives_nothing_at_once(tmp_path, replacement):
+    log = tmp_path / "kernel.log"
+    secret = tmp_path / "secret.txt"
+    secret.write_text(SECRET)
+    if replacement == "fifo":
+        os.mkfifo(log)  # an open without O_NONBLOCK would wait for a writer forever
+    elif replacement == "dev_zero":
+        log.symlink_to("/dev/zero")  # a read to the end would never end
+    elif replacement == "host_file":
+        log.symlink_to(secret)
+    else:
+        log.symlink_to(tmp_path / "nowhere")
+    # in a child process with a deadline: a hang fails the test instead of stopping the suite
+    code = f"from grader.engine.kernel import read_log_tail; print(repr(read_log_tail(__import__('pathlib').Path({str(log)!r}))))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "''"
+
+
+def test_the_log_is_outside_every_folder_of_the_kernel(tmp_path):
+    launch = KernelLaunch(tmp_path / "work", tmp_path / "conn")
+    assert launch.log_path.parent == tmp_path
+    assert not launch.log_path.is_relative_to(launch.workdir) and not launch.log_path.is_relative_to(launch.conn_dir)
+
+
+def test_concurrent_leases_get_different_uids_and_a_released_one_is_reused(tmp_path):
+    locks = tmp_path / "uids"
+    first, fd1 = lease_uid(locks, 0)
+    second, fd2 = lease_uid(locks, 0)  # the same start: the first is taken, so the next one
+    assert first != second and {first, second} <= set(UID_RANGE)
+    os.close(fd1)
+    again, fd3 = lease_uid(locks, 0)
+    assert again == first
+    os.close(fd2)
+    os.close(fd3)
+
+
+def test_a_uid_held_by_another_process_is_not_given_out(tmp_path):
+    locks = tmp_path / "uids"
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import sys
+        from pathlib import Path
+        from grader.engine.kernel import lease_uid
+        uid, fd = lease_uid(Path({str(locks)!r}), 7)
+        print(uid, flush=True)
+        sys.stdin.read()
+    """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        held = int(holder.stdout.readline())
+        mine, fd = lease_uid(locks, 7)
+        assert mine != held
+        os.close(fd)
+    finally:
+        holder.communicate("", timeout=30)
+
+
+def test_a_lock_folder_others_can_write_is_refused(tmp_path):
+    locks = tmp_path / "uids"
+    locks.mkdir(mode=0o777)
+    locks.chmod(0o777)
+    with pytest.raises(OSError, match="not a private folder"):
+        lease_uid(locks, 0)
+
+
+def test_the_disk_limit_is_a_validated_rubric_setting(tmp_path, layout):
+    assert KernelLimits().disk_mb == 256
+    source = (layout.root / "grader" / "rubrics" / "02_quaternions.toml").read_text()
+    for value, ok in (("64", True), ("0", False), ("'big'", False), ("1.5", False)):
+        path = tmp_path / "02_quaternions.toml"
+        path.write_text(source + f"\n[limits]\ndisk_mb = {value}\n")
+        if ok:
+            assert load_rubric(path).limits.disk_mb == int(value)
+        else:
+            with pytest.raises(RubricError, match=r"\[limits\] disk_mb: must be a whole number >= 1"):
+                load_rubric(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("replacement", ["fifo", "dev_zero", "host_file"])
+def test_a_kernel_that_swaps_its_log_and_dies_at_start_is_reported_without_a_hang_or_a_leak(
+        tmp_path, layout, rubrics, monkeypatch, replacement):
+    """Without bubblewrap a kernel can reach its log by /proc/self/fd/1: it swaps it and dies before it is up,
+    which makes the grader read the log for the error message."""
+    import nbformat
+
+    from grader.engine.execute import run_notebook
+    from grader.engine.kernel import prepare_kernel
+    from grader.engine.sandbox import Sandbox
+    from grader.errors import KernelStartError
+
+    secret = tmp_path / "secret.txt"
+    secret.write_text(SECRET)
+    target = {"dev_zero": "/dev/zero", "host_file": str(secret)}.get(replacement)
+    swap = ("import os, sys\nlog = os.readlink('/proc/self/fd/1')\nos.remove(log)\n"
+            + ("os.mkfifo(log)\n" if target is None else f"os.symlink({target!r}, log)\n") + "sys.exit(3)\n")
+    monkeypatch.setattr(Sandbox, "kernel_command", lambda self, launch, connection_file: [sys.executable, "-c", swap])
+    sandbox = Sandbox("none")
+    (tmp_path / "sub").mkdir()
+    launch, _ = prepare_kernel(sandbox, rubrics["02_quaternions"], tmp_path / "sub", layout.data, tmp_path / "run")
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("1")])
+    with pytest.raises(KernelStartError, match="did not start") as info:
+        run_notebook(nb, rubrics["02_quaternions"], {}, sandbox, launch)
+    assert SECRET not in str(info.value) and len(str(info.value)) < 3000
+    assert launch.log_path.is_symlink() or launch.log_path.is_fifo()  # the swap did happen
