@@ -131,6 +131,8 @@ def test_editing_a_course_module_changes_the_grader_fingerprint(tmp_path):
     ({"module": MODULE.replace('CASES = {"double": _double}', "CASES = {}")}, RubricError,
      r"tiny_course.py has no case generator for double; add them to its CASES"),
     ({"module": MODULE.replace('CASES = {"double": _double}', "")}, RubricError, r"needs CASES"),
+    ({"module": MODULE + "\nFUNCTION_HINTS = {('no_such_mistake', 'double'): ' more'}\n"}, RubricError,
+     r"FUNCTION_HINTS must be a dict of \(misconception named in MISCONCEPTIONS, function name\)"),
     ({"module": MODULE + "\nraise ValueError('broken course code')\n"}, RubricError,
      r"importing .*tiny_course.py failed: ValueError: broken course code"),
     ({"master": MASTER + "\n\ndef triple(x):\n    ### BEGIN SOLUTION\n    return 3 * x\n    ### END SOLUTION\n"},

@@ -106,8 +106,7 @@ ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 def test_every_misconception_has_a_notebook(course):
     """A notebook graded through the kernel for every named mistake (real code in real_bugs, judged in
     test_fairness, names only mistakes that have one); each course module has the hints it names."""
-    # "<mistake>/<function>" keys add to a mistake's hint; they name no mistake of their own.
-    named = {name for n in course.notebooks for name in n.module.hints if "/" not in name}
+    named = {name for n in course.notebooks for name in n.module.hints}
     assert {m[0] for m in MISTAKES} == named == set(HINTS)
     assert {v.diagnosis for v in BUGGY if v.diagnosis} <= named
     for mistake, notebook, _, _ in MISTAKES:

@@ -69,13 +69,13 @@ HINTS = {
                           "the course's layout is [t_x, t_y, t_z, q_w, q_x, q_y, q_z] (scalar first).",
 }
 
-#: "<mistake>/<function>" -> what the hint adds for the function tested, where the general hint would
+#: (mistake, function) -> what the hint adds for the function tested, where the general hint would
 #: leave the student looking.
 FUNCTION_HINTS = {
-    "negative_angle/rot_x": " In R_x = [[1, 0, 0], [0, c, -s], [0, s, c]] the minus sign is in row 2, column 3.",
-    "negative_angle/rot_y": " In R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]] the minus sign is in the bottom-left entry.",
-    "negative_angle/rot_z": " In R_z = [[c, -s, 0], [s, c, 0], [0, 0, 1]] the minus sign is in row 1, column 2.",
-    "negative_angle/euler_to_matrix": " Check the elementary rotations R_x, R_y, R_z it is built from.",
+    ("negative_angle", "rot_x"): " In R_x = [[1, 0, 0], [0, c, -s], [0, s, c]] the minus sign is in row 2, column 3.",
+    ("negative_angle", "rot_y"): " In R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]] the minus sign is in the bottom-left entry.",
+    ("negative_angle", "rot_z"): " In R_z = [[c, -s, 0], [s, c, 0], [0, 0, 1]] the minus sign is in row 1, column 2.",
+    ("negative_angle", "euler_to_matrix"): " Check the elementary rotations R_x, R_y, R_z it is built from.",
 }
 
 

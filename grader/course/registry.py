@@ -55,6 +55,8 @@ class CourseModule:
     comparators: Mapping[str, Any]
     codecs: Mapping[str, str]
     pictures: Mapping[str, Any]
+    #: (mistake, function) -> what a mistake's hint adds when that function is the one tested.
+    function_hints: Mapping[tuple[str, str], str]
 
 
 @dataclass(frozen=True)
@@ -222,8 +224,14 @@ def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) 
         raise RubricError(f"{where}: CODECS must be a dict of function name -> one of "
                           f"{', '.join(map(repr, CODECS))}, got {codecs!r}"[:400])
     pictures = _callables(module, "PICTURES", "function name -> picture", where)
+    function_hints = getattr(module, "FUNCTION_HINTS", {})
+    if not isinstance(function_hints, dict) or not all(
+            isinstance(k, tuple) and len(k) == 2 and k[0] in hints and isinstance(k[1], str) and isinstance(v, str)
+            for k, v in function_hints.items()):
+        raise RubricError(f"{where}: FUNCTION_HINTS must be a dict of (misconception named in MISCONCEPTIONS, "
+                          f"function name) -> what its hint adds for that function")
     return CourseModule(spec, path, *(types.MappingProxyType(dict(table)) for table in (
-        cases, detectors, hints, comparators, codecs, pictures)))
+        cases, detectors, hints, comparators, codecs, pictures, function_hints)))
 
 
 def _callables(module: types.ModuleType, table: str, what: str, where: str) -> dict[str, Any]:

@@ -20,7 +20,7 @@ from . import families
 from . import geometry as geo
 from .misconceptions import FUNCTION_HINTS, axis_angle_shape, hints
 
-__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "EULER_ORDERS", "ALL_ORDERS"]
+__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "FUNCTION_HINTS", "EULER_ORDERS", "ALL_ORDERS"]
 
 EULER_ORDERS = (*("".join(p) for p in itertools.permutations("XYZ")), "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
 ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
@@ -291,4 +291,4 @@ DETECTORS = {
 
 MISCONCEPTIONS = hints("transposed", "intrinsic_extrinsic", "degrees", "half_angle", "negative_angle",
                        "axis_not_normalized", "not_normalized", "axis_angle_range", "axis_flipped", "gimbal_lock",
-                       "gimbal_exact_test", "pi_axis_sign") | FUNCTION_HINTS
+                       "gimbal_exact_test", "pi_axis_sign")

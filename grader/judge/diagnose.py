@@ -41,6 +41,9 @@ class Misconceptions(Protocol):
     @property
     def hints(self) -> Mapping[str, str]: ...
 
+    @property
+    def function_hints(self) -> Mapping[tuple[str, str], str]: ...
+
 
 def close(a: Any, b: Any, tol: float) -> bool:
     """Same shape, finite, and equal within ``tol`` (absolute) entry by entry."""
@@ -101,5 +104,4 @@ def diagnose(module: Misconceptions, rubric: FunctionRubric, case: Case, expecte
     if name not in module.hints:
         raise SolutionError(f"course module {module.name}: a detector of {rubric.name} named {name!r}, "
                             f"which has no hint in its MISCONCEPTIONS")
-    # A key "<mistake>/<function>" adds what is specific to the function tested.
-    return name, module.hints[name] + module.hints.get(f"{name}/{rubric.name}", "")
+    return name, module.hints[name] + module.function_hints.get((name, rubric.name), "")
