@@ -14,6 +14,7 @@ from __future__ import annotations
 import ast
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any
 
 import nbformat
@@ -30,7 +31,7 @@ from .judge.mutants import Mutant, function_def, mutants_of
 from .judge.references import trusted_namespace
 from .rubric import FunctionRubric
 
-__all__ = ["MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "DENSE_SEEDS", "DENSE_RANDOM"]
+__all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "DENSE_SEEDS", "DENSE_RANDOM"]
 
 #: The dense test: this many random cases from each of these generator seeds, with the edge families.
 DENSE_SEEDS = (101, 202, 303)
@@ -39,11 +40,21 @@ DENSE_RANDOM = 60
 CALL_LIMIT = 5.0
 
 
+class Verdict(str, Enum):
+    """What the audit made of one mutant."""
+
+    KILLED = "killed"          # a public or hidden case fails
+    EQUIVALENT = "equivalent"  # survives the cases and the dense independent test: it computes the right thing
+    GAP = "gap"                # survives the cases but fails the dense test: the hidden cases miss it
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass(frozen=True)
 class MutantOutcome:
     mutant: Mutant
-    #: "killed", "equivalent" or "gap"
-    status: str
+    status: Verdict
     #: The case that killed it (a hidden case's label), or for a gap the dense case it fails.
     case: str = ""
     message: str = ""
@@ -55,18 +66,18 @@ class FunctionAudit:
     function: str
     outcomes: tuple[MutantOutcome, ...] = field(default_factory=tuple)
 
-    def count(self, status: str) -> int:
+    def count(self, status: Verdict) -> int:
         return sum(o.status == status for o in self.outcomes)
 
     @property
     def score(self) -> float:
         """Share of the non-equivalent mutants that the cases kill (1.0 when there are none)."""
-        relevant = self.count("killed") + self.count("gap")
-        return self.count("killed") / relevant if relevant else 1.0
+        relevant = self.count(Verdict.KILLED) + self.count(Verdict.GAP)
+        return self.count(Verdict.KILLED) / relevant if relevant else 1.0
 
     @property
     def gaps(self) -> list[MutantOutcome]:
-        return [o for o in self.outcomes if o.status == "gap"]
+        return [o for o in self.outcomes if o.status is Verdict.GAP]
 
 
 def _sources(nb: nbformat.NotebookNode) -> dict[str, str]:
@@ -149,35 +160,35 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
                 try:
                     exec(compile(mutant.source, f"<mutant {mutant.function} #{mutant.index}>", "exec"), space)
                 except SyntaxError as exc:  # a mutant that does not compile cannot be submitted either
-                    outcomes.append(MutantOutcome(mutant, "killed", "compile", str(exc)))
+                    outcomes.append(MutantOutcome(mutant, Verdict.KILLED, "compile", str(exc)))
                     continue
                 killed = _first_failure(space[frub.name], frub, module, cases[frub.name], expected)
                 if killed:
-                    outcomes.append(MutantOutcome(mutant, "killed", *killed))
+                    outcomes.append(MutantOutcome(mutant, Verdict.KILLED, *killed))
                     continue
                 dense = dense or _dense(ctx, notebook, frub.name)
                 gap = _first_failure(space[frub.name], frub, module, *dense)
-                outcomes.append(MutantOutcome(mutant, "gap", *gap) if gap else MutantOutcome(mutant, "equivalent"))
+                outcomes.append(MutantOutcome(mutant, Verdict.GAP, *gap) if gap else MutantOutcome(mutant, Verdict.EQUIVALENT))
             results.append(FunctionAudit(notebook, frub.name, tuple(outcomes)))
     return results
 
 
 def _rows(results: list[FunctionAudit]) -> list[list[str]]:
-    return [[r.notebook, r.function, str(len(r.outcomes)), str(r.count("killed")), str(r.count("equivalent")),
-             str(r.count("gap")), f"{100 * r.score:.1f}%"] for r in results]
+    return [[r.notebook, r.function, str(len(r.outcomes)), str(r.count(Verdict.KILLED)), str(r.count(Verdict.EQUIVALENT)),
+             str(r.count(Verdict.GAP)), f"{100 * r.score:.1f}%"] for r in results]
 
 
 _HEADERS = ["notebook", "function", "mutants", "killed", "equivalent", "gaps", "score"]
 
 
 def _totals(results: list[FunctionAudit]) -> str:
-    killed = sum(r.count("killed") for r in results)
-    gaps = sum(r.count("gap") for r in results)
+    killed = sum(r.count(Verdict.KILLED) for r in results)
+    gaps = sum(r.count(Verdict.GAP) for r in results)
     total = sum(len(r.outcomes) for r in results)
     score = killed / (killed + gaps) if killed + gaps else 1.0
     worst = min(results, key=lambda r: r.score) if results else None
     text = (f"{total} mutants of {len(results)} functions: {killed} killed, "
-            f"{sum(r.count('equivalent') for r in results)} equivalent, {gaps} gaps; "
+            f"{sum(r.count(Verdict.EQUIVALENT) for r in results)} equivalent, {gaps} gaps; "
             f"mutation score {100 * score:.1f}%")
     return text + (f" (lowest: {worst.function} {100 * worst.score:.1f}%)" if worst else "")
 
@@ -213,5 +224,5 @@ def audit_markdown(results: list[FunctionAudit]) -> str:
                    f"fails the dense case {o.case!r}: {o.message}")
     out += ["", "## Equivalent mutants (right on the dense test too; for review)", ""]
     out += [f"- `{r.function}`{_within(r, o)} line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`"
-            for r in results for o in r.outcomes if o.status == "equivalent"]
+            for r in results for o in r.outcomes if o.status is Verdict.EQUIVALENT]
     return "\n".join(out) + "\n"

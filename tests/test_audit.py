@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from grader.audit import audit, audit_markdown, audit_table
+from grader.audit import Verdict, audit, audit_markdown, audit_table
 from grader.cli import main
 from grader.course.independent import independent_expected
 from grader.grade import GradingContext
@@ -69,7 +69,7 @@ def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, ru
             for r in shipped if r.score < 0.95}
     assert not weak, weak
     # most mutants are real mistakes: "equivalent" must not be where the mutants go to hide
-    assert sum(r.count("equivalent") for r in shipped) < 0.15 * sum(len(r.outcomes) for r in shipped)
+    assert sum(r.count(Verdict.EQUIVALENT) for r in shipped) < 0.15 * sum(len(r.outcomes) for r in shipped)
 
 
 @pytest.mark.slow
