@@ -141,6 +141,12 @@ def batch(tmp: Path, students: int, rounds: int) -> dict:
             "bytes_per_student": sum(p.stat().st_size for p in (tmp / "out2").glob("*/*")) / students}
 
 
+def _waited_out_a_limit(nb: dict) -> bool:
+    """A notebook that ran into a time limit: stopped (status timeout), or graded with a stray cell
+    interrupted at its limit (as the timing-out students' endless loop is)."""
+    return nb["status"] == "timeout" or any("was interrupted" in e.get("evalue", "") for e in nb.get("cell_errors", ()))
+
+
 def timeout_figures(run: dict) -> dict:
     """What the last --jobs 2 run of (2) says about timing-out students (from its result files)."""
     results, kinds = run["results"], run["kinds"]
@@ -154,7 +160,7 @@ def timeout_figures(run: dict) -> dict:
         for nb in result["extra_data"]["kinegrade"]["notebooks"]:
             if kinds[student] == "complete":
                 seconds.setdefault(nb["name"], []).append(nb["seconds"])
-            elif nb["status"] == "timeout":
+            elif _waited_out_a_limit(nb):
                 overheads.append((nb["name"], nb["seconds"] - CELL_TIMEOUT))
     normal = {name: statistics.median(values) for name, values in seconds.items()}
     worst = max(overheads, key=lambda o: o[1] - normal[o[0]]) if overheads else None
