@@ -6,11 +6,16 @@ import types
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from grader.engine.harness import (
     MAX_DATA_DEPTH,
+    MAX_DIGITS,
+    MAX_DIMENSIONS,
     MAX_ELEMENTS,
     MAX_ITEMS,
+    MAX_MESSAGE_BYTES,
     MAX_TEXT,
     Missing,
     Opaque,
@@ -244,3 +249,66 @@ def test_strings_arrive_only_for_a_function_whose_codec_carries_them():
     assert decode_outputs([forged], TOKEN, "f", 2, "data") == ["hello", {"a": None}]
     with pytest.raises(ValueError, match="unknown harness codec 'text'"):
         decode_outputs([forged], TOKEN, "f", 2, "text")
+def _one_result(token: str, item) -> list:
+    return decode_outputs([display(token, {"function": "f", "results": [{"ok": item}]})], token, "f", 1)
+
+
+def test_a_whole_number_too_long_for_a_float_is_that_case_failure():
+    token = "d" * 32
+    # 10**400 has no float: float() of it raises OverflowError; more than MAX_DIGITS digits is out of range
+    text = json.dumps({"function": "f", "results": [{"ok": {"t": "array", "shape": [1], "data": [0]}}]})
+    text = text.replace("[0]}", "[" + "1" + "0" * 400 + "]}")
+    output = {"output_type": "display_data", "data": {mime_type(token): text}, "metadata": {}}
+    (value,) = decode_outputs([output], token, "f", 1)
+    assert value == Opaque(f"an array holding a whole number of more than {MAX_DIGITS} digits")
+    # a shape entry that long is a malformed array; an ordinary whole number still reads as a float
+    assert _one_result(token, {"t": "array", "shape": [10**30], "data": [1]}) == [Opaque("malformed array")]
+    assert _one_result(token, {"t": "array", "shape": [1], "data": [7]})[0].tolist() == [7.0]
+
+
+def test_seventy_dimensions_and_deep_tuples_are_malformed_not_fatal():
+    token = "d" * 32
+    (value,) = _one_result(token, {"t": "array", "shape": [1] * 70, "data": [1.0]})
+    assert value == Opaque("malformed array")
+    assert _one_result(token, {"t": "array", "shape": [1] * MAX_DIMENSIONS, "data": [1.0]})[0].shape == (1,) * 8
+    deep = {"t": "none"}
+    for _ in range(200):
+        deep = {"t": "tuple", "n": 1, "items": [deep]}
+    (value,) = _one_result(token, deep)
+    inner = value
+    for _ in range(MAX_DATA_DEPTH + 1):
+        inner = inner[0]
+    assert inner == Opaque("tuples nested too deeply")
+
+
+def test_a_message_over_the_size_limit_is_not_parsed():
+    token = "d" * 32
+    text = json.dumps({"function": "f", "results": [{"ok": {"t": "opaque", "d": "x" * MAX_MESSAGE_BYTES}}]})
+    output = {"output_type": "display_data", "data": {mime_type(token): text}, "metadata": {}}
+    (value,) = decode_outputs([output], token, "f", 1)
+    assert isinstance(value, Missing) and "corrupted (over 16 MiB)" in value.reason
+
+
+_KEYS = st.sampled_from(["t", "shape", "data", "items", "n", "v", "d", "type", "ok", "raised", "ename", "evalue"])
+_LEAVES = (st.none() | st.booleans() | st.integers() | st.integers(min_value=10**300, max_value=10**4000)
+           | st.floats() | st.text(max_size=8) | st.sampled_from(["array", "tuple", "none", "bool", "opaque", "nan"]))
+_HOSTILE = st.recursive(_LEAVES, lambda inner: st.lists(inner, max_size=5) | st.dictionaries(_KEYS, inner, max_size=5)
+                        | st.builds(lambda shape, data: {"t": "array", "shape": shape, "data": data},
+                                    st.lists(st.integers(-2, 3) | st.integers(), max_size=80), st.lists(inner, max_size=4))
+                        | st.builds(lambda n, items: {"t": "tuple", "n": n, "items": items}, st.integers(0, 4),
+                                    st.lists(inner, max_size=3)), max_leaves=30)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(_HOSTILE, max_size=4), st.integers(0, 3000), st.sampled_from(["[", "{\"a\": "]))
+def test_hostile_nested_and_huge_values_never_raise_out_of_the_decoder(results, depth, opener):
+    """Whatever JSON the kernel sends (huge whole numbers, any shape, nesting to any depth): each case
+    decodes to a value or a clean failure of its own; nothing raises."""
+    token = "f" * 32
+    wrapped = [r if isinstance(r, dict) and "ok" in r else {"ok": r} for r in results]
+    texts = [json.dumps({"function": "f", "results": wrapped}),
+             json.dumps({"function": "f", "results": [*wrapped[:1], "@"]}).replace('"@"', opener * depth)]
+    for text in texts:
+        output = {"output_type": "display_data", "data": {mime_type(token): text}, "metadata": {}}
+        decoded = decode_outputs([output], token, "f", len(wrapped))
+        assert len(decoded) == len(wrapped)

@@ -35,7 +35,7 @@ from ..judge.cases import Case
 
 __all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
            "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "CODECS", "MAX_TEXT",
-           "MAX_ITEMS", "MAX_DATA_DEPTH"]
+           "MAX_ITEMS", "MAX_DATA_DEPTH", "MAX_MESSAGE_BYTES", "MAX_DIMENSIONS", "MAX_DIGITS"]
 
 #: Largest number of floats accepted in one case's output.
 MAX_ELEMENTS = 200_000
@@ -43,6 +43,12 @@ MAX_ELEMENTS = 200_000
 CODECS = ("numbers", "data")
 #: Bounds of the ``"data"`` codec: characters of one string, items of one list or dict, nesting depth.
 MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = 10_000, 10_000, 6
+#: Bounds on one harness message as the grader decodes it: its size in bytes (far above what the course's
+#: answers need, and small enough that parsing it stays well inside the grader's memory), the number of
+#: dimensions of an array, and the digits of a whole number (a longer one is out of range, not parsed).
+MAX_MESSAGE_BYTES = 16 * 2**20
+MAX_DIMENSIONS = 8
+MAX_DIGITS = 20
 
 
 @dataclass(frozen=True)
@@ -222,6 +228,25 @@ def _decode_data(kind: str, item: dict[str, Any], depth: int) -> Any:
     return [_decode_value(v, True, depth + 1) for v in value]
 
 
+class _OutOfRange(float):
+    """A whole number too long to be parsed (more than ``MAX_DIGITS`` digits): kept as its sign's infinity."""
+
+
+def _bounded_int(text: str) -> int | float:
+    if len(text.lstrip("-")) > MAX_DIGITS:
+        return _OutOfRange("-inf" if text.startswith("-") else "inf")
+    return int(text)
+
+
+def _parse(text: Any) -> Any:
+    """A harness message's JSON, parsed within the bounds above; ValueError for anything outside them."""
+    if not isinstance(text, str):
+        raise ValueError("not text")
+    if len(text) > MAX_MESSAGE_BYTES:
+        raise ValueError(f"over {MAX_MESSAGE_BYTES // 2**20} MiB")
+    return json.loads(text, parse_int=_bounded_int)
+
+
 def _decode_value(item: Any, rich: bool = False, depth: int = 0) -> Any:
     if not isinstance(item, dict):
         return Opaque("malformed output")
@@ -234,17 +259,23 @@ def _decode_value(item: Any, rich: bool = False, depth: int = 0) -> Any:
         return _decode_data(kind, item, depth)
     if kind == "tuple":
         items = item.get("items")
-        if not isinstance(items, list) or item.get("n") != len(items) or depth > MAX_DATA_DEPTH:
-            return Opaque(f"a tuple of {item.get('n')} items")
+        if depth > MAX_DATA_DEPTH:
+            return Opaque("tuples nested too deeply")
+        if not isinstance(items, list) or item.get("n") != len(items):
+            return Opaque(f"a tuple of {str(item.get('n'))[:20]} items")
         return tuple(_decode_value(v, rich, depth + 1) for v in items)
     if kind == "array":
         shape, data = item.get("shape"), item.get("data")
-        if (not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape)
-                or not isinstance(data, list) or math.prod(shape) != len(data) or len(data) > MAX_ELEMENTS):
+        if (not isinstance(shape, list) or len(shape) > MAX_DIMENSIONS
+                or not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_ELEMENTS
+                           for s in shape)
+                or not isinstance(data, list) or len(data) > MAX_ELEMENTS or math.prod(shape) != len(data)):
             return Opaque("malformed array")
+        if any(isinstance(x, _OutOfRange) for x in data):
+            return Opaque(f"an array holding a whole number of more than {MAX_DIGITS} digits")
         try:
             values = [float(x) for x in data]  # "nan", "inf" arrive as strings
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             return Opaque("malformed array")
         array = np.array(values, dtype=float).reshape(shape)
         return array[()] if array.ndim == 0 and item.get("type") in ("float", "int", "float64") else array
@@ -263,9 +294,9 @@ def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_c
         if output.get("output_type") != "display_data" or mime not in output.get("data", {}):
             continue
         try:
-            message = json.loads(output["data"][mime])
-        except (TypeError, ValueError, RecursionError):
-            return [Missing("the harness output was corrupted")] * n_cases
+            message = _parse(output["data"][mime])
+        except (ValueError, RecursionError) as exc:
+            return [Missing(f"the harness output was corrupted ({str(exc)[:80]})")] * n_cases
         if not isinstance(message, dict) or message.get("function") != function:
             continue
         if message.get("missing"):
@@ -274,8 +305,17 @@ def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_c
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases
-        return [_decode_result(result, rich) for result in results]
+        return [_decode_guarded(result, rich) for result in results]
     return [Missing("no result came back from the kernel")] * n_cases
+
+
+def _decode_guarded(result: Any, rich: bool) -> Any:
+    """One case's value; whatever the bounds above did not foresee makes that case's output malformed,
+    never the batch's failure."""
+    try:
+        return _decode_result(result, rich)
+    except Exception as exc:  # hostile data: any failure to decode is this case's failed output
+        return Opaque(f"malformed output ({type(exc).__name__})")
 
 
 def _decode_result(result: Any, rich: bool = False) -> Any:
