@@ -14,6 +14,7 @@ import concurrent.futures as futures
 import hashlib
 import json
 import multiprocessing
+import os
 import sys
 from collections.abc import Callable
 from collections.abc import Set as AbstractSet
@@ -23,10 +24,11 @@ from pathlib import Path
 from .cache import submission_hash
 from .errors import UsageError
 from .grade import GradingContext, error_notebook, grade_student
-from .layout import SKIPPED_FOLDERS, closest_notebook, course_name
+from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
 from .reports.feedback import Writer, gradebook_csv, read_result
-from .reports.results import StudentResult
+from .reports.results import NotebookResult, StudentResult
 from .reports.words import count as count_words
+from .scratch import sweep
 from .status import Status
 
 __all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",
@@ -62,25 +64,38 @@ class BatchOutcome:
 def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...] = ()) -> list[Submission]:
     """Submissions under ``path``: a folder of student folders, one student folder, or one notebook
     (one of the course's ``notebooks``). Folders in ``exclude`` (the output folder, when it lies
-    inside), hidden folders (staging) and folders holding grading results are never students."""
+    inside), hidden folders (staging) and folders holding grading results are never students.
+
+    ``path`` is the instructor's and may be a link; below it nothing is resolved: a student "folder" that
+    is a symbolic link stays one (and is refused when graded). A student is named by the folder's name as
+    reports can show it (:func:`~grader.layout.printable`: a name that is not UTF-8 by the repr of its bytes).
+    """
     if not path.exists():
         raise UsageError(f"{path} does not exist. Give a folder of student folders "
                          f"(SUBMISSIONS/<student>/<notebook>.ipynb), one student folder, or one notebook.")
     if path.is_file():
         name = course_name(path.name, notebooks)
         if name is None:
-            raise UsageError(f"{path.name} is not one of the course notebooks ({', '.join(n + '.ipynb' for n in notebooks)}); "
+            raise UsageError(f"{printable(path.name)} is not one of the course notebooks "
+                             f"({', '.join(n + '.ipynb' for n in notebooks)}); "
                              f"did you mean {closest_notebook(path.name, notebooks)}?")
-        return [Submission(path.resolve().parent.name, path.resolve().parent, (name,))]
-    if any(p.suffix.lower() == ".ipynb" for p in path.iterdir()):
-        return [Submission(path.resolve().name, path.resolve())]
-    skip = {p.resolve() for p in exclude}
-    students = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")
-                      and p.name not in SKIPPED_FOLDERS and p.resolve() not in skip
+        return [Submission(printable(path.resolve().parent.name), path.resolve().parent, (name,))]
+    root = path.resolve()
+    if any(p.suffix.lower() == ".ipynb" for p in root.iterdir()):
+        return [Submission(printable(root.name), root)]
+    skip = {os.path.realpath(p) for p in exclude}
+    students = sorted(p for p in root.iterdir() if (p.is_symlink() or p.is_dir()) and not p.name.startswith(".")
+                      and p.name not in SKIPPED_FOLDERS and os.path.realpath(p) not in skip
                       and not (p / "gradebook.csv").is_file())
     if not students:
         raise UsageError(f"no submissions found in {path}: expected {path}/<student>/<notebook>.ipynb")
-    return [Submission(p.name, p.resolve()) for p in students]
+    found: dict[str, Path] = {}
+    for p in students:
+        other = found.setdefault(printable(p.name), p)
+        if other != p:
+            raise UsageError(f"{path} holds two student folders shown as {printable(p.name)} "
+                             f"({os.fsencode(other.name)!r} and {os.fsencode(p.name)!r}); rename one of them")
+    return [Submission(student, folder) for student, folder in found.items()]
 
 
 def shard_of(student: str, shards: int) -> int:
@@ -222,7 +237,7 @@ def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> st
         return "made when the grader failed"
     if tuple(n.name for n in old.notebooks) != notebooks:
         return "made for other notebooks"
-    if old.submission_hash != submission_hash(sub.folder, notebooks):
+    if old.submission_hash != _digest(sub, notebooks):
         return "made from an earlier submission"
     if old.seed_fingerprint != ctx.seed_fingerprint:
         return "made with another seed"
@@ -321,16 +336,36 @@ def _context_for(ctx: GradingContext, sub: Submission) -> GradingContext:
 def _error_result(ctx: GradingContext, sub: Submission, exc: BaseException) -> StudentResult:
     """The outcome of a student on whom the grader failed: every notebook ``error``, the traceback kept."""
     try:
-        digest = submission_hash(sub.folder, ctx.notebooks)
+        digest = _digest(sub, ctx.notebooks)
     except Exception:  # the result must exist even when the folder cannot be hashed
         digest = ""
     notebooks = tuple(error_notebook(ctx, name, exc) for name in ctx.notebooks)
     return StudentResult(sub.student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind, digest, ctx.fingerprint)
 
 
+def _refused(ctx: GradingContext, sub: Submission) -> StudentResult:
+    """A student "folder" that is a symbolic link: never followed (it could lead to another student's folder
+    or anywhere on the grader's machine), every notebook ``invalid`` with what to do."""
+    message = (f"the submission {sub.student} is a symbolic link, which the grader does not follow. "
+               f"Submit the folder itself, with the notebooks in it.")
+    notebooks = tuple(NotebookResult(name, Status.INVALID, 0.0, ctx.rubrics[name].max_score, message)
+                      for name in ctx.notebooks)
+    return StudentResult(sub.student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind,
+                         _digest(sub, ctx.notebooks), ctx.fingerprint, options=ctx.options())
+
+
+def _digest(sub: Submission, notebooks: tuple[str, ...]) -> str:
+    """The submission hash; of a link, the hash of where it points (it is never followed)."""
+    if sub.folder.is_symlink():
+        return hashlib.sha256(b"link:" + os.fsencode(str(sub.folder.readlink()))).hexdigest()
+    return submission_hash(sub.folder, notebooks)
+
+
 def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
     """The per-student boundary: whatever fails while grading becomes this student's ``error`` result."""
     try:
+        if sub.folder.is_symlink():
+            return _refused(_context_for(ctx, sub), sub)
         return grade_student(_context_for(ctx, sub), sub.student, sub.folder)
     except Exception as exc:
         return _error_result(_context_for(ctx, sub), sub, exc)
@@ -354,6 +389,7 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     ``worker_setup`` (a test seam) is called once in each worker process before it grades: the chaos
     tests use it to break one stage for one student where ``--jobs N`` really grades.
     """
+    sweep()  # temporary folders of workers that died in an earlier batch (only those whose owner is gone)
     writer = Writer(out)
     if shard is not None:
         writer.write(SHARD_FILE, ShardLabel(shard[0], shard[1], ctx.seed_fingerprint, ctx.fingerprint,

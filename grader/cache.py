@@ -6,37 +6,47 @@ A rerun keeps a student's result when both are unchanged and the seed's fingerpr
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 from . import __version__
 from .course.registry import Course
-from .layout import Layout, find_notebook
+from .layout import Layout, find_notebook, open_regular, submission_files
 
 __all__ = ["submission_hash", "grader_fingerprint", "seed_fingerprint"]
 
 
 def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
-    """sha256 over the submitted notebooks' bytes, each where :func:`find_notebook` finds it (a missing one
-    counts as missing; where it was found counts too)."""
+    """sha256 over what decides the submission's grade: each notebook where :func:`find_notebook` finds it
+    (a missing one counts as missing; where it was found counts too), and every file a kernel gets from the
+    folders those notebooks run in (:func:`submission_files`: helper modules, data files), by name, size and
+    bytes, with the names of what was left out. Bounded like the copy itself; no link is followed."""
     digest = hashlib.sha256()
+    folders = []
     for name in notebooks:
         path, _ = find_notebook(folder, name, notebooks)
         digest.update(name.encode() + b"\x00")
         if path is None:
             digest.update(b"missing")
             continue
-        digest.update(path.relative_to(folder).as_posix().encode() + b"\x00")
+        digest.update(os.fsencode(path.relative_to(folder).as_posix()) + b"\x00")
         if path.is_symlink():
-            digest.update(b"link:" + str(path.readlink()).encode())
-        elif path.is_file():
+            digest.update(b"link:" + os.fsencode(str(path.readlink())))
+        if path.parent not in folders:
+            folders.append(path.parent)
+    for where in folders:
+        digest.update(b"\x00folder:" + os.fsencode(where.relative_to(folder).as_posix()) + b"\x00")
+        kept, left_out = submission_files(where)
+        for entry in kept:
+            digest.update(b"file:" + os.fsencode(entry.relative) + b"\x00" + str(entry.size).encode() + b"\x00")
             try:
-                with path.open("rb") as f:
+                with open_regular(where / entry.relative) as f:
                     for block in iter(lambda: f.read(1 << 20), b""):
                         digest.update(block)
             except OSError:
                 digest.update(b"unreadable")
-        else:
-            digest.update(b"missing")
+        for entry, reason in left_out:
+            digest.update(b"left out:" + os.fsencode(entry.relative) + b"\x00" + reason.encode() + b"\x00")
     return digest.hexdigest()
 
 

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import shutil
-import tempfile
 import time
 import traceback
 from collections.abc import Callable
@@ -36,6 +34,7 @@ from .judge.score import Diagnoser, score_function
 from .layout import Layout, find_notebook, stray_notebooks
 from .reports.results import FunctionResult, NotebookResult, StudentResult
 from .rubric import FunctionRubric, NotebookRubric
+from .scratch import scratch_folder
 from .status import Status
 
 __all__ = ["GradingContext", "grade_student", "grade_notebook", "DEFAULT_SEED", "judge_outputs", "error_notebook",
@@ -58,7 +57,6 @@ class GradingContext:
     public_only: bool = False
     cell_timeout: float | None = None
     only: tuple[str, ...] | None = None
-    loader_limits: LoaderLimits = field(default_factory=LoaderLimits)
     robots: RobotLibrary = field(default_factory=RobotLibrary)
     #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
     attempt: str = ""
@@ -154,18 +152,15 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     found, _ = find_notebook(folder, notebook, ctx.course.names)
     path = found or folder / f"{notebook}.ipynb"
     try:
-        nb = read_notebook(path, folder, ctx.loader_limits)
+        nb = read_notebook(path, folder, LoaderLimits.of(rubric.limits))
         check_imports(nb, rubric.forbidden_imports)
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
         return _zero(rubric, exc.status, str(exc), oracle)
     cases = ctx.cases(student, rubric)
-    tmp = Path(tempfile.mkdtemp(prefix="kinegrade-"))
-    try:
+    with scratch_folder() as tmp:  # removed however the run ends; a dead worker's is swept by the next batch
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
         launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     notes += execution.dropped
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "

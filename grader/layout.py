@@ -4,10 +4,16 @@ from __future__ import annotations
 import difflib
 import os
 import re
+import stat
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
-__all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS"]
+__all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS",
+           "Entry", "walk", "printable", "submission_files", "open_regular", "MAX_DEPTH", "MAX_ENTRIES", "MAX_SUBMISSION_BYTES",
+           "MAX_SUBMISSION_FILES"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,118 @@ _COPY_SUFFIX = re.compile(r"(\s*\(\d+\)|-\d+|\s*-?\s*copy(\s*\d+)?)+$", re.IGNOR
 #: Folders never searched for notebooks: archive junk, checkpoints, caches.
 SKIPPED_FOLDERS = ("__MACOSX", ".ipynb_checkpoints", "__pycache__")
 _MAX_DEPTH = 4
+#: How deep the grader looks into a submission folder, and how many entries it visits at most.
+MAX_DEPTH = 16
+MAX_ENTRIES = 5000
+#: What of a submission folder reaches the kernel: at most this many regular files, of this many bytes in all.
+MAX_SUBMISSION_FILES = 500
+MAX_SUBMISSION_BYTES = 50 * 2**20
+
+
+def printable(name: str) -> str:
+    """``name`` as it can be shown on one line of any report: itself when it is valid UTF-8 text without
+    control characters (a newline), else ``repr`` of its bytes (``b'caf\\xe9.py'``) or of the text."""
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:  # bytes that are not UTF-8 come from the file system as lone surrogates
+        return repr(os.fsencode(name))
+    return name if name.isprintable() else repr(name)
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One thing below a walked folder, as ``lstat`` sees it (links are never followed)."""
+
+    #: The path below the walked folder, as the file system names it (may hold lone surrogates).
+    relative: str
+    #: "file", "folder", "link", "special" (a FIFO, socket or device: never opened), or "skipped" (a folder
+    #: deeper than the limit, or an entry past the limit on their number, or one that could not be read).
+    kind: str
+    size: int = 0
+    #: Why a "skipped" entry was not visited.
+    reason: str = ""
+
+    @property
+    def shown(self) -> str:
+        """The relative path for reports (see :func:`printable`)."""
+        return printable(self.relative)
+
+
+def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENTRIES,
+         skip: tuple[str, ...] = ()) -> Iterator[Entry]:
+    """Everything below ``folder``, breadth first and sorted per folder, without recursion and without
+    following a link; folders named in ``skip`` are not entered. A folder deeper than ``max_depth`` is one
+    "skipped" entry, and so is the first entry past ``max_entries`` (the walk ends there)."""
+    pending: deque[tuple[str, int]] = deque([("", 0)])
+    seen = 0
+    while pending:
+        relative, depth = pending.popleft()
+        try:
+            with os.scandir(folder / relative if relative else folder) as listing:
+                found = sorted(listing, key=lambda e: e.name)
+        except OSError as exc:
+            if relative:
+                yield Entry(relative, "skipped", reason=f"cannot be listed ({exc.strerror or exc})")
+            continue
+        for item in found:
+            seen += 1
+            path = f"{relative}/{item.name}" if relative else item.name
+            if seen > max_entries:
+                yield Entry(path, "skipped", reason=f"past the limit of {max_entries} files and folders")
+                return
+            try:
+                info = item.stat(follow_symlinks=False)
+            except OSError as exc:
+                yield Entry(path, "skipped", reason=f"cannot be read ({exc.strerror or exc})")
+                continue
+            if stat.S_ISLNK(info.st_mode):
+                yield Entry(path, "link")
+            elif stat.S_ISDIR(info.st_mode):
+                if item.name in skip:
+                    continue
+                if depth + 1 >= max_depth:
+                    yield Entry(path, "skipped", reason=f"nested deeper than {max_depth} folders")
+                    continue
+                yield Entry(path, "folder")
+                pending.append((path, depth + 1))
+            elif stat.S_ISREG(info.st_mode):
+                yield Entry(path, "file", info.st_size)
+            else:
+                yield Entry(path, "special")
+
+
+def open_regular(path: Path) -> BinaryIO:
+    """``path`` opened for reading only if it is a regular file: never following a link, never waiting on
+    a FIFO (or a device) that took the file's place; OSError otherwise."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+                 | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0))
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise OSError(f"{printable(path.name)} is not a regular file")
+    return os.fdopen(fd, "rb")
+
+
+def submission_files(folder: Path) -> tuple[list[Entry], list[tuple[Entry, str]]]:
+    """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order; and
+    everything left out (links, FIFOs, devices, folders too deep, files past the limits), each with why."""
+    kept: list[Entry] = []
+    left_out: list[tuple[Entry, str]] = []
+    total = 0
+    for entry in walk(folder):
+        if entry.kind == "folder":
+            continue
+        if entry.kind == "link":
+            left_out.append((entry, "a symbolic link; not copied"))
+        elif entry.kind == "special":
+            left_out.append((entry, "a special file (a FIFO, socket or device); not copied"))
+        elif entry.kind == "skipped":
+            left_out.append((entry, f"{entry.reason}; not copied"))
+        elif total + entry.size > MAX_SUBMISSION_BYTES or len(kept) >= MAX_SUBMISSION_FILES:
+            left_out.append((entry, "over the size limit of the submission; not copied"))
+        else:
+            kept.append(entry)
+            total += entry.size
+    return kept, left_out
 
 
 def course_name(filename: str, notebooks: tuple[str, ...]) -> str | None:
@@ -96,8 +214,8 @@ def find_notebook(folder: Path, notebook: str, notebooks: tuple[str, ...]) -> tu
         if course_name(path.name, notebooks) == notebook:
             rel = path.relative_to(folder).as_posix()
             if rel == path.name:
-                return path, f"{path.name} was graded as {notebook}.ipynb (rename it to {notebook}.ipynb)"
-            return path, f"{rel} was found in a subfolder and graded as {notebook}.ipynb"
+                return path, f"{printable(path.name)} was graded as {notebook}.ipynb (rename it to {notebook}.ipynb)"
+            return path, f"{printable(rel)} was found in a subfolder and graded as {notebook}.ipynb"
     return None, ""
 
 
@@ -108,7 +226,7 @@ def stray_notebooks(folder: Path, used: set[Path], notebooks: tuple[str, ...]) -
         if path in used or course_name(path.name, notebooks) is not None:
             continue
         rel = path.relative_to(folder).as_posix()
-        notes.append(f"{rel} is not part of the course and was not graded (did you mean "
+        notes.append(f"{printable(rel)} is not part of the course and was not graded (did you mean "
                      f"{closest_notebook(path.name, notebooks)}? The course notebooks are "
                      f"{', '.join(n + '.ipynb' for n in notebooks)})")
     return notes

@@ -55,6 +55,10 @@ class KernelLimits:
     #: Size of each folder the kernel can write under bubblewrap (its /tmp and its working folder, both
     #: tmpfs: memory of the host, which the memory limit does not count).
     disk_mb: int = 256
+    #: What the grader reads of a submission before anything runs: the notebook file's size, and each code
+    #: cell's source in characters (parsing a cell for the import scan takes some 400 bytes per character).
+    notebook_mb: int = 20
+    cell_chars: int = 200_000
 
     def rlimits(self) -> dict[str, int]:
         """The kernel boot script's limit names and values."""
@@ -166,7 +170,7 @@ _FUNCTION_KEYS: dict[str, Check] = {
 }
 _LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
     "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes",
-    "disk_mb")}
+    "disk_mb", "notebook_mb", "cell_chars")}
 _NOTEBOOK_KEYS: dict[str, Check] = {
     "notebook": _text, "title": _text, "course_module": _text, "cell_timeout": _number(0, above=True),
     "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules,

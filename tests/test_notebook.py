@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import nbformat
 import pytest
@@ -146,3 +147,53 @@ def test_cells_are_named_as_jupyter_shows_them():
 ])
 def test_the_failing_line_of_a_traceback(traceback, line):
     assert failing_line(traceback) == line
+
+
+def test_a_symlink_loop_is_invalid_not_a_crash(tmp_path):
+    (tmp_path / "01_rotations.ipynb").symlink_to(tmp_path / "other.ipynb")
+    (tmp_path / "other.ipynb").symlink_to(tmp_path / "01_rotations.ipynb")
+    with pytest.raises(NotebookInvalidError, match="symbolic link that leads to no file"):
+        read_notebook(tmp_path / "01_rotations.ipynb", tmp_path)
+    (tmp_path / "self.ipynb").symlink_to("self.ipynb")
+    with pytest.raises(NotebookInvalidError, match="symbolic link that leads to no file"):
+        read_notebook(tmp_path / "self.ipynb", tmp_path)
+
+
+def test_a_link_inside_the_submission_is_read(tmp_path, layout):
+    (tmp_path / "real.ipynb").write_bytes(good_bytes(layout))
+    (tmp_path / "01_rotations.ipynb").symlink_to("real.ipynb")
+    assert len(read_notebook(tmp_path / "01_rotations.ipynb", tmp_path).cells) > 10
+
+
+def test_a_fifo_is_never_opened(tmp_path):
+    os.mkfifo(tmp_path / "01_rotations.ipynb")  # opening it for reading without O_NONBLOCK would wait forever
+    with pytest.raises(NotebookInvalidError, match="not a regular file"):
+        read_notebook(tmp_path / "01_rotations.ipynb", tmp_path)
+    (tmp_path / "02_quaternions.ipynb").symlink_to(tmp_path / "01_rotations.ipynb")
+    with pytest.raises(NotebookInvalidError, match="not a regular file"):
+        read_notebook(tmp_path / "02_quaternions.ipynb", tmp_path)
+
+
+def test_a_device_is_refused_without_being_read(tmp_path):
+    (tmp_path / "01_rotations.ipynb").symlink_to("/dev/zero")
+    with pytest.raises(NotebookInvalidError, match="outside the submission"):
+        read_notebook(tmp_path / "01_rotations.ipynb", tmp_path)
+
+
+def test_a_code_cell_over_the_length_limit_is_invalid_before_it_is_parsed():
+    cells = [nbformat.v4.new_markdown_cell("m" * 500), nbformat.v4.new_code_cell("x = 1"),
+             nbformat.v4.new_code_cell("y = 2\n" * 100)]
+    raw = nbformat.writes(nbformat.v4.new_notebook(cells=cells)).encode()
+    with pytest.raises(NotebookInvalidError, match=r"x\.ipynb: code cell 2 is 600 characters long, over the limit "
+                                                   r"of 599 for one cell\. Split it into smaller cells"):
+        parse_notebook(raw, "x.ipynb", LoaderLimits(max_cell_chars=599))
+    assert len(parse_notebook(raw, "x.ipynb", LoaderLimits(max_cell_chars=600)).cells) == 3  # markdown is not counted
+
+
+def test_the_rubric_sets_the_notebook_and_cell_limits(tmp_path):
+    from grader.rubric import KernelLimits
+
+    limits = LoaderLimits.of(KernelLimits(notebook_mb=3, cell_chars=1234))
+    assert (limits.max_bytes, limits.max_cell_chars) == (3 * 2**20, 1234)
+    assert LoaderLimits() == LoaderLimits.of(KernelLimits())
+    assert (LoaderLimits().max_bytes, LoaderLimits().max_cell_chars) == (20 * 2**20, 200_000)

@@ -53,6 +53,8 @@ BROKEN = [
     ("[limits]\nmemory_mb = 'big'\n" + FUNCTION, "[limits]", "memory_mb", "a whole number >= 1, got 'big'"),
     ("[limits]\nprocesses = 0\n" + FUNCTION, "[limits]", "processes", "a whole number >= 1, got 0"),
     ("[limits]\ncpu_seconds = 1.5\n" + FUNCTION, "[limits]", "cpu_seconds", "a whole number >= 1, got 1.5"),
+    ("[limits]\nnotebook_mb = 0\n" + FUNCTION, "[limits]", "notebook_mb", "a whole number >= 1, got 0"),
+    ("[limits]\ncell_chars = '1k'\n" + FUNCTION, "[limits]", "cell_chars", "a whole number >= 1, got '1k'"),
     ("cell_timeout = 0\n" + FUNCTION, "(top level)", "cell_timeout", "a number > 0, got 0"),
     ("notebook_timeout = -5\n" + FUNCTION, "(top level)", "notebook_timeout", "a number > 0"),
     ("forbidden_imports = 'scipy'\n" + FUNCTION, "(top level)", "forbidden_imports", "a list of module names"),

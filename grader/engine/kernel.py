@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..layout import open_regular, submission_files
 from ..rubric import NotebookRubric
 
 if TYPE_CHECKING:
@@ -90,36 +91,23 @@ class WorkspaceNote:
     reason: str
 
 
-def prepare_workspace(source: Path, data: Path, target: Path, *, max_bytes: int = 50 * 2**20,
-                      max_files: int = 500) -> list[WorkspaceNote]:
+def prepare_workspace(source: Path, data: Path, target: Path) -> list[WorkspaceNote]:
     """Copy the regular files of a submission folder into ``target``, then the course's ``data/``.
 
-    Symbolic links are never followed or copied, so nothing outside the submission gets in.
+    What is copied is :func:`~grader.layout.submission_files`: no link is followed or copied, no FIFO or
+    device opened, nothing deeper or larger than its limits, so nothing outside the submission gets in.
     """
-    notes, total, count = [], 0, 0
+    kept, left_out = submission_files(source)
+    notes = [WorkspaceNote(entry.shown, reason) for entry, reason in left_out]
     target.mkdir(parents=True, exist_ok=True)
-    for folder, dirs, files in os.walk(source, followlinks=False):
-        rel = Path(folder).relative_to(source)
-        for name in list(dirs):
-            if (Path(folder) / name).is_symlink():
-                notes.append(WorkspaceNote(str(rel / name), "a symbolic link; not copied"))
-                dirs.remove(name)
-        for name in files:
-            path = Path(folder) / name
-            if path.is_symlink() or not path.is_file():
-                notes.append(WorkspaceNote(str(rel / name), "a symbolic link or special file; not copied"))
-                continue
-            size = path.stat().st_size
-            if total + size > max_bytes or count >= max_files:
-                notes.append(WorkspaceNote(str(rel / name), "over the size limit of the submission; not copied"))
-                continue
-            (target / rel).mkdir(parents=True, exist_ok=True)
-            try:
-                shutil.copyfile(path, target / rel / name)
-            except OSError as exc:
-                notes.append(WorkspaceNote(str(rel / name), f"cannot be read ({exc.strerror}); not copied"))
-                continue
-            total, count = total + size, count + 1
+    for entry in kept:
+        destination = target / entry.relative
+        try:
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            with open_regular(source / entry.relative) as f, destination.open("xb") as out:
+                shutil.copyfileobj(f, out)
+        except OSError as exc:
+            notes.append(WorkspaceNote(entry.shown, f"cannot be read ({exc.strerror or exc}); not copied"))
     if data.is_dir():
         shutil.rmtree(target / "data", ignore_errors=True)
         shutil.copytree(data, target / "data", symlinks=False)

@@ -7,13 +7,18 @@ here executes code.
 from __future__ import annotations
 
 import json
+import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import nbformat
 
 from ..errors import NotebookInvalidError, NotebookMissingError
+from ..layout import open_regular
+from ..rubric import KernelLimits
 
 __all__ = ["LoaderLimits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells",
            "cell_name", "failing_line"]
@@ -23,38 +28,58 @@ _FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .i
 
 @dataclass(frozen=True)
 class LoaderLimits:
-    """Bounds on what the loader accepts."""
+    """Bounds on what the loader accepts: the file's size, the number of cells, a code cell's length."""
 
-    max_bytes: int = 20 * 1024 * 1024
+    max_bytes: int = KernelLimits.notebook_mb * 2**20
     max_cells: int = 2000
+    max_cell_chars: int = KernelLimits.cell_chars
+
+    @classmethod
+    def of(cls, limits: KernelLimits) -> LoaderLimits:
+        """The bounds a rubric's ``[limits]`` table sets."""
+        return cls(max_bytes=limits.notebook_mb * 2**20, max_cell_chars=limits.cell_chars)
 
 
 def read_notebook(path: Path, root: Path | None = None, limits: LoaderLimits = LoaderLimits()) -> nbformat.NotebookNode:
     """Read and validate the notebook at ``path``.
 
-    ``root`` is the submission folder: a path that resolves outside it (a symlink) is refused.
+    ``root`` is the submission folder: a symbolic link is read only when it leads to a file inside it.
+    Nothing but a regular file is opened (a FIFO or a device is never opened, so nothing blocks), at most
+    ``limits.max_bytes`` of it are read, and no link is followed once the path is resolved.
     """
-    if not path.exists() and not path.is_symlink():
-        raise NotebookMissingError(f"{path.name} was not submitted. Submit your {path.name} from assignments/.")
-    if path.is_symlink():
-        target = path.resolve()
-        if root is None or not target.is_relative_to(root.resolve()):
-            raise NotebookInvalidError(f"{path.name} is a symbolic link to a file outside the submission. "
-                                       f"Submit the notebook file itself.")
-    if not path.is_file():
-        raise NotebookInvalidError(f"{path.name} is not a regular file. {_FIX}")
     try:
-        size = path.stat().st_size
-        if size <= limits.max_bytes:
-            with path.open("rb") as f:
-                raw = f.read(limits.max_bytes + 1)
+        info = path.lstat()
+    except FileNotFoundError:
+        raise NotebookMissingError(f"{path.name} was not submitted. Submit your {path.name} from assignments/.") from None
     except OSError as exc:
         raise NotebookInvalidError(f"{path.name} cannot be read ({exc.strerror}). {_FIX}") from exc
-    if size > limits.max_bytes:
-        raise NotebookInvalidError(f"{path.name} is {size / 2**20:.1f} MiB, over the limit of "
-                                   f"{limits.max_bytes / 2**20:.0f} MiB. Clear the outputs "
-                                   f"(Kernel > Restart & Clear Output), save and submit again.")
-    return parse_notebook(raw, path.name, limits)
+    if stat.S_ISLNK(info.st_mode):
+        target = Path(os.path.realpath(path))  # a loop resolves to a link again, without raising
+        if root is None or not target.is_relative_to(os.path.realpath(root)):
+            raise NotebookInvalidError(f"{path.name} is a symbolic link to a file outside the submission. "
+                                       f"Submit the notebook file itself.")
+        if target.is_symlink() or not target.exists():
+            raise NotebookInvalidError(f"{path.name} is a symbolic link that leads to no file (a loop, or a "
+                                       f"missing target). Submit the notebook file itself.")
+        return parse_notebook(_read_regular(target, path.name, limits.max_bytes), path.name, limits)
+    return parse_notebook(_read_regular(path, path.name, limits.max_bytes), path.name, limits)
+
+
+def _read_regular(path: Path, name: str, max_bytes: int) -> bytes:
+    """At most ``max_bytes`` of the regular file at ``path`` (named ``name`` in messages), opened without
+    following a link and without blocking; anything else is refused before it is opened."""
+    try:
+        if not stat.S_ISREG(path.lstat().st_mode):
+            raise NotebookInvalidError(f"{name} is not a regular file. {_FIX}")
+        with open_regular(path) as f:
+            info = os.fstat(f.fileno())
+            if info.st_size > max_bytes:
+                raise NotebookInvalidError(f"{name} is {info.st_size / 2**20:.1f} MiB, over the limit of "
+                                           f"{max_bytes / 2**20:.0f} MiB. Clear the outputs (Kernel > Restart & "
+                                           f"Clear Output), save and submit again.")
+            return f.read(max_bytes + 1)
+    except OSError as exc:  # a link that loops, a file that vanished or may not be read
+        raise NotebookInvalidError(f"{name} cannot be read ({exc.strerror or exc}). {_FIX}") from exc
 
 
 def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits()) -> nbformat.NotebookNode:
@@ -92,6 +117,7 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
     cells = data.get("cells")
     if isinstance(cells, list) and len(cells) > limits.max_cells:
         raise NotebookInvalidError(f"{name} has {len(cells)} cells, over the limit of {limits.max_cells}.")
+    _check_cell_lengths(cells if isinstance(cells, list) else [], name, limits.max_cell_chars)
     try:
         nb: nbformat.NotebookNode = nbformat.reads(text, as_version=4)  # joins multi-line sources as nbformat.read does
         nbformat.validate(nb, relax_add_props=True)
@@ -106,6 +132,22 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
         if cell.get("cell_type") == "code" and not isinstance(cell.get("source"), str):
             raise NotebookInvalidError(f"{name}: cell {index + 1} has no source text. {_FIX}")
     return nb
+
+
+def _check_cell_lengths(cells: list[Any], name: str, limit: int) -> None:
+    """Refuse a code cell longer than ``limit`` characters before anything parses or runs it."""
+    number = 0
+    for cell in cells:
+        if not isinstance(cell, dict) or cell.get("cell_type") != "code":
+            continue
+        number += 1
+        source = cell.get("source")
+        parts = source if isinstance(source, list) else [source]
+        length = sum(len(part) for part in parts if isinstance(part, str))
+        if length > limit:
+            raise NotebookInvalidError(
+                f"{name}: code cell {number} is {length:,} characters long, over the limit of {limit:,} for one "
+                f"cell. Split it into smaller cells; data belongs in a file read by the code, not in the cell.")
 
 
 def code_cells(nb: nbformat.NotebookNode) -> list[tuple[int, str]]:

@@ -1,0 +1,91 @@
+"""The grader's own process stays under 1 GiB on the largest submission the rubric allows: a notebook just
+under the size limit, made of code cells just under the cell length limit (before the limit, one huge
+cell made the import scan alone take several GiB)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import nbformat
+import pytest
+
+from grader.rubric import KernelLimits
+
+pytestmark = pytest.mark.slow
+
+NOTEBOOK = "02_quaternions"
+GIB = 2**30
+
+MEASURE = textwrap.dedent('''
+    import json, resource, sys
+    from pathlib import Path
+    from grader.course.registry import load_course
+    from grader.engine.sandbox import Sandbox
+    from grader.grade import GradingContext, grade_student
+    from grader.layout import Layout
+
+    layout = Layout.discover(sys.argv[1])
+    sandbox = Sandbox.detect(sys.argv[3], fallback=sys.argv[3] == "auto")
+    ctx = GradingContext(layout, sandbox, load_course(layout), seed="memory", cell_timeout=20, only=("02_quaternions",))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    result = grade_student(ctx, "largest", Path(sys.argv[2]))
+    nb = result.notebooks[0]
+    print(json.dumps({"before_kib": before, "peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                      "status": str(nb.status), "score": nb.score, "max_score": nb.max_score, "message": nb.message}))
+''')
+
+
+def largest_allowed(honest: nbformat.NotebookNode) -> bytes:
+    """``honest`` with code cells of just under ``cell_chars`` characters appended until the file is just
+    under ``notebook_mb``: one statement per line, the costliest source for the import scan, which parses
+    the body of a cell magic as Python too; the kernel only writes it to a file (``%%writefile``), so
+    that the notebook runs in seconds."""
+    limits = KernelLimits()
+    line, magic = "x = 1\n", "%%writefile -a bulk.py\n"
+    source = magic + line * ((limits.cell_chars - len(magic)) // len(line))
+    nb = nbformat.from_dict(json.loads(json.dumps(honest)))
+    size = len(json.dumps(nb).encode())
+    cell_bytes = len(json.dumps(nbformat.v4.new_code_cell(source)).encode()) + 2
+    while size + cell_bytes < limits.notebook_mb * 2**20 - 4096:
+        nb.cells.append(nbformat.v4.new_code_cell(source))
+        size += cell_bytes
+    rest = limits.notebook_mb * 2**20 - 4096 - len(json.dumps(nb).encode()) - 200
+    nb.cells.append(nbformat.v4.new_code_cell(magic + line * (rest // len(json.dumps(line)[1:-1]))))
+    raw = json.dumps(nb).encode()  # one string per source, not nbformat's list of lines: more code per byte
+    assert limits.notebook_mb * 2**20 - 64 * 1024 < len(raw) <= limits.notebook_mb * 2**20
+    return raw
+
+
+def test_the_grader_stays_under_one_gib_on_the_largest_allowed_notebook(tmp_path, layout, sandbox_option):
+    folder = tmp_path / "largest"
+    folder.mkdir()
+    (folder / f"{NOTEBOOK}.ipynb").write_bytes(largest_allowed(nbformat.read(
+        layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)))
+    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
+                          timeout=1800)
+    assert done.returncode == 0, done.stderr[-3000:]
+    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    assert measured["status"] == "graded", measured["message"]
+    assert measured["score"] == measured["max_score"]
+    assert measured["peak_kib"] * 1024 < GIB, measured  # ru_maxrss is in KiB on Linux
+
+
+def test_one_cell_over_the_limit_is_invalid_and_never_parsed(tmp_path, layout, sandbox_option):
+    """The notebook that took several GiB: one code cell of 16 MiB, refused before the import scan."""
+    folder = tmp_path / "huge_cell"
+    folder.mkdir()
+    nb = nbformat.read(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)
+    nb.cells.append(nbformat.v4.new_code_cell("x = 1\n" * (16 * 2**20 // 6)))
+    (folder / f"{NOTEBOOK}.ipynb").write_text(json.dumps(nb))
+    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    assert measured["status"] == "invalid"
+    assert "characters long, over the limit of 200,000 for one cell" in measured["message"]
+    assert measured["peak_kib"] * 1024 < GIB, measured
