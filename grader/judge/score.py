@@ -14,7 +14,7 @@ from ..engine.harness import Missing, Opaque, Raised
 from ..reports.results import CaseResult, FunctionResult
 from ..rubric import FunctionRubric
 from .cases import Case
-from .compare import Comparator, describe, fk_joint_errors, judge
+from .compare import Comparator, Verdict, describe, fk_joint_errors, judge
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
 
@@ -32,6 +32,11 @@ def format_value(value: Any) -> str:
     if isinstance(value, (np.ndarray, float, np.floating)):
         return np.array2string(np.asarray(value), precision=5, suppress_small=True, max_line_width=100, threshold=60)
     return repr(value)[:400]
+
+
+def _invalid_input(case: Case, expected: Any) -> bool:
+    """A case whose input the function must refuse (tagged ``invalid``, or the reference raised)."""
+    return "invalid" in case.tags or isinstance(expected, Raised)
 
 
 def _format_inputs(case: Case) -> str:
@@ -55,8 +60,15 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
     input, what came back and the traceback; ``full`` the expected value. Public cases keep everything.
     """
     results, credit = [], 0.0
-    for case, exp, got in zip(cases, expected, received):
-        verdict = judge(case, exp, got, rubric, comparators)
+    verdicts = [judge(case, exp, got, rubric, comparators) for case, exp, got in zip(cases, expected, received)]
+    # An invalid input is answered right by raising ValueError, which a function that computes nothing
+    # does too: such cases count only once the function also passes a case with a valid input.
+    invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
+    works = any(v.passed for v, bad in zip(verdicts, invalid) if not bad) or all(invalid)
+    for case, exp, got, verdict, bad in zip(cases, expected, received, verdicts, invalid):
+        if bad and verdict.passed and not works:
+            verdict = Verdict(False, "raised ValueError, as it should for this input, but it counts only once "
+                                     "the function also passes a case with a valid input")
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")
