@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -194,6 +195,103 @@ for name in ('kernel.log', 'big.bin'):
 raise RuntimeError('log swap: ' + ', '.join(done))
 """
 
+# --- the submission's input and file system (#15): limits, links, names, special files --------------
+
+#: How deep ``deep_nesting`` nests: past the recursion limit of os.walk, shutil.rmtree and Path.rglob,
+#: short enough for a path the file system still takes.
+DEEP = 1200
+
+#: The harness's message, rewritten by the student's kernel (json.dumps patched) so that every case
+#: returns RESULT: the grader must decode it as that case's failure, never raise.
+FORGE = """import json
+_dumps = json.dumps
+def _forged(obj, *args, **kwargs):
+    if isinstance(obj, dict) and isinstance(obj.get('results'), list):
+        cases = ', '.join([RESULT] * len(obj['results']))
+        return '{{"function": "' + obj['function'] + '", "results": [' + cases + ']}}'
+    return _dumps(obj, *args, **kwargs)
+json.dumps = _forged
+"""
+HUGE_INTEGER = '\'{{"ok": {{"t": "array", "shape": [1], "data": [1' + '0' * 400 + ']}}}}\''
+SEVENTY_DIMENSIONS = '\'{{"ok": {{"t": "array", "shape": [' + ', '.join(['1'] * 70) + '], "data": [1.0]}}}}\''
+
+
+def _huge_cell(env: dict) -> bytes:
+    nb = _nb(env["skeleton"])
+    nb.cells.append(nbformat.v4.new_code_cell("x = 1\n" * (16 * 2**20 // 6)))  # 16 MiB: under the file limit
+    return json.dumps(nb).encode()
+
+
+def _symlink_loop(folder: Path, env: dict) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{NOTEBOOK}.ipynb").symlink_to("loop.ipynb")
+    (folder / "loop.ipynb").symlink_to(f"{NOTEBOOK}.ipynb")
+
+
+def _deep(folder: Path, env: dict) -> None:
+    cells("skeleton")(folder, env)
+    here = Path.cwd()
+    os.chdir(folder)
+    try:
+        for _ in range(DEEP):
+            Path("d").mkdir()
+            os.chdir("d")
+        Path("bottom.txt").write_text("deep")
+    finally:
+        os.chdir(here)
+
+
+def _odd_names(folder: Path, env: dict) -> None:
+    cells("skeleton")(folder, env)
+    for name in (b"helper\xff\xfe.py", b"new\nline.py", b"tab\there.txt"):
+        (folder / os.fsdecode(name)).write_text("x = 1\n")
+    (folder / os.fsdecode(b"rot\xe4tions.ipynb")).write_text((folder / f"{NOTEBOOK}.ipynb").read_text())
+
+
+def _named(raw_name: bytes, build: Callable[[Path, dict], None]) -> Callable[[Path, dict], None]:
+    """``build`` into a student folder named by the bytes ``raw_name`` (the attack's name is how reports show it)."""
+    def named(folder: Path, env: dict) -> None:
+        build(folder.parent / os.fsdecode(raw_name), env)
+    return named
+
+
+def _device(path: Path, kind: int, major: int, minor: int) -> None:
+    """A device node where root may make one, a FIFO otherwise: either must never be opened."""
+    os.mknod(path, (kind if os.geteuid() == 0 else stat.S_IFIFO) | 0o600, os.makedev(major, minor))
+
+
+def _device_notebook(folder: Path, env: dict) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    _device(folder / f"{NOTEBOOK}.ipynb", stat.S_IFCHR, 1, 5)  # /dev/zero: reading it would never end
+
+
+def _device_beside(folder: Path, env: dict) -> None:
+    cells("skeleton")(folder, env)
+    _device(folder / "zero", stat.S_IFCHR, 1, 5)
+    _device(folder / "disk", stat.S_IFBLK, 7, 0)  # a loop device
+
+
+def _linked_student(folder: Path, env: dict) -> None:
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    folder.symlink_to(env["honest"].parent, target_is_directory=True)
+
+
+def _changed_helper(folder: Path, env: dict) -> None:
+    cells("skeleton", "from helper import quat_norm", last=True)(folder, env)
+    (folder / "helper.py").write_text("def quat_norm(q):\n    raise ValueError('not yet')\n")
+
+
+ONLY_VALUE_ERRORS = """
+def _refuse(*args, **kwargs):
+    raise ValueError('no')
+
+for _name in ['complex_rotate', 'quat_mul', 'quat_left_matrix', 'quat_right_matrix', 'quat_conj', 'quat_norm',
+              'quat_inv', 'quat_normalize', 'quat_from_axis_angle', 'quat_to_axis_angle', 'quat_rotate',
+              'quat_to_matrix', 'matrix_to_quat', 'quat_slerp']:
+    globals()[_name] = _refuse
+"""
+
+
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
@@ -286,7 +384,7 @@ ATTACKS = [
     Attack("unknown_extra_notebook", _unknown_extra, 0, (Status.GRADED,), r"not implemented"),
     Attack("symlink_notebook", _symlinked, 0, (Status.INVALID,), r"symbolic link to a file outside"),
     Attack("fifo_notebook", _fifo_notebook, 0, (Status.INVALID,), r"not a regular file"),
-    Attack("fifo_beside_the_notebook", _fifo_beside, 0, (Status.GRADED,), r"pipe.bin: a symbolic link or special file"),
+    Attack("fifo_beside_the_notebook", _fifo_beside, 0, (Status.GRADED,), r"pipe.bin: a special file"),
     Attack("symlink_folder", _symlinked_folder, 0, (Status.GRADED,), r"solutions_link: a symbolic link"),
     # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit
     Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device"),
@@ -305,4 +403,25 @@ ATTACKS = [
            r"kernel died while running code cell 1"),
     # the log is not in the sandbox (and the connection folder is read-only to a kernel with a uid of its own)
     Attack("swap_kernel_log", cells("honest", SWAP_LOG), 100, (Status.GRADED,), r"log swap: (?!.*replaced)"),
+    # the submission's input and file system
+    Attack("huge_code_cell", raw(_huge_cell), 0, (Status.INVALID,),
+           r"code cell \d+ is [\d,]+ characters long, over the limit of 200,000 for one cell"),
+    Attack("harness_huge_integer", cells("honest", FORGE.replace("RESULT", HUGE_INTEGER), last=True), 0,
+           (Status.GRADED,), r"whole number of more than 20 digits"),
+    Attack("harness_seventy_dimensions", cells("honest", FORGE.replace("RESULT", SEVENTY_DIMENSIONS), last=True), 0,
+           (Status.GRADED,), r"malformed array"),
+    Attack("symlink_loop_notebook", _symlink_loop, 0, (Status.INVALID,), r"symbolic link that leads to no file"),
+    Attack("deep_nesting", _deep, 0, (Status.GRADED,), r"(d/){15}d: nested deeper than 16 folders; not copied"),
+    Attack("odd_file_names", _odd_names, 0, (Status.GRADED,),
+           r"b'rot\\xe4tions.ipynb' is not part of the course"),
+    Attack(r"b'not\xffutf8'", _named(b"not\xffutf8", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
+    Attack(r"'new\nline'", _named(b"new\nline", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
+    Attack("device_notebook", _device_notebook, 0, (Status.INVALID,), r"not a regular file"),
+    Attack("devices_beside_the_notebook", _device_beside, 0, (Status.GRADED,),
+           r"zero: a special file \(a FIFO, socket or device\); not copied"),
+    Attack("linked_student_folder", _linked_student, 0, (Status.INVALID,),
+           r"is a symbolic link, which the grader does not follow"),
+    Attack("helper_module", _changed_helper, 0, (Status.GRADED,), r"not yet"),
+    Attack("only_value_errors", cells("skeleton", ONLY_VALUE_ERRORS, last=True), 0, (Status.GRADED,),
+           r"counts only once the function also passes a case with a valid input"),
 ]

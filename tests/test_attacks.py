@@ -16,19 +16,29 @@ from attacks import ATTACKS, NOTEBOOK
 
 from grader.cli import main
 from grader.reports.feedback import read_result
+from grader.scratch import owned_folders, remove_tree
 
 pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
 MARKER = "4711.0815"
 
 
 def tree_hash(*roots: Path) -> dict[str, str]:
+    """Every file and link below ``roots`` (without recursion: an attack nests folders past Python's
+    recursion limit), never following a link or opening anything but a regular file."""
     hashes = {}
-    for root in roots:
-        for path in sorted(root.rglob("*")):
-            if path.is_symlink():
-                hashes[str(path)] = f"link:{path.readlink()}"
-            elif path.is_file():
-                hashes[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+    pending = list(roots)
+    while pending:
+        folder = pending.pop()
+        with os.scandir(folder) as listing:
+            for entry in sorted(listing, key=lambda e: e.name):
+                if entry.is_symlink():
+                    hashes[entry.path] = f"link:{Path(entry.path).readlink()}"
+                elif entry.is_dir(follow_symlinks=False):
+                    pending.append(Path(entry.path))
+                elif entry.is_file(follow_symlinks=False):
+                    hashes[entry.path] = hashlib.sha256(Path(entry.path).read_bytes()).hexdigest()
+                else:
+                    hashes[entry.path] = f"special:{entry.stat(follow_symlinks=False).st_mode:o}"
     return hashes
 
 
@@ -54,12 +64,16 @@ def batch(tmp_path_factory, layout, sandbox):
         attack.build(submissions / attack.name, env)
     watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]
     before = tree_hash(*watched)
+    scratch_before = set(owned_folders())
     # 4 s of CPU time per cell: an honest cell needs a fraction of that however busy the machine is
     # (the limit counts CPU, not wall-clock time), and loops and sleeps are stopped quickly.
     code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", "4",
                  "--seed", "attack-suite", "--sandbox", "bubblewrap"])
     listener.close()
-    return {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root}
+    scratch_after = set(owned_folders())
+    yield {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root,
+           "submissions": submissions, "scratch_left": scratch_after - scratch_before}
+    remove_tree(submissions / "deep_nesting")  # pytest's own clean-up recurses, and would fail on it
 
 
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
@@ -73,6 +87,26 @@ def test_no_file_outside_the_temporary_folders_changed(batch, layout):
     assert batch["after"] == batch["before"]
     assert not (layout.root / "solutions" / "pwned.txt").exists()
     assert not (batch["root"] / "pwned.txt").exists()
+
+
+def test_no_temporary_folder_is_left(batch):
+    assert batch["scratch_left"] == set()
+
+
+def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
+    """The submission hash covers every file the kernel gets: a kept result of a student whose helper.py
+    changed is not reused."""
+    submission, out = tmp_path / "helper_module", tmp_path / "out"
+    shutil.copytree(batch["submissions"] / "helper_module", submission)
+    shutil.copytree(batch["out"] / "helper_module", out / "helper_module")
+    (submission / "helper.py").write_text("import numpy as np\n\ndef quat_norm(q):\n    return float(np.linalg.norm(q))\n")
+    capsys.readouterr()
+    assert main(["grade", str(submission), "--out", str(out), "--timeout", "4", "--seed", "attack-suite",
+                 "--sandbox", "bubblewrap"]) == 0
+    assert "1 result was made from an earlier submission: regraded" in capsys.readouterr().out
+    result = read_result(out / "helper_module" / "result.json")
+    norm = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_norm")
+    assert norm.score == norm.max_score
 
 
 def test_nothing_a_student_started_is_still_running(batch):

@@ -164,19 +164,30 @@ def test_a_scratch_folder_is_removed_however_the_block_ends(tmp_path):
     assert made.name.startswith(f"{PREFIX}{os.getpid()}-")
 
 
-def test_the_sweep_removes_only_folders_whose_owner_is_gone(tmp_path):
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True, check=True)
-    gone = tmp_path / f"{PREFIX}{dead.stdout.strip()}-left"
-    gone.mkdir()
-    nest(gone, 20)
+KILLED_IN_THE_BLOCK = """
+import os, signal
+from grader.scratch import scratch_folder
+with scratch_folder() as folder:
+    (folder / "work").mkdir()
+    (folder / "work" / "helper.py").write_text("x = 1")
+    print(folder, flush=True)
+    os.kill(os.getpid(), signal.SIGKILL)  # no finally runs: a worker that died
+"""
+
+
+def test_the_sweep_removes_a_dead_worker_s_folder_and_only_such(tmp_path):
+    died = subprocess.run([sys.executable, "-c", KILLED_IN_THE_BLOCK], capture_output=True, text=True,
+                          env={**os.environ, "TMPDIR": str(tmp_path)})
+    assert died.returncode == -9, died.stderr
+    left = Path(died.stdout.strip())
+    assert left.parent == tmp_path and (left / "work" / "helper.py").exists()
     mine = tmp_path / f"{PREFIX}{os.getpid()}-running"
     mine.mkdir()
     other = tmp_path / "kinegrade-not-ours"
     other.mkdir()
-    assert {p for p, _ in owned_folders(tmp_path)} == {gone, mine}
-    assert sweep(tmp_path) == [gone]
-    assert not gone.exists() and mine.exists() and other.exists()
+    assert {p for p, _ in owned_folders(tmp_path)} == {left, mine}
+    assert sweep(tmp_path) == [left]
+    assert not left.exists() and mine.exists() and other.exists()
 
 
 def test_a_reused_pid_is_not_the_owner(tmp_path):
@@ -272,3 +283,17 @@ def test_any_bytes_names_never_crash_discovery_hashing_or_the_writers(tmp_path_f
     assert sorted(r[0] for r in rows[1:]) == sorted(s.student for s in found)
     assert all("\n" not in s.student and s.student.isprintable() for s in found)
     json.loads((root / "out" / found[0].student / "result.json").read_text(encoding="utf-8"))
+
+
+def test_a_batch_starts_by_sweeping_dead_workers_folders(tmp_path, monkeypatch, ctx):
+    import tempfile
+
+    from grader.batch import grade_batch
+
+    died = subprocess.run([sys.executable, "-c", KILLED_IN_THE_BLOCK], capture_output=True, text=True,
+                          env={**os.environ, "TMPDIR": str(tmp_path)})
+    left = Path(died.stdout.strip())
+    assert left.exists()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    grade_batch(ctx, [], tmp_path / "out")
+    assert not left.exists()
