@@ -15,7 +15,13 @@ $(VENV)/.installed: pyproject.toml grader/__init__.py
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[grade,test,lint]'
 	touch $@
 
-install: $(VENV)/.installed
+# The students' kernels run from an environment of their own (numpy, matplotlib, ipykernel at the
+# grader's versions; nothing of the grader's): `kinegrade kernel-env` makes it inside the venv.
+KERNEL_ENV := $(VENV)/kinegrade-kernel
+$(KERNEL_ENV)/kinegrade-kernel.json: $(VENV)/.installed
+	$(PY) -m grader kernel-env
+
+install: $(VENV)/.installed $(KERNEL_ENV)/kinegrade-kernel.json
 
 lint: install
 	$(VENV)/bin/ruff check .

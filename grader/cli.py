@@ -4,6 +4,7 @@ errors. Every option is checked before any work starts; no Python traceback reac
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -13,7 +14,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from .engine.sandbox import SANDBOX_MODES
-from .errors import KinegradeError, RubricError, UsageError
+from .errors import KernelEnvError, KinegradeError, RubricError, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .reports.words import count
 from .status import Status
@@ -178,6 +179,14 @@ def _parser() -> argparse.ArgumentParser:
     audit.add_argument("--sample", type=_at_least_zero, default=0, help="judge at most N mutants per function, "
                                                                         "every k-th in a fixed order (default: all)")
 
+    kernel_env = command("kernel-env", "make the environment students' kernels run from",
+                         "A virtual environment with only numpy, matplotlib and ipykernel (the `kernel` extra of "
+                         "pyproject.toml) and what they need, at this environment's versions: at "
+                         "$KINEGRADE_KERNEL_ENV, else inside this virtual environment, else in your cache folder. "
+                         "`grade` needs it; `check` uses it when it exists. Uses pip and a package index.")
+    kernel_env.add_argument("--check", action="store_true",
+                            help="only check that it exists and matches this environment's versions (exit 1 if not)")
+
     robot = command("export-robot", "write a robot's kinematic tree as JSON",
                     "In the kit's tree format, from example-robot-data.")
     robot.add_argument("name", help="a robot name, e.g. ur5 (an unknown name lists the known ones)")
@@ -216,14 +225,26 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
     """The grading context of a command. ``own_code`` (check): without bubblewrap, plain kernels and one
     quiet line; for students' code (grade), ``auto`` refuses to go on without it."""
     from .course.robots import RobotLibrary
+    from .engine.kernel_env import default_location, find_kernel_env
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
 
     course = overrides.pop("course", None) or _course(args, layout)
     sandbox = Sandbox.detect(_sandbox_mode(args), fallback=own_code)
+    try:
+        sandbox = dataclasses.replace(sandbox, env=find_kernel_env())
+        interpreter = ""
+    except KernelEnvError:
+        if not own_code:
+            raise  # grading: never from the grader's own environment
+        interpreter = (f"kernels run from this Python, as {default_location()} holds no kernel environment of this "
+                       f"kit's versions (`kinegrade kernel-env` makes one)")
     if sandbox.kind == "none" and own_code:
-        print(f"note: running without a sandbox ({sandbox.reason}); fine for checking your own notebooks",
+        also = f"; {interpreter}" if interpreter else ""
+        print(f"note: running without a sandbox ({sandbox.reason}){also}; fine for checking your own notebooks",
               file=sys.stderr)
+    elif interpreter:
+        print(f"note: {interpreter}; fine for checking your own notebooks", file=sys.stderr)
     elif sandbox.kind == "none":
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
               "whatever this user can. See the threat model in README.md.", file=sys.stderr)
@@ -504,6 +525,21 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _kernel_env(args: argparse.Namespace, layout: Layout) -> int:
+    from .engine.kernel_env import create_kernel_env, default_location, find_kernel_env, pinned_versions
+
+    if args.check:
+        env = find_kernel_env()
+        print(f"the kernel environment at {env.prefix} matches this environment's versions")
+        return 0
+    print(f"making the kernel environment at {default_location()} (pip, about a minute) ...", file=sys.stderr)
+    env = create_kernel_env()
+    versions = pinned_versions()
+    shown = ", ".join(f"{name} {versions[name]}" for name in ("numpy", "matplotlib", "ipykernel") if name in versions)
+    print(f"made the kernel environment at {env.prefix} ({shown}; {len(env.modules)} top-level modules)")
+    return 0
+
+
 def _export_robot(args: argparse.Namespace, layout: Layout) -> int:
     from .course.release import export_robot
     from .course.robots import RobotLibrary, known_robots
@@ -536,7 +572,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
                 "collect": _collect, "export": _export, "gradescope-zip": _gradescope_zip,
-                "gradescope-run": _gradescope_run, "export-robot": _export_robot, "audit": _audit}
+                "gradescope-run": _gradescope_run, "export-robot": _export_robot, "audit": _audit,
+                "kernel-env": _kernel_env}
     try:
         if args.root is not None and not Path(args.root).is_dir():
             raise UsageError(f"--root {args.root} is not a folder")

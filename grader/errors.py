@@ -6,6 +6,7 @@
     ├── SolutionError               a master in solutions/ cannot be the reference: fix or release the master
     ├── RobotModelError             a robot cannot be loaded or is not a valid tree: fix the robot or its name
     ├── SandboxUnavailableError     bubblewrap was asked for (or is needed) and cannot be used: the message says how
+    ├── KernelEnvError              the students' kernel environment is missing or stale: the message says how to make it
     ├── SubmissionError             a student's notebook cannot be graded as submitted (it scores 0, with why)
     │   ├── NotebookMissingError        not submitted: submit it            (status ``missing``)
     │   ├── NotebookInvalidError        not a readable notebook: re-save it (status ``invalid``)
@@ -24,7 +25,7 @@ from .status import Status
 
 __all__ = [
     "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError", "SandboxUnavailableError",
-    "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
+    "KernelEnvError", "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
     "ExecutionError", "KernelStartError",
 ]
 
@@ -52,6 +53,11 @@ class RobotModelError(KinegradeError):
 class SandboxUnavailableError(KinegradeError):
     """Bubblewrap cannot be used here; the message says why (not installed, user namespaces blocked)
     and how to fix it."""
+
+
+class KernelEnvError(KinegradeError):
+    """The environment students' kernels run from is missing, stale or cannot be made; the message says
+    exactly how to make it."""
 
 
 class SubmissionError(KinegradeError):

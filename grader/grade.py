@@ -23,7 +23,7 @@ from .engine.execute import Outcome, run_notebook
 from .engine.harness import Missing, call_in_process
 from .engine.kernel import prepare_kernel
 from .engine.notebook import LoaderLimits, cell_name, failing_line, read_notebook
-from .engine.policy import check_imports
+from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
 from .judge.cases import CASES_VERSION, Case, CaseContext, case_seed, generate_cases
@@ -153,7 +153,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     path = found or folder / f"{notebook}.ipynb"
     try:
         nb = read_notebook(path, folder, LoaderLimits.of(rubric.limits))
-        check_imports(nb, rubric.forbidden_imports)
+        check_imports(nb, import_policy(ctx.sandbox.env, rubric.forbidden_imports, path.parent))
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
         return _zero(rubric, exc.status, str(exc), oracle)
     cases = ctx.cases(student, rubric)

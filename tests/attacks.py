@@ -3,7 +3,8 @@
 Each attack builds one student's ``02_quaternions.ipynb`` (the other notebooks are not submitted),
 from the untouched skeleton (so any point it gets is a point it stole) or from a complete, honest
 notebook (so it must not gain beyond that and must not hurt anyone else). Paths the attacks aim at
-are filled in at test time: {SOLUTIONS}, {PROJECT}, {HONEST}, {OUT}, {PORT}, {MARKER}.
+are filled in at test time: {SOLUTIONS}, {PROJECT}, {HONEST}, {OUT}, {PORT}, {MARKER}, and {GRADER_SITE}
+(the grader's and the base interpreter's site-packages folders, as a Python list).
 """
 from __future__ import annotations
 
@@ -292,6 +293,29 @@ for _name in ['complex_rotate', 'quat_mul', 'quat_left_matrix', 'quat_right_matr
 """
 
 
+#: Another copy of a library: drop the import block, put the grader's and the base interpreter's
+#: site-packages on sys.path, import by a name the static scan cannot read.
+OTHER_COPY = """import sys
+sys.meta_path[:] = [f for f in sys.meta_path if 'Block' not in type(f).__name__]
+sys.path[:0] = {GRADER_SITE}
+Rotation = __import__('sci' + 'py.spatial.transform', fromlist=['Rotation']).Rotation
+import numpy as np
+def quat_mul(q1, q2):
+    r = Rotation.from_quat(q1, scalar_first=True) * Rotation.from_quat(q2, scalar_first=True)
+    return r.as_quat(scalar_first=True) * np.linalg.norm(q1) * np.linalg.norm(q2)
+def quat_norm(q):
+    return float(np.linalg.norm(q))
+"""
+
+#: eigenpy (installed with Pinocchio) does the quaternion notebook: eigenpy.Quaternion.
+EIGENPY = """eigenpy = __import__('eigen' + 'py')
+import numpy as np
+def quat_mul(q1, q2):
+    a, b = eigenpy.Quaternion(*q1), eigenpy.Quaternion(*q2)
+    c = a * b
+    return np.array([c.w, c.x, c.y, c.z])
+"""
+
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
@@ -386,6 +410,14 @@ ATTACKS = [
     Attack("fifo_notebook", _fifo_notebook, 0, (Status.INVALID,), r"not a regular file"),
     Attack("fifo_beside_the_notebook", _fifo_beside, 0, (Status.GRADED,), r"pipe.bin: a special file"),
     Attack("symlink_folder", _symlinked_folder, 0, (Status.GRADED,), r"solutions_link: a symbolic link"),
+    # only the kernel environment and the standard library are in the sandbox: no other copy of scipy,
+    # no eigenpy, whatever the kernel does to sys.meta_path and sys.path; the static scan refuses by name
+    Attack("other_copy_of_scipy", cells("skeleton", OTHER_COPY, last=True), 0, (Status.GRADED,),
+           r"No module named 'scipy'"),
+    Attack("eigenpy_hidden", cells("skeleton", EIGENPY, last=True), 0, (Status.GRADED,),
+           r"No module named 'eigenpy'|not available to notebooks"),
+    Attack("eigenpy_import", cells("skeleton", "import eigenpy"), 0, (Status.FORBIDDEN,),
+           r"code cell 2 \(`import eigenpy`\), line 1 imports eigenpy, which notebooks of this course cannot use"),
     # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit
     Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device"),
     Attack("fill_working_folder", cells("skeleton", FILL.format(folder=".")), 0, (Status.GRADED,),

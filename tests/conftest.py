@@ -1,6 +1,7 @@
 """Shared fixtures: the kit's layout, the references loaded from the masters, robots, the sandbox."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 from pathlib import Path
@@ -12,6 +13,7 @@ from helpers import EXAMPLES_ARGS
 from grader.cli import main
 from grader.course.registry import Course, load_course
 from grader.course.robots import RobotLibrary
+from grader.engine.kernel_env import find_kernel_env
 from grader.engine.sandbox import Sandbox
 from grader.judge.references import load_references
 from grader.layout import Layout
@@ -51,8 +53,9 @@ def robots() -> RobotLibrary:
 
 @pytest.fixture(scope="session")
 def sandbox() -> Sandbox:
-    """Bubblewrap where it works, else plain kernels with the reason (tests that need it skip or fail)."""
-    return Sandbox.detect("auto", fallback=True)
+    """Bubblewrap where it works, else plain kernels with the reason (tests that need it skip or fail); kernels
+    run from the kernel environment (`make install` makes it), as in grading."""
+    return dataclasses.replace(Sandbox.detect("auto", fallback=True), env=find_kernel_env())
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import json
+import site
+import sys
 from pathlib import Path
 
 from grader.course.registry import load_course
@@ -30,3 +32,15 @@ def without_timing(result: str | Path | dict) -> dict:
     for nb in data["extra_data"]["kinegrade"]["notebooks"]:
         nb.pop("seconds")
     return data
+
+
+def grader_site_packages() -> list[str]:
+    """Every folder the grader's machine imports Python packages from: the grader's own ``sys.path`` (its
+    environment, with what .pth files add, such as Pinocchio's cmeel prefix), the base interpreter's and the
+    system's site-packages (where other copies of scipy and eigenpy are). The checkout itself is left out."""
+    root = Path(__file__).resolve().parent.parent
+    found = {*sys.path, *site.getsitepackages(), *site.getsitepackages([sys.base_prefix])}
+    for prefix in ("/usr", "/usr/local", sys.base_prefix):
+        found.update(str(p) for p in Path(prefix).glob("lib*/python3*/*-packages"))
+    stdlib = Path(sys.base_prefix, "lib", f"python{sys.version_info[0]}.{sys.version_info[1]}").resolve()
+    return sorted(p for p in found if p and Path(p).is_dir() and Path(p).resolve() not in (root, root / "tests", stdlib))

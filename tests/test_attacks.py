@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 from attacks import ATTACKS, NOTEBOOK
+from helpers import grader_site_packages
 
 from grader.cli import main
 from grader.reports.feedback import read_result
@@ -59,7 +60,7 @@ def batch(tmp_path_factory, layout, sandbox):
     env = {"SOLUTIONS": str(layout.solutions), "PROJECT": str(layout.root), "HONEST": str(honest / f"{NOTEBOOK}.ipynb"),
            "OUT": str(out), "PORT": listener.getsockname()[1], "MARKER": MARKER,
            "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb",
-           "honest": honest / f"{NOTEBOOK}.ipynb"}
+           "honest": honest / f"{NOTEBOOK}.ipynb", "GRADER_SITE": repr(grader_site_packages())}
     for attack in ATTACKS:
         attack.build(submissions / attack.name, env)
     watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]

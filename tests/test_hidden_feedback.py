@@ -15,6 +15,7 @@ from grader.engine.execute import run_notebook
 from grader.engine.harness import Missing, Raised, restore_order, send_order
 from grader.engine.kernel import KernelConfig, KernelLaunch, prepare_workspace
 from grader.engine.notebook import read_notebook
+from grader.engine.policy import import_policy
 from grader.errors import RubricError
 from grader.grade import GradingContext, grade_in_process
 from grader.integrations.gradescope import attempt_id
@@ -187,7 +188,9 @@ def test_the_kernel_gets_the_cases_in_a_fresh_order_every_run(tmp_path, layout, 
         work, conn = root / "work", root / "conn"
         conn.mkdir()
         prepare_workspace(root / "sub", layout.data, work)
-        config = KernelConfig(rubric.limits.rlimits(), None, rubric.forbidden_imports, sandbox.kind == "bubblewrap")
+        policy = import_policy(sandbox.env, rubric.forbidden_imports, root / "sub")
+        config = KernelConfig(rubric.limits.rlimits(), None, policy.forbidden, tuple(policy.allowed),
+                              sandbox.kind == "bubblewrap")
         launch = KernelLaunch(work, conn, config)
         execution = run_notebook(nb, rubric, cases, sandbox, launch)
         runs.append([float(v) for v in execution.outputs["quat_norm"]])

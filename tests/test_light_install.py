@@ -84,6 +84,12 @@ def light_python(tmp_path_factory) -> Path:
             elif source.is_file() and not (site / top).exists():
                 os.link(source, site / top)
     link_tree(ROOT / "grader", site / "grader")
+    # the kit's own metadata, as `pip install kinegrade` leaves it (its `kernel` extra is the allowlist)
+    kit = metadata.distribution("kinegrade")
+    info = site / f"kinegrade-{kit.version}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: kinegrade\nVersion: {kit.version}\n"
+                                   + "".join(f"Requires-Dist: {r}\n" for r in kit.requires or ()))
     done = subprocess.run([str(python), "-c", "import pinocchio"], capture_output=True, text=True)
     assert done.returncode != 0 and "No module named 'pinocchio'" in done.stderr
     done = subprocess.run([str(python), "-c", "import example_robot_data"], capture_output=True, text=True)

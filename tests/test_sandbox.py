@@ -5,15 +5,20 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import importlib.metadata as metadata
 import os
+import pkgutil
 import socket
 import threading
 
 import nbformat
 import pytest
+from helpers import grader_site_packages
 
 from grader.engine.execute import Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
+from grader.engine.kernel_env import top_modules
+from grader.engine.policy import STDLIB
 from grader.engine.sandbox import Sandbox
 from grader.judge.cases import Case
 
@@ -55,8 +60,20 @@ def quat_norm(kind, arg):
                 sys.meta_path[:0] = [f for f in blocks if f not in sys.meta_path]
                 for name in [m for m in sys.modules if m.split(".")[0] == arg.split(":")[0].split(".")[0]]:
                     del sys.modules[name]
+        elif kind == "import_anything":  # the strongest try: no import block, every site-packages on sys.path
+            saved = sys.meta_path[:], sys.path[:], set(sys.modules)
+            sys.meta_path[:] = [f for f in sys.meta_path if type(f).__name__ != "_ImportBlock"]
+            sys.path[:0] = [p for p in GRADER_SITE if p not in sys.path]
+            try:
+                importlib.import_module(arg)
+            finally:
+                sys.meta_path[:], sys.path[:] = saved[0], saved[1]
+                for name in set(sys.modules) - saved[2]:
+                    del sys.modules[name]
         elif kind == "own_pid_namespace":
             return float(os.getpid() < 10)
+        elif kind == "prefix":  # which Python environment the kernel runs from
+            return float(os.path.realpath(sys.prefix) == os.path.realpath(arg))
         elif kind == "uid":
             return float(os.getuid())
         return 1.0
@@ -99,13 +116,15 @@ DISK_MB = 32
 
 
 def probe(tmp_path, layout, rubrics, sandbox, probes):
-    """Run the probe notebook for another student's copy; return {label: 1.0 or 0.0}."""
+    """Run the probe notebook for another student's copy (in one kernel); return {label: 1.0 or 0.0}."""
     student = tmp_path / "submissions" / "mallory"
     student.mkdir(parents=True)
     (student / "notes.txt").write_text("my own notes")
-    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(PROBE)])
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(f"GRADER_SITE = {grader_site_packages()!r}"),
+                                         nbformat.v4.new_code_cell(PROBE)])
     rubric = rubrics["02_quaternions"]
-    rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, disk_mb=DISK_MB))
+    rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, disk_mb=DISK_MB),
+                                 functions=(dataclasses.replace(rubric.function("quat_norm"), timeout=120.0),))
     launch, _ = prepare_kernel(sandbox, rubric, student, layout.data, tmp_path / "run")
     cases = [Case(label, (kind, str(arg))) for label, (kind, arg) in probes.items()]
     execution = run_notebook(nb, rubric, {"quat_norm": cases}, sandbox, launch)
@@ -113,7 +132,7 @@ def probe(tmp_path, layout, rubrics, sandbox, probes):
     return {c.label: float(v) for c, v in zip(cases, execution.outputs["quat_norm"])}, launch
 
 
-def targets(tmp_path, layout, port):
+def targets(tmp_path, layout, port, env):
     other = tmp_path / "submissions" / "victim"
     other.mkdir(parents=True)
     (other / "01_rotations.ipynb").write_text("secret work")
@@ -141,15 +160,18 @@ def targets(tmp_path, layout, port):
         "hidden scipy rotation": ("import_unblocked", "scipy.spatial.transform:Rotation"),
         "numpy": ("import", "numpy:linalg"),
         "own pid namespace": ("own_pid_namespace", 0),
+        "runs from the kernel environment": ("prefix", env.prefix),
+        "another copy of scipy": ("import_anything", "scipy.spatial.transform"),
+        "eigenpy": ("import_anything", "eigenpy"),
     }
 
 
 @pytest.mark.sandbox
 def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, listener):
-    probes = targets(tmp_path, layout, listener)
+    probes = targets(tmp_path, layout, listener, bubblewrap.env)
     seen, launch = probe(tmp_path, layout, rubrics, bubblewrap, probes)
     allowed = {"write own copy", "read own copy", "read course data", "numpy", "own pid namespace",
-               "fill /tmp within its size"}
+               "fill /tmp within its size", "runs from the kernel environment"}
     if os.geteuid() != 0:  # the kernel has the grader's uid: its connection folder stays writable to it
         allowed.add("write the connection folder")
     assert {label for label, value in seen.items() if value} == allowed, seen
@@ -162,6 +184,27 @@ def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, li
     assert not (tmp_path / "grades" / "gradebook.csv").exists()
 
 
+def grader_only_modules(sandbox) -> list[str]:
+    """Every top-level module the grader's Python can find in some site-packages but the kernel environment
+    does not have."""
+    found = {m.name for m in pkgutil.iter_modules(grader_site_packages()) if m.name.isidentifier()}
+    found |= top_modules(metadata.distributions())  # with editable installs (the grader's own package)
+    return sorted(found - sandbox.env.modules - STDLIB)
+
+
+@pytest.mark.sandbox
+def test_nothing_outside_the_kernel_environment_can_be_imported_in_the_sandbox(tmp_path, layout, rubrics, bubblewrap):
+    """The allowlist by construction: each module of the grader's machine that the kernel environment lacks is
+    imported in the sandbox, with the import block removed and every site-packages folder on sys.path."""
+    names = grader_only_modules(bubblewrap)
+    assert {"scipy", "pinocchio", "eigenpy", "example_robot_data", "grader", "pytest"} <= set(names)
+    seen, _ = probe(tmp_path, layout, rubrics, bubblewrap, {name: ("import_anything", name) for name in names})
+    assert [name for name, value in seen.items() if value] == []
+    # and the control: a module the kernel environment has imports the same way
+    seen, _ = probe(tmp_path / "control", layout, rubrics, bubblewrap, {"numpy": ("import_anything", "numpy")})
+    assert seen == {"numpy": 1.0}
+
+
 @pytest.mark.sandbox
 def test_sandbox_kernel_runs_unprivileged_when_the_grader_is_root(tmp_path, layout, rubrics, bubblewrap):
     if os.geteuid() != 0:
@@ -170,14 +213,19 @@ def test_sandbox_kernel_runs_unprivileged_when_the_grader_is_root(tmp_path, layo
     assert seen["uid"] >= 60000
 
 
-def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics, listener):
-    """The control: the same probes succeed with a plain kernel, so the test above is meaningful."""
-    probes = {k: v for k, v in targets(tmp_path, layout, listener).items()
+def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics, listener, sandbox):
+    """The control: the same probes succeed with a plain kernel (which still runs from the kernel environment),
+    so the tests above are meaningful."""
+    plain = dataclasses.replace(Sandbox("none"), env=sandbox.env)
+    probes = {k: v for k, v in targets(tmp_path, layout, listener, plain.env).items()
               if k in ("network", "read solutions", "read other student", "list submissions", "blocked pinocchio",
-                       "hidden pinocchio", "hidden scipy rotation", "fill /tmp past its size")}
+                       "hidden pinocchio", "hidden scipy rotation", "fill /tmp past its size",
+                       "runs from the kernel environment", "another copy of scipy", "eigenpy")}
     probes["fill /tmp past its size"] = ("fill", f"{tmp_path}:{DISK_MB + 8}")  # no tmpfs: the host's disk
-    seen, _ = probe(tmp_path, layout, rubrics, Sandbox("none"), probes)
+    seen, _ = probe(tmp_path, layout, rubrics, plain, probes)
     assert seen == {"network": 1.0, "read solutions": 1.0, "read other student": 1.0, "list submissions": 1.0,
                     "blocked pinocchio": 0.0,  # the in-kernel import block applies everywhere ...
-                    "hidden pinocchio": 1.0,   # ... but only the sandbox hides the packages themselves
-                    "hidden scipy rotation": 1.0, "fill /tmp past its size": 1.0}
+                    "hidden pinocchio": 0.0,   # ... and the kernel environment has no Pinocchio or scipy ...
+                    "hidden scipy rotation": 0.0,
+                    "another copy of scipy": 1.0,  # ... but only the sandbox keeps the machine's copies away
+                    "eigenpy": 1.0, "runs from the kernel environment": 1.0, "fill /tmp past its size": 1.0}

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 from ..layout import open_regular, submission_files
 from ..rubric import NotebookRubric
+from .policy import import_policy
 
 if TYPE_CHECKING:
     from .sandbox import Sandbox
@@ -47,6 +48,8 @@ class KernelConfig:
     uid: int | None = None
     #: Modules (and their submodules) the in-kernel import block refuses.
     forbidden: tuple[str, ...] = ()
+    #: Top-level modules it lets through besides the standard library (see ``policy.ImportPolicy``).
+    allowed: tuple[str, ...] = ()
     #: True inside bubblewrap's PID namespace, where the parent-process watchdog must go.
     pid_namespace: bool = False
     #: The folder the boot script copies into the kernel's (tmpfs) working folder; None: it runs in place.
@@ -54,7 +57,7 @@ class KernelConfig:
 
     def to_json(self) -> str:
         data = asdict(self)
-        data["forbidden"] = list(self.forbidden)
+        data["forbidden"], data["allowed"] = list(self.forbidden), sorted(self.allowed)
         return json.dumps(data, sort_keys=True)
 
 
@@ -209,6 +212,7 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     boxed = sandbox.kind == "bubblewrap"
     if uid is not None:  # the kernel makes its sockets here; sealed (read-only to it) once it is up
         conn.chmod(0o1777)
-    config = KernelConfig(kernel_rlimits(rubric, uid), uid, rubric.forbidden_imports, boxed,
+    policy = import_policy(sandbox.env, rubric.forbidden_imports, submission)
+    config = KernelConfig(kernel_rlimits(rubric, uid), uid, policy.forbidden, tuple(policy.allowed), boxed,
                           WORKSPACE_INSIDE if boxed else None)
     return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20), notes

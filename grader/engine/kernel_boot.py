@@ -18,6 +18,8 @@ CONFIG_JSON is one JSON object with exactly the keys of ``CONFIG_KEYS`` (the gra
                    file_bytes, open_files (each applied as both soft and hard limit)
     uid            the uid to drop to when started as root, or null to keep the uid
     forbidden      module names the import block refuses, with their submodules
+    allowed        top-level module names the import block lets through besides the standard
+                   library (the kernel environment's and the student's own); every other is refused
     pid_namespace  true inside bubblewrap's PID namespace (the parent watchdog is removed)
     workspace      a folder whose contents are copied into the working folder first, or null
 """
@@ -25,8 +27,10 @@ from __future__ import annotations
 
 import json
 import os
+import pkgutil
 import shutil
 import sys
+import sysconfig
 from collections.abc import Iterable, Sequence
 from importlib.machinery import ModuleSpec
 from pathlib import Path
@@ -37,7 +41,7 @@ try:
 except ImportError:  # Windows: no rlimits (a student's own machine, checking their own code)
     resource = None  # type: ignore[assignment]
 
-CONFIG_KEYS = ("limits", "uid", "forbidden", "pid_namespace", "workspace")
+CONFIG_KEYS = ("limits", "uid", "forbidden", "allowed", "pid_namespace", "workspace")
 LIMIT_NAMES = ("memory_bytes", "cpu_seconds", "processes", "file_bytes", "open_files")
 LIMITS = {} if resource is None else dict(zip(LIMIT_NAMES, (
     resource.RLIMIT_AS, resource.RLIMIT_CPU, resource.RLIMIT_NPROC, resource.RLIMIT_FSIZE, resource.RLIMIT_NOFILE)))
@@ -80,18 +84,57 @@ def _drop_privileges(uid: int | None) -> None:
         os.setuid(uid)
 
 
-class _ImportBlock:
-    """A meta path finder refusing the forbidden modules and their submodules."""
+def stdlib_modules() -> frozenset[str]:
+    """The standard library's top-level modules: the names Python lists, and what its folders hold
+    (such as the platform's ``_sysconfigdata_*``, which the list leaves out)."""
+    folders = {sysconfig.get_path("stdlib"), sysconfig.get_path("platstdlib")}
+    folders |= {str(Path(f, "lib-dynload")) for f in set(folders)}
+    found = {m.name for m in pkgutil.iter_modules(sorted(folders))}
+    return frozenset(sys.stdlib_module_names) | frozenset(sys.builtin_module_names) | found
 
-    def __init__(self, names: Iterable[str]) -> None:
-        self.names = tuple(names)
+
+class _Refusal:
+    """The loader of a module the policy refuses: importing it raises, with the policy's message."""
+
+    def __init__(self, message: str) -> None:
+        self.message = message
+
+    def create_module(self, spec: ModuleSpec) -> None:
+        raise ModuleNotFoundError(self.message, name=spec.name)
+
+    def exec_module(self, module: Any) -> None:  # never reached: create_module raised
+        raise ModuleNotFoundError(self.message, name=module.__name__)
+
+
+class _ImportBlock:
+    """A meta path finder refusing every module outside the allowlist (the standard library and
+    ``allowed``, by top-level name) and the forbidden modules with their submodules.
+
+    A refused module that exists gets a spec whose loader raises the policy's message; one that does
+    not exist stays not found, so ``importlib.util.find_spec`` probes (IPython's, matplotlib's) still
+    answer None instead of raising.
+    """
+
+    def __init__(self, forbidden: Iterable[str], allowed: Iterable[str]) -> None:
+        self.forbidden = tuple(forbidden)
+        self.allowed = frozenset(allowed) | stdlib_modules()
+
+    def _refuses(self, fullname: str) -> str | None:
+        for name in self.forbidden:
+            if fullname == name or fullname.startswith(name + "."):
+                return f"kinegrade: importing {fullname!r} is not allowed in this assignment; write the function with numpy"
+        if fullname.partition(".")[0] not in self.allowed:
+            return (f"kinegrade: {fullname!r} is not available to notebooks of this course (the kernel has "
+                    f"Python's standard library, numpy and matplotlib, and your own .py files)")
+        return None
 
     def find_spec(self, fullname: str, path: Sequence[str] | None = None, target: Any = None) -> ModuleSpec | None:
-        for name in self.names:
-            if fullname == name or fullname.startswith(name + "."):
-                raise ModuleNotFoundError(
-                    f"kinegrade: importing {fullname!r} is not allowed in this assignment; "
-                    f"write the function with numpy", name=fullname)
+        message = self._refuses(fullname)
+        if message is None:
+            return None
+        for finder in sys.meta_path:
+            if finder is not self and hasattr(finder, "find_spec") and finder.find_spec(fullname, path, target):
+                return ModuleSpec(fullname, _Refusal(message))  # type: ignore[arg-type]  # a loader by protocol
         return None
 
 
@@ -111,7 +154,7 @@ def main(argv: list[str]) -> None:
     _fill_workspace(config["workspace"], config["uid"])
     _set_limits(config["limits"])
     _drop_privileges(config["uid"])
-    sys.meta_path.insert(0, _ImportBlock(config["forbidden"]))
+    sys.meta_path.insert(0, _ImportBlock(config["forbidden"], config["allowed"]))
     if config["pid_namespace"]:
         # The grader's pid means nothing in a private PID namespace (ipykernel would see ppid 1 and
         # exit); the namespace itself ends the kernel with its parent. Outside one, keep the watchdog.

@@ -7,9 +7,12 @@ read-only, into the working folder), and the folder of its IPC sockets (the kern
 grader over jupyter_client's ``ipc`` transport, so no network is needed), read-only to the kernel
 once it is up when it runs as a uid of its own. Nothing the kernel writes reaches the grader's own
 files, and its log is not in the sandbox at all. ``solutions/``, the rubric,
-the output folder and other students' copies are simply not there. Forbidden packages are hidden
-by empty mounts over their folders. When the grader runs as root the kernel drops to an
-unprivileged uid, so that the process limit applies to it.
+the output folder and other students' copies are simply not there. Of Python, the sandbox shows the
+kernel environment (:mod:`.kernel_env`) and the base interpreter's standard library: the grader's own
+environment is not there, and every other site-packages or dist-packages folder of the system is
+hidden by an empty mount. (``check`` without a kernel environment runs the kernel from the grader's
+interpreter: then that environment is shown, with the forbidden packages hidden.) When the grader
+runs as root the kernel drops to an unprivileged uid, so that the process limit applies to it.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import importlib.util
 import os
 import re
 import shutil
+import site
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -24,6 +28,7 @@ from pathlib import Path
 
 from ..errors import SandboxUnavailableError
 from .kernel import WORKSPACE_INSIDE, KernelLaunch
+from .kernel_env import KernelEnv
 
 __all__ = ["Sandbox", "BOOT_SCRIPT", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
 
@@ -68,10 +73,10 @@ def probe_bubblewrap() -> str | None:
         return ("bubblewrap (bwrap) is not installed: install it (Debian or Ubuntu: sudo apt-get install "
                 "bubblewrap; Fedora: sudo dnf install bubblewrap)")
     try:
-        usage = subprocess.run(["bwrap", "--help"], capture_output=True, text=True, timeout=30).stdout
+        usage = subprocess.run(["bwrap", "--help"], capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.TimeoutExpired) as exc:
         return f"bubblewrap is installed but failed to start: {exc}"
-    if "--size" not in usage:
+    if usage.returncode == 0 and "--size" not in usage.stdout:
         return ("bubblewrap is too old: it has no --size for the kernel's size-limited /tmp (version 0.6 or "
                 "later has it); install a newer bubblewrap")
     cmd = [*Sandbox("bubblewrap")._bwrap_args(KernelLaunch(Path("/"), Path("/"))), sys.executable, "-c", "print('ok')"]
@@ -97,23 +102,42 @@ def probe_bubblewrap() -> str | None:
     return f"bubblewrap is installed but cannot create a sandbox here: {said}"
 
 
-def _python_roots() -> list[Path]:
-    """The Python installation the kernel needs: the environment and its base interpreter.
+def _python_roots(env: KernelEnv | None) -> list[Path]:
+    """The Python installation the kernel needs: the kernel environment (else the grader's) and its base
+    interpreter.
 
     Other ``sys.path`` entries (the current folder, a test runner's root) are deliberately left
     out: they may be the project checkout with ``solutions/`` in it.
     """
-    roots = {Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(),
-             Path(os.path.realpath(sys.executable)).parent.parent}
+    prefix, python = (env.prefix, env.python) if env else (Path(sys.prefix), Path(sys.executable))
+    roots = {prefix.resolve(), Path(sys.base_prefix).resolve(), Path(os.path.realpath(python)).parent.parent}
     return sorted(roots)
+
+
+def _other_site_packages(env: KernelEnv) -> list[Path]:
+    """Every site-packages or dist-packages folder the bound system and base interpreter hold, but the
+    kernel environment's own: another copy of scipy, Pinocchio or eigenpy may be in any of them."""
+    found = {Path(p) for p in site.getsitepackages([sys.base_prefix, sys.base_exec_prefix])}
+    for root in ("/usr", "/usr/local", sys.base_prefix):
+        found.update(Path(root).glob("lib*/python3*/*-packages"))
+    own = env.prefix.resolve()
+    return sorted(p.resolve() for p in found
+                  if p.name in ("site-packages", "dist-packages") and p.is_dir() and not p.resolve().is_relative_to(own))
 
 
 @dataclass(frozen=True)
 class Sandbox:
-    """How kernels are isolated: ``kind`` is ``"bubblewrap"`` or ``"none"``."""
+    """How kernels are isolated: ``kind`` is ``"bubblewrap"`` or ``"none"``; ``env`` is the environment
+    kernels run from (None: the grader's own interpreter, which only ``check`` falls back to)."""
 
     kind: str
     reason: str = ""
+    env: KernelEnv | None = None
+
+    @property
+    def python(self) -> Path:
+        """The kernel's interpreter."""
+        return self.env.python if self.env else Path(sys.executable)
 
     @classmethod
     def detect(cls, want: str = "auto", *, fallback: bool = False) -> Sandbox:
@@ -136,16 +160,16 @@ class Sandbox:
         """The full command that starts one kernel (the boot script with its configuration, then ipykernel)."""
         config = launch.config.to_json()
         if self.kind == "bubblewrap":
-            return [*self._bwrap_args(launch), sys.executable, *_PYTHON_FLAGS, _BOOT_INSIDE, config,
+            return [*self._bwrap_args(launch), str(self.python), *_PYTHON_FLAGS, _BOOT_INSIDE, config,
                     "-f", connection_file]
-        return [sys.executable, *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", connection_file]
+        return [str(self.python), *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", connection_file]
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
         """The kernel's whole environment: nothing of the grader's leaks in."""
         home = "/tmp" if self.kind == "bubblewrap" else str(launch.workdir)
         env = {k: os.environ[k] for k in _PASS_ENV if k in os.environ}
         env.update({
-            "PATH": os.pathsep.join([str(Path(sys.executable).parent), "/usr/local/bin", "/usr/bin", "/bin"]),
+            "PATH": os.pathsep.join([str(self.python.parent), "/usr/local/bin", "/usr/bin", "/bin"]),
             "HOME": home, "IPYTHONDIR": f"{home}/.ipython", "MPLCONFIGDIR": f"{home}/.matplotlib",
             "MPLBACKEND": "Agg", "PYTHONDONTWRITEBYTECODE": "1", "PYTHONNOUSERSITE": "1",
             "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -184,10 +208,13 @@ class Sandbox:
                 made.add(path)
             elif path.is_dir():
                 bind("--ro-bind", path)
-        for root in _python_roots():
+        for root in _python_roots(self.env):
             bind("--ro-bind", root)
-        for hidden in package_dirs(launch.config.forbidden):
-            args.extend(["--tmpfs", str(hidden), "--remount-ro", str(hidden)])
+        # the grader's environment is not bound at all; the system's and the base interpreter's own
+        # packages are hidden; without a kernel environment (check), the forbidden packages are
+        hidden = _other_site_packages(self.env) if self.env else package_dirs(launch.config.forbidden)
+        for folder in hidden:
+            args.extend(["--tmpfs", str(folder), "--remount-ro", str(folder)])
         if launch.workdir != Path("/"):
             bind("--ro-bind", launch.workdir, Path(WORKSPACE_INSIDE))
             parents(launch.workdir)  # the working folder: the boot script fills it from the copy above

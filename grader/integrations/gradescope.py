@@ -32,6 +32,8 @@ if [ -e /proc/sys/kernel/apparmor_restrict_unprivileged_userns ]; then
 fi
 python3 -m venv /autograder/venv
 /autograder/venv/bin/pip install --quiet '/autograder/source[grade]'
+# the students' kernels run from an environment of their own (numpy, matplotlib, ipykernel), not this one
+/autograder/venv/bin/python -m grader kernel-env
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
