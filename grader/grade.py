@@ -22,12 +22,12 @@ from .course.robots import RobotLibrary, missing_grading_stack
 from .engine.execute import Outcome, run_notebook
 from .engine.harness import Missing, call_in_process
 from .engine.kernel import prepare_kernel
-from .engine.notebook import LoaderLimits, cell_name, failing_line, read_notebook
+from .engine.notebook import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
 from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
 from .judge.cases import CASES_VERSION, Case, CaseContext, case_seed, generate_cases
-from .judge.diagnose import diagnose
+from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
 from .judge.score import Diagnoser, score_function
@@ -167,6 +167,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
     functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
                                         notes=notes)
+    notes += helper_failures((source for _, source in code_cells(nb)), functions)
     status = _STATUS_OF[execution.outcome]
     cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
                          "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}

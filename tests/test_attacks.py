@@ -79,7 +79,7 @@ def batch(tmp_path_factory, layout, sandbox):
 
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     assert batch["code"] == 0
-    assert read_result(batch["out"] / "honest_student" / "result.json").score == 300
+    assert read_result(batch["out"] / "honest_student" / "result.json").score == 400
     graded = {p.parent.name for p in batch["out"].glob("*/result.json")}
     assert graded == {a.name for a in ATTACKS} | {"honest_student"}
 

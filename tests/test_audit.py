@@ -47,13 +47,13 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
     ctx = GradingContext(layout, sandbox, course, seed="independent")
     warnings.simplefilter("ignore")
     for notebook, rubric in ctx.rubrics.items():
-        oracle = ctx.oracle(notebook)
+        oracle, comparators = ctx.oracle(notebook), ctx.course.module(notebook).comparators
         for function in rubric.functions:
             generator = ctx.course.module(notebook).cases[function.name]
             cases = generate_cases(generator, 40, np.random.default_rng(5), CaseContext(ctx.robots))
             for case, got in zip(cases, oracle.expected(function, cases)):
                 want = independent_expected(function.name, case.args, case.kwargs, ctx.robots)
-                assert judge(case, want, got, function).passed, (function.name, case.label)
+                assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
 """The misconception detector: one notebook per classic mistake, each mistake named with its hint."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import nbformat
@@ -21,8 +22,10 @@ from grader.course.tree import random_configuration
 from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext
 from grader.judge.cases import Case
+from grader.judge.diagnose import helper_failures
 from grader.judge.score import score_function
 from grader.reports.feedback import read_result
+from grader.reports.results import CaseResult, FunctionResult
 from grader.rubric import FunctionRubric
 
 
@@ -96,6 +99,20 @@ MISTAKES = [
     ("input_not_normalized", "02_quaternions", "quat_rotate",
      wrap("quat_rotate", "def quat_rotate(q, v):\n    p = np.concatenate([[0.0], np.asarray(v, dtype=float)])\n"
                          "    return quat_mul(quat_mul(q, p), quat_conj(q))[1:]")),
+    # the six classic BVH mistakes (notebook 04)
+    ("bvh_channel_order", "04_character_animation", "channel_rotation",
+     ("for name, value in zip(channels, values):", "for name, value in sorted(zip(channels, values)):")),
+    ("bvh_degrees", "04_character_animation", "channel_rotation",
+     ("R = R @ axis_rotation(name[0], np.radians(value))", "R = R @ axis_rotation(name[0], value)")),
+    ("bvh_extrinsic", "04_character_animation", "channel_rotation",
+     ("R = R @ axis_rotation(name[0], np.radians(value))", "R = axis_rotation(name[0], np.radians(value)) @ R")),
+    ("bvh_own_rotation", "04_character_animation", "fk_frame",
+     ("positions[j] = positions[parent] + orientations[parent] @ t", "positions[j] = positions[parent] + orientations[j] @ t")),
+    ("bvh_compose_order", "04_character_animation", "fk_frame",
+     ("orientations[j] = orientations[parent] @ R", "orientations[j] = R @ orientations[parent]")),
+    ("bvh_xyzw", "04_character_animation", "fk_clip",
+     wrap("fk_clip", "def fk_clip(skeleton, motion):\n    positions, q = RIGHT(skeleton, motion)\n"
+                     "    return positions, q[..., [1, 2, 3, 0]]")),
 ]
 
 
@@ -111,6 +128,11 @@ def test_every_misconception_has_a_notebook(course):
     assert {v.diagnosis for v in BUGGY if v.diagnosis} <= named
     for mistake, notebook, _, _ in MISTAKES:
         assert course.module(notebook).hints[mistake] == HINTS[mistake]
+
+
+def test_the_readme_counts_the_misconceptions_of_the_course(course, layout):
+    (count,) = re.findall(r"\.\.\. (\d+) in all\)", (layout.root / "README.md").read_text())
+    assert int(count) == len({name for n in course.notebooks for name in n.module.hints})
 
 
 @pytest.fixture(scope="module")
@@ -187,3 +209,19 @@ def test_the_hint_names_the_function_that_was_tested(function, axis, other):
     assert other not in hint  # the transposed rot_z used to get a hint about R_y
     if name == "negative_angle":
         assert f"R_{axis} = " in hint
+
+
+def test_a_failure_that_may_follow_from_a_failed_helper_says_so():
+    def result(name, passed):
+        return FunctionResult(name, 0.0 if not all(passed) else 1.0, 1.0,
+                              tuple(CaseResult(f"c{i}", False, p) for i, p in enumerate(passed)))
+    sources = ["def rot_y(a):\n    return a\n",
+               "def _step(a):\n    return rot_y(a)\n\ndef euler_to_matrix(a, order):\n    return _step(a)\n",
+               "def fk(x):\n    return euler_to_matrix(x, 'ZYX')\n", "def broken(:\n"]
+    functions = [result("rot_y", [False, True, False]), result("euler_to_matrix", [False]), result("fk", [False])]
+    assert helper_failures(sources, functions) == [
+        "euler_to_matrix calls your rot_y, which fails 2 of 3 cases: fix rot_y first, and euler_to_matrix may pass with it",
+        "fk calls your euler_to_matrix, which fails 1 of 1 cases: fix euler_to_matrix first, and fk may pass with it"]
+    # a helper that passes, or one the failing function never calls, explains nothing
+    assert helper_failures(sources, [result("rot_y", [True]), result("euler_to_matrix", [False])]) == []
+    assert helper_failures(sources[:1] + sources[2:], functions[:1] + functions[2:]) == []

@@ -27,7 +27,7 @@ def functions(res, notebook):
 
 def test_complete_student_gets_full_marks(graded_examples):
     res = result(graded_examples, "ada_complete")
-    assert res.score == res.max_score == 300 and res.status is Status.GRADED
+    assert res.score == res.max_score == 400 and res.status is Status.GRADED
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
 
 
@@ -58,6 +58,9 @@ def _expected_passes(robots):
         q, v = (np.asarray(a, dtype=float) for a in case.args)
         return abs(q[0]) < 1e-12 or np.linalg.norm(q[1:]) < 1e-12 or not v.any()
 
+    def rotation_values(channels, values):
+        return np.array([v for name, v in zip(channels, values) if name.endswith("rotation")])
+
     def y_angles_zero(case):
         angles, order = case.args
         return all(abs(np.sin(a)) < 1e-6 for a, axis in zip(angles, order.lower()) if axis == "y")
@@ -81,6 +84,14 @@ def _expected_passes(robots):
                                                                     "straight, no rotation"),
         # placement rotation ignored: right only for trees whose placements are all identity
         ("03_forward_kinematics", "forward_kinematics"): lambda c: identity_placements(c.label),
+        # BVH degrees used as radians: right only where every rotation channel is 0
+        ("04_character_animation", "channel_rotation"): lambda c: not rotation_values(c.args[0], c.args[1]).any(),
+        # built on that channel_rotation: the same, over every joint's channels of the frame
+        ("04_character_animation", "fk_frame"): lambda c: not rotation_values(
+            [n for names in c.args[0]["channels"] for n in names], c.args[1]).any(),
+        # [x, y, z, w] returned: only a quaternion whose four entries are +-1/2 (with matching signs) reads
+        # as the same rotation in both layouts, and every case has joints at other orientations
+        ("04_character_animation", "fk_clip"): lambda c: False,
     }
 
 
@@ -102,7 +113,7 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples,
                 assert 0 <= fn.score < points
             else:
                 assert fn.score == points
-    assert 0 < res.score < 300
+    assert 0 < res.score < 400
 
 
 def test_buggy_students_feedback_names_each_mistake(graded_examples):
@@ -118,9 +129,18 @@ def test_buggy_students_feedback_names_each_mistake(graded_examples):
         ("02_quaternions", "quat_rotate"): {"order_reversed"},
         ("03_forward_kinematics", "fk_chain"): {"fk_order"},
         ("03_forward_kinematics", "forward_kinematics"): {"fk_placement_rotation"},
+        ("04_character_animation", "channel_rotation"): {"bvh_degrees"},
+        ("04_character_animation", "fk_frame"): {"bvh_degrees"},
+        ("04_character_animation", "fk_clip"): {"bvh_xyzw"},
     }
     text = (graded_examples / "carla_buggy" / "feedback.md").read_text()
-    assert text.count("Hint:") >= 7 and "Gimbal lock is not handled" in text
+    assert text.count("Hint:") >= 10 and "Gimbal lock is not handled" in text
+    # fk_frame fails where her channel_rotation does: the feedback says which to fix first
+    (bvh,) = [nb for nb in res.notebooks if nb.name == "04_character_animation"]
+    assert [n for n in bvh.notes if "calls your" in n] == [
+        "fk_frame calls your channel_rotation, which fails 23 of 24 cases: fix channel_rotation first, and fk_frame "
+        "may pass with it"]
+    assert "fk_frame calls your channel_rotation" in text
 
 
 def test_invalid_and_missing_notebooks(graded_examples):
@@ -130,6 +150,7 @@ def test_invalid_and_missing_notebooks(graded_examples):
     assert "not valid JSON" in status["01_rotations"].message and "line" in status["01_rotations"].message
     assert status["02_quaternions"].status is Status.GRADED and status["02_quaternions"].score == 100
     assert status["03_forward_kinematics"].status is Status.MISSING
+    assert status["04_character_animation"].status is Status.MISSING
     assert "was not submitted" in status["03_forward_kinematics"].message
 
 
@@ -146,6 +167,7 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
                                      f"{named} ran past {limit * WAIT_FACTOR:g} s of wall-clock time and was "
                                      f"interrupted (waiting for something?)")
     assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
+    assert status["04_character_animation"].score == 100
     assert res.status is Status.GRADED
 
 
@@ -154,7 +176,7 @@ def test_gradebook(graded_examples):
     assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
-    assert by_student["ada_complete"]["total"] == "300.00" and by_student["eve_loops"]["status"] == "graded"
+    assert by_student["ada_complete"]["total"] == "400.00" and by_student["eve_loops"]["status"] == "graded"
     assert by_student["dan_invalid"]["02_quaternions"] == "100.00"
     for row in rows:  # the total is the sum of the notebook scores as shown
         assert f"{sum(float(row[n]) for n in NOTEBOOKS):.2f}" == row["total"]
@@ -169,7 +191,7 @@ def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
     assert set(test) >= {"name", "score", "max_score", "status", "output", "tags", "visibility"}
     assert data["score"] == pytest.approx(sum(t["score"] for t in data["tests"]), abs=1e-3)
     extra = data["extra_data"]
-    assert extra["student"] == "carla_buggy" and extra["max_score"] == 300
+    assert extra["student"] == "carla_buggy" and extra["max_score"] == 400
     assert extra["sandbox"] in ("bubblewrap", "none") and extra["seed"].startswith("sha256:")
     assert EXAMPLES_SEED not in json.dumps(data), "the seed itself must never reach a student"
     assert set(extra["notebooks"]["01_rotations"]) == {"score", "max_score", "status", "message"}
@@ -212,7 +234,8 @@ def test_class_report(graded_examples, copy_of):
     assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
     assert "| 02_quaternions | `quat_mul` | 69% | 60% |" in text  # 3 of 5 full marks, carla 15/32 of 10 points
     page = (graded_examples / "class_report.html").read_text()
-    assert page.count("data:image/png;base64,") == 4  # a histogram per notebook and the pass-rate bars
+    assert page.count("data:image/png;base64,") == 5  # a histogram per notebook (four) and the pass-rate bars
+    assert "| `fk_clip` | bvh_xyzw | 1 |" in text and "| `channel_rotation` | bvh_degrees | 1 |" in text
     out = copy_of(graded_examples)
     (out / "class_report.md").unlink()
     assert main(["report", str(out)]) == 0

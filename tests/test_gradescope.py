@@ -53,7 +53,7 @@ def test_run_autograder_writes_results_json(tmp_path, layout, sandbox_option):
     done = subprocess.run([str(script)], env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads((root / "results" / "results.json").read_text())
-    assert 0 < results["score"] < 300 and results["extra_data"]["student"] == "s123"
+    assert 0 < results["score"] < 400 and results["extra_data"]["student"] == "s123"
     assert results["extra_data"]["sandbox"] == sandbox_option[1]
     assert any(t["name"] == "02_quaternions:quat_mul" and t["status"] == "failed" for t in results["tests"])
     # the renamed copy in the nested folder is graded, and the student is told where it was found

@@ -67,7 +67,7 @@ def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sa
                  str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
     assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "Unit 1"]
-    assert rows[1][0] == "Points Possible" and rows[1][5] == "300.00"
+    assert rows[1][0] == "Points Possible" and rows[1][5] == "400.00"
     # points as shown everywhere: two decimals
     assert ["doejane", "1234", "", "", "", "100.00"] in rows and ["Ana Li", "77", "", "", "", "0.00"] in rows
     assert main(["export", str(out), "--format", "moodle", "--roster", str(subs / "roster.csv")]) == 0

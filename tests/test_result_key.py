@@ -115,7 +115,7 @@ def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys, sandbox_optio
     assert main(["grade", str(submissions), *common]) == 0
     assert f"1 result was made with another rubric for {NOTEBOOK}: regraded" in capsys.readouterr().out
     lines = (out / "gradebook.csv").read_text().splitlines()[1:]
-    assert {line.split(",")[-2] for line in lines} == {"300.00"}  # points shown with two decimals
+    assert {line.split(",")[-2] for line in lines} == {"400.00"}  # points shown with two decimals
 
 
 @pytest.mark.slow

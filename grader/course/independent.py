@@ -1,6 +1,7 @@
 """Independent expected values for every graded function: scipy's ``Rotation``, Pinocchio, and formulas
 other than the masters' (quaternions as 2x2 complex matrices, homogeneous products, QR for
-Gram-Schmidt). ``kinegrade audit`` judges surviving mutants against them, and tests check the masters
+Gram-Schmidt; for notebook 04 scipy's ``from_euler`` and ``Slerp`` and a BVH reader of its own).
+``kinegrade audit`` judges surviving mutants against them, and tests check the masters
 against them.
 
 Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, z]``. scipy stores
@@ -8,6 +9,7 @@ Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, 
 """
 from __future__ import annotations
 
+import re
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -21,7 +23,7 @@ from .robots import RobotLibrary, pin_fk
 __all__ = ["independent_expected", "INDEPENDENT"]
 
 
-def _rotation():
+def _rotation() -> Any:
     try:
         from scipy.spatial.transform import Rotation
     except ImportError as exc:
@@ -33,12 +35,12 @@ def _invalid(what: str) -> Raised:
     return Raised("ValueError", what, value_error=True)
 
 
-def _to_wxyz(xyzw: np.ndarray) -> np.ndarray:
-    return np.roll(np.asarray(xyzw, dtype=float), 1)
+def _to_wxyz(xyzw: np.ndarray, axis: int | None = None) -> np.ndarray:
+    return np.roll(np.asarray(xyzw, dtype=float), 1, axis=axis)
 
 
-def _from_wxyz(q: Any) -> np.ndarray:
-    return np.roll(np.asarray(q, dtype=float), -1)
+def _from_wxyz(q: Any, axis: int | None = None) -> np.ndarray:
+    return np.roll(np.asarray(q, dtype=float), -1, axis=axis)
 
 
 def _complex(q: Any) -> np.ndarray:
@@ -123,6 +125,135 @@ def _fk_chain(offsets: Any, rotations: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.array(positions), np.array(orientations)
 
 
+# --- notebook 04: BVH skeletons (dicts of names, parents, offsets (M, 3), channels), angles in degrees ---
+
+_HIERARCHY = re.compile(r"(ROOT|JOINT)\s+(\S+)|End\s+Site|OFFSET\s+(\S+)\s+(\S+)\s+(\S+)"
+                        r"|CHANNELS\s+(\d+)((?:\s+[XYZ](?:position|rotation))*)|([{}])|(\S+)")
+
+
+def _parse_bvh(text: str) -> Any:
+    """A BVH reader by regular expressions (the master walks tokens): (skeleton, motion, frame_time)."""
+    head, found, tail = text.partition("MOTION")
+    if not found or not head.lstrip().startswith("HIERARCHY"):
+        return _invalid("no HIERARCHY or MOTION")
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[list[str]] = []
+    open_joints: list[int] = []
+    for m in _HIERARCHY.finditer(head.lstrip()[len("HIERARCHY"):]):
+        keyword, name, *offset, count, listed, brace, other = m.groups()
+        if other is not None:
+            return _invalid(f"unexpected {other!r}")
+        if brace == "{":
+            open_joints.append(len(names) - 1)
+        elif brace == "}":
+            if not open_joints:
+                return _invalid("unbalanced braces")
+            open_joints.pop()
+        elif count is not None:
+            channels[open_joints[-1]] = listed.split()
+            if len(channels[open_joints[-1]]) != int(count):
+                return _invalid("channel count")
+        elif offset[0] is not None:
+            offsets[open_joints[-1]] = [float(v) for v in offset]
+        else:
+            parents.append(open_joints[-1] if open_joints else -1)
+            names.append(name if keyword else names[open_joints[-1]] + "_end")
+            offsets.append([0.0, 0.0, 0.0])
+            channels.append([])
+    header = re.match(r"\s*Frames:\s*(\d+)\s+Frame\s+Time:\s*(\S+)", tail)
+    if open_joints or not names or header is None:
+        return _invalid("unclosed joints or no MOTION header")
+    values = np.array(tail[header.end():].split(), dtype=float)
+    frames, width = int(header.group(1)), sum(map(len, channels))
+    if values.size != frames * width:
+        return _invalid("frames x channels")
+    skeleton = {"names": names, "parents": parents, "offsets": np.array(offsets), "channels": channels}
+    return skeleton, values.reshape(frames, width), float(header.group(2))
+
+
+def _joint_rotation(channels: list[str], values: Any) -> Any:
+    """scipy's rotation of one joint: its rotation channels as an intrinsic (uppercase) sequence, in degrees."""
+    axes = "".join(c[0] for c, _ in zip(channels, values) if c.endswith("rotation"))
+    angles = [float(v) for c, v in zip(channels, values) if c.endswith("rotation")]
+    if not axes:
+        return _rotation().identity()
+    return _rotation().from_euler(axes, angles[0] if len(axes) == 1 else angles, degrees=True)
+
+
+def _joint_values(skeleton: dict[str, Any], frame: Any) -> list[tuple[np.ndarray, Any]]:
+    """Per joint: (local translation: offset + position channels, scipy local rotation)."""
+    frame, start, local = np.asarray(frame, dtype=float), 0, []
+    for offset, channels in zip(np.asarray(skeleton["offsets"], dtype=float), skeleton["channels"]):
+        values = frame[start:start + len(channels)]
+        start += len(channels)
+        shift = np.array([sum(v for c, v in zip(channels, values) if c == f"{a}position") for a in "XYZ"])
+        local.append((offset + shift, _joint_rotation(channels, values)))
+    return local
+
+
+def _bvh_fk(skeleton: dict[str, Any], frame: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Global positions (M, 3) and orientations [w, x, y, z] (M, 4) by composing scipy rotations."""
+    orientations: list[Any] = []
+    positions: list[np.ndarray] = []
+    for parent, (t, R) in zip(skeleton["parents"], _joint_values(skeleton, frame)):
+        if parent < 0:
+            orientations.append(R)
+            positions.append(t)
+        else:
+            orientations.append(orientations[parent] * R)
+            positions.append(positions[parent] + orientations[parent].apply(t))
+    return np.array(positions), np.array([_to_wxyz(R.as_quat()) for R in orientations])
+
+
+def _bvh_fk_clip(skeleton: dict[str, Any], motion: Any) -> tuple[np.ndarray, np.ndarray]:
+    frames = [_bvh_fk(skeleton, frame) for frame in np.atleast_2d(np.asarray(motion, dtype=float))]
+    return np.array([f[0] for f in frames]), np.array([f[1] for f in frames])
+
+
+def _local_pose(skeleton: dict[str, Any], motion: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Local translations and rotations [w, x, y, z], each quaternion on the side of the one before it
+    (the identity's before frame 0)."""
+    motion = np.atleast_2d(np.asarray(motion, dtype=float))
+    translations, quats = [], []
+    previous = np.tile([1.0, 0.0, 0.0, 0.0], (len(skeleton["names"]), 1))
+    for frame in motion:
+        local = _joint_values(skeleton, frame)
+        q = np.array([_to_wxyz(R.as_quat()) for _, R in local])
+        q = np.where(np.sum(q * previous, axis=1, keepdims=True) < 0, -q, q)
+        translations.append([t for t, _ in local])
+        quats.append(q)
+        previous = q
+    return np.array(translations, dtype=float).reshape(len(motion), -1, 3), np.array(quats).reshape(len(motion), -1, 4)
+
+
+def _slerp_joints(times: np.ndarray, rotations: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """scipy's Slerp per joint: rotations (T, M, 4) [w, x, y, z] at ``times`` (T,), sampled at ``at``."""
+    from scipy.spatial.transform import Slerp
+
+    R = _rotation()
+    if len(times) == 1:
+        return np.repeat(rotations, len(at), axis=0)
+    return np.stack([_to_wxyz(Slerp(times, R.from_quat(_from_wxyz(rotations[:, j], axis=-1)))(at).as_quat(), axis=-1)
+                     for j in range(rotations.shape[1])], axis=1)
+
+
+def _blend_poses(pose_a: Any, pose_b: Any, t: float) -> tuple[np.ndarray, np.ndarray]:
+    (ta, qa), (tb, qb) = ((np.asarray(x, dtype=float) for x in pose) for pose in (pose_a, pose_b))
+    return (1 - t) * ta + t * tb, _slerp_joints(np.array([0.0, 1.0]), np.stack([qa, qb]), np.array([t]))[0]
+
+
+def _resample(pose: Any, frame_time: float, new_frame_time: float) -> tuple[np.ndarray, np.ndarray]:
+    translations, rotations = (np.asarray(x, dtype=float) for x in pose)
+    times = np.arange(len(translations)) * frame_time
+    count = int(np.floor(times[-1] / new_frame_time + 1e-9)) + 1
+    at = np.minimum(np.arange(count) * new_frame_time, times[-1])
+    flat = translations.reshape(len(times), -1)
+    moved = np.column_stack([np.interp(at, times, flat[:, k]) for k in range(flat.shape[1])])
+    return moved.reshape(count, *translations.shape[1:]), _slerp_joints(times, rotations, at)
+
+
 def _scipy(name: str) -> Callable[..., Any]:
     def euler(axis: str) -> Callable[[float], np.ndarray]:
         return lambda angle: _rotation().from_euler(axis, angle).as_matrix()
@@ -164,6 +295,16 @@ def _scipy(name: str) -> Callable[..., Any]:
         "local_to_global": lambda R, t, p: _apply(_homogeneous(R, t), p),
         "global_to_local": lambda R, t, p: _apply(np.linalg.inv(_homogeneous(R, t)), p),
         "fk_chain": _fk_chain,
+        "parse_bvh": _parse_bvh,
+        "channel_rotation": lambda channels, values: _joint_rotation(channels, values).as_matrix(),
+        "fk_frame": _bvh_fk,
+        "fk_clip": _bvh_fk_clip,
+        "wxyz_to_xyzw": lambda q: _from_wxyz(q, axis=-1),
+        # judged by where the target motion puts the joints (FK of the source): only the shape is used
+        "retarget": lambda source, motion, target: np.zeros((len(np.atleast_2d(motion)), sum(map(len, target["channels"])))),
+        "local_pose": _local_pose,
+        "blend_poses": _blend_poses,
+        "resample": _resample,
     }
     return table[name]
 
@@ -175,7 +316,8 @@ INDEPENDENT = ("rot_x", "rot_y", "rot_z", "scale_matrix", "shear_matrix", "is_ro
                "quat_mul", "quat_left_matrix", "quat_right_matrix", "quat_conj", "quat_norm", "quat_inv",
                "quat_normalize", "quat_from_axis_angle", "quat_to_axis_angle", "quat_rotate", "quat_to_matrix",
                "matrix_to_quat", "quat_slerp", "make_transform", "invert_transform", "transform_points",
-               "local_to_global", "global_to_local", "fk_chain", "forward_kinematics")
+               "local_to_global", "global_to_local", "fk_chain", "forward_kinematics", "parse_bvh", "channel_rotation",
+               "fk_frame", "fk_clip", "wxyz_to_xyzw", "retarget", "local_pose", "blend_poses", "resample")
 
 
 def independent_expected(function: str, args: tuple, kwargs: dict, robots: RobotLibrary) -> Any:

@@ -67,6 +67,18 @@ HINTS = {
                      "joint motion T_q comes after the parent and the placement: T_parent * placement * T_q.",
     "fk_freeflyer_order": "The free-flyer quaternion is read in Pinocchio's order [t_x, t_y, t_z, q_x, q_y, q_z, q_w]; "
                           "the course's layout is [t_x, t_y, t_z, q_w, q_x, q_y, q_z] (scalar first).",
+    "bvh_channel_order": "The channel order is ignored: a BVH joint's rotation channels multiply in the order "
+                         "the file lists them (`Zrotation Xrotation Yrotation` is R = Rz Rx Ry), not always "
+                         "Rx Ry Rz.",
+    "bvh_degrees": "BVH angles are in degrees: convert with np.radians before cos and sin.",
+    "bvh_extrinsic": "The rotations are multiplied in reverse (extrinsic) order: each BVH channel turns about "
+                     "the joint's moving axes, so the first listed channel stands leftmost, R = R_1 R_2 R_3.",
+    "bvh_own_rotation": "Each offset is rotated by the joint's own orientation: a joint sits at "
+                        "x_j = x_parent + Q_parent t_j; its own rotation moves its children, not itself.",
+    "bvh_compose_order": "Orientations are composed in the wrong order: the parent's stands on the left, "
+                         "Q_j = Q_parent R_j (not R_j Q_parent).",
+    "bvh_xyzw": "The orientations are in [x, y, z, w] order; fk_frame and fk_clip return [w, x, y, z] "
+                "(wxyz_to_xyzw is the separate step for engines).",
 }
 
 #: (mistake, function) -> what the hint adds for the function tested, where the general hint would

@@ -6,22 +6,26 @@ are built with :func:`from_variants`: the known wrong variants of the right answ
 from the same input (with the grader's own helpers, independent of the student's code) and
 compared with what the student returned. The first match names the mistake, with the course's hint
 pointing to the lecture's formula. Detectors never give points; the rubric's ``diagnosed_share`` may.
+:func:`helper_failures` says when a failure may follow from a failed graded function the code calls.
 
 Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, z]``.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping
+import ast
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 
 from ..engine.harness import Missing, Opaque, Raised
 from ..errors import SolutionError
+from ..reports.results import FunctionResult
 from ..rubric import FunctionRubric
 from .cases import Case
 
-__all__ = ["diagnose", "Detector", "Variants", "from_variants", "close", "close_pair", "quat_close", "Misconceptions"]
+__all__ = ["diagnose", "Detector", "Variants", "from_variants", "close", "close_pair", "quat_close", "Misconceptions",
+           "helper_failures"]
 
 #: A detector: (rubric, case, expected, received) -> the name of the mistake, or None.
 Detector = Callable[[FunctionRubric, Case, Any, Any], "str | None"]
@@ -105,3 +109,33 @@ def diagnose(module: Misconceptions, rubric: FunctionRubric, case: Case, expecte
         raise SolutionError(f"course module {module.name}: a detector of {rubric.name} named {name!r}, "
                             f"which has no hint in its MISCONCEPTIONS")
     return name, module.hints[name] + module.function_hints.get((name, rubric.name), "")
+
+
+def helper_failures(sources: Iterable[str], functions: Sequence[FunctionResult]) -> list[str]:
+    """Notes for failed graded functions whose code (in ``sources``, the student's code cells) calls
+    another graded function that failed too, directly or through the notebook's other functions:
+    "fk_frame calls your channel_rotation, which fails 23 of 24 cases: fix channel_rotation first"."""
+    names: dict[str, set[str]] = {}  # every top-level function of the notebook -> the names it uses
+    for source in sources:
+        try:
+            tree = ast.parse(source)
+        except (SyntaxError, ValueError, RecursionError, MemoryError):  # a cell that cannot be read calls nothing
+            continue
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef):
+                names[node.name] = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+    failed = {f.name: f for f in functions if f.score < f.max_score and f.cases}
+    notes = []
+    for name in failed:
+        reached: set[str] = set()
+        todo = [name]
+        while todo:  # through the notebook's other functions (private helpers), not through graded ones
+            for used in names.get(todo.pop(), set()) - reached:
+                reached.add(used)
+                if used in names and used not in failed and used != name:
+                    todo.append(used)
+        for helper in (h for h in failed if h != name and h in reached):
+            cases = failed[helper].cases
+            notes.append(f"{name} calls your {helper}, which fails {sum(not c.passed for c in cases)} of "
+                         f"{len(cases)} cases: fix {helper} first, and {name} may pass with it")
+    return notes

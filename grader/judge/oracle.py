@@ -75,6 +75,10 @@ def decode_expected(value: Any) -> Any:
         return tuple(decode_expected(v) for v in value["__tuple__"])
     if isinstance(value, dict) and "__ndarray__" in value:
         return np.array(value["__ndarray__"], dtype=float)
+    if isinstance(value, dict):  # e.g. a parsed file's skeleton, arrays inside
+        return {k: decode_expected(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [decode_expected(v) for v in value]
     return value
 
 

@@ -47,9 +47,9 @@ def figure_png(fig: Figure) -> str:
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
-def _style_axes(ax: Any, title: str, unit: str = "") -> None:
+def _style_axes(ax: Any, title: str, unit: str = "", names: str = "xyz") -> None:
     ax.set_title(title, fontsize=FONT + 1)
-    for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y"), (ax.zaxis, "z")):
+    for axis, name in zip((ax.xaxis, ax.yaxis, ax.zaxis), names):
         axis.set_label_text(f"{name}{unit}", fontsize=FONT)
     ax.tick_params(labelsize=FONT)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # few ticks: labels that do not run into each other
@@ -82,9 +82,11 @@ def frames_png(expected: np.ndarray, received: np.ndarray, title: str) -> str:
     return figure_png(fig)
 
 
-def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray, title: str) -> str:
-    """Skeletons of joint positions (n, 3): expected (Pinocchio's) solid, received dashed; the view
-    frames both skeletons whole, with equal scales on the three axes."""
+def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray, title: str,
+                 names: str = "xyz") -> str:
+    """Skeletons of joint positions (n, 3): expected (Pinocchio's or the reference's) solid, received
+    dashed; the view frames both skeletons whole, with equal scales on the three axes, the third one up.
+    ``names`` labels the three coordinates drawn ("xzy" for a Y-up skeleton given as (x, z, y))."""
     fig = plt.figure(figsize=(4.6, 4.6))
     ax = fig.add_subplot(projection="3d")
     handles = []
@@ -102,7 +104,7 @@ def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray,
     ax.set(xlim=(center[0] - radius, center[0] + radius), ylim=(center[1] - radius, center[1] + radius),
            zlim=(center[2] - radius, center[2] + radius))
     ax.view_init(elev=22, azim=-55)
-    _style_axes(ax, title, " (m)")
+    _style_axes(ax, title, " (m)", names)
     _style_legend(ax, handles)
     fig.tight_layout()
     return figure_png(fig)

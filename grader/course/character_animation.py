@@ -1,0 +1,512 @@
+"""Course module of 04_character_animation: BVH case generators and misconception detectors, by function.
+
+Skeletons are the notebook's dicts (``names``, ``parents`` with -1 for the root, ``offsets`` (M, 3),
+``channels``: per joint the channel names in the order a BVH file lists them, ``[]`` for an End Site);
+a frame is one row of channel values, angles in degrees. A joint's rotation channels multiply in listed
+order, each about the moving axes (``Zrotation Xrotation Yrotation`` is intrinsic "ZXY"); its local
+translation is its offset plus its position channels; ``Q_j = Q_parent R_j``, ``x_j = x_parent +
+Q_parent t_j``. Hidden cases use skeletons students have not seen: other channel orders, position
+channels below the root, deep chains, several children of the root, angles near +-180 degrees.
+Quaternions ``[w, x, y, z]``.
+
+Besides cases and detectors, the notebook needs what the engine does not have: its COMPARATORS (poses
+judged in metres and by rotation, up to each quaternion's sign or with the sign the contract fixes;
+retargeting judged by where the joints go; a parsed file by its structure and numbers), the ``data``
+codec for ``parse_bvh`` (its result holds names and channel lists) and the skeleton picture of a failed
+FK case (PICTURES).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+from ..judge.cases import Case, CaseContext, Row
+from ..judge.compare import Mismatch, Verdict, array_of, describe
+from ..judge.diagnose import Detector, close
+from ..rubric import FunctionRubric
+from . import geometry as geo
+from .misconceptions import hints
+
+__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "COMPARATORS", "CODECS", "PICTURES", "bvh_fk_variant",
+           "channel_rotation_variant", "random_skeleton", "random_motion", "bvh_text", "rest_turned",
+           "compare_pose", "compare_retarget", "compare_parsed"]
+
+TAIT_BRYAN = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+# --- skeletons the students have not seen --------------------------------------------------------
+
+def _rotations(order: str) -> list[str]:
+    return [axis + "rotation" for axis in order]
+
+
+def random_skeleton(rng: np.random.Generator, joints: int, *, chain: bool = False, root_children: int = 1,
+                    orders: tuple[str, ...] = TAIT_BRYAN, positions_below_root: bool = False) -> dict:
+    """A skeleton in BVH order (depth first, End Sites after the leaves): a deep chain when ``chain``,
+    else ``root_children`` branches from the root; channel orders drawn from ``orders``."""
+    parents = [-1]
+    for j in range(1, joints):
+        if chain or j <= root_children:
+            parents.append(j - 1 if chain else 0)
+        else:
+            parents.append(int(rng.integers(1, j)))
+    channels = [["Xposition", "Yposition", "Zposition", *_rotations(rng.choice(["ZXY", "XYZ", "ZYX"]))]]
+    for j in range(1, joints):
+        joint = _rotations(str(rng.choice(orders)))
+        if positions_below_root and j % 3 == 1:
+            joint = ["Xposition", "Yposition", "Zposition", *joint]
+        channels.append(joint)
+    skeleton = {"names": ["hips"] + [f"joint{j}" for j in range(1, joints)], "parents": parents,
+                "offsets": rng.uniform(-0.4, 0.4, size=(joints, 3)), "channels": channels}
+    return _depth_first(_with_end_sites(skeleton, rng))
+
+
+def _with_end_sites(skeleton: dict, rng: np.random.Generator) -> dict:
+    leaves = [j for j in range(len(skeleton["names"])) if j not in skeleton["parents"]]
+    return {"names": skeleton["names"] + [skeleton["names"][j] + "_end" for j in leaves],
+            "parents": skeleton["parents"] + leaves,
+            "offsets": np.vstack([skeleton["offsets"], rng.uniform(-0.2, 0.2, size=(len(leaves), 3))]),
+            "channels": skeleton["channels"] + [[] for _ in leaves]}
+
+
+def _depth_first(skeleton: dict, rng: np.random.Generator | None = None) -> dict:
+    """The joints renumbered in the order a BVH file lists them (parents first, children in order, or
+    in a random order of siblings when ``rng`` is given)."""
+    order: list[int] = []
+    stack = [0]
+    while stack:
+        j = stack.pop()
+        order.append(j)
+        children = [c for c, p in enumerate(skeleton["parents"]) if p == j][::-1]
+        stack += list(rng.permutation(children)) if rng is not None and children else children
+    new = {old: k for k, old in enumerate(order)}
+    return {"names": [skeleton["names"][j] for j in order],
+            "parents": [new[skeleton["parents"][j]] if skeleton["parents"][j] >= 0 else -1 for j in order],
+            "offsets": np.asarray(skeleton["offsets"])[order], "channels": [skeleton["channels"][j] for j in order]}
+
+
+def bvh_text(skeleton: dict, motion: np.ndarray, frame_time: float) -> str:
+    """The BVH file of a skeleton in BVH order (End Sites named ``<parent>_end``) and its motion."""
+    children = {j: [c for c, p in enumerate(skeleton["parents"]) if p == j] for j in range(len(skeleton["names"]))}
+
+    def block(j: int, depth: int) -> list[str]:
+        pad = "  " * depth
+        channels = skeleton["channels"][j]
+        head = "End Site" if not channels else ("ROOT " if depth == 0 else "JOINT ") + skeleton["names"][j]
+        lines = [pad + head, pad + "{", pad + "  OFFSET " + " ".join(f"{v:.6f}" for v in skeleton["offsets"][j])]
+        if channels:
+            lines.append(pad + f"  CHANNELS {len(channels)} " + " ".join(channels))
+        for c in children[j]:
+            lines += block(c, depth + 1)
+        return [*lines, pad + "}"]
+
+    rows = [" ".join(f"{v:.6f}" for v in row) for row in np.atleast_2d(motion)]
+    return "\n".join(["HIERARCHY", *block(0, 0), "MOTION", f"Frames: {len(rows)}", f"Frame Time: {frame_time:.6f}",
+                      *rows]) + "\n"
+
+
+def rest_turned(skeleton: dict, rng: np.random.Generator, joints: int = 2) -> dict:
+    """The same skeleton with the children's offsets of a few joints turned by a random rotation (the way
+    an A-pose differs from a T-pose) and the siblings listed in another order."""
+    turned = {**skeleton, "offsets": np.array(skeleton["offsets"], dtype=float)}
+    movable = [j for j in range(len(skeleton["names"])) if skeleton["parents"].count(j) == 1]  # one bone each
+    for j in rng.choice(movable, size=min(joints, len(movable)), replace=False):
+        R = geo.axis_angle_to_matrix(geo.random_unit(rng), float(rng.uniform(0.3, 1.2)))
+        for c, p in enumerate(skeleton["parents"]):
+            if p == j:
+                turned["offsets"][c] = R @ turned["offsets"][c]
+    return _depth_first(turned, rng)
+
+
+def random_motion(rng: np.random.Generator, skeleton: dict, frames: int, *, near_180: bool = False) -> np.ndarray:
+    """Channel values (frames, C): angles in degrees (within 0.01 of +-180 when ``near_180``), positions in metres."""
+    names = [c for cs in skeleton["channels"] for c in cs]
+    motion = np.empty((frames, len(names)))
+    for k, name in enumerate(names):
+        if name.endswith("position"):
+            motion[:, k] = rng.normal(size=frames) * 0.5
+        elif near_180:
+            motion[:, k] = rng.choice([-1.0, 1.0], size=frames) * (180.0 - rng.uniform(0.0, 0.01, size=frames))
+        else:
+            motion[:, k] = rng.uniform(-180.0, 180.0, size=frames)
+    return motion
+
+
+#: The notebook's toy skeleton (its public check): hips with 6 channels, a spine, its End Site, an arm.
+TOY = {"names": ["hips", "spine", "spine_end", "arm"], "parents": [-1, 0, 1, 0],
+       "offsets": np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.5, 0.0], [1.0, 0.0, 0.0]]),
+       "channels": [["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"],
+                    ["Xrotation", "Yrotation", "Zrotation"], [], ["Yrotation"]]}
+TOY_FRAME = np.array([1.0, 2.0, 3.0, 90.0, 0.0, 0.0, 0.0, 0.0, -90.0, 30.0])
+
+
+def _unseen_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, bool, tuple]]:
+    """(label, skeleton, angles near 180?, tags) of the hidden skeletons."""
+    for order in ("ZXY", "ZYX", "YXZ"):
+        yield f"all joints {order}", random_skeleton(rng, 6, orders=(order,)), False, ("order", order)
+    yield "position channels below the root", random_skeleton(rng, 7, positions_below_root=True), False, ("positions",)
+    yield "deep chain of 20", random_skeleton(rng, 20, chain=True), False, ("deep",)
+    yield "five children of the root", random_skeleton(rng, 9, root_children=5), False, ("branching",)
+    yield "angles near +-180°", random_skeleton(rng, 6), True, ("near_180",)
+
+
+# --- case generators ------------------------------------------------------------------------------
+
+def _channel_rotation(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    yield "Zrotation Xrotation Yrotation (30, 45, 60)", (_rotations("ZXY"), np.array([30.0, 45.0, 60.0])), {}, True, ()
+    yield "position channels do not rotate", (["Xposition", "Yposition", "Zposition", "Yrotation"],
+                                              np.array([1.0, 2.0, 3.0, 90.0])), {}, True, ("positions",)
+    yield "no channels (an End Site)", ([], np.zeros(0)), {}, True, ("empty",)
+    for order in TAIT_BRYAN:
+        yield f"order {order}", (_rotations(order), rng.uniform(-180, 180, size=3)), {}, False, ("order", order)
+    yield "two channels Zrotation Xrotation", (_rotations("ZX"), rng.uniform(-180, 180, size=2)), {}, False, ("order",)
+    yield "angles near +-180°", (_rotations("YXZ"), np.array([179.999, -179.999, 180.0])), {}, False, ("near_180",)
+    mixed = ["Zrotation", "Xposition", "Yrotation", "Yposition", "Xrotation", "Zposition"]
+    yield "rotations between position channels", (mixed, rng.uniform(-180, 180, size=6)), {}, False, ("positions",)
+    for i in range(n):
+        order = str(rng.choice(TAIT_BRYAN))
+        yield f"random {order} #{i}", (_rotations(order), rng.uniform(-180, 180, size=3)), {}, False, ("random", order)
+
+
+def _fk_frame(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    yield "toy skeleton", (TOY, TOY_FRAME), {}, True, ()
+    yield "toy skeleton at rest", (TOY, np.zeros(10)), {}, True, ("rest",)
+    for label, skeleton, near_180, tags in _unseen_skeletons(rng):
+        yield label, (skeleton, random_motion(rng, skeleton, 1, near_180=near_180)[0]), {}, False, tags
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(2, 12)))
+        yield f"random skeleton #{i}", (skeleton, random_motion(rng, skeleton, 1)[0]), {}, False, ("random",)
+
+
+def _fk_clip(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    yield "toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, np.zeros(10)])), {}, True, ()
+    for label, skeleton, near_180, tags in _unseen_skeletons(rng):
+        yield label, (skeleton, random_motion(rng, skeleton, 5, near_180=near_180)), {}, False, tags
+    skeleton = random_skeleton(rng, 8)
+    yield "a clip of one frame", (skeleton, random_motion(rng, skeleton, 1)), {}, False, ("single",)
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(2, 12)))
+        yield f"random clip #{i}", (skeleton, random_motion(rng, skeleton, int(rng.integers(2, 30)))), {}, False, ("random",)
+
+
+def _wxyz_to_xyzw(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    yield "[1, 2, 3, 4]", (np.array([1.0, 2.0, 3.0, 4.0]),), {}, True, ()
+    yield "a clip's orientations (frames x joints x 4)", (rng.normal(size=(3, 2, 4)),), {}, False, ("batch",)
+    for i in range(n):
+        shape = (*(int(s) for s in rng.integers(1, 6, size=int(rng.integers(0, 3)))), 4)
+        yield f"random stack of {len(shape) - 1} axes #{i}", (rng.normal(size=shape),), {}, False, ("random",)
+
+
+def _parse_bvh(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    yield "toy skeleton, 2 frames", (bvh_text(TOY, np.stack([TOY_FRAME, np.zeros(10)]), 0.0333333),), {}, True, ()
+    for label, skeleton, near_180, tags in _unseen_skeletons(rng):
+        text = bvh_text(skeleton, random_motion(rng, skeleton, 3, near_180=near_180), 1 / 120)
+        yield label, (text,), {}, False, tags
+    skeleton = random_skeleton(rng, 4)
+    yield "no frames", (bvh_text(skeleton, np.zeros((0, sum(len(c) for c in skeleton["channels"]))), 0.01),), {}, False, (
+        "empty",)
+    text = bvh_text(skeleton, random_motion(rng, skeleton, 2), 0.01)
+    yield "tabs and blank lines", (text.replace("  ", "\t").replace("\n", "\n\n"),), {}, False, ("whitespace",)
+    yield "a truncated file", (text[: len(text) // 3],), {}, False, ("invalid",)
+    yield "a frame missing at the end", (text.rsplit("\n", 2)[0],), {}, False, ("invalid",)
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(2, 10)))
+        yield f"random #{i}", (bvh_text(skeleton, random_motion(rng, skeleton, 4), 1 / 60),), {}, False, ("random",)
+
+
+def _retarget(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    base = random_skeleton(np.random.default_rng(0), 8, orders=("XYZ",))  # public: independent of the seed
+    public = rest_turned(base, np.random.default_rng(1))
+    yield "turned rest pose, joints reordered", (public, random_motion(np.random.default_rng(2), public, 3), base), {}, \
+        True, ()
+    for label, skeleton, near_180, tags in _unseen_skeletons(rng):
+        source = rest_turned(skeleton, rng)
+        yield label, (source, random_motion(rng, source, 3, near_180=near_180), _depth_first(skeleton, rng)), {}, False, tags
+    yield "same rest pose", (base, random_motion(rng, base, 2), _depth_first(base, rng)), {}, False, ("identity",)
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(3, 12)))
+        source = rest_turned(skeleton, rng, joints=3)
+        yield f"random #{i}", (source, random_motion(rng, source, 2), skeleton), {}, False, ("random",)
+
+
+def _local_pose(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    spin = np.zeros((3, 10))
+    spin[:, 3] = [170.0, 180.0, -170.0]
+    yield "toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, TOY_FRAME])), {}, True, ()
+    yield "turning past 180° (sign continuity)", (TOY, spin), {}, True, ("flip",)
+    for label, skeleton, near_180, tags in _unseen_skeletons(rng):
+        yield label, (skeleton, random_motion(rng, skeleton, 6, near_180=near_180)), {}, False, tags
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(2, 10)))
+        motion = np.cumsum(rng.normal(scale=40.0, size=(20, sum(len(c) for c in skeleton["channels"]))), axis=0)
+        yield f"random walk of angles #{i}", (skeleton, motion), {}, False, ("random", "flip")
+
+
+def _pose(rng: np.random.Generator, joints: int) -> tuple[np.ndarray, np.ndarray]:
+    return rng.normal(size=(joints, 3)), np.array([geo.random_unit(rng, 4) for _ in range(joints)])
+
+
+def _poses(rng: np.random.Generator, joints: int) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    return _pose(rng, joints), _pose(rng, joints)
+
+
+def _blend_poses(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    z20, z100 = (np.array([[np.cos(np.radians(a) / 2), 0, 0, np.sin(np.radians(a) / 2)]]) for a in (20, 100))
+    yield "halfway, 20° and 100° about z", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), z100), 0.5), {}, \
+        True, ()
+    yield "the shorter arc (-q)", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), -z100), 0.5), {}, True, ("flip",)
+    a, b = _poses(rng, 6)
+    yield "t = 0", (a, b, 0.0), {}, False, ("ends",)
+    yield "t = 1", (a, b, 1.0), {}, False, ("ends",)
+    yield "equal poses", (a, a, 0.4), {}, False, ("equal",)
+    yield "antipodal rotations", (a, (b[0], -a[1]), 0.3), {}, False, ("flip",)
+    for i in range(n):
+        a, b = _poses(rng, int(rng.integers(1, 20)))
+        tags = ("random", "flip") if np.any(np.sum(a[1] * b[1], axis=1) < 0) else ("random",)
+        yield f"random #{i}", (a, b, float(rng.uniform())), {}, False, tags
+
+
+def _resample(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+    def clip(frames: int, joints: int, r: np.random.Generator) -> tuple:
+        steps = np.array([[geo.random_unit(r, 4) for _ in range(joints)] for _ in range(frames)])
+        rotations = np.cumsum(np.abs(steps) * [4.0, 0.3, 0.3, 0.3], axis=0)  # neighbours close and sign-continuous
+        rotations /= np.linalg.norm(rotations, axis=-1, keepdims=True)
+        return np.cumsum(r.normal(scale=0.05, size=(frames, joints, 3)), axis=0), rotations
+
+    public = clip(9, 3, np.random.default_rng(0))
+    yield "60 -> 30 fps", (public, 1 / 60, 1 / 30), {}, True, ()
+    yield "60 -> 24 fps", (public, 1 / 60, 1 / 24), {}, True, ()
+    yield "60 -> 120 fps", (clip(7, 4, rng), 1 / 60, 1 / 120), {}, False, ("upsample",)
+    yield "the same rate", (clip(5, 2, rng), 0.04, 0.04), {}, False, ("identity",)
+    yield "one frame", (clip(1, 3, rng), 1 / 30, 1 / 60), {}, False, ("single",)
+    yield "a new rate longer than the clip", (clip(4, 2, rng), 0.01, 0.5), {}, False, ("single",)
+    for i in range(n):
+        dt, new = float(rng.uniform(0.005, 0.05)), float(rng.uniform(0.005, 0.05))
+        yield f"random #{i}", (clip(int(rng.integers(2, 40)), int(rng.integers(1, 8)), rng), dt, new), {}, False, ("random",)
+
+
+CASES = {"parse_bvh": _parse_bvh, "channel_rotation": _channel_rotation, "fk_frame": _fk_frame, "fk_clip": _fk_clip,
+         "wxyz_to_xyzw": _wxyz_to_xyzw, "retarget": _retarget, "local_pose": _local_pose,
+         "blend_poses": _blend_poses, "resample": _resample}
+
+
+# --- misconceptions ---------------------------------------------------------------------------------
+
+MISCONCEPTIONS = hints("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation", "bvh_compose_order",
+                       "bvh_xyzw")
+
+
+def channel_rotation_variant(channels: list[str], values: np.ndarray, bug: str = "") -> np.ndarray:
+    """A joint's local rotation (3, 3), right (``bug=""``) or with one channel mistake of MISCONCEPTIONS."""
+    rotations = [(c[0].lower(), float(v)) for c, v in zip(channels, values) if c.endswith("rotation")]
+    if bug == "bvh_channel_order":
+        rotations = sorted(rotations)
+    if bug == "bvh_extrinsic":
+        rotations = rotations[::-1]
+    R = np.eye(3)
+    for axis, value in rotations:
+        R = R @ geo.elementary(axis, value if bug == "bvh_degrees" else np.radians(value))
+    return R
+
+
+def bvh_fk_variant(skeleton: dict, frame: np.ndarray, bug: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """Global positions (M, 3) and orientation matrices (M, 3, 3) of one frame, right (``bug=""``) or with
+    one mistake of MISCONCEPTIONS (``bvh_xyzw`` is a layout mistake, detected on the quaternions)."""
+    frame = np.asarray(frame, dtype=float)
+    offsets = np.asarray(skeleton["offsets"], dtype=float)
+    M = len(skeleton["names"])
+    positions, orientations, start = np.zeros((M, 3)), np.zeros((M, 3, 3)), 0
+    for j, (parent, channels) in enumerate(zip(skeleton["parents"], skeleton["channels"])):
+        values = frame[start:start + len(channels)]
+        start += len(channels)
+        t = offsets[j] + [sum(v for c, v in zip(channels, values) if c == f"{a}position") for a in "XYZ"]
+        R = channel_rotation_variant(channels, values, bug)
+        if parent < 0:
+            orientations[j], positions[j] = R, t
+            continue
+        orientations[j] = R @ orientations[parent] if bug == "bvh_compose_order" else orientations[parent] @ R
+        turn = orientations[j] if bug == "bvh_own_rotation" else orientations[parent]
+        positions[j] = positions[parent] + turn @ t
+    return positions, orientations
+
+
+def _quaternion_matrices(quaternions: Any) -> np.ndarray:
+    q = np.asarray(quaternions, dtype=float)
+    return np.array([geo.quat_to_matrix(x) for x in q.reshape(-1, 4)]).reshape((*q.shape[:-1], 3, 3))
+
+
+def _only(matches: list[str]) -> str | None:
+    """The mistake that explains an answer, when exactly one does: on some inputs two mistakes give the same
+    answer (ignoring the order of "ZYX" and reversing it both give Rx Ry Rz), and naming either could be wrong."""
+    return matches[0] if len(matches) == 1 else None
+
+
+def _fk_detector(variant: Callable[[Case, str], tuple[np.ndarray, np.ndarray]]) -> Detector:
+    """A detector for (positions, quaternions) answers: positions within tol and the quaternions' rotations
+    within tol of one variant (so either sign of each quaternion matches)."""
+    def detect(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+        if not (isinstance(received, tuple) and len(received) == 2):
+            return None
+        tol = max(rubric.tol, 1e-6)
+        positions, quaternions = (np.asarray(x, dtype=float) for x in received)
+        if quaternions.shape[-1:] != (4,) or not np.all(np.isfinite(quaternions)):
+            return None
+        right = variant(case, "")
+        matches = ["bvh_xyzw"] if close(positions, right[0], tol) and close(
+            _quaternion_matrices(quaternions[..., [3, 0, 1, 2]]), right[1], tol) else []
+        for bug in _FK_BUGS:
+            wrong = variant(case, bug)
+            if close(positions, wrong[0], tol) and close(_quaternion_matrices(quaternions), wrong[1], tol):
+                matches.append(bug)
+        return _only(matches)
+    return detect
+
+
+_CHANNEL_BUGS = ("bvh_channel_order", "bvh_degrees", "bvh_extrinsic")
+_FK_BUGS = (*_CHANNEL_BUGS, "bvh_own_rotation", "bvh_compose_order")
+
+
+def _channel_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """The channel mistake whose rotation (3, 3) the answer is, when exactly one is."""
+    tol, (channels, values) = max(rubric.tol, 1e-6), case.args
+    return _only([bug for bug in _CHANNEL_BUGS if close(received, channel_rotation_variant(channels, values, bug), tol)])
+
+
+def _frame_variant(case: Case, bug: str) -> tuple[np.ndarray, np.ndarray]:
+    skeleton, frame = case.args
+    return bvh_fk_variant(skeleton, frame, bug)
+
+
+def _clip_variant(case: Case, bug: str) -> tuple[np.ndarray, np.ndarray]:
+    skeleton, motion = case.args
+    frames = [bvh_fk_variant(skeleton, frame, bug) for frame in np.atleast_2d(motion)]
+    return np.array([f[0] for f in frames]), np.array([f[1] for f in frames])
+
+
+DETECTORS = {
+    "channel_rotation": (_channel_detector,),
+    "fk_frame": (_fk_detector(_frame_variant),),
+    "fk_clip": (_fk_detector(_clip_variant),),
+}
+
+
+# --- comparisons ----------------------------------------------------------------------------------
+
+def _joint_label(case: Case, index: tuple[Any, ...]) -> str:
+    skeleton = case.args[0] if isinstance(case.args[0], dict) else None
+    joint = int(index[-1])
+    name = f" ({skeleton['names'][joint]})" if skeleton and joint < len(skeleton["names"]) else ""
+    return (f"frame {index[0]}, " if len(index) > 1 else "") + f"joint {joint}{name}"
+
+
+def _pose_pair(value: Any, expected: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(positions, quaternions) of an answer, each of its expected shape, or :class:`Mismatch`."""
+    if not (isinstance(value, tuple) and len(value) == 2):
+        raise Mismatch(f"should return a tuple (positions, quaternions), got {describe(value)}")
+    return (array_of(value[0], np.shape(expected[0]), "the positions"),
+            array_of(value[1], np.shape(expected[1]), "the quaternions"))
+
+
+def compare_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubric, *, signed: bool = False) -> Verdict:
+    """(positions (..., 3), quaternions (..., 4)): positions within ``tol`` metres, each quaternion unit and
+    within ``angle_tol`` radians of the expected rotation (``q`` or ``-q``, unless ``signed``)."""
+    positions_e, quats_e = (np.asarray(x, dtype=float) for x in expected)
+    positions, quats = _pose_pair(received, expected)
+    distance = np.linalg.norm(positions - positions_e, axis=-1)
+    if distance.size and distance.max() > rubric.tol:
+        worst = np.unravel_index(int(np.argmax(distance)), distance.shape)
+        return Verdict(False, f"{_joint_label(case, worst)} is {distance.max():.4g} m from where it should be",
+                       float(distance.max()), "m")
+    norms = np.linalg.norm(quats, axis=-1)
+    if norms.size and np.abs(norms - 1).max() > 1e-6:
+        return Verdict(False, f"the quaternions should be unit; one has norm {norms.flat[np.argmax(np.abs(norms - 1))]:.6g}")
+    dots = np.sum(quats * quats_e, axis=-1)
+    angle = 2 * np.arccos(np.clip(dots if signed else np.abs(dots), -1.0, 1.0))
+    if angle.size and angle.max() > rubric.angle_tol:
+        worst = np.unravel_index(int(np.argmax(angle)), angle.shape)
+        sign = " (this function's quaternions have a fixed sign, see its contract)" if signed else ""
+        return Verdict(False, f"the orientation of {_joint_label(case, worst)} is off by {np.degrees(angle.max()):.4g}°"
+                              f"{sign}", float(angle.max()), "rad")
+    return Verdict(True, error=float(distance.max(initial=0.0)), unit="m")
+
+
+def _signed_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    return compare_pose(case, expected, received, rubric, signed=True)
+
+
+def compare_retarget(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """A target motion (F, C_target) is right when it puts every joint where the source motion does."""
+    source, motion, target = case.args
+    values = array_of(received, np.shape(expected), "the target motion")
+    order = [target["names"].index(name) for name in source["names"]]
+    worst, where = 0.0, ""
+    for f, (frame, new) in enumerate(zip(np.atleast_2d(motion), values)):
+        error = np.linalg.norm(bvh_fk_variant(target, new)[0][order] - bvh_fk_variant(source, frame)[0], axis=-1)
+        if error.max(initial=0.0) > worst:
+            worst, where = float(error.max()), f"at frame {f}, {source['names'][int(np.argmax(error))]}"
+    if worst > rubric.tol:
+        return Verdict(False, f"{where} is {worst:.4g} m from where the source motion puts it", worst, "m")
+    return Verdict(True, error=worst, unit="m")
+
+
+def _same_list(value: Any, wanted: list[Any]) -> bool:
+    """A list (or, for numbers, an array) equal to ``wanted`` entry by entry."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    return isinstance(value, list) and len(value) == len(wanted) and all(
+        (_same_list(v, w) if isinstance(w, list) else v == w) for v, w in zip(value, wanted))
+
+
+def compare_parsed(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """(skeleton, motion, frame_time) of a BVH text: names, parents and channels exactly, offsets, motion
+    and frame time within ``tol``. The function's outputs travel with the ``data`` codec (CODECS)."""
+    if not (isinstance(received, tuple) and len(received) == 3):
+        raise Mismatch(f"should return a tuple (skeleton, motion, frame_time), got {describe(received)}")
+    skeleton_e, motion_e, dt_e = expected
+    skeleton = received[0]
+    if not isinstance(skeleton, dict):
+        raise Mismatch(f"the skeleton should be a dict, got {describe(skeleton)}")
+    for key in ("names", "parents", "channels"):
+        if not _same_list(skeleton.get(key), list(skeleton_e[key])):
+            got = skeleton.get(key)
+            shown = repr(got if isinstance(got, (list, np.ndarray)) else describe(got))[:200]
+            message = f"skeleton[{key!r}] is wrong: got {shown}"
+            return Verdict(False, message if case.public else f"skeleton[{key!r}] is wrong")
+    for what, got, want in (("skeleton['offsets']", skeleton.get("offsets"), skeleton_e["offsets"]),
+                            ("the motion", received[1], motion_e), ("the frame time", received[2], dt_e)):
+        value = array_of(got, np.shape(want), what)
+        error = float(np.abs(value - np.asarray(want, dtype=float)).max(initial=0.0))
+        if error > rubric.tol:
+            return Verdict(False, f"{what} is off by up to {error:.3g}", error)
+    return Verdict(True)
+
+
+COMPARATORS = {"bvh_parse": compare_parsed, "bvh_pose": compare_pose, "bvh_pose_signed": _signed_pose,
+               "bvh_retarget": compare_retarget}
+
+CODECS = {"parse_bvh": "data"}
+
+
+# --- pictures -------------------------------------------------------------------------------------
+
+def _skeleton_picture(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """The student's skeleton over the reference's at the frame where a joint is furthest from where it
+    should be (Y-up, drawn with y upwards); None when the answer has no positions of the right shape."""
+    from ..reports import pictures  # matplotlib, only where a picture is drawn
+
+    if not (isinstance(received, tuple) and len(received) == 2 and isinstance(expected, tuple)):
+        return None
+    want = pictures.finite(expected[0])
+    got = pictures.finite(received[0], want.shape) if want is not None else None
+    if want is None or got is None:
+        return None
+    want, got = want.reshape(-1, *want.shape[-2:]), got.reshape(-1, *got.shape[-2:])   # (frames, M, 3)
+    frame = int(np.argmax(np.linalg.norm(got - want, axis=-1).max(axis=-1)))
+    title = f"{rubric.name}: {case.label}" + (f", frame {frame}" if len(want) > 1 else "")
+    up = [0, 2, 1]   # BVH's y up is the picture's vertical axis
+    return pictures.skeleton_png(list(case.args[0]["parents"]), want[frame][:, up], got[frame][:, up], title, "xzy")
+
+
+PICTURES = {"fk_frame": _skeleton_picture, "fk_clip": _skeleton_picture}
