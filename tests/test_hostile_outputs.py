@@ -131,12 +131,12 @@ def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
     function, case, expected, module = data.draw(st.sampled_from(judged) | st.sampled_from(raised))
     diagnoser = functools.partial(diagnose, module)
     received = data.draw(received_values | st.sampled_from([row[2] for row in judged]))
-    verdict = judge(case, expected, received, function)
+    verdict = judge(case, expected, received, function, module.comparators)
     assert isinstance(verdict, Verdict) and isinstance(verdict.message, str)
     hint = diagnoser(function, case, expected, received)
     assert hint is None or (isinstance(hint, tuple) and all(isinstance(h, str) for h in hint))
-    scored = score_function(function, [case], [expected], [received], "", diagnoser)
+    scored = score_function(function, [case], [expected], [received], "", diagnoser, comparators=module.comparators)
     assert 0 <= scored.score <= function.points
-    picture = picture_of_failure(function, [case], [expected], [received], scored)
+    picture = picture_of_failure(function, [case], [expected], [received], scored, module.pictures.get(function.name))
     # a picture comes with the label of the case it shows
     assert picture is None or (picture[0] == case.label and isinstance(picture[1], str) and not verdict.passed)
