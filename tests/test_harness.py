@@ -214,6 +214,9 @@ def test_the_data_codec_brings_back_strings_dicts_and_lists(kernel):
     assert_parsed(kernel(lambda: PARSED, [((), {})], "data")[0])
     out, = kernel(lambda: ["a", ["b", {"c": None}], True], [((), {})], "data")
     assert out == ["a", ["b", {"c": None}], True]
+    # numbers come back as arrays whatever the codec: a list of rows as much as an array
+    listed = ({**PARSED[0], "offsets": PARSED[0]["offsets"].tolist()}, PARSED[1].tolist(), PARSED[2])
+    assert_parsed(kernel(lambda: listed, [((), {})], "data")[0])
 
 
 def test_the_data_codec_is_the_same_in_the_grader_process():

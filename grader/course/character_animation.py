@@ -422,8 +422,10 @@ def compare_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubri
     norms = np.linalg.norm(quats, axis=-1)
     if norms.size and np.abs(norms - 1).max() > 1e-6:
         return Verdict(False, f"the quaternions should be unit; one has norm {norms.flat[np.argmax(np.abs(norms - 1))]:.6g}")
-    dots = np.sum(quats * quats_e, axis=-1)
-    angle = 2 * np.arccos(np.clip(dots if signed else np.abs(dots), -1.0, 1.0))
+    # 2 atan2(|q - q_e|, |q + q_e|), with -q_e where that is nearer unless signed: well-conditioned near 0,
+    # where 2 arccos(q . q_e) would turn a rounding of 1e-12 into an angle of 1e-6
+    side = 1.0 if signed else np.where(np.sum(quats * quats_e, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    angle = 2 * np.arctan2(np.linalg.norm(quats - side * quats_e, axis=-1), np.linalg.norm(quats + side * quats_e, axis=-1))
     if angle.size and angle.max() > rubric.angle_tol:
         worst = np.unravel_index(int(np.argmax(angle)), angle.shape)
         sign = " (this function's quaternions have a fixed sign, see its contract)" if signed else ""

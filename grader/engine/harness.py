@@ -137,8 +137,14 @@ def encode(value, max_elements, depth=0, rich=False):
             if not all(isinstance(k, str) for k in value):
                 return {"t": "opaque", "d": "a dict with keys that are not strings"}
             return {"t": "dict", "items": {str(k): encode(v, max_elements, depth + 1, rich) for k, v in value.items()}}
-        # a list of numbers is an array (below); an empty list stays a list (an End Site's channels)
-        if not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        # a list that numpy reads as numbers is an array (below), as with the numbers codec; an empty list
+        # stays a list (an End Site's channels)
+        try:
+            numpy.asarray(value, dtype=float)
+            numbers = bool(value)
+        except Exception:
+            numbers = False
+        if not numbers:
             return {"t": "list", "items": [encode(v, max_elements, depth + 1, rich) for v in value]}
     if isinstance(value, (str, bytes, dict, set)):
         return {"t": "opaque", "d": type(value).__name__}
