@@ -6,6 +6,7 @@ import shlex
 
 import pytest
 import yaml
+from helpers import NOTEBOOKS
 
 from grader.cli import _parser
 
@@ -60,6 +61,8 @@ def test_student_workflow_writes_the_job_summary(layout):
     assert "push" in workflow[True]  # YAML reads the key `on` as True
     steps = workflow["jobs"]["check"]["steps"]
     assert any("--summary \"$GITHUB_STEP_SUMMARY\"" in str(s.get("run", "")) for s in steps)
+    (check,) = [str(s["run"]) for s in steps if "kinegrade check" in str(s.get("run", ""))]
+    assert [w for w in check.split() if w.endswith(".ipynb")] == [f"{name}.ipynb" for name in NOTEBOOKS]
 
 
 def test_kubernetes_indexed_job(layout):
