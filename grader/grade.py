@@ -145,8 +145,23 @@ def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, 
 _STATUS_OF = {Outcome.RAN: Status.GRADED, Outcome.TIMEOUT: Status.TIMEOUT, Outcome.CRASHED: Status.CRASHED}
 
 
+class _Stages:
+    """Wall-clock seconds of each stage of grading one notebook, in order: where a worker's time goes
+    (result.json keeps them as the notebook's ``stages``)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._last = time.monotonic()
+
+    def done(self, stage: str) -> None:
+        now = time.monotonic()
+        self.seconds[stage] = round(now - self._last, 3)
+        self._last = now
+
+
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """Grade one notebook of one student; never raises for anything the student did."""
+    stages = _Stages()
     rubric = ctx.rubrics[notebook]
     oracle = ctx.oracle(notebook)
     found, _ = find_notebook(folder, notebook, ctx.course.names)
@@ -156,11 +171,14 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         check_imports(nb, import_policy(ctx.sandbox.env, rubric.forbidden_imports, path.parent))
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
         return _zero(rubric, exc.status, str(exc), oracle)
+    stages.done("read and scan")
     cases = ctx.cases(student, rubric)
+    stages.done("cases")
     with scratch_folder() as tmp:  # removed however the run ends; a dead worker's is swept by the next batch
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
         launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
+    stages.done("run")
     notes += execution.dropped
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
@@ -168,13 +186,14 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
                                         notes=notes)
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
+    stages.done("judge and pictures")
     status = _STATUS_OF[execution.outcome]
     cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
                          "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
                           execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
-                          tuple(pictures))
+                          tuple(pictures), stages=stages.seconds)
 
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],

@@ -31,6 +31,7 @@ def without_timing(result: str | Path | dict) -> dict:
     data["extra_data"]["kinegrade"].pop("execution_time")
     for nb in data["extra_data"]["kinegrade"]["notebooks"]:
         nb.pop("seconds")
+        nb.pop("stages", None)
     return data
 
 

@@ -29,6 +29,9 @@ def test_complete_student_gets_full_marks(graded_examples):
     res = result(graded_examples, "ada_complete")
     assert res.score == res.max_score == 400 and res.status is Status.GRADED
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
+    for nb in res.notebooks:  # where a worker's time went; running the kernel holds its execution
+        assert set(nb.stages) == {"read and scan", "cases", "run", "judge and pictures"}
+        assert nb.stages["run"] >= nb.seconds > 0
 
 
 def test_untouched_skeleton_gets_zero_with_not_implemented(graded_examples):

@@ -23,7 +23,8 @@ RESULT = StudentResult(
                        functions=(FunctionResult("matrix_to_euler", 7.5, 10.0, (PASSED, FAILED),
                                                  "matrix_to_euler(R, order)"),),
                        cell_errors=({"cell": 4, "ename": "AssertionError", "evalue": "", "traceback": "tb"},),
-                       notes=("output truncated",), pictures=(("matrix_to_euler", "gimbal lock ZYX", "iVBORw0KGgo="),)),
+                       notes=("output truncated",), pictures=(("matrix_to_euler", "gimbal lock ZYX", "iVBORw0KGgo="),),
+                       stages={"read and scan": 0.02, "run": 3.1}),
         NotebookResult(name="02_quaternions", status="timeout", score=0.0, max_score=100.0,
                        message="cell 3 ran past the time limit of 5 s"),
     ))

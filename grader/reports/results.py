@@ -80,6 +80,8 @@ class NotebookResult:
     pictures: tuple[tuple[str, str, str], ...] = ()
     #: The grader's own traceback when status is ``error``; written to grader-error.txt, not result.json.
     grader_error: str = ""
+    #: Wall-clock seconds per stage of grading (read and scan, cases, run, judge and pictures).
+    stages: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -157,7 +159,7 @@ class StudentResult:
                               for f in nb["functions"])
             notebooks.append(NotebookResult(**{**nb, "status": Status(nb["status"]), "functions": functions,
                                                "cell_errors": tuple(nb["cell_errors"]),
-                                               "notes": tuple(nb["notes"]),
+                                               "notes": tuple(nb["notes"]), "stages": dict(nb.get("stages", {})),
                                                "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))}))
         plain = {k: v for k, v in data.items() if k != "seed"}
         return cls(**{**plain, "seed_fingerprint": data["seed"], "notebooks": tuple(notebooks),
