@@ -252,6 +252,9 @@ def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> st
         return f"made with --sandbox {old.options['sandbox']}"
     if old.options["cases_version"] != now["cases_version"]:
         return "made by another case generator"
+    if old.options["packages"] != now["packages"]:
+        changed_packages = sorted(k for k in now["packages"] if old.options["packages"].get(k) != now["packages"][k])
+        return f"made with other package versions ({', '.join(changed_packages)})"
     changed = sorted(n for n in now["rubrics"] if old.options["rubrics"].get(n) != now["rubrics"][n])
     if changed:
         return f"made with another rubric for {', '.join(changed)}"

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import platform
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +108,7 @@ class GradingContext:
         """The grading options of the result key: what, besides submission, seed and kit, decides a result."""
         return {"public_only": self.public_only, "cell_timeout": self.cell_timeout, "sandbox": self.sandbox.kind,
                 "rubrics": {n: _rubric_hash(self.rubrics[n]) for n in self.notebooks},
-                "cases_version": CASES_VERSION}
+                "cases_version": CASES_VERSION, "packages": package_versions()}
 
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
         """Every function's cases, drawn in rubric order from one generator seeded for this student."""
@@ -115,6 +117,25 @@ class GradingContext:
         generators = self.course.module(rubric.notebook).cases
         return {f.name: generate_cases(generators[f.name], f.hidden, rng, ctx, public_only=self.public_only)
                 for f in rubric.functions}
+
+
+#: The packages whose versions decide a grade besides the kit's own code: what the kernel computes with
+#: (the kernel environment is made at the grader's versions of these) and what judges it.
+JUDGING_PACKAGES = ("numpy", "matplotlib", "ipykernel", "nbclient", "jupyter_client", "scipy", "pin",
+                    "example-robot-data")
+
+
+@functools.cache
+def package_versions() -> dict[str, str]:
+    """Python's and :data:`JUDGING_PACKAGES`' versions here ("" for one not installed, as in a student's
+    light install): a result made with other versions is regraded."""
+    found = {"python": platform.python_version()}
+    for name in JUDGING_PACKAGES:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = ""
+    return found
 
 
 def _rubric_hash(rubric: NotebookRubric) -> str:

@@ -60,6 +60,9 @@ def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_
         f"made with another rubric for {NOTEBOOK}")
     assert stale_reason(replace(old, options={**old.options, "cases_version": 0}), sub, ctx) == (
         "made by another case generator")
+    packages = dict(old.options["packages"], numpy="1.26.4")  # e.g. the kernel environment was remade
+    assert stale_reason(replace(old, options={**old.options, "packages": packages}), sub, ctx) == (
+        "made with other package versions (numpy)")
     assert stale_reason(replace(old, options={}), sub, ctx) == "made without a record of their grading options"
     (one_student / f"{NOTEBOOK}.ipynb").write_text("{}")
     assert stale_reason(old, sub, ctx) == "made from an earlier submission"
@@ -80,7 +83,7 @@ def test_a_public_only_result_is_regraded_by_a_full_run(one_student, tmp_path, c
     key = second["extra_data"]["result_key"]
     assert key["public_only"] is False and key["sandbox"] == sandbox_option[1] and key["cell_timeout"] is None
     assert set(key) == {"submission_hash", "seed", "grader_version", "public_only", "cell_timeout", "sandbox",
-                        "rubrics", "cases_version"}
+                        "rubrics", "cases_version", "packages"}
     assert n_cases(first) < n_cases(second)  # the hidden cases were run this time
     assert main(["grade", *common]) == 0
     assert "0 graded, 1 unchanged" in capsys.readouterr().out
