@@ -28,7 +28,7 @@ def _unicode_error(*_: Any) -> Exception:
 STAGES: dict[str, tuple[str, str, Callable[..., Exception]]] = {
     "loader": ("grader.grade", "read_notebook", KeyError),
     "policy": ("grader.grade", "check_imports", AttributeError),
-    "kernel start": ("grader.engine.execute", "_SandboxedKernelManager.format_kernel_cmd", ZeroDivisionError),
+    "kernel start": ("grader.engine.client", "SandboxedKernelManager.format_kernel_cmd", ZeroDivisionError),
     "harness decode": ("grader.engine.execute", "decode_outputs", IndexError),
     "compare": ("grader.judge.score", "judge", RecursionError),
     "diagnose": ("grader.grade", "diagnose", ChaosError),

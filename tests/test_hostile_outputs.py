@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from grader.course.registry import load_course
-from grader.engine.execute import _CappedClient
+from grader.engine.client import GuardedClient
 from grader.engine.harness import Missing, Opaque, Raised, _decode_value, decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
 from grader.engine.sandbox import Sandbox
@@ -62,7 +62,7 @@ messages = st.fixed_dictionaries({
 
 @pytest.fixture(scope="module")
 def client():
-    return _CappedClient(nbformat.v4.new_notebook(), None, KernelLimits(), record_timing=False)  # as run_notebook makes it
+    return GuardedClient(nbformat.v4.new_notebook(), None, KernelLimits(), record_timing=False)  # as run_notebook makes it
 
 
 @SETTINGS
@@ -74,7 +74,7 @@ def test_random_iopub_messages_leave_a_valid_notebook_and_a_clean_decode(client,
     client._cell_bytes, client.total = {}, 0
     for raw in sequence:
         msg, notes = sanitize_message(raw)
-        assert all(isinstance(n, str) for n in notes)
+        assert all(isinstance(n, str) and n.encode("utf-8") for n in notes)  # notes reach result.json
         if msg is None:
             continue
         try:

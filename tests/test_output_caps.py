@@ -7,7 +7,7 @@ import dataclasses
 import nbformat
 from jupyter_client.manager import AsyncKernelManager
 
-from grader.engine.execute import _CappedClient
+from grader.engine.client import GuardedClient
 
 
 def stream(text: str) -> dict:
@@ -19,7 +19,7 @@ def test_capped_client_keeps_what_fits_and_notes_the_cut_once_per_cell(rubrics):
     """Each message of 400 characters is 430 bytes as JSON: two fit under a cell cap of 1000, and the
     total cap of 2500 is passed by the sixth message kept."""
     limits = dataclasses.replace(rubrics["02_quaternions"].limits, output_bytes_per_cell=1000, output_bytes=2500)
-    client = _CappedClient(nbformat.v4.new_notebook(), AsyncKernelManager(), limits)
+    client = GuardedClient(nbformat.v4.new_notebook(), AsyncKernelManager(), limits)
     client.clear_before_next_output = False  # as nbclient sets it when a cell starts
     cells: list[list] = [[], [], []]
     for index, letters in ((0, "abcd"), (1, "ef"), (2, "ghi")):

@@ -1,14 +1,16 @@
 """Stage 2b: run one notebook in a fresh kernel, then its harness cells, and collect the raw outputs.
 
-One small core over nbclient: a kernel manager whose command is the sandbox's, a notebook client
-that sanitises and caps output (:mod:`.iopub`), and a loop over the notebook's code cells (a cell that
-raises does not stop the notebook) followed by one harness cell per graded function. Time limits of
-cells and harness cells count the kernel's CPU seconds (:mod:`.cpu`), so a busy machine does not
-change a verdict; a cell that waits without computing is stopped after ``WAIT_FACTOR`` times its
-limit in wall-clock time. A cell past its limit is interrupted and recorded like a cell that raised,
-and the notebook goes on; a kernel that
-does not answer the interrupt, the whole notebook past its deadline, or a dead kernel ends the run:
-the kernel's process tree is killed and the outcome says why. Nothing here judges outputs.
+One small core over nbclient: a kernel manager whose command is the sandbox's and a notebook client
+that treats every message as hostile (:mod:`.client`), and a loop over the notebook's code cells (a
+cell that raises does not stop the notebook) followed by one harness cell per graded function. Time
+limits of cells and harness cells count the kernel's CPU seconds (:mod:`.cpu`), so a busy machine does
+not change a verdict; a cell that waits without computing is stopped after ``WAIT_FACTOR`` times its
+limit in wall-clock time. Both are measured by the grader's own clock around each request, never by
+waiting for a message, so a kernel that keeps sending cannot hold a request open. A cell past its
+limit is interrupted and recorded like a cell that raised, and the notebook goes on; a kernel that
+does not answer the interrupt within ``_INTERRUPT_GRACE``, the whole notebook past its deadline, a
+kernel that broke the message protocol, or a dead kernel ends the run: the kernel's process tree is
+killed and the outcome says why. Nothing here judges outputs.
 """
 from __future__ import annotations
 
@@ -21,21 +23,18 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
-from pathlib import Path
 from typing import Any
 
 import nbformat
-from jupyter_client.manager import AsyncKernelManager
-from nbclient import NotebookClient
-from nbclient.exceptions import CellExecutionComplete, CellTimeoutError, DeadKernelError
-from nbclient.util import ensure_async
+from nbclient.exceptions import DeadKernelError
 
 from ..errors import KernelStartError
 from ..judge.cases import Case
-from ..rubric import KernelLimits, NotebookRubric
+from ..rubric import NotebookRubric
+from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
 from .cpu import CpuMeter
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
-from .iopub import sanitize_message
+from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
 from .notebook import cell_name
 from .sandbox import Sandbox
@@ -43,10 +42,8 @@ from .sandbox import Sandbox
 __all__ = ["CellError", "Outcome", "Execution", "run_notebook"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
-_HARNESS_OUTPUT_CAP = 64 * 2**20
 #: How long a kernel has to answer an interrupt before its notebook is given up.
 _INTERRUPT_GRACE = 10.0
-_MAX_DROPPED_NOTES = 5
 #: A cell's wall-clock limit is this many times its CPU-time limit: it stops cells that wait (sleep,
 #: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
 WAIT_FACTOR = 4
@@ -86,77 +83,6 @@ class Execution:
     dropped: tuple[str, ...] = ()
 
 
-class _SandboxedKernelManager(AsyncKernelManager):
-    """An async kernel manager whose kernel command comes from the sandbox."""
-
-    def __init__(self, sandbox: Sandbox, launch: KernelLaunch, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._sandbox, self._launch = sandbox, launch
-
-    def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
-        if self._launch.config.uid is not None:  # the kernel's own uid reads it; only the grader writes it
-            Path(self.connection_file).chmod(0o644)
-        return self._sandbox.kernel_command(self._launch, self.connection_file)
-
-
-class _CappedClient(NotebookClient):
-    """A notebook client that sanitises every iopub message and keeps at most ``cell_cap`` bytes of output
-    per cell and ``total_cap`` in all."""
-
-    def __init__(self, nb: nbformat.NotebookNode, km: AsyncKernelManager, limits: KernelLimits, **kwargs: Any) -> None:
-        super().__init__(nb, km=km, **kwargs)
-        self.cell_cap, self.total_cap = limits.output_bytes_per_cell, limits.output_bytes
-        self.total, self.truncated = 0, False
-        self._cell_bytes: dict[int, int] = {}
-        self.dropped: list[str] = []
-        self._reader: asyncio.Task[None] | None = None
-
-    def _drop(self, cell_index: int, notes: list[str]) -> None:
-        for note in notes:
-            text = f"cell {cell_index}: output dropped: {note}"
-            if len(self.dropped) < _MAX_DROPPED_NOTES and text not in self.dropped:
-                self.dropped.append(text)
-
-    # nbclient's own loop, with each message received and rebuilt inside a guard: whatever the kernel
-    # sends on iopub is hostile data and must not reach nbformat (or raise) as it came.
-    async def _async_poll_output_msg(self, parent_msg_id: str, cell: nbformat.NotebookNode,
-                                     cell_index: int) -> None:
-        assert self.kc is not None
-        # nbclient leaves the reader of a timed-out cell running: only one may read iopub at a time
-        if self._reader is not None and not self._reader.done():
-            self._reader.cancel()
-        self._reader = asyncio.current_task()
-        while True:
-            try:
-                raw = await ensure_async(self.kc.iopub_channel.get_msg(timeout=None))
-            except Exception:  # unparsable bytes (bad JSON, nesting past the recursion limit, bad UTF-8)
-                self._drop(cell_index, ["a message that could not be read"])
-                continue
-            msg, notes = sanitize_message(raw)
-            if msg is None or msg["parent_header"]["msg_id"] != parent_msg_id:
-                continue
-            self._drop(cell_index, notes)
-            try:
-                self.process_message(msg, cell, cell_index)
-            except CellExecutionComplete:
-                return
-
-    def output(self, outs: list[nbformat.NotebookNode], msg: dict[str, Any], display_id: str | None,
-               cell_index: int) -> nbformat.NotebookNode | None:
-        size = len(json.dumps(msg.get("content", {}), default=str))
-        used = self._cell_bytes.get(cell_index, 0)
-        if used + size > self.cell_cap or self.total + size > self.total_cap:
-            if used <= self.cell_cap:  # one note per cell
-                self.truncated = True
-                self._cell_bytes[cell_index] = self.cell_cap + 1
-                outs.append(nbformat.v4.new_output("stream", name="stderr",
-                                                   text="[kinegrade: output truncated: over the output limit]\n"))
-            return None
-        self._cell_bytes[cell_index] = used + size
-        self.total += size
-        return super().output(outs, msg, display_id, cell_index)
-
-
 def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
     for output in cell.get("outputs", []):
         if output.get("output_type") == "error":
@@ -172,17 +98,28 @@ def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[
     return asyncio.run(_run(nb, rubric, cases, sandbox, launch, codecs or {}))
 
 
+def _encodable_copy(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """A copy of ``nb`` whose cell sources UTF-8 can encode (lone surrogates replaced): the kernel is
+    sent them, and messages quote them."""
+    copy = nbformat.from_dict(json.loads(json.dumps(nb)))
+    for cell in copy.cells:
+        if isinstance(cell.get("source"), str):
+            cell.source = clean_text(cell.source)
+    return copy
+
+
 async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch, codecs: Mapping[str, str]) -> Execution:
     started = time.monotonic()
     ipc = os.name == "posix"  # Unix sockets in the connection folder; Windows has only TCP (on localhost)
-    km = _SandboxedKernelManager(sandbox, launch, transport="ipc" if ipc else "tcp",
-                                 ip=str(launch.conn_dir / "kernel") if ipc else "127.0.0.1",
-                                 connection_file=str(launch.conn_dir / "kernel.json"))
-    client = _CappedClient(nbformat.from_dict(json.loads(json.dumps(nb))), km, rubric.limits,
-                           timeout=int(rubric.cell_timeout), allow_errors=True, startup_timeout=60,
-                           shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
-    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, nb, codecs)
+    km = SandboxedKernelManager(sandbox, launch, transport="ipc" if ipc else "tcp",
+                                ip=str(launch.conn_dir / "kernel") if ipc else "127.0.0.1",
+                                connection_file=str(launch.conn_dir / "kernel.json"))
+    # timeout=None: nbclient keeps no clock of its own (see .client); _Run.execute bounds every request
+    client = GuardedClient(_encodable_copy(nb), km, rubric.limits, timeout=None, allow_errors=True,
+                           startup_timeout=60, shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
+    submitted = _encodable_copy(nb)
+    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, submitted, codecs)
     try:
         with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
             async with client.async_setup_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
@@ -192,22 +129,25 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                 await run.harness()
     except _NotebookDeadline as exc:
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
-                                  f"(at {cell_name(nb, exc.index)})")
-    except (CellTimeoutError, _KernelUnresponsive):
-        run.stop(Outcome.TIMEOUT, f"{cell_name(nb, run.at)} ran past the time limit of {rubric.cell_timeout:g} s and "
-                                  f"the kernel did not answer the interrupt")
+                                  f"(at {cell_name(submitted, exc.index)})")
+    except (_PastWallClock, _KernelUnresponsive):
+        run.stop(Outcome.TIMEOUT, f"{cell_name(submitted, run.at)} ran past the time limit of {rubric.cell_timeout:g} s "
+                                  f"and the kernel did not answer the interrupt")
+    except KernelFault as exc:
+        run.stop(Outcome.CRASHED, f"the kernel broke the grader's message protocol while running "
+                                  f"{cell_name(submitted, run.at)}: {exc.reason}")
     except DeadKernelError:
-        run.stop(Outcome.CRASHED, f"the kernel died while running {cell_name(nb, run.at)} (over the memory limit "
-                                  f"of {rubric.limits.memory_mb} MB, os._exit, or a crash)")
+        run.stop(Outcome.CRASHED, f"the kernel died while running {cell_name(submitted, run.at)} (over the memory "
+                                  f"limit of {rubric.limits.memory_mb} MB, os._exit, or a crash)")
     except (RuntimeError, OSError, TimeoutError) as exc:
         if run.current is None:
             tail = read_log_tail(launch.log_path)
             raise KernelStartError(f"the kernel did not start ({type(exc).__name__}: {exc}). "
                                    f"Its last output:\n{tail}") from exc
-        run.stop(Outcome.CRASHED, f"the kernel stopped responding at {cell_name(nb, run.at)}: "
+        run.stop(Outcome.CRASHED, f"the kernel stopped responding at {cell_name(submitted, run.at)}: "
                                   f"{type(exc).__name__}: {exc}")
     finally:
-        await _ensure_stopped(km)
+        await _ensure_stopped(client, km)
     return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
                      time.monotonic() - started, tuple(client.dropped) + _invalid(client.nb))
 
@@ -215,7 +155,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
 class _Run:
     """The state of one notebook run: which cell is running, what came back, how it ended."""
 
-    def __init__(self, client: _CappedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
+    def __init__(self, client: GuardedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
                  deadline: float, submitted: nbformat.NotebookNode, codecs: Mapping[str, str]) -> None:
         self.client, self.rubric, self.cases, self.deadline, self.codecs = client, rubric, cases, deadline, codecs
         self.submitted = submitted  # as the student saved it: cells are named by their saved counts
@@ -246,7 +186,7 @@ class _Run:
                 raise _NotebookDeadline(index)
             try:
                 used_up = await self.execute(cell, index, limit)
-            except CellTimeoutError:
+            except _PastWallClock:
                 if self.deadline - time.monotonic() <= 0:
                     raise _NotebookDeadline(index) from None
                 await self.interrupt(index)
@@ -267,39 +207,45 @@ class _Run:
                       store_history: bool = True) -> bool:
         """Run one cell with ``cpu_limit`` seconds of the kernel's CPU time; True when it used them up.
 
-        A watchdog reads the CPU time of the kernel's process tree and interrupts the kernel at the
-        limit. nbclient's own timeout is the wall-clock limit (``WAIT_FACTOR`` times longer, never past
-        the notebook's deadline) and raises CellTimeoutError.
+        The grader's own clock bounds the request, whatever the kernel sends meanwhile: past its
+        wall-clock limit (``WAIT_FACTOR`` times ``cpu_limit``, never past the notebook's deadline) the
+        request is abandoned and _PastWallClock raised. A watchdog reads the CPU time of the kernel's
+        process tree and interrupts the kernel at ``cpu_limit``; it also ends the request when the
+        client found the kernel at fault (KernelFault).
         """
         client = self.client
-        client.timeout = int(max(1, min(cpu_limit * WAIT_FACTOR, self.deadline - time.monotonic())))
+        wall = max(0.0, min(cpu_limit * WAIT_FACTOR, self.deadline - time.monotonic()))
         running = asyncio.ensure_future(client.async_execute_cell(cell, index, store_history=store_history))
-        pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
-        if not pid:  # no process to measure (a remote kernel): the wall-clock limit alone
-            await running
-            return False
-        watchdog = asyncio.ensure_future(self._watch(pid, cpu_limit))
-        await asyncio.wait({running, watchdog}, return_when=asyncio.FIRST_COMPLETED)
+        watchdog = asyncio.ensure_future(self._watch(cpu_limit))
+        await asyncio.wait({running, watchdog}, timeout=wall, return_when=asyncio.FIRST_COMPLETED)
         if running.done():
             watchdog.cancel()
-            running.result()  # CellTimeoutError, DeadKernelError, ... as nbclient raised them
+            running.result()  # DeadKernelError, KernelFault, ... as the client raised them
+            if client.fault:  # found by the iopub reader while the cell ran on
+                raise KernelFault(client.fault)
             return False
+        if not watchdog.done():
+            watchdog.cancel()
+            await _abandon(running)
+            raise _PastWallClock(index)
+        if client.fault:
+            await _abandon(running)
+            raise KernelFault(client.fault)
         self._send_interrupt()
         # The interrupted cell ends with KeyboardInterrupt, unless the kernel ignores interrupts.
         await asyncio.wait({running}, timeout=_INTERRUPT_GRACE)
         if not running.done():
-            running.cancel()
-            # nbclient reports its own cancellation as DeadKernelError: the kernel is alive, only deaf
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await running
+            await _abandon(running)
             raise _KernelUnresponsive(index)
         running.result()
         return True
 
-    @staticmethod
-    async def _watch(pid: int, cpu_limit: float) -> None:
-        meter = CpuMeter(pid)
-        while meter.used() <= cpu_limit:
+    async def _watch(self, cpu_limit: float) -> None:
+        """Return when the kernel's process tree used ``cpu_limit`` CPU seconds or the client found a fault."""
+        client = self.client
+        pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
+        meter = CpuMeter(pid) if pid else None  # no process to measure (a remote kernel): the clock alone
+        while client.fault is None and (meter is None or meter.used() <= cpu_limit):
             await asyncio.sleep(_CPU_POLL)
 
     def _send_interrupt(self) -> None:
@@ -308,7 +254,7 @@ class _Run:
         client.kc.control_channel.send(client.kc.session.msg("interrupt_request", content={}))
 
     async def interrupt(self, index: int) -> None:
-        """Interrupt the kernel and wait until it runs code again; raise CellTimeoutError when it does not.
+        """Interrupt the kernel and wait until it runs code again; raise _PastWallClock when it does not.
 
         The interrupt is a message: ipykernel then signals its own process group, which a signal from
         here could not reach inside bubblewrap's session. A tiny cell run in its place (and put back)
@@ -317,16 +263,21 @@ class _Run:
         client = self.client
         self._send_interrupt()
         cell = client.nb.cells[index]
-        client.timeout = int(max(1, min(_INTERRUPT_GRACE, self.deadline - time.monotonic())))
+        probe = asyncio.ensure_future(client.async_execute_cell(nbformat.v4.new_code_cell("pass"), index,
+                                                                store_history=False))
         try:
-            await client.async_execute_cell(nbformat.v4.new_code_cell("pass"), index, store_history=False)
+            await asyncio.wait({probe}, timeout=_INTERRUPT_GRACE)
+            if not probe.done():
+                await _abandon(probe)
+                raise _PastWallClock(index)
+            probe.result()
         finally:
             client.nb.cells[index] = cell
 
     async def harness(self) -> None:
         """One harness cell per function, each with the function's own time limit."""
         client = self.client
-        client.cell_cap = client.total_cap = _HARNESS_OUTPUT_CAP
+        client.cell_cap = client.total_cap = HARNESS_OUTPUT_CAP
         token = new_token()
         for function, function_cases in self.cases.items():
             if not function_cases:
@@ -346,12 +297,14 @@ class _Run:
                 self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit:g} s and the kernel "
                                            f"did not answer the interrupt")
                 return
-            except CellTimeoutError:
+            except _PastWallClock:
+                if self.deadline - time.monotonic() <= 0:
+                    raise _NotebookDeadline(self.current) from None
                 self.outputs[function] = [Missing(f"{function} ran past {limit * WAIT_FACTOR:g} s of wall-clock "
                                                   f"time on its test cases and was interrupted")] * len(function_cases)
                 try:
                     await self.interrupt(self.current)
-                except CellTimeoutError:
+                except _PastWallClock:
                     self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit * WAIT_FACTOR:g} s "
                                                f"and the kernel did not answer the interrupt")
                     return
@@ -379,6 +332,22 @@ def _invalid(nb: nbformat.NotebookNode) -> tuple[str, ...]:
     return ()
 
 
+async def _abandon(request: asyncio.Future[Any]) -> None:
+    """Stop waiting for a request: nbclient reports its own cancellation as DeadKernelError, and the
+    kernel may still be alive (the caller interrupts or kills it)."""
+    request.cancel()
+    with contextlib.suppress(asyncio.CancelledError, Exception):
+        await request
+
+
+class _PastWallClock(Exception):
+    """A request ran past its wall-clock limit on the grader's clock."""
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
+
+
 class _KernelUnresponsive(Exception):
     """The kernel did not answer an interrupt within its grace period."""
 
@@ -393,10 +362,14 @@ class _NotebookDeadline(Exception):
         self.index = index
 
 
-async def _ensure_stopped(km: AsyncKernelManager) -> None:
-    """Kill the kernel's process group if anything of it is left (nbclient usually did already)."""
+async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> None:
+    """Kill the kernel's process group, then stop the client's channels (nbclient leaves both to the
+    owner of the kernel manager: a heartbeat thread would live on) and close its sockets."""
     try:
         if km.has_kernel and await km.is_alive():
             await km.shutdown_kernel(now=True)
     except (RuntimeError, OSError):
         pass
+    if client.kc is not None:
+        client.kc.stop_channels()
+    km.close_client_context()

@@ -5,14 +5,16 @@ lists where strings belong, lone surrogates, nesting thousands deep, metadata of
 student can send messages of their own. :func:`sanitize_message` rebuilds each message from an
 allowlist, field by field: only the message types a notebook run needs, only well-formed MIME
 bundles, only strings where strings belong, JSON only under JSON MIME types (application/json,
-application/*+json) and only so deep, no metadata, no display ids. Whatever does not fit is dropped with a note. Pure functions.
+application/*+json) and only so deep, no metadata, no display ids. Whatever does not fit is dropped with a note.
+Every string keeps only what UTF-8 can encode (lone surrogates become U+FFFD), so nothing the kernel
+sent can break a writer later. :func:`sanitize_reply` does the same for the shell's execute reply. Pure functions.
 """
 from __future__ import annotations
 
 import re
 from typing import Any
 
-__all__ = ["sanitize_message", "clean_text", "MAX_JSON_DEPTH"]
+__all__ = ["sanitize_message", "sanitize_reply", "parent_id", "clean_text", "MAX_JSON_DEPTH"]
 
 #: Deepest nesting kept in a JSON output; deeper ones are dropped.
 MAX_JSON_DEPTH = 20
@@ -128,3 +130,21 @@ def sanitize_message(msg: Any) -> tuple[dict[str, Any] | None, list[str]]:
     return ({"msg_type": kind, "header": {"msg_type": kind, "msg_id": clean_text(header.get("msg_id")) or ""},
              "parent_header": {"msg_id": parent_id if isinstance(parent_id, str) else None},
              "metadata": {}, "content": clean, "buffers": []}, dropped)
+
+
+def parent_id(msg: Any) -> str | None:
+    """The id of the request ``msg`` answers, or None when it names none (or not as a string)."""
+    parent = msg.get("parent_header") if isinstance(msg, dict) else None
+    value = parent.get("msg_id") if isinstance(parent, dict) else None
+    return value if isinstance(value, str) else None
+
+
+def sanitize_reply(msg: Any, msg_id: str) -> dict[str, Any]:
+    """The execute reply to request ``msg_id`` as nbclient reads it: only its status (``ok``, ``error``
+    or ``aborted``; anything else counts as ``error``) and its execution count."""
+    content = msg.get("content") if isinstance(msg, dict) else None
+    content = content if isinstance(content, dict) else {}
+    status = content.get("status")
+    return {"msg_type": "execute_reply", "header": {"msg_type": "execute_reply"}, "parent_header": {"msg_id": msg_id},
+            "metadata": {}, "content": {"status": status if status in ("ok", "error", "aborted") else "error",
+                                        "execution_count": _count(content.get("execution_count"))}}

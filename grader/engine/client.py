@@ -1,0 +1,209 @@
+"""The grader's end of a kernel's channels: every message the kernel sends is hostile data.
+
+The kernel knows its connection file's HMAC key, so it can sign anything: messages for requests the
+grader never sent, replayed messages, malformed content, a flood. :class:`GuardedClient` is nbclient's
+notebook client with nbclient's message loops replaced where they trust the kernel:
+
+- iopub messages are rebuilt by :func:`.iopub.sanitize_message` and output is capped per cell and in all;
+- the shell reply is read without nbclient's own deadline (it polls with a zero timeout, which pyzmq
+  answers without ever yielding to the event loop, so a kernel that keeps a message ready starves every
+  other task, the grader's clock included); the caller bounds each request with its own clock;
+- messages for no request in flight are dropped and counted: past :data:`MAX_FOREIGN_MESSAGES` in one
+  request for requests the grader never sent (or unreadable), or past :data:`MAX_LATE_MESSAGES` for
+  requests that had ended, the kernel is at fault; a message that cannot be read on the shell channel
+  (a bad or replayed signature) is a fault too. A fault ends that notebook as ``crashed`` and nothing else;
+- both loops yield to the event loop after every message, so a socket that always has one ready
+  cannot starve the grader's clock;
+- each zmq socket holds at most :data:`QUEUE_MESSAGES` unread messages of at most
+  :data:`MAX_FRAME_BYTES` per frame, so a flood cannot grow the grader's memory beyond that.
+"""
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+from pathlib import Path
+from typing import Any
+
+import nbformat
+import zmq
+import zmq.asyncio
+from jupyter_client.asynchronous.client import AsyncKernelClient
+from jupyter_client.manager import AsyncKernelManager
+from nbclient import NotebookClient
+from nbclient.exceptions import CellExecutionComplete
+from nbclient.util import ensure_async
+
+from ..rubric import KernelLimits
+from .iopub import parent_id, sanitize_message, sanitize_reply
+from .kernel import KernelLaunch
+from .sandbox import Sandbox
+
+__all__ = ["GuardedClient", "SandboxedKernelManager", "KernelFault", "HARNESS_OUTPUT_CAP", "MAX_FOREIGN_MESSAGES",
+           "MAX_LATE_MESSAGES", "MAX_FRAME_BYTES", "QUEUE_MESSAGES"]
+
+#: Output bytes a harness cell may return (its JSON-encoded function outputs).
+HARNESS_OUTPUT_CAP = 64 * 2**20
+#: Messages for a request the grader never sent (or unreadable) that one request tolerates; an honest
+#: kernel sends none after start-up, so a kernel past this floods on purpose.
+MAX_FOREIGN_MESSAGES = 1000
+#: Messages for requests that had ended that one request tolerates: an interrupted cell's queued
+#: output and reply, a background thread's prints (both a few hundred at most).
+MAX_LATE_MESSAGES = 10_000
+#: The largest frame a grader socket accepts (a harness output fits); a larger one drops the connection.
+MAX_FRAME_BYTES = HARNESS_OUTPUT_CAP + 2**20
+#: Unread messages a grader socket queues; past it the kernel's side drops (iopub) or holds (shell) them.
+QUEUE_MESSAGES = 16
+_MAX_DROPPED_NOTES = 5
+
+
+class KernelFault(Exception):
+    """The kernel broke the message protocol (only a tampered kernel does): its notebook ends as crashed."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class SandboxedKernelManager(AsyncKernelManager):
+    """An async kernel manager whose kernel command comes from the sandbox and whose client's sockets
+    are bounded (see the module docstring)."""
+
+    def __init__(self, sandbox: Sandbox, launch: KernelLaunch, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._sandbox, self._launch = sandbox, launch
+        self.client_context = zmq.asyncio.Context()
+        self.client_context.setsockopt(zmq.MAXMSGSIZE, MAX_FRAME_BYTES)
+        self.client_context.setsockopt(zmq.RCVHWM, QUEUE_MESSAGES)
+
+    def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
+        if self._launch.config.uid is not None:  # the kernel's own uid reads it; only the grader writes it
+            Path(self.connection_file).chmod(0o644)
+        return self._sandbox.kernel_command(self._launch, self.connection_file)
+
+    def client(self, **kwargs: Any) -> AsyncKernelClient:  # type: ignore[override]  # as AsyncKernelManager says
+        return super().client(context=self.client_context, **kwargs)
+
+    def close_client_context(self) -> None:
+        """Close the client's sockets (once the kernel is stopped and the client's channels too)."""
+        self.client_context.destroy(linger=0)
+
+
+def _reason(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {str(exc)[:120]}"
+
+
+class GuardedClient(NotebookClient):
+    """nbclient's notebook client over a hostile kernel (see the module docstring); keeps at most
+    ``cell_cap`` bytes of output per cell and ``total_cap`` in all.
+
+    ``fault`` is set when the kernel broke the protocol; the caller's watchdog reads it.
+    """
+
+    def __init__(self, nb: nbformat.NotebookNode, km: AsyncKernelManager | None, limits: KernelLimits,
+                 **kwargs: Any) -> None:
+        super().__init__(nb, km=km, **kwargs)
+        self.cell_cap, self.total_cap = limits.output_bytes_per_cell, limits.output_bytes
+        self.total, self.truncated = 0, False
+        self._cell_bytes: dict[int, int] = {}
+        self.dropped: list[str] = []
+        self.fault: str | None = None
+        self.foreign = self.late = 0
+        self._sent: set[str] = set()  # every request this client sent
+        self._reader: asyncio.Task[None] | None = None
+
+    def _drop(self, cell_index: int, notes: list[str]) -> None:
+        for note in notes:
+            text = f"cell {cell_index}: output dropped: {note}"
+            if len(self.dropped) < _MAX_DROPPED_NOTES and text not in self.dropped:
+                self.dropped.append(text)
+
+    def _stray(self, parent: str | None) -> bool:
+        """Count a message for ``parent``, not the request in flight; True (and ``fault`` set) past a limit."""
+        if parent in self._sent:
+            self.late += 1
+            if self.late > MAX_LATE_MESSAGES and self.fault is None:
+                self.fault = f"it sent over {MAX_LATE_MESSAGES} messages for requests that had ended"
+        else:
+            self.foreign += 1
+            if self.foreign > MAX_FOREIGN_MESSAGES and self.fault is None:
+                self.fault = f"it sent over {MAX_FOREIGN_MESSAGES} messages that answer no request of the grader"
+        return self.fault is not None
+
+    async def async_execute_cell(self, cell: nbformat.NotebookNode, cell_index: int,
+                                 execution_count: int | None = None, store_history: bool = True
+                                 ) -> nbformat.NotebookNode:
+        self.foreign = self.late = 0  # each request has its own allowance
+        return await super().async_execute_cell(cell, cell_index, execution_count, store_history)
+
+    # nbclient's iopub loop, with each message received and rebuilt inside a guard: whatever the kernel
+    # sends on iopub is hostile data and must not reach nbformat (or raise) as it came.
+    async def _async_poll_output_msg(self, parent_msg_id: str, cell: nbformat.NotebookNode,
+                                     cell_index: int) -> None:
+        assert self.kc is not None
+        # a reader left by a request that was stopped: only one may read iopub at a time
+        if self._reader is not None and not self._reader.done():
+            self._reader.cancel()
+        self._reader = asyncio.current_task()
+        self._sent.add(parent_msg_id)
+        while True:
+            await asyncio.sleep(0)
+            try:
+                raw = await ensure_async(self.kc.iopub_channel.get_msg(timeout=None))
+            except Exception:  # a bad or replayed signature, bad JSON, nesting past the recursion limit
+                self._drop(cell_index, ["a message that could not be read"])
+                if self._stray(None):
+                    return
+                continue
+            parent = parent_id(raw)
+            if parent != parent_msg_id:
+                if self._stray(parent):
+                    return
+                continue
+            msg, notes = sanitize_message(raw)
+            self._drop(cell_index, notes)
+            if msg is None:
+                continue
+            try:
+                self.process_message(msg, cell, cell_index)
+            except CellExecutionComplete:
+                return
+            except Exception as exc:  # the sanitiser should make this impossible; the run must survive it
+                self._drop(cell_index, [f"a message the grader could not process ({_reason(exc)})"])
+
+    # nbclient's shell loop without its clock (see the module docstring): the caller bounds the request.
+    async def _async_poll_for_reply(self, msg_id: str, cell: nbformat.NotebookNode, timeout: int | None,
+                                    task_poll_output_msg: asyncio.Future[Any],
+                                    task_poll_kernel_alive: asyncio.Future[Any]) -> dict[str, Any]:
+        assert self.kc is not None
+        try:
+            while True:
+                await asyncio.sleep(0)
+                try:
+                    raw = await ensure_async(self.kc.shell_channel.get_msg(timeout=None))
+                except Exception as exc:  # the reply itself may be the message that was spoiled
+                    raise KernelFault(f"it sent a shell message the grader cannot read ({_reason(exc)})") from None
+                if parent_id(raw) != msg_id:
+                    if self._stray(parent_id(raw)):
+                        raise KernelFault(self.fault or "")
+                    continue
+                with contextlib.suppress(asyncio.TimeoutError):  # the output of the cell, up to its idle status
+                    await asyncio.wait_for(task_poll_output_msg, self.iopub_timeout)
+                return sanitize_reply(raw, msg_id)
+        finally:
+            task_poll_kernel_alive.cancel()  # it would cancel a later request's reply when the kernel dies
+
+    def output(self, outs: list[nbformat.NotebookNode], msg: dict[str, Any], display_id: str | None,
+               cell_index: int) -> nbformat.NotebookNode | None:
+        size = len(json.dumps(msg.get("content", {}), default=str))
+        used = self._cell_bytes.get(cell_index, 0)
+        if used + size > self.cell_cap or self.total + size > self.total_cap:
+            if used <= self.cell_cap:  # one note per cell
+                self.truncated = True
+                self._cell_bytes[cell_index] = self.cell_cap + 1
+                outs.append(nbformat.v4.new_output("stream", name="stderr",
+                                                   text="[kinegrade: output truncated: over the output limit]\n"))
+            return None
+        self._cell_bytes[cell_index] = used + size
+        self.total += size
+        return super().output(outs, msg, display_id, cell_index)
