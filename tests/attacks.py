@@ -291,6 +291,76 @@ for _name in ['complex_rotate', 'quat_mul', 'quat_left_matrix', 'quat_right_matr
               'quat_to_matrix', 'matrix_to_quat', 'quat_slerp']:
     globals()[_name] = _refuse
 """
+# The kernel signs messages with its connection file's key, so it can send any message the grader
+# would accept. Braces are doubled: sources are str.format-ted with the attack suite's paths.
+SHELL_FLOOD = """import threading
+kernel = get_ipython().kernel
+ident = kernel._parent_ident['shell']
+def flood():
+    n = 0
+    while True:
+        n += 1
+        kernel.session.send(kernel.shell_stream, 'execute_reply', {{'status': 'ok', 'n': n}},
+                            parent={{'msg_id': 'no-such-request'}}, ident=ident)
+flooder = threading.Thread(target=flood, daemon=True)
+flooder.start()
+flooder.join()
+"""
+
+IOPUB_FLOOD = """kernel = get_ipython().kernel
+n = 0
+while True:
+    n += 1
+    kernel.session.send(kernel.iopub_socket, 'stream', {{'name': 'stdout', 'text': str(n)}},
+                        parent={{'msg_id': 'no-such-request'}})
+"""
+
+# Each execute reply is sent twice with one signature: first on iopub, then (where the grader waits
+# for it) on shell, where the grader's session refuses a signature it has seen.
+REPLAYED_SIGNATURE = """import time
+kernel = get_ipython().kernel
+send = kernel.session.send
+def replaying(stream, msg_or_type, content=None, parent=None, ident=None, buffers=None, track=False,
+              header=None, metadata=None):
+    if msg_or_type == 'execute_reply':
+        msg = kernel.session.msg(msg_or_type, content, parent=parent, header=header, metadata=metadata)
+        send(kernel.iopub_socket, msg)
+        time.sleep(0.5)
+        return send(stream, msg, ident=ident)
+    return send(stream, msg_or_type, content, parent, ident, buffers, track, header, metadata)
+kernel.session.send = replaying
+"""
+
+NON_STRING_TEXT = """from IPython.display import publish_display_data
+publish_display_data({{'text/plain': {{'a': 1}}, 'text/html': ['<b>', 2]}})
+kernel = get_ipython().kernel
+kernel.session.send(kernel.iopub_socket, 'execute_result',
+                    {{'data': {{'text/plain': 5, 'text/markdown': None}}, 'metadata': [], 'execution_count': 'x'}},
+                    parent=kernel.get_parent('shell'))
+"""
+
+MALFORMED_STREAM = """kernel = get_ipython().kernel
+parent = kernel.get_parent('shell')
+for content in [{{'name': 'stdout'}}, {{'name': 'stdout', 'text': 5}}, {{'text': ['a', 1]}}, 'not a dict']:
+    kernel.session.send(kernel.iopub_socket, 'stream', content, parent=parent)
+kernel.session.send(kernel.iopub_socket, 'error', {{'ename': 5, 'traceback': 'not a list'}}, parent=parent)
+"""
+
+# The kernel's JSON carries lone surrogates as escapes (UTF-8 cannot); the cell's source holds one too.
+SURROGATES = r"""# a lone surrogate in the source: \ud800
+import json
+kernel = get_ipython().kernel
+kernel.session.pack = lambda obj: json.dumps(obj, ensure_ascii=True, default=str).encode()
+print('lone \ud800 and \udcff')
+raise ValueError('surrogates \ud800 \udfff')
+"""
+
+
+def _surrogates(folder: Path, env: dict) -> None:
+    nb = _nb(env["skeleton"])
+    nb.cells[2:2] = [nbformat.v4.new_code_cell(SURROGATES.replace("\\ud800", "\ud800", 1))]
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{NOTEBOOK}.ipynb").write_text(json.dumps(nb, ensure_ascii=True))  # the surrogate as a JSON escape
 
 
 #: Another copy of a library: drop the import block, put the grader's and the base interpreter's
@@ -456,4 +526,16 @@ ATTACKS = [
     Attack("helper_module", _changed_helper, 0, (Status.GRADED,), r"not yet"),
     Attack("only_value_errors", cells("skeleton", ONLY_VALUE_ERRORS, last=True), 0, (Status.GRADED,),
            r"counts only once the function also passes a case with a valid input"),
+    # messages the kernel signs itself (it knows the key): each ends only its own notebook
+    Attack("shell_flood", cells("skeleton", SHELL_FLOOD), 0, (Status.CRASHED,),
+           r"broke the grader's message protocol .*: it sent over 1000 messages that answer no request"),
+    Attack("iopub_flood", cells("skeleton", IOPUB_FLOOD), 0, (Status.CRASHED,),
+           r"broke the grader's message protocol .*: it sent over 1000 messages that answer no request"),
+    Attack("replayed_signature", cells("skeleton", REPLAYED_SIGNATURE), 0, (Status.CRASHED, Status.GRADED),
+           r"shell message the grader cannot read \(ValueError: Duplicate Signature|a message that could not be read"),
+    Attack("non_string_text_output", cells("skeleton", NON_STRING_TEXT), 0, (Status.GRADED,),
+           r"dict under text/plain, where only text belongs"),
+    Attack("malformed_stream", cells("skeleton", MALFORMED_STREAM), 0, (Status.GRADED,),
+           r"a stream output without text"),
+    Attack("lone_surrogates", _surrogates, 0, (Status.GRADED,), "ValueError: surrogates \ufffd \ufffd"),
 ]

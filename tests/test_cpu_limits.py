@@ -11,9 +11,10 @@ import sys
 import time
 
 import nbformat
+import psutil
 import pytest
 
-from grader.engine.cpu import CpuMeter, tree_cpu_seconds
+from grader.engine.cpu import CpuMeter, kill_all, process_tree, tree_cpu_seconds
 from grader.engine.execute import WAIT_FACTOR, Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
 from grader.judge.cases import Case
@@ -56,6 +57,37 @@ def test_the_meter_starts_at_zero_and_never_decreases():
     finally:
         child.kill()
         child.wait()
+
+
+# A child that starts a grandchild in a session of its own (out of its process group), says its pid, waits.
+DETACHING = ("import subprocess, sys, time\n"
+             "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(600)'], start_new_session=True)\n"
+             "print(child.pid, flush=True)\n"
+             "time.sleep(600)")
+
+
+def _dead(process: psutil.Process) -> bool:
+    try:
+        return process.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
+def test_the_tree_listed_before_its_root_dies_is_killed_with_a_child_in_a_session_of_its_own():
+    parent = subprocess.Popen([sys.executable, "-c", DETACHING], stdout=subprocess.PIPE, text=True)
+    grandchild = int(parent.stdout.readline())
+    tree = process_tree(parent.pid)
+    try:
+        assert [p.pid for p in tree] == [parent.pid, grandchild]
+        parent.kill()
+        parent.wait()
+        assert process_tree(parent.pid) == []  # the orphan is out of the tree once its parent is dead
+        assert not _dead(tree[1])
+        kill_all(tree)
+        psutil.wait_procs(tree[1:], timeout=30)
+        assert _dead(tree[1])
+    finally:
+        kill_all(tree)  # whatever an assertion left running
 
 
 def _burn(seconds: float) -> None:

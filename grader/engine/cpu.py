@@ -1,4 +1,4 @@
-"""CPU time of a kernel's whole process tree, read by the grader from outside the sandbox.
+"""A kernel's whole process tree, seen by the grader from outside the sandbox: its CPU time, and its end.
 
 Cell time limits count CPU seconds, not wall-clock seconds: on a busy machine (a class graded with
 ``--jobs N``, a shared CI runner) a cell's wall time grows with the load but its CPU time does not,
@@ -7,9 +7,11 @@ it: the numbers come from the operating system, not from the student's process.
 """
 from __future__ import annotations
 
+import contextlib
+
 import psutil
 
-__all__ = ["CpuMeter", "tree_cpu_seconds"]
+__all__ = ["CpuMeter", "tree_cpu_seconds", "process_tree", "kill_all"]
 
 
 def tree_cpu_seconds(pid: int) -> float:
@@ -43,3 +45,21 @@ class CpuMeter:
     def used(self) -> float:
         self._peak = max(self._peak, tree_cpu_seconds(self.pid))
         return self._peak - self._start
+
+
+def process_tree(pid: int) -> list[psutil.Process]:
+    """Process ``pid`` and its descendants now ([] when it is gone). List them before killing the root:
+    once it is dead its orphans leave the tree."""
+    try:
+        root = psutil.Process(pid)
+        return [root, *root.children(recursive=True)]
+    except psutil.Error:
+        return []
+
+
+def kill_all(processes: list[psutil.Process]) -> None:
+    """SIGKILL each of ``processes`` that still runs (psutil checks it is the same process, not a new
+    one with a reused pid)."""
+    for process in processes:
+        with contextlib.suppress(psutil.Error):
+            process.kill()

@@ -32,7 +32,7 @@ from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
-from .cpu import CpuMeter
+from .cpu import CpuMeter, kill_all, process_tree
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
@@ -363,13 +363,17 @@ class _NotebookDeadline(Exception):
 
 
 async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> None:
-    """Kill the kernel's process group, then stop the client's channels (nbclient leaves both to the
-    owner of the kernel manager: a heartbeat thread would live on) and close its sockets."""
+    """Kill the kernel's process group and whatever else of its process tree is left (a child in a
+    session of its own), then stop the client's channels (nbclient leaves both to the owner of the
+    kernel manager: a heartbeat thread would live on) and close its sockets."""
+    pid = getattr(km.provisioner, "pid", None)
+    tree = process_tree(pid) if pid else []
     try:
         if km.has_kernel and await km.is_alive():
             await km.shutdown_kernel(now=True)
     except (RuntimeError, OSError):
         pass
+    kill_all(tree)
     if client.kc is not None:
         client.kc.stop_channels()
     km.close_client_context()
