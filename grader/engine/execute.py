@@ -15,6 +15,7 @@ killed and the outcome says why. Nothing here judges outputs.
 from __future__ import annotations
 
 import asyncio
+import atexit
 import contextlib
 import json
 import os
@@ -377,3 +378,4 @@ async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> 
     if client.kc is not None:
         client.kc.stop_channels()
     km.close_client_context()
+    atexit.unregister(client._cleanup_kernel)  # nbclient leaves it registered when the kernel did not start
