@@ -5,15 +5,27 @@ kernel did becomes that notebook's outcome (a fault), never an exception of the 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import json
 import threading
 import time
 
 import nbformat
 import pytest
-from hypothesis import given, settings
+import zmq
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_hostile_outputs import messages
+from zmq.utils.monitor import recv_monitor_message
 
-from grader.engine.client import MAX_FOREIGN_MESSAGES, MAX_LATE_MESSAGES, GuardedClient, KernelFault
+from grader.engine.client import (
+    MAX_FOREIGN_MESSAGES,
+    MAX_FRAME_BYTES,
+    MAX_LATE_MESSAGES,
+    GuardedClient,
+    KernelFault,
+    SandboxedKernelManager,
+)
 from grader.engine.execute import _PastWallClock, _Run
 from grader.engine.iopub import parent_id, sanitize_reply
 from grader.rubric import KernelLimits
@@ -172,3 +184,44 @@ def test_any_reply_is_read_as_a_status_and_a_count(raw, msg_id):
     assert clean["content"]["status"] in ("ok", "error", "aborted")
     count = clean["content"]["execution_count"]
     assert count is None or (type(count) is int and count >= 0)
+
+
+def for_the_request(raw: dict) -> dict:
+    """``raw`` as an answer to the request in flight, where the strategy made it answer "parent"."""
+    return raw | {"parent_header": {"msg_id": "req-1"}} if raw.get("parent_header") == {"msg_id": "parent"} else raw
+
+
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(messages.map(for_the_request), max_size=8), st.lists(messages.map(for_the_request), max_size=3))
+def test_any_messages_on_either_channel_end_the_cell_or_fault_the_kernel_and_leave_a_valid_notebook(iopub, shell):
+    run = runner(Channel(*shell, reply("req-1")), Channel(*iopub, idle("req-1")))
+    with contextlib.suppress(KernelFault):  # the kernel's fault: its notebook's outcome
+        run_all(run)
+    nbformat.validate(run.client.nb)
+    json.dumps(run.client.nb).encode("utf-8")  # writable: no lone surrogate survived
+    json.dumps(run.client.dropped).encode("utf-8")
+
+
+def test_a_frame_over_the_limit_never_reaches_the_grader(tmp_path):
+    """The kernel binds, the grader's sockets connect (as jupyter_client does): a peer that sends a
+    frame over MAX_FRAME_BYTES is disconnected before the frame is queued, so it never takes memory
+    in the grader (the kernel loses that channel, and its requests end on the grader's clock)."""
+    km = SandboxedKernelManager(None, None)
+    kernel_context = zmq.Context()
+    kernel = kernel_context.socket(zmq.PUSH)
+    kernel.bind(f"ipc://{tmp_path}/channel")
+
+    async def disconnected_with_nothing_queued() -> bool:
+        grader = km.client_context.socket(zmq.PULL)
+        monitor = grader.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+        grader.connect(f"ipc://{tmp_path}/channel")
+        kernel.send(bytes(MAX_FRAME_BYTES + 1))
+        event = await asyncio.wait_for(recv_monitor_message(monitor), 60)  # a guard against a hang
+        return event["event"] == zmq.EVENT_DISCONNECTED and await grader.poll(0) == 0
+
+    try:
+        assert asyncio.run(disconnected_with_nothing_queued())
+    finally:
+        kernel.close(linger=0)
+        kernel_context.term()
+        km.close_client_context()
