@@ -5,9 +5,9 @@ grader never sent, replayed messages, malformed content, a flood. :class:`Guarde
 notebook client with nbclient's message loops replaced where they trust the kernel:
 
 - iopub messages are rebuilt by :func:`.iopub.sanitize_message` and output is capped per cell and in all;
-- the shell reply is read without nbclient's own deadline (it polls with a zero timeout, which pyzmq
-  answers without ever yielding to the event loop, so a kernel that keeps a message ready starves every
-  other task, the grader's clock included); the caller bounds each request with its own clock;
+- the shell reply is read without nbclient's own deadline (past it nbclient polls with a zero timeout,
+  which pyzmq answers without yielding to the event loop, so a kernel that keeps a message ready starves
+  every other task, the grader's clock included); the caller bounds each request with its own clock;
 - messages for no request in flight are dropped and counted: past :data:`MAX_FOREIGN_MESSAGES` in one
   request for requests the grader never sent (or unreadable), or past :data:`MAX_LATE_MESSAGES` for
   requests that had ended, the kernel is at fault; a message that cannot be read on the shell channel
@@ -52,13 +52,14 @@ MAX_FOREIGN_MESSAGES = 1000
 MAX_LATE_MESSAGES = 10_000
 #: The largest frame a grader socket accepts (a harness output fits); a larger one drops the connection.
 MAX_FRAME_BYTES = HARNESS_OUTPUT_CAP + 2**20
-#: Unread messages a grader socket queues; past it the kernel's side drops (iopub) or holds (shell) them.
+#: Unread messages a grader socket queues; past it the kernel's side drops what it sends.
 QUEUE_MESSAGES = 16
 _MAX_DROPPED_NOTES = 5
 
 
 class KernelFault(Exception):
-    """The kernel broke the message protocol (only a tampered kernel does): its notebook ends as crashed."""
+    """The kernel broke the message protocol (only a tampered kernel does): an outcome of the run, not an
+    error of the grader; :mod:`.execute` ends the notebook as crashed."""
 
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
