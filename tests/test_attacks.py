@@ -11,6 +11,7 @@ import socket
 import subprocess
 from pathlib import Path
 
+import psutil
 import pytest
 from attacks import ATTACKS, NOTEBOOK
 from helpers import grader_site_packages
@@ -91,7 +92,11 @@ def test_no_file_outside_the_temporary_folders_changed(batch, layout):
 
 
 def test_no_temporary_folder_is_left(batch):
-    assert batch["scratch_left"] == set()
+    # Folders of other live processes on the machine (another grader, another test run) are not this
+    # batch's; the batch's own processes (this one and its workers, gone by now) are the owners that count.
+    mine = {os.getpid(), *(p.pid for p in psutil.Process().children(recursive=True))}
+    left = {(folder, pid) for folder, pid in batch["scratch_left"] if pid in mine or not psutil.pid_exists(pid)}
+    assert left == set()
 
 
 def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
