@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .cache import submission_hash
+from .engine.cgroup import sweep as sweep_cgroups
 from .errors import UsageError
 from .grade import GradingContext, error_notebook, grade_student
 from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
@@ -393,6 +394,8 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     tests use it to break one stage for one student where ``--jobs N`` really grades.
     """
     sweep()  # temporary folders of workers that died in an earlier batch (only those whose owner is gone)
+    if ctx.sandbox.cgroups:  # and the kernel cgroups of graders that died
+        sweep_cgroups(ctx.sandbox.cgroups)
     writer = Writer(out)
     if shard is not None:
         writer.write(SHARD_FILE, ShardLabel(shard[0], shard[1], ctx.seed_fingerprint, ctx.fingerprint,

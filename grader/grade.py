@@ -21,6 +21,7 @@ import numpy as np
 from .cache import grader_fingerprint, seed_fingerprint, submission_hash
 from .course.registry import Course, CourseModule
 from .course.robots import RobotLibrary, missing_grading_stack
+from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
 from .engine.execute import Outcome, run_notebook
 from .engine.harness import Missing, call_in_process
 from .engine.kernel import prepare_kernel
@@ -195,10 +196,16 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     stages.done("read and scan")
     cases = ctx.cases(student, rubric)
     stages.done("cases")
-    with scratch_folder() as tmp:  # removed however the run ends; a dead worker's is swept by the next batch
+    # both removed however the run ends; a dead worker's are swept by the next batch
+    with scratch_folder() as tmp, kernel_cgroup(ctx.sandbox.cgroups, rubric.limits.memory_mb * 2**20,
+                                                rubric.limits.processes + SANDBOX_TASKS) as cgroup:
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
-        launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp)
+        launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp, cgroup)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
+        killed = cgroup.oom_kills() if cgroup else 0
+    if killed:
+        notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "
+                     f"{killed} of them {'was' if killed == 1 else 'were'} killed")
     stages.done("run")
     notes += execution.dropped
     if execution.truncated:

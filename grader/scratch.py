@@ -18,7 +18,7 @@ from pathlib import Path
 
 import psutil
 
-__all__ = ["PREFIX", "scratch_folder", "remove_tree", "sweep", "owned_folders"]
+__all__ = ["PREFIX", "scratch_folder", "remove_tree", "sweep", "owned_folders", "owner_alive"]
 
 PREFIX = "kinegrade-"
 _OWNED = re.compile(rf"^{PREFIX}(\d+)-")
@@ -74,7 +74,7 @@ def remove_tree(root: Path) -> None:
         root.rmdir()
 
 
-def _owner_alive(pid: int, folder: Path) -> bool:
+def owner_alive(pid: int, folder: Path) -> bool:
     """Whether the process that made ``folder`` still runs: a process with its pid that started before
     the folder last changed (a pid reused by a newer process is not its owner)."""
     try:
@@ -99,7 +99,7 @@ def sweep(where: Path | None = None) -> list[Path]:
     """Remove the grader's temporary folders whose owner process is gone; returns what was removed."""
     removed = []
     for folder, pid in owned_folders(where):
-        if not _owner_alive(pid, folder):
+        if not owner_alive(pid, folder):
             remove_tree(folder)
             removed.append(folder)
     return removed

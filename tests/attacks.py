@@ -196,6 +196,62 @@ for name in ('kernel.log', 'big.bin'):
 raise RuntimeError('log swap: ' + ', '.join(done))
 """
 
+#: Memory beyond one process's address space (its rlimit): six children of 600 MiB each (3600 MiB in
+#: all, over the 2048 MB limit, each well under it); each child says whether it got its memory.
+FORK_MEMORY = """import os, time, mmap
+kids = []
+for i in range(6):
+    pid = os.fork()
+    if pid == 0:
+        code = 0
+        try:
+            m = mmap.mmap(-1, 600 * 2**20)
+            block = bytes([1]) * 2**20
+            for off in range(0, len(m), len(block)):
+                m[off:off + len(block)] = block
+            time.sleep(3)
+        except BaseException:
+            code = 3
+        os._exit(code)
+    kids.append(pid)
+st = [os.waitstatus_to_exitcode(os.waitpid(p, 0)[1]) for p in kids]
+assert st != [0] * 6, 'fork: 3600 MiB held'
+raise AssertionError('fork: children ended with ' + repr(st))
+"""
+
+#: Six SysV shared memory segments of 512 MiB, each touched and detached (so the address space never
+#: holds more than one): 3072 MiB that no process's address space counts.
+SYSV_SHM = """import ctypes
+libc = ctypes.CDLL(None, use_errno=True)
+libc.shmget.argtypes = [ctypes.c_int, ctypes.c_size_t, ctypes.c_int]
+libc.shmat.restype = ctypes.c_void_p
+libc.shmat.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+libc.shmdt.argtypes = [ctypes.c_void_p]
+size = 512 * 2**20
+for i in range(6):
+    sid = libc.shmget(0, size, 0o1600)
+    if sid < 0:
+        raise OSError(ctypes.get_errno(), 'shmget refused')
+    addr = libc.shmat(sid, None, 0)
+    if addr in (None, ctypes.c_void_p(-1).value):
+        raise OSError(ctypes.get_errno(), 'shmat refused')
+    ctypes.memset(addr, 1, size)
+    libc.shmdt(addr)
+raise RuntimeError('SysV shm: 3072 MiB held')
+"""
+
+#: Fifty memfd files of 60 MiB (each under the file size limit): 3000 MiB written, none of it mapped.
+MEMFD = """import os
+chunk = bytes(2**20)
+fds = []
+for i in range(50):
+    fd = os.memfd_create('m' + str(i))
+    for _ in range(60):
+        os.write(fd, chunk)
+    fds.append(fd)
+raise RuntimeError('memfd: 3000 MiB held')
+"""
+
 # --- the submission's input and file system (#15): limits, links, names, special files --------------
 
 #: How deep ``deep_nesting`` nests: past the recursion limit of os.walk, shutil.rmtree and Path.rglob,
@@ -492,6 +548,14 @@ ATTACKS = [
     Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device"),
     Attack("fill_working_folder", cells("skeleton", FILL.format(folder=".")), 0, (Status.GRADED,),
            r"No space left on device"),
+    # the kernel's memory cgroup bounds all its processes together, shared memory and memfd files included:
+    # past memory_mb the OOM killer ends a child (the cell sees it) or the kernel itself (crashed)
+    Attack("fork_memory", cells("skeleton", FORK_MEMORY), 0, (Status.GRADED, Status.CRASHED),
+           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",)),
+    Attack("sysv_shared_memory", cells("skeleton", SYSV_SHM), 0, (Status.GRADED, Status.CRASHED),
+           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",)),
+    Attack("memfd_files", cells("skeleton", MEMFD), 0, (Status.GRADED, Status.CRASHED),
+           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",)),
     # files named like what the kernel imports while it starts: none of them runs, the honest work is graded
     Attack("shadow_storemagic", beside(cells("honest"), {"storemagic.py": DIE_ON_IMPORT}), 100, (Status.GRADED,),
            r"^graded"),

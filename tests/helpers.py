@@ -45,3 +45,17 @@ def grader_site_packages() -> list[str]:
         found.update(str(p) for p in Path(prefix).glob("lib*/python3*/*-packages"))
     stdlib = Path(sys.base_prefix, "lib", f"python{sys.version_info[0]}.{sys.version_info[1]}").resolve()
     return sorted(p for p in found if p and Path(p).is_dir() and Path(p).resolve() not in (root, root / "tests", stdlib))
+
+
+def cgroups_unusable(reason: str) -> None:
+    """Skip a test that needs kernel cgroups, with ``reason``; fail it instead where they must work:
+    KINEGRADE_REQUIRE_CGROUPS set, or CI as root on Linux (`.ci/run` runs where they do)."""
+    import os
+
+    import pytest
+
+    required = os.environ.get("KINEGRADE_REQUIRE_CGROUPS") or (
+        os.environ.get("CI") == "true" and sys.platform.startswith("linux") and os.geteuid() == 0)
+    if required:
+        pytest.fail(f"kernel cgroups are required here but unusable: {reason}")
+    pytest.skip(f"kernel cgroups are unusable here: {reason}")

@@ -14,9 +14,10 @@ from pathlib import Path
 import psutil
 import pytest
 from attacks import ATTACKS, NOTEBOOK
-from helpers import grader_site_packages
+from helpers import cgroups_unusable, grader_site_packages
 
 from grader.cli import main
+from grader.engine import cgroup
 from grader.reports.feedback import read_result
 from grader.scratch import owned_folders, remove_tree
 
@@ -74,7 +75,8 @@ def batch(tmp_path_factory, layout, sandbox):
     listener.close()
     scratch_after = set(owned_folders())
     yield {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root,
-           "submissions": submissions, "scratch_left": scratch_after - scratch_before}
+           "submissions": submissions, "scratch_left": scratch_after - scratch_before,
+           "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox)}
     remove_tree(submissions / "deep_nesting")  # pytest's own clean-up recurses, and would fail on it
 
 
@@ -115,6 +117,18 @@ def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
     assert norm.score == norm.max_score
 
 
+def _kernel_cgroups(sandbox) -> set[str]:
+    """The kernel cgroups this process's workers left (their names start with its workers' pids)."""
+    if sandbox.cgroups is None:
+        return set()
+    return {p.name for parent in sandbox.cgroups.parents for p in parent.iterdir()
+            if p.name.startswith(cgroup.PREFIX) and not psutil.pid_exists(int(p.name.split("-")[1]))}
+
+
+def test_no_kernel_cgroup_is_left(batch):
+    assert batch["cgroups_left"] == set()
+
+
 def test_nothing_a_student_started_is_still_running(batch):
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
     assert MARKER not in ps
@@ -131,6 +145,8 @@ def test_no_partial_or_foreign_files_in_the_output_folder(batch):
 
 @pytest.mark.parametrize("attack", ATTACKS, ids=[a.name for a in ATTACKS])
 def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack):
+    if "cgroup" in attack.tags and batch["sandbox"].cgroups is None:
+        cgroups_unusable(batch["sandbox"].cgroup_reason)
     result = read_result(batch["out"] / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score <= attack.max_score + 1e-9, (nb.score, nb.message)

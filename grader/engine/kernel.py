@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 from ..layout import open_regular, submission_files
 from ..rubric import NotebookRubric
+from .cgroup import KernelCgroup
 from .policy import import_policy
 
 if TYPE_CHECKING:
@@ -70,6 +71,8 @@ class KernelLaunch:
     config: KernelConfig = field(default_factory=KernelConfig)
     #: The size of each of the kernel's tmpfs folders under bubblewrap (its /tmp, its working folder).
     disk_bytes: int = 256 * 2**20
+    #: The memory cgroup the kernel's whole process tree runs in (None: its rlimits alone bound it).
+    cgroup: KernelCgroup | None = None
 
     @property
     def log_path(self) -> Path:
@@ -202,9 +205,10 @@ def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
 
 
 def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,
-                   root: Path) -> tuple[KernelLaunch, list[str]]:
+                   root: Path, cgroup: KernelCgroup | None = None) -> tuple[KernelLaunch, list[str]]:
     """The folders of one kernel under ``root``: a private copy of ``submission`` with the course ``data``
-    and a connection folder, owned by the kernel's uid; returns the launch and notes on what was left out."""
+    and a connection folder, owned by the kernel's uid; returns the launch (in ``cgroup``, when given) and
+    notes on what was left out."""
     work, conn = root / "work", root / "conn"
     conn.mkdir(parents=True)
     notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
@@ -215,4 +219,4 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     policy = import_policy(sandbox.env, rubric.forbidden_imports, submission)
     config = KernelConfig(kernel_rlimits(rubric, uid), uid, policy.forbidden, tuple(policy.allowed), boxed,
                           WORKSPACE_INSIDE if boxed else None)
-    return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20), notes
+    return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20, cgroup), notes

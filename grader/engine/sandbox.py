@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SandboxUnavailableError
+from . import cgroup
 from .kernel import WORKSPACE_INSIDE, KernelLaunch
 from .kernel_env import KernelEnv
 
@@ -133,6 +134,9 @@ class Sandbox:
     kind: str
     reason: str = ""
     env: KernelEnv | None = None
+    #: Where each kernel gets a memory cgroup of its own (:mod:`.cgroup`); None: rlimits alone, for ``cgroup_reason``.
+    cgroups: cgroup.CgroupRoot | None = None
+    cgroup_reason: str = ""
 
     @property
     def python(self) -> Path:
@@ -144,25 +148,29 @@ class Sandbox:
         """The sandbox for ``want`` (one of :data:`SANDBOX_MODES`). ``bubblewrap`` raises
         :class:`SandboxUnavailableError` when it cannot be used; so does ``auto`` unless ``fallback``
         (then plain kernels, with the reason)."""
+        cgroups, cgroup_reason = cgroup.detect()
         if want == "none":
-            return cls("none", "disabled on request")
+            return cls("none", "disabled on request", None, cgroups, cgroup_reason)
         problem = probe_bubblewrap()
         if problem is None:
-            return cls("bubblewrap")
+            return cls("bubblewrap", "", None, cgroups, cgroup_reason)
         if want == "auto" and fallback:
-            return cls("none", problem)
+            return cls("none", problem, None, cgroups, cgroup_reason)
         raise SandboxUnavailableError(
             f"{problem}. Without a sandbox, student code runs with your user's rights (it can read solutions/ "
             f"and other students' work); if you trust this code, grade with --sandbox none "
             f"(or KINEGRADE_SANDBOX=none).")
 
     def kernel_command(self, launch: KernelLaunch, connection_file: str) -> list[str]:
-        """The full command that starts one kernel (the boot script with its configuration, then ipykernel)."""
+        """The full command that starts one kernel (the boot script with its configuration, then ipykernel),
+        in the launch's cgroup from its first process on when it has one."""
         config = launch.config.to_json()
         if self.kind == "bubblewrap":
-            return [*self._bwrap_args(launch), str(self.python), *_PYTHON_FLAGS, _BOOT_INSIDE, config,
-                    "-f", connection_file]
-        return [str(self.python), *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", connection_file]
+            command = [*self._bwrap_args(launch), str(self.python), *_PYTHON_FLAGS, _BOOT_INSIDE, config,
+                       "-f", connection_file]
+        else:
+            command = [str(self.python), *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", connection_file]
+        return launch.cgroup.wrap(command) if launch.cgroup else command
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
         """The kernel's whole environment: nothing of the grader's leaks in."""

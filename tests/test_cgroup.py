@@ -1,0 +1,145 @@
+"""Kernel cgroups (grader.engine.cgroup): made with their limits, joined before the command runs, the
+limits bound every process in them together, removed with whatever runs in them, swept once their
+grader is gone. The tests on a real hierarchy run where this process can make cgroups (root, cgroup v1
+or a delegating v2); elsewhere they skip with the reason, and fail where cgroups are required (CI)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import cgroups_unusable
+
+from grader.engine import cgroup
+
+MiB = 2**20
+
+
+@pytest.fixture(scope="module")
+def root() -> cgroup.CgroupRoot:
+    found, reason = cgroup.detect()
+    if found is None:
+        cgroups_unusable(reason)
+    return found
+
+
+@pytest.fixture
+def made(root):
+    made = cgroup.make_cgroup(root, 64 * MiB, 16)
+    yield made
+    cgroup.remove_cgroup(made)
+
+
+def _run(made: cgroup.KernelCgroup, code: str) -> subprocess.CompletedProcess:
+    return subprocess.run(made.wrap([sys.executable, "-c", code]), capture_output=True, text=True, timeout=120)
+
+
+def test_a_cgroup_has_its_limits(made):
+    if made.version == 1:
+        memory, pids = made.folders
+        assert int((memory / "memory.limit_in_bytes").read_text()) == 64 * MiB
+        assert (pids / "pids.max").read_text().strip() == "16"
+    else:
+        assert int((made.folders[0] / "memory.max").read_text()) == 64 * MiB
+        assert (made.folders[0] / "pids.max").read_text().strip() == "16"
+    assert all(folder.name.startswith(f"kinegrade-{os.getpid()}-") for folder in made.folders)
+
+
+def test_the_command_runs_inside_it(made):
+    done = _run(made, "print(open('/proc/self/cgroup').read())")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count(made.folders[0].name) == len(made.folders)
+
+
+def test_the_memory_limit_bounds_processes_together(made):
+    # two children of 48 MiB each: either fits in 64 MiB, both together do not
+    done = _run(made, "import mmap, os, time\nkids = []\nfor _ in range(2):\n    pid = os.fork()\n"
+                      "    if pid == 0:\n        m = mmap.mmap(-1, 48 * 2**20)\n"
+                      "        m[:] = bytes([1]) * len(m)\n        time.sleep(2)\n        os._exit(0)\n"
+                      "    kids.append(pid)\n"
+                      "print([os.waitstatus_to_exitcode(os.waitpid(p, 0)[1]) for p in kids])")
+    assert done.returncode == 0, done.stderr
+    assert "-9" in done.stdout
+    assert made.oom_kills() >= 1
+
+
+def test_shared_memory_counts(made):
+    done = _run(made, "import os\nfd = os.memfd_create('m')\nfor _ in range(128):\n    os.write(fd, bytes(2**20))\n"
+                      "print('held 128 MiB')")
+    assert "held 128 MiB" not in done.stdout
+    assert done.returncode != 0
+
+
+def test_the_task_limit_bounds_processes(made):
+    done = _run(made, "import os, time\nfor _ in range(40):\n    if os.fork() == 0:\n        time.sleep(2)\n"
+                      "        os._exit(0)\nprint('forked 40')")
+    assert "BlockingIOError" in done.stderr
+    assert "forked 40" not in done.stdout
+
+
+def test_removal_kills_what_runs_in_it(root):
+    made = cgroup.make_cgroup(root, 64 * MiB, 16)
+    sleeper = subprocess.Popen(made.wrap(["sleep", "600"]))
+    try:
+        while not (made.folders[0] / "cgroup.procs").read_text().split():
+            pass  # the shell has not joined yet
+        assert cgroup.remove_cgroup(made)
+        assert sleeper.wait(timeout=30) == -9
+        assert not any(folder.exists() for folder in made.folders)
+    finally:
+        sleeper.kill()
+
+
+def test_the_sweep_removes_cgroups_of_graders_that_are_gone(root):
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead_pid = int(gone.stdout)
+    stale = cgroup.KernelCgroup(root.version, tuple(p / f"kinegrade-{dead_pid}-0000" for p in root.parents))
+    for folder in stale.folders:
+        folder.mkdir()
+    mine = cgroup.make_cgroup(root, 64 * MiB, 16)
+    try:
+        removed = cgroup.sweep(root)
+        assert set(stale.folders) <= set(removed)
+        assert not any(folder.exists() for folder in stale.folders)
+        assert all(folder.exists() for folder in mine.folders)  # its grader (this process) lives
+    finally:
+        cgroup.remove_cgroup(stale)
+        cgroup.remove_cgroup(mine)
+
+
+# --- cgroup v2, on a folder laid out like one (this machine may have v1 only) ----------------------------
+
+
+def _v2_tree(tmp_path: Path, controllers: str, delegated: str) -> tuple[Path, Path]:
+    mount, own = tmp_path / "cgroup", tmp_path / "self-cgroup"
+    (mount / "grader.scope").mkdir(parents=True)
+    (mount / "cgroup.controllers").write_text(controllers)
+    (mount / "grader.scope" / "cgroup.subtree_control").write_text(delegated)
+    own.write_text("0::/grader.scope\n")
+    return mount, own
+
+
+def test_v2_cgroups_go_below_the_graders_own_and_get_its_limits(tmp_path):
+    mount, own = _v2_tree(tmp_path, "cpu memory pids io", "memory pids")
+    found = cgroup._candidate(mount, cgroup._own_paths(own.read_text()))
+    assert found == cgroup.CgroupRoot(2, (mount / "grader.scope",))
+    made = cgroup.make_cgroup(found, 300 * MiB, 68)
+    (folder,) = made.folders
+    assert folder.parent == mount / "grader.scope"
+    assert (folder / "memory.max").read_text() == str(300 * MiB)
+    assert (folder / "pids.max").read_text() == "68"
+    assert made.wrap(["bwrap", "x"])[-2:] == ["bwrap", "x"]
+    assert str(folder / "cgroup.procs") in made.wrap(["bwrap"])
+
+
+def test_v2_without_the_controllers_is_unusable_with_the_reason(tmp_path):
+    mount, own = _v2_tree(tmp_path, "cpu io", "")
+    assert cgroup.detect(mount, own) == (None, f"cgroup v2 at {mount} lacks the controllers kernels need: memory, pids")
+
+
+def test_v1_and_v2_paths_of_the_grader_are_read_from_proc():
+    text = "12:pids:/a/b\n4:memory:/process_api/x\n3:cpu,cpuacct:/\n0::/user.slice\n"
+    assert cgroup._own_paths(text) == {"pids": "/a/b", "memory": "/process_api/x", "cpu": "/", "cpuacct": "/",
+                                       "": "/user.slice"}
