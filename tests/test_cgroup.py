@@ -143,3 +143,15 @@ def test_v1_and_v2_paths_of_the_grader_are_read_from_proc():
     text = "12:pids:/a/b\n4:memory:/process_api/x\n3:cpu,cpuacct:/\n0::/user.slice\n"
     assert cgroup._own_paths(text) == {"pids": "/a/b", "memory": "/process_api/x", "cpu": "/", "cpuacct": "/",
                                        "": "/user.slice"}
+
+
+def test_grade_says_once_when_kernels_have_no_cgroup(tmp_path, monkeypatch, capsys):
+    from grader.cli import main
+
+    monkeypatch.setattr(cgroup, "detect", lambda: (None, "no cgroups in this test"))
+    (tmp_path / "subs" / "someone").mkdir(parents=True)
+    (tmp_path / "subs" / "someone" / "notes.txt").write_text("nothing submitted")
+    assert main(["grade", str(tmp_path / "subs"), "--out", str(tmp_path / "out"), "--sandbox", "none"]) == 0
+    said = capsys.readouterr().err
+    assert said.count("memory is bounded per process only, not for its whole process tree "
+                      "(no cgroups in this test)") == 1
