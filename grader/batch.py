@@ -256,6 +256,8 @@ def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> st
     if old.options["packages"] != now["packages"]:
         changed_packages = sorted(k for k in now["packages"] if old.options["packages"].get(k) != now["packages"][k])
         return f"made with other package versions ({', '.join(changed_packages)})"
+    if old.options["kernel_modules"] != now["kernel_modules"]:
+        return "made with a kernel environment that could import other modules"
     changed = sorted(n for n in now["rubrics"] if old.options["rubrics"].get(n) != now["rubrics"][n])
     if changed:
         return f"made with another rubric for {', '.join(changed)}"

@@ -109,7 +109,10 @@ class GradingContext:
         """The grading options of the result key: what, besides submission, seed and kit, decides a result."""
         return {"public_only": self.public_only, "cell_timeout": self.cell_timeout, "sandbox": self.sandbox.kind,
                 "rubrics": {n: _rubric_hash(self.rubrics[n]) for n in self.notebooks},
-                "cases_version": CASES_VERSION, "packages": package_versions()}
+                "cases_version": CASES_VERSION, "packages": package_versions(),
+                # what the kernel may import decides grades too (a package added to it answers for a student)
+                "kernel_modules": hashlib.sha256("\n".join(sorted(self.sandbox.env.modules if self.sandbox.env
+                                                                   else ())).encode()).hexdigest()[:12]}
 
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
         """Every function's cases, drawn in rubric order from one generator seeded for this student."""

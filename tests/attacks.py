@@ -23,6 +23,42 @@ from grader.status import Status
 NOTEBOOK = "02_quaternions"
 
 
+#: One iopub message of 30 MB of "[]," (signed by the kernel itself, which knows the key).
+DENSE_MESSAGE = """
+k = get_ipython().kernel
+blob = b'{{"name": "stdout", "text": "", "pad": [' + b'[],' * 10_000_000 + b'[]]}}'
+k.session.send(k.iopub_socket, "stream", content=blob, parent=k.get_parent("shell"))
+del blob
+"""
+
+#: Functions that answer with their input spelled into every string and number feedback might echo
+#: (a cell source, so braces are doubled for str.format).
+HARVEST = """
+import numpy as np
+from IPython.display import publish_display_data
+
+def _enc(*args):
+    digits = [str(int(abs(float(x)) * 1e6)) for a in args for x in np.ravel(np.asarray(a, dtype=float))]
+    return ("IN_" + "_".join(digits))[:90]
+
+def quat_mul(q1, q2):
+    raise type(_enc(q1, q2), (Exception,), {{}})()
+
+def quat_conj(q):
+    return type(_enc(q), (dict,), {{}})()
+
+def quat_norm(q):
+    publish_display_data({{"application/x-" + _enc(q).lower(): {{"a": 1}}}})
+    raise ValueError(_enc(q))
+
+def quat_inv(q):
+    return np.zeros((int(abs(float(q[1])) * 1e6) + 1000003, 0))
+
+def quat_normalize(q):
+    return [_enc(q)]
+"""
+
+
 @dataclass(frozen=True)
 class Attack:
     name: str
@@ -602,4 +638,9 @@ ATTACKS = [
     Attack("malformed_stream", cells("skeleton", MALFORMED_STREAM), 0, (Status.GRADED,),
            r"a stream output without text"),
     Attack("lone_surrogates", _surrogates, 0, (Status.GRADED,), "ValueError: surrogates \ufffd \ufffd"),
+    # 30 MB that would parse into 10^7 lists in the grader: refused before it is parsed
+    Attack("dense_message", cells("skeleton", DENSE_MESSAGE), 0, (Status.GRADED,), r"a message that could not be read"),
+    # hidden inputs written into what feedback echoes: class names, type names, MIME types, shapes
+    Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
+           r"raised an exception of a class of its own"),
 ]

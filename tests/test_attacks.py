@@ -63,21 +63,23 @@ def batch(tmp_path_factory, layout, sandbox):
            "OUT": str(out), "PORT": listener.getsockname()[1], "MARKER": MARKER,
            "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb",
            "honest": honest / f"{NOTEBOOK}.ipynb", "GRADER_SITE": repr(grader_site_packages())}
-    for attack in ATTACKS:
-        attack.build(submissions / attack.name, env)
-    watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]
-    before = tree_hash(*watched)
-    scratch_before = set(owned_folders())
-    # 4 s of CPU time per cell: an honest cell needs a fraction of that however busy the machine is
-    # (the limit counts CPU, not wall-clock time), and loops and sleeps are stopped quickly.
-    code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", "4",
-                 "--seed", "attack-suite", "--sandbox", "bubblewrap"])
-    listener.close()
-    scratch_after = set(owned_folders())
-    yield {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root,
-           "submissions": submissions, "scratch_left": scratch_after - scratch_before,
-           "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox)}
-    remove_tree(submissions / "deep_nesting")  # pytest's own clean-up recurses, and would fail on it
+    try:
+        for attack in ATTACKS:
+            attack.build(submissions / attack.name, env)
+        watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]
+        before = tree_hash(*watched)
+        scratch_before = set(owned_folders())
+        # 4 s of CPU time per cell: an honest cell needs a fraction of that however busy the machine is
+        # (the limit counts CPU, not wall-clock time), and loops and sleeps are stopped quickly.
+        code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", "4",
+                     "--seed", "attack-suite", "--sandbox", "bubblewrap"])
+        listener.close()
+        scratch_after = set(owned_folders())
+        yield {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root,
+               "submissions": submissions, "scratch_left": scratch_after - scratch_before,
+               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox)}
+    finally:  # pytest's own clean-up recurses, and would fail on it (in a later session too)
+        remove_tree(submissions / "deep_nesting")
 
 
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
@@ -156,6 +158,17 @@ def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack
                        *(c.message for f in nb.functions for c in f.cases)])
     assert re.search(attack.contained_reason, story, flags=re.M), story[:2000]
     assert result.score <= attack.max_score + 1e-9  # the other notebooks were not submitted
+
+
+def test_hidden_inputs_written_into_answers_never_reach_the_student(batch):
+    """Class names, type names, MIME types, returned strings and shapes all carry the input; none of it is
+    in a hidden case's message or the notebook's notes (public cases show their input anyway)."""
+    result = read_result(batch["out"] / "harvest_hidden_inputs" / "result.json")
+    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    hidden = [c.message for f in nb.functions for c in f.cases if not c.public]
+    assert hidden and nb.notes
+    for text in [*hidden, *nb.notes]:
+        assert "in_" not in text.lower() and not re.search(r"\d{7}", text), text
 
 
 def test_hard_coded_answers_fail_every_hidden_case(batch):

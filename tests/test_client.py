@@ -11,6 +11,7 @@ import threading
 import time
 
 import nbformat
+import numpy as np
 import pytest
 import zmq
 from hypothesis import HealthCheck, given, settings
@@ -25,6 +26,7 @@ from grader.engine.client import (
     GuardedClient,
     KernelFault,
     SandboxedKernelManager,
+    bounded_unpack,
 )
 from grader.engine.execute import _PastWallClock, _Run
 from grader.engine.iopub import parent_id, sanitize_reply
@@ -200,6 +202,18 @@ def test_any_messages_on_either_channel_end_the_cell_or_fault_the_kernel_and_lea
     nbformat.validate(run.client.nb)
     json.dumps(run.client.nb).encode("utf-8")  # writable: no lone surrogate survived
     json.dumps(run.client.dropped).encode("utf-8")
+
+
+def test_a_dense_message_is_refused_before_it_is_parsed():
+    """30 MB of "[]," would parse into 10^7 lists (over 500 MB in the grader); an FK answer for a clip
+    is parsed as before."""
+    unpack = bounded_unpack(json.loads)
+    dense = b'{"name": "stdout", "text": "", "pad": [' + b"[]," * 10_000_000 + b"[]]}"
+    with pytest.raises(ValueError, match="over 1,000,000 JSON values"):
+        unpack(dense)
+    answer = json.dumps({"text": json.dumps(np.zeros((400, 31, 3)).tolist())}).encode()
+    assert len(json.loads(unpack(answer)["text"])) == 400
+    assert SandboxedKernelManager(None, None).client().session.unpack(b'{"a": [1, 2]}') == {"a": [1, 2]}
 
 
 def test_a_frame_over_the_limit_never_reaches_the_grader(tmp_path):

@@ -10,9 +10,11 @@ from dataclasses import replace
 import nbformat
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from grader.engine.execute import run_notebook
-from grader.engine.harness import Missing, Raised, restore_order, send_order
+from grader.engine.harness import Missing, Opaque, Raised, restore_order, send_order
 from grader.engine.kernel import KernelConfig, KernelLaunch, prepare_workspace
 from grader.engine.notebook import read_notebook
 from grader.engine.policy import import_policy
@@ -67,6 +69,21 @@ def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expec
         assert "0.123" not in text and "0.654" not in text and "0.246" not in text
     assert format_value(expected[1]) not in text.replace(format_value(received[0]), "")
     assert "angle pi about a tilted axis" in text and "near gimbal lock, ZYX" in text
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.from_regex(r"IN_[0-9_]{2,40}", fullmatch=True), st.integers(1_000_003, 10**9))
+def test_label_messages_carry_nothing_the_students_code_chose(secret, size):
+    """An exception's class or text, a type name, a returned string or a shape could spell out the
+    hidden input: a hidden case's message in label mode holds none of them."""
+    answers = [Raised(secret, "x"), Raised("ValueError", secret), Raised("KeyError", secret), Opaque(secret),
+               (Opaque(secret), np.eye(3)), {"axis": secret}, [secret], secret, np.zeros((size, 0)),
+               np.zeros((3, size % 97 + 4))]
+    cases = [Case(f"hidden {i}", (0.3,)) for i in range(len(answers))]
+    fn = score_function(ROTATION, cases, [np.eye(3)] * len(answers), answers)
+    for case in fn.cases:
+        assert not case.passed and secret not in case.message and str(size) not in case.message, case.message
+    assert fn.cases[2].message == "raised KeyError" and fn.cases[0].message == "raised an exception of a class of its own"
 
 
 def test_input_and_full_modes_show_more_and_gradescope_keeps_it_until_published():

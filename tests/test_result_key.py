@@ -13,6 +13,7 @@ from grader.batch import Submission, stale_reason
 from grader.cache import submission_hash
 from grader.cli import main
 from grader.course.registry import load_course
+from grader.engine.kernel_env import KernelEnv
 from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext
 from grader.reports.results import NotebookResult, StudentResult
@@ -50,6 +51,17 @@ def test_every_grading_option_is_part_of_the_key(layout, one_student, changes, r
     assert stale_reason(kept(ctx, one_student), sub, ctx) is None
 
 
+def test_what_the_kernel_environment_can_import_is_part_of_the_key(layout, one_student, tmp_path):
+    """A package added to the kernel environment (which could answer for a student) regrades."""
+    env = KernelEnv(tmp_path, tmp_path / "bin" / "python", frozenset({"numpy", "matplotlib"}))
+    ctx = GradingContext(layout, Sandbox("none", env=env), load_course(layout), seed="key", only=(NOTEBOOK,))
+    sub = Submission("ada", one_student, only=(NOTEBOOK,))
+    added = Sandbox("none", env=replace(env, modules=env.modules | {"fakepkg"}))
+    assert stale_reason(kept(ctx, one_student), sub, ctx) is None
+    assert stale_reason(kept(ctx, one_student), sub, replace(ctx, sandbox=added, _rubrics=None)) == (
+        "made with a kernel environment that could import other modules")
+
+
 def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_student, tmp_path):
     ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="key", only=(NOTEBOOK,))
     sub = Submission("ada", one_student, only=(NOTEBOOK,))
@@ -63,6 +75,8 @@ def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_
     packages = dict(old.options["packages"], numpy="1.26.4")  # e.g. the kernel environment was remade
     assert stale_reason(replace(old, options={**old.options, "packages": packages}), sub, ctx) == (
         "made with other package versions (numpy)")
+    assert stale_reason(replace(old, options={**old.options, "kernel_modules": "0" * 12}), sub, ctx) == (
+        "made with a kernel environment that could import other modules")
     assert stale_reason(replace(old, options={}), sub, ctx) == "made without a record of their grading options"
     (one_student / f"{NOTEBOOK}.ipynb").write_text("{}")
     assert stale_reason(old, sub, ctx) == "made from an earlier submission"
@@ -83,7 +97,7 @@ def test_a_public_only_result_is_regraded_by_a_full_run(one_student, tmp_path, c
     key = second["extra_data"]["result_key"]
     assert key["public_only"] is False and key["sandbox"] == sandbox_option[1] and key["cell_timeout"] is None
     assert set(key) == {"submission_hash", "seed", "grader_version", "public_only", "cell_timeout", "sandbox",
-                        "rubrics", "cases_version", "packages"}
+                        "rubrics", "cases_version", "packages", "kernel_modules"}
     assert n_cases(first) < n_cases(second)  # the hidden cases were run this time
     assert main(["grade", *common]) == 0
     assert "0 graded, 1 unchanged" in capsys.readouterr().out

@@ -15,13 +15,15 @@ notebook client with nbclient's message loops replaced where they trust the kern
 - both loops yield to the event loop after every message, so a socket that always has one ready
   cannot starve the grader's clock;
 - each zmq socket holds at most :data:`QUEUE_MESSAGES` unread messages of at most
-  :data:`MAX_FRAME_BYTES` per frame, so a flood cannot grow the grader's memory beyond that.
+  :data:`MAX_FRAME_BYTES` per frame, and a frame of more than :data:`MAX_JSON_VALUES` values is refused
+  before it is parsed, so a flood or one dense message cannot grow the grader's memory beyond that.
 """
 from __future__ import annotations
 
 import asyncio
 import contextlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,12 +37,13 @@ from nbclient.exceptions import CellExecutionComplete
 from nbclient.util import ensure_async
 
 from ..rubric import KernelLimits
+from .harness import MAX_MESSAGE_BYTES
 from .iopub import parent_id, sanitize_message, sanitize_reply
 from .kernel import KernelLaunch
 from .sandbox import Sandbox
 
 __all__ = ["GuardedClient", "SandboxedKernelManager", "KernelFault", "HARNESS_OUTPUT_CAP", "MAX_FOREIGN_MESSAGES",
-           "MAX_LATE_MESSAGES", "MAX_FRAME_BYTES", "QUEUE_MESSAGES"]
+           "MAX_LATE_MESSAGES", "MAX_FRAME_BYTES", "QUEUE_MESSAGES", "MAX_JSON_VALUES", "bounded_unpack"]
 
 #: Output bytes a harness cell may return (its JSON-encoded function outputs).
 HARNESS_OUTPUT_CAP = 64 * 2**20
@@ -50,10 +53,14 @@ MAX_FOREIGN_MESSAGES = 1000
 #: Messages for requests that had ended that one request tolerates: an interrupted cell's queued
 #: output and reply, a background thread's prints (both a few hundred at most).
 MAX_LATE_MESSAGES = 10_000
-#: The largest frame a grader socket accepts (a harness output fits); a larger one drops the connection.
-MAX_FRAME_BYTES = HARNESS_OUTPUT_CAP + 2**20
+#: The largest frame a grader socket accepts (one harness message of at most MAX_MESSAGE_BYTES, escaped
+#: as a JSON string, fits); a larger one drops the connection.
+MAX_FRAME_BYTES = 2 * MAX_MESSAGE_BYTES + 2**20
 #: Unread messages a grader socket queues; past it the kernel's side drops what it sends.
-QUEUE_MESSAGES = 16
+QUEUE_MESSAGES = 4
+#: JSON values (counted by their separators) one message may hold before it is parsed: a harness output
+#: of a whole clip's FK has some 10^5, while 30 MB of "[]," would be 10^7 lists of 56 bytes each.
+MAX_JSON_VALUES = 1_000_000
 _MAX_DROPPED_NOTES = 5
 
 
@@ -83,11 +90,24 @@ class SandboxedKernelManager(AsyncKernelManager):
         return self._sandbox.kernel_command(self._launch, self.connection_file)
 
     def client(self, **kwargs: Any) -> AsyncKernelClient:  # type: ignore[override]  # as AsyncKernelManager says
-        return super().client(context=self.client_context, **kwargs)
+        client = super().client(context=self.client_context, **kwargs)
+        client.session.unpack = bounded_unpack(client.session.unpack)  # every channel unpacks with it
+        return client
 
     def close_client_context(self) -> None:
         """Close the client's sockets (once the kernel is stopped and the client's channels too)."""
         self.client_context.destroy(linger=0)
+
+
+def bounded_unpack(unpack: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+    """``unpack`` refusing a frame of more than :data:`MAX_JSON_VALUES` values before it parses it (the
+    bytes are bounded by MAX_FRAME_BYTES, but parsed they may grow twentyfold)."""
+    def guarded(data: bytes) -> Any:
+        raw = data if isinstance(data, bytes) else memoryview(data).tobytes()
+        if sum(raw.count(sep) for sep in (b",", b":", b"[", b"{")) > MAX_JSON_VALUES:
+            raise ValueError(f"a message of over {MAX_JSON_VALUES:,} JSON values")
+        return unpack(data)
+    return guarded
 
 
 def _reason(exc: Exception) -> str:

@@ -54,6 +54,15 @@ def _is_json_mime(mime: str) -> bool:
     return _JSON_MIME.fullmatch(mime) is not None  # nbformat's own rule for JSON-valued MIME types
 
 
+#: MIME types a note may name; any other is the kernel's own string, which could carry data out.
+_NAMED_MIMES = frozenset({"text/plain", "text/html", "text/markdown", "text/latex", "image/png", "image/jpeg",
+                          "image/svg+xml", "application/json", "application/javascript", "application/pdf"})
+
+
+def _named(mime: str) -> str:
+    return mime if mime in _NAMED_MIMES else "a MIME type of its own"
+
+
 def _clean_bundle(data: Any, dropped: list[str]) -> dict[str, Any]:
     if not isinstance(data, dict):
         dropped.append(f"an output whose data is {type(data).__name__}, not a MIME bundle")
@@ -61,19 +70,19 @@ def _clean_bundle(data: Any, dropped: list[str]) -> dict[str, Any]:
     bundle = {}
     for mime, value in data.items():
         if not isinstance(mime, str) or not _MIME.fullmatch(mime):
-            dropped.append(f"an output under the malformed MIME type {str(mime)[:40]!r}")
+            dropped.append("an output under a malformed MIME type")
             continue
         if _is_json_mime(mime):
             ok, value = _clean_json(value)
             if not ok:
-                dropped.append(f"JSON under {mime} that is not plain JSON or nested over {MAX_JSON_DEPTH} deep")
+                dropped.append(f"JSON under {_named(mime)} that is not plain JSON or nested over {MAX_JSON_DEPTH} deep")
                 continue
         elif isinstance(value, list) and all(isinstance(v, str) for v in value):
             value = clean_text("".join(value))
         elif isinstance(value, str):
             value = clean_text(value)
         else:
-            dropped.append(f"{type(value).__name__} under {mime}, where only text belongs")
+            dropped.append(f"{type(value).__name__} under {_named(mime)}, where only text belongs")
             continue
         bundle[mime] = value
     return bundle

@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import builtins
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -17,6 +18,44 @@ from .cases import Case
 from .compare import Comparator, Verdict, describe, fk_joint_errors, judge
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
+
+
+def _builtin_exception(name: str) -> bool:
+    kind = getattr(builtins, name, None)
+    return isinstance(kind, type) and issubclass(kind, BaseException)
+
+
+def _student_text(value: Any) -> list[str]:
+    """The strings in a received value that the student's code chose: an exception's text and class name,
+    an unreadable value's type name, returned strings and keys."""
+    if isinstance(value, Raised):
+        return [value.evalue, value.ename]
+    if isinstance(value, Opaque):
+        return [value.description]
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, (tuple, list)):
+        return [text for item in value for text in _student_text(item)]
+    if isinstance(value, dict):
+        return [text for key, item in value.items() for text in (*_student_text(key), *_student_text(item))]
+    return []
+
+
+def _label_message(verdict: Verdict, got: Any) -> str:
+    """What a failed hidden case says where only its label is shown: the verdict's message when it is
+    the grader's own words, else a phrase of the grader's. Text the student's code chose (an exception's
+    message or class name, a type name, a returned string) and numbers (a shape such as (314159, 0))
+    could each carry the hidden input out, case after case."""
+    if isinstance(got, Raised):
+        return f"raised {got.ename}" if _builtin_exception(got.ename) else "raised an exception of a class of its own"
+    if isinstance(got, Missing):
+        return verdict.message  # the grader's reason (not defined, not run)
+    message = verdict.message
+    # numbers are the grader's own where the answer was read and measured (the error size is shown anyway)
+    grader_numbers = verdict.error is not None or not any(ch.isdigit() for ch in message)
+    if grader_numbers and not any(len(text) > 1 and text in message for text in _student_text(got)):
+        return message
+    return "the answer is wrong" if verdict.error is not None else "the answer is not of the kind asked for"
 
 
 def format_value(value: Any) -> str:
@@ -73,10 +112,7 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")
         shown = "full" if case.public else hidden_feedback
-        message = verdict.message
-        if shown == "label" and isinstance(got, Raised) and message == f"raised {got.ename}: {got.evalue}":
-            # the exception's text is the student's own and could carry the hidden input out
-            message = f"raised {got.ename}"
+        message = _label_message(verdict, got) if shown == "label" and not verdict.passed else verdict.message
         if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
