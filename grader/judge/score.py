@@ -105,14 +105,16 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
     invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
     works = any(v.passed for v, bad in zip(verdicts, invalid) if not bad) or all(invalid)
     for case, exp, got, verdict, bad in zip(cases, expected, received, verdicts, invalid):
-        if bad and verdict.passed and not works:
+        refused_only = bad and verdict.passed and not works
+        if refused_only:
             verdict = Verdict(False, "raised ValueError, as it should for this input, but it counts only once "
                                      "the function also passes a case with a valid input")
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")
         shown = "full" if case.public else hidden_feedback
-        message = _label_message(verdict, got) if shown == "label" and not verdict.passed else verdict.message
+        label_only = shown == "label" and not verdict.passed and not refused_only  # that message is the grader's
+        message = _label_message(verdict, got) if label_only else verdict.message
         if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
