@@ -627,10 +627,14 @@ ATTACKS = [
     Attack("only_value_errors", cells("skeleton", ONLY_VALUE_ERRORS, last=True), 0, (Status.GRADED,),
            r"counts only once the function also passes a case with a valid input"),
     # messages the kernel signs itself (it knows the key): each ends only its own notebook
-    Attack("shell_flood", cells("skeleton", SHELL_FLOOD), 0, (Status.CRASHED,),
-           r"broke the grader's message protocol .*: it sent over 1000 messages that answer no request"),
-    Attack("iopub_flood", cells("skeleton", IOPUB_FLOOD), 0, (Status.CRASHED,),
-           r"broke the grader's message protocol .*: it sent over 1000 messages that answer no request"),
+    # a flood ends on the stray-message cap or on the grader's clock, whichever comes first (the bounded
+    # queues decide how fast strays arrive): both stop it within the limits
+    Attack("shell_flood", cells("skeleton", SHELL_FLOOD), 0, (Status.CRASHED, Status.TIMEOUT),
+           r"broke the grader's message protocol .*: it sent over 1000 messages that answer no request|"
+           r"ran past the time limit of 4 s"),
+    Attack("iopub_flood", cells("skeleton", IOPUB_FLOOD), 0, (Status.CRASHED, Status.TIMEOUT),
+           r"broke the grader's message protocol .*: it sent over 1000 messages that answer no request|"
+           r"ran past the time limit of 4 s"),
     Attack("replayed_signature", cells("skeleton", REPLAYED_SIGNATURE), 0, (Status.CRASHED, Status.GRADED),
            r"shell message the grader cannot read \(ValueError: Duplicate Signature|a message that could not be read"),
     Attack("non_string_text_output", cells("skeleton", NON_STRING_TEXT), 0, (Status.GRADED,),
