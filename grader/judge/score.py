@@ -46,15 +46,19 @@ def _label_message(verdict: Verdict, got: Any) -> str:
     the grader's own words, else a phrase of the grader's. Text the student's code chose (an exception's
     message or class name, a type name, a returned string) and numbers (a shape such as (314159, 0))
     could each carry the hidden input out, case after case."""
-    if isinstance(got, Raised):
-        return f"raised {got.ename}" if _builtin_exception(got.ename) else "raised an exception of a class of its own"
     if isinstance(got, Missing):
         return verdict.message  # the grader's reason (not defined, not run)
     message = verdict.message
+    if isinstance(got, Raised):  # the class name of a built-in exception is the grader's word too
+        chosen = [got.evalue] + ([] if _builtin_exception(got.ename) else [got.ename])
+    else:
+        chosen = [text for text in _student_text(got) if len(text) > 1]
     # numbers are the grader's own where the answer was read and measured (the error size is shown anyway)
     grader_numbers = verdict.error is not None or not any(ch.isdigit() for ch in message)
-    if grader_numbers and not any(len(text) > 1 and text in message for text in _student_text(got)):
+    if grader_numbers and not any(text and text in message for text in chosen):
         return message
+    if isinstance(got, Raised):
+        return f"raised {got.ename}" if _builtin_exception(got.ename) else "raised an exception of a class of its own"
     return "the answer is wrong" if verdict.error is not None else "the answer is not of the kind asked for"
 
 
