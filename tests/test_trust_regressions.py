@@ -73,7 +73,7 @@ def test_the_batch_of_past_failures_finishes_with_every_result(tmp_path, cases_c
     # the raw display is the student's own output: it changes nothing of the grade
     raw = submitted(read_result(out / "raw_display" / "result.json"))
     assert raw.status == "graded" and raw.score == 100
-    assert any("application/x-foo" in note for note in raw.notes), raw.notes
+    assert any("dict under a MIME type of its own, where only text belongs" in note for note in raw.notes), raw.notes
     # identity for a zero axis fails exactly the invalid-input cases, and the batch goes on
     zero = read_result(out / "zero_axis" / "result.json")
     fn = next(f for nb in zero.notebooks for f in nb.functions if f.name == "axis_angle_to_matrix")
