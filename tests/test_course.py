@@ -226,7 +226,9 @@ def test_a_course_module_supplies_a_comparator_a_codec_and_a_picture(tmp_path):
     amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
     assert amy.score == amy.max_score == 20
     label = next(f for f in bo.notebooks[0].functions if f.name == "label")
-    assert label.score == 0 and {c.message for c in label.cases} == {"the name should be 'v2'", "the name should be 'v4'"}
+    # the comparator's own words for the public case; a hidden case's message must not state its answer
+    assert label.score == 0 and {c.message for c in label.cases if c.public} == {"the name should be 'v2'"}
+    assert {c.message for c in label.cases if not c.public} == {"the answer is wrong"}
     # the course's picture of label (double passes: no built-in picture either)
     assert "data:image/png;base64," in (out / "bo" / "feedback.html").read_text()
     assert "data:image/png;base64," not in (out / "amy" / "feedback.html").read_text()

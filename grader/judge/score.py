@@ -59,7 +59,7 @@ def _label_message(verdict: Verdict, got: Any) -> str:
         return message
     if isinstance(got, Raised):
         return f"raised {got.ename}" if _builtin_exception(got.ename) else "raised an exception of a class of its own"
-    return "the answer is wrong" if verdict.error is not None else "the answer is not of the kind asked for"
+    return "the answer is wrong"
 
 
 def format_value(value: Any) -> str:
