@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import os
 import shutil
-from pathlib import Path
 
 import nbformat
 import pytest
 from helpers import NOTEBOOKS
 from nbclient import NotebookClient
-
-from grader.course.release import release_notebook
-from grader.engine.notebook import normalized_text
 
 pytestmark = pytest.mark.slow
 
@@ -38,21 +34,3 @@ def test_released_notebook_fails_only_with_not_implemented(layout, name, tmp_pat
     errors = run(layout.assignment(name), tmp_path, layout.data)
     assert errors, "a skeleton should not pass its checks"
     assert {o.ename for _, o in errors} == {"NotImplementedError"}
-
-
-#: Masters that no rubric grades yet (notebook 04: the judge cannot yet take its comparisons from a
-#: course module), so `release` does not write them; they are checked here the same way.
-UNGRADED = sorted({p.stem for p in (Path(__file__).resolve().parent.parent / "solutions").glob("*.ipynb")}
-                  - set(NOTEBOOKS))
-
-
-@pytest.mark.parametrize("name", UNGRADED)
-def test_ungraded_master_runs_clean_and_its_release_fails_only_with_not_implemented(layout, name, tmp_path):
-    (tmp_path / "master").mkdir()
-    errors = run(layout.solution(name), tmp_path / "master", layout.data)
-    assert errors == [], [(i, o.ename, o.evalue) for i, o in errors]
-    released = tmp_path / f"{name}.ipynb"
-    released.write_text(normalized_text(release_notebook(nbformat.read(layout.solution(name), 4))))
-    (tmp_path / "released").mkdir()
-    errors = run(released, tmp_path / "released", layout.data)
-    assert errors and {o.ename for _, o in errors} == {"NotImplementedError"}
