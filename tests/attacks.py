@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
+from helpers import nest
 
 from grader.engine.notebook import normalized_text
 from grader.status import Status
@@ -323,15 +324,7 @@ def _symlink_loop(folder: Path, env: dict) -> None:
 
 def _deep(folder: Path, env: dict) -> None:
     cells("skeleton")(folder, env)
-    here = Path.cwd()
-    os.chdir(folder)
-    try:
-        for _ in range(DEEP):
-            Path("d").mkdir()
-            os.chdir("d")
-        Path("bottom.txt").write_text("deep")
-    finally:
-        os.chdir(here)
+    nest(folder, DEEP)
 
 
 def _odd_names(folder: Path, env: dict) -> None:

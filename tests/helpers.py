@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import site
 import sys
 from pathlib import Path
@@ -59,3 +60,17 @@ def cgroups_unusable(reason: str) -> None:
     if required:
         pytest.fail(f"kernel cgroups are required here but unusable: {reason}")
     pytest.skip(f"kernel cgroups are unusable here: {reason}")
+
+
+def nest(folder: Path, depth: int) -> Path:
+    """``depth`` folders named ``d`` below ``folder`` (made relative to each other: no long paths)."""
+    here = Path.cwd()
+    os.chdir(folder)
+    try:
+        for _ in range(depth):
+            Path("d").mkdir()
+            os.chdir("d")
+        Path("deep.txt").write_text("bottom")
+    finally:
+        os.chdir(here)
+    return folder

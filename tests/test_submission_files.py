@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import nest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -32,20 +33,6 @@ from grader.scratch import PREFIX, owned_folders, remove_tree, scratch_folder, s
 from grader.status import Status
 
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
-
-
-def nest(folder: Path, depth: int) -> Path:
-    """``depth`` folders named ``d`` below ``folder`` (made relative to each other: no long paths)."""
-    here = Path.cwd()
-    os.chdir(folder)
-    try:
-        for _ in range(depth):
-            Path("d").mkdir()
-            os.chdir("d")
-        Path("deep.txt").write_text("bottom")
-    finally:
-        os.chdir(here)
-    return folder
 
 
 def test_printable_names():
