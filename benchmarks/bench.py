@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 # Standard library only up here: `--plain` children must not pay for importing the grader.
@@ -400,14 +401,20 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
     return "\n".join(lines)
 
 
-def class_report(info: dict, size: int, times: dict[int, float]) -> str:
+def class_report(info: dict, kinds: dict[str, str], times: dict[int, float]) -> str:
+    size = len(kinds)
+    mix = ", ".join(f"{n} {kind}" for kind, n in sorted(Counter(kinds.values()).items(), key=lambda kv: -kv[1]))
+    speed_up = times[1] / times[2]
     return "\n".join([
-        f"Recorded {info['date']} by `benchmarks/bench.py --class-size {size}` (one run per configuration).",
+        f"Recorded {info['date']} by `benchmarks/bench.py --class-size {size}` (one run per configuration, "
+        f"`--timeout {CELL_TIMEOUT}`).",
         f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
-        f"{os.getloadavg()[0]:.2f} at the end.", f"Versions: {info['versions']}.", "",
-        "| | wall time | per student |", "|---|---:|---:|",
-        *(f"| {size} students, `--jobs {j}` | {t / 60:.1f} min | {t / size:.2f} s |" for j, t in times.items()),
-        f"| speed-up `--jobs 2` over `--jobs 1` | {times[1] / times[2]:.2f} | |"])
+        f"{os.getloadavg()[0]:.2f} at the end.", f"Versions: {info['versions']}.",
+        f"The class: {size} students ({mix}).", "",
+        "| | measured | target | verdict |", "|---|---:|---|---|",
+        *(f"| {size} students, `--jobs {j}`: wall time, per student | {t / 60:.1f} min, {t / size:.2f} s | | |"
+          for j, t in times.items()),
+        f"| speed-up `--jobs 2` over `--jobs 1` | {speed_up:.2f} | >= 1.8 | {verdict(speed_up >= 1.8)} |"])
 
 
 def write_block(kind: str, text: str) -> None:
@@ -442,10 +449,10 @@ def main() -> int:
         tmp = Path(tmp_name)
         if args.class_size:
             say(f"a class of {args.class_size}, --jobs 1 then --jobs 2")
-            make_class(tmp / "class", args.class_size)
+            kinds = make_class(tmp / "class", args.class_size)
             times = alternate({j: grade_argv(tmp / "class", tmp / f"out{j}", j, "--timeout", str(CELL_TIMEOUT))
                                for j in (1, 2)}, 1)
-            text = class_report(info, args.class_size, {j: t[0] for j, t in times.items()})
+            text = class_report(info, kinds, {j: t[0] for j, t in times.items()})
             print(text)
             write_block("class", text)
             return 0
