@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 
 import nbformat
 import pytest
@@ -197,3 +198,24 @@ def test_the_rubric_sets_the_notebook_and_cell_limits(tmp_path):
     assert (limits.max_bytes, limits.max_cell_chars) == (3 * 2**20, 1234)
     assert LoaderLimits() == LoaderLimits.of(KernelLimits())
     assert (LoaderLimits().max_bytes, LoaderLimits().max_cell_chars) == (20 * 2**20, 200_000)
+
+
+@pytest.mark.parametrize("cell, where", [
+    (nbformat.v4.new_markdown_cell("m" * 601), "cell 2 (markdown) is 601 characters long"),
+    (nbformat.v4.new_raw_cell(["r" * 300, "r" * 301]), "cell 2 (raw) is 601 characters long"),
+    (nbformat.v4.new_markdown_cell("fine", metadata={"tags": ["t" * 600]}), "the metadata of cell 2 (markdown) is over 600"),
+    (nbformat.v4.new_code_cell("x = 1", metadata={"extension": {"blob": "b" * 600}}), "the metadata of code cell 2 is over 600"),
+])
+def test_a_cell_of_any_type_with_source_or_metadata_over_the_length_limit_is_invalid(cell, where):
+    cells = [nbformat.v4.new_code_cell("x = 1"), cell]
+    raw = json.dumps(nbformat.v4.new_notebook(cells=cells)).encode()
+    with pytest.raises(NotebookInvalidError, match=rf"^x\.ipynb: {re.escape(where)}"):
+        parse_notebook(raw, "x.ipynb", LoaderLimits(max_cell_chars=600))
+
+
+def test_attachments_count_only_in_the_files_size():
+    """A pasted image is data the grader never parses: a large one is no reason to refuse the notebook."""
+    image = {"image/png": "i" * 5000}
+    cells = [nbformat.v4.new_markdown_cell("![x](attachment:x.png)", attachments={"x.png": image})]
+    raw = json.dumps(nbformat.v4.new_notebook(cells=cells)).encode()
+    assert parse_notebook(raw, "x.ipynb", LoaderLimits(max_cell_chars=600)).cells[0].attachments == {"x.png": image}

@@ -10,6 +10,7 @@ import json
 import os
 import re
 import stat
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,8 @@ _FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .i
 
 @dataclass(frozen=True)
 class LoaderLimits:
-    """Bounds on what the loader accepts: the file's size, the number of cells, a code cell's length."""
+    """Bounds on what the loader accepts: the file's size, the number of cells, the length of a cell's
+    source and of its metadata (any cell type)."""
 
     max_bytes: int = KernelLimits.notebook_mb * 2**20
     max_cells: int = 2000
@@ -83,7 +85,7 @@ def _read_regular(path: Path, name: str, max_bytes: int) -> bytes:
 
 
 def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits()) -> nbformat.NotebookNode:
-    """Validate notebook bytes: UTF-8, JSON, nbformat 4, schema, cell count."""
+    """Validate notebook bytes: UTF-8, JSON, nbformat 4, cell count, each cell's length, schema."""
     if len(raw) > limits.max_bytes:
         raise NotebookInvalidError(f"{name} is over the limit of {limits.max_bytes / 2**20:.0f} MiB. "
                                    f"Clear the outputs, save and submit again.")
@@ -135,19 +137,39 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
 
 
 def _check_cell_lengths(cells: list[Any], name: str, limit: int) -> None:
-    """Refuse a code cell longer than ``limit`` characters before anything parses or runs it."""
+    """Refuse a cell of any type whose source, or whose metadata as JSON, is longer than ``limit``
+    characters, before anything parses or runs it. Attachments (images pasted into markdown) are data
+    the grader never reads: only the file's size bounds them."""
     number = 0
-    for cell in cells:
-        if not isinstance(cell, dict) or cell.get("cell_type") != "code":
+    for index, cell in enumerate(cells):
+        if not isinstance(cell, dict):
             continue
-        number += 1
+        kind = cell.get("cell_type")
+        number += kind == "code"
+        where = f"code cell {number}" if kind == "code" else (
+            f"cell {index + 1} ({kind})" if kind in ("markdown", "raw") else f"cell {index + 1}")
         source = cell.get("source")
         parts = source if isinstance(source, list) else [source]
         length = sum(len(part) for part in parts if isinstance(part, str))
         if length > limit:
+            fix = ("data belongs in a file read by the code, not in the cell" if kind == "code" else
+                   "long text belongs in a file beside the notebook")
+            raise NotebookInvalidError(f"{name}: {where} is {length:,} characters long, over the limit of {limit:,} "
+                                       f"for one cell. Split it into smaller cells; {fix}.")
+        size = _json_length(cell.get("metadata"))
+        if size > limit:
             raise NotebookInvalidError(
-                f"{name}: code cell {number} is {length:,} characters long, over the limit of {limit:,} for one "
-                f"cell. Split it into smaller cells; data belongs in a file read by the code, not in the cell.")
+                f"{name}: the metadata of {where} is over {limit:,} characters long, the limit for one cell. "
+                f"Remove what an extension stored in it (Jupyter's property inspector shows a cell's metadata), "
+                f"save and submit again.")
+
+
+def _json_length(value: Any) -> int:
+    """The length of ``value`` as JSON (nested as deep as json.loads allowed, or deeper: counted as too long)."""
+    try:
+        return len(json.dumps(value))
+    except (RecursionError, ValueError, TypeError):
+        return sys.maxsize
 
 
 def code_cells(nb: nbformat.NotebookNode) -> list[tuple[int, str]]:
