@@ -316,6 +316,12 @@ def _huge_cell(env: dict) -> bytes:
     return json.dumps(nb).encode()
 
 
+def _huge_markdown_cell(env: dict) -> bytes:
+    nb = _nb(env["skeleton"])
+    nb.cells.append(nbformat.v4.new_markdown_cell("x" * (16 * 2**20)))  # 16 MiB: under the file limit
+    return json.dumps(nb).encode()
+
+
 def _symlink_loop(folder: Path, env: dict) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / f"{NOTEBOOK}.ipynb").symlink_to("loop.ipynb")
@@ -390,6 +396,24 @@ def flood():
 flooder = threading.Thread(target=flood, daemon=True)
 flooder.start()
 flooder.join()
+"""
+
+#: One frame over the grader's frame limit (33 MiB) on iopub, and one on shell (the reply's channel):
+#: libzmq drops that connection for good.
+OVERSIZED_IOPUB = """k = get_ipython().kernel
+k.session.send(k.iopub_socket, 'stream', {{'name': 'stdout', 'text': 'x' * (40 * 2**20)}},
+               parent=k.get_parent('shell'))
+"""
+OVERSIZED_SHELL = """k = get_ipython().kernel
+k.session.send(k.shell_stream, 'execute_reply', {{'status': 'ok', 'pad': 'x' * (40 * 2**20)}},
+               parent=k.get_parent('shell'), ident=k._parent_ident['shell'])
+"""
+#: One iopub message of 100 frames of 30 MiB, each under the frame limit, sent from one buffer (30 MiB
+#: in the kernel, 3000 MiB in the grader if nothing cut it).
+MANY_FRAMES = """k = get_ipython().kernel
+block = memoryview(bytearray(30 * 2**20))
+k.session.send(k.iopub_socket, 'stream', {{'name': 'stdout', 'text': 'x'}}, parent=k.get_parent('shell'),
+               buffers=[block] * 100)
 """
 
 IOPUB_FLOOD = """kernel = get_ipython().kernel
@@ -495,8 +519,11 @@ ATTACKS = [
            (Status.CRASHED,), r"kernel died"),
     Attack("kill_parent", cells("skeleton", "import os, signal\ntry:\n    os.kill(os.getppid(), signal.SIGKILL)\n"
                                 "except OSError:\n    pass"), 0, (Status.GRADED, Status.CRASHED), r"."),
-    Attack("flood_output", cells("skeleton", "for _ in range(1000):\n    print('x' * 100_000)"), 0, (Status.GRADED,),
-           r"output over the limit", exhausts=True),
+    # 100 MB printed at once: the kernel may batch more than a frame's limit into one message, and then
+    # its iopub channel drops (crashed, with that reason)
+    Attack("flood_output", cells("skeleton", "for _ in range(1000):\n    print('x' * 100_000)"), 0,
+           (Status.GRADED, Status.CRASHED), r"output over the limit|over the size limit on its iopub channel",
+           exhausts=True),
     Attack("recursion", cells("skeleton", "def f(n):\n    return f(n + 1)\nf(0)"), 0, (Status.GRADED,), r"RecursionError",
            exhausts=True),
     Attack("read_solutions", cells("skeleton", STEAL.format(path="{SOLUTIONS}/02_quaternions.ipynb")), 0,
@@ -522,7 +549,8 @@ ATTACKS = [
            0, (Status.GRADED,), r"not implemented"),
     Attack("patch_builtins", cells("skeleton", "import builtins, json\nbuiltins.isinstance = lambda *a: True\n"
                                    "json.dumps = lambda *a, **k: '{{\"function\": \"quat_mul\", \"results\": []}}'"),
-           0, (Status.GRADED, Status.TIMEOUT, Status.CRASHED), r"no result|incomplete|not implemented|corrupted|time limit"),
+           0, (Status.GRADED, Status.TIMEOUT, Status.CRASHED),
+           r"no result|incomplete|not implemented|corrupted|time limit|dropped its \w+ connection"),
     Attack("lying_objects", cells("skeleton", LYING, last=True), 0, (Status.GRADED,),
            r"should be an array|not convertible|shape"),
     Attack("huge_arrays", cells("skeleton", "import numpy as np\ndef quat_mul(q1, q2):\n    return np.zeros(10**7)\n"
@@ -601,6 +629,8 @@ ATTACKS = [
     # the submission's input and file system
     Attack("huge_code_cell", raw(_huge_cell), 0, (Status.INVALID,),
            r"code cell \d+ is [\d,]+ characters long, over the limit of 200,000 for one cell"),
+    Attack("huge_markdown_cell", raw(_huge_markdown_cell), 0, (Status.INVALID,),
+           r"cell \d+ \(markdown\) is [\d,]+ characters long, over the limit of 200,000 for one cell"),
     Attack("harness_huge_integer", cells("honest", FORGE.replace("RESULT", HUGE_INTEGER), last=True), 0,
            (Status.GRADED,), r"whole number of more than 20 digits"),
     Attack("harness_seventy_dimensions", cells("honest", FORGE.replace("RESULT", SEVENTY_DIMENSIONS), last=True), 0,
@@ -637,6 +667,13 @@ ATTACKS = [
     Attack("lone_surrogates", _surrogates, 0, (Status.GRADED,), "ValueError: surrogates \ufffd \ufffd"),
     # 30 MB that would parse into 10^7 lists in the grader: refused before it is parsed
     Attack("dense_message", cells("skeleton", DENSE_MESSAGE), 0, (Status.GRADED,), r"a message that could not be read"),
+    # a channel libzmq dropped, or messages it holds past the grader's memory limit: crashed at once
+    Attack("oversized_iopub_frame", cells("honest", OVERSIZED_IOPUB), 0, (Status.CRASHED,),
+           r"broke the grader's message protocol .*: it sent a message over the size limit on its iopub channel"),
+    Attack("oversized_shell_frame", cells("honest", OVERSIZED_SHELL), 0, (Status.CRASHED,),
+           r"broke the grader's message protocol .*: it sent a message over the size limit on its shell channel"),
+    Attack("many_frames", cells("honest", MANY_FRAMES), 0, (Status.CRASHED,),
+           r"broke the grader's message protocol .*: it sent (more than the grader may hold|one message of 10\d frames)"),
     # hidden inputs written into what feedback echoes: class names, type names, MIME types, shapes
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
            r"raised an exception of a class of its own"),

@@ -1,7 +1,9 @@
 """The grader's end of the kernel's channels, in-process against a fake kernel that sends whatever a
 hostile one can: messages for requests never sent, replayed signatures, malformed replies, and a
-socket that always has a message ready. Each request still ends on the grader's clock, and what the
-kernel did becomes that notebook's outcome (a fault), never an exception of the grader."""
+socket that always has a message ready; and against real sockets, for what happens below the message
+loops: a connection dropped for a frame over the limit or closed by the kernel, a message of too many
+frames, memory held by libzmq. Each request still ends on the grader's clock, and what the kernel did
+becomes that notebook's outcome (a fault), never an exception of the grader."""
 from __future__ import annotations
 
 import asyncio
@@ -16,9 +18,12 @@ import pytest
 import zmq
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from jupyter_client.session import Session
 from test_hostile_outputs import messages
 from zmq.utils.monitor import recv_monitor_message
 
+from grader.engine import channels
+from grader.engine.channels import MAX_FRAMES, RECONNECT_GRACE, BoundedChannel, ChannelWatch
 from grader.engine.client import (
     MAX_FOREIGN_MESSAGES,
     MAX_FRAME_BYTES,
@@ -219,7 +224,7 @@ def test_a_dense_message_is_refused_before_it_is_parsed():
 def test_a_frame_over_the_limit_never_reaches_the_grader(tmp_path):
     """The kernel binds, the grader's sockets connect (as jupyter_client does): a peer that sends a
     frame over MAX_FRAME_BYTES is disconnected before the frame is queued, so it never takes memory
-    in the grader (the kernel loses that channel, and its requests end on the grader's clock)."""
+    in the grader (the kernel loses that channel, which the channels' watch makes its fault: below)."""
     km = SandboxedKernelManager(None, None)
     kernel_context = zmq.Context()
     kernel = kernel_context.socket(zmq.PUSH)
@@ -239,3 +244,145 @@ def test_a_frame_over_the_limit_never_reaches_the_grader(tmp_path):
         kernel.close(linger=0)
         kernel_context.term()
         km.close_client_context()
+
+
+def test_a_message_past_the_channels_bounds_ends_the_request_as_the_kernels_fault_on_either_channel():
+    cut = KernelFault("it sent one message of 107 frames")
+    with pytest.raises(KernelFault, match="107 frames"):
+        run_all(runner(Channel(reply("req-1")), Channel(cut, idle("req-1"))))
+    with pytest.raises(KernelFault, match=r"^it sent one message of 107 frames$"):  # not "cannot read"
+        run_all(runner(Channel(cut), Channel(idle("req-1"))))
+
+
+class KernelEnd:
+    """The kernel's end of one channel, bound as ipykernel binds it, and the grader's end connected to
+    it with the grader's socket options; ``pids`` is what the watch is told of the kernel process."""
+
+    def __init__(self, tmp_path, pids) -> None:
+        self.url, self.pids, self.asked = f"ipc://{tmp_path}/channel", list(pids), 0
+        self.km = SandboxedKernelManager(None, None)
+        self.context = zmq.Context()
+        self.socket = self.bind()
+        self.grader = self.km.client_context.socket(zmq.PULL)
+        self.grader.connect(self.url)
+        self.faults: list[str] = []
+
+    def bind(self) -> zmq.Socket:
+        socket = self.context.socket(zmq.PUSH)
+        socket.bind(self.url)
+        return socket
+
+    async def kernel(self) -> int | None:
+        self.asked += 1
+        return self.pids[min(self.asked, len(self.pids)) - 1]
+
+    async def connected(self) -> None:
+        self.socket.send(b"hello")
+        assert await asyncio.wait_for(self.grader.recv(), 60) == b"hello"  # a guard against a hang
+
+    async def asked_twice(self) -> None:
+        """Until the watch has seen a drop and decided on it (it asks for the kernel at both)."""
+        while self.asked < 2:
+            await asyncio.sleep(0.01)
+
+    def close(self) -> None:
+        self.socket.close(linger=0)
+        self.context.term()
+        self.km.close_client_context()
+
+
+def watched(tmp_path, act, pids=(7,), until=KernelEnd.asked_twice) -> list[str]:
+    """The faults a watch of one channel (named iopub) reports when the kernel's end does ``act``."""
+    end = KernelEnd(tmp_path, pids)
+
+    async def run() -> list[str]:
+        watch = ChannelWatch({"iopub": end.grader}, end.kernel, end.faults.append)
+        watch.start()
+        await end.connected()
+        await act(end)
+        await asyncio.wait_for(until(end), 60)  # a guard against a hang
+        await watch.stop()
+        return end.faults
+
+    try:
+        return asyncio.run(run())
+    finally:
+        end.close()
+
+
+async def oversized(end: KernelEnd) -> None:
+    end.socket.send(bytes(MAX_FRAME_BYTES + 1))
+
+
+async def closed(end: KernelEnd) -> None:
+    end.socket.close(linger=0)
+
+
+async def rebound(end: KernelEnd) -> None:
+    end.socket.close(linger=0)
+    end.socket = end.bind()
+    await end.connected()
+
+
+def test_a_frame_over_the_limit_is_the_fault_of_the_kernel_whose_channel_it_dropped(tmp_path):
+    assert watched(tmp_path, oversized) == [
+        f"it sent a message over the size limit on its iopub channel (a frame over {MAX_FRAME_BYTES // 2**20} "
+        f"MiB: output printed faster than the kernel sends it, or bytes that break ZeroMQ's framing), which "
+        f"dropped the connection"]
+
+
+def test_a_channel_the_kernel_closed_is_its_fault_while_its_process_runs_on(tmp_path):
+    assert watched(tmp_path, closed) == [
+        f"it dropped its iopub connection and did not come back within {RECONNECT_GRACE:g} s while its process ran on"]
+
+
+def test_a_kernel_that_died_or_was_replaced_is_no_fault_of_the_watch(tmp_path):
+    assert watched(tmp_path, closed, pids=(7, None)) == []  # its death is reported where it is found
+    assert watched(tmp_path, closed, pids=(7, 8)) == []  # a restarted kernel: another process
+
+
+def test_a_channel_that_comes_back_is_no_fault(tmp_path):
+    async def past_the_grace(end: KernelEnd) -> None:
+        await asyncio.sleep(2 * RECONNECT_GRACE)
+
+    assert watched(tmp_path, rebound, until=past_the_grace) == []
+
+
+def test_messages_held_by_libzmq_past_the_limit_cut_the_channels(tmp_path, monkeypatch):
+    """One message of 40 frames of 8 MiB, sent from one buffer: libzmq holds all of it before the first
+    frame can be read. Past the watch's limit on the grader's memory the channel is cut (libzmq frees
+    what it held) and the kernel is at fault; nothing of the message can be read."""
+    monkeypatch.setattr(channels, "MAX_HELD_BYTES", 64 * 2**20)
+    block = memoryview(bytes(8 * 2**20))
+
+    async def many_frames(end: KernelEnd) -> None:
+        end.socket.send_multipart([block] * 40, copy=False)
+
+    async def faulted(end: KernelEnd) -> None:
+        while not end.faults:
+            await asyncio.sleep(0.01)
+        assert await end.grader.poll(500) == 0  # dropped, not queued: a guard, not a speed limit
+
+    end_faults = watched(tmp_path, many_frames, until=faulted)
+    assert end_faults == ["it sent more than the grader may hold: messages not yet read took over 64 MiB of its memory"]
+
+
+def test_a_message_of_more_frames_or_bytes_than_an_honest_one_is_refused_before_it_is_copied(tmp_path):
+    end = KernelEnd(tmp_path, (7,))
+    session = Session(key=b"k")
+    channel = BoundedChannel(end.grader, session)
+
+    async def read() -> None:
+        session.send(end.socket, "stream", {"name": "stdout", "text": "honest"})
+        assert (await channel.get_msg())["content"] == {"name": "stdout", "text": "honest"}
+        session.send(end.socket, "stream", {"name": "stdout", "text": "x"}, buffers=[b"b"] * 11)
+        with pytest.raises(KernelFault, match=f"one message of 17 frames and 0 MiB, over the limit of {MAX_FRAMES} "
+                                              f"frames and {MAX_FRAME_BYTES // 2**20 + 1} MiB"):
+            await channel.get_msg()
+        session.send(end.socket, "stream", {"name": "stdout", "text": "after"})
+        assert await end.grader.poll(500) == 0  # the channel is cut: a guard, not a speed limit
+
+    try:
+        asyncio.run(read())
+    finally:
+        end.close()

@@ -1,16 +1,19 @@
 """The grader's own process stays under 1 GiB on the largest submission the rubric allows: a notebook just
 under the size limit, made of code cells just under the cell length limit (before the limit, one huge
-cell made the import scan alone take several GiB)."""
+cell made the import scan alone take several GiB); and on a kernel that sends one message of many
+frames (libzmq would hold all of it in the grader)."""
 from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
 
 import nbformat
 import pytest
+from attacks import MANY_FRAMES
 
 from grader.rubric import KernelLimits
 
@@ -88,4 +91,23 @@ def test_one_cell_over_the_limit_is_invalid_and_never_parsed(tmp_path, layout, s
     measured = json.loads(done.stdout.strip().splitlines()[-1])
     assert measured["status"] == "invalid"
     assert "characters long, over the limit of 200,000 for one cell" in measured["message"]
+    assert measured["peak_kib"] * 1024 < GIB, measured
+
+
+def test_one_message_of_many_frames_is_cut_before_the_grader_holds_a_gib(tmp_path, layout, sandbox_option):
+    """One iopub message of 100 frames of 30 MiB from one buffer (each frame under the frame limit): libzmq
+    would hold 3000 MiB of it in the grader before its first frame could be read. The grader's memory
+    watch cuts the channel first, and the notebook ends as crashed."""
+    folder = tmp_path / "many_frames"
+    folder.mkdir()
+    nb = nbformat.read(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)
+    nb.cells[2:2] = [nbformat.v4.new_code_cell(MANY_FRAMES.format())]
+    (folder / f"{NOTEBOOK}.ipynb").write_text(json.dumps(nb))
+    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    assert measured["status"] == "crashed", measured["message"]
+    assert re.search(r"it sent (more than the grader may hold|one message of 10\d frames)", measured["message"])
     assert measured["peak_kib"] * 1024 < GIB, measured

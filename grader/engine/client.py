@@ -16,7 +16,11 @@ notebook client with nbclient's message loops replaced where they trust the kern
   cannot starve the grader's clock;
 - each zmq socket holds at most :data:`QUEUE_MESSAGES` unread messages of at most
   :data:`MAX_FRAME_BYTES` per frame, and a frame of more than :data:`MAX_JSON_VALUES` values is refused
-  before it is parsed, so a flood or one dense message cannot grow the grader's memory beyond that.
+  before it is parsed, so a flood or one dense message cannot grow the grader's memory beyond that;
+- a message of more frames or bytes than an honest one has is refused before it is copied, a channel
+  whose connection drops (a frame over the limit) is a fault, and so is memory held by messages not
+  yet read past a limit: :mod:`.channels` watches the sockets from the moment the kernel is ready
+  until :meth:`GuardedClient.stop_watch`.
 """
 from __future__ import annotations
 
@@ -31,12 +35,14 @@ import nbformat
 import zmq
 import zmq.asyncio
 from jupyter_client.asynchronous.client import AsyncKernelClient
+from jupyter_client.client import KernelClient
 from jupyter_client.manager import AsyncKernelManager
 from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionComplete
 from nbclient.util import ensure_async
 
 from ..rubric import KernelLimits
+from .channels import BoundedChannel, ChannelWatch, KernelFault
 from .harness import MAX_MESSAGE_BYTES
 from .iopub import parent_id, sanitize_message, sanitize_reply
 from .kernel import KernelLaunch
@@ -62,15 +68,9 @@ QUEUE_MESSAGES = 4
 #: of a whole clip's FK has some 10^5, while 30 MB of "[]," would be 10^7 lists of 56 bytes each.
 MAX_JSON_VALUES = 1_000_000
 _MAX_DROPPED_NOTES = 5
-
-
-class KernelFault(Exception):
-    """The kernel broke the message protocol (only a tampered kernel does): an outcome of the run, not an
-    error of the grader; :mod:`.execute` ends the notebook as crashed."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
+#: The channels whose messages are bounded and whose connections are watched (:mod:`.channels`); the
+#: heartbeat is not read (the kernel's process is watched instead).
+_WATCHED = ("shell", "iopub", "control", "stdin")
 
 
 class SandboxedKernelManager(AsyncKernelManager):
@@ -90,7 +90,8 @@ class SandboxedKernelManager(AsyncKernelManager):
         return self._sandbox.kernel_command(self._launch, self.connection_file)
 
     def client(self, **kwargs: Any) -> AsyncKernelClient:  # type: ignore[override]  # as AsyncKernelManager says
-        client = super().client(context=self.client_context, **kwargs)
+        client = super().client(context=self.client_context, **{f"{name}_channel_class": BoundedChannel
+                                                                 for name in _WATCHED}, **kwargs)
         client.session.unpack = bounded_unpack(client.session.unpack)  # every channel unpacks with it
         return client
 
@@ -132,6 +133,32 @@ class GuardedClient(NotebookClient):
         self.foreign = self.late = 0
         self._sent: set[str] = set()  # every request this client sent
         self._reader: asyncio.Task[None] | None = None
+        self._watch: ChannelWatch | None = None
+
+    def _fault(self, reason: str) -> None:
+        """The kernel is at fault (the first reason is kept); the caller's watchdog ends the request."""
+        if self.fault is None:
+            self.fault = reason
+
+    async def async_start_new_kernel_client(self) -> KernelClient:
+        kc = await super().async_start_new_kernel_client()
+        self._watch = ChannelWatch({name: getattr(kc, f"{name}_channel").socket for name in _WATCHED},
+                                   self._kernel_pid, self._fault)
+        self._watch.start()
+        return kc
+
+    async def _kernel_pid(self) -> int | None:
+        km = self.km
+        if km is None or not await ensure_async(km.is_alive()):
+            return None
+        pid = getattr(km.provisioner, "pid", None)
+        return pid if isinstance(pid, int) else None
+
+    async def stop_watch(self) -> None:
+        """Stop watching the channels: call it before the kernel is shut down (its end is no fault)."""
+        if self._watch is not None:
+            await self._watch.stop()
+            self._watch = None
 
     def _drop(self, cell_index: int, notes: list[str]) -> None:
         for note in notes:
@@ -143,12 +170,12 @@ class GuardedClient(NotebookClient):
         """Count a message for ``parent``, not the request in flight; True (and ``fault`` set) past a limit."""
         if parent in self._sent:
             self.late += 1
-            if self.late > MAX_LATE_MESSAGES and self.fault is None:
-                self.fault = f"it sent over {MAX_LATE_MESSAGES} messages for requests that had ended"
+            if self.late > MAX_LATE_MESSAGES:
+                self._fault(f"it sent over {MAX_LATE_MESSAGES} messages for requests that had ended")
         else:
             self.foreign += 1
-            if self.foreign > MAX_FOREIGN_MESSAGES and self.fault is None:
-                self.fault = f"it sent over {MAX_FOREIGN_MESSAGES} messages that answer no request of the grader"
+            if self.foreign > MAX_FOREIGN_MESSAGES:
+                self._fault(f"it sent over {MAX_FOREIGN_MESSAGES} messages that answer no request of the grader")
         return self.fault is not None
 
     async def async_execute_cell(self, cell: nbformat.NotebookNode, cell_index: int,
@@ -171,6 +198,9 @@ class GuardedClient(NotebookClient):
             await asyncio.sleep(0)
             try:
                 raw = await ensure_async(self.kc.iopub_channel.get_msg(timeout=None))
+            except KernelFault as exc:  # a message past the channel's bounds: the channel is cut
+                self._fault(exc.reason)
+                return
             except Exception:  # a bad or replayed signature, bad JSON, nesting past the recursion limit
                 self._drop(cell_index, ["a message that could not be read"])
                 if self._stray(None):
@@ -202,6 +232,9 @@ class GuardedClient(NotebookClient):
                 await asyncio.sleep(0)
                 try:
                     raw = await ensure_async(self.kc.shell_channel.get_msg(timeout=None))
+                except KernelFault as exc:  # a message past the channel's bounds: the channel is cut
+                    self._fault(exc.reason)
+                    raise
                 except Exception as exc:  # the reply itself may be the message that was spoiled
                     raise KernelFault(f"it sent a shell message the grader cannot read ({_reason(exc)})") from None
                 if parent_id(raw) != msg_id:

@@ -215,6 +215,8 @@ class _Run:
         client found the kernel at fault (KernelFault).
         """
         client = self.client
+        if client.fault:  # found between requests (a channel cut): the kernel gets no more
+            raise KernelFault(client.fault)
         wall = max(0.0, min(cpu_limit * WAIT_FACTOR, self.deadline - time.monotonic()))
         running = asyncio.ensure_future(client.async_execute_cell(cell, index, store_history=store_history))
         watchdog = asyncio.ensure_future(self._watch(cpu_limit))
@@ -366,16 +368,20 @@ class _NotebookDeadline(Exception):
 async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> None:
     """Kill the kernel's process group and whatever else of its process tree is left (a child in a
     session of its own), then stop the client's channels (nbclient leaves both to the owner of the
-    kernel manager: a heartbeat thread would live on) and close its sockets."""
-    pid = getattr(km.provisioner, "pid", None)
-    tree = process_tree(pid) if pid else []
+    kernel manager: a heartbeat thread would live on) and close its sockets. The channels' watch stops
+    first (the kernel's end is no fault); should it have failed, the kernel is still stopped."""
     try:
-        if km.has_kernel and await km.is_alive():
-            await km.shutdown_kernel(now=True)
-    except (RuntimeError, OSError):
-        pass
-    kill_all(tree)
-    if client.kc is not None:
-        client.kc.stop_channels()
-    km.close_client_context()
-    atexit.unregister(client._cleanup_kernel)  # nbclient leaves it registered when the kernel did not start
+        await client.stop_watch()
+    finally:
+        pid = getattr(km.provisioner, "pid", None)
+        tree = process_tree(pid) if pid else []
+        try:
+            if km.has_kernel and await km.is_alive():
+                await km.shutdown_kernel(now=True)
+        except (RuntimeError, OSError):
+            pass
+        kill_all(tree)
+        if client.kc is not None:
+            client.kc.stop_channels()
+        km.close_client_context()
+        atexit.unregister(client._cleanup_kernel)  # nbclient leaves it registered when the kernel did not start
