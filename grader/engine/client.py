@@ -60,7 +60,8 @@ MAX_FOREIGN_MESSAGES = 1000
 #: output and reply, a background thread's prints (both a few hundred at most).
 MAX_LATE_MESSAGES = 10_000
 #: The largest frame a grader socket accepts (one harness message of at most MAX_MESSAGE_BYTES, escaped
-#: as a JSON string, fits); a larger one drops the connection.
+#: as a JSON string, fits); a larger one makes libzmq drop the connection, which :mod:`.channels`
+#: finds and makes the kernel's fault.
 MAX_FRAME_BYTES = 2 * MAX_MESSAGE_BYTES + 2**20
 #: Unread messages a grader socket queues; past it the kernel's side drops what it sends.
 QUEUE_MESSAGES = 4
