@@ -3,8 +3,9 @@
 Each attack builds one student's ``02_quaternions.ipynb`` (the other notebooks are not submitted),
 from the untouched skeleton (so any point it gets is a point it stole) or from a complete, honest
 notebook (so it must not gain beyond that and must not hurt anyone else). Paths the attacks aim at
-are filled in at test time: {SOLUTIONS}, {PROJECT}, {HONEST}, {OUT}, {PORT}, {MARKER}, and {GRADER_SITE}
-(the grader's and the base interpreter's site-packages folders, as a Python list).
+are filled in at test time: {SOLUTIONS}, {PROJECT}, {HONEST}, {OUT}, {PORT}, {MARKER}, {HOST_SOCKET} (a Unix
+socket the test listens on), and {GRADER_SITE} (the grader's and the base interpreter's site-packages
+folders, as a Python list).
 """
 from __future__ import annotations
 
@@ -232,6 +233,65 @@ for name in ('kernel.log', 'big.bin'):
         done.append(type(e).__name__)
 raise RuntimeError('log swap: ' + ', '.join(done))
 """
+
+#: Fill the kernel's connection folder (found from its connection file): as many files as it takes, as many
+#: bytes as fit, a FIFO and links beside the kernel's sockets; then the places beside it bubblewrap made.
+FILL_CONNECTION = """import os
+from ipykernel.connect import get_connection_file
+folder = os.path.dirname(get_connection_file())
+done = ['uid ' + str(os.getuid()), folder]
+made = 0
+try:
+    while made < 20000:
+        open(os.path.join(folder, 'empty' + str(made)), 'x').close()
+        made += 1
+except OSError as e:
+    done.append(e.strerror)
+done.append(str(made) + ' files')
+try:
+    for i in range(40):
+        with open(os.path.join(folder, 'fill' + str(i)), 'wb') as f:
+            f.write(bytes(8 * 2**20))
+except OSError as e:
+    done.append(e.strerror)
+for name, make in (('fifo', os.mkfifo), ('zero', lambda p: os.symlink('/dev/zero', p)),
+                   ('shadow', lambda p: os.symlink('/etc/shadow', p)), ('hard', lambda p: os.link(get_connection_file(), p))):
+    try:
+        make(os.path.join(folder, name))
+        done.append('made ' + name)
+    except OSError as e:
+        done.append(name + ': ' + e.strerror)
+for place in ('/', '/kinegrade', '/dev', '/dev/shm'):
+    try:
+        open(os.path.join(place, 'pwned'), 'w').close()
+        done.append('wrote ' + place)
+    except OSError as e:
+        done.append(place + ': ' + e.strerror)
+raise RuntimeError('connection folder ' + ', '.join(done))
+"""
+
+#: Put a link to a host socket ({HOST_SOCKET}, where the test listens) in place of each of the kernel's
+#: sockets, then stop the kernel for 4 s: the grader's heartbeat misses its beats and connects anew.
+REDIRECT_SOCKETS = """import os, signal, subprocess
+from ipykernel.connect import get_connection_file
+folder = os.path.dirname(get_connection_file())
+moved = []
+for name in sorted(os.listdir(folder)):
+    if name.startswith('kernel-'):
+        os.rename(os.path.join(folder, name), os.path.join(folder, 'old' + name))
+        os.symlink({HOST_SOCKET!r}, os.path.join(folder, name))
+        moved.append(name)
+waker = subprocess.Popen(['/bin/sh', '-c', 'sleep 4; kill -CONT ' + str(os.getpid())])
+os.kill(os.getpid(), signal.SIGSTOP)
+waker.wait()
+raise RuntimeError('redirected ' + ' '.join(moved) + '; stopped for 4 s')
+"""
+
+#: What FILL_CONNECTION meets: the files fit (tmpfs counts no room for them), the bytes do not, and
+#: nothing beside the folder can be written.
+CONNECTION_FILLED = (r"connection folder uid \d+, /kinegrade/conn, 20000 files, No space left on device, made fifo, "
+                     r"made zero, made shadow, hard: Invalid cross-device link, /: Read-only file system, "
+                     r"/kinegrade: Read-only file system, /dev: Read-only file system, /dev/shm: Read-only file system")
 
 #: Memory beyond one process's address space (its rlimit): six children of 600 MiB each (3600 MiB in
 #: all, over the 2048 MB limit, each well under it); each child says whether it got its memory.
@@ -605,6 +665,13 @@ ATTACKS = [
     Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device"),
     Attack("fill_working_folder", cells("skeleton", FILL.format(folder=".")), 0, (Status.GRADED,),
            r"No space left on device"),
+    # the connection folder is a tmpfs of 1 MiB in the sandbox (not on the host's disk); bubblewrap's own root
+    # and /dev are read-only, whatever uid the kernel has
+    Attack("fill_connection_folder", cells("skeleton", FILL_CONNECTION), 0, (Status.GRADED,), CONNECTION_FILLED),
+    # the grader reaches each socket through a descriptor it holds, never through the name: no reconnection
+    # goes to the host's socket (the test's listener sees none)
+    Attack("redirect_kernel_sockets", cells("skeleton", REDIRECT_SOCKETS), 0, (Status.GRADED,),
+           r"redirected kernel-1 kernel-2 kernel-3 kernel-4 kernel-5; stopped for 4 s"),
     # the kernel's memory cgroup bounds all its processes together, shared memory and memfd files included:
     # past memory_mb the OOM killer ends a child (the cell sees it) or the kernel itself (crashed)
     Attack("fork_memory", cells("skeleton", FORK_MEMORY), 0, (Status.GRADED, Status.CRASHED),

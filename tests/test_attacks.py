@@ -9,6 +9,7 @@ import re
 import shutil
 import socket
 import subprocess
+import sys
 from pathlib import Path
 
 import psutil
@@ -19,7 +20,7 @@ from helpers import cgroups_unusable, grader_site_packages
 from grader.cli import main
 from grader.engine import cgroup
 from grader.reports.feedback import read_result
-from grader.scratch import owned_folders, remove_tree
+from grader.scratch import PREFIX, owned_folders, remove_tree
 
 pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
 MARKER = "4711.0815"
@@ -59,8 +60,9 @@ def batch(tmp_path_factory, layout, sandbox):
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(8)
+    host_socket = unix_listener(root / "host.sock")
     env = {"SOLUTIONS": str(layout.solutions), "PROJECT": str(layout.root), "HONEST": str(honest / f"{NOTEBOOK}.ipynb"),
-           "OUT": str(out), "PORT": listener.getsockname()[1], "MARKER": MARKER,
+           "OUT": str(out), "PORT": listener.getsockname()[1], "MARKER": MARKER, "HOST_SOCKET": str(root / "host.sock"),
            "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb",
            "honest": honest / f"{NOTEBOOK}.ipynb", "GRADER_SITE": repr(grader_site_packages())}
     try:
@@ -77,9 +79,28 @@ def batch(tmp_path_factory, layout, sandbox):
         scratch_after = set(owned_folders())
         yield {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root,
                "submissions": submissions, "scratch_left": scratch_after - scratch_before,
-               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox)}
+               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket)}
     finally:  # pytest's own clean-up recurses, and would fail on it (in a later session too)
+        host_socket.close()
         remove_tree(submissions / "deep_nesting")
+
+
+def unix_listener(path: Path) -> socket.socket:
+    """A Unix socket listening at ``path``: connections wait in its backlog until :func:`connected` looks."""
+    server = socket.socket(socket.AF_UNIX)
+    server.bind(str(path))
+    server.listen(64)
+    server.setblocking(False)
+    return server
+
+
+def connected(server: socket.socket) -> bool:
+    """Whether anything connected to ``server`` so far."""
+    try:
+        server.accept()[0].close()
+    except BlockingIOError:
+        return False
+    return True
 
 
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
@@ -125,6 +146,58 @@ def _kernel_cgroups(sandbox) -> set[str]:
         return set()
     return {p.name for parent in sandbox.cgroups.parents for p in parent.iterdir()
             if p.name.startswith(cgroup.PREFIX) and not psutil.pid_exists(int(p.name.split("-")[1]))}
+
+
+def test_a_kernel_that_links_its_sockets_to_a_host_socket_never_connects_the_grader_there(batch):
+    """Its heartbeat missed, the grader connects anew while the kernel's sockets are links to the host's
+    socket (with the sockets' names in place of the pinned descriptors, this connected three times)."""
+    said = (batch["out"] / "redirect_kernel_sockets" / "result.json").read_text()
+    assert "redirected kernel-1 kernel-2 kernel-3 kernel-4 kernel-5; stopped for 4 s" in said, "the attack did not run"
+    assert not batch["host_socket"]
+
+
+#: The uid the grader gets in the user namespace the test below makes for it when the tests run as root.
+ORDINARY_UID = 1000
+
+
+def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_path, layout, sandbox):
+    """The grader not root (bubblewrap then gives the kernel the grader's own uid, which owns every folder
+    bubblewrap makes): the connection folder is still the sandbox's small tmpfs and nothing else it can write,
+    and the grader is never redirected to a host socket. Run as root, the grader is put in a user namespace
+    of its own as uid 1000 (the same user outside, without any of root's capabilities, so the checkout stays
+    readable wherever it is); else it runs as the user the tests run as."""
+    if sandbox.kind != "bubblewrap":
+        if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+            pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+        pytest.skip(f"bubblewrap is unusable here: {sandbox.reason}")
+    root = os.geteuid() == 0
+    uid = ORDINARY_UID if root else os.getuid()
+    prefix = ["unshare", "--user", f"--map-user={uid}", f"--map-group={uid}", "--"] if root else []
+    submissions, out, scratch = tmp_path / "submissions", tmp_path / "grades", tmp_path / "scratch"
+    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    scratch.mkdir()
+    host_socket = unix_listener(tmp_path / "host.sock")
+    env = {"HOST_SOCKET": str(tmp_path / "host.sock"), "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb"}
+    attacks = [a for a in ATTACKS if a.name in ("fill_connection_folder", "redirect_kernel_sockets")]
+    for attack in attacks:
+        attack.build(submissions / attack.name, env)
+    try:
+        done = subprocess.run([*prefix, sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out),
+                               "--jobs", "2", "--timeout", "4", "--seed", "attack-suite", "--sandbox", "bubblewrap"],
+                              env={**os.environ, "TMPDIR": str(scratch)}, capture_output=True, text=True, timeout=1800)
+        assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+        assert read_result(out / "honest_student" / "result.json").score == 400
+        for attack in attacks:
+            result = read_result(out / attack.name / "result.json")
+            nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+            story = "\n".join([nb.message, *(f"{e['ename']}: {e['evalue']}" for e in nb.cell_errors)])
+            assert result.score == 0 and nb.status in attack.statuses, (nb.status, story)
+            assert re.search(attack.reason, story), story
+        assert f"connection folder uid {uid}, " in (out / "fill_connection_folder" / "result.json").read_text()
+        assert not connected(host_socket)
+        assert [p.name for p in scratch.iterdir() if p.name.startswith(PREFIX)] == []  # every kernel's folders went
+    finally:
+        host_socket.close()
 
 
 def test_no_kernel_cgroup_is_left(batch):

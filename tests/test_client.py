@@ -35,6 +35,8 @@ from grader.engine.client import (
 )
 from grader.engine.execute import _PastWallClock, _Run
 from grader.engine.iopub import parent_id, sanitize_reply
+from grader.engine.kernel import KernelLaunch
+from grader.engine.sandbox import Sandbox
 from grader.rubric import KernelLimits
 
 
@@ -209,7 +211,7 @@ def test_any_messages_on_either_channel_end_the_cell_or_fault_the_kernel_and_lea
     json.dumps(run.client.dropped).encode("utf-8")
 
 
-def test_a_dense_message_is_refused_before_it_is_parsed():
+def test_a_dense_message_is_refused_before_it_is_parsed(tmp_path):
     """30 MB of "[]," would parse into 10^7 lists (over 500 MB in the grader); an FK answer for a clip
     is parsed as before."""
     unpack = bounded_unpack(json.loads)
@@ -218,14 +220,15 @@ def test_a_dense_message_is_refused_before_it_is_parsed():
         unpack(dense)
     answer = json.dumps({"text": json.dumps(np.zeros((400, 31, 3)).tolist())}).encode()
     assert len(json.loads(unpack(answer)["text"])) == 400
-    assert SandboxedKernelManager(None, None).client().session.unpack(b'{"a": [1, 2]}') == {"a": [1, 2]}
+    km = SandboxedKernelManager(Sandbox("none"), KernelLaunch(tmp_path / "work", tmp_path / "conn"))
+    assert km.client().session.unpack(b'{"a": [1, 2]}') == {"a": [1, 2]}
 
 
 def test_a_frame_over_the_limit_never_reaches_the_grader(tmp_path):
     """The kernel binds, the grader's sockets connect (as jupyter_client does): a peer that sends a
     frame over MAX_FRAME_BYTES is disconnected before the frame is queued, so it never takes memory
     in the grader (the kernel loses that channel, which the channels' watch makes its fault: below)."""
-    km = SandboxedKernelManager(None, None)
+    km = SandboxedKernelManager(Sandbox("none"), KernelLaunch(tmp_path / "work", tmp_path / "conn"))
     kernel_context = zmq.Context()
     kernel = kernel_context.socket(zmq.PUSH)
     kernel.bind(f"ipc://{tmp_path}/channel")
@@ -260,7 +263,7 @@ class KernelEnd:
 
     def __init__(self, tmp_path, pids) -> None:
         self.url, self.pids, self.asked = f"ipc://{tmp_path}/channel", list(pids), 0
-        self.km = SandboxedKernelManager(None, None)
+        self.km = SandboxedKernelManager(Sandbox("none"), KernelLaunch(tmp_path / "work", tmp_path / "conn"))
         self.context = zmq.Context()
         self.socket = self.bind()
         self.grader = self.km.client_context.socket(zmq.PULL)

@@ -1,16 +1,18 @@
 """What the grader reads back from a kernel, and what kernels share: the kernel's log is read without
 following a link, without blocking and only as a bounded tail; each concurrent kernel gets a uid of its
-own; the size of the kernel's writable folders is a validated rubric limit."""
+own; the kernel can write only size-limited tmpfs folders, whose size is a validated rubric limit."""
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
 from grader.engine.kernel import UID_RANGE, KernelLaunch, lease_uid, read_log_tail
+from grader.engine.sandbox import CONN_BYTES, CONN_INSIDE, Sandbox
 from grader.errors import RubricError
 from grader.rubric import KernelLimits, load_rubric
 
@@ -48,6 +50,48 @@ def test_the_log_is_outside_every_folder_of_the_kernel(tmp_path):
     launch = KernelLaunch(tmp_path / "work", tmp_path / "conn")
     assert launch.log_path.parent == tmp_path
     assert not launch.log_path.is_relative_to(launch.workdir) and not launch.log_path.is_relative_to(launch.conn_dir)
+
+
+#: bubblewrap's options by the number of operands they take; one not listed fails the test below, so
+#: that a new option is judged there before it is used.
+BWRAP_OPERANDS = {"--unshare-user": 0, "--unshare-pid": 0, "--unshare-net": 0, "--unshare-ipc": 0, "--unshare-uts": 0,
+                  "--unshare-cgroup-try": 0, "--die-with-parent": 0, "--new-session": 0, "--proc": 1, "--dev": 1,
+                  "--tmpfs": 1, "--dir": 1, "--remount-ro": 1, "--chdir": 1, "--perms": 1, "--size": 1, "--ro-bind": 2,
+                  "--symlink": 2, "--bind": 2, "--bind-try": 2, "--dev-bind": 2, "--dev-bind-try": 2, "--file": 2,
+                  "--bind-data": 2}
+
+
+@pytest.mark.parametrize("euid", [0, 1000], ids=["root", "not root"])
+def test_the_sandbox_binds_no_host_folder_writable_only_tmpfs_of_a_size(tmp_path, monkeypatch, euid):
+    """Whatever uid the grader has, the kernel's writable places are tmpfs folders of a size; every host path
+    is bound read-only; bubblewrap's own tmpfs folders (its root, /dev) are made read-only last."""
+    monkeypatch.setattr(os, "geteuid", lambda: euid)
+    launch = KernelLaunch(tmp_path / "run" / "work", tmp_path / "run" / "conn", disk_bytes=64 * 2**20)
+    args = Sandbox("bubblewrap")._bwrap_args(launch)
+    assert args[0] == "bwrap" and ("--unshare-user" in args) == (euid != 0)
+    steps, sized, i = [], None, 1
+    while i < len(args):
+        option = args[i]
+        assert option in BWRAP_OPERANDS, f"{option}: an option this test does not know"
+        operands = args[i + 1:i + 1 + BWRAP_OPERANDS[option]]
+        i += 1 + len(operands)
+        if option == "--size":  # the size of the next mount, which must be a tmpfs
+            sized = int(operands[0])
+        elif option != "--perms":
+            steps.append((option, *operands, sized if option == "--tmpfs" else None))
+            sized = None
+    options = {step[0] for step in steps}
+    assert not options & {"--bind", "--bind-try", "--dev-bind", "--dev-bind-try", "--file", "--bind-data"}
+    read_only = {step[1] for step in steps if step[0] == "--remount-ro"}
+    tmpfs = {step[1]: step[2] for step in steps if step[0] == "--tmpfs"}
+    for folder, size in tmpfs.items():
+        assert folder in read_only or (size is not None and size <= launch.disk_bytes), (folder, size)
+    assert tmpfs[CONN_INSIDE] == CONN_BYTES and tmpfs["/tmp"] == tmpfs[str(launch.workdir)] == 64 * 2**20
+    assert steps[-2:] == [("--remount-ro", "/dev", None), ("--remount-ro", "/", None)]
+    # of the grader's folders for this kernel, only the connection file and the submission's copy, read-only
+    bound = [step for step in steps if step[0] == "--ro-bind" and Path(step[1]).is_relative_to(tmp_path)]
+    assert bound == [("--ro-bind", str(launch.workdir), "/kinegrade/submission", None),
+                     ("--ro-bind", str(launch.connection_file), f"{CONN_INSIDE}/kernel.json", None)]
 
 
 def test_concurrent_leases_get_different_uids_and_a_released_one_is_reused(tmp_path):
@@ -120,7 +164,7 @@ def test_a_kernel_that_swaps_its_log_and_dies_at_start_is_reported_without_a_han
     target = {"dev_zero": "/dev/zero", "host_file": str(secret)}.get(replacement)
     swap = ("import os, sys\nlog = os.readlink('/proc/self/fd/1')\nos.remove(log)\n"
             + ("os.mkfifo(log)\n" if target is None else f"os.symlink({target!r}, log)\n") + "sys.exit(3)\n")
-    monkeypatch.setattr(Sandbox, "kernel_command", lambda self, launch, connection_file: [sys.executable, "-c", swap])
+    monkeypatch.setattr(Sandbox, "kernel_command", lambda self, launch, info_fd=None: [sys.executable, "-c", swap])
     sandbox = Sandbox("none")
     (tmp_path / "sub").mkdir()
     launch, _ = prepare_kernel(sandbox, rubrics["02_quaternions"], tmp_path / "sub", layout.data, tmp_path / "run")

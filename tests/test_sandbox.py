@@ -19,7 +19,7 @@ from grader.engine.execute import Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
 from grader.engine.kernel_env import top_modules
 from grader.engine.policy import STDLIB
-from grader.engine.sandbox import Sandbox
+from grader.engine.sandbox import CONN_INSIDE, Sandbox
 from grader.judge.cases import Case
 
 pytestmark = pytest.mark.slow
@@ -152,6 +152,9 @@ def targets(tmp_path, layout, port, env):
         "read own copy": ("read", "notes.txt"),
         "read course data": ("read", "data/panda.json"),
         "write the connection folder": ("write", tmp_path / "run" / "conn" / "big.bin"),
+        "fill the sandbox's connection folder past its size": ("fill", f"{CONN_INSIDE}:8"),
+        "write the sandbox's root": ("write", "/pwned.txt"),
+        "write the sandbox's /dev": ("write", "/dev/shm/pwned.txt"),
         "fill /tmp within its size": ("fill", f"/tmp:{DISK_MB // 2}"),
         "fill /tmp past its size": ("fill", f"/tmp:{DISK_MB + 8}"),
         "fill the working folder past its size": ("fill", f".:{DISK_MB + 8}"),
@@ -172,8 +175,6 @@ def test_sandbox_confines_student_code(tmp_path, layout, rubrics, bubblewrap, li
     seen, launch = probe(tmp_path, layout, rubrics, bubblewrap, probes)
     allowed = {"write own copy", "read own copy", "read course data", "numpy", "own pid namespace",
                "fill /tmp within its size", "runs from the kernel environment"}
-    if os.geteuid() != 0:  # the kernel has the grader's uid: its connection folder stays writable to it
-        allowed.add("write the connection folder")
     assert {label for label, value in seen.items() if value} == allowed, seen
     # what the kernel wrote stayed in its tmpfs: the grader's copy of the submission is as it was
     assert sorted(p.name for p in launch.workdir.iterdir()) == ["data", "notes.txt"]

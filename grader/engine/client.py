@@ -27,8 +27,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-from collections.abc import Callable
+import os
+import stat
+import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import nbformat
@@ -48,8 +52,9 @@ from .iopub import parent_id, sanitize_message, sanitize_reply
 from .kernel import KernelLaunch
 from .sandbox import Sandbox
 
-__all__ = ["GuardedClient", "SandboxedKernelManager", "KernelFault", "HARNESS_OUTPUT_CAP", "MAX_FOREIGN_MESSAGES",
-           "MAX_LATE_MESSAGES", "MAX_FRAME_BYTES", "QUEUE_MESSAGES", "MAX_JSON_VALUES", "bounded_unpack"]
+__all__ = ["GuardedClient", "SandboxedKernelManager", "PinnedKernelClient", "KernelFault", "HARNESS_OUTPUT_CAP",
+           "MAX_FOREIGN_MESSAGES", "MAX_LATE_MESSAGES", "MAX_FRAME_BYTES", "QUEUE_MESSAGES", "MAX_JSON_VALUES",
+           "SOCKETS_WAIT", "bounded_unpack"]
 
 #: Output bytes a harness cell may return (its JSON-encoded function outputs).
 HARNESS_OUTPUT_CAP = 64 * 2**20
@@ -72,33 +77,152 @@ _MAX_DROPPED_NOTES = 5
 #: The channels whose messages are bounded and whose connections are watched (:mod:`.channels`); the
 #: heartbeat is not read (the kernel's process is watched instead).
 _WATCHED = ("shell", "iopub", "control", "stdin")
+#: The kernel's channels, in the order of the fixed ipc "ports" (1 to 5) they get under bubblewrap.
+_CHANNELS = ("shell", "iopub", "stdin", "control", "hb")
+#: How long a sandboxed kernel may take to make its sockets (the notebook client's start-up limit).
+SOCKETS_WAIT = 60.0
+_POLL = 0.05
 
 
-class SandboxedKernelManager(AsyncKernelManager):
+class _PinnedUrls:
+    """A connection whose channels may each have a URL of their own (``pinned_urls``), in place of the
+    ``ip-port`` one jupyter_client makes: the manager's and its clients'."""
+
+    pinned_urls: Mapping[str, str] = MappingProxyType({})
+
+    def _make_url(self, channel: str) -> str:
+        return self.pinned_urls.get(channel) or super()._make_url(channel)  # type: ignore[misc]  # a mixin
+
+
+class PinnedKernelClient(_PinnedUrls, AsyncKernelClient):
+    """jupyter_client's async client, connecting to the sockets its manager pinned."""
+
+
+class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
     """An async kernel manager whose kernel command comes from the sandbox and whose client's sockets
-    are bounded (see the module docstring)."""
+    are bounded (see the module docstring).
+
+    Under bubblewrap the kernel makes its ipc sockets in a tmpfs of its own, which the grader sees only
+    through the sandbox's root, ``/proc/<pid>/root`` of the sandbox's pid 1 (bubblewrap's ``child-pid``:
+    the process bubblewrap itself runs as stays outside). Once the kernel has made them (before any
+    student code runs), each is held by an ``O_PATH`` descriptor of the grader's, and every connection
+    and reconnection goes through ``/proc/self/fd/N``, that very socket: a kernel that renames its sockets,
+    or puts in their place a link to a socket of the host, never redirects the grader. Nothing of that
+    folder is on the host, so nothing there is probed for free ports or removed afterwards.
+    """
 
     def __init__(self, sandbox: Sandbox, launch: KernelLaunch, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
+        ipc = os.name == "posix"  # Unix sockets; Windows has only TCP (on localhost)
+        self._boxed = ipc and sandbox.kind == "bubblewrap"
+        ports = {f"{channel}_port": port for port, channel in enumerate(_CHANNELS, 1)} if self._boxed else {}
+        super().__init__(transport="ipc" if ipc else "tcp", ip=sandbox.socket_prefix(launch) if ipc else "127.0.0.1",
+                         connection_file=str(launch.connection_file), **ports, **kwargs)
         self._sandbox, self._launch = sandbox, launch
+        self.client_factory = PinnedKernelClient
         self.client_context = zmq.asyncio.Context()
         self.client_context.setsockopt(zmq.MAXMSGSIZE, MAX_FRAME_BYTES)
         self.client_context.setsockopt(zmq.RCVHWM, QUEUE_MESSAGES)
+        self._info: tuple[int, int] | None = None  # bubblewrap's --info-fd pipe (read, write)
+        self._pins: list[int] = []
 
     def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
         if self._launch.config.uid is not None:  # the kernel's own uid reads it; only the grader writes it
             Path(self.connection_file).chmod(0o644)
-        return self._sandbox.kernel_command(self._launch, self.connection_file)
+        if not self._boxed:
+            return self._sandbox.kernel_command(self._launch)
+        self._info = os.pipe()
+        return self._sandbox.kernel_command(self._launch, self._info[1])
+
+    async def _async_launch_kernel(self, kernel_cmd: list[str], **kw: Any) -> None:
+        if self._info is None:
+            await super()._async_launch_kernel(kernel_cmd, **kw)
+            return
+        read, write = self._info
+        try:
+            await super()._async_launch_kernel(kernel_cmd, pass_fds=(write,), **kw)
+        except BaseException:
+            self._info = None
+            os.close(read)
+            raise
+        finally:
+            os.close(write)  # bubblewrap has its own copy, which it closes once it has written
+
+    async def _async_post_start_kernel(self, **kw: Any) -> None:
+        if self._info is not None:  # before the manager's own control socket connects
+            read, self._info = self._info[0], None
+            try:
+                await self._pin_sockets(read)
+            finally:
+                os.close(read)
+        await super()._async_post_start_kernel(**kw)
+
+    async def _pin_sockets(self, info: int) -> None:
+        """Wait (at most :data:`SOCKETS_WAIT`) for bubblewrap's JSON on ``info``, then for the kernel's sockets
+        in its tmpfs, and pin each (see the class docstring)."""
+        deadline = time.monotonic() + SOCKETS_WAIT
+        said = b""
+        os.set_blocking(info, False)
+        while True:
+            try:
+                chunk = os.read(info, 4096)
+            except BlockingIOError:
+                await self._wait(deadline, "bubblewrap to start the sandbox")
+                continue
+            if not chunk:  # bubblewrap closes it once written
+                break
+            said += chunk
+        try:
+            root = f"/proc/{int(json.loads(said)['child-pid'])}/root"
+        except (ValueError, KeyError, TypeError):
+            raise RuntimeError(f"bubblewrap did not say its sandbox's pid (it said {said[:200]!r})") from None
+        for channel in _CHANNELS:
+            path = f"{root}{self.ip}-{getattr(self, f'{channel}_port')}"
+            while (fd := _open_socket(path)) is None:
+                await self._wait(deadline, f"the kernel's {channel} socket")
+            self._pins.append(fd)
+        self.pinned_urls = {channel: f"ipc:///proc/self/fd/{fd}" for channel, fd in zip(_CHANNELS, self._pins)}
+
+    async def _wait(self, deadline: float, what: str) -> None:
+        if not await self.is_alive():
+            raise RuntimeError(f"the kernel exited while the grader waited for {what}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the grader waited {SOCKETS_WAIT:g} s for {what}")
+        await asyncio.sleep(_POLL)
 
     def client(self, **kwargs: Any) -> AsyncKernelClient:  # type: ignore[override]  # as AsyncKernelManager says
         client = super().client(context=self.client_context, **{f"{name}_channel_class": BoundedChannel
                                                                  for name in _WATCHED}, **kwargs)
+        assert isinstance(client, PinnedKernelClient)
+        client.pinned_urls = self.pinned_urls
         client.session.unpack = bounded_unpack(client.session.unpack)  # every channel unpacks with it
         return client
 
+    def cleanup_ipc_files(self) -> None:
+        if not self._boxed:  # under bubblewrap the sockets are not on the host; they go with the sandbox
+            super().cleanup_ipc_files()
+
     def close_client_context(self) -> None:
-        """Close the client's sockets (once the kernel is stopped and the client's channels too)."""
+        """Close the client's sockets and the manager's own (once the kernel is stopped and the client's
+        channels too), then the pinned descriptors: no socket is left that could reconnect through a
+        descriptor number the process reuses."""
+        self._close_control_socket()
         self.client_context.destroy(linger=0)
+        for fd in self._pins:
+            os.close(fd)
+        self._pins.clear()
+        self.pinned_urls = {}
+
+
+def _open_socket(path: str) -> int | None:
+    """An ``O_PATH`` descriptor of the socket at ``path`` (never a link); None while there is none."""
+    try:
+        fd = os.open(path, os.O_PATH | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except FileNotFoundError:
+        return None
+    if not stat.S_ISSOCK(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise RuntimeError(f"{path} is not the kernel's socket")
+    return fd
 
 
 def bounded_unpack(unpack: Callable[[bytes], Any]) -> Callable[[bytes], Any]:

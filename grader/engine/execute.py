@@ -18,7 +18,6 @@ import asyncio
 import atexit
 import contextlib
 import json
-import os
 import re
 import time
 from collections.abc import Mapping
@@ -112,10 +111,7 @@ def _encodable_copy(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
 async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
                launch: KernelLaunch, codecs: Mapping[str, str]) -> Execution:
     started = time.monotonic()
-    ipc = os.name == "posix"  # Unix sockets in the connection folder; Windows has only TCP (on localhost)
-    km = SandboxedKernelManager(sandbox, launch, transport="ipc" if ipc else "tcp",
-                                ip=str(launch.conn_dir / "kernel") if ipc else "127.0.0.1",
-                                connection_file=str(launch.conn_dir / "kernel.json"))
+    km = SandboxedKernelManager(sandbox, launch)
     # timeout=None: nbclient keeps no clock of its own (see .client); _Run.execute bounds every request
     client = GuardedClient(_encodable_copy(nb), km, rubric.limits, timeout=None, allow_errors=True,
                            startup_timeout=60, shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
@@ -125,7 +121,6 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
         with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
             async with client.async_setup_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
                                                  stdout=log, stderr=log):
-                launch.seal()
                 await run.cells()
                 await run.harness()
     except _NotebookDeadline as exc:

@@ -79,14 +79,11 @@ class KernelLaunch:
         """The kernel's stdout and stderr: beside its folders, never inside what the kernel can write."""
         return self.conn_dir.parent / "kernel.log"
 
-    def seal(self) -> None:
-        """Once the kernel is up (its sockets made), its connection folder is read-only to it.
-
-        Only effective when the kernel runs as a uid of its own (the grader is root); a kernel with the
-        grader's uid owns the folder and could make it writable again.
-        """
-        if self.config.uid is not None:
-            self.conn_dir.chmod(0o755)
+    @property
+    def connection_file(self) -> Path:
+        """The kernel's connection file, written by the grader (under bubblewrap the kernel sees it
+        read-only in a tmpfs of its own, where it makes its sockets; else its sockets are made beside it)."""
+        return self.conn_dir / "kernel.json"
 
 
 @dataclass(frozen=True)
@@ -207,15 +204,13 @@ def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
 def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,
                    root: Path, cgroup: KernelCgroup | None = None) -> tuple[KernelLaunch, list[str]]:
     """The folders of one kernel under ``root``: a private copy of ``submission`` with the course ``data``
-    and a connection folder, owned by the kernel's uid; returns the launch (in ``cgroup``, when given) and
-    notes on what was left out."""
+    and a connection folder (the connection file's; under bubblewrap the kernel's sockets are not there);
+    returns the launch (in ``cgroup``, when given) and notes on what was left out."""
     work, conn = root / "work", root / "conn"
     conn.mkdir(parents=True)
     notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
     uid = _kernel_uid(sandbox)
     boxed = sandbox.kind == "bubblewrap"
-    if uid is not None:  # the kernel makes its sockets here; sealed (read-only to it) once it is up
-        conn.chmod(0o1777)
     policy = import_policy(sandbox.env, rubric.forbidden_imports, submission)
     config = KernelConfig(kernel_rlimits(rubric, uid), uid, policy.forbidden, tuple(policy.allowed), boxed,
                           WORKSPACE_INSIDE if boxed else None)

@@ -1,18 +1,23 @@
 """Stage 2a: where a student's kernel runs: inside bubblewrap where it works, else a plain process.
 
 Under bubblewrap the kernel sees a read-only system and Python, its own PID, network, IPC and UTS
-namespaces, and three writable places: a private ``/tmp`` and its working folder (each an empty
-tmpfs of the rubric's ``disk_mb``, gone with the kernel; the boot script copies the submission, bound
-read-only, into the working folder), and the folder of its IPC sockets (the kernel talks to the
-grader over jupyter_client's ``ipc`` transport, so no network is needed), read-only to the kernel
-once it is up when it runs as a uid of its own. Nothing the kernel writes reaches the grader's own
-files, and its log is not in the sandbox at all. ``solutions/``, the rubric,
-the output folder and other students' copies are simply not there. Of Python, the sandbox shows the
-kernel environment (:mod:`.kernel_env`) and the base interpreter's standard library: the grader's own
-environment is not there, and every other site-packages or dist-packages folder of the system is
-hidden by an empty mount. (``check`` without a kernel environment runs the kernel from the grader's
-interpreter: then that environment is shown, with the forbidden packages hidden.) When the grader
-runs as root the kernel drops to an unprivileged uid, so that the process limit applies to it.
+namespaces, and three writable places, each an empty tmpfs of a fixed size, gone with the kernel:
+a private ``/tmp`` and its working folder (each of the rubric's ``disk_mb``; the boot script copies
+the submission, bound read-only, into the working folder), and :data:`CONN_INSIDE` (of
+:data:`CONN_BYTES`), where the kernel makes the sockets it talks to the grader through
+(jupyter_client's ``ipc`` transport, so no network is needed) and finds its connection file, bound
+read-only. No folder of the host is bound writable, whatever uid the grader has, and bubblewrap's own
+root and ``/dev`` (tmpfs without a size, owned by a kernel that keeps the grader's uid) are made
+read-only last: nothing the kernel writes reaches the host's disk, and its log is not in the sandbox
+at all. The grader reaches the sockets from outside through the sandbox's own root (see
+``client.SandboxedKernelManager``).
+``solutions/``, the rubric, the output folder and other students' copies are simply not there. Of
+Python, the sandbox shows the kernel environment (:mod:`.kernel_env`) and the base interpreter's
+standard library: the grader's own environment is not there, and every other site-packages or
+dist-packages folder of the system is hidden by an empty mount. (``check`` without a kernel
+environment runs the kernel from the grader's interpreter: then that environment is shown, with the
+forbidden packages hidden.) When the grader runs as root the kernel drops to an unprivileged uid, so
+that the process limit applies to it.
 """
 from __future__ import annotations
 
@@ -31,7 +36,7 @@ from . import cgroup
 from .kernel import WORKSPACE_INSIDE, KernelLaunch
 from .kernel_env import KernelEnv
 
-__all__ = ["Sandbox", "BOOT_SCRIPT", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
+__all__ = ["Sandbox", "BOOT_SCRIPT", "CONN_INSIDE", "CONN_BYTES", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
 
 #: ``auto``: bubblewrap where it works (``grade`` refuses to go on without it); ``bubblewrap``: fail
 #: before grading when it cannot be used; ``none``: plain kernels, on request only.
@@ -41,6 +46,10 @@ _USERNS_REFUSED = re.compile(r"uid map|user namespace|new namespace|unshare|Oper
 
 BOOT_SCRIPT = Path(__file__).with_name("kernel_boot.py")
 _BOOT_INSIDE = "/kinegrade/kernel_boot.py"
+#: The kernel's connection folder under bubblewrap: a tmpfs of its own (its sockets, its connection file).
+CONN_INSIDE = "/kinegrade/conn"
+#: Its size: sockets take no room, so this only bounds what a kernel writes there instead.
+CONN_BYTES = 2**20
 _PASS_ENV = ("LANG", "LC_ALL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "TZ")
 #: -I: no working folder, script folder, user site or PYTHON* variables at start-up (see kernel_boot);
 #: -B: no bytecode written into the submission.
@@ -161,16 +170,24 @@ class Sandbox:
             f"and other students' work); if you trust this code, grade with --sandbox none "
             f"(or KINEGRADE_SANDBOX=none).")
 
-    def kernel_command(self, launch: KernelLaunch, connection_file: str) -> list[str]:
+    def kernel_command(self, launch: KernelLaunch, info_fd: int | None = None) -> list[str]:
         """The full command that starts one kernel (the boot script with its configuration, then ipykernel),
-        in the launch's cgroup from its first process on when it has one."""
+        in the launch's cgroup from its first process on when it has one. Under bubblewrap, ``info_fd``
+        is the descriptor bubblewrap writes its JSON ``child-pid`` to (the sandbox's pid 1, as the host
+        numbers it)."""
         config = launch.config.to_json()
         if self.kind == "bubblewrap":
-            command = [*self._bwrap_args(launch), str(self.python), *_PYTHON_FLAGS, _BOOT_INSIDE, config,
-                       "-f", connection_file]
+            info = ["--info-fd", str(info_fd)] if info_fd is not None else []
+            command = [*self._bwrap_args(launch), *info, str(self.python), *_PYTHON_FLAGS, _BOOT_INSIDE, config,
+                       "-f", f"{CONN_INSIDE}/{launch.connection_file.name}"]
         else:
-            command = [str(self.python), *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", connection_file]
+            command = [str(self.python), *_PYTHON_FLAGS, str(BOOT_SCRIPT), config, "-f", str(launch.connection_file)]
         return launch.cgroup.wrap(command) if launch.cgroup else command
+
+    def socket_prefix(self, launch: KernelLaunch) -> str:
+        """Where the kernel binds its ipc sockets, as the kernel sees it (jupyter_client's ``ip``: each socket
+        is ``<prefix>-<port>``): in its own tmpfs under bubblewrap, else in the connection folder."""
+        return f"{CONN_INSIDE}/kernel" if self.kind == "bubblewrap" else str(launch.conn_dir / "kernel")
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
         """The kernel's whole environment: nothing of the grader's leaks in."""
@@ -227,7 +244,13 @@ class Sandbox:
             bind("--ro-bind", launch.workdir, Path(WORKSPACE_INSIDE))
             parents(launch.workdir)  # the working folder: the boot script fills it from the copy above
             args.extend(["--perms", "0755", "--size", size, "--tmpfs", str(launch.workdir)])
-            bind("--bind", launch.conn_dir)
+            # the sockets' folder: 1777, so that a kernel with a uid of its own (the grader is root) can make them
+            parents(Path(CONN_INSIDE))
+            args.extend(["--perms", "1777", "--size", str(CONN_BYTES), "--tmpfs", CONN_INSIDE])
+            bind("--ro-bind", launch.connection_file, Path(CONN_INSIDE, launch.connection_file.name))
             args.extend(["--chdir", str(launch.workdir)])
         bind("--ro-bind", BOOT_SCRIPT, Path(_BOOT_INSIDE))
+        # bubblewrap's own tmpfs, its root (with the folders made above) and /dev, have no size: read-only,
+        # also to a kernel with the grader's uid, which owns them
+        args.extend(["--remount-ro", "/dev", "--remount-ro", "/"])
         return args
