@@ -150,7 +150,7 @@ def _kernel_cgroups(sandbox) -> set[str]:
 
 def test_a_kernel_that_links_its_sockets_to_a_host_socket_never_connects_the_grader_there(batch):
     """Its heartbeat missed, the grader connects anew while the kernel's sockets are links to the host's
-    socket (with the sockets' names in place of the pinned descriptors, this connected three times)."""
+    socket (a grader connecting by the sockets' names, not the pinned descriptors, reaches it then)."""
     said = (batch["out"] / "redirect_kernel_sockets" / "result.json").read_text()
     assert "redirected kernel-1 kernel-2 kernel-3 kernel-4 kernel-5; stopped for 4 s" in said, "the attack did not run"
     assert not batch["host_socket"]
