@@ -4,7 +4,7 @@ Run from the checkout: ``.venv/bin/python benchmarks/bench.py`` (``make bench``)
 compared run alternately (A B A B ...) in one run, so that a change in the machine's load hits both;
 each figure is a median with its spread. Measures:
   (1) one complete submission as whole processes: ``kinegrade grade <student>`` against a plain
-      nbclient process executing the same three notebooks (target: ratio <= 1.0);
+      nbclient process executing the same notebooks (target: ratio <= 1.0);
   (2) a class of complete, buggy, untouched and timing-out students (one in ten), ``--jobs 1`` against
       ``--jobs 2`` as ``kinegrade grade`` processes: seconds per student, wall time, speed-up (>= 1.8);
   (3) from (2): a timing-out student costs its timeout once, and no worker idles while another waits
@@ -18,6 +18,7 @@ that size once per ``--jobs`` and writes its own block: the full-size check of t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
@@ -126,6 +127,7 @@ def single_submission(tmp: Path, rounds: int) -> dict:
     ratios = [g / p for g, p in zip(times["grade"], times["plain"])]
     imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"]) for _ in range(3)]
     return {"times": times, "paired_ratios": ratios, "imports_s": statistics.median(imports),
+            "notebooks": len(list(student.glob("*.ipynb"))),
             "ratio": statistics.median(times["grade"]) / statistics.median(times["plain"])}
 
 
@@ -213,7 +215,7 @@ STAGES = (
     ("  kernel shutdown", "grader.engine.execute", "_ensure_stopped"),
     ("expected outputs (references, Pinocchio)", "grader.judge.oracle", "LiveOracle.expected"),
     ("scoring and misconceptions", "grader.grade", "score_function"),
-    ("pictures of failures (PNG)", "grader.grade", "picture_of_failure"),
+    ("pictures of failures (PNG)", "grader.reports.pictures", "picture_of_failure"),
     ("feedback and result files", "grader.reports.feedback", "Writer.write_student"),
 )
 
@@ -250,13 +252,16 @@ def profile(tmp: Path) -> dict:
 
     sys.path.insert(0, str(ROOT))
     from grader.course.registry import load_course
+    from grader.engine.kernel_env import find_kernel_env
     from grader.engine.sandbox import Sandbox
     from grader.grade import GradingContext, grade_student
     from grader.layout import Layout
     from grader.reports.feedback import Writer
 
     layout = Layout.discover(ROOT)
-    ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), load_course(layout), seed=SEED)
+    # as `kinegrade grade` runs its kernels: from the kernel environment, never the grader's interpreter
+    sandbox = dataclasses.replace(Sandbox.detect("auto", fallback=True), env=find_kernel_env())
+    ctx = GradingContext(layout, sandbox, load_course(layout), seed=SEED)
     writer = Writer(tmp / "profile")
 
     def grade(student: str) -> None:
@@ -349,7 +354,8 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
         "",
         "| | measured (median, min-max of the runs) | target | verdict |",
         "|---|---|---|---|",
-        f"| (1) plain nbclient process, the 3 notebooks of a complete submission | {statistics.median(s['plain']):.2f} s "
+        f"| (1) plain nbclient process, the {single['notebooks']} notebooks of a complete submission "
+        f"| {statistics.median(s['plain']):.2f} s "
         f"({spread(s['plain'])}) | | |",
         f"| (1) `kinegrade grade` process, the same submission | {statistics.median(s['grade']):.2f} s "
         f"({spread(s['grade'])}) | | |",

@@ -20,6 +20,7 @@ Windows) may have no kernel environment: it then runs kernels with its own inter
 """
 from __future__ import annotations
 
+import functools
 import importlib.metadata as metadata
 import json
 import os
@@ -185,6 +186,7 @@ def find_kernel_env(prefix: Path | None = None) -> KernelEnv:
     return _read(prefix)
 
 
+@functools.cache  # walking the installed files takes some 0.4 s, and the interpreter does not change
 def current_interpreter() -> KernelEnv:
     """This interpreter as a kernel environment (``check`` without one): its modules allowed are the
     ``kernel`` extra's, as in grading."""
