@@ -150,28 +150,42 @@ def _waited_out_a_limit(nb: dict) -> bool:
     return nb["status"] == "timeout" or any("was interrupted" in e.get("evalue", "") for e in nb.get("cell_errors", ()))
 
 
-def timeout_figures(run: dict) -> dict:
-    """What the last --jobs 2 run of (2) says about timing-out students (from its result files)."""
-    results, kinds = run["results"], run["kinds"]
-    wall1, wall2 = run["times"]["jobs1"][-1], run["times"]["jobs2"][-1]
-    busy1 = sum(r["execution_time"] for r in results[1].values())
-    busy2 = [r["execution_time"] for r in results[2].values()]
-    fixed = max(0.0, wall1 - busy1)  # the process's own start and the gradebook: no student in it
-    seconds = {}  # notebook -> seconds of the complete students' runs of it
+def _overheads(results: dict, kinds: dict) -> tuple[dict[str, float], list[tuple[str, float]]]:
+    """From one run's result files: each notebook's median seconds in the complete students' runs, and
+    (notebook, seconds beyond the timeout) of every notebook that waited out a limit."""
+    seconds: dict[str, list[float]] = {}
     overheads = []
-    for student, result in results[2].items():
+    for student, result in results.items():
         for nb in result["extra_data"]["kinegrade"]["notebooks"]:
             if kinds[student] == "complete":
                 seconds.setdefault(nb["name"], []).append(nb["seconds"])
             elif _waited_out_a_limit(nb):
                 overheads.append((nb["name"], nb["seconds"] - CELL_TIMEOUT))
-    normal = {name: statistics.median(values) for name, values in seconds.items()}
+    return {name: statistics.median(values) for name, values in seconds.items()}, overheads
+
+
+def timeout_figures(run: dict) -> dict:
+    """What the last runs of (2) say about timing-out students (from their result files).
+
+    The cost beyond the timeout is judged on the ``--jobs 1`` run, a worker alone: the limit is CPU
+    time, which on cores shared with another worker and its kernel takes longer in wall time whatever
+    the grader does; the ``--jobs 2`` figure is shown beside it.
+    """
+    results, kinds = run["results"], run["kinds"]
+    wall1, wall2 = run["times"]["jobs1"][-1], run["times"]["jobs2"][-1]
+    busy1 = sum(r["execution_time"] for r in results[1].values())
+    busy2 = [r["execution_time"] for r in results[2].values()]
+    fixed = max(0.0, wall1 - busy1)  # the process's own start and the gradebook: no student in it
+    normal, overheads = _overheads(results[1], kinds)
     worst = max(overheads, key=lambda o: o[1] - normal[o[0]]) if overheads else None
+    normal2, overheads2 = _overheads(results[2], kinds)
+    worst2 = max(overheads2, key=lambda o: o[1] - normal2[o[0]]) if overheads2 else None
     # Greedy scheduling (a free worker takes the next student) bounds the wall time by the work shared
     # out plus one student's tail: a worker idling while another waits out a timeout breaks the bound.
     bound = sum(busy2) / 2 + max(busy2) / 2 + fixed
     return {"timed_out": len(overheads), "overhead_s": worst[1] if worst else None,
             "normal_s": normal[worst[0]] if worst else None, "notebook": worst[0] if worst else None,
+            "overhead2_s": worst2[1] if worst2 else None, "normal2_s": normal2[worst2[0]] if worst2 else None,
             "wall2_s": wall2, "bound_s": bound, "busy2_s": sum(busy2), "fixed_s": fixed}
 
 
@@ -179,12 +193,14 @@ def timeout_figures(run: dict) -> dict:
 RSS_CODE = """
 import resource, sys
 from dataclasses import replace
+from grader.engine.kernel_env import find_kernel_env
 from grader.engine.sandbox import Sandbox
 from grader.course.registry import load_course
 from grader.grade import GradingContext, grade_student
 from grader.layout import Layout
 layout = Layout.discover(sys.argv[1])
-ctx = GradingContext(layout, Sandbox.detect("auto", fallback=True), load_course(layout), seed="bench",
+ctx = GradingContext(layout, replace(Sandbox.detect("auto", fallback=True), env=find_kernel_env()),
+                     load_course(layout), seed="bench",
                      cell_timeout=float(sys.argv[2]))
 for student in sys.argv[3:]:
     grade_student(ctx, student, layout.examples / student)
@@ -375,9 +391,13 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
     if timeouts["timed_out"]:
         once = timeouts["overhead_s"] <= timeouts["normal_s"]
         lines.append(
-            f"| (3) a timed-out notebook beyond its {CELL_TIMEOUT} s timeout (worst of {timeouts['timed_out']}) | "
-            f"{timeouts['overhead_s']:.2f} s; a complete run of `{timeouts['notebook']}` takes "
+            f"| (3) a timed-out notebook beyond its {CELL_TIMEOUT} s timeout (worst of {timeouts['timed_out']}), "
+            f"`--jobs 1` | {timeouts['overhead_s']:.2f} s; a complete run of `{timeouts['notebook']}` takes "
             f"{timeouts['normal_s']:.2f} s | its timeout once: no more than a normal run on top | {verdict(once)} |")
+        if timeouts["overhead2_s"] is not None:
+            lines.append(
+                f"| (3) the same in the `--jobs 2` run (the CPU-time limit takes longer on shared cores) | "
+                f"{timeouts['overhead2_s']:.2f} s beyond; a complete run {timeouts['normal2_s']:.2f} s | | |")
         idle = timeouts["wall2_s"] <= timeouts["bound_s"]
         lines.append(
             f"| (3) `--jobs 2` wall time against greedy scheduling | {timeouts['wall2_s']:.1f} s; bound "
