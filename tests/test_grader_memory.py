@@ -10,6 +10,7 @@ import re
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import nbformat
 import pytest
@@ -62,16 +63,21 @@ def largest_allowed(honest: nbformat.NotebookNode) -> bytes:
     return raw
 
 
+def measure(folder: Path, layout, sandbox_option, timeout: float = 600) -> dict:
+    """Grade ``folder`` in a process of its own; its result's status and message, and its peak memory."""
+    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
+                          timeout=timeout)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 def test_the_grader_stays_under_one_gib_on_the_largest_allowed_notebook(tmp_path, layout, sandbox_option):
     folder = tmp_path / "largest"
     folder.mkdir()
     (folder / f"{NOTEBOOK}.ipynb").write_bytes(largest_allowed(nbformat.read(
         layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)))
-    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
-                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
-                          timeout=1800)
-    assert done.returncode == 0, done.stderr[-3000:]
-    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    measured = measure(folder, layout, sandbox_option, timeout=1800)
     assert measured["status"] == "graded", measured["message"]
     assert measured["score"] == measured["max_score"]
     assert measured["peak_kib"] * 1024 < GIB, measured  # ru_maxrss is in KiB on Linux
@@ -84,11 +90,7 @@ def test_one_cell_over_the_limit_is_invalid_and_never_parsed(tmp_path, layout, s
     nb = nbformat.read(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)
     nb.cells.append(nbformat.v4.new_code_cell("x = 1\n" * (16 * 2**20 // 6)))
     (folder / f"{NOTEBOOK}.ipynb").write_text(json.dumps(nb))
-    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
-                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
-                          timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    measured = measure(folder, layout, sandbox_option)
     assert measured["status"] == "invalid"
     assert "characters long, over the limit of 200,000 for one cell" in measured["message"]
     assert measured["peak_kib"] * 1024 < GIB, measured
@@ -103,11 +105,7 @@ def test_one_message_of_many_frames_is_cut_before_the_grader_holds_a_gib(tmp_pat
     nb = nbformat.read(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)
     nb.cells[2:2] = [nbformat.v4.new_code_cell(MANY_FRAMES.format())]
     (folder / f"{NOTEBOOK}.ipynb").write_text(json.dumps(nb))
-    done = subprocess.run([sys.executable, "-c", MEASURE, str(layout.root), str(folder), sandbox_option[1]],
-                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(layout.root)},
-                          timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    measured = measure(folder, layout, sandbox_option)
     assert measured["status"] == "crashed", measured["message"]
     assert re.search(r"it sent (more than the grader may hold|one message of 10\d frames)", measured["message"])
     assert measured["peak_kib"] * 1024 < GIB, measured
