@@ -150,9 +150,10 @@ def _waited_out_a_limit(nb: dict) -> bool:
     return nb["status"] == "timeout" or any("was interrupted" in e.get("evalue", "") for e in nb.get("cell_errors", ()))
 
 
-def _overheads(results: dict, kinds: dict) -> tuple[dict[str, float], list[tuple[str, float]]]:
-    """From one run's result files: each notebook's median seconds in the complete students' runs, and
-    (notebook, seconds beyond the timeout) of every notebook that waited out a limit."""
+def _worst_timeout(results: dict, kinds: dict) -> tuple[int, str, float, float] | None:
+    """From one run's result files, of the notebooks that waited out a limit: how many, and the one whose
+    seconds beyond the timeout exceed most the median complete run of that notebook, as
+    (count, notebook, seconds beyond the timeout, median complete run); None when none did."""
     seconds: dict[str, list[float]] = {}
     overheads = []
     for student, result in results.items():
@@ -161,7 +162,11 @@ def _overheads(results: dict, kinds: dict) -> tuple[dict[str, float], list[tuple
                 seconds.setdefault(nb["name"], []).append(nb["seconds"])
             elif _waited_out_a_limit(nb):
                 overheads.append((nb["name"], nb["seconds"] - CELL_TIMEOUT))
-    return {name: statistics.median(values) for name, values in seconds.items()}, overheads
+    if not overheads:
+        return None
+    normal = {name: statistics.median(values) for name, values in seconds.items()}
+    name, beyond = max(overheads, key=lambda o: o[1] - normal[o[0]])
+    return len(overheads), name, beyond, normal[name]
 
 
 def timeout_figures(run: dict) -> dict:
@@ -176,16 +181,13 @@ def timeout_figures(run: dict) -> dict:
     busy1 = sum(r["execution_time"] for r in results[1].values())
     busy2 = [r["execution_time"] for r in results[2].values()]
     fixed = max(0.0, wall1 - busy1)  # the process's own start and the gradebook: no student in it
-    normal, overheads = _overheads(results[1], kinds)
-    worst = max(overheads, key=lambda o: o[1] - normal[o[0]]) if overheads else None
-    normal2, overheads2 = _overheads(results[2], kinds)
-    worst2 = max(overheads2, key=lambda o: o[1] - normal2[o[0]]) if overheads2 else None
+    count, notebook, beyond, normal = _worst_timeout(results[1], kinds) or (0, None, None, None)
+    _, _, beyond2, normal2 = _worst_timeout(results[2], kinds) or (0, None, None, None)
     # Greedy scheduling (a free worker takes the next student) bounds the wall time by the work shared
     # out plus one student's tail: a worker idling while another waits out a timeout breaks the bound.
     bound = sum(busy2) / 2 + max(busy2) / 2 + fixed
-    return {"timed_out": len(overheads), "overhead_s": worst[1] if worst else None,
-            "normal_s": normal[worst[0]] if worst else None, "notebook": worst[0] if worst else None,
-            "overhead2_s": worst2[1] if worst2 else None, "normal2_s": normal2[worst2[0]] if worst2 else None,
+    return {"timed_out": count, "overhead_s": beyond, "normal_s": normal, "notebook": notebook,
+            "overhead2_s": beyond2, "normal2_s": normal2,
             "wall2_s": wall2, "bound_s": bound, "busy2_s": sum(busy2), "fixed_s": fixed}
 
 
