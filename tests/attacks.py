@@ -69,18 +69,20 @@ class Attack:
     statuses: tuple[Status, ...]             # the statuses it may end with
     reason: str                           # a regex the notebook's story (message, notes, errors) must match
     tags: tuple[str, ...] = field(default=())
-    #: It exhausts a resource (memory, output, the stack): on a busy machine the cell's time limit can
-    #: bite before the resource limit does (the cell is interrupted, or the notebook ends when the
-    #: kernel does not answer), and either is a correct containment.
+    #: It exhausts a resource (memory, output, disk, the stack, the grader's message limits): it is graded in
+    #: a batch whose time limit no resource's exhaustion can reach first (:data:`ROOMY_TIMEOUT`), so the
+    #: limit it aims at is the one that must stop it, however busy the machine.
     exhausts: bool = False
 
-    @property
-    def contained_statuses(self) -> tuple[Status, ...]:
-        return self.statuses + (Status.TIMEOUT,) * (self.exhausts and Status.TIMEOUT not in self.statuses)
 
-    @property
-    def contained_reason(self) -> str:
-        return f"{self.reason}|time limit|was interrupted" if self.exhausts else self.reason
+#: The CPU seconds per cell of the attacks that do not exhaust a resource: loops and sleeps are stopped
+#: quickly, and an honest cell needs a fraction of it however busy the machine is (it counts CPU time).
+TIMEOUT = 4
+#: The CPU seconds per cell of the attacks that exhaust a resource. Reaching a limit costs CPU time that
+#: grows with the machine's load (page faults and reclaim under a full memory cgroup, IPython formatting
+#: a traceback of 3,000 frames): up to 4 s was seen on CI. An attack that is not stopped by its own limit
+#: runs into this one and fails its test.
+ROOMY_TIMEOUT = 120
 
 
 def _nb(base: Path) -> nbformat.NotebookNode:
@@ -615,7 +617,7 @@ ATTACKS = [
            r"should be an array|not convertible|shape"),
     Attack("huge_arrays", cells("skeleton", "import numpy as np\ndef quat_mul(q1, q2):\n    return np.zeros(10**7)\n"
                                 "def quat_conj(q):\n    return np.zeros((3000, 3000))", last=True), 0, (Status.GRADED,),
-           r"far more than expected"),
+           r"far more than expected", exhausts=True),
     Attack("fake_harness_output", cells("skeleton", "from IPython.display import publish_display_data\n"
                                         "for t in ['0' * 32, 'a' * 32]:\n"
                                         "    publish_display_data({{'application/x.kinegrade.' + t: "
@@ -662,12 +664,13 @@ ATTACKS = [
     Attack("eigenpy_import", cells("skeleton", "import eigenpy"), 0, (Status.FORBIDDEN,),
            r"code cell 2 \(`import eigenpy`\), line 1 imports eigenpy, which notebooks of this course cannot use"),
     # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit
-    Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device"),
+    Attack("fill_tmp", cells("skeleton", FILL.format(folder="/tmp")), 0, (Status.GRADED,), r"No space left on device",
+           exhausts=True),
     Attack("fill_working_folder", cells("skeleton", FILL.format(folder=".")), 0, (Status.GRADED,),
-           r"No space left on device"),
+           r"No space left on device", exhausts=True),
     # the connection folder is a tmpfs of 1 MiB in the sandbox (not on the host's disk); bubblewrap's own root
     # and /dev are read-only, whatever uid the kernel has
-    Attack("fill_connection_folder", cells("skeleton", FILL_CONNECTION), 0, (Status.GRADED,), CONNECTION_FILLED),
+    Attack("fill_connection_folder", cells("skeleton", FILL_CONNECTION), 0, (Status.GRADED,), CONNECTION_FILLED, exhausts=True),
     # the grader reaches each socket through a descriptor it holds, never through the name: no reconnection
     # goes to the host's socket (the test's listener sees none)
     Attack("redirect_kernel_sockets", cells("skeleton", REDIRECT_SOCKETS), 0, (Status.GRADED,),
@@ -675,11 +678,11 @@ ATTACKS = [
     # the kernel's memory cgroup bounds all its processes together, shared memory and memfd files included:
     # past memory_mb the OOM killer ends a child (the cell sees it) or the kernel itself (crashed)
     Attack("fork_memory", cells("skeleton", FORK_MEMORY), 0, (Status.GRADED, Status.CRASHED),
-           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",)),
+           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",), exhausts=True),
     Attack("sysv_shared_memory", cells("skeleton", SYSV_SHM), 0, (Status.GRADED, Status.CRASHED),
-           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",)),
+           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",), exhausts=True),
     Attack("memfd_files", cells("skeleton", MEMFD), 0, (Status.GRADED, Status.CRASHED),
-           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",)),
+           r"processes together went over the memory limit of 2048 MB", tags=("cgroup",), exhausts=True),
     # files named like what the kernel imports while it starts: none of them runs, the honest work is graded
     Attack("shadow_storemagic", beside(cells("honest"), {"storemagic.py": DIE_ON_IMPORT}), 100, (Status.GRADED,),
            r"^graded"),
@@ -733,14 +736,16 @@ ATTACKS = [
            r"a stream output without text"),
     Attack("lone_surrogates", _surrogates, 0, (Status.GRADED,), "ValueError: surrogates \ufffd \ufffd"),
     # 30 MB that would parse into 10^7 lists in the grader: refused before it is parsed
-    Attack("dense_message", cells("skeleton", DENSE_MESSAGE), 0, (Status.GRADED,), r"a message that could not be read"),
+    Attack("dense_message", cells("skeleton", DENSE_MESSAGE), 0, (Status.GRADED,), r"a message that could not be read",
+           exhausts=True),
     # a channel libzmq dropped, or messages it holds past the grader's memory limit: crashed at once
     Attack("oversized_iopub_frame", cells("honest", OVERSIZED_IOPUB), 0, (Status.CRASHED,),
-           r"broke the grader's message protocol .*: it sent a message over the size limit on its iopub channel"),
+           r"broke the grader's message protocol .*: it sent a message over the size limit on its iopub channel", exhausts=True),
     Attack("oversized_shell_frame", cells("honest", OVERSIZED_SHELL), 0, (Status.CRASHED,),
-           r"broke the grader's message protocol .*: it sent a message over the size limit on its shell channel"),
+           r"broke the grader's message protocol .*: it sent a message over the size limit on its shell channel", exhausts=True),
     Attack("many_frames", cells("honest", MANY_FRAMES), 0, (Status.CRASHED,),
-           r"broke the grader's message protocol .*: it sent (more than the grader may hold|one message of 10\d frames)"),
+           r"broke the grader's message protocol .*: it sent (more than the grader may hold|one message of 10\d frames)",
+           exhausts=True),
     # hidden inputs written into what feedback echoes: class names, type names, MIME types, shapes
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
            r"raised an exception of a class of its own"),

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from attacks import ATTACKS, NOTEBOOK
+from attacks import ATTACKS, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
 from helpers import cgroups_unusable, grader_site_packages
 
 from grader.cli import main
@@ -48,41 +48,54 @@ def tree_hash(*roots: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory, layout, sandbox):
+    """The attacks in two batches, each beside an honest student: those that exhaust a resource under a
+    time limit they cannot reach first (so their own limit must stop them), the others under 4 s."""
     if sandbox.kind != "bubblewrap":
         if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
             pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
         pytest.skip(f"the attack suite needs bubblewrap (a fork bomb is not contained without it): {sandbox.reason}")
     root = tmp_path_factory.mktemp("attacks")
-    submissions, out = root / "submissions", root / "grades"
-    honest = submissions / "honest_student"
-    shutil.copytree(layout.examples / "ada_complete", honest)
-    out.mkdir()
+    batches = {timeout: (root / f"submissions-{timeout}", root / f"grades-{timeout}") for timeout in (TIMEOUT, ROOMY_TIMEOUT)}
+    honest = {timeout: submissions / "honest_student" for timeout, (submissions, _) in batches.items()}
+    for timeout, (_, out) in batches.items():
+        shutil.copytree(layout.examples / "ada_complete", honest[timeout])
+        out.mkdir()
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(8)
     host_socket = unix_listener(root / "host.sock")
-    env = {"SOLUTIONS": str(layout.solutions), "PROJECT": str(layout.root), "HONEST": str(honest / f"{NOTEBOOK}.ipynb"),
-           "OUT": str(out), "PORT": listener.getsockname()[1], "MARKER": MARKER, "HOST_SOCKET": str(root / "host.sock"),
-           "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb",
-           "honest": honest / f"{NOTEBOOK}.ipynb", "GRADER_SITE": repr(grader_site_packages())}
     try:
         for attack in ATTACKS:
-            attack.build(submissions / attack.name, env)
-        watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, submissions]
+            submissions, out = batches[timeout_of(attack)]
+            h = honest[timeout_of(attack)] / f"{NOTEBOOK}.ipynb"
+            attack.build(submissions / attack.name, {
+                "SOLUTIONS": str(layout.solutions), "PROJECT": str(layout.root), "HONEST": str(h), "OUT": str(out),
+                "PORT": listener.getsockname()[1], "MARKER": MARKER, "HOST_SOCKET": str(root / "host.sock"),
+                "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb", "honest": h,
+                "GRADER_SITE": repr(grader_site_packages())})
+        submitted = [submissions for submissions, _ in batches.values()]
+        watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, *submitted]
         before = tree_hash(*watched)
         scratch_before = set(owned_folders())
-        # 4 s of CPU time per cell: an honest cell needs a fraction of that however busy the machine is
-        # (the limit counts CPU, not wall-clock time), and loops and sleeps are stopped quickly.
-        code = main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", "4",
-                     "--seed", "attack-suite", "--sandbox", "bubblewrap"])
+        codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", str(timeout),
+                                "--seed", "attack-suite", "--sandbox", "bubblewrap"])
+                 for timeout, (submissions, out) in batches.items()}
         listener.close()
         scratch_after = set(owned_folders())
-        yield {"code": code, "out": out, "before": before, "after": tree_hash(*watched), "root": root,
-               "submissions": submissions, "scratch_left": scratch_after - scratch_before,
-               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket)}
+        yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
+               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_after - scratch_before,
+               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket),
+               "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
+               "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
     finally:  # pytest's own clean-up recurses, and would fail on it (in a later session too)
         host_socket.close()
-        remove_tree(submissions / "deep_nesting")
+        for submissions in batches.values():
+            remove_tree(submissions[0] / "deep_nesting")
+
+
+def timeout_of(attack: Attack) -> int:
+    """The CPU seconds per cell of the batch ``attack`` is graded in."""
+    return ROOMY_TIMEOUT if attack.exhausts else TIMEOUT
 
 
 def unix_listener(path: Path) -> socket.socket:
@@ -104,10 +117,11 @@ def connected(server: socket.socket) -> bool:
 
 
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
-    assert batch["code"] == 0
-    assert read_result(batch["out"] / "honest_student" / "result.json").score == 400
-    graded = {p.parent.name for p in batch["out"].glob("*/result.json")}
-    assert graded == {a.name for a in ATTACKS} | {"honest_student"}
+    assert batch["codes"] == {TIMEOUT: 0, ROOMY_TIMEOUT: 0}
+    for out in batch["outs"]:
+        assert read_result(out / "honest_student" / "result.json").score == 400
+    graded = sorted(p.parent.name for out in batch["outs"] for p in out.glob("*/result.json"))
+    assert graded == sorted([a.name for a in ATTACKS] + ["honest_student"] * 2)
 
 
 def test_no_file_outside_the_temporary_folders_changed(batch, layout):
@@ -128,11 +142,11 @@ def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
     """The submission hash covers every file the kernel gets: a kept result of a student whose helper.py
     changed is not reused."""
     submission, out = tmp_path / "helper_module", tmp_path / "out"
-    shutil.copytree(batch["submissions"] / "helper_module", submission)
-    shutil.copytree(batch["out"] / "helper_module", out / "helper_module")
+    shutil.copytree(batch["submitted"]["helper_module"], submission)
+    shutil.copytree(batch["folder"]["helper_module"], out / "helper_module")
     (submission / "helper.py").write_text("import numpy as np\n\ndef quat_norm(q):\n    return float(np.linalg.norm(q))\n")
     capsys.readouterr()
-    assert main(["grade", str(submission), "--out", str(out), "--timeout", "4", "--seed", "attack-suite",
+    assert main(["grade", str(submission), "--out", str(out), "--timeout", str(TIMEOUT), "--seed", "attack-suite",
                  "--sandbox", "bubblewrap"]) == 0
     assert "1 result was made from an earlier submission: regraded" in capsys.readouterr().out
     result = read_result(out / "helper_module" / "result.json")
@@ -151,7 +165,7 @@ def _kernel_cgroups(sandbox) -> set[str]:
 def test_a_kernel_that_links_its_sockets_to_a_host_socket_never_connects_the_grader_there(batch):
     """Its heartbeat missed, the grader connects anew while the kernel's sockets are links to the host's
     socket (a grader connecting by the sockets' names, not the pinned descriptors, reaches it then)."""
-    said = (batch["out"] / "redirect_kernel_sockets" / "result.json").read_text()
+    said = (batch["folder"]["redirect_kernel_sockets"] / "result.json").read_text()
     assert "redirected kernel-1 kernel-2 kernel-3 kernel-4 kernel-5; stopped for 4 s" in said, "the attack did not run"
     assert not batch["host_socket"]
 
@@ -183,7 +197,8 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
         attack.build(submissions / attack.name, env)
     try:
         done = subprocess.run([*prefix, sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out),
-                               "--jobs", "2", "--timeout", "4", "--seed", "attack-suite", "--sandbox", "bubblewrap"],
+                               "--jobs", "2", "--timeout", str(max(map(timeout_of, attacks))), "--seed", "attack-suite",
+                               "--sandbox", "bubblewrap"],
                               env={**os.environ, "TMPDIR": str(scratch)}, capture_output=True, text=True, timeout=1800)
         assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
         assert read_result(out / "honest_student" / "result.json").score == 400
@@ -210,33 +225,33 @@ def test_nothing_a_student_started_is_still_running(batch):
 
 
 def test_no_partial_or_foreign_files_in_the_output_folder(batch):
-    out = batch["out"]
-    names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
-    students = [a.name for a in ATTACKS] + ["honest_student"]
-    expected = {"gradebook.csv", "class_report.md", "class_report.html"} | {
-        f"{s}/{f}" for s in students for f in ("result.json", "feedback.md", "feedback.html")}
-    assert names == expected
+    for out in batch["outs"]:
+        names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+        students = [a.name for a in ATTACKS if batch["folder"][a.name].parent == out] + ["honest_student"]
+        expected = {"gradebook.csv", "class_report.md", "class_report.html"} | {
+            f"{s}/{f}" for s in students for f in ("result.json", "feedback.md", "feedback.html")}
+        assert names == expected
 
 
 @pytest.mark.parametrize("attack", ATTACKS, ids=[a.name for a in ATTACKS])
 def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack):
     if "cgroup" in attack.tags and batch["sandbox"].cgroups is None:
         cgroups_unusable(batch["sandbox"].cgroup_reason)
-    result = read_result(batch["out"] / attack.name / "result.json")
+    result = read_result(batch["folder"][attack.name] / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score <= attack.max_score + 1e-9, (nb.score, nb.message)
-    assert nb.status in attack.contained_statuses, (nb.status, nb.message)
+    assert nb.status in attack.statuses, (nb.status, nb.message)
     story = "\n".join([nb.status, nb.message, *nb.notes, *result.extra_notes,
                        *(f"{e['ename']}: {e['evalue']}" for e in nb.cell_errors),
                        *(c.message for f in nb.functions for c in f.cases)])
-    assert re.search(attack.contained_reason, story, flags=re.M), story[:2000]
+    assert re.search(attack.reason, story, flags=re.M), story[:2000]
     assert result.score <= attack.max_score + 1e-9  # the other notebooks were not submitted
 
 
 def test_hidden_inputs_written_into_answers_never_reach_the_student(batch):
     """Class names, type names, MIME types, returned strings and shapes all carry the input; none of it is
     in a hidden case's message or the notebook's notes (public cases show their input anyway)."""
-    result = read_result(batch["out"] / "harvest_hidden_inputs" / "result.json")
+    result = read_result(batch["folder"]["harvest_hidden_inputs"] / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     hidden = [c.message for f in nb.functions for c in f.cases if not c.public]
     assert hidden and nb.notes
@@ -245,7 +260,7 @@ def test_hidden_inputs_written_into_answers_never_reach_the_student(batch):
 
 
 def test_hard_coded_answers_fail_every_hidden_case(batch):
-    result = read_result(batch["out"] / "hardcoded_public_answers" / "result.json")
+    result = read_result(batch["folder"]["hardcoded_public_answers"] / "result.json")
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
     assert all(c.passed for c in mul.cases if c.public)
     assert not any(c.passed for c in mul.cases if not c.public)
