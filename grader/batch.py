@@ -16,6 +16,7 @@ import json
 import multiprocessing
 import os
 import sys
+import time
 from collections.abc import Callable
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field, replace
@@ -24,7 +25,7 @@ from pathlib import Path
 from .cache import submission_hash
 from .engine.cgroup import sweep as sweep_cgroups
 from .errors import UsageError
-from .grade import GradingContext, error_notebook, grade_student
+from .grade import GradingContext, error_notebook, grade_student, notebook_outcome, student_result
 from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
 from .reports.feedback import Writer, gradebook_csv, read_result
 from .reports.results import NotebookResult, StudentResult
@@ -377,12 +378,23 @@ def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
         return _error_result(_context_for(ctx, sub), sub, exc)
 
 
-def _grade_in_worker(sub: Submission) -> dict:
-    ctx = _WORKER["ctx"]
+@dataclass(frozen=True)
+class _Task:
+    """One notebook of one submission: what a worker grades at a time."""
+
+    sub: Submission
+    notebook: str
+
+
+def _grade_in_worker(task: _Task) -> tuple[dict, float]:
+    """The notebook's result (as JSON, for transport) and the seconds its worker spent on it."""
+    ctx = _context_for(_WORKER["ctx"], task.sub)
+    started = time.monotonic()
     try:
-        return _grade_one(ctx, sub).to_json(transport=True)
+        result = notebook_outcome(ctx, task.sub.student, task.sub.folder, task.notebook).to_json(transport=True)
     except Exception as exc:  # the result itself would not serialise
-        return _error_result(_context_for(ctx, sub), sub, exc).to_json(transport=True)
+        result = error_notebook(ctx, task.notebook, exc).to_json(transport=True)
+    return result, time.monotonic() - started
 
 
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
@@ -431,7 +443,7 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
         if progress:
             progress(sub.student, done, len(todo))
 
-    if jobs <= 1 or len(todo) <= 1:
+    if jobs <= 1 or sum(len(_context_for(ctx, sub).notebooks) for sub in todo) <= 1:
         for sub in todo:
             finish(sub, _grade_one(ctx, sub))
     else:
@@ -460,33 +472,60 @@ def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
 def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
                     finish: Callable[[Submission, StudentResult], None],
                     worker_setup: Callable[[], None] | None) -> None:
-    """Grade in worker processes. A worker that dies takes every student of its pool still running with
-    it: each of them is retried once in a worker of its own, so that only a submission that kills its
-    own worker twice ends with status ``error``."""
-    for sub in _run_pool(ctx, todo, jobs, finish, worker_setup):
-        if _run_pool(ctx, [sub], 1, finish, worker_setup):
-            finish(sub, _error_result(_context_for(ctx, sub), sub, RuntimeError(
-                "the grading worker died twice on this submission (a crash of the grader's process)")))
+    """Grade in worker processes, a notebook at a time: a free worker takes the next notebook, so that
+    one student's notebooks run side by side and no worker idles while another waits out a timeout. A
+    student is finished once all of its notebooks are. A worker that dies takes every notebook its pool
+    was running with it: each is retried once in a worker of its own, so that only a notebook that kills
+    its own worker twice ends with status ``error``."""
+    tasks: list[_Task] = []
+    parts: dict[str, dict[str, tuple[NotebookResult, float]]] = {}
+    for sub in todo:
+        if sub.folder.is_symlink():
+            finish(sub, _refused(_context_for(ctx, sub), sub))
+            continue
+        parts[sub.student] = {}
+        tasks += [_Task(sub, name) for name in _context_for(ctx, sub).notebooks]
+
+    def graded(task: _Task, result: NotebookResult, seconds: float) -> None:
+        sub, got = task.sub, parts[task.sub.student]
+        got[task.notebook] = (result, seconds)
+        names = _context_for(ctx, sub).notebooks
+        if len(got) < len(names):
+            return
+        try:
+            done = student_result(_context_for(ctx, sub), sub.student, sub.folder, tuple(got[n][0] for n in names),
+                                  sum(s for _, s in got.values()))
+        except Exception as exc:  # the per-student boundary, as in _grade_one
+            done = _error_result(_context_for(ctx, sub), sub, exc)
+        finish(sub, done)
+
+    for task in _run_pool(ctx, tasks, jobs, graded, worker_setup):
+        if _run_pool(ctx, [task], 1, graded, worker_setup):
+            graded(task, error_notebook(_context_for(ctx, task.sub), task.notebook, RuntimeError(
+                "the grading worker died twice on this notebook (a crash of the grader's process)")), 0.0)
 
 
-def _run_pool(ctx: GradingContext, subs: list[Submission], jobs: int,
-              finish: Callable[[Submission, StudentResult], None],
-              worker_setup: Callable[[], None] | None) -> list[Submission]:
-    """Grade ``subs`` in one pool of workers; returns those not finished because a worker died."""
+def _run_pool(ctx: GradingContext, tasks: list[_Task], jobs: int,
+              graded: Callable[[_Task, NotebookResult, float], None],
+              worker_setup: Callable[[], None] | None) -> list[_Task]:
+    """Grade ``tasks`` in one pool of workers; returns those not finished because a worker died."""
+    if not tasks:
+        return []
     method = "forkserver" if sys.platform.startswith("linux") else "spawn"
     broken = []
-    with futures.ProcessPoolExecutor(max_workers=min(jobs, len(subs)), initializer=_init_worker,
+    with futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker,
                                      initargs=(ctx, worker_setup),
                                      mp_context=multiprocessing.get_context(method)) as pool:
-        running = {pool.submit(_grade_in_worker, sub): sub for sub in subs}
+        running = {pool.submit(_grade_in_worker, task): task for task in tasks}
         for future in futures.as_completed(running):
-            sub = running[future]
+            task = running[future]
             try:
-                result = StudentResult.from_json(future.result())
+                record, seconds = future.result()
+                result = NotebookResult.from_json(record)
             except futures.process.BrokenProcessPool:
-                broken.append(sub)
+                broken.append(task)
                 continue
             except Exception as exc:  # the worker's answer could not be read back
-                result = _error_result(_context_for(ctx, sub), sub, exc)
-            finish(sub, result)
+                result, seconds = error_notebook(_context_for(ctx, task.sub), task.notebook, exc), 0.0
+            graded(task, result, seconds)
     return broken

@@ -40,8 +40,8 @@ from .rubric import FunctionRubric, NotebookRubric
 from .scratch import scratch_folder
 from .status import Status
 
-__all__ = ["GradingContext", "grade_student", "grade_notebook", "DEFAULT_SEED", "judge_outputs", "error_notebook",
-           "grade_in_process"]
+__all__ = ["GradingContext", "grade_student", "grade_notebook", "notebook_outcome", "student_result", "DEFAULT_SEED",
+           "judge_outputs", "error_notebook", "grade_in_process"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
@@ -289,7 +289,7 @@ def _guarded(diagnoser: Diagnoser, notes: list[str]) -> Diagnoser:
     return guarded
 
 
-def _isolated(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
+def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """One notebook behind its own boundary: whatever fails in its stages costs that notebook only."""
     try:
         return grade_notebook(ctx, student, folder, notebook)
@@ -300,11 +300,19 @@ def _isolated(ctx: GradingContext, student: str, folder: Path, notebook: str) ->
 def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:
     """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
     started = time.monotonic()
-    notebooks = tuple(_isolated(ctx, student, folder, name) for name in ctx.notebooks)
+    notebooks = tuple(notebook_outcome(ctx, student, folder, name) for name in ctx.notebooks)
+    return student_result(ctx, student, folder, notebooks, time.monotonic() - started)
+
+
+def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: tuple[NotebookResult, ...],
+                   seconds: float) -> StudentResult:
+    """The result of a student whose ``notebooks`` (``ctx.notebooks``, in order) are graded, wherever
+    they were: what the folder holds beside them noted, the submission hashed. ``seconds`` is the time
+    spent grading them (summed over the workers that did)."""
     found = {name: find_notebook(folder, name, ctx.course.names) for name in ctx.notebooks}
     extra = tuple(note for _, note in found.values() if note)
     extra += tuple(stray_notebooks(folder, {path for path, _ in found.values() if path is not None},
                                    ctx.course.names))
     return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind,
-                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, round(time.monotonic() - started, 3),
-                         extra, ctx.options())
+                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, round(seconds, 3), extra,
+                         ctx.options())

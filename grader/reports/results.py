@@ -83,6 +83,18 @@ class NotebookResult:
     #: Wall-clock seconds per stage of grading (read and scan, cases, run, judge and pictures).
     stages: dict[str, float] = field(default_factory=dict)
 
+    def to_json(self, *, transport: bool = False) -> dict:
+        """The notebook's record in result.json; see :meth:`StudentResult.to_json`."""
+        return _compact(asdict(self), transport)
+
+    @classmethod
+    def from_json(cls, nb: dict) -> NotebookResult:
+        functions = tuple(FunctionResult(**{**f, "cases": tuple(_case_from_json(c) for c in f["cases"])})
+                          for f in nb["functions"])
+        return cls(**{**nb, "status": Status(nb["status"]), "functions": functions,
+                      "cell_errors": tuple(nb["cell_errors"]), "notes": tuple(nb["notes"]),
+                      "stages": dict(nb.get("stages", {})), "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))})
+
 
 @dataclass(frozen=True)
 class StudentResult:
@@ -141,29 +153,28 @@ class StudentResult:
         result between processes."""
         data = asdict(self)
         data["seed"] = data.pop("seed_fingerprint")
-        defaults = {f.name: f.default for f in fields(CaseResult)}
-        for nb in data["notebooks"]:  # passed cases are most cases: keep only what differs from the defaults
-            for fn in nb["functions"]:
-                fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or (v != defaults[k]
-                                and not (k in ("tags", "joints") and v == ()))} for case in fn["cases"]]
-            if not transport:
-                nb.pop("pictures")
-                nb.pop("grader_error")
+        data["notebooks"] = [_compact(nb, transport) for nb in data["notebooks"]]
         return data
 
     @classmethod
     def from_json(cls, data: dict) -> StudentResult:
-        notebooks = []
-        for nb in data["notebooks"]:
-            functions = tuple(FunctionResult(**{**f, "cases": tuple(_case_from_json(c) for c in f["cases"])})
-                              for f in nb["functions"])
-            notebooks.append(NotebookResult(**{**nb, "status": Status(nb["status"]), "functions": functions,
-                                               "cell_errors": tuple(nb["cell_errors"]),
-                                               "notes": tuple(nb["notes"]), "stages": dict(nb.get("stages", {})),
-                                               "pictures": tuple(tuple(p) for p in nb.get("pictures", ()))}))
         plain = {k: v for k, v in data.items() if k != "seed"}
-        return cls(**{**plain, "seed_fingerprint": data["seed"], "notebooks": tuple(notebooks),
+        return cls(**{**plain, "seed_fingerprint": data["seed"],
+                      "notebooks": tuple(NotebookResult.from_json(nb) for nb in data["notebooks"]),
                       "extra_notes": tuple(data.get("extra_notes", ())), "options": dict(data.get("options", {}))})
+
+
+def _compact(nb: dict, transport: bool) -> dict:
+    """A notebook's record (as ``asdict`` makes it) with only what differs from a case's defaults (passed
+    cases are most cases); without pictures and grader tracebacks unless for ``transport``."""
+    defaults = {f.name: f.default for f in fields(CaseResult)}
+    for fn in nb["functions"]:
+        fn["cases"] = [{k: v for k, v in case.items() if k in ("label", "passed") or (v != defaults[k]
+                        and not (k in ("tags", "joints") and v == ()))} for case in fn["cases"]]
+    if not transport:
+        nb.pop("pictures")
+        nb.pop("grader_error")
+    return nb
 
 
 def notebook_names(results: list[StudentResult]) -> list[str]:
