@@ -18,6 +18,7 @@ import asyncio
 import atexit
 import contextlib
 import json
+import os
 import re
 import time
 from collections.abc import Mapping
@@ -47,8 +48,11 @@ _INTERRUPT_GRACE = 10.0
 #: A cell's wall-clock limit is this many times its CPU-time limit: it stops cells that wait (sleep,
 #: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
 WAIT_FACTOR = 4
-#: How often the watchdog reads the kernel's CPU time, in seconds.
+#: How often the watchdog reads the kernel's CPU time, in seconds, at most and at least: it wakes when the
+#: CPU time left could be used up (all cores busy), so that the interrupt comes within _CPU_POLL_MIN of
+#: the limit, not on average half a poll after it.
 _CPU_POLL = 0.2
+_CPU_POLL_MIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -243,8 +247,12 @@ class _Run:
         client = self.client
         pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
         meter = CpuMeter(pid) if pid else None  # no process to measure (a remote kernel): the clock alone
-        while client.fault is None and (meter is None or meter.used() <= cpu_limit):
-            await asyncio.sleep(_CPU_POLL)
+        cores = os.cpu_count() or 1
+        while client.fault is None:
+            left = cpu_limit - meter.used() if meter else _CPU_POLL
+            if left < 0:
+                return
+            await asyncio.sleep(min(_CPU_POLL, max(_CPU_POLL_MIN, left / cores)))
 
     def _send_interrupt(self) -> None:
         client = self.client
