@@ -1,8 +1,10 @@
 """A class of submissions: discover student folders, grade them (in parallel), write every file.
 
-Every student is graded behind one boundary (``_grade_one``, and around it the worker and the writer):
-any exception becomes that student's result with status ``error`` and the grader's traceback in
-``<student>/grader-error.txt``; the batch always finishes and writes everything else.
+Every notebook is graded behind a boundary of its own (``notebook_outcome``) and every student behind
+one more (``_grade_one``, or the assembling of its notebooks' results, and the writer): any exception
+becomes that notebook's, or that student's, status ``error`` with the grader's traceback in
+``<student>/grader-error.txt``; the batch always finishes and writes everything else. With ``jobs`` > 1
+worker processes take a notebook at a time.
 A kept result is reused unless ``force`` only when its result key (submission hash, seed, kit, and
 grading options) matches this run; otherwise it is regraded and the reason counted.
 The gradebook is rebuilt from the result files at the end, so a batch that was killed and rerun

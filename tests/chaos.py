@@ -80,7 +80,8 @@ def install(stage: str, student: str, setattr: Callable[[Any, str, Any], None] =
 
 
 def kill_worker(student: str) -> None:
-    """In a worker process: die (as a segfault in a C extension would) whenever ``student`` is graded."""
+    """In a worker process: die (as a segfault in a C extension would) whenever ``student``'s notebook
+    ``NOTEBOOK`` is graded."""
     import os
 
     import grader.grade
@@ -89,7 +90,7 @@ def kill_worker(student: str) -> None:
 
     @functools.wraps(real)
     def deadly(ctx, who, folder, notebook):
-        if who == student:
+        if (who, notebook) == (student, NOTEBOOK):
             os._exit(70)
         return real(ctx, who, folder, notebook)
 

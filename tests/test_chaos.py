@@ -116,14 +116,19 @@ def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeyp
 
 def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissions, undisturbed, tmp_path,
                                                                         layout, sandbox):
+    """Workers grade a notebook at a time: the notebook that kills its worker twice is the only one lost,
+    the victim's other notebook and every notebook that shared the dead worker's pool are graded in full."""
     out = tmp_path / "out"
     ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=functools.partial(chaos.kill_worker, VICTIM))
     assert [r.student for r in outcome.errored] == [VICTIM]
-    assert "died twice" in (out / VICTIM / "grader-error.txt").read_text()
+    assert "died twice on this notebook" in (out / VICTIM / "grader-error.txt").read_text()
     assert rows(out)[VICTIM]["status"] == "error"
-    for student in CLASS:  # students who shared the dead worker's pool are graded again, in full
+    assert notebook_record(out / VICTIM / "result.json", chaos.NOTEBOOK)["status"] == "error"
+    assert notebook_record(out / VICTIM / "result.json", "02_quaternions") == notebook_record(
+        undisturbed / VICTIM / "result.json", "02_quaternions")
+    for student in CLASS:
         if student != VICTIM:
             assert without_timing(out / student / "result.json") == without_timing(
                 undisturbed / student / "result.json")
