@@ -44,6 +44,8 @@ PATTERN = ("ada_complete", "carla_buggy", "ben_untouched", "ada_complete", "eve_
            "carla_buggy", "ben_untouched", "ada_complete", "carla_buggy", "ben_untouched")
 KINDS = {"ada_complete": "complete", "carla_buggy": "buggy", "ben_untouched": "untouched", "eve_loops": "timing-out"}
 SEED = "bench"
+#: ``make bench``'s rounds of (1) and class size of (2): what fits in its 10 minutes on 2 cores.
+DEFAULTS = (5, 10)
 CELL_TIMEOUT = 10  # seconds: what the timing-out student waits out, per --timeout
 
 
@@ -118,8 +120,10 @@ def single_submission(tmp: Path, rounds: int) -> dict:
             shutil.copytree(student, plain_dir)
             shutil.copytree(ROOT / "assignments" / "data", plain_dir / "data")
 
+    # `grade` as it runs by default (--jobs: the machine's cores, the notebooks side by side), and one at a time
     configs = {"plain": [sys.executable, __file__, "--plain", str(plain_dir)],
-               "grade": grade_argv(student, tmp / "single", 1)}
+               "grade": grade_argv(student, tmp / "single", os.cpu_count() or 1),
+               "grade_jobs1": grade_argv(student, tmp / "single1", 1)}
     fresh_copy("plain")
     for argv in configs.values():  # warm the file cache and the bytecode
         timed(argv)
@@ -363,20 +367,24 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
     n = run["students"]
     per1, per2 = statistics.median(b["jobs1"]) / n, statistics.median(b["jobs2"]) / n
     mix = ", ".join(f"{list(run['kinds'].values()).count(k)} {k}" for k in KINDS.values())
+    minutes = (time.monotonic() - info["started"]) / 60
     lines = [
         f"Recorded {info['date']} by `benchmarks/bench.py --rounds {args.rounds} --students {n}`.",
         f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
         f"{os.getloadavg()[0]:.2f} at the end.",
         f"Versions: {info['versions']}.",
-        f"The run took {(time.monotonic() - info['started']) / 60:.1f} min.",
         "",
         "| | measured (median, min-max of the runs) | target | verdict |",
         "|---|---|---|---|",
+        f"| (0) this run of the benchmark | {minutes:.1f} min | <= 10 min (`make bench`) | "
+        f"{verdict(minutes <= 10) if (args.rounds, n) == DEFAULTS else 'not the default run'} |",
         f"| (1) plain nbclient process, the {single['notebooks']} notebooks of a complete submission "
         f"| {statistics.median(s['plain']):.2f} s "
         f"({spread(s['plain'])}) | | |",
-        f"| (1) `kinegrade grade` process, the same submission | {statistics.median(s['grade']):.2f} s "
-        f"({spread(s['grade'])}) | | |",
+        f"| (1) `kinegrade grade` process, the same submission (`--jobs {os.cpu_count() or 1}`, the default) "
+        f"| {statistics.median(s['grade']):.2f} s ({spread(s['grade'])}) | | |",
+        f"| (1) the same with `--jobs 1` (one notebook at a time) | {statistics.median(s['grade_jobs1']):.2f} s "
+        f"({spread(s['grade_jobs1'])}) | | |",
         f"| (1) grading / plain execution | {single['ratio']:.2f} (paired runs {spread(single['paired_ratios'])}) "
         f"| <= 1.0 | {verdict(single['ratio'] <= 1.0)} |",
         f"| (2) {n} students ({mix}), `--jobs 1` | {statistics.median(b['jobs1']):.1f} s ({spread(b['jobs1'])}), "
@@ -460,16 +468,16 @@ def write_block(kind: str, text: str) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, help="alternations of (1) (default 5; (2) gets half, at least 2)")
-    parser.add_argument("--students", type=int, help="size of the class in (2) (default 20)")
-    parser.add_argument("--quick", action="store_true", help="by default 2 rounds and 10 students; print, write nothing")
+    parser.add_argument("--rounds", type=int, help=f"alternations of (1) (default {DEFAULTS[0]}; (2) gets half, at least 2)")
+    parser.add_argument("--students", type=int, help=f"size of the class in (2) (default {DEFAULTS[1]})")
+    parser.add_argument("--quick", action="store_true", help="by default 2 rounds and 5 students; print, write nothing")
     parser.add_argument("--class-size", type=int, help="only grade one class of this size per --jobs, once")
     parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1)
     args = parser.parse_args()
     if args.plain:
         plain_execute(args.plain)
         return 0
-    default_rounds, default_students = (2, 10) if args.quick else (5, 20)
+    default_rounds, default_students = (2, 5) if args.quick else DEFAULTS
     args.rounds, args.students = args.rounds or default_rounds, args.students or default_students
     info = machine()
     print(f"{info['date']}\n{info['machine']}\n{info['versions']}\nload average {info['load'][0]:.2f}\n")

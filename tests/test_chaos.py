@@ -106,7 +106,9 @@ def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeyp
     out = tmp_path / "out"
     with monkeypatch.context() as patch:
         chaos.install("loader", VICTIM, patch.setattr)
-        assert main(["grade", str(submissions / VICTIM), "--out", str(out), *ARGS, *sandbox_option]) == 1
+        # --jobs 1: the fault is installed in this process, where one worker-less run grades
+        assert main(["grade", str(submissions / VICTIM), "--out", str(out), "--jobs", "1", *ARGS,
+                     *sandbox_option]) == 1
     assert (out / VICTIM / "grader-error.txt").is_file()
     capsys.readouterr()
     assert main(["grade", str(submissions / VICTIM), "--out", str(out), *ARGS, *sandbox_option]) == 0
