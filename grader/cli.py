@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
+from .engine.cpu import usable_cpus
 from .engine.sandbox import SANDBOX_MODES
 from .errors import KernelEnvError, KinegradeError, RubricError, UsageError
 from .layout import Layout, closest_notebook, course_name
@@ -104,8 +105,9 @@ def _parser() -> argparse.ArgumentParser:
                                                       "or one notebook")
     grade.add_argument("--out", type=Path, default=Path("grades"), help="output folder (a folder inside SUBMISSIONS "
                                                                         "is never taken for a student)")
-    grade.add_argument("--jobs", type=_at_least_one, default=os.cpu_count() or 1,
-                       help="students graded in parallel (default: the number of CPUs)")
+    grade.add_argument("--jobs", type=_at_least_one, default=usable_cpus(),
+                       help="worker processes, each grading a notebook at a time (default: the CPUs this "
+                            "process may use)")
     grade.add_argument("--seed", help="seed for hidden cases (default: $KINEGRADE_SECRET, else a public default)")
     grade.add_argument("--public-only", action="store_true", help="run only the public cases")
     grade.add_argument("--force", action="store_true", help="regrade students whose results are current")
@@ -163,6 +165,9 @@ def _parser() -> argparse.ArgumentParser:
     gs_run = command("gradescope-run", "grade the submission inside Gradescope's autograder",
                      "Grades AUTOGRADER/submission (notebooks may be nested) into AUTOGRADER/results/results.json.")
     gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"), help="Gradescope's autograder tree")
+    gs_run.add_argument("--jobs", type=_at_least_one, default=1,
+                        help="worker processes grading the submission's notebooks side by side (default 1: "
+                             "give the autograder as many CPUs, and memory for as many kernels)")
     _sandbox_option(gs_run, "as for grade")
 
     report = command("report", "write class_report.html and .md for a folder of results",
@@ -472,7 +477,7 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
 
     def grade_folder(folder: Path, out: Path) -> None:
         # one student, whatever the folder holds (a nested upload is that student's, not another student)
-        errored.extend(r.student for r in grade_batch(ctx, [Submission(folder.name, folder)], out, jobs=1,
+        errored.extend(r.student for r in grade_batch(ctx, [Submission(folder.name, folder)], out, jobs=args.jobs,
                                                       force=True).errored)
 
     results = run(args.autograder, ctx.notebooks, grade_folder)

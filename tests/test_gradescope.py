@@ -49,7 +49,7 @@ def test_run_autograder_writes_results_json(tmp_path, layout, sandbox_option):
     script = root / "source" / "run_autograder"
     script.chmod(0o755)
     env = {**os.environ, "AUTOGRADER_ROOT": str(root), "KINEGRADE_PYTHON": sys.executable,
-           "KINEGRADE_SANDBOX": sandbox_option[1]}
+           "KINEGRADE_SANDBOX": sandbox_option[1], "KINEGRADE_JOBS": "2"}  # two CPUs given: notebooks side by side
     done = subprocess.run([str(script)], env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads((root / "results" / "results.json").read_text())

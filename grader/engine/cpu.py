@@ -8,10 +8,19 @@ it: the numbers come from the operating system, not from the student's process.
 from __future__ import annotations
 
 import contextlib
+import os
 
 import psutil
 
-__all__ = ["CpuMeter", "tree_cpu_seconds", "process_tree", "kill_all"]
+__all__ = ["CpuMeter", "tree_cpu_seconds", "process_tree", "kill_all", "usable_cpus"]
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity: a container or ``taskset`` may give it fewer than
+    the machine has), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
 
 
 def tree_cpu_seconds(pid: int) -> float:

@@ -18,7 +18,6 @@ import asyncio
 import atexit
 import contextlib
 import json
-import os
 import re
 import time
 from collections.abc import Mapping
@@ -33,7 +32,7 @@ from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
-from .cpu import CpuMeter, kill_all, process_tree
+from .cpu import CpuMeter, kill_all, process_tree, usable_cpus
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
@@ -247,7 +246,7 @@ class _Run:
         client = self.client
         pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
         meter = CpuMeter(pid) if pid else None  # no process to measure (a remote kernel): the clock alone
-        cores = os.cpu_count() or 1
+        cores = usable_cpus()
         while client.fault is None:
             left = cpu_limit - meter.used() if meter else _CPU_POLL
             if left < 0:

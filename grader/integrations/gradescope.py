@@ -44,7 +44,7 @@ ROOT="${AUTOGRADER_ROOT:-/autograder}"
 PY="${KINEGRADE_PYTHON:-$ROOT/venv/bin/python}"
 if [ -f "$ROOT/source/secret.txt" ]; then export KINEGRADE_SECRET="$(cat "$ROOT/source/secret.txt")"; fi
 cd "$ROOT/source" && exec "$PY" -m grader --root "$ROOT/source" gradescope-run --autograder "$ROOT" \
-  --sandbox "${KINEGRADE_SANDBOX:-bubblewrap}"
+  --sandbox "${KINEGRADE_SANDBOX:-bubblewrap}" --jobs "${KINEGRADE_JOBS:-1}"
 """
 
 _KIT = ("pyproject.toml", "README.md")
