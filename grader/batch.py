@@ -17,6 +17,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -26,6 +27,7 @@ from pathlib import Path
 
 from .cache import submission_hash
 from .engine.cgroup import sweep as sweep_cgroups
+from .engine.execute import kill_live_kernels
 from .errors import UsageError
 from .grade import GradingContext, error_notebook, grade_student, notebook_outcome, student_result
 from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
@@ -334,8 +336,17 @@ _WORKER: dict[str, GradingContext] = {}
 
 def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None) -> None:
     _WORKER["ctx"] = ctx
+    # The batch's process decides when to stop (Ctrl-C reaches the whole process group) and then ends
+    # its workers with SIGTERM: a worker kills its kernel and exits at once, its notebook unrecorded.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _end_worker)
     if setup is not None:
         setup()
+
+
+def _end_worker(signum: int, _frame: object) -> None:
+    kill_live_kernels()
+    os._exit(128 + signum)
 
 
 def _context_for(ctx: GradingContext, sub: Submission) -> GradingContext:
@@ -519,15 +530,26 @@ def _run_pool(ctx: GradingContext, tasks: list[_Task], jobs: int,
                                      initargs=(ctx, worker_setup),
                                      mp_context=multiprocessing.get_context(method)) as pool:
         running = {pool.submit(_grade_in_worker, task): task for task in tasks}
-        for future in futures.as_completed(running):
-            task = running[future]
-            try:
-                record, seconds = future.result()
-                result = NotebookResult.from_json(record)
-            except futures.process.BrokenProcessPool:
-                broken.append(task)
-                continue
-            except Exception as exc:  # the worker's answer could not be read back
-                result, seconds = error_notebook(_context_for(ctx, task.sub), task.notebook, exc), 0.0
-            graded(task, result, seconds)
+        try:
+            for future in futures.as_completed(running):
+                task = running[future]
+                try:
+                    record, seconds = future.result()
+                    result = NotebookResult.from_json(record)
+                except futures.process.BrokenProcessPool:
+                    broken.append(task)
+                    continue
+                except Exception as exc:  # the worker's answer could not be read back
+                    result, seconds = error_notebook(_context_for(ctx, task.sub), task.notebook, exc), 0.0
+                graded(task, result, seconds)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (Terminated): the workers end now, not after their notebooks
+            _end_workers(pool)
+            raise
     return broken
+
+
+def _end_workers(pool: futures.ProcessPoolExecutor) -> None:
+    """SIGTERM to every worker of ``pool`` (each kills its kernel and exits), and no further task started."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):  # the executor has no public way
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)

@@ -4,18 +4,21 @@ errors. Every option is checked before any work starts; no Python traceback reac
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from .engine.cpu import usable_cpus
 from .engine.sandbox import SANDBOX_MODES
-from .errors import KernelEnvError, KinegradeError, RubricError, UsageError
+from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .reports.words import count
 from .status import Status
@@ -588,13 +591,36 @@ def main(argv: list[str] | None = None) -> int:
         layout = Layout.discover(args.root)
         if args.command in _NEEDS_GRADING_STACK:
             _require_grading_stack(args.command)
-        return commands[args.command](args, layout)
+        with _sigterm_as_interrupt():
+            return commands[args.command](args, layout)
     except UsageError as exc:
         print(f"kinegrade {args.command}: {exc}", file=sys.stderr)
         return 2
     except KinegradeError as exc:
         print(f"kinegrade {args.command}: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"kinegrade {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        how = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        kept = (": every result already written is complete and is kept; run the same command again to grade "
+                "the rest and write the gradebook") if args.command in ("grade", "gradescope-run") else ""
+        print(f"kinegrade {args.command}: {how}{kept}", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` (a KeyboardInterrupt): the process stops as on Ctrl-C, shutting
+    its kernels down and ending its workers, instead of dying where it stands. Main thread only (where
+    Python runs signal handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(_signum: int, _frame: object) -> NoReturn:
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -14,6 +14,9 @@
     └── ExecutionError              the grader could not run a notebook
         └── KernelStartError            the kernel did not start: the message has its last output
 
+Outside the tree, :class:`Terminated` (a ``KeyboardInterrupt``) is how SIGTERM stops a grading process
+as Ctrl-C does: no boundary of the grader catches it, so the notebook being graded gets no result.
+
 A notebook that runs past its time limit or whose kernel dies is not an error of the grader: the
 run ends with an :class:`~grader.engine.execute.Outcome` and the notebook gets status ``timeout``
 or ``crashed``. Lower-level errors (nbformat, jupyter_client, Pinocchio) are translated at the
@@ -26,7 +29,7 @@ from .status import Status
 __all__ = [
     "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError", "SandboxUnavailableError",
     "KernelEnvError", "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
-    "ExecutionError", "KernelStartError",
+    "ExecutionError", "KernelStartError", "Terminated",
 ]
 
 
@@ -93,3 +96,8 @@ class ExecutionError(KinegradeError):
 
 class KernelStartError(ExecutionError):
     """The kernel did not start; the message carries the kernel's last output."""
+
+
+class Terminated(KeyboardInterrupt):
+    """The process was sent SIGTERM (a cluster cancelling the job, a container stopping): it stops as
+    on Ctrl-C, kernels shut down on the way out, and what was being graded is not recorded."""

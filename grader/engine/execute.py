@@ -15,12 +15,11 @@ killed and the outcome says why. Nothing here judges outputs.
 from __future__ import annotations
 
 import asyncio
-import atexit
 import contextlib
 import json
 import re
 import time
-from collections.abc import Mapping
+from collections.abc import Coroutine, Mapping
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -39,7 +38,7 @@ from .kernel import KernelLaunch, read_log_tail
 from .notebook import cell_name
 from .sandbox import Sandbox
 
-__all__ = ["CellError", "Outcome", "Execution", "run_notebook"]
+__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "kill_live_kernels"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 #: How long a kernel has to answer an interrupt before its notebook is given up.
@@ -47,6 +46,8 @@ _INTERRUPT_GRACE = 10.0
 #: A cell's wall-clock limit is this many times its CPU-time limit: it stops cells that wait (sleep,
 #: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
 WAIT_FACTOR = 4
+#: The kernels this process runs now (one, or none): what :func:`kill_live_kernels` ends.
+_LIVE: set[SandboxedKernelManager] = set()
 #: How often the watchdog reads the kernel's CPU time, in seconds, at most and at least: it wakes when the
 #: CPU time left could be used up (all cores busy), so that the interrupt comes within _CPU_POLL_MIN of
 #: the limit, not on average half a poll after it.
@@ -94,11 +95,51 @@ def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
     return None
 
 
+def kill_live_kernels() -> None:
+    """Kill the process tree of every kernel this process runs: for a process about to end at once (a
+    worker told to stop), whose ``finally`` clauses will not run. Safe in a signal handler."""
+    for km in list(_LIVE):
+        pid = getattr(km.provisioner, "pid", None)
+        if pid:
+            kill_all(process_tree(pid))
+
+
 def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
                  sandbox: Sandbox, launch: KernelLaunch, codecs: Mapping[str, str] | None = None) -> Execution:
     """Run ``nb`` and then the harness for ``cases`` (by function, each function's outputs brought back
     with its codec in ``codecs``, default ``"numbers"``); see the module docstring."""
-    return asyncio.run(_run(nb, rubric, cases, sandbox, launch, codecs or {}))
+    return _run_to_end(_run(nb, rubric, cases, sandbox, launch, codecs or {}))
+
+
+def _run_to_end(run: Coroutine[Any, Any, Execution]) -> Execution:
+    """``asyncio.run`` that ends the run first when the process is stopped: a KeyboardInterrupt (Ctrl-C,
+    or SIGTERM as :class:`~grader.errors.Terminated`) raised while the loop waits cancels the run, whose
+    clean-up (the kernel stopped, its requests settled) runs to its end before the interrupt goes on."""
+    loop = asyncio.new_event_loop()
+    loop.set_exception_handler(_unless_interrupt)
+    task = loop.create_task(run)
+    try:
+        try:
+            return loop.run_until_complete(task)
+        except KeyboardInterrupt:
+            if not task.done():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    loop.run_until_complete(task)
+            raise
+    finally:
+        try:
+            loop.run_until_complete(loop.shutdown_asyncgens())
+            loop.run_until_complete(loop.shutdown_default_executor())
+        finally:
+            loop.close()
+
+
+def _unless_interrupt(loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+    """The loop's handler of errors nobody awaited, but for an interrupt: raised in a task's step, it is
+    raised to the caller of the run as well, so the task that kept it is not worth a report."""
+    if not isinstance(context.get("exception"), KeyboardInterrupt):
+        loop.default_exception_handler(context)
 
 
 def _encodable_copy(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
@@ -122,10 +163,14 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
     run = _Run(client, rubric, cases, started + rubric.notebook_timeout, submitted, codecs)
     try:
         with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
-            async with client.async_setup_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
-                                                 stdout=log, stderr=log):
-                await run.cells()
-                await run.harness()
+            # Not nbclient's async_setup_kernel: its SIGINT and SIGTERM handlers shut the kernel down and let
+            # the grading go on, so a grader being stopped recorded the notebook it was running as crashed.
+            _LIVE.add(km)
+            await client.async_start_new_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
+                                                stdout=log, stderr=log)
+            await client.async_start_new_kernel_client()
+            await run.cells()
+            await run.harness()
     except _NotebookDeadline as exc:
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
                                   f"(at {cell_name(submitted, exc.index)})")
@@ -147,6 +192,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                                   f"{type(exc).__name__}: {exc}")
     finally:
         await _ensure_stopped(client, km)
+        await _settle_others()
     return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
                      time.monotonic() - started, tuple(client.dropped) + _invalid(client.nb))
 
@@ -345,6 +391,15 @@ async def _abandon(request: asyncio.Future[Any]) -> None:
         await request
 
 
+async def _settle_others() -> None:
+    """Cancel and await every other task of this loop (a request or watchdog left pending when the run was
+    cancelled, as when the grader is stopped): none ends after the run with an error nobody reads."""
+    others = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+    for task in others:
+        task.cancel()
+    await asyncio.gather(*others, return_exceptions=True)
+
+
 class _PastWallClock(Exception):
     """A request ran past its wall-clock limit on the grader's clock."""
 
@@ -383,7 +438,7 @@ async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> 
         except (RuntimeError, OSError):
             pass
         kill_all(tree)
+        _LIVE.discard(km)
         if client.kc is not None:
             client.kc.stop_channels()
         km.close_client_context()
-        atexit.unregister(client._cleanup_kernel)  # nbclient leaves it registered when the kernel did not start

@@ -1,0 +1,60 @@
+"""A grading process that is stopped (SIGTERM from a cluster or a container, Ctrl-C on a terminal) stops
+soon, leaves no process behind, and records nothing it did not finish: every result it wrote is the one
+an undisturbed run writes (a notebook cut off by the stop is never recorded as the student's crash),
+and the same command run again grades the rest."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import psutil
+import pytest
+from helpers import EXAMPLES_SEED, without_timing
+
+pytestmark = pytest.mark.slow
+
+#: How long the test waits for a first result, and then for the stopped process to end: bounds against
+#: a hang, far above what either takes.
+FIRST_RESULT_S, STOPPED_S = 600, 120
+
+
+@pytest.mark.parametrize(("jobs", "how"), [(1, "SIGTERM"), (2, "SIGTERM"), (2, "Ctrl-C")])
+def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tmp_path, layout, sandbox_option,
+                                                                  graded_examples):
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "grader", "grade", str(layout.examples), "--out", str(out), "--jobs", str(jobs),
+            "--seed", EXAMPLES_SEED, *sandbox_option]
+    grading = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)  # a process group of its own, as a terminal gives it
+    waited = time.monotonic()
+    while not list(out.glob("*/result.json")) and grading.poll() is None:
+        assert time.monotonic() - waited < FIRST_RESULT_S, "no student was graded"
+        time.sleep(0.2)
+    assert grading.poll() is None, "the batch finished before it could be stopped"
+    started = psutil.Process(grading.pid).children(recursive=True)  # workers, kernels, sandboxes
+    if how == "Ctrl-C":  # the terminal sends SIGINT to the whole foreground process group
+        os.killpg(grading.pid, signal.SIGINT)
+    else:  # a cluster or a container stopping sends SIGTERM to the grader
+        grading.send_signal(signal.SIGTERM)
+    _, err = grading.communicate(timeout=STOPPED_S)
+
+    assert grading.returncode == (130 if how == "Ctrl-C" else 143), err[-3000:]
+    said = "interrupted" if how == "Ctrl-C" else "terminated (SIGTERM)"
+    assert f"kinegrade grade: {said}: every result already written is complete" in err
+    assert "Traceback" not in err and "Task exception" not in err, err[-3000:]
+    _, alive = psutil.wait_procs(started, timeout=10)
+    assert alive == [], [p.cmdline() for p in alive]
+    written = sorted(p.parent.name for p in out.glob("*/result.json"))
+    assert written and len(written) < 5  # stopped mid-batch
+    for student in written:
+        assert without_timing(out / student / "result.json") == without_timing(
+            graded_examples / student / "result.json"), student
+
+    if how == "SIGTERM":  # the same command again grades the others and keeps what was done
+        again = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
+        assert again.returncode == 0, again.stderr[-3000:]
+        assert f"{5 - len(written)} graded, {len(written)} unchanged since the last run" in again.stdout
+        assert (out / "gradebook.csv").read_bytes() == (graded_examples / "gradebook.csv").read_bytes()
