@@ -12,14 +12,9 @@ ends with the same files as one that never stopped.
 """
 from __future__ import annotations
 
-import concurrent.futures as futures
 import hashlib
 import json
-import multiprocessing
 import os
-import signal
-import sys
-import time
 from collections.abc import Callable
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field, replace
@@ -27,15 +22,15 @@ from pathlib import Path
 
 from .cache import submission_hash
 from .engine.cgroup import sweep as sweep_cgroups
-from .engine.execute import kill_live_kernels
 from .errors import UsageError
-from .grade import GradingContext, error_notebook, grade_student, notebook_outcome, student_result
+from .grade import GradingContext, error_notebook, grade_student, student_result
 from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
 from .reports.feedback import Writer, gradebook_csv, read_result
 from .reports.results import NotebookResult, StudentResult
 from .reports.words import count as count_words
 from .scratch import sweep
 from .status import Status
+from .workers import Task, grade_in_workers
 
 __all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",
            "shard_of", "parse_shard", "merge", "stale_reason", "check_same_rubrics", "ShardLabel", "SHARD_FILE"]
@@ -330,25 +325,6 @@ def read_results(out: Path, *, skip: AbstractSet[str] = frozenset(), strict: boo
     return results
 
 
-# One grading context per worker process, made once by the pool's initializer.
-_WORKER: dict[str, GradingContext] = {}
-
-
-def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None) -> None:
-    _WORKER["ctx"] = ctx
-    # The batch's process decides when to stop (Ctrl-C reaches the whole process group) and then ends
-    # its workers with SIGTERM: a worker kills its kernel and exits at once, its notebook unrecorded.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _end_worker)
-    if setup is not None:
-        setup()
-
-
-def _end_worker(signum: int, _frame: object) -> None:
-    kill_live_kernels()
-    os._exit(128 + signum)
-
-
 def _context_for(ctx: GradingContext, sub: Submission) -> GradingContext:
     return ctx if sub.only is None else replace(ctx, only=sub.only)
 
@@ -389,25 +365,6 @@ def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
         return grade_student(_context_for(ctx, sub), sub.student, sub.folder)
     except Exception as exc:
         return _error_result(_context_for(ctx, sub), sub, exc)
-
-
-@dataclass(frozen=True)
-class _Task:
-    """One notebook of one submission: what a worker grades at a time."""
-
-    sub: Submission
-    notebook: str
-
-
-def _grade_in_worker(task: _Task) -> tuple[dict, float]:
-    """The notebook's result (as JSON, for transport) and the seconds its worker spent on it."""
-    ctx = _context_for(_WORKER["ctx"], task.sub)
-    started = time.monotonic()
-    try:
-        result = notebook_outcome(ctx, task.sub.student, task.sub.folder, task.notebook).to_json(transport=True)
-    except Exception as exc:  # the result itself would not serialise
-        result = error_notebook(ctx, task.notebook, exc).to_json(transport=True)
-    return result, time.monotonic() - started
 
 
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
@@ -485,22 +442,25 @@ def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
 def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
                     finish: Callable[[Submission, StudentResult], None],
                     worker_setup: Callable[[], None] | None) -> None:
-    """Grade in worker processes, a notebook at a time: a free worker takes the next notebook, so that
-    one student's notebooks run side by side and no worker idles while another waits out a timeout. A
-    student is finished once all of its notebooks are. A worker that dies takes every notebook its pool
-    was running with it: each is retried once in a worker of its own, so that only a notebook that kills
-    its own worker twice ends with status ``error``."""
-    tasks: list[_Task] = []
+    """Grade in worker processes a notebook at a time (see :mod:`grader.workers`); a student is finished
+    once all of its notebooks are."""
+    tasks: list[Task] = []
+    subs: dict[str, Submission] = {}
     parts: dict[str, dict[str, tuple[NotebookResult, float]]] = {}
     for sub in todo:
-        if sub.folder.is_symlink():
-            finish(sub, _refused(_context_for(ctx, sub), sub))
+        try:
+            if sub.folder.is_symlink():
+                finish(sub, _refused(_context_for(ctx, sub), sub))
+                continue
+        except Exception as exc:  # the per-student boundary, as in _grade_one
+            finish(sub, _error_result(_context_for(ctx, sub), sub, exc))
             continue
-        parts[sub.student] = {}
-        tasks += [_Task(sub, name) for name in _context_for(ctx, sub).notebooks]
+        subs[sub.student], parts[sub.student] = sub, {}
+        tasks += [Task(str(len(tasks) + i), sub.student, sub.folder, name, sub.only)
+                  for i, name in enumerate(_context_for(ctx, sub).notebooks)]
 
-    def graded(task: _Task, result: NotebookResult, seconds: float) -> None:
-        sub, got = task.sub, parts[task.sub.student]
+    def graded(task: Task, result: NotebookResult, seconds: float) -> None:
+        sub, got = subs[task.student], parts[task.student]
         got[task.notebook] = (result, seconds)
         names = _context_for(ctx, sub).notebooks
         if len(got) < len(names):
@@ -512,44 +472,4 @@ def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
             done = _error_result(_context_for(ctx, sub), sub, exc)
         finish(sub, done)
 
-    for task in _run_pool(ctx, tasks, jobs, graded, worker_setup):
-        if _run_pool(ctx, [task], 1, graded, worker_setup):
-            graded(task, error_notebook(_context_for(ctx, task.sub), task.notebook, RuntimeError(
-                "the grading worker died twice on this notebook (a crash of the grader's process)")), 0.0)
-
-
-def _run_pool(ctx: GradingContext, tasks: list[_Task], jobs: int,
-              graded: Callable[[_Task, NotebookResult, float], None],
-              worker_setup: Callable[[], None] | None) -> list[_Task]:
-    """Grade ``tasks`` in one pool of workers; returns those not finished because a worker died."""
-    if not tasks:
-        return []
-    method = "forkserver" if sys.platform.startswith("linux") else "spawn"
-    broken = []
-    with futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker,
-                                     initargs=(ctx, worker_setup),
-                                     mp_context=multiprocessing.get_context(method)) as pool:
-        running = {pool.submit(_grade_in_worker, task): task for task in tasks}
-        try:
-            for future in futures.as_completed(running):
-                task = running[future]
-                try:
-                    record, seconds = future.result()
-                    result = NotebookResult.from_json(record)
-                except futures.process.BrokenProcessPool:
-                    broken.append(task)
-                    continue
-                except Exception as exc:  # the worker's answer could not be read back
-                    result, seconds = error_notebook(_context_for(ctx, task.sub), task.notebook, exc), 0.0
-                graded(task, result, seconds)
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (Terminated): the workers end now, not after their notebooks
-            _end_workers(pool)
-            raise
-    return broken
-
-
-def _end_workers(pool: futures.ProcessPoolExecutor) -> None:
-    """SIGTERM to every worker of ``pool`` (each kills its kernel and exits), and no further task started."""
-    for process in list((getattr(pool, "_processes", None) or {}).values()):  # the executor has no public way
-        process.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
+    grade_in_workers(ctx, tasks, jobs, graded, worker_setup)

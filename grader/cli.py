@@ -600,6 +600,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kinegrade {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
+        execute = sys.modules.get("grader.engine.execute")
+        if execute is not None:  # a second interrupt may have cut a kernel's shutdown short
+            execute.kill_live_kernels()
         how = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
         kept = (": every result already written is complete and is kept; run the same command again to grade "
                 "the rest and write the gradebook") if args.command in ("grade", "gradescope-run") else ""

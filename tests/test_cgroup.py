@@ -155,3 +155,28 @@ def test_grade_says_once_when_kernels_have_no_cgroup(tmp_path, monkeypatch, caps
     said = capsys.readouterr().err
     assert said.count("memory is bounded per process only, not for its whole process tree "
                       "(no cgroups in this test)") == 1
+
+
+def test_the_cpu_quota_is_the_smallest_on_the_way_up_from_the_graders_cgroup(tmp_path):
+    """A container's limit sits on a cgroup above the grader's own (v2 ``cpu.max``; v1 quota over period)."""
+    v2 = tmp_path / "v2"
+    (v2 / "kubepods" / "pod" / "grader").mkdir(parents=True)
+    (v2 / "cpu.max").write_text("max 100000\n")
+    (v2 / "kubepods" / "cpu.max").write_text("400000 100000\n")
+    (v2 / "kubepods" / "pod" / "cpu.max").write_text("150000 100000\n")
+    (v2 / "kubepods" / "pod" / "grader" / "cpu.max").write_text("max 100000\n")
+    (tmp_path / "v2.txt").write_text("0::/kubepods/pod/grader\n")
+    assert cgroup.cpu_quota(v2, tmp_path / "v2.txt") == 1.5
+    (v2 / "kubepods" / "pod" / "cpu.max").write_text("max 100000\n")
+    (v2 / "kubepods" / "cpu.max").write_text("max 100000\n")
+    assert cgroup.cpu_quota(v2, tmp_path / "v2.txt") is None
+
+    v1 = tmp_path / "v1"
+    (v1 / "cpu,cpuacct" / "docker" / "abc").mkdir(parents=True)
+    (v1 / "cpu,cpuacct" / "docker" / "abc" / "cpu.cfs_quota_us").write_text("200000\n")
+    (v1 / "cpu,cpuacct" / "docker" / "abc" / "cpu.cfs_period_us").write_text("100000\n")
+    (v1 / "cpu,cpuacct" / "cpu.cfs_quota_us").write_text("-1\n")
+    (v1 / "cpu,cpuacct" / "cpu.cfs_period_us").write_text("100000\n")
+    (tmp_path / "v1.txt").write_text("4:memory:/docker/abc\n3:cpu,cpuacct:/docker/abc\n")
+    assert cgroup.cpu_quota(v1, tmp_path / "v1.txt") == 2.0
+    assert cgroup.cpu_quota(v1, tmp_path / "missing.txt") is None

@@ -125,7 +125,7 @@ def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissio
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=functools.partial(chaos.kill_worker, VICTIM))
     assert [r.student for r in outcome.errored] == [VICTIM]
-    assert "died twice on this notebook" in (out / VICTIM / "grader-error.txt").read_text()
+    assert "died on this notebook twice" in (out / VICTIM / "grader-error.txt").read_text()
     assert rows(out)[VICTIM]["status"] == "error"
     assert notebook_record(out / VICTIM / "result.json", chaos.NOTEBOOK)["status"] == "error"
     assert notebook_record(out / VICTIM / "result.json", "02_quaternions") == notebook_record(

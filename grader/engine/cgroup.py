@@ -29,7 +29,7 @@ from pathlib import Path
 
 from ..scratch import owner_alive
 
-__all__ = ["CgroupRoot", "KernelCgroup", "detect", "make_cgroup", "remove_cgroup", "kernel_cgroup", "sweep",
+__all__ = ["cpu_quota", "CgroupRoot", "KernelCgroup", "detect", "make_cgroup", "remove_cgroup", "kernel_cgroup", "sweep",
            "PREFIX", "SANDBOX_TASKS"]
 
 PREFIX = "kinegrade-"
@@ -103,6 +103,42 @@ def _candidate(mount: Path, own: dict[str, str]) -> CgroupRoot | str:
                         f"--scope -p Delegate=yes)")
         return CgroupRoot(2, (parent,))
     return f"no cgroup v1 memory and pids hierarchies or cgroup v2 with those controllers at {mount}"
+
+
+def cpu_quota(mount: Path = _MOUNT, proc_cgroup: Path = Path("/proc/self/cgroup")) -> float | None:
+    """The CPUs the quota of this process's cgroup or any cgroup above it allows (``docker --cpus``, a
+    Kubernetes CPU limit, systemd's CPUQuota): v2's ``cpu.max``, v1's ``cpu.cfs_quota_us`` over
+    ``cpu.cfs_period_us``; None when there is none or it cannot be read."""
+    try:
+        own = _own_paths(proc_cgroup.read_text())
+    except (OSError, ValueError):
+        return None
+    found: list[float] = []
+    v1 = next((mount / name for name in ("cpu", "cpu,cpuacct", "cpuacct,cpu") if (mount / name).is_dir()), None)
+    hierarchies = [(mount, own[""], _v2_quota)] if "" in own else []
+    if v1 is not None and "cpu" in own:
+        hierarchies.append((v1, own["cpu"], _v1_quota))
+    for base, path, read in hierarchies:
+        folder = base / path.lstrip("/")
+        while True:
+            with contextlib.suppress(OSError, ValueError, ZeroDivisionError):
+                quota = read(folder)
+                if quota is not None:
+                    found.append(quota)
+            if folder == base or base not in folder.parents:
+                break
+            folder = folder.parent
+    return min(found) if found else None
+
+
+def _v2_quota(folder: Path) -> float | None:
+    limit, _, period = (folder / "cpu.max").read_text().partition(" ")
+    return None if limit == "max" else int(limit) / int(period)
+
+
+def _v1_quota(folder: Path) -> float | None:
+    quota = int((folder / "cpu.cfs_quota_us").read_text())
+    return None if quota < 0 else quota / int((folder / "cpu.cfs_period_us").read_text())
 
 
 def detect(mount: Path = _MOUNT, proc_cgroup: Path = Path("/proc/self/cgroup")) -> tuple[CgroupRoot | None, str]:

@@ -8,6 +8,7 @@ it: the numbers come from the operating system, not from the student's process.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 
 import psutil
@@ -16,11 +17,13 @@ __all__ = ["CpuMeter", "tree_cpu_seconds", "process_tree", "kill_all", "usable_c
 
 
 def usable_cpus() -> int:
-    """The CPUs this process may run on (its affinity: a container or ``taskset`` may give it fewer than
-    the machine has), at least 1."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1
+    """The CPUs this process may use: those it may run on (its affinity: ``taskset``, a cpuset), no more
+    than its cgroup's CPU quota allows (a container's CPU limit), at least 1."""
+    from .cgroup import cpu_quota
+
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    quota = cpu_quota()
+    return max(1, min(cpus, math.ceil(quota)) if quota is not None else cpus)
 
 
 def tree_cpu_seconds(pid: int) -> float:
@@ -56,12 +59,15 @@ class CpuMeter:
         return self._peak - self._start
 
 
-def process_tree(pid: int) -> list[psutil.Process]:
-    """Process ``pid`` and its descendants now ([] when it is gone). List them before killing the root:
-    once it is dead its orphans leave the tree."""
+def process_tree(root: int | psutil.Process) -> list[psutil.Process]:
+    """Process ``root`` (a pid, or a process seen earlier: then [] if its pid now names another) and its
+    descendants now ([] when it is gone). List them before killing the root: once it is dead its orphans
+    leave the tree."""
     try:
-        root = psutil.Process(pid)
-        return [root, *root.children(recursive=True)]
+        process = psutil.Process(root) if isinstance(root, int) else root
+        if not process.is_running():
+            return []
+        return [process, *process.children(recursive=True)]
     except psutil.Error:
         return []
 

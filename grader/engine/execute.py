@@ -25,13 +25,14 @@ from enum import Enum
 from typing import Any
 
 import nbformat
+import psutil
 from nbclient.exceptions import DeadKernelError
 
 from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
-from .cpu import CpuMeter, kill_all, process_tree, usable_cpus
+from .cpu import CpuMeter, kill_all, process_tree
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
@@ -47,10 +48,10 @@ _INTERRUPT_GRACE = 10.0
 #: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
 WAIT_FACTOR = 4
 #: The kernels this process runs now (one, or none): what :func:`kill_live_kernels` ends.
-_LIVE: set[SandboxedKernelManager] = set()
-#: How often the watchdog reads the kernel's CPU time, in seconds, at most and at least: it wakes when the
-#: CPU time left could be used up (all cores busy), so that the interrupt comes within _CPU_POLL_MIN of
-#: the limit, not on average half a poll after it.
+_LIVE: dict[SandboxedKernelManager, psutil.Process] = {}
+#: How often the watchdog reads the kernel's CPU time, in seconds, at most and at least: near the limit it
+#: wakes as the time left would run out at twice the rate the kernel used CPU since the last reading, so
+#: that the interrupt comes within about _CPU_POLL_MIN of the limit, not on average half a poll after it.
 _CPU_POLL = 0.2
 _CPU_POLL_MIN = 0.01
 
@@ -98,10 +99,16 @@ def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
 def kill_live_kernels() -> None:
     """Kill the process tree of every kernel this process runs: for a process about to end at once (a
     worker told to stop), whose ``finally`` clauses will not run. Safe in a signal handler."""
-    for km in list(_LIVE):
-        pid = getattr(km.provisioner, "pid", None)
-        if pid:
-            kill_all(process_tree(pid))
+    for process in list(_LIVE.values()):
+        kill_all(process_tree(process))
+
+
+def _register(km: SandboxedKernelManager) -> None:
+    """Note the kernel ``km`` just started as live, by its process (a pid alone could name another one
+    by the time it is killed)."""
+    pid = getattr(km.provisioner, "pid", None)
+    with contextlib.suppress(psutil.Error, TypeError):
+        _LIVE[km] = psutil.Process(pid)
 
 
 def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
@@ -165,9 +172,9 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
         with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
             # Not nbclient's async_setup_kernel: its SIGINT and SIGTERM handlers shut the kernel down and let
             # the grading go on, so a grader being stopped recorded the notebook it was running as crashed.
-            _LIVE.add(km)
             await client.async_start_new_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
                                                 stdout=log, stderr=log)
+            _register(km)
             await client.async_start_new_kernel_client()
             await run.cells()
             await run.harness()
@@ -292,12 +299,19 @@ class _Run:
         client = self.client
         pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
         meter = CpuMeter(pid) if pid else None  # no process to measure (a remote kernel): the clock alone
-        cores = usable_cpus()
+        used, at = 0.0, time.monotonic()
         while client.fault is None:
-            left = cpu_limit - meter.used() if meter else _CPU_POLL
-            if left < 0:
+            if meter is None:
+                await asyncio.sleep(_CPU_POLL)
+                continue
+            now_used, now = meter.used(), time.monotonic()
+            if now_used > cpu_limit:
                 return
-            await asyncio.sleep(min(_CPU_POLL, max(_CPU_POLL_MIN, left / cores)))
+            # the CPUs the tree used since the last reading: the next one comes before the time left could
+            # be used up at twice that rate
+            rate = (now_used - used) / max(now - at, 1e-3)
+            used, at = now_used, now
+            await asyncio.sleep(min(_CPU_POLL, max(_CPU_POLL_MIN, (cpu_limit - now_used) / max(2 * rate, 1e-6))))
 
     def _send_interrupt(self) -> None:
         client = self.client
@@ -387,8 +401,14 @@ async def _abandon(request: asyncio.Future[Any]) -> None:
     """Stop waiting for a request: nbclient reports its own cancellation as DeadKernelError, and the
     kernel may still be alive (the caller interrupts or kills it)."""
     request.cancel()
-    with contextlib.suppress(asyncio.CancelledError, Exception):
+    try:
         await request
+    except asyncio.CancelledError:
+        current = asyncio.current_task()
+        if current is not None and getattr(current, "cancelling", lambda: 0)():  # the run itself is cancelled
+            raise
+    except Exception:  # the request's own end, whatever it was, is of no interest
+        pass
 
 
 async def _settle_others() -> None:
@@ -437,8 +457,9 @@ async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> 
                 await km.shutdown_kernel(now=True)
         except (RuntimeError, OSError):
             pass
-        kill_all(tree)
-        _LIVE.discard(km)
-        if client.kc is not None:
-            client.kc.stop_channels()
-        km.close_client_context()
+        finally:  # even when a second interrupt cuts the shutdown short
+            kill_all(tree)
+            _LIVE.pop(km, None)
+            if client.kc is not None:
+                client.kc.stop_channels()
+            km.close_client_context()

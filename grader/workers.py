@@ -1,0 +1,204 @@
+"""The worker processes of a batch: each grades one notebook of one student at a time.
+
+A free worker takes the next notebook, so one student's notebooks run side by side and no worker idles
+while another waits out a timeout. What can go wrong with processes is handled here, not by the caller:
+
+- **Results travel as files.** A worker writes its notebook's result to the batch's outbox folder and
+  sends back only the file's name, a message far under the size a pipe writes at once: a worker killed
+  at any moment cannot leave half a message in the pool's pipe, where the pool would wait for the rest
+  for ever (a result with its pictures is often hundreds of KB).
+- **A worker that dies** (a crash of the grader's own process) breaks its pool and every notebook in
+  it. Notebooks that had not started are graded again in a new pool as if nothing happened; those that
+  had started are each graded again in a worker of its own, and only a notebook that kills its own
+  worker there ends with status ``error``.
+- **Stopping.** Workers ignore SIGINT (Ctrl-C reaches the whole process group; the batch's process
+  decides) and on SIGTERM kill their kernel and exit at once. The batch's process, interrupted (Ctrl-C,
+  or SIGTERM as :class:`~grader.errors.Terminated`), ends its workers that way, waits for them, and
+  sweeps what they left (temporary folders, kernel cgroups).
+"""
+from __future__ import annotations
+
+import concurrent.futures as futures
+import contextlib
+import json
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from .engine.cgroup import sweep as sweep_cgroups
+from .engine.execute import kill_live_kernels
+from .grade import GradingContext, error_notebook, notebook_outcome
+from .reports.results import NotebookResult
+from .scratch import scratch_folder
+from .scratch import sweep as sweep_scratch
+
+__all__ = ["Task", "grade_in_workers"]
+
+#: How long a worker told to stop may take to end before it is killed, in seconds.
+_END_GRACE = 10.0
+
+
+@dataclass(frozen=True)
+class Task:
+    """One notebook of one student, named ``key`` (unique in the batch); ``only``: the notebooks the
+    student is graded on when not all of the course's (a single notebook handed to ``grade``)."""
+
+    key: str
+    student: str
+    folder: Path
+    notebook: str
+    only: tuple[str, ...] | None = None
+
+    def context(self, ctx: GradingContext) -> GradingContext:
+        """The batch's grading context as it applies to this student."""
+        return ctx if self.only is None else replace(ctx, only=self.only)
+
+
+#: Called with each task, its result and the seconds its worker spent on it.
+Graded = Callable[[Task, NotebookResult, float], None]
+
+
+def grade_in_workers(ctx: GradingContext, tasks: list[Task], jobs: int, graded: Graded,
+                     worker_setup: Callable[[], None] | None = None) -> None:
+    """Grade ``tasks`` in up to ``jobs`` worker processes, calling ``graded`` for every one of them, in
+    the order they finish; see the module docstring. ``worker_setup`` (a test seam) runs once in each
+    worker before it grades."""
+    with scratch_folder() as outbox:
+        pending = tasks
+        while pending:
+            broken = _run_pool(ctx, pending, jobs, graded, worker_setup, outbox)
+            started = [t for t in broken if (outbox / f"{t.key}.started").exists()]
+            if broken and not started:  # the workers die before they grade anything: no new pool would fare better
+                for task in broken:
+                    graded(task, error_notebook(task.context(ctx), task.notebook, RuntimeError(
+                        "the grading workers died before they could grade (a crash of the grader's process)")), 0.0)
+                return
+            for task in started:  # on its own: a notebook that kills its worker there is the one at fault
+                if _run_pool(ctx, [task], 1, graded, worker_setup, outbox):
+                    graded(task, error_notebook(task.context(ctx), task.notebook, RuntimeError(
+                        "the grading worker died on this notebook twice (a crash of the grader's process)")), 0.0)
+            pending = [t for t in broken if t not in started]
+
+
+_WORKER: dict[str, object] = {}
+
+
+def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None, outbox: Path) -> None:
+    _WORKER.update(ctx=ctx, outbox=outbox)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _end_worker)
+    if hasattr(signal, "pthread_sigmask"):  # blocked by the batch's process while it started the worker
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    if setup is not None:
+        setup()
+
+
+def _end_worker(signum: int, _frame: object) -> None:
+    try:
+        kill_live_kernels()
+    finally:
+        os._exit(128 + signum)
+
+
+def _grade_in_worker(task: Task) -> tuple[str, float]:
+    """Grade ``task`` into the outbox (``<key>.started`` first, then ``<key>.json``); returns the key and
+    the seconds it took."""
+    batch = _WORKER["ctx"]
+    assert isinstance(batch, GradingContext)
+    ctx = task.context(batch)
+    outbox = _WORKER["outbox"]
+    assert isinstance(outbox, Path)
+    (outbox / f"{task.key}.started").touch()
+    started = time.monotonic()
+    try:
+        record = notebook_outcome(ctx, task.student, task.folder, task.notebook).to_json(transport=True)
+    except Exception as exc:  # the result itself would not serialise
+        record = error_notebook(ctx, task.notebook, exc).to_json(transport=True)
+    seconds = time.monotonic() - started
+    staged = outbox / f"{task.key}.json.part"
+    staged.write_text(_dumps(record), encoding="utf-8")
+    staged.replace(outbox / f"{task.key}.json")
+    return task.key, seconds
+
+
+def _dumps(record: dict) -> str:
+    # a lone surrogate in a student's text must not lose the result: it travels escaped (ASCII only)
+    return json.dumps(record, ensure_ascii=True)
+
+
+def _read_result(outbox: Path, key: str) -> NotebookResult:
+    path = outbox / f"{key}.json"
+    try:
+        return NotebookResult.from_json(json.loads(path.read_text(encoding="utf-8")))
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _run_pool(ctx: GradingContext, tasks: list[Task], jobs: int, graded: Graded,
+              worker_setup: Callable[[], None] | None, outbox: Path) -> list[Task]:
+    """Grade ``tasks`` in one pool of workers; returns those not finished because a worker died."""
+    method = "forkserver" if sys.platform.startswith("linux") else "spawn"
+    broken: list[Task] = []
+    with futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker,
+                                     initargs=(ctx, worker_setup, outbox),
+                                     mp_context=multiprocessing.get_context(method)) as pool:
+        try:
+            running = {}
+            with _sigint_held():  # workers start here, and must not see a Ctrl-C before they ignore it
+                for task in tasks:
+                    try:
+                        running[pool.submit(_grade_in_worker, task)] = task
+                    except futures.process.BrokenProcessPool:  # a worker died while starting: no pool left
+                        broken.append(task)
+            for future in futures.as_completed(running):
+                task = running[future]
+                try:
+                    key, seconds = future.result()
+                    result = _read_result(outbox, key)
+                except futures.process.BrokenProcessPool:
+                    broken.append(task)
+                    continue
+                except Exception as exc:  # the worker's answer could not be read back
+                    result, seconds = error_notebook(task.context(ctx), task.notebook, exc), 0.0
+                graded(task, result, seconds)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (Terminated): the workers end now, not after their notebooks
+            _end_workers(pool, ctx)
+            raise
+    return broken
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """SIGINT held back (blocked, not lost) in this thread: processes started meanwhile inherit the mask
+    and unblock it once they ignore SIGINT (:func:`_init_worker`); this process gets a Ctrl-C at the end."""
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: a worker is ended by TerminateProcess anyway
+        yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _end_workers(pool: futures.ProcessPoolExecutor, ctx: GradingContext) -> None:
+    """End every worker of ``pool`` now (SIGTERM: each kills its kernel and exits; killed if it does not
+    within _END_GRACE), start no further task, and sweep what the workers left."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # the executor has no public way
+    for process in processes:
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + _END_GRACE
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join(1.0)
+    sweep_scratch()
+    if ctx.sandbox.cgroups:
+        sweep_cgroups(ctx.sandbox.cgroups)
