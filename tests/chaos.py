@@ -95,3 +95,10 @@ def kill_worker(student: str) -> None:
         return real(ctx, who, folder, notebook)
 
     grader.grade.grade_notebook = deadly
+
+
+def die_at_start() -> None:
+    """In a worker process: die before grading anything (as a broken installation would)."""
+    import os
+
+    os._exit(71)

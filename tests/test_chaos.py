@@ -134,3 +134,15 @@ def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissio
         if student != VICTIM:
             assert without_timing(out / student / "result.json") == without_timing(
                 undisturbed / student / "result.json")
+
+
+def test_workers_that_die_before_grading_end_the_batch_with_errors_not_a_loop(submissions, tmp_path, layout, sandbox):
+    """No new pool fares better than one whose workers all die at start: every notebook is ``error``
+    with the reason, the batch finishes and writes everything."""
+    out = tmp_path / "out"
+    ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
+    outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
+                          worker_setup=chaos.die_at_start)
+    assert sorted(r.student for r in outcome.errored) == sorted(CLASS)
+    assert "the grading workers died before they could grade" in (out / VICTIM / "grader-error.txt").read_text()
+    assert set(rows(out)) == set(CLASS) and (out / "class_report.html").is_file()
