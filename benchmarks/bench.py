@@ -45,7 +45,7 @@ PATTERN = ("ada_complete", "carla_buggy", "ben_untouched", "ada_complete", "eve_
 KINDS = {"ada_complete": "complete", "carla_buggy": "buggy", "ben_untouched": "untouched", "eve_loops": "timing-out"}
 SEED = "bench"
 #: ``make bench``'s rounds of (1) and class size of (2): what fits in its 10 minutes on 2 cores.
-DEFAULTS = (5, 10)
+DEFAULTS = (4, 10)
 CELL_TIMEOUT = 10  # seconds: what the timing-out student waits out, per --timeout
 
 

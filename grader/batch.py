@@ -12,9 +12,11 @@ ends with the same files as one that never stopped.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import threading
 from collections.abc import Callable
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field, replace
@@ -24,7 +26,7 @@ from .cache import submission_hash
 from .engine.cgroup import sweep as sweep_cgroups
 from .errors import UsageError
 from .grade import GradingContext, error_notebook, grade_student, student_result
-from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
+from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, find_notebook, printable
 from .reports.feedback import Writer, gradebook_csv, read_result
 from .reports.results import NotebookResult, StudentResult
 from .reports.words import count as count_words
@@ -439,6 +441,23 @@ def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
     writer.write("class_report.html", class_report_html(summary))
 
 
+def _longest_first(ctx: GradingContext, sub: Submission) -> list[str]:
+    """The student's notebooks, the largest file first: the longest runs go out first, so that the last
+    to finish are short and the workers end together."""
+    def size(name: str) -> int:
+        try:
+            path, _ = find_notebook(sub.folder, name, ctx.course.names)
+            return path.lstat().st_size if path is not None else 0
+        except Exception:  # found again, and judged, when it is graded
+            return 0
+    return sorted(ctx.notebooks, key=size, reverse=True)
+
+
+def _import_reports() -> None:
+    with contextlib.suppress(Exception):  # an import that fails here fails again where it is needed, and says so
+        from .reports import class_report, pictures  # noqa: F401
+
+
 def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
                     finish: Callable[[Submission, StudentResult], None],
                     worker_setup: Callable[[], None] | None) -> None:
@@ -457,7 +476,9 @@ def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
             continue
         subs[sub.student], parts[sub.student] = sub, {}
         tasks += [Task(str(len(tasks) + i), sub.student, sub.folder, name, sub.only)
-                  for i, name in enumerate(_context_for(ctx, sub).notebooks)]
+                  for i, name in enumerate(_longest_first(_context_for(ctx, sub), sub))]
+    # this process only waits while the workers grade: it imports meanwhile what the reports at the end need
+    threading.Thread(target=_import_reports, name="kinegrade-import-reports", daemon=True).start()
 
     def graded(task: Task, result: NotebookResult, seconds: float) -> None:
         sub, got = subs[task.student], parts[task.student]

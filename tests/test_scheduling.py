@@ -60,6 +60,9 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
     assert len(workers) == 2
     first = [min((r for r in runs if r[0] == pid), key=lambda r: r[3]) for pid in workers]
     assert max(r[3] for r in first) < min(r[4] for r in first), "the workers' first notebooks did not overlap"
+    # the largest notebooks go out first, so that the last to finish are short
+    sizes = sorted(course.names, key=lambda n: (submissions / student / f"{n}.ipynb").stat().st_size, reverse=True)
+    assert {r[2] for r in first} == set(sizes[:2])
 
     assert main(["grade", str(submissions / student), "--out", str(tmp_path / "serial"), "--jobs", "1",
                  "--seed", EXAMPLES_SEED, *sandbox_option]) == 0
