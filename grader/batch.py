@@ -19,7 +19,7 @@ import os
 import threading
 from collections.abc import Callable
 from collections.abc import Set as AbstractSet
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .cache import submission_hash
@@ -328,7 +328,7 @@ def read_results(out: Path, *, skip: AbstractSet[str] = frozenset(), strict: boo
 
 
 def _context_for(ctx: GradingContext, sub: Submission) -> GradingContext:
-    return ctx if sub.only is None else replace(ctx, only=sub.only)
+    return ctx.restricted(sub.only)
 
 
 def _error_result(ctx: GradingContext, sub: Submission, exc: BaseException) -> StudentResult:

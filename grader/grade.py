@@ -67,6 +67,10 @@ class GradingContext:
     _oracles: dict[str, Oracle] = field(default_factory=dict)
     _fingerprint: str | None = None
 
+    def restricted(self, only: tuple[str, ...] | None) -> GradingContext:
+        """This context grading only the notebooks ``only`` (all of the course's when None)."""
+        return self if only is None else replace(self, only=only)
+
     @property
     def notebooks(self) -> tuple[str, ...]:
         """The notebooks graded: ``only``, else every notebook of the course."""

@@ -27,7 +27,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from .engine.cgroup import sweep as sweep_cgroups
@@ -56,7 +56,7 @@ class Task:
 
     def context(self, ctx: GradingContext) -> GradingContext:
         """The batch's grading context as it applies to this student."""
-        return ctx if self.only is None else replace(ctx, only=self.only)
+        return ctx.restricted(self.only)
 
 
 #: Called with each task, its result and the seconds its worker spent on it.
