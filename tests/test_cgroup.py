@@ -72,6 +72,19 @@ def test_shared_memory_counts(made):
     assert done.returncode != 0
 
 
+def test_empty_files_in_a_tmpfs_count(made, sandbox_option):
+    # an empty file in the kernel's tmpfs takes no page and no --size, but an inode and a dentry of kernel
+    # memory (about 1 KiB here): 200,000 of them would be some 200 MiB, past the cgroup's 64 MiB
+    if sandbox_option[-1] != "bubblewrap":
+        pytest.skip("a tmpfs of its own needs bubblewrap")
+    code = "n = 0\nwhile n < 200_000:\n    open(f'/tmp/{n}', 'x').close()\n    n += 1\nprint('made', n)"
+    command = ["bwrap", "--ro-bind", "/", "/", "--dev", "/dev", "--tmpfs", "/tmp", sys.executable, "-c", code]
+    done = subprocess.run(made.wrap(command), capture_output=True, text=True, timeout=120)
+    assert "made" not in done.stdout
+    assert done.returncode != 0
+    assert made.oom_kills() >= 1
+
+
 def test_the_task_limit_bounds_processes(made):
     done = _run(made, "import os, time\nfor _ in range(40):\n    if os.fork() == 0:\n        time.sleep(2)\n"
                       "        os._exit(0)\nprint('forked 40')")
