@@ -85,11 +85,20 @@ def grade_in_workers(ctx: GradingContext, tasks: list[Task], jobs: int, graded: 
             pending = [t for t in broken if t not in started]
 
 
-_WORKER: dict[str, object] = {}
+@dataclass
+class _WorkerState:
+    """What a worker process keeps between tasks: the batch's context and the outbox it writes into."""
+
+    ctx: GradingContext
+    outbox: Path
+
+
+_WORKER: _WorkerState | None = None  # set once per worker process, by _init_worker
 
 
 def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None, outbox: Path) -> None:
-    _WORKER.update(ctx=ctx, outbox=outbox)
+    global _WORKER
+    _WORKER = _WorkerState(ctx, outbox)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _end_worker)
     if hasattr(signal, "pthread_sigmask"):  # blocked by the batch's process while it started the worker
@@ -108,11 +117,8 @@ def _end_worker(signum: int, _frame: object) -> None:
 def _grade_in_worker(task: Task) -> tuple[str, float]:
     """Grade ``task`` into the outbox (``<key>.started`` first, then ``<key>.json``); returns the key and
     the seconds it took."""
-    batch = _WORKER["ctx"]
-    assert isinstance(batch, GradingContext)
-    ctx = task.context(batch)
-    outbox = _WORKER["outbox"]
-    assert isinstance(outbox, Path)
+    assert _WORKER is not None, "a task runs only in a worker that _init_worker set up"
+    ctx, outbox = task.context(_WORKER.ctx), _WORKER.outbox
     (outbox / f"{task.key}.started").touch()
     started = time.monotonic()
     try:
@@ -121,14 +127,10 @@ def _grade_in_worker(task: Task) -> tuple[str, float]:
         record = error_notebook(ctx, task.notebook, exc).to_json(transport=True)
     seconds = time.monotonic() - started
     staged = outbox / f"{task.key}.json.part"
-    staged.write_text(_dumps(record), encoding="utf-8")
+    # a lone surrogate in a student's text must not lose the result: it travels escaped (ASCII only)
+    staged.write_text(json.dumps(record, ensure_ascii=True), encoding="utf-8")
     staged.replace(outbox / f"{task.key}.json")
     return task.key, seconds
-
-
-def _dumps(record: dict) -> str:
-    # a lone surrogate in a student's text must not lose the result: it travels escaped (ASCII only)
-    return json.dumps(record, ensure_ascii=True)
 
 
 def _read_result(outbox: Path, key: str) -> NotebookResult:
