@@ -401,14 +401,11 @@ async def _abandon(request: asyncio.Future[Any]) -> None:
     """Stop waiting for a request: nbclient reports its own cancellation as DeadKernelError, and the
     kernel may still be alive (the caller interrupts or kills it)."""
     request.cancel()
-    try:
-        await request
-    except asyncio.CancelledError:
-        current = asyncio.current_task()
-        if current is not None and getattr(current, "cancelling", lambda: 0)():  # the run itself is cancelled
-            raise
-    except Exception:  # the request's own end, whatever it was, is of no interest
-        pass
+    # asyncio.wait raises CancelledError only when this task itself is cancelled (the grader stopped), on
+    # every Python: awaiting the request would raise its own cancellation too
+    await asyncio.wait({request})
+    if not request.cancelled():
+        request.exception()  # the request's own end, whatever it was, is of no interest: only retrieved
 
 
 async def _settle_others() -> None:
