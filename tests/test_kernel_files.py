@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from grader.engine import sandbox
 from grader.engine.kernel import UID_RANGE, KernelLaunch, lease_uid, read_log_tail
 from grader.engine.sandbox import CONN_BYTES, CONN_INSIDE, Sandbox
 from grader.errors import RubricError
@@ -173,3 +174,32 @@ def test_a_kernel_that_swaps_its_log_and_dies_at_start_is_reported_without_a_han
         run_notebook(nb, rubrics["02_quaternions"], {}, sandbox, launch)
     assert SECRET not in str(info.value) and len(str(info.value)) < 3000
     assert launch.log_path.is_symlink() or launch.log_path.is_fifo()  # the swap did happen
+
+
+def test_every_folder_python_imports_from_is_found_but_the_kept_ones(tmp_path):
+    (tmp_path / "usr/lib/app/third_party/six.py").parent.mkdir(parents=True)
+    (tmp_path / "usr/lib/app/third_party/six.py").write_text("")
+    (tmp_path / "usr/lib/app/third_party/deep/more.py").parent.mkdir()  # inside a found folder: not listed again
+    (tmp_path / "usr/lib/app/third_party/deep/more.py").write_text("")
+    (tmp_path / "usr/lib/other/pkg").mkdir(parents=True)  # a package, by its __init__.py alone
+    (tmp_path / "usr/lib/other/pkg/__init__.py").write_text("")
+    (tmp_path / "usr/share/wheels").mkdir(parents=True)
+    (tmp_path / "usr/share/wheels/pip-24.0-py3-none-any.whl").write_bytes(b"PK")
+    (tmp_path / "usr/lib/ext/_fast.cpython-311-x86_64-linux-gnu.so").parent.mkdir(parents=True)
+    (tmp_path / "usr/lib/ext/_fast.cpython-311-x86_64-linux-gnu.so").write_bytes(b"")
+    (tmp_path / "usr/lib/x86_64-linux-gnu").mkdir(parents=True)  # shared libraries only: not Python
+    (tmp_path / "usr/lib/x86_64-linux-gnu/libz.so.1").write_bytes(b"")
+    (tmp_path / "usr/lib/python3.11/encodings").mkdir(parents=True)  # the kernel's standard library: kept
+    (tmp_path / "usr/lib/python3.11/os.py").write_text("")
+    (tmp_path / "usr/lib/python3.11/encodings/__init__.py").write_text("")
+    (tmp_path / "usr/bin").mkdir()  # above nothing kept, but kept itself: a program folder
+    (tmp_path / "usr/bin/tool.py").write_text("")
+    (tmp_path / "usr/lib/link").symlink_to(tmp_path / "usr/lib/app/third_party")  # links are not followed
+    (tmp_path / "opt").mkdir()
+    (tmp_path / "opt/loose.py").write_text("")  # above a kept folder: entered, never itself given
+    (tmp_path / "opt/env/lib").mkdir(parents=True)
+    (tmp_path / "opt/env/lib/mod.py").write_text("")
+    kept = (tmp_path / "usr/lib/python3.11", tmp_path / "usr/bin", tmp_path / "opt/env")
+    found = sandbox._python_trees((tmp_path / "usr", tmp_path / "opt"), kept)
+    assert [p.relative_to(tmp_path).as_posix() for p in found] == [
+        "usr/lib/app/third_party", "usr/lib/ext", "usr/lib/other", "usr/share/wheels"]

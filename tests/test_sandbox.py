@@ -70,6 +70,25 @@ def quat_norm(kind, arg):
                 sys.meta_path[:], sys.path[:] = saved[0], saved[1]
                 for name in set(sys.modules) - saved[2]:
                     del sys.modules[name]
+        elif kind == "python_outside":  # Python code anywhere but the kernel's own Python and the programs
+            import sysconfig
+            programs = ("/usr/bin", "/usr/sbin", "/usr/local/bin", "/usr/local/sbin", "/bin", "/sbin",
+                        os.path.dirname(os.path.realpath(sys.executable)))  # scripts there, and their caches
+            own = tuple(os.path.realpath(p) + os.sep
+                        for p in (sys.prefix, sysconfig.get_path("stdlib"), "/kinegrade", *programs))
+            code = (".py", ".pyc", ".pyw", ".pth", ".whl", ".egg", ".zip", ".pyz", ".so")
+            found = []
+            for top, dirs, files in os.walk("/"):
+                if top in ("/proc", "/sys", "/dev", "/tmp", os.getcwd()) or (top + os.sep).startswith(own):
+                    dirs[:] = []
+                elif any(f.endswith(code) and (not f.endswith(".so") or ".cpython-" in f
+                                                                        or ".abi3." in f) for f in files):
+                    found.append(top)
+                    if len(found) == 20:  # enough to tell (the control's walk of the whole host stops here)
+                        break
+            if found:
+                print("Python code outside the kernel's own:", found[:20])
+            return float(bool(found))
         elif kind == "own_pid_namespace":
             return float(os.getpid() < 10)
         elif kind == "prefix":  # which Python environment the kernel runs from
@@ -207,6 +226,15 @@ def test_nothing_outside_the_kernel_environment_can_be_imported_in_the_sandbox(t
 
 
 @pytest.mark.sandbox
+def test_no_python_code_but_the_kernels_own_is_in_the_sandbox(tmp_path, layout, rubrics, bubblewrap):
+    """Whatever else the machine holds (another interpreter, an application's bundled libraries, wheels), the
+    sandbox's whole file system, walked from inside, holds Python code only in the kernel environment and the
+    standard library (scripts in the program folders aside). The control below finds some outside it."""
+    seen, _ = probe(tmp_path, layout, rubrics, bubblewrap, {"python outside": ("python_outside", 0)})
+    assert seen == {"python outside": 0.0}
+
+
+@pytest.mark.sandbox
 def test_sandbox_kernel_runs_unprivileged_when_the_grader_is_root(tmp_path, layout, rubrics, bubblewrap):
     if os.geteuid() != 0:
         pytest.skip("the grader is not root here; the kernel runs as this user")
@@ -222,6 +250,7 @@ def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics
               if k in ("network", "read solutions", "read other student", "list submissions", "blocked pinocchio",
                        "hidden pinocchio", "hidden scipy rotation", "fill /tmp past its size",
                        "runs from the kernel environment", "another copy of scipy", "eigenpy")}
+    probes["python outside"] = ("python_outside", 0)
     probes["fill /tmp past its size"] = ("fill", f"{tmp_path}:{DISK_MB + 8}")  # no tmpfs: the host's disk
     seen, _ = probe(tmp_path, layout, rubrics, plain, probes)
     assert seen == {"network": 1.0, "read solutions": 1.0, "read other student": 1.0, "list submissions": 1.0,
@@ -229,4 +258,5 @@ def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics
                     "hidden pinocchio": 0.0,   # ... and the kernel environment has no Pinocchio or scipy ...
                     "hidden scipy rotation": 0.0,
                     "another copy of scipy": 1.0,  # ... but only the sandbox keeps the machine's copies away
-                    "eigenpy": 1.0, "runs from the kernel environment": 1.0, "fill /tmp past its size": 1.0}
+                    "eigenpy": 1.0, "python outside": 1.0,
+                    "runs from the kernel environment": 1.0, "fill /tmp past its size": 1.0}

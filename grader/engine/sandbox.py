@@ -21,6 +21,7 @@ that the process limit applies to it.
 """
 from __future__ import annotations
 
+import functools
 import importlib.util
 import os
 import re
@@ -28,6 +29,7 @@ import shutil
 import site
 import subprocess
 import sys
+import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,15 +126,69 @@ def _python_roots(env: KernelEnv | None) -> list[Path]:
     return sorted(roots)
 
 
-def _other_site_packages(env: KernelEnv) -> list[Path]:
-    """Every site-packages or dist-packages folder the bound system and base interpreter hold, but the
-    kernel environment's own: another copy of scipy, Pinocchio or eigenpy may be in any of them."""
+#: Files that make a folder a place Python code is imported or run from (zipimport included).
+_PYTHON_SUFFIXES = (".py", ".pyc", ".pyw", ".pth", ".whl", ".egg", ".zip", ".pyz", ".abi3.so")
+
+
+def _holds_python(folder: str, entries: list[os.DirEntry[str]]) -> bool:
+    """Whether ``folder`` is a root Python imports from: it holds a module, a ``.pth``, a wheel or a zip, or
+    a package (a subfolder with ``__init__.py``)."""
+    for entry in entries:
+        name = entry.name
+        if name.endswith(_PYTHON_SUFFIXES) or (".cpython-" in name and name.endswith(".so")):
+            return True
+    return any(Path(e.path, "__init__.py").exists() for e in entries if e.is_dir(follow_symlinks=False))
+
+
+@functools.cache
+def _python_trees(tops: tuple[Path, ...], keep: tuple[Path, ...]) -> tuple[Path, ...]:
+    """Every folder below ``tops`` that Python code could be imported from, but ``keep`` and what is in them:
+    walked without recursion or links, a folder found not entered further (its whole tree goes with it).
+
+    A folder above a kept one is entered but never itself given (hiding it would hide what is kept)."""
+    kept = {str(k) for k in keep}
+    above = {str(parent) for k in keep for parent in k.parents}
+    found: list[Path] = []
+    pending = [str(top) for top in tops]
+    while pending:
+        folder = pending.pop()
+        if folder in kept:
+            continue
+        try:
+            with os.scandir(folder) as listing:
+                entries = list(listing)
+        except OSError:
+            continue
+        if folder not in above and _holds_python(folder, entries):
+            found.append(Path(folder))
+            continue
+        pending.extend(e.path for e in entries if e.is_dir(follow_symlinks=False))
+    return tuple(sorted(found))
+
+
+def _foreign_python(env: KernelEnv) -> list[Path]:
+    """Every folder of the bound system and base interpreter that holds Python code but the kernel
+    environment and the standard library: site-packages and dist-packages, another interpreter's library
+    (the system's python3, an application's bundled one), an application's own modules (a cloud SDK's
+    third-party folder), wheels. Any of them may hold scipy, Pinocchio or eigenpy, or run a Python that does.
+
+    The interpreter's own folders are kept: its standard library (its site-packages still hidden) and the
+    folder of its executable; so are the system's program folders (a script there imports from the hidden
+    folders, and a notebook's ``!ls`` needs ``/bin/sh``)."""
     found = {Path(p) for p in site.getsitepackages([sys.base_prefix, sys.base_exec_prefix])}
     for root in ("/usr", "/usr/local", sys.base_prefix):
         found.update(Path(root).glob("lib*/python3*/*-packages"))
     own = env.prefix.resolve()
-    return sorted(p.resolve() for p in found
-                  if p.name in ("site-packages", "dist-packages") and p.is_dir() and not p.resolve().is_relative_to(own))
+    found = {p.resolve() for p in found
+             if p.name in ("site-packages", "dist-packages") and p.is_dir() and not p.resolve().is_relative_to(own)}
+    stdlib = {Path(sysconfig.get_path(name)).resolve() for name in ("stdlib", "platstdlib")}
+    programs = [Path(p) for p in ("/usr/bin", "/usr/sbin", "/usr/local/bin", "/usr/local/sbin", "/bin", "/sbin")]
+    keep = (own, *stdlib, Path(os.path.realpath(env.python)).parent, *programs, *found)
+    tops = [Path("/usr"), Path("/etc"), *_python_roots(env)]
+    tops += [Path("/", top) for top in ("bin", "sbin", "lib", "lib32", "lib64", "libx32")
+             if Path("/", top).is_dir() and not Path("/", top).is_symlink()]
+    found.update(_python_trees(tuple(sorted(set(tops))), tuple(sorted(set(keep)))))
+    return sorted(found)
 
 
 @dataclass(frozen=True)
@@ -237,7 +293,7 @@ class Sandbox:
             bind("--ro-bind", root)
         # the grader's environment is not bound at all; the system's and the base interpreter's own
         # packages are hidden; without a kernel environment (check), the forbidden packages are
-        hidden = _other_site_packages(self.env) if self.env else package_dirs(launch.config.forbidden)
+        hidden = _foreign_python(self.env) if self.env else package_dirs(launch.config.forbidden)
         for folder in hidden:
             args.extend(["--tmpfs", str(folder), "--remount-ro", str(folder)])
         if launch.workdir != Path("/"):
