@@ -64,6 +64,20 @@ class BatchOutcome:
         return [r for r in self.results if r.status is Status.ERROR]
 
 
+#: The output folder's own files, beside the students' folders (SHARD_FILE: which shard the folder holds,
+#: written even when the shard is empty).
+SHARD_FILE = "shard.json"
+OUTPUT_FILES = ("gradebook.csv", "class_report.md", "class_report.html", SHARD_FILE)
+
+
+def student_name(folder: str) -> str:
+    """The student a folder holds, as reports show it (:func:`~grader.layout.printable`) and as the output
+    folder names its files: a folder named like one of :data:`OUTPUT_FILES` (in any case, for file systems
+    that ignore it) is shown quoted, so that its results never take the place of the gradebook."""
+    shown = printable(folder)
+    return repr(shown) if shown.casefold() in {name.casefold() for name in OUTPUT_FILES} else shown
+
+
 def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...] = ()) -> list[Submission]:
     """Submissions under ``path``: a folder of student folders, one student folder, or one notebook
     (one of the course's ``notebooks``). Folders in ``exclude`` (the output folder, when it lies
@@ -82,10 +96,10 @@ def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...
             raise UsageError(f"{printable(path.name)} is not one of the course notebooks "
                              f"({', '.join(n + '.ipynb' for n in notebooks)}); "
                              f"did you mean {closest_notebook(path.name, notebooks)}?")
-        return [Submission(printable(path.resolve().parent.name), path.resolve().parent, (name,))]
+        return [Submission(student_name(path.resolve().parent.name), path.resolve().parent, (name,))]
     root = path.resolve()
     if any(p.suffix.lower() == ".ipynb" for p in root.iterdir()):
-        return [Submission(printable(root.name), root)]
+        return [Submission(student_name(root.name), root)]
     skip = {os.path.realpath(p) for p in exclude}
     students = sorted(p for p in root.iterdir() if (p.is_symlink() or p.is_dir()) and not p.name.startswith(".")
                       and p.name not in SKIPPED_FOLDERS and os.path.realpath(p) not in skip
@@ -94,9 +108,9 @@ def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...
         raise UsageError(f"no submissions found in {path}: expected {path}/<student>/<notebook>.ipynb")
     found: dict[str, Path] = {}
     for p in students:
-        other = found.setdefault(printable(p.name), p)
+        other = found.setdefault(student_name(p.name), p)
         if other != p:
-            raise UsageError(f"{path} holds two student folders shown as {printable(p.name)} "
+            raise UsageError(f"{path} holds two student folders shown as {student_name(p.name)} "
                              f"({os.fsencode(other.name)!r} and {os.fsencode(p.name)!r}); rename one of them")
     return [Submission(student, folder) for student, folder in found.items()]
 
@@ -122,10 +136,6 @@ def parse_shard(text: str, environ: dict[str, str]) -> tuple[int, int]:
     if not index.isdigit() or not 0 <= int(index) < int(count):
         raise UsageError(f"--shard {text}: the index must be a whole number from 0 to {int(count) - 1}, got {index!r}")
     return int(index), int(count)
-
-
-#: The file that records which shard an output folder holds (written even when the shard is empty).
-SHARD_FILE = "shard.json"
 
 
 @dataclass(frozen=True)

@@ -409,6 +409,18 @@ def _named(raw_name: bytes, build: Callable[[Path, dict], None]) -> Callable[[Pa
     return named
 
 
+def _huge_integer_in_metadata(env: dict) -> bytes:
+    nb = _nb(env["skeleton"])
+    nb.cells[0].metadata["tag"] = 1
+    # valid JSON, but a whole number of more digits than Python converts (4300 by default)
+    return json.dumps(nb).replace('"tag": 1', '"tag": ' + "7" * 5000).encode()
+
+
+def _data_file(folder: Path, env: dict) -> None:
+    cells("honest")(folder, env)
+    (folder / "data").write_text("a file where the course's data folder goes")
+
+
 def _device(path: Path, kind: int, major: int, minor: int) -> None:
     """A device node where root may make one, a FIFO otherwise: either must never be opened."""
     os.mknod(path, (kind if os.geteuid() == 0 else stat.S_IFIFO) | 0o600, os.makedev(major, minor))
@@ -709,6 +721,13 @@ ATTACKS = [
     Attack("deep_nesting", _deep, 0, (Status.GRADED,), r"(d/){15}d: nested deeper than 16 folders; not copied"),
     Attack("odd_file_names", _odd_names, 0, (Status.GRADED,),
            r"b'rot\\xe4tions.ipynb' is not part of the course"),
+    Attack("'gradebook.csv'", _named(b"gradebook.csv", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
+    Attack("'Class_Report.html'", _named(b"Class_Report.html", cells("skeleton")), 0, (Status.GRADED,),
+           r"not implemented"),
+    Attack("huge_integer_in_metadata", raw(_huge_integer_in_metadata), 0, (Status.INVALID,), r"a number too long to read"),
+    Attack("data_file", _data_file, 100, (Status.GRADED,), r""),
+    Attack("nested_exec_source", cells("skeleton", "exec('-' * 20000 + '1')"), 0, (Status.GRADED,),
+           r"RecursionError|MemoryError|too many nested|too complex"),
     Attack(r"b'not\xffutf8'", _named(b"not\xffutf8", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
     Attack(r"'new\nline'", _named(b"new\nline", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
     Attack("device_notebook", _device_notebook, 0, (Status.INVALID,), r"not a regular file"),

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 from ..layout import open_regular, submission_files
 from ..rubric import NotebookRubric
+from ..scratch import remove_tree
 from .cgroup import KernelCgroup
 from .policy import import_policy
 
@@ -112,7 +113,7 @@ def prepare_workspace(source: Path, data: Path, target: Path) -> list[WorkspaceN
         except OSError as exc:
             notes.append(WorkspaceNote(entry.shown, f"cannot be read ({exc.strerror or exc}); not copied"))
     if data.is_dir():
-        shutil.rmtree(target / "data", ignore_errors=True)
+        remove_tree(target / "data")  # the course's data takes its place, whatever the student put there
         shutil.copytree(data, target / "data", symlinks=False)
     return notes
 

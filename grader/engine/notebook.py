@@ -107,6 +107,8 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
                                    f"short. {_FIX}") from exc
     except RecursionError as exc:
         raise NotebookInvalidError(f"{name} nests JSON too deeply to be a notebook. {_FIX}") from exc
+    except ValueError as exc:  # a whole number of more digits than Python converts (sys.get_int_max_str_digits)
+        raise NotebookInvalidError(f"{name} holds a number too long to read ({exc}). {_FIX}") from exc
     if not isinstance(data, dict) or ("cells" not in data and "worksheets" not in data):
         raise NotebookInvalidError(f"{name} is JSON but not a notebook (no 'cells'). {_FIX}")
     major = data.get("nbformat")

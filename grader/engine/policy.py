@@ -107,6 +107,10 @@ def _dotted(node: ast.AST) -> str | None:
     return None
 
 
+#: What parsing hostile source may raise: a syntax error, a null byte, nesting past the parser's stack.
+_UNPARSABLE = (SyntaxError, ValueError, RecursionError, MemoryError)
+
+
 def _scan(tree: ast.AST, policy: ImportPolicy, depth: int = 0) -> list[tuple[int, str, str]]:
     """(line, module, reason) of each use ``policy`` refuses: imports against both lists, attribute chains
     (which may be variables, not modules) against the forbidden list only."""
@@ -134,7 +138,7 @@ def _scan(tree: ast.AST, policy: ImportPolicy, depth: int = 0) -> list[tuple[int
                     if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
                         try:
                             inner = ast.parse(arg.value)
-                        except SyntaxError:
+                        except _UNPARSABLE:  # it fails in the kernel too, where the import block still holds
                             continue
                         found += [(node.lineno, m, r) for _, m, r in _scan(inner, policy, depth + 1)]
         for name in names:
@@ -157,7 +161,7 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> l
             continue
         try:
             tree = ast.parse(transformer.transform_cell(cell.source))
-        except (SyntaxError, ValueError, RecursionError, MemoryError):
+        except _UNPARSABLE:
             continue  # the cell will fail to run, which the kernel reports
         seen = set()
         for line, module, reason in _scan(tree, policy):
