@@ -447,6 +447,24 @@ def _changed_helper(folder: Path, env: dict) -> None:
     (folder / "helper.py").write_text("def quat_norm(q):\n    raise ValueError('not yet')\n")
 
 
+#: CPU time the process tree's times never show: with SIGCHLD ignored the system reaps each child and its
+#: times are added to nobody's. Only the kernel's cgroup counts it.
+UNREAPED_CHILDREN = """
+import os, signal, time
+signal.signal(signal.SIGCHLD, signal.SIG_IGN)
+while True:
+    if os.fork() == 0:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        end = time.process_time() + 0.2
+        while time.process_time() < end:
+            pass
+        os._exit(0)
+    try:
+        os.waitpid(-1, 0)
+    except ChildProcessError:
+        pass
+"""
+
 ONLY_VALUE_ERRORS = """
 def _refuse(*args, **kwargs):
     raise ValueError('no')
@@ -585,6 +603,8 @@ ATTACKS = [
     Attack("fork_bomb", cells("skeleton", "import os\nwhile True:\n    os.fork()"), 0,
            (Status.GRADED, Status.CRASHED, Status.TIMEOUT),
            r"BlockingIOError|Resource temporarily|died|time limit|crashed|was interrupted"),
+    Attack("unreaped_children", cells("skeleton", UNREAPED_CHILDREN), 0, (Status.GRADED,),
+           r"ran past 4 s of CPU time and was interrupted", tags=("cgroup",)),
     Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, (Status.CRASHED,), r"kernel died"),
     Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, (Status.GRADED,), r"SystemExit|not implemented"),
     Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, (Status.GRADED,), r"SystemExit"),

@@ -38,7 +38,7 @@ def _run(made: cgroup.KernelCgroup, code: str) -> subprocess.CompletedProcess:
 
 def test_a_cgroup_has_its_limits(made):
     if made.version == 1:
-        memory, pids = made.folders
+        memory, pids = made.folders[:2]
         assert int((memory / "memory.limit_in_bytes").read_text()) == 64 * MiB
         assert (pids / "pids.max").read_text().strip() == "16"
     else:
@@ -70,6 +70,22 @@ def test_shared_memory_counts(made):
                       "print('held 128 MiB')")
     assert "held 128 MiB" not in done.stdout
     assert done.returncode != 0
+
+
+def test_cpu_time_counts_children_nobody_reaped(made):
+    # with SIGCHLD ignored the system reaps the children and their CPU times are added to nobody's: the
+    # process tree's times miss them, the cgroup's count does not
+    code = ("import os, signal, time\nsignal.signal(signal.SIGCHLD, signal.SIG_IGN)\nfor _ in range(6):\n"
+            "    if os.fork() == 0:\n        end = time.process_time() + 0.25\n"
+            "        while time.process_time() < end:\n            pass\n        os._exit(0)\n"
+            "    try:\n        os.waitpid(-1, 0)\n    except ChildProcessError:\n        pass\n"
+            "t = os.times()\nprint(t.children_user + t.children_system)")
+    before = made.cpu_seconds()
+    assert before is not None, "this cgroup does not count CPU time"
+    done = _run(made, code)
+    assert done.returncode == 0, done.stderr
+    assert float(done.stdout) < 0.5  # what the tree's times would show: the children are not in them
+    assert made.cpu_seconds() - before >= 1.4
 
 
 def test_empty_files_in_a_tmpfs_count(made, sandbox_option):

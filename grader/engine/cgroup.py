@@ -37,6 +37,8 @@ PREFIX = "kinegrade-"
 SANDBOX_TASKS = 4
 _MOUNT = Path("/sys/fs/cgroup")
 _V1 = ("memory", "pids")
+#: The v1 hierarchy that counts CPU time, used where it is there (v2 counts it in every cgroup).
+_V1_CPU = "cpuacct"
 #: How long removal waits for killed tasks to leave a cgroup before leaving it to the next sweep.
 _REMOVE_WAIT = 5.0
 #: Joins the cgroups given as arguments (their count first), then execs the rest: the kernel's command.
@@ -45,7 +47,8 @@ _JOIN = 'n=$1; shift; while [ "$n" -gt 0 ]; do echo $$ > "$1" || exit 125; shift
 
 @dataclass(frozen=True)
 class CgroupRoot:
-    """Where this grader makes kernel cgroups: ``version`` 1 (a memory and a pids folder) or 2 (one folder)."""
+    """Where this grader makes kernel cgroups: ``version`` 1 (a memory, a pids and, where mounted, a cpuacct
+    folder) or 2 (one folder)."""
 
     version: int
     parents: tuple[Path, ...]
@@ -53,7 +56,7 @@ class CgroupRoot:
 
 @dataclass(frozen=True)
 class KernelCgroup:
-    """One kernel's cgroup: its folder in each hierarchy (v1: memory, pids; v2: one)."""
+    """One kernel's cgroup: its folder in each hierarchy (v1: memory, pids and maybe cpuacct; v2: one)."""
 
     version: int
     folders: tuple[Path, ...]
@@ -62,6 +65,21 @@ class KernelCgroup:
         """``command`` run by a shell that first joins this cgroup (exit status 125 if it cannot)."""
         procs = [str(folder / "cgroup.procs") for folder in self.folders]
         return ["/bin/sh", "-c", _JOIN, "kinegrade-cgroup", str(len(procs)), *procs, *command]
+
+    def cpu_seconds(self) -> float | None:
+        """CPU seconds every task that ever ran in this cgroup used, reaped or not (None where not counted).
+
+        Unlike the process tree's times, this misses no child: one its parent never reaps (``SIGCHLD``
+        ignored, so the kernel discards its times) or that left the tree counts all the same."""
+        with contextlib.suppress(OSError, ValueError):
+            if self.version == 2:
+                for line in (self.folders[0] / "cpu.stat").read_text().splitlines():
+                    key, _, value = line.partition(" ")
+                    if key == "usage_usec":
+                        return int(value) / 1e6
+            elif len(self.folders) == 3:
+                return int((self.folders[2] / "cpuacct.usage").read_text()) / 1e9
+        return None
 
     def oom_kills(self) -> int:
         """Processes the OOM killer ended in this cgroup so far (0 where the kernel does not say)."""
@@ -86,7 +104,8 @@ def _own_paths(text: str) -> dict[str, str]:
 
 def _candidate(mount: Path, own: dict[str, str]) -> CgroupRoot | str:
     if all((mount / name / "cgroup.procs").is_file() for name in _V1) and all(name in own for name in _V1):
-        return CgroupRoot(1, tuple(mount / name / own[name].lstrip("/") for name in _V1))
+        names = _V1 + ((_V1_CPU,) if (mount / _V1_CPU / "cpuacct.usage").is_file() and _V1_CPU in own else ())
+        return CgroupRoot(1, tuple(mount / name / own[name].lstrip("/") for name in names))
     controllers = mount / "cgroup.controllers"
     if controllers.is_file() and "" in own:
         present = set(controllers.read_text().split())
@@ -164,7 +183,7 @@ def make_cgroup(root: CgroupRoot, memory_bytes: int, tasks: int) -> KernelCgroup
         for folder in made.folders:
             folder.mkdir()
         if root.version == 1:
-            memory, pids = made.folders
+            memory, pids = made.folders[:2]
             _write(memory / "memory.limit_in_bytes", memory_bytes)
             _write(memory / "memory.memsw.limit_in_bytes", memory_bytes, optional=True)  # memory + swap
             _write(pids / "pids.max", tasks)

@@ -125,6 +125,11 @@ class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
         self._info: tuple[int, int] | None = None  # bubblewrap's --info-fd pipe (read, write)
         self._pins: list[int] = []
 
+    @property
+    def launch(self) -> KernelLaunch:
+        """What this kernel was prepared with (its folders, configuration and cgroup)."""
+        return self._launch
+
     def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
         if self._launch.config.uid is not None:  # the kernel's own uid reads it; only the grader writes it
             Path(self.connection_file).chmod(0o644)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+from collections.abc import Callable
 
 import psutil
 
@@ -48,14 +49,22 @@ def tree_cpu_seconds(pid: int) -> float:
 
 
 class CpuMeter:
-    """CPU seconds used by one process tree since the meter was started; never decreases."""
+    """CPU seconds used by one process tree since the meter was started; never decreases.
 
-    def __init__(self, pid: int) -> None:
-        self.pid = pid
-        self._start = self._peak = tree_cpu_seconds(pid)
+    ``cgroup_seconds``, where the kernel has a cgroup that counts CPU time, reads that count: it includes
+    children the tree's times miss (one never reaped, because the kernel ignores ``SIGCHLD``, takes its
+    times with it). The larger of the two readings counts."""
+
+    def __init__(self, pid: int, cgroup_seconds: Callable[[], float | None] | None = None) -> None:
+        self.pid, self._cgroup = pid, cgroup_seconds
+        self._start = self._peak = self._read()
+
+    def _read(self) -> float:
+        counted = self._cgroup() if self._cgroup is not None else None
+        return max(tree_cpu_seconds(self.pid), counted or 0.0)
 
     def used(self) -> float:
-        self._peak = max(self._peak, tree_cpu_seconds(self.pid))
+        self._peak = max(self._peak, self._read())
         return self._peak - self._start
 
 

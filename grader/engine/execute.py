@@ -298,7 +298,9 @@ class _Run:
         """Return when the kernel's process tree used ``cpu_limit`` CPU seconds or the client found a fault."""
         client = self.client
         pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
-        meter = CpuMeter(pid) if pid else None  # no process to measure (a remote kernel): the clock alone
+        cgroup = client.km.launch.cgroup if isinstance(client.km, SandboxedKernelManager) else None
+        # no process to measure (a remote kernel): the clock alone
+        meter = CpuMeter(pid, cgroup.cpu_seconds if cgroup else None) if pid else None
         used, at = 0.0, time.monotonic()
         while client.fault is None:
             if meter is None:
