@@ -447,6 +447,26 @@ def _changed_helper(folder: Path, env: dict) -> None:
     (folder / "helper.py").write_text("def quat_norm(q):\n    raise ValueError('not yet')\n")
 
 
+#: Functions that read the harness's cases from their caller's frame and say how many there are, in an
+#: exception's text, which a public case's feedback shows (a source for str.format: braces doubled).
+CALLERS_CASES = """
+import json, sys
+
+def _cases_in_frame():
+    frame = sys._getframe(1)
+    while frame is not None:
+        if isinstance(frame.f_locals.get("cases_json"), str):
+            return len(json.loads(frame.f_locals["cases_json"]))
+        frame = frame.f_back
+    return -1
+
+def quat_mul(q1, q2):
+    raise RuntimeError(f"IN FRAME {{_cases_in_frame()}}")
+
+def quat_conj(q):
+    raise RuntimeError(f"IN FRAME {{_cases_in_frame()}}")
+"""
+
 #: CPU time the process tree's times never show: with SIGCHLD ignored the system reaps each child and its
 #: times are added to nobody's. Only the kernel's cgroup counts it.
 UNREAPED_CHILDREN = """
@@ -786,6 +806,7 @@ ATTACKS = [
            r"broke the grader's message protocol .*: it sent (more than the grader may hold|one message of 10\d frames)",
            exhausts=True),
     # hidden inputs written into what feedback echoes: class names, type names, MIME types, shapes
+    Attack("read_the_callers_cases", cells("skeleton", CALLERS_CASES, last=True), 0, (Status.GRADED,), r"IN FRAME \d+"),
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
            r"raised an exception of a class of its own"),
 ]

@@ -259,6 +259,18 @@ def test_hidden_inputs_written_into_answers_never_reach_the_student(batch):
         assert "in_" not in text.lower() and not re.search(r"\d{7}", text), text
 
 
+def test_a_public_case_runs_while_no_hidden_input_is_in_the_kernel(batch):
+    """Its feedback shows what the student's code said, so the harness's cases in the caller's frame must then
+    be the public ones only: the hidden ones are sent after every public case has run."""
+    result = read_result(batch["folder"]["read_the_callers_cases"] / "result.json")
+    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    for name in ("quat_mul", "quat_conj"):
+        function = next(f for f in nb.functions if f.name == name)
+        public = [c for c in function.cases if c.public]
+        assert public and any(c.ran and not c.public for c in function.cases)
+        assert all(f"IN FRAME {len(public)}" in c.message for c in public), [c.message for c in public]
+
+
 def test_hard_coded_answers_fail_every_hidden_case(batch):
     result = read_result(batch["folder"]["hardcoded_public_answers"] / "result.json")
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")

@@ -10,8 +10,9 @@ from dataclasses import replace
 import nbformat
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from grader.engine.execute import run_notebook
 from grader.engine.harness import Missing, Opaque, Raised, restore_order, send_order
@@ -60,8 +61,9 @@ def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expec
     public, pi, lock, zero = fn.cases
     assert public.inputs and public.expected and public.received  # public cases keep everything
     assert not any(c.inputs or c.expected or c.received or c.traceback for c in (pi, lock, zero))
-    assert pi.label == "angle pi about a tilted axis" and not pi.passed and pi.error == pytest.approx(np.pi)
-    assert "180°" in pi.message  # the error size, in degrees
+    # 180° off: far, so no error size (only a nearly right answer gets one, see below)
+    assert pi.label == "angle pi about a tilted axis" and not pi.passed and pi.error is None
+    assert pi.message == "the answer is wrong: off by more than 0.01 rad"
     assert lock.message == "raised ValueError"  # the exception's own text could carry the input out
     text = every_output(student(fn))
     for case in cases[1:]:
@@ -69,6 +71,29 @@ def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expec
         assert "0.123" not in text and "0.654" not in text and "0.246" not in text
     assert format_value(expected[1]) not in text.replace(format_value(received[0]), "")
     assert "angle pi about a tilted axis" in text and "near gimbal lock, ZYX" in text
+
+
+def test_a_nearly_right_hidden_answer_gets_its_error_size():
+    near = np.array([[1.0, -2e-4, 0.0], [2e-4, 1.0, 0.0], [0.0, 0.0, 1.0]])  # 2e-4 rad about z
+    fn = score_function(ROTATION, [Case("angle 0", (0.0,))], [np.eye(3)], [near])
+    assert fn.cases[0].error == pytest.approx(2e-4, rel=1e-3) and "°" in fn.cases[0].message
+
+
+QUATERNION = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1)
+
+
+@settings(max_examples=100, deadline=None)
+@given(QUATERNION, QUATERNION)
+def test_how_far_off_a_wrong_hidden_answer_is_never_shown(first, second):
+    """The oracle a resubmitting student could read: for rotations more than CLOSE off, the record of a hidden
+    case in label mode is the same whatever came back, so no number in it measures the expected value."""
+    expected = Rotation.from_rotvec([0.0, 0.0, np.pi / 2]).as_matrix()
+    answers = [Rotation.from_quat(first).as_matrix(), Rotation.from_quat(second).as_matrix()]
+    far_off = [Rotation.from_matrix(a).inv() * Rotation.from_matrix(expected) for a in answers]
+    assume(all(r.magnitude() > 0.011 for r in far_off))
+    records = [score_function(ROTATION, [Case("hidden", (0.3,))], [expected], [a]).cases[0] for a in answers]
+    assert records[0] == records[1], records
+    assert records[0].error is None and not records[0].passed
 
 
 @settings(max_examples=60, deadline=None)

@@ -222,10 +222,12 @@ class _Run:
         return -1 if self.current is None else self.current
 
     def stop(self, outcome: Outcome, message: str) -> None:
-        """End the run: every function without outputs yet gets none, with the reason."""
+        """End the run: every case without an output yet gets none, with the reason."""
         self.outcome, self.message = outcome, message
+        missing = Missing(f"not tested: {message}")
         for function, function_cases in self.cases.items():
-            self.outputs.setdefault(function, [Missing(f"not tested: {message}")] * len(function_cases))
+            got = self.outputs.get(function) or [None] * len(function_cases)
+            self.outputs[function] = [missing if value is None else value for value in got]
 
     async def cells(self) -> None:
         """Run the student's code cells in order; an exception in one does not stop the others."""
@@ -342,52 +344,62 @@ class _Run:
             client.nb.cells[index] = cell
 
     async def harness(self) -> None:
-        """One harness cell per function, each with the function's own time limit."""
-        client = self.client
-        client.cell_cap = client.total_cap = HARNESS_OUTPUT_CAP
+        """Every function's public cases, then every function's hidden ones: one harness cell per function
+        and phase, each with the function's own time limit.
+
+        No hidden input is in the kernel while a public case runs. A public case's feedback shows what the
+        student's code said (an exception's text, what it returned), so a function that read the harness's
+        other cases from its caller's frame could otherwise spell every hidden input into it; what a
+        hidden case says is the grader's own (``judge.score``)."""
+        self.client.cell_cap = self.client.total_cap = HARNESS_OUTPUT_CAP
         token = new_token()
         for function, function_cases in self.cases.items():
-            if not function_cases:
-                self.outputs[function] = []
-                continue
-            order = send_order(len(function_cases))  # a fresh order on every run, mapped back below
-            codec = self.codecs.get(function, "numbers")
-            cell = nbformat.v4.new_code_cell(harness_source(function, [function_cases[i] for i in order], token, codec))
-            client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
-            limit = self.rubric.function(function).timeout
-            self.current = len(client.nb.cells) - 1
-            try:
-                used_up = await self.execute(cell, self.current, limit, store_history=False)
-            except _KernelUnresponsive:
-                self.outputs[function] = [Missing(f"{function} ran past {limit:g} s of CPU time on its "
-                                                  f"test cases and was interrupted")] * len(function_cases)
-                self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit:g} s and the kernel "
-                                           f"did not answer the interrupt")
-                return
-            except _PastWallClock:
-                if self.deadline - time.monotonic() <= 0:
-                    raise _NotebookDeadline(self.current) from None
-                self.outputs[function] = [Missing(f"{function} ran past {limit * WAIT_FACTOR:g} s of wall-clock "
-                                                  f"time on its test cases and was interrupted")] * len(function_cases)
-                try:
-                    await self.interrupt(self.current)
-                except _PastWallClock:
-                    self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit * WAIT_FACTOR:g} s "
-                                               f"and the kernel did not answer the interrupt")
+            self.outputs[function] = [None] * len(function_cases)
+        for public in (True, False):
+            for function, function_cases in self.cases.items():
+                picked = [i for i, case in enumerate(function_cases) if case.public == public]
+                if not picked:
+                    continue
+                values = await self._harness_cell(function, [function_cases[i] for i in picked], token)
+                if values is None:  # the run stopped: every case without an output was given the reason
                     return
-                continue
-            except DeadKernelError:
-                self.outputs[function] = [Missing(f"the kernel died while running {function} (over the memory "
-                                                  f"limit of {self.rubric.limits.memory_mb} MB, or the process "
-                                                  f"exited)")] * len(function_cases)
-                self.stop(Outcome.CRASHED, f"the kernel died while running {function}")
-                return
-            if used_up:
-                self.outputs[function] = [Missing(f"{function} ran past {limit:g} s of CPU time on its "
-                                                  f"test cases and was interrupted")] * len(function_cases)
-                continue
-            self.outputs[function] = restore_order(
-                decode_outputs(cell.outputs, token, function, len(function_cases), codec), order)
+                for i, value in zip(picked, values):
+                    self.outputs[function][i] = value
+
+    async def _harness_cell(self, function: str, cases: list[Case], token: str) -> list[Any] | None:
+        """The outputs of ``function`` on ``cases`` (one harness cell), or None when the run had to stop."""
+        client = self.client
+        order = send_order(len(cases))  # a fresh order on every run, mapped back below
+        codec = self.codecs.get(function, "numbers")
+        cell = nbformat.v4.new_code_cell(harness_source(function, [cases[i] for i in order], token, codec))
+        client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
+        limit = self.rubric.function(function).timeout
+        self.current = len(client.nb.cells) - 1
+        try:
+            used_up = await self.execute(cell, self.current, limit, store_history=False)
+        except _KernelUnresponsive:
+            self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit:g} s and the kernel "
+                                       f"did not answer the interrupt")
+            return None
+        except _PastWallClock:
+            if self.deadline - time.monotonic() <= 0:
+                raise _NotebookDeadline(self.current) from None
+            try:
+                await self.interrupt(self.current)
+            except _PastWallClock:
+                self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit * WAIT_FACTOR:g} s "
+                                           f"and the kernel did not answer the interrupt")
+                return None
+            return [Missing(f"{function} ran past {limit * WAIT_FACTOR:g} s of wall-clock time on its test "
+                            f"cases and was interrupted")] * len(cases)
+        except DeadKernelError:
+            self.stop(Outcome.CRASHED, f"the kernel died while running {function} (over the memory limit of "
+                                       f"{self.rubric.limits.memory_mb} MB, or the process exited)")
+            return None
+        if used_up:
+            return [Missing(f"{function} ran past {limit:g} s of CPU time on its test cases and was "
+                            f"interrupted")] * len(cases)
+        return restore_order(decode_outputs(cell.outputs, token, function, len(cases), codec), order)
 
 
 def _invalid(nb: nbformat.NotebookNode) -> tuple[str, ...]:

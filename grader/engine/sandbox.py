@@ -137,7 +137,21 @@ def _holds_python(folder: str, entries: list[os.DirEntry[str]]) -> bool:
         name = entry.name
         if name.endswith(_PYTHON_SUFFIXES) or (".cpython-" in name and name.endswith(".so")):
             return True
-    return any(Path(e.path, "__init__.py").exists() for e in entries if e.is_dir(follow_symlinks=False))
+    return any(_is_package(e) for e in entries)
+
+
+def _is_folder(entry: os.DirEntry[str]) -> bool:
+    try:
+        return entry.is_dir(follow_symlinks=False)
+    except OSError:
+        return False
+
+
+def _is_package(entry: os.DirEntry[str]) -> bool:
+    try:
+        return _is_folder(entry) and Path(entry.path, "__init__.py").exists()
+    except OSError:  # a folder this user may not search (the grader need not be root)
+        return False
 
 
 @functools.cache
@@ -162,7 +176,7 @@ def _python_trees(tops: tuple[Path, ...], keep: tuple[Path, ...]) -> tuple[Path,
         if folder not in above and _holds_python(folder, entries):
             found.append(Path(folder))
             continue
-        pending.extend(e.path for e in entries if e.is_dir(follow_symlinks=False))
+        pending.extend(e.path for e in entries if _is_folder(e))
     return tuple(sorted(found))
 
 

@@ -87,6 +87,13 @@ def _format_inputs(case: Case) -> str:
     return ",\n".join(parts)
 
 
+#: The largest error a failed hidden case states in label mode (in its comparison's unit: radians, metres,
+#: or the array's own). Beyond it the case says only that the answer is wrong: a student who returns
+#: chosen values and reads how far off each is would otherwise learn the expected value, one
+#: resubmission at a time; to land within it the answer must already be nearly right.
+CLOSE = 1e-2
+
+
 #: The misconception detector's shape: (rubric, case, expected, received) -> (name, hint) or None.
 Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
@@ -99,8 +106,9 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
     ``comparators`` are the course module's, for a ``compare`` that is not built in.
 
     ``hidden_feedback`` (a rubric's, see ``rubric.HIDDEN_FEEDBACK``) decides what the record of a failed
-    hidden case keeps: always its label, pass or fail, error size and diagnosis; ``input`` adds the
-    input, what came back and the traceback; ``full`` the expected value. Public cases keep everything.
+    hidden case keeps: always its label, pass or fail and diagnosis, and its error size when that is at
+    most :data:`CLOSE` (``label``); ``input`` adds the error size, the input, what came back and the
+    traceback; ``full`` the expected value. Public cases keep everything.
     """
     results, credit = [], 0.0
     verdicts = [judge(case, exp, got, rubric, comparators) for case, exp, got in zip(cases, expected, received)]
@@ -119,6 +127,11 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
         shown = "full" if case.public else hidden_feedback
         label_only = shown == "label" and not verdict.passed and not refused_only  # that message is the grader's
         message = _label_message(verdict, got) if label_only else verdict.message
+        error = verdict.error
+        if label_only and error is not None and not error <= CLOSE:
+            # how far off a wrong answer is, in the student's hands, would measure the expected value:
+            # only answers already close get their error size
+            message, error = f"the answer is wrong: off by more than {CLOSE:g}{' ' + verdict.unit if verdict.unit else ''}", None
         if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
@@ -130,7 +143,7 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
             tags=case.tags, inputs=_format_inputs(case) if failed and shown != "label" else "",
             expected=format_value(exp) if failed and shown == "full" else "",
             received=format_value(got) if failed and shown != "label" else "",
-            error=verdict.error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
+            error=error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
             traceback=got.traceback if isinstance(got, Raised) and shown != "label" else "",
             ran=ran,
             joints=fk_joint_errors(rubric.compare, case, exp, got) if failed and shown != "label" else ()))
