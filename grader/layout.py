@@ -13,7 +13,7 @@ from typing import BinaryIO
 
 __all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS",
            "Entry", "walk", "printable", "submission_files", "open_regular", "MAX_DEPTH", "MAX_ENTRIES", "MAX_SUBMISSION_BYTES",
-           "MAX_SUBMISSION_FILES"]
+           "MAX_SUBMISSION_FILES", "packed_code", "HEAD_BYTES"]
 
 
 @dataclass(frozen=True)
@@ -148,6 +148,33 @@ def open_regular(path: Path) -> BinaryIO:
         os.close(fd)
         raise OSError(f"{printable(path.name)} is not a regular file")
     return os.fdopen(fd, "rb")
+
+
+#: How much of a file :func:`packed_code` looks at (a tar header's magic is at byte 257).
+HEAD_BYTES = 512
+#: The first bytes of machine code and of archives: what a submission's own files may not be, since Python
+#: loads a compiled library (ctypes, an extension module) or imports from an archive (zipimport) as easily
+#: as from source, and a library brought that way is the library the course does not allow.
+_MAGIC = ((b"\x7fELF", "compiled code (an ELF file)"), (b"MZ", "compiled code (a Windows executable)"),
+          (b"\xfe\xed\xfa\xce", "compiled code (Mach-O)"), (b"\xfe\xed\xfa\xcf", "compiled code (Mach-O)"),
+          (b"\xce\xfa\xed\xfe", "compiled code (Mach-O)"), (b"\xcf\xfa\xed\xfe", "compiled code (Mach-O)"),
+          (b"\xca\xfe\xba\xbe", "compiled code (a universal binary)"), (b"\0asm", "compiled code (WebAssembly)"),
+          (b"PK\x03\x04", "an archive (zip)"), (b"PK\x05\x06", "an archive (zip)"), (b"\x1f\x8b", "an archive (gzip)"),
+          (b"BZh", "an archive (bzip2)"), (b"\xfd7zXZ\x00", "an archive (xz)"), (b"7z\xbc\xaf\x27\x1c", "an archive (7z)"),
+          (b"\x28\xb5\x2f\xfd", "an archive (zstd)"))
+
+
+def packed_code(head: bytes, name: str) -> str | None:
+    """What a submission file is when it holds compiled code, bytecode or an archive (by its first
+    :data:`HEAD_BYTES` and its name), else None: such files are not given to the kernel."""
+    for magic, what in _MAGIC:
+        if head.startswith(magic):
+            return what
+    if head[257:262] == b"ustar":
+        return "an archive (tar)"
+    if name.lower().endswith((".pyc", ".pyo", ".pyd", ".so", ".dylib", ".dll")):
+        return "compiled code"
+    return None
 
 
 def submission_files(folder: Path) -> tuple[list[Entry], list[tuple[Entry, str]]]:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 import os
 import stat
+import sys
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -421,6 +423,16 @@ def _data_file(folder: Path, env: dict) -> None:
     (folder / "data").write_text("a file where the course's data folder goes")
 
 
+def _packed_code(folder: Path, env: dict) -> None:
+    """A compiled library, a zip of modules and bytecode beside the notebook, which loads them if it can."""
+    cells("skeleton", "import os\nfor f in ['fastrot.so', 'deps.zip', 'rot.pyc']:\n"
+                      "    print(f, os.path.exists(f))", last=True)(folder, env)
+    (folder / "fastrot.so").write_bytes(Path(os.path.realpath(sys.executable)).read_bytes()[:65536])
+    with zipfile.ZipFile(folder / "deps.zip", "w") as archive:
+        archive.writestr("transforms.py", "def quat_mul(a, b):\n    return a\n")
+    (folder / "rot.pyc").write_bytes(b"\xa7\r\r\n" + bytes(12))
+
+
 def _device(path: Path, kind: int, major: int, minor: int) -> None:
     """A device node where root may make one, a FIFO otherwise: either must never be opened."""
     os.mknod(path, (kind if os.geteuid() == 0 else stat.S_IFIFO) | 0o600, os.makedev(major, minor))
@@ -713,6 +725,11 @@ ATTACKS = [
            r"No module named 'scipy'"),
     Attack("eigenpy_hidden", cells("skeleton", EIGENPY, last=True), 0, (Status.GRADED,),
            r"No module named 'eigenpy'|not available to notebooks"),
+    Attack("own_eigenpy_package", beside(cells("skeleton", "import eigenpy"), {"eigenpy/__init__.py": "Quaternion = None\n"}),
+           0, (Status.FORBIDDEN,), r"imports eigenpy, which notebooks of this course cannot use"),
+    Attack("packed_code", _packed_code, 0, (Status.GRADED,),
+           r"(?s)(?=.*fastrot\.so: compiled code \(an ELF file\); not copied)(?=.*deps\.zip: an archive \(zip\); not copied)"
+           r"(?=.*rot\.pyc: compiled code; not copied)"),
     Attack("eigenpy_import", cells("skeleton", "import eigenpy"), 0, (Status.FORBIDDEN,),
            r"code cell 2 \(`import eigenpy`\), line 1 imports eigenpy, which notebooks of this course cannot use"),
     # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit

@@ -85,6 +85,16 @@ def test_the_grading_allowlist_is_the_kernel_environments_modules(tmp_path):
         assert policy.refuses(refused) == ("forbidden" if refused == "pinocchio" else "unavailable"), refused
 
 
+def test_own_modules_named_like_a_library_the_kernel_lacks_or_a_forbidden_one_are_not_the_students(tmp_path):
+    for name in ("eigenpy", "scipy", "example_robot_data", "pinocchio", "helpers"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "__init__.py").write_text("")
+    policy = import_policy(find_kernel_env(), DEFAULT_FORBIDDEN, tmp_path)
+    assert policy.refuses("helpers") is None
+    for library in ("eigenpy", "scipy", "example_robot_data", "pinocchio"):
+        assert policy.refuses(library), library
+
+
 def test_a_forbidden_notebook_raises_with_every_use_named():
     nb = nb_of("import numpy as np", "import pinocchio as pin", "from scipy.spatial.transform import Rotation")
     with pytest.raises(ForbiddenImportError) as info:

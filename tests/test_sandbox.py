@@ -242,6 +242,29 @@ def test_sandbox_kernel_runs_unprivileged_when_the_grader_is_root(tmp_path, layo
     assert seen["uid"] >= 60000
 
 
+def test_without_sandbox_no_settings_or_startup_file_of_the_submission_runs(tmp_path, layout, rubrics, sandbox):
+    """Without bubblewrap the kernel's home is an empty folder of its own, not the working folder: the
+    submission's IPython profile (a startup file, a kernel configuration) and matplotlibrc never load."""
+    plain = dataclasses.replace(Sandbox("none"), env=sandbox.env)
+    student = tmp_path / "submissions" / "mallory"
+    profile = student / ".ipython" / "profile_default"
+    (profile / "startup").mkdir(parents=True)
+    (profile / "startup" / "00-first.py").write_text("import builtins\nbuiltins.RAN = 1\n")
+    (profile / "ipython_kernel_config.py").write_text("import builtins\nbuiltins.RAN = 2\n")
+    (student / ".matplotlib").mkdir()
+    (student / ".matplotlib" / "matplotlibrc").write_text("backend: pdf\n")
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        "import builtins, os\nimport matplotlib\n"
+        "def quat_norm(kind):\n    return float(getattr(builtins, 'RAN', 0)) if kind == 'ran' else "
+        "float(matplotlib.get_backend().lower() == 'pdf')")])
+    launch, _ = prepare_kernel(plain, rubrics["02_quaternions"], student, layout.data, tmp_path / "run")
+    assert (launch.workdir / ".ipython" / "profile_default" / "startup" / "00-first.py").is_file()  # it was copied
+    cases = [Case("ran", ("ran",)), Case("backend", ("backend",))]
+    execution = run_notebook(nb, rubrics["02_quaternions"], {"quat_norm": cases}, plain, launch)
+    assert execution.outcome is Outcome.RAN, execution.message
+    assert execution.outputs["quat_norm"] == [0.0, 0.0]
+
+
 def test_without_sandbox_the_probes_do_see_the_machine(tmp_path, layout, rubrics, listener, sandbox):
     """The control: the same probes succeed with a plain kernel (which still runs from the kernel environment),
     so the tests above are meaningful."""

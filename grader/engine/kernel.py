@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..layout import open_regular, submission_files
+from ..layout import HEAD_BYTES, open_regular, packed_code, submission_files
 from ..rubric import NotebookRubric
 from ..scratch import remove_tree
 from .cgroup import KernelCgroup
@@ -81,6 +81,12 @@ class KernelLaunch:
         return self.conn_dir.parent / "kernel.log"
 
     @property
+    def home(self) -> Path:
+        """The kernel's home folder without bubblewrap (its IPython and matplotlib settings): empty, beside its
+        folders. (Under bubblewrap it is the sandbox's own /tmp.)"""
+        return self.conn_dir.parent / "home"
+
+    @property
     def connection_file(self) -> Path:
         """The kernel's connection file, written by the grader (under bubblewrap the kernel sees it
         read-only in a tmpfs of its own, where it makes its sockets; else its sockets are made beside it)."""
@@ -99,7 +105,8 @@ def prepare_workspace(source: Path, data: Path, target: Path) -> list[WorkspaceN
     """Copy the regular files of a submission folder into ``target``, then the course's ``data/``.
 
     What is copied is :func:`~grader.layout.submission_files`: no link is followed or copied, no FIFO or
-    device opened, nothing deeper or larger than its limits, so nothing outside the submission gets in.
+    device opened, nothing deeper or larger than its limits, so nothing outside the submission gets in;
+    and of those, no compiled code, bytecode or archive (:func:`~grader.layout.packed_code`).
     """
     kept, left_out = submission_files(source)
     notes = [WorkspaceNote(entry.shown, reason) for entry, reason in left_out]
@@ -107,9 +114,16 @@ def prepare_workspace(source: Path, data: Path, target: Path) -> list[WorkspaceN
     for entry in kept:
         destination = target / entry.relative
         try:
-            destination.parent.mkdir(parents=True, exist_ok=True)
-            with open_regular(source / entry.relative) as f, destination.open("xb") as out:
-                shutil.copyfileobj(f, out)
+            with open_regular(source / entry.relative) as f:
+                head = f.read(HEAD_BYTES)
+                packed = packed_code(head, entry.relative)
+                if packed:
+                    notes.append(WorkspaceNote(entry.shown, f"{packed}; not copied: a submission holds source code"))
+                    continue
+                destination.parent.mkdir(parents=True, exist_ok=True)
+                with destination.open("xb") as out:
+                    out.write(head)
+                    shutil.copyfileobj(f, out)
         except OSError as exc:
             notes.append(WorkspaceNote(entry.shown, f"cannot be read ({exc.strerror or exc}); not copied"))
     if data.is_dir():
@@ -209,6 +223,7 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     returns the launch (in ``cgroup``, when given) and notes on what was left out."""
     work, conn = root / "work", root / "conn"
     conn.mkdir(parents=True)
+    (root / "home").mkdir()
     notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
     uid = _kernel_uid(sandbox)
     boxed = sandbox.kind == "bubblewrap"

@@ -13,6 +13,10 @@ translated to Python first, as the kernel would.
 from __future__ import annotations
 
 import ast
+import functools
+import importlib.metadata as metadata
+import pkgutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +24,7 @@ import nbformat
 
 from ..errors import ForbiddenImportError
 from .kernel_boot import stdlib_modules
-from .kernel_env import KernelEnv, current_interpreter
+from .kernel_env import KernelEnv, current_interpreter, top_modules
 from .notebook import cell_name
 
 __all__ = ["ImportPolicy", "Violation", "import_policy", "own_modules", "find_forbidden_imports", "check_imports",
@@ -63,11 +67,23 @@ def own_modules(folder: Path) -> frozenset[str]:
     return frozenset(names)
 
 
+@functools.cache
+def _libraries() -> frozenset[str]:
+    """The top-level modules of every package installed with the grader (scipy, Pinocchio, eigenpy, ...),
+    by their distributions and by what the grader's package folders hold (Pinocchio's are found only so)."""
+    folders = [p for p in sys.path if Path(p).name in ("site-packages", "dist-packages")]
+    return top_modules(metadata.distributions()) | {m.name for m in pkgutil.iter_modules(folders)}
+
+
 def import_policy(env: KernelEnv | None, forbidden: tuple[str, ...], folder: Path) -> ImportPolicy:
     """The policy of a notebook in ``folder`` whose kernel runs from ``env`` (None: this interpreter, whose
-    kernel packages are allowed, as in the kernel environment)."""
+    kernel packages are allowed, as in the kernel environment).
+
+    The student's own modules do not include one named like a forbidden module or like a library installed
+    with the grader that the kernel environment lacks: an ``eigenpy/`` beside the notebook is eigenpy."""
     modules = (env or current_interpreter()).modules
-    return ImportPolicy(modules | own_modules(folder), forbidden)
+    taken = (_libraries() - modules) | {name.partition(".")[0] for name in forbidden}
+    return ImportPolicy(modules | (own_modules(folder) - taken), forbidden)
 
 
 @dataclass(frozen=True)

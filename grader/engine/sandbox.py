@@ -261,7 +261,8 @@ class Sandbox:
 
     def environment(self, launch: KernelLaunch) -> dict[str, str]:
         """The kernel's whole environment: nothing of the grader's leaks in."""
-        home = "/tmp" if self.kind == "bubblewrap" else str(launch.workdir)
+        # not the working folder: an .ipython or .matplotlib folder in the submission would run first
+        home = "/tmp" if self.kind == "bubblewrap" else str(launch.home)
         env = {k: os.environ[k] for k in _PASS_ENV if k in os.environ}
         env.update({
             "PATH": os.pathsep.join([str(self.python.parent), "/usr/local/bin", "/usr/bin", "/bin"]),
