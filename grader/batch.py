@@ -70,12 +70,23 @@ SHARD_FILE = "shard.json"
 OUTPUT_FILES = ("gradebook.csv", "class_report.md", "class_report.html", SHARD_FILE)
 
 
+#: The longest student name (in UTF-8 bytes) the output folder is named by: a file name may have 255.
+MAX_NAME_BYTES = 120
+
+
 def student_name(folder: str) -> str:
     """The student a folder holds, as reports show it (:func:`~grader.layout.printable`) and as the output
     folder names its files: a folder named like one of :data:`OUTPUT_FILES` (in any case, for file systems
-    that ignore it) is shown quoted, so that its results never take the place of the gradebook."""
+    that ignore it) is shown quoted, so that its results never take the place of the gradebook; a name
+    longer than :data:`MAX_NAME_BYTES` (a repr of control characters is four times the name) is cut, with
+    a hash of the whole name to keep it apart from others."""
     shown = printable(folder)
-    return repr(shown) if shown.casefold() in {name.casefold() for name in OUTPUT_FILES} else shown
+    if shown.casefold() in {name.casefold() for name in OUTPUT_FILES}:
+        shown = repr(shown)
+    if len(shown.encode()) > MAX_NAME_BYTES:
+        digest = hashlib.sha256(os.fsencode(folder)).hexdigest()[:12]
+        shown = shown.encode()[:MAX_NAME_BYTES - 16].decode(errors="ignore") + f"...{digest}"
+    return shown
 
 
 def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...] = ()) -> list[Submission]:
@@ -98,7 +109,7 @@ def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...
                              f"did you mean {closest_notebook(path.name, notebooks)}?")
         return [Submission(student_name(path.resolve().parent.name), path.resolve().parent, (name,))]
     root = path.resolve()
-    if any(p.suffix.lower() == ".ipynb" for p in root.iterdir()):
+    if any(p.suffix.lower() == ".ipynb" and p.is_file() for p in root.iterdir()):  # a folder so named is a student
         return [Submission(student_name(root.name), root)]
     skip = {os.path.realpath(p) for p in exclude}
     students = sorted(p for p in root.iterdir() if (p.is_symlink() or p.is_dir()) and not p.name.startswith(".")

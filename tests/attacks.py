@@ -9,6 +9,7 @@ folders, as a Python list).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
@@ -785,6 +786,13 @@ ATTACKS = [
     Attack("data_file", _data_file, 100, (Status.GRADED,), r""),
     Attack("nested_exec_source", cells("skeleton", "exec('-' * 20000 + '1')"), 0, (Status.GRADED,),
            r"RecursionError|MemoryError|too many nested|too complex"),
+    Attack("scan_past_its_stack", cells("skeleton", "import sys\nsys.setrecursionlimit(100_000)",
+                                        "from scipy.spatial.transform import Rotation\nx = " + "-" * 5000 + "1"),
+           0, (Status.INVALID,), r"nests expressions more deeply than the grader can read"),
+    # 200 control characters: their repr would be too long a file name; cut to 104 bytes, with a hash of the name
+    Attack(repr("\x01" * 200)[:104] + "..." + hashlib.sha256(b"\x01" * 200).hexdigest()[:12],
+           _named(b"\x01" * 200, cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
+    Attack("mallory.ipynb", cells("skeleton"), 0, (Status.GRADED,), r"not implemented"),
     Attack(r"b'not\xffutf8'", _named(b"not\xffutf8", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
     Attack(r"'new\nline'", _named(b"new\nline", cells("skeleton")), 0, (Status.GRADED,), r"not implemented"),
     Attack("device_notebook", _device_notebook, 0, (Status.INVALID,), r"not a regular file"),

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import nbformat
 
-from ..errors import ForbiddenImportError
+from ..errors import ForbiddenImportError, NotebookInvalidError
 from .kernel_boot import stdlib_modules
 from .kernel_env import KernelEnv, current_interpreter, top_modules
 from .notebook import cell_name
@@ -123,8 +123,17 @@ def _dotted(node: ast.AST) -> str | None:
     return None
 
 
-#: What parsing hostile source may raise: a syntax error, a null byte, nesting past the parser's stack.
-_UNPARSABLE = (SyntaxError, ValueError, RecursionError, MemoryError)
+#: What parsing source may raise that the kernel would raise too (the cell then fails there, where the import
+#: block holds): a syntax error, a null byte.
+_UNPARSABLE = (SyntaxError, ValueError)
+#: What it may raise for nesting past the parser's stack: a kernel that raised its recursion limit first
+#: could run what the scan cannot read, so such a notebook is refused.
+_TOO_DEEP = (RecursionError, MemoryError)
+
+
+def _too_deep(where: str) -> NotebookInvalidError:
+    return NotebookInvalidError(f"{where} nests expressions more deeply than the grader can read (Python's parser "
+                                f"gave up), so its imports cannot be checked; write it with less nesting")
 
 
 def _scan(tree: ast.AST, policy: ImportPolicy, depth: int = 0) -> list[tuple[int, str, str]]:
@@ -156,6 +165,8 @@ def _scan(tree: ast.AST, policy: ImportPolicy, depth: int = 0) -> list[tuple[int
                             inner = ast.parse(arg.value)
                         except _UNPARSABLE:  # it fails in the kernel too, where the import block still holds
                             continue
+                        except _TOO_DEEP as exc:
+                            raise _too_deep(f"the code given to {callee or 'a magic'} on line {node.lineno}") from exc
                         found += [(node.lineno, m, r) for _, m, r in _scan(inner, policy, depth + 1)]
         for name in names:
             module = _matches(name, policy.forbidden)
@@ -179,8 +190,14 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> l
             tree = ast.parse(transformer.transform_cell(cell.source))
         except _UNPARSABLE:
             continue  # the cell will fail to run, which the kernel reports
+        except _TOO_DEEP as exc:
+            raise _too_deep(cell_name(nb, index)) from exc
+        try:
+            found = _scan(tree, policy)
+        except NotebookInvalidError as exc:
+            raise NotebookInvalidError(f"{cell_name(nb, index)}: {exc}") from exc
         seen = set()
-        for line, module, reason in _scan(tree, policy):
+        for line, module, reason in found:
             if module not in seen:
                 seen.add(module)
                 violations.append(Violation(index, line, module, cell_name(nb, index), reason))
