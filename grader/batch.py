@@ -487,11 +487,13 @@ def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
     tasks: list[Task] = []
     subs: dict[str, Submission] = {}
     parts: dict[str, dict[str, tuple[NotebookResult, float]]] = {}
+    digests: dict[str, str] = {}  # each taken before the student's grading begins (see student_result)
     for sub in todo:
         try:
             if sub.folder.is_symlink():
                 finish(sub, _refused(_context_for(ctx, sub), sub))
                 continue
+            digests[sub.student] = _digest(sub, _context_for(ctx, sub).notebooks)
         except Exception as exc:  # the per-student boundary, as in _grade_one
             finish(sub, _error_result(_context_for(ctx, sub), sub, exc))
             continue
@@ -509,7 +511,7 @@ def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
             return
         try:
             done = student_result(_context_for(ctx, sub), sub.student, sub.folder, tuple(got[n][0] for n in names),
-                                  sum(s for _, s in got.values()))
+                                  sum(s for _, s in got.values()), digests[sub.student])
         except Exception as exc:  # the per-student boundary, as in _grade_one
             done = _error_result(_context_for(ctx, sub), sub, exc)
         finish(sub, done)

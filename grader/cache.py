@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from . import __version__
@@ -14,6 +15,16 @@ from .course.registry import Course
 from .layout import Layout, find_notebook, open_regular, submission_files
 
 __all__ = ["submission_hash", "grader_fingerprint", "seed_fingerprint"]
+
+
+def _update_with_file(update: Callable[[bytes], object], path: Path) -> None:
+    """Feed the bytes of the regular file ``path`` to ``update`` (a hash's), or that it cannot be read."""
+    try:
+        with open_regular(path) as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                update(block)
+    except OSError:
+        update(b"unreadable")
 
 
 def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
@@ -30,8 +41,11 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
             digest.update(b"missing")
             continue
         digest.update(os.fsencode(path.relative_to(folder).as_posix()) + b"\x00")
-        if path.is_symlink():
+        if path.is_symlink():  # the loader reads a link that stays in the submission, however deep: so do we
             digest.update(b"link:" + os.fsencode(str(path.readlink())))
+            target = path.resolve()
+            if target.is_relative_to(folder.resolve()):
+                _update_with_file(digest.update, target)
         if path.parent not in folders:
             folders.append(path.parent)
     for where in folders:
@@ -39,12 +53,7 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
         kept, left_out = submission_files(where)
         for entry in kept:
             digest.update(b"file:" + os.fsencode(entry.relative) + b"\x00" + str(entry.size).encode() + b"\x00")
-            try:
-                with open_regular(where / entry.relative) as f:
-                    for block in iter(lambda: f.read(1 << 20), b""):
-                        digest.update(block)
-            except OSError:
-                digest.update(b"unreadable")
+            _update_with_file(digest.update, where / entry.relative)
         for entry, reason in left_out:
             digest.update(b"left out:" + os.fsencode(entry.relative) + b"\x00" + reason.encode() + b"\x00")
     return digest.hexdigest()

@@ -304,19 +304,21 @@ def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: 
 def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:
     """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
     started = time.monotonic()
+    digest = submission_hash(folder, ctx.notebooks)
     notebooks = tuple(notebook_outcome(ctx, student, folder, name) for name in ctx.notebooks)
-    return student_result(ctx, student, folder, notebooks, time.monotonic() - started)
+    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest)
 
 
 def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: tuple[NotebookResult, ...],
-                   seconds: float) -> StudentResult:
+                   seconds: float, digest: str) -> StudentResult:
     """The result of a student whose ``notebooks`` (``ctx.notebooks``, in order) are graded, wherever
-    they were: what the folder holds beside them noted, the submission hashed. ``seconds`` is the time
-    spent grading them (summed over the workers that did)."""
+    they were: what the folder holds beside them noted. ``seconds`` is the time spent grading them (summed
+    over the workers that did); ``digest`` the submission's hash from before its grading began, so that a
+    submission changed while it was graded is graded again by the next run, not kept."""
     found = {name: find_notebook(folder, name, ctx.course.names) for name in ctx.notebooks}
     extra = tuple(note for _, note in found.values() if note)
     extra += tuple(stray_notebooks(folder, {path for path, _ in found.values() if path is not None},
                                    ctx.course.names))
     return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind,
-                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, round(seconds, 3), extra,
+                         digest, ctx.fingerprint, round(seconds, 3), extra,
                          ctx.options())

@@ -211,6 +211,37 @@ def test_a_changed_helper_or_data_file_changes_the_submission_hash(tmp_path, lay
     assert submission_hash(folder, NOTEBOOKS) == hashes[-1]  # and stable
 
 
+def test_a_notebook_linked_from_deep_inside_the_submission_is_hashed_by_its_bytes(tmp_path, layout):
+    # the loader follows a link that stays inside the submission however deep; the copy's walk stops at 16
+    folder = tmp_path / "mallory"
+    folder.mkdir()
+    deep = nest(folder, MAX_DEPTH + 1).joinpath(*["d"] * (MAX_DEPTH + 1))
+    shutil.copy(layout.assignment("02_quaternions"), deep / "real.ipynb")
+    (folder / "02_quaternions.ipynb").symlink_to((deep / "real.ipynb").relative_to(folder))
+    before = submission_hash(folder, NOTEBOOKS)
+    shutil.copy(layout.examples / "ada_complete" / "02_quaternions.ipynb", deep / "real.ipynb")
+    assert submission_hash(folder, NOTEBOOKS) != before
+
+
+def test_a_submission_changed_while_it_is_graded_is_graded_again_next_time(tmp_path, layout, ctx, monkeypatch):
+    import grader.grade as grade
+
+    folder = tmp_path / "ada"
+    shutil.copytree(layout.examples / "ada_complete", folder)
+    before = submission_hash(folder, ctx.notebooks)
+    graded = grade.notebook_outcome
+
+    def changed_meanwhile(ctx, student, where, notebook):  # a late upload lands while the grader works
+        (where / "helper.py").write_text("x = 1\n")
+        return NotebookResult(notebook, Status.MISSING, 0.0, 100.0, "")
+
+    monkeypatch.setattr(grade, "notebook_outcome", changed_meanwhile)
+    result = grade.grade_student(ctx, "ada", folder)
+    monkeypatch.setattr(grade, "notebook_outcome", graded)
+    assert result.submission_hash == before != submission_hash(folder, ctx.notebooks)
+    assert stale_reason(result, Submission("ada", folder), ctx) is not None
+
+
 def test_a_kept_result_is_stale_once_a_helper_changes(tmp_path, layout, ctx):
     folder = tmp_path / "ada"
     shutil.copytree(layout.examples / "ada_complete", folder)
