@@ -16,6 +16,7 @@ import nbformat
 import pytest
 from attacks import MANY_FRAMES
 
+from grader.engine.notebook import LoaderLimits
 from grader.rubric import KernelLimits
 
 pytestmark = pytest.mark.slow
@@ -93,6 +94,39 @@ def test_one_cell_over_the_limit_is_invalid_and_never_parsed(tmp_path, layout, s
     measured = measure(folder, layout, sandbox_option)
     assert measured["status"] == "invalid"
     assert "characters long, over the limit of 200,000 for one cell" in measured["message"]
+    assert measured["peak_kib"] * 1024 < GIB, measured
+
+
+@pytest.mark.parametrize("where", ["metadata", "output"])
+def test_a_notebook_dense_with_json_values_is_refused_before_it_is_parsed(tmp_path, layout, sandbox_option, where):
+    """20 MiB of empty objects, in the notebook's metadata or in a saved output: parsed, they took the grader
+    to 9 GiB. Refused by their count before anything parses them."""
+    folder = tmp_path / "dense"
+    folder.mkdir()
+    nb = nbformat.read(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)
+    pad = "[" + "{}," * ((KernelLimits().notebook_mb * 2**20 - 200_000) // 3) + "{}]"
+    if where == "metadata":
+        nb.metadata["pad"] = "PAD"
+    else:
+        nb.cells[2].outputs = [nbformat.v4.new_output("display_data", data={"application/json": {"pad": "PAD"}})]
+    (folder / f"{NOTEBOOK}.ipynb").write_text(json.dumps(nb).replace('"PAD"', pad, 1))
+    measured = measure(folder, layout, sandbox_option)
+    assert measured["status"] == "invalid" and "JSON values" in measured["message"], measured
+    assert measured["peak_kib"] * 1024 < GIB, measured
+
+
+def test_a_notebook_just_under_the_json_value_limit_is_graded_under_one_gib(tmp_path, layout, sandbox_option):
+    folder = tmp_path / "dense"
+    folder.mkdir()
+    nb = nbformat.read(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", 4)
+    nb.metadata["pad"] = "PAD"
+    raw = json.dumps(nb)
+    room = LoaderLimits().max_values - sum(raw.count(c) for c in ",:[{") - 10
+    pad = "[" + "{}," * (room // 2 - 2) + "{}]"  # each {} with its comma: two separators
+    (folder / f"{NOTEBOOK}.ipynb").write_text(raw.replace('"PAD"', pad, 1))
+    measured = measure(folder, layout, sandbox_option)
+    assert measured["status"] == "graded", measured["message"]
+    assert measured["score"] == measured["max_score"]
     assert measured["peak_kib"] * 1024 < GIB, measured
 
 

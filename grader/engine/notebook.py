@@ -35,6 +35,11 @@ class LoaderLimits:
     max_bytes: int = KernelLimits.notebook_mb * 2**20
     max_cells: int = 2000
     max_cell_chars: int = KernelLimits.cell_chars
+    #: Commas, colons and brackets in the whole file, counted before it is parsed (also inside strings: an
+    #: over-estimate of its JSON values). Each empty ``{}`` is bytes in the file but hundreds of bytes once
+    #: parsed: 20 MiB of them in the notebook's metadata or a saved output took the grader to 9 GiB. The
+    #: course's notebooks have about 3,000; at this limit parsing takes some 150 MiB.
+    max_values: int = 500_000
 
     @classmethod
     def of(cls, limits: KernelLimits) -> LoaderLimits:
@@ -98,6 +103,12 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
                                    f"{_FIX}") from exc
     if not text.strip():
         raise NotebookInvalidError(f"{name}: the file is empty. {_FIX}")
+    values = sum(raw.count(separator) for separator in (b",", b":", b"[", b"{"))
+    if values > limits.max_values:
+        raise NotebookInvalidError(f"{name} holds over {limits.max_values:,} JSON values (commas, colons and "
+                                   f"brackets: {values:,}), far more than a notebook of this course: clear the "
+                                   f"outputs (Kernel > Restart & Clear Output), remove what an extension stored "
+                                   f"in the notebook's metadata, save and submit again.")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
