@@ -25,10 +25,13 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+
+import psutil
 
 from .engine.cgroup import sweep as sweep_cgroups
 from .engine.execute import kill_live_kernels
@@ -94,17 +97,33 @@ class _WorkerState:
 
 
 _WORKER: _WorkerState | None = None  # set once per worker process, by _init_worker
+#: Seconds between a worker's checks that the batch's process still runs.
+_WATCH_EVERY = 0.5
 
 
-def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None, outbox: Path) -> None:
+def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None, outbox: Path, batch: int) -> None:
     global _WORKER
     _WORKER = _WorkerState(ctx, outbox)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _end_worker)
     if hasattr(signal, "pthread_sigmask"):  # blocked by the batch's process while it started the worker
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    threading.Thread(target=_watch_batch, args=(batch,), name="kinegrade-watch-batch", daemon=True).start()
     if setup is not None:
         setup()
+
+
+def _watch_batch(pid: int) -> None:
+    """End this worker, its kernel first, once the batch's process ``pid`` is gone. A batch killed with
+    SIGKILL cannot end its workers (their parent is the fork server), which would go on grading for nobody
+    and keep their kernel uids; the next batch sweeps what they leave."""
+    try:
+        batch = psutil.Process(pid)  # is_running() also tells a newer process with the same pid apart
+        while batch.is_running():
+            time.sleep(_WATCH_EVERY)
+    except psutil.Error:
+        pass
+    _end_worker(signal.SIGTERM, None)
 
 
 def _end_worker(signum: int, _frame: object) -> None:
@@ -147,7 +166,7 @@ def _run_pool(ctx: GradingContext, tasks: list[Task], jobs: int, graded: Graded,
     method = "forkserver" if sys.platform.startswith("linux") else "spawn"
     broken: list[Task] = []
     with futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker,
-                                     initargs=(ctx, worker_setup, outbox),
+                                     initargs=(ctx, worker_setup, outbox, os.getpid()),
                                      mp_context=multiprocessing.get_context(method)) as pool:
         try:
             running = {}

@@ -58,3 +58,22 @@ def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tm
         assert again.returncode == 0, again.stderr[-3000:]
         assert f"{5 - len(written)} graded, {len(written)} unchanged since the last run" in again.stdout
         assert (out / "gradebook.csv").read_bytes() == (graded_examples / "gradebook.csv").read_bytes()
+
+
+def test_a_batch_killed_outright_leaves_no_worker_grading_for_nobody(tmp_path, layout, sandbox_option):
+    """SIGKILL gives the batch's process no chance to end its workers (children of the fork server): each
+    worker sees its batch gone, ends its kernel and exits, and the fork server and resource tracker go too."""
+    out = tmp_path / "out"
+    grading = subprocess.Popen([sys.executable, "-m", "grader", "grade", str(layout.examples), "--out", str(out),
+                                "--jobs", "2", "--seed", EXAMPLES_SEED, *sandbox_option],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    waited = time.monotonic()
+    while len([p for p in psutil.Process(grading.pid).children(recursive=True) if "bwrap" in p.name()
+               or "python" in p.name()]) < 4 and grading.poll() is None:  # two workers, each with a kernel
+        assert time.monotonic() - waited < FIRST_RESULT_S, "no worker started a kernel"
+        time.sleep(0.2)
+    started = psutil.Process(grading.pid).children(recursive=True)
+    grading.kill()
+    grading.wait()
+    _, alive = psutil.wait_procs(started, timeout=30)
+    assert alive == [], [p.cmdline() for p in alive]
