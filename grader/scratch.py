@@ -84,14 +84,19 @@ def owner_alive(pid: int, folder: Path) -> bool:
 
 
 def owned_folders(where: Path | None = None) -> list[tuple[Path, int]]:
-    """The grader's temporary folders in ``where`` (the system's temporary folder), with their owner's pid."""
+    """The grader's temporary folders in ``where`` (the system's temporary folder), with their owner's pid:
+    only folders of this user. Another user may make a folder of that name in a shared ``/tmp``, and swap
+    what is in it for links while a root grader removes it."""
     where = Path(where or tempfile.gettempdir())
+    uid = os.geteuid() if hasattr(os, "geteuid") else None
     found = []
     with contextlib.suppress(OSError), os.scandir(where) as listing:
         for entry in listing:
             match = _OWNED.match(entry.name)
-            if match and entry.is_dir(follow_symlinks=False):
-                found.append((Path(entry.path), int(match.group(1))))
+            with contextlib.suppress(OSError):
+                if match and entry.is_dir(follow_symlinks=False) and (
+                        uid is None or entry.stat(follow_symlinks=False).st_uid == uid):
+                    found.append((Path(entry.path), int(match.group(1))))
     return sorted(found)
 
 

@@ -126,6 +126,23 @@ def test_a_uid_held_by_another_process_is_not_given_out(tmp_path):
         holder.communicate("", timeout=30)
 
 
+def test_a_uid_of_an_account_of_the_machine_is_not_given_out(tmp_path, monkeypatch):
+    import pwd
+
+    account = UID_RANGE[3]  # as the slurm user's 64030 is on a Debian machine with SLURM
+    real = pwd.getpwuid
+
+    def getpwuid(uid):
+        if uid == account:
+            return real(0)
+        raise KeyError(uid)
+
+    monkeypatch.setattr(pwd, "getpwuid", getpwuid)
+    uid, fd = lease_uid(tmp_path / "uids", 3)
+    os.close(fd)
+    assert uid == UID_RANGE[4]
+
+
 def test_a_lock_folder_others_can_write_is_refused(tmp_path):
     locks = tmp_path / "uids"
     locks.mkdir(mode=0o777)

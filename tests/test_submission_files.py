@@ -303,6 +303,17 @@ def test_any_bytes_names_never_crash_discovery_hashing_or_the_writers(tmp_path_f
     json.loads((root / "out" / found[0].student / "result.json").read_text(encoding="utf-8"))
 
 
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="giving a folder to another user needs root")
+def test_the_sweep_leaves_a_folder_of_another_user_alone(tmp_path):
+    # a user of a shared /tmp names a folder like a dead grader's, to swap its contents for links while root
+    # removes it
+    planted = tmp_path / f"{PREFIX}4999999-planted"
+    (planted / "sub").mkdir(parents=True)
+    os.chown(planted, 1000, 1000)
+    assert owned_folders(tmp_path) == [] and sweep(tmp_path) == []
+    assert (planted / "sub").is_dir()
+
+
 def test_a_batch_starts_by_sweeping_dead_workers_folders(tmp_path, monkeypatch, ctx):
     import tempfile
 

@@ -154,10 +154,21 @@ def _tasks_alive(uid: int) -> bool:
     return _tasks_of(uid) > 0
 
 
+def _has_account(uid: int) -> bool:
+    """Whether ``uid`` is a user of this machine (a service's: its files must not become a kernel's)."""
+    import pwd  # POSIX only, as is lease_uid
+
+    try:
+        pwd.getpwuid(uid)
+    except KeyError:
+        return False
+    return True
+
+
 def lease_uid(lock_dir: Path, start: int) -> tuple[int, int]:
     """A uid of :data:`UID_RANGE` that no other kernel uses: ``(uid, fd)``, the uid reserved for as long
     as ``fd`` (an ``flock`` on ``lock_dir/<uid>.lock``) stays open. Tried from ``start`` on; a uid with
-    live processes (a leftover of a killed run) is skipped."""
+    live processes (a leftover of a killed run) or an account of this machine is skipped."""
     import fcntl  # POSIX only, as is a root grader with uids to hand out
 
     lock_dir.mkdir(mode=0o700, exist_ok=True)
@@ -173,18 +184,24 @@ def lease_uid(lock_dir: Path, start: int) -> tuple[int, int]:
         except BlockingIOError:
             os.close(fd)
             continue
-        if _tasks_alive(uid):
+        if _tasks_alive(uid) or _has_account(uid):
             os.close(fd)
             continue
         return uid, fd
     raise OSError(errno.EAGAIN, f"all {count} kernel uids are in use")
 
 
+#: Where root graders reserve kernel uids: a folder only root may write (in a shared /tmp, another user
+#: could make the lock folder first and stop all grading), else the temporary folder.
+_UID_LOCKS = (Path("/run/kinegrade-uids"), Path(tempfile.gettempdir()) / "kinegrade-uids")
+
+
 @functools.cache
 def _worker_uid(pid: int) -> int:
     """This process's kernel uid. A grader process runs one kernel at a time, so it keeps one uid for
     its life (the lock goes with the process); keyed by pid, so a forked worker takes its own."""
-    return lease_uid(Path(tempfile.gettempdir()) / "kinegrade-uids", pid)[0]
+    locks = next((p for p in _UID_LOCKS if p.parent.is_dir() and os.access(p.parent, os.W_OK)), _UID_LOCKS[-1])
+    return lease_uid(locks, pid)[0]
 
 
 def _kernel_uid(sandbox: Sandbox) -> int | None:
