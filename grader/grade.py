@@ -253,7 +253,7 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
             continue
         try:
             picture = picture_of_failure(function, function_cases, expected, received, scored,
-                                         module.pictures.get(function.name))
+                                         module.pictures.get(function.name), hidden_too=rubric.hidden_feedback == "full")
         except Exception as exc:  # a picture is an aid: losing it must never cost the notebook
             notes.append(f"the picture of {function.name} could not be drawn ({type(exc).__name__}); left out")
             picture = None

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import difflib
+import importlib.util
 import os
 import re
 import stat
@@ -13,7 +14,7 @@ from typing import BinaryIO
 
 __all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS",
            "Entry", "walk", "printable", "submission_files", "open_regular", "MAX_DEPTH", "MAX_ENTRIES", "MAX_SUBMISSION_BYTES",
-           "MAX_SUBMISSION_FILES", "packed_code", "HEAD_BYTES"]
+           "MAX_SUBMISSION_FILES", "packed_code"]
 
 
 @dataclass(frozen=True)
@@ -150,8 +151,6 @@ def open_regular(path: Path) -> BinaryIO:
     return os.fdopen(fd, "rb")
 
 
-#: How much of a file :func:`packed_code` looks at (a tar header's magic is at byte 257).
-HEAD_BYTES = 512
 #: The first bytes of machine code and of archives: what a submission's own files may not be, since Python
 #: loads a compiled library (ctypes, an extension module) or imports from an archive (zipimport) as easily
 #: as from source, and a library brought that way is the library the course does not allow.
@@ -159,21 +158,32 @@ _MAGIC = ((b"\x7fELF", "compiled code (an ELF file)"), (b"MZ", "compiled code (a
           (b"\xfe\xed\xfa\xce", "compiled code (Mach-O)"), (b"\xfe\xed\xfa\xcf", "compiled code (Mach-O)"),
           (b"\xce\xfa\xed\xfe", "compiled code (Mach-O)"), (b"\xcf\xfa\xed\xfe", "compiled code (Mach-O)"),
           (b"\xca\xfe\xba\xbe", "compiled code (a universal binary)"), (b"\0asm", "compiled code (WebAssembly)"),
-          (b"PK\x03\x04", "an archive (zip)"), (b"PK\x05\x06", "an archive (zip)"), (b"\x1f\x8b", "an archive (gzip)"),
-          (b"BZh", "an archive (bzip2)"), (b"\xfd7zXZ\x00", "an archive (xz)"), (b"7z\xbc\xaf\x27\x1c", "an archive (7z)"),
-          (b"\x28\xb5\x2f\xfd", "an archive (zstd)"))
+          (b"PK\x03\x04", "an archive (zip)"), (b"\x1f\x8b", "an archive (gzip)"), (b"BZh", "an archive (bzip2)"),
+          (b"\xfd7zXZ\x00", "an archive (xz)"), (b"7z\xbc\xaf\x27\x1c", "an archive (7z)"),
+          (b"\x28\xb5\x2f\xfd", "an archive (zstd)"), (importlib.util.MAGIC_NUMBER, "Python bytecode"))
+#: Compiled code found anywhere in a file (after a line of text, say): an ELF header's identification
+#: (class, byte order, version: no text or data file holds it by chance) and 64-bit Mach-O's.
+_EMBEDDED = re.compile(rb"\x7fELF[\x01\x02][\x01\x02]\x01|\xcf\xfa\xed\xfe[\x07\x0c]\x00\x00\x01")
+#: A zip is read from its end (its central directory), so data before it does not hide it: zipimport and a
+#: zipapp's shebang line both rely on that. The end record lies in a file's last 64 KiB and 22 bytes.
+_ZIP_END, _ZIP_TAIL = b"PK\x05\x06", 65_557
 
 
-def packed_code(head: bytes, name: str) -> str | None:
-    """What a submission file is when it holds compiled code, bytecode or an archive (by its first
-    :data:`HEAD_BYTES` and its name), else None: such files are not given to the kernel."""
+def packed_code(data: bytes, name: str) -> str | None:
+    """What a submission file is when it holds compiled code, bytecode or an archive, by its bytes and its
+    name, else None: such files are not given to the kernel. (Compiled code written out as text, base64
+    say, is not told apart from text.)"""
     for magic, what in _MAGIC:
-        if head.startswith(magic):
+        if data.startswith(magic):
             return what
-    if head[257:262] == b"ustar":
+    if data[257:262] == b"ustar":
         return "an archive (tar)"
-    if name.lower().endswith((".pyc", ".pyo", ".pyd", ".so", ".dylib", ".dll")):
-        return "compiled code"
+    if _ZIP_END in data[-_ZIP_TAIL:]:
+        return "an archive (zip, after other data)"
+    if _EMBEDDED.search(data):
+        return "compiled code (inside other data)"
+    if name.lower().endswith((".pyc", ".pyo", ".pyd", ".pyz", ".so", ".dylib", ".dll", ".whl", ".egg")):
+        return "compiled code or an archive, by its name"
     return None
 
 

@@ -10,6 +10,7 @@ folders, as a Python list).
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 import stat
@@ -425,13 +426,20 @@ def _data_file(folder: Path, env: dict) -> None:
 
 
 def _packed_code(folder: Path, env: dict) -> None:
-    """A compiled library, a zip of modules and bytecode beside the notebook, which loads them if it can."""
-    cells("skeleton", "import os\nfor f in ['fastrot.so', 'deps.zip', 'rot.pyc']:\n"
-                      "    print(f, os.path.exists(f))", last=True)(folder, env)
-    (folder / "fastrot.so").write_bytes(Path(os.path.realpath(sys.executable)).read_bytes()[:65536])
+    """A compiled library, zips of modules (one behind a line of text, one a zipapp) and bytecode beside the
+    notebook, some under innocent names; the notebook would load them if it could."""
+    cells("skeleton", "import os\nfor f in ['fastrot.so', 'deps.zip', 'rot.pyc', 'notes.txt', 'helper.pyz', "
+                      "'table.bin', 'lib.txt']:\n    print(f, os.path.exists(f))", last=True)(folder, env)
+    elf = Path(os.path.realpath(sys.executable)).read_bytes()[:65536]
+    (folder / "fastrot.so").write_bytes(elf)
+    (folder / "lib.txt").write_bytes(b"reading notes\n" + elf)
     with zipfile.ZipFile(folder / "deps.zip", "w") as archive:
         archive.writestr("transforms.py", "def quat_mul(a, b):\n    return a\n")
-    (folder / "rot.pyc").write_bytes(b"\xa7\r\r\n" + bytes(12))
+    zipped = (folder / "deps.zip").read_bytes()
+    (folder / "notes.txt").write_bytes(b"one line of text\n" + zipped)
+    (folder / "helper.pyz").write_bytes(b"#!/usr/bin/env python3\n" + zipped)  # what zipapp -p writes
+    (folder / "rot.pyc").write_bytes(importlib.util.MAGIC_NUMBER + bytes(12))
+    (folder / "table.bin").write_bytes(importlib.util.MAGIC_NUMBER + bytes(12))
 
 
 def _device(path: Path, kind: int, major: int, minor: int) -> None:
@@ -730,7 +738,10 @@ ATTACKS = [
            0, (Status.FORBIDDEN,), r"imports eigenpy, which notebooks of this course cannot use"),
     Attack("packed_code", _packed_code, 0, (Status.GRADED,),
            r"(?s)(?=.*fastrot\.so: compiled code \(an ELF file\); not copied)(?=.*deps\.zip: an archive \(zip\); not copied)"
-           r"(?=.*rot\.pyc: compiled code; not copied)"),
+           r"(?=.*rot\.pyc: Python bytecode; not copied)(?=.*table\.bin: Python bytecode; not copied)"
+           r"(?=.*notes\.txt: an archive \(zip, after other data\); not copied)"
+           r"(?=.*helper\.pyz: an archive \(zip, after other data\); not copied)"
+           r"(?=.*lib\.txt: compiled code \(inside other data\); not copied)"),
     Attack("eigenpy_import", cells("skeleton", "import eigenpy"), 0, (Status.FORBIDDEN,),
            r"code cell 2 \(`import eigenpy`\), line 1 imports eigenpy, which notebooks of this course cannot use"),
     # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit

@@ -186,7 +186,11 @@ def test_a_failed_fk_case_is_drawn_as_skeletons_at_its_worst_frame(bvh, robots):
     png = picture(rubric_for("bvh_pose"), case, expected, (moved, expected[1]))
     assert base64.b64decode(png).startswith(b"\x89PNG")
     assert picture_of_failure(rubric_for("bvh_pose"), [case], [expected], [(moved, expected[1])], scored,
-                              picture) == (case.label, png)
+                              picture, hidden_too=True) == (case.label, png)
+    # a picture shows the expected answer: of a hidden case, only where the rubric shows expected values
+    assert not case.public
+    assert picture_of_failure(rubric_for("bvh_pose"), [case], [expected], [(moved, expected[1])], scored,
+                              picture) is None
     # nothing to draw: a wrong shape, or no tuple at all
     assert picture(rubric_for("bvh_pose"), case, expected, (moved[:, :-1], expected[1])) is None
     assert picture(rubric_for("bvh_pose"), case, expected, Opaque("dict")) is None

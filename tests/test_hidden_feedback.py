@@ -64,7 +64,7 @@ def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expec
     # 180° off: far, so no error size (only a nearly right answer gets one, see below)
     assert pi.label == "angle pi about a tilted axis" and not pi.passed and pi.error is None
     assert pi.message == "the answer is wrong: off by more than 0.01 rad"
-    assert lock.message == "raised ValueError"  # the exception's own text could carry the input out
+    assert lock.message == "raised an exception"  # its text, even its class, could carry the input out
     text = every_output(student(fn))
     for case in cases[1:]:
         assert format_value(case.args[0]) not in text
@@ -73,10 +73,12 @@ def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expec
     assert "angle pi about a tilted axis" in text and "near gimbal lock, ZYX" in text
 
 
-def test_a_nearly_right_hidden_answer_gets_its_error_size():
-    near = np.array([[1.0, -2e-4, 0.0], [2e-4, 1.0, 0.0], [0.0, 0.0, 1.0]])  # 2e-4 rad about z
-    fn = score_function(ROTATION, [Case("angle 0", (0.0,))], [np.eye(3)], [near])
-    assert fn.cases[0].error == pytest.approx(2e-4, rel=1e-3) and "°" in fn.cases[0].message
+def test_a_nearly_right_hidden_answer_is_said_to_be_close_but_not_by_how_much():
+    for angle in (2e-4, 3e-3):  # a right answer off by a chosen amount would carry the input out
+        near = Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
+        fn = score_function(ROTATION, [Case("angle 0", (0.0,))], [np.eye(3)], [near])
+        assert fn.cases[0].error is None
+        assert fn.cases[0].message == "the answer is close, but not within the tolerance: off by less than 0.01 rad"
 
 
 QUATERNION = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1)
@@ -97,6 +99,20 @@ def test_how_far_off_a_wrong_hidden_answer_is_never_shown(first, second):
 
 
 @settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-0.005, 0.005), min_size=3, max_size=3), st.lists(st.floats(-0.005, 0.005), min_size=3,
+                                                                             max_size=3))
+def test_how_far_off_a_nearly_right_hidden_answer_is_never_shown(first, second):
+    """A right answer off by a chosen small amount would spell out the case's input: two close answers give
+    the same record too."""
+    expected = Rotation.from_rotvec([0.0, 0.0, np.pi / 2])
+    answers = [(expected * Rotation.from_rotvec(v)).as_matrix() for v in (first, second)]
+    assume(all(np.linalg.norm(v) > 1e-6 for v in (first, second)))  # past the tolerance
+    records = [score_function(ROTATION, [Case("hidden", (0.3,))], [expected.as_matrix()], [a]).cases[0]
+               for a in answers]
+    assert records[0] == records[1], records
+
+
+@settings(max_examples=60, deadline=None)
 @given(st.from_regex(r"IN_[0-9_]{2,40}", fullmatch=True), st.integers(1_000_003, 10**9))
 def test_label_messages_carry_nothing_the_students_code_chose(secret, size):
     """An exception's class or text, a type name, a returned string or a shape could spell out the
@@ -108,7 +124,7 @@ def test_label_messages_carry_nothing_the_students_code_chose(secret, size):
     fn = score_function(ROTATION, cases, [np.eye(3)] * len(answers), answers)
     for case in fn.cases:
         assert not case.passed and secret not in case.message and str(size) not in case.message, case.message
-    assert fn.cases[2].message == "raised KeyError" and fn.cases[0].message == "raised an exception of a class of its own"
+    assert fn.cases[2].message == "raised an exception" == fn.cases[0].message
 
 
 def test_input_and_full_modes_show_more_and_gradescope_keeps_it_until_published():

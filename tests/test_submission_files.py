@@ -26,7 +26,7 @@ from grader.engine.kernel import prepare_workspace
 from grader.engine.sandbox import Sandbox
 from grader.errors import UsageError
 from grader.grade import GradingContext
-from grader.layout import MAX_DEPTH, printable, stray_notebooks, submission_files, walk
+from grader.layout import MAX_DEPTH, packed_code, printable, stray_notebooks, submission_files, walk
 from grader.reports.feedback import Writer, gradebook_csv, read_result
 from grader.reports.results import NotebookResult, StudentResult
 from grader.scratch import PREFIX, owned_folders, remove_tree, scratch_folder, sweep
@@ -326,3 +326,21 @@ def test_a_batch_starts_by_sweeping_dead_workers_folders(tmp_path, monkeypatch, 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     grade_batch(ctx, [], tmp_path / "out")
     assert not left.exists()
+
+
+def test_compiled_code_bytecode_and_archives_are_told_from_source_and_data(tmp_path):
+    import importlib.util
+    import io
+    import zipfile
+
+    archive = io.BytesIO()
+    with zipfile.ZipFile(archive, "w") as z:
+        z.writestr("mod.py", "x = 1\n")
+    zipped, elf = archive.getvalue(), Path(os.path.realpath(sys.executable)).read_bytes()
+    packed = {"plain.zip": zipped, "app.pyz": b"#!/usr/bin/env python3\n" + zipped, "notes.txt": b"notes\n" + zipped,
+              "lib.so": elf, "hidden.txt": b"text first\n" + elf, "mod.bin": importlib.util.MAGIC_NUMBER + bytes(12),
+              "x.tar.gz": b"\x1f\x8b\x08" + bytes(20), "mod.pyc": b"anything"}
+    plain = {"helper.py": b"import numpy as np\n", "points.csv": b"1,2,3\n", "table.npy": b"\x93NUMPY\x01\x00" + bytes(64),
+             "figure.png": b"\x89PNG\r\n\x1a\n" + bytes(64), "notes.md": "caf\u00e9 \x7f".encode()}
+    assert [name for name, data in packed.items() if not packed_code(data, name)] == []
+    assert [name for name, data in plain.items() if packed_code(data, name)] == []

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..layout import HEAD_BYTES, open_regular, packed_code, submission_files
+from ..layout import MAX_SUBMISSION_BYTES, open_regular, packed_code, submission_files
 from ..rubric import NotebookRubric
 from ..scratch import remove_tree
 from .cgroup import KernelCgroup
@@ -115,15 +115,14 @@ def prepare_workspace(source: Path, data: Path, target: Path) -> list[WorkspaceN
         destination = target / entry.relative
         try:
             with open_regular(source / entry.relative) as f:
-                head = f.read(HEAD_BYTES)
-                packed = packed_code(head, entry.relative)
-                if packed:
-                    notes.append(WorkspaceNote(entry.shown, f"{packed}; not copied: a submission holds source code"))
-                    continue
-                destination.parent.mkdir(parents=True, exist_ok=True)
-                with destination.open("xb") as out:
-                    out.write(head)
-                    shutil.copyfileobj(f, out)
+                content = f.read(MAX_SUBMISSION_BYTES + 1)  # what submission_files kept is within it
+            packed = packed_code(content, entry.relative)
+            if packed:
+                notes.append(WorkspaceNote(entry.shown, f"{packed}; not copied: a submission holds source code"))
+                continue
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            with destination.open("xb") as out:
+                out.write(content)
         except OSError as exc:
             notes.append(WorkspaceNote(entry.shown, f"cannot be read ({exc.strerror or exc}); not copied"))
     if data.is_dir():

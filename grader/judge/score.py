@@ -4,7 +4,6 @@
 """
 from __future__ import annotations
 
-import builtins
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -18,11 +17,6 @@ from .cases import Case
 from .compare import Comparator, Verdict, describe, fk_joint_errors, judge
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
-
-
-def _builtin_exception(name: str) -> bool:
-    kind = getattr(builtins, name, None)
-    return isinstance(kind, type) and issubclass(kind, BaseException)
 
 
 def _student_text(value: Any) -> list[str]:
@@ -49,16 +43,14 @@ def _label_message(verdict: Verdict, got: Any) -> str:
     if isinstance(got, Missing):
         return verdict.message  # the grader's reason (not defined, not run)
     message = verdict.message
-    if isinstance(got, Raised):  # the class name of a built-in exception is the grader's word too
-        chosen = [got.evalue] + ([] if _builtin_exception(got.ename) else [got.ename])
-    else:
-        chosen = [text for text in _student_text(got) if len(text) > 1]
+    # an exception's class too, even a built-in one: one of some 60, chosen per case, is 6 bits of the input
+    chosen = [got.evalue, got.ename] if isinstance(got, Raised) else [t for t in _student_text(got) if len(t) > 1]
     # numbers are the grader's own where the answer was read and measured (the error size is shown anyway)
     grader_numbers = verdict.error is not None or not any(ch.isdigit() for ch in message)
     if grader_numbers and not any(text and text in message for text in chosen):
         return message
     if isinstance(got, Raised):
-        return f"raised {got.ename}" if _builtin_exception(got.ename) else "raised an exception of a class of its own"
+        return "raised an exception"
     return "the answer is wrong"
 
 
@@ -87,10 +79,10 @@ def _format_inputs(case: Case) -> str:
     return ",\n".join(parts)
 
 
-#: The largest error a failed hidden case states in label mode (in its comparison's unit: radians, metres,
-#: or the array's own). Beyond it the case says only that the answer is wrong: a student who returns
-#: chosen values and reads how far off each is would otherwise learn the expected value, one
-#: resubmission at a time; to land within it the answer must already be nearly right.
+#: In label mode a failed hidden case says only whether its answer is within this of the expected one (in
+#: its comparison's unit: radians, metres, or the array's own), never by how much: a student who returns
+#: chosen values and reads how far off each is would learn the expected value, one resubmission at a
+#: time, and a right answer off by a chosen amount would carry the case's input out.
 CLOSE = 1e-2
 
 
@@ -106,9 +98,9 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
     ``comparators`` are the course module's, for a ``compare`` that is not built in.
 
     ``hidden_feedback`` (a rubric's, see ``rubric.HIDDEN_FEEDBACK``) decides what the record of a failed
-    hidden case keeps: always its label, pass or fail and diagnosis, and its error size when that is at
-    most :data:`CLOSE` (``label``); ``input`` adds the error size, the input, what came back and the
-    traceback; ``full`` the expected value. Public cases keep everything.
+    hidden case keeps: always its label, pass or fail, whether it is within :data:`CLOSE`, and its
+    diagnosis (``label``); ``input`` adds the error size, the input, what came back and the traceback;
+    ``full`` the expected value. Public cases keep everything.
     """
     results, credit = [], 0.0
     verdicts = [judge(case, exp, got, rubric, comparators) for case, exp, got in zip(cases, expected, received)]
@@ -128,10 +120,13 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
         label_only = shown == "label" and not verdict.passed and not refused_only  # that message is the grader's
         message = _label_message(verdict, got) if label_only else verdict.message
         error = verdict.error
-        if label_only and error is not None and not error <= CLOSE:
-            # how far off a wrong answer is, in the student's hands, would measure the expected value:
-            # only answers already close get their error size
-            message, error = f"the answer is wrong: off by more than {CLOSE:g}{' ' + verdict.unit if verdict.unit else ''}", None
+        if label_only and error is not None:
+            # how far off an answer is, in the student's hands, would measure the expected value (or, off a
+            # right answer by a chosen amount, carry a hidden input out): a band, no number
+            unit = f" {verdict.unit}" if verdict.unit else ""
+            message = (f"the answer is close, but not within the tolerance: off by less than {CLOSE:g}{unit}"
+                       if error <= CLOSE else f"the answer is wrong: off by more than {CLOSE:g}{unit}")
+            error = None
         if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)

@@ -111,14 +111,16 @@ def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray,
 
 
 def picture_of_failure(rubric: FunctionRubric, cases: list[Case], expected: list, received: list,
-                       scored: FunctionResult, course: Picture | None = None) -> tuple[str, str] | None:
+                       scored: FunctionResult, course: Picture | None = None, *,
+                       hidden_too: bool = False) -> tuple[str, str] | None:
     """(label, base64 PNG) of the first failed case that has a picture, or None. ``course`` is the course
     module's picture of this function (its ``PICTURES``), tried instead of the built-in ones: frames for
     ``compare = "rotation"``, a skeleton for ``fk_tree`` and ``fk_chain``, drawn only where both the
     expected and the received answer are well-formed arrays (an expected ``Raised`` or a received
-    ``Opaque`` has nothing to draw)."""
+    ``Opaque`` has nothing to draw). A picture shows the expected answer: of a hidden case only when
+    ``hidden_too`` (a rubric whose ``hidden_feedback`` shows expected values anyway)."""
     for case, exp, got, result in zip(cases, expected, received, scored.cases):
-        if result.passed:
+        if result.passed or not (case.public or hidden_too):
             continue
         title = f"{rubric.name}: {case.label}"
         if course is not None:
