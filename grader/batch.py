@@ -83,10 +83,13 @@ def student_name(folder: str) -> str:
     shown = printable(folder)
     if shown.casefold() in {name.casefold() for name in OUTPUT_FILES}:
         shown = repr(shown)
-    if len(shown.encode()) > MAX_NAME_BYTES:
-        digest = hashlib.sha256(os.fsencode(folder)).hexdigest()[:12]
-        shown = shown.encode()[:MAX_NAME_BYTES - 16].decode(errors="ignore") + f"...{digest}"
-    return shown
+    return _with_digest(shown, folder) if len(shown.encode()) > MAX_NAME_BYTES else shown
+
+
+def _with_digest(shown: str, folder: str) -> str:
+    """``shown`` cut to fit :data:`MAX_NAME_BYTES` with a hash of the folder's whole name after it."""
+    digest = hashlib.sha256(os.fsencode(folder)).hexdigest()[:12]
+    return shown.encode()[:MAX_NAME_BYTES - 16].decode(errors="ignore") + f"...{digest}"
 
 
 def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...] = ()) -> list[Submission]:
@@ -119,10 +122,10 @@ def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...
         raise UsageError(f"no submissions found in {path}: expected {path}/<student>/<notebook>.ipynb")
     found: dict[str, Path] = {}
     for p in students:
-        other = found.setdefault(student_name(p.name), p)
-        if other != p:
-            raise UsageError(f"{path} holds two student folders shown as {student_name(p.name)} "
-                             f"({os.fsencode(other.name)!r} and {os.fsencode(p.name)!r}); rename one of them")
+        shown = student_name(p.name)
+        if shown in found:  # another folder is shown alike ('a\nb' and the repr typed out): keep them apart
+            shown = _with_digest(shown, p.name)
+        found[shown] = p
     return [Submission(student, folder) for student, folder in found.items()]
 
 

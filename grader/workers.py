@@ -119,7 +119,7 @@ def _watch_batch(pid: int) -> None:
     and keep their kernel uids; the next batch sweeps what they leave."""
     try:
         batch = psutil.Process(pid)  # is_running() also tells a newer process with the same pid apart
-        while batch.is_running():
+        while batch.is_running() and batch.status() != psutil.STATUS_ZOMBIE:  # dead, not yet reaped
             time.sleep(_WATCH_EVERY)
     except psutil.Error:
         pass

@@ -116,3 +116,16 @@ def test_class_report_for_one_student_and_for_none():
     assert page.count("data:image/png;base64,") == 2  # the histogram and the pass-rate bars
     empty = class_report_markdown(summarize([]))
     assert "0 students." in empty and "Every notebook of every student was graded." in empty
+
+
+def test_a_student_name_is_text_in_every_report_never_markup_or_a_formula():
+    # folder names are the students' to choose: HTML in Markdown and a formula in a spreadsheet would run
+    markup, formula = "<img src=x onerror=alert(1)>", '=HYPERLINK("http://evil.example","open me")'
+    missing = NotebookResult("01_rotations", Status.MISSING, 0.0, 100.0, "no 01_rotations.ipynb")
+    results = [student(markup, (missing,)), student(formula, (missing,))]
+    summary = summarize(results)
+    for text in (class_report_markdown(summary), class_report_html(summary), feedback_markdown(results[0]),
+                 feedback_html(results[0])):
+        assert "<img src=x" not in text, text
+    cells = [row[0] for row in csv.reader(io.StringIO(gradebook_csv(results)))]
+    assert f"'{formula}" in cells and formula not in cells

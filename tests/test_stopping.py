@@ -73,7 +73,7 @@ def test_a_batch_killed_outright_leaves_no_worker_grading_for_nobody(tmp_path, l
         assert time.monotonic() - waited < FIRST_RESULT_S, "no worker started a kernel"
         time.sleep(0.2)
     started = psutil.Process(grading.pid).children(recursive=True)
-    grading.kill()
-    grading.wait()
+    grading.kill()  # and not reaped yet: a dead batch that is a zombie is gone all the same
     _, alive = psutil.wait_procs(started, timeout=30)
     assert alive == [], [p.cmdline() for p in alive]
+    grading.wait()

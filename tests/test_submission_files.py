@@ -9,6 +9,7 @@ import csv
 import io
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -113,11 +114,15 @@ def test_students_are_named_printably_and_a_linked_student_folder_is_not_resolve
     assert found[r"b'b\xe9a'"] == root / os.fsdecode(b"b\xe9a")
 
 
-def test_two_folders_shown_alike_are_refused(tmp_path):
-    (tmp_path / "class" / "a\nb").mkdir(parents=True)
-    (tmp_path / "class" / r"'a\nb'").mkdir()
-    with pytest.raises(UsageError, match="two student folders shown as"):
-        discover(tmp_path / "class", NOTEBOOKS)
+def test_two_folders_shown_alike_are_both_graded_apart(tmp_path):
+    # 'a\nb' is shown as its repr, which a second folder may hold typed out; so are 'gradebook.csv' and a
+    # folder named with the quotes: the second of each pair is told apart by a hash of its name
+    for name in ("a\nb", r"'a\nb'", "gradebook.csv", "'gradebook.csv'"):
+        (tmp_path / "class" / name).mkdir(parents=True)
+    found = {s.student: s.folder.name for s in discover(tmp_path / "class", NOTEBOOKS)}
+    assert sorted(found.values()) == sorted(["a\nb", r"'a\nb'", "gradebook.csv", "'gradebook.csv'"])
+    tagged = [shown for shown in found if "..." in shown]
+    assert len(tagged) == 2 and all(re.fullmatch(r".+\.\.\.[0-9a-f]{12}", shown) for shown in tagged)
 
 
 def test_a_submission_path_that_is_a_link_is_the_instructor_s_and_is_followed(tmp_path, layout):

@@ -128,6 +128,15 @@ class Document:
 
 # --- Markdown ---------------------------------------------------------------------------------------
 
+_MD_CODE = re.compile(r"(`[^`]*`)")
+
+def _md_escaped(text: str) -> str:
+    """``text`` with HTML's special characters escaped outside its code spans: Markdown passes raw HTML
+    through, and a student's folder or function name may be some."""
+    parts = _MD_CODE.split(text)
+    return "".join(part if i % 2 else html.escape(part, quote=False) for i, part in enumerate(parts))
+
+
 def _md_inline(part: Inline, *, in_table: bool = False) -> str:
     if isinstance(part, Link):  # plain text: .md files are read where in-page anchors do not exist
         text = part.text
@@ -135,6 +144,7 @@ def _md_inline(part: Inline, *, in_table: bool = False) -> str:
         text = f"**{part.text}**" if part.style == "failed" else part.text
     else:
         text = part
+    text = _md_escaped(text)
     return text.replace("|", "/").replace("\n", " ") if in_table else text
 
 
@@ -156,7 +166,7 @@ def _side_by_side(left: str, right: str, captions: tuple[str, str]) -> list[str]
 
 def _md_block(block: Block) -> list[str]:
     if isinstance(block, Heading):
-        return ["#" * block.level + " " + block.text, ""]
+        return ["#" * block.level + " " + _md_escaped(block.text), ""]
     if isinstance(block, Para):
         text = _md_parts(block.parts)
         if block.style == "hint":
@@ -172,14 +182,14 @@ def _md_block(block: Block) -> list[str]:
         lines += ["| " + " | ".join(_md_inline(c, in_table=True) for c in row) + " |" for row in block.rows]
         return [*lines, ""]
     if isinstance(block, Code):
-        return [f"{block.caption}:", "", *_fence(block.text), ""]
+        return [f"{_md_escaped(block.caption)}:", "", *_fence(block.text), ""]
     if isinstance(block, Compare):
         left, right = "".join(s.text for s in block.left), "".join(s.text for s in block.right)
         return [*_side_by_side(left, right, (block.left_caption, block.right_caption)), ""]
     if isinstance(block, Picture):
         return []
     if isinstance(block, Fold):
-        return [f"{block.summary}:", "", *(line for b in block.blocks for line in _md_block(b))]
+        return [f"{_md_escaped(block.summary)}:", "", *(line for b in block.blocks for line in _md_block(b))]
     if isinstance(block, Beside):
         return [line for b in block.blocks for line in _md_block(b)]
     raise TypeError(f"not a block: {block!r}")
@@ -187,7 +197,7 @@ def _md_block(block: Block) -> list[str]:
 
 def markdown(doc: Document) -> str:
     """The page as Markdown (pictures left out)."""
-    lines = [f"# {doc.title}", ""]
+    lines = [f"# {_md_escaped(doc.title)}", ""]
     for block in doc.blocks:
         lines += _md_block(block)
     while lines and lines[-1] == "":
@@ -281,8 +291,14 @@ def html_page(doc: Document, *, nav: int = 0) -> str:
 
 # --- CSV --------------------------------------------------------------------------------------------
 
+#: What a spreadsheet reads as the start of a formula.
+_FORMULA = ("=", "+", "-", "@", "\t", "\r")
+
+
 def csv_text(rows: list[list[str]]) -> str:
-    """Rows as CSV text (``\\n`` line ends): the kit's one CSV writer."""
+    """Rows as CSV text (``\\n`` line ends): the kit's one CSV writer. A cell a spreadsheet would take for a
+    formula (a student folder named ``=HYPERLINK(...)``) gets a leading ``'``, as spreadsheets write it."""
     buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    csv.writer(buffer, lineterminator="\n").writerows(
+        [[f"'{cell}" if isinstance(cell, str) and cell[:1] in _FORMULA else cell for cell in row] for row in rows])
     return buffer.getvalue()
