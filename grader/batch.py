@@ -83,10 +83,10 @@ def student_name(folder: str) -> str:
     shown = printable(folder)
     if shown.casefold() in {name.casefold() for name in OUTPUT_FILES}:
         shown = repr(shown)
-    return _with_digest(shown, folder) if len(shown.encode()) > MAX_NAME_BYTES else shown
+    return _name_with_hash(shown, folder) if len(shown.encode()) > MAX_NAME_BYTES else shown
 
 
-def _with_digest(shown: str, folder: str) -> str:
+def _name_with_hash(shown: str, folder: str) -> str:
     """``shown`` cut to fit :data:`MAX_NAME_BYTES` with a hash of the folder's whole name after it."""
     digest = hashlib.sha256(os.fsencode(folder)).hexdigest()[:12]
     return shown.encode()[:MAX_NAME_BYTES - 16].decode(errors="ignore") + f"...{digest}"
@@ -124,7 +124,10 @@ def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...
     for p in students:
         shown = student_name(p.name)
         if shown in found:  # another folder is shown alike ('a\nb' and the repr typed out): keep them apart
-            shown = _with_digest(shown, p.name)
+            shown = _name_with_hash(shown, p.name)
+        if shown in found:  # a folder named like another's name with its hash: made to collide
+            raise UsageError(f"{path} holds two student folders shown as {shown} ({os.fsencode(found[shown].name)!r} "
+                             f"and {os.fsencode(p.name)!r}); rename one of them")
         found[shown] = p
     return [Submission(student, folder) for student, folder in found.items()]
 

@@ -43,9 +43,13 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
         digest.update(os.fsencode(path.relative_to(folder).as_posix()) + b"\x00")
         if path.is_symlink():  # the loader reads a link that stays in the submission, however deep: so do we
             digest.update(b"link:" + os.fsencode(str(path.readlink())))
-            target = path.resolve()
-            if target.is_relative_to(folder.resolve()):
-                _update_with_file(digest.update, target)
+            try:
+                target = path.resolve(strict=True)
+            except (OSError, RuntimeError):  # a loop (RuntimeError before Python 3.13) or a missing target
+                digest.update(b"unresolvable")
+            else:
+                if target.is_relative_to(folder.resolve()):
+                    _update_with_file(digest.update, target)
         if path.parent not in folders:
             folders.append(path.parent)
     for where in folders:

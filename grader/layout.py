@@ -154,11 +154,11 @@ def open_regular(path: Path) -> BinaryIO:
 #: The first bytes of machine code and of archives: what a submission's own files may not be, since Python
 #: loads a compiled library (ctypes, an extension module) or imports from an archive (zipimport) as easily
 #: as from source, and a library brought that way is the library the course does not allow.
-_MAGIC = ((b"\x7fELF", "compiled code (an ELF file)"), (b"MZ", "compiled code (a Windows executable)"),
+_MAGIC = ((b"\x7fELF", "compiled code (an ELF file)"),
           (b"\xfe\xed\xfa\xce", "compiled code (Mach-O)"), (b"\xfe\xed\xfa\xcf", "compiled code (Mach-O)"),
           (b"\xce\xfa\xed\xfe", "compiled code (Mach-O)"), (b"\xcf\xfa\xed\xfe", "compiled code (Mach-O)"),
           (b"\xca\xfe\xba\xbe", "compiled code (a universal binary)"), (b"\0asm", "compiled code (WebAssembly)"),
-          (b"PK\x03\x04", "an archive (zip)"), (b"\x1f\x8b", "an archive (gzip)"), (b"BZh", "an archive (bzip2)"),
+          (b"PK\x03\x04", "an archive (zip)"), (b"\x1f\x8b", "an archive (gzip)"),
           (b"\xfd7zXZ\x00", "an archive (xz)"), (b"7z\xbc\xaf\x27\x1c", "an archive (7z)"),
           (b"\x28\xb5\x2f\xfd", "an archive (zstd)"), (importlib.util.MAGIC_NUMBER, "Python bytecode"))
 #: Compiled code found anywhere in a file (after a line of text, say): an ELF header's identification
@@ -167,6 +167,7 @@ _EMBEDDED = re.compile(rb"\x7fELF[\x01\x02][\x01\x02]\x01|\xcf\xfa\xed\xfe[\x07\
 #: A zip is read from its end (its central directory), so data before it does not hide it: zipimport and a
 #: zipapp's shebang line both rely on that. The end record lies in a file's last 64 KiB and 22 bytes.
 _ZIP_END, _ZIP_TAIL = b"PK\x05\x06", 65_557
+_BZIP2 = re.compile(rb"BZh[1-9]1AY&SY")
 
 
 def packed_code(data: bytes, name: str) -> str | None:
@@ -178,6 +179,12 @@ def packed_code(data: bytes, name: str) -> str | None:
             return what
     if data[257:262] == b"ustar":
         return "an archive (tar)"
+    if _BZIP2.match(data):  # "BZh" alone starts some text
+        return "an archive (bzip2)"
+    if data.startswith(b"MZ") and len(data) >= 64:  # a Windows executable: "MZ" alone starts some text too
+        offset = int.from_bytes(data[60:64], "little")
+        if data[offset:offset + 4] == b"PE\0\0":
+            return "compiled code (a Windows executable)"
     if _ZIP_END in data[-_ZIP_TAIL:]:
         return "an archive (zip, after other data)"
     if _EMBEDDED.search(data):

@@ -85,7 +85,7 @@ class FunctionRubric:
     angle_tol: float = 1e-6
     #: Number of random hidden cases (fixed edge cases come on top).
     hidden: int = 12
-    #: Seconds for all of the function's cases together.
+    #: CPU seconds for the function's public cases together, and again for its hidden ones (two harness cells).
     timeout: float = 20.0
     oracle: str = "reference"
     #: Share of a failed case's points granted when a misconception is diagnosed (0 by default).

@@ -55,7 +55,7 @@ def every_output(result: StudentResult) -> str:
     return feedback_markdown(result) + feedback_html(result) + json.dumps(gradescope_json(result))
 
 
-def test_by_default_hidden_cases_show_label_pass_and_error_but_no_input_or_expected():
+def test_by_default_hidden_cases_show_label_and_pass_but_no_input_expected_or_error():
     cases, expected, received = cases_and_outputs()
     fn = score_function(ROTATION, cases, expected, received)
     public, pi, lock, zero = fn.cases

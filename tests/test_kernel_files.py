@@ -216,7 +216,13 @@ def test_every_folder_python_imports_from_is_found_but_the_kept_ones(tmp_path):
     (tmp_path / "opt/loose.py").write_text("")  # above a kept folder: entered, never itself given
     (tmp_path / "opt/env/lib").mkdir(parents=True)
     (tmp_path / "opt/env/lib/mod.py").write_text("")
+    (tmp_path / "usr/lib/x86_64-linux-gnu/libstdc++.so.6.0.30-gdb.py").write_text("")  # beside libraries: alone
+    (tmp_path / "etc").mkdir()
+    (tmp_path / "etc/backup.zip").write_bytes(b"PK")  # a bound folder itself is never hidden: the file is
+    (tmp_path / "etc/python3.11").mkdir()
+    (tmp_path / "etc/python3.11/sitecustomize.py").write_text("")
     kept = (tmp_path / "usr/lib/python3.11", tmp_path / "usr/bin", tmp_path / "opt/env")
-    found = sandbox._python_trees((tmp_path / "usr", tmp_path / "opt"), kept)
+    found = sandbox._python_trees((tmp_path / "usr", tmp_path / "opt", tmp_path / "etc"), kept)
     assert [p.relative_to(tmp_path).as_posix() for p in found] == [
-        "usr/lib/app/third_party", "usr/lib/ext", "usr/lib/other", "usr/share/wheels"]
+        "etc/backup.zip", "etc/python3.11", "usr/lib/app/third_party", "usr/lib/ext", "usr/lib/other",
+        "usr/lib/x86_64-linux-gnu/libstdc++.so.6.0.30-gdb.py", "usr/share/wheels"]

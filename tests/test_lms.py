@@ -79,3 +79,11 @@ def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sa
     lines = [json.loads(line) for line in target.read_text().splitlines()]
     assert [(x["student"], x["total"], x["status"]) for x in lines] == [("1234", 100, "missing"), ("77", 0, "missing")]
     assert lines[1]["notebooks"]["02_quaternions"]["status"] == "invalid"
+
+
+def test_a_roster_name_that_looks_like_a_formula_comes_back_as_it_was(tmp_path):
+    from grader.integrations.lms import read_roster
+    from grader.reports.document import csv_text
+
+    (tmp_path / "roster.csv").write_text(csv_text([["student", "name"], ["-u1", "=Ada Lovelace"], ["u2", "Ben"]]))
+    assert read_roster(tmp_path / "roster.csv") == {"-u1": "=Ada Lovelace", "u2": "Ben"}

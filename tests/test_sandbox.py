@@ -81,8 +81,8 @@ def quat_norm(kind, arg):
             for top, dirs, files in os.walk("/"):
                 if top in ("/proc", "/sys", "/dev", "/tmp", os.getcwd()) or (top + os.sep).startswith(own):
                     dirs[:] = []
-                elif any(f.endswith(code) and (not f.endswith(".so") or ".cpython-" in f
-                                                                        or ".abi3." in f) for f in files):
+                elif any(f.endswith(code) and (not f.endswith(".so") or ".cpython-" in f or ".abi3." in f)
+                         and os.path.isfile(os.path.join(top, f)) for f in files):  # a link leading nowhere: no code
                     found.append(top)
                     if len(found) == 20:  # enough to tell (the control's walk of the whole host stops here)
                         break

@@ -68,9 +68,9 @@ def test_a_batch_killed_outright_leaves_no_worker_grading_for_nobody(tmp_path, l
                                 "--jobs", "2", "--seed", EXAMPLES_SEED, *sandbox_option],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     waited = time.monotonic()
-    while len([p for p in psutil.Process(grading.pid).children(recursive=True) if "bwrap" in p.name()
-               or "python" in p.name()]) < 4 and grading.poll() is None:  # two workers, each with a kernel
-        assert time.monotonic() - waited < FIRST_RESULT_S, "no worker started a kernel"
+    while len([p for p in psutil.Process(grading.pid).children(recursive=True)
+               if "ipykernel" in " ".join(p.cmdline()) or p.name() == "bwrap"]) < 2 and grading.poll() is None:
+        assert time.monotonic() - waited < FIRST_RESULT_S, "the workers started no kernels"
         time.sleep(0.2)
     started = psutil.Process(grading.pid).children(recursive=True)
     grading.kill()  # and not reaped yet: a dead batch that is a zombie is gone all the same

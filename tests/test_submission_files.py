@@ -344,8 +344,11 @@ def test_compiled_code_bytecode_and_archives_are_told_from_source_and_data(tmp_p
     zipped, elf = archive.getvalue(), Path(os.path.realpath(sys.executable)).read_bytes()
     packed = {"plain.zip": zipped, "app.pyz": b"#!/usr/bin/env python3\n" + zipped, "notes.txt": b"notes\n" + zipped,
               "lib.so": elf, "hidden.txt": b"text first\n" + elf, "mod.bin": importlib.util.MAGIC_NUMBER + bytes(12),
-              "x.tar.gz": b"\x1f\x8b\x08" + bytes(20), "mod.pyc": b"anything"}
+              "x.tar.gz": b"\x1f\x8b\x08" + bytes(20), "mod.pyc": b"anything",
+              "a.exe": b"MZ" + bytes(58) + (64).to_bytes(4, "little") + b"PE\0\0" + bytes(64),
+              "a.bz2": b"BZh91AY&SY" + bytes(20)}
     plain = {"helper.py": b"import numpy as np\n", "points.csv": b"1,2,3\n", "table.npy": b"\x93NUMPY\x01\x00" + bytes(64),
-             "figure.png": b"\x89PNG\r\n\x1a\n" + bytes(64), "notes.md": "caf\u00e9 \x7f".encode()}
+             "figure.png": b"\x89PNG\r\n\x1a\n" + bytes(64), "notes.md": "caf\u00e9 \x7f".encode(),
+             "moments.csv": b"MZ,MX,MY\n1,2,3\n" + bytes(64), "notes.txt": b"BZh is how bzip2 starts\n"}
     assert [name for name, data in packed.items() if not packed_code(data, name)] == []
     assert [name for name, data in plain.items() if packed_code(data, name)] == []

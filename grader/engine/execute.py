@@ -226,8 +226,8 @@ class _Run:
         self.outcome, self.message = outcome, message
         missing = Missing(f"not tested: {message}")
         for function, function_cases in self.cases.items():
-            got = self.outputs.get(function) or [None] * len(function_cases)
-            self.outputs[function] = [missing if value is None else value for value in got]
+            got = self.outputs.get(function) or [_PENDING] * len(function_cases)
+            self.outputs[function] = [missing if value is _PENDING else value for value in got]
 
     async def cells(self) -> None:
         """Run the student's code cells in order; an exception in one does not stop the others."""
@@ -354,15 +354,22 @@ class _Run:
         self.client.cell_cap = self.client.total_cap = HARNESS_OUTPUT_CAP
         token = new_token()
         for function, function_cases in self.cases.items():
-            self.outputs[function] = [None] * len(function_cases)
+            self.outputs[function] = [_PENDING] * len(function_cases)
+        timed_out: dict[str, Missing] = {}
         for public in (True, False):
             for function, function_cases in self.cases.items():
                 picked = [i for i, case in enumerate(function_cases) if case.public == public]
                 if not picked:
                     continue
-                values = await self._harness_cell(function, [function_cases[i] for i in picked], token)
+                if function in timed_out:  # its time limit ran out on its public cases: not again
+                    values: list[Any] | None = [timed_out[function]] * len(picked)
+                else:
+                    values = await self._harness_cell(function, [function_cases[i] for i in picked], token)
                 if values is None:  # the run stopped: every case without an output was given the reason
                     return
+                if values and isinstance(values[0], _TimedOut):
+                    timed_out[function] = values[0] = Missing(values[0].reason)
+                    values = [values[0]] * len(picked)
                 for i, value in zip(picked, values):
                     self.outputs[function][i] = value
 
@@ -390,15 +397,15 @@ class _Run:
                 self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit * WAIT_FACTOR:g} s "
                                            f"and the kernel did not answer the interrupt")
                 return None
-            return [Missing(f"{function} ran past {limit * WAIT_FACTOR:g} s of wall-clock time on its test "
-                            f"cases and was interrupted")] * len(cases)
+            return [_TimedOut(f"{function} ran past {limit * WAIT_FACTOR:g} s of wall-clock time on its test "
+                              f"cases and was interrupted")] * len(cases)
         except DeadKernelError:
             self.stop(Outcome.CRASHED, f"the kernel died while running {function} (over the memory limit of "
                                        f"{self.rubric.limits.memory_mb} MB, or the process exited)")
             return None
         if used_up:
-            return [Missing(f"{function} ran past {limit:g} s of CPU time on its test cases and was "
-                            f"interrupted")] * len(cases)
+            return [_TimedOut(f"{function} ran past {limit:g} s of CPU time on its test cases and was "
+                              f"interrupted")] * len(cases)
         return restore_order(decode_outputs(cell.outputs, token, function, len(cases), codec), order)
 
 
@@ -429,6 +436,14 @@ async def _settle_others() -> None:
     for task in others:
         task.cancel()
     await asyncio.gather(*others, return_exceptions=True)
+
+
+#: A case the harness has not run yet (None is an answer: what an unfinished function returns).
+_PENDING: Any = object()
+
+
+class _TimedOut(Missing):
+    """No output: the function's time limit ran out on these cases."""
 
 
 class _PastWallClock(Exception):

@@ -191,16 +191,16 @@ def lease_uid(lock_dir: Path, start: int) -> tuple[int, int]:
 
 
 #: Where root graders reserve kernel uids: a folder only root may write (in a shared /tmp, another user
-#: could make the lock folder first and stop all grading), else the temporary folder.
-_UID_LOCKS = (Path("/run/kinegrade-uids"), Path(tempfile.gettempdir()) / "kinegrade-uids")
+#: could make the lock folder first and stop all grading); else the temporary folder.
+_UID_LOCKS = Path("/run/kinegrade-uids")
 
 
 @functools.cache
 def _worker_uid(pid: int) -> int:
     """This process's kernel uid. A grader process runs one kernel at a time, so it keeps one uid for
     its life (the lock goes with the process); keyed by pid, so a forked worker takes its own."""
-    locks = next((p for p in _UID_LOCKS if p.parent.is_dir() and os.access(p.parent, os.W_OK)), _UID_LOCKS[-1])
-    return lease_uid(locks, pid)[0]
+    usable = _UID_LOCKS.parent.is_dir() and os.access(_UID_LOCKS.parent, os.W_OK)
+    return lease_uid(_UID_LOCKS if usable else Path(tempfile.gettempdir()) / "kinegrade-uids", pid)[0]
 
 
 def _kernel_uid(sandbox: Sandbox) -> int | None:

@@ -37,7 +37,8 @@ from packaging.utils import canonicalize_name
 from ..errors import KernelEnvError
 
 __all__ = ["KernelEnv", "KERNEL_EXTRA", "MARKER", "kernel_requirements", "pinned_versions", "default_location",
-           "create_kernel_env", "find_kernel_env", "current_interpreter", "top_modules", "HOW_TO_MAKE"]
+           "create_kernel_env", "find_kernel_env", "current_interpreter", "top_modules", "grader_libraries",
+           "HOW_TO_MAKE"]
 
 KERNEL_EXTRA = "kernel"
 #: The file in a kernel environment recording the versions it was made with.
@@ -104,14 +105,35 @@ def pinned_versions() -> dict[str, str]:
 
 
 def top_modules(distributions: Iterable[metadata.Distribution]) -> frozenset[str]:
-    """The top-level importable names that ``distributions`` install (packages, modules, extensions)."""
+    """The top-level importable names that ``distributions`` install (packages, modules, extensions); a file
+    below a ``site-packages`` folder of the distribution's own (cmeel's, for Pinocchio) counts from there."""
     names = set()
     for dist in distributions:
         for file in dist.files or ():
+            parts = file.parts
+            if "site-packages" in parts[:-1]:
+                parts = parts[len(parts) - parts[::-1].index("site-packages"):]
+                file = type(file)(*parts)
             top = file.parts[0] if len(file.parts) > 1 else file.name.split(".")[0]
             if top.isidentifier() and top != "__pycache__" and (len(file.parts) > 1 or file.suffix in (".py", ".so", ".pyd")):
                 names.add(top)
     return frozenset(names)
+
+
+def grader_libraries() -> frozenset[str]:
+    """The top-level modules of what the grader itself is installed with: its dependencies and those of its
+    ``grade`` and ``audit`` extras, transitively (scipy, Pinocchio, eigenpy, example-robot-data, ...)."""
+    try:
+        listed = metadata.requires("kinegrade") or []
+    except metadata.PackageNotFoundError:
+        return frozenset()
+    wanted = []
+    for text in listed:
+        requirement = Requirement(text)
+        if requirement.marker is None or any(requirement.marker.evaluate({"extra": extra}) for extra in ("", "grade", "audit")):
+            requirement.marker = None
+            wanted.append(requirement)
+    return top_modules(_closure(wanted))
 
 
 def default_location() -> Path:

@@ -14,9 +14,6 @@ from __future__ import annotations
 
 import ast
 import functools
-import importlib.metadata as metadata
-import pkgutil
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +21,7 @@ import nbformat
 
 from ..errors import ForbiddenImportError, NotebookInvalidError
 from .kernel_boot import stdlib_modules
-from .kernel_env import KernelEnv, current_interpreter, top_modules
+from .kernel_env import KernelEnv, current_interpreter, grader_libraries
 from .notebook import cell_name
 
 __all__ = ["ImportPolicy", "Violation", "import_policy", "own_modules", "find_forbidden_imports", "check_imports",
@@ -69,10 +66,8 @@ def own_modules(folder: Path) -> frozenset[str]:
 
 @functools.cache
 def _libraries() -> frozenset[str]:
-    """The top-level modules of every package installed with the grader (scipy, Pinocchio, eigenpy, ...),
-    by their distributions and by what the grader's package folders hold (Pinocchio's are found only so)."""
-    folders = [p for p in sys.path if Path(p).name in ("site-packages", "dist-packages")]
-    return top_modules(metadata.distributions()) | {m.name for m in pkgutil.iter_modules(folders)}
+    """The top-level modules of the packages the grader is installed with (scipy, Pinocchio, eigenpy, ...)."""
+    return grader_libraries()
 
 
 def import_policy(env: KernelEnv | None, forbidden: tuple[str, ...], folder: Path) -> ImportPolicy:

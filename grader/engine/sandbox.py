@@ -126,6 +126,7 @@ def _python_roots(env: KernelEnv | None) -> list[Path]:
     return sorted(roots)
 
 
+_SHARED_LIBRARY = re.compile(r"lib[^/]*\.so(\.\d+)*$")
 #: Files that make a folder a place Python code is imported or run from (zipimport included).
 _PYTHON_SUFFIXES = (".py", ".pyc", ".pyw", ".pth", ".whl", ".egg", ".zip", ".pyz", ".abi3.so")
 
@@ -133,16 +134,28 @@ _PYTHON_SUFFIXES = (".py", ".pyc", ".pyw", ".pth", ".whl", ".egg", ".zip", ".pyz
 def _holds_python(folder: str, entries: list[os.DirEntry[str]]) -> bool:
     """Whether ``folder`` is a root Python imports from: it holds a module, a ``.pth``, a wheel or a zip, or
     a package (a subfolder with ``__init__.py``)."""
-    for entry in entries:
-        name = entry.name
-        if name.endswith(_PYTHON_SUFFIXES) or (".cpython-" in name and name.endswith(".so")):
-            return True
-    return any(_is_package(e) for e in entries)
+    return any(_python_file(e.name) for e in entries) or any(_is_package(e) for e in entries)
+
+
+def _python_file(name: str) -> bool:
+    return name.endswith(_PYTHON_SUFFIXES) or (".cpython-" in name and name.endswith(".so"))
+
+
+def _holds_libraries(entries: list[os.DirEntry[str]]) -> bool:
+    """Whether a folder holds shared libraries of the system (``libz.so.1``; not Python's extension modules)."""
+    return any(_SHARED_LIBRARY.match(e.name) for e in entries)
 
 
 def _is_folder(entry: os.DirEntry[str]) -> bool:
     try:
         return entry.is_dir(follow_symlinks=False)
+    except OSError:
+        return False
+
+
+def _is_file(entry: os.DirEntry[str]) -> bool:
+    try:
+        return entry.is_file(follow_symlinks=False)
     except OSError:
         return False
 
@@ -159,9 +172,12 @@ def _python_trees(tops: tuple[Path, ...], keep: tuple[Path, ...]) -> tuple[Path,
     """Every folder below ``tops`` that Python code could be imported from, but ``keep`` and what is in them:
     walked without recursion or links, a folder found not entered further (its whole tree goes with it).
 
-    A folder above a kept one is entered but never itself given (hiding it would hide what is kept)."""
+    A folder above a kept one is entered but never itself given (hiding it would hide what is kept); nor
+    is one of ``tops`` or a folder holding shared libraries (the kernel may need them): of those, the
+    files Python could import or run are given one by one (a gdb script beside libstdc++, a zip)."""
     kept = {str(k) for k in keep}
     above = {str(parent) for k in keep for parent in k.parents}
+    roots = {str(top) for top in tops}
     found: list[Path] = []
     pending = [str(top) for top in tops]
     while pending:
@@ -174,8 +190,10 @@ def _python_trees(tops: tuple[Path, ...], keep: tuple[Path, ...]) -> tuple[Path,
         except OSError:
             continue
         if folder not in above and _holds_python(folder, entries):
-            found.append(Path(folder))
-            continue
+            if folder not in roots and not _holds_libraries(entries):
+                found.append(Path(folder))
+                continue
+            found += [Path(e.path) for e in entries if _python_file(e.name) and _is_file(e)]  # a link: its target
         pending.extend(e.path for e in entries if _is_folder(e))
     return tuple(sorted(found))
 
@@ -309,8 +327,11 @@ class Sandbox:
         # the grader's environment is not bound at all; the system's and the base interpreter's own
         # packages are hidden; without a kernel environment (check), the forbidden packages are
         hidden = _foreign_python(self.env) if self.env else package_dirs(launch.config.forbidden)
-        for folder in hidden:
-            args.extend(["--tmpfs", str(folder), "--remount-ro", str(folder)])
+        for path in hidden:  # a folder under an empty read-only tmpfs, a single file under an empty file
+            if path.is_dir():
+                args.extend(["--tmpfs", str(path), "--remount-ro", str(path)])
+            else:
+                args.extend(["--ro-bind", "/dev/null", str(path)])
         if launch.workdir != Path("/"):
             bind("--ro-bind", launch.workdir, Path(WORKSPACE_INSIDE))
             parents(launch.workdir)  # the working folder: the boot script fills it from the copy above

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from ..errors import UsageError
-from ..reports.document import csv_text
+from ..reports.document import FORMULA_START, csv_text
 from ..reports.results import StudentResult, points
 
 __all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
@@ -128,7 +128,12 @@ def read_roster(path: Path | None) -> dict[str, str]:
     if path is None or not path.is_file():
         return {}
     with path.open(encoding="utf-8") as f:
-        return {row["student"]: row.get("name", "") for row in csv.DictReader(f)}
+        return {_unquoted(row["student"]): _unquoted(row.get("name", "")) for row in csv.DictReader(f)}
+
+
+def _unquoted(cell: str) -> str:
+    """A cell as written before ``csv_text`` kept a spreadsheet from reading it as a formula."""
+    return cell[1:] if cell[:1] == "'" and cell[1:2] in FORMULA_START else cell
 
 
 def canvas_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:

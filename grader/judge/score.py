@@ -45,7 +45,8 @@ def _label_message(verdict: Verdict, got: Any) -> str:
     message = verdict.message
     # an exception's class too, even a built-in one: one of some 60, chosen per case, is 6 bits of the input
     chosen = [got.evalue, got.ename] if isinstance(got, Raised) else [t for t in _student_text(got) if len(t) > 1]
-    # numbers are the grader's own where the answer was read and measured (the error size is shown anyway)
+    # a message with a measured error is replaced by its band (see score_function); any other number in a
+    # message could be the student's (a shape)
     grader_numbers = verdict.error is not None or not any(ch.isdigit() for ch in message)
     if grader_numbers and not any(text and text in message for text in chosen):
         return message
@@ -127,7 +128,7 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
             message = (f"the answer is close, but not within the tolerance: off by less than {CLOSE:g}{unit}"
                        if error <= CLOSE else f"the answer is wrong: off by more than {CLOSE:g}{unit}")
             error = None
-        if isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
+        if case.public and isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
         failed = not verdict.passed

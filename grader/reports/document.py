@@ -128,13 +128,13 @@ class Document:
 
 # --- Markdown ---------------------------------------------------------------------------------------
 
-_MD_CODE = re.compile(r"(`[^`]*`)")
+_MD_TAG = re.compile(r"<(?=[A-Za-z/!?])")
 
 def _md_escaped(text: str) -> str:
-    """``text`` with HTML's special characters escaped outside its code spans: Markdown passes raw HTML
-    through, and a student's folder or function name may be some."""
-    parts = _MD_CODE.split(text)
-    return "".join(part if i % 2 else html.escape(part, quote=False) for i, part in enumerate(parts))
+    """``text`` with every ``<`` that could open an HTML tag or comment escaped, code spans included
+    (Markdown passes raw HTML through, and a student's folder or function name may be some; a ``<``
+    before a space or a digit, as in ``q0 . q1 < 0``, stays as it is)."""
+    return _MD_TAG.sub("&lt;", text)
 
 
 def _md_inline(part: Inline, *, in_table: bool = False) -> str:
@@ -292,7 +292,7 @@ def html_page(doc: Document, *, nav: int = 0) -> str:
 # --- CSV --------------------------------------------------------------------------------------------
 
 #: What a spreadsheet reads as the start of a formula.
-_FORMULA = ("=", "+", "-", "@", "\t", "\r")
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
 
 def csv_text(rows: list[list[str]]) -> str:
@@ -300,5 +300,5 @@ def csv_text(rows: list[list[str]]) -> str:
     formula (a student folder named ``=HYPERLINK(...)``) gets a leading ``'``, as spreadsheets write it."""
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerows(
-        [[f"'{cell}" if isinstance(cell, str) and cell[:1] in _FORMULA else cell for cell in row] for row in rows])
+        [[f"'{cell}" if isinstance(cell, str) and cell[:1] in FORMULA_START else cell for cell in row] for row in rows])
     return buffer.getvalue()
