@@ -88,16 +88,18 @@ def test_cpu_time_counts_children_nobody_reaped(made):
     assert made.cpu_seconds() - before >= 1.4
 
 
-def test_empty_files_in_a_tmpfs_count(made, sandbox_option):
+def test_empty_files_in_a_tmpfs_count(made, sandbox_option, tmp_path):
     # an empty file in the kernel's tmpfs takes no page and no --size, but an inode and a dentry of kernel
     # memory (about 1 KiB here): 200,000 of them would be some 200 MiB, past the cgroup's 64 MiB
     if sandbox_option[-1] != "bubblewrap":
         pytest.skip("a tmpfs of its own needs bubblewrap")
-    code = "n = 0\nwhile n < 200_000:\n    open(f'/tmp/{n}', 'x').close()\n    n += 1\nprint('made', n)"
-    command = ["bwrap", "--ro-bind", "/", "/", "--dev", "/dev", "--tmpfs", "/tmp", sys.executable, "-c", code]
+    code = (f"import sys\nprint('started', flush=True)\nn = 0\nwhile n < 200_000:\n"
+            f"    open(f'{tmp_path}/{{n}}', 'x').close()\n    n += 1\nprint('made', n)")
+    # a tmpfs over this test's own folder (not /tmp, which may hold this very interpreter)
+    command = ["bwrap", "--ro-bind", "/", "/", "--dev", "/dev", "--tmpfs", str(tmp_path), sys.executable, "-c", code]
     done = subprocess.run(made.wrap(command), capture_output=True, text=True, timeout=120)
-    assert "made" not in done.stdout
-    assert done.returncode != 0
+    assert "started" in done.stdout, done.stderr
+    assert "made" not in done.stdout and done.returncode != 0
     assert made.oom_kills() >= 1
 
 
