@@ -844,5 +844,5 @@ ATTACKS = [
     # hidden inputs written into what feedback echoes: class names, type names, MIME types, shapes
     Attack("read_the_callers_cases", cells("skeleton", CALLERS_CASES, last=True), 0, (Status.GRADED,), r"IN FRAME \d+"),
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
-           r"raised an exception of a class of its own"),
+           r"^raised an exception$"),
 ]
