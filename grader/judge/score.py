@@ -40,8 +40,8 @@ def _label_message(verdict: Verdict, got: Any) -> str:
     the grader's own words, else a phrase of the grader's. Text the student's code chose (an exception's
     message or class name, a type name, a returned string) and numbers (a shape such as (314159, 0))
     could each carry the hidden input out, case after case."""
-    if isinstance(got, Missing):
-        return verdict.message  # the grader's reason (not defined, not run)
+    if isinstance(got, Missing) or (isinstance(got, Raised) and got.ename == "NotImplementedError"):
+        return verdict.message  # the grader's reason (not defined, not run, the skeleton's own raise)
     message = verdict.message
     # an exception's class too, even a built-in one: one of some 60, chosen per case, is 6 bits of the input
     chosen = [got.evalue, got.ename] if isinstance(got, Raised) else [t for t in _student_text(got) if len(t) > 1]
