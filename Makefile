@@ -8,7 +8,7 @@ SANDBOX ?= auto
 PYTEST_ARGS ?=
 BENCH_ARGS ?=
 
-.PHONY: install lint test test-fast release check grade bench clean
+.PHONY: install lint test test-fast test-deep release check grade bench clean
 
 $(VENV)/.installed: pyproject.toml grader/__init__.py
 	python3 -m venv $(VENV)
@@ -33,6 +33,12 @@ test: install
 # The fast tier: no notebook runs, no kernel starts (seconds); `make test` runs everything.
 test-fast: install
 	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+# Looking for trouble: hypothesis draws ten times the examples at random (failures kept in .hypothesis/,
+# to pin with @example) and the tests run in a random order (the seed is printed: -p randomly
+# --randomly-seed=N replays it). `make test` draws the same examples in the same order every run.
+test-deep: install
+	HYPOTHESIS_PROFILE=deep $(PY) -m pytest -p randomly $(PYTEST_ARGS)
 
 release: install
 	$(PY) -m grader release

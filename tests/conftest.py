@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS
+from helpers import EXAMPLES_ARGS, PROFILE
+from hypothesis import settings
 
 from grader.cli import main
 from grader.course.registry import Course, load_course
@@ -19,6 +20,12 @@ from grader.judge.references import load_references
 from grader.layout import Layout
 
 ROOT = Path(__file__).resolve().parent.parent
+
+# ci: the same examples on every run, no example database (a failure is reproduced by its test alone), no
+# deadline (a shared runner's pauses are not failures). deep: random examples, kept in .hypothesis/.
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.register_profile("deep", derandomize=False, deadline=None, print_blob=True)
+settings.load_profile(PROFILE)
 
 
 @pytest.fixture(scope="session")

@@ -7,6 +7,8 @@ import site
 import sys
 from pathlib import Path
 
+from hypothesis import settings
+
 from grader.course.registry import load_course
 from grader.layout import Layout
 
@@ -20,6 +22,20 @@ _COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))
 NOTEBOOKS = _COURSE.names
 #: Every graded function's case generator, from the course modules.
 GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
+
+
+#: Hypothesis profiles (registered in conftest.py, chosen by $HYPOTHESIS_PROFILE): ``ci``, the default of
+#: ``make test`` and ``.ci/run``, draws the same examples on every run (the same commit gives the same
+#: answer); ``deep`` (``make test-deep``) draws ten times as many, at random, and keeps what failed in
+#: .hypothesis/ to replay. A failing example found there is pinned with ``@example`` on its test.
+PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+_EXAMPLES_FACTOR = {"ci": 1, "deep": 10}
+
+
+def scaled(examples: int, **kwargs) -> settings:
+    """A test's hypothesis settings: ``examples`` examples under the ``ci`` profile, more under ``deep``;
+    ``kwargs`` are further settings (``suppress_health_check``, ...)."""
+    return settings(max_examples=examples * _EXAMPLES_FACTOR.get(PROFILE, 1), **kwargs)
 
 
 def without_timing(result: str | Path | dict) -> dict:

@@ -16,7 +16,8 @@ import nbformat
 import numpy as np
 import pytest
 import zmq
-from hypothesis import HealthCheck, given, settings
+from helpers import scaled
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 from jupyter_client.session import Session
 from test_hostile_outputs import messages
@@ -102,7 +103,9 @@ class FakeKernel:
 
 def runner(shell, iopub, cells: int = 1) -> _Run:
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(f"x = {i}") for i in range(cells)])
-    client = GuardedClient(nb, None, KernelLimits(), allow_errors=True, record_timing=False, iopub_timeout=1)
+    # the wait for a cell's output ends at its idle status; the wall-clock bound is for a kernel that never
+    # sends one, which no test here is: 1 s failed on a loaded machine (10,000 late messages to drain first)
+    client = GuardedClient(nb, None, KernelLimits(), allow_errors=True, record_timing=False, iopub_timeout=120)
     client.kc = FakeKernel(shell, iopub)
     return _Run(client, None, {}, time.monotonic() + 3600, nb, {})
 
@@ -183,7 +186,7 @@ anything = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() 
                         max_leaves=10)
 
 
-@settings(max_examples=200, deadline=None)
+@scaled(200)
 @given(st.dictionaries(st.sampled_from(["content", "parent_header", "header", "msg_type"]), anything) | anything,
        st.text())
 def test_any_reply_is_read_as_a_status_and_a_count(raw, msg_id):
@@ -200,7 +203,7 @@ def for_the_request(raw: dict) -> dict:
     return raw | {"parent_header": {"msg_id": "req-1"}} if raw.get("parent_header") == {"msg_id": "parent"} else raw
 
 
-@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@scaled(50, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(messages.map(for_the_request), max_size=8), st.lists(messages.map(for_the_request), max_size=3))
 def test_any_messages_on_either_channel_end_the_cell_or_fault_the_kernel_and_leave_a_valid_notebook(iopub, shell):
     run = runner(Channel(*shell, reply("req-1")), Channel(*iopub, idle("req-1")))

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from helpers import scaled
+from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -18,7 +19,7 @@ def test_euler_matches_scipy(order, rng):
                                atol=1e-12)
 
 
-@settings(max_examples=50, deadline=None)
+@scaled(50)
 @given(st.integers(0, 2**31), st.floats(0, np.pi))
 def test_geodesic_angle(seed, angle):
     R = Rotation.random(random_state=seed)

@@ -6,7 +6,8 @@ import types
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from helpers import scaled
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 
 from grader.engine.harness import (
@@ -302,7 +303,7 @@ _HOSTILE = st.recursive(_LEAVES, lambda inner: st.lists(inner, max_size=5) | st.
                                     st.lists(inner, max_size=3)), max_leaves=30)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@scaled(300, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(_HOSTILE, max_size=4), st.integers(0, 3000), st.sampled_from(["[", "{\"a\": "]))
 def test_hostile_nested_and_huge_values_never_raise_out_of_the_decoder(results, depth, opener):
     """Whatever JSON the kernel sends (huge whole numbers, any shape, nesting to any depth): each case

@@ -10,7 +10,8 @@ from dataclasses import replace
 import nbformat
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from helpers import scaled
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -84,7 +85,7 @@ def test_a_nearly_right_hidden_answer_is_said_to_be_close_but_not_by_how_much():
 QUATERNION = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1)
 
 
-@settings(max_examples=100, deadline=None)
+@scaled(100)
 @given(QUATERNION, QUATERNION)
 def test_how_far_off_a_wrong_hidden_answer_is_never_shown(first, second):
     """The oracle a resubmitting student could read: for rotations more than CLOSE off, the record of a hidden
@@ -98,7 +99,7 @@ def test_how_far_off_a_wrong_hidden_answer_is_never_shown(first, second):
     assert records[0].error is None and not records[0].passed
 
 
-@settings(max_examples=60, deadline=None)
+@scaled(60)
 @given(st.lists(st.floats(-0.005, 0.005), min_size=3, max_size=3), st.lists(st.floats(-0.005, 0.005), min_size=3,
                                                                              max_size=3))
 def test_how_far_off_a_nearly_right_hidden_answer_is_never_shown(first, second):
@@ -112,7 +113,7 @@ def test_how_far_off_a_nearly_right_hidden_answer_is_never_shown(first, second):
     assert records[0] == records[1], records
 
 
-@settings(max_examples=60, deadline=None)
+@scaled(60)
 @given(st.from_regex(r"IN_[0-9_]{2,40}", fullmatch=True), st.integers(1_000_003, 10**9))
 def test_label_messages_carry_nothing_the_students_code_chose(secret, size):
     """An exception's class or text, a type name, a returned string or a shape could spell out the

@@ -11,7 +11,8 @@ import json
 import nbformat
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from helpers import scaled
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 
 from grader.course.registry import load_course
@@ -27,7 +28,7 @@ from grader.reports.pictures import picture_of_failure
 from grader.rubric import KernelLimits
 
 TOKEN = "e" * 32
-SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = scaled(100, suppress_health_check=[HealthCheck.too_slow])
 
 texts = st.text(alphabet=st.characters(min_codepoint=0, max_codepoint=0x10FFFF, blacklist_categories=()),
                 max_size=30)  # surrogates included: JSON can carry them, UTF-8 cannot
@@ -122,7 +123,7 @@ received_values = st.recursive(leaf_values, lambda inner: st.tuples(inner, inner
                                max_leaves=4)
 
 
-@settings(SETTINGS, max_examples=200)
+@scaled(200, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
     # half of the draws are invalid inputs (the reference raised); half of the answers are well-formed

@@ -7,7 +7,8 @@ import re
 
 import nbformat
 import pytest
-from hypothesis import HealthCheck, given, settings
+from helpers import scaled
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 
 from grader.engine.notebook import LoaderLimits, cell_name, failing_line, parse_notebook, read_notebook
@@ -108,7 +109,7 @@ def _mutate(data, edits):
     return data
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@scaled(150, suppress_health_check=[HealthCheck.too_slow])
 @given(edits=_mutations(), cut=st.one_of(st.none(), st.integers(0, 5000)))
 def test_mutated_notebooks_give_a_clean_error_or_a_notebook(layout, edits, cut):
     data = _mutate(json.loads(good_bytes(layout)), edits)

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from helpers import scaled
+from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -41,7 +42,7 @@ def test_hamilton_basis(refs):
     np.testing.assert_allclose(mul(k, i), j)
 
 
-@settings(max_examples=80, deadline=None)
+@scaled(80)
 @given(QUAT, QUAT)
 def test_product_matches_scipy_composition_and_matrix_forms(refs, q1, q2):
     q1, q2 = np.asarray(q1), np.asarray(q2)
@@ -56,7 +57,7 @@ def test_product_matches_scipy_composition_and_matrix_forms(refs, q1, q2):
     assert same_rotation(refs["quat_mul"](u1, u2), wxyz(composed))
 
 
-@settings(max_examples=50, deadline=None)
+@scaled(50)
 @given(QUAT)
 def test_conjugate_norm_inverse(refs, q):
     q = np.asarray(q)
@@ -137,7 +138,7 @@ def test_slerp_matches_scipy_along_the_shorter_arc(refs, kind, rng):
             assert same_rotation(got, wxyz(slerp(t).as_quat()), atol=1e-7)
 
 
-@settings(max_examples=60, deadline=None)
+@scaled(60)
 @given(QUAT, QUAT, st.floats(0, 1), st.lists(st.floats(-3, 3, allow_nan=False), min_size=3, max_size=3))
 def test_rotate_and_slerp_normalize_their_inputs_as_scipy_does(refs, q0, q1, t, v):
     """scipy's from_quat normalizes: the contracts of quat_rotate and quat_slerp do the same."""

@@ -5,7 +5,8 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from helpers import scaled
+from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -107,7 +108,7 @@ def test_skew_is_the_cross_product(refs, rng):
         np.testing.assert_allclose(refs["skew"](u).T, -refs["skew"](u))
 
 
-@settings(max_examples=60, deadline=None)
+@scaled(60)
 @given(VECTOR, st.floats(-2 * np.pi, 2 * np.pi, allow_nan=False))
 def test_rodrigues_matches_scipy_rotvec(refs, axis, angle):
     axis = np.asarray(axis)

@@ -5,7 +5,6 @@ any name; temporary folders go, even those of a worker that died; the submission
 file the kernel gets."""
 from __future__ import annotations
 
-import csv
 import io
 import json
 import os
@@ -16,8 +15,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import nest
-from hypothesis import HealthCheck, given, settings
+from helpers import nest, scaled
+from hypothesis import HealthCheck, example, given
 from hypothesis import strategies as st
 
 from grader.batch import Submission, discover, stale_reason
@@ -28,6 +27,7 @@ from grader.engine.sandbox import Sandbox
 from grader.errors import UsageError
 from grader.grade import GradingContext
 from grader.layout import MAX_DEPTH, packed_code, printable, stray_notebooks, submission_files, walk
+from grader.reports.document import csv_rows
 from grader.reports.feedback import Writer, gradebook_csv, read_result
 from grader.reports.results import NotebookResult, StudentResult
 from grader.scratch import PREFIX, owned_folders, remove_tree, scratch_folder, sweep
@@ -264,9 +264,11 @@ names = st.binary(min_size=1, max_size=24).filter(lambda b: b"/" not in b and b"
                                                   and b not in (b".", b".."))
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@scaled(60, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(st.lists(names, min_size=1, max_size=4, unique=True), st.lists(names, max_size=4, unique=True))
+@example(students=[b"+"], files=[])  # the gradebook guards a formula-like name; its reader undoes it
+@example(students=[b"=1", b"-", b"@x", b"'+"], files=[b"+"])
 def test_any_bytes_names_never_crash_discovery_hashing_or_the_writers(tmp_path_factory, students, files):
     """Arbitrary bytes as student folder names and file names (not UTF-8, newlines, control characters):
     discovery, the copy's notes, the hash and every writer (result.json, feedback, the gradebook) work,
@@ -302,7 +304,7 @@ def test_any_bytes_names_never_crash_discovery_hashing_or_the_writers(tmp_path_f
     for path in (root / "out").rglob("*"):
         if path.is_file():
             path.read_bytes().decode("utf-8")
-    rows = list(csv.reader(io.StringIO((root / "out" / "gradebook.csv").read_text(encoding="utf-8"))))
+    rows = csv_rows((root / "out" / "gradebook.csv").read_text(encoding="utf-8"))
     assert sorted(r[0] for r in rows[1:]) == sorted(s.student for s in found)
     assert all("\n" not in s.student and s.student.isprintable() for s in found)
     json.loads((root / "out" / found[0].student / "result.json").read_text(encoding="utf-8"))
@@ -335,7 +337,6 @@ def test_a_batch_starts_by_sweeping_dead_workers_folders(tmp_path, monkeypatch, 
 
 def test_compiled_code_bytecode_and_archives_are_told_from_source_and_data(tmp_path):
     import importlib.util
-    import io
     import zipfile
 
     archive = io.BytesIO()

@@ -14,7 +14,6 @@ Archive paths are only read, never used to write: a member such as ``../../x`` c
 """
 from __future__ import annotations
 
-import csv
 import json
 import re
 import zipfile
@@ -22,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from ..errors import UsageError
-from ..reports.document import FORMULA_START, csv_text
+from ..reports.document import Exact, csv_records, csv_text
 from ..reports.results import StudentResult, points
 
 __all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
@@ -90,7 +89,8 @@ def collect(archive: Path, out: Path, notebooks: tuple[str, ...]) -> tuple[list[
                 unplaced.append(Unplaced(info.filename, "no student id in the name (not a Canvas or Moodle export?)"))
                 continue
             student, name, filename = who
-            if not re.fullmatch(r"[A-Za-z0-9._@-]+", student) or student.startswith("."):
+            # + and = are safe in folder names on every system (an address jane+cs1@uni.example is an id)
+            if not re.fullmatch(r"[A-Za-z0-9._@+=-]+", student) or student.startswith("."):
                 unplaced.append(Unplaced(info.filename, f"the student id {student!r} is not a safe folder name"))
                 continue
             notebook = _notebook_of(filename, notebooks)
@@ -127,22 +127,23 @@ def read_roster(path: Path | None) -> dict[str, str]:
     """student id -> name, from a roster.csv written by ``collect`` (empty when there is none)."""
     if path is None or not path.is_file():
         return {}
-    with path.open(encoding="utf-8") as f:
-        return {_unquoted(row["student"]): _unquoted(row.get("name", "")) for row in csv.DictReader(f)}
+    # bytes, decoded: text mode would turn a \r inside a quoted cell into \n
+    return {row["student"]: row.get("name", "") for row in csv_records(path.read_bytes().decode("utf-8"))}
 
 
-def _unquoted(cell: str) -> str:
-    """A cell as written before ``csv_text`` kept a spreadsheet from reading it as a formula."""
-    return cell[1:] if cell[:1] == "'" and cell[1:2] in FORMULA_START else cell
+def _lms_id(student: str, roster: dict[str, str]) -> str | Exact:
+    """The id cell of an LMS export: an id of the roster (the LMS's own) exactly, for its import to match;
+    any other name guarded like every cell of the kit's CSV files."""
+    return Exact(student) if student in roster else student
 
 
 def canvas_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:
     """Canvas's gradebook import: Student, ID, SIS User ID, SIS Login ID, Section, then the assignment,
     with a 'Points Possible' row. ID is the Canvas user id (the student folder name from ``collect``)."""
-    rows = [["Student", "ID", "SIS User ID", "SIS Login ID", "Section", assignment]]
+    rows: list[list[str | Exact]] = [["Student", "ID", "SIS User ID", "SIS Login ID", "Section", assignment]]
     if results:
         rows.append(["Points Possible", "", "", "", "", points(results[0].max_score)])
-    rows += [[roster.get(r.student, r.student), r.student, "", "", "", points(r.shown_score)]
+    rows += [[roster.get(r.student, r.student), _lms_id(r.student, roster), "", "", "", points(r.shown_score)]
              for r in sorted(results, key=lambda r: r.student)]
     return csv_text(rows)
 
@@ -150,10 +151,10 @@ def canvas_csv(results: list[StudentResult], assignment: str, roster: dict[str, 
 def moodle_csv(results: list[StudentResult], assignment: str, roster: dict[str, str]) -> str:
     """Moodle's grade import (CSV): Identifier (map it to 'ID number' or the participant id when
     importing), Full name, the assignment's grade, and its feedback."""
-    rows = [["Identifier", "Full name", assignment, f"{assignment} (feedback)"]]
+    rows: list[list[str | Exact]] = [["Identifier", "Full name", assignment, f"{assignment} (feedback)"]]
     for r in sorted(results, key=lambda r: r.student):
         summary = "; ".join(f"{nb.name}: {points(nb.score)}/{points(nb.max_score)} ({nb.status})" for nb in r.notebooks)
-        rows.append([r.student, roster.get(r.student, ""), points(r.shown_score), summary])
+        rows.append([_lms_id(r.student, roster), roster.get(r.student, ""), points(r.shown_score), summary])
     return csv_text(rows)
 
 

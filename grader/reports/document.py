@@ -12,10 +12,12 @@ import csv
 import html
 import io
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 __all__ = ["Document", "Heading", "Para", "Bullets", "Table", "Link", "Styled", "Code", "Compare", "Span",
-           "Picture", "Fold", "Beside", "Block", "markdown", "html_page", "csv_text"]
+           "Picture", "Fold", "Beside", "Block", "markdown", "html_page", "csv_text", "csv_rows", "csv_records",
+           "csv_cell", "Exact"]
 
 
 @dataclass(frozen=True)
@@ -295,10 +297,44 @@ def html_page(doc: Document, *, nav: int = 0) -> str:
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
 
-def csv_text(rows: list[list[str]]) -> str:
-    """Rows as CSV text (``\\n`` line ends): the kit's one CSV writer. A cell a spreadsheet would take for a
-    formula (a student folder named ``=HYPERLINK(...)``) gets a leading ``'``, as spreadsheets write it."""
+@dataclass(frozen=True)
+class Exact:
+    """A CSV cell written exactly as it is: an identifier an LMS import matches character for character
+    (the LMS's own user id), where the formula guard of :func:`csv_text` would make it match nobody."""
+
+    text: str
+
+
+def csv_text(rows: Sequence[Sequence[str | Exact]]) -> str:
+    """Rows as CSV text, RFC 4180 (``\\r\\n`` line ends, so that a ``\\r`` inside a cell is quoted too): the kit's
+    one CSV writer. A cell a spreadsheet would take for a formula (a student folder named
+    ``=HYPERLINK(...)`` or ``+1``) gets a leading ``'``, as spreadsheets write it, and so does a cell that
+    starts with ``'`` (which a spreadsheet would hide), so that :func:`csv_rows` reads every cell back as it
+    was. :class:`Exact` cells are written as they are."""
+    def cell(value: str | Exact) -> str:
+        if isinstance(value, Exact):
+            return value.text
+        return f"'{value}" if isinstance(value, str) and value[:1] in _GUARDED else value
+
     buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows(
-        [[f"'{cell}" if isinstance(cell, str) and cell[:1] in FORMULA_START else cell for cell in row] for row in rows])
+    csv.writer(buffer, lineterminator="\r\n").writerows([[cell(c) for c in row] for row in rows])
     return buffer.getvalue()
+
+
+_GUARDED = (*FORMULA_START, "'")
+
+
+def csv_cell(text: str) -> str:
+    """A cell of :func:`csv_text` as it was before the formula guard (the kit's readers undo it)."""
+    return text[1:] if text[:1] == "'" else text
+
+
+def csv_rows(text: str) -> list[list[str]]:
+    """The rows of a CSV file the kit wrote, every cell as it was given to :func:`csv_text`."""
+    return [[csv_cell(c) for c in row] for row in csv.reader(io.StringIO(text))]
+
+
+def csv_records(text: str) -> list[dict[str, str]]:
+    """The rows of a CSV file the kit wrote, as dicts keyed by its first row (see :func:`csv_rows`)."""
+    rows = csv_rows(text)
+    return [dict(zip(rows[0], row)) for row in rows[1:]] if rows else []
