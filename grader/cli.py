@@ -20,6 +20,7 @@ from .engine.cpu import usable_cpus
 from .engine.sandbox import SANDBOX_MODES
 from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
+from .private_parts import overrides_private
 from .reports.words import count
 from .status import Status
 
@@ -49,11 +50,14 @@ class _Parser(argparse.ArgumentParser):
 class _HelpFormatter(argparse.HelpFormatter):
     """Every option's help says its default: the help's own words, else the value (flags: off)."""
 
+    # argparse's own ArgumentDefaultsHelpFormatter overrides the same method; its methods are not public
+    @overrides_private("argparse.HelpFormatter._get_help_string", why="every option's default in its help",
+                       called_from=("argparse.HelpFormatter._expand_help",))
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         if not action.option_strings or "(default" in text or "(required)" in text or action.default is argparse.SUPPRESS:
             return text
-        if isinstance(action, argparse._StoreTrueAction):
+        if action.nargs == 0 and action.default is False:  # a flag (store_true): off unless given
             return f"{text} (default: off)"
         return f"{text} (default: %(default)s)"
 

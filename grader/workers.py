@@ -21,7 +21,6 @@ from __future__ import annotations
 import concurrent.futures as futures
 import contextlib
 import json
-import multiprocessing
 import os
 import signal
 import sys
@@ -29,7 +28,9 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import Any
 
 import psutil
 
@@ -39,6 +40,11 @@ from .grade import GradingContext, error_notebook, notebook_outcome
 from .reports.results import NotebookResult
 from .scratch import scratch_folder
 from .scratch import sweep as sweep_scratch
+
+if sys.platform.startswith("linux"):
+    from multiprocessing.context import ForkServerContext as _StartMethod
+else:
+    from multiprocessing.context import SpawnContext as _StartMethod
 
 __all__ = ["Task", "grade_in_workers"]
 
@@ -160,14 +166,29 @@ def _read_result(outbox: Path, key: str) -> NotebookResult:
         path.unlink(missing_ok=True)
 
 
+class _WorkerContext(_StartMethod):
+    """The start method of a batch's workers (forkserver on Linux, else spawn), keeping every process it
+    makes: the pool's workers, which the executor launches through its context (``mp_context``, as its
+    documentation says) and has no public way to list."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.started: list[BaseProcess] = []
+
+    # multiprocessing's name; a method that makes the class's process, where the base has the class itself
+    def Process(self, *args: Any, **kwargs: Any) -> BaseProcess:  # type: ignore[override]
+        process = super().Process(*args, **kwargs)
+        self.started.append(process)
+        return process
+
+
 def _run_pool(ctx: GradingContext, tasks: list[Task], jobs: int, graded: Graded,
               worker_setup: Callable[[], None] | None, outbox: Path) -> list[Task]:
     """Grade ``tasks`` in one pool of workers; returns those not finished because a worker died."""
-    method = "forkserver" if sys.platform.startswith("linux") else "spawn"
     broken: list[Task] = []
+    context = _WorkerContext()
     with futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker,
-                                     initargs=(ctx, worker_setup, outbox, os.getpid()),
-                                     mp_context=multiprocessing.get_context(method)) as pool:
+                                     initargs=(ctx, worker_setup, outbox, os.getpid()), mp_context=context) as pool:
         try:
             running = {}
             with _sigint_held():  # workers start here, and must not see a Ctrl-C before they ignore it
@@ -188,7 +209,7 @@ def _run_pool(ctx: GradingContext, tasks: list[Task], jobs: int, graded: Graded,
                     result, seconds = error_notebook(task.context(ctx), task.notebook, exc), 0.0
                 graded(task, result, seconds)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM (Terminated): the workers end now, not after their notebooks
-            _end_workers(pool, ctx)
+            _end_workers(pool, context.started, ctx)
             raise
     return broken
 
@@ -207,10 +228,10 @@ def _sigint_held() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def _end_workers(pool: futures.ProcessPoolExecutor, ctx: GradingContext) -> None:
-    """End every worker of ``pool`` now (SIGTERM: each kills its kernel and exits; killed if it does not
-    within _END_GRACE), start no further task, and sweep what the workers left."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # the executor has no public way
+def _end_workers(pool: futures.ProcessPoolExecutor, workers: list[BaseProcess], ctx: GradingContext) -> None:
+    """End every worker of ``pool`` (``workers``) now (SIGTERM: each kills its kernel and exits; killed if it
+    does not within _END_GRACE), start no further task, and sweep what the workers left."""
+    processes = [process for process in workers if process.pid is not None]  # started
     for process in processes:
         process.terminate()
     pool.shutdown(wait=False, cancel_futures=True)

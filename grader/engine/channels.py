@@ -43,6 +43,8 @@ import zmq.asyncio
 from jupyter_client.channels import AsyncZMQSocketChannel
 from zmq.utils.monitor import parse_monitor_message
 
+from ..private_parts import overrides_private
+
 __all__ = ["KernelFault", "BoundedChannel", "ChannelWatch", "MAX_FRAMES", "FRAMING_BYTES", "MAX_HELD_BYTES",
            "MEMORY_POLL", "RECONNECT_GRACE"]
 
@@ -92,6 +94,8 @@ class BoundedChannel(AsyncZMQSocketChannel):
     :data:`MAX_FRAMES` frames and at most one frame's limit plus :data:`FRAMING_BYTES` bytes; past
     either the channel is disconnected and :class:`KernelFault` raised."""
 
+    @overrides_private("jupyter_client.channels.AsyncZMQSocketChannel._recv", why="a message's frames bounded before the copy",
+                       called_from=("jupyter_client.channels.AsyncZMQSocketChannel.get_msg",))
     async def _recv(self, **kwargs: Any) -> dict[str, Any]:  # type: ignore[override]  # as its base says
         assert self.socket is not None
         frames = await self.socket.recv_multipart(copy=False, **kwargs)

@@ -40,11 +40,12 @@ import zmq
 import zmq.asyncio
 from jupyter_client.asynchronous.client import AsyncKernelClient
 from jupyter_client.client import KernelClient
-from jupyter_client.manager import AsyncKernelManager
+from jupyter_client.manager import AsyncKernelManager, KernelManager
 from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionComplete
 from nbclient.util import ensure_async
 
+from ..private_parts import overrides_private, uses_private
 from ..rubric import KernelLimits
 from .channels import BoundedChannel, ChannelWatch, KernelFault
 from .harness import MAX_MESSAGE_BYTES
@@ -54,7 +55,7 @@ from .sandbox import Sandbox
 
 __all__ = ["GuardedClient", "SandboxedKernelManager", "PinnedKernelClient", "KernelFault", "HARNESS_OUTPUT_CAP",
            "MAX_FOREIGN_MESSAGES", "MAX_LATE_MESSAGES", "MAX_FRAME_BYTES", "QUEUE_MESSAGES", "MAX_JSON_VALUES",
-           "SOCKETS_WAIT", "bounded_unpack"]
+           "SOCKETS_WAIT", "bounded_unpack", "kernel_pid"]
 
 #: Output bytes a harness cell may return (its JSON-encoded function outputs).
 HARNESS_OUTPUT_CAP = 64 * 2**20
@@ -90,6 +91,9 @@ class _PinnedUrls:
 
     pinned_urls: Mapping[str, str] = MappingProxyType({})
 
+    @overrides_private("jupyter_client.connect.ConnectionFileMixin._make_url", why="a channel's pinned socket",
+                       called_from=("jupyter_client.connect.ConnectionFileMixin._create_connected_socket",
+                                    *(f"jupyter_client.client.KernelClient.{name}_channel" for name in _CHANNELS)))
     def _make_url(self, channel: str) -> str:
         return self.pinned_urls.get(channel) or super()._make_url(channel)  # type: ignore[misc]  # a mixin
 
@@ -138,6 +142,8 @@ class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
         self._info = os.pipe()
         return self._sandbox.kernel_command(self._launch, self._info[1])
 
+    @overrides_private("jupyter_client.manager.KernelManager._async_launch_kernel", why="bubblewrap's --info-fd pipe",
+                       called_from=("jupyter_client.manager.AsyncKernelManager.start_kernel",))
     async def _async_launch_kernel(self, kernel_cmd: list[str], **kw: Any) -> None:
         if self._info is None:
             await super()._async_launch_kernel(kernel_cmd, **kw)
@@ -152,6 +158,9 @@ class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
         finally:
             os.close(write)  # bubblewrap has its own copy, which it closes once it has written
 
+    @overrides_private("jupyter_client.manager.KernelManager._async_post_start_kernel",
+                       why="the sockets pinned before the manager's control socket connects",
+                       called_from=("jupyter_client.manager.AsyncKernelManager.start_kernel",))
     async def _async_post_start_kernel(self, **kw: Any) -> None:
         if self._info is not None:  # before the manager's own control socket connects
             read, self._info = self._info[0], None
@@ -206,6 +215,8 @@ class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
         if not self._boxed:  # under bubblewrap the sockets are not on the host; they go with the sandbox
             super().cleanup_ipc_files()
 
+    @uses_private("jupyter_client.manager.KernelManager._close_control_socket", how="calls",
+                  why="the manager's own socket closed before the context it was made in")
     def close_client_context(self) -> None:
         """Close the client's sockets and the manager's own (once the kernel is stopped and the client's
         channels too), then the pinned descriptors: no socket is left that could reconnect through a
@@ -216,6 +227,15 @@ class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
             os.close(fd)
         self._pins.clear()
         self.pinned_urls = {}
+
+
+@uses_private("jupyter_client.provisioning.local_provisioner.LocalProvisioner.pid", how="reads",
+              why="the kernel's process, whose CPU time the limits count", value_types=(int, type(None)))
+def kernel_pid(km: KernelManager | None) -> int | None:
+    """The pid of ``km``'s kernel process (its local provisioner's: jupyter_client has no public way to
+    it), None when there is none."""
+    pid = getattr(getattr(km, "provisioner", None), "pid", None)
+    return pid if isinstance(pid, int) else None
 
 
 def _open_socket(path: str) -> int | None:
@@ -281,8 +301,7 @@ class GuardedClient(NotebookClient):
         km = self.km
         if km is None or not await ensure_async(km.is_alive()):
             return None
-        pid = getattr(km.provisioner, "pid", None)
-        return pid if isinstance(pid, int) else None
+        return kernel_pid(km)
 
     async def stop_watch(self) -> None:
         """Stop watching the channels: call it before the kernel is shut down (its end is no fault)."""
@@ -316,6 +335,8 @@ class GuardedClient(NotebookClient):
 
     # nbclient's iopub loop, with each message received and rebuilt inside a guard: whatever the kernel
     # sends on iopub is hostile data and must not reach nbformat (or raise) as it came.
+    @overrides_private("nbclient.client.NotebookClient._async_poll_output_msg", why="iopub read as hostile data",
+                       called_from=("nbclient.client.NotebookClient.async_execute_cell",))
     async def _async_poll_output_msg(self, parent_msg_id: str, cell: nbformat.NotebookNode,
                                      cell_index: int) -> None:
         assert self.kc is not None
@@ -353,6 +374,8 @@ class GuardedClient(NotebookClient):
                 self._drop(cell_index, [f"a message the grader could not process ({_reason(exc)})"])
 
     # nbclient's shell loop without its clock (see the module docstring): the caller bounds the request.
+    @overrides_private("nbclient.client.NotebookClient._async_poll_for_reply", why="the shell reply without nbclient's clock",
+                       called_from=("nbclient.client.NotebookClient.async_execute_cell",))
     async def _async_poll_for_reply(self, msg_id: str, cell: nbformat.NotebookNode, timeout: int | None,
                                     task_poll_output_msg: asyncio.Future[Any],
                                     task_poll_kernel_alive: asyncio.Future[Any]) -> dict[str, Any]:

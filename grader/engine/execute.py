@@ -31,7 +31,7 @@ from nbclient.exceptions import DeadKernelError
 from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import NotebookRubric
-from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
+from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager, kernel_pid
 from .cpu import CpuMeter, kill_all, process_tree
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
@@ -106,9 +106,10 @@ def kill_live_kernels() -> None:
 def _register(km: SandboxedKernelManager) -> None:
     """Note the kernel ``km`` just started as live, by its process (a pid alone could name another one
     by the time it is killed)."""
-    pid = getattr(km.provisioner, "pid", None)
-    with contextlib.suppress(psutil.Error, TypeError):
-        _LIVE[km] = psutil.Process(pid)
+    pid = kernel_pid(km)
+    with contextlib.suppress(psutil.Error):
+        if pid is not None:
+            _LIVE[km] = psutil.Process(pid)
 
 
 def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
@@ -299,7 +300,7 @@ class _Run:
     async def _watch(self, cpu_limit: float) -> None:
         """Return when the kernel's process tree used ``cpu_limit`` CPU seconds or the client found a fault."""
         client = self.client
-        pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
+        pid = kernel_pid(client.km)
         cgroup = client.km.launch.cgroup if isinstance(client.km, SandboxedKernelManager) else None
         # no process to measure (a remote kernel): the clock alone
         meter = CpuMeter(pid, cgroup.cpu_seconds if cgroup else None) if pid else None
@@ -476,7 +477,7 @@ async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> 
     try:
         await client.stop_watch()
     finally:
-        pid = getattr(km.provisioner, "pid", None)
+        pid = kernel_pid(km)
         tree = process_tree(pid) if pid else []
         try:
             if km.has_kernel and await km.is_alive():
