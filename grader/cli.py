@@ -259,10 +259,10 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print(f"note: {interpreter}; fine for checking your own notebooks", file=sys.stderr)
     elif sandbox.kind == "none":
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
-              "whatever this user can. See the threat model in README.md.", file=sys.stderr)
+              "whatever this user can. See docs/threat-model.md.", file=sys.stderr)
     if sandbox.cgroups is None and not own_code:
         print(f"note: each kernel's memory is bounded per process only, not for its whole process tree "
-              f"({sandbox.cgroup_reason}); see the threat model in README.md", file=sys.stderr)
+              f"({sandbox.cgroup_reason}); see docs/threat-model.md", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     return GradingContext(layout, sandbox, course, seed=seed, cell_timeout=getattr(args, "timeout", None),
                           robots=RobotLibrary(shipped=layout.data), **overrides)

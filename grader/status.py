@@ -31,12 +31,12 @@ class Status(str, Enum):
 
     @property
     def meaning(self) -> str:
-        """One line for people (the README's list of statuses is made from these)."""
+        """One line for people (the list of statuses in docs/grading.md is made from these)."""
         return _MEANINGS[self]
 
     @classmethod
     def markdown_list(cls) -> str:
-        """The statuses as a Markdown list, as the README shows them."""
+        """The statuses as a Markdown list, as docs/grading.md shows them."""
         return "\n".join(f"- `{s.value}`: {s.meaning}" for s in cls)
 
 

@@ -130,8 +130,8 @@ def test_every_misconception_has_a_notebook(course):
         assert course.module(notebook).hints[mistake] == HINTS[mistake]
 
 
-def test_the_readme_counts_the_misconceptions_of_the_course(course, layout):
-    (count,) = re.findall(r"\.\.\. (\d+) in all\)", (layout.root / "README.md").read_text())
+def test_the_grading_guide_counts_the_misconceptions_of_the_course(course, layout):
+    (count,) = re.findall(r"\.\.\. (\d+) in all\)", (layout.root / "docs" / "grading.md").read_text())
     assert int(count) == len({name for n in course.notebooks for name in n.module.hints})
 
 

@@ -1,4 +1,4 @@
-"""The status model: one enum, written as plain text in every file, listed in the README."""
+"""The status model: one enum, written as plain text in every file, listed in the grading guide."""
 from __future__ import annotations
 
 import csv
@@ -12,11 +12,11 @@ from grader.reports.feedback import gradebook_csv, gradescope_json
 from grader.reports.results import NotebookResult, StudentResult
 from grader.status import Status
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+GUIDE = Path(__file__).resolve().parent.parent / "docs" / "grading.md"
 
 
-def test_the_readme_lists_exactly_the_statuses():
-    text = README.read_text(encoding="utf-8")
+def test_the_grading_guide_lists_exactly_the_statuses():
+    text = GUIDE.read_text(encoding="utf-8")
     block = re.search(r"<!-- statuses: generated from grader.status.Status -->\n(.*?)\n<!-- end of statuses -->",
                       text, flags=re.S)
     assert block is not None
