@@ -93,3 +93,38 @@ def test_student_workflow_installs_the_light_kit_from_one_marked_line(layout):
     runs = " ".join(str(s.get("run", "")) for s in workflow["jobs"]["check"]["steps"])
     assert 'pip install --quiet "$KINEGRADE_PACKAGE"' in runs
     assert "bubblewrap" not in runs and "[grade]" not in runs  # a student's check needs neither
+
+
+def _userns_lines(steps: list[dict]) -> list[str]:
+    """The lines of ``steps``' scripts that lift Ubuntu's AppArmor restriction on user namespaces."""
+    return [line.strip() for s in steps for line in str(s.get("run", "")).splitlines() if "apparmor" in line]
+
+
+def test_the_kits_own_ci_is_dot_ci_run_as_root_and_nothing_else(layout):
+    """ci.yml runs .ci/run, whole and as root, after lifting the AppArmor restriction the way the shipped
+    class workflow does; no step of its own runs a test or lint command, so the two cannot drift."""
+    workflow = yaml.safe_load((layout.root / ".github/workflows/ci.yml").read_text())
+    assert {"push", "pull_request"} <= set(workflow[True])  # YAML reads the key `on` as True
+    (job,) = workflow["jobs"].values()
+    steps = job["steps"]
+    runs = [str(s["run"]) for s in steps if "run" in s]
+    (ci_run,) = [i for i, s in enumerate(steps) if ".ci/run" in str(s.get("run", ""))]
+    assert shlex.split(steps[ci_run]["run"]) == ["sudo", "env", "PATH=$PATH", ".ci/run"]  # this job's Python, as root
+    assert ci_run == len(steps) - 1, "the run is .ci/run's; nothing comes after it"
+    for run in runs:
+        assert not re.search(r"\b(make|pytest|ruff|mypy|kinegrade|pip)\b", run), f"ci.yml runs its own {run!r}"
+    class_steps = yaml.safe_load((layout.root / ".github/workflows/grade-class.yml").read_text())["jobs"]["grade"]["steps"]
+    lift = _userns_lines(class_steps)
+    assert lift and _userns_lines(steps[:ci_run]) == lift
+
+
+def test_dot_ci_run_installs_the_tools_and_runs_lint_and_the_whole_suite_with_nothing_skipped(layout):
+    path = layout.root / ".ci/run"
+    assert path.stat().st_mode & 0o111, ".ci/run must be executable"
+    lines = [line.strip() for line in path.read_text().splitlines()]
+    for tool in ("bubblewrap", "chromium", "slurm-wlm", "munge"):
+        assert any(f"need+=({tool})" in line for line in lines), tool
+    assert lines.index("make lint") < lines.index("make test")
+    exported = next(line for line in lines if line.startswith("export KINEGRADE_REQUIRE_"))
+    for name in ("SANDBOX", "BROWSER", "SLURM", "CGROUPS"):
+        assert f"KINEGRADE_REQUIRE_{name}=1" in exported, name
