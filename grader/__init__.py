@@ -11,6 +11,6 @@ Pinocchio) -> ``reports`` (files). ``course`` is the course as data: the rubrics
 course module per notebook (``course/registry.py``). ``grade`` drives one student through it,
 ``batch`` a class, ``cli`` is the command line.
 """
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = ["__version__"]
