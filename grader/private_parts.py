@@ -3,8 +3,8 @@
 A few members of nbclient, jupyter_client and the standard library are overridden, called or read by
 the kit although their packages do not promise to keep them (a leading underscore, or an attribute
 their documentation does not name). An upgrade could change one silently: an override whose base is
-renamed is never called again, and the guard it held is gone. So each use is declared here, beside
-the code that makes it:
+renamed is never called again, and the guard it held is gone. So each use is declared on the code
+that makes it, with this module's decorators:
 
 - :func:`overrides_private` on a method that overrides one, naming the package's members that call it;
 - :func:`uses_private` on a function that calls or reads one.
@@ -13,7 +13,7 @@ the code that makes it:
 the parameters the kit's code has (or, for a read, the type of value it expects), that the package's own
 code still calls each member the kit overrides, and that the package is pinned in ``pyproject.toml``
 to the versions tested. It also walks the kit's classes and source for every override of another
-package's private member and every private attribute used, and fails on one not declared here.
+package's private member and every private attribute used, and fails on one not declared.
 """
 from __future__ import annotations
 

@@ -216,7 +216,7 @@ class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
             super().cleanup_ipc_files()
 
     @uses_private("jupyter_client.manager.KernelManager._close_control_socket", how="calls",
-                  why="the manager's own socket closed before the context it was made in")
+                  why="the manager's own socket closed before the pinned descriptors it connects through")
     def close_client_context(self) -> None:
         """Close the client's sockets and the manager's own (once the kernel is stopped and the client's
         channels too), then the pinned descriptors: no socket is left that could reconnect through a
