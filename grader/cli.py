@@ -20,6 +20,7 @@ from .engine.cpu import usable_cpus
 from .engine.sandbox import SANDBOX_MODES
 from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
+from .private_parts import overrides_private
 from .reports.words import count
 from .status import Status
 
@@ -49,11 +50,14 @@ class _Parser(argparse.ArgumentParser):
 class _HelpFormatter(argparse.HelpFormatter):
     """Every option's help says its default: the help's own words, else the value (flags: off)."""
 
+    # argparse's own ArgumentDefaultsHelpFormatter overrides the same method; its methods are not public
+    @overrides_private("argparse.HelpFormatter._get_help_string", why="every option's default in its help",
+                       called_from=("argparse.HelpFormatter._expand_help",))
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         if not action.option_strings or "(default" in text or "(required)" in text or action.default is argparse.SUPPRESS:
             return text
-        if isinstance(action, argparse._StoreTrueAction):
+        if action.nargs == 0 and action.default is False:  # a flag (store_true): off unless given
             return f"{text} (default: off)"
         return f"{text} (default: %(default)s)"
 
@@ -255,10 +259,10 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print(f"note: {interpreter}; fine for checking your own notebooks", file=sys.stderr)
     elif sandbox.kind == "none":
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
-              "whatever this user can. See the threat model in README.md.", file=sys.stderr)
+              "whatever this user can. See docs/threat-model.md.", file=sys.stderr)
     if sandbox.cgroups is None and not own_code:
         print(f"note: each kernel's memory is bounded per process only, not for its whole process tree "
-              f"({sandbox.cgroup_reason}); see the threat model in README.md", file=sys.stderr)
+              f"({sandbox.cgroup_reason}); see docs/threat-model.md", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     return GradingContext(layout, sandbox, course, seed=seed, cell_timeout=getattr(args, "timeout", None),
                           robots=RobotLibrary(shipped=layout.data), **overrides)
