@@ -27,11 +27,11 @@ from .engine.cgroup import sweep as sweep_cgroups
 from .errors import UsageError
 from .grade import GradingContext, error_notebook, grade_student, student_result
 from .layout import SKIPPED_FOLDERS, closest_notebook, course_name, find_notebook, printable
+from .model.results import NotebookResult, StudentResult
+from .model.status import Status
 from .reports.feedback import Writer, gradebook_csv, read_result
-from .reports.results import NotebookResult, StudentResult
 from .reports.words import count as count_words
 from .scratch import sweep
-from .status import Status
 from .workers import Task, grade_in_workers
 
 __all__ = ["Submission", "BatchOutcome", "discover", "grade_batch", "write_class_report", "read_results",

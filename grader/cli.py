@@ -20,9 +20,9 @@ from .engine.cpu import usable_cpus
 from .engine.sandbox import SANDBOX_MODES
 from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
+from .model.status import Status
 from .private_parts import overrides_private
 from .reports.words import count
-from .status import Status
 
 if TYPE_CHECKING:
     from .course.registry import Course
@@ -346,8 +346,8 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     from dataclasses import replace
 
     from .grade import grade_notebook
+    from .model.results import points
     from .reports.check import check_lines, summary_rows
-    from .reports.results import points
 
     course = _course(args, layout)
     chosen = []

@@ -24,7 +24,7 @@ boundary with ``raise X(...) from exc``; callers see only these.
 """
 from __future__ import annotations
 
-from .status import Status
+from .model.status import Status
 
 __all__ = [
     "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError", "SandboxUnavailableError",

@@ -23,22 +23,24 @@ from .course.registry import Course, CourseModule
 from .course.robots import RobotLibrary, missing_grading_stack
 from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
 from .engine.execute import Outcome, run_notebook
-from .engine.harness import Missing, call_in_process
+from .engine.harness import call_in_process
 from .engine.kernel import prepare_kernel
 from .engine.notebook import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
 from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
-from .judge.cases import CASES_VERSION, Case, CaseContext, case_seed, generate_cases
+from .judge.cases import CASES_VERSION, CaseContext, case_seed, generate_cases
 from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
 from .judge.score import Diagnoser, score_function
 from .layout import Layout, find_notebook, stray_notebooks
-from .reports.results import FunctionResult, NotebookResult, StudentResult
+from .model.cases import Case
+from .model.results import FunctionResult, NotebookResult, StudentResult
+from .model.status import Status
+from .model.values import Missing
 from .rubric import FunctionRubric, NotebookRubric
 from .scratch import scratch_folder
-from .status import Status
 
 __all__ = ["GradingContext", "grade_student", "grade_notebook", "notebook_outcome", "student_result", "DEFAULT_SEED",
            "judge_outputs", "error_notebook", "grade_in_process"]

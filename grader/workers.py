@@ -37,7 +37,7 @@ import psutil
 from .engine.cgroup import sweep as sweep_cgroups
 from .engine.execute import kill_live_kernels
 from .grade import GradingContext, error_notebook, notebook_outcome
-from .reports.results import NotebookResult
+from .model.results import NotebookResult
 from .scratch import scratch_folder
 from .scratch import sweep as sweep_scratch
 

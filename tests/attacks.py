@@ -24,7 +24,7 @@ import nbformat
 from helpers import nest
 
 from grader.engine.notebook import normalized_text
-from grader.status import Status
+from grader.model.status import Status
 
 NOTEBOOK = "02_quaternions"
 

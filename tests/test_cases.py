@@ -8,7 +8,8 @@ import pytest
 from helpers import GENERATORS
 
 from grader.engine.harness import encode_value
-from grader.judge.cases import Case, CaseContext, case_seed, generate_cases
+from grader.judge.cases import CaseContext, case_seed, generate_cases
+from grader.model.cases import Case
 
 
 def text(case: Case) -> str:

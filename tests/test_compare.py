@@ -6,9 +6,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grader.course.tree import Joint, KinematicTree
-from grader.engine.harness import Missing, Opaque, Raised
-from grader.judge.cases import Case
 from grader.judge.compare import judge
+from grader.model.cases import Case
+from grader.model.values import Missing, Opaque, Raised
 from grader.rubric import FunctionRubric
 
 

@@ -14,8 +14,8 @@ from grader.course.registry import load_course
 from grader.engine.notebook import normalized_text
 from grader.errors import RubricError, SolutionError
 from grader.layout import Layout
+from grader.model.status import Status
 from grader.reports.feedback import read_result
-from grader.status import Status
 
 MASTER = '''import numpy as np
 

@@ -12,9 +12,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grader.course import character_animation as bvh_course
-from grader.engine.harness import Opaque
 from grader.judge.cases import CaseContext, generate_cases
 from grader.judge.compare import judge
+from grader.model.values import Opaque
 
 BUGS = ("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation", "bvh_compose_order")
 
@@ -174,8 +174,8 @@ def test_a_parsed_file_is_judged_by_its_structure_and_numbers(bvh, robots):
 
 
 def test_a_failed_fk_case_is_drawn_as_skeletons_at_its_worst_frame(bvh, robots):
+    from grader.model.results import CaseResult, FunctionResult
     from grader.reports.pictures import picture_of_failure
-    from grader.reports.results import CaseResult, FunctionResult
 
     case = next(c for c in cases("fk_clip", robots) if "branching" in c.tags)
     expected = bvh["fk_clip"](*case.args)

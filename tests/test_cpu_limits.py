@@ -17,7 +17,7 @@ import pytest
 from grader.engine.cpu import CpuMeter, kill_all, process_tree, tree_cpu_seconds
 from grader.engine.execute import WAIT_FACTOR, Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
-from grader.judge.cases import Case
+from grader.model.cases import Case
 
 # A child that burns CPU in a grandchild and in itself, then reports the CPU time each measured of
 # itself (the operating system's own figures, independent of psutil), then waits to be killed.

@@ -21,11 +21,11 @@ from grader.course.robots import (
 from grader.course.tree import random_configuration
 from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext
-from grader.judge.cases import Case
 from grader.judge.diagnose import helper_failures
 from grader.judge.score import score_function
+from grader.model.cases import Case
+from grader.model.results import CaseResult, FunctionResult
 from grader.reports.feedback import read_result
-from grader.reports.results import CaseResult, FunctionResult
 from grader.rubric import FunctionRubric
 
 

@@ -11,8 +11,8 @@ from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, without_timing
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
 from grader.grade import GradingContext
+from grader.model.status import Status
 from grader.reports.feedback import read_result
-from grader.status import Status
 
 pytestmark = pytest.mark.slow
 

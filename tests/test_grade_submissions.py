@@ -10,7 +10,7 @@ import pytest
 from grader.engine.harness import mime_type
 from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext, grade_notebook, grade_student
-from grader.status import Status
+from grader.model.status import Status
 
 pytestmark = pytest.mark.slow
 

@@ -18,15 +18,13 @@ from grader.engine.harness import (
     MAX_ITEMS,
     MAX_MESSAGE_BYTES,
     MAX_TEXT,
-    Missing,
-    Opaque,
-    Raised,
     call_in_process,
     decode_outputs,
     harness_source,
     mime_type,
 )
-from grader.judge.cases import Case
+from grader.model.cases import Case
+from grader.model.values import Missing, Opaque, Raised
 
 
 def display(token: str, payload) -> dict:

@@ -16,18 +16,19 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from grader.engine.execute import run_notebook
-from grader.engine.harness import Missing, Opaque, Raised, restore_order, send_order
+from grader.engine.harness import restore_order, send_order
 from grader.engine.kernel import KernelConfig, KernelLaunch, prepare_workspace
 from grader.engine.notebook import read_notebook
 from grader.engine.policy import import_policy
 from grader.errors import RubricError
 from grader.grade import GradingContext, grade_in_process
 from grader.integrations.gradescope import attempt_id
-from grader.judge.cases import Case
 from grader.judge.references import trusted_namespace
 from grader.judge.score import format_value, score_function
+from grader.model.cases import Case
+from grader.model.results import NotebookResult, StudentResult
+from grader.model.values import Missing, Opaque, Raised
 from grader.reports.feedback import feedback_html, feedback_markdown, gradescope_json
-from grader.reports.results import NotebookResult, StudentResult
 from grader.rubric import FunctionRubric, load_rubric
 
 ROTATION = FunctionRubric("rot_z", 10, "rotation")

@@ -17,13 +17,15 @@ from hypothesis import strategies as st
 
 from grader.course.registry import load_course
 from grader.engine.client import GuardedClient
-from grader.engine.harness import Missing, Opaque, Raised, _decode_value, decode_outputs, mime_type
+from grader.engine.harness import _decode_value, decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
 from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext
-from grader.judge.compare import Verdict, judge
+from grader.judge.compare import judge
 from grader.judge.diagnose import diagnose
 from grader.judge.score import score_function
+from grader.model.values import Missing, Opaque, Raised
+from grader.model.verdicts import Verdict
 from grader.reports.pictures import picture_of_failure
 from grader.rubric import KernelLimits
 

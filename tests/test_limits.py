@@ -10,7 +10,7 @@ import pytest
 
 from grader.engine.execute import Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
-from grader.judge.cases import Case
+from grader.model.cases import Case
 
 pytestmark = pytest.mark.slow
 

@@ -8,8 +8,8 @@ import pytest
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.policy import ImportPolicy, check_imports, find_forbidden_imports, import_policy, own_modules
 from grader.errors import ForbiddenImportError
+from grader.model.status import Status
 from grader.rubric import DEFAULT_FORBIDDEN
-from grader.status import Status
 
 #: A rubric forbids a submodule of an allowed package (scipy here) or a whole package.
 FORBIDDING = ImportPolicy(frozenset({"numpy", "scipy"}), DEFAULT_FORBIDDEN)

@@ -9,12 +9,12 @@ import re
 import pytest
 
 from grader.integrations.lms import canvas_csv, moodle_csv
+from grader.model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points, shown
+from grader.model.status import Status
 from grader.reports.check import check_lines
 from grader.reports.class_report import class_report_html, class_report_markdown, summarize
 from grader.reports.document import Bullets, Code, Document, Heading, Link, Para, Table, html_page, markdown
 from grader.reports.feedback import diff_spans, feedback_html, feedback_markdown, gradebook_csv, summary_table
-from grader.reports.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points, shown
-from grader.status import Status
 
 
 def student(name: str, notebooks: tuple[NotebookResult, ...], notes: tuple[str, ...] = ()) -> StudentResult:

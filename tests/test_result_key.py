@@ -16,8 +16,8 @@ from grader.course.registry import load_course
 from grader.engine.kernel_env import KernelEnv
 from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext
-from grader.reports.results import NotebookResult, StudentResult
-from grader.status import Status
+from grader.model.results import NotebookResult, StudentResult
+from grader.model.status import Status
 
 NOTEBOOK = "02_quaternions"
 

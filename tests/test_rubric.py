@@ -9,8 +9,8 @@ import pytest
 
 from grader.course import geometry as geo
 from grader.errors import RubricError
-from grader.judge.cases import Case
 from grader.judge.compare import COMPARATORS, judge
+from grader.model.cases import Case
 from grader.rubric import DEFAULT_FORBIDDEN, DEFAULT_RUBRICS, FunctionRubric, comparisons, load_rubric
 
 HEAD = "notebook = 'x'\ntitle = 't'\ncourse_module = 'm'\n"

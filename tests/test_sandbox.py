@@ -20,7 +20,7 @@ from grader.engine.kernel import prepare_kernel
 from grader.engine.kernel_env import top_modules
 from grader.engine.policy import STDLIB
 from grader.engine.sandbox import CONN_INSIDE, Sandbox
-from grader.judge.cases import Case
+from grader.model.cases import Case
 
 pytestmark = pytest.mark.slow
 

@@ -8,16 +8,16 @@ import re
 from pathlib import Path
 
 from grader import errors
+from grader.model.results import NotebookResult, StudentResult
+from grader.model.status import Status
 from grader.reports.feedback import gradebook_csv, gradescope_json
-from grader.reports.results import NotebookResult, StudentResult
-from grader.status import Status
 
 GUIDE = Path(__file__).resolve().parent.parent / "docs" / "grading.md"
 
 
 def test_the_grading_guide_lists_exactly_the_statuses():
     text = GUIDE.read_text(encoding="utf-8")
-    block = re.search(r"<!-- statuses: generated from grader.status.Status -->\n(.*?)\n<!-- end of statuses -->",
+    block = re.search(r"<!-- statuses: generated from grader.model.status.Status -->\n(.*?)\n<!-- end of statuses -->",
                       text, flags=re.S)
     assert block is not None
     assert block.group(1) == Status.markdown_list()

@@ -27,11 +27,11 @@ from grader.engine.sandbox import Sandbox
 from grader.errors import UsageError
 from grader.grade import GradingContext
 from grader.layout import MAX_DEPTH, packed_code, printable, stray_notebooks, submission_files, walk
+from grader.model.results import NotebookResult, StudentResult
+from grader.model.status import Status
 from grader.reports.document import csv_rows
 from grader.reports.feedback import Writer, gradebook_csv, read_result
-from grader.reports.results import NotebookResult, StudentResult
 from grader.scratch import PREFIX, owned_folders, remove_tree, scratch_folder, sweep
-from grader.status import Status
 
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
 

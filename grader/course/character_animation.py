@@ -22,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import Case, CaseContext, Row
-from ..judge.compare import Mismatch, Verdict, array_of, describe
+from ..judge.cases import CaseContext, Row
+from ..judge.compare import array_of, describe
 from ..judge.diagnose import Detector, close
+from ..model.cases import Case
+from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
 from . import geometry as geo
 from .misconceptions import hints

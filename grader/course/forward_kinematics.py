@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import Case, CaseContext, CaseGenerator, Row
+from ..judge.cases import CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, from_variants
+from ..model.cases import Case
 from . import families
 from . import geometry as geo
 from .misconceptions import hints

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ..engine.harness import Raised
 from ..errors import UsageError
+from ..model.values import Raised
 from .robots import RobotLibrary, pin_fk
 
 __all__ = ["independent_expected", "INDEPENDENT"]

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import Case
 from ..judge.diagnose import close
+from ..model.cases import Case
 from ..rubric import FunctionRubric
 from . import geometry as geo
 

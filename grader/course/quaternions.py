@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import Case, CaseContext, CaseGenerator, Row
+from ..judge.cases import CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, close, from_variants, quat_close
+from ..model.cases import Case
 from ..rubric import FunctionRubric
 from . import families
 from . import geometry as geo

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..engine.harness import CODECS
 from ..errors import RubricError, SolutionError
 from ..layout import Layout
+from ..model.values import CODECS
 from ..rubric import DEFAULT_RUBRICS, NotebookRubric, comparisons, load_rubric
 from .masters import master_functions
 

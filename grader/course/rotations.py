@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import Case, CaseContext, Row
+from ..judge.cases import CaseContext, Row
 from ..judge.diagnose import Variants, close, from_variants
+from ..model.cases import Case
 from ..rubric import FunctionRubric
 from . import families
 from . import geometry as geo

@@ -26,21 +26,19 @@ import signal
 import textwrap
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..judge.cases import Case
+from ..model.cases import Case
+from ..model.values import CODECS, Missing, Opaque, Raised
 
-__all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
-           "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "CODECS", "MAX_TEXT",
+__all__ = ["clean_traceback", "new_token", "harness_source", "mime_type", "decode_outputs",
+           "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "MAX_TEXT",
            "MAX_ITEMS", "MAX_DATA_DEPTH", "MAX_MESSAGE_BYTES", "MAX_DIMENSIONS", "MAX_DIGITS"]
 
 #: Largest number of floats accepted in one case's output.
 MAX_ELEMENTS = 200_000
-#: The codecs a function's outputs may travel with (see the module docstring).
-CODECS = ("numbers", "data")
 #: Bounds of the ``"data"`` codec: characters of one string, items of one list or dict, nesting depth.
 MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = 10_000, 10_000, 6
 #: Bounds on one harness message as the grader decodes it: its size in bytes (far above what the course's
@@ -49,30 +47,6 @@ MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = 10_000, 10_000, 6
 MAX_MESSAGE_BYTES = 16 * 2**20
 MAX_DIMENSIONS = 8
 MAX_DIGITS = 20
-
-
-@dataclass(frozen=True)
-class Raised:
-    """The student's function raised: exception name, message, traceback tail."""
-
-    ename: str
-    evalue: str
-    traceback: str = ""
-    value_error: bool = False
-
-
-@dataclass(frozen=True)
-class Opaque:
-    """A returned value that is not numbers (e.g. a string), or could not be encoded."""
-
-    description: str
-
-
-@dataclass(frozen=True)
-class Missing:
-    """No output arrived for this case (the function is not defined, or the kernel stopped)."""
-
-    reason: str
 
 
 _CELL_FILE = re.compile(r"/tmp/ipykernel_\d+/\d+\.py")

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from ..errors import UsageError
+from ..model.results import StudentResult, points
 from ..reports.document import Exact, csv_records, csv_text
-from ..reports.results import StudentResult, points
 
 __all__ = ["Placed", "Unplaced", "collect", "canvas_csv", "moodle_csv", "jsonl", "read_roster"]
 

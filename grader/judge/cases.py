@@ -10,30 +10,20 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..course.robots import RobotLibrary
 from ..errors import RobotModelError
+from ..model.cases import Case
 
-__all__ = ["Case", "CaseContext", "Row", "CaseGenerator", "generate_cases", "case_seed", "CASES_VERSION"]
+__all__ = ["CaseContext", "Row", "CaseGenerator", "generate_cases", "case_seed", "CASES_VERSION"]
 
 #: Raise it whenever a generator's output changes for the same seed (in any course module): kept
 #: results then count as stale.
 CASES_VERSION = 1
-
-
-@dataclass(frozen=True)
-class Case:
-    """One call of a graded function: ``function(*args, **kwargs)``."""
-
-    label: str
-    args: tuple[Any, ...]
-    kwargs: dict[str, Any] = field(default_factory=dict)
-    public: bool = False
-    tags: tuple[str, ...] = ()
 
 
 @dataclass

@@ -10,32 +10,18 @@ the case with a message saying what was expected.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..course import geometry as geo
 from ..course.tree import KinematicTree
-from ..engine.harness import Missing, Opaque, Raised
+from ..model.cases import Case
+from ..model.values import Missing, Opaque, Raised
+from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
-from .cases import Case
 
-__all__ = ["Verdict", "judge", "describe", "COMPARATORS", "Comparator", "Mismatch", "array_of"]
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """The outcome of one case. ``error`` is the size of the mistake in ``unit``, when it has one."""
-
-    passed: bool
-    message: str = ""
-    error: float | None = None
-    unit: str = ""
-
-
-class Mismatch(Exception):
-    """Raised inside comparators (the built-in ones and a course module's) to fail a case with a message."""
+__all__ = ["judge", "describe", "COMPARATORS", "Comparator", "array_of"]
 
 
 def describe(value: Any) -> str:

@@ -18,11 +18,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..engine.harness import Missing, Opaque, Raised
 from ..errors import SolutionError
-from ..reports.results import FunctionResult
+from ..model.cases import Case
+from ..model.results import FunctionResult
+from ..model.values import Missing, Opaque, Raised
 from ..rubric import FunctionRubric
-from .cases import Case
 
 __all__ = ["diagnose", "Detector", "Variants", "from_variants", "close", "close_pair", "quat_close", "Misconceptions",
            "helper_failures"]

@@ -17,10 +17,11 @@ import numpy as np
 
 from ..course.robots import RobotLibrary, pin_fk
 from ..course.tree import KinematicTree
-from ..engine.harness import Raised, encode_value
+from ..engine.harness import encode_value
 from ..errors import SolutionError
+from ..model.cases import Case
+from ..model.values import Raised
 from ..rubric import FunctionRubric
-from .cases import Case
 from .references import References
 
 __all__ = ["Oracle", "LiveOracle", "StoredOracle", "encode_expected", "decode_expected", "PUBLIC_EXPECTED"]

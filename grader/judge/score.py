@@ -10,11 +10,12 @@ from typing import Any
 import numpy as np
 
 from ..course.tree import KinematicTree
-from ..engine.harness import Missing, Opaque, Raised
-from ..reports.results import CaseResult, FunctionResult
+from ..model.cases import Case
+from ..model.results import CaseResult, FunctionResult
+from ..model.values import Missing, Opaque, Raised
+from ..model.verdicts import Verdict
 from ..rubric import FunctionRubric
-from .cases import Case
-from .compare import Comparator, Verdict, describe, fk_joint_errors, judge
+from .compare import Comparator, describe, fk_joint_errors, judge
 
 __all__ = ["score_function", "format_value", "Diagnoser"]
 

@@ -3,9 +3,9 @@ but shorter. An unimplemented function is one line; a notebook that could not ru
 from __future__ import annotations
 
 from ..engine.notebook import failing_line
-from ..status import Status
+from ..model.results import FunctionResult, NotebookResult, points
+from ..model.status import Status
 from .feedback import case_title, cell_error_texts, error_note, function_state
-from .results import FunctionResult, NotebookResult, points
 
 __all__ = ["check_lines", "summary_rows", "MAX_CASES_SHOWN"]
 

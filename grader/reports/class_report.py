@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..status import Status
+from ..model.results import StudentResult, notebook_names, points
+from ..model.status import Status
 from .document import Block, Document, Heading, Link, Para, Picture, Table, html_page, markdown
-from .results import StudentResult, notebook_names, points
 from .words import plural
 
 __all__ = ["ClassSummary", "summarize", "class_report_document", "class_report_markdown", "class_report_html"]

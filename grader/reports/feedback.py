@@ -13,7 +13,8 @@ import re
 import tempfile
 from pathlib import Path
 
-from ..status import Status
+from ..model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names, points
+from ..model.status import Status
 from .document import (
     Beside,
     Block,
@@ -34,7 +35,6 @@ from .document import (
     html_page,
     markdown,
 )
-from .results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names, points
 from .words import count
 
 __all__ = ["Writer", "gradescope_json", "grader_error_text", "feedback_document", "feedback_markdown", "feedback_html",

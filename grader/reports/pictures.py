@@ -20,9 +20,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..judge.cases import Case
+from ..model.cases import Case
+from ..model.results import FunctionResult
 from ..rubric import FunctionRubric
-from .results import FunctionResult
 
 __all__ = ["frames_png", "skeleton_png", "figure_png", "picture_of_failure", "Picture", "finite", "pair"]
 

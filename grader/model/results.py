@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from ..status import Status
+from .status import Status
 
 __all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "notebook_names", "shown", "points"]
 
