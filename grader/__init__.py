@@ -2,8 +2,8 @@
 
 Conventions, stated once for the whole kit: right-handed frames, column vectors (``p' = R p``),
 active rotations, radians, float64 numpy arrays, quaternions ``[w, x, y, z]`` (scipy and Pinocchio
-store ``[x, y, z, w]``; conversions happen only at the Pinocchio boundary, ``grader.course.robots``,
-with the joint table of ``grader.course.tree``).
+store ``[x, y, z, w]``; conversions happen only at the Pinocchio boundary, ``grader.kinematics.robots``,
+with the joint table of ``grader.kinematics.tree``).
 
 The pipeline, one folder per stage: ``engine`` (load and validate, import scan, kernel, sandbox,
 execute, harness) -> ``judge`` (cases, compare, score, diagnose against the references and

@@ -236,10 +236,10 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
              **overrides: Any) -> GradingContext:
     """The grading context of a command. ``own_code`` (check): without bubblewrap, plain kernels and one
     quiet line; for students' code (grade), ``auto`` refuses to go on without it."""
-    from .course.robots import RobotLibrary
     from .engine.kernel_env import default_location, find_kernel_env
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext
+    from .kinematics.robots import RobotLibrary
 
     course = overrides.pop("course", None) or _course(args, layout)
     sandbox = Sandbox.detect(_sandbox_mode(args), fallback=own_code)
@@ -557,7 +557,7 @@ def _kernel_env(args: argparse.Namespace, layout: Layout) -> int:
 
 def _export_robot(args: argparse.Namespace, layout: Layout) -> int:
     from .course.release import export_robot
-    from .course.robots import RobotLibrary, known_robots
+    from .kinematics.robots import RobotLibrary, known_robots
 
     _output_file(args.out)
     known = known_robots()
@@ -568,7 +568,7 @@ def _export_robot(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _require_grading_stack(command: str) -> None:
-    from .course.robots import GRADE_EXTRA, missing_grading_stack
+    from .kinematics.robots import GRADE_EXTRA, missing_grading_stack
 
     missing = missing_grading_stack()
     if missing:

@@ -20,7 +20,6 @@ import numpy as np
 
 from .cache import grader_fingerprint, seed_fingerprint, submission_hash
 from .course.registry import Course, CourseModule
-from .course.robots import RobotLibrary, missing_grading_stack
 from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
 from .engine.execute import Outcome, run_notebook
 from .engine.harness import call_in_process
@@ -34,6 +33,7 @@ from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
 from .judge.score import Diagnoser, score_function
+from .kinematics.robots import RobotLibrary, missing_grading_stack
 from .layout import Layout, find_notebook, stray_notebooks
 from .model.cases import Case
 from .model.results import FunctionResult, NotebookResult, StudentResult

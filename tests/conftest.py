@@ -13,10 +13,10 @@ from hypothesis import settings
 
 from grader.cli import main
 from grader.course.registry import Course, load_course
-from grader.course.robots import RobotLibrary
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.sandbox import Sandbox
 from grader.judge.references import load_references
+from grader.kinematics.robots import RobotLibrary
 from grader.layout import Layout
 
 ROOT = Path(__file__).resolve().parent.parent

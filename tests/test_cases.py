@@ -87,7 +87,7 @@ def test_every_family_case_is_fixed_and_hidden(robots):
 
 def test_every_generator_yields_its_public_cases_first():
     """`check` stops at the first hidden case (it must not build hidden robots), so order matters."""
-    from grader.course.robots import RobotLibrary
+    from grader.kinematics.robots import RobotLibrary
 
     ctx = CaseContext(RobotLibrary())
     for function, generator in GENERATORS.items():

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from grader.course.tree import Joint, KinematicTree
 from grader.judge.compare import judge
+from grader.kinematics.tree import Joint, KinematicTree
 from grader.model.cases import Case
 from grader.model.values import Missing, Opaque, Raised
 from grader.rubric import FunctionRubric

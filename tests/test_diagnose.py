@@ -12,17 +12,13 @@ from real_bugs import BUGGY
 from grader.batch import Submission, grade_batch
 from grader.course.forward_kinematics import fk_chain_variant, fk_tree_variant
 from grader.course.misconceptions import HINTS
-from grader.course.robots import (
-    ORACLE_ROBOTS,
-    STUDENT_ROBOTS,
-    SYNTHETIC_ROBOTS,
-    pin_fk,
-)
-from grader.course.tree import random_configuration
+from grader.course.robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext
 from grader.judge.diagnose import helper_failures
 from grader.judge.score import score_function
+from grader.kinematics.robots import pin_fk
+from grader.kinematics.tree import random_configuration
 from grader.model.cases import Case
 from grader.model.results import CaseResult, FunctionResult
 from grader.reports.feedback import read_result

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grader.course import families
-from grader.course.robots import pin_fk
+from grader.kinematics.robots import pin_fk
 
 
 @pytest.mark.parametrize("order", families.ALL_ORDERS)

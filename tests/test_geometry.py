@@ -8,8 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from grader.course import geometry as geo
 from grader.course.rotations import ALL_ORDERS
+from grader.kinematics import geometry as geo
 
 
 @pytest.mark.parametrize("order", ALL_ORDERS)

@@ -5,13 +5,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from grader.course.robots import (
-    ORACLE_ROBOTS,
-    STUDENT_ROBOTS,
-    SYNTHETIC_ROBOTS,
-    pin_fk,
-)
-from grader.course.tree import random_configuration
+from grader.course.robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
+from grader.kinematics.robots import pin_fk
+from grader.kinematics.tree import random_configuration
 
 ALL_ROBOTS = STUDENT_ROBOTS + ORACLE_ROBOTS + SYNTHETIC_ROBOTS
 

@@ -110,7 +110,7 @@ def test_headings_carry_the_lectures_terms(layout):
 def test_public_fk_checks_come_from_pinocchio(layout, robots):
     import numpy as np
 
-    from grader.course.robots import pin_fk
+    from grader.kinematics.robots import pin_fk
     checks = json.loads((layout.data / "fk_checks.json").read_text())
     assert {c["robot"] for c in checks} >= {"ur5", "solo12", "panda"}
     for check in checks:

@@ -8,9 +8,10 @@ import pinocchio as pin
 import pytest
 
 from grader.cli import main
-from grader.course.robots import STUDENT_ROBOTS, kit_to_pin_configuration, pin_fk
-from grader.course.tree import KinematicTree, random_configuration
+from grader.course.robot_sets import STUDENT_ROBOTS
 from grader.errors import RobotModelError
+from grader.kinematics.robots import kit_to_pin_configuration, pin_fk
+from grader.kinematics.tree import KinematicTree, random_configuration
 
 
 def test_unbounded_revolute_becomes_one_angle(robots):

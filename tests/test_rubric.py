@@ -7,9 +7,9 @@ import re
 import numpy as np
 import pytest
 
-from grader.course import geometry as geo
 from grader.errors import RubricError
 from grader.judge.compare import COMPARATORS, judge
+from grader.kinematics import geometry as geo
 from grader.model.cases import Case
 from grader.rubric import DEFAULT_FORBIDDEN, DEFAULT_RUBRICS, FunctionRubric, comparisons, load_rubric
 

@@ -8,9 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from grader.course.robots import STUDENT_ROBOTS, model_to_tree, pin_fk, tree_from_joints
-from grader.course.tree import JOINT_TYPES, KinematicTree
+from grader.course.robot_sets import STUDENT_ROBOTS
 from grader.errors import RobotModelError
+from grader.kinematics.robots import model_to_tree, pin_fk, tree_from_joints
+from grader.kinematics.tree import JOINT_TYPES, KinematicTree
 
 
 @pytest.mark.parametrize("robot", STUDENT_ROBOTS)

@@ -25,10 +25,10 @@ import numpy as np
 from ..judge.cases import CaseContext, Row
 from ..judge.compare import array_of, describe
 from ..judge.diagnose import Detector, close
+from ..kinematics import geometry as geo
 from ..model.cases import Case
 from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
-from . import geometry as geo
 from .misconceptions import hints
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "COMPARATORS", "CODECS", "PICTURES", "bvh_fk_variant",

@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from . import geometry as geo
-from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS, RobotLibrary, limit_configuration
+from ..kinematics import geometry as geo
+from ..kinematics.robots import RobotLibrary, limit_configuration
+from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
 __all__ = ["ALL_ORDERS", "NEAR_LOCK", "PI_AXES", "axis_kind", "euler_lock", "euler_lock_angles", "rotation_edges",
            "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges", "fk_edges"]

@@ -1,7 +1,7 @@
 """Course module of 03_forward_kinematics: case generators and misconception detectors, by function name.
 
 FK cases run on shipped robots, robots students have not seen and a synthetic tree with every joint
-type (``course/robots.py``); the oracle for ``forward_kinematics`` is Pinocchio. Conventions: column
+type (``course/robot_sets.py``, ``kinematics/robots.py``); the oracle for ``forward_kinematics`` is Pinocchio. Conventions: column
 vectors, homogeneous transforms ``T = [[R, t], [0, 1]]``, metres and radians.
 """
 from __future__ import annotations
@@ -13,12 +13,12 @@ import numpy as np
 
 from ..judge.cases import CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, from_variants
+from ..kinematics import geometry as geo
+from ..kinematics.tree import KinematicTree, random_configuration
 from ..model.cases import Case
 from . import families
-from . import geometry as geo
 from .misconceptions import hints
-from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
-from .tree import KinematicTree, random_configuration
+from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "fk_chain_variant", "fk_tree_variant"]
 

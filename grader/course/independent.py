@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import UsageError
+from ..kinematics.robots import RobotLibrary, pin_fk
 from ..model.values import Raised
-from .robots import RobotLibrary, pin_fk
 
 __all__ = ["independent_expected", "INDEPENDENT"]
 

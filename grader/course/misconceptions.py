@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 
 from ..judge.diagnose import close
+from ..kinematics import geometry as geo
 from ..model.cases import Case
 from ..rubric import FunctionRubric
-from . import geometry as geo
 
 __all__ = ["HINTS", "FUNCTION_HINTS", "hints", "axis_angle_shape"]
 

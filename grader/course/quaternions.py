@@ -13,10 +13,10 @@ import numpy as np
 
 from ..judge.cases import CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, close, from_variants, quat_close
+from ..kinematics import geometry as geo
 from ..model.cases import Case
 from ..rubric import FunctionRubric
 from . import families
-from . import geometry as geo
 from .misconceptions import axis_angle_shape, hints
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS"]

@@ -15,11 +15,12 @@ import numpy as np
 
 from ..engine.notebook import clear_outputs, normalized_text, read_notebook
 from ..judge.oracle import PUBLIC_EXPECTED
+from ..kinematics.robots import RobotLibrary, pin_fk
+from ..kinematics.tree import random_configuration
 from ..layout import Layout
 from .masters import BEGIN, graded_functions, strip_solutions
 from .registry import Course
-from .robots import STUDENT_ROBOTS, RobotLibrary, pin_fk
-from .tree import random_configuration
+from .robot_sets import STUDENT_ROBOTS
 
 __all__ = ["release_notebook", "export_robot", "fk_checks",
            "build_release", "write_release", "stale_files", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]

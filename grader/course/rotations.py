@@ -15,10 +15,10 @@ import numpy as np
 
 from ..judge.cases import CaseContext, Row
 from ..judge.diagnose import Variants, close, from_variants
+from ..kinematics import geometry as geo
 from ..model.cases import Case
 from ..rubric import FunctionRubric
 from . import families
-from . import geometry as geo
 from .misconceptions import FUNCTION_HINTS, axis_angle_shape, hints
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "FUNCTION_HINTS", "EULER_ORDERS", "ALL_ORDERS"]

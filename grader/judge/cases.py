@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..course.robots import RobotLibrary
 from ..errors import RobotModelError
+from ..kinematics.robots import RobotLibrary
 from ..model.cases import Case
 
 __all__ = ["CaseContext", "Row", "CaseGenerator", "generate_cases", "case_seed", "CASES_VERSION"]

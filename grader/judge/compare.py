@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..course import geometry as geo
-from ..course.tree import KinematicTree
+from ..kinematics import geometry as geo
+from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
 from ..model.values import Missing, Opaque, Raised
 from ..model.verdicts import Mismatch, Verdict

@@ -15,10 +15,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..course.robots import RobotLibrary, pin_fk
-from ..course.tree import KinematicTree
 from ..engine.harness import encode_value
 from ..errors import SolutionError
+from ..kinematics.robots import RobotLibrary, pin_fk
+from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
 from ..model.values import Raised
 from ..rubric import FunctionRubric

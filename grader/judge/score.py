@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..course.tree import KinematicTree
+from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
 from ..model.results import CaseResult, FunctionResult
 from ..model.values import Missing, Opaque, Raised

@@ -1,10 +1,11 @@
-"""Robots: Pinocchio models from example-robot-data as the course's kinematic trees, and the FK oracle.
+"""Robots: Pinocchio models from example-robot-data as kinematic trees, and Pinocchio's forward kinematics.
 
 This module is the only place that touches Pinocchio. Everything leaving it is numpy or a
-:class:`~grader.course.tree.KinematicTree` in the kit's conventions: column vectors, active
+:class:`~grader.kinematics.tree.KinematicTree` in the kit's conventions: column vectors, active
 rotations, radians, quaternions ``[w, x, y, z]`` (Pinocchio stores ``[x, y, z, w]``; the joint
-table in ``course/tree.py`` says how each joint's configuration converts, and this module applies
+table in ``kinematics/tree.py`` says how each joint's configuration converts, and this module applies
 it). Joint k of a tree is Pinocchio's joint k+1; its placement is ``model.jointPlacements[k+1]``.
+Which robots students get and which only the grader uses is the course's choice (``course/robot_sets.py``).
 """
 from __future__ import annotations
 
@@ -19,17 +20,10 @@ from ..errors import RobotModelError
 from .tree import JOINT_TYPES, Joint, KinematicTree
 
 __all__ = [
-    "STUDENT_ROBOTS", "ORACLE_ROBOTS", "RobotLibrary", "model_to_tree",
-    "kit_to_pin_configuration", "pin_fk", "tree_from_joints",
-    "SYNTHETIC_ROBOTS", "synthetic_model", "limit_configuration", "GRADE_EXTRA", "missing_grading_stack",
+    "RobotLibrary", "model_to_tree", "kit_to_pin_configuration", "pin_fk", "tree_from_joints",
+    "SYNTHETIC_MODELS", "synthetic_model", "limit_configuration", "GRADE_EXTRA", "missing_grading_stack",
     "known_robots",
 ]
-
-#: Robots whose trees ship to students in ``assignments/data/``; ``mixed_joints`` is synthetic.
-STUDENT_ROBOTS = ("double_pendulum", "ur5", "panda", "solo12", "kinova", "finger_edu", "mixed_joints")
-#: Robots only the grader uses for hidden cases.
-ORACLE_ROBOTS = ("pr2", "tiago", "talos", "anymal_c", "baxter", "icub", "double_pendulum_continuous",
-                 "hyq", "romeo", "z1")
 
 _AXES = {"X": [1.0, 0.0, 0.0], "Y": [0.0, 1.0, 0.0], "Z": [0.0, 0.0, 1.0]}
 
@@ -139,13 +133,13 @@ class RobotLibrary:
     """
 
     _models: dict[str, Any] = field(default_factory=dict)
-    #: The course data folder: its ``<robot>.json`` trees serve where Pinocchio is not installed (a
-    #: student's light install checks the public cases on the shipped robots).
+    #: A folder of ``<robot>.json`` trees (the course data folder), which serve where Pinocchio is not
+    #: installed (a light install checks the public cases on the robots shipped as trees).
     shipped: Path | None = None
 
     def model(self, name: str) -> Any:
         if name not in self._models:
-            self._models[name] = synthetic_model(name) if name in _SYNTHETIC_SEEDS else _load_model(name)
+            self._models[name] = synthetic_model(name) if name in SYNTHETIC_MODELS else _load_model(name)
         return self._models[name]
 
     def tree(self, name: str) -> KinematicTree:
@@ -169,7 +163,7 @@ def known_robots() -> list[str]:
     """Every robot name the kit can load: example-robot-data's and the synthetic ones."""
     import example_robot_data as erd
 
-    return sorted([*erd.ROBOTS, *_SYNTHETIC_SEEDS])
+    return sorted([*erd.ROBOTS, *SYNTHETIC_MODELS])
 
 
 def _load_model(name: str) -> Any:
@@ -196,23 +190,22 @@ def _load_model(name: str) -> Any:
     return model
 
 
-#: Synthetic trees for the joint types no example-robot-data robot has (spherical, planar, translation),
-#: used only by the grader; ``mixed_joints`` is the public one students get.
-SYNTHETIC_ROBOTS = ("synthetic_mixed",)
-_SYNTHETIC_SEEDS = {"synthetic_mixed": 7, "mixed_joints": 3}
+#: Synthetic trees for the joint types no example-robot-data robot has (spherical, planar, translation), by
+#: name, with the seed of their random placements.
+SYNTHETIC_MODELS = {"synthetic_mixed": 7, "mixed_joints": 3}
 
 
 def synthetic_model(name: str) -> Any:
     """A fixed synthetic Pinocchio model with every joint type of the tree format.
 
-    ``mixed_joints`` (public) has a free-flyer right below the root; ``synthetic_mixed`` (hidden) has
-    one deeper in the tree and also unbounded and unaligned joints.
+    ``mixed_joints`` has a free-flyer right below the root; ``synthetic_mixed`` has one deeper in the tree
+    and also unbounded and unaligned joints.
     """
     import pinocchio as pin
 
-    if name not in _SYNTHETIC_SEEDS:
-        raise RobotModelError(f"unknown synthetic robot {name!r}; known: {', '.join(_SYNTHETIC_SEEDS)}")
-    rng = np.random.default_rng(_SYNTHETIC_SEEDS[name])
+    if name not in SYNTHETIC_MODELS:
+        raise RobotModelError(f"unknown synthetic robot {name!r}; known: {', '.join(SYNTHETIC_MODELS)}")
+    rng = np.random.default_rng(SYNTHETIC_MODELS[name])
 
     def placement() -> Any:
         quat = rng.normal(size=4)
