@@ -23,13 +23,13 @@ import numpy as np
 from .course.independent import independent_expected
 from .course.registry import CourseModule
 from .engine.harness import call_in_process
-from .engine.notebook import code_cells, read_notebook
 from .grade import GradingContext
 from .judge.cases import CaseContext, generate_cases
 from .judge.compare import judge
 from .judge.mutants import Mutant, function_def, mutants_of
 from .judge.references import trusted_namespace
 from .model.cases import Case
+from .notebooks import code_cells, read_notebook
 from .rubric import FunctionRubric
 
 __all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "DENSE_SEEDS", "DENSE_RANDOM"]

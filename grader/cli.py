@@ -395,7 +395,7 @@ def _single_notebook_folder(path: Path, name: str) -> Path:
 
 
 def _release(args: argparse.Namespace, layout: Layout) -> int:
-    from .course.release import build_release, stale_files, write_release
+    from .release import build_release, stale_files, write_release
 
     files = build_release(layout, _course(args, layout))
     if args.check:
@@ -556,8 +556,8 @@ def _kernel_env(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _export_robot(args: argparse.Namespace, layout: Layout) -> int:
-    from .course.release import export_robot
     from .kinematics.robots import RobotLibrary, known_robots
+    from .release import export_robot
 
     _output_file(args.out)
     known = known_robots()

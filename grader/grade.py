@@ -24,7 +24,6 @@ from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
 from .engine.execute import Outcome, run_notebook
 from .engine.harness import call_in_process
 from .engine.kernel import prepare_kernel
-from .engine.notebook import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
 from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
@@ -39,6 +38,7 @@ from .model.cases import Case
 from .model.results import FunctionResult, NotebookResult, StudentResult
 from .model.status import Status
 from .model.values import Missing
+from .notebooks import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
 from .rubric import FunctionRubric, NotebookRubric
 from .scratch import scratch_folder
 

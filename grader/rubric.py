@@ -2,12 +2,14 @@
 
 Rubrics are TOML files in ``grader/rubrics/`` (or a folder given with ``--rubrics``), one per
 notebook, edited by instructors. Loading checks the type and range of every key, refuses unknown
-keys, and says which file, table and key is wrong and what it should be.
+keys, and says which file, table and key is wrong and what it should be. What only the course knows
+(the names ``compare`` and ``oracle`` may take, the course's defaults) is given by the caller:
+``course/registry.py`` loads rubrics with the judge's and the course module's names.
 """
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,27 +20,15 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 from .errors import RubricError
+from .notebooks import CELL_CHARS, NOTEBOOK_MB
 
-__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "comparisons",
-           "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "ORACLES", "HIDDEN_FEEDBACK"]
+__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "Check", "NameChecks", "DEFAULT_RUBRICS",
+           "HIDDEN_FEEDBACK"]
 
 DEFAULT_RUBRICS = Path(__file__).with_name("rubrics")
-#: Modules that would do the assignment's work for the student.
-DEFAULT_FORBIDDEN = ("scipy.spatial.transform", "pinocchio", "transforms3d", "pytransform3d", "quaternion",
-                     "pyquaternion", "roma", "kornia", "pytorch3d", "spatialmath")
-#: Where expected outputs come from: the master's function, or Pinocchio's FK (``compare = "fk_tree"``).
-ORACLES = ("reference", "pinocchio")
 #: What feedback shows of a failed hidden case: the label (with pass/fail, error size, diagnosis), also
 #: the input and the student's output, or everything including the expected value.
 HIDDEN_FEEDBACK = ("label", "input", "full")
-
-
-def comparisons() -> tuple[str, ...]:
-    """The built-in names ``compare`` may take: exactly the comparators of ``judge/compare.py`` (a
-    course module adds its own, see ``course/registry.py``)."""
-    from .judge.compare import COMPARATORS  # the judge imports this module: look it up when needed
-
-    return tuple(COMPARATORS)
 
 
 @dataclass(frozen=True)
@@ -57,8 +47,8 @@ class KernelLimits:
     disk_mb: int = 256
     #: What the grader reads of a submission before anything runs: the notebook file's size, and each code
     #: cell's source in characters (parsing a cell for the import scan takes some 400 bytes per character).
-    notebook_mb: int = 20
-    cell_chars: int = 200_000
+    notebook_mb: int = NOTEBOOK_MB
+    cell_chars: int = CELL_CHARS
 
     def rlimits(self) -> dict[str, int]:
         """The kernel boot script's limit names and values."""
@@ -73,8 +63,7 @@ class FunctionRubric:
 
     name: str
     points: float
-    #: The comparator that judges each case: one of ``judge/compare.py`` or of the course module's
-    #: ``COMPARATORS``.
+    #: The comparator that judges each case: one of ``judge/compare.py`` or of the course module's.
     compare: str
     #: The tolerance, in the comparison's own terms: radians (geodesic angle) for ``rotation``,
     #: ``euler``, ``axis_angle`` and ``rotvec``; metres for FK positions (``fk_chain``, ``fk_tree``);
@@ -87,6 +76,8 @@ class FunctionRubric:
     hidden: int = 12
     #: CPU seconds for the function's public cases together, and again for its hidden ones (two harness cells).
     timeout: float = 20.0
+    #: Where expected outputs come from: ``"reference"`` (the master's function) or an oracle of the course
+    #: module (``"pinocchio"``).
     oracle: str = "reference"
     #: Share of a failed case's points granted when a misconception is diagnosed (0 by default).
     diagnosed_share: float = 0.0
@@ -101,7 +92,8 @@ class NotebookRubric:
     course_module: str = ""
     cell_timeout: float = 30.0
     notebook_timeout: float = 300.0
-    forbidden_imports: tuple[str, ...] = DEFAULT_FORBIDDEN
+    #: Modules a notebook may not import (the course's defaults fill it in where the rubric does not set it).
+    forbidden_imports: tuple[str, ...] = ()
     limits: KernelLimits = field(default_factory=KernelLimits)
     #: What feedback shows of failed hidden cases: "label" (default), "input" or "full".
     hidden_feedback: str = "label"
@@ -141,20 +133,9 @@ def _text(value: Any) -> str | None:
     return None if isinstance(value, str) and value.strip() else "a non-empty string"
 
 
-def _one_of(names: Callable[[], tuple[str, ...]]) -> Check:
+def _one_of(names: tuple[str, ...]) -> Check:
     def check(value: Any) -> str | None:
-        return None if value in names() else f"one of {', '.join(repr(n) for n in names())}"
-    return check
-
-
-def _comparison(course: tuple[str, ...], module: str) -> Check:
-    """``compare``: a built-in comparator or one of the course module's ``COMPARATORS``."""
-    def check(value: Any) -> str | None:
-        if value in comparisons() or value in course:
-            return None
-        added = f"; the course module {module} adds {', '.join(map(repr, course))}" if course else (
-            f"; the course module {module} adds none (a COMPARATORS dict adds them)")
-        return f"a built-in comparison ({', '.join(map(repr, comparisons()))}){added}"
+        return None if value in names else f"one of {', '.join(repr(n) for n in names)}"
     return check
 
 
@@ -164,9 +145,9 @@ def _modules(value: Any) -> str | None:
 
 
 _FUNCTION_KEYS: dict[str, Check] = {
-    "points": _number(0), "compare": _one_of(comparisons), "tol": _number(0, above=True),
+    "points": _number(0), "compare": _text, "tol": _number(0, above=True),
     "angle_tol": _number(0, above=True), "hidden": _whole(0), "timeout": _number(0, above=True),
-    "oracle": _one_of(lambda: ORACLES), "diagnosed_share": _number(0, high=1),
+    "oracle": _text, "diagnosed_share": _number(0, high=1),
 }
 _LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
     "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes",
@@ -174,7 +155,7 @@ _LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
 _NOTEBOOK_KEYS: dict[str, Check] = {
     "notebook": _text, "title": _text, "course_module": _text, "cell_timeout": _number(0, above=True),
     "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules,
-    "hidden_feedback": _one_of(lambda: HIDDEN_FEEDBACK),
+    "hidden_feedback": _one_of(HIDDEN_FEEDBACK),
 }
 
 
@@ -194,12 +175,17 @@ def _checked(table: Any, checks: dict[str, Check], where: str, required: tuple[s
     return dict(table)
 
 
-def load_rubric(path: Path, course_comparisons: Callable[[str], tuple[str, ...]] | None = None) -> NotebookRubric:
+#: The checks of a function table's keys whose values only the course knows (``compare``, ``oracle``), for the
+#: rubric's ``course_module``: what ``load_rubric`` asks of its caller.
+NameChecks = Callable[[str], Mapping[str, Check]]
+
+
+def load_rubric(path: Path, names: NameChecks | None = None, defaults: Mapping[str, Any] | None = None) -> NotebookRubric:
     """Read and validate one rubric file; a :class:`RubricError` names the file, table and key.
 
-    ``compare`` may name a built-in comparator or one of ``course_comparisons(course_module)``, the
-    comparators the rubric's course module adds (the course registry passes it; without it, built-in
-    names only)."""
+    ``names(course_module)`` gives the checks of ``compare`` and ``oracle`` (the course registry's: the
+    judge's comparators and the course module's; without it, any name). ``defaults`` fill in top-level
+    keys the rubric does not set (the course's ``forbidden_imports``)."""
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -210,17 +196,12 @@ def load_rubric(path: Path, course_comparisons: Callable[[str], tuple[str, ...]]
     if not isinstance(functions_table, dict) or not functions_table:
         raise RubricError(f"{path}: needs a [functions.<name>] table for each graded function")
     limits = KernelLimits(**_checked(data.pop("limits", {}), _LIMIT_KEYS, f"{path} [limits]"))
-    top = _checked(data, _NOTEBOOK_KEYS, f"{path} (top level)", ("notebook", "title", "course_module"))
+    top = {**(defaults or {}), **_checked(data, _NOTEBOOK_KEYS, f"{path} (top level)", ("notebook", "title", "course_module"))}
     if "forbidden_imports" in top:
         top["forbidden_imports"] = tuple(top["forbidden_imports"])
-    course = course_comparisons(top["course_module"]) if course_comparisons else ()
-    function_keys = {**_FUNCTION_KEYS, "compare": _comparison(course, top["course_module"])}
+    function_keys = {**_FUNCTION_KEYS, **(names(top["course_module"]) if names else {})}
     functions = []
     for name, table in functions_table.items():
         where = f"{path} [functions.{name}]"
-        rubric = FunctionRubric(name=name, **_checked(table, function_keys, where, ("points", "compare")))
-        if rubric.oracle == "pinocchio" and rubric.compare != "fk_tree":
-            raise RubricError(f"{where} oracle: 'pinocchio' computes FK of a (tree, q) case; it needs "
-                              f"compare = 'fk_tree', not {rubric.compare!r}")
-        functions.append(rubric)
+        functions.append(FunctionRubric(name=name, **_checked(table, function_keys, where, ("points", "compare"))))
     return NotebookRubric(functions=tuple(functions), limits=limits, **top)

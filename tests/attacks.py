@@ -23,8 +23,8 @@ from pathlib import Path
 import nbformat
 from helpers import nest
 
-from grader.engine.notebook import normalized_text
 from grader.model.status import Status
+from grader.notebooks import normalized_text
 
 NOTEBOOK = "02_quaternions"
 

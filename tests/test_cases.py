@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from helpers import GENERATORS
 
-from grader.engine.harness import encode_value
 from grader.judge.cases import CaseContext, case_seed, generate_cases
 from grader.model.cases import Case
+from grader.model.values import encode_value
 
 
 def text(case: Case) -> str:

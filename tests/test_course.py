@@ -11,10 +11,10 @@ import pytest
 from grader.cache import grader_fingerprint
 from grader.cli import main
 from grader.course.registry import load_course
-from grader.engine.notebook import normalized_text
 from grader.errors import RubricError, SolutionError
 from grader.layout import Layout
 from grader.model.status import Status
+from grader.notebooks import normalized_text
 from grader.reports.feedback import read_result
 
 MASTER = '''import numpy as np

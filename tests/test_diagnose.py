@@ -13,7 +13,6 @@ from grader.batch import Submission, grade_batch
 from grader.course.forward_kinematics import fk_chain_variant, fk_tree_variant
 from grader.course.misconceptions import HINTS
 from grader.course.robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
-from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext
 from grader.judge.diagnose import helper_failures
 from grader.judge.score import score_function
@@ -21,6 +20,7 @@ from grader.kinematics.robots import pin_fk
 from grader.kinematics.tree import random_configuration
 from grader.model.cases import Case
 from grader.model.results import CaseResult, FunctionResult
+from grader.notebooks import normalized_text
 from grader.reports.feedback import read_result
 from grader.rubric import FunctionRubric
 

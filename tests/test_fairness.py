@@ -12,9 +12,9 @@ from real_bugs import BUGGY, CORRECT, Variant
 from test_diagnose import MISTAKES
 
 from grader.course.misconceptions import HINTS
-from grader.engine.notebook import read_notebook
 from grader.grade import GradingContext, grade_in_process, grade_notebook
 from grader.judge.references import trusted_namespace
+from grader.notebooks import read_notebook
 
 IDS = tuple(f"student-{i:02d}" for i in range(20))
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")

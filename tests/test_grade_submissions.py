@@ -8,9 +8,9 @@ import nbformat
 import pytest
 
 from grader.engine.harness import mime_type
-from grader.engine.notebook import normalized_text
 from grader.grade import GradingContext, grade_notebook, grade_student
 from grader.model.status import Status
+from grader.notebooks import normalized_text
 
 pytestmark = pytest.mark.slow
 

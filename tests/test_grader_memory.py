@@ -16,7 +16,7 @@ import nbformat
 import pytest
 from attacks import MANY_FRAMES
 
-from grader.engine.notebook import LoaderLimits
+from grader.notebooks import LoaderLimits
 from grader.rubric import KernelLimits
 
 pytestmark = pytest.mark.slow

@@ -18,7 +18,6 @@ from scipy.spatial.transform import Rotation
 from grader.engine.execute import run_notebook
 from grader.engine.harness import restore_order, send_order
 from grader.engine.kernel import KernelConfig, KernelLaunch, prepare_workspace
-from grader.engine.notebook import read_notebook
 from grader.engine.policy import import_policy
 from grader.errors import RubricError
 from grader.grade import GradingContext, grade_in_process
@@ -28,6 +27,7 @@ from grader.judge.score import format_value, score_function
 from grader.model.cases import Case
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.values import Missing, Opaque, Raised
+from grader.notebooks import read_notebook
 from grader.reports.feedback import feedback_html, feedback_markdown, gradescope_json
 from grader.rubric import FunctionRubric, load_rubric
 

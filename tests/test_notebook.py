@@ -11,8 +11,8 @@ from helpers import scaled
 from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 
-from grader.engine.notebook import LoaderLimits, cell_name, failing_line, parse_notebook, read_notebook
 from grader.errors import NotebookInvalidError, NotebookMissingError, SubmissionError
+from grader.notebooks import LoaderLimits, cell_name, failing_line, parse_notebook, read_notebook
 
 
 def good_bytes(layout) -> bytes:

@@ -5,16 +5,16 @@ from __future__ import annotations
 import nbformat
 import pytest
 
+from grader.course.defaults import FORBIDDEN_IMPORTS
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.policy import ImportPolicy, check_imports, find_forbidden_imports, import_policy, own_modules
 from grader.errors import ForbiddenImportError
 from grader.model.status import Status
-from grader.rubric import DEFAULT_FORBIDDEN
 
 #: A rubric forbids a submodule of an allowed package (scipy here) or a whole package.
-FORBIDDING = ImportPolicy(frozenset({"numpy", "scipy"}), DEFAULT_FORBIDDEN)
+FORBIDDING = ImportPolicy(frozenset({"numpy", "scipy"}), FORBIDDEN_IMPORTS)
 #: As in grading: numpy and matplotlib, a helper module of the student's, nothing else.
-KERNEL = ImportPolicy(frozenset({"numpy", "matplotlib", "IPython", "helpers"}), DEFAULT_FORBIDDEN)
+KERNEL = ImportPolicy(frozenset({"numpy", "matplotlib", "IPython", "helpers"}), FORBIDDEN_IMPORTS)
 
 
 def nb_of(*sources):
@@ -78,7 +78,7 @@ def test_own_modules_are_the_py_files_and_packages_beside_the_notebook(tmp_path)
 
 def test_the_grading_allowlist_is_the_kernel_environments_modules(tmp_path):
     (tmp_path / "helpers.py").write_text("x = 1")
-    policy = import_policy(find_kernel_env(), DEFAULT_FORBIDDEN, tmp_path)
+    policy = import_policy(find_kernel_env(), FORBIDDEN_IMPORTS, tmp_path)
     for allowed in ("numpy", "matplotlib", "IPython", "ipykernel", "json", "helpers"):
         assert policy.refuses(allowed) is None, allowed
     for refused in ("scipy", "pinocchio", "eigenpy", "example_robot_data", "grader", "pytest", "hypothesis"):
@@ -89,7 +89,7 @@ def test_own_modules_named_like_a_library_the_kernel_lacks_or_a_forbidden_one_ar
     for name in ("eigenpy", "scipy", "example_robot_data", "pinocchio", "helpers"):
         (tmp_path / name).mkdir()
         (tmp_path / name / "__init__.py").write_text("")
-    policy = import_policy(find_kernel_env(), DEFAULT_FORBIDDEN, tmp_path)
+    policy = import_policy(find_kernel_env(), FORBIDDEN_IMPORTS, tmp_path)
     assert policy.refuses("helpers") is None
     for library in ("eigenpy", "scipy", "example_robot_data", "pinocchio"):
         assert policy.refuses(library), library

@@ -12,10 +12,10 @@ from helpers import NOTEBOOKS
 from grader.cli import main
 from grader.course.masters import graded_functions, strip_solutions
 from grader.course.registry import load_course
-from grader.course.release import build_release, release_notebook, stale_files
-from grader.engine.notebook import normalized_text
 from grader.errors import SolutionError
 from grader.layout import Layout
+from grader.notebooks import normalized_text
+from grader.release import build_release, release_notebook, stale_files
 
 
 def test_strip_keeps_indentation_and_code_around():

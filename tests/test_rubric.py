@@ -7,11 +7,13 @@ import re
 import numpy as np
 import pytest
 
+from grader.course.defaults import FORBIDDEN_IMPORTS
+from grader.course.registry import comparisons, load_checked_rubric
 from grader.errors import RubricError
 from grader.judge.compare import COMPARATORS, judge
 from grader.kinematics import geometry as geo
 from grader.model.cases import Case
-from grader.rubric import DEFAULT_FORBIDDEN, DEFAULT_RUBRICS, FunctionRubric, comparisons, load_rubric
+from grader.rubric import DEFAULT_RUBRICS, FunctionRubric, load_rubric
 
 HEAD = "notebook = 'x'\ntitle = 't'\ncourse_module = 'm'\n"
 FUNCTION = "[functions.f]\npoints = 1\ncompare = 'array'\n"
@@ -23,7 +25,7 @@ def test_shipped_rubrics(course, layout, refs):
     for notebook in course.notebooks:
         rubric = notebook.rubric
         assert rubric.max_score == 100
-        assert rubric.forbidden_imports == DEFAULT_FORBIDDEN
+        assert rubric.forbidden_imports == FORBIDDEN_IMPORTS
         assert rubric.limits.memory_mb == 2048 and rubric.limits.output_bytes == 2**20
         for function in rubric.functions:
             assert function.name in notebook.module.cases and function.name in refs
@@ -67,7 +69,7 @@ def test_each_key_is_checked_for_type_and_range(tmp_path, text, table, key, want
     path = tmp_path / "x.toml"
     path.write_text(HEAD + text)  # top-level keys in ``text`` come before its first table
     with pytest.raises(RubricError) as info:
-        load_rubric(path)
+        load_checked_rubric(path)
     assert str(info.value).startswith(f"{path} {table} {key}: must be {wanted}"), str(info.value)
 
 
@@ -90,7 +92,7 @@ def test_broken_rubrics_name_the_problem(tmp_path, text, pattern):
     path = tmp_path / "x.toml"
     path.write_text(text)
     with pytest.raises(RubricError, match=pattern) as info:
-        load_rubric(path)
+        load_checked_rubric(path)
     assert str(path) in str(info.value)
 
 

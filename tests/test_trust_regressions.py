@@ -9,7 +9,7 @@ import nbformat
 import pytest
 
 from grader.cli import main
-from grader.engine.notebook import normalized_text
+from grader.notebooks import normalized_text
 from grader.reports.feedback import read_result
 
 pytestmark = pytest.mark.slow

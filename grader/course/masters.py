@@ -8,8 +8,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from ..engine.notebook import code_cells, read_notebook
 from ..errors import SolutionError, SubmissionError
+from ..notebooks import code_cells, read_notebook
 
 __all__ = ["BEGIN", "END", "strip_solutions", "graded_functions", "master_functions"]
 

@@ -28,18 +28,24 @@ import importlib
 import importlib.util
 import sys
 import types
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import RubricError, SolutionError
+from ..judge.compare import COMPARATORS
 from ..layout import Layout
 from ..model.values import CODECS
-from ..rubric import DEFAULT_RUBRICS, NotebookRubric, comparisons, load_rubric
+from ..rubric import DEFAULT_RUBRICS, Check, NotebookRubric, load_rubric
+from .defaults import RUBRIC_DEFAULTS
 from .masters import master_functions
 
-__all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_course_module"]
+__all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_course_module", "load_checked_rubric",
+           "comparisons", "ORACLES"]
+
+#: Where expected outputs come from: the master's function, or Pinocchio's FK (``compare = "fk_tree"``).
+ORACLES = ("reference", "pinocchio")
 
 
 @dataclass(frozen=True)
@@ -128,12 +134,12 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
     for path in paths:
         modules: dict[str, CourseModule] = {}
 
-        def course_comparisons(spec: str, path: Path = path, modules: dict[str, CourseModule] = modules
-                               ) -> tuple[str, ...]:
+        def module_checks(spec: str, path: Path = path, modules: dict[str, CourseModule] = modules
+                          ) -> dict[str, Check]:
             modules[spec] = load_course_module(spec, path)
-            return tuple(modules[spec].comparators)
+            return _name_checks(modules[spec])
 
-        rubric = load_rubric(path, course_comparisons)
+        rubric = _checked_rubric(path, module_checks)
         if rubric.notebook != path.stem:
             raise RubricError(f"{path}: notebook = {rubric.notebook!r} but the file is for {path.stem!r}; "
                               f"name the file <notebook>.toml")
@@ -153,6 +159,44 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
             _check_master(master, rubric, path)
         notebooks.append(CourseNotebook(rubric, module))
     return Course(rubrics_dir, solutions, tuple(notebooks))
+
+
+def comparisons(module: CourseModule | None = None) -> tuple[str, ...]:
+    """The names ``compare`` may take: the judge's built-in comparators, then ``module``'s own."""
+    return (*COMPARATORS, *(module.comparators if module else ()))
+
+
+def _name_checks(module: CourseModule | None) -> dict[str, Check]:
+    """The checks of ``compare`` and ``oracle``: the built-in names and ``module``'s."""
+    added = tuple(module.comparators) if module else ()
+
+    def compare(value: Any) -> str | None:
+        if value in comparisons(module):
+            return None
+        more = "" if module is None else (f"; the course module {module.name} adds {', '.join(map(repr, added))}"
+                                          if added else f"; the course module {module.name} adds none (a COMPARATORS "
+                                                        f"dict adds them)")
+        return f"a built-in comparison ({', '.join(map(repr, COMPARATORS))}){more}"
+
+    def oracle(value: Any) -> str | None:
+        return None if value in ORACLES else f"one of {', '.join(map(repr, ORACLES))}"
+    return {"compare": compare, "oracle": oracle}
+
+
+def _checked_rubric(path: Path, names: Callable[[str], dict[str, Check]]) -> NotebookRubric:
+    """The rubric at ``path`` with the course's defaults, its names checked by ``names(course_module)``."""
+    rubric = load_rubric(path, names, RUBRIC_DEFAULTS)
+    for function in rubric.functions:
+        if function.oracle == "pinocchio" and function.compare != "fk_tree":
+            raise RubricError(f"{path} [functions.{function.name}] oracle: 'pinocchio' computes FK of a (tree, q) "
+                              f"case; it needs compare = 'fk_tree', not {function.compare!r}")
+    return rubric
+
+
+def load_checked_rubric(path: Path) -> NotebookRubric:
+    """One rubric file as the course reads it (defaults filled in, ``compare`` and ``oracle`` checked against
+    the built-in names), without importing its course module."""
+    return _checked_rubric(path, lambda spec: _name_checks(None))
 
 
 def _check_master(master: Path, rubric: NotebookRubric, path: Path) -> None:
@@ -215,7 +259,7 @@ def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) 
     if not isinstance(hints, dict) or not all(isinstance(h, str) for h in hints.values()):
         raise RubricError(f"{where}: MISCONCEPTIONS must be a dict of misconception name -> hint")
     comparators = _callables(module, "COMPARATORS", "comparison name -> comparator", where)
-    clashes = sorted(set(comparators) & set(comparisons()))
+    clashes = sorted(set(comparators) & set(COMPARATORS))
     if clashes:
         raise RubricError(f"{where}: COMPARATORS redefines the built-in comparison {', '.join(map(repr, clashes))}; "
                           f"give the course's own comparator another name")

@@ -31,13 +31,13 @@ from nbclient.exceptions import DeadKernelError
 from ..errors import KernelStartError
 from ..model.cases import Case
 from ..model.values import Missing
+from ..notebooks import cell_name
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager, kernel_pid
 from .cpu import CpuMeter, kill_all, process_tree
 from .harness import clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
-from .notebook import cell_name
 from .sandbox import Sandbox
 
 __all__ = ["CellError", "Outcome", "Execution", "run_notebook", "kill_live_kernels"]

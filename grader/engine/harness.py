@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 
 from ..model.cases import Case
-from ..model.values import CODECS, Missing, Opaque, Raised
+from ..model.values import CODECS, Missing, Opaque, Raised, encode_value
 
 __all__ = ["clean_traceback", "new_token", "harness_source", "mime_type", "decode_outputs",
-           "encode_value", "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "MAX_TEXT",
+           "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "MAX_TEXT",
            "MAX_ITEMS", "MAX_DATA_DEPTH", "MAX_MESSAGE_BYTES", "MAX_DIMENSIONS", "MAX_DIGITS"]
 
 #: Largest number of floats accepted in one case's output.
@@ -63,22 +63,6 @@ def new_token() -> str:
 
 def mime_type(token: str) -> str:
     return f"application/x.kinegrade.{token}"
-
-
-def encode_value(value: Any) -> Any:
-    """JSON form of a case argument: arrays become ``{"__ndarray__": nested lists}``; values with a
-    ``to_json()`` (a kinematic tree) are sent as that data."""
-    if hasattr(value, "to_json"):
-        return encode_value(value.to_json())
-    if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist()}
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, (list, tuple)):
-        return [encode_value(v) for v in value]
-    if isinstance(value, dict):
-        return {k: encode_value(v) for k, v in value.items()}
-    return value
 
 
 # The value codec: the same text runs in the student's kernel (inside the tokened harness function)

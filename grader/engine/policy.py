@@ -20,9 +20,9 @@ from pathlib import Path
 import nbformat
 
 from ..errors import ForbiddenImportError, NotebookInvalidError
+from ..notebooks import cell_name
 from .kernel_boot import stdlib_modules
 from .kernel_env import KernelEnv, current_interpreter, grader_libraries
-from .notebook import cell_name
 
 __all__ = ["ImportPolicy", "Violation", "import_policy", "own_modules", "find_forbidden_imports", "check_imports",
            "STDLIB"]

@@ -15,12 +15,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..engine.harness import encode_value
 from ..errors import SolutionError
 from ..kinematics.robots import RobotLibrary, pin_fk
 from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
-from ..model.values import Raised
+from ..model.values import Raised, encode_value
 from ..rubric import FunctionRubric
 from .references import References
 

@@ -14,9 +14,9 @@ from typing import Any
 
 import nbformat
 
-from ..engine.notebook import code_cells, read_notebook
 from ..errors import SolutionError
 from ..layout import Layout
+from ..notebooks import code_cells, read_notebook
 from ..rubric import NotebookRubric
 
 __all__ = ["References", "load_references", "definitions_only", "trusted_namespace"]

@@ -2,9 +2,9 @@
 but shorter. An unimplemented function is one line; a notebook that could not run says why once."""
 from __future__ import annotations
 
-from ..engine.notebook import failing_line
 from ..model.results import FunctionResult, NotebookResult, points
 from ..model.status import Status
+from ..notebooks import failing_line
 from .feedback import case_title, cell_error_texts, error_note, function_state
 
 __all__ = ["check_lines", "summary_rows", "MAX_CASES_SHOWN"]

@@ -1,8 +1,9 @@
-"""Stage 1: read a submitted notebook from disk and validate it, before anything runs.
+"""Stage 1: read a notebook from disk and validate it, before anything runs; name its cells.
 
 Every way a file can fail to be a notebook ends in a :class:`NotebookInvalidError` (or
 :class:`NotebookMissingError`) whose message says what is wrong, where, and what to do; nothing
-here executes code.
+here executes code. Low in the layers: the engine reads submissions with it, the judge and the course
+read the masters, the reports name cells and failing lines.
 """
 from __future__ import annotations
 
@@ -13,18 +14,31 @@ import stat
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import nbformat
 
-from ..errors import NotebookInvalidError, NotebookMissingError
-from ..layout import open_regular
-from ..rubric import KernelLimits
+from .errors import NotebookInvalidError, NotebookMissingError
+from .layout import open_regular
 
-__all__ = ["LoaderLimits", "read_notebook", "parse_notebook", "normalized_text", "clear_outputs", "code_cells",
-           "cell_name", "failing_line"]
+__all__ = ["NOTEBOOK_MB", "CELL_CHARS", "LoaderLimits", "read_notebook", "parse_notebook", "normalized_text",
+           "clear_outputs", "code_cells", "cell_name", "failing_line"]
 
 _FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .ipynb file."
+
+#: The default bounds of a rubric's ``[limits]``: a notebook file's size in MiB, a code cell's source in characters.
+NOTEBOOK_MB = 20
+CELL_CHARS = 200_000
+
+
+class _Bounds(Protocol):
+    """A rubric's ``[limits]`` as far as the loader reads them (``rubric.KernelLimits``)."""
+
+    @property
+    def notebook_mb(self) -> int: ...
+
+    @property
+    def cell_chars(self) -> int: ...
 
 
 @dataclass(frozen=True)
@@ -32,9 +46,9 @@ class LoaderLimits:
     """Bounds on what the loader accepts: the file's size, the number of cells, the length of a cell's
     source and of its metadata (any cell type)."""
 
-    max_bytes: int = KernelLimits.notebook_mb * 2**20
+    max_bytes: int = NOTEBOOK_MB * 2**20
     max_cells: int = 2000
-    max_cell_chars: int = KernelLimits.cell_chars
+    max_cell_chars: int = CELL_CHARS
     #: Commas, colons and brackets in the whole file, counted before it is parsed (also inside strings: an
     #: over-estimate of its JSON values). Each empty ``{}`` is bytes in the file but hundreds of bytes once
     #: parsed: 20 MiB of them in the notebook's metadata or a saved output took the grader to 9 GiB. The
@@ -42,7 +56,7 @@ class LoaderLimits:
     max_values: int = 500_000
 
     @classmethod
-    def of(cls, limits: KernelLimits) -> LoaderLimits:
+    def of(cls, limits: _Bounds) -> LoaderLimits:
         """The bounds a rubric's ``[limits]`` table sets."""
         return cls(max_bytes=limits.notebook_mb * 2**20, max_cell_chars=limits.cell_chars)
 

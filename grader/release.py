@@ -13,14 +13,14 @@ from typing import Any
 import nbformat
 import numpy as np
 
-from ..engine.notebook import clear_outputs, normalized_text, read_notebook
-from ..judge.oracle import PUBLIC_EXPECTED
-from ..kinematics.robots import RobotLibrary, pin_fk
-from ..kinematics.tree import random_configuration
-from ..layout import Layout
-from .masters import BEGIN, graded_functions, strip_solutions
-from .registry import Course
-from .robot_sets import STUDENT_ROBOTS
+from .course.masters import BEGIN, graded_functions, strip_solutions
+from .course.registry import Course
+from .course.robot_sets import STUDENT_ROBOTS
+from .judge.oracle import PUBLIC_EXPECTED
+from .kinematics.robots import RobotLibrary, pin_fk
+from .kinematics.tree import random_configuration
+from .layout import Layout
+from .notebooks import clear_outputs, normalized_text, read_notebook
 
 __all__ = ["release_notebook", "export_robot", "fk_checks",
            "build_release", "write_release", "stale_files", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
@@ -102,9 +102,9 @@ def public_expectations(layout: Layout, course: Course, library: RobotLibrary) -
     """Expected outputs of every public case, by notebook, function and case label; and signatures.
 
     ``kinegrade check`` uses them where ``solutions/`` is absent (a student's copy)."""
-    from ..judge.cases import CaseContext, generate_cases
-    from ..judge.oracle import LiveOracle, encode_expected
-    from ..judge.references import load_references
+    from .judge.cases import CaseContext, generate_cases
+    from .judge.oracle import LiveOracle, encode_expected
+    from .judge.references import load_references
 
     exported = {}
     for notebook in course.notebooks:
