@@ -26,6 +26,7 @@ install: $(VENV)/.installed $(KERNEL_ENV)/kinegrade-kernel.json
 lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
+	$(VENV)/bin/lint-imports --no-logo
 
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)
@@ -53,4 +54,4 @@ bench: install
 	$(PY) benchmarks/bench.py $(BENCH_ARGS)
 
 clean:
-	rm -rf $(VENV) grades build dist .pytest_cache .hypothesis .mypy_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) grades build dist .pytest_cache .hypothesis .mypy_cache .ruff_cache .import_linter_cache *.egg-info

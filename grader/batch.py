@@ -482,6 +482,7 @@ def _longest_first(ctx: GradingContext, sub: Submission) -> list[str]:
 
 def _import_reports() -> None:
     with contextlib.suppress(Exception):  # an import that fails here fails again where it is needed, and says so
+        from . import figures  # noqa: F401
         from .reports import class_report, pictures  # noqa: F401
 
 

@@ -177,7 +177,7 @@ hidden = 2
 
 LABEL_MODULE = MODULE + '''
 from grader.judge.compare import Verdict, array_of
-from grader.reports.pictures import figure_png
+from grader.figures import figure_png
 
 
 def _label(rng, n, ctx):

@@ -498,19 +498,19 @@ CODECS = {"parse_bvh": "data"}
 def _skeleton_picture(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
     """The student's skeleton over the reference's at the frame where a joint is furthest from where it
     should be (Y-up, drawn with y upwards); None when the answer has no positions of the right shape."""
-    from ..reports import pictures  # matplotlib, only where a picture is drawn
+    from .. import figures  # matplotlib, only where a picture is drawn
 
     if not (isinstance(received, tuple) and len(received) == 2 and isinstance(expected, tuple)):
         return None
-    want = pictures.finite(expected[0])
-    got = pictures.finite(received[0], want.shape) if want is not None else None
+    want = figures.finite(expected[0])
+    got = figures.finite(received[0], want.shape) if want is not None else None
     if want is None or got is None:
         return None
     want, got = want.reshape(-1, *want.shape[-2:]), got.reshape(-1, *got.shape[-2:])   # (frames, M, 3)
     frame = int(np.argmax(np.linalg.norm(got - want, axis=-1).max(axis=-1)))
     title = f"{rubric.name}: {case.label}" + (f", frame {frame}" if len(want) > 1 else "")
     up = [0, 2, 1]   # BVH's y up is the picture's vertical axis
-    return pictures.skeleton_png(list(case.args[0]["parents"]), want[frame][:, up], got[frame][:, up], title, "xzy")
+    return figures.skeleton_png(list(case.args[0]["parents"]), want[frame][:, up], got[frame][:, up], title, "xzy")
 
 
 PICTURES = {"fk_frame": _skeleton_picture, "fk_clip": _skeleton_picture}

@@ -53,7 +53,7 @@ def _histogram_png(scores: list[float], title: str) -> str:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
-    from .pictures import figure_png
+    from ..figures import figure_png
 
     fig, ax = plt.subplots(figsize=(4.6, 2.8))
     ax.hist(scores, bins=np.linspace(0, 100, 11).tolist(), color="tab:blue", edgecolor="white")
@@ -71,7 +71,7 @@ def _pass_rate_png(rates: list[tuple[str, float]]) -> str:
     """Horizontal bars of the mean share of points per function, lowest first (at the top)."""
     import matplotlib.pyplot as plt
 
-    from .pictures import figure_png
+    from ..figures import figure_png
 
     ordered = sorted(rates, key=lambda item: (item[1], item[0]))
     fig, ax = plt.subplots(figsize=(6.4, 0.9 + 0.26 * len(ordered)))
