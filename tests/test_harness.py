@@ -1,8 +1,12 @@
 """The data channel: only the harness's own, token-tagged output is read, and decoded with bounds."""
 from __future__ import annotations
 
+import ast
+import inspect
 import json
+import textwrap
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +14,7 @@ from helpers import scaled
 from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
 
+from grader.engine import kernel_side
 from grader.engine.harness import (
     MAX_DATA_DEPTH,
     MAX_DIGITS,
@@ -23,6 +28,8 @@ from grader.engine.harness import (
     harness_source,
     mime_type,
 )
+from grader.engine.kernel_side import codec as kernel_codec
+from grader.engine.kernel_side import harness_cell as kernel_cell
 from grader.model.cases import Case
 from grader.model.values import Missing, Opaque, Raised
 
@@ -71,6 +78,34 @@ def test_harness_cell_holds_only_data_and_a_tokened_name():
     source = harness_source("rot_x", cases, "d" * 32)
     assert "__kinegrade_harness_" + "d" * 32 in source
     assert "__ndarray__" in source and "'rot_x'" in source
+    tree = ast.parse(source)
+    # at the top level: the tokened function, one call of it with constants only, and its deletion
+    (function, call, deletion) = tree.body
+    assert isinstance(function, ast.FunctionDef) and function.name == "__kinegrade_harness_" + "d" * 32
+    assert isinstance(call.value, ast.Call) and all(isinstance(a, ast.Constant) for a in call.value.args)
+    assert isinstance(deletion, ast.Delete)
+    # every name the kernel-side modules bind is a local of the tokened function
+    assert {type(node) for node in function.body} <= {ast.Expr, ast.Import, ast.ImportFrom, ast.Assign, ast.FunctionDef}
+
+
+KERNEL_SIDE = sorted(Path(kernel_side.__file__).parent.glob("*.py"))
+
+
+@pytest.mark.parametrize("module", KERNEL_SIDE, ids=lambda p: p.name)
+def test_the_kernel_side_imports_only_what_the_kernel_has(module):
+    """Pasted into a function in the student's kernel: no grader, no relative import, no __future__ line."""
+    tree = ast.parse(module.read_text(encoding="utf-8"))
+    imports = [node for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))]
+    assert not any(isinstance(node, ast.ImportFrom) and node.level for node in imports)
+    top = {alias.name.split(".")[0] for node in imports if isinstance(node, ast.Import) for alias in node.names}
+    top |= {node.module.split(".")[0] for node in imports if isinstance(node, ast.ImportFrom) and node.module}
+    assert top <= {"json", "math", "traceback", "collections", "typing", "numpy", "IPython"}
+
+
+def test_the_kernel_gets_the_codec_the_grader_imports():
+    source = harness_source("f", [Case("c", (1.0,))], "d" * 32)
+    for module in (kernel_codec, kernel_cell):
+        assert textwrap.indent(inspect.getsource(module), "    ") in source
 
 
 # --- the in-kernel half, run here: the harness cell's source executed in a namespace that plays the
@@ -90,7 +125,8 @@ def kernel(monkeypatch):
     def run(function, cases, codec="numbers"):
         name = function if isinstance(function, str) else "student_function"
         user_ns = {} if isinstance(function, str) else {name: function}
-        namespace = {"get_ipython": lambda: types.SimpleNamespace(user_ns=user_ns)}
+        monkeypatch.setattr("IPython.get_ipython", lambda: types.SimpleNamespace(user_ns=user_ns))
+        namespace = {}
         published.clear()
         exec(harness_source(name, [Case(f"case {i}", *c) for i, c in enumerate(cases)], TOKEN, codec), namespace)
         assert not [k for k in namespace if k.startswith("__kinegrade_harness_")], "the harness must remove itself"

@@ -1,9 +1,10 @@
 """Stage 3: call the student's functions inside their kernel and bring the outputs back as data.
 
-After the notebook ran, the grader sends one fixed harness cell per graded function. The cell's
-code is this module's ``_KERNEL_SOURCE`` with three values filled in by ``repr``: the function
-name, the cases as a JSON string, and a random token made for this run. Nothing from the
-student's notebook is ever pasted into it. The cell calls the function once per case, catches each
+After the notebook ran, the grader sends one fixed harness cell per graded function. The cell defines
+a function named with a random token made for this run, whose body is the source of the kernel-side
+modules (``kernel_side/codec.py``, ``kernel_side/harness_cell.py``: real modules, linted and typed), and
+calls it with three values filled in by ``repr``: the function name, the cases as a JSON string, and the
+MIME type. Nothing from the student's notebook is ever pasted into it. The cell calls the function once per case, catches each
 case's exception, and publishes the encoded outputs as ``display_data`` under the MIME type
 ``application/x.kinegrade.<token>``. The grader reads only that MIME type, only from its own harness
 cells, and decodes the JSON with bounds (:func:`decode_outputs`); all judging happens in the
@@ -26,12 +27,16 @@ import signal
 import textwrap
 import threading
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..model.cases import Case
 from ..model.values import CODECS, Missing, Opaque, Raised, encode_value
+from . import kernel_side
+from .kernel_side import codec as kernel_codec
+from .kernel_side.codec import MAX_DATA_DEPTH, MAX_ITEMS, MAX_TEXT
 
 __all__ = ["clean_traceback", "new_token", "harness_source", "mime_type", "decode_outputs",
            "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "MAX_TEXT",
@@ -39,8 +44,6 @@ __all__ = ["clean_traceback", "new_token", "harness_source", "mime_type", "decod
 
 #: Largest number of floats accepted in one case's output.
 MAX_ELEMENTS = 200_000
-#: Bounds of the ``"data"`` codec: characters of one string, items of one list or dict, nesting depth.
-MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = 10_000, 10_000, 6
 #: Bounds on one harness message as the grader decodes it: its size in bytes (far above what the course's
 #: answers need, and small enough that parsing it stays well inside the grader's memory), the number of
 #: dimensions of an array, and the digits of a whole number (a longer one is out of range, not parsed).
@@ -65,87 +68,15 @@ def mime_type(token: str) -> str:
     return f"application/x.kinegrade.{token}"
 
 
-# The value codec: the same text runs in the student's kernel (inside the tokened harness function)
-# and, for trusted code judged in the grader's process (audit, fairness), in the grader.
-_CODEC_SOURCE = r'''
-def decode(v):
-    if isinstance(v, dict) and "__ndarray__" in v:
-        return numpy.array(v["__ndarray__"], dtype=float)
-    if isinstance(v, dict):
-        return {k: decode(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [decode(x) for x in v]
-    return v
+#: The kernel-side modules pasted into the harness function, in order (see ``kernel_side/__init__.py``).
+_KERNEL_SIDE = ("codec.py", "harness_cell.py")
 
-def encode(value, max_elements, depth=0, rich=False):
-    if depth > (MAX_DATA_DEPTH if rich else 3):
-        return {"t": "opaque", "d": "nested too deeply"}
-    if value is None:
-        return {"t": "none"}
-    if isinstance(value, (bool, numpy.bool_)):
-        return {"t": "bool", "v": bool(value)}
-    if isinstance(value, tuple):
-        return {"t": "tuple", "items": [encode(v, max_elements, depth + 1, rich) for v in value[:8]], "n": len(value)}
-    if rich and isinstance(value, (str, dict, list)):
-        if len(value) > (MAX_TEXT if isinstance(value, str) else MAX_ITEMS):
-            return {"t": "opaque", "d": f"a {type(value).__name__} of {len(value)} items, far more than expected"}
-        if isinstance(value, str):
-            return {"t": "str", "v": str(value)}
-        if isinstance(value, dict):
-            if not all(isinstance(k, str) for k in value):
-                return {"t": "opaque", "d": "a dict with keys that are not strings"}
-            return {"t": "dict", "items": {str(k): encode(v, max_elements, depth + 1, rich) for k, v in value.items()}}
-        # a list that numpy reads as numbers is an array (below), as with the numbers codec; an empty list
-        # stays a list (an End Site's channels)
-        try:
-            numpy.asarray(value, dtype=float)
-            numbers = bool(value)
-        except Exception:
-            numbers = False
-        if not numbers:
-            return {"t": "list", "items": [encode(v, max_elements, depth + 1, rich) for v in value]}
-    if isinstance(value, (str, bytes, dict, set)):
-        return {"t": "opaque", "d": type(value).__name__}
-    try:
-        array = numpy.asarray(value, dtype=float)
-    except Exception as exc:
-        return {"t": "opaque", "d": f"{type(value).__name__} (not convertible to numbers: {type(exc).__name__})"}
-    if array.size > max_elements:
-        return {"t": "opaque", "d": f"an array of {array.size} numbers, far more than expected"}
-    if isinstance(value, list) and any(isinstance(v, tuple) for v in value):
-        return {"t": "opaque", "d": "list of tuples"}
-    data = [x if math.isfinite(x) else repr(x) for x in array.reshape(-1).tolist()]
-    return {"t": "array", "shape": list(array.shape), "data": data, "type": type(value).__name__}
-'''
 
-# The code below runs in the student's kernel. Every name it binds lives inside the function, whose
-# own name carries the token, so student code cannot pre-define or shadow it.
-_KERNEL_SOURCE = r'''
-def __kinegrade_harness_TOKEN(function_name, cases_json, mime, max_elements, rich):
-    import json, math, sys, traceback
-    import numpy
-    from IPython.display import publish_display_data
-    MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = BOUNDS
-CODEC
-    function = get_ipython().user_ns.get(function_name)
-    if not callable(function):
-        publish_display_data({mime: json.dumps({"function": function_name, "missing": True})})
-        return
-    results = []
-    for case in json.loads(cases_json):
-        try:
-            value = function(*decode(case["args"]), **decode(case["kwargs"]))
-            results.append({"ok": encode(value, max_elements, 0, rich)})
-        except BaseException as exc:
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            # from the student's frame on: the harness's own frame would only show its token
-            tb = traceback.format_exception(type(exc), exc, exc.__traceback__.tb_next)
-            results.append({"raised": {"ename": type(exc).__name__, "evalue": str(exc)[:500],
-                                       "traceback": "".join(tb[-3:])[-2000:],
-                                       "value_error": isinstance(exc, ValueError)}})
-    publish_display_data({mime: json.dumps({"function": function_name, "results": results})})
-'''.replace("CODEC", textwrap.indent(_CODEC_SOURCE, "    ")).replace("BOUNDS", repr((MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH)))
+@functools.cache
+def _kernel_side_source() -> str:
+    """The kernel-side modules' source, indented as the body of the harness function."""
+    folder = Path(kernel_side.__file__).parent
+    return "".join(textwrap.indent((folder / name).read_text(encoding="utf-8"), "    ") + "\n" for name in _KERNEL_SIDE)
 
 
 def send_order(n: int) -> list[int]:
@@ -165,10 +96,14 @@ def restore_order(values: list[Any], order: list[int]) -> list[Any]:
 
 
 def harness_source(function: str, cases: list[Case], token: str, codec: str = "numbers") -> str:
-    """The harness cell for one function's cases, its outputs encoded with ``codec`` (one of :data:`CODECS`)."""
+    """The harness cell for one function's cases, its outputs encoded with ``codec`` (one of :data:`CODECS`):
+    a function named with ``token`` whose body is the kernel-side modules, called once with data only
+    (the function's name, the cases as JSON, the MIME type) and deleted."""
     payload = json.dumps([{"args": encode_value(list(c.args)), "kwargs": encode_value(c.kwargs)} for c in cases])
     name = f"__kinegrade_harness_{token}"
-    return (_KERNEL_SOURCE.replace("TOKEN", token)
+    return (f"def {name}(function_name, cases_json, mime, max_elements, rich):\n"
+            + _kernel_side_source()
+            + "    run_cases(function_name, cases_json, mime, max_elements, rich, decode, encode)\n\n\n"
             + f"{name}({function!r}, {payload!r}, {mime_type(token)!r}, {MAX_ELEMENTS}, {_rich(codec)})\n"
             + f"del {name}\n")
 
@@ -300,14 +235,6 @@ def _alarm(signum: int, frame: Any) -> None:
     raise _OutOfTime()
 
 
-@functools.lru_cache(maxsize=1)
-def _codec() -> dict[str, Any]:
-    codec: dict[str, Any] = {"numpy": np, "math": math, "MAX_TEXT": MAX_TEXT, "MAX_ITEMS": MAX_ITEMS,
-                             "MAX_DATA_DEPTH": MAX_DATA_DEPTH}
-    exec(_CODEC_SOURCE, codec)
-    return codec
-
-
 def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit: float,
                     codec: str = "numbers") -> list[Any]:
     """What the harness would bring back for ``cases``, computed in the grader's own process.
@@ -317,7 +244,6 @@ def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit:
     Past ``time_limit`` seconds for all cases (main thread only), every case is :class:`Missing`.
     """
     rich = _rich(codec)
-    codec_functions = _codec()
     results = []
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGALRM, _alarm) if main else None
@@ -328,8 +254,8 @@ def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit:
             sent = json.loads(json.dumps({"args": encode_value(list(case.args)), "kwargs": encode_value(case.kwargs)}))
             try:
                 with np.errstate(all="ignore"):
-                    value = function(*codec_functions["decode"](sent["args"]), **codec_functions["decode"](sent["kwargs"]))
-                item = {"ok": codec_functions["encode"](value, MAX_ELEMENTS, 0, rich)}
+                    value = function(*kernel_codec.decode(sent["args"]), **kernel_codec.decode(sent["kwargs"]))
+                item = {"ok": kernel_codec.encode(value, MAX_ELEMENTS, 0, rich)}
             except _OutOfTime:
                 raise
             except Exception as exc:  # trusted code: everything it raises is a case outcome
