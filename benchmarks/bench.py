@@ -202,12 +202,11 @@ from dataclasses import replace
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.sandbox import Sandbox
 from grader.course.registry import load_course
-from grader.grade import GradingContext, grade_student
+from grader.grade import GradingContext, GradingOptions, grade_student
 from grader.layout import Layout
 layout = Layout.discover(sys.argv[1])
-ctx = GradingContext(layout, replace(Sandbox.detect("auto", fallback=True), env=find_kernel_env()),
-                     load_course(layout), seed="bench",
-                     cell_timeout=float(sys.argv[2]))
+sandbox = replace(Sandbox.detect("auto", fallback=True), env=find_kernel_env())
+ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="bench", cell_timeout=float(sys.argv[2])))
 for student in sys.argv[3:]:
     grade_student(ctx, student, layout.examples / student)
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
@@ -238,7 +237,7 @@ STAGES = (
     ("expected outputs (references, Pinocchio)", "grader.judge.oracle", "LiveOracle.expected"),
     ("scoring and misconceptions", "grader.grade", "score_function"),
     ("pictures of failures (PNG)", "grader.reports.pictures", "picture_of_failure"),
-    ("feedback and result files", "grader.reports.feedback", "Writer.write_student"),
+    ("feedback and result files", "grader.reports.store", "Writer.write_student"),
 )
 
 
@@ -276,14 +275,14 @@ def profile(tmp: Path) -> dict:
     from grader.course.registry import load_course
     from grader.engine.kernel_env import find_kernel_env
     from grader.engine.sandbox import Sandbox
-    from grader.grade import GradingContext, grade_student
+    from grader.grade import GradingContext, GradingOptions, grade_student
     from grader.layout import Layout
-    from grader.reports.feedback import Writer
+    from grader.reports.store import Writer
 
     layout = Layout.discover(ROOT)
     # as `kinegrade grade` runs its kernels: from the kernel environment, never the grader's interpreter
     sandbox = dataclasses.replace(Sandbox.detect("auto", fallback=True), env=find_kernel_env())
-    ctx = GradingContext(layout, sandbox, load_course(layout), seed=SEED)
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed=SEED))
     writer = Writer(tmp / "profile")
 
     def grade(student: str) -> None:

@@ -136,7 +136,7 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
     results = []
     for notebook in ctx.notebooks:
         rubric = ctx.rubrics[notebook]
-        nb = read_notebook(ctx.layout.solution(notebook))
+        nb = read_notebook(ctx.options.layout.solution(notebook))
         namespace = trusted_namespace(nb, notebook, f"kinegrade_audit_{notebook}")
         sources = _sources(nb)
         cases = ctx.cases(student, rubric)

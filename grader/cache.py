@@ -1,7 +1,8 @@
 """What makes a kept result current: a hash of the submission and a fingerprint of the grader.
 
 A rerun keeps a student's result when both are unchanged and the seed's fingerprint is the same
-(``batch.py``); anything that can change a grade must therefore be in one of them.
+(``batch/run.py``, with the grading options: ``model/key.py``); anything that can change a grade must
+therefore be in one of them.
 """
 from __future__ import annotations
 

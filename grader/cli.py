@@ -238,8 +238,7 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
     quiet line; for students' code (grade), ``auto`` refuses to go on without it."""
     from .engine.kernel_env import default_location, find_kernel_env
     from .engine.sandbox import Sandbox
-    from .grade import DEFAULT_SEED, GradingContext
-    from .kinematics.robots import RobotLibrary
+    from .grade import DEFAULT_SEED, GradingContext, GradingOptions
 
     course = overrides.pop("course", None) or _course(args, layout)
     sandbox = Sandbox.detect(_sandbox_mode(args), fallback=own_code)
@@ -264,8 +263,8 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print(f"note: each kernel's memory is bounded per process only, not for its whole process tree "
               f"({sandbox.cgroup_reason}); see docs/threat-model.md", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
-    return GradingContext(layout, sandbox, course, seed=seed, cell_timeout=getattr(args, "timeout", None),
-                          robots=RobotLibrary(shipped=layout.data), **overrides)
+    return GradingContext(course, GradingOptions(layout, sandbox, seed=seed, cell_timeout=getattr(args, "timeout", None),
+                                                 **overrides))
 
 
 def _output_folder(path: Path, option: str = "--out") -> None:
@@ -307,7 +306,7 @@ def _progress(started: float, total_hint: int) -> tuple[Callable[[str, int, int]
 def _grade(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover, grade_batch, parse_shard, shard_of
     from .grade import DEFAULT_SEED
-    from .reports.feedback import summary_table
+    from .reports.gradebook import summary_table
 
     _output_folder(args.out)
     course = _course(args, layout)
@@ -318,7 +317,7 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         submissions = [s for s in submissions if shard_of(s.student, shard[1]) == shard[0]]
         print(f"shard {shard[0]}/{shard[1]}: {count(len(submissions), 'student')}", file=sys.stderr)
     ctx = _context(args, layout, course=course, public_only=args.public_only)
-    if ctx.seed == DEFAULT_SEED:
+    if ctx.options.seed == DEFAULT_SEED:
         print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
               "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
     progress, bar = _progress(time.monotonic(), len(submissions))
@@ -330,7 +329,7 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
     for reason, students in sorted(outcome.regraded.items()):
         print(f"{count(len(students), 'result')} {'was' if len(students) == 1 else 'were'} {reason}: regraded")
     print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run, sandbox: "
-          f"{ctx.sandbox.kind}; results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
+          f"{ctx.options.sandbox.kind}; results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
           f"{args.out / 'class_report.html'})")
     for result in outcome.errored:
         failed = ", ".join(nb.name for nb in result.notebooks if nb.status is Status.ERROR)
@@ -443,8 +442,8 @@ def _write_text(path: Path | None, text: str) -> None:
 
 
 def _export(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import read_results
     from .integrations.lms import canvas_csv, jsonl, moodle_csv, read_roster
+    from .reports.store import read_results
 
     _output_file(args.out)
     if args.roster is not None and not args.roster.is_file():
@@ -496,7 +495,7 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
 
 def _merge(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import merge
-    from .reports.feedback import summary_table
+    from .reports.gradebook import summary_table
 
     _output_folder(args.out)
     for source in args.sources:
@@ -509,8 +508,9 @@ def _merge(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _report(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import check_same_rubrics, read_results, write_class_report
-    from .reports.feedback import Writer
+    from .reports.class_report import write_class_report
+    from .reports.gradebook import check_same_rubrics
+    from .reports.store import Writer, read_results
 
     results = read_results(args.out)
     check_same_rubrics(results)
@@ -524,11 +524,11 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
 def _audit(args: argparse.Namespace, layout: Layout) -> int:
     from .audit import audit, audit_markdown, audit_table
     from .engine.sandbox import Sandbox
-    from .grade import DEFAULT_SEED, GradingContext
+    from .grade import DEFAULT_SEED, GradingContext, GradingOptions
 
     _output_file(args.out)
-    ctx = GradingContext(layout, Sandbox.detect("none"), _course(args, layout),
-                         seed=args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED)
+    seed = args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
+    ctx = GradingContext(_course(args, layout), GradingOptions(layout, Sandbox.detect("none"), seed=seed))
     known = {f.name for r in ctx.rubrics.values() for f in r.functions}
     unknown = sorted(set(args.function) - known)
     if unknown:

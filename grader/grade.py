@@ -1,7 +1,8 @@
 """One student through the pipeline: load -> policy -> run in the sandbox -> judge -> results.
 
-``GradingContext`` carries everything a worker loads once (rubrics, references, robot models, the
-sandbox choice, the seed); ``grade_student`` is the whole path of one submission.
+``GradingContext`` is the course and the run's ``GradingOptions`` (the sandbox choice, the seed, the
+options of the result key), with a ``GradingCache`` of what each process loads once (rubrics, references,
+robot models); ``grade_student`` is the whole path of one submission.
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ from .judge.score import Diagnoser, score_function
 from .kinematics.robots import RobotLibrary, missing_grading_stack
 from .layout import Layout, find_notebook, stray_notebooks
 from .model.cases import Case
+from .model.key import KeyOptions, ResultKey
 from .model.results import FunctionResult, NotebookResult, StudentResult
 from .model.status import Status
 from .model.values import Missing
@@ -42,90 +44,133 @@ from .notebooks import LoaderLimits, cell_name, code_cells, failing_line, read_n
 from .rubric import FunctionRubric, NotebookRubric
 from .scratch import scratch_folder
 
-__all__ = ["GradingContext", "grade_student", "grade_notebook", "notebook_outcome", "student_result", "DEFAULT_SEED",
+__all__ = ["GradingOptions", "GradingCache", "GradingContext", "grade_student", "grade_notebook", "notebook_outcome",
+           "student_result", "DEFAULT_SEED",
            "judge_outputs", "error_notebook", "grade_in_process"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
 
 
-@dataclass
-class GradingContext:
-    """What one worker loads once and reuses for every student: the course (built once with
-    :func:`~grader.course.registry.load_course`), the sandbox, the seed; ``only`` restricts grading
-    to some of the course's notebooks."""
+@dataclass(frozen=True)
+class GradingOptions:
+    """How a run grades, as given on the command line: where the kit is, the sandbox, the seed and the
+    options the result key records; ``only`` restricts grading to some of the course's notebooks."""
 
     layout: Layout
     sandbox: Sandbox
-    course: Course
     seed: str = DEFAULT_SEED
     public_only: bool = False
     cell_timeout: float | None = None
     only: tuple[str, ...] | None = None
-    robots: RobotLibrary = field(default_factory=RobotLibrary)
     #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
     attempt: str = ""
-    _rubrics: dict[str, NotebookRubric] | None = None
-    _oracles: dict[str, Oracle] = field(default_factory=dict)
-    _fingerprint: str | None = None
+
+
+class GradingCache:
+    """What one process computes once for a context and reuses for every student: the rubrics with the
+    options' timeout applied, the oracles, the kit's fingerprint, the robot models. It never travels: a
+    worker process unpickles an empty one and fills it itself."""
+
+    def __init__(self) -> None:
+        self.rubrics: dict[str, NotebookRubric] | None = None
+        self.oracles: dict[str, Oracle] = {}
+        self.fingerprint: str | None = None
+        self.robots: RobotLibrary | None = None
+
+    def __reduce__(self) -> tuple[type[GradingCache], tuple[()]]:
+        return GradingCache, ()
+
+
+@dataclass(frozen=True)
+class GradingContext:
+    """The course (built once with :func:`~grader.course.registry.load_course`) and the options of a run,
+    with the cache each process keeps of what they imply. A context made with other options (``with_options``,
+    or ``dataclasses.replace``) starts with an empty cache; only :meth:`restricted` shares it."""
+
+    course: Course
+    options: GradingOptions
+    _cache: GradingCache = field(init=False, repr=False, compare=False, default_factory=GradingCache)
+
+    def with_options(self, **changes: Any) -> GradingContext:
+        """This course graded with some options changed."""
+        return GradingContext(self.course, replace(self.options, **changes))
 
     def restricted(self, only: tuple[str, ...] | None) -> GradingContext:
-        """This context grading only the notebooks ``only`` (all of the course's when None)."""
-        return self if only is None else replace(self, only=only)
+        """This context grading only the notebooks ``only`` (all of the course's when None); nothing the
+        cache holds depends on ``only``, so it is shared."""
+        if only is None:
+            return self
+        narrowed = GradingContext(self.course, replace(self.options, only=only))
+        object.__setattr__(narrowed, "_cache", self._cache)
+        return narrowed
 
     @property
     def notebooks(self) -> tuple[str, ...]:
         """The notebooks graded: ``only``, else every notebook of the course."""
-        return self.only if self.only is not None else self.course.names
+        return self.options.only if self.options.only is not None else self.course.names
 
     @property
     def rubrics(self) -> dict[str, NotebookRubric]:
         """The course's rubrics by notebook, with ``cell_timeout`` applied when it is given."""
-        if self._rubrics is None:
+        if self._cache.rubrics is None:
             rubrics = {n.name: n.rubric for n in self.course.notebooks}
-            if self.cell_timeout is not None:
-                rubrics = {k: replace(r, cell_timeout=self.cell_timeout) for k, r in rubrics.items()}
-            self._rubrics = rubrics
-        return self._rubrics
+            if self.options.cell_timeout is not None:
+                rubrics = {k: replace(r, cell_timeout=self.options.cell_timeout) for k, r in rubrics.items()}
+            self._cache.rubrics = rubrics
+        return self._cache.rubrics
+
+    @property
+    def robots(self) -> RobotLibrary:
+        """The robot models, loaded once per process (the course data's trees where Pinocchio is missing)."""
+        if self._cache.robots is None:
+            self._cache.robots = RobotLibrary(shipped=self.options.layout.data)
+        return self._cache.robots
 
     def oracle(self, notebook: str) -> Oracle:
         """The masters' references with Pinocchio; for public cases without solutions/, the stored outputs."""
-        if notebook not in self._oracles:
-            live = self.layout.solution(notebook).exists() and not missing_grading_stack()
-            if live or not self.public_only:
-                refs = load_references(self.layout, self.rubrics[notebook])
-                self._oracles[notebook] = LiveOracle(refs, self.robots)
+        if notebook not in self._cache.oracles:
+            layout = self.options.layout
+            live = layout.solution(notebook).exists() and not missing_grading_stack()
+            if live or not self.options.public_only:
+                refs = load_references(layout, self.rubrics[notebook])
+                self._cache.oracles[notebook] = LiveOracle(refs, self.robots)
             else:
-                self._oracles[notebook] = StoredOracle.load(self.layout.data / PUBLIC_EXPECTED, notebook)
-        return self._oracles[notebook]
+                self._cache.oracles[notebook] = StoredOracle.load(layout.data / PUBLIC_EXPECTED, notebook)
+        return self._cache.oracles[notebook]
 
     @property
     def fingerprint(self) -> str:
-        if self._fingerprint is None:
-            self._fingerprint = grader_fingerprint(self.layout, self.course)
-        return self._fingerprint
+        if self._cache.fingerprint is None:
+            self._cache.fingerprint = grader_fingerprint(self.options.layout, self.course)
+        return self._cache.fingerprint
 
     @property
     def seed_fingerprint(self) -> str:
         """What result files say about the seed: a fingerprint, never the secret itself."""
-        attempt = f", attempt {self.attempt}" if self.attempt else ""
-        return seed_fingerprint(self.seed, DEFAULT_SEED) + attempt
+        attempt = f", attempt {self.options.attempt}" if self.options.attempt else ""
+        return seed_fingerprint(self.options.seed, DEFAULT_SEED) + attempt
 
-    def options(self) -> dict[str, Any]:
+    def key_options(self) -> KeyOptions:
         """The grading options of the result key: what, besides submission, seed and kit, decides a result."""
-        return {"public_only": self.public_only, "cell_timeout": self.cell_timeout, "sandbox": self.sandbox.kind,
-                "rubrics": {n: _rubric_hash(self.rubrics[n]) for n in self.notebooks},
-                "cases_version": CASES_VERSION, "packages": package_versions(),
-                # what the kernel may import decides grades too (a package added to it answers for a student)
-                "kernel_modules": hashlib.sha256("\n".join(sorted(self.sandbox.env.modules if self.sandbox.env
-                                                                   else ())).encode()).hexdigest()[:12]}
+        env = self.options.sandbox.env
+        return KeyOptions(
+            public_only=self.options.public_only, cell_timeout=self.options.cell_timeout,
+            sandbox=self.options.sandbox.kind, cases_version=CASES_VERSION, packages=package_versions(),
+            # what the kernel may import decides grades too (a package added to it answers for a student)
+            kernel_modules=hashlib.sha256("\n".join(sorted(env.modules if env else ())).encode()).hexdigest()[:12],
+            rubrics={n: _rubric_hash(self.rubrics[n]) for n in self.notebooks})
+
+    def key(self, submission_hash: str) -> ResultKey:
+        """The key of the result this context makes of a submission with that hash."""
+        return ResultKey(submission_hash, self.seed_fingerprint, self.key_options(), self.fingerprint)
 
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
         """Every function's cases, drawn in rubric order from one generator seeded for this student."""
-        rng = np.random.default_rng(case_seed(self.seed, student, rubric.notebook, self.attempt))
+        rng = np.random.default_rng(case_seed(self.options.seed, student, rubric.notebook, self.options.attempt))
         ctx = CaseContext(self.robots)
         generators = self.course.module(rubric.notebook).cases
-        return {f.name: generate_cases(generators[f.name], f.hidden, rng, ctx, public_only=self.public_only)
+        return {f.name: generate_cases(generators[f.name], f.hidden, rng, ctx, public_only=self.options.public_only)
                 for f in rubric.functions}
 
 
@@ -199,18 +244,18 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     path = found or folder / f"{notebook}.ipynb"
     try:
         nb = read_notebook(path, folder, LoaderLimits.of(rubric.limits))
-        check_imports(nb, import_policy(ctx.sandbox.env, rubric.forbidden_imports, path.parent))
+        check_imports(nb, import_policy(ctx.options.sandbox.env, rubric.forbidden_imports, path.parent))
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
         return _zero(rubric, exc.status, str(exc), oracle)
     stages.done("read and scan")
     cases = ctx.cases(student, rubric)
     stages.done("cases")
     # both removed however the run ends; a dead worker's are swept by the next batch
-    with scratch_folder() as tmp, kernel_cgroup(ctx.sandbox.cgroups, rubric.limits.memory_mb * 2**20,
+    with scratch_folder() as tmp, kernel_cgroup(ctx.options.sandbox.cgroups, rubric.limits.memory_mb * 2**20,
                                                 rubric.limits.processes + SANDBOX_TASKS) as cgroup:
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
-        launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp, cgroup)
-        execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
+        launch, notes = prepare_kernel(ctx.options.sandbox, rubric, path.parent, ctx.options.layout.data, tmp, cgroup)
+        execution = run_notebook(nb, rubric, cases, ctx.options.sandbox, launch, ctx.course.module(notebook).codecs)
         killed = cgroup.oom_kills() if cgroup else 0
     if killed:
         notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "
@@ -321,6 +366,5 @@ def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: t
     extra = tuple(note for _, note in found.values() if note)
     extra += tuple(stray_notebooks(folder, {path for path, _ in found.values() if path is not None},
                                    ctx.course.names))
-    return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.sandbox.kind,
-                         digest, ctx.fingerprint, round(seconds, 3), extra,
-                         ctx.options())
+    return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.options.sandbox.kind,
+                         digest, ctx.fingerprint, round(seconds, 3), extra, ctx.key_options().to_json())

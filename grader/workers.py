@@ -242,5 +242,5 @@ def _end_workers(pool: futures.ProcessPoolExecutor, workers: list[BaseProcess], 
             process.kill()
             process.join(1.0)
     sweep_scratch()
-    if ctx.sandbox.cgroups:
-        sweep_cgroups(ctx.sandbox.cgroups)
+    if ctx.options.sandbox.cgroups:
+        sweep_cgroups(ctx.options.sandbox.cgroups)

@@ -19,7 +19,7 @@ from helpers import cgroups_unusable, grader_site_packages
 
 from grader.cli import main
 from grader.engine import cgroup
-from grader.reports.feedback import read_result
+from grader.reports.store import read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree
 
 pytestmark = [pytest.mark.slow, pytest.mark.sandbox]

@@ -10,7 +10,7 @@ import pytest
 from grader.audit import Verdict, audit, audit_markdown, audit_table
 from grader.cli import main
 from grader.course.independent import independent_expected
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 from grader.judge.cases import CaseContext, generate_cases
 from grader.judge.compare import judge
 from grader.judge.mutants import mutants_of
@@ -44,7 +44,7 @@ def test_the_mutator_makes_the_mistakes_students_make():
 
 def test_the_masters_pass_the_independent_check(layout, sandbox, course):
     """scipy, Pinocchio and other formulas agree with every master on dense random and edge inputs."""
-    ctx = GradingContext(layout, sandbox, course, seed="independent")
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="independent"))
     warnings.simplefilter("ignore")
     for notebook, rubric in ctx.rubrics.items():
         oracle, comparators = ctx.oracle(notebook), ctx.course.module(notebook).comparators
@@ -58,7 +58,7 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
 
 @pytest.fixture(scope="module")
 def shipped(layout, sandbox, course):
-    return audit(GradingContext(layout, sandbox, course, seed="audit-test"))
+    return audit(GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test")))
 
 
 @pytest.mark.slow  # judges every mutant of every function: a minute
@@ -75,7 +75,7 @@ def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, ru
 @pytest.mark.slow
 def test_weak_cases_are_reported_as_gaps(layout, sandbox, course):
     """With the public cases only, mutants survive that the dense test shows to be wrong."""
-    ctx = GradingContext(layout, sandbox, course, seed="audit-test", public_only=True)
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test", public_only=True))
     results = audit(ctx, only=["matrix_to_euler", "quat_slerp"])
     assert all(r.score < 0.95 and r.gaps for r in results)
     text = audit_markdown(results)

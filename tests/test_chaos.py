@@ -17,7 +17,7 @@ from helpers import without_timing
 from grader.batch import discover, grade_batch
 from grader.cli import main
 from grader.course.registry import load_course
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 
 pytestmark = pytest.mark.slow
 VICTIM = "carla_buggy"
@@ -66,7 +66,7 @@ def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, undist
         err = capsys.readouterr().err
         assert code in (0, 1) and (code == 1) == (f"error: the grader failed on {VICTIM}" in err), err[-2000:]
     else:  # worker processes: the fault is installed in each of them through the batch's test seam
-        ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
+        ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="chaos", cell_timeout=10.0))
         outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                               worker_setup=functools.partial(chaos.install, stage, VICTIM))
         errored = [r.student for r in outcome.errored]
@@ -121,7 +121,7 @@ def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissio
     """Workers grade a notebook at a time: the notebook that kills its worker twice is the only one lost,
     the victim's other notebook and every notebook that shared the dead worker's pool are graded in full."""
     out = tmp_path / "out"
-    ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="chaos", cell_timeout=10.0))
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=functools.partial(chaos.kill_worker, VICTIM))
     assert [r.student for r in outcome.errored] == [VICTIM]
@@ -140,7 +140,7 @@ def test_workers_that_die_before_grading_end_the_batch_with_errors_not_a_loop(su
     """No new pool fares better than one whose workers all die at start: every notebook is ``error``
     with the reason, the batch finishes and writes everything."""
     out = tmp_path / "out"
-    ctx = GradingContext(layout, sandbox, load_course(layout), seed="chaos", cell_timeout=10.0)
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="chaos", cell_timeout=10.0))
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=chaos.die_at_start)
     assert sorted(r.student for r in outcome.errored) == sorted(CLASS)

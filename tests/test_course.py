@@ -15,7 +15,7 @@ from grader.errors import RubricError, SolutionError
 from grader.layout import Layout
 from grader.model.status import Status
 from grader.notebooks import normalized_text
-from grader.reports.feedback import read_result
+from grader.reports.store import read_result
 
 MASTER = '''import numpy as np
 

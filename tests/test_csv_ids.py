@@ -16,7 +16,7 @@ from grader.integrations.lms import canvas_csv, collect, moodle_csv, read_roster
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
 from grader.reports.document import FORMULA_START, Exact, csv_records, csv_rows, csv_text
-from grader.reports.feedback import gradebook_csv
+from grader.reports.gradebook import gradebook_csv
 
 #: Ids a spreadsheet would evaluate, or whose leading quote it would hide, that ``collect`` can place.
 IDS = ["+4915", "-dash", "=1234", "@home", "jane+cs1@uni.example", "plain"]

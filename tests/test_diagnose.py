@@ -13,7 +13,7 @@ from grader.batch import Submission, grade_batch
 from grader.course.forward_kinematics import fk_chain_variant, fk_tree_variant
 from grader.course.misconceptions import HINTS
 from grader.course.robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 from grader.judge.diagnose import helper_failures
 from grader.judge.score import score_function
 from grader.kinematics.robots import pin_fk
@@ -21,7 +21,7 @@ from grader.kinematics.tree import random_configuration
 from grader.model.cases import Case
 from grader.model.results import CaseResult, FunctionResult
 from grader.notebooks import normalized_text
-from grader.reports.feedback import read_result
+from grader.reports.store import read_result
 from grader.rubric import FunctionRubric
 
 
@@ -147,7 +147,7 @@ def diagnosed(tmp_path_factory, layout, sandbox, course):
             nb.cells.append(nbformat.v4.new_code_cell(edit))
         (folder / f"{notebook}.ipynb").write_text(normalized_text(nb))
         submissions.append(Submission(mistake, folder, only=(notebook,)))
-    ctx = GradingContext(layout, sandbox, course, seed="diagnose-tests")
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="diagnose-tests"))
     grade_batch(ctx, submissions, root / "grades", jobs=2)
     return root / "grades"
 

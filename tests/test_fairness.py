@@ -12,7 +12,7 @@ from real_bugs import BUGGY, CORRECT, Variant
 from test_diagnose import MISTAKES
 
 from grader.course.misconceptions import HINTS
-from grader.grade import GradingContext, grade_in_process, grade_notebook
+from grader.grade import GradingContext, GradingOptions, grade_in_process, grade_notebook
 from grader.judge.references import trusted_namespace
 from grader.notebooks import read_notebook
 
@@ -22,7 +22,7 @@ NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
 
 @pytest.fixture(scope="module")
 def ctx(layout, sandbox, course):
-    return GradingContext(layout, sandbox, course, seed="fairness-secret")
+    return GradingContext(course, GradingOptions(layout, sandbox, seed="fairness-secret"))
 
 
 def functions_of(layout, student: str, notebook: str, edit=None) -> dict:

@@ -10,9 +10,9 @@ from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, without_timing
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 from grader.model.status import Status
-from grader.reports.feedback import read_result
+from grader.reports.store import read_result
 
 pytestmark = pytest.mark.slow
 
@@ -102,7 +102,7 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples,
                                                                 course):
     res = result(graded_examples, "carla_buggy")
     expected = _expected_passes(robots)
-    ctx = GradingContext(layout, sandbox, course, seed=EXAMPLES_SEED)  # the same cases again, to reason about
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED))  # the same cases again, to reason about
     for nb in res.notebooks:
         assert nb.status is Status.GRADED
         cases = ctx.cases("carla_buggy", ctx.rubrics[nb.name])

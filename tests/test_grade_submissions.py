@@ -8,7 +8,7 @@ import nbformat
 import pytest
 
 from grader.engine.harness import mime_type
-from grader.grade import GradingContext, grade_notebook, grade_student
+from grader.grade import GradingContext, GradingOptions, grade_notebook, grade_student
 from grader.model.status import Status
 from grader.notebooks import normalized_text
 
@@ -17,7 +17,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def ctx(layout, sandbox, course):
-    return GradingContext(layout, sandbox, course, seed="submission-tests")
+    return GradingContext(course, GradingOptions(layout, sandbox, seed="submission-tests"))
 
 
 def edited(folder, name, edit):
@@ -103,7 +103,7 @@ def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
 def test_results_are_reproducible_without_the_sandbox_too(layout, course, make_student):
     """ipykernel names cell files after the kernel's pid; tracebacks must not carry it into results."""
     from grader.engine.sandbox import Sandbox
-    ctx = GradingContext(layout, Sandbox("none"), course, seed="repro")
+    ctx = GradingContext(course, GradingOptions(layout, Sandbox("none"), seed="repro"))
     folder = make_student("carla", "carla_buggy", ["02_quaternions"])
     first, second = (grade_notebook(ctx, "carla", folder, "02_quaternions") for _ in range(2))
     assert any(c.traceback for f in first.functions for c in f.cases) or first.cell_errors

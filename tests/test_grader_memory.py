@@ -29,12 +29,13 @@ MEASURE = textwrap.dedent('''
     from pathlib import Path
     from grader.course.registry import load_course
     from grader.engine.sandbox import Sandbox
-    from grader.grade import GradingContext, grade_student
+    from grader.grade import GradingContext, GradingOptions, grade_student
     from grader.layout import Layout
 
     layout = Layout.discover(sys.argv[1])
     sandbox = Sandbox.detect(sys.argv[3], fallback=sys.argv[3] == "auto")
-    ctx = GradingContext(layout, sandbox, load_course(layout), seed="memory", cell_timeout=20, only=("02_quaternions",))
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="memory", cell_timeout=20,
+                                                             only=("02_quaternions",)))
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     result = grade_student(ctx, "largest", Path(sys.argv[2]))
     nb = result.notebooks[0]

@@ -20,7 +20,7 @@ from grader.engine.harness import restore_order, send_order
 from grader.engine.kernel import KernelConfig, KernelLaunch, prepare_workspace
 from grader.engine.policy import import_policy
 from grader.errors import RubricError
-from grader.grade import GradingContext, grade_in_process
+from grader.grade import GradingContext, GradingOptions, grade_in_process
 from grader.integrations.gradescope import attempt_id
 from grader.judge.references import trusted_namespace
 from grader.judge.score import format_value, score_function
@@ -28,7 +28,8 @@ from grader.model.cases import Case
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.values import Missing, Opaque, Raised
 from grader.notebooks import read_notebook
-from grader.reports.feedback import feedback_html, feedback_markdown, gradescope_json
+from grader.reports.feedback import feedback_html, feedback_markdown
+from grader.reports.gradescope import gradescope_json
 from grader.rubric import FunctionRubric, load_rubric
 
 ROTATION = FunctionRubric("rot_z", 10, "rotation")
@@ -208,7 +209,7 @@ def test_hidden_labels_never_state_the_input(ctx_all):
 
 @pytest.fixture(scope="module")
 def ctx_all(layout, sandbox, course):
-    return GradingContext(layout, sandbox, course, seed="hidden-tests")
+    return GradingContext(course, GradingOptions(layout, sandbox, seed="hidden-tests"))
 
 
 def test_send_order_is_fresh_and_restored():
@@ -224,9 +225,10 @@ def test_attempt_id_redraws_the_random_cases_only(tmp_path, layout, sandbox, cou
     assert attempt_id(tmp_path) == ""
     (tmp_path / "submission_metadata.json").write_text(json.dumps({"id": 1234567, "users": [{"sid": "s"}]}))
     assert attempt_id(tmp_path) == "1234567"
-    rubric = GradingContext(layout, sandbox, course).rubrics["01_rotations"]
-    first = GradingContext(layout, sandbox, course, seed="k", attempt="1").cases("ada", rubric)["matrix_to_euler"]
-    second = GradingContext(layout, sandbox, course, seed="k", attempt="2").cases("ada", rubric)["matrix_to_euler"]
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="k"))
+    rubric = ctx.rubrics["01_rotations"]
+    first = ctx.with_options(attempt="1").cases("ada", rubric)["matrix_to_euler"]
+    second = ctx.with_options(attempt="2").cases("ada", rubric)["matrix_to_euler"]
     assert [c.label for c in first] == [c.label for c in second]
     differ = [not np.array_equal(a.args[0], b.args[0]) for a, b in zip(first, second)]
     assert differ == ["random" in a.tags for a in first]  # families and public cases stay the same
@@ -259,7 +261,7 @@ def test_the_kernel_gets_the_cases_in_a_fresh_order_every_run(tmp_path, layout, 
 
 
 def test_in_process_judging_equals_the_masters_full_marks(layout, sandbox, course):
-    ctx = GradingContext(layout, sandbox, course, seed="in-process")
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="in-process"))
     for notebook in ctx.notebooks:
         functions = trusted_namespace(read_notebook(layout.solution(notebook)), notebook, "master")
         results = grade_in_process(ctx, "ada", functions, notebook)

@@ -20,7 +20,7 @@ from grader.engine.client import GuardedClient
 from grader.engine.harness import _decode_value, decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
 from grader.engine.sandbox import Sandbox
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 from grader.judge.compare import judge
 from grader.judge.diagnose import diagnose
 from grader.judge.score import score_function
@@ -103,7 +103,7 @@ def test_random_harness_payloads_decode_to_values_or_clean_failures(results, mes
 @pytest.fixture(scope="module")
 def judged(layout, robots):
     """Per graded function: its rubric, a few real cases (valid and invalid inputs) and their expected outputs."""
-    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="hostile", robots=robots)
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="hostile"))
     table = []
     for notebook, rubric in ctx.rubrics.items():
         cases = ctx.cases("hostile", rubric)

@@ -14,7 +14,8 @@ from grader.model.status import Status
 from grader.reports.check import check_lines
 from grader.reports.class_report import class_report_html, class_report_markdown, summarize
 from grader.reports.document import Bullets, Code, Document, Heading, Link, Para, Table, html_page, markdown
-from grader.reports.feedback import diff_spans, feedback_html, feedback_markdown, gradebook_csv, summary_table
+from grader.reports.feedback import diff_spans, feedback_html, feedback_markdown
+from grader.reports.gradebook import gradebook_csv, summary_table
 
 
 def student(name: str, notebooks: tuple[NotebookResult, ...], notes: tuple[str, ...] = ()) -> StudentResult:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import pytest
 
@@ -15,7 +15,8 @@ from grader.cli import main
 from grader.course.registry import load_course
 from grader.engine.kernel_env import KernelEnv
 from grader.engine.sandbox import Sandbox
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
+from grader.model.key import KeyOptions, ResultKey
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
 
@@ -32,10 +33,10 @@ def one_student(tmp_path, layout):
 
 def kept(ctx: GradingContext, folder, **changes) -> StudentResult:
     """A kept result for ``folder`` as an earlier run with ``ctx`` changed by ``changes`` made it."""
-    earlier = replace(ctx, _rubrics=None, **changes)
+    earlier = ctx.with_options(**changes)
     notebook = NotebookResult(NOTEBOOK, Status.GRADED, 0.0, ctx.rubrics[NOTEBOOK].max_score)
-    return StudentResult("ada", (notebook,), earlier.seed_fingerprint, earlier.sandbox.kind,
-                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, options=earlier.options())
+    return StudentResult("ada", (notebook,), earlier.seed_fingerprint, earlier.options.sandbox.kind,
+                         submission_hash(folder, ctx.notebooks), ctx.fingerprint, options=earlier.key_options().to_json())
 
 
 @pytest.mark.parametrize("changes,reason", [
@@ -45,7 +46,7 @@ def kept(ctx: GradingContext, folder, **changes) -> StudentResult:
     ({"seed": "another"}, "made with another seed"),
 ])
 def test_every_grading_option_is_part_of_the_key(layout, one_student, changes, reason):
-    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="key", only=(NOTEBOOK,))
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="key", only=(NOTEBOOK,)))
     sub = Submission("ada", one_student, only=(NOTEBOOK,))
     assert stale_reason(kept(ctx, one_student, **changes), sub, ctx) == reason
     assert stale_reason(kept(ctx, one_student), sub, ctx) is None
@@ -54,16 +55,16 @@ def test_every_grading_option_is_part_of_the_key(layout, one_student, changes, r
 def test_what_the_kernel_environment_can_import_is_part_of_the_key(layout, one_student, tmp_path):
     """A package added to the kernel environment (which could answer for a student) regrades."""
     env = KernelEnv(tmp_path, tmp_path / "bin" / "python", frozenset({"numpy", "matplotlib"}))
-    ctx = GradingContext(layout, Sandbox("none", env=env), load_course(layout), seed="key", only=(NOTEBOOK,))
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none", env=env), seed="key", only=(NOTEBOOK,)))
     sub = Submission("ada", one_student, only=(NOTEBOOK,))
     added = Sandbox("none", env=replace(env, modules=env.modules | {"fakepkg"}))
     assert stale_reason(kept(ctx, one_student), sub, ctx) is None
-    assert stale_reason(kept(ctx, one_student), sub, replace(ctx, sandbox=added, _rubrics=None)) == (
+    assert stale_reason(kept(ctx, one_student), sub, ctx.with_options(sandbox=added)) == (
         "made with a kernel environment that could import other modules")
 
 
 def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_student, tmp_path):
-    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="key", only=(NOTEBOOK,))
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="key", only=(NOTEBOOK,)))
     sub = Submission("ada", one_student, only=(NOTEBOOK,))
     old = kept(ctx, one_student)
     assert stale_reason(old, sub, ctx) is None
@@ -80,6 +81,44 @@ def test_a_changed_rubric_or_case_generator_or_missing_key_is_stale(layout, one_
     assert stale_reason(replace(old, options={}), sub, ctx) == "made without a record of their grading options"
     (one_student / f"{NOTEBOOK}.ipynb").write_text("{}")
     assert stale_reason(old, sub, ctx) == "made from an earlier submission"
+
+
+def test_a_kept_result_of_one_notebook_is_current_for_the_whole_course_run(layout, one_student):
+    """A single notebook handed to `grade` is graded with the course's context restricted to it: its result is
+    kept by the next such run (it was regraded every time, compared with the rubrics of every notebook)."""
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="key"))
+    sub = Submission("ada", one_student, only=(NOTEBOOK,))
+    assert stale_reason(kept(ctx.restricted(sub.only), one_student), sub, ctx) is None
+
+
+KEY = ResultKey("f" * 64, "sha256:0123", KeyOptions(False, None, "bubblewrap", 1, {"numpy": "2.0"}, "abc",
+                                                     {NOTEBOOK: "123"}), "0.2.0+abc")
+CHANGED = {"public_only": True, "cell_timeout": 7.0, "sandbox": "none", "cases_version": 2, "packages": {"numpy": "1.0"},
+           "kernel_modules": "def", "rubrics": {NOTEBOOK: "456"}}
+
+
+def test_every_field_of_the_key_has_its_own_reason():
+    assert KEY.diff(KEY) == []
+    reasons = [KEY.diff(replace(KEY, submission_hash="0" * 64)), KEY.diff(replace(KEY, seed="default")),
+               KEY.diff(replace(KEY, grader_version="0.1.0"))]
+    reasons += [KEY.diff(replace(KEY, options=replace(KEY.options, **{name: value}))) for name, value in CHANGED.items()]
+    assert all(len(r) == 1 for r in reasons) and len({r[0] for r in reasons}) == len(reasons)
+    assert {f.name for f in fields(KeyOptions)} == set(CHANGED)
+
+
+def test_the_key_reports_the_submission_first_and_the_kit_last():
+    other = ResultKey("0" * 64, "default", replace(KEY.options, public_only=True), "0.1.0")
+    assert KEY.diff(other) == ["made from an earlier submission", "made with another seed", "made without --public-only",
+                               "made by another version of the kit (0.2.0+abc)"]
+    unrecorded = replace(KEY, options=None)
+    assert unrecorded.diff(other)[2] == "made without a record of their grading options"
+
+
+def test_the_key_round_trips_through_result_json():
+    options = KEY.options.to_json()
+    assert KeyOptions.from_json(json.loads(json.dumps(options))) == KEY.options
+    assert KeyOptions.from_json({**options, "colour": 1}) is None and KeyOptions.from_json({}) is None
+    assert set(KEY.to_json()) == {"submission_hash", "seed", "grader_version", *options}
 
 
 @pytest.mark.slow

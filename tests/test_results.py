@@ -7,7 +7,7 @@ import json
 
 from grader.model.results import CaseResult, FunctionResult, NotebookResult, StudentResult
 from grader.model.status import Status
-from grader.reports.feedback import Writer, read_result
+from grader.reports.store import Writer, read_result
 
 FAILED = CaseResult(label="gimbal lock ZYX", public=False, passed=False, message="the rotation is off by 90°",
                     tags=("gimbal", "hidden"), inputs="R = [[0, 0, 1], ...]", expected="[0.3, 1.5708, 0.5]",

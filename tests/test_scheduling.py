@@ -16,7 +16,7 @@ from helpers import EXAMPLES_SEED, without_timing
 from grader.batch import discover, grade_batch
 from grader.cli import main
 from grader.course.registry import load_course
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 
 pytestmark = pytest.mark.slow
 
@@ -50,7 +50,7 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
     shutil.copytree(layout.examples / student, submissions / student)
     log = tmp_path / "notebooks.jsonl"
     course = load_course(layout)
-    ctx = GradingContext(layout, sandbox, course, seed=EXAMPLES_SEED)
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED))
     outcome = grade_batch(ctx, discover(submissions, course.names), tmp_path / "parallel", jobs=2,
                           worker_setup=functools.partial(record_notebooks, str(log)))
     assert outcome.graded == [student]

@@ -7,7 +7,7 @@ import pytest
 
 from grader.course.registry import load_course
 from grader.engine.sandbox import Sandbox
-from grader.grade import GradingContext, grade_in_process
+from grader.grade import GradingContext, GradingOptions, grade_in_process
 
 #: Graded functions with invalid-input cases (a zero quaternion, a zero axis), by notebook.
 WITH_INVALID = [("02_quaternions", "quat_normalize"), ("02_quaternions", "quat_inv"),
@@ -16,7 +16,7 @@ WITH_INVALID = [("02_quaternions", "quat_normalize"), ("02_quaternions", "quat_i
 
 @pytest.fixture(scope="module")
 def ctx(layout):
-    return GradingContext(layout, Sandbox("none"), load_course(layout), seed="invalid-inputs")
+    return GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="invalid-inputs"))
 
 
 def always_value_error(*args, **kwargs):

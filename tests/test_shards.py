@@ -9,9 +9,13 @@ import sys
 import pytest
 from helpers import EXAMPLES_ARGS, without_timing
 
-from grader.batch import parse_shard, shard_of
+from grader.batch import SHARD_FILE, ShardLabel, parse_shard, shard_of
 from grader.cli import main
 from grader.errors import UsageError
+from grader.model.key import KeyOptions
+from grader.model.results import NotebookResult, StudentResult
+from grader.model.status import Status
+from grader.reports.store import Writer
 
 
 def test_shard_of_splits_everyone_exactly_once():
@@ -116,3 +120,18 @@ def test_merge_of_only_empty_shards_is_refused(tmp_path, capsys):
         (tmp_path / name / "gradebook.csv").write_text("student,total,max_total,status\n")
     assert main(["merge", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "m")]) == 2
     assert "every shard is empty" in capsys.readouterr().err
+
+
+def test_shards_with_a_student_the_grader_failed_on_merge(tmp_path, layout, course):
+    """A result the grader failed on records no grading options: it says nothing about the shard's options
+    (merge refused such shards as graded with different --public-only)."""
+    options = KeyOptions(False, None, "none", 1, {}, "abc", dict.fromkeys(course.names, "0")).to_json()
+    graded = NotebookResult("01_rotations", Status.GRADED, 0.0, 100.0)
+    failed = NotebookResult("01_rotations", Status.ERROR, 0.0, 100.0, "the grader failed", grader_error="Traceback")
+    for k, result in enumerate((StudentResult("ada", (graded,), "seed", "none", "h", "kit", options=options),
+                                StudentResult("ben", (failed,), "seed", "none", "h", "kit"))):
+        writer = Writer(tmp_path / f"shard{k}")
+        writer.write(SHARD_FILE, ShardLabel(k, 2, "seed", "kit", (result.student,)).to_json())
+        writer.write_student(result)
+    assert main(["merge", str(tmp_path / "shard0"), str(tmp_path / "shard1"), "--out", str(tmp_path / "m")]) == 0
+    assert sorted(p.parent.name for p in (tmp_path / "m").glob("*/result.json")) == ["ada", "ben"]

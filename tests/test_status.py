@@ -10,7 +10,8 @@ from pathlib import Path
 from grader import errors
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
-from grader.reports.feedback import gradebook_csv, gradescope_json
+from grader.reports.gradebook import gradebook_csv
+from grader.reports.gradescope import gradescope_json
 
 GUIDE = Path(__file__).resolve().parent.parent / "docs" / "grading.md"
 

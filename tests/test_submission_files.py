@@ -25,12 +25,13 @@ from grader.course.registry import load_course
 from grader.engine.kernel import prepare_workspace
 from grader.engine.sandbox import Sandbox
 from grader.errors import UsageError
-from grader.grade import GradingContext
+from grader.grade import GradingContext, GradingOptions
 from grader.layout import MAX_DEPTH, packed_code, printable, stray_notebooks, submission_files, walk
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
 from grader.reports.document import csv_rows
-from grader.reports.feedback import Writer, gradebook_csv, read_result
+from grader.reports.gradebook import gradebook_csv
+from grader.reports.store import Writer, read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree, scratch_folder, sweep
 
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
@@ -192,7 +193,7 @@ def test_a_reused_pid_is_not_the_owner(tmp_path):
 
 @pytest.fixture(scope="module")
 def ctx(layout):
-    return GradingContext(layout, Sandbox("none"), load_course(layout), seed="files")
+    return GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="files"))
 
 
 def test_a_changed_helper_or_data_file_changes_the_submission_hash(tmp_path, layout):
@@ -253,7 +254,7 @@ def test_a_kept_result_is_stale_once_a_helper_changes(tmp_path, layout, ctx):
     (folder / "helper.py").write_text("A = 1\n")
     notebooks = tuple(NotebookResult(n, Status.GRADED, 0.0, ctx.rubrics[n].max_score) for n in ctx.notebooks)
     old = StudentResult("ada", notebooks, ctx.seed_fingerprint, "none", submission_hash(folder, ctx.notebooks),
-                        ctx.fingerprint, options=ctx.options())
+                        ctx.fingerprint, options=ctx.key_options().to_json())
     sub = Submission("ada", folder)
     assert stale_reason(old, sub, ctx) is None
     (folder / "helper.py").write_text("A = 2\n")

@@ -10,7 +10,7 @@ import pytest
 
 from grader.cli import main
 from grader.notebooks import normalized_text
-from grader.reports.feedback import read_result
+from grader.reports.store import read_result
 
 pytestmark = pytest.mark.slow
 

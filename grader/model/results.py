@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from .key import KeyOptions, ResultKey
 from .status import Status
 
 __all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "notebook_names", "shown", "points"]
@@ -108,8 +109,9 @@ class StudentResult:
     grader_version: str
     execution_time: float = 0.0
     extra_notes: tuple[str, ...] = ()
-    #: The grading options of the result key (see ``grade.GradingContext.options``); with the
-    #: submission hash, seed and grader version they decide whether a kept result is current.
+    #: The grading options of the result key as result.json holds them (``key.KeyOptions``; empty for a result
+    #: of a student the grader failed on); with the submission hash, seed and grader version they decide
+    #: whether a kept result is current.
     options: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -134,10 +136,10 @@ class StudentResult:
         return next((n.status for n in self.notebooks if n.status is not Status.GRADED), Status.GRADED)
 
     @property
-    def key(self) -> dict[str, Any]:
+    def key(self) -> ResultKey:
         """Everything that decides this result besides the kit's inputs: see ``options``."""
-        return {"submission_hash": self.submission_hash, "seed": self.seed_fingerprint, "grader_version": self.grader_version,
-                **self.options}
+        return ResultKey(self.submission_hash, self.seed_fingerprint, KeyOptions.from_json(self.options),
+                         self.grader_version)
 
     def max_scores(self) -> dict[str, float]:
         return {nb.name: nb.max_score for nb in self.notebooks}

@@ -10,9 +10,11 @@ import numpy as np
 from ..model.results import StudentResult, notebook_names, points
 from ..model.status import Status
 from .document import Block, Document, Heading, Link, Para, Picture, Table, html_page, markdown
+from .store import Writer
 from .words import plural
 
-__all__ = ["ClassSummary", "summarize", "class_report_document", "class_report_markdown", "class_report_html"]
+__all__ = ["ClassSummary", "summarize", "class_report_document", "class_report_markdown", "class_report_html",
+           "write_class_report"]
 
 
 @dataclass(frozen=True)
@@ -131,3 +133,10 @@ def class_report_markdown(summary: ClassSummary) -> str:
 
 def class_report_html(summary: ClassSummary) -> str:
     return html_page(class_report_document(summary))
+
+
+def write_class_report(writer: Writer, results: list[StudentResult]) -> None:
+    """class_report.md and class_report.html of ``results`` in the writer's output folder."""
+    summary = summarize(results)
+    writer.write("class_report.md", class_report_markdown(summary))
+    writer.write("class_report.html", class_report_html(summary))

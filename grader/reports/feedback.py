@@ -1,19 +1,12 @@
-"""Stage 5: the files people read: result.json, feedback.md / .html per student, gradebook.csv.
-
-Every file is written atomically: its text goes to a staging folder beside the output folder
-(never inside it), then is renamed into place, so the output folder never holds a partly written file.
+"""Stage 5: the feedback page people read, feedback.md / .html per student, and the words it says a
+result in (a function's state, a case's title, its error in degrees or metres), which the other reports use.
 """
 from __future__ import annotations
 
-import contextlib
-import json
 import math
-import os
 import re
-import tempfile
-from pathlib import Path
 
-from ..model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names, points
+from ..model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points
 from ..model.status import Status
 from .document import (
     Beside,
@@ -31,85 +24,16 @@ from .document import (
     Span,
     Styled,
     Table,
-    csv_text,
     html_page,
     markdown,
 )
 from .words import count
 
-__all__ = ["Writer", "gradescope_json", "grader_error_text", "feedback_document", "feedback_markdown", "feedback_html",
-           "gradebook_csv", "summary_table", "read_result", "function_state", "not_run", "case_title", "error_text",
-           "error_note", "diff_spans", "cell_error_text", "cell_error_texts", "MAX_FAILURES_SHOWN"]
+__all__ = ["feedback_document", "feedback_markdown", "feedback_html", "function_state", "function_summary", "not_run",
+           "case_title", "error_text", "error_note", "diff_spans", "cell_error_text", "cell_error_texts",
+           "MAX_FAILURES_SHOWN"]
 
 MAX_FAILURES_SHOWN = 3
-
-
-class Writer:
-    """Atomic writes below one output folder."""
-
-    def __init__(self, out: Path) -> None:
-        self.out = out
-        out.mkdir(parents=True, exist_ok=True)
-        self.staging = out.parent / f".{out.name}.staging"
-        try:
-            self.staging.mkdir(exist_ok=True)
-        except OSError:  # parent not writable: fall back to a hidden folder inside
-            self.staging = out / ".staging"
-            self.staging.mkdir(exist_ok=True)
-        for leftover in self.staging.glob("*.tmp"):  # from a run that was killed mid-write
-            leftover.unlink(missing_ok=True)
-
-    def close(self) -> None:
-        """Remove the staging folder if nothing is left in it (a killed run may leave files; they are
-        cleared the next time)."""
-        with contextlib.suppress(OSError):
-            self.staging.rmdir()
-
-    def write(self, relative: str, text: str) -> Path:
-        target = self.out / relative
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.staging, suffix=".tmp")
-        try:
-            os.fchmod(fd, 0o644)
-            # a lone surrogate that slipped through must not lose the file: it is written escaped
-            with os.fdopen(fd, "w", encoding="utf-8", errors="backslashreplace", newline="") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            Path(tmp).replace(target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return target
-
-    def write_student(self, result: StudentResult, *, feedback: bool = True) -> None:
-        """result.json last: its presence marks the student's files as complete. grader-error.txt holds
-        the grader's tracebacks when it failed on the student, and is removed when it no longer did.
-        Without ``feedback`` (the feedback pages themselves failed) older pages are removed, not kept."""
-        errors = grader_error_text(result)
-        if errors:
-            self.write(f"{result.student}/grader-error.txt", errors)
-        else:
-            (self.out / result.student / "grader-error.txt").unlink(missing_ok=True)
-        if feedback:
-            self.write(f"{result.student}/feedback.md", feedback_markdown(result))
-            self.write(f"{result.student}/feedback.html", feedback_html(result))
-        else:
-            for name in ("feedback.md", "feedback.html"):
-                (self.out / result.student / name).unlink(missing_ok=True)
-        self.write(f"{result.student}/result.json", json.dumps(gradescope_json(result), indent=1, sort_keys=True) + "\n")
-
-
-def grader_error_text(result: StudentResult) -> str:
-    """The grader's tracebacks for the notebooks it failed on (empty when it failed on none)."""
-    parts = [f"== {nb.name}: the grader failed ==\n{nb.grader_error}" for nb in result.notebooks if nb.grader_error]
-    return "\n".join(parts)
-
-
-def read_result(path: Path) -> StudentResult:
-    """A StudentResult back from a result.json written by :func:`gradescope_json`."""
-    data = json.loads(path.read_text(encoding="utf-8"))
-    return StudentResult.from_json(data["extra_data"]["kinegrade"])
 
 
 def cell_error_text(err: dict) -> str:
@@ -146,20 +70,12 @@ def function_state(fn: FunctionResult) -> str:
     return "failed"
 
 
-def _function_summary(fn: FunctionResult) -> str:
+def function_summary(fn: FunctionResult) -> str:
+    """How many of the function's cases passed, of how many public and hidden ones."""
     if not fn.cases:
         return "not tested"
     public = sum(c.public for c in fn.cases)
     return f"{fn.passed}/{len(fn.cases)} cases passed ({public} public, {len(fn.cases) - public} hidden)"
-
-
-def _first_failure(fn: FunctionResult) -> str:
-    failed = [c for c in fn.cases if not c.passed and c.ran]
-    lines = not_run(fn)
-    if failed:
-        c = failed[0]
-        lines.insert(0, f"First failing case: {case_title(c)}: {c.message}" + (f"\nHint: {c.hint}" if c.hint else ""))
-    return "\n".join(lines)
 
 
 def not_run(fn: FunctionResult) -> list[str]:
@@ -171,52 +87,6 @@ def not_run(fn: FunctionResult) -> list[str]:
         counts = " and ".join(count(n, f"{kind} case") for n, kind in ((public, "public"), (hidden, "hidden")) if n)
         lines.append(f"{counts} not run: {reason.removeprefix('not tested: ')}")
     return lines
-
-
-def _hidden_detail(fn: FunctionResult) -> str:
-    """The inputs (and expected values) of failed hidden cases, where the rubric's hidden_feedback keeps them."""
-    out = []
-    for c in fn.cases:
-        if not c.public and not c.passed and c.inputs:
-            out.append(f"{c.label}: {c.message}\nInput:\n{c.inputs}\nReceived:\n{c.received}"
-                       + (f"\nExpected:\n{c.expected}" if c.expected else ""))
-    return "\n\n".join(out)
-
-
-def gradescope_json(result: StudentResult) -> dict:
-    """Gradescope's results.json schema, with the kit's fields under ``extra_data``."""
-    tests = []
-    for nb in result.notebooks:
-        for fn in nb.functions:
-            output = _function_summary(fn) if fn.cases else (nb.message or "not tested")
-            failure = _first_failure(fn)
-            tests.append({
-                "name": f"{nb.name}:{fn.name}", "score": fn.score, "max_score": fn.max_score,
-                "status": "passed" if fn.cases and fn.passed == len(fn.cases) else "failed",
-                "output": output + (f"\n{failure}" if failure else ""),
-                "tags": [nb.name, fn.name], "visibility": "visible",
-            })
-            detail = _hidden_detail(fn)
-            if detail:  # only when the rubric's hidden_feedback keeps inputs: shown once grades are published
-                tests.append({"name": f"{nb.name}:{fn.name} (hidden cases)", "score": 0.0, "max_score": 0.0,
-                              "output": detail, "tags": [nb.name, fn.name, "hidden"],
-                              "visibility": "after_published"})
-    lines = [f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})" + (f": {nb.message}" if nb.message else "")
-             for nb in result.notebooks]
-    return {
-        "score": result.score,
-        "execution_time": result.execution_time,
-        "output": "\n".join(lines),
-        "tests": tests,
-        "extra_data": {
-            "student": result.student, "max_score": result.max_score, "seed": result.seed_fingerprint,
-            "sandbox": result.sandbox, "submission_hash": result.submission_hash,
-            "grader_version": result.grader_version, "result_key": result.key,
-            "notebooks": {nb.name: {"score": nb.score, "max_score": nb.max_score, "status": nb.status,
-                                    "message": nb.message} for nb in result.notebooks},
-            "kinegrade": result.to_json(),
-        },
-    }
 
 
 def case_title(case: CaseResult) -> str:
@@ -313,7 +183,7 @@ def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str,
             return [*blocks, Para(("Not tested (see above).",), "failed")]
         return [*blocks, *(Para((f"{line}.",), "failed") for line in not_run(fn) or ["Not tested"])]
     failed = [c for c in fn.cases if not c.passed and c.ran]
-    blocks.append(Para((f"{_function_summary(fn)}.",)))
+    blocks.append(Para((f"{function_summary(fn)}.",)))
     placed = False
     for case in failed[:MAX_FAILURES_SHOWN]:
         shown = None
@@ -343,7 +213,7 @@ def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -
         rows: list[tuple[Inline, ...]] = []
         for fn in nb.functions:
             name: Inline = Link(f"`{fn.name}`", _anchor(nb.name, fn.name)) if fn in with_section else f"`{fn.name}`"
-            cases = "" if function_state(fn) == "not tested" and nb.status != Status.GRADED else _function_summary(fn)
+            cases = "" if function_state(fn) == "not tested" and nb.status != Status.GRADED else function_summary(fn)
             rows.append((name, f"{points(fn.score)} / {points(fn.max_score)}", _state_text(fn), cases))
         blocks.append(Table(("function", "points", "result", "cases"), tuple(rows), numeric=(1,)))
     for fn in with_section:
@@ -385,35 +255,3 @@ def feedback_markdown(result: StudentResult) -> str:
 def feedback_html(result: StudentResult) -> str:
     """A self-contained page (no network needed): the Markdown's content, with pictures beside their case."""
     return html_page(feedback_document(result, _pictures(result)), nav=2)
-
-
-def gradebook_csv(results: list[StudentResult]) -> str:
-    """One row per student: student, one column per notebook (every notebook of ``results``), total,
-    max_total, status (points as shown everywhere: two decimals; the total is the sum of the shown
-    notebook scores)."""
-    notebooks = notebook_names(results)
-    rows = [["student", *notebooks, "total", "max_total", "status"]]
-    for result in sorted(results, key=lambda r: r.student):
-        scores = {nb.name: nb.score for nb in result.notebooks}
-        rows.append([result.student, *(points(scores[n]) if n in scores else "" for n in notebooks),
-                     points(result.shown_score), points(result.max_score), result.status])
-    return csv_text(rows)
-
-
-def summary_table(results: list[StudentResult]) -> str:
-    """A plain-text table for the terminal, then the notes on files found under other names or in
-    nested folders (the student should hear about them, and so should the instructor)."""
-    notebooks = notebook_names(results)
-    headers = ["student", *notebooks, "total", "status"]
-    rows = []
-    for r in sorted(results, key=lambda r: r.student):
-        scores = {nb.name: f"{points(nb.score)}/{points(nb.max_score)}" for nb in r.notebooks}
-        rows.append([r.student, *(scores.get(n, "-") for n in notebooks),
-                     f"{points(r.shown_score)}/{points(r.max_score)}", ", ".join(r.statuses)])
-    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
-    notes = [f"  {r.student}: {note}" for r in sorted(results, key=lambda r: r.student) for note in r.extra_notes]
-    if notes:
-        lines += ["", "notes:", *notes]
-    return "\n".join(lines)
