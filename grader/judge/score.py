@@ -1,6 +1,8 @@
 """Stage 4b: a function's points from its judged cases (expected outputs come from ``oracle``).
 
-``score_function`` is a pure function of (rubric, cases, expected, received).
+``judge_cases`` makes each case's full record; ``score_function`` counts the points and keeps each record as
+the rubric's ``hidden_feedback`` lets it be shown (``judge/disclose.py``). Both are pure functions of (rubric,
+cases, expected, received).
 """
 from __future__ import annotations
 
@@ -16,44 +18,9 @@ from ..model.values import Missing, Opaque, Raised
 from ..model.verdicts import Verdict
 from ..rubric import FunctionRubric
 from .compare import Comparator, describe, fk_joint_errors, judge
+from .disclose import Judged, disclose
 
-__all__ = ["score_function", "format_value", "Diagnoser"]
-
-
-def _student_text(value: Any) -> list[str]:
-    """The strings in a received value that the student's code chose: an exception's text and class name,
-    an unreadable value's type name, returned strings and keys."""
-    if isinstance(value, Raised):
-        return [value.evalue, value.ename]
-    if isinstance(value, Opaque):
-        return [value.description]
-    if isinstance(value, str):
-        return [value]
-    if isinstance(value, (tuple, list)):
-        return [text for item in value for text in _student_text(item)]
-    if isinstance(value, dict):
-        return [text for key, item in value.items() for text in (*_student_text(key), *_student_text(item))]
-    return []
-
-
-def _label_message(verdict: Verdict, got: Any) -> str:
-    """What a failed hidden case says where only its label is shown: the verdict's message when it is
-    the grader's own words, else a phrase of the grader's. Text the student's code chose (an exception's
-    message or class name, a type name, a returned string) and numbers (a shape such as (314159, 0))
-    could each carry the hidden input out, case after case."""
-    if isinstance(got, Missing) or (isinstance(got, Raised) and got.ename == "NotImplementedError"):
-        return verdict.message  # the grader's reason (not defined, not run, the skeleton's own raise)
-    message = verdict.message
-    # an exception's class too, even a built-in one: one of some 60, chosen per case, is 6 bits of the input
-    chosen = [got.evalue, got.ename] if isinstance(got, Raised) else [t for t in _student_text(got) if len(t) > 1]
-    # a message with a measured error is replaced by its band (see score_function); any other number in a
-    # message could be the student's (a shape)
-    grader_numbers = verdict.error is not None or not any(ch.isdigit() for ch in message)
-    if grader_numbers and not any(text and text in message for text in chosen):
-        return message
-    if isinstance(got, Raised):
-        return "raised an exception"
-    return "the answer is wrong"
+__all__ = ["score_function", "judge_cases", "format_value", "Diagnoser"]
 
 
 def format_value(value: Any) -> str:
@@ -81,35 +48,22 @@ def _format_inputs(case: Case) -> str:
     return ",\n".join(parts)
 
 
-#: In label mode a failed hidden case says only whether its answer is within this of the expected one (in
-#: its comparison's unit: radians, metres, or the array's own), never by how much: a student who returns
-#: chosen values and reads how far off each is would learn the expected value, one resubmission at a
-#: time, and a right answer off by a chosen amount would carry the case's input out.
-CLOSE = 1e-2
-
-
 #: The misconception detector's shape: (rubric, case, expected, received) -> (name, hint) or None.
 Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 
-def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
-                   signature: str = "", diagnose: Diagnoser | None = None,
-                   hidden_feedback: str = "label", comparators: Mapping[str, Comparator] | None = None
-                   ) -> FunctionResult:
-    """Judge every case; points = rubric points x the share of cases passed (+ diagnosed share).
-    ``comparators`` are the course module's, for a ``compare`` that is not built in.
-
-    ``hidden_feedback`` (a rubric's, see ``rubric.HIDDEN_FEEDBACK``) decides what the record of a failed
-    hidden case keeps: always its label, pass or fail, whether it is within :data:`CLOSE`, and its
-    diagnosis (``label``); ``input`` adds the error size, the input, what came back and the traceback;
-    ``full`` the expected value. Public cases keep everything.
-    """
-    results, credit = [], 0.0
+def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
+                signature: str = "", diagnose: Diagnoser | None = None,
+                comparators: Mapping[str, Comparator] | None = None) -> list[Judged]:
+    """Every case judged, with its full record (everything known, as a public case shows it) and what came
+    back: what :func:`~grader.judge.disclose.disclose` strips for a hidden case, and what the points count.
+    ``comparators`` are the course module's, for a ``compare`` that is not built in."""
     verdicts = [judge(case, exp, got, rubric, comparators) for case, exp, got in zip(cases, expected, received)]
     # An invalid input is answered right by raising ValueError, which a function that computes nothing
     # does too: such cases count only once the function also passes a case with a valid input.
     invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
     works = any(v.passed for v, bad in zip(verdicts, invalid) if not bad) or all(invalid)
+    judged = []
     for case, exp, got, verdict, bad in zip(cases, expected, received, verdicts, invalid):
         refused_only = bad and verdict.passed and not works
         if refused_only:
@@ -118,31 +72,29 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
             diagnosis = diagnose(rubric, case, exp, got) or ("", "")
-        shown = "full" if case.public else hidden_feedback
-        label_only = shown == "label" and not verdict.passed and not refused_only  # that message is the grader's
-        message = _label_message(verdict, got) if label_only else verdict.message
-        error = verdict.error
-        if label_only and error is not None:
-            # how far off an answer is, in the student's hands, would measure the expected value (or, off a
-            # right answer by a chosen amount, carry a hidden input out): a band, no number
-            unit = f" {verdict.unit}" if verdict.unit else ""
-            message = (f"the answer is close, but not within the tolerance: off by less than {CLOSE:g}{unit}"
-                       if error <= CLOSE else f"the answer is wrong: off by more than {CLOSE:g}{unit}")
-            error = None
+        message = verdict.message
         if case.public and isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
-        credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
         failed = not verdict.passed
-        ran = not isinstance(got, Missing)
-        results.append(CaseResult(
-            # a hidden case never run is only counted: not even its label is kept
-            label=case.label if ran or shown == "full" else "", public=case.public, passed=verdict.passed, message=message,
-            tags=case.tags, inputs=_format_inputs(case) if failed and shown != "label" else "",
-            expected=format_value(exp) if failed and shown == "full" else "",
-            received=format_value(got) if failed and shown != "label" else "",
-            error=error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
-            traceback=got.traceback if isinstance(got, Raised) and shown != "label" else "",
-            ran=ran,
-            joints=fk_joint_errors(rubric.compare, case, exp, got) if failed and shown != "label" else ()))
+        full = CaseResult(
+            label=case.label, public=case.public, passed=verdict.passed, message=message, tags=case.tags,
+            inputs=_format_inputs(case) if failed else "", expected=format_value(exp) if failed else "",
+            received=format_value(got) if failed else "", error=verdict.error, unit=verdict.unit,
+            diagnosis=diagnosis[0], hint=diagnosis[1], traceback=got.traceback if isinstance(got, Raised) else "",
+            ran=not isinstance(got, Missing), joints=fk_joint_errors(rubric.compare, case, exp, got) if failed else ())
+        judged.append(Judged(full, got, grader_message=refused_only))
+    return judged
+
+
+def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
+                   signature: str = "", diagnose: Diagnoser | None = None,
+                   hidden_feedback: str = "label", comparators: Mapping[str, Comparator] | None = None
+                   ) -> FunctionResult:
+    """Judge every case (:func:`judge_cases`); points = rubric points x the share of cases passed (+ the
+    diagnosed share of each failed case with a diagnosis); each record as ``hidden_feedback`` (a rubric's,
+    see ``rubric.HIDDEN_FEEDBACK``) lets it be shown (:func:`~grader.judge.disclose.disclose`)."""
+    judged = judge_cases(rubric, cases, expected, received, signature, diagnose, comparators)
+    credit = sum((1.0 if j.full.passed else (rubric.diagnosed_share if j.full.diagnosis else 0.0) for j in judged), 0.0)
     score = rubric.points * credit / len(cases) if cases else 0.0
-    return FunctionResult(rubric.name, round(score, 4), float(rubric.points), tuple(results), signature)
+    return FunctionResult(rubric.name, round(score, 4), float(rubric.points),
+                          tuple(disclose(j, hidden_feedback) for j in judged), signature)
