@@ -236,7 +236,7 @@ STAGES = (
     ("  kernel shutdown", "grader.engine.execute", "_ensure_stopped"),
     ("expected outputs (references, Pinocchio)", "grader.judge.oracle", "LiveOracle.expected"),
     ("scoring and misconceptions", "grader.grade", "score_function"),
-    ("pictures of failures (PNG)", "grader.reports.pictures", "picture_of_failure"),
+    ("pictures of failures (PNG)", "grader.judge.pictures", "picture_of_failure"),
     ("feedback and result files", "grader.reports.store", "Writer.write_student"),
 )
 

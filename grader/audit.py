@@ -5,7 +5,7 @@ calls (``judge.mutants``: one small mistake per mutant). A mutant is judged exac
 would be, with the grader's comparison on the public and hidden cases of one student (in this
 process: masters and their mutants are trusted): *killed* when any case fails. A survivor is judged
 again on a dense independent test (many random inputs of every kind plus the edge families,
-expected values from scipy's ``Rotation``, Pinocchio and other formulas, ``course.independent``):
+expected values from scipy's ``Rotation``, Pinocchio and other formulas: each course module's ``independent``):
 if it passes that too it is counted *equivalent* (it computes the right thing), otherwise it is a
 *gap* in the hidden cases. The mutation score of a function is killed / (killed + gaps).
 """
@@ -20,11 +20,12 @@ from typing import Any
 import nbformat
 import numpy as np
 
-from .course.independent import independent_expected
+from .course.cases import generate_cases
+from .course.protocol import CaseContext
 from .course.registry import CourseModule
 from .engine.harness import call_in_process
+from .errors import UsageError
 from .grade import GradingContext
-from .judge.cases import CaseContext, generate_cases
 from .judge.compare import judge
 from .judge.mutants import Mutant, function_def, mutants_of
 from .judge.references import trusted_namespace
@@ -122,10 +123,16 @@ def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module:
 
 
 def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], list[Any]]:
-    generator = ctx.course.module(notebook).cases[name]
+    """The dense test of ``name``: its cases from every dense seed, with the course module's independent answers."""
+    module = ctx.course.module(notebook)
+    answer = module.independent.get(name)
+    if answer is None:
+        raise UsageError(f"the course module {module.name} has no independent answer for {name}, which the dense test "
+                         f"of its surviving mutants needs: give it one in its NOTEBOOK's independent")
+    case_ctx = CaseContext(ctx.robots)
     cases = [c for seed in DENSE_SEEDS
-             for c in generate_cases(generator, DENSE_RANDOM, np.random.default_rng(seed), CaseContext(ctx.robots))]
-    return cases, [independent_expected(name, c.args, c.kwargs, ctx.robots) for c in cases]
+             for c in generate_cases(module.cases[name], DENSE_RANDOM, np.random.default_rng(seed), case_ctx)]
+    return cases, [answer(c, case_ctx) for c in cases]
 
 
 def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = (),

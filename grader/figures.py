@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import base64
 import io
-from typing import Any, Literal
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Literal
 
-import matplotlib
-
-matplotlib.use("Agg")  # before pyplot is imported
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 
-__all__ = ["frames_png", "skeleton_png", "figure_png", "finite", "pair", "DPI", "FONT"]
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["pyplot", "frames_png", "skeleton_png", "figure_png", "finite", "pair", "DPI", "FONT"]
 
 _COLORS = ("tab:red", "tab:green", "tab:blue")
 
@@ -30,15 +28,28 @@ DPI = 100
 FONT = 10
 
 
+def pyplot() -> ModuleType:
+    """matplotlib's pyplot on the Agg backend, imported when the first picture is drawn (importing this
+    module costs no matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # before pyplot is imported
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def figure_png(fig: Figure) -> str:
     """A figure as deterministic base64 PNG text (no software version in the metadata); closes it."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
-    plt.close(fig)
+    pyplot().close(fig)
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
 def _style_axes(ax: Any, title: str, unit: str = "", names: str = "xyz") -> None:
+    from matplotlib.ticker import MaxNLocator
+
     ax.set_title(title, fontsize=FONT + 1)
     for axis, name in zip((ax.xaxis, ax.yaxis, ax.zaxis), names):
         axis.set_label_text(f"{name}{unit}", fontsize=FONT)
@@ -57,6 +68,7 @@ def _style_legend(ax: Any, handles: list) -> None:
 def frames_png(expected: np.ndarray, received: np.ndarray, title: str) -> str:
     """Expected axes solid, received axes dashed, both at the origin; axis tips labelled x, y, z in their
     colour. R (3, 3) each."""
+    plt = pyplot()
     fig = plt.figure(figsize=(4.2, 4.4))
     ax = fig.add_subplot(projection="3d")
     handles = []
@@ -78,6 +90,7 @@ def skeleton_png(parents: list[int], expected: np.ndarray, received: np.ndarray,
     """Skeletons of joint positions (n, 3): expected (Pinocchio's or the reference's) solid, received
     dashed; the view frames both skeletons whole, with equal scales on the three axes, the third one up.
     ``names`` labels the three coordinates drawn ("xzy" for a Y-up skeleton given as (x, z, y))."""
+    plt = pyplot()
     fig = plt.figure(figsize=(4.6, 4.6))
     ax = fig.add_subplot(projection="3d")
     handles = []

@@ -20,7 +20,9 @@ from typing import Any
 import numpy as np
 
 from .cache import grader_fingerprint, seed_fingerprint, submission_hash
-from .course.registry import Course, CourseModule
+from .course.cases import CASES_VERSION, case_seed, generate_cases
+from .course.protocol import CaseContext
+from .course.registry import Course, CourseModule, course_oracles
 from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
 from .engine.execute import Outcome, run_notebook
 from .engine.harness import call_in_process
@@ -28,9 +30,10 @@ from .engine.kernel import prepare_kernel
 from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
-from .judge.cases import CASES_VERSION, CaseContext, case_seed, generate_cases
+from .judge.compare import comparison
 from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
+from .judge.pictures import picture_of_failure
 from .judge.references import load_references
 from .judge.score import Diagnoser, score_function
 from .kinematics.robots import RobotLibrary, missing_grading_stack
@@ -128,13 +131,15 @@ class GradingContext:
         return self._cache.robots
 
     def oracle(self, notebook: str) -> Oracle:
-        """The masters' references with Pinocchio; for public cases without solutions/, the stored outputs."""
+        """The master's references with the course module's oracles; for public cases without solutions/ (or
+        without the grading extra), the stored outputs."""
         if notebook not in self._cache.oracles:
             layout = self.options.layout
             live = layout.solution(notebook).exists() and not missing_grading_stack()
             if live or not self.options.public_only:
                 refs = load_references(layout, self.rubrics[notebook])
-                self._cache.oracles[notebook] = LiveOracle(refs, self.robots)
+                self._cache.oracles[notebook] = LiveOracle(refs, course_oracles(self.course.module(notebook),
+                                                                                CaseContext(self.robots)))
             else:
                 self._cache.oracles[notebook] = StoredOracle.load(layout.data / PUBLIC_EXPECTED, notebook)
         return self._cache.oracles[notebook]
@@ -284,8 +289,6 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
     """Every function's result from its outputs (as the harness returns them), and pictures of failures;
     misconceptions are named by the notebook's course ``module``. A misconception check or a picture
     that fails is left out, with a note appended to ``notes``."""
-    from .reports.pictures import picture_of_failure  # matplotlib, only where pictures are drawn
-
     notes = [] if notes is None else notes
     functions, drawn = [], []
     diagnoser = _guarded(functools.partial(diagnose, module), notes)
@@ -299,8 +302,10 @@ def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs:
         if not pictures:
             continue
         try:
-            picture = picture_of_failure(function, function_cases, expected, received, scored,
-                                         module.pictures.get(function.name), hidden_too=rubric.hidden_feedback == "full")
+            # the course module's picture of the function, else its comparison's
+            hook = module.pictures.get(function.name) or comparison(function.compare, module.comparators).picture
+            picture = picture_of_failure(function, function_cases, expected, received, scored, hook,
+                                         hidden_too=rubric.hidden_feedback == "full")
         except Exception as exc:  # a picture is an aid: losing it must never cost the notebook
             notes.append(f"the picture of {function.name} could not be drawn ({type(exc).__name__}); left out")
             picture = None

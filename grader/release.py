@@ -13,10 +13,13 @@ from typing import Any
 import nbformat
 import numpy as np
 
+from .course.cases import generate_cases
 from .course.masters import BEGIN, graded_functions, strip_solutions
-from .course.registry import Course
+from .course.protocol import CaseContext
+from .course.registry import Course, course_oracles
 from .course.robot_sets import STUDENT_ROBOTS
-from .judge.oracle import PUBLIC_EXPECTED
+from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, encode_expected
+from .judge.references import load_references
 from .kinematics.robots import RobotLibrary, pin_fk
 from .kinematics.tree import random_configuration
 from .layout import Layout
@@ -102,18 +105,15 @@ def public_expectations(layout: Layout, course: Course, library: RobotLibrary) -
     """Expected outputs of every public case, by notebook, function and case label; and signatures.
 
     ``kinegrade check`` uses them where ``solutions/`` is absent (a student's copy)."""
-    from .judge.cases import CaseContext, generate_cases
-    from .judge.oracle import LiveOracle, encode_expected
-    from .judge.references import load_references
-
     exported = {}
+    ctx = CaseContext(library)
     for notebook in course.notebooks:
         name, rubric = notebook.name, notebook.rubric
-        oracle = LiveOracle(load_references(layout, rubric), library)
+        oracle = LiveOracle(load_references(layout, rubric), course_oracles(notebook.module, ctx))
         expected, signatures = {}, {}
         for function in rubric.functions:
-            cases = generate_cases(notebook.module.cases[function.name], 0, np.random.default_rng(0),
-                                   CaseContext(library), public_only=True)
+            cases = generate_cases(notebook.module.cases[function.name], 0, np.random.default_rng(0), ctx,
+                                   public_only=True)
             outputs = oracle.expected(function, cases)
             expected[function.name] = {c.label: encode_expected(v) for c, v in zip(cases, outputs)}
             signatures[function.name] = oracle.signature(function.name)

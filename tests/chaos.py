@@ -32,7 +32,7 @@ STAGES: dict[str, tuple[str, str, Callable[..., Exception]]] = {
     "harness decode": ("grader.engine.execute", "decode_outputs", IndexError),
     "compare": ("grader.judge.score", "judge", RecursionError),
     "diagnose": ("grader.grade", "diagnose", ChaosError),
-    "pictures": ("grader.reports.pictures", "frames_png", MemoryError),
+    "pictures": ("grader.figures", "frames_png", MemoryError),
     "feedback writer": ("grader.reports.store", "feedback_markdown", _unicode_error),
 }
 #: Stages whose failure costs only an aid (a hint, a picture): the score stays, a note says so.

@@ -9,9 +9,9 @@ import pytest
 
 from grader.audit import Verdict, audit, audit_markdown, audit_table
 from grader.cli import main
-from grader.course.independent import independent_expected
+from grader.course.cases import generate_cases
+from grader.course.protocol import CaseContext
 from grader.grade import GradingContext, GradingOptions
-from grader.judge.cases import CaseContext, generate_cases
 from grader.judge.compare import judge
 from grader.judge.mutants import mutants_of
 
@@ -47,12 +47,13 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="independent"))
     warnings.simplefilter("ignore")
     for notebook, rubric in ctx.rubrics.items():
-        oracle, comparators = ctx.oracle(notebook), ctx.course.module(notebook).comparators
+        module = ctx.course.module(notebook)
+        oracle, comparators, case_ctx = ctx.oracle(notebook), module.comparators, CaseContext(ctx.robots)
         for function in rubric.functions:
-            generator = ctx.course.module(notebook).cases[function.name]
-            cases = generate_cases(generator, 40, np.random.default_rng(5), CaseContext(ctx.robots))
+            generator = module.cases[function.name]
+            cases = generate_cases(generator, 40, np.random.default_rng(5), case_ctx)
             for case, got in zip(cases, oracle.expected(function, cases)):
-                want = independent_expected(function.name, case.args, case.kwargs, ctx.robots)
+                want = module.independent[function.name](case, case_ctx)
                 assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 
 

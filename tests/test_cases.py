@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from helpers import GENERATORS
 
-from grader.judge.cases import CaseContext, case_seed, generate_cases
+from grader.course.cases import case_seed, generate_cases
+from grader.course.protocol import CaseContext
 from grader.model.cases import Case
 from grader.model.values import encode_value
 
@@ -91,5 +92,6 @@ def test_every_generator_yields_its_public_cases_first():
 
     ctx = CaseContext(RobotLibrary())
     for function, generator in GENERATORS.items():
-        public = [row[3] for row in generator(np.random.default_rng(0), 4, ctx)]
-        assert public == sorted(public, reverse=True), function
+        public = [row.public for row in generator.fixed(np.random.default_rng(0), ctx)]
+        assert public == sorted(public, reverse=True) and public[0], function
+        assert not any(row.public for row in generator.random(np.random.default_rng(0), 4, ctx)), function

@@ -6,12 +6,16 @@ import textwrap
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
 
+from grader.audit import Verdict, audit
 from grader.cache import grader_fingerprint
 from grader.cli import main
 from grader.course.registry import load_course
-from grader.errors import RubricError, SolutionError
+from grader.engine.sandbox import Sandbox
+from grader.errors import RubricError, SolutionError, UsageError
+from grader.grade import GradingContext, GradingOptions, grade_in_process
 from grader.layout import Layout
 from grader.model.status import Status
 from grader.notebooks import normalized_text
@@ -41,23 +45,33 @@ hidden = 3
 MODULE = '''
 import numpy as np
 
+from grader.course.protocol import CaseGenerator, CaseRow, NotebookModule
 from grader.judge.diagnose import from_variants
 
 
-def _double(rng, n, ctx):
-    yield "[1, 2]", (np.array([1.0, 2.0]),), {}, True, ()
+def _double_fixed(rng, ctx):
+    yield CaseRow("[1, 2]", (np.array([1.0, 2.0]),), public=True)
+
+
+def _double_random(rng, n, ctx):
     for i in range(n):
-        yield f"random {i}", (rng.normal(size=3),), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (rng.normal(size=3),))
 
 
 def _wrong_double(case, expected):
     yield "unchanged", np.asarray(case.args[0], dtype=float)
 
 
-CASES = {"double": _double}
+CASES = {"double": CaseGenerator(_double_fixed, _double_random)}
 DETECTORS = {"double": (from_variants(_wrong_double),)}
 MISCONCEPTIONS = {"unchanged": "Multiply by 2: the input is returned unchanged."}
+NOTEBOOK = NotebookModule(cases=CASES, detectors=DETECTORS, misconceptions=MISCONCEPTIONS)
 '''
+
+
+def with_hooks(module: str, hooks: str) -> str:
+    """``module`` with ``hooks`` (keyword arguments of its NotebookModule) added."""
+    return module.replace("misconceptions=MISCONCEPTIONS)", f"misconceptions=MISCONCEPTIONS, {hooks})")
 
 
 def notebook(source: str) -> str:
@@ -129,11 +143,14 @@ def test_editing_a_course_module_changes_the_grader_fingerprint(tmp_path):
      r"01_tiny.toml \(top level\): `course_module` is required"),
     ({"rubric": RUBRIC.replace("tiny_course.py", "nowhere.py")}, RubricError, r"nowhere.py does not exist"),
     ({"rubric": RUBRIC.replace("tiny_course.py", "no.such.module")}, RubricError, r"cannot be imported"),
-    ({"module": MODULE.replace('CASES = {"double": _double}', "CASES = {}")}, RubricError,
-     r"tiny_course.py has no case generator for double; add them to its CASES"),
-    ({"module": MODULE.replace('CASES = {"double": _double}', "")}, RubricError, r"needs CASES"),
-    ({"module": MODULE + "\nFUNCTION_HINTS = {('no_such_mistake', 'double'): ' more'}\n"}, RubricError,
-     r"FUNCTION_HINTS must be a dict of \(misconception named in MISCONCEPTIONS, function name\)"),
+    ({"module": MODULE.replace('CASES = {"double": CaseGenerator(_double_fixed, _double_random)}', "CASES = {}")},
+     RubricError, r"tiny_course.py has no case generator for double; add them to its NOTEBOOK's cases"),
+    ({"module": MODULE.replace("NOTEBOOK = ", "_NOTEBOOK = ")}, RubricError, r"the module needs NOTEBOOK, a .*NotebookModule"),
+    ({"module": MODULE.replace('CASES = {"double": CaseGenerator(_double_fixed, _double_random)}',
+                               'CASES = {"double": _double_fixed}')},
+     RubricError, r"NOTEBOOK's cases must map function name -> CaseGenerator"),
+    ({"module": with_hooks(MODULE, "function_hints={('no_such_mistake', 'double'): ' more'}")}, RubricError,
+     r"function_hints must map \(misconception named in its misconceptions, function name\)"),
     ({"module": MODULE + "\nraise ValueError('broken course code')\n"}, RubricError,
      r"importing .*tiny_course.py failed: ValueError: broken course code"),
     ({"master": MASTER + "\n\ndef triple(x):\n    ### BEGIN SOLUTION\n    return 3 * x\n    ### END SOLUTION\n"},
@@ -175,15 +192,19 @@ compare = "same_label"
 hidden = 2
 '''
 
-LABEL_MODULE = MODULE + '''
-from grader.judge.compare import Verdict, array_of
-from grader.figures import figure_png
+LABEL_MODULE = with_hooks(MODULE.replace("NOTEBOOK = ", '''
+from grader.figures import figure_png, pyplot
+from grader.judge.compare import Comparison, array_of
+from grader.model.verdicts import Verdict
 
 
-def _label(rng, n, ctx):
-    yield "[1, 2]", (np.array([1.0, 2.0]),), {}, True, ()
+def _label_fixed(rng, ctx):
+    yield CaseRow("[1, 2]", (np.array([1.0, 2.0]),), public=True)
+
+
+def _label_random(rng, n, ctx):
     for i in range(n):
-        yield f"random {i}", (rng.normal(size=4),), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (rng.normal(size=4),))
 
 
 def same_label(case, expected, received, rubric):
@@ -196,16 +217,15 @@ def same_label(case, expected, received, rubric):
 
 
 def _picture(rubric, case, expected, received):
-    import matplotlib.pyplot as plt
-    fig = plt.figure(figsize=(1, 1))
+    fig = pyplot().figure(figsize=(1, 1))
     return figure_png(fig)
 
 
-CASES["label"] = _label
-COMPARATORS = {"same_label": same_label}
+CASES["label"] = CaseGenerator(_label_fixed, _label_random)
+COMPARATORS = {"same_label": Comparison(same_label)}
 CODECS = {"label": "data"}
 PICTURES = {"label": _picture}
-'''
+NOTEBOOK = '''), "comparators=COMPARATORS, codecs=CODECS, pictures=PICTURES")
 
 
 def test_a_course_module_supplies_a_comparator_a_codec_and_a_picture(tmp_path):
@@ -235,19 +255,25 @@ def test_a_course_module_supplies_a_comparator_a_codec_and_a_picture(tmp_path):
 
 
 @pytest.mark.parametrize("change,pattern", [
-    ({"module": MODULE + "\nCOMPARATORS = {'array': lambda *a: None}\n"},
-     r"tiny_course.py'?: COMPARATORS redefines the built-in comparison 'array'"),
-    ({"module": MODULE + "\nCOMPARATORS = {'mine': 3}\n"}, r"tiny_course.py'?: COMPARATORS must be a dict"),
+    ({"module": with_hooks(MODULE, "comparators={'array': Comparison(lambda *a: None)}").replace(
+        "import numpy as np", "import numpy as np\nfrom grader.judge.compare import Comparison")},
+     r"tiny_course.py'?: NOTEBOOK's comparators redefine the built-in comparison 'array'"),
+    ({"module": with_hooks(MODULE, "comparators={'mine': 3}")}, r"tiny_course.py'?: NOTEBOOK's comparators must map"),
     ({"rubric": RUBRIC.replace('compare = "array"', 'compare = "mine"')},
      r"\[functions.double\] compare: must be a built-in comparison \('array', .*\); the course module "
      r"tiny_course.py adds none"),
     ({"rubric": RUBRIC.replace('compare = "array"', 'compare = "theirs"'),
-      "module": MODULE + "\nCOMPARATORS = {'mine': lambda *a: None}\n"},
+      "module": with_hooks(MODULE, "comparators={'mine': Comparison(lambda *a: None)}").replace(
+          "import numpy as np", "import numpy as np\nfrom grader.judge.compare import Comparison")},
      r"compare: must be a built-in comparison .*; the course module tiny_course.py adds 'mine', got 'theirs'"),
-    ({"module": MODULE + "\nCODECS = {'double': 'text'}\n"},
-     r"CODECS must be a dict of function name -> one of 'numbers', 'data'"),
-    ({"module": MODULE + "\nCODECS = {'triple': 'data'}\n"}, r"has CODECS for triple, which the rubric does not grade"),
-    ({"module": MODULE + "\nPICTURES = {'double': 'a picture'}\n"}, r"PICTURES must be a dict of function name -> picture"),
+    ({"module": with_hooks(MODULE, "codecs={'double': 'text'}")},
+     r"NOTEBOOK's codecs must map function name -> one of 'numbers', 'data'"),
+    ({"module": with_hooks(MODULE, "codecs={'triple': 'data'}")}, r"has codecs for triple, which the rubric does not grade"),
+    ({"module": with_hooks(MODULE, "pictures={'double': 'a picture'}")},
+     r"NOTEBOOK's pictures must map function name -> picture"),
+    ({"module": with_hooks(MODULE, "independent={'triple': lambda case, ctx: 3}")},
+     r"has independent for triple, which the rubric does not grade"),
+    ({"module": with_hooks(MODULE, "oracles={'reference': 1}")}, r"NOTEBOOK's oracles must map oracle name -> CourseOracle"),
 ])
 def test_what_a_course_module_adds_is_checked_at_load(tmp_path, change, pattern):
     rubrics = make_course(tmp_path, **change)
@@ -264,3 +290,56 @@ def test_a_nested_data_file_is_in_the_grader_fingerprint(tmp_path):
     before = grader_fingerprint(layout, load_course(layout, rubrics))
     clip.write_text("HIERARCHY\nROOT hips\n")
     assert grader_fingerprint(layout, load_course(layout, rubrics)) != before
+
+
+# The same throwaway course graded in this process (trusted functions, no kernel): the other hooks a course
+# module may supply, an oracle, independent answers and a per-joint error table, with no edit of the kit.
+ORACLE_HOOKS = """oracles={"twice": CourseOracle(
+    lambda case, ctx: 2 * np.asarray(case.args[0], dtype=float), "joints", "doubles its input")},
+    comparators={"joints": Comparison(COMPARATORS["array"].judge,
+                                      lambda case, expected, received: (("first", float(received[0]), 0.0),))}"""
+INDEPENDENT_HOOK = """independent={"double": lambda case, ctx: 2 * np.asarray(case.args[0], dtype=float)}"""
+
+
+def oracle_module(*hooks: str) -> str:
+    return with_hooks(MODULE.replace("import numpy as np", """import numpy as np
+from grader.course.protocol import CourseOracle
+from grader.judge.compare import COMPARATORS, Comparison"""), ", ".join(hooks))
+
+
+ORACLE_MODULE = oracle_module(ORACLE_HOOKS, INDEPENDENT_HOOK)
+
+
+def tiny_context(root: Path, **change) -> GradingContext:
+    rubrics = make_course(root, **change)
+    return GradingContext(load_course(Layout(root), rubrics), GradingOptions(Layout(root), Sandbox("none"), seed="tiny"))
+
+
+def test_a_course_module_supplies_an_oracle_a_joint_table_and_independent_answers(tmp_path):
+    # the master is wrong on purpose: the expected values are the course's oracle's
+    master = MASTER.replace("return 2.0 *", "return 3.0 *")
+    rubric = RUBRIC.replace('compare = "array"', 'compare = "joints"\noracle = "twice"')
+    ctx = tiny_context(tmp_path, master=master, rubric=rubric, module=ORACLE_MODULE)
+    (right,) = grade_in_process(ctx, "amy", {"double": lambda x: 2 * np.asarray(x, dtype=float)}, "01_tiny")
+    assert right.score == right.max_score == 10
+    (wrong,) = grade_in_process(ctx, "amy", {"double": lambda x: 3 * np.asarray(x, dtype=float)}, "01_tiny")
+    public = next(c for c in wrong.cases if c.public)
+    assert wrong.score == 0 and public.joints == (("first", 3.0, 0.0),)
+    # the audit of a right master with a branch no case reaches: its mutants there survive the cases and are
+    # judged by the course module's independent answers (equivalent: those inputs are small too)
+    branchy = MASTER.replace("    return 2.0 * np.asarray(x, dtype=float)\n", "    x = np.asarray(x, dtype=float)\n"
+                             "    if x.size > 1000:\n        return x + x\n    return 2.0 * x\n")
+    (audited,) = audit(tiny_context(tmp_path / "right", rubric=rubric, module=ORACLE_MODULE, master=branchy))
+    assert audited.function == "double" and audited.count(Verdict.KILLED) and not audited.gaps
+    assert audited.count(Verdict.EQUIVALENT), "no mutant reached the independent answers"
+    with pytest.raises(UsageError, match=r"has no independent answer for double"):
+        audit(tiny_context(tmp_path / "none", rubric=rubric, module=oracle_module(ORACLE_HOOKS), master=branchy))
+
+
+def test_an_oracle_is_paired_with_its_comparison_at_load(tmp_path):
+    rubric = RUBRIC.replace('compare = "array"', 'compare = "array"\noracle = "twice"')
+    with pytest.raises(RubricError, match=r"\[functions.double\] oracle: 'twice' doubles its input; it needs compare = "
+                                          r"'joints', not 'array'"):
+        tiny_context(tmp_path, rubric=rubric, module=ORACLE_MODULE)
+    with pytest.raises(RubricError, match=r"oracle: must be one of 'reference', got 'twice'"):
+        tiny_context(tmp_path / "plain", rubric=rubric)

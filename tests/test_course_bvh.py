@@ -12,7 +12,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grader.course import character_animation as bvh_course
-from grader.judge.cases import CaseContext, generate_cases
+from grader.course.cases import generate_cases
+from grader.course.protocol import CaseContext
 from grader.judge.compare import judge
 from grader.model.values import Opaque
 
@@ -20,7 +21,7 @@ BUGS = ("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation",
 
 
 def cases(function, robots, seed=3, hidden=6):
-    return generate_cases(bvh_course.CASES[function], hidden, np.random.default_rng(seed), CaseContext(robots))
+    return generate_cases(bvh_course.NOTEBOOK.cases[function], hidden, np.random.default_rng(seed), CaseContext(robots))
 
 
 def test_hidden_skeletons_cover_what_students_have_not_seen(robots):
@@ -50,7 +51,7 @@ def test_hidden_skeletons_cover_what_students_have_not_seen(robots):
 
 
 def test_public_cases_do_not_depend_on_the_seed(robots):
-    for function in bvh_course.CASES:
+    for function in bvh_course.NOTEBOOK.cases:
         a = [c for c in cases(function, robots, seed=1) if c.public]
         b = [c for c in cases(function, robots, seed=2) if c.public]
         assert a and [c.label for c in a] == [c.label for c in b]
@@ -107,7 +108,7 @@ def test_poses_are_judged_in_metres_and_by_rotation_up_to_sign(bvh, robots):
     verdict = bvh_course.compare_pose(case, expected, (moved, expected[1]), rubric)
     assert not verdict.passed and case.args[0]["names"][3] in verdict.message and verdict.unit == "m"
     def judged(received):
-        return judge(case, expected, received, rubric, bvh_course.COMPARATORS)
+        return judge(case, expected, received, rubric, bvh_course.NOTEBOOK.comparators)
     assert "should have shape" in judged((expected[0][:-1], expected[1])).message
     assert "unit" in judged((expected[0], 2 * expected[1])).message
     assert "should return a tuple (positions, quaternions)" in judged(expected[0]).message
@@ -141,7 +142,7 @@ def test_each_fk_mistake_is_named_by_the_detectors(robots, bug):
     positions, rotations = bvh_course.bvh_fk_variant(*case.args, "" if bug == "bvh_xyzw" else bug)
     quats = Rotation.from_matrix(rotations).as_quat()       # [x, y, z, w]
     received = (positions, quats if bug == "bvh_xyzw" else -quats[:, [3, 0, 1, 2]])   # either sign
-    (detect,) = bvh_course.DETECTORS["fk_frame"]
+    (detect,) = bvh_course.NOTEBOOK.detectors["fk_frame"]
     assert detect(rubric, case, None, received) == bug
     right = bvh_course.bvh_fk_variant(*case.args)
     assert detect(rubric, case, None, (right[0], Rotation.from_matrix(right[1]).as_quat()[:, [3, 0, 1, 2]])) is None
@@ -150,7 +151,7 @@ def test_each_fk_mistake_is_named_by_the_detectors(robots, bug):
 @pytest.mark.parametrize("bug", ("bvh_channel_order", "bvh_degrees", "bvh_extrinsic"))
 def test_each_channel_mistake_is_named_by_the_detectors(robots, bug):
     rubric = rubric_for("rotation")
-    (detect,) = bvh_course.DETECTORS["channel_rotation"]
+    (detect,) = bvh_course.NOTEBOOK.detectors["channel_rotation"]
     for case in cases("channel_rotation", robots):
         others = [bvh_course.channel_rotation_variant(*case.args, b) for b in ("bvh_channel_order", "bvh_extrinsic")]
         if "order" in case.tags and len(case.args[0]) == 3 and not np.allclose(*others):  # ZYX: both are XYZ
@@ -169,20 +170,20 @@ def test_a_parsed_file_is_judged_by_its_structure_and_numbers(bvh, robots):
         assert bvh_course.compare_parsed(case, expected, expected, rubric).passed, case.label
         renamed = ({**expected[0], "names": [n.upper() for n in expected[0]["names"]]}, *expected[1:])
         assert "names" in bvh_course.compare_parsed(case, expected, renamed, rubric).message
-    verdict = judge(case, expected, (Opaque("dict"), *expected[1:]), rubric, bvh_course.COMPARATORS)
+    verdict = judge(case, expected, (Opaque("dict"), *expected[1:]), rubric, bvh_course.NOTEBOOK.comparators)
     assert not verdict.passed and "dict" in verdict.message
 
 
 def test_a_failed_fk_case_is_drawn_as_skeletons_at_its_worst_frame(bvh, robots):
+    from grader.judge.pictures import picture_of_failure
     from grader.model.results import CaseResult, FunctionResult
-    from grader.reports.pictures import picture_of_failure
 
     case = next(c for c in cases("fk_clip", robots) if "branching" in c.tags)
     expected = bvh["fk_clip"](*case.args)
     moved = expected[0].copy()
     moved[3, 2] += [0.0, 0.2, 0.0]
     scored = FunctionResult("fk_clip", 0.0, 1.0, (CaseResult(case.label, False, False, "off"),))
-    (picture,) = [bvh_course.PICTURES["fk_clip"]]
+    (picture,) = [bvh_course.NOTEBOOK.pictures["fk_clip"]]
     png = picture(rubric_for("bvh_pose"), case, expected, (moved, expected[1]))
     assert base64.b64decode(png).startswith(b"\x89PNG")
     assert picture_of_failure(rubric_for("bvh_pose"), [case], [expected], [(moved, expected[1])], scored,

@@ -20,6 +20,11 @@ def test_euler_matrices_are_scipys_to_rounding(order):
                                    Rotation.from_euler(order, angles).as_matrix(), rtol=0, atol=1e-15)
 
 
+def tuples(rows):
+    """The rows as (label, args, kwargs, public, tags)."""
+    return [(r.label, r.args, r.kwargs, r.public, r.tags) for r in rows]
+
+
 def test_lock_built_from_angles_carries_rounding_noise():
     R = families.euler_matrix([-2.71, np.pi / 2, 3.0], "ZYX")
     assert R[2, 0] == Rotation.from_euler("ZYX", [-2.71, np.pi / 2, 3.0]).as_matrix()[2, 0] == -0.9999999999999997
@@ -36,7 +41,7 @@ def _middle_distance(R: np.ndarray, order: str) -> float:
 
 
 def test_every_lock_case_is_at_lock_and_every_near_case_at_its_distance():
-    rows = list(families.euler_lock())
+    rows = tuples(families.euler_lock())
     assert len(rows) == 24 * (4 + 1 + len(families.NEAR_LOCK))
     assert {order for _, (_, order), *_ in rows} == set(families.ALL_ORDERS)
     for label, (R, order), _, public, tags in rows:
@@ -53,7 +58,7 @@ def test_every_lock_case_is_at_lock_and_every_near_case_at_its_distance():
 
 
 def test_rotation_edges_have_the_angles_their_labels_say():
-    rows = list(families.rotation_edges())
+    rows = tuples(families.rotation_edges())
     pis = [r for r in rows if r[0].startswith("angle pi about")]
     assert len(pis) == len(families.PI_AXES) >= 12
     for label, (R,), _, _, tags in rows:
@@ -71,17 +76,17 @@ def test_quaternion_slerp_sixd_and_decompose_families():
     quats = list(families.quaternion_edges())
     assert {round(float(np.linalg.norm(q)), 9) for _, q, _ in quats} == {1.0, 2.5, 0.3, 1e-8}
     assert any("negative_w" in t for *_, t in quats) and any(lbl.startswith("-q") for lbl, *_ in quats)
-    for label, (q0, q1, t), *_ in families.slerp_edges():
+    for label, (q0, q1, t), *_ in tuples(families.slerp_edges()):
         relative = (Rotation.from_quat(np.roll(q0, -1)).inv() * Rotation.from_quat(np.roll(q1, -1))).magnitude()
         if "close" in label:
             assert relative < 1e-8, label
         elif "opposite" in label or "-q1" in label:
             assert relative == pytest.approx(np.pi - 1e-3, abs=1e-9), label
         assert t in (0.0, 0.5, 1.0)
-    for label, (x,), *_ in families.sixd_edges():
+    for label, (x,), *_ in tuples(families.sixd_edges()):
         a, b = x[:3], x[3:]
         assert 0 < np.linalg.norm(np.cross(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)) < 0.01 or "lengths" in label
-    for label, (M,), _, _, tags in families.decompose_edges():
+    for label, (M,), _, _, tags in tuples(families.decompose_edges()):
         s = np.linalg.svd(M, compute_uv=False)
         assert ("negative_det" in tags) == (np.linalg.det(M) < 0), label
         if "repeated" in label or "all singular" in label:
@@ -93,14 +98,14 @@ def test_quaternion_slerp_sixd_and_decompose_families():
 def test_families_are_the_same_on_every_call(robots):
     def flat(rows):
         return [np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in args if not isinstance(a, (str, dict))])
-                for _, args, *_ in rows]
+                for _, args, *_ in tuples(rows)]
     for make in (families.euler_lock, families.rotation_edges, families.slerp_edges, families.sixd_edges,
                  families.decompose_edges):
         assert all(np.array_equal(a, b) for a, b in zip(flat(make()), flat(make())))
 
 
 def test_fk_family_puts_every_joint_at_its_limits(robots):
-    rows = list(families.fk_edges(robots))
+    rows = tuples(families.fk_edges(robots))
     names = {label.split()[0] for label, *_ in rows}
     assert len(rows) == 3 * len(names) and {"synthetic_mixed", "talos", "double_pendulum_continuous"} <= names
     for label, (tree, q), *_ in rows:

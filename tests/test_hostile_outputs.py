@@ -21,12 +21,12 @@ from grader.engine.harness import _decode_value, decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
 from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext, GradingOptions
-from grader.judge.compare import judge
+from grader.judge.compare import comparison, judge
 from grader.judge.diagnose import diagnose
+from grader.judge.pictures import picture_of_failure
 from grader.judge.score import score_function
 from grader.model.values import Missing, Opaque, Raised
 from grader.model.verdicts import Verdict
-from grader.reports.pictures import picture_of_failure
 from grader.rubric import KernelLimits
 
 TOKEN = "e" * 32
@@ -140,6 +140,7 @@ def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
     assert hint is None or (isinstance(hint, tuple) and all(isinstance(h, str) for h in hint))
     scored = score_function(function, [case], [expected], [received], "", diagnoser, comparators=module.comparators)
     assert 0 <= scored.score <= function.points
-    picture = picture_of_failure(function, [case], [expected], [received], scored, module.pictures.get(function.name))
+    hook = module.pictures.get(function.name) or comparison(function.compare, module.comparators).picture
+    picture = picture_of_failure(function, [case], [expected], [received], scored, hook)
     # a picture comes with the label of the case it shows
     assert picture is None or (picture[0] == case.label and isinstance(picture[1], str) and not verdict.passed)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from grader.course.defaults import FORBIDDEN_IMPORTS
-from grader.course.registry import comparisons, load_checked_rubric
+from grader.course.registry import comparisons, load_checked_rubric, load_course_module
 from grader.errors import RubricError
 from grader.judge.compare import COMPARATORS, judge
 from grader.kinematics import geometry as geo
@@ -16,6 +16,8 @@ from grader.model.cases import Case
 from grader.rubric import DEFAULT_RUBRICS, FunctionRubric, load_rubric
 
 HEAD = "notebook = 'x'\ntitle = 't'\ncourse_module = 'm'\n"
+#: The course module whose oracle a rubric may name ('pinocchio'), as loading the course checks a rubric with it.
+FK = load_course_module("grader.course.forward_kinematics", DEFAULT_RUBRICS / "03_forward_kinematics.toml")
 FUNCTION = "[functions.f]\npoints = 1\ncompare = 'array'\n"
 
 
@@ -69,7 +71,7 @@ def test_each_key_is_checked_for_type_and_range(tmp_path, text, table, key, want
     path = tmp_path / "x.toml"
     path.write_text(HEAD + text)  # top-level keys in ``text`` come before its first table
     with pytest.raises(RubricError) as info:
-        load_checked_rubric(path)
+        load_checked_rubric(path, FK)
     assert str(info.value).startswith(f"{path} {table} {key}: must be {wanted}"), str(info.value)
 
 
@@ -92,7 +94,7 @@ def test_broken_rubrics_name_the_problem(tmp_path, text, pattern):
     path = tmp_path / "x.toml"
     path.write_text(text)
     with pytest.raises(RubricError, match=pattern) as info:
-        load_checked_rubric(path)
+        load_checked_rubric(path, FK)
     assert str(path) in str(info.value)
 
 

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import figures
 from ..cache import submission_hash
 from ..engine.cgroup import sweep as sweep_cgroups
 from ..errors import UsageError
@@ -206,8 +207,7 @@ def _longest_first(ctx: GradingContext, sub: Submission) -> list[str]:
 
 def _import_reports() -> None:
     with contextlib.suppress(Exception):  # an import that fails here fails again where it is needed, and says so
-        from .. import figures  # noqa: F401
-        from ..reports import pictures  # noqa: F401
+        figures.pyplot()
 
 
 def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,

@@ -1,4 +1,4 @@
-"""Course module of 04_character_animation: BVH case generators and misconception detectors, by function.
+"""Course module of 04_character_animation: BVH case generators, misconception detectors and more, by function.
 
 Skeletons are the notebook's dicts (``names``, ``parents`` with -1 for the root, ``offsets`` (M, 3),
 ``channels``: per joint the channel names in the order a BVH file lists them, ``[]`` for an End Site);
@@ -9,11 +9,11 @@ Q_parent t_j``. Hidden cases use skeletons students have not seen: other channel
 channels below the root, deep chains, several children of the root, angles near +-180 degrees.
 Quaternions ``[w, x, y, z]``.
 
-Besides cases and detectors, the notebook needs what the engine does not have: its COMPARATORS (poses
+Besides cases and detectors, the notebook needs what the engine does not have: its comparators (poses
 judged in metres and by rotation, up to each quaternion's sign or with the sign the contract fixes;
 retargeting judged by where the joints go; a parsed file by its structure and numbers), the ``data``
-codec for ``parse_bvh`` (its result holds names and channel lists) and the skeleton picture of a failed
-FK case (PICTURES).
+codec for ``parse_bvh`` (its result holds names and channel lists), the skeleton picture of a failed
+FK case, and independent answers of its own (``course/bvh_independent.py``: a BVH reader and scipy).
 """
 from __future__ import annotations
 
@@ -22,16 +22,17 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import CaseContext, Row
-from ..judge.compare import array_of, describe
+from ..judge.compare import Comparison, array_of, describe
 from ..judge.diagnose import Detector, close
 from ..kinematics import geometry as geo
 from ..model.cases import Case
 from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
+from .bvh_independent import INDEPENDENT
 from .misconceptions import hints
+from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule
 
-__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "COMPARATORS", "CODECS", "PICTURES", "bvh_fk_variant",
+__all__ = ["NOTEBOOK", "bvh_fk_variant",
            "channel_rotation_variant", "random_skeleton", "random_motion", "bvh_text", "rest_turned",
            "compare_pose", "compare_retarget", "compare_parsed"]
 
@@ -156,94 +157,117 @@ def _unseen_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, boo
 
 # --- case generators ------------------------------------------------------------------------------
 
-def _channel_rotation(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "Zrotation Xrotation Yrotation (30, 45, 60)", (_rotations("ZXY"), np.array([30.0, 45.0, 60.0])), {}, True, ()
-    yield "position channels do not rotate", (["Xposition", "Yposition", "Zposition", "Yrotation"],
-                                              np.array([1.0, 2.0, 3.0, 90.0])), {}, True, ("positions",)
-    yield "no channels (an End Site)", ([], np.zeros(0)), {}, True, ("empty",)
+def _channel_rotation_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("Zrotation Xrotation Yrotation (30, 45, 60)", (_rotations("ZXY"), np.array([30.0, 45.0, 60.0])),
+                  public=True)
+    yield CaseRow("position channels do not rotate", (["Xposition", "Yposition", "Zposition", "Yrotation"],
+                                                      np.array([1.0, 2.0, 3.0, 90.0])), public=True, tags=("positions",))
+    yield CaseRow("no channels (an End Site)", ([], np.zeros(0)), public=True, tags=("empty",))
     for order in TAIT_BRYAN:
-        yield f"order {order}", (_rotations(order), rng.uniform(-180, 180, size=3)), {}, False, ("order", order)
-    yield "two channels Zrotation Xrotation", (_rotations("ZX"), rng.uniform(-180, 180, size=2)), {}, False, ("order",)
-    yield "angles near +-180°", (_rotations("YXZ"), np.array([179.999, -179.999, 180.0])), {}, False, ("near_180",)
+        yield CaseRow(f"order {order}", (_rotations(order), rng.uniform(-180, 180, size=3)), tags=("order", order))
+    yield CaseRow("two channels Zrotation Xrotation", (_rotations("ZX"), rng.uniform(-180, 180, size=2)), tags=("order",))
+    yield CaseRow("angles near +-180°", (_rotations("YXZ"), np.array([179.999, -179.999, 180.0])), tags=("near_180",))
     mixed = ["Zrotation", "Xposition", "Yrotation", "Yposition", "Xrotation", "Zposition"]
-    yield "rotations between position channels", (mixed, rng.uniform(-180, 180, size=6)), {}, False, ("positions",)
+    yield CaseRow("rotations between position channels", (mixed, rng.uniform(-180, 180, size=6)), tags=("positions",))
+
+
+def _channel_rotation_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         order = str(rng.choice(TAIT_BRYAN))
-        yield f"random {order} #{i}", (_rotations(order), rng.uniform(-180, 180, size=3)), {}, False, ("random", order)
+        yield CaseRow(f"random {order} #{i}", (_rotations(order), rng.uniform(-180, 180, size=3)), tags=(order,))
 
 
-def _fk_frame(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "toy skeleton", (TOY, TOY_FRAME), {}, True, ()
-    yield "toy skeleton at rest", (TOY, np.zeros(10)), {}, True, ("rest",)
+def _fk_frame_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("toy skeleton", (TOY, TOY_FRAME), public=True)
+    yield CaseRow("toy skeleton at rest", (TOY, np.zeros(10)), public=True, tags=("rest",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
-        yield label, (skeleton, random_motion(rng, skeleton, 1, near_180=near_180)[0]), {}, False, tags
+        yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 1, near_180=near_180)[0]), tags=tags)
+
+
+def _fk_frame_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(2, 12)))
-        yield f"random skeleton #{i}", (skeleton, random_motion(rng, skeleton, 1)[0]), {}, False, ("random",)
+        yield CaseRow(f"random skeleton #{i}", (skeleton, random_motion(rng, skeleton, 1)[0]))
 
 
-def _fk_clip(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, np.zeros(10)])), {}, True, ()
+def _fk_clip_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, np.zeros(10)])), public=True)
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
-        yield label, (skeleton, random_motion(rng, skeleton, 5, near_180=near_180)), {}, False, tags
+        yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 5, near_180=near_180)), tags=tags)
     skeleton = random_skeleton(rng, 8)
-    yield "a clip of one frame", (skeleton, random_motion(rng, skeleton, 1)), {}, False, ("single",)
+    yield CaseRow("a clip of one frame", (skeleton, random_motion(rng, skeleton, 1)), tags=("single",))
+
+
+def _fk_clip_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(2, 12)))
-        yield f"random clip #{i}", (skeleton, random_motion(rng, skeleton, int(rng.integers(2, 30)))), {}, False, ("random",)
+        yield CaseRow(f"random clip #{i}", (skeleton, random_motion(rng, skeleton, int(rng.integers(2, 30)))))
 
 
-def _wxyz_to_xyzw(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "[1, 2, 3, 4]", (np.array([1.0, 2.0, 3.0, 4.0]),), {}, True, ()
-    yield "a clip's orientations (frames x joints x 4)", (rng.normal(size=(3, 2, 4)),), {}, False, ("batch",)
+def _wxyz_to_xyzw_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("[1, 2, 3, 4]", (np.array([1.0, 2.0, 3.0, 4.0]),), public=True)
+    yield CaseRow("a clip's orientations (frames x joints x 4)", (rng.normal(size=(3, 2, 4)),), tags=("batch",))
+
+
+def _wxyz_to_xyzw_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         shape = (*(int(s) for s in rng.integers(1, 6, size=int(rng.integers(0, 3)))), 4)
-        yield f"random stack of {len(shape) - 1} axes #{i}", (rng.normal(size=shape),), {}, False, ("random",)
+        yield CaseRow(f"random stack of {len(shape) - 1} axes #{i}", (rng.normal(size=shape),))
 
 
-def _parse_bvh(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "toy skeleton, 2 frames", (bvh_text(TOY, np.stack([TOY_FRAME, np.zeros(10)]), 0.0333333),), {}, True, ()
+def _parse_bvh_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("toy skeleton, 2 frames", (bvh_text(TOY, np.stack([TOY_FRAME, np.zeros(10)]), 0.0333333),), public=True)
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         text = bvh_text(skeleton, random_motion(rng, skeleton, 3, near_180=near_180), 1 / 120)
-        yield label, (text,), {}, False, tags
+        yield CaseRow(label, (text,), tags=tags)
     skeleton = random_skeleton(rng, 4)
-    yield "no frames", (bvh_text(skeleton, np.zeros((0, sum(len(c) for c in skeleton["channels"]))), 0.01),), {}, False, (
-        "empty",)
+    yield CaseRow("no frames", (bvh_text(skeleton, np.zeros((0, sum(len(c) for c in skeleton["channels"]))), 0.01),),
+                  tags=("empty",))
     text = bvh_text(skeleton, random_motion(rng, skeleton, 2), 0.01)
-    yield "tabs and blank lines", (text.replace("  ", "\t").replace("\n", "\n\n"),), {}, False, ("whitespace",)
-    yield "a truncated file", (text[: len(text) // 3],), {}, False, ("invalid",)
-    yield "a frame missing at the end", (text.rsplit("\n", 2)[0],), {}, False, ("invalid",)
+    yield CaseRow("tabs and blank lines", (text.replace("  ", "\t").replace("\n", "\n\n"),), tags=("whitespace",))
+    yield CaseRow("a truncated file", (text[: len(text) // 3],), tags=("invalid",))
+    yield CaseRow("a frame missing at the end", (text.rsplit("\n", 2)[0],), tags=("invalid",))
+
+
+def _parse_bvh_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(2, 10)))
-        yield f"random #{i}", (bvh_text(skeleton, random_motion(rng, skeleton, 4), 1 / 60),), {}, False, ("random",)
+        yield CaseRow(f"random #{i}", (bvh_text(skeleton, random_motion(rng, skeleton, 4), 1 / 60),))
 
 
-def _retarget(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    base = random_skeleton(np.random.default_rng(0), 8, orders=("XYZ",))  # public: independent of the seed
+def _retarget_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    base = random_skeleton(np.random.default_rng(0), 8, orders=("XYZ",))  # the public case has seeds of its own
     public = rest_turned(base, np.random.default_rng(1))
-    yield "turned rest pose, joints reordered", (public, random_motion(np.random.default_rng(2), public, 3), base), {}, \
-        True, ()
+    yield CaseRow("turned rest pose, joints reordered", (public, random_motion(np.random.default_rng(2), public, 3), base),
+                  public=True)
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         source = rest_turned(skeleton, rng)
-        yield label, (source, random_motion(rng, source, 3, near_180=near_180), _depth_first(skeleton, rng)), {}, False, tags
-    yield "same rest pose", (base, random_motion(rng, base, 2), _depth_first(base, rng)), {}, False, ("identity",)
+        yield CaseRow(label, (source, random_motion(rng, source, 3, near_180=near_180), _depth_first(skeleton, rng)),
+                      tags=tags)
+    yield CaseRow("same rest pose", (base, random_motion(rng, base, 2), _depth_first(base, rng)), tags=("identity",))
+
+
+def _retarget_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(3, 12)))
         source = rest_turned(skeleton, rng, joints=3)
-        yield f"random #{i}", (source, random_motion(rng, source, 2), skeleton), {}, False, ("random",)
+        yield CaseRow(f"random #{i}", (source, random_motion(rng, source, 2), skeleton))
 
 
-def _local_pose(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _local_pose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     spin = np.zeros((3, 10))
     spin[:, 3] = [170.0, 180.0, -170.0]
-    yield "toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, TOY_FRAME])), {}, True, ()
-    yield "turning past 180° (sign continuity)", (TOY, spin), {}, True, ("flip",)
+    yield CaseRow("toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, TOY_FRAME])), public=True)
+    yield CaseRow("turning past 180° (sign continuity)", (TOY, spin), public=True, tags=("flip",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
-        yield label, (skeleton, random_motion(rng, skeleton, 6, near_180=near_180)), {}, False, tags
+        yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 6, near_180=near_180)), tags=tags)
+
+
+def _local_pose_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(2, 10)))
         motion = np.cumsum(rng.normal(scale=40.0, size=(20, sum(len(c) for c in skeleton["channels"]))), axis=0)
-        yield f"random walk of angles #{i}", (skeleton, motion), {}, False, ("random", "flip")
+        yield CaseRow(f"random walk of angles #{i}", (skeleton, motion), tags=("flip",))
 
 
 def _pose(rng: np.random.Generator, joints: int) -> tuple[np.ndarray, np.ndarray]:
@@ -254,54 +278,65 @@ def _poses(rng: np.random.Generator, joints: int) -> tuple[tuple[np.ndarray, np.
     return _pose(rng, joints), _pose(rng, joints)
 
 
-def _blend_poses(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _blend_poses_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     z20, z100 = (np.array([[np.cos(np.radians(a) / 2), 0, 0, np.sin(np.radians(a) / 2)]]) for a in (20, 100))
-    yield "halfway, 20° and 100° about z", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), z100), 0.5), {}, \
-        True, ()
-    yield "the shorter arc (-q)", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), -z100), 0.5), {}, True, ("flip",)
+    yield CaseRow("halfway, 20° and 100° about z", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), z100), 0.5),
+                  public=True)
+    yield CaseRow("the shorter arc (-q)", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), -z100), 0.5),
+                  public=True, tags=("flip",))
     a, b = _poses(rng, 6)
-    yield "t = 0", (a, b, 0.0), {}, False, ("ends",)
-    yield "t = 1", (a, b, 1.0), {}, False, ("ends",)
-    yield "equal poses", (a, a, 0.4), {}, False, ("equal",)
-    yield "antipodal rotations", (a, (b[0], -a[1]), 0.3), {}, False, ("flip",)
+    yield CaseRow("t = 0", (a, b, 0.0), tags=("ends",))
+    yield CaseRow("t = 1", (a, b, 1.0), tags=("ends",))
+    yield CaseRow("equal poses", (a, a, 0.4), tags=("equal",))
+    yield CaseRow("antipodal rotations", (a, (b[0], -a[1]), 0.3), tags=("flip",))
+
+
+def _blend_poses_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         a, b = _poses(rng, int(rng.integers(1, 20)))
-        tags = ("random", "flip") if np.any(np.sum(a[1] * b[1], axis=1) < 0) else ("random",)
-        yield f"random #{i}", (a, b, float(rng.uniform())), {}, False, tags
+        tags = ("flip",) if np.any(np.sum(a[1] * b[1], axis=1) < 0) else ()
+        yield CaseRow(f"random #{i}", (a, b, float(rng.uniform())), tags=tags)
 
 
-def _resample(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    def clip(frames: int, joints: int, r: np.random.Generator) -> tuple:
-        steps = np.array([[geo.random_unit(r, 4) for _ in range(joints)] for _ in range(frames)])
-        rotations = np.cumsum(np.abs(steps) * [4.0, 0.3, 0.3, 0.3], axis=0)  # neighbours close and sign-continuous
-        rotations /= np.linalg.norm(rotations, axis=-1, keepdims=True)
-        return np.cumsum(r.normal(scale=0.05, size=(frames, joints, 3)), axis=0), rotations
+def _clip(frames: int, joints: int, r: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A clip's (translations (F, M, 3), rotations [w, x, y, z] (F, M, 4)), neighbours close and sign-continuous."""
+    steps = np.array([[geo.random_unit(r, 4) for _ in range(joints)] for _ in range(frames)])
+    rotations = np.cumsum(np.abs(steps) * [4.0, 0.3, 0.3, 0.3], axis=0)
+    rotations /= np.linalg.norm(rotations, axis=-1, keepdims=True)
+    return np.cumsum(r.normal(scale=0.05, size=(frames, joints, 3)), axis=0), rotations
 
-    public = clip(9, 3, np.random.default_rng(0))
-    yield "60 -> 30 fps", (public, 1 / 60, 1 / 30), {}, True, ()
-    yield "60 -> 24 fps", (public, 1 / 60, 1 / 24), {}, True, ()
-    yield "60 -> 120 fps", (clip(7, 4, rng), 1 / 60, 1 / 120), {}, False, ("upsample",)
-    yield "the same rate", (clip(5, 2, rng), 0.04, 0.04), {}, False, ("identity",)
-    yield "one frame", (clip(1, 3, rng), 1 / 30, 1 / 60), {}, False, ("single",)
-    yield "a new rate longer than the clip", (clip(4, 2, rng), 0.01, 0.5), {}, False, ("single",)
+
+def _resample_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    public = _clip(9, 3, np.random.default_rng(0))
+    yield CaseRow("60 -> 30 fps", (public, 1 / 60, 1 / 30), public=True)
+    yield CaseRow("60 -> 24 fps", (public, 1 / 60, 1 / 24), public=True)
+    yield CaseRow("60 -> 120 fps", (_clip(7, 4, rng), 1 / 60, 1 / 120), tags=("upsample",))
+    yield CaseRow("the same rate", (_clip(5, 2, rng), 0.04, 0.04), tags=("identity",))
+    yield CaseRow("one frame", (_clip(1, 3, rng), 1 / 30, 1 / 60), tags=("single",))
+    yield CaseRow("a new rate longer than the clip", (_clip(4, 2, rng), 0.01, 0.5), tags=("single",))
+
+
+def _resample_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         dt, new = float(rng.uniform(0.005, 0.05)), float(rng.uniform(0.005, 0.05))
-        yield f"random #{i}", (clip(int(rng.integers(2, 40)), int(rng.integers(1, 8)), rng), dt, new), {}, False, ("random",)
+        yield CaseRow(f"random #{i}", (_clip(int(rng.integers(2, 40)), int(rng.integers(1, 8)), rng), dt, new))
 
 
-CASES = {"parse_bvh": _parse_bvh, "channel_rotation": _channel_rotation, "fk_frame": _fk_frame, "fk_clip": _fk_clip,
-         "wxyz_to_xyzw": _wxyz_to_xyzw, "retarget": _retarget, "local_pose": _local_pose,
-         "blend_poses": _blend_poses, "resample": _resample}
+CASES = {"parse_bvh": CaseGenerator(_parse_bvh_fixed, _parse_bvh_random),
+         "channel_rotation": CaseGenerator(_channel_rotation_fixed, _channel_rotation_random),
+         "fk_frame": CaseGenerator(_fk_frame_fixed, _fk_frame_random),
+         "fk_clip": CaseGenerator(_fk_clip_fixed, _fk_clip_random),
+         "wxyz_to_xyzw": CaseGenerator(_wxyz_to_xyzw_fixed, _wxyz_to_xyzw_random),
+         "retarget": CaseGenerator(_retarget_fixed, _retarget_random),
+         "local_pose": CaseGenerator(_local_pose_fixed, _local_pose_random),
+         "blend_poses": CaseGenerator(_blend_poses_fixed, _blend_poses_random),
+         "resample": CaseGenerator(_resample_fixed, _resample_random)}
 
 
 # --- misconceptions ---------------------------------------------------------------------------------
 
-MISCONCEPTIONS = hints("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation", "bvh_compose_order",
-                       "bvh_xyzw")
-
-
 def channel_rotation_variant(channels: list[str], values: np.ndarray, bug: str = "") -> np.ndarray:
-    """A joint's local rotation (3, 3), right (``bug=""``) or with one channel mistake of MISCONCEPTIONS."""
+    """A joint's local rotation (3, 3), right (``bug=""``) or with one channel mistake (``_CHANNEL_BUGS``)."""
     rotations = [(c[0].lower(), float(v)) for c, v in zip(channels, values) if c.endswith("rotation")]
     if bug == "bvh_channel_order":
         rotations = sorted(rotations)
@@ -315,7 +350,7 @@ def channel_rotation_variant(channels: list[str], values: np.ndarray, bug: str =
 
 def bvh_fk_variant(skeleton: dict, frame: np.ndarray, bug: str = "") -> tuple[np.ndarray, np.ndarray]:
     """Global positions (M, 3) and orientation matrices (M, 3, 3) of one frame, right (``bug=""``) or with
-    one mistake of MISCONCEPTIONS (``bvh_xyzw`` is a layout mistake, detected on the quaternions)."""
+    one mistake of ``_FK_BUGS`` (``bvh_xyzw`` is a layout mistake, detected on the quaternions)."""
     frame = np.asarray(frame, dtype=float)
     offsets = np.asarray(skeleton["offsets"], dtype=float)
     M = len(skeleton["names"])
@@ -465,7 +500,7 @@ def _same_list(value: Any, wanted: list[Any]) -> bool:
 
 def compare_parsed(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     """(skeleton, motion, frame_time) of a BVH text: names, parents and channels exactly, offsets, motion
-    and frame time within ``tol``. The function's outputs travel with the ``data`` codec (CODECS)."""
+    and frame time within ``tol``. The function's outputs travel with the ``data`` codec."""
     if not (isinstance(received, tuple) and len(received) == 3):
         raise Mismatch(f"should return a tuple (skeleton, motion, frame_time), got {describe(received)}")
     skeleton_e, motion_e, dt_e = expected
@@ -487,10 +522,6 @@ def compare_parsed(case: Case, expected: Any, received: Any, rubric: FunctionRub
     return Verdict(True)
 
 
-COMPARATORS = {"bvh_parse": compare_parsed, "bvh_pose": compare_pose, "bvh_pose_signed": _signed_pose,
-               "bvh_retarget": compare_retarget}
-
-CODECS = {"parse_bvh": "data"}
 
 
 # --- pictures -------------------------------------------------------------------------------------
@@ -513,4 +544,11 @@ def _skeleton_picture(rubric: FunctionRubric, case: Case, expected: Any, receive
     return figures.skeleton_png(list(case.args[0]["parents"]), want[frame][:, up], got[frame][:, up], title, "xzy")
 
 
-PICTURES = {"fk_frame": _skeleton_picture, "fk_clip": _skeleton_picture}
+NOTEBOOK = NotebookModule(
+    cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
+    misconceptions=hints("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation", "bvh_compose_order",
+                         "bvh_xyzw"),
+    comparators={"bvh_parse": Comparison(compare_parsed), "bvh_pose": Comparison(compare_pose),
+                 "bvh_pose_signed": Comparison(_signed_pose), "bvh_retarget": Comparison(compare_retarget)},
+    codecs={"parse_bvh": "data"},
+    pictures={"fk_frame": _skeleton_picture, "fk_clip": _skeleton_picture})

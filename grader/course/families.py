@@ -3,7 +3,7 @@
 A family is fixed: it takes no random generator (the few "arbitrary" values it needs come from a
 generator with a constant seed), so the grading seed decides only the random part of a student's
 cases and two students with the same code get the same verdict on every family. Each function
-yields the case generators' rows ``(label, args, kwargs, public, tags)``; every row is hidden and
+yields fixed rows for the case generators (``course/protocol.py`` ``CaseRow``); every row is hidden and
 tagged ``family`` plus what it probes. Labels name the kind of case, never its answer.
 
 Conventions: column vectors, active rotations, radians, quaternions ``[w, x, y, z]``; Euler
@@ -20,12 +20,11 @@ import numpy as np
 
 from ..kinematics import geometry as geo
 from ..kinematics.robots import RobotLibrary, limit_configuration
+from .protocol import CaseRow
 from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
 __all__ = ["ALL_ORDERS", "NEAR_LOCK", "PI_AXES", "axis_kind", "euler_lock", "euler_lock_angles", "rotation_edges",
            "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges", "fk_edges"]
-
-Row = tuple[str, tuple[Any, ...], dict[str, Any], bool, tuple[str, ...]]
 
 _TAIT_BRYAN = tuple("".join(p) for p in itertools.permutations("XYZ"))
 _PROPER = ("XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
@@ -88,11 +87,11 @@ def axis_angle_matrix(axis: Any, angle: float) -> np.ndarray:
     return _matrix(np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * u]))
 
 
-def _frozen(rows: Iterator[Row]) -> tuple[Row, ...]:
+def _frozen(rows: Iterator[CaseRow]) -> tuple[CaseRow, ...]:
     """The rows with their arrays made read-only: cached rows are shared by every student's cases."""
     kept = tuple(rows)
-    for _, args, _, _, _ in kept:
-        for value in args:
+    for row in kept:
+        for value in row.args:
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
     return kept
@@ -120,53 +119,50 @@ def _snapped(R: np.ndarray) -> np.ndarray:
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed
-def euler_lock() -> tuple[Row, ...]:
+def euler_lock() -> tuple[CaseRow, ...]:
     return _frozen(_euler_lock())
 
 
-def _euler_lock() -> Iterator[Row]:
+def _euler_lock() -> Iterator[CaseRow]:
     """matrix_to_euler at and near gimbal lock, every sequence, intrinsic and extrinsic."""
     outers = ((-2.71, 3.0), (0.4, 1.1), (2.2, -0.9))
     for order in ALL_ORDERS:
         kind = _kind(order)
         for sign, outer in itertools.product((1, -1), outers[:2]):
             R = euler_matrix(euler_lock_angles(order, 0.0, sign, outer), order)
-            yield (f"gimbal lock, {order} ({kind}), built from angles", (R, order), {}, False,
-                   ("family", "gimbal", kind))
+            yield CaseRow(f"gimbal lock, {order} ({kind}), built from angles", (R, order), tags=("family", "gimbal", kind))
         R = _snapped(euler_matrix(euler_lock_angles(order, 0.0, -1, outers[2]), order))
-        yield f"gimbal lock, {order} ({kind}), exact entries", (R, order), {}, False, ("family", "gimbal", kind)
+        yield CaseRow(f"gimbal lock, {order} ({kind}), exact entries", (R, order), tags=("family", "gimbal", kind))
         for distance in NEAR_LOCK:
             R = euler_matrix(euler_lock_angles(order, distance, 1, outers[1]), order)
-            yield (f"near gimbal lock ({distance:g}), {order} ({kind})", (R, order), {}, False,
-                   ("family", "near_gimbal", kind))
+            yield CaseRow(f"near gimbal lock ({distance:g}), {order} ({kind})", (R, order), tags=("family", "near_gimbal", kind))
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed
-def rotation_edges() -> tuple[Row, ...]:
+def rotation_edges() -> tuple[CaseRow, ...]:
     return _frozen(_rotation_edges())
 
 
-def _rotation_edges() -> Iterator[Row]:
+def _rotation_edges() -> Iterator[CaseRow]:
     """Rotation matrices where matrix -> axis-angle / rotation vector / quaternion is hard: angle pi and
     just below it about many axes, angle 0 and tiny, trace near -1 with noise."""
-    yield "identity", (np.eye(3),), {}, False, ("family", "identity")
-    yield "angle 1e-9", (axis_angle_matrix([0.3, -0.5, 0.8], 1e-9),), {}, False, ("family", "small")
-    yield "angle 1e-6", (axis_angle_matrix([-0.6, 0.0, 0.8], 1e-6),), {}, False, ("family", "small")
+    yield CaseRow("identity", (np.eye(3),), tags=("family", "identity"))
+    yield CaseRow("angle 1e-9", (axis_angle_matrix([0.3, -0.5, 0.8], 1e-9),), tags=("family", "small"))
+    yield CaseRow("angle 1e-6", (axis_angle_matrix([-0.6, 0.0, 0.8], 1e-6),), tags=("family", "small"))
     for axis in PI_AXES:
         name = axis_kind(axis)
         for gap, tag in ((0.0, "pi"), (1e-9, "near_pi"), (1e-6, "near_pi")):
             label = f"angle pi about {name}" if gap == 0 else f"angle pi - {gap:g} about {name}"
-            yield label, (axis_angle_matrix(axis, np.pi - gap),), {}, False, ("family", tag)
+            yield CaseRow(label, (axis_angle_matrix(axis, np.pi - gap),), tags=("family", tag))
     # large angles about axes near x, y and z: the trace is not the largest diagonal candidate, and the
     # antisymmetric part is still large, so every branch of the largest-diagonal method is exercised
     for axis, near in (((0.9, 0.3, -0.3), "x"), ((0.2, -0.95, 0.25), "y"), ((-0.3, 0.2, 0.93), "z")):
         for angle, size in ((2.0, "large angle"), (2.8, "angle close to pi")):
-            yield (f"{size} about an axis near {near}", (axis_angle_matrix(axis, angle),), {}, False,
-                   ("family", "large_angle"))
+            yield CaseRow(f"{size} about an axis near {near}", (axis_angle_matrix(axis, angle),), tags=("family", "large_angle"))
     noise = _fixed("trace near -1")
     for axis in PI_AXES[3:9]:
         R = axis_angle_matrix(axis, np.pi) + 1e-13 * noise.normal(size=(3, 3))
-        yield f"trace near -1 with noise, about {axis_kind(axis)}", (R,), {}, False, ("family", "pi")
+        yield CaseRow(f"trace near -1 with noise, about {axis_kind(axis)}", (R,), tags=("family", "pi"))
 
 
 QuatRow = tuple[str, np.ndarray, tuple[str, ...]]
@@ -195,11 +191,11 @@ def _quaternion_edges(scales: tuple[float, ...]) -> Iterator[QuatRow]:
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed
-def slerp_edges() -> tuple[Row, ...]:
+def slerp_edges() -> tuple[CaseRow, ...]:
     return _frozen(_slerp_edges())
 
 
-def _slerp_edges() -> Iterator[Row]:
+def _slerp_edges() -> Iterator[CaseRow]:
     """Slerp at its ends and midpoint with q1 close to q0, close to -q0, and nearly opposite rotations."""
     fixed = _fixed("slerp")
     q0 = geo.random_unit(fixed, 4)
@@ -209,20 +205,20 @@ def _slerp_edges() -> Iterator[Row]:
     w0, v0, w1, v1 = q0[0], q0[1:], turn[0], turn[1:]
     opposite = np.concatenate([[w0 * w1 - v0 @ v1], w0 * v1 + w1 * v0 + np.cross(v0, v1)])  # q0 * turn
     for t, at in ((0.0, "t = 0"), (0.5, "midway"), (1.0, "t = 1")):
-        yield f"q1 close to q0, {at}", (q0, near, t), {}, False, ("family", "equal")
-        yield f"q1 close to -q0, {at}", (q0, -near, t), {}, False, ("family", "flip")
-        yield f"rotations nearly opposite (angle pi - 1e-3), {at}", (q0, opposite, t), {}, False, ("family",)
-        yield f"the same rotation as -q1, {at}", (q0, -opposite, t), {}, False, ("family", "flip")
-        yield f"q0 and q1 not unit, {at}", (2.5 * q0, 0.3 * opposite, t), {}, False, ("family", "nonunit")
-        yield f"q0 not unit, q1 on the other side, {at}", (0.3 * q0, -4.0 * near, t), {}, False, ("family", "nonunit", "flip")
+        yield CaseRow(f"q1 close to q0, {at}", (q0, near, t), tags=("family", "equal"))
+        yield CaseRow(f"q1 close to -q0, {at}", (q0, -near, t), tags=("family", "flip"))
+        yield CaseRow(f"rotations nearly opposite (angle pi - 1e-3), {at}", (q0, opposite, t), tags=("family",))
+        yield CaseRow(f"the same rotation as -q1, {at}", (q0, -opposite, t), tags=("family", "flip"))
+        yield CaseRow(f"q0 and q1 not unit, {at}", (2.5 * q0, 0.3 * opposite, t), tags=("family", "nonunit"))
+        yield CaseRow(f"q0 not unit, q1 on the other side, {at}", (0.3 * q0, -4.0 * near, t), tags=("family", "nonunit", "flip"))
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed
-def sixd_edges() -> tuple[Row, ...]:
+def sixd_edges() -> tuple[CaseRow, ...]:
     return _frozen(_sixd_edges())
 
 
-def _sixd_edges() -> Iterator[Row]:
+def _sixd_edges() -> Iterator[CaseRow]:
     """6D vectors whose columns are close to parallel (or antiparallel), or of very different lengths."""
     fixed = _fixed("sixd")
     a = geo.random_unit(fixed)
@@ -231,17 +227,17 @@ def _sixd_edges() -> Iterator[Row]:
     for gap in (1e-6, 1e-3):
         for sign, kind in ((1.0, "parallel"), (-1.0, "antiparallel")):
             b = sign * a + gap * perpendicular
-            yield f"columns close to {kind} ({gap:g})", (np.concatenate([3.0 * a, b]),), {}, False, ("family", "nonunit")
-    yield "columns of lengths 1e-3 and 1e3", (np.concatenate([1e-3 * a, 1e3 * perpendicular + 5.0 * a]),), {}, False, (
-        "family", "nonunit")
+            yield CaseRow(f"columns close to {kind} ({gap:g})", (np.concatenate([3.0 * a, b]),), tags=("family", "nonunit"))
+    yield CaseRow("columns of lengths 1e-3 and 1e3", (np.concatenate([1e-3 * a, 1e3 * perpendicular + 5.0 * a]),), tags=(
+        "family", "nonunit"))
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed
-def decompose_edges() -> tuple[Row, ...]:
+def decompose_edges() -> tuple[CaseRow, ...]:
     return _frozen(_decompose_edges())
 
 
-def _decompose_edges() -> Iterator[Row]:
+def _decompose_edges() -> Iterator[CaseRow]:
     """decompose_linear with repeated singular values, det < 0 and nearly singular matrices."""
     fixed = _fixed("decompose")
     R1, R2 = geo.random_rotation(fixed), geo.random_rotation(fixed)
@@ -249,26 +245,26 @@ def _decompose_edges() -> Iterator[Row]:
                     ("repeated singular values, det < 0", [1.5, 1.5, -0.5]), ("det < 0", [3.0, 1.0, -0.2]),
                     ("nearly singular (1e-9)", [2.0, 1.0, 1e-9]), ("nearly singular, det < 0", [2.0, 1.0, -1e-9]),
                     ("a rotation times -1", [-1.0, -1.0, -1.0])):
-        yield name, (R1 @ np.diag(s) @ R2,), {}, False, ("family", "negative_det") if np.prod(s) < 0 else ("family",)
+        yield CaseRow(name, (R1 @ np.diag(s) @ R2,), tags=("family", "negative_det") if np.prod(s) < 0 else ("family",))
 
 
-def fk_edges(robots: RobotLibrary) -> Iterator[Row]:
+def fk_edges(robots: RobotLibrary) -> Iterator[CaseRow]:
     """Every robot at q = 0 and at its joint limits (unbounded joints at +-pi, free flyers unit)."""
     names = (*STUDENT_ROBOTS, *ORACLE_ROBOTS, *SYNTHETIC_ROBOTS)
     for name in names:
         tree = robots.tree(name)
         kind = "unseen" if name in ORACLE_ROBOTS else "synthetic" if name in SYNTHETIC_ROBOTS else "shipped"
-        yield f"{name} at q = 0", (tree, limit_configuration(tree, robots.model(name), 0)), {}, False, (
-            "family", "zero", kind)
+        yield CaseRow(f"{name} at q = 0", (tree, limit_configuration(tree, robots.model(name), 0)), tags=(
+            "family", "zero", kind))
         for side, text in ((-1, "lower"), (1, "upper")):
-            yield f"{name} at its {text} joint limits", (tree, limit_configuration(tree, robots.model(name), side)), {}, \
-                False, ("family", "limits", kind)
+            q = limit_configuration(tree, robots.model(name), side)
+            yield CaseRow(f"{name} at its {text} joint limits", (tree, q), tags=("family", "limits", kind))
 
 
-def axis_angle_family() -> Iterator[Row]:
+def axis_angle_family() -> Iterator[CaseRow]:
     """(axis, angle) inputs at the hard angles 0, 1e-9, pi and just below, about tilted axes, and a tiny axis."""
     for axis in PI_AXES[::3]:
         for angle, tag, size in ((0.0, "zero", "0"), (1e-9, "small", "1e-9"), (np.pi, "pi", "pi"),
                                  (np.pi - 1e-6, "near_pi", "pi - 1e-6")):
-            yield f"angle {size} about {axis_kind(axis)}", (np.array(axis), angle), {}, False, ("family", tag)
-    yield "tiny axis (norm 1e-9)", (1e-9 * np.array([0.6, 0.0, -0.8]), 0.5), {}, False, ("family", "nonunit")
+            yield CaseRow(f"angle {size} about {axis_kind(axis)}", (np.array(axis), angle), tags=("family", tag))
+    yield CaseRow("tiny axis (norm 1e-9)", (1e-9 * np.array([0.6, 0.0, -0.8]), 0.5), tags=("family", "nonunit"))

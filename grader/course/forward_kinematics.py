@@ -1,8 +1,10 @@
-"""Course module of 03_forward_kinematics: case generators and misconception detectors, by function name.
+"""Course module of 03_forward_kinematics: case generators, misconception detectors, independent answers and
+the Pinocchio oracle.
 
-FK cases run on shipped robots, robots students have not seen and a synthetic tree with every joint
-type (``course/robot_sets.py``, ``kinematics/robots.py``); the oracle for ``forward_kinematics`` is Pinocchio. Conventions: column
-vectors, homogeneous transforms ``T = [[R, t], [0, 1]]``, metres and radians.
+FK cases run on shipped robots, robots students have not seen and a synthetic tree with every joint type
+(``course/robot_sets.py``, ``kinematics/robots.py``); the oracle for ``forward_kinematics`` is Pinocchio's
+FK (``oracle = "pinocchio"``), which is also its independent answer. Conventions: column vectors,
+homogeneous transforms ``T = [[R, t], [0, 1]]``, metres and radians.
 """
 from __future__ import annotations
 
@@ -11,16 +13,18 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, from_variants
 from ..kinematics import geometry as geo
+from ..kinematics.robots import pin_fk
 from ..kinematics.tree import KinematicTree, random_configuration
 from ..model.cases import Case
 from . import families
+from .independent import answers
 from .misconceptions import hints
+from .protocol import CaseContext, CaseGenerator, CaseRow, CourseOracle, NotebookModule
 from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
-__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "fk_chain_variant", "fk_tree_variant"]
+__all__ = ["NOTEBOOK", "fk_chain_variant", "fk_tree_variant", "pinocchio_fk"]
 
 
 # --- case generators ------------------------------------------------------------------------------
@@ -29,10 +33,13 @@ def _transform_inputs(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]
     return geo.random_rotation(rng), rng.uniform(-2.0, 2.0, size=3)
 
 
-def _make_transform(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "Rz(0.5), t = [1, 2, 3]", (geo.elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), {}, True, ()
+def _make_transform_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("Rz(0.5), t = [1, 2, 3]", (geo.elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), public=True)
+
+
+def _make_transform_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random {i}", _transform_inputs(rng), {}, False, ("random",)
+        yield CaseRow(f"random {i}", _transform_inputs(rng))
 
 
 def _homogeneous(R: np.ndarray, t: np.ndarray | list[float]) -> np.ndarray:
@@ -41,73 +48,94 @@ def _homogeneous(R: np.ndarray, t: np.ndarray | list[float]) -> np.ndarray:
     return T
 
 
-def _invert_transform(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "Rz(0.5), t = [1, 2, 3]", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]),), {}, True, ()
-    yield "pure translation", (_homogeneous(np.eye(3), rng.normal(size=3)),), {}, False, ("translation",)
+def _invert_transform_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("Rz(0.5), t = [1, 2, 3]", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]),), public=True)
+    yield CaseRow("pure translation", (_homogeneous(np.eye(3), rng.normal(size=3)),), tags=("translation",))
+
+
+def _invert_transform_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random {i}", (_homogeneous(*_transform_inputs(rng)),), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (_homogeneous(*_transform_inputs(rng)),))
 
 
-def _transform_points(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _transform_points_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    yield "two points", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]), points), {}, True, ("batch",)
-    yield "one point as a 1 x 3 array", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))), {}, False, ("batch",)
+    yield CaseRow("two points", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]), points), public=True,
+                  tags=("batch",))
+    yield CaseRow("one point as a 1 x 3 array", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))),
+                  tags=("batch",))
+
+
+def _transform_points_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for _ in range(n):
         size = int(rng.integers(2, 40))
         transform = _homogeneous(*_transform_inputs(rng))
-        yield f"random batch of {size}", (transform, rng.normal(size=(size, 3))), {}, False, ("random", "batch")
+        yield CaseRow(f"random batch of {size}", (transform, rng.normal(size=(size, 3))), tags=("batch",))
 
 
 def _frame_points(public_args: tuple[np.ndarray, ...]) -> CaseGenerator:
-    def generate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-        yield "public", public_args, {}, True, ("batch",)
-        yield "a single point, not a stack", (*_transform_inputs(rng), rng.normal(size=3)), {}, False, ("single",)
+    def fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+        yield CaseRow("public", public_args, public=True, tags=("batch",))
+        yield CaseRow("a single point, not a stack", (*_transform_inputs(rng), rng.normal(size=3)), tags=("single",))
+
+    def random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
         for _ in range(n):
             size = int(rng.integers(1, 30))
-            tags = ("random", "batch")
-            yield f"random batch of {size}", (*_transform_inputs(rng), rng.normal(size=(size, 3))), {}, False, tags
-    return generate
+            yield CaseRow(f"random batch of {size}", (*_transform_inputs(rng), rng.normal(size=(size, 3))),
+                          tags=("batch",))
+    return CaseGenerator(fixed, random)
 
 
-def _fk_chain(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _fk_chain_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     offsets = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]])
     rots = np.array([geo.elementary("z", np.pi / 2), geo.elementary("z", -np.pi / 2), np.eye(3)])
-    yield "planar L-shape", (offsets, rots), {}, True, ()
-    yield "one link", (rng.normal(size=(1, 3)), np.array([geo.random_rotation(rng)])), {}, False, ("single",)
-    yield "straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), {}, False, ("identity",)
-    yield ("half turns about tilted axes", (rng.normal(size=(5, 3)), np.array(
-        [geo.axis_angle_to_matrix(np.array(axis), np.pi) for axis in families.PI_AXES[5:10]])), {}, False, ("pi",))
+    yield CaseRow("planar L-shape", (offsets, rots), public=True)
+    yield CaseRow("one link", (rng.normal(size=(1, 3)), np.array([geo.random_rotation(rng)])), tags=("single",))
+    yield CaseRow("straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), tags=("identity",))
+    yield CaseRow("half turns about tilted axes", (rng.normal(size=(5, 3)), np.array(
+        [geo.axis_angle_to_matrix(np.array(axis), np.pi) for axis in families.PI_AXES[5:10]])), tags=("pi",))
+
+
+def _fk_chain_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for _ in range(n):
         links = int(rng.integers(2, 8))
         rotations = np.array([geo.random_rotation(rng) for _ in range(links)])
-        yield f"random chain of {links}", (rng.normal(size=(links, 3)), rotations), {}, False, ("random",)
+        yield CaseRow(f"random chain of {links}", (rng.normal(size=(links, 3)), rotations))
 
 
-def _forward_kinematics(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    public = np.random.default_rng(0)  # public cases must not depend on the grading seed
+def _forward_kinematics_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    public = np.random.default_rng(0)  # the public configurations have a seed of their own (as released)
     for name in ("double_pendulum", "ur5"):
         tree = ctx.robots.tree(name)
-        yield f"{name} (public)", (tree, random_configuration(tree, public)), {}, True, ("shipped",)
+        yield CaseRow(f"{name} (public)", (tree, random_configuration(tree, public)), public=True, tags=("shipped",))
     yield from families.fk_edges(ctx.robots)
-    robots = [(name, "shipped") for name in STUDENT_ROBOTS] + [(name, "unseen") for name in ORACLE_ROBOTS] + [
-        (name, "synthetic") for name in SYNTHETIC_ROBOTS]
-    for name, kind in robots:
+
+
+#: Every robot of the course with what it is to the students.
+_ROBOTS = ([(name, "shipped") for name in STUDENT_ROBOTS] + [(name, "unseen") for name in ORACLE_ROBOTS]
+           + [(name, "synthetic") for name in SYNTHETIC_ROBOTS])
+
+
+def _forward_kinematics_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for name, kind in _ROBOTS:  # every robot once, whatever n
         tree = ctx.robots.tree(name)
-        yield f"{name}", (tree, random_configuration(tree, rng)), {}, False, ("random", kind)
-    for i in range(max(0, n - len(robots))):
-        name, kind = robots[int(rng.integers(len(robots)))]
+        yield CaseRow(f"{name}", (tree, random_configuration(tree, rng)), tags=(kind,))
+    for i in range(max(0, n - len(_ROBOTS))):
+        name, kind = _ROBOTS[int(rng.integers(len(_ROBOTS)))]
         tree = ctx.robots.tree(name)
-        yield f"{name} #{i}", (tree, random_configuration(tree, rng)), {}, False, ("random", kind)
+        yield CaseRow(f"{name} #{i}", (tree, random_configuration(tree, rng)), tags=(kind,))
 
 
 CASES = {
-    "make_transform": _make_transform, "invert_transform": _invert_transform,
-    "transform_points": _transform_points,
+    "make_transform": CaseGenerator(_make_transform_fixed, _make_transform_random),
+    "invert_transform": CaseGenerator(_invert_transform_fixed, _invert_transform_random),
+    "transform_points": CaseGenerator(_transform_points_fixed, _transform_points_random),
     "local_to_global": _frame_points((geo.elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
                                       np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]))),
     "global_to_local": _frame_points((geo.elementary("z", 0.5), np.array([1.0, 1.0, 0.0]),
                                       np.array([[1.0, 1.0, 0.0], [2.0, 3.0, 0.0]]))),
-    "fk_chain": _fk_chain, "forward_kinematics": _forward_kinematics,
+    "fk_chain": CaseGenerator(_fk_chain_fixed, _fk_chain_random),
+    "forward_kinematics": CaseGenerator(_forward_kinematics_fixed, _forward_kinematics_random),
 }
 
 
@@ -177,5 +205,40 @@ DETECTORS = {
     "forward_kinematics": (from_variants(_wrong_forward_kinematics),),
 }
 
-MISCONCEPTIONS = hints("fk_order", "fk_child_rotation", "fk_placement_rotation", "fk_world_axis",
-                       "fk_freeflyer_order")
+# --- independent answers: homogeneous products, Pinocchio ---------------------------------------------
+
+def _apply(T: np.ndarray, points: Any) -> np.ndarray:
+    p = np.asarray(points, dtype=float)
+    flat = np.atleast_2d(p)
+    out = np.einsum("ij,nj->ni", T, np.column_stack([flat, np.ones(len(flat))]))[:, :3]
+    return out.reshape(p.shape)
+
+
+def _chain_of_transforms(offsets: Any, rotations: Any) -> tuple[np.ndarray, np.ndarray]:
+    T, positions, orientations = np.eye(4), [np.zeros(3)], []
+    for o, R in zip(np.asarray(offsets, dtype=float), np.asarray(rotations, dtype=float)):
+        T = T @ _homogeneous(R, np.zeros(3))  # rotate at the joint, then walk the link in the new frame
+        orientations.append(T[:3, :3].copy())
+        T = T @ _homogeneous(np.eye(3), o)
+        positions.append(T[:3, 3].copy())
+    return np.array(positions), np.array(orientations)
+
+
+def pinocchio_fk(case: Case, ctx: CaseContext) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio's placement of every joint of a ``(tree, q)`` case: (rotations (n, 3, 3), translations (n, 3))."""
+    tree, q = case.args
+    return pin_fk(ctx.robots.model(tree.name), q)
+
+
+INDEPENDENT = {**answers({
+    "make_transform": _homogeneous, "invert_transform": lambda T: np.linalg.inv(T), "transform_points": _apply,
+    "local_to_global": lambda R, t, p: _apply(_homogeneous(R, t), p),
+    "global_to_local": lambda R, t, p: _apply(np.linalg.inv(_homogeneous(R, t)), p),
+    "fk_chain": _chain_of_transforms,
+}), "forward_kinematics": pinocchio_fk}
+
+
+NOTEBOOK = NotebookModule(
+    cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
+    misconceptions=hints("fk_order", "fk_child_rotation", "fk_placement_rotation", "fk_world_axis", "fk_freeflyer_order"),
+    oracles={"pinocchio": CourseOracle(pinocchio_fk, "fk_tree", "computes FK of a (tree, q) case")})

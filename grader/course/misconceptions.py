@@ -92,7 +92,7 @@ FUNCTION_HINTS = {
 
 
 def hints(*names: str) -> dict[str, str]:
-    """The hints of ``names``, for a course module's ``MISCONCEPTIONS``."""
+    """The hints of ``names``, for a course module's ``misconceptions``."""
     return {name: HINTS[name] for name in names}
 
 

@@ -1,8 +1,9 @@
-"""Course module of 02_quaternions: case generators and misconception detectors, by function name.
+"""Course module of 02_quaternions: case generators, misconception detectors and independent answers.
 
 Edge cases: non-unit and antipodal quaternions, angles 0, pi and 2 pi, trace near -1, slerp between
-equal and opposite quaternions. Conventions: quaternions ``[w, x, y, z]`` (scalar first, the
-lecture's ``q = [w, v]``), active rotations, radians.
+equal and opposite quaternions. Independent answers: quaternions as 2x2 complex matrices and scipy's
+``Rotation``. Conventions: quaternions ``[w, x, y, z]`` (scalar first, the lecture's ``q = [w, v]``),
+active rotations, radians.
 """
 from __future__ import annotations
 
@@ -11,15 +12,17 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, close, from_variants, quat_close
 from ..kinematics import geometry as geo
 from ..model.cases import Case
+from ..model.values import Raised
 from ..rubric import FunctionRubric
 from . import families
+from .independent import answers, from_wxyz, invalid, rotation, rotvec_axis_angle, to_wxyz, unit_or_invalid
 from .misconceptions import axis_angle_shape, hints
+from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule
 
-__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS"]
+__all__ = ["NOTEBOOK"]
 
 
 # --- case generators ------------------------------------------------------------------------------
@@ -28,125 +31,151 @@ def _nonunit_quat(rng: np.random.Generator) -> np.ndarray:
     return rng.normal(size=4) * rng.uniform(0.3, 3.0)
 
 
-def _complex_rotate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "[1, 0] by 90°", (np.array([1.0, 0.0]), np.pi / 2), {}, True, ()
-    yield "angle 0", (rng.normal(size=2), 0.0), {}, False, ("zero",)
-    yield "angle pi", (rng.normal(size=2), np.pi), {}, False, ("pi",)
-    yield "negative angle", (rng.normal(size=2), -0.8), {}, False, ("negative",)
+def _complex_rotate_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("[1, 0] by 90°", (np.array([1.0, 0.0]), np.pi / 2), public=True)
+    yield CaseRow("angle 0", (rng.normal(size=2), 0.0), tags=("zero",))
+    yield CaseRow("angle pi", (rng.normal(size=2), np.pi), tags=("pi",))
+    yield CaseRow("negative angle", (rng.normal(size=2), -0.8), tags=("negative",))
+
+
+def _complex_rotate_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random {i}", (rng.normal(size=2) * 2, geo.random_angle(rng)), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (rng.normal(size=2) * 2, geo.random_angle(rng)))
 
 
 _BASIS = {"1": [1.0, 0, 0, 0], "i": [0, 1.0, 0, 0], "j": [0, 0, 1.0, 0], "k": [0, 0, 0, 1.0]}
 
 
-def _quat_mul(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), {}, True, ("basis",)
-    yield "non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), {}, True, ("nonunit",)
+def _quat_mul_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), public=True, tags=("basis",))
+    yield CaseRow("non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), public=True,
+                  tags=("nonunit",))
     for i, (a, b) in enumerate((("j", "i"), ("k", "k"), ("j", "k"), ("k", "i"))):
-        yield f"a product of basis quaternions #{i}", (np.array(_BASIS[a]), np.array(_BASIS[b])), {}, False, ("basis",)
-    yield "with zero", (np.zeros(4), _nonunit_quat(rng)), {}, False, ("zero",)
+        yield CaseRow(f"a product of basis quaternions #{i}", (np.array(_BASIS[a]), np.array(_BASIS[b])), tags=("basis",))
+    yield CaseRow("with zero", (np.zeros(4), _nonunit_quat(rng)), tags=("zero",))
     edges = [q for _, q, _ in families.quaternion_edges()]
     for i, (first, second) in enumerate(zip(edges[::3], edges[1::3])):
-        yield f"non-unit and tiny-norm quaternions #{i}", (first, second), {}, False, ("family", "nonunit")
+        yield CaseRow(f"non-unit and tiny-norm quaternions #{i}", (first, second), tags=("family", "nonunit"))
+
+
+def _quat_mul_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random non-unit {i}", (_nonunit_quat(rng), _nonunit_quat(rng)), {}, False, ("random", "nonunit")
+        yield CaseRow(f"random non-unit {i}", (_nonunit_quat(rng), _nonunit_quat(rng)), tags=("nonunit",))
 
 
 def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = False) -> CaseGenerator:
-    def generate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-        yield f"q = {public_q}", (np.array(public_q),), {}, True, ()
-        yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
+    def fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+        yield CaseRow(f"q = {public_q}", (np.array(public_q),), public=True)
+        yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), tags=("identity",))
         if zero_raises:
-            yield "zero quaternion", (np.zeros(4),), {}, False, ("invalid",)
+            yield CaseRow("zero quaternion", (np.zeros(4),), tags=("invalid",))
         for label, q, tags in families.quaternion_edges():
             if not unit or "nonunit" not in tags:
-                yield label, (q,), {}, False, tags
+                yield CaseRow(label, (q,), tags=tags)
+
+    def random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
         for i in range(n):
             q = geo.random_unit(rng, 4) if unit else _nonunit_quat(rng)
-            yield f"random {i}", (q,), {}, False, ("random",) if unit else ("random", "nonunit")
-    return generate
+            yield CaseRow(f"random {i}", (q,), tags=() if unit else ("nonunit",))
+    return CaseGenerator(fixed, random)
 
 
-def _quat_from_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), {}, True, ()
-    yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
-    yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
-    yield "angle 2 pi", (geo.random_unit(rng), 2 * np.pi), {}, False, ("wrap",)
-    yield "negative angle", (geo.random_unit(rng), -0.9), {}, False, ("negative",)
-    yield "zero axis", (np.zeros(3), 0.5), {}, False, ("invalid",)
+def _quat_from_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), public=True)
+    yield CaseRow("angle 0", (geo.random_unit(rng), 0.0), tags=("zero",))
+    yield CaseRow("angle pi", (geo.random_unit(rng), np.pi), tags=("pi",))
+    yield CaseRow("angle 2 pi", (geo.random_unit(rng), 2 * np.pi), tags=("wrap",))
+    yield CaseRow("negative angle", (geo.random_unit(rng), -0.9), tags=("negative",))
+    yield CaseRow("zero axis", (np.zeros(3), 0.5), tags=("invalid",))
     yield from families.axis_angle_family()
+
+
+def _quat_from_axis_angle_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         axis = geo.random_unit(rng) * rng.uniform(0.2, 5.0)
-        yield f"random {i}", (axis, geo.random_angle(rng)), {}, False, ("random", "nonunit")
+        yield CaseRow(f"random {i}", (axis, geo.random_angle(rng)), tags=("nonunit",))
 
 
-def _unit_quats(rng: np.random.Generator, n: int) -> Iterator[Row]:
-    yield "identity", (np.array([1.0, 0.0, 0.0, 0.0]),), {}, False, ("identity",)
-    yield "180° about a coordinate axis", (np.array([0.0, 1.0, 0.0, 0.0]),), {}, False, ("pi",)
-    yield "180° about an axis with a zero component", (np.array([0.0, 0.6, 0.8, 0.0]),), {}, False, ("pi",)
+def _unit_quats(rng: np.random.Generator) -> Iterator[CaseRow]:
+    yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), tags=("identity",))
+    yield CaseRow("180° about a coordinate axis", (np.array([0.0, 1.0, 0.0, 0.0]),), tags=("pi",))
+    yield CaseRow("180° about an axis with a zero component", (np.array([0.0, 0.6, 0.8, 0.0]),), tags=("pi",))
     for label, q, tags in families.quaternion_edges():
-        yield label, (q,), {}, False, tags
+        yield CaseRow(label, (q,), tags=tags)
+
+
+def _unit_quats_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         q = geo.random_unit(rng, 4)
-        yield f"random {i}", (q if i % 2 else -q,), {}, False, ("random",) if i % 2 else ("random", "negative_w")
+        yield CaseRow(f"random {i}", (q if i % 2 else -q,), tags=() if i % 2 else ("negative_w",))
 
 
-def _quat_to_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _quat_to_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
-    yield "-(90° about z)", (-q,), {}, True, ("negative_w",)
-    yield from _unit_quats(rng, n)
+    yield CaseRow("-(90° about z)", (-q,), public=True, tags=("negative_w",))
+    yield from _unit_quats(rng)
 
 
-def _quat_rotate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _quat_rotate_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
-    yield "90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), {}, True, ()
-    yield "identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), {}, False, ("identity",)
-    yield "zero vector", (geo.random_unit(rng, 4), np.zeros(3)), {}, False, ("zero",)
+    yield CaseRow("90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), public=True)
+    yield CaseRow("identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), tags=("identity",))
+    yield CaseRow("zero vector", (geo.random_unit(rng, 4), np.zeros(3)), tags=("zero",))
     for label, quat, tags in families.quaternion_edges():  # the contract normalizes q first
-        yield label, (quat, np.array([0.3, -1.2, 2.0])), {}, False, tags
+        yield CaseRow(label, (quat, np.array([0.3, -1.2, 2.0])), tags=tags)
+
+
+def _quat_rotate_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        q, tags = (_nonunit_quat(rng), ("random", "nonunit")) if i % 2 else (geo.random_unit(rng, 4), ("random",))
-        yield f"random {i}", (q, rng.normal(size=3)), {}, False, tags
+        q, tags = (_nonunit_quat(rng), ("nonunit",)) if i % 2 else (geo.random_unit(rng, 4), ())
+        yield CaseRow(f"random {i}", (q, rng.normal(size=3)), tags=tags)
 
 
-def _quat_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _quat_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([0.4, -0.2, 0.8, 0.1])
-    yield "q = normalize([0.4, -0.2, 0.8, 0.1])", (q / np.linalg.norm(q),), {}, True, ()
-    yield from _unit_quats(rng, n)
+    yield CaseRow("q = normalize([0.4, -0.2, 0.8, 0.1])", (q / np.linalg.norm(q),), public=True)
+    yield from _unit_quats(rng)
 
 
-def _matrix_to_quat(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),), {}, True, ("pi",)
+def _matrix_to_quat_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),),
+                  public=True, tags=("pi",))
     for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
-        yield f"180° about a coordinate axis #{i}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
+        yield CaseRow(f"180° about a coordinate axis #{i}", (geo.axis_angle_to_matrix(axis, np.pi),), tags=("pi",))
     for i in range(3):
-        yield f"trace near -1 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
-    yield "identity", (np.eye(3),), {}, False, ("identity",)
+        yield CaseRow(f"trace near -1 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),),
+                      tags=("near_pi",))
+    yield CaseRow("identity", (np.eye(3),), tags=("identity",))
     yield from families.rotation_edges()
+
+
+def _matrix_to_quat_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (geo.random_rotation(rng),))
 
 
-def _quat_slerp(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _quat_slerp_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     z0 = np.array([1.0, 0.0, 0.0, 0.0])
     z1 = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])
-    yield "about z, t = 0.5", (z0, z1, 0.5), {}, True, ()
-    yield "about z, -q1 (shorter arc)", (z0, -z1, 0.5), {}, True, ("flip",)
+    yield CaseRow("about z, t = 0.5", (z0, z1, 0.5), public=True)
+    yield CaseRow("about z, -q1 (shorter arc)", (z0, -z1, 0.5), public=True, tags=("flip",))
     q = geo.random_unit(rng, 4)
-    yield "equal inputs", (q, q.copy(), 0.3), {}, False, ("equal",)
-    yield "nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), {}, False, ("equal",)
-    yield "antipodal (q, -q)", (q, -q, 0.4), {}, False, ("flip", "antipodal")
-    yield "nearly antipodal", (q, -_unit_near(q, 1e-6, rng), 0.6), {}, False, ("flip", "antipodal")
-    yield "t = 0", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 0.0), {}, False, ("ends",)
-    yield "t = 1", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 1.0), {}, False, ("ends",)
+    yield CaseRow("equal inputs", (q, q.copy(), 0.3), tags=("equal",))
+    yield CaseRow("nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), tags=("equal",))
+    yield CaseRow("antipodal (q, -q)", (q, -q, 0.4), tags=("flip", "antipodal"))
+    yield CaseRow("nearly antipodal", (q, -_unit_near(q, 1e-6, rng), 0.6), tags=("flip", "antipodal"))
+    yield CaseRow("t = 0", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 0.0), tags=("ends",))
+    yield CaseRow("t = 1", (geo.random_unit(rng, 4), geo.random_unit(rng, 4), 1.0), tags=("ends",))
     yield from families.slerp_edges()
+
+
+def _quat_slerp_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         q0, q1 = geo.random_unit(rng, 4), geo.random_unit(rng, 4)
-        tags = ("random", "flip") if q0 @ q1 < 0 else ("random",)
+        tags: tuple[str, ...] = ("flip",) if q0 @ q1 < 0 else ()
         if i % 3 == 2:  # the contract normalizes both inputs first
             q0, q1, tags = q0 * rng.uniform(0.3, 3.0), q1 * rng.uniform(0.3, 3.0), (*tags, "nonunit")
-        yield f"random {i}", (q0, q1, float(rng.uniform(0, 1))), {}, False, tags
+        yield CaseRow(f"random {i}", (q0, q1, float(rng.uniform(0, 1))), tags=tags)
 
 
 def _unit_near(q: np.ndarray, eps: float, rng: np.random.Generator) -> np.ndarray:
@@ -155,14 +184,18 @@ def _unit_near(q: np.ndarray, eps: float, rng: np.random.Generator) -> np.ndarra
 
 
 CASES = {
-    "complex_rotate": _complex_rotate, "quat_mul": _quat_mul,
+    "complex_rotate": CaseGenerator(_complex_rotate_fixed, _complex_rotate_random),
+    "quat_mul": CaseGenerator(_quat_mul_fixed, _quat_mul_random),
     "quat_left_matrix": _one_quat([1.0, 2.0, -1.0, 0.5]), "quat_right_matrix": _one_quat([0.3, -0.2, 2.0, 1.0]),
     "quat_conj": _one_quat([1.0, 2.0, -1.0, 0.5]), "quat_norm": _one_quat([1.0, 2.0, -1.0, 0.5]),
     "quat_inv": _one_quat([1.0, 2.0, -1.0, 0.5], zero_raises=True),
     "quat_normalize": _one_quat([1.0, 2.0, -1.0, 0.5], zero_raises=True),
-    "quat_from_axis_angle": _quat_from_axis_angle, "quat_to_axis_angle": _quat_to_axis_angle,
-    "quat_rotate": _quat_rotate, "quat_to_matrix": _quat_to_matrix, "matrix_to_quat": _matrix_to_quat,
-    "quat_slerp": _quat_slerp,
+    "quat_from_axis_angle": CaseGenerator(_quat_from_axis_angle_fixed, _quat_from_axis_angle_random),
+    "quat_to_axis_angle": CaseGenerator(_quat_to_axis_angle_fixed, _unit_quats_random),
+    "quat_rotate": CaseGenerator(_quat_rotate_fixed, _quat_rotate_random),
+    "quat_to_matrix": CaseGenerator(_quat_to_matrix_fixed, _unit_quats_random),
+    "matrix_to_quat": CaseGenerator(_matrix_to_quat_fixed, _matrix_to_quat_random),
+    "quat_slerp": CaseGenerator(_quat_slerp_fixed, _quat_slerp_random),
 }
 
 
@@ -288,6 +321,54 @@ DETECTORS = {
     "quat_slerp": (from_variants(_wrong_quat_slerp),),
 }
 
-MISCONCEPTIONS = hints("transposed", "order_reversed", "degrees", "xyzw", "conjugate", "half_angle",
-                       "axis_not_normalized", "not_normalized", "long_arc", "axis_angle_range", "axis_flipped",
-                       "pi_axis_sign", "inverse_norm", "normalize_sign_flip", "input_not_normalized")
+# --- independent answers: quaternions as 2x2 complex matrices, scipy's Rotation ----------------------
+
+def _complex(q: Any) -> np.ndarray:
+    """q = w + x i + y j + z k as the 2x2 complex matrix [[w + x i, y + z i], [-y + z i, w - x i]]."""
+    w, x, y, z = np.asarray(q, dtype=float)
+    return np.array([[w + 1j * x, y + 1j * z], [-y + 1j * z, w - 1j * x]])
+
+
+def _of_complex(m: np.ndarray) -> np.ndarray:
+    return np.array([m[0, 0].real, m[0, 0].imag, m[0, 1].real, m[0, 1].imag])
+
+
+def _complex_product(a: Any, b: Any) -> np.ndarray:
+    return _of_complex(_complex(a) @ _complex(b))
+
+
+def _scipy_slerp(q0: Any, q1: Any, t: float) -> np.ndarray:
+    R = rotation()
+    r0, r1 = R.from_quat(from_wxyz(q0)), R.from_quat(from_wxyz(q1))
+    return to_wxyz((r0 * R.from_rotvec(t * (r0.inv() * r1).as_rotvec())).as_quat())
+
+
+def _from_axis_angle(axis: Any, angle: float) -> np.ndarray | Raised:
+    u = unit_or_invalid(axis, "zero axis")
+    return u if isinstance(u, Raised) else to_wxyz(rotation().from_rotvec(u * angle).as_quat())
+
+
+INDEPENDENT = answers({
+    "complex_rotate": lambda p, a: np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) @ p,
+    "quat_mul": _complex_product,
+    "quat_left_matrix": lambda q: np.column_stack([_complex_product(q, e) for e in np.eye(4)]),
+    "quat_right_matrix": lambda q: np.column_stack([_complex_product(e, q) for e in np.eye(4)]),
+    "quat_conj": lambda q: _of_complex(_complex(q).conj().T),
+    "quat_norm": lambda q: float(np.sqrt(np.linalg.det(_complex(q)).real)),
+    "quat_inv": lambda q: _of_complex(np.linalg.inv(_complex(q))) if np.any(q) else invalid("zero"),
+    "quat_normalize": lambda q: (np.asarray(q, dtype=float) / np.sqrt(np.linalg.det(_complex(q)).real)
+                                 if np.any(q) else invalid("zero")),
+    "quat_from_axis_angle": _from_axis_angle,
+    "quat_to_axis_angle": lambda q: rotvec_axis_angle(rotation().from_quat(from_wxyz(q)).as_rotvec()),
+    "quat_rotate": lambda q, v: rotation().from_quat(from_wxyz(q)).apply(v),
+    "quat_to_matrix": lambda q: rotation().from_quat(from_wxyz(q)).as_matrix(),
+    "matrix_to_quat": lambda R: to_wxyz(rotation().from_matrix(R).as_quat()),
+    "quat_slerp": _scipy_slerp,
+})
+
+
+NOTEBOOK = NotebookModule(
+    cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
+    misconceptions=hints("transposed", "order_reversed", "degrees", "xyzw", "conjugate", "half_angle",
+                         "axis_not_normalized", "not_normalized", "long_arc", "axis_angle_range", "axis_flipped",
+                         "pi_axis_sign", "inverse_norm", "normalize_sign_flip", "input_not_normalized"))

@@ -3,18 +3,11 @@
 A course is a folder of rubrics (``grader/rubrics/`` or ``--rubrics DIR``, one ``<notebook>.toml``
 each) and the masters in ``solutions/``. Each rubric names its *course module* with
 ``course_module``: a dotted module name (``"grader.course.rotations"``) or a ``.py`` file relative to
-the rubric's folder (``"tiny.py"``). A course module holds the course knowledge of its notebook,
-keyed by graded function name::
-
-    CASES: dict[str, CaseGenerator]          # required: one generator per graded function
-    DETECTORS: dict[str, tuple[Detector]]    # optional: misconception detectors, tried in order
-    MISCONCEPTIONS: dict[str, str]           # optional: name -> hint, for every name a detector returns
-    COMPARATORS: dict[str, Comparator]       # optional: comparisons the rubric's `compare` may name,
-                                             #   besides the built-in ones of judge/compare.py
-    CODECS: dict[str, str]                   # optional: function -> the harness codec its outputs need
-                                             #   (engine/harness.py CODECS; default "numbers")
-    PICTURES: dict[str, Picture]             # optional: function -> the picture of a failed case
-                                             #   (reports/pictures.py Picture), instead of the built-in one
+the rubric's folder (``"tiny.py"``). A course module holds the course knowledge of its notebook as
+``NOTEBOOK``, a :class:`~grader.course.protocol.NotebookModule` (``course/protocol.py`` documents every
+hook; ``docs/course-authoring.md`` the steps of a new notebook), checked here when the course is loaded:
+the rubric's ``compare`` and ``oracle`` names against the judge's and the module's, every graded function
+with its case generator, no table for a function the rubric does not grade.
 
 The engine and the judge only look these up; adding a notebook means adding its master, its
 rubric and its course module, and no edit anywhere else. :func:`load_course` builds the
@@ -34,35 +27,41 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import RubricError, SolutionError
-from ..judge.compare import COMPARATORS
+from ..judge.compare import COMPARATORS, Comparison
+from ..judge.diagnose import Detector
+from ..judge.pictures import Picture
 from ..layout import Layout
+from ..model.cases import Case
 from ..model.values import CODECS
 from ..rubric import DEFAULT_RUBRICS, Check, NotebookRubric, load_rubric
 from .defaults import RUBRIC_DEFAULTS
 from .masters import master_functions
+from .protocol import CaseContext, CaseGenerator, CourseOracle, Independent, NotebookModule
 
 __all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_course_module", "load_checked_rubric",
-           "comparisons", "ORACLES"]
+           "comparisons", "oracles", "course_oracles", "REFERENCE"]
 
-#: Where expected outputs come from: the master's function, or Pinocchio's FK (``compare = "fk_tree"``).
-ORACLES = ("reference", "pinocchio")
+#: The oracle of every course: the master's function.
+REFERENCE = "reference"
 
 
 @dataclass(frozen=True)
 class CourseModule:
-    """The course code of one notebook: case generators, misconception detectors and hints by name;
-    the comparators it adds, the harness codec and the failure picture of some functions."""
+    """The course code of one notebook as loaded: its ``NOTEBOOK``'s tables (read-only), under the name the
+    rubric gives the module and the file it comes from. ``hints`` are its ``misconceptions``."""
 
     name: str
     path: Path
-    cases: Mapping[str, Any]
-    detectors: Mapping[str, tuple[Any, ...]]
+    cases: Mapping[str, CaseGenerator]
+    detectors: Mapping[str, tuple[Detector, ...]]
     hints: Mapping[str, str]
-    comparators: Mapping[str, Any]
+    comparators: Mapping[str, Comparison]
     codecs: Mapping[str, str]
-    pictures: Mapping[str, Any]
+    pictures: Mapping[str, Picture]
     #: (mistake, function) -> what a mistake's hint adds when that function is the one tested.
     function_hints: Mapping[tuple[str, str], str]
+    independent: Mapping[str, Independent]
+    oracles: Mapping[str, CourseOracle]
 
 
 @dataclass(frozen=True)
@@ -139,7 +138,7 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
             modules[spec] = load_course_module(spec, path)
             return _name_checks(modules[spec])
 
-        rubric = _checked_rubric(path, module_checks)
+        rubric = _checked_rubric(path, module_checks, modules.get)
         if rubric.notebook != path.stem:
             raise RubricError(f"{path}: notebook = {rubric.notebook!r} but the file is for {path.stem!r}; "
                               f"name the file <notebook>.toml")
@@ -147,10 +146,10 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
         missing = [f.name for f in rubric.functions if f.name not in module.cases]
         if missing:
             raise RubricError(f"{path}: the course module {module.name} has no case generator for "
-                              f"{', '.join(missing)}; add them to its CASES")
+                              f"{', '.join(missing)}; add them to its NOTEBOOK's cases")
         graded = {f.name for f in rubric.functions}
-        for table in ("CODECS", "PICTURES"):
-            strays = sorted(set(getattr(module, table.lower())) - graded)
+        for table in ("codecs", "pictures", "independent"):
+            strays = sorted(set(getattr(module, table)) - graded)
             if strays:
                 raise RubricError(f"{path}: the course module {module.name} has {table} for "
                                   f"{', '.join(strays)}, which the rubric does not grade")
@@ -162,8 +161,13 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
 
 
 def comparisons(module: CourseModule | None = None) -> tuple[str, ...]:
-    """The names ``compare`` may take: the judge's built-in comparators, then ``module``'s own."""
+    """The names ``compare`` may take: the judge's built-in comparisons, then ``module``'s own."""
     return (*COMPARATORS, *(module.comparators if module else ()))
+
+
+def oracles(module: CourseModule | None = None) -> tuple[str, ...]:
+    """The names ``oracle`` may take: the master's function, then ``module``'s oracles."""
+    return (REFERENCE, *(module.oracles if module else ()))
 
 
 def _name_checks(module: CourseModule | None) -> dict[str, Check]:
@@ -174,29 +178,40 @@ def _name_checks(module: CourseModule | None) -> dict[str, Check]:
         if value in comparisons(module):
             return None
         more = "" if module is None else (f"; the course module {module.name} adds {', '.join(map(repr, added))}"
-                                          if added else f"; the course module {module.name} adds none (a COMPARATORS "
-                                                        f"dict adds them)")
+                                          if added else f"; the course module {module.name} adds none (its "
+                                                        f"NOTEBOOK's comparators add them)")
         return f"a built-in comparison ({', '.join(map(repr, COMPARATORS))}){more}"
 
     def oracle(value: Any) -> str | None:
-        return None if value in ORACLES else f"one of {', '.join(map(repr, ORACLES))}"
+        return None if value in oracles(module) else f"one of {', '.join(map(repr, oracles(module)))}"
     return {"compare": compare, "oracle": oracle}
 
 
-def _checked_rubric(path: Path, names: Callable[[str], dict[str, Check]]) -> NotebookRubric:
-    """The rubric at ``path`` with the course's defaults, its names checked by ``names(course_module)``."""
+def _checked_rubric(path: Path, names: Callable[[str], dict[str, Check]],
+                    module: Callable[[str], CourseModule | None]) -> NotebookRubric:
+    """The rubric at ``path`` with the course's defaults, its names checked by ``names(course_module)``, each
+    oracle paired with the comparison its outputs are shaped for (``module(course_module)``'s oracles)."""
     rubric = load_rubric(path, names, RUBRIC_DEFAULTS)
+    found = module(rubric.course_module)
     for function in rubric.functions:
-        if function.oracle == "pinocchio" and function.compare != "fk_tree":
-            raise RubricError(f"{path} [functions.{function.name}] oracle: 'pinocchio' computes FK of a (tree, q) "
-                              f"case; it needs compare = 'fk_tree', not {function.compare!r}")
+        oracle = found.oracles.get(function.oracle) if found else None
+        if oracle is not None and function.compare != oracle.compare:
+            raise RubricError(f"{path} [functions.{function.name}] oracle: {function.oracle!r} {oracle.what}; it "
+                              f"needs compare = {oracle.compare!r}, not {function.compare!r}")
     return rubric
 
 
-def load_checked_rubric(path: Path) -> NotebookRubric:
+def load_checked_rubric(path: Path, module: CourseModule | None = None) -> NotebookRubric:
     """One rubric file as the course reads it (defaults filled in, ``compare`` and ``oracle`` checked against
-    the built-in names), without importing its course module."""
-    return _checked_rubric(path, lambda spec: _name_checks(None))
+    the built-in names and ``module``'s), without importing the course module it names."""
+    return _checked_rubric(path, lambda spec: _name_checks(module), lambda spec: module)
+
+
+def course_oracles(module: CourseModule, ctx: CaseContext) -> dict[str, Callable[[Case], Any]]:
+    """The module's oracles by name, each ready to call on a case (``judge/oracle.py``'s ``LiveOracle``)."""
+    def bound(oracle: CourseOracle) -> Callable[[Case], Any]:
+        return lambda case: oracle.expected(case, ctx)
+    return {name: bound(oracle) for name, oracle in module.oracles.items()}
 
 
 def _check_master(master: Path, rubric: NotebookRubric, path: Path) -> None:
@@ -248,39 +263,45 @@ def _import_file(name: str, path: Path, where: str) -> types.ModuleType:
 
 
 def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) -> CourseModule:
-    cases = getattr(module, "CASES", None)
-    detectors = getattr(module, "DETECTORS", {})
-    hints = getattr(module, "MISCONCEPTIONS", {})
-    if not isinstance(cases, dict) or not all(callable(g) for g in cases.values()):
-        raise RubricError(f"{where}: the module needs CASES, a dict of function name -> case generator")
-    if not isinstance(detectors, dict) or not all(
-            isinstance(d, tuple) and all(callable(x) for x in d) for d in detectors.values()):
-        raise RubricError(f"{where}: DETECTORS must be a dict of function name -> tuple of detectors")
-    if not isinstance(hints, dict) or not all(isinstance(h, str) for h in hints.values()):
-        raise RubricError(f"{where}: MISCONCEPTIONS must be a dict of misconception name -> hint")
-    comparators = _callables(module, "COMPARATORS", "comparison name -> comparator", where)
-    clashes = sorted(set(comparators) & set(COMPARATORS))
-    if clashes:
-        raise RubricError(f"{where}: COMPARATORS redefines the built-in comparison {', '.join(map(repr, clashes))}; "
-                          f"give the course's own comparator another name")
-    codecs = getattr(module, "CODECS", {})
-    if not isinstance(codecs, dict) or not all(c in CODECS for c in codecs.values()):
-        raise RubricError(f"{where}: CODECS must be a dict of function name -> one of "
-                          f"{', '.join(map(repr, CODECS))}, got {codecs!r}"[:400])
-    pictures = _callables(module, "PICTURES", "function name -> picture", where)
-    function_hints = getattr(module, "FUNCTION_HINTS", {})
-    if not isinstance(function_hints, dict) or not all(
+    declared = getattr(module, "NOTEBOOK", None)
+    if not isinstance(declared, NotebookModule):
+        old = " (its CASES, DETECTORS, ... tables are an older kit's: gather them in a NotebookModule)" if hasattr(
+            module, "CASES") else ""
+        raise RubricError(f"{where}: the module needs NOTEBOOK, a grader.course.protocol.NotebookModule of its case "
+                          f"generators and hooks{old}; see docs/course-authoring.md")
+    _table(declared.cases, where, "cases", "function name -> CaseGenerator", lambda g: isinstance(g, CaseGenerator)
+           and callable(g.fixed) and (g.random is None or callable(g.random)))
+    _table(declared.detectors, where, "detectors", "function name -> tuple of detectors",
+           lambda d: isinstance(d, tuple) and all(callable(x) for x in d))
+    _table(declared.misconceptions, where, "misconceptions", "misconception name -> hint", lambda h: isinstance(h, str))
+    hints = declared.misconceptions
+    if not isinstance(declared.function_hints, Mapping) or not all(
             isinstance(k, tuple) and len(k) == 2 and k[0] in hints and isinstance(k[1], str) and isinstance(v, str)
-            for k, v in function_hints.items()):
-        raise RubricError(f"{where}: FUNCTION_HINTS must be a dict of (misconception named in MISCONCEPTIONS, "
+            for k, v in declared.function_hints.items()):
+        raise RubricError(f"{where}: NOTEBOOK's function_hints must map (misconception named in its misconceptions, "
                           f"function name) -> what its hint adds for that function")
+    _table(declared.comparators, where, "comparators", "comparison name -> Comparison",
+           lambda c: isinstance(c, Comparison) and callable(c.judge))
+    clashes = sorted(set(declared.comparators) & set(COMPARATORS))
+    if clashes:
+        raise RubricError(f"{where}: NOTEBOOK's comparators redefine the built-in comparison "
+                          f"{', '.join(map(repr, clashes))}; give the course's own comparison another name")
+    if not isinstance(declared.codecs, Mapping) or not all(c in CODECS for c in declared.codecs.values()):
+        raise RubricError(f"{where}: NOTEBOOK's codecs must map function name -> one of "
+                          f"{', '.join(map(repr, CODECS))}, got {declared.codecs!r}"[:400])
+    _table(declared.pictures, where, "pictures", "function name -> picture (a function)", callable)
+    _table(declared.independent, where, "independent", "function name -> independent answer (a function)", callable)
+    _table(declared.oracles, where, "oracles", "oracle name -> CourseOracle",
+           lambda o: isinstance(o, CourseOracle) and callable(o.expected))
+    if REFERENCE in declared.oracles:
+        raise RubricError(f"{where}: NOTEBOOK's oracles name one {REFERENCE!r}, the master's function; give it "
+                          f"another name")
     return CourseModule(spec, path, *(types.MappingProxyType(dict(table)) for table in (
-        cases, detectors, hints, comparators, codecs, pictures, function_hints)))
+        declared.cases, declared.detectors, hints, declared.comparators, declared.codecs, declared.pictures,
+        declared.function_hints, declared.independent, declared.oracles)))
 
 
-def _callables(module: types.ModuleType, table: str, what: str, where: str) -> dict[str, Any]:
-    """The module's optional ``table``: a dict of names (strings) to callables."""
-    value = getattr(module, table, {})
-    if not isinstance(value, dict) or not all(isinstance(k, str) and callable(v) for k, v in value.items()):
-        raise RubricError(f"{where}: {table} must be a dict of {what} (a function)")
-    return value
+def _table(value: Any, where: str, table: str, what: str, valid: Callable[[Any], bool]) -> None:
+    """A table of ``NOTEBOOK``: names (strings) to what ``valid`` accepts."""
+    if not isinstance(value, Mapping) or not all(isinstance(k, str) and valid(v) for k, v in value.items()):
+        raise RubricError(f"{where}: NOTEBOOK's {table} must map {what}")

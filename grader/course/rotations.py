@@ -1,9 +1,10 @@
-"""Course module of 01_rotations: case generators and misconception detectors, by function name.
+"""Course module of 01_rotations: case generators, misconception detectors and independent answers.
 
-Generators yield ``(label, args, kwargs, public, tags)`` rows (see ``judge/cases.py``); public cases
-are fixed, hidden ones drawn from the grading seed's generator plus fixed edge cases (gimbal lock,
-angles 0 and pi, trace near -1). Conventions: column vectors, active rotations, radians; Euler
-sequences named as in scipy (uppercase intrinsic, lowercase extrinsic).
+Each function's cases are its fixed rows (public cases, then hidden edge cases: gimbal lock, angles 0 and
+pi, trace near -1) and its random rows, drawn from the grading seed's generator (``course/protocol.py``).
+Independent answers come from scipy's ``Rotation`` and other formulas than the master's. Conventions:
+column vectors, active rotations, radians; Euler sequences named as in scipy (uppercase intrinsic,
+lowercase extrinsic).
 """
 from __future__ import annotations
 
@@ -13,15 +14,18 @@ from typing import Any
 
 import numpy as np
 
-from ..judge.cases import CaseContext, Row
 from ..judge.diagnose import Variants, close, from_variants
 from ..kinematics import geometry as geo
 from ..model.cases import Case
+from ..model.values import Raised
 from ..rubric import FunctionRubric
 from . import families
+from .cases import FIXED_SEED
+from .independent import answers, invalid, rotation, rotvec_axis_angle, rotvec_matrix, unit_or_invalid
 from .misconceptions import FUNCTION_HINTS, axis_angle_shape, hints
+from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule, RandomRows
 
-__all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "FUNCTION_HINTS", "EULER_ORDERS", "ALL_ORDERS"]
+__all__ = ["NOTEBOOK", "EULER_ORDERS", "ALL_ORDERS"]
 
 EULER_ORDERS = (*("".join(p) for p in itertools.permutations("XYZ")), "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
 ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
@@ -29,61 +33,79 @@ ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
 
 # --- case generators ------------------------------------------------------------------------------
 
-def _elementary_rotation(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
+def _elementary_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     for angle in (np.pi / 2, 0.3):
-        yield f"angle {angle:.4f}", (angle,), {}, True, ()
+        yield CaseRow(f"angle {angle:.4f}", (angle,), public=True)
     for angle, tag, label in ((0.0, "zero", "angle 0"), (np.pi, "pi", "angle pi"), (-np.pi / 2, "negative", "negative angle"),
                               (2 * np.pi + 0.3, "wrap", "angle beyond 2 pi"), (1e-9, "small", "angle 1e-9")):
-        yield label, (angle,), {}, False, (tag,)
+        yield CaseRow(label, (angle,), tags=(tag,))
+
+
+def _elementary_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random angle {i}", (geo.random_angle(rng),), {}, False, ("random",)
+        yield CaseRow(f"random angle {i}", (geo.random_angle(rng),))
 
 
-def _scale_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "uniform 2", (2.0,), {}, True, ()
-    yield "per-axis [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), {}, True, ()
-    yield "negative per-axis", (np.array([-1.0, 0.5, 2.0]),), {}, False, ("negative",)
-    yield "zero", (0.0,), {}, False, ("zero",)
+def _scale_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("uniform 2", (2.0,), public=True)
+    yield CaseRow("per-axis [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), public=True)
+    yield CaseRow("negative per-axis", (np.array([-1.0, 0.5, 2.0]),), tags=("negative",))
+    yield CaseRow("zero", (0.0,), tags=("zero",))
+
+
+def _scale_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n // 2):
-        yield f"random uniform {i}", (float(rng.uniform(-3, 3)),), {}, False, ("random",)
-        yield f"random per-axis {i}", (rng.uniform(-3, 3, size=3),), {}, False, ("random",)
+        yield CaseRow(f"random uniform {i}", (float(rng.uniform(-3, 3)),))
+        yield CaseRow(f"random per-axis {i}", (rng.uniform(-3, 3, size=3),))
 
 
-def _shear_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    names = ("hxy", "hxz", "hyx", "hyz", "hzx", "hzy")
-    yield "hxy=0.5", (), {"hxy": 0.5}, True, ()
-    yield "no shear", (), {}, False, ("zero",)
-    for name in names:
-        yield f"only {name}", (), {name: 0.7}, False, ("single",)
+_SHEARS = ("hxy", "hxz", "hyx", "hyz", "hzx", "hzy")
+
+
+def _shear_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("hxy=0.5", (), {"hxy": 0.5}, public=True)
+    yield CaseRow("no shear", (), tags=("zero",))
+    for name in _SHEARS:
+        yield CaseRow(f"only {name}", (), {name: 0.7}, tags=("single",))
+
+
+def _shear_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        chosen = [m for m in names if rng.random() < 0.5] or ["hzy"]
-        yield f"random {i}", (), {m: float(rng.uniform(-2, 2)) for m in chosen}, False, ("random",)
+        chosen = [m for m in _SHEARS if rng.random() < 0.5] or ["hzy"]
+        yield CaseRow(f"random {i}", (), {m: float(rng.uniform(-2, 2)) for m in chosen})
 
 
-def _is_rotation_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "a rotation", (geo.euler_to_matrix([0.3, 1.2, 0.0], "XYZ"),), {}, True, ()
-    yield "a reflection", (np.diag([1.0, 1.0, -1.0]),), {}, True, ()
-    yield "identity", (np.eye(3),), {}, False, ()
-    yield "scaled by 2", (2.0 * np.eye(3),), {}, False, ()
-    yield "rotation with a mirrored column", (geo.random_rotation(rng) @ np.diag([1.0, -1.0, 1.0]),), {}, False, ("reflection",)
-    yield "rotation off by 1e-9", (geo.random_rotation(rng) + 1e-9,), {}, False, ("tolerance",)
-    yield "rotation off by 1e-3", (geo.random_rotation(rng) + 1e-3,), {}, False, ("tolerance",)
-    yield "off by 1e-3 with tol=1e-2", (geo.random_rotation(rng) + 1e-3,), {"tol": 1e-2}, False, ("tolerance",)
-    yield "a shear", (np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, False, ()
+def _is_rotation_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("a rotation", (geo.euler_to_matrix([0.3, 1.2, 0.0], "XYZ"),), public=True)
+    yield CaseRow("a reflection", (np.diag([1.0, 1.0, -1.0]),), public=True)
+    yield CaseRow("identity", (np.eye(3),))
+    yield CaseRow("scaled by 2", (2.0 * np.eye(3),))
+    yield CaseRow("rotation with a mirrored column", (geo.random_rotation(rng) @ np.diag([1.0, -1.0, 1.0]),),
+                  tags=("reflection",))
+    yield CaseRow("rotation off by 1e-9", (geo.random_rotation(rng) + 1e-9,), tags=("tolerance",))
+    yield CaseRow("rotation off by 1e-3", (geo.random_rotation(rng) + 1e-3,), tags=("tolerance",))
+    yield CaseRow("off by 1e-3 with tol=1e-2", (geo.random_rotation(rng) + 1e-3,), {"tol": 1e-2}, tags=("tolerance",))
+    yield CaseRow("a shear", (np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),))
+
+
+def _is_rotation_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n // 2):
-        yield f"random rotation {i}", (geo.random_rotation(rng),), {}, False, ("random",)
-        yield f"random matrix {i}", (rng.normal(size=(3, 3)),), {}, False, ("random",)
+        yield CaseRow(f"random rotation {i}", (geo.random_rotation(rng),))
+        yield CaseRow(f"random matrix {i}", (rng.normal(size=(3, 3)),))
 
 
-def _euler_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "lecture example ZYX (72°, 45°, 60°)", (np.radians([72.0, 45.0, 60.0]), "ZYX"), {}, True, ()
-    yield "extrinsic xyz", (np.array([0.1, 0.2, 0.3]), "xyz"), {}, True, ()
-    for order in ALL_ORDERS:
-        kind = "intrinsic" if order.isupper() else "extrinsic"
-        yield f"{kind} {order}", (rng.uniform(-np.pi, np.pi, size=3), order), {}, False, ("random", kind)
-    yield "gimbal lock ZYX", (np.array([0.4, np.pi / 2, -0.7]), "ZYX"), {}, False, ("gimbal",)
+def _euler_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("lecture example ZYX (72°, 45°, 60°)", (np.radians([72.0, 45.0, 60.0]), "ZYX"), public=True)
+    yield CaseRow("extrinsic xyz", (np.array([0.1, 0.2, 0.3]), "xyz"), public=True)
+    yield CaseRow("gimbal lock ZYX", (np.array([0.4, np.pi / 2, -0.7]), "ZYX"), tags=("gimbal",))
     for order in families.ALL_ORDERS:
-        yield f"gimbal lock angles, {order}", (families.euler_lock_angles(order), order), {}, False, ("family", "gimbal")
+        yield CaseRow(f"gimbal lock angles, {order}", (families.euler_lock_angles(order), order), tags=("family", "gimbal"))
+
+
+def _euler_to_matrix_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for order in ALL_ORDERS:  # every sequence once, whatever n
+        kind = "intrinsic" if order.isupper() else "extrinsic"
+        yield CaseRow(f"{kind} {order}", (rng.uniform(-np.pi, np.pi, size=3), order), tags=(kind,))
 
 
 def _snapped(R: np.ndarray) -> np.ndarray:
@@ -99,114 +121,160 @@ def _gimbal_angles(order: str, rng: np.random.Generator) -> np.ndarray:
     return np.array([geo.random_angle(rng), middle, geo.random_angle(rng)])
 
 
-def _matrix_to_euler(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "lecture example ZYX", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), {}, True, ()
-    yield "gimbal lock ZYX (pitch 90°)", (geo.euler_to_matrix([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), {}, True, ("gimbal",)
-    yield "gimbal lock ZXZ (middle angle 0)", (geo.euler_to_matrix([0.3, 0.0, 0.5], "ZXZ"), "ZXZ"), {}, True, ("gimbal",)
-    yield "gimbal lock extrinsic xyz (pitch -90°)", (geo.euler_to_matrix([0.3, -np.pi / 2, 0.5], "xyz"), "xyz"), {}, True, (
-        "gimbal",)
-    for order in ALL_ORDERS:
-        kind = "intrinsic" if order.isupper() else "extrinsic"
-        yield f"{kind} {order}", (geo.random_rotation(rng), order), {}, False, ("random", kind)
-    for order in ("ZYX", "XYZ", "zyx", "ZXZ", "zyz", "YXY"):
-        R = _snapped(geo.euler_to_matrix(_gimbal_angles(order, rng), order))
-        yield f"gimbal lock {order}", (R, order), {}, False, ("gimbal",)
-    yield "identity XYZ", (np.eye(3), "XYZ"), {}, False, ("identity",)
+_GIMBAL_ORDERS = ("ZYX", "XYZ", "zyx", "ZXZ", "zyz", "YXY")
+
+
+def _matrix_to_euler_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("lecture example ZYX", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"), "ZYX"), public=True)
+    yield CaseRow("gimbal lock ZYX (pitch 90°)", (geo.euler_to_matrix([0.3, np.pi / 2, 0.5], "ZYX"), "ZYX"), public=True,
+                  tags=("gimbal",))
+    yield CaseRow("gimbal lock ZXZ (middle angle 0)", (geo.euler_to_matrix([0.3, 0.0, 0.5], "ZXZ"), "ZXZ"), public=True,
+                  tags=("gimbal",))
+    yield CaseRow("gimbal lock extrinsic xyz (pitch -90°)", (geo.euler_to_matrix([0.3, -np.pi / 2, 0.5], "xyz"), "xyz"),
+                  public=True, tags=("gimbal",))
+    # Their angles come from a generator of their own (CASES_VERSION 1: the fixed generator's draws after one
+    # rotation per sequence), so that the random part of the grading stream is drawn first, as it was.
+    locked = np.random.default_rng(FIXED_SEED)
+    for _ in ALL_ORDERS:
+        geo.random_rotation(locked)
+    for order in _GIMBAL_ORDERS:
+        R = _snapped(geo.euler_to_matrix(_gimbal_angles(order, locked), order))
+        yield CaseRow(f"gimbal lock {order}", (R, order), tags=("gimbal",))
+    yield CaseRow("identity XYZ", (np.eye(3), "XYZ"), tags=("identity",))
     yield from families.euler_lock()
 
 
-def _skew(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "v = [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), {}, True, ()
-    yield "zero", (np.zeros(3),), {}, False, ("zero",)
-    for i in range(n):
-        yield f"random {i}", (rng.normal(size=3),), {}, False, ("random",)
+def _matrix_to_euler_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for order in ALL_ORDERS:  # every sequence once, whatever n
+        kind = "intrinsic" if order.isupper() else "extrinsic"
+        yield CaseRow(f"{kind} {order}", (geo.random_rotation(rng), order), tags=(kind,))
+    for order in _GIMBAL_ORDERS:  # the grading stream goes on where the gimbal rows' draws left it (CASES_VERSION 1)
+        _gimbal_angles(order, rng)
 
 
-def _axis_angle_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "z axis, 0.7", (np.array([0.0, 0.0, 1.0]), 0.7), {}, True, ()
-    yield "non-unit z axis", (np.array([0.0, 0.0, 2.0]), 0.7), {}, True, ("nonunit",)
-    yield "angle 0", (geo.random_unit(rng), 0.0), {}, False, ("zero",)
-    yield "angle pi", (geo.random_unit(rng), np.pi), {}, False, ("pi",)
-    yield "negative angle", (geo.random_unit(rng), -1.1), {}, False, ("negative",)
-    yield "zero axis", (np.zeros(3), 0.5), {}, False, ("invalid",)
+def _skew_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("v = [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), public=True)
+    yield CaseRow("zero", (np.zeros(3),), tags=("zero",))
+
+
+def _normals(size: int) -> RandomRows:
+    """Random rows of one standard normal array of ``size``."""
+    def generate(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+        for i in range(n):
+            yield CaseRow(f"random {i}", (rng.normal(size=size),))
+    return generate
+
+
+def _axis_angle_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("z axis, 0.7", (np.array([0.0, 0.0, 1.0]), 0.7), public=True)
+    yield CaseRow("non-unit z axis", (np.array([0.0, 0.0, 2.0]), 0.7), public=True, tags=("nonunit",))
+    yield CaseRow("angle 0", (geo.random_unit(rng), 0.0), tags=("zero",))
+    yield CaseRow("angle pi", (geo.random_unit(rng), np.pi), tags=("pi",))
+    yield CaseRow("negative angle", (geo.random_unit(rng), -1.1), tags=("negative",))
+    yield CaseRow("zero axis", (np.zeros(3), 0.5), tags=("invalid",))
     yield from families.axis_angle_family()
+
+
+def _axis_angle_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    """Axes of any length (0.2 to 5) with an angle: the normalization is the function's."""
     for i in range(n):
         axis = geo.random_unit(rng) * rng.uniform(0.2, 5.0)
-        yield f"random {i}", (axis, geo.random_angle(rng)), {}, False, ("random", "nonunit")
+        yield CaseRow(f"random {i}", (axis, geo.random_angle(rng)), tags=("nonunit",))
 
 
-def _rotation_inputs(rng: np.random.Generator, n: int) -> Iterator[Row]:
+def _rotation_inputs(rng: np.random.Generator) -> Iterator[CaseRow]:
     """Rotation matrices covering the hard spots of matrix -> axis-angle / rotvec / quaternion."""
     yield from families.rotation_edges()
-    yield "small angle 1e-8", (geo.axis_angle_to_matrix(geo.random_unit(rng), 1e-8),), {}, False, ("small",)
+    yield CaseRow("small angle 1e-8", (geo.axis_angle_to_matrix(geo.random_unit(rng), 1e-8),), tags=("small",))
     for axis in (np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.array([1.0, 1.0, 0.0]), geo.random_unit(rng)):
-        yield f"angle pi about {families.axis_kind(axis)}", (geo.axis_angle_to_matrix(axis, np.pi),), {}, False, ("pi",)
+        yield CaseRow(f"angle pi about {families.axis_kind(axis)}", (geo.axis_angle_to_matrix(axis, np.pi),), tags=("pi",))
     for i in range(2):
-        yield f"angle pi - 1e-6 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),), {}, False, ("near_pi",)
+        yield CaseRow(f"angle pi - 1e-6 #{i}", (geo.axis_angle_to_matrix(geo.random_unit(rng), np.pi - 1e-6),),
+                      tags=("near_pi",))
+
+
+def _random_rotations(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (geo.random_rotation(rng),))
 
 
-def _matrix_to_axis_angle(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "lecture example Rz(72°)Ry(45°)Rx(60°)", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"),), {}, True, ()
-    yield "angle pi about [1, 1, 0]", (geo.axis_angle_to_matrix([1.0, 1.0, 0.0], np.pi),), {}, True, ("pi",)
-    yield from _rotation_inputs(rng, n)
+def _matrix_to_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("lecture example Rz(72°)Ry(45°)Rx(60°)", (geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX"),),
+                  public=True)
+    yield CaseRow("angle pi about [1, 1, 0]", (geo.axis_angle_to_matrix([1.0, 1.0, 0.0], np.pi),), public=True,
+                  tags=("pi",))
+    yield from _rotation_inputs(rng)
 
 
-def _rotvec_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "0.7 about z", (np.array([0.0, 0.0, 0.7]),), {}, True, ()
-    yield "zero", (np.zeros(3),), {}, False, ("zero",)
-    yield "norm pi", (np.pi * geo.random_unit(rng),), {}, False, ("pi",)
-    yield "norm 1e-9", (1e-9 * geo.random_unit(rng),), {}, False, ("small",)
+def _rotvec_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("0.7 about z", (np.array([0.0, 0.0, 0.7]),), public=True)
+    yield CaseRow("zero", (np.zeros(3),), tags=("zero",))
+    yield CaseRow("norm pi", (np.pi * geo.random_unit(rng),), tags=("pi",))
+    yield CaseRow("norm 1e-9", (1e-9 * geo.random_unit(rng),), tags=("small",))
     for axis in families.PI_AXES[::2]:
         u = np.array(axis) / np.linalg.norm(axis)
         for norm, tag, size in ((np.pi, "pi", "pi"), (np.pi - 1e-6, "near_pi", "pi - 1e-6")):
-            yield f"norm {size} along {families.axis_kind(axis)}", (norm * u,), {}, False, ("family", tag)
+            yield CaseRow(f"norm {size} along {families.axis_kind(axis)}", (norm * u,), tags=("family", tag))
+
+
+def _rotvec_to_matrix_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random {i}", (geo.random_unit(rng) * rng.uniform(0.0, np.pi),), {}, False, ("random",)
+        yield CaseRow(f"random {i}", (geo.random_unit(rng) * rng.uniform(0.0, np.pi),))
 
 
-def _matrix_to_rotvec(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "0.7 about z", (geo.elementary("z", 0.7),), {}, True, ()
-    yield from _rotation_inputs(rng, n)
+def _matrix_to_rotvec_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("0.7 about z", (geo.elementary("z", 0.7),), public=True)
+    yield from _rotation_inputs(rng)
 
 
-def _matrix_to_sixd(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "XYZ (0.4, -1.1, 2.0)", (geo.euler_to_matrix([0.4, -1.1, 2.0], "XYZ"),), {}, True, ()
-    yield "identity", (np.eye(3),), {}, False, ("identity",)
-    for i in range(n):
-        yield f"random {i}", (geo.random_rotation(rng),), {}, False, ("random",)
+def _matrix_to_sixd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("XYZ (0.4, -1.1, 2.0)", (geo.euler_to_matrix([0.4, -1.1, 2.0], "XYZ"),), public=True)
+    yield CaseRow("identity", (np.eye(3),), tags=("identity",))
 
 
-def _sixd_to_matrix(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), {}, True, ("nonunit",)
+def _sixd_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), public=True, tags=("nonunit",))
     for i in range(3):
         R = geo.random_rotation(rng)
-        yield f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), {}, False, ("orthonormal",)
+        yield CaseRow(f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), tags=("orthonormal",))
     yield from families.sixd_edges()
+
+
+def _sixd_to_matrix_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
-        yield f"random 6-vector {i}", (rng.normal(size=6) * rng.uniform(0.2, 4.0),), {}, False, ("random", "nonunit")
+        yield CaseRow(f"random 6-vector {i}", (rng.normal(size=6) * rng.uniform(0.2, 4.0),), tags=("nonunit",))
 
 
-def _decompose_linear(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[Row]:
-    yield "shear hxy=0.8", (np.array([[1.0, 0.0, 0.0], [0.8, 1.0, 0.0], [0.0, 0.0, 1.0]]),), {}, True, ()
-    yield "diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), {}, True, ("negative_det",)
-    yield "a rotation", (geo.random_rotation(rng),), {}, False, ()
-    yield "a reflection", (geo.random_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), {}, False, ("negative_det",)
+def _decompose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("shear hxy=0.8", (np.array([[1.0, 0.0, 0.0], [0.8, 1.0, 0.0], [0.0, 0.0, 1.0]]),), public=True)
+    yield CaseRow("diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), public=True, tags=("negative_det",))
+    yield CaseRow("a rotation", (geo.random_rotation(rng),))
+    yield CaseRow("a reflection", (geo.random_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), tags=("negative_det",))
     yield from families.decompose_edges()
+
+
+def _decompose_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         M = rng.normal(size=(3, 3))
-        tags = ("random", "negative_det") if np.linalg.det(M) < 0 else ("random",)
-        yield f"random {i}", (M,), {}, False, tags
+        yield CaseRow(f"random {i}", (M,), tags=("negative_det",) if np.linalg.det(M) < 0 else ())
 
+
+_ELEMENTARY = CaseGenerator(_elementary_fixed, _elementary_random)
 
 CASES = {
-    "rot_x": _elementary_rotation, "rot_y": _elementary_rotation, "rot_z": _elementary_rotation,
-    "scale_matrix": _scale_matrix, "shear_matrix": _shear_matrix, "is_rotation_matrix": _is_rotation_matrix,
-    "euler_to_matrix": _euler_to_matrix, "matrix_to_euler": _matrix_to_euler, "skew": _skew,
-    "axis_angle_to_matrix": _axis_angle_to_matrix, "matrix_to_axis_angle": _matrix_to_axis_angle,
-    "rotvec_to_matrix": _rotvec_to_matrix, "matrix_to_rotvec": _matrix_to_rotvec,
-    "matrix_to_sixd": _matrix_to_sixd, "sixd_to_matrix": _sixd_to_matrix, "decompose_linear": _decompose_linear,
+    "rot_x": _ELEMENTARY, "rot_y": _ELEMENTARY, "rot_z": _ELEMENTARY,
+    "scale_matrix": CaseGenerator(_scale_fixed, _scale_random), "shear_matrix": CaseGenerator(_shear_fixed, _shear_random),
+    "is_rotation_matrix": CaseGenerator(_is_rotation_fixed, _is_rotation_random),
+    "euler_to_matrix": CaseGenerator(_euler_to_matrix_fixed, _euler_to_matrix_random),
+    "matrix_to_euler": CaseGenerator(_matrix_to_euler_fixed, _matrix_to_euler_random),
+    "skew": CaseGenerator(_skew_fixed, _normals(3)),
+    "axis_angle_to_matrix": CaseGenerator(_axis_angle_to_matrix_fixed, _axis_angle_random),
+    "matrix_to_axis_angle": CaseGenerator(_matrix_to_axis_angle_fixed, _random_rotations),
+    "rotvec_to_matrix": CaseGenerator(_rotvec_to_matrix_fixed, _rotvec_to_matrix_random),
+    "matrix_to_rotvec": CaseGenerator(_matrix_to_rotvec_fixed, _random_rotations),
+    "matrix_to_sixd": CaseGenerator(_matrix_to_sixd_fixed, _random_rotations),
+    "sixd_to_matrix": CaseGenerator(_sixd_to_matrix_fixed, _sixd_to_matrix_random),
+    "decompose_linear": CaseGenerator(_decompose_fixed, _decompose_random),
 }
 
 
@@ -290,6 +358,62 @@ DETECTORS = {
     "sixd_to_matrix": (_sixd_shape,),
 }
 
-MISCONCEPTIONS = hints("transposed", "intrinsic_extrinsic", "degrees", "half_angle", "negative_angle",
-                       "axis_not_normalized", "not_normalized", "axis_angle_range", "axis_flipped", "gimbal_lock",
-                       "gimbal_exact_test", "pi_axis_sign")
+
+# --- independent answers: scipy's Rotation, QR for Gram-Schmidt -------------------------------------
+
+def _shear(**h: float) -> np.ndarray:
+    M = np.eye(3)
+    for name, value in h.items():  # h_ab: the a coordinate adds to the b coordinate
+        M["xyz".index(name[2]), "xyz".index(name[1])] = value
+    return M
+
+
+def _is_rotation(R: Any, tol: float = 1e-6) -> bool:
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        return False
+    return bool(np.abs(R.T @ R - np.eye(3)).max() <= tol and abs(np.linalg.det(R) - 1.0) < tol)
+
+
+def _sixd(x: Any) -> np.ndarray | Raised:
+    x = np.asarray(x, dtype=float)
+    if not np.linalg.norm(x[:3]) > 1e-12:
+        return invalid("zero first column")
+    Q, T = np.linalg.qr(np.column_stack([x[:3], x[3:]]))
+    if not abs(T[1, 1]) > 1e-12:
+        return invalid("parallel columns")
+    Q = Q * np.sign(np.diag(T))  # Gram-Schmidt keeps each column's direction: positive diagonal
+    return np.column_stack([Q, np.cross(Q[:, 0], Q[:, 1])])
+
+
+def _elementary(axis: str) -> Callable[[float], np.ndarray]:
+    return lambda angle: rotation().from_euler(axis, angle).as_matrix()
+
+
+def _axis_angle_matrix(axis: Any, angle: float) -> np.ndarray | Raised:
+    u = unit_or_invalid(axis, "zero axis")
+    return u if isinstance(u, Raised) else rotvec_matrix(u * angle)
+
+
+INDEPENDENT = answers({
+    "rot_x": _elementary("x"), "rot_y": _elementary("y"), "rot_z": _elementary("z"),
+    "scale_matrix": lambda s: np.eye(3) * np.asarray(s, dtype=float),
+    "shear_matrix": _shear, "is_rotation_matrix": _is_rotation,
+    "euler_to_matrix": lambda angles, order: rotation().from_euler(order, angles).as_matrix(),
+    "matrix_to_euler": lambda R, order: rotation().from_matrix(R).as_euler(order),
+    "skew": lambda v: np.column_stack([np.cross(v, e) for e in np.eye(3)]),
+    "axis_angle_to_matrix": _axis_angle_matrix,
+    "matrix_to_axis_angle": lambda R: rotvec_axis_angle(rotation().from_matrix(R).as_rotvec()),
+    "rotvec_to_matrix": rotvec_matrix,
+    "matrix_to_rotvec": lambda R: rotation().from_matrix(R).as_rotvec(),
+    "matrix_to_sixd": lambda R: np.asarray(R, dtype=float).T[:2].reshape(6),
+    "sixd_to_matrix": _sixd,
+    "decompose_linear": lambda M: None,  # judged by M == R1 diag(s) R2 alone
+})
+
+
+NOTEBOOK = NotebookModule(
+    cases=CASES, detectors=DETECTORS, function_hints=FUNCTION_HINTS, independent=INDEPENDENT,
+    misconceptions=hints("transposed", "intrinsic_extrinsic", "degrees", "half_angle", "negative_angle",
+                         "axis_not_normalized", "not_normalized", "axis_angle_range", "axis_flipped", "gimbal_lock",
+                         "gimbal_exact_test", "pi_axis_sign"))

@@ -10,7 +10,7 @@ case's exception, and publishes the encoded outputs as ``display_data`` under th
 cells, and decodes the JSON with bounds (:func:`decode_outputs`); all judging happens in the
 grader's process. Output printed by student code, even if it imitates the channel, is never read.
 
-What comes back is decided per function by its *codec* (a course module's ``CODECS`` names it):
+What comes back is decided per function by its *codec* (its course module's ``codecs`` name it):
 ``"numbers"`` (the default) carries numbers, arrays, bools, None and tuples of them; ``"data"`` also
 strings, dicts with string keys and lists of any of these (a parsed file's names and channels), each
 bounded (:data:`MAX_TEXT`, :data:`MAX_ITEMS`, :data:`MAX_DATA_DEPTH`). Anything else comes back as

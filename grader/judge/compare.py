@@ -10,6 +10,7 @@ the case with a message saying what was expected.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,8 +21,9 @@ from ..model.cases import Case
 from ..model.values import Missing, Opaque, Raised
 from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
+from .pictures import Picture, fk_chain_picture, fk_tree_picture, rotation_picture
 
-__all__ = ["judge", "describe", "COMPARATORS", "Comparator", "array_of"]
+__all__ = ["judge", "describe", "COMPARATORS", "Comparison", "Comparator", "JointErrors", "comparison", "array_of"]
 
 
 def describe(value: Any) -> str:
@@ -206,10 +208,16 @@ def _cmp_fk_tree(case: Case, expected: Any, received: Any, rubric: FunctionRubri
     return _orientations(rotations_e, rotations, rubric.angle_tol, labels) if verdict.passed else verdict
 
 
-def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> tuple[tuple[str, float, float], ...]:
-    """Per joint of a forward-kinematics case: (name, position error in m, rotation error in degrees);
-    empty when the comparison is not FK or the received value does not have the expected shapes."""
-    if compare not in ("fk_chain", "fk_tree") or isinstance(expected, Raised):
+#: The per-joint errors of a failed case: (joint name, position error in m, rotation error in degrees) per
+#: joint, or () when the received value does not have the expected shapes. Feedback shows them as a table.
+JointErrors = Callable[[Case, Any, Any], "tuple[tuple[str, float, float], ...]"]
+
+
+def _joint_errors(expected: Any, received: Any, positions_first: bool, names: Callable[[int], list[str]]
+                  ) -> tuple[tuple[str, float, float], ...]:
+    """The errors of an FK answer, a pair of joint positions (n, 3) and rotations (n, 3, 3) in that order when
+    ``positions_first``, else the other way round."""
+    if isinstance(expected, Raised):
         return ()
     try:
         first, second = (np.asarray(x, dtype=float) for x in expected)
@@ -217,34 +225,58 @@ def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> t
         got_first, got_second = array_of(got[0], first.shape), array_of(got[1], second.shape)
     except (Mismatch, TypeError, ValueError):
         return ()
-    if compare == "fk_chain":
-        positions, rotations, got_positions, got_rotations = first, second, got_first, got_second
-        names = [f"joint {i}" for i in range(len(positions))]
-    else:
-        rotations, positions, got_rotations, got_positions = first, second, got_first, got_second
-        tree = case.args[0]
-        names = [j.name for j in tree.joints] if isinstance(tree, KinematicTree) else [
-            str(j.get("name", i)) for i, j in enumerate(tree["joints"])]
+    positions, rotations, got_positions, got_rotations = (
+        (first, second, got_first, got_second) if positions_first else (second, first, got_second, got_first))
     position_error = np.linalg.norm(got_positions - positions, axis=-1)
     rotation_error = np.degrees(geo.geodesic_angle(rotations, got_rotations))
-    return tuple((name, float(p), float(r)) for name, p, r in zip(names, position_error, rotation_error))
+    return tuple((name, float(p), float(r)) for name, p, r in zip(names(len(positions)), position_error, rotation_error))
+
+
+def _fk_chain_joints(case: Case, expected: Any, received: Any) -> tuple[tuple[str, float, float], ...]:
+    return _joint_errors(expected, received, True, lambda n: [f"joint {i}" for i in range(n)])
+
+
+def _fk_tree_joints(case: Case, expected: Any, received: Any) -> tuple[tuple[str, float, float], ...]:
+    tree = case.args[0]
+    names = [j.name for j in tree.joints] if isinstance(tree, KinematicTree) else [
+        str(j.get("name", i)) for i, j in enumerate(tree["joints"])]
+    return _joint_errors(expected, received, False, lambda n: names)
 
 
 #: A comparator: (case, expected, received, rubric) -> Verdict; it may raise :class:`Mismatch`.
 Comparator = Callable[[Case, Any, Any, FunctionRubric], Verdict]
 
-COMPARATORS: dict[str, Comparator] = {
-    "array": _cmp_array, "scalar": _cmp_scalar, "bool": _cmp_bool, "rotation": _cmp_rotation,
-    "euler": _cmp_euler, "axis_angle": _cmp_axis_angle, "rotvec": _cmp_rotvec,
-    "quat_rotation": _cmp_quat_rotation, "decomposition": _cmp_decomposition,
-    "fk_chain": _cmp_fk_chain, "fk_tree": _cmp_fk_tree,
+
+@dataclass(frozen=True)
+class Comparison:
+    """What a rubric's ``compare`` names: the comparator that judges a case, and what feedback shows of a failed
+    one besides its message: a per-joint error table (``joints``) and a picture (``picture``; a course module's
+    picture of the function replaces it)."""
+
+    judge: Comparator
+    joints: JointErrors | None = None
+    picture: Picture | None = None
+
+
+COMPARATORS: dict[str, Comparison] = {
+    "array": Comparison(_cmp_array), "scalar": Comparison(_cmp_scalar), "bool": Comparison(_cmp_bool),
+    "rotation": Comparison(_cmp_rotation, picture=rotation_picture), "euler": Comparison(_cmp_euler),
+    "axis_angle": Comparison(_cmp_axis_angle), "rotvec": Comparison(_cmp_rotvec),
+    "quat_rotation": Comparison(_cmp_quat_rotation), "decomposition": Comparison(_cmp_decomposition),
+    "fk_chain": Comparison(_cmp_fk_chain, _fk_chain_joints, fk_chain_picture),
+    "fk_tree": Comparison(_cmp_fk_tree, _fk_tree_joints, fk_tree_picture),
 }
 
 
+def comparison(name: str, course: Mapping[str, Comparison] | None = None) -> Comparison:
+    """The comparison ``name``: a built-in one or one of ``course`` (a course module's); KeyError if neither."""
+    return COMPARATORS.get(name) or (course or {})[name]
+
+
 def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
-          course: Mapping[str, Comparator] | None = None) -> Verdict:
+          course: Mapping[str, Comparison] | None = None) -> Verdict:
     """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised;
-    ``rubric.compare`` names a built-in comparator or one of ``course`` (a course module's)."""
+    ``rubric.compare`` names a built-in comparison or one of ``course`` (a course module's)."""
     if isinstance(received, Missing):
         return Verdict(False, received.reason)
     if isinstance(received, Raised) and received.ename == "NotImplementedError":
@@ -259,8 +291,7 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
     if isinstance(received, Raised):
         return Verdict(False, f"raised {received.ename}: {received.evalue}")
     try:
-        comparator = COMPARATORS.get(rubric.compare) or (course or {})[rubric.compare]
-        verdict = comparator(case, expected, received, rubric)
+        verdict = comparison(rubric.compare, course).judge(case, expected, received, rubric)
     except Mismatch as exc:
         return Verdict(False, str(exc))
     # plain Python values: a course comparator's numpy bool or float must not reach the result files

@@ -107,7 +107,7 @@ def diagnose(module: Misconceptions, rubric: FunctionRubric, case: Case, expecte
         return None
     if name not in module.hints:
         raise SolutionError(f"course module {module.name}: a detector of {rubric.name} named {name!r}, "
-                            f"which has no hint in its MISCONCEPTIONS")
+                            f"which has no hint in its misconceptions")
     return name, module.hints[name] + module.function_hints.get((name, rubric.name), "")
 
 

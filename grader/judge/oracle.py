@@ -1,22 +1,23 @@
 """Oracles: where expected outputs come from.
 
-``LiveOracle`` calls the trusted references from ``solutions/`` (or Pinocchio, where the rubric says
-``oracle = "pinocchio"``) in the grader's process. ``StoredOracle`` reads the expected outputs of the
-public cases that ``kinegrade release`` exports to ``assignments/data/public_expected.json``, so that
-``kinegrade check`` works in a student's copy, which has no ``solutions/``.
+``LiveOracle`` calls the trusted references from ``solutions/`` in the grader's process, or, where the
+rubric's ``oracle`` names one, the course module's oracle (Pinocchio's FK for ``oracle = "pinocchio"``).
+``StoredOracle`` reads the expected outputs of the public cases that ``kinegrade release`` exports to
+``assignments/data/public_expected.json``, so that ``kinegrade check`` works in a student's copy, which
+has no ``solutions/``.
 """
 from __future__ import annotations
 
 import copy
 import json
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from ..errors import SolutionError
-from ..kinematics.robots import RobotLibrary, pin_fk
 from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
 from ..model.values import Raised, encode_value
@@ -36,16 +37,17 @@ class Oracle(Protocol):
 
 @dataclass(frozen=True)
 class LiveOracle:
+    """The master's functions, and the course module's oracles by name (each ready to call on a case)."""
+
     refs: References
-    robots: RobotLibrary
+    oracles: Mapping[str, Callable[[Case], Any]] = field(default_factory=dict)
 
     def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]:
         """The oracle's output for each case (:class:`Raised` where the reference raises)."""
         outputs: list[Any] = []
         for case in cases:
-            if rubric.oracle == "pinocchio":
-                tree, q = case.args
-                outputs.append(pin_fk(self.robots.model(tree.name), q))
+            if rubric.oracle != "reference":
+                outputs.append(self.oracles[rubric.oracle](case))
                 continue
             args = [a.to_json() if isinstance(a, KinematicTree) else a for a in case.args]  # as students get it
             try:

@@ -17,7 +17,7 @@ from ..model.results import CaseResult, FunctionResult
 from ..model.values import Missing, Opaque, Raised
 from ..model.verdicts import Verdict
 from ..rubric import FunctionRubric
-from .compare import Comparator, describe, fk_joint_errors, judge
+from .compare import Comparison, JointErrors, comparison, describe, judge
 from .disclose import Judged, disclose
 
 __all__ = ["score_function", "judge_cases", "format_value", "Diagnoser"]
@@ -54,7 +54,7 @@ Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
                 signature: str = "", diagnose: Diagnoser | None = None,
-                comparators: Mapping[str, Comparator] | None = None) -> list[Judged]:
+                comparators: Mapping[str, Comparison] | None = None) -> list[Judged]:
     """Every case judged, with its full record (everything known, as a public case shows it) and what came
     back: what :func:`~grader.judge.disclose.disclose` strips for a hidden case, and what the points count.
     ``comparators`` are the course module's, for a ``compare`` that is not built in."""
@@ -63,6 +63,7 @@ def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], 
     # does too: such cases count only once the function also passes a case with a valid input.
     invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
     works = any(v.passed for v, bad in zip(verdicts, invalid) if not bad) or all(invalid)
+    joints = _joints(rubric.compare, comparators)
     judged = []
     for case, exp, got, verdict, bad in zip(cases, expected, received, verdicts, invalid):
         refused_only = bad and verdict.passed and not works
@@ -81,14 +82,23 @@ def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], 
             inputs=_format_inputs(case) if failed else "", expected=format_value(exp) if failed else "",
             received=format_value(got) if failed else "", error=verdict.error, unit=verdict.unit,
             diagnosis=diagnosis[0], hint=diagnosis[1], traceback=got.traceback if isinstance(got, Raised) else "",
-            ran=not isinstance(got, Missing), joints=fk_joint_errors(rubric.compare, case, exp, got) if failed else ())
+            ran=not isinstance(got, Missing), joints=joints(case, exp, got) if failed and joints else ())
         judged.append(Judged(full, got, grader_message=refused_only))
     return judged
 
 
+def _joints(compare: str, comparators: Mapping[str, Comparison] | None) -> JointErrors | None:
+    """The per-joint error table of the comparison (None for one without, or a name no comparison has: the
+    judge says so for each case that reaches it)."""
+    try:
+        return comparison(compare, comparators).joints
+    except KeyError:
+        return None
+
+
 def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
                    signature: str = "", diagnose: Diagnoser | None = None,
-                   hidden_feedback: str = "label", comparators: Mapping[str, Comparator] | None = None
+                   hidden_feedback: str = "label", comparators: Mapping[str, Comparison] | None = None
                    ) -> FunctionResult:
     """Judge every case (:func:`judge_cases`); points = rubric points x the share of cases passed (+ the
     diagnosed share of each failed case with a diagnosis); each record as ``hidden_feedback`` (a rubric's,

@@ -52,12 +52,11 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
 
 
 def _histogram_png(scores: list[float], title: str) -> str:
-    import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
-    from ..figures import figure_png
+    from ..figures import figure_png, pyplot
 
-    fig, ax = plt.subplots(figsize=(4.6, 2.8))
+    fig, ax = pyplot().subplots(figsize=(4.6, 2.8))
     ax.hist(scores, bins=np.linspace(0, 100, 11).tolist(), color="tab:blue", edgecolor="white")
     ax.set(xlim=(0, 100))
     ax.set_title(title, fontsize=11)
@@ -71,12 +70,10 @@ def _histogram_png(scores: list[float], title: str) -> str:
 
 def _pass_rate_png(rates: list[tuple[str, float]]) -> str:
     """Horizontal bars of the mean share of points per function, lowest first (at the top)."""
-    import matplotlib.pyplot as plt
-
-    from ..figures import figure_png
+    from ..figures import figure_png, pyplot
 
     ordered = sorted(rates, key=lambda item: (item[1], item[0]))
-    fig, ax = plt.subplots(figsize=(6.4, 0.9 + 0.26 * len(ordered)))
+    fig, ax = pyplot().subplots(figsize=(6.4, 0.9 + 0.26 * len(ordered)))
     y = np.arange(len(ordered))[::-1]
     shares = [100 * share for _, share in ordered]
     ax.barh(y, shares, color=["tab:red" if v < 50 else "tab:orange" if v < 80 else "tab:green" for v in shares])

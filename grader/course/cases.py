@@ -1,0 +1,79 @@
+"""Drawing the cases: each graded function's fixed and random rows as the grader runs them.
+
+A function's fixed rows (public cases first, then hidden edge cases) come from its generator's ``fixed`` on a
+generator with a constant seed, so they are the same for every student; its random rows come from
+``random`` on the grading seed's generator (made by :func:`case_seed` per student and notebook and shared
+by the notebook's functions in rubric order). The grading seed decides only the random rows.
+"""
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from ..errors import RobotModelError, RubricError
+from ..model.cases import Case
+from .protocol import CaseContext, CaseGenerator, CaseRow
+
+__all__ = ["generate_cases", "case_seed", "CASES_VERSION", "FIXED_SEED"]
+
+#: Raise it whenever a generator's output changes for the same seed (in any course module): kept
+#: results then count as stale.
+CASES_VERSION = 1
+
+#: The seed of the generator every function's fixed rows are drawn from.
+FIXED_SEED = 20260101
+
+
+def case_seed(seed: int | str, student: str, notebook: str, attempt: str = "") -> int:
+    """A 64-bit seed for the random cases from the course seed (or secret), the student id, the notebook
+    and, where the LMS names one (Gradescope's submission id), the attempt."""
+    text = f"{seed}\x00{student}\x00{notebook}" + (f"\x00{attempt}" if attempt else "")
+    digest = hashlib.sha256(text.encode()).digest()
+    return int.from_bytes(digest[:8], "little")
+
+
+def generate_cases(generator: CaseGenerator, hidden: int, rng: np.random.Generator, ctx: CaseContext,
+                   *, public_only: bool = False) -> list[Case]:
+    """The cases of one function: its fixed rows, then (unless ``public_only``) ``hidden`` random ones from ``rng``.
+
+    ``public_only`` stops at the first hidden fixed row, so that a student's check never builds hidden inputs
+    (robots only the grader has). On ``rng`` the fixed part is drawn first too, its rows dropped: a function's
+    random rows follow on the grading stream where its fixed rows' draws leave it (as when both came from one
+    generator, CASES_VERSION 1), and the next function's follow its own.
+    """
+    fixed = _fixed_rows(generator, np.random.default_rng(FIXED_SEED), ctx, public_only)
+    if public_only:
+        return [_case(row) for row in fixed]
+    for _ in generator.fixed(rng, ctx):
+        pass
+    drawn = [] if generator.random is None else list(generator.random(rng, hidden, ctx))
+    for row in drawn:
+        if row.public:
+            raise RubricError(f"a random row of a case generator is public ({row.label!r}): public rows are fixed rows")
+    return [_case(row) for row in fixed] + [_case(row, random=True) for row in drawn]
+
+
+def _fixed_rows(generator: CaseGenerator, rng: np.random.Generator, ctx: CaseContext, public_only: bool) -> list[CaseRow]:
+    rows: list[CaseRow] = []
+    produced = iter(generator.fixed(rng, ctx))
+    while True:
+        try:
+            row = next(produced)
+        except StopIteration:
+            return rows
+        except RobotModelError:
+            if public_only and rows:  # building the first hidden row needed the grading extra
+                return rows
+            raise
+        if public_only and not row.public:
+            return rows
+        if "random" in row.tags:
+            raise RubricError(f"a fixed row of a case generator is tagged random ({row.label!r}): random rows come "
+                              f"from its random part, which tags them")
+        rows.append(row)
+
+
+def _case(row: CaseRow, *, random: bool = False) -> Case:
+    return Case(row.label, tuple(row.args), dict(row.kwargs), row.public, ("random", *row.tags) if random else tuple(row.tags))
+
