@@ -32,6 +32,15 @@ def test_every_module_of_the_package_is_in_exactly_one_layer():
     assert sorted(named) == sorted(modules)
 
 
+def test_the_architecture_page_draws_the_contract():
+    """docs/architecture.md's picture of the layers: the contract's lines, top to bottom, with their modules."""
+    (layers,) = [c["layers"] for c in contracts() if c["type"] == "layers"]
+    page = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    picture = page.split("## Layers")[1].split("```")[1].strip().splitlines()
+    drawn = [sorted(m.strip() for m in re.split(r"\s{2,}", line)[0].split("|")) for line in picture]
+    assert drawn == [sorted(m.strip().removeprefix("grader.") for m in line.split("|")) for line in layers]
+
+
 def test_every_subpackage_is_a_package():
     """A folder of modules without __init__.py is left out of the wheel and out of the contracts."""
     for folder in (ROOT / "grader").rglob("*"):
