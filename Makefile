@@ -4,7 +4,8 @@ PY := $(VENV)/bin/python
 SUBMISSIONS ?= examples/submissions
 OUT ?= grades
 JOBS ?= 2
-SANDBOX ?= auto
+# KINEGRADE_SANDBOX chooses the sandbox as it does for `kinegrade grade`; SANDBOX=... on the command line too.
+SANDBOX ?= $(or $(KINEGRADE_SANDBOX),auto)
 PYTEST_ARGS ?=
 BENCH_ARGS ?=
 
@@ -47,7 +48,10 @@ release: install
 check: install
 	$(PY) -m grader check assignments/*.ipynb
 
-grade: install
+# bubblewrap is checked with the system's Python before the install (about 900 MB), with grade's own message.
+grade:
+	@python3 -I grader/engine/bwrap_check.py '$(SANDBOX)'
+	@$(MAKE) --no-print-directory install
 	$(PY) -m grader grade $(SUBMISSIONS) --out $(OUT) --jobs $(JOBS) --sandbox $(SANDBOX)
 
 bench: install

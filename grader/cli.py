@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from .engine.cpu import usable_cpus
-from .engine.sandbox import SANDBOX_MODES
-from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, UsageError
+from .engine.bwrap_check import SANDBOX_MODES, unknown_mode
+from .errors import KernelEnvError, KinegradeError, RubricError, SolutionError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .model.status import Status
 from .private_parts import overrides_private
@@ -148,8 +148,14 @@ def _parser() -> argparse.ArgumentParser:
                             "the notebooks were checked, so that a push is not marked red)")
 
     release = command("release", "write assignments/ (and the example students) from solutions/",
-                      "Solution regions become `raise NotImplementedError()`, outputs are cleared.")
+                      "Solution regions become `raise NotImplementedError()`, outputs are cleared. Builds the "
+                      "checker's wheel for the students into assignments/kit/ and writes the student workflow "
+                      "(.github/workflows/check.yml) and kit/requirements.txt, which install it.")
     release.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated file is stale")
+    release.add_argument("--package-url", help="where you publish the students' wheel (kit/kinegrade-VERSION-py3-none-"
+                                               "any.whl), an https:// address of the file or of its folder ending "
+                                               "with /: check.yml and kit/requirements.txt install it from there, "
+                                               "pinned by its SHA-256 (default: the wheel in the released folder)")
 
     collect = command("collect", "turn an LMS bulk download (Canvas, Moodle) into SUBMISSIONS/<student>/",
                       "Writes SUBMISSIONS/roster.csv too; files it cannot place are listed.")
@@ -213,7 +219,7 @@ def _sandbox_option(parser: argparse.ArgumentParser, help_text: str) -> None:
 def _sandbox_mode(args: argparse.Namespace) -> str:
     mode = args.sandbox or os.environ.get("KINEGRADE_SANDBOX", "").strip() or "auto"
     if mode not in SANDBOX_MODES:
-        raise UsageError(f"KINEGRADE_SANDBOX={mode!r}: expected one of {', '.join(SANDBOX_MODES)}")
+        raise UsageError(unknown_mode(mode))
     return mode
 
 
@@ -351,15 +357,16 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     course = _course(args, layout)
     chosen = []
     for path in args.notebooks:
+        if not path.is_file():
+            raise UsageError(f"{path}: no such file" if not path.exists() else f"{path} is not a file")
         name = course_name(path.name, course.names)
         if name is None:
             raise UsageError(f"{path} is not a course notebook; did you mean {closest_notebook(path.name, course.names)}? "
                              f"(the course notebooks: {', '.join(n + '.ipynb' for n in course.names)})")
-        if not path.is_file():
-            raise UsageError(f"{path} does not exist")
         chosen.append((path, name))
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
+    _student_data(layout, [name for _, name in chosen])
     ctx = _context(args, layout, own_code=True, course=course, public_only=True)
     summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
                "|---|---|---:|---:|"]
@@ -384,6 +391,24 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     return 1 if args.strict and failing else 0
 
 
+def _student_data(layout: Layout, notebooks: list[str]) -> None:
+    """A student's copy needs the assignments' data/ beside the notebooks (robot trees, clips, the public
+    cases' expected outputs); without it, say what to copy (exit 2), never an instructor's command."""
+    from .judge.oracle import PUBLIC_EXPECTED, StoredOracle
+
+    copy = "copy the data/ folder of the assignments next to your notebooks"
+    if not layout.data.is_dir():
+        raise UsageError(f"there is no data/ folder beside your notebooks ({layout.data}): {copy}")
+    for name in notebooks:
+        if layout.solution(name).exists():
+            continue  # the kit's own checkout: the masters are the reference
+        try:
+            StoredOracle.load(layout.data / PUBLIC_EXPECTED, name)
+        except SolutionError:
+            raise UsageError(f"{layout.data / PUBLIC_EXPECTED} is missing or holds no public cases of {name}: "
+                             f"{copy} (all of it, as released)") from None
+
+
 def _single_notebook_folder(path: Path, name: str) -> Path:
     """The folder to grade ``path`` in: its own, unless another file there has the course name itself."""
     folder = path.resolve().parent
@@ -395,9 +420,15 @@ def _single_notebook_folder(path: Path, name: str) -> Path:
 
 def _release(args: argparse.Namespace, layout: Layout) -> int:
     from .release import build_release, stale_files, write_release
+    from .student_kit import KIT_FOLDER, PackageSource, build_wheel, kit_files, wheel_name
 
-    files = build_release(layout, _course(args, layout))
+    source = PackageSource.parse(args.package_url)
+    course = _course(args, layout)
+    files = build_release(layout, course)
+    kit = layout.assignments / KIT_FOLDER
     if args.check:
+        built = kit / wheel_name()
+        files.update(kit_files(layout.assignments, source, course.names, built if built.is_file() else None))
         stale = stale_files(files)
         for path in stale:
             print(f"stale: {path.relative_to(layout.root)}", file=sys.stderr)
@@ -406,11 +437,18 @@ def _release(args: argparse.Namespace, layout: Layout) -> int:
             return 1
         print(f"{count(len(files), 'generated file')} {'is' if len(files) == 1 else 'are'} current")
         return 0
+    wheel = build_wheel(layout, kit)
+    files.update(kit_files(layout.assignments, source, course.names, wheel))
     written = write_release(files)
     for path in written:
         print(f"wrote {path.relative_to(layout.root)}")
     kept = len(files) - len(written)
     print(f"{count(kept, 'file')} {'was' if kept == 1 else 'were'} already current")
+    print(f"built {wheel.relative_to(layout.root)}, the checker students install (the package alone: no "
+          f"solutions/, no examples)")
+    if source.url:
+        print(f"publish {wheel.name} at {source.url}: check.yml and {KIT_FOLDER}/requirements.txt install it from "
+              f"there, pinned by its SHA-256 (a wheel built again needs publishing again)")
     return 0
 
 

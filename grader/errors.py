@@ -7,6 +7,7 @@
     ├── RobotModelError             a robot cannot be loaded or is not a valid tree: fix the robot or its name
     ├── SandboxUnavailableError     bubblewrap was asked for (or is needed) and cannot be used: the message says how
     ├── KernelEnvError              the students' kernel environment is missing or stale: the message says how to make it
+    ├── ReleaseError                the students' wheel could not be built, or holds what students must not get
     ├── SubmissionError             a student's notebook cannot be graded as submitted (it scores 0, with why)
     │   ├── NotebookMissingError        not submitted: submit it            (status ``missing``)
     │   ├── NotebookInvalidError        not a readable notebook: re-save it (status ``invalid``)
@@ -28,7 +29,7 @@ from .model.status import Status
 
 __all__ = [
     "KinegradeError", "UsageError", "RubricError", "SolutionError", "RobotModelError", "SandboxUnavailableError",
-    "KernelEnvError", "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
+    "KernelEnvError", "ReleaseError", "SubmissionError", "NotebookMissingError", "NotebookInvalidError", "ForbiddenImportError",
     "ExecutionError", "KernelStartError", "Terminated",
 ]
 
@@ -61,6 +62,11 @@ class SandboxUnavailableError(KinegradeError):
 class KernelEnvError(KinegradeError):
     """The environment students' kernels run from is missing, stale or cannot be made; the message says
     exactly how to make it."""
+
+
+class ReleaseError(KinegradeError):
+    """``kinegrade release`` could not build the students' wheel, or the wheel holds more than the package
+    (a notebook, a folder of the checkout); the message has pip's words or the files."""
 
 
 class SubmissionError(KinegradeError):

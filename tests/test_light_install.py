@@ -38,7 +38,7 @@ def test_the_pinocchio_stack_is_an_extra_not_a_dependency():
     core = {canonicalize_name(Requirement(r).name) for r in project()["dependencies"]}
     extra = {canonicalize_name(Requirement(r).name) for r in project()["optional-dependencies"]["grade"]}
     assert not core & GRADING_EXTRA
-    assert extra == GRADING_EXTRA
+    assert extra - {"setuptools"} == GRADING_EXTRA  # setuptools: release builds the students' wheel
 
 
 def closure(requirements: list[str]) -> set[str]:

@@ -35,16 +35,12 @@ from pathlib import Path
 
 from ..errors import SandboxUnavailableError
 from . import cgroup
+from .bwrap_check import SANDBOX_MODES, installed_problem, refusal, run_problem
 from .kernel import WORKSPACE_INSIDE, KernelLaunch
 from .kernel_env import KernelEnv
 
 __all__ = ["Sandbox", "BOOT_SCRIPT", "CONN_INSIDE", "CONN_BYTES", "package_dirs", "SANDBOX_MODES", "probe_bubblewrap"]
 
-#: ``auto``: bubblewrap where it works (``grade`` refuses to go on without it); ``bubblewrap``: fail
-#: before grading when it cannot be used; ``none``: plain kernels, on request only.
-SANDBOX_MODES = ("auto", "bubblewrap", "none")
-_APPARMOR_USERNS = Path("/proc/sys/kernel/apparmor_restrict_unprivileged_userns")
-_USERNS_REFUSED = re.compile(r"uid map|user namespace|new namespace|unshare|Operation not permitted", re.I)
 
 BOOT_SCRIPT = Path(__file__).with_name("kernel_boot.py")
 _BOOT_INSIDE = "/kinegrade/kernel_boot.py"
@@ -77,41 +73,14 @@ def package_dirs(names: tuple[str, ...]) -> list[Path]:
 
 
 def probe_bubblewrap() -> str | None:
-    """None when bubblewrap can start Python here; else what is wrong and how to fix it: not installed,
-    installed but user namespaces blocked (AppArmor on Ubuntu 23.10+), or another failure."""
-    if not sys.platform.startswith("linux"):
-        return "bubblewrap exists only on Linux"
-    if shutil.which("bwrap") is None:
-        return ("bubblewrap (bwrap) is not installed: install it (Debian or Ubuntu: sudo apt-get install "
-                "bubblewrap; Fedora: sudo dnf install bubblewrap)")
-    try:
-        usage = subprocess.run(["bwrap", "--help"], capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"bubblewrap is installed but failed to start: {exc}"
-    if usage.returncode == 0 and "--size" not in usage.stdout:
-        return ("bubblewrap is too old: it has no --size for the kernel's size-limited /tmp (version 0.6 or "
-                "later has it); install a newer bubblewrap")
-    cmd = [*Sandbox("bubblewrap")._bwrap_args(KernelLaunch(Path("/"), Path("/"))), sys.executable, "-c", "print('ok')"]
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"bubblewrap is installed but failed to start: {exc}"
-    if done.returncode == 0 and done.stdout.strip() == "ok":
-        return None
-    said = done.stderr.strip()[:300] or f"exit status {done.returncode}"
-    if _USERNS_REFUSED.search(said):
-        restricted = ""
-        try:
-            if _APPARMOR_USERNS.read_text().strip() == "1":
-                restricted = " (kernel.apparmor_restrict_unprivileged_userns is 1 here)"
-        except OSError:
-            pass
-        return (f"bubblewrap is installed but may not create user namespaces{restricted}: {said}. On Ubuntu "
-                f"23.10 and later AppArmor blocks them: allow them with `sudo sysctl -w "
-                f"kernel.apparmor_restrict_unprivileged_userns=0`, or load the bwrap-userns-restrict profile "
-                f"(sudo cp /usr/share/apparmor/extra-profiles/bwrap-userns-restrict /etc/apparmor.d/ && "
-                f"sudo apparmor_parser -r /etc/apparmor.d/bwrap-userns-restrict)")
-    return f"bubblewrap is installed but cannot create a sandbox here: {said}"
+    """None when bubblewrap can start Python here, with the kernel's own mounts and namespaces; else what is
+    wrong and how to fix it: not installed, installed but user namespaces blocked (AppArmor on Ubuntu
+    23.10+), or another failure."""
+    problem = installed_problem()
+    if problem is not None:
+        return problem
+    launch = KernelLaunch(Path("/"), Path("/"))
+    return run_problem([*Sandbox("bubblewrap")._bwrap_args(launch), sys.executable, "-c", "print('ok')"])
 
 
 def _python_roots(env: KernelEnv | None) -> list[Path]:
@@ -253,10 +222,7 @@ class Sandbox:
             return cls("bubblewrap", "", None, cgroups, cgroup_reason)
         if want == "auto" and fallback:
             return cls("none", problem, None, cgroups, cgroup_reason)
-        raise SandboxUnavailableError(
-            f"{problem}. Without a sandbox, student code runs with your user's rights (it can read solutions/ "
-            f"and other students' work); if you trust this code, grade with --sandbox none "
-            f"(or KINEGRADE_SANDBOX=none).")
+        raise SandboxUnavailableError(refusal(problem))
 
     def kernel_command(self, launch: KernelLaunch, info_fd: int | None = None) -> list[str]:
         """The full command that starts one kernel (the boot script with its configuration, then ipykernel),

@@ -97,7 +97,8 @@ class StoredOracle:
             data = json.loads(path.read_text(encoding="utf-8"))[notebook]
         except (OSError, ValueError, KeyError) as exc:
             raise SolutionError(f"no reference for {notebook}: neither solutions/{notebook}.ipynb nor the public "
-                                f"expectations in {path} are there ({exc}). Run `kinegrade release`.") from exc
+                                f"expectations in {path} are there ({exc}). A student's copy: copy the data/ folder of the "
+                                f"assignments next to the notebooks; the kit's checkout: run `kinegrade release`.") from exc
         return cls(data["expected"], data["signatures"])
 
     def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]:
@@ -105,7 +106,8 @@ class StoredOracle:
         missing = [c.label for c in cases if c.label not in known]
         if missing:
             raise SolutionError(f"{PUBLIC_EXPECTED} has no expected output for {rubric.name}: {missing}; "
-                                f"it is stale: run `kinegrade release`")
+                                f"it was released with another version of the kit: copy the data/ folder of the assignments "
+                                f"released with this one (instructors: run `kinegrade release`)")
         return [decode_expected(known[c.label]) for c in cases]
 
     def signature(self, name: str) -> str:
