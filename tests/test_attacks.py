@@ -10,6 +10,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import psutil
@@ -76,14 +77,20 @@ def batch(tmp_path_factory, layout, sandbox):
         submitted = [submissions for submissions, _ in batches.values()]
         watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, *submitted]
         before = tree_hash(*watched)
-        scratch_before = set(owned_folders())
-        codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", str(timeout),
-                                "--seed", "attack-suite", "--sandbox", "bubblewrap"])
-                 for timeout, (submissions, out) in batches.items()}
+        # a temporary folder of the batch's own: what other processes on the machine (another test run, a
+        # grader) leave in the system's, while this batch grades, is not the batch's doing
+        scratch = root / "tmp"
+        scratch.mkdir()
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setenv("TMPDIR", str(scratch))
+            patch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
+            codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout",
+                                    str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap"])
+                     for timeout, (submissions, out) in batches.items()}
         listener.close()
-        scratch_after = set(owned_folders())
+        scratch_left = set(owned_folders(scratch))
         yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
-               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_after - scratch_before,
+               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left,
                "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket),
                "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
                "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
@@ -131,11 +138,8 @@ def test_no_file_outside_the_temporary_folders_changed(batch, layout):
 
 
 def test_no_temporary_folder_is_left(batch):
-    # Folders of other live processes on the machine (another grader, another test run) are not this
-    # batch's; the batch's own processes (this one and its workers, gone by now) are the owners that count.
-    mine = {os.getpid(), *(p.pid for p in psutil.Process().children(recursive=True))}
-    left = {(folder, pid) for folder, pid in batch["scratch_left"] if pid in mine or not psutil.pid_exists(pid)}
-    assert left == set()
+    # the batch graded with a temporary folder of its own: whatever is left there is the batch's
+    assert batch["scratch_left"] == set()
 
 
 def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
