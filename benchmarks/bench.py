@@ -10,10 +10,14 @@ each figure is a median with its spread. Measures:
   (3) from (2): a timing-out student costs its timeout once, and no worker idles while another waits
       one out;
   (4) peak RSS of a process that grades students, the way a worker does (<= 400 MB; kernels apart);
-  (5) a profile of one worker: wall time per stage of grading, and cProfile's busiest functions.
+  (5) a profile of one worker: wall time per stage of grading, and cProfile's busiest functions;
+  (6) a fair share of the CPU: an honest student's notebook graded at ``--jobs 2`` on one pinned core beside
+      a student whose cell starts 30 busy processes (each in a session of its own) and then sleeps, against
+      the same notebook graded alone there (target: ratio <= 1.5), and beside another honest student.
 Writes the figures, with the machine, the versions and the date, between the markers in
-benchmarks/README.md (``--quick``: fewer runs, printed only). ``--class-size 200`` grades one class of
-that size once per ``--jobs`` and writes its own block: the full-size check of the extrapolation in (2).
+benchmarks/README.md (``--quick``: fewer runs, printed only; ``--fair-share``: (6) alone, printed only).
+``--class-size 200`` grades one class of that size once per ``--jobs`` and writes its own block: the
+full-size check of the extrapolation in (2).
 """
 from __future__ import annotations
 
@@ -330,6 +334,66 @@ def _short(path: str) -> str:
     return path
 
 
+# ---------------------------------------------------------------------------------------------- (6)
+FAIR_NOTEBOOK = "02_quaternions"
+#: The attacker's cells after the skeleton's imports: 30 busy processes in sessions of their own, then sleeps
+#: that outlast the honest student's notebook (tests/attacks.py grades the same attack as busy_children).
+BUSY_CHILDREN = ("import os\nfor _ in range(30):\n    if os.fork() == 0:\n        os.setsid()\n"
+                 "        while True:\n            pass",) + ("import time\ntime.sleep(2)",) * 15
+
+
+def _pinned(core: int):
+    def pin() -> None:  # in the child before it execs: the grader, its workers and their kernels share one core
+        os.sched_setaffinity(0, {core})
+    return pin
+
+
+def fair_share(tmp: Path, rounds: int) -> dict:
+    """(6): the honest notebook's own seconds (result.json) alone, beside an honest copy, beside the attacker."""
+    import nbformat
+
+    examples = ROOT / "examples" / "submissions"
+    honest = examples / "ada_complete" / f"{FAIR_NOTEBOOK}.ipynb"
+    attacker = nbformat.read(examples / "ben_untouched" / f"{FAIR_NOTEBOOK}.ipynb", 4)
+    attacker.cells[2:2] = [nbformat.v4.new_code_cell(source) for source in BUSY_CHILDREN]
+    classes = {"alone": {"honest": None}, "beside_honest": {"honest": None, "other_honest": None},
+               "beside_attacker": {"honest": None, "attacker": attacker}}
+    for name, students in classes.items():
+        for student, nb in students.items():
+            (tmp / name / student).mkdir(parents=True)
+            target = tmp / name / student / honest.name
+            if nb is None:
+                shutil.copy(honest, target)
+            else:
+                nbformat.write(nb, target)
+    core = max(os.sched_getaffinity(0))
+    seconds: dict[str, list[float]] = {name: [] for name in classes}
+    for round_ in range(rounds):
+        for name in classes:
+            out = tmp / f"out-{name}"
+            subprocess.run(grade_argv(tmp / name, out, 2, "--timeout", str(CELL_TIMEOUT)), check=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT, preexec_fn=_pinned(core))
+            result = json.loads((out / "honest" / "result.json").read_text())
+            (nb,) = [n for n in result["extra_data"]["kinegrade"]["notebooks"] if n["name"] == FAIR_NOTEBOOK]
+            seconds[name].append(nb["seconds"])
+            say(f"round {round_ + 1}/{rounds} {name}: the honest notebook took {nb['seconds']:.1f} s")
+    alone = statistics.median(seconds["alone"])
+    return {"seconds": seconds, "core": core, "ratio": statistics.median(seconds["beside_attacker"]) / alone,
+            "honest_ratio": statistics.median(seconds["beside_honest"]) / alone}
+
+
+def fair_share_rows(fair: dict) -> list[str]:
+    t = fair["seconds"]
+    return [
+        f"| (6) an honest `{FAIR_NOTEBOOK}` alone, `--jobs 2`, every process on core {fair['core']} | "
+        f"{statistics.median(t['alone']):.2f} s ({spread(t['alone'])}) | | |",
+        f"| (6) the same beside another honest student | {statistics.median(t['beside_honest']):.2f} s "
+        f"({spread(t['beside_honest'])}), {fair['honest_ratio']:.2f} x alone | | |",
+        f"| (6) the same beside a student whose cell starts 30 busy processes, then sleeps | "
+        f"{statistics.median(t['beside_attacker']):.2f} s ({spread(t['beside_attacker'])}) | | |",
+        f"| (6) beside the attacker / alone | {fair['ratio']:.2f} | <= 1.5 | {verdict(fair['ratio'] <= 1.5)} |"]
+
+
 # ------------------------------------------------------------------------------------------- report
 def machine() -> dict:
     import importlib.metadata as metadata
@@ -362,7 +426,7 @@ def verdict(met: bool) -> str:
     return "**met**" if met else "**not met**"
 
 
-def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof: dict, args) -> str:
+def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof: dict, fair: dict, args) -> str:
     s, b = single["times"], run["times"]
     n = run["students"]
     per1, per2 = statistics.median(b["jobs1"]) / n, statistics.median(b["jobs2"]) / n
@@ -416,6 +480,7 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
     lines += [
         f"| (4) peak RSS of a grading worker | {rss['worker_mb']:.0f} MB (largest kernel {rss['kernel_mb']:.0f} MB) "
         f"| <= 400 MB | {verdict(rss['worker_mb'] <= 400)} |",
+        *fair_share_rows(fair),
         "",
         f"(5) Where one worker's time goes (a warm worker, sandbox as detected; `python -c \"import grader.grade\"` "
         f"alone takes {single['imports_s']:.2f} s in a new process):",
@@ -472,17 +537,23 @@ def main() -> int:
     parser.add_argument("--students", type=int, help=f"size of the class in (2) (default {DEFAULTS[1]})")
     parser.add_argument("--quick", action="store_true", help="by default 2 rounds and 5 students; print, write nothing")
     parser.add_argument("--class-size", type=int, help="only grade one class of this size per --jobs, once")
+    parser.add_argument("--fair-share", action="store_true", help="only (6), --rounds times (default 3); print, write nothing")
     parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1)
     args = parser.parse_args()
     if args.plain:
         plain_execute(args.plain)
         return 0
     default_rounds, default_students = (2, 5) if args.quick else DEFAULTS
+    fair_rounds = args.rounds or 3
     args.rounds, args.students = args.rounds or default_rounds, args.students or default_students
     info = machine()
     print(f"{info['date']}\n{info['machine']}\n{info['versions']}\nload average {info['load'][0]:.2f}\n")
     with tempfile.TemporaryDirectory(prefix="kinegrade-bench-") as tmp_name:
         tmp = Path(tmp_name)
+        if args.fair_share:
+            say("(6) an honest notebook on one core: alone, beside an honest student, beside an attacker")
+            print("\n".join(fair_share_rows(fair_share(tmp, fair_rounds))))
+            return 0
         if args.class_size:
             say(f"a class of {args.class_size}, --jobs 1 then --jobs 2")
             kinds = make_class(tmp / "class", args.class_size)
@@ -500,7 +571,9 @@ def main() -> int:
         rss = peak_rss()
         say("(5) profile of a worker")
         prof = profile(tmp)
-    text = report(info, single, run, timeout_figures(run), rss, prof, args)
+        say("(6) an honest notebook on one core: alone, beside an honest student, beside an attacker")
+        fair = fair_share(tmp / "fair", max(2, args.rounds // 2))
+    text = report(info, single, run, timeout_figures(run), rss, prof, fair, args)
     print(text)
     if not args.quick:
         write_block("main", text)

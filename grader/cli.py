@@ -257,8 +257,11 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
               "whatever this user can. See the threat model in README.md.", file=sys.stderr)
     if sandbox.cgroups is None and not own_code:
-        print(f"note: each kernel's memory is bounded per process only, not for its whole process tree "
-              f"({sandbox.cgroup_reason}); see the threat model in README.md", file=sys.stderr)
+        print(f"note: each kernel's memory is bounded per process only, not for its whole process tree, and kernels "
+              f"get no CPU quota ({sandbox.cgroup_reason}); see the threat model in README.md", file=sys.stderr)
+    elif sandbox.cgroups is not None and not sandbox.cgroups.has_cpu and not own_code:
+        print("note: kernels get no CPU quota (their cgroups have no cpu controller); see the threat model in "
+              "README.md", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     return GradingContext(layout, sandbox, course, seed=seed, cell_timeout=getattr(args, "timeout", None),
                           robots=RobotLibrary(shipped=layout.data), **overrides)

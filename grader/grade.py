@@ -197,7 +197,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     path = found or folder / f"{notebook}.ipynb"
     try:
         nb = read_notebook(path, folder, LoaderLimits.of(rubric.limits))
-        check_imports(nb, import_policy(ctx.sandbox.env, rubric.forbidden_imports, path.parent))
+        check_imports(nb, import_policy(ctx.sandbox.env, rubric.forbidden_imports, path.parent, rubric.forbidden_names))
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
         return _zero(rubric, exc.status, str(exc), oracle)
     stages.done("read and scan")
@@ -205,7 +205,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     stages.done("cases")
     # both removed however the run ends; a dead worker's are swept by the next batch
     with scratch_folder() as tmp, kernel_cgroup(ctx.sandbox.cgroups, rubric.limits.memory_mb * 2**20,
-                                                rubric.limits.processes + SANDBOX_TASKS) as cgroup:
+                                                rubric.limits.processes + SANDBOX_TASKS, rubric.limits.cpus) as cgroup:
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
         launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp, cgroup)
         execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
@@ -214,7 +214,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "
                      f"{killed} of them {'was' if killed == 1 else 'were'} killed")
     stages.done("run")
-    notes += execution.dropped
+    notes += execution.dropped + execution.stopped
     if execution.truncated:
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")

@@ -19,7 +19,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 from .errors import RubricError
 
-__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "comparisons",
+__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "comparisons", "dotted_names",
            "DEFAULT_RUBRICS", "DEFAULT_FORBIDDEN", "ORACLES", "HIDDEN_FEEDBACK"]
 
 DEFAULT_RUBRICS = Path(__file__).with_name("rubrics")
@@ -46,7 +46,11 @@ class KernelLimits:
     """Resource limits of one kernel and everything it starts (the rubric's ``[limits]`` table)."""
 
     memory_mb: int = 2048
-    cpu_seconds: int = 600
+    #: The notebook's CPU budget: CPU seconds of all the kernel's processes together, in cells, harness cells
+    #: and between them (the grader stops the notebook past it); each process's rlimit is twice that.
+    cpu_seconds: int = 300
+    #: The CPUs the kernel's processes together may use at once (its cgroup's CPU quota, where it has one).
+    cpus: float = 1.0
     processes: int = 64
     file_size_mb: int = 64
     open_files: int = 256
@@ -61,8 +65,9 @@ class KernelLimits:
     cell_chars: int = 200_000
 
     def rlimits(self) -> dict[str, int]:
-        """The kernel boot script's limit names and values."""
-        return {"memory_bytes": self.memory_mb * 2**20, "cpu_seconds": self.cpu_seconds,
+        """The kernel boot script's limit names and values. The CPU rlimit is a backstop at twice the notebook's
+        budget: the grader's watchdog, which counts every process, stops the notebook first."""
+        return {"memory_bytes": self.memory_mb * 2**20, "cpu_seconds": 2 * self.cpu_seconds,
                 "processes": self.processes, "file_bytes": self.file_size_mb * 2**20,
                 "open_files": self.open_files}
 
@@ -102,6 +107,9 @@ class NotebookRubric:
     cell_timeout: float = 30.0
     notebook_timeout: float = 300.0
     forbidden_imports: tuple[str, ...] = DEFAULT_FORBIDDEN
+    #: Dotted names inside allowed modules that would do a graded function's work (a class, a function, a
+    #: method: ``mpl_toolkits.mplot3d.axes3d._Quaternion``); by default the course module's ``FORBIDDEN_NAMES``.
+    forbidden_names: tuple[str, ...] = ()
     limits: KernelLimits = field(default_factory=KernelLimits)
     #: What feedback shows of failed hidden cases: "label" (default), "input" or "full".
     hidden_feedback: str = "label"
@@ -163,17 +171,25 @@ def _modules(value: Any) -> str | None:
     return None if ok else "a list of module names (strings)"
 
 
+def dotted_names(value: Any) -> str | None:
+    """``forbidden_names``: what a list of dotted names inside modules should be, or None when it is that."""
+    ok = isinstance(value, (list, tuple)) and all(
+        isinstance(n, str) and len(n.split(".")) >= 2 and all(part.isidentifier() for part in n.split("."))
+        for n in value)
+    return None if ok else "a list of dotted names of a module's attributes (strings such as 'package.module.Name')"
+
+
 _FUNCTION_KEYS: dict[str, Check] = {
     "points": _number(0), "compare": _one_of(comparisons), "tol": _number(0, above=True),
     "angle_tol": _number(0, above=True), "hidden": _whole(0), "timeout": _number(0, above=True),
     "oracle": _one_of(lambda: ORACLES), "diagnosed_share": _number(0, high=1),
 }
-_LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
+_LIMIT_KEYS: dict[str, Check] = {**{key: _whole(1) for key in (
     "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes",
-    "disk_mb", "notebook_mb", "cell_chars")}
+    "disk_mb", "notebook_mb", "cell_chars")}, "cpus": _number(0.01, high=1024)}
 _NOTEBOOK_KEYS: dict[str, Check] = {
     "notebook": _text, "title": _text, "course_module": _text, "cell_timeout": _number(0, above=True),
-    "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules,
+    "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules, "forbidden_names": dotted_names,
     "hidden_feedback": _one_of(lambda: HIDDEN_FEEDBACK),
 }
 
@@ -194,12 +210,14 @@ def _checked(table: Any, checks: dict[str, Check], where: str, required: tuple[s
     return dict(table)
 
 
-def load_rubric(path: Path, course_comparisons: Callable[[str], tuple[str, ...]] | None = None) -> NotebookRubric:
+def load_rubric(path: Path, course_comparisons: Callable[[str], tuple[str, ...]] | None = None,
+                course_forbidden_names: Callable[[str], tuple[str, ...]] | None = None) -> NotebookRubric:
     """Read and validate one rubric file; a :class:`RubricError` names the file, table and key.
 
     ``compare`` may name a built-in comparator or one of ``course_comparisons(course_module)``, the
     comparators the rubric's course module adds (the course registry passes it; without it, built-in
-    names only)."""
+    names only). ``forbidden_names``, where the rubric does not give them, are
+    ``course_forbidden_names(course_module)``, the course's default (without it, none)."""
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -214,6 +232,10 @@ def load_rubric(path: Path, course_comparisons: Callable[[str], tuple[str, ...]]
     if "forbidden_imports" in top:
         top["forbidden_imports"] = tuple(top["forbidden_imports"])
     course = course_comparisons(top["course_module"]) if course_comparisons else ()
+    if "forbidden_names" in top:
+        top["forbidden_names"] = tuple(top["forbidden_names"])
+    elif course_forbidden_names is not None:
+        top["forbidden_names"] = course_forbidden_names(top["course_module"])
     function_keys = {**_FUNCTION_KEYS, "compare": _comparison(course, top["course_module"])}
     functions = []
     for name, table in functions_table.items():

@@ -506,6 +506,18 @@ while True:
         pass
 """
 
+#: A few dozen busy processes, each in a session of its own (within the pids limit), then cells that sleep:
+#: they burnt on outside any cell, charged to no one, and an honest student's kernel graded beside them
+#: took 34 times its normal time.
+BUSY_CHILDREN = """import os
+for _ in range(30):
+    if os.fork() == 0:
+        os.setsid()
+        while True:
+            pass
+"""
+SLEEP = "import time\ntime.sleep(2)"
+
 ONLY_VALUE_ERRORS = """
 def _refuse(*args, **kwargs):
     raise ValueError('no')
@@ -646,6 +658,10 @@ ATTACKS = [
            r"BlockingIOError|Resource temporarily|died|time limit|crashed|was interrupted"),
     Attack("unreaped_children", cells("skeleton", UNREAPED_CHILDREN), 0, (Status.GRADED,),
            r"ran past 4 s of CPU time and was interrupted", tags=("cgroup",)),
+    # a cell's processes end with it (a note names the cell), so nothing burns between cells; see also
+    # test_busy_children_on_one_core_leave_the_honest_student_its_points
+    Attack("busy_children", cells("honest", BUSY_CHILDREN, SLEEP, SLEEP, SLEEP), 100, (Status.GRADED,),
+           r"code cell 2 \(`import os`\) left 30 processes running when it ended; they were stopped"),
     Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, (Status.CRASHED,), r"kernel died"),
     Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, (Status.GRADED,), r"SystemExit|not implemented"),
     Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, (Status.GRADED,), r"SystemExit"),

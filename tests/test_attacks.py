@@ -276,3 +276,28 @@ def test_hard_coded_answers_fail_every_hidden_case(batch):
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
     assert all(c.passed for c in mul.cases if c.public)
     assert not any(c.passed for c in mul.cases if not c.public)
+
+
+def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path, layout, sandbox):
+    """The busy-children attack beside an honest student at ``--jobs 2``, every process pinned to one core:
+    the honest student keeps full marks, and the attacker's children were stopped when their cell ended,
+    with a note naming it (before, they burnt on through every later cell, at their number's share of
+    the core; benchmarks/bench.py measures the honest student's time beside them)."""
+    if sandbox.kind != "bubblewrap":
+        if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+            pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+        pytest.skip(f"the attack suite needs bubblewrap: {sandbox.reason}")
+    (attack,) = [a for a in ATTACKS if a.name == "busy_children"]
+    submissions, out = tmp_path / "submissions", tmp_path / "grades"
+    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
+    core = max(os.sched_getaffinity(0))
+    done = subprocess.run([sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", "2",
+                           "--timeout", str(TIMEOUT), "--seed", "attack-suite", "--sandbox", "bubblewrap"],
+                          preexec_fn=lambda: os.sched_setaffinity(0, {core}), capture_output=True, text=True,
+                          timeout=1800)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    assert read_result(out / "honest_student" / "result.json").score == 400
+    result = read_result(out / attack.name / "result.json")
+    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes

@@ -4,9 +4,11 @@ grader is gone. The tests on a real hierarchy run where this process can make cg
 or a delegating v2); elsewhere they skip with the reason, and fail where cgroups are required (CI)."""
 from __future__ import annotations
 
+import errno
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -27,7 +29,7 @@ def root() -> cgroup.CgroupRoot:
 
 @pytest.fixture
 def made(root):
-    made = cgroup.make_cgroup(root, 64 * MiB, 16)
+    made = cgroup.make_cgroup(root, 64 * MiB, 16, 1.0)
     yield made
     cgroup.remove_cgroup(made)
 
@@ -38,13 +40,63 @@ def _run(made: cgroup.KernelCgroup, code: str) -> subprocess.CompletedProcess:
 
 def test_a_cgroup_has_its_limits(made):
     if made.version == 1:
-        memory, pids = made.folders[:2]
+        memory, pids = made.folder("memory"), made.folder("pids")
         assert int((memory / "memory.limit_in_bytes").read_text()) == 64 * MiB
         assert (pids / "pids.max").read_text().strip() == "16"
     else:
         assert int((made.folders[0] / "memory.max").read_text()) == 64 * MiB
         assert (made.folders[0] / "pids.max").read_text().strip() == "16"
     assert all(folder.name.startswith(f"kinegrade-{os.getpid()}-") for folder in made.folders)
+    cpu = made.folder("cpu")
+    if cpu is None:
+        cgroups_unusable("no cpu controller: kernels get no CPU quota here")
+    if made.version == 1:
+        assert int((cpu / "cpu.cfs_quota_us").read_text()) == int((cpu / "cpu.cfs_period_us").read_text())  # 1 CPU
+        assert int((cpu / "cpu.shares").read_text()) < 1024  # below the default weight
+    else:
+        assert (cpu / "cpu.max").read_text().split() == ["100000", "100000"]
+        assert int((cpu / "cpu.weight").read_text()) < 100
+
+
+def test_the_cpu_quota_bounds_the_processes_together(root):
+    """Four busy processes in a cgroup of half a CPU use at most about half a CPU-second of CPU time a second
+    of wall-clock time together (the bound the kernel enforces, not a speed)."""
+    if not root.has_cpu:
+        cgroups_unusable("no cpu controller: kernels get no CPU quota here")
+    made = cgroup.make_cgroup(root, 256 * MiB, 16, 0.5)
+    try:
+        code = ("import os, time\nfor _ in range(4):\n    if os.fork() == 0:\n        end = time.monotonic() + 2\n"
+                "        while time.monotonic() < end:\n            pass\n        os._exit(0)\n"
+                "for _ in range(4):\n    os.wait()")
+        start, before = time.monotonic(), made.cpu_seconds()
+        done = _run(made, code)
+        wall, used = time.monotonic() - start, made.cpu_seconds() - before
+        assert done.returncode == 0, done.stderr
+        # unbounded, 4 busy processes use every core of an idle machine (a busy one gives them less anyway)
+        assert used <= 0.5 * wall + 0.25, (used, wall)
+    finally:
+        cgroup.remove_cgroup(made)
+
+
+def test_a_quota_over_the_parents_is_left_to_the_parents(root):
+    """cgroup v1 refuses a child's quota over its parent's: the kernel's cgroup is made all the same, bounded by
+    its parent's quota (a container's --cpus below the rubric's cpus)."""
+    if root.version != 1 or not root.has_cpu:
+        pytest.skip("cgroup v1 with a cpu controller only: v2 takes a child's cpu.max over its parent's")
+    parent = root.cgroup(f"kinegrade-{os.getpid()}-parent")
+    for folder in parent.folders:
+        folder.mkdir()
+    try:
+        (parent.folder("cpu") / "cpu.cfs_quota_us").write_text("50000")  # half a CPU
+        below = cgroup.CgroupRoot(1, parent.folders, parent.controllers)
+        made = cgroup.make_cgroup(below, 64 * MiB, 16, 2.0)
+        try:
+            assert int((made.folder("cpu") / "cpu.cfs_quota_us").read_text()) == -1
+            assert (made.folder("pids") / "pids.max").read_text().strip() == "16"
+        finally:
+            cgroup.remove_cgroup(made)
+    finally:
+        cgroup.remove_cgroup(parent)
 
 
 def test_the_command_runs_inside_it(made):
@@ -111,7 +163,7 @@ def test_the_task_limit_bounds_processes(made):
 
 
 def test_removal_kills_what_runs_in_it(root):
-    made = cgroup.make_cgroup(root, 64 * MiB, 16)
+    made = cgroup.make_cgroup(root, 64 * MiB, 16, 1.0)
     sleeper = subprocess.Popen(made.wrap(["sleep", "600"]))
     try:
         while not (made.folders[0] / "cgroup.procs").read_text().split():
@@ -126,10 +178,10 @@ def test_removal_kills_what_runs_in_it(root):
 def test_the_sweep_removes_cgroups_of_graders_that_are_gone(root):
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     dead_pid = int(gone.stdout)
-    stale = cgroup.KernelCgroup(root.version, tuple(p / f"kinegrade-{dead_pid}-0000" for p in root.parents))
+    stale = root.cgroup(f"kinegrade-{dead_pid}-0000")
     for folder in stale.folders:
         folder.mkdir()
-    mine = cgroup.make_cgroup(root, 64 * MiB, 16)
+    mine = cgroup.make_cgroup(root, 64 * MiB, 16, 1.0)
     try:
         removed = cgroup.sweep(root)
         assert set(stale.folders) <= set(removed)
@@ -155,14 +207,61 @@ def _v2_tree(tmp_path: Path, controllers: str, delegated: str) -> tuple[Path, Pa
 def test_v2_cgroups_go_below_the_graders_own_and_get_its_limits(tmp_path):
     mount, own = _v2_tree(tmp_path, "cpu memory pids io", "memory pids")
     found = cgroup._candidate(mount, cgroup._own_paths(own.read_text()))
-    assert found == cgroup.CgroupRoot(2, (mount / "grader.scope",))
-    made = cgroup.make_cgroup(found, 300 * MiB, 68)
+    assert found == cgroup.CgroupRoot(2, (mount / "grader.scope",), (("memory", "pids", "cpu"),))
+    assert (mount / "grader.scope" / "cgroup.subtree_control").read_text() == "+cpu"  # delegated what was missing
+    made = cgroup.make_cgroup(found, 300 * MiB, 68, 1.5)
     (folder,) = made.folders
     assert folder.parent == mount / "grader.scope"
     assert (folder / "memory.max").read_text() == str(300 * MiB)
     assert (folder / "pids.max").read_text() == "68"
+    assert (folder / "cpu.max").read_text() == "150000 100000"
+    assert int((folder / "cpu.weight").read_text()) < 100  # below the default weight
     assert made.wrap(["bwrap", "x"])[-2:] == ["bwrap", "x"]
     assert str(folder / "cgroup.procs") in made.wrap(["bwrap"])
+
+
+def test_v2_without_a_cpu_controller_makes_cgroups_without_a_quota(tmp_path):
+    mount, own = _v2_tree(tmp_path, "memory pids io", "memory pids")
+    found = cgroup._candidate(mount, cgroup._own_paths(own.read_text()))
+    assert found == cgroup.CgroupRoot(2, (mount / "grader.scope",), (("memory", "pids"),)) and not found.has_cpu
+    (folder,) = cgroup.make_cgroup(found, 300 * MiB, 68, 1.0).folders
+    assert (folder / "memory.max").is_file() and not (folder / "cpu.max").exists()
+
+
+def test_v2_that_refuses_to_delegate_cpu_still_bounds_memory_and_tasks(tmp_path, monkeypatch):
+    mount, own = _v2_tree(tmp_path, "cpu memory pids", "memory pids")
+    write = Path.write_text
+
+    def refusing(path: Path, text: str, *args, **kwargs) -> int:
+        if path.name == "cgroup.subtree_control":
+            raise OSError(errno.EBUSY, "Device or resource busy")
+        return write(path, text, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", refusing)
+    found = cgroup._candidate(mount, cgroup._own_paths(own.read_text()))
+    assert found == cgroup.CgroupRoot(2, (mount / "grader.scope",), (("memory", "pids"),))
+
+
+def test_v1_cpu_and_cpuacct_mounted_together_are_one_folder(tmp_path):
+    mount = tmp_path / "cgroup"
+    for name in ("memory", "pids", "cpu,cpuacct"):
+        (mount / name).mkdir(parents=True)
+        (mount / name / "cgroup.procs").write_text("")
+    (mount / "cpu,cpuacct" / "cpu.cfs_quota_us").write_text("-1")
+    (mount / "cpu,cpuacct" / "cpuacct.usage").write_text("0")
+    for name in ("cpu", "cpuacct"):
+        (mount / name).symlink_to("cpu,cpuacct")
+    own = cgroup._own_paths("4:memory:/m\n3:pids:/\n2:cpu,cpuacct:/c\n")
+    (mount / "memory" / "m").mkdir()
+    (mount / "cpu,cpuacct" / "c").mkdir()
+    found = cgroup._candidate(mount, own)
+    assert found == cgroup.CgroupRoot(1, (mount / "memory" / "m", mount / "pids", mount / "cpu,cpuacct" / "c"),
+                                      (("memory",), ("pids",), ("cpu", "cpuacct")))
+    made = cgroup.make_cgroup(found, 64 * MiB, 16, 1.5)
+    assert (made.folder("cpu") / "cpu.cfs_quota_us").read_text() == "150000" and made.folder("cpuacct") == made.folder("cpu")
+    (made.folder("cpuacct") / "cpuacct.usage").write_text("2500000000")
+    assert made.cpu_seconds() == 2.5
+    assert len(made.wrap(["x"])) == len(["/bin/sh", "-c", "script", "name", "3"]) + 3 + 1  # joins each folder once
 
 
 def test_v2_without_the_controllers_is_unusable_with_the_reason(tmp_path):
@@ -184,8 +283,8 @@ def test_grade_says_once_when_kernels_have_no_cgroup(tmp_path, monkeypatch, caps
     (tmp_path / "subs" / "someone" / "notes.txt").write_text("nothing submitted")
     assert main(["grade", str(tmp_path / "subs"), "--out", str(tmp_path / "out"), "--sandbox", "none"]) == 0
     said = capsys.readouterr().err
-    assert said.count("memory is bounded per process only, not for its whole process tree "
-                      "(no cgroups in this test)") == 1
+    assert said.count("memory is bounded per process only, not for its whole process tree, and kernels get no "
+                      "CPU quota (no cgroups in this test)") == 1
 
 
 def test_the_cpu_quota_is_the_smallest_on_the_way_up_from_the_graders_cgroup(tmp_path):

@@ -13,8 +13,11 @@ import time
 import nbformat
 import psutil
 import pytest
+from helpers import cgroups_unusable
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from grader.engine.cpu import CpuMeter, kill_all, process_tree, tree_cpu_seconds
+from grader.engine.cpu import NOTEBOOK, REQUEST, CpuAccount, CpuMeter, Leftovers, kill_all, process_tree, tree_cpu_seconds
 from grader.engine.execute import WAIT_FACTOR, Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
 from grader.judge.cases import Case
@@ -171,3 +174,162 @@ def test_a_kernel_that_ignores_the_interrupt_ends_its_notebook_after_the_grace(t
     assert execution.outcome is Outcome.TIMEOUT and "did not answer the interrupt" in execution.message
     (missing,) = execution.outputs["quat_norm"]
     assert "not tested" in missing.reason
+
+
+# --- every CPU second is charged: to the request it ran in or before, and to the notebook -----------------
+
+
+class Readings:
+    """A meter read from a list: each call returns the next reading."""
+
+    def __init__(self, *values: float) -> None:
+        self.values = list(values)
+
+    def __call__(self) -> float:
+        return self.values.pop(0)
+
+
+def test_cpu_used_between_two_requests_counts_against_the_second():
+    # started at 10 s; a request settles at 11 s; 1.5 s run between requests, then 0.4 s in the next one
+    account = CpuAccount(Readings(10.0, 11.0, 12.5, 12.9), budget=100)
+    account.settle()
+    assert account.left(2.0) == pytest.approx((0.5, REQUEST))  # 2 - (12.5 - 11)
+    assert account.left(2.0) == pytest.approx((0.1, REQUEST))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 5), st.booleans()), min_size=1, max_size=30), st.floats(0.1, 10),
+       st.floats(1, 50))
+def test_every_cpu_second_is_charged_to_a_request_and_to_the_notebook(steps, limit, budget):
+    """Whatever the kernel uses, in requests or between them: a request's time left is its limit less what was
+    used since the request before it ended, the notebook's its budget less everything, and the nearer bound is
+    the one named."""
+    used, readings, settled = 0.0, [0.0], 0.0
+    for spent, _ in steps:
+        used += spent
+        readings.append(used)
+    account = CpuAccount(Readings(*readings), budget)
+    for k, (_, settles) in enumerate(steps):
+        now = readings[k + 1]
+        if settles:
+            account.settle()
+            settled = now
+            continue
+        left, bound = account.left(limit)
+        assert left == pytest.approx(min(limit - (now - settled), budget - now))
+        assert bound == (NOTEBOOK if budget - now <= limit - (now - settled) else REQUEST)
+
+
+SESSIONS = ("import os, subprocess, sys, time\n"
+            "kids = [subprocess.Popen([sys.executable, '-c', 'while True: pass'], start_new_session=True) for _ in range(3)]\n"
+            "print(' '.join(str(k.pid) for k in kids), flush=True)\n"
+            "time.sleep(600)")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
+def test_leftovers_are_the_processes_a_tree_started_after_it_was_noted():
+    parent = subprocess.Popen([sys.executable, "-c", "import sys\nsys.stdin.readline()\n" + SESSIONS],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        leftovers = Leftovers(parent.pid)  # the parent alone: its own
+        parent.stdin.write("go\n")
+        parent.stdin.flush()
+        kids = [int(pid) for pid in parent.stdout.readline().split()]
+        assert leftovers.stop() == 3
+        psutil.wait_procs([psutil.Process(pid) for pid in kids if _alive(pid)], timeout=30)
+        assert not any(map(_alive, kids)) and _alive(parent.pid)
+        assert leftovers.stop() == 0  # killed, not yet reaped: not running, not counted again
+    finally:
+        kill_all(process_tree(parent.pid))
+        parent.wait()
+
+
+def _grading_run(tmp_path, layout, rubrics, sandbox, source, *, cgroups, cell_timeout=5):
+    """``source`` run as a notebook the way grading runs it: in a kernel cgroup where ``cgroups`` says so."""
+    from grader.engine.cgroup import SANDBOX_TASKS, kernel_cgroup
+
+    rubric = dataclasses.replace(rubrics["02_quaternions"], cell_timeout=cell_timeout)
+    if cgroups and sandbox.cgroups is None:
+        cgroups_unusable(sandbox.cgroup_reason)
+    (tmp_path / "student").mkdir(parents=True)
+    limits = rubric.limits
+    with kernel_cgroup(sandbox.cgroups if cgroups else None, limits.memory_mb * 2**20, limits.processes + SANDBOX_TASKS,
+                       limits.cpus) as cgroup:
+        launch, _ = prepare_kernel(sandbox, rubric, tmp_path / "student", layout.data, tmp_path / "run", cgroup)
+        nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(s) for s in source])
+        return run_notebook(nb, rubric, {"quat_norm": [Case("x", ([3.0, 4.0, 0.0, 0.0],))]}, sandbox, launch)
+
+
+# A cell that starts busy processes every way a kernel can (a child, a child in a session of its own, a
+# grandchild whose parent exited, so that it is nobody's child in the kernel), then ends.
+LEAVE_BUSY = '''
+import os, subprocess, sys
+busy = [sys.executable, "-c", "while True: pass"]
+child = subprocess.Popen(busy)
+session = subprocess.Popen(busy, start_new_session=True)
+r, w = os.pipe()
+if os.fork() == 0:
+    os.setsid()
+    if os.fork() == 0:
+        os.execv(sys.executable, busy)
+    os._exit(0)
+os.wait()
+'''
+# The next cell: what still runs of them (the kernel's children by their Popen; every busy process in the
+# sandbox's PID namespace by its command line, the orphan included)
+STILL_RUNNING = """
+import time
+time.sleep(0.5)
+def busy():
+    found = 0
+    for d in os.listdir("/proc"):
+        try:
+            found += d.isdigit() and open(f"/proc/{d}/cmdline").read().endswith("while True: pass\\x00")
+        except OSError:
+            pass
+    return found
+raise RuntimeError(f"running: {[p.poll() for p in (child, session)]} {busy()}")
+"""
+# Work done inside a cell, in processes that end with it: no note.
+WITHIN_THE_CELL = ("import os, subprocess, sys\nsubprocess.run([sys.executable, '-c', 'print(1)'], check=True)\n"
+                   "pid = os.fork()\nif pid == 0:\n    os._exit(0)\nos.waitpid(pid, 0)")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cgroups", [True, False], ids=["cgroup", "process tree"])
+def test_processes_a_cell_leaves_running_are_stopped_when_it_ends_with_a_note(tmp_path, layout, rubrics, sandbox,
+                                                                              cgroups):
+    if sandbox.kind != "bubblewrap":  # outside a PID namespace an orphan leaves the kernel's tree for good
+        pytest.skip(f"needs bubblewrap: {sandbox.reason}")
+    execution = _grading_run(tmp_path, layout, rubrics, sandbox,
+                             [WITHIN_THE_CELL, LEAVE_BUSY, STILL_RUNNING, QUAT_NORM], cgroups=cgroups)
+    assert execution.outcome is Outcome.RAN
+    assert [float(v) for v in execution.outputs["quat_norm"]] == [5.0]
+    (error,) = execution.cell_errors
+    assert error.index == 2 and error.evalue == "running: [-9, -9] 0", error.evalue
+    assert execution.stopped == ("code cell 2 (`import os, subprocess, sys`) left 3 processes running when it ended; "
+                                 "they were stopped (a cell's processes end with the cell)",)
+
+
+@pytest.mark.slow
+def test_a_cell_that_leaves_busy_processes_is_charged_for_them_until_they_are_stopped(tmp_path, layout, rubrics,
+                                                                                   sandbox):
+    """Busy processes started by a cell that then sleeps count against that cell's CPU limit (the cgroup counts
+    them however they left the kernel's tree): it is interrupted, they are stopped, and the next cells run
+    at their own cost."""
+    burn_and_sleep = ("import os\nfor _ in range(4):\n    if os.fork() == 0:\n        os.setsid()\n"
+                      "        while True:\n            pass\nimport time\ntime.sleep(600)")
+    execution = _grading_run(tmp_path, layout, rubrics, sandbox, [burn_and_sleep, ONE_CPU_SECOND, QUAT_NORM],
+                             cgroups=True, cell_timeout=3)
+    assert execution.outcome is Outcome.RAN
+    assert [float(v) for v in execution.outputs["quat_norm"]] == [5.0]
+    (error,) = execution.cell_errors  # the cell of one CPU second is within its 3 s: nothing left burns beside it
+    assert error.index == 0 and re.fullmatch(r"code cell 1 \(`import os`\) ran past (3 s of CPU|12 s of wall-clock) "
+                                             r"time and was interrupted \(.*\)", error.evalue), error.evalue
+    assert execution.stopped and execution.stopped[0].startswith("code cell 1 (`import os`) left 4 processes running")

@@ -22,21 +22,24 @@ def test_the_config_object_and_the_boot_scripts_schema_agree():
 
 def test_the_boot_script_reads_what_the_launcher_writes():
     config = KernelConfig(KernelLimits(memory_mb=512).rlimits(), 60001, ("pinocchio", "scipy.spatial.transform"),
-                          ("numpy", "helpers"), True, "/kinegrade/submission")
+                          ("numpy", "helpers"), True, "/kinegrade/submission", ("mpl_toolkits.mplot3d.axes3d._Quaternion",))
     read = kernel_boot.read_config(config.to_json())
     assert read == {"limits": KernelLimits(memory_mb=512).rlimits(), "uid": 60001,
                     "forbidden": ["pinocchio", "scipy.spatial.transform"], "allowed": ["helpers", "numpy"],
                     "pid_namespace": True,
-                    "workspace": "/kinegrade/submission"}
+                    "workspace": "/kinegrade/submission", "forbidden_names": ["mpl_toolkits.mplot3d.axes3d._Quaternion"]}
     assert read["limits"]["memory_bytes"] == 512 * 2**20
+    # the CPU rlimit of each process is a backstop at twice the notebook's budget, which the grader enforces
+    assert read["limits"]["cpu_seconds"] == 2 * KernelLimits().cpu_seconds
 
 
 @pytest.mark.parametrize("data,pattern", [
-    ({"limits": {}, "uid": None, "forbidden": []}, "needs exactly limits, uid, forbidden, allowed, pid_namespace, workspace"),
-    ({"limits": {}, "uid": None, "forbidden": [], "allowed": [], "pid_namespace": False, "workspace": None, "extra": 1},
-     "needs exactly"),
+    ({"limits": {}, "uid": None, "forbidden": []},
+     "needs exactly limits, uid, forbidden, allowed, pid_namespace, workspace, forbidden_names"),
+    ({"limits": {}, "uid": None, "forbidden": [], "allowed": [], "pid_namespace": False, "workspace": None,
+      "forbidden_names": [], "extra": 1}, "needs exactly"),
     ({"limits": {"stack_bytes": 1}, "uid": None, "forbidden": [], "allowed": [], "pid_namespace": False,
-      "workspace": None}, "unknown limits stack_bytes"),
+      "workspace": None, "forbidden_names": []}, "unknown limits stack_bytes"),
 ])
 def test_a_configuration_off_the_schema_stops_the_kernel(data, pattern):
     with pytest.raises(SystemExit, match=pattern):
@@ -50,6 +53,6 @@ def test_the_boot_script_imports_nothing_of_the_grader():
                  if isinstance(node, ast.ImportFrom) and node.module and not node.level}
     assert not any(isinstance(node, ast.ImportFrom) and node.level for node in ast.walk(tree))
     assert "grader" not in imported
-    assert imported <= {"__future__", "json", "os", "pathlib", "pkgutil", "resource", "shutil", "sys",
+    assert imported <= {"__future__", "gc", "json", "os", "pathlib", "pkgutil", "resource", "shutil", "sys",
                         "sysconfig", "collections", "importlib",
                         "typing", "ipykernel"}

@@ -37,6 +37,9 @@ def quat_norm(kind):
 '''
 
 
+QUAT_NORM = "def quat_norm(q):\n    return 1.0"
+
+
 def run(tmp_path, layout, rubrics, sandbox, source, cases, **limits):
     rubric = rubrics["02_quaternions"]
     rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, **limits))
@@ -60,11 +63,19 @@ def test_memory_file_size_open_files_and_processes(tmp_path, layout, rubrics, sa
     assert dict(zip(kinds, map(float, roomy.outputs["quat_norm"]))) == dict.fromkeys(kinds, 1.0)
 
 
-def test_cpu_seconds_end_the_kernel(tmp_path, layout, rubrics, sandbox):
-    burn = "import time\nstart = time.process_time()\nwhile True:\n    pass"
-    execution = run(tmp_path, layout, rubrics, sandbox, [burn], [Case("x", ("memory",))],
-                    cpu_seconds=2)
-    assert execution.outcome is Outcome.CRASHED and "kernel died" in execution.message
+def test_cpu_seconds_are_the_notebooks_budget_with_a_backstop_in_every_process(tmp_path, layout, rubrics, sandbox):
+    """Three cells of 1.2 CPU seconds each, every one within its own limit: the third runs past the notebook's
+    budget of 3 s, and the notebook is stopped. Each process's own rlimit is twice the budget."""
+    rlimit = "import resource\nraise RuntimeError(f'rlimit {resource.getrlimit(resource.RLIMIT_CPU)}')"
+    burn = "import time\nstart = time.process_time()\nwhile time.process_time() - start < 1.2:\n    pass"
+    execution = run(tmp_path, layout, rubrics, sandbox, [rlimit, burn, burn, burn, QUAT_NORM], [Case("x", ("x",))],
+                    cpu_seconds=3)
+    assert execution.outcome is Outcome.TIMEOUT, execution.message
+    assert execution.message == ("the notebook used up its CPU budget of 3 s (all the kernel's processes together) "
+                                 "at code cell 4 (`import time`)")
+    assert execution.cell_errors[0].evalue == "rlimit (6, 6)"
+    (missing,) = execution.outputs["quat_norm"]
+    assert "not tested" in missing.reason
 
 
 def test_output_caps_per_cell_and_in_all(tmp_path, layout, rubrics, sandbox):

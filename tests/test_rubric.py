@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from grader.course import geometry as geo
+from grader.course.forbidden import FORBIDDEN_NAMES
 from grader.errors import RubricError
 from grader.judge.cases import Case
 from grader.judge.compare import COMPARATORS, judge
@@ -24,6 +25,8 @@ def test_shipped_rubrics(course, layout, refs):
         rubric = notebook.rubric
         assert rubric.max_score == 100
         assert rubric.forbidden_imports == DEFAULT_FORBIDDEN
+        assert rubric.forbidden_names == FORBIDDEN_NAMES == notebook.module.forbidden_names  # the course's default
+        assert rubric.limits.cpus == 1 and rubric.limits.cpu_seconds == 300
         assert rubric.limits.memory_mb == 2048 and rubric.limits.output_bytes == 2**20
         for function in rubric.functions:
             assert function.name in notebook.module.cases and function.name in refs
@@ -55,6 +58,13 @@ BROKEN = [
     ("[limits]\ncpu_seconds = 1.5\n" + FUNCTION, "[limits]", "cpu_seconds", "a whole number >= 1, got 1.5"),
     ("[limits]\nnotebook_mb = 0\n" + FUNCTION, "[limits]", "notebook_mb", "a whole number >= 1, got 0"),
     ("[limits]\ncell_chars = '1k'\n" + FUNCTION, "[limits]", "cell_chars", "a whole number >= 1, got '1k'"),
+    ("[limits]\ncpus = 0\n" + FUNCTION, "[limits]", "cpus", "a number >= 0.01 and <= 1024, got 0"),
+    ("[limits]\ncpus = 'one'\n" + FUNCTION, "[limits]", "cpus", "a number >= 0.01 and <= 1024, got 'one'"),
+    ("[limits]\ncpus = true\n" + FUNCTION, "[limits]", "cpus", "a number >= 0.01 and <= 1024, got True"),
+    ("forbidden_names = 'numpy.linalg.inv'\n" + FUNCTION, "(top level)", "forbidden_names", "a list of dotted names"),
+    ("forbidden_names = ['numpy']\n" + FUNCTION, "(top level)", "forbidden_names", "a list of dotted names"),
+    ("forbidden_names = ['numpy.linalg.']\n" + FUNCTION, "(top level)", "forbidden_names", "a list of dotted names"),
+    ("forbidden_names = ['a.b c']\n" + FUNCTION, "(top level)", "forbidden_names", "a list of dotted names"),
     ("cell_timeout = 0\n" + FUNCTION, "(top level)", "cell_timeout", "a number > 0, got 0"),
     ("notebook_timeout = -5\n" + FUNCTION, "(top level)", "notebook_timeout", "a number > 0"),
     ("forbidden_imports = 'scipy'\n" + FUNCTION, "(top level)", "forbidden_imports", "a list of module names"),
@@ -99,6 +109,7 @@ def test_defaults_fill_in_and_values_in_range_are_kept(tmp_path):
     path.write_text(HEAD + "forbidden_imports = ['numpy']\n" + FUNCTION + "diagnosed_share = 1\ntol = 1e-3\n")
     rubric = load_rubric(path)
     assert rubric.forbidden_imports == ("numpy",) and rubric.cell_timeout == 30 and rubric.functions[0].hidden == 12
+    assert rubric.forbidden_names == () and rubric.limits.cpus == 1.0  # no course default given: none
     assert rubric.functions[0].diagnosed_share == 1 and rubric.functions[0].tol == 1e-3
     assert (DEFAULT_RUBRICS / "01_rotations.toml").is_file()
 
@@ -119,3 +130,15 @@ def test_tol_means_what_the_rubric_comment_says():
     rotation = FunctionRubric("f", 1, "rotation", tol=1e-3)
     assert judge(case, np.eye(3), geo.elementary("z", 0.9e-3), rotation).passed
     assert not judge(case, np.eye(3), geo.elementary("z", 1.1e-3), rotation).passed
+
+
+def test_forbidden_names_default_to_the_course_modules_and_a_rubric_list_replaces_them(tmp_path):
+    path = tmp_path / "x.toml"
+    path.write_text(HEAD + "[limits]\ncpus = 0.5\n" + FUNCTION)
+    default = load_rubric(path, course_forbidden_names=lambda module: ("numpy.linalg.inv",) if module == "m" else ())
+    assert default.forbidden_names == ("numpy.linalg.inv",) and default.limits.cpus == 0.5
+    path.write_text(HEAD + "forbidden_names = ['matplotlib.transforms.Affine2D.rotate']\n" + FUNCTION)
+    own = load_rubric(path, course_forbidden_names=lambda module: ("numpy.linalg.inv",))
+    assert own.forbidden_names == ("matplotlib.transforms.Affine2D.rotate",)
+    path.write_text(HEAD + "forbidden_names = []\n" + FUNCTION)
+    assert load_rubric(path, course_forbidden_names=lambda module: ("numpy.linalg.inv",)).forbidden_names == ()

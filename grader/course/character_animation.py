@@ -27,6 +27,7 @@ from ..judge.compare import Mismatch, Verdict, array_of, describe
 from ..judge.diagnose import Detector, close
 from ..rubric import FunctionRubric
 from . import geometry as geo
+from .forbidden import FORBIDDEN_NAMES as FORBIDDEN_NAMES  # the course's default for the rubric
 from .misconceptions import hints
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "COMPARATORS", "CODECS", "PICTURES", "bvh_fk_variant",

@@ -15,6 +15,7 @@ from ..judge.cases import Case, CaseContext, CaseGenerator, Row
 from ..judge.diagnose import Variants, from_variants
 from . import families
 from . import geometry as geo
+from .forbidden import FORBIDDEN_NAMES as FORBIDDEN_NAMES  # the course's default for the rubric
 from .misconceptions import hints
 from .robots import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 from .tree import KinematicTree, random_configuration

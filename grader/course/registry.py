@@ -11,6 +11,9 @@ keyed by graded function name::
     MISCONCEPTIONS: dict[str, str]           # optional: name -> hint, for every name a detector returns
     COMPARATORS: dict[str, Comparator]       # optional: comparisons the rubric's `compare` may name,
                                              #   besides the built-in ones of judge/compare.py
+    FORBIDDEN_NAMES: tuple[str, ...]         # optional: names inside allowed libraries that would do a
+                                             #   graded function's work; the rubric's `forbidden_names`
+                                             #   replaces them (this kit's: course/forbidden.py)
     CODECS: dict[str, str]                   # optional: function -> the harness codec its outputs need
                                              #   (engine/harness.py CODECS; default "numbers")
     PICTURES: dict[str, Picture]             # optional: function -> the picture of a failed case
@@ -36,7 +39,7 @@ from typing import Any
 from ..engine.harness import CODECS
 from ..errors import RubricError, SolutionError
 from ..layout import Layout
-from ..rubric import DEFAULT_RUBRICS, NotebookRubric, comparisons, load_rubric
+from ..rubric import DEFAULT_RUBRICS, NotebookRubric, comparisons, dotted_names, load_rubric
 from .masters import master_functions
 
 __all__ = ["CourseModule", "CourseNotebook", "Course", "load_course", "load_course_module"]
@@ -57,6 +60,8 @@ class CourseModule:
     pictures: Mapping[str, Any]
     #: (mistake, function) -> what a mistake's hint adds when that function is the one tested.
     function_hints: Mapping[tuple[str, str], str]
+    #: The default of its rubric's ``forbidden_names``.
+    forbidden_names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -133,7 +138,10 @@ def _load(rubrics_dir: Path, solutions: Path) -> Course:
             modules[spec] = load_course_module(spec, path)
             return tuple(modules[spec].comparators)
 
-        rubric = load_rubric(path, course_comparisons)
+        def course_forbidden_names(spec: str, modules: dict[str, CourseModule] = modules) -> tuple[str, ...]:
+            return modules[spec].forbidden_names  # loaded by course_comparisons, called first
+
+        rubric = load_rubric(path, course_comparisons, course_forbidden_names)
         if rubric.notebook != path.stem:
             raise RubricError(f"{path}: notebook = {rubric.notebook!r} but the file is for {path.stem!r}; "
                               f"name the file <notebook>.toml")
@@ -230,8 +238,15 @@ def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) 
             for k, v in function_hints.items()):
         raise RubricError(f"{where}: FUNCTION_HINTS must be a dict of (misconception named in MISCONCEPTIONS, "
                           f"function name) -> what its hint adds for that function")
-    return CourseModule(spec, path, *(types.MappingProxyType(dict(table)) for table in (
-        cases, detectors, hints, comparators, codecs, pictures, function_hints)))
+    forbidden_names = getattr(module, "FORBIDDEN_NAMES", ())
+    wanted = dotted_names(forbidden_names)
+    if wanted:
+        raise RubricError(f"{where}: FORBIDDEN_NAMES must be {wanted}, got {forbidden_names!r}"[:400])
+    def frozen(table: dict) -> Mapping[Any, Any]:
+        return types.MappingProxyType(dict(table))
+
+    return CourseModule(spec, path, frozen(cases), frozen(detectors), frozen(hints), frozen(comparators), frozen(codecs),
+                        frozen(pictures), frozen(function_hints), tuple(forbidden_names))
 
 
 def _callables(module: types.ModuleType, table: str, what: str, where: str) -> dict[str, Any]:

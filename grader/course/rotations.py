@@ -18,6 +18,7 @@ from ..judge.diagnose import Variants, close, from_variants
 from ..rubric import FunctionRubric
 from . import families
 from . import geometry as geo
+from .forbidden import FORBIDDEN_NAMES as FORBIDDEN_NAMES  # the course's default for the rubric
 from .misconceptions import FUNCTION_HINTS, axis_angle_shape, hints
 
 __all__ = ["CASES", "DETECTORS", "MISCONCEPTIONS", "FUNCTION_HINTS", "EULER_ORDERS", "ALL_ORDERS"]

@@ -1,4 +1,5 @@
-"""A kernel's whole process tree, seen by the grader from outside the sandbox: its CPU time, and its end.
+"""A kernel's whole process tree, seen by the grader from outside the sandbox: its CPU time, the processes a
+cell left behind, and its end.
 
 Cell time limits count CPU seconds, not wall-clock seconds: on a busy machine (a class graded with
 ``--jobs N``, a shared CI runner) a cell's wall time grows with the load but its CPU time does not,
@@ -14,7 +15,12 @@ from collections.abc import Callable
 
 import psutil
 
-__all__ = ["CpuMeter", "tree_cpu_seconds", "process_tree", "kill_all", "usable_cpus"]
+__all__ = ["CpuMeter", "CpuAccount", "Leftovers", "tree_cpu_seconds", "process_tree", "kill_all", "usable_cpus",
+           "REQUEST", "NOTEBOOK"]
+
+#: How many times :meth:`Leftovers.stop` lists and kills at most: a process forking while it is killed
+#: leaves a child for the next round, and a killed process forks no more.
+_KILL_ROUNDS = 20
 
 
 def usable_cpus() -> int:
@@ -68,6 +74,32 @@ class CpuMeter:
         return self._peak - self._start
 
 
+#: Which bound :meth:`CpuAccount.left` is nearer: the running request's limit, or the notebook's budget.
+REQUEST, NOTEBOOK = "request", "notebook"
+
+
+class CpuAccount:
+    """Every CPU second a kernel's processes use, from its first reading of ``used`` (a :meth:`CpuMeter.used`),
+    charged to someone: each request is charged from the end of the request before it, so what ran between
+    two requests (a thread or a process of the kernel's working while no cell runs) counts against the
+    second; and everything together counts against the notebook's ``budget``."""
+
+    def __init__(self, used: Callable[[], float], budget: float) -> None:
+        self._used, self.budget = used, budget
+        self._charged = used()
+
+    def left(self, limit: float) -> tuple[float, str]:
+        """The CPU seconds the running request may still use under its ``limit`` and the notebook's budget
+        (negative once one is used up), and which of the two bounds it: REQUEST or NOTEBOOK."""
+        used = self._used()
+        request, notebook = limit - (used - self._charged), self.budget - used
+        return (notebook, NOTEBOOK) if notebook <= request else (request, REQUEST)
+
+    def settle(self) -> None:
+        """A request ended: the next one is charged from now."""
+        self._charged = self._used()
+
+
 def process_tree(root: int | psutil.Process) -> list[psutil.Process]:
     """Process ``root`` (a pid, or a process seen earlier: then [] if its pid now names another) and its
     descendants now ([] when it is gone). List them before killing the root: once it is dead its orphans
@@ -87,3 +119,44 @@ def kill_all(processes: list[psutil.Process]) -> None:
     for process in processes:
         with contextlib.suppress(psutil.Error):
             process.kill()
+
+
+def _processes(pids: list[int]) -> list[psutil.Process]:
+    found = []
+    for pid in pids:
+        with contextlib.suppress(psutil.Error):
+            found.append(psutil.Process(pid))
+    return found
+
+
+class Leftovers:
+    """The processes of one kernel that are not the kernel's own: any that was not there when the kernel
+    became ready (its sandbox's and the kernel process itself, before any student code ran). Listed from
+    the kernel's cgroup where it has one (every process started in it, in a session of its own or not,
+    reparented or not), else from its process tree. ipykernel's helpers are threads, not processes."""
+
+    def __init__(self, pid: int, cgroup_tasks: Callable[[], list[int]] | None = None) -> None:
+        self._pid, self._tasks = pid, cgroup_tasks
+        self._own = set(self._list())
+
+    def _list(self) -> list[psutil.Process]:
+        return _processes(self._tasks()) if self._tasks is not None else process_tree(self._pid)
+
+    def stop(self) -> int:
+        """Kill every process that is not the kernel's own until none is left; how many were (an exited
+        child nobody reaped yet is not running, and not counted)."""
+        killed: set[psutil.Process] = set()
+        for _ in range(_KILL_ROUNDS):
+            new = [p for p in self._list() if p not in self._own and p not in killed and _running(p)]
+            if not new:
+                break
+            kill_all(new)
+            killed.update(new)
+        return len(killed)
+
+
+def _running(process: psutil.Process) -> bool:
+    try:
+        return process.status() != psutil.STATUS_ZOMBIE
+    except psutil.Error:
+        return False

@@ -6,11 +6,15 @@ cell that raises does not stop the notebook) followed by one harness cell per gr
 limits of cells and harness cells count the kernel's CPU seconds (:mod:`.cpu`), so a busy machine does
 not change a verdict; a cell that waits without computing is stopped after ``WAIT_FACTOR`` times its
 limit in wall-clock time. Both are measured by the grader's own clock around each request, never by
-waiting for a message, so a kernel that keeps sending cannot hold a request open. A cell past its
-limit is interrupted and recorded like a cell that raised, and the notebook goes on; a kernel that
-does not answer the interrupt within ``_INTERRUPT_GRACE``, the whole notebook past its deadline, a
-kernel that broke the message protocol, or a dead kernel ends the run: the kernel's process tree is
-killed and the outcome says why. Nothing here judges outputs.
+waiting for a message, so a kernel that keeps sending cannot hold a request open. Every CPU second of
+the kernel's processes from the moment it is ready is charged: a request's from the end of the request
+before it (what ran between the two counts against it), and all of them against the notebook's CPU
+budget (the rubric's ``cpu_seconds``), past which the notebook is stopped. The processes a request
+leaves running when it ends (any beyond the kernel's own) are killed then, with a note naming the cell.
+A cell past its limit is interrupted and recorded like a cell that raised, and the notebook goes on; a
+kernel that does not answer the interrupt within ``_INTERRUPT_GRACE``, the whole notebook past its
+deadline or CPU budget, a kernel that broke the message protocol, or a dead kernel ends the run: the
+kernel's process tree is killed and the outcome says why. Nothing here judges outputs.
 """
 from __future__ import annotations
 
@@ -32,7 +36,7 @@ from ..errors import KernelStartError
 from ..judge.cases import Case
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
-from .cpu import CpuMeter, kill_all, process_tree
+from .cpu import NOTEBOOK, CpuAccount, CpuMeter, Leftovers, kill_all, process_tree
 from .harness import Missing, clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
@@ -86,6 +90,8 @@ class Execution:
     seconds: float = 0.0
     #: Notes on kernel output that was dropped as malformed (at most a few).
     dropped: tuple[str, ...] = ()
+    #: Notes on processes a cell left running when it ended, which were stopped (one per cell).
+    stopped: tuple[str, ...] = ()
 
 
 def _cell_error(index: int, cell: nbformat.NotebookNode) -> CellError | None:
@@ -176,11 +182,15 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                                                 stdout=log, stderr=log)
             _register(km)
             await client.async_start_new_kernel_client()
+            run.kernel_ready()
             await run.cells()
             await run.harness()
     except _NotebookDeadline as exc:
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
                                   f"(at {cell_name(submitted, exc.index)})")
+    except _OverBudget as exc:
+        run.stop(Outcome.TIMEOUT, f"the notebook used up its CPU budget of {rubric.limits.cpu_seconds:g} s (all "
+                                  f"the kernel's processes together) at {cell_name(submitted, exc.index)}")
     except (_PastWallClock, _KernelUnresponsive):
         run.stop(Outcome.TIMEOUT, f"{cell_name(submitted, run.at)} ran past the time limit of {rubric.cell_timeout:g} s "
                                   f"and the kernel did not answer the interrupt")
@@ -201,7 +211,7 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
         await _ensure_stopped(client, km)
         await _settle_others()
     return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
-                     time.monotonic() - started, tuple(client.dropped) + _invalid(client.nb))
+                     time.monotonic() - started, tuple(client.dropped) + _invalid(client.nb), tuple(run.stopped))
 
 
 class _Run:
@@ -215,6 +225,22 @@ class _Run:
         self.errors: list[CellError] = []
         self.outcome, self.message = Outcome.RAN, ""
         self.current: int | None = None
+        self.stopped: list[str] = []
+        #: The kernel's CPU seconds and its processes beyond its own, from kernel_ready on (None: not
+        #: measurable, a remote kernel: the clock alone).
+        self.cpu: CpuAccount | None = None
+        self.leftovers: Leftovers | None = None
+
+    def kernel_ready(self) -> None:
+        """Start counting: the kernel answers, and no student code has run yet. Its CPU time from now on
+        and every process beyond those it has now are the student's."""
+        km = self.client.km
+        pid = getattr(getattr(km, "provisioner", None), "pid", None)
+        if not pid:  # no process to measure (a remote kernel): the clock alone
+            return
+        cgroup = km.launch.cgroup if isinstance(km, SandboxedKernelManager) else None
+        self.cpu = CpuAccount(CpuMeter(pid, cgroup.cpu_seconds if cgroup else None).used, self.rubric.limits.cpu_seconds)
+        self.leftovers = Leftovers(pid, cgroup.tasks if cgroup else None)
 
     @property
     def at(self) -> int:
@@ -258,14 +284,16 @@ class _Run:
                 self.errors.append(error)
 
     async def execute(self, cell: nbformat.NotebookNode, index: int, cpu_limit: float, *,
-                      store_history: bool = True) -> bool:
+                      store_history: bool = True, label: str = "") -> bool:
         """Run one cell with ``cpu_limit`` seconds of the kernel's CPU time; True when it used them up.
 
         The grader's own clock bounds the request, whatever the kernel sends meanwhile: past its
         wall-clock limit (``WAIT_FACTOR`` times ``cpu_limit``, never past the notebook's deadline) the
         request is abandoned and _PastWallClock raised. A watchdog reads the CPU time of the kernel's
-        process tree and interrupts the kernel at ``cpu_limit``; it also ends the request when the
-        client found the kernel at fault (KernelFault).
+        processes, counted from the end of the request before, and interrupts the kernel at ``cpu_limit``;
+        past the notebook's CPU budget it ends the request (_OverBudget), and it also ends it when the
+        client found the kernel at fault (KernelFault). A request that ended is settled (see _settle);
+        ``label`` names the cell in its note (default: the student's cell ``index``).
         """
         client = self.client
         if client.fault:  # found between requests (a channel cut): the kernel gets no more
@@ -279,6 +307,7 @@ class _Run:
             running.result()  # DeadKernelError, KernelFault, ... as the client raised them
             if client.fault:  # found by the iopub reader while the cell ran on
                 raise KernelFault(client.fault)
+            self._settle(label or cell_name(self.submitted, index))
             return False
         if not watchdog.done():
             watchdog.cancel()
@@ -287,6 +316,9 @@ class _Run:
         if client.fault:
             await _abandon(running)
             raise KernelFault(client.fault)
+        if watchdog.result() == NOTEBOOK:
+            await _abandon(running)
+            raise _OverBudget(index)
         self._send_interrupt()
         # The interrupted cell ends with KeyboardInterrupt, unless the kernel ignores interrupts.
         await asyncio.wait({running}, timeout=_INTERRUPT_GRACE)
@@ -294,35 +326,45 @@ class _Run:
             await _abandon(running)
             raise _KernelUnresponsive(index)
         running.result()
+        self._settle(label or cell_name(self.submitted, index))
         return True
 
-    async def _watch(self, cpu_limit: float) -> None:
-        """Return when the kernel's process tree used ``cpu_limit`` CPU seconds or the client found a fault."""
-        client = self.client
-        pid = getattr(getattr(client.km, "provisioner", None), "pid", None)
-        cgroup = client.km.launch.cgroup if isinstance(client.km, SandboxedKernelManager) else None
-        # no process to measure (a remote kernel): the clock alone
-        meter = CpuMeter(pid, cgroup.cpu_seconds if cgroup else None) if pid else None
-        used, at = 0.0, time.monotonic()
+    def _settle(self, where: str) -> None:
+        """A request ended: the next one's CPU time counts from now, and what it left running is stopped."""
+        if self.cpu is not None:
+            self.cpu.settle()
+        stopped = self.leftovers.stop() if self.leftovers is not None else 0
+        if stopped:
+            self.stopped.append(f"{where} left {stopped} {'process' if stopped == 1 else 'processes'} running when "
+                                f"it ended; {'it was' if stopped == 1 else 'they were'} stopped (a cell's processes "
+                                f"end with the cell)")
+
+    async def _watch(self, cpu_limit: float) -> str:
+        """Return REQUEST when the kernel's processes used ``cpu_limit`` CPU seconds since the last request
+        ended, NOTEBOOK when all of them together used the notebook's budget, "" when the client found a
+        fault."""
+        client, cpu = self.client, self.cpu
+        last, at = (cpu_limit, time.monotonic()) if cpu is None else (cpu.left(cpu_limit)[0], time.monotonic())
         while client.fault is None:
-            if meter is None:
+            if cpu is None:
                 await asyncio.sleep(_CPU_POLL)
                 continue
-            now_used, now = meter.used(), time.monotonic()
-            if now_used > cpu_limit:
-                return
-            # the CPUs the tree used since the last reading: the next one comes before the time left could
+            (left, bound), now = cpu.left(cpu_limit), time.monotonic()
+            if left < 0:
+                return bound
+            # the CPUs the kernel used since the last reading: the next one comes before the time left could
             # be used up at twice that rate
-            rate = (now_used - used) / max(now - at, 1e-3)
-            used, at = now_used, now
-            await asyncio.sleep(min(_CPU_POLL, max(_CPU_POLL_MIN, (cpu_limit - now_used) / max(2 * rate, 1e-6))))
+            rate = max(last - left, 0.0) / max(now - at, 1e-3)
+            last, at = left, now
+            await asyncio.sleep(min(_CPU_POLL, max(_CPU_POLL_MIN, left / max(2 * rate, 1e-6))))
+        return ""
 
     def _send_interrupt(self) -> None:
         client = self.client
         assert client.kc is not None
         client.kc.control_channel.send(client.kc.session.msg("interrupt_request", content={}))
 
-    async def interrupt(self, index: int) -> None:
+    async def interrupt(self, index: int, label: str = "") -> None:
         """Interrupt the kernel and wait until it runs code again; raise _PastWallClock when it does not.
 
         The interrupt is a message: ipykernel then signals its own process group, which a signal from
@@ -342,6 +384,7 @@ class _Run:
             probe.result()
         finally:
             client.nb.cells[index] = cell
+        self._settle(label or cell_name(self.submitted, index))
 
     async def harness(self) -> None:
         """Every function's public cases, then every function's hidden ones: one harness cell per function
@@ -382,8 +425,9 @@ class _Run:
         client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
         limit = self.rubric.function(function).timeout
         self.current = len(client.nb.cells) - 1
+        label = f"the grader's test cell of {function}"
         try:
-            used_up = await self.execute(cell, self.current, limit, store_history=False)
+            used_up = await self.execute(cell, self.current, limit, store_history=False, label=label)
         except _KernelUnresponsive:
             self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit:g} s and the kernel "
                                        f"did not answer the interrupt")
@@ -392,7 +436,7 @@ class _Run:
             if self.deadline - time.monotonic() <= 0:
                 raise _NotebookDeadline(self.current) from None
             try:
-                await self.interrupt(self.current)
+                await self.interrupt(self.current, label)
             except _PastWallClock:
                 self.stop(Outcome.TIMEOUT, f"{function} ran past its time limit of {limit * WAIT_FACTOR:g} s "
                                            f"and the kernel did not answer the interrupt")
@@ -446,26 +490,29 @@ class _TimedOut(Missing):
     """No output: the function's time limit ran out on these cases."""
 
 
-class _PastWallClock(Exception):
+class _AtCell(Exception):
+    """The run cannot go on as it was at cell ``index`` (the student's, or a harness cell)."""
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
+
+
+class _PastWallClock(_AtCell):
     """A request ran past its wall-clock limit on the grader's clock."""
 
-    def __init__(self, index: int) -> None:
-        super().__init__(index)
-        self.index = index
 
-
-class _KernelUnresponsive(Exception):
+class _KernelUnresponsive(_AtCell):
     """The kernel did not answer an interrupt within its grace period."""
 
-    def __init__(self, index: int) -> None:
-        super().__init__(index)
-        self.index = index
+
+class _NotebookDeadline(_AtCell):
+    """The notebook ran past its wall-clock deadline."""
 
 
-class _NotebookDeadline(Exception):
-    def __init__(self, index: int) -> None:
-        super().__init__(index)
-        self.index = index
+class _OverBudget(_AtCell):
+    """The kernel's processes together used the notebook's CPU budget."""
+
 
 
 async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> None:

@@ -56,10 +56,13 @@ class KernelConfig:
     pid_namespace: bool = False
     #: The folder the boot script copies into the kernel's (tmpfs) working folder; None: it runs in place.
     workspace: str | None = None
+    #: Dotted names inside allowed modules the boot script replaces, when their module loads, by a refusal.
+    forbidden_names: tuple[str, ...] = ()
 
     def to_json(self) -> str:
         data = asdict(self)
         data["forbidden"], data["allowed"] = list(self.forbidden), sorted(self.allowed)
+        data["forbidden_names"] = list(self.forbidden_names)
         return json.dumps(data, sort_keys=True)
 
 
@@ -243,7 +246,7 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
     uid = _kernel_uid(sandbox)
     boxed = sandbox.kind == "bubblewrap"
-    policy = import_policy(sandbox.env, rubric.forbidden_imports, submission)
+    policy = import_policy(sandbox.env, rubric.forbidden_imports, submission, rubric.forbidden_names)
     config = KernelConfig(kernel_rlimits(rubric, uid), uid, policy.forbidden, tuple(policy.allowed), boxed,
-                          WORKSPACE_INSIDE if boxed else None)
+                          WORKSPACE_INSIDE if boxed else None, policy.names)
     return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20, cgroup), notes
