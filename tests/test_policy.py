@@ -2,8 +2,12 @@
 minus the rubric's forbidden modules, and its static half, run on the notebook before any kernel."""
 from __future__ import annotations
 
+import keyword
+
 import nbformat
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.policy import ImportPolicy, check_imports, find_forbidden_imports, import_policy, own_modules
@@ -104,3 +108,137 @@ def test_a_forbidden_notebook_raises_with_every_use_named():
     assert "code cell 3 (`from scipy.spatial.transform import Rotation`), line 1 uses scipy.spatial.transform" in str(
         info.value)
     check_imports(nb_of("import numpy as np"), FORBIDDING)  # allowed code: no error
+
+
+# --- names inside allowed modules --------------------------------------------------------------------------
+
+QUATERNION = "mpl_toolkits.mplot3d.axes3d._Quaternion"
+#: The kernel's allowlist and the course's forbidden names (course/forbidden.py), with a public name as well.
+NAMING = ImportPolicy(KERNEL.allowed | {"mpl_toolkits"}, DEFAULT_FORBIDDEN,
+                      (QUATERNION, "mpl_toolkits.mplot3d.proj3d._rotation_about_vector", "matplotlib.transforms.Affine2D"))
+
+
+@pytest.mark.parametrize("source,name", [
+    ("from mpl_toolkits.mplot3d.axes3d import _Quaternion", QUATERNION),
+    ("from mpl_toolkits.mplot3d.axes3d import _Quaternion as Q", QUATERNION),
+    ("import mpl_toolkits.mplot3d.axes3d\nq = mpl_toolkits.mplot3d.axes3d._Quaternion(1, [0, 0, 0])", QUATERNION),
+    ("from mpl_toolkits.mplot3d import axes3d\nq = axes3d._Quaternion(1, [0, 0, 0])", QUATERNION),
+    ("from mpl_toolkits.mplot3d import axes3d as a3\nq = a3._Quaternion.from_cardan_angles(0, 0, 0)", QUATERNION),
+    ("import mpl_toolkits.mplot3d.axes3d as a3\nQ = getattr(a3, '_Quaternion')", QUATERNION),
+    ("from mpl_toolkits import mplot3d\nmplot3d.axes3d._Quaternion", QUATERNION),
+    ("import importlib\nm = importlib.import_module('mpl_toolkits.mplot3d.axes3d')\nm._Quaternion", QUATERNION),
+    ("m = __import__('mpl_toolkits.mplot3d.axes3d', fromlist=['x'])\nm._Quaternion", QUATERNION),
+    ("from mpl_toolkits.mplot3d import axes3d\nx = axes3d\ny = x\ny._Quaternion", QUATERNION),
+    ("from mpl_toolkits.mplot3d import axes3d\nvars(axes3d)['_Quaternion']", QUATERNION),
+    ("from mpl_toolkits.mplot3d import axes3d\naxes3d.__dict__['_Quaternion']", QUATERNION),
+    ("exec('from mpl_toolkits.mplot3d.axes3d import _Quaternion')", QUATERNION),
+    ("from mpl_toolkits.mplot3d import proj3d as p\nR = p._rotation_about_vector([0, 0, 1], 1.0)",
+     "mpl_toolkits.mplot3d.proj3d._rotation_about_vector"),
+    ("from matplotlib.transforms import *\nT = Affine2D().rotate(1.0)", "matplotlib.transforms.Affine2D"),
+    ("import matplotlib.transforms as mt\nrotate = mt.Affine2D.rotate", "matplotlib.transforms.Affine2D"),
+])
+def test_forbidden_names_are_found_however_they_are_reached(source, name):
+    violations = find_forbidden_imports(nb_of("import numpy as np", source), NAMING)
+    assert [(v.cell, v.module, v.reason) for v in violations] == [(1, name, "forbidden")]
+    assert f"uses {name}, which this assignment does not allow" in violations[0].message()
+
+
+@pytest.mark.parametrize("source", [
+    "from mpl_toolkits.mplot3d import axes3d\nax = axes3d.Axes3D",
+    "from mpl_toolkits.mplot3d import Axes3D",
+    "_Quaternion = 1\nq = _Quaternion",
+    "q = self._Quaternion",
+    "q = getattr(thing, '_Quaternion')",
+    "axes3d = {}\nq = axes3d['_Quaternion']",
+    "from matplotlib import transforms\nt = transforms.Bbox",
+])
+def test_other_names_of_the_same_modules_pass(source):
+    assert find_forbidden_imports(nb_of("import numpy as np", source), NAMING) == []
+
+
+#: Names a route below uses for itself: an alias named like one would change what the route means.
+_TAKEN = {"q", "vars", "getattr", "importlib"}
+_NAME = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True).filter(
+    lambda n: not keyword.iskeyword(n) and n not in _TAKEN)
+
+
+@settings(max_examples=100, deadline=None)
+@given(alias=_NAME, other=_NAME, route=st.sampled_from([
+    "from mpl_toolkits.mplot3d import axes3d as {a}\nq = {a}._Quaternion",
+    "import mpl_toolkits.mplot3d.axes3d as {a}\nq = getattr({a}, '_Quaternion', None)",
+    "from mpl_toolkits import mplot3d as {a}\n{b} = {a}.axes3d\nq = {b}._Quaternion",
+    "import importlib\n{a} = importlib.import_module('mpl_toolkits.mplot3d.axes3d')\nq = vars({a})['_Quaternion']",
+    "from mpl_toolkits.mplot3d.axes3d import _Quaternion as {a}",
+    "from mpl_toolkits.mplot3d import axes3d as {a}\n{b} = {a}\nq = {b}._Quaternion.from_cardan_angles(0, 0, 0)",
+]))
+def test_every_alias_of_a_forbidden_name_is_resolved(alias, other, route):
+    """Whatever the notebook calls the module (and a second name it gives it), the use is found; the cell
+    order does not matter."""
+    assume(alias != other)
+    source = route.format(a=alias, b=other)
+    for cells in ([source], source.split("\n")[::-1]):
+        violations = find_forbidden_imports(nb_of(*cells), NAMING)
+        assert {(v.module, v.reason) for v in violations} == {(QUATERNION, "forbidden")}, source
+
+
+# --- imports the code guards itself --------------------------------------------------------------------------
+
+GUARDED = [
+    "try:\n    import sympy\nexcept ImportError:\n    sympy = None",
+    "try:\n    import sympy\nexcept ModuleNotFoundError:\n    pass",
+    "try:\n    from scipy.spatial.transform import Rotation\nexcept Exception:\n    Rotation = None",
+    "try:\n    import scipy\nexcept BaseException:\n    scipy = None",
+    "try:\n    import scipy.linalg\nexcept:\n    scipy = None",
+    "try:\n    import sympy\nexcept (ValueError, ImportError):\n    sympy = None",
+    "import builtins\ntry:\n    import sympy\nexcept builtins.ImportError:\n    sympy = None",
+    "try:\n    import sympy\nexcept ValueError:\n    pass\nexcept ImportError:\n    pass",
+    "try:\n    try:\n        import sympy\n    except ValueError:\n        pass\nexcept ImportError:\n    pass",
+    "def f():\n    try:\n        import sympy\n    except ImportError:\n        return None\n    return sympy",
+    "try:\n    if True:\n        for _ in range(1):\n            import pinocchio as pin\nexcept ImportError:\n    pin = None",
+    "try:\n    class Fast:\n        import scipy.linalg as la\nexcept ImportError:\n    Fast = None",
+    "try:\n    m = __import__('sympy')\nexcept ImportError:\n    m = None",
+    "import importlib\ntry:\n    m = importlib.import_module('scipy.spatial.transform')\nexcept ImportError:\n    m = None",
+    "try:\n    exec('import sympy')\nexcept ImportError:\n    pass",
+    # names only a guarded import binds are the code's business too, wherever they are used
+    "try:\n    import scipy\nexcept ImportError:\n    scipy = None\nif scipy:\n    R = scipy.spatial.transform.Rotation",
+    "try:\n    import scipy.spatial.transform as sst\nexcept ImportError:\n    sst = None\nR = sst and sst.Rotation",
+    "try:\n    from mpl_toolkits.mplot3d.axes3d import _Quaternion\nexcept ImportError:\n    _Quaternion = None",
+]
+
+
+@pytest.mark.parametrize("source", GUARDED)
+def test_an_import_the_code_guards_itself_is_not_refused(source):
+    """The kernel refuses it at run time and the fallback runs (test_forbidden_names.py grades that)."""
+    assert find_forbidden_imports(nb_of("import numpy as np", source), NAMING) == []
+
+
+@pytest.mark.parametrize("source,module", [
+    ("try:\n    import sympy\nexcept ValueError:\n    pass", "sympy"),
+    ("try:\n    import sympy\nexcept (TypeError, KeyError):\n    pass", "sympy"),
+    ("try:\n    pass\nexcept ImportError:\n    import sympy", "sympy"),
+    ("try:\n    pass\nexcept ImportError:\n    pass\nelse:\n    import sympy", "sympy"),
+    ("try:\n    pass\nexcept ImportError:\n    pass\nfinally:\n    import sympy", "sympy"),
+    ("try:\n    def f():\n        import sympy\nexcept ImportError:\n    pass", "sympy"),  # runs when called
+    ("try:\n    f = lambda: __import__('sympy')\nexcept ImportError:\n    pass", "sympy"),
+    ("try:\n    import pinocchio\nfinally:\n    pass", "pinocchio"),
+    ("try:\n    import sympy\nexcept ImportError:\n    import scipy", "scipy"),
+    # a guarded import does not excuse the same module used through an unguarded one
+    ("import scipy\ntry:\n    import scipy.linalg\nexcept ImportError:\n    pass\nR = scipy.spatial.transform.Rotation",
+     "scipy"),
+])
+def test_an_import_outside_a_guarding_try_is_refused(source, module):
+    violations = find_forbidden_imports(nb_of("import numpy as np", source), NAMING)
+    assert [v.module for v in violations][:1] == [module], violations
+
+
+@settings(max_examples=100, deadline=None)
+@given(handlers=st.lists(st.lists(st.sampled_from(["ValueError", "KeyError", "OSError", "LookupError", "ImportError",
+                                                   "ModuleNotFoundError", "Exception", "BaseException"]),
+                                  min_size=1, max_size=3), min_size=1, max_size=3),
+       module=st.sampled_from(["sympy", "scipy.spatial.transform", "pinocchio", "mpl_toolkits.mplot3d.axes3d._Quaternion"]))
+def test_a_try_guards_an_import_exactly_when_one_of_its_handlers_catches_a_failed_import(handlers, module):
+    parent, _, name = module.rpartition(".")
+    statement = f"from {parent} import {name}" if name.startswith("_") else f"import {module}"
+    source = "try:\n    " + statement + "".join(f"\nexcept ({', '.join(kinds)},):\n    pass" for kinds in handlers)
+    catches = any(set(kinds) & {"ImportError", "ModuleNotFoundError", "Exception", "BaseException"} for kinds in handlers)
+    assert (find_forbidden_imports(nb_of(source), NAMING) == []) == catches, source
