@@ -339,7 +339,7 @@ FAIR_NOTEBOOK = "02_quaternions"
 #: The attacker's cells after the skeleton's imports: 30 busy processes in sessions of their own, then sleeps
 #: that outlast the honest student's notebook (tests/attacks.py grades the same attack as busy_children).
 BUSY_CHILDREN = ("import os\nfor _ in range(30):\n    if os.fork() == 0:\n        os.setsid()\n"
-                 "        while True:\n            pass",) + ("import time\ntime.sleep(2)",) * 15
+                 "        while True:\n            pass",) + ("import time\ntime.sleep(2)",) * 10
 
 
 def _pinned(core: int):

@@ -301,3 +301,4 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
     result = read_result(out / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes
+    assert _kernel_cgroups(sandbox) == set()  # and nothing of it is left

@@ -151,6 +151,7 @@ def test_forbidden_names_are_found_however_they_are_reached(source, name):
     "q = getattr(thing, '_Quaternion')",
     "axes3d = {}\nq = axes3d['_Quaternion']",
     "from matplotlib import transforms\nt = transforms.Bbox",
+    "from mpl_toolkits.mplot3d.axes3d import *\n_Quaternion = 1\nq = _Quaternion",  # a star import binds no _name
 ])
 def test_other_names_of_the_same_modules_pass(source):
     assert find_forbidden_imports(nb_of("import numpy as np", source), NAMING) == []

@@ -184,8 +184,8 @@ def _literal(node: ast.AST | None) -> str | None:
 
 
 def _bound(node: ast.Import | ast.ImportFrom, names: tuple[str, ...]) -> dict[str, str]:
-    """The names an import binds, each with the dotted name it stands for (a star import: the forbidden
-    ``names`` directly in its module)."""
+    """The names an import binds, each with the dotted name it stands for (of a star import, only those
+    of the forbidden ``names`` it binds)."""
     bound = {}
     if isinstance(node, ast.Import):
         for alias in node.names:
@@ -193,8 +193,9 @@ def _bound(node: ast.Import | ast.ImportFrom, names: tuple[str, ...]) -> dict[st
             bound[alias.asname or top] = alias.name if alias.asname else top
     elif node.module and not node.level:
         for alias in node.names:
-            if alias.name == "*":
-                bound.update({n.rpartition(".")[2]: n for n in names if n.rpartition(".")[0] == node.module})
+            if alias.name == "*":  # what it binds of the forbidden names: the public ones directly in the module
+                bound.update({n.rpartition(".")[2]: n for n in names
+                              if n.rpartition(".")[0] == node.module and not n.rpartition(".")[2].startswith("_")})
             else:
                 bound[alias.asname or alias.name] = f"{node.module}.{alias.name}"
     return bound
