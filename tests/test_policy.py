@@ -226,6 +226,11 @@ def test_an_import_the_code_guards_itself_is_not_refused(source):
     # a guarded import does not excuse the same module used through an unguarded one
     ("import scipy\ntry:\n    import scipy.linalg\nexcept ImportError:\n    pass\nR = scipy.spatial.transform.Rotation",
      "scipy"),
+    # nor does a guarded import the policy allows: it binds its names in the kernel, and their uses count
+    ("try:\n    from mpl_toolkits.mplot3d import axes3d\nexcept ImportError:\n    axes3d = None\nQ = axes3d._Quaternion",
+     QUATERNION),
+    ("import importlib\ntry:\n    m = importlib.import_module('mpl_toolkits.mplot3d.axes3d')\nexcept ImportError:\n"
+     "    m = None\nQ = getattr(m, '_Quaternion')", QUATERNION),
 ])
 def test_an_import_outside_a_guarding_try_is_refused(source, module):
     violations = find_forbidden_imports(nb_of("import numpy as np", source), NAMING)

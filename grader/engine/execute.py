@@ -344,7 +344,7 @@ class _Run:
         ended, NOTEBOOK when all of them together used the notebook's budget, "" when the client found a
         fault."""
         client, cpu = self.client, self.cpu
-        last, at = (cpu_limit, time.monotonic()) if cpu is None else (cpu.left(cpu_limit)[0], time.monotonic())
+        last, at = cpu.left(cpu_limit)[0] if cpu else 0.0, time.monotonic()
         while client.fault is None:
             if cpu is None:
                 await asyncio.sleep(_CPU_POLL)

@@ -15,8 +15,9 @@ through the notebook's imports and aliases (``from mpl_toolkits.mplot3d import a
 ``a3._Quaternion``). An import the code guards itself, inside a ``try`` one of whose handlers catches
 ``ImportError`` (or ``ModuleNotFoundError``, ``Exception``, ``BaseException``, a bare ``except``), is
 the code's own business: the kernel refuses it at run time, the fallback runs, so it is not refused
-here, and neither is an attribute chain on a name only such an import binds. IPython magics are
-translated to Python first, as the kernel would.
+here, and neither is an attribute chain on a name that only such an import of a refused module binds
+(a guarded import of an allowed module binds its names in the kernel, and their uses are checked).
+IPython magics are translated to Python first, as the kernel would.
 """
 from __future__ import annotations
 
@@ -213,29 +214,39 @@ def _imported_by(call: ast.Call) -> str | None:
     return first.partition(".")[0] if empty else first  # __import__ returns the package unless given a fromlist
 
 
-def _aliases(trees: list[ast.AST], names: tuple[str, ...]) -> tuple[dict[str, str], frozenset[str]]:
-    """What the notebook's names stand for, from its imports outside guarded ``try`` blocks (``import a.b as
-    x``, ``from a import b``, a star import of forbidden ``names``) and the assignments of what those reach
-    (``m = axes3d``, ``m = importlib.import_module("a.b")``); and the names only guarded imports bind."""
+def _aliases(trees: list[ast.AST], policy: ImportPolicy) -> tuple[dict[str, str], frozenset[str]]:
+    """What the notebook's names stand for, from its imports (``import a.b as x``, ``from a import b``, a star
+    import of forbidden names) and the assignments of what those reach (``m = axes3d``,
+    ``m = importlib.import_module("a.b")``); and apart, the names only guarded imports that ``policy``
+    refuses bind: the kernel refuses those imports and the fallback runs, so they are the code's own
+    business. A guarded import the policy allows binds its names like any other."""
+    def refused(target: str) -> bool:
+        return bool(_matches(target, policy.forbidden) or _matches(target, policy.names) or policy.refuses(target))
+
     aliases: dict[str, str] = {}
-    guarded: set[str] = set()
-    assignments: list[ast.Assign] = []
+    fallbacks: set[str] = set()
+    assignments: list[tuple[ast.Assign, bool]] = []
     for tree in trees:
         for node, inside in _walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
-                bound = _bound(node, names)
-                if inside:
-                    guarded.update(bound)
-                else:
-                    aliases.update(bound)
-            elif isinstance(node, ast.Assign) and not inside:
-                assignments.append(node)
+                for name, target in _bound(node, policy.names).items():
+                    if inside and refused(target):
+                        fallbacks.add(name)
+                    else:
+                        aliases[name] = target
+            elif isinstance(node, ast.Assign):
+                assignments.append((node, inside))
     for _ in range(3):  # an alias of an alias, whatever the order of the cells
-        for node in assignments:
-            target = _stands_for(node.value, aliases)
-            if target:
-                aliases.update({t.id: target for t in node.targets if isinstance(t, ast.Name)})
-    return aliases, frozenset(guarded - set(aliases))
+        for node, inside in assignments:
+            value = _stands_for(node.value, aliases)
+            if value is None:
+                continue
+            for name in (t.id for t in node.targets if isinstance(t, ast.Name)):
+                if inside and isinstance(node.value, ast.Call) and refused(value):  # m = import_module(...)
+                    fallbacks.add(name)
+                else:
+                    aliases[name] = value
+    return aliases, frozenset(fallbacks - set(aliases))
 
 
 def _stands_for(value: ast.AST, aliases: dict[str, str]) -> str | None:
@@ -350,7 +361,7 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> l
             continue  # the cell will fail to run, which the kernel reports
         except _TOO_DEEP as exc:
             raise _too_deep(cell_name(nb, index)) from exc
-    aliases, guarded_roots = _aliases(list(trees.values()), policy.names)
+    aliases, guarded_roots = _aliases(list(trees.values()), policy)
     violations = []
     for index, tree in trees.items():
         scan = _Scan(policy, aliases, guarded_roots)
