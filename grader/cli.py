@@ -22,6 +22,7 @@ from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, Usa
 from .layout import Layout, closest_notebook, course_name
 from .private_parts import overrides_private
 from .reports.words import count
+from .similarity import DEFAULT_THRESHOLD
 from .status import Status
 
 if TYPE_CHECKING:
@@ -89,6 +90,16 @@ def _at_least_zero(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be 0 (all) or more, got {value}")
+    return value
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"must be more than 0 and at most 1, got {text}")
     return value
 
 
@@ -190,6 +201,21 @@ def _parser() -> argparse.ArgumentParser:
                        help="audit only this function (repeatable) (default: every graded function)")
     audit.add_argument("--sample", type=_at_least_zero, default=0, help="judge at most N mutants per function, "
                                                                         "every k-th in a fixed order (default: all)")
+
+    similarity = command("similarity", "report pairs of students whose code of a graded function is alike",
+                         "Compares each graded function of every student with the others' (and with the files of "
+                         "--against) after normalising names, comments, docstrings, layout, strings and the order of "
+                         "independent statements; the released skeleton's code is left out. Writes similarity.csv and "
+                         "similarity.html (pairs side by side, matched lines marked) into --out. Evidence to read, "
+                         "not a verdict.")
+    similarity.add_argument("submissions", type=Path, help="SUBMISSIONS/<student>/<notebook>.ipynb, as for grade")
+    similarity.add_argument("--out", type=Path, default=Path("similarity"), help="output folder")
+    similarity.add_argument("--threshold", type=_share, default=DEFAULT_THRESHOLD,
+                            help="report pairs whose score (0-1: the share of both sides' own code that is alike) is "
+                                 "at least this")
+    similarity.add_argument("--against", type=Path, help="a folder of known public solutions (.py and .ipynb files, "
+                                                         "any function names) to compare every student with "
+                                                         "(default: none)")
 
     kernel_env = command("kernel-env", "make the environment students' kernels run from",
                          "A virtual environment with only numpy, matplotlib and ipykernel (the `kernel` extra of "
@@ -540,6 +566,34 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _similarity(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import discover
+    from .similarity.compare import Graded, Settings, compare_class
+    from .similarity.report import write_report
+
+    _output_folder(args.out)
+    if args.against is not None and not args.against.is_dir():
+        raise UsageError(f"--against {args.against} is not a folder (give a folder of .py or .ipynb files)")
+    course = _course(args, layout)
+    graded = [Graded(n.name, tuple(f.name for f in n.rubric.functions), layout.assignment(n.name))
+              for n in course.notebooks]
+    for g in graded:
+        if not g.skeleton.is_file():
+            raise UsageError(f"{g.skeleton} does not exist: the released skeleton, whose code is left out of "
+                             f"the comparison; run `kinegrade release`")
+    submissions = discover(args.submissions, course.names, exclude=(args.out,))
+    findings = compare_class(submissions, graded, Settings(threshold=args.threshold), against=args.against)
+    csv_path, html_path = write_report(findings, args.out)
+    students = sum(not m.b.public for m in findings.matches)
+    print(f"{count(students, 'pair')} of students and {count(len(findings.matches) - students, 'match', 'matches')} with public "
+          f"solutions at a score of {args.threshold:g} or more; wrote {csv_path} and {html_path} (evidence to read, "
+          f"not a verdict)")
+    if findings.notes:
+        print(f"{count(len(findings.notes), 'note')} on what was skipped (unreadable notebooks, cells that do not "
+              f"parse, functions not found): listed at the end of {html_path}", file=sys.stderr)
+    return 0
+
+
 def _kernel_env(args: argparse.Namespace, layout: Layout) -> int:
     from .engine.kernel_env import create_kernel_env, default_location, find_kernel_env, pinned_versions
 
@@ -588,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
                 "collect": _collect, "export": _export, "gradescope-zip": _gradescope_zip,
                 "gradescope-run": _gradescope_run, "export-robot": _export_robot, "audit": _audit,
-                "kernel-env": _kernel_env}
+                "kernel-env": _kernel_env, "similarity": _similarity}
     try:
         if args.root is not None and not Path(args.root).is_dir():
             raise UsageError(f"--root {args.root} is not a folder")
