@@ -22,7 +22,7 @@ from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, Usa
 from .layout import Layout, closest_notebook, course_name
 from .private_parts import overrides_private
 from .reports.words import count
-from .similarity import DEFAULT_THRESHOLD
+from .similarity.settings import DEFAULT_THRESHOLD, Settings
 from .status import Status
 
 if TYPE_CHECKING:
@@ -213,6 +213,9 @@ def _parser() -> argparse.ArgumentParser:
     similarity.add_argument("--threshold", type=_share, default=DEFAULT_THRESHOLD,
                             help="report pairs whose score (0-1: the share of both sides' own code that is alike) is "
                                  "at least this")
+    similarity.add_argument("--common", type=_at_least_one, default=Settings.common,
+                            help="a passage that more than this many students wrote alike is the usual way to write "
+                                 "it and does not count between students (it does against --against)")
     similarity.add_argument("--against", type=Path, help="a folder of known public solutions (.py and .ipynb files, "
                                                          "any function names) to compare every student with "
                                                          "(default: none)")
@@ -568,7 +571,7 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
 
 def _similarity(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover
-    from .similarity.compare import Graded, Settings, compare_class
+    from .similarity.compare import Graded, compare_class
     from .similarity.report import write_report
 
     _output_folder(args.out)
@@ -582,7 +585,8 @@ def _similarity(args: argparse.Namespace, layout: Layout) -> int:
             raise UsageError(f"{g.skeleton} does not exist: the released skeleton, whose code is left out of "
                              f"the comparison; run `kinegrade release`")
     submissions = discover(args.submissions, course.names, exclude=(args.out,))
-    findings = compare_class(submissions, graded, Settings(threshold=args.threshold), against=args.against)
+    findings = compare_class(submissions, graded, Settings(threshold=args.threshold, common=args.common),
+                             against=args.against)
     csv_path, html_path = write_report(findings, args.out)
     students = sum(not m.b.public for m in findings.matches)
     print(f"{count(students, 'pair')} of students and {count(len(findings.matches) - students, 'match', 'matches')} with public "

@@ -15,6 +15,7 @@ signatures, docstrings and provided helpers) but the graded functions a student 
 from __future__ import annotations
 
 import ast
+import functools
 import textwrap
 from pathlib import Path
 
@@ -943,19 +944,30 @@ def _with_docstring(code: str, skeleton_def: str) -> str:
 
 
 def skeletons(layout: Layout) -> dict[str, nbformat.NotebookNode]:
-    """The released skeleton of the two notebooks the class writes, from the masters."""
-    return {nb: release_notebook(read_notebook(layout.solution(nb))) for nb in ("01_rotations", "02_quaternions")}
+    """The released skeleton of the two notebooks the class writes, from the masters (a fresh copy)."""
+    return {nb: nbformat.reads(text, as_version=4) for nb, text in _released(layout).items()}
+
+
+@functools.cache
+def _graded(layout: Layout) -> dict[str, frozenset[str]]:
+    """The graded functions of the two notebooks, as the masters define them."""
+    return {nb: frozenset(master_functions(layout.solution(nb))) for nb in ("01_rotations", "02_quaternions")}
+
+
+@functools.cache
+def _released(layout: Layout) -> dict[str, str]:
+    return {nb: nbformat.writes(release_notebook(read_notebook(layout.solution(nb))))
+            for nb in ("01_rotations", "02_quaternions")}
 
 
 def student_notebooks(layout: Layout, code: dict[str, str], *, reorder: bool = False) -> dict[str, nbformat.NotebookNode]:
     """The student's notebooks: every graded cell holds the skeleton's code but the functions in ``code``
     (with the docstring the skeleton gives, unless the code has its own). ``reorder``: the functions of
     each cell in reverse order."""
-    graded = {nb: set(master_functions(layout.solution(nb))) for nb in ("01_rotations", "02_quaternions")}
+    graded = _graded(layout)
     assert set(code) <= graded["01_rotations"] | graded["02_quaternions"], "write only graded functions"
     notebooks = {}
-    for nb, skeleton in skeletons(layout).items():
-        nb_copy = nbformat.from_dict(skeleton)
+    for nb, nb_copy in skeletons(layout).items():
         for cell in nb_copy.cells:
             if cell.cell_type != "code" or "kinegrade" not in cell.metadata:
                 continue

@@ -5,8 +5,9 @@ count as evidence is taken out before two units are compared:
 
 - the released skeleton's code (``assignments/<notebook>.ipynb``: signatures, docstrings, the helpers it
   provides): every k-gram of it is subtracted from every unit;
-- what many students wrote alike: a k-gram found in the code of more than ``common`` students (of that
-  function) is the usual way to write it (MOSS's ``-m`` does the same);
+- between students, what many wrote alike: a k-gram found in the code of more than ``common`` students
+  (of that function) is the usual way to write it (MOSS's ``-m`` does the same). Matches with public
+  solutions count it: that many students took the same public code is what the instructor asks about;
 - code too short to be evidence: a unit with fewer than ``min_tokens`` tokens of its own (outside the
   skeleton) is not compared at all (a one-line ``return R.T`` is alike by necessity).
 
@@ -26,28 +27,17 @@ from typing import Protocol
 from ..engine.notebook import read_notebook
 from ..errors import SubmissionError, UsageError
 from ..layout import SKIPPED_FOLDERS, find_notebook, open_regular, walk
-from . import DEFAULT_THRESHOLD
 from .fingerprints import Document, Source, Unit, kgram_hashes, parse_document, unit_of, winnow
+from .settings import Settings
 
-__all__ = ["Settings", "Graded", "Skeleton", "StudentFolder", "Code", "Match", "Findings", "compare_class", "read_skeleton",
+__all__ = ["Graded", "Skeleton", "StudentFolder", "Code", "Match", "Findings", "compare_class", "read_skeleton",
            "code_of", "match", "PUBLIC_SUFFIXES"]
 
 #: Files of a folder of public solutions that are read.
 PUBLIC_SUFFIXES = (".py", ".ipynb")
 #: The largest public .py file read (bytes); notebooks have the loader's own limit.
 _MAX_PUBLIC_BYTES = 2 * 2**20
-
-
-@dataclass(frozen=True)
-class Settings:
-    """How code is compared. ``k`` tokens make a k-gram (about two lines of code), ``window`` k-grams a
-    winnowing window: a shared run of ``k + window - 1`` tokens or more is always found."""
-
-    threshold: float = DEFAULT_THRESHOLD
-    min_tokens: int = 40
-    common: int = 10
-    k: int = 12
-    window: int = 6
+_DEFAULTS = Settings()
 
 
 @dataclass(frozen=True)
@@ -285,7 +275,7 @@ def _common(codes: Iterable[Code], limit: int) -> frozenset[int]:
     return frozenset(h for h, who in owners.items() if len(who) > limit)
 
 
-def compare_class(submissions: Sequence[StudentFolder], course: Sequence[Graded], settings: Settings = Settings(),
+def compare_class(submissions: Sequence[StudentFolder], course: Sequence[Graded], settings: Settings = _DEFAULTS,
                   *, against: Path | None = None) -> Findings:
     """Compare every graded function of every student with the same function of every other student, and
     with every function of the files in ``against`` (a folder of public solutions), if given."""
@@ -311,7 +301,7 @@ def compare_class(submissions: Sequence[StudentFolder], course: Sequence[Graded]
                 found = match(usable[i], usable[j], settings.k, common)
                 if found.score >= settings.threshold:
                     matches.append(found)
-            matches += _public_matches(usable, public_codes, settings, common)
+            matches += _public_matches(usable, public_codes, settings)
     matches.sort(key=lambda m: (-m.score, m.a.notebook, m.a.function, m.a.owner, m.b.owner, m.b.function))
     return Findings(settings, tuple(matches), len(submissions), len(public), compared,
                     {k: v for k, v in short.items() if v}, {k: v for k, v in unchanged.items() if v}, tuple(notes))
@@ -333,12 +323,11 @@ def _public_codes(public: list[tuple[str, Document]], graded: Graded, kept: froz
     return found
 
 
-def _public_matches(usable: list[Code], public_codes: list[Code], settings: Settings,
-                    common: frozenset[int]) -> list[Match]:
+def _public_matches(usable: list[Code], public_codes: list[Code], settings: Settings) -> list[Match]:
     """For each student's code and each public file, the file's function most alike, if at the threshold."""
     best: dict[tuple[int, str], Match] = {}
-    for i, j in sorted(_candidates(usable, public_codes, settings, common)):
-        found = match(usable[i], public_codes[j], settings.k, common)
+    for i, j in sorted(_candidates(usable, public_codes, settings, frozenset())):
+        found = match(usable[i], public_codes[j], settings.k)
         key = (i, public_codes[j].owner)
         if found.score >= settings.threshold and (key not in best or found.score > best[key].score):
             best[key] = found

@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 __all__ = ["Source", "Document", "Piece", "Unit", "parse_document", "unit_of", "kgram_hashes", "winnow",
            "UNPARSABLE"]
@@ -92,7 +94,7 @@ class Unit:
 
 
 def parse_document(sources: Sequence[Source]) -> Document:
-    """Parse every source (IPython magics and shell lines translated first, as the kernel does); a
+    """Parse every source (a cell that is not Python translated as IPython does: magics, shell lines); a
     source that does not parse is left out with a note."""
     from IPython.core.inputtransformer2 import TransformerManager
 
@@ -103,10 +105,9 @@ def parse_document(sources: Sequence[Source]) -> Document:
     notes = []
     for index, source in enumerate(sources):
         try:
-            tree = ast.parse(transformer.transform_cell(source.text))
+            tree = _parse(source.text, transformer)
         except UNPARSABLE as exc:
-            where = f" (line {exc.lineno}: {exc.msg})" if isinstance(exc, SyntaxError) and exc.lineno else ""
-            notes.append(f"{source.where} does not parse{where}; the functions in it are not compared")
+            notes.append(f"{source.where} {_why_unparsable(exc)}; the functions in it are not compared")
             continue
         for node in tree.body:
             if isinstance(node, _FUNCTIONS):
@@ -122,6 +123,26 @@ def parse_document(sources: Sequence[Source]) -> Document:
             elif isinstance(found, ast.ImportFrom) and found.level == 0 and found.module:
                 aliases.update((a.asname or a.name, f"{found.module}.{a.name}") for a in found.names if a.name != "*")
     return Document(tuple(sources), functions, aliases, frozenset(names - set(functions)), tuple(notes))
+
+
+def _parse(text: str, transformer: Any) -> ast.Module:
+    """``text`` parsed as Python, else (a magic, a shell line) as IPython translates it."""
+    try:
+        return ast.parse(text)
+    except SyntaxError:
+        with warnings.catch_warnings():  # IPython warns of odd line ends; a failure is noted by the caller
+            warnings.simplefilter("ignore")
+            return ast.parse(transformer.transform_cell(text))
+
+
+def _why_unparsable(exc: BaseException) -> str:
+    if isinstance(exc, SyntaxError):
+        return f"does not parse (line {exc.lineno}: {exc.msg})" if exc.lineno else f"does not parse ({exc.msg})"
+    if isinstance(exc, UnicodeError):
+        return "holds text that is not valid Unicode (a lone surrogate)"
+    if isinstance(exc, ValueError):
+        return f"cannot be parsed ({exc})"
+    return "nests too deeply to be read"
 
 
 def _walk(tree: ast.AST) -> Iterator[ast.AST]:
