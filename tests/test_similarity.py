@@ -570,3 +570,21 @@ def test_only_the_command_line_imports_similarity_and_it_imports_only_layers_bel
                 assert module == "grader.cli", f"{module} imports {name}"
             if inside and not name.startswith("grader.similarity"):
                 assert name in below, f"{module} imports {name}"
+
+
+@pytest.mark.slow
+def test_it_needs_only_the_light_install(tmp_path, layout):
+    """Run where the grading extra cannot be imported (as in a student's light install)."""
+    blocker = textwrap.dedent(f"""
+        import sys
+        class Blocked:
+            def find_spec(self, name, path=None, target=None):
+                if name.partition(".")[0] in ("pinocchio", "example_robot_data", "example_robot_data_loaders", "scipy"):
+                    raise ImportError(f"{{name}} is not installed here")
+        sys.meta_path.insert(0, Blocked())
+        from grader.cli import main
+        sys.exit(main(["similarity", {str(layout.examples)!r}, "--out", {str(tmp_path / "out")!r}]))
+    """)
+    done = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, cwd=layout.root)
+    assert done.returncode == 0, done.stderr
+    assert rows(tmp_path / "out")
