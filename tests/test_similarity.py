@@ -492,24 +492,11 @@ def test_the_report_is_the_same_in_every_process(built, tmp_path, layout):
         assert (again / "similarity.html").read_bytes() == (out / "similarity.html").read_bytes()
 
 
-HOSTILE = '''
-def euler_to_matrix(angles, order):
-    """</pre><script>document.title = 'owned'</script>"""
+#: hal's euler_to_matrix with markup in its docstring, a comment and a string: shown as text, never run.
+HOSTILE = sc.EULER[7].replace("    _check_order(order)\n", """    \"\"\"</pre><script>document.title = 'owned'</script>\"\"\"
     _check_order(order)  # </pre><img src=x onerror="document.title='owned'">
     label = "</pre></div><script>document.title = 'owned'</script><pre>"
-    R = np.eye(3)
-    for n, axis in enumerate(order.lower()):
-        c = np.cos(angles[n])
-        s = np.sin(angles[n])
-        if axis == "x":
-            M = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-        elif axis == "y":
-            M = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-        else:
-            M = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        R = R @ M if order.isupper() else M @ R
-    return R
-'''
+""")
 
 
 @pytest.mark.slow
@@ -517,6 +504,7 @@ def test_students_code_on_the_page_is_text_in_a_browser(tmp_path, layout):
     from test_feedback_page import browse, chromium
 
     browser = chromium()
+    assert "<script>" in HOSTILE and "<img" in HOSTILE
     submissions = tmp_path / "class"
     for name in ("<b>x</b>", "zed"):
         _student(submissions / name, layout, {"euler_to_matrix": HOSTILE})

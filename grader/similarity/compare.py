@@ -61,6 +61,16 @@ class StudentFolder(Protocol):
 
 
 @dataclass(frozen=True)
+class Skeleton:
+    """What the released skeleton of one notebook holds: every k-gram hash of its functions, each walked
+    as a unit of its own (so that a provided helper, wherever a student's unit takes it in, is
+    subtracted), and the tokens of each graded function as released (its stub)."""
+
+    hashes: frozenset[int]
+    stubs: dict[str, tuple[str, ...]]
+
+
+@dataclass(frozen=True)
 class Code:
     """One author's unit of one graded function (or one function of a public file), fingerprinted."""
 
@@ -105,8 +115,6 @@ class Findings:
     matches: tuple[Match, ...]
     students: int
     public_files: int
-    #: (notebook, function) -> how many students' code of it was compared.
-    compared: dict[tuple[str, str], int] = field(default_factory=dict)
     #: (notebook, function) -> students whose code of it was too short to compare (skeleton code aside).
     short: dict[tuple[str, str], tuple[str, ...]] = field(default_factory=dict)
     #: (notebook, function) -> students whose code of it is the skeleton's, unchanged.
@@ -122,16 +130,6 @@ def _notebook_sources(path: Path, root: Path) -> tuple[Source, ...]:
     nb = read_notebook(path, root)
     cells = [cell.source for cell in nb.cells if cell.cell_type == "code"]
     return tuple(Source(f"code cell {n}", text) for n, text in enumerate(cells, 1))
-
-
-@dataclass(frozen=True)
-class Skeleton:
-    """What the released skeleton of one notebook holds: every k-gram hash of its functions, each walked
-    as a unit of its own (so that a provided helper, wherever a student's unit takes it in, is
-    subtracted), and the tokens of each graded function as released (its stub)."""
-
-    hashes: frozenset[int]
-    stubs: dict[str, tuple[str, ...]]
 
 
 def read_skeleton(graded: Graded, k: int) -> Skeleton:
@@ -262,7 +260,7 @@ def _candidates(codes: Sequence[Code], others: Sequence[Code], settings: Setting
     for i, code in enumerate(codes):
         for h, _ in winnow(code.hashes, settings.window):
             if h in code.own and h not in common:
-                pairs.update((i, j) for j in index.get(h, ()) if (i < j if within else True))
+                pairs.update((i, j) for j in index.get(h, ()) if not within or i < j)
     return pairs
 
 
@@ -286,14 +284,13 @@ def compare_class(submissions: Sequence[StudentFolder], course: Sequence[Graded]
     by_function: dict[tuple[str, str], list[Code]] = defaultdict(list)
     for code in codes:
         by_function[code.notebook, code.function].append(code)
-    matches, compared, short, unchanged = [], {}, {}, {}
+    matches, short, unchanged = [], {}, {}
     for graded in course:
         kept = frozenset(graded.functions)
         public_codes = _public_codes(public, graded, kept, skeletons[graded.notebook], settings, notes)
         for function in graded.functions:
             everyone = by_function.get((graded.notebook, function), [])
             usable = [c for c in everyone if c.size >= settings.min_tokens]
-            compared[graded.notebook, function] = len(usable)
             short[graded.notebook, function] = tuple(c.owner for c in everyone if 0 < c.size < settings.min_tokens)
             unchanged[graded.notebook, function] = tuple(c.owner for c in everyone if c.size == 0)
             common = _common(usable, settings.common)
@@ -303,8 +300,9 @@ def compare_class(submissions: Sequence[StudentFolder], course: Sequence[Graded]
                     matches.append(found)
             matches += _public_matches(usable, public_codes, settings)
     matches.sort(key=lambda m: (-m.score, m.a.notebook, m.a.function, m.a.owner, m.b.owner, m.b.function))
-    return Findings(settings, tuple(matches), len(submissions), len(public), compared,
-                    {k: v for k, v in short.items() if v}, {k: v for k, v in unchanged.items() if v}, tuple(notes))
+    return Findings(settings, tuple(matches), len(submissions), len(public),
+                    {k: v for k, v in short.items() if v}, {k: v for k, v in unchanged.items() if v},
+                    tuple(dict.fromkeys(notes)))  # a public file's note comes once per notebook
 
 
 def _public_codes(public: list[tuple[str, Document]], graded: Graded, kept: frozenset[str], skeleton: Skeleton,

@@ -60,7 +60,8 @@ def _side(code: Code, lines: frozenset[tuple[int, int]]) -> tuple[Span, ...]:
     spans = []
     pieces = sorted(code.unit.pieces, key=lambda p: (p.source, p.first))
     for n, piece in enumerate(pieces):
-        spans.append(Span(f"{'' if n == 0 else chr(10)}# {piece.where}\n"))
+        gap = "\n" if n else ""
+        spans.append(Span(f"{gap}# {piece.where}\n"))
         for number, text in enumerate(piece.lines, piece.first):
             spans.append(Span(f"{number:4d}  {text}\n", (piece.source, number) in lines))
     return tuple(spans)
@@ -92,11 +93,12 @@ def similarity_page(findings: Findings) -> Document:
               f"function by function. Before comparing, the code is normalised: names chosen by the student "
               f"(variables, parameters, helpers), comments, docstrings, whitespace, what strings hold, and the order "
               f"of independent statements and of functions do not count. The released skeleton's own code "
-              f"(signatures, docstrings, provided helpers) is left out, and so is a passage that more than "
-              f"{s.common} students wrote alike (the usual way to write it). A pair is shown when its score (the "
+              f"(signatures, docstrings, provided helpers) is left out, and between students so is a passage that "
+              f"more than {s.common} of them wrote alike (the usual way to write it; against public solutions it "
+              f"counts). A pair is shown when its score (the "
               f"share of both sides' own code that is alike) is at least {s.threshold:.2f} (`--threshold`).",)),
         Para((f"Short functions are alike by necessity: code with fewer than {s.min_tokens} tokens of its own "
-              f"(about {max(1, s.min_tokens // 10)} lines) is not compared.",), "note"),
+              f"(a few lines, such as a rotation about one axis) is not compared.",), "note"),
     ]
     if findings.matches:
         rows = tuple((f"{m.score:.2f}", f"{m.a.function} ({m.a.notebook})", m.a.owner, owner_name(m.b),
