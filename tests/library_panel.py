@@ -23,7 +23,7 @@ from importlib import metadata
 from pathlib import Path
 
 import nbformat
-from pasted import Pasted, paste
+from pasted import Imported, Pasted, paste, rename
 
 try:
     import tomllib
@@ -36,6 +36,8 @@ DOCS = ROOT / "docs" / "audit.md"
 #: The docs table sits between these two lines of docs/audit.md.
 BEGIN, END = "<!-- library panel: begin (python tests/library_panel.py writes it) -->", "<!-- library panel: end -->"
 
+#: The first words of the cell that holds a panel notebook's pasted library code.
+PASTED = "# Pasted from"
 #: The panel's libraries: distribution name -> top-level package.
 LIBRARIES = {"transforms3d": "transforms3d", "pyquaternion": "pyquaternion", "pytransform3d": "pytransform3d",
              "transformations": "transformations", "bvh": "bvh"}
@@ -462,20 +464,26 @@ def version(library: str) -> str:
 
 # --- the panel notebooks --------------------------------------------------------------------------
 
-def notebook_names(nb: nbformat.NotebookNode) -> frozenset[str]:
-    """Every name the notebook's code cells bind at their top level (functions, variables, imports)."""
+def notebook_names(nb: nbformat.NotebookNode) -> tuple[frozenset[str], frozenset[str]]:
+    """Every name the notebook's code cells bind at their top level (functions, variables, imports), and
+    their import statements as lines ("import numpy as np", "from pathlib import Path")."""
     names: set[str] = set()
+    imports: set[str] = set()
     for cell in nb.cells:
-        if cell.cell_type == "code":
-            table = symtable.symtable(cell.source, "cell", "exec")
-            names |= {s.get_name() for s in table.get_symbols() if s.is_assigned() or s.is_imported()}
-    return frozenset(names)
+        if cell.cell_type != "code":
+            continue
+        table = symtable.symtable(cell.source, "cell", "exec")
+        names |= {s.get_name() for s in table.get_symbols() if s.is_assigned() or s.is_imported()}
+        for node in ast.parse(cell.source).body:
+            if isinstance(node, ast.Import):
+                imports |= {Imported(a.name, None, a.asname or a.name).line(a.asname or a.name) for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                imports |= {Imported(node.module, a.name, a.asname or a.name).line(a.asname or a.name) for a in node.names}
+    return frozenset(names), frozenset(imports)
 
 
 def _with_body(cell_source: str, adapter: Adapter, renamed: Pasted) -> str:
     """``cell_source`` with the body of the graded function replaced by the adapter's (after its docstring)."""
-    from pasted import rename
-
     target = next(n for n in ast.parse(cell_source).body if isinstance(n, ast.FunctionDef) and n.name == adapter.function)
     mine = ast.parse(adapter.source).body[0]
     assert isinstance(mine, ast.FunctionDef)
@@ -496,13 +504,14 @@ def panel_notebook(library: str, notebook: str) -> nbformat.NotebookNode:
     nb = nbformat.read(ROOT / "assignments" / f"{notebook}.ipynb", as_version=4)
     adapters = adapters_of(library, notebook)
     uses = list(dict.fromkeys(u for a in adapters for u in a.uses))
-    header = f"# Pasted from {library} {version(library)} (its source files, unchanged)"
-    pasted = paste(uses, notebook_names(nb), header)
+    pasted = paste(uses, *notebook_names(nb))
+    renamed = ", ".join(f"{old} as {new}" for old, new in pasted.renamed.items())
+    header = f"{PASTED} {library} {version(library)} (its source files, unchanged{'; renamed ' + renamed if renamed else ''})"
     for adapter in adapters:
         cell = next(c for c in nb.cells if c.cell_type == "code" and f"def {adapter.function}(" in c.source)
         cell.source = _with_body(cell.source, adapter, pasted)
     first = next(i for i, c in enumerate(nb.cells) if c.cell_type == "code")
-    nb.cells.insert(first + 1, nbformat.v4.new_code_cell(pasted.source))
+    nb.cells.insert(first + 1, nbformat.v4.new_code_cell(f"{header}\n{pasted.source}"))
     return nb
 
 

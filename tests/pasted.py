@@ -107,7 +107,7 @@ def _loaded_globals(statement: Statement) -> set[str]:
              if i.opname in ("LOAD_GLOBAL", "LOAD_NAME", "LOAD_FROM_DICT_OR_GLOBALS")}
     if isinstance(statement.node, ast.ClassDef):  # a class body loads its own attributes by name
         names -= {n for s in statement.node.body for n in _bound_names(s)}
-    return names - {statement.name} if not isinstance(statement.node, ast.ClassDef) else names
+    return names
 
 
 def _is_module(name: str) -> bool:
@@ -135,16 +135,17 @@ def _resolve(module: str, name: str, library: str) -> Statement | Imported:
 
 @dataclass(frozen=True)
 class Pasted:
-    """The code to paste, and the names it binds (as renamed) by their names in the library."""
+    """The code to paste; what each use is called in it; the library's names it renamed, with their new names."""
 
     source: str
     names: dict[str, str]
+    renamed: dict[str, str]
 
 
-def paste(uses: list[str], taken: frozenset[str] = frozenset(), header: str = "") -> Pasted:
+def paste(uses: list[str], taken: frozenset[str] = frozenset(), imports: frozenset[str] = frozenset()) -> Pasted:
     """The definitions ``uses`` ("package.module:name", or "package.module:Class.member") need, in an order
     that runs: imports first, then each statement after those it loads. Names in ``taken`` are renamed
-    ``<library>_<name>``; ``header`` is the first line (a comment)."""
+    ``<library>_<name>``, but for an import the notebook has too (``imports``: lines like "import numpy as np")."""
     library = uses[0].partition(".")[0].partition(":")[0]
     order: list[Statement | Imported] = []
     seen: dict[str, Statement | Imported] = {}
@@ -170,26 +171,31 @@ def paste(uses: list[str], taken: frozenset[str] = frozenset(), header: str = ""
         binding = _resolve(module, name.partition(".")[0], library)  # a class's member: the class
         visit(binding)
         names[use] = binding.name
-    renamed = {n: f"{library}_{n}" for n in seen if n in taken}
-    imports = [b.line(renamed.get(b.name, b.name)) for b in order if isinstance(b, Imported)]
+    renamed = {n: f"{library}_{n}" for n, b in seen.items()
+               if n in taken and not (isinstance(b, Imported) and b.line(n) in imports)}
+    lines = [b.line(renamed.get(b.name, b.name)) for b in order if isinstance(b, Imported)]
     statements = [rename(b.text, renamed) for b in order if isinstance(b, Statement)]
-    source = "\n".join([header, *imports, "", "", *(s.rstrip("\n") + "\n\n" for s in statements)]).rstrip() + "\n"
-    return Pasted(source, {use: renamed.get(bound, bound) for use, bound in names.items()})
+    source = "\n".join([*lines, "", "", *(s.rstrip("\n") + "\n\n" for s in statements)]).rstrip() + "\n"
+    return Pasted(source, {use: renamed.get(bound, bound) for use, bound in names.items()}, renamed)
 
 
 def rename(source: str, renamed: dict[str, str]) -> str:
-    """``source`` with the global names in ``renamed`` renamed; refused where one of them is also a local
-    name somewhere in it (a parameter, a local variable), which a textual rename would break."""
+    """``source`` with the global names in ``renamed`` renamed (not attributes, not keyword arguments); refused
+    where one of them is also a local name somewhere in it (a parameter, a local variable)."""
     if not renamed:
         return source
     _refuse_local_uses(symtable.symtable(source, "pasted", "exec"), set(renamed))
+    tokens = [t for t in tokenize.generate_tokens(io.StringIO(source).readline)
+              if t.type not in (tokenize.NL, tokenize.NEWLINE, tokenize.COMMENT, tokenize.INDENT, tokenize.DEDENT)]
     edits: list[tuple[int, int, int, str]] = []
-    previous = None
-    for token in tokenize.generate_tokens(io.StringIO(source).readline):
-        if token.type == tokenize.NAME and token.string in renamed and (previous is None or previous.string != "."):
+    depth = 0
+    for i, token in enumerate(tokens):
+        depth += token.string in "([{" if token.type == tokenize.OP else 0
+        depth -= token.string in ")]}" if token.type == tokenize.OP else 0
+        attribute = i > 0 and tokens[i - 1].string == "."
+        keyword = depth > 0 and i + 1 < len(tokens) and tokens[i + 1].string == "="  # f(name=...)
+        if token.type == tokenize.NAME and token.string in renamed and not attribute and not keyword:
             edits.append((token.start[0], token.start[1], token.end[1], renamed[token.string]))
-        if token.type not in (tokenize.NL, tokenize.COMMENT, tokenize.INDENT, tokenize.DEDENT):
-            previous = token
     lines = source.splitlines(keepends=True)
     for row, start, end, new in sorted(edits, reverse=True):
         lines[row - 1] = lines[row - 1][:start] + new + lines[row - 1][end:]

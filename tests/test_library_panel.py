@@ -28,6 +28,7 @@ from library_panel import (
     END,
     LIBRARIES,
     PANEL,
+    PASTED,
     ROOT,
     STUDENTS,
     Adapter,
@@ -65,7 +66,7 @@ def namespace(nb: nbformat.NotebookNode, where: str) -> dict:
     found: dict = {"__name__": "kinegrade_panel"}
     for index, cell in enumerate(nb.cells):
         if cell.cell_type == "code":
-            pasted = cell.source.startswith("# Pasted from")
+            pasted = cell.source.startswith(PASTED)
             exec(compile(cell.source, f"{where} {index}", "exec") if pasted else definitions_only(cell.source, where), found)
     return found
 
@@ -111,8 +112,8 @@ def test_every_panel_function_has_one_recorded_verdict():
 
 def test_panel_notebooks_hold_the_pasted_code_and_import_no_library(students):
     for (library, notebook), (nb, functions) in students.items():
-        pasted = nb.cells[2].source
-        assert pasted.startswith(f"# Pasted from {library} {VERSIONS[library]}")
+        pasted = [c.source for c in nb.cells if c.source.startswith(f"{PASTED} {library} {VERSIONS[library]} ")]
+        assert len(pasted) == 1
         code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
         assert not re.search(rf"^\s*(import|from)\s+{LIBRARIES[library]}\b", code, flags=re.M)
         for adapter in adapters_of(library, notebook):
@@ -150,10 +151,11 @@ def test_the_kit_grades_every_panel_function_as_recorded_for_every_id(ctx, stude
     for name, got in verdicts.items():
         verdict = VERDICTS[library, name]
         if got != {verdict.full_marks}:
-            wrong[name] = (f"full marks for {sum(got)} kinds of id" if len(got) > 1 else
-                           "full marks" if got == {True} else "loses points") + (
-                f", expected {'full marks' if verdict.full_marks else 'a loss'} for every id" +
-                (f" ({verdict.known})" if verdict.known else ""))
+            today = "full marks for some ids only" if len(got) > 1 else "full marks" if got == {True} else "loses points"
+            wanted = "full marks" if verdict.full_marks else "loses points"
+            known = (f"; recorded as {verdict.known!r}: if that issue has landed, delete the row's `known`"
+                     if verdict.known else "")
+            wrong[name] = f"{today}, recorded: {wanted} for every id{known}"
     assert not wrong, f"{library}/{notebook}: the kit's grades are not as recorded: {wrong}"
 
 
@@ -173,9 +175,11 @@ def test_the_panel_graded_through_the_sandboxed_kernel_gets_its_in_process_grade
         data = json.loads((out / student / "result.json").read_text())["extra_data"]["kinegrade"]
         assert data["sandbox"] == sandbox_option[1]
         kernel = {(nb["name"], f["name"]): f["score"] for nb in data["notebooks"] for f in nb["functions"]}
+        ran = {nb["name"]: nb["status"] for nb in data["notebooks"]}
         for (lib, notebook), (_, functions) in students.items():
             if lib != library:
                 continue
+            assert ran[notebook] == "graded", (student, notebook, ran[notebook])
             only = tuple(a.function for a in adapters_of(lib, notebook))
             for result in grade_in_process(ctx, student, functions, notebook, only):
                 assert kernel[notebook, result.name] == pytest.approx(result.score), (student, notebook, result.name)
@@ -216,6 +220,8 @@ def test_pasted_code_computes_what_the_installed_library_computes(use, call):
 def test_names_the_notebook_binds_are_renamed_throughout_the_pasted_code():
     pasted = paste(["pytransform3d.transformations:invert_transform"], frozenset({"invert_transform", "check_transform"}))
     assert pasted.names == {"pytransform3d.transformations:invert_transform": "pytransform3d_invert_transform"}
+    assert pasted.renamed == {"invert_transform": "pytransform3d_invert_transform",
+                              "check_transform": "pytransform3d_check_transform"}
     assert "def invert_transform(" not in pasted.source and "def check_transform(" not in pasted.source
     assert "pytransform3d_check_transform(A2B" in pasted.source
     T = np.eye(4)
@@ -238,6 +244,7 @@ def test_what_the_students_kernel_lacks_is_refused(tmp_path, monkeypatch):
 
 
 def test_a_rename_renames_global_names_only_and_refuses_one_that_is_also_local():
-    assert rename("x = y.norm + norm(1)  # norm\n", {"norm": "lib_norm"}) == "x = y.norm + lib_norm(1)  # norm\n"
+    assert (rename("x = y.norm + norm(1, norm=2)  # norm\n", {"norm": "lib_norm"})
+            == "x = y.norm + lib_norm(1, norm=2)  # norm\n")
     with pytest.raises(PasteError, match="also a local name"):
         rename("def f(norm):\n    return norm\n", {"norm": "lib_norm"})
