@@ -116,8 +116,17 @@ def test_panel_notebooks_hold_the_pasted_code_and_import_no_library(students):
         assert len(pasted) == 1
         code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
         assert not re.search(rf"^\s*(import|from)\s+{LIBRARIES[library]}\b", code, flags=re.M)
-        for adapter in adapters_of(library, notebook):
-            assert callable(functions[adapter.function])
+        for adapter in adapters_of(library, notebook):  # each graded function calls the pasted code
+            code = functions[adapter.function].__code__
+            called = {n for c in (code, *(k for k in code.co_consts if hasattr(k, "co_names"))) for n in c.co_names}
+            assert called & {functions_named(pasted[0], u) for u in adapter.uses}, adapter.function
+
+
+def functions_named(pasted: str, use: str) -> str:
+    """The name under which the pasted code binds ``use``'s object ("module:name" or "module:Class.member")."""
+    name = use.partition(":")[2].partition(".")[0]
+    renamed = re.search(rf"\b{name} as (\w+)", pasted.partition("\n")[0])
+    return renamed.group(1) if renamed else name
 
 
 @pytest.mark.parametrize("adapter", PANEL, ids=_id)
