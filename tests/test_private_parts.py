@@ -268,6 +268,9 @@ def defined_names(tree: ast.Module) -> set[str]:
             names.add(node.attr)
         elif isinstance(node, (ast.Import, ast.ImportFrom)):
             names |= {alias.asname or alias.name.partition(".")[0] for alias in node.names}
+        elif (isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__slots__" for t in node.targets)
+              and isinstance(node.value, (ast.Tuple, ast.List))):  # a class's own slots, set by object.__setattr__
+            names |= {e.value for e in node.value.elts if isinstance(e, ast.Constant) and isinstance(e.value, str)}
     return names
 
 

@@ -4,6 +4,7 @@ functions and bad input are left out with a note, never a traceback."""
 from __future__ import annotations
 
 import ast
+import builtins
 import csv
 import io
 import itertools
@@ -299,7 +300,8 @@ def test_renaming_every_name_and_reordering_functions_keeps_the_score_near_1(cas
     function, index = case
     original = sc.VARIANTS[function][index]
     names = sorted(local_names(original))
-    taken = {*names, *dir(__builtins__), "np", "math", "reduce", *GRADED}
+    # builtins by their module: in an imported module __builtins__ is a dict, whose dir() is dict's methods
+    taken = {*names, *dir(builtins), "np", "math", "reduce", *GRADED}
     fresh = data.draw(st.lists(FRESH.filter(lambda s: s not in taken), min_size=len(names), max_size=len(names),
                                unique=True))
     copy = renamed(original, dict(zip(names, fresh)))
