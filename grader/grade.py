@@ -29,14 +29,15 @@ from .engine.notebook import LoaderLimits, cell_name, code_cells, failing_line, 
 from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
+from .judge.boundary import Boundary, Stage
 from .judge.cases import CASES_VERSION, Case, CaseContext, case_seed, generate_cases
 from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
 from .judge.references import load_references
-from .judge.score import Diagnoser, score_function
+from .judge.score import score_function
 from .layout import Layout, find_notebook, stray_notebooks
 from .reports.results import FunctionResult, NotebookResult, StudentResult
-from .rubric import FunctionRubric, NotebookRubric
+from .rubric import NotebookRubric
 from .scratch import scratch_folder
 from .status import Status
 
@@ -208,7 +209,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
                                                 rubric.limits.processes + SANDBOX_TASKS) as cgroup:
         # a notebook in a nested folder runs in that folder, as it would on the student's machine
         launch, notes = prepare_kernel(ctx.sandbox, rubric, path.parent, ctx.layout.data, tmp, cgroup)
-        execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs)
+        boundary = Boundary()  # one per notebook: the harness decodes in it, the judge judges in it
+        execution = run_notebook(nb, rubric, cases, ctx.sandbox, launch, ctx.course.module(notebook).codecs, boundary)
         killed = cgroup.oom_kills() if cgroup else 0
     if killed:
         notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "
@@ -219,7 +221,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
     functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
-                                        notes=notes)
+                                        notes=notes, boundary=boundary)
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
     stages.done("judge and pictures")
     status = _STATUS_OF[execution.outcome]
@@ -233,32 +235,35 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],
                   oracle: Oracle, module: CourseModule, *, pictures: bool = True,
-                  notes: list[str] | None = None) -> tuple[list[FunctionResult], list[tuple[str, str, str]]]:
+                  notes: list[str] | None = None, boundary: Boundary | None = None
+                  ) -> tuple[list[FunctionResult], list[tuple[str, str, str]]]:
     """Every function's result from its outputs (as the harness returns them), and pictures of failures;
-    misconceptions are named by the notebook's course ``module``. A misconception check or a picture
-    that fails is left out, with a note appended to ``notes``."""
+    misconceptions are named by the notebook's course ``module``. Everything done with the outputs runs in
+    ``boundary`` (the one the harness decoded them in): a comparison that fails there fails its case, a
+    misconception check or a picture is left out, and ``notes`` gets the boundary's notes."""
     from .reports.pictures import picture_of_failure  # matplotlib, only where pictures are drawn
 
     notes = [] if notes is None else notes
+    boundary = boundary or Boundary()
     functions, drawn = [], []
-    diagnoser = _guarded(functools.partial(diagnose, module), notes)
+    diagnoser = functools.partial(diagnose, module)
     for function in rubric.functions:
         function_cases = cases[function.name]
         expected = oracle.expected(function, function_cases)
         received = outputs[function.name]
         scored = score_function(function, function_cases, expected, received, oracle.signature(function.name),
-                                diagnoser, rubric.hidden_feedback, module.comparators)
+                                diagnoser, rubric.hidden_feedback, module.comparators, boundary)
         functions.append(scored)
         if not pictures:
             continue
-        try:
-            picture = picture_of_failure(function, function_cases, expected, received, scored,
-                                         module.pictures.get(function.name), hidden_too=rubric.hidden_feedback == "full")
-        except Exception as exc:  # a picture is an aid: losing it must never cost the notebook
-            notes.append(f"the picture of {function.name} could not be drawn ({type(exc).__name__}); left out")
-            picture = None
+        # a picture is an aid: one that cannot be drawn is left out (pictures are of public cases, unless
+        # the rubric shows hidden ones in full: the exception class may be named)
+        picture = boundary.guard(Stage.PICTURE, function.name, True, functools.partial(
+            picture_of_failure, function, function_cases, expected, received, scored,
+            module.pictures.get(function.name), hidden_too=rubric.hidden_feedback == "full"), lambda: None)
         if picture:
             drawn.append((function.name, *picture))
+    notes += [note for note in boundary.notes() if note not in notes]
     return functions, drawn
 
 
@@ -278,19 +283,6 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
         outputs[f.name] = (call_in_process(function, cases[f.name], f.timeout, codec) if callable(function) else
                            [Missing(f"the notebook does not define a function named {f.name}")] * len(cases[f.name]))
     return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), ctx.course.module(notebook), pictures=False)[0]
-
-
-def _guarded(diagnoser: Diagnoser, notes: list[str]) -> Diagnoser:
-    """``diagnoser`` with its failures dropped: a diagnosis that fails is left out with one note per function."""
-    def guarded(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str] | None:
-        try:
-            return diagnoser(rubric, case, expected, received)
-        except Exception as exc:  # a hint is an aid: losing it must never change a score
-            note = f"the misconception check of {rubric.name} failed ({type(exc).__name__}); no hint given"
-            if note not in notes:
-                notes.append(note)
-            return None
-    return guarded
 
 
 def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:

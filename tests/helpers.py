@@ -18,6 +18,8 @@ EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
 _COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))
 #: The kit's course notebooks (from its rubrics), for parametrizing tests at collection time.
 NOTEBOOKS = _COURSE.names
+#: Every graded function of the course, as ``notebook:function``.
+GRADED = [f"{n.name}:{f.name}" for n in _COURSE.notebooks for f in n.rubric.functions]
 #: Every graded function's case generator, from the course modules.
 GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
 

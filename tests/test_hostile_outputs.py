@@ -1,29 +1,19 @@
-"""Whatever comes back from a kernel cannot break the grader. Hypothesis feeds (a) random iopub messages
-(random MIME bundles, types, nesting, lone surrogates, metadata of any shape) through the client's own
-output handling, nbformat's validation and the decoder, and (b) random received values (any decoded JSON,
-wrong shapes, raised records, None) through compare, diagnose and the pictures: the outcome is always a
-valid notebook and a clean verdict, hint and picture (or none), never an exception."""
+"""Whatever comes back from a kernel cannot break the grader. Hypothesis feeds random iopub messages (random
+MIME bundles, types, nesting, lone surrogates, metadata of any shape) through the client's own output handling,
+nbformat's validation and the decoder: the outcome is always a valid notebook and one value per case, never an
+exception. What is done with the decoded values (compare, diagnose, draw, format) is test_judging_boundary's."""
 from __future__ import annotations
 
-import functools
 import json
 
 import nbformat
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grader.course.registry import load_course
 from grader.engine.client import GuardedClient
-from grader.engine.harness import Missing, Opaque, Raised, _decode_value, decode_outputs, mime_type
+from grader.engine.harness import decode_outputs, mime_type
 from grader.engine.iopub import MAX_JSON_DEPTH, sanitize_message
-from grader.engine.sandbox import Sandbox
-from grader.grade import GradingContext
-from grader.judge.compare import Verdict, judge
-from grader.judge.diagnose import diagnose
-from grader.judge.score import score_function
-from grader.reports.pictures import picture_of_failure
 from grader.rubric import KernelLimits
 
 TOKEN = "e" * 32
@@ -95,48 +85,3 @@ def test_random_harness_payloads_decode_to_values_or_clean_failures(results, mes
         output = {"output_type": "display_data", "data": {mime_type(TOKEN): json.dumps(payload)}, "metadata": {}}
         decoded = decode_outputs([output], TOKEN, "f", len(results))
         assert len(decoded) == len(results)
-
-
-@pytest.fixture(scope="module")
-def judged(layout, robots):
-    """Per graded function: its rubric, a few real cases (valid and invalid inputs) and their expected outputs."""
-    ctx = GradingContext(layout, Sandbox("none"), load_course(layout), seed="hostile", robots=robots)
-    table = []
-    for notebook, rubric in ctx.rubrics.items():
-        cases = ctx.cases("hostile", rubric)
-        oracle = ctx.oracle(notebook)
-        for function in rubric.functions:
-            chosen = cases[function.name][:2] + [c for c in cases[function.name] if set(c.tags) & {"invalid", "zero"}][:2]
-            module = ctx.course.module(notebook)
-            table += [(function, case, exp, module) for case, exp in zip(chosen, oracle.expected(function, chosen))]
-    return table
-
-
-arrays = st.builds(lambda shape, fill, values: np.resize(np.array(values or [fill], dtype=float), shape),
-                   st.lists(st.integers(0, 5), max_size=3).map(tuple) | st.sampled_from([(3, 3), (4,), (3,), (7, 3)]),
-                   st.floats(allow_nan=True, allow_infinity=True), st.lists(st.floats(width=64), max_size=12))
-leaf_values = (st.none() | st.booleans() | st.floats() | arrays
-               | st.builds(Raised, texts, texts, texts, st.booleans()) | st.builds(Opaque, texts)
-               | st.builds(Missing, texts) | json_values.map(_decode_value))
-received_values = st.recursive(leaf_values, lambda inner: st.tuples(inner, inner) | st.tuples(inner, inner, inner),
-                               max_leaves=4)
-
-
-@settings(SETTINGS, max_examples=200)
-@given(data=st.data())
-def test_any_received_value_is_judged_hinted_and_drawn_cleanly(judged, data):
-    # half of the draws are invalid inputs (the reference raised); half of the answers are well-formed
-    # outputs of some function (the right shape, but for another case or another function)
-    raised = [row for row in judged if isinstance(row[2], Raised)]
-    function, case, expected, module = data.draw(st.sampled_from(judged) | st.sampled_from(raised))
-    diagnoser = functools.partial(diagnose, module)
-    received = data.draw(received_values | st.sampled_from([row[2] for row in judged]))
-    verdict = judge(case, expected, received, function, module.comparators)
-    assert isinstance(verdict, Verdict) and isinstance(verdict.message, str)
-    hint = diagnoser(function, case, expected, received)
-    assert hint is None or (isinstance(hint, tuple) and all(isinstance(h, str) for h in hint))
-    scored = score_function(function, [case], [expected], [received], "", diagnoser, comparators=module.comparators)
-    assert 0 <= scored.score <= function.points
-    picture = picture_of_failure(function, [case], [expected], [received], scored, module.pictures.get(function.name))
-    # a picture comes with the label of the case it shows
-    assert picture is None or (picture[0] == case.label and isinstance(picture[1], str) and not verdict.passed)

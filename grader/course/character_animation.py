@@ -350,7 +350,7 @@ def _fk_detector(variant: Callable[[Case, str], tuple[np.ndarray, np.ndarray]]) 
         if not (isinstance(received, tuple) and len(received) == 2):
             return None
         tol = max(rubric.tol, 1e-6)
-        positions, quaternions = (np.asarray(x, dtype=float) for x in received)
+        positions, quaternions = (x if isinstance(x, np.ndarray) else np.zeros(0) for x in received)  # arrays only
         if quaternions.shape[-1:] != (4,) or not np.all(np.isfinite(quaternions)):
             return None
         right = variant(case, "")

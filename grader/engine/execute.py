@@ -29,6 +29,7 @@ import psutil
 from nbclient.exceptions import DeadKernelError
 
 from ..errors import KernelStartError
+from ..judge.boundary import Boundary
 from ..judge.cases import Case
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager
@@ -112,10 +113,12 @@ def _register(km: SandboxedKernelManager) -> None:
 
 
 def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                 sandbox: Sandbox, launch: KernelLaunch, codecs: Mapping[str, str] | None = None) -> Execution:
+                 sandbox: Sandbox, launch: KernelLaunch, codecs: Mapping[str, str] | None = None,
+                 boundary: Boundary | None = None) -> Execution:
     """Run ``nb`` and then the harness for ``cases`` (by function, each function's outputs brought back
-    with its codec in ``codecs``, default ``"numbers"``); see the module docstring."""
-    return _run_to_end(_run(nb, rubric, cases, sandbox, launch, codecs or {}))
+    with its codec in ``codecs``, default ``"numbers"``; what fails to decode is noted in ``boundary``);
+    see the module docstring."""
+    return _run_to_end(_run(nb, rubric, cases, sandbox, launch, codecs or {}, boundary or Boundary()))
 
 
 def _run_to_end(run: Coroutine[Any, Any, Execution]) -> Execution:
@@ -160,14 +163,14 @@ def _encodable_copy(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
 
 
 async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
-               launch: KernelLaunch, codecs: Mapping[str, str]) -> Execution:
+               launch: KernelLaunch, codecs: Mapping[str, str], boundary: Boundary) -> Execution:
     started = time.monotonic()
     km = SandboxedKernelManager(sandbox, launch)
     # timeout=None: nbclient keeps no clock of its own (see .client); _Run.execute bounds every request
     client = GuardedClient(_encodable_copy(nb), km, rubric.limits, timeout=None, allow_errors=True,
                            startup_timeout=60, shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
     submitted = _encodable_copy(nb)
-    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, submitted, codecs)
+    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, submitted, codecs, boundary)
     try:
         with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
             # Not nbclient's async_setup_kernel: its SIGINT and SIGTERM handlers shut the kernel down and let
@@ -208,8 +211,10 @@ class _Run:
     """The state of one notebook run: which cell is running, what came back, how it ended."""
 
     def __init__(self, client: GuardedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                 deadline: float, submitted: nbformat.NotebookNode, codecs: Mapping[str, str]) -> None:
+                 deadline: float, submitted: nbformat.NotebookNode, codecs: Mapping[str, str],
+                 boundary: Boundary) -> None:
         self.client, self.rubric, self.cases, self.deadline, self.codecs = client, rubric, cases, deadline, codecs
+        self.boundary = boundary
         self.submitted = submitted  # as the student saved it: cells are named by their saved counts
         self.outputs: dict[str, list[Any]] = {}
         self.errors: list[CellError] = []
@@ -406,7 +411,7 @@ class _Run:
         if used_up:
             return [_TimedOut(f"{function} ran past {limit:g} s of CPU time on its test cases and was "
                               f"interrupted")] * len(cases)
-        return restore_order(decode_outputs(cell.outputs, token, function, len(cases), codec), order)
+        return restore_order(decode_outputs(cell.outputs, token, function, len(cases), codec, self.boundary), order)
 
 
 def _invalid(nb: nbformat.NotebookNode) -> tuple[str, ...]:

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ..judge.boundary import Boundary, Stage
 from ..judge.cases import Case
 
 __all__ = ["clean_traceback", "Raised", "Opaque", "Missing", "new_token", "harness_source", "mime_type", "decode_outputs",
@@ -291,10 +292,12 @@ def _decode_value(item: Any, rich: bool = False, depth: int = 0) -> Any:
 
 
 def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_cases: int,
-                   codec: str = "numbers") -> list[Any]:
+                   codec: str = "numbers", boundary: Boundary | None = None) -> list[Any]:
     """The per-case values (or :class:`Raised` / :class:`Missing`) from one harness cell's outputs; strings,
-    dicts and lists only when ``codec`` is ``"data"``."""
+    dicts and lists only when ``codec`` is ``"data"``. A case whose value fails to decode in a way the
+    bounds did not foresee is a malformed output, its fault noted in ``boundary``."""
     rich = _rich(codec)
+    boundary = boundary or Boundary()
     mime = mime_type(token)
     for output in outputs:
         if output.get("output_type") != "display_data" or mime not in output.get("data", {}):
@@ -311,17 +314,10 @@ def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_c
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases
-        return [_decode_guarded(result, rich) for result in results]
+        # which of them are public is not known here (they arrive in send order): no exception class is named
+        return [boundary.guard(Stage.DECODE, function, False, functools.partial(_decode_result, result, rich),
+                               lambda: Opaque("malformed output")) for result in results]
     return [Missing("no result came back from the kernel")] * n_cases
-
-
-def _decode_guarded(result: Any, rich: bool) -> Any:
-    """One case's value; whatever the bounds above did not foresee makes that case's output malformed,
-    never the batch's failure."""
-    try:
-        return _decode_result(result, rich)
-    except Exception as exc:  # hostile data: any failure to decode is this case's failed output
-        return Opaque(f"malformed output ({type(exc).__name__})")
 
 
 def _decode_result(result: Any, rich: bool = False) -> Any:

@@ -5,7 +5,9 @@ geodesic angle of ``R_ref^T R`` plus orthonormality; quaternions up to sign wher
 rotations and exactly where they are algebra; Euler angles and axis-angle by the rotation they
 produce (every valid decomposition is right) and their stated ranges; FK positions in metres and
 orientations in radians, each with its own tolerance. A wrong shape, NaN, Inf or wrong type fails
-the case with a message saying what was expected.
+the case with a message saying what was expected. A comparator that raises anything else on the
+student's value fails the case too (:mod:`.boundary`), unless it also raises on the expected value
+itself: then the comparator is at fault, and the notebook is the grader's ``error``.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from ..course import geometry as geo
 from ..course.tree import KinematicTree
 from ..engine.harness import Missing, Opaque, Raised
 from ..rubric import FunctionRubric
+from .boundary import COULD_NOT_COMPARE, Boundary, Stage
 from .cases import Case
 
 __all__ = ["Verdict", "judge", "describe", "COMPARATORS", "Comparator", "Mismatch", "array_of"]
@@ -229,7 +232,7 @@ def fk_joint_errors(compare: str, case: Case, expected: Any, received: Any) -> t
         first, second = (np.asarray(x, dtype=float) for x in expected)
         got = _parts(received, 2, "")
         got_first, got_second = array_of(got[0], first.shape), array_of(got[1], second.shape)
-    except (Mismatch, TypeError, ValueError):
+    except Mismatch:
         return ()
     if compare == "fk_chain":
         positions, rotations, got_positions, got_rotations = first, second, got_first, got_second
@@ -256,9 +259,10 @@ COMPARATORS: dict[str, Comparator] = {
 
 
 def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
-          course: Mapping[str, Comparator] | None = None) -> Verdict:
+          course: Mapping[str, Comparator] | None = None, boundary: Boundary | None = None) -> Verdict:
     """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised;
-    ``rubric.compare`` names a built-in comparator or one of ``course`` (a course module's)."""
+    ``rubric.compare`` names a built-in comparator or one of ``course`` (a course module's). A comparator
+    that raises on ``received`` (not :class:`Mismatch`) fails the case, its fault noted in ``boundary``."""
     if isinstance(received, Missing):
         return Verdict(False, received.reason)
     if isinstance(received, Raised) and received.ename == "NotImplementedError":
@@ -272,8 +276,15 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
         return Verdict(False, f"this input is invalid and should raise ValueError; {got}")
     if isinstance(received, Raised):
         return Verdict(False, f"raised {received.ename}: {received.evalue}")
+    comparator = COMPARATORS.get(rubric.compare) or (course or {})[rubric.compare]
+    return (boundary or Boundary()).guard(
+        Stage.COMPARE, rubric.name, case.public, lambda: _compared(comparator, case, expected, received, rubric),
+        lambda: Verdict(False, COULD_NOT_COMPARE),
+        own=lambda: _compared(comparator, case, expected, expected, rubric))
+
+
+def _compared(comparator: Comparator, case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     try:
-        comparator = COMPARATORS.get(rubric.compare) or (course or {})[rubric.compare]
         verdict = comparator(case, expected, received, rubric)
     except Mismatch as exc:
         return Verdict(False, str(exc))

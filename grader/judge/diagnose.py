@@ -95,14 +95,11 @@ def diagnose(module: Misconceptions, rubric: FunctionRubric, case: Case, expecte
     """(name, hint) of the mistake that explains ``received``, from ``module``'s detectors, or None."""
     if isinstance(expected, Raised) or isinstance(received, (Raised, Missing, Opaque)) or received is None:
         return None  # only an actual answer can show a misconception
-    name = None
-    try:
-        for detect in module.detectors.get(rubric.name, ()):
-            name = detect(rubric, case, expected, received)
-            if name:
-                break
-    except (ValueError, TypeError, IndexError, ZeroDivisionError, FloatingPointError):
-        return None
+    name = None  # a detector that raises on the answer is the judging boundary's (score.score_function)
+    for detect in module.detectors.get(rubric.name, ()):
+        name = detect(rubric, case, expected, received)
+        if name:
+            break
     if not name:
         return None
     if name not in module.hints:

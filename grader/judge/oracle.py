@@ -40,7 +40,8 @@ class LiveOracle:
     robots: RobotLibrary
 
     def expected(self, rubric: FunctionRubric, cases: list[Case]) -> list[Any]:
-        """The oracle's output for each case (:class:`Raised` where the reference raises)."""
+        """The oracle's output for each case (:class:`Raised` where the reference refuses the input with
+        ``ValueError``); :class:`SolutionError` when it raises anything else."""
         outputs: list[Any] = []
         for case in cases:
             if rubric.oracle == "pinocchio":
@@ -50,8 +51,11 @@ class LiveOracle:
             args = [a.to_json() if isinstance(a, KinematicTree) else a for a in case.args]  # as students get it
             try:
                 outputs.append(self.refs[rubric.name](*copy.deepcopy(args), **copy.deepcopy(case.kwargs)))
-            except Exception as exc:  # the reference's own validation, e.g. ValueError for a zero axis
-                outputs.append(Raised(type(exc).__name__, str(exc), value_error=isinstance(exc, ValueError)))
+            except ValueError as exc:  # the reference's own validation, e.g. a zero axis
+                outputs.append(Raised(type(exc).__name__, str(exc), value_error=True))
+            except Exception as exc:  # anything else is a broken reference: the grader's error, not a case
+                raise SolutionError(f"the reference {rubric.name} raised {type(exc).__name__} on the case "
+                                    f"{case.label!r}: {exc}") from exc
         return outputs
 
     def signature(self, name: str) -> str:

@@ -4,7 +4,9 @@
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -13,6 +15,7 @@ from ..course.tree import KinematicTree
 from ..engine.harness import Missing, Opaque, Raised
 from ..reports.results import CaseResult, FunctionResult
 from ..rubric import FunctionRubric
+from .boundary import Boundary, Stage
 from .cases import Case
 from .compare import Comparator, Verdict, describe, fk_joint_errors, judge
 
@@ -93,18 +96,21 @@ Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
                    signature: str = "", diagnose: Diagnoser | None = None,
-                   hidden_feedback: str = "label", comparators: Mapping[str, Comparator] | None = None
-                   ) -> FunctionResult:
+                   hidden_feedback: str = "label", comparators: Mapping[str, Comparator] | None = None,
+                   boundary: Boundary | None = None) -> FunctionResult:
     """Judge every case; points = rubric points x the share of cases passed (+ diagnosed share).
-    ``comparators`` are the course module's, for a ``compare`` that is not built in.
+    ``comparators`` are the course module's, for a ``compare`` that is not built in. Whatever is done with a
+    received value (compared, diagnosed, formatted) runs in ``boundary``: what fails there fails that case
+    (or loses its hint), with a note.
 
     ``hidden_feedback`` (a rubric's, see ``rubric.HIDDEN_FEEDBACK``) decides what the record of a failed
     hidden case keeps: always its label, pass or fail, whether it is within :data:`CLOSE`, and its
     diagnosis (``label``); ``input`` adds the error size, the input, what came back and the traceback;
     ``full`` the expected value. Public cases keep everything.
     """
+    boundary = boundary or Boundary()
     results, credit = [], 0.0
-    verdicts = [judge(case, exp, got, rubric, comparators) for case, exp, got in zip(cases, expected, received)]
+    verdicts = [judge(case, exp, got, rubric, comparators, boundary) for case, exp, got in zip(cases, expected, received)]
     # An invalid input is answered right by raising ValueError, which a function that computes nothing
     # does too: such cases count only once the function also passes a case with a valid input.
     invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
@@ -116,11 +122,18 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
                                      "the function also passes a case with a valid input")
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
-            diagnosis = diagnose(rubric, case, exp, got) or ("", "")
+            diagnosis = boundary.guard(Stage.DIAGNOSE, rubric.name, case.public,
+                                       functools.partial(_diagnosis, diagnose, rubric, case, exp, got), lambda: ("", ""))
         shown = "full" if case.public else hidden_feedback
         label_only = shown == "label" and not verdict.passed and not refused_only  # that message is the grader's
-        message = _label_message(verdict, got) if label_only else verdict.message
-        error = verdict.error
+        failed = not verdict.passed
+        answer = _Shown(verdict.message)
+        if failed:
+            answer = boundary.guard(Stage.FORMAT, rubric.name, case.public,
+                                    functools.partial(_shown_answer, rubric, case, exp, got, verdict,
+                                                      label_only, shown != "label", signature),
+                                    functools.partial(_unshown, case, got, verdict))
+        message, error = answer.message, verdict.error
         if label_only and error is not None:
             # how far off an answer is, in the student's hands, would measure the expected value (or, off a
             # right answer by a chosen amount, carry a hidden input out): a band, no number
@@ -128,20 +141,50 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
             message = (f"the answer is close, but not within the tolerance: off by less than {CLOSE:g}{unit}"
                        if error <= CLOSE else f"the answer is wrong: off by more than {CLOSE:g}{unit}")
             error = None
-        if case.public and isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
-            message += f". The grader calls {signature}: keep the signature of the assignment"
         credit += 1.0 if verdict.passed else (rubric.diagnosed_share if diagnosis[0] else 0.0)
-        failed = not verdict.passed
         ran = not isinstance(got, Missing)
         results.append(CaseResult(
             # a hidden case never run is only counted: not even its label is kept
             label=case.label if ran or shown == "full" else "", public=case.public, passed=verdict.passed, message=message,
             tags=case.tags, inputs=_format_inputs(case) if failed and shown != "label" else "",
             expected=format_value(exp) if failed and shown == "full" else "",
-            received=format_value(got) if failed and shown != "label" else "",
-            error=error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
+            received=answer.received, error=error, unit=verdict.unit, diagnosis=diagnosis[0], hint=diagnosis[1],
             traceback=got.traceback if isinstance(got, Raised) and shown != "label" else "",
-            ran=ran,
-            joints=fk_joint_errors(rubric.compare, case, exp, got) if failed and shown != "label" else ()))
+            ran=ran, joints=answer.joints))
     score = rubric.points * credit / len(cases) if cases else 0.0
     return FunctionResult(rubric.name, round(score, 4), float(rubric.points), tuple(results), signature)
+
+
+def _diagnosis(diagnose: Diagnoser, rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str]:
+    found = diagnose(rubric, case, expected, received)
+    return ("", "") if found is None else (str(found[0]), str(found[1]))
+
+
+@dataclass(frozen=True)
+class _Shown:
+    """What a case's record shows of the answer: its message, the answer itself, the FK joints that are off."""
+
+    message: str
+    received: str = ""
+    joints: tuple[tuple[str, float, float], ...] = ()
+
+
+def _shown_answer(rubric: FunctionRubric, case: Case, expected: Any, received: Any, verdict: Verdict,
+                  label_only: bool, detail: bool, signature: str) -> _Shown:
+    """A failed case's message (a phrase of the grader's where only its label is shown) and, with ``detail``,
+    the received value and the FK joints' errors."""
+    message = _label_message(verdict, received) if label_only else verdict.message
+    if case.public and isinstance(received, Raised) and received.ename == "TypeError" and "argument" in received.evalue \
+            and signature:
+        message += f". The grader calls {signature}: keep the signature of the assignment"
+    if not detail:
+        return _Shown(message)
+    return _Shown(message, format_value(received), fk_joint_errors(rubric.compare, case, expected, received))
+
+
+def _unshown(case: Case, received: Any, verdict: Verdict) -> _Shown:
+    """The record of a failed case whose answer could not be shown: the verdict's words where everything
+    may be shown, else a phrase of the grader's."""
+    if case.public:
+        return _Shown(verdict.message)
+    return _Shown("raised an exception" if isinstance(received, Raised) else "the answer is wrong")
