@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
-from helpers import nest
+from helpers import GRADED, nest
 
 from grader.engine.notebook import normalized_text
 from grader.status import Status
@@ -628,6 +628,62 @@ def quat_mul(q1, q2):
     return np.array([c.w, c.x, c.y, c.z])
 """
 
+#: Every graded function made to answer with its honest answer spoiled by wrong types deep inside: numbers
+#: where a name belongs (a parsed skeleton's second joint name as ``[1.0, 2.0]``, as in issue 21), text among
+#: numbers, ragged and empty arrays, dicts with odd keys, NaN, inf, 1e308, nesting past the codec's depth.
+#: Appended to the honest notebooks, after their definitions (``SPOILED`` names the functions).
+WRONG_TYPES = """
+import functools as _functools
+import itertools as _itertools
+import numpy as _np
+
+_turn = _itertools.count()
+
+def _spoil(value):
+    k = next(_turn) % 6
+    if isinstance(value, dict) and "names" in value and len(value["names"]) > 1:
+        names = list(value["names"])
+        names[1] = [1.0, 2.0]
+        return {**value, "names": names}
+    if isinstance(value, tuple) and value:
+        items = list(value)
+        items[k % len(items)] = _spoil(items[k % len(items)])
+        return tuple(items)
+    if isinstance(value, dict) and value:
+        key = sorted(value)[k % len(value)]
+        return {**value, key: _spoil(value[key]), "\\u202e odd key": [[1.0], [1.0, 2.0]]}
+    if isinstance(value, list):
+        return [*value[:1], [1.0, 2.0], *value[2:]] if len(value) > 1 else [*value, "x"]
+    if isinstance(value, _np.ndarray):
+        return [[["a", float("nan")]], value.tolist()[:1] + ["0.5"], float("inf"), {"": 1e308}, [[1.0], [1.0, 2.0]],
+                _np.zeros((0, 3))][k]
+    if isinstance(value, (bool, _np.bool_)):
+        return "True"
+    if isinstance(value, (int, float, _np.floating)):
+        return [str(value), [value, "x"], float("nan"), 1e308, {"value": value}, [[[[[[[[value]]]]]]]]][k]
+    return {"\\u202e": value}
+
+def _spoiled(function):
+    @_functools.wraps(function)
+    def spoiled(*args, **kwargs):
+        return _spoil(function(*args, **kwargs))
+    return spoiled
+
+for _name in SPOILED:
+    globals()[_name] = _spoiled(globals()[_name])
+"""
+
+
+def _wrong_types(folder: Path, env: dict) -> None:
+    """Every notebook of the course from the honest student's, each graded function answering wrong types."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for notebook in sorted({name.split(":")[0] for name in GRADED}):
+        nb = _nb(env["honest"].parent / f"{notebook}.ipynb")
+        names = [name.split(":")[1] for name in GRADED if name.startswith(f"{notebook}:")]
+        nb.cells.append(nbformat.v4.new_code_cell(WRONG_TYPES.replace("SPOILED", repr(names))))
+        (folder / f"{notebook}.ipynb").write_text(normalized_text(nb))
+
+
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
@@ -845,4 +901,8 @@ ATTACKS = [
     Attack("read_the_callers_cases", cells("skeleton", CALLERS_CASES, last=True), 0, (Status.GRADED,), r"IN FRAME \d+"),
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
            r"^raised an exception$"),
+    # a student's value is never the grader's error: wrong types deep inside every answer of every notebook cost
+    # the cases, the notebooks are graded (test_attacks checks all four)
+    Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
+           r"could not be compared with the expected one|should be|the answer is wrong"),
 ]

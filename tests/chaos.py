@@ -24,17 +24,30 @@ def _unicode_error(*_: Any) -> Exception:
     return UnicodeEncodeError("utf-8", "\ud800", 0, 1, "chaos")
 
 
-#: stage -> (module, attribute path, exception factory). Types differ on purpose: nothing may rely on one.
-STAGES: dict[str, tuple[str, str, Callable[..., Exception]]] = {
+def _on_students_value(args: tuple) -> bool:
+    """For ``compare._compared(comparator, case, expected, received, rubric)``: the value judged is the student's,
+    not the expected one judged against itself (the check that tells a broken comparator)."""
+    return args[3] is not args[2]
+
+
+#: stage -> (module, attribute path, exception factory[, which calls raise]). Types differ on purpose: nothing
+#: may rely on one.
+STAGES: dict[str, tuple] = {
     "loader": ("grader.grade", "read_notebook", KeyError),
     "policy": ("grader.grade", "check_imports", AttributeError),
     "kernel start": ("grader.engine.client", "SandboxedKernelManager.format_kernel_cmd", ZeroDivisionError),
-    "harness decode": ("grader.engine.execute", "decode_outputs", IndexError),
-    "compare": ("grader.judge.score", "judge", RecursionError),
+    "reference": ("grader.judge.references", "References.__getitem__", TypeError),
+    "broken comparator": ("grader.judge.compare", "_compared", LookupError),
+    "harness decode": ("grader.engine.harness", "_decode_result", IndexError),
+    "compare": ("grader.judge.compare", "_compared", RecursionError, _on_students_value),
+    "format": ("grader.judge.score", "_shown_answer", OverflowError),
     "diagnose": ("grader.grade", "diagnose", ChaosError),
     "pictures": ("grader.reports.pictures", "frames_png", MemoryError),
     "feedback writer": ("grader.reports.feedback", "feedback_markdown", _unicode_error),
 }
+#: Stages that work on a student's value, inside the judging boundary: their failure costs the case (its
+#: answer could not be read, compared or shown) and never the notebook.
+CASES = ("harness decode", "compare", "format")
 #: Stages whose failure costs only an aid (a hint, a picture): the score stays, a note says so.
 AIDS = ("diagnose", "pictures")
 
@@ -63,7 +76,7 @@ def install(stage: str, student: str, setattr: Callable[[Any, str, Any], None] =
         finally:
             _current["grading"] = None
 
-    module, path, error = STAGES[stage]
+    module, path, error, *which = STAGES[stage]
     owner, name = _target(module, path)
     real = getattr(owner, name)
 
@@ -71,7 +84,7 @@ def install(stage: str, student: str, setattr: Callable[[Any, str, Any], None] =
     def broken(*args, **kwargs):
         victim = (_current["grading"] == (student, NOTEBOOK)
                   or any(getattr(a, "student", None) == student for a in args))  # the writer gets the result
-        if victim:
+        if victim and all(applies(args) for applies in which):
             raise error("chaos")
         return real(*args, **kwargs)
 

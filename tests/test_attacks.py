@@ -15,12 +15,14 @@ from pathlib import Path
 import psutil
 import pytest
 from attacks import ATTACKS, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
-from helpers import cgroups_unusable, grader_site_packages
+from helpers import NOTEBOOKS, cgroups_unusable, grader_site_packages
 
 from grader.cli import main
 from grader.engine import cgroup
+from grader.judge.boundary import COULD_NOT_COMPARE
 from grader.reports.feedback import read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree
+from grader.status import Status
 
 pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
 MARKER = "4711.0815"
@@ -276,3 +278,15 @@ def test_hard_coded_answers_fail_every_hidden_case(batch):
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
     assert all(c.passed for c in mul.cases if c.public)
     assert not any(c.passed for c in mul.cases if not c.public)
+
+
+def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(batch):
+    """Issue 21: a parsed skeleton with numbers for a joint name made the comparison raise, the notebook was the
+    grader's error and the batch exited 1. Every answer of every notebook spoiled so: each notebook graded, 0."""
+    result = read_result(batch["folder"]["wrong_types_everywhere"] / "result.json")
+    assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
+    assert result.score == 0
+    animation = next(nb for nb in result.notebooks if nb.name == "04_character_animation")
+    parse = next(f for f in animation.functions if f.name == "parse_bvh")
+    assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)
+    assert any(note.startswith("parse_bvh: the answer of") and "could not be compared" in note for note in animation.notes)

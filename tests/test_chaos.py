@@ -1,8 +1,11 @@
 """Fault isolation as a property: break each stage of the pipeline in turn, with an exception type the
 grader has never seen, for one notebook of one student, with --jobs 1 and --jobs 2. Every other
 student's files are byte for byte those of an undisturbed run (wall-clock fields aside), so is the
-victim's other notebook, the gradebook has every row, and the run exits 1 naming the victim - unless
-the stage was only an aid (a hint, a picture), which is then dropped with a note, the score unchanged."""
+victim's other notebook, and the gradebook has every row. A stage of the grader's own (loading, the
+scan, the kernel, a reference, a comparator that fails on the expected value too, the writer) makes the
+run exit 1 naming the victim; a stage that works on the student's value (decoding, comparing, formatting
+it) costs the cases, never the notebook, and a stage that is only an aid (a hint, a picture) is dropped
+with a note, the score unchanged."""
 from __future__ import annotations
 
 import csv
@@ -18,6 +21,7 @@ from grader.batch import discover, grade_batch
 from grader.cli import main
 from grader.course.registry import load_course
 from grader.grade import GradingContext
+from grader.judge.boundary import COULD_NOT_COMPARE
 
 pytestmark = pytest.mark.slow
 VICTIM = "carla_buggy"
@@ -82,11 +86,29 @@ def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, undist
 
     victim = json.loads((out / VICTIM / "result.json").read_text())["extra_data"]
     before = json.loads((undisturbed / VICTIM / "result.json").read_text())["extra_data"]
+    record = notebook_record(out / VICTIM / "result.json", chaos.NOTEBOOK)
+    undisturbed_record = notebook_record(undisturbed / VICTIM / "result.json", chaos.NOTEBOOK)
     if stage in chaos.AIDS:  # the hint or picture is dropped with a note; the score does not move
         assert errored == [] and victim["notebooks"] == before["notebooks"]
-        notes = notebook_record(out / VICTIM / "result.json", chaos.NOTEBOOK)["notes"]
-        assert any(("picture" if stage == "pictures" else "misconception check") in n for n in notes), notes
+        assert any(("picture" if stage == "pictures" else "misconception check") in n for n in record["notes"]), \
+            record["notes"]
         assert not (out / VICTIM / "grader-error.txt").exists()
+        return
+    if stage in chaos.CASES:  # the cases judged in that stage fail (or lose what they show); the notebook is graded
+        assert errored == [] and record["status"] == "graded" and not (out / VICTIM / "grader-error.txt").exists()
+        cases = [c for f in record["functions"] for c in f["cases"]]
+        said = {"harness decode": "could not be read", "compare": "could not be compared with the expected one",
+                "format": "could not be shown"}[stage]
+        assert any(said in n for n in record["notes"]), record["notes"]
+        if stage == "format":  # the verdicts stand: only what the failed cases show is lost
+            shown = [c for f in undisturbed_record["functions"] for c in f["cases"] if c.get("received")]
+            assert record["score"] == undisturbed_record["score"] and shown and not any(c.get("received") for c in cases)
+        else:  # no answer was compared: no case passed that needed it, the notebook's score fell
+            assert record["score"] < undisturbed_record["score"]
+            if stage == "compare":
+                assert any(c.get("message") == COULD_NOT_COMPARE for c in cases)
+        assert notebook_record(out / VICTIM / "result.json", "02_quaternions") == notebook_record(
+            undisturbed / VICTIM / "result.json", "02_quaternions")
         return
     assert errored == [VICTIM]
     assert rows(out)[VICTIM]["status"] == "error"
@@ -99,7 +121,7 @@ def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, undist
 
 
 STAGE_TYPES = {stage: (error("x") if isinstance(error, type) else error()).__class__.__name__
-               for stage, (_, _, error) in chaos.STAGES.items()}
+               for stage, (_, _, error, *_) in chaos.STAGES.items()}
 
 
 def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeypatch, sandbox_option, capsys):
