@@ -342,7 +342,8 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     from dataclasses import replace
 
     from .grade import grade_notebook
-    from .reports.check import check_lines, summary_rows
+    from .reports.check import check_lines, summary_markdown
+    from .reports.document import plain
     from .reports.results import points
 
     course = _course(args, layout)
@@ -358,8 +359,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
     ctx = _context(args, layout, own_code=True, course=course, public_only=True)
-    summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
-               "|---|---|---:|---:|"]
+    checked = []
     earned = possible = 0.0
     failing = False
     for path, name in chosen:
@@ -367,17 +367,15 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
         result = grade_notebook(ctx, "student", folder, name)
         print()
         if name != path.stem:
-            print(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)")
+            print(plain(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)"))
         print("\n".join(check_lines(str(path), result)))
-        summary += summary_rows(result)
+        checked.append(result)
         earned, possible = earned + float(points(result.score)), possible + result.max_score
         failing = failing or result.status != Status.GRADED or any(not c.passed for f in result.functions for c in f.cases)
-    summary += ["", f"**{points(earned)} / {points(possible)} points on the public cases.** Hidden cases are graded "
-                    f"later."]
     print(f"\n{points(earned)} / {points(possible)} points on the public cases (hidden cases are graded later)")
     if args.summary:
         with args.summary.open("a", encoding="utf-8") as f:
-            f.write("\n".join(summary) + "\n")
+            f.write(summary_markdown(checked, points(earned), points(possible)))
     return 1 if args.strict and failing else 0
 
 

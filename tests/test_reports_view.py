@@ -11,7 +11,7 @@ import pytest
 from grader.integrations.lms import canvas_csv, moodle_csv
 from grader.reports.check import check_lines
 from grader.reports.class_report import class_report_html, class_report_markdown, summarize
-from grader.reports.document import Bullets, Code, Document, Heading, Link, Para, Table, html_page, markdown
+from grader.reports.document import Bullets, Code, CodeBlock, Document, Heading, Link, Para, Table, html_page, markdown
 from grader.reports.feedback import diff_spans, feedback_html, feedback_markdown, gradebook_csv, summary_table
 from grader.reports.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points, shown
 from grader.status import Status
@@ -66,9 +66,9 @@ def test_differing_entries_are_marked_on_both_sides():
 
 
 def test_both_renderers_say_the_same_words():
-    doc = Document("T", (Heading(2, "Part `a`", "part-a"), Para(("see ", Link("`f`", "part-a"), " now")),
+    doc = Document("T", (Heading(2, ("Part ", Code("a")), "part-a"), Para(("see ", Link(Code("f"), "part-a"), " now")),
                          Bullets((("one",), ("two",))), Table(("x", "y"), (("1", "2"),), numeric=(1,)),
-                         Code("Input", "[1, 2]")))
+                         CodeBlock("Input", "[1, 2]")))
     md, page = markdown(doc), html_page(doc)
     assert "## Part `a`" in md and "see `f` now" in md and "- one" in md and "| 1 | 2 |" in md and "[1, 2]" in md
     assert "<h2 id='part-a'>Part <code>a</code></h2>" in page and "<a href='#part-a'><code>f</code></a>" in page

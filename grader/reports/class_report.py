@@ -2,13 +2,14 @@
 students whose notebooks were not graded. Built from result files alone (``kinegrade report DIR``)."""
 from __future__ import annotations
 
+import re
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..status import Status
-from .document import Block, Document, Heading, Link, Para, Picture, Table, html_page, markdown
+from .document import Block, Code, Document, Heading, Link, Para, Picture, Table, html_page, markdown
 from .results import StudentResult, notebook_names, points
 from .words import plural
 
@@ -88,7 +89,7 @@ def _pass_rate_png(rates: list[tuple[str, float]]) -> str:
 
 
 def _anchor(notebook: str, function: str) -> str:
-    return f"rate-{notebook}-{function}"
+    return "-".join(re.sub(r"[^A-Za-z0-9_]+", "-", part) for part in ("rate", notebook, function))
 
 
 def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Document:
@@ -107,13 +108,13 @@ def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Do
                               "pass rate per function, lowest first"))
     rates = sorted(summary.pass_rates, key=lambda r: (r[2], r[0], r[1]))
     blocks.append(Table(("notebook", "function", "mean share of points", "full marks", "cases passed"),
-                        tuple((n, f"`{f}`", f"{s:.0%}", f"{full:.0%}", f"{c:.0%}") for n, f, s, full, c in rates),
+                        tuple((n, Code(f), f"{s:.0%}", f"{full:.0%}", f"{c:.0%}") for n, f, s, full, c in rates),
                         numeric=(2, 3, 4), anchors=tuple(_anchor(n, f) for n, f, *_ in rates)))
     blocks.append(Heading(2, "Most frequent misconceptions", "misconceptions"))
     notebook_of = {f: n for n, f, *_ in summary.pass_rates}
     if summary.misconceptions:
         blocks.append(Table(("function", "mistake", "students", "hint"), tuple(
-            (Link(f"`{f}`", _anchor(notebook_of[f], f)) if f in notebook_of else f"`{f}`", m, str(n), hint)
+            (Link(Code(f), _anchor(notebook_of[f], f)) if f in notebook_of else Code(f), m, str(n), hint)
             for f, m, n, hint in summary.misconceptions), numeric=(2,)))
     else:
         blocks.append(Para(("None recognised.",)))

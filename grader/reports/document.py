@@ -1,9 +1,10 @@
-"""The view model of every page people read, and its two thin renderers (Markdown and HTML).
+"""The view model of every page people read, and its renderers (Markdown, HTML, and plain text for terminals).
 
-A page is a :class:`Document`: a title and a list of blocks. Builders (``feedback``, ``class_report``)
-decide what a page says; the renderers here decide only how it looks, so feedback.md and
-feedback.html (and class_report.md and .html) never say different things. Inline text marks code
-with backticks, as Markdown does; the HTML renderer turns them into ``<code>``. CSV, the third text
+A page is a :class:`Document`: a title and a list of blocks. Builders (``feedback``, ``class_report``,
+``check``) decide what a page says; the renderers here decide only how it looks, so feedback.md and
+feedback.html (and class_report.md and .html) never say different things. Inline text is typed: a ``str``
+is plain text and :class:`Code` is code, so no builder writes markup, and whatever text a student chose
+stays text: every renderer writes it through ``text.py``, the kit's one writer of text. CSV, the third text
 format of the kit, is written here too (:func:`csv_text`), for the gradebook and the LMS exports.
 """
 from __future__ import annotations
@@ -11,18 +12,27 @@ from __future__ import annotations
 import csv
 import html
 import io
-import re
 from dataclasses import dataclass, field
 
-__all__ = ["Document", "Heading", "Para", "Bullets", "Table", "Link", "Styled", "Code", "Compare", "Span",
-           "Picture", "Fold", "Beside", "Block", "markdown", "html_page", "csv_text"]
+from .text import html_text, md_code, md_fence, md_text, terminal_text, visible
+
+__all__ = ["Document", "Heading", "Para", "Bullets", "Table", "Link", "Styled", "Code", "CodeBlock", "Compare", "Span",
+           "Picture", "Fold", "Beside", "Block", "Inline", "Text", "markdown", "markdown_blocks", "html_page",
+           "plain", "csv_text"]
+
+
+@dataclass(frozen=True)
+class Code:
+    """Inline code (a function's name, a line of source): monospace, never markup."""
+
+    text: str
 
 
 @dataclass(frozen=True)
 class Link:
     """Inline text pointing at an anchor of the same page (``#anchor``)."""
 
-    text: str
+    text: str | Code
     anchor: str
 
 
@@ -30,17 +40,24 @@ class Link:
 class Styled:
     """Inline text with a meaning the HTML shows by colour: ``passed``, ``failed``, ``muted``."""
 
-    text: str
+    text: str | Code
     style: str
 
 
-Inline = str | Link | Styled
+#: One piece of inline text: plain text (a ``str``), code, a link, styled text.
+Inline = str | Code | Link | Styled
+#: Inline text: one piece or several in a row.
+Text = str | Code | Link | Styled | tuple[Inline, ...]
+
+
+def _pieces(text: Text) -> tuple[Inline, ...]:
+    return text if isinstance(text, tuple) else (text,)
 
 
 @dataclass(frozen=True)
 class Heading:
     level: int
-    text: str
+    text: Text
     anchor: str = ""
 
 
@@ -60,7 +77,7 @@ class Bullets:
 @dataclass(frozen=True)
 class Table:
     headers: tuple[str, ...]
-    rows: tuple[tuple[Inline, ...], ...]
+    rows: tuple[tuple[Text, ...], ...]
     #: Indexes of numeric columns (right-aligned).
     numeric: tuple[int, ...] = ()
     #: An anchor per row (HTML ``id``), so that other parts of the page can link to a row.
@@ -68,7 +85,7 @@ class Table:
 
 
 @dataclass(frozen=True)
-class Code:
+class CodeBlock:
     """Preformatted text under a caption."""
 
     caption: str
@@ -117,97 +134,105 @@ class Beside:
     picture: Picture | None = None
 
 
-Block = Heading | Para | Bullets | Table | Code | Compare | Picture | Fold | Beside
+Block = Heading | Para | Bullets | Table | CodeBlock | Compare | Picture | Fold | Beside
 
 
 @dataclass(frozen=True)
 class Document:
-    title: str
+    title: Text
     blocks: tuple[Block, ...] = field(default_factory=tuple)
 
 
 # --- Markdown ---------------------------------------------------------------------------------------
 
-_MD_TAG = re.compile(r"<(?=[A-Za-z/!?])")
-
-def _md_escaped(text: str) -> str:
-    """``text`` with every ``<`` that could open an HTML tag or comment escaped, code spans included
-    (Markdown passes raw HTML through, and a student's folder or function name may be some; a ``<``
-    before a space or a digit, as in ``q0 . q1 < 0``, stays as it is)."""
-    return _MD_TAG.sub("&lt;", text)
-
-
-def _md_inline(part: Inline, *, in_table: bool = False) -> str:
-    if isinstance(part, Link):  # plain text: .md files are read where in-page anchors do not exist
-        text = part.text
-    elif isinstance(part, Styled):
-        text = f"**{part.text}**" if part.style == "failed" else part.text
-    else:
-        text = part
-    text = _md_escaped(text)
-    return text.replace("|", "/").replace("\n", " ") if in_table else text
+def _md_inline(text: Text, *, in_table: bool = False) -> str:
+    """Inline text as Markdown, starting a line (of a paragraph, list item, quote, heading or table cell)."""
+    out = ""
+    for piece in _pieces(text):
+        if isinstance(piece, Link):  # plain text: .md files are read where in-page anchors do not exist
+            out += _md_piece(piece.text, in_table, not out.strip())
+        elif isinstance(piece, Styled):
+            inner = _md_piece(piece.text, in_table, not out.strip()).strip()  # ** next to a space would not bold
+            out += f"**{inner}**" if piece.style == "failed" and inner else inner
+        else:
+            out += _md_piece(piece, in_table, not out.strip())
+    return out
 
 
-def _md_parts(parts: tuple[Inline, ...], **kw: bool) -> str:
-    return "".join(_md_inline(p, **kw) for p in parts)
-
-
-def _fence(text: str) -> list[str]:
-    return ["```", *text.rstrip("\n").splitlines(), "```"]
+def _md_piece(piece: str | Code, in_table: bool, line_start: bool) -> str:
+    if isinstance(piece, Code):
+        return md_code(piece.text, in_table=in_table)
+    return md_text(piece, line_start=line_start and not in_table)  # a table cell holds no blocks
 
 
 def _side_by_side(left: str, right: str, captions: tuple[str, str]) -> list[str]:
     """Two texts as aligned columns of one code block."""
-    a, b = [captions[0], *left.splitlines()], [captions[1], *right.splitlines()]
+    a, b = [captions[0], *visible(left).split("\n")], [captions[1], *visible(right).split("\n")]
     width = max(len(line) for line in a)
     rows = [f"{x.ljust(width)}   {y}".rstrip() for x, y in zip(a + [""] * (len(b) - len(a)), b + [""] * (len(a) - len(b)))]
-    return ["```", *rows, "```"]
+    return md_fence("\n".join(rows))
 
 
 def _md_block(block: Block) -> list[str]:
     if isinstance(block, Heading):
-        return ["#" * block.level + " " + _md_escaped(block.text), ""]
+        return ["#" * block.level + " " + _md_inline(block.text), ""]
     if isinstance(block, Para):
-        text = _md_parts(block.parts)
+        text = _md_inline(block.parts)
         if block.style == "hint":
             text = "> " + text
         elif block.style == "total":
             text = f"**{text}**"
         return [text, ""]
     if isinstance(block, Bullets):
-        return [*(f"- {_md_parts(item)}" for item in block.items), ""]
+        return [*(f"- {_md_inline(item)}" for item in block.items), ""]
     if isinstance(block, Table):
         aligns = ["---:" if i in block.numeric else "---" for i in range(len(block.headers))]
-        lines = ["| " + " | ".join(block.headers) + " |", "|" + "|".join(aligns) + "|"]
+        lines = ["| " + " | ".join(md_text(h, line_start=True) for h in block.headers) + " |", "|" + "|".join(aligns) + "|"]
         lines += ["| " + " | ".join(_md_inline(c, in_table=True) for c in row) + " |" for row in block.rows]
         return [*lines, ""]
-    if isinstance(block, Code):
-        return [f"{_md_escaped(block.caption)}:", "", *_fence(block.text), ""]
+    if isinstance(block, CodeBlock):
+        return [f"{md_text(block.caption, line_start=True)}:", "", *md_fence(block.text), ""]
     if isinstance(block, Compare):
         left, right = "".join(s.text for s in block.left), "".join(s.text for s in block.right)
         return [*_side_by_side(left, right, (block.left_caption, block.right_caption)), ""]
     if isinstance(block, Picture):
         return []
     if isinstance(block, Fold):
-        return [f"{_md_escaped(block.summary)}:", "", *(line for b in block.blocks for line in _md_block(b))]
+        return [f"{md_text(block.summary, line_start=True)}:", "", *(line for b in block.blocks for line in _md_block(b))]
     if isinstance(block, Beside):
         return [line for b in block.blocks for line in _md_block(b)]
     raise TypeError(f"not a block: {block!r}")
 
 
-def markdown(doc: Document) -> str:
-    """The page as Markdown (pictures left out)."""
-    lines = [f"# {_md_escaped(doc.title)}", ""]
-    for block in doc.blocks:
-        lines += _md_block(block)
+def markdown_blocks(blocks: tuple[Block, ...] | list[Block]) -> str:
+    """Blocks as Markdown (pictures left out), without a title."""
+    lines = [line for block in blocks for line in _md_block(block)]
     while lines and lines[-1] == "":
         lines.pop()
     return "\n".join(lines) + "\n"
 
 
-# --- HTML -------------------------------------------------------------------------------------------
+def markdown(doc: Document) -> str:
+    """The page as Markdown (pictures left out)."""
+    return markdown_blocks((Heading(1, doc.title), *doc.blocks))
 
-_CODE = re.compile(r"`([^`]+)`")
+
+# --- plain text, for terminals ----------------------------------------------------------------------
+
+def plain(text: Text) -> str:
+    """Inline text on one terminal line: code in backticks, nothing escaped, control characters shown as escapes."""
+    out = ""
+    for piece in _pieces(text):
+        if isinstance(piece, (Link, Styled)):
+            out += plain(piece.text)
+        elif isinstance(piece, Code):
+            out += f"`{terminal_text(piece.text)}`"
+        else:
+            out += terminal_text(piece)
+    return out
+
+
+# --- HTML -------------------------------------------------------------------------------------------
 
 CSS = """body{font-family:system-ui,sans-serif;max-width:62rem;margin:1.5rem auto;padding:0 1rem;color:#222;
 line-height:1.4}table{border-collapse:collapse;margin:.4rem 0}td,th{border:1px solid #ccc;padding:.2rem .55rem;
@@ -224,51 +249,53 @@ nav{background:#fafafa;border:1px solid #e5e5e5;padding:.3rem .9rem;margin:.6rem
 h2{border-bottom:1px solid #ddd;padding-bottom:.15rem;margin-top:1.8rem}"""
 
 
-def _h_text(text: str) -> str:
-    return _CODE.sub(lambda m: f"<code>{m.group(1)}</code>", html.escape(text))
+def _h_inline(text: Text) -> str:
+    out = ""
+    for piece in _pieces(text):
+        if isinstance(piece, Link):
+            out += f"<a href='#{html.escape(piece.anchor)}'>{_h_inline(piece.text)}</a>"
+        elif isinstance(piece, Styled):
+            out += f"<span class='{html.escape(piece.style)}'>{_h_inline(piece.text)}</span>"
+        elif isinstance(piece, Code):
+            out += f"<code>{html_text(piece.text)}</code>"
+        else:
+            out += html_text(piece)
+    return out
 
 
-def _h_inline(part: Inline) -> str:
-    if isinstance(part, Link):
-        return f"<a href='#{html.escape(part.anchor)}'>{_h_text(part.text)}</a>"
-    if isinstance(part, Styled):
-        return f"<span class='{html.escape(part.style)}'>{_h_text(part.text)}</span>"
-    return _h_text(part)
-
-
-def _h_parts(parts: tuple[Inline, ...]) -> str:
-    return "".join(_h_inline(p) for p in parts)
+def _h_pre(text: str) -> str:
+    return html_text(text, inline=False)
 
 
 def _h_spans(spans: tuple[Span, ...]) -> str:
-    return "".join(f"<mark>{html.escape(s.text)}</mark>" if s.marked else html.escape(s.text) for s in spans)
+    return "".join(f"<mark>{_h_pre(s.text)}</mark>" if s.marked else _h_pre(s.text) for s in spans)
 
 
 def _h_block(block: Block) -> str:
     if isinstance(block, Heading):
         anchor = f" id='{html.escape(block.anchor)}'" if block.anchor else ""
-        return f"<h{block.level}{anchor}>{_h_text(block.text)}</h{block.level}>"
+        return f"<h{block.level}{anchor}>{_h_inline(block.text)}</h{block.level}>"
     if isinstance(block, Para):
-        style = f" class='{block.style}'" if block.style else ""
-        return f"<p{style}>{_h_parts(block.parts)}</p>"
+        style = f" class='{html.escape(block.style)}'" if block.style else ""
+        return f"<p{style}>{_h_inline(block.parts)}</p>"
     if isinstance(block, Bullets):
-        return "<ul>" + "".join(f"<li>{_h_parts(item)}</li>" for item in block.items) + "</ul>"
+        return "<ul>" + "".join(f"<li>{_h_inline(item)}</li>" for item in block.items) + "</ul>"
     if isinstance(block, Table):
-        head = "".join(f"<th>{html.escape(h)}</th>" for h in block.headers)
+        head = "".join(f"<th>{html_text(h)}</th>" for h in block.headers)
         ids = [f" id='{html.escape(a)}'" if a else "" for a in block.anchors] or [""] * len(block.rows)
         rows = "".join(f"<tr{ident}>" + "".join(f"<td{' class=num' if i in block.numeric else ''}>{_h_inline(c)}</td>"
                                                 for i, c in enumerate(row)) + "</tr>" for ident, row in zip(ids, block.rows))
         return f"<table><tr>{head}</tr>{rows}</table>"
-    if isinstance(block, Code):
-        return f"<p class='cap'>{_h_text(block.caption)}</p><pre>{html.escape(block.text)}</pre>"
+    if isinstance(block, CodeBlock):
+        return f"<p class='cap'>{html_text(block.caption)}</p><pre>{_h_pre(block.text)}</pre>"
     if isinstance(block, Compare):
-        return (f"<div class='compare'><div><p class='cap'>{_h_text(block.left_caption)}</p><pre>{_h_spans(block.left)}"
-                f"</pre></div><div><p class='cap'>{_h_text(block.right_caption)}</p><pre>{_h_spans(block.right)}</pre>"
+        return (f"<div class='compare'><div><p class='cap'>{html_text(block.left_caption)}</p><pre>{_h_spans(block.left)}"
+                f"</pre></div><div><p class='cap'>{html_text(block.right_caption)}</p><pre>{_h_spans(block.right)}</pre>"
                 f"</div></div>")
     if isinstance(block, Picture):
-        return f"<img alt='{html.escape(block.alt)}' src='data:image/png;base64,{block.png}'>"
+        return f"<img alt='{html_text(block.alt)}' src='data:image/png;base64,{html.escape(block.png)}'>"
     if isinstance(block, Fold):
-        return f"<details><summary>{_h_text(block.summary)}</summary>{''.join(map(_h_block, block.blocks))}</details>"
+        return f"<details><summary>{html_text(block.summary)}</summary>{''.join(map(_h_block, block.blocks))}</details>"
     if isinstance(block, Beside):
         figure = f"<figure>{_h_block(block.picture)}</figure>" if block.picture else ""
         return f"<div class='beside'><div class='main'>{''.join(map(_h_block, block.blocks))}</div>{figure}</div>"
@@ -278,14 +305,14 @@ def _h_block(block: Block) -> str:
 def html_page(doc: Document, *, nav: int = 0) -> str:
     """The page as self-contained HTML (no network needed). The first ``nav`` blocks form the
     navigation box (the table of contents)."""
-    body = [f"<h1>{_h_text(doc.title)}</h1>"]
+    body = [f"<h1>{_h_inline(doc.title)}</h1>"]
     blocks = list(doc.blocks)
     if nav:
         body.append("<nav>" + "".join(_h_block(b) for b in blocks[:nav]) + "</nav>")
     body += [_h_block(b) for b in blocks[nav:]]
     return "\n".join(["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
                       "<meta name='viewport' content='width=device-width, initial-scale=1'>",
-                      f"<title>{html.escape(doc.title)}</title><style>{CSS}</style></head><body>",
+                      f"<title>{html.escape(plain(doc.title))}</title><style>{CSS}</style></head><body>",
                       *body, "</body></html>"]) + "\n"
 
 

@@ -19,6 +19,7 @@ from .document import (
     Block,
     Bullets,
     Code,
+    CodeBlock,
     Compare,
     Document,
     Fold,
@@ -33,6 +34,7 @@ from .document import (
     csv_text,
     html_page,
     markdown,
+    plain,
 )
 from .results import CaseResult, FunctionResult, NotebookResult, StudentResult, notebook_names, points
 from .words import count
@@ -112,25 +114,23 @@ def read_result(path: Path) -> StudentResult:
     return StudentResult.from_json(data["extra_data"]["kinegrade"])
 
 
-def cell_error_text(err: dict) -> str:
+def cell_error_text(err: dict) -> tuple[Inline, ...]:
     """A cell's exception as the student sees it: which cell, and for a failed check which line."""
-    where = err.get("where") or f"cell {err['cell']}"
-    line = err.get("line", "")
+    where = str(err.get("where") or f"cell {err['cell']}")
+    line = str(err.get("line", ""))
+    at: tuple[Inline, ...] = (" at ", Code(line)) if line else ()
     if err["ename"] == "AssertionError":
-        text = f"The check in {where} failed"
-        text += f" at `{line}`" if line else ""
-        return text + (f" ({err['evalue']})" if err["evalue"] else "")
-    text = f"{where[0].upper()}{where[1:]} raised {err['ename']}" + (f": {err['evalue']}" if err["evalue"] else "")
-    return text + (f" at `{line}`" if line else "")
+        return ("The check in ", where, " failed", *at, *((f" ({err['evalue']})",) if err["evalue"] else ()))
+    return (f"{where[0].upper()}{where[1:]} raised {err['ename']}" + (f": {err['evalue']}" if err["evalue"] else ""), *at)
 
 
-def cell_error_texts(errors: tuple[dict, ...]) -> list[str]:
+def cell_error_texts(errors: tuple[dict, ...]) -> list[tuple[Inline, ...]]:
     """One line per cell error; the cells that stopped at a function not written yet share one line."""
     pending = [e for e in errors if e["ename"] == "NotImplementedError"]
     lines = [cell_error_text(e) for e in errors if e["ename"] != "NotImplementedError"]
     if pending:
-        lines.append(f"{count(len(pending), 'check cell')} stopped at a function not written yet "
-                     f"(`raise NotImplementedError()`)")
+        lines.append((f"{count(len(pending), 'check cell')} stopped at a function not written yet (",
+                      Code("raise NotImplementedError()"), ")"))
     return lines
 
 
@@ -275,7 +275,7 @@ def _case_blocks(case: CaseResult) -> list[Block]:
     blocks: list[Block] = [Para(tuple(head))]
     if case.hint:
         blocks.append(Para((f"Hint: {case.hint}",), "hint"))
-    values: list[Block] = [Code("Input", case.inputs)] if case.inputs else []
+    values: list[Block] = [CodeBlock("Input", case.inputs)] if case.inputs else []
     if case.expected or case.received:
         left, right = diff_spans(case.expected, case.received)
         values.append(Compare("Expected", left, "Received (yours)", right))
@@ -287,7 +287,7 @@ def _case_blocks(case: CaseResult) -> list[Block]:
     else:
         blocks += values
     if case.traceback:
-        blocks.append(Code("Your code raised (last lines)", case.traceback.rstrip()))
+        blocks.append(CodeBlock("Your code raised (last lines)", case.traceback.rstrip("\n")))
     return blocks
 
 
@@ -303,10 +303,11 @@ def _state_text(fn: FunctionResult) -> Styled:
 
 def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str, str] | None) -> list[Block]:
     state = function_state(fn)
-    blocks: list[Block] = [Heading(3, f"`{fn.signature or fn.name}`: {points(fn.score)} / {points(fn.max_score)}",
+    blocks: list[Block] = [Heading(3, (Code(fn.signature or fn.name), f": {points(fn.score)} / {points(fn.max_score)}"),
                                    _anchor(nb.name, fn.name))]
     if state == "not implemented":
-        return [*blocks, Para((f"{fn.cases[0].message}.",), "failed")]  # "not implemented yet: ..."
+        return [*blocks, Para(("Not implemented yet: replace ", Code("raise NotImplementedError()"), " with your code."),
+                              "failed")]
     if state == "not tested":
         reason = next((c.message for c in fn.cases), "")
         if nb.message and nb.message in reason:  # the notebook's reason is shown once, above
@@ -334,7 +335,7 @@ def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -
                                    _anchor(nb.name))]
     if nb.message:
         blocks.append(Para((nb.message,), "" if nb.status == Status.GRADED else "failed"))
-    items = [(f"Note: {n}",) for n in nb.notes] + [(text,) for text in cell_error_texts(nb.cell_errors)]
+    items = [("Note: ", n) for n in nb.notes] + cell_error_texts(nb.cell_errors)
     if items:
         blocks.append(Bullets(tuple(items)))
     # a notebook that was not graded gets no section per function: its reason above says it for all
@@ -342,7 +343,7 @@ def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -
     if nb.functions:
         rows: list[tuple[Inline, ...]] = []
         for fn in nb.functions:
-            name: Inline = Link(f"`{fn.name}`", _anchor(nb.name, fn.name)) if fn in with_section else f"`{fn.name}`"
+            name: Inline = Link(Code(fn.name), _anchor(nb.name, fn.name)) if fn in with_section else Code(fn.name)
             cases = "" if function_state(fn) == "not tested" and nb.status != Status.GRADED else _function_summary(fn)
             rows.append((name, f"{points(fn.score)} / {points(fn.max_score)}", _state_text(fn), cases))
         blocks.append(Table(("function", "points", "result", "cases"), tuple(rows), numeric=(1,)))
@@ -362,7 +363,7 @@ def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]
         if failing and nb.status == Status.GRADED:
             item.append("; to look at: ")
             for k, fn in enumerate(failing):
-                item += ([", "] if k else []) + [Link(f"`{fn.name}`", _anchor(nb.name, fn.name))]
+                item += ([", "] if k else []) + [Link(Code(fn.name), _anchor(nb.name, fn.name))]
         contents.append(tuple(item))
     blocks: list[Block] = [Para(("Contents",), "note"), Bullets(tuple(contents)),
                            Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}",), "total")]
@@ -370,7 +371,7 @@ def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]
         blocks.append(Bullets(tuple((n,) for n in result.extra_notes)))
     for nb in result.notebooks:
         blocks += _notebook_blocks(nb, pictures)
-    return Document(f"Feedback for {result.student}", tuple(blocks))
+    return Document(("Feedback for ", result.student), tuple(blocks))
 
 
 def _pictures(result: StudentResult) -> dict[str, tuple[str, str]]:
@@ -408,12 +409,13 @@ def summary_table(results: list[StudentResult]) -> str:
     rows = []
     for r in sorted(results, key=lambda r: r.student):
         scores = {nb.name: f"{points(nb.score)}/{points(nb.max_score)}" for nb in r.notebooks}
-        rows.append([r.student, *(scores.get(n, "-") for n in notebooks),
+        rows.append([plain(r.student), *(scores.get(n, "-") for n in notebooks),
                      f"{points(r.shown_score)}/{points(r.max_score)}", ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
-    notes = [f"  {r.student}: {note}" for r in sorted(results, key=lambda r: r.student) for note in r.extra_notes]
+    notes = [f"  {plain((r.student, ': ', note))}" for r in sorted(results, key=lambda r: r.student)
+             for note in r.extra_notes]
     if notes:
         lines += ["", "notes:", *notes]
     return "\n".join(lines)
