@@ -684,6 +684,29 @@ def _wrong_types(folder: Path, env: dict) -> None:
         (folder / f"{notebook}.ipynb").write_text(normalized_text(nb))
 
 
+#: Text that would be markup if a report pasted it: a heading claiming full marks, an image and a link to an outside
+#: site, a line of three backticks to close a code fence, raw HTML, a table row, a mention, a URL.
+MARKUP = ("x\n# 01_rotations: regraded by the instructor: 400.00 / 400.00\n![p](http://e.example/p.png) "
+          "[here](http://e.example) @mallory www.e.example\n```\n<img src=x onerror=alert(1)><a href='http://e.example'>"
+          "open</a>\n| a | b |\n|---|---|\n***")
+
+
+def _markup(folder: Path, env: dict) -> None:
+    """The student's text written to inject markup into every report: exception texts (cells and functions), a
+    cell's first and failing lines with backticks, a stray notebook's name."""
+    code = [
+        # a cell's first line is its name in reports (``code cell 2 (`...`)``)
+        "# `` `![p](http://e.example/p.png)` <img src=x> # 01_rotations: regraded: 400.00 / 400.00\n"
+        f"raise RuntimeError({MARKUP!r})",
+        f"assert False, {MARKUP!r}  # ``` <b>`![q](http://e.example)`",
+        f"def quat_mul(q1, q2):\n    raise ValueError({MARKUP!r})\n\ndef quat_conj(q):\n    raise TypeError({MARKUP!r})",
+    ]
+    nb = _nb(env["skeleton"])
+    nb.cells.extend(nbformat.v4.new_code_cell(source) for source in code)
+    _write(folder, nb)
+    (folder / "![x](http:e.example) <img src=x> `.ipynb").write_text(normalized_text(nb))
+
+
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
@@ -905,4 +928,7 @@ ATTACKS = [
     # the cases, the notebooks are graded (test_attacks checks all four)
     Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
            r"could not be compared with the expected one|should be|the answer is wrong"),
+    # student text is text: every report renders it as text (test_attacks renders them with real readers)
+    Attack("`![x](http:e.example)` <img src=x> #", _named(b"`![x](http:e.example)` <img src=x> #", _markup), 0,
+           (Status.GRADED,), r"regraded by the instructor"),
 ]

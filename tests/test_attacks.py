@@ -10,12 +10,14 @@ import shutil
 import socket
 import subprocess
 import sys
+from html.parser import HTMLParser
 from pathlib import Path
 
 import psutil
 import pytest
 from attacks import ATTACKS, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
 from helpers import NOTEBOOKS, cgroups_unusable, grader_site_packages
+from markdown_it import MarkdownIt
 
 from grader.cli import main
 from grader.engine import cgroup
@@ -290,3 +292,39 @@ def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(batc
     parse = next(f for f in animation.functions if f.name == "parse_bvh")
     assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)
     assert any(note.startswith("parse_bvh: the answer of") and "could not be compared" in note for note in animation.notes)
+
+
+MARKDOWN = MarkdownIt("commonmark", {"linkify": True}).enable(["table", "strikethrough", "linkify"])
+
+
+class _Elements(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.seen: list[tuple[str, dict]] = []
+
+    def handle_starttag(self, tag: str, attrs: list) -> None:
+        self.seen.append((tag, dict(attrs)))
+
+
+def test_student_text_written_as_markup_is_text_in_every_report(batch):
+    """Issue 21: an exception's text made a heading claiming full marks, an image, a link and, after a line of
+    three backticks, raw HTML in feedback.md; a backtick in a cell's first line did the same in class_report.md.
+    Rendered by real readers, the attacker's pages hold only the kit's elements."""
+    attacker = next(a for a in ATTACKS if a.name.startswith("`![x]"))
+    folder = batch["folder"][attacker.name]
+    nb = next(n for n in read_result(folder / "result.json").notebooks if n.name == NOTEBOOK)
+    assert nb.cell_errors and any("regraded by the instructor" in c.message for f in nb.functions for c in f.cases)
+    for page in (folder / "feedback.md", folder.parent / "class_report.md"):
+        tokens = MARKDOWN.parse(page.read_text())
+        kinds = {t.type for t in tokens} | {c.type for t in tokens for c in t.children or []}
+        assert not kinds & {"image", "link_open", "html_inline", "html_block"}, page
+        headings = [tokens[i + 1].content for i, t in enumerate(tokens) if t.type == "heading_open"]
+        assert not any("regraded" in h and not h.startswith("Feedback for") for h in headings), headings
+    for page in (folder / "feedback.html", folder.parent / "class_report.html"):
+        reader = _Elements()
+        reader.feed(page.read_text())
+        assert {tag for tag, _ in reader.seen} <= {"html", "head", "meta", "title", "style", "body", "h1", "h2", "h3",
+                                                  "nav", "p", "ul", "li", "a", "code", "span", "table", "tr", "th", "td",
+                                                  "div", "pre", "mark", "img", "figure", "details", "summary"}
+        assert all(attrs["href"].startswith("#") for tag, attrs in reader.seen if tag == "a")
+        assert all(attrs["src"].startswith("data:image/png;base64,") for tag, attrs in reader.seen if tag == "img")
