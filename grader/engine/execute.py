@@ -212,9 +212,9 @@ class _Run:
 
     def __init__(self, client: GuardedClient, rubric: NotebookRubric, cases: dict[str, list[Case]],
                  deadline: float, submitted: nbformat.NotebookNode, codecs: Mapping[str, str],
-                 boundary: Boundary) -> None:
+                 boundary: Boundary | None = None) -> None:
         self.client, self.rubric, self.cases, self.deadline, self.codecs = client, rubric, cases, deadline, codecs
-        self.boundary = boundary
+        self.boundary = boundary or Boundary()  # where what fails to decode is noted
         self.submitted = submitted  # as the student saved it: cells are named by their saved counts
         self.outputs: dict[str, list[Any]] = {}
         self.errors: list[CellError] = []
