@@ -18,7 +18,7 @@ _WIDTH = 110
 
 def _compact(text: str) -> str:
     """A value on one line (whitespace collapsed, controls as escapes), cut at a readable width."""
-    line = plain(text)
+    line = " ".join(plain(text).split())
     return line if len(line) <= _WIDTH else line[:_WIDTH - 3] + "..."
 
 
