@@ -24,6 +24,21 @@ GRADED = [f"{n.name}:{f.name}" for n in _COURSE.notebooks for f in n.rubric.func
 GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
 
 
+def rendered_text(markdown: str | Path) -> str:
+    """What a reader sees of a Markdown page (a file or its text): rendered by a CommonMark renderer
+    (markdown-it-py), its text with whitespace collapsed. Student text in the kit's Markdown is escaped;
+    tests look for words the way people read them."""
+    import html
+    import re
+
+    from markdown_it import MarkdownIt
+
+    source = markdown.read_text() if isinstance(markdown, Path) else markdown
+    page = MarkdownIt("commonmark").enable("table").render(source)
+    code = re.sub(r"</?code>", "`", page)  # code keeps its backticks, as in the source
+    return " ".join(html.unescape(re.sub(r"<[^>]+>", " ", code)).split())
+
+
 def without_timing(result: str | Path | dict) -> dict:
     """A result.json (text, path or data) minus its wall-clock fields, the only ones that differ
     between two runs of the same grading."""

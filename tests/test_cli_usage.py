@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import rendered_text
 
 from grader.cli import EXIT_STATUSES, _parser, main
 
@@ -169,7 +170,7 @@ def test_stray_names_and_nested_folders_are_found_and_said(tmp_path, layout, cap
     assert "mia: 02_Quaternions (1).ipynb was graded as 02_quaternions.ipynb" in terminal
     assert "mia: quaternions.ipynb is not part of the course and was not graded (did you mean 02_quaternions.ipynb?" in terminal
     assert "nina: assignments/02_quaternions.ipynb was found in a subfolder and graded as 02_quaternions.ipynb" in terminal
-    assert "02_Quaternions (1).ipynb was graded as 02_quaternions.ipynb" in (out / "mia" / "feedback.md").read_text()
+    assert "02_Quaternions (1).ipynb was graded as 02_quaternions.ipynb" in rendered_text(out / "mia" / "feedback.md")
 
 
 @pytest.mark.slow

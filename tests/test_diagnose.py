@@ -7,6 +7,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from helpers import rendered_text
 from real_bugs import BUGGY
 
 from grader.batch import Submission, grade_batch
@@ -166,7 +167,7 @@ def test_the_mistake_is_named_with_its_hint(diagnosed, mistake, notebook, functi
     assert any(c.diagnosis == mistake for c in failed), {c.diagnosis for c in failed}
     # never a wrong name: the cases it names are named for this mistake
     assert {c.diagnosis for c in failed} - {"", mistake} - ALSO.get(mistake, set()) == set()
-    assert HINTS[mistake] in (diagnosed / mistake / "feedback.md").read_text()
+    assert " ".join(HINTS[mistake].split()) in rendered_text(diagnosed / mistake / "feedback.md")
 
 
 @pytest.mark.parametrize("robot", STUDENT_ROBOTS + ORACLE_ROBOTS[:4] + SYNTHETIC_ROBOTS)

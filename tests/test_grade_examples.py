@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, rendered_text, without_timing
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
@@ -39,7 +39,8 @@ def test_untouched_skeleton_gets_zero_with_not_implemented(graded_examples):
     assert res.score == 0 and res.status is Status.GRADED
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
-    assert "not implemented yet" in (graded_examples / "ben_untouched" / "feedback.md").read_text()
+    assert "Not implemented yet: replace `raise NotImplementedError()` with your code." in rendered_text(
+        graded_examples / "ben_untouched" / "feedback.md")
 
 
 def _expected_passes(robots):
@@ -206,7 +207,7 @@ def test_feedback_shows_inputs_expected_received_and_errors(graded_examples):
     assert "off by" in text and "°" in text and " m from where it should be" in text
     page = (graded_examples / "carla_buggy" / "feedback.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "quat_mul" in page and "http" not in page
-    eve = (graded_examples / "eve_loops" / "feedback.md").read_text()
+    eve = rendered_text(graded_examples / "eve_loops" / "feedback.md")
     assert "(graded)" in eve and "code cell 2 (`# wait until the plot looks right`) ran past" in eve
     assert "was interrupted" in eve
 
