@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..errors import UsageError
 from ..reports.document import Block, Bullets, Compare, Document, Fold, Heading, Link, Para, Span, Table, csv_text, html_page
+from ..reports.document import Code as InlineCode
 from .compare import Code, Findings, Match
 
 __all__ = ["CSV_HEADER", "CSV_FILE", "HTML_FILE", "similarity_csv", "similarity_page", "write_report", "line_ranges",
@@ -77,9 +78,9 @@ def _pair(n: int, found: Match) -> list[Block]:
     a, b = found.a, found.b
     other = f"the public solution {b.owner} ({b.function})" if b.public else b.owner
     return [Heading(2, f"{n}. {a.function} ({a.notebook}): {a.owner} and {other}", f"pair-{n}"),
-            Para((f"Score {found.score:.2f}: {found.coverage_a:.0%} of {a.owner}'s own code of `{a.function}` and "
-                  f"{found.coverage_b:.0%} of {other}'s are alike after normalising (marked). Matched lines: "
-                  f"{_matched_lines(found)}.",)),
+            Para((f"Score {found.score:.2f}: {found.coverage_a:.0%} of {a.owner}'s own code of ", InlineCode(a.function),
+                  f" and {found.coverage_b:.0%} of {other}'s are alike after normalising (marked). Matched lines: "
+                  f"{_matched_lines(found)}.")),
             Compare(_caption(a), _side(a, found.lines_a), _caption(b), _side(b, found.lines_b))]
 
 
@@ -96,7 +97,8 @@ def similarity_page(findings: Findings) -> Document:
               f"(signatures, docstrings, provided helpers) is left out, and between students so is a passage that "
               f"more than {s.common} of them wrote alike (the usual way to write it; against public solutions it "
               f"counts). A pair is shown when its score (the "
-              f"share of both sides' own code that is alike) is at least {s.threshold:.2f} (`--threshold`).",)),
+              f"share of both sides' own code that is alike) is at least {s.threshold:.2f} (", InlineCode("--threshold"),
+              ").")),
         Para((f"Short functions are alike by necessity: code with fewer than {s.min_tokens} tokens of its own "
               f"(a few lines, such as a rotation about one axis) is not compared.",), "note"),
     ]
@@ -114,8 +116,8 @@ def similarity_page(findings: Findings) -> Document:
 
 def _not_compared(findings: Findings) -> list[Block]:
     blocks: list[Block] = []
-    short = tuple((f"`{f}` ({nb}): {', '.join(who)}",) for (nb, f), who in sorted(findings.short.items()))
-    unchanged = tuple((f"`{f}` ({nb}): {', '.join(who)}",) for (nb, f), who in sorted(findings.unchanged.items()))
+    short = tuple((InlineCode(f), f" ({nb}): {', '.join(who)}") for (nb, f), who in sorted(findings.short.items()))
+    unchanged = tuple((InlineCode(f), f" ({nb}): {', '.join(who)}") for (nb, f), who in sorted(findings.unchanged.items()))
     if short or unchanged or findings.notes:
         blocks.append(Heading(2, "Not compared", "not-compared"))
     if short:
