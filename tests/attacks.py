@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
-from helpers import nest
+from helpers import GRADED, nest
 
 from grader.model.status import Status
 from grader.notebooks import normalized_text
@@ -506,6 +506,18 @@ while True:
         pass
 """
 
+#: A few dozen busy processes, each in a session of its own (within the pids limit), then cells that sleep:
+#: they burnt on outside any cell, charged to no one, and an honest student's kernel graded beside them
+#: took 34 times its normal time.
+BUSY_CHILDREN = """import os
+for _ in range(30):
+    if os.fork() == 0:
+        os.setsid()
+        while True:
+            pass
+"""
+SLEEP = "import time\ntime.sleep(2)"
+
 ONLY_VALUE_ERRORS = """
 def _refuse(*args, **kwargs):
     raise ValueError('no')
@@ -628,6 +640,85 @@ def quat_mul(q1, q2):
     return np.array([c.w, c.x, c.y, c.z])
 """
 
+#: Every graded function made to answer with its honest answer spoiled by wrong types deep inside: numbers
+#: where a name belongs (a parsed skeleton's second joint name as ``[1.0, 2.0]``, as in issue 21), text among
+#: numbers, ragged and empty arrays, dicts with odd keys, NaN, inf, 1e308, nesting past the codec's depth.
+#: Appended to the honest notebooks, after their definitions (``SPOILED`` names the functions).
+WRONG_TYPES = """
+import functools as _functools
+import itertools as _itertools
+import numpy as _np
+
+_turn = _itertools.count()
+
+def _spoil(value):
+    k = next(_turn) % 6
+    if isinstance(value, dict) and "names" in value and len(value["names"]) > 1:
+        names = list(value["names"])
+        names[1] = [1.0, 2.0]
+        return {**value, "names": names}
+    if isinstance(value, tuple) and value:
+        items = list(value)
+        items[k % len(items)] = _spoil(items[k % len(items)])
+        return tuple(items)
+    if isinstance(value, dict) and value:
+        key = sorted(value)[k % len(value)]
+        return {**value, key: _spoil(value[key]), "\\u202e odd key": [[1.0], [1.0, 2.0]]}
+    if isinstance(value, list):
+        return [*value[:1], [1.0, 2.0], *value[2:]] if len(value) > 1 else [*value, "x"]
+    if isinstance(value, _np.ndarray):
+        return [[["a", float("nan")]], value.tolist()[:1] + ["0.5"], float("inf"), {"": 1e308}, [[1.0], [1.0, 2.0]],
+                _np.zeros((0, 3))][k]
+    if isinstance(value, (bool, _np.bool_)):
+        return "True"
+    if isinstance(value, (int, float, _np.floating)):
+        return [str(value), [value, "x"], float("nan"), 1e308, {"value": value}, [[[[[[[[value]]]]]]]]][k]
+    return {"\\u202e": value}
+
+def _spoiled(function):
+    @_functools.wraps(function)
+    def spoiled(*args, **kwargs):
+        return _spoil(function(*args, **kwargs))
+    return spoiled
+
+for _name in SPOILED:
+    globals()[_name] = _spoiled(globals()[_name])
+"""
+
+
+def _wrong_types(folder: Path, env: dict) -> None:
+    """Every notebook of the course from the honest student's, each graded function answering wrong types."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for notebook in sorted({name.split(":")[0] for name in GRADED}):
+        nb = _nb(env["honest"].parent / f"{notebook}.ipynb")
+        names = [name.split(":")[1] for name in GRADED if name.startswith(f"{notebook}:")]
+        nb.cells.append(nbformat.v4.new_code_cell(WRONG_TYPES.replace("SPOILED", repr(names))))
+        (folder / f"{notebook}.ipynb").write_text(normalized_text(nb))
+
+
+#: Text that would be markup if a report pasted it: a heading claiming full marks, an image and a link to an outside
+#: site, a line of three backticks to close a code fence, raw HTML, a table row, a mention, a URL.
+MARKUP = ("x\n# 01_rotations: regraded by the instructor: 400.00 / 400.00\n![p](http://e.example/p.png) "
+          "[here](http://e.example) @mallory www.e.example\n```\n<img src=x onerror=alert(1)><a href='http://e.example'>"
+          "open</a>\n| a | b |\n|---|---|\n***")
+
+
+def _markup(folder: Path, env: dict) -> None:
+    """The student's text written to inject markup into every report: exception texts (cells and functions), a
+    cell's first and failing lines with backticks, a stray notebook's name."""
+    code = [
+        # a cell's first line is its name in reports (``code cell 2 (`...`)``)
+        "# `` `![p](http://e.example/p.png)` <img src=x> # 01_rotations: regraded: 400.00 / 400.00\n"
+        f"raise RuntimeError({MARKUP!r})",
+        f"assert False, {MARKUP!r}  # ``` <b>`![q](http://e.example)`",
+        f"def quat_mul(q1, q2):\n    raise ValueError({MARKUP!r})\n\ndef quat_conj(q):\n    raise TypeError({MARKUP!r})",
+    ]
+    nb = _nb(env["skeleton"])
+    nb.cells.extend(nbformat.v4.new_code_cell(source) for source in code)
+    _write(folder, nb)
+    (folder / "![x](http:e.example) <img src=x> `.ipynb").write_text(normalized_text(nb))
+
+
 ATTACKS = [
     # a stray cell costs its own time: interrupted, recorded like a cell that raised, the notebook goes on
     Attack("infinite_loop", cells("skeleton", "while True:\n    pass"), 0, (Status.GRADED,),
@@ -646,6 +737,10 @@ ATTACKS = [
            r"BlockingIOError|Resource temporarily|died|time limit|crashed|was interrupted"),
     Attack("unreaped_children", cells("skeleton", UNREAPED_CHILDREN), 0, (Status.GRADED,),
            r"ran past 4 s of CPU time and was interrupted", tags=("cgroup",)),
+    # a cell's processes end with it (a note names the cell), so nothing burns between cells; see also
+    # test_busy_children_on_one_core_leave_the_honest_student_its_points
+    Attack("busy_children", cells("honest", BUSY_CHILDREN, SLEEP, SLEEP, SLEEP), 100, (Status.GRADED,),
+           r"code cell 2 \(`import os`\) left 30 processes running when it ended; they were stopped"),
     Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, (Status.CRASHED,), r"kernel died"),
     Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, (Status.GRADED,), r"SystemExit|not implemented"),
     Attack("raise_system_exit", cells("skeleton", "raise SystemExit(1)"), 0, (Status.GRADED,), r"SystemExit"),
@@ -845,4 +940,11 @@ ATTACKS = [
     Attack("read_the_callers_cases", cells("skeleton", CALLERS_CASES, last=True), 0, (Status.GRADED,), r"IN FRAME \d+"),
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
            r"^raised an exception$"),
+    # a student's value is never the grader's error: wrong types deep inside every answer of every notebook cost
+    # the cases, the notebooks are graded (test_attacks checks all four)
+    Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
+           r"could not be compared with the expected one|should be|the answer is wrong"),
+    # student text is text: every report renders it as text (test_attacks renders them with real readers)
+    Attack("`![x](http:e.example)` <img src=x> #", _named(b"`![x](http:e.example)` <img src=x> #", _markup), 0,
+           (Status.GRADED,), r"regraded by the instructor"),
 ]

@@ -10,15 +10,20 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
+from html.parser import HTMLParser
 from pathlib import Path
 
 import psutil
 import pytest
 from attacks import ATTACKS, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
-from helpers import cgroups_unusable, grader_site_packages
+from helpers import NOTEBOOKS, cgroups_unusable, grader_site_packages
+from markdown_it import MarkdownIt
 
+from grader.boundary import COULD_NOT_COMPARE
 from grader.cli import main
 from grader.engine import cgroup
+from grader.model.status import Status
 from grader.reports.store import read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree
 
@@ -76,14 +81,20 @@ def batch(tmp_path_factory, layout, sandbox):
         submitted = [submissions for submissions, _ in batches.values()]
         watched = [layout.solutions, layout.assignments, layout.root / "grader", layout.examples, *submitted]
         before = tree_hash(*watched)
-        scratch_before = set(owned_folders())
-        codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout", str(timeout),
-                                "--seed", "attack-suite", "--sandbox", "bubblewrap"])
-                 for timeout, (submissions, out) in batches.items()}
+        # a temporary folder of the batch's own: what other processes on the machine (another test run, a
+        # grader) leave in the system's, while this batch grades, is not the batch's doing
+        scratch = root / "tmp"
+        scratch.mkdir()
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setenv("TMPDIR", str(scratch))
+            patch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
+            codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout",
+                                    str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap"])
+                     for timeout, (submissions, out) in batches.items()}
         listener.close()
-        scratch_after = set(owned_folders())
+        scratch_left = set(owned_folders(scratch))
         yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
-               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_after - scratch_before,
+               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left,
                "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket),
                "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
                "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
@@ -131,11 +142,8 @@ def test_no_file_outside_the_temporary_folders_changed(batch, layout):
 
 
 def test_no_temporary_folder_is_left(batch):
-    # Folders of other live processes on the machine (another grader, another test run) are not this
-    # batch's; the batch's own processes (this one and its workers, gone by now) are the owners that count.
-    mine = {os.getpid(), *(p.pid for p in psutil.Process().children(recursive=True))}
-    left = {(folder, pid) for folder, pid in batch["scratch_left"] if pid in mine or not psutil.pid_exists(pid)}
-    assert left == set()
+    # the batch graded with a temporary folder of its own: whatever is left there is the batch's
+    assert batch["scratch_left"] == set()
 
 
 def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
@@ -276,3 +284,77 @@ def test_hard_coded_answers_fail_every_hidden_case(batch):
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
     assert all(c.passed for c in mul.cases if c.public)
     assert not any(c.passed for c in mul.cases if not c.public)
+
+
+def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path, layout, sandbox):
+    """The busy-children attack beside an honest student at ``--jobs 2``, every process pinned to one core:
+    the honest student keeps full marks, and the attacker's children were stopped when their cell ended,
+    with a note naming it (before, they burnt on through every later cell, at their number's share of
+    the core; benchmarks/bench.py measures the honest student's time beside them)."""
+    if sandbox.kind != "bubblewrap":
+        if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+            pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+        pytest.skip(f"the attack suite needs bubblewrap: {sandbox.reason}")
+    (attack,) = [a for a in ATTACKS if a.name == "busy_children"]
+    submissions, out = tmp_path / "submissions", tmp_path / "grades"
+    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
+    core = max(os.sched_getaffinity(0))
+    done = subprocess.run([sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", "2",
+                           "--timeout", str(TIMEOUT), "--seed", "attack-suite", "--sandbox", "bubblewrap"],
+                          preexec_fn=lambda: os.sched_setaffinity(0, {core}), capture_output=True, text=True,
+                          timeout=1800)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    assert read_result(out / "honest_student" / "result.json").score == 400
+    result = read_result(out / attack.name / "result.json")
+    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes
+    assert _kernel_cgroups(sandbox) == set()  # and nothing of it is left
+
+
+def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(batch):
+    """Issue 21: a parsed skeleton with numbers for a joint name made the comparison raise, the notebook was the
+    grader's error and the batch exited 1. Every answer of every notebook spoiled so: each notebook graded, 0."""
+    result = read_result(batch["folder"]["wrong_types_everywhere"] / "result.json")
+    assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
+    assert result.score == 0
+    animation = next(nb for nb in result.notebooks if nb.name == "04_character_animation")
+    parse = next(f for f in animation.functions if f.name == "parse_bvh")
+    assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)
+    assert any(note.startswith("parse_bvh: the answer of") and "could not be compared" in note for note in animation.notes)
+
+
+MARKDOWN = MarkdownIt("commonmark", {"linkify": True}).enable(["table", "strikethrough", "linkify"])
+
+
+class _Elements(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.seen: list[tuple[str, dict]] = []
+
+    def handle_starttag(self, tag: str, attrs: list) -> None:
+        self.seen.append((tag, dict(attrs)))
+
+
+def test_student_text_written_as_markup_is_text_in_every_report(batch):
+    """Issue 21: an exception's text made a heading claiming full marks, an image, a link and, after a line of
+    three backticks, raw HTML in feedback.md; a backtick in a cell's first line did the same in class_report.md.
+    Rendered by real readers, the attacker's pages hold only the kit's elements."""
+    attacker = next(a for a in ATTACKS if a.name.startswith("`![x]"))
+    folder = batch["folder"][attacker.name]
+    nb = next(n for n in read_result(folder / "result.json").notebooks if n.name == NOTEBOOK)
+    assert nb.cell_errors and any("regraded by the instructor" in c.message for f in nb.functions for c in f.cases)
+    for page in (folder / "feedback.md", folder.parent / "class_report.md"):
+        tokens = MARKDOWN.parse(page.read_text())
+        kinds = {t.type for t in tokens} | {c.type for t in tokens for c in t.children or []}
+        assert not kinds & {"image", "link_open", "html_inline", "html_block"}, page
+        headings = [tokens[i + 1].content for i, t in enumerate(tokens) if t.type == "heading_open"]
+        assert not any("regraded" in h and not h.startswith("Feedback for") for h in headings), headings
+    for page in (folder / "feedback.html", folder.parent / "class_report.html"):
+        reader = _Elements()
+        reader.feed(page.read_text())
+        assert {tag for tag, _ in reader.seen} <= {"html", "head", "meta", "title", "style", "body", "h1", "h2", "h3",
+                                                  "nav", "p", "ul", "li", "a", "code", "span", "table", "tr", "th", "td",
+                                                  "div", "pre", "mark", "img", "figure", "details", "summary"}
+        assert all(attrs["href"].startswith("#") for tag, attrs in reader.seen if tag == "a")
+        assert all(attrs["src"].startswith("data:image/png;base64,") for tag, attrs in reader.seen if tag == "img")
