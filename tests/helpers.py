@@ -20,6 +20,8 @@ EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
 _COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))
 #: The kit's course notebooks (from its rubrics), for parametrizing tests at collection time.
 NOTEBOOKS = _COURSE.names
+#: Every graded function of the course, as ``notebook:function``.
+GRADED = [f"{n.name}:{f.name}" for n in _COURSE.notebooks for f in n.rubric.functions]
 #: Every graded function's case generator, from the course modules.
 GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
 
@@ -36,6 +38,21 @@ def scaled(examples: int, **kwargs) -> settings:
     """A test's hypothesis settings: ``examples`` examples under the ``ci`` profile, more under ``deep``;
     ``kwargs`` are further settings (``suppress_health_check``, ...)."""
     return settings(max_examples=examples * _EXAMPLES_FACTOR.get(PROFILE, 1), **kwargs)
+
+
+def rendered_text(markdown: str | Path) -> str:
+    """What a reader sees of a Markdown page (a file or its text): rendered by a CommonMark renderer
+    (markdown-it-py), its text with whitespace collapsed. Student text in the kit's Markdown is escaped;
+    tests look for words the way people read them."""
+    import html
+    import re
+
+    from markdown_it import MarkdownIt
+
+    source = markdown.read_text() if isinstance(markdown, Path) else markdown
+    page = MarkdownIt("commonmark").enable("table").render(source)
+    code = re.sub(r"</?code>", "`", page)  # code keeps its backticks, as in the source
+    return " ".join(html.unescape(re.sub(r"<[^>]+>", " ", code)).split())
 
 
 def without_timing(result: str | Path | dict) -> dict:
