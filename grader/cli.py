@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
-from .engine.cpu import usable_cpus
 from .engine.bwrap_check import SANDBOX_MODES, unknown_mode
+from .engine.cpu import usable_cpus
 from .errors import KernelEnvError, KinegradeError, RubricError, SolutionError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .model.status import Status
@@ -154,6 +154,8 @@ def _parser() -> argparse.ArgumentParser:
                                                     "(in GitHub Actions: $GITHUB_STEP_SUMMARY) (default: none)")
     _sandbox_option(check, "auto (default): bubblewrap where it works, else plain kernels (it is your own "
                            "code); bubblewrap: fail without it; none: plain kernels")
+    check.add_argument("--feedback", type=Path, help="the feedback file, every case and value in full (default: "
+                                                     "kinegrade-check.md beside the first notebook)")
     check.add_argument("--strict", action="store_true",
                        help="exit 1 when a public case fails or a notebook cannot run (default: exit 0 whenever "
                             "the notebooks were checked, so that a push is not marked red)")
@@ -384,7 +386,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
 
     from .grade import grade_notebook
     from .model.results import points
-    from .reports.check import check_lines, summary_markdown
+    from .reports.check import CHECK_FEEDBACK, check_feedback, check_lines, summary_markdown
     from .reports.document import plain
 
     course = _course(args, layout)
@@ -400,21 +402,27 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
     _student_data(layout, [name for _, name in chosen])
+    feedback = args.feedback or args.notebooks[0].parent / CHECK_FEEDBACK
+    _output_file(feedback, "--feedback")
     ctx = _context(args, layout, own_code=True, course=course, public_only=True)
     checked = []
     earned = possible = 0.0
-    failing = False
+    failing = cut = False
     for path, name in chosen:
         folder = _single_notebook_folder(path, name)
         result = grade_notebook(ctx, "student", folder, name)
         print()
         if name != path.stem:
             print(plain(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)"))
-        print("\n".join(check_lines(str(path), result)))
+        lines, was_cut = check_lines(str(path), result)
+        print("\n".join(lines))
+        cut = cut or was_cut
         checked.append(result)
         earned, possible = earned + float(points(result.score)), possible + result.max_score
         failing = failing or result.status != Status.GRADED or any(not c.passed for f in result.functions for c in f.cases)
+    _write_text(feedback, check_feedback(checked, ctx.options.sandbox.kind, __version__))
     print(f"\n{points(earned)} / {points(possible)} points on the public cases (hidden cases are graded later)")
+    print(plain(f"values shown with … are whole in {feedback}" if cut else f"feedback: {feedback}"))
     if args.summary:
         with args.summary.open("a", encoding="utf-8") as f:
             f.write(summary_markdown(checked, points(earned), points(possible)))

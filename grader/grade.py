@@ -17,6 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import nbformat
 import numpy as np
 
 from .boundary import Boundary, Stage
@@ -25,7 +26,7 @@ from .course.cases import CASES_VERSION, case_seed, generate_cases
 from .course.protocol import CaseContext
 from .course.registry import Course, CourseModule, course_oracles
 from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
-from .engine.execute import Outcome, run_notebook
+from .engine.execute import CellError, Outcome, run_notebook
 from .engine.harness import call_in_process
 from .engine.kernel import prepare_kernel
 from .engine.policy import check_imports, import_policy
@@ -44,7 +45,7 @@ from .model.key import KeyOptions, ResultKey
 from .model.results import FunctionResult, NotebookResult, StudentResult
 from .model.status import Status
 from .model.values import Missing
-from .notebooks import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
+from .notebooks import LoaderLimits, called_functions, cell_name, code_cells, defined_functions, read_notebook, student_frame
 from .rubric import NotebookRubric
 from .scratch import scratch_folder
 
@@ -218,7 +219,8 @@ def error_notebook(ctx: GradingContext, notebook: str, exc: BaseException) -> No
 
 def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, **extra: Any) -> NotebookResult:
 
-    functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), oracle.signature(f.name))
+    functions = tuple(FunctionResult(f.name, 0.0, float(f.main_points + f.bonus_points), (), oracle.signature(f.name),
+                                     bonus_max=float(f.bonus_points))
                       for f in rubric.functions)
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
 
@@ -279,12 +281,26 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
     stages.done("judge and pictures")
     status = _STATUS_OF[execution.outcome]
-    cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
-                         "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
-                        for e in execution.cell_errors)
+    cell_errors = tuple(_cell_error(nb, rubric, e) for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
                           execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
                           tuple(pictures), stages=stages.seconds)
+
+
+def _cell_error(nb: nbformat.NotebookNode, rubric: NotebookRubric, error: CellError) -> dict:
+    """A cell's exception as results keep it: where, the student's line (not a line inside a helper the
+    notebook provides, such as its ``check``: the call of it), and the graded functions it may be about, most
+    likely first: the one the line is in, those the line calls, those the cell calls."""
+    graded = [f.name for f in rubric.functions]
+    cells = dict(code_cells(nb))
+    helpers = {name for source in cells.values() for name in defined_functions(source)
+               if not set(defined_functions(source)) & set(graded)}
+    line, function = student_frame(error.traceback, helpers)
+    about = ([function] if function in graded else []) + called_functions(line, graded) + called_functions(
+        cells.get(error.index, ""), graded)
+    about = list(dict.fromkeys(about))
+    return {"cell": error.index, "where": cell_name(nb, error.index), "line": line, "functions": about,
+            "ename": error.ename, "evalue": error.evalue, "traceback": error.traceback}
 
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],

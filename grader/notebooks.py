@@ -7,11 +7,13 @@ read the masters, the reports name cells and failing lines.
 """
 from __future__ import annotations
 
+import ast
 import json
 import os
 import re
 import stat
 import sys
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -22,7 +24,8 @@ from .errors import NotebookInvalidError, NotebookMissingError
 from .layout import open_regular
 
 __all__ = ["NOTEBOOK_MB", "CELL_CHARS", "LoaderLimits", "read_notebook", "parse_notebook", "normalized_text",
-           "clear_outputs", "code_cells", "cell_name", "failing_line"]
+           "clear_outputs", "code_cells", "cell_name", "failing_line", "student_frame", "called_functions",
+           "defined_functions"]
 
 _FIX = "Open it in Jupyter, check that it runs, save it, and submit the saved .ipynb file."
 
@@ -219,18 +222,51 @@ def cell_name(nb: nbformat.NotebookNode, index: int) -> str:
     return label + (f" (`{first[:60]}{'...' if len(first) > 60 else ''}`)" if first else " (empty)")
 
 
-_TRACE_LINE = re.compile(r"(?:Cell In\[\d*\]|File \"[^\"]*\"), line (\d+)")
+_TRACE_LINE = re.compile(r"(?:Cell In\[\d*\]|File \"(?P<file>[^\"]*)\"), line (\d+)(?:,? in (?P<function>[\w.<>]+))?")
 _EXCEPTION_LINE = re.compile(r"^(Traceback|\w+(Error|Exception|Exit|Interrupt)\b)")
+#: A frame in an installed library (numpy, the standard library), never the student's line.
+_LIBRARY_FILE = re.compile(r"[/\\](?:site|dist)-packages[/\\]|[/\\]lib[/\\]python\d")
 
 
-def failing_line(traceback: str) -> str:
-    """The source line a traceback ends at (the assert that failed), as written; "" if none is shown."""
+def failing_line(traceback: str, helpers: Collection[str] = ()) -> str:
+    """The student's line a traceback ends at, as written ("" if none is shown): the innermost frame that is
+    neither in an installed library nor in one of ``helpers`` (functions the notebook provides, such as its
+    ``check``; the call of the helper is shown instead)."""
+    return student_frame(traceback, helpers)[0]
+
+
+def student_frame(traceback: str, helpers: Collection[str] = ()) -> tuple[str, str]:
+    """(line, function) of the innermost frame of the student's code (see :func:`failing_line`); the
+    function is "" for a cell's own top level."""
     lines = traceback.splitlines()
-    for k in range(len(lines) - 1, -1, -1):
-        if _TRACE_LINE.search(lines[k]):
+    frames = []
+    for k, text in enumerate(lines):
+        match = _TRACE_LINE.search(text)
+        if match:
             following = next((line.strip() for line in lines[k + 1:] if line.strip()), "")
-            return "" if _EXCEPTION_LINE.match(following) else following
-    return ""
+            source = "" if _EXCEPTION_LINE.match(following) or _TRACE_LINE.search(following) else following
+            frames.append((match.group("file") or "", match.group("function") or "", source))
+    for file, function, source in reversed(frames):
+        if function in helpers or (file and _LIBRARY_FILE.search(file)):
+            continue
+        return source, "" if function == "<module>" else function
+    return ("", "") if not frames else (frames[-1][2], "")
+
+
+def called_functions(source: str, names: Collection[str]) -> list[str]:
+    """Which of ``names`` ``source`` calls (``name(``), in the order of their first call."""
+    found = sorted((m.start(), m.group(1)) for m in re.finditer(r"(?<![\w.])([A-Za-z_]\w*)\s*\(", source)
+                   if m.group(1) in names)
+    return list(dict.fromkeys(name for _, name in found))
+
+
+def defined_functions(source: str) -> list[str]:
+    """Names of the functions a cell defines at its top level (none when it does not parse)."""
+    try:
+        tree = ast.parse(source)
+    except (SyntaxError, ValueError):
+        return []
+    return [node.name for node in tree.body if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))]
 
 
 def clear_outputs(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:

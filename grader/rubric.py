@@ -8,6 +8,7 @@ keys, and says which file, table and key is wrong and what it should be. What on
 """
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -20,9 +21,10 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 from .errors import RubricError
+from .model.cases import Case
 from .notebooks import CELL_CHARS, NOTEBOOK_MB
 
-__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "Check", "NameChecks", "dotted_names",
+__all__ = ["KernelLimits", "BonusPart", "FunctionRubric", "NotebookRubric", "load_rubric", "Check", "NameChecks", "dotted_names",
            "DEFAULT_RUBRICS", "HIDDEN_FEEDBACK"]
 
 DEFAULT_RUBRICS = Path(__file__).with_name("rubrics")
@@ -63,6 +65,23 @@ class KernelLimits:
 
 
 @dataclass(frozen=True)
+class BonusPart:
+    """The cases of a function that count as a bonus (a ``[functions.<name>.bonus]`` table): those whose argument
+    at position ``argument`` (from 0) is a string that ``matches`` (a regular expression, searched), worth
+    ``points`` above the notebook's maximum; the other cases share the function's own points."""
+
+    points: float
+    argument: int
+    matches: str
+    #: What the part is, as reports name it ("proper Euler and extrinsic sequences").
+    title: str = ""
+
+    def holds(self, case: Case) -> bool:
+        value = case.args[self.argument] if self.argument < len(case.args) else None
+        return isinstance(value, str) and re.search(self.matches, value) is not None
+
+
+@dataclass(frozen=True)
 class FunctionRubric:
     """How one graded function is judged (a ``[functions.<name>]`` table)."""
 
@@ -86,6 +105,24 @@ class FunctionRubric:
     oracle: str = "reference"
     #: Share of a failed case's points granted when a misconception is diagnosed (0 by default).
     diagnosed_share: float = 0.0
+    #: ``bonus = true``: the whole function is optional, its points come above the notebook's maximum.
+    bonus: bool = False
+    #: Or only some of its cases are (``[functions.<name>.bonus]``), with points of their own above the maximum.
+    bonus_part: BonusPart | None = None
+
+    @property
+    def bonus_points(self) -> float:
+        """The points above the notebook's maximum this function can earn."""
+        return self.points if self.bonus else (self.bonus_part.points if self.bonus_part else 0.0)
+
+    @property
+    def main_points(self) -> float:
+        """The points this function counts towards the notebook's maximum."""
+        return 0.0 if self.bonus else self.points
+
+    def is_bonus(self, case: Case) -> bool:
+        """Whether ``case`` counts for the bonus points rather than the function's own."""
+        return self.bonus or (self.bonus_part is not None and self.bonus_part.holds(case))
 
 
 @dataclass(frozen=True)
@@ -108,7 +145,12 @@ class NotebookRubric:
 
     @property
     def max_score(self) -> float:
-        return sum(f.points for f in self.functions)
+        """The notebook's maximum: bonus points come on top of it."""
+        return sum(f.main_points for f in self.functions)
+
+    @property
+    def bonus_max(self) -> float:
+        return sum(f.bonus_points for f in self.functions)
 
     def function(self, name: str) -> FunctionRubric:
         return next(f for f in self.functions if f.name == name)
@@ -164,7 +206,10 @@ _FUNCTION_KEYS: dict[str, Check] = {
     "points": _number(0), "compare": _text, "tol": _number(0, above=True),
     "angle_tol": _number(0, above=True), "hidden": _whole(0), "timeout": _number(0, above=True),
     "oracle": _text, "diagnosed_share": _number(0, high=1),
+    "bonus": lambda v: None if isinstance(v, (bool, dict)) else "true or false, or a table of a bonus part",
 }
+_BONUS_KEYS: dict[str, Check] = {"points": _number(0, above=True), "argument": _whole(0), "matches": _text,
+                                 "title": _text}
 _LIMIT_KEYS: dict[str, Check] = {**{key: _whole(1) for key in (
     "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes",
     "disk_mb", "notebook_mb", "cell_chars")}, "cpus": _number(0.01, high=1024)}
@@ -221,5 +266,17 @@ def load_rubric(path: Path, names: NameChecks | None = None, defaults: Mapping[s
     functions = []
     for name, table in functions_table.items():
         where = f"{path} [functions.{name}]"
-        functions.append(FunctionRubric(name=name, **_checked(table, function_keys, where, ("points", "compare"))))
+        keys = _checked(table, function_keys, where, ("points", "compare"))
+        if isinstance(keys.get("bonus"), dict):
+            keys["bonus_part"] = _bonus_part(keys.pop("bonus"), f"{path} [functions.{name}.bonus]")
+        functions.append(FunctionRubric(name=name, **keys))
     return NotebookRubric(functions=tuple(functions), limits=limits, **top)
+
+
+def _bonus_part(table: dict[str, Any], where: str) -> BonusPart:
+    part = BonusPart(**_checked(table, _BONUS_KEYS, where, ("points", "argument", "matches")))
+    try:
+        re.compile(part.matches)
+    except re.error as exc:
+        raise RubricError(f"{where} matches: not a regular expression ({exc}): {part.matches!r}") from exc
+    return part

@@ -7,7 +7,8 @@ The released folder (``assignments/``, the root of the course's template reposit
   checks it before it is written;
 - ``kit/requirements.txt``: what a student installs, the checker with Jupyter (the ``student`` extra), as
   ``pip install -r kit/requirements.txt`` reads it from the repository's root;
-- ``.github/workflows/check.yml``: the student workflow, installing the checker from the same place.
+- ``.github/workflows/check.yml``: the student workflow, installing the checker from the same place;
+- ``.gitignore``: the virtual environment, caches and the checker's feedback file stay out of commits.
 
 The place is the wheel in the repository itself (the default: nothing to publish, nothing to edit), or a URL the
 instructor publishes it at (``--package-url``), pinned by the wheel's SHA-256. There is no placeholder to edit.
@@ -165,6 +166,17 @@ jobs:
 """
 
 
+#: What a student's repository never commits: the virtual environment the README makes in it, Jupyter's and
+#: Python's caches, the feedback file of ``kinegrade check``.
+_GITIGNORE = """\
+# written by `kinegrade release`
+.venv/
+.ipynb_checkpoints/
+__pycache__/
+kinegrade-check.md
+"""
+
+
 def workflow_text(source: PackageSource, notebooks: tuple[str, ...], digest: str) -> str:
     """``check.yml``: install the checker from ``source``, then check ``notebooks`` (course names)."""
     return _WORKFLOW.format(where=source.where(), package=source.requirement(digest),
@@ -189,4 +201,5 @@ def kit_files(released: Path, source: PackageSource, notebooks: tuple[str, ...],
                              "without --check to build it")
         digest = file_digest(wheel)
     return {released / WORKFLOW: workflow_text(source, notebooks, digest),
-            released / REQUIREMENTS: requirements_text(source, digest)}
+            released / REQUIREMENTS: requirements_text(source, digest),
+            released / ".gitignore": _GITIGNORE}

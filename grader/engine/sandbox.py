@@ -25,9 +25,7 @@ import functools
 import importlib.util
 import os
 import re
-import shutil
 import site
-import subprocess
 import sys
 import sysconfig
 from dataclasses import dataclass

@@ -143,10 +143,20 @@ def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any
                    hidden_feedback: str = "label", comparators: Mapping[str, Comparison] | None = None,
                    boundary: Boundary | None = None) -> FunctionResult:
     """Judge every case (:func:`judge_cases`); points = rubric points x the share of cases passed (+ the
-    diagnosed share of each failed case with a diagnosis); each record as ``hidden_feedback`` (a rubric's,
+    diagnosed share of each failed case with a diagnosis), the bonus cases (``rubric.is_bonus``) for the bonus
+    points, the others for the function's own; each record as ``hidden_feedback`` (a rubric's,
     see ``rubric.HIDDEN_FEEDBACK``) lets it be shown (:func:`~grader.judge.disclose.disclose`)."""
     judged = judge_cases(rubric, cases, expected, received, signature, diagnose, comparators, boundary)
+    bonus = [rubric.is_bonus(case) for case in cases]
+    main_score = rubric.main_points * _share(rubric, [j for j, b in zip(judged, bonus) if not b])
+    bonus_score = rubric.bonus_points * _share(rubric, [j for j, b in zip(judged, bonus) if b])
+    return FunctionResult(rubric.name, round(main_score + bonus_score, 4), float(rubric.main_points + rubric.bonus_points),
+                          tuple(disclose(j, hidden_feedback) for j in judged), signature,
+                          bonus_max=float(rubric.bonus_points), bonus_score=round(bonus_score, 4))
+
+
+def _share(rubric: FunctionRubric, judged: list[Judged]) -> float:
+    """The share of ``judged``'s points earned: passed cases, and the diagnosed share of failed ones with a
+    diagnosis (0 of none)."""
     credit = sum((1.0 if j.full.passed else (rubric.diagnosed_share if j.full.diagnosis else 0.0) for j in judged), 0.0)
-    score = rubric.points * credit / len(cases) if cases else 0.0
-    return FunctionResult(rubric.name, round(score, 4), float(rubric.points),
-                          tuple(disclose(j, hidden_feedback) for j in judged), signature)
+    return credit / len(judged) if judged else 0.0

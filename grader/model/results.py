@@ -56,10 +56,16 @@ def _case_from_json(data: dict) -> CaseResult:
 @dataclass(frozen=True)
 class FunctionResult:
     name: str
+    #: Every point earned, the bonus ones too.
     score: float
+    #: Every point the function can earn, the bonus ones too.
     max_score: float
     cases: tuple[CaseResult, ...] = ()
     signature: str = ""
+    #: Of ``max_score``, the points above the notebook's maximum (the rubric's ``bonus``), and of ``score``
+    #: those earned on them.
+    bonus_max: float = 0.0
+    bonus_score: float = 0.0
 
     @property
     def passed(self) -> int:
@@ -70,7 +76,9 @@ class FunctionResult:
 class NotebookResult:
     name: str
     status: Status
+    #: Every point earned, bonus points too: it may be above ``max_score``.
     score: float
+    #: The notebook's maximum, without bonus points.
     max_score: float
     message: str = ""
     functions: tuple[FunctionResult, ...] = ()
@@ -83,6 +91,16 @@ class NotebookResult:
     grader_error: str = ""
     #: Wall-clock seconds per stage of grading (read and scan, cases, run, judge and pictures).
     stages: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def bonus_max(self) -> float:
+        """The bonus points the notebook offers above ``max_score``."""
+        return sum(f.bonus_max for f in self.functions)
+
+    @property
+    def bonus_score(self) -> float:
+        """Of ``score``, the bonus points earned."""
+        return round(sum(f.bonus_score for f in self.functions), 4)
 
     def to_json(self, *, transport: bool = False) -> dict:
         """The notebook's record in result.json; see :meth:`StudentResult.to_json`."""
@@ -121,6 +139,15 @@ class StudentResult:
     @property
     def max_score(self) -> float:
         return sum(n.max_score for n in self.notebooks)
+
+    @property
+    def bonus_max(self) -> float:
+        return sum(n.bonus_max for n in self.notebooks)
+
+    @property
+    def bonus_score(self) -> float:
+        """Of ``score``, the bonus points earned."""
+        return round(sum(n.bonus_score for n in self.notebooks), 4)
 
     @property
     def shown_score(self) -> float:

@@ -1,72 +1,184 @@
-"""What ``kinegrade check`` prints: the public cases of one notebook, said as the feedback says them
-but shorter. An unimplemented function is one line; a notebook that could not run says why once.
-Every line goes through :func:`~.document.plain` (text the student chose is shown as it is, on its own
-line, its control characters as escapes); the CI job summary is Markdown, through :func:`~.document.markdown_blocks`."""
+"""What ``kinegrade check`` prints: the public cases of one notebook, said as the feedback says them but shorter.
+
+One line per function that passes; the functions not written yet share one line; per failing function one block:
+its first failed cases with input, expected and received values, the error, the mistake's hint (once) and the
+student's own line, then the self-checks that failed on it (each once, at the student's line, never inside the
+notebook's ``check`` helper). A value too long for a line is cut between entries, never inside one, at the first
+entry where expected and received differ, with an ellipsis; the feedback file (:func:`check_feedback`) has it
+whole. Every line goes through :func:`~.document.plain` (text the student chose is shown as it is, its control
+characters as escapes); the CI job summary is Markdown, through :func:`~.document.markdown_blocks`."""
 from __future__ import annotations
 
-from ..model.results import FunctionResult, NotebookResult, points
+import re
+import textwrap
+
+from ..model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points
 from ..model.status import Status
 from ..notebooks import failing_line
-from .document import Code, Heading, Para, Table, Text, markdown_blocks, plain
-from .feedback import case_title, cell_error_texts, error_note, function_state
+from .document import Code, Heading, Inline, Para, Table, Text, markdown_blocks, plain
+from .feedback import bonus_note, bonus_total, case_title, cell_error_text, error_note, feedback_markdown, function_state
+from .words import count
 
-__all__ = ["check_lines", "summary_markdown", "MAX_CASES_SHOWN"]
+__all__ = ["check_lines", "summary_markdown", "check_feedback", "fit", "MAX_CASES_SHOWN", "WIDTH", "CHECK_FEEDBACK"]
+
+#: The feedback file ``check`` writes beside the notebooks (the released .gitignore leaves it out of commits).
+CHECK_FEEDBACK = "kinegrade-check.md"
 
 MAX_CASES_SHOWN = 2
-_WIDTH = 110
+#: The width a value is shown in after its label (the terminal's 110 columns less the indent and label).
+WIDTH = 96
+_ELLIPSIS = "…"
+_ENTRY = re.compile(r"\S+")
+_PENDING = "NotImplementedError"
 
 
-def _compact(text: str) -> str:
-    """A value on one line (whitespace collapsed, controls as escapes), cut at a readable width."""
-    line = " ".join(plain(text).split())
-    return line if len(line) <= _WIDTH else line[:_WIDTH - 3] + "..."
+def fit(value: str, other: str = "", width: int = WIDTH) -> tuple[str, bool]:
+    """``value`` on one line (whitespace collapsed, controls as escapes) and whether it was cut: when longer than
+    ``width``, a window of whole entries (never a number or a word cut) that starts just before the first entry
+    where it differs from ``other`` (the value it is compared with), with an ellipsis where entries were left out."""
+    line = " ".join(plain(value).split())
+    if len(line) <= width:
+        return line, False
+    entries = _ENTRY.findall(line)
+    theirs = _ENTRY.findall(" ".join(plain(other).split()))
+    differs = next((k for k, (a, b) in enumerate(zip(entries, theirs)) if a != b), min(len(entries), len(theirs)))
+    start = max(0, differs - 2) if differs < len(entries) else 0
+    shown: list[str] = []
+    used = len(_ELLIPSIS) + 1 if start else 0
+    for entry in entries[start:]:
+        if shown and used + len(entry) + 1 > width - len(_ELLIPSIS) - 1:
+            break
+        shown.append(entry)
+        used += len(entry) + 1
+    head = f"{_ELLIPSIS} " if start else ""
+    tail = f" {_ELLIPSIS}" if start + len(shown) < len(entries) else ""
+    return head + " ".join(shown) + tail, True
 
 
-def _function_lines(fn: FunctionResult) -> list[Text]:
-    state = function_state(fn)
-    head = f"  {'ok  ' if state == 'passed' else 'FAIL'} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases"
-    if state == "passed":
-        return [head]
-    if state == "not implemented":
-        return [head + ": not implemented yet"]
-    failed = [c for c in fn.cases if not c.passed]
-    if state == "not tested":
-        return [head + f": {failed[0].message}" if failed else head + ": not tested"]
-    lines: list[Text] = [head]
-    for case in failed[:MAX_CASES_SHOWN]:
-        note = error_note(case)
-        lines.append(f"       {case_title(case)}: {case.message}" + (f" ({note})" if note else ""))
-        shown = (("input", case.inputs),) if case.joints else (
-            ("input", case.inputs), ("expected", case.expected), ("received", case.received))
-        for label, value in shown:
-            if value:
-                lines.append(f"         {label + ':':10s}{_compact(value)}")
-        off = [(name, p, r) for name, p, r in case.joints if p > 1e-6 or r > 1e-4]
-        if off:  # forward kinematics: the joints that are off, not the raw arrays
-            text = "; ".join(f"{name} {p:.3g} m, {r:.3g}°" for name, p, r in off[:4])
-            lines.append(f"         {'joints:':10s}{text}" + (f"; ... ({len(off) - 4} more)" if len(off) > 4 else ""))
-        if case.hint:
-            lines.append(f"         {'hint:':10s}{case.hint}")
-        line = failing_line(case.traceback)
-        if line:
-            lines.append((f"         {'raised at':10s}", Code(line)))
-    if len(failed) > MAX_CASES_SHOWN:
-        lines.append(f"       ... and {len(failed) - MAX_CASES_SHOWN} more")
+def _case_lines(case: CaseResult, hint_shown: set[str]) -> tuple[list[Text], bool]:
+    """A failed case's lines (title, values, hint unless already shown for this function, the student's line)
+    and whether a value was cut."""
+    note = error_note(case)
+    lines: list[Text] = [f"       {case_title(case)}: {case.message}" + (f" ({note})" if note else "")]
+    cut = False
+    values = (("input", case.inputs, ""),) if case.joints else (
+        ("input", case.inputs, ""), ("expected", case.expected, case.received), ("received", case.received, case.expected))
+    for label, value, other in values:
+        if value:
+            text, was_cut = fit(value, other)
+            cut = cut or was_cut
+            lines.append(f"         {label + ':':10s}{text}")
+    off = [(name, p, r) for name, p, r in case.joints if p > 1e-6 or r > 1e-4]
+    if off:  # forward kinematics: the joints that are off, not the raw arrays
+        text = "; ".join(f"{name} {p:.3g} m, {r:.3g}°" for name, p, r in off[:4])
+        lines.append(f"         {'joints:':10s}{text}" + (f"; {_ELLIPSIS} ({len(off) - 4} more)" if len(off) > 4 else ""))
+        cut = cut or len(off) > 4
+    if case.hint and case.hint not in hint_shown:
+        hint_shown.add(case.hint)
+        lines.append(f"         {'hint:':10s}{case.hint}")
+    line = failing_line(case.traceback)
+    if line:
+        lines.append((f"         {'your line:':10s} ", Code(line)))
+    return lines, cut
+
+
+def _self_check_lines(errors: list[dict], detailed: bool) -> list[Text]:
+    """The self-checks that failed on one function; their message in full only when ``detailed`` (the public
+    cases passed, so no block above shows the values)."""
+    lines: list[Text] = []
+    for err in errors:
+        lines.append(("       self-check ", *_cell_error_head(err)))
+        if detailed and err["evalue"]:
+            lines += [f"         {text}" for text in plain(err["evalue"]).splitlines() if text.strip()]
     return lines
 
 
-def check_lines(label: str, nb: NotebookResult) -> list[str]:
-    """The terminal lines for one checked notebook."""
+def _cell_error_head(err: dict) -> tuple[Inline, ...]:
+    """Which cell failed and at which line, without the exception's message (shown below it where needed)."""
+    where = str(err.get("where") or f"cell {err['cell']}")
+    at: tuple[Inline, ...] = (" at ", Code(str(err["line"]))) if err.get("line") else ()
+    if err["ename"] == "AssertionError":
+        return ("in ", where, " failed", *at)
+    return ("in ", where, f" raised {err['ename']}", *at)
+
+
+def _function_lines(fn: FunctionResult, errors: list[dict]) -> tuple[list[Text], bool]:
+    state = function_state(fn)
+    head = (f"  {'ok  ' if state == 'passed' else 'FAIL'} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases"
+            f"{bonus_note(fn)}")
+    if state == "passed":
+        return [head, *_self_check_lines(errors, detailed=True)], False
+    if state == "not tested":
+        failed = [c for c in fn.cases if not c.passed]
+        return [head + (f": {failed[0].message}" if failed else ": not tested"), *_self_check_lines(errors, False)], False
+    lines: list[Text] = [head]
+    cut = False
+    hints: set[str] = set()
+    failed = [c for c in fn.cases if not c.passed]
+    for case in failed[:MAX_CASES_SHOWN]:
+        more, was_cut = _case_lines(case, hints)
+        lines += more
+        cut = cut or was_cut
+    if len(failed) > MAX_CASES_SHOWN:
+        lines.append(f"       {_ELLIPSIS} and {count(len(failed) - MAX_CASES_SHOWN, 'more failing case')}")
+        cut = True
+    return lines + _self_check_lines(errors, detailed=False), cut
+
+
+def _by_function(nb: NotebookResult) -> tuple[dict[str, list[dict]], list[dict]]:
+    """The notebook's failed cells by the graded function each is about, and those about none: of the functions
+    a cell may be about (most likely first), the first that fails its public cases, else the first. A cell
+    stopped by ``raise NotImplementedError()`` is left out when it calls a function not written yet (that
+    function's line says it), else it is an exercise not done yet, among those about none."""
+    states = {fn.name: function_state(fn) for fn in nb.functions}
+    by: dict[str, list[dict]] = {}
+    others = []
+    for err in nb.cell_errors:
+        about = [f for f in err.get("functions", ()) if f in states]
+        if err["ename"] == _PENDING and any(states[f] == "not implemented" for f in about):
+            continue
+        if about and err["ename"] != _PENDING:
+            culprit = next((f for f in about if states[f] != "passed"), about[0])
+            by.setdefault(culprit, []).append(err)
+        else:
+            others.append(err)
+    return by, others
+
+
+def check_lines(label: str, nb: NotebookResult) -> tuple[list[str], bool]:
+    """The terminal lines for one checked notebook, and whether any value was cut (the feedback file has it)."""
     if nb.status != Status.GRADED:
-        return [plain(f"{label}: {nb.status}: {nb.message}")]
-    lines: list[Text] = [f"{label}: {points(nb.score)} / {points(nb.max_score)} points on the public cases"]
+        return [plain(f"{label}: {nb.status}: {nb.message}")], False
+    lines: list[Text] = [f"{label}: {points(nb.score)} / {points(nb.max_score)} points on the public cases{bonus_total(nb)}"]
     if nb.message:
         lines.append(f"  {nb.message}")
     lines += [("  note: ", n) for n in nb.notes]
-    lines += [("  ", *text) for text in cell_error_texts(nb.cell_errors)]
+    by, others = _by_function(nb)
+    exercises = [err for err in others if err["ename"] == _PENDING]
+    lines += [("  ", *cell_error_text(err)) for err in others if err["ename"] != _PENDING]
+    if exercises:  # ungraded exercises (a line to complete) not done yet
+        lines.append((f"  {count(len(exercises), 'cell')} still {'raises' if len(exercises) == 1 else 'raise'} ",
+                      Code("NotImplementedError()"), " (an exercise to complete): ",
+                      ", ".join(str(e.get("where") or f"cell {e['cell']}") for e in exercises)))
+    pending = [fn.name for fn in nb.functions if function_state(fn) == "not implemented"]
+    cut = False
     for fn in nb.functions:
-        lines += _function_lines(fn)
-    return [plain(line) for line in lines]
+        if fn.name not in pending:
+            more, was_cut = _function_lines(fn, by.get(fn.name, []))
+            lines += more
+            cut = cut or was_cut
+    if pending:
+        wrapped = textwrap.wrap(", ".join(pending), 100, initial_indent="  not implemented yet: ",
+                                subsequent_indent=" " * 8, break_on_hyphens=False)
+        lines += wrapped
+        lines += _self_check_lines([e for name in pending for e in by.get(name, [])], detailed=False)
+    return [plain(line) for line in lines], cut
+
+
+def check_feedback(checked: list[NotebookResult], sandbox: str, version: str) -> str:
+    """The feedback file of a check (Markdown): the feedback page of the public cases, every value whole."""
+    result = StudentResult("your notebooks (public cases only)", tuple(checked), "public cases only", sandbox, "", version)
+    return feedback_markdown(result)
 
 
 def summary_markdown(checked: list[NotebookResult], earned: str, possible: str) -> str:
@@ -79,7 +191,7 @@ def summary_markdown(checked: list[NotebookResult], earned: str, possible: str) 
         for fn in nb.functions:
             ok = function_state(fn) == "passed"
             rows.append((nb.name, Code(fn.name), f"{fn.passed}/{len(fn.cases)} {'✅' if ok else '❌'}",
-                         f"{points(fn.score)} / {points(fn.max_score)}"))
+                         f"{points(fn.score)} / {points(fn.max_score)}{bonus_note(fn)}"))
     return markdown_blocks((Heading(2, "kinegrade check (public cases)"),
                             Table(("notebook", "function", "public cases", "points"), tuple(rows), numeric=(2, 3)),
                             Para((f"{earned} / {possible} points on the public cases.",), "total"),

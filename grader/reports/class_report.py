@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,6 +25,10 @@ class ClassSummary:
     pass_rates: list[tuple[str, str, float, float, float]]  # notebook, function, mean share, full marks, cases
     misconceptions: list[tuple[str, str, int, str]]          # function, mistake, students who made it, hint
     not_graded: list[tuple[str, str, Status, str]]          # student, notebook, status, message
+    #: notebook -> (bonus points offered, bonus points earned by each student), for notebooks that offer some
+    bonus: dict[str, tuple[float, list[float]]] = field(default_factory=dict)
+    #: (notebook, function) -> the bonus points among its points
+    bonus_functions: dict[tuple[str, str], float] = field(default_factory=dict)
 
 
 def summarize(results: list[StudentResult]) -> ClassSummary:
@@ -49,7 +53,11 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
         cases = sum(f.passed for f in fns) / max(1, sum(len(f.cases) for f in fns))
         pass_rates.append((notebook, function, share, full, cases))
     ordered = sorted(mistakes.items(), key=lambda item: (-item[1], item[0]))
-    return ClassSummary(len(results), scores, pass_rates, [(f, m, n, hints[m]) for (f, m), n in ordered], not_graded)
+    bonus = {n: (max(nb.bonus_max for r in results for nb in r.notebooks if nb.name == n),
+                 [nb.bonus_score for r in results for nb in r.notebooks if nb.name == n]) for n in scores}
+    bonus_functions = {key: max(f.bonus_max for f in fns) for key, fns in by_function.items() if any(f.bonus_max for f in fns)}
+    return ClassSummary(len(results), scores, pass_rates, [(f, m, n, hints[m]) for (f, m), n in ordered], not_graded,
+                        {n: b for n, b in bonus.items() if b[0]}, bonus_functions)
 
 
 def _histogram_png(scores: list[float], title: str) -> str:
@@ -98,6 +106,11 @@ def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Do
     rows = tuple((notebook, f"{np.mean(scores):.1f}", f"{np.median(scores):.1f}", points(min(scores)),
                   points(max(scores))) for notebook, scores in summary.scores.items() if scores)
     blocks.append(Table(("notebook", "mean", "median", "min", "max"), rows, numeric=(1, 2, 3, 4)))
+    if summary.bonus:  # scores above count the bonus points; the maximum does not
+        blocks.append(Para(("Bonus points (above each notebook's maximum, counted in the scores above):",)))
+        blocks.append(Table(("notebook", "bonus offered", "mean earned", "students with some"), tuple(
+            (notebook, points(offered), points(float(np.mean(earned))), str(sum(e > 0 for e in earned)))
+            for notebook, (offered, earned) in summary.bonus.items()), numeric=(1, 2, 3)))
     if pictures:
         blocks += [Picture(_histogram_png(scores, notebook), f"score histogram of {notebook}")
                    for notebook, scores in summary.scores.items() if scores]
@@ -107,7 +120,8 @@ def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Do
                               "pass rate per function, lowest first"))
     rates = sorted(summary.pass_rates, key=lambda r: (r[2], r[0], r[1]))
     blocks.append(Table(("notebook", "function", "mean share of points", "full marks", "cases passed"),
-                        tuple((n, Code(f), f"{s:.0%}", f"{full:.0%}", f"{c:.0%}") for n, f, s, full, c in rates),
+                        tuple((n, (Code(f), _bonus_of(summary, n, f)), f"{s:.0%}", f"{full:.0%}", f"{c:.0%}")
+                              for n, f, s, full, c in rates),
                         numeric=(2, 3, 4), anchors=tuple(_anchor(n, f) for n, f, *_ in rates)))
     blocks.append(Heading(2, "Most frequent misconceptions", "misconceptions"))
     notebook_of = {f: n for n, f, *_ in summary.pass_rates}
@@ -123,6 +137,12 @@ def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Do
     else:
         blocks.append(Para(("Every notebook of every student was graded.",)))
     return Document("Class report", tuple(blocks))
+
+
+def _bonus_of(summary: ClassSummary, notebook: str, function: str) -> str:
+    """After a function's name: whether its points, or some of them, are bonus."""
+    bonus = summary.bonus_functions.get((notebook, function))
+    return f" (with {points(bonus)} bonus)" if bonus else ""
 
 
 def class_report_markdown(summary: ClassSummary) -> str:

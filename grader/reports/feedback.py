@@ -31,6 +31,7 @@ from .document import (
 from .words import count
 
 __all__ = ["feedback_document", "feedback_markdown", "feedback_html", "function_state", "function_summary", "not_run",
+           "bonus_note", "bonus_total",
            "case_title", "error_text", "error_note", "diff_spans", "cell_error_text", "cell_error_texts",
            "MAX_FAILURES_SHOWN"]
 
@@ -86,6 +87,22 @@ def not_run(fn: FunctionResult) -> list[str]:
         counts = " and ".join(count(n, f"{kind} case") for n, kind in ((public, "public"), (hidden, "hidden")) if n)
         lines.append(f"{counts} not run: {reason.removeprefix('not tested: ')}")
     return lines
+
+
+def bonus_note(fn: FunctionResult) -> str:
+    """What of a function's points are bonus (above the notebook's maximum), for its points: "" when none."""
+    if not fn.bonus_max:
+        return ""
+    if fn.bonus_max >= fn.max_score:
+        return " (bonus)"
+    return f" (of them {points(fn.bonus_max)} bonus, {points(fn.bonus_score)} earned)"
+
+
+def bonus_total(result: NotebookResult | StudentResult) -> str:
+    """The bonus points earned, said after a total that counts them: "" when the rubric offers none."""
+    if not result.bonus_max:
+        return ""
+    return f", with {points(result.bonus_score)} of {points(result.bonus_max)} bonus points"
 
 
 def case_title(case: CaseResult) -> str:
@@ -172,8 +189,8 @@ def _state_text(fn: FunctionResult) -> Styled:
 
 def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str, str] | None) -> list[Block]:
     state = function_state(fn)
-    blocks: list[Block] = [Heading(3, (Code(fn.signature or fn.name), f": {points(fn.score)} / {points(fn.max_score)}"),
-                                   _anchor(nb.name, fn.name))]
+    blocks: list[Block] = [Heading(3, (Code(fn.signature or fn.name), f": {points(fn.score)} / {points(fn.max_score)}"
+                                       + bonus_note(fn)), _anchor(nb.name, fn.name))]
     if state == "not implemented":
         return [*blocks, Para(("Not implemented yet: replace ", Code("raise NotImplementedError()"), " with your code."),
                               "failed")]
@@ -200,8 +217,8 @@ def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str,
 
 
 def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -> list[Block]:
-    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})",
-                                   _anchor(nb.name))]
+    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(nb.score)} / {points(nb.max_score)}{bonus_total(nb)} "
+                                      f"({nb.status})", _anchor(nb.name))]
     if nb.message:
         blocks.append(Para((nb.message,), "" if nb.status == Status.GRADED else "failed"))
     items = [("Note: ", n) for n in nb.notes] + cell_error_texts(nb.cell_errors)
@@ -214,7 +231,7 @@ def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -
         for fn in nb.functions:
             name: Inline = Link(Code(fn.name), _anchor(nb.name, fn.name)) if fn in with_section else Code(fn.name)
             cases = "" if function_state(fn) == "not tested" and nb.status != Status.GRADED else function_summary(fn)
-            rows.append((name, f"{points(fn.score)} / {points(fn.max_score)}", _state_text(fn), cases))
+            rows.append((name, f"{points(fn.score)} / {points(fn.max_score)}{bonus_note(fn)}", _state_text(fn), cases))
         blocks.append(Table(("function", "points", "result", "cases"), tuple(rows), numeric=(1,)))
     for fn in with_section:
         blocks += _function_blocks(nb, fn, pictures.get(f"{nb.name}:{fn.name}"))
@@ -228,14 +245,16 @@ def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]
     contents = []
     for nb in result.notebooks:
         failing = [fn for fn in nb.functions if function_state(fn) != "passed"]
-        item: list = [Link(nb.name, _anchor(nb.name)), f": {points(nb.score)} / {points(nb.max_score)} ({nb.status})"]
+        item: list = [Link(nb.name, _anchor(nb.name)), f": {points(nb.score)} / {points(nb.max_score)}{bonus_total(nb)} "
+                                                       f"({nb.status})"]
         if failing and nb.status == Status.GRADED:
             item.append("; to look at: ")
             for k, fn in enumerate(failing):
                 item += ([", "] if k else []) + [Link(Code(fn.name), _anchor(nb.name, fn.name))]
         contents.append(tuple(item))
     blocks: list[Block] = [Para(("Contents",), "note"), Bullets(tuple(contents)),
-                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}",), "total")]
+                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}{bonus_total(result)}",),
+                                "total")]
     if result.extra_notes:
         blocks.append(Bullets(tuple((n,) for n in result.extra_notes)))
     for nb in result.notebooks:

@@ -11,13 +11,16 @@ __all__ = ["gradebook_csv", "summary_table", "check_same_rubrics"]
 def gradebook_csv(results: list[StudentResult]) -> str:
     """One row per student: student, one column per notebook (every notebook of ``results``), total,
     max_total, status (points as shown everywhere: two decimals; the total is the sum of the shown
-    notebook scores)."""
+    notebook scores). Where a rubric offers bonus points, ``bonus`` (after max_total) says how many of the total
+    are bonus: the total may be above max_total."""
     notebooks = notebook_names(results)
-    rows = [["student", *notebooks, "total", "max_total", "status"]]
+    bonus = any(r.bonus_max for r in results)  # a course without bonus points keeps its columns
+    rows = [["student", *notebooks, "total", "max_total", *(["bonus"] if bonus else []), "status"]]
     for result in sorted(results, key=lambda r: r.student):
         scores = {nb.name: nb.score for nb in result.notebooks}
         rows.append([result.student, *(points(scores[n]) if n in scores else "" for n in notebooks),
-                     points(result.shown_score), points(result.max_score), result.status])
+                     points(result.shown_score), points(result.max_score),
+                     *([points(result.bonus_score)] if bonus else []), result.status])
     return csv_text(rows)
 
 
@@ -25,12 +28,14 @@ def summary_table(results: list[StudentResult]) -> str:
     """A plain-text table for the terminal, then the notes on files found under other names or in
     nested folders (the student should hear about them, and so should the instructor)."""
     notebooks = notebook_names(results)
-    headers = ["student", *notebooks, "total", "status"]
+    bonus = any(r.bonus_max for r in results)
+    headers = ["student", *notebooks, "total", *(["bonus"] if bonus else []), "status"]
     rows = []
     for r in sorted(results, key=lambda r: r.student):
         scores = {nb.name: f"{points(nb.score)}/{points(nb.max_score)}" for nb in r.notebooks}
         rows.append([plain(r.student), *(scores.get(n, "-") for n in notebooks),
-                     f"{points(r.shown_score)}/{points(r.max_score)}", ", ".join(r.statuses)])
+                     f"{points(r.shown_score)}/{points(r.max_score)}", *([points(r.bonus_score)] if bonus else []),
+                     ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
