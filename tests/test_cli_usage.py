@@ -21,7 +21,9 @@ def places(tmp_path_factory, layout):
     """Files and folders the bad invocations point at."""
     root = tmp_path_factory.mktemp("usage")
     (root / "a_file.txt").write_text("not a folder")
+    (root / "my_rotations.ipynb").write_text("{}")  # a file, not named as a course notebook
     (root / "folder").mkdir()
+    shutil.copyfile(layout.assignment("01_rotations"), root / "folder" / "01_rotations.ipynb")  # no data/ beside it
     (root / "empty").mkdir()
     (root / "not_a_zip.zip").write_text("no")
     broken = root / "broken_rubrics"
@@ -51,8 +53,12 @@ BAD = [
     (["merge", "{root}/folder", "--out", "{root}/a_file.txt"], "is a file"),
     (["merge", "{root}/empty", "--out", "{root}/m"], "no results in"),
     (["check", "README.md"], "is not a course notebook"),
-    (["check", "{root}/rotations.ipynb"], "did you mean 01_rotations.ipynb"),
-    (["check", "{root}/01_rotations.ipynb"], "does not exist"),
+    (["check", "{root}/my_rotations.ipynb"], "did you mean 01_rotations.ipynb"),
+    (["check", "{root}/01_rotations.ipynb"], "01_rotations.ipynb: no such file"),
+    (["check", "{root}/nothere.ipynb"], "nothere.ipynb: no such file"),
+    # a student's install (no kit checkout: --root at an empty folder) with a notebook but no data/ beside it
+    (["--root", "{root}/empty", "check", "{root}/folder/01_rotations.ipynb"],
+     "copy the data/ folder of the assignments next to your notebooks"),
     (["check", "{examples}/ada_complete/01_rotations.ipynb", "--timeout", "0"], "--timeout: must be more than 0"),
     (["release", "--frobnicate"], "unrecognized arguments"),
     (["collect", "{root}/missing.zip", "--out", "{root}/subs"], "does not exist"),

@@ -220,11 +220,11 @@ def _terminal_safe(line: str) -> bool:
 @given(texts)
 def test_what_check_and_grade_print_is_plain_text_on_its_own_lines(text):
     result = student(text)
-    lines = [line for nb in result.notebooks for line in check_lines(f"{text}.ipynb", nb)]
+    lines = [line for nb in result.notebooks for line in check_lines(f"{text}.ipynb", nb)[0]]
     lines += summary_table([result]).split("\n")
     assert all(_terminal_safe(line) for line in lines), lines
     output = "\n".join(lines)
     assert shown(text, terminal=True) in output  # as it is: no Markdown escapes
-    expected = [line for nb in student(WORD).notebooks for line in check_lines(f"{WORD}.ipynb", nb)]
+    expected = [line for nb in student(WORD).notebooks for line in check_lines(f"{WORD}.ipynb", nb)[0]]
     expected += summary_table([student(WORD)]).split("\n")
     assert len(lines) == len(expected)  # nothing the student wrote started a line of its own

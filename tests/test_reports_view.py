@@ -84,7 +84,7 @@ def test_a_timed_out_notebook_gives_its_reason_once_and_not_tested_per_function(
     for text in (feedback_markdown(r), feedback_html(r)):
         assert text.count("ran past the time limit") == 1
         assert text.count("not tested") == 6
-    assert check_lines("01_rotations.ipynb", r.notebooks[0]) == [f"01_rotations.ipynb: timeout: {reason}"]
+    assert check_lines("01_rotations.ipynb", r.notebooks[0]) == ([f"01_rotations.ipynb: timeout: {reason}"], False)
 
 
 def test_labels_say_public_once_and_pictures_sit_beside_their_case():
@@ -105,8 +105,8 @@ def test_labels_say_public_once_and_pictures_sit_beside_their_case():
 def test_an_unimplemented_function_is_one_line_in_check():
     message = "not implemented yet: replace `raise NotImplementedError()` with your code"
     fn = FunctionResult("quat_mul", 0, 10, (CaseResult("a", True, False, message), CaseResult("b", True, False, message)))
-    lines = check_lines("02.ipynb", NotebookResult("02_quaternions", Status.GRADED, 0, 10, functions=(fn,)))
-    assert lines[1:] == ["  FAIL quat_mul                 0/2 public cases: not implemented yet"]
+    lines, _ = check_lines("02.ipynb", NotebookResult("02_quaternions", Status.GRADED, 0, 10, functions=(fn,)))
+    assert lines[1:] == ["  not implemented yet: quat_mul"]
 
 
 def test_class_report_for_one_student_and_for_none():

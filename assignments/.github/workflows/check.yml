@@ -1,14 +1,12 @@
-# Student workflow (GitHub Classroom): on every push, run the public cases of the course notebooks
-# and write points and per-function results to the job summary. Hidden cases are graded later by
-# the instructor. It installs the light kit: numpy, matplotlib, Jupyter's kernel, no Pinocchio.
-#
-# INSTRUCTOR: edit the one line marked below: where your course publishes the kit, as pip reads it
-# (a package index name, a git URL or a wheel URL). Students never edit this file.
+# Student workflow (GitHub Classroom), written by `kinegrade release`: on every push, run the public cases
+# of the course notebooks and write points and per-function results to the job summary. Hidden cases are
+# graded later by the instructor. It installs the checker (numpy, matplotlib, Jupyter's kernel, no
+# Pinocchio) from the wheel in this repository's kit/. Students never edit this file.
 name: check
 on: [push, workflow_dispatch]
 
 env:
-  KINEGRADE_PACKAGE: "kinegrade @ git+https://github.com/COURSE/kinegrade"  # <- INSTRUCTOR: edit this line
+  KINEGRADE_PACKAGE: "./kit/kinegrade-0.2.0-py3-none-any.whl"
 
 jobs:
   check:
@@ -18,7 +16,7 @@ jobs:
       - uses: actions/setup-python@v5
         with:
           python-version: "3.11"
-      - name: install the light kit (what `kinegrade check` needs)
+      - name: install the checker (what `kinegrade check` needs)
         run: python -m pip install --quiet "$KINEGRADE_PACKAGE"
       # exit 0 whatever the results (a push is never red for a failing case); add --strict to make
       # the job fail while a public case fails
