@@ -1,6 +1,7 @@
 """The CI and cluster examples are valid and call the kit the way its command line expects."""
 from __future__ import annotations
 
+import importlib.metadata
 import re
 import shlex
 
@@ -84,12 +85,14 @@ def test_slurm_array(layout):
     assert all(f"shard-{k}" in merge for k in range(high + 1))
 
 
-def test_student_workflow_installs_the_light_kit_from_one_marked_line(layout):
+def test_student_workflow_installs_the_released_wheel_with_nothing_to_edit(layout):
+    """The workflow `release` writes installs the checker from the wheel in the student's repository: no
+    placeholder, no line to edit, never the kit's own repository (which holds solutions/)."""
     text = (layout.root / "assignments/.github/workflows/check.yml").read_text()
     workflow = yaml.safe_load(text)
-    package_lines = [line for line in text.splitlines() if "KINEGRADE_PACKAGE:" in line]
-    assert len(package_lines) == 1 and "INSTRUCTOR: edit this line" in package_lines[0]
-    assert "[grade]" not in workflow["env"]["KINEGRADE_PACKAGE"]
+    assert "COURSE" not in text and "INSTRUCTOR" not in text and "git+" not in text
+    assert workflow["env"]["KINEGRADE_PACKAGE"] == "./kit/kinegrade-{}-py3-none-any.whl".format(
+        importlib.metadata.version("kinegrade"))
     runs = " ".join(str(s.get("run", "")) for s in workflow["jobs"]["check"]["steps"])
     assert 'pip install --quiet "$KINEGRADE_PACKAGE"' in runs
     assert "bubblewrap" not in runs and "[grade]" not in runs  # a student's check needs neither

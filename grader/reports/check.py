@@ -50,6 +50,10 @@ def fit(value: str, other: str = "", width: int = WIDTH) -> tuple[str, bool]:
             break
         shown.append(entry)
         used += len(entry) + 1
+    while start and start + len(shown) == len(entries) and used + len(entries[start - 1]) + 1 <= width - len(_ELLIPSIS) - 1:
+        start -= 1  # the window reached the end with room to spare: more of what comes before
+        shown.insert(0, entries[start])
+        used += len(entries[start]) + 1
     head = f"{_ELLIPSIS} " if start else ""
     tail = f" {_ELLIPSIS}" if start + len(shown) < len(entries) else ""
     return head + " ".join(shown) + tail, True
@@ -82,15 +86,18 @@ def _case_lines(case: CaseResult, hint_shown: set[str]) -> tuple[list[Text], boo
     return lines, cut
 
 
-def _self_check_lines(errors: list[dict], detailed: bool) -> list[Text]:
-    """The self-checks that failed on one function; their message in full only when ``detailed`` (the public
-    cases passed, so no block above shows the values)."""
+def _self_check_lines(errors: list[dict], detailed: bool) -> tuple[list[Text], bool]:
+    """The self-checks that failed on one function, and whether a message was cut; their message (on one line,
+    as all text a student chose) only when ``detailed``: the public cases passed, so no block above shows values."""
     lines: list[Text] = []
+    cut = False
     for err in errors:
         lines.append(("       self-check ", *_cell_error_head(err)))
         if detailed and err["evalue"]:
-            lines += [f"         {text}" for text in plain(err["evalue"]).splitlines() if text.strip()]
-    return lines
+            text, was_cut = fit(str(err["evalue"]))
+            lines.append(f"         {'said:':10s}{text}")
+            cut = cut or was_cut
+    return lines, cut
 
 
 def _cell_error_head(err: dict) -> tuple[Inline, ...]:
@@ -107,10 +114,11 @@ def _function_lines(fn: FunctionResult, errors: list[dict]) -> tuple[list[Text],
     head = (f"  {'ok  ' if state == 'passed' else 'FAIL'} {fn.name:24s} {fn.passed}/{len(fn.cases)} public cases"
             f"{bonus_note(fn)}")
     if state == "passed":
-        return [head, *_self_check_lines(errors, detailed=True)], False
+        checks, cut = _self_check_lines(errors, detailed=True)
+        return [head, *checks], cut
     if state == "not tested":
         failed = [c for c in fn.cases if not c.passed]
-        return [head + (f": {failed[0].message}" if failed else ": not tested"), *_self_check_lines(errors, False)], False
+        return [head + (f": {failed[0].message}" if failed else ": not tested"), *_self_check_lines(errors, False)[0]], False
     lines: list[Text] = [head]
     cut = False
     hints: set[str] = set()
@@ -122,7 +130,7 @@ def _function_lines(fn: FunctionResult, errors: list[dict]) -> tuple[list[Text],
     if len(failed) > MAX_CASES_SHOWN:
         lines.append(f"       {_ELLIPSIS} and {count(len(failed) - MAX_CASES_SHOWN, 'more failing case')}")
         cut = True
-    return lines + _self_check_lines(errors, detailed=False), cut
+    return lines + _self_check_lines(errors, detailed=False)[0], cut
 
 
 def _by_function(nb: NotebookResult) -> tuple[dict[str, list[dict]], list[dict]]:
@@ -171,7 +179,7 @@ def check_lines(label: str, nb: NotebookResult) -> tuple[list[str], bool]:
         wrapped = textwrap.wrap(", ".join(pending), 100, initial_indent="  not implemented yet: ",
                                 subsequent_indent=" " * 8, break_on_hyphens=False)
         lines += wrapped
-        lines += _self_check_lines([e for name in pending for e in by.get(name, [])], detailed=False)
+        lines += _self_check_lines([e for name in pending for e in by.get(name, [])], detailed=False)[0]
     return [plain(line) for line in lines], cut
 
 
