@@ -98,10 +98,11 @@ class Entry:
 
 
 def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENTRIES,
-         skip: tuple[str, ...] = ()) -> Iterator[Entry]:
+         skip: tuple[str, ...] = (), skip_environments: bool = False) -> Iterator[Entry]:
     """Everything below ``folder``, breadth first and sorted per folder, without recursion and without
-    following a link; folders named in ``skip`` are not entered. A folder deeper than ``max_depth`` is one
-    "skipped" entry, and so is the first entry past ``max_entries`` (the walk ends there)."""
+    following a link; folders named in ``skip`` are not entered, nor with ``skip_environments`` a virtual
+    environment (a folder holding ``pyvenv.cfg``). A folder deeper than ``max_depth`` is one "skipped" entry,
+    and so is the first entry past ``max_entries`` (the walk ends there)."""
     pending: deque[tuple[str, int]] = deque([("", 0)])
     seen = 0
     while pending:
@@ -127,7 +128,7 @@ def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENT
             if stat.S_ISLNK(info.st_mode):
                 yield Entry(path, "link")
             elif stat.S_ISDIR(info.st_mode):
-                if item.name in skip:
+                if item.name in skip or (skip_environments and (Path(item.path) / "pyvenv.cfg").is_file()):
                     continue
                 if depth + 1 >= max_depth:
                     yield Entry(path, "skipped", reason=f"nested deeper than {max_depth} folders")
@@ -194,13 +195,20 @@ def packed_code(data: bytes, name: str) -> str | None:
     return None
 
 
+#: Folders never part of what a kernel gets: version control.
+NOT_SUBMITTED = (".git", ".hg", ".svn")
+
+
 def submission_files(folder: Path) -> tuple[list[Entry], list[tuple[Entry, str]]]:
-    """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order; and
-    everything left out (links, FIFOs, devices, folders too deep, files past the limits), each with why."""
+    """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order (not in
+    :data:`NOT_SUBMITTED` folders nor virtual environments); and everything left out (links, FIFOs, devices,
+    folders too deep, files past the limits), each with why."""
     kept: list[Entry] = []
     left_out: list[tuple[Entry, str]] = []
     total = 0
-    for entry in walk(folder):
+    # a student's repository checked where it stands: its version control and virtual environment are no code
+    # of the submission (the README makes .venv beside the notebooks), and would crowd out what is
+    for entry in walk(folder, skip=NOT_SUBMITTED, skip_environments=True):
         if entry.kind == "folder":
             continue
         if entry.kind == "link":

@@ -26,7 +26,7 @@ from grader.engine.kernel import prepare_workspace
 from grader.engine.sandbox import Sandbox
 from grader.errors import UsageError
 from grader.grade import GradingContext, GradingOptions
-from grader.layout import MAX_DEPTH, packed_code, printable, stray_notebooks, submission_files, walk
+from grader.layout import MAX_DEPTH, MAX_SUBMISSION_FILES, packed_code, printable, stray_notebooks, submission_files, walk
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
 from grader.reports.document import csv_rows
@@ -354,3 +354,25 @@ def test_compiled_code_bytecode_and_archives_are_told_from_source_and_data(tmp_p
              "moments.csv": b"MZ,MX,MY\n1,2,3\n" + bytes(64), "notes.txt": b"BZh is how bzip2 starts\n"}
     assert [name for name, data in packed.items() if not packed_code(data, name)] == []
     assert [name for name, data in plain.items() if packed_code(data, name)] == []
+
+
+def test_a_students_repository_in_place_gives_the_kernel_its_files_not_its_venv_or_git(tmp_path):
+    """The README makes .venv beside the notebooks and the repository has .git: neither is code of the
+    submission (thousands of files that would crowd out the student's own); a helper module still goes."""
+    (tmp_path / "01_rotations.ipynb").write_text("{}")
+    (tmp_path / "mymath.py").write_text("X = 1\n")
+    (tmp_path / "helpers").mkdir()
+    (tmp_path / "helpers" / "more.py").write_text("Y = 2\n")
+    for venv in (".venv", "env"):  # any name: a virtual environment holds pyvenv.cfg
+        (tmp_path / venv / "lib" / "site-packages" / "numpy").mkdir(parents=True)
+        (tmp_path / venv / "pyvenv.cfg").write_text("home = /usr/bin\n")
+        for k in range(MAX_SUBMISSION_FILES + 5):
+            (tmp_path / venv / "lib" / "site-packages" / "numpy" / f"m{k}.py").write_text("")
+    (tmp_path / ".git" / "objects").mkdir(parents=True)
+    (tmp_path / ".git" / "HEAD").write_text("ref: refs/heads/main\n")
+    kept, left_out = submission_files(tmp_path)
+    assert sorted(e.relative for e in kept) == ["01_rotations.ipynb", "helpers/more.py", "mymath.py"]
+    assert left_out == []
+    hashed = submission_hash(tmp_path, NOTEBOOKS)
+    (tmp_path / ".venv" / "lib" / "site-packages" / "numpy" / "m0.py").write_text("changed")
+    assert submission_hash(tmp_path, NOTEBOOKS) == hashed  # what the kernel never gets does not regrade
