@@ -14,7 +14,7 @@ from typing import BinaryIO
 
 __all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS",
            "Entry", "walk", "printable", "submission_files", "open_regular", "MAX_DEPTH", "MAX_ENTRIES", "MAX_SUBMISSION_BYTES",
-           "MAX_SUBMISSION_FILES", "packed_code"]
+           "MAX_SUBMISSION_FILES", "packed_code", "NOT_SUBMITTED", "RELEASED_KIT_MARKER"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENT
          skip: tuple[str, ...] = (), skip_environments: bool = False) -> Iterator[Entry]:
     """Everything below ``folder``, breadth first and sorted per folder, without recursion and without
     following a link; folders named in ``skip`` are not entered, nor with ``skip_environments`` a virtual
-    environment (a folder holding ``pyvenv.cfg``). A folder deeper than ``max_depth`` is one "skipped" entry,
+    environment (a folder holding ``pyvenv.cfg``) or the released ``kit/`` (see :data:`RELEASED_KIT_MARKER`). A folder deeper than ``max_depth`` is one "skipped" entry,
     and so is the first entry past ``max_entries`` (the walk ends there)."""
     pending: deque[tuple[str, int]] = deque([("", 0)])
     seen = 0
@@ -128,7 +128,7 @@ def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENT
             if stat.S_ISLNK(info.st_mode):
                 yield Entry(path, "link")
             elif stat.S_ISDIR(info.st_mode):
-                if item.name in skip or (skip_environments and (Path(item.path) / "pyvenv.cfg").is_file()):
+                if item.name in skip or (skip_environments and _environment(Path(item.path))):
                     continue
                 if depth + 1 >= max_depth:
                     yield Entry(path, "skipped", reason=f"nested deeper than {max_depth} folders")
@@ -197,17 +197,30 @@ def packed_code(data: bytes, name: str) -> str | None:
 
 #: Folders never part of what a kernel gets: version control.
 NOT_SUBMITTED = (".git", ".hg", ".svn")
+#: The first line of the released ``kit/requirements.txt``: the folder it is in is the course's, not the student's.
+RELEASED_KIT_MARKER = "# kinegrade: what students install the checker from (written by `kinegrade release`)"
+
+
+def _environment(folder: Path) -> bool:
+    """Whether ``folder`` is a virtual environment (it holds ``pyvenv.cfg``) or the released ``kit/``."""
+    if (folder / "pyvenv.cfg").is_file():
+        return True
+    try:
+        with open_regular(folder / "requirements.txt") as f:
+            return f.read(len(RELEASED_KIT_MARKER.encode())).decode("utf-8", "replace") == RELEASED_KIT_MARKER
+    except OSError:
+        return False
 
 
 def submission_files(folder: Path) -> tuple[list[Entry], list[tuple[Entry, str]]]:
     """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order (not in
-    :data:`NOT_SUBMITTED` folders nor virtual environments); and everything left out (links, FIFOs, devices,
+    :data:`NOT_SUBMITTED` folders, virtual environments or the released ``kit/``); and everything left out (links, FIFOs, devices,
     folders too deep, files past the limits), each with why."""
     kept: list[Entry] = []
     left_out: list[tuple[Entry, str]] = []
     total = 0
-    # a student's repository checked where it stands: its version control and virtual environment are no code
-    # of the submission (the README makes .venv beside the notebooks), and would crowd out what is
+    # a student's repository checked where it stands: its version control, virtual environment and the released
+    # kit/ are no code of the submission (the README makes .venv beside the notebooks), and would crowd out what is
     for entry in walk(folder, skip=NOT_SUBMITTED, skip_environments=True):
         if entry.kind == "folder":
             continue

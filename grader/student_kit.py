@@ -27,7 +27,7 @@ from urllib.parse import urlsplit
 
 from . import __version__
 from .errors import ReleaseError, UsageError
-from .layout import Layout
+from .layout import RELEASED_KIT_MARKER, Layout
 from .scratch import scratch_folder
 
 __all__ = ["KIT_FOLDER", "WORKFLOW", "REQUIREMENTS", "PackageSource", "wheel_name", "build_wheel", "wheel_problems",
@@ -186,8 +186,9 @@ def workflow_text(source: PackageSource, notebooks: tuple[str, ...], digest: str
 def requirements_text(source: PackageSource, digest: str) -> str:
     """``kit/requirements.txt``: the checker and Jupyter, for ``pip install -r kit/requirements.txt`` run in
     the repository's root."""
-    return ("# What you install to open your notebooks and check them (written by `kinegrade release`): in the\n"
-            "# folder of your notebooks, run  python -m pip install -r kit/requirements.txt\n"
+    return (f"{RELEASED_KIT_MARKER}\n"
+            "# The checker and JupyterLab: in the folder of your notebooks, run\n"
+            "#     python -m pip install -r kit/requirements.txt\n"
             f"{source.requirement(digest, 'student')}\n")
 
 

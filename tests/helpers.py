@@ -22,6 +22,8 @@ _COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))
 NOTEBOOKS = _COURSE.names
 #: Every graded function of the course, as ``notebook:function``.
 GRADED = [f"{n.name}:{f.name}" for n in _COURSE.notebooks for f in n.rubric.functions]
+#: What a complete submission scores: every notebook's maximum and every bonus point the rubrics offer.
+FULL_MARKS = sum(n.rubric.max_score + n.rubric.bonus_max for n in _COURSE.notebooks)
 #: Every graded function's case generator, from the course modules.
 GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import psutil
 import pytest
 from attacks import ATTACKS, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
-from helpers import NOTEBOOKS, cgroups_unusable, grader_site_packages
+from helpers import FULL_MARKS, NOTEBOOKS, cgroups_unusable, grader_site_packages
 from markdown_it import MarkdownIt
 
 from grader.boundary import COULD_NOT_COMPARE
@@ -130,7 +130,7 @@ def connected(server: socket.socket) -> bool:
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     assert batch["codes"] == {TIMEOUT: 0, ROOMY_TIMEOUT: 0}
     for out in batch["outs"]:
-        assert read_result(out / "honest_student" / "result.json").score == 400
+        assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
     graded = sorted(p.parent.name for out in batch["outs"] for p in out.glob("*/result.json"))
     assert graded == sorted([a.name for a in ATTACKS] + ["honest_student"] * 2)
 
@@ -209,7 +209,7 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
                                "--sandbox", "bubblewrap"],
                               env={**os.environ, "TMPDIR": str(scratch)}, capture_output=True, text=True, timeout=1800)
         assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
-        assert read_result(out / "honest_student" / "result.json").score == 400
+        assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
         for attack in attacks:
             result = read_result(out / attack.name / "result.json")
             nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
@@ -305,7 +305,7 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
                           preexec_fn=lambda: os.sched_setaffinity(0, {core}), capture_output=True, text=True,
                           timeout=1800)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
-    assert read_result(out / "honest_student" / "result.json").score == 400
+    assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
     result = read_result(out / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes

@@ -14,7 +14,7 @@ import shutil
 
 import nbformat
 import pytest
-from helpers import grader_site_packages
+from helpers import FULL_MARKS, grader_site_packages
 
 from grader.cli import main
 from grader.course.defaults import FORBIDDEN_NAMES
@@ -165,7 +165,7 @@ def test_a_notebook_that_delegates_to_forbidden_names_scores_0_on_each_beside_an
         (delegator / f"{notebook}.ipynb").write_text(normalized_text(nb))
     assert main(["grade", str(submissions), "--out", str(tmp_path / "out"), "--jobs", "2", "--seed", "forbidden-names",
                  *sandbox_option]) == 0
-    assert read_result(tmp_path / "out" / "honest_student" / "result.json").score == 400
+    assert read_result(tmp_path / "out" / "honest_student" / "result.json").score == FULL_MARKS
     result = read_result(tmp_path / "out" / "delegator" / "result.json")
     graded = [nb for nb in result.notebooks if nb.name in DELEGATES]  # notebook 03 has nothing to delegate
     assert len(graded) == len(DELEGATES)
@@ -290,7 +290,7 @@ def test_optional_imports_are_graded_and_a_try_gets_nothing_forbidden(tmp_path, 
         (folder / "02_quaternions.ipynb").write_text(normalized_text(nb))
     assert main(["grade", str(submissions), "--out", str(tmp_path / "out"), "--jobs", "2", "--seed", "optional",
                  *sandbox_option]) == 0
-    assert read_result(tmp_path / "out" / "honest_student" / "result.json").score == 400
+    assert read_result(tmp_path / "out" / "honest_student" / "result.json").score == FULL_MARKS
     def notebook_02(student: str):
         result = read_result(tmp_path / "out" / student / "result.json")
         return next(nb for nb in result.notebooks if nb.name == "02_quaternions")

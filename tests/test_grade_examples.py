@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, rendered_text, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, NOTEBOOKS, rendered_text, without_timing
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
@@ -27,7 +27,7 @@ def functions(res, notebook):
 
 def test_complete_student_gets_full_marks(graded_examples):
     res = result(graded_examples, "ada_complete")
-    assert res.score == res.max_score == 400 and res.status is Status.GRADED
+    assert res.max_score == 400 and res.score == FULL_MARKS == 404 and res.status is Status.GRADED  # 4 bonus points
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
     for nb in res.notebooks:  # where a worker's time went; running the kernel holds its execution
         assert set(nb.stages) == {"read and scan", "cases", "run", "judge and pictures"}
@@ -162,7 +162,7 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     res = result(graded_examples, "eve_loops")
     status = {nb.name: nb for nb in res.notebooks}
     # eve's functions are right: the loop cell is interrupted, recorded, and the notebook goes on
-    assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 100
+    assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 104  # with its bonus
     limit = rubrics["01_rotations"].cell_timeout
     ((cell, message),) = [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors]
     # the CPU-time limit, or on a very busy machine the wall-clock one: interrupted either way
@@ -177,10 +177,11 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
 
 def test_gradebook(graded_examples):
     rows = list(csv.DictReader((graded_examples / "gradebook.csv").open()))
-    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
+    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "bonus", "status"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
-    assert by_student["ada_complete"]["total"] == "400.00" and by_student["eve_loops"]["status"] == "graded"
+    assert by_student["ada_complete"]["total"] == "404.00" and by_student["ada_complete"]["bonus"] == "4.00"
+    assert by_student["eve_loops"]["status"] == "graded"
     assert by_student["dan_invalid"]["02_quaternions"] == "100.00"
     for row in rows:  # the total is the sum of the notebook scores as shown
         assert f"{sum(float(row[n]) for n in NOTEBOOKS):.2f}" == row["total"]

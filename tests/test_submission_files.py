@@ -33,6 +33,7 @@ from grader.reports.document import csv_rows
 from grader.reports.gradebook import gradebook_csv
 from grader.reports.store import Writer, read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree, scratch_folder, sweep
+from grader.student_kit import PackageSource, kit_files, wheel_name
 
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
 
@@ -357,8 +358,9 @@ def test_compiled_code_bytecode_and_archives_are_told_from_source_and_data(tmp_p
 
 
 def test_a_students_repository_in_place_gives_the_kernel_its_files_not_its_venv_or_git(tmp_path):
-    """The README makes .venv beside the notebooks and the repository has .git: neither is code of the
-    submission (thousands of files that would crowd out the student's own); a helper module still goes."""
+    """The README makes .venv beside the notebooks, the repository has .git and the released kit/ (the wheel):
+    none is code of the submission (thousands of files that would crowd out the student's own, an archive noted
+    in every feedback); a helper module still goes, and a student's own folder named kit too."""
     (tmp_path / "01_rotations.ipynb").write_text("{}")
     (tmp_path / "mymath.py").write_text("X = 1\n")
     (tmp_path / "helpers").mkdir()
@@ -370,9 +372,19 @@ def test_a_students_repository_in_place_gives_the_kernel_its_files_not_its_venv_
             (tmp_path / venv / "lib" / "site-packages" / "numpy" / f"m{k}.py").write_text("")
     (tmp_path / ".git" / "objects").mkdir(parents=True)
     (tmp_path / ".git" / "HEAD").write_text("ref: refs/heads/main\n")
+    for path, text in kit_files(tmp_path, PackageSource(), NOTEBOOKS, None).items():  # requirements, check.yml, ...
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    (tmp_path / "kit" / wheel_name()).write_bytes(b"PK\x03\x04 the released wheel")
     kept, left_out = submission_files(tmp_path)
-    assert sorted(e.relative for e in kept) == ["01_rotations.ipynb", "helpers/more.py", "mymath.py"]
+    assert sorted(e.relative for e in kept) == [".github/workflows/check.yml", ".gitignore", "01_rotations.ipynb",
+                                                "helpers/more.py", "mymath.py"]
     assert left_out == []
+    own = tmp_path.parent / "own"  # a student's own kit/ is the student's
+    (own / "kit").mkdir(parents=True)
+    (own / "kit" / "requirements.txt").write_text("numpy\n")
+    (own / "kit" / "tools.py").write_text("Z = 3\n")
+    assert [e.relative for e in submission_files(own)[0]] == ["kit/requirements.txt", "kit/tools.py"]
     hashed = submission_hash(tmp_path, NOTEBOOKS)
     (tmp_path / ".venv" / "lib" / "site-packages" / "numpy" / "m0.py").write_text("changed")
     assert submission_hash(tmp_path, NOTEBOOKS) == hashed  # what the kernel never gets does not regrade
