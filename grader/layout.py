@@ -101,8 +101,9 @@ def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENT
          skip: tuple[str, ...] = (), skip_environments: bool = False) -> Iterator[Entry]:
     """Everything below ``folder``, breadth first and sorted per folder, without recursion and without
     following a link; folders named in ``skip`` are not entered, nor with ``skip_environments`` a virtual
-    environment (a folder holding ``pyvenv.cfg``) or the released ``kit/`` (see :data:`RELEASED_KIT_MARKER`). A folder deeper than ``max_depth`` is one "skipped" entry,
-    and so is the first entry past ``max_entries`` (the walk ends there)."""
+    environment (a folder holding ``pyvenv.cfg``) or the released ``kit/`` (see :data:`RELEASED_KIT_MARKER`).
+    A folder deeper than ``max_depth`` is one "skipped" entry, and so is the first entry past ``max_entries``
+    (the walk ends there)."""
     pending: deque[tuple[str, int]] = deque([("", 0)])
     seen = 0
     while pending:

@@ -73,7 +73,8 @@ def test_check_works_in_a_students_copy_without_solutions(tmp_path, layout, caps
     out = capsys.readouterr().out
     assert "FAIL quat_mul" in out and "ok   forward_kinematics" in out
     text = summary.read_text()
-    assert "| 02_quaternions | `quat_mul` | 0/2 ❌ | 0.00 / 10.00 |" in text and "386.00 / 400.00 points" in text  # 01's 4 bonus points too
+    assert "| 02_quaternions | `quat_mul` | 0/2 ❌ | 0.00 / 10.00 |" in text
+    assert "386.00 / 400.00 points" in text  # with 01's 4 bonus points
     assert "| 03_forward_kinematics | `forward_kinematics` | 2/2 ✅ | 36.00 / 36.00 |" in text
     assert "points on the public cases" in text
 
