@@ -110,7 +110,11 @@ def test_a_passing_function_whose_self_check_fails_shows_the_check_in_full():
     lines, _ = check_lines("01.ipynb", _notebook(passing, cell_errors=(err,)))
     assert lines[1:] == ["  ok   skew                     1/1 public cases",
                          "       self-check in code cell 14 failed at `check('skew', skew(v), w)`",
-                         "         said:     skew expected: [1. 2.] received: [2. 1.]"]  # on one line, as all its text
+                         "         said:     skew", "                   expected: [1. 2.]",
+                         "                   received: [2. 1.]"]  # each line after the kit's indent: none starts one
+    many = _self_check(14, "check()", ["skew"], evalue="\n".join(f"line {k}" for k in range(40)))
+    lines, cut = check_lines("01.ipynb", _notebook(passing, cell_errors=(many,)))
+    assert cut and len(lines) == 2 + 1 + 5 + 1 and lines[-1].strip() == "…"  # bounded
 
 
 def test_an_untouched_notebook_is_a_few_lines():

@@ -19,7 +19,8 @@ from .document import Code, Heading, Inline, Para, Table, Text, markdown_blocks,
 from .feedback import bonus_note, bonus_total, case_title, cell_error_text, error_note, feedback_markdown, function_state
 from .words import count
 
-__all__ = ["check_lines", "summary_markdown", "check_feedback", "fit", "MAX_CASES_SHOWN", "WIDTH", "CHECK_FEEDBACK"]
+__all__ = ["check_lines", "summary_markdown", "check_feedback", "fit", "MAX_CASES_SHOWN", "WIDTH", "CHECK_FEEDBACK",
+           "MESSAGE_LINES"]
 
 #: The feedback file ``check`` writes beside the notebooks (the released .gitignore leaves it out of commits).
 CHECK_FEEDBACK = "kinegrade-check.md"
@@ -86,17 +87,27 @@ def _case_lines(case: CaseResult, hint_shown: set[str]) -> tuple[list[Text], boo
     return lines, cut
 
 
+#: At most this many lines of a failed self-check's message (the notebook's check helper says what, expected,
+#: received and the tolerance on a line each).
+MESSAGE_LINES = 5
+
+
 def _self_check_lines(errors: list[dict], detailed: bool) -> tuple[list[Text], bool]:
-    """The self-checks that failed on one function, and whether a message was cut; their message (on one line,
-    as all text a student chose) only when ``detailed``: the public cases passed, so no block above shows values."""
+    """The self-checks that failed on one function, and whether a message was cut; their message only when
+    ``detailed`` (the public cases passed, so no block above shows values): each of its first lines fit to one
+    terminal line, after the kit's indent and label, so that none starts a line of its own."""
     lines: list[Text] = []
     cut = False
     for err in errors:
         lines.append(("       self-check ", *_cell_error_head(err)))
-        if detailed and err["evalue"]:
-            text, was_cut = fit(str(err["evalue"]))
-            lines.append(f"         {'said:':10s}{text}")
+        said = [line for line in str(err["evalue"]).splitlines() if line.strip()] if detailed else []
+        for k, line in enumerate(said[:MESSAGE_LINES]):
+            text, was_cut = fit(line)
+            lines.append(f"         {'said:' if k == 0 else '':10s}{text}")
             cut = cut or was_cut
+        if len(said) > MESSAGE_LINES:
+            lines.append(f"         {'':10s}{_ELLIPSIS}")
+            cut = True
     return lines, cut
 
 
