@@ -99,6 +99,15 @@ def _expected_passes(robots):
     }
 
 
+def _points(rubric, cases, rule) -> float:
+    """The points of ``rule``'s passed cases: the function's own over its main cases, the bonus over its bonus ones."""
+    total = 0.0
+    for bonus, points in ((False, rubric.main_points), (True, rubric.bonus_points)):
+        part = [c for c in cases if rubric.is_bonus(c) == bonus]
+        total += points * sum(map(rule, part)) / len(part) if part else 0.0
+    return total
+
+
 def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots, layout, sandbox,
                                                                 course):
     res = result(graded_examples, "carla_buggy")
@@ -111,12 +120,12 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples,
             rule = expected.get((nb.name, fn.name), lambda c: True)
             assert [c.label for c in cases[fn.name]] == [c.label for c in fn.cases], (nb.name, fn.name)
             assert [c.passed for c in fn.cases] == [rule(c) for c in cases[fn.name]], (nb.name, fn.name)
-            points = rubrics[nb.name].function(fn.name).points
-            assert fn.score == pytest.approx(points * sum(map(rule, cases[fn.name])) / len(fn.cases), abs=1e-4)
+            rubric = rubrics[nb.name].function(fn.name)
+            assert fn.score == pytest.approx(_points(rubric, cases[fn.name], rule), abs=1e-4)
             if (nb.name, fn.name) in expected:
-                assert 0 <= fn.score < points
+                assert 0 <= fn.score < fn.max_score
             else:
-                assert fn.score == points
+                assert fn.score == fn.max_score == rubric.main_points + rubric.bonus_points
     assert 0 < res.score < 400
 
 
