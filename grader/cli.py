@@ -26,6 +26,7 @@ from .reports.words import count
 
 if TYPE_CHECKING:
     from .course.registry import Course
+    from .engine.runner import NotebookRunner
     from .grade import GradingContext
 
 __all__ = ["main", "EXIT_STATUSES"]
@@ -263,6 +264,8 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print(f"note: each kernel's memory is bounded per process only, not for its whole process tree "
               f"({sandbox.cgroup_reason}); see docs/threat-model.md", file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
+    if getattr(args, "runner", None) is not None:
+        overrides["runner"] = args.runner
     return GradingContext(course, GradingOptions(layout, sandbox, seed=seed, cell_timeout=getattr(args, "timeout", None),
                                                  **overrides))
 
@@ -576,12 +579,15 @@ def _require_grading_stack(command: str) -> None:
                          f"not installed): {GRADE_EXTRA}. Students need only `kinegrade check`.")
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, runner: NotebookRunner | None = None) -> int:
+    """The command line. ``runner`` (a test seam, like ``grade_batch``'s ``worker_setup``) replaces the
+    kernel that runs each notebook (:mod:`grader.engine.runner`); the ``kinegrade`` command never does."""
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error argparse printed
         return int(exc.code or 0)
+    args.runner = runner
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2

@@ -23,11 +23,10 @@ from .cache import grader_fingerprint, seed_fingerprint, submission_hash
 from .course.cases import CASES_VERSION, case_seed, generate_cases
 from .course.protocol import CaseContext
 from .course.registry import Course, CourseModule, course_oracles
-from .engine.cgroup import SANDBOX_TASKS, kernel_cgroup
-from .engine.execute import Outcome, run_notebook
-from .engine.harness import call_in_process
-from .engine.kernel import prepare_kernel
+from .engine.execute import Outcome
+from .engine.harness import call_in_process, missing_function
 from .engine.policy import check_imports, import_policy
+from .engine.runner import NotebookRunner, run_in_kernel
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
 from .judge.compare import comparison
@@ -42,10 +41,8 @@ from .model.cases import Case
 from .model.key import KeyOptions, ResultKey
 from .model.results import FunctionResult, NotebookResult, StudentResult
 from .model.status import Status
-from .model.values import Missing
 from .notebooks import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
 from .rubric import FunctionRubric, NotebookRubric
-from .scratch import scratch_folder
 
 __all__ = ["GradingOptions", "GradingCache", "GradingContext", "grade_student", "grade_notebook", "notebook_outcome",
            "student_result", "DEFAULT_SEED",
@@ -68,6 +65,8 @@ class GradingOptions:
     only: tuple[str, ...] | None = None
     #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
     attempt: str = ""
+    #: What runs a notebook (:mod:`grader.engine.runner`): a fresh sandboxed kernel; only tests hand another.
+    runner: NotebookRunner = run_in_kernel
 
 
 class GradingCache:
@@ -255,16 +254,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     stages.done("read and scan")
     cases = ctx.cases(student, rubric)
     stages.done("cases")
-    # both removed however the run ends; a dead worker's are swept by the next batch
-    with scratch_folder() as tmp, kernel_cgroup(ctx.options.sandbox.cgroups, rubric.limits.memory_mb * 2**20,
-                                                rubric.limits.processes + SANDBOX_TASKS) as cgroup:
-        # a notebook in a nested folder runs in that folder, as it would on the student's machine
-        launch, notes = prepare_kernel(ctx.options.sandbox, rubric, path.parent, ctx.options.layout.data, tmp, cgroup)
-        execution = run_notebook(nb, rubric, cases, ctx.options.sandbox, launch, ctx.course.module(notebook).codecs)
-        killed = cgroup.oom_kills() if cgroup else 0
-    if killed:
-        notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "
-                     f"{killed} of them {'was' if killed == 1 else 'were'} killed")
+    execution, notes = ctx.options.runner(nb, rubric, cases, ctx.options.sandbox, path.parent,
+                                          ctx.options.layout.data, ctx.course.module(notebook).codecs)
     stages.done("run")
     notes += execution.dropped
     if execution.truncated:
@@ -328,7 +319,7 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
         function = functions.get(f.name)
         codec = ctx.course.module(notebook).codecs.get(f.name, "numbers")
         outputs[f.name] = (call_in_process(function, cases[f.name], f.timeout, codec) if callable(function) else
-                           [Missing(f"the notebook does not define a function named {f.name}")] * len(cases[f.name]))
+                           [missing_function(f.name)] * len(cases[f.name]))
     return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), ctx.course.module(notebook), pictures=False)[0]
 
 

@@ -1,27 +1,43 @@
 """Helpers shared by the tests."""
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import io
 import json
 import os
+import pickle
+import shutil
+import signal
 import site
 import sys
+import time
+import traceback
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
+import nbformat
 from hypothesis import settings
 
-from grader.course.registry import load_course
-from grader.layout import Layout
+from grader.engine.execute import CellError, Execution, Outcome
+from grader.engine.harness import call_in_process, clean_traceback, missing_function
+from grader.engine.kernel import prepare_workspace
+from grader.engine.sandbox import Sandbox
+from grader.model.cases import Case
+from grader.notebooks import cell_name, code_cells
+from grader.rubric import DEFAULT_RUBRICS, NotebookRubric
+from grader.scratch import scratch_folder
 
 #: How the shared ``graded_examples`` fixture grades examples/submissions; a test that grades the
 #: examples again with these arguments must get the same files. The rubrics' own cell time limit
 #: applies (no --timeout).
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
-_COURSE = load_course(Layout.discover(Path(__file__).resolve().parent.parent))
-#: The kit's course notebooks (from its rubrics), for parametrizing tests at collection time.
-NOTEBOOKS = _COURSE.names
-#: Every graded function's case generator, from the course modules.
-GENERATORS = {name: generator for n in _COURSE.notebooks for name, generator in n.module.cases.items()}
+#: The kit's course notebooks, for parametrizing tests at collection time: the names of its rubric files,
+#: read without loading the course (that takes seconds; the ``course`` fixture loads it once, when a test
+#: needs it, and tests/test_course.py checks that its names are these).
+NOTEBOOKS = tuple(path.stem for path in sorted(DEFAULT_RUBRICS.glob("*.toml")))
 
 
 #: Hypothesis profiles (registered in conftest.py, chosen by $HYPOTHESIS_PROFILE): ``ci``, the default of
@@ -90,3 +106,91 @@ def nest(folder: Path, depth: int) -> Path:
     finally:
         os.chdir(here)
     return folder
+
+
+class _CellTimeout(BaseException):
+    """A cell of the in-process runner past its time limit (not an Exception: the cell cannot catch it)."""
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float) -> Iterator[None]:
+    def expired(_signum: int, _frame: object) -> None:
+        raise _CellTimeout()
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@contextlib.contextmanager
+def _inside(work: Path) -> Iterator[None]:
+    """This process in ``work`` as a kernel would be: there as its working folder and first on the path, its
+    prints kept from the test's output, and whatever it imported forgotten afterwards."""
+    here, path, modules = Path.cwd(), list(sys.path), set(sys.modules)
+    os.chdir(work)
+    sys.path.insert(0, str(work))
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            yield
+    finally:
+        os.chdir(here)
+        sys.path[:] = path
+        for name in set(sys.modules) - modules:
+            del sys.modules[name]
+
+
+def run_in_process(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
+                   sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str]) -> tuple[Execution, list[str]]:
+    """The runner seam's fake (``grader/engine/runner.py``; ``main(argv, runner=run_in_process)``,
+    ``GradingOptions(runner=...)``): the notebook's code cells and then each graded function on its cases,
+    run in this process, in a private copy of the submission with the course data, as a kernel would.
+
+    Only for the kit's own notebooks (the examples, the masters, a test's edits of them) in tests whose
+    subject is not the kernel: reports, result keys, shards, the command line, workflows. It starts no
+    kernel and no process; a cell that raises is a cell error and the notebook goes on; a cell past the
+    rubric's ``cell_timeout`` (wall-clock seconds here, CPU seconds in a kernel) is interrupted as a kernel's
+    is. Outputs go through the same codec as a kernel's (``call_in_process``), so they are judged alike:
+    tests/test_runner.py checks that the examples get the kernel's grades with it."""
+    started = time.monotonic()
+    namespace: dict[str, Any] = {"__name__": "__main__"}
+    errors: list[CellError] = []
+    with scratch_folder() as tmp:
+        work = tmp / "work"
+        notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(folder, data, work)]
+        with _inside(work):
+            for index, source in code_cells(nb):
+                try:
+                    with _time_limit(rubric.cell_timeout):
+                        exec(compile(source, f"<cell {index}>", "exec"), namespace)
+                except _CellTimeout:
+                    errors.append(CellError(index, "TimeoutError", f"{cell_name(nb, index)} ran past "
+                                            f"{rubric.cell_timeout:g} s of CPU time and was interrupted (an endless loop?)", ""))
+                except Exception as exc:  # the cell's error, as a kernel reports it; the notebook goes on
+                    errors.append(CellError(index, type(exc).__name__, str(exc)[:500],
+                                            clean_traceback("".join(traceback.format_exception(exc)))[-2500:]))
+            timeouts = {f.name: f.timeout for f in rubric.functions}
+            outputs = {name: call_in_process(namespace[name], function_cases, timeouts[name], codecs.get(name, "numbers"))
+                       if callable(namespace.get(name)) else [missing_function(name)] * len(function_cases)
+                       for name, function_cases in cases.items()}
+    return Execution(Outcome.RAN, "", outputs, tuple(errors), seconds=time.monotonic() - started), notes
+
+
+def made_once(folder: Path, make: Callable[[Path], Any]) -> Any:
+    """``make(folder)``'s value, made by the first of the test processes that asks (pytest-xdist runs
+    several) and read back by the others: ``folder`` (below ``tmp_path_factory.getbasetemp().parent``, which
+    they share) is made under a lock, and its value kept beside it. For what a session fixture grades:
+    ``make`` must be a function of the code alone, the same in every process."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    done = folder.with_name(folder.name + ".pickle")
+    with open(folder.with_name(folder.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():  # the first to ask, or the one after a process whose make failed
+            if folder.exists():
+                shutil.rmtree(folder)
+            folder.mkdir()
+            value = make(folder)
+            done.write_bytes(pickle.dumps(value))
+        return pickle.loads(done.read_bytes())

@@ -38,7 +38,7 @@ from . import kernel_side
 from .kernel_side import codec as kernel_codec
 from .kernel_side.codec import MAX_DATA_DEPTH, MAX_ITEMS, MAX_TEXT
 
-__all__ = ["clean_traceback", "new_token", "harness_source", "mime_type", "decode_outputs",
+__all__ = ["clean_traceback", "new_token", "harness_source", "mime_type", "decode_outputs", "missing_function",
            "MAX_ELEMENTS", "send_order", "restore_order", "call_in_process", "MAX_TEXT",
            "MAX_ITEMS", "MAX_DATA_DEPTH", "MAX_MESSAGE_BYTES", "MAX_DIMENSIONS", "MAX_DIGITS"]
 
@@ -199,8 +199,7 @@ def decode_outputs(outputs: list[dict[str, Any]], token: str, function: str, n_c
         if not isinstance(message, dict) or message.get("function") != function:
             continue
         if message.get("missing"):
-            return [Missing(f"the notebook does not define a function named {function}: was it renamed, "
-                            f"deleted, or defined in a cell that failed?")] * n_cases
+            return [missing_function(function)] * n_cases
         results = message.get("results")
         if not isinstance(results, list) or len(results) != n_cases:
             return [Missing("the harness output was incomplete")] * n_cases
@@ -233,6 +232,12 @@ class _OutOfTime(Exception):
 
 def _alarm(signum: int, frame: Any) -> None:
     raise _OutOfTime()
+
+
+def missing_function(function: str) -> Missing:
+    """The output of every case of a graded function the notebook does not define."""
+    return Missing(f"the notebook does not define a function named {function}: was it renamed, deleted, or "
+                   f"defined in a cell that failed?")
 
 
 def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit: float,
