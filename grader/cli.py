@@ -23,6 +23,7 @@ from .layout import Layout, closest_notebook, course_name
 from .model.status import Status
 from .private_parts import overrides_private
 from .reports.words import count
+from .similarity.settings import DEFAULT_THRESHOLD, Settings
 
 if TYPE_CHECKING:
     from .course.registry import Course
@@ -90,6 +91,16 @@ def _at_least_zero(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be 0 (all) or more, got {value}")
+    return value
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"must be more than 0 and at most 1, got {text}")
     return value
 
 
@@ -192,6 +203,24 @@ def _parser() -> argparse.ArgumentParser:
     audit.add_argument("--sample", type=_at_least_zero, default=0, help="judge at most N mutants per function, "
                                                                         "every k-th in a fixed order (default: all)")
 
+    similarity = command("similarity", "report pairs of students whose code of a graded function is alike",
+                         "Compares each graded function of every student with the others' (and with the files of "
+                         "--against) after normalising names, comments, docstrings, layout, strings and the order of "
+                         "independent statements; the released skeleton's code is left out. Writes similarity.csv and "
+                         "similarity.html (pairs side by side, matched lines marked) into --out. Evidence to read, "
+                         "not a verdict.")
+    similarity.add_argument("submissions", type=Path, help="SUBMISSIONS/<student>/<notebook>.ipynb, as for grade")
+    similarity.add_argument("--out", type=Path, default=Path("similarity"), help="output folder")
+    similarity.add_argument("--threshold", type=_share, default=DEFAULT_THRESHOLD,
+                            help="report pairs whose score (0-1: the share of both sides' own code that is alike) is "
+                                 "at least this")
+    similarity.add_argument("--common", type=_at_least_one, default=Settings.common,
+                            help="a passage that more than this many students wrote alike is the usual way to write "
+                                 "it and does not count between students (it does against --against)")
+    similarity.add_argument("--against", type=Path, help="a folder of known public solutions (.py and .ipynb files, "
+                                                         "any function names) to compare every student with "
+                                                         "(default: none)")
+
     kernel_env = command("kernel-env", "make the environment students' kernels run from",
                          "A virtual environment with only numpy, matplotlib and ipykernel (the `kernel` extra of "
                          "pyproject.toml) and what they need, at this environment's versions: at "
@@ -261,8 +290,11 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print("warning: kernels run without a sandbox (--sandbox none); student code can read and write "
               "whatever this user can. See docs/threat-model.md.", file=sys.stderr)
     if sandbox.cgroups is None and not own_code:
-        print(f"note: each kernel's memory is bounded per process only, not for its whole process tree "
-              f"({sandbox.cgroup_reason}); see docs/threat-model.md", file=sys.stderr)
+        print(f"note: each kernel's memory is bounded per process only, not for its whole process tree, and kernels "
+              f"get no CPU quota ({sandbox.cgroup_reason}); see docs/threat-model.md", file=sys.stderr)
+    elif sandbox.cgroups is not None and not sandbox.cgroups.has_cpu and not own_code:
+        print("note: kernels get no CPU quota (their cgroups have no cpu controller); see docs/threat-model.md",
+              file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     if getattr(args, "runner", None) is not None:
         overrides["runner"] = args.runner
@@ -349,7 +381,8 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
 
     from .grade import grade_notebook
     from .model.results import points
-    from .reports.check import check_lines, summary_rows
+    from .reports.check import check_lines, summary_markdown
+    from .reports.document import plain
 
     course = _course(args, layout)
     chosen = []
@@ -364,8 +397,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
     ctx = _context(args, layout, own_code=True, course=course, public_only=True)
-    summary = ["## kinegrade check (public cases)", "", "| notebook | function | public cases | points |",
-               "|---|---|---:|---:|"]
+    checked = []
     earned = possible = 0.0
     failing = False
     for path, name in chosen:
@@ -373,17 +405,15 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
         result = grade_notebook(ctx, "student", folder, name)
         print()
         if name != path.stem:
-            print(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)")
+            print(plain(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)"))
         print("\n".join(check_lines(str(path), result)))
-        summary += summary_rows(result)
+        checked.append(result)
         earned, possible = earned + float(points(result.score)), possible + result.max_score
         failing = failing or result.status != Status.GRADED or any(not c.passed for f in result.functions for c in f.cases)
-    summary += ["", f"**{points(earned)} / {points(possible)} points on the public cases.** Hidden cases are graded "
-                    f"later."]
     print(f"\n{points(earned)} / {points(possible)} points on the public cases (hidden cases are graded later)")
     if args.summary:
         with args.summary.open("a", encoding="utf-8") as f:
-            f.write("\n".join(summary) + "\n")
+            f.write(summary_markdown(checked, points(earned), points(possible)))
     return 1 if args.strict and failing else 0
 
 
@@ -543,6 +573,35 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     return 0
 
 
+def _similarity(args: argparse.Namespace, layout: Layout) -> int:
+    from .batch import discover
+    from .similarity.compare import Graded, compare_class
+    from .similarity.report import write_report
+
+    _output_folder(args.out)
+    if args.against is not None and not args.against.is_dir():
+        raise UsageError(f"--against {args.against} is not a folder (give a folder of .py or .ipynb files)")
+    course = _course(args, layout)
+    graded = [Graded(n.name, tuple(f.name for f in n.rubric.functions), layout.assignment(n.name))
+              for n in course.notebooks]
+    for g in graded:
+        if not g.skeleton.is_file():
+            raise UsageError(f"{g.skeleton} does not exist: the released skeleton, whose code is left out of "
+                             f"the comparison; run `kinegrade release`")
+    submissions = discover(args.submissions, course.names, exclude=(args.out,))
+    findings = compare_class(submissions, graded, Settings(threshold=args.threshold, common=args.common),
+                             against=args.against)
+    csv_path, html_path = write_report(findings, args.out)
+    students = sum(not m.b.public for m in findings.matches)
+    print(f"{count(students, 'pair')} of students and {count(len(findings.matches) - students, 'match', 'matches')} with public "
+          f"solutions at a score of {args.threshold:g} or more; wrote {csv_path} and {html_path} (evidence to read, "
+          f"not a verdict)")
+    if findings.notes:
+        print(f"{count(len(findings.notes), 'note')} on what was skipped (unreadable notebooks, cells that do not "
+              f"parse, functions not found): listed at the end of {html_path}", file=sys.stderr)
+    return 0
+
+
 def _kernel_env(args: argparse.Namespace, layout: Layout) -> int:
     from .engine.kernel_env import create_kernel_env, default_location, find_kernel_env, pinned_versions
 
@@ -594,7 +653,7 @@ def main(argv: list[str] | None = None, *, runner: NotebookRunner | None = None)
     commands = {"grade": _grade, "check": _check, "release": _release, "report": _report, "merge": _merge,
                 "collect": _collect, "export": _export, "gradescope-zip": _gradescope_zip,
                 "gradescope-run": _gradescope_run, "export-robot": _export_robot, "audit": _audit,
-                "kernel-env": _kernel_env}
+                "kernel-env": _kernel_env, "similarity": _similarity}
     try:
         if args.root is not None and not Path(args.root).is_dir():
             raise UsageError(f"--root {args.root} is not a folder")

@@ -40,6 +40,12 @@ def course(layout) -> Course:
 
 
 @pytest.fixture(scope="session")
+def generators(course):
+    """Every graded function's case generator, from the course modules."""
+    return {name: generator for n in course.notebooks for name, generator in n.module.cases.items()}
+
+
+@pytest.fixture(scope="session")
 def rubrics(course):
     """The course's rubrics by notebook name."""
     return {n.name: n.rubric for n in course.notebooks}

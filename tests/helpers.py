@@ -20,13 +20,14 @@ from typing import Any
 import nbformat
 from hypothesis import settings
 
+from grader.boundary import Boundary
 from grader.engine.execute import CellError, Execution, Outcome
 from grader.engine.harness import call_in_process, clean_traceback, missing_function
 from grader.engine.kernel import prepare_workspace
 from grader.engine.sandbox import Sandbox
 from grader.model.cases import Case
 from grader.notebooks import cell_name, code_cells
-from grader.rubric import DEFAULT_RUBRICS, NotebookRubric
+from grader.rubric import DEFAULT_RUBRICS, NotebookRubric, load_rubric
 from grader.scratch import scratch_folder
 
 #: How the shared ``graded_examples`` fixture grades examples/submissions; a test that grades the
@@ -34,10 +35,11 @@ from grader.scratch import scratch_folder
 #: applies (no --timeout).
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
-#: The kit's course notebooks, for parametrizing tests at collection time: the names of its rubric files,
-#: read without loading the course (that takes seconds; the ``course`` fixture loads it once, when a test
-#: needs it, and tests/test_course.py checks that its names are these).
+#: The kit's course notebooks and graded functions (``notebook:function``), for parametrizing tests at
+#: collection time: read from its rubric files without loading the course (that takes seconds; the
+#: ``course`` fixture loads it once, when a test needs it, and tests/test_course.py checks these against it).
 NOTEBOOKS = tuple(path.stem for path in sorted(DEFAULT_RUBRICS.glob("*.toml")))
+GRADED = [f"{name}:{f.name}" for name in NOTEBOOKS for f in load_rubric(DEFAULT_RUBRICS / f"{name}.toml").functions]
 
 
 #: Hypothesis profiles (registered in conftest.py, chosen by $HYPOTHESIS_PROFILE): ``ci``, the default of
@@ -52,6 +54,21 @@ def scaled(examples: int, **kwargs) -> settings:
     """A test's hypothesis settings: ``examples`` examples under the ``ci`` profile, more under ``deep``;
     ``kwargs`` are further settings (``suppress_health_check``, ...)."""
     return settings(max_examples=examples * _EXAMPLES_FACTOR.get(PROFILE, 1), **kwargs)
+
+
+def rendered_text(markdown: str | Path) -> str:
+    """What a reader sees of a Markdown page (a file or its text): rendered by a CommonMark renderer
+    (markdown-it-py), its text with whitespace collapsed. Student text in the kit's Markdown is escaped;
+    tests look for words the way people read them."""
+    import html
+    import re
+
+    from markdown_it import MarkdownIt
+
+    source = markdown.read_text() if isinstance(markdown, Path) else markdown
+    page = MarkdownIt("commonmark").enable("table").render(source)
+    code = re.sub(r"</?code>", "`", page)  # code keeps its backticks, as in the source
+    return " ".join(html.unescape(re.sub(r"<[^>]+>", " ", code)).split())
 
 
 def without_timing(result: str | Path | dict) -> dict:
@@ -143,7 +160,8 @@ def _inside(work: Path) -> Iterator[None]:
 
 
 def run_in_process(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                   sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str]) -> tuple[Execution, list[str]]:
+                   sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str],
+                   boundary: Boundary) -> tuple[Execution, list[str]]:
     """The runner seam's fake (``grader/engine/runner.py``; ``main(argv, runner=run_in_process)``,
     ``GradingOptions(runner=...)``): the notebook's code cells and then each graded function on its cases,
     run in this process, in a private copy of the submission with the course data, as a kernel would.
@@ -185,7 +203,7 @@ def made_once(folder: Path, make: Callable[[Path], Any]) -> Any:
     ``make`` must be a function of the code alone, the same in every process."""
     folder.parent.mkdir(parents=True, exist_ok=True)
     done = folder.with_name(folder.name + ".pickle")
-    with open(folder.with_name(folder.name + ".lock"), "w") as lock:
+    with folder.with_name(folder.name + ".lock").open("w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not done.exists():  # the first to ask, or the one after a process whose make failed
             if folder.exists():

@@ -8,6 +8,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from helpers import GRADED, NOTEBOOKS
 
 from grader.audit import Verdict, audit
 from grader.cache import grader_fingerprint
@@ -118,6 +119,12 @@ def test_the_course_comes_from_the_rubrics_folder(tmp_path):
     assert [f.name for f in course.rubric("01_tiny").functions] == ["double"]
     assert set(course.module("01_tiny").cases) == {"double"}
     assert course.module("01_tiny").path == rubrics / "tiny_course.py"
+
+
+def test_the_names_tests_are_parametrized_with_are_the_courses(course):
+    """helpers reads them from the rubric files at collection, without loading the course."""
+    assert course.names == NOTEBOOKS
+    assert [f"{n.name}:{f.name}" for n in course.notebooks for f in n.rubric.functions] == GRADED
 
 
 def test_the_kits_course_names_its_modules_in_the_rubrics(course):

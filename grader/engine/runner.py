@@ -14,6 +14,7 @@ from typing import Protocol
 
 import nbformat
 
+from ..boundary import Boundary
 from ..model.cases import Case
 from ..rubric import NotebookRubric
 from ..scratch import scratch_folder
@@ -28,23 +29,27 @@ __all__ = ["NotebookRunner", "run_in_kernel"]
 class NotebookRunner(Protocol):
     """Runs ``nb`` (read from ``folder``, with the course's ``data`` beside it) and then the harness for
     ``cases`` (by function; each function's outputs brought back with its codec in ``codecs``, default
-    ``"numbers"``); returns the execution and notes on what the run left out. A runner pickles: it
-    travels to a batch's worker processes inside the grading options."""
+    ``"numbers"``; what fails to decode is noted in ``boundary``); returns the execution and notes on
+    what the run left out. A runner pickles: it travels to a batch's worker processes inside the grading
+    options."""
 
     def __call__(self, nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                 sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str]) -> tuple[Execution, list[str]]:
+                 sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str],
+                 boundary: Boundary) -> tuple[Execution, list[str]]:
         ...
 
 
 def run_in_kernel(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                  sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str]) -> tuple[Execution, list[str]]:
+                  sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str],
+                  boundary: Boundary) -> tuple[Execution, list[str]]:
     """The grader's runner (:class:`NotebookRunner`): a fresh kernel in ``sandbox``, its processes bounded
     together by a kernel cgroup where the sandbox has them. A notebook in a nested folder runs in that
     folder, as it would on the student's machine."""
+    # both removed however the run ends; a dead worker's are swept by the next batch
     with scratch_folder() as tmp, kernel_cgroup(sandbox.cgroups, rubric.limits.memory_mb * 2**20,
-                                                rubric.limits.processes + SANDBOX_TASKS) as cgroup:
+                                                rubric.limits.processes + SANDBOX_TASKS, rubric.limits.cpus) as cgroup:
         launch, notes = prepare_kernel(sandbox, rubric, folder, data, tmp, cgroup)
-        execution = run_notebook(nb, rubric, cases, sandbox, launch, codecs)
+        execution = run_notebook(nb, rubric, cases, sandbox, launch, codecs, boundary)
         killed = cgroup.oom_kills() if cgroup else 0
     if killed:
         notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from ..errors import UsageError
 from ..model.results import StudentResult, notebook_names, points
-from .document import csv_text
+from .document import csv_text, plain
 
 __all__ = ["gradebook_csv", "summary_table", "check_same_rubrics"]
 
@@ -29,12 +29,13 @@ def summary_table(results: list[StudentResult]) -> str:
     rows = []
     for r in sorted(results, key=lambda r: r.student):
         scores = {nb.name: f"{points(nb.score)}/{points(nb.max_score)}" for nb in r.notebooks}
-        rows.append([r.student, *(scores.get(n, "-") for n in notebooks),
+        rows.append([plain(r.student), *(scores.get(n, "-") for n in notebooks),
                      f"{points(r.shown_score)}/{points(r.max_score)}", ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
-    notes = [f"  {r.student}: {note}" for r in sorted(results, key=lambda r: r.student) for note in r.extra_notes]
+    notes = [f"  {plain((r.student, ': ', note))}" for r in sorted(results, key=lambda r: r.student)
+             for note in r.extra_notes]
     if notes:
         lines += ["", "notes:", *notes]
     return "\n".join(lines)
