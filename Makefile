@@ -8,7 +8,7 @@ SANDBOX ?= auto
 PYTEST_ARGS ?=
 BENCH_ARGS ?=
 
-.PHONY: install lint test test-fast test-deep release check grade bench clean
+.PHONY: install lint test test-fast test-deep coverage release check grade bench clean
 
 $(VENV)/.installed: pyproject.toml grader/__init__.py
 	python3 -m venv $(VENV)
@@ -28,18 +28,27 @@ lint: install
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports --no-logo
 
+# Everything, on every core (pytest-xdist; `--dist loadgroup` keeps each `xdist_group` of tests that watch
+# the machine's processes in one process): docs/development.md#the-test-tiers. TEST_JOBS=0 runs in one process.
+TEST_JOBS ?= auto
+XDIST = $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgroup)
 test: install
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
 
-# The fast tier: no notebook runs, no kernel starts (seconds); `make test` runs everything.
+# The fast tier: no kernel starts, no process (tests/fast_tier.py fails a test that does): under a minute,
+# in one process (starting xdist's would cost more than it saves).
 test-fast: install
-	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow" -p no:xdist $(PYTEST_ARGS)
+
+# `make test` measuring coverage (pytest-cov, across xdist's processes): the figure in docs/development.md.
+coverage: install
+	$(PY) -m pytest $(XDIST) --cov=grader --cov-report=term:skip-covered $(PYTEST_ARGS)
 
 # Looking for trouble: hypothesis draws ten times the examples at random (failures kept in .hypothesis/,
 # to pin with @example) and the tests run in a random order (the seed is printed: -p randomly
 # --randomly-seed=N replays it). `make test` draws the same examples in the same order every run.
 test-deep: install
-	HYPOTHESIS_PROFILE=deep $(PY) -m pytest -p randomly $(PYTEST_ARGS)
+	HYPOTHESIS_PROFILE=deep $(PY) -m pytest -p randomly $(XDIST) $(PYTEST_ARGS)
 
 release: install
 	$(PY) -m grader release

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fast_tier import pytest_runtest_makereport, pytest_runtest_protocol  # noqa: F401 (hooks: the fast tier's check)
-from helpers import EXAMPLES_ARGS, PROFILE
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, PROFILE, made_once, run_in_process, shared_folder
 from hypothesis import settings
 
 from grader.cli import main
@@ -85,11 +85,27 @@ def sandbox_option(sandbox) -> list[str]:
 
 @pytest.fixture(scope="session")
 def graded_examples(tmp_path_factory, layout, sandbox_option) -> Path:
-    """examples/submissions graded once per session (``kinegrade grade`` with ``EXAMPLES_ARGS``), shared by
-    the integration tests. Read it only: a test that writes there copies it first (``copy_of``)."""
-    out = tmp_path_factory.mktemp("graded-examples")
-    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
-    return out
+    """examples/submissions graded once per run (``kinegrade grade`` with ``EXAMPLES_ARGS``) in real kernels,
+    shared by the integration tests, and by pytest-xdist's processes (``made_once``). Read it only: a test
+    that writes there copies it first (``copy_of``)."""
+    def grade(out: Path) -> Path:
+        assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
+        return out
+    return made_once(shared_folder(tmp_path_factory, "graded-examples"), grade)
+
+
+@pytest.fixture(scope="session")
+def graded_examples_in_process(tmp_path_factory, layout) -> Path:
+    """examples/submissions graded once per run like ``graded_examples`` but through the in-process runner
+    (``run_in_process``, ``--jobs 1``; ``--timeout 3`` stops eve's endless loop sooner), starting no kernel
+    and no process: for the fast tier's tests of reports, keys and the command line. tests/test_runner.py
+    checks that it gives the kernels' grades."""
+    def grade(out: Path) -> Path:
+        argv = ["grade", str(layout.examples), "--out", str(out), "--seed", EXAMPLES_SEED, "--jobs", "1",
+                "--timeout", "3", "--sandbox", "none"]
+        assert main(argv, runner=run_in_process) == 0
+        return out
+    return made_once(shared_folder(tmp_path_factory, "graded-examples-in-process"), grade)
 
 
 @pytest.fixture

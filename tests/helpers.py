@@ -196,6 +196,13 @@ def run_in_process(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dic
     return Execution(Outcome.RAN, "", outputs, tuple(errors), seconds=time.monotonic() - started), notes
 
 
+def shared_folder(tmp_path_factory: Any, name: str) -> Path:
+    """``name`` in the folder this run's test processes share (pytest-xdist's workers each have their own
+    base temporary folder below it; a run without xdist has one process)."""
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared" / name
+
+
 def made_once(folder: Path, make: Callable[[Path], Any]) -> Any:
     """``make(folder)``'s value, made by the first of the test processes that asks (pytest-xdist runs
     several) and read back by the others: ``folder`` (below ``tmp_path_factory.getbasetemp().parent``, which

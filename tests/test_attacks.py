@@ -27,7 +27,7 @@ from grader.model.status import Status
 from grader.reports.store import read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree
 
-pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
+pytestmark = [pytest.mark.slow, pytest.mark.sandbox, pytest.mark.xdist_group("leftovers")]
 MARKER = "4711.0815"
 
 

@@ -175,6 +175,7 @@ def test_removal_kills_what_runs_in_it(root):
         sleeper.kill()
 
 
+@pytest.mark.xdist_group("leftovers")  # sweeps what every dead grader left: none may die meanwhile
 def test_the_sweep_removes_cgroups_of_graders_that_are_gone(root):
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     dead_pid = int(gone.stdout)
@@ -276,12 +277,15 @@ def test_v1_and_v2_paths_of_the_grader_are_read_from_proc():
 
 
 def test_grade_says_once_when_kernels_have_no_cgroup(tmp_path, monkeypatch, capsys):
+    from helpers import run_in_process
+
     from grader.cli import main
 
     monkeypatch.setattr(cgroup, "detect", lambda: (None, "no cgroups in this test"))
     (tmp_path / "subs" / "someone").mkdir(parents=True)
     (tmp_path / "subs" / "someone" / "notes.txt").write_text("nothing submitted")
-    assert main(["grade", str(tmp_path / "subs"), "--out", str(tmp_path / "out"), "--sandbox", "none"]) == 0
+    assert main(["grade", str(tmp_path / "subs"), "--out", str(tmp_path / "out"), "--sandbox", "none", "--jobs", "1"],
+                runner=run_in_process) == 0
     said = capsys.readouterr().err
     assert said.count("memory is bounded per process only, not for its whole process tree, and kernels get no "
                       "CPU quota (no cgroups in this test)") == 1

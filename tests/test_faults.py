@@ -12,7 +12,7 @@ import time
 import pytest
 from helpers import EXAMPLES_ARGS, without_timing
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("leftovers")]
 
 
 def grade(layout, out, sandbox_option, **popen):

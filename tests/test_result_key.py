@@ -6,8 +6,10 @@ from __future__ import annotations
 import json
 import shutil
 from dataclasses import fields, replace
+from pathlib import Path
 
 import pytest
+from helpers import run_in_process
 
 from grader.batch import Submission, stale_reason
 from grader.cache import submission_hash
@@ -121,24 +123,45 @@ def test_the_key_round_trips_through_result_json():
     assert set(KEY.to_json()) == {"submission_hash", "seed", "grader_version", *options}
 
 
+def grade(*argv: str) -> int:
+    """``kinegrade`` with the in-process runner: these tests are about keys, not kernels."""
+    return main(list(argv), runner=run_in_process)
+
+
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory, layout) -> dict[str, Path]:
+    """ada's notebook graded in full and public-only, ben's (the same notebook) public-only, once for these
+    tests: each copies the one it starts from and changes only what the key holds."""
+    root = tmp_path_factory.mktemp("result-key")
+    outs = {}
+    for student, how in (("ada", "full"), ("ada", "public"), ("ben", "public")):
+        folder = root / "submissions" / student
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb", folder / f"{NOTEBOOK}.ipynb")
+        outs[f"{how}-{student}"] = out = root / f"{how}-{student}"
+        assert grade("grade", str(folder), "--out", str(out), "--seed", "key", "--sandbox", "none", "--jobs", "1",
+                     *(["--public-only"] if how == "public" else [])) == 0
+    outs["submissions"] = root / "submissions"
+    return outs
+
+
 @pytest.mark.slow
-def test_a_public_only_result_is_regraded_by_a_full_run(one_student, tmp_path, capsys, sandbox_option):
-    out = tmp_path / "out"
-    common = [str(one_student), "--out", str(out), "--seed", "key", *sandbox_option]
-    assert main(["grade", *common, "--public-only"]) == 0
+def test_a_public_only_result_is_regraded_by_a_full_run(graded, copy_of, capsys):
+    out = copy_of(graded["public-ada"])
+    common = [str(graded["submissions"] / "ada"), "--out", str(out), "--seed", "key", "--sandbox", "none"]
     first = json.loads((out / "ada" / "result.json").read_text())
     assert first["extra_data"]["result_key"]["public_only"] is True
     capsys.readouterr()
-    assert main(["grade", *common]) == 0
+    assert grade("grade", *common) == 0
     printed = capsys.readouterr().out
     assert "1 result was made with --public-only: regraded" in printed and "1 graded, 0 unchanged" in printed
     second = json.loads((out / "ada" / "result.json").read_text())
     key = second["extra_data"]["result_key"]
-    assert key["public_only"] is False and key["sandbox"] == sandbox_option[1] and key["cell_timeout"] is None
+    assert key["public_only"] is False and key["sandbox"] == "none" and key["cell_timeout"] is None
     assert set(key) == {"submission_hash", "seed", "grader_version", "public_only", "cell_timeout", "sandbox",
                         "rubrics", "cases_version", "packages", "kernel_modules"}
     assert n_cases(first) < n_cases(second)  # the hidden cases were run this time
-    assert main(["grade", *common]) == 0
+    assert grade("grade", *common) == 0
     assert "0 graded, 1 unchanged" in capsys.readouterr().out
 
 
@@ -147,7 +170,7 @@ def n_cases(data: dict) -> int:
 
 
 @pytest.mark.slow
-def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys, sandbox_option):
+def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys):
     submissions = tmp_path / "submissions"
     for student in ("ada", "ben"):
         (submissions / student).mkdir(parents=True)
@@ -159,44 +182,38 @@ def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys, sandbox_optio
     assert "[functions.quat_mul]\npoints = 10" in text
     toml.write_text(text.replace("[functions.quat_mul]\npoints = 10", "[functions.quat_mul]\npoints = 37"))
     out = tmp_path / "out"
-    common = ["--out", str(out), "--seed", "key", "--public-only", *sandbox_option]
-    assert main(["grade", str(submissions / "ada"), *common, "--rubrics", str(rubrics)]) == 0
+    common = ["--out", str(out), "--seed", "key", "--public-only", "--sandbox", "none", "--jobs", "1"]
+    assert grade("grade", str(submissions / "ada"), *common, "--rubrics", str(rubrics)) == 0
     capsys.readouterr()
     # ben alone with the kit's rubric: ada's row (out of 127) cannot share the gradebook
-    assert main(["grade", str(submissions / "ben"), *common]) == 2
+    assert grade("grade", str(submissions / "ben"), *common) == 2
     err = capsys.readouterr().err
     assert "graded with another rubric (ada" in err and "out of 127" in err and "now gives 100" in err
     assert not (out / "ben").exists()
     # both together: ada is regraded with this run's rubric, and the gradebook is one rubric again
-    assert main(["grade", str(submissions), *common]) == 0
+    assert grade("grade", str(submissions), *common) == 0
     assert f"1 result was made with another rubric for {NOTEBOOK}: regraded" in capsys.readouterr().out
     lines = (out / "gradebook.csv").read_text().splitlines()[1:]
     assert {line.split(",")[-2] for line in lines} == {"400.00"}  # points shown with two decimals
 
 
-@pytest.mark.slow
-def test_merge_refuses_shards_graded_with_different_options(one_student, tmp_path, capsys, sandbox_option):
-    a, b = tmp_path / "a", tmp_path / "b"
-    other = one_student.parent / "ben"
-    shutil.copytree(one_student, other)
-    assert main(["grade", str(one_student), "--out", str(a), "--seed", "key", *sandbox_option]) == 0
-    assert main(["grade", str(other), "--out", str(b), "--seed", "key", "--public-only", *sandbox_option]) == 0
-    capsys.readouterr()
-    assert main(["merge", str(a), str(b), "--out", str(tmp_path / "m")]) == 2
+@pytest.mark.slow  # the shared graded folders take seconds to make
+def test_merge_refuses_shards_graded_with_different_options(graded, tmp_path, capsys):
+    assert main(["merge", str(graded["full-ada"]), str(graded["public-ben"]), "--out", str(tmp_path / "m")]) == 2
     assert "different --public-only" in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_results_made_without_the_sandbox_or_with_another_timeout_are_regraded(one_student, tmp_path, capsys,
-                                                                                sandbox_option):
+def test_results_made_without_the_sandbox_or_with_another_timeout_are_regraded(graded, copy_of, capsys, sandbox_option):
     if sandbox_option[1] != "bubblewrap":
         pytest.skip("needs bubblewrap to grade with it after grading without")
-    out = tmp_path / "out"
-    common = [str(one_student), "--out", str(out), "--seed", "key", "--public-only"]
-    assert main(["grade", *common, "--sandbox", "none", "--timeout", "7"]) == 0
+    out = copy_of(graded["public-ada"])  # graded with --sandbox none and the rubric's timeout
+    common = [str(graded["submissions"] / "ada"), "--out", str(out), "--seed", "key", "--public-only"]
     capsys.readouterr()
-    assert main(["grade", *common, "--sandbox", "bubblewrap", "--timeout", "7"]) == 0
+    assert grade("grade", *common, "--sandbox", "bubblewrap") == 0
     assert "1 result was made with --sandbox none: regraded" in capsys.readouterr().out
     assert json.loads((out / "ada" / "result.json").read_text())["extra_data"]["sandbox"] == "bubblewrap"
-    assert main(["grade", *common, "--sandbox", "bubblewrap"]) == 0
+    assert grade("grade", *common, "--sandbox", "bubblewrap", "--timeout", "7") == 0
+    assert "1 result was made without --timeout: regraded" in capsys.readouterr().out
+    assert grade("grade", *common, "--sandbox", "bubblewrap") == 0
     assert "1 result was made with --timeout 7: regraded" in capsys.readouterr().out

@@ -12,7 +12,7 @@ import subprocess
 import pytest
 from helpers import EXAMPLES_SEED, without_timing
 
-pytestmark = [pytest.mark.slurm, pytest.mark.slow]
+pytestmark = [pytest.mark.slurm, pytest.mark.slow, pytest.mark.xdist_group("slurm")]
 
 SEED = EXAMPLES_SEED  # the shared graded_examples is the unsharded run
 SHARDS = 2

@@ -14,7 +14,7 @@ import psutil
 import pytest
 from helpers import EXAMPLES_SEED, without_timing
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("leftovers")]
 
 #: How long the test waits for a first result, and then for the stopped process to end: bounds against
 #: a hang, far above what either takes.
