@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import rendered_text
+from helpers import rendered_text, run_in_process
 
 from grader.cli import EXIT_STATUSES, _parser, main
 
@@ -99,7 +99,8 @@ def test_a_bad_argument_in_a_real_process_prints_no_traceback(places):
 def test_export_makes_the_folders_of_its_out_file(tmp_path, make_student, capsys):
     out = tmp_path / "grades"
     folder = make_student("ada", notebooks=("02_quaternions",))
-    assert main(["grade", str(folder), "--out", str(out), "--seed", "x", "--timeout", "120"]) == 0
+    assert main(["grade", str(folder), "--out", str(out), "--seed", "x", "--sandbox", "none", "--jobs", "1"],
+                runner=run_in_process) == 0
     target = tmp_path / "exports" / "term1" / "canvas.csv"
     assert main(["export", str(out), "--format", "canvas", "--out", str(target)]) == 0
     assert next(csv.reader(target.open()))[:2] == ["Student", "ID"]
@@ -143,9 +144,9 @@ def test_grading_dot_twice_never_grades_the_output_folder(tmp_path, make_student
         make_student(student, source="ada_complete" if student == "ada" else "ben_untouched",
                      notebooks=("02_quaternions",), root=subs)
     monkeypatch.chdir(subs)
-    args = ["grade", ".", "--out", "grades", "--seed", "dot", "--timeout", "120", "--jobs", "1"]
-    assert main(args) == 0
-    assert main(args) == 0
+    args = ["grade", ".", "--out", "grades", "--seed", "dot", "--sandbox", "none", "--jobs", "1"]
+    assert main(args, runner=run_in_process) == 0
+    assert main(args, runner=run_in_process) == 0
     assert "0 graded, 2 unchanged" in capsys.readouterr().out
     rows = list(csv.DictReader((subs / "grades" / "gradebook.csv").open()))
     assert [r["student"] for r in rows] == ["ada", "ben"]
@@ -162,7 +163,8 @@ def test_stray_names_and_nested_folders_are_found_and_said(tmp_path, layout, cap
     (subs / "nina" / "assignments").mkdir(parents=True)
     shutil.copyfile(source, subs / "nina" / "assignments" / "02_quaternions.ipynb")
     out = tmp_path / "grades"
-    assert main(["grade", str(subs), "--out", str(out), "--seed", "x", "--timeout", "120", "--jobs", "1"]) == 0
+    assert main(["grade", str(subs), "--out", str(out), "--seed", "x", "--sandbox", "none", "--jobs", "1"],
+                runner=run_in_process) == 0
     terminal = capsys.readouterr().out
     for student in ("mia", "nina"):
         data = json.loads((out / student / "result.json").read_text())
@@ -176,11 +178,12 @@ def test_stray_names_and_nested_folders_are_found_and_said(tmp_path, layout, cap
 @pytest.mark.slow
 def test_the_shipped_workflow_layout_five_students_four_shards(tmp_path, layout, capsys):
     """What .github/workflows/grade-class.yml runs with its default input: examples/submissions in 4
-    shards (one of them empty), then the merge of grades-0..3."""
-    common = ["--seed", "workflow", "--timeout", "120", "--jobs", "2"]
+    shards (one of them empty), then the merge of grades-0..3. Shards and merge are the subject: the notebooks
+    run in this process (test_scheduling grades in workers), eve's endless loop stopped after 10 s."""
+    common = ["--seed", "workflow", "--timeout", "10", "--jobs", "1", "--sandbox", "none"]
     for k in range(4):
         assert main(["grade", str(layout.examples), "--shard", f"{k}/4", "--out", str(tmp_path / f"grades-{k}"),
-                     *common]) == 0
+                     *common], runner=run_in_process) == 0
         label = json.loads((tmp_path / f"grades-{k}" / "shard.json").read_text())
         assert label["shard"] == f"{k}/4"
     assert json.loads((tmp_path / "grades-1" / "shard.json").read_text())["students"] == []  # the empty shard

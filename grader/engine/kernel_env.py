@@ -158,8 +158,16 @@ def _site_packages(prefix: Path) -> list[Path]:
 
 
 def _read(prefix: Path) -> KernelEnv:
+    marker = prefix / MARKER
+    return _read_made(prefix.absolute(), marker.stat().st_mtime_ns if marker.is_file() else None)
+
+
+@functools.cache
+def _read_made(prefix: Path, made: int | None) -> KernelEnv:
+    """The environment at ``prefix`` as made at ``made`` (its marker's time, written last when it is made):
+    read once per process and making, as listing every installed file takes seconds."""
     dists = metadata.distributions(path=[str(p) for p in _site_packages(prefix)])
-    return KernelEnv(prefix.absolute(), _interpreter(prefix).absolute(), top_modules(dists))
+    return KernelEnv(prefix, _interpreter(prefix).absolute(), top_modules(dists))
 
 
 def create_kernel_env(prefix: Path | None = None, *, quiet: bool = True) -> KernelEnv:
