@@ -9,13 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fast_tier import pytest_runtest_makereport, pytest_runtest_protocol  # noqa: F401 (hooks: the fast tier's check)
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, PROFILE, made_once, run_in_process, shared_folder
+from helpers import EXAMPLES_ARGS, IN_PROCESS_ARGS, PROFILE, made_once, run_in_process, shared_folder
 from hypothesis import settings
+from mistakes import MISTAKES, MISTAKES_SEED, mistake_notebook
 
+from grader.batch import Submission, grade_batch
 from grader.cli import main
 from grader.course.registry import Course, load_course
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.sandbox import Sandbox
+from grader.grade import GradingContext, GradingOptions
 from grader.judge.references import load_references
 from grader.kinematics.robots import RobotLibrary
 from grader.layout import Layout
@@ -97,15 +100,30 @@ def graded_examples(tmp_path_factory, layout, sandbox_option) -> Path:
 @pytest.fixture(scope="session")
 def graded_examples_in_process(tmp_path_factory, layout) -> Path:
     """examples/submissions graded once per run like ``graded_examples`` but through the in-process runner
-    (``run_in_process``, ``--jobs 1``; ``--timeout 3`` stops eve's endless loop sooner), starting no kernel
+    (``run_in_process``, with ``IN_PROCESS_ARGS``), starting no kernel
     and no process: for the fast tier's tests of reports, keys and the command line. tests/test_runner.py
     checks that it gives the kernels' grades."""
     def grade(out: Path) -> Path:
-        argv = ["grade", str(layout.examples), "--out", str(out), "--seed", EXAMPLES_SEED, "--jobs", "1",
-                "--timeout", "3", "--sandbox", "none"]
-        assert main(argv, runner=run_in_process) == 0
+        assert main(["grade", str(layout.examples), "--out", str(out), *IN_PROCESS_ARGS], runner=run_in_process) == 0
         return out
     return made_once(shared_folder(tmp_path_factory, "graded-examples-in-process"), grade)
+
+
+@pytest.fixture(scope="session")
+def graded_mistakes(tmp_path_factory, layout, sandbox, course) -> Path:
+    """The mistake notebooks (tests/mistakes.py) graded once per run in sandboxed kernels, each student named
+    after its mistake, with ``MISTAKES_SEED``: the grades folder (read it only)."""
+    def grade(root: Path) -> Path:
+        submissions = []
+        for mistake, notebook, _function, edit in MISTAKES:
+            folder = root / "submissions" / mistake
+            folder.mkdir(parents=True)
+            (folder / f"{notebook}.ipynb").write_text(mistake_notebook(layout.examples, notebook, edit))
+            submissions.append(Submission(mistake, folder, only=(notebook,)))
+        ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=MISTAKES_SEED))
+        grade_batch(ctx, submissions, root / "grades", jobs=2)
+        return root / "grades"
+    return made_once(shared_folder(tmp_path_factory, "graded-mistakes"), grade)
 
 
 @pytest.fixture

@@ -35,6 +35,9 @@ from grader.scratch import scratch_folder
 #: applies (no --timeout).
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
+#: How ``graded_examples_in_process`` grades them, with ``runner=run_in_process``: in this process (no
+#: kernel, no worker), eve's endless loop stopped after 3 s instead of the rubric's 30.
+IN_PROCESS_ARGS = ("--seed", EXAMPLES_SEED, "--jobs", "1", "--timeout", "3", "--sandbox", "none")
 #: The kit's course notebooks and graded functions (``notebook:function``), for parametrizing tests at
 #: collection time: read from its rubric files without loading the course (that takes seconds; the
 #: ``course`` fixture loads it once, when a test needs it, and tests/test_course.py checks these against it).

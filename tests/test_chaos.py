@@ -15,12 +15,13 @@ import shutil
 
 import chaos
 import pytest
-from helpers import without_timing
+from helpers import run_in_process, without_timing
 
 from grader.batch import discover, grade_batch
 from grader.boundary import COULD_NOT_COMPARE
 from grader.cli import main
 from grader.course.registry import load_course
+from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext, GradingOptions
 
 pytestmark = pytest.mark.slow
@@ -29,6 +30,9 @@ VICTIM = "carla_buggy"
 CLASS = {"ada_complete": ("02_quaternions",), "ben_untouched": ("02_quaternions",),
          VICTIM: (chaos.NOTEBOOK, "02_quaternions")}
 ARGS = ["--seed", "chaos", "--timeout", "10"]
+#: The stages inside a kernel's run, broken where a real kernel runs; the others are broken in the notebooks
+#: run by the in-process runner (the stage is the subject, not the kernel), against an undisturbed run of it.
+KERNEL_STAGES = ("kernel start", "harness decode")
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +52,21 @@ def undisturbed(tmp_path_factory, submissions, sandbox_option):
     return out
 
 
+@pytest.fixture(scope="module")
+def undisturbed_in_process(tmp_path_factory, submissions):
+    out = tmp_path_factory.mktemp("undisturbed-in-process")
+    assert main(["grade", str(submissions), "--out", str(out), "--jobs", "1", *ARGS, "--sandbox", "none"],
+                runner=run_in_process) == 0
+    return out
+
+
+def how(stage: str, sandbox_option, request) -> tuple[list[str], dict, object]:
+    """(the command line's options, the runner argument, the undisturbed run) a stage is broken with."""
+    if stage in KERNEL_STAGES:
+        return list(sandbox_option), {}, request.getfixturevalue("undisturbed")
+    return ["--sandbox", "none"], {"runner": run_in_process}, request.getfixturevalue("undisturbed_in_process")
+
+
 def notebook_record(path, name):
     record = without_timing(path)["extra_data"]["kinegrade"]
     return next(nb for nb in record["notebooks"] if nb["name"] == name)
@@ -60,17 +79,19 @@ def rows(out):
 
 @pytest.mark.parametrize("jobs", [1, 2])
 @pytest.mark.parametrize("stage", list(chaos.STAGES))
-def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, undisturbed, tmp_path, monkeypatch,
-                                                 layout, sandbox, sandbox_option, capsys):
+def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, tmp_path, monkeypatch, layout, sandbox,
+                                                 sandbox_option, capsys, request):
     out = tmp_path / "out"
+    options, runner, undisturbed = how(stage, sandbox_option, request)
     chaos.install(stage, VICTIM, monkeypatch.setattr)
     if jobs == 1:  # through the command line: its exit status and what it prints
-        code = main(["grade", str(submissions), "--out", str(out), "--jobs", "1", *ARGS, *sandbox_option])
+        code = main(["grade", str(submissions), "--out", str(out), "--jobs", "1", *ARGS, *options], **runner)
         errored = [VICTIM] if code == 1 else []
         err = capsys.readouterr().err
         assert code in (0, 1) and (code == 1) == (f"error: the grader failed on {VICTIM}" in err), err[-2000:]
     else:  # worker processes: the fault is installed in each of them through the batch's test seam
-        ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="chaos", cell_timeout=10.0))
+        ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox if not runner else Sandbox("none"),
+                                                                 seed="chaos", cell_timeout=10.0, **runner))
         outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                               worker_setup=functools.partial(chaos.install, stage, VICTIM))
         errored = [r.student for r in outcome.errored]
@@ -124,26 +145,29 @@ STAGE_TYPES = {stage: (error("x") if isinstance(error, type) else error()).__cla
                for stage, (_, _, error, *_) in chaos.STAGES.items()}
 
 
-def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeypatch, sandbox_option, capsys):
+def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeypatch, capsys):
     out = tmp_path / "out"
+    common = [str(submissions / VICTIM), "--out", str(out), "--jobs", "1", *ARGS, "--sandbox", "none"]
     with monkeypatch.context() as patch:
         chaos.install("loader", VICTIM, patch.setattr)
         # --jobs 1: the fault is installed in this process, where one worker-less run grades
-        assert main(["grade", str(submissions / VICTIM), "--out", str(out), "--jobs", "1", *ARGS,
-                     *sandbox_option]) == 1
+        assert main(["grade", *common], runner=run_in_process) == 1
     assert (out / VICTIM / "grader-error.txt").is_file()
     capsys.readouterr()
-    assert main(["grade", str(submissions / VICTIM), "--out", str(out), *ARGS, *sandbox_option]) == 0
+    assert main(["grade", *common], runner=run_in_process) == 0
     assert "1 result was made when the grader failed: regraded" in capsys.readouterr().out
     assert not (out / VICTIM / "grader-error.txt").exists()
 
 
-def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissions, undisturbed, tmp_path,
-                                                                        layout, sandbox):
+@pytest.mark.xdist_group("leftovers")  # a killed worker leaves its folders to the next batch's sweep
+def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissions, undisturbed_in_process, tmp_path,
+                                                                        layout):
     """Workers grade a notebook at a time: the notebook that kills its worker twice is the only one lost,
-    the victim's other notebook and every notebook that shared the dead worker's pool are graded in full."""
-    out = tmp_path / "out"
-    ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="chaos", cell_timeout=10.0))
+    the victim's other notebook and every notebook that shared the dead worker's pool are graded in full
+    (in process: the workers are the subject)."""
+    out, undisturbed = tmp_path / "out", undisturbed_in_process
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="chaos", cell_timeout=10.0,
+                                                             runner=run_in_process))
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=functools.partial(chaos.kill_worker, VICTIM))
     assert [r.student for r in outcome.errored] == [VICTIM]
@@ -158,11 +182,13 @@ def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissio
                 undisturbed / student / "result.json")
 
 
-def test_workers_that_die_before_grading_end_the_batch_with_errors_not_a_loop(submissions, tmp_path, layout, sandbox):
+@pytest.mark.xdist_group("leftovers")
+def test_workers_that_die_before_grading_end_the_batch_with_errors_not_a_loop(submissions, tmp_path, layout):
     """No new pool fares better than one whose workers all die at start: every notebook is ``error``
     with the reason, the batch finishes and writes everything."""
     out = tmp_path / "out"
-    ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="chaos", cell_timeout=10.0))
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="chaos", cell_timeout=10.0,
+                                                             runner=run_in_process))
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=chaos.die_at_start)
     assert sorted(r.student for r in outcome.errored) == sorted(CLASS)

@@ -3,18 +3,21 @@ own random cases), for the master, every shipped buggy example and every test va
 implementations lose points for every id, correct alternatives keep full marks for every id.
 
 Judged in this process (the variants are the kit's own, trusted code): the same codec, cases and
-comparison as in a kernel, which one test checks against a sandboxed run.
+comparison as in a kernel, which two tests check against the examples and the mistake notebooks as
+graded in sandboxed kernels for the other tests (no kernel starts here).
 """
 from __future__ import annotations
 
 import pytest
+from helpers import EXAMPLES_SEED
+from mistakes import MISTAKES, MISTAKES_SEED
 from real_bugs import BUGGY, CORRECT, Variant
-from test_diagnose import MISTAKES
 
 from grader.course.misconceptions import HINTS
-from grader.grade import GradingContext, GradingOptions, grade_in_process, grade_notebook
+from grader.grade import GradingContext, GradingOptions, grade_in_process
 from grader.judge.references import trusted_namespace
 from grader.notebooks import read_notebook
+from grader.reports.store import read_result
 
 IDS = tuple(f"student-{i:02d}" for i in range(20))
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
@@ -78,15 +81,29 @@ def test_correct_alternatives_keep_full_marks_for_every_id(ctx, layout, variant:
     assert full_marks(ctx, functions, variant.notebook, (variant.function,))[variant.function] == {True}
 
 
-@pytest.mark.slow
-def test_judging_in_process_equals_a_sandboxed_kernel_run(ctx, layout):
-    for notebook in ("01_rotations", "02_quaternions"):
-        kernel = grade_notebook(ctx, "student-07", layout.examples / "carla_buggy", notebook)
-        local = grade_in_process(ctx, "student-07", functions_of(layout, "carla_buggy", notebook), notebook)
-        for a, b in zip(kernel.functions, local):
-            assert a.score == b.score, (notebook, a.name)
-            assert [(c.label, c.passed, c.diagnosis) for c in a.cases] == [(c.label, c.passed, c.diagnosis)
-                                                                        for c in b.cases]
+def same_verdicts(kernel, local) -> None:
+    """A notebook judged in a kernel and the same functions judged in process: the same points and cases."""
+    assert [f.name for f in kernel.functions] == [f.name for f in local]
+    for a, b in zip(kernel.functions, local):
+        assert a.score == b.score, a.name
+        assert [(c.label, c.passed, c.diagnosis) for c in a.cases] == [(c.label, c.passed, c.diagnosis) for c in b.cases]
+
+
+@pytest.mark.slow  # needs the examples graded in kernels (shared with the other integration tests)
+@pytest.mark.parametrize("student", ["ada_complete", "carla_buggy"])
+def test_judging_in_process_equals_the_examples_kernel_run(layout, course, sandbox, graded_examples, student):
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED))
+    for kernel in read_result(graded_examples / student / "result.json").notebooks:
+        same_verdicts(kernel, grade_in_process(ctx, student, functions_of(layout, student, kernel.name), kernel.name))
+
+
+@pytest.mark.slow  # needs the mistake notebooks graded in kernels (shared with test_diagnose)
+@pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
+def test_judging_in_process_equals_the_mistakes_kernel_run(layout, course, sandbox, graded_mistakes, mistake,
+                                                          notebook, function, edit):
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=MISTAKES_SEED))
+    (kernel,) = read_result(graded_mistakes / mistake / "result.json").notebooks
+    same_verdicts(kernel, grade_in_process(ctx, mistake, functions_of(layout, "ada_complete", notebook, edit), notebook))
 
 
 @pytest.mark.parametrize("variant", [v for v in BUGGY if v.diagnosis], ids=[v.name for v in BUGGY if v.diagnosis])

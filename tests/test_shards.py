@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import EXAMPLES_ARGS, without_timing
+from helpers import IN_PROCESS_ARGS, run_in_process, without_timing
 
 from grader.batch import SHARD_FILE, ShardLabel, parse_shard, shard_of
 from grader.cli import main
@@ -63,18 +63,18 @@ def test_parse_shard_errors(text, env):
 
 
 @pytest.mark.slow
-def test_shards_graded_one_at_a_time_merge_into_the_unsharded_parallel_run(tmp_path, layout, graded_examples,
-                                                                          sandbox_option):
-    """Three shards, each with --jobs 1, merged: the same files as the shared run of the whole class
-    with --jobs 2 (graded_examples), so neither sharding nor parallelism changes a result."""
+def test_shards_graded_one_at_a_time_merge_into_the_unsharded_run(tmp_path, layout, graded_examples_in_process):
+    """Three shards merged: the same files as the shared run of the whole class (graded_examples_in_process,
+    graded in process like them: sharding is the subject; test_scheduling shows that parallelism changes
+    no result either)."""
     shards = [tmp_path / f"shard{k}" for k in range(3)]
     for k, out in enumerate(shards):
-        assert main(["grade", str(layout.examples), "--out", str(out), "--shard", f"{k}/3", *EXAMPLES_ARGS,
-                     *sandbox_option, "--jobs", "1"]) == 0
+        assert main(["grade", str(layout.examples), "--out", str(out), "--shard", f"{k}/3", *IN_PROCESS_ARGS],
+                    runner=run_in_process) == 0
         assert list(out.glob("*/result.json")), f"shard {k} graded no one: the split is not real"
     merged = tmp_path / "merged"
     assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0
-    whole = graded_examples
+    whole = graded_examples_in_process
     students = sorted(p.parent.name for p in whole.glob("*/result.json"))
     assert sorted(p.parent.name for p in merged.glob("*/result.json")) == students
     for name in ("gradebook.csv", "class_report.md"):
@@ -86,32 +86,33 @@ def test_shards_graded_one_at_a_time_merge_into_the_unsharded_parallel_run(tmp_p
 
 
 @pytest.mark.slow
-def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, layout, graded_examples, copy_of, capsys, sandbox_option):
-    assert main(["merge", str(graded_examples), str(copy_of(graded_examples)), "--out", str(tmp_path / "m")]) == 2
+def test_merge_refuses_overlap_and_mixed_seeds(tmp_path, layout, graded_examples_in_process, copy_of, capsys):
+    graded = graded_examples_in_process
+    assert main(["merge", str(graded), str(copy_of(graded)), "--out", str(tmp_path / "m")]) == 2
     assert "ada_complete is in both" in capsys.readouterr().err
     ada = tmp_path / "ada"
-    shutil.copytree(graded_examples / "ada_complete", ada / "ada_complete")
+    shutil.copytree(graded / "ada_complete", ada / "ada_complete")
     other = tmp_path / "other"
     assert main(["grade", str(layout.examples / "ben_untouched" / "02_quaternions.ipynb"), "--out", str(other),
-                 "--seed", "another-seed", *sandbox_option]) == 0
+                 "--seed", "another-seed", "--sandbox", "none"], runner=run_in_process) == 0
     assert main(["merge", str(ada), str(other), "--out", str(tmp_path / "m")]) == 2
     assert "different seeds" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()
 
 
 @pytest.mark.slow
-def test_more_shards_than_students_merge_with_their_empty_shards(tmp_path, layout, graded_examples, sandbox_option):
+def test_more_shards_than_students_merge_with_their_empty_shards(tmp_path, layout, graded_examples_in_process):
     """One student in four shards: the three empty shards' folders merge like the others."""
     shards = [tmp_path / f"shard{k}" for k in range(4)]
     for k, out in enumerate(shards):
         assert main(["grade", str(layout.examples / "dan_invalid"), "--out", str(out), "--shard", f"{k}/4",
-                     *EXAMPLES_ARGS, *sandbox_option]) == 0
+                     *IN_PROCESS_ARGS], runner=run_in_process) == 0
     assert sum(not list(out.glob("*/result.json")) for out in shards) == 3
     merged = tmp_path / "merged"
     assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0
     assert [p.parent.name for p in merged.glob("*/result.json")] == ["dan_invalid"]
     assert without_timing(merged / "dan_invalid" / "result.json") == without_timing(
-        graded_examples / "dan_invalid" / "result.json")
+        graded_examples_in_process / "dan_invalid" / "result.json")
 
 
 def test_merge_of_only_empty_shards_is_refused(tmp_path, capsys):
