@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers import GRADED, NOTEBOOKS
 
 from grader.audit import Verdict, audit, audit_markdown, audit_table
 from grader.cli import main
@@ -57,15 +58,13 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
                 assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 
 
-@pytest.fixture(scope="module")
-def shipped(layout, sandbox, course):
-    return audit(GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test")))
-
-
-@pytest.mark.slow  # judges every mutant of every function: a minute
-def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, rubrics):
-    assert {r.function for r in shipped} == {f.name for r in rubrics.values() for f in r.functions}
-    assert sum(len(r.outcomes) for r in shipped) > 1000
+@pytest.mark.slow  # judges every mutant of every function of a notebook: a minute for all of them
+@pytest.mark.parametrize("notebook", NOTEBOOKS)  # one notebook a test: xdist's processes share the work
+def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(layout, sandbox, course, notebook):
+    functions = [name.split(":")[1] for name in GRADED if name.startswith(f"{notebook}:")]
+    shipped = audit(GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test")), only=functions)
+    assert [r.function for r in shipped] == functions
+    assert sum(len(r.outcomes) for r in shipped) > 1000 * len(functions) / len(GRADED)  # over 1000 in all
     weak = {r.function: f"{100 * r.score:.1f}%: " + "; ".join(o.mutant.change for o in r.gaps)
             for r in shipped if r.score < 0.95}
     assert not weak, weak

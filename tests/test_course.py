@@ -8,7 +8,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
-from helpers import GRADED, NOTEBOOKS
+from helpers import GRADED, NOTEBOOKS, run_in_process
 
 from grader.audit import Verdict, audit
 from grader.cache import grader_fingerprint
@@ -96,8 +96,9 @@ def test_a_new_notebook_is_graded_end_to_end_from_its_course_files(tmp_path):
         source = MASTER.split("    ### BEGIN")[0] + f"    {body}\n"
         (submissions / student / "01_tiny.ipynb").write_text(notebook(source))
     out = tmp_path / "grades"
+    # the course files are the subject: the notebooks run in process (the kernel is the examples' tests')
     code = main(["--root", str(tmp_path / "course"), "grade", str(submissions), "--rubrics", str(rubrics),
-                 "--out", str(out), "--jobs", "2", "--seed", "tiny"])
+                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"], runner=run_in_process)
     assert code == 0
     amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
     assert [nb.name for nb in amy.notebooks] == ["01_tiny"]
@@ -248,7 +249,7 @@ def test_a_course_module_supplies_a_comparator_a_codec_and_a_picture(tmp_path):
         (submissions / student / "01_tiny.ipynb").write_text(notebook(source))
     out = tmp_path / "grades"
     code = main(["--root", str(tmp_path / "course"), "grade", str(submissions), "--rubrics", str(rubrics),
-                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"])
+                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"], runner=run_in_process)
     assert code == 0
     amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
     assert amy.score == amy.max_score == 20
