@@ -35,10 +35,9 @@ XDIST = $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgro
 test: install
 	$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
 
-# The fast tier: no kernel starts, no process (tests/fast_tier.py fails a test that does): under a minute,
-# in one process (starting xdist's would cost more than it saves).
+# The fast tier: no kernel starts, no process (tests/fast_tier.py fails a test that does): under a minute.
 test-fast: install
-	$(PY) -m pytest -m "not slow" -p no:xdist $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow" $(XDIST) $(PYTEST_ARGS)
 
 # `make test` measuring coverage (pytest-cov, across xdist's processes): the figure in docs/development.md.
 coverage: install

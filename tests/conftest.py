@@ -76,6 +76,13 @@ def sandbox() -> Sandbox:
 
 
 @pytest.fixture(scope="session")
+def no_sandbox() -> Sandbox:
+    """What ``--sandbox none`` gives the command line: plain kernels from the kernel environment. With the
+    in-process runner (``helpers.run_in_process``) nothing runs in a kernel; the key records it."""
+    return dataclasses.replace(Sandbox.detect("none"), env=find_kernel_env())
+
+
+@pytest.fixture(scope="session")
 def sandbox_option(sandbox) -> list[str]:
     """`--sandbox` for tests that grade through the command line (which refuses to grade unsandboxed
     unless asked): bubblewrap where it works, else explicitly none, unless KINEGRADE_REQUIRE_SANDBOX."""

@@ -21,7 +21,7 @@ import nbformat
 from hypothesis import settings
 
 from grader.boundary import Boundary
-from grader.engine.execute import CellError, Execution, Outcome
+from grader.engine.execute import WAIT_FACTOR, CellError, Execution, Outcome
 from grader.engine.harness import call_in_process, clean_traceback, missing_function
 from grader.engine.kernel import prepare_workspace
 from grader.engine.sandbox import Sandbox
@@ -36,8 +36,8 @@ from grader.scratch import scratch_folder
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
 #: How ``graded_examples_in_process`` grades them, with ``runner=run_in_process``: in this process (no
-#: kernel, no worker), eve's endless loop stopped after 3 s instead of the rubric's 30.
-IN_PROCESS_ARGS = ("--seed", EXAMPLES_SEED, "--jobs", "1", "--timeout", "3", "--sandbox", "none")
+#: kernel, no worker), eve's endless loop stopped after 5 s of CPU time instead of the rubric's 30.
+IN_PROCESS_ARGS = ("--seed", EXAMPLES_SEED, "--jobs", "1", "--timeout", "5", "--sandbox", "none")
 #: The kit's course notebooks and graded functions (``notebook:function``), for parametrizing tests at
 #: collection time: read from its rubric files without loading the course (that takes seconds; the
 #: ``course`` fixture loads it once, when a test needs it, and tests/test_course.py checks these against it).
@@ -131,18 +131,27 @@ def nest(folder: Path, depth: int) -> Path:
 class _CellTimeout(BaseException):
     """A cell of the in-process runner past its time limit (not an Exception: the cell cannot catch it)."""
 
+    def __init__(self, clock: str) -> None:
+        super().__init__(clock)
+        self.clock = clock
+
 
 @contextlib.contextmanager
-def _time_limit(seconds: float) -> Iterator[None]:
-    def expired(_signum: int, _frame: object) -> None:
-        raise _CellTimeout()
-    previous = signal.signal(signal.SIGALRM, expired)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+def _time_limit(cpu_seconds: float) -> Iterator[None]:
+    """A kernel's limits of one cell, in this process: ``cpu_seconds`` of its CPU time (ITIMER_PROF, so a busy
+    machine changes nothing), and ``WAIT_FACTOR`` times as much wall-clock time for a cell that waits."""
+    def expired(signum: int, _frame: object) -> None:
+        raise _CellTimeout("wall" if signum == signal.SIGALRM else "cpu")
+    previous = {sig: signal.signal(sig, expired) for sig in (signal.SIGPROF, signal.SIGALRM)}
+    signal.setitimer(signal.ITIMER_PROF, cpu_seconds)
+    signal.setitimer(signal.ITIMER_REAL, cpu_seconds * WAIT_FACTOR)
     try:
         yield
     finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
         signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 @contextlib.contextmanager
@@ -172,8 +181,8 @@ def run_in_process(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dic
     Only for the kit's own notebooks (the examples, the masters, a test's edits of them) in tests whose
     subject is not the kernel: reports, result keys, shards, the command line, workflows. It starts no
     kernel and no process; a cell that raises is a cell error and the notebook goes on; a cell past the
-    rubric's ``cell_timeout`` (wall-clock seconds here, CPU seconds in a kernel) is interrupted as a kernel's
-    is. Outputs go through the same codec as a kernel's (``call_in_process``), so they are judged alike:
+    rubric's ``cell_timeout`` of CPU time (or ``WAIT_FACTOR`` times as much wall-clock time) is interrupted
+    as a kernel's is. Outputs go through the same codec as a kernel's (``call_in_process``), so they are judged alike:
     tests/test_runner.py checks that the examples get the kernel's grades with it."""
     started = time.monotonic()
     namespace: dict[str, Any] = {"__name__": "__main__"}
@@ -186,9 +195,11 @@ def run_in_process(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dic
                 try:
                     with _time_limit(rubric.cell_timeout):
                         exec(compile(source, f"<cell {index}>", "exec"), namespace)
-                except _CellTimeout:
-                    errors.append(CellError(index, "TimeoutError", f"{cell_name(nb, index)} ran past "
-                                            f"{rubric.cell_timeout:g} s of CPU time and was interrupted (an endless loop?)", ""))
+                except _CellTimeout as stopped:  # worded as the kernel's run words it
+                    limit = rubric.cell_timeout
+                    past = (f"{limit:g} s of CPU time and was interrupted (an endless loop?)" if stopped.clock == "cpu" else
+                            f"{limit * WAIT_FACTOR:g} s of wall-clock time and was interrupted (waiting for something?)")
+                    errors.append(CellError(index, "TimeoutError", f"{cell_name(nb, index)} ran past {past}", ""))
                 except Exception as exc:  # the cell's error, as a kernel reports it; the notebook goes on
                     errors.append(CellError(index, type(exc).__name__, str(exc)[:500],
                                             clean_traceback("".join(traceback.format_exception(exc)))[-2500:]))

@@ -43,6 +43,7 @@ def test_the_mutator_makes_the_mistakes_students_make():
     assert [m.index for m in mutants_of(SOURCE, "f")] == list(range(len(sources)))  # a fixed order
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_masters_pass_the_independent_check(layout, sandbox, course):
     """scipy, Pinocchio and other formulas agree with every master on dense random and edge inputs."""
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="independent"))

@@ -124,6 +124,7 @@ def test_shared_memory_counts(made):
     assert done.returncode != 0
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_cpu_time_counts_children_nobody_reaped(made):
     # with SIGCHLD ignored the system reaps the children and their CPU times are added to nobody's: the
     # process tree's times miss them, the cgroup's count does not
@@ -140,6 +141,7 @@ def test_cpu_time_counts_children_nobody_reaped(made):
     assert made.cpu_seconds() - before >= 1.4
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_empty_files_in_a_tmpfs_count(made, sandbox_option, tmp_path):
     # an empty file in the kernel's tmpfs takes no page and no --size, but an inode and a dentry of kernel
     # memory (about 1 KiB here): 200,000 of them would be some 200 MiB, past the cgroup's 64 MiB

@@ -21,7 +21,6 @@ from grader.batch import discover, grade_batch
 from grader.boundary import COULD_NOT_COMPARE
 from grader.cli import main
 from grader.course.registry import load_course
-from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext, GradingOptions
 
 pytestmark = pytest.mark.slow
@@ -80,7 +79,7 @@ def rows(out):
 @pytest.mark.parametrize("jobs", [1, 2])
 @pytest.mark.parametrize("stage", list(chaos.STAGES))
 def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, tmp_path, monkeypatch, layout, sandbox,
-                                                 sandbox_option, capsys, request):
+                                                 no_sandbox, sandbox_option, capsys, request):
     out = tmp_path / "out"
     options, runner, undisturbed = how(stage, sandbox_option, request)
     chaos.install(stage, VICTIM, monkeypatch.setattr)
@@ -90,7 +89,7 @@ def test_a_broken_stage_costs_only_its_notebook(stage, jobs, submissions, tmp_pa
         err = capsys.readouterr().err
         assert code in (0, 1) and (code == 1) == (f"error: the grader failed on {VICTIM}" in err), err[-2000:]
     else:  # worker processes: the fault is installed in each of them through the batch's test seam
-        ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox if not runner else Sandbox("none"),
+        ctx = GradingContext(load_course(layout), GradingOptions(layout, no_sandbox if runner else sandbox,
                                                                  seed="chaos", cell_timeout=10.0, **runner))
         outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                               worker_setup=functools.partial(chaos.install, stage, VICTIM))
@@ -161,12 +160,12 @@ def test_the_next_run_regrades_an_errored_student(submissions, tmp_path, monkeyp
 
 @pytest.mark.xdist_group("leftovers")  # a killed worker leaves its folders to the next batch's sweep
 def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissions, undisturbed_in_process, tmp_path,
-                                                                        layout):
+                                                                        layout, no_sandbox):
     """Workers grade a notebook at a time: the notebook that kills its worker twice is the only one lost,
     the victim's other notebook and every notebook that shared the dead worker's pool are graded in full
     (in process: the workers are the subject)."""
     out, undisturbed = tmp_path / "out", undisturbed_in_process
-    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="chaos", cell_timeout=10.0,
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, no_sandbox, seed="chaos", cell_timeout=10.0,
                                                              runner=run_in_process))
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=functools.partial(chaos.kill_worker, VICTIM))
@@ -183,11 +182,11 @@ def test_a_worker_that_dies_is_retried_once_and_takes_no_one_else_down(submissio
 
 
 @pytest.mark.xdist_group("leftovers")
-def test_workers_that_die_before_grading_end_the_batch_with_errors_not_a_loop(submissions, tmp_path, layout):
+def test_workers_that_die_before_grading_end_the_batch_with_errors_not_a_loop(submissions, tmp_path, layout, no_sandbox):
     """No new pool fares better than one whose workers all die at start: every notebook is ``error``
     with the reason, the batch finishes and writes everything."""
     out = tmp_path / "out"
-    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="chaos", cell_timeout=10.0,
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, no_sandbox, seed="chaos", cell_timeout=10.0,
                                                              runner=run_in_process))
     outcome = grade_batch(ctx, discover(submissions, load_course(layout).names), out, jobs=2,
                           worker_setup=chaos.die_at_start)

@@ -186,6 +186,7 @@ anything = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() 
                         max_leaves=10)
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(200)
 @given(st.dictionaries(st.sampled_from(["content", "parent_header", "header", "msg_type"]), anything) | anything,
        st.text())
@@ -203,6 +204,7 @@ def for_the_request(raw: dict) -> dict:
     return raw | {"parent_header": {"msg_id": "req-1"}} if raw.get("parent_header") == {"msg_id": "parent"} else raw
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(50, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(messages.map(for_the_request), max_size=8), st.lists(messages.map(for_the_request), max_size=3))
 def test_any_messages_on_either_channel_end_the_cell_or_fault_the_kernel_and_leave_a_valid_notebook(iopub, shell):

@@ -62,6 +62,7 @@ def band(choices: tuple[str, float | None, object, str, str]) -> str:
     return "raised" if isinstance(got, Raised) else "answer"
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(200)
 @given(student_choices(), student_choices())
 def test_label_mode_discloses_nothing_the_students_code_chose(first, second):

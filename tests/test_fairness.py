@@ -69,12 +69,14 @@ def test_every_misconception_notebook_loses_points_for_every_id(ctx, layout, mis
     assert verdicts[function] == {False}
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @pytest.mark.parametrize("variant", BUGGY, ids=[v.name for v in BUGGY])
 def test_real_buggy_implementations_lose_points_for_every_id(ctx, layout, variant: Variant):
     functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)
     assert full_marks(ctx, functions, variant.notebook, (variant.function,))[variant.function] == {False}
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @pytest.mark.parametrize("variant", CORRECT, ids=[v.name for v in CORRECT])
 def test_correct_alternatives_keep_full_marks_for_every_id(ctx, layout, variant: Variant):
     functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)

@@ -337,6 +337,7 @@ _HOSTILE = st.recursive(_LEAVES, lambda inner: st.lists(inner, max_size=5) | st.
                                     st.lists(inner, max_size=3)), max_leaves=30)
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(300, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(_HOSTILE, max_size=4), st.integers(0, 3000), st.sampled_from(["[", "{\"a\": "]))
 def test_hostile_nested_and_huge_values_never_raise_out_of_the_decoder(results, depth, opener):

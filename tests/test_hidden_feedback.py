@@ -260,6 +260,7 @@ def test_the_kernel_gets_the_cases_in_a_fresh_order_every_run(tmp_path, layout, 
     assert runs[0] != runs[1]
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_in_process_judging_equals_the_masters_full_marks(layout, sandbox, course):
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="in-process"))
     for notebook in ctx.notebooks:

@@ -56,6 +56,7 @@ def client():
     return GuardedClient(nbformat.v4.new_notebook(), None, KernelLimits(), record_timing=False)  # as run_notebook makes it
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @SETTINGS
 @given(st.lists(messages, max_size=8))
 def test_random_iopub_messages_leave_a_valid_notebook_and_a_clean_decode(client, sequence):
@@ -78,6 +79,7 @@ def test_random_iopub_messages_leave_a_valid_notebook_and_a_clean_decode(client,
     assert len(decoded) == 3
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @SETTINGS
 @given(st.lists(json_values | st.sampled_from([{"t": "array", "shape": [3, 3], "data": [0.0] * 9}]), max_size=4),
        json_values)

@@ -221,6 +221,7 @@ def judged(row: Row, received: Any, hidden_feedback: str) -> tuple[Any, list[str
     return functions[0], notes, pictures
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @pytest.mark.parametrize("name", GRADED)
 @SETTINGS
 @given(data=st.data())

@@ -58,6 +58,7 @@ def test_grade_without_a_kernel_environment_says_exactly_how_to_make_it(tmp_path
     assert not list(out.glob("*/result.json"))
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_a_kernel_environment_of_other_versions_is_refused(tmp_path, env, layout, capsys, monkeypatch, sandbox_option):
     stale = tmp_path / "stale"
     shutil.copytree(env.prefix, stale, symlinks=True)

@@ -98,6 +98,7 @@ def test_the_libraries_are_pinned_test_dependencies_at_the_recorded_versions():
         assert not any(re.match(rf"{library}\b", r) for r in extras["kernel"])
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_libraries_are_not_in_the_students_kernel():
     """A graded notebook cannot import them: the panel pastes their code instead."""
     assert not set(LIBRARIES.values()) & find_kernel_env().modules
@@ -110,6 +111,7 @@ def test_every_panel_function_has_one_recorded_verdict():
             assert verdict.known.startswith("kit unfair" if verdict.correct else "known gap"), verdict
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_panel_notebooks_hold_the_pasted_code_and_import_no_library(students):
     for (library, notebook), (nb, functions) in students.items():
         pasted = [c.source for c in nb.cells if c.source.startswith(f"{PASTED} {library} {VERSIONS[library]} ")]

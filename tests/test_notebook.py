@@ -109,6 +109,7 @@ def _mutate(data, edits):
     return data
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(150, suppress_health_check=[HealthCheck.too_slow])
 @given(edits=_mutations(), cut=st.one_of(st.none(), st.integers(0, 5000)))
 def test_mutated_notebooks_give_a_clean_error_or_a_notebook(layout, edits, cut):

@@ -65,6 +65,7 @@ def third_party(modules: set[str], local: set[str]) -> set[str]:
     return {m for m in modules if m not in sys.stdlib_module_names and m not in local and m != "__future__"}
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_package_imports_only_declared_dependencies():
     """The dependencies, or a feature extra (``audit``) for an optional import; never the test or lint extra."""
     modules = third_party(imported_modules(sorted((ROOT / "grader").rglob("*.py"))), {"grader"})
@@ -76,6 +77,7 @@ def test_the_package_imports_only_declared_dependencies():
     assert {"jupyter-client", "ipython"} <= declared(PROJECT["dependencies"])
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_tests_import_only_declared_test_dependencies():
     files = sorted((ROOT / "tests").glob("*.py"))
     modules = third_party(imported_modules(files), {"grader"} | {p.stem for p in files})

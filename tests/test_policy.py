@@ -89,6 +89,7 @@ def test_the_grading_allowlist_is_the_kernel_environments_modules(tmp_path):
         assert policy.refuses(refused) == ("forbidden" if refused == "pinocchio" else "unavailable"), refused
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_own_modules_named_like_a_library_the_kernel_lacks_or_a_forbidden_one_are_not_the_students(tmp_path):
     for name in ("eigenpy", "scipy", "example_robot_data", "pinocchio", "helpers"):
         (tmp_path / name).mkdir()
@@ -163,6 +164,7 @@ _NAME = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True).filter(
     lambda n: not keyword.iskeyword(n) and n not in _TAKEN)
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @settings(max_examples=100, deadline=None)
 @given(alias=_NAME, other=_NAME, route=st.sampled_from([
     "from mpl_toolkits.mplot3d import axes3d as {a}\nq = {a}._Quaternion",
@@ -237,6 +239,7 @@ def test_an_import_outside_a_guarding_try_is_refused(source, module):
     assert [v.module for v in violations][:1] == [module], violations
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @settings(max_examples=100, deadline=None)
 @given(handlers=st.lists(st.lists(st.sampled_from(["ValueError", "KeyError", "OSError", "LookupError", "ImportError",
                                                    "ModuleNotFoundError", "Exception", "BaseException"]),

@@ -372,6 +372,7 @@ def test_every_override_of_another_packages_member_keeps_its_signature_and_a_pri
                 f"@overrides_private({target!r}, called_from=(...), why=...) (grader/private_parts.py)")
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_every_private_attribute_of_another_package_the_kit_uses_is_declared():
     sources = kit_sources()
     overridden = {o.name for o in foreign_overrides(kit_classes(), is_kit)}

@@ -250,6 +250,7 @@ def test_orientations_agree_with_scipy_in_both_layouts(bvh, clips, clip):
 
 # --- forward kinematics: Pinocchio --------------------------------------------------------------
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @pytest.mark.parametrize("clip", CLIPS)
 def test_fk_clip_agrees_with_pinocchio_at_every_frame(bvh, clips, clip):
     skeleton, motion, _ = clips[clip]

@@ -15,6 +15,7 @@ import re
 import unicodedata
 from html.parser import HTMLParser
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from markdown_it import MarkdownIt
@@ -113,6 +114,7 @@ def markdown_pages(result: StudentResult) -> dict[str, str]:
             "check summary": summary_markdown(list(result.notebooks), "5.00", "25.00")}
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @SETTINGS
 @given(texts)
 def test_student_text_renders_as_that_text_and_nothing_else_in_markdown(text):
@@ -194,6 +196,7 @@ def html_reading(page: str, replace: str | None = None) -> tuple[list[tuple], st
     return elements, "".join(reader.text)
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @SETTINGS
 @given(texts)
 def test_student_text_is_text_and_nothing_else_in_html(text):
@@ -216,6 +219,7 @@ def _terminal_safe(line: str) -> bool:
                    "\u202d\u202e\u2066\u2067\u2068\u2069" for ch in line)
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @SETTINGS
 @given(texts)
 def test_what_check_and_grade_print_is_plain_text_on_its_own_lines(text):

@@ -90,6 +90,7 @@ def _all_scores(built, course, layout):
     return honest, copies
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_default_threshold_sits_in_the_gap_between_honest_pairs_and_copies(built, course, layout):
     honest, copies = _all_scores(built, course, layout)
     assert len(honest) > 30, "honest students share some passages: their scores must be measured, not absent"
@@ -294,6 +295,7 @@ FRESH = st.text("abcdefghijklmnopqrstuvwxyz_", min_size=2, max_size=8).filter(
     lambda s: not keyword.iskeyword(s) and not s.startswith("__"))
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(60)
 @given(case=st.sampled_from(VARIANT_CASES), data=st.data())
 def test_renaming_every_name_and_reordering_functions_keeps_the_score_near_1(case, data):
@@ -315,6 +317,7 @@ UNRELATED = [("euler_to_matrix", "quat_mul"), ("matrix_to_axis_angle", "quat_mul
              ("euler_to_matrix", "matrix_to_axis_angle"), ("axis_angle_to_matrix", "quat_mul")]
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @pytest.mark.parametrize("first,second", UNRELATED)
 def test_unrelated_functions_score_low(first, second):
     for x, y in itertools.product(sc.VARIANTS[first], sc.VARIANTS[second]):
@@ -346,6 +349,7 @@ def test_dependent_statements_keep_their_order():
     assert a.unit.tokens != b.unit.tokens
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(200)
 @given(a=st.lists(st.integers(0, 6), max_size=40), b=st.lists(st.integers(0, 6), max_size=40),
        shared=st.lists(st.integers(0, 6), min_size=SETTINGS.window, max_size=3 * SETTINGS.window))
@@ -468,6 +472,7 @@ def test_bad_arguments_get_one_line_and_exit_2(argv, says, tmp_path, layout, cap
     assert not (tmp_path / "similarity").exists()
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_example_class(tmp_path, layout, capsys):
     out = tmp_path / "out"
     assert main(["similarity", str(layout.examples), "--out", str(out)]) == 0
@@ -522,6 +527,7 @@ def test_students_code_on_the_page_is_text_in_a_browser(tmp_path, layout):
     assert "&lt;script&gt;document.title = 'owned'&lt;/script&gt;" in dom.stdout  # shown, as text
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_a_passage_most_of_a_big_class_wrote_alike_counts_only_against_public_solutions(tmp_path, layout):
     submissions, public, out = tmp_path / "class", tmp_path / "public", tmp_path / "out"
     for n in range(12):  # more than --common (10) students with the same euler_to_matrix

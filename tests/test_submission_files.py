@@ -65,6 +65,7 @@ def deep_ok(tmp_path):
         remove_tree(child)
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_deep_nesting_stops_at_the_limit_without_recursion(deep_ok):
     tmp_path = deep_ok
     nest(tmp_path, 3000)  # os.walk would raise RecursionError long before
@@ -133,6 +134,7 @@ def test_a_submission_path_that_is_a_link_is_the_instructor_s_and_is_followed(tm
     assert sub.folder == tmp_path / "ada" and sub.student == "ada"
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_remove_tree_removes_any_depth_unreadable_folders_and_never_follows_a_link(tmp_path):
     outside = tmp_path / "outside"
     outside.mkdir()
@@ -265,6 +267,7 @@ names = st.binary(min_size=1, max_size=24).filter(lambda b: b"/" not in b and b"
                                                   and b not in (b".", b".."))
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @scaled(60, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(st.lists(names, min_size=1, max_size=4, unique=True), st.lists(names, max_size=4, unique=True))
