@@ -135,13 +135,15 @@ def test_tol_means_what_the_rubric_comment_says():
     assert not judge(case, np.eye(3), geo.elementary("z", 1.1e-3), rotation).passed
 
 
-def test_forbidden_names_default_to_the_course_modules_and_a_rubric_list_replaces_them(tmp_path):
+def test_forbidden_names_default_to_the_courses_and_a_rubric_list_replaces_them(tmp_path):
     path = tmp_path / "x.toml"
+    course = {"forbidden_names": ("numpy.linalg.inv",)}
     path.write_text(HEAD + "[limits]\ncpus = 0.5\n" + FUNCTION)
-    default = load_rubric(path, course_forbidden_names=lambda module: ("numpy.linalg.inv",) if module == "m" else ())
+    default = load_rubric(path, defaults=course)
     assert default.forbidden_names == ("numpy.linalg.inv",) and default.limits.cpus == 0.5
+    assert load_rubric(path).forbidden_names == ()
     path.write_text(HEAD + "forbidden_names = ['matplotlib.transforms.Affine2D.rotate']\n" + FUNCTION)
-    own = load_rubric(path, course_forbidden_names=lambda module: ("numpy.linalg.inv",))
+    own = load_rubric(path, defaults=course)
     assert own.forbidden_names == ("matplotlib.transforms.Affine2D.rotate",)
     path.write_text(HEAD + "forbidden_names = []\n" + FUNCTION)
-    assert load_rubric(path, course_forbidden_names=lambda module: ("numpy.linalg.inv",)).forbidden_names == ()
+    assert load_rubric(path, defaults=course).forbidden_names == ()
