@@ -2,7 +2,7 @@
 
 Decided without the kit's references, cases or comparisons: expected values from scipy's ``Rotation``
 and ``Slerp``, plain numpy formulas (quaternions as 2x2 complex matrices, homogeneous products) and,
-for BVH text, the kit's independent reader (``grader.course.independent``, regular expressions, not the
+for BVH text, the kit's independent reader (``grader.course.bvh_independent``, regular expressions, not the
 master's tokens), on inputs of the judge's own: random ones from a fixed seed and the edges each
 contract names (gimbal lock and near it, angle 0 and pi, zero axes and quaternions that must raise
 ValueError, the shorter arc, near-identical rotations, BVH text as files come: CRLF, tabs, blank lines,
@@ -461,11 +461,12 @@ def _pose_pairs(rng: np.random.Generator) -> Iterator[tuple[str, tuple, tuple, f
 def _bvh_checks(rng: np.random.Generator, tol: float) -> list[Check]:
     """The shipped clips (CRLF, no final newline) with and without a final newline, random skeletons written
     in every style, and malformed text, which must raise ValueError."""
-    from grader.course.independent import independent_expected  # the kit's own reader of BVH, not the master
-    from grader.engine.harness import Raised
+    from grader.course.character_animation import NOTEBOOK  # its independent answers: the kit's own BVH reader
+    from grader.model.cases import Case
+    from grader.model.values import Raised
 
     def expected(text: str) -> Any:
-        return independent_expected("parse_bvh", (text,), {}, None)  # no robot: it reads text alone
+        return NOTEBOOK.independent["parse_bvh"](Case("panel", (text,)), None)  # it reads text alone
 
     clips = [(p.stem, p.read_text(encoding="utf-8")) for p in sorted((ROOT / "assignments" / "data" / "bvh").glob("*.bvh"))]
     texts = [*clips, *((f"{name} with a final newline", text + "\r\n") for name, text in clips)]
