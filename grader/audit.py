@@ -8,6 +8,10 @@ again on a dense independent test (many random inputs of every kind plus the edg
 expected values from scipy's ``Rotation``, Pinocchio and other formulas: each course module's ``independent``):
 if it passes that too it is counted *equivalent* (it computes the right thing), otherwise it is a
 *gap* in the hidden cases. The mutation score of a function is killed / (killed + gaps).
+
+A killed mutant is also marked *public* when a public case kills it, i.e. when the student's
+``kinegrade check`` would catch the same mistake: the public share of a function (``--public-only``) is
+the share of its killed mutants that the public cases alone kill.
 """
 from __future__ import annotations
 
@@ -33,13 +37,23 @@ from .model.cases import Case
 from .notebooks import code_cells, read_notebook
 from .rubric import FunctionRubric
 
-__all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "DENSE_SEEDS", "DENSE_RANDOM"]
+__all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "public_table",
+           "public_markdown", "replace_block", "CLASSIC_OPERATORS", "PUBLIC_TARGET", "PUBLIC_BEGIN", "PUBLIC_END",
+           "DENSE_SEEDS", "DENSE_RANDOM"]
 
 #: The dense test: this many random cases from each of these generator seeds, with the edge families.
 DENSE_SEEDS = (101, 202, 303)
 DENSE_RANDOM = 60
 #: Seconds a mutant may take for one case (a mutated loop bound or recursion can run away).
 CALL_LIMIT = 5.0
+#: The mutation operators of the classic single mistakes (an operand swap, a transpose, a sign flip, a
+#: reversed product): every one of them that any case kills must be killed by a public case.
+CLASSIC_OPERATORS = ("swapped arguments", "swapped product", "transpose", "sign flip")
+#: The least public share of every function: what the public cases alone kill of what all cases kill.
+PUBLIC_TARGET = 0.9
+#: The markers of the generated public-share table in a Markdown file (docs/audit.md).
+PUBLIC_BEGIN = "<!-- public audit: begin (kinegrade audit --public-only --docs docs/audit.md writes it) -->"
+PUBLIC_END = "<!-- public audit: end -->"
 
 
 class Verdict(str, Enum):
@@ -60,6 +74,12 @@ class MutantOutcome:
     #: The case that killed it (a hidden case's label), or for a gap the dense case it fails.
     case: str = ""
     message: str = ""
+    #: Killed by a public case: the student's check catches the mistake.
+    public: bool = False
+
+    @property
+    def classic(self) -> bool:
+        return self.mutant.operator in CLASSIC_OPERATORS
 
 
 @dataclass(frozen=True)
@@ -80,6 +100,21 @@ class FunctionAudit:
     @property
     def gaps(self) -> list[MutantOutcome]:
         return [o for o in self.outcomes if o.status is Verdict.GAP]
+
+    @property
+    def killed(self) -> list[MutantOutcome]:
+        return [o for o in self.outcomes if o.status is Verdict.KILLED]
+
+    @property
+    def public_share(self) -> float:
+        """Share of the killed mutants that a public case kills (1.0 when none is killed)."""
+        killed = self.killed
+        return sum(o.public for o in killed) / len(killed) if killed else 1.0
+
+    @property
+    def hidden_only(self) -> list[MutantOutcome]:
+        """Killed mutants that only hidden cases kill: mistakes the student's check lets through."""
+        return [o for o in self.killed if not o.public]
 
 
 def _sources(nb: nbformat.NotebookNode) -> dict[str, str]:
@@ -119,6 +154,17 @@ def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module:
         verdict = judge(case, exp, got, rubric, module.comparators)
         if not verdict.passed:
             return case.label, verdict.message
+    return None
+
+
+def _killed(mutant: Mutant, function: Callable[..., Any], rubric: FunctionRubric, module: CourseModule,
+            cases: list[Case], expected: list[Any]) -> MutantOutcome | None:
+    """The outcome of a mutant that a case kills, the public cases tried first (a check runs only those), or None."""
+    for public in (True, False):
+        chosen = [(c, e) for c, e in zip(cases, expected) if c.public == public]
+        failed = _first_failure(function, rubric, module, [c for c, _ in chosen], [e for _, e in chosen])
+        if failed:
+            return MutantOutcome(mutant, Verdict.KILLED, *failed, public=public)
     return None
 
 
@@ -167,12 +213,12 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
                 exec(compile(originals, f"<{frub.name}>", "exec"), space)  # the trusted master's own code
                 try:
                     exec(compile(mutant.source, f"<mutant {mutant.function} #{mutant.index}>", "exec"), space)
-                except SyntaxError as exc:  # a mutant that does not compile cannot be submitted either
-                    outcomes.append(MutantOutcome(mutant, Verdict.KILLED, "compile", str(exc)))
+                except SyntaxError as exc:  # a mutant that does not compile cannot be submitted, nor checked
+                    outcomes.append(MutantOutcome(mutant, Verdict.KILLED, "compile", str(exc), public=True))
                     continue
-                killed = _first_failure(space[frub.name], frub, module, cases[frub.name], expected)
+                killed = _killed(mutant, space[frub.name], frub, module, cases[frub.name], expected)
                 if killed:
-                    outcomes.append(MutantOutcome(mutant, Verdict.KILLED, *killed))
+                    outcomes.append(killed)
                     continue
                 dense = dense or _dense(ctx, notebook, frub.name)
                 gap = _first_failure(space[frub.name], frub, module, *dense)
@@ -234,3 +280,61 @@ def audit_markdown(results: list[FunctionAudit]) -> str:
     out += [f"- `{r.function}`{_within(r, o)} line {o.mutant.line}, {o.mutant.operator}: `{o.mutant.change}`"
             for r in results for o in r.outcomes if o.status is Verdict.EQUIVALENT]
     return "\n".join(out) + "\n"
+
+
+# --- the public share: what a student's check catches of what the grade catches ---------------------
+
+_PUBLIC_HEADERS = ["notebook", "function", "killed", "killed publicly", "public share", "classic", "classic publicly"]
+
+
+def _public_rows(results: list[FunctionAudit]) -> list[list[str]]:
+    rows = []
+    for r in results:
+        classic = [o for o in r.killed if o.classic]
+        rows.append([r.notebook, r.function, str(len(r.killed)), str(len(r.killed) - len(r.hidden_only)),
+                     f"{100 * r.public_share:.1f}%", str(len(classic)), str(sum(o.public for o in classic))])
+    return rows
+
+
+def _public_totals(results: list[FunctionAudit]) -> str:
+    killed = sum(len(r.killed) for r in results)
+    public = sum(len(r.killed) - len(r.hidden_only) for r in results)
+    below = [r.function for r in results if r.public_share < PUBLIC_TARGET]
+    classic = [o for r in results for o in r.hidden_only if o.classic]
+    text = (f"the public cases alone kill {public} of the {killed} mutants that all cases kill "
+            f"({100 * public / killed if killed else 100.0:.1f}%)")
+    text += f"; below {100 * PUBLIC_TARGET:.0f}%: {', '.join(below)}" if below else \
+        f"; every function at {100 * PUBLIC_TARGET:.0f}% or more"
+    return text + (f"; {len(classic)} classic mistakes caught by hidden cases only" if classic else
+                   "; every classic mistake (operand swap, transpose, sign flip, reversed product) caught publicly")
+
+
+def public_table(results: list[FunctionAudit]) -> str:
+    """The public-share table for the terminal, with the classic mistakes only hidden cases catch."""
+    rows = _public_rows(results)
+    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(_PUBLIC_HEADERS)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(_PUBLIC_HEADERS, widths)), "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
+    lines += ["", _public_totals(results)]
+    for r in results:
+        for o in r.hidden_only:
+            mark = "classic, " if o.classic else ""
+            lines.append(f"hidden only: {r.function}{_within(r, o)} line {o.mutant.line} ({mark}{o.mutant.operator}): "
+                         f"{o.mutant.change}; killed by {o.case!r}")
+    return "\n".join(lines)
+
+
+def public_markdown(results: list[FunctionAudit]) -> str:
+    """The public-share table in Markdown, between the markers that ``replace_block`` finds."""
+    out = [PUBLIC_BEGIN, "", _public_totals(results) + ".", "",
+           "| " + " | ".join(_PUBLIC_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5]
+    out += ["| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _public_rows(results)]
+    return "\n".join([*out, "", PUBLIC_END])
+
+
+def replace_block(text: str, block: str, begin: str = PUBLIC_BEGIN, end: str = PUBLIC_END) -> str:
+    """``text`` with the part from ``begin`` to ``end`` (both included) replaced by ``block``."""
+    if begin not in text or end not in text:
+        raise UsageError(f"the file has no generated table to replace: it needs the lines {begin!r} and {end!r}")
+    start, stop = text.index(begin), text.index(end) + len(end)
+    return text[:start] + block + text[stop:]

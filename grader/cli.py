@@ -190,6 +190,11 @@ def _parser() -> argparse.ArgumentParser:
                        help="audit only this function (repeatable) (default: every graded function)")
     audit.add_argument("--sample", type=_at_least_zero, default=0, help="judge at most N mutants per function, "
                                                                         "every k-th in a fixed order (default: all)")
+    audit.add_argument("--public-only", action="store_true",
+                       help="report per function the share of the killed mutants that the public cases alone kill "
+                            "(what a student's `kinegrade check` catches of what the grade catches)")
+    audit.add_argument("--docs", type=Path, help="with --public-only and every function: rewrite the generated "
+                                                 "public-share table in this Markdown file (docs/audit.md)")
 
     kernel_env = command("kernel-env", "make the environment students' kernels run from",
                          "A virtual environment with only numpy, matplotlib and ipykernel (the `kernel` extra of "
@@ -522,7 +527,7 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _audit(args: argparse.Namespace, layout: Layout) -> int:
-    from .audit import audit, audit_markdown, audit_table
+    from .audit import audit, audit_markdown, audit_table, public_markdown, public_table, replace_block
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext, GradingOptions
 
@@ -533,9 +538,22 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     unknown = sorted(set(args.function) - known)
     if unknown:
         raise UsageError(f"--function {', '.join(unknown)}: not a graded function; graded: {', '.join(sorted(known))}")
+    if args.docs and not (args.public_only and not args.function and not args.sample):
+        raise UsageError("--docs writes the public-share table of every function: give --public-only, "
+                         "without --function or --sample")
+    if args.docs and not args.docs.is_file():
+        raise UsageError(f"--docs {args.docs}: no such file")
     results = audit(ctx, only=args.function, sample=args.sample)
-    print(audit_table(results))
-    _write_text(args.out, audit_markdown(results))
+    if not args.public_only:
+        print(audit_table(results))
+        _write_text(args.out, audit_markdown(results))
+    else:
+        print(public_table(results))
+        _write_text(args.out, audit_markdown(results) + "\n## What the public cases alone kill\n\n"
+                    + public_markdown(results) + "\n")
+        if args.docs:
+            _write_text(args.docs, replace_block(args.docs.read_text(encoding="utf-8"), public_markdown(results)))
+            print(f"\nrewrote the public-share table in {args.docs}")
     print(f"\nwrote {args.out}")
     return 0
 

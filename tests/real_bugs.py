@@ -146,6 +146,31 @@ def quat_to_axis_angle(q):
     return q[1:] / s, float(2.0 * np.arctan2(s, q[0]))
 '''
 
+# Holden's slerp (and many like it): above q0 . q1 = 0.99 a linear blend, not normalized again.
+LERP_NOT_NORMALIZED = '''
+def quat_slerp(q0, q1, t):
+    q0, q1 = quat_normalize(q0), quat_normalize(q1)
+    if q0 @ q1 < 0.0:
+        q1 = -q1
+    d = float(q0 @ q1)
+    if d > 0.99:
+        return (1.0 - t) * q0 + t * q1
+    omega = np.arccos(d)
+    return (np.sin((1.0 - t) * omega) * q0 + np.sin(t * omega) * q1) / np.sin(omega)
+'''
+
+# The chain composed the wrong way (R_i Q): right in a plane, where rotations commute.
+FK_CHAIN_WRONG_WAY = '''
+def fk_chain(offsets, rotations):
+    offsets, rotations = np.asarray(offsets, dtype=float), np.asarray(rotations, dtype=float)
+    positions, orientations, Q = [np.zeros(3)], [], np.eye(3)
+    for offset, R in zip(offsets, rotations):
+        Q = R @ Q
+        orientations.append(Q)
+        positions.append(positions[-1] + Q @ offset)
+    return np.array(positions), np.array(orientations)
+'''
+
 BUGGY = (
     Variant("tf euler_from_matrix", "01_rotations", "matrix_to_euler", TF_EULER),
     Variant("exact-equality lock test", "01_rotations", "matrix_to_euler", EXACT_LOCK_EULER, "gimbal_exact_test"),
@@ -158,6 +183,8 @@ BUGGY = (
     Variant("normalizing flips the sign", "02_quaternions", "quat_normalize", NORMALIZE_FLIPS_SIGN,
             "normalize_sign_flip"),
     Variant("angle 2 pi - theta", "02_quaternions", "quat_to_axis_angle", AXIS_ANGLE_WITHOUT_FLIP, "axis_angle_range"),
+    Variant("slerp as a lerp not normalized above 0.99", "02_quaternions", "quat_slerp", LERP_NOT_NORMALIZED),
+    Variant("fk_chain composed the wrong way", "03_forward_kinematics", "fk_chain", FK_CHAIN_WRONG_WAY, "fk_order"),
 )
 
 # The other solution at gimbal lock: the third angle carries the sum (or difference), the first is 0.
@@ -215,7 +242,48 @@ def matrix_to_axis_angle(R):
     return axis, angle
 '''
 
+# The zero tests of the libraries students read: ROS tf's (Gohlke's transformations) quaternion_matrix
+# returns the identity when |q|^2 < 4 eps, transforms3d's quat2mat when |q|^2 < eps; for every other q they
+# normalize. Correct for the contract, which grades no norm below 1e-7 but zero.
+TF_QUATERNION_MATRIX = '''
+def quat_to_matrix(q):
+    q = np.array(q, dtype=float, copy=True)
+    n = np.dot(q, q)
+    if n < np.finfo(float).eps * 4.0:
+        return np.identity(3)
+    q *= np.sqrt(2.0 / n)
+    q = np.outer(q, q)
+    return np.array([[1.0 - q[2, 2] - q[3, 3], q[1, 2] - q[3, 0], q[1, 3] + q[2, 0]],
+                     [q[1, 2] + q[3, 0], 1.0 - q[1, 1] - q[3, 3], q[2, 3] - q[1, 0]],
+                     [q[1, 3] - q[2, 0], q[2, 3] + q[1, 0], 1.0 - q[1, 1] - q[2, 2]]])
+'''
+
+TF_QUATERNION_ROTATE = TF_QUATERNION_MATRIX.replace("def quat_to_matrix(q):", "def _tf_matrix(q):") + '''
+
+def quat_rotate(q, v):
+    return _tf_matrix(q) @ np.asarray(v, dtype=float)
+'''
+
+TRANSFORMS3D_QUAT2MAT = '''
+def quat_to_matrix(q):
+    w, x, y, z = q
+    Nq = w * w + x * x + y * y + z * z
+    if Nq < np.finfo(float).eps:
+        return np.eye(3)
+    s = 2.0 / Nq
+    X, Y, Z = x * s, y * s, z * s
+    wX, wY, wZ = w * X, w * Y, w * Z
+    xX, xY, xZ = x * X, x * Y, x * Z
+    yY, yZ, zZ = y * Y, y * Z, z * Z
+    return np.array([[1.0 - (yY + zZ), xY - wZ, xZ + wY],
+                     [xY + wZ, 1.0 - (xX + zZ), yZ - wX],
+                     [xZ - wY, yZ + wX, 1.0 - (xX + yY)]])
+'''
+
 CORRECT = (
+    Variant("tf quaternion_matrix (zero test 4 eps)", "02_quaternions", "quat_to_matrix", TF_QUATERNION_MATRIX),
+    Variant("tf quaternion_matrix times v", "02_quaternions", "quat_rotate", TF_QUATERNION_ROTATE),
+    Variant("transforms3d quat2mat (zero test eps)", "02_quaternions", "quat_to_matrix", TRANSFORMS3D_QUAT2MAT),
     Variant("other Euler solution at lock", "01_rotations", "matrix_to_euler", OTHER_LOCK_SOLUTION),
     Variant("other Euler triple", "01_rotations", "matrix_to_euler", OTHER_TRIPLE),
     Variant("-q from matrix_to_quat", "02_quaternions", "matrix_to_quat", NEGATED_QUAT),

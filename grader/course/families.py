@@ -23,12 +23,14 @@ from ..kinematics.robots import RobotLibrary, limit_configuration
 from .protocol import CaseRow
 from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
-__all__ = ["ALL_ORDERS", "NEAR_LOCK", "PI_AXES", "axis_kind", "euler_lock", "euler_lock_angles", "rotation_edges",
+__all__ = ["ALL_ORDERS", "NEAR_LOCK", "QUATERNION_SCALES", "ZERO_NORM", "NEAR_DOTS", "PI_AXES", "axis_kind", "euler_lock", "euler_lock_angles", "rotation_edges",
            "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges", "fk_edges"]
 
 _TAIT_BRYAN = tuple("".join(p) for p in itertools.permutations("XYZ"))
 _PROPER = ("XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
 ALL_ORDERS = _TAIT_BRYAN + _PROPER + tuple(o.lower() for o in _TAIT_BRYAN + _PROPER)
+#: q0 . q1 of the slerp family's nearly equal rotations: about the thresholds code switches to a lerp at.
+NEAR_DOTS = (0.99, 0.9995, 0.99999)
 #: Distances from gimbal lock of the middle angle.
 NEAR_LOCK = (1e-13, 1e-9, 1e-6, 1e-3)
 #: Axes for angles near pi: the coordinate axes, axes with a zero, a tiny and negative components.
@@ -168,8 +170,17 @@ def _rotation_edges() -> Iterator[CaseRow]:
 QuatRow = tuple[str, np.ndarray, tuple[str, ...]]
 
 
+#: The norms of the quaternion family. The smallest, 1e-4, is tiny for a student's code yet far above every
+#: zero test of the libraries students read (transforms3d's quat2mat returns the identity below a squared
+#: norm of machine epsilon, transformations' quaternion_matrix below 4 machine epsilons, i.e. norms of about
+#: 1.5e-8 and 3e-8): a norm of 1e-8 was a zero quaternion to them, and no contract can ask for more there.
+QUATERNION_SCALES = (1.0, 2.5, 0.3, 1e-4)
+#: Below this norm a quaternion may be taken for zero (the notebook says so): no case goes there but zero itself.
+ZERO_NORM = 1e-7
+
+
 @functools.cache  # fixed data, built once: the rows are read, never changed
-def quaternion_edges(scales: tuple[float, ...] = (1.0, 2.5, 0.3, 1e-8)) -> tuple[QuatRow, ...]:
+def quaternion_edges(scales: tuple[float, ...] = QUATERNION_SCALES) -> tuple[QuatRow, ...]:
     rows = tuple(_quaternion_edges(scales))
     for _, q, _ in rows:
         q.setflags(write=False)
@@ -211,6 +222,17 @@ def _slerp_edges() -> Iterator[CaseRow]:
         yield CaseRow(f"the same rotation as -q1, {at}", (q0, -opposite, t), tags=("family", "flip"))
         yield CaseRow(f"q0 and q1 not unit, {at}", (2.5 * q0, 0.3 * opposite, t), tags=("family", "nonunit"))
         yield CaseRow(f"q0 not unit, q1 on the other side, {at}", (0.3 * q0, -4.0 * near, t), tags=("family", "nonunit", "flip"))
+    # nearly the same rotation, where code switches to a (n)lerp: above q0 . q1 = 0.99 a lerp without normalizing
+    # is 1e-4 off (Holden's slerp), above 0.9995 an nlerp stays within 5e-7 per entry (pyquaternion's)
+    away = geo.random_unit(fixed, 4)
+    away -= (away @ q0) * q0
+    away /= np.linalg.norm(away)
+    for dot in NEAR_DOTS:
+        q1 = dot * q0 + np.sqrt(1.0 - dot * dot) * away
+        for t in (0.25, 0.5):
+            yield CaseRow(f"nearly the same rotation (q0 . q1 = {dot:g}), t = {t:g}", (q0, q1, t), tags=("family", "equal"))
+            yield CaseRow(f"nearly the same rotation as -q1 (q0 . q1 = -{dot:g}), t = {t:g}", (q0, -q1, t),
+                          tags=("family", "equal", "flip"))
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed

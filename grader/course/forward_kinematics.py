@@ -33,8 +33,17 @@ def _transform_inputs(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]
     return geo.random_rotation(rng), rng.uniform(-2.0, 2.0, size=3)
 
 
+#: A public rotation with no symmetry to hide a transpose or a swapped product: about a tilted axis, every
+#: entry different; and a translation with three different components.
+_TILTED = geo.axis_angle_to_matrix(np.array([1.0, -2.0, 0.5]), 2.1)
+_T_TILTED = np.array([0.4, -1.3, 2.2])
+#: Public points: no two alike, none on an axis.
+_POINTS = np.array([[0.3, -0.7, 1.1], [-1.2, 0.4, 0.25], [2.0, 1.5, -0.6]])
+
+
 def _make_transform_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("Rz(0.5), t = [1, 2, 3]", (geo.elementary("z", 0.5), np.array([1.0, 2.0, 3.0])), public=True)
+    yield CaseRow("a rotation about a tilted axis", (_TILTED, _T_TILTED), public=True)
 
 
 def _make_transform_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -50,6 +59,7 @@ def _homogeneous(R: np.ndarray, t: np.ndarray | list[float]) -> np.ndarray:
 
 def _invert_transform_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("Rz(0.5), t = [1, 2, 3]", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]),), public=True)
+    yield CaseRow("a rotation about a tilted axis", (_homogeneous(_TILTED, _T_TILTED),), public=True)
     yield CaseRow("pure translation", (_homogeneous(np.eye(3), rng.normal(size=3)),), tags=("translation",))
 
 
@@ -62,6 +72,8 @@ def _transform_points_fixed(rng: np.random.Generator, ctx: CaseContext) -> Itera
     points = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     yield CaseRow("two points", (_homogeneous(geo.elementary("z", 0.5), [1.0, 2.0, 3.0]), points), public=True,
                   tags=("batch",))
+    yield CaseRow("three points, a rotation about a tilted axis", (_homogeneous(_TILTED, _T_TILTED), _POINTS),
+                  public=True, tags=("batch",))
     yield CaseRow("one point as a 1 x 3 array", (_homogeneous(*_transform_inputs(rng)), rng.normal(size=(1, 3))),
                   tags=("batch",))
 
@@ -76,6 +88,10 @@ def _transform_points_random(rng: np.random.Generator, n: int, ctx: CaseContext)
 def _frame_points(public_args: tuple[np.ndarray, ...]) -> CaseGenerator:
     def fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
         yield CaseRow("public", public_args, public=True, tags=("batch",))
+        yield CaseRow("three points, a frame about a tilted axis", (_TILTED, _T_TILTED, _POINTS), public=True,
+                      tags=("batch",))
+        yield CaseRow("one point (3,), a frame about a tilted axis", (_TILTED, _T_TILTED, _POINTS[1]), public=True,
+                      tags=("single",))
         yield CaseRow("a single point, not a stack", (*_transform_inputs(rng), rng.normal(size=3)), tags=("single",))
 
     def random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -90,6 +106,12 @@ def _fk_chain_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     offsets = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]])
     rots = np.array([geo.elementary("z", np.pi / 2), geo.elementary("z", -np.pi / 2), np.eye(3)])
     yield CaseRow("planar L-shape", (offsets, rots), public=True)
+    # rotations about different axes do not commute: composing the wrong way (R_i Q) or rotating a link by
+    # its child's orientation shows here, as it cannot in a plane
+    spatial = np.array([geo.elementary("x", 0.6), geo.elementary("z", 1.1), geo.axis_angle_to_matrix(
+        np.array([0.3, 1.0, -0.4]), -0.8), geo.elementary("y", 0.9)])
+    links = np.array([[0.2, 0.0, 0.5], [0.7, -0.1, 0.0], [0.0, 0.4, 0.3], [0.5, 0.2, -0.3]])
+    yield CaseRow("four joints turning about x, z, a tilted axis and y", (links, spatial), public=True)
     yield CaseRow("one link", (rng.normal(size=(1, 3)), np.array([geo.random_rotation(rng)])), tags=("single",))
     yield CaseRow("straight, no rotation", (rng.normal(size=(4, 3)), np.array([np.eye(3)] * 4)), tags=("identity",))
     yield CaseRow("half turns about tilted axes", (rng.normal(size=(5, 3)), np.array(
@@ -105,7 +127,7 @@ def _fk_chain_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iter
 
 def _forward_kinematics_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     public = np.random.default_rng(0)  # the public configurations have a seed of their own (as released)
-    for name in ("double_pendulum", "ur5"):
+    for name in ("double_pendulum", "ur5", "mixed_joints"):  # mixed_joints: every joint type, placements rotated
         tree = ctx.robots.tree(name)
         yield CaseRow(f"{name} (public)", (tree, random_configuration(tree, public)), public=True, tags=("shipped",))
     yield from families.fk_edges(ctx.robots)

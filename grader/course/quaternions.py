@@ -31,8 +31,27 @@ def _nonunit_quat(rng: np.random.Generator) -> np.ndarray:
     return rng.normal(size=4) * rng.uniform(0.3, 3.0)
 
 
+#: Public quaternions with no symmetry to hide a swapped product, a sign or an order: a rotation about a
+#: tilted axis (every component different), the same scaled (not unit), and one with w < 0.
+_TILTED = np.concatenate([[np.cos(1.05)], np.sin(1.05) * np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])])
+_NONUNIT = 2.5 * _TILTED
+_NEGATIVE_W = np.array([-0.3, 0.5, -0.7, 0.4])
+#: The smallest norm the cases use: tiny for a student's code, far from every library's zero test.
+_TINY = families.QUATERNION_SCALES[-1] * _NEGATIVE_W / np.linalg.norm(_NEGATIVE_W)
+_VECTOR = np.array([0.3, -1.2, 2.0])
+
+
+def _public_quats() -> Iterator[CaseRow]:
+    yield CaseRow("a unit quaternion about a tilted axis", (_TILTED,), public=True)
+    yield CaseRow("not unit (norm 2.5)", (_NONUNIT,), public=True, tags=("nonunit",))
+    yield CaseRow("w < 0, not unit", (_NEGATIVE_W,), public=True, tags=("nonunit", "negative_w"))
+    yield CaseRow("a tiny norm (1e-4), w < 0", (_TINY,), public=True, tags=("nonunit", "negative_w"))
+
+
 def _complex_rotate_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("[1, 0] by 90°", (np.array([1.0, 0.0]), np.pi / 2), public=True)
+    yield CaseRow("[0.3, -1.2] by 2.1", (np.array([0.3, -1.2]), 2.1), public=True)
+    yield CaseRow("[-0.8, 0.5] by -0.6", (np.array([-0.8, 0.5]), -0.6), public=True, tags=("negative",))
     yield CaseRow("angle 0", (rng.normal(size=2), 0.0), tags=("zero",))
     yield CaseRow("angle pi", (rng.normal(size=2), np.pi), tags=("pi",))
     yield CaseRow("negative angle", (rng.normal(size=2), -0.8), tags=("negative",))
@@ -50,6 +69,8 @@ def _quat_mul_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     yield CaseRow("i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), public=True, tags=("basis",))
     yield CaseRow("non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), public=True,
                   tags=("nonunit",))
+    yield CaseRow("j i = -k", (np.array(_BASIS["j"]), np.array(_BASIS["i"])), public=True, tags=("basis",))
+    yield CaseRow("a tilted unit quaternion and one with w < 0", (_TILTED, _NEGATIVE_W), public=True, tags=("nonunit",))
     for i, (a, b) in enumerate((("j", "i"), ("k", "k"), ("j", "k"), ("k", "i"))):
         yield CaseRow(f"a product of basis quaternions #{i}", (np.array(_BASIS[a]), np.array(_BASIS[b])), tags=("basis",))
     yield CaseRow("with zero", (np.zeros(4), _nonunit_quat(rng)), tags=("zero",))
@@ -66,9 +87,10 @@ def _quat_mul_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iter
 def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = False) -> CaseGenerator:
     def fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
         yield CaseRow(f"q = {public_q}", (np.array(public_q),), public=True)
-        yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), tags=("identity",))
+        yield from _public_quats()
         if zero_raises:
-            yield CaseRow("zero quaternion", (np.zeros(4),), tags=("invalid",))
+            yield CaseRow("zero quaternion: ValueError", (np.zeros(4),), public=True, tags=("invalid",))
+        yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), tags=("identity",))
         for label, q, tags in families.quaternion_edges():
             if not unit or "nonunit" not in tags:
                 yield CaseRow(label, (q,), tags=tags)
@@ -82,6 +104,9 @@ def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = 
 
 def _quat_from_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), public=True)
+    yield CaseRow("2.1 about a tilted non-unit axis", (np.array([1.0, -2.0, 0.5]), 2.1), public=True, tags=("nonunit",))
+    yield CaseRow("-1.3 about a tilted axis", (np.array([-0.3, 0.5, -0.8]), -1.3), public=True, tags=("negative",))
+    yield CaseRow("zero axis: ValueError", (np.zeros(3), 0.5), public=True, tags=("invalid",))
     yield CaseRow("angle 0", (geo.random_unit(rng), 0.0), tags=("zero",))
     yield CaseRow("angle pi", (geo.random_unit(rng), np.pi), tags=("pi",))
     yield CaseRow("angle 2 pi", (geo.random_unit(rng), 2 * np.pi), tags=("wrap",))
@@ -113,12 +138,16 @@ def _unit_quats_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> It
 def _quat_to_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield CaseRow("-(90° about z)", (-q,), public=True, tags=("negative_w",))
+    yield from _public_quats()
+    yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), public=True, tags=("identity",))
     yield from _unit_quats(rng)
 
 
 def _quat_rotate_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield CaseRow("90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), public=True)
+    for row in _public_quats():
+        yield CaseRow(f"{row.label}, a general vector", (*row.args, _VECTOR), public=True, tags=row.tags)
     yield CaseRow("identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), tags=("identity",))
     yield CaseRow("zero vector", (geo.random_unit(rng, 4), np.zeros(3)), tags=("zero",))
     for label, quat, tags in families.quaternion_edges():  # the contract normalizes q first
@@ -134,12 +163,18 @@ def _quat_rotate_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> I
 def _quat_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([0.4, -0.2, 0.8, 0.1])
     yield CaseRow("q = normalize([0.4, -0.2, 0.8, 0.1])", (q / np.linalg.norm(q),), public=True)
+    yield from _public_quats()
     yield from _unit_quats(rng)
 
 
 def _matrix_to_quat_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),),
                   public=True, tags=("pi",))
+    yield CaseRow("2.1 about a tilted axis", (geo.quat_to_matrix(_TILTED),), public=True)
+    for near, axis in (("x", [0.9, 0.3, -0.3]), ("y", [0.2, -0.95, 0.25]), ("z", [-0.3, 0.2, 0.93])):
+        # the largest of w^2, x^2, y^2, z^2 is x^2, y^2 or z^2: each branch of Shepperd's method
+        yield CaseRow(f"2.8 about an axis near {near}", (geo.axis_angle_to_matrix(np.array(axis), 2.8),), public=True,
+                      tags=("large_angle",))
     for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
         yield CaseRow(f"180° about a coordinate axis #{i}", (geo.axis_angle_to_matrix(axis, np.pi),), tags=("pi",))
     for i in range(3):
@@ -159,6 +194,12 @@ def _quat_slerp_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Ca
     z1 = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])
     yield CaseRow("about z, t = 0.5", (z0, z1, 0.5), public=True)
     yield CaseRow("about z, -q1 (shorter arc)", (z0, -z1, 0.5), public=True, tags=("flip",))
+    far = np.array([0.2, 0.6, -0.3, 0.7]) / np.linalg.norm([0.2, 0.6, -0.3, 0.7])
+    yield CaseRow("tilted axes, t = 0.3", (_TILTED, far, 0.3), public=True)
+    yield CaseRow("not unit, q1 on the other side, t = 0.7", (_NONUNIT, -0.4 * far, 0.7), public=True,
+                  tags=("nonunit", "flip"))
+    yield CaseRow("nearly the same rotation (q0 . q1 = 0.9999), t = 0.4", (_TILTED, _dot_near(_TILTED, 0.9999), 0.4),
+                  public=True, tags=("equal",))
     q = geo.random_unit(rng, 4)
     yield CaseRow("equal inputs", (q, q.copy(), 0.3), tags=("equal",))
     yield CaseRow("nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), tags=("equal",))
@@ -176,6 +217,14 @@ def _quat_slerp_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> It
         if i % 3 == 2:  # the contract normalizes both inputs first
             q0, q1, tags = q0 * rng.uniform(0.3, 3.0), q1 * rng.uniform(0.3, 3.0), (*tags, "nonunit")
         yield CaseRow(f"random {i}", (q0, q1, float(rng.uniform(0, 1))), tags=tags)
+
+
+def _dot_near(q: np.ndarray, dot: float) -> np.ndarray:
+    """A unit quaternion p with q . p = ``dot`` (q unit), turned away from q in a fixed direction."""
+    away = np.array([0.5, -0.1, 0.7, 0.3])
+    away = away - (away @ q) * q
+    away /= np.linalg.norm(away)
+    return dot * q + np.sqrt(1.0 - dot * dot) * away
 
 
 def _unit_near(q: np.ndarray, eps: float, rng: np.random.Generator) -> np.ndarray:

@@ -33,8 +33,17 @@ ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
 
 # --- case generators ------------------------------------------------------------------------------
 
+#: Public inputs with no symmetry to hide a transpose, a swapped product or a sign: a tilted axis, every
+#: entry of its rotation different (the hidden cases use others of the kind).
+_TILTED_AXIS = np.array([1.0, -2.0, 0.5])
+_TILTED = geo.axis_angle_to_matrix(_TILTED_AXIS, 2.1)
+_GENERAL = geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX")  # the lecture's example
+#: Unit axes close to x, y and z: at large angles each makes another diagonal entry of R the largest.
+_NEAR_AXES = {"x": np.array([0.9, 0.3, -0.3]), "y": np.array([0.2, -0.95, 0.25]), "z": np.array([-0.3, 0.2, 0.93])}
+
+
 def _elementary_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
-    for angle in (np.pi / 2, 0.3):
+    for angle in (np.pi / 2, 0.3, -2.4):
         yield CaseRow(f"angle {angle:.4f}", (angle,), public=True)
     for angle, tag, label in ((0.0, "zero", "angle 0"), (np.pi, "pi", "angle pi"), (-np.pi / 2, "negative", "negative angle"),
                               (2 * np.pi + 0.3, "wrap", "angle beyond 2 pi"), (1e-9, "small", "angle 1e-9")):
@@ -64,6 +73,8 @@ _SHEARS = ("hxy", "hxz", "hyx", "hyz", "hzx", "hzy")
 
 def _shear_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("hxy=0.5", (), {"hxy": 0.5}, public=True)
+    yield CaseRow("all six shears, each different", (), {"hxy": 0.5, "hxz": -0.3, "hyx": 0.7, "hyz": 1.1, "hzx": -0.9,
+                                                         "hzy": 0.2}, public=True)
     yield CaseRow("no shear", (), tags=("zero",))
     for name in _SHEARS:
         yield CaseRow(f"only {name}", (), {name: 0.7}, tags=("single",))
@@ -78,6 +89,16 @@ def _shear_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterato
 def _is_rotation_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("a rotation", (geo.euler_to_matrix([0.3, 1.2, 0.0], "XYZ"),), public=True)
     yield CaseRow("a reflection", (np.diag([1.0, 1.0, -1.0]),), public=True)
+    yield CaseRow("a rotation with a mirrored column (det -1)", (_TILTED @ np.diag([1.0, -1.0, 1.0]),), public=True,
+                  tags=("reflection",))
+    yield CaseRow("scaled by 1.5", (1.5 * _TILTED,), public=True)
+    yield CaseRow("a shear", (np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),), public=True)
+    yield CaseRow("a rotation, every entry off by 1e-9 (within tol)", (_TILTED + 1e-9,), public=True, tags=("tolerance",))
+    yield CaseRow("a rotation, every entry off by 1e-3 (beyond tol)", (_TILTED + 1e-3,), public=True, tags=("tolerance",))
+    yield CaseRow("every entry off by 1e-3 with tol=1e-2", (_TILTED + 1e-3,), {"tol": 1e-2}, public=True,
+                  tags=("tolerance",))
+    yield CaseRow("R^T R = I within tol, det 1 + 3e-6", (_TILTED * (1 + 1e-6),), {"tol": 2.5e-6}, public=True,
+                  tags=("tolerance",))
     yield CaseRow("identity", (np.eye(3),))
     yield CaseRow("scaled by 2", (2.0 * np.eye(3),))
     yield CaseRow("rotation with a mirrored column", (geo.random_rotation(rng) @ np.diag([1.0, -1.0, 1.0]),),
@@ -97,6 +118,8 @@ def _is_rotation_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> I
 def _euler_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("lecture example ZYX (72°, 45°, 60°)", (np.radians([72.0, 45.0, 60.0]), "ZYX"), public=True)
     yield CaseRow("extrinsic xyz", (np.array([0.1, 0.2, 0.3]), "xyz"), public=True)
+    for order in ("YXZ", "zxy", "XZX", "yzy"):
+        yield CaseRow(f"{order} (0.7, -1.2, 2.3)", (np.array([0.7, -1.2, 2.3]), order), public=True)
     yield CaseRow("gimbal lock ZYX", (np.array([0.4, np.pi / 2, -0.7]), "ZYX"), tags=("gimbal",))
     for order in families.ALL_ORDERS:
         yield CaseRow(f"gimbal lock angles, {order}", (families.euler_lock_angles(order), order), tags=("family", "gimbal"))
@@ -132,6 +155,15 @@ def _matrix_to_euler_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterat
                   tags=("gimbal",))
     yield CaseRow("gimbal lock extrinsic xyz (pitch -90°)", (geo.euler_to_matrix([0.3, -np.pi / 2, 0.5], "xyz"), "xyz"),
                   public=True, tags=("gimbal",))
+    for order in ALL_ORDERS:  # every sequence on one rotation: each index of the general formulas shows
+        yield CaseRow(f"the lecture's example in {order}", (_GENERAL, order), public=True)
+    for order in ("ZYX", "yxz", "XZX", "zyz"):
+        proper = order[0].lower() == order[2].lower()
+        R = families.euler_matrix(families.euler_lock_angles(order, 0.0, -1 if proper else 1, (0.4, 1.1)), order)
+        yield CaseRow(f"gimbal lock {order}, built from angles (rounding noise)", (R, order), public=True,
+                      tags=("gimbal",))
+        near = families.euler_matrix(families.euler_lock_angles(order, 1e-9, 1, (0.4, 1.1)), order)
+        yield CaseRow(f"near gimbal lock (1e-9), {order}", (near, order), public=True, tags=("near_gimbal",))
     # Their angles come from a generator of their own (CASES_VERSION 1: the fixed generator's draws after one
     # rotation per sequence), so that the random part of the grading stream is drawn first, as it was.
     locked = np.random.default_rng(FIXED_SEED)
@@ -154,6 +186,7 @@ def _matrix_to_euler_random(rng: np.random.Generator, n: int, ctx: CaseContext) 
 
 def _skew_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("v = [1, 2, 3]", (np.array([1.0, 2.0, 3.0]),), public=True)
+    yield CaseRow("v = [-0.5, 1.5, -2.5]", (np.array([-0.5, 1.5, -2.5]),), public=True)
     yield CaseRow("zero", (np.zeros(3),), tags=("zero",))
 
 
@@ -168,6 +201,9 @@ def _normals(size: int) -> RandomRows:
 def _axis_angle_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("z axis, 0.7", (np.array([0.0, 0.0, 1.0]), 0.7), public=True)
     yield CaseRow("non-unit z axis", (np.array([0.0, 0.0, 2.0]), 0.7), public=True, tags=("nonunit",))
+    yield CaseRow("a tilted non-unit axis, 2.1", (_TILTED_AXIS, 2.1), public=True, tags=("nonunit",))
+    yield CaseRow("a tilted axis, negative angle", (np.array([-0.3, 0.5, -0.8]), -1.3), public=True, tags=("negative",))
+    yield CaseRow("zero axis: ValueError", (np.zeros(3), 0.5), public=True, tags=("invalid",))
     yield CaseRow("angle 0", (geo.random_unit(rng), 0.0), tags=("zero",))
     yield CaseRow("angle pi", (geo.random_unit(rng), np.pi), tags=("pi",))
     yield CaseRow("negative angle", (geo.random_unit(rng), -1.1), tags=("negative",))
@@ -203,11 +239,29 @@ def _matrix_to_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> I
                   public=True)
     yield CaseRow("angle pi about [1, 1, 0]", (geo.axis_angle_to_matrix([1.0, 1.0, 0.0], np.pi),), public=True,
                   tags=("pi",))
+    yield from _public_rotations()
     yield from _rotation_inputs(rng)
+
+
+def _public_rotations() -> Iterator[CaseRow]:
+    """Public rotations for matrix -> axis-angle / rotation vector: each branch of the robust method."""
+    yield CaseRow("identity", (np.eye(3),), public=True, tags=("identity",))
+    yield CaseRow("angle 1e-6 about a tilted axis", (geo.axis_angle_to_matrix(_TILTED_AXIS, 1e-6),), public=True,
+                  tags=("small",))
+    yield CaseRow("angle 2.1 about a tilted axis", (_TILTED,), public=True)
+    yield CaseRow("angle pi about a tilted axis with negative components",
+                  (geo.axis_angle_to_matrix([-0.3, 0.5, -0.8], np.pi),), public=True, tags=("pi",))
+    yield CaseRow("angle pi - 1e-6 about a tilted axis", (geo.axis_angle_to_matrix([0.6, -0.48, 0.64], np.pi - 1e-6),),
+                  public=True, tags=("near_pi",))
+    for near, axis in _NEAR_AXES.items():
+        yield CaseRow(f"angle 2.8 about an axis near {near}", (geo.axis_angle_to_matrix(axis, 2.8),), public=True,
+                      tags=("large_angle",))
 
 
 def _rotvec_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("0.7 about z", (np.array([0.0, 0.0, 0.7]),), public=True)
+    yield CaseRow("norm 2.1 along a tilted axis", (2.1 * _TILTED_AXIS / np.linalg.norm(_TILTED_AXIS),), public=True)
+    yield CaseRow("zero: the identity", (np.zeros(3),), public=True, tags=("zero",))
     yield CaseRow("zero", (np.zeros(3),), tags=("zero",))
     yield CaseRow("norm pi", (np.pi * geo.random_unit(rng),), tags=("pi",))
     yield CaseRow("norm 1e-9", (1e-9 * geo.random_unit(rng),), tags=("small",))
@@ -224,6 +278,7 @@ def _rotvec_to_matrix_random(rng: np.random.Generator, n: int, ctx: CaseContext)
 
 def _matrix_to_rotvec_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("0.7 about z", (geo.elementary("z", 0.7),), public=True)
+    yield from _public_rotations()
     yield from _rotation_inputs(rng)
 
 
@@ -234,6 +289,8 @@ def _matrix_to_sixd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterato
 
 def _sixd_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), public=True, tags=("nonunit",))
+    yield CaseRow("two tilted columns, not unit, not orthogonal", (np.array([1.0, -2.0, 0.5, 0.3, 1.5, -1.0]),),
+                  public=True, tags=("nonunit",))
     for i in range(3):
         R = geo.random_rotation(rng)
         yield CaseRow(f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), tags=("orthonormal",))
@@ -248,6 +305,10 @@ def _sixd_to_matrix_random(rng: np.random.Generator, n: int, ctx: CaseContext) -
 def _decompose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("shear hxy=0.8", (np.array([[1.0, 0.0, 0.0], [0.8, 1.0, 0.0], [0.0, 0.0, 1.0]]),), public=True)
     yield CaseRow("diag(1, 2, -3)", (np.diag([1.0, 2.0, -3.0]),), public=True, tags=("negative_det",))
+    general = np.array([[0.8, -1.2, 0.3], [0.5, 0.9, -1.4], [-0.7, 0.2, 1.1]])
+    yield CaseRow("a general matrix (det > 0)", (general,), public=True)
+    yield CaseRow("a general matrix with det < 0", (general @ np.diag([1.0, 1.0, -1.0]),), public=True,
+                  tags=("negative_det",))
     yield CaseRow("a rotation", (geo.random_rotation(rng),))
     yield CaseRow("a reflection", (geo.random_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), tags=("negative_det",))
     yield from families.decompose_edges()
