@@ -5,7 +5,9 @@ geodesic angle of ``R_ref^T R`` plus orthonormality; quaternions up to sign wher
 rotations and exactly where they are algebra; Euler angles and axis-angle by the rotation they
 produce (every valid decomposition is right) and their stated ranges; FK positions in metres and
 orientations in radians, each with its own tolerance. A wrong shape, NaN, Inf or wrong type fails
-the case with a message saying what was expected.
+the case with a message saying what was expected. A comparator that raises anything else on the
+student's value fails the case too (:mod:`grader.boundary`), unless it also raises on the expected value
+itself: then the comparator is at fault, and the notebook is the grader's ``error``.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..boundary import COULD_NOT_COMPARE, Boundary, Stage
 from ..kinematics import geometry as geo
 from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
@@ -223,7 +226,7 @@ def _joint_errors(expected: Any, received: Any, positions_first: bool, names: Ca
         first, second = (np.asarray(x, dtype=float) for x in expected)
         got = _parts(received, 2, "")
         got_first, got_second = array_of(got[0], first.shape), array_of(got[1], second.shape)
-    except (Mismatch, TypeError, ValueError):
+    except Mismatch:
         return ()
     positions, rotations, got_positions, got_rotations = (
         (first, second, got_first, got_second) if positions_first else (second, first, got_second, got_first))
@@ -274,9 +277,10 @@ def comparison(name: str, course: Mapping[str, Comparison] | None = None) -> Com
 
 
 def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
-          course: Mapping[str, Comparison] | None = None) -> Verdict:
+          course: Mapping[str, Comparison] | None = None, boundary: Boundary | None = None) -> Verdict:
     """Judge one case. ``expected`` is the reference's output, or :class:`Raised` when it raised;
-    ``rubric.compare`` names a built-in comparison or one of ``course`` (a course module's)."""
+    ``rubric.compare`` names a built-in comparison or one of ``course`` (a course module's). A comparator
+    that raises on ``received`` (not :class:`Mismatch`) fails the case, its fault noted in ``boundary``."""
     if isinstance(received, Missing):
         return Verdict(False, received.reason)
     if isinstance(received, Raised) and received.ename == "NotImplementedError":
@@ -290,8 +294,16 @@ def judge(case: Case, expected: Any, received: Any, rubric: FunctionRubric,
         return Verdict(False, f"this input is invalid and should raise ValueError; {got}")
     if isinstance(received, Raised):
         return Verdict(False, f"raised {received.ename}: {received.evalue}")
+    comparator = comparison(rubric.compare, course).judge
+    return (boundary or Boundary()).guard(
+        Stage.COMPARE, rubric.name, case.public, lambda: _compared(comparator, case, expected, received, rubric),
+        lambda: Verdict(False, COULD_NOT_COMPARE),
+        own=lambda: _compared(comparator, case, expected, expected, rubric))
+
+
+def _compared(comparator: Comparator, case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
     try:
-        verdict = comparison(rubric.compare, course).judge(case, expected, received, rubric)
+        verdict = comparator(case, expected, received, rubric)
     except Mismatch as exc:
         return Verdict(False, str(exc))
     # plain Python values: a course comparator's numpy bool or float must not reach the result files
