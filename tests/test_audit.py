@@ -1,5 +1,6 @@
 """`kinegrade audit`: mutants of the masters, judged on the hidden cases; the shipped cases kill at least
-95% of the non-equivalent mutants of every function."""
+95% of the non-equivalent mutants of every function, and the public cases alone at least 90% of what all
+cases kill, every classic mistake (operand swap, transpose, sign flip, reversed product) included."""
 from __future__ import annotations
 
 import warnings
@@ -7,11 +8,24 @@ import warnings
 import numpy as np
 import pytest
 
-from grader.audit import Verdict, audit, audit_markdown, audit_table
+from grader.audit import (
+    CLASSIC_OPERATORS,
+    PUBLIC_BEGIN,
+    PUBLIC_END,
+    PUBLIC_TARGET,
+    Verdict,
+    audit,
+    audit_markdown,
+    audit_table,
+    public_markdown,
+    public_table,
+    replace_block,
+)
 from grader.cli import main
 from grader.course.cases import generate_cases
 from grader.course.protocol import CaseContext
-from grader.grade import GradingContext, GradingOptions
+from grader.errors import UsageError
+from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
 from grader.judge.compare import judge
 from grader.judge.mutants import mutants_of
 
@@ -59,7 +73,9 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
 
 @pytest.fixture(scope="module")
 def shipped(layout, sandbox, course):
-    return audit(GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test")))
+    # the default seed: the public-share table of docs/audit.md is made with it (the share's denominator, what
+    # all cases kill, includes the random cases)
+    return audit(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED)))
 
 
 @pytest.mark.slow  # judges every mutant of every function: a minute
@@ -92,3 +108,66 @@ def test_audit_command_writes_the_report(tmp_path, capsys):
     assert out.read_text().startswith("# Mutation audit of the hidden cases")
     assert main(["audit", "--function", "no_such_function"]) == 2
     assert "not a graded function" in capsys.readouterr().err
+
+
+# --- the public share ---------------------------------------------------------------------------------
+
+#: Notebooks whose public cases are not yet held to the target (their own issue, another branch).
+PUBLIC_NOT_YET = {"04_character_animation"}
+
+
+def test_a_mutant_only_hidden_cases_kill_is_not_public(layout, sandbox, course):
+    """fk_chain composed the wrong way (R_i Q) is killed by a public case; the public flag is per mutant."""
+    (result,) = audit(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED)), only=["fk_chain"])
+    wrong_way = [o for o in result.outcomes if o.mutant.change == "Q @ rotations[i] -> rotations[i] @ Q"]
+    assert len(wrong_way) == 1 and wrong_way[0].status is Verdict.KILLED and wrong_way[0].public
+    assert not any(o.public for o in result.outcomes if o.status is not Verdict.KILLED)
+    assert result.public_share == sum(o.public for o in result.killed) / len(result.killed)
+    assert set(result.hidden_only) == {o for o in result.killed if not o.public}
+
+
+def test_the_public_table_and_its_block(layout, sandbox, course):
+    results = audit(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED)), only=["quat_inv", "skew"])
+    block = public_markdown(results)
+    assert block.startswith(PUBLIC_BEGIN) and block.endswith(PUBLIC_END)
+    assert "| 02_quaternions | `quat_inv` |" in block and "| 01_rotations | `skew` |" in block
+    assert "killed publicly" in public_table(results)
+    text = f"before\n{PUBLIC_BEGIN}\nold table\n{PUBLIC_END}\nafter\n"
+    assert replace_block(text, block) == f"before\n{block}\nafter\n"
+    with pytest.raises(UsageError, match="no generated table"):
+        replace_block("no markers here", block)
+
+
+def test_audit_public_only_command(tmp_path, capsys):
+    out = tmp_path / "audit.md"
+    assert main(["audit", "--public-only", "--function", "quat_conj", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "public share" in printed and "quat_conj" in printed
+    assert PUBLIC_BEGIN in out.read_text()
+    docs = tmp_path / "docs.md"
+    docs.write_text(f"{PUBLIC_BEGIN}\n{PUBLIC_END}\n")
+    assert main(["audit", "--docs", str(docs)]) == 2
+    assert "--docs writes the public-share table of every function" in capsys.readouterr().err
+    assert main(["audit", "--public-only", "--function", "quat_conj", "--docs", str(docs)]) == 2
+    assert main(["audit", "--public-only", "--docs", str(tmp_path / "missing.md")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_public_cases_alone_kill_90_percent_and_every_classic_mistake(shipped):
+    held = [r for r in shipped if r.notebook not in PUBLIC_NOT_YET]
+    assert len(held) >= 37
+    weak = {r.function: f"{100 * r.public_share:.1f}%" for r in held if r.public_share < PUBLIC_TARGET}
+    assert not weak, f"public cases below {100 * PUBLIC_TARGET:.0f}% of what all cases kill: {weak}"
+    classic = [f"{r.function}: {o.mutant.change} ({o.mutant.operator}, killed by {o.case!r})"
+               for r in held for o in r.hidden_only if o.classic]
+    assert not classic, classic
+    assert {o.mutant.operator for r in held for o in r.killed if o.public} >= set(CLASSIC_OPERATORS)
+
+
+@pytest.mark.slow
+def test_the_docs_public_table_is_current(shipped, layout):
+    text = (layout.root / "docs" / "audit.md").read_text(encoding="utf-8")
+    start, end = text.index(PUBLIC_BEGIN), text.index(PUBLIC_END) + len(PUBLIC_END)
+    assert text[start:end] == public_markdown(shipped), \
+        "the public-share table is stale: kinegrade audit --public-only --docs docs/audit.md"

@@ -96,6 +96,10 @@ MISTAKES = [
     ("input_not_normalized", "02_quaternions", "quat_rotate",
      wrap("quat_rotate", "def quat_rotate(q, v):\n    p = np.concatenate([[0.0], np.asarray(v, dtype=float)])\n"
                          "    return quat_mul(quat_mul(q, p), quat_conj(q))[1:]")),
+    ("inverse_translation", "03_forward_kinematics", "invert_transform",
+     ("return make_transform(R.T, -R.T @ t)", "return make_transform(R.T, -t)")),
+    ("left_right_swapped", "02_quaternions", "quat_left_matrix",
+     "def quat_left_matrix(q):\n    return quat_right_matrix(q)"),
     # the six classic BVH mistakes (notebook 04)
     ("bvh_channel_order", "04_character_animation", "channel_rotation",
      ("for name, value in zip(channels, values):", "for name, value in sorted(zip(channels, values)):")),
@@ -113,6 +117,11 @@ MISTAKES = [
 ]
 
 
+#: Hints of the course that no course module names yet, with who wires them: notebook 04's module is
+#: another branch's (issue 24 item 6: its `wxyz_to_xyzw` written as `q[..., ::-1]`).
+UNWIRED = {"quat_reversed": "grader/course/character_animation.py: DETECTORS['wxyz_to_xyzw'] = (quat_reversed,) "
+                            "and 'quat_reversed' in its hints(...)"}
+
 #: Names that may appear beside a mistake's own: code without a gimbal-lock branch misses the noisy locks too.
 ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 
@@ -121,7 +130,8 @@ def test_every_misconception_has_a_notebook(course):
     """A notebook graded through the kernel for every named mistake (real code in real_bugs, judged in
     test_fairness, names only mistakes that have one); each course module has the hints it names."""
     named = {name for n in course.notebooks for name in n.module.hints}
-    assert {m[0] for m in MISTAKES} == named == set(HINTS)
+    assert {m[0] for m in MISTAKES} == named == set(HINTS) - set(UNWIRED)
+    assert not set(UNWIRED) & named, "a hint is wired now: give it a MISTAKES row and take it out of UNWIRED"
     assert {v.diagnosis for v in BUGGY if v.diagnosis} <= named
     for mistake, notebook, _, _ in MISTAKES:
         assert course.module(notebook).hints[mistake] == HINTS[mistake]

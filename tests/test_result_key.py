@@ -93,7 +93,7 @@ def test_a_kept_result_of_one_notebook_is_current_for_the_whole_course_run(layou
 
 KEY = ResultKey("f" * 64, "sha256:0123", KeyOptions(False, None, "bubblewrap", 1, {"numpy": "2.0"}, "abc",
                                                      {NOTEBOOK: "123"}), "0.2.0+abc")
-CHANGED = {"public_only": True, "cell_timeout": 7.0, "sandbox": "none", "cases_version": 2, "packages": {"numpy": "1.0"},
+CHANGED = {"public_only": True, "cell_timeout": 7.0, "sandbox": "none", "cases_version": 99, "packages": {"numpy": "1.0"},
            "kernel_modules": "def", "rubrics": {NOTEBOOK: "456"}}
 
 

@@ -20,7 +20,7 @@ from ..kinematics.tree import KinematicTree, random_configuration
 from ..model.cases import Case
 from . import families
 from .independent import answers
-from .misconceptions import hints
+from .misconceptions import function_hints, hints
 from .protocol import CaseContext, CaseGenerator, CaseRow, CourseOracle, NotebookModule
 from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
@@ -210,6 +210,36 @@ def fk_tree_variant(tree: KinematicTree, q: np.ndarray, bug: str = "") -> tuple[
     return rotations, translations
 
 
+def _wrong_make_transform(case: Case, expected: Any) -> Variants:
+    R, t = (np.asarray(a, dtype=float) for a in case.args)
+    yield "transposed", _homogeneous(R.T, t)
+
+
+def _wrong_invert_transform(case: Case, expected: Any) -> Variants:
+    T = np.asarray(case.args[0], dtype=float)
+    R, t = T[:3, :3], T[:3, 3]
+    yield "inverse_translation", _homogeneous(R.T, -t)
+    yield "inverse_translation", _homogeneous(R.T, -R @ t)
+    yield "transposed", _homogeneous(R, -R.T @ t)
+    yield "transposed", _homogeneous(R, -R @ t)
+
+
+def _wrong_transform_points(case: Case, expected: Any) -> Variants:
+    T, points = np.asarray(case.args[0], dtype=float), np.asarray(case.args[1], dtype=float)
+    yield "transposed", points @ T[:3, :3] + T[:3, 3]
+
+
+def _wrong_local_to_global(case: Case, expected: Any) -> Variants:
+    R, t, p = (np.asarray(a, dtype=float) for a in case.args)
+    yield "transposed", p @ R + t
+
+
+def _wrong_global_to_local(case: Case, expected: Any) -> Variants:
+    R, t, p = (np.asarray(a, dtype=float) for a in case.args)
+    yield "inverse_translation", p @ R - t
+    yield "transposed", (p - t) @ R.T
+
+
 def _wrong_fk_chain(case: Case, expected: Any) -> Variants:
     offsets, rotations = (np.asarray(a, dtype=float) for a in case.args)
     for bug in ("fk_order", "fk_child_rotation"):
@@ -223,6 +253,11 @@ def _wrong_forward_kinematics(case: Case, expected: Any) -> Variants:
 
 
 DETECTORS = {
+    "make_transform": (from_variants(_wrong_make_transform),),
+    "invert_transform": (from_variants(_wrong_invert_transform),),
+    "transform_points": (from_variants(_wrong_transform_points),),
+    "local_to_global": (from_variants(_wrong_local_to_global),),
+    "global_to_local": (from_variants(_wrong_global_to_local),),
     "fk_chain": (from_variants(_wrong_fk_chain),),
     "forward_kinematics": (from_variants(_wrong_forward_kinematics),),
 }
@@ -260,7 +295,11 @@ INDEPENDENT = {**answers({
 }), "forward_kinematics": pinocchio_fk}
 
 
+MISCONCEPTIONS = hints("fk_order", "fk_child_rotation", "fk_placement_rotation", "fk_world_axis", "fk_freeflyer_order",
+                       "transposed", "inverse_translation")
+
 NOTEBOOK = NotebookModule(
     cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
-    misconceptions=hints("fk_order", "fk_child_rotation", "fk_placement_rotation", "fk_world_axis", "fk_freeflyer_order"),
+    misconceptions=MISCONCEPTIONS,
+    function_hints=function_hints(MISCONCEPTIONS, CASES),
     oracles={"pinocchio": CourseOracle(pinocchio_fk, "fk_tree", "computes FK of a (tree, q) case")})

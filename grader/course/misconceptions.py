@@ -6,6 +6,7 @@ what the student reads. Conventions: column vectors, active rotations, radians, 
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,7 @@ from ..kinematics import geometry as geo
 from ..model.cases import Case
 from ..rubric import FunctionRubric
 
-__all__ = ["HINTS", "FUNCTION_HINTS", "hints", "axis_angle_shape"]
+__all__ = ["HINTS", "FUNCTION_HINTS", "hints", "function_hints", "axis_angle_shape", "quat_reversed"]
 
 #: name -> the hint shown to the student.
 HINTS = {
@@ -57,6 +58,13 @@ HINTS = {
                             "slerp's angle) hold only for unit quaternions. Divide q by |q| first, as the docstring says.",
     "gimbal_lock": "Gimbal lock is not handled: when the middle angle makes the first and third axes line up, "
                    "only their sum or difference is defined. Set the third angle to 0 and solve for the first.",
+    "inverse_translation": "The inverse's translation is wrong: undoing p' = R p + t gives p = R^T (p' - t), so "
+                           "T^-1 = [[R^T, -R^T t], [0, 1]]: the translation is rotated back too (-t or -R t hold "
+                           "only when R = I).",
+    "left_right_swapped": "Q_L and Q_R are swapped: q p = Q_L(q) p multiplies by q on the left, p q = Q_R(q) p on "
+                          "the right; the two differ in the signs of the cross-product part (the 3x3 block).",
+    "quat_reversed": "Reversing [w, x, y, z] gives [z, y, x, w], not [x, y, z, w]: the scalar moves to the end and "
+                     "the vector part keeps its order, q[..., [1, 2, 3, 0]] (np.roll(q, -1, axis=-1)), not q[..., ::-1].",
     "fk_order": "The chain is composed in the wrong order: the parent's orientation stands on the left, "
                 "Q_i = Q_{i-1} R_i (not R_i Q_{i-1}).",
     "fk_child_rotation": "Each link's offset is rotated by the wrong joint: p_{i+1} = p_i + Q_i o_i uses the "
@@ -88,12 +96,42 @@ FUNCTION_HINTS = {
     ("negative_angle", "rot_y"): " In R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]] the minus sign is in the bottom-left entry.",
     ("negative_angle", "rot_z"): " In R_z = [[c, -s, 0], [s, c, 0], [0, 0, 1]] the minus sign is in row 1, column 2.",
     ("negative_angle", "euler_to_matrix"): " Check the elementary rotations R_x, R_y, R_z it is built from.",
+    ("negative_angle", "complex_rotate"): " Multiplying by e^{i alpha} turns counterclockwise: z' = e^{i alpha} z, "
+                                          "with e^{i alpha} = cos(alpha) + i sin(alpha).",
+    ("transposed", "skew"): " In [v]x the entry in row 1, column 2 is -v_z: [v]x w must equal v x w, and its "
+                            "transpose gives w x v.",
+    ("transposed", "matrix_to_sixd"): " The 6D vector holds the first two columns of R, R[:, 0] and R[:, 1], not its rows.",
+    ("transposed", "shear_matrix"): " hxy (x leaks into y) sits in row y, column x.",
+    ("transposed", "transform_points"): " Points are rows: R p for each row p is points @ R.T, and points @ R applies R^T.",
+    ("transposed", "local_to_global"): " Local to global is p = R p' + t; R^T goes the other way (global_to_local).",
+    ("transposed", "global_to_local"): " Global to local undoes p = R p' + t with R^T: p' = R^T (p - t).",
+    ("transposed", "invert_transform"): " The inverse's rotation block is R^T, and its translation -R^T t.",
 }
+
+
+def quat_reversed(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """[w, x, y, z] -> [x, y, z, w] written as a reversal (``q[..., ::-1]``): the received array is the input
+    reversed along its last axis where the right answer is not."""
+    try:
+        q = np.asarray(case.args[0], dtype=float)
+        r = np.asarray(received, dtype=float)
+    except (TypeError, ValueError, IndexError):
+        return None
+    if q.ndim == 0 or q.shape[-1] != 4 or r.shape != q.shape or close(q[..., ::-1], expected, 1e-9):
+        return None
+    return "quat_reversed" if close(r, q[..., ::-1], 1e-9) else None
 
 
 def hints(*names: str) -> dict[str, str]:
     """The hints of ``names``, for a course module's ``misconceptions``."""
     return {name: HINTS[name] for name in names}
+
+
+def function_hints(named: Mapping[str, str], functions: Iterable[str]) -> dict[tuple[str, str], str]:
+    """What the hints add per function, for a course module's ``function_hints``: the entries of
+    FUNCTION_HINTS whose mistake the module ``named`` and whose function is one of its ``functions``."""
+    wanted = set(functions)
+    return {key: text for key, text in FUNCTION_HINTS.items() if key[0] in named and key[1] in wanted}
 
 
 def axis_angle_shape(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:

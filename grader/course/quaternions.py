@@ -19,7 +19,7 @@ from ..model.values import Raised
 from ..rubric import FunctionRubric
 from . import families
 from .independent import answers, from_wxyz, invalid, rotation, rotvec_axis_angle, to_wxyz, unit_or_invalid
-from .misconceptions import axis_angle_shape, hints
+from .misconceptions import axis_angle_shape, function_hints, hints
 from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule
 
 __all__ = ["NOTEBOOK"]
@@ -140,6 +140,8 @@ def _quat_to_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Ite
     yield CaseRow("-(90° about z)", (-q,), public=True, tags=("negative_w",))
     yield from _public_quats()
     yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), public=True, tags=("identity",))
+    yield CaseRow("angle pi, w = 0", (np.array([0.0, 0.6, 0.0, -0.8]),), public=True, tags=("pi",))
+    yield CaseRow("angle pi, -q", (np.array([-0.0, -0.6, -0.0, 0.8]),), public=True, tags=("pi",))
     yield from _unit_quats(rng)
 
 
@@ -171,6 +173,14 @@ def _matrix_to_quat_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterato
     yield CaseRow("180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),),
                   public=True, tags=("pi",))
     yield CaseRow("2.1 about a tilted axis", (geo.quat_to_matrix(_TILTED),), public=True)
+    yield CaseRow("0.5 about a tilted axis: the trace is largest", (geo.axis_angle_to_matrix(np.array([1.0, -2.0, 0.5]),
+                                                                                             0.5),), public=True)
+    yield CaseRow("identity", (np.eye(3),), public=True, tags=("identity",))
+    yield CaseRow("180° about the x axis", (np.diag([1.0, -1.0, -1.0]),), public=True, tags=("pi",))
+    yield CaseRow("angle pi - 1e-9 about an axis with a zero component",
+                  (families.axis_angle_matrix([0.0, 1.0, -1.0], np.pi - 1e-9),), public=True, tags=("near_pi",))
+    yield CaseRow("angle pi about an axis with a tiny component",
+                  (families.axis_angle_matrix([1e-9, 1.0, 1.0], np.pi),), public=True, tags=("pi",))
     for near, axis in (("x", [0.9, 0.3, -0.3]), ("y", [0.2, -0.95, 0.25]), ("z", [-0.3, 0.2, 0.93])):
         # the largest of w^2, x^2, y^2, z^2 is x^2, y^2 or z^2: each branch of Shepperd's method
         yield CaseRow(f"2.8 about an axis near {near}", (geo.axis_angle_to_matrix(np.array(axis), 2.8),), public=True,
@@ -200,6 +210,9 @@ def _quat_slerp_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Ca
                   tags=("nonunit", "flip"))
     yield CaseRow("nearly the same rotation (q0 . q1 = 0.9999), t = 0.4", (_TILTED, _dot_near(_TILTED, 0.9999), 0.4),
                   public=True, tags=("equal",))
+    yield CaseRow("the same rotation twice, t = 0.3", (_TILTED, _TILTED.copy(), 0.3), public=True, tags=("equal",))
+    yield CaseRow("q and -q: the same rotation, t = 0.6", (_NONUNIT, -_TILTED, 0.6), public=True,
+                  tags=("flip", "antipodal", "nonunit"))
     q = geo.random_unit(rng, 4)
     yield CaseRow("equal inputs", (q, q.copy(), 0.3), tags=("equal",))
     yield CaseRow("nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), tags=("equal",))
@@ -265,6 +278,28 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
     if abs(np.sin(omega)) < 1e-9:
         return q0
     return (np.sin((1 - t) * omega) * q0 + np.sin(t * omega) * q1) / np.sin(omega)
+
+
+def _wrong_complex_rotate(case: Case, expected: Any) -> Variants:
+    p, alpha = np.asarray(case.args[0], dtype=float), float(case.args[1])
+    z = complex(p[0], p[1]) * np.exp(-1j * alpha)
+    yield "negative_angle", np.array([z.real, z.imag])
+
+
+def _left(q: np.ndarray) -> np.ndarray:
+    return np.column_stack([_qmul(q, e) for e in np.eye(4)])
+
+
+def _right(q: np.ndarray) -> np.ndarray:
+    return np.column_stack([_qmul(e, q) for e in np.eye(4)])
+
+
+def _wrong_quat_left_matrix(case: Case, expected: Any) -> Variants:
+    yield "left_right_swapped", _right(np.asarray(case.args[0], dtype=float))
+
+
+def _wrong_quat_right_matrix(case: Case, expected: Any) -> Variants:
+    yield "left_right_swapped", _left(np.asarray(case.args[0], dtype=float))
 
 
 def _wrong_quat_mul(case: Case, expected: Any) -> Variants:
@@ -367,7 +402,9 @@ DETECTORS = {
     "quat_to_matrix": (from_variants(_wrong_quat_to_matrix),),
     "matrix_to_quat": (_unit_shape, from_variants(_wrong_matrix_to_quat)),
     "quat_conj": (from_variants(_wrong_quat_conj),), "quat_inv": (from_variants(_wrong_quat_inv),),
-    "quat_slerp": (from_variants(_wrong_quat_slerp),),
+    "quat_slerp": (from_variants(_wrong_quat_slerp),), "complex_rotate": (from_variants(_wrong_complex_rotate),),
+    "quat_left_matrix": (from_variants(_wrong_quat_left_matrix),),
+    "quat_right_matrix": (from_variants(_wrong_quat_right_matrix),),
 }
 
 # --- independent answers: quaternions as 2x2 complex matrices, scipy's Rotation ----------------------
@@ -416,8 +453,12 @@ INDEPENDENT = answers({
 })
 
 
+MISCONCEPTIONS = hints("transposed", "order_reversed", "degrees", "xyzw", "conjugate", "half_angle",
+                       "axis_not_normalized", "not_normalized", "long_arc", "axis_angle_range", "axis_flipped",
+                       "pi_axis_sign", "inverse_norm", "normalize_sign_flip", "input_not_normalized",
+                       "negative_angle", "left_right_swapped")
+
 NOTEBOOK = NotebookModule(
     cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
-    misconceptions=hints("transposed", "order_reversed", "degrees", "xyzw", "conjugate", "half_angle",
-                         "axis_not_normalized", "not_normalized", "long_arc", "axis_angle_range", "axis_flipped",
-                         "pi_axis_sign", "inverse_norm", "normalize_sign_flip", "input_not_normalized"))
+    misconceptions=MISCONCEPTIONS,
+    function_hints=function_hints(MISCONCEPTIONS, CASES))

@@ -22,7 +22,7 @@ from ..rubric import FunctionRubric
 from . import families
 from .cases import FIXED_SEED
 from .independent import answers, invalid, rotation, rotvec_axis_angle, rotvec_matrix, unit_or_invalid
-from .misconceptions import FUNCTION_HINTS, axis_angle_shape, hints
+from .misconceptions import axis_angle_shape, function_hints, hints
 from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule, RandomRows
 
 __all__ = ["NOTEBOOK", "EULER_ORDERS", "ALL_ORDERS"]
@@ -38,6 +38,8 @@ ALL_ORDERS = EULER_ORDERS + tuple(o.lower() for o in EULER_ORDERS)
 _TILTED_AXIS = np.array([1.0, -2.0, 0.5])
 _TILTED = geo.axis_angle_to_matrix(_TILTED_AXIS, 2.1)
 _GENERAL = geo.euler_to_matrix(np.radians([72.0, 45.0, 60.0]), "ZYX")  # the lecture's example
+#: A rotation whose Euler angles, in most sequences, have cosines of either sign (atan2, not atan, shows).
+_WIDE = geo.euler_to_matrix([2.5, -0.6, -2.2], "ZYX")
 #: Unit axes close to x, y and z: at large angles each makes another diagonal entry of R the largest.
 _NEAR_AXES = {"x": np.array([0.9, 0.3, -0.3]), "y": np.array([0.2, -0.95, 0.25]), "z": np.array([-0.3, 0.2, 0.93])}
 
@@ -75,6 +77,7 @@ def _shear_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow
     yield CaseRow("hxy=0.5", (), {"hxy": 0.5}, public=True)
     yield CaseRow("all six shears, each different", (), {"hxy": 0.5, "hxz": -0.3, "hyx": 0.7, "hyz": 1.1, "hzx": -0.9,
                                                          "hzy": 0.2}, public=True)
+    yield CaseRow("no shear: the identity", (), public=True, tags=("zero",))
     yield CaseRow("no shear", (), tags=("zero",))
     for name in _SHEARS:
         yield CaseRow(f"only {name}", (), {name: 0.7}, tags=("single",))
@@ -155,15 +158,17 @@ def _matrix_to_euler_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterat
                   tags=("gimbal",))
     yield CaseRow("gimbal lock extrinsic xyz (pitch -90°)", (geo.euler_to_matrix([0.3, -np.pi / 2, 0.5], "xyz"), "xyz"),
                   public=True, tags=("gimbal",))
-    for order in ALL_ORDERS:  # every sequence on one rotation: each index of the general formulas shows
+    for order in ALL_ORDERS:  # every sequence on two rotations: each index and sign of the general formulas shows
         yield CaseRow(f"the lecture's example in {order}", (_GENERAL, order), public=True)
+        yield CaseRow(f"outer angles beyond 90°, in {order}", (_WIDE, order), public=True)
     for order in ("ZYX", "yxz", "XZX", "zyz"):
         proper = order[0].lower() == order[2].lower()
-        R = families.euler_matrix(families.euler_lock_angles(order, 0.0, -1 if proper else 1, (0.4, 1.1)), order)
+        R = families.euler_matrix(families.euler_lock_angles(order, 0.0, -1 if proper else 1, (2.2, -2.9)), order)
         yield CaseRow(f"gimbal lock {order}, built from angles (rounding noise)", (R, order), public=True,
                       tags=("gimbal",))
-        near = families.euler_matrix(families.euler_lock_angles(order, 1e-9, 1, (0.4, 1.1)), order)
-        yield CaseRow(f"near gimbal lock (1e-9), {order}", (near, order), public=True, tags=("near_gimbal",))
+        for distance in (1e-9, 1e-13):  # at 1e-13 atan2 of the tiny entries is noise: the lock test needs a tolerance
+            near = families.euler_matrix(families.euler_lock_angles(order, distance, 1, (0.4, 1.1)), order)
+            yield CaseRow(f"near gimbal lock ({distance:g}), {order}", (near, order), public=True, tags=("near_gimbal",))
     # Their angles come from a generator of their own (CASES_VERSION 1: the fixed generator's draws after one
     # rotation per sequence), so that the random part of the grading stream is drawn first, as it was.
     locked = np.random.default_rng(FIXED_SEED)
@@ -253,6 +258,10 @@ def _public_rotations() -> Iterator[CaseRow]:
                   (geo.axis_angle_to_matrix([-0.3, 0.5, -0.8], np.pi),), public=True, tags=("pi",))
     yield CaseRow("angle pi - 1e-6 about a tilted axis", (geo.axis_angle_to_matrix([0.6, -0.48, 0.64], np.pi - 1e-6),),
                   public=True, tags=("near_pi",))
+    yield CaseRow("angle pi about an axis with a zero component", (families.axis_angle_matrix([1.0, -1.0, 0.0], np.pi),),
+                  public=True, tags=("pi",))
+    yield CaseRow("angle pi - 1e-9 about an axis with a zero component",
+                  (families.axis_angle_matrix([0.0, 1.0, -1.0], np.pi - 1e-9),), public=True, tags=("near_pi",))
     for near, axis in _NEAR_AXES.items():
         yield CaseRow(f"angle 2.8 about an axis near {near}", (geo.axis_angle_to_matrix(axis, 2.8),), public=True,
                       tags=("large_angle",))
@@ -262,6 +271,8 @@ def _rotvec_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Itera
     yield CaseRow("0.7 about z", (np.array([0.0, 0.0, 0.7]),), public=True)
     yield CaseRow("norm 2.1 along a tilted axis", (2.1 * _TILTED_AXIS / np.linalg.norm(_TILTED_AXIS),), public=True)
     yield CaseRow("zero: the identity", (np.zeros(3),), public=True, tags=("zero",))
+    yield CaseRow("norm 1e-9 along a tilted axis", (1e-9 * _TILTED_AXIS / np.linalg.norm(_TILTED_AXIS),), public=True,
+                  tags=("small",))
     yield CaseRow("zero", (np.zeros(3),), tags=("zero",))
     yield CaseRow("norm pi", (np.pi * geo.random_unit(rng),), tags=("pi",))
     yield CaseRow("norm 1e-9", (1e-9 * geo.random_unit(rng),), tags=("small",))
@@ -284,6 +295,7 @@ def _matrix_to_rotvec_fixed(rng: np.random.Generator, ctx: CaseContext) -> Itera
 
 def _matrix_to_sixd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("XYZ (0.4, -1.1, 2.0)", (geo.euler_to_matrix([0.4, -1.1, 2.0], "XYZ"),), public=True)
+    yield CaseRow("2.1 about a tilted axis", (_TILTED,), public=True)
     yield CaseRow("identity", (np.eye(3),), tags=("identity",))
 
 
@@ -291,6 +303,11 @@ def _sixd_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterato
     yield CaseRow("[2, 0, 0, 1, 1, 0]", (np.array([2.0, 0.0, 0.0, 1.0, 1.0, 0.0]),), public=True, tags=("nonunit",))
     yield CaseRow("two tilted columns, not unit, not orthogonal", (np.array([1.0, -2.0, 0.5, 0.3, 1.5, -1.0]),),
                   public=True, tags=("nonunit",))
+    yield CaseRow("orthonormal columns", (np.concatenate([_TILTED[:, 0], _TILTED[:, 1]]),), public=True,
+                  tags=("orthonormal",))
+    a = _TILTED_AXIS / np.linalg.norm(_TILTED_AXIS)
+    yield CaseRow("columns 1e-6 from parallel", (np.concatenate([2.0 * a, -a + 1e-6 * _TILTED[:, 1]]),), public=True,
+                  tags=("nonunit",))
     for i in range(3):
         R = geo.random_rotation(rng)
         yield CaseRow(f"orthonormal columns {i}", (np.concatenate([R[:, 0], R[:, 1]]),), tags=("orthonormal",))
@@ -308,6 +325,9 @@ def _decompose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Cas
     general = np.array([[0.8, -1.2, 0.3], [0.5, 0.9, -1.4], [-0.7, 0.2, 1.1]])
     yield CaseRow("a general matrix (det > 0)", (general,), public=True)
     yield CaseRow("a general matrix with det < 0", (general @ np.diag([1.0, 1.0, -1.0]),), public=True,
+                  tags=("negative_det",))
+    yield CaseRow("a rotation times 3: all singular values equal", (3.0 * _TILTED,), public=True)
+    yield CaseRow("two equal singular values, det < 0", (_TILTED @ np.diag([1.5, 1.5, -0.5]) @ _GENERAL,), public=True,
                   tags=("negative_det",))
     yield CaseRow("a rotation", (geo.random_rotation(rng),))
     yield CaseRow("a reflection", (geo.random_rotation(rng) @ np.diag([1.0, 1.0, -1.0]),), tags=("negative_det",))
@@ -364,6 +384,11 @@ def _wrong_transposed(case: Case, expected: Any) -> Variants:
     yield "transposed", np.asarray(expected).T
 
 
+def _wrong_sixd(case: Case, expected: Any) -> Variants:
+    R = np.asarray(case.args[0], dtype=float)
+    yield "transposed", np.concatenate([R[0], R[1]])  # the first two rows
+
+
 def _wrong_euler_to_matrix(case: Case, expected: Any) -> Variants:
     angles, order = case.args
     yield "intrinsic_extrinsic", geo.euler_to_matrix(angles, order.swapcase())
@@ -416,7 +441,8 @@ DETECTORS = {
     "euler_to_matrix": (from_variants(_wrong_euler_to_matrix),), "matrix_to_euler": (_euler_shape,),
     "axis_angle_to_matrix": (from_variants(_wrong_axis_angle_to_matrix),),
     "matrix_to_axis_angle": (axis_angle_shape,), "rotvec_to_matrix": (from_variants(_wrong_transposed),),
-    "sixd_to_matrix": (_sixd_shape,),
+    "sixd_to_matrix": (_sixd_shape,), "skew": (from_variants(_wrong_transposed),),
+    "shear_matrix": (from_variants(_wrong_transposed),), "matrix_to_sixd": (from_variants(_wrong_sixd),),
 }
 
 
@@ -433,7 +459,7 @@ def _is_rotation(R: Any, tol: float = 1e-6) -> bool:
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         return False
-    return bool(np.abs(R.T @ R - np.eye(3)).max() <= tol and abs(np.linalg.det(R) - 1.0) < tol)
+    return bool(np.abs(R.T @ R - np.eye(3)).max() <= tol and abs(np.linalg.det(R) - 1.0) <= tol)
 
 
 def _sixd(x: Any) -> np.ndarray | Raised:
@@ -473,8 +499,10 @@ INDEPENDENT = answers({
 })
 
 
+MISCONCEPTIONS = hints("transposed", "intrinsic_extrinsic", "degrees", "half_angle", "negative_angle",
+                       "axis_not_normalized", "not_normalized", "axis_angle_range", "axis_flipped", "gimbal_lock",
+                       "gimbal_exact_test", "pi_axis_sign")
+
 NOTEBOOK = NotebookModule(
-    cases=CASES, detectors=DETECTORS, function_hints=FUNCTION_HINTS, independent=INDEPENDENT,
-    misconceptions=hints("transposed", "intrinsic_extrinsic", "degrees", "half_angle", "negative_angle",
-                         "axis_not_normalized", "not_normalized", "axis_angle_range", "axis_flipped", "gimbal_lock",
-                         "gimbal_exact_test", "pi_axis_sign"))
+    cases=CASES, detectors=DETECTORS, function_hints=function_hints(MISCONCEPTIONS, CASES), independent=INDEPENDENT,
+    misconceptions=MISCONCEPTIONS)
