@@ -23,7 +23,7 @@ from grader.audit import (
 )
 from grader.cli import main
 from grader.course.cases import generate_cases
-from grader.course.protocol import CaseContext
+from grader.course.protocol import CaseContext, CaseGenerator
 from grader.errors import UsageError
 from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
 from grader.judge.compare import judge
@@ -90,8 +90,15 @@ def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, ru
 
 
 @pytest.mark.slow
-def test_weak_cases_are_reported_as_gaps(layout, sandbox, course):
-    """With the public cases only, mutants survive that the dense test shows to be wrong."""
+def test_weak_cases_are_reported_as_gaps(layout, sandbox, course, monkeypatch):
+    """With one public case and nothing else (the shipped public cases are strong now), mutants survive that
+    the dense test shows to be wrong: they are reported as gaps."""
+    for notebook, function in (("01_rotations", "matrix_to_euler"), ("02_quaternions", "quat_slerp")):
+        generator = course.module(notebook).cases[function]
+
+        def first_only(rng, ctx, fixed=generator.fixed):
+            yield next(iter(fixed(rng, ctx)))
+        monkeypatch.setitem(course.module(notebook).cases, function, CaseGenerator(first_only, generator.random))
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test", public_only=True))
     results = audit(ctx, only=["matrix_to_euler", "quat_slerp"])
     assert all(r.score < 0.95 and r.gaps for r in results)

@@ -74,15 +74,25 @@ def test_rotation_edges_have_the_angles_their_labels_say():
 
 def test_quaternion_slerp_sixd_and_decompose_families():
     quats = list(families.quaternion_edges())
-    assert {round(float(np.linalg.norm(q)), 9) for _, q, _ in quats} == {1.0, 2.5, 0.3, 1e-8}
+    assert {round(float(np.linalg.norm(q)), 9) for _, q, _ in quats} == {1.0, 2.5, 0.3, 1e-4}
+    # the libraries' zero tests end at |q|^2 = 4 machine epsilons (ROS tf): the family stays far above them
+    library_zero = np.sqrt(4 * np.finfo(float).eps)
+    assert families.ZERO_NORM > library_zero and min(families.QUATERNION_SCALES) > 1e3 * library_zero
     assert any("negative_w" in t for *_, t in quats) and any(lbl.startswith("-q") for lbl, *_ in quats)
     for label, (q0, q1, t), *_ in tuples(families.slerp_edges()):
         relative = (Rotation.from_quat(np.roll(q0, -1)).inv() * Rotation.from_quat(np.roll(q1, -1))).magnitude()
         if "close" in label:
             assert relative < 1e-8, label
+        elif label.startswith("nearly the same rotation"):
+            dot = abs(float(q0 @ q1)) / (np.linalg.norm(q0) * np.linalg.norm(q1))
+            assert any(dot == pytest.approx(d, abs=1e-12) for d in families.NEAR_DOTS), label
+            assert f"1 - q0 . q1 = {1 - dot:.0e})" in label and (q0 @ q1 < 0) == ("-q1" in label)
+            assert relative == pytest.approx(2 * np.arccos(dot), rel=1e-6), label
         elif "opposite" in label or "-q1" in label:
             assert relative == pytest.approx(np.pi - 1e-3, abs=1e-9), label
-        assert t in (0.0, 0.5, 1.0)
+        assert t in (0.0, 0.25, 0.5, 1.0)
+    near = [label for label, *_ in tuples(families.slerp_edges()) if label.startswith("nearly the same")]
+    assert len(near) == 4 * len(families.NEAR_DOTS)
     for label, (x,), *_ in tuples(families.sixd_edges()):
         a, b = x[:3], x[3:]
         assert 0 < np.linalg.norm(np.cross(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)) < 0.01 or "lengths" in label

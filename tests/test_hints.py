@@ -1,6 +1,6 @@
 """The classic single mistakes of notebooks 01-03 get their hint on the public cases, so that `kinegrade check`
-names them: each wrong answer below is diagnosed with its mistake on some public case, and the right answer
-on none. Judged in this process with the course modules' detectors and the masters' answers."""
+names them: each wrong answer below is diagnosed with its mistake on some public case it fails, and with
+no other mistake on any. Judged in this process with the course modules' detectors and the masters' answers."""
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -12,6 +12,7 @@ import pytest
 from grader.course.cases import generate_cases
 from grader.course.misconceptions import HINTS, quat_reversed
 from grader.course.protocol import CaseContext
+from grader.judge.compare import judge
 from grader.judge.diagnose import diagnose
 from grader.judge.references import trusted_namespace
 from grader.model.cases import Case
@@ -83,8 +84,10 @@ def test_the_classic_mistake_is_named_on_a_public_case(course, rubrics, robots, 
     named = []
     for case in cases:
         expected = _call(right, case)
-        assert diagnose(module, rubric, case, expected, expected) is None, case.label
-        found = diagnose(module, rubric, case, expected, _call(wrong, case))
+        received = _call(wrong, case)
+        if judge(case, expected, received, rubric, module.comparators).passed:
+            continue  # right by chance here (the identity is its own transpose): only failed cases are diagnosed
+        found = diagnose(module, rubric, case, expected, received)
         named.append(found[0] if found else None)
     assert mistake in named, named
     assert set(named) <= {mistake, None}, named

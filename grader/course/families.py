@@ -30,7 +30,7 @@ _TAIT_BRYAN = tuple("".join(p) for p in itertools.permutations("XYZ"))
 _PROPER = ("XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
 ALL_ORDERS = _TAIT_BRYAN + _PROPER + tuple(o.lower() for o in _TAIT_BRYAN + _PROPER)
 #: q0 . q1 of the slerp family's nearly equal rotations: about the thresholds code switches to a lerp at.
-NEAR_DOTS = (0.99, 0.9995, 0.99999)
+NEAR_DOTS = (0.99, 0.999, 0.9999, 0.99999)
 #: Distances from gimbal lock of the middle angle.
 NEAR_LOCK = (1e-13, 1e-9, 1e-6, 1e-3)
 #: Axes for angles near pi: the coordinate axes, axes with a zero, a tiny and negative components.
@@ -229,10 +229,10 @@ def _slerp_edges() -> Iterator[CaseRow]:
     away /= np.linalg.norm(away)
     for dot in NEAR_DOTS:
         q1 = dot * q0 + np.sqrt(1.0 - dot * dot) * away
-        for t in (0.25, 0.5):
-            yield CaseRow(f"nearly the same rotation (q0 . q1 = {dot:g}), t = {t:g}", (q0, q1, t), tags=("family", "equal"))
-            yield CaseRow(f"nearly the same rotation as -q1 (q0 . q1 = -{dot:g}), t = {t:g}", (q0, -q1, t),
-                          tags=("family", "equal", "flip"))
+        gap = f"1 - q0 . q1 = {1 - dot:.0e}"
+        for t, at in ((0.25, "a quarter of the way"), (0.5, "midway")):
+            yield CaseRow(f"nearly the same rotation ({gap}), {at}", (q0, q1, t), tags=("family", "equal"))
+            yield CaseRow(f"nearly the same rotation as -q1 ({gap}), {at}", (q0, -q1, t), tags=("family", "equal", "flip"))
 
 
 @functools.cache  # fixed data, built once: the rows are read, never changed

@@ -163,9 +163,10 @@ def _matrix_to_euler_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterat
         yield CaseRow(f"outer angles beyond 90°, in {order}", (_WIDE, order), public=True)
     for order in ("ZYX", "yxz", "XZX", "zyz"):
         proper = order[0].lower() == order[2].lower()
-        R = families.euler_matrix(families.euler_lock_angles(order, 0.0, -1 if proper else 1, (2.2, -2.9)), order)
-        yield CaseRow(f"gimbal lock {order}, built from angles (rounding noise)", (R, order), public=True,
-                      tags=("gimbal",))
+        for outer in ((2.2, 0.9), (2.2, -0.9)):  # the first angle at lock, a + c or a - c, beyond 90° in one of them
+            R = families.euler_matrix(families.euler_lock_angles(order, 0.0, -1 if proper else 1, outer), order)
+            yield CaseRow(f"gimbal lock {order}, outer angles {outer}, built from angles (rounding noise)", (R, order),
+                          public=True, tags=("gimbal",))
         for distance in (1e-9, 1e-13):  # at 1e-13 atan2 of the tiny entries is noise: the lock test needs a tolerance
             near = families.euler_matrix(families.euler_lock_angles(order, distance, 1, (0.4, 1.1)), order)
             yield CaseRow(f"near gimbal lock ({distance:g}), {order}", (near, order), public=True, tags=("near_gimbal",))
@@ -262,6 +263,9 @@ def _public_rotations() -> Iterator[CaseRow]:
                   public=True, tags=("pi",))
     yield CaseRow("angle pi - 1e-9 about an axis with a zero component",
                   (families.axis_angle_matrix([0.0, 1.0, -1.0], np.pi - 1e-9),), public=True, tags=("near_pi",))
+    noise = np.array([[0.3, -1.1, 0.4], [0.9, 0.2, -0.6], [-0.5, 0.7, 1.3]])
+    yield CaseRow("angle pi with rounding noise (1e-13), about an axis with a zero component",
+                  (families.axis_angle_matrix([-1.0, 0.0, 1.0], np.pi) + 1e-13 * noise,), public=True, tags=("pi",))
     for near, axis in _NEAR_AXES.items():
         yield CaseRow(f"angle 2.8 about an axis near {near}", (geo.axis_angle_to_matrix(axis, 2.8),), public=True,
                       tags=("large_angle",))
