@@ -95,3 +95,22 @@ def test_every_generator_yields_its_public_cases_first():
         public = [row.public for row in generator.fixed(np.random.default_rng(0), ctx)]
         assert public == sorted(public, reverse=True) and public[0], function
         assert not any(row.public for row in generator.random(np.random.default_rng(0), 4, ctx)), function
+
+
+def test_two_public_rows_with_one_label_are_refused(robots):
+    """A public case is known by its label (its expected output in assignments/data is keyed by it)."""
+    from grader.course.protocol import CaseGenerator, CaseRow
+    from grader.errors import RubricError
+
+    def fixed(rng, ctx):
+        yield CaseRow("twice", (1.0,), public=True)
+        yield CaseRow("twice", (2.0,), public=True)
+    with pytest.raises(RubricError, match="two public rows of a case generator have the label 'twice'"):
+        generate_cases(CaseGenerator(fixed, None), 0, np.random.default_rng(0), CaseContext(robots), public_only=True)
+
+
+def test_public_labels_are_unique_for_every_function(robots):
+    ctx = CaseContext(robots)
+    for function, generator in GENERATORS.items():
+        labels = [c.label for c in generate_cases(generator, 0, np.random.default_rng(0), ctx, public_only=True)]
+        assert len(labels) == len(set(labels)), function

@@ -46,10 +46,10 @@ def test_a_broken_rubric_given_on_the_command_line_is_a_usage_error(tmp_path, la
 def test_check_reports_public_cases_per_function(layout, capsys):
     assert main(["check", str(layout.assignment("02_quaternions"))]) == 0
     out = capsys.readouterr().out
-    assert "FAIL quat_mul" in out and "0/2 public cases" in out and "not implemented yet" in out
+    assert "FAIL quat_mul" in out and "0/4 public cases" in out and "not implemented yet" in out
     assert main(["check", str(layout.examples / "ada_complete" / "02_quaternions.ipynb")]) == 0
     out = capsys.readouterr().out
-    assert "FAIL" not in out and "ok   quat_slerp               2/2 public cases" in out
+    assert "FAIL" not in out and "ok   quat_slerp               7/7 public cases" in out
 
 
 def test_module_entry_point(layout):
@@ -73,8 +73,8 @@ def test_check_works_in_a_students_copy_without_solutions(tmp_path, layout, caps
     out = capsys.readouterr().out
     assert "FAIL quat_mul" in out and "ok   forward_kinematics" in out
     text = summary.read_text()
-    assert "| 02_quaternions | `quat_mul` | 0/2 ❌ | 0.00 / 10.00 |" in text and "382.00 / 400.00 points" in text
-    assert "| 03_forward_kinematics | `forward_kinematics` | 2/2 ✅ | 36.00 / 36.00 |" in text
+    assert "| 02_quaternions | `quat_mul` | 0/4 ❌ | 0.00 / 10.00 |" in text and "382.00 / 400.00 points" in text
+    assert "| 03_forward_kinematics | `forward_kinematics` | 3/3 ✅ | 36.00 / 36.00 |" in text
     assert "points on the public cases" in text
 
 

@@ -77,7 +77,7 @@ def test_quaternion_slerp_sixd_and_decompose_families():
     assert {round(float(np.linalg.norm(q)), 9) for _, q, _ in quats} == {1.0, 2.5, 0.3, 1e-4}
     # the libraries' zero tests end at |q|^2 = 4 machine epsilons (ROS tf): the family stays far above them
     library_zero = np.sqrt(4 * np.finfo(float).eps)
-    assert families.ZERO_NORM > library_zero and min(families.QUATERNION_SCALES) > 1e3 * library_zero
+    assert library_zero < families.ZERO_NORM and min(families.QUATERNION_SCALES) > 1e3 * library_zero
     assert any("negative_w" in t for *_, t in quats) and any(lbl.startswith("-q") for lbl, *_ in quats)
     for label, (q0, q1, t), *_ in tuples(families.slerp_edges()):
         relative = (Rotation.from_quat(np.roll(q0, -1)).inv() * Rotation.from_quat(np.roll(q1, -1))).magnitude()

@@ -126,9 +126,9 @@ def test_check_runs_in_the_light_environment_without_bubblewrap(light_python, st
     stderr = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(stderr) == 1 and stderr[0].startswith("note: running without a sandbox") and "warning" not in stderr[0], stderr
     out = done.stdout
-    assert "FAIL rot_y                    0/2 public cases: not implemented yet" in out
-    assert "FAIL quat_mul                 0/2 public cases: not implemented yet" in out
-    assert re.search(r"ok   forward_kinematics +2/2 public cases", out)
+    assert "FAIL rot_y                    0/3 public cases: not implemented yet" in out
+    assert "FAIL quat_mul                 0/4 public cases: not implemented yet" in out
+    assert re.search(r"ok   forward_kinematics +3/3 public cases", out)
     assert "03_forward_kinematics.ipynb: 100.00 / 100.00 points on the public cases" in out
 
 

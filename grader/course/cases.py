@@ -68,6 +68,9 @@ def _fixed_rows(generator: CaseGenerator, rng: np.random.Generator, ctx: CaseCon
             raise
         if public_only and not row.public:
             return rows
+        if row.public and any(r.label == row.label for r in rows if r.public):
+            raise RubricError(f"two public rows of a case generator have the label {row.label!r}: a public case is "
+                              f"known by its label (its expected output in the released data), so each needs its own")
         if "random" in row.tags:
             raise RubricError(f"a fixed row of a case generator is tagged random ({row.label!r}): random rows come "
                               f"from its random part, which tags them")

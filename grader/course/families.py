@@ -23,8 +23,9 @@ from ..kinematics.robots import RobotLibrary, limit_configuration
 from .protocol import CaseRow
 from .robot_sets import ORACLE_ROBOTS, STUDENT_ROBOTS, SYNTHETIC_ROBOTS
 
-__all__ = ["ALL_ORDERS", "NEAR_LOCK", "QUATERNION_SCALES", "ZERO_NORM", "NEAR_DOTS", "PI_AXES", "axis_kind", "euler_lock", "euler_lock_angles", "rotation_edges",
-           "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges", "fk_edges"]
+__all__ = ["ALL_ORDERS", "NEAR_LOCK", "QUATERNION_SCALES", "ZERO_NORM", "NEAR_DOTS", "PI_AXES", "axis_kind", "euler_lock",
+           "euler_lock_angles", "rotation_edges", "quaternion_edges", "slerp_edges", "sixd_edges", "decompose_edges",
+           "fk_edges"]
 
 _TAIT_BRYAN = tuple("".join(p) for p in itertools.permutations("XYZ"))
 _PROPER = ("XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")

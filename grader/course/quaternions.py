@@ -178,14 +178,14 @@ def _matrix_to_quat_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterato
     yield CaseRow("identity", (np.eye(3),), public=True, tags=("identity",))
     for i, R in enumerate((np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]))):
         yield CaseRow(f"180° about coordinate axis {'xyz'[i]}", (R,), public=True, tags=("pi",))
-    for row in families.rotation_edges():  # at pi with rounding noise: which pivot is largest is decided by noise
-        if row.label.startswith("trace near -1"):
-            yield CaseRow(row.label, row.args, public=True, tags=tuple(t for t in row.tags if t != "family"))
-    for axis in families.PI_AXES[3:9]:  # zero and tiny components: two of w^2, x^2, y^2, z^2 nearly tie
-        kind = families.axis_kind(axis)
-        yield CaseRow(f"angle pi about {kind}", (families.axis_angle_matrix(axis, np.pi),), public=True, tags=("pi",))
-        yield CaseRow(f"angle pi - 1e-9 about {kind}", (families.axis_angle_matrix(axis, np.pi - 1e-9),), public=True,
-                      tags=("near_pi",))
+    noisy = [row for row in families.rotation_edges() if row.label.startswith("trace near -1")]
+    for i, row in enumerate(noisy):  # at pi with rounding noise: which pivot is largest is decided by noise
+        yield CaseRow(f"{row.label} #{i}", row.args, public=True, tags=tuple(t for t in row.tags if t != "family"))
+    for pi_axis in families.PI_AXES[3:9]:  # zero and tiny components: two of w^2, x^2, y^2, z^2 nearly tie
+        yield CaseRow(f"angle pi about {list(pi_axis)}", (families.axis_angle_matrix(pi_axis, np.pi),), public=True,
+                      tags=("pi",))
+        yield CaseRow(f"angle pi - 1e-9 about {list(pi_axis)}", (families.axis_angle_matrix(pi_axis, np.pi - 1e-9),),
+                      public=True, tags=("near_pi",))
     for near, axis in (("x", [0.9, 0.3, -0.3]), ("y", [0.2, -0.95, 0.25]), ("z", [-0.3, 0.2, 0.93])):
         # the largest of w^2, x^2, y^2, z^2 is x^2, y^2 or z^2: each branch of Shepperd's method
         yield CaseRow(f"2.8 about an axis near {near}", (geo.axis_angle_to_matrix(np.array(axis), 2.8),), public=True,
