@@ -301,7 +301,7 @@ def _public_totals(results: list[FunctionAudit]) -> str:
     public = sum(len(r.killed) - len(r.hidden_only) for r in results)
     below = [r.function for r in results if r.public_share < PUBLIC_TARGET]
     classic = [o for r in results for o in r.hidden_only if o.classic]
-    text = (f"the public cases alone kill {public} of the {killed} mutants that all cases kill "
+    text = (f"The public cases alone kill {public} of the {killed} mutants that all cases kill "
             f"({100 * public / killed if killed else 100.0:.1f}%)")
     text += f"; below {100 * PUBLIC_TARGET:.0f}%: {', '.join(below)}" if below else \
         f"; every function at {100 * PUBLIC_TARGET:.0f}% or more"
