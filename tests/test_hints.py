@@ -14,6 +14,7 @@ from grader.course.misconceptions import HINTS, quat_reversed
 from grader.course.protocol import CaseContext
 from grader.judge.compare import judge
 from grader.judge.diagnose import diagnose
+from grader.judge.mutants import mutants_of
 from grader.judge.references import trusted_namespace
 from grader.model.cases import Case
 from grader.notebooks import read_notebook
@@ -105,3 +106,37 @@ def test_a_reversed_quaternion_is_named_and_the_right_order_is_not():
     palindrome = np.array([0.5, 0.5, 0.5, 0.5])
     assert quat_reversed(rubric, Case("symmetric", (palindrome,)), palindrome, palindrome) is None
     assert quat_reversed(rubric, Case("not a quaternion", ("text",)), right, right) is None
+
+
+#: The mutation audit's mutants that are a named classic mistake: (notebook, function, the mutant's change, the
+#: mistakes it may be named; a change made at two places may be either).
+NAMED_MUTANTS = [
+    ("02_quaternions", "quat_mul", "np.cross(v1, v2) -> np.cross(v2, v1)", {"order_reversed"}),
+    ("03_forward_kinematics", "fk_chain", "Q @ rotations[i] -> rotations[i] @ Q", {"fk_order"}),
+    ("03_forward_kinematics", "invert_transform", "R.T -> R", {"transposed", "inverse_translation"}),
+    ("03_forward_kinematics", "transform_points", "T[:3, :3].T -> T[:3, :3]", {"transposed"}),
+    ("03_forward_kinematics", "local_to_global", "np.asarray(R, dtype=float).T -> np.asarray(R, dtype=float)",
+     {"transposed"}),
+]
+
+
+@pytest.mark.parametrize("notebook,function,change,mistakes", NAMED_MUTANTS, ids=[m[1] for m in NAMED_MUTANTS])
+def test_the_audits_named_mutants_get_their_hint_on_the_public_cases(course, rubrics, robots, masters, layout, notebook,
+                                                                     function, change, mistakes):
+    source = next(c.source for c in read_notebook(layout.solution(notebook)).cells
+                  if c.cell_type == "code" and f"def {function}(" in c.source)
+    mutants = [m for m in mutants_of(source, function) if m.change == change]
+    assert mutants, f"the audit no longer makes {change!r}"
+    module = course.module(notebook)
+    rubric = next(f for f in rubrics[notebook].functions if f.name == function)
+    cases = generate_cases(module.cases[function], 0, np.random.default_rng(0), CaseContext(robots), public_only=True)
+    for mutant in mutants:
+        space = dict(masters[notebook])
+        exec(compile(mutant.source, f"<mutant {mutant.index}>", "exec"), space)
+        named = set()
+        for case in cases:
+            expected, received = _call(masters[notebook][function], case), _call(space[function], case)
+            if not judge(case, expected, received, rubric, module.comparators).passed:
+                found = diagnose(module, rubric, case, expected, received)
+                named.add(found[0] if found else None)
+        assert named & mistakes, (mutant.change, named)
