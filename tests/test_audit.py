@@ -3,6 +3,8 @@
 cases kill, every classic mistake (operand swap, transpose, sign flip, reversed product) included."""
 from __future__ import annotations
 
+import dataclasses
+import types
 import warnings
 
 import numpy as np
@@ -93,12 +95,17 @@ def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, ru
 def test_weak_cases_are_reported_as_gaps(layout, sandbox, course, monkeypatch):
     """With one public case and nothing else (the shipped public cases are strong now), mutants survive that
     the dense test shows to be wrong: they are reported as gaps."""
+    weakened = {}
     for notebook, function in (("01_rotations", "matrix_to_euler"), ("02_quaternions", "quat_slerp")):
-        generator = course.module(notebook).cases[function]
+        module = course.module(notebook)
+        generator = module.cases[function]
 
         def first_only(rng, ctx, fixed=generator.fixed):
             yield next(iter(fixed(rng, ctx)))
-        monkeypatch.setitem(course.module(notebook).cases, function, CaseGenerator(first_only, generator.random))
+        cases = {**module.cases, function: CaseGenerator(first_only, generator.random)}
+        weakened[notebook] = dataclasses.replace(module, cases=types.MappingProxyType(cases))
+    module_of = type(course).module
+    monkeypatch.setattr(type(course), "module", lambda self, name: weakened.get(name) or module_of(self, name))
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit-test", public_only=True))
     results = audit(ctx, only=["matrix_to_euler", "quat_slerp"])
     assert all(r.score < 0.95 and r.gaps for r in results)
