@@ -159,6 +159,16 @@ def quat_slerp(q0, q1, t):
     return (np.sin((1.0 - t) * omega) * q0 + np.sin(t * omega) * q1) / np.sin(omega)
 '''
 
+# A zero test far too coarse (|q| < 1e-3 taken for zero): the identity for small but valid quaternions.
+COARSE_ZERO_TEST = '''
+_right_quat_to_matrix = quat_to_matrix
+
+def quat_to_matrix(q):
+    if np.dot(q, q) < 1e-6:
+        return np.eye(3)
+    return _right_quat_to_matrix(q)
+'''
+
 # The chain composed the wrong way (R_i Q): right in a plane, where rotations commute.
 FK_CHAIN_WRONG_WAY = '''
 def fk_chain(offsets, rotations):
@@ -184,6 +194,7 @@ BUGGY = (
             "normalize_sign_flip"),
     Variant("angle 2 pi - theta", "02_quaternions", "quat_to_axis_angle", AXIS_ANGLE_WITHOUT_FLIP, "axis_angle_range"),
     Variant("slerp as a lerp not normalized above 0.99", "02_quaternions", "quat_slerp", LERP_NOT_NORMALIZED),
+    Variant("zero test at |q| < 1e-3", "02_quaternions", "quat_to_matrix", COARSE_ZERO_TEST),
     Variant("fk_chain composed the wrong way", "03_forward_kinematics", "fk_chain", FK_CHAIN_WRONG_WAY, "fk_order"),
 )
 
@@ -280,7 +291,21 @@ def quat_to_matrix(q):
                      [xZ - wY, yZ + wX, 1.0 - (xX + yY)]])
 '''
 
+# pyquaternion's slerp: a normalized lerp above q0 . q1 = 0.9995, within 5e-7 per entry of slerp there.
+NLERP_ABOVE_09995 = '''
+def quat_slerp(q0, q1, t):
+    q0, q1 = quat_normalize(q0), quat_normalize(q1)
+    d = float(q0 @ q1)
+    if d < 0.0:
+        q1, d = -q1, -d
+    if d > 0.9995:
+        return quat_normalize(q0 + t * (q1 - q0))
+    omega = np.arccos(d)
+    return (np.sin((1.0 - t) * omega) * q0 + np.sin(t * omega) * q1) / np.sin(omega)
+'''
+
 CORRECT = (
+    Variant("nlerp above 0.9995", "02_quaternions", "quat_slerp", NLERP_ABOVE_09995),
     Variant("tf quaternion_matrix (zero test 4 eps)", "02_quaternions", "quat_to_matrix", TF_QUATERNION_MATRIX),
     Variant("tf quaternion_matrix times v", "02_quaternions", "quat_rotate", TF_QUATERNION_ROTATE),
     Variant("transforms3d quat2mat (zero test eps)", "02_quaternions", "quat_to_matrix", TRANSFORMS3D_QUAT2MAT),

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from helpers import GENERATORS
-from real_bugs import BUGGY, Variant
+from real_bugs import BUGGY, CORRECT, Variant
 from test_diagnose import MISTAKES
 from test_fairness import functions_of
 
@@ -20,6 +20,7 @@ from grader.course import families
 from grader.course.cases import generate_cases
 from grader.course.protocol import CaseContext
 from grader.grade import GradingContext, GradingOptions, grade_in_process
+from grader.judge.compare import judge
 from grader.notebooks import read_notebook
 
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
@@ -106,3 +107,47 @@ def test_no_quaternion_case_sits_below_the_libraries_zero_tests(robots):
                     assert norm == 0.0 or norm >= families.ZERO_NORM, (function, case.label, norm)
                     seen.add(round(norm, 12))
     assert min(n for n in seen if n > 0) == pytest.approx(min(families.QUATERNION_SCALES))
+
+
+# --- what the new and moved families are for -------------------------------------------------------------
+
+def _variant(layout, name: str) -> dict:
+    variant = next(v for v in BUGGY + CORRECT if v.name == name)
+    return functions_of(layout, "ada_complete", variant.notebook, variant.source)
+
+
+@pytest.fixture(scope="module")
+def quaternions(layout, course, rubrics, robots):
+    """fails(functions, function, rows): labels of the hidden fixed cases of a notebook 02 function that
+    ``functions`` fails, among those ``rows`` selects; the master's answers are expected."""
+    module, master = course.module("02_quaternions"), functions_of(layout, "ada_complete", "02_quaternions")
+
+    def fails(functions: dict, function: str, rows) -> list[str]:
+        rubric = next(f for f in rubrics["02_quaternions"].functions if f.name == function)
+        cases = [c for c in generate_cases(module.cases[function], 0, np.random.default_rng(0), CaseContext(robots))
+                 if not c.public and rows(c)]
+        return [c.label for c in cases if not judge(c, master[function](*c.args), functions[function](*c.args),
+                                                    rubric, module.comparators).passed]
+    return fails
+
+
+def _near(case) -> bool:
+    return case.label.startswith("nearly the same rotation")
+
+
+def test_the_near_equal_slerp_family_kills_a_lerp_no_other_fixed_hidden_case_kills(layout, quaternions):
+    holden = _variant(layout, "slerp as a lerp not normalized above 0.99")
+    assert quaternions(holden, "quat_slerp", _near)
+    assert not quaternions(holden, "quat_slerp", lambda c: not _near(c)), "another fixed hidden case kills it"
+    # an nlerp above 0.9995, normalized (pyquaternion's), stays within the per-entry tolerance everywhere
+    assert not quaternions(_variant(layout, "nlerp above 0.9995"), "quat_slerp", lambda c: True)
+
+
+def test_the_tiny_norm_family_kills_a_coarse_zero_test_and_spares_the_libraries_zero_tests(layout, quaternions):
+    def tiny(case) -> bool:
+        return "tiny norm" in case.label
+    coarse = _variant(layout, "zero test at |q| < 1e-3")
+    assert quaternions(coarse, "quat_to_matrix", tiny)
+    assert not quaternions(coarse, "quat_to_matrix", lambda c: not tiny(c)), "another fixed hidden case kills it"
+    for name in ("tf quaternion_matrix (zero test 4 eps)", "transforms3d quat2mat (zero test eps)"):
+        assert not quaternions(_variant(layout, name), "quat_to_matrix", lambda c: True), name
