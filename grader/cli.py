@@ -205,7 +205,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="report per function the share of the killed mutants that the public cases alone kill "
                             "(what a student's `kinegrade check` catches of what the grade catches)")
     audit.add_argument("--docs", type=Path, help="with --public-only and every function: rewrite the generated "
-                                                 "public-share table in this Markdown file (docs/audit.md)")
+                                                 "public-share table in this Markdown file (docs/audit.md), made "
+                                                 "with the public default seed (default: none)")
 
     similarity = command("similarity", "report pairs of students whose code of a graded function is alike",
                          "Compares each graded function of every student with the others' (and with the files of "
@@ -562,7 +563,9 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     from .grade import DEFAULT_SEED, GradingContext, GradingOptions
 
     _output_file(args.out)
-    seed = args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
+    if args.docs and args.seed:
+        raise UsageError("--docs writes the shipped table, made with the public default seed: leave out --seed")
+    seed = DEFAULT_SEED if args.docs else args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     ctx = GradingContext(_course(args, layout), GradingOptions(layout, Sandbox.detect("none"), seed=seed))
     known = {f.name for r in ctx.rubrics.values() for f in r.functions}
     unknown = sorted(set(args.function) - known)

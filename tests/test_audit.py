@@ -165,6 +165,8 @@ def test_audit_public_only_command(tmp_path, capsys):
     assert main(["audit", "--public-only", "--function", "quat_conj", "--docs", str(docs)]) == 2
     assert main(["audit", "--public-only", "--docs", str(tmp_path / "missing.md")]) == 2
     assert "no such file" in capsys.readouterr().err
+    assert main(["audit", "--public-only", "--docs", str(docs), "--seed", "other"]) == 2
+    assert "leave out --seed" in capsys.readouterr().err
 
 
 @pytest.mark.slow
