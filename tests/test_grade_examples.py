@@ -43,6 +43,10 @@ def test_untouched_skeleton_gets_zero_with_not_implemented(graded_examples):
         graded_examples / "ben_untouched" / "feedback.md")
 
 
+#: matrix_to_euler's public lock cases whose zero entries are exact (the others carry rounding noise).
+EXACT_PUBLIC_LOCKS = ("gimbal lock ZYX (pitch 90°)", "gimbal lock extrinsic xyz (pitch -90°)")
+
+
 def _expected_passes(robots):
     """Which cases each of carla's bugs must pass, reasoned from the bug, not from the grader."""
     def identity_placements(label):
@@ -76,8 +80,9 @@ def _expected_passes(robots):
         ("01_rotations", "euler_to_matrix"): y_angles_zero,
         # arcsin and no gimbal-lock branch for Tait-Bryan orders: wrong at lock (the first and third
         # angles come from atan2 of exact zeros or of rounding noise) and 1e-13 from it (entries of 1e-13
-        # carry relative rounding errors of 1e-3); the public lock cases have exact zeros that atan2 reads as 0
-        ("01_rotations", "matrix_to_euler"): lambda c: c.public or not (
+        # carry relative rounding errors of 1e-3); the two first public lock cases have exact zeros that atan2
+        # reads as 0, the other public ones (built from angles, and 1e-13 from lock) show the bug to `check`
+        ("01_rotations", "matrix_to_euler"): lambda c: c.label in EXACT_PUBLIC_LOCKS or not (
             tait_bryan(c) and ("gimbal" in c.tags or c.label.startswith("near gimbal lock (1e-13)"))),
         # v2 x v1 for v1 x v2: right only when the vector parts are parallel (or zero)
         ("02_quaternions", "quat_mul"): parallel_vector_parts,
@@ -236,7 +241,7 @@ def test_class_report(graded_examples, copy_of):
     assert "eve_loops" not in text  # her stray loop was interrupted: all her notebooks were graded
     # only an actual wrong answer counts: carla made these mistakes, nobody else
     assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
-    assert "| 02_quaternions | `quat_mul` | 69% | 60% |" in text  # 3 of 5 full marks, carla 15/32 of 10 points
+    assert "| 02_quaternions | `quat_mul` | 68% | 60% |" in text  # 3 of 5 full marks, carla 14/34 of 10 points
     page = (graded_examples / "class_report.html").read_text()
     assert page.count("data:image/png;base64,") == 5  # a histogram per notebook (four) and the pass-rate bars
     assert "| `fk_clip` | bvh_xyzw | 1 |" in text and "| `channel_rotation` | bvh_degrees | 1 |" in text
