@@ -83,6 +83,10 @@ MISTAKES = [
     ("input_not_normalized", "02_quaternions", "quat_rotate",
      wrap("quat_rotate", "def quat_rotate(q, v):\n    p = np.concatenate([[0.0], np.asarray(v, dtype=float)])\n"
                          "    return quat_mul(quat_mul(q, p), quat_conj(q))[1:]")),
+    ("inverse_translation", "03_forward_kinematics", "invert_transform",
+     ("return make_transform(R.T, -R.T @ t)", "return make_transform(R.T, -t)")),
+    ("left_right_swapped", "02_quaternions", "quat_left_matrix",
+     "def quat_left_matrix(q):\n    return quat_right_matrix(q)"),
     # the six classic BVH mistakes (notebook 04)
     ("bvh_channel_order", "04_character_animation", "channel_rotation",
      ("for name, value in zip(channels, values):", "for name, value in sorted(zip(channels, values)):")),

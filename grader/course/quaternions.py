@@ -19,7 +19,7 @@ from ..model.values import Raised
 from ..rubric import FunctionRubric
 from . import families
 from .independent import answers, from_wxyz, invalid, rotation, rotvec_axis_angle, to_wxyz, unit_or_invalid
-from .misconceptions import axis_angle_shape, hints
+from .misconceptions import axis_angle_shape, function_hints, hints
 from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule
 
 __all__ = ["NOTEBOOK"]
@@ -31,8 +31,27 @@ def _nonunit_quat(rng: np.random.Generator) -> np.ndarray:
     return rng.normal(size=4) * rng.uniform(0.3, 3.0)
 
 
+#: Public quaternions with no symmetry to hide a swapped product, a sign or an order: a rotation about a
+#: tilted axis (every component different), the same scaled (not unit), and one with w < 0.
+_TILTED = np.concatenate([[np.cos(1.05)], np.sin(1.05) * np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])])
+_NONUNIT = 2.5 * _TILTED
+_NEGATIVE_W = np.array([-0.3, 0.5, -0.7, 0.4])
+#: The smallest norm the cases use: tiny for a student's code, far from every library's zero test.
+_TINY = families.QUATERNION_SCALES[-1] * _NEGATIVE_W / np.linalg.norm(_NEGATIVE_W)
+_VECTOR = np.array([0.3, -1.2, 2.0])
+
+
+def _public_quats() -> Iterator[CaseRow]:
+    yield CaseRow("a unit quaternion about a tilted axis", (_TILTED,), public=True)
+    yield CaseRow("not unit (norm 2.5)", (_NONUNIT,), public=True, tags=("nonunit",))
+    yield CaseRow("w < 0, not unit", (_NEGATIVE_W,), public=True, tags=("nonunit", "negative_w"))
+    yield CaseRow("a tiny norm (1e-4), w < 0", (_TINY,), public=True, tags=("nonunit", "negative_w"))
+
+
 def _complex_rotate_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("[1, 0] by 90°", (np.array([1.0, 0.0]), np.pi / 2), public=True)
+    yield CaseRow("[0.3, -1.2] by 2.1", (np.array([0.3, -1.2]), 2.1), public=True)
+    yield CaseRow("[-0.8, 0.5] by -0.6", (np.array([-0.8, 0.5]), -0.6), public=True, tags=("negative",))
     yield CaseRow("angle 0", (rng.normal(size=2), 0.0), tags=("zero",))
     yield CaseRow("angle pi", (rng.normal(size=2), np.pi), tags=("pi",))
     yield CaseRow("negative angle", (rng.normal(size=2), -0.8), tags=("negative",))
@@ -50,6 +69,8 @@ def _quat_mul_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     yield CaseRow("i j = k", (np.array(_BASIS["i"]), np.array(_BASIS["j"])), public=True, tags=("basis",))
     yield CaseRow("non-unit", (np.array([1.0, 2.0, -1.0, 0.5]), np.array([0.3, -0.2, 2.0, 1.0])), public=True,
                   tags=("nonunit",))
+    yield CaseRow("j i = -k", (np.array(_BASIS["j"]), np.array(_BASIS["i"])), public=True, tags=("basis",))
+    yield CaseRow("a tilted unit quaternion and one with w < 0", (_TILTED, _NEGATIVE_W), public=True, tags=("nonunit",))
     for i, (a, b) in enumerate((("j", "i"), ("k", "k"), ("j", "k"), ("k", "i"))):
         yield CaseRow(f"a product of basis quaternions #{i}", (np.array(_BASIS[a]), np.array(_BASIS[b])), tags=("basis",))
     yield CaseRow("with zero", (np.zeros(4), _nonunit_quat(rng)), tags=("zero",))
@@ -66,9 +87,10 @@ def _quat_mul_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iter
 def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = False) -> CaseGenerator:
     def fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
         yield CaseRow(f"q = {public_q}", (np.array(public_q),), public=True)
-        yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), tags=("identity",))
+        yield from _public_quats()
         if zero_raises:
-            yield CaseRow("zero quaternion", (np.zeros(4),), tags=("invalid",))
+            yield CaseRow("zero quaternion: ValueError", (np.zeros(4),), public=True, tags=("invalid",))
+        yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), tags=("identity",))
         for label, q, tags in families.quaternion_edges():
             if not unit or "nonunit" not in tags:
                 yield CaseRow(label, (q,), tags=tags)
@@ -82,6 +104,9 @@ def _one_quat(public_q: list[float], *, zero_raises: bool = False, unit: bool = 
 
 def _quat_from_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("90° about z", (np.array([0.0, 0.0, 1.0]), np.pi / 2), public=True)
+    yield CaseRow("2.1 about a tilted non-unit axis", (np.array([1.0, -2.0, 0.5]), 2.1), public=True, tags=("nonunit",))
+    yield CaseRow("-1.3 about a tilted axis", (np.array([-0.3, 0.5, -0.8]), -1.3), public=True, tags=("negative",))
+    yield CaseRow("zero axis: ValueError", (np.zeros(3), 0.5), public=True, tags=("invalid",))
     yield CaseRow("angle 0", (geo.random_unit(rng), 0.0), tags=("zero",))
     yield CaseRow("angle pi", (geo.random_unit(rng), np.pi), tags=("pi",))
     yield CaseRow("angle 2 pi", (geo.random_unit(rng), 2 * np.pi), tags=("wrap",))
@@ -113,12 +138,18 @@ def _unit_quats_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> It
 def _quat_to_axis_angle_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield CaseRow("-(90° about z)", (-q,), public=True, tags=("negative_w",))
+    yield from _public_quats()
+    yield CaseRow("identity", (np.array([1.0, 0.0, 0.0, 0.0]),), public=True, tags=("identity",))
+    yield CaseRow("angle pi, w = 0", (np.array([0.0, 0.6, 0.0, -0.8]),), public=True, tags=("pi",))
+    yield CaseRow("angle pi, -q", (np.array([-0.0, -0.6, -0.0, 0.8]),), public=True, tags=("pi",))
     yield from _unit_quats(rng)
 
 
 def _quat_rotate_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     yield CaseRow("90° about z, x axis", (q, np.array([1.0, 0.0, 0.0])), public=True)
+    for row in _public_quats():
+        yield CaseRow(f"{row.label}, a general vector", (*row.args, _VECTOR), public=True, tags=row.tags)
     yield CaseRow("identity", (np.array([1.0, 0, 0, 0]), rng.normal(size=3)), tags=("identity",))
     yield CaseRow("zero vector", (geo.random_unit(rng, 4), np.zeros(3)), tags=("zero",))
     for label, quat, tags in families.quaternion_edges():  # the contract normalizes q first
@@ -134,12 +165,31 @@ def _quat_rotate_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> I
 def _quat_to_matrix_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     q = np.array([0.4, -0.2, 0.8, 0.1])
     yield CaseRow("q = normalize([0.4, -0.2, 0.8, 0.1])", (q / np.linalg.norm(q),), public=True)
+    yield from _public_quats()
     yield from _unit_quats(rng)
 
 
 def _matrix_to_quat_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("180° about (0.6, 0.8, 0): trace -1", (geo.quat_to_matrix(np.array([0.0, 0.6, 0.8, 0.0])),),
                   public=True, tags=("pi",))
+    yield CaseRow("2.1 about a tilted axis", (geo.quat_to_matrix(_TILTED),), public=True)
+    yield CaseRow("0.5 about a tilted axis: the trace is largest", (geo.axis_angle_to_matrix(np.array([1.0, -2.0, 0.5]),
+                                                                                             0.5),), public=True)
+    yield CaseRow("identity", (np.eye(3),), public=True, tags=("identity",))
+    for i, R in enumerate((np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]))):
+        yield CaseRow(f"180° about coordinate axis {'xyz'[i]}", (R,), public=True, tags=("pi",))
+    noisy = [row for row in families.rotation_edges() if row.label.startswith("trace near -1")]
+    for i, row in enumerate(noisy):  # at pi with rounding noise: which pivot is largest is decided by noise
+        yield CaseRow(f"{row.label} #{i}", row.args, public=True, tags=tuple(t for t in row.tags if t != "family"))
+    for pi_axis in families.PI_AXES[3:9]:  # zero and tiny components: two of w^2, x^2, y^2, z^2 nearly tie
+        yield CaseRow(f"angle pi about {list(pi_axis)}", (families.axis_angle_matrix(pi_axis, np.pi),), public=True,
+                      tags=("pi",))
+        yield CaseRow(f"angle pi - 1e-9 about {list(pi_axis)}", (families.axis_angle_matrix(pi_axis, np.pi - 1e-9),),
+                      public=True, tags=("near_pi",))
+    for near, axis in (("x", [0.9, 0.3, -0.3]), ("y", [0.2, -0.95, 0.25]), ("z", [-0.3, 0.2, 0.93])):
+        # the largest of w^2, x^2, y^2, z^2 is x^2, y^2 or z^2: each branch of Shepperd's method
+        yield CaseRow(f"2.8 about an axis near {near}", (geo.axis_angle_to_matrix(np.array(axis), 2.8),), public=True,
+                      tags=("large_angle",))
     for i, axis in enumerate((np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])):
         yield CaseRow(f"180° about a coordinate axis #{i}", (geo.axis_angle_to_matrix(axis, np.pi),), tags=("pi",))
     for i in range(3):
@@ -159,6 +209,15 @@ def _quat_slerp_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Ca
     z1 = np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])
     yield CaseRow("about z, t = 0.5", (z0, z1, 0.5), public=True)
     yield CaseRow("about z, -q1 (shorter arc)", (z0, -z1, 0.5), public=True, tags=("flip",))
+    far = np.array([0.2, 0.6, -0.3, 0.7]) / np.linalg.norm([0.2, 0.6, -0.3, 0.7])
+    yield CaseRow("tilted axes, t = 0.3", (_TILTED, far, 0.3), public=True)
+    yield CaseRow("not unit, q1 on the other side, t = 0.7", (_NONUNIT, -0.4 * far, 0.7), public=True,
+                  tags=("nonunit", "flip"))
+    yield CaseRow("nearly the same rotation (q0 . q1 = 0.9999), t = 0.4", (_TILTED, _dot_near(_TILTED, 0.9999), 0.4),
+                  public=True, tags=("equal",))
+    yield CaseRow("the same rotation twice, t = 0.3", (_TILTED, _TILTED.copy(), 0.3), public=True, tags=("equal",))
+    yield CaseRow("q and -q: the same rotation, t = 0.6", (_NONUNIT, -_TILTED, 0.6), public=True,
+                  tags=("flip", "antipodal", "nonunit"))
     q = geo.random_unit(rng, 4)
     yield CaseRow("equal inputs", (q, q.copy(), 0.3), tags=("equal",))
     yield CaseRow("nearly equal", (q, _unit_near(q, 1e-9, rng), 0.7), tags=("equal",))
@@ -176,6 +235,14 @@ def _quat_slerp_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> It
         if i % 3 == 2:  # the contract normalizes both inputs first
             q0, q1, tags = q0 * rng.uniform(0.3, 3.0), q1 * rng.uniform(0.3, 3.0), (*tags, "nonunit")
         yield CaseRow(f"random {i}", (q0, q1, float(rng.uniform(0, 1))), tags=tags)
+
+
+def _dot_near(q: np.ndarray, dot: float) -> np.ndarray:
+    """A unit quaternion p with q . p = ``dot`` (q unit), turned away from q in a fixed direction."""
+    away = np.array([0.5, -0.1, 0.7, 0.3])
+    away = away - (away @ q) * q
+    away /= np.linalg.norm(away)
+    return dot * q + np.sqrt(1.0 - dot * dot) * away
 
 
 def _unit_near(q: np.ndarray, eps: float, rng: np.random.Generator) -> np.ndarray:
@@ -216,6 +283,28 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
     if abs(np.sin(omega)) < 1e-9:
         return q0
     return (np.sin((1 - t) * omega) * q0 + np.sin(t * omega) * q1) / np.sin(omega)
+
+
+def _wrong_complex_rotate(case: Case, expected: Any) -> Variants:
+    p, alpha = np.asarray(case.args[0], dtype=float), float(case.args[1])
+    z = complex(p[0], p[1]) * np.exp(-1j * alpha)
+    yield "negative_angle", np.array([z.real, z.imag])
+
+
+def _left(q: np.ndarray) -> np.ndarray:
+    return np.column_stack([_qmul(q, e) for e in np.eye(4)])
+
+
+def _right(q: np.ndarray) -> np.ndarray:
+    return np.column_stack([_qmul(e, q) for e in np.eye(4)])
+
+
+def _wrong_quat_left_matrix(case: Case, expected: Any) -> Variants:
+    yield "left_right_swapped", _right(np.asarray(case.args[0], dtype=float))
+
+
+def _wrong_quat_right_matrix(case: Case, expected: Any) -> Variants:
+    yield "left_right_swapped", _left(np.asarray(case.args[0], dtype=float))
 
 
 def _wrong_quat_mul(case: Case, expected: Any) -> Variants:
@@ -318,7 +407,9 @@ DETECTORS = {
     "quat_to_matrix": (from_variants(_wrong_quat_to_matrix),),
     "matrix_to_quat": (_unit_shape, from_variants(_wrong_matrix_to_quat)),
     "quat_conj": (from_variants(_wrong_quat_conj),), "quat_inv": (from_variants(_wrong_quat_inv),),
-    "quat_slerp": (from_variants(_wrong_quat_slerp),),
+    "quat_slerp": (from_variants(_wrong_quat_slerp),), "complex_rotate": (from_variants(_wrong_complex_rotate),),
+    "quat_left_matrix": (from_variants(_wrong_quat_left_matrix),),
+    "quat_right_matrix": (from_variants(_wrong_quat_right_matrix),),
 }
 
 # --- independent answers: quaternions as 2x2 complex matrices, scipy's Rotation ----------------------
@@ -367,8 +458,12 @@ INDEPENDENT = answers({
 })
 
 
+MISCONCEPTIONS = hints("transposed", "order_reversed", "degrees", "xyzw", "conjugate", "half_angle",
+                       "axis_not_normalized", "not_normalized", "long_arc", "axis_angle_range", "axis_flipped",
+                       "pi_axis_sign", "inverse_norm", "normalize_sign_flip", "input_not_normalized",
+                       "negative_angle", "left_right_swapped")
+
 NOTEBOOK = NotebookModule(
     cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
-    misconceptions=hints("transposed", "order_reversed", "degrees", "xyzw", "conjugate", "half_angle",
-                         "axis_not_normalized", "not_normalized", "long_arc", "axis_angle_range", "axis_flipped",
-                         "pi_axis_sign", "inverse_norm", "normalize_sign_flip", "input_not_normalized"))
+    misconceptions=MISCONCEPTIONS,
+    function_hints=function_hints(MISCONCEPTIONS, CASES))
