@@ -27,6 +27,7 @@ from .similarity.settings import DEFAULT_THRESHOLD, Settings
 
 if TYPE_CHECKING:
     from .course.registry import Course
+    from .engine.runner import NotebookRunner
     from .grade import GradingContext
 
 __all__ = ["main", "EXIT_STATUSES"]
@@ -209,6 +210,12 @@ def _parser() -> argparse.ArgumentParser:
                        help="audit only this function (repeatable) (default: every graded function)")
     audit.add_argument("--sample", type=_at_least_zero, default=0, help="judge at most N mutants per function, "
                                                                         "every k-th in a fixed order (default: all)")
+    audit.add_argument("--public-only", action="store_true",
+                       help="report per function the share of the killed mutants that the public cases alone kill "
+                            "(what a student's `kinegrade check` catches of what the grade catches)")
+    audit.add_argument("--docs", type=Path, help="with --public-only and every function: rewrite the generated "
+                                                 "public-share table in this Markdown file (docs/audit.md), made "
+                                                 "with the public default seed (default: none)")
 
     similarity = command("similarity", "report pairs of students whose code of a graded function is alike",
                          "Compares each graded function of every student with the others' (and with the files of "
@@ -303,6 +310,8 @@ def _context(args: argparse.Namespace, layout: Layout, *, own_code: bool = False
         print("note: kernels get no CPU quota (their cgroups have no cpu controller); see docs/threat-model.md",
               file=sys.stderr)
     seed = getattr(args, "seed", None) or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
+    if getattr(args, "runner", None) is not None:
+        overrides["runner"] = args.runner
     return GradingContext(course, GradingOptions(layout, sandbox, seed=seed, cell_timeout=getattr(args, "timeout", None),
                                                  **overrides))
 
@@ -598,20 +607,35 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _audit(args: argparse.Namespace, layout: Layout) -> int:
-    from .audit import audit, audit_markdown, audit_table
+    from .audit import audit, audit_markdown, audit_table, public_markdown, public_table, replace_block
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext, GradingOptions
 
     _output_file(args.out)
-    seed = args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
+    if args.docs and args.seed:
+        raise UsageError("--docs writes the shipped table, made with the public default seed: leave out --seed")
+    seed = DEFAULT_SEED if args.docs else args.seed or os.environ.get("KINEGRADE_SECRET") or DEFAULT_SEED
     ctx = GradingContext(_course(args, layout), GradingOptions(layout, Sandbox.detect("none"), seed=seed))
     known = {f.name for r in ctx.rubrics.values() for f in r.functions}
     unknown = sorted(set(args.function) - known)
     if unknown:
         raise UsageError(f"--function {', '.join(unknown)}: not a graded function; graded: {', '.join(sorted(known))}")
+    if args.docs and not (args.public_only and not args.function and not args.sample):
+        raise UsageError("--docs writes the public-share table of every function: give --public-only, "
+                         "without --function or --sample")
+    if args.docs and not args.docs.is_file():
+        raise UsageError(f"--docs {args.docs}: no such file")
     results = audit(ctx, only=args.function, sample=args.sample)
-    print(audit_table(results))
-    _write_text(args.out, audit_markdown(results))
+    if not args.public_only:
+        print(audit_table(results))
+        _write_text(args.out, audit_markdown(results))
+    else:
+        print(public_table(results))
+        _write_text(args.out, audit_markdown(results) + "\n## What the public cases alone kill\n\n"
+                    + public_markdown(results) + "\n")
+        if args.docs:
+            _write_text(args.docs, replace_block(args.docs.read_text(encoding="utf-8"), public_markdown(results)))
+            print(f"\nrewrote the public-share table in {args.docs}")
     print(f"\nwrote {args.out}")
     return 0
 
@@ -681,12 +705,15 @@ def _require_grading_stack(command: str) -> None:
                          f"not installed): {GRADE_EXTRA}. Students need only `kinegrade check`.")
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, runner: NotebookRunner | None = None) -> int:
+    """The command line. ``runner`` (a test seam, like ``grade_batch``'s ``worker_setup``) replaces the
+    kernel that runs each notebook (:mod:`grader.engine.runner`); the ``kinegrade`` command never does."""
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error argparse printed
         return int(exc.code or 0)
+    args.runner = runner
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
