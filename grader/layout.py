@@ -14,7 +14,8 @@ from typing import BinaryIO
 
 __all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS",
            "Entry", "walk", "printable", "submission_files", "open_regular", "MAX_DEPTH", "MAX_ENTRIES", "MAX_SUBMISSION_BYTES",
-           "MAX_SUBMISSION_FILES", "packed_code", "NOT_SUBMITTED", "RELEASED_KIT_MARKER"]
+           "MAX_SUBMISSION_FILES", "packed_code", "NOT_SUBMITTED", "RELEASED_KIT_MARKER",
+           "CHECK_FEEDBACK"]
 
 
 @dataclass(frozen=True)
@@ -198,6 +199,8 @@ def packed_code(data: bytes, name: str) -> str | None:
 
 #: Folders never part of what a kernel gets: version control.
 NOT_SUBMITTED = (".git", ".hg", ".svn")
+#: The feedback file ``kinegrade check`` writes beside the notebooks: the checker's output, not the student's work.
+CHECK_FEEDBACK = "kinegrade-check.md"
 #: The first line of the released ``kit/requirements.txt``: the folder it is in is the course's, not the student's.
 RELEASED_KIT_MARKER = "# kinegrade: what students install the checker from (written by `kinegrade release`)"
 
@@ -215,15 +218,15 @@ def _environment(folder: Path) -> bool:
 
 def submission_files(folder: Path) -> tuple[list[Entry], list[tuple[Entry, str]]]:
     """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order (not in
-    :data:`NOT_SUBMITTED` folders, virtual environments or the released ``kit/``); and everything left out (links, FIFOs, devices,
-    folders too deep, files past the limits), each with why."""
+    :data:`NOT_SUBMITTED` folders, virtual environments or the released ``kit/``, nor :data:`CHECK_FEEDBACK`);
+    and everything left out (links, FIFOs, devices, folders too deep, files past the limits), each with why."""
     kept: list[Entry] = []
     left_out: list[tuple[Entry, str]] = []
     total = 0
     # a student's repository checked where it stands: its version control, virtual environment and the released
     # kit/ are no code of the submission (the README makes .venv beside the notebooks), and would crowd out what is
     for entry in walk(folder, skip=NOT_SUBMITTED, skip_environments=True):
-        if entry.kind == "folder":
+        if entry.kind == "folder" or entry.relative == CHECK_FEEDBACK:
             continue
         if entry.kind == "link":
             left_out.append((entry, "a symbolic link; not copied"))

@@ -366,6 +366,7 @@ def test_a_students_repository_in_place_gives_the_kernel_its_files_not_its_venv_
     in every feedback); a helper module still goes, and a student's own folder named kit too."""
     (tmp_path / "01_rotations.ipynb").write_text("{}")
     (tmp_path / "mymath.py").write_text("X = 1\n")
+    (tmp_path / "kinegrade-check.md").write_text("# what check said\n")  # check's own output
     (tmp_path / "helpers").mkdir()
     (tmp_path / "helpers" / "more.py").write_text("Y = 2\n")
     for venv in (".venv", "env"):  # any name: a virtual environment holds pyvenv.cfg

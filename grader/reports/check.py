@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 import textwrap
 
+from ..layout import CHECK_FEEDBACK
 from ..model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points
 from ..model.status import Status
 from ..notebooks import failing_line
@@ -22,8 +23,6 @@ from .words import count
 __all__ = ["check_lines", "summary_markdown", "check_feedback", "fit", "MAX_CASES_SHOWN", "WIDTH", "CHECK_FEEDBACK",
            "MESSAGE_LINES"]
 
-#: The feedback file ``check`` writes beside the notebooks (the released .gitignore leaves it out of commits).
-CHECK_FEEDBACK = "kinegrade-check.md"
 
 MAX_CASES_SHOWN = 2
 #: The width a value is shown in after its label (the terminal's 110 columns less the indent and label).
