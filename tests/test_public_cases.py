@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import GENERATORS
 from real_bugs import BUGGY, CORRECT, Variant
 from test_diagnose import MISTAKES
 from test_fairness import functions_of
@@ -93,7 +92,7 @@ def _quaternions(value) -> list[np.ndarray]:
     return [a] if a.shape == (4,) else []
 
 
-def test_no_quaternion_case_sits_below_the_libraries_zero_tests(robots):
+def test_no_quaternion_case_sits_below_the_libraries_zero_tests(robots, generators):
     """Every quaternion a notebook 02 case passes is zero or has a norm of at least 1e-7 (transforms3d's and
     transformations' zero tests end near 1.5e-8 and 3e-8): correct library code cannot lose points there."""
     ctx = CaseContext(robots)
@@ -101,7 +100,7 @@ def test_no_quaternion_case_sits_below_the_libraries_zero_tests(robots):
     for function in ("quat_mul", "quat_left_matrix", "quat_right_matrix", "quat_conj", "quat_norm", "quat_inv",
                      "quat_normalize", "quat_to_axis_angle", "quat_rotate", "quat_to_matrix", "quat_slerp"):
         for seed in range(3):
-            for case in generate_cases(GENERATORS[function], 30, np.random.default_rng(seed), ctx):
+            for case in generate_cases(generators[function], 30, np.random.default_rng(seed), ctx):
                 for q in (q for a in case.args for q in _quaternions(a)):
                     norm = float(np.linalg.norm(q))
                     assert norm == 0.0 or norm >= families.ZERO_NORM, (function, case.label, norm)
