@@ -18,11 +18,12 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from . import __version__
 from .engine.cpu import usable_cpus
 from .engine.sandbox import SANDBOX_MODES
-from .errors import KernelEnvError, KinegradeError, RubricError, Terminated, UsageError
+from .errors import KernelEnvError, KinegradeError, RubricError, SandboxUnavailableError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .model.status import Status
 from .private_parts import overrides_private
 from .reports.words import count
+from .rubric import HIDDEN_FEEDBACK
 from .similarity.settings import DEFAULT_THRESHOLD, Settings
 
 if TYPE_CHECKING:
@@ -176,17 +177,27 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--out", type=Path, help="file to write; missing folders are made (default: standard output)")
 
     zip_ = command("gradescope-zip", "build a Gradescope autograder zip",
-                   "Packs the kit, the masters, the rubrics and $KINEGRADE_SECRET (unless --no-secret).")
+                   "Packs the kit, the masters, the rubrics, the course data, the settings below (Gradescope lets "
+                   "nobody set the autograder's environment) and $KINEGRADE_SECRET (unless --no-secret).")
     zip_.add_argument("--out", type=Path, default=Path("autograder.zip"), help="the zip to write")
     zip_.add_argument("--no-secret", action="store_true", help="leave $KINEGRADE_SECRET out of the zip")
+    zip_.add_argument("--sandbox", choices=SANDBOX_MODES, default="bubblewrap",
+                      help="the autograder's sandbox: bubblewrap (or auto) refuses to grade where bubblewrap "
+                           "cannot start, and gives the student a score of 0 with a message; none runs student "
+                           "code unsandboxed, where it can read the masters and the secret")
+    zip_.add_argument("--jobs", type=_at_least_one, default=1,
+                      help="worker processes grading a submission's notebooks side by side (give the autograder "
+                           "as many CPUs, and memory for as many kernels)")
+    zip_.add_argument("--hidden-feedback", choices=HIDDEN_FEEDBACK,
+                      help="what failed hidden cases show, for every notebook (default: each rubric's own)")
 
     gs_run = command("gradescope-run", "grade the submission inside Gradescope's autograder",
-                     "Grades AUTOGRADER/submission (notebooks may be nested) into AUTOGRADER/results/results.json.")
+                     "Grades AUTOGRADER/submission as `grade` grades one student's folder into "
+                     "AUTOGRADER/results/results.json, with the settings the zip was built with.")
     gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"), help="Gradescope's autograder tree")
-    gs_run.add_argument("--jobs", type=_at_least_one, default=1,
-                        help="worker processes grading the submission's notebooks side by side (default 1: "
-                             "give the autograder as many CPUs, and memory for as many kernels)")
-    _sandbox_option(gs_run, "as for grade")
+    gs_run.add_argument("--jobs", type=_at_least_one,
+                        help="worker processes (default: the zip's setting)")
+    gs_run.add_argument("--sandbox", choices=SANDBOX_MODES, help="the sandbox (default: the zip's setting)")
 
     report = command("report", "write class_report.html and .md for a folder of results",
                      "Rebuilds the class report from the result files alone.")
@@ -488,39 +499,61 @@ def _export(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
-    from .integrations.gradescope import build_zip
+    from .integrations.gradescope import SETTINGS_FILE, AutograderSettings, build_zip
 
     _output_file(args.out)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     secret = None if args.no_secret else os.environ.get("KINEGRADE_SECRET")
-    members = build_zip(layout, _course(args, layout), args.out, secret)
-    print(f"wrote {args.out} ({count(len(members), 'file')}{', with the course secret' if secret else ', no secret'}). "
-          f"Upload it as the assignment's autograder; keep it away from students.")
+    settings = AutograderSettings(args.sandbox, args.jobs, args.hidden_feedback)
+    members = build_zip(layout, _course(args, layout), args.out, secret, settings)
+    shown = ", ".join(f"{k} {v}" for k, v in (("sandbox", settings.sandbox), ("jobs", settings.jobs),
+                                              ("hidden feedback", settings.hidden_feedback or "each rubric's")))
+    print(f"wrote {args.out} ({count(len(members), 'file')}{', with the course secret' if secret else ', no secret'}; "
+          f"{SETTINGS_FILE}: {shown}). Upload it as the assignment's autograder; keep it away from students.")
     if not secret:
         print("warning: no KINEGRADE_SECRET: hidden cases will be predictable from the kit's source", file=sys.stderr)
+    if settings.sandbox == "none":
+        print("warning: --sandbox none: student code will run unsandboxed on Gradescope, where it can read the "
+              "masters and the secret in /autograder/source. See docs/threat-model.md.", file=sys.stderr)
     return 0
 
 
 def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import Submission, grade_batch
-    from .integrations.gradescope import attempt_id, run
+    from .batch import grade_batch, one_student
+    from .integrations.gradescope import (
+        NOT_STARTED,
+        SETTINGS_FILE,
+        AutograderSettings,
+        attempt_id,
+        publish,
+        student_id,
+        write_not_started,
+    )
+    from .scratch import scratch_folder
 
-    if not (args.autograder / "submission").is_dir():
-        raise UsageError(f"{args.autograder / 'submission'} does not exist: is --autograder Gradescope's "
-                         f"/autograder tree?")
-    ctx = _context(args, layout, attempt=attempt_id(args.autograder))
-    errored: list[str] = []
-
-    def grade_folder(folder: Path, out: Path) -> None:
-        # one student, whatever the folder holds (a nested upload is that student's, not another student)
-        errored.extend(r.student for r in grade_batch(ctx, [Submission(folder.name, folder)], out, jobs=args.jobs,
-                                                      force=True).errored)
-
-    results = run(args.autograder, ctx.notebooks, grade_folder)
-    print(f"wrote {results}")
-    if errored:
+    submission = args.autograder / "submission"
+    if not submission.is_dir():
+        raise UsageError(f"{submission} does not exist: is --autograder Gradescope's /autograder tree?")
+    settings = AutograderSettings.read(layout.root / SETTINGS_FILE)
+    args.sandbox = args.sandbox or settings.sandbox  # the zip's choice, never $KINEGRADE_SANDBOX
+    try:
+        ctx = _context(args, layout, attempt=attempt_id(args.autograder), hidden_feedback=settings.hidden_feedback)
+    except SandboxUnavailableError as exc:
+        results = write_not_started(args.autograder, str(exc))
+        print(f"kinegrade gradescope-run: error: nothing was graded: the sandbox ({args.sandbox}) could not start "
+              f"in this container: {str(exc).split('. ')[0]}. The student was told \"{NOT_STARTED}\" (score 0, in "
+              f"{results}). Gradescope's container must allow bubblewrap's namespaces; see docs/integrations.md",
+              file=sys.stderr)
+        return 1
+    # the upload is one student's folder, graded as `grade` grades one (its notebooks may be nested)
+    sub = one_student(submission, student_id(args.autograder))
+    with scratch_folder() as out:
+        outcome = grade_batch(ctx, [sub], out, jobs=args.jobs or settings.jobs, force=True)
+        results = publish(out / sub.student / "result.json", args.autograder)
+    print(f"wrote {results} (sandbox: {ctx.options.sandbox.kind})")
+    if outcome.errored:
         print("error: the grader failed on this submission; results.json says so (status error)", file=sys.stderr)
-    return 1 if errored else 0
+    return 1 if outcome.errored else 0
 
 
 def _merge(args: argparse.Namespace, layout: Layout) -> int:

@@ -69,6 +69,8 @@ class GradingOptions:
     only: tuple[str, ...] | None = None
     #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
     attempt: str = ""
+    #: Every rubric's ``hidden_feedback`` replaced by this (an autograder zip's setting); None: each rubric's own.
+    hidden_feedback: str | None = None
 
 
 class GradingCache:
@@ -116,11 +118,13 @@ class GradingContext:
 
     @property
     def rubrics(self) -> dict[str, NotebookRubric]:
-        """The course's rubrics by notebook, with ``cell_timeout`` applied when it is given."""
+        """The course's rubrics by notebook, with ``cell_timeout`` and ``hidden_feedback`` applied when given."""
         if self._cache.rubrics is None:
             rubrics = {n.name: n.rubric for n in self.course.notebooks}
             if self.options.cell_timeout is not None:
                 rubrics = {k: replace(r, cell_timeout=self.options.cell_timeout) for k, r in rubrics.items()}
+            if self.options.hidden_feedback is not None:
+                rubrics = {k: replace(r, hidden_feedback=self.options.hidden_feedback) for k, r in rubrics.items()}
             self._cache.rubrics = rubrics
         return self._cache.rubrics
 
@@ -346,22 +350,23 @@ def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: 
         return error_notebook(ctx, notebook, exc)
 
 
-def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:
-    """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
+def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[str, ...] = ()) -> StudentResult:
+    """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``.
+    ``notes``: what was done to the folder before (a zip unpacked), said first among the student's notes."""
     started = time.monotonic()
     digest = submission_hash(folder, ctx.notebooks)
     notebooks = tuple(notebook_outcome(ctx, student, folder, name) for name in ctx.notebooks)
-    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest)
+    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest, notes)
 
 
 def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: tuple[NotebookResult, ...],
-                   seconds: float, digest: str) -> StudentResult:
+                   seconds: float, digest: str, notes: tuple[str, ...] = ()) -> StudentResult:
     """The result of a student whose ``notebooks`` (``ctx.notebooks``, in order) are graded, wherever
-    they were: what the folder holds beside them noted. ``seconds`` is the time spent grading them (summed
-    over the workers that did); ``digest`` the submission's hash from before its grading began, so that a
-    submission changed while it was graded is graded again by the next run, not kept."""
+    they were: ``notes`` first, then what the folder holds beside them. ``seconds`` is the time spent grading
+    them (summed over the workers that did); ``digest`` the submission's hash from before its grading began,
+    so that a submission changed while it was graded is graded again by the next run, not kept."""
     found = {name: find_notebook(folder, name, ctx.course.names) for name in ctx.notebooks}
-    extra = tuple(note for _, note in found.values() if note)
+    extra = notes + tuple(note for _, note in found.values() if note)
     extra += tuple(stray_notebooks(folder, {path for path, _ in found.values() if path is not None},
                                    ctx.course.names))
     return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.options.sandbox.kind,

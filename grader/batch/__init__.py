@@ -2,9 +2,9 @@
 shards and merge their outputs (``shards``)."""
 from __future__ import annotations
 
-from .discover import Submission, discover, student_name
+from .discover import Submission, discover, one_student, student_name
 from .run import BatchOutcome, grade_batch, stale_reason
 from .shards import SHARD_FILE, ShardLabel, merge, parse_shard, shard_of
 
-__all__ = ["Submission", "BatchOutcome", "discover", "student_name", "grade_batch", "stale_reason", "shard_of",
+__all__ = ["Submission", "BatchOutcome", "discover", "one_student", "student_name", "grade_batch", "stale_reason", "shard_of",
            "parse_shard", "merge", "ShardLabel", "SHARD_FILE"]

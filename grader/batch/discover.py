@@ -10,16 +10,18 @@ from ..errors import UsageError
 from ..layout import SKIPPED_FOLDERS, closest_notebook, course_name, printable
 from .shards import SHARD_FILE
 
-__all__ = ["Submission", "discover", "student_name", "OUTPUT_FILES", "MAX_NAME_BYTES"]
+__all__ = ["Submission", "discover", "one_student", "student_name", "OUTPUT_FILES", "MAX_NAME_BYTES"]
 
 
 @dataclass(frozen=True)
 class Submission:
-    """One student's folder; ``only`` names the notebooks to grade when not all of the course's."""
+    """One student's folder; ``only`` names the notebooks to grade when not all of the course's; ``notes``
+    say what was done to the folder before grading (a zip unpacked: ``batch/unpack.py``)."""
 
     student: str
     folder: Path
     only: tuple[str, ...] | None = None
+    notes: tuple[str, ...] = ()
 
 
 #: The output folder's own files, beside the students' folders.
@@ -48,6 +50,13 @@ def _name_with_hash(shown: str, folder: str) -> str:
     return shown.encode()[:MAX_NAME_BYTES - 16].decode(errors="ignore") + f"...{digest}"
 
 
+def one_student(folder: Path, name: str) -> Submission:
+    """``folder`` as one student's submission named ``name`` (shown as :func:`student_name` shows it), however
+    its notebooks are nested: how ``discover`` takes a folder holding notebooks, and how ``gradescope-run``
+    takes Gradescope's upload (whose student comes from its metadata, not from the folder's name)."""
+    return Submission(student_name(name), folder)
+
+
 def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...] = ()) -> list[Submission]:
     """Submissions under ``path``: a folder of student folders, one student folder, or one notebook
     (one of the course's ``notebooks``). Folders in ``exclude`` (the output folder, when it lies
@@ -66,10 +75,11 @@ def discover(path: Path, notebooks: tuple[str, ...], *, exclude: tuple[Path, ...
             raise UsageError(f"{printable(path.name)} is not one of the course notebooks "
                              f"({', '.join(n + '.ipynb' for n in notebooks)}); "
                              f"did you mean {closest_notebook(path.name, notebooks)}?")
-        return [Submission(student_name(path.resolve().parent.name), path.resolve().parent, (name,))]
+        folder = path.resolve().parent
+        return [Submission(student_name(folder.name), folder, (name,))]
     root = path.resolve()
     if any(p.suffix.lower() == ".ipynb" and p.is_file() for p in root.iterdir()):  # a folder so named is a student
-        return [Submission(student_name(root.name), root)]
+        return [one_student(root, root.name)]
     skip = {os.path.realpath(p) for p in exclude}
     students = sorted(p for p in root.iterdir() if (p.is_symlink() or p.is_dir()) and not p.name.startswith(".")
                       and p.name not in SKIPPED_FOLDERS and os.path.realpath(p) not in skip
