@@ -14,6 +14,7 @@ ends with the same files as one that never stopped.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import os
 import threading
@@ -36,6 +37,7 @@ from ..scratch import sweep
 from ..workers import Task, grade_in_workers
 from .discover import Submission
 from .shards import SHARD_FILE, ShardLabel
+from .unpack import staged
 
 __all__ = ["BatchOutcome", "grade_batch", "stale_reason"]
 
@@ -128,7 +130,7 @@ def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
     try:
         if sub.folder.is_symlink():
             return _refused(_context_for(ctx, sub), sub)
-        return grade_student(_context_for(ctx, sub), sub.student, sub.folder)
+        return grade_student(_context_for(ctx, sub), sub.student, sub.folder, sub.notes)
     except Exception as exc:
         return _error_result(_context_for(ctx, sub), sub, exc)
 
@@ -150,6 +152,25 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     if shard is not None:
         writer.write(SHARD_FILE, ShardLabel(shard[0], shard[1], ctx.seed_fingerprint, ctx.fingerprint,
                                             tuple(s.student for s in submissions)).to_json())
+    with contextlib.ExitStack() as stack:
+        # a zip left packed in a folder is unpacked into a staged copy first: kept-result checks hash that copy
+        staged_subs = [_staged(stack, ctx, sub) for sub in submissions]
+        return _grade_staged(ctx, staged_subs, writer, out, jobs, force, progress, worker_setup)
+
+
+def _staged(stack: contextlib.ExitStack, ctx: GradingContext, sub: Submission) -> Submission:
+    """``sub`` staged (``unpack.staged``) until ``stack`` closes; as it is, with a note, when staging fails
+    (the per-student boundary of staging: the rest of the class is graded)."""
+    try:
+        return stack.enter_context(staged(sub, _context_for(ctx, sub).notebooks))
+    except Exception as exc:
+        note = f"a zip in this folder could not be unpacked ({type(exc).__name__}); its contents were not graded"
+        return dataclasses.replace(sub, notes=(*sub.notes, note))
+
+
+def _grade_staged(ctx: GradingContext, submissions: list[Submission], writer: Writer, out: Path, jobs: int,
+                  force: bool, progress: Callable[[str, int, int], None] | None,
+                  worker_setup: Callable[[], None] | None) -> BatchOutcome:
     outcome = BatchOutcome()
     todo = []
     for sub in submissions:
@@ -242,7 +263,7 @@ def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
             return
         try:
             done = student_result(_context_for(ctx, sub), sub.student, sub.folder, tuple(got[n][0] for n in names),
-                                  sum(s for _, s in got.values()), digests[sub.student])
+                                  sum(s for _, s in got.values()), digests[sub.student], sub.notes)
         except Exception as exc:  # the per-student boundary, as in _grade_one
             done = _error_result(_context_for(ctx, sub), sub, exc)
         finish(sub, done)

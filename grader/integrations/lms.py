@@ -20,6 +20,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
+from ..archive import ArchiveLimits, Budget, member_problem, read_member
 from ..errors import UsageError
 from ..model.results import StudentResult, points
 from ..reports.document import Exact, csv_records, csv_text
@@ -31,6 +32,8 @@ _MOODLE = re.compile(r"^(?P<name>[^/]+?)_(?P<id>\d+)_assignsubmission_(?:file|on
 _VERSION = re.compile(r"^(?P<base>.+?)(?:-(?P<n>\d+))?\.ipynb$")
 MAX_MEMBER_BYTES = 64 * 2**20
 MAX_TOTAL_BYTES = 4 * 2**30
+#: What a bulk download may hold: notebooks of some thousand students, each resubmitted a few times.
+LIMITS = ArchiveLimits(MAX_MEMBER_BYTES, MAX_TOTAL_BYTES, members=100_000)
 
 
 @dataclass(frozen=True)
@@ -79,10 +82,14 @@ def collect(archive: Path, out: Path, notebooks: tuple[str, ...]) -> tuple[list[
         raise UsageError(f"{archive} is not a readable zip archive: {exc}") from exc
     chosen: dict[tuple[str, str], tuple[int, zipfile.ZipInfo, str]] = {}
     unplaced: list[Unplaced] = []
-    total = 0
+    budget = Budget(LIMITS)
     with zf:
         for info in zf.infolist():
             if info.is_dir() or "__MACOSX" in info.filename:
+                continue
+            problem = member_problem(info)
+            if problem:
+                unplaced.append(Unplaced(info.filename, f"{problem}; not unpacked"))
                 continue
             who = _identify(info.filename)
             if who is None:
@@ -98,10 +105,10 @@ def collect(archive: Path, out: Path, notebooks: tuple[str, ...]) -> tuple[list[
                 unplaced.append(Unplaced(info.filename, f"{filename} is not a course notebook "
                                                         f"({', '.join(n + '.ipynb' for n in notebooks)})"))
                 continue
-            if info.file_size > MAX_MEMBER_BYTES or total + info.file_size > MAX_TOTAL_BYTES:
-                unplaced.append(Unplaced(info.filename, "too large to be a notebook"))
+            too_many = budget.take(info)
+            if too_many:
+                unplaced.append(Unplaced(info.filename, f"{too_many}; not unpacked"))
                 continue
-            total += info.file_size
             key = (student, notebook[0])
             if key not in chosen or notebook[1] > chosen[key][0]:
                 if key in chosen:
@@ -111,9 +118,14 @@ def collect(archive: Path, out: Path, notebooks: tuple[str, ...]) -> tuple[list[
                 unplaced.append(Unplaced(info.filename, "an older version; the latest was kept"))
         placed = []
         for (student, stem), (_, info, name) in sorted(chosen.items()):
+            try:
+                data = read_member(zf, info, MAX_MEMBER_BYTES)
+            except ValueError as exc:
+                unplaced.append(Unplaced(info.filename, str(exc)))
+                continue
             folder = out / student
             folder.mkdir(parents=True, exist_ok=True)
-            (folder / f"{stem}.ipynb").write_bytes(zf.read(info))
+            (folder / f"{stem}.ipynb").write_bytes(data)
             placed.append(Placed(student, name, stem, info.filename))
     roster: dict[str, tuple[str, str]] = {}
     for p in placed:
