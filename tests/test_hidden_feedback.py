@@ -141,7 +141,7 @@ def test_input_and_full_modes_show_more_and_gradescope_keeps_it_until_published(
     assert len(detail) == 1 and format_value(cases[1].args[0]) in detail[0]["output"]
     assert all(format_value(cases[1].args[0]) not in t["output"] for t in tests if t["visibility"] == "visible")
     label = gradescope_json(student(score_function(ROTATION, cases, expected, received)))["tests"]
-    assert [t["visibility"] for t in label] == ["visible"]
+    assert {t["visibility"] for t in label} == {"visible"}  # the notebook's test and the function's
 
 
 def test_cases_not_run_are_only_counted():

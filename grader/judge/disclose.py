@@ -3,7 +3,8 @@
 ``score_function`` (``judge/score.py``) makes every case's full record: everything known, as a public
 case shows it. :func:`disclose` is the only step that strips it, for the rubric's ``hidden_feedback``
 (``rubric.HIDDEN_FEEDBACK``): a public case keeps everything; a hidden one keeps, in ``full`` mode,
-everything too; in ``input`` mode all but the expected value; in ``label`` mode (the default) its label,
+everything too; in ``input`` mode all but the expected value (both with the label mode's message kept
+beside, for what may be shown before grades are published); in ``label`` mode (the default) its label,
 pass or fail, whether its answer is within :data:`CLOSE`, its diagnosis and hint, and a message only
 when it is the grader's own words. A hidden case never run keeps no label in either of the last two.
 
@@ -40,14 +41,24 @@ class Judged:
 
 
 def disclose(judged: Judged, hidden_feedback: str) -> CaseResult:
-    """The record of ``judged.full`` that the results keep under ``hidden_feedback`` (see the module docstring)."""
+    """The record of ``judged.full`` that the results keep under ``hidden_feedback`` (see the module docstring).
+    A hidden case shown beyond its label (``input``, ``full``) also keeps, as ``label_message``, the message
+    label mode gives it: what it may say before grades are published (Gradescope's visible tests)."""
     full = judged.full
-    shown = "full" if full.public else hidden_feedback
-    if shown == "full":
+    if full.public:
         return full
+    sealed = _label_record(judged)
+    if hidden_feedback == "full":
+        return replace(full, label_message=sealed.message)
+    if hidden_feedback == "input":
+        return replace(full, label=sealed.label, expected="", label_message=sealed.message)
+    return sealed  # label mode, and any mode not known here: the least
+
+
+def _label_record(judged: Judged) -> CaseResult:
+    """A hidden case's record in label mode."""
+    full = judged.full
     label = full.label if full.ran else ""  # a hidden case never run is only counted
-    if shown == "input":
-        return replace(full, label=label, expected="")
     message, error = full.message, full.error
     if not full.passed and not judged.grader_message:
         message = _label_message(full.message, error, judged.received)

@@ -46,6 +46,9 @@ class CaseResult:
     ran: bool = True
     #: Forward kinematics: (joint name, position error in m, rotation error in degrees) per joint.
     joints: tuple[tuple[str, float, float], ...] = ()
+    #: A hidden case whose record shows more than its label (``hidden_feedback`` input or full): the message
+    #: label mode gives it, all it may say before grades are published ("" otherwise: ``message`` is that).
+    label_message: str = ""
 
 
 def _case_from_json(data: dict) -> CaseResult:

@@ -31,7 +31,7 @@ from .document import (
 from .words import count
 
 __all__ = ["feedback_document", "feedback_markdown", "feedback_html", "function_state", "function_summary", "not_run",
-           "case_title", "error_text", "error_note", "diff_spans", "cell_error_text", "cell_error_texts",
+           "notebook_notes", "case_title", "error_text", "error_note", "diff_spans", "cell_error_text", "cell_error_texts",
            "MAX_FAILURES_SHOWN"]
 
 MAX_FAILURES_SHOWN = 3
@@ -55,6 +55,13 @@ def cell_error_texts(errors: tuple[dict, ...]) -> list[tuple[Inline, ...]]:
         lines.append((f"{count(len(pending), 'check cell')} stopped at a function not written yet (",
                       Code("raise NotImplementedError()"), ")"))
     return lines
+
+
+def notebook_notes(nb: NotebookResult) -> list[tuple[Inline, ...]]:
+    """What a notebook's section says below its message, one item each: the grader's notes on the run (files
+    left out, output cut off, a cell interrupted), then the cells that raised. Gradescope's notebook test
+    says the same."""
+    return [("Note: ", n) for n in nb.notes] + cell_error_texts(nb.cell_errors)
 
 
 def function_state(fn: FunctionResult) -> str:
@@ -204,7 +211,7 @@ def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -
                                    _anchor(nb.name))]
     if nb.message:
         blocks.append(Para((nb.message,), "" if nb.status == Status.GRADED else "failed"))
-    items = [("Note: ", n) for n in nb.notes] + cell_error_texts(nb.cell_errors)
+    items = notebook_notes(nb)
     if items:
         blocks.append(Bullets(tuple(items)))
     # a notebook that was not graded gets no section per function: its reason above says it for all
