@@ -107,3 +107,38 @@ def nest(folder: Path, depth: int) -> Path:
     finally:
         os.chdir(here)
     return folder
+
+
+#: Gradescope's results.json format (its autograder specification): the keys each level may have, and
+#: the values an enumerated key takes.
+GRADESCOPE_TOP = {"score": (int, float), "execution_time": (int, float), "output": str, "output_format": str,
+                  "test_output_format": str, "test_name_format": str, "visibility": str, "stdout_visibility": str,
+                  "extra_data": dict, "tests": list, "leaderboard": list}
+GRADESCOPE_TEST = {"score": (int, float), "max_score": (int, float), "status": str, "name": str, "name_format": str,
+                   "number": str, "output": str, "output_format": str, "tags": list, "visibility": str,
+                   "extra_data": dict}
+GRADESCOPE_FORMATS = {"text", "html", "simple_format", "md", "ansi"}
+GRADESCOPE_VISIBILITY = {"visible", "hidden", "after_due_date", "after_published"}
+
+
+def assert_gradescope_schema(data: dict) -> None:
+    """``data`` is a results.json Gradescope accepts: strict JSON (no NaN), only its keys with their types,
+    enumerated values from their lists, a score at the top, and tests that each have a name."""
+    json.dumps(data, allow_nan=False)
+    assert isinstance(data.get("score"), (int, float)) and not isinstance(data["score"], bool), data.get("score")
+    for key, value in data.items():
+        assert key in GRADESCOPE_TOP and isinstance(value, GRADESCOPE_TOP[key]), (key, value)
+    for key in ("output_format", "test_output_format", "test_name_format"):
+        assert data.get(key, "text") in GRADESCOPE_FORMATS, key
+    assert data.get("visibility", "visible") in GRADESCOPE_VISIBILITY
+    assert data.get("stdout_visibility", "visible") in GRADESCOPE_VISIBILITY
+    for test in data.get("tests", []):
+        assert isinstance(test, dict) and isinstance(test.get("name"), str) and test["name"], test
+        for key, value in test.items():
+            assert key in GRADESCOPE_TEST and isinstance(value, GRADESCOPE_TEST[key]), (key, value)
+            assert not isinstance(value, bool), (key, value)
+        assert test.get("status", "passed") in ("passed", "failed"), test
+        assert test.get("visibility", "visible") in GRADESCOPE_VISIBILITY, test
+        assert test.get("output_format", "text") in GRADESCOPE_FORMATS, test
+        assert all(isinstance(tag, str) for tag in test.get("tags", [])), test
+        assert ("max_score" in test) <= ("score" in test), test

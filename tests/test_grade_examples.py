@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, rendered_text, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, assert_gradescope_schema, rendered_text, without_timing
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
@@ -187,13 +187,18 @@ def test_gradebook(graded_examples):
 
 
 def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
+    for student in graded_examples.iterdir():
+        if student.is_dir():
+            assert_gradescope_schema(json.loads((student / "result.json").read_text()))
     data = json.loads((graded_examples / "carla_buggy" / "result.json").read_text())
     assert set(data) >= {"score", "execution_time", "output", "tests", "extra_data"}
-    assert len(data["tests"]) == sum(len(r.functions) for r in rubrics.values())
+    # a test per notebook (its notes, no points), then one per function (its points)
+    assert [t["name"] for t in data["tests"] if "score" not in t] == list(rubrics)
+    assert len([t for t in data["tests"] if "score" in t]) == sum(len(r.functions) for r in rubrics.values())
     test = next(t for t in data["tests"] if t["name"] == "02_quaternions:quat_mul")
     assert test["tags"] == ["02_quaternions", "quat_mul"] and test["status"] == "failed"
     assert set(test) >= {"name", "score", "max_score", "status", "output", "tags", "visibility"}
-    assert data["score"] == pytest.approx(sum(t["score"] for t in data["tests"]), abs=1e-3)
+    assert data["score"] == pytest.approx(sum(t.get("score", 0) for t in data["tests"]), abs=1e-3)
     extra = data["extra_data"]
     assert extra["student"] == "carla_buggy" and extra["max_score"] == 400
     assert extra["sandbox"] in ("bubblewrap", "none") and extra["seed"].startswith("sha256:")
