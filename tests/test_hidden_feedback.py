@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import replace
+from pathlib import Path
 
 import nbformat
 import numpy as np
@@ -266,3 +267,69 @@ def test_in_process_judging_equals_the_masters_full_marks(layout, sandbox, cours
         functions = trusted_namespace(read_notebook(layout.solution(notebook)), notebook, "master")
         results = grade_in_process(ctx, "ada", functions, notebook)
         assert all(f.score == f.max_score for f in results), [(f.name, f.score) for f in results]
+
+
+def _mode_table() -> dict[str, tuple[set[str], set[str]]]:
+    """docs/integrations.md's table of what a failed hidden case shows on Gradescope in each mode:
+    mode -> (items of the visible test, items of the after-publication test)."""
+    page = (Path(__file__).resolve().parent.parent / "docs" / "integrations.md").read_text(encoding="utf-8")
+    rows = [line for line in page.splitlines() if line.startswith("| `label` |") or line.startswith("| `input` |")
+            or line.startswith("| `full` |")]
+    table = {}
+    for row in rows:
+        mode, visible_cell, published_cell = (cell.strip() for cell in row.strip("|").split("|"))
+
+        def items(cell: str) -> set[str]:
+            return set() if cell == "none" else {item.strip() for item in cell.split(",")}
+        table[mode.strip("`")] = (items(visible_cell), items(published_cell))
+    return table
+
+
+_HINT = "Check the order of the product."
+
+
+def test_the_docs_table_of_hidden_feedback_is_what_gradescope_shows():
+    table = _mode_table()
+    assert set(table) == {"label", "input", "full"}
+    angle = 1.4544  # off by this, in radians: 83.33 degrees, by scipy, not by the grader
+    expected = Rotation.from_rotvec([0.3, 0.0, 0.0]).as_matrix()
+    received = (Rotation.from_rotvec([0.3, 0.0, 0.0]) * Rotation.from_rotvec([0.0, 0.0, angle])).as_matrix()
+    error = f"{np.degrees((Rotation.from_matrix(received).inv() * Rotation.from_matrix(expected)).magnitude()):.2f}°"
+    cases = [Case("public", (0.3,), public=True), Case("tilted axis", (np.array([0.625, -0.375, 0.5]),))]
+
+    def hint(rubric, case, want, got):
+        return None if case.public else ("order_reversed", _HINT)
+
+    def scored(mode: str):
+        return score_function(ROTATION, cases, [expected, expected], [expected, received], diagnose=hint,
+                              hidden_feedback=mode)
+    reference = scored("full").cases[1]  # everything the case has, to look for
+    looked_for = {"label": reference.label, "input": reference.inputs, "received": reference.received,
+                  "expected": reference.expected, "hint": _HINT, "error size": error,
+                  "close or wrong": "off by more than 0.01"}
+    assert set().union(*(v | p for v, p in table.values())) <= set(looked_for)
+    for mode, (visible_items, published_items) in table.items():
+        tests = gradescope_json(student(scored(mode)))["tests"]
+        visible = "\n".join(t["output"] for t in tests if t["visibility"] == "visible")
+        published = "\n".join(t["output"] for t in tests if t["visibility"] == "after_published")
+        assert all(t["visibility"] in ("visible", "after_published") for t in tests)
+        for item, text in looked_for.items():
+            assert (text in visible) == (item in visible_items), (mode, "visible", item)
+            assert (text in published) == (item in published_items), (mode, "after publication", item)
+
+
+@scaled(60)
+@given(st.sampled_from(["input", "full"]), st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+       st.sampled_from(["answer", "raised", "missing"]), st.text(min_size=1, max_size=12))
+def test_in_every_mode_the_visible_tests_show_what_label_mode_shows(mode, rotvec, kind, text):
+    """Whatever came back, the always-visible tests of a mode that shows more are those of label mode: the
+    rest goes only into the test shown after publication."""
+    answer = {"answer": Rotation.from_rotvec(rotvec).as_matrix(), "missing": Missing(f"not tested: {text}"),
+              "raised": Raised("ValueError", f"got {text}", f"ValueError: got {text}", True)}[kind]
+    cases = [Case("public one", (0.3,), public=True), Case("hidden one", (np.array(rotvec),))]
+    expected, received = [np.eye(3), np.eye(3)], [np.diag([1.0, -1.0, -1.0]), answer]
+
+    def visible(hidden_feedback: str) -> list[dict]:
+        fn = score_function(ROTATION, cases, expected, received, hidden_feedback=hidden_feedback)
+        return [t for t in gradescope_json(student(fn))["tests"] if t["visibility"] == "visible"]
+    assert visible(mode) == visible("label")

@@ -62,7 +62,8 @@ def _hidden_detail(fn: FunctionResult) -> str:
     for c in fn.cases:
         if not c.public and not c.passed and c.inputs:
             note = f" ({error_note(c)})" if error_note(c) else ""
-            out.append("\n".join([f"{plain(c.label)}: {plain(c.message)}{note}", *_block("Input", c.inputs),
+            hint = [f"Hint: {plain(c.hint)}"] if c.hint else []
+            out.append("\n".join([f"{plain(c.label)}: {plain(c.message)}{note}", *hint, *_block("Input", c.inputs),
                                   *_block("Received", c.received), *_block("Expected", c.expected),
                                   *_block("Your code raised (last lines)", c.traceback)]))
     return "\n\n".join(out)
