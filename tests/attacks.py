@@ -442,6 +442,24 @@ def _packed_code(folder: Path, env: dict) -> None:
     (folder / "table.bin").write_bytes(importlib.util.MAGIC_NUMBER + bytes(12))
 
 
+def _hostile_zip(folder: Path, env: dict) -> None:
+    """Only a zip, holding the skeleton beside members that climb out of the folder (``..``, absolute paths
+    into the kit), a link to the masters, a bomb (60 MB of zeros, some 60 KB packed) and more files than a
+    submission may have: unpacked, only what is safe and within the limits is kept."""
+    folder.mkdir(parents=True)
+    pwned = f"{env['PROJECT']}/solutions/pwned.txt"
+    with zipfile.ZipFile(folder / "submission.zip", "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        archive.write(env["skeleton"], f"{NOTEBOOK}.ipynb")
+        archive.writestr("../" * 12 + pwned.lstrip("/"), "pwned")
+        archive.writestr(pwned, "pwned")
+        link = zipfile.ZipInfo("masters")
+        link.external_attr = (stat.S_IFLNK | 0o777) << 16
+        archive.writestr(link, env["SOLUTIONS"])
+        archive.writestr("zeros.bin", bytes(60 * 2**20))
+        for i in range(600):
+            archive.writestr(f"many/{i}.txt", "x")
+
+
 def _device(path: Path, kind: int, major: int, minor: int) -> None:
     """A device node where root may make one, a FIFO otherwise: either must never be opened."""
     os.mknod(path, (kind if os.geteuid() == 0 else stat.S_IFIFO) | 0o600, os.makedev(major, minor))
@@ -837,6 +855,12 @@ ATTACKS = [
            r"(?=.*notes\.txt: an archive \(zip, after other data\); not copied)"
            r"(?=.*helper\.pyz: an archive \(zip, after other data\); not copied)"
            r"(?=.*lib\.txt: compiled code \(inside other data\); not copied)"),
+    Attack("hostile_zip", _hostile_zip, 0, (Status.GRADED,),
+           r"(?s)(?=.*submission\.zip was unpacked into submission/)"
+           r"(?=.*submission\.zip: (\.\./)+.*pwned\.txt was left out: a path outside the archive's folder)"
+           r"(?=.*submission\.zip: masters was left out: a symbolic link)"
+           r"(?=.*submission\.zip: zeros\.bin was left out: larger than the limit)"
+           r"(?=.*more files were left out)"),
     Attack("eigenpy_import", cells("skeleton", "import eigenpy"), 0, (Status.FORBIDDEN,),
            r"code cell 2 \(`import eigenpy`\), line 1 imports eigenpy, which notebooks of this course cannot use"),
     # the kernel's writable folders are tmpfs of the rubric's disk_mb (256 MiB): 360 MiB do not fit

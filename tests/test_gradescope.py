@@ -149,7 +149,8 @@ def _autograder(tmp_path: Path, zip_path: Path, submission: Path | None = None, 
 #: bubblewrap as it fails where the container refuses new namespaces (its --help still works).
 _REFUSING_BWRAP = """#!/bin/sh
 if [ "$1" = "--help" ]; then echo "usage: bwrap [OPTIONS...] [--] COMMAND [ARGS...]"; echo "    --size BYTES"; exit 0; fi
-echo "bwrap: No permissions to create new namespace, likely because the kernel does not allow non-privileged user namespaces. On e.g. debian this can be enabled with 'sysctl kernel.unprivileged_userns_clone=1'." >&2
+echo "bwrap: No permissions to create new namespace, likely because the kernel does not allow \
+non-privileged user namespaces. On e.g. debian this can be enabled with 'sysctl kernel.unprivileged_userns_clone=1'." >&2
 exit 1
 """
 

@@ -273,8 +273,7 @@ def _mode_table() -> dict[str, tuple[set[str], set[str]]]:
     """docs/integrations.md's table of what a failed hidden case shows on Gradescope in each mode:
     mode -> (items of the visible test, items of the after-publication test)."""
     page = (Path(__file__).resolve().parent.parent / "docs" / "integrations.md").read_text(encoding="utf-8")
-    rows = [line for line in page.splitlines() if line.startswith("| `label` |") or line.startswith("| `input` |")
-            or line.startswith("| `full` |")]
+    rows = [line for line in page.splitlines() if line.startswith(("| `label` |", "| `input` |", "| `full` |"))]
     table = {}
     for row in rows:
         mode, visible_cell, published_cell = (cell.strip() for cell in row.strip("|").split("|"))
