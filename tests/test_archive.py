@@ -145,3 +145,15 @@ def test_the_zips_of_one_submission_share_the_submissions_limits(tmp_path):
         assert f"many.zip was unpacked into many/ ({ZIP_LIMITS.members} files)" in sub.notes[0]
         assert sub.notes[-1] == "many.zip: 2 more files were left out"  # five named, the rest counted
         assert len(list((sub.folder / "many").iterdir())) == ZIP_LIMITS.members
+
+
+def test_a_staged_folder_hashes_alike_on_every_run(tmp_path, layout):
+    """A kept result of a student with a zip is current on the next run: the staged copy's path differs,
+    its hash does not."""
+    folder = _student(tmp_path, layout, list(NOTEBOOKS))
+    hashes, notes = [], []
+    for _ in range(2):
+        with staged(Submission("zoe", folder), NOTEBOOKS) as sub:
+            hashes.append(submission_hash(sub.folder, NOTEBOOKS))
+            notes.append(sub.notes)
+    assert hashes[0] == hashes[1] and notes[0] == notes[1]

@@ -270,3 +270,13 @@ def test_on_gradescope_every_note_reaches_the_notebooks_test(tmp_path, layout, s
     scores = results["extra_data"]["notebooks"]
     assert [scores[n]["score"] for n in NOTEBOOKS] == [0, 100, 100, 100]
     assert not (tmp_path / "escape.py").exists() and not (root / "escape.py").exists()
+
+
+def test_the_zips_hidden_feedback_applies_to_every_rubric_and_to_the_result_key(layout, course, sandbox):
+    from grader.grade import GradingContext, GradingOptions
+
+    plain = GradingContext(course, GradingOptions(layout, sandbox))
+    shown = GradingContext(course, GradingOptions(layout, sandbox, hidden_feedback="input"))
+    assert {r.hidden_feedback for r in shown.rubrics.values()} == {"input"}
+    assert {r.hidden_feedback for r in plain.rubrics.values()} == {"label"}
+    assert plain.key("h").diff(shown.key("h"))  # a result made in another mode is not kept
