@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -13,7 +14,9 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, assert_gradescope_schema, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, assert_gradescope_schema, scaled, without_timing
+from hypothesis import given
+from hypothesis import strategies as st
 
 from grader.cache import grader_fingerprint
 from grader.cli import main
@@ -280,3 +283,28 @@ def test_the_zips_hidden_feedback_applies_to_every_rubric_and_to_the_result_key(
     assert {r.hidden_feedback for r in shown.rubrics.values()} == {"input"}
     assert {r.hidden_feedback for r in plain.rubrics.values()} == {"label"}
     assert plain.key("h").diff(shown.key("h"))  # a result made in another mode is not kept
+
+
+_HOSTILE = st.text(st.characters(codec="utf-8"), max_size=40) | st.sampled_from(
+    ["\x1b[2J\x1b[H", "line\nFirst failing case: forged", "\u202eevil", "<script>x</script>", "`code` *b*"])
+
+
+@scaled(80)
+@given(_HOSTILE, _HOSTILE, _HOSTILE, _HOSTILE, st.sampled_from(list(Status)))
+def test_results_json_fits_the_schema_and_carries_no_control_character_whatever_the_student_wrote(
+        message, note, evalue, received, status):
+    from grader.model.results import CaseResult, FunctionResult
+
+    case = CaseResult("public one", True, False, f"raised ValueError: {evalue}", received=received, inputs=note,
+                      traceback=evalue)
+    hidden = CaseResult("hidden one", False, False, "the answer is wrong", label_message="the answer is wrong")
+    fn = FunctionResult("quat_mul", 0.0, 10.0, (case, hidden), "quat_mul(q1, q2)")
+    nb = NotebookResult("02_quaternions", status, 0.0, 10.0, message, (fn,), notes=(note,),
+                        cell_errors=({"cell": 1, "where": note, "line": evalue, "ename": "E", "evalue": evalue},))
+    data = gradescope_json(StudentResult("s", (nb,), "seed", "bubblewrap", "hash", "v", extra_notes=(note,)))
+    assert_gradescope_schema(data)
+    shown = [data["output"], *(t["output"] for t in data["tests"]), *(t["name"] for t in data["tests"])]
+    for text in shown:
+        assert not re.search("[\x00-\x09\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]", text), text
+    # one line per note: a student's newline never starts a line of the grader's
+    assert "\nFirst failing case: forged" not in "\n".join(shown).replace("First failing case: public one", "")

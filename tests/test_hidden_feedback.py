@@ -313,8 +313,15 @@ def test_the_docs_table_of_hidden_feedback_is_what_gradescope_shows():
         published = "\n".join(t["output"] for t in tests if t["visibility"] == "after_published")
         assert all(t["visibility"] in ("visible", "after_published") for t in tests)
         for item, text in looked_for.items():
-            assert (text in visible) == (item in visible_items), (mode, "visible", item)
-            assert (text in published) == (item in published_items), (mode, "after publication", item)
+            assert _shows(visible, text) == (item in visible_items), (mode, "visible", item)
+            assert _shows(published, text) == (item in published_items), (mode, "after publication", item)
+
+
+def _shows(output: str, value: str) -> bool:
+    """Every line of ``value`` is a line of ``output`` (a block's lines are indented there), or ``value``,
+    one line, is in it."""
+    lines = [line.strip() for line in output.splitlines()]
+    return value in output if "\n" not in value else all(line.strip() in lines for line in value.splitlines())
 
 
 @scaled(60)

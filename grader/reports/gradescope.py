@@ -37,7 +37,8 @@ def visible_message(case: CaseResult) -> str:
 
 
 def _block(title: str, text: str) -> list[str]:
-    return [f"{title}:", *visible(text).rstrip("\n").split("\n")] if text else []
+    """A titled block of lines (a value, a traceback), each indented: no line of it starts a line of the grader's."""
+    return [f"{title}:", *(f"  {line}" for line in visible(text).rstrip("\n").split("\n"))] if text else []
 
 
 def _first_failure(fn: FunctionResult) -> list[str]:
