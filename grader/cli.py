@@ -540,6 +540,7 @@ def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
         ctx = _context(args, layout, attempt=attempt_id(args.autograder), hidden_feedback=settings.hidden_feedback)
     except SandboxUnavailableError as exc:
         results = write_not_started(args.autograder, str(exc))
+        # the reason's first sentence: the fixes the rest suggests (sysctl, AppArmor) are a host's, not a container's
         print(f"kinegrade gradescope-run: error: nothing was graded: the sandbox ({args.sandbox}) could not start "
               f"in this container: {str(exc).split('. ')[0]}. The student was told \"{NOT_STARTED}\" (score 0, in "
               f"{results}). Gradescope's container must allow bubblewrap's namespaces; see docs/integrations.md",

@@ -44,7 +44,8 @@ def _zips(folder: Path) -> list[str]:
 
 def _copy(folder: Path, view: Path) -> None:
     """``folder``'s files and links (links as links, never followed) into ``view``, within the limits of a
-    kernel's copy; what is past them is not copied, as a kernel would not get it either."""
+    kernel's copy; what is past them, and special files (FIFOs, devices), are not copied, as a kernel would
+    not get them either (the notes on them are not repeated for a staged folder)."""
     total = files = 0
     for entry in walk(folder):
         target = view / entry.relative
