@@ -107,8 +107,13 @@ def test_input_mode_shows_all_but_the_expected_value_and_full_mode_everything():
     hidden = Judged(replace(FULL, message="the rotation is off by 3°", error=0.05, received="array(...)",
                             traceback="Traceback ..."), object())
     shown = disclose(hidden, "input")
-    assert shown == replace(hidden.full, expected="")
-    assert disclose(hidden, "full") == hidden.full
+    # beside it, what label mode would say: all an always-visible report (Gradescope's tests) may show at once
+    sealed = "the answer is wrong: off by more than 0.01 rad"
+    assert disclose(hidden, "label").message == sealed
+    assert shown == replace(hidden.full, expected="", label_message=sealed)
+    assert disclose(hidden, "full") == replace(hidden.full, label_message=sealed)
+    public = Judged(replace(hidden.full, public=True), object())
+    assert all(disclose(public, mode) == public.full for mode in ("label", "input", "full"))
 
 
 @pytest.mark.parametrize("mode", ["label", "input"])
