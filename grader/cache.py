@@ -1,8 +1,9 @@
-"""What makes a kept result current: a hash of the submission and a fingerprint of the grader.
+"""What makes a kept result current: a hash of the submission, a fingerprint of the grader and a hash of
+each master's code.
 
-A rerun keeps a student's result when both are unchanged and the seed's fingerprint is the same
+A rerun keeps a student's result when these are unchanged and the seed's fingerprint is the same
 (``batch/run.py``, with the grading options: ``model/key.py``); anything that can change a grade must
-therefore be in one of them.
+therefore be in one of them, and nothing that cannot (a master's Markdown) should be.
 """
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ from pathlib import Path
 
 from . import __version__
 from .course.registry import Course
+from .errors import KinegradeError
 from .layout import Layout, find_notebook, open_regular, submission_files
+from .notebooks import code_cells, read_notebook
 
-__all__ = ["submission_hash", "grader_fingerprint", "seed_fingerprint"]
+__all__ = ["submission_hash", "grader_fingerprint", "master_code_hash", "seed_fingerprint"]
 
 
 def _update_with_file(update: Callable[[bytes], object], path: Path) -> None:
@@ -65,20 +68,33 @@ def submission_hash(folder: Path, notebooks: tuple[str, ...]) -> str:
 
 
 def grader_fingerprint(layout: Layout, course: Course) -> str:
-    """The kit's version plus a hash of everything that decides a grade: code, rubrics, course modules,
-    masters, data."""
+    """The kit's version plus a hash of everything that decides a grade besides the masters
+    (:func:`master_code_hash`): the kit's code, rubrics, course modules, data."""
     digest = hashlib.sha256()
     package = Path(__file__).parent
     # The whole package, subpackages included, named by relative path so that a moved module counts.
     named = [(p.relative_to(package).as_posix(), p) for p in sorted(package.rglob("*.py"))]
     named += course.files
-    named += [(f"solutions/{n}.ipynb", layout.solution(n)) for n in course.names]
     # every data file at any depth (robots, public checks, the BVH clips in data/bvh/)
     named += [(f"data/{p.relative_to(layout.data).as_posix()}", p) for p in sorted(layout.data.rglob("*"))]
     for name, path in named:
         if path.is_file():
             digest.update(name.encode() + b"\x00" + path.read_bytes())
     return f"{__version__}+{digest.hexdigest()[:12]}"
+
+
+def master_code_hash(path: Path) -> str:
+    """A short hash of the source of the master ``path``'s code cells, in order: all the references are made
+    of (``judge/references.py``). Its Markdown cells, outputs and metadata are left out: editing the prose
+    regrades nobody. A master that cannot be read hashes as such (grading then fails and says why)."""
+    digest = hashlib.sha256()
+    try:
+        cells = code_cells(read_notebook(path))
+    except KinegradeError:
+        return "unreadable"
+    for _, source in cells:
+        digest.update(source.encode("utf-8", "surrogatepass") + b"\x00cell\x00")
+    return digest.hexdigest()[:12]
 
 
 def seed_fingerprint(seed: str, default: str) -> str:

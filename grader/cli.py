@@ -27,6 +27,7 @@ from .reports.words import count
 if TYPE_CHECKING:
     from .course.registry import Course
     from .grade import GradingContext
+    from .model.late import LateInputs
 
 __all__ = ["main", "EXIT_STATUSES"]
 
@@ -123,6 +124,8 @@ def _parser() -> argparse.ArgumentParser:
                            "bubblewrap: the same, said explicitly; none: plain kernels (trusted code only)")
     grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files, checked before grading starts "
                                                     "(default: the kit's)")
+    grade.add_argument("--roster", type=Path, help="roster.csv with the submission times the late policy of "
+                                                   "course.toml needs (default: SUBMISSIONS/roster.csv when there is one)")
     grade.add_argument("--shard", help="grade only shard K of N (K/N, 0 <= K < N; auto/N reads K from "
                                        "KINEGRADE_SHARD_INDEX, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID) "
                                        "(default: every student)")
@@ -156,12 +159,24 @@ def _parser() -> argparse.ArgumentParser:
     collect.add_argument("archive", type=Path, help="the zip the LMS exported")
     collect.add_argument("--out", type=Path, required=True, help="the submissions folder to write (required)")
 
-    export = command("export", "write the gradebook as a Canvas or Moodle import CSV, or as JSON lines",
-                     "Reads the result files in RESULTS.")
+    export = command("export", "write the gradebook for an LMS import (Canvas, Moodle), as CSV, or as JSON lines",
+                     "Reads the result files in RESULTS. Canvas and Moodle get one column per notebook (named as "
+                     "course.toml's [lms.columns] or --column say), scores after the late penalty, the students "
+                     "matched to the roster's LMS ids; who does not match is listed and written to "
+                     "<out>.report.txt.")
     export.add_argument("results", type=Path, help="the folder `kinegrade grade` wrote")
-    export.add_argument("--format", choices=("canvas", "moodle", "jsonl"), required=True, help="the format (required)")
-    export.add_argument("--assignment", default="Transforms and rotations", help="the assignment's column name")
-    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect`, for names (default: none)")
+    export.add_argument("--format", choices=("canvas", "moodle", "csv", "jsonl"), required=True,
+                        help="the format (required); csv is the kit's own gradebook")
+    export.add_argument("--per-function", action="store_true",
+                        help="one column per graded function (csv) or each function's points (jsonl)")
+    export.add_argument("--column", action="append", default=[], metavar="NOTEBOOK=NAME",
+                        help="the LMS column of a notebook, e.g. '01_rotations=Lab 1: Rotations (1001)' "
+                             "(repeatable; default: course.toml's [lms.columns], else the notebook's name)")
+    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect` (or written by hand: "
+                                                    "student, name, lms_id), for names and LMS ids (default: none)")
+    export.add_argument("--strict", action="store_true",
+                        help="write nothing and exit 2 when a graded student is not in the roster, a roster student "
+                             "has no result, or there is no --roster")
     export.add_argument("--out", type=Path, help="file to write; missing folders are made (default: standard output)")
 
     zip_ = command("gradescope-zip", "build a Gradescope autograder zip",
@@ -306,6 +321,7 @@ def _progress(started: float, total_hint: int) -> tuple[Callable[[str, int, int]
 def _grade(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover, grade_batch, parse_shard, shard_of
     from .grade import DEFAULT_SEED
+    from .release import stale_assignments
     from .reports.gradebook import summary_table
 
     _output_folder(args.out)
@@ -317,12 +333,18 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         submissions = [s for s in submissions if shard_of(s.student, shard[1]) == shard[0]]
         print(f"shard {shard[0]}/{shard[1]}: {count(len(submissions), 'student')}", file=sys.stderr)
     ctx = _context(args, layout, course=course, public_only=args.public_only)
+    stale = stale_assignments(layout, course)
+    if stale:
+        print(f"warning: assignments/ is stale against solutions/ ({', '.join(stale)}): students check against "
+              f"other notebooks than the masters graded now; run `kinegrade release`", file=sys.stderr)
     if ctx.options.seed == DEFAULT_SEED:
         print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
               "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
     progress, bar = _progress(time.monotonic(), len(submissions))
     ctx.rubrics  # a broken rubric stops the batch before any grading  # noqa: B018
-    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress, shard=shard)
+    late = _late_inputs(args, layout, course)
+    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress, shard=shard,
+                          late=late)
     if bar is not None:
         bar.close()
     print(summary_table(outcome.results))
@@ -331,6 +353,15 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
     print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run, sandbox: "
           f"{ctx.options.sandbox.kind}; results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
           f"{args.out / 'class_report.html'})")
+    blank = [r.student for r in outcome.results if Status.BLANK in r.statuses]
+    if blank:
+        print(f"blank (handed in as released, every function still raising NotImplementedError): {', '.join(blank)}")
+    late_students = [r for r in outcome.results if r.late]
+    if late_students:
+        deducted = sum(r.raw_shown_score - r.shown_score for r in late_students)
+        print(f"late: {count(sum(len(r.late) for r in late_students), 'notebook')} of "
+              f"{count(len(late_students), 'student')} submitted after the deadline, {deducted:.2f} points deducted "
+              f"(course.toml; raw scores kept beside them in the gradebook)")
     for result in outcome.errored:
         failed = ", ".join(nb.name for nb in result.notebooks if nb.status is Status.ERROR)
         print(f"error: the grader failed on {result.student} ({failed}); its traceback is in "
@@ -339,6 +370,32 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         print(f"error: {count(len(outcome.errored), 'student')} {'has' if len(outcome.errored) == 1 else 'have'} status error: "
               f"{', '.join(r.student for r in outcome.errored)}", file=sys.stderr)
     return 1 if outcome.errored else 0
+
+
+def _late_inputs(args: argparse.Namespace, layout: Layout, course: Course) -> LateInputs | None:
+    """The late policy's inputs (course.toml's policy, the roster's submission times, the extensions), or None
+    without a policy; checked before any grading (exit 2)."""
+    from .course.settings import load_settings, read_extensions
+    from .model.late import LateInputs
+    from .reports.roster import ROSTER_FILE, read_roster
+
+    settings = load_settings(layout.course_settings, course.names)
+    if settings.late is None:
+        return None
+    roster_path = args.roster
+    if roster_path is None:
+        here = args.submissions if args.submissions.is_dir() else args.submissions.parent
+        found = [p / ROSTER_FILE for p in (here, here.parent) if (p / ROSTER_FILE).is_file()]
+        roster_path = found[0] if found else None
+    elif not roster_path.is_file():
+        raise UsageError(f"--roster {roster_path} does not exist (it is the roster.csv `kinegrade collect` wrote)")
+    roster = read_roster(roster_path)
+    extensions = read_extensions(settings.extensions, course.names)
+    if settings.late.deadlines and not any(roster.submitted(s) for s in roster.students):
+        print(f"warning: {layout.course_settings.name} sets deadlines, but no roster gives submission times "
+              f"(--roster, or roster.csv in the submissions folder from `kinegrade collect`): no late penalty "
+              f"applied", file=sys.stderr)
+    return LateInputs(settings.late, roster.times(), extensions)
 
 
 def _check(args: argparse.Namespace, layout: Layout) -> int:
@@ -442,18 +499,60 @@ def _write_text(path: Path | None, text: str) -> None:
 
 
 def _export(args: argparse.Namespace, layout: Layout) -> int:
-    from .integrations.lms import canvas_csv, jsonl, moodle_csv, read_roster
+    from .course.settings import load_settings
+    from .integrations.lms import (
+        canvas_csv,
+        columns_of,
+        jsonl,
+        match_roster,
+        matching_report,
+        moodle_csv,
+        per_function_csv,
+    )
+    from .model.results import notebook_names
+    from .reports.gradebook import gradebook_csv
+    from .reports.roster import read_roster
     from .reports.store import read_results
 
     _output_file(args.out)
     if args.roster is not None and not args.roster.is_file():
         raise UsageError(f"--roster {args.roster} does not exist (it is the roster.csv `kinegrade collect` wrote)")
+    lms = args.format in ("canvas", "moodle")
+    if args.per_function and lms:
+        raise UsageError("--per-function is for --format csv or jsonl: an LMS gets one column per notebook, "
+                         "its assignment")
+    if (args.column or args.strict) and not lms:
+        raise UsageError(f"--{'column' if args.column else 'strict'} is for --format canvas or moodle")
     results = read_results(args.results)
+    if not lms:
+        text = (jsonl(results, per_function=args.per_function) if args.format == "jsonl" else
+                per_function_csv(results) if args.per_function else gradebook_csv(results))
+        _write_text(args.out, text)
+        return 0
+    names = notebook_names(results)
+    mapping = dict(load_settings(layout.course_settings, _course(args, layout).names).columns)
+    for given in args.column:
+        notebook, sep, column = given.partition("=")
+        if not sep or notebook not in names or not column.strip():
+            raise UsageError(f"--column {given!r}: expected NOTEBOOK=NAME with NOTEBOOK one of {', '.join(names)}")
+        mapping[notebook] = column.strip()
+    columns = columns_of(names, mapping)
     roster = read_roster(args.roster)
-    text = {"canvas": lambda: canvas_csv(results, args.assignment, roster),
-            "moodle": lambda: moodle_csv(results, args.assignment, roster),
-            "jsonl": lambda: jsonl(results)}[args.format]()
-    _write_text(args.out, text)
+    matching = match_roster(results, roster)
+    problems = matching_report(matching, f"{args.format} export")
+    for line in problems:
+        print(line, file=sys.stderr)
+    if args.strict and problems:
+        raise UsageError("--strict: nothing written (every graded student must match the roster, and the roster "
+                         "every graded student)")
+    write = canvas_csv if args.format == "canvas" else moodle_csv
+    _write_text(args.out, write(results, columns, matching, roster.names()))
+    if args.out is not None:
+        report = args.out.with_name(args.out.name + ".report.txt")
+        _write_text(report, "\n".join(problems or [f"{args.format} export: every graded student matched the roster"])
+                    + "\n")
+        print(f"wrote {args.out} ({count(len(matching.ids), 'student')}, columns: {', '.join(columns.values())}) "
+              f"and {report}", file=sys.stderr)
     return 0
 
 

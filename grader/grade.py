@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .cache import grader_fingerprint, seed_fingerprint, submission_hash
+from .cache import grader_fingerprint, master_code_hash, seed_fingerprint, submission_hash
 from .course.cases import CASES_VERSION, case_seed, generate_cases
 from .course.protocol import CaseContext
 from .course.registry import Course, CourseModule, course_oracles
@@ -30,6 +30,7 @@ from .engine.kernel import prepare_kernel
 from .engine.policy import check_imports, import_policy
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
+from .judge.blank import is_blank
 from .judge.compare import comparison
 from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
@@ -79,6 +80,7 @@ class GradingCache:
         self.rubrics: dict[str, NotebookRubric] | None = None
         self.oracles: dict[str, Oracle] = {}
         self.fingerprint: str | None = None
+        self.masters: dict[str, str] = {}
         self.robots: RobotLibrary | None = None
 
     def __reduce__(self) -> tuple[type[GradingCache], tuple[()]]:
@@ -164,7 +166,13 @@ class GradingContext:
             sandbox=self.options.sandbox.kind, cases_version=CASES_VERSION, packages=package_versions(),
             # what the kernel may import decides grades too (a package added to it answers for a student)
             kernel_modules=hashlib.sha256("\n".join(sorted(env.modules if env else ())).encode()).hexdigest()[:12],
-            rubrics={n: _rubric_hash(self.rubrics[n]) for n in self.notebooks})
+            rubrics={n: _rubric_hash(self.rubrics[n]) for n in self.notebooks},
+            masters={n: self._master_hash(n) for n in self.notebooks})
+
+    def _master_hash(self, notebook: str) -> str:
+        if notebook not in self._cache.masters:
+            self._cache.masters[notebook] = master_code_hash(self.options.layout.solution(notebook))
+        return self._cache.masters[notebook]
 
     def key(self, submission_hash: str) -> ResultKey:
         """The key of the result this context makes of a submission with that hash."""
@@ -222,7 +230,11 @@ def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, 
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
 
 
-#: A notebook that ran is graded; one whose run was stopped keeps the reason.
+#: What a blank notebook's feedback says (status ``blank``).
+BLANK_MESSAGE = ("every graded function still raises NotImplementedError, as in the released notebook: nothing was "
+                 "answered yet, 0 points")
+
+#: A notebook that ran is graded (or blank); one whose run was stopped keeps the reason.
 _STATUS_OF = {Outcome.RAN: Status.GRADED, Outcome.TIMEOUT: Status.TIMEOUT, Outcome.CRASHED: Status.CRASHED}
 
 
@@ -274,12 +286,14 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
                                         notes=notes)
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
     stages.done("judge and pictures")
-    status = _STATUS_OF[execution.outcome]
+    status, message = _STATUS_OF[execution.outcome], execution.message
+    if status is Status.GRADED and is_blank({f.name: execution.outputs[f.name] for f in rubric.functions}):
+        status, message = Status.BLANK, BLANK_MESSAGE
     cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
                          "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
-                          execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
+                          message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
                           tuple(pictures), stages=stages.seconds)
 
 

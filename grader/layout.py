@@ -48,6 +48,11 @@ class Layout:
     def examples(self) -> Path:
         return self.root / "examples" / "submissions"
 
+    @property
+    def course_settings(self) -> Path:
+        """``course.toml``: the term's settings (late policy, LMS columns); optional."""
+        return self.root / "course.toml"
+
     def solution(self, notebook: str) -> Path:
         return self.solutions / f"{notebook}.ipynb"
 

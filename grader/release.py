@@ -18,6 +18,7 @@ from .course.masters import BEGIN, graded_functions, strip_solutions
 from .course.protocol import CaseContext
 from .course.registry import Course, course_oracles
 from .course.robot_sets import STUDENT_ROBOTS
+from .errors import KinegradeError
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, encode_expected
 from .judge.references import load_references
 from .kinematics.robots import RobotLibrary, pin_fk
@@ -26,7 +27,7 @@ from .layout import Layout
 from .notebooks import clear_outputs, normalized_text, read_notebook
 
 __all__ = ["release_notebook", "export_robot", "fk_checks",
-           "build_release", "write_release", "stale_files", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
+           "build_release", "write_release", "stale_files", "stale_assignments", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
 
 #: Example students generated from the masters (the others under examples/ are written by hand).
 COMPLETE_STUDENT, UNTOUCHED_STUDENT = "ada_complete", "ben_untouched"
@@ -136,3 +137,22 @@ def stale_files(files: dict[Path, str]) -> list[Path]:
     """Generated files that are missing or differ from what ``build_release`` makes."""
     return [p for p, text in files.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
 
+
+
+def stale_assignments(layout: Layout, course: Course) -> list[str]:
+    """The notebooks whose file in ``assignments/`` is missing or is not what ``release`` makes of its master
+    now (students would check against another notebook than the one graded); none without ``solutions/``.
+    Only the notebooks: cheap enough for every ``grade``, unlike :func:`build_release`."""
+    stale = []
+    for name in course.names:
+        master, released = layout.solution(name), layout.assignment(name)
+        if not master.is_file():
+            continue
+        try:
+            text = normalized_text(release_notebook(read_notebook(master)))
+            current = released.is_file() and released.read_text(encoding="utf-8") == text
+        except (KinegradeError, OSError, UnicodeDecodeError):  # an unreadable master fails grading, which says so
+            continue
+        if not current:
+            stale.append(name)
+    return stale

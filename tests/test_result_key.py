@@ -16,6 +16,7 @@ from grader.course.registry import load_course
 from grader.engine.kernel_env import KernelEnv
 from grader.engine.sandbox import Sandbox
 from grader.grade import GradingContext, GradingOptions
+from grader.layout import Layout
 from grader.model.key import KeyOptions, ResultKey
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
@@ -92,9 +93,9 @@ def test_a_kept_result_of_one_notebook_is_current_for_the_whole_course_run(layou
 
 
 KEY = ResultKey("f" * 64, "sha256:0123", KeyOptions(False, None, "bubblewrap", 1, {"numpy": "2.0"}, "abc",
-                                                     {NOTEBOOK: "123"}), "0.2.0+abc")
+                                                     {NOTEBOOK: "123"}, {NOTEBOOK: "789"}), "0.2.0+abc")
 CHANGED = {"public_only": True, "cell_timeout": 7.0, "sandbox": "none", "cases_version": 2, "packages": {"numpy": "1.0"},
-           "kernel_modules": "def", "rubrics": {NOTEBOOK: "456"}}
+           "kernel_modules": "def", "rubrics": {NOTEBOOK: "456"}, "masters": {NOTEBOOK: "000"}}
 
 
 def test_every_field_of_the_key_has_its_own_reason():
@@ -136,7 +137,7 @@ def test_a_public_only_result_is_regraded_by_a_full_run(one_student, tmp_path, c
     key = second["extra_data"]["result_key"]
     assert key["public_only"] is False and key["sandbox"] == sandbox_option[1] and key["cell_timeout"] is None
     assert set(key) == {"submission_hash", "seed", "grader_version", "public_only", "cell_timeout", "sandbox",
-                        "rubrics", "cases_version", "packages", "kernel_modules"}
+                        "rubrics", "cases_version", "packages", "kernel_modules", "masters"}
     assert n_cases(first) < n_cases(second)  # the hidden cases were run this time
     assert main(["grade", *common]) == 0
     assert "0 graded, 1 unchanged" in capsys.readouterr().out
@@ -200,3 +201,64 @@ def test_results_made_without_the_sandbox_or_with_another_timeout_are_regraded(o
     assert json.loads((out / "ada" / "result.json").read_text())["extra_data"]["sandbox"] == "bubblewrap"
     assert main(["grade", *common, "--sandbox", "bubblewrap"]) == 0
     assert "1 result was made with --timeout 7: regraded" in capsys.readouterr().out
+
+
+# --- the masters: their code decides grades, their Markdown does not ------------------------------------------
+
+MASTER = "04_character_animation"
+
+
+@pytest.fixture
+def kit_copy(tmp_path, layout):
+    """A kit whose solutions/ a test may edit: the masters copied, assignments/ (with the data) linked."""
+    root = tmp_path / "kit"
+    shutil.copytree(layout.solutions, root / "solutions")
+    (root / "assignments").symlink_to(layout.assignments)
+    return Layout(root)
+
+
+def _edit_master(layout, cell_type: str, edit) -> None:
+    path = layout.solution(MASTER)
+    nb = json.loads(path.read_text())
+    cell = next(c for c in nb["cells"] if c["cell_type"] == cell_type and "-" in "".join(c["source"])
+                and (cell_type != "code" or "def " in "".join(c["source"])))
+    cell["source"] = edit("".join(cell["source"]))
+    path.write_text(json.dumps(nb, indent=1))
+
+
+def _current(layout, folder) -> tuple[StudentResult, Submission, GradingContext]:
+    """A kept result made with the kit at ``layout`` as it is now, for ``folder``, and what a run needs to judge it."""
+    ctx = _rerun(layout)
+    notebooks = tuple(NotebookResult(n, Status.GRADED, 0.0, ctx.rubrics[n].max_score) for n in ctx.notebooks)
+    old = StudentResult("ada", notebooks, ctx.seed_fingerprint, "none", submission_hash(folder, ctx.notebooks),
+                        ctx.fingerprint, options=ctx.key_options().to_json())
+    return old, Submission("ada", folder, only=ctx.notebooks), ctx
+
+
+def _rerun(layout) -> GradingContext:
+    """A new run with the kit at ``layout`` (a new process: nothing cached)."""
+    return GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="key", only=(NOTEBOOK, MASTER)))
+
+
+def test_a_hyphen_changed_in_a_masters_markdown_regrades_nobody(kit_copy, one_student):
+    old, sub, _ = _current(kit_copy, one_student)
+    _edit_master(kit_copy, "markdown", lambda text: text.replace("-", "\N{EN DASH}", 1))
+    assert stale_reason(old, sub, _rerun(kit_copy)) is None
+
+
+def test_a_changed_code_cell_of_a_master_regrades_and_says_which(kit_copy, one_student):
+    old, sub, _ = _current(kit_copy, one_student)
+    _edit_master(kit_copy, "code", lambda text: text + "\n# one line more\n")
+    assert stale_reason(old, sub, _rerun(kit_copy)) == f"made with other code in the master of {MASTER}"
+
+
+def test_a_masters_outputs_and_cell_metadata_decide_nothing(kit_copy, one_student):
+    old, sub, _ = _current(kit_copy, one_student)
+    path = kit_copy.solution(MASTER)
+    nb = json.loads(path.read_text())
+    for cell in nb["cells"]:
+        cell.setdefault("metadata", {})["collapsed"] = True
+        if cell["cell_type"] == "code":
+            cell["outputs"], cell["execution_count"] = [{"output_type": "stream", "name": "stdout", "text": "x"}], 3
+    path.write_text(json.dumps(nb))
+    assert stale_reason(old, sub, _rerun(kit_copy)) is None

@@ -23,7 +23,7 @@ def test_the_grading_guide_lists_exactly_the_statuses():
     assert block is not None
     assert block.group(1) == Status.markdown_list()
     assert re.findall(r"^- `(\w+)`", block.group(1), flags=re.M) == [
-        "graded", "missing", "invalid", "forbidden", "timeout", "crashed", "error"]
+        "graded", "blank", "missing", "invalid", "forbidden", "timeout", "crashed", "error"]
 
 
 def _student(*statuses: Status) -> StudentResult:

@@ -18,7 +18,7 @@ import hashlib
 import os
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .. import figures
@@ -27,6 +27,7 @@ from ..engine.cgroup import sweep as sweep_cgroups
 from ..errors import UsageError
 from ..grade import GradingContext, error_notebook, grade_student, student_result
 from ..layout import find_notebook
+from ..model.late import LateInputs
 from ..model.results import NotebookResult, StudentResult
 from ..model.status import Status
 from ..reports.class_report import write_class_report
@@ -37,7 +38,7 @@ from ..workers import Task, grade_in_workers
 from .discover import Submission
 from .shards import SHARD_FILE, ShardLabel
 
-__all__ = ["BatchOutcome", "grade_batch", "stale_reason"]
+__all__ = ["BatchOutcome", "grade_batch", "stale_reason", "with_late", "LATE_CHANGED"]
 
 
 @dataclass
@@ -65,8 +66,21 @@ def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> st
     return reasons[0] if reasons else None
 
 
-def _kept(writer: Writer, sub: Submission, ctx: GradingContext) -> tuple[StudentResult | None, str | None]:
-    """The kept result if it is current, else (None, why it is not) - no reason when there is none."""
+#: Why a kept result is regraded when only what the late policy does to it changed (its feedback says it).
+LATE_CHANGED = "made with another late policy, submission time or extension"
+
+
+def with_late(result: StudentResult, late: LateInputs | None) -> StudentResult:
+    """``result`` with the late policy's marks of now (none without a policy); the scores stay raw."""
+    marks = late.marks(result.student, {nb.name: nb.score for nb in result.notebooks}) if late else ()
+    return result if marks == result.late else replace(result, late=marks)
+
+
+def _kept(writer: Writer, sub: Submission, ctx: GradingContext,
+          late: LateInputs | None = None) -> tuple[StudentResult | None, str | None]:
+    """The kept result if it is current, else (None, why it is not) - no reason when there is none. A result
+    whose late marks would change is regraded too: its feedback must say what was deducted (and a kept
+    result has lost its pictures, so its pages are not rewritten from it)."""
     path = writer.out / sub.student / "result.json"
     if not path.is_file():
         return None, None
@@ -75,6 +89,8 @@ def _kept(writer: Writer, sub: Submission, ctx: GradingContext) -> tuple[Student
         reason = stale_reason(old, sub, ctx)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):  # not a result file this kit wrote
         return None, "unreadable"  # phrased for "1 result was unreadable: regraded"
+    if not reason and with_late(old, late) is not old:
+        reason = LATE_CHANGED
     return (None, reason) if reason else (old, None)
 
 
@@ -136,9 +152,10 @@ def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
                 force: bool = False, progress: Callable[[str, int, int], None] | None = None,
                 worker_setup: Callable[[], None] | None = None,
-                shard: tuple[int, int] | None = None) -> BatchOutcome:
+                shard: tuple[int, int] | None = None, late: LateInputs | None = None) -> BatchOutcome:
     """Grade ``submissions`` into ``out``; see the module docstring. ``shard`` (K, N) is recorded in
-    ``out/shard.json`` so that ``merge`` can check that every shard is there.
+    ``out/shard.json`` so that ``merge`` can check that every shard is there. ``late``: the late policy's
+    inputs, applied to each result before it is written (kept results whose marks would change are regraded).
 
     ``worker_setup`` (a test seam) is called once in each worker process before it grades: the chaos
     tests use it to break one stage for one student where ``--jobs N`` really grades.
@@ -153,7 +170,7 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     outcome = BatchOutcome()
     todo = []
     for sub in submissions:
-        current, reason = (None, None) if force else _kept(writer, sub, ctx)
+        current, reason = (None, None) if force else _kept(writer, sub, ctx, late)
         if current is not None:
             outcome.results.append(current)
             outcome.reused.append(sub.student)
@@ -168,6 +185,7 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
 
     def finish(sub: Submission, result: StudentResult) -> None:
         nonlocal done
+        result = with_late(result, late)
         try:
             writer.write_student(result)
         except Exception as exc:  # its files cannot be written: record that, without the feedback that failed

@@ -43,6 +43,12 @@ def _rubrics(old: Mapping[str, str], new: Mapping[str, str]) -> str | None:
     return f"made with another rubric for {', '.join(changed)}" if changed else None
 
 
+def _masters(old: Mapping[str, str], new: Mapping[str, str]) -> str | None:
+    """Only the masters of the notebooks graded now count, as for rubrics."""
+    changed = sorted(n for n in new if old.get(n) != new[n])
+    return f"made with other code in the master of {', '.join(changed)}" if changed else None
+
+
 def _public_only(old: Any) -> str:
     return "made with --public-only" if old else "made without --public-only"
 
@@ -61,6 +67,9 @@ class KeyOptions:
     kernel_modules: str = field(metadata=_key(_differs("made with a kernel environment that could import other modules")))
     #: A hash of each graded notebook's effective rubric.
     rubrics: Mapping[str, str] = field(metadata=_key(_rubrics, "rubrics"))
+    #: A hash of the code cells of each graded notebook's master, in order (the references are made from them
+    #: alone: a master's Markdown, outputs and metadata decide no grade).
+    masters: Mapping[str, str] = field(metadata=_key(_masters, "masters"))
 
     def to_json(self) -> dict[str, Any]:
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -87,7 +96,7 @@ class ResultKey:
     #: The seed's fingerprint (never the seed), with the attempt where there is one.
     seed: str = field(metadata=_key(_differs("made with another seed"), "seeds"))
     options: KeyOptions | None = field(metadata=_key(_unrecorded))
-    #: The kit's version and fingerprint (code, rubrics, course modules, masters, data).
+    #: The kit's version and fingerprint (its code, rubrics, course modules, data; the masters are ``masters``).
     grader_version: str = field(metadata=_key(_differs(lambda old: f"made by another version of the kit ({old})"),
                                               "grader versions"))
 

@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from .key import KeyOptions, ResultKey
+from .late import LateMark
 from .status import Status
 
 __all__ = ["CaseResult", "FunctionResult", "NotebookResult", "StudentResult", "notebook_names", "shown", "points"]
@@ -113,10 +114,22 @@ class StudentResult:
     #: of a student the grader failed on); with the submission hash, seed and grader version they decide
     #: whether a kept result is current.
     options: dict[str, Any] = field(default_factory=dict)
+    #: The notebooks submitted after their deadline (``model/late.py``): applied when the gradebook is written,
+    #: not part of the result key; the notebooks' own scores stay raw.
+    late: tuple[LateMark, ...] = ()
 
     @property
     def score(self) -> float:
+        """The raw total (before any late penalty), unrounded."""
         return round(sum(n.score for n in self.notebooks), 4)
+
+    def deducted(self, notebook: str) -> float:
+        """The points the late policy takes from ``notebook``'s raw score (0 when on time)."""
+        return sum(m.deducted for m in self.late if m.notebook == notebook)
+
+    def final(self, nb: NotebookResult) -> float:
+        """``nb``'s score after the late penalty."""
+        return max(0.0, round(nb.score - self.deducted(nb.name), 4))
 
     @property
     def max_score(self) -> float:
@@ -124,7 +137,12 @@ class StudentResult:
 
     @property
     def shown_score(self) -> float:
-        """The total people read: the sum of the shown (rounded) notebook scores."""
+        """The total people read: the sum of the shown (rounded) notebook scores after the late penalty."""
+        return shown(sum(shown(self.final(n)) for n in self.notebooks))
+
+    @property
+    def raw_shown_score(self) -> float:
+        """The total before any late penalty, summed as :attr:`shown_score` is."""
         return shown(sum(shown(n.score) for n in self.notebooks))
 
     @property
@@ -163,7 +181,8 @@ class StudentResult:
         plain = {k: v for k, v in data.items() if k != "seed"}
         return cls(**{**plain, "seed_fingerprint": data["seed"],
                       "notebooks": tuple(NotebookResult.from_json(nb) for nb in data["notebooks"]),
-                      "extra_notes": tuple(data.get("extra_notes", ())), "options": dict(data.get("options", {}))})
+                      "extra_notes": tuple(data.get("extra_notes", ())), "options": dict(data.get("options", {})),
+                      "late": tuple(LateMark.from_json(m) for m in data.get("late", ()))})
 
 
 def _compact(nb: dict, transport: bool) -> dict:

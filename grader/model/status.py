@@ -11,10 +11,11 @@ __all__ = ["Status"]
 
 
 class Status(str, Enum):
-    """What happened to one notebook of one student. Only ``graded`` notebooks were scored; in every
-    other case the functions not tested score 0 and the message says why."""
+    """What happened to one notebook of one student. Only ``graded`` notebooks were scored (``blank`` ones
+    were too, and scored 0); in every other case the functions not tested score 0 and the message says why."""
 
     GRADED = "graded"
+    BLANK = "blank"
     MISSING = "missing"
     INVALID = "invalid"
     FORBIDDEN = "forbidden"
@@ -42,6 +43,8 @@ class Status(str, Enum):
 
 _MEANINGS = {
     Status.GRADED: "the notebook ran and its functions were scored",
+    Status.BLANK: "the notebook ran, but every graded function still raises NotImplementedError as released (0 "
+                  "points; a function deleted or one answered makes it graded)",
     Status.MISSING: "the notebook was not submitted",
     Status.INVALID: "the file is not a readable notebook (not JSON, not nbformat 4, too large, a link)",
     Status.FORBIDDEN: "the notebook uses a module the rubric forbids; it was not run",

@@ -24,6 +24,7 @@ class ClassSummary:
     pass_rates: list[tuple[str, str, float, float, float]]  # notebook, function, mean share, full marks, cases
     misconceptions: list[tuple[str, str, int, str]]          # function, mistake, students who made it, hint
     not_graded: list[tuple[str, str, Status, str]]          # student, notebook, status, message
+    blank: list[tuple[str, str]]                            # student, notebook handed in as released
 
 
 def summarize(results: list[StudentResult]) -> ClassSummary:
@@ -32,8 +33,12 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
     mistakes: Counter = Counter()
     hints: dict[str, str] = {}
     not_graded: list[tuple[str, str, Status, str]] = []
+    blank: list[tuple[str, str]] = []
     for r in sorted(results, key=lambda r: r.student):
         for nb in r.notebooks:
+            if nb.status is Status.BLANK:  # says nothing of how hard a function is: kept out of the rates
+                blank.append((r.student, nb.name))
+                continue
             if nb.status is not Status.GRADED:
                 not_graded.append((r.student, nb.name, nb.status, nb.message))
             for fn in nb.functions:
@@ -48,7 +53,8 @@ def summarize(results: list[StudentResult]) -> ClassSummary:
         cases = sum(f.passed for f in fns) / max(1, sum(len(f.cases) for f in fns))
         pass_rates.append((notebook, function, share, full, cases))
     ordered = sorted(mistakes.items(), key=lambda item: (-item[1], item[0]))
-    return ClassSummary(len(results), scores, pass_rates, [(f, m, n, hints[m]) for (f, m), n in ordered], not_graded)
+    return ClassSummary(len(results), scores, pass_rates, [(f, m, n, hints[m]) for (f, m), n in ordered], not_graded,
+                        blank)
 
 
 def _histogram_png(scores: list[float], title: str) -> str:
@@ -101,6 +107,9 @@ def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Do
         blocks += [Picture(_histogram_png(scores, notebook), f"score histogram of {notebook}")
                    for notebook, scores in summary.scores.items() if scores]
     blocks.append(Heading(2, "Pass rate per function", "pass-rates"))
+    if summary.blank:
+        blocks.append(Para(("Blank notebooks are left out of the pass rates and misconceptions (they count as 0 in "
+                            "the scores above).",)))
     if pictures and summary.pass_rates:
         blocks.append(Picture(_pass_rate_png([(f, s) for _, f, s, _, _ in summary.pass_rates]),
                               "pass rate per function, lowest first"))
@@ -121,6 +130,15 @@ def class_report_document(summary: ClassSummary, *, pictures: bool = True) -> Do
         blocks.append(Table(("student", "notebook", "status", "reason"), tuple(summary.not_graded)))
     else:
         blocks.append(Para(("Every notebook of every student was graded.",)))
+    blocks.append(Heading(2, "Blank", "blank"))
+    if summary.blank:
+        blocks.append(Para(("Handed in as released: every graded function still raises NotImplementedError "
+                            "(0 points).",)))
+        blocks.append(Table(("student", "notebooks"), tuple(
+            (student, ", ".join(nb for s, nb in summary.blank if s == student))
+            for student in dict.fromkeys(s for s, _ in summary.blank))))
+    else:
+        blocks.append(Para(("No notebook was handed in blank.",)))
     return Document("Class report", tuple(blocks))
 
 

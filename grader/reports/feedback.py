@@ -27,6 +27,7 @@ from .document import (
     html_page,
     markdown,
 )
+from .late import late_explanation
 from .words import count
 
 __all__ = ["feedback_document", "feedback_markdown", "feedback_html", "function_state", "function_summary", "not_run",
@@ -199,9 +200,11 @@ def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str,
     return blocks
 
 
-def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -> list[Block]:
-    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})",
+def _notebook_blocks(result: StudentResult, nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -> list[Block]:
+    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(result.final(nb))} / {points(nb.max_score)} ({nb.status})",
                                    _anchor(nb.name))]
+    blocks += [Para((late_explanation(m, nb.score),), "failed" if m.deducted else "note")
+               for m in result.late if m.notebook == nb.name]
     if nb.message:
         blocks.append(Para((nb.message,), "" if nb.status == Status.GRADED else "failed"))
     items = [(f"Note: {n}",) for n in nb.notes] + [(text,) for text in cell_error_texts(nb.cell_errors)]
@@ -228,18 +231,22 @@ def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]
     contents = []
     for nb in result.notebooks:
         failing = [fn for fn in nb.functions if function_state(fn) != "passed"]
-        item: list = [Link(nb.name, _anchor(nb.name)), f": {points(nb.score)} / {points(nb.max_score)} ({nb.status})"]
+        late = " (late)" if result.deducted(nb.name) else ""
+        item: list = [Link(nb.name, _anchor(nb.name)),
+                      f": {points(result.final(nb))} / {points(nb.max_score)} ({nb.status}){late}"]
         if failing and nb.status == Status.GRADED:
             item.append("; to look at: ")
             for k, fn in enumerate(failing):
                 item += ([", "] if k else []) + [Link(f"`{fn.name}`", _anchor(nb.name, fn.name))]
         contents.append(tuple(item))
     blocks: list[Block] = [Para(("Contents",), "note"), Bullets(tuple(contents)),
-                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}",), "total")]
+                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}" + (
+                               f" ({points(result.raw_shown_score)} before the late penalty)"
+                               if result.shown_score != result.raw_shown_score else ""),), "total")]
     if result.extra_notes:
         blocks.append(Bullets(tuple((n,) for n in result.extra_notes)))
     for nb in result.notebooks:
-        blocks += _notebook_blocks(nb, pictures)
+        blocks += _notebook_blocks(result, nb, pictures)
     return Document(f"Feedback for {result.student}", tuple(blocks))
 
 

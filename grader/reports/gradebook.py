@@ -4,37 +4,47 @@ from __future__ import annotations
 from ..errors import UsageError
 from ..model.results import StudentResult, notebook_names, points
 from .document import csv_text
+from .late import late_summary
 
 __all__ = ["gradebook_csv", "summary_table", "check_same_rubrics"]
 
 
 def gradebook_csv(results: list[StudentResult]) -> str:
-    """One row per student: student, one column per notebook (every notebook of ``results``), total,
-    max_total, status (points as shown everywhere: two decimals; the total is the sum of the shown
-    notebook scores)."""
+    """One row per student: student, one column per notebook (every notebook of ``results``) after the late
+    penalty, total, max_total, status; then the raw scores beside them (``<notebook> raw``, ``raw_total``) and
+    what the late policy did (``late``). Points as shown everywhere: two decimals; a total is the sum of the
+    shown notebook scores."""
     notebooks = notebook_names(results)
-    rows = [["student", *notebooks, "total", "max_total", "status"]]
+    rows = [["student", *notebooks, "total", "max_total", "status", *(f"{n} raw" for n in notebooks), "raw_total",
+             "late"]]
     for result in sorted(results, key=lambda r: r.student):
-        scores = {nb.name: nb.score for nb in result.notebooks}
-        rows.append([result.student, *(points(scores[n]) if n in scores else "" for n in notebooks),
-                     points(result.shown_score), points(result.max_score), result.status])
+        final = {nb.name: points(result.final(nb)) for nb in result.notebooks}
+        raw = {nb.name: points(nb.score) for nb in result.notebooks}
+        rows.append([result.student, *(final.get(n, "") for n in notebooks), points(result.shown_score),
+                     points(result.max_score), result.status, *(raw.get(n, "") for n in notebooks),
+                     points(result.raw_shown_score), "; ".join(late_summary(m) for m in result.late)])
     return csv_text(rows)
 
 
 def summary_table(results: list[StudentResult]) -> str:
-    """A plain-text table for the terminal, then the notes on files found under other names or in
-    nested folders (the student should hear about them, and so should the instructor)."""
+    """A plain-text table for the terminal (scores after the late penalty, with a ``late`` column when the
+    policy took points from anyone), then the notes on files found under other names or in nested folders
+    (the student should hear about them, and so should the instructor) and on late work."""
     notebooks = notebook_names(results)
-    headers = ["student", *notebooks, "total", "status"]
+    ordered = sorted(results, key=lambda r: r.student)
+    late = any(r.shown_score != r.raw_shown_score for r in results)
+    headers = ["student", *notebooks, "total", *(["late"] if late else []), "status"]
     rows = []
-    for r in sorted(results, key=lambda r: r.student):
-        scores = {nb.name: f"{points(nb.score)}/{points(nb.max_score)}" for nb in r.notebooks}
-        rows.append([r.student, *(scores.get(n, "-") for n in notebooks),
-                     f"{points(r.shown_score)}/{points(r.max_score)}", ", ".join(r.statuses)])
+    for r in ordered:
+        scores = {nb.name: f"{points(r.final(nb))}/{points(nb.max_score)}" for nb in r.notebooks}
+        deducted = r.raw_shown_score - r.shown_score
+        rows.append([r.student, *(scores.get(n, "-") for n in notebooks), f"{points(r.shown_score)}/{points(r.max_score)}",
+                     *([f"-{points(deducted)}" if deducted else ""] if late else []), ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
-    notes = [f"  {r.student}: {note}" for r in sorted(results, key=lambda r: r.student) for note in r.extra_notes]
+    notes = [f"  {r.student}: {note}" for r in ordered for note in r.extra_notes]
+    notes += [f"  {r.student}: late: {late_summary(m)}" for r in ordered for m in r.late]
     if notes:
         lines += ["", "notes:", *notes]
     return "\n".join(lines)
