@@ -12,11 +12,12 @@ from helpers import scaled
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from grader.integrations.lms import canvas_csv, collect, moodle_csv, read_roster
+from grader.integrations.lms import Matching, canvas_csv, collect, match_roster, moodle_csv
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
 from grader.reports.document import FORMULA_START, Exact, csv_records, csv_rows, csv_text
 from grader.reports.gradebook import gradebook_csv
+from grader.reports.roster import read_roster
 
 #: Ids a spreadsheet would evaluate, or whose leading quote it would hide, that ``collect`` can place.
 IDS = ["+4915", "-dash", "=1234", "@home", "jane+cs1@uni.example", "plain"]
@@ -52,13 +53,17 @@ def test_ids_round_trip_from_collect_to_the_lms_exports(tmp_path, layout):
     students = sorted(p.student for p in placed)
     assert students == sorted(IDS)
     roster = read_roster(out / "roster.csv")
-    assert sorted(roster) == students  # the roster guards its cells and reads them back exactly
+    assert sorted(roster.students) == students  # the roster guards its cells and reads them back exactly
     results = [_result(s) for s in students]
     assert [r["student"] for r in csv_records(gradebook_csv(results))] == students
-    canvas = list(csv.reader(io.StringIO(canvas_csv(results, "A", roster))))
+    matching, columns = match_roster(results, roster), {"01_rotations": "A"}
+    canvas = list(csv.reader(io.StringIO(canvas_csv(results, columns, matching, roster.names()))))
     assert [row[1] for row in canvas[2:]] == students  # the LMS's ids, exactly: its import matches them
-    moodle = list(csv.reader(io.StringIO(moodle_csv(results, "A", roster))))
+    moodle = list(csv.reader(io.StringIO(moodle_csv(results, columns, matching, roster.names()))))
     assert [row[0] for row in moodle[1:]] == students
-    # an id the roster does not know is no LMS id: guarded like any other cell
-    unknown = list(csv.reader(io.StringIO(canvas_csv([_result("=evil")], "A", roster))))
-    assert unknown[2][1] == "'=evil"
+    # without a roster the id is a folder name, no LMS id: guarded like any other cell
+    unknown = [_result("=evil")]
+    assert list(csv.reader(io.StringIO(canvas_csv(unknown, columns, match_roster(unknown, read_roster(None)), {}))))[
+        2][1] == "'=evil"
+    # with one, a student it does not know is left out (an import would match nobody, or the wrong one)
+    assert match_roster(unknown, roster) == Matching({}, ("=evil",), tuple(students))

@@ -16,10 +16,10 @@ def notebook_bytes(layout):
     return (layout.examples / "ada_complete" / "02_quaternions.ipynb").read_bytes()
 
 
-def make_zip(path, members):
+def make_zip(path, members, when=(2026, 10, 6, 8, 30, 0)):
     with zipfile.ZipFile(path, "w") as zf:
         for name, data in members.items():
-            zf.writestr(name, data)
+            zf.writestr(zipfile.ZipInfo(name, date_time=when), data)
     return path
 
 
@@ -45,8 +45,16 @@ def test_collect_canvas_and_moodle(tmp_path, notebook_bytes, capsys):
     assert (out / "3" / "01_rotations.ipynb").read_bytes() == b"evil"
     assert not (tmp_path / "etc").exists()
     assert "notes.pdf is not a course notebook" in err and "readme.txt" in err and "an older version" in err
-    roster = {r["student"]: r["name"] for r in csv.DictReader((out / "roster.csv").open())}
-    assert roster["1234"] == "doejane" and roster["77"] == "Ana Li"
+    rows = list(csv.DictReader((out / "roster.csv").open()))
+    assert {r["student"]: r["name"] for r in rows} == {"1234": "doejane", "77": "Ana Li", "3": "evil"}
+    # one row per student and notebook, with the archive's time and Canvas's LATE flag
+    by = {(r["student"], r["notebook"]): r for r in rows}
+    assert sorted(by) == [("1234", "01_rotations"), ("1234", "02_quaternions"), ("3", "01_rotations"),
+                          ("77", "02_quaternions"), ("77", "03_forward_kinematics")]
+    assert by[("1234", "02_quaternions")]["late"] == "yes" and by[("1234", "01_rotations")]["late"] == ""
+    assert by[("1234", "02_quaternions")]["submitted"] == "2026-10-06 08:30:00"
+    assert by[("1234", "01_rotations")]["source"] == "doejane_1234_5679_01_rotations-1.ipynb"
+    assert {r["lms_id"] for r in rows} == {"1234", "77", "3"}
 
 
 def test_collect_rejects_a_non_zip(tmp_path, capsys):
@@ -63,17 +71,19 @@ def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sa
     assert main(["collect", str(archive), "--out", str(subs)]) == 0
     assert main(["grade", str(subs), "--out", str(out), "--seed", "lms", *sandbox_option]) == 0
     capsys.readouterr()
-    assert main(["export", str(out), "--format", "canvas", "--assignment", "Unit 1", "--roster",
+    assert main(["export", str(out), "--format", "canvas", "--column", "02_quaternions=Unit 2 (22)", "--roster",
                  str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
-    assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "Unit 1"]
-    assert rows[1][0] == "Points Possible" and rows[1][5] == "400.00"
+    assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "01_rotations", "Unit 2 (22)",
+                       "03_forward_kinematics", "04_character_animation"]
+    assert rows[1][0] == "Points Possible" and rows[1][5:] == ["100.00"] * 4
     # points as shown everywhere: two decimals
-    assert ["doejane", "1234", "", "", "", "100.00"] in rows and ["Ana Li", "77", "", "", "", "0.00"] in rows
+    assert ["doejane", "1234", "", "", "", "0.00", "100.00", "0.00", "0.00"] in rows
+    assert ["Ana Li", "77", "", "", "", "0.00", "0.00", "0.00", "0.00"] in rows
     assert main(["export", str(out), "--format", "moodle", "--roster", str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
-    assert rows[0][0] == "Identifier" and rows[1][:3] == ["1234", "doejane", "100.00"]
-    assert "02_quaternions: 100.00/100.00 (graded)" in rows[1][3]
+    assert rows[0][:4] == ["Identifier", "Full name", "01_rotations", "01_rotations (Feedback)"]
+    assert rows[1][:2] == ["1234", "doejane"] and rows[1][4:6] == ["100.00", "100.00/100.00 (graded)"]
     target = tmp_path / "grades.jsonl"
     assert main(["export", str(out), "--format", "jsonl", "--out", str(target)]) == 0
     lines = [json.loads(line) for line in target.read_text().splitlines()]
@@ -82,8 +92,8 @@ def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sa
 
 
 def test_a_roster_name_that_looks_like_a_formula_comes_back_as_it_was(tmp_path):
-    from grader.integrations.lms import read_roster
     from grader.reports.document import csv_text
+    from grader.reports.roster import read_roster
 
     (tmp_path / "roster.csv").write_text(csv_text([["student", "name"], ["-u1", "=Ada Lovelace"], ["u2", "Ben"]]))
-    assert read_roster(tmp_path / "roster.csv") == {"-u1": "=Ada Lovelace", "u2": "Ben"}
+    assert read_roster(tmp_path / "roster.csv").names() == {"-u1": "=Ada Lovelace", "u2": "Ben"}

@@ -176,6 +176,12 @@ def columns_of(notebooks: list[str], mapping: Mapping[str, str]) -> dict[str, st
     return named
 
 
+def _id_cell(matching: Matching, student: str) -> str | Exact:
+    """The id cell: a roster's LMS id exactly, for the import to match it; a folder name (no roster) guarded
+    like every other cell of the kit's CSV files (``=1+2`` must not reach a spreadsheet as a formula)."""
+    return matching.ids[student] if matching.no_roster else Exact(matching.ids[student])
+
+
 def _late_note(result: StudentResult, notebook: str) -> str:
     return "; ".join(late_summary(m) for m in result.late if m.notebook == notebook)
 
@@ -195,7 +201,7 @@ def canvas_csv(results: list[StudentResult], columns: Mapping[str, str], matchin
         rows.append(["Points Possible", "", "", "", "", *(points(most[n]) for n in notebooks)])
     for r in kept:
         scores = {nb.name: points(r.final(nb)) for nb in r.notebooks}
-        rows.append([names.get(r.student, r.student), Exact(matching.ids[r.student]), "", "", "",
+        rows.append([names.get(r.student, r.student), _id_cell(matching, r.student), "", "", "",
                      *(scores.get(n, "") for n in notebooks)])
     return csv_text(rows)
 
@@ -213,7 +219,7 @@ def moodle_csv(results: list[StudentResult], columns: Mapping[str, str], matchin
     rows = [header]
     for r in sorted((r for r in results if r.student in matching.ids), key=lambda r: r.student):
         by_name = {nb.name: nb for nb in r.notebooks}
-        row: list[str | Exact] = [Exact(matching.ids[r.student]), names.get(r.student, "")]
+        row: list[str | Exact] = [_id_cell(matching, r.student), names.get(r.student, "")]
         for n in notebooks:
             nb = by_name.get(n)
             if nb is None:
