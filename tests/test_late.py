@@ -178,7 +178,7 @@ def test_course_toml(tmp_path):
 def test_a_wrong_course_toml_says_what_and_where(tmp_path, text, message):
     path = tmp_path / "course.toml"
     path.write_text(text)
-    with pytest.raises(UsageError, match="course.toml") as caught:
+    with pytest.raises(UsageError, match=r"course\.toml") as caught:
         load_settings(path, NOTEBOOKS)
     assert message in str(caught.value)
 
@@ -202,7 +202,7 @@ def test_extensions(tmp_path):
 def test_a_wrong_extensions_file_names_the_line(tmp_path, text, message):
     path = tmp_path / "extensions.csv"
     path.write_text(text)
-    with pytest.raises(UsageError, match="extensions.csv") as caught:
+    with pytest.raises(UsageError, match=r"extensions\.csv") as caught:
         read_extensions(path, NOTEBOOKS)
     assert message in str(caught.value)
     with pytest.raises(UsageError, match="does not exist"):
