@@ -22,8 +22,8 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 from .errors import RubricError
 from .notebooks import CELL_CHARS, NOTEBOOK_MB
 
-__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "Check", "NameChecks", "DEFAULT_RUBRICS",
-           "HIDDEN_FEEDBACK"]
+__all__ = ["KernelLimits", "FunctionRubric", "NotebookRubric", "load_rubric", "Check", "NameChecks", "dotted_names",
+           "DEFAULT_RUBRICS", "HIDDEN_FEEDBACK"]
 
 DEFAULT_RUBRICS = Path(__file__).with_name("rubrics")
 #: What feedback shows of a failed hidden case: the label (with pass/fail, error size, diagnosis), also
@@ -36,7 +36,11 @@ class KernelLimits:
     """Resource limits of one kernel and everything it starts (the rubric's ``[limits]`` table)."""
 
     memory_mb: int = 2048
-    cpu_seconds: int = 600
+    #: The notebook's CPU budget: CPU seconds of all the kernel's processes together, in cells, harness cells
+    #: and between them (the grader stops the notebook past it); each process's rlimit is twice that.
+    cpu_seconds: int = 300
+    #: The CPUs the kernel's processes together may use at once (its cgroup's CPU quota, where it has one).
+    cpus: float = 1.0
     processes: int = 64
     file_size_mb: int = 64
     open_files: int = 256
@@ -51,8 +55,9 @@ class KernelLimits:
     cell_chars: int = CELL_CHARS
 
     def rlimits(self) -> dict[str, int]:
-        """The kernel boot script's limit names and values."""
-        return {"memory_bytes": self.memory_mb * 2**20, "cpu_seconds": self.cpu_seconds,
+        """The kernel boot script's limit names and values. The CPU rlimit is a backstop at twice the notebook's
+        budget: the grader's watchdog, which counts every process, stops the notebook first."""
+        return {"memory_bytes": self.memory_mb * 2**20, "cpu_seconds": 2 * self.cpu_seconds,
                 "processes": self.processes, "file_bytes": self.file_size_mb * 2**20,
                 "open_files": self.open_files}
 
@@ -94,6 +99,9 @@ class NotebookRubric:
     notebook_timeout: float = 300.0
     #: Modules a notebook may not import (the course's defaults fill it in where the rubric does not set it).
     forbidden_imports: tuple[str, ...] = ()
+    #: Dotted names inside allowed modules that would do a graded function's work (a class, a function, a
+    #: method: ``mpl_toolkits.mplot3d.axes3d._Quaternion``); the course's defaults fill it in likewise.
+    forbidden_names: tuple[str, ...] = ()
     limits: KernelLimits = field(default_factory=KernelLimits)
     #: What feedback shows of failed hidden cases: "label" (default), "input" or "full".
     hidden_feedback: str = "label"
@@ -144,17 +152,25 @@ def _modules(value: Any) -> str | None:
     return None if ok else "a list of module names (strings)"
 
 
+def dotted_names(value: Any) -> str | None:
+    """``forbidden_names``: what a list of dotted names inside modules should be, or None when it is that."""
+    ok = isinstance(value, (list, tuple)) and all(
+        isinstance(n, str) and len(n.split(".")) >= 2 and all(part.isidentifier() for part in n.split("."))
+        for n in value)
+    return None if ok else "a list of dotted names of a module's attributes (strings such as 'package.module.Name')"
+
+
 _FUNCTION_KEYS: dict[str, Check] = {
     "points": _number(0), "compare": _text, "tol": _number(0, above=True),
     "angle_tol": _number(0, above=True), "hidden": _whole(0), "timeout": _number(0, above=True),
     "oracle": _text, "diagnosed_share": _number(0, high=1),
 }
-_LIMIT_KEYS: dict[str, Check] = {key: _whole(1) for key in (
+_LIMIT_KEYS: dict[str, Check] = {**{key: _whole(1) for key in (
     "memory_mb", "cpu_seconds", "processes", "file_size_mb", "open_files", "output_bytes_per_cell", "output_bytes",
-    "disk_mb", "notebook_mb", "cell_chars")}
+    "disk_mb", "notebook_mb", "cell_chars")}, "cpus": _number(0.01, high=1024)}
 _NOTEBOOK_KEYS: dict[str, Check] = {
     "notebook": _text, "title": _text, "course_module": _text, "cell_timeout": _number(0, above=True),
-    "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules,
+    "notebook_timeout": _number(0, above=True), "forbidden_imports": _modules, "forbidden_names": dotted_names,
     "hidden_feedback": _one_of(HIDDEN_FEEDBACK),
 }
 
@@ -185,7 +201,7 @@ def load_rubric(path: Path, names: NameChecks | None = None, defaults: Mapping[s
 
     ``names(course_module)`` gives the checks of ``compare`` and ``oracle`` (the course registry's: the
     judge's comparators and the course module's; without it, any name). ``defaults`` fill in top-level
-    keys the rubric does not set (the course's ``forbidden_imports``)."""
+    keys the rubric does not set (the course's ``forbidden_imports`` and ``forbidden_names``)."""
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -200,6 +216,8 @@ def load_rubric(path: Path, names: NameChecks | None = None, defaults: Mapping[s
     if "forbidden_imports" in top:
         top["forbidden_imports"] = tuple(top["forbidden_imports"])
     function_keys = {**_FUNCTION_KEYS, **(names(top["course_module"]) if names else {})}
+    if "forbidden_names" in top:
+        top["forbidden_names"] = tuple(top["forbidden_names"])
     functions = []
     for name, table in functions_table.items():
         where = f"{path} [functions.{name}]"

@@ -6,11 +6,14 @@ cases, expected, received).
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..boundary import Boundary, Stage
 from ..kinematics.tree import KinematicTree
 from ..model.cases import Case
 from ..model.results import CaseResult, FunctionResult
@@ -54,11 +57,15 @@ Diagnoser = Callable[[FunctionRubric, Case, Any, Any], "tuple[str, str] | None"]
 
 def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
                 signature: str = "", diagnose: Diagnoser | None = None,
-                comparators: Mapping[str, Comparison] | None = None) -> list[Judged]:
+                comparators: Mapping[str, Comparison] | None = None, boundary: Boundary | None = None
+                ) -> list[Judged]:
     """Every case judged, with its full record (everything known, as a public case shows it) and what came
     back: what :func:`~grader.judge.disclose.disclose` strips for a hidden case, and what the points count.
-    ``comparators`` are the course module's, for a ``compare`` that is not built in."""
-    verdicts = [judge(case, exp, got, rubric, comparators) for case, exp, got in zip(cases, expected, received)]
+    ``comparators`` are the course module's, for a ``compare`` that is not built in. Whatever is done with a
+    received value (compared, diagnosed, formatted) runs in ``boundary``: what fails there fails that case
+    (or loses its hint, or shows no answer), with a note."""
+    boundary = boundary or Boundary()
+    verdicts = [judge(case, exp, got, rubric, comparators, boundary) for case, exp, got in zip(cases, expected, received)]
     # An invalid input is answered right by raising ValueError, which a function that computes nothing
     # does too: such cases count only once the function also passes a case with a valid input.
     invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
@@ -72,19 +79,54 @@ def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], 
                                      "the function also passes a case with a valid input")
         diagnosis = ("", "")
         if not verdict.passed and diagnose is not None:
-            diagnosis = diagnose(rubric, case, exp, got) or ("", "")
+            diagnosis = boundary.guard(Stage.DIAGNOSE, rubric.name, case.public,
+                                       functools.partial(_diagnosis, diagnose, rubric, case, exp, got), lambda: ("", ""))
         message = verdict.message
         if case.public and isinstance(got, Raised) and got.ename == "TypeError" and "argument" in got.evalue and signature:
             message += f". The grader calls {signature}: keep the signature of the assignment"
         failed = not verdict.passed
+        answer = _Answer(message)
+        if failed:
+            answer = boundary.guard(Stage.FORMAT, rubric.name, case.public,
+                                    functools.partial(_answer, message, case, exp, got, joints),
+                                    functools.partial(_unshown, message, case, got))
         full = CaseResult(
-            label=case.label, public=case.public, passed=verdict.passed, message=message, tags=case.tags,
+            label=case.label, public=case.public, passed=verdict.passed, message=answer.message, tags=case.tags,
             inputs=_format_inputs(case) if failed else "", expected=format_value(exp) if failed else "",
-            received=format_value(got) if failed else "", error=verdict.error, unit=verdict.unit,
+            received=answer.received, error=verdict.error, unit=verdict.unit,
             diagnosis=diagnosis[0], hint=diagnosis[1], traceback=got.traceback if isinstance(got, Raised) else "",
-            ran=not isinstance(got, Missing), joints=joints(case, exp, got) if failed and joints else ())
-        judged.append(Judged(full, got, grader_message=refused_only))
+            ran=not isinstance(got, Missing), joints=answer.joints)
+        judged.append(Judged(full, got, grader_message=refused_only or answer.grader_message))
     return judged
+
+
+def _diagnosis(diagnose: Diagnoser, rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> tuple[str, str]:
+    found = diagnose(rubric, case, expected, received)
+    return ("", "") if found is None else (str(found[0]), str(found[1]))
+
+
+@dataclass(frozen=True)
+class _Answer:
+    """What a failed case's full record shows of the answer: its message, the answer itself, the joints that
+    are off; ``grader_message`` when the message is a phrase of the grader's in place of the judge's."""
+
+    message: str
+    received: str = ""
+    joints: tuple[tuple[str, float, float], ...] = ()
+    grader_message: bool = False
+
+
+def _answer(message: str, case: Case, expected: Any, received: Any, joints: JointErrors | None) -> _Answer:
+    return _Answer(message, format_value(received), joints(case, expected, received) if joints else ())
+
+
+def _unshown(message: str, case: Case, received: Any) -> _Answer:
+    """The record of a failed case whose answer could not be shown: the judge's words where everything may
+    be shown, else a phrase of the grader's."""
+    if case.public:
+        return _Answer(message)
+    return _Answer("raised an exception" if isinstance(received, Raised) else "the answer is wrong",
+                   grader_message=True)
 
 
 def _joints(compare: str, comparators: Mapping[str, Comparison] | None) -> JointErrors | None:
@@ -98,12 +140,12 @@ def _joints(compare: str, comparators: Mapping[str, Comparison] | None) -> Joint
 
 def score_function(rubric: FunctionRubric, cases: list[Case], expected: list[Any], received: list[Any],
                    signature: str = "", diagnose: Diagnoser | None = None,
-                   hidden_feedback: str = "label", comparators: Mapping[str, Comparison] | None = None
-                   ) -> FunctionResult:
+                   hidden_feedback: str = "label", comparators: Mapping[str, Comparison] | None = None,
+                   boundary: Boundary | None = None) -> FunctionResult:
     """Judge every case (:func:`judge_cases`); points = rubric points x the share of cases passed (+ the
     diagnosed share of each failed case with a diagnosis); each record as ``hidden_feedback`` (a rubric's,
     see ``rubric.HIDDEN_FEEDBACK``) lets it be shown (:func:`~grader.judge.disclose.disclose`)."""
-    judged = judge_cases(rubric, cases, expected, received, signature, diagnose, comparators)
+    judged = judge_cases(rubric, cases, expected, received, signature, diagnose, comparators, boundary)
     credit = sum((1.0 if j.full.passed else (rubric.diagnosed_share if j.full.diagnosis else 0.0) for j in judged), 0.0)
     score = rubric.points * credit / len(cases) if cases else 0.0
     return FunctionResult(rubric.name, round(score, 4), float(rubric.points),

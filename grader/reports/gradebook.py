@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from ..errors import UsageError
 from ..model.results import StudentResult, notebook_names, points
-from .document import csv_text
+from .document import csv_text, plain
 from .late import late_summary
 
 __all__ = ["gradebook_csv", "summary_table", "check_same_rubrics"]
@@ -38,13 +38,14 @@ def summary_table(results: list[StudentResult]) -> str:
     for r in ordered:
         scores = {nb.name: f"{points(r.final(nb))}/{points(nb.max_score)}" for nb in r.notebooks}
         deducted = r.raw_shown_score - r.shown_score
-        rows.append([r.student, *(scores.get(n, "-") for n in notebooks), f"{points(r.shown_score)}/{points(r.max_score)}",
+        rows.append([plain(r.student), *(scores.get(n, "-") for n in notebooks),
+                     f"{points(r.shown_score)}/{points(r.max_score)}",
                      *([f"-{points(deducted)}" if deducted else ""] if late else []), ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
-    notes = [f"  {r.student}: {note}" for r in ordered for note in r.extra_notes]
-    notes += [f"  {r.student}: late: {late_summary(m)}" for r in ordered for m in r.late]
+    notes = [f"  {plain((r.student, ': ', note))}" for r in ordered for note in r.extra_notes]
+    notes += [f"  {plain((r.student, ': late: ', late_summary(m)))}" for r in ordered for m in r.late]
     if notes:
         lines += ["", "notes:", *notes]
     return "\n".join(lines)
