@@ -27,10 +27,12 @@ from .layout import Layout
 from .notebooks import clear_outputs, normalized_text, read_notebook
 
 __all__ = ["release_notebook", "export_robot", "fk_checks",
-           "build_release", "write_release", "stale_files", "stale_assignments", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
+           "build_release", "write_release", "stale_files", "stale_assignments", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT",
+           "LATE_STUDENT"]
 
-#: Example students generated from the masters (the others under examples/ are written by hand).
-COMPLETE_STUDENT, UNTOUCHED_STUDENT = "ada_complete", "ben_untouched"
+#: Example students generated from the masters (the others under examples/ are written by hand). The late
+#: student hands in the masters too, one of them after its deadline (examples/submissions/roster.csv).
+COMPLETE_STUDENT, UNTOUCHED_STUDENT, LATE_STUDENT = "ada_complete", "ben_untouched", "fay_late"
 _FK_CHECK_SEED = 20261214
 
 
@@ -94,7 +96,8 @@ def build_release(layout: Layout, course: Course, library: RobotLibrary | None =
         released = normalized_text(release_notebook(master))
         files[layout.assignment(name)] = released
         files[layout.examples / UNTOUCHED_STUDENT / f"{name}.ipynb"] = released
-        files[layout.examples / COMPLETE_STUDENT / f"{name}.ipynb"] = normalized_text(clear_outputs(master))
+        for student in (COMPLETE_STUDENT, LATE_STUDENT):
+            files[layout.examples / student / f"{name}.ipynb"] = normalized_text(clear_outputs(master))
     for robot in STUDENT_ROBOTS:
         files[layout.data / f"{robot}.json"] = export_robot(robot, library)
     files[layout.data / "fk_checks.json"] = _json_text(fk_checks(library))

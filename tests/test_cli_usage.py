@@ -174,7 +174,7 @@ def test_stray_names_and_nested_folders_are_found_and_said(tmp_path, layout, cap
 
 
 @pytest.mark.slow
-def test_the_shipped_workflow_layout_five_students_four_shards(tmp_path, layout, capsys):
+def test_the_shipped_workflow_layout_seven_students_four_shards(tmp_path, layout, capsys):
     """What .github/workflows/grade-class.yml runs with its default input: examples/submissions in 4
     shards (one of them empty), then the merge of grades-0..3."""
     common = ["--seed", "workflow", "--timeout", "120", "--jobs", "2"]
@@ -191,9 +191,9 @@ def test_the_shipped_workflow_layout_five_students_four_shards(tmp_path, layout,
     assert main(["merge", *shards[:3], "--out", str(tmp_path / "partial"), "--allow-partial"]) == 0
     assert main(["merge", *shards, "--out", str(tmp_path / "grades")]) == 0
     rows = list(csv.DictReader((tmp_path / "grades" / "gradebook.csv").open()))
-    assert [r["student"] for r in rows] == sorted(p.name for p in layout.examples.iterdir())
-    assert "5 students from 4 folders merged" in capsys.readouterr().out
-    assert "5 students." in (tmp_path / "grades" / "class_report.md").read_text()
+    assert [r["student"] for r in rows] == sorted(p.name for p in layout.examples.iterdir() if p.is_dir())
+    assert "7 students from 4 folders merged" in capsys.readouterr().out
+    assert "7 students." in (tmp_path / "grades" / "class_report.md").read_text()
 
 
 def test_exit_statuses_are_documented_in_help(capsys):

@@ -34,13 +34,14 @@ def test_complete_student_gets_full_marks(graded_examples):
         assert nb.stages["run"] >= nb.seconds > 0
 
 
-def test_untouched_skeleton_gets_zero_with_not_implemented(graded_examples):
+def test_untouched_skeleton_is_blank_with_zero_and_not_implemented(graded_examples):
     res = result(graded_examples, "ben_untouched")
-    assert res.score == 0 and res.status is Status.GRADED
+    assert res.score == 0 and res.status is Status.BLANK and {nb.status for nb in res.notebooks} == {Status.BLANK}
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
     assert "Not implemented yet: replace `raise NotImplementedError()` with your code." in rendered_text(
         graded_examples / "ben_untouched" / "feedback.md")
+    assert "01_rotations: 0.00 / 100.00 (blank)" in rendered_text(graded_examples / "ben_untouched" / "feedback.md")
 
 
 def _expected_passes(robots):
@@ -175,15 +176,43 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     assert res.status is Status.GRADED
 
 
+STUDENTS = ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops", "fay_late", "gil_copied"]
+
+
 def test_gradebook(graded_examples):
     rows = list(csv.DictReader((graded_examples / "gradebook.csv").open()))
-    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status"]
+    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status", *(f"{n} raw" for n in NOTEBOOKS),
+                             "raw_total", "late"]
     by_student = {r["student"]: r for r in rows}
-    assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
+    assert sorted(by_student) == STUDENTS
     assert by_student["ada_complete"]["total"] == "400.00" and by_student["eve_loops"]["status"] == "graded"
-    assert by_student["dan_invalid"]["02_quaternions"] == "100.00"
-    for row in rows:  # the total is the sum of the notebook scores as shown
-        assert f"{sum(float(row[n]) for n in NOTEBOOKS):.2f}" == row["total"]
+    assert by_student["dan_invalid"]["02_quaternions"] == "100.00" and by_student["ben_untouched"]["status"] == "blank"
+    for row in rows:  # the total is the sum of the notebook scores as shown; the raw ones are kept beside them
+        assert f"{sum(float(row[n]) for n in NOTEBOOKS if row[n]):.2f}" == row["total"]
+        assert f"{sum(float(row[f'{n} raw']) for n in NOTEBOOKS if row[n]):.2f}" == row["raw_total"]
+        if row["student"] != "fay_late":
+            assert row["raw_total"] == row["total"] and row["late"] == ""
+
+
+def test_the_late_student(graded_examples):
+    """fay hands in the masters: 03 ten minutes after its deadline (within the 15 minutes of grace), 04
+    1 d 9 h 31 min after (two started days at 10%: 20% of her 100 points), as course.toml and
+    examples/submissions/roster.csv say."""
+    fay = {r["student"]: r for r in csv.DictReader((graded_examples / "gradebook.csv").open())}["fay_late"]
+    assert [fay[n] for n in NOTEBOOKS] == ["100.00", "100.00", "100.00", "80.00"]
+    assert [fay[f"{n} raw"] for n in NOTEBOOKS] == ["100.00"] * 4
+    assert (fay["total"], fay["raw_total"], fay["status"]) == ("380.00", "400.00", "graded")
+    assert fay["late"] == ("03_forward_kinematics submitted 2026-11-03 00:09:00, 10 min after the deadline "
+                           "2026-11-02 23:59:00: within the grace period, nothing deducted; 04_character_animation "
+                           "submitted 2026-11-18 09:30:00, 1 d 9 h 31 min after the deadline 2026-11-16 23:59:00: "
+                           "-20% (-20.00 points)")
+    res = result(graded_examples, "fay_late")
+    assert res.score == 400 and [nb.score for nb in res.notebooks] == [100] * 4  # result.json keeps the raw scores
+    text = rendered_text(graded_examples / "fay_late" / "feedback.md")
+    assert "04_character_animation: 80.00 / 100.00 (graded)" in text
+    assert "Total: 380.00 / 400.00 (400.00 before the late penalty)" in text
+    assert ("The course deducts 10% of the notebook's points for every started day after the deadline after a "
+            "grace period of 15 min, at most 50%. Your score: 80.00 (100.00 before the penalty).") in text
 
 
 def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
@@ -218,7 +247,10 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, 
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     capsys.readouterr()
     assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
-    assert "0 graded, 5 unchanged" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "0 graded, 7 unchanged" in printed
+    assert "late: 2 notebooks of 1 student submitted after the deadline, 20.00 points deducted" in printed
+    assert "blank (handed in as released, every function still raising NotImplementedError): ben_untouched" in printed
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
     assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option,
                  "--force"]) == 0
@@ -231,12 +263,18 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, 
 
 def test_class_report(graded_examples, copy_of):
     text = (graded_examples / "class_report.md").read_text()
-    assert "5 students." in text
+    assert "7 students." in text
+    assert "| ben_untouched | 01_rotations, 02_quaternions, 03_forward_kinematics, 04_character_animation |" in text
+    assert "ben_untouched | 01_rotations | blank" not in text  # blank is its own section, not "not graded"
     assert "| dan_invalid | 01_rotations | invalid |" in text and "| dan_invalid | 03_forward_kinematics | missing |" in text
     assert "eve_loops" not in text  # her stray loop was interrupted: all her notebooks were graded
-    # only an actual wrong answer counts: carla made these mistakes, nobody else
-    assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
-    assert "| 02_quaternions | `quat_mul` | 69% | 60% |" in text  # 3 of 5 full marks, carla 15/32 of 10 points
+    # only an actual wrong answer counts: carla made these mistakes, and gil copied her quat_mul
+    assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 2 |" in text
+    # ben's blank notebook is left out: 4 of the 6 others have full marks, carla and gil their share of 10 points
+    shares = [f.score / f.max_score for s in ("carla_buggy", "gil_copied") for f in functions(result(
+        graded_examples, s), "02_quaternions").values() if f.name == "quat_mul"]
+    assert all(0 < share < 1 for share in shares)
+    assert f"| 02_quaternions | `quat_mul` | {(4 + sum(shares)) / 6:.0%} | 67% |" in text
     page = (graded_examples / "class_report.html").read_text()
     assert page.count("data:image/png;base64,") == 5  # a histogram per notebook (four) and the pass-rate bars
     assert "| `fk_clip` | bvh_xyzw | 1 |" in text and "| `channel_rotation` | bvh_degrees | 1 |" in text

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from grader.integrations.lms import canvas_csv, moodle_csv
+from grader.integrations.lms import canvas_csv, match_roster, moodle_csv
 from grader.model.results import CaseResult, FunctionResult, NotebookResult, StudentResult, points, shown
 from grader.model.status import Status
 from grader.reports.check import check_lines
@@ -16,6 +16,7 @@ from grader.reports.class_report import class_report_html, class_report_markdown
 from grader.reports.document import Bullets, Code, CodeBlock, Document, Heading, Link, Para, Table, html_page, markdown
 from grader.reports.feedback import diff_spans, feedback_html, feedback_markdown
 from grader.reports.gradebook import gradebook_csv, summary_table
+from grader.reports.roster import Roster
 
 
 def student(name: str, notebooks: tuple[NotebookResult, ...], notes: tuple[str, ...] = ()) -> StudentResult:
@@ -44,8 +45,10 @@ def test_totals_are_the_sum_of_the_shown_notebook_scores():
     assert row["total"] == "99.99" and row["01_rotations"] == "33.33"
     assert "99.99/300.00" in summary_table([r])
     assert "Total: 99.99 / 300.00" in feedback_markdown(r)
-    assert list(csv.reader(io.StringIO(canvas_csv([r], "A", {}))))[2][5] == "99.99"
-    assert list(csv.reader(io.StringIO(moodle_csv([r], "A", {}))))[1][2] == "99.99"
+    # an LMS gets each notebook's score as shown, in its own column
+    columns, matching = {n: n for n in names}, match_roster([r], Roster())
+    assert list(csv.reader(io.StringIO(canvas_csv([r], columns, matching, {}))))[2][5:] == ["33.33"] * 3
+    assert list(csv.reader(io.StringIO(moodle_csv([r], columns, matching, {}))))[1][2::2] == ["33.33"] * 3
 
 
 def test_summary_table_shows_every_status_and_the_notes():
