@@ -388,12 +388,13 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
     blank = [r.student for r in outcome.results if Status.BLANK in r.statuses]
     if blank:
         print(f"blank (handed in as released, every function still raising NotImplementedError): {', '.join(blank)}")
-    late_students = [r for r in outcome.results if r.late]
-    if late_students:
-        deducted = sum(r.raw_shown_score - r.shown_score for r in late_students)
-        print(f"late: {count(sum(len(r.late) for r in late_students), 'notebook')} of "
-              f"{count(len(late_students), 'student')} submitted after the deadline, {deducted:.2f} points deducted "
-              f"(course.toml; raw scores kept beside them in the gradebook)")
+    marks = [m for r in outcome.results for m in r.late]
+    if marks:
+        penalised = [m for m in marks if m.deducted]
+        spared = f"; {len(marks) - len(penalised)} more late within the grace period, an extension or excused" if (
+            len(marks) > len(penalised)) else ""
+        print(f"late: {count(len(penalised), 'notebook')} penalised, {sum(m.deducted for m in penalised):.2f} points "
+              f"deducted{spared} (course.toml; the raw scores are kept beside them in the gradebook)")
     for result in outcome.errored:
         failed = ", ".join(nb.name for nb in result.notebooks if nb.status is Status.ERROR)
         print(f"error: the grader failed on {result.student} ({failed}); its traceback is in "

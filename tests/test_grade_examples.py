@@ -249,7 +249,8 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, 
     assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
     printed = capsys.readouterr().out
     assert "0 graded, 7 unchanged" in printed
-    assert "late: 2 notebooks of 1 student submitted after the deadline, 20.00 points deducted" in printed
+    assert ("late: 1 notebook penalised, 20.00 points deducted; 1 more late within the grace period, an extension "
+            "or excused") in printed
     assert "blank (handed in as released, every function still raising NotImplementedError): ben_untouched" in printed
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
     assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option,

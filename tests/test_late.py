@@ -232,3 +232,61 @@ def test_an_older_roster_is_read_and_a_bad_time_is_refused(tmp_path):
     path.write_text("student,notebook,submitted\n42,01_a,2026-10-05T23:59:00+00:00\n")
     with pytest.raises(UsageError, match="has a UTC offset"):
         read_roster(path)
+
+
+# --- graded for real: the policy applied by `grade`, an extension granted afterwards ---------------------------
+
+@pytest.mark.slow
+def test_an_extension_granted_after_grading_changes_only_that_students_penalty(tmp_path, layout, capsys,
+                                                                               sandbox_option):
+    """A kit whose course.toml gives 02_quaternions a deadline; fay hands it in 26 h late, ann on time. Then
+    the instructor excuses fay in the extensions file: the next run regrades fay alone and says why, her
+    feedback and the gradebook say she was excused; ann's result is kept. The kit's master also had a
+    Markdown cell edited: `grade` says assignments/ is stale, in one line, and regrades nobody for it."""
+    import json
+    import shutil
+
+    from grader.cli import main
+
+    kit = tmp_path / "kit"
+    shutil.copytree(layout.solutions, kit / "solutions")
+    (kit / "assignments").mkdir()
+    for item in layout.assignments.iterdir():
+        (kit / "assignments" / item.name).symlink_to(item)
+    (kit / "course.toml").write_text('[late]\npenalty_percent = 10\ncap_percent = 50\nextensions = "ext.csv"\n'
+                                     '[late.deadlines]\n02_quaternions = 2026-10-19T23:59:00\n')
+    (kit / "ext.csv").write_text("student,notebook,extension\n")
+    subs = tmp_path / "subs"
+    for student in ("ann", "fay"):
+        (subs / student).mkdir(parents=True)
+        shutil.copyfile(layout.examples / "ada_complete" / "02_quaternions.ipynb", subs / student / "02_quaternions.ipynb")
+    (subs / "roster.csv").write_text(roster_csv([
+        RosterRow("ann", "Ann", "02_quaternions", submitted=datetime(2026, 10, 19, 12, 0)),
+        RosterRow("fay", "Fay", "02_quaternions", submitted=datetime(2026, 10, 21, 2, 0))]))
+    master = kit / "solutions" / "02_quaternions.ipynb"
+    nb = json.loads(master.read_text())
+    cell = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
+    cell["source"] = "".join(cell["source"]) + " (edited)"
+    master.write_text(json.dumps(nb, indent=1))
+    out = tmp_path / "out"
+    args = ["--root", str(kit), "grade", str(subs), "--out", str(out), "--seed", "late", *sandbox_option]
+
+    def gradebook() -> dict:
+        import csv
+        return {r["student"]: r for r in csv.DictReader((out / "gradebook.csv").open())}
+
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    stale = [line for line in captured.err.splitlines() if "assignments/ is stale" in line]
+    assert stale == ["warning: assignments/ is stale against solutions/ (02_quaternions): students check against "
+                     "other notebooks than the masters graded now; run `kinegrade release`"]
+    # 1 d 2 h 1 min late: two started days, 20%
+    assert (gradebook()["fay"]["02_quaternions"], gradebook()["fay"]["02_quaternions raw"]) == ("80.00", "100.00")
+    assert gradebook()["ann"]["02_quaternions"] == "100.00" and gradebook()["ann"]["late"] == ""
+    (kit / "ext.csv").write_text("student,notebook,extension\nfay,02_quaternions,excused\n")
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "1 result was made with another late policy, submission time or extension: regraded" in printed
+    assert "1 graded, 1 unchanged" in printed  # the Markdown edit regraded nobody
+    assert gradebook()["fay"]["02_quaternions"] == "100.00" and "excused, nothing deducted" in gradebook()["fay"]["late"]
+    assert "excused, nothing deducted. Your score stays 100.00." in (out / "fay" / "feedback.md").read_text()

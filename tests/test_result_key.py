@@ -262,3 +262,12 @@ def test_a_masters_outputs_and_cell_metadata_decide_nothing(kit_copy, one_studen
             cell["outputs"], cell["execution_count"] = [{"output_type": "stream", "name": "stdout", "text": "x"}], 3
     path.write_text(json.dumps(nb))
     assert stale_reason(old, sub, _rerun(kit_copy)) is None
+
+
+def test_assignments_are_stale_when_a_master_changes_at_all(kit_copy):
+    from grader.release import stale_assignments
+
+    course = load_course(kit_copy)
+    assert stale_assignments(kit_copy, course) == []
+    _edit_master(kit_copy, "markdown", lambda text: text.replace("-", "\N{EN DASH}", 1))  # students see the prose
+    assert stale_assignments(kit_copy, course) == [MASTER]
