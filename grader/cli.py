@@ -412,16 +412,16 @@ def _late_inputs(args: argparse.Namespace, layout: Layout, course: Course) -> La
     from .model.late import LateInputs
     from .reports.roster import ROSTER_FILE, read_roster
 
-    settings = load_settings(layout.course_settings, course.names)
-    if settings.late is None:
-        return None
     roster_path = args.roster
-    if roster_path is None:
+    if roster_path is None:  # beside the student folders (or the student folder) graded
         here = args.submissions if args.submissions.is_dir() else args.submissions.parent
         found = [p / ROSTER_FILE for p in (here, here.parent) if (p / ROSTER_FILE).is_file()]
         roster_path = found[0] if found else None
     elif not roster_path.is_file():
         raise UsageError(f"--roster {roster_path} does not exist (it is the roster.csv `kinegrade collect` wrote)")
+    settings = load_settings(layout.course_settings, course.names)
+    if settings.late is None:
+        return None
     roster = read_roster(roster_path)
     extensions = read_extensions(settings.extensions, course.names)
     if settings.late.deadlines and not any(roster.submitted(s) for s in roster.students):

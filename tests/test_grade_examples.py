@@ -10,7 +10,7 @@ from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, rendered_text, with
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
-from grader.grade import GradingContext, GradingOptions
+from grader.grade import BLANK_MESSAGE, GradingContext, GradingOptions
 from grader.model.status import Status
 from grader.reports.store import read_result
 
@@ -39,9 +39,9 @@ def test_untouched_skeleton_is_blank_with_zero_and_not_implemented(graded_exampl
     assert res.score == 0 and res.status is Status.BLANK and {nb.status for nb in res.notebooks} == {Status.BLANK}
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
-    assert "Not implemented yet: replace `raise NotImplementedError()` with your code." in rendered_text(
-        graded_examples / "ben_untouched" / "feedback.md")
-    assert "01_rotations: 0.00 / 100.00 (blank)" in rendered_text(graded_examples / "ben_untouched" / "feedback.md")
+    text = rendered_text(graded_examples / "ben_untouched" / "feedback.md")
+    assert "01_rotations: 0.00 / 100.00 (blank)" in text and BLANK_MESSAGE in text  # once per notebook, not per function
+    assert text.count(BLANK_MESSAGE) == 4
 
 
 def _expected_passes(robots):

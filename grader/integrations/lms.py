@@ -150,10 +150,6 @@ class Matching:
     #: No roster was given: every student's id is the folder name (right when ``collect`` made the folders).
     no_roster: bool = False
 
-    @property
-    def complete(self) -> bool:
-        return not (self.unmatched or self.missing or self.no_roster)
-
 
 def match_roster(results: list[StudentResult], roster: Roster) -> Matching:
     """Each graded student's LMS id from ``roster`` (without one: the folder name, flagged)."""
