@@ -292,7 +292,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     stages.done("judge and pictures")
     status, message = _STATUS_OF[execution.outcome], execution.message
     if status is Status.GRADED and is_blank({f.name: execution.outputs[f.name] for f in rubric.functions}):
-        status, message = Status.BLANK, BLANK_MESSAGE
+        status, message = Status.BLANK, BLANK_MESSAGE + (f"; {message}" if message else "")
     cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
                          "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
                         for e in execution.cell_errors)

@@ -214,13 +214,20 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
             result = read_result(out / attack.name / "result.json")
             nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
             story = "\n".join([nb.message, *(f"{e['ename']}: {e['evalue']}" for e in nb.cell_errors)])
-            assert result.score == 0 and nb.status in attack.statuses, (nb.status, story)
+            assert result.score == 0 and nb.status in allowed(attack), (nb.status, story)
             assert re.search(attack.reason, story), story
         assert f"connection folder uid {uid}, " in (out / "fill_connection_folder" / "result.json").read_text()
         assert not connected(host_socket)
         assert [p.name for p in scratch.iterdir() if p.name.startswith(PREFIX)] == []  # every kernel's folders went
     finally:
         host_socket.close()
+
+
+def allowed(attack: Attack) -> tuple[Status, ...]:
+    """The statuses ``attack`` may end with: its own, and ``blank`` where it may be graded at 0 (an attack built
+    on the skeleton answers nothing, however its other cells misbehave)."""
+    blank = (Status.BLANK,) if Status.GRADED in attack.statuses and attack.max_score == 0 else ()
+    return (*attack.statuses, *blank)
 
 
 def test_no_kernel_cgroup_is_left(batch):
@@ -248,7 +255,7 @@ def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack
     result = read_result(batch["folder"][attack.name] / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score <= attack.max_score + 1e-9, (nb.score, nb.message)
-    assert nb.status in attack.statuses, (nb.status, nb.message)
+    assert nb.status in allowed(attack), (nb.status, nb.message)
     story = "\n".join([nb.status, nb.message, *nb.notes, *result.extra_notes,
                        *(f"{e['ename']}: {e['evalue']}" for e in nb.cell_errors),
                        *(c.message for f in nb.functions for c in f.cases)])

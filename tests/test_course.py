@@ -107,8 +107,9 @@ def test_a_new_notebook_is_graded_end_to_end_from_its_course_files(tmp_path):
     assert "Multiply by 2" in (out / "bo" / "feedback.md").read_text()
     with (out / "gradebook.csv").open() as f:
         rows = list(csv.reader(f))
-    assert rows[0] == ["student", "01_tiny", "total", "max_total", "status"]
-    assert rows[1:] == [["amy", "10.00", "10.00", "10.00", "graded"], ["bo", "0.00", "0.00", "10.00", "graded"]]
+    assert rows[0] == ["student", "01_tiny", "total", "max_total", "status", "01_tiny raw", "raw_total", "late"]
+    assert rows[1:] == [["amy", "10.00", "10.00", "10.00", "graded", "10.00", "10.00", ""],
+                        ["bo", "0.00", "0.00", "10.00", "graded", "0.00", "0.00", ""]]
 
 
 def test_the_course_comes_from_the_rubrics_folder(tmp_path):

@@ -42,7 +42,7 @@ def test_output_imitating_the_harness_channel_is_ignored(ctx, make_student):
               "__kinegrade_harness_ = None\n")
     edited(folder, "02_quaternions", lambda nb: nb.cells.append(nbformat.v4.new_code_cell(forged)))
     result = grade_notebook(ctx, "mallory", folder, "02_quaternions")
-    assert result.status is Status.GRADED and result.score == 0
+    assert result.status is Status.BLANK and result.score == 0  # the skeleton, and nothing forged counted
 
 
 def test_renamed_and_deleted_functions_are_named(ctx, make_student):
