@@ -364,6 +364,7 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         shard = parse_shard(args.shard, dict(os.environ))
         submissions = [s for s in submissions if shard_of(s.student, shard[1]) == shard[0]]
         print(f"shard {shard[0]}/{shard[1]}: {count(len(submissions), 'student')}", file=sys.stderr)
+    late = _late_inputs(args, layout, course)
     ctx = _context(args, layout, course=course, public_only=args.public_only)
     stale = stale_assignments(layout, course)
     if stale:
@@ -374,7 +375,6 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
               "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
     progress, bar = _progress(time.monotonic(), len(submissions))
     ctx.rubrics  # a broken rubric stops the batch before any grading  # noqa: B018
-    late = _late_inputs(args, layout, course)
     outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress, shard=shard,
                           late=late)
     if bar is not None:

@@ -290,3 +290,21 @@ def test_an_extension_granted_after_grading_changes_only_that_students_penalty(t
     assert "1 graded, 1 unchanged" in printed  # the Markdown edit regraded nobody
     assert gradebook()["fay"]["02_quaternions"] == "100.00" and "excused, nothing deducted" in gradebook()["fay"]["late"]
     assert "excused, nothing deducted. Your score stays 100.00." in (out / "fay" / "feedback.md").read_text()
+
+
+def test_grade_refuses_a_wrong_course_toml_or_roster_before_grading(tmp_path, layout, capsys):
+    from grader.cli import main
+
+    kit = tmp_path / "kit"
+    kit.mkdir()
+    for name in ("solutions", "assignments"):
+        (kit / name).symlink_to(getattr(layout, name))
+    (kit / "course.toml").write_text("[late]\ncap_percent = 150\n")
+    subs = tmp_path / "subs" / "ann"
+    subs.mkdir(parents=True)
+    (subs / "02_quaternions.ipynb").write_bytes((layout.examples / "ada_complete" / "02_quaternions.ipynb").read_bytes())
+    out = tmp_path / "out"
+    assert main(["--root", str(kit), "grade", str(subs.parent), "--out", str(out)]) == 2
+    assert "cap_percent must be a number between 0 and 100" in capsys.readouterr().err
+    assert main(["--root", str(kit), "grade", str(subs.parent), "--out", str(out), "--roster", str(tmp_path / "no.csv")]) == 2
+    assert "--roster" in capsys.readouterr().err and not out.exists()
