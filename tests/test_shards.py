@@ -125,7 +125,8 @@ def test_merge_of_only_empty_shards_is_refused(tmp_path, capsys):
 def test_shards_with_a_student_the_grader_failed_on_merge(tmp_path, layout, course):
     """A result the grader failed on records no grading options: it says nothing about the shard's options
     (merge refused such shards as graded with different --public-only)."""
-    options = KeyOptions(False, None, "none", 1, {}, "abc", dict.fromkeys(course.names, "0")).to_json()
+    options = KeyOptions(False, None, "none", 1, {}, "abc", dict.fromkeys(course.names, "0"),
+                         dict.fromkeys(course.names, "0")).to_json()
     graded = NotebookResult("01_rotations", Status.GRADED, 0.0, 100.0)
     failed = NotebookResult("01_rotations", Status.ERROR, 0.0, 100.0, "the grader failed", grader_error="Traceback")
     for k, result in enumerate((StudentResult("ada", (graded,), "seed", "none", "h", "kit", options=options),
