@@ -8,13 +8,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, PROFILE
+from fast_tier import pytest_runtest_makereport, pytest_runtest_protocol  # noqa: F401 (hooks: the fast tier's check)
+from helpers import EXAMPLES_ARGS, IN_PROCESS_ARGS, PROFILE, made_once, run_in_process, shared_folder
 from hypothesis import settings
+from mistakes import MISTAKES, MISTAKES_SEED, mistake_notebook
 
+from grader.batch import Submission, grade_batch
 from grader.cli import main
 from grader.course.registry import Course, load_course
 from grader.engine.kernel_env import find_kernel_env
 from grader.engine.sandbox import Sandbox
+from grader.grade import GradingContext, GradingOptions
 from grader.judge.references import load_references
 from grader.kinematics.robots import RobotLibrary
 from grader.layout import Layout
@@ -36,6 +40,12 @@ def layout() -> Layout:
 @pytest.fixture(scope="session")
 def course(layout) -> Course:
     return load_course(layout)
+
+
+@pytest.fixture(scope="session")
+def generators(course):
+    """Every graded function's case generator, from the course modules."""
+    return {name: generator for n in course.notebooks for name, generator in n.module.cases.items()}
 
 
 @pytest.fixture(scope="session")
@@ -66,6 +76,13 @@ def sandbox() -> Sandbox:
 
 
 @pytest.fixture(scope="session")
+def no_sandbox() -> Sandbox:
+    """What ``--sandbox none`` gives the command line: plain kernels from the kernel environment. With the
+    in-process runner (``helpers.run_in_process``) nothing runs in a kernel; the key records it."""
+    return dataclasses.replace(Sandbox.detect("none"), env=find_kernel_env())
+
+
+@pytest.fixture(scope="session")
 def sandbox_option(sandbox) -> list[str]:
     """`--sandbox` for tests that grade through the command line (which refuses to grade unsandboxed
     unless asked): bubblewrap where it works, else explicitly none, unless KINEGRADE_REQUIRE_SANDBOX."""
@@ -78,11 +95,42 @@ def sandbox_option(sandbox) -> list[str]:
 
 @pytest.fixture(scope="session")
 def graded_examples(tmp_path_factory, layout, sandbox_option) -> Path:
-    """examples/submissions graded once per session (``kinegrade grade`` with ``EXAMPLES_ARGS``), shared by
-    the integration tests. Read it only: a test that writes there copies it first (``copy_of``)."""
-    out = tmp_path_factory.mktemp("graded-examples")
-    assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
-    return out
+    """examples/submissions graded once per run (``kinegrade grade`` with ``EXAMPLES_ARGS``) in real kernels,
+    shared by the integration tests, and by pytest-xdist's processes (``made_once``). Read it only: a test
+    that writes there copies it first (``copy_of``)."""
+    def grade(out: Path) -> Path:
+        assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
+        return out
+    return made_once(shared_folder(tmp_path_factory, "graded-examples"), grade)
+
+
+@pytest.fixture(scope="session")
+def graded_examples_in_process(tmp_path_factory, layout) -> Path:
+    """examples/submissions graded once per run like ``graded_examples`` but through the in-process runner
+    (``run_in_process``, with ``IN_PROCESS_ARGS``), starting no kernel
+    and no process: for the fast tier's tests of reports, keys and the command line. tests/test_runner.py
+    checks that it gives the kernels' grades."""
+    def grade(out: Path) -> Path:
+        assert main(["grade", str(layout.examples), "--out", str(out), *IN_PROCESS_ARGS], runner=run_in_process) == 0
+        return out
+    return made_once(shared_folder(tmp_path_factory, "graded-examples-in-process"), grade)
+
+
+@pytest.fixture(scope="session")
+def graded_mistakes(tmp_path_factory, layout, sandbox, course) -> Path:
+    """The mistake notebooks (tests/mistakes.py) graded once per run in sandboxed kernels, each student named
+    after its mistake, with ``MISTAKES_SEED``: the grades folder (read it only)."""
+    def grade(root: Path) -> Path:
+        submissions = []
+        for mistake, notebook, _function, edit in MISTAKES:
+            folder = root / "submissions" / mistake
+            folder.mkdir(parents=True)
+            (folder / f"{notebook}.ipynb").write_text(mistake_notebook(layout.examples, notebook, edit))
+            submissions.append(Submission(mistake, folder, only=(notebook,)))
+        ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=MISTAKES_SEED))
+        grade_batch(ctx, submissions, root / "grades", jobs=2)
+        return root / "grades"
+    return made_once(shared_folder(tmp_path_factory, "graded-mistakes"), grade)
 
 
 @pytest.fixture

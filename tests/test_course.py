@@ -8,6 +8,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from helpers import GRADED, NOTEBOOKS, run_in_process
 
 from grader.audit import Verdict, audit
 from grader.cache import grader_fingerprint
@@ -95,8 +96,9 @@ def test_a_new_notebook_is_graded_end_to_end_from_its_course_files(tmp_path):
         source = MASTER.split("    ### BEGIN")[0] + f"    {body}\n"
         (submissions / student / "01_tiny.ipynb").write_text(notebook(source))
     out = tmp_path / "grades"
+    # the course files are the subject: the notebooks run in process (the kernel is the examples' tests')
     code = main(["--root", str(tmp_path / "course"), "grade", str(submissions), "--rubrics", str(rubrics),
-                 "--out", str(out), "--jobs", "2", "--seed", "tiny"])
+                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"], runner=run_in_process)
     assert code == 0
     amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
     assert [nb.name for nb in amy.notebooks] == ["01_tiny"]
@@ -119,6 +121,12 @@ def test_the_course_comes_from_the_rubrics_folder(tmp_path):
     assert [f.name for f in course.rubric("01_tiny").functions] == ["double"]
     assert set(course.module("01_tiny").cases) == {"double"}
     assert course.module("01_tiny").path == rubrics / "tiny_course.py"
+
+
+def test_the_names_tests_are_parametrized_with_are_the_courses(course):
+    """helpers reads them from the rubric files at collection, without loading the course."""
+    assert course.names == NOTEBOOKS
+    assert [f"{n.name}:{f.name}" for n in course.notebooks for f in n.rubric.functions] == GRADED
 
 
 def test_the_kits_course_names_its_modules_in_the_rubrics(course):
@@ -242,7 +250,7 @@ def test_a_course_module_supplies_a_comparator_a_codec_and_a_picture(tmp_path):
         (submissions / student / "01_tiny.ipynb").write_text(notebook(source))
     out = tmp_path / "grades"
     code = main(["--root", str(tmp_path / "course"), "grade", str(submissions), "--rubrics", str(rubrics),
-                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"])
+                 "--out", str(out), "--jobs", "1", "--seed", "tiny", "--sandbox", "none"], runner=run_in_process)
     assert code == 0
     amy, bo = read_result(out / "amy" / "result.json"), read_result(out / "bo" / "result.json")
     assert amy.score == amy.max_score == 20

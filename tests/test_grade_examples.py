@@ -44,6 +44,10 @@ def test_untouched_skeleton_is_blank_with_zero_and_not_implemented(graded_exampl
     assert text.count(BLANK_MESSAGE) == 4
 
 
+#: matrix_to_euler's public lock cases whose zero entries are exact (the others carry rounding noise).
+EXACT_PUBLIC_LOCKS = ("gimbal lock ZYX (pitch 90°)", "gimbal lock extrinsic xyz (pitch -90°)")
+
+
 def _expected_passes(robots):
     """Which cases each of carla's bugs must pass, reasoned from the bug, not from the grader."""
     def identity_placements(label):
@@ -77,8 +81,9 @@ def _expected_passes(robots):
         ("01_rotations", "euler_to_matrix"): y_angles_zero,
         # arcsin and no gimbal-lock branch for Tait-Bryan orders: wrong at lock (the first and third
         # angles come from atan2 of exact zeros or of rounding noise) and 1e-13 from it (entries of 1e-13
-        # carry relative rounding errors of 1e-3); the public lock cases have exact zeros that atan2 reads as 0
-        ("01_rotations", "matrix_to_euler"): lambda c: c.public or not (
+        # carry relative rounding errors of 1e-3); the two first public lock cases have exact zeros that atan2
+        # reads as 0, the other public ones (built from angles, and 1e-13 from lock) show the bug to `check`
+        ("01_rotations", "matrix_to_euler"): lambda c: c.label in EXACT_PUBLIC_LOCKS or not (
             tait_bryan(c) and ("gimbal" in c.tags or c.label.startswith("near gimbal lock (1e-13)"))),
         # v2 x v1 for v1 x v2: right only when the vector parts are parallel (or zero)
         ("02_quaternions", "quat_mul"): parallel_vector_parts,

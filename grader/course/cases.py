@@ -19,7 +19,7 @@ __all__ = ["generate_cases", "case_seed", "CASES_VERSION", "FIXED_SEED"]
 
 #: Raise it whenever a generator's output changes for the same seed (in any course module): kept
 #: results then count as stale.
-CASES_VERSION = 1
+CASES_VERSION = 2
 
 #: The seed of the generator every function's fixed rows are drawn from.
 FIXED_SEED = 20260101
@@ -68,6 +68,9 @@ def _fixed_rows(generator: CaseGenerator, rng: np.random.Generator, ctx: CaseCon
             raise
         if public_only and not row.public:
             return rows
+        if row.public and any(r.label == row.label for r in rows if r.public):
+            raise RubricError(f"two public rows of a case generator have the label {row.label!r}: a public case is "
+                              f"known by its label (its expected output in the released data), so each needs its own")
         if "random" in row.tags:
             raise RubricError(f"a fixed row of a case generator is tagged random ({row.label!r}): random rows come "
                               f"from its random part, which tags them")
