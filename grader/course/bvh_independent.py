@@ -46,8 +46,15 @@ def _parse_bvh(text: str) -> Any:
         elif offset[0] is not None:
             offsets[open_joints[-1]] = [float(v) for v in offset]
         else:
-            parents.append(open_joints[-1] if open_joints else -1)
-            names.append(name if keyword else names[open_joints[-1]] + "_end")
+            parent = open_joints[-1] if open_joints else -1
+            if not keyword and parent < 0:
+                return invalid("an End Site outside a joint")
+            if not keyword:  # End Sites: <parent>_end, then <parent>_end2, _end3 for the same parent's next ones
+                count = 1 + sum(p == parent and not c and n.startswith(names[parent] + "_end")
+                                for p, c, n in zip(parents, channels, names))
+                name = names[parent] + "_end" + (str(count) if count > 1 else "")
+            parents.append(parent)
+            names.append(name)
             offsets.append([0.0, 0.0, 0.0])
             channels.append([])
     header = re.match(r"\s*Frames:\s*(\d+)\s+Frame\s+Time:\s*(\S+)", tail)

@@ -17,6 +17,7 @@ FK case, and independent answers of its own (``course/bvh_independent.py``: a BV
 """
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -45,33 +46,53 @@ def _rotations(order: str) -> list[str]:
     return [axis + "rotation" for axis in order]
 
 
+_POSITIONS = ["Xposition", "Yposition", "Zposition"]
+
+
 def random_skeleton(rng: np.random.Generator, joints: int, *, chain: bool = False, root_children: int = 1,
-                    orders: tuple[str, ...] = TAIT_BRYAN, positions_below_root: bool = False) -> dict:
+                    orders: tuple[str, ...] = TAIT_BRYAN, positions_below_root: bool = False,
+                    root: str = "positions first", rotation_counts: tuple[int, ...] = (3,),
+                    positions_after: bool = False, end_sites: int = 1) -> dict:
     """A skeleton in BVH order (depth first, End Sites after the leaves): a deep chain when ``chain``,
-    else ``root_children`` branches from the root; channel orders drawn from ``orders``."""
+    else ``root_children`` branches from the root; channel orders drawn from ``orders``.
+
+    As files have them: ``root`` is "positions first" (6 channels), "positions last" or "rotations only"
+    (3 channels); other joints have one of ``rotation_counts`` rotation channels; every third joint has
+    position channels too when ``positions_below_root``, listed after its rotations when ``positions_after``;
+    the first leaf has ``end_sites`` End Sites."""
     parents = [-1]
     for j in range(1, joints):
         if chain or j <= root_children:
             parents.append(j - 1 if chain else 0)
         else:
             parents.append(int(rng.integers(1, j)))
-    channels = [["Xposition", "Yposition", "Zposition", *_rotations(rng.choice(["ZXY", "XYZ", "ZYX"]))]]
+    root_rotations = _rotations(rng.choice(["ZXY", "XYZ", "ZYX"]))
+    channels = [{"positions first": _POSITIONS + root_rotations, "positions last": root_rotations + _POSITIONS,
+                 "rotations only": root_rotations}[root]]
     for j in range(1, joints):
         joint = _rotations(str(rng.choice(orders)))
+        if rotation_counts != (3,):
+            joint = joint[:int(rng.choice(rotation_counts))]
         if positions_below_root and j % 3 == 1:
-            joint = ["Xposition", "Yposition", "Zposition", *joint]
+            joint = joint + _POSITIONS if positions_after else _POSITIONS + joint
         channels.append(joint)
     skeleton = {"names": ["hips"] + [f"joint{j}" for j in range(1, joints)], "parents": parents,
                 "offsets": rng.uniform(-0.4, 0.4, size=(joints, 3)), "channels": channels}
-    return _depth_first(_with_end_sites(skeleton, rng))
+    return _depth_first(_with_end_sites(skeleton, rng, end_sites))
 
 
-def _with_end_sites(skeleton: dict, rng: np.random.Generator) -> dict:
+def end_site_name(parent: str, k: int) -> str:
+    """The name of a joint's k-th End Site (k = 1, 2, ...): ``<parent>_end``, then ``<parent>_end2``, ..."""
+    return f"{parent}_end" + (str(k) if k > 1 else "")
+
+
+def _with_end_sites(skeleton: dict, rng: np.random.Generator, end_sites: int = 1) -> dict:
     leaves = [j for j in range(len(skeleton["names"])) if j not in skeleton["parents"]]
-    return {"names": skeleton["names"] + [skeleton["names"][j] + "_end" for j in leaves],
-            "parents": skeleton["parents"] + leaves,
-            "offsets": np.vstack([skeleton["offsets"], rng.uniform(-0.2, 0.2, size=(len(leaves), 3))]),
-            "channels": skeleton["channels"] + [[] for _ in leaves]}
+    ends = [(j, k) for j in leaves for k in range(1, (end_sites if j == leaves[0] else 1) + 1)]
+    return {"names": skeleton["names"] + [end_site_name(skeleton["names"][j], k) for j, k in ends],
+            "parents": skeleton["parents"] + [j for j, _ in ends],
+            "offsets": np.vstack([skeleton["offsets"], rng.uniform(-0.2, 0.2, size=(len(ends), 3))]),
+            "channels": skeleton["channels"] + [[] for _ in ends]}
 
 
 def _depth_first(skeleton: dict, rng: np.random.Generator | None = None) -> dict:
@@ -110,6 +131,50 @@ def bvh_text(skeleton: dict, motion: np.ndarray, frame_time: float) -> str:
                       *rows]) + "\n"
 
 
+#: How exporters write BVH text (``bvh_variant``): each style changes how a file is written, never what it says,
+#: but for "namespaced names", which renames every joint the way Mixamo does.
+TEXT_STYLES = ("no final newline", "CRLF line ends", "tabs", "several spaces and trailing spaces", "blank lines",
+               "numbers in exponent notation", "Frame Time in exponent notation", "numbers without a leading zero",
+               "namespaced names")
+
+_NUMBER = re.compile(r"(?<![\w.:])-?\d+\.\d+(?:[eE][-+]?\d+)?(?![\w.])")   # a decimal with a point, not a count
+
+
+def _exponent(match: re.Match[str]) -> str:
+    """A number in the shortest exponent notation that reads back as the same float ("1.25e-01")."""
+    return np.format_float_scientific(float(match.group()), unique=True, exp_digits=2)
+
+
+def _no_leading_zero(match: re.Match[str]) -> str:
+    return re.sub(r"^(-?)0\.", r"\1.", match.group())
+
+
+def bvh_variant(text: str, style: str) -> str:
+    """``text`` (a BVH file with LF line ends and single spaces, as :func:`bvh_text` writes it) written in
+    ``style`` (one of ``TEXT_STYLES``): a pure transform, so that every clean clip gives a case of each style."""
+    keep = r"(?<!End)(?<!Frame) +"            # the spaces between words, but in "End Site" and "Frame Time:"
+    head, _, motion = text.partition("MOTION\n")
+    if style == "no final newline":
+        return text.rstrip("\n")
+    if style == "CRLF line ends":
+        return text.replace("\n", "\r\n")
+    if style == "tabs":
+        return re.sub(keep, "\t", text)
+    if style == "several spaces and trailing spaces":
+        return re.sub(r"\n", "  \n", re.sub(keep, "   ", text))
+    if style == "blank lines":
+        return text.replace("\n", "\n\n").replace("MOTION\n\n", "MOTION\n\n\n")
+    if style == "numbers in exponent notation":
+        return _NUMBER.sub(_exponent, text)
+    if style == "Frame Time in exponent notation":
+        return re.sub(r"(?<=Frame Time: )\S+", _exponent, text)
+    if style == "numbers without a leading zero":
+        return _NUMBER.sub(_no_leading_zero, text)
+    if style == "namespaced names":
+        return re.sub(r"^(\s*(?:ROOT|JOINT) )(\S+)", r"\1mixamorig:\2", head, flags=re.M) + "MOTION\n" + motion
+    raise ValueError(f"bvh_variant: no style {style!r}; the styles are {TEXT_STYLES}")
+
+
 def rest_turned(skeleton: dict, rng: np.random.Generator, joints: int = 2) -> dict:
     """The same skeleton with the children's offsets of a few joints turned by a random rotation (the way
     an A-pose differs from a T-pose) and the siblings listed in another order."""
@@ -143,6 +208,9 @@ TOY = {"names": ["hips", "spine", "spine_end", "arm"], "parents": [-1, 0, 1, 0],
        "channels": [["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"],
                     ["Xrotation", "Yrotation", "Zrotation"], [], ["Yrotation"]]}
 TOY_FRAME = np.array([1.0, 2.0, 3.0, 90.0, 0.0, 0.0, 0.0, 0.0, -90.0, 30.0])
+#: The toy with its spine bent (30° about x, then 40° about y): the End Site's orientation is the spine's,
+#: which is not the identity.
+TOY_BENT = np.array([1.0, 2.0, 3.0, 90.0, 0.0, 0.0, 30.0, 40.0, 0.0, 30.0])
 
 
 def _unseen_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, bool, tuple]]:
@@ -153,6 +221,17 @@ def _unseen_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, boo
     yield "deep chain of 20", random_skeleton(rng, 20, chain=True), False, ("deep",)
     yield "five children of the root", random_skeleton(rng, 9, root_children=5), False, ("branching",)
     yield "angles near +-180°", random_skeleton(rng, 6), True, ("near_180",)
+
+
+def _file_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, tuple]]:
+    """(label, skeleton, tags) of the channel layouts real files have besides six root channels and three
+    rotations per joint (each a family: tagged by its name)."""
+    yield ("position channels after the rotations, on the root and below it",
+           random_skeleton(rng, 7, root="positions last", positions_below_root=True, positions_after=True),
+           ("positions_after",))
+    yield "a root with rotation channels only", random_skeleton(rng, 6, root="rotations only"), ("root_rotations_only",)
+    yield "joints with one or two rotation channels", random_skeleton(rng, 7, rotation_counts=(1, 2)), ("few_rotations",)
+    yield "a joint with two End Sites", random_skeleton(rng, 5, end_sites=2), ("two_end_sites",)
 
 
 # --- case generators ------------------------------------------------------------------------------
@@ -169,6 +248,8 @@ def _channel_rotation_fixed(rng: np.random.Generator, ctx: CaseContext) -> Itera
     yield CaseRow("angles near +-180°", (_rotations("YXZ"), np.array([179.999, -179.999, 180.0])), tags=("near_180",))
     mixed = ["Zrotation", "Xposition", "Yrotation", "Yposition", "Xrotation", "Zposition"]
     yield CaseRow("rotations between position channels", (mixed, rng.uniform(-180, 180, size=6)), tags=("positions",))
+    yield CaseRow("values as a list", (_rotations("YZX"), [float(v) for v in rng.uniform(-180, 180, size=3)]),
+                  tags=("list",))
 
 
 def _channel_rotation_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -180,8 +261,15 @@ def _channel_rotation_random(rng: np.random.Generator, n: int, ctx: CaseContext)
 def _fk_frame_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("toy skeleton", (TOY, TOY_FRAME), public=True)
     yield CaseRow("toy skeleton at rest", (TOY, np.zeros(10)), public=True, tags=("rest",))
+    yield CaseRow("toy skeleton, the spine bent (its End Site turns with it)", (TOY, TOY_BENT), public=True,
+                  tags=("end_site",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 1, near_180=near_180)[0]), tags=tags)
+    for label, skeleton, tags in _file_skeletons(rng):
+        yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 1)[0]), tags=tags)
+    skeleton = random_skeleton(rng, 5)
+    yield CaseRow("the frame as a list", (skeleton, [float(v) for v in random_motion(rng, skeleton, 1)[0]]),
+                  tags=("list",))
 
 
 def _fk_frame_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -192,8 +280,12 @@ def _fk_frame_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iter
 
 def _fk_clip_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, np.zeros(10)])), public=True)
+    yield CaseRow("toy skeleton, the spine bent", (TOY, np.stack([TOY_BENT, TOY_FRAME, TOY_BENT[::-1]])), public=True,
+                  tags=("end_site",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 5, near_180=near_180)), tags=tags)
+    for label, skeleton, tags in _file_skeletons(rng):
+        yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 4)), tags=tags)
     skeleton = random_skeleton(rng, 8)
     yield CaseRow("a clip of one frame", (skeleton, random_motion(rng, skeleton, 1)), tags=("single",))
 
@@ -206,7 +298,9 @@ def _fk_clip_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Itera
 
 def _wxyz_to_xyzw_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("[1, 2, 3, 4]", (np.array([1.0, 2.0, 3.0, 4.0]),), public=True)
+    yield CaseRow("a list, as the self-check passes", ([1.0, 2.0, 3.0, 4.0],), public=True, tags=("list",))
     yield CaseRow("a clip's orientations (frames x joints x 4)", (rng.normal(size=(3, 2, 4)),), tags=("batch",))
+    yield CaseRow("a list of lists", (rng.normal(size=(3, 4)).tolist(),), tags=("list",))
 
 
 def _wxyz_to_xyzw_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -215,18 +309,37 @@ def _wxyz_to_xyzw_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> 
         yield CaseRow(f"random stack of {len(shape) - 1} axes #{i}", (rng.normal(size=shape),))
 
 
+def _toy_text(frames: int) -> str:
+    return bvh_text(TOY, np.stack([TOY_FRAME, np.zeros(10), TOY_BENT])[:frames].reshape(frames, 10), 0.0333333)
+
+
 def _parse_bvh_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
-    yield CaseRow("toy skeleton, 2 frames", (bvh_text(TOY, np.stack([TOY_FRAME, np.zeros(10)]), 0.0333333),), public=True)
+    toy = _toy_text(2)
+    yield CaseRow("toy skeleton, 2 frames", (toy,), public=True)
+    yield CaseRow("toy skeleton with tabs, CRLF line ends and no final newline",
+                  (bvh_variant(bvh_variant(bvh_variant(_toy_text(3), "tabs"), "CRLF line ends"), "no final newline"),),
+                  public=True, tags=("whitespace",))
+    yield CaseRow("Frames: 0 (a skeleton without motion)", (_toy_text(0),), public=True, tags=("empty",))
+    yield CaseRow("a truncated file", (toy[: len(toy) // 3],), public=True, tags=("invalid",))
+    yield CaseRow("the last frame missing", (toy.rsplit("\n", 2)[0] + "\n",), public=True, tags=("invalid",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         text = bvh_text(skeleton, random_motion(rng, skeleton, 3, near_180=near_180), 1 / 120)
         yield CaseRow(label, (text,), tags=tags)
+    files = list(_file_skeletons(rng))
+    for label, skeleton, tags in files:
+        yield CaseRow(label, (bvh_text(skeleton, random_motion(rng, skeleton, 3), 1 / 30),), tags=tags)
     skeleton = random_skeleton(rng, 4)
     yield CaseRow("no frames", (bvh_text(skeleton, np.zeros((0, sum(len(c) for c in skeleton["channels"]))), 0.01),),
                   tags=("empty",))
     text = bvh_text(skeleton, random_motion(rng, skeleton, 2), 0.01)
-    yield CaseRow("tabs and blank lines", (text.replace("  ", "\t").replace("\n", "\n\n"),), tags=("whitespace",))
     yield CaseRow("a truncated file", (text[: len(text) // 3],), tags=("invalid",))
     yield CaseRow("a frame missing at the end", (text.rsplit("\n", 2)[0],), tags=("invalid",))
+    # every style of file, written from two clean clips: one of six channels on the root and three
+    # rotations per joint, one of positions after the rotations
+    clean = [text, bvh_text(files[0][1], random_motion(rng, files[0][1], 2), 1 / 24)]
+    for style in TEXT_STYLES:
+        for k, clip in enumerate(clean):
+            yield CaseRow(f"{style} #{k + 1}", (bvh_variant(clip, style),), tags=("text", style))
 
 
 def _parse_bvh_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -261,6 +374,8 @@ def _local_pose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Ca
     yield CaseRow("turning past 180° (sign continuity)", (TOY, spin), public=True, tags=("flip",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 6, near_180=near_180)), tags=tags)
+    for label, skeleton, tags in _file_skeletons(rng):
+        yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 4)), tags=tags)
 
 
 def _local_pose_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -278,17 +393,47 @@ def _poses(rng: np.random.Generator, joints: int) -> tuple[tuple[np.ndarray, np.
     return _pose(rng, joints), _pose(rng, joints)
 
 
+#: The near-identical poses, by their q0 . q1: above 0.99 (where Holden's slerp becomes a lerp that is not
+#: normalised again), just above 0.9995 (where many libraries switch to a normalised lerp, 1.01e-6 rad off
+#: there), and nearly equal rotations (where the exact formula divides by a small sine).
+NEAR_DOTS = {"q0 . q1 above 0.99": 0.995, "q0 . q1 just above 0.9995": 0.999502, "nearly equal": 1 - 1e-9}
+#: The blend parameters where a normalised lerp is furthest from slerp (1/2 -+ 1/(2 sqrt 3)), and halfway.
+NEAR_TS = (0.2113249, 0.5, 0.7886751)
+
+
+def _near(rng: np.random.Generator, q: np.ndarray, dot: float) -> np.ndarray:
+    """Unit quaternions (M, 4) with ``q[j] . result[j] = dot``: each ``q[j]`` turned about a random axis."""
+    half = np.arccos(dot)
+    turned = []
+    for a in q:
+        d = np.concatenate([[np.cos(half)], np.sin(half) * geo.random_unit(rng)])
+        turned.append(np.concatenate([[a[0] * d[0] - a[1:] @ d[1:]], a[0] * d[1:] + d[0] * a[1:] + np.cross(a[1:], d[1:])]))
+    return np.array(turned)
+
+
 def _blend_poses_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     z20, z100 = (np.array([[np.cos(np.radians(a) / 2), 0, 0, np.sin(np.radians(a) / 2)]]) for a in (20, 100))
     yield CaseRow("halfway, 20° and 100° about z", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), z100), 0.5),
                   public=True)
     yield CaseRow("the shorter arc (-q)", ((np.zeros((1, 3)), z20), (np.array([[1.0, 2.0, 0.0]]), -z100), 0.5),
                   public=True, tags=("flip",))
+    a, b = _poses(np.random.default_rng(5), 3)   # the public case has a seed of its own
+    yield CaseRow("three joints, general rotations, t = 0.3", (a, b, 0.3), public=True)
+    axis, theta = np.array([1.0, 2.0, -2.0]) / 3, 2 * np.arccos(NEAR_DOTS["q0 . q1 just above 0.9995"])
+    near = [(np.zeros((1, 3)), np.array([[np.cos(a / 2), *(np.sin(a / 2) * axis)]])) for a in (0.0, theta)]
+    yield CaseRow("near-identical rotations, q0 . q1 just above 0.9995", (*near, NEAR_TS[0]), public=True, tags=("near",))
     a, b = _poses(rng, 6)
     yield CaseRow("t = 0", (a, b, 0.0), tags=("ends",))
     yield CaseRow("t = 1", (a, b, 1.0), tags=("ends",))
     yield CaseRow("equal poses", (a, a, 0.4), tags=("equal",))
     yield CaseRow("antipodal rotations", (a, (b[0], -a[1]), 0.3), tags=("flip",))
+    for kind, dot in NEAR_DOTS.items():   # either sign of q1: the shorter arc too
+        a = _pose(rng, 4)
+        b = (rng.normal(size=(4, 3)), _near(rng, a[1], dot) * rng.choice([-1.0, 1.0], size=(4, 1)))
+        for k, t in enumerate(NEAR_TS):
+            yield CaseRow(f"near-identical rotations, {kind} (+-q1) #{k + 1}", (a, b, t), tags=("near",))
+    a, b = _poses(rng, 3)
+    yield CaseRow("poses as lists", ((a[0].tolist(), a[1].tolist()), (b[0].tolist(), b[1].tolist()), 0.6), tags=("list",))
 
 
 def _blend_poses_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -306,14 +451,28 @@ def _clip(frames: int, joints: int, r: np.random.Generator) -> tuple[np.ndarray,
     return np.cumsum(r.normal(scale=0.05, size=(frames, joints, 3)), axis=0), rotations
 
 
+def _near_clip(frames: int, joints: int, dot: float, r: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A sign-continuous clip whose neighbouring frames' rotations have q_f . q_f-1 = dot at every joint."""
+    rotations = [np.array([geo.random_unit(r, 4) for _ in range(joints)])]
+    for _ in range(frames - 1):
+        rotations.append(_near(r, rotations[-1], dot))
+    return np.cumsum(r.normal(scale=0.05, size=(frames, joints, 3)), axis=0), np.array(rotations)
+
+
 def _resample_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     public = _clip(9, 3, np.random.default_rng(0))
-    yield CaseRow("60 -> 30 fps", (public, 1 / 60, 1 / 30), public=True)
+    yield CaseRow("60 -> 30 fps (the last new frame is the clip's last)", (public, 1 / 60, 1 / 30), public=True,
+                  tags=("last",))
     yield CaseRow("60 -> 24 fps", (public, 1 / 60, 1 / 24), public=True)
+    yield CaseRow("a clip of one frame", (_clip(1, 3, np.random.default_rng(1)), 1 / 30, 1 / 60), public=True,
+                  tags=("single",))
     yield CaseRow("60 -> 120 fps", (_clip(7, 4, rng), 1 / 60, 1 / 120), tags=("upsample",))
     yield CaseRow("the same rate", (_clip(5, 2, rng), 0.04, 0.04), tags=("identity",))
     yield CaseRow("one frame", (_clip(1, 3, rng), 1 / 30, 1 / 60), tags=("single",))
     yield CaseRow("a new rate longer than the clip", (_clip(4, 2, rng), 0.01, 0.5), tags=("single",))
+    for kind, dot in NEAR_DOTS.items():
+        yield CaseRow(f"near-identical neighbouring frames, {kind.replace('q0 . q1', 'q_f . q_f-1')}",
+                      (_near_clip(4, 3, dot, rng), 1 / 60, NEAR_TS[0] / 60), tags=("near",))
 
 
 def _resample_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -422,10 +581,34 @@ def _clip_variant(case: Case, bug: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array([f[0] for f in frames]), np.array([f[1] for f in frames])
 
 
+def _long_way(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
+    """Slerp (M, 4) of unit quaternions without the flip to the shorter arc: the long way wherever q0 . q1 < 0."""
+    omega = np.arccos(np.clip(np.sum(q0 * q1, axis=-1, keepdims=True), -1.0, 1.0))
+    sin = np.where(np.sin(omega) < 1e-9, 1.0, np.sin(omega))
+    return np.where(np.sin(omega) < 1e-9, q0, (np.sin((1 - t) * omega) * q0 + np.sin(t * omega) * q1) / sin)
+
+
+def _blend_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """``long_arc`` when the rotations are slerp's the long way round at the joints where q_a . q_b < 0."""
+    if not (isinstance(received, tuple) and len(received) == 2 and isinstance(received[1], np.ndarray)):
+        return None
+    (_, qa), (_, qb), t = case.args
+    qa, qb = (np.asarray(q, dtype=float) for q in (qa, qb))
+    qa, qb = qa / np.linalg.norm(qa, axis=-1, keepdims=True), qb / np.linalg.norm(qb, axis=-1, keepdims=True)
+    if received[1].shape != qa.shape or not np.all(np.isfinite(received[1])) or not np.any(np.sum(qa * qb, axis=-1) < 0):
+        return None
+    long = _long_way(qa, qb, float(t))
+    if np.all(rotation_angles(received[1], long) < max(rubric.angle_tol, 1e-6)) and \
+            not np.all(rotation_angles(received[1], np.asarray(expected[1], dtype=float)) < max(rubric.angle_tol, 1e-6)):
+        return "long_arc"
+    return None
+
+
 DETECTORS = {
     "channel_rotation": (_channel_detector,),
     "fk_frame": (_fk_detector(_frame_variant),),
     "fk_clip": (_fk_detector(_clip_variant),),
+    "blend_poses": (_blend_detector,),
 }
 
 
@@ -446,9 +629,18 @@ def _pose_pair(value: Any, expected: Any) -> tuple[np.ndarray, np.ndarray]:
             array_of(value[1], np.shape(expected[1]), "the quaternions"))
 
 
+def rotation_angles(quats: np.ndarray, quats_e: np.ndarray) -> np.ndarray:
+    """The angle (radians, in [0, pi]) of the rotation between unit quaternions (..., 4) and (..., 4), either sign:
+    4 atan2(|q - q_e|, |q + q_e|) with -q_e where that is nearer, well-conditioned near 0, where
+    2 arccos(|q . q_e|) would turn a rounding of 1e-16 into an angle of 3e-8."""
+    side = np.where(np.sum(quats * quats_e, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    return 4 * np.arctan2(np.linalg.norm(quats - side * quats_e, axis=-1), np.linalg.norm(quats + side * quats_e, axis=-1))
+
+
 def compare_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubric, *, signed: bool = False) -> Verdict:
-    """(positions (..., 3), quaternions (..., 4)): positions within ``tol`` metres, each quaternion unit and
-    within ``angle_tol`` radians of the expected rotation (``q`` or ``-q``, unless ``signed``)."""
+    """(positions (..., 3), quaternions (..., 4)): positions within ``tol`` metres, each quaternion unit and its
+    rotation within ``angle_tol`` radians of the expected one (``q`` or ``-q``; with ``signed``, also on the side
+    of the expected quaternion)."""
     positions_e, quats_e = (np.asarray(x, dtype=float) for x in expected)
     positions, quats = _pose_pair(received, expected)
     distance = np.linalg.norm(positions - positions_e, axis=-1)
@@ -459,15 +651,16 @@ def compare_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubri
     norms = np.linalg.norm(quats, axis=-1)
     if norms.size and np.abs(norms - 1).max() > 1e-6:
         return Verdict(False, f"the quaternions should be unit; one has norm {norms.flat[np.argmax(np.abs(norms - 1))]:.6g}")
-    # 2 atan2(|q - q_e|, |q + q_e|), with -q_e where that is nearer unless signed: well-conditioned near 0,
-    # where 2 arccos(q . q_e) would turn a rounding of 1e-12 into an angle of 1e-6
-    side = 1.0 if signed else np.where(np.sum(quats * quats_e, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-    angle = 2 * np.arctan2(np.linalg.norm(quats - side * quats_e, axis=-1), np.linalg.norm(quats + side * quats_e, axis=-1))
+    angle = rotation_angles(quats, quats_e)
     if angle.size and angle.max() > rubric.angle_tol:
         worst = np.unravel_index(int(np.argmax(angle)), angle.shape)
-        sign = " (this function's quaternions have a fixed sign, see its contract)" if signed else ""
-        return Verdict(False, f"the orientation of {_joint_label(case, worst)} is off by {np.degrees(angle.max()):.4g}°"
-                              f"{sign}", float(angle.max()), "rad")
+        return Verdict(False, f"the orientation of {_joint_label(case, worst)} is off by {np.degrees(angle.max()):.4g}°",
+                       float(angle.max()), "rad")
+    dots = np.sum(quats * quats_e, axis=-1)
+    if signed and dots.size and dots.min() < 0:
+        worst = np.unravel_index(int(np.argmin(dots)), dots.shape)
+        return Verdict(False, f"the quaternion of {_joint_label(case, worst)} is the right rotation with the wrong sign "
+                              f"(this function's quaternions have a fixed sign, see its contract)")
     return Verdict(True, error=float(distance.max(initial=0.0)), unit="m")
 
 
@@ -547,7 +740,9 @@ def _skeleton_picture(rubric: FunctionRubric, case: Case, expected: Any, receive
 NOTEBOOK = NotebookModule(
     cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
     misconceptions=hints("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation", "bvh_compose_order",
-                         "bvh_xyzw"),
+                         "bvh_xyzw", "long_arc"),
+    function_hints={("long_arc", "blend_poses"): " Per joint: where q_a . q_b < 0, blend towards -q_b (np.where on the "
+                                                 "dot products, as in notebook 02's quat_slerp)."},
     comparators={"bvh_parse": Comparison(compare_parsed), "bvh_pose": Comparison(compare_pose),
                  "bvh_pose_signed": Comparison(_signed_pose), "bvh_retarget": Comparison(compare_retarget)},
     codecs={"parse_bvh": "data"},

@@ -1,0 +1,72 @@
+"""Which cases kill which mutant: the audit's mutants of a master function (and any other implementation given
+as source), each judged on every one of the function's cases in this process, as ``kinegrade audit`` judges
+them, recording every case it fails rather than the first.
+
+A family of hidden cases earns its place when it kills a mutant, or a bug found in real code, that none of the
+function's other cases kill (issue 23 item 4): :func:`kills_only_by` finds those.
+"""
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from grader import audit
+from grader.engine.harness import call_in_process
+from grader.grade import GradingContext
+from grader.judge.compare import judge
+from grader.judge.mutants import function_def, mutants_of
+from grader.judge.references import trusted_namespace
+from grader.model.cases import Case
+from grader.notebooks import read_notebook
+
+#: Seconds one call may take (a mutated loop bound can run away), as in the audit.
+CALL_LIMIT = 5.0
+
+
+@dataclass(frozen=True)
+class Kills:
+    """One implementation's failed cases: ``name`` (a mutant's change, or a real bug's name)."""
+
+    name: str
+    failed: frozenset[int]
+
+
+def kill_matrix(ctx: GradingContext, notebook: str, function: str, others: dict[str, str] | None = None,
+                student: str = "audit") -> tuple[list[Case], list[Kills]]:
+    """The cases of ``function`` (one student's, as the audit draws them) and, for every mutant of its master
+    (with its private helpers, as the audit mutates them) and every source in ``others`` (name -> cell that
+    redefines the function over the master), the indices of the cases it fails."""
+    rubric = ctx.rubrics[notebook]
+    frub = next(f for f in rubric.functions if f.name == function)
+    nb = read_notebook(ctx.options.layout.solution(notebook))
+    namespace = trusted_namespace(nb, notebook, f"kinegrade_family_{notebook}")
+    sources = audit._sources(nb)
+    helpers = audit._helpers(sources, function)
+    originals = "\n\n".join(ast.unparse(function_def(sources[name], name)) for name in (function, *helpers))
+    cases = ctx.cases(student, rubric)[function]
+    expected = ctx.oracle(notebook).expected(frub, cases)
+    module = ctx.course.module(notebook)
+    codec = module.codecs.get(function, "numbers")
+    implementations = [(f"{m.function} line {m.line} ({m.operator}): {m.change}", m.source)
+                       for name in (function, *helpers) for m in mutants_of(sources[name], name)]
+    implementations += list((others or {}).items())
+    found = []
+    for name, source in implementations:
+        space = dict(namespace)
+        exec(compile(originals, f"<{function}>", "exec"), space)
+        try:
+            exec(compile(source, f"<{name}>", "exec"), space)
+        except SyntaxError:
+            found.append(Kills(name, frozenset(range(len(cases)))))
+            continue
+        got = call_in_process(space[function], cases, CALL_LIMIT, codec)
+        failed = {i for i, (case, exp, value) in enumerate(zip(cases, expected, got))
+                  if not judge(case, exp, value, frub, module.comparators).passed}
+        found.append(Kills(name, frozenset(failed)))
+    return cases, found
+
+
+def kills_only_by(cases: list[Case], matrix: Iterable[Kills], family: frozenset[int], old: frozenset[int]) -> list[str]:
+    """The implementations that fail a case of ``family`` and none of ``old``."""
+    return [k.name for k in matrix if k.failed & family and not k.failed & old]
