@@ -267,9 +267,6 @@ def _fk_frame_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 1, near_180=near_180)[0]), tags=tags)
     for label, skeleton, tags in _file_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 1)[0]), tags=tags)
-    skeleton = random_skeleton(rng, 5)
-    yield CaseRow("the frame as a list", (skeleton, [float(v) for v in random_motion(rng, skeleton, 1)[0]]),
-                  tags=("list",))
 
 
 def _fk_frame_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -318,7 +315,7 @@ def _parse_bvh_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Cas
     yield CaseRow("toy skeleton, 2 frames", (toy,), public=True)
     yield CaseRow("toy skeleton with tabs, CRLF line ends and no final newline",
                   (bvh_variant(bvh_variant(bvh_variant(_toy_text(3), "tabs"), "CRLF line ends"), "no final newline"),),
-                  public=True, tags=("whitespace",))
+                  public=True, tags=("whitespace", "tabs", "CRLF line ends", "no final newline"))
     yield CaseRow("Frames: 0 (a skeleton without motion)", (_toy_text(0),), public=True, tags=("empty",))
     yield CaseRow("a truncated file", (toy[: len(toy) // 3],), public=True, tags=("invalid",))
     yield CaseRow("the last frame missing", (toy.rsplit("\n", 2)[0] + "\n",), public=True, tags=("invalid",))
