@@ -432,7 +432,8 @@ def parse_bvh(text):
         def visit(node, parent):
             index = len(names)
             end_site = node.value[0] == "End"
-            names.append(names[parent] + "_end" if end_site else node.value[1])
+            ends = sum(p == parent and not c for p, c in zip(parents, channels)) + 1  # the contract's suffixes
+            names.append(names[parent] + "_end" + (str(ends) if ends > 1 else "") if end_site else node.value[1])
             parents.append(parent)
             offsets.append([float(v) for v in node["OFFSET"]])
             channels.append([] if end_site else list(node["CHANNELS"][1:]))

@@ -461,11 +461,12 @@ def _pose_pairs(rng: np.random.Generator) -> Iterator[tuple[str, tuple, tuple, f
 def _bvh_checks(rng: np.random.Generator, tol: float) -> list[Check]:
     """The shipped clips (CRLF, no final newline) with and without a final newline, random skeletons written
     in every style, and malformed text, which must raise ValueError."""
-    from grader.course.independent import independent_expected  # the kit's own reader of BVH, not the master
-    from grader.engine.harness import Raised
+    from grader.course.bvh_independent import INDEPENDENT  # the kit's own reader of BVH, not the master
+    from grader.model.cases import Case
+    from grader.model.values import Raised
 
     def expected(text: str) -> Any:
-        return independent_expected("parse_bvh", (text,), {}, None)  # no robot: it reads text alone
+        return INDEPENDENT["parse_bvh"](Case("", (text,)), None)  # no robot: it reads text alone
 
     clips = [(p.stem, p.read_text(encoding="utf-8")) for p in sorted((ROOT / "assignments" / "data" / "bvh").glob("*.bvh"))]
     texts = [*clips, *((f"{name} with a final newline", text + "\r\n") for name, text in clips)]

@@ -42,7 +42,7 @@ from pasted import PasteError, paste, rename
 
 from grader.cli import main
 from grader.engine.kernel_env import find_kernel_env
-from grader.grade import GradingContext, grade_in_process
+from grader.grade import GradingContext, GradingOptions, grade_in_process
 from grader.judge.references import definitions_only
 
 try:
@@ -83,7 +83,7 @@ def students() -> dict[tuple[str, str], tuple[nbformat.NotebookNode, dict]]:
 
 @pytest.fixture(scope="module")
 def ctx(layout, sandbox, course) -> GradingContext:
-    return GradingContext(layout, sandbox, course, seed=SEED)
+    return GradingContext(course, GradingOptions(layout, sandbox, seed=SEED))
 
 
 def _id(adapter: Adapter) -> str:
