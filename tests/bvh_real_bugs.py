@@ -231,3 +231,46 @@ BUGS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "list": (("blend_poses", "no np.asarray", LIST_BLEND), ("channel_rotation", "no np.asarray", LIST_CHANNELS),
              ("wxyz_to_xyzw", "no np.asarray", LIST_XYZW)),
 }
+
+#: Rules that only hidden cases used to check (issue 24 item 3), each broken by real code; a public case
+#: must now fail each: (function, what the code does, its cell).
+PUBLIC_RULES: tuple[tuple[str, str, str], ...] = (
+    ("fk_frame", "GAMES-105 lab 1 code: an End Site's orientation is the identity", '''
+_fk_whole = fk_frame
+
+def fk_frame(skeleton, frame):
+    positions, orientations = _fk_whole(skeleton, frame)
+    ends = [j for j, c in enumerate(skeleton["channels"]) if not c and j not in skeleton["parents"]]
+    orientations[ends] = [1.0, 0.0, 0.0, 0.0]
+    return positions, orientations
+'''),
+    ("resample", "no clamp at the clip's end: frames f and f + 1", '''
+def resample(pose, frame_time, new_frame_time):
+    translations, rotations = (np.asarray(x, dtype=float) for x in pose)
+    F = len(translations)
+    G = int(np.floor((F - 1) * frame_time / new_frame_time + 1e-9)) + 1
+    s = np.arange(G) * new_frame_time / frame_time
+    f = np.floor(s + 1e-9).astype(int)
+    u = (s - f)[:, None, None]
+    return (1 - u) * translations[f] + u * translations[f + 1], _slerp(rotations[f], rotations[f + 1], u)
+'''),
+    ("parse_bvh", "Frames: 0 refused (the motion reshaped to (F, -1))", '''
+_parse_whole = parse_bvh
+
+def parse_bvh(text):
+    skeleton, motion, frame_time = _parse_whole(text)
+    return skeleton, motion.reshape(len(motion), -1), frame_time
+'''),
+    ("parse_bvh", "a frame missing not refused (Frames ignored: as many frames as the numbers make)", '''
+import re as _re
+_parse_whole = parse_bvh
+
+def parse_bvh(text):
+    head, _, motion = text.partition("Frame Time:")
+    numbers = motion.split()[1:]
+    skeleton = _parse_whole(_re.sub(r"Frames:\\s*\\d+", "Frames: 0", head) + "Frame Time: 1\\n")[0]
+    width = sum(len(c) for c in skeleton["channels"])
+    kept = np.array(numbers[:len(numbers) // width * width], dtype=float).reshape(-1, width)
+    return skeleton, kept, float(motion.split()[0])
+'''),
+)

@@ -26,17 +26,20 @@ CALL_LIMIT = 5.0
 
 @dataclass(frozen=True)
 class Kills:
-    """One implementation's failed cases: ``name`` (a mutant's change, or a real bug's name)."""
+    """One implementation's failed cases: ``name`` (a mutant's change, or a real bug's name), and for a mutant
+    its mutation operator."""
 
     name: str
     failed: frozenset[int]
+    operator: str = ""
 
 
 def kill_matrix(ctx: GradingContext, notebook: str, function: str, others: dict[str, str] | None = None,
-                student: str = "audit") -> tuple[list[Case], list[Kills]]:
+                student: str = "audit", *, mutants: bool = True) -> tuple[list[Case], list[Kills]]:
     """The cases of ``function`` (one student's, as the audit draws them) and, for every mutant of its master
     (with its private helpers, as the audit mutates them) and every source in ``others`` (name -> cell that
-    redefines the function over the master), the indices of the cases it fails."""
+    redefines the function over the master), the indices of the cases it fails; only ``others`` when not
+    ``mutants``."""
     rubric = ctx.rubrics[notebook]
     frub = next(f for f in rubric.functions if f.name == function)
     nb = read_notebook(ctx.options.layout.solution(notebook))
@@ -48,22 +51,22 @@ def kill_matrix(ctx: GradingContext, notebook: str, function: str, others: dict[
     expected = ctx.oracle(notebook).expected(frub, cases)
     module = ctx.course.module(notebook)
     codec = module.codecs.get(function, "numbers")
-    implementations = [(f"{m.function} line {m.line} ({m.operator}): {m.change}", m.source)
-                       for name in (function, *helpers) for m in mutants_of(sources[name], name)]
-    implementations += list((others or {}).items())
+    implementations = [(f"{m.function} line {m.line} ({m.operator}): {m.change}", m.source, m.operator)
+                       for name in (function, *helpers) for m in mutants_of(sources[name], name) if mutants]
+    implementations += [(name, source, "") for name, source in (others or {}).items()]
     found = []
-    for name, source in implementations:
+    for name, source, operator in implementations:
         space = dict(namespace)
         exec(compile(originals, f"<{function}>", "exec"), space)
         try:
             exec(compile(source, f"<{name}>", "exec"), space)
         except SyntaxError:
-            found.append(Kills(name, frozenset(range(len(cases)))))
+            found.append(Kills(name, frozenset(range(len(cases))), operator))
             continue
         got = call_in_process(space[function], cases, CALL_LIMIT, codec)
         failed = {i for i, (case, exp, value) in enumerate(zip(cases, expected, got))
                   if not judge(case, exp, value, frub, module.comparators).passed}
-        found.append(Kills(name, frozenset(failed)))
+        found.append(Kills(name, frozenset(failed), operator))
     return cases, found
 
 

@@ -1,16 +1,17 @@
-"""Notebook 04's hidden families for the BVH files people have (issue 23 items 3 and 4).
+"""Notebook 04's hidden families for the BVH files people have (issue 23 items 3 and 4), and public cases with
+teeth (issue 24 item 1).
 
 The text styles are pure transforms of clean clips (``bvh_variant``): what a file says is unchanged, which
 the kit's own BVH reader (grader/course/bvh_independent.py) and PyPI's ``bvh`` both confirm. Each new
 family kills a mutant of the masters, or a bug of real code (tests/bvh_real_bugs.py), that none of the
-function's other cases kill.
+function's other cases kill. The public cases alone kill every classic single mistake that any case kills.
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from bvh import Bvh
-from bvh_real_bugs import BUGS
+from bvh_real_bugs import BUGS, PUBLIC_RULES
 from family_kills import kill_matrix, kills_only_by
 
 from grader.course.bvh_independent import INDEPENDENT
@@ -99,7 +100,7 @@ COVERED_BEFORE = {"few_rotations": "the toy's one-channel arm (public) and chann
 def matrices(course, layout, sandbox):
     """function -> (its cases, what each mutant and each real bug of tests/bvh_real_bugs.py fails)."""
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit"))
-    functions = {f for bugs in BUGS.values() for f, _, _ in bugs} | {"parse_bvh"}
+    functions = [f.name for f in ctx.rubrics[NOTEBOOK].functions]
     return {function: kill_matrix(ctx, NOTEBOOK, function, {
         f"{what} ({f})": source for bugs in BUGS.values() for f, what, source in bugs if f == function})
         for function in sorted(functions)}
@@ -134,3 +135,35 @@ def test_each_new_family_kills_what_no_old_case_kills(matrices, family):
             assert any(not set(cases[i].tags) & {*FAMILIES, "random"} for i in failed)
     else:
         assert any(kills.values()), f"the family {family!r} kills nothing the old cases miss: {kills}"
+
+
+#: The classic single mistakes (issue 24): an operand swap, a reversed product, a transpose, a sign flip.
+CLASSIC_OPERATORS = ("swapped arguments", "swapped product", "transpose", "sign flip")
+#: The least share of the killed mutants that the public cases alone kill, for every function.
+PUBLIC_TARGET = 0.9
+
+
+@pytest.mark.slow  # shares the matrices above
+@pytest.mark.parametrize("function", ["parse_bvh", "channel_rotation", "fk_frame", "fk_clip", "wxyz_to_xyzw", "retarget",
+                                      "local_pose", "blend_poses", "resample"])
+def test_the_public_cases_kill_every_classic_mistake_the_full_cases_kill(matrices, function):
+    """What `kinegrade check` runs predicts the grade: each classic mutant that fails any case fails a public
+    case, and the public cases kill at least 90% of all killed mutants."""
+    cases, matrix = matrices[function]
+    public = frozenset(i for i, c in enumerate(cases) if c.public)
+    killed = [k for k in matrix if k.operator and k.failed]
+    missed = [k.name for k in killed if k.operator in CLASSIC_OPERATORS and not k.failed & public]
+    assert not missed, f"{function}: only hidden cases kill {missed}"
+    share = sum(bool(k.failed & public) for k in killed) / len(killed)
+    assert share >= PUBLIC_TARGET, f"{function}: the public cases kill {share:.0%} of the killed mutants"
+
+
+@pytest.mark.parametrize("rule", PUBLIC_RULES, ids=[what for _, what, _ in PUBLIC_RULES])
+def test_every_rule_a_hidden_case_checks_is_shown_by_a_public_case(course, layout, sandbox, rule):
+    """End Site orientation, the clamp at the clip's end and a one-frame clip, Frames: 0 and malformed text:
+    code that breaks the rule fails a public case, so `kinegrade check` says so."""
+    function, what, source = rule
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit"))
+    cases, matrix = kill_matrix(ctx, NOTEBOOK, function, {what: source}, mutants=False)
+    failed = next(k.failed for k in matrix if k.name == what)
+    assert any(cases[i].public for i in failed), f"{what}: no public case fails; hidden ones: {sorted(failed)}"

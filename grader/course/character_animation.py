@@ -306,6 +306,12 @@ def _wxyz_to_xyzw_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> 
         yield CaseRow(f"random stack of {len(shape) - 1} axes #{i}", (rng.normal(size=shape),))
 
 
+#: The notebook's hand-written file: a 3-channel root with two End Sites, tabs, CRLF, numbers in every notation.
+HAND = ("HIERARCHY\r\nROOT\tmixamorig:Hips\r\n{\r\n\tOFFSET\t0\t0\t0\r\n\tCHANNELS\t3\tZrotation\tXrotation\tYrotation\r\n"
+        "\tEnd Site\r\n\t{\r\n\t\tOFFSET\t0\t.5\t0\r\n\t}\r\n\tEnd Site\r\n\t{\r\n\t\tOFFSET\t1e-01\t0\t0\r\n\t}\r\n}\r\n"
+        "MOTION\r\nFrames:\t1\r\nFrame Time:\t8.333333e-03\r\n90\t0\t-4.5E+01")
+
+
 def _toy_text(frames: int) -> str:
     return bvh_text(TOY, np.stack([TOY_FRAME, np.zeros(10), TOY_BENT])[:frames].reshape(frames, 10), 0.0333333)
 
@@ -316,6 +322,8 @@ def _parse_bvh_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Cas
     yield CaseRow("toy skeleton with tabs, CRLF line ends and no final newline",
                   (bvh_variant(bvh_variant(bvh_variant(_toy_text(3), "tabs"), "CRLF line ends"), "no final newline"),),
                   public=True, tags=("whitespace", "tabs", "CRLF line ends", "no final newline"))
+    yield CaseRow("a file as other exporters write it: two End Sites, a namespace, exponents, CRLF", (HAND,), public=True,
+                  tags=("two_end_sites", "namespaced names", "numbers in exponent notation", "CRLF line ends"))
     yield CaseRow("Frames: 0 (a skeleton without motion)", (_toy_text(0),), public=True, tags=("empty",))
     yield CaseRow("a truncated file", (toy[: len(toy) // 3],), public=True, tags=("invalid",))
     yield CaseRow("the last frame missing", (toy.rsplit("\n", 2)[0] + "\n",), public=True, tags=("invalid",))
@@ -350,6 +358,10 @@ def _retarget_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     public = rest_turned(base, np.random.default_rng(1))
     yield CaseRow("turned rest pose, joints reordered", (public, random_motion(np.random.default_rng(2), public, 3), base),
                   public=True)
+    base = random_skeleton(np.random.default_rng(3), 7, positions_below_root=True)
+    public = rest_turned(base, np.random.default_rng(4), joints=4)
+    yield CaseRow("position channels below a turned joint", (public, random_motion(np.random.default_rng(5), public, 2), base),
+                  public=True, tags=("positions",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         source = rest_turned(skeleton, rng)
         yield CaseRow(label, (source, random_motion(rng, source, 3, near_180=near_180), _depth_first(skeleton, rng)),
@@ -369,6 +381,10 @@ def _local_pose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Ca
     spin[:, 3] = [170.0, 180.0, -170.0]
     yield CaseRow("toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, TOY_FRAME])), public=True)
     yield CaseRow("turning past 180° (sign continuity)", (TOY, spin), public=True, tags=("flip",))
+    turning = np.array([[0.0, 0.0, 0.0, 100.0 * k, 10.0 * k, -20.0, 30.0 + 10 * k, 40.0 - 15 * k, 25.0 * k, 30.0 - 40 * k]
+                        for k in range(1, 7)])   # the hips turn past 180° and 540°; the spine turns about x, y and z
+    yield CaseRow("toy skeleton, general angles, 6 frames turning twice past 180°", (TOY, turning), public=True,
+                  tags=("flip",))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 6, near_180=near_180)), tags=tags)
     for label, skeleton, tags in _file_skeletons(rng):
@@ -416,6 +432,7 @@ def _blend_poses_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[C
                   public=True, tags=("flip",))
     a, b = _poses(np.random.default_rng(5), 3)   # the public case has a seed of its own
     yield CaseRow("three joints, general rotations, t = 0.3", (a, b, 0.3), public=True)
+    yield CaseRow("equal rotations", ((np.zeros((1, 3)), z20), (np.ones((1, 3)), z20), 0.3), public=True, tags=("equal",))
     axis, theta = np.array([1.0, 2.0, -2.0]) / 3, 2 * np.arccos(NEAR_DOTS["q0 . q1 just above 0.9995"])
     near = [(np.zeros((1, 3)), np.array([[np.cos(a / 2), *(np.sin(a / 2) * axis)]])) for a in (0.0, theta)]
     yield CaseRow("near-identical rotations, q0 . q1 just above 0.9995", (*near, NEAR_TS[0]), public=True, tags=("near",))
@@ -463,6 +480,10 @@ def _resample_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     yield CaseRow("60 -> 24 fps", (public, 1 / 60, 1 / 24), public=True)
     yield CaseRow("a clip of one frame", (_clip(1, 3, np.random.default_rng(1)), 1 / 30, 1 / 60), public=True,
                   tags=("single",))
+    far = _pose(np.random.default_rng(2), 2)
+    far_clip = (np.stack([far[0], far[0] + 1.0, far[0] - 0.5]), np.stack([far[1], _near(np.random.default_rng(3), far[1], 0.9),
+                                                                           _near(np.random.default_rng(4), far[1], 0.8)]))
+    yield CaseRow("60 -> 50 fps, neighbouring frames far apart", (far_clip, 1 / 60, 1 / 50), public=True)
     yield CaseRow("60 -> 120 fps", (_clip(7, 4, rng), 1 / 60, 1 / 120), tags=("upsample",))
     yield CaseRow("the same rate", (_clip(5, 2, rng), 0.04, 0.04), tags=("identity",))
     yield CaseRow("one frame", (_clip(1, 3, rng), 1 / 30, 1 / 60), tags=("single",))
