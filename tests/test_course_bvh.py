@@ -195,3 +195,57 @@ def test_a_failed_fk_case_is_drawn_as_skeletons_at_its_worst_frame(bvh, robots):
     # nothing to draw: a wrong shape, or no tuple at all
     assert picture(rubric_for("bvh_pose"), case, expected, (moved[:, :-1], expected[1])) is None
     assert picture(rubric_for("bvh_pose"), case, expected, Opaque("dict")) is None
+
+
+def test_an_orientation_is_off_by_the_angle_of_the_rotation_between_them(robots):
+    """The angle a pose's orientation is judged by is scipy's magnitude of the rotation between the two
+    quaternions, either sign, from 1e-9 rad to pi (it was half of it)."""
+    rng = np.random.default_rng(7)
+    for angle in (1e-9, 1e-7, 1.01e-6, 1e-3, 0.5, 2.0, np.pi - 1e-6):
+        q = Rotation.random(5, random_state=rng)
+        turn = Rotation.from_rotvec(angle * rng.normal(size=(5, 3)) / np.linalg.norm(rng.normal(size=(5, 3)), axis=1,
+                                                                                     keepdims=True))
+        got, want = (np.roll(r.as_quat(), 1, axis=-1) for r in (q * turn, q))
+        got *= rng.choice([-1.0, 1.0], size=(5, 1))
+        assert np.allclose(bvh_course.rotation_angles(got, want), turn.magnitude(), rtol=1e-6, atol=1e-15)
+    case = next(c for c in cases("blend_poses", robots) if c.public)
+    rubric = rubric_for("bvh_pose")
+    want = (np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0, 0.0]]))
+    tilted = np.array([[np.cos(0.6e-6), np.sin(0.6e-6), 0.0, 0.0]])     # a rotation of 1.2e-6 rad
+    verdict = bvh_course.compare_pose(case, want, (want[0], tilted), rubric)
+    assert not verdict.passed and verdict.error == pytest.approx(1.2e-6, rel=1e-6)
+
+
+def test_a_local_pose_with_the_wrong_sign_is_told_so(bvh, robots):
+    case = next(c for c in cases("local_pose", robots) if c.public)
+    expected = bvh["local_pose"](*case.args)
+    rubric = rubric_for("bvh_pose_signed")
+    flipped = expected[1].copy()
+    flipped[1, 2] *= -1
+    verdict = bvh_course.compare_pose(case, expected, (expected[0], flipped), rubric, signed=True)
+    assert not verdict.passed and "wrong sign" in verdict.message and "contract" in verdict.message
+
+
+def test_blend_poses_the_long_way_is_named_and_hinted(bvh, robots):
+    """blend_poses without the flip to the shorter arc is named `long_arc`, with the hint blend_poses adds;
+    the right answer and other mistakes are not named so."""
+    module = bvh_course.NOTEBOOK
+    detect = module.detectors["blend_poses"][0]
+    rubric = rubric_for("bvh_pose")
+    flips = [c for c in cases("blend_poses", robots) if "flip" in c.tags]
+    assert flips
+    for case in flips:
+        (ta, qa), (tb, qb), t = case.args
+        expected = bvh["blend_poses"](*case.args)
+        qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
+        omega = np.arccos(np.clip(np.sum(qa * qb, axis=-1, keepdims=True), -1, 1))
+        if np.any(np.sin(omega) < 1e-6):
+            continue   # antipodal: no long way to take
+        long_way = (np.sin((1 - t) * omega) * qa + np.sin(t * omega) * qb) / np.sin(omega)   # no flip
+        if np.allclose(bvh_course.rotation_angles(long_way, expected[1]), 0, atol=1e-6):
+            continue   # the long way happens to be right (t = 0)
+        assert detect(rubric, case, expected, (expected[0], long_way)) == "long_arc", case.label
+        assert detect(rubric, case, expected, expected) is None
+        assert detect(rubric, case, expected, (expected[0], np.roll(expected[1], 1, axis=-1))) is None
+    assert "shorter arc" in module.misconceptions["long_arc"]
+    assert "-q_b" in module.function_hints["long_arc", "blend_poses"]
