@@ -79,9 +79,10 @@ def test_pypi_bvh_reads_every_style_as_the_independent_reader_does(style):
 def test_a_joint_with_two_end_sites_names_them_with_suffixes():
     skeleton = random_skeleton(np.random.default_rng(3), 4, end_sites=2)
     read_back = read(bvh_text(skeleton, np.zeros((0, sum(map(len, skeleton["channels"])))), 0.01))[0]
-    parent = next(p for p in read_back["parents"] if read_back["parents"].count(p) == 2 and not read_back["channels"][
-        [j for j, q in enumerate(read_back["parents"]) if q == p][0]])
-    ends = [read_back["names"][j] for j, p in enumerate(read_back["parents"]) if p == parent]
+    sites = [j for j, c in enumerate(read_back["channels"]) if not c]
+    parent_of = [read_back["parents"][j] for j in sites]
+    parent = next(p for p in parent_of if parent_of.count(p) == 2)
+    ends = [read_back["names"][j] for j in sites if read_back["parents"][j] == parent]
     assert ends == [read_back["names"][parent] + "_end", read_back["names"][parent] + "_end2"]
 
 

@@ -235,7 +235,7 @@ def test_blend_poses_the_long_way_is_named_and_hinted(bvh, robots):
     flips = [c for c in cases("blend_poses", robots) if "flip" in c.tags]
     assert flips
     for case in flips:
-        (ta, qa), (tb, qb), t = case.args
+        (_, qa), (_, qb), t = case.args
         expected = bvh["blend_poses"](*case.args)
         qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
         omega = np.arccos(np.clip(np.sum(qa * qb, axis=-1, keepdims=True), -1, 1))

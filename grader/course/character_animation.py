@@ -406,10 +406,11 @@ def _poses(rng: np.random.Generator, joints: int) -> tuple[tuple[np.ndarray, np.
     return _pose(rng, joints), _pose(rng, joints)
 
 
-#: The near-identical poses, by their q0 . q1: above 0.99 (where Holden's slerp becomes a lerp that is not
-#: normalised again), just above 0.9995 (where many libraries switch to a normalised lerp, 1.01e-6 rad off
-#: there), and nearly equal rotations (where the exact formula divides by a small sine).
-NEAR_DOTS = {"q0 . q1 above 0.99": 0.995, "q0 . q1 just above 0.9995": 0.999502, "nearly equal": 1 - 1e-9}
+#: The near-identical poses, by their q0 . q1 (labels never state it): above 0.99 (where Holden's slerp
+#: becomes a lerp that is not normalised again), just above 0.9995 (where many libraries switch to a
+#: normalised lerp, 1.01e-6 rad off there), and nearly equal rotations (where the exact formula divides by
+#: a small sine).
+NEAR_DOTS = {"close": 0.995, "past the usual lerp switch": 0.999502, "nearly equal": 1 - 1e-9}
 #: The blend parameters where a normalised lerp is furthest from slerp (1/2 -+ 1/(2 sqrt 3)), and halfway.
 NEAR_TS = (0.2113249, 0.5, 0.7886751)
 
@@ -433,7 +434,7 @@ def _blend_poses_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[C
     a, b = _poses(np.random.default_rng(5), 3)   # the public case has a seed of its own
     yield CaseRow("three joints, general rotations, t = 0.3", (a, b, 0.3), public=True)
     yield CaseRow("equal rotations", ((np.zeros((1, 3)), z20), (np.ones((1, 3)), z20), 0.3), public=True, tags=("equal",))
-    axis, theta = np.array([1.0, 2.0, -2.0]) / 3, 2 * np.arccos(NEAR_DOTS["q0 . q1 just above 0.9995"])
+    axis, theta = np.array([1.0, 2.0, -2.0]) / 3, 2 * np.arccos(NEAR_DOTS["past the usual lerp switch"])
     near = [(np.zeros((1, 3)), np.array([[np.cos(a / 2), *(np.sin(a / 2) * axis)]])) for a in (0.0, theta)]
     yield CaseRow("near-identical rotations, q0 . q1 just above 0.9995", (*near, NEAR_TS[0]), public=True, tags=("near",))
     a, b = _poses(rng, 6)
@@ -489,7 +490,7 @@ def _resample_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     yield CaseRow("one frame", (_clip(1, 3, rng), 1 / 30, 1 / 60), tags=("single",))
     yield CaseRow("a new rate longer than the clip", (_clip(4, 2, rng), 0.01, 0.5), tags=("single",))
     for kind, dot in NEAR_DOTS.items():
-        yield CaseRow(f"near-identical neighbouring frames, {kind.replace('q0 . q1', 'q_f . q_f-1')}",
+        yield CaseRow(f"near-identical neighbouring frames, {kind}",
                       (_near_clip(4, 3, dot, rng), 1 / 60, NEAR_TS[0] / 60), tags=("near",))
 
 
