@@ -5,9 +5,13 @@ Skeletons are the notebook's dicts (``names``, ``parents`` with -1 for the root,
 a frame is one row of channel values, angles in degrees. A joint's rotation channels multiply in listed
 order, each about the moving axes (``Zrotation Xrotation Yrotation`` is intrinsic "ZXY"); its local
 translation is its offset plus its position channels; ``Q_j = Q_parent R_j``, ``x_j = x_parent +
-Q_parent t_j``. Hidden cases use skeletons students have not seen: other channel orders, position
-channels below the root, deep chains, several children of the root, angles near +-180 degrees.
-Quaternions ``[w, x, y, z]``.
+Q_parent t_j`` (position channels are never turned by the rotations, wherever they are listed).
+Hidden cases use skeletons students have not seen: other channel orders, position channels below the
+root and after the rotations, a 3-channel root, one or two rotation channels, two End Sites of a joint
+(``<parent>_end``, ``<parent>_end2``), deep chains, several children of the root, angles near +-180
+degrees; BVH text as other exporters write it (``bvh_variant``, a pure transform of a clean clip); and
+near-identical poses for blending and resampling. Quaternions ``[w, x, y, z]``; orientations are judged
+by the angle of the rotation between two quaternions (``rotation_angles``).
 
 Besides cases and detectors, the notebook needs what the engine does not have: its comparators (poses
 judged in metres and by rotation, up to each quaternion's sign or with the sign the contract fixes;
@@ -34,8 +38,8 @@ from .misconceptions import hints
 from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule
 
 __all__ = ["NOTEBOOK", "bvh_fk_variant",
-           "channel_rotation_variant", "random_skeleton", "random_motion", "bvh_text", "rest_turned",
-           "compare_pose", "compare_retarget", "compare_parsed"]
+           "channel_rotation_variant", "random_skeleton", "random_motion", "bvh_text", "bvh_variant", "TEXT_STYLES",
+           "end_site_name", "rest_turned", "rotation_angles", "compare_pose", "compare_retarget", "compare_parsed"]
 
 TAIT_BRYAN = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
@@ -112,7 +116,8 @@ def _depth_first(skeleton: dict, rng: np.random.Generator | None = None) -> dict
 
 
 def bvh_text(skeleton: dict, motion: np.ndarray, frame_time: float) -> str:
-    """The BVH file of a skeleton in BVH order (End Sites named ``<parent>_end``) and its motion."""
+    """The BVH file of a skeleton in BVH order and its motion: LF line ends, two spaces of indentation per
+    level, single spaces between words, numbers with six decimals, a final newline (``bvh_variant`` varies it)."""
     children = {j: [c for c, p in enumerate(skeleton["parents"]) if p == j] for j in range(len(skeleton["names"]))}
 
     def block(j: int, depth: int) -> list[str]:
