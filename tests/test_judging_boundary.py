@@ -280,7 +280,7 @@ def test_the_parsed_skeleton_with_numbers_for_a_joint_name_fails_its_case(rows):
     answer = ({**skeleton, "names": names}, motion, frame_time)
     received = call_in_process(lambda text: answer, [row.case], 30.0, "data")[0]
     with pytest.raises(ValueError):  # what the comparator itself does with it
-        row.module.comparators["bvh_parse"](row.case, row.expected, received, row.function)
+        row.module.comparators["bvh_parse"].judge(row.case, row.expected, received, row.function)
     fn, notes, _ = judged(row, received, "label")
     assert not fn.cases[0].passed and fn.cases[0].message == COULD_NOT_COMPARE
     assert notes == ["parse_bvh: the answer of 1 case could not be compared with the expected one (ValueError); it fails"]
