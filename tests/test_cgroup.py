@@ -124,6 +124,7 @@ def test_shared_memory_counts(made):
     assert done.returncode != 0
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_cpu_time_counts_children_nobody_reaped(made):
     # with SIGCHLD ignored the system reaps the children and their CPU times are added to nobody's: the
     # process tree's times miss them, the cgroup's count does not
@@ -140,6 +141,7 @@ def test_cpu_time_counts_children_nobody_reaped(made):
     assert made.cpu_seconds() - before >= 1.4
 
 
+@pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_empty_files_in_a_tmpfs_count(made, sandbox_option, tmp_path):
     # an empty file in the kernel's tmpfs takes no page and no --size, but an inode and a dentry of kernel
     # memory (about 1 KiB here): 200,000 of them would be some 200 MiB, past the cgroup's 64 MiB
@@ -175,6 +177,7 @@ def test_removal_kills_what_runs_in_it(root):
         sleeper.kill()
 
 
+@pytest.mark.xdist_group("leftovers")  # sweeps what every dead grader left: none may die meanwhile
 def test_the_sweep_removes_cgroups_of_graders_that_are_gone(root):
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     dead_pid = int(gone.stdout)
@@ -276,12 +279,15 @@ def test_v1_and_v2_paths_of_the_grader_are_read_from_proc():
 
 
 def test_grade_says_once_when_kernels_have_no_cgroup(tmp_path, monkeypatch, capsys):
+    from helpers import run_in_process
+
     from grader.cli import main
 
     monkeypatch.setattr(cgroup, "detect", lambda: (None, "no cgroups in this test"))
     (tmp_path / "subs" / "someone").mkdir(parents=True)
     (tmp_path / "subs" / "someone" / "notes.txt").write_text("nothing submitted")
-    assert main(["grade", str(tmp_path / "subs"), "--out", str(tmp_path / "out"), "--sandbox", "none"]) == 0
+    assert main(["grade", str(tmp_path / "subs"), "--out", str(tmp_path / "out"), "--sandbox", "none", "--jobs", "1"],
+                runner=run_in_process) == 0
     said = capsys.readouterr().err
     assert said.count("memory is bounded per process only, not for its whole process tree, and kernels get no "
                       "CPU quota (no cgroups in this test)") == 1
