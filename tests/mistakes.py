@@ -101,6 +101,9 @@ MISTAKES = [
     ("bvh_xyzw", "04_character_animation", "fk_clip",
      wrap("fk_clip", "def fk_clip(skeleton, motion):\n    positions, q = RIGHT(skeleton, motion)\n"
                      "    return positions, q[..., [1, 2, 3, 0]]")),
+    ("quat_reversed", "04_character_animation", "wxyz_to_xyzw",
+     ("return np.asarray(quaternions, dtype=float)[..., [1, 2, 3, 0]]",
+      "return np.asarray(quaternions, dtype=float)[..., ::-1]")),
 ]
 
 

@@ -22,11 +22,6 @@ from grader.model.results import CaseResult, FunctionResult
 from grader.reports.store import read_result
 from grader.rubric import FunctionRubric
 
-#: Hints of the course that no course module names yet, with who wires them: notebook 04's module is
-#: another branch's (issue 24 item 6: its `wxyz_to_xyzw` written as `q[..., ::-1]`).
-UNWIRED = {"quat_reversed": "grader/course/character_animation.py: DETECTORS['wxyz_to_xyzw'] = (quat_reversed,) "
-                            "and 'quat_reversed' in its hints(...)"}
-
 #: Names that may appear beside a mistake's own: code without a gimbal-lock branch misses the noisy locks too.
 ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 
@@ -35,8 +30,7 @@ def test_every_misconception_has_a_notebook(course):
     """A notebook graded through the kernel for every named mistake (real code in real_bugs, judged in
     test_fairness, names only mistakes that have one); each course module has the hints it names."""
     named = {name for n in course.notebooks for name in n.module.hints}
-    assert {m[0] for m in MISTAKES} == named == set(HINTS) - set(UNWIRED)
-    assert not set(UNWIRED) & named, "a hint is wired now: give it a MISTAKES row and take it out of UNWIRED"
+    assert {m[0] for m in MISTAKES} == named == set(HINTS)
     assert {v.diagnosis for v in BUGGY if v.diagnosis} <= named
     for mistake, notebook, _, _ in MISTAKES:
         assert course.module(notebook).hints[mistake] == HINTS[mistake]

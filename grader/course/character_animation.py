@@ -34,7 +34,7 @@ from ..model.cases import Case
 from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
 from .bvh_independent import INDEPENDENT
-from .misconceptions import hints
+from .misconceptions import hints, quat_reversed
 from .protocol import CaseContext, CaseGenerator, CaseRow, NotebookModule
 
 __all__ = ["NOTEBOOK", "bvh_fk_variant",
@@ -633,6 +633,7 @@ DETECTORS = {
     "fk_frame": (_fk_detector(_frame_variant),),
     "fk_clip": (_fk_detector(_clip_variant),),
     "blend_poses": (_blend_detector,),
+    "wxyz_to_xyzw": (quat_reversed,),
 }
 
 
@@ -764,7 +765,7 @@ def _skeleton_picture(rubric: FunctionRubric, case: Case, expected: Any, receive
 NOTEBOOK = NotebookModule(
     cases=CASES, detectors=DETECTORS, independent=INDEPENDENT,
     misconceptions=hints("bvh_channel_order", "bvh_degrees", "bvh_extrinsic", "bvh_own_rotation", "bvh_compose_order",
-                         "bvh_xyzw", "long_arc"),
+                         "bvh_xyzw", "long_arc", "quat_reversed"),
     function_hints={("long_arc", "blend_poses"): " Per joint: where q_a . q_b < 0, blend towards -q_b (np.where on the "
                                                  "dot products, as in notebook 02's quat_slerp)."},
     comparators={"bvh_parse": Comparison(compare_parsed), "bvh_pose": Comparison(compare_pose),
