@@ -18,17 +18,19 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from . import __version__
 from .engine.bwrap_check import SANDBOX_MODES, unknown_mode
 from .engine.cpu import usable_cpus
-from .errors import KernelEnvError, KinegradeError, RubricError, SolutionError, Terminated, UsageError
+from .errors import KernelEnvError, KinegradeError, RubricError, SandboxUnavailableError, SolutionError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .model.status import Status
 from .private_parts import overrides_private
 from .reports.words import count
+from .rubric import HIDDEN_FEEDBACK
 from .similarity.settings import DEFAULT_THRESHOLD, Settings
 
 if TYPE_CHECKING:
     from .course.registry import Course
     from .engine.runner import NotebookRunner
     from .grade import GradingContext
+    from .model.late import LateInputs
 
 __all__ = ["main", "EXIT_STATUSES"]
 
@@ -135,6 +137,8 @@ def _parser() -> argparse.ArgumentParser:
                            "bubblewrap: the same, said explicitly; none: plain kernels (trusted code only)")
     grade.add_argument("--rubrics", type=Path, help="folder of rubric TOML files, checked before grading starts "
                                                     "(default: the kit's)")
+    grade.add_argument("--roster", type=Path, help="roster.csv with the submission times the late policy of "
+                                                   "course.toml needs (default: SUBMISSIONS/roster.csv when there is one)")
     grade.add_argument("--shard", help="grade only shard K of N (K/N, 0 <= K < N; auto/N reads K from "
                                        "KINEGRADE_SHARD_INDEX, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID) "
                                        "(default: every student)")
@@ -176,26 +180,48 @@ def _parser() -> argparse.ArgumentParser:
     collect.add_argument("archive", type=Path, help="the zip the LMS exported")
     collect.add_argument("--out", type=Path, required=True, help="the submissions folder to write (required)")
 
-    export = command("export", "write the gradebook as a Canvas or Moodle import CSV, or as JSON lines",
-                     "Reads the result files in RESULTS.")
+    export = command("export", "write the gradebook for an LMS import (Canvas, Moodle), as CSV, or as JSON lines",
+                     "Reads the result files in RESULTS. Canvas and Moodle get one column per notebook (named as "
+                     "course.toml's [lms.columns] or --column say), scores after the late penalty, the students "
+                     "matched to the roster's LMS ids; who does not match is listed and written to "
+                     "<out>.report.txt.")
     export.add_argument("results", type=Path, help="the folder `kinegrade grade` wrote")
-    export.add_argument("--format", choices=("canvas", "moodle", "jsonl"), required=True, help="the format (required)")
-    export.add_argument("--assignment", default="Transforms and rotations", help="the assignment's column name")
-    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect`, for names (default: none)")
+    export.add_argument("--format", choices=("canvas", "moodle", "csv", "jsonl"), required=True,
+                        help="the format (required); csv is the kit's own gradebook")
+    export.add_argument("--per-function", action="store_true",
+                        help="one column per graded function (csv) or each function's points (jsonl)")
+    export.add_argument("--column", action="append", default=[], metavar="NOTEBOOK=NAME",
+                        help="the LMS column of a notebook, e.g. '01_rotations=Lab 1: Rotations (1001)' "
+                             "(repeatable; default: course.toml's [lms.columns], else the notebook's name)")
+    export.add_argument("--roster", type=Path, help="roster.csv from `kinegrade collect` (or written by hand: "
+                                                    "student, name, lms_id), for names and LMS ids (default: none)")
+    export.add_argument("--strict", action="store_true",
+                        help="write nothing and exit 2 when a graded student is not in the roster, a roster student "
+                             "has no result, or there is no --roster")
     export.add_argument("--out", type=Path, help="file to write; missing folders are made (default: standard output)")
 
     zip_ = command("gradescope-zip", "build a Gradescope autograder zip",
-                   "Packs the kit, the masters, the rubrics and $KINEGRADE_SECRET (unless --no-secret).")
+                   "Packs the kit, the masters, the rubrics, the course data, the settings below (Gradescope lets "
+                   "nobody set the autograder's environment) and $KINEGRADE_SECRET (unless --no-secret).")
     zip_.add_argument("--out", type=Path, default=Path("autograder.zip"), help="the zip to write")
     zip_.add_argument("--no-secret", action="store_true", help="leave $KINEGRADE_SECRET out of the zip")
+    zip_.add_argument("--sandbox", choices=SANDBOX_MODES, default="bubblewrap",
+                      help="the autograder's sandbox: bubblewrap (or auto) refuses to grade where bubblewrap "
+                           "cannot start, and gives the student a score of 0 with a message; none runs student "
+                           "code unsandboxed, where it can read the masters and the secret")
+    zip_.add_argument("--jobs", type=_at_least_one, default=1,
+                      help="worker processes grading a submission's notebooks side by side (give the autograder "
+                           "as many CPUs, and memory for as many kernels)")
+    zip_.add_argument("--hidden-feedback", choices=HIDDEN_FEEDBACK,
+                      help="what failed hidden cases show, for every notebook (default: each rubric's own)")
 
     gs_run = command("gradescope-run", "grade the submission inside Gradescope's autograder",
-                     "Grades AUTOGRADER/submission (notebooks may be nested) into AUTOGRADER/results/results.json.")
+                     "Grades AUTOGRADER/submission as `grade` grades one student's folder into "
+                     "AUTOGRADER/results/results.json, with the settings the zip was built with.")
     gs_run.add_argument("--autograder", type=Path, default=Path("/autograder"), help="Gradescope's autograder tree")
-    gs_run.add_argument("--jobs", type=_at_least_one, default=1,
-                        help="worker processes grading the submission's notebooks side by side (default 1: "
-                             "give the autograder as many CPUs, and memory for as many kernels)")
-    _sandbox_option(gs_run, "as for grade")
+    gs_run.add_argument("--jobs", type=_at_least_one,
+                        help="worker processes (default: the zip's setting)")
+    gs_run.add_argument("--sandbox", choices=SANDBOX_MODES, help="the sandbox (default: the zip's setting)")
 
     report = command("report", "write class_report.html and .md for a folder of results",
                      "Rebuilds the class report from the result files alone.")
@@ -355,6 +381,7 @@ def _progress(started: float, total_hint: int) -> tuple[Callable[[str, int, int]
 def _grade(args: argparse.Namespace, layout: Layout) -> int:
     from .batch import discover, grade_batch, parse_shard, shard_of
     from .grade import DEFAULT_SEED
+    from .release import stale_assignments
     from .reports.gradebook import summary_table
 
     _output_folder(args.out)
@@ -365,13 +392,19 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         shard = parse_shard(args.shard, dict(os.environ))
         submissions = [s for s in submissions if shard_of(s.student, shard[1]) == shard[0]]
         print(f"shard {shard[0]}/{shard[1]}: {count(len(submissions), 'student')}", file=sys.stderr)
+    late = _late_inputs(args, layout, course)
     ctx = _context(args, layout, course=course, public_only=args.public_only)
+    stale = stale_assignments(layout, course)
+    if stale:
+        print(f"warning: assignments/ is stale against solutions/ ({', '.join(stale)}): students check against "
+              f"other notebooks than the masters graded now; run `kinegrade release`", file=sys.stderr)
     if ctx.options.seed == DEFAULT_SEED:
         print("warning: no KINEGRADE_SECRET and no --seed: hidden cases use the public default seed and are "
               "predictable from the kit's source. Set a course secret for real grading.", file=sys.stderr)
     progress, bar = _progress(time.monotonic(), len(submissions))
     ctx.rubrics  # a broken rubric stops the batch before any grading  # noqa: B018
-    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress, shard=shard)
+    outcome = grade_batch(ctx, submissions, args.out, jobs=args.jobs, force=args.force, progress=progress, shard=shard,
+                          late=late)
     if bar is not None:
         bar.close()
     print(summary_table(outcome.results))
@@ -380,6 +413,16 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
     print(f"\n{len(outcome.graded)} graded, {len(outcome.reused)} unchanged since the last run, sandbox: "
           f"{ctx.options.sandbox.kind}; results in {args.out}/ (gradebook: {args.out / 'gradebook.csv'}, class report: "
           f"{args.out / 'class_report.html'})")
+    blank = [r.student for r in outcome.results if Status.BLANK in r.statuses]
+    if blank:
+        print(f"blank (handed in as released, every function still raising NotImplementedError): {', '.join(blank)}")
+    marks = [m for r in outcome.results for m in r.late]
+    if marks:
+        penalised = [m for m in marks if m.deducted]
+        spared = f"; {len(marks) - len(penalised)} more late within the grace period, an extension or excused" if (
+            len(marks) > len(penalised)) else ""
+        print(f"late: {count(len(penalised), 'notebook')} penalised, {sum(m.deducted for m in penalised):.2f} points "
+              f"deducted{spared} (course.toml; the raw scores are kept beside them in the gradebook)")
     for result in outcome.errored:
         failed = ", ".join(nb.name for nb in result.notebooks if nb.status is Status.ERROR)
         print(f"error: the grader failed on {result.student} ({failed}); its traceback is in "
@@ -388,6 +431,32 @@ def _grade(args: argparse.Namespace, layout: Layout) -> int:
         print(f"error: {count(len(outcome.errored), 'student')} {'has' if len(outcome.errored) == 1 else 'have'} status error: "
               f"{', '.join(r.student for r in outcome.errored)}", file=sys.stderr)
     return 1 if outcome.errored else 0
+
+
+def _late_inputs(args: argparse.Namespace, layout: Layout, course: Course) -> LateInputs | None:
+    """The late policy's inputs (course.toml's policy, the roster's submission times, the extensions), or None
+    without a policy; checked before any grading (exit 2)."""
+    from .course.settings import load_settings, read_extensions
+    from .model.late import LateInputs
+    from .reports.roster import ROSTER_FILE, read_roster
+
+    roster_path = args.roster
+    if roster_path is None:  # beside the student folders (or the student folder) graded
+        here = args.submissions if args.submissions.is_dir() else args.submissions.parent
+        found = [p / ROSTER_FILE for p in (here, here.parent) if (p / ROSTER_FILE).is_file()]
+        roster_path = found[0] if found else None
+    elif not roster_path.is_file():
+        raise UsageError(f"--roster {roster_path} does not exist (it is the roster.csv `kinegrade collect` wrote)")
+    settings = load_settings(layout.course_settings, course.names)
+    if settings.late is None:
+        return None
+    roster = read_roster(roster_path)
+    extensions = read_extensions(settings.extensions, course.names)
+    if settings.late.deadlines and not any(roster.submitted(s) for s in roster.students):
+        print(f"warning: {layout.course_settings.name} sets deadlines, but no roster gives submission times "
+              f"(--roster, or roster.csv in the submissions folder from `kinegrade collect`): no late penalty "
+              f"applied", file=sys.stderr)
+    return LateInputs(settings.late, roster.times(), extensions)
 
 
 def _check(args: argparse.Namespace, layout: Layout) -> int:
@@ -527,55 +596,120 @@ def _write_text(path: Path | None, text: str) -> None:
 
 
 def _export(args: argparse.Namespace, layout: Layout) -> int:
-    from .integrations.lms import canvas_csv, jsonl, moodle_csv, read_roster
+    from .course.settings import load_settings
+    from .integrations.lms import (
+        canvas_csv,
+        columns_of,
+        jsonl,
+        match_roster,
+        matching_report,
+        moodle_csv,
+        per_function_csv,
+    )
+    from .model.results import notebook_names
+    from .reports.gradebook import gradebook_csv
+    from .reports.roster import read_roster
     from .reports.store import read_results
 
     _output_file(args.out)
     if args.roster is not None and not args.roster.is_file():
         raise UsageError(f"--roster {args.roster} does not exist (it is the roster.csv `kinegrade collect` wrote)")
+    lms = args.format in ("canvas", "moodle")
+    if args.per_function and lms:
+        raise UsageError("--per-function is for --format csv or jsonl: an LMS gets one column per notebook, "
+                         "its assignment")
+    if (args.column or args.strict) and not lms:
+        raise UsageError(f"--{'column' if args.column else 'strict'} is for --format canvas or moodle")
     results = read_results(args.results)
+    if not lms:
+        text = (jsonl(results, per_function=args.per_function) if args.format == "jsonl" else
+                per_function_csv(results) if args.per_function else gradebook_csv(results))
+        _write_text(args.out, text)
+        return 0
+    names = notebook_names(results)
+    mapping = dict(load_settings(layout.course_settings, _course(args, layout).names).columns)
+    for given in args.column:
+        notebook, sep, column = given.partition("=")
+        if not sep or notebook not in names or not column.strip():
+            raise UsageError(f"--column {given!r}: expected NOTEBOOK=NAME with NOTEBOOK one of {', '.join(names)}")
+        mapping[notebook] = column.strip()
+    columns = columns_of(names, mapping)
     roster = read_roster(args.roster)
-    text = {"canvas": lambda: canvas_csv(results, args.assignment, roster),
-            "moodle": lambda: moodle_csv(results, args.assignment, roster),
-            "jsonl": lambda: jsonl(results)}[args.format]()
-    _write_text(args.out, text)
+    matching = match_roster(results, roster)
+    problems = matching_report(matching, f"{args.format} export")
+    for line in problems:
+        print(line, file=sys.stderr)
+    if args.strict and problems:
+        raise UsageError("--strict: nothing written (every graded student must match the roster, and the roster "
+                         "every graded student)")
+    write = canvas_csv if args.format == "canvas" else moodle_csv
+    _write_text(args.out, write(results, columns, matching, roster.names()))
+    if args.out is not None:
+        report = args.out.with_name(args.out.name + ".report.txt")
+        _write_text(report, "\n".join(problems or [f"{args.format} export: every graded student matched the roster"])
+                    + "\n")
+        print(f"wrote {args.out} ({count(len(matching.ids), 'student')}, columns: {', '.join(columns.values())}) "
+              f"and {report}", file=sys.stderr)
     return 0
 
 
 def _gradescope_zip(args: argparse.Namespace, layout: Layout) -> int:
-    from .integrations.gradescope import build_zip
+    from .integrations.gradescope import SETTINGS_FILE, AutograderSettings, build_zip
 
     _output_file(args.out)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     secret = None if args.no_secret else os.environ.get("KINEGRADE_SECRET")
-    members = build_zip(layout, _course(args, layout), args.out, secret)
-    print(f"wrote {args.out} ({count(len(members), 'file')}{', with the course secret' if secret else ', no secret'}). "
-          f"Upload it as the assignment's autograder; keep it away from students.")
+    settings = AutograderSettings(args.sandbox, args.jobs, args.hidden_feedback)
+    members = build_zip(layout, _course(args, layout), args.out, secret, settings)
+    shown = ", ".join(f"{k} {v}" for k, v in (("sandbox", settings.sandbox), ("jobs", settings.jobs),
+                                              ("hidden feedback", settings.hidden_feedback or "each rubric's")))
+    print(f"wrote {args.out} ({count(len(members), 'file')}{', with the course secret' if secret else ', no secret'}; "
+          f"{SETTINGS_FILE}: {shown}). Upload it as the assignment's autograder; keep it away from students.")
     if not secret:
         print("warning: no KINEGRADE_SECRET: hidden cases will be predictable from the kit's source", file=sys.stderr)
+    if settings.sandbox == "none":
+        print("warning: --sandbox none: student code will run unsandboxed on Gradescope, where it can read the "
+              "masters and the secret in /autograder/source. See docs/threat-model.md.", file=sys.stderr)
     return 0
 
 
 def _gradescope_run(args: argparse.Namespace, layout: Layout) -> int:
-    from .batch import Submission, grade_batch
-    from .integrations.gradescope import attempt_id, run
+    from .batch import grade_batch, one_student
+    from .integrations.gradescope import (
+        NOT_STARTED,
+        SETTINGS_FILE,
+        AutograderSettings,
+        attempt_id,
+        publish,
+        student_id,
+        write_not_started,
+    )
+    from .scratch import scratch_folder
 
-    if not (args.autograder / "submission").is_dir():
-        raise UsageError(f"{args.autograder / 'submission'} does not exist: is --autograder Gradescope's "
-                         f"/autograder tree?")
-    ctx = _context(args, layout, attempt=attempt_id(args.autograder))
-    errored: list[str] = []
-
-    def grade_folder(folder: Path, out: Path) -> None:
-        # one student, whatever the folder holds (a nested upload is that student's, not another student)
-        errored.extend(r.student for r in grade_batch(ctx, [Submission(folder.name, folder)], out, jobs=args.jobs,
-                                                      force=True).errored)
-
-    results = run(args.autograder, ctx.notebooks, grade_folder)
-    print(f"wrote {results}")
-    if errored:
+    submission = args.autograder / "submission"
+    if not submission.is_dir():
+        raise UsageError(f"{submission} does not exist: is --autograder Gradescope's /autograder tree?")
+    settings = AutograderSettings.read(layout.root / SETTINGS_FILE)
+    args.sandbox = args.sandbox or settings.sandbox  # the zip's choice, never $KINEGRADE_SANDBOX
+    try:
+        ctx = _context(args, layout, attempt=attempt_id(args.autograder), hidden_feedback=settings.hidden_feedback)
+    except SandboxUnavailableError as exc:
+        results = write_not_started(args.autograder, str(exc))
+        # the reason's first sentence: the fixes the rest suggests (sysctl, AppArmor) are a host's, not a container's
+        print(f"kinegrade gradescope-run: error: nothing was graded: the sandbox ({args.sandbox}) could not start "
+              f"in this container: {str(exc).split('. ')[0]}. The student was told \"{NOT_STARTED}\" (score 0, in "
+              f"{results}). Gradescope's container must allow bubblewrap's namespaces; see docs/integrations.md",
+              file=sys.stderr)
+        return 1
+    # the upload is one student's folder, graded as `grade` grades one (its notebooks may be nested)
+    sub = one_student(submission, student_id(args.autograder))
+    with scratch_folder() as out:
+        outcome = grade_batch(ctx, [sub], out, jobs=args.jobs or settings.jobs, force=True)
+        results = publish(out / sub.student / "result.json", args.autograder)
+    print(f"wrote {results} (sandbox: {ctx.options.sandbox.kind})")
+    if outcome.errored:
         print("error: the grader failed on this submission; results.json says so (status error)", file=sys.stderr)
-    return 1 if errored else 0
+    return 1 if outcome.errored else 0
 
 
 def _merge(args: argparse.Namespace, layout: Layout) -> int:

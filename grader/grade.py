@@ -21,7 +21,7 @@ import nbformat
 import numpy as np
 
 from .boundary import Boundary, Stage
-from .cache import grader_fingerprint, seed_fingerprint, submission_hash
+from .cache import grader_fingerprint, master_code_hash, seed_fingerprint, submission_hash
 from .course.cases import CASES_VERSION, case_seed, generate_cases
 from .course.protocol import CaseContext
 from .course.registry import Course, CourseModule, course_oracles
@@ -31,6 +31,7 @@ from .engine.policy import check_imports, import_policy
 from .engine.runner import NotebookRunner, run_in_kernel
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
+from .judge.blank import is_blank
 from .judge.compare import comparison
 from .judge.diagnose import diagnose, helper_failures
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, Oracle, StoredOracle
@@ -67,6 +68,8 @@ class GradingOptions:
     only: tuple[str, ...] | None = None
     #: The submission attempt (Gradescope's submission id): re-draws the random cases on every attempt.
     attempt: str = ""
+    #: Every rubric's ``hidden_feedback`` replaced by this (an autograder zip's setting); None: each rubric's own.
+    hidden_feedback: str | None = None
     #: What runs a notebook (:mod:`grader.engine.runner`): a fresh sandboxed kernel; only tests hand another.
     runner: NotebookRunner = run_in_kernel
 
@@ -80,6 +83,7 @@ class GradingCache:
         self.rubrics: dict[str, NotebookRubric] | None = None
         self.oracles: dict[str, Oracle] = {}
         self.fingerprint: str | None = None
+        self.masters: dict[str, str] = {}
         self.robots: RobotLibrary | None = None
 
     def __reduce__(self) -> tuple[type[GradingCache], tuple[()]]:
@@ -116,11 +120,13 @@ class GradingContext:
 
     @property
     def rubrics(self) -> dict[str, NotebookRubric]:
-        """The course's rubrics by notebook, with ``cell_timeout`` applied when it is given."""
+        """The course's rubrics by notebook, with ``cell_timeout`` and ``hidden_feedback`` applied when given."""
         if self._cache.rubrics is None:
             rubrics = {n.name: n.rubric for n in self.course.notebooks}
             if self.options.cell_timeout is not None:
                 rubrics = {k: replace(r, cell_timeout=self.options.cell_timeout) for k, r in rubrics.items()}
+            if self.options.hidden_feedback is not None:
+                rubrics = {k: replace(r, hidden_feedback=self.options.hidden_feedback) for k, r in rubrics.items()}
             self._cache.rubrics = rubrics
         return self._cache.rubrics
 
@@ -165,7 +171,13 @@ class GradingContext:
             sandbox=self.options.sandbox.kind, cases_version=CASES_VERSION, packages=package_versions(),
             # what the kernel may import decides grades too (a package added to it answers for a student)
             kernel_modules=hashlib.sha256("\n".join(sorted(env.modules if env else ())).encode()).hexdigest()[:12],
-            rubrics={n: _rubric_hash(self.rubrics[n]) for n in self.notebooks})
+            rubrics={n: _rubric_hash(self.rubrics[n]) for n in self.notebooks},
+            masters={n: self._master_hash(n) for n in self.notebooks})
+
+    def _master_hash(self, notebook: str) -> str:
+        if notebook not in self._cache.masters:
+            self._cache.masters[notebook] = master_code_hash(self.options.layout.solution(notebook))
+        return self._cache.masters[notebook]
 
     def key(self, submission_hash: str) -> ResultKey:
         """The key of the result this context makes of a submission with that hash."""
@@ -224,7 +236,11 @@ def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, 
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
 
 
-#: A notebook that ran is graded; one whose run was stopped keeps the reason.
+#: What a blank notebook's feedback says (status ``blank``).
+BLANK_MESSAGE = ("every graded function still raises NotImplementedError, as in the released notebook: nothing was "
+                 "answered yet, 0 points")
+
+#: A notebook that ran is graded (or blank); one whose run was stopped keeps the reason.
 _STATUS_OF = {Outcome.RAN: Status.GRADED, Outcome.TIMEOUT: Status.TIMEOUT, Outcome.CRASHED: Status.CRASHED}
 
 
@@ -270,10 +286,12 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
                                         notes=notes, boundary=boundary)
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
     stages.done("judge and pictures")
-    status = _STATUS_OF[execution.outcome]
+    status, message = _STATUS_OF[execution.outcome], execution.message
+    if status is Status.GRADED and is_blank({f.name: execution.outputs[f.name] for f in rubric.functions}):
+        status, message = Status.BLANK, BLANK_MESSAGE + (f"; {message}" if message else "")
     cell_errors = tuple(_cell_error(nb, rubric, e) for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
-                          execution.message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
+                          message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
                           tuple(pictures), stages=stages.seconds)
 
 
@@ -352,22 +370,23 @@ def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: 
         return error_notebook(ctx, notebook, exc)
 
 
-def grade_student(ctx: GradingContext, student: str, folder: Path) -> StudentResult:
-    """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``."""
+def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[str, ...] = ()) -> StudentResult:
+    """Grade every notebook of one student folder; a notebook the grader fails on gets status ``error``.
+    ``notes``: what was done to the folder before (a zip unpacked), said first among the student's notes."""
     started = time.monotonic()
     digest = submission_hash(folder, ctx.notebooks)
     notebooks = tuple(notebook_outcome(ctx, student, folder, name) for name in ctx.notebooks)
-    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest)
+    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest, notes)
 
 
 def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: tuple[NotebookResult, ...],
-                   seconds: float, digest: str) -> StudentResult:
+                   seconds: float, digest: str, notes: tuple[str, ...] = ()) -> StudentResult:
     """The result of a student whose ``notebooks`` (``ctx.notebooks``, in order) are graded, wherever
-    they were: what the folder holds beside them noted. ``seconds`` is the time spent grading them (summed
-    over the workers that did); ``digest`` the submission's hash from before its grading began, so that a
-    submission changed while it was graded is graded again by the next run, not kept."""
+    they were: ``notes`` first, then what the folder holds beside them. ``seconds`` is the time spent grading
+    them (summed over the workers that did); ``digest`` the submission's hash from before its grading began,
+    so that a submission changed while it was graded is graded again by the next run, not kept."""
     found = {name: find_notebook(folder, name, ctx.course.names) for name in ctx.notebooks}
-    extra = tuple(note for _, note in found.values() if note)
+    extra = notes + tuple(note for _, note in found.values() if note)
     extra += tuple(stray_notebooks(folder, {path for path, _ in found.values() if path is not None},
                                    ctx.course.names))
     return StudentResult(student, notebooks, ctx.seed_fingerprint, ctx.options.sandbox.kind,

@@ -18,6 +18,7 @@ from .course.masters import BEGIN, graded_functions, strip_solutions
 from .course.protocol import CaseContext
 from .course.registry import Course, course_oracles
 from .course.robot_sets import STUDENT_ROBOTS
+from .errors import KinegradeError
 from .judge.oracle import PUBLIC_EXPECTED, LiveOracle, encode_expected
 from .judge.references import load_references
 from .kinematics.robots import RobotLibrary, pin_fk
@@ -26,10 +27,12 @@ from .layout import Layout
 from .notebooks import clear_outputs, normalized_text, read_notebook
 
 __all__ = ["release_notebook", "export_robot", "fk_checks",
-           "build_release", "write_release", "stale_files", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT"]
+           "build_release", "write_release", "stale_files", "stale_assignments", "COMPLETE_STUDENT", "UNTOUCHED_STUDENT",
+           "LATE_STUDENT"]
 
-#: Example students generated from the masters (the others under examples/ are written by hand).
-COMPLETE_STUDENT, UNTOUCHED_STUDENT = "ada_complete", "ben_untouched"
+#: Example students generated from the masters (the others under examples/ are written by hand). The late
+#: student hands in the masters too, one of them after its deadline (examples/submissions/roster.csv).
+COMPLETE_STUDENT, UNTOUCHED_STUDENT, LATE_STUDENT = "ada_complete", "ben_untouched", "fay_late"
 _FK_CHECK_SEED = 20261214
 
 
@@ -93,7 +96,8 @@ def build_release(layout: Layout, course: Course, library: RobotLibrary | None =
         released = normalized_text(release_notebook(master))
         files[layout.assignment(name)] = released
         files[layout.examples / UNTOUCHED_STUDENT / f"{name}.ipynb"] = released
-        files[layout.examples / COMPLETE_STUDENT / f"{name}.ipynb"] = normalized_text(clear_outputs(master))
+        for student in (COMPLETE_STUDENT, LATE_STUDENT):
+            files[layout.examples / student / f"{name}.ipynb"] = normalized_text(clear_outputs(master))
     for robot in STUDENT_ROBOTS:
         files[layout.data / f"{robot}.json"] = export_robot(robot, library)
     files[layout.data / "fk_checks.json"] = _json_text(fk_checks(library))
@@ -136,3 +140,22 @@ def stale_files(files: dict[Path, str]) -> list[Path]:
     """Generated files that are missing or differ from what ``build_release`` makes."""
     return [p for p, text in files.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
 
+
+
+def stale_assignments(layout: Layout, course: Course) -> list[str]:
+    """The notebooks whose file in ``assignments/`` is missing or is not what ``release`` makes of its master
+    now (students would check against another notebook than the one graded); none without ``solutions/``.
+    Only the notebooks: cheap enough for every ``grade``, unlike :func:`build_release`."""
+    stale = []
+    for name in course.names:
+        master, released = layout.solution(name), layout.assignment(name)
+        if not master.is_file():
+            continue
+        try:
+            text = normalized_text(release_notebook(read_notebook(master)))
+            current = released.is_file() and released.read_text(encoding="utf-8") == text
+        except (KinegradeError, OSError, UnicodeDecodeError):  # an unreadable master fails grading, which says so
+            continue
+        if not current:
+            stale.append(name)
+    return stale

@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, NOTEBOOKS, rendered_text, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, NOTEBOOKS, assert_gradescope_schema, rendered_text, without_timing
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
-from grader.grade import GradingContext, GradingOptions
+from grader.grade import BLANK_MESSAGE, GradingContext, GradingOptions
 from grader.model.status import Status
 from grader.reports.store import read_result
 
@@ -34,13 +34,14 @@ def test_complete_student_gets_full_marks(graded_examples):
         assert nb.stages["run"] >= nb.seconds > 0
 
 
-def test_untouched_skeleton_gets_zero_with_not_implemented(graded_examples):
+def test_untouched_skeleton_is_blank_with_zero_and_not_implemented(graded_examples):
     res = result(graded_examples, "ben_untouched")
-    assert res.score == 0 and res.status is Status.GRADED
+    assert res.score == 0 and res.status is Status.BLANK and {nb.status for nb in res.notebooks} == {Status.BLANK}
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
-    assert "Not implemented yet: replace `raise NotImplementedError()` with your code." in rendered_text(
-        graded_examples / "ben_untouched" / "feedback.md")
+    text = rendered_text(graded_examples / "ben_untouched" / "feedback.md")
+    assert "01_rotations: 0.00 / 100.00 (blank)" in text and BLANK_MESSAGE in text  # once per notebook, not per function
+    assert text.count(BLANK_MESSAGE) == 4
 
 
 #: matrix_to_euler's public lock cases whose zero entries are exact (the others carry rounding noise).
@@ -156,7 +157,7 @@ def test_buggy_students_feedback_names_each_mistake(graded_examples):
     # fk_frame fails where her channel_rotation does: the feedback says which to fix first
     (bvh,) = [nb for nb in res.notebooks if nb.name == "04_character_animation"]
     assert [n for n in bvh.notes if "calls your" in n] == [
-        "fk_frame calls your channel_rotation, which fails 23 of 24 cases: fix channel_rotation first, and fk_frame "
+        "fk_frame calls your channel_rotation, which fails 24 of 25 cases: fix channel_rotation first, and fk_frame "
         "may pass with it"]
     assert "fk_frame calls your channel_rotation" in text
 
@@ -189,26 +190,59 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     assert res.status is Status.GRADED
 
 
+STUDENTS = ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops", "fay_late", "gil_copied"]
+
+
 def test_gradebook(graded_examples):
     rows = list(csv.DictReader((graded_examples / "gradebook.csv").open()))
-    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "bonus", "status"]
+    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "bonus", "status",
+                             *(f"{n} raw" for n in NOTEBOOKS), "raw_total", "late"]
     by_student = {r["student"]: r for r in rows}
-    assert sorted(by_student) == ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_loops"]
-    assert by_student["ada_complete"]["total"] == "404.00" and by_student["ada_complete"]["bonus"] == "4.00"
+    assert sorted(by_student) == STUDENTS
+    assert by_student["ada_complete"]["total"] == "404.00" and by_student["ada_complete"]["bonus"] == "4.00"  # 01's bonus
     assert by_student["eve_loops"]["status"] == "graded"
-    assert by_student["dan_invalid"]["02_quaternions"] == "100.00"
-    for row in rows:  # the total is the sum of the notebook scores as shown
-        assert f"{sum(float(row[n]) for n in NOTEBOOKS):.2f}" == row["total"]
+    assert by_student["dan_invalid"]["02_quaternions"] == "100.00" and by_student["ben_untouched"]["status"] == "blank"
+    for row in rows:  # the total is the sum of the notebook scores as shown; the raw ones are kept beside them
+        assert f"{sum(float(row[n]) for n in NOTEBOOKS if row[n]):.2f}" == row["total"]
+        assert f"{sum(float(row[f'{n} raw']) for n in NOTEBOOKS if row[n]):.2f}" == row["raw_total"]
+        if row["student"] != "fay_late":
+            assert row["raw_total"] == row["total"] and row["late"] == ""
+
+
+def test_the_late_student(graded_examples):
+    """fay hands in the masters: 03 ten minutes after its deadline (within the 15 minutes of grace), 04
+    1 d 9 h 31 min after (two started days at 10%: 20% of her 100 points), as course.toml and
+    examples/submissions/roster.csv say."""
+    fay = {r["student"]: r for r in csv.DictReader((graded_examples / "gradebook.csv").open())}["fay_late"]
+    assert [fay[n] for n in NOTEBOOKS] == ["104.00", "100.00", "100.00", "80.00"]  # 01 with its 4 bonus points
+    assert [fay[f"{n} raw"] for n in NOTEBOOKS] == ["104.00", "100.00", "100.00", "100.00"]
+    assert (fay["total"], fay["raw_total"], fay["status"]) == ("384.00", "404.00", "graded")
+    assert fay["late"] == ("03_forward_kinematics submitted 2026-11-03 00:09:00, 10 min after the deadline "
+                           "2026-11-02 23:59:00: within the grace period, nothing deducted; 04_character_animation "
+                           "submitted 2026-11-18 09:30:00, 1 d 9 h 31 min after the deadline 2026-11-16 23:59:00: "
+                           "-20% (-20.00 points)")
+    res = result(graded_examples, "fay_late")
+    assert res.score == 404 and [nb.score for nb in res.notebooks] == [104, 100, 100, 100]  # the raw scores
+    text = rendered_text(graded_examples / "fay_late" / "feedback.md")
+    assert "04_character_animation: 80.00 / 100.00 (graded)" in text
+    assert "Total: 384.00 / 400.00, with 4.00 of 4.00 bonus points (404.00 before the late penalty)" in text
+    assert ("The course deducts 10% of the notebook's points for every started day after the deadline after a "
+            "grace period of 15 min, at most 50%. Your score: 80.00 (100.00 before the penalty).") in text
 
 
 def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
+    for student in graded_examples.iterdir():
+        if student.is_dir():
+            assert_gradescope_schema(json.loads((student / "result.json").read_text()))
     data = json.loads((graded_examples / "carla_buggy" / "result.json").read_text())
     assert set(data) >= {"score", "execution_time", "output", "tests", "extra_data"}
-    assert len(data["tests"]) == sum(len(r.functions) for r in rubrics.values())
+    # a test per notebook (its notes, no points), then one per function (its points)
+    assert [t["name"] for t in data["tests"] if "score" not in t] == list(rubrics)
+    assert len([t for t in data["tests"] if "score" in t]) == sum(len(r.functions) for r in rubrics.values())
     test = next(t for t in data["tests"] if t["name"] == "02_quaternions:quat_mul")
     assert test["tags"] == ["02_quaternions", "quat_mul"] and test["status"] == "failed"
     assert set(test) >= {"name", "score", "max_score", "status", "output", "tags", "visibility"}
-    assert data["score"] == pytest.approx(sum(t["score"] for t in data["tests"]), abs=1e-3)
+    assert data["score"] == pytest.approx(sum(t.get("score", 0) for t in data["tests"]), abs=1e-3)
     extra = data["extra_data"]
     assert extra["student"] == "carla_buggy" and extra["max_score"] == 400
     assert extra["sandbox"] in ("bubblewrap", "none") and extra["seed"].startswith("sha256:")
@@ -233,7 +267,11 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, 
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     capsys.readouterr()
     assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
-    assert "0 graded, 5 unchanged" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "0 graded, 7 unchanged" in printed
+    assert ("late: 1 notebook penalised, 20.00 points deducted; 1 more late within the grace period, an extension "
+            "or excused") in printed
+    assert "blank (handed in as released, every function still raising NotImplementedError): ben_untouched" in printed
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
     assert main(["grade", str(layout.examples / "carla_buggy"), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option,
                  "--force"]) == 0
@@ -246,12 +284,18 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, 
 
 def test_class_report(graded_examples, copy_of):
     text = (graded_examples / "class_report.md").read_text()
-    assert "5 students." in text
+    assert "7 students." in text
+    assert "| ben_untouched | 01_rotations, 02_quaternions, 03_forward_kinematics, 04_character_animation |" in text
+    assert "ben_untouched | 01_rotations | blank" not in text  # blank is its own section, not "not graded"
     assert "| dan_invalid | 01_rotations | invalid |" in text and "| dan_invalid | 03_forward_kinematics | missing |" in text
     assert "eve_loops" not in text  # her stray loop was interrupted: all her notebooks were graded
-    # only an actual wrong answer counts: carla made these mistakes, nobody else
-    assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 1 |" in text
-    assert "| 02_quaternions | `quat_mul` | 68% | 60% |" in text  # 3 of 5 full marks, carla 14/34 of 10 points
+    # only an actual wrong answer counts: carla made these mistakes, and gil copied her quat_mul
+    assert "| `matrix_to_euler` | gimbal_lock | 1 |" in text and "| `quat_mul` | order_reversed | 2 |" in text
+    # ben's blank notebook is left out: 4 of the 6 others have full marks, carla and gil their share of 10 points
+    shares = [f.score / f.max_score for s in ("carla_buggy", "gil_copied") for f in functions(result(
+        graded_examples, s), "02_quaternions").values() if f.name == "quat_mul"]
+    assert all(0 < share < 1 for share in shares)
+    assert f"| 02_quaternions | `quat_mul` | {(4 + sum(shares)) / 6:.0%} | 67% |" in text
     page = (graded_examples / "class_report.html").read_text()
     assert page.count("data:image/png;base64,") == 5  # a histogram per notebook (four) and the pass-rate bars
     assert "| `fk_clip` | bvh_xyzw | 1 |" in text and "| `channel_rotation` | bvh_degrees | 1 |" in text

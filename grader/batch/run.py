@@ -14,11 +14,12 @@ ends with the same files as one that never stopped.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import os
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .. import figures
@@ -27,6 +28,7 @@ from ..engine.cgroup import sweep as sweep_cgroups
 from ..errors import UsageError
 from ..grade import GradingContext, error_notebook, grade_student, student_result
 from ..layout import find_notebook
+from ..model.late import LateInputs
 from ..model.results import NotebookResult, StudentResult
 from ..model.status import Status
 from ..reports.class_report import write_class_report
@@ -36,8 +38,9 @@ from ..scratch import sweep
 from ..workers import Task, grade_in_workers
 from .discover import Submission
 from .shards import SHARD_FILE, ShardLabel
+from .unpack import staged
 
-__all__ = ["BatchOutcome", "grade_batch", "stale_reason"]
+__all__ = ["BatchOutcome", "grade_batch", "stale_reason", "with_late", "LATE_CHANGED"]
 
 
 @dataclass
@@ -65,8 +68,21 @@ def stale_reason(old: StudentResult, sub: Submission, ctx: GradingContext) -> st
     return reasons[0] if reasons else None
 
 
-def _kept(writer: Writer, sub: Submission, ctx: GradingContext) -> tuple[StudentResult | None, str | None]:
-    """The kept result if it is current, else (None, why it is not) - no reason when there is none."""
+#: Why a kept result is regraded when only what the late policy does to it changed (its feedback says it).
+LATE_CHANGED = "made with another late policy, submission time or extension"
+
+
+def with_late(result: StudentResult, late: LateInputs | None) -> StudentResult:
+    """``result`` with the late policy's marks of now (none without a policy); the scores stay raw."""
+    marks = late.marks(result.student, {nb.name: nb.score for nb in result.notebooks}) if late else ()
+    return result if marks == result.late else replace(result, late=marks)
+
+
+def _kept(writer: Writer, sub: Submission, ctx: GradingContext,
+          late: LateInputs | None = None) -> tuple[StudentResult | None, str | None]:
+    """The kept result if it is current, else (None, why it is not) - no reason when there is none. A result
+    whose late marks would change is regraded too: its feedback must say what was deducted (and a kept
+    result has lost its pictures, so its pages are not rewritten from it)."""
     path = writer.out / sub.student / "result.json"
     if not path.is_file():
         return None, None
@@ -75,6 +91,8 @@ def _kept(writer: Writer, sub: Submission, ctx: GradingContext) -> tuple[Student
         reason = stale_reason(old, sub, ctx)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):  # not a result file this kit wrote
         return None, "unreadable"  # phrased for "1 result was unreadable: regraded"
+    if not reason and with_late(old, late) is not old:
+        reason = LATE_CHANGED
     return (None, reason) if reason else (old, None)
 
 
@@ -128,7 +146,7 @@ def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
     try:
         if sub.folder.is_symlink():
             return _refused(_context_for(ctx, sub), sub)
-        return grade_student(_context_for(ctx, sub), sub.student, sub.folder)
+        return grade_student(_context_for(ctx, sub), sub.student, sub.folder, sub.notes)
     except Exception as exc:
         return _error_result(_context_for(ctx, sub), sub, exc)
 
@@ -136,9 +154,10 @@ def _grade_one(ctx: GradingContext, sub: Submission) -> StudentResult:
 def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *, jobs: int = 1,
                 force: bool = False, progress: Callable[[str, int, int], None] | None = None,
                 worker_setup: Callable[[], None] | None = None,
-                shard: tuple[int, int] | None = None) -> BatchOutcome:
+                shard: tuple[int, int] | None = None, late: LateInputs | None = None) -> BatchOutcome:
     """Grade ``submissions`` into ``out``; see the module docstring. ``shard`` (K, N) is recorded in
-    ``out/shard.json`` so that ``merge`` can check that every shard is there.
+    ``out/shard.json`` so that ``merge`` can check that every shard is there. ``late``: the late policy's
+    inputs, applied to each result before it is written (kept results whose marks would change are regraded).
 
     ``worker_setup`` (a test seam) is called once in each worker process before it grades: the chaos
     tests use it to break one stage for one student where ``--jobs N`` really grades.
@@ -150,10 +169,29 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
     if shard is not None:
         writer.write(SHARD_FILE, ShardLabel(shard[0], shard[1], ctx.seed_fingerprint, ctx.fingerprint,
                                             tuple(s.student for s in submissions)).to_json())
+    with contextlib.ExitStack() as stack:
+        # a zip left packed in a folder is unpacked into a staged copy first: kept-result checks hash that copy
+        staged_subs = [_staged(stack, ctx, sub) for sub in submissions]
+        return _grade_staged(ctx, staged_subs, writer, out, jobs, force, progress, worker_setup, late)
+
+
+def _staged(stack: contextlib.ExitStack, ctx: GradingContext, sub: Submission) -> Submission:
+    """``sub`` staged (``unpack.staged``) until ``stack`` closes; as it is, with a note, when staging fails
+    (the per-student boundary of staging: the rest of the class is graded)."""
+    try:
+        return stack.enter_context(staged(sub, _context_for(ctx, sub).notebooks))
+    except Exception as exc:
+        note = f"a zip in this folder could not be unpacked ({type(exc).__name__}); its contents were not graded"
+        return dataclasses.replace(sub, notes=(*sub.notes, note))
+
+
+def _grade_staged(ctx: GradingContext, submissions: list[Submission], writer: Writer, out: Path, jobs: int,
+                  force: bool, progress: Callable[[str, int, int], None] | None,
+                  worker_setup: Callable[[], None] | None, late: LateInputs | None) -> BatchOutcome:
     outcome = BatchOutcome()
     todo = []
     for sub in submissions:
-        current, reason = (None, None) if force else _kept(writer, sub, ctx)
+        current, reason = (None, None) if force else _kept(writer, sub, ctx, late)
         if current is not None:
             outcome.results.append(current)
             outcome.reused.append(sub.student)
@@ -168,6 +206,7 @@ def grade_batch(ctx: GradingContext, submissions: list[Submission], out: Path, *
 
     def finish(sub: Submission, result: StudentResult) -> None:
         nonlocal done
+        result = with_late(result, late)
         try:
             writer.write_student(result)
         except Exception as exc:  # its files cannot be written: record that, without the feedback that failed
@@ -242,7 +281,7 @@ def _grade_parallel(ctx: GradingContext, todo: list[Submission], jobs: int,
             return
         try:
             done = student_result(_context_for(ctx, sub), sub.student, sub.folder, tuple(got[n][0] for n in names),
-                                  sum(s for _, s in got.values()), digests[sub.student])
+                                  sum(s for _, s in got.values()), digests[sub.student], sub.notes)
         except Exception as exc:  # the per-student boundary, as in _grade_one
             done = _error_result(_context_for(ctx, sub), sub, exc)
         finish(sub, done)

@@ -28,10 +28,11 @@ from .document import (
     html_page,
     markdown,
 )
+from .late import late_explanation
 from .words import count
 
 __all__ = ["feedback_document", "feedback_markdown", "feedback_html", "function_state", "function_summary", "not_run",
-           "bonus_note", "bonus_total",
+           "notebook_notes", "bonus_note", "bonus_total",
            "case_title", "error_text", "error_note", "diff_spans", "cell_error_text", "cell_error_texts",
            "MAX_FAILURES_SHOWN"]
 
@@ -56,6 +57,13 @@ def cell_error_texts(errors: tuple[dict, ...]) -> list[tuple[Inline, ...]]:
         lines.append((f"{count(len(pending), 'check cell')} stopped at a function not written yet (",
                       Code("raise NotImplementedError()"), ")"))
     return lines
+
+
+def notebook_notes(nb: NotebookResult) -> list[tuple[Inline, ...]]:
+    """What a notebook's section says below its message, one item each: the grader's notes on the run (files
+    left out, output cut off, a cell interrupted), then the cells that raised. Gradescope's notebook test
+    says the same."""
+    return [("Note: ", n) for n in nb.notes] + cell_error_texts(nb.cell_errors)
 
 
 def function_state(fn: FunctionResult) -> str:
@@ -216,12 +224,14 @@ def _function_blocks(nb: NotebookResult, fn: FunctionResult, picture: tuple[str,
     return blocks
 
 
-def _notebook_blocks(nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -> list[Block]:
-    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(nb.score)} / {points(nb.max_score)}{bonus_total(nb)} "
+def _notebook_blocks(result: StudentResult, nb: NotebookResult, pictures: dict[str, tuple[str, str]]) -> list[Block]:
+    blocks: list[Block] = [Heading(2, f"{nb.name}: {points(result.final(nb))} / {points(nb.max_score)}{bonus_total(nb)} "
                                       f"({nb.status})", _anchor(nb.name))]
+    blocks += [Para((late_explanation(m, nb.score),), "failed" if m.deducted else "note")
+               for m in result.late if m.notebook == nb.name]
     if nb.message:
         blocks.append(Para((nb.message,), "" if nb.status == Status.GRADED else "failed"))
-    items = [("Note: ", n) for n in nb.notes] + cell_error_texts(nb.cell_errors)
+    items = notebook_notes(nb)
     if items:
         blocks.append(Bullets(tuple(items)))
     # a notebook that was not graded gets no section per function: its reason above says it for all
@@ -245,20 +255,22 @@ def feedback_document(result: StudentResult, pictures: dict[str, tuple[str, str]
     contents = []
     for nb in result.notebooks:
         failing = [fn for fn in nb.functions if function_state(fn) != "passed"]
-        item: list = [Link(nb.name, _anchor(nb.name)), f": {points(nb.score)} / {points(nb.max_score)}{bonus_total(nb)} "
-                                                       f"({nb.status})"]
+        late = " (late)" if result.deducted(nb.name) else ""
+        item: list = [Link(nb.name, _anchor(nb.name)),
+                      f": {points(result.final(nb))} / {points(nb.max_score)}{bonus_total(nb)} ({nb.status}){late}"]
         if failing and nb.status == Status.GRADED:
             item.append("; to look at: ")
             for k, fn in enumerate(failing):
                 item += ([", "] if k else []) + [Link(Code(fn.name), _anchor(nb.name, fn.name))]
         contents.append(tuple(item))
     blocks: list[Block] = [Para(("Contents",), "note"), Bullets(tuple(contents)),
-                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}{bonus_total(result)}",),
-                                "total")]
+                           Para((f"Total: {points(result.shown_score)} / {points(result.max_score)}{bonus_total(result)}" + (
+                               f" ({points(result.raw_shown_score)} before the late penalty)"
+                               if result.shown_score != result.raw_shown_score else ""),), "total")]
     if result.extra_notes:
         blocks.append(Bullets(tuple((n,) for n in result.extra_notes)))
     for nb in result.notebooks:
-        blocks += _notebook_blocks(nb, pictures)
+        blocks += _notebook_blocks(result, nb, pictures)
     return Document(("Feedback for ", result.student), tuple(blocks))
 
 
