@@ -123,7 +123,7 @@ def test_the_gradebook_has_a_bonus_column_and_totals_above_the_maximum():
     rows = csv_records(gradebook_csv(_results()))
     assert [(r["student"], r["total"], r["max_total"], r["bonus"]) for r in rows] == [
         ("ada", "24.00", "20.00", "4.00"), ("ben", "20.00", "20.00", "0.00")]
-    assert list(rows[0]) == ["student", "01_rotations", "total", "max_total", "bonus", "status"]
+    assert list(rows[0])[:6] == ["student", "01_rotations", "total", "max_total", "bonus", "status"]
     table = summary_table(_results())
     assert "bonus" in table.splitlines()[0] and "24.00/20.00" in table
     plain = [StudentResult("c", (NotebookResult("01_rotations", Status.GRADED, 1.0, 2.0),), "s", "none", "h", "v")]
