@@ -3,6 +3,8 @@ in result.json; a result made differently is regraded and the run says why; a gr
 rubrics; merge refuses shards graded differently."""
 from __future__ import annotations
 
+import csv
+import io
 import json
 import shutil
 from dataclasses import fields, replace
@@ -194,8 +196,8 @@ def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys):
     # both together: ada is regraded with this run's rubric, and the gradebook is one rubric again
     assert grade("grade", str(submissions), *common) == 0
     assert f"1 result was made with another rubric for {NOTEBOOK}: regraded" in capsys.readouterr().out
-    lines = (out / "gradebook.csv").read_text().splitlines()[1:]
-    assert {line.split(",")[-2] for line in lines} == {"400.00"}  # points shown with two decimals
+    rows = list(csv.DictReader(io.StringIO((out / "gradebook.csv").read_text())))
+    assert {row["max_total"] for row in rows} == {"400.00"}  # points shown with two decimals
 
 
 @pytest.mark.slow  # the shared graded folders take seconds to make
