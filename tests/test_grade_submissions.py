@@ -94,8 +94,7 @@ def test_unknown_extra_notebooks_are_reported(ctx, make_student, layout):
     folder = make_student("extra", notebooks=["02_quaternions"])
     (folder / "02_quaternions_final_v2.ipynb").write_text((folder / "02_quaternions.ipynb").read_text())
     (folder / "02_quaternions.ipynb").unlink()
-    from dataclasses import replace
-    result = grade_student(replace(ctx, only=("02_quaternions",)), "extra", folder)
+    result = grade_student(ctx.restricted(("02_quaternions",)), "extra", folder)
     assert result.notebooks[0].status is Status.MISSING
     assert any("02_quaternions_final_v2.ipynb is not part of the course" in n for n in result.extra_notes)
 
