@@ -45,8 +45,11 @@ def test_a_broken_rubric_given_on_the_command_line_is_a_usage_error(tmp_path, la
 @pytest.mark.slow
 def test_check_reports_public_cases_per_function(layout, capsys):
     assert main(["check", str(layout.assignment("02_quaternions"))]) == 0
+    out = capsys.readouterr().out  # as released: one line, not one per function
+    assert "blank: every graded function still raises NotImplementedError" in out and "FAIL" not in out
+    assert main(["check", str(layout.examples / "carla_buggy" / "02_quaternions.ipynb")]) == 0
     out = capsys.readouterr().out
-    assert "FAIL quat_mul" in out and "0/4 public cases" in out and "not implemented yet" in out
+    assert "FAIL quat_mul                 0/4 public cases" in out
     assert main(["check", str(layout.examples / "ada_complete" / "02_quaternions.ipynb")]) == 0
     out = capsys.readouterr().out
     assert "FAIL" not in out and "ok   quat_slerp               7/7 public cases" in out
