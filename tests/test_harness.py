@@ -351,3 +351,17 @@ def test_hostile_nested_and_huge_values_never_raise_out_of_the_decoder(results, 
         output = {"output_type": "display_data", "data": {mime_type(token): text}, "metadata": {}}
         decoded = decode_outputs([output], token, "f", len(wrapped))
         assert len(decoded) == len(wrapped)
+
+
+@pytest.mark.parametrize("shape", [(0,), (0, 10), (3, 0), (2, 0, 4), (1, 3)])
+def test_arrays_keep_their_shape_through_the_json_forms_even_with_a_zero_dimension(shape):
+    """A clip of `Frames: 0` has motion of shape (0, channels): as nested lists alone it would come back (0,),
+    and `check` (which reads public expected values from the released JSON) would fail a right parse_bvh."""
+    from grader.engine.kernel_side.codec import decode
+    from grader.judge.oracle import decode_expected, encode_expected
+    from grader.model.values import encode_value
+
+    value = np.arange(int(np.prod(shape)), dtype=float).reshape(shape)
+    stored = json.loads(json.dumps(encode_expected((value, 1.0))))
+    assert decode_expected(stored)[0].shape == shape
+    assert decode(json.loads(json.dumps(encode_value(value)))).shape == shape

@@ -80,7 +80,8 @@ def decode_expected(value: Any) -> Any:
     if isinstance(value, dict) and "__tuple__" in value:
         return tuple(decode_expected(v) for v in value["__tuple__"])
     if isinstance(value, dict) and "__ndarray__" in value:
-        return np.array(value["__ndarray__"], dtype=float)
+        array = np.array(value["__ndarray__"], dtype=float)
+        return array.reshape(value["shape"]) if "shape" in value else array
     if isinstance(value, dict):  # e.g. a parsed file's skeleton, arrays inside
         return {k: decode_expected(v) for k, v in value.items()}
     if isinstance(value, list):

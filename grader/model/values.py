@@ -41,12 +41,13 @@ class Missing:
 
 
 def encode_value(value: Any) -> Any:
-    """JSON form of a case argument: arrays become ``{"__ndarray__": nested lists}``; values with a
-    ``to_json()`` (a kinematic tree) are sent as that data."""
+    """JSON form of a case argument: arrays become ``{"__ndarray__": nested lists, "shape": [...]}`` (the
+    shape, since nested lists lose it when a dimension is 0); values with a ``to_json()`` (a kinematic tree)
+    are sent as that data."""
     if hasattr(value, "to_json"):
         return encode_value(value.to_json())
     if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist()}
+        return {"__ndarray__": value.tolist(), "shape": list(value.shape)}
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, (list, tuple)):

@@ -18,7 +18,8 @@ MAX_TEXT, MAX_ITEMS, MAX_DATA_DEPTH = 10_000, 10_000, 6
 def decode(v: Any) -> Any:
     """A case's argument from its JSON data: ``{"__ndarray__": ...}`` as a float array, containers item by item."""
     if isinstance(v, dict) and "__ndarray__" in v:
-        return numpy.array(v["__ndarray__"], dtype=float)
+        array = numpy.array(v["__ndarray__"], dtype=float)
+        return array.reshape(v["shape"]) if "shape" in v else array
     if isinstance(v, dict):
         return {k: decode(x) for k, x in v.items()}
     if isinstance(v, list):
