@@ -40,7 +40,7 @@ STAGES: dict[str, tuple] = {
     "broken comparator": ("grader.judge.compare", "_compared", LookupError),
     "harness decode": ("grader.engine.harness", "_decode_result", IndexError),
     "compare": ("grader.judge.compare", "_compared", RecursionError, _on_students_value),
-    "format": ("grader.judge.score", "_shown_answer", OverflowError),
+    "format": ("grader.judge.score", "_answer", OverflowError),
     "diagnose": ("grader.grade", "diagnose", ChaosError),
     "pictures": ("grader.figures", "frames_png", MemoryError),
     "feedback writer": ("grader.reports.store", "feedback_markdown", _unicode_error),

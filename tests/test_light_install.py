@@ -126,8 +126,8 @@ def test_check_runs_in_the_light_environment_without_bubblewrap(light_python, st
     stderr = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(stderr) == 1 and stderr[0].startswith("note: running without a sandbox") and "warning" not in stderr[0], stderr
     out = done.stdout
-    assert "FAIL rot_y                    0/3 public cases: not implemented yet" in out
-    assert "FAIL quat_mul                 0/4 public cases: not implemented yet" in out
+    for name in ("01_rotations", "02_quaternions"):  # as released: blank, said once per notebook
+        assert f"{name}.ipynb: blank: every graded function still raises NotImplementedError" in out
     assert re.search(r"ok   forward_kinematics +3/3 public cases", out)
     assert "03_forward_kinematics.ipynb: 100.00 / 100.00 points on the public cases" in out
 
