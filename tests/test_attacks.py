@@ -195,9 +195,11 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
     root = os.geteuid() == 0
     uid = ORDINARY_UID if root else os.getuid()
     prefix = ["unshare", "--user", f"--map-user={uid}", f"--map-group={uid}", "--"] if root else []
-    submissions, out, scratch = tmp_path / "submissions", tmp_path / "grades", tmp_path / "scratch"
+    submissions, out = tmp_path / "submissions", tmp_path / "grades"
+    # a short TMPDIR: the batch's forkserver binds a socket in it, and a socket path has at most 107 bytes
+    # (pytest-xdist's tmp_path is longer than that leaves room for)
+    scratch = Path(tempfile.mkdtemp(prefix="kg-attack-", dir="/tmp"))
     shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
-    scratch.mkdir()
     host_socket = unix_listener(tmp_path / "host.sock")
     env = {"HOST_SOCKET": str(tmp_path / "host.sock"), "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb"}
     attacks = [a for a in ATTACKS if a.name in ("fill_connection_folder", "redirect_kernel_sockets")]
