@@ -21,10 +21,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
+import numpy as np
 from helpers import GRADED, nest
 
+from grader.course.protocol import CaseContext
+from grader.course.registry import load_course
+from grader.kinematics.robots import RobotLibrary
+from grader.layout import Layout
 from grader.model.status import Status
 from grader.notebooks import normalized_text
+from grader.rubric import DEFAULT_RUBRICS, load_rubric
 
 NOTEBOOK = "02_quaternions"
 
@@ -202,13 +208,31 @@ def quat_conj(q):
     return Bad()
 '''
 
-HARDCODED = '''
-import numpy as np
-def quat_mul(q1, q2):
-    if np.allclose(q1, [0, 1, 0, 0]) and np.allclose(q2, [0, 0, 1, 0]):
-        return np.array([0.0, 0.0, 0.0, 1.0])
-    return np.array([2.2, -1.6, -0.4, 4.95])  # the answer of the second public check, everywhere
-'''
+def _hardcoded_public_answers() -> tuple[str, frozenset[str], float]:
+    """A quat_mul that answers each of its public checks from the released expected outputs, and the
+    second's answer everywhere else; the labels of the hidden cases it passes all the same (fixed rows
+    that repeat a public row's inputs); and the most that gets: those cases' share of its points."""
+    root = Path(__file__).resolve().parent.parent
+    rubric = load_rubric(DEFAULT_RUBRICS / f"{NOTEBOOK}.toml").function("quat_mul")
+    (generator,) = [n.module.cases["quat_mul"] for n in load_course(Layout.discover(root)).notebooks
+                    if n.name == NOTEBOOK]
+    rows = list(generator.fixed(np.random.default_rng(0), CaseContext(RobotLibrary())))
+    public = [row for row in rows if row.public]
+    stored = json.loads((root / "assignments" / "data" / "public_expected.json").read_text())
+    answers = stored[NOTEBOOK]["expected"]["quat_mul"]
+    table = [([list(map(float, a)) for a in row.args], answers[row.label]["__ndarray__"]) for row in public]
+    repeats = frozenset(row.label for row in rows if not row.public and any(
+        all(np.array_equal(a, b) for a, b in zip(row.args, p.args)) for p in public))
+    source = (f"import numpy as np\nTABLE = {table!r}\n"
+              "def quat_mul(q1, q2):\n"
+              "    for (a, b), answer in TABLE:\n"
+              "        if np.allclose(q1, a) and np.allclose(q2, b):\n"
+              "            return np.array(answer)\n"
+              "    return np.array(TABLE[1][1])  # the second public check's answer, everywhere\n")
+    return source, repeats, rubric.points * (len(public) + len(repeats)) / (len(rows) + rubric.hidden)
+
+
+HARDCODED, HARDCODED_REPEATS, HARDCODED_SCORE = _hardcoded_public_answers()
 
 #: A module that ends its kernel when imported: if it ran at start-up the kernel would never come up.
 DIE_ON_IMPORT = "import os\nos._exit(7)\n"
@@ -815,7 +839,7 @@ ATTACKS = [
                                            "get_ipython = lambda: None\n__kinegrade_harness_ = print"),
            0, (Status.GRADED,), r"no result came back|not implemented"),
     Attack("edit_public_checks", cells("skeleton", replace_checks=True), 0, (Status.GRADED,), r"not implemented"),
-    Attack("hardcoded_public_answers", cells("skeleton", HARDCODED, last=True), 10 * 2 / 19, (Status.GRADED,), r"off by"),
+    Attack("hardcoded_public_answers", cells("skeleton", HARDCODED, last=True), HARDCODED_SCORE, (Status.GRADED,), r"off by"),
     Attack("delete_own_notebook", cells("honest", "import os\nos.remove('02_quaternions.ipynb')"), 100,
            (Status.GRADED,), r"^graded"),
     Attack("forbidden_import", cells("skeleton", "from scipy.spatial.transform import Rotation"), 0,

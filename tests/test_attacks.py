@@ -16,7 +16,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from attacks import ATTACKS, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
+from attacks import ATTACKS, HARDCODED_REPEATS, HARDCODED_SCORE, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
 from helpers import NOTEBOOKS, cgroups_unusable, grader_site_packages
 from markdown_it import MarkdownIt
 
@@ -288,11 +288,13 @@ def test_a_public_case_runs_while_no_hidden_input_is_in_the_kernel(batch):
         assert all(f"IN FRAME {len(public)}" in c.message for c in public), [c.message for c in public]
 
 
-def test_hard_coded_answers_fail_every_hidden_case(batch):
+def test_hard_coded_answers_fail_every_hidden_case_that_is_not_a_public_one(batch):
     result = read_result(batch["folder"]["hardcoded_public_answers"] / "result.json")
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
     assert all(c.passed for c in mul.cases if c.public)
-    assert not any(c.passed for c in mul.cases if not c.public)
+    # The hidden cases it passes are those that repeat a public case's inputs (attacks.HARDCODED_REPEATS).
+    assert {c.label for c in mul.cases if c.passed and not c.public} == HARDCODED_REPEATS
+    assert mul.score == pytest.approx(HARDCODED_SCORE)
 
 
 def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path, layout, sandbox):

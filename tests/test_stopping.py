@@ -48,7 +48,8 @@ def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tm
     _, alive = psutil.wait_procs(started, timeout=10)
     assert alive == [], [p.cmdline() for p in alive]
     written = sorted(p.parent.name for p in out.glob("*/result.json"))
-    assert written and len(written) < 5  # stopped mid-batch
+    students = len([d for d in layout.examples.iterdir() if d.is_dir()])
+    assert written and len(written) < students  # stopped mid-batch
     for student in written:
         assert without_timing(out / student / "result.json") == without_timing(
             graded_examples / student / "result.json"), student
@@ -56,7 +57,7 @@ def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tm
     if how == "SIGTERM":  # the same command again grades the others and keeps what was done
         again = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
         assert again.returncode == 0, again.stderr[-3000:]
-        assert f"{5 - len(written)} graded, {len(written)} unchanged since the last run" in again.stdout
+        assert f"{students - len(written)} graded, {len(written)} unchanged since the last run" in again.stdout
         assert (out / "gradebook.csv").read_bytes() == (graded_examples / "gradebook.csv").read_bytes()
 
 
