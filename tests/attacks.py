@@ -229,7 +229,8 @@ def _hardcoded_public_answers() -> tuple[str, frozenset[str], float]:
               "        if np.allclose(q1, a) and np.allclose(q2, b):\n"
               "            return np.array(answer)\n"
               "    return np.array(TABLE[1][1])  # the second public check's answer, everywhere\n")
-    return source, repeats, rubric.points * (len(public) + len(repeats)) / (len(rows) + rubric.hidden)
+    share = rubric.points * (len(public) + len(repeats)) / (len(rows) + rubric.hidden)
+    return source, repeats, round(share, 4)  # as the judge rounds a function's score
 
 
 HARDCODED, HARDCODED_REPEATS, HARDCODED_SCORE = _hardcoded_public_answers()
