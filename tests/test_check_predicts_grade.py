@@ -13,6 +13,7 @@ from real_bugs import CLIPPED_ARCCOS, QUAT_TO_MATRIX_UNNORMALIZED, TF_EULER
 
 from grader.cli import main
 from grader.model.results import points
+from grader.model.status import Status
 from grader.reports.feedback import function_state
 from grader.reports.store import read_result
 
@@ -72,7 +73,7 @@ def graded(submissions, tmp_path_factory, sandbox_option):
     return {student.name: read_result(out / student.name / "result.json") for student in submissions.iterdir()}
 
 
-def _checked(student: str, submissions, layout, tmp_path, sandbox_option) -> dict[tuple[str, str], dict]:
+def _checked(student: str, submissions, layout, tmp_path, sandbox_option) -> tuple[dict[tuple[str, str], dict], str]:
     """`kinegrade check` in the student's own copy: the notebooks with the released data/ beside them, and a
     kit without solutions/ or assignments/ (as the wheel installs it)."""
     copy = tmp_path / student
@@ -83,23 +84,29 @@ def _checked(student: str, submissions, layout, tmp_path, sandbox_option) -> dic
     summary = tmp_path / f"{student}.md"
     notebooks = sorted(str(p) for p in copy.glob("*.ipynb"))
     assert main(["--root", str(kit), "check", *notebooks, "--summary", str(summary), *sandbox_option]) == 0
-    return {(m["notebook"], m["function"]): m.groupdict() for m in ROW.finditer(summary.read_text(encoding="utf-8"))}
+    text = summary.read_text(encoding="utf-8")
+    return {(m["notebook"], m["function"]): m.groupdict() for m in ROW.finditer(text)}, text
 
 
 @pytest.mark.parametrize("student", [*STUDENTS, "pia_planted"])
 def test_check_gives_each_function_the_verdict_and_points_grade_gives(student, submissions, graded, layout, tmp_path,
                                                                      sandbox_option):
-    checked = _checked(student, submissions, layout, tmp_path, sandbox_option)
+    checked, summary = _checked(student, submissions, layout, tmp_path, sandbox_option)
     result = graded[student]
     compared = 0
     for nb in result.notebooks:
+        if nb.status != Status.GRADED:  # a blank or unrunnable notebook: one row, its status, and the grade's 0
+            assert f"| {nb.name} | ({nb.status}) |" in summary and nb.score == 0, (nb.name, nb.status)
+            assert not [key for key in checked if key[0] == nb.name], nb.name
+            continue
         for fn in nb.functions:
             row = checked[(nb.name, fn.name)]
             assert (int(row["passed"]), int(row["cases"])) == (fn.passed, len(fn.cases)), (nb.name, fn.name)
             assert (row["ok"] == "✅") == (function_state(fn) == "passed"), (nb.name, fn.name)
             assert row["points"] == points(fn.score), (nb.name, fn.name)
             compared += 1
-    assert compared == len(checked) > 40
+    assert compared == len(checked)
+    assert compared > 40 or all(nb.status == Status.BLANK for nb in result.notebooks)
     if student == "pia_planted":  # each planted mistake is caught by the public cases, in both
         for notebook, (_, broken) in PLANTED.items():
             for function in broken:

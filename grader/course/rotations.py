@@ -463,7 +463,11 @@ def _is_rotation(R: Any, tol: float = 1e-6) -> bool:
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         return False
-    return bool(np.abs(R.T @ R - np.eye(3)).max() <= tol and abs(np.linalg.det(R) - 1.0) <= tol)
+    # Written apart from the master's: the Gram matrix from column dot products, det as a triple product.
+    columns = R.T
+    gram = np.array([[float(np.dot(a, b)) for b in columns] for a in columns])
+    triple = float(np.dot(columns[0], np.cross(columns[1], columns[2])))
+    return bool(np.max(np.abs(gram - np.eye(3))) <= tol and abs(triple - 1.0) <= tol)
 
 
 def _sixd(x: Any) -> np.ndarray | Raised:
