@@ -105,8 +105,8 @@ def _local_motion(skeleton, motion):
         start += len(channels)
     return translations, rotations
 '''
-FAIRMOTION = _FAIRMOTION_LOCAL
-FAIRMOTION_FRAME = _FAIRMOTION_LOCAL + '''
+#: fk_frame from the cell's own local rotations, joint after joint (real code that has a ``_local_motion``).
+_FK_FROM_LOCAL = '''
 
 def fk_frame(skeleton, frame):
     translations, rotations = _local_motion(skeleton, np.asarray(frame, dtype=float)[None])
@@ -119,6 +119,8 @@ def fk_frame(skeleton, frame):
             positions[j] = positions[parent] + orientations[parent] @ translations[0, j]
     return positions, matrix_to_quat_wxyz(orientations)
 '''
+FAIRMOTION = _FAIRMOTION_LOCAL
+FAIRMOTION_FRAME = _FAIRMOTION_LOCAL + _FK_FROM_LOCAL
 
 #: GAMES-105 lab 1 code reads the root's position from the frame's first three numbers (its clips list
 #: Xposition Yposition Zposition first): modelled by naming the root's first three channels so.
@@ -142,27 +144,52 @@ def _local_motion(skeleton, motion):
     return _local_whole(_lab1_channels(skeleton), motion)
 '''
 
-#: An Euler-angle function that needs three angles (transforms3d's euler2mat, scipy's from_euler with a
-#: three-letter sequence): a joint with one or two rotation channels cannot be turned.
-_THREE_ANGLES = '''
-def _three_angles(skeleton):
-    for channels in skeleton["channels"]:
-        if sum(c.endswith("rotation") for c in channels) not in (0, 3):
-            raise ValueError("euler2mat: three angles expected")
+#: Euler angles kept per axis, ``euler[j] = (x, y, z)``, with a three-letter order per joint, "XYZ" for a
+#: joint that lists fewer than three rotation channels (PyMO's fallback for such joints, ``rot_order =
+#: "XYZ"``, which also zeroes their angles; Normoyle's bvh.py keeps a default ``rotOrder = "xyz"``): one
+#: channel, or two listed in XYZ's order, turn right; ``Zrotation Xrotation`` turns by Rx Rz, not Rz Rx.
+XYZ_BELOW_THREE = '''
+def _local_motion(skeleton, motion):
+    motion = np.atleast_2d(np.asarray(motion, dtype=float))
+    F, M = len(motion), len(skeleton["names"])
+    translations = np.broadcast_to(np.asarray(skeleton["offsets"], dtype=float), (F, M, 3)).copy()
+    euler, orders, start = np.zeros((F, M, 3)), [], 0
+    for j, channels in enumerate(skeleton["channels"]):
+        for k, name in enumerate(channels):
+            (translations if name.endswith("position") else euler)[:, j, "XYZ".index(name[0])] += motion[:, start + k]
+        start += len(channels)
+        order = "".join(c[0] for c in channels if c.endswith("rotation"))
+        orders.append(order if len(order) == 3 else "XYZ")
+    rotations = np.broadcast_to(np.eye(3), (F, M, 3, 3)).copy()
+    for j, order in enumerate(orders):
+        for axis in order:
+            rotations[:, j] = rotations[:, j] @ axis_rotation(axis, np.radians(euler[:, j, "XYZ".index(axis)]))
+    return translations, rotations
 '''
-THREE_ANGLES_FRAME = _THREE_ANGLES + '''
+XYZ_BELOW_THREE_FRAME = XYZ_BELOW_THREE + _FK_FROM_LOCAL
+
+#: A frame read in blocks of three, as Holden's BVH.load reads 3 or 6 channels per joint: a joint's values
+#: are its next ``len(channels)`` numbers, but the reader steps on by three for its positions and three for
+#: its rotations. Right while every joint with rotations has three (and a short joint is the last one).
+_TRIPLES = '''
+def _triples(skeleton):
+    columns, start = [], 0
+    for channels in skeleton["channels"]:
+        columns += range(start, start + len(channels))
+        start += 3 * len({name[1:] for name in channels})     # "position", "rotation"
+    return columns
+'''
+TRIPLES_FRAME = _TRIPLES + '''
 _fk_whole = fk_frame
 
 def fk_frame(skeleton, frame):
-    _three_angles(skeleton)
-    return _fk_whole(skeleton, frame)
+    return _fk_whole(skeleton, np.asarray(frame, dtype=float)[_triples(skeleton)])
 '''
-THREE_ANGLES_LOCAL = _THREE_ANGLES + '''
+TRIPLES_LOCAL = _TRIPLES + '''
 _local_whole = _local_motion
 
 def _local_motion(skeleton, motion):
-    _three_angles(skeleton)
-    return _local_whole(skeleton, motion)
+    return _local_whole(skeleton, np.atleast_2d(np.asarray(motion, dtype=float))[:, _triples(skeleton)])
 '''
 
 #: Holden's Quaternions.slerp: above q0 . q1 = 0.99 a lerp, not normalised again.
@@ -223,9 +250,12 @@ BUGS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "root_rotations_only": (("fk_frame", "GAMES-105 lab 1's root position", ROOT_FIRST_THREE_FRAME),
                             ("fk_clip", "GAMES-105 lab 1's root position", ROOT_FIRST_THREE_LOCAL),
                             ("local_pose", "GAMES-105 lab 1's root position", ROOT_FIRST_THREE_LOCAL)),
-    "few_rotations": (("fk_frame", "an Euler function of three angles", THREE_ANGLES_FRAME),
-                      ("fk_clip", "an Euler function of three angles", THREE_ANGLES_LOCAL),
-                      ("local_pose", "an Euler function of three angles", THREE_ANGLES_LOCAL)),
+    "few_rotations": (("fk_frame", "XYZ's order below three rotation channels", XYZ_BELOW_THREE_FRAME),
+                      ("fk_clip", "XYZ's order below three rotation channels", XYZ_BELOW_THREE),
+                      ("local_pose", "XYZ's order below three rotation channels", XYZ_BELOW_THREE),
+                      ("fk_frame", "a frame read in blocks of three", TRIPLES_FRAME),
+                      ("fk_clip", "a frame read in blocks of three", TRIPLES_LOCAL),
+                      ("local_pose", "a frame read in blocks of three", TRIPLES_LOCAL)),
     "near": (("blend_poses", "Holden's slerp", HOLDEN_SLERP), ("blend_poses", "pyquaternion's slerp", NLERP_SLERP),
              ("resample", "pyquaternion's slerp", NLERP_SLERP)),
     "list": (("blend_poses", "no np.asarray", LIST_BLEND), ("channel_rotation", "no np.asarray", LIST_CHANNELS),

@@ -12,6 +12,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from grader import audit
+from grader.course.protocol import CaseContext
 from grader.engine.harness import call_in_process
 from grader.grade import GradingContext
 from grader.judge.compare import judge
@@ -35,11 +36,13 @@ class Kills:
 
 
 def kill_matrix(ctx: GradingContext, notebook: str, function: str, others: dict[str, str] | None = None,
-                student: str = "audit", *, mutants: bool = True) -> tuple[list[Case], list[Kills]]:
+                student: str = "audit", *, mutants: bool = True,
+                independent: bool = False) -> tuple[list[Case], list[Kills]]:
     """The cases of ``function`` (one student's, as the audit draws them) and, for every mutant of its master
     (with its private helpers, as the audit mutates them) and every source in ``others`` (name -> cell that
     redefines the function over the master), the indices of the cases it fails; only ``others`` when not
-    ``mutants``."""
+    ``mutants``. Judged against the masters' answers, or the course module's independent ones when
+    ``independent`` (a real bug's verdict, decided without the references under test)."""
     rubric = ctx.rubrics[notebook]
     frub = next(f for f in rubric.functions if f.name == function)
     nb = read_notebook(ctx.options.layout.solution(notebook))
@@ -48,8 +51,12 @@ def kill_matrix(ctx: GradingContext, notebook: str, function: str, others: dict[
     helpers = audit._helpers(sources, function)
     originals = "\n\n".join(ast.unparse(function_def(sources[name], name)) for name in (function, *helpers))
     cases = ctx.cases(student, rubric)[function]
-    expected = ctx.oracle(notebook).expected(frub, cases)
     module = ctx.course.module(notebook)
+    if independent:
+        case_ctx = CaseContext(ctx.robots)
+        expected = [module.independent[function](case, case_ctx) for case in cases]
+    else:
+        expected = ctx.oracle(notebook).expected(frub, cases)
     codec = module.codecs.get(function, "numbers")
     implementations = [(f"{m.function} line {m.line} ({m.operator}): {m.change}", m.source, m.operator)
                        for name in (function, *helpers) for m in mutants_of(sources[name], name) if mutants]

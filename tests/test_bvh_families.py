@@ -92,11 +92,6 @@ def test_malformed_text_is_refused_by_the_independent_reader():
     assert isinstance(read(clip.rsplit("\n", 2)[0]), Raised)
 
 
-#: Families whose cases kill nothing that old fixed cases do not already kill, and why they are kept.
-COVERED_BEFORE = {"few_rotations": "the toy's one-channel arm (public) and channel_rotation's two-channel case "
-                                   "already catch code that needs three rotation channels; files have such joints"}
-
-
 @pytest.fixture(scope="module")
 def matrices(course, layout, sandbox):
     """function -> (its cases, what each mutant and each real bug of tests/bvh_real_bugs.py fails)."""
@@ -125,17 +120,23 @@ def test_each_new_family_kills_what_no_old_case_kills(matrices, family):
     kills = _family_kills(matrices, family)
     assert kills, f"no function has a case of the family {family!r}"
     for function, what, _ in BUGS.get(family, ()):
-        if family not in COVERED_BEFORE:
-            assert f"{what} ({function})" in kills[function], f"{family!r} lets {what} through in {function}"
-    if family in COVERED_BEFORE:
-        assert not any(kills.values()), f"{family!r} now kills {kills}: it is no longer covered before"
-        for function, what, _ in BUGS[family]:   # what it catches is caught: by its cases and by old ones
-            cases, matrix = matrices[function]
-            failed = next(k.failed for k in matrix if k.name == f"{what} ({function})")
-            assert any(family in cases[i].tags for i in failed)
-            assert any(not set(cases[i].tags) & {*FAMILIES, "random"} for i in failed)
-    else:
-        assert any(kills.values()), f"the family {family!r} kills nothing the old cases miss: {kills}"
+        assert f"{what} ({function})" in kills[function], f"{family!r} lets {what} through in {function}"
+    assert any(kills.values()), f"the family {family!r} kills nothing the old cases miss: {kills}"
+
+
+@pytest.mark.parametrize("student", ["audit", "s01", "s02"])
+@pytest.mark.parametrize("bug", BUGS["few_rotations"], ids=[f"{what} ({f})" for f, what, _ in BUGS["few_rotations"]])
+def test_a_short_joints_bug_is_wrong_by_the_independent_reader_and_only_on_its_family(course, layout, sandbox, bug,
+                                                                                    student):
+    """The verdict on the real bugs of joints with one or two rotation channels is the independent answers'
+    (scipy's ``from_euler`` in listed order, FK composed of scipy rotations), not the masters': each fails
+    the family's case, and no other case of the function, for every student (the public toy's one-channel arm
+    is the last joint, and three-channel joints turn the same in either reading)."""
+    function, what, source = bug
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit"))
+    cases, (kills,) = kill_matrix(ctx, NOTEBOOK, function, {what: source}, student, mutants=False, independent=True)
+    assert kills.failed, f"{what} passes every case of {function}"
+    assert {cases[i].label for i in kills.failed} == {"joints with one or two rotation channels"}
 
 
 #: The classic single mistakes (issue 24): an operand swap, a reversed product, a transpose, a sign flip.

@@ -228,6 +228,21 @@ def _unseen_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, boo
     yield "angles near +-180°", random_skeleton(rng, 6), True, ("near_180",)
 
 
+#: Two rotation channels listed against XYZ's order: ``Zrotation Xrotation`` is Rz Rx, which XYZ's order turns into Rx Rz.
+_AGAINST_XYZ = ("ZX", "YX", "ZY")
+
+
+def _few_rotations(rng: np.random.Generator) -> dict:
+    """A chain whose joints below the root have one or two rotation channels, and in every draw a joint of two
+    listed against XYZ's order and a joint of one, each with joints below it that have channels: a reader that
+    completes a short joint to XYZ's order, or steps through a frame three values at a time, moves them."""
+    skeleton = random_skeleton(rng, 7, chain=True, rotation_counts=(1, 2))
+    against, single = (int(j) for j in rng.choice(np.arange(1, 6), size=2, replace=False))
+    skeleton["channels"][against] = _rotations(str(rng.choice(_AGAINST_XYZ)))
+    skeleton["channels"][single] = _rotations(str(rng.choice(["X", "Y", "Z"])))
+    return skeleton
+
+
 def _file_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, tuple]]:
     """(label, skeleton, tags) of the channel layouts real files have besides six root channels and three
     rotations per joint (each a family: tagged by its name)."""
@@ -235,7 +250,7 @@ def _file_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, tuple
            random_skeleton(rng, 7, root="positions last", positions_below_root=True, positions_after=True),
            ("positions_after",))
     yield "a root with rotation channels only", random_skeleton(rng, 6, root="rotations only"), ("root_rotations_only",)
-    yield "joints with one or two rotation channels", random_skeleton(rng, 7, rotation_counts=(1, 2)), ("few_rotations",)
+    yield "joints with one or two rotation channels", _few_rotations(rng), ("few_rotations",)
     yield "a joint with two End Sites", random_skeleton(rng, 5, end_sites=2), ("two_end_sites",)
 
 
