@@ -146,8 +146,8 @@ def _local_motion(skeleton, motion):
 
 #: Euler angles kept per axis, ``euler[j] = (x, y, z)``, with a three-letter order per joint, "XYZ" for a
 #: joint that lists fewer than three rotation channels (PyMO's fallback for such joints, ``rot_order =
-#: "XYZ"``, which also zeroes their angles; Normoyle's bvh.py keeps a default ``rotOrder = "xyz"``): one
-#: channel, or two listed in XYZ's order, turn right; ``Zrotation Xrotation`` turns by Rx Rz, not Rz Rx.
+#: "XYZ"``, which zeroes their angles too): one channel, or two listed in XYZ's order, turn right;
+#: ``Zrotation Xrotation`` turns by Rx Rz, not Rz Rx.
 XYZ_BELOW_THREE = '''
 def _local_motion(skeleton, motion):
     motion = np.atleast_2d(np.asarray(motion, dtype=float))
