@@ -107,7 +107,7 @@ def student(template, tmp_path_factory) -> tuple[Path, dict[str, str]]:
     assert steps[0].startswith("python -m venv") and steps[-1].startswith("kinegrade check")
     done = _run("\n".join(steps), repo, env)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "not implemented yet" in done.stdout  # the last step checked the untouched notebook
+    assert "blank: every graded function still raises NotImplementedError" in done.stdout  # the untouched notebook
     return repo, {**env, "PATH": f"{repo / '.venv' / 'bin'}:{env['PATH']}", "VIRTUAL_ENV": str(repo / ".venv")}
 
 
@@ -140,8 +140,8 @@ def test_check_in_the_students_environment(student, tmp_path):
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     lines = [line for line in done.stdout.splitlines() if line.strip()]
-    assert len(lines) <= 20 and any(line.startswith("  not implemented yet: ") for line in lines), done.stdout
-    assert "release" not in done.stdout + done.stderr and "Traceback" not in done.stderr
+    assert len(lines) <= 20 and any("blank: every graded function still raises" in line for line in lines), done.stdout
+    assert "kinegrade release" not in done.stdout + done.stderr and "Traceback" not in done.stderr
     # a student's own mistakes, at the student's line
     shutil.copyfile(ROOT / "examples" / "submissions" / "carla_buggy" / "02_quaternions.ipynb", repo / "02_quaternions.ipynb")
     done = subprocess.run(["kinegrade", "check", "02_quaternions.ipynb"], cwd=repo, env=env, capture_output=True,
