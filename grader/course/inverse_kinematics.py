@@ -1,0 +1,613 @@
+"""Course module of 05_inverse_kinematics: IK cases, and comparisons by what a pose does, not by one pose.
+
+IK answers are not unique, so the IK functions are never compared with the master's pose: their
+comparisons (``ik_*``) judge a returned pose by its properties, computed here by forward kinematics of
+the returned local rotations: the end within ``tol`` of the target or, out of reach, within ``tol`` of the
+nearest point the chain can reach (:func:`reach_bound`); unit quaternions; the joints off the chain
+unchanged; finite numbers. The end Jacobian's expected values come from Pinocchio (``oracle =
+"pinocchio_jacobian"``: a spherical joint per BVH joint), not from the master.
+
+Skeletons are notebook 04's dicts (``names``, ``parents`` with -1 for the root, ``offsets`` (M, 3),
+``channels``); a local pose is ``(translations (M, 3), rotations (M, 4))`` with ``Q_j = Q_parent R_j``,
+``x_j = x_parent + Q_parent t_j`` (the root's t and R its global position and orientation); a chain is a
+list of joint indices, each the parent of the next, of which ``chain[:-1]`` turn. Quaternions
+``[w, x, y, z]``, metres, radians (degrees in channel values). Hidden cases use skeletons students have
+not seen (``character_animation.random_skeleton``: other offsets, deep chains, several End Sites) and
+targets inside the reachable set, on its two boundaries, beyond it, on a joint and on a straight chain's
+axis.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from ..judge.compare import Comparison, array_of, describe
+from ..kinematics import geometry as geo
+from ..model.cases import Case
+from ..model.verdicts import Mismatch, Verdict
+from ..rubric import FunctionRubric
+from .character_animation import TAIT_BRYAN, random_skeleton, rotation_angles
+from .independent import answers, invalid, rotation, to_wxyz
+from .protocol import CaseContext, CaseGenerator, CaseRow, CourseOracle, NotebookModule
+
+__all__ = ["NOTEBOOK", "ARM", "arm_pose", "fk_local", "reach_bound", "chain_of", "straight_chain",
+           "pinocchio_jacobian", "finite_difference_jacobian", "turn_world", "compare_ik_pose", "compare_two_bone",
+           "compare_local_pose", "compare_channels", "compare_joint_path"]
+
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+# --- the kinematics the comparisons need (the grader's own, never the student's) ----------------------
+
+def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.concatenate([[a[0] * b[0] - a[1:] @ b[1:]], a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])])
+
+
+def _conj(q: np.ndarray) -> np.ndarray:
+    return np.concatenate([q[:1], -q[1:]])
+
+
+def fk_local(parents: list[int], translations: Any, rotations: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Global positions (M, 3) and unit orientations (M, 4) of a local pose; rotations are normalised first
+    (whether they are unit is judged apart)."""
+    t = np.asarray(translations, dtype=float)
+    r = np.asarray(rotations, dtype=float)
+    r = r / np.linalg.norm(r, axis=-1, keepdims=True)
+    positions, orientations = np.zeros_like(t), np.zeros_like(r)
+    for j, p in enumerate(parents):
+        if p < 0:
+            positions[j], orientations[j] = t[j], r[j]
+        else:
+            orientations[j] = _mul(orientations[p], r[j])
+            positions[j] = positions[p] + geo.quat_to_matrix(orientations[p]) @ t[j]
+    return positions, orientations
+
+
+def turn_world(parents: list[int], rotations: np.ndarray, orientations: np.ndarray, j: int, q: np.ndarray) -> np.ndarray:
+    """A copy of ``rotations`` (M, 4) with joint j's subtree turned about x_j by the world-frame rotation q (4,):
+    ``R_j <- Q_p^-1 q Q_p R_j`` with ``orientations`` (M, 4) the pose's global ones."""
+    out = np.array(rotations, dtype=float)
+    Q_p = orientations[parents[j]] if parents[j] >= 0 else IDENTITY
+    out[j] = _mul(_conj(Q_p), _mul(q, _mul(Q_p, out[j])))
+    return out
+
+
+def bone_lengths(translations: Any, chain: list[int]) -> np.ndarray:
+    """The lengths (n,) of the chain's bones: |t| of every joint after the first."""
+    return np.linalg.norm(np.asarray(translations, dtype=float)[list(chain[1:])], axis=-1)
+
+
+def reach_bound(distance: float, lengths: np.ndarray) -> float:
+    """The least distance (m) from a target at ``distance`` from the chain's first joint that the chain's end
+    can be: 0 inside the annulus ``[max(0, 2 max(l) - sum(l)), sum(l)]`` a chain of ball joints reaches,
+    else the distance to the annulus."""
+    total = float(np.sum(lengths))
+    nearest = max(0.0, 2 * float(np.max(lengths)) - total)
+    return max(0.0, distance - total, nearest - distance)
+
+
+# --- skeletons and chains -------------------------------------------------------------------------
+
+#: The notebook's arm (its public checks): hips, shoulder, elbow, wrist and its End Site, a hip and a knee.
+ARM = {"names": ["hips", "shoulder", "elbow", "wrist", "wrist_end", "hip", "knee"],
+       "parents": [-1, 0, 1, 2, 3, 0, 5],
+       "offsets": np.array([[0.0, 1.0, 0.0], [0.2, 0.4, 0.0], [0.3, 0.0, 0.0], [0.0, 0.25, 0.1],
+                            [0.05, 0.0, 0.0], [-0.1, -0.1, 0.0], [0.0, -0.45, 0.0]]),
+       "channels": [["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"],
+                    ["Zrotation", "Xrotation", "Yrotation"], ["Zrotation", "Xrotation", "Yrotation"],
+                    ["Zrotation", "Xrotation", "Yrotation"], [], ["Zrotation", "Xrotation", "Yrotation"], []]}
+ARM_ROTVECS = np.array([[0.0, 0.3, 0.0], [0.0, 0.0, 0.4], [0.2, -0.3, 0.5], [0.1, 0.1, 0.0],
+                        [0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.0, 0.0]])
+ARM_CHAIN = [1, 2, 3, 4]
+
+
+def _rotvec_quat(v: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(v))
+    return IDENTITY.copy() if angle < 1e-15 else np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * v / angle])
+
+
+def arm_pose() -> tuple[np.ndarray, np.ndarray]:
+    """The notebook's ``ARM_POSE``: the offsets and the rotations of ``ARM_ROTVECS``."""
+    return ARM["offsets"].copy(), np.array([_rotvec_quat(v) for v in ARM_ROTVECS])
+
+
+def random_pose(rng: np.random.Generator, skeleton: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A local pose of a skeleton: its offsets, the root somewhere near the origin, random rotations."""
+    translations = np.array(skeleton["offsets"], dtype=float)
+    translations[0] = rng.normal(size=3) * 0.3
+    return translations, np.array([geo.random_unit(rng, 4) for _ in skeleton["names"]])
+
+
+def chain_of(skeleton: dict, end: int, joints: int) -> list[int]:
+    """The chain of ``joints`` joints ending at ``end``, walking parents (shorter when the root comes first)."""
+    chain = [end]
+    while len(chain) < joints and skeleton["parents"][chain[0]] >= 0:
+        chain.insert(0, skeleton["parents"][chain[0]])
+    return chain
+
+
+def straight_chain(pose: tuple[np.ndarray, np.ndarray], chain: list[int], direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pose with the chain's bones along one line: each bone's translation turned onto ``direction``
+    (its length kept) and the chain's rotations the identity, so the chain points along Q_first direction."""
+    translations, rotations = (np.array(x, dtype=float) for x in pose)
+    for j in chain[1:]:
+        translations[j] = np.linalg.norm(translations[j]) * direction / np.linalg.norm(direction)
+    rotations[chain[:-1]] = IDENTITY
+    return translations, rotations
+
+
+def _leaves(skeleton: dict) -> list[int]:
+    return [j for j in range(len(skeleton["names"])) if j not in skeleton["parents"]]
+
+
+# --- case generators ------------------------------------------------------------------------------
+
+def _orientation_variants(rng: np.random.Generator, orientations: np.ndarray) -> np.ndarray:
+    """Orientations as a caller may pass them: some negated, some scaled (not unit)."""
+    signs = rng.choice([-1.0, 1.0], size=(len(orientations), 1))
+    return orientations * signs * rng.uniform(0.5, 2.0, size=(len(orientations), 1))
+
+
+def _global_to_local_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    positions, orientations = fk_local(ARM["parents"], *arm_pose())
+    yield CaseRow("the arm", (ARM["parents"], positions, orientations), public=True)
+    skeleton = random_skeleton(np.random.default_rng(5), 8, end_sites=2)
+    positions, orientations = fk_local(skeleton["parents"], *random_pose(np.random.default_rng(6), skeleton))
+    yield CaseRow("a skeleton of 8 with two End Sites, general rotations", (skeleton["parents"], positions, orientations),
+                  public=True)
+    for label, skeleton, tags in (("deep chain of 20", random_skeleton(rng, 20, chain=True), ("deep",)),
+                                  ("five children of the root", random_skeleton(rng, 9, root_children=5), ("branching",)),
+                                  ("a joint with two End Sites", random_skeleton(rng, 6, end_sites=2), ("two_end_sites",))):
+        positions, orientations = fk_local(skeleton["parents"], *random_pose(rng, skeleton))
+        yield CaseRow(label, (skeleton["parents"], positions, orientations), tags=tags)
+    skeleton = random_skeleton(rng, 7)
+    positions, orientations = fk_local(skeleton["parents"], *random_pose(rng, skeleton))
+    yield CaseRow("orientations not unit, some negated", (skeleton["parents"], positions,
+                                                          _orientation_variants(rng, orientations)), tags=("not_unit",))
+    translations, rotations = random_pose(rng, skeleton)
+    rotations[:] = [np.cos(np.pi / 2 - 1e-9), 0.0, np.sin(np.pi / 2 - 1e-9), 0.0]   # half turns, w ~ 0
+    yield CaseRow("half turns at every joint", (skeleton["parents"], *fk_local(skeleton["parents"], translations, rotations)),
+                  tags=("pi",))
+
+
+def _global_to_local_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(2, 12)))
+        yield CaseRow(f"random skeleton #{i}", (skeleton["parents"], *fk_local(skeleton["parents"],
+                                                                                  *random_pose(rng, skeleton))))
+
+
+def _channels(order: str, positions: str = "") -> list[str]:
+    rotations = [a + "rotation" for a in order]
+    moved = ["Xposition", "Yposition", "Zposition"]
+    return {"": rotations, "first": moved + rotations, "last": rotations + moved}[positions]
+
+
+def _euler_quat(order: str, degrees: np.ndarray) -> np.ndarray:
+    q = IDENTITY.copy()
+    for axis, angle in zip(order, np.radians(degrees)):
+        q = _mul(q, _rotvec_quat(np.eye(3)["XYZ".index(axis)] * angle))
+    return q
+
+
+def _local_to_channels_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("30° about z, ZXY with positions first", (_channels("ZXY", "first"), [0.0, 1.0, 0.0],
+                                                            _rotvec_quat(np.array([0, 0, np.radians(30)])), [0.0, 1.0, 0.0]),
+                  public=True)
+    yield CaseRow("a general rotation, YXZ, position channels after the rotations",
+                  (_channels("YXZ", "last"), [0.3, -0.2, 0.5], geo.random_unit(np.random.default_rng(7), 4),
+                   [0.1, 0.1, 0.1]), public=True, tags=("positions_after",))
+    yield CaseRow("a non-cyclic order XZY, w < 0", (_channels("XZY"), [0.0, 0.2, 0.0],
+                                                    -np.abs(geo.random_unit(np.random.default_rng(8), 4)), [0.0, 0.2, 0.0]),
+                  public=True, tags=("negative_w",))
+    for order in TAIT_BRYAN:
+        yield CaseRow(f"order {order}", (_channels(order), [0.0, 0.3, 0.0], geo.random_unit(rng, 4), [0.0, 0.3, 0.0]),
+                      tags=("order", order))
+    for order in ("ZXY", "XYZ", "ZYX"):
+        for middle in (90.0, -90.0):
+            angles = np.array([rng.uniform(-180, 180), middle, rng.uniform(-180, 180)])
+            yield CaseRow(f"gimbal lock in {order}", (_channels(order), [0.0, 0.1, 0.0], _euler_quat(order, angles),
+                                                      [0.0, 0.1, 0.0]), tags=("gimbal", order))
+    yield CaseRow("near 180° about a tilted axis", (_channels("YZX", "first"), [1.0, 2.0, 3.0],
+                                                   np.array([1e-7, *geo.random_unit(rng)]), [0.5, 0.5, 0.5]),
+                  tags=("near_180",))
+    yield CaseRow("two rotation channels (not a general rotation)", (["Zrotation", "Xrotation"], [0.0, 0.1, 0.0],
+                                                                     geo.random_unit(rng, 4), [0.0, 0.1, 0.0]),
+                  tags=("invalid",))
+
+
+def _local_to_channels_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for i in range(n):
+        order = str(rng.choice(TAIT_BRYAN))
+        offset = rng.normal(size=3) * 0.3
+        yield CaseRow(f"random {order} #{i}", (_channels(order, str(rng.choice(["", "first", "last"]))),
+                                                offset + rng.normal(size=3) * 0.1, geo.random_unit(rng, 4), offset))
+
+
+def _joint_path_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("the wrist's End Site to the knee", (ARM, "wrist_end", "knee"), public=True)
+    yield CaseRow("the shoulder down to the wrist's End Site", (ARM, "shoulder", "wrist_end"), public=True)
+    yield CaseRow("the knee up to the hips", (ARM, "knee", "hips"), public=True)
+    yield CaseRow("a joint to itself", (ARM, "elbow", "elbow"), public=True, tags=("same",))
+    skeleton = random_skeleton(rng, 12, end_sites=2)
+    leaves = _leaves(skeleton)
+    names = skeleton["names"]
+    yield CaseRow("between two End Sites of one joint", (skeleton, names[leaves[0]], names[leaves[1]]), tags=("siblings",))
+    yield CaseRow("from one leaf to another", (skeleton, names[leaves[0]], names[leaves[-1]]))
+    yield CaseRow("from the root to a leaf", (skeleton, names[0], names[leaves[-1]]), tags=("root",))
+    deep = random_skeleton(rng, 20, chain=True)
+    yield CaseRow("up a deep chain of 20", (deep, deep["names"][-1], deep["names"][3]), tags=("deep",))
+    branching = random_skeleton(rng, 9, root_children=5)
+    ends = _leaves(branching)
+    yield CaseRow("between branches of the root", (branching, branching["names"][ends[1]], branching["names"][ends[3]]),
+                  tags=("branching",))
+
+
+def _joint_path_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(3, 14)))
+        a, b = rng.choice(len(skeleton["names"]), size=2)
+        yield CaseRow(f"random pair #{i}", (skeleton, skeleton["names"][a], skeleton["names"][b]))
+
+
+def _two_bone(rng: np.random.Generator, l1: float, l2: float, distance: float) -> tuple[np.ndarray, ...]:
+    """(a, b, c, target, pole) of a chain with bones l1, l2 and a target at ``distance`` from a."""
+    a = rng.normal(size=3)
+    b = a + l1 * geo.random_unit(rng)
+    c = b + l2 * geo.random_unit(rng)
+    u = geo.random_unit(rng)
+    pole = a + np.cross(u, geo.random_unit(rng)) + 0.3 * u
+    return a, b, c, a + distance * u, pole
+
+
+def _two_bone_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("reachable, bent toward the pole", ([0, 0, 0], [1, 0, 0], [1, 1, 0], [1.2, 0.5, 0.3], [0, 0, 1]), public=True)
+    yield CaseRow("out of reach: straight", ([0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 3, 0], [0, 0, 1]), public=True,
+                  tags=("unreachable",))
+    yield CaseRow("unequal bones, tilted pole", _two_bone(np.random.default_rng(9), 0.45, 0.3, 0.5), public=True)
+    for label, d, tags in (("reachable", 0.6, ()), ("exactly at full reach", 0.75, ("boundary",)),
+                           ("exactly at the inner bound", 0.15, ("boundary",)), ("beyond reach", 1.3, ("unreachable",)),
+                           ("nearer than the inner bound", 0.05, ("unreachable",))):
+        yield CaseRow(label, _two_bone(rng, 0.45, 0.3, d), tags=tags)
+    a, b, c, target, _ = _two_bone(rng, 0.4, 0.4, 0.3)
+    u = (target - a) / np.linalg.norm(target - a)
+    yield CaseRow("equal bones, the pole nearly on the axis", (a, b, c, target, a + 2 * u + 1e-3 * np.cross(u, [0.6, 0.8, 0])),
+                  tags=("pole",))
+    yield CaseRow("the pole behind the root", (a, b, c, target, a - 2 * u + np.cross(u, [0.0, 0.6, 0.8])), tags=("pole",))
+
+
+def _two_bone_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for i in range(n):
+        l1, l2 = rng.uniform(0.1, 1.0, size=2)
+        yield CaseRow(f"random #{i}", _two_bone(rng, l1, l2, rng.uniform(abs(l1 - l2), l1 + l2)))
+
+
+def _target_at(pose: tuple[np.ndarray, np.ndarray], skeleton: dict, chain: list[int], rng: np.random.Generator,
+               fraction: float) -> np.ndarray:
+    """A target in a random direction from the chain's first joint, ``fraction`` of the chain's length away."""
+    start = fk_local(skeleton["parents"], *pose)[0][chain[0]]
+    return start + fraction * float(np.sum(bone_lengths(pose[0], chain))) * geo.random_unit(rng)
+
+
+def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    """The same hidden cases for CCD and DLS: arm targets, unseen skeletons, every kind of target."""
+    pose = arm_pose()
+    yield CaseRow("the arm, a reachable target", (ARM, pose, ARM_CHAIN, [0.5, 1.2, 0.3]), public=True)
+    yield CaseRow("the arm, out of reach", (ARM, pose, ARM_CHAIN, [0.5, 2.5, -0.5]), public=True, tags=("unreachable",))
+    start = fk_local(ARM["parents"], *pose)[0][1]
+    yield CaseRow("the arm, the target on the shoulder itself", (ARM, pose, ARM_CHAIN, start), public=True,
+                  tags=("on_joint",))
+    straight = straight_chain(pose, ARM_CHAIN, np.array([1.0, 0.2, 0.0]))
+    on_axis = fk_local(ARM["parents"], *straight)[0][1] + 0.3 * geo.quat_to_matrix(
+        fk_local(ARM["parents"], *straight)[1][0]) @ np.array([1.0, 0.2, 0.0]) / np.linalg.norm([1.0, 0.2, 0.0])
+    yield CaseRow("the arm straight, the target on its axis within reach", (ARM, straight, ARM_CHAIN, on_axis), public=True,
+                  tags=("axis",))
+    # CCD and DLS creep toward a target at exactly full reach (the error falls like 1 / iterations on a
+    # deep chain): the deep chain's boundary target is just inside it
+    for label, skeleton, joints, edge in (("an unseen skeleton, a chain of 3 bones", random_skeleton(rng, 8, end_sites=2), 4, 1.0),
+                                          ("a deep chain of 8 bones", random_skeleton(rng, 14, chain=True), 9, 0.9),
+                                          ("a chain of 2 bones", random_skeleton(rng, 6), 3, 1.0)):
+        chain = chain_of(skeleton, _leaves(skeleton)[0], joints)
+        pose = random_pose(rng, skeleton)
+        for target_label, fraction, tags in (("reachable", 0.6, ()), ("at the edge of its reach", edge, ("boundary",)),
+                                             ("beyond reach", 1.6, ("unreachable",))):
+            yield CaseRow(f"{label}, {target_label}", (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, fraction)),
+                          tags=tags)
+        positions = fk_local(skeleton["parents"], *pose)[0]
+        yield CaseRow(f"{label}, the target on a joint of the chain", (skeleton, pose, chain, positions[chain[1]]),
+                      tags=("on_joint",))
+    skeleton = random_skeleton(rng, 7, chain=True)
+    chain = chain_of(skeleton, len(skeleton["names"]) - 1, 5)
+    pose = random_pose(rng, skeleton)
+    pose[0][chain[2]] *= 4.0 / np.linalg.norm(pose[0][chain[2]])   # one bone longer than all the others together
+    yield CaseRow("one bone longer than the rest, the target too near", (skeleton, pose, chain,
+                                                                         _target_at(pose, skeleton, chain, rng, 0.05)),
+                  tags=("unreachable", "inner"))
+    straight = straight_chain(random_pose(rng, skeleton), chain, geo.random_unit(rng))
+    positions, orientations = fk_local(skeleton["parents"], *straight)
+    axis = positions[chain[-1]] - positions[chain[0]]
+    yield CaseRow("a straight chain, the target on its axis within reach", (skeleton, straight, chain,
+                                                                            positions[chain[0]] + 0.5 * axis), tags=("axis",))
+    yield CaseRow("a straight chain, the target on its axis beyond reach", (skeleton, straight, chain,
+                                                                            positions[chain[0]] + 1.5 * axis),
+                  tags=("axis", "unreachable"))
+    yield CaseRow("a straight chain, the target off its axis by 1 mm", (skeleton, straight, chain, positions[chain[0]] + 0.5 * axis
+                                                                        + 1e-3 * np.cross(axis, geo.random_unit(rng))
+                                                                        / np.linalg.norm(axis)), tags=("singular",))
+
+
+def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(4, 12)))
+        end = int(rng.choice(_leaves(skeleton)))
+        chain = chain_of(skeleton, end, int(rng.integers(3, 6)))
+        if len(chain) < 2:
+            continue
+        pose = random_pose(rng, skeleton)
+        yield CaseRow(f"random chain #{i}", (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng,
+                                                                               float(rng.uniform(0.2, 1.3)))))
+
+
+def _jacobian_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield CaseRow("the arm, from the shoulder to the wrist's End Site", (ARM, arm_pose(), ARM_CHAIN), public=True)
+    yield CaseRow("the arm, one bone", (ARM, arm_pose(), [3, 4]), public=True)
+    for label, skeleton, joints in (("an unseen skeleton, 3 bones", random_skeleton(rng, 8, end_sites=2), 4),
+                                    ("a deep chain of 10 bones", random_skeleton(rng, 14, chain=True), 11)):
+        chain = chain_of(skeleton, _leaves(skeleton)[-1], joints)
+        yield CaseRow(label, (skeleton, random_pose(rng, skeleton), chain))
+    skeleton = random_skeleton(rng, 6, chain=True)
+    chain = chain_of(skeleton, 5, 5)
+    yield CaseRow("a straight chain (singular)", (skeleton, straight_chain(random_pose(rng, skeleton), chain,
+                                                                           geo.random_unit(rng)), chain), tags=("singular",))
+
+
+def _jacobian_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    for i in range(n):
+        skeleton = random_skeleton(rng, int(rng.integers(3, 12)))
+        chain = chain_of(skeleton, int(rng.choice(_leaves(skeleton))), int(rng.integers(2, 6)))
+        if len(chain) >= 2:
+            yield CaseRow(f"random chain #{i}", (skeleton, random_pose(rng, skeleton), chain))
+
+
+CASES = {"global_to_local": CaseGenerator(_global_to_local_fixed, _global_to_local_random),
+         "local_to_channels": CaseGenerator(_local_to_channels_fixed, _local_to_channels_random),
+         "joint_path": CaseGenerator(_joint_path_fixed, _joint_path_random),
+         "two_bone_ik": CaseGenerator(_two_bone_fixed, _two_bone_random),
+         "ccd_ik": CaseGenerator(_ik_fixed, _ik_random),
+         "end_jacobian": CaseGenerator(_jacobian_fixed, _jacobian_random),
+         "jacobian_ik": CaseGenerator(_ik_fixed, _ik_random)}
+
+
+# --- comparisons by properties ----------------------------------------------------------------------
+
+def _unit(quats: np.ndarray, what: str) -> Verdict | None:
+    norms = np.linalg.norm(quats, axis=-1)
+    worst = int(np.argmax(np.abs(norms - 1)))
+    if abs(norms[worst] - 1) > 1e-6:
+        return Verdict(False, f"{what} should be unit quaternions; joint {worst}'s has norm {norms[worst]:.6g} "
+                              "(normalise after composing)")
+    return None
+
+
+def compare_ik_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """Local rotations (M, 4) an IK solver returned for ``(skeleton, pose, chain, target)``: finite, unit, the
+    joints off ``chain[:-1]`` unchanged (up to sign, 1e-9 rad), and the end (FK of them) within ``tol`` of the
+    target beyond :func:`reach_bound`. ``expected`` (the master's pose) gives only the shape."""
+    skeleton, (translations, rotations_in), chain, target = case.args
+    rotations = array_of(received, np.shape(expected), "the rotations")
+    if (verdict := _unit(rotations, "the rotations")) is not None:
+        return verdict
+    rotations_in = np.asarray(rotations_in, dtype=float)
+    moving = set(chain[:-1])
+    off = [j for j in range(len(rotations)) if j not in moving]
+    if off:
+        turned = rotation_angles(rotations[off] / np.linalg.norm(rotations[off], axis=-1, keepdims=True),
+                                 rotations_in[off] / np.linalg.norm(rotations_in[off], axis=-1, keepdims=True))
+        if turned.max() > 1e-9:
+            j = off[int(np.argmax(turned))]
+            return Verdict(False, f"joint {j} ({skeleton['names'][j]}) is off the chain but turned by "
+                                  f"{np.degrees(turned.max()):.3g}°: only chain[:-1] may turn")
+    positions = fk_local(skeleton["parents"], translations, rotations)[0]
+    start = positions[chain[0]]
+    target = np.asarray(target, dtype=float)
+    bound = reach_bound(float(np.linalg.norm(target - start)), bone_lengths(translations, chain))
+    miss = float(np.linalg.norm(positions[chain[-1]] - target)) - bound
+    if miss > rubric.tol:
+        where = "from the target" if bound == 0 else "further from the target than the chain can come"
+        return Verdict(False, f"the end ({skeleton['names'][chain[-1]]}) is {miss:.4g} m {where}", miss, "m")
+    return Verdict(True, error=max(miss, 0.0), unit="m")
+
+
+def compare_two_bone(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """New positions (3, 3) ``[a, b', c']`` for ``(a, b, c, target, pole)``: a kept, both lengths kept (1e-9
+    relative), c' within ``tol`` of the target or (out of reach) of the nearest reachable point on the ray
+    a -> target, b' on the pole's side of the line a-target."""
+    a, b, c, target, pole = (np.asarray(x, dtype=float) for x in case.args)
+    new = array_of(received, (3, 3), "the positions [a, b', c']")
+    l1, l2 = np.linalg.norm(b - a), np.linalg.norm(c - b)
+    if np.linalg.norm(new[0] - a) > 1e-9:
+        return Verdict(False, f"the root a moved by {np.linalg.norm(new[0] - a):.3g} m; it must stay")
+    for name, got, want in (("a-b", np.linalg.norm(new[1] - new[0]), l1), ("b-c", np.linalg.norm(new[2] - new[1]), l2)):
+        if abs(got - want) > 1e-9 * max(1.0, want):
+            return Verdict(False, f"the bone {name} is {got:.6g} m long; it was {want:.6g} m", abs(got - want), "m")
+    d = float(np.linalg.norm(target - a))
+    u = (target - a) / d
+    goal = a + np.clip(d, abs(l1 - l2), l1 + l2) * u
+    miss = float(np.linalg.norm(new[2] - goal))
+    if miss > rubric.tol:
+        what = "the target" if np.allclose(goal, target) else "the nearest point it can reach toward the target"
+        return Verdict(False, f"the end is {miss:.4g} m from {what}", miss, "m")
+    side = (pole - a) - ((pole - a) @ u) * u
+    bend = (new[1] - a) - ((new[1] - a) @ u) * u
+    if np.linalg.norm(bend) > 1e-6 and bend @ side < 0:
+        return Verdict(False, "the middle joint bends away from the pole (it should be on the pole's side)")
+    return Verdict(True, error=miss, unit="m")
+
+
+def compare_local_pose(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """A local pose ``(translations (M, 3), rotations (M, 4))`` of ``(parents, positions, orientations)``:
+    unit rotations with w >= 0, and FK of it within ``tol`` m and ``angle_tol`` rad (either sign) of the pose."""
+    parents, positions, orientations = case.args
+    if not (isinstance(received, tuple) and len(received) == 2):
+        raise Mismatch(f"should return a tuple (translations, rotations), got {describe(received)}")
+    translations = array_of(received[0], np.shape(expected[0]), "the translations")
+    rotations = array_of(received[1], np.shape(expected[1]), "the rotations")
+    if (verdict := _unit(rotations, "the rotations")) is not None:
+        return verdict
+    if rotations[:, 0].min() < -1e-12:
+        return Verdict(False, f"joint {int(np.argmin(rotations[:, 0]))}'s rotation has w < 0 (the contract asks w >= 0)")
+    got_positions, got_orientations = fk_local(parents, translations, rotations)
+    want = np.asarray(orientations, dtype=float)
+    distance = np.linalg.norm(got_positions - np.asarray(positions, dtype=float), axis=-1)
+    if distance.max() > rubric.tol:
+        j = int(np.argmax(distance))
+        return Verdict(False, f"FK of your local pose puts joint {j} {distance.max():.4g} m from its position", float(distance.max()), "m")
+    angles = rotation_angles(got_orientations, want / np.linalg.norm(want, axis=-1, keepdims=True))
+    if angles.max() > rubric.angle_tol:
+        j = int(np.argmax(angles))
+        return Verdict(False, f"FK of your local pose turns joint {j} {np.degrees(angles.max()):.4g}° from its orientation",
+                       float(angles.max()), "rad")
+    return Verdict(True, error=float(distance.max()), unit="m")
+
+
+def compare_channels(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """Channel values (C,) of ``(channels, translation, rotation, offset)``: the rotation channels give the
+    rotation back (``angle_tol`` rad, either sign), the position channels ``translation - offset`` (``tol``)."""
+    channels, translation, rotation_q, offset = case.args
+    values = array_of(received, (len(channels),), "the channel values")
+    order = "".join(c[0] for c in channels if c.endswith("rotation"))
+    q = _euler_quat(order, np.array([v for c, v in zip(channels, values) if c.endswith("rotation")]))
+    want = np.asarray(rotation_q, dtype=float)
+    angle = float(rotation_angles(q, want / np.linalg.norm(want)))
+    if angle > rubric.angle_tol:
+        return Verdict(False, f"the rotation channels give a rotation {np.degrees(angle):.4g}° from the joint's", angle, "rad")
+    shift = np.asarray(translation, dtype=float) - np.asarray(offset, dtype=float)
+    for c, v in zip(channels, values):
+        if c.endswith("position") and abs(v - shift["XYZ".index(c[0])]) > rubric.tol:
+            return Verdict(False, f"{c} is {v:.6g}; it should be the translation minus the offset")
+    return Verdict(True, error=angle, unit="rad")
+
+
+def compare_joint_path(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """(path, toward_root) exactly: the path in a tree is unique. The outputs travel with the ``data`` codec."""
+    if not (isinstance(received, tuple) and len(received) == 2):
+        raise Mismatch(f"should return a tuple (path, toward_root), got {describe(received)}")
+    path, up = ([x.item() if isinstance(x, np.generic) else x for x in (v.tolist() if isinstance(v, np.ndarray) else v)]
+                if isinstance(v, (list, np.ndarray)) else v for v in received)
+    want_path, want_up = (list(x) for x in expected)
+    if not isinstance(path, list) or [int(p) if isinstance(p, (int, float)) and not isinstance(p, bool) else p
+                                      for p in path] != want_path:
+        shown = repr(path)[:200] if case.public else "wrong"
+        return Verdict(False, f"the path is {shown}" + (f"; it should be {want_path}" if case.public else ""))
+    if not isinstance(up, list) or [bool(x) if isinstance(x, (bool, np.bool_)) else x for x in up] != want_up:
+        return Verdict(False, "the path is right, but the directions of its steps (toward_root) are not")
+    return Verdict(True)
+
+
+# --- Pinocchio: the end Jacobian's oracle ------------------------------------------------------------
+
+def pinocchio_jacobian(skeleton: dict, pose: tuple[Any, Any], chain: list[int]) -> np.ndarray:
+    """The end's Jacobian (3, 3 n) from Pinocchio: a spherical joint per BVH joint placed at its translation;
+    Pinocchio's LOCAL_WORLD_ALIGNED joint Jacobian of ``chain[-1]``, whose columns for a spherical joint are
+    local angular velocities, turned to world-frame ones (``J_world = J_local Q_j^T``)."""
+    import pinocchio as pin
+
+    from ..kinematics.robots import tree_from_joints
+
+    translations, rotations = (np.asarray(x, dtype=float) for x in pose)
+    rows = [(f"j{j}", p, pin.JointModelSpherical(), pin.SE3(np.eye(3), translations[j]))
+            for j, p in enumerate(skeleton["parents"])]
+    model = tree_from_joints("skeleton", rows)
+    data = model.createData()
+    q = np.concatenate([np.roll(r / np.linalg.norm(r), -1) for r in rotations])   # [x, y, z, w] per joint
+    pin.computeJointJacobians(model, data, q)
+    J = pin.getJointJacobian(model, data, chain[-1] + 1, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    blocks = []
+    for j in chain[:-1]:
+        v = model.joints[j + 1].idx_v
+        blocks.append(J[:, v:v + 3] @ data.oMi[j + 1].rotation.T)
+    return np.hstack(blocks)
+
+
+def finite_difference_jacobian(skeleton: dict, pose: tuple[Any, Any], chain: list[int], eps: float = 1e-6) -> np.ndarray:
+    """The end's Jacobian (3, 3 n) by central differences of :func:`turn_world` about the world's axes."""
+    parents = skeleton["parents"]
+    translations, rotations = (np.asarray(x, dtype=float) for x in pose)
+    orientations = fk_local(parents, translations, rotations)[1]
+    columns = []
+    for j in chain[:-1]:
+        for axis in np.eye(3):
+            ends = [fk_local(parents, translations, turn_world(parents, rotations, orientations, j,
+                                                               _rotvec_quat(s * eps * axis)))[0][chain[-1]]
+                    for s in (1.0, -1.0)]
+            columns.append((ends[0] - ends[1]) / (2 * eps))
+    return np.array(columns).T
+
+
+def _pinocchio_oracle(case: Case, ctx: CaseContext) -> np.ndarray:
+    return pinocchio_jacobian(*case.args)
+
+
+# --- the audit's independent answers ------------------------------------------------------------------
+
+def _scipy_global_to_local(parents: list[int], positions: Any, orientations: Any) -> tuple[np.ndarray, np.ndarray]:
+    R = rotation()
+    positions = np.asarray(positions, dtype=float)
+    Q = R.from_quat(np.roll(np.asarray(orientations, dtype=float), -1, axis=-1))
+    translations, quats = positions.copy(), Q.as_quat()
+    for j, p in enumerate(parents):
+        if p >= 0:
+            translations[j] = Q[p].inv().apply(positions[j] - positions[p])
+            quats[j] = (Q[p].inv() * Q[j]).as_quat()
+    q = to_wxyz(quats, axis=-1)
+    return translations, np.where(q[:, :1] < 0, -q, q)
+
+
+def _scipy_channels(channels: list[str], translation: Any, rotation_q: Any, offset: Any) -> Any:
+    order = "".join(c[0] for c in channels if c.endswith("rotation"))
+    if len(order) != 3 or len(set(order)) != 3:
+        return invalid("three different rotation channels")
+    angles = dict(zip(order, rotation().from_quat(np.roll(np.asarray(rotation_q, dtype=float), -1)).as_euler(order, degrees=True)))
+    shift = np.asarray(translation, dtype=float) - np.asarray(offset, dtype=float)
+    return np.array([angles[c[0]] if c.endswith("rotation") else shift["XYZ".index(c[0])] for c in channels])
+
+
+def _parent_walk_path(skeleton: dict, start: str, end: str) -> tuple[list[int], list[bool]]:
+    """The path by sets of ancestors (the master walks both chains to the root and trims them)."""
+    parents, names = skeleton["parents"], skeleton["names"]
+    a, b = names.index(start), names.index(end)
+    ancestors_b = {b}
+    k = b
+    while parents[k] >= 0:
+        k = parents[k]
+        ancestors_b.add(k)
+    up = [a]
+    while up[-1] not in ancestors_b:
+        up.append(parents[up[-1]])
+    down = [b]
+    while down[-1] != up[-1]:
+        down.append(parents[down[-1]])
+    return up + down[-2::-1], [True] * (len(up) - 1) + [False] * (len(down) - 1)
+
+
+INDEPENDENT = {**answers({
+    "global_to_local": _scipy_global_to_local,
+    "local_to_channels": _scipy_channels,
+    "joint_path": _parent_walk_path,
+    # judged by properties of the answer: only the shape of these is used
+    "two_bone_ik": lambda a, b, c, target, pole: np.zeros((3, 3)),
+    "ccd_ik": lambda skeleton, pose, chain, target: np.zeros(np.shape(pose[1])),
+    "jacobian_ik": lambda skeleton, pose, chain, target: np.zeros(np.shape(pose[1])),
+}), "end_jacobian": _pinocchio_oracle}
+
+
+NOTEBOOK = NotebookModule(
+    cases=CASES, independent=INDEPENDENT,
+    comparators={"ik_pose": Comparison(compare_ik_pose), "ik_two_bone": Comparison(compare_two_bone),
+                 "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),
+                 "ik_joint_path": Comparison(compare_joint_path)},
+    codecs={"joint_path": "data"},
+    oracles={"pinocchio_jacobian": CourseOracle(_pinocchio_oracle, "array",
+                                                "computes the end Jacobian of a (skeleton, pose, chain) case")})

@@ -1,0 +1,302 @@
+"""05_inverse_kinematics: the course module's property comparisons and Pinocchio oracle, checked against
+Pinocchio and finite differences (not against the master); the master passes every case over several seeds;
+the classic IK mistakes (master notebooks with one mistake put in) lose points.
+
+Notebook 05 is not enrolled in the course yet (its rubric is in grader/rubrics/next/), so it is loaded
+from that folder here.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import nbformat
+import numpy as np
+import pinocchio as pin
+import pytest
+from helpers import scaled
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from grader.course import inverse_kinematics as ik
+from grader.course.cases import generate_cases
+from grader.course.character_animation import random_skeleton
+from grader.course.protocol import CaseContext
+from grader.course.registry import CourseNotebook, load_course
+from grader.judge.compare import judge
+from grader.kinematics.robots import RobotLibrary
+from grader.layout import Layout
+from grader.model.cases import Case
+from grader.model.values import Raised
+from grader.rubric import FunctionRubric
+
+NOTEBOOK = "05_inverse_kinematics"
+NEXT = Path(__file__).resolve().parents[1] / "grader" / "rubrics" / "next"
+SEEDS = (1, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def notebook(layout) -> CourseNotebook:
+    return load_course(layout, NEXT).notebook(NOTEBOOK)
+
+
+@pytest.fixture(scope="module")
+def ctx() -> CaseContext:
+    return CaseContext(RobotLibrary())
+
+
+@pytest.fixture(scope="module")
+def cases(notebook, ctx) -> dict[str, list[Case]]:
+    """Every function's cases for seed 0: its fixed rows (the same for every seed) and its random ones."""
+    return {f.name: generate_cases(notebook.module.cases[f.name], f.hidden, np.random.default_rng(0), ctx)
+            for f in notebook.rubric.functions}
+
+
+def master_namespace(layout: Layout, edits: tuple[tuple[str, str], ...] = ()) -> dict[str, Any]:
+    """The master's definitions (its cells that define functions), with each (old, new) edit made once."""
+    nb = nbformat.read(layout.solution(NOTEBOOK), as_version=4)
+    source = "\n\n".join(c.source for c in nb.cells if c.cell_type == "code" and ("def " in c.source or "import" in c.source))
+    for old, new in edits:
+        assert source.count(old) == 1, f"the edit's text is not once in the master: {old!r}"
+        source = source.replace(old, new)
+    namespace: dict[str, Any] = {}
+    exec(compile(source, NOTEBOOK, "exec"), namespace)  # the master is trusted code
+    return namespace
+
+
+def _answer(function: Any, case: Case) -> Any:
+    try:
+        with np.errstate(all="ignore"):
+            return function(*case.args, **case.kwargs)
+    except Exception as exc:  # a mutant's crash is a failed case, as in the kernel
+        return Raised(type(exc).__name__, str(exc), value_error=isinstance(exc, ValueError))
+
+
+def failed_cases(notebook: CourseNotebook, ctx: CaseContext, namespace: dict[str, Any], function: str,
+                 cases: list[Case], first: bool = False) -> list[str]:
+    """The labels of the cases of ``function`` that ``namespace``'s version fails (only the first one when
+    ``first``), judged by the rubric's comparison with the expected values of the rubric's oracle or, for the
+    master's, the course module's independent answers: never the master's own."""
+    rubric = next(f for f in notebook.rubric.functions if f.name == function)
+    expected_of = notebook.module.oracles[rubric.oracle].expected if rubric.oracle != "reference" \
+        else notebook.module.independent[function]
+    failed = []
+    for case in cases:
+        if not judge(case, expected_of(case, ctx), _answer(namespace[function], case), rubric,
+                     notebook.module.comparators).passed:
+            failed.append(case.label)
+            if first:
+                break
+    return failed
+
+
+# --- the oracle and the comparisons' FK, against Pinocchio and finite differences ------------------------
+
+def _pinocchio_positions(skeleton: dict, pose: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Joint positions (M, 3) of a local pose by Pinocchio: a spherical joint per joint, scipy's quaternions."""
+    model = pin.Model()
+    for j, (parent, t) in enumerate(zip(skeleton["parents"], pose[0])):
+        model.addJoint(parent + 1, pin.JointModelSpherical(), pin.SE3(np.eye(3), np.asarray(t, dtype=float)), f"j{j}")
+    data = model.createData()
+    q = Rotation.from_quat(np.roll(pose[1], -1, axis=-1)).as_quat().ravel()   # scipy normalises, [x, y, z, w]
+    pin.forwardKinematics(model, data, q)
+    return np.array([data.oMi[j + 1].translation for j in range(len(skeleton["parents"]))])
+
+
+@given(seed=st.integers(0, 2**32 - 1), joints=st.integers(2, 14))
+@scaled(40)
+def test_the_comparisons_fk_agrees_with_pinocchio(seed, joints):
+    rng = np.random.default_rng(seed)
+    skeleton = random_skeleton(rng, joints, end_sites=int(rng.integers(1, 3)))
+    pose = ik.random_pose(rng, skeleton)
+    assert np.allclose(ik.fk_local(skeleton["parents"], *pose)[0], _pinocchio_positions(skeleton, pose), atol=1e-12)
+
+
+@given(seed=st.integers(0, 2**32 - 1), joints=st.integers(3, 14), straight=st.booleans())
+@scaled(40)
+def test_the_pinocchio_jacobian_is_the_finite_difference_one(seed, joints, straight):
+    """The oracle of end_jacobian (Pinocchio's joint Jacobian, turned to world-frame columns) equals central
+    differences of turning each joint's subtree about the world's axes, on unseen skeletons and straight chains."""
+    rng = np.random.default_rng(seed)
+    skeleton = random_skeleton(rng, joints, chain=True)
+    chain = ik.chain_of(skeleton, len(skeleton["names"]) - 1, int(rng.integers(2, joints + 1)))
+    pose = ik.random_pose(rng, skeleton)
+    if straight:
+        pose = ik.straight_chain(pose, chain, ik.geo.random_unit(rng))
+    J = ik.pinocchio_jacobian(skeleton, pose, chain)
+    assert J.shape == (3, 3 * (len(chain) - 1))
+    assert np.allclose(J, ik.finite_difference_jacobian(skeleton, pose, chain), atol=1e-8)
+
+
+def test_the_pinocchio_jacobian_is_not_the_local_frame_one():
+    """The oracle tells the world-frame columns from the local-axis ones (the classic mistake) on the arm."""
+    pose = ik.arm_pose()
+    J = ik.pinocchio_jacobian(ik.ARM, pose, ik.ARM_CHAIN)
+    positions, orientations = ik.fk_local(ik.ARM["parents"], *pose)
+    r = positions[4] - positions[1]
+    assert np.allclose(J[:, :3], -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]), atol=1e-12)
+    local = J[:, :3] @ ik.geo.quat_to_matrix(orientations[1])
+    assert not np.allclose(local, J[:, :3], atol=1e-3)
+
+
+@given(seed=st.integers(0, 2**32 - 1), bones=st.integers(1, 5), distance=st.floats(0.0, 3.0))
+@scaled(60)
+def test_no_pose_comes_nearer_than_the_reach_bound_and_the_bound_is_attained(seed, bones, distance):
+    """reach_bound is the distance from a target to the annulus a chain of ball joints reaches: random
+    configurations never beat it, and the nearest point of the annulus on the ray to the target is reached
+    by a configuration (found by the two-bone construction for each pair, here checked by sampling)."""
+    rng = np.random.default_rng(seed)
+    lengths = rng.uniform(0.05, 1.0, size=bones)
+    if rng.random() < 0.3:
+        lengths[0] = lengths.sum() * 1.5   # one bone longer than the others together: a hole in the middle
+    bound = ik.reach_bound(distance, lengths)
+    target = np.array([distance, 0.0, 0.0])
+    directions = Rotation.random(400 * bones, random_state=seed % 2**32).apply([1.0, 0.0, 0.0]).reshape(400, bones, 3)
+    ends = np.einsum("b,nbi->ni", lengths, directions)
+    assert np.linalg.norm(ends - target, axis=1).min() >= bound - 1e-12
+    total, nearest = lengths.sum(), max(0.0, 2 * lengths.max() - lengths.sum())
+    reachable = min(max(distance, nearest), total)
+    assert bound == pytest.approx(abs(distance - reachable), abs=1e-12)
+
+
+# --- the properties judge what a pose does ---------------------------------------------------------
+
+def _rubric(compare: str, tol: float = 0.01) -> FunctionRubric:
+    return FunctionRubric("ccd_ik", 1.0, compare, tol=tol)
+
+
+def _ik_case(target: Any, pose: tuple[np.ndarray, np.ndarray] | None = None) -> Case:
+    return Case("the arm", (ik.ARM, pose or ik.arm_pose(), ik.ARM_CHAIN, np.asarray(target, dtype=float)))
+
+
+def test_an_ik_pose_is_judged_by_where_fk_puts_the_end_not_by_one_pose():
+    """Two different right answers (elbow up, elbow down by the two-bone construction) both pass; the pose
+    given back unchanged fails with the distance; a NaN fails with what is wrong."""
+    pose = ik.arm_pose()
+    case = _ik_case([0.55, 1.45, 0.2])
+    parents = ik.ARM["parents"]
+    positions, orientations = ik.fk_local(parents, *pose)
+    answers = []
+    for pole in ([0.0, 0.0, 1.0], [0.0, 0.0, -1.0]):   # the elbow above or below: two IK answers
+        a, b, c = positions[1], positions[2], positions[4]
+        d = case.args[3] - a
+        l1, l2 = np.linalg.norm(b - a), np.linalg.norm(c - b)
+        u = d / np.linalg.norm(d)
+        side = np.cross(u, np.cross(np.asarray(pole), u))
+        side /= np.linalg.norm(side)
+        cos_a = (l1**2 + np.linalg.norm(d)**2 - l2**2) / (2 * l1 * np.linalg.norm(d))
+        b_new = a + l1 * (cos_a * u + np.sqrt(1 - cos_a**2) * side)
+        rotations = pose[1].copy()
+        rotations = ik.turn_world(parents, rotations, orientations, 1,
+                                  _shortest(b - a, b_new - a))
+        positions2, orientations2 = ik.fk_local(parents, pose[0], rotations)
+        rotations = ik.turn_world(parents, rotations, orientations2, 2,
+                                  _shortest(positions2[4] - positions2[2], case.args[3] - positions2[2]))
+        answers.append(rotations)
+    assert not np.allclose(answers[0], answers[1], atol=1e-3)
+    for rotations in answers:
+        assert judge(case, rotations, rotations, _rubric("ik_pose", 1e-9), ik.NOTEBOOK.comparators).passed
+    stay = judge(case, pose[1], pose[1], _rubric("ik_pose"), ik.NOTEBOOK.comparators)
+    assert not stay.passed and "m from the target" in stay.message
+    nan = pose[1].copy()
+    nan[2] = np.nan
+    assert "NaN" in judge(case, pose[1], nan, _rubric("ik_pose"), ik.NOTEBOOK.comparators).message
+
+
+def _shortest(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The shortest rotation (w, x, y, z) taking direction u to v, by scipy."""
+    axis = np.cross(u, v)
+    angle = np.arctan2(np.linalg.norm(axis), u @ v)
+    xyzw = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_quat()
+    return np.roll(xyzw, 1)
+
+
+def test_a_turned_joint_off_the_chain_and_a_non_unit_quaternion_fail():
+    pose = ik.arm_pose()
+    case = _ik_case(ik.fk_local(ik.ARM["parents"], *pose)[0][4])   # the target where the end already is
+    comparators = ik.NOTEBOOK.comparators
+    assert judge(case, pose[1], pose[1], _rubric("ik_pose"), comparators).passed
+    off = pose[1].copy()
+    off[5] = [np.cos(0.1), np.sin(0.1), 0.0, 0.0]
+    verdict = judge(case, pose[1], off, _rubric("ik_pose"), comparators)
+    assert not verdict.passed and "joint 5 (hip) is off the chain" in verdict.message
+    assert judge(case, pose[1], -pose[1], _rubric("ik_pose"), comparators).passed   # q and -q: the same pose
+    scaled_q = pose[1] * 1.01
+    assert "unit quaternions" in judge(case, pose[1], scaled_q, _rubric("ik_pose"), comparators).message
+
+
+def test_unreachable_targets_are_judged_against_the_nearest_reachable_point():
+    pose = ik.arm_pose()
+    positions = ik.fk_local(ik.ARM["parents"], *pose)[0]
+    total = ik.bone_lengths(pose[0], ik.ARM_CHAIN).sum()
+    direction = np.array([0.0, 0.0, 1.0])
+    far = positions[1] + 2 * total * direction
+    straight = ik.straight_chain(pose, ik.ARM_CHAIN, np.array([1.0, 0.0, 0.0]))
+    # the straight chain pointed at the target by turning the shoulder: as near as the chain comes
+    _, orientations = ik.fk_local(ik.ARM["parents"], *straight)
+    axis = ik.fk_local(ik.ARM["parents"], *straight)[0][4] - positions[1]
+    pointed = ik.turn_world(ik.ARM["parents"], straight[1], orientations, 1, _shortest(axis, direction))
+    case = Case("far", (ik.ARM, straight, ik.ARM_CHAIN, far))
+    assert judge(case, pointed, pointed, _rubric("ik_pose", 1e-9), ik.NOTEBOOK.comparators).passed
+    verdict = judge(case, pointed, straight[1], _rubric("ik_pose"), ik.NOTEBOOK.comparators)
+    assert not verdict.passed and "further from the target than the chain can come" in verdict.message
+
+
+# --- the master passes; the classic mistakes lose points --------------------------------------------
+
+def test_the_master_passes_every_case(layout, notebook, ctx, cases):
+    master = master_namespace(layout)
+    for function in (f.name for f in notebook.rubric.functions):
+        assert failed_cases(notebook, ctx, master, function, cases[function]) == [], function
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_master_passes_the_random_rows_of_other_seeds(layout, notebook, ctx, seed):
+    master = master_namespace(layout)
+    for f in notebook.rubric.functions:
+        generator = notebook.module.cases[f.name]
+        assert generator.random is not None
+        rows = generator.random(np.random.default_rng(100 + seed), f.hidden, ctx)
+        drawn = [Case(row.label, row.args, dict(row.kwargs), row.public, row.tags) for row in rows]
+        assert drawn and failed_cases(notebook, ctx, master, f.name, drawn) == [], f.name
+
+
+#: (mistake, function, edits of the master): each is a classic IK mistake.
+MISTAKES = [
+    ("CCD turning about the chain's first joint instead of each joint's own position", "ccd_ik",
+     (("q = _rotation_between(positions[chain[-1]] - positions[j], target - positions[j])",
+       "q = _rotation_between(positions[chain[-1]] - positions[chain[0]], target - positions[chain[0]])"),)),
+    ("CCD with the cross product's sense reversed (acos without the sign)", "ccd_ik",
+     (("return quat_from_rotvec(axis / s * np.arctan2(s, c))", "return quat_from_rotvec(-axis / s * np.arccos(c))"),)),
+    ("CCD turning the end joint too (a joint off the path)", "ccd_ik",
+     (("        for j in reversed(chain[:-1]):\n            positions, orientations",
+       "        for j in reversed(chain):\n            positions, orientations"),
+      ("            q = _rotation_between(positions[chain[-1]] - positions[j], target - positions[j])\n",
+       "            q = _rotation_between(positions[chain[-1]] - positions[j], target - positions[j])\n"
+       "            if j == chain[-1]:\n                q = quat_from_rotvec([0.0, 0.3, 0.0])\n"))),
+    ("quaternions not renormalised after composing", "ccd_ik",
+     (("    rotations[j] = turned / np.linalg.norm(turned)", "    rotations[j] = turned"),)),
+    ("the Jacobian's columns about the joint's local axes", "end_jacobian",
+     (("        blocks.append(-np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]))",
+       "        blocks.append(-np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])"
+       " @ quat_to_matrix(fk_local(skeleton['parents'], *pose)[1][j]))"),)),
+    ("damping omitted (a plain pseudo-inverse step)", "jacobian_ik",
+     (("        step = J.T @ np.linalg.solve(J @ J.T + lam ** 2 * np.eye(3), error)",
+       "        step = J.T @ np.linalg.solve(J @ J.T, error)\n        lam = 0.0"),)),
+    ("two bones bent away from the pole", "two_bone_ik",
+     (("    side = side / np.linalg.norm(side)", "    side = -side / np.linalg.norm(side)"),)),
+    ("local translations not turned into the parent's frame", "global_to_local",
+     (("translations[j] = quat_to_matrix(orientations[p]).T @ (positions[j] - positions[p])",
+       "translations[j] = positions[j] - positions[p]"),)),
+    ("the path through the root even below a common ancestor", "joint_path",
+     (("    while len(up) > 1 and len(down) > 1 and up[-2] == down[-2]:",
+       "    while False:"),)),
+]
+
+
+@pytest.mark.parametrize("mistake,function,edits", MISTAKES, ids=[m[0] for m in MISTAKES])
+def test_a_classic_mistake_loses_points(layout, notebook, ctx, cases, mistake, function, edits):
+    wrong = master_namespace(layout, edits)
+    failed = failed_cases(notebook, ctx, wrong, function, cases[function], first=True)
+    assert failed, f"{mistake}: no case of {function} fails"
