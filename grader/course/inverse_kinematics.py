@@ -91,7 +91,7 @@ def reach_bound(distance: float, lengths: np.ndarray) -> float:
 # --- skeletons and chains -------------------------------------------------------------------------
 
 #: The notebook's arm (its public checks): hips, shoulder, elbow, wrist and its End Site, a hip and a knee.
-ARM = {"names": ["hips", "shoulder", "elbow", "wrist", "wrist_end", "hip", "knee"],
+ARM: dict[str, Any] = {"names": ["hips", "shoulder", "elbow", "wrist", "wrist_end", "hip", "knee"],
        "parents": [-1, 0, 1, 2, 3, 0, 5],
        "offsets": np.array([[0.0, 1.0, 0.0], [0.2, 0.4, 0.0], [0.3, 0.0, 0.0], [0.0, 0.25, 0.1],
                             [0.05, 0.0, 0.0], [-0.1, -0.1, 0.0], [0.0, -0.45, 0.0]]),
@@ -306,9 +306,10 @@ def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
                   tags=("axis",))
     # CCD and DLS creep toward a target at exactly full reach (the error falls like 1 / iterations on a
     # deep chain): the deep chain's boundary target is just inside it
-    for label, skeleton, joints, edge in (("an unseen skeleton, a chain of 3 bones", random_skeleton(rng, 8, end_sites=2), 4, 1.0),
-                                          ("a deep chain of 8 bones", random_skeleton(rng, 14, chain=True), 9, 0.9),
-                                          ("a chain of 2 bones", random_skeleton(rng, 6), 3, 1.0)):
+    skeletons = (("an unseen skeleton, a chain of 3 bones", random_skeleton(rng, 8, end_sites=2), 4, 1.0),
+                 ("a deep chain of 8 bones", random_skeleton(rng, 14, chain=True), 9, 0.9),
+                 ("a chain of 2 bones", random_skeleton(rng, 6), 3, 1.0))
+    for label, skeleton, joints, edge in skeletons:
         chain = chain_of(skeleton, _leaves(skeleton)[0], joints)
         pose = random_pose(rng, skeleton)
         for target_label, fraction, tags in (("reachable", 0.6, ()), ("at the edge of its reach", edge, ("boundary",)),
@@ -326,16 +327,16 @@ def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
                                                                          _target_at(pose, skeleton, chain, rng, 0.05)),
                   tags=("unreachable", "inner"))
     straight = straight_chain(random_pose(rng, skeleton), chain, geo.random_unit(rng))
-    positions, orientations = fk_local(skeleton["parents"], *straight)
+    positions = fk_local(skeleton["parents"], *straight)[0]
     axis = positions[chain[-1]] - positions[chain[0]]
     yield CaseRow("a straight chain, the target on its axis within reach", (skeleton, straight, chain,
                                                                             positions[chain[0]] + 0.5 * axis), tags=("axis",))
     yield CaseRow("a straight chain, the target on its axis beyond reach", (skeleton, straight, chain,
                                                                             positions[chain[0]] + 1.5 * axis),
                   tags=("axis", "unreachable"))
-    yield CaseRow("a straight chain, the target off its axis by 1 mm", (skeleton, straight, chain, positions[chain[0]] + 0.5 * axis
-                                                                        + 1e-3 * np.cross(axis, geo.random_unit(rng))
-                                                                        / np.linalg.norm(axis)), tags=("singular",))
+    near_axis = positions[chain[0]] + 0.5 * axis + 1e-3 * np.cross(axis, geo.random_unit(rng)) / np.linalg.norm(axis)
+    yield CaseRow("a straight chain, the target off its axis by 1 mm", (skeleton, straight, chain, near_axis),
+                  tags=("singular",))
 
 
 def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -430,7 +431,7 @@ def compare_two_bone(case: Case, expected: Any, received: Any, rubric: FunctionR
     if np.linalg.norm(new[0] - a) > 1e-9:
         return Verdict(False, f"the root a moved by {np.linalg.norm(new[0] - a):.3g} m; it must stay")
     for name, got, want in (("a-b", np.linalg.norm(new[1] - new[0]), l1), ("b-c", np.linalg.norm(new[2] - new[1]), l2)):
-        if abs(got - want) > 1e-9 * max(1.0, want):
+        if abs(got - want) > 1e-9 * max(1.0, float(want)):
             return Verdict(False, f"the bone {name} is {got:.6g} m long; it was {want:.6g} m", abs(got - want), "m")
     d = float(np.linalg.norm(target - a))
     u = (target - a) / d
@@ -463,7 +464,8 @@ def compare_local_pose(case: Case, expected: Any, received: Any, rubric: Functio
     distance = np.linalg.norm(got_positions - np.asarray(positions, dtype=float), axis=-1)
     if distance.max() > rubric.tol:
         j = int(np.argmax(distance))
-        return Verdict(False, f"FK of your local pose puts joint {j} {distance.max():.4g} m from its position", float(distance.max()), "m")
+        return Verdict(False, f"FK of your local pose puts joint {j} {distance.max():.4g} m from its position",
+                       float(distance.max()), "m")
     angles = rotation_angles(got_orientations, want / np.linalg.norm(want, axis=-1, keepdims=True))
     if angles.max() > rubric.angle_tol:
         j = int(np.argmax(angles))
@@ -569,7 +571,8 @@ def _scipy_channels(channels: list[str], translation: Any, rotation_q: Any, offs
     order = "".join(c[0] for c in channels if c.endswith("rotation"))
     if len(order) != 3 or len(set(order)) != 3:
         return invalid("three different rotation channels")
-    angles = dict(zip(order, rotation().from_quat(np.roll(np.asarray(rotation_q, dtype=float), -1)).as_euler(order, degrees=True)))
+    turned = rotation().from_quat(np.roll(np.asarray(rotation_q, dtype=float), -1))
+    angles = dict(zip(order, turned.as_euler(order, degrees=True)))
     shift = np.asarray(translation, dtype=float) - np.asarray(offset, dtype=float)
     return np.array([angles[c[0]] if c.endswith("rotation") else shift["XYZ".index(c[0])] for c in channels])
 
