@@ -300,3 +300,55 @@ def test_a_classic_mistake_loses_points(layout, notebook, ctx, cases, mistake, f
     wrong = master_namespace(layout, edits)
     failed = failed_cases(notebook, ctx, wrong, function, cases[function], first=True)
     assert failed, f"{mistake}: no case of {function} fails"
+
+
+def test_a_failed_ik_case_has_a_picture_of_the_chain_and_none_for_a_malformed_answer():
+    import base64
+
+    pose = ik.arm_pose()
+    case = _ik_case([0.55, 1.45, 0.2])
+    rubric = _rubric("ik_pose")
+    png = ik.chain_picture(rubric, case, pose[1], pose[1])
+    assert png is not None and base64.b64decode(png).startswith(b"\x89PNG")
+    assert png == ik.chain_picture(rubric, case, pose[1], pose[1])   # deterministic
+    assert ik.chain_picture(rubric, case, pose[1], np.zeros((3, 4))) is None
+    assert ik.chain_picture(rubric, case, pose[1], Raised("ValueError", "no")) is None
+    assert ik.chain_picture(rubric, case, pose[1], np.zeros_like(pose[1])) is None
+
+
+#: Mistakes put into one notebook, each in another function, for the graded-in-a-kernel test.
+KERNEL_MISTAKES = (MISTAKES[0][2] + MISTAKES[4][2] + MISTAKES[6][2])
+
+
+def _notebook_with(layout: Layout, edits: tuple[tuple[str, str], ...]) -> str:
+    nb = nbformat.read(layout.solution(NOTEBOOK), as_version=4)
+    for old, new in edits:
+        (cell,) = [c for c in nb.cells if c.cell_type == "code" and old in c.source]
+        cell.source = cell.source.replace(old, new)
+    return nbformat.writes(nb)
+
+
+@pytest.mark.slow
+@pytest.mark.sandbox
+def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_path, layout, sandbox, notebook):
+    """End to end through the kernel (the data codec of joint_path, the oracle, the comparisons on decoded
+    values): the master gets full marks; CCD about the wrong pivot, the Jacobian in local axes and the two
+    bones bent away from the pole lose points in exactly those functions, and in jacobian_ik, which calls
+    end_jacobian."""
+    from grader.batch import Submission, grade_batch
+    from grader.grade import GradingContext, GradingOptions
+    from grader.reports.store import read_result
+
+    course = load_course(layout, NEXT)
+    submissions = []
+    notebooks = (("master", layout.solution(NOTEBOOK).read_text()), ("mistakes", _notebook_with(layout, KERNEL_MISTAKES)))
+    for student, text in notebooks:
+        (tmp_path / student).mkdir()
+        (tmp_path / student / f"{NOTEBOOK}.ipynb").write_text(text)
+        submissions.append(Submission(student, tmp_path / student))
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="nb05-kernel"))
+    grade_batch(ctx, submissions, tmp_path / "out", jobs=2)
+    master, mistakes = (read_result(tmp_path / "out" / s / "result.json") for s in ("master", "mistakes"))
+    assert master.score == master.max_score == 100
+    lost = {f.name for f in mistakes.notebooks[0].functions if f.score < f.max_score}
+    assert lost == {"ccd_ik", "end_jacobian", "jacobian_ik", "two_bone_ik"}

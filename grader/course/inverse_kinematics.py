@@ -34,7 +34,7 @@ from .protocol import CaseContext, CaseGenerator, CaseRow, CourseOracle, Noteboo
 
 __all__ = ["NOTEBOOK", "ARM", "arm_pose", "fk_local", "reach_bound", "chain_of", "straight_chain",
            "pinocchio_jacobian", "finite_difference_jacobian", "turn_world", "compare_ik_pose", "compare_two_bone",
-           "compare_local_pose", "compare_channels", "compare_joint_path"]
+           "compare_local_pose", "compare_channels", "compare_joint_path", "chain_picture"]
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -552,6 +552,38 @@ def _pinocchio_oracle(case: Case, ctx: CaseContext) -> np.ndarray:
     return pinocchio_jacobian(*case.args)
 
 
+# --- the picture of a failed IK case ------------------------------------------------------------------
+
+def chain_picture(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """The chain before (the case's pose, solid) and after (FK of the returned rotations, dashed), the target
+    and the reach error in the title; None when the answer is not rotations of the right shape."""
+    from .. import figures  # matplotlib, only where a picture is drawn
+
+    skeleton, (translations, rotations_in), chain, target = case.args
+    got = figures.finite(received, np.shape(rotations_in))
+    if got is None or np.any(np.linalg.norm(got, axis=-1) < 1e-12):
+        return None
+    parents = skeleton["parents"]
+    before = fk_local(parents, translations, rotations_in)[0][chain]
+    after = fk_local(parents, translations, got)[0][chain]
+    target = np.asarray(target, dtype=float)
+    plt = figures.pyplot()
+    fig = plt.figure(figsize=(4.6, 4.6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*before.T, "-", color="tab:blue", marker="o", ms=3.5, lw=2, label="before")
+    ax.plot(*after.T, "--", color="tab:red", marker="o", ms=3.5, lw=2, label="yours")
+    ax.scatter(*target, color="black", marker="x", s=60, label="target")
+    both = np.vstack([before, after, target])
+    center, radius = both.mean(axis=0), max(float(np.abs(both - both.mean(axis=0)).max()) * 1.1, 0.05)
+    ax.set(xlim=(center[0] - radius, center[0] + radius), ylim=(center[1] - radius, center[1] + radius),
+           zlim=(center[2] - radius, center[2] + radius))
+    ax.set_title(f"{rubric.name}: {case.label}\nthe end {np.linalg.norm(after[-1] - target):.3g} m from the target",
+                 fontsize=figures.FONT)
+    ax.legend(fontsize=figures.FONT, loc="upper left", frameon=False)
+    fig.tight_layout()
+    return figures.figure_png(fig)
+
+
 # --- the audit's independent answers ------------------------------------------------------------------
 
 def _scipy_global_to_local(parents: list[int], positions: Any, orientations: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -612,5 +644,6 @@ NOTEBOOK = NotebookModule(
                  "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),
                  "ik_joint_path": Comparison(compare_joint_path)},
     codecs={"joint_path": "data"},
+    pictures={"ccd_ik": chain_picture, "jacobian_ik": chain_picture},
     oracles={"pinocchio_jacobian": CourseOracle(_pinocchio_oracle, "array",
                                                 "computes the end Jacobian of a (skeleton, pose, chain) case")})
