@@ -245,12 +245,14 @@ def test_unreachable_targets_are_judged_against_the_nearest_reachable_point():
 
 # --- the master passes; the classic mistakes lose points --------------------------------------------
 
+@pytest.mark.slow
 def test_the_master_passes_every_case(layout, notebook, ctx, cases):
     master = master_namespace(layout)
     for function in (f.name for f in notebook.rubric.functions):
         assert failed_cases(notebook, ctx, master, function, cases[function]) == [], function
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_master_passes_the_random_rows_of_other_seeds(layout, notebook, ctx, seed):
     master = master_namespace(layout)

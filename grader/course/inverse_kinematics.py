@@ -552,6 +552,12 @@ def _pinocchio_oracle(case: Case, ctx: CaseContext) -> np.ndarray:
     return pinocchio_jacobian(*case.args)
 
 
+def _rotations_shape(case: Case, ctx: CaseContext) -> np.ndarray:
+    """What an IK solver's expected output needs to be for ``ik_pose``, which judges properties: its shape
+    (M, 4). Running the master's solver for it would double the grading time of the slowest functions."""
+    return np.zeros(np.shape(case.args[1][1]))
+
+
 # --- the picture of a failed IK case ------------------------------------------------------------------
 
 def chain_picture(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
@@ -646,4 +652,5 @@ NOTEBOOK = NotebookModule(
     codecs={"joint_path": "data"},
     pictures={"ccd_ik": chain_picture, "jacobian_ik": chain_picture},
     oracles={"pinocchio_jacobian": CourseOracle(_pinocchio_oracle, "array",
-                                                "computes the end Jacobian of a (skeleton, pose, chain) case")})
+                                                "computes the end Jacobian of a (skeleton, pose, chain) case"),
+             "ik_shape": CourseOracle(_rotations_shape, "ik_pose", "gives the shape of an IK solver's rotations")})
