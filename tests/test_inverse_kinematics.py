@@ -354,3 +354,38 @@ def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_p
     assert master.score == master.max_score == 100
     lost = {f.name for f in mistakes.notebooks[0].functions if f.score < f.max_score}
     assert lost == {"ccd_ik", "end_jacobian", "jacobian_ik", "two_bone_ik"}
+
+
+#: The mistakes of MISTAKES a detector names, and the name.
+DETECTED = {"CCD turning the end joint too (a joint off the path)": "ik_moved_off_chain",
+            "quaternions not renormalised after composing": "ik_not_unit",
+            "the Jacobian's columns about the joint's local axes": "ik_jacobian_local_axes",
+            "two bones bent away from the pole": "ik_pole_side",
+            "local translations not turned into the parent's frame": "ik_translation_world_frame"}
+
+
+def _expected(notebook: CourseNotebook, ctx: CaseContext, rubric: FunctionRubric, case: Case) -> Any:
+    oracle = notebook.module.oracles[rubric.oracle].expected if rubric.oracle != "reference" \
+        else notebook.module.independent[rubric.name]
+    return oracle(case, ctx)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mistake", sorted(DETECTED))
+def test_a_detector_names_its_mistake_and_nothing_on_the_right_answer(layout, notebook, ctx, cases, mistake):
+    from grader.judge.diagnose import diagnose
+
+    (function, edits), = [(m[1], m[2]) for m in MISTAKES if m[0] == mistake]
+    rubric = next(f for f in notebook.rubric.functions if f.name == function)
+    wrong, master = master_namespace(layout, edits), master_namespace(layout)
+    named = set()
+    for case in cases[function][:12]:
+        expected = _expected(notebook, ctx, rubric, case)
+        right = diagnose(notebook.module, rubric, case, expected, _answer(master[function], case))
+        assert right is None, f"{case.label}: {right} on the master's answer"
+        answer = _answer(wrong[function], case)
+        if not judge(case, expected, answer, rubric, notebook.module.comparators).passed:
+            found = diagnose(notebook.module, rubric, case, expected, answer)
+            named.add(found[0] if found else None)
+    assert DETECTED[mistake] in named
+    assert named <= {DETECTED[mistake], None}

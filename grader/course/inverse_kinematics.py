@@ -558,6 +558,84 @@ def _rotations_shape(case: Case, ctx: CaseContext) -> np.ndarray:
     return np.zeros(np.shape(case.args[1][1]))
 
 
+# --- misconceptions -----------------------------------------------------------------------------------
+
+HINTS = {
+    "ik_not_unit": "Your rotations are not unit quaternions: the norm drifts a little at every product and grows "
+                   "down the chain (a child's orientation multiplies its parent's). Normalise each quaternion "
+                   "after composing (q / |q|), and build turns from a unit axis.",
+    "ik_moved_off_chain": "A joint off the chain turned: IK may turn only chain[:-1]. The end joint itself "
+                          "(chain[-1]) and every joint outside the chain keep their rotations.",
+    "ik_jacobian_local_axes": "The Jacobian's columns are about the joint's local axes: a column is "
+                              "omega x (x_end - x_j) for omega the world's x, y, z axes (the contract's world-frame "
+                              "rotation vectors), not the joint's own axes Q_j e_x, Q_j e_y, Q_j e_z.",
+    "ik_jacobian_sign": "The Jacobian has the wrong sign: turning by omega moves the end by omega x r "
+                        "(r = x_end - x_j), and omega x r = -r x omega, i.e. the block is -[r]x.",
+    "ik_pole_side": "The middle joint bends away from the pole: of the two solutions of the law of cosines, the "
+                    "contract asks the one on the pole's side of the line a-target (add the perpendicular "
+                    "part of pole - a, do not subtract it).",
+    "ik_translation_world_frame": "The local translations are in the world frame: t_j = Q_parent^T (x_j - "
+                                  "x_parent), the difference of positions turned back into the parent's frame.",
+}
+
+
+def _ik_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """``ik_not_unit`` or ``ik_moved_off_chain`` on finite rotations of the right shape."""
+    _, (_, rotations_in), chain, _ = case.args
+    if not isinstance(received, np.ndarray) or received.shape != np.shape(rotations_in) or not np.all(np.isfinite(received)):
+        return None
+    norms = np.linalg.norm(received, axis=-1)
+    if np.abs(norms - 1).max() > 1e-6 and norms.min() > 1e-12:
+        return "ik_not_unit"
+    rotations_in = np.asarray(rotations_in, dtype=float)
+    off = [j for j in range(len(received)) if j not in set(chain[:-1])]
+    if off and norms.min() > 1e-12 and rotation_angles(received[off] / norms[off, None], rotations_in[off]).max() > 1e-9:
+        return "ik_moved_off_chain"
+    return None
+
+
+def _jacobian_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """``ik_jacobian_local_axes`` when each block is the right one times Q_j, ``ik_jacobian_sign`` when negated."""
+    if not isinstance(received, np.ndarray) or not isinstance(expected, np.ndarray) or received.shape != expected.shape:
+        return None
+    skeleton, pose, chain = case.args
+    orientations = fk_local(skeleton["parents"], *pose)[1]
+    local = np.hstack([expected[:, 3 * k:3 * k + 3] @ geo.quat_to_matrix(orientations[j]) for k, j in enumerate(chain[:-1])])
+    tol = max(rubric.tol, 1e-6) * (1 + float(np.abs(expected).max(initial=0.0)))
+    if np.abs(received - local).max() <= tol and np.abs(local - expected).max() > tol:
+        return "ik_jacobian_local_axes"
+    if np.abs(received + expected).max() <= tol and np.abs(expected).max() > tol:
+        return "ik_jacobian_sign"
+    return None
+
+
+def _two_bone_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """``ik_pole_side`` when the answer is the right one with b' mirrored across the line a-target."""
+    if not isinstance(received, np.ndarray) or received.shape != (3, 3) or not np.all(np.isfinite(received)):
+        return None
+    verdict = compare_two_bone(case, expected, received, rubric)
+    if verdict.passed or "bends away from the pole" not in verdict.message:
+        return None
+    return "ik_pole_side"
+
+
+def _local_pose_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """``ik_translation_world_frame`` when the translations are differences of global positions."""
+    parents, positions, _ = case.args
+    if not (isinstance(received, tuple) and len(received) == 2 and isinstance(received[0], np.ndarray)):
+        return None
+    positions = np.asarray(positions, dtype=float)
+    world = np.array([positions[j] - positions[p] if p >= 0 else positions[j] for j, p in enumerate(parents)])
+    right = np.asarray(expected[0], dtype=float)
+    if received[0].shape == world.shape and np.abs(received[0] - world).max() < 1e-6 and np.abs(world - right).max() > 1e-6:
+        return "ik_translation_world_frame"
+    return None
+
+
+DETECTORS = {"ccd_ik": (_ik_detector,), "jacobian_ik": (_ik_detector,), "end_jacobian": (_jacobian_detector,),
+             "two_bone_ik": (_two_bone_detector,), "global_to_local": (_local_pose_detector,)}
+
+
 # --- the picture of a failed IK case ------------------------------------------------------------------
 
 def chain_picture(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
@@ -645,7 +723,7 @@ INDEPENDENT = {**answers({
 
 
 NOTEBOOK = NotebookModule(
-    cases=CASES, independent=INDEPENDENT,
+    cases=CASES, independent=INDEPENDENT, detectors=DETECTORS, misconceptions=HINTS,
     comparators={"ik_pose": Comparison(compare_ik_pose), "ik_two_bone": Comparison(compare_two_bone),
                  "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),
                  "ik_joint_path": Comparison(compare_joint_path)},
