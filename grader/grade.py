@@ -17,6 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import nbformat
 import numpy as np
 
 from .boundary import Boundary, Stage
@@ -24,7 +25,7 @@ from .cache import grader_fingerprint, master_code_hash, seed_fingerprint, submi
 from .course.cases import CASES_VERSION, case_seed, generate_cases
 from .course.protocol import CaseContext
 from .course.registry import Course, CourseModule, course_oracles
-from .engine.execute import Outcome
+from .engine.execute import CellError, Outcome
 from .engine.harness import call_in_process, missing_function
 from .engine.policy import check_imports, import_policy
 from .engine.runner import NotebookRunner, run_in_kernel
@@ -43,7 +44,7 @@ from .model.cases import Case
 from .model.key import KeyOptions, ResultKey
 from .model.results import FunctionResult, NotebookResult, StudentResult
 from .model.status import Status
-from .notebooks import LoaderLimits, cell_name, code_cells, failing_line, read_notebook
+from .notebooks import LoaderLimits, called_functions, cell_name, code_cells, defined_functions, read_notebook, student_frame
 from .rubric import NotebookRubric
 
 __all__ = ["GradingOptions", "GradingCache", "GradingContext", "grade_student", "grade_notebook", "notebook_outcome",
@@ -229,7 +230,8 @@ def error_notebook(ctx: GradingContext, notebook: str, exc: BaseException) -> No
 
 def _zero(rubric: NotebookRubric, status: Status, message: str, oracle: Oracle, **extra: Any) -> NotebookResult:
 
-    functions = tuple(FunctionResult(f.name, 0.0, float(f.points), (), oracle.signature(f.name))
+    functions = tuple(FunctionResult(f.name, 0.0, float(f.main_points + f.bonus_points), (), oracle.signature(f.name),
+                                     bonus_max=float(f.bonus_points))
                       for f in rubric.functions)
     return NotebookResult(rubric.notebook, status, 0.0, rubric.max_score, message, functions, **extra)
 
@@ -287,12 +289,26 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     status, message = _STATUS_OF[execution.outcome], execution.message
     if status is Status.GRADED and is_blank({f.name: execution.outputs[f.name] for f in rubric.functions}):
         status, message = Status.BLANK, BLANK_MESSAGE + (f"; {message}" if message else "")
-    cell_errors = tuple({"cell": e.index, "where": cell_name(nb, e.index), "line": failing_line(e.traceback),
-                         "ename": e.ename, "evalue": e.evalue, "traceback": e.traceback}
-                        for e in execution.cell_errors)
+    cell_errors = tuple(_cell_error(nb, rubric, e) for e in execution.cell_errors)
     return NotebookResult(notebook, status, round(sum(f.score for f in functions), 4), rubric.max_score,
                           message, tuple(functions), cell_errors, tuple(notes), round(execution.seconds, 3),
                           tuple(pictures), stages=stages.seconds)
+
+
+def _cell_error(nb: nbformat.NotebookNode, rubric: NotebookRubric, error: CellError) -> dict:
+    """A cell's exception as results keep it: where, the student's line (not a line inside a helper the
+    notebook provides, such as its ``check``: the call of it), and the graded functions it may be about, most
+    likely first: the one the line is in, those the line calls, those the cell calls."""
+    graded = [f.name for f in rubric.functions]
+    cells = dict(code_cells(nb))
+    helpers = {name for source in cells.values() for name in defined_functions(source)
+               if not set(defined_functions(source)) & set(graded)}
+    line, function = student_frame(error.traceback, helpers)
+    about = ([function] if function in graded else []) + called_functions(line, graded) + called_functions(
+        cells.get(error.index, ""), graded)
+    about = list(dict.fromkeys(about))
+    return {"cell": error.index, "where": cell_name(nb, error.index), "line": line, "functions": about,
+            "ename": error.ename, "evalue": error.evalue, "traceback": error.traceback}
 
 
 def judge_outputs(rubric: NotebookRubric, cases: dict[str, list[Case]], outputs: dict[str, list],

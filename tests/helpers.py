@@ -43,6 +43,8 @@ IN_PROCESS_ARGS = ("--seed", EXAMPLES_SEED, "--jobs", "1", "--timeout", "5", "--
 #: ``course`` fixture loads it once, when a test needs it, and tests/test_course.py checks these against it).
 NOTEBOOKS = tuple(path.stem for path in sorted(DEFAULT_RUBRICS.glob("*.toml")))
 GRADED = [f"{name}:{f.name}" for name in NOTEBOOKS for f in load_rubric(DEFAULT_RUBRICS / f"{name}.toml").functions]
+#: What a complete submission scores: every notebook's maximum and every bonus point the rubrics offer.
+FULL_MARKS = sum(r.max_score + r.bonus_max for r in (load_rubric(DEFAULT_RUBRICS / f"{name}.toml") for name in NOTEBOOKS))
 
 
 #: Hypothesis profiles (registered in conftest.py, chosen by $HYPOTHESIS_PROFILE): ``ci``, the default of

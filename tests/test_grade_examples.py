@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, assert_gradescope_schema, rendered_text, without_timing
+from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, NOTEBOOKS, assert_gradescope_schema, rendered_text, without_timing
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
@@ -27,7 +27,7 @@ def functions(res, notebook):
 
 def test_complete_student_gets_full_marks(graded_examples):
     res = result(graded_examples, "ada_complete")
-    assert res.score == res.max_score == 400 and res.status is Status.GRADED
+    assert res.max_score == 400 and res.score == FULL_MARKS == 404 and res.status is Status.GRADED  # 4 bonus points
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
     for nb in res.notebooks:  # where a worker's time went; running the kernel holds its execution
         assert set(nb.stages) == {"read and scan", "cases", "run", "judge and pictures"}
@@ -105,6 +105,15 @@ def _expected_passes(robots):
     }
 
 
+def _points(rubric, cases, rule) -> float:
+    """The points of ``rule``'s passed cases: the function's own over its main cases, the bonus over its bonus ones."""
+    total = 0.0
+    for bonus, points in ((False, rubric.main_points), (True, rubric.bonus_points)):
+        part = [c for c in cases if rubric.is_bonus(c) == bonus]
+        total += points * sum(map(rule, part)) / len(part) if part else 0.0
+    return total
+
+
 def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples, rubrics, robots, layout, sandbox,
                                                                 course):
     res = result(graded_examples, "carla_buggy")
@@ -117,12 +126,12 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples,
             rule = expected.get((nb.name, fn.name), lambda c: True)
             assert [c.label for c in cases[fn.name]] == [c.label for c in fn.cases], (nb.name, fn.name)
             assert [c.passed for c in fn.cases] == [rule(c) for c in cases[fn.name]], (nb.name, fn.name)
-            points = rubrics[nb.name].function(fn.name).points
-            assert fn.score == pytest.approx(points * sum(map(rule, cases[fn.name])) / len(fn.cases), abs=1e-4)
+            rubric = rubrics[nb.name].function(fn.name)
+            assert fn.score == pytest.approx(_points(rubric, cases[fn.name], rule), abs=1e-4)
             if (nb.name, fn.name) in expected:
-                assert 0 <= fn.score < points
+                assert 0 <= fn.score < fn.max_score
             else:
-                assert fn.score == points
+                assert fn.score == fn.max_score == rubric.main_points + rubric.bonus_points
     assert 0 < res.score < 400
 
 
@@ -168,7 +177,7 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     res = result(graded_examples, "eve_loops")
     status = {nb.name: nb for nb in res.notebooks}
     # eve's functions are right: the loop cell is interrupted, recorded, and the notebook goes on
-    assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 100
+    assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 104  # with its bonus
     limit = rubrics["01_rotations"].cell_timeout
     ((cell, message),) = [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors]
     # the CPU-time limit, or on a very busy machine the wall-clock one: interrupted either way
@@ -186,11 +195,12 @@ STUDENTS = ["ada_complete", "ben_untouched", "carla_buggy", "dan_invalid", "eve_
 
 def test_gradebook(graded_examples):
     rows = list(csv.DictReader((graded_examples / "gradebook.csv").open()))
-    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "status", *(f"{n} raw" for n in NOTEBOOKS),
-                             "raw_total", "late"]
+    assert list(rows[0]) == ["student", *NOTEBOOKS, "total", "max_total", "bonus", "status",
+                             *(f"{n} raw" for n in NOTEBOOKS), "raw_total", "late"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == STUDENTS
-    assert by_student["ada_complete"]["total"] == "400.00" and by_student["eve_loops"]["status"] == "graded"
+    assert by_student["ada_complete"]["total"] == "404.00" and by_student["ada_complete"]["bonus"] == "4.00"  # 01's bonus
+    assert by_student["eve_loops"]["status"] == "graded"
     assert by_student["dan_invalid"]["02_quaternions"] == "100.00" and by_student["ben_untouched"]["status"] == "blank"
     for row in rows:  # the total is the sum of the notebook scores as shown; the raw ones are kept beside them
         assert f"{sum(float(row[n]) for n in NOTEBOOKS if row[n]):.2f}" == row["total"]
@@ -204,18 +214,18 @@ def test_the_late_student(graded_examples):
     1 d 9 h 31 min after (two started days at 10%: 20% of her 100 points), as course.toml and
     examples/submissions/roster.csv say."""
     fay = {r["student"]: r for r in csv.DictReader((graded_examples / "gradebook.csv").open())}["fay_late"]
-    assert [fay[n] for n in NOTEBOOKS] == ["100.00", "100.00", "100.00", "80.00"]
-    assert [fay[f"{n} raw"] for n in NOTEBOOKS] == ["100.00"] * 4
-    assert (fay["total"], fay["raw_total"], fay["status"]) == ("380.00", "400.00", "graded")
+    assert [fay[n] for n in NOTEBOOKS] == ["104.00", "100.00", "100.00", "80.00"]  # 01 with its 4 bonus points
+    assert [fay[f"{n} raw"] for n in NOTEBOOKS] == ["104.00", "100.00", "100.00", "100.00"]
+    assert (fay["total"], fay["raw_total"], fay["status"]) == ("384.00", "404.00", "graded")
     assert fay["late"] == ("03_forward_kinematics submitted 2026-11-03 00:09:00, 10 min after the deadline "
                            "2026-11-02 23:59:00: within the grace period, nothing deducted; 04_character_animation "
                            "submitted 2026-11-18 09:30:00, 1 d 9 h 31 min after the deadline 2026-11-16 23:59:00: "
                            "-20% (-20.00 points)")
     res = result(graded_examples, "fay_late")
-    assert res.score == 400 and [nb.score for nb in res.notebooks] == [100] * 4  # result.json keeps the raw scores
+    assert res.score == 404 and [nb.score for nb in res.notebooks] == [104, 100, 100, 100]  # the raw scores
     text = rendered_text(graded_examples / "fay_late" / "feedback.md")
     assert "04_character_animation: 80.00 / 100.00 (graded)" in text
-    assert "Total: 380.00 / 400.00 (400.00 before the late penalty)" in text
+    assert "Total: 384.00 / 400.00, with 4.00 of 4.00 bonus points (404.00 before the late penalty)" in text
     assert ("The course deducts 10% of the notebook's points for every started day after the deadline after a "
             "grace period of 15 min, at most 50%. Your score: 80.00 (100.00 before the penalty).") in text
 
