@@ -389,3 +389,18 @@ def test_a_detector_names_its_mistake_and_nothing_on_the_right_answer(layout, no
             named.add(found[0] if found else None)
     assert DETECTED[mistake] in named
     assert named <= {DETECTED[mistake], None}
+
+
+@pytest.mark.slow
+def test_the_audit_finds_no_gap_in_the_cases_of_the_closed_form_functions(layout):
+    """``kinegrade audit``'s mutants of the master (a sample of 40 per function) that survive the hidden cases
+    are all equivalent by the independent answers (scipy, a path by ancestor sets, Pinocchio's Jacobian)."""
+    from grader.audit import audit
+    from grader.engine.sandbox import Sandbox
+    from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
+
+    ctx = GradingContext(load_course(layout, NEXT), GradingOptions(layout, Sandbox.detect("none"), seed=DEFAULT_SEED))
+    results = audit(ctx, only=("global_to_local", "local_to_channels", "joint_path", "two_bone_ik", "end_jacobian"),
+                    sample=40)
+    assert len(results) == 5 and all(r.outcomes for r in results)
+    assert [(r.function, o.mutant.change) for r in results for o in r.gaps] == []
