@@ -404,3 +404,20 @@ def test_the_audit_finds_no_gap_in_the_cases_of_the_closed_form_functions(layout
                     sample=40)
     assert len(results) == 5 and all(r.outcomes for r in results)
     assert [(r.function, o.mutant.change) for r in results for o in r.gaps] == []
+
+
+def test_a_failed_ik_case_shows_the_received_pose_and_no_expected_one():
+    """The ik_* comparisons judge properties: their expected value is only a shape (ik_shape), never shown as
+    if it were the answer; the built-in comparisons still show theirs."""
+    from grader.judge.score import judge_cases
+    from grader.reports.feedback import _case_blocks
+
+    pose = ik.arm_pose()
+    case = _ik_case([0.55, 1.45, 0.2])
+    (judged,) = judge_cases(_rubric("ik_pose"), [case], [np.zeros((7, 4))], [pose[1]],
+                            comparators=ik.NOTEBOOK.comparators)
+    assert not judged.full.passed and judged.full.expected == "" and judged.full.received
+    text = repr(_case_blocks(judged.full))
+    assert "CodeBlock(caption='Received (yours)'" in text and "Compare(" not in text
+    (array,) = judge_cases(FunctionRubric("f", 1.0, "array"), [Case("c", (1.0,))], [np.ones(2)], [np.zeros(2)])
+    assert array.full.expected and "Compare(" in repr(_case_blocks(array.full))

@@ -724,7 +724,8 @@ INDEPENDENT = {**answers({
 
 NOTEBOOK = NotebookModule(
     cases=CASES, independent=INDEPENDENT, detectors=DETECTORS, misconceptions=HINTS,
-    comparators={"ik_pose": Comparison(compare_ik_pose), "ik_two_bone": Comparison(compare_two_bone),
+    comparators={"ik_pose": Comparison(compare_ik_pose, shows_expected=False),
+                 "ik_two_bone": Comparison(compare_two_bone, shows_expected=False),
                  "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),
                  "ik_joint_path": Comparison(compare_joint_path)},
     codecs={"joint_path": "data"},

@@ -259,6 +259,9 @@ class Comparison:
     judge: Comparator
     joints: JointErrors | None = None
     picture: Picture | None = None
+    #: Whether feedback shows the expected value beside the student's: False for a comparison that judges what
+    #: an answer does (IK: the answers are not unique), whose expected value is only the shape it needs.
+    shows_expected: bool = True
 
 
 COMPARATORS: dict[str, Comparison] = {

@@ -71,6 +71,7 @@ def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], 
     invalid = [_invalid_input(case, exp) for case, exp in zip(cases, expected)]
     works = any(v.passed for v, bad in zip(verdicts, invalid) if not bad) or all(invalid)
     joints = _joints(rubric.compare, comparators)
+    shows_expected = _shows_expected(rubric.compare, comparators)
     judged = []
     for case, exp, got, verdict, bad in zip(cases, expected, received, verdicts, invalid):
         refused_only = bad and verdict.passed and not works
@@ -92,7 +93,7 @@ def judge_cases(rubric: FunctionRubric, cases: list[Case], expected: list[Any], 
                                     functools.partial(_unshown, message, case, got))
         full = CaseResult(
             label=case.label, public=case.public, passed=verdict.passed, message=answer.message, tags=case.tags,
-            inputs=_format_inputs(case) if failed else "", expected=format_value(exp) if failed else "",
+            inputs=_format_inputs(case) if failed else "", expected=format_value(exp) if failed and shows_expected else "",
             received=answer.received, error=verdict.error, unit=verdict.unit,
             diagnosis=diagnosis[0], hint=diagnosis[1], traceback=got.traceback if isinstance(got, Raised) else "",
             ran=not isinstance(got, Missing), joints=answer.joints)
@@ -127,6 +128,14 @@ def _unshown(message: str, case: Case, received: Any) -> _Answer:
         return _Answer(message)
     return _Answer("raised an exception" if isinstance(received, Raised) else "the answer is wrong",
                    grader_message=True)
+
+
+def _shows_expected(compare: str, comparators: Mapping[str, Comparison] | None) -> bool:
+    """Whether a failed case's expected value is shown (see ``Comparison.shows_expected``)."""
+    try:
+        return comparison(compare, comparators).shows_expected
+    except KeyError:
+        return True
 
 
 def _joints(compare: str, comparators: Mapping[str, Comparison] | None) -> JointErrors | None:

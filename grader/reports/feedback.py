@@ -170,9 +170,11 @@ def _case_blocks(case: CaseResult) -> list[Block]:
     if case.hint:
         blocks.append(Para((f"Hint: {case.hint}",), "hint"))
     values: list[Block] = [CodeBlock("Input", case.inputs)] if case.inputs else []
-    if case.expected or case.received:
+    if case.expected:
         left, right = diff_spans(case.expected, case.received)
         values.append(Compare("Expected", left, "Received (yours)", right))
+    elif case.received:  # a comparison of properties shows no expected value (Comparison.shows_expected)
+        values.append(CodeBlock("Received (yours)", case.received))
     if case.joints:  # forward kinematics: per joint what is off; the arrays are folded away
         rows = tuple((name, f"{position:.4g}", f"{rotation:.3g}") for name, position, rotation in case.joints)
         blocks.append(Table(("joint", "position error (m)", "rotation error (°)"), rows, numeric=(1, 2)))
