@@ -1,27 +1,28 @@
-"""Benchmark: the cost of grading against its targets, with a verdict for each.
+"""Benchmark: the cost of grading against the targets of issue 25, with a verdict for each.
 
-Run from the checkout: ``.venv/bin/python benchmarks/bench.py`` (``make bench``). Configurations that are
-compared run alternately (A B A B ...) in one run, so that a change in the machine's load hits both;
-each figure is a median with its spread. Measures:
-  (1) one complete submission as whole processes: ``kinegrade grade <student>`` against a plain
-      nbclient process executing the same notebooks (target: ratio <= 1.0);
-  (2) a class of complete, buggy, untouched and timing-out students (one in ten), ``--jobs 1`` against
-      ``--jobs 2`` as ``kinegrade grade`` processes: seconds per student, wall time, speed-up (>= 1.8);
-  (3) from (2): a timing-out student costs its timeout once, and no worker idles while another waits
-      one out;
-  (4) peak RSS of a process that grades students, the way a worker does (<= 400 MB; kernels apart);
-  (5) a profile of one worker: wall time per stage of grading, and cProfile's busiest functions;
-  (6) a fair share of the CPU: an honest student's notebook graded at ``--jobs 2`` on one pinned core beside
-      a student whose cell starts 30 busy processes (each in a session of its own) and then sleeps, against
-      the same notebook graded alone there (target: ratio <= 1.5), and beside another honest student.
-Writes the figures, with the machine, the versions and the date, between the markers in
-benchmarks/README.md (``--quick``: fewer runs, printed only; ``--fair-share``: (6) alone, printed only).
-``--class-size 200`` grades one class of that size once per ``--jobs`` and writes its own block: the
-full-size check of the extrapolation in (2).
+Run from the checkout: ``.venv/bin/python benchmarks/bench.py`` (``make bench``; ``--quick`` for a short
+development run that prints and writes nothing). Every figure is a whole process (or, for (3), a kernel)
+on this machine; configurations that are compared run alternately (A B A B ...) in one run, so that a
+change in the machine's load hits both, and a ratio is the ratio of the medians with the range of the
+paired (same round) ratios. Targets:
+  (1) one complete submission, ``kinegrade grade <student> --jobs 1``, against a plain nbclient process
+      executing the same notebooks one after the other: <= 1.0 x;
+  (2) the same submission at the default ``--jobs`` (the machine's cores) against plain nbclient running
+      the same notebooks in as many parallel processes: <= 1.0 x;
+  (3) a sandboxed kernel (its folders, cgroup, bubblewrap, boot script) ready to run its first cell against
+      a plain ``ipykernel`` of the same interpreter: <= 1.2 x;
+  (4) a mixed class (complete, buggy, untouched, one in ten timing out): ``--jobs 2`` >= 1.9 x ``--jobs 1``,
+      and a timing-out student costs its timeout once (``--class-size 200``: the full-size class, once);
+  (5) a student's ``kinegrade check`` of one notebook against plain nbclient executing it: <= 1.2 x;
+  (6) peak RSS of a process grading students the way a worker does: <= 400 MB (kernels apart).
+Then where a warm worker's time goes (wall time per stage, and cProfile's busiest functions), and, with
+``--fair-share`` alone, an honest notebook's share of one core beside a student who starts busy processes.
+Writes the figures, with the machine, the versions and the date, between the markers in benchmarks/README.md.
 """
 from __future__ import annotations
 
 import argparse
+import asyncio
 import dataclasses
 import datetime
 import json
@@ -47,22 +48,34 @@ MARKERS = {"main": ("<!-- bench:begin (written by benchmarks/bench.py; do not ed
 PATTERN = ("ada_complete", "carla_buggy", "ben_untouched", "ada_complete", "eve_loops",
            "carla_buggy", "ben_untouched", "ada_complete", "carla_buggy", "ben_untouched")
 KINDS = {"ada_complete": "complete", "carla_buggy": "buggy", "ben_untouched": "untouched", "eve_loops": "timing-out"}
+#: ``--quick``'s class: one student of each kind, the timing-out one included.
+QUICK_CLASS = ("ada_complete", "carla_buggy", "eve_loops", "ben_untouched")
 SEED = "bench"
-#: ``make bench``'s rounds of (1) and class size of (2): what fits in its 10 minutes on 2 cores.
-DEFAULTS = (4, 10)
+#: (rounds of (1), (2), (5); rounds of (3); rounds of (4); class size of (4)): the default run and --quick's.
+DEFAULTS = {"rounds": 3, "kernel_rounds": 6, "class_rounds": 2, "students": 10}
+QUICK = {"rounds": 1, "kernel_rounds": 3, "class_rounds": 1, "students": len(QUICK_CLASS)}
+#: How long the default run may take on an idle 2-core machine.
+BUDGET_MINUTES = 12
 CELL_TIMEOUT = 10  # seconds: what the timing-out student waits out, per --timeout
+CHECKED = "01_rotations"  # the notebook of (5)
 
 
-def plain_execute(folder: Path) -> None:
-    """The floor: nbclient executing a student's notebooks one after the other, as a bare process would."""
+def cores() -> int:
+    """The cores this process may use: what ``kinegrade grade`` takes as its default ``--jobs``."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def plain_execute(folder: Path, part: int = 0, parts: int = 1) -> None:
+    """The floor: nbclient executing notebooks of ``folder`` one after the other, as a bare process would
+    (``part`` of ``parts``: every ``parts``-th notebook from the ``part``-th, in name order)."""
     import nbformat
     from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
 
-    for k, path in enumerate(sorted(folder.glob("*.ipynb"))):
+    for k, path in enumerate(sorted(folder.glob("*.ipynb"))[part::parts]):
         nb = nbformat.read(path, 4)
         # the ipc transport, as the grader's kernels use: no TCP port, no "without encryption" warning
-        km = KernelManager(transport="ipc", ip=str(folder / f".kernel-{k}"))
+        km = KernelManager(transport="ipc", ip=str(folder / f".kernel-{part}-{k}"))
         NotebookClient(nb, km=km, timeout=120, resources={"metadata": {"path": str(folder)}}).execute()
 
 
@@ -71,20 +84,25 @@ def say(text: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
 
-def timed(argv: list[str]) -> float:
+def timed(*argvs: list[str]) -> float:
+    """Wall time of the processes ``argvs`` started together, until the last has ended."""
     start = time.perf_counter()
-    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    children = [subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+                for argv in argvs]
+    codes = [child.wait() for child in children]
+    if any(codes):
+        raise SystemExit(f"bench: {' '.join(argvs[codes.index(next(c for c in codes if c))])} failed")
     return time.perf_counter() - start
 
 
-def alternate(configs: dict[str, list[str]], rounds: int, before=None) -> dict[str, list[float]]:
-    """Wall times of each configuration's command, run A B A B ... for ``rounds`` rounds."""
+def alternate(configs: dict[str, list[list[str]]], rounds: int, before=None) -> dict[str, list[float]]:
+    """Wall times of each configuration (processes started together), run A B A B ... for ``rounds`` rounds."""
     times: dict[str, list[float]] = {name: [] for name in configs}
     for round_ in range(rounds):
-        for name, argv in configs.items():
+        for name, argvs in configs.items():
             if before:
                 before(name)
-            times[name].append(timed(argv))
+            times[name].append(timed(*argvs))
             say(f"round {round_ + 1}/{rounds} {name}: {times[name][-1]:.1f} s")
     return times
 
@@ -93,17 +111,23 @@ def spread(values: list[float]) -> str:
     return f"{min(values):.2f}-{max(values):.2f}" if len(values) > 1 else "one run"
 
 
+def ratio(times: dict[str, list[float]], a: str, b: str) -> dict:
+    """``a`` over ``b``: the ratio of the medians, and the ratios of the same rounds."""
+    return {"ratio": statistics.median(times[a]) / statistics.median(times[b]),
+            "paired": [x / y for x, y in zip(times[a], times[b])]}
+
+
 def grade_argv(path: Path, out: Path, jobs: int, *extra: str) -> list[str]:
     return [sys.executable, "-m", "grader", "grade", str(path), "--out", str(out), "--jobs", str(jobs),
             "--force", "--seed", SEED, *extra]
 
 
-def make_class(root: Path, students: int) -> dict[str, str]:
-    """``students`` copies of the example students in PATTERN's mix; returns student -> kind."""
+def make_class(root: Path, students: int, pattern: tuple[str, ...] = PATTERN) -> dict[str, str]:
+    """``students`` copies of the example students in ``pattern``'s mix; returns student -> kind."""
     examples = ROOT / "examples" / "submissions"
     kinds = {}
     for i in range(students):
-        source = PATTERN[i % len(PATTERN)]
+        source = pattern[i % len(pattern)]
         shutil.copytree(examples / source, root / f"student_{i:03d}")
         kinds[f"student_{i:03d}"] = KINDS[source]
     return kinds
@@ -113,45 +137,135 @@ def read_class(out: Path) -> dict[str, dict]:
     return {p.parent.name: json.loads(p.read_text()) for p in sorted(out.glob("*/result.json"))}
 
 
-# ---------------------------------------------------------------------------------------------- (1)
+# ------------------------------------------------------------------------------------------ (1), (2)
 def single_submission(tmp: Path, rounds: int) -> dict:
+    """(1) and (2): one complete submission, graded and plainly executed, serially and on every core."""
     student = ROOT / "examples" / "submissions" / "ada_complete"
     plain_dir = tmp / "plain"
+    jobs = cores()
 
     def fresh_copy(name: str) -> None:  # each plain run starts from the submission and the course data
-        if name == "plain":
+        if name.startswith("plain"):
             shutil.rmtree(plain_dir, ignore_errors=True)
             shutil.copytree(student, plain_dir)
             shutil.copytree(ROOT / "assignments" / "data", plain_dir / "data")
 
-    # `grade` as it runs by default (--jobs: the machine's cores, the notebooks side by side), and one at a time
-    configs = {"plain": [sys.executable, __file__, "--plain", str(plain_dir)],
-               "grade": grade_argv(student, tmp / "single", os.cpu_count() or 1),
-               "grade_jobs1": grade_argv(student, tmp / "single1", 1)}
+    plain = [sys.executable, __file__, "--plain", str(plain_dir)]
+    configs = {"plain_serial": [plain],
+               "grade_jobs1": [grade_argv(student, tmp / "single1", 1)],
+               "plain_parallel": [[*plain, "--part", str(k), str(jobs)] for k in range(jobs)],
+               "grade_default": [grade_argv(student, tmp / "single", jobs)]}
     fresh_copy("plain")
-    for argv in configs.values():  # warm the file cache and the bytecode
-        timed(argv)
+    for argvs in configs.values():  # warm the file cache and the bytecode
+        timed(*argvs)
     times = alternate(configs, rounds, before=fresh_copy)
-    ratios = [g / p for g, p in zip(times["grade"], times["plain"])]
     imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"]) for _ in range(3)]
-    return {"times": times, "paired_ratios": ratios, "imports_s": statistics.median(imports),
+    return {"times": times, "jobs": jobs, "imports_s": statistics.median(imports),
             "notebooks": len(list(student.glob("*.ipynb"))),
-            "ratio": statistics.median(times["grade"]) / statistics.median(times["plain"])}
+            "serial": ratio(times, "grade_jobs1", "plain_serial"),
+            "parallel": ratio(times, "grade_default", "plain_parallel")}
 
 
-# ---------------------------------------------------------------------------------------- (2), (3)
-def batch(tmp: Path, students: int, rounds: int) -> dict:
-    kinds = make_class(tmp / "class", students)
-    configs = {f"jobs{j}": grade_argv(tmp / "class", tmp / f"out{j}", j, "--timeout", str(CELL_TIMEOUT))
+# ---------------------------------------------------------------------------------------------- (3)
+async def _plain_kernel_ready(python: str, folder: Path) -> float:
+    """Seconds until a plain ipykernel of ``python`` answers (ready for its first cell); it is then shut down."""
+    from jupyter_client.manager import AsyncKernelManager
+
+    start = time.perf_counter()
+    km = AsyncKernelManager(transport="ipc", ip=str(folder / ".kernel"),
+                            kernel_cmd=[python, "-m", "ipykernel_launcher", "-f", "{connection_file}"])
+    await km.start_kernel(cwd=str(folder))
+    kc = km.client()
+    kc.start_channels()
+    try:
+        await kc.wait_for_ready(timeout=60)
+        return time.perf_counter() - start
+    finally:
+        kc.stop_channels()
+        await km.shutdown_kernel(now=True)
+        km.cleanup_resources()
+
+
+def _sandboxed_kernel_ready(folder: Path) -> float:
+    """Seconds from the call of the grader's runner until its kernel is ready for the first cell (the
+    kernel's folders, cgroup, sandbox, boot script and ipykernel), on a notebook of one empty cell."""
+    import nbformat
+
+    from grader.boundary import Boundary
+    from grader.engine import execute, runner
+
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("pass")])
+    ready: list[float] = []
+    original = execute._Run.kernel_ready
+
+    def kernel_ready(self) -> None:
+        ready.append(time.perf_counter())
+        original(self)
+
+    execute._Run.kernel_ready = kernel_ready  # type: ignore[method-assign]
+    try:
+        start = time.perf_counter()
+        runner.run_in_kernel(nb, _RUBRIC, {}, _SANDBOX, folder, ROOT / "assignments" / "data", {}, Boundary())
+    finally:
+        execute._Run.kernel_ready = original  # type: ignore[method-assign]
+    return ready[0] - start
+
+
+_RUBRIC = _SANDBOX = None
+
+
+def kernel_start(tmp: Path, rounds: int) -> dict:
+    """(3): a sandboxed kernel and a plain ipykernel of the kernel environment, started alternately."""
+    global _RUBRIC, _SANDBOX
+    sys.path.insert(0, str(ROOT))
+    from grader.course.registry import load_course
+    from grader.engine.kernel_env import find_kernel_env
+    from grader.engine.sandbox import Sandbox
+    from grader.layout import Layout
+
+    env = find_kernel_env()
+    _SANDBOX = dataclasses.replace(Sandbox.detect("auto", fallback=True), env=env)
+    _RUBRIC = load_course(Layout.discover(ROOT)).notebooks[0].rubric
+    folder = tmp / "kernel"
+    folder.mkdir()
+    times: dict[str, list[float]] = {"plain": [], "sandboxed": []}
+    for round_ in range(rounds + 1):  # the first round warms the file cache: not counted
+        plain = asyncio.run(_plain_kernel_ready(str(env.python), folder))
+        boxed = _sandboxed_kernel_ready(folder)
+        if round_:
+            times["plain"].append(plain)
+            times["sandboxed"].append(boxed)
+            say(f"round {round_}/{rounds} kernel ready: plain {plain:.2f} s, sandboxed ({_SANDBOX.kind}) {boxed:.2f} s")
+    return {"times": times, "kind": _SANDBOX.kind, **ratio(times, "sandboxed", "plain")}
+
+
+# ---------------------------------------------------------------------------------------------- (4)
+def batch(tmp: Path, students: int, rounds: int, pattern: tuple[str, ...] = PATTERN) -> dict:
+    kinds = make_class(tmp / "class", students, pattern)
+    configs = {f"jobs{j}": [grade_argv(tmp / "class", tmp / f"out{j}", j, "--timeout", str(CELL_TIMEOUT))]
                for j in (1, 2)}
     times = alternate(configs, rounds)
-    return {"students": students, "kinds": kinds, "times": times,
-            "paired_speedups": [a / b for a, b in zip(times["jobs1"], times["jobs2"])],
-            "speedup": statistics.median(times["jobs1"]) / statistics.median(times["jobs2"]),
+    return {"students": students, "kinds": kinds, "times": times, **ratio(times, "jobs1", "jobs2"),
             "results": {j: read_class(tmp / f"out{j}") for j in (1, 2)},
             "bytes_per_student": sum(p.stat().st_size for p in (tmp / "out2").glob("*/*")) / students}
 
 
+# ---------------------------------------------------------------------------------------------- (5)
+def check_one(tmp: Path, rounds: int) -> dict:
+    """(5): ``kinegrade check`` of one notebook in a student's folder against plain nbclient executing it."""
+    folder = tmp / "student"
+    folder.mkdir()
+    shutil.copy(ROOT / "examples" / "submissions" / "ada_complete" / f"{CHECKED}.ipynb", folder)
+    shutil.copytree(ROOT / "assignments" / "data", folder / "data")
+    configs = {"plain": [[sys.executable, __file__, "--plain", str(folder)]],
+               "check": [[sys.executable, "-m", "grader", "check", str(folder / f"{CHECKED}.ipynb")]]}
+    for argvs in configs.values():
+        timed(*argvs)
+    times = alternate(configs, rounds)
+    return {"times": times, **ratio(times, "check", "plain")}
+
+
+# ------------------------------------------------------------ (4) what the result files say about timeouts
 def _waited_out_a_limit(nb: dict) -> bool:
     """A notebook that ran into a time limit: stopped (status timeout), or graded with a stray cell
     interrupted at its limit (as the timing-out students' endless loop is)."""
@@ -199,7 +313,7 @@ def timeout_figures(run: dict) -> dict:
             "wall2_s": wall2, "bound_s": bound, "busy2_s": sum(busy2), "fixed_s": fixed}
 
 
-# ---------------------------------------------------------------------------------------------- (4)
+# ---------------------------------------------------------------------------------------------- (6)
 RSS_CODE = """
 import resource, sys
 from dataclasses import replace
@@ -225,7 +339,7 @@ def peak_rss() -> dict:
     return {"worker_mb": int(own) / 1024, "kernel_mb": int(kernels) / 1024}
 
 
-# ---------------------------------------------------------------------------------------------- (5)
+# ---------------------------------------------------- where the time goes (a warm worker, per stage)
 #: (stage, module, attribute): wall time spent in each while one worker grades a student.
 STAGES = (
     ("load and validate the notebook", "grader.grade", "read_notebook"),
@@ -333,7 +447,7 @@ def _short(path: str) -> str:
     return path
 
 
-# ---------------------------------------------------------------------------------------------- (6)
+# ------------------------------------------------------------------------------------- fair share
 FAIR_NOTEBOOK = "02_quaternions"
 #: The attacker's cells after the skeleton's imports: 30 busy processes in sessions of their own, then sleeps
 #: that outlast the honest student's notebook (tests/attacks.py grades the same attack as busy_children).
@@ -425,63 +539,77 @@ def verdict(met: bool) -> str:
     return "**met**" if met else "**not met**"
 
 
-def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof: dict, fair: dict, args) -> str:
-    s, b = single["times"], run["times"]
-    n = run["students"]
+def _median(values: list[float]) -> str:
+    return f"{statistics.median(values):.2f} s ({spread(values)})"
+
+
+def _ratio_row(label: str, r: dict, target: str, met: bool) -> str:
+    return f"| {label} | {r['ratio']:.2f} (paired runs {spread(r['paired'])}) | {target} | {verdict(met)} |"
+
+
+def report(info: dict, plan: dict, single: dict, kernel: dict, run: dict, timeouts: dict, check: dict, rss: dict,
+           prof: dict) -> str:
+    s, b, k, c = single["times"], run["times"], kernel["times"], check["times"]
+    n, jobs = run["students"], single["jobs"]
     per1, per2 = statistics.median(b["jobs1"]) / n, statistics.median(b["jobs2"]) / n
-    mix = ", ".join(f"{list(run['kinds'].values()).count(k)} {k}" for k in KINDS.values())
+    mix = ", ".join(f"{list(run['kinds'].values()).count(kind)} {kind}" for kind in KINDS.values())
     minutes = (time.monotonic() - info["started"]) / 60
+    default = plan == DEFAULTS
     lines = [
-        f"Recorded {info['date']} by `benchmarks/bench.py --rounds {args.rounds} --students {n}`.",
+        f"Recorded {info['date']} by `benchmarks/bench.py` ({', '.join(f'{k} {v}' for k, v in plan.items())}).",
         f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
         f"{os.getloadavg()[0]:.2f} at the end.",
         f"Versions: {info['versions']}.",
         "",
         "| | measured (median, min-max of the runs) | target | verdict |",
         "|---|---|---|---|",
-        f"| (0) this run of the benchmark | {minutes:.1f} min | <= 10 min (`make bench`) | "
-        f"{verdict(minutes <= 10) if (args.rounds, n) == DEFAULTS else 'not the default run'} |",
-        f"| (1) plain nbclient process, the {single['notebooks']} notebooks of a complete submission "
-        f"| {statistics.median(s['plain']):.2f} s "
-        f"({spread(s['plain'])}) | | |",
-        f"| (1) `kinegrade grade` process, the same submission (`--jobs {os.cpu_count() or 1}`, the default) "
-        f"| {statistics.median(s['grade']):.2f} s ({spread(s['grade'])}) | | |",
-        f"| (1) the same with `--jobs 1` (one notebook at a time) | {statistics.median(s['grade_jobs1']):.2f} s "
-        f"({spread(s['grade_jobs1'])}) | | |",
-        f"| (1) grading / plain execution | {single['ratio']:.2f} (paired runs {spread(single['paired_ratios'])}) "
-        f"| <= 1.0 | {verdict(single['ratio'] <= 1.0)} |",
-        f"| (2) {n} students ({mix}), `--jobs 1` | {statistics.median(b['jobs1']):.1f} s ({spread(b['jobs1'])}), "
+        f"| (0) this run of the benchmark | {minutes:.1f} min | <= {BUDGET_MINUTES} min (`make bench`) | "
+        f"{verdict(minutes <= BUDGET_MINUTES) if default else 'not the default run'} |",
+        f"| (1) plain nbclient process, the {single['notebooks']} notebooks of a complete submission one after "
+        f"the other | {_median(s['plain_serial'])} | | |",
+        f"| (1) `kinegrade grade <student> --jobs 1` process | {_median(s['grade_jobs1'])} | | |",
+        _ratio_row("(1) grading / plain execution, one core's work", single["serial"], "<= 1.0",
+                   single["serial"]["ratio"] <= 1.0),
+        f"| (2) plain nbclient, the same notebooks in {jobs} parallel processes | {_median(s['plain_parallel'])} | | |",
+        f"| (2) `kinegrade grade <student>` process at the default `--jobs {jobs}` | {_median(s['grade_default'])} "
+        f"| | |",
+        _ratio_row(f"(2) grading / plain execution, {jobs} cores' work", single["parallel"], "<= 1.0",
+                   single["parallel"]["ratio"] <= 1.0),
+        f"| (3) a plain ipykernel of the kernel environment, ready for its first cell | {_median(k['plain'])} | | |",
+        f"| (3) the grader's kernel ({kernel['kind']}: folders, cgroup, boot script), ready for its first cell "
+        f"| {_median(k['sandboxed'])} | | |",
+        _ratio_row("(3) sandboxed / plain kernel start", kernel, "<= 1.2", kernel["ratio"] <= 1.2),
+        f"| (4) {n} students ({mix}), `--jobs 1` | {statistics.median(b['jobs1']):.1f} s ({spread(b['jobs1'])}), "
         f"{per1:.2f} s per student | | |",
-        f"| (2) the same, `--jobs 2` | {statistics.median(b['jobs2']):.1f} s ({spread(b['jobs2'])}), "
+        f"| (4) the same, `--jobs 2` | {statistics.median(b['jobs2']):.1f} s ({spread(b['jobs2'])}), "
         f"{per2:.2f} s per student | | |",
-        f"| (2) speed-up `--jobs 2` over `--jobs 1` | {run['speedup']:.2f} (paired runs "
-        f"{spread(run['paired_speedups'])}) | >= 1.8 | {verdict(run['speedup'] >= 1.8)} |",
-        f"| (2) result files per student (result.json, feedback.md, feedback.html) | "
-        f"{run['bytes_per_student'] / 1024:.0f} KB on average | | |",
-        f"| (2) a class of 200, extrapolated (seconds per student x 200) | `--jobs 1` {per1 * 200 / 60:.1f} min, "
-        f"`--jobs 2` {per2 * 200 / 60:.1f} min | | |",
+        _ratio_row("(4) speed-up `--jobs 2` over `--jobs 1`", run, ">= 1.9", run["ratio"] >= 1.9),
+        f"| (4) a class of 200, extrapolated (seconds per student x 200; `--class-size 200` measures it) | "
+        f"`--jobs 1` {per1 * 200 / 60:.1f} min, `--jobs 2` {per2 * 200 / 60:.1f} min | | |",
     ]
     if timeouts["timed_out"]:
         once = timeouts["overhead_s"] <= timeouts["normal_s"]
         lines.append(
-            f"| (3) a timed-out notebook beyond its {CELL_TIMEOUT} s timeout (worst of {timeouts['timed_out']}), "
+            f"| (4) a timed-out notebook beyond its {CELL_TIMEOUT} s timeout (worst of {timeouts['timed_out']}), "
             f"`--jobs 1` | {timeouts['overhead_s']:.2f} s; a complete run of `{timeouts['notebook']}` takes "
             f"{timeouts['normal_s']:.2f} s | its timeout once: no more than a normal run on top | {verdict(once)} |")
         if timeouts["overhead2_s"] is not None:
             lines.append(
-                f"| (3) the same in the `--jobs 2` run (the CPU-time limit takes longer on shared cores) | "
+                f"| (4) the same in the `--jobs 2` run (the CPU-time limit takes longer on shared cores) | "
                 f"{timeouts['overhead2_s']:.2f} s beyond; a complete run {timeouts['normal2_s']:.2f} s | | |")
         idle = timeouts["wall2_s"] <= timeouts["bound_s"]
         lines.append(
-            f"| (3) `--jobs 2` wall time against greedy scheduling | {timeouts['wall2_s']:.1f} s; bound "
+            f"| (4) `--jobs 2` wall time against greedy scheduling | {timeouts['wall2_s']:.1f} s; bound "
             f"{timeouts['bound_s']:.1f} s (work {timeouts['busy2_s']:.1f} s / 2 + longest student / 2 + "
             f"{timeouts['fixed_s']:.1f} s start) | no worker idles while another waits | {verdict(idle)} |")
     lines += [
-        f"| (4) peak RSS of a grading worker | {rss['worker_mb']:.0f} MB (largest kernel {rss['kernel_mb']:.0f} MB) "
+        f"| (5) plain nbclient process executing `{CHECKED}` | {_median(c['plain'])} | | |",
+        f"| (5) `kinegrade check {CHECKED}.ipynb` process | {_median(c['check'])} | | |",
+        _ratio_row("(5) check / plain execution", check, "<= 1.2", check["ratio"] <= 1.2),
+        f"| (6) peak RSS of a grading worker | {rss['worker_mb']:.0f} MB (largest kernel {rss['kernel_mb']:.0f} MB) "
         f"| <= 400 MB | {verdict(rss['worker_mb'] <= 400)} |",
-        *fair_share_rows(fair),
         "",
-        f"(5) Where one worker's time goes (a warm worker, sandbox as detected; `python -c \"import grader.grade\"` "
+        f"Where one worker's time goes (a warm worker, sandbox as detected; `python -c \"import grader.grade\"` "
         f"alone takes {single['imports_s']:.2f} s in a new process):",
         "",
         "| stage | complete student | buggy student |",
@@ -501,11 +629,11 @@ def report(info: dict, single: dict, run: dict, timeouts: dict, rss: dict, prof:
     return "\n".join(lines)
 
 
-def class_report(info: dict, kinds: dict[str, str], times: dict[int, float]) -> str:
+def class_report(info: dict, kinds: dict[str, str], times: dict[int, float], timeouts: dict | None) -> str:
     size = len(kinds)
     mix = ", ".join(f"{n} {kind}" for kind, n in sorted(Counter(kinds.values()).items(), key=lambda kv: -kv[1]))
     speed_up = times[1] / times[2]
-    return "\n".join([
+    lines = [
         f"Recorded {info['date']} by `benchmarks/bench.py --class-size {size}` (one run per configuration, "
         f"`--timeout {CELL_TIMEOUT}`).",
         f"Machine: {info['machine']}; load average {info['load'][0]:.2f} at the start, "
@@ -514,7 +642,13 @@ def class_report(info: dict, kinds: dict[str, str], times: dict[int, float]) -> 
         "| | measured | target | verdict |", "|---|---:|---|---|",
         *(f"| {size} students, `--jobs {j}`: wall time, per student | {t / 60:.1f} min, {t / size:.2f} s | | |"
           for j, t in times.items()),
-        f"| speed-up `--jobs 2` over `--jobs 1` | {speed_up:.2f} | >= 1.8 | {verdict(speed_up >= 1.8)} |"])
+        f"| (4) speed-up `--jobs 2` over `--jobs 1` | {speed_up:.2f} | >= 1.9 | {verdict(speed_up >= 1.9)} |"]
+    if timeouts and timeouts["timed_out"]:
+        once = timeouts["overhead_s"] <= timeouts["normal_s"]
+        lines.append(f"| (4) a timed-out notebook beyond its {CELL_TIMEOUT} s timeout (worst of "
+                     f"{timeouts['timed_out']}), `--jobs 1` | {timeouts['overhead_s']:.2f} s; a complete run "
+                     f"{timeouts['normal_s']:.2f} s | its timeout once | {verdict(once)} |")
+    return "\n".join(lines)
 
 
 def write_block(kind: str, text: str) -> None:
@@ -532,47 +666,51 @@ def write_block(kind: str, text: str) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, help=f"alternations of (1) (default {DEFAULTS[0]}; (2) gets half, at least 2)")
-    parser.add_argument("--students", type=int, help=f"size of the class in (2) (default {DEFAULTS[1]})")
-    parser.add_argument("--quick", action="store_true", help="by default 2 rounds and 5 students; print, write nothing")
+    parser.add_argument("--rounds", type=int, help=f"alternations of (1), (2) and (5) (default {DEFAULTS['rounds']})")
+    parser.add_argument("--students", type=int, help=f"size of the class in (4) (default {DEFAULTS['students']})")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"a few minutes: {QUICK['rounds']} round, a class of {QUICK['students']}; print, write nothing")
     parser.add_argument("--class-size", type=int, help="only grade one class of this size per --jobs, once")
-    parser.add_argument("--fair-share", action="store_true", help="only (6), --rounds times (default 3); print, write nothing")
-    parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1)
+    parser.add_argument("--fair-share", action="store_true", help="only the fair share of a core, --rounds times "
+                                                                  "(default 3); print, write nothing")
+    parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1), (2), (5)
+    parser.add_argument("--part", type=int, nargs=2, default=(0, 1), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.plain:
-        plain_execute(args.plain)
+        plain_execute(args.plain, *args.part)
         return 0
-    default_rounds, default_students = (2, 5) if args.quick else DEFAULTS
-    fair_rounds = args.rounds or 3
-    args.rounds, args.students = args.rounds or default_rounds, args.students or default_students
+    plan = dict(QUICK if args.quick else DEFAULTS)
+    plan.update({k: v for k, v in (("rounds", args.rounds), ("students", args.students)) if v})
     info = machine()
     print(f"{info['date']}\n{info['machine']}\n{info['versions']}\nload average {info['load'][0]:.2f}\n")
     with tempfile.TemporaryDirectory(prefix="kinegrade-bench-") as tmp_name:
         tmp = Path(tmp_name)
         if args.fair_share:
-            say("(6) an honest notebook on one core: alone, beside an honest student, beside an attacker")
-            print("\n".join(fair_share_rows(fair_share(tmp, fair_rounds))))
+            say("an honest notebook on one core: alone, beside an honest student, beside an attacker")
+            print("\n".join(fair_share_rows(fair_share(tmp, args.rounds or 3))))
             return 0
         if args.class_size:
             say(f"a class of {args.class_size}, --jobs 1 then --jobs 2")
-            kinds = make_class(tmp / "class", args.class_size)
-            times = alternate({j: grade_argv(tmp / "class", tmp / f"out{j}", j, "--timeout", str(CELL_TIMEOUT))
-                               for j in (1, 2)}, 1)
-            text = class_report(info, kinds, {j: t[0] for j, t in times.items()})
+            run = batch(tmp, args.class_size, 1)
+            text = class_report(info, run["kinds"], {j: t[0] for j, t in ((1, run["times"]["jobs1"]),
+                                                                          (2, run["times"]["jobs2"]))},
+                                timeout_figures(run))
             print(text)
             write_block("class", text)
             return 0
-        say("(1) one submission, plain execution and grading as processes")
-        single = single_submission(tmp, args.rounds)
-        say(f"(2) a class of {args.students}, --jobs 1 and --jobs 2")
-        run = batch(tmp, args.students, max(2, args.rounds // 2))
-        say("(4) peak RSS of a worker")
+        say("(1), (2) one submission: plain execution and grading as processes, on one core and on all")
+        single = single_submission(tmp, plan["rounds"])
+        say("(3) kernel start: plain ipykernel and the grader's sandboxed kernel")
+        kernel = kernel_start(tmp, plan["kernel_rounds"])
+        say(f"(4) a class of {plan['students']}, --jobs 1 and --jobs 2")
+        run = batch(tmp, plan["students"], plan["class_rounds"], QUICK_CLASS if args.quick else PATTERN)
+        say(f"(5) check of {CHECKED} against plain execution")
+        check = check_one(tmp, plan["rounds"] + 1)
+        say("(6) peak RSS of a worker")
         rss = peak_rss()
-        say("(5) profile of a worker")
+        say("where a worker's time goes")
         prof = profile(tmp)
-        say("(6) an honest notebook on one core: alone, beside an honest student, beside an attacker")
-        fair = fair_share(tmp / "fair", max(2, args.rounds // 2))
-    text = report(info, single, run, timeout_figures(run), rss, prof, fair, args)
+    text = report(info, plan, single, kernel, run, timeout_figures(run), check, rss, prof)
     print(text)
     if not args.quick:
         write_block("main", text)
