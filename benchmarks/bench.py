@@ -354,7 +354,7 @@ STAGES = (
     ("  kernel shutdown", "grader.engine.execute", "_ensure_stopped"),
     ("expected outputs (references, Pinocchio)", "grader.judge.oracle", "LiveOracle.expected"),
     ("scoring and misconceptions", "grader.grade", "score_function"),
-    ("pictures of failures (PNG)", "grader.judge.pictures", "picture_of_failure"),
+    ("pictures of failures (PNG)", "grader.grade", "picture_of_failure"),
     ("feedback and result files", "grader.reports.store", "Writer.write_student"),
 )
 
@@ -437,7 +437,7 @@ def profile(tmp: Path) -> dict:
     busiest = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:10]
     top = [(f"{_short(path)}:{line} {name}", tottime, cumtime)
            for (path, line, name), (_, _, tottime, cumtime, _) in busiest]
-    return {"stages": stages, "missing": sorted(set(missing)), "top": top}
+    return {"stages": stages, "missing": sorted(set(missing)), "top": top, "sandbox": sandbox.kind}
 
 
 def _short(path: str) -> str:
@@ -609,12 +609,17 @@ def report(info: dict, plan: dict, single: dict, kernel: dict, run: dict, timeou
         f"| (6) peak RSS of a grading worker | {rss['worker_mb']:.0f} MB (largest kernel {rss['kernel_mb']:.0f} MB) "
         f"| <= 400 MB | {verdict(rss['worker_mb'] <= 400)} |",
         "",
-        f"Where one worker's time goes (a warm worker, sandbox as detected; `python -c \"import grader.grade\"` "
-        f"alone takes {single['imports_s']:.2f} s in a new process):",
+        f"Where one worker's time goes (`python -c \"import grader.grade\"` alone takes {single['imports_s']:.2f} s "
+        f"in a new process):",
         "",
-        "| stage | complete student | buggy student |",
-        "|---|---:|---:|",
-    ]
+        *stage_rows(prof)]
+    return "\n".join(lines)
+
+
+def stage_rows(prof: dict) -> list[str]:
+    """The table of stages and the cProfile table of a worker (from :func:`profile`)."""
+    lines = [f"A warm worker (sandbox {prof['sandbox']}), wall time per stage:", "",
+             "| stage | complete student | buggy student |", "|---|---:|---:|"]
     complete, buggy = prof["stages"]["complete"], prof["stages"]["buggy"]
     for stage, _, _ in STAGES:
         if stage in complete or stage in buggy:
@@ -626,7 +631,7 @@ def report(info: dict, plan: dict, single: dict, kernel: dict, run: dict, timeou
               "own (waiting for the kernel shows as the event loop's `poll`):", "",
               "| function | own time | with callees |", "|---|---:|---:|"]
     lines += [f"| `{name}` | {own:.3f} s | {cumulative:.3f} s |" for name, own, cumulative in prof["top"]]
-    return "\n".join(lines)
+    return lines
 
 
 def class_report(info: dict, kinds: dict[str, str], times: dict[int, float], timeouts: dict | None) -> str:
@@ -673,6 +678,8 @@ def main() -> int:
     parser.add_argument("--class-size", type=int, help="only grade one class of this size per --jobs, once")
     parser.add_argument("--fair-share", action="store_true", help="only the fair share of a core, --rounds times "
                                                                   "(default 3); print, write nothing")
+    parser.add_argument("--stages", action="store_true", help="only where a warm worker's time goes (a minute); "
+                                                              "print, write nothing")
     parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1), (2), (5)
     parser.add_argument("--part", type=int, nargs=2, default=(0, 1), help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -688,6 +695,10 @@ def main() -> int:
         if args.fair_share:
             say("an honest notebook on one core: alone, beside an honest student, beside an attacker")
             print("\n".join(fair_share_rows(fair_share(tmp, args.rounds or 3))))
+            return 0
+        if args.stages:
+            say("where a worker's time goes")
+            print("\n".join(stage_rows(profile(tmp))))
             return 0
         if args.class_size:
             say(f"a class of {args.class_size}, --jobs 1 then --jobs 2")
