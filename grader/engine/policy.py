@@ -346,17 +346,34 @@ class _Scan:
                 self.found.append((line, refused, "forbidden"))
 
 
-def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> list[Violation]:
-    """Every use of a module ``policy`` refuses in the notebook's code cells."""
+#: Cells up to this many characters are remembered by :func:`_as_python` (a bound on its memory).
+_REMEMBERED = 16384
+
+
+def _transformed(source: str) -> str:
     from IPython.core.inputtransformer2 import TransformerManager
 
-    transformer = TransformerManager()  # type: ignore[no-untyped-call]  # IPython's is unannotated
+    return str(TransformerManager().transform_cell(source))  # type: ignore[no-untyped-call]  # IPython's is unannotated
+
+
+_transformed_remembered = functools.lru_cache(maxsize=1024)(_transformed)
+
+
+def _as_python(source: str) -> str:
+    """A cell's code as the kernel runs it: IPython's input transformations (magics, shell escapes, prompts)
+    applied. A pure function of the text, remembered per process for short cells: most cells of a class are
+    the released ones, the same for every student, and the transformation costs milliseconds a cell."""
+    return _transformed_remembered(source) if len(source) <= _REMEMBERED else _transformed(source)
+
+
+def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> list[Violation]:
+    """Every use of a module ``policy`` refuses in the notebook's code cells."""
     trees: dict[int, ast.AST] = {}
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
         try:
-            trees[index] = ast.parse(transformer.transform_cell(cell.source))
+            trees[index] = ast.parse(_as_python(cell.source))
         except _UNPARSABLE:
             continue  # the cell will fail to run, which the kernel reports
         except _TOO_DEEP as exc:
