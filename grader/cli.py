@@ -471,7 +471,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
         chosen.append((path, name))
     if not layout.data.is_dir():  # a student's copy: the data folder sits beside the notebooks
         layout = replace(layout, data_dir=args.notebooks[0].resolve().parent / "data")
-    ctx = _context(args, layout, own_code=True, course=course, public_only=True)
+    ctx = _context(args, layout, own_code=True, course=course, public_only=True, pictures=False)
     checked = []
     earned = possible = 0.0
     failing = False

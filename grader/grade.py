@@ -71,6 +71,8 @@ class GradingOptions:
     hidden_feedback: str | None = None
     #: What runs a notebook (:mod:`grader.engine.runner`): a fresh sandboxed kernel; only tests hand another.
     runner: NotebookRunner = run_in_kernel
+    #: Draw the pictures of failed cases that feedback.html shows; check, which prints text, draws none.
+    pictures: bool = True
 
 
 class GradingCache:
@@ -281,7 +283,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
     functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
-                                        notes=notes, boundary=boundary)
+                                        pictures=ctx.options.pictures, notes=notes, boundary=boundary)
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
     stages.done("judge and pictures")
     status, message = _STATUS_OF[execution.outcome], execution.message
