@@ -27,7 +27,7 @@ from .course.registry import Course, CourseModule, course_oracles
 from .engine.execute import Outcome
 from .engine.harness import call_in_process, missing_function
 from .engine.policy import check_imports, import_policy
-from .engine.runner import NotebookRunner, run_in_kernel
+from .engine.runner import KernelRequest, NotebookRunner, Prestarting, run_in_kernel
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
 from .judge.blank import is_blank
@@ -258,8 +258,23 @@ class _Stages:
         self._last = now
 
 
-def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
-    """Grade one notebook of one student; never raises for anything the student did."""
+def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
+    """Tell a runner that starts kernels ahead that the next run is ``notebook`` of ``folder`` (when it exists)."""
+    runner = ctx.options.runner
+    if not isinstance(runner, Prestarting):
+        return
+    try:
+        found, _ = find_notebook(folder, notebook, ctx.course.names)
+    except Exception:  # a hint only: whatever is wrong with that notebook, its own grading says it
+        return
+    if found is not None:
+        runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data))
+
+
+def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str,
+                   then: str | None = None) -> NotebookResult:
+    """Grade one notebook of one student; never raises for anything the student did. ``then``: the notebook
+    of the same folder graded next, whose kernel the runner may start while this one runs."""
     stages = _Stages()
     rubric = ctx.rubrics[notebook]
     oracle = ctx.oracle(notebook)
@@ -275,6 +290,8 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     cases = ctx.cases(student, rubric)
     stages.done("cases")
     boundary = Boundary()  # one per notebook: the harness decodes in it, the judge judges in it
+    if then is not None:
+        _kernel_ahead(ctx, folder, then)
     execution, notes = ctx.options.runner(nb, rubric, cases, ctx.options.sandbox, path.parent,
                                           ctx.options.layout.data, ctx.course.module(notebook).codecs, boundary)
     stages.done("run")
@@ -348,10 +365,11 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
     return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), ctx.course.module(notebook), pictures=False)[0]
 
 
-def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
+def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: str,
+                     then: str | None = None) -> NotebookResult:
     """One notebook behind its own boundary: whatever fails in its stages costs that notebook only."""
     try:
-        return grade_notebook(ctx, student, folder, notebook)
+        return grade_notebook(ctx, student, folder, notebook, then)
     except Exception as exc:  # the per-notebook boundary: any failure becomes a recorded outcome
         return error_notebook(ctx, notebook, exc)
 
@@ -361,7 +379,13 @@ def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[
     ``notes``: what was done to the folder before (a zip unpacked), said first among the student's notes."""
     started = time.monotonic()
     digest = submission_hash(folder, ctx.notebooks)
-    notebooks = tuple(notebook_outcome(ctx, student, folder, name) for name in ctx.notebooks)
+    runner = ctx.options.runner
+    try:  # each notebook's kernel starts while the one before runs
+        notebooks = tuple(notebook_outcome(ctx, student, folder, name, then)
+                          for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)))
+    finally:  # a kernel started ahead for a notebook that did not run (invalid, forbidden imports) is stopped
+        if isinstance(runner, Prestarting):
+            runner.release()
     return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest, notes)
 
 

@@ -23,10 +23,10 @@ import contextlib
 import json
 import re
 import time
-from collections.abc import Coroutine, Mapping
+from collections.abc import Awaitable, Callable, Coroutine, Mapping
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any
+from typing import Any, TypeVar
 
 import nbformat
 import psutil
@@ -45,8 +45,9 @@ from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
 from .sandbox import Sandbox
 
-__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "kill_live_kernels"]
+__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "start_kernel", "stop_kernel", "kill_live_kernels"]
 
+_T = TypeVar("_T")
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 #: How long a kernel has to answer an interrupt before its notebook is given up.
 _INTERRUPT_GRACE = 10.0
@@ -122,14 +123,24 @@ def _register(km: SandboxedKernelManager) -> None:
 
 def run_notebook(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
                  sandbox: Sandbox, launch: KernelLaunch, codecs: Mapping[str, str] | None = None,
-                 boundary: Boundary | None = None) -> Execution:
+                 boundary: Boundary | None = None, *, started: SandboxedKernelManager | None = None,
+                 alongside: Callable[[], Awaitable[None]] | None = None) -> Execution:
     """Run ``nb`` and then the harness for ``cases`` (by function, each function's outputs brought back
     with its codec in ``codecs``, default ``"numbers"``; what fails to decode is noted in ``boundary``);
-    see the module docstring."""
-    return _run_to_end(_run(nb, rubric, cases, sandbox, launch, codecs or {}, boundary or Boundary()))
+    see the module docstring. ``started``: the kernel of ``launch``, started ahead by :func:`start_kernel`
+    (the run then owns it and stops it); ``alongside``: work (the next notebook's kernel start) run while this
+    notebook runs, awaited before the run returns and cancelled with it."""
+    return _run_to_end(_run(nb, rubric, cases, sandbox, launch, codecs or {}, boundary or Boundary(), started,
+                            alongside))
 
 
-def _run_to_end(run: Coroutine[Any, Any, Execution]) -> Execution:
+def stop_kernel(km: SandboxedKernelManager) -> None:
+    """Stop a kernel started by :func:`start_kernel` that no run took: its process tree killed, its sockets
+    closed (the caller removes its folders and cgroup afterwards)."""
+    _run_to_end(_stop(km, None))
+
+
+def _run_to_end(run: Coroutine[Any, Any, _T]) -> _T:
     """``asyncio.run`` that ends the run first when the process is stopped: a KeyboardInterrupt (Ctrl-C,
     or SIGTERM as :class:`~grader.errors.Terminated`) raised while the loop waits cancels the run, whose
     clean-up (the kernel stopped, its requests settled) runs to its end before the interrupt goes on."""
@@ -170,26 +181,54 @@ def _encodable_copy(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
     return copy
 
 
-async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
-               launch: KernelLaunch, codecs: Mapping[str, str], boundary: Boundary) -> Execution:
-    started = time.monotonic()
-    km = SandboxedKernelManager(sandbox, launch)
+def _client(nb: nbformat.NotebookNode, km: SandboxedKernelManager, rubric: NotebookRubric) -> GuardedClient:
     # timeout=None: nbclient keeps no clock of its own (see .client); _Run.execute bounds every request
-    client = GuardedClient(_encodable_copy(nb), km, rubric.limits, timeout=None, allow_errors=True,
-                           startup_timeout=60, shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
-    submitted = _encodable_copy(nb)
-    run = _Run(client, rubric, cases, started + rubric.notebook_timeout, submitted, codecs, boundary)
+    return GuardedClient(nb, km, rubric.limits, timeout=None, allow_errors=True, startup_timeout=60,
+                         shutdown_kernel="immediate", iopub_timeout=10, record_timing=False)
+
+
+async def _start(client: GuardedClient, sandbox: Sandbox, launch: KernelLaunch) -> None:
+    """Start the kernel of ``launch`` for ``client`` and note it as live (it is not ready yet)."""
+    with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
+        # Not nbclient's async_setup_kernel: its SIGINT and SIGTERM handlers shut the kernel down and let
+        # the grading go on, so a grader being stopped recorded the notebook it was running as crashed.
+        await client.async_start_new_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
+                                            stdout=log, stderr=log)
+    assert isinstance(client.km, SandboxedKernelManager)
+    _register(client.km)
+
+
+async def start_kernel(sandbox: Sandbox, launch: KernelLaunch, rubric: NotebookRubric) -> SandboxedKernelManager:
+    """Start the kernel of ``launch`` ahead of its run, as :func:`run_notebook` would, and note it as live: its
+    process up and its sockets pinned, no code of the notebook's run yet (its CPU time and processes are
+    counted from the moment its run finds it ready). Hand it to ``run_notebook(started=...)``, or stop it with
+    :func:`stop_kernel`; when its start fails, what it started is stopped and the error raised."""
+    km = SandboxedKernelManager(sandbox, launch)
     try:
-        with launch.log_path.open("xb") as log:  # the kernel's stdout/stderr, bounded by its file-size limit
-            # Not nbclient's async_setup_kernel: its SIGINT and SIGTERM handlers shut the kernel down and let
-            # the grading go on, so a grader being stopped recorded the notebook it was running as crashed.
-            await client.async_start_new_kernel(env=sandbox.environment(launch), cwd=str(launch.workdir),
-                                                stdout=log, stderr=log)
-            _register(km)
-            await client.async_start_new_kernel_client()
-            run.kernel_ready()
-            await run.cells()
-            await run.harness()
+        await _start(_client(nbformat.v4.new_notebook(), km, rubric), sandbox, launch)
+    except BaseException:
+        await _stop(km, None)
+        raise
+    return km
+
+
+async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]], sandbox: Sandbox,
+               launch: KernelLaunch, codecs: Mapping[str, str], boundary: Boundary,
+               started: SandboxedKernelManager | None = None,
+               alongside: Callable[[], Awaitable[None]] | None = None) -> Execution:
+    began = time.monotonic()
+    km = started or SandboxedKernelManager(sandbox, launch)
+    client = _client(_encodable_copy(nb), km, rubric)
+    submitted = _encodable_copy(nb)
+    run = _Run(client, rubric, cases, began + rubric.notebook_timeout, submitted, codecs, boundary)
+    beside = asyncio.ensure_future(alongside()) if alongside else None
+    try:
+        if started is None:
+            await _start(client, sandbox, launch)
+        await client.async_start_new_kernel_client()
+        run.kernel_ready()
+        await run.cells()
+        await run.harness()
     except _NotebookDeadline as exc:
         run.stop(Outcome.TIMEOUT, f"the notebook ran past its time limit of {rubric.notebook_timeout:g} s "
                                   f"(at {cell_name(submitted, exc.index)})")
@@ -212,11 +251,20 @@ async def _run(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[st
                                    f"Its last output:\n{tail}") from exc
         run.stop(Outcome.CRASHED, f"the kernel stopped responding at {cell_name(submitted, run.at)}: "
                                   f"{type(exc).__name__}: {exc}")
+    except BaseException as exc:
+        if beside is not None and not isinstance(exc, Exception):  # the grader is stopped: no next kernel
+            beside.cancel()
+        raise
     finally:
         await _ensure_stopped(client, km)
+        ended = time.monotonic()
+        if beside is not None:  # the next kernel's start: it ends by itself (its own limits), or is cancelled
+            await asyncio.wait({beside})
+            if not beside.cancelled():
+                beside.exception()  # retrieved: what failed to start ahead is started again in its own run
         await _settle_others()
     return Execution(run.outcome, run.message, run.outputs, tuple(run.errors), client.truncated,
-                     time.monotonic() - started, tuple(client.dropped) + _invalid(client.nb), tuple(run.stopped))
+                     ended - began, tuple(client.dropped) + _invalid(client.nb), tuple(run.stopped))
 
 
 class _Run:
@@ -530,16 +578,21 @@ async def _ensure_stopped(client: GuardedClient, km: SandboxedKernelManager) -> 
     try:
         await client.stop_watch()
     finally:
-        pid = kernel_pid(km)
-        tree = process_tree(pid) if pid else []
-        try:
-            if km.has_kernel and await km.is_alive():
-                await km.shutdown_kernel(now=True)
-        except (RuntimeError, OSError):
-            pass
-        finally:  # even when a second interrupt cuts the shutdown short
-            kill_all(tree)
-            _LIVE.pop(km, None)
-            if client.kc is not None:
-                client.kc.stop_channels()
-            km.close_client_context()
+        await _stop(km, client.kc)
+
+
+async def _stop(km: SandboxedKernelManager, kc: Any) -> None:
+    """Kill the kernel's process tree, then stop the channels of its client ``kc`` (or None) and close the sockets."""
+    pid = kernel_pid(km)
+    tree = process_tree(pid) if pid else []
+    try:
+        if km.has_kernel and await km.is_alive():
+            await km.shutdown_kernel(now=True)
+    except (RuntimeError, OSError):
+        pass
+    finally:  # even when a second interrupt cuts the shutdown short
+        kill_all(tree)
+        _LIVE.pop(km, None)
+        if kc is not None:
+            kc.stop_channels()
+        km.close_client_context()

@@ -199,17 +199,19 @@ _UID_LOCKS = Path("/run/kinegrade-uids")
 
 
 @functools.cache
-def _worker_uid(pid: int) -> int:
-    """This process's kernel uid. A grader process runs one kernel at a time, so it keeps one uid for
-    its life (the lock goes with the process); keyed by pid, so a forked worker takes its own."""
+def _worker_uid(pid: int, slot: int) -> int:
+    """This process's kernel uid of ``slot``. A grader process runs at most two kernels at a time (the
+    notebook's, and the next one's started ahead: slot 0 and 1, never the same), so it keeps one uid per
+    slot for its life (the locks go with the process): no two of its kernels share a uid, whose process
+    limit (RLIMIT_NPROC) counts every task of the uid. Keyed by pid, so a forked worker takes its own."""
     usable = _UID_LOCKS.parent.is_dir() and os.access(_UID_LOCKS.parent, os.W_OK)
-    return lease_uid(_UID_LOCKS if usable else Path(tempfile.gettempdir()) / "kinegrade-uids", pid)[0]
+    return lease_uid(_UID_LOCKS if usable else Path(tempfile.gettempdir()) / "kinegrade-uids", pid + slot)[0]
 
 
-def _kernel_uid(sandbox: Sandbox) -> int | None:
-    """As root under bubblewrap, kernels run as an unprivileged uid of their own (one per worker)."""
+def _kernel_uid(sandbox: Sandbox, slot: int) -> int | None:
+    """As root under bubblewrap, kernels run as an unprivileged uid of their own (one per worker and slot)."""
     if sandbox.kind == "bubblewrap" and hasattr(os, "geteuid") and os.geteuid() == 0:
-        return _worker_uid(os.getpid())
+        return _worker_uid(os.getpid(), slot)
     return None
 
 
@@ -236,15 +238,16 @@ def kernel_rlimits(rubric: NotebookRubric, uid: int | None) -> dict[str, int]:
 
 
 def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, data: Path,
-                   root: Path, cgroup: KernelCgroup | None = None) -> tuple[KernelLaunch, list[str]]:
+                   root: Path, cgroup: KernelCgroup | None = None, slot: int = 0) -> tuple[KernelLaunch, list[str]]:
     """The folders of one kernel under ``root``: a private copy of ``submission`` with the course ``data``
     and a connection folder (the connection file's; under bubblewrap the kernel's sockets are not there);
-    returns the launch (in ``cgroup``, when given) and notes on what was left out."""
+    returns the launch (in ``cgroup``, when given) and notes on what was left out. ``slot`` (0 or 1): which of
+    the process's two kernel uids it runs as; two kernels alive at once take different slots."""
     work, conn = root / "work", root / "conn"
     conn.mkdir(parents=True)
     (root / "home").mkdir()
     notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
-    uid = _kernel_uid(sandbox)
+    uid = _kernel_uid(sandbox, slot)
     boxed = sandbox.kind == "bubblewrap"
     policy = import_policy(sandbox.env, rubric.forbidden_imports, submission, rubric.forbidden_names)
     config = KernelConfig(kernel_rlimits(rubric, uid), uid, policy.forbidden, tuple(policy.allowed), boxed,

@@ -1,16 +1,26 @@
 """The runner seam: what runs one notebook and its harness, and hands back what came out.
 
 ``grade_notebook`` calls ``GradingOptions.runner`` and nothing of the kernel itself. The grader's one
-runner is :func:`run_in_kernel`: a fresh kernel in the sandbox, in a scratch folder and a kernel cgroup
+runner is :data:`run_in_kernel`: a fresh kernel in the sandbox, in a scratch folder and a kernel cgroup
 of its own, both removed however the run ends. The command line never grades with another; the kit's
 tests hand an in-process fake (``tests/helpers.py``) to the tests whose subject is not the kernel
 (reports, result keys, shards, the command line, workflows), so that those start none.
+
+A runner may also start kernels ahead (:class:`Prestarting`): told which kernel the next notebook of the
+process needs (:meth:`~Prestarting.ahead`), it starts that one, in its own sandbox, folder and cgroup,
+while the current notebook runs, and the next run takes it when it asks for the same kernel; a kernel
+started ahead that no run takes is stopped (:meth:`~Prestarting.release`, a run that asks for another,
+the process's exit), and one that failed to start is started again by its run.
 """
 from __future__ import annotations
 
+import atexit
+import contextlib
+import functools
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import nbformat
 
@@ -18,12 +28,13 @@ from ..boundary import Boundary
 from ..model.cases import Case
 from ..rubric import NotebookRubric
 from ..scratch import scratch_folder
-from .cgroup import SANDBOX_TASKS, kernel_cgroup
-from .execute import Execution, run_notebook
-from .kernel import prepare_kernel
+from .cgroup import SANDBOX_TASKS, KernelCgroup, kernel_cgroup
+from .client import SandboxedKernelManager
+from .execute import Execution, run_notebook, start_kernel, stop_kernel
+from .kernel import KernelLaunch, prepare_kernel
 from .sandbox import Sandbox
 
-__all__ = ["NotebookRunner", "run_in_kernel"]
+__all__ = ["NotebookRunner", "Prestarting", "KernelRequest", "KernelRunner", "run_in_kernel"]
 
 
 class NotebookRunner(Protocol):
@@ -39,19 +50,130 @@ class NotebookRunner(Protocol):
         ...
 
 
-def run_in_kernel(nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
-                  sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str],
-                  boundary: Boundary) -> tuple[Execution, list[str]]:
-    """The grader's runner (:class:`NotebookRunner`): a fresh kernel in ``sandbox``, its processes bounded
-    together by a kernel cgroup where the sandbox has them. A notebook in a nested folder runs in that
-    folder, as it would on the student's machine."""
-    # both removed however the run ends; a dead worker's are swept by the next batch
-    with scratch_folder() as tmp, kernel_cgroup(sandbox.cgroups, rubric.limits.memory_mb * 2**20,
-                                                rubric.limits.processes + SANDBOX_TASKS, rubric.limits.cpus) as cgroup:
-        launch, notes = prepare_kernel(sandbox, rubric, folder, data, tmp, cgroup)
-        execution = run_notebook(nb, rubric, cases, sandbox, launch, codecs, boundary)
-        killed = cgroup.oom_kills() if cgroup else 0
-    if killed:
-        notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} MB: "
-                     f"{killed} of them {'was' if killed == 1 else 'were'} killed")
-    return execution, notes
+@dataclass(frozen=True)
+class KernelRequest:
+    """What a notebook's kernel is made of: its rubric (limits, import policy), the sandbox, the submission
+    folder it runs in and the course's data. Two runs that ask for equal requests get equal kernels."""
+
+    rubric: NotebookRubric
+    sandbox: Sandbox
+    folder: Path
+    data: Path
+
+
+@runtime_checkable
+class Prestarting(Protocol):
+    """A runner that can start the kernel of the next notebook while the current one runs."""
+
+    def ahead(self, request: KernelRequest) -> None:
+        """The next run of this process will likely ask for ``request``: its kernel may start during the
+        run that comes first."""
+
+    def release(self) -> None:
+        """Stop any kernel started ahead that no run took, and forget what :meth:`ahead` said."""
+
+
+class _Ahead:
+    """A kernel started ahead: its request, launch, notes, manager, and the folder and cgroup it owns."""
+
+    def __init__(self, request: KernelRequest) -> None:
+        self.request = request
+        self.resources = contextlib.ExitStack()
+        self.km: SandboxedKernelManager | None = None
+        self.launch: KernelLaunch | None = None
+        self.notes: list[str] = []
+        self.cgroup: KernelCgroup | None = None
+        self.slot = 0
+
+    def stop(self) -> None:
+        """Stop the kernel (when it started), then remove its folder and cgroup."""
+        try:
+            if self.km is not None:
+                stop_kernel(self.km)
+        finally:
+            self.resources.close()
+
+
+def _cgroup_of(rubric: NotebookRubric, sandbox: Sandbox) -> contextlib.AbstractContextManager[KernelCgroup | None]:
+    return kernel_cgroup(sandbox.cgroups, rubric.limits.memory_mb * 2**20, rubric.limits.processes + SANDBOX_TASKS,
+                         rubric.limits.cpus)
+
+
+class KernelRunner:
+    """The grader's runner (:class:`NotebookRunner`, :class:`Prestarting`): a fresh kernel in the sandbox per
+    notebook, its processes bounded together by a kernel cgroup where the sandbox has them; the kernel of
+    the notebook named by :meth:`ahead` is started while the current one runs. A notebook in a nested folder
+    runs in that folder, as it would on the student's machine. One instance per process: it pickles as the
+    module's own, and what it started never travels."""
+
+    def __init__(self) -> None:
+        self._next: KernelRequest | None = None
+        self._ready: _Ahead | None = None
+        self._slot = 0  # the uid slot of the kernel running now (prepare_kernel): the next one takes the other
+
+    def __reduce__(self) -> str:
+        return "run_in_kernel"
+
+    def ahead(self, request: KernelRequest) -> None:
+        self._next = request
+
+    def release(self) -> None:
+        self._next = None
+        ready, self._ready = self._ready, None
+        if ready is not None:
+            ready.stop()
+
+    def _take(self, request: KernelRequest) -> _Ahead | None:
+        """The kernel started ahead for ``request``, now the caller's; one started for another is stopped."""
+        ready, self._ready = self._ready, None
+        if ready is not None and ready.request != request:
+            ready.stop()
+            return None
+        return ready
+
+    async def _start_ahead(self, request: KernelRequest, slot: int) -> None:
+        """Start the kernel of ``request`` (as the uid of ``slot``) and keep it for the run that asks for it; on
+        any failure (or when cancelled) what was started is stopped and its folder and cgroup removed."""
+        ahead = _Ahead(request)
+        ahead.slot = slot
+        try:
+            tmp = ahead.resources.enter_context(scratch_folder())
+            ahead.cgroup = ahead.resources.enter_context(_cgroup_of(request.rubric, request.sandbox))
+            ahead.launch, ahead.notes = prepare_kernel(request.sandbox, request.rubric, request.folder, request.data,
+                                                       tmp, ahead.cgroup, slot)
+            ahead.km = await start_kernel(request.sandbox, ahead.launch, request.rubric)
+        except BaseException:
+            ahead.resources.close()
+            raise
+        self._ready = ahead
+
+    def __call__(self, nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
+                 sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str],
+                 boundary: Boundary) -> tuple[Execution, list[str]]:
+        ahead = self._take(KernelRequest(rubric, sandbox, folder, data))
+        # no other kernel of this process is alive now but the one taken: a fresh one takes slot 0
+        self._slot = ahead.slot if ahead is not None else 0
+        upcoming, self._next = self._next, None
+        alongside = functools.partial(self._start_ahead, upcoming, 1 - self._slot) if upcoming is not None else None
+        # both removed however the run ends; a dead worker's are swept by the next batch
+        with contextlib.ExitStack() as stack:
+            if ahead is not None and ahead.launch is not None:
+                stack.enter_context(ahead.resources)
+                launch, notes, cgroup, started = ahead.launch, ahead.notes, ahead.cgroup, ahead.km
+            else:
+                tmp = stack.enter_context(scratch_folder())
+                cgroup = stack.enter_context(_cgroup_of(rubric, sandbox))
+                launch, notes = prepare_kernel(sandbox, rubric, folder, data, tmp, cgroup)
+                started = None
+            execution = run_notebook(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started,
+                                     alongside=alongside)
+            killed = cgroup.oom_kills() if cgroup else 0
+        if killed:
+            notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} "
+                         f"MB: {killed} of them {'was' if killed == 1 else 'were'} killed")
+        return execution, notes
+
+
+#: The grader's runner: this process's one :class:`KernelRunner`.
+run_in_kernel = KernelRunner()
+atexit.register(run_in_kernel.release)

@@ -1,0 +1,164 @@
+"""Kernels started ahead (grader/engine/runner.py): while a student's notebook runs, the kernel of the next one
+starts in its own sandbox and cgroup; the next run uses that very kernel, and a kernel started ahead is stopped,
+its folder and cgroup removed, on every path: taken and run, not taken (the next notebook does not run), failed
+to start, and the grader stopped."""
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import os
+import shutil
+from pathlib import Path
+
+import nbformat
+import psutil
+import pytest
+from helpers import cgroups_unusable
+
+from grader.course.registry import load_course
+from grader.engine import execute, runner
+from grader.engine.runner import run_in_kernel
+from grader.grade import GradingContext, GradingOptions, grade_student
+from grader.model.status import Status
+
+pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
+
+TWO = ("01_rotations", "02_quaternions")
+
+
+@pytest.fixture
+def boxed(sandbox):
+    if sandbox.kind != "bubblewrap":
+        if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
+            pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
+        pytest.skip(f"bubblewrap is unusable here: {sandbox.reason}")
+    if sandbox.cgroups is None:
+        cgroups_unusable(sandbox.cgroup_reason)
+    return sandbox
+
+
+@pytest.fixture
+def ctx(layout, boxed):
+    return GradingContext(load_course(layout), GradingOptions(layout, boxed, seed="ahead")).restricted(TWO)
+
+
+@pytest.fixture
+def student(tmp_path, layout):
+    folder = tmp_path / "ada"
+    folder.mkdir()
+    for name in TWO:
+        shutil.copy(layout.examples / "ada_complete" / f"{name}.ipynb", folder)
+    return folder
+
+
+class Watch:
+    """What the runner did: every kernel started ahead, and what each run was handed, seen while it was alive."""
+
+    def __init__(self, monkeypatch) -> None:
+        self.ahead: list[tuple[execute.SandboxedKernelManager, int]] = []
+        self.runs: list[dict] = []
+        self.fail_start = False
+        start, run = runner.start_kernel, runner.run_notebook
+
+        async def start_kernel(sandbox, launch, rubric):
+            if self.fail_start:
+                raise RuntimeError("injected: the kernel started ahead did not start")
+            km = await start(sandbox, launch, rubric)
+            self.ahead.append((km, execute.kernel_pid(km)))
+            return km
+
+        def run_notebook(nb, rubric, cases, sandbox, launch, codecs, boundary, *, started=None, alongside=None):
+            seen = {"started": started, "launch": launch}
+            if started is not None:
+                pid = execute.kernel_pid(started)
+                # the kernel's interpreter, below bubblewrap (which stays outside the sandbox's PID namespace)
+                (kernel,) = [p for p in psutil.Process(pid).children(recursive=True)
+                             if Path(p.cmdline()[0]).name.startswith("python")]
+                seen.update(pid=pid, alive=_running(kernel.pid), own_launch=started.launch is launch,
+                            pid_namespace=_pid_namespace(kernel.pid) != _pid_namespace("self"),
+                            in_cgroup={pid, kernel.pid} <= set(launch.cgroup.tasks()))
+            self.runs.append(seen)
+            return run(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started, alongside=alongside)
+
+        monkeypatch.setattr(runner, "start_kernel", start_kernel)
+        monkeypatch.setattr(runner, "run_notebook", run_notebook)
+
+    def all_gone(self) -> None:
+        """Every kernel started ahead is dead, its folders and cgroup removed, and nothing is kept for later."""
+        for km, pid in self.ahead:
+            assert not _running(pid), pid
+            assert not km.launch.workdir.exists()
+            assert all(not folder.exists() for folder in km.launch.cgroup.folders)
+        assert not execute._LIVE
+        assert run_in_kernel._ready is None and run_in_kernel._next is None
+
+
+def _pid_namespace(pid: int | str) -> Path:
+    return Path(f"/proc/{pid}/ns/pid").readlink()
+
+
+def _running(pid: int) -> bool:
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
+def test_the_next_notebook_runs_in_the_kernel_started_ahead_inside_its_sandbox_and_cgroup(ctx, student, monkeypatch):
+    watch = Watch(monkeypatch)
+    result = grade_student(ctx, "ada", student)
+    assert [(nb.status, nb.score) for nb in result.notebooks] == [(Status.GRADED, nb.max_score) for nb in result.notebooks]
+    first, second = watch.runs
+    assert first["started"] is None  # the first notebook's kernel starts in its own run
+    assert len(watch.ahead) == 1 and second["started"] is watch.ahead[0][0]  # the very kernel started ahead
+    assert second["alive"] and second["own_launch"]
+    assert second["pid_namespace"] and second["in_cgroup"]
+    assert second["launch"].workdir.parent != first["launch"].workdir.parent  # a folder of its own
+    if os.geteuid() == 0:  # the two kernels were alive together: never as the same uid (one process limit)
+        assert None is not first["launch"].config.uid != second["launch"].config.uid is not None
+    watch.all_gone()
+
+
+def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, student, monkeypatch):
+    nb = nbformat.read(student / "02_quaternions.ipynb", 4)
+    nb.cells.append(nbformat.v4.new_code_cell("import scipy.spatial.transform"))  # refused before any kernel
+    nbformat.write(nb, student / "02_quaternions.ipynb")
+    watch = Watch(monkeypatch)
+    result = grade_student(ctx, "ada", student)
+    assert result.notebooks[0].status is Status.GRADED
+    assert result.notebooks[1].status is not Status.GRADED and "scipy" in result.notebooks[1].message
+    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    watch.all_gone()
+
+
+def test_a_kernel_that_fails_to_start_ahead_is_started_again_by_its_run(ctx, student, monkeypatch):
+    watch = Watch(monkeypatch)
+    watch.fail_start = True
+    result = grade_student(ctx, "ada", student)
+    assert [(nb.status, nb.score) for nb in result.notebooks] == [(Status.GRADED, nb.max_score) for nb in result.notebooks]
+    assert [run["started"] for run in watch.runs] == [None, None]
+    watch.all_gone()
+
+
+def test_a_stopped_grader_stops_the_kernel_started_ahead(ctx, student, monkeypatch):
+    watch = Watch(monkeypatch)
+    harness = execute._Run.harness
+
+    async def stopped_once_the_next_kernel_is_up(self):
+        while not watch.ahead:  # the next kernel's start runs beside this notebook
+            await asyncio.sleep(0.05)
+        raise KeyboardInterrupt  # as Ctrl-C (or SIGTERM, Terminated) arrives while the notebook runs
+
+    monkeypatch.setattr(execute._Run, "harness", stopped_once_the_next_kernel_is_up)
+    with pytest.raises(KeyboardInterrupt):
+        grade_student(ctx, "ada", student)
+    monkeypatch.setattr(execute._Run, "harness", harness)
+    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    watch.all_gone()
+
+
+def test_the_runner_pickles_as_this_processs_own_and_carries_no_kernel(ctx):
+    import pickle
+
+    assert pickle.loads(pickle.dumps(run_in_kernel)) is run_in_kernel
+    assert pickle.loads(pickle.dumps(dataclasses.replace(ctx.options))).runner is run_in_kernel
