@@ -333,3 +333,26 @@ def test_a_cell_that_leaves_busy_processes_is_charged_for_them_until_they_are_st
     assert error.index == 0 and re.fullmatch(r"code cell 1 \(`import os`\) ran past (3 s of CPU|12 s of wall-clock) "
                                              r"time and was interrupted \(.*\)", error.evalue), error.evalue
     assert execution.stopped and execution.stopped[0].startswith("code cell 1 (`import os`) left 4 processes running")
+
+
+def test_a_kernel_cgroups_count_is_never_below_its_trees_times(sandbox):
+    """The meter reads a kernel cgroup's count alone: it holds every process of the tree (and the children
+    the tree's times miss), so it is never below what the tree's times say, reaped children included."""
+    from grader.engine.cgroup import kernel_cgroup
+
+    if sandbox.cgroups is None:
+        cgroups_unusable(sandbox.cgroup_reason)
+    with kernel_cgroup(sandbox.cgroups, 256 * 2**20, 64, 1.0) as cgroup:
+        assert cgroup is not None
+        child = subprocess.Popen(cgroup.wrap([sys.executable, "-c", FAMILY.format(each=0.2)]), stdout=subprocess.PIPE,
+                                 text=True)
+        try:
+            meter = CpuMeter(child.pid, cgroup.cpu_seconds)
+            child.stdout.readline()  # the family burned its CPU seconds, the children reaped
+            tree = tree_cpu_seconds(child.pid)
+            counted = cgroup.cpu_seconds()
+            assert counted is not None and counted >= tree >= 0.3
+            assert meter.used() >= 0.3
+        finally:
+            child.kill()
+            child.wait()

@@ -59,7 +59,9 @@ class CpuMeter:
 
     ``cgroup_seconds``, where the kernel has a cgroup that counts CPU time, reads that count: it includes
     children the tree's times miss (one never reaped, because the kernel ignores ``SIGCHLD``, takes its
-    times with it). The larger of the two readings counts."""
+    times with it), and every process of the tree is in the cgroup from its start (none can leave it), so
+    the count alone is read. The tree, whose listing reads every process of the machine, is walked only
+    where there is no count (no cgroup, or a reading that failed), and the largest reading so far counts."""
 
     def __init__(self, pid: int, cgroup_seconds: Callable[[], float | None] | None = None) -> None:
         self.pid, self._cgroup = pid, cgroup_seconds
@@ -67,7 +69,7 @@ class CpuMeter:
 
     def _read(self) -> float:
         counted = self._cgroup() if self._cgroup is not None else None
-        return max(tree_cpu_seconds(self.pid), counted or 0.0)
+        return counted if counted is not None else tree_cpu_seconds(self.pid)
 
     def used(self) -> float:
         self._peak = max(self._peak, self._read())
