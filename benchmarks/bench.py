@@ -183,7 +183,6 @@ async def _plain_kernel_ready(python: str, folder: Path) -> float:
     finally:
         kc.stop_channels()
         await km.shutdown_kernel(now=True)
-        km.cleanup_resources()
 
 
 def _sandboxed_kernel_ready(folder: Path) -> float:

@@ -32,6 +32,7 @@ import stat
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from queue import Empty
 from types import MappingProxyType
 from typing import Any
 
@@ -83,6 +84,10 @@ _CHANNELS = ("shell", "iopub", "stdin", "control", "hb")
 #: How long a sandboxed kernel may take to make its sockets (the notebook client's start-up limit).
 SOCKETS_WAIT = 60.0
 _POLL = 0.05
+#: jupyter_client's wait for a kernel's first iopub message, and its quiet time after the start (seconds).
+_START_QUIET = 0.2
+#: How long reading what the start left queued on iopub waits for the next message (they come together).
+_QUEUED = 0.01
 
 
 class _PinnedUrls:
@@ -100,6 +105,30 @@ class _PinnedUrls:
 
 class PinnedKernelClient(_PinnedUrls, AsyncKernelClient):
     """jupyter_client's async client, connecting to the sockets its manager pinned."""
+
+    @uses_private("jupyter_client.client.KernelClient._handle_kernel_info_reply", how="calls",
+                  why="the reply's protocol version adopted, as jupyter_client's own wait does", params=("msg",))
+    async def wait_for_ready(self, timeout: float | None = None) -> None:
+        """jupyter_client's wait for the kernel's reply to ``kernel_info`` (and its first iopub message, which
+        shows that channel connected), but for its end: there it reads iopub until :data:`_START_QUIET`
+        passes without a message, at every kernel start, where here what is queued is read. A start-up
+        message that comes later is one for no request of the run, which the notebook client drops."""
+        deadline = time.monotonic() + (timeout if timeout is not None else float("inf"))
+        while True:
+            self.kernel_info()
+            with contextlib.suppress(Empty):
+                msg = await self.shell_channel.get_msg(timeout=1)
+                if msg["msg_type"] == "kernel_info_reply":
+                    await self.iopub_channel.get_msg(timeout=_START_QUIET)  # Empty: not connected yet, again
+                    self._handle_kernel_info_reply(msg)
+                    break
+            if not await self.is_alive():
+                raise RuntimeError("Kernel died before replying to kernel_info")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"Kernel didn't respond in {timeout:g} seconds")
+        with contextlib.suppress(Empty):
+            while True:
+                await self.iopub_channel.get_msg(timeout=_QUEUED)
 
 
 class SandboxedKernelManager(_PinnedUrls, AsyncKernelManager):
