@@ -14,7 +14,8 @@ from typing import BinaryIO
 
 __all__ = ["Layout", "course_name", "closest_notebook", "find_notebook", "stray_notebooks", "SKIPPED_FOLDERS",
            "Entry", "walk", "printable", "submission_files", "open_regular", "MAX_DEPTH", "MAX_ENTRIES", "MAX_SUBMISSION_BYTES",
-           "MAX_SUBMISSION_FILES", "packed_code"]
+           "MAX_SUBMISSION_FILES", "packed_code", "NOT_SUBMITTED", "RELEASED_KIT_MARKER",
+           "CHECK_FEEDBACK"]
 
 
 @dataclass(frozen=True)
@@ -103,10 +104,12 @@ class Entry:
 
 
 def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENTRIES,
-         skip: tuple[str, ...] = ()) -> Iterator[Entry]:
+         skip: tuple[str, ...] = (), skip_environments: bool = False) -> Iterator[Entry]:
     """Everything below ``folder``, breadth first and sorted per folder, without recursion and without
-    following a link; folders named in ``skip`` are not entered. A folder deeper than ``max_depth`` is one
-    "skipped" entry, and so is the first entry past ``max_entries`` (the walk ends there)."""
+    following a link; folders named in ``skip`` are not entered, nor with ``skip_environments`` a virtual
+    environment (a folder holding ``pyvenv.cfg``) or the released ``kit/`` (see :data:`RELEASED_KIT_MARKER`).
+    A folder deeper than ``max_depth`` is one "skipped" entry, and so is the first entry past ``max_entries``
+    (the walk ends there)."""
     pending: deque[tuple[str, int]] = deque([("", 0)])
     seen = 0
     while pending:
@@ -132,7 +135,7 @@ def walk(folder: Path, *, max_depth: int = MAX_DEPTH, max_entries: int = MAX_ENT
             if stat.S_ISLNK(info.st_mode):
                 yield Entry(path, "link")
             elif stat.S_ISDIR(info.st_mode):
-                if item.name in skip:
+                if item.name in skip or (skip_environments and _environment(Path(item.path))):
                     continue
                 if depth + 1 >= max_depth:
                     yield Entry(path, "skipped", reason=f"nested deeper than {max_depth} folders")
@@ -199,14 +202,36 @@ def packed_code(data: bytes, name: str) -> str | None:
     return None
 
 
+#: Folders never part of what a kernel gets: version control.
+NOT_SUBMITTED = (".git", ".hg", ".svn")
+#: The feedback file ``kinegrade check`` writes beside the notebooks: the checker's output, not the student's work.
+CHECK_FEEDBACK = "kinegrade-check.md"
+#: The first line of the released ``kit/requirements.txt``: the folder it is in is the course's, not the student's.
+RELEASED_KIT_MARKER = "# kinegrade: what students install the checker from (written by `kinegrade release`)"
+
+
+def _environment(folder: Path) -> bool:
+    """Whether ``folder`` is a virtual environment (it holds ``pyvenv.cfg``) or the released ``kit/``."""
+    if (folder / "pyvenv.cfg").is_file():
+        return True
+    try:
+        with open_regular(folder / "requirements.txt") as f:
+            return f.read(len(RELEASED_KIT_MARKER.encode())).decode("utf-8", "replace") == RELEASED_KIT_MARKER
+    except OSError:
+        return False
+
+
 def submission_files(folder: Path) -> tuple[list[Entry], list[tuple[Entry, str]]]:
-    """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order; and
-    everything left out (links, FIFOs, devices, folders too deep, files past the limits), each with why."""
+    """What of ``folder`` a kernel gets: its regular files within the limits above, in walk order (not in
+    :data:`NOT_SUBMITTED` folders, virtual environments or the released ``kit/``, nor :data:`CHECK_FEEDBACK`);
+    and everything left out (links, FIFOs, devices, folders too deep, files past the limits), each with why."""
     kept: list[Entry] = []
     left_out: list[tuple[Entry, str]] = []
     total = 0
-    for entry in walk(folder):
-        if entry.kind == "folder":
+    # a student's repository checked where it stands: its version control, virtual environment and the released
+    # kit/ are no code of the submission (the README makes .venv beside the notebooks), and would crowd out what is
+    for entry in walk(folder, skip=NOT_SUBMITTED, skip_environments=True):
+        if entry.kind == "folder" or entry.relative == CHECK_FEEDBACK:
             continue
         if entry.kind == "link":
             left_out.append((entry, "a symbolic link; not copied"))

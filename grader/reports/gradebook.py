@@ -13,16 +13,19 @@ def gradebook_csv(results: list[StudentResult]) -> str:
     """One row per student: student, one column per notebook (every notebook of ``results``) after the late
     penalty, total, max_total, status; then the raw scores beside them (``<notebook> raw``, ``raw_total``) and
     what the late policy did (``late``). Points as shown everywhere: two decimals; a total is the sum of the
-    shown notebook scores."""
+    shown notebook scores. Where a rubric offers bonus points, ``bonus`` (after max_total) says how many of the
+    raw total are bonus: a total may be above max_total."""
     notebooks = notebook_names(results)
-    rows = [["student", *notebooks, "total", "max_total", "status", *(f"{n} raw" for n in notebooks), "raw_total",
-             "late"]]
+    bonus = any(r.bonus_max for r in results)  # a course without bonus points keeps its columns
+    rows = [["student", *notebooks, "total", "max_total", *(["bonus"] if bonus else []), "status",
+             *(f"{n} raw" for n in notebooks), "raw_total", "late"]]
     for result in sorted(results, key=lambda r: r.student):
         final = {nb.name: points(result.final(nb)) for nb in result.notebooks}
         raw = {nb.name: points(nb.score) for nb in result.notebooks}
         rows.append([result.student, *(final.get(n, "") for n in notebooks), points(result.shown_score),
-                     points(result.max_score), result.status, *(raw.get(n, "") for n in notebooks),
-                     points(result.raw_shown_score), "; ".join(late_summary(m) for m in result.late)])
+                     points(result.max_score), *([points(result.bonus_score)] if bonus else []), result.status,
+                     *(raw.get(n, "") for n in notebooks), points(result.raw_shown_score),
+                     "; ".join(late_summary(m) for m in result.late)])
     return csv_text(rows)
 
 
@@ -33,14 +36,16 @@ def summary_table(results: list[StudentResult]) -> str:
     notebooks = notebook_names(results)
     ordered = sorted(results, key=lambda r: r.student)
     late = any(r.shown_score != r.raw_shown_score for r in results)
-    headers = ["student", *notebooks, "total", *(["late"] if late else []), "status"]
+    bonus = any(r.bonus_max for r in results)
+    headers = ["student", *notebooks, "total", *(["late"] if late else []), *(["bonus"] if bonus else []), "status"]
     rows = []
     for r in ordered:
         scores = {nb.name: f"{points(r.final(nb))}/{points(nb.max_score)}" for nb in r.notebooks}
         deducted = r.raw_shown_score - r.shown_score
         rows.append([plain(r.student), *(scores.get(n, "-") for n in notebooks),
                      f"{points(r.shown_score)}/{points(r.max_score)}",
-                     *([f"-{points(deducted)}" if deducted else ""] if late else []), ", ".join(r.statuses)])
+                     *([f"-{points(deducted)}" if deducted else ""] if late else []),
+                     *([points(r.bonus_score)] if bonus else []), ", ".join(r.statuses)])
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(headers)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)).rstrip(), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
