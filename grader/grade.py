@@ -261,7 +261,8 @@ class _Stages:
 
 
 def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
-    """Tell a runner that starts kernels ahead that the next run is ``notebook`` of ``folder`` (when it exists)."""
+    """Tell a runner that starts kernels ahead that the run after its next one is ``notebook`` of ``folder``
+    (when it exists): it may start that kernel during its next run."""
     runner = ctx.options.runner
     if not isinstance(runner, Prestarting):
         return
@@ -273,10 +274,8 @@ def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
         runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data))
 
 
-def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str,
-                   then: str | None = None) -> NotebookResult:
-    """Grade one notebook of one student; never raises for anything the student did. ``then``: the notebook
-    of the same folder graded next, whose kernel the runner may start while this one runs."""
+def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
+    """Grade one notebook of one student; never raises for anything the student did."""
     stages = _Stages()
     rubric = ctx.rubrics[notebook]
     oracle = ctx.oracle(notebook)
@@ -292,8 +291,6 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     cases = ctx.cases(student, rubric)
     stages.done("cases")
     boundary = Boundary()  # one per notebook: the harness decodes in it, the judge judges in it
-    if then is not None:
-        _kernel_ahead(ctx, folder, then)
     execution, notes = ctx.options.runner(nb, rubric, cases, ctx.options.sandbox, path.parent,
                                           ctx.options.layout.data, ctx.course.module(notebook).codecs, boundary)
     stages.done("run")
@@ -381,11 +378,10 @@ def grade_in_process(ctx: GradingContext, student: str, functions: dict[str, Cal
     return judge_outputs(rubric, cases, outputs, ctx.oracle(notebook), ctx.course.module(notebook), pictures=False)[0]
 
 
-def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: str,
-                     then: str | None = None) -> NotebookResult:
+def notebook_outcome(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """One notebook behind its own boundary: whatever fails in its stages costs that notebook only."""
     try:
-        return grade_notebook(ctx, student, folder, notebook, then)
+        return grade_notebook(ctx, student, folder, notebook)
     except Exception as exc:  # the per-notebook boundary: any failure becomes a recorded outcome
         return error_notebook(ctx, notebook, exc)
 
@@ -396,13 +392,16 @@ def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[
     started = time.monotonic()
     digest = submission_hash(folder, ctx.notebooks)
     runner = ctx.options.runner
-    try:  # each notebook's kernel starts while the one before runs
-        notebooks = tuple(notebook_outcome(ctx, student, folder, name, then)
-                          for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)))
+    results = []
+    try:  # each notebook's kernel starts while the one before runs (the runner's next run takes it)
+        for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)):
+            if then is not None:
+                _kernel_ahead(ctx, folder, then)
+            results.append(notebook_outcome(ctx, student, folder, name))
     finally:  # a kernel started ahead for a notebook that did not run (invalid, forbidden imports) is stopped
         if isinstance(runner, Prestarting):
             runner.release()
-    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest, notes)
+    return student_result(ctx, student, folder, tuple(results), time.monotonic() - started, digest, notes)
 
 
 def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: tuple[NotebookResult, ...],

@@ -24,6 +24,7 @@ from grader.model.status import Status
 pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
 
 TWO = ("01_rotations", "02_quaternions")
+THIRD = "03_forward_kinematics"
 
 
 @pytest.fixture
@@ -107,7 +108,7 @@ def _running(pid: int) -> bool:
 def test_the_next_notebook_runs_in_the_kernel_started_ahead_inside_its_sandbox_and_cgroup(ctx, student, monkeypatch):
     watch = Watch(monkeypatch)
     result = grade_student(ctx, "ada", student)
-    assert [(nb.status, nb.score) for nb in result.notebooks] == [(Status.GRADED, nb.max_score) for nb in result.notebooks]
+    assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
     first, second = watch.runs
     assert first["started"] is None  # the first notebook's kernel starts in its own run
     assert len(watch.ahead) == 1 and second["started"] is watch.ahead[0][0]  # the very kernel started ahead
@@ -119,15 +120,18 @@ def test_the_next_notebook_runs_in_the_kernel_started_ahead_inside_its_sandbox_a
     watch.all_gone()
 
 
-def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, student, monkeypatch):
+def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, student, monkeypatch, layout):
     nb = nbformat.read(student / "02_quaternions.ipynb", 4)
     nb.cells.append(nbformat.v4.new_code_cell("import scipy.spatial.transform"))  # refused before any kernel
     nbformat.write(nb, student / "02_quaternions.ipynb")
+    shutil.copy(layout.examples / "ada_complete" / f"{THIRD}.ipynb", student)
     watch = Watch(monkeypatch)
-    result = grade_student(ctx, "ada", student)
-    assert result.notebooks[0].status is Status.GRADED
-    assert result.notebooks[1].status is not Status.GRADED and "scipy" in result.notebooks[1].message
-    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    result = grade_student(ctx.restricted((*TWO, THIRD)), "ada", student)
+    first, refused, third = result.notebooks
+    assert first.status is third.status is Status.GRADED and third.score >= third.max_score
+    assert refused.status is not Status.GRADED and "scipy" in refused.message
+    # the kernel started for the refused notebook was not the third one's: that one started in its own run
+    assert len(watch.runs) == 2 and len(watch.ahead) == 1 and watch.runs[1]["started"] is None
     watch.all_gone()
 
 
@@ -135,7 +139,7 @@ def test_a_kernel_that_fails_to_start_ahead_is_started_again_by_its_run(ctx, stu
     watch = Watch(monkeypatch)
     watch.fail_start = True
     result = grade_student(ctx, "ada", student)
-    assert [(nb.status, nb.score) for nb in result.notebooks] == [(Status.GRADED, nb.max_score) for nb in result.notebooks]
+    assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
     assert [run["started"] for run in watch.runs] == [None, None]
     watch.all_gone()
 

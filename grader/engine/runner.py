@@ -150,10 +150,13 @@ class KernelRunner:
     def __call__(self, nb: nbformat.NotebookNode, rubric: NotebookRubric, cases: dict[str, list[Case]],
                  sandbox: Sandbox, folder: Path, data: Path, codecs: Mapping[str, str],
                  boundary: Boundary) -> tuple[Execution, list[str]]:
-        ahead = self._take(KernelRequest(rubric, sandbox, folder, data))
+        request = KernelRequest(rubric, sandbox, folder, data)
+        ahead = self._take(request)
         # no other kernel of this process is alive now but the one taken: a fresh one takes slot 0
         self._slot = ahead.slot if ahead is not None else 0
         upcoming, self._next = self._next, None
+        if upcoming == request:  # said for a run that came later than told (the one between did not run)
+            upcoming = None
         alongside = functools.partial(self._start_ahead, upcoming, 1 - self._slot) if upcoming is not None else None
         # both removed however the run ends; a dead worker's are swept by the next batch
         with contextlib.ExitStack() as stack:
