@@ -482,7 +482,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     _student_data(layout, [name for _, name in chosen])
     feedback = args.feedback or args.notebooks[0].parent / CHECK_FEEDBACK
     _output_file(feedback, "--feedback")
-    ctx = _context(args, layout, own_code=True, course=course, public_only=True)
+    ctx = _context(args, layout, own_code=True, course=course, public_only=True, pictures=False)
     checked = []
     earned = possible = 0.0
     failing = cut = False

@@ -28,7 +28,7 @@ from .course.registry import Course, CourseModule, course_oracles
 from .engine.execute import CellError, Outcome
 from .engine.harness import call_in_process, missing_function
 from .engine.policy import check_imports, import_policy
-from .engine.runner import NotebookRunner, run_in_kernel
+from .engine.runner import KernelRequest, NotebookRunner, Prestarting, run_in_kernel
 from .engine.sandbox import Sandbox
 from .errors import SubmissionError
 from .judge.blank import is_blank
@@ -72,6 +72,8 @@ class GradingOptions:
     hidden_feedback: str | None = None
     #: What runs a notebook (:mod:`grader.engine.runner`): a fresh sandboxed kernel; only tests hand another.
     runner: NotebookRunner = run_in_kernel
+    #: Draw the pictures of failed cases that feedback.html shows; check, which prints text, draws none.
+    pictures: bool = True
 
 
 class GradingCache:
@@ -258,6 +260,20 @@ class _Stages:
         self._last = now
 
 
+def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
+    """Tell a runner that starts kernels ahead that the run after its next one is ``notebook`` of ``folder``
+    (when it exists): it may start that kernel during its next run."""
+    runner = ctx.options.runner
+    if not isinstance(runner, Prestarting):
+        return
+    try:
+        found, _ = find_notebook(folder, notebook, ctx.course.names)
+    except Exception:  # a hint only: whatever is wrong with that notebook, its own grading says it
+        return
+    if found is not None:
+        runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data))
+
+
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """Grade one notebook of one student; never raises for anything the student did."""
     stages = _Stages()
@@ -283,7 +299,7 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         notes.append(f"output over the limit of {rubric.limits.output_bytes_per_cell // 1024} KiB per cell or "
                      f"{rubric.limits.output_bytes // 1024} KiB in all was cut off")
     functions, pictures = judge_outputs(rubric, cases, execution.outputs, oracle, ctx.course.module(notebook),
-                                        notes=notes, boundary=boundary)
+                                        pictures=ctx.options.pictures, notes=notes, boundary=boundary)
     notes += helper_failures((source for _, source in code_cells(nb)), functions)
     stages.done("judge and pictures")
     status, message = _STATUS_OF[execution.outcome], execution.message
@@ -375,8 +391,17 @@ def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[
     ``notes``: what was done to the folder before (a zip unpacked), said first among the student's notes."""
     started = time.monotonic()
     digest = submission_hash(folder, ctx.notebooks)
-    notebooks = tuple(notebook_outcome(ctx, student, folder, name) for name in ctx.notebooks)
-    return student_result(ctx, student, folder, notebooks, time.monotonic() - started, digest, notes)
+    runner = ctx.options.runner
+    results = []
+    try:  # each notebook's kernel starts while the one before runs (the runner's next run takes it)
+        for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)):
+            if then is not None:
+                _kernel_ahead(ctx, folder, then)
+            results.append(notebook_outcome(ctx, student, folder, name))
+    finally:  # a kernel started ahead for a notebook that did not run (invalid, forbidden imports) is stopped
+        if isinstance(runner, Prestarting):
+            runner.release()
+    return student_result(ctx, student, folder, tuple(results), time.monotonic() - started, digest, notes)
 
 
 def student_result(ctx: GradingContext, student: str, folder: Path, notebooks: tuple[NotebookResult, ...],
