@@ -38,7 +38,8 @@ from .notebooks import code_cells, read_notebook
 from .rubric import FunctionRubric
 
 __all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "public_table",
-           "public_markdown", "replace_block", "CLASSIC_OPERATORS", "PUBLIC_TARGET", "PUBLIC_BEGIN", "PUBLIC_END",
+           "public_markdown", "public_summary_markdown", "public_blocks", "write_public_blocks", "replace_block",
+           "CLASSIC_OPERATORS", "PUBLIC_TARGET", "PUBLIC_BEGIN", "PUBLIC_END", "SUMMARY_BEGIN", "SUMMARY_END",
            "DENSE_SEEDS", "DENSE_RANDOM"]
 
 #: The dense test: this many random cases from each of these generator seeds, with the edge families.
@@ -54,6 +55,9 @@ PUBLIC_TARGET = 0.9
 #: The markers of the generated public-share table in a Markdown file (docs/audit.md).
 PUBLIC_BEGIN = "<!-- public audit: begin (kinegrade audit --public-only --docs docs/audit.md writes it) -->"
 PUBLIC_END = "<!-- public audit: end -->"
+#: The markers of the generated per-notebook summary of that table (README.md).
+SUMMARY_BEGIN = "<!-- public audit summary: begin (kinegrade audit --public-only --docs README.md writes it) -->"
+SUMMARY_END = "<!-- public audit summary: end -->"
 
 
 class Verdict(str, Enum):
@@ -330,6 +334,41 @@ def public_markdown(results: list[FunctionAudit]) -> str:
            "| " + " | ".join(_PUBLIC_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5]
     out += ["| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _public_rows(results)]
     return "\n".join([*out, "", PUBLIC_END])
+
+
+def public_summary_markdown(results: list[FunctionAudit]) -> str:
+    """The public-share table summed per notebook (the README's), between the summary markers."""
+    out = [SUMMARY_BEGIN, "", "| notebook | functions | killed | killed publicly | public share | lowest function "
+           "| classic mistakes caught publicly |", "|---|" + "---:|" * 4 + "---|---:|"]
+    for notebook in dict.fromkeys(r.notebook for r in results):
+        mine = [r for r in results if r.notebook == notebook]
+        killed = sum(len(r.killed) for r in mine)
+        public = sum(len(r.killed) - len(r.hidden_only) for r in mine)
+        lowest = min(mine, key=lambda r: r.public_share)
+        classic = [o for r in mine for o in r.killed if o.classic]
+        out.append(f"| {notebook} | {len(mine)} | {killed} | {public} | {100 * public / killed if killed else 100.0:.1f}% "
+                   f"| `{lowest.function}` {100 * lowest.public_share:.1f}% | {sum(o.public for o in classic)} of "
+                   f"{len(classic)} |")
+    return "\n".join([*out, "", SUMMARY_END])
+
+
+def public_blocks(text: str) -> list[tuple[str, str, Callable[[list[FunctionAudit]], str]]]:
+    """The generated public-share blocks ``text`` holds: the table (docs/audit.md), the per-notebook summary
+    (README.md), as (begin, end, writer); a file with neither is a usage error."""
+    blocks: tuple[tuple[str, str, Callable[[list[FunctionAudit]], str]], ...] = (
+        (PUBLIC_BEGIN, PUBLIC_END, public_markdown), (SUMMARY_BEGIN, SUMMARY_END, public_summary_markdown))
+    held = [(begin, end, make) for begin, end, make in blocks if begin in text and end in text]
+    if not held:
+        raise UsageError(f"the file has no generated table to replace: it needs the lines {PUBLIC_BEGIN!r} and "
+                         f"{PUBLIC_END!r}, or {SUMMARY_BEGIN!r} and {SUMMARY_END!r}")
+    return held
+
+
+def write_public_blocks(text: str, results: list[FunctionAudit]) -> str:
+    """``text`` with each generated public-share block it holds rewritten from ``results``."""
+    for begin, end, make in public_blocks(text):
+        text = replace_block(text, make(results), begin, end)
+    return text
 
 
 def replace_block(text: str, block: str, begin: str = PUBLIC_BEGIN, end: str = PUBLIC_END) -> str:

@@ -239,9 +239,10 @@ def _parser() -> argparse.ArgumentParser:
     audit.add_argument("--public-only", action="store_true",
                        help="report per function the share of the killed mutants that the public cases alone kill "
                             "(what a student's `kinegrade check` catches of what the grade catches)")
-    audit.add_argument("--docs", type=Path, help="with --public-only and every function: rewrite the generated "
-                                                 "public-share table in this Markdown file (docs/audit.md), made "
-                                                 "with the public default seed (default: none)")
+    audit.add_argument("--docs", type=Path, action="append", default=[],
+                       help="with --public-only and every function: rewrite the generated public-share blocks in "
+                            "this Markdown file (repeatable: docs/audit.md's table, README.md's summary), made "
+                            "with the public default seed (default: none)")
 
     similarity = command("similarity", "report pairs of students whose code of a graded function is alike",
                          "Compares each graded function of every student with the others' (and with the files of "
@@ -741,7 +742,7 @@ def _report(args: argparse.Namespace, layout: Layout) -> int:
 
 
 def _audit(args: argparse.Namespace, layout: Layout) -> int:
-    from .audit import audit, audit_markdown, audit_table, public_markdown, public_table, replace_block
+    from .audit import audit, audit_markdown, audit_table, public_blocks, public_markdown, public_table, write_public_blocks
     from .engine.sandbox import Sandbox
     from .grade import DEFAULT_SEED, GradingContext, GradingOptions
 
@@ -757,8 +758,13 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
     if args.docs and not (args.public_only and not args.function and not args.sample):
         raise UsageError("--docs writes the public-share table of every function: give --public-only, "
                          "without --function or --sample")
-    if args.docs and not args.docs.is_file():
-        raise UsageError(f"--docs {args.docs}: no such file")
+    for docs in args.docs:  # before the audit's minutes, not after
+        if not docs.is_file():
+            raise UsageError(f"--docs {docs}: no such file")
+        try:
+            public_blocks(docs.read_text(encoding="utf-8"))
+        except UsageError as e:
+            raise UsageError(f"--docs {docs}: {e}") from None
     results = audit(ctx, only=args.function, sample=args.sample)
     if not args.public_only:
         print(audit_table(results))
@@ -767,9 +773,9 @@ def _audit(args: argparse.Namespace, layout: Layout) -> int:
         print(public_table(results))
         _write_text(args.out, audit_markdown(results) + "\n## What the public cases alone kill\n\n"
                     + public_markdown(results) + "\n")
-        if args.docs:
-            _write_text(args.docs, replace_block(args.docs.read_text(encoding="utf-8"), public_markdown(results)))
-            print(f"\nrewrote the public-share table in {args.docs}")
+        for docs in args.docs:
+            _write_text(docs, write_public_blocks(docs.read_text(encoding="utf-8"), results))
+            print(f"\nrewrote the public-share blocks in {docs}")
     print(f"\nwrote {args.out}")
     return 0
 

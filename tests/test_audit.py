@@ -15,13 +15,17 @@ from grader.audit import (
     PUBLIC_BEGIN,
     PUBLIC_END,
     PUBLIC_TARGET,
+    SUMMARY_BEGIN,
+    SUMMARY_END,
     Verdict,
     audit,
     audit_markdown,
     audit_table,
     public_markdown,
+    public_summary_markdown,
     public_table,
     replace_block,
+    write_public_blocks,
 )
 from grader.cli import main
 from grader.course.cases import generate_cases
@@ -151,6 +155,16 @@ def test_the_public_table_and_its_block(layout, sandbox, course):
     assert replace_block(text, block) == f"before\n{block}\nafter\n"
     with pytest.raises(UsageError, match="no generated table"):
         replace_block("no markers here", block)
+    # the README's summary: one row per notebook, its sums and its lowest function
+    summary = public_summary_markdown(results)
+    assert summary.startswith(SUMMARY_BEGIN) and summary.endswith(SUMMARY_END)
+    for r in results:
+        killed, public = len(r.killed), len(r.killed) - len(r.hidden_only)
+        assert f"| {r.notebook} | 1 | {killed} | {public} | {100 * public / killed:.1f}% | `{r.function}` " in summary
+    both = f"a\n{PUBLIC_BEGIN}\nx\n{PUBLIC_END}\nb\n{SUMMARY_BEGIN}\ny\n{SUMMARY_END}\nc\n"
+    assert write_public_blocks(both, results) == f"a\n{block}\nb\n{summary}\nc\n"
+    with pytest.raises(UsageError, match="no generated table"):
+        write_public_blocks("no markers here", results)
 
 
 def test_audit_public_only_command(tmp_path, capsys):
@@ -166,6 +180,9 @@ def test_audit_public_only_command(tmp_path, capsys):
     assert main(["audit", "--public-only", "--function", "quat_conj", "--docs", str(docs)]) == 2
     assert main(["audit", "--public-only", "--docs", str(tmp_path / "missing.md")]) == 2
     assert "no such file" in capsys.readouterr().err
+    (tmp_path / "plain.md").write_text("no markers\n")
+    assert main(["audit", "--public-only", "--docs", str(docs), "--docs", str(tmp_path / "plain.md")]) == 2
+    assert "plain.md: the file has no generated table" in capsys.readouterr().err  # said before the audit runs
     assert main(["audit", "--public-only", "--docs", str(docs), "--seed", "other"]) == 2
     assert "leave out --seed" in capsys.readouterr().err
 
@@ -187,4 +204,8 @@ def test_the_docs_public_table_is_current(shipped, layout):
     text = (layout.root / "docs" / "audit.md").read_text(encoding="utf-8")
     start, end = text.index(PUBLIC_BEGIN), text.index(PUBLIC_END) + len(PUBLIC_END)
     assert text[start:end] == public_markdown(shipped), \
-        "the public-share table is stale: kinegrade audit --public-only --docs docs/audit.md"
+        "the public-share table is stale: kinegrade audit --public-only --docs docs/audit.md --docs README.md"
+    readme = (layout.root / "README.md").read_text(encoding="utf-8")
+    start, end = readme.index(SUMMARY_BEGIN), readme.index(SUMMARY_END) + len(SUMMARY_END)
+    assert readme[start:end] == public_summary_markdown(shipped), \
+        "the README's public-share summary is stale: kinegrade audit --public-only --docs docs/audit.md --docs README.md"
