@@ -161,6 +161,26 @@ def test_a_stopped_grader_stops_the_kernel_started_ahead(ctx, student, monkeypat
     watch.all_gone()
 
 
+def test_a_run_stopped_before_it_begins_stops_the_kernel_it_was_handed(ctx, student, monkeypatch):
+    """Ctrl-C (or SIGTERM) arriving as the second notebook's run is handed the kernel started ahead, before
+    the run takes its first step (so its own ``finally`` never runs): that kernel is stopped all the same."""
+    watch = Watch(monkeypatch)
+    watched = runner.run_notebook
+
+    def interrupted_before_it_begins(nb, rubric, cases, sandbox, launch, codecs, boundary, *, started=None,
+                                     alongside=None):
+        if started is None:
+            return watched(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started, alongside=alongside)
+        assert started in execute._LIVE  # alive, and the run's to stop
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_notebook", interrupted_before_it_begins)
+    with pytest.raises(KeyboardInterrupt):
+        grade_student(ctx, "ada", student)
+    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    watch.all_gone()
+
+
 def test_the_runner_pickles_as_this_processs_own_and_carries_no_kernel(ctx):
     import pickle
 

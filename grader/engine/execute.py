@@ -45,7 +45,8 @@ from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
 from .sandbox import Sandbox
 
-__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "start_kernel", "stop_kernel", "kill_live_kernels"]
+__all__ = ["CellError", "Outcome", "Execution", "run_notebook", "start_kernel", "stop_kernel", "stop_kernel_if_live",
+           "kill_live_kernels"]
 
 _T = TypeVar("_T")
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
@@ -54,7 +55,8 @@ _INTERRUPT_GRACE = 10.0
 #: A cell's wall-clock limit is this many times its CPU-time limit: it stops cells that wait (sleep,
 #: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
 WAIT_FACTOR = 4
-#: The kernels this process runs now (one, or none): what :func:`kill_live_kernels` ends.
+#: The kernels this process runs now (the running one, the next one started ahead, or none): what
+#: :func:`kill_live_kernels` ends.
 _LIVE: dict[SandboxedKernelManager, psutil.Process] = {}
 #: How often the watchdog reads the kernel's CPU time, in seconds, at most and at least: near the limit it
 #: wakes as the time left would run out at twice the rate the kernel used CPU since the last reading, so
@@ -138,6 +140,13 @@ def stop_kernel(km: SandboxedKernelManager) -> None:
     """Stop a kernel started by :func:`start_kernel` that no run took: its process tree killed, its sockets
     closed (the caller removes its folders and cgroup afterwards)."""
     _run_to_end(_stop(km, None))
+
+
+def stop_kernel_if_live(km: SandboxedKernelManager) -> None:
+    """:func:`stop_kernel` for a kernel handed to a run, unless the run stopped it: a run interrupted
+    before its first step never reaches its own ``finally``."""
+    if km in _LIVE:
+        stop_kernel(km)
 
 
 def _run_to_end(run: Coroutine[Any, Any, _T]) -> _T:

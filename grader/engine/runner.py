@@ -30,7 +30,7 @@ from ..rubric import NotebookRubric
 from ..scratch import scratch_folder
 from .cgroup import SANDBOX_TASKS, KernelCgroup, kernel_cgroup
 from .client import SandboxedKernelManager
-from .execute import Execution, run_notebook, start_kernel, stop_kernel
+from .execute import Execution, run_notebook, start_kernel, stop_kernel, stop_kernel_if_live
 from .kernel import KernelLaunch, prepare_kernel
 from .sandbox import Sandbox
 
@@ -163,6 +163,8 @@ class KernelRunner:
             if ahead is not None and ahead.launch is not None:
                 stack.enter_context(ahead.resources)
                 launch, notes, cgroup, started = ahead.launch, ahead.notes, ahead.cgroup, ahead.km
+                if started is not None:  # the run stops it; if it is interrupted before it begins, this does
+                    stack.callback(stop_kernel_if_live, started)
             else:
                 tmp = stack.enter_context(scratch_folder())
                 cgroup = stack.enter_context(_cgroup_of(rubric, sandbox))
