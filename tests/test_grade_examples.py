@@ -40,7 +40,8 @@ def test_untouched_skeleton_is_blank_with_zero_and_not_implemented(graded_exampl
     messages = {c.message for nb in res.notebooks for f in nb.functions for c in f.cases}
     assert messages == {"not implemented yet: replace `raise NotImplementedError()` with your code"}
     text = rendered_text(graded_examples / "ben_untouched" / "feedback.md")
-    assert "01_rotations: 0.00 / 100.00 (blank)" in text and BLANK_MESSAGE in text  # once per notebook, not per function
+    # once per notebook, not per function
+    assert "01_rotations: 0.00 / 100.00, with 0.00 of 4.00 bonus points (blank)" in text and BLANK_MESSAGE in text
     assert text.count(BLANK_MESSAGE) == 4
 
 

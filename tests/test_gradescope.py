@@ -14,7 +14,15 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, NOTEBOOKS, assert_gradescope_schema, scaled, without_timing
+from helpers import (
+    EXAMPLES_ARGS,
+    EXAMPLES_SEED,
+    FULL_MARKS,
+    NOTEBOOKS,
+    assert_gradescope_schema,
+    scaled,
+    without_timing,
+)
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -24,11 +32,12 @@ from grader.course.registry import load_course
 from grader.errors import UsageError
 from grader.integrations.gradescope import NOT_STARTED, SETTINGS_FILE, AutograderSettings, student_id
 from grader.layout import Layout
-from grader.model.results import NotebookResult, StudentResult
+from grader.model.results import NotebookResult, StudentResult, points
 from grader.model.status import Status
 from grader.notebooks import normalized_text
 from grader.reports.feedback import feedback_markdown
 from grader.reports.gradescope import gradescope_json
+from grader.reports.store import read_result
 
 PERFECT = "ada_complete"
 
@@ -218,7 +227,7 @@ def test_gradescope_run_grades_a_submission_as_grade_does(tmp_path, layout, monk
     assert done.returncode == 0, done.stderr[-3000:]
     assert_gradescope_schema(remote)
     assert without_timing(remote) == without_timing(local)
-    assert remote["score"] == 400 and remote["extra_data"]["sandbox"] == sandbox_option[1]
+    assert remote["score"] == FULL_MARKS and remote["extra_data"]["sandbox"] == sandbox_option[1]  # bonus too
     for nb in remote["extra_data"]["kinegrade"]["notebooks"]:
         assert nb["cell_errors"] == [] and nb["status"] == "graded", nb
     notes = remote["extra_data"]["kinegrade"]["extra_notes"]
@@ -234,14 +243,25 @@ def test_the_example_class_graded_on_gradescope_as_by_grade(tmp_path, layout, gr
     monkeypatch.setenv("KINEGRADE_SECRET", EXAMPLES_SEED)
     jobs = EXAMPLES_ARGS[EXAMPLES_ARGS.index("--jobs") + 1]
     source = _autograder(tmp_path, _zip(tmp_path, "--jobs", jobs, *sandbox_option)) / "source"
-    for folder in sorted(layout.examples.iterdir()):
+    for folder in sorted(p for p in layout.examples.iterdir() if p.is_dir()):  # not roster.csv
         root = tmp_path / folder.name
         shutil.copytree(folder, root / "submission")
         (root / "submission_metadata.json").write_text(json.dumps({"users": [{"sid": folder.name}]}))
         assert main(["--root", str(source), "gradescope-run", "--autograder", str(root)]) == 0
         remote = json.loads((root / "results" / "results.json").read_text())
         assert_gradescope_schema(remote)
-        assert without_timing(remote) == without_timing(graded_examples / folder.name / "result.json"), folder.name
+        local = without_timing(graded_examples / folder.name / "result.json")
+        if local["extra_data"]["kinegrade"].get("late"):  # Gradescope applies its own late policy: the raw total
+            kept = read_result(graded_examples / folder.name / "result.json")
+            total = f"Total: {points(kept.shown_score)} / {points(kept.max_score)}"
+            assert local["output"].startswith(total + "\n"), local["output"]
+            local["output"] = local["output"].replace(total, f"Total: {points(kept.raw_shown_score)} / "
+                                                             f"{points(kept.max_score)}", 1)
+            if "late" in remote["extra_data"]["kinegrade"]:
+                local["extra_data"]["kinegrade"]["late"] = remote["extra_data"]["kinegrade"]["late"]
+            else:
+                del local["extra_data"]["kinegrade"]["late"]
+        assert without_timing(remote) == local, folder.name
 
 
 @pytest.mark.slow
