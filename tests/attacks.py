@@ -25,9 +25,8 @@ import numpy as np
 from helpers import GRADED, nest
 
 from grader.course.protocol import CaseContext
-from grader.course.registry import load_course
+from grader.course.registry import load_course_module
 from grader.kinematics.robots import RobotLibrary
-from grader.layout import Layout
 from grader.model.status import Status
 from grader.notebooks import normalized_text
 from grader.rubric import DEFAULT_RUBRICS, load_rubric
@@ -213,9 +212,9 @@ def _hardcoded_public_answers() -> tuple[str, frozenset[str], float]:
     second's answer everywhere else; the labels of the hidden cases it passes all the same (fixed rows
     that repeat a public row's inputs); and the most that gets: those cases' share of its points."""
     root = Path(__file__).resolve().parent.parent
-    rubric = load_rubric(DEFAULT_RUBRICS / f"{NOTEBOOK}.toml").function("quat_mul")
-    (generator,) = [n.module.cases["quat_mul"] for n in load_course(Layout.discover(root)).notebooks
-                    if n.name == NOTEBOOK]
+    path = DEFAULT_RUBRICS / f"{NOTEBOOK}.toml"
+    notebook = load_rubric(path)  # its course module alone: the attacks are built at collection time
+    rubric, generator = notebook.function("quat_mul"), load_course_module(notebook.course_module, path).cases["quat_mul"]
     rows = list(generator.fixed(np.random.default_rng(0), CaseContext(RobotLibrary())))
     public = [row for row in rows if row.public]
     stored = json.loads((root / "assignments" / "data" / "public_expected.json").read_text())
