@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import os
 import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import nbformat
 import psutil
@@ -17,7 +19,18 @@ from helpers import cgroups_unusable
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from grader.engine.cpu import NOTEBOOK, REQUEST, CpuAccount, CpuMeter, Leftovers, kill_all, process_tree, tree_cpu_seconds
+from grader.engine.cpu import (
+    NOTEBOOK,
+    REQUEST,
+    CpuAccount,
+    CpuMeter,
+    Leftovers,
+    StallMeter,
+    kill_all,
+    process_tree,
+    thread_waits,
+    tree_cpu_seconds,
+)
 from grader.engine.execute import WAIT_FACTOR, Outcome, run_notebook
 from grader.engine.kernel import prepare_kernel
 from grader.model.cases import Case
@@ -111,7 +124,7 @@ def run(tmp_path, layout, rubrics, sandbox, source, *, cell_timeout, function_ti
                         sandbox, launch)
 
 
-INTERRUPTED = r"code cell 1 \(`while True:`\) ran past (2 s of CPU|8 s of wall-clock) time and was interrupted \(.*\)"
+INTERRUPTED = r"code cell 1 \(`while True:`\) ran past 2 s of CPU time and was interrupted \(an endless loop\?\)"
 QUAT_NORM = "import numpy as np\ndef quat_norm(q):\n    return float(np.linalg.norm(q))"
 # One CPU-second of work, measured by the kernel process itself.
 ONE_CPU_SECOND = "import time\nstart = time.process_time()\nwhile time.process_time() - start < 1.0:\n    pass"
@@ -124,7 +137,6 @@ def test_an_endless_loop_is_interrupted_at_its_cpu_limit_and_the_notebook_goes_o
     assert execution.outcome is Outcome.RAN
     assert [float(v) for v in execution.outputs["quat_norm"]] == [5.0]
     (error,) = execution.cell_errors
-    # on a very busy machine the wall-clock limit may come first: interrupted either way, the same verdict
     assert error.index == 0 and re.fullmatch(INTERRUPTED, error.evalue), error.evalue
 
 
@@ -250,11 +262,14 @@ def test_leftovers_are_the_processes_a_tree_started_after_it_was_noted():
         parent.wait()
 
 
-def _grading_run(tmp_path, layout, rubrics, sandbox, source, *, cgroups, cell_timeout=5):
-    """``source`` run as a notebook the way grading runs it: in a kernel cgroup where ``cgroups`` says so."""
+def _grading_run(tmp_path, layout, rubrics, sandbox, source, *, cgroups, cell_timeout=5, cpus=None):
+    """``source`` run as a notebook the way grading runs it: in a kernel cgroup where ``cgroups`` says so (with
+    a CPU quota of ``cpus``, the rubric's by default)."""
     from grader.engine.cgroup import SANDBOX_TASKS, kernel_cgroup
 
     rubric = dataclasses.replace(rubrics["02_quaternions"], cell_timeout=cell_timeout)
+    if cpus is not None:
+        rubric = dataclasses.replace(rubric, limits=dataclasses.replace(rubric.limits, cpus=cpus))
     if cgroups and sandbox.cgroups is None:
         cgroups_unusable(sandbox.cgroup_reason)
     (tmp_path / "student").mkdir(parents=True)
@@ -330,9 +345,75 @@ def test_a_cell_that_leaves_busy_processes_is_charged_for_them_until_they_are_st
     assert execution.outcome is Outcome.RAN
     assert [float(v) for v in execution.outputs["quat_norm"]] == [5.0]
     (error,) = execution.cell_errors  # the cell of one CPU second is within its 3 s: nothing left burns beside it
-    assert error.index == 0 and re.fullmatch(r"code cell 1 \(`import os`\) ran past (3 s of CPU|12 s of wall-clock) "
-                                             r"time and was interrupted \(.*\)", error.evalue), error.evalue
+    assert error.index == 0 and error.evalue == ("code cell 1 (`import os`) ran past 3 s of CPU time and was "
+                                                 "interrupted (an endless loop?)"), error.evalue
     assert execution.stopped and execution.stopped[0].startswith("code cell 1 (`import os`) left 4 processes running")
+
+
+@pytest.mark.slow
+def test_a_kernel_starved_of_cpu_reaches_its_cpu_limit_not_the_wall_clock(tmp_path, layout, rubrics, sandbox):
+    """A tenth of a CPU (its cgroup's quota: a machine ten times busier than the kernel has room for): an endless
+    loop needs ten times its 1 s CPU limit in wall-clock time, past its 4 s wall-clock limit, and is still
+    stopped by the CPU limit, as on an idle machine; a cell that sleeps is still stopped by the wall clock."""
+    if sandbox.cgroups is None or not sandbox.cgroups.has_cpu:
+        cgroups_unusable(sandbox.cgroup_reason or "no cpu controller")
+    execution = _grading_run(tmp_path, layout, rubrics, sandbox, ["while True:\n    pass", "import time\ntime.sleep(60)",
+                             QUAT_NORM], cgroups=True, cell_timeout=1, cpus=0.1)
+    assert execution.outcome is Outcome.RAN
+    assert [float(v) for v in execution.outputs["quat_norm"]] == [5.0]
+    assert [e.evalue for e in execution.cell_errors] == [
+        "code cell 1 (`while True:`) ran past 1 s of CPU time and was interrupted (an endless loop?)",
+        f"code cell 2 (`import time`) ran past {WAIT_FACTOR:g} s of wall-clock time and was interrupted (waiting for "
+        "something?)"]
+
+
+def _pinned_burner() -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", "import os\nos.sched_setaffinity(0, {0})\nwhile True: pass"])
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or not Path("/proc/self/schedstat").exists(),
+                    reason="thread waits are read from Linux's /proc")
+def test_thread_waits_are_the_time_a_process_waited_for_a_cpu():
+    """Two busy processes on one CPU: each waits for it about half the time, never more than the time that passed;
+    a process that sleeps waits for none."""
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time\ntime.sleep(60)"])
+    burners = [_pinned_burner(), _pinned_burner()]
+    try:
+        time.sleep(0.5)
+        began, before = time.monotonic(), thread_waits([b.pid for b in burners] + [sleeper.pid])
+        meter = StallMeter(lambda: thread_waits([burners[0].pid]))
+        time.sleep(2.0)
+        after, passed = thread_waits([b.pid for b in burners] + [sleeper.pid]), time.monotonic() - began
+        assert 0.5 < meter.seconds() <= passed
+        for burner in burners:
+            assert 0.5e9 < after[burner.pid] - before[burner.pid] <= passed * 1e9
+        assert after[sleeper.pid] - before[sleeper.pid] < 0.1e9
+    finally:
+        for p in [sleeper, *burners]:
+            p.kill()
+            p.wait()
+
+
+def test_the_stall_meter_is_the_longest_wait_of_one_thread_and_never_decreases():
+    readings = iter([{1: 5_000_000_000, 2: 0}, {1: 6_000_000_000, 2: 2_500_000_000}, {1: 6_500_000_000},
+                     {1: 6_500_000_000, 3: 4_000_000_000}, {}])
+    meter = StallMeter(lambda: next(readings))
+    assert meter.seconds() == 2.5  # thread 2's wait, not the sum of both, not thread 1's wait before the start
+    assert meter.seconds() == 2.5  # thread 2 ended: the longest wait so far stays
+    assert meter.seconds() == 4.0  # a thread started after the meter counts from zero
+    assert meter.seconds() == 4.0  # nothing readable (not Linux): still never less
+    assert thread_waits([-1]) == {} and thread_waits([1], proc=Path("/nonexistent")) == {}
+
+
+def test_the_notebooks_deadline_gives_back_the_time_its_kernel_waited_for_a_cpu(rubrics):
+    """Past the deadline on the wall clock, a notebook whose kernel waited 5 s for a CPU has them left."""
+    from grader.engine.execute import _Run
+
+    run = _Run(None, rubrics["02_quaternions"], {}, time.monotonic() - 3.0, nbformat.v4.new_notebook(), {})
+    assert run.stalled() == 0.0 and run.time_left() < -2.9  # not measured (no kernel yet): the wall clock alone
+    waits = iter([{7: 0}, {7: 5_000_000_000}])
+    run.stall = StallMeter(lambda: next(waits))
+    assert 1.9 < run.time_left() <= 2.0
 
 
 def test_a_kernel_cgroups_count_is_never_below_its_trees_times(sandbox):

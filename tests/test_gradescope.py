@@ -253,10 +253,12 @@ def test_the_example_class_graded_on_gradescope_as_by_grade(tmp_path, layout, gr
         local = without_timing(graded_examples / folder.name / "result.json")
         if local["extra_data"]["kinegrade"].get("late"):  # Gradescope applies its own late policy: the raw total
             kept = read_result(graded_examples / folder.name / "result.json")
-            total = f"Total: {points(kept.shown_score)} / {points(kept.max_score)}"
-            assert local["output"].startswith(total + "\n"), local["output"]
-            local["output"] = local["output"].replace(total, f"Total: {points(kept.raw_shown_score)} / "
-                                                             f"{points(kept.max_score)}", 1)
+            total = f"Total: {points(kept.raw_shown_score)} / {points(kept.max_score)}"
+            late = f"After the course's late penalty: {points(kept.shown_score)} / {points(kept.max_score)}"
+            assert local["score"] == kept.score and local["output"].startswith(f"{total}\n{late} "), local["output"]
+            for doc in (local, remote):  # said only where the course's own late policy applied
+                doc["output"] = "\n".join(line for line in doc["output"].split("\n")
+                                           if not line.startswith("After the course's late penalty: "))
             if "late" in remote["extra_data"]["kinegrade"]:
                 local["extra_data"]["kinegrade"]["late"] = remote["extra_data"]["kinegrade"]["late"]
             else:

@@ -17,6 +17,7 @@ from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
 from grader.reports.feedback import feedback_markdown
 from grader.reports.gradebook import gradebook_csv, summary_table
+from grader.reports.gradescope import gradescope_json
 from grader.reports.late import duration_text, late_summary
 from grader.reports.roster import Roster, RosterRow, read_roster, roster_csv
 
@@ -127,6 +128,10 @@ def test_the_raw_score_is_kept_beside_the_penalised_one_everywhere():
     assert "01_a: 72.00 / 100.00 (graded)" in feedback and "Total: 122.00 / 200.00 (140.00 before the late penalty)" in feedback
     assert ("The course deducts 10% of the notebook's points for every started day after the deadline after a grace "
             "period of 15 min, at most 50%. Your score: 72.00 (90.00 before the penalty).") in feedback
+    gradescope = gradescope_json(result)  # Gradescope applies its own late policy to "score": the raw total
+    assert gradescope["score"] == 140.0 and gradescope["output"].startswith(
+        "Total: 140.00 / 200.00\nAfter the course's late penalty: 122.00 / 200.00 (the gradebook's figure)\n")
+    assert "late penalty" not in gradescope_json(_student())["output"]
     table = summary_table([result])
     assert "late" in table.splitlines()[0] and "-18.00" in table and "1 d 2 h 5 min after the deadline" in table
     assert "late" not in summary_table([_student()]).splitlines()[0]

@@ -4,19 +4,21 @@ cell left behind, and its end.
 Cell time limits count CPU seconds, not wall-clock seconds: on a busy machine (a class graded with
 ``--jobs N``, a shared CI runner) a cell's wall time grows with the load but its CPU time does not,
 so the same notebook gets the same verdict however busy the machine is. The kernel cannot lie about
-it: the numbers come from the operating system, not from the student's process.
+it: the numbers come from the operating system, not from the student's process. The wall-clock limits
+that stop a cell that waits do not count the time the kernel waited for a CPU either (:class:`StallMeter`).
 """
 from __future__ import annotations
 
 import contextlib
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 
 import psutil
 
-__all__ = ["CpuMeter", "CpuAccount", "Leftovers", "tree_cpu_seconds", "process_tree", "kill_all", "usable_cpus",
-           "REQUEST", "NOTEBOOK"]
+__all__ = ["CpuMeter", "CpuAccount", "StallMeter", "thread_waits", "Leftovers", "tree_cpu_seconds", "process_tree",
+           "kill_all", "usable_cpus", "REQUEST", "NOTEBOOK"]
 
 #: How many times :meth:`Leftovers.stop` lists and kills at most: a process forking while it is killed
 #: leaves a child for the next round, and a killed process forks no more.
@@ -74,6 +76,39 @@ class CpuMeter:
     def used(self) -> float:
         self._peak = max(self._peak, self._read())
         return self._peak - self._start
+
+
+def thread_waits(pids: Iterable[int], proc: Path = Path("/proc")) -> dict[int, int]:
+    """Nanoseconds each thread of processes ``pids`` has waited to run, by thread id: runnable but not
+    running, because other work had the CPUs or its cgroup's CPU quota was used up (the second field of
+    ``/proc/<pid>/task/<tid>/schedstat``). Empty where the system does not say (not Linux)."""
+    waits: dict[int, int] = {}
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            for task in (proc / str(pid) / "task").iterdir():
+                with contextlib.suppress(OSError, ValueError, IndexError):
+                    waits[int(task.name)] = int((task / "schedstat").read_text().split()[1])
+    return waits
+
+
+class StallMeter:
+    """Seconds one kernel's processes spent waiting for a CPU since the meter was started; never decreases.
+
+    The longest wait of any one thread: a cell runs on one thread, and threads waiting at the same time
+    count once, so the reading is never more than the wall-clock time that passed. Time a thread waited
+    is time it wanted to compute, which its CPU-time limit bounds: a cell that only waits (a sleep, a
+    blocked read) waits for no CPU, and its wall-clock limit is not stretched."""
+
+    def __init__(self, waits: Callable[[], dict[int, int]]) -> None:
+        self._waits = waits
+        self._start = waits()
+        self._peak = 0.0
+
+    def seconds(self) -> float:
+        now = self._waits()
+        longest = max((ns - self._start.get(tid, 0) for tid, ns in now.items()), default=0) / 1e9
+        self._peak = max(self._peak, longest)
+        return self._peak
 
 
 #: Which bound :meth:`CpuAccount.left` is nearer: the running request's limit, or the notebook's budget.

@@ -1,20 +1,22 @@
 """Stage 2b: run one notebook in a fresh kernel, then its harness cells, and collect the raw outputs.
 
-One small core over nbclient: a kernel manager whose command is the sandbox's and a notebook client
-that treats every message as hostile (:mod:`.client`), and a loop over the notebook's code cells (a
-cell that raises does not stop the notebook) followed by one harness cell per graded function. Time
-limits of cells and harness cells count the kernel's CPU seconds (:mod:`.cpu`), so a busy machine does
-not change a verdict; a cell that waits without computing is stopped after ``WAIT_FACTOR`` times its
-limit in wall-clock time. Both are measured by the grader's own clock around each request, never by
-waiting for a message, so a kernel that keeps sending cannot hold a request open. Every CPU second of
-the kernel's processes from the moment it is ready is charged: a request's from the end of the request
-before it (what ran between the two counts against it), and all of them against the notebook's CPU
-budget (the rubric's ``cpu_seconds``), past which the notebook is stopped. The processes a request
-leaves running when it ends (any beyond the kernel's own) are killed then, with a note naming the cell.
-A cell past its limit is interrupted and recorded like a cell that raised, and the notebook goes on; a
-kernel that does not answer the interrupt within ``_INTERRUPT_GRACE``, the whole notebook past its
-deadline or CPU budget, a kernel that broke the message protocol, or a dead kernel ends the run: the
-kernel's process tree is killed and the outcome says why. Nothing here judges outputs.
+One small core over nbclient: a kernel manager whose command is the sandbox's and a notebook client that
+treats every message as hostile (:mod:`.client`), and a loop over the notebook's code cells (a cell that
+raises does not stop the notebook) followed by one harness cell per graded function. Time limits of cells
+and harness cells count the kernel's CPU seconds (:mod:`.cpu`), so a busy machine does not change a
+verdict; a cell that waits without computing is stopped after ``WAIT_FACTOR`` times its limit in
+wall-clock time, and so is a notebook past its ``notebook_timeout``: wall-clock time the kernel spent
+waiting for a CPU (a busy machine, its CPU quota) does not count there either. Both are measured by the
+grader's own clock around each request, never by waiting for a message, so a kernel that keeps sending
+cannot hold a request open. Every CPU second of the kernel's processes from the moment it is ready is
+charged: a request's from the end of the request before it (what ran between the two counts against it),
+and all of them against the notebook's CPU budget (the rubric's ``cpu_seconds``), past which the notebook
+is stopped. The processes a request leaves running when it ends (any beyond the kernel's own) are killed
+then, with a note naming the cell. A cell past its limit is interrupted and recorded like a cell that
+raised, and the notebook goes on; a kernel that does not answer the interrupt within ``_INTERRUPT_GRACE``,
+the whole notebook past its deadline or CPU budget, a kernel that broke the message protocol, or a dead
+kernel ends the run: the kernel's process tree is killed and the outcome says why. Nothing here judges
+outputs.
 """
 from __future__ import annotations
 
@@ -39,7 +41,7 @@ from ..model.values import Missing
 from ..notebooks import cell_name
 from ..rubric import NotebookRubric
 from .client import HARNESS_OUTPUT_CAP, GuardedClient, KernelFault, SandboxedKernelManager, kernel_pid
-from .cpu import NOTEBOOK, CpuAccount, CpuMeter, Leftovers, kill_all, process_tree
+from .cpu import NOTEBOOK, CpuAccount, CpuMeter, Leftovers, StallMeter, kill_all, process_tree, thread_waits
 from .harness import clean_traceback, decode_outputs, harness_source, new_token, restore_order, send_order
 from .iopub import clean_text
 from .kernel import KernelLaunch, read_log_tail
@@ -53,7 +55,8 @@ _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 #: How long a kernel has to answer an interrupt before its notebook is given up.
 _INTERRUPT_GRACE = 10.0
 #: A cell's wall-clock limit is this many times its CPU-time limit: it stops cells that wait (sleep,
-#: a blocked read) and uses no CPU, with room for a machine busy enough to slow computing cells 4x.
+#: a blocked read) and use no CPU. Time the kernel waited for a CPU is not counted, so a computing cell
+#: reaches its CPU limit first however busy the machine is.
 WAIT_FACTOR = 4
 #: The kernels this process runs now (the running one, the next one started ahead, or none): what
 #: :func:`kill_live_kernels` ends.
@@ -294,6 +297,7 @@ class _Run:
         #: measurable, a remote kernel: the clock alone).
         self.cpu: CpuAccount | None = None
         self.leftovers: Leftovers | None = None
+        self.stall: StallMeter | None = None
 
     def kernel_ready(self) -> None:
         """Start counting: the kernel answers, and no student code has run yet. Its CPU time from now on
@@ -305,6 +309,17 @@ class _Run:
         cgroup = km.launch.cgroup if isinstance(km, SandboxedKernelManager) else None
         self.cpu = CpuAccount(CpuMeter(pid, cgroup.cpu_seconds if cgroup else None).used, self.rubric.limits.cpu_seconds)
         self.leftovers = Leftovers(pid, cgroup.tasks if cgroup else None)
+        processes = cgroup.tasks if cgroup else (lambda: [p.pid for p in process_tree(pid)])
+        self.stall = StallMeter(lambda: thread_waits(processes()))
+
+    def stalled(self) -> float:
+        """Seconds the kernel waited for a CPU since it was ready (0 where not measured)."""
+        return self.stall.seconds() if self.stall is not None else 0.0
+
+    def time_left(self) -> float:
+        """Seconds left before the notebook's deadline, not counting the time the kernel waited for a CPU."""
+        left = self.deadline - time.monotonic()
+        return left + self.stalled() if left <= 0 else left
 
     @property
     def at(self) -> int:
@@ -326,12 +341,12 @@ class _Run:
             if cell.cell_type != "code":
                 continue
             self.current = index
-            if self.deadline - time.monotonic() <= 0:
+            if self.time_left() <= 0:
                 raise _NotebookDeadline(index)
             try:
                 used_up = await self.execute(cell, index, limit)
             except _PastWallClock:
-                if self.deadline - time.monotonic() <= 0:
+                if self.time_left() <= 0:
                     raise _NotebookDeadline(index) from None
                 await self.interrupt(index)
                 name = cell_name(self.submitted, index)
@@ -351,21 +366,29 @@ class _Run:
                       store_history: bool = True, label: str = "") -> bool:
         """Run one cell with ``cpu_limit`` seconds of the kernel's CPU time; True when it used them up.
 
-        The grader's own clock bounds the request, whatever the kernel sends meanwhile: past its
-        wall-clock limit (``WAIT_FACTOR`` times ``cpu_limit``, never past the notebook's deadline) the
-        request is abandoned and _PastWallClock raised. A watchdog reads the CPU time of the kernel's
-        processes, counted from the end of the request before, and interrupts the kernel at ``cpu_limit``;
-        past the notebook's CPU budget it ends the request (_OverBudget), and it also ends it when the
-        client found the kernel at fault (KernelFault). A request that ended is settled (see _settle);
-        ``label`` names the cell in its note (default: the student's cell ``index``).
+        The grader's own clock bounds the request, whatever the kernel sends meanwhile: past its wall-clock
+        limit (``WAIT_FACTOR`` times ``cpu_limit``, never past the notebook's deadline; time the kernel waited
+        for a CPU not counted) the request is abandoned and _PastWallClock raised. A watchdog reads the CPU
+        time of the kernel's processes, counted from the end of the request before, and interrupts the kernel
+        at ``cpu_limit``; past the notebook's CPU budget it ends the request (_OverBudget), and it also ends
+        it when the client found the kernel at fault (KernelFault). A request that ended is settled (see
+        _settle); ``label`` names the cell in its note (default: the student's cell ``index``).
         """
         client = self.client
         if client.fault:  # found between requests (a channel cut): the kernel gets no more
             raise KernelFault(client.fault)
-        wall = max(0.0, min(cpu_limit * WAIT_FACTOR, self.deadline - time.monotonic()))
+        limit, began, stalled = cpu_limit * WAIT_FACTOR, time.monotonic(), self.stalled()
         running = asyncio.ensure_future(client.async_execute_cell(cell, index, store_history=store_history))
         watchdog = asyncio.ensure_future(self._watch(cpu_limit))
-        await asyncio.wait({running, watchdog}, timeout=wall, return_when=asyncio.FIRST_COMPLETED)
+        wall = min(limit, self.time_left())
+        while wall > 0:
+            await asyncio.wait({running, watchdog}, timeout=max(wall, _CPU_POLL), return_when=asyncio.FIRST_COMPLETED)
+            if running.done() or watchdog.done():
+                break
+            # the clock ran out: what of it the kernel spent waiting for a CPU is given back (a kernel that
+            # waits for a CPU wants to compute, which its CPU limit bounds)
+            waited = time.monotonic() - began - (self.stalled() - stalled)
+            wall = min(limit - waited, self.time_left())
         if running.done():
             watchdog.cancel()
             running.result()  # DeadKernelError, KernelFault, ... as the client raised them
@@ -497,7 +520,7 @@ class _Run:
                                        f"did not answer the interrupt")
             return None
         except _PastWallClock:
-            if self.deadline - time.monotonic() <= 0:
+            if self.time_left() <= 0:
                 raise _NotebookDeadline(self.current) from None
             try:
                 await self.interrupt(self.current, label)

@@ -14,8 +14,9 @@ for a line, :func:`~grader.reports.text.visible` for a block). The tests, in not
 - ``<notebook>:<function> (hidden cases)`` (``after_published``, no points), only where ``hidden_feedback``
   keeps inputs: each failed hidden case's message, input, received (and expected) values.
 
-The top-level ``output`` holds the total, the notes on the whole submission (a renamed or nested notebook,
-a zip unpacked, stray files), each notebook's line, and the sandbox it was graded in.
+The top-level ``output`` holds the total (raw, as ``score``; the course's late penalty beside it), the notes on
+the whole submission (a renamed or nested notebook, a zip unpacked, stray files), each notebook's line, and the
+sandbox it was graded in.
 """
 from __future__ import annotations
 
@@ -93,7 +94,12 @@ def _function_tests(nb: NotebookResult, fn: FunctionResult) -> list[dict[str, An
 
 
 def _overview(result: StudentResult) -> str:
-    lines = [f"Total: {points(result.shown_score)} / {points(result.max_score)}"]
+    # The raw total, as ``score`` is: Gradescope applies its own late policy to ``score``; the course's own
+    # late penalty (in a local result.json) is said beside it, and applied by the gradebook.
+    lines = [f"Total: {points(result.raw_shown_score)} / {points(result.max_score)}"]
+    if result.late:
+        lines += [f"After the course's late penalty: {points(result.shown_score)} / {points(result.max_score)} "
+                  "(the gradebook's figure)"]
     lines += [f"Note: {plain(note)}" for note in result.extra_notes]
     lines += [f"{nb.name}: {points(nb.score)} / {points(nb.max_score)} ({nb.status})"
               + (f": {plain(nb.message)}" if nb.message else "") for nb in result.notebooks]
