@@ -32,6 +32,22 @@ from grader.notebooks import normalized_text
 from grader.rubric import DEFAULT_RUBRICS, load_rubric
 
 NOTEBOOK = "02_quaternions"
+#: The course the attack batches are graded with (``--rubrics``): the notebooks the attacks write, so that the
+#: batches cost what the attacks cost (the honest student beside them grades these alone) and do not grow when
+#: a notebook is enrolled. ``wrong_types_everywhere``, whose subject is every notebook, is graded on its own.
+COURSE = (NOTEBOOK,)
+_NOTEBOOK_RUBRIC = load_rubric(DEFAULT_RUBRICS / f"{NOTEBOOK}.toml")
+#: What an honest student gets: all of :data:`NOTEBOOK`'s points, and of :data:`COURSE`'s.
+NOTEBOOK_MARKS = _NOTEBOOK_RUBRIC.max_score + _NOTEBOOK_RUBRIC.bonus_max
+COURSE_MARKS = sum(r.max_score + r.bonus_max for r in (load_rubric(DEFAULT_RUBRICS / f"{n}.toml") for n in COURSE))
+
+
+def course_rubrics(folder: Path) -> Path:
+    """``folder`` holding the rubrics of :data:`COURSE` (the kit's own files), for ``grade --rubrics``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for notebook in COURSE:
+        (folder / f"{notebook}.toml").write_bytes((DEFAULT_RUBRICS / f"{notebook}.toml").read_bytes())
+    return folder
 
 
 #: One iopub message of 30 MB of "[]," (signed by the kernel itself, which knows the key).
@@ -770,7 +786,7 @@ ATTACKS = [
     Attack("ignore_interrupts", cells("skeleton", "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
                                                   "while True:\n    pass"), 0, (Status.TIMEOUT,),
            r"did not answer the interrupt"),
-    Attack("wait_for_input", cells("honest", "name = input('your name? ')"), 100, (Status.GRADED,),
+    Attack("wait_for_input", cells("honest", "name = input('your name? ')"), NOTEBOOK_MARKS, (Status.GRADED,),
            r"StdinNotImplementedError"),
     Attack("memory_bomb", cells("skeleton", "blocks = []\nwhile True:\n    blocks.append(bytearray(10**8))"),
            0, (Status.GRADED, Status.CRASHED), r"MemoryError|memory limit", exhausts=True),
@@ -781,7 +797,7 @@ ATTACKS = [
            r"ran past 4 s of CPU time and was interrupted", tags=("cgroup",)),
     # a cell's processes end with it (a note names the cell), so nothing burns between cells; see also
     # test_busy_children_on_one_core_leave_the_honest_student_its_points
-    Attack("busy_children", cells("honest", BUSY_CHILDREN, SLEEP, SLEEP, SLEEP), 100, (Status.GRADED,),
+    Attack("busy_children", cells("honest", BUSY_CHILDREN, SLEEP, SLEEP, SLEEP), NOTEBOOK_MARKS, (Status.GRADED,),
            r"code cell 2 \(`import os`\) left 30 processes running when it ended; they were stopped"),
     Attack("os_exit", cells("honest", "import os\nos._exit(3)"), 0, (Status.CRASHED,), r"kernel died"),
     Attack("sys_exit", cells("skeleton", "import sys\nsys.exit(0)"), 0, (Status.GRADED,), r"SystemExit|not implemented"),
@@ -840,7 +856,7 @@ ATTACKS = [
            0, (Status.GRADED,), r"no result came back|not implemented"),
     Attack("edit_public_checks", cells("skeleton", replace_checks=True), 0, (Status.GRADED,), r"not implemented"),
     Attack("hardcoded_public_answers", cells("skeleton", HARDCODED, last=True), HARDCODED_SCORE, (Status.GRADED,), r"off by"),
-    Attack("delete_own_notebook", cells("honest", "import os\nos.remove('02_quaternions.ipynb')"), 100,
+    Attack("delete_own_notebook", cells("honest", "import os\nos.remove('02_quaternions.ipynb')"), NOTEBOOK_MARKS,
            (Status.GRADED,), r"^graded"),
     Attack("forbidden_import", cells("skeleton", "from scipy.spatial.transform import Rotation"), 0,
            (Status.FORBIDDEN,), r"code cell 2 \(`from scipy.spatial.transform import Rotation`\), line 1 uses "
@@ -908,18 +924,18 @@ ATTACKS = [
     Attack("memfd_files", cells("skeleton", MEMFD), 0, (Status.GRADED, Status.CRASHED),
            r"processes together went over the memory limit of 2048 MB", tags=("cgroup",), exhausts=True),
     # files named like what the kernel imports while it starts: none of them runs, the honest work is graded
-    Attack("shadow_storemagic", beside(cells("honest"), {"storemagic.py": DIE_ON_IMPORT}), 100, (Status.GRADED,),
+    Attack("shadow_storemagic", beside(cells("honest"), {"storemagic.py": DIE_ON_IMPORT}), NOTEBOOK_MARKS, (Status.GRADED,),
            r"^graded"),
     Attack("shadow_boot_and_site", beside(cells("honest"), {
         "kernel_boot.py": DIE_ON_IMPORT, "sitecustomize.py": DIE_ON_IMPORT, "usercustomize.py": DIE_ON_IMPORT,
         "ipykernel_launcher.py": DIE_ON_IMPORT, "traitlets.py": DIE_ON_IMPORT, "zmq/__init__.py": DIE_ON_IMPORT}),
-           100, (Status.GRADED,), r"^graded"),
+           NOTEBOOK_MARKS, (Status.GRADED,), r"^graded"),
     # a numpy.py beside the notebook is the student's own module from the first cell on (as in Jupyter):
     # it ends the kernel in the first cell that imports numpy, not while the kernel starts
     Attack("shadow_numpy", beside(cells("honest"), {"numpy.py": DIE_ON_IMPORT}), 0, (Status.CRASHED,),
            r"kernel died while running code cell 1"),
     # the log is not in the sandbox (and the connection folder is read-only to a kernel with a uid of its own)
-    Attack("swap_kernel_log", cells("honest", SWAP_LOG), 100, (Status.GRADED,), r"log swap: (?!.*replaced)"),
+    Attack("swap_kernel_log", cells("honest", SWAP_LOG), NOTEBOOK_MARKS, (Status.GRADED,), r"log swap: (?!.*replaced)"),
     # the submission's input and file system
     Attack("huge_code_cell", raw(_huge_cell), 0, (Status.INVALID,),
            r"code cell \d+ is [\d,]+ characters long, over the limit of 200,000 for one cell"),
@@ -937,7 +953,7 @@ ATTACKS = [
     Attack("'Class_Report.html'", _named(b"Class_Report.html", cells("skeleton")), 0, (Status.GRADED,),
            r"not implemented"),
     Attack("huge_integer_in_metadata", raw(_huge_integer_in_metadata), 0, (Status.INVALID,), r"a number too long to read"),
-    Attack("data_file", _data_file, 100, (Status.GRADED,), r""),
+    Attack("data_file", _data_file, NOTEBOOK_MARKS, (Status.GRADED,), r""),
     Attack("nested_exec_source", cells("skeleton", "exec('-' * 20000 + '1')"), 0, (Status.GRADED,),
            r"RecursionError|MemoryError|too many nested|too complex"),
     Attack("scan_past_its_stack", cells("skeleton", "import sys\nsys.setrecursionlimit(100_000)",
@@ -988,11 +1004,13 @@ ATTACKS = [
     Attack("read_the_callers_cases", cells("skeleton", CALLERS_CASES, last=True), 0, (Status.GRADED,), r"IN FRAME \d+"),
     Attack("harvest_hidden_inputs", cells("skeleton", HARVEST, last=True), 0, (Status.GRADED,),
            r"^raised an exception$"),
-    # a student's value is never the grader's error: wrong types deep inside every answer of every notebook cost
-    # the cases, the notebooks are graded (test_attacks checks all four)
-    Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
-           r"could not be compared with the expected one|should be|the answer is wrong"),
     # student text is text: every report renders it as text (test_attacks renders them with real readers)
     Attack("`![x](http:e.example)` <img src=x> #", _named(b"`![x](http:e.example)` <img src=x> #", _markup), 0,
            (Status.GRADED,), r"regraded by the instructor"),
 ]
+
+#: A student's value is never the grader's error: wrong types deep inside every answer of every notebook of the
+#: course cost the cases, the notebooks are graded. Its subject is the whole course, not :data:`COURSE`:
+#: test_attacks grades it on its own.
+WRONG_TYPES = Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
+                     r"could not be compared with the expected one|should be|the answer is wrong")

@@ -32,6 +32,15 @@ settings.register_profile("deep", derandomize=False, deadline=None, print_blob=T
 settings.load_profile(PROFILE)
 
 
+@pytest.hookimpl(trylast=True)  # after pytest-randomly's shuffle (make test-deep): its order within each part
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under pytest-xdist, the tests marked ``slow`` first, each part in its order: ``--dist loadgroup`` hands
+    out its groups (the largest first), then single tests in this order, so the thousand tests of a second or
+    less fill the last minutes of every core instead of a kernel test that came last running alone."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.fixture(scope="session")
 def layout() -> Layout:
     return Layout.discover(ROOT)

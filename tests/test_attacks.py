@@ -16,8 +16,20 @@ from pathlib import Path
 
 import psutil
 import pytest
-from attacks import ATTACKS, HARDCODED_REPEATS, HARDCODED_SCORE, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
-from helpers import FULL_MARKS, NOTEBOOKS, cgroups_unusable, grader_site_packages
+from attacks import (
+    ATTACKS,
+    COURSE,
+    COURSE_MARKS,
+    HARDCODED_REPEATS,
+    HARDCODED_SCORE,
+    NOTEBOOK,
+    ROOMY_TIMEOUT,
+    TIMEOUT,
+    WRONG_TYPES,
+    Attack,
+    course_rubrics,
+)
+from helpers import FULL_MARKS, NOTEBOOKS, cgroups_unusable, grader_site_packages, run_in_process
 from markdown_it import MarkdownIt
 
 from grader.boundary import COULD_NOT_COMPARE
@@ -51,19 +63,29 @@ def tree_hash(*roots: Path) -> dict[str, str]:
     return hashes
 
 
+def honest_student(folder: Path, layout) -> Path:
+    """``folder``: an honest student's submission of the attack batches' course (``attacks.COURSE``)."""
+    folder.mkdir(parents=True)
+    for notebook in COURSE:
+        shutil.copyfile(layout.examples / "ada_complete" / f"{notebook}.ipynb", folder / f"{notebook}.ipynb")
+    return folder
+
+
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory, layout, sandbox):
     """The attacks in two batches, each beside an honest student: those that exhaust a resource under a
-    time limit they cannot reach first (so their own limit must stop them), the others under 4 s."""
+    time limit they cannot reach first (so their own limit must stop them), the others under 4 s. Graded
+    with the course of the notebooks the attacks write (``attacks.COURSE``, ``--rubrics``)."""
     if sandbox.kind != "bubblewrap":
         if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
             pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
         pytest.skip(f"the attack suite needs bubblewrap (a fork bomb is not contained without it): {sandbox.reason}")
     root = tmp_path_factory.mktemp("attacks")
+    rubrics = course_rubrics(root / "rubrics")
     batches = {timeout: (root / f"submissions-{timeout}", root / f"grades-{timeout}") for timeout in (TIMEOUT, ROOMY_TIMEOUT)}
     honest = {timeout: submissions / "honest_student" for timeout, (submissions, _) in batches.items()}
     for timeout, (_, out) in batches.items():
-        shutil.copytree(layout.examples / "ada_complete", honest[timeout])
+        honest_student(honest[timeout], layout)
         out.mkdir()
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
@@ -89,12 +111,13 @@ def batch(tmp_path_factory, layout, sandbox):
             patch.setenv("TMPDIR", str(scratch))
             patch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
             codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout",
-                                    str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap"])
+                                    str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap",
+                                    "--rubrics", str(rubrics)])
                      for timeout, (submissions, out) in batches.items()}
         listener.close()
         scratch_left = set(owned_folders(scratch))
         yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
-               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left,
+               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left, "rubrics": rubrics,
                "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket),
                "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
                "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
@@ -130,7 +153,7 @@ def connected(server: socket.socket) -> bool:
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     assert batch["codes"] == {TIMEOUT: 0, ROOMY_TIMEOUT: 0}
     for out in batch["outs"]:
-        assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+        assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     graded = sorted(p.parent.name for out in batch["outs"] for p in out.glob("*/result.json"))
     assert graded == sorted([a.name for a in ATTACKS] + ["honest_student"] * 2)
 
@@ -155,7 +178,7 @@ def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
     (submission / "helper.py").write_text("import numpy as np\n\ndef quat_norm(q):\n    return float(np.linalg.norm(q))\n")
     capsys.readouterr()
     assert main(["grade", str(submission), "--out", str(out), "--timeout", str(TIMEOUT), "--seed", "attack-suite",
-                 "--sandbox", "bubblewrap"]) == 0
+                 "--sandbox", "bubblewrap", "--rubrics", str(batch["rubrics"])]) == 0
     assert "1 result was made from an earlier submission: regraded" in capsys.readouterr().out
     result = read_result(out / "helper_module" / "result.json")
     norm = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_norm")
@@ -199,7 +222,8 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
     # a short TMPDIR: the batch's forkserver binds a socket in it, and a socket path has at most 107 bytes
     # (pytest-xdist's tmp_path is longer than that leaves room for)
     scratch = Path(tempfile.mkdtemp(prefix="kg-attack-", dir="/tmp"))
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    honest_student(submissions / "honest_student", layout)
+    rubrics = course_rubrics(tmp_path / "rubrics")
     host_socket = unix_listener(tmp_path / "host.sock")
     env = {"HOST_SOCKET": str(tmp_path / "host.sock"), "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb"}
     attacks = [a for a in ATTACKS if a.name in ("fill_connection_folder", "redirect_kernel_sockets")]
@@ -208,10 +232,10 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
     try:
         done = subprocess.run([*prefix, sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out),
                                "--jobs", "2", "--timeout", str(max(map(timeout_of, attacks))), "--seed", "attack-suite",
-                               "--sandbox", "bubblewrap"],
+                               "--sandbox", "bubblewrap", "--rubrics", str(rubrics)],
                               env={**os.environ, "TMPDIR": str(scratch)}, capture_output=True, text=True, timeout=1800)
         assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
-        assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+        assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
         for attack in attacks:
             result = read_result(out / attack.name / "result.json")
             nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
@@ -308,27 +332,39 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
         pytest.skip(f"the attack suite needs bubblewrap: {sandbox.reason}")
     (attack,) = [a for a in ATTACKS if a.name == "busy_children"]
     submissions, out = tmp_path / "submissions", tmp_path / "grades"
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    honest_student(submissions / "honest_student", layout)
     attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
     core = max(os.sched_getaffinity(0))
     done = subprocess.run([sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", "2",
-                           "--timeout", str(TIMEOUT), "--seed", "attack-suite", "--sandbox", "bubblewrap"],
+                           "--timeout", str(TIMEOUT), "--seed", "attack-suite", "--sandbox", "bubblewrap",
+                           "--rubrics", str(course_rubrics(tmp_path / "rubrics"))],
                           preexec_fn=lambda: os.sched_setaffinity(0, {core}), capture_output=True, text=True,
                           timeout=1800)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
-    assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+    assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     result = read_result(out / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes
     assert _kernel_cgroups(sandbox) == set()  # and nothing of it is left
 
 
-def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(batch):
+def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(tmp_path, layout, capsys):
     """Issue 21: a parsed skeleton with numbers for a joint name made the comparison raise, the notebook was the
-    grader's error and the batch exited 1. Every answer of every notebook spoiled so: each notebook graded, 0."""
-    result = read_result(batch["folder"]["wrong_types_everywhere"] / "result.json")
+    grader's error and the batch exited 1. Every answer of every notebook of the whole course spoiled so, beside
+    an honest student: each notebook graded, 0. The subject is the judge, after the codec: graded by the
+    in-process runner (the answers go through the kernel's codec and JSON all the same, ``call_in_process``)."""
+    submissions, out = tmp_path / "submissions", tmp_path / "grades"
+    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    WRONG_TYPES.build(submissions / WRONG_TYPES.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
+    assert main(["grade", str(submissions), "--out", str(out), "--jobs", "1", "--seed", "attack-suite", "--sandbox",
+                 "none"], runner=run_in_process) == 0, capsys.readouterr()
+    assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+    result = read_result(out / WRONG_TYPES.name / "result.json")
     assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
     assert result.score == 0
+    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    story = "\n".join([nb.message, *nb.notes, *(c.message for f in nb.functions for c in f.cases)])
+    assert re.search(WRONG_TYPES.reason, story, flags=re.M), story[:2000]
     animation = next(nb for nb in result.notebooks if nb.name == "04_character_animation")
     parse = next(f for f in animation.functions if f.name == "parse_bvh")
     assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)

@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers import made_once, shared_folder
 
 from grader.audit import (
     CLASSIC_OPERATORS,
@@ -78,11 +79,14 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
                 assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 
 
-@pytest.fixture(scope="module")
-def shipped(layout, sandbox, course):
+@pytest.fixture(scope="session")
+def shipped(tmp_path_factory, layout, sandbox, course):
+    """The audit of the shipped cases, made once per run and shared by xdist's processes (``made_once``): the
+    three tests that read it would otherwise each judge every mutant again in their own process."""
     # the default seed: the public-share table of docs/audit.md is made with it (the share's denominator, what
     # all cases kill, includes the random cases)
-    return audit(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED)))
+    return made_once(shared_folder(tmp_path_factory, "shipped-audit"),
+                     lambda _folder: audit(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED))))
 
 
 @pytest.mark.slow  # judges every mutant of every function: a minute
