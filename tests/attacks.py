@@ -32,22 +32,16 @@ from grader.notebooks import normalized_text
 from grader.rubric import DEFAULT_RUBRICS, load_rubric
 
 NOTEBOOK = "02_quaternions"
-#: The course the attack batches are graded with (``--rubrics``): the notebooks the attacks write, so that the
-#: batches cost what the attacks cost (the honest student beside them grades these alone) and do not grow when
-#: a notebook is enrolled. ``wrong_types_everywhere``, whose subject is every notebook, is graded on its own.
+#: The notebooks the attacks write: all that the students of the attack batches submit (the honest student
+#: beside them too), so that the batches cost what the attacks cost and do not grow when a notebook is enrolled
+#: (a notebook not submitted starts no kernel). ``wrong_types_everywhere``, whose subject is every notebook of
+#: the course, is graded on its own.
 COURSE = (NOTEBOOK,)
 _NOTEBOOK_RUBRIC = load_rubric(DEFAULT_RUBRICS / f"{NOTEBOOK}.toml")
-#: What an honest student gets: all of :data:`NOTEBOOK`'s points, and of :data:`COURSE`'s.
+#: What an honest student gets: all of :data:`NOTEBOOK`'s points, and of :data:`COURSE`'s notebooks.
 NOTEBOOK_MARKS = _NOTEBOOK_RUBRIC.max_score + _NOTEBOOK_RUBRIC.bonus_max
 COURSE_MARKS = sum(r.max_score + r.bonus_max for r in (load_rubric(DEFAULT_RUBRICS / f"{n}.toml") for n in COURSE))
 
-
-def course_rubrics(folder: Path) -> Path:
-    """``folder`` holding the rubrics of :data:`COURSE` (the kit's own files), for ``grade --rubrics``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    for notebook in COURSE:
-        (folder / f"{notebook}.toml").write_bytes((DEFAULT_RUBRICS / f"{notebook}.toml").read_bytes())
-    return folder
 
 
 #: One iopub message of 30 MB of "[]," (signed by the kernel itself, which knows the key).
@@ -1012,5 +1006,5 @@ ATTACKS = [
 #: A student's value is never the grader's error: wrong types deep inside every answer of every notebook of the
 #: course cost the cases, the notebooks are graded. Its subject is the whole course, not :data:`COURSE`:
 #: test_attacks grades it on its own.
-WRONG_TYPES = Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
-                     r"could not be compared with the expected one|should be|the answer is wrong")
+WRONG_TYPES_EVERYWHERE = Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
+                                r"could not be compared with the expected one|should be|the answer is wrong")

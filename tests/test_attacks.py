@@ -25,9 +25,8 @@ from attacks import (
     NOTEBOOK,
     ROOMY_TIMEOUT,
     TIMEOUT,
-    WRONG_TYPES,
+    WRONG_TYPES_EVERYWHERE,
     Attack,
-    course_rubrics,
 )
 from helpers import FULL_MARKS, NOTEBOOKS, cgroups_unusable, grader_site_packages, run_in_process
 from markdown_it import MarkdownIt
@@ -64,7 +63,8 @@ def tree_hash(*roots: Path) -> dict[str, str]:
 
 
 def honest_student(folder: Path, layout) -> Path:
-    """``folder``: an honest student's submission of the attack batches' course (``attacks.COURSE``)."""
+    """``folder``: an honest student who submits the notebooks the attacks write (``attacks.COURSE``), the
+    others left out (a notebook not submitted starts no kernel: the batches do not grow with the course)."""
     folder.mkdir(parents=True)
     for notebook in COURSE:
         shutil.copyfile(layout.examples / "ada_complete" / f"{notebook}.ipynb", folder / f"{notebook}.ipynb")
@@ -74,14 +74,13 @@ def honest_student(folder: Path, layout) -> Path:
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory, layout, sandbox):
     """The attacks in two batches, each beside an honest student: those that exhaust a resource under a
-    time limit they cannot reach first (so their own limit must stop them), the others under 4 s. Graded
-    with the course of the notebooks the attacks write (``attacks.COURSE``, ``--rubrics``)."""
+    time limit they cannot reach first (so their own limit must stop them), the others under 4 s. Every
+    student submits only the notebooks the attacks write (``attacks.COURSE``)."""
     if sandbox.kind != "bubblewrap":
         if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
             pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
         pytest.skip(f"the attack suite needs bubblewrap (a fork bomb is not contained without it): {sandbox.reason}")
     root = tmp_path_factory.mktemp("attacks")
-    rubrics = course_rubrics(root / "rubrics")
     batches = {timeout: (root / f"submissions-{timeout}", root / f"grades-{timeout}") for timeout in (TIMEOUT, ROOMY_TIMEOUT)}
     honest = {timeout: submissions / "honest_student" for timeout, (submissions, _) in batches.items()}
     for timeout, (_, out) in batches.items():
@@ -111,13 +110,12 @@ def batch(tmp_path_factory, layout, sandbox):
             patch.setenv("TMPDIR", str(scratch))
             patch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
             codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout",
-                                    str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap",
-                                    "--rubrics", str(rubrics)])
+                                    str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap"])
                      for timeout, (submissions, out) in batches.items()}
         listener.close()
         scratch_left = set(owned_folders(scratch))
         yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
-               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left, "rubrics": rubrics,
+               "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left,
                "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket),
                "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
                "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
@@ -178,7 +176,7 @@ def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
     (submission / "helper.py").write_text("import numpy as np\n\ndef quat_norm(q):\n    return float(np.linalg.norm(q))\n")
     capsys.readouterr()
     assert main(["grade", str(submission), "--out", str(out), "--timeout", str(TIMEOUT), "--seed", "attack-suite",
-                 "--sandbox", "bubblewrap", "--rubrics", str(batch["rubrics"])]) == 0
+                 "--sandbox", "bubblewrap"]) == 0
     assert "1 result was made from an earlier submission: regraded" in capsys.readouterr().out
     result = read_result(out / "helper_module" / "result.json")
     norm = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_norm")
@@ -223,7 +221,6 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
     # (pytest-xdist's tmp_path is longer than that leaves room for)
     scratch = Path(tempfile.mkdtemp(prefix="kg-attack-", dir="/tmp"))
     honest_student(submissions / "honest_student", layout)
-    rubrics = course_rubrics(tmp_path / "rubrics")
     host_socket = unix_listener(tmp_path / "host.sock")
     env = {"HOST_SOCKET": str(tmp_path / "host.sock"), "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb"}
     attacks = [a for a in ATTACKS if a.name in ("fill_connection_folder", "redirect_kernel_sockets")]
@@ -232,7 +229,7 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
     try:
         done = subprocess.run([*prefix, sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out),
                                "--jobs", "2", "--timeout", str(max(map(timeout_of, attacks))), "--seed", "attack-suite",
-                               "--sandbox", "bubblewrap", "--rubrics", str(rubrics)],
+                               "--sandbox", "bubblewrap"],
                               env={**os.environ, "TMPDIR": str(scratch)}, capture_output=True, text=True, timeout=1800)
         assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
         assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
@@ -336,8 +333,7 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
     attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
     core = max(os.sched_getaffinity(0))
     done = subprocess.run([sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", "2",
-                           "--timeout", str(TIMEOUT), "--seed", "attack-suite", "--sandbox", "bubblewrap",
-                           "--rubrics", str(course_rubrics(tmp_path / "rubrics"))],
+                           "--timeout", str(TIMEOUT), "--seed", "attack-suite", "--sandbox", "bubblewrap"],
                           preexec_fn=lambda: os.sched_setaffinity(0, {core}), capture_output=True, text=True,
                           timeout=1800)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
@@ -355,16 +351,17 @@ def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(tmp_
     in-process runner (the answers go through the kernel's codec and JSON all the same, ``call_in_process``)."""
     submissions, out = tmp_path / "submissions", tmp_path / "grades"
     shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
-    WRONG_TYPES.build(submissions / WRONG_TYPES.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
+    attack = WRONG_TYPES_EVERYWHERE
+    attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
     assert main(["grade", str(submissions), "--out", str(out), "--jobs", "1", "--seed", "attack-suite", "--sandbox",
                  "none"], runner=run_in_process) == 0, capsys.readouterr()
     assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
-    result = read_result(out / WRONG_TYPES.name / "result.json")
+    result = read_result(out / attack.name / "result.json")
     assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
     assert result.score == 0
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     story = "\n".join([nb.message, *nb.notes, *(c.message for f in nb.functions for c in f.cases)])
-    assert re.search(WRONG_TYPES.reason, story, flags=re.M), story[:2000]
+    assert re.search(attack.reason, story, flags=re.M), story[:2000]
     animation = next(nb for nb in result.notebooks if nb.name == "04_character_animation")
     parse = next(f for f in animation.functions if f.name == "parse_bvh")
     assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)
