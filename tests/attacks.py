@@ -1005,6 +1005,6 @@ ATTACKS = [
 
 #: A student's value is never the grader's error: wrong types deep inside every answer of every notebook of the
 #: course cost the cases, the notebooks are graded. Its subject is the whole course, not :data:`COURSE`:
-#: test_attacks grades it on its own.
+#: tests/test_wrong_types.py grades it on its own, through the in-process runner.
 WRONG_TYPES_EVERYWHERE = Attack("wrong_types_everywhere", _wrong_types, 0, (Status.GRADED,),
                                 r"could not be compared with the expected one|should be|the answer is wrong")

@@ -25,13 +25,11 @@ from attacks import (
     NOTEBOOK,
     ROOMY_TIMEOUT,
     TIMEOUT,
-    WRONG_TYPES_EVERYWHERE,
     Attack,
 )
-from helpers import FULL_MARKS, NOTEBOOKS, cgroups_unusable, grader_site_packages, run_in_process
+from helpers import cgroups_unusable, grader_site_packages
 from markdown_it import MarkdownIt
 
-from grader.boundary import COULD_NOT_COMPARE
 from grader.cli import main
 from grader.engine import cgroup
 from grader.model.status import Status
@@ -342,30 +340,6 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes
     assert _kernel_cgroups(sandbox) == set()  # and nothing of it is left
-
-
-def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(tmp_path, layout, capsys):
-    """Issue 21: a parsed skeleton with numbers for a joint name made the comparison raise, the notebook was the
-    grader's error and the batch exited 1. Every answer of every notebook of the whole course spoiled so, beside
-    an honest student: each notebook graded, 0. The subject is the judge, after the codec: graded by the
-    in-process runner (the answers go through the kernel's codec and JSON all the same, ``call_in_process``)."""
-    submissions, out = tmp_path / "submissions", tmp_path / "grades"
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
-    attack = WRONG_TYPES_EVERYWHERE
-    attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
-    assert main(["grade", str(submissions), "--out", str(out), "--jobs", "1", "--seed", "attack-suite", "--sandbox",
-                 "none"], runner=run_in_process) == 0, capsys.readouterr()
-    assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
-    result = read_result(out / attack.name / "result.json")
-    assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
-    assert result.score == 0
-    nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
-    story = "\n".join([nb.message, *nb.notes, *(c.message for f in nb.functions for c in f.cases)])
-    assert re.search(attack.reason, story, flags=re.M), story[:2000]
-    animation = next(nb for nb in result.notebooks if nb.name == "04_character_animation")
-    parse = next(f for f in animation.functions if f.name == "parse_bvh")
-    assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)
-    assert any(note.startswith("parse_bvh: the answer of") and "could not be compared" in note for note in animation.notes)
 
 
 MARKDOWN = MarkdownIt("commonmark", {"linkify": True}).enable(["table", "strikethrough", "linkify"])
