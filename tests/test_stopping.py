@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("leftovers")]
 #: How long the test waits for a first result, and then for the stopped process to end: bounds against
 #: a hang, far above what either takes.
 FIRST_RESULT_S, STOPPED_S = 600, 120
-#: The class the batches are stopped by SIGTERM in: three of the example students (complete, untouched, buggy: 12 notebooks,
+#: The class the batches are stopped in: three of the example students (complete, untouched, buggy: 12 notebooks,
 #: so that a stop after the first result lands mid-batch at --jobs 2 too), not the whole class (eve's stray loop
 #: alone costs 30 s of CPU a run). A student's result does not depend on the class it is graded in
 #: (test_scheduling), so theirs are ``graded_examples``' and so are their rows of its gradebook.
@@ -47,13 +47,13 @@ def rows_of_class(gradebook: bytes) -> bytes:
 def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tmp_path, layout, sandbox_option,
                                                                   graded_examples):
     out = tmp_path / "out"
-    # Ctrl-C stops the whole example class: with the three students, one run under heavy load ignored the SIGINT
-    # that came with the first result and graded on to the end (exit 0); not yet understood
-    submissions = small_class(layout, tmp_path / "submissions") if how == "SIGTERM" else layout.examples
+    submissions = small_class(layout, tmp_path / "submissions")
     argv = [sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", str(jobs),
             "--seed", EXAMPLES_SEED, *sandbox_option]
-    grading = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               start_new_session=True)  # a process group of its own, as a terminal gives it
+    # a process group of its own and Ctrl-C's default action, as a terminal gives them (a shell starts a background
+    # job, e.g. this test run, with SIGINT ignored, and an ignored signal stays ignored in every child)
+    grading = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     waited = time.monotonic()
     while not list(out.glob("*/result.json")) and grading.poll() is None:
         assert time.monotonic() - waited < FIRST_RESULT_S, "no student was graded"
