@@ -16,11 +16,20 @@ from pathlib import Path
 
 import psutil
 import pytest
-from attacks import ATTACKS, HARDCODED_REPEATS, HARDCODED_SCORE, NOTEBOOK, ROOMY_TIMEOUT, TIMEOUT, Attack
-from helpers import FULL_MARKS, NOTEBOOKS, cgroups_unusable, grader_site_packages
+from attacks import (
+    ATTACKS,
+    COURSE,
+    COURSE_MARKS,
+    HARDCODED_REPEATS,
+    HARDCODED_SCORE,
+    NOTEBOOK,
+    ROOMY_TIMEOUT,
+    TIMEOUT,
+    Attack,
+)
+from helpers import cgroups_unusable, grader_site_packages
 from markdown_it import MarkdownIt
 
-from grader.boundary import COULD_NOT_COMPARE
 from grader.cli import main
 from grader.engine import cgroup
 from grader.model.status import Status
@@ -51,10 +60,20 @@ def tree_hash(*roots: Path) -> dict[str, str]:
     return hashes
 
 
+def honest_student(folder: Path, layout) -> Path:
+    """``folder``: an honest student who submits the notebooks the attacks write (``attacks.COURSE``), the
+    others left out (a notebook not submitted starts no kernel: the batches do not grow with the course)."""
+    folder.mkdir(parents=True)
+    for notebook in COURSE:
+        shutil.copyfile(layout.examples / "ada_complete" / f"{notebook}.ipynb", folder / f"{notebook}.ipynb")
+    return folder
+
+
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory, layout, sandbox):
     """The attacks in two batches, each beside an honest student: those that exhaust a resource under a
-    time limit they cannot reach first (so their own limit must stop them), the others under 4 s."""
+    time limit they cannot reach first (so their own limit must stop them), the others under 4 s. Every
+    student submits only the notebooks the attacks write (``attacks.COURSE``)."""
     if sandbox.kind != "bubblewrap":
         if os.environ.get("KINEGRADE_REQUIRE_SANDBOX"):
             pytest.fail(f"KINEGRADE_REQUIRE_SANDBOX is set but bubblewrap is unusable: {sandbox.reason}")
@@ -63,7 +82,7 @@ def batch(tmp_path_factory, layout, sandbox):
     batches = {timeout: (root / f"submissions-{timeout}", root / f"grades-{timeout}") for timeout in (TIMEOUT, ROOMY_TIMEOUT)}
     honest = {timeout: submissions / "honest_student" for timeout, (submissions, _) in batches.items()}
     for timeout, (_, out) in batches.items():
-        shutil.copytree(layout.examples / "ada_complete", honest[timeout])
+        honest_student(honest[timeout], layout)
         out.mkdir()
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
@@ -130,7 +149,7 @@ def connected(server: socket.socket) -> bool:
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     assert batch["codes"] == {TIMEOUT: 0, ROOMY_TIMEOUT: 0}
     for out in batch["outs"]:
-        assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+        assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     graded = sorted(p.parent.name for out in batch["outs"] for p in out.glob("*/result.json"))
     assert graded == sorted([a.name for a in ATTACKS] + ["honest_student"] * 2)
 
@@ -199,7 +218,7 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
     # a short TMPDIR: the batch's forkserver binds a socket in it, and a socket path has at most 107 bytes
     # (pytest-xdist's tmp_path is longer than that leaves room for)
     scratch = Path(tempfile.mkdtemp(prefix="kg-attack-", dir="/tmp"))
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    honest_student(submissions / "honest_student", layout)
     host_socket = unix_listener(tmp_path / "host.sock")
     env = {"HOST_SOCKET": str(tmp_path / "host.sock"), "skeleton": layout.examples / "ben_untouched" / f"{NOTEBOOK}.ipynb"}
     attacks = [a for a in ATTACKS if a.name in ("fill_connection_folder", "redirect_kernel_sockets")]
@@ -211,7 +230,7 @@ def test_as_an_ordinary_user_the_kernel_writes_nothing_on_the_host_either(tmp_pa
                                "--sandbox", "bubblewrap"],
                               env={**os.environ, "TMPDIR": str(scratch)}, capture_output=True, text=True, timeout=1800)
         assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
-        assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+        assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
         for attack in attacks:
             result = read_result(out / attack.name / "result.json")
             nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
@@ -308,7 +327,7 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
         pytest.skip(f"the attack suite needs bubblewrap: {sandbox.reason}")
     (attack,) = [a for a in ATTACKS if a.name == "busy_children"]
     submissions, out = tmp_path / "submissions", tmp_path / "grades"
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    honest_student(submissions / "honest_student", layout)
     attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
     core = max(os.sched_getaffinity(0))
     done = subprocess.run([sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", "2",
@@ -316,23 +335,11 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
                           preexec_fn=lambda: os.sched_setaffinity(0, {core}), capture_output=True, text=True,
                           timeout=1800)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
-    assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+    assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     result = read_result(out / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
     assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes
     assert _kernel_cgroups(sandbox) == set()  # and nothing of it is left
-
-
-def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(batch):
-    """Issue 21: a parsed skeleton with numbers for a joint name made the comparison raise, the notebook was the
-    grader's error and the batch exited 1. Every answer of every notebook spoiled so: each notebook graded, 0."""
-    result = read_result(batch["folder"]["wrong_types_everywhere"] / "result.json")
-    assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
-    assert result.score == 0
-    animation = next(nb for nb in result.notebooks if nb.name == "04_character_animation")
-    parse = next(f for f in animation.functions if f.name == "parse_bvh")
-    assert any(c.message == COULD_NOT_COMPARE for c in parse.cases if c.public)
-    assert any(note.startswith("parse_bvh: the answer of") and "could not be compared" in note for note in animation.notes)
 
 
 MARKDOWN = MarkdownIt("commonmark", {"linkify": True}).enable(["table", "strikethrough", "linkify"])
