@@ -3,6 +3,7 @@ minus the rubric's forbidden modules, and its static half, run on the notebook b
 from __future__ import annotations
 
 import keyword
+import sys
 
 import nbformat
 import pytest
@@ -251,3 +252,18 @@ def test_a_try_guards_an_import_exactly_when_one_of_its_handlers_catches_a_faile
     source = "try:\n    " + statement + "".join(f"\nexcept ({', '.join(kinds)},):\n    pass" for kinds in handlers)
     catches = any(set(kinds) & {"ImportError", "ModuleNotFoundError", "Exception", "BaseException"} for kinds in handlers)
     assert (find_forbidden_imports(nb_of(source), NAMING) == []) == catches, source
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.text(alphabet="ab%\n =x\u20ac\U0001d535", min_size=0, max_size=3000), min_size=1, max_size=40))
+def test_the_memory_of_transformed_cells_stays_within_its_bytes_and_answers_as_the_transformation(sources):
+    """Bounded by bytes, not by entries: long or wide (non-ASCII) cells cannot grow it past its budget, and a
+    remembered text gives what the transformation gives."""
+    from grader.engine import policy
+
+    memory = policy._Remembered(64 * 1024)
+    for source in sources + sources[::-1]:
+        assert memory(source) == policy._transformed(source)
+        held = sum(sys.getsizeof(k) + sys.getsizeof(v) for k, (v, _) in memory._texts.items())
+        assert held == memory.used <= memory.budget
+        assert all(size <= memory.budget // 16 for _, size in memory._texts.values())

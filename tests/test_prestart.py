@@ -8,6 +8,7 @@ import asyncio
 import dataclasses
 import os
 import shutil
+import threading
 from pathlib import Path
 
 import nbformat
@@ -78,6 +79,7 @@ class Watch:
                 seen.update(pid=pid, alive=_running(kernel.pid), own_launch=started.launch is launch,
                             pid_namespace=_pid_namespace(kernel.pid) != _pid_namespace("self"),
                             in_cgroup={pid, kernel.pid} <= set(launch.cgroup.tasks()))
+            seen["files"] = {path.name for path in launch.workdir.iterdir()}
             self.runs.append(seen)
             return run(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started, alongside=alongside)
 
@@ -178,6 +180,60 @@ def test_a_run_stopped_before_it_begins_stops_the_kernel_it_was_handed(ctx, stud
     with pytest.raises(KeyboardInterrupt):
         grade_student(ctx, "ada", student)
     assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    watch.all_gone()
+
+
+def test_a_kernel_started_ahead_is_not_used_when_the_submission_changed_after_its_copy(ctx, student, monkeypatch):
+    """The files a kernel started ahead got are the submission's as they were then: a file changed (here one
+    added) before the next notebook runs means that kernel is stopped and the run starts one with the files now."""
+    watch = Watch(monkeypatch)
+    harness = execute._Run.harness
+
+    async def changed_once_the_next_kernel_is_up(self):
+        while not watch.ahead:  # the next kernel is up: its workspace was copied
+            await asyncio.sleep(0.05)
+        if not (student / "notes.txt").exists():
+            (student / "notes.txt").write_text("written after the copy")
+        await harness(self)
+
+    monkeypatch.setattr(execute._Run, "harness", changed_once_the_next_kernel_is_up)
+    result = grade_student(ctx, "ada", student)
+    assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
+    first, second = watch.runs
+    assert len(watch.ahead) == 1 and second["started"] is None  # not the stale kernel: a fresh one
+    assert "notes.txt" not in first["files"] and "notes.txt" in second["files"]
+    watch.all_gone()
+
+
+def test_the_running_notebooks_watchdog_fires_while_the_next_kernel_is_prepared(layout, boxed, student, monkeypatch):
+    """The start ahead's blocking preparation (files, cgroup) does not hold up the running notebook: here it
+    waits until the running notebook's CPU watchdog has interrupted an endless cell, which it could never do
+    if it ran on the run's event loop."""
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, boxed, seed="ahead", cell_timeout=3)
+                         ).restricted(TWO)
+    nb = nbformat.read(student / "01_rotations.ipynb", 4)
+    nb.cells.append(nbformat.v4.new_code_cell("while True:\n    pass"))
+    nbformat.write(nb, student / "01_rotations.ipynb")
+    watch = Watch(monkeypatch)
+    fired, waited = threading.Event(), []
+    prepare, interrupt = runner.prepare_kernel, execute._Run._send_interrupt
+
+    def prepared_once_the_watchdog_fired(*args):
+        if len(args) == 7:  # the start ahead's (it names its uid slot); the first notebook's own has 6
+            waited.append(fired.wait(120))  # a bound on the failure only: the old code waits it out, then fails
+        return prepare(*args)
+
+    def interrupted(self):
+        fired.set()
+        interrupt(self)
+
+    monkeypatch.setattr(runner, "prepare_kernel", prepared_once_the_watchdog_fired)
+    monkeypatch.setattr(execute._Run, "_send_interrupt", interrupted)
+    result = grade_student(ctx, "ada", student)
+    assert waited == [True]
+    first, second = result.notebooks
+    assert first.status is Status.GRADED and second.status is Status.GRADED and second.score >= second.max_score
+    assert watch.runs[1]["started"] is watch.ahead[0][0]
     watch.all_gone()
 
 

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import errno
 import functools
+import hashlib
 import json
 import os
 import shutil
 import stat
 import tempfile
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -31,8 +33,8 @@ from .policy import import_policy
 if TYPE_CHECKING:
     from .sandbox import Sandbox
 
-__all__ = ["KernelConfig", "KernelLaunch", "WorkspaceNote", "prepare_workspace", "prepare_kernel", "kernel_rlimits",
-           "read_log_tail", "lease_uid", "UID_RANGE"]
+__all__ = ["KernelConfig", "KernelLaunch", "WorkspaceNote", "prepare_workspace", "copy_workspace", "workspace_digest",
+           "prepare_kernel", "kernel_rlimits", "read_log_tail", "lease_uid", "UID_RANGE"]
 
 #: The uids kernels run as when the grader is root: one per grader process, reserved by a lock file.
 UID_RANGE = range(60000, 65000)
@@ -77,6 +79,8 @@ class KernelLaunch:
     disk_bytes: int = 256 * 2**20
     #: The memory cgroup the kernel's whole process tree runs in (None: its rlimits alone bound it).
     cgroup: KernelCgroup | None = None
+    #: The :func:`workspace_digest` of the submission files copied into ``workdir`` (empty: not recorded).
+    contents: str = ""
 
     @property
     def log_path(self) -> Path:
@@ -104,34 +108,74 @@ class WorkspaceNote:
     reason: str
 
 
+def _workspace_files(source: Path) -> Iterator[tuple[str, bytes | None, str]]:
+    """What a kernel gets of the submission folder ``source``, in a fixed order: (shown name, content, reason)
+    per file; content None for what is left out, with the reason. See :func:`prepare_workspace`."""
+    kept, left_out = submission_files(source)
+    for entry, reason in left_out:
+        yield entry.shown, None, reason
+    for entry in kept:
+        try:
+            with open_regular(source / entry.relative) as f:
+                content = f.read(MAX_SUBMISSION_BYTES + 1)  # what submission_files kept is within it
+        except OSError as exc:
+            yield entry.shown, None, f"cannot be read ({exc.strerror or exc}); not copied"
+            continue
+        packed = packed_code(content, entry.relative)
+        if packed:
+            yield entry.shown, None, f"{packed}; not copied: a submission holds source code"
+        else:
+            yield entry.relative, content, ""
+
+
+def _digest_of(files: Iterator[tuple[str, bytes | None, str]], seen: list[tuple[str, bytes | None, str]]) -> str:
+    digest = hashlib.sha256()
+    for name, content, reason in files:
+        seen.append((name, content, reason))
+        digest.update(os.fsencode(name) + b"\x00" + reason.encode() + b"\x00")
+        if content is not None:
+            digest.update(len(content).to_bytes(8, "big") + content)
+    return digest.hexdigest()
+
+
+def workspace_digest(source: Path) -> str:
+    """sha256 of what :func:`prepare_workspace` would copy of ``source`` now (names, bytes, what it leaves
+    out): a kernel whose workspace was copied with another digest has files other than the submission's."""
+    return _digest_of(_workspace_files(source), [])
+
+
 def prepare_workspace(source: Path, data: Path, target: Path) -> list[WorkspaceNote]:
-    """Copy the regular files of a submission folder into ``target``, then the course's ``data/``.
+    """Copy the regular files of a submission folder into ``target``, then the course's ``data/``; returns
+    notes on what was left out.
 
     What is copied is :func:`~grader.layout.submission_files`: no link is followed or copied, no FIFO or
     device opened, nothing deeper or larger than its limits, so nothing outside the submission gets in;
     and of those, no compiled code, bytecode or archive (:func:`~grader.layout.packed_code`).
     """
-    kept, left_out = submission_files(source)
-    notes = [WorkspaceNote(entry.shown, reason) for entry, reason in left_out]
+    return copy_workspace(source, data, target)[0]
+
+
+def copy_workspace(source: Path, data: Path, target: Path) -> tuple[list[WorkspaceNote], str]:
+    """:func:`prepare_workspace`, and the :func:`workspace_digest` of what it copied (each file read once:
+    the digest is of the very bytes copied)."""
+    files: list[tuple[str, bytes | None, str]] = []
+    digest = _digest_of(_workspace_files(source), files)
+    notes = [WorkspaceNote(name, reason) for name, content, reason in files if content is None]
     target.mkdir(parents=True, exist_ok=True)
-    for entry in kept:
-        destination = target / entry.relative
+    for name, content, _ in files:
+        if content is None:
+            continue
+        destination = target / name
         try:
-            with open_regular(source / entry.relative) as f:
-                content = f.read(MAX_SUBMISSION_BYTES + 1)  # what submission_files kept is within it
-            packed = packed_code(content, entry.relative)
-            if packed:
-                notes.append(WorkspaceNote(entry.shown, f"{packed}; not copied: a submission holds source code"))
-                continue
             destination.parent.mkdir(parents=True, exist_ok=True)
             with destination.open("xb") as out:
                 out.write(content)
         except OSError as exc:
-            notes.append(WorkspaceNote(entry.shown, f"cannot be read ({exc.strerror or exc}); not copied"))
+            notes.append(WorkspaceNote(name, f"cannot be written ({exc.strerror or exc}); not copied"))
     if data.is_dir():
         remove_tree(target / "data")  # the course's data takes its place, whatever the student put there
         shutil.copytree(data, target / "data", symlinks=False)
-    return notes
+    return notes, digest
 
 
 def read_log_tail(path: Path, limit: int = 1500) -> str:
@@ -246,10 +290,11 @@ def prepare_kernel(sandbox: Sandbox, rubric: NotebookRubric, submission: Path, d
     work, conn = root / "work", root / "conn"
     conn.mkdir(parents=True)
     (root / "home").mkdir()
-    notes = [f"{n.path}: {n.reason}" for n in prepare_workspace(submission, data, work)]
+    copied, contents = copy_workspace(submission, data, work)
+    notes = [f"{n.path}: {n.reason}" for n in copied]
     uid = _kernel_uid(sandbox, slot)
     boxed = sandbox.kind == "bubblewrap"
     policy = import_policy(sandbox.env, rubric.forbidden_imports, submission, rubric.forbidden_names)
     config = KernelConfig(kernel_rlimits(rubric, uid), uid, policy.forbidden, tuple(policy.allowed), boxed,
                           WORKSPACE_INSIDE if boxed else None, policy.names)
-    return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20, cgroup), notes
+    return KernelLaunch(work, conn, config, rubric.limits.disk_mb * 2**20, cgroup, contents), notes

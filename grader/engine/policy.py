@@ -24,6 +24,8 @@ from __future__ import annotations
 import ast
 import collections
 import functools
+import sys
+from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -346,24 +348,47 @@ class _Scan:
                 self.found.append((line, refused, "forbidden"))
 
 
-#: Cells up to this many characters are remembered by :func:`_as_python` (a bound on its memory).
-_REMEMBERED = 16384
-
-
 def _transformed(source: str) -> str:
     from IPython.core.inputtransformer2 import TransformerManager
 
     return str(TransformerManager().transform_cell(source))  # type: ignore[no-untyped-call]  # IPython's is unannotated
 
 
-_transformed_remembered = functools.lru_cache(maxsize=1024)(_transformed)
+class _Remembered:
+    """A least-recently-used memory of ``_transformed``, bounded by the bytes its texts take
+    (``sys.getsizeof`` of each cell and its transformation), not by their count: a class of long cells
+    cannot grow it past ``budget``; an entry over a sixteenth of it is not kept."""
+
+    def __init__(self, budget: int) -> None:
+        self.budget = budget
+        self.used = 0
+        self._texts: OrderedDict[str, tuple[str, int]] = OrderedDict()
+
+    def __call__(self, source: str) -> str:
+        kept = self._texts.get(source)
+        if kept is not None:
+            self._texts.move_to_end(source)
+            return kept[0]
+        python = _transformed(source)
+        size = sys.getsizeof(source) + sys.getsizeof(python)
+        if size <= self.budget // 16:
+            self._texts[source] = (python, size)
+            self.used += size
+            while self.used > self.budget:
+                _, (_, dropped) = self._texts.popitem(last=False)
+                self.used -= dropped
+        return python
+
+
+#: The process's memory of cell transformations: 16 MiB at most.
+_as_python_remembered = _Remembered(16 * 2**20)
 
 
 def _as_python(source: str) -> str:
     """A cell's code as the kernel runs it: IPython's input transformations (magics, shell escapes, prompts)
-    applied. A pure function of the text, remembered per process for short cells: most cells of a class are
-    the released ones, the same for every student, and the transformation costs milliseconds a cell."""
-    return _transformed_remembered(source) if len(source) <= _REMEMBERED else _transformed(source)
+    applied. A pure function of the text, remembered per process (:class:`_Remembered`): most cells of a
+    class are the released ones, the same for every student, and the transformation costs milliseconds a cell."""
+    return _as_python_remembered(source)
 
 
 def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> list[Violation]:

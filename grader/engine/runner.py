@@ -14,10 +14,11 @@ the process's exit), and one that failed to start is started again by its run.
 """
 from __future__ import annotations
 
+import asyncio
 import atexit
 import contextlib
 import functools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -31,7 +32,7 @@ from ..scratch import scratch_folder
 from .cgroup import SANDBOX_TASKS, KernelCgroup, kernel_cgroup
 from .client import SandboxedKernelManager
 from .execute import Execution, run_notebook, start_kernel, stop_kernel, stop_kernel_if_live
-from .kernel import KernelLaunch, prepare_kernel
+from .kernel import KernelLaunch, prepare_kernel, workspace_digest
 from .sandbox import Sandbox
 
 __all__ = ["NotebookRunner", "Prestarting", "KernelRequest", "KernelRunner", "run_in_kernel"]
@@ -124,26 +125,38 @@ class KernelRunner:
             ready.stop()
 
     def _take(self, request: KernelRequest) -> _Ahead | None:
-        """The kernel started ahead for ``request``, now the caller's; one started for another is stopped."""
+        """The kernel started ahead for ``request``, now the caller's; one started for another request, or with
+        files other than the submission's now (changed since they were copied), is stopped."""
         ready, self._ready = self._ready, None
-        if ready is not None and ready.request != request:
+        if ready is None:
+            return None
+        if ready.request != request or (ready.launch is not None
+                                        and ready.launch.contents != workspace_digest(request.folder)):
             ready.stop()
             return None
         return ready
 
+    @staticmethod
+    def _prepare_ahead(ahead: _Ahead) -> None:
+        """The blocking part of a start ahead (in a thread): its scratch folder, its cgroup, its workspace."""
+        request = ahead.request
+        tmp = ahead.resources.enter_context(scratch_folder())
+        ahead.cgroup = ahead.resources.enter_context(_cgroup_of(request.rubric, request.sandbox))
+        ahead.launch, ahead.notes = prepare_kernel(request.sandbox, request.rubric, request.folder, request.data,
+                                                   tmp, ahead.cgroup, ahead.slot)
+
     async def _start_ahead(self, request: KernelRequest, slot: int) -> None:
         """Start the kernel of ``request`` (as the uid of ``slot``) and keep it for the run that asks for it; on
-        any failure (or when cancelled) what was started is stopped and its folder and cgroup removed."""
+        any failure (or when cancelled) what was started is stopped and its folder and cgroup removed. What
+        blocks (files, the cgroup) runs in a thread, so that the running notebook's watchdog keeps its pace."""
         ahead = _Ahead(request)
         ahead.slot = slot
         try:
-            tmp = ahead.resources.enter_context(scratch_folder())
-            ahead.cgroup = ahead.resources.enter_context(_cgroup_of(request.rubric, request.sandbox))
-            ahead.launch, ahead.notes = prepare_kernel(request.sandbox, request.rubric, request.folder, request.data,
-                                                       tmp, ahead.cgroup, slot)
+            await _in_thread(self._prepare_ahead, ahead)
+            assert ahead.launch is not None
             ahead.km = await start_kernel(request.sandbox, ahead.launch, request.rubric)
         except BaseException:
-            ahead.resources.close()
+            await _in_thread(ahead.resources.close)
             raise
         self._ready = ahead
 
@@ -177,6 +190,21 @@ class KernelRunner:
             notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} "
                          f"MB: {killed} of them {'was' if killed == 1 else 'were'} killed")
         return execution, notes
+
+
+async def _in_thread(work: Callable[..., object], *args: object) -> None:
+    """Run ``work(*args)`` in a thread and wait for it to end, even when cancelled meanwhile (the cancellation
+    is raised once it has ended): what it made is then known, and the caller removes it."""
+    done = asyncio.ensure_future(asyncio.to_thread(work, *args))
+    cancelled = False
+    while not done.done():
+        try:
+            await asyncio.shield(done)
+        except asyncio.CancelledError:
+            cancelled = cancelled or not done.done()
+    if cancelled:
+        raise asyncio.CancelledError
+    done.result()
 
 
 #: The grader's runner: this process's one :class:`KernelRunner`.
