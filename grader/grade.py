@@ -49,7 +49,7 @@ from .rubric import NotebookRubric
 
 __all__ = ["GradingOptions", "GradingCache", "GradingContext", "grade_student", "grade_notebook", "notebook_outcome",
            "student_result", "DEFAULT_SEED",
-           "judge_outputs", "error_notebook", "grade_in_process"]
+           "judge_outputs", "error_notebook", "grade_in_process", "kernel_ahead"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
@@ -260,9 +260,10 @@ class _Stages:
         self._last = now
 
 
-def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
+def kernel_ahead(ctx: GradingContext, folder: Path, notebook: str, now: bool = False) -> None:
     """Tell a runner that starts kernels ahead that the run after its next one is ``notebook`` of ``folder``
-    (when it exists): it may start that kernel during its next run."""
+    (when it exists): it may start that kernel during its next run; with ``now``, its next run is that one,
+    whose kernel starts at once."""
     runner = ctx.options.runner
     if not isinstance(runner, Prestarting):
         return
@@ -271,7 +272,8 @@ def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
     except Exception:  # a hint only: whatever is wrong with that notebook, its own grading says it
         return
     if found is not None:
-        runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data))
+        runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data),
+                     now)
 
 
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
@@ -393,10 +395,12 @@ def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[
     digest = submission_hash(folder, ctx.notebooks)
     runner = ctx.options.runner
     results = []
-    try:  # each notebook's kernel starts while the one before runs (the runner's next run takes it)
+    try:  # the first kernel starts now, each next one while the one before runs (the runner's next run takes it)
+        if ctx.notebooks:
+            kernel_ahead(ctx, folder, ctx.notebooks[0], now=True)
         for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)):
             if then is not None:
-                _kernel_ahead(ctx, folder, then)
+                kernel_ahead(ctx, folder, then)
             results.append(notebook_outcome(ctx, student, folder, name))
     finally:  # a kernel started ahead for a notebook that did not run (invalid, forbidden imports) is stopped
         if isinstance(runner, Prestarting):

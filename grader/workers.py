@@ -1,7 +1,11 @@
 """The worker processes of a batch: each grades one notebook of one student at a time.
 
 A free worker takes the next notebook, so one student's notebooks run side by side and no worker idles
-while another waits out a timeout. What can go wrong with processes is handled here, not by the caller:
+while another waits out a timeout. Each worker also reserves the notebook it will likely take next (the
+first one the other workers will not take before it) and starts its kernel while the current one runs
+(:class:`~grader.engine.runner.Prestarting`); a worker with nothing else to take takes a notebook another
+reserved, whose kernel started ahead is then stopped unused. What can go wrong with processes is handled
+here, not by the caller:
 
 - **Results travel as files.** A worker writes its notebook's result to the batch's outbox folder and
   sends back only the file's name, a message far under the size a pipe writes at once: a worker killed
@@ -22,21 +26,23 @@ import concurrent.futures as futures
 import contextlib
 import json
 import os
+import queue
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, MutableSequence
 from dataclasses import dataclass
 from multiprocessing.process import BaseProcess
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import psutil
 
 from .engine.cgroup import sweep as sweep_cgroups
 from .engine.execute import kill_live_kernels
-from .grade import GradingContext, error_notebook, notebook_outcome
+from .engine.runner import Prestarting
+from .grade import GradingContext, error_notebook, kernel_ahead, notebook_outcome
 from .model.results import NotebookResult
 from .scratch import scratch_folder
 from .scratch import sweep as sweep_scratch
@@ -94,22 +100,64 @@ def grade_in_workers(ctx: GradingContext, tasks: list[Task], jobs: int, graded: 
             pending = [t for t in broken if t not in started]
 
 
+#: A task's state in a pool's shared array: no worker has it, one reserved it as its next, one took it.
+_FREE, _RESERVED, _TAKEN = 0, 1, 2
+
+
+def claim(states: MutableSequence[int]) -> int | None:
+    """The task a free worker takes now (marked taken): the first no worker has, else one reserved by another
+    (which then finds it gone, :func:`take_reserved`); None when none is left. Called under the array's lock."""
+    for wanted in (_FREE, _RESERVED):
+        for index, state in enumerate(states):
+            if state == wanted:
+                states[index] = _TAKEN
+                return index
+    return None
+
+
+def reserve(states: MutableSequence[int], others: int) -> int | None:
+    """The task a worker that just took one will likely take next (marked reserved): the free one after the
+    ``others`` the other workers take first, or the last free one; None when none is free."""
+    free = [index for index, state in enumerate(states) if state == _FREE]
+    if not free:
+        return None
+    index = free[min(others, len(free) - 1)]
+    states[index] = _RESERVED
+    return index
+
+
+def take_reserved(states: MutableSequence[int], index: int) -> bool:
+    """Take the task this worker reserved, unless a worker with nothing else to do took it meanwhile."""
+    if states[index] != _RESERVED:
+        return False
+    states[index] = _TAKEN
+    return True
+
+
 @dataclass
 class _WorkerState:
-    """What a worker process keeps between tasks: the batch's context and the outbox it writes into."""
+    """What a worker process keeps: the batch's context, the outbox it writes into, the pool's tasks, their
+    shared states (:func:`claim`), the queue it tells finished tasks on, and how many workers the pool has."""
 
     ctx: GradingContext
     outbox: Path
+    tasks: list[Task]
+    states: Any  # multiprocessing's synchronized array of _FREE, _RESERVED, _TAKEN
+    finished: Any  # multiprocessing's queue of task indexes
+    workers: int
 
 
 _WORKER: _WorkerState | None = None  # set once per worker process, by _init_worker
 #: Seconds between a worker's checks that the batch's process still runs.
 _WATCH_EVERY = 0.5
+#: Seconds between the batch's checks that its workers still run while it waits for a result.
+_POLL = 0.2
 
 
-def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None, outbox: Path, batch: int) -> None:
+def _init_worker(ctx: GradingContext, setup: Callable[[], None] | None, outbox: Path, batch: int, tasks: list[Task],
+                 states: Any, finished: Any, workers: int) -> None:
     global _WORKER
-    _WORKER = _WorkerState(ctx, outbox)
+    _WORKER = _WorkerState(ctx, outbox, tasks, states, finished, workers)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _end_worker)
     if hasattr(signal, "pthread_sigmask"):  # blocked by the batch's process while it started the worker
@@ -139,9 +187,47 @@ def _end_worker(signum: int, _frame: object) -> None:
         os._exit(128 + signum)
 
 
-def _grade_in_worker(task: Task) -> tuple[str, float]:
-    """Grade ``task`` into the outbox (``<key>.started`` first, then ``<key>.json``); returns the key and
-    the seconds it took."""
+def _work() -> None:
+    """A worker's loop: take a task, reserve the next and tell the runner to start its kernel ahead, grade the
+    task, go on with the reserved one if nobody took it (else stop the kernel started for it), until no task
+    is left."""
+    assert _WORKER is not None, "a worker's loop runs only in a worker that _init_worker set up"
+    worker = _WORKER
+    runner, lock = worker.ctx.options.runner, worker.states.get_lock()
+    ahead = isinstance(runner, Prestarting)
+    with lock:
+        current = claim(worker.states)
+    taken = False  # whether ``current`` is the task reserved before, whose kernel started ahead
+    try:
+        while current is not None:
+            upcoming = None
+            if ahead:
+                if not taken:  # its kernel starts now, beside the reading of its notebook and references
+                    _kernel_ahead(worker, current, now=True)
+                with lock:
+                    upcoming = reserve(worker.states, worker.workers - 1)
+            if upcoming is not None:
+                _kernel_ahead(worker, upcoming)
+            _grade_in_worker(worker.tasks[current])
+            worker.finished.put(current)
+            with lock:
+                taken = upcoming is not None and take_reserved(worker.states, upcoming)
+                current = upcoming if taken else claim(worker.states)
+            if not taken and ahead:  # the kernel started for the reserved task (if any) is not used
+                cast(Prestarting, runner).release()
+    finally:
+        if ahead:
+            cast(Prestarting, runner).release()
+
+
+def _kernel_ahead(worker: _WorkerState, index: int, now: bool = False) -> None:
+    task = worker.tasks[index]
+    kernel_ahead(task.context(worker.ctx), task.folder, task.notebook, now)
+
+
+def _grade_in_worker(task: Task) -> None:
+    """Grade ``task`` into the outbox (``<key>.started`` first, then ``<key>.json``: the result and the
+    seconds it took)."""
     assert _WORKER is not None, "a task runs only in a worker that _init_worker set up"
     ctx, outbox = task.context(_WORKER.ctx), _WORKER.outbox
     (outbox / f"{task.key}.started").touch()
@@ -153,15 +239,15 @@ def _grade_in_worker(task: Task) -> tuple[str, float]:
     seconds = time.monotonic() - started
     staged = outbox / f"{task.key}.json.part"
     # a lone surrogate in a student's text must not lose the result: it travels escaped (ASCII only)
-    staged.write_text(json.dumps(record, ensure_ascii=True), encoding="utf-8")
+    staged.write_text(json.dumps({"seconds": seconds, "result": record}, ensure_ascii=True), encoding="utf-8")
     staged.replace(outbox / f"{task.key}.json")
-    return task.key, seconds
 
 
-def _read_result(outbox: Path, key: str) -> NotebookResult:
+def _read_result(outbox: Path, key: str) -> tuple[NotebookResult, float]:
     path = outbox / f"{key}.json"
     try:
-        return NotebookResult.from_json(json.loads(path.read_text(encoding="utf-8")))
+        staged = json.loads(path.read_text(encoding="utf-8"))
+        return NotebookResult.from_json(staged["result"]), float(staged["seconds"])
     finally:
         path.unlink(missing_ok=True)
 
@@ -184,34 +270,55 @@ class _WorkerContext(_StartMethod):
 
 def _run_pool(ctx: GradingContext, tasks: list[Task], jobs: int, graded: Graded,
               worker_setup: Callable[[], None] | None, outbox: Path) -> list[Task]:
-    """Grade ``tasks`` in one pool of workers; returns those not finished because a worker died."""
-    broken: list[Task] = []
+    """Grade ``tasks`` in one pool of workers, each running :func:`_work`; returns those not finished because
+    a worker died."""
     context = _WorkerContext()
-    with futures.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker,
-                                     initargs=(ctx, worker_setup, outbox, os.getpid()), mp_context=context) as pool:
+    workers = min(jobs, len(tasks))
+    states, finished = context.Array("b", len(tasks)), context.Queue()
+    reported: set[int] = set()
+
+    def report(index: int) -> None:
+        task = tasks[index]
+        reported.add(index)
         try:
-            running = {}
-            with _sigint_held():  # workers start here, and must not see a Ctrl-C before they ignore it
-                for task in tasks:
-                    try:
-                        running[pool.submit(_grade_in_worker, task)] = task
-                    except futures.process.BrokenProcessPool:  # a worker died while starting: no pool left
-                        broken.append(task)
-            for future in futures.as_completed(running):
-                task = running[future]
+            result, seconds = _read_result(outbox, task.key)
+        except Exception as exc:  # the worker's answer could not be read back
+            result, seconds = error_notebook(task.context(ctx), task.notebook, exc), 0.0
+        graded(task, result, seconds)
+
+    failed: BaseException | None = None
+    with futures.ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, mp_context=context,
+                                     initargs=(ctx, worker_setup, outbox, os.getpid(), tasks, states, finished,
+                                               workers)) as pool:
+        try:
+            loops = []
+            # workers start here, and must not see a Ctrl-C before they ignore it; one may die while starting
+            with _sigint_held(), contextlib.suppress(futures.process.BrokenProcessPool):
+                loops += [pool.submit(_work) for _ in range(workers)]
+            while loops and len(reported) < len(tasks):
                 try:
-                    key, seconds = future.result()
-                    result = _read_result(outbox, key)
-                except futures.process.BrokenProcessPool:
-                    broken.append(task)
-                    continue
-                except Exception as exc:  # the worker's answer could not be read back
-                    result, seconds = error_notebook(task.context(ctx), task.notebook, exc), 0.0
-                graded(task, result, seconds)
+                    report(finished.get(timeout=_POLL))
+                except queue.Empty:
+                    if all(loop.done() for loop in loops):
+                        break
+            for loop in loops:
+                exc = loop.exception()
+                if exc is not None and not isinstance(exc, futures.process.BrokenProcessPool):
+                    failed = exc
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM (Terminated): the workers end now, not after their notebooks
             _end_workers(pool, context.started, ctx)
             raise
-    return broken
+        finally:
+            finished.close()
+    for index, task in enumerate(tasks):  # finished, but not told before the pool ended (a worker that died)
+        if index not in reported and (outbox / f"{task.key}.json").exists():
+            report(index)
+    unfinished = [task for index, task in enumerate(tasks) if index not in reported]
+    if failed is not None:  # the grader's own failure in a worker's loop: those it left are errors, not retried
+        for task in unfinished:
+            graded(task, error_notebook(task.context(ctx), task.notebook, failed), 0.0)
+        return []
+    return unfinished
 
 
 @contextlib.contextmanager

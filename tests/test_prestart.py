@@ -112,10 +112,11 @@ def test_the_next_notebook_runs_in_the_kernel_started_ahead_inside_its_sandbox_a
     result = grade_student(ctx, "ada", student)
     assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
     first, second = watch.runs
-    assert first["started"] is None  # the first notebook's kernel starts in its own run
-    assert len(watch.ahead) == 1 and second["started"] is watch.ahead[0][0]  # the very kernel started ahead
-    assert second["alive"] and second["own_launch"]
-    assert second["pid_namespace"] and second["in_cgroup"]
+    # the first notebook's kernel started at once, the second's during the first run: the very kernels
+    assert len(watch.ahead) == 2 and [run["started"] for run in watch.runs] == [km for km, _ in watch.ahead]
+    for run in watch.runs:
+        assert run["alive"] and run["own_launch"]
+        assert run["pid_namespace"] and run["in_cgroup"]
     assert second["launch"].workdir.parent != first["launch"].workdir.parent  # a folder of its own
     if os.geteuid() == 0:  # the two kernels were alive together: never as the same uid (one process limit)
         assert None is not first["launch"].config.uid != second["launch"].config.uid is not None
@@ -133,7 +134,7 @@ def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, stude
     assert first.status is third.status is Status.GRADED and third.score >= third.max_score
     assert refused.status is not Status.GRADED and "scipy" in refused.message
     # the kernel started for the refused notebook was not the third one's: that one started in its own run
-    assert len(watch.runs) == 2 and len(watch.ahead) == 1 and watch.runs[1]["started"] is None
+    assert len(watch.runs) == 2 and len(watch.ahead) == 2 and watch.runs[1]["started"] is None
     watch.all_gone()
 
 
@@ -151,7 +152,7 @@ def test_a_stopped_grader_stops_the_kernel_started_ahead(ctx, student, monkeypat
     harness = execute._Run.harness
 
     async def stopped_once_the_next_kernel_is_up(self):
-        while not watch.ahead:  # the next kernel's start runs beside this notebook
+        while len(watch.ahead) < 2:  # the next kernel's start runs beside this notebook
             await asyncio.sleep(0.05)
         raise KeyboardInterrupt  # as Ctrl-C (or SIGTERM, Terminated) arrives while the notebook runs
 
@@ -159,7 +160,7 @@ def test_a_stopped_grader_stops_the_kernel_started_ahead(ctx, student, monkeypat
     with pytest.raises(KeyboardInterrupt):
         grade_student(ctx, "ada", student)
     monkeypatch.setattr(execute._Run, "harness", harness)
-    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    assert len(watch.runs) == 1 and len(watch.ahead) == 2
     watch.all_gone()
 
 
@@ -168,18 +169,20 @@ def test_a_run_stopped_before_it_begins_stops_the_kernel_it_was_handed(ctx, stud
     the run takes its first step (so its own ``finally`` never runs): that kernel is stopped all the same."""
     watch = Watch(monkeypatch)
     watched = runner.run_notebook
+    calls = []
 
     def interrupted_before_it_begins(nb, rubric, cases, sandbox, launch, codecs, boundary, *, started=None,
                                      alongside=None):
-        if started is None:
+        calls.append(started)
+        if len(calls) == 1:
             return watched(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started, alongside=alongside)
-        assert started in execute._LIVE  # alive, and the run's to stop
+        assert started is not None and started in execute._LIVE  # alive, and the run's to stop
         raise KeyboardInterrupt
 
     monkeypatch.setattr(runner, "run_notebook", interrupted_before_it_begins)
     with pytest.raises(KeyboardInterrupt):
         grade_student(ctx, "ada", student)
-    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    assert len(watch.runs) == 1 and len(watch.ahead) == 2
     watch.all_gone()
 
 
@@ -190,7 +193,7 @@ def test_a_kernel_started_ahead_is_not_used_when_the_submission_changed_after_it
     harness = execute._Run.harness
 
     async def changed_once_the_next_kernel_is_up(self):
-        while not watch.ahead:  # the next kernel is up: its workspace was copied
+        while len(watch.ahead) < 2:  # the next kernel is up: its workspace was copied
             await asyncio.sleep(0.05)
         if not (student / "notes.txt").exists():
             (student / "notes.txt").write_text("written after the copy")
@@ -200,7 +203,7 @@ def test_a_kernel_started_ahead_is_not_used_when_the_submission_changed_after_it
     result = grade_student(ctx, "ada", student)
     assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
     first, second = watch.runs
-    assert len(watch.ahead) == 1 and second["started"] is None  # not the stale kernel: a fresh one
+    assert len(watch.ahead) == 2 and second["started"] is None  # not the stale kernel: a fresh one
     assert "notes.txt" not in first["files"] and "notes.txt" in second["files"]
     watch.all_gone()
 
@@ -219,7 +222,7 @@ def test_the_running_notebooks_watchdog_fires_while_the_next_kernel_is_prepared(
     prepare, interrupt = runner.prepare_kernel, execute._Run._send_interrupt
 
     def prepared_once_the_watchdog_fired(*args):
-        if len(args) == 7:  # the start ahead's (it names its uid slot); the first notebook's own has 6
+        if args[6:] == (1,):  # the start ahead beside the first run (the other uid slot); the first's own has 0
             waited.append(fired.wait(120))  # a bound on the failure only: the old code waits it out, then fails
         return prepare(*args)
 
@@ -233,7 +236,7 @@ def test_the_running_notebooks_watchdog_fires_while_the_next_kernel_is_prepared(
     assert waited == [True]
     first, second = result.notebooks
     assert first.status is Status.GRADED and second.status is Status.GRADED and second.score >= second.max_score
-    assert watch.runs[1]["started"] is watch.ahead[0][0]
+    assert watch.runs[1]["started"] is watch.ahead[1][0]
     watch.all_gone()
 
 

@@ -10,14 +10,18 @@ A runner may also start kernels ahead (:class:`Prestarting`): told which kernel 
 process needs (:meth:`~Prestarting.ahead`), it starts that one, in its own sandbox, folder and cgroup,
 while the current notebook runs, and the next run takes it when it asks for the same kernel; a kernel
 started ahead that no run takes is stopped (:meth:`~Prestarting.release`, a run that asks for another,
-the process's exit), and one that failed to start is started again by its run.
+the process's exit), and one that failed to start is started again by its run. Told ``now``, it starts the
+kernel at once, in a thread, while the caller prepares the first run (``check``, a student's or a worker's
+first notebook).
 """
 from __future__ import annotations
 
 import asyncio
 import atexit
+import concurrent.futures
 import contextlib
 import functools
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,9 +70,10 @@ class KernelRequest:
 class Prestarting(Protocol):
     """A runner that can start the kernel of the next notebook while the current one runs."""
 
-    def ahead(self, request: KernelRequest) -> None:
+    def ahead(self, request: KernelRequest, now: bool = False) -> None:
         """The next run of this process will likely ask for ``request``: its kernel may start during the
-        run that comes first."""
+        run that comes first, or, with ``now`` (no run is under way), at once, beside what the caller does
+        before that run (reading the notebook, loading its references)."""
 
     def release(self) -> None:
         """Stop any kernel started ahead that no run took, and forget what :meth:`ahead` said."""
@@ -111,14 +116,29 @@ class KernelRunner:
         self._next: KernelRequest | None = None
         self._ready: _Ahead | None = None
         self._slot = 0  # the uid slot of the kernel running now (prepare_kernel): the next one takes the other
+        self._starting: concurrent.futures.Future[None] | None = None  # a start begun by ahead(now=True)
 
     def __reduce__(self) -> str:
         return "run_in_kernel"
 
-    def ahead(self, request: KernelRequest) -> None:
-        self._next = request
+    def ahead(self, request: KernelRequest, now: bool = False) -> None:
+        if not now:
+            self._next = request
+            return
+        self.release()
+        # no other kernel of this process is alive now: slot 0
+        self._starting = asyncio.run_coroutine_threadsafe(self._start_ahead(request, 0), _starter())
+
+    def _started(self) -> None:
+        """Wait for a start begun by ``ahead(now=True)``: what it started is then ``_ready``; what failed to start
+        is started again by its run."""
+        starting, self._starting = self._starting, None
+        if starting is not None:
+            with contextlib.suppress(Exception):
+                starting.result()
 
     def release(self) -> None:
+        self._started()
         self._next = None
         ready, self._ready = self._ready, None
         if ready is not None:
@@ -127,6 +147,7 @@ class KernelRunner:
     def _take(self, request: KernelRequest) -> _Ahead | None:
         """The kernel started ahead for ``request``, now the caller's; one started for another request, or with
         files other than the submission's now (changed since they were copied), is stopped."""
+        self._started()
         ready, self._ready = self._ready, None
         if ready is None:
             return None
@@ -190,6 +211,16 @@ class KernelRunner:
             notes.append(f"the kernel's processes together went over the memory limit of {rubric.limits.memory_mb} "
                          f"MB: {killed} of them {'was' if killed == 1 else 'were'} killed")
         return execution, notes
+
+
+@functools.cache
+def _starter() -> asyncio.AbstractEventLoop:
+    """The event loop of this process's thread that starts kernels told ``now``, running as long as the process:
+    bubblewrap dies with the thread that started it (``--die-with-parent`` is the parent-death signal, which
+    follows the starting thread), so that thread must outlive the kernels it starts."""
+    loop = asyncio.new_event_loop()
+    threading.Thread(target=loop.run_forever, name="kinegrade-kernel-starter", daemon=True).start()
+    return loop
 
 
 async def _in_thread(work: Callable[..., object], *args: object) -> None:
