@@ -78,3 +78,34 @@ def test_kernel_env_check_says_whether_it_matches(env, capsys, monkeypatch, tmp_
     monkeypatch.setenv("KINEGRADE_KERNEL_ENV", str(tmp_path / "nowhere"))
     assert main(["kernel-env", "--check"]) == 1
     assert "there is no kernel environment" in capsys.readouterr().err
+
+
+def _top_modules_by_path_objects(distributions) -> frozenset[str]:
+    """The top-level names as importlib's path objects give them (``dist.files``): the reference for the fast
+    reading of RECORD."""
+    names = set()
+    for dist in distributions:
+        for file in dist.files or ():
+            parts = file.parts
+            if "site-packages" in parts[:-1]:
+                parts = parts[len(parts) - parts[::-1].index("site-packages"):]
+            if not parts:
+                continue
+            file = type(file)(*parts)
+            top = file.parts[0] if len(file.parts) > 1 else file.name.split(".")[0]
+            if top.isidentifier() and top != "__pycache__" and (len(file.parts) > 1 or file.suffix in (".py", ".so", ".pyd")):
+                names.add(top)
+    return frozenset(names)
+
+
+def test_top_modules_read_from_record_are_those_of_the_installed_files(env):
+    """Over every distribution of the grader's environment and the kernel's (quoted paths, cmeel's nested
+    site-packages, scripts outside the package folders): the same names as from ``dist.files``."""
+    from grader.engine.kernel_env import top_modules
+
+    site = [str(p) for p in env.prefix.glob("lib*/python*/site-packages")]
+    for dists in (list(metadata.distributions()), list(metadata.distributions(path=site))):
+        assert len(dists) > 3
+        assert top_modules(dists) == _top_modules_by_path_objects(dists)
+        for dist in dists:  # one by one, so that a difference names its distribution
+            assert top_modules([dist]) == _top_modules_by_path_objects([dist]), dist.metadata["Name"]

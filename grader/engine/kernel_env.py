@@ -20,6 +20,7 @@ Windows) may have no kernel environment: it then runs kernels with its own inter
 """
 from __future__ import annotations
 
+import csv
 import functools
 import importlib.metadata as metadata
 import json
@@ -27,7 +28,7 @@ import os
 import subprocess
 import sys
 import venv
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,18 +105,30 @@ def pinned_versions() -> dict[str, str]:
     return {canonicalize_name(d.metadata["Name"]): d.version for d in _closure(kernel_requirements())}
 
 
+def _installed_paths(dist: metadata.Distribution) -> Iterator[list[str]]:
+    """The parts of each path ``dist`` installed, from its RECORD read as text (``dist.files`` makes a path
+    object of every line, seconds for a grader's environment), else from ``dist.files``."""
+    record = dist.read_text("RECORD")
+    lines = (row[0] for row in csv.reader(record.splitlines()) if row) if record else (str(f) for f in dist.files or ())
+    for line in lines:
+        yield [part for part in line.split("/") if part and part != "."]
+
+
 def top_modules(distributions: Iterable[metadata.Distribution]) -> frozenset[str]:
     """The top-level importable names that ``distributions`` install (packages, modules, extensions); a file
     below a ``site-packages`` folder of the distribution's own (cmeel's, for Pinocchio) counts from there."""
     names = set()
     for dist in distributions:
-        for file in dist.files or ():
-            parts = file.parts
+        for parts in _installed_paths(dist):
             if "site-packages" in parts[:-1]:
                 parts = parts[len(parts) - parts[::-1].index("site-packages"):]
-                file = type(file)(*parts)
-            top = file.parts[0] if len(file.parts) > 1 else file.name.split(".")[0]
-            if top.isidentifier() and top != "__pycache__" and (len(file.parts) > 1 or file.suffix in (".py", ".so", ".pyd")):
+            if not parts:
+                continue
+            name = parts[-1]
+            dot = name.rfind(".")
+            suffix = name[dot:] if 0 < dot < len(name) - 1 else ""
+            top = parts[0] if len(parts) > 1 else name.split(".")[0]
+            if top.isidentifier() and top != "__pycache__" and (len(parts) > 1 or suffix in (".py", ".so", ".pyd")):
                 names.add(top)
     return frozenset(names)
 

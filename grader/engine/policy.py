@@ -94,8 +94,10 @@ def import_policy(env: KernelEnv | None, forbidden: tuple[str, ...], folder: Pat
     The student's own modules do not include one named like a forbidden module or like a library installed
     with the grader that the kernel environment lacks: an ``eigenpy/`` beside the notebook is eigenpy."""
     modules = (env or current_interpreter()).modules
-    taken = (_libraries() - modules) | {name.partition(".")[0] for name in forbidden}
-    return ImportPolicy(modules | (own_modules(folder) - taken), forbidden, names)
+    own = own_modules(folder) - modules
+    if own:  # the grader's libraries (a second or so to list, once per process) only for a folder with modules
+        own -= (_libraries() - modules) | {name.partition(".")[0] for name in forbidden}
+    return ImportPolicy(modules | own, forbidden, names)
 
 
 @dataclass(frozen=True)
