@@ -56,3 +56,34 @@ def test_the_boot_script_imports_nothing_of_the_grader():
     assert imported <= {"__future__", "gc", "json", "os", "pathlib", "pkgutil", "resource", "shutil", "sys",
                         "sysconfig", "collections", "importlib",
                         "typing", "ipykernel"}
+
+
+CELL_NAMES = '''
+import ipykernel.compiler as compiler, zlib
+text = "x = 1  # " + "é" * 5000
+name = compiler.get_file_name(text)
+assert name.endswith(f"{zlib.crc32(text.encode(), compiler.get_tmp_hash_seed())}.py"), name
+assert compiler.get_file_name(text + " ") != name
+'''
+
+
+@pytest.mark.slow
+@pytest.mark.sandbox
+def test_the_kernel_names_cells_by_a_c_hash_of_their_text(tmp_path, layout, rubrics, sandbox):
+    """ipykernel's pure-Python murmur2 of every cell's text (seconds of a grading's harness cells) is replaced at
+    boot by CRC-32: names still differ with the text; the second notebook shows a failing cell is noticed."""
+    import nbformat
+
+    from grader.engine.execute import run_notebook
+    from grader.engine.kernel import prepare_kernel
+    from grader.model.cases import Case
+
+    rubric = rubrics["02_quaternions"]
+    errors = []
+    for i, source in enumerate((CELL_NAMES, "assert False, 'noticed'")):
+        (tmp_path / f"student{i}").mkdir()
+        launch, _ = prepare_kernel(sandbox, rubric, tmp_path / f"student{i}", layout.data, tmp_path / f"run{i}")
+        nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(source)])
+        run = run_notebook(nb, rubric, {"quat_norm": [Case("x", ([3.0, 4.0, 0.0, 0.0],))]}, sandbox, launch)
+        errors.append([(e.ename, e.evalue) for e in run.cell_errors])
+    assert errors == [[], [("AssertionError", "noticed")]]

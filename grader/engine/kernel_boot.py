@@ -249,6 +249,13 @@ def _working_folder_importable_from_the_first_cell(shell: Any) -> None:
     shell.events.register("pre_run_cell", add)
 
 
+def _cell_hash(data: str, seed: int) -> int:
+    """The 32-bit name of a cell's text (ipykernel's ``murmur2_x86`` slot): CRC-32, seeded."""
+    import zlib
+
+    return zlib.crc32(data.encode("utf-8", "surrogatepass"), seed)
+
+
 def main(argv: list[str]) -> None:
     config = read_config(argv[1])
     _fill_workspace(config["workspace"], config["uid"])
@@ -261,7 +268,11 @@ def main(argv: list[str]) -> None:
         # The grader's pid means nothing in a private PID namespace (ipykernel would see ppid 1 and
         # exit); the namespace itself ends the kernel with its parent. Outside one, keep the watchdog.
         os.environ.pop("JPY_PARENT_PID", None)
-    from ipykernel import kernelapp
+    from ipykernel import compiler, kernelapp
+
+    # ipykernel names each cell's file by a pure-Python murmur2 of its text, a list item per byte: a second or
+    # so of a grading's harness cells (their cases are in their text). A C hash names them as uniquely.
+    compiler.murmur2_x86 = _cell_hash
 
     # Plain tracebacks: IPython's default context formatting of a deep stack (a RecursionError, or a
     # MemoryError in a loop) takes seconds of the cell's time limit, and more on a busy machine.
