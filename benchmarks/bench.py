@@ -52,7 +52,9 @@ KINDS = {"ada_complete": "complete", "carla_buggy": "buggy", "ben_untouched": "u
 QUICK_CLASS = ("ada_complete", "carla_buggy", "eve_loops", "ben_untouched")
 SEED = "bench"
 #: (rounds of (1), (2), (5); rounds of (3); rounds of (4); class size of (4)): the default run and --quick's.
-DEFAULTS = {"rounds": 3, "kernel_rounds": 6, "class_rounds": 2, "students": 10}
+#: (4) runs once in the default run: a round of its class of ten (the mix of the 200) takes some four minutes
+#: idle, and the whole run must stay within BUDGET_MINUTES; ``--class-size 200`` is its full-size check.
+DEFAULTS = {"rounds": 3, "kernel_rounds": 6, "class_rounds": 1, "students": 10}
 QUICK = {"rounds": 1, "kernel_rounds": 3, "class_rounds": 1, "students": len(QUICK_CLASS)}
 #: How long the default run may take on an idle 2-core machine.
 BUDGET_MINUTES = 12
@@ -156,8 +158,8 @@ def single_submission(tmp: Path, rounds: int) -> dict:
                "plain_parallel": [[*plain, "--part", str(k), str(jobs)] for k in range(jobs)],
                "grade_default": [grade_argv(student, tmp / "single", jobs)]}
     fresh_copy("plain")
-    for argvs in configs.values():  # warm the file cache and the bytecode
-        timed(*argvs)
+    for name in ("plain_serial", "grade_jobs1"):  # warm the file cache and the bytecode (the others read the same)
+        timed(*configs[name])
     times = alternate(configs, rounds, before=fresh_copy)
     imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"]) for _ in range(3)]
     return {"times": times, "jobs": jobs, "imports_s": statistics.median(imports),
