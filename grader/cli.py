@@ -489,8 +489,7 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
     failing = cut = False
     for path, name in chosen:
         folder = _single_notebook_folder(path, name)
-        with _kernel_starting(ctx, folder, name):  # beside the reading, the scan and the references
-            result = grade_notebook(ctx, "student", folder, name)
+        result = grade_notebook(ctx, "student", folder, name)
         print()
         if name != path.stem:
             print(plain(f"{path.name} is checked as {name}.ipynb (the grader looks for that name)"))
@@ -507,24 +506,6 @@ def _check(args: argparse.Namespace, layout: Layout) -> int:
         with args.summary.open("a", encoding="utf-8") as f:
             f.write(summary_markdown(checked, points(earned), points(possible)))
     return 1 if args.strict and failing else 0
-
-
-@contextlib.contextmanager
-def _kernel_starting(ctx: GradingContext, folder: Path, name: str) -> Iterator[None]:
-    """The kernel of notebook ``name`` in ``folder`` starting at once, for the run inside; stopped after it
-    when no run took it (a notebook refused before its run)."""
-    from .engine.runner import Prestarting
-    from .grade import kernel_ahead
-
-    runner = ctx.options.runner
-    if not isinstance(runner, Prestarting):
-        yield
-        return
-    kernel_ahead(ctx, folder, name, now=True)
-    try:
-        yield
-    finally:
-        runner.release()
 
 
 def _student_data(layout: Layout, notebooks: list[str]) -> None:

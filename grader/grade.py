@@ -260,10 +260,9 @@ class _Stages:
         self._last = now
 
 
-def kernel_ahead(ctx: GradingContext, folder: Path, notebook: str, now: bool = False) -> None:
+def kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
     """Tell a runner that starts kernels ahead that the run after its next one is ``notebook`` of ``folder``
-    (when it exists): it may start that kernel during its next run; with ``now``, its next run is that one,
-    whose kernel starts at once."""
+    (when it exists): it may start that kernel during its next run."""
     runner = ctx.options.runner
     if not isinstance(runner, Prestarting):
         return
@@ -272,15 +271,13 @@ def kernel_ahead(ctx: GradingContext, folder: Path, notebook: str, now: bool = F
     except Exception:  # a hint only: whatever is wrong with that notebook, its own grading says it
         return
     if found is not None:
-        runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data),
-                     now)
+        runner.ahead(KernelRequest(ctx.rubrics[notebook], ctx.options.sandbox, found.parent, ctx.options.layout.data))
 
 
 def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: str) -> NotebookResult:
     """Grade one notebook of one student; never raises for anything the student did."""
     stages = _Stages()
     rubric = ctx.rubrics[notebook]
-    oracle = ctx.oracle(notebook)
     found, _ = find_notebook(folder, notebook, ctx.course.names)
     path = found or folder / f"{notebook}.ipynb"
     try:
@@ -288,9 +285,18 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         check_imports(nb, import_policy(ctx.options.sandbox.env, rubric.forbidden_imports, path.parent,
                                         rubric.forbidden_names))
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
-        return _zero(rubric, exc.status, str(exc), oracle)
+        return _zero(rubric, exc.status, str(exc), ctx.oracle(notebook))
     stages.done("read and scan")
-    cases = ctx.cases(student, rubric)
+    runner = ctx.options.runner
+    if isinstance(runner, Prestarting):  # unless it started ahead, its kernel starts now, beside what follows
+        runner.ahead(KernelRequest(rubric, ctx.options.sandbox, path.parent, ctx.options.layout.data), now=True)
+    try:
+        oracle = ctx.oracle(notebook)
+        cases = ctx.cases(student, rubric)
+    except BaseException:  # no run will take that kernel
+        if isinstance(runner, Prestarting):
+            runner.release()
+        raise
     stages.done("cases")
     boundary = Boundary()  # one per notebook: the harness decodes in it, the judge judges in it
     execution, notes = ctx.options.runner(nb, rubric, cases, ctx.options.sandbox, path.parent,
@@ -395,9 +401,7 @@ def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[
     digest = submission_hash(folder, ctx.notebooks)
     runner = ctx.options.runner
     results = []
-    try:  # the first kernel starts now, each next one while the one before runs (the runner's next run takes it)
-        if ctx.notebooks:
-            kernel_ahead(ctx, folder, ctx.notebooks[0], now=True)
+    try:  # each notebook's kernel starts while the one before runs (the runner's next run takes it)
         for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)):
             if then is not None:
                 kernel_ahead(ctx, folder, then)

@@ -197,17 +197,15 @@ def _work() -> None:
     ahead = isinstance(runner, Prestarting)
     with lock:
         current = claim(worker.states)
-    taken = False  # whether ``current`` is the task reserved before, whose kernel started ahead
     try:
         while current is not None:
             upcoming = None
             if ahead:
-                if not taken:  # its kernel starts now, beside the reading of its notebook and references
-                    _kernel_ahead(worker, current, now=True)
                 with lock:
                     upcoming = reserve(worker.states, worker.workers - 1)
             if upcoming is not None:
-                _kernel_ahead(worker, upcoming)
+                task = worker.tasks[upcoming]
+                kernel_ahead(task.context(worker.ctx), task.folder, task.notebook)
             _grade_in_worker(worker.tasks[current])
             worker.finished.put(current)
             with lock:
@@ -218,11 +216,6 @@ def _work() -> None:
     finally:
         if ahead:
             cast(Prestarting, runner).release()
-
-
-def _kernel_ahead(worker: _WorkerState, index: int, now: bool = False) -> None:
-    task = worker.tasks[index]
-    kernel_ahead(task.context(worker.ctx), task.folder, task.notebook, now)
 
 
 def _grade_in_worker(task: Task) -> None:

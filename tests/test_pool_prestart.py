@@ -157,7 +157,7 @@ def test_a_worker_runs_its_next_notebook_in_the_kernel_it_started_ahead(layout, 
     runs = [r for r in records if "run" in r]
     ahead = [r["ahead"] for r in records if "ahead" in r]
     assert [r["run"] for r in runs] == list(NOTEBOOKS)
-    # the first notebook's kernel started at once, each next one during the run before: the very kernels
+    # the first notebook's kernel started once its scan passed, each next one during the run before: the very kernels
     assert [r["handed"] for r in runs] == ahead and None not in ahead
     _all_gone(records)
 
@@ -175,8 +175,9 @@ def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped_in_a_worke
     records = _records(log)
     runs = {r["run"]: r["handed"] for r in records if "run" in r}
     ahead = {r["notebook"]: r["ahead"] for r in records if "ahead" in r}
-    assert set(ahead) == {"01_rotations", "02_quaternions"}  # the first's at once, the refused one's beside it
-    assert runs == {"01_rotations": ahead["01_rotations"], "03_forward_kinematics": None}
+    # the first's once its scan passed, the refused one's beside the first run (stopped), the third's after its scan
+    assert set(ahead) == set(NOTEBOOKS)
+    assert runs == {"01_rotations": ahead["01_rotations"], "03_forward_kinematics": ahead["03_forward_kinematics"]}
     _all_gone(records)
 
 
@@ -204,10 +205,10 @@ def test_a_reserved_notebook_another_worker_took_has_its_kernel_started_ahead_st
 
 @pytest.mark.slow
 @pytest.mark.sandbox
-def test_check_starts_the_kernel_at_once_and_stops_it_when_the_notebook_is_refused(layout, boxed, tmp_path,
+def test_check_starts_the_kernel_before_the_references_and_none_for_a_refused_notebook(layout, boxed, tmp_path,
                                                                                   monkeypatch, capsys):
-    """``check`` starts its kernel beside the reading and the scan: the run uses that very kernel; a notebook
-    refused before its run (a forbidden import) leaves no kernel behind."""
+    """``check`` starts its kernel once the notebook passed its scan, beside loading the references and the cases:
+    the run uses that very kernel; a notebook refused by its scan (a forbidden import) starts none."""
     from grader.cli import main
     from grader.engine import execute, runner
 
@@ -236,7 +237,7 @@ def test_check_starts_the_kernel_at_once_and_stops_it_when_the_notebook_is_refus
     nbformat.write(nb, folder / "01_rotations.ipynb")
     main(["check", str(folder / "01_rotations.ipynb")])
     assert "scipy" in capsys.readouterr().out
-    assert len(started) == 2 and len(handed) == 1  # started, never run
+    assert len(started) == 1 and len(handed) == 1
     for _, pid, workdir in started:
         assert not _running(pid) and not workdir.exists()
     assert not execute._LIVE and runner.run_in_kernel._ready is None

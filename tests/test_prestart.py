@@ -112,7 +112,7 @@ def test_the_next_notebook_runs_in_the_kernel_started_ahead_inside_its_sandbox_a
     result = grade_student(ctx, "ada", student)
     assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
     first, second = watch.runs
-    # the first notebook's kernel started at once, the second's during the first run: the very kernels
+    # the first notebook's kernel started once its scan passed, the second's during the first run: the very kernels
     assert len(watch.ahead) == 2 and [run["started"] for run in watch.runs] == [km for km, _ in watch.ahead]
     for run in watch.runs:
         assert run["alive"] and run["own_launch"]
@@ -133,8 +133,8 @@ def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, stude
     first, refused, third = result.notebooks
     assert first.status is third.status is Status.GRADED and third.score >= third.max_score
     assert refused.status is not Status.GRADED and "scipy" in refused.message
-    # the kernel started for the refused notebook was not the third one's: that one started in its own run
-    assert len(watch.runs) == 2 and len(watch.ahead) == 2 and watch.runs[1]["started"] is None
+    # the kernel started for the refused notebook was not the third one's: that one started once its scan passed
+    assert len(watch.runs) == 2 and len(watch.ahead) == 3 and watch.runs[1]["started"] is watch.ahead[2][0]
     watch.all_gone()
 
 
@@ -237,6 +237,24 @@ def test_the_running_notebooks_watchdog_fires_while_the_next_kernel_is_prepared(
     first, second = result.notebooks
     assert first.status is Status.GRADED and second.status is Status.GRADED and second.score >= second.max_score
     assert watch.runs[1]["started"] is watch.ahead[1][0]
+    watch.all_gone()
+
+
+def test_a_kernel_started_for_a_notebook_whose_grading_fails_before_its_run_is_stopped(ctx, student, monkeypatch):
+    """The kernel starts once the notebook passed its scan; when making its cases then fails (the grader's
+    fault), no run takes it: it is stopped, and the next notebook is graded as usual."""
+    watch = Watch(monkeypatch)
+    cases = GradingContext.cases
+
+    def broken_for_the_first(self, who, rubric):
+        if rubric.notebook == TWO[0]:
+            raise RuntimeError("injected: the cases could not be made")
+        return cases(self, who, rubric)
+
+    monkeypatch.setattr(GradingContext, "cases", broken_for_the_first)
+    first, second = grade_student(ctx, "ada", student).notebooks
+    assert first.status is Status.ERROR and second.status is Status.GRADED
+    assert len(watch.runs) == 1 and len(watch.ahead) == 2 and watch.runs[0]["started"] is watch.ahead[1][0]
     watch.all_gone()
 
 

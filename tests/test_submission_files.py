@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import nest, scaled
+from helpers import nest, run_in_process, scaled
 from hypothesis import HealthCheck, example, given
 from hypothesis import strategies as st
 
@@ -232,9 +232,11 @@ def test_a_notebook_linked_from_deep_inside_the_submission_is_hashed_by_its_byte
     assert submission_hash(folder, NOTEBOOKS) != before
 
 
-def test_a_submission_changed_while_it_is_graded_is_graded_again_next_time(tmp_path, layout, ctx, monkeypatch):
+def test_a_submission_changed_while_it_is_graded_is_graded_again_next_time(tmp_path, layout, monkeypatch):
     import grader.grade as grade
 
+    # the in-process runner: the kernel runner would start the first notebook's kernel at once
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, Sandbox("none"), seed="files", runner=run_in_process))
     folder = tmp_path / "ada"
     shutil.copytree(layout.examples / "ada_complete", folder)
     before = submission_hash(folder, ctx.notebooks)

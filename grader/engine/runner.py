@@ -11,8 +11,8 @@ process needs (:meth:`~Prestarting.ahead`), it starts that one, in its own sandb
 while the current notebook runs, and the next run takes it when it asks for the same kernel; a kernel
 started ahead that no run takes is stopped (:meth:`~Prestarting.release`, a run that asks for another,
 the process's exit), and one that failed to start is started again by its run. Told ``now``, it starts the
-kernel at once, in a thread, while the caller prepares the first run (``check``, a student's or a worker's
-first notebook).
+kernel at once, in a thread, while the caller prepares the run (``grade_notebook``, once the notebook passed
+its scan, for a kernel that did not start ahead: ``check``'s, a student's or a worker's first).
 """
 from __future__ import annotations
 
@@ -72,8 +72,8 @@ class Prestarting(Protocol):
 
     def ahead(self, request: KernelRequest, now: bool = False) -> None:
         """The next run of this process will likely ask for ``request``: its kernel may start during the
-        run that comes first, or, with ``now`` (no run is under way), at once, beside what the caller does
-        before that run (reading the notebook, loading its references)."""
+        run that comes first; with ``now`` (no run is under way, the next run is that one), at once, unless it
+        started ahead already, beside what the caller does before that run (loading references, cases)."""
 
     def release(self) -> None:
         """Stop any kernel started ahead that no run took, and forget what :meth:`ahead` said."""
@@ -125,7 +125,12 @@ class KernelRunner:
         if not now:
             self._next = request
             return
-        self.release()
+        self._started()
+        if self._ready is not None and self._ready.request == request:  # started ahead during the run before
+            return
+        ready, self._ready = self._ready, None
+        if ready is not None:
+            ready.stop()
         # no other kernel of this process is alive now: slot 0
         self._starting = asyncio.run_coroutine_threadsafe(self._start_ahead(request, 0), _starter())
 
