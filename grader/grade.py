@@ -49,7 +49,7 @@ from .rubric import NotebookRubric
 
 __all__ = ["GradingOptions", "GradingCache", "GradingContext", "grade_student", "grade_notebook", "notebook_outcome",
            "student_result", "DEFAULT_SEED",
-           "judge_outputs", "error_notebook", "grade_in_process"]
+           "judge_outputs", "error_notebook", "grade_in_process", "kernel_ahead"]
 
 #: Used when neither KINEGRADE_SECRET nor --seed is given: hidden cases are then predictable.
 DEFAULT_SEED = "kinegrade-public-default"
@@ -260,7 +260,7 @@ class _Stages:
         self._last = now
 
 
-def _kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
+def kernel_ahead(ctx: GradingContext, folder: Path, notebook: str) -> None:
     """Tell a runner that starts kernels ahead that the run after its next one is ``notebook`` of ``folder``
     (when it exists): it may start that kernel during its next run."""
     runner = ctx.options.runner
@@ -278,7 +278,6 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     """Grade one notebook of one student; never raises for anything the student did."""
     stages = _Stages()
     rubric = ctx.rubrics[notebook]
-    oracle = ctx.oracle(notebook)
     found, _ = find_notebook(folder, notebook, ctx.course.names)
     path = found or folder / f"{notebook}.ipynb"
     try:
@@ -286,9 +285,18 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
         check_imports(nb, import_policy(ctx.options.sandbox.env, rubric.forbidden_imports, path.parent,
                                         rubric.forbidden_names))
     except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
-        return _zero(rubric, exc.status, str(exc), oracle)
+        return _zero(rubric, exc.status, str(exc), ctx.oracle(notebook))
     stages.done("read and scan")
-    cases = ctx.cases(student, rubric)
+    runner = ctx.options.runner
+    if isinstance(runner, Prestarting):  # unless it started ahead, its kernel starts now, beside what follows
+        runner.ahead(KernelRequest(rubric, ctx.options.sandbox, path.parent, ctx.options.layout.data), now=True)
+    try:
+        oracle = ctx.oracle(notebook)
+        cases = ctx.cases(student, rubric)
+    except BaseException:  # no run will take that kernel
+        if isinstance(runner, Prestarting):
+            runner.release()
+        raise
     stages.done("cases")
     boundary = Boundary()  # one per notebook: the harness decodes in it, the judge judges in it
     execution, notes = ctx.options.runner(nb, rubric, cases, ctx.options.sandbox, path.parent,
@@ -396,7 +404,7 @@ def grade_student(ctx: GradingContext, student: str, folder: Path, notes: tuple[
     try:  # each notebook's kernel starts while the one before runs (the runner's next run takes it)
         for name, then in zip(ctx.notebooks, (*ctx.notebooks[1:], None)):
             if then is not None:
-                _kernel_ahead(ctx, folder, then)
+                kernel_ahead(ctx, folder, then)
             results.append(notebook_outcome(ctx, student, folder, name))
     finally:  # a kernel started ahead for a notebook that did not run (invalid, forbidden imports) is stopped
         if isinstance(runner, Prestarting):

@@ -8,6 +8,7 @@ import asyncio
 import dataclasses
 import os
 import shutil
+import threading
 from pathlib import Path
 
 import nbformat
@@ -78,6 +79,7 @@ class Watch:
                 seen.update(pid=pid, alive=_running(kernel.pid), own_launch=started.launch is launch,
                             pid_namespace=_pid_namespace(kernel.pid) != _pid_namespace("self"),
                             in_cgroup={pid, kernel.pid} <= set(launch.cgroup.tasks()))
+            seen["files"] = {path.name for path in launch.workdir.iterdir()}
             self.runs.append(seen)
             return run(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started, alongside=alongside)
 
@@ -110,10 +112,11 @@ def test_the_next_notebook_runs_in_the_kernel_started_ahead_inside_its_sandbox_a
     result = grade_student(ctx, "ada", student)
     assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
     first, second = watch.runs
-    assert first["started"] is None  # the first notebook's kernel starts in its own run
-    assert len(watch.ahead) == 1 and second["started"] is watch.ahead[0][0]  # the very kernel started ahead
-    assert second["alive"] and second["own_launch"]
-    assert second["pid_namespace"] and second["in_cgroup"]
+    # the first notebook's kernel started once its scan passed, the second's during the first run: the very kernels
+    assert len(watch.ahead) == 2 and [run["started"] for run in watch.runs] == [km for km, _ in watch.ahead]
+    for run in watch.runs:
+        assert run["alive"] and run["own_launch"]
+        assert run["pid_namespace"] and run["in_cgroup"]
     assert second["launch"].workdir.parent != first["launch"].workdir.parent  # a folder of its own
     if os.geteuid() == 0:  # the two kernels were alive together: never as the same uid (one process limit)
         assert None is not first["launch"].config.uid != second["launch"].config.uid is not None
@@ -130,8 +133,8 @@ def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, stude
     first, refused, third = result.notebooks
     assert first.status is third.status is Status.GRADED and third.score >= third.max_score
     assert refused.status is not Status.GRADED and "scipy" in refused.message
-    # the kernel started for the refused notebook was not the third one's: that one started in its own run
-    assert len(watch.runs) == 2 and len(watch.ahead) == 1 and watch.runs[1]["started"] is None
+    # the kernel started for the refused notebook was not the third one's: that one started once its scan passed
+    assert len(watch.runs) == 2 and len(watch.ahead) == 3 and watch.runs[1]["started"] is watch.ahead[2][0]
     watch.all_gone()
 
 
@@ -149,7 +152,7 @@ def test_a_stopped_grader_stops_the_kernel_started_ahead(ctx, student, monkeypat
     harness = execute._Run.harness
 
     async def stopped_once_the_next_kernel_is_up(self):
-        while not watch.ahead:  # the next kernel's start runs beside this notebook
+        while len(watch.ahead) < 2:  # the next kernel's start runs beside this notebook
             await asyncio.sleep(0.05)
         raise KeyboardInterrupt  # as Ctrl-C (or SIGTERM, Terminated) arrives while the notebook runs
 
@@ -157,7 +160,7 @@ def test_a_stopped_grader_stops_the_kernel_started_ahead(ctx, student, monkeypat
     with pytest.raises(KeyboardInterrupt):
         grade_student(ctx, "ada", student)
     monkeypatch.setattr(execute._Run, "harness", harness)
-    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    assert len(watch.runs) == 1 and len(watch.ahead) == 2
     watch.all_gone()
 
 
@@ -166,18 +169,92 @@ def test_a_run_stopped_before_it_begins_stops_the_kernel_it_was_handed(ctx, stud
     the run takes its first step (so its own ``finally`` never runs): that kernel is stopped all the same."""
     watch = Watch(monkeypatch)
     watched = runner.run_notebook
+    calls = []
 
     def interrupted_before_it_begins(nb, rubric, cases, sandbox, launch, codecs, boundary, *, started=None,
                                      alongside=None):
-        if started is None:
+        calls.append(started)
+        if len(calls) == 1:
             return watched(nb, rubric, cases, sandbox, launch, codecs, boundary, started=started, alongside=alongside)
-        assert started in execute._LIVE  # alive, and the run's to stop
+        assert started is not None and started in execute._LIVE  # alive, and the run's to stop
         raise KeyboardInterrupt
 
     monkeypatch.setattr(runner, "run_notebook", interrupted_before_it_begins)
     with pytest.raises(KeyboardInterrupt):
         grade_student(ctx, "ada", student)
-    assert len(watch.runs) == 1 and len(watch.ahead) == 1
+    assert len(watch.runs) == 1 and len(watch.ahead) == 2
+    watch.all_gone()
+
+
+def test_a_kernel_started_ahead_is_not_used_when_the_submission_changed_after_its_copy(ctx, student, monkeypatch):
+    """The files a kernel started ahead got are the submission's as they were then: a file changed (here one
+    added) before the next notebook runs means that kernel is stopped and the run starts one with the files now."""
+    watch = Watch(monkeypatch)
+    harness = execute._Run.harness
+
+    async def changed_once_the_next_kernel_is_up(self):
+        while len(watch.ahead) < 2:  # the next kernel is up: its workspace was copied
+            await asyncio.sleep(0.05)
+        if not (student / "notes.txt").exists():
+            (student / "notes.txt").write_text("written after the copy")
+        await harness(self)
+
+    monkeypatch.setattr(execute._Run, "harness", changed_once_the_next_kernel_is_up)
+    result = grade_student(ctx, "ada", student)
+    assert all(nb.status is Status.GRADED and nb.score >= nb.max_score for nb in result.notebooks)  # bonus on top
+    first, second = watch.runs
+    assert len(watch.ahead) == 2 and second["started"] is None  # not the stale kernel: a fresh one
+    assert "notes.txt" not in first["files"] and "notes.txt" in second["files"]
+    watch.all_gone()
+
+
+def test_the_running_notebooks_watchdog_fires_while_the_next_kernel_is_prepared(layout, boxed, student, monkeypatch):
+    """The start ahead's blocking preparation (files, cgroup) does not hold up the running notebook: here it
+    waits until the running notebook's CPU watchdog has interrupted an endless cell, which it could never do
+    if it ran on the run's event loop."""
+    ctx = GradingContext(load_course(layout), GradingOptions(layout, boxed, seed="ahead", cell_timeout=3)
+                         ).restricted(TWO)
+    nb = nbformat.read(student / "01_rotations.ipynb", 4)
+    nb.cells.append(nbformat.v4.new_code_cell("while True:\n    pass"))
+    nbformat.write(nb, student / "01_rotations.ipynb")
+    watch = Watch(monkeypatch)
+    fired, waited = threading.Event(), []
+    prepare, interrupt = runner.prepare_kernel, execute._Run._send_interrupt
+
+    def prepared_once_the_watchdog_fired(*args):
+        if args[6:] == (1,):  # the start ahead beside the first run (the other uid slot); the first's own has 0
+            waited.append(fired.wait(120))  # a bound on the failure only: the old code waits it out, then fails
+        return prepare(*args)
+
+    def interrupted(self):
+        fired.set()
+        interrupt(self)
+
+    monkeypatch.setattr(runner, "prepare_kernel", prepared_once_the_watchdog_fired)
+    monkeypatch.setattr(execute._Run, "_send_interrupt", interrupted)
+    result = grade_student(ctx, "ada", student)
+    assert waited == [True]
+    first, second = result.notebooks
+    assert first.status is Status.GRADED and second.status is Status.GRADED and second.score >= second.max_score
+    assert watch.runs[1]["started"] is watch.ahead[1][0]
+    watch.all_gone()
+
+
+def test_a_kernel_started_for_a_notebook_whose_grading_fails_before_its_run_is_stopped(ctx, student, monkeypatch):
+    """The kernel starts once the notebook passed its scan; when making its cases then fails (the grader's
+    fault), no run takes it: it is stopped, and the next notebook is graded as usual."""
+    watch = Watch(monkeypatch)
+    cases = GradingContext.cases
+
+    def broken_for_the_first(self, who, rubric):
+        if rubric.notebook == TWO[0]:
+            raise RuntimeError("injected: the cases could not be made")
+        return cases(self, who, rubric)
+
+    monkeypatch.setattr(GradingContext, "cases", broken_for_the_first)
+    first, second = grade_student(ctx, "ada", student).notebooks
+    assert first.status is Status.ERROR and second.status is Status.GRADED
+    assert len(watch.runs) == 1 and len(watch.ahead) == 2 and watch.runs[0]["started"] is watch.ahead[1][0]
     watch.all_gone()
 
 
