@@ -45,6 +45,9 @@ NOTEBOOKS = tuple(path.stem for path in sorted(DEFAULT_RUBRICS.glob("*.toml")))
 GRADED = [f"{name}:{f.name}" for name in NOTEBOOKS for f in load_rubric(DEFAULT_RUBRICS / f"{name}.toml").functions]
 #: What a complete submission scores: every notebook's maximum and every bonus point the rubrics offer.
 FULL_MARKS = sum(r.max_score + r.bonus_max for r in (load_rubric(DEFAULT_RUBRICS / f"{name}.toml") for name in NOTEBOOKS))
+#: The course's maximum without bonus points (a total's denominator), and its bonus points.
+MAX_TOTAL = sum(load_rubric(DEFAULT_RUBRICS / f"{name}.toml").max_score for name in NOTEBOOKS)
+BONUS = FULL_MARKS - MAX_TOTAL
 
 
 #: Hypothesis profiles (registered in conftest.py, chosen by $HYPOTHESIS_PROFILE): ``ci``, the default of

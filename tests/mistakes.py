@@ -104,6 +104,26 @@ MISTAKES = [
     ("quat_reversed", "04_character_animation", "wxyz_to_xyzw",
      ("return np.asarray(quaternions, dtype=float)[..., [1, 2, 3, 0]]",
       "return np.asarray(quaternions, dtype=float)[..., ::-1]")),
+    # the classic IK mistakes (notebook 05), one per detector
+    ("ik_not_unit", "05_inverse_kinematics", "ccd_ik",
+     ("    rotations[j] = turned / np.linalg.norm(turned)", "    rotations[j] = turned")),
+    ("ik_moved_off_chain", "05_inverse_kinematics", "ccd_ik",
+     wrap("ccd_ik", "def ccd_ik(skeleton, pose, chain, target, iterations=100):\n"
+                    "    rotations = RIGHT(skeleton, pose, chain, target, iterations)\n"
+                    "    rotations[chain[-1]] = quat_mul(rotations[chain[-1]], quat_from_rotvec([0.0, 0.3, 0.0]))\n"
+                    "    return rotations")),
+    ("ik_jacobian_local_axes", "05_inverse_kinematics", "end_jacobian",
+     ("        blocks.append(-np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]))",
+      "        blocks.append(-np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])"
+      " @ quat_to_matrix(fk_local(skeleton['parents'], *pose)[1][j]))")),
+    ("ik_jacobian_sign", "05_inverse_kinematics", "end_jacobian",
+     ("        blocks.append(-np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]))",
+      "        blocks.append(np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]))")),
+    ("ik_pole_side", "05_inverse_kinematics", "two_bone_ik",
+     ("    side = side / np.linalg.norm(side)", "    side = -side / np.linalg.norm(side)")),
+    ("ik_translation_world_frame", "05_inverse_kinematics", "global_to_local",
+     ("translations[j] = quat_to_matrix(orientations[p]).T @ (positions[j] - positions[p])",
+      "translations[j] = positions[j] - positions[p]")),
 ]
 
 

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import FULL_MARKS, MAX_TOTAL
 
 from grader.cli import main
 
@@ -77,7 +78,7 @@ def test_check_works_in_a_students_copy_without_solutions(tmp_path, layout, caps
     assert "FAIL quat_mul" in out and "ok   forward_kinematics" in out
     text = summary.read_text()
     assert "| 02_quaternions | `quat_mul` | 0/4 ❌ | 0.00 / 10.00 |" in text
-    assert "386.00 / 400.00 points" in text  # with 01's 4 bonus points
+    assert f"{FULL_MARKS - 18:.2f} / {MAX_TOTAL:.2f} points" in text  # ada's full marks (bonus too) but carla's 02
     assert "| 03_forward_kinematics | `forward_kinematics` | 3/3 ✅ | 36.00 / 36.00 |" in text
     assert "points on the public cases" in text
 

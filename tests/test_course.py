@@ -133,7 +133,8 @@ def test_the_kits_course_names_its_modules_in_the_rubrics(course):
     assert {n.name: n.module.name for n in course.notebooks} == {
         "01_rotations": "grader.course.rotations", "02_quaternions": "grader.course.quaternions",
         "03_forward_kinematics": "grader.course.forward_kinematics",
-        "04_character_animation": "grader.course.character_animation"}
+        "04_character_animation": "grader.course.character_animation",
+        "05_inverse_kinematics": "grader.course.inverse_kinematics"}
     for notebook in course.notebooks:
         assert [f.name for f in notebook.rubric.functions] == [f for f in notebook.module.cases
                                                                if f in {g.name for g in notebook.rubric.functions}]

@@ -6,7 +6,9 @@ import json
 
 import numpy as np
 import pytest
-from helpers import EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, NOTEBOOKS, assert_gradescope_schema, rendered_text, without_timing
+from helpers import (BONUS, EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, MAX_TOTAL, NOTEBOOKS, assert_gradescope_schema,
+                     rendered_text, without_timing)
+from scipy.spatial.transform import Rotation
 
 from grader.cli import main
 from grader.engine.execute import WAIT_FACTOR
@@ -27,7 +29,7 @@ def functions(res, notebook):
 
 def test_complete_student_gets_full_marks(graded_examples):
     res = result(graded_examples, "ada_complete")
-    assert res.max_score == 400 and res.score == FULL_MARKS == 404 and res.status is Status.GRADED  # 4 bonus points
+    assert res.max_score == MAX_TOTAL and res.score == FULL_MARKS and res.status is Status.GRADED  # with the bonus points
     assert all(c.passed for nb in res.notebooks for f in nb.functions for c in f.cases)
     for nb in res.notebooks:  # where a worker's time went; running the kernel holds its execution
         assert set(nb.stages) == {"read and scan", "cases", "run", "judge and pictures"}
@@ -42,7 +44,7 @@ def test_untouched_skeleton_is_blank_with_zero_and_not_implemented(graded_exampl
     text = rendered_text(graded_examples / "ben_untouched" / "feedback.md")
     # once per notebook, not per function
     assert "01_rotations: 0.00 / 100.00, with 0.00 of 4.00 bonus points (blank)" in text and BLANK_MESSAGE in text
-    assert text.count(BLANK_MESSAGE) == 4
+    assert text.count(BLANK_MESSAGE) == len(NOTEBOOKS)
 
 
 #: matrix_to_euler's public lock cases whose zero entries are exact (the others carry rounding noise).
@@ -70,6 +72,15 @@ def _expected_passes(robots):
 
     def rotation_values(channels, values):
         return np.array([v for name, v in zip(channels, values) if name.endswith("rotation")])
+
+    def world_frame_translations_land(case):
+        parents, positions, orientations = (np.asarray(a, dtype=float) for a in case.args)
+        landed = positions.copy()
+        for j, p in enumerate(parents.astype(int)):
+            if p >= 0:  # scipy's quaternions are [x, y, z, w]
+                turned = Rotation.from_quat(orientations[p][[1, 2, 3, 0]]).apply(positions[j] - positions[p])
+                landed[j] = landed[p] + turned
+        return bool(np.linalg.norm(landed - positions, axis=-1).max() <= 1e-9)
 
     def y_angles_zero(case):
         angles, order = case.args
@@ -103,6 +114,9 @@ def _expected_passes(robots):
         # [x, y, z, w] returned: only a quaternion whose four entries are +-1/2 (with matching signs) reads
         # as the same rotation in both layouts, and every case has joints at other orientations
         ("04_character_animation", "fk_clip"): lambda c: False,
+        # local translations left in the world frame: right only where FK with them (t_j = x_j - x_p turned
+        # by Q_p) still lands every joint within the rubric's 1e-9 m (joints whose parents are not turned)
+        ("05_inverse_kinematics", "global_to_local"): world_frame_translations_land,
     }
 
 
@@ -133,7 +147,7 @@ def test_buggy_student_gets_exactly_the_expected_partial_scores(graded_examples,
                 assert 0 <= fn.score < fn.max_score
             else:
                 assert fn.score == fn.max_score == rubric.main_points + rubric.bonus_points
-    assert 0 < res.score < 400
+    assert 0 < res.score < MAX_TOTAL
 
 
 def test_buggy_students_feedback_names_each_mistake(graded_examples):
@@ -152,6 +166,7 @@ def test_buggy_students_feedback_names_each_mistake(graded_examples):
         ("04_character_animation", "channel_rotation"): {"bvh_degrees"},
         ("04_character_animation", "fk_frame"): {"bvh_degrees"},
         ("04_character_animation", "fk_clip"): {"bvh_xyzw"},
+        ("05_inverse_kinematics", "global_to_local"): {"ik_translation_world_frame"},
     }
     text = (graded_examples / "carla_buggy" / "feedback.md").read_text()
     assert text.count("Hint:") >= 10 and "Gimbal lock is not handled" in text
@@ -170,7 +185,7 @@ def test_invalid_and_missing_notebooks(graded_examples):
     assert "not valid JSON" in status["01_rotations"].message and "line" in status["01_rotations"].message
     assert status["02_quaternions"].status is Status.GRADED and status["02_quaternions"].score == 100
     assert status["03_forward_kinematics"].status is Status.MISSING
-    assert status["04_character_animation"].status is Status.MISSING
+    assert all(status[name].status is Status.MISSING for name in NOTEBOOKS[2:])
     assert "was not submitted" in status["03_forward_kinematics"].message
 
 
@@ -186,8 +201,7 @@ def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, r
     assert cell == 3 and message in (f"{named} ran past {limit:g} s of CPU time and was interrupted (an endless loop?)",
                                      f"{named} ran past {limit * WAIT_FACTOR:g} s of wall-clock time and was "
                                      f"interrupted (waiting for something?)")
-    assert status["02_quaternions"].score == status["03_forward_kinematics"].score == 100
-    assert status["04_character_animation"].score == 100
+    assert all(status[name].score == 100 for name in NOTEBOOKS[1:])
     assert res.status is Status.GRADED
 
 
@@ -200,7 +214,7 @@ def test_gradebook(graded_examples):
                              *(f"{n} raw" for n in NOTEBOOKS), "raw_total", "late"]
     by_student = {r["student"]: r for r in rows}
     assert sorted(by_student) == STUDENTS
-    assert by_student["ada_complete"]["total"] == "404.00" and by_student["ada_complete"]["bonus"] == "4.00"  # 01's bonus
+    assert by_student["ada_complete"]["total"] == f"{FULL_MARKS:.2f}" and by_student["ada_complete"]["bonus"] == f"{BONUS:.2f}"
     assert by_student["eve_loops"]["status"] == "graded"
     assert by_student["dan_invalid"]["02_quaternions"] == "100.00" and by_student["ben_untouched"]["status"] == "blank"
     for row in rows:  # the total is the sum of the notebook scores as shown; the raw ones are kept beside them
@@ -215,18 +229,20 @@ def test_the_late_student(graded_examples):
     1 d 9 h 31 min after (two started days at 10%: 20% of her 100 points), as course.toml and
     examples/submissions/roster.csv say."""
     fay = {r["student"]: r for r in csv.DictReader((graded_examples / "gradebook.csv").open())}["fay_late"]
-    assert [fay[n] for n in NOTEBOOKS] == ["104.00", "100.00", "100.00", "80.00"]  # 01 with its 4 bonus points
-    assert [fay[f"{n} raw"] for n in NOTEBOOKS] == ["104.00", "100.00", "100.00", "100.00"]
-    assert (fay["total"], fay["raw_total"], fay["status"]) == ("384.00", "404.00", "graded")
+    raw = {n: "104.00" if n == "01_rotations" else "100.00" for n in NOTEBOOKS}  # 01 with its 4 bonus points
+    assert {n: fay[n] for n in NOTEBOOKS} == {**raw, "04_character_animation": "80.00"}
+    assert {n: fay[f"{n} raw"] for n in NOTEBOOKS} == raw
+    assert (fay["total"], fay["raw_total"], fay["status"]) == (f"{FULL_MARKS - 20:.2f}", f"{FULL_MARKS:.2f}", "graded")
     assert fay["late"] == ("03_forward_kinematics submitted 2026-11-03 00:09:00, 10 min after the deadline "
                            "2026-11-02 23:59:00: within the grace period, nothing deducted; 04_character_animation "
                            "submitted 2026-11-18 09:30:00, 1 d 9 h 31 min after the deadline 2026-11-16 23:59:00: "
                            "-20% (-20.00 points)")
     res = result(graded_examples, "fay_late")
-    assert res.score == 404 and [nb.score for nb in res.notebooks] == [104, 100, 100, 100]  # the raw scores
+    assert res.score == FULL_MARKS and [nb.score for nb in res.notebooks] == [float(raw[n]) for n in NOTEBOOKS]  # raw
     text = rendered_text(graded_examples / "fay_late" / "feedback.md")
     assert "04_character_animation: 80.00 / 100.00 (graded)" in text
-    assert "Total: 384.00 / 400.00, with 4.00 of 4.00 bonus points (404.00 before the late penalty)" in text
+    assert (f"Total: {FULL_MARKS - 20:.2f} / {MAX_TOTAL:.2f}, with {BONUS:.2f} of {BONUS:.2f} bonus points "
+            f"({FULL_MARKS:.2f} before the late penalty)") in text
     assert ("The course deducts 10% of the notebook's points for every started day after the deadline after a "
             "grace period of 15 min, at most 50%. Your score: 80.00 (100.00 before the penalty).") in text
 
@@ -245,7 +261,7 @@ def test_result_json_follows_gradescopes_schema(graded_examples, rubrics):
     assert set(test) >= {"name", "score", "max_score", "status", "output", "tags", "visibility"}
     assert data["score"] == pytest.approx(sum(t.get("score", 0) for t in data["tests"]), abs=1e-3)
     extra = data["extra_data"]
-    assert extra["student"] == "carla_buggy" and extra["max_score"] == 400
+    assert extra["student"] == "carla_buggy" and extra["max_score"] == MAX_TOTAL
     assert extra["sandbox"] in ("bubblewrap", "none") and extra["seed"].startswith("sha256:")
     assert EXAMPLES_SEED not in json.dumps(data), "the seed itself must never reach a student"
     assert set(extra["notebooks"]["01_rotations"]) == {"score", "max_score", "status", "message"}
@@ -286,7 +302,7 @@ def test_rerun_skips_current_results_and_force_reproduces_them(graded_examples, 
 def test_class_report(graded_examples, copy_of):
     text = (graded_examples / "class_report.md").read_text()
     assert "7 students." in text
-    assert "| ben_untouched | 01_rotations, 02_quaternions, 03_forward_kinematics, 04_character_animation |" in text
+    assert f"| ben_untouched | {', '.join(NOTEBOOKS)} |" in text
     assert "ben_untouched | 01_rotations | blank" not in text  # blank is its own section, not "not graded"
     assert "| dan_invalid | 01_rotations | invalid |" in text and "| dan_invalid | 03_forward_kinematics | missing |" in text
     assert "eve_loops" not in text  # her stray loop was interrupted: all her notebooks were graded
@@ -298,8 +314,9 @@ def test_class_report(graded_examples, copy_of):
     assert all(0 < share < 1 for share in shares)
     assert f"| 02_quaternions | `quat_mul` | {(4 + sum(shares)) / 6:.0%} | 67% |" in text
     page = (graded_examples / "class_report.html").read_text()
-    assert page.count("data:image/png;base64,") == 5  # a histogram per notebook (four) and the pass-rate bars
+    assert page.count("data:image/png;base64,") == len(NOTEBOOKS) + 1  # a histogram per notebook, the pass-rate bars
     assert "| `fk_clip` | bvh_xyzw | 1 |" in text and "| `channel_rotation` | bvh_degrees | 1 |" in text
+    assert "| `global_to_local` | ik_translation_world_frame | 1 |" in text
     out = copy_of(graded_examples)
     (out / "class_report.md").unlink()
     assert main(["report", str(out)]) == 0

@@ -232,7 +232,7 @@ def test_gradescope_run_grades_a_submission_as_grade_does(tmp_path, layout, monk
         assert nb["cell_errors"] == [] and nb["status"] == "graded", nb
     notes = remote["extra_data"]["kinegrade"]["extra_notes"]
     assert "upload/02_quaternions (1).ipynb was found in a subfolder and graded as 02_quaternions.ipynb" in notes
-    assert len(notes) == 4 and all(f"Note: {note}" in remote["output"] for note in notes)
+    assert len(notes) == len(NOTEBOOKS) and all(f"Note: {note}" in remote["output"] for note in notes)  # one per subfolder find
 
 
 @pytest.mark.slow

@@ -1,13 +1,9 @@
 """05_inverse_kinematics: the course module's property comparisons and Pinocchio oracle, checked against
 Pinocchio and finite differences (not against the master); the master passes every case over several seeds;
 the classic IK mistakes (master notebooks with one mistake put in) lose points.
-
-Notebook 05 is not enrolled in the course yet (its rubric is in grader/rubrics/next/), so it is loaded
-from that folder here.
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import nbformat
@@ -23,7 +19,7 @@ from grader.course import inverse_kinematics as ik
 from grader.course.cases import generate_cases
 from grader.course.character_animation import random_skeleton
 from grader.course.protocol import CaseContext
-from grader.course.registry import CourseNotebook, load_course
+from grader.course.registry import CourseNotebook
 from grader.judge.compare import judge
 from grader.kinematics.robots import RobotLibrary
 from grader.layout import Layout
@@ -32,13 +28,12 @@ from grader.model.values import Raised
 from grader.rubric import FunctionRubric
 
 NOTEBOOK = "05_inverse_kinematics"
-NEXT = Path(__file__).resolve().parents[1] / "grader" / "rubrics" / "next"
 SEEDS = (1, 2, 3)
 
 
 @pytest.fixture(scope="module")
-def notebook(layout) -> CourseNotebook:
-    return load_course(layout, NEXT).notebook(NOTEBOOK)
+def notebook(course) -> CourseNotebook:
+    return course.notebook(NOTEBOOK)
 
 
 @pytest.fixture(scope="module")
@@ -332,7 +327,7 @@ def _notebook_with(layout: Layout, edits: tuple[tuple[str, str], ...]) -> str:
 
 @pytest.mark.slow
 @pytest.mark.sandbox
-def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_path, layout, sandbox, notebook):
+def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_path, layout, sandbox, course):
     """End to end through the kernel (the data codec of joint_path, the oracle, the comparisons on decoded
     values): the master gets full marks; CCD about the wrong pivot, the Jacobian in local axes and the two
     bones bent away from the pole lose points in exactly those functions, and in jacobian_ik, which calls
@@ -341,13 +336,12 @@ def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_p
     from grader.grade import GradingContext, GradingOptions
     from grader.reports.store import read_result
 
-    course = load_course(layout, NEXT)
     submissions = []
     notebooks = (("master", layout.solution(NOTEBOOK).read_text()), ("mistakes", _notebook_with(layout, KERNEL_MISTAKES)))
     for student, text in notebooks:
         (tmp_path / student).mkdir()
         (tmp_path / student / f"{NOTEBOOK}.ipynb").write_text(text)
-        submissions.append(Submission(student, tmp_path / student))
+        submissions.append(Submission(student, tmp_path / student, only=(NOTEBOOK,)))
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="nb05-kernel"))
     grade_batch(ctx, submissions, tmp_path / "out", jobs=2)
     master, mistakes = (read_result(tmp_path / "out" / s / "result.json") for s in ("master", "mistakes"))
@@ -392,14 +386,14 @@ def test_a_detector_names_its_mistake_and_nothing_on_the_right_answer(layout, no
 
 
 @pytest.mark.slow
-def test_the_audit_finds_no_gap_in_the_cases_of_the_closed_form_functions(layout):
+def test_the_audit_finds_no_gap_in_the_cases_of_the_closed_form_functions(layout, course):
     """``kinegrade audit``'s mutants of the master (a sample of 40 per function) that survive the hidden cases
     are all equivalent by the independent answers (scipy, a path by ancestor sets, Pinocchio's Jacobian)."""
     from grader.audit import audit
     from grader.engine.sandbox import Sandbox
     from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
 
-    ctx = GradingContext(load_course(layout, NEXT), GradingOptions(layout, Sandbox.detect("none"), seed=DEFAULT_SEED))
+    ctx = GradingContext(course, GradingOptions(layout, Sandbox.detect("none"), seed=DEFAULT_SEED))
     results = audit(ctx, only=("global_to_local", "local_to_channels", "joint_path", "two_bone_ik", "end_jacobian"),
                     sample=40)
     assert len(results) == 5 and all(r.outcomes for r in results)

@@ -7,6 +7,7 @@ import json
 import zipfile
 
 import pytest
+from helpers import NOTEBOOKS
 
 from grader.cli import main
 
@@ -74,12 +75,13 @@ def test_collected_class_grades_and_exports(tmp_path, notebook_bytes, capsys, sa
     assert main(["export", str(out), "--format", "canvas", "--column", "02_quaternions=Unit 2 (22)", "--roster",
                  str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
-    assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "01_rotations", "Unit 2 (22)",
-                       "03_forward_kinematics", "04_character_animation"]
-    assert rows[1][0] == "Points Possible" and rows[1][5:] == ["100.00"] * 4
+    columns = ["Unit 2 (22)" if n == "02_quaternions" else n for n in NOTEBOOKS]
+    assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", *columns]
+    assert rows[1][0] == "Points Possible" and rows[1][5:] == ["100.00"] * len(NOTEBOOKS)
     # points as shown everywhere: two decimals
-    assert ["doejane", "1234", "", "", "", "0.00", "100.00", "0.00", "0.00"] in rows
-    assert ["Ana Li", "77", "", "", "", "0.00", "0.00", "0.00", "0.00"] in rows
+    scores = ["100.00" if n == "02_quaternions" else "0.00" for n in NOTEBOOKS]
+    assert ["doejane", "1234", "", "", "", *scores] in rows
+    assert ["Ana Li", "77", "", "", "", *["0.00"] * len(NOTEBOOKS)] in rows
     assert main(["export", str(out), "--format", "moodle", "--roster", str(subs / "roster.csv")]) == 0
     rows = list(csv.reader(io.StringIO(capsys.readouterr().out)))
     assert rows[0][:4] == ["Identifier", "Full name", "01_rotations", "01_rotations (Feedback)"]

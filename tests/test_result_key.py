@@ -11,7 +11,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 import pytest
-from helpers import run_in_process
+from helpers import MAX_TOTAL, run_in_process
 
 from grader.batch import Submission, stale_reason
 from grader.cache import submission_hash
@@ -197,7 +197,7 @@ def test_a_gradebook_never_mixes_rubrics(layout, tmp_path, capsys):
     assert grade("grade", str(submissions), *common) == 0
     assert f"1 result was made with another rubric for {NOTEBOOK}: regraded" in capsys.readouterr().out
     rows = list(csv.DictReader(io.StringIO((out / "gradebook.csv").read_text())))
-    assert {row["max_total"] for row in rows} == {"400.00"}  # points shown with two decimals
+    assert {row["max_total"] for row in rows} == {f"{MAX_TOTAL:.2f}"}  # points shown with two decimals
 
 
 @pytest.mark.slow  # the shared graded folders take seconds to make

@@ -22,7 +22,8 @@ FUNCTION = "[functions.f]\npoints = 1\ncompare = 'array'\n"
 
 
 def test_shipped_rubrics(course, layout, refs):
-    assert course.names == ("01_rotations", "02_quaternions", "03_forward_kinematics", "04_character_animation")
+    assert course.names == ("01_rotations", "02_quaternions", "03_forward_kinematics", "04_character_animation",
+                            "05_inverse_kinematics")
     assert all(layout.solution(name).is_file() for name in course.names)
     for notebook in course.notebooks:
         rubric = notebook.rubric

@@ -30,6 +30,7 @@ from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
 from .character_animation import TAIT_BRYAN, random_skeleton, rotation_angles
 from .independent import answers, invalid, rotation, to_wxyz
+from .misconceptions import hints
 from .protocol import CaseContext, CaseGenerator, CaseRow, CourseOracle, NotebookModule
 
 __all__ = ["NOTEBOOK", "ARM", "arm_pose", "fk_local", "reach_bound", "chain_of", "straight_chain",
@@ -558,26 +559,7 @@ def _rotations_shape(case: Case, ctx: CaseContext) -> np.ndarray:
     return np.zeros(np.shape(case.args[1][1]))
 
 
-# --- misconceptions -----------------------------------------------------------------------------------
-
-HINTS = {
-    "ik_not_unit": "Your rotations are not unit quaternions: the norm drifts a little at every product and grows "
-                   "down the chain (a child's orientation multiplies its parent's). Normalise each quaternion "
-                   "after composing (q / |q|), and build turns from a unit axis.",
-    "ik_moved_off_chain": "A joint off the chain turned: IK may turn only chain[:-1]. The end joint itself "
-                          "(chain[-1]) and every joint outside the chain keep their rotations.",
-    "ik_jacobian_local_axes": "The Jacobian's columns are about the joint's local axes: a column is "
-                              "omega x (x_end - x_j) for omega the world's x, y, z axes (the contract's world-frame "
-                              "rotation vectors), not the joint's own axes Q_j e_x, Q_j e_y, Q_j e_z.",
-    "ik_jacobian_sign": "The Jacobian has the wrong sign: turning by omega moves the end by omega x r "
-                        "(r = x_end - x_j), and omega x r = -r x omega, i.e. the block is -[r]x.",
-    "ik_pole_side": "The middle joint bends away from the pole: of the two solutions of the law of cosines, the "
-                    "contract asks the one on the pole's side of the line a-target (add the perpendicular "
-                    "part of pole - a, do not subtract it).",
-    "ik_translation_world_frame": "The local translations are in the world frame: t_j = Q_parent^T (x_j - "
-                                  "x_parent), the difference of positions turned back into the parent's frame.",
-}
-
+# --- misconceptions (their hints are in misconceptions.HINTS) ----------------------------------------
 
 def _ik_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
     """``ik_not_unit`` or ``ik_moved_off_chain`` on finite rotations of the right shape."""
@@ -723,7 +705,9 @@ INDEPENDENT = {**answers({
 
 
 NOTEBOOK = NotebookModule(
-    cases=CASES, independent=INDEPENDENT, detectors=DETECTORS, misconceptions=HINTS,
+    cases=CASES, independent=INDEPENDENT, detectors=DETECTORS,
+    misconceptions=hints("ik_not_unit", "ik_moved_off_chain", "ik_jacobian_local_axes", "ik_jacobian_sign",
+                         "ik_pole_side", "ik_translation_world_frame"),
     comparators={"ik_pose": Comparison(compare_ik_pose, shows_expected=False),
                  "ik_two_bone": Comparison(compare_two_bone, shows_expected=False),
                  "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),

@@ -87,6 +87,21 @@ HINTS = {
                          "Q_j = Q_parent R_j (not R_j Q_parent).",
     "bvh_xyzw": "The orientations are in [x, y, z, w] order; fk_frame and fk_clip return [w, x, y, z] "
                 "(wxyz_to_xyzw is the separate step for engines).",
+    "ik_not_unit": "Your rotations are not unit quaternions: the norm drifts a little at every product and grows "
+                   "down the chain (a child's orientation multiplies its parent's). Normalise each quaternion "
+                   "after composing (q / |q|), and build turns from a unit axis.",
+    "ik_moved_off_chain": "A joint off the chain turned: IK may turn only chain[:-1]. The end joint itself "
+                          "(chain[-1]) and every joint outside the chain keep their rotations.",
+    "ik_jacobian_local_axes": "The Jacobian's columns are about the joint's local axes: a column is "
+                              "omega x (x_end - x_j) for omega the world's x, y, z axes (the contract's world-frame "
+                              "rotation vectors), not the joint's own axes Q_j e_x, Q_j e_y, Q_j e_z.",
+    "ik_jacobian_sign": "The Jacobian has the wrong sign: turning by omega moves the end by omega x r "
+                        "(r = x_end - x_j), and omega x r = -r x omega, i.e. the block is -[r]x.",
+    "ik_pole_side": "The middle joint bends away from the pole: of the two solutions of the law of cosines, the "
+                    "contract asks the one on the pole's side of the line a-target (add the perpendicular "
+                    "part of pole - a, do not subtract it).",
+    "ik_translation_world_frame": "The local translations are in the world frame: t_j = Q_parent^T (x_j - "
+                                  "x_parent), the difference of positions turned back into the parent's frame.",
 }
 
 #: (mistake, function) -> what the hint adds for the function tested, where the general hint would

@@ -21,4 +21,4 @@ jobs:
       # exit 0 whatever the results (a push is never red for a failing case); add --strict to make
       # the job fail while a public case fails
       - name: public cases
-        run: kinegrade check 01_rotations.ipynb 02_quaternions.ipynb 03_forward_kinematics.ipynb 04_character_animation.ipynb --summary "$GITHUB_STEP_SUMMARY"
+        run: kinegrade check 01_rotations.ipynb 02_quaternions.ipynb 03_forward_kinematics.ipynb 04_character_animation.ipynb 05_inverse_kinematics.ipynb --summary "$GITHUB_STEP_SUMMARY"
