@@ -6,8 +6,17 @@ import json
 
 import numpy as np
 import pytest
-from helpers import (BONUS, EXAMPLES_ARGS, EXAMPLES_SEED, FULL_MARKS, MAX_TOTAL, NOTEBOOKS, assert_gradescope_schema,
-                     rendered_text, without_timing)
+from helpers import (
+    BONUS,
+    EXAMPLES_ARGS,
+    EXAMPLES_SEED,
+    FULL_MARKS,
+    MAX_TOTAL,
+    NOTEBOOKS,
+    assert_gradescope_schema,
+    rendered_text,
+    without_timing,
+)
 from scipy.spatial.transform import Rotation
 
 from grader.cli import main

@@ -267,8 +267,8 @@ MISTAKES = [
     ("CCD with the cross product's sense reversed (acos without the sign)", "ccd_ik",
      (("return quat_from_rotvec(axis / s * np.arctan2(s, c))", "return quat_from_rotvec(-axis / s * np.arccos(c))"),)),
     ("CCD turning the end joint too (a joint off the path)", "ccd_ik",
-     (("        for j in reversed(chain[:-1]):\n            positions, orientations",
-       "        for j in reversed(chain):\n            positions, orientations"),
+     (("        for j in reversed(chain[:-1]):\n            # only joints below j",
+       "        for j in reversed(chain):\n            # only joints below j"),
       ("            q = _rotation_between(positions[chain[-1]] - positions[j], target - positions[j])\n",
        "            q = _rotation_between(positions[chain[-1]] - positions[j], target - positions[j])\n"
        "            if j == chain[-1]:\n                q = quat_from_rotvec([0.0, 0.3, 0.0])\n"))),
