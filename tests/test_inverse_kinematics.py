@@ -393,7 +393,7 @@ def test_the_audit_finds_no_gap_in_the_cases_of_the_closed_form_functions(layout
     from grader.engine.sandbox import Sandbox
     from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
 
-    ctx = GradingContext(course, GradingOptions(layout, Sandbox.detect("none"), seed=DEFAULT_SEED))
+    ctx = GradingContext(course, GradingOptions(layout, Sandbox.detect("none"), seed=DEFAULT_SEED, only=(NOTEBOOK,)))
     results = audit(ctx, only=("global_to_local", "local_to_channels", "joint_path", "two_bone_ik", "end_jacobian"),
                     sample=40)
     assert len(results) == 5 and all(r.outcomes for r in results)
