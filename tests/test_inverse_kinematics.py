@@ -348,6 +348,10 @@ def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_p
     assert master.score == master.max_score == 100
     lost = {f.name for f in mistakes.notebooks[0].functions if f.score < f.max_score}
     assert lost == {"ccd_ik", "end_jacobian", "jacobian_ik", "two_bone_ik"}
+    # the feedback shows a failed solver case as a picture: the chain before and after, the target
+    page = (tmp_path / "out" / "mistakes" / "feedback.html").read_text()
+    assert "<img alt='ccd_ik, " in page and "<img alt='jacobian_ik, " in page
+    assert "<img" not in (tmp_path / "out" / "master" / "feedback.html").read_text()
 
 
 #: The mistakes of MISTAKES a detector names, and the name.
