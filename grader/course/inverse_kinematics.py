@@ -348,8 +348,10 @@ def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[C
         if len(chain) < 2:
             continue
         pose = random_pose(rng, skeleton)
-        yield CaseRow(f"random chain #{i}", (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng,
-                                                                               float(rng.uniform(0.2, 1.3)))))
+        # not within 10% of full reach, where CCD converges like 1/iterations (the fixed rows' edge is at 0.9):
+        # a textbook solver would fail a random row there within the budget the contract gives
+        share = float(rng.uniform(0.2, 0.9) if rng.uniform() < 0.8 else rng.uniform(1.1, 1.3))
+        yield CaseRow(f"random chain #{i}", (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, share)))
 
 
 def _jacobian_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
