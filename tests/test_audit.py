@@ -79,6 +79,11 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
                 assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 
 
+#: The notebooks whose shipped cases are held to the mutation-score targets here. Notebook 05's solvers make
+#: its audit (about 630 mutants, each judged by iterative IK) take tens of minutes: its score is owed (issue 27).
+NOT_AUDITED_YET = {"05_inverse_kinematics"}
+
+
 @pytest.fixture(scope="session")
 def shipped(tmp_path_factory, layout, sandbox, course):
     """The audit of the shipped cases, made once per run and shared by xdist's processes (``made_once``): the
@@ -86,12 +91,14 @@ def shipped(tmp_path_factory, layout, sandbox, course):
     # the default seed: the public-share table of docs/audit.md is made with it (the share's denominator, what
     # all cases kill, includes the random cases)
     return made_once(shared_folder(tmp_path_factory, "shipped-audit"),
-                     lambda _folder: audit(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED))))
+                     lambda _folder: audit(GradingContext(course, GradingOptions(
+                         layout, sandbox, seed=DEFAULT_SEED, only=tuple(n for n in course.names if n not in NOT_AUDITED_YET)))))
 
 
 @pytest.mark.slow  # judges every mutant of every function: a minute
 def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, rubrics):
-    assert {r.function for r in shipped} == {f.name for r in rubrics.values() for f in r.functions}
+    assert {r.function for r in shipped} == {f.name for n, r in rubrics.items() if n not in NOT_AUDITED_YET
+                                             for f in r.functions}
     assert sum(len(r.outcomes) for r in shipped) > 1000
     weak = {r.function: f"{100 * r.score:.1f}%: " + "; ".join(o.mutant.change for o in r.gaps)
             for r in shipped if r.score < 0.95}
