@@ -65,11 +65,16 @@ def rubrics(course):
 
 @pytest.fixture(scope="session")
 def refs(layout, rubrics):
-    """The three notebooks' reference functions merged into one namespace-like dict."""
-    merged = {}
-    for rubric in rubrics.values():
-        merged.update(load_references(layout, rubric).functions)
-    return merged
+    """Every notebook's reference functions in one dict, by name; a name that two notebooks define (03's and
+    05's ``global_to_local``) only as ``"<notebook>:<name>"``, for each of them."""
+    merged: dict = {}
+    seen: dict[str, int] = {}
+    for notebook, rubric in rubrics.items():
+        for name, function in load_references(layout, rubric).functions.items():
+            merged[f"{notebook}:{name}"] = function
+            seen[name] = seen.get(name, 0) + 1
+            merged[name] = function
+    return {name: f for name, f in merged.items() if seen.get(name, 1) == 1}
 
 
 @pytest.fixture(scope="session")

@@ -109,7 +109,7 @@ def test_a_folder_missing_a_notebook_is_staged_with_its_zip_unpacked(tmp_path, l
             found, _ = find_notebook(sub.folder, name, NOTEBOOKS)
             assert found is not None, name
         assert found.parent.name == "work" and (found.parent / "mymath.py").read_bytes() == b"X = 1\n"
-        assert sub.notes[0].startswith("work.zip was unpacked into work/ (4 files) and graded from there")
+        assert sub.notes[0].startswith(f"work.zip was unpacked into work/ ({len(NOTEBOOKS[1:]) + 1} files) and graded from there")
         assert "work.zip: ../../../pwned.txt was left out: a path outside the archive's folder" in sub.notes
         view = sub.folder
         changed = submission_hash(view, NOTEBOOKS)

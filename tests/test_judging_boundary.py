@@ -25,7 +25,7 @@ from grader.engine.sandbox import Sandbox
 from grader.errors import SolutionError
 from grader.grade import GradingContext, GradingOptions, judge_outputs
 from grader.judge import compare
-from grader.judge.compare import judge
+from grader.judge.compare import comparison, judge
 from grader.model.cases import Case
 from grader.model.results import NotebookResult, StudentResult
 from grader.model.status import Status
@@ -258,17 +258,20 @@ def _strings(value: Any) -> list[str]:
 
 def test_every_comparator_passes_the_expected_answer_on_itself(rows):
     """The check the boundary leans on (the expected value judged against itself) holds for every case drawn:
-    without a fault, and passed; through the codec too, as a student returning the right answer would send it."""
+    without a fault, and passed; through the codec too, as a student returning the right answer would send it.
+    A comparison of properties (IK: what the returned pose does) has no expected answer, only its shape: it is
+    judged without a fault (test_inverse_kinematics shows that the master's answers pass)."""
     for name, table in rows.items():
         for row in table:
             if isinstance(row.expected, Raised):
                 continue
+            answer = comparison(row.function.compare, row.module.comparators).shows_expected
             codec = row.module.codecs.get(row.function.name, "numbers")
             sent = call_in_process(lambda *a, _e=row.expected, **k: _e, [row.case], 30.0, codec)[0]
             for value in (row.expected, sent):
                 boundary = Boundary()
                 verdict = judge(row.case, row.expected, value, row.function, row.module.comparators, boundary)
-                assert verdict.passed and not boundary.faults, (name, row.case.label, verdict)
+                assert (verdict.passed or not answer) and not boundary.faults, (name, row.case.label, verdict)
 
 
 def test_the_parsed_skeleton_with_numbers_for_a_joint_name_fails_its_case(rows):

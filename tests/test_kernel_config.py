@@ -54,7 +54,7 @@ def test_the_boot_script_imports_nothing_of_the_grader():
     assert not any(isinstance(node, ast.ImportFrom) and node.level for node in ast.walk(tree))
     assert "grader" not in imported
     assert imported <= {"__future__", "gc", "json", "os", "pathlib", "pkgutil", "resource", "shutil", "sys",
-                        "sysconfig", "collections", "importlib",
+                        "sysconfig", "collections", "importlib", "zlib",
                         "typing", "ipykernel"}
 
 

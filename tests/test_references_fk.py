@@ -41,7 +41,7 @@ def test_local_global_round_trip(refs, rng, shape):
     p = refs["local_to_global"](R, t, p_local)
     assert p.shape == shape
     np.testing.assert_allclose(p, Rotation.from_matrix(R).apply(p_local) + t, atol=1e-12)
-    np.testing.assert_allclose(refs["global_to_local"](R, t, p), p_local, atol=1e-12)
+    np.testing.assert_allclose(refs["03_forward_kinematics:global_to_local"](R, t, p), p_local, atol=1e-12)
 
 
 def test_fk_chain_closed_form(refs):

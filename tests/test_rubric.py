@@ -33,7 +33,7 @@ def test_shipped_rubrics(course, layout, refs):
         assert rubric.limits.cpus == 1 and rubric.limits.cpu_seconds == 300
         assert rubric.limits.memory_mb == 2048 and rubric.limits.output_bytes == 2**20
         for function in rubric.functions:
-            assert function.name in notebook.module.cases and function.name in refs
+            assert function.name in notebook.module.cases and f"{rubric.notebook}:{function.name}" in refs
 
 
 def test_compare_names_are_the_comparators():
