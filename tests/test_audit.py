@@ -3,6 +3,7 @@
 cases kill, every classic mistake (operand swap, transpose, sign flip, reversed product) included."""
 from __future__ import annotations
 
+import copy
 import dataclasses
 import types
 import warnings
@@ -33,8 +34,9 @@ from grader.course.cases import generate_cases
 from grader.course.protocol import CaseContext, CaseGenerator
 from grader.errors import UsageError
 from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
-from grader.judge.compare import judge
+from grader.judge.compare import comparison, judge
 from grader.judge.mutants import mutants_of
+from grader.judge.references import load_references
 
 SOURCE = '''
 def f(R, q, n):
@@ -65,16 +67,20 @@ def test_the_mutator_makes_the_mistakes_students_make():
 
 @pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 def test_the_masters_pass_the_independent_check(layout, sandbox, course):
-    """scipy, Pinocchio and other formulas agree with every master on dense random and edge inputs."""
+    """scipy, Pinocchio and other formulas agree with every master on dense random and edge inputs. Where the
+    comparison judges properties of the answer (IK), the master's own answers have them."""
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="independent"))
     warnings.simplefilter("ignore")
     for notebook, rubric in ctx.rubrics.items():
         module = ctx.course.module(notebook)
         oracle, comparators, case_ctx = ctx.oracle(notebook), module.comparators, CaseContext(ctx.robots)
+        masters = load_references(layout, rubric).functions
         for function in rubric.functions:
             generator = module.cases[function.name]
             cases = generate_cases(generator, 40, np.random.default_rng(5), case_ctx)
-            for case, got in zip(cases, oracle.expected(function, cases)):
+            answers = (oracle.expected(function, cases) if comparison(function.compare, comparators).shows_expected
+                       else [masters[function.name](*copy.deepcopy(case.args), **case.kwargs) for case in cases])
+            for case, got in zip(cases, answers):
                 want = module.independent[function.name](case, case_ctx)
                 assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 

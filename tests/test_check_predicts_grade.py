@@ -9,6 +9,7 @@ import shutil
 
 import nbformat
 import pytest
+from helpers import NOTEBOOKS
 from real_bugs import CLIPPED_ARCCOS, QUAT_TO_MATRIX_UNNORMALIZED, TF_EULER
 
 from grader.cli import main
@@ -59,9 +60,10 @@ def submissions(tmp_path_factory, layout):
         shutil.copytree(layout.examples / student, folder / student)
     planted = folder / "pia_planted"
     planted.mkdir()
-    for notebook, (source, _) in PLANTED.items():
+    for notebook in NOTEBOOKS:  # ada's work, a mistake planted in the notebooks PLANTED names
         nb = nbformat.read(layout.examples / "ada_complete" / f"{notebook}.ipynb", 4)
-        nb.cells.append(nbformat.v4.new_code_cell(source))
+        if notebook in PLANTED:
+            nb.cells.append(nbformat.v4.new_code_cell(PLANTED[notebook][0]))
         nbformat.write(nb, planted / f"{notebook}.ipynb")
     return folder
 

@@ -289,11 +289,11 @@ def test_on_gradescope_every_note_reaches_the_notebooks_test(tmp_path, layout, s
     tests = {t["name"]: t["output"] for t in results["tests"]}
     assert "imports scipy" in tests["01_rotations"]
     assert "fast.so: compiled code" in tests["02_quaternions"]
-    assert "Note: rest.zip was unpacked into rest/ (2 files) and graded from there" in results["output"]
+    assert f"Note: rest.zip was unpacked into rest/ ({len(NOTEBOOKS[2:])} files) and graded from there" in results["output"]
     assert "Note: rest.zip: ../../escape.py was left out: a path outside the archive's folder" in results["output"]
     assert "Note: 01_Rotations.ipynb was graded as 01_rotations.ipynb" in results["output"]
     scores = results["extra_data"]["notebooks"]
-    assert [scores[n]["score"] for n in NOTEBOOKS] == [0, 100, 100, 100]
+    assert [scores[n]["score"] for n in NOTEBOOKS] == [0] + [100] * (len(NOTEBOOKS) - 1)
     assert not (tmp_path / "escape.py").exists() and not (root / "escape.py").exists()
 
 
