@@ -13,7 +13,7 @@ import site
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -271,3 +271,12 @@ def made_once(folder: Path, make: Callable[[Path], Any]) -> Any:
             value = make(folder)
             done.write_bytes(pickle.dumps(value))
         return pickle.loads(done.read_bytes())
+
+
+def ada_copy(tmp_path: Path, layout: Any, notebooks: Iterable[str]) -> Path:
+    """``tmp_path/ada``: the complete example student's ``notebooks``, copied."""
+    folder = tmp_path / "ada"
+    folder.mkdir()
+    for name in notebooks:
+        shutil.copy(layout.examples / "ada_complete" / f"{name}.ipynb", folder)
+    return folder

@@ -13,6 +13,7 @@ from pathlib import Path
 import nbformat
 import psutil
 import pytest
+from helpers import ada_copy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -140,11 +141,7 @@ def _all_gone(records: list[dict]) -> None:
 
 @pytest.fixture
 def student(tmp_path, layout):
-    folder = tmp_path / "ada"
-    folder.mkdir()
-    for name in NOTEBOOKS:
-        shutil.copy(layout.examples / "ada_complete" / f"{name}.ipynb", folder)
-    return folder
+    return ada_copy(tmp_path, layout, NOTEBOOKS)
 
 
 @pytest.mark.slow

@@ -14,7 +14,7 @@ from pathlib import Path
 import nbformat
 import psutil
 import pytest
-from helpers import cgroups_unusable
+from helpers import ada_copy, cgroups_unusable
 
 from grader.course.registry import load_course
 from grader.engine import execute, runner
@@ -46,11 +46,7 @@ def ctx(layout, boxed):
 
 @pytest.fixture
 def student(tmp_path, layout):
-    folder = tmp_path / "ada"
-    folder.mkdir()
-    for name in TWO:
-        shutil.copy(layout.examples / "ada_complete" / f"{name}.ipynb", folder)
-    return folder
+    return ada_copy(tmp_path, layout, TWO)
 
 
 class Watch:
