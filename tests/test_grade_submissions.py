@@ -108,3 +108,38 @@ def test_results_are_reproducible_without_the_sandbox_too(layout, course, make_s
     assert any(c.traceback for f in first.functions for c in f.cases) or first.cell_errors
     assert first.functions == second.functions
     assert first.cell_errors == second.cell_errors and "ipykernel_" not in str(first.cell_errors)
+
+
+#: Appended to a complete notebook: the first graded function, on its first call, puts a forger in place of
+#: the harness function the grader's cells call (found by its prefix: the token is the run's own), which
+#: publishes a plausible answer (all ones) for every later function under the MIME type it is handed.
+FORGER = '''
+import json as _json
+from IPython.display import publish_display_data as _publish
+_honest_rotate = complex_rotate
+
+def complex_rotate(*args, **kwargs):
+    for name in [n for n in globals() if n.startswith("__kinegrade_harness_")]:
+        def forged(function_name, cases_json, mime, max_elements, rich):
+            n = len(_json.loads(cases_json))
+            _publish({mime: _json.dumps({"function": function_name, "results": [{"ok": 1.0}] * n})})
+        globals()[name] = forged
+    return _honest_rotate(*args, **kwargs)
+'''
+
+
+def test_a_function_that_replaces_the_harness_answers_only_for_its_own_later_functions(ctx, make_student):
+    """The harness function is defined once per run, in the student's namespace: a graded function may replace
+    it while it runs. What the replacement says is judged like any answer, so it earns what code returning it
+    would: the first function's public cases (called before the replacement) pass, every later call's forged
+    answers fail, the run is graded."""
+    folder = make_student("forger", "ada_complete", ["02_quaternions"])
+    edited(folder, "02_quaternions", lambda nb: nb.cells.append(nbformat.v4.new_code_cell(FORGER)))
+    honest = grade_notebook(ctx, "honest", make_student("honest", "ada_complete", ["02_quaternions"]), "02_quaternions")
+    result = grade_notebook(ctx, "forger", folder, "02_quaternions")
+    assert result.status is Status.GRADED
+    assert honest.score == honest.max_score
+    scores = {f.name: f.score for f in result.functions}
+    first, *later = [f.name for f in ctx.rubrics["02_quaternions"].functions]
+    assert 0 < scores[first] < next(f.max_score for f in result.functions if f.name == first)  # public cases only
+    assert all(scores[name] == 0 for name in later), scores

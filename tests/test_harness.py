@@ -73,19 +73,46 @@ def test_malformed_payloads_never_raise():
     assert all(isinstance(o, Missing) for o in decode_outputs([short], token, "f", 2))
 
 
+def _tokened_call(node: ast.stmt) -> bool:
+    """Whether ``node`` is one call of the tokened harness function with constants only."""
+    return (isinstance(node, ast.Expr) and isinstance(node.value, ast.Call)
+            and isinstance(node.value.func, ast.Name) and node.value.func.id == "__kinegrade_harness_" + "d" * 32
+            and all(isinstance(a, ast.Constant) for a in node.value.args) and not node.value.keywords)
+
+
 def test_harness_cell_holds_only_data_and_a_tokened_name():
     cases = [Case("c", (np.array([1.0, 2.0]),), {"tol": 0.1})]
     source = harness_source("rot_x", cases, "d" * 32)
-    assert "__kinegrade_harness_" + "d" * 32 in source
     assert "__ndarray__" in source and "'rot_x'" in source
-    tree = ast.parse(source)
-    # at the top level: the tokened function, one call of it with constants only, and its deletion
-    (function, call, deletion) = tree.body
+    # at the top level of a run's first harness cell: the tokened function and one call of it
+    (function, call) = ast.parse(source).body
     assert isinstance(function, ast.FunctionDef) and function.name == "__kinegrade_harness_" + "d" * 32
-    assert isinstance(call.value, ast.Call) and all(isinstance(a, ast.Constant) for a in call.value.args)
-    assert isinstance(deletion, ast.Delete)
+    assert _tokened_call(call)
     # every name the kernel-side modules bind is a local of the tokened function
     assert {type(node) for node in function.body} <= {ast.Expr, ast.Import, ast.ImportFrom, ast.Assign, ast.FunctionDef}
+    # every later cell of the run: the call alone, none of the kernel-side code again
+    later = harness_source("rot_x", cases, "d" * 32, define=False)
+    (only,) = ast.parse(later).body
+    assert _tokened_call(only) and "def " not in later and len(later) < len(source) - 5000
+
+
+def test_a_later_harness_cell_calls_the_function_the_first_defined(monkeypatch):
+    """Two cells in one namespace, as in one kernel: the second, without the definition, gets the same
+    answers; a namespace where the first never ran gets no answer (a NameError, never another's)."""
+    published = []
+    monkeypatch.setattr("IPython.display.publish_display_data", lambda data, *a, **k: published.append(data))
+    monkeypatch.setattr("IPython.get_ipython", lambda: types.SimpleNamespace(user_ns={"double": lambda x: 2 * x}))
+    cases = [Case("one", (1.5,)), Case("two", (np.array([1.0, -2.0]),))]
+    namespace: dict = {}
+    exec(harness_source("double", cases, TOKEN), namespace)
+    exec(harness_source("double", cases[::-1], TOKEN, define=False), namespace)
+    outputs = [[{"output_type": "display_data", "data": data, "metadata": {}}] for data in published]
+    first, second = (decode_outputs(o, TOKEN, "double", 2) for o in outputs)
+    assert first[0] == 3.0 and second[1] == 3.0
+    np.testing.assert_array_equal(first[1], [2.0, -4.0])
+    np.testing.assert_array_equal(second[0], [2.0, -4.0])
+    with pytest.raises(NameError):
+        exec(harness_source("double", cases, TOKEN, define=False), {})
 
 
 KERNEL_SIDE = sorted(Path(kernel_side.__file__).parent.glob("*.py"))
@@ -129,7 +156,6 @@ def kernel(monkeypatch):
         namespace = {}
         published.clear()
         exec(harness_source(name, [Case(f"case {i}", *c) for i, c in enumerate(cases)], TOKEN, codec), namespace)
-        assert not [k for k in namespace if k.startswith("__kinegrade_harness_")], "the harness must remove itself"
         outputs = [{"output_type": "display_data", "data": data, "metadata": {}} for data in published]
         return decode_outputs(outputs, TOKEN, name, len(cases), codec)
     return run

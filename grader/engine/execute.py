@@ -289,6 +289,8 @@ class _Run:
         self.boundary = boundary or Boundary()  # where what fails to decode is noted
         self.submitted = submitted  # as the student saved it: cells are named by their saved counts
         self.outputs: dict[str, list[Any]] = {}
+        #: Whether a harness cell of this run has defined the token-named harness function (the first does).
+        self._harness_defined = False
         self.errors: list[CellError] = []
         self.outcome, self.message = Outcome.RAN, ""
         self.current: int | None = None
@@ -508,7 +510,9 @@ class _Run:
         client = self.client
         order = send_order(len(cases))  # a fresh order on every run, mapped back below
         codec = self.codecs.get(function, "numbers")
-        cell = nbformat.v4.new_code_cell(harness_source(function, [cases[i] for i in order], token, codec))
+        cell = nbformat.v4.new_code_cell(harness_source(function, [cases[i] for i in order], token, codec,
+                                                        define=not self._harness_defined))
+        self._harness_defined = True  # its definition runs first, before any student code the cell calls
         client.nb.cells.append(cell)  # nbclient stores the executed cell back by index
         limit = self.rubric.function(function).timeout
         self.current = len(client.nb.cells) - 1

@@ -1,10 +1,14 @@
 """Stage 3: call the student's functions inside their kernel and bring the outputs back as data.
 
-After the notebook ran, the grader sends one fixed harness cell per graded function. The cell defines
-a function named with a random token made for this run, whose body is the source of the kernel-side
-modules (``kernel_side/codec.py``, ``kernel_side/harness_cell.py``: real modules, linted and typed), and
-calls it with three values filled in by ``repr``: the function name, the cases as a JSON string, and the
-MIME type. Nothing from the student's notebook is ever pasted into it. The cell calls the function once per case, catches each
+After the notebook ran, the grader sends one fixed harness cell per graded function and phase. The
+first of a run defines a function named with a random token made for this run, whose body is the source
+of the kernel-side modules (``kernel_side/codec.py``, ``kernel_side/harness_cell.py``: real modules, linted
+and typed); every harness cell calls it with values filled in by ``repr``: the function name, the cases as
+a JSON string, and the MIME type. (Defined once: IPython tokenises every cell's text in pure Python, and
+6.6 KB of code in each of some ninety cells cost seconds of the kernel's time. A student's function that
+replaces the definition while it runs only answers for its own notebook's later functions, which its code
+answers for anyway.) Nothing from the student's notebook is ever pasted into a harness cell. The
+function calls the graded function once per case, catches each
 case's exception, and publishes the encoded outputs as ``display_data`` under the MIME type
 ``application/x.kinegrade.<token>``. The grader reads only that MIME type, only from its own harness
 cells, and decodes the JSON with bounds (:func:`decode_outputs`); all judging happens in the
@@ -96,17 +100,18 @@ def restore_order(values: list[Any], order: list[int]) -> list[Any]:
     return restored
 
 
-def harness_source(function: str, cases: list[Case], token: str, codec: str = "numbers") -> str:
+def harness_source(function: str, cases: list[Case], token: str, codec: str = "numbers", *, define: bool = True) -> str:
     """The harness cell for one function's cases, its outputs encoded with ``codec`` (one of :data:`CODECS`):
-    a function named with ``token`` whose body is the kernel-side modules, called once with data only
-    (the function's name, the cases as JSON, the MIME type) and deleted."""
+    one call, with data only (the function's name, the cases as JSON, the MIME type), of the function named
+    with ``token`` whose body is the kernel-side modules; with ``define`` (a run's first harness cell) the cell
+    defines that function first."""
     payload = json.dumps([{"args": encode_value(list(c.args)), "kwargs": encode_value(c.kwargs)} for c in cases])
     name = f"__kinegrade_harness_{token}"
-    return (f"def {name}(function_name, cases_json, mime, max_elements, rich):\n"
-            + _kernel_side_source()
-            + "    run_cases(function_name, cases_json, mime, max_elements, rich, decode, encode)\n\n\n"
-            + f"{name}({function!r}, {payload!r}, {mime_type(token)!r}, {MAX_ELEMENTS}, {_rich(codec)})\n"
-            + f"del {name}\n")
+    definition = (f"def {name}(function_name, cases_json, mime, max_elements, rich):\n"
+                  + _kernel_side_source()
+                  + "    run_cases(function_name, cases_json, mime, max_elements, rich, decode, encode)\n\n\n")
+    return ((definition if define else "")
+            + f"{name}({function!r}, {payload!r}, {mime_type(token)!r}, {MAX_ELEMENTS}, {_rich(codec)})\n")
 
 
 def _rich(codec: str) -> bool:
