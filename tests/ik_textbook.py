@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["ccd", "damped_least_squares", "fk", "turn"]
+__all__ = ["ccd", "damped_least_squares", "fk", "pin_foot", "turn"]
 
 #: Where a solver stops: the end this near the target (m), far inside the 1 cm the grade allows.
 SETTLED = 1e-5
@@ -113,3 +113,16 @@ def damped_least_squares(skeleton: dict, pose: tuple[Any, Any], chain: list[int]
         else:
             lam *= 4
     return rotations
+
+
+def pin_foot(skeleton: dict, clip: tuple[Any, Any], chain: list[int], frames: list[int],
+             solver: Any = ccd) -> np.ndarray:
+    """The clip's rotations (F, M, 4) with ``chain[-1]`` held, on ``frames``, where the clip has it at
+    ``frames[0]``: each pinned frame solved by ``solver`` from the clip's own pose of that frame, as the
+    contract's text advises."""
+    translations, rotations = (np.asarray(x, dtype=float) for x in clip)
+    target = fk(skeleton["parents"], translations[frames[0]], rotations[frames[0]])[0][chain[-1]]
+    pinned = rotations.copy()
+    for f in frames:
+        pinned[f] = solver(skeleton, (translations[f], rotations[f]), chain, target)
+    return pinned
