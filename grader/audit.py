@@ -179,7 +179,7 @@ def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], l
     if answer is None:
         raise UsageError(f"the course module {module.name} has no independent answer for {name}, which the dense test "
                          f"of its surviving mutants needs: give it one in its NOTEBOOK's independent")
-    case_ctx = CaseContext(ctx.robots)
+    case_ctx = CaseContext(ctx.robots, ctx.options.layout.data)
     cases = [c for seed in DENSE_SEEDS
              for c in generate_cases(module.cases[name], DENSE_RANDOM, np.random.default_rng(seed), case_ctx)]
     return cases, [answer(c, case_ctx) for c in cases]

@@ -148,7 +148,7 @@ class GradingContext:
             if live or not self.options.public_only:
                 refs = load_references(layout, self.rubrics[notebook])
                 self._cache.oracles[notebook] = LiveOracle(refs, course_oracles(self.course.module(notebook),
-                                                                                CaseContext(self.robots)))
+                                                                                CaseContext(self.robots, layout.data)))
             else:
                 self._cache.oracles[notebook] = StoredOracle.load(layout.data / PUBLIC_EXPECTED, notebook)
         return self._cache.oracles[notebook]
@@ -188,7 +188,7 @@ class GradingContext:
     def cases(self, student: str, rubric: NotebookRubric) -> dict[str, list[Case]]:
         """Every function's cases, drawn in rubric order from one generator seeded for this student."""
         rng = np.random.default_rng(case_seed(self.options.seed, student, rubric.notebook, self.options.attempt))
-        ctx = CaseContext(self.robots)
+        ctx = CaseContext(self.robots, self.options.layout.data)
         generators = self.course.module(rubric.notebook).cases
         return {f.name: generate_cases(generators[f.name], f.hidden, rng, ctx, public_only=self.options.public_only)
                 for f in rubric.functions}

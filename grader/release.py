@@ -110,7 +110,7 @@ def public_expectations(layout: Layout, course: Course, library: RobotLibrary) -
 
     ``kinegrade check`` uses them where ``solutions/`` is absent (a student's copy)."""
     exported = {}
-    ctx = CaseContext(library)
+    ctx = CaseContext(library, layout.data)
     for notebook in course.notebooks:
         name, rubric = notebook.name, notebook.rubric
         oracle = LiveOracle(load_references(layout, rubric), course_oracles(notebook.module, ctx))

@@ -18,16 +18,21 @@ axis.
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..errors import UsageError
 from ..judge.compare import Comparison, array_of, describe
 from ..kinematics import geometry as geo
 from ..model.cases import Case
+from ..model.values import Raised
 from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
+from .bvh_independent import _parse_bvh
 from .character_animation import TAIT_BRYAN, random_skeleton, rotation_angles
 from .independent import answers, invalid, rotation, to_wxyz
 from .misconceptions import hints
@@ -706,16 +711,242 @@ INDEPENDENT = {**answers({
 }), "end_jacobian": _pinocchio_oracle}
 
 
+# --- a foot pinned over a clip (pin_foot) -------------------------------------------------------------
+# Its cases are frames of the course's BVH clips (``ctx.data``/bvh, notebook 04's), cut to the legs so that
+# the student's IK runs on 11 joints rather than 25 (every student's grading pays for these cases), and an
+# unseen skeleton's smooth synthetic clip.
+
+#: The clips the cases read, from the course data folder: GAMES-105's, notebook 04's (``data/bvh/README.md``).
+PIN_CLIPS = ("walk60", "run_forward")
+
+
+@functools.lru_cache(maxsize=4)
+def _read_clip(path: str) -> tuple[dict, np.ndarray]:
+    """(skeleton, motion (F, C)) of a BVH file, by the regular-expression reader of notebook 04's answers."""
+    read = _parse_bvh(Path(path).read_text(encoding="utf-8"))
+    if isinstance(read, Raised):
+        raise UsageError(f"{path}: not a BVH clip the course can read ({read.evalue})")
+    return read[0], read[1]
+
+
+def _channels_local(skeleton: dict, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Local translations (M, 3) and rotations (M, 4) of one BVH frame (C,): offsets plus position channels,
+    rotation channels multiplied in listed order (degrees). numpy only: a student's light install has no scipy."""
+    translations, rotations, start = np.array(skeleton["offsets"], dtype=float), [], 0
+    for j, channels in enumerate(skeleton["channels"]):
+        values = frame[start:start + len(channels)]
+        start += len(channels)
+        for c, v in zip(channels, values):
+            if c.endswith("position"):
+                translations[j, "XYZ".index(c[0])] += v
+        rotations.append(_euler_quat("".join(c[0] for c in channels if c.endswith("rotation")),
+                                     np.array([v for c, v in zip(channels, values) if c.endswith("rotation")])))
+    return translations, np.array(rotations)
+
+
+def legs_clip(data: Path, name: str, first: int, count: int) -> tuple[dict, np.ndarray, np.ndarray]:
+    """``count`` frames from ``first`` of ``<data>/bvh/<name>.bvh`` cut to its lower body (the root and the
+    subtrees of its children named ``*Hip``): (skeleton, translations (F, M, 3), rotations (F, M, 4)), each
+    quaternion on the side of the frame before's (a clip as notebook 04's ``local_pose`` gives it)."""
+    if not (data / "bvh" / f"{name}.bvh").is_file():
+        raise UsageError(f"pin_foot's cases read the clip {name}.bvh from the course data folder's bvh/ "
+                         f"({data}), which does not have it: restore the data folder (kinegrade release writes "
+                         "assignments/data; a student's copy keeps it beside the notebooks)")
+    skeleton, motion = _read_clip(str(data / "bvh" / f"{name}.bvh"))
+    parents = skeleton["parents"]
+    keep = [0]
+    for j in range(1, len(parents)):
+        top = j
+        while parents[top] > 0:
+            top = parents[top]
+        if skeleton["names"][top].endswith("Hip"):
+            keep.append(j)
+    index = {j: k for k, j in enumerate(keep)}
+    legs = {"names": [skeleton["names"][j] for j in keep], "parents": [index.get(parents[j], -1) for j in keep],
+            "offsets": np.asarray(skeleton["offsets"], dtype=float)[keep],
+            "channels": [list(skeleton["channels"][j]) for j in keep]}
+    poses = [_channels_local(skeleton, frame) for frame in motion[first:first + count]]
+    translations = np.array([t[keep] for t, _ in poses])
+    rotations = np.array([r[keep] for _, r in poses])
+    for f in range(1, len(rotations)):
+        rotations[f] *= np.where(np.sum(rotations[f] * rotations[f - 1], axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    return legs, translations, rotations
+
+
+#: The stances of each toe in the clips, (first frame, frames): the runs of frames where it moves slower than
+#: 0.5 m/s (by FK of the clip, which tests/test_inverse_kinematics.py redoes), the first stance of walk60's left
+#: toe left out (6 frames at the clip's start).
+STANCES = {("walk60", "l"): ((41, 37), (113, 37)), ("walk60", "r"): ((5, 37), (77, 37), (149, 33)),
+           ("run_forward", "l"): ((26, 12),), ("run_forward", "r"): ((2, 13),)}
+
+
+def _pin_row(label: str, data: Path, clip: str, side: str, end: str, window: tuple[int, int],
+             pinned: tuple[int, int], public: bool = False, tags: tuple[str, ...] = ()) -> CaseRow:
+    """A case on a window (first frame, frames) of a clip's legs: the chain from ``side``'s hip to ``end``
+    (``Ankle`` or ``ToeJoint``), the frames ``pinned`` (first, count) of the window pinned."""
+    skeleton, translations, rotations = legs_clip(data, clip, *window)
+    names = skeleton["names"]
+    chain = chain_of(skeleton, names.index(side + end), {"Ankle": 3, "ToeJoint": 4}[end])   # from the hip
+    return CaseRow(label, (skeleton, (translations, rotations), chain, list(range(pinned[0], pinned[0] + pinned[1]))),
+                   public=public, tags=("clip", clip, *tags))
+
+
+def smooth_clip(rng: np.random.Generator, skeleton: dict, frames: int, turn: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """A smooth clip of a skeleton: every joint turning at a constant rate from a random pose (at most ``turn``
+    rad over the clip), the root drifting 5 cm; quaternions on the side of the frame before's."""
+    start = random_pose(rng, skeleton)
+    rates = np.array([geo.random_unit(rng) for _ in skeleton["names"]]) * turn / max(frames - 1, 1)
+    drift = geo.random_unit(rng) * 0.05 / max(frames - 1, 1)
+    translations = np.repeat(start[0][None], frames, axis=0)
+    translations[:, 0] += np.arange(frames)[:, None] * drift
+    rotations = np.array([[_mul(start[1][j], _rotvec_quat(f * rates[j])) for j in range(len(rates))]
+                          for f in range(frames)])
+    return translations, rotations
+
+
+def _pin_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    yield _pin_row("walk60's legs, the left toe held over 8 frames of its stance", ctx.data, "walk60", "l",
+                   "ToeJoint", (38, 12), (2, 8), public=True)
+    # public: an answer started from the frame before's drifts along the chain here until a joint jumps
+    yield _pin_row("run_forward's legs (joints in another order), the left toe held", ctx.data, "run_forward", "l",
+                   "ToeJoint", (26, 8), (1, 6), public=True)
+    # a walk's stance leg is all but straight at the ankle, where CCD creeps: the run's knee is bent
+    yield _pin_row("run_forward's legs, the right ankle held (two bones)", ctx.data, "run_forward", "r", "Ankle",
+                   (2, 10), (1, 8), tags=("ankle",))
+    yield _pin_row("walk60's legs, pinned from the window's first frame to its last", ctx.data, "walk60", "r",
+                   "ToeJoint", (84, 6), (0, 6), tags=("whole",))
+    yield _pin_row("walk60's legs, a single pinned frame", ctx.data, "walk60", "l", "ToeJoint", (44, 3), (1, 1),
+                   tags=("single",))
+    skeleton = random_skeleton(rng, 9, end_sites=2)
+    chain = chain_of(skeleton, _leaves(skeleton)[0], 4)
+    translations, rotations = smooth_clip(rng, skeleton, 8)
+    yield CaseRow("an unseen skeleton's smooth clip, an End Site held", (skeleton, (translations, rotations), chain,
+                                                                          list(range(1, 7))), tags=("unseen",))
+
+
+def _pin_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
+    """Stances of either foot of either clip: a window of 2-8 pinned frames inside one, a frame before it."""
+    for i in range(n):
+        clip, side = PIN_CLIPS[int(rng.integers(2))], "lr"[int(rng.integers(2))]
+        stances = STANCES[clip, side]
+        first, length = stances[int(rng.integers(len(stances)))]
+        count = int(rng.integers(2, min(8, length - 2) + 1))
+        start = first + int(rng.integers(1, length - count))   # a frame of the stance before and after the pinned ones
+        yield _pin_row(f"random stance #{i}", ctx.data, clip, side, "ToeJoint", (start - 1, count + 2), (1, count))
+
+
+def compare_pinned(case: Case, expected: Any, received: Any, rubric: FunctionRubric) -> Verdict:
+    """Rotations (F, M, 4) ``pin_foot`` returned for ``(skeleton, (translations, rotations), chain, frames)``:
+    unit; every frame off ``frames`` and every joint off ``chain[:-1]`` the clip's (up to sign, 1e-9 rad); on
+    each pinned frame the end (FK of them) within ``tol`` m of the clip's end at ``frames[0]`` beyond
+    :func:`reach_bound`; and into each pinned frame f (from f - 1), each turning joint's step (the angle of
+    R_{f-1}^-1 R_f) at most the clip's own step plus ``angle_tol`` rad."""
+    skeleton, (translations, clip), chain, frames = case.args
+    translations, clip = np.asarray(translations, dtype=float), np.asarray(clip, dtype=float)
+    rotations = array_of(received, clip.shape, "the rotations")
+    norms = np.linalg.norm(rotations, axis=-1)
+    f, j = np.unravel_index(int(np.argmax(np.abs(norms - 1))), norms.shape)
+    if abs(norms[f, j] - 1) > 1e-6:
+        return Verdict(False, f"the rotations should be unit quaternions; frame {f}, joint {j} has norm "
+                              f"{norms[f, j]:.6g} (normalise after composing)")
+    unit = rotations / norms[..., None]
+    pinned, moving = set(frames), set(chain[:-1])
+    kept = np.array([[not (f in pinned and j in moving) for j in range(clip.shape[1])] for f in range(len(clip))], bool)
+    turned = np.where(kept, rotation_angles(unit, clip), 0.0)
+    if turned.max() > 1e-9:
+        f, j = np.unravel_index(int(np.argmax(turned)), turned.shape)
+        where = "is off the chain" if f in pinned else "is not pinned"
+        return Verdict(False, f"frame {f} {where} but joint {j} ({skeleton['names'][j]}) turned by "
+                              f"{np.degrees(turned.max()):.3g}° from the clip's rotation: only chain[:-1] may "
+                              "turn, and only on the pinned frames")
+    parents, lengths, end = skeleton["parents"], bone_lengths(translations[frames[0]], chain), chain[-1]
+    target = fk_local(parents, translations[frames[0]], clip[frames[0]])[0][end]
+    worst = (0.0, frames[0])
+    for f in frames:
+        positions = fk_local(parents, translations[f], unit[f])[0]
+        miss = (float(np.linalg.norm(positions[end] - target))
+                - reach_bound(float(np.linalg.norm(target - positions[chain[0]])), lengths))
+        worst = max(worst, (miss, f))
+    if worst[0] > rubric.tol:
+        return Verdict(False, f"at frame {worst[1]} the end ({skeleton['names'][end]}) is {worst[0]:.4g} m from where "
+                              f"it is at the first pinned frame ({frames[0]}): it should stay there", worst[0], "m")
+    steps = [f for f in frames if f > 0]
+    if steps:
+        ours = rotation_angles(unit[steps][:, chain[:-1]], unit[[f - 1 for f in steps]][:, chain[:-1]])
+        theirs = rotation_angles(clip[steps][:, chain[:-1]], clip[[f - 1 for f in steps]][:, chain[:-1]])
+        excess = ours - theirs
+        if excess.max() > rubric.angle_tol:
+            k, i = np.unravel_index(int(np.argmax(excess)), excess.shape)
+            j = chain[i]
+            return Verdict(False, f"a jump: from frame {steps[k] - 1} to {steps[k]} joint {j} ({skeleton['names'][j]}) "
+                                  f"turns by {np.degrees(ours[k, i]):.3g}°, the clip's by {np.degrees(theirs[k, i]):.3g}° "
+                                  f"(at most {np.degrees(rubric.angle_tol):.3g}° more is allowed)",
+                           float(excess.max()), "rad")
+    return Verdict(True, error=max(worst[0], 0.0), unit="m")
+
+
+def _pin_detector(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """``ik_pin_moving_target`` when the answer is the clip itself (the foot held where it is at each frame), and
+    the clip's foot moves by more than ``tol``; ``ik_not_unit`` for finite rotations off unit norm."""
+    skeleton, (translations, clip), chain, frames = case.args
+    clip = np.asarray(clip, dtype=float)
+    if not isinstance(received, np.ndarray) or received.shape != clip.shape or not np.all(np.isfinite(received)):
+        return None
+    norms = np.linalg.norm(received, axis=-1)
+    if norms.min() < 1e-12:
+        return None
+    if np.abs(norms - 1).max() > 1e-6:
+        return "ik_not_unit"
+    if rotation_angles(received / norms[..., None], clip).max() > 1e-9:
+        return None
+    parents, end = skeleton["parents"], chain[-1]
+    path = np.array([fk_local(parents, translations[f], clip[f])[0][end] for f in frames])
+    return "ik_pin_moving_target" if np.linalg.norm(path - path[0], axis=-1).max() > rubric.tol else None
+
+
+def pin_picture(rubric: FunctionRubric, case: Case, expected: Any, received: Any) -> str | None:
+    """The end's path over the pinned frames in the clip (solid) and with the returned rotations (dashed), the
+    point it should stay on, and the worst distance from it in the title; None for a malformed answer."""
+    from .. import figures  # matplotlib, only where a picture is drawn
+
+    skeleton, (translations, clip), chain, frames = case.args
+    got = figures.finite(received, np.shape(clip))
+    if got is None or np.any(np.linalg.norm(got, axis=-1) < 1e-12):
+        return None
+    parents, end = skeleton["parents"], chain[-1]
+    theirs = np.array([fk_local(parents, translations[f], clip[f])[0][end] for f in frames])
+    ours = np.array([fk_local(parents, translations[f], got[f])[0][end] for f in frames])
+    plt = figures.pyplot()
+    fig = plt.figure(figsize=(4.6, 4.6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*theirs.T, "-", color="tab:blue", marker="o", ms=3, lw=2, label="the clip's")
+    ax.plot(*ours.T, "--", color="tab:red", marker="o", ms=3, lw=2, label="yours")
+    ax.scatter(*theirs[0], color="black", marker="x", s=60, label="where it should stay")
+    both = np.vstack([theirs, ours])
+    center, radius = both.mean(axis=0), max(float(np.abs(both - both.mean(axis=0)).max()) * 1.1, 0.02)
+    ax.set(xlim=(center[0] - radius, center[0] + radius), ylim=(center[1] - radius, center[1] + radius),
+           zlim=(center[2] - radius, center[2] + radius))
+    ax.set_title(f"{rubric.name}: {case.label}\nthe end up to {np.linalg.norm(ours - theirs[0], axis=-1).max():.3g} m "
+                 "from where it should stay", fontsize=figures.FONT)
+    ax.legend(fontsize=figures.FONT, loc="upper left", frameon=False)
+    fig.tight_layout()
+    return figures.figure_png(fig)
+
+
 NOTEBOOK = NotebookModule(
-    cases=CASES, independent=INDEPENDENT, detectors=DETECTORS,
+    cases={**CASES, "pin_foot": CaseGenerator(_pin_fixed, _pin_random)},
+    independent={**INDEPENDENT, **answers({"pin_foot": lambda skeleton, clip, chain, frames: np.zeros(np.shape(clip[1]))})},
+    detectors={**DETECTORS, "pin_foot": (_pin_detector,)},
     misconceptions=hints("ik_not_unit", "ik_moved_off_chain", "ik_jacobian_local_axes", "ik_jacobian_sign",
-                         "ik_pole_side", "ik_translation_world_frame"),
+                         "ik_pole_side", "ik_translation_world_frame", "ik_pin_moving_target"),
     comparators={"ik_pose": Comparison(compare_ik_pose, shows_expected=False),
                  "ik_two_bone": Comparison(compare_two_bone, shows_expected=False),
                  "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),
-                 "ik_joint_path": Comparison(compare_joint_path)},
+                 "ik_joint_path": Comparison(compare_joint_path),
+                 "ik_pinned": Comparison(compare_pinned, shows_expected=False)},
     codecs={"joint_path": "data"},
-    pictures={"ccd_ik": chain_picture, "jacobian_ik": chain_picture},
+    pictures={"ccd_ik": chain_picture, "jacobian_ik": chain_picture, "pin_foot": pin_picture},
     oracles={"pinocchio_jacobian": CourseOracle(_pinocchio_oracle, "array",
                                                 "computes the end Jacobian of a (skeleton, pose, chain) case"),
-             "ik_shape": CourseOracle(_rotations_shape, "ik_pose", "gives the shape of an IK solver's rotations")})
+             "ik_shape": CourseOracle(_rotations_shape, "ik_pose", "gives the shape of an IK solver's rotations"),
+             "pin_shape": CourseOracle(_rotations_shape, "ik_pinned", "gives the shape of a clip's rotations")})

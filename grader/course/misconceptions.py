@@ -102,6 +102,9 @@ HINTS = {
                     "part of pole - a, do not subtract it).",
     "ik_translation_world_frame": "The local translations are in the world frame: t_j = Q_parent^T (x_j - "
                                   "x_parent), the difference of positions turned back into the parent's frame.",
+    "ik_pin_moving_target": "The foot follows the clip: its target is taken from each frame, where the foot already "
+                            "is, so nothing turns. Pin it to where it is at the first pinned frame: compute that "
+                            "target once, before the loop over the frames.",
 }
 
 #: (mistake, function) -> what the hint adds for the function tested, where the general hint would

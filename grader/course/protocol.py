@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,7 @@ from ..judge.compare import Comparison
 from ..judge.diagnose import Detector
 from ..judge.pictures import Picture
 from ..kinematics.robots import RobotLibrary
+from ..layout import Layout
 from ..model.cases import Case
 
 __all__ = ["CaseRow", "CaseContext", "FixedRows", "RandomRows", "CaseGenerator", "Independent", "CourseOracle",
@@ -53,9 +55,13 @@ class CaseRow:
 
 @dataclass(frozen=True)
 class CaseContext:
-    """What generators, oracles and independent answers need besides randomness: the robot models."""
+    """What generators, oracles and independent answers need besides randomness: the robot models, and the
+    course data folder whose files cases may be cut from (notebook 05's from the BVH clips in ``bvh/``).
+    Grading, release and the audit pass their layout's (``assignments/data``, or ``data/`` beside the notebooks
+    in a student's copy); the default is the kit checkout's own."""
 
     robots: RobotLibrary
+    data: Path = field(default_factory=lambda: Layout.discover().data)
 
 
 #: The fixed rows of a function: its public rows first, then its hidden edge cases, the same for every student.
