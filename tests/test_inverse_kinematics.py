@@ -289,6 +289,21 @@ MISTAKES = [
     ("the path through the root even below a common ancestor", "joint_path",
      (("    while len(up) > 1 and len(down) > 1 and up[-2] == down[-2]:",
        "    while False:"),)),
+    ("the foot pinned where it is at each frame, not where it was at the first", "pin_foot",
+     (("        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)",
+       "        target = fk_local(skeleton['parents'], translations[f], rotations[f])[0][chain[-1]]\n"
+       "        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)"),)),
+    ("each pinned frame started from the answer of the frame before (CCD drifts, then jumps)", "pin_foot",
+     (("        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)",
+       "        start = rotations[f].copy()\n"
+       "        if f > frames[0]:\n"
+       "            start[chain[:-1]] = pinned[f - 1][chain[:-1]]\n"
+       "        pinned[f] = ccd_ik(skeleton, (translations[f], start), chain, target)"),)),
+    ("each pinned frame solved from the rest pose (the leg jumps into the first)", "pin_foot",
+     (("        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)",
+       "        start = rotations[f].copy()\n"
+       "        start[chain[:-1]] = [1.0, 0.0, 0.0, 0.0]\n"
+       "        pinned[f] = ccd_ik(skeleton, (translations[f], start), chain, target)"),)),
 ]
 
 
@@ -359,7 +374,8 @@ DETECTED = {"CCD turning the end joint too (a joint off the path)": "ik_moved_of
             "quaternions not renormalised after composing": "ik_not_unit",
             "the Jacobian's columns about the joint's local axes": "ik_jacobian_local_axes",
             "two bones bent away from the pole": "ik_pole_side",
-            "local translations not turned into the parent's frame": "ik_translation_world_frame"}
+            "local translations not turned into the parent's frame": "ik_translation_world_frame",
+            "the foot pinned where it is at each frame, not where it was at the first": "ik_pin_moving_target"}
 
 
 def _expected(notebook: CourseNotebook, ctx: CaseContext, rubric: FunctionRubric, case: Case) -> Any:
@@ -419,3 +435,141 @@ def test_a_failed_ik_case_shows_the_received_pose_and_no_expected_one():
     assert "CodeBlock(caption='Received (yours)'" in text and "Compare(" not in text
     (array,) = judge_cases(FunctionRubric("f", 1.0, "array"), [Case("c", (1.0,))], [np.ones(2)], [np.zeros(2)])
     assert array.full.expected and "Compare(" in repr(_case_blocks(array.full))
+
+
+# --- pin_foot: a foot pinned over frames of a clip ---------------------------------------------------
+
+def _pinocchio_clip_positions(skeleton: dict, clip: tuple[np.ndarray, np.ndarray], joint: int) -> np.ndarray:
+    """The positions (F, 3) of one joint over a clip's frames, by Pinocchio."""
+    return np.array([_pinocchio_positions(skeleton, (t, r))[joint] for t, r in zip(*clip)])
+
+
+def test_the_clips_legs_are_scipys_local_poses_and_pinocchio_puts_them_where_the_whole_skeleton_has_them(layout):
+    """legs_clip (numpy, the course's reading for every case) gives the local poses of scipy's reading of
+    notebook 04's answers, cut to the root and the legs; cutting moves no joint (Pinocchio FK of the legs and of
+    the whole skeleton agree on every kept joint); quaternions keep to the side of the frame before's."""
+    from grader.course.bvh_independent import _local_pose, _parse_bvh
+    from grader.course.character_animation import rotation_angles
+
+    for clip in ik.PIN_CLIPS:
+        legs, translations, rotations = ik.legs_clip(layout.data, clip, 10, 30)
+        whole, motion, _ = _parse_bvh((layout.data / "bvh" / f"{clip}.bvh").read_text())
+        keep = [whole["names"].index(n) for n in legs["names"]]
+        assert len(keep) == 11 and all(n == "RootJoint" or "Hip" in n or n[1:].startswith(("Knee", "Ankle", "Toe"))
+                                       for n in legs["names"])
+        T, R = _local_pose(whole, motion[10:40])
+        assert np.allclose(translations, T[:, keep], atol=1e-12)
+        assert rotation_angles(rotations, R[:, keep]).max() < 1e-7
+        assert np.all(np.sum(rotations[1:] * rotations[:-1], axis=-1) >= 0)
+        for f in (0, 29):
+            want = _pinocchio_positions(whole, (T[f], R[f]))[keep]
+            assert np.allclose(_pinocchio_positions(legs, (translations[f], rotations[f])), want, atol=1e-12)
+            assert np.allclose(ik.fk_local(legs["parents"], translations[f], rotations[f])[0], want, atol=1e-12)
+
+
+def test_the_stances_are_the_runs_of_frames_where_pinocchio_has_the_toe_slow(layout):
+    """STANCES (the frames pin_foot's cases pin) are the runs where the toe moves slower than 0.5 m/s at 60 fps."""
+    for (clip, side), stances in ik.STANCES.items():
+        legs, translations, rotations = ik.legs_clip(layout.data, clip, 0, 10**6)
+        path = _pinocchio_clip_positions(legs, (translations, rotations), legs["names"].index(f"{side}ToeJoint"))
+        slow = np.linalg.norm(np.diff(path, axis=0), axis=-1) * 60 < 0.5
+        for first, count in stances:
+            last = first + count - 1
+            assert slow[first:last].all() and (first == 0 or not slow[first - 1]), (clip, side, first)
+            assert last == len(slow) or not slow[last], (clip, side, first)
+
+
+def _pin_case(cases: dict[str, list[Case]], start: str) -> Case:
+    return next(c for c in cases["pin_foot"] if c.label.startswith(start))
+
+
+def _swivelled(case: Case, answer: np.ndarray, frame: int, angle: float) -> np.ndarray:
+    """The answer with the chain turned on one frame about the line from its first joint to its end: the end stays."""
+    skeleton, (translations, _), chain, _ = case.args
+    out = answer.copy()
+    positions, orientations = ik.fk_local(skeleton["parents"], translations[frame], out[frame])
+    axis = positions[chain[-1]] - positions[chain[0]]
+    out[frame] = ik.turn_world(skeleton["parents"], out[frame], orientations, chain[0],
+                               ik._rotvec_quat(angle * axis / np.linalg.norm(axis)))
+    return out
+
+
+def test_a_pinned_clip_is_judged_by_contact_the_clip_kept_and_no_jump(layout, notebook, ctx, cases):
+    """The master's answer passes, and so does another right one (the leg swivelled about the hip-foot line by
+    0.2 rad); the clip given back fails by as far as Pinocchio has its foot slide; a frame not pinned or a joint
+    off the chain turned, a quaternion off unit norm and a swivel of 0.6 rad in one frame (a jump) fail."""
+    master = master_namespace(layout)
+    rubric = next(f for f in notebook.rubric.functions if f.name == "pin_foot")
+    case = _pin_case(cases, "walk60's legs, the left toe")
+    skeleton, clip, chain, frames = case.args
+    expected = _expected(notebook, ctx, rubric, case)
+
+    def verdict(answer: np.ndarray):
+        return judge(case, expected, answer, rubric, notebook.module.comparators)
+
+    right = master["pin_foot"](*case.args)
+    assert verdict(right).passed
+    feet = _pinocchio_clip_positions(skeleton, (clip[0], right), chain[-1])[frames]
+    assert np.linalg.norm(feet - _pinocchio_clip_positions(skeleton, clip, chain[-1])[frames[0]], axis=-1).max() < 0.01
+    swivelled = _swivelled(case, right, frames[3], 0.2)
+    assert not np.allclose(swivelled, right) and verdict(swivelled).passed
+    slide = np.linalg.norm(_pinocchio_clip_positions(skeleton, clip, chain[-1])[frames]
+                           - _pinocchio_clip_positions(skeleton, clip, chain[-1])[frames[0]], axis=-1).max()
+    given_back = verdict(np.array(clip[1]))
+    assert slide > 0.01 and not given_back.passed and given_back.error == pytest.approx(slide, abs=1e-9)
+    assert "from where it is at the first pinned frame" in given_back.message
+    for f, j, says in ((frames[0] - 1, chain[0], "is not pinned"), (frames[2], 0, "is off the chain"),
+                       (frames[2], chain[-1], "is off the chain")):
+        turned = right.copy()
+        turned[f, j] = ik._mul(turned[f, j], ik._rotvec_quat(np.array([0.0, 0.01, 0.0])))
+        assert says in verdict(turned).message
+    scaled_up = right.copy()
+    scaled_up[frames[1], chain[1]] *= 1.01
+    assert "unit quaternions" in verdict(scaled_up).message
+    jump = verdict(_swivelled(case, right, frames[3], 0.6))
+    assert not jump.passed and jump.message.startswith("a jump: from frame") and jump.error > 0.25
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(20))
+def test_the_master_and_a_pin_foot_on_jacobian_ik_pass_the_random_stances_of_any_seed(layout, notebook, ctx, seed):
+    """Fairness: the master (CCD from each frame's own pose) and another right pin_foot (damped least squares)
+    pass every stance drawn for 20 seeds, and the fixed rows (the Jacobian one on the first seed)."""
+    master = master_namespace(layout)
+    other = master_namespace(layout, (("        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)",
+                                       "        pinned[f] = jacobian_ik(skeleton, (translations[f], rotations[f]), chain, target)"),))
+    drawn = generate_cases(notebook.module.cases["pin_foot"], 4, np.random.default_rng(1000 + seed), ctx)
+    drawn = [c for c in drawn if "random" in c.tags or seed == 0]
+    assert failed_cases(notebook, ctx, master, "pin_foot", drawn) == []
+    assert failed_cases(notebook, ctx, other, "pin_foot", drawn) == []
+
+
+def test_a_failed_pin_case_has_a_picture_of_the_foots_path_and_none_for_a_malformed_answer(cases):
+    import base64
+
+    case = _pin_case(cases, "walk60's legs, the left toe")
+    rubric = FunctionRubric("pin_foot", 1.0, "ik_pinned", tol=0.01)
+    clip = np.array(case.args[1][1])
+    png = ik.pin_picture(rubric, case, clip, clip)
+    assert png is not None and base64.b64decode(png).startswith(b"\x89PNG")
+    assert png == ik.pin_picture(rubric, case, clip, clip)   # deterministic
+    assert ik.pin_picture(rubric, case, clip, clip[:-1]) is None
+    assert ik.pin_picture(rubric, case, clip, Raised("ValueError", "no")) is None
+    assert ik.pin_picture(rubric, case, clip, np.zeros_like(clip)) is None
+
+
+def test_pin_foots_cases_come_from_the_case_contexts_data_folder(tmp_path, notebook):
+    """The generators read the clips from CaseContext.data (a student's copy has them beside the notebooks): a
+    folder without them is a clear error naming it, and a copy of the clips gives the same cases."""
+    import shutil
+
+    from grader.errors import UsageError
+
+    generator = notebook.module.cases["pin_foot"]
+    with pytest.raises(UsageError, match=f"walk60.bvh.*{tmp_path}"):
+        list(generator.fixed(np.random.default_rng(0), CaseContext(RobotLibrary(), tmp_path)))
+    shutil.copytree(Layout.discover().data / "bvh", tmp_path / "bvh")
+    copied = list(generator.fixed(np.random.default_rng(0), CaseContext(RobotLibrary(), tmp_path)))
+    kit = list(generator.fixed(np.random.default_rng(0), CaseContext(RobotLibrary())))
+    assert [r.label for r in copied] == [r.label for r in kit] and len(kit) >= 6
+    assert all(np.array_equal(a.args[1][1], b.args[1][1]) for a, b in zip(copied, kit))

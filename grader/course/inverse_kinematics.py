@@ -855,10 +855,12 @@ def compare_pinned(case: Case, expected: Any, received: Any, rubric: FunctionRub
     turned = np.where(kept, rotation_angles(unit, clip), 0.0)
     if turned.max() > 1e-9:
         f, j = np.unravel_index(int(np.argmax(turned)), turned.shape)
-        where = "is off the chain" if f in pinned else "is not pinned"
-        return Verdict(False, f"frame {f} {where} but joint {j} ({skeleton['names'][j]}) turned by "
-                              f"{np.degrees(turned.max()):.3g}° from the clip's rotation: only chain[:-1] may "
-                              "turn, and only on the pinned frames")
+        name, angle = skeleton["names"][j], np.degrees(turned.max())
+        if f in pinned:
+            return Verdict(False, f"joint {j} ({name}) is off the chain but turned by {angle:.3g}° on frame {f}: "
+                                  "only chain[:-1] may turn")
+        return Verdict(False, f"frame {f} is not pinned, but joint {j} ({name}) turned by {angle:.3g}° there: "
+                              "the frames off `frames` are the clip's")
     parents, lengths, end = skeleton["parents"], bone_lengths(translations[frames[0]], chain), chain[-1]
     target = fk_local(parents, translations[frames[0]], clip[frames[0]])[0][end]
     worst = (0.0, frames[0])
