@@ -124,6 +124,10 @@ MISTAKES = [
     ("ik_translation_world_frame", "05_inverse_kinematics", "global_to_local",
      ("translations[j] = quat_to_matrix(orientations[p]).T @ (positions[j] - positions[p])",
       "translations[j] = positions[j] - positions[p]")),
+    ("ik_pin_moving_target", "05_inverse_kinematics", "pin_foot",
+     ("        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)",
+      "        target = fk_local(skeleton['parents'], translations[f], rotations[f])[0][chain[-1]]\n"
+      "        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)")),
 ]
 
 

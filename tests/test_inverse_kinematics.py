@@ -346,7 +346,7 @@ def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_p
     """End to end through the kernel (the data codec of joint_path, the oracle, the comparisons on decoded
     values): the master gets full marks; CCD about the wrong pivot, the Jacobian in local axes and the two
     bones bent away from the pole lose points in exactly those functions, and in jacobian_ik, which calls
-    end_jacobian."""
+    end_jacobian, and pin_foot, which calls ccd_ik (a picture of the foot's path)."""
     from grader.batch import Submission, grade_batch
     from grader.grade import GradingContext, GradingOptions
     from grader.reports.store import read_result
@@ -362,10 +362,10 @@ def test_the_master_and_a_notebook_of_mistakes_graded_in_sandboxed_kernels(tmp_p
     master, mistakes = (read_result(tmp_path / "out" / s / "result.json") for s in ("master", "mistakes"))
     assert master.score == master.max_score == 100
     lost = {f.name for f in mistakes.notebooks[0].functions if f.score < f.max_score}
-    assert lost == {"ccd_ik", "end_jacobian", "jacobian_ik", "two_bone_ik"}
+    assert lost == {"ccd_ik", "end_jacobian", "jacobian_ik", "two_bone_ik", "pin_foot"}
     # the feedback shows a failed solver case as a picture: the chain before and after, the target
     page = (tmp_path / "out" / "mistakes" / "feedback.html").read_text()
-    assert "<img alt='ccd_ik, " in page and "<img alt='jacobian_ik, " in page
+    assert "<img alt='ccd_ik, " in page and "<img alt='jacobian_ik, " in page and "<img alt='pin_foot, " in page
     assert "<img" not in (tmp_path / "out" / "master" / "feedback.html").read_text()
 
 
