@@ -536,8 +536,8 @@ def test_the_master_and_a_pin_foot_on_jacobian_ik_pass_the_random_stances_of_any
     """Fairness: the master (CCD from each frame's own pose) and another right pin_foot (damped least squares)
     pass every stance drawn for 20 seeds, and the fixed rows (the Jacobian one on the first seed)."""
     master = master_namespace(layout)
-    other = master_namespace(layout, (("        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)",
-                                       "        pinned[f] = jacobian_ik(skeleton, (translations[f], rotations[f]), chain, target)"),))
+    solved = "        pinned[f] = ccd_ik(skeleton, (translations[f], rotations[f]), chain, target)"
+    other = master_namespace(layout, ((solved, solved.replace("ccd_ik", "jacobian_ik")),))
     drawn = generate_cases(notebook.module.cases["pin_foot"], 4, np.random.default_rng(1000 + seed), ctx)
     drawn = [c for c in drawn if "random" in c.tags or seed == 0]
     assert failed_cases(notebook, ctx, master, "pin_foot", drawn) == []
