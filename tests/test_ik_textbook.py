@@ -1,10 +1,12 @@
 """Fairness of notebook 05's IK cases to code that follows the notebook's text: the textbook solvers of
-``tests/ik_textbook.py`` (scipy's rotations, the contracts' stated iteration budgets, nothing of the master's)
+``tests/ik_textbook.py`` (scipy's rotations, the contracts' stated iteration budgets, nothing of the master's;
+pin_foot built on either solver)
 pass every fixed case and the random cases of many student ids. A case that fails them grades a rule the text
 does not state, whatever the master does.
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -23,7 +25,11 @@ from grader.model.cases import Case
 NOTEBOOK = "05_inverse_kinematics"
 #: Student ids whose random rows are judged (each function's fixed rows are the same for every id).
 STUDENTS = tuple(f"student{i:02d}" for i in range(12))
-SOLVERS: dict[str, Callable[..., Any]] = {"ccd_ik": ik_textbook.ccd, "jacobian_ik": ik_textbook.damped_least_squares}
+SOLVERS: dict[str, Callable[..., Any]] = {"ccd_ik": ik_textbook.ccd, "jacobian_ik": ik_textbook.damped_least_squares,
+                                          "pin_foot": ik_textbook.pin_foot}
+#: (graded function, the panel's answer): each solver, and pin_foot built on either of them.
+PANEL = {"ccd_ik": SOLVERS["ccd_ik"], "jacobian_ik": SOLVERS["jacobian_ik"], "pin_foot/ccd": SOLVERS["pin_foot"],
+         "pin_foot/damped_least_squares": functools.partial(ik_textbook.pin_foot, solver=ik_textbook.damped_least_squares)}
 
 
 def _failures(notebook, ctx: CaseContext, function: str, cases: list[Case],
@@ -42,8 +48,9 @@ def _failures(notebook, ctx: CaseContext, function: str, cases: list[Case],
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("function", sorted(SOLVERS))
-def test_textbook_solvers_pass_every_case_for_every_student(course, function):
+@pytest.mark.parametrize("answer", sorted(PANEL))
+def test_textbook_solvers_pass_every_case_for_every_student(course, answer):
+    function = answer.split("/")[0]
     notebook = course.notebook(NOTEBOOK)
     ctx = CaseContext(RobotLibrary())
     rubric = next(f for f in notebook.rubric.functions if f.name == function)
@@ -54,7 +61,7 @@ def test_textbook_solvers_pass_every_case_for_every_student(course, function):
                                            np.random.default_rng(case_seed(DEFAULT_SEED, student, NOTEBOOK)), ctx)
                    if "random" in c.tags]
     assert len(random_rows) >= len(STUDENTS) * rubric.hidden // 2, "the random rows were not drawn"
-    assert _failures(notebook, ctx, function, fixed + random_rows) == []
+    assert _failures(notebook, ctx, function, fixed + random_rows, PANEL[answer]) == []
 
 
 def test_the_textbook_fk_is_pinocchios():
