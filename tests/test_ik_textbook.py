@@ -1,8 +1,7 @@
 """Fairness of notebook 05's IK cases to code that follows the notebook's text: the textbook solvers of
-``tests/ik_textbook.py`` (scipy's rotations, the contracts' stated iteration budgets, nothing of the master's;
-pin_foot built on either solver)
-pass every fixed case and the random cases of many student ids. A case that fails them grades a rule the text
-does not state, whatever the master does.
+``tests/ik_textbook.py`` (scipy's rotations, the contracts' stated iteration budgets, nothing of the master's),
+and pin_foot built on either, pass every fixed case and the random cases of many student ids. A case that
+fails them grades a rule the text does not state, whatever the master does.
 """
 from __future__ import annotations
 
