@@ -104,9 +104,10 @@ def students_copy(tmp_path) -> Path:
     shutil.copytree(ROOT / "assignments" / "data", repo / "data")
     for name in ("01_rotations", "02_quaternions"):
         shutil.copyfile(ROOT / "assignments" / f"{name}.ipynb", repo / f"{name}.ipynb")
-    # a finished FK notebook: its public cases use the shipped robot trees and stored expectations
-    shutil.copyfile(ROOT / "examples" / "submissions" / "ada_complete" / "03_forward_kinematics.ipynb",
-                    repo / "03_forward_kinematics.ipynb")
+    # a finished FK notebook: its public cases use the shipped robot trees and stored expectations; a finished
+    # IK notebook: its public cases read the course's clips from data/bvh/ beside the notebooks
+    for name in ("03_forward_kinematics", "05_inverse_kinematics"):
+        shutil.copyfile(ROOT / "examples" / "submissions" / "ada_complete" / f"{name}.ipynb", repo / f"{name}.ipynb")
     return repo
 
 
@@ -129,7 +130,9 @@ def test_check_runs_in_the_light_environment_without_bubblewrap(light_python, st
     for name in ("01_rotations", "02_quaternions"):  # as released: blank, said once per notebook
         assert f"{name}.ipynb: blank: every graded function still raises NotImplementedError" in out
     assert re.search(r"ok   forward_kinematics +3/3 public cases", out)
-    assert "03_forward_kinematics.ipynb: 100.00 / 100.00 points on the public cases" in out
+    for name in ("03_forward_kinematics", "05_inverse_kinematics"):
+        assert f"{name}.ipynb: 100.00 / 100.00 points on the public cases" in out
+    assert re.search(r"ok   pin_foot +\d+/\d+ public cases", out)
 
 
 @pytest.mark.slow
