@@ -19,6 +19,7 @@ import ast
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import Enum
+import time
 from typing import Any
 
 import nbformat
@@ -34,6 +35,7 @@ from .judge.compare import judge
 from .judge.mutants import Mutant, function_def, mutants_of
 from .judge.references import trusted_namespace
 from .model.cases import Case
+from .model.values import Missing
 from .notebooks import code_cells, read_notebook
 from .rubric import FunctionRubric
 
@@ -45,8 +47,6 @@ __all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", 
 #: The dense test: this many random cases from each of these generator seeds, with the edge families.
 DENSE_SEEDS = (101, 202, 303)
 DENSE_RANDOM = 60
-#: Seconds a mutant may take for one case (a mutated loop bound or recursion can run away).
-CALL_LIMIT = 5.0
 #: The mutation operators of the classic single mistakes (an operand swap, a transpose, a sign flip, a
 #: reversed product): every one of them that any case kills must be killed by a public case.
 CLASSIC_OPERATORS = ("swapped arguments", "swapped product", "transpose", "sign flip")
@@ -151,10 +151,19 @@ def _helpers(sources: dict[str, str], name: str) -> list[str]:
 
 
 def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module: CourseModule, cases: list[Case],
-                   expected: list[Any]) -> tuple[str, str] | None:
-    """(label, message) of the first case ``function`` fails, or None."""
+                   expected: list[Any], budget: float) -> tuple[str, str] | None:
+    """(label, message) of the first case ``function`` fails, or None. The cases are judged one at a time (a
+    mutant is done at its first failing case) under ``budget`` CPU seconds for all of them together, as a
+    grade's harness cell runs a function's public or its hidden cases under the rubric's ``timeout``: past it
+    the cell fails, whatever the machine's load."""
+    codec = module.codecs.get(rubric.name, "numbers")
+    left = budget
     for case, exp in zip(cases, expected):
-        got = call_in_process(function, [case], CALL_LIMIT, module.codecs.get(rubric.name, "numbers"))[0]
+        started = time.process_time()
+        got = call_in_process(function, [case], left, codec, cpu=True)[0] if left > 0 else None
+        left -= time.process_time() - started
+        if got is None or isinstance(got, Missing):
+            return case.label, f"ran past the grade's {budget:g} s of CPU for these cases"
         verdict = judge(case, exp, got, rubric, module.comparators)
         if not verdict.passed:
             return case.label, verdict.message
@@ -163,10 +172,11 @@ def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module:
 
 def _killed(mutant: Mutant, function: Callable[..., Any], rubric: FunctionRubric, module: CourseModule,
             cases: list[Case], expected: list[Any]) -> MutantOutcome | None:
-    """The outcome of a mutant that a case kills, the public cases tried first (a check runs only those), or None."""
+    """The outcome of a mutant that a case kills, the public cases tried first (a check runs only those), or None:
+    the public and the hidden cases each get the rubric's CPU ``timeout``, as in a grade's two harness cells."""
     for public in (True, False):
         chosen = [(c, e) for c, e in zip(cases, expected) if c.public == public]
-        failed = _first_failure(function, rubric, module, [c for c, _ in chosen], [e for _, e in chosen])
+        failed = _first_failure(function, rubric, module, [c for c, _ in chosen], [e for _, e in chosen], rubric.timeout)
         if failed:
             return MutantOutcome(mutant, Verdict.KILLED, *failed, public=public)
     return None
@@ -180,8 +190,9 @@ def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], l
         raise UsageError(f"the course module {module.name} has no independent answer for {name}, which the dense test "
                          f"of its surviving mutants needs: give it one in its NOTEBOOK's independent")
     case_ctx = CaseContext(ctx.robots)
+    random = module.dense.get(name, DENSE_RANDOM)
     cases = [c for seed in DENSE_SEEDS
-             for c in generate_cases(module.cases[name], DENSE_RANDOM, np.random.default_rng(seed), case_ctx)]
+             for c in generate_cases(module.cases[name], random, np.random.default_rng(seed), case_ctx)]
     return cases, [answer(c, case_ctx) for c in cases]
 
 
@@ -225,7 +236,9 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
                     outcomes.append(killed)
                     continue
                 dense = dense or _dense(ctx, notebook, frub.name)
-                gap = _first_failure(space[frub.name], frub, module, *dense)
+                # each dense case alone under the CPU a grade gives a harness cell of cases
+                gap = next(filter(None, (_first_failure(space[frub.name], frub, module, [c], [e], frub.timeout)
+                                         for c, e in zip(*dense))), None)
                 outcomes.append(MutantOutcome(mutant, Verdict.GAP, *gap) if gap else MutantOutcome(mutant, Verdict.EQUIVALENT))
             results.append(FunctionAudit(notebook, frub.name, tuple(outcomes)))
     return results

@@ -715,6 +715,8 @@ NOTEBOOK = NotebookModule(
                  "ik_local_pose": Comparison(compare_local_pose), "ik_channels": Comparison(compare_channels),
                  "ik_joint_path": Comparison(compare_joint_path)},
     codecs={"joint_path": "data"},
+    # every case of a solver is a run of it (about 0.1 s): the audit's dense test gets 10 random ones per seed
+    dense={"ccd_ik": 10, "jacobian_ik": 10},
     pictures={"ccd_ik": chain_picture, "jacobian_ik": chain_picture},
     oracles={"pinocchio_jacobian": CourseOracle(_pinocchio_oracle, "array",
                                                 "computes the end Jacobian of a (skeleton, pose, chain) case"),

@@ -109,5 +109,8 @@ class NotebookModule:
     pictures: Mapping[str, Picture] = field(default_factory=dict)
     #: function -> its independent answer (``kinegrade audit``); a function without one is not audited densely.
     independent: Mapping[str, Independent] = field(default_factory=dict)
+    #: function -> random cases per seed of the audit's dense test, for a function whose every case costs a
+    #: solver's run (iterative IK): the default (``audit.DENSE_RANDOM``) would cost minutes per surviving mutant.
+    dense: Mapping[str, int] = field(default_factory=dict)
     #: the oracles the rubric's ``oracle`` may name besides ``"reference"`` (the master's function).
     oracles: Mapping[str, CourseOracle] = field(default_factory=dict)

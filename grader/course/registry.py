@@ -22,7 +22,7 @@ import importlib.util
 import sys
 import types
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,8 @@ class CourseModule:
     function_hints: Mapping[tuple[str, str], str]
     independent: Mapping[str, Independent]
     oracles: Mapping[str, CourseOracle]
+    #: function -> random cases per seed of the audit's dense test (its default where absent).
+    dense: Mapping[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -291,6 +293,8 @@ def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) 
                           f"{', '.join(map(repr, CODECS))}, got {declared.codecs!r}"[:400])
     _table(declared.pictures, where, "pictures", "function name -> picture (a function)", callable)
     _table(declared.independent, where, "independent", "function name -> independent answer (a function)", callable)
+    _table(declared.dense, where, "dense", "function name -> random cases per seed (an int, at least 1)",
+           lambda n: isinstance(n, int) and not isinstance(n, bool) and n >= 1)
     _table(declared.oracles, where, "oracles", "oracle name -> CourseOracle",
            lambda o: isinstance(o, CourseOracle) and callable(o.expected))
     if REFERENCE in declared.oracles:
@@ -298,7 +302,7 @@ def _course_module(module: types.ModuleType, spec: str, path: Path, where: str) 
                           f"another name")
     return CourseModule(spec, path, *(types.MappingProxyType(dict(table)) for table in (
         declared.cases, declared.detectors, hints, declared.comparators, declared.codecs, declared.pictures,
-        declared.function_hints, declared.independent, declared.oracles)))
+        declared.function_hints, declared.independent, declared.oracles, declared.dense)))
 
 
 def _table(value: Any, where: str, table: str, what: str, valid: Callable[[Any], bool]) -> None:

@@ -237,20 +237,22 @@ def missing_function(function: str) -> Missing:
 
 
 def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit: float,
-                    codec: str = "numbers") -> list[Any]:
+                    codec: str = "numbers", *, cpu: bool = False) -> list[Any]:
     """What the harness would bring back for ``cases``, computed in the grader's own process.
 
     Only for trusted code (the masters, their mutants, the kit's own test functions): the values go
     through the same codec and JSON as in the kernel, so they are judged exactly as a student's are.
-    Past ``time_limit`` seconds for all cases (main thread only), every case is :class:`Missing`.
+    Past ``time_limit`` seconds for all cases (main thread only), every case is :class:`Missing`: seconds of
+    the wall clock, or with ``cpu`` of this process's CPU time (as a grade's harness cells are limited).
     """
+    timer, alarm = (signal.ITIMER_PROF, signal.SIGPROF) if cpu else (signal.ITIMER_REAL, signal.SIGALRM)
     rich = _rich(codec)
     results = []
     main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGALRM, _alarm) if main else None
+    previous = signal.signal(alarm, _alarm) if main else None
     try:
         if main:
-            signal.setitimer(signal.ITIMER_REAL, time_limit)
+            signal.setitimer(timer, time_limit)
         for case in cases:
             sent = json.loads(json.dumps({"args": encode_value(list(case.args)), "kwargs": encode_value(case.kwargs)}))
             try:
@@ -264,9 +266,9 @@ def call_in_process(function: Callable[..., Any], cases: list[Case], time_limit:
                                    "value_error": isinstance(exc, ValueError)}}
             results.append(_decode_result(json.loads(json.dumps(item)), rich))
     except _OutOfTime:
-        return [Missing(f"ran past its time limit of {time_limit:g} s on its test cases")] * len(cases)
+        return [Missing(f"ran past its time limit of {time_limit:g} s{' of CPU' if cpu else ''} on its test cases")] * len(cases)
     finally:
         if main:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, previous)
+            signal.setitimer(timer, 0)
+            signal.signal(alarm, previous)
     return results
