@@ -9,7 +9,7 @@ SANDBOX ?= $(or $(KINEGRADE_SANDBOX),auto)
 PYTEST_ARGS ?=
 BENCH_ARGS ?=
 
-.PHONY: install lint test test-fast test-deep coverage release check grade bench clean
+.PHONY: install lint test test-fast test-deep coverage release check grade bench audit-record clean
 
 $(VENV)/.installed: pyproject.toml grader/__init__.py
 	python3 -m venv $(VENV)
@@ -64,6 +64,11 @@ grade:
 
 bench: install
 	$(PY) benchmarks/bench.py $(BENCH_ARGS)
+
+# The recorded mutation audit of the notebooks too slow to audit in every test run (05's solvers: about 20
+# minutes of CPU), and the generated tables of docs/audit.md and README.md: tests/test_audit.py fails when stale.
+audit-record: install
+	$(PY) tests/audit_record.py
 
 clean:
 	rm -rf $(VENV) grades build dist .pytest_cache .hypothesis .mypy_cache .ruff_cache .import_linter_cache *.egg-info

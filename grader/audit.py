@@ -16,10 +16,12 @@ the share of its killed mutants that the public cases alone kill.
 from __future__ import annotations
 
 import ast
+import hashlib
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import Enum
-import time
+from pathlib import Path
 from typing import Any
 
 import nbformat
@@ -42,7 +44,8 @@ from .rubric import FunctionRubric
 __all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "public_table",
            "public_markdown", "public_summary_markdown", "public_blocks", "write_public_blocks", "replace_block",
            "CLASSIC_OPERATORS", "PUBLIC_TARGET", "PUBLIC_BEGIN", "PUBLIC_END", "SUMMARY_BEGIN", "SUMMARY_END",
-           "DENSE_SEEDS", "DENSE_RANDOM"]
+           "DENSE_SEEDS", "DENSE_RANDOM", "audit_sources", "source_digest", "record", "from_record",
+           "score_markdown", "SCORE_BEGIN", "SCORE_END"]
 
 #: The dense test: this many random cases from each of these generator seeds, with the edge families.
 DENSE_SEEDS = (101, 202, 303)
@@ -55,6 +58,9 @@ PUBLIC_TARGET = 0.9
 #: The markers of the generated public-share table in a Markdown file (docs/audit.md).
 PUBLIC_BEGIN = "<!-- public audit: begin (kinegrade audit --public-only --docs docs/audit.md writes it) -->"
 PUBLIC_END = "<!-- public audit: end -->"
+#: The markers of the generated mutation-score table (docs/audit.md).
+SCORE_BEGIN = "<!-- mutation audit: begin (make audit-record writes it) -->"
+SCORE_END = "<!-- mutation audit: end -->"
 #: The markers of the generated per-notebook summary of that table (README.md).
 SUMMARY_BEGIN = "<!-- public audit summary: begin (kinegrade audit --public-only --docs README.md writes it) -->"
 SUMMARY_END = "<!-- public audit summary: end -->"
@@ -281,11 +287,19 @@ def audit_table(results: list[FunctionAudit]) -> str:
     return "\n".join(lines)
 
 
+def _score_lines(results: list[FunctionAudit]) -> list[str]:
+    return [_totals(results) + ".", "", "| " + " | ".join(_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5,
+            *("| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _rows(results))]
+
+
+def score_markdown(results: list[FunctionAudit]) -> str:
+    """The mutation-score table in Markdown (docs/audit.md's), between the markers ``replace_block`` finds."""
+    return "\n".join([SCORE_BEGIN, "", *_score_lines(results), "", SCORE_END])
+
+
 def audit_markdown(results: list[FunctionAudit]) -> str:
     """audit.md: the table, the totals, and every surviving non-equivalent mutant with the dense case it fails."""
-    out = ["# Mutation audit of the hidden cases", "", _totals(results) + ".", "",
-           "| " + " | ".join(_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5]
-    out += ["| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _rows(results)]
+    out = ["# Mutation audit of the hidden cases", "", *_score_lines(results)]
     gaps = [(r, o) for r in results for o in r.gaps]
     out += ["", "## Surviving non-equivalent mutants (gaps in the cases)", ""]
     if not gaps:
@@ -390,3 +404,59 @@ def replace_block(text: str, block: str, begin: str = PUBLIC_BEGIN, end: str = P
         raise UsageError(f"the file has no generated table to replace: it needs the lines {begin!r} and {end!r}")
     start, stop = text.index(begin), text.index(end) + len(end)
     return text[:start] + block + text[stop:]
+
+
+# --- a recorded audit: for a notebook whose audit takes too long to run with every test run -------------
+
+#: The kit's files every audit's verdicts depend on, besides a notebook's master, rubric and course module.
+_KIT_SOURCES = ("audit.py", "judge/mutants.py", "judge/compare.py", "course/cases.py", "engine/harness.py")
+
+
+def audit_sources(ctx: GradingContext, notebook: str) -> list[Path]:
+    """The files the audit of ``notebook`` is a function of: its master, its rubric, its course module and the
+    course modules it imports (``from .x import``), and the kit's mutator, comparisons and audit."""
+    module = ctx.course.module(notebook)
+    kit = Path(__file__).parent
+    imported = {kit / "course" / f"{node.module}.py" for node in ast.walk(ast.parse(module.path.read_text(encoding="utf-8")))
+                if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module}
+    return [ctx.options.layout.solution(notebook), ctx.course.rubrics_dir / f"{notebook}.toml", module.path,
+            *sorted(p for p in imported if p.is_file()), *(kit / name for name in _KIT_SOURCES)]
+
+
+def source_digest(ctx: GradingContext, notebook: str) -> str:
+    """sha256 of :func:`audit_sources` (names and contents): a recorded audit with another digest is stale."""
+    digest = hashlib.sha256()
+    for path in audit_sources(ctx, notebook):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def record(ctx: GradingContext, results: list[FunctionAudit]) -> dict[str, Any]:
+    """The JSON record of ``results`` (an audit with the default seed): per notebook the digest of its sources,
+    per function every mutant's index, change and outcome."""
+    notebooks: dict[str, Any] = {}
+    for r in results:
+        entry = notebooks.setdefault(r.notebook, {"digest": source_digest(ctx, r.notebook), "functions": {}})
+        entry["functions"][r.function] = [{"mutant": o.mutant.index, "in": o.mutant.function, "change": o.mutant.change,
+                                           "status": o.status.value, "case": o.case, "message": o.message,
+                                           "public": o.public} for o in r.outcomes]
+    return {"notebooks": notebooks}
+
+
+def from_record(ctx: GradingContext, recorded: dict[str, Any], notebook: str) -> list[FunctionAudit]:
+    """The audit of ``notebook`` as :func:`record` kept it, its mutants made again from the master (a record whose
+    mutants are not the master's is stale: a :class:`UsageError`)."""
+    sources = _sources(read_notebook(ctx.options.layout.solution(notebook)))
+    results = []
+    for function, outcomes in recorded["notebooks"][notebook]["functions"].items():
+        made = {(m.function, m.index): m for name in (function, *_helpers(sources, function))
+                for m in mutants_of(sources[name], name)}
+        found = []
+        for o in outcomes:
+            mutant = made.get((o["in"], o["mutant"]))
+            if mutant is None or mutant.change != o["change"]:
+                raise UsageError(f"the recorded audit of {notebook} is stale: {function}'s mutant {o['in']} "
+                                 f"#{o['mutant']} is not {o['change']!r} now")
+            found.append(MutantOutcome(mutant, Verdict(o["status"]), o["case"], o["message"], o["public"]))
+        results.append(FunctionAudit(notebook, function, tuple(found)))
+    return results
