@@ -4,7 +4,7 @@ Each graded function of each master notebook is mutated, with the private helper
 calls (``judge.mutants``: one small mistake per mutant). A mutant is judged exactly as a student
 would be, with the grader's comparison on the public and hidden cases of one student (in this
 process: masters and their mutants are trusted): *killed* when any case fails. A survivor is judged
-again on a dense independent test (many random inputs of every kind plus the edge families,
+again on a dense independent test (many random inputs of every kind, and the edge families if the cases did not hold them,
 expected values from scipy's ``Rotation``, Pinocchio and other formulas: each course module's ``independent``):
 if it passes that too it is counted *equivalent* (it computes the right thing), otherwise it is a
 *gap* in the hidden cases. The mutation score of a function is killed / (killed + gaps).
@@ -47,7 +47,8 @@ __all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", 
            "DENSE_SEEDS", "DENSE_RANDOM", "audit_sources", "source_digest", "record", "from_record",
            "score_markdown", "SCORE_BEGIN", "SCORE_END"]
 
-#: The dense test: this many random cases from each of these generator seeds, with the edge families.
+#: The dense test: this many random cases from each of these generator seeds (a course module's ``dense`` may say
+#: fewer), with the edge families where the audited cases did not hold them (``--public-only``).
 DENSE_SEEDS = (101, 202, 303)
 DENSE_RANDOM = 60
 #: The mutation operators of the classic single mistakes (an operand swap, a transpose, a sign flip, a
@@ -189,7 +190,8 @@ def _killed(mutant: Mutant, function: Callable[..., Any], rubric: FunctionRubric
 
 
 def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], list[Any]]:
-    """The dense test of ``name``: its cases from every dense seed, with the course module's independent answers."""
+    """The dense test of ``name``: its random cases from every dense seed, with the course module's independent
+    answers."""
     module = ctx.course.module(notebook)
     answer = module.independent.get(name)
     if answer is None:
@@ -197,8 +199,12 @@ def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], l
                          f"of its surviving mutants needs: give it one in its NOTEBOOK's independent")
     case_ctx = CaseContext(ctx.robots)
     random = module.dense.get(name, DENSE_RANDOM)
-    cases = [c for seed in DENSE_SEEDS
-             for c in generate_cases(module.cases[name], random, np.random.default_rng(seed), case_ctx)]
+    # the fixed rows (the edge families) are the same for every seed: once, and not at all when the audited cases
+    # held them (a survivor has passed them)
+    fixed = generate_cases(module.cases[name], 0, np.random.default_rng(DENSE_SEEDS[0]), case_ctx)
+    cases = list(fixed) if ctx.options.public_only else []
+    cases += [c for seed in DENSE_SEEDS
+              for c in generate_cases(module.cases[name], random, np.random.default_rng(seed), case_ctx)[len(fixed):]]
     return cases, [answer(c, case_ctx) for c in cases]
 
 

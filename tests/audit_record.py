@@ -20,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "tests" / "data" / "audit_record.json"
 #: The notebooks audited here rather than in each test run.
 RECORDED = ("05_inverse_kinematics",)
+#: Functions audited on a sample of their mutants (every k-th, at most this many: ``kinegrade audit --sample``):
+#: jacobian_ik's every case is a DLS run of about 0.5 s, so that its 155 mutants take some 25 minutes of CPU.
+SAMPLE = {"jacobian_ik": 30}
 
 
 def _context(only: tuple[str, ...]):  # type: ignore[no-untyped-def]
@@ -59,7 +62,11 @@ def main(argv: list[str]) -> int:
     warnings.simplefilter("ignore")
     if "--tables" not in argv:
         ctx = _context(RECORDED)
-        results = audit(ctx)
+        functions = [f.name for n in RECORDED for f in ctx.rubrics[n].functions]
+        results = audit(ctx, only=[f for f in functions if f not in SAMPLE])
+        for function, sample in SAMPLE.items():
+            results += audit(ctx, only=[function], sample=sample)
+        results.sort(key=lambda r: functions.index(r.function))
         print(audit_table(results))
         RECORD.write_text(json.dumps(record(ctx, results), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
         print(f"wrote {RECORD.relative_to(ROOT)}")

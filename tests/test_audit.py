@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import types
 import warnings
 
 import numpy as np
 import pytest
+from audit_record import RECORD, RECORDED, recorded_results
 from helpers import made_once, shared_folder
 
 from grader.audit import (
@@ -17,16 +19,22 @@ from grader.audit import (
     PUBLIC_BEGIN,
     PUBLIC_END,
     PUBLIC_TARGET,
+    SCORE_BEGIN,
+    SCORE_END,
     SUMMARY_BEGIN,
     SUMMARY_END,
     Verdict,
     audit,
     audit_markdown,
+    audit_sources,
     audit_table,
+    from_record,
     public_markdown,
     public_summary_markdown,
     public_table,
     replace_block,
+    score_markdown,
+    source_digest,
     write_public_blocks,
 )
 from grader.cli import main
@@ -85,32 +93,78 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
                 assert judge(case, want, got, function, comparators).passed, (function.name, case.label)
 
 
-#: The notebooks whose shipped cases are held to the mutation-score targets here. Notebook 05's solvers make
-#: its audit (about 630 mutants, each judged by iterative IK) take tens of minutes: its score is owed (issue 27).
-NOT_AUDITED_YET = {"05_inverse_kinematics"}
-
-
 @pytest.fixture(scope="session")
 def shipped(tmp_path_factory, layout, sandbox, course):
     """The audit of the shipped cases, made once per run and shared by xdist's processes (``made_once``): the
-    three tests that read it would otherwise each judge every mutant again in their own process."""
+    three tests that read it would otherwise each judge every mutant again in their own process. The notebooks
+    of the recorded audit (``audit_record.RECORDED``) are not audited here: ``audited`` reads them back."""
     # the default seed: the public-share table of docs/audit.md is made with it (the share's denominator, what
     # all cases kill, includes the random cases)
     return made_once(shared_folder(tmp_path_factory, "shipped-audit"),
                      lambda _folder: audit(GradingContext(course, GradingOptions(
-                         layout, sandbox, seed=DEFAULT_SEED, only=tuple(n for n in course.names if n not in NOT_AUDITED_YET)))))
+                         layout, sandbox, seed=DEFAULT_SEED, only=tuple(n for n in course.names if n not in RECORDED)))))
+
+
+@pytest.fixture(scope="session")
+def recorded(layout, sandbox, course):
+    """The recorded audit of the notebooks too slow to audit in every run (05's solvers: minutes per function)."""
+    return recorded_results(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED)))
+
+
+@pytest.fixture(scope="session")
+def audited(shipped, recorded, course):
+    """Every notebook's audit, live or recorded, in the course's order."""
+    order = {name: i for i, name in enumerate(course.names)}
+    return sorted(shipped + recorded, key=lambda r: order[r.notebook])
+
+
+def test_the_recorded_audit_is_current(layout, sandbox, course):
+    """The record was made from today's sources (the master, rubric, course modules, mutator and audit):
+    python tests/audit_record.py (make audit-record) makes it again."""
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
+    data = json.loads(RECORD.read_text(encoding="utf-8"))
+    assert set(data["notebooks"]) == set(RECORDED)
+    for notebook in RECORDED:
+        assert data["notebooks"][notebook]["digest"] == source_digest(ctx, notebook), \
+            f"the recorded audit of {notebook} is stale: make audit-record"
+        assert set(data["notebooks"][notebook]["functions"]) == {f.name for f in ctx.rubrics[notebook].functions}
+
+
+def test_a_recorded_audit_is_stale_when_its_sources_change(layout, sandbox, course):
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
+    sources = {p.name for p in audit_sources(ctx, RECORDED[0])}
+    assert {f"{RECORDED[0]}.ipynb", f"{RECORDED[0]}.toml", "inverse_kinematics.py", "character_animation.py",
+            "audit.py", "mutants.py"} <= sources
+    data = json.loads(RECORD.read_text(encoding="utf-8"))
+    outcomes = next(iter(data["notebooks"][RECORDED[0]]["functions"].values()))
+    outcomes[0]["change"] = "not a mutant of the master"
+    with pytest.raises(UsageError, match="stale"):
+        from_record(ctx, data, RECORDED[0])
+
+
+@pytest.mark.slow  # judges about 30 mutants, a few by IK solvers on the dense test: minutes
+def test_the_record_is_what_the_audit_finds(layout, sandbox, course, recorded):
+    """A sample of the recorded mutants (every k-th, as ``--sample`` takes them) judged again gives the recorded
+    verdicts, the case that killed each, and whether it was public."""
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
+    again = {(r.function, o.mutant.function, o.mutant.index): o for r in audit(ctx, sample=4) for o in r.outcomes}
+    kept = {(r.function, o.mutant.function, o.mutant.index): o for r in recorded for o in r.outcomes}
+    both = sorted(set(again) & set(kept))  # a function the record samples (audit_record.SAMPLE) shares some
+    assert all(sum(key[0] == r.function for key in both) >= 2 for r in recorded)
+    for key in both:
+        assert (kept[key].status, kept[key].case, kept[key].public) == (again[key].status, again[key].case,
+                                                                        again[key].public), key
 
 
 @pytest.mark.slow  # judges every mutant of every function: a minute
-def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(shipped, rubrics):
-    assert {r.function for r in shipped} == {f.name for n, r in rubrics.items() if n not in NOT_AUDITED_YET
-                                             for f in r.functions}
-    assert sum(len(r.outcomes) for r in shipped) > 1000
+def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(audited, rubrics):
+    assert [(r.notebook, r.function) for r in audited] == [(n, f.name) for n, r in rubrics.items() for f in r.functions]
+    assert sum(len(r.outcomes) for r in audited) > 1000
     weak = {r.function: f"{100 * r.score:.1f}%: " + "; ".join(o.mutant.change for o in r.gaps)
-            for r in shipped if r.score < 0.95}
+            for r in audited if r.score < 0.95}
     assert not weak, weak
     # most mutants are real mistakes: "equivalent" must not be where the mutants go to hide
-    assert sum(r.count(Verdict.EQUIVALENT) for r in shipped) < 0.15 * sum(len(r.outcomes) for r in shipped)
+    assert sum(r.count(Verdict.EQUIVALENT) for r in audited) < 0.15 * sum(len(r.outcomes) for r in audited)
 
 
 @pytest.mark.slow
@@ -205,9 +259,9 @@ def test_audit_public_only_command(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_the_public_cases_alone_kill_90_percent_and_every_classic_mistake(shipped):
-    held = [r for r in shipped if r.notebook not in PUBLIC_NOT_YET]
-    assert len(held) >= 37
+def test_the_public_cases_alone_kill_90_percent_and_every_classic_mistake(audited):
+    held = [r for r in audited if r.notebook not in PUBLIC_NOT_YET]
+    assert len(held) >= 44
     weak = {r.function: f"{100 * r.public_share:.1f}%" for r in held if r.public_share < PUBLIC_TARGET}
     assert not weak, f"public cases below {100 * PUBLIC_TARGET:.0f}% of what all cases kill: {weak}"
     classic = [f"{r.function}: {o.mutant.change} ({o.mutant.operator}, killed by {o.case!r})"
@@ -217,12 +271,12 @@ def test_the_public_cases_alone_kill_90_percent_and_every_classic_mistake(shippe
 
 
 @pytest.mark.slow
-def test_the_docs_public_table_is_current(shipped, layout):
+def test_the_docs_tables_are_current(audited, layout):
+    stale = "stale: make audit-record (python tests/audit_record.py --tables when only 01-04 changed)"
     text = (layout.root / "docs" / "audit.md").read_text(encoding="utf-8")
-    start, end = text.index(PUBLIC_BEGIN), text.index(PUBLIC_END) + len(PUBLIC_END)
-    assert text[start:end] == public_markdown(shipped), \
-        "the public-share table is stale: kinegrade audit --public-only --docs docs/audit.md --docs README.md"
+    for begin, end, make in ((PUBLIC_BEGIN, PUBLIC_END, public_markdown), (SCORE_BEGIN, SCORE_END, score_markdown)):
+        start, stop = text.index(begin), text.index(end) + len(end)
+        assert text[start:stop] == make(audited), f"docs/audit.md's {make.__name__} table is {stale}"
     readme = (layout.root / "README.md").read_text(encoding="utf-8")
     start, end = readme.index(SUMMARY_BEGIN), readme.index(SUMMARY_END) + len(SUMMARY_END)
-    assert readme[start:end] == public_summary_markdown(shipped), \
-        "the README's public-share summary is stale: kinegrade audit --public-only --docs docs/audit.md --docs README.md"
+    assert readme[start:end] == public_summary_markdown(audited), f"the README's public-share summary is {stale}"

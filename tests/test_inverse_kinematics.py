@@ -419,3 +419,33 @@ def test_a_failed_ik_case_shows_the_received_pose_and_no_expected_one():
     assert "CodeBlock(caption='Received (yours)'" in text and "Compare(" not in text
     (array,) = judge_cases(FunctionRubric("f", 1.0, "array"), [Case("c", (1.0,))], [np.ones(2)], [np.zeros(2)])
     assert array.full.expected and "Compare(" in repr(_case_blocks(array.full))
+
+
+def _textbook_ccd(skeleton: dict, pose: tuple, chain: list[int], target: Any, iterations: int = 100) -> np.ndarray:
+    """CCD as textbooks write it (no bend off a straight line, no early stop): each joint from the end's parent
+    up turns the end toward the target by acos of the dot product about the cross product's axis."""
+    parents = skeleton["parents"]
+    translations, rotations = (np.array(x, dtype=float) for x in pose)
+    for _ in range(iterations):
+        for j in reversed(chain[:-1]):
+            positions, orientations = ik.fk_local(parents, translations, rotations)
+            u, v = positions[chain[-1]] - positions[j], np.asarray(target, dtype=float) - positions[j]
+            axis = np.cross(u, v)
+            if np.linalg.norm(axis) < 1e-12 or np.linalg.norm(u) < 1e-12 or np.linalg.norm(v) < 1e-12:
+                continue
+            angle = np.arccos(np.clip(u @ v / np.linalg.norm(u) / np.linalg.norm(v), -1.0, 1.0))
+            rotations = ik.turn_world(parents, rotations, orientations, j, ik._rotvec_quat(angle * axis / np.linalg.norm(axis)))
+            rotations[j] /= np.linalg.norm(rotations[j])
+    return rotations
+
+
+def test_a_textbook_ccd_passes_the_out_of_reach_two_bone_rows():
+    """The rows that kill a CCD that keeps bending a straight chain are fair: plain CCD keeps the end as near
+    as the chain comes, on every one of them."""
+    rubric = _rubric("ik_pose", tol=0.01)
+    rows = list(ik._straightened_rows())
+    assert len(rows) == 4
+    for row in rows:
+        case = Case(row.label, row.args, tags=row.tags)
+        verdict = judge(case, np.zeros(np.shape(row.args[1][1])), _textbook_ccd(*row.args), rubric, ik.NOTEBOOK.comparators)
+        assert verdict.passed, (row.label, verdict.message)

@@ -340,6 +340,28 @@ def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
                   tags=("singular",))
 
 
+def _straightened_rows() -> Iterator[CaseRow]:
+    """Chains of two bones, each target out of reach: the end must stay where the chain comes nearest once it is
+    straight (a solver that keeps turning a straight chain off its line, or stops bent, ends too far)."""
+    rng = np.random.default_rng(27)   # its own draws: the grading stream, and so the random rows, are as before
+    found = 0
+    while found < 4:
+        skeleton = random_skeleton(rng, 6)
+        chain = chain_of(skeleton, _leaves(skeleton)[0], 3)
+        pose = random_pose(rng, skeleton)
+        if len(chain) == 3:
+            found += 1
+            yield CaseRow(f"a chain of 2 bones, a target out of reach #{found}",
+                          (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, float(rng.uniform(1.2, 1.6)))),
+                          tags=("unreachable", "straightened"))
+
+
+def _ccd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    """CCD's fixed rows: the IK rows, then out-of-reach targets for chains of two bones."""
+    yield from _ik_fixed(rng, ctx)
+    yield from _straightened_rows()
+
+
 def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(4, 12)))
@@ -379,7 +401,7 @@ CASES = {"global_to_local": CaseGenerator(_global_to_local_fixed, _global_to_loc
          "local_to_channels": CaseGenerator(_local_to_channels_fixed, _local_to_channels_random),
          "joint_path": CaseGenerator(_joint_path_fixed, _joint_path_random),
          "two_bone_ik": CaseGenerator(_two_bone_fixed, _two_bone_random),
-         "ccd_ik": CaseGenerator(_ik_fixed, _ik_random),
+         "ccd_ik": CaseGenerator(_ccd_fixed, _ik_random),
          "end_jacobian": CaseGenerator(_jacobian_fixed, _jacobian_random),
          "jacobian_ik": CaseGenerator(_ik_fixed, _ik_random)}
 
