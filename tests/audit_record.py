@@ -21,8 +21,9 @@ RECORD = ROOT / "tests" / "data" / "audit_record.json"
 #: The notebooks audited here rather than in each test run.
 RECORDED = ("05_inverse_kinematics",)
 #: Functions audited on a sample of their mutants (every k-th, at most this many: ``kinegrade audit --sample``):
-#: jacobian_ik's every case is a DLS run of about 0.5 s, so that its 155 mutants take some 25 minutes of CPU.
-SAMPLE = {"jacobian_ik": 30}
+#: every case of theirs is a solver's run (CCD about 0.15 s, DLS about 0.5 s of CPU), so that all their mutants
+#: (163 and 155) take some 15 and 25 minutes of CPU: a full record is owed where a machine can spare them.
+SAMPLE = {"ccd_ik": 40, "jacobian_ik": 30}
 
 
 def _context(only: tuple[str, ...]):  # type: ignore[no-untyped-def]
