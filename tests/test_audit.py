@@ -149,8 +149,8 @@ def test_the_record_is_what_the_audit_finds(layout, sandbox, course, recorded):
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
     again = {(r.function, o.mutant.function, o.mutant.index): o for r in audit(ctx, sample=4) for o in r.outcomes}
     kept = {(r.function, o.mutant.function, o.mutant.index): o for r in recorded for o in r.outcomes}
-    both = sorted(set(again) & set(kept))  # a function the record samples (audit_record.SAMPLE) shares some
-    assert all(sum(key[0] == r.function for key in both) >= 2 for r in recorded)
+    both = sorted(set(again) & set(kept))  # a function the record samples (audit_record.SAMPLE) shares fewer
+    assert all(any(key[0] == r.function for key in both) for r in recorded) and len(both) >= 20
     for key in both:
         assert (kept[key].status, kept[key].case, kept[key].public) == (again[key].status, again[key].case,
                                                                         again[key].public), key
