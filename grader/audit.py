@@ -4,7 +4,7 @@ Each graded function of each master notebook is mutated, with the private helper
 calls (``judge.mutants``: one small mistake per mutant). A mutant is judged exactly as a student
 would be, with the grader's comparison on the public and hidden cases of one student (in this
 process: masters and their mutants are trusted): *killed* when any case fails. A survivor is judged
-again on a dense independent test (many random inputs of every kind plus the edge families,
+again on a dense independent test (many random inputs of every kind, and the edge families if the cases did not hold them,
 expected values from scipy's ``Rotation``, Pinocchio and other formulas: each course module's ``independent``):
 if it passes that too it is counted *equivalent* (it computes the right thing), otherwise it is a
 *gap* in the hidden cases. The mutation score of a function is killed / (killed + gaps).
@@ -16,9 +16,12 @@ the share of its killed mutants that the public cases alone kill.
 from __future__ import annotations
 
 import ast
+import hashlib
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
 import nbformat
@@ -34,19 +37,20 @@ from .judge.compare import judge
 from .judge.mutants import Mutant, function_def, mutants_of
 from .judge.references import trusted_namespace
 from .model.cases import Case
+from .model.values import Missing
 from .notebooks import code_cells, read_notebook
 from .rubric import FunctionRubric
 
 __all__ = ["Verdict", "MutantOutcome", "FunctionAudit", "audit", "audit_table", "audit_markdown", "public_table",
            "public_markdown", "public_summary_markdown", "public_blocks", "write_public_blocks", "replace_block",
            "CLASSIC_OPERATORS", "PUBLIC_TARGET", "PUBLIC_BEGIN", "PUBLIC_END", "SUMMARY_BEGIN", "SUMMARY_END",
-           "DENSE_SEEDS", "DENSE_RANDOM"]
+           "DENSE_SEEDS", "DENSE_RANDOM", "audit_sources", "source_digest", "record", "from_record",
+           "score_markdown", "SCORE_BEGIN", "SCORE_END"]
 
-#: The dense test: this many random cases from each of these generator seeds, with the edge families.
+#: The dense test: this many random cases from each of these generator seeds (a course module's ``dense`` may say
+#: fewer), with the edge families where the audited cases did not hold them (``--public-only``).
 DENSE_SEEDS = (101, 202, 303)
 DENSE_RANDOM = 60
-#: Seconds a mutant may take for one case (a mutated loop bound or recursion can run away).
-CALL_LIMIT = 5.0
 #: The mutation operators of the classic single mistakes (an operand swap, a transpose, a sign flip, a
 #: reversed product): every one of them that any case kills must be killed by a public case.
 CLASSIC_OPERATORS = ("swapped arguments", "swapped product", "transpose", "sign flip")
@@ -55,6 +59,9 @@ PUBLIC_TARGET = 0.9
 #: The markers of the generated public-share table in a Markdown file (docs/audit.md).
 PUBLIC_BEGIN = "<!-- public audit: begin (kinegrade audit --public-only --docs docs/audit.md writes it) -->"
 PUBLIC_END = "<!-- public audit: end -->"
+#: The markers of the generated mutation-score table (docs/audit.md).
+SCORE_BEGIN = "<!-- mutation audit: begin (make audit-record writes it) -->"
+SCORE_END = "<!-- mutation audit: end -->"
 #: The markers of the generated per-notebook summary of that table (README.md).
 SUMMARY_BEGIN = "<!-- public audit summary: begin (kinegrade audit --public-only --docs README.md writes it) -->"
 SUMMARY_END = "<!-- public audit summary: end -->"
@@ -151,10 +158,19 @@ def _helpers(sources: dict[str, str], name: str) -> list[str]:
 
 
 def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module: CourseModule, cases: list[Case],
-                   expected: list[Any]) -> tuple[str, str] | None:
-    """(label, message) of the first case ``function`` fails, or None."""
+                   expected: list[Any], budget: float) -> tuple[str, str] | None:
+    """(label, message) of the first case ``function`` fails, or None. The cases are judged one at a time (a
+    mutant is done at its first failing case) under ``budget`` CPU seconds for all of them together, as a
+    grade's harness cell runs a function's public or its hidden cases under the rubric's ``timeout``: past it
+    the cell fails, whatever the machine's load."""
+    codec = module.codecs.get(rubric.name, "numbers")
+    left = budget
     for case, exp in zip(cases, expected):
-        got = call_in_process(function, [case], CALL_LIMIT, module.codecs.get(rubric.name, "numbers"))[0]
+        started = time.process_time()
+        got = call_in_process(function, [case], left, codec, cpu=True)[0] if left > 0 else None
+        left -= time.process_time() - started
+        if got is None or isinstance(got, Missing):
+            return case.label, f"ran past the grade's {budget:g} s of CPU for these cases"
         verdict = judge(case, exp, got, rubric, module.comparators)
         if not verdict.passed:
             return case.label, verdict.message
@@ -163,25 +179,32 @@ def _first_failure(function: Callable[..., Any], rubric: FunctionRubric, module:
 
 def _killed(mutant: Mutant, function: Callable[..., Any], rubric: FunctionRubric, module: CourseModule,
             cases: list[Case], expected: list[Any]) -> MutantOutcome | None:
-    """The outcome of a mutant that a case kills, the public cases tried first (a check runs only those), or None."""
+    """The outcome of a mutant that a case kills, the public cases tried first (a check runs only those), or None:
+    the public and the hidden cases each get the rubric's CPU ``timeout``, as in a grade's two harness cells."""
     for public in (True, False):
         chosen = [(c, e) for c, e in zip(cases, expected) if c.public == public]
-        failed = _first_failure(function, rubric, module, [c for c, _ in chosen], [e for _, e in chosen])
+        failed = _first_failure(function, rubric, module, [c for c, _ in chosen], [e for _, e in chosen], rubric.timeout)
         if failed:
             return MutantOutcome(mutant, Verdict.KILLED, *failed, public=public)
     return None
 
 
 def _dense(ctx: GradingContext, notebook: str, name: str) -> tuple[list[Case], list[Any]]:
-    """The dense test of ``name``: its cases from every dense seed, with the course module's independent answers."""
+    """The dense test of ``name``: its random cases from every dense seed, with the course module's independent
+    answers."""
     module = ctx.course.module(notebook)
     answer = module.independent.get(name)
     if answer is None:
         raise UsageError(f"the course module {module.name} has no independent answer for {name}, which the dense test "
                          f"of its surviving mutants needs: give it one in its NOTEBOOK's independent")
     case_ctx = CaseContext(ctx.robots, ctx.options.layout.data)
-    cases = [c for seed in DENSE_SEEDS
-             for c in generate_cases(module.cases[name], DENSE_RANDOM, np.random.default_rng(seed), case_ctx)]
+    random = module.dense.get(name, DENSE_RANDOM)
+    # the fixed rows (the edge families) are the same for every seed: once, and not at all when the audited cases
+    # held them (a survivor has passed them)
+    fixed = generate_cases(module.cases[name], 0, np.random.default_rng(DENSE_SEEDS[0]), case_ctx)
+    cases = list(fixed) if ctx.options.public_only else []
+    cases += [c for seed in DENSE_SEEDS
+              for c in generate_cases(module.cases[name], random, np.random.default_rng(seed), case_ctx)[len(fixed):]]
     return cases, [answer(c, case_ctx) for c in cases]
 
 
@@ -225,7 +248,9 @@ def audit(ctx: GradingContext, *, student: str = "audit", only: Iterable[str] = 
                     outcomes.append(killed)
                     continue
                 dense = dense or _dense(ctx, notebook, frub.name)
-                gap = _first_failure(space[frub.name], frub, module, *dense)
+                # each dense case alone under the CPU a grade gives a harness cell of cases
+                gap = next(filter(None, (_first_failure(space[frub.name], frub, module, [c], [e], frub.timeout)
+                                         for c, e in zip(*dense))), None)
                 outcomes.append(MutantOutcome(mutant, Verdict.GAP, *gap) if gap else MutantOutcome(mutant, Verdict.EQUIVALENT))
             results.append(FunctionAudit(notebook, frub.name, tuple(outcomes)))
     return results
@@ -268,11 +293,19 @@ def audit_table(results: list[FunctionAudit]) -> str:
     return "\n".join(lines)
 
 
+def _score_lines(results: list[FunctionAudit]) -> list[str]:
+    return [_totals(results) + ".", "", "| " + " | ".join(_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5,
+            *("| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _rows(results))]
+
+
+def score_markdown(results: list[FunctionAudit]) -> str:
+    """The mutation-score table in Markdown (docs/audit.md's), between the markers ``replace_block`` finds."""
+    return "\n".join([SCORE_BEGIN, "", *_score_lines(results), "", SCORE_END])
+
+
 def audit_markdown(results: list[FunctionAudit]) -> str:
     """audit.md: the table, the totals, and every surviving non-equivalent mutant with the dense case it fails."""
-    out = ["# Mutation audit of the hidden cases", "", _totals(results) + ".", "",
-           "| " + " | ".join(_HEADERS) + " |", "|" + "---|" * 2 + "---:|" * 5]
-    out += ["| " + " | ".join([row[0], f"`{row[1]}`", *row[2:]]) + " |" for row in _rows(results)]
+    out = ["# Mutation audit of the hidden cases", "", *_score_lines(results)]
     gaps = [(r, o) for r in results for o in r.gaps]
     out += ["", "## Surviving non-equivalent mutants (gaps in the cases)", ""]
     if not gaps:
@@ -377,3 +410,59 @@ def replace_block(text: str, block: str, begin: str = PUBLIC_BEGIN, end: str = P
         raise UsageError(f"the file has no generated table to replace: it needs the lines {begin!r} and {end!r}")
     start, stop = text.index(begin), text.index(end) + len(end)
     return text[:start] + block + text[stop:]
+
+
+# --- a recorded audit: for a notebook whose audit takes too long to run with every test run -------------
+
+#: The kit's files every audit's verdicts depend on, besides a notebook's master, rubric and course module.
+_KIT_SOURCES = ("audit.py", "judge/mutants.py", "judge/compare.py", "course/cases.py", "engine/harness.py")
+
+
+def audit_sources(ctx: GradingContext, notebook: str) -> list[Path]:
+    """The files the audit of ``notebook`` is a function of: its master, its rubric, its course module and the
+    course modules it imports (``from .x import``), and the kit's mutator, comparisons and audit."""
+    module = ctx.course.module(notebook)
+    kit = Path(__file__).parent
+    imported = {kit / "course" / f"{node.module}.py" for node in ast.walk(ast.parse(module.path.read_text(encoding="utf-8")))
+                if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module}
+    return [ctx.options.layout.solution(notebook), ctx.course.rubrics_dir / f"{notebook}.toml", module.path,
+            *sorted(p for p in imported if p.is_file()), *(kit / name for name in _KIT_SOURCES)]
+
+
+def source_digest(ctx: GradingContext, notebook: str) -> str:
+    """sha256 of :func:`audit_sources` (names and contents): a recorded audit with another digest is stale."""
+    digest = hashlib.sha256()
+    for path in audit_sources(ctx, notebook):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def record(ctx: GradingContext, results: list[FunctionAudit]) -> dict[str, Any]:
+    """The JSON record of ``results`` (an audit with the default seed): per notebook the digest of its sources,
+    per function every mutant's index, change and outcome."""
+    notebooks: dict[str, Any] = {}
+    for r in results:
+        entry = notebooks.setdefault(r.notebook, {"digest": source_digest(ctx, r.notebook), "functions": {}})
+        entry["functions"][r.function] = [{"mutant": o.mutant.index, "in": o.mutant.function, "change": o.mutant.change,
+                                           "status": o.status.value, "case": o.case, "message": o.message,
+                                           "public": o.public} for o in r.outcomes]
+    return {"notebooks": notebooks}
+
+
+def from_record(ctx: GradingContext, recorded: dict[str, Any], notebook: str) -> list[FunctionAudit]:
+    """The audit of ``notebook`` as :func:`record` kept it, its mutants made again from the master (a record whose
+    mutants are not the master's is stale: a :class:`UsageError`)."""
+    sources = _sources(read_notebook(ctx.options.layout.solution(notebook)))
+    results = []
+    for function, outcomes in recorded["notebooks"][notebook]["functions"].items():
+        made = {(m.function, m.index): m for name in (function, *_helpers(sources, function))
+                for m in mutants_of(sources[name], name)}
+        found = []
+        for o in outcomes:
+            mutant = made.get((o["in"], o["mutant"]))
+            if mutant is None or mutant.change != o["change"]:
+                raise UsageError(f"the recorded audit of {notebook} is stale: {function}'s mutant {o['in']} "
+                                 f"#{o['mutant']} is not {o['change']!r} now")
+            found.append(MutantOutcome(mutant, Verdict(o["status"]), o["case"], o["message"], o["public"]))
+        results.append(FunctionAudit(notebook, function, tuple(found)))
+    return results

@@ -345,6 +345,28 @@ def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
                   tags=("singular",))
 
 
+def _straightened_rows() -> Iterator[CaseRow]:
+    """Chains of two bones, each target out of reach: the end must stay where the chain comes nearest once it is
+    straight (a solver that keeps turning a straight chain off its line, or stops bent, ends too far)."""
+    rng = np.random.default_rng(27)   # its own draws: the grading stream, and so the random rows, are as before
+    found = 0
+    while found < 4:
+        skeleton = random_skeleton(rng, 6)
+        chain = chain_of(skeleton, _leaves(skeleton)[0], 3)
+        pose = random_pose(rng, skeleton)
+        if len(chain) == 3:
+            found += 1
+            yield CaseRow(f"a chain of 2 bones, a target out of reach #{found}",
+                          (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, float(rng.uniform(1.2, 1.6)))),
+                          tags=("unreachable", "straightened"))
+
+
+def _ccd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    """CCD's fixed rows: the IK rows, then out-of-reach targets for chains of two bones."""
+    yield from _ik_fixed(rng, ctx)
+    yield from _straightened_rows()
+
+
 def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
     for i in range(n):
         skeleton = random_skeleton(rng, int(rng.integers(4, 12)))
@@ -384,7 +406,7 @@ CASES = {"global_to_local": CaseGenerator(_global_to_local_fixed, _global_to_loc
          "local_to_channels": CaseGenerator(_local_to_channels_fixed, _local_to_channels_random),
          "joint_path": CaseGenerator(_joint_path_fixed, _joint_path_random),
          "two_bone_ik": CaseGenerator(_two_bone_fixed, _two_bone_random),
-         "ccd_ik": CaseGenerator(_ik_fixed, _ik_random),
+         "ccd_ik": CaseGenerator(_ccd_fixed, _ik_random),
          "end_jacobian": CaseGenerator(_jacobian_fixed, _jacobian_random),
          "jacobian_ik": CaseGenerator(_ik_fixed, _ik_random)}
 
@@ -947,6 +969,9 @@ NOTEBOOK = NotebookModule(
                  "ik_joint_path": Comparison(compare_joint_path),
                  "ik_pinned": Comparison(compare_pinned, shows_expected=False)},
     codecs={"joint_path": "data"},
+    # every case of a solver is a run of it (about 0.1 s; pin_foot's a run per pinned frame): the audit's dense
+    # test gets 10 random ones per seed (5 of pin_foot's)
+    dense={"ccd_ik": 10, "jacobian_ik": 10, "pin_foot": 5},
     pictures={"ccd_ik": chain_picture, "jacobian_ik": chain_picture, "pin_foot": pin_picture},
     oracles={"pinocchio_jacobian": CourseOracle(_pinocchio_oracle, "array",
                                                 "computes the end Jacobian of a (skeleton, pose, chain) case"),
