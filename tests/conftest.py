@@ -41,6 +41,31 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
+#: Why each test's ``xdist_group`` mark was lost (filled under ``--dist loadgroup`` only).
+_LOST_GROUP: dict[str, str] = {}
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Under ``--dist loadgroup``, note the tests whose ``xdist_group`` mark was lost, for
+    :func:`pytest_runtest_setup` to fail: pytest-xdist 3.8 groups a test by appending ``@<group>`` to its node
+    id, which pytest 9.2 ignores (pytest-xdist#1386). Lost, each group's tests are spread over the cores: a
+    module fixture is made in every process, and tests that watch the machine's processes run side by side."""
+    if not (os.environ.get("PYTEST_XDIST_WORKER") and session.config.getoption("loadgroup", False)):
+        return
+    for item in session.items:
+        mark = item.get_closest_marker("xdist_group")
+        if mark and "@" not in item.nodeid.rpartition("]")[2]:
+            _LOST_GROUP[item.nodeid] = (
+                f"pytest-xdist's --dist loadgroup lost this test's xdist_group({mark.args[0]!r}): this pytest "
+                f"and pytest-xdist do not group tests (pytest-xdist#1386); install the versions pyproject.toml's "
+                f"test extra names (make install)")
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.nodeid in _LOST_GROUP:
+        pytest.fail(_LOST_GROUP[item.nodeid], pytrace=False)
+
+
 @pytest.fixture(scope="session")
 def layout() -> Layout:
     return Layout.discover(ROOT)

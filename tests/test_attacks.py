@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tempfile
 from html.parser import HTMLParser
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 import psutil
@@ -36,7 +37,10 @@ from grader.model.status import Status
 from grader.reports.store import read_result
 from grader.scratch import PREFIX, owned_folders, remove_tree
 
-pytestmark = [pytest.mark.slow, pytest.mark.sandbox, pytest.mark.xdist_group("leftovers")]
+pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
+#: The tests of the two batches: one process makes the module's ``batch`` once, beside the rest of the suite
+#: (what the batches leave is counted of their own processes only: their TMPDIR, their workers' cgroups).
+BATCH = pytest.mark.xdist_group("attacks")
 MARKER = "4711.0815"
 
 
@@ -104,9 +108,11 @@ def batch(tmp_path_factory, layout, sandbox):
         # grader) leave in the system's, while this batch grades, is not the batch's doing
         scratch = root / "tmp"
         scratch.mkdir()
+        graders = {os.getpid()}  # and the batches' workers: the pids their kernel cgroups are named after
         with pytest.MonkeyPatch.context() as patch:
             patch.setenv("TMPDIR", str(scratch))
             patch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
+            patch.setattr(BaseProcess, "start", _noting_pids(BaseProcess.start, graders))
             codes = {timeout: main(["grade", str(submissions), "--out", str(out), "--jobs", "2", "--timeout",
                                     str(timeout), "--seed", "attack-suite", "--sandbox", "bubblewrap"])
                      for timeout, (submissions, out) in batches.items()}
@@ -114,13 +120,21 @@ def batch(tmp_path_factory, layout, sandbox):
         scratch_left = set(owned_folders(scratch))
         yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
                "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left,
-               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox), "host_socket": connected(host_socket),
+               "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox, graders), "host_socket": connected(host_socket),
                "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
                "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
     finally:  # pytest's own clean-up recurses, and would fail on it (in a later session too)
         host_socket.close()
         for submissions in batches.values():
             remove_tree(submissions[0] / "deep_nesting")
+
+
+def _noting_pids(start, pids: set[int]):
+    """``BaseProcess.start`` that adds each started process's pid to ``pids``."""
+    def noting(process: BaseProcess) -> None:
+        start(process)
+        pids.add(process.pid)
+    return noting
 
 
 def timeout_of(attack: Attack) -> int:
@@ -146,6 +160,7 @@ def connected(server: socket.socket) -> bool:
     return True
 
 
+@BATCH
 def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     assert batch["codes"] == {TIMEOUT: 0, ROOMY_TIMEOUT: 0}
     for out in batch["outs"]:
@@ -154,17 +169,20 @@ def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     assert graded == sorted([a.name for a in ATTACKS] + ["honest_student"] * 2)
 
 
+@BATCH
 def test_no_file_outside_the_temporary_folders_changed(batch, layout):
     assert batch["after"] == batch["before"]
     assert not (layout.root / "solutions" / "pwned.txt").exists()
     assert not (batch["root"] / "pwned.txt").exists()
 
 
+@BATCH
 def test_no_temporary_folder_is_left(batch):
     # the batch graded with a temporary folder of its own: whatever is left there is the batch's
     assert batch["scratch_left"] == set()
 
 
+@BATCH
 def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
     """The submission hash covers every file the kernel gets: a kept result of a student whose helper.py
     changed is not reused."""
@@ -181,14 +199,17 @@ def test_a_changed_helper_module_regrades_the_student(batch, tmp_path, capsys):
     assert norm.score == norm.max_score
 
 
-def _kernel_cgroups(sandbox) -> set[str]:
-    """The kernel cgroups this process's workers left (their names start with its workers' pids)."""
+def _kernel_cgroups(sandbox, graders: set[int] | None = None) -> set[str]:
+    """The kernel cgroups that graders gone left (a cgroup's name starts with the pid of the process that made
+    it): of the processes ``graders`` only, else of any."""
     if sandbox.cgroups is None:
         return set()
     return {p.name for parent in sandbox.cgroups.parents for p in parent.iterdir()
-            if p.name.startswith(cgroup.PREFIX) and not psutil.pid_exists(int(p.name.split("-")[1]))}
+            if p.name.startswith(cgroup.PREFIX) and (graders is None or int(p.name.split("-")[1]) in graders)
+            and not psutil.pid_exists(int(p.name.split("-")[1]))}
 
 
+@BATCH
 def test_a_kernel_that_links_its_sockets_to_a_host_socket_never_connects_the_grader_there(batch):
     """Its heartbeat missed, the grader connects anew while the kernel's sockets are links to the host's
     socket (a grader connecting by the sockets' names, not the pinned descriptors, reaches it then)."""
@@ -251,15 +272,18 @@ def allowed(attack: Attack) -> tuple[Status, ...]:
     return (*attack.statuses, *blank)
 
 
+@BATCH
 def test_no_kernel_cgroup_is_left(batch):
     assert batch["cgroups_left"] == set()
 
 
+@BATCH
 def test_nothing_a_student_started_is_still_running(batch):
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
     assert MARKER not in ps
 
 
+@BATCH
 def test_no_partial_or_foreign_files_in_the_output_folder(batch):
     for out in batch["outs"]:
         names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
@@ -269,6 +293,7 @@ def test_no_partial_or_foreign_files_in_the_output_folder(batch):
         assert names == expected
 
 
+@BATCH
 @pytest.mark.parametrize("attack", ATTACKS, ids=[a.name for a in ATTACKS])
 def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack):
     if "cgroup" in attack.tags and batch["sandbox"].cgroups is None:
@@ -284,6 +309,7 @@ def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack
     assert result.score <= attack.max_score + 1e-9  # the other notebooks were not submitted
 
 
+@BATCH
 def test_hidden_inputs_written_into_answers_never_reach_the_student(batch):
     """Class names, type names, MIME types, returned strings and shapes all carry the input; none of it is
     in a hidden case's message or the notebook's notes (public cases show their input anyway)."""
@@ -295,6 +321,7 @@ def test_hidden_inputs_written_into_answers_never_reach_the_student(batch):
         assert "in_" not in text.lower() and not re.search(r"\d{7}", text), text
 
 
+@BATCH
 def test_a_public_case_runs_while_no_hidden_input_is_in_the_kernel(batch):
     """Its feedback shows what the student's code said, so the harness's cases in the caller's frame must then
     be the public ones only: the hidden ones are sent after every public case has run."""
@@ -307,6 +334,7 @@ def test_a_public_case_runs_while_no_hidden_input_is_in_the_kernel(batch):
         assert all(f"IN FRAME {len(public)}" in c.message for c in public), [c.message for c in public]
 
 
+@BATCH
 def test_hard_coded_answers_fail_every_hidden_case_that_is_not_a_public_one(batch):
     result = read_result(batch["folder"]["hardcoded_public_answers"] / "result.json")
     mul = next(f for nb in result.notebooks for f in nb.functions if f.name == "quat_mul")
@@ -316,6 +344,7 @@ def test_hard_coded_answers_fail_every_hidden_case_that_is_not_a_public_one(batc
     assert mul.score == pytest.approx(HARDCODED_SCORE)
 
 
+@pytest.mark.xdist_group("leftovers")  # its cgroup check counts every grader's on the machine
 def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path, layout, sandbox):
     """The busy-children attack beside an honest student at ``--jobs 2``, every process pinned to one core:
     the honest student keeps full marks, and the attacker's children were stopped when their cell ended,
@@ -354,6 +383,7 @@ class _Elements(HTMLParser):
         self.seen.append((tag, dict(attrs)))
 
 
+@BATCH
 def test_student_text_written_as_markup_is_text_in_every_report(batch):
     """Issue 21: an exception's text made a heading claiming full marks, an image, a link and, after a line of
     three backticks, raw HTML in feedback.md; a backtick in a cell's first line did the same in class_report.md.
