@@ -35,6 +35,22 @@ from grader.scratch import scratch_folder
 #: applies (no --timeout).
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
+#: The small example class (``small_class``, graded once as ``graded_small_class``): complete, untouched and
+#: buggy, 12 notebooks, so that a batch stopped after its first result is stopped mid-batch at --jobs 2 too; not
+#: the whole class (eve's endless loop alone costs 30 s of CPU a run). A student's result does not depend on the
+#: class it is graded in (test_scheduling): theirs are also ``graded_examples``'.
+SMALL_CLASS = ("ada_complete", "ben_untouched", "carla_buggy")
+
+
+def small_class(examples: Path, folder: Path) -> Path:
+    """``folder``: :data:`SMALL_CLASS` copied from the example class ``examples``, with their lines of its roster."""
+    for student in SMALL_CLASS:
+        shutil.copytree(examples / student, folder / student)
+    roster = (examples / "roster.csv").read_text().splitlines(keepends=True)
+    (folder / "roster.csv").write_text("".join(roster[:1] + [row for row in roster[1:] if row.split(",")[0] in SMALL_CLASS]))
+    return folder
+
+
 #: How ``graded_examples_in_process`` grades them, with ``runner=run_in_process``: in this process (no
 #: kernel, no worker), eve's endless loop stopped after 5 s of CPU time instead of the rubric's 30.
 IN_PROCESS_ARGS = ("--seed", EXAMPLES_SEED, "--jobs", "1", "--timeout", "5", "--sandbox", "none")

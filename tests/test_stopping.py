@@ -5,49 +5,27 @@ and the same command run again grades the rest."""
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import psutil
 import pytest
-from helpers import EXAMPLES_SEED, without_timing
+from helpers import EXAMPLES_SEED, small_class, without_timing
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("leftovers")]
 
 #: How long the test waits for a first result, and then for the stopped process to end: bounds against
 #: a hang, far above what either takes.
 FIRST_RESULT_S, STOPPED_S = 600, 120
-#: The class the batches are stopped in: three of the example students (complete, untouched, buggy: 12 notebooks,
-#: so that a stop after the first result lands mid-batch at --jobs 2 too), not the whole class (eve's stray loop
-#: alone costs 30 s of CPU a run). A student's result does not depend on the class it is graded in
-#: (test_scheduling), so theirs are ``graded_examples``' and so are their rows of its gradebook.
-STUDENTS = ("ada_complete", "ben_untouched", "carla_buggy")
-
-
-def small_class(layout, folder: Path) -> Path:
-    """``folder``: :data:`STUDENTS` copied from the example class, with their lines of its roster."""
-    for student in STUDENTS:
-        shutil.copytree(layout.examples / student, folder / student)
-    roster = (layout.examples / "roster.csv").read_text().splitlines(keepends=True)
-    (folder / "roster.csv").write_text("".join(roster[:1] + [line for line in roster[1:] if line.split(",")[0] in STUDENTS]))
-    return folder
-
-
-def rows_of_class(gradebook: bytes) -> bytes:
-    """``gradebook``'s header and the rows of :data:`STUDENTS`."""
-    lines = gradebook.splitlines(keepends=True)
-    return b"".join(lines[:1] + [line for line in lines[1:] if line.split(b",")[0].decode() in STUDENTS])
-
-
 @pytest.mark.parametrize(("jobs", "how"), [(1, "SIGTERM"), (2, "SIGTERM"), (2, "Ctrl-C")])
 def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tmp_path, layout, sandbox_option,
-                                                                  graded_examples):
+                                                                  graded_small_class):
+    """The batch is the small example class (``helpers.SMALL_CLASS``): stopped after its first result it is
+    stopped mid-batch at either --jobs, and its undisturbed run is ``graded_small_class``."""
     out = tmp_path / "out"
-    submissions = small_class(layout, tmp_path / "submissions")
+    submissions = small_class(layout.examples, tmp_path / "submissions")
     argv = [sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), "--jobs", str(jobs),
             "--seed", EXAMPLES_SEED, *sandbox_option]
     # a process group of its own and Ctrl-C's default action, as a terminal gives them (a shell starts a background
@@ -77,13 +55,13 @@ def test_a_stopped_batch_ends_at_once_and_keeps_only_whole_results(jobs, how, tm
     assert written and len(written) < students  # stopped mid-batch
     for student in written:
         assert without_timing(out / student / "result.json") == without_timing(
-            graded_examples / student / "result.json"), student
+            graded_small_class / student / "result.json"), student
 
     if how == "SIGTERM":  # the same command again grades the others and keeps what was done
         again = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
         assert again.returncode == 0, again.stderr[-3000:]
         assert f"{students - len(written)} graded, {len(written)} unchanged since the last run" in again.stdout
-        assert (out / "gradebook.csv").read_bytes() == rows_of_class((graded_examples / "gradebook.csv").read_bytes())
+        assert (out / "gradebook.csv").read_bytes() == (graded_small_class / "gradebook.csv").read_bytes()
 
 
 def test_a_batch_killed_outright_leaves_no_worker_grading_for_nobody(tmp_path, layout, sandbox_option):
