@@ -40,33 +40,53 @@ def record_notebooks(log: str) -> None:
     grader.grade.grade_notebook = recorded
 
 
-@pytest.mark.parametrize("student", ["ada_complete", "eve_loops"])
+#: What each student submits: ada every notebook; eve the notebook with her stray loop and the smallest, which
+#: is all her case needs (two notebooks for two workers to grade at once, one of them stopped at its CPU limit);
+#: her other notebooks are plain answers, graded as ada's are.
+SUBMITS = {"ada_complete": None, "eve_loops": ("01_rotations", "03_forward_kinematics")}
+
+
+@pytest.mark.parametrize("student", list(SUBMITS))
 def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_at_a_time(
         student, tmp_path, layout, sandbox, sandbox_option, graded_examples):
-    """A complete student and one whose stray loop is interrupted at its CPU limit: graded alone with two
-    workers, two processes grade the notebooks at once; the result is the one of grading them one after
-    the other in this process, and the one of the whole class."""
+    """A complete student and one whose stray loop is interrupted at its CPU limit (``SUBMITS``): graded alone
+    with two workers, two processes grade the notebooks at once; the result is the one of grading them one
+    after the other in this process, and each notebook's the one of the whole class."""
     submissions = tmp_path / "submissions"
-    shutil.copytree(layout.examples / student, submissions / student)
-    log = tmp_path / "notebooks.jsonl"
+    (submissions / student).mkdir(parents=True)
     course = load_course(layout)
+    submitted = SUBMITS[student] or course.names
+    for notebook in submitted:
+        shutil.copyfile(layout.examples / student / f"{notebook}.ipynb", submissions / student / f"{notebook}.ipynb")
+    log = tmp_path / "notebooks.jsonl"
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED))
     outcome = grade_batch(ctx, discover(submissions, course.names), tmp_path / "parallel", jobs=2,
                           worker_setup=functools.partial(record_notebooks, str(log)))
     assert outcome.graded == [student]
-    runs = [json.loads(line) for line in log.read_text().splitlines()]
-    assert sorted(notebook for _, _, notebook, _, _ in runs) == sorted(course.names)
+    runs = [json.loads(line) for line in log.read_text().splitlines() if json.loads(line)[2] in submitted]
+    assert sorted(notebook for _, _, notebook, _, _ in runs) == sorted(submitted)
     workers = {pid for pid, *_ in runs}
     assert len(workers) == 2
     first = [min((r for r in runs if r[0] == pid), key=lambda r: r[3]) for pid in workers]
     assert max(r[3] for r in first) < min(r[4] for r in first), "the workers' first notebooks did not overlap"
     # the largest notebooks go out first, so that the last to finish are short
-    sizes = sorted(course.names, key=lambda n: (submissions / student / f"{n}.ipynb").stat().st_size, reverse=True)
+    sizes = sorted(submitted, key=lambda n: (submissions / student / f"{n}.ipynb").stat().st_size, reverse=True)
     assert {r[2] for r in first} == set(sizes[:2])
 
     assert main(["grade", str(submissions / student), "--out", str(tmp_path / "serial"), "--jobs", "1",
                  "--seed", EXAMPLES_SEED, *sandbox_option]) == 0
     parallel, serial = (without_timing(tmp_path / out / student / "result.json") for out in ("parallel", "serial"))
-    assert parallel == serial == without_timing(graded_examples / student / "result.json")
+    assert parallel == serial
+    whole_class = without_timing(graded_examples / student / "result.json")
+    if SUBMITS[student] is None:
+        assert parallel == whole_class
+    for notebook in submitted:
+        assert notebook_of(parallel, notebook) == notebook_of(whole_class, notebook)
     for page in ("feedback.md", "feedback.html"):
-        assert (tmp_path / "parallel" / student / page).read_bytes() == (graded_examples / student / page).read_bytes()
+        theirs = (graded_examples if SUBMITS[student] is None else tmp_path / "serial") / student / page
+        assert (tmp_path / "parallel" / student / page).read_bytes() == theirs.read_bytes()
+
+
+def notebook_of(result: dict, name: str) -> dict:
+    """The record of notebook ``name`` in ``result`` (a result.json without its timing)."""
+    return next(nb for nb in result["extra_data"]["kinegrade"]["notebooks"] if nb["name"] == name)
