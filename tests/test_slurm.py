@@ -10,13 +10,13 @@ import shutil
 import subprocess
 
 import pytest
-from helpers import EXAMPLES_SEED, without_timing
+from helpers import EXAMPLES_SEED, SMALL_CLASS, small_class, without_timing
 
 pytestmark = [pytest.mark.slurm, pytest.mark.slow, pytest.mark.xdist_group("slurm")]
 
-SEED = EXAMPLES_SEED  # the shared graded_examples is the unsharded run
+SEED = EXAMPLES_SEED  # the shared graded_small_class is the unsharded run
 SHARDS = 2
-#: Bounds the whole array and the merge job: the example class takes well under a minute per shard.
+#: Bounds the whole array and the merge job: the small example class takes well under a minute per shard.
 WAIT_S = 900
 # Each task asks for one CPU (the shipped script asks for 2) so that both shards run at once on a
 # 2-CPU machine; --time bounds a task that hangs.
@@ -60,10 +60,14 @@ def logs(folder) -> str:
     return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in sorted(folder.glob("*.log")))
 
 
-def test_slurm_array_merged_equals_one_unsharded_run(slurm, layout, tmp_path, graded_examples):
+def test_slurm_array_merged_equals_one_unsharded_run(slurm, layout, tmp_path, graded_small_class):
+    """The array grades the small example class (``helpers.SMALL_CLASS``): three students in two shards (ada and
+    ben in shard 0, carla in 1), so that each shard grades someone and the merge joins two real parts, which is
+    what the property needs; the unsharded run is ``graded_small_class``."""
     grades, log_dir = tmp_path / "slurm", tmp_path / "logs"
     log_dir.mkdir()
-    env = dict(os.environ, KINEGRADE_SECRET=SEED, SUBMISSIONS=str(layout.examples), GRADES=str(grades))
+    submissions = small_class(layout.examples, tmp_path / "submissions")
+    env = dict(os.environ, KINEGRADE_SECRET=SEED, SUBMISSIONS=str(submissions), GRADES=str(grades))
     # The commands the script's header gives, from the checkout (wherever it is), with a bounded timeout.
     array = sbatch([f"--array=0-{SHARDS - 1}", *TASK_OPTIONS, f"--output={log_dir}/array-%A_%a.log",
                     "examples/cluster/slurm-array.sbatch"], layout.root, env)
@@ -78,9 +82,9 @@ def test_slurm_array_merged_equals_one_unsharded_run(slurm, layout, tmp_path, gr
         pytest.fail(f"the SLURM jobs did not finish within {WAIT_S} s\n{logs(log_dir)}")
     assert waited.returncode == 0, f"the merge job failed or never ran: {waited.stderr}\n{logs(log_dir)}"
 
-    whole = graded_examples
+    whole = graded_small_class
     merged = grades / "class"
-    students = sorted(p.name for p in layout.examples.iterdir() if p.is_dir())
+    students = sorted(SMALL_CLASS)
     assert sorted(p.parent.name for p in merged.glob("*/result.json")) == students
     for k in range(SHARDS):  # every shard graded someone: the split was real
         assert list((grades / f"shard-{k}").glob("*/result.json"))
