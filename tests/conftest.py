@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fast_tier import pytest_runtest_makereport, pytest_runtest_protocol  # noqa: F401 (hooks: the fast tier's check)
-from helpers import EXAMPLES_ARGS, IN_PROCESS_ARGS, PROFILE, made_once, run_in_process, shared_folder
+from helpers import EXAMPLES_ARGS, IN_PROCESS_ARGS, PROFILE, made_once, run_in_process, shared_folder, small_class
 from hypothesis import settings
 from mistakes import MISTAKES, MISTAKES_SEED, mistake_notebook
 
@@ -39,6 +39,31 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     less fill the last minutes of every core instead of a kernel test that came last running alone."""
     if os.environ.get("PYTEST_XDIST_WORKER"):
         items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+#: Why each test's ``xdist_group`` mark was lost (filled under ``--dist loadgroup`` only).
+_LOST_GROUP: dict[str, str] = {}
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Under ``--dist loadgroup``, note the tests whose ``xdist_group`` mark was lost, for
+    :func:`pytest_runtest_setup` to fail: pytest-xdist 3.8 groups a test by appending ``@<group>`` to its node
+    id, which pytest 9.2 ignores (pytest-xdist#1386). Lost, each group's tests are spread over the cores: a
+    module fixture is made in every process, and tests that watch the machine's processes run side by side."""
+    if not (os.environ.get("PYTEST_XDIST_WORKER") and session.config.getoption("loadgroup", False)):
+        return
+    for item in session.items:
+        mark = item.get_closest_marker("xdist_group")
+        if mark and "@" not in item.nodeid.rpartition("]")[2]:
+            _LOST_GROUP[item.nodeid] = (
+                f"pytest-xdist's --dist loadgroup lost this test's xdist_group({mark.args[0]!r}): this pytest "
+                f"and pytest-xdist do not group tests (pytest-xdist#1386); install the versions pyproject.toml's "
+                f"test extra names (make install)")
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.nodeid in _LOST_GROUP:
+        pytest.fail(_LOST_GROUP[item.nodeid], pytrace=False)
 
 
 @pytest.fixture(scope="session")
@@ -116,6 +141,17 @@ def graded_examples(tmp_path_factory, layout, sandbox_option) -> Path:
         assert main(["grade", str(layout.examples), "--out", str(out), *EXAMPLES_ARGS, *sandbox_option]) == 0
         return out
     return made_once(shared_folder(tmp_path_factory, "graded-examples"), grade)
+
+
+@pytest.fixture(scope="session")
+def graded_small_class(tmp_path_factory, layout, sandbox_option) -> Path:
+    """``helpers.small_class`` graded once per run like ``graded_examples`` (``EXAMPLES_ARGS``, real kernels):
+    the undisturbed run that tests stopping or killing a batch of that class compare with (read it only)."""
+    def grade(root: Path) -> Path:
+        submissions = small_class(layout.examples, root / "submissions")
+        assert main(["grade", str(submissions), "--out", str(root / "grades"), *EXAMPLES_ARGS, *sandbox_option]) == 0
+        return root / "grades"
+    return made_once(shared_folder(tmp_path_factory, "graded-small-class"), grade)
 
 
 @pytest.fixture(scope="session")
