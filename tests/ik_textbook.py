@@ -86,11 +86,11 @@ def ccd(skeleton: dict, pose: tuple[Any, Any], chain: list[int], target: Any, it
 
 
 def damped_least_squares(skeleton: dict, pose: tuple[Any, Any], chain: list[int], target: Any,
-                         iterations: int = 200, damping: float = 0.05) -> np.ndarray:
+                         iterations: int = 200, damping: float = 0.05, *, adapt: bool = True) -> np.ndarray:
     """Steps ``J^T (J J^T + lambda^2 I)^-1 e`` of the joints' world-frame rotation vectors, the Jacobian's
     columns ``e_i x (x_end - x_j)``; lambda starts at ``damping``, is raised (x4) while a step would not bring
     the end nearer and lowered (/2, not below ``damping``) after one that does; stops when settled or when no
-    step helps."""
+    step helps. Without ``adapt`` (the rule the contract states left out) every step is taken at ``damping``."""
     parents = skeleton["parents"]
     translations, rotations = (np.array(x, dtype=float) for x in pose)
     target = np.asarray(target, dtype=float)
@@ -106,7 +106,7 @@ def damped_least_squares(skeleton: dict, pose: tuple[Any, Any], chain: list[int]
         trial = rotations.copy()
         for k, j in enumerate(chain[:-1]):
             turn(parents, trial, orientations, j, Rotation.from_rotvec(step[3 * k:3 * k + 3]))
-        if np.linalg.norm(target - fk(parents, translations, trial)[0][chain[-1]]) < np.linalg.norm(error):
+        if not adapt or np.linalg.norm(target - fk(parents, translations, trial)[0][chain[-1]]) < np.linalg.norm(error):
             rotations, lam = trial, max(damping, lam / 2)
         elif lam > 1e6:
             break

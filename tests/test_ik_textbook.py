@@ -12,7 +12,6 @@ from typing import Any
 import ik_textbook
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from grader.course.cases import case_seed, generate_cases
 from grader.course.protocol import CaseContext
@@ -85,21 +84,7 @@ def test_a_solver_that_ignores_the_stated_damping_rule_fails_an_unreachable_case
     ctx = CaseContext(RobotLibrary())
     case = next(c for c in generate_cases(notebook.module.cases["jacobian_ik"], 0, np.random.default_rng(0), ctx)
                 if c.public and "unreachable" in c.tags)
-    assert _failures(notebook, ctx, "jacobian_ik", [case], _fixed_damping)
+    fixed_damping = functools.partial(ik_textbook.damped_least_squares, adapt=False)
+    assert _failures(notebook, ctx, "jacobian_ik", [case], fixed_damping)
     assert _failures(notebook, ctx, "jacobian_ik", [case]) == []
 
-
-def _fixed_damping(skeleton: dict, pose: tuple[Any, Any], chain: list[int], target: Any, iterations: int = 200,
-                   damping: float = 0.05) -> np.ndarray:
-    parents = skeleton["parents"]
-    translations, rotations = (np.array(x, dtype=float) for x in pose)
-    target = np.asarray(target, dtype=float)
-    for _ in range(iterations):
-        positions, orientations = ik_textbook.fk(parents, translations, rotations)
-        error = target - positions[chain[-1]]
-        jacobian = np.hstack([np.cross(np.eye(3), positions[chain[-1]] - positions[j]).T for j in chain[:-1]])
-        step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping ** 2 * np.eye(3), error)
-        for k, j in enumerate(chain[:-1]):
-            ik_textbook.turn(parents, rotations, orientations, j,
-                              Rotation.from_rotvec(step[3 * k:3 * k + 3]))
-    return rotations
