@@ -16,12 +16,13 @@ import sys
 from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
-
-import nbformat
+from typing import TYPE_CHECKING, Any, Protocol
 
 from .errors import NotebookInvalidError, NotebookMissingError
 from .layout import open_regular
+
+if TYPE_CHECKING:  # imported where a notebook is parsed or written: nbformat's validator brings jsonschema
+    import nbformat
 
 __all__ = ["NOTEBOOK_MB", "CELL_CHARS", "LoaderLimits", "read_notebook", "parse_notebook", "normalized_text",
            "clear_outputs", "code_cells", "cell_name", "failing_line", "student_frame", "called_functions",
@@ -150,6 +151,8 @@ def parse_notebook(raw: bytes, name: str, limits: LoaderLimits = LoaderLimits())
     if isinstance(cells, list) and len(cells) > limits.max_cells:
         raise NotebookInvalidError(f"{name} has {len(cells)} cells, over the limit of {limits.max_cells}.")
     _check_cell_lengths(cells if isinstance(cells, list) else [], name, limits.max_cell_chars)
+    import nbformat
+
     try:
         nb: nbformat.NotebookNode = nbformat.reads(text, as_version=4)  # joins multi-line sources as nbformat.read does
         nbformat.validate(nb, relax_add_props=True)
@@ -271,6 +274,8 @@ def defined_functions(source: str) -> list[str]:
 
 def clear_outputs(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
     """A copy of ``nb`` with outputs, execution counts and execution metadata removed."""
+    import nbformat
+
     nb = nbformat.from_dict(json.loads(json.dumps(nb)))
     for cell in nb.cells:
         if cell.cell_type == "code":
@@ -284,5 +289,7 @@ def clear_outputs(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
 
 def normalized_text(nb: nbformat.NotebookNode) -> str:
     """The stable JSON text a notebook is committed as (sorted keys, one-space indent, final newline)."""
+    import nbformat
+
     text: str = nbformat.writes(nb, version=4)
     return text if text.endswith("\n") else text + "\n"
