@@ -71,9 +71,11 @@ CASES = textwrap.dedent('''
 def test_a_fast_test_that_starts_a_kernel_or_a_process_fails_and_says_what(tmp_path):
     (tmp_path / "test_cases.py").write_text(CASES)
     (tmp_path / "pytest.ini").write_text("[pytest]\nmarkers =\n    slow: slow\n")
-    env = {**os.environ, "COLUMNS": "500", "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([sys.executable, "-m", "pytest", "-p", "fast_tier", "-p", "no:randomly", "-p", "no:xdist",
-                           "-p", "no:cacheprovider", "-rA", "test_cases.py"],
+    # that plugin alone: no other installed plugin is loaded (hypothesis's, xdist's, randomly's: their imports were
+    # most of this run's time)
+    env = {**os.environ, "COLUMNS": "500", "PYTEST_DISABLE_PLUGIN_AUTOLOAD": "1",
+           "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-m", "pytest", "-p", "fast_tier", "-p", "no:cacheprovider", "-rA", "test_cases.py"],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     out = done.stdout
     assert done.returncode == 1, out

@@ -87,13 +87,13 @@ def _top_modules_by_path_objects(distributions) -> frozenset[str]:
     for dist in distributions:
         for file in dist.files or ():
             parts = file.parts
-            if "site-packages" in parts[:-1]:
-                parts = parts[len(parts) - parts[::-1].index("site-packages"):]
+            if "site-packages" in parts[:-1]:  # a path object again only for what is stripped: one per file costs seconds
+                file = type(file)(*parts[len(parts) - parts[::-1].index("site-packages"):])
+                parts = file.parts
             if not parts:
                 continue
-            file = type(file)(*parts)
-            top = file.parts[0] if len(file.parts) > 1 else file.name.split(".")[0]
-            if top.isidentifier() and top != "__pycache__" and (len(file.parts) > 1 or file.suffix in (".py", ".so", ".pyd")):
+            top = parts[0] if len(parts) > 1 else file.name.split(".")[0]
+            if top.isidentifier() and top != "__pycache__" and (len(parts) > 1 or file.suffix in (".py", ".so", ".pyd")):
                 names.add(top)
     return frozenset(names)
 
@@ -106,6 +106,9 @@ def test_top_modules_read_from_record_are_those_of_the_installed_files(env):
     site = [str(p) for p in env.prefix.glob("lib*/python*/site-packages")]
     for dists in (list(metadata.distributions()), list(metadata.distributions(path=site))):
         assert len(dists) > 3
-        assert top_modules(dists) == _top_modules_by_path_objects(dists)
-        for dist in dists:  # one by one, so that a difference names its distribution
-            assert top_modules([dist]) == _top_modules_by_path_objects([dist]), dist.metadata["Name"]
+        # the reference once per distribution (path objects for every file take seconds): the names of all of
+        # them together are the union of each one's
+        references = {dist: _top_modules_by_path_objects([dist]) for dist in dists}
+        for dist, reference in references.items():  # one by one, so that a difference names its distribution
+            assert top_modules([dist]) == reference, dist.metadata["Name"]
+        assert top_modules(dists) == frozenset().union(*references.values())
