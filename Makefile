@@ -33,22 +33,26 @@ lint: install
 # the machine's processes in one process): docs/development.md#the-test-tiers. TEST_JOBS=0 runs in one process.
 TEST_JOBS ?= auto
 XDIST = $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgroup)
+# Bytecode is kept (__pycache__/, ignored by git) even where PYTHONDONTWRITEBYTECODE is set: without it every
+# run's every process compiles the grader again and pytest rewrites the asserts of every test module again
+# (seconds of CPU per process, the `python -m grader` the tests start included). Kernels write none (-B).
+PYTEST := env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest
 test: install
-	$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
+	$(PYTEST) $(XDIST) $(PYTEST_ARGS)
 
 # The fast tier: no kernel starts, no process (tests/fast_tier.py fails a test that does): under a minute.
 test-fast: install
-	$(PY) -m pytest -m "not slow" $(XDIST) $(PYTEST_ARGS)
+	$(PYTEST) -m "not slow" $(XDIST) $(PYTEST_ARGS)
 
 # `make test` measuring coverage (pytest-cov, across xdist's processes): the figure in docs/development.md.
 coverage: install
-	$(PY) -m pytest $(XDIST) --cov=grader --cov-report=term:skip-covered $(PYTEST_ARGS)
+	$(PYTEST) $(XDIST) --cov=grader --cov-report=term:skip-covered $(PYTEST_ARGS)
 
 # Looking for trouble: hypothesis draws ten times the examples at random (failures kept in .hypothesis/,
 # to pin with @example) and the tests run in a random order (the seed is printed: -p randomly
 # --randomly-seed=N replays it). `make test` draws the same examples in the same order every run.
 test-deep: install
-	HYPOTHESIS_PROFILE=deep $(PY) -m pytest -p randomly $(XDIST) $(PYTEST_ARGS)
+	HYPOTHESIS_PROFILE=deep $(PYTEST) -p randomly $(XDIST) $(PYTEST_ARGS)
 
 release: install
 	$(PY) -m grader release
