@@ -16,8 +16,6 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-import psutil
-
 __all__ = ["PREFIX", "scratch_folder", "remove_tree", "sweep", "owned_folders", "owner_alive"]
 
 PREFIX = "kinegrade-"
@@ -77,6 +75,8 @@ def remove_tree(root: Path) -> None:
 def owner_alive(pid: int, folder: Path) -> bool:
     """Whether the process that made ``folder`` still runs: a process with its pid that started before
     the folder last changed (a pid reused by a newer process is not its owner)."""
+    import psutil  # here: the command line imports this module to build its parser (--help needs no psutil)
+
     try:
         return psutil.Process(pid).create_time() <= folder.stat().st_mtime + 1
     except (psutil.Error, OSError):

@@ -1,5 +1,5 @@
 """The command line imports what a command uses, when it uses it: ``import grader.cli`` and ``kinegrade --help``
-load none of the libraries of grading (nbformat and its validator's jsonschema, packaging, numpy, scipy,
+load none of the libraries of grading (nbformat and its validator's jsonschema, packaging, psutil, numpy, scipy,
 matplotlib, Pinocchio, nbclient, jupyter_client), each of which costs tens to hundreds of milliseconds of a
 student's ``kinegrade check`` (docs/development.md, "Import cost")."""
 from __future__ import annotations
@@ -12,7 +12,7 @@ import textwrap
 import pytest
 
 #: Libraries that a bare ``import grader.cli`` or ``--help`` has no use for (top-level module names).
-HEAVY = ("nbformat", "jsonschema", "fastjsonschema", "packaging", "numpy", "scipy", "matplotlib", "PIL", "pinocchio",
+HEAVY = ("nbformat", "jsonschema", "fastjsonschema", "packaging", "psutil", "numpy", "scipy", "matplotlib", "PIL", "pinocchio",
          "example_robot_data", "nbclient", "jupyter_client", "zmq", "tornado", "IPython", "tqdm", "markdown_it")
 
 PROBE = textwrap.dedent('''

@@ -14,8 +14,10 @@ import math
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import psutil
+if TYPE_CHECKING:  # imported where processes are read: the command line imports usable_cpus to build its parser
+    import psutil
 
 __all__ = ["CpuMeter", "CpuAccount", "StallMeter", "thread_waits", "Leftovers", "tree_cpu_seconds", "process_tree",
            "kill_all", "usable_cpus", "REQUEST", "NOTEBOOK"]
@@ -41,6 +43,8 @@ def tree_cpu_seconds(pid: int) -> float:
     0.0 when ``pid`` is gone. A child that exited but was not yet reaped is missing until its parent
     reaps it (then it counts in the parent's ``children_*`` times), so readings can dip: see CpuMeter.
     """
+    import psutil
+
     try:
         root = psutil.Process(pid)
         processes = [root, *root.children(recursive=True)]
@@ -141,6 +145,8 @@ def process_tree(root: int | psutil.Process) -> list[psutil.Process]:
     """Process ``root`` (a pid, or a process seen earlier: then [] if its pid now names another) and its
     descendants now ([] when it is gone). List them before killing the root: once it is dead its orphans
     leave the tree."""
+    import psutil
+
     try:
         process = psutil.Process(root) if isinstance(root, int) else root
         if not process.is_running():
@@ -153,12 +159,16 @@ def process_tree(root: int | psutil.Process) -> list[psutil.Process]:
 def kill_all(processes: list[psutil.Process]) -> None:
     """SIGKILL each of ``processes`` that still runs (psutil checks it is the same process, not a new
     one with a reused pid)."""
+    import psutil
+
     for process in processes:
         with contextlib.suppress(psutil.Error):
             process.kill()
 
 
 def _processes(pids: list[int]) -> list[psutil.Process]:
+    import psutil
+
     found = []
     for pid in pids:
         with contextlib.suppress(psutil.Error):
@@ -193,6 +203,8 @@ class Leftovers:
 
 
 def _running(process: psutil.Process) -> bool:
+    import psutil
+
     try:
         return process.status() != psutil.STATUS_ZOMBIE
     except psutil.Error:
