@@ -5,6 +5,8 @@ command-line start (docs/development.md, "Import cost")."""
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -52,3 +54,35 @@ def test_the_command_line_loads_no_grading_library_before_a_command_needs_it(loa
 def test_the_probe_sees_a_library_that_is_imported(loaded):
     """The check above can fail: once the engine's executor is imported, the probe lists its libraries."""
     assert {"nbformat", "jsonschema", "nbclient", "jupyter_client", "packaging", "psutil"} <= set(loaded["engine"])
+
+
+#: Run in a student's copy: ``kinegrade check`` up to its kernel's launch, which prints what is loaded by then and
+#: ends the process (no kernel starts).
+CHECK_PROBE = textwrap.dedent('''
+    import json, os, sys
+    from jupyter_client.provisioning.local_provisioner import LocalProvisioner
+
+    async def launched(self, cmd, **kwargs):
+        print(json.dumps(sorted({m.partition(".")[0] for m in sys.modules})), flush=True)
+        os._exit(0)
+
+    LocalProvisioner.launch_kernel = launched
+    import grader.cli
+    sys.exit(grader.cli.main(["check", sys.argv[1]]))
+''')
+
+
+@pytest.mark.slow  # runs `check` (bubblewrap's probe too) up to its kernel's launch
+def test_a_students_check_loads_no_plotting_or_grading_stack_before_its_kernel_starts(tmp_path, layout):
+    """In a student's copy (the notebook and the course's data/, no solutions/), ``check`` judges by the stored
+    public outputs: nothing it loads before its kernel starts is a library it does not use then."""
+    shutil.copy(layout.examples / "ada_complete" / "01_rotations.ipynb", tmp_path)
+    shutil.copytree(layout.data, tmp_path / "data")
+    done = subprocess.run([sys.executable, "-c", CHECK_PROBE, str(tmp_path / "01_rotations.ipynb")], cwd=tmp_path,
+                          env={**os.environ, "KINEGRADE_ROOT": str(tmp_path)}, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0 and done.stdout.strip(), done.stderr
+    loaded = set(json.loads(done.stdout.strip().splitlines()[-1]))
+    assert {"grader", "numpy", "nbformat", "nbclient", "jupyter_client", "IPython"} <= loaded  # what it uses
+    assert sorted(loaded & {"matplotlib", "PIL", "scipy", "pinocchio", "example_robot_data", "tqdm",
+                            "markdown_it"}) == []
