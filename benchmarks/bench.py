@@ -253,13 +253,16 @@ def batch(tmp: Path, students: int, rounds: int, pattern: tuple[str, ...] = PATT
 
 # ---------------------------------------------------------------------------------------------- (5)
 def check_one(tmp: Path, rounds: int) -> dict:
-    """(5): ``kinegrade check`` of one notebook in a student's folder against plain nbclient executing it."""
-    folder = tmp / "student"
+    """(5): ``kinegrade check`` of one notebook in a student's folder against plain nbclient executing it. The
+    check is a student's: ``--root`` an empty kit (a pip-installed one has no ``solutions/``), so the public cases'
+    expectations come from ``data/public_expected.json``, as on a student's laptop, not from the masters."""
+    folder, kit = tmp / "student", tmp / "kit"
     folder.mkdir()
+    kit.mkdir()
     shutil.copy(ROOT / "examples" / "submissions" / "ada_complete" / f"{CHECKED}.ipynb", folder)
     shutil.copytree(ROOT / "assignments" / "data", folder / "data")
     configs = {"plain": [[sys.executable, __file__, "--plain", str(folder)]],
-               "check": [[sys.executable, "-m", "grader", "check", str(folder / f"{CHECKED}.ipynb")]]}
+               "check": [[sys.executable, "-m", "grader", "--root", str(kit), "check", str(folder / f"{CHECKED}.ipynb")]]}
     for argvs in configs.values():
         timed(*argvs)
     times = alternate(configs, rounds)
