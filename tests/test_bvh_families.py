@@ -115,6 +115,7 @@ def _family_kills(matrices, family: str) -> dict[str, list[str]]:
 
 
 @pytest.mark.slow  # every mutant of eight functions on all their cases, in this process (about 100 s)
+@pytest.mark.xdist_group("bvh_matrices")  # one process makes the module's ``matrices`` for both tests
 @pytest.mark.parametrize("family", FAMILIES)
 def test_each_new_family_kills_what_no_old_case_kills(matrices, family):
     kills = _family_kills(matrices, family)
@@ -146,6 +147,7 @@ PUBLIC_TARGET = 0.9
 
 
 @pytest.mark.slow  # shares the matrices above
+@pytest.mark.xdist_group("bvh_matrices")
 @pytest.mark.parametrize("function", ["parse_bvh", "channel_rotation", "fk_frame", "fk_clip", "wxyz_to_xyzw", "retarget",
                                       "local_pose", "blend_poses", "resample"])
 def test_the_public_cases_kill_every_classic_mistake_the_full_cases_kill(matrices, function):

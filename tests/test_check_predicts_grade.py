@@ -18,7 +18,8 @@ from grader.model.status import Status
 from grader.reports.feedback import function_state
 from grader.reports.store import read_result
 
-pytestmark = pytest.mark.slow
+# one process grades the class once (``graded``, a module fixture) and runs every check against it
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("check_predicts_grade")]
 
 #: Classic single mistakes, each a cell appended to a finished notebook (it redefines the function), and the
 #: functions whose public cases must catch them. Notebook 03's is issue #24's: FK composed the wrong way round.

@@ -17,7 +17,8 @@ import pytest
 import yaml
 from helpers import NOTEBOOKS
 
-pytestmark = pytest.mark.slow
+# one process releases the kit and installs the student once (the module fixtures) for all three tests
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("student_install")]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The checker with JupyterLab: at most this much in the student's virtual environment (its files' sizes).
