@@ -12,10 +12,11 @@ import csv
 import functools
 import json
 import shutil
+from pathlib import Path
 
 import chaos
 import pytest
-from helpers import run_in_process, without_timing
+from helpers import made_once, run_in_process, shared_folder, without_timing
 
 from grader.batch import discover, grade_batch
 from grader.boundary import COULD_NOT_COMPARE
@@ -46,9 +47,12 @@ def submissions(tmp_path_factory, layout):
 
 @pytest.fixture(scope="module")
 def undisturbed(tmp_path_factory, submissions, sandbox_option):
-    out = tmp_path_factory.mktemp("undisturbed")
-    assert main(["grade", str(submissions), "--out", str(out), "--jobs", "2", *ARGS, *sandbox_option]) == 0
-    return out
+    """The class graded in kernels, made once per run (``made_once``): the kernel stages' tests that compare
+    with it may run in either of xdist's processes."""
+    def grade(out: Path) -> Path:
+        assert main(["grade", str(submissions), "--out", str(out), "--jobs", "2", *ARGS, *sandbox_option]) == 0
+        return out
+    return made_once(shared_folder(tmp_path_factory, "chaos-undisturbed"), grade)
 
 
 @pytest.fixture(scope="module")

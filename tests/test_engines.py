@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from helpers import without_timing
+from helpers import made_once, shared_folder, without_timing
 
 from grader.batch import shard_of
 from grader.cli import main
@@ -35,9 +35,12 @@ def quick_class(tmp_path_factory, layout) -> Path:
 
 @pytest.fixture(scope="module")
 def unsharded(tmp_path_factory, quick_class, sandbox_option) -> Path:
-    out = tmp_path_factory.mktemp("whole")
-    assert main(["grade", str(quick_class), "--out", str(out), "--seed", SEED, "--jobs", "2", *sandbox_option]) == 0
-    return out
+    """The class graded in one run, made once per run (``made_once``): the two engines' tests may run in
+    either of xdist's processes."""
+    def grade(out: Path) -> Path:
+        assert main(["grade", str(quick_class), "--out", str(out), "--seed", SEED, "--jobs", "2", *sandbox_option]) == 0
+        return out
+    return made_once(shared_folder(tmp_path_factory, "engines-unsharded"), grade)
 
 
 def assert_same_class(merged: Path, whole: Path) -> None:
