@@ -36,18 +36,37 @@ from grader.scratch import scratch_folder
 EXAMPLES_SEED = "examples-test"
 EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
 #: The small example class (``small_class``, graded once as ``graded_small_class``): complete, untouched and
-#: buggy, 12 notebooks, so that a batch stopped after its first result is stopped mid-batch at --jobs 2 too; not
-#: the whole class (eve's endless loop alone costs 30 s of CPU a run). A student's result does not depend on the
-#: class it is graded in (test_scheduling): theirs are also ``graded_examples``'.
+#: buggy, each with :data:`SMALL_CLASS_NOTEBOOKS` only (6 notebooks, the others not submitted), for the tests that
+#: stop, kill or shard a batch. Their properties are the batch's (a stop or a kill lands while notebooks are in
+#: flight; the rerun, the merge, the gradebook are whole), not any notebook's: three students so that a batch
+#: stopped after its first result is stopped mid-batch at --jobs 2 too, two notebooks each so that a student's
+#: result joins notebooks graded apart. Not the whole class (eve's endless loop alone costs 30 s of CPU a run),
+#: nor 05 (its solvers take some 30 s of a complete student's 50 s in kernels). A student's result does not
+#: depend on the class it is graded in (test_scheduling).
 SMALL_CLASS = ("ada_complete", "ben_untouched", "carla_buggy")
+SMALL_CLASS_NOTEBOOKS = ("01_rotations", "02_quaternions")
 
 
 def small_class(examples: Path, folder: Path) -> Path:
-    """``folder``: :data:`SMALL_CLASS` copied from the example class ``examples``, with their lines of its roster."""
-    for student in SMALL_CLASS:
-        shutil.copytree(examples / student, folder / student)
+    """``folder``: :data:`SMALL_CLASS` copied from the example class ``examples`` (their notebooks of
+    :data:`SMALL_CLASS_NOTEBOOKS`), with their lines of its roster."""
+    return class_copy(examples, folder, SMALL_CLASS)
+
+
+def class_copy(examples: Path, folder: Path, students: Iterable[str] | None = None,
+               notebooks: Iterable[str] = SMALL_CLASS_NOTEBOOKS) -> Path:
+    """``folder``: the ``students`` of the class ``examples`` (default: all of them), each with those of
+    ``notebooks`` they submitted, and their lines of its roster: a class whose batch (shards, merge, folders,
+    gradebook) is the subject, without the notebooks that cost most to grade."""
+    chosen, notebooks = sorted(students or (p.name for p in examples.iterdir() if p.is_dir())), tuple(notebooks)
+    for student in chosen:
+        (folder / student).mkdir(parents=True)
+        for notebook in notebooks:
+            if (examples / student / f"{notebook}.ipynb").is_file():
+                shutil.copyfile(examples / student / f"{notebook}.ipynb", folder / student / f"{notebook}.ipynb")
     roster = (examples / "roster.csv").read_text().splitlines(keepends=True)
-    (folder / "roster.csv").write_text("".join(roster[:1] + [row for row in roster[1:] if row.split(",")[0] in SMALL_CLASS]))
+    (folder / "roster.csv").write_text("".join(roster[:1] + [row for row in roster[1:] if row.split(",")[0] in chosen
+                                                              and row.split(",")[2] in notebooks]))
     return folder
 
 

@@ -22,7 +22,7 @@ def grade(layout, submissions, out, sandbox_option, **popen):
 
 
 def test_sigkill_mid_batch_then_rerun_equals_an_uninterrupted_run(tmp_path, layout, graded_small_class, sandbox_option):
-    """The batch is the small example class (``helpers.SMALL_CLASS``, 12 notebooks at --jobs 2): killed after
+    """The batch is the small example class (``helpers.SMALL_CLASS``, 6 notebooks at --jobs 2): killed after
     its first result it is killed mid-batch, which is all the property needs of the class; the run that never
     stopped is ``graded_small_class``, every file of it compared."""
     students = SMALL_CLASS
