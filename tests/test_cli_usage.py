@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import rendered_text, run_in_process
+from helpers import class_copy, rendered_text, run_in_process
 
 from grader.cli import EXIT_STATUSES, _parser, main
 
@@ -186,10 +186,13 @@ def test_stray_names_and_nested_folders_are_found_and_said(tmp_path, layout, cap
 def test_the_shipped_workflow_layout_seven_students_four_shards(tmp_path, layout, capsys):
     """What .github/workflows/grade-class.yml runs with its default input: examples/submissions in 4
     shards (one of them empty), then the merge of grades-0..3. Shards and merge are the subject: the notebooks
-    run in this process (test_scheduling grades in workers), eve's endless loop stopped after 10 s."""
+    run in this process (test_scheduling grades in workers), eve's endless loop stopped after 10 s, and every
+    student hands in only their notebooks 01 and 02 (``helpers.class_copy``): the shards split the seven
+    students by name whatever they submitted, and the other notebooks (05's solvers) would only add minutes."""
     common = ["--seed", "workflow", "--timeout", "10", "--jobs", "1", "--sandbox", "none"]
+    submissions = class_copy(layout.examples, tmp_path / "submissions")
     for k in range(4):
-        assert main(["grade", str(layout.examples), "--shard", f"{k}/4", "--out", str(tmp_path / f"grades-{k}"),
+        assert main(["grade", str(submissions), "--shard", f"{k}/4", "--out", str(tmp_path / f"grades-{k}"),
                      *common], runner=run_in_process) == 0
         label = json.loads((tmp_path / f"grades-{k}" / "shard.json").read_text())
         assert label["shard"] == f"{k}/4"

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import IN_PROCESS_ARGS, run_in_process, without_timing
+from helpers import IN_PROCESS_ARGS, class_copy, run_in_process, without_timing
 
 from grader.batch import SHARD_FILE, ShardLabel, parse_shard, shard_of
 from grader.cli import main
@@ -63,18 +63,23 @@ def test_parse_shard_errors(text, env):
 
 
 @pytest.mark.slow
-def test_shards_graded_one_at_a_time_merge_into_the_unsharded_run(tmp_path, layout, graded_examples_in_process):
-    """Three shards merged: the same files as the shared run of the whole class (graded_examples_in_process,
-    graded in process like them: sharding is the subject; test_scheduling shows that parallelism changes
-    no result either)."""
+def test_shards_graded_one_at_a_time_merge_into_the_unsharded_run(tmp_path, layout):
+    """Three shards merged: the same files as the unsharded run of the same class, all graded in process
+    (sharding is the subject; test_scheduling shows that parallelism changes no result either). The class is
+    every example student with notebooks 01 and 02 only (``helpers.class_copy``): shards split students, and
+    the seven of them split into three non-empty shards; which notebooks each submitted changes nothing of the
+    split or the merge, and 05's solvers and eve's later loop would only add minutes."""
+    submissions = class_copy(layout.examples, tmp_path / "submissions")
+    whole = tmp_path / "whole"
+    assert main(["grade", str(submissions), "--out", str(whole), *IN_PROCESS_ARGS], runner=run_in_process) == 0
     shards = [tmp_path / f"shard{k}" for k in range(3)]
     for k, out in enumerate(shards):
-        assert main(["grade", str(layout.examples), "--out", str(out), "--shard", f"{k}/3", *IN_PROCESS_ARGS],
+        assert main(["grade", str(submissions), "--out", str(out), "--shard", f"{k}/3", *IN_PROCESS_ARGS],
                     runner=run_in_process) == 0
         assert list(out.glob("*/result.json")), f"shard {k} graded no one: the split is not real"
     merged = tmp_path / "merged"
     assert main(["merge", *map(str, shards), "--out", str(merged)]) == 0
-    whole = graded_examples_in_process
+    assert len(list(whole.glob("*/result.json"))) == len([p for p in layout.examples.iterdir() if p.is_dir()])
     students = sorted(p.parent.name for p in whole.glob("*/result.json"))
     assert sorted(p.parent.name for p in merged.glob("*/result.json")) == students
     for name in ("gradebook.csv", "class_report.md"):
