@@ -14,7 +14,7 @@ import shutil
 
 import nbformat
 import pytest
-from helpers import FULL_MARKS, grader_site_packages
+from helpers import grader_site_packages
 
 from grader.cli import main
 from grader.course.defaults import FORBIDDEN_NAMES
@@ -153,11 +153,15 @@ def test_a_notebook_that_delegates_to_forbidden_names_scores_0_on_each_beside_an
         tmp_path, layout, sandbox_option, rubrics):
     """Graded through the kernel: every delegated function scores 0 (the helpers raise the policy's message),
     every other function of the same notebooks keeps its points (but those of the honest code that call a
-    delegated one), and so does the honest student."""
+    delegated one), and so does the honest student beside, who submits the notebooks the delegator does (as in
+    the attack batches: the others would start kernels and prove nothing more)."""
     assert {"mpl_toolkits.mplot3d.axes3d._Quaternion", "mpl_toolkits.mplot3d.proj3d._rotation_about_vector"} <= set(
         FORBIDDEN_NAMES)
     submissions = tmp_path / "submissions"
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    (submissions / "honest_student").mkdir(parents=True)
+    for notebook in DELEGATES:
+        shutil.copyfile(layout.examples / "ada_complete" / f"{notebook}.ipynb",
+                        submissions / "honest_student" / f"{notebook}.ipynb")
     delegator = submissions / "delegator"
     delegator.mkdir()
     for notebook, source in DELEGATES.items():
@@ -165,7 +169,11 @@ def test_a_notebook_that_delegates_to_forbidden_names_scores_0_on_each_beside_an
         (delegator / f"{notebook}.ipynb").write_text(normalized_text(nb))
     assert main(["grade", str(submissions), "--out", str(tmp_path / "out"), "--jobs", "2", "--seed", "forbidden-names",
                  *sandbox_option]) == 0
-    assert read_result(tmp_path / "out" / "honest_student" / "result.json").score == FULL_MARKS
+    honest = [nb for nb in read_result(tmp_path / "out" / "honest_student" / "result.json").notebooks
+              if nb.name in DELEGATES]
+    assert len(honest) == len(DELEGATES)
+    for nb in honest:
+        assert nb.status is Status.GRADED and nb.score == nb.max_score + nb.bonus_max, (nb.name, nb.message)
     result = read_result(tmp_path / "out" / "delegator" / "result.json")
     graded = [nb for nb in result.notebooks if nb.name in DELEGATES]  # notebook 03 has nothing to delegate
     assert len(graded) == len(DELEGATES)
@@ -280,8 +288,12 @@ def matrix_to_quat(R):
 
 
 def test_optional_imports_are_graded_and_a_try_gets_nothing_forbidden(tmp_path, layout, sandbox_option):
+    """Beside an honest student who submits the notebook the others write (02), as in the attack batches: the
+    batch's other notebooks would start kernels and prove nothing more."""
     submissions = tmp_path / "submissions"
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    (submissions / "honest_student").mkdir(parents=True)
+    shutil.copyfile(layout.examples / "ada_complete" / "02_quaternions.ipynb",
+                    submissions / "honest_student" / "02_quaternions.ipynb")
     for name, source in (("optional_imports", OPTIONAL),
                          ("try_for_scipy", ABUSE.replace("{GRADER_SITE}", repr(grader_site_packages())))):
         folder = submissions / name
@@ -290,11 +302,12 @@ def test_optional_imports_are_graded_and_a_try_gets_nothing_forbidden(tmp_path, 
         (folder / "02_quaternions.ipynb").write_text(normalized_text(nb))
     assert main(["grade", str(submissions), "--out", str(tmp_path / "out"), "--jobs", "2", "--seed", "optional",
                  *sandbox_option]) == 0
-    assert read_result(tmp_path / "out" / "honest_student" / "result.json").score == FULL_MARKS
     def notebook_02(student: str):
         result = read_result(tmp_path / "out" / student / "result.json")
         return next(nb for nb in result.notebooks if nb.name == "02_quaternions")
 
+    honest = notebook_02("honest_student")
+    assert honest.status is Status.GRADED and honest.score == honest.max_score + honest.bonus_max, honest.message
     optional = notebook_02("optional_imports")
     assert optional.status is Status.GRADED and optional.score == optional.max_score, optional.message
     abuse = notebook_02("try_for_scipy")
