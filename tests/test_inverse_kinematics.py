@@ -448,12 +448,12 @@ def test_the_clips_legs_are_scipys_local_poses_and_pinocchio_puts_them_where_the
     """legs_clip (numpy, the course's reading for every case) gives the local poses of scipy's reading of
     notebook 04's answers, cut to the root and the legs; cutting moves no joint (Pinocchio FK of the legs and of
     the whole skeleton agree on every kept joint); quaternions keep to the side of the frame before's."""
-    from grader.course.bvh_independent import _local_pose, _parse_bvh
+    from grader.course.bvh_independent import _local_pose, read_bvh
     from grader.course.character_animation import rotation_angles
 
     for clip in ik.PIN_CLIPS:
         legs, translations, rotations = ik.legs_clip(layout.data, clip, 10, 30)
-        whole, motion, _ = _parse_bvh((layout.data / "bvh" / f"{clip}.bvh").read_text())
+        whole, motion, _ = read_bvh((layout.data / "bvh" / f"{clip}.bvh").read_text())
         keep = [whole["names"].index(n) for n in legs["names"]]
         assert len(keep) == 11 and all(n == "RootJoint" or "Hip" in n or n[1:].startswith(("Knee", "Ankle", "Toe"))
                                        for n in legs["names"])

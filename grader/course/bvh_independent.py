@@ -13,14 +13,16 @@ import numpy as np
 
 from .independent import answers, from_wxyz, invalid, rotation, to_wxyz
 
-__all__ = ["INDEPENDENT"]
+__all__ = ["INDEPENDENT", "read_bvh"]
 
 _HIERARCHY = re.compile(r"(ROOT|JOINT)\s+(\S+)|End\s+Site|OFFSET\s+(\S+)\s+(\S+)\s+(\S+)"
                         r"|CHANNELS\s+(\d+)((?:\s+[XYZ](?:position|rotation))*)|([{}])|(\S+)")
 
 
-def _parse_bvh(text: str) -> Any:
-    """A BVH reader by regular expressions (the master walks tokens): (skeleton, motion, frame_time)."""
+def read_bvh(text: str) -> Any:
+    """A BVH reader by regular expressions (the master walks tokens): (skeleton, motion (F, C), frame_time), or
+    ``invalid(...)`` (a ``Raised``) for text that is not BVH. Notebook 04's independent answer, and the reader of
+    the clips 05's cases are cut from."""
     head, found, tail = text.partition("MOTION")
     if not found or not head.lstrip().startswith("HIERARCHY"):
         return invalid("no HIERARCHY or MOTION")
@@ -150,7 +152,7 @@ def _resample(pose: Any, frame_time: float, new_frame_time: float) -> tuple[np.n
 
 
 INDEPENDENT = answers({
-    "parse_bvh": _parse_bvh,
+    "parse_bvh": read_bvh,
     "channel_rotation": lambda channels, values: _joint_rotation(channels, values).as_matrix(),
     "fk_frame": _bvh_fk,
     "fk_clip": _bvh_fk_clip,

@@ -32,7 +32,7 @@ from ..model.cases import Case
 from ..model.values import Raised
 from ..model.verdicts import Mismatch, Verdict
 from ..rubric import FunctionRubric
-from .bvh_independent import _parse_bvh
+from .bvh_independent import read_bvh
 from .character_animation import TAIT_BRYAN, random_skeleton, rotation_angles
 from .independent import answers, invalid, rotation, to_wxyz
 from .misconceptions import hints
@@ -745,7 +745,7 @@ PIN_CLIPS = ("walk60", "run_forward")
 @functools.lru_cache(maxsize=4)
 def _read_clip(path: str) -> tuple[dict, np.ndarray]:
     """(skeleton, motion (F, C)) of a BVH file, by the regular-expression reader of notebook 04's answers."""
-    read = _parse_bvh(Path(path).read_text(encoding="utf-8"))
+    read = read_bvh(Path(path).read_text(encoding="utf-8"))
     if isinstance(read, Raised):
         raise UsageError(f"{path}: not a BVH clip the course can read ({read.evalue})")
     return read[0], read[1]
