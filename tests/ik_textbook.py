@@ -65,8 +65,9 @@ def _unbend(parents: list[int], translations: np.ndarray, rotations: np.ndarray,
 
 def ccd(skeleton: dict, pose: tuple[Any, Any], chain: list[int], target: Any, iterations: int = 100) -> np.ndarray:
     """Cyclic coordinate descent: sweeps from ``chain[-2]`` to ``chain[0]``, each joint turned by the shortest
-    rotation (``atan2(|u x v|, u . v)`` about ``u x v``) taking the direction to the end onto the direction to
-    the target, FK recomputed before every joint; stops when the end is within :data:`SETTLED`."""
+    rotation (``atan2(|u x v|, u . v)`` about ``u x v``; for opposite directions a half turn about an axis
+    across them) taking the direction to the end onto the direction to the target, FK recomputed before every
+    joint; stops when the end is within :data:`SETTLED`."""
     parents = skeleton["parents"]
     translations, rotations = (np.array(x, dtype=float) for x in pose)
     target = np.asarray(target, dtype=float)
@@ -76,9 +77,12 @@ def ccd(skeleton: dict, pose: tuple[Any, Any], chain: list[int], target: Any, it
             positions, orientations = fk(parents, translations, rotations)
             u, v = positions[chain[-1]] - positions[j], target - positions[j]
             axis = np.cross(u, v)
-            if np.linalg.norm(axis) < 1e-12:
+            if np.linalg.norm(axis) >= 1e-12:
+                angle = np.arctan2(np.linalg.norm(axis), u @ v)
+            elif u @ v < 0 and np.linalg.norm(u) > 1e-12:   # opposite: a half turn across u (_rotation_between's text)
+                axis, angle = np.cross(u, np.eye(3)[np.argmin(np.abs(u))]), np.pi
+            else:
                 continue
-            angle = np.arctan2(np.linalg.norm(axis), u @ v)
             turn(parents, rotations, orientations, j, Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)))
         if np.linalg.norm(fk(parents, translations, rotations)[0][chain[-1]] - target) < SETTLED:
             break

@@ -393,7 +393,7 @@ def test_a_detector_names_its_mistake_and_nothing_on_the_right_answer(layout, no
     rubric = next(f for f in notebook.rubric.functions if f.name == function)
     wrong, master = master_namespace(layout, edits), master_namespace(layout)
     named = set()
-    for case in cases[function][:12]:
+    for case in cases[function]:
         expected = _expected(notebook, ctx, rubric, case)
         right = diagnose(notebook.module, rubric, case, expected, _answer(master[function], case))
         assert right is None, f"{case.label}: {right} on the master's answer"

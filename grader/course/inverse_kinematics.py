@@ -208,6 +208,14 @@ def _local_to_channels_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iter
     yield CaseRow("a non-cyclic order XZY, w < 0", (_channels("XZY"), [0.0, 0.2, 0.0],
                                                     -np.abs(geo.random_unit(np.random.default_rng(8), 4)), [0.0, 0.2, 0.0]),
                   public=True, tags=("negative_w",))
+    # public, because check must show them: angles beyond 90° (where arctan loses the quadrant arctan2 keeps),
+    # and gimbal lock (the first and third axes line up, the general formulas divide 0 by 0)
+    yield CaseRow("ZYX, the first and last angles beyond 90°", (_channels("ZYX"), [0.0, 0.2, 0.0],
+                                                                 _euler_quat("ZYX", np.array([135.0, 25.0, -110.0])),
+                                                                 [0.0, 0.2, 0.0]), public=True)
+    yield CaseRow("gimbal lock: ZXY with its middle angle 90°", (_channels("ZXY"), [0.0, 0.1, 0.0],
+                                                                  _euler_quat("ZXY", np.array([150.0, 90.0, -20.0])),
+                                                                  [0.0, 0.1, 0.0]), public=True, tags=("gimbal",))
     for order in TAIT_BRYAN:
         yield CaseRow(f"order {order}", (_channels(order), [0.0, 0.3, 0.0], geo.random_unit(rng, 4), [0.0, 0.3, 0.0]),
                       tags=("order", order))
@@ -297,19 +305,40 @@ def _target_at(pose: tuple[np.ndarray, np.ndarray], skeleton: dict, chain: list[
     return start + fraction * float(np.sum(bone_lengths(pose[0], chain))) * geo.random_unit(rng)
 
 
-def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
-    """The same hidden cases for CCD and DLS: arm targets, unseen skeletons, every kind of target."""
+def _ik_public() -> Iterator[CaseRow]:
+    """The public rows of CCD and DLS, on the arm: each kind of target the hidden rows hold on unseen skeletons
+    (check must show a solver that fails one: NaN at a target on a joint, a straight chain stuck on its axis)."""
     pose = arm_pose()
     yield CaseRow("the arm, a reachable target", (ARM, pose, ARM_CHAIN, [0.5, 1.2, 0.3]), public=True)
     yield CaseRow("the arm, out of reach", (ARM, pose, ARM_CHAIN, [0.5, 2.5, -0.5]), public=True, tags=("unreachable",))
-    start = fk_local(ARM["parents"], *pose)[0][1]
-    yield CaseRow("the arm, the target on the shoulder itself", (ARM, pose, ARM_CHAIN, start), public=True,
+    positions = fk_local(ARM["parents"], *pose)[0]
+    yield CaseRow("the arm, the target on the shoulder itself", (ARM, pose, ARM_CHAIN, positions[1]), public=True,
                   tags=("on_joint",))
-    straight = straight_chain(pose, ARM_CHAIN, np.array([1.0, 0.2, 0.0]))
-    on_axis = fk_local(ARM["parents"], *straight)[0][1] + 0.3 * geo.quat_to_matrix(
-        fk_local(ARM["parents"], *straight)[1][0]) @ np.array([1.0, 0.2, 0.0]) / np.linalg.norm([1.0, 0.2, 0.0])
-    yield CaseRow("the arm straight, the target on its axis within reach", (ARM, straight, ARM_CHAIN, on_axis), public=True,
-                  tags=("axis",))
+    direction = np.array([1.0, 0.2, 0.0]) / np.linalg.norm([1.0, 0.2, 0.0])
+    straight = straight_chain(pose, ARM_CHAIN, direction)
+    shoulder, hips = (x[k] for x, k in zip(fk_local(ARM["parents"], *straight), (1, 0)))
+    axis = geo.quat_to_matrix(hips) @ direction   # the chain's line: every turn on it is 0 or a half turn
+    yield CaseRow("the arm straight, the target on its axis within reach", (ARM, straight, ARM_CHAIN, shoulder + 0.3 * axis),
+                  public=True, tags=("axis",))
+    yield CaseRow("the arm straight, the target on its axis beyond reach", (ARM, straight, ARM_CHAIN, shoulder + axis),
+                  public=True, tags=("axis", "unreachable"))
+    # two bones: with a target on the middle joint the chain's points lie in one plane; out of reach it ends straight
+    yield CaseRow("the shoulder to the wrist (two bones), the target on the elbow",
+                  (ARM, pose, ARM_CHAIN[:-1], positions[2]), public=True, tags=("on_joint",))
+    yield CaseRow("the shoulder to the wrist (two bones), out of reach", (ARM, pose, ARM_CHAIN[:-1], [0.9, 1.6, 0.4]),
+                  public=True, tags=("unreachable", "straightened"))
+    behind = positions[1] + 0.4 * (positions[1] - positions[4]) / np.linalg.norm(positions[1] - positions[4])
+    yield CaseRow("the arm, a target behind the shoulder (turns beyond 90°)", (ARM, pose, ARM_CHAIN, behind), public=True)
+
+
+def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
+    """DLS's fixed rows: the public rows, then the hidden ones (CCD's add rows of its own: ``_ccd_fixed``)."""
+    yield from _ik_public()
+    yield from _ik_hidden(rng)
+
+
+def _ik_hidden(rng: np.random.Generator) -> Iterator[CaseRow]:
+    """The hidden rows of CCD and DLS: unseen skeletons, every kind of target."""
     # CCD and DLS creep toward a target at exactly full reach (the error falls like 1 / iterations on a
     # deep chain): the deep chain's boundary target is just inside it
     skeletons = (("an unseen skeleton, a chain of 3 bones", random_skeleton(rng, 8, end_sites=2), 4, 1.0),
@@ -362,8 +391,15 @@ def _straightened_rows() -> Iterator[CaseRow]:
 
 
 def _ccd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
-    """CCD's fixed rows: the IK rows, then out-of-reach targets for chains of two bones."""
-    yield from _ik_fixed(rng, ctx)
+    """CCD's fixed rows: the IK rows with one public row more, then out-of-reach targets for chains of two bones."""
+    yield from _ik_public()
+    # one bone, the target behind it on its line: CCD's turn there is a half turn about an axis across the bone
+    # (DLS's Jacobian has no row along the bone: its step is 0, and it is not asked this)
+    pose = arm_pose()
+    positions = fk_local(ARM["parents"], *pose)[0]
+    yield CaseRow("the wrist alone (one bone), the target on its line behind the wrist",
+                  (ARM, pose, [3, 4], 2 * positions[3] - positions[4]), public=True, tags=("axis",))
+    yield from _ik_hidden(rng)
     yield from _straightened_rows()
 
 
