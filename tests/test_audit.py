@@ -11,7 +11,7 @@ import warnings
 
 import numpy as np
 import pytest
-from audit_record import RECORD, RECORDED, recorded_results
+from audit_record import RECORD, RECORDED, audit_functions, recorded_results
 from helpers import made_once, shared_folder
 
 from grader.audit import (
@@ -45,6 +45,7 @@ from grader.grade import DEFAULT_SEED, GradingContext, GradingOptions
 from grader.judge.compare import comparison, judge
 from grader.judge.mutants import mutants_of
 from grader.judge.references import load_references
+from grader.notebooks import code_cells, read_notebook
 
 SOURCE = '''
 def f(R, q, n):
@@ -128,6 +129,16 @@ def test_the_recorded_audit_is_current(layout, sandbox, course):
         assert data["notebooks"][notebook]["digest"] == source_digest(ctx, notebook), \
             f"the recorded audit of {notebook} is stale: make audit-record"
         assert set(data["notebooks"][notebook]["functions"]) == {f.name for f in ctx.rubrics[notebook].functions}
+        # every mutant, not a sample: each audited function's (the graded one's and its helpers') all of them
+        cells = [source for _, source in code_cells(read_notebook(layout.solution(notebook)))]
+        for function, outcomes in data["notebooks"][notebook]["functions"].items():
+            indices: dict[str, list[int]] = {}
+            for o in outcomes:
+                indices.setdefault(o["in"], []).append(o["mutant"])
+            assert function in indices, function
+            for name, kept in indices.items():
+                source = next(c for c in cells if f"def {name}(" in c)
+                assert kept == list(range(len(list(mutants_of(source, name))))), f"{function}: {name}'s mutants"
 
 
 def test_a_recorded_audit_is_stale_when_its_sources_change(layout, sandbox, course):
@@ -142,6 +153,16 @@ def test_a_recorded_audit_is_stale_when_its_sources_change(layout, sandbox, cour
         from_record(ctx, data, RECORDED[0])
 
 
+@pytest.mark.slow  # starts a pool of two processes
+def test_the_record_tool_audits_in_processes_as_in_one():
+    """``--jobs``: one function per task in processes of their own, merged in the functions' order, gives what one
+    process auditing them one after another gives."""
+    functions = [("02_quaternions", "quat_inv"), ("01_rotations", "skew"), ("02_quaternions", "quat_conj")]
+    apart = audit_functions(functions, 2)
+    assert [(r.notebook, r.function) for r in apart] == functions
+    assert apart == audit_functions(functions, 1)
+
+
 @pytest.mark.slow  # judges about 30 mutants, a few by IK solvers on the dense test: minutes
 def test_the_record_is_what_the_audit_finds(layout, sandbox, course, recorded):
     """A sample of the recorded mutants (every k-th, as ``--sample`` takes them) judged again gives the recorded
@@ -149,9 +170,9 @@ def test_the_record_is_what_the_audit_finds(layout, sandbox, course, recorded):
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
     again = {(r.function, o.mutant.function, o.mutant.index): o for r in audit(ctx, sample=4) for o in r.outcomes}
     kept = {(r.function, o.mutant.function, o.mutant.index): o for r in recorded for o in r.outcomes}
-    both = sorted(set(again) & set(kept))  # a function the record samples (audit_record.SAMPLE) shares fewer
-    assert all(any(key[0] == r.function for key in both) for r in recorded) and len(both) >= 20
-    for key in both:
+    assert set(again) <= set(kept), "the record holds every mutant"
+    assert {key[0] for key in again} == {r.function for r in recorded} and len(again) >= 20
+    for key in sorted(again):
         assert (kept[key].status, kept[key].case, kept[key].public) == (again[key].status, again[key].case,
                                                                         again[key].public), key
 
@@ -201,12 +222,6 @@ def test_audit_command_writes_the_report(tmp_path, capsys):
 
 
 # --- the public share ---------------------------------------------------------------------------------
-
-#: Notebooks whose public cases are not yet held to the target (their own issue, another branch). 05's public
-#: cases kill 92.7% of what all kill, but local_to_channels (82.6%: gimbal lock is hidden) and ccd_ik (65%:
-#: targets on joints and on a straight chain's axis beyond reach are hidden) are below it (issue 27).
-PUBLIC_NOT_YET = {"04_character_animation", "05_inverse_kinematics"}
-
 
 def test_a_mutant_only_hidden_cases_kill_is_not_public(layout, sandbox, course):
     """fk_chain composed the wrong way (R_i Q) is killed by a public case; the public flag is per mutant."""
@@ -261,15 +276,15 @@ def test_audit_public_only_command(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_the_public_cases_alone_kill_90_percent_and_every_classic_mistake(audited):
-    held = [r for r in audited if r.notebook not in PUBLIC_NOT_YET]
-    assert len(held) >= 37
-    weak = {r.function: f"{100 * r.public_share:.1f}%" for r in held if r.public_share < PUBLIC_TARGET}
+def test_the_public_cases_alone_kill_90_percent_and_every_classic_mistake(audited, rubrics):
+    """Every function of every notebook, the recorded ones' too: what check shows predicts the grade."""
+    assert [(r.notebook, r.function) for r in audited] == [(n, f.name) for n, r in rubrics.items() for f in r.functions]
+    weak = {r.function: f"{100 * r.public_share:.1f}%" for r in audited if r.public_share < PUBLIC_TARGET}
     assert not weak, f"public cases below {100 * PUBLIC_TARGET:.0f}% of what all cases kill: {weak}"
     classic = [f"{r.function}: {o.mutant.change} ({o.mutant.operator}, killed by {o.case!r})"
-               for r in held for o in r.hidden_only if o.classic]
+               for r in audited for o in r.hidden_only if o.classic]
     assert not classic, classic
-    assert {o.mutant.operator for r in held for o in r.killed if o.public} >= set(CLASSIC_OPERATORS)
+    assert {o.mutant.operator for r in audited for o in r.killed if o.public} >= set(CLASSIC_OPERATORS)
 
 
 @pytest.mark.slow
