@@ -1,9 +1,11 @@
 """Shared fixtures: the kit's layout, the references loaded from the masters, robots, the sandbox."""
 from __future__ import annotations
 
+import compileall
 import dataclasses
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +41,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     less fill the last minutes of every core instead of a kernel test that came last running alone."""
     if os.environ.get("PYTEST_XDIST_WORKER"):
         items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Where this run's processes write bytecode (``make test`` keeps it), the grader's is written now, before any
+    test: the attack suite hashes the checkout's ``grader/`` (its ``__pycache__/`` too: a student's .pyc there
+    would run in every later grade) before and after its batch, and a ``python -m grader`` of a test on the other
+    core would otherwise write ``__main__``'s bytecode in the meantime."""
+    if not sys.dont_write_bytecode and not hasattr(session.config, "workerinput"):
+        compileall.compile_dir(ROOT / "grader", quiet=1)
 
 
 #: Why each test's ``xdist_group`` mark was lost (filled under ``--dist loadgroup`` only).

@@ -25,7 +25,7 @@ NOTEBOOK = "02_quaternions"
 GIB = 2**30
 
 MEASURE = textwrap.dedent('''
-    import json, resource, sys
+    import json, sys
     from pathlib import Path
     from grader.course.registry import load_course
     from grader.engine.sandbox import Sandbox
@@ -36,10 +36,15 @@ MEASURE = textwrap.dedent('''
     sandbox = Sandbox.detect(sys.argv[3], fallback=sys.argv[3] == "auto")
     ctx = GradingContext(load_course(layout), GradingOptions(layout, sandbox, seed="memory", cell_timeout=20,
                                                              only=("02_quaternions",)))
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    def peak_kib():
+        # this process's own peak: VmHWM is its memory's, begun at its exec; ru_maxrss would be the test process's
+        # peak if that was higher when it started this one (Linux keeps it across fork and exec)
+        return next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+
+    before = peak_kib()
     result = grade_student(ctx, "largest", Path(sys.argv[2]))
     nb = result.notebooks[0]
-    print(json.dumps({"before_kib": before, "peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+    print(json.dumps({"before_kib": before, "peak_kib": peak_kib(),
                       "status": str(nb.status), "score": nb.score, "max_score": nb.max_score, "message": nb.message}))
 ''')
 
@@ -82,7 +87,7 @@ def test_the_grader_stays_under_one_gib_on_the_largest_allowed_notebook(tmp_path
     measured = measure(folder, layout, sandbox_option, timeout=1800)
     assert measured["status"] == "graded", measured["message"]
     assert measured["score"] == measured["max_score"]
-    assert measured["peak_kib"] * 1024 < GIB, measured  # ru_maxrss is in KiB on Linux
+    assert measured["peak_kib"] * 1024 < GIB, measured  # VmHWM is in KiB
 
 
 def test_one_cell_over_the_limit_is_invalid_and_never_parsed(tmp_path, layout, sandbox_option):
