@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from .engine.bwrap_check import SANDBOX_MODES, unknown_mode
-from .engine.cpu import usable_cpus
+from .engine.cgroup import usable_cpus
 from .errors import KernelEnvError, KinegradeError, RubricError, SandboxUnavailableError, SolutionError, Terminated, UsageError
 from .layout import Layout, closest_notebook, course_name
 from .model.status import Status

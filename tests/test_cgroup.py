@@ -316,3 +316,11 @@ def test_the_cpu_quota_is_the_smallest_on_the_way_up_from_the_graders_cgroup(tmp
     (tmp_path / "v1.txt").write_text("4:memory:/docker/abc\n3:cpu,cpuacct:/docker/abc\n")
     assert cgroup.cpu_quota(v1, tmp_path / "v1.txt") == 2.0
     assert cgroup.cpu_quota(v1, tmp_path / "missing.txt") is None
+
+
+def test_the_usable_cpus_are_the_affinity_bounded_by_the_quota_rounded_up(monkeypatch):
+    """``--jobs``'s default: a process pinned to 3 CPUs in a container allowed 1.5 of them runs 2 workers."""
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2})
+    for quota, jobs in ((None, 3), (8.0, 3), (1.5, 2), (1.0, 1), (0.25, 1)):
+        monkeypatch.setattr(cgroup, "cpu_quota", lambda q=quota: q)
+        assert cgroup.usable_cpus() == jobs, quota

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import secrets
 import signal
@@ -34,8 +35,8 @@ from pathlib import Path
 
 from ..scratch import owner_alive
 
-__all__ = ["cpu_quota", "CgroupRoot", "KernelCgroup", "detect", "make_cgroup", "remove_cgroup", "kernel_cgroup", "sweep",
-           "PREFIX", "SANDBOX_TASKS", "CPU_SHARES", "CPU_WEIGHT", "CPU_PERIOD_US"]
+__all__ = ["cpu_quota", "usable_cpus", "CgroupRoot", "KernelCgroup", "detect", "make_cgroup", "remove_cgroup",
+           "kernel_cgroup", "sweep", "PREFIX", "SANDBOX_TASKS", "CPU_SHARES", "CPU_WEIGHT", "CPU_PERIOD_US"]
 
 PREFIX = "kinegrade-"
 #: Tasks of the sandbox itself in a kernel's cgroup (bubblewrap's two processes), besides the kernel's own.
@@ -194,6 +195,14 @@ def cpu_quota(mount: Path = _MOUNT, proc_cgroup: Path = Path("/proc/self/cgroup"
                 break
             folder = folder.parent
     return min(found) if found else None
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may use: those it may run on (its affinity: ``taskset``, a cpuset), no more
+    than its cgroup's CPU quota allows (a container's CPU limit), at least 1."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    quota = cpu_quota()
+    return max(1, min(cpus, math.ceil(quota)) if quota is not None else cpus)
 
 
 def _v2_quota(folder: Path) -> float | None:

@@ -10,31 +10,17 @@ that stop a cell that waits do not count the time the kernel waited for a CPU ei
 from __future__ import annotations
 
 import contextlib
-import math
-import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # imported where processes are read: the command line imports usable_cpus to build its parser
-    import psutil
+import psutil
 
 __all__ = ["CpuMeter", "CpuAccount", "StallMeter", "thread_waits", "Leftovers", "tree_cpu_seconds", "process_tree",
-           "kill_all", "usable_cpus", "REQUEST", "NOTEBOOK"]
+           "kill_all", "REQUEST", "NOTEBOOK"]
 
 #: How many times :meth:`Leftovers.stop` lists and kills at most: a process forking while it is killed
 #: leaves a child for the next round, and a killed process forks no more.
 _KILL_ROUNDS = 20
-
-
-def usable_cpus() -> int:
-    """The CPUs this process may use: those it may run on (its affinity: ``taskset``, a cpuset), no more
-    than its cgroup's CPU quota allows (a container's CPU limit), at least 1."""
-    from .cgroup import cpu_quota
-
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    quota = cpu_quota()
-    return max(1, min(cpus, math.ceil(quota)) if quota is not None else cpus)
 
 
 def tree_cpu_seconds(pid: int) -> float:
@@ -43,8 +29,6 @@ def tree_cpu_seconds(pid: int) -> float:
     0.0 when ``pid`` is gone. A child that exited but was not yet reaped is missing until its parent
     reaps it (then it counts in the parent's ``children_*`` times), so readings can dip: see CpuMeter.
     """
-    import psutil
-
     try:
         root = psutil.Process(pid)
         processes = [root, *root.children(recursive=True)]
@@ -145,8 +129,6 @@ def process_tree(root: int | psutil.Process) -> list[psutil.Process]:
     """Process ``root`` (a pid, or a process seen earlier: then [] if its pid now names another) and its
     descendants now ([] when it is gone). List them before killing the root: once it is dead its orphans
     leave the tree."""
-    import psutil
-
     try:
         process = psutil.Process(root) if isinstance(root, int) else root
         if not process.is_running():
@@ -159,16 +141,12 @@ def process_tree(root: int | psutil.Process) -> list[psutil.Process]:
 def kill_all(processes: list[psutil.Process]) -> None:
     """SIGKILL each of ``processes`` that still runs (psutil checks it is the same process, not a new
     one with a reused pid)."""
-    import psutil
-
     for process in processes:
         with contextlib.suppress(psutil.Error):
             process.kill()
 
 
 def _processes(pids: list[int]) -> list[psutil.Process]:
-    import psutil
-
     found = []
     for pid in pids:
         with contextlib.suppress(psutil.Error):
@@ -203,8 +181,6 @@ class Leftovers:
 
 
 def _running(process: psutil.Process) -> bool:
-    import psutil
-
     try:
         return process.status() != psutil.STATUS_ZOMBIE
     except psutil.Error:
