@@ -879,11 +879,22 @@ def main(argv: list[str] | None = None, *, runner: NotebookRunner | None = None)
         execute = sys.modules.get("grader.engine.execute")
         if execute is not None:  # a second interrupt may have cut a kernel's shutdown short
             execute.kill_live_kernels()
+        if argv is None:  # the process's own command line: every process under it is the grader's
+            _kill_descendants()
         how = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
         kept = (": every result already written is complete and is kept; run the same command again to grade "
                 "the rest and write the gradebook") if args.command in ("grade", "gradescope-run") else ""
         print(f"kinegrade {args.command}: {how}{kept}", file=sys.stderr)
         return 143 if isinstance(exc, Terminated) else 130
+
+
+def _kill_descendants() -> None:
+    """SIGKILL every process under this one: a stopped ``kinegrade`` leaves none (workers, kernels, sandboxes),
+    whatever the stop cut short (a kernel is noted as live once its start returns: one whose start the stop
+    interrupted is in no list)."""
+    from .engine.cpu import kill_all, process_tree
+
+    kill_all(process_tree(os.getpid())[1:])
 
 
 @contextlib.contextmanager

@@ -81,3 +81,39 @@ def test_a_batch_killed_outright_leaves_no_worker_grading_for_nobody(tmp_path, l
     _, alive = psutil.wait_procs(started, timeout=30)
     assert alive == [], [p.cmdline() for p in alive]
     grading.wait()
+
+
+#: A ``kinegrade grade`` process that has a child no list of the grader's holds (as a kernel whose start the stop
+#: cut short) when its command is stopped; it prints the child's pid first.
+STRAY = '''
+import subprocess, sys
+import grader.cli
+from grader.errors import Terminated
+
+stray = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+print(stray.pid, flush=True)
+
+def stopped(args, layout):
+    raise Terminated()
+
+grader.cli._grade = stopped
+sys.argv = ["kinegrade", "grade", sys.argv[1]]
+sys.exit(grader.cli.main())
+'''
+
+
+def test_a_stopped_command_leaves_no_process_that_no_list_held(tmp_path):
+    """The stop's last step kills every process under the command's own: what the kernels' and workers' own
+    shutdowns cannot name (a launch cut short) does not live on, orphaned, after the grader has gone."""
+    done = subprocess.run([sys.executable, "-c", STRAY, str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 143, done.stderr[-3000:]
+    assert "kinegrade grade: terminated (SIGTERM)" in done.stderr and "Traceback" not in done.stderr
+    pid = int(done.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and psutil.pid_exists(pid) and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+        time.sleep(0.1)
+    alive = psutil.pid_exists(pid) and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    if alive:
+        psutil.Process(pid).kill()
+    assert not alive, "the child lives on"
