@@ -888,13 +888,27 @@ def main(argv: list[str] | None = None, *, runner: NotebookRunner | None = None)
         return 143 if isinstance(exc, Terminated) else 130
 
 
+#: multiprocessing's own helpers, children of the grader: they end by themselves once it has gone, and killing the
+#: resource tracker before the grader's shared memory is released makes a new one, which reports each release
+#: as a traceback.
+_MULTIPROCESSING_HELPERS = ("multiprocessing.resource_tracker", "multiprocessing.forkserver")
+
+
 def _kill_descendants() -> None:
-    """SIGKILL every process under this one: a stopped ``kinegrade`` leaves none (workers, kernels, sandboxes),
-    whatever the stop cut short (a kernel is noted as live once its start returns: one whose start the stop
-    interrupted is in no list)."""
+    """SIGKILL every process under this one but multiprocessing's helpers: a stopped ``kinegrade`` leaves none
+    (workers, kernels, sandboxes), whatever the stop cut short (a kernel is noted as live once its start
+    returns: one whose start the stop interrupted is in no list)."""
+    import psutil
+
     from .engine.cpu import kill_all, process_tree
 
-    kill_all(process_tree(os.getpid())[1:])
+    own = psutil.Process()
+    helpers = set()
+    for child in own.children():
+        with contextlib.suppress(psutil.Error):
+            if any(name in " ".join(child.cmdline()) for name in _MULTIPROCESSING_HELPERS):
+                helpers.add(child.pid)
+    kill_all([p for p in process_tree(own)[1:] if p.pid not in helpers])
 
 
 @contextlib.contextmanager
