@@ -254,6 +254,15 @@ def _file_skeletons(rng: np.random.Generator) -> Iterator[tuple[str, dict, tuple
     yield "a joint with two End Sites", random_skeleton(rng, 5, end_sites=2), ("two_end_sites",)
 
 
+def _public_file_skeletons(seed: int) -> Iterator[tuple[str, dict, tuple, np.random.Generator]]:
+    """One skeleton of each of :func:`_file_skeletons`' layouts for a public case, with the generator to draw its
+    motion from: every layout a hidden case holds, check shows (drawn on a seed of its own, so the grading stream
+    and the hidden rows are as before)."""
+    rng = np.random.default_rng(seed)
+    for label, skeleton, tags in _file_skeletons(rng):
+        yield f"a file's layout: {label}", skeleton, tags, rng
+
+
 # --- case generators ------------------------------------------------------------------------------
 
 def _channel_rotation_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -262,6 +271,8 @@ def _channel_rotation_fixed(rng: np.random.Generator, ctx: CaseContext) -> Itera
     yield CaseRow("position channels do not rotate", (["Xposition", "Yposition", "Zposition", "Yrotation"],
                                                       np.array([1.0, 2.0, 3.0, 90.0])), public=True, tags=("positions",))
     yield CaseRow("no channels (an End Site)", ([], np.zeros(0)), public=True, tags=("empty",))
+    yield CaseRow("Xrotation Zrotation Yrotation, the values as a list", (_rotations("XZY"), [-30.0, 120.0, 45.0]),
+                  public=True, tags=("list",))
     for order in TAIT_BRYAN:
         yield CaseRow(f"order {order}", (_rotations(order), rng.uniform(-180, 180, size=3)), tags=("order", order))
     yield CaseRow("two channels Zrotation Xrotation", (_rotations("ZX"), rng.uniform(-180, 180, size=2)), tags=("order",))
@@ -283,6 +294,8 @@ def _fk_frame_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     yield CaseRow("toy skeleton at rest", (TOY, np.zeros(10)), public=True, tags=("rest",))
     yield CaseRow("toy skeleton, the spine bent (its End Site turns with it)", (TOY, TOY_BENT), public=True,
                   tags=("end_site",))
+    for label, skeleton, tags, own in _public_file_skeletons(41):
+        yield CaseRow(label, (skeleton, random_motion(own, skeleton, 1)[0]), public=True, tags=tags)
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 1, near_180=near_180)[0]), tags=tags)
     for label, skeleton, tags in _file_skeletons(rng):
@@ -299,6 +312,8 @@ def _fk_clip_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseR
     yield CaseRow("toy skeleton, 2 frames", (TOY, np.stack([TOY_FRAME, np.zeros(10)])), public=True)
     yield CaseRow("toy skeleton, the spine bent", (TOY, np.stack([TOY_BENT, TOY_FRAME, TOY_BENT[::-1]])), public=True,
                   tags=("end_site",))
+    for label, skeleton, tags, own in _public_file_skeletons(42):
+        yield CaseRow(label, (skeleton, random_motion(own, skeleton, 3)), public=True, tags=tags)
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 5, near_180=near_180)), tags=tags)
     for label, skeleton, tags in _file_skeletons(rng):
@@ -347,6 +362,8 @@ def _parse_bvh_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Cas
     yield CaseRow("Frames: 0 (a skeleton without motion)", (_toy_text(0),), public=True, tags=("empty",))
     yield CaseRow("a truncated file", (toy[: len(toy) // 3],), public=True, tags=("invalid",))
     yield CaseRow("the last frame missing", (toy.rsplit("\n", 2)[0] + "\n",), public=True, tags=("invalid",))
+    yield CaseRow("toy skeleton with blank lines", (bvh_variant(toy, "blank lines"),), public=True,
+                  tags=("text", "blank lines"))
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         text = bvh_text(skeleton, random_motion(rng, skeleton, 3, near_180=near_180), 1 / 120)
         yield CaseRow(label, (text,), tags=tags)
@@ -405,6 +422,8 @@ def _local_pose_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Ca
                         for k in range(1, 7)])   # the hips turn past 180° and 540°; the spine turns about x, y and z
     yield CaseRow("toy skeleton, general angles, 6 frames turning twice past 180°", (TOY, turning), public=True,
                   tags=("flip",))
+    for label, skeleton, tags, own in _public_file_skeletons(43):
+        yield CaseRow(label, (skeleton, random_motion(own, skeleton, 3)), public=True, tags=tags)
     for label, skeleton, near_180, tags in _unseen_skeletons(rng):
         yield CaseRow(label, (skeleton, random_motion(rng, skeleton, 6, near_180=near_180)), tags=tags)
     for label, skeleton, tags in _file_skeletons(rng):
@@ -457,6 +476,9 @@ def _blend_poses_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[C
     axis, theta = np.array([1.0, 2.0, -2.0]) / 3, 2 * np.arccos(NEAR_DOTS["past the usual lerp switch"])
     near = [(np.zeros((1, 3)), np.array([[np.cos(a / 2), *(np.sin(a / 2) * axis)]])) for a in (0.0, theta)]
     yield CaseRow("near-identical rotations, q0 . q1 just above 0.9995", (*near, NEAR_TS[0]), public=True, tags=("near",))
+    a, b = _poses(np.random.default_rng(7), 2)
+    yield CaseRow("two joints, poses as lists", ((a[0].tolist(), a[1].tolist()), (b[0].tolist(), b[1].tolist()), 0.7),
+                  public=True, tags=("list",))
     a, b = _poses(rng, 6)
     yield CaseRow("t = 0", (a, b, 0.0), tags=("ends",))
     yield CaseRow("t = 1", (a, b, 1.0), tags=("ends",))
@@ -505,6 +527,9 @@ def _resample_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[Case
     far_clip = (np.stack([far[0], far[0] + 1.0, far[0] - 0.5]), np.stack([far[1], _near(np.random.default_rng(3), far[1], 0.9),
                                                                            _near(np.random.default_rng(4), far[1], 0.8)]))
     yield CaseRow("60 -> 50 fps, neighbouring frames far apart", (far_clip, 1 / 60, 1 / 50), public=True)
+    yield CaseRow("near-identical neighbouring frames", (_near_clip(4, 3, NEAR_DOTS["past the usual lerp switch"],
+                                                                    np.random.default_rng(6)), 1 / 60, NEAR_TS[0] / 60),
+                  public=True, tags=("near",))
     yield CaseRow("60 -> 120 fps", (_clip(7, 4, rng), 1 / 60, 1 / 120), tags=("upsample",))
     yield CaseRow("the same rate", (_clip(5, 2, rng), 0.04, 0.04), tags=("identity",))
     yield CaseRow("one frame", (_clip(1, 3, rng), 1 / 30, 1 / 60), tags=("single",))

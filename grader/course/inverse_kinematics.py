@@ -329,6 +329,15 @@ def _ik_public() -> Iterator[CaseRow]:
                   public=True, tags=("unreachable", "straightened"))
     behind = positions[1] + 0.4 * (positions[1] - positions[4]) / np.linalg.norm(positions[1] - positions[4])
     yield CaseRow("the arm, a target behind the shoulder (turns beyond 90°)", (ARM, pose, ARM_CHAIN, behind), public=True)
+    # a deep chain out of reach takes every sweep of the budget: a quaternion's norm drift, which grows at each
+    # product of a chain of turns, shows there and not on the arm (its own draws: the grading stream is as before)
+    rng = np.random.default_rng(1)
+    deep = random_skeleton(rng, 10, chain=True)
+    deep_chain = chain_of(deep, len(deep["names"]) - 1, 9)
+    deep_pose = random_pose(rng, deep)
+    yield CaseRow("a deep chain of 8 bones, out of reach", (deep, deep_pose, deep_chain,
+                                                            _target_at(deep_pose, deep, deep_chain, rng, 1.5)),
+                  public=True, tags=("unreachable", "deep"))
 
 
 def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
