@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -86,27 +87,93 @@ def say(text: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
 
-def timed(*argvs: list[str]) -> float:
-    """Wall time of the processes ``argvs`` started together, until the last has ended."""
+def _cpu_group() -> Path | None:
+    """A fresh cgroup to count one run's CPU time in (cgroup v1's ``cpuacct``, which only counts, else a v2
+    folder), or None where this process cannot make one (not root). The grader makes its kernels' cgroups
+    below its own, so the count holds the process, its kernels and their sandboxes, alive or gone."""
+    for parent, counter in ((Path("/sys/fs/cgroup/cpuacct"), "cpuacct.usage"), (Path("/sys/fs/cgroup"), "cpu.stat")):
+        if not (parent / "cgroup.procs").is_file():
+            continue
+        folder = parent / f"bench-{os.getpid()}-{time.monotonic_ns()}"
+        try:
+            folder.mkdir()
+        except OSError:
+            continue
+        if (folder / counter).is_file():
+            return folder
+        folder.rmdir()
+    return None
+
+
+def _cpu_seconds(folder: Path) -> float:
+    if (folder / "cpuacct.usage").is_file():
+        return int((folder / "cpuacct.usage").read_text()) / 1e9
+    stat = dict(line.split() for line in (folder / "cpu.stat").read_text().splitlines())
+    return int(stat["usage_usec"]) / 1e6
+
+
+def _join(folder: Path) -> None:  # in the child, before exec: it and everything it starts count there
+    (folder / "cgroup.procs").write_text(str(os.getpid()))
+
+
+def timed(*argvs: list[str]) -> tuple[float, float]:
+    """Wall time of the processes ``argvs`` started together, until the last has ended, and the CPU seconds
+    they and their descendants used (counted in a cgroup of their own; else the reaped children's times,
+    which miss a kernel no one waited for)."""
+    import functools
+    import resource
+
+    group = _cpu_group()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    children = [subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    children = [subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT,
+                                 preexec_fn=functools.partial(_join, group) if group else None)
                 for argv in argvs]
     codes = [child.wait() for child in children]
+    wall = time.perf_counter() - start
+    if group is not None:
+        cpu = _cpu_seconds(group)
+        with contextlib.suppress(OSError):  # a straggler still in it: left for the machine's reboot
+            group.rmdir()
+    else:
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = sum(getattr(after, f) - getattr(before, f) for f in ("ru_utime", "ru_stime"))
     if any(codes):
         raise SystemExit(f"bench: {' '.join(argvs[codes.index(next(c for c in codes if c))])} failed")
-    return time.perf_counter() - start
+    return wall, cpu
 
 
-def alternate(configs: dict[str, list[list[str]]], rounds: int, before=None) -> dict[str, list[float]]:
-    """Wall times of each configuration (processes started together), run A B A B ... for ``rounds`` rounds."""
+def alternate(configs: dict[str, list[list[str]]], rounds: int, before=None,
+              cpu: dict[str, list[float]] | None = None) -> dict[str, list[float]]:
+    """Wall times of each configuration (processes started together), run A B A B ... for ``rounds`` rounds;
+    their CPU seconds into ``cpu`` when given."""
     times: dict[str, list[float]] = {name: [] for name in configs}
     for round_ in range(rounds):
         for name, argvs in configs.items():
             if before:
                 before(name)
-            times[name].append(timed(*argvs))
-            say(f"round {round_ + 1}/{rounds} {name}: {times[name][-1]:.1f} s")
+            wall, seconds = timed(*argvs)
+            times[name].append(wall)
+            if cpu is not None:
+                cpu.setdefault(name, []).append(seconds)
+            say(f"round {round_ + 1}/{rounds} {name}: {wall:.1f} s, {seconds:.1f} s of CPU")
     return times
+
+
+def in_checkout(checkout: Path, argv: list[str]) -> list[str]:
+    """``argv`` (a ``python -m grader`` command) run from another checkout of the kit: its ``grader`` package
+    is the one imported (the current folder comes first on ``sys.path``), with this environment's packages."""
+    return ["/bin/sh", "-c", 'cd "$0" && exec "$@"', str(checkout), *argv]
+
+
+def compile_bytecode(*checkouts: Path) -> None:
+    """The bytecode of each checkout's grader, as an installed kit has it (pip compiles a wheel's modules):
+    where PYTHONDONTWRITEBYTECODE is set, every `kinegrade` process would otherwise compile the grader anew
+    (half a second of CPU each), which plain nbclient, installed and compiled, never pays."""
+    import compileall
+
+    for checkout in checkouts:
+        compileall.compile_dir(checkout / "grader", quiet=1)
 
 
 def spread(values: list[float]) -> str:
@@ -161,11 +228,52 @@ def single_submission(tmp: Path, rounds: int) -> dict:
     for name in ("plain_serial", "grade_jobs1"):  # warm the file cache and the bytecode (the others read the same)
         timed(*configs[name])
     times = alternate(configs, rounds, before=fresh_copy)
-    imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"]) for _ in range(3)]
+    imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"])[0] for _ in range(3)]
     return {"times": times, "jobs": jobs, "imports_s": statistics.median(imports),
             "notebooks": len(list(student.glob("*.ipynb"))),
             "serial": ratio(times, "grade_jobs1", "plain_serial"),
             "parallel": ratio(times, "grade_default", "plain_parallel")}
+
+
+def compare(tmp: Path, baseline: Path, rounds: int) -> str:
+    """(1) and (5) by this checkout and by ``baseline`` (another checkout of the kit: the code before a change),
+    alternating with plain nbclient (plain, before, after, plain, before, after ...): wall and CPU seconds, and
+    each ratio from the same rounds. Printed only."""
+    student = ROOT / "examples" / "submissions" / "ada_complete"
+    plain_dir, folder, kit = tmp / "plain", tmp / "student", tmp / "kit"
+    kit.mkdir()
+    folder.mkdir()
+    shutil.copy(student / f"{CHECKED}.ipynb", folder)
+    shutil.copytree(ROOT / "assignments" / "data", folder / "data")
+    check = [sys.executable, "-m", "grader", "--root", str(kit), "check", str(folder / f"{CHECKED}.ipynb")]
+    configs = {"(1) plain": [[sys.executable, __file__, "--plain", str(plain_dir)]],
+               "(1) before": [in_checkout(baseline, grade_argv(student, tmp / "before", 1))],
+               "(1) after": [grade_argv(student, tmp / "after", 1)],
+               "(5) plain": [[sys.executable, __file__, "--plain", str(folder)]],
+               "(5) before": [in_checkout(baseline, check)], "(5) after": [check]}
+
+    def fresh_copy(name: str) -> None:
+        if name == "(1) plain":
+            shutil.rmtree(plain_dir, ignore_errors=True)
+            shutil.copytree(student, plain_dir)
+            shutil.copytree(ROOT / "assignments" / "data", plain_dir / "data")
+
+    compile_bytecode(ROOT, baseline)
+    for name, argvs in configs.items():  # warm the file cache
+        fresh_copy(name)
+        timed(*argvs)
+    cpu: dict[str, list[float]] = {}
+    times = alternate(configs, rounds, before=fresh_copy, cpu=cpu)
+    lines = [f"{baseline} (before) against {ROOT} (after), {rounds} rounds, alternating", "",
+             "| | wall (median, range) | CPU seconds, the process and its kernels (median, range) |", "|---|---|---|"]
+    lines += [f"| {name} | {_median(times[name])} | {_median(cpu[name])} |" for name in configs]
+    lines += ["", "| ratio (paired by round) | wall | CPU |", "|---|---|---|"]
+    for target in ("(1)", "(5)"):
+        for a, b in (("before", "plain"), ("after", "plain"), ("after", "before")):
+            wall, counted = ratio(times, f"{target} {a}", f"{target} {b}"), ratio(cpu, f"{target} {a}", f"{target} {b}")
+            lines.append(f"| {target} {a} / {b} | {wall['ratio']:.2f} ({spread(wall['paired'])}) | "
+                         f"{counted['ratio']:.2f} ({spread(counted['paired'])}) |")
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------------------------- (3)
@@ -685,6 +793,9 @@ def main() -> int:
                                                                   "(default 3); print, write nothing")
     parser.add_argument("--stages", action="store_true", help="only where a warm worker's time goes (a minute); "
                                                               "print, write nothing")
+    parser.add_argument("--compare", type=Path, metavar="CHECKOUT",
+                        help="only (1) and (5), by this checkout and by CHECKOUT (the kit before a change: "
+                             "`git archive <commit> | tar -x -C CHECKOUT`), alternating, wall and CPU; print, write nothing")
     parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1), (2), (5)
     parser.add_argument("--part", type=int, nargs=2, default=(0, 1), help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -694,12 +805,17 @@ def main() -> int:
     plan = dict(QUICK if args.quick else DEFAULTS)
     plan.update({k: v for k, v in (("rounds", args.rounds), ("students", args.students)) if v})
     info = machine()
+    compile_bytecode(ROOT)
     print(f"{info['date']}\n{info['machine']}\n{info['versions']}\nload average {info['load'][0]:.2f}\n")
     with tempfile.TemporaryDirectory(prefix="kinegrade-bench-") as tmp_name:
         tmp = Path(tmp_name)
         if args.fair_share:
             say("an honest notebook on one core: alone, beside an honest student, beside an attacker")
             print("\n".join(fair_share_rows(fair_share(tmp, args.rounds or 3))))
+            return 0
+        if args.compare:
+            say(f"(1) and (5): plain nbclient, {args.compare} and this checkout")
+            print(compare(tmp, args.compare.resolve(), args.rounds or 3))
             return 0
         if args.stages:
             say("where a worker's time goes")
