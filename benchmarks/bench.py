@@ -227,9 +227,10 @@ def single_submission(tmp: Path, rounds: int) -> dict:
     fresh_copy("plain")
     for name in ("plain_serial", "grade_jobs1"):  # warm the file cache and the bytecode (the others read the same)
         timed(*configs[name])
-    times = alternate(configs, rounds, before=fresh_copy)
+    cpu: dict[str, list[float]] = {}
+    times = alternate(configs, rounds, before=fresh_copy, cpu=cpu)
     imports = [timed([sys.executable, "-c", "import grader.grade, grader.batch"])[0] for _ in range(3)]
-    return {"times": times, "jobs": jobs, "imports_s": statistics.median(imports),
+    return {"times": times, "cpu": cpu, "jobs": jobs, "imports_s": statistics.median(imports),
             "notebooks": len(list(student.glob("*.ipynb"))),
             "serial": ratio(times, "grade_jobs1", "plain_serial"),
             "parallel": ratio(times, "grade_default", "plain_parallel")}
@@ -373,8 +374,9 @@ def check_one(tmp: Path, rounds: int) -> dict:
                "check": [[sys.executable, "-m", "grader", "--root", str(kit), "check", str(folder / f"{CHECKED}.ipynb")]]}
     for argvs in configs.values():
         timed(*argvs)
-    times = alternate(configs, rounds)
-    return {"times": times, **ratio(times, "check", "plain")}
+    cpu: dict[str, list[float]] = {}
+    times = alternate(configs, rounds, cpu=cpu)
+    return {"times": times, "cpu": cpu, **ratio(times, "check", "plain")}
 
 
 # ------------------------------------------------------------ (4) what the result files say about timeouts
@@ -656,6 +658,11 @@ def _median(values: list[float]) -> str:
     return f"{statistics.median(values):.2f} s ({spread(values)})"
 
 
+def _cpu(run: dict, name: str) -> str:
+    """The CPU seconds of a configuration's runs (the process, its kernels and their sandboxes)."""
+    return f"; CPU {statistics.median(run['cpu'][name]):.2f} s ({spread(run['cpu'][name])})"
+
+
 def _ratio_row(label: str, r: dict, target: str, met: bool) -> str:
     return f"| {label} | {r['ratio']:.2f} (paired runs {spread(r['paired'])}) | {target} | {verdict(met)} |"
 
@@ -679,8 +686,9 @@ def report(info: dict, plan: dict, single: dict, kernel: dict, run: dict, timeou
         f"| (0) this run of the benchmark | {minutes:.1f} min | <= {BUDGET_MINUTES} min (`make bench`) | "
         f"{verdict(minutes <= BUDGET_MINUTES) if default else 'not the default run'} |",
         f"| (1) plain nbclient process, the {single['notebooks']} notebooks of a complete submission one after "
-        f"the other | {_median(s['plain_serial'])} | | |",
-        f"| (1) `kinegrade grade <student> --jobs 1` process | {_median(s['grade_jobs1'])} | | |",
+        f"the other | {_median(s['plain_serial'])}{_cpu(single, 'plain_serial')} | | |",
+        f"| (1) `kinegrade grade <student> --jobs 1` process | {_median(s['grade_jobs1'])}"
+        f"{_cpu(single, 'grade_jobs1')} | | |",
         _ratio_row("(1) grading / plain execution, one core's work", single["serial"], "<= 1.0",
                    single["serial"]["ratio"] <= 1.0),
         f"| (2) plain nbclient, the same notebooks in {jobs} parallel processes | {_median(s['plain_parallel'])} | | |",
@@ -716,8 +724,8 @@ def report(info: dict, plan: dict, single: dict, kernel: dict, run: dict, timeou
             f"{timeouts['bound_s']:.1f} s (work {timeouts['busy2_s']:.1f} s / 2 + longest student / 2 + "
             f"{timeouts['fixed_s']:.1f} s start) | no worker idles while another waits | {verdict(idle)} |")
     lines += [
-        f"| (5) plain nbclient process executing `{CHECKED}` | {_median(c['plain'])} | | |",
-        f"| (5) `kinegrade check {CHECKED}.ipynb` process | {_median(c['check'])} | | |",
+        f"| (5) plain nbclient process executing `{CHECKED}` | {_median(c['plain'])}{_cpu(check, 'plain')} | | |",
+        f"| (5) `kinegrade check {CHECKED}.ipynb` process | {_median(c['check'])}{_cpu(check, 'check')} | | |",
         _ratio_row("(5) check / plain execution", check, "<= 1.2", check["ratio"] <= 1.2),
         f"| (6) peak RSS of a grading worker | {rss['worker_mb']:.0f} MB (largest kernel {rss['kernel_mb']:.0f} MB) "
         f"| <= 400 MB | {verdict(rss['worker_mb'] <= 400)} |",
