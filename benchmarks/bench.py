@@ -169,7 +169,7 @@ def in_checkout(checkout: Path, argv: list[str]) -> list[str]:
 def compile_bytecode(*checkouts: Path) -> None:
     """The bytecode of each checkout's grader, as an installed kit has it (pip compiles a wheel's modules):
     where PYTHONDONTWRITEBYTECODE is set, every `kinegrade` process would otherwise compile the grader anew
-    (half a second of CPU each), which plain nbclient, installed and compiled, never pays."""
+    (some 0.1 s of CPU each), which plain nbclient, installed and compiled, never pays."""
     import compileall
 
     for checkout in checkouts:
@@ -236,7 +236,7 @@ def single_submission(tmp: Path, rounds: int) -> dict:
             "parallel": ratio(times, "grade_default", "plain_parallel")}
 
 
-def compare(tmp: Path, baseline: Path, rounds: int) -> str:
+def compare(tmp: Path, baseline: Path, rounds: int, targets: tuple[str, ...] = ("1", "5")) -> str:
     """(1) and (5) by this checkout and by ``baseline`` (another checkout of the kit: the code before a change),
     alternating with plain nbclient (plain, before, after, plain, before, after ...): wall and CPU seconds, and
     each ratio from the same rounds. Printed only."""
@@ -252,6 +252,7 @@ def compare(tmp: Path, baseline: Path, rounds: int) -> str:
                "(1) after": [grade_argv(student, tmp / "after", 1)],
                "(5) plain": [[sys.executable, __file__, "--plain", str(folder)]],
                "(5) before": [in_checkout(baseline, check)], "(5) after": [check]}
+    configs = {name: argvs for name, argvs in configs.items() if name[1:name.index(")")] in targets}
 
     def fresh_copy(name: str) -> None:
         if name == "(1) plain":
@@ -269,7 +270,7 @@ def compare(tmp: Path, baseline: Path, rounds: int) -> str:
              "| | wall (median, range) | CPU seconds, the process and its kernels (median, range) |", "|---|---|---|"]
     lines += [f"| {name} | {_median(times[name])} | {_median(cpu[name])} |" for name in configs]
     lines += ["", "| ratio (paired by round) | wall | CPU |", "|---|---|---|"]
-    for target in ("(1)", "(5)"):
+    for target in (f"({t})" for t in targets):
         for a, b in (("before", "plain"), ("after", "plain"), ("after", "before")):
             wall, counted = ratio(times, f"{target} {a}", f"{target} {b}"), ratio(cpu, f"{target} {a}", f"{target} {b}")
             lines.append(f"| {target} {a} / {b} | {wall['ratio']:.2f} ({spread(wall['paired'])}) | "
@@ -804,6 +805,7 @@ def main() -> int:
     parser.add_argument("--compare", type=Path, metavar="CHECKOUT",
                         help="only (1) and (5), by this checkout and by CHECKOUT (the kit before a change: "
                              "`git archive <commit> | tar -x -C CHECKOUT`), alternating, wall and CPU; print, write nothing")
+    parser.add_argument("--targets", default="1,5", help="with --compare: which of (1) and (5), e.g. 5")
     parser.add_argument("--plain", type=Path, help=argparse.SUPPRESS)  # the child process of (1), (2), (5)
     parser.add_argument("--part", type=int, nargs=2, default=(0, 1), help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -822,8 +824,8 @@ def main() -> int:
             print("\n".join(fair_share_rows(fair_share(tmp, args.rounds or 3))))
             return 0
         if args.compare:
-            say(f"(1) and (5): plain nbclient, {args.compare} and this checkout")
-            print(compare(tmp, args.compare.resolve(), args.rounds or 3))
+            say(f"{args.targets}: plain nbclient, {args.compare} and this checkout")
+            print(compare(tmp, args.compare.resolve(), args.rounds or 3, tuple(args.targets.split(","))))
             return 0
         if args.stages:
             say("where a worker's time goes")
