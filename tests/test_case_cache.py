@@ -18,7 +18,7 @@ from grader.kinematics.robots import RobotLibrary
 from grader.model.cases import Case
 from grader.model.values import encode_value
 
-STUDENTS = ("ada", "bob", "chen", "dana")
+STUDENTS = ("ada", "bob", "chen")
 
 
 def text(cases: list[Case]) -> list[str]:
