@@ -133,7 +133,12 @@ def timed(*argvs: list[str]) -> tuple[float, float]:
     wall = time.perf_counter() - start
     if group is not None:
         cpu = _cpu_seconds(group)
-        with contextlib.suppress(OSError):  # a straggler still in it: left for the machine's reboot
+        # a kernel's cgroup its grader could not remove in time (a loaded machine) is removed once it is empty;
+        # one still holding a process is left, and this group with it
+        for child in [c for c in group.iterdir() if c.is_dir()]:
+            with contextlib.suppress(OSError):
+                child.rmdir()
+        with contextlib.suppress(OSError):
             group.rmdir()
     else:
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
