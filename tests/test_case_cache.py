@@ -138,3 +138,28 @@ def test_a_generator_that_raised_is_drawn_again(robots, monkeypatch):
         generate_cases(generator, 0, np.random.default_rng(1), CaseContext(robots))
     assert [c.label for c in generate_cases(generator, 0, np.random.default_rng(1), CaseContext(robots))] == [
         "public", "hidden"]
+
+
+def test_a_clips_legs_are_cut_once_and_each_caller_gets_its_own_copy(layout):
+    """pin_foot's windows of a clip (``legs_clip``, kept per process): the same values as cut afresh, and what one
+    caller writes into its copy reaches no later one."""
+    from grader.course import inverse_kinematics as ik
+
+    ik._legs_clip.cache_clear()
+    first = ik.legs_clip(layout.data, "walk60", 41, 37)
+    kept = ik.legs_clip(layout.data, "walk60", 41, 37)
+    assert ik._legs_clip.cache_info().hits == 1
+    ik._legs_clip.cache_clear()
+    afresh = ik.legs_clip(layout.data, "walk60", 41, 37)
+    for got in (first, kept):
+        assert [got[0][k] for k in ("names", "parents", "channels")] == [afresh[0][k] for k in ("names", "parents", "channels")]
+        assert all(np.array_equal(a, b) for a, b in zip((got[0]["offsets"], *got[1:]), (afresh[0]["offsets"], *afresh[1:])))
+    first[1][:] = 0.0
+    first[2][:] = 0.0
+    first[0]["offsets"][:] = 0.0
+    first[0]["names"].append("scribbled")
+    first[0]["channels"][0].append("scribbled")
+    again = ik.legs_clip(layout.data, "walk60", 41, 37)
+    assert again[0]["names"] == afresh[0]["names"] and again[0]["channels"] == afresh[0]["channels"]
+    assert np.array_equal(again[1], afresh[1]) and np.array_equal(again[2], afresh[2])
+    assert np.array_equal(again[0]["offsets"], afresh[0]["offsets"])

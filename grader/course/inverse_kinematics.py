@@ -814,12 +814,20 @@ def _channels_local(skeleton: dict, frame: np.ndarray) -> tuple[np.ndarray, np.n
 def legs_clip(data: Path, name: str, first: int, count: int) -> tuple[dict, np.ndarray, np.ndarray]:
     """``count`` frames from ``first`` of ``<data>/bvh/<name>.bvh`` cut to its lower body (the root and the
     subtrees of its children named ``*Hip``): (skeleton, translations (F, M, 3), rotations (F, M, 4)), each
-    quaternion on the side of the frame before's (a clip as notebook 04's ``local_pose`` gives it)."""
+    quaternion on the side of the frame before's (a clip as notebook 04's ``local_pose`` gives it). A copy of
+    what the process cut once: every student's grading draws the same windows again."""
     if not (data / "bvh" / f"{name}.bvh").is_file():
         raise UsageError(f"pin_foot's cases read the clip {name}.bvh from the course data folder's bvh/ "
                          f"({data}), which does not have it: restore the data folder (kinegrade release writes "
                          "assignments/data; a student's copy keeps it beside the notebooks)")
-    skeleton, motion = _read_clip(str(data / "bvh" / f"{name}.bvh"))
+    legs, translations, rotations = _legs_clip(str(data / "bvh" / f"{name}.bvh"), first, count)
+    return ({"names": list(legs["names"]), "parents": list(legs["parents"]), "offsets": legs["offsets"].copy(),
+             "channels": [list(c) for c in legs["channels"]]}, translations.copy(), rotations.copy())
+
+
+@functools.lru_cache(maxsize=16)
+def _legs_clip(path: str, first: int, count: int) -> tuple[dict, np.ndarray, np.ndarray]:
+    skeleton, motion = _read_clip(path)
     parents = skeleton["parents"]
     keep = [0]
     for j in range(1, len(parents)):
