@@ -49,6 +49,20 @@ def full_marks(ctx, functions: dict, notebook: str, only: tuple[str, ...] = ()) 
     return verdicts
 
 
+def loses_points_for_every_id(ctx, functions: dict, notebook: str, function: str) -> None:
+    """``function`` loses points for every id of IDS, shown on one id where it can be: a fixed case (not tagged
+    random) that fails for one id fails for every id, since fixed rows are the same for every student
+    (test_cases' test_the_seed_decides_only_the_random_part) and the judged code is the kit's own, deterministic;
+    a failed case costs points unless its diagnosis earns it the rubric's diagnosed share in full. Where only
+    random cases fail (they differ per id), every id of IDS is judged."""
+    (result,) = grade_in_process(ctx, IDS[0], functions, notebook, (function,))
+    share = ctx.rubrics[notebook].function(function).diagnosed_share
+    if any(not c.passed and "random" not in c.tags and (share < 1 or not c.diagnosis) for c in result.cases):
+        assert result.score < result.max_score
+        return
+    assert full_marks(ctx, functions, notebook, (function,))[function] == {False}
+
+
 @pytest.mark.slow  # 140 whole notebooks judged: the heaviest part of the fairness check
 @pytest.mark.parametrize("student,notebook", [(s, n) for s in ("ada_complete", "carla_buggy") for n in NOTEBOOKS]
                          + [("eve_loops", "01_rotations")])
@@ -62,18 +76,17 @@ def test_shipped_examples_get_the_same_verdicts_for_every_id(ctx, layout, studen
         assert all(v == {True} for v in verdicts.values())
 
 
-@pytest.mark.slow  # 19 notebooks x 20 ids
+@pytest.mark.slow  # one id each where a fixed case fails (05's solvers: seconds a student), else 20 ids
 @pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
 def test_every_misconception_notebook_loses_points_for_every_id(ctx, layout, mistake, notebook, function, edit):
-    verdicts = full_marks(ctx, functions_of(layout, "ada_complete", notebook, edit), notebook, (function,))
-    assert verdicts[function] == {False}
+    loses_points_for_every_id(ctx, functions_of(layout, "ada_complete", notebook, edit), notebook, function)
 
 
 @pytest.mark.slow  # seconds of computing: make test-fast leaves it out
 @pytest.mark.parametrize("variant", BUGGY, ids=[v.name for v in BUGGY])
 def test_real_buggy_implementations_lose_points_for_every_id(ctx, layout, variant: Variant):
     functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)
-    assert full_marks(ctx, functions, variant.notebook, (variant.function,))[variant.function] == {False}
+    loses_points_for_every_id(ctx, functions, variant.notebook, variant.function)
 
 
 @pytest.mark.slow  # seconds of computing: make test-fast leaves it out
@@ -117,3 +130,10 @@ def test_mistakes_found_in_real_code_are_named(ctx, layout, variant: Variant):
     assert failed and any(c.diagnosis == variant.diagnosis for c in failed)
     assert {c.diagnosis for c in failed} - {"", variant.diagnosis} == set(), {c.diagnosis for c in failed}
     assert all(c.hint == HINTS[c.diagnosis] for c in failed if c.diagnosis)
+
+
+def test_the_one_id_shortcut_still_fails_code_that_keeps_its_points(ctx, layout):
+    """``loses_points_for_every_id`` fails the master's function (no fixed case fails, nor any random one): the
+    shortcut decides only how many ids show a loss, not whether there is one."""
+    with pytest.raises(AssertionError):
+        loses_points_for_every_id(ctx, functions_of(layout, "ada_complete", "01_rotations"), "01_rotations", "skew")
