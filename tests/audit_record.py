@@ -1,13 +1,15 @@
-"""The recorded audit: notebooks whose mutation audit takes too long for every test run (05's iterative solvers
-judge each of their mutants by runs of IK: some 20 minutes of CPU for all of them), audited once here and kept in
-tests/data/audit_record.json with the digest of the sources it is a function of (``grader.audit.source_digest``).
-tests/test_audit.py holds the record to the same targets as the live audit of the other notebooks, fails when
-the record is stale, and judges a sample of its mutants again to show that it is what the audit says.
+"""The recorded audit: the mutation audit of every notebook, made here once and kept in
+tests/data/audit_record.json with the digest of the sources it is a function of (``grader.audit.source_digest``),
+so that a test run reads it instead of judging every mutant again (05's iterative solvers judge each of their
+mutants by runs of IK, some 20 minutes of CPU; 01-04 took 145 s of every ``make test``). tests/test_audit.py holds
+the record to the audit's targets, fails when a notebook's record is stale or lacks a mutant, and judges a sample
+of the mutants of every function again to show that the record is what the audit finds.
 
-``python tests/audit_record.py`` (``make audit-record``) audits every mutant of the recorded notebooks with the
-default seed, writes the record, audits the other notebooks and rewrites the generated tables of docs/audit.md
-and README.md from all of them (the mutation scores and the public shares); ``--tables`` rewrites the tables
-only, from the record and a live audit of the others. ``--jobs N`` audits on N processes, one function per task.
+``python tests/audit_record.py`` (``make audit-record``) audits every mutant of every notebook with the default
+seed, writes the record and rewrites the generated tables of docs/audit.md and README.md from it (the mutation
+scores and the public shares); ``--notebook NAME`` (repeatable) audits only those notebooks and keeps the others'
+record; ``--tables`` rewrites the tables only, from the record. ``--jobs N`` audits on N processes, one function
+per task.
 """
 from __future__ import annotations
 
@@ -20,8 +22,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "tests" / "data" / "audit_record.json"
-#: The notebooks audited here rather than in each test run.
-RECORDED = ("05_inverse_kinematics",)
 
 
 def _context(only: tuple[str, ...]):  # type: ignore[no-untyped-def]
@@ -36,12 +36,16 @@ def _context(only: tuple[str, ...]):  # type: ignore[no-untyped-def]
 
 
 def recorded_results(ctx=None) -> list:  # type: ignore[no-untyped-def]
-    """The recorded notebooks' audits, read back from the record."""
+    """Every notebook's audit, read back from the record, in the course's order."""
     from grader.audit import from_record
+    from grader.errors import UsageError
 
-    ctx = ctx or _context(RECORDED)
+    ctx = ctx or _context(())
     data = json.loads(RECORD.read_text(encoding="utf-8"))
-    return [r for notebook in RECORDED for r in from_record(ctx, data, notebook)]
+    missing = [n for n in ctx.course.names if n not in data["notebooks"]]
+    if missing:
+        raise UsageError(f"{RECORD.name} has no audit of {', '.join(missing)}: make audit-record")
+    return [r for notebook in ctx.course.names for r in from_record(ctx, data, notebook)]
 
 
 def write_tables(results: list) -> None:  # type: ignore[type-arg]
@@ -88,8 +92,9 @@ def main(argv: list[str]) -> int:
     from grader.audit import audit_table, record
 
     parser = argparse.ArgumentParser(prog="tests/audit_record.py", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--tables", action="store_true", help="rewrite the tables only, from the record and a live "
-                                                                "audit of the other notebooks")
+    parser.add_argument("--tables", action="store_true", help="rewrite the tables only, from the record")
+    parser.add_argument("--notebook", action="append", default=[], metavar="NAME",
+                        help="audit only this notebook (repeatable) and keep the record of the others")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                         help="processes, one function per task (default: the machine's cores)")
     args = parser.parse_args(argv)
@@ -97,19 +102,23 @@ def main(argv: list[str]) -> int:
         parser.error(f"--jobs must be 1 or more, got {args.jobs}")
     warnings.simplefilter("ignore")
     ctx = _context(())
-    # the recorded notebooks first: their solvers are the longest tasks
-    names = [*RECORDED, *(n for n in ctx.course.names if n not in RECORDED)]
-    functions = [(n, f.name) for n in names if not (args.tables and n in RECORDED) for f in ctx.rubrics[n].functions]
-    results = audit_functions(functions, args.jobs)
-    recorded = [r for r in results if r.notebook in RECORDED]
+    unknown = sorted(set(args.notebook) - set(ctx.course.names))
+    if unknown:
+        parser.error(f"--notebook {unknown[0]}: not a notebook of the course ({', '.join(ctx.course.names)})")
     if not args.tables:
-        print(audit_table(recorded))
-        RECORD.write_text(json.dumps(record(_context(RECORDED), recorded), indent=1, ensure_ascii=False) + "\n",
-                          encoding="utf-8")
-        print(f"wrote {RECORD.relative_to(ROOT)}")
-    live = [r for r in results if r.notebook not in RECORDED]
-    order = {n: i for i, n in enumerate(ctx.course.names)}
-    write_tables(sorted(live + recorded_results(), key=lambda r: order[r.notebook]))
+        chosen = [n for n in ctx.course.names if not args.notebook or n in args.notebook]
+        # the last notebooks first: their functions are the longest tasks (05's solvers)
+        functions = [(n, f.name) for n in reversed(chosen) for f in ctx.rubrics[n].functions]
+        results = audit_functions(functions, args.jobs)
+        order = {n: i for i, n in enumerate(ctx.course.names)}
+        results.sort(key=lambda r: order[r.notebook])
+        print(audit_table(results))
+        kept = json.loads(RECORD.read_text(encoding="utf-8"))["notebooks"] if args.notebook and RECORD.is_file() else {}
+        notebooks = {**kept, **record(ctx, results)["notebooks"]}
+        data = {"notebooks": {n: notebooks[n] for n in ctx.course.names if n in notebooks}}
+        RECORD.write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+        print(f"wrote {RECORD.relative_to(ROOT)} ({', '.join(chosen)})")
+    write_tables(recorded_results(ctx))
     return 0
 
 

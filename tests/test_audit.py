@@ -11,8 +11,7 @@ import warnings
 
 import numpy as np
 import pytest
-from audit_record import RECORD, RECORDED, audit_functions, recorded_results
-from helpers import made_once, shared_folder
+from audit_record import RECORD, audit_functions, recorded_results
 
 from grader.audit import (
     CLASSIC_OPERATORS,
@@ -95,40 +94,24 @@ def test_the_masters_pass_the_independent_check(layout, sandbox, course):
 
 
 @pytest.fixture(scope="session")
-def shipped(tmp_path_factory, layout, sandbox, course):
-    """The audit of the shipped cases, made once per run and shared by xdist's processes (``made_once``): the
-    three tests that read it would otherwise each judge every mutant again in their own process. The notebooks
-    of the recorded audit (``audit_record.RECORDED``) are not audited here: ``audited`` reads them back."""
-    # the default seed: the public-share table of docs/audit.md is made with it (the share's denominator, what
-    # all cases kill, includes the random cases)
-    return made_once(shared_folder(tmp_path_factory, "shipped-audit"),
-                     lambda _folder: audit(GradingContext(course, GradingOptions(
-                         layout, sandbox, seed=DEFAULT_SEED, only=tuple(n for n in course.names if n not in RECORDED)))))
-
-
-@pytest.fixture(scope="session")
-def recorded(layout, sandbox, course):
-    """The recorded audit of the notebooks too slow to audit in every run (05's solvers: minutes per function)."""
-    return recorded_results(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED)))
-
-
-@pytest.fixture(scope="session")
-def audited(shipped, recorded, course):
-    """Every notebook's audit, live or recorded, in the course's order."""
-    order = {name: i for i, name in enumerate(course.names)}
-    return sorted(shipped + recorded, key=lambda r: order[r.notebook])
+def audited(layout, sandbox, course):
+    """Every notebook's audit as the record keeps it (``make audit-record`` makes it: 01-04 took 145 s of CPU, 05
+    some 20 minutes), in the course's order: ``test_the_recorded_audit_is_current`` fails when it is stale, and
+    ``test_the_record_is_what_the_audit_finds`` judges a sample of it again."""
+    return recorded_results(GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED)))
 
 
 def test_the_recorded_audit_is_current(layout, sandbox, course):
-    """The record was made from today's sources (the master, rubric, course modules, mutator and audit):
-    python tests/audit_record.py (make audit-record) makes it again."""
-    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
+    """The record was made from today's sources (the master, rubric, course modules, mutator and audit) of every
+    notebook: python tests/audit_record.py (make audit-record) makes it again."""
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED))
     data = json.loads(RECORD.read_text(encoding="utf-8"))
-    assert set(data["notebooks"]) == set(RECORDED)
-    for notebook in RECORDED:
-        assert data["notebooks"][notebook]["digest"] == source_digest(ctx, notebook), \
-            f"the recorded audit of {notebook} is stale: make audit-record"
-        assert set(data["notebooks"][notebook]["functions"]) == {f.name for f in ctx.rubrics[notebook].functions}
+    assert list(data["notebooks"]) == list(course.names), "the record holds every notebook: make audit-record"
+    for notebook in course.names:
+        assert data["notebooks"][notebook]["digest"] == source_digest(ctx, notebook), (
+            f"the recorded audit of {notebook} is stale: make audit-record (python tests/audit_record.py "
+            f"--notebook {notebook} for it alone)")
+        assert list(data["notebooks"][notebook]["functions"]) == [f.name for f in ctx.rubrics[notebook].functions]
         # every mutant, not a sample: each audited function's (the graded one's and its helpers') all of them
         cells = [source for _, source in code_cells(read_notebook(layout.solution(notebook)))]
         for function, outcomes in data["notebooks"][notebook]["functions"].items():
@@ -142,15 +125,16 @@ def test_the_recorded_audit_is_current(layout, sandbox, course):
 
 
 def test_a_recorded_audit_is_stale_when_its_sources_change(layout, sandbox, course):
-    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
-    sources = {p.name for p in audit_sources(ctx, RECORDED[0])}
-    assert {f"{RECORDED[0]}.ipynb", f"{RECORDED[0]}.toml", "inverse_kinematics.py", "character_animation.py",
+    notebook = "05_inverse_kinematics"  # it imports another course module
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED))
+    sources = {p.name for p in audit_sources(ctx, notebook)}
+    assert {f"{notebook}.ipynb", f"{notebook}.toml", "inverse_kinematics.py", "character_animation.py",
             "audit.py", "mutants.py"} <= sources
     data = json.loads(RECORD.read_text(encoding="utf-8"))
-    outcomes = next(iter(data["notebooks"][RECORDED[0]]["functions"].values()))
+    outcomes = next(iter(data["notebooks"][notebook]["functions"].values()))
     outcomes[0]["change"] = "not a mutant of the master"
     with pytest.raises(UsageError, match="stale"):
-        from_record(ctx, data, RECORDED[0])
+        from_record(ctx, data, notebook)
 
 
 @pytest.mark.slow  # starts a pool of two processes
@@ -163,21 +147,33 @@ def test_the_record_tool_audits_in_processes_as_in_one():
     assert apart == audit_functions(functions, 1)
 
 
-@pytest.mark.slow  # judges about 30 mutants, a few by IK solvers on the dense test: minutes
-def test_the_record_is_what_the_audit_finds(layout, sandbox, course, recorded):
-    """A sample of the recorded mutants (every k-th, as ``--sample`` takes them) judged again gives the recorded
-    verdicts, the case that killed each, and whether it was public."""
-    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=DEFAULT_SEED, only=RECORDED))
-    again = {(r.function, o.mutant.function, o.mutant.index): o for r in audit(ctx, sample=4) for o in r.outcomes}
-    kept = {(r.function, o.mutant.function, o.mutant.index): o for r in recorded for o in r.outcomes}
+#: How many mutants of each function ``test_the_record_is_what_the_audit_finds`` judges again (at most), by
+#: notebook. Each costs its judging: an equivalent mutant of 05's solvers ccd_ik and jacobian_ik its dense test,
+#: runs of IK, some 10 s of CPU (a sample of 3 there holds 6 of them, of 4 one), a mutant that runs past the
+#: grade's CPU limit the rubric's whole timeout, some 20 s (04's parse_bvh, in a sample of 4). Measured: 01-04 at
+#: 3 took 5 s, 05 at 4 22 s.
+SAMPLE = {"05_inverse_kinematics": 4}
+
+
+@pytest.mark.slow  # judges a few mutants of every function, some by IK solvers on the dense test
+def test_the_record_is_what_the_audit_finds(layout, sandbox, course, audited):
+    """A sample of the recorded mutants of every function (every k-th, as ``--sample`` takes them) judged again
+    gives the recorded verdicts, the case that killed each, and whether it was public: what the digest does not
+    cover (the judging's own code, the packages it computes with) has not changed the verdicts either."""
+    def mutants(results: list) -> dict:  # by notebook, function and mutant (03 and 05 both grade global_to_local)
+        return {(r.notebook, r.function, o.mutant.function, o.mutant.index): o for r in results for o in r.outcomes}
+    again = mutants([r for n in course.names for r in audit(GradingContext(course, GradingOptions(
+        layout, sandbox, seed=DEFAULT_SEED, only=(n,))), sample=SAMPLE.get(n, 3))])
+    kept = mutants(audited)
     assert set(again) <= set(kept), "the record holds every mutant"
-    assert {key[0] for key in again} == {r.function for r in recorded} and len(again) >= 20
+    assert {key[:2] for key in again} == {(r.notebook, r.function) for r in audited}
+    assert {o.status for o in again.values()} >= {Verdict.KILLED, Verdict.EQUIVALENT}
     for key in sorted(again):
         assert (kept[key].status, kept[key].case, kept[key].public) == (again[key].status, again[key].case,
                                                                         again[key].public), key
 
 
-@pytest.mark.slow  # judges every mutant of every function: a minute
+@pytest.mark.slow  # reads the record: a second
 def test_the_hidden_cases_kill_95_percent_of_every_functions_mutants(audited, rubrics):
     assert [(r.notebook, r.function) for r in audited] == [(n, f.name) for n, r in rubrics.items() for f in r.functions]
     assert sum(len(r.outcomes) for r in audited) > 1000
