@@ -179,15 +179,12 @@ def graded_examples_in_process(tmp_path_factory, layout) -> Path:
 
 @pytest.fixture(scope="session")
 def graded_mistakes(tmp_path_factory, layout, sandbox, course) -> Path:
-    """The mistake notebooks (tests/mistakes.py) graded once per run in sandboxed kernels, each student named
-    after its mistake, with ``MISTAKES_SEED``: the grades folder (read it only)."""
+    """The mistake notebooks of ``helpers.kernel_mistakes()`` (one per notebook) graded once per run in sandboxed
+    kernels, each student named after its mistake, with ``MISTAKES_SEED``: the grades folder (read it only)."""
+    from helpers import kernel_mistakes
+
     def grade(root: Path) -> Path:
-        submissions = []
-        for mistake, notebook, _function, edit in MISTAKES:
-            folder = root / "submissions" / mistake
-            folder.mkdir(parents=True)
-            (folder / f"{notebook}.ipynb").write_text(mistake_notebook(layout.examples, notebook, edit))
-            submissions.append(Submission(mistake, folder, only=(notebook,)))
+        submissions = mistake_submissions(layout, kernel_mistakes(), root / "submissions")
         ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=MISTAKES_SEED))
         grade_batch(ctx, submissions, root / "grades", jobs=2)
         return root / "grades"
@@ -218,3 +215,28 @@ def make_student(tmp_path, layout):
                 shutil.copyfile(path, folder / path.name)
         return folder
     return make
+
+
+@pytest.fixture(scope="session")
+def graded_mistakes_in_process(tmp_path_factory, layout, course) -> Path:
+    """Every mistake notebook of tests/mistakes.py graded once per run like ``graded_mistakes``, but through the
+    in-process runner (``run_in_process``, one process, no kernel): for test_diagnose, whose subject is the
+    judging. test_fairness checks it against ``graded_mistakes`` (in kernels) on the mistakes graded in both."""
+    def grade(root: Path) -> Path:
+        submissions = mistake_submissions(layout, MISTAKES, root / "submissions")
+        ctx = GradingContext(course, GradingOptions(layout, Sandbox.detect("none"), seed=MISTAKES_SEED,
+                                                    runner=run_in_process))
+        grade_batch(ctx, submissions, root / "grades", jobs=1)
+        return root / "grades"
+    return made_once(shared_folder(tmp_path_factory, "graded-mistakes-in-process"), grade)
+
+
+def mistake_submissions(layout: Layout, mistakes: list, folder: Path) -> list[Submission]:
+    """``folder/<mistake>/<notebook>.ipynb`` for each of ``mistakes`` (rows of tests/mistakes.py), as submissions
+    of that notebook only."""
+    submissions = []
+    for mistake, notebook, _function, edit in mistakes:
+        (folder / mistake).mkdir(parents=True)
+        (folder / mistake / f"{notebook}.ipynb").write_text(mistake_notebook(layout.examples, notebook, edit))
+        submissions.append(Submission(mistake, folder / mistake, only=(notebook,)))
+    return submissions

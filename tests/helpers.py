@@ -315,3 +315,13 @@ def ada_copy(tmp_path: Path, layout: Any, notebooks: Iterable[str]) -> Path:
     for name in notebooks:
         shutil.copy(layout.examples / "ada_complete" / f"{name}.ipynb", folder)
     return folder
+
+
+def kernel_mistakes() -> list[tuple[str, str, str, Any]]:
+    """The mistakes of tests/mistakes.py graded in sandboxed kernels too (``graded_mistakes``): the first of each
+    notebook. A notebook's grading judges every function of it, so that these show for every graded function
+    that judging in process gives the kernel's verdicts; the other mistakes are graded in process only."""
+    from mistakes import MISTAKES
+
+    seen: set[str] = set()
+    return [m for m in MISTAKES if m[1] not in seen and not seen.add(m[1])]  # type: ignore[func-returns-value]

@@ -27,7 +27,7 @@ ALSO = {"gimbal_lock": {"gimbal_exact_test"}}
 
 
 def test_every_misconception_has_a_notebook(course):
-    """A notebook graded through the kernel for every named mistake (real code in real_bugs, judged in
+    """A graded notebook for every named mistake (real code in real_bugs, judged in
     test_fairness, names only mistakes that have one); each course module has the hints it names."""
     named = {name for n in course.notebooks for name in n.module.hints}
     assert {m[0] for m in MISTAKES} == named == set(HINTS)
@@ -41,10 +41,11 @@ def test_the_grading_guide_counts_the_misconceptions_of_the_course(course, layou
     assert int(count) == len({name for n in course.notebooks for name in n.module.hints})
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # grades every mistake notebook (in process: the judging is the subject; test_fairness
+# checks in-process judging against kernels)
 @pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
-def test_the_mistake_is_named_with_its_hint(graded_mistakes, mistake, notebook, function, edit):
-    diagnosed = graded_mistakes
+def test_the_mistake_is_named_with_its_hint(graded_mistakes_in_process, mistake, notebook, function, edit):
+    diagnosed = graded_mistakes_in_process
     result = read_result(diagnosed / mistake / "result.json")
     fn = next(f for nb in result.notebooks for f in nb.functions if f.name == function)
     failed = [c for c in fn.cases if not c.passed]

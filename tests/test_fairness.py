@@ -3,13 +3,13 @@ own random cases), for the master, every shipped buggy example and every test va
 implementations lose points for every id, correct alternatives keep full marks for every id.
 
 Judged in this process (the variants are the kit's own, trusted code): the same codec, cases and
-comparison as in a kernel, which two tests check against the examples and the mistake notebooks as
-graded in sandboxed kernels for the other tests (no kernel starts here).
+comparison as in a kernel, which two tests check against the examples and a mistake notebook of each notebook
+as graded in sandboxed kernels for the other tests (no kernel starts here).
 """
 from __future__ import annotations
 
 import pytest
-from helpers import EXAMPLES_SEED
+from helpers import EXAMPLES_SEED, kernel_mistakes
 from mistakes import MISTAKES, MISTAKES_SEED
 from real_bugs import BUGGY, CORRECT, Variant
 
@@ -112,13 +112,17 @@ def test_judging_in_process_equals_the_examples_kernel_run(layout, course, sandb
         same_verdicts(kernel, grade_in_process(ctx, student, functions_of(layout, student, kernel.name), kernel.name))
 
 
-@pytest.mark.slow  # needs the mistake notebooks graded in kernels (shared with test_diagnose)
-@pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])
-def test_judging_in_process_equals_the_mistakes_kernel_run(layout, course, sandbox, graded_mistakes, mistake,
-                                                          notebook, function, edit):
+@pytest.mark.slow  # needs the mistake notebooks graded in kernels, one per notebook (``helpers.kernel_mistakes``)
+@pytest.mark.parametrize("mistake,notebook,function,edit", kernel_mistakes(), ids=[m[0] for m in kernel_mistakes()])
+def test_judging_in_process_equals_the_mistakes_kernel_run(layout, course, sandbox, graded_mistakes,
+                                                          graded_mistakes_in_process, mistake, notebook, function, edit):
+    """Both ways of judging in process, the functions called here and the in-process runner that test_diagnose
+    reads, give the kernel's verdicts: on every function of every notebook (each with one mistake put in)."""
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=MISTAKES_SEED))
     (kernel,) = read_result(graded_mistakes / mistake / "result.json").notebooks
     same_verdicts(kernel, grade_in_process(ctx, mistake, functions_of(layout, "ada_complete", notebook, edit), notebook))
+    (runner,) = read_result(graded_mistakes_in_process / mistake / "result.json").notebooks
+    same_verdicts(kernel, runner.functions)
 
 
 @pytest.mark.parametrize("variant", [v for v in BUGGY if v.diagnosis], ids=[v.name for v in BUGGY if v.diagnosis])
