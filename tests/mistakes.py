@@ -1,6 +1,7 @@
-"""The classic mistakes, one notebook each: ada's complete notebook with one mistake put in. Graded in
-sandboxed kernels once per run (the ``graded_mistakes`` fixture, for test_diagnose's names and hints) and
-judged in process for 20 ids by test_fairness, which checks the two judgings agree."""
+"""The classic mistakes, one notebook each: ada's complete notebook with one mistake put in. Graded once per
+run through the in-process runner (``graded_mistakes_in_process``, for test_diagnose's names and hints), the
+first mistake of each notebook in sandboxed kernels too (``graded_mistakes``: test_fairness checks the judgings
+agree), judged for the grade's ids by test_fairness and on the public cases by test_check_fails_known_bugs."""
 from __future__ import annotations
 
 from pathlib import Path
