@@ -3,6 +3,7 @@
 ``KINEGRADE_PYTHON`` names) graded exactly as ``kinegrade grade`` grades the same student folder."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -15,11 +16,11 @@ from pathlib import Path
 import nbformat
 import pytest
 from helpers import (
-    EXAMPLES_ARGS,
     EXAMPLES_SEED,
-    FULL_MARKS,
     NOTEBOOKS,
     assert_gradescope_schema,
+    class_copy,
+    run_in_process,
     scaled,
     without_timing,
 )
@@ -38,6 +39,7 @@ from grader.notebooks import normalized_text
 from grader.reports.feedback import feedback_markdown
 from grader.reports.gradescope import gradescope_json
 from grader.reports.store import read_result
+from grader.rubric import DEFAULT_RUBRICS, load_rubric
 
 PERFECT = "ada_complete"
 
@@ -200,12 +202,18 @@ def _with_helper(notebook: Path, target: Path) -> None:
     target.write_text(normalized_text(nb))
 
 
+#: What the student of the gradescope-run test uploads: a notebook that imports a helper module beside it, one
+#: that a browser renamed, and 04, which reads the BVH clips of the course data. Not 03 nor 05 (whose IK solvers
+#: took 26 s of that student's 59 s in kernels, twice): their runs are the same as theirs.
+UPLOADED = ("01_rotations", "02_quaternions", "04_character_animation")
+
+
 def _student_folder(layout, folder: Path) -> Path:
-    """The perfect notebooks as a student uploads them: nested in a folder, one renamed by a browser, a helper
-    module beside the one that imports it; notebook 04 reads the BVH clips of the course data."""
+    """The perfect notebooks of :data:`UPLOADED` as a student uploads them: nested in a folder, one renamed by a
+    browser, a helper module beside the one that imports it; notebook 04 reads the BVH clips of the course data."""
     upload = folder / "upload"
     upload.mkdir(parents=True)
-    for name in NOTEBOOKS:
+    for name in UPLOADED:
         shutil.copyfile(layout.examples / PERFECT / f"{name}.ipynb", upload / f"{name}.ipynb")
     _with_helper(layout.examples / PERFECT / "01_rotations.ipynb", upload / "01_rotations.ipynb")
     (upload / "mymath.py").write_text("TURN = 360\n")
@@ -227,32 +235,49 @@ def test_gradescope_run_grades_a_submission_as_grade_does(tmp_path, layout, monk
     assert done.returncode == 0, done.stderr[-3000:]
     assert_gradescope_schema(remote)
     assert without_timing(remote) == without_timing(local)
-    assert remote["score"] == FULL_MARKS and remote["extra_data"]["sandbox"] == sandbox_option[1]  # bonus too
-    for nb in remote["extra_data"]["kinegrade"]["notebooks"]:
-        assert nb["cell_errors"] == [] and nb["status"] == "graded", nb
+    marks = sum(r.max_score + r.bonus_max for r in (load_rubric(DEFAULT_RUBRICS / f"{n}.toml") for n in UPLOADED))
+    assert remote["score"] == marks and remote["extra_data"]["sandbox"] == sandbox_option[1]  # bonus too
+    ran = {nb["name"]: nb for nb in remote["extra_data"]["kinegrade"]["notebooks"]}
+    for name, nb in ran.items():
+        assert nb["cell_errors"] == [] and nb["status"] == ("graded" if name in UPLOADED else "missing"), nb
     notes = remote["extra_data"]["kinegrade"]["extra_notes"]
     assert "upload/02_quaternions (1).ipynb was found in a subfolder and graded as 02_quaternions.ipynb" in notes
-    assert len(notes) == len(NOTEBOOKS) and all(f"Note: {note}" in remote["output"] for note in notes)  # one per subfolder find
+    assert len(notes) == len(UPLOADED) and all(f"Note: {note}" in remote["output"] for note in notes)  # one per subfolder find
 
 
-@pytest.mark.slow
-def test_the_example_class_graded_on_gradescope_as_by_grade(tmp_path, layout, graded_examples, monkeypatch,
-                                                            sandbox_option):
+def _quick(nb, rubric, *args):
+    """``run_in_process`` with every cell stopped after 5 s of CPU time instead of the rubric's (eve's endless
+    loop), whoever asks: ``grade`` and gradescope-run, compared below, grade alike under it."""
+    return run_in_process(nb, dataclasses.replace(rubric, cell_timeout=5), *args)
+
+
+#: The example class's notebooks the Gradescope class test grades: not 05, whose IK solvers took 25 to 45 s of each
+#: complete student in this process as in kernels, and whose upload and results are as any other notebook's.
+CLASS_NOTEBOOKS = tuple(n for n in NOTEBOOKS if n != "05_inverse_kinematics")
+
+
+@pytest.mark.slow  # kernel-free, but a class graded twice in this process
+def test_the_example_class_graded_on_gradescope_as_by_grade(tmp_path, layout, monkeypatch):
     """Every example student through gradescope-run (in this process, from the unpacked zip) gets the result
-    `kinegrade grade` gave them, and every results.json fits Gradescope's schema."""
+    `kinegrade grade` gave them, and every results.json fits Gradescope's schema. Both grade through the
+    in-process runner: the subject is what gradescope-run makes of a student's upload (its folder, id, seed,
+    settings, late days, missing and invalid notebooks, a stopped loop), not the kernel, whose run both share
+    (gradescope-run's in kernels: the test above); each student's notebooks of :data:`CLASS_NOTEBOOKS`."""
     monkeypatch.setenv("KINEGRADE_SECRET", EXAMPLES_SEED)
-    jobs = EXAMPLES_ARGS[EXAMPLES_ARGS.index("--jobs") + 1]
-    source = _autograder(tmp_path, _zip(tmp_path, "--jobs", jobs, *sandbox_option)) / "source"
-    for folder in sorted(p for p in layout.examples.iterdir() if p.is_dir()):  # not roster.csv
+    examples, graded = class_copy(layout.examples, tmp_path / "class", notebooks=CLASS_NOTEBOOKS), tmp_path / "grades"
+    assert main(["grade", str(examples), "--out", str(graded), "--seed", EXAMPLES_SEED, "--jobs", "1",
+                 "--sandbox", "none"], runner=_quick) == 0
+    source = _autograder(tmp_path, _zip(tmp_path, "--jobs", "1", "--sandbox", "none")) / "source"
+    for folder in sorted(p for p in examples.iterdir() if p.is_dir()):  # not roster.csv
         root = tmp_path / folder.name
         shutil.copytree(folder, root / "submission")
         (root / "submission_metadata.json").write_text(json.dumps({"users": [{"sid": folder.name}]}))
-        assert main(["--root", str(source), "gradescope-run", "--autograder", str(root)]) == 0
+        assert main(["--root", str(source), "gradescope-run", "--autograder", str(root)], runner=_quick) == 0
         remote = json.loads((root / "results" / "results.json").read_text())
         assert_gradescope_schema(remote)
-        local = without_timing(graded_examples / folder.name / "result.json")
+        local = without_timing(graded / folder.name / "result.json")
         if local["extra_data"]["kinegrade"].get("late"):  # Gradescope applies its own late policy: the raw total
-            kept = read_result(graded_examples / folder.name / "result.json")
+            kept = read_result(graded / folder.name / "result.json")
             total = f"Total: {points(kept.raw_shown_score)} / {points(kept.max_score)}"
             late = f"After the course's late penalty: {points(kept.shown_score)} / {points(kept.max_score)}"
             assert local["score"] == kept.score and local["output"].startswith(f"{total}\n{late} "), local["output"]
@@ -264,6 +289,12 @@ def test_the_example_class_graded_on_gradescope_as_by_grade(tmp_path, layout, gr
             else:
                 del local["extra_data"]["kinegrade"]["late"]
         assert without_timing(remote) == local, folder.name
+    assert sorted(p.name for p in examples.iterdir() if p.is_dir()) == sorted(
+        p.name for p in layout.examples.iterdir() if p.is_dir())
+    late = json.loads((graded / "fay_late" / "result.json").read_text())["extra_data"]["kinegrade"]
+    assert late.get("late"), "fay's late notebooks were left out"
+    eve = json.loads((tmp_path / "eve_loops" / "results" / "results.json").read_text())
+    assert "ran past 5 s of CPU time" in json.dumps(eve["tests"]), "eve's loop was not stopped as a kernel's is"
 
 
 @pytest.mark.slow
