@@ -40,10 +40,13 @@ def record_notebooks(log: str) -> None:
     grader.grade.grade_notebook = recorded
 
 
-#: What each student submits: ada every notebook; eve the notebook with her stray loop and the smallest, which
-#: is all her case needs (two notebooks for two workers to grade at once, one of them stopped at its CPU limit);
-#: her other notebooks are plain answers, graded as ada's are.
-SUBMITS = {"ada_complete": None, "eve_loops": ("01_rotations", "03_forward_kinematics")}
+#: What each student submits: ada every notebook but 05 (four, more than two workers take at once, so that which
+#: go out first shows; 05's IK solvers took 26 s of her 59 s in kernels, in each of the two runs, and its run is
+#: no other's); eve the notebook with her stray loop and the smallest, which is all her case needs (two notebooks
+#: for two workers to grade at once, one of them stopped at its CPU limit); her other notebooks are plain answers,
+#: graded as ada's are.
+SUBMITS = {"ada_complete": ("01_rotations", "02_quaternions", "03_forward_kinematics", "04_character_animation"),
+           "eve_loops": ("01_rotations", "03_forward_kinematics")}
 
 
 @pytest.mark.parametrize("student", list(SUBMITS))
@@ -51,11 +54,11 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
         student, tmp_path, layout, sandbox, sandbox_option, graded_examples):
     """A complete student and one whose stray loop is interrupted at its CPU limit (``SUBMITS``): graded alone
     with two workers, two processes grade the notebooks at once; the result is the one of grading them one
-    after the other in this process, and each notebook's the one of the whole class."""
+    after the other in this process, and each notebook's the one of the whole class (``graded_examples``)."""
     submissions = tmp_path / "submissions"
     (submissions / student).mkdir(parents=True)
     course = load_course(layout)
-    submitted = SUBMITS[student] or course.names
+    submitted = SUBMITS[student]
     for notebook in submitted:
         shutil.copyfile(layout.examples / student / f"{notebook}.ipynb", submissions / student / f"{notebook}.ipynb")
     log = tmp_path / "notebooks.jsonl"
@@ -78,13 +81,11 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
     parallel, serial = (without_timing(tmp_path / out / student / "result.json") for out in ("parallel", "serial"))
     assert parallel == serial
     whole_class = without_timing(graded_examples / student / "result.json")
-    if SUBMITS[student] is None:
-        assert parallel == whole_class
     for notebook in submitted:
         assert notebook_of(parallel, notebook) == notebook_of(whole_class, notebook)
     for page in ("feedback.md", "feedback.html"):
-        theirs = (graded_examples if SUBMITS[student] is None else tmp_path / "serial") / student / page
-        assert (tmp_path / "parallel" / student / page).read_bytes() == theirs.read_bytes()
+        serial_page = tmp_path / "serial" / student / page
+        assert (tmp_path / "parallel" / student / page).read_bytes() == serial_page.read_bytes()
 
 
 def notebook_of(result: dict, name: str) -> dict:
