@@ -20,16 +20,19 @@ pytestmark = pytest.mark.slow
 
 SEED = "engines-test"
 SOURCES = ("ada_complete", "ben_untouched", "carla_buggy", "dan_invalid")
+#: The students of ``quick_class`` (name: the example whose 02_quaternions they submit): each example once, and one
+#: more, so that every shard of four gets one (by its name's hash: ``shard_of``) and one gets two.
+STUDENTS = {**{source: source for source in SOURCES}, "ben_untouched_again": "ben_untouched"}
 
 
 @pytest.fixture(scope="module")
 def quick_class(tmp_path_factory, layout) -> Path:
-    """Eight students (each example twice) with only 02_quaternions: every shard of four gets some."""
+    """:data:`STUDENTS` with only 02_quaternions: every shard of four gets some."""
+    assert {shard_of(student, 4) for student in STUDENTS} == set(range(4))
     root = tmp_path_factory.mktemp("class")
-    for source in SOURCES:
-        for student in (source, f"{source}_again"):
-            (root / student).mkdir()
-            shutil.copyfile(layout.examples / source / "02_quaternions.ipynb", root / student / "02_quaternions.ipynb")
+    for student, source in STUDENTS.items():
+        (root / student).mkdir()
+        shutil.copyfile(layout.examples / source / "02_quaternions.ipynb", root / student / "02_quaternions.ipynb")
     return root
 
 
