@@ -7,29 +7,33 @@ import re
 import shutil
 
 import pytest
-from attacks import NOTEBOOK, WRONG_TYPES_EVERYWHERE
-from helpers import FULL_MARKS, NOTEBOOKS, run_in_process
+from attacks import COURSE, COURSE_MARKS, NOTEBOOK, WRONG_TYPES_EVERYWHERE
+from helpers import NOTEBOOKS, run_in_process
 
 from grader.boundary import COULD_NOT_COMPARE
 from grader.cli import main
 from grader.model.status import Status
 from grader.reports.store import read_result
 
-pytestmark = pytest.mark.slow  # grades the whole course twice in this process: seconds
+pytestmark = pytest.mark.slow  # grades the whole course in this process: seconds
 
 
 def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(tmp_path, layout, capsys):
     """Issue 21: a parsed skeleton with numbers for a joint name made the comparison raise, the notebook was the
     grader's error and the batch exited 1. Every answer of every notebook of the whole course spoiled so, beside
     an honest student: each notebook graded, 0. The subject is the judge, after the codec: graded by the
-    in-process runner (the answers go through the kernel's codec and JSON all the same, ``call_in_process``)."""
+    in-process runner (the answers go through the kernel's codec and JSON all the same, ``call_in_process``). The
+    honest student submits what the honest students of the attack batches do (``attacks.COURSE``), not the whole
+    course again (05's solvers alone took seconds in this process)."""
     submissions, out = tmp_path / "submissions", tmp_path / "grades"
-    shutil.copytree(layout.examples / "ada_complete", submissions / "honest_student")
+    (submissions / "honest_student").mkdir(parents=True)
+    for notebook in COURSE:
+        shutil.copy(layout.examples / "ada_complete" / f"{notebook}.ipynb", submissions / "honest_student")
     attack = WRONG_TYPES_EVERYWHERE
     attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
     assert main(["grade", str(submissions), "--out", str(out), "--jobs", "1", "--seed", "attack-suite", "--sandbox",
                  "none"], runner=run_in_process) == 0, capsys.readouterr()
-    assert read_result(out / "honest_student" / "result.json").score == FULL_MARKS
+    assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     result = read_result(out / attack.name / "result.json")
     assert {nb.name: nb.status for nb in result.notebooks} == dict.fromkeys(NOTEBOOKS, Status.GRADED)
     assert result.score == 0
