@@ -42,6 +42,12 @@ pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
 #: (what the batches leave is counted of their own processes only: their TMPDIR, their workers' cgroups).
 BATCH = pytest.mark.xdist_group("attacks")
 MARKER = "4711.0815"
+#: The attacks graded on their own beside an honest student, under harder conditions than the batch's, and not
+#: in the batch too: busy_children with every process on one core (its test asserts what the batch's would, and
+#: more).
+ALONE = ("busy_children",)
+#: The attacks of the two batches.
+BATCHED = [a for a in ATTACKS if a.name not in ALONE]
 
 
 def tree_hash(*roots: Path) -> dict[str, str]:
@@ -93,7 +99,7 @@ def batch(tmp_path_factory, layout, sandbox):
     listener.listen(8)
     host_socket = unix_listener(root / "host.sock")
     try:
-        for attack in ATTACKS:
+        for attack in BATCHED:
             submissions, out = batches[timeout_of(attack)]
             h = honest[timeout_of(attack)] / f"{NOTEBOOK}.ipynb"
             attack.build(submissions / attack.name, {
@@ -121,8 +127,8 @@ def batch(tmp_path_factory, layout, sandbox):
         yield {"codes": codes, "outs": [out for _, out in batches.values()], "before": before,
                "after": tree_hash(*watched), "root": root, "scratch_left": scratch_left,
                "sandbox": sandbox, "cgroups_left": _kernel_cgroups(sandbox, graders), "host_socket": connected(host_socket),
-               "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in ATTACKS},
-               "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in ATTACKS}}
+               "folder": {a.name: batches[timeout_of(a)][1] / a.name for a in BATCHED},
+               "submitted": {a.name: batches[timeout_of(a)][0] / a.name for a in BATCHED}}
     finally:  # pytest's own clean-up recurses, and would fail on it (in a later session too)
         host_socket.close()
         for submissions in batches.values():
@@ -166,7 +172,7 @@ def test_the_batch_completes_and_the_honest_student_keeps_full_marks(batch):
     for out in batch["outs"]:
         assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     graded = sorted(p.parent.name for out in batch["outs"] for p in out.glob("*/result.json"))
-    assert graded == sorted([a.name for a in ATTACKS] + ["honest_student"] * 2)
+    assert graded == sorted([a.name for a in BATCHED] + ["honest_student"] * 2)
 
 
 @BATCH
@@ -287,14 +293,14 @@ def test_nothing_a_student_started_is_still_running(batch):
 def test_no_partial_or_foreign_files_in_the_output_folder(batch):
     for out in batch["outs"]:
         names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
-        students = [a.name for a in ATTACKS if batch["folder"][a.name].parent == out] + ["honest_student"]
+        students = [a.name for a in BATCHED if batch["folder"][a.name].parent == out] + ["honest_student"]
         expected = {"gradebook.csv", "class_report.md", "class_report.html"} | {
             f"{s}/{f}" for s in students for f in ("result.json", "feedback.md", "feedback.html")}
         assert names == expected
 
 
 @BATCH
-@pytest.mark.parametrize("attack", ATTACKS, ids=[a.name for a in ATTACKS])
+@pytest.mark.parametrize("attack", BATCHED, ids=[a.name for a in BATCHED])
 def test_each_attack_gets_at_most_its_expected_score_with_a_reason(batch, attack):
     if "cgroup" in attack.tags and batch["sandbox"].cgroups is None:
         cgroups_unusable(batch["sandbox"].cgroup_reason)
@@ -367,6 +373,7 @@ def test_busy_children_on_one_core_leave_the_honest_student_its_points(tmp_path,
     assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
     result = read_result(out / attack.name / "result.json")
     nb = next(n for n in result.notebooks if n.name == NOTEBOOK)
+    assert nb.status in allowed(attack), (nb.status, nb.message)
     assert nb.score == attack.max_score and any(re.search(attack.reason, note) for note in nb.notes), nb.notes
     assert _kernel_cgroups(sandbox) == set()  # and nothing of it is left
 
@@ -388,7 +395,7 @@ def test_student_text_written_as_markup_is_text_in_every_report(batch):
     """Issue 21: an exception's text made a heading claiming full marks, an image, a link and, after a line of
     three backticks, raw HTML in feedback.md; a backtick in a cell's first line did the same in class_report.md.
     Rendered by real readers, the attacker's pages hold only the kit's elements."""
-    attacker = next(a for a in ATTACKS if a.name.startswith("`![x]"))
+    attacker = next(a for a in BATCHED if a.name.startswith("`![x]"))
     folder = batch["folder"][attacker.name]
     nb = next(n for n in read_result(folder / "result.json").notebooks if n.name == NOTEBOOK)
     assert nb.cell_errors and any("regraded by the instructor" in c.message for f in nb.functions for c in f.cases)
