@@ -30,7 +30,8 @@ def test_wrong_types_in_every_answer_cost_cases_and_no_notebook_is_an_error(tmp_
     for notebook in COURSE:
         shutil.copy(layout.examples / "ada_complete" / f"{notebook}.ipynb", submissions / "honest_student")
     attack = WRONG_TYPES_EVERYWHERE
-    attack.build(submissions / attack.name, {"honest": submissions / "honest_student" / f"{NOTEBOOK}.ipynb"})
+    # built from the complete example student's notebooks, all of them
+    attack.build(submissions / attack.name, {"honest": layout.examples / "ada_complete" / f"{NOTEBOOK}.ipynb"})
     assert main(["grade", str(submissions), "--out", str(out), "--jobs", "1", "--seed", "attack-suite", "--sandbox",
                  "none"], runner=run_in_process) == 0, capsys.readouterr()
     assert read_result(out / "honest_student" / "result.json").score == COURSE_MARKS
