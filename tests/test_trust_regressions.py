@@ -63,7 +63,8 @@ def cases_class(tmp_path_factory, layout):
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_the_batch_of_past_failures_finishes_with_every_result(tmp_path, cases_class, sandbox_option, jobs):
     out = tmp_path / "out"
-    code = main(["grade", str(cases_class), "--out", str(out), "--jobs", jobs, "--timeout", "10",
+    # 5 s of CPU per cell: the stray loop's cost, in each run; an honest cell of 01 or 02 needs a fraction of it
+    code = main(["grade", str(cases_class), "--out", str(out), "--jobs", jobs, "--timeout", "5",
                  "--seed", "regressions", *sandbox_option])
     assert code == 0
     rows = gradebook(out)
