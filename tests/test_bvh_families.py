@@ -131,13 +131,15 @@ def test_a_short_joints_bug_is_wrong_by_the_independent_reader_and_only_on_its_f
                                                                                     student):
     """The verdict on the real bugs of joints with one or two rotation channels is the independent answers'
     (scipy's ``from_euler`` in listed order, FK composed of scipy rotations), not the masters': each fails
-    the family's case, and no other case of the function, for every student (the public toy's one-channel arm
-    is the last joint, and three-channel joints turn the same in either reading)."""
+    the family's cases (its public one, which check shows, and its hidden one) and no other case of the function,
+    for every student (the public toy's one-channel arm is the last joint, and three-channel joints turn the same
+    in either reading)."""
     function, what, source = bug
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed="audit"))
     cases, (kills,) = kill_matrix(ctx, NOTEBOOK, function, {what: source}, student, mutants=False, independent=True)
     assert kills.failed, f"{what} passes every case of {function}"
-    assert {cases[i].label for i in kills.failed} == {"joints with one or two rotation channels"}
+    assert all("few_rotations" in cases[i].tags for i in kills.failed), [cases[i].label for i in kills.failed]
+    assert {cases[i].public for i in kills.failed} == {True, False}, "the family's public and hidden case both fail it"
 
 
 #: The classic single mistakes (issue 24): an operand swap, a reversed product, a transpose, a sign flip.
