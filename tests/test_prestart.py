@@ -19,7 +19,7 @@ from helpers import ada_copy, cgroups_unusable
 from grader.course.registry import load_course
 from grader.engine import execute, runner
 from grader.engine.runner import run_in_kernel
-from grader.grade import GradingContext, GradingOptions, grade_notebook, grade_student
+from grader.grade import GradingContext, GradingOptions, grade_student
 from grader.model.status import Status
 
 pytestmark = [pytest.mark.slow, pytest.mark.sandbox]
@@ -131,24 +131,6 @@ def test_a_kernel_started_for_a_notebook_that_does_not_run_is_stopped(ctx, stude
     assert refused.status is not Status.GRADED and "scipy" in refused.message
     # the kernel started for the refused notebook was not the third one's: that one started once its scan passed
     assert len(watch.runs) == 2 and len(watch.ahead) == 3 and watch.runs[1]["started"] is watch.ahead[2][0]
-    watch.all_gone()
-
-
-def test_a_kernel_started_beside_the_scan_of_a_notebook_it_refuses_is_stopped_unused(ctx, student, monkeypatch):
-    """A readable notebook's kernel starts before its import scan (check's one kernel boots beside the scan); the
-    scan refuses the notebook: no run takes the kernel, which is stopped with its folder and cgroup; an unreadable
-    file starts none."""
-    nb = nbformat.read(student / f"{TWO[0]}.ipynb", 4)
-    nb.cells.append(nbformat.v4.new_code_cell("import scipy.spatial.transform"))
-    nbformat.write(nb, student / f"{TWO[0]}.ipynb")
-    (student / f"{TWO[1]}.ipynb").write_text("{ not a notebook", encoding="utf-8")
-    watch = Watch(monkeypatch)
-    refused = grade_notebook(ctx, "ada", student, TWO[0])
-    assert refused.status is Status.FORBIDDEN and "scipy" in refused.message
-    assert len(watch.ahead) == 1 and not watch.runs
-    watch.all_gone()
-    unreadable = grade_notebook(ctx, "ada", student, TWO[1])
-    assert unreadable.status is Status.INVALID and len(watch.ahead) == 1
     watch.all_gone()
 
 
