@@ -281,18 +281,16 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     found, _ = find_notebook(folder, notebook, ctx.course.names)
     path = found or folder / f"{notebook}.ipynb"
     runner = ctx.options.runner
-    started = False  # a kernel, by this call
+    if found is not None and isinstance(runner, Prestarting):
+        # unless it started ahead, its kernel starts now, beside reading, scanning and the cases: it runs none of
+        # the notebook's code before its run takes it (a notebook refused below stops it unused)
+        runner.ahead(KernelRequest(rubric, ctx.options.sandbox, path.parent, ctx.options.layout.data), now=True)
     try:
         nb = read_notebook(path, folder, LoaderLimits.of(rubric.limits))
-        if isinstance(runner, Prestarting):
-            # unless it started ahead, the kernel of a notebook that can be read starts now, beside the scan, the
-            # references and the cases: it runs none of the notebook's code before its run takes it
-            runner.ahead(KernelRequest(rubric, ctx.options.sandbox, path.parent, ctx.options.layout.data), now=True)
-            started = True
         check_imports(nb, import_policy(ctx.options.sandbox.env, rubric.forbidden_imports, path.parent,
                                         rubric.forbidden_names))
     except BaseException as exc:
-        if started and isinstance(runner, Prestarting):  # refused by its scan: no run will take that kernel
+        if isinstance(runner, Prestarting):  # no run will take that kernel
             runner.release()
         if not isinstance(exc, SubmissionError):
             raise
