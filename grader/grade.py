@@ -280,22 +280,16 @@ def grade_notebook(ctx: GradingContext, student: str, folder: Path, notebook: st
     rubric = ctx.rubrics[notebook]
     found, _ = find_notebook(folder, notebook, ctx.course.names)
     path = found or folder / f"{notebook}.ipynb"
-    runner = ctx.options.runner
-    if found is not None and isinstance(runner, Prestarting):
-        # unless it started ahead, its kernel starts now, beside reading, scanning and the cases: it runs none of
-        # the notebook's code before its run takes it (a notebook refused below stops it unused)
-        runner.ahead(KernelRequest(rubric, ctx.options.sandbox, path.parent, ctx.options.layout.data), now=True)
     try:
         nb = read_notebook(path, folder, LoaderLimits.of(rubric.limits))
         check_imports(nb, import_policy(ctx.options.sandbox.env, rubric.forbidden_imports, path.parent,
                                         rubric.forbidden_names))
-    except BaseException as exc:
-        if isinstance(runner, Prestarting):  # no run will take that kernel
-            runner.release()
-        if not isinstance(exc, SubmissionError):
-            raise
-        return _zero(rubric, exc.status, str(exc), ctx.oracle(notebook))  # missing, invalid or forbidden: 0, the reason
+    except SubmissionError as exc:  # missing, invalid or forbidden: scored 0 with the reason
+        return _zero(rubric, exc.status, str(exc), ctx.oracle(notebook))
     stages.done("read and scan")
+    runner = ctx.options.runner
+    if isinstance(runner, Prestarting):  # unless it started ahead, its kernel starts now, beside what follows
+        runner.ahead(KernelRequest(rubric, ctx.options.sandbox, path.parent, ctx.options.layout.data), now=True)
     try:
         oracle = ctx.oracle(notebook)
         cases = ctx.cases(student, rubric)
