@@ -182,7 +182,7 @@ def test_buggy_students_feedback_names_each_mistake(graded_examples):
     # fk_frame fails where her channel_rotation does: the feedback says which to fix first
     (bvh,) = [nb for nb in res.notebooks if nb.name == "04_character_animation"]
     assert [n for n in bvh.notes if "calls your" in n] == [
-        "fk_frame calls your channel_rotation, which fails 24 of 25 cases: fix channel_rotation first, and fk_frame "
+        "fk_frame calls your channel_rotation, which fails 25 of 26 cases: fix channel_rotation first, and fk_frame "
         "may pass with it"]
     assert "fk_frame calls your channel_rotation" in text
 
