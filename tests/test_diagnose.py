@@ -41,6 +41,7 @@ def test_the_grading_guide_counts_the_misconceptions_of_the_course(course, layou
     assert int(count) == len({name for n in course.notebooks for name in n.module.hints})
 
 
+@pytest.mark.xdist_group("mistakes")  # the readers of the graded mistakes in one process (test_fairness's too)
 @pytest.mark.slow  # grades every mistake notebook (in process: the judging is the subject; test_fairness
 # checks in-process judging against kernels)
 @pytest.mark.parametrize("mistake,notebook,function,edit", MISTAKES, ids=[m[0] for m in MISTAKES])

@@ -105,6 +105,7 @@ def same_verdicts(kernel, local) -> None:
 
 
 @pytest.mark.slow  # needs the examples graded in kernels (shared with the other integration tests)
+@pytest.mark.xdist_group("examples")  # beside the other readers of graded_examples (test_grade_examples)
 @pytest.mark.parametrize("student", ["ada_complete", "carla_buggy"])
 def test_judging_in_process_equals_the_examples_kernel_run(layout, course, sandbox, graded_examples, student):
     ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED))
@@ -113,6 +114,7 @@ def test_judging_in_process_equals_the_examples_kernel_run(layout, course, sandb
 
 
 @pytest.mark.slow  # needs the mistake notebooks graded in kernels, one per notebook (``helpers.kernel_mistakes``)
+@pytest.mark.xdist_group("mistakes")  # in test_diagnose's process: the other runs the rest while they are made
 @pytest.mark.parametrize("mistake,notebook,function,edit", kernel_mistakes(), ids=[m[0] for m in kernel_mistakes()])
 def test_judging_in_process_equals_the_mistakes_kernel_run(layout, course, sandbox, graded_mistakes,
                                                           graded_mistakes_in_process, mistake, notebook, function, edit):

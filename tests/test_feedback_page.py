@@ -12,7 +12,8 @@ import subprocess
 import pytest
 from PIL import Image
 
-pytestmark = pytest.mark.slow
+# the tests reading `graded_examples` run in one process: the other, instead of waiting while it is made, runs the rest
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("examples")]
 
 
 def chromium() -> str:

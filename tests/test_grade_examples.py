@@ -25,7 +25,8 @@ from grader.grade import BLANK_MESSAGE, GradingContext, GradingOptions
 from grader.model.status import Status
 from grader.reports.store import read_result
 
-pytestmark = pytest.mark.slow
+# the tests reading `graded_examples` run in one process: the other, instead of waiting while it is made, runs the rest
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("examples")]
 
 
 def result(out, student):

@@ -22,6 +22,7 @@ def test_the_grader_runs_notebooks_in_kernels(layout):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("examples")  # beside the other readers of graded_examples (test_grade_examples)
 def test_the_in_process_runner_gives_the_examples_the_kernels_grades(graded_examples, graded_examples_in_process, layout):
     students = sorted(p.name for p in layout.examples.iterdir() if p.is_dir())
     assert students == sorted(p.name for p in graded_examples_in_process.iterdir() if p.is_dir())

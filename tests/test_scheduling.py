@@ -18,7 +18,8 @@ from grader.cli import main
 from grader.course.registry import load_course
 from grader.grade import GradingContext, GradingOptions
 
-pytestmark = pytest.mark.slow
+# the tests reading `graded_examples` run in one process: the other, instead of waiting while it is made, runs the rest
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("examples")]
 
 
 def record_notebooks(log: str) -> None:
