@@ -1,7 +1,7 @@
 """The classic mistakes, one notebook each: ada's complete notebook with one mistake put in. Graded once per
 run through the in-process runner (``graded_mistakes_in_process``, for test_diagnose's names and hints), the
 first mistake of each notebook in sandboxed kernels too (``graded_mistakes``: test_fairness checks the judgings
-agree), judged for the grade's ids by test_fairness and on the public cases by test_check_fails_known_bugs."""
+agree), judged for the grade's ids by test_fairness and on the public cases by test_public_cases."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,5 +1,7 @@
-"""Public cases with teeth: what a student's `kinegrade check` runs catches the classic single mistakes of
-notebooks 01-03 (the named misconceptions and the real bugs), so that check predicts the grade; the
+"""Public cases with teeth: what a student's `kinegrade check` runs catches every bug the kit knows that the grade
+takes points for (the named misconceptions of every notebook, the real bugs of tests/real_bugs.py and the real BVH
+bugs of tests/bvh_real_bugs.py: test_fairness and test_bvh_families show the grade fails each), so that check
+predicts the grade; the
 notebooks' own self-checks catch the wrong-way chain; and the quaternion cases stay where the libraries
 students read agree (no norm below their zero tests but zero itself).
 
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bvh_real_bugs import BUGS
 from real_bugs import BUGGY, CORRECT, Variant
 from test_diagnose import MISTAKES
 from test_fairness import functions_of
@@ -25,8 +28,16 @@ from grader.notebooks import read_notebook
 NOTEBOOKS = ("01_rotations", "02_quaternions", "03_forward_kinematics")
 #: Mistakes only hidden cases may catch, with the reason none of the public ones can show it.
 HIDDEN_ONLY: dict[str, str] = {}
-PLANTED = [m for m in MISTAKES if m[1] in NOTEBOOKS]
-REAL = [v for v in BUGGY if v.notebook in NOTEBOOKS]
+
+def _later_slow(name: str, notebook: str, *values: object) -> object:
+    """A case of notebook 04 or 05 is slow (05's solvers run on their public targets): the fast tier keeps 01-03's."""
+    return pytest.param(*values, id=name, marks=() if notebook in NOTEBOOKS else pytest.mark.slow)
+
+
+PLANTED = [_later_slow(m[0], m[1], *m) for m in MISTAKES]
+REAL = [_later_slow(v.name, v.notebook, v) for v in BUGGY]
+BVH_REAL = [_later_slow(f"{family}: {what} ({function})", "04_character_animation", function, what, cell)
+            for family, rows in BUGS.items() for function, what, cell in rows]
 
 
 @pytest.fixture(scope="module")
@@ -40,20 +51,28 @@ def _public_score(ctx: GradingContext, functions: dict, notebook: str, function:
     return result.score, result.max_score
 
 
-@pytest.mark.parametrize("mistake,notebook,function,edit", PLANTED, ids=[m[0] for m in PLANTED])
+@pytest.mark.parametrize("mistake,notebook,function,edit", PLANTED)
 def test_every_named_mistake_fails_a_public_case(public, layout, mistake, notebook, function, edit):
     score, top = _public_score(public, functions_of(layout, "ada_complete", notebook, edit), notebook, function)
     assert score < top or mistake in HIDDEN_ONLY, f"{mistake}: {function} passes every public case"
 
 
-@pytest.mark.parametrize("variant", REAL, ids=[v.name for v in REAL])
+@pytest.mark.parametrize("variant", REAL)
 def test_every_real_bug_fails_a_public_case(public, layout, variant: Variant):
     functions = functions_of(layout, "ada_complete", variant.notebook, variant.source)
     score, top = _public_score(public, functions, variant.notebook, variant.function)
     assert score < top, f"{variant.name}: passes every public case of {variant.function}"
 
 
-@pytest.mark.parametrize("notebook", NOTEBOOKS)
+@pytest.mark.parametrize("function,what,cell", BVH_REAL)
+def test_every_real_bvh_bug_fails_a_public_case(public, layout, function, what, cell):
+    notebook = "04_character_animation"
+    score, top = _public_score(public, functions_of(layout, "ada_complete", notebook, cell), notebook, function)
+    assert score < top, f"{what}: passes every public case of {function}: add a public case of the kind it fails"
+
+
+@pytest.mark.parametrize("notebook", [_later_slow(n, n, n) for n in (*NOTEBOOKS, "04_character_animation",
+                                                                      "05_inverse_kinematics")])
 def test_the_master_passes_every_public_case(public, layout, notebook):
     functions = functions_of(layout, "ada_complete", notebook)
     for result in grade_in_process(public, "public", functions, notebook):
