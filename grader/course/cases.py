@@ -27,7 +27,7 @@ __all__ = ["generate_cases", "case_seed", "CASES_VERSION", "FIXED_SEED"]
 
 #: Raise it whenever a generator's output changes for the same seed (in any course module): kept
 #: results then count as stale.
-CASES_VERSION = 7
+CASES_VERSION = 8
 
 #: The seed of the generator every function's fixed rows are drawn from.
 FIXED_SEED = 20260101

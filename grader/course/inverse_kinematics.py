@@ -13,8 +13,8 @@ Skeletons are notebook 04's dicts (``names``, ``parents`` with -1 for the root, 
 list of joint indices, each the parent of the next, of which ``chain[:-1]`` turn. Quaternions
 ``[w, x, y, z]``, metres, radians (degrees in channel values). Hidden cases use skeletons students have
 not seen (``character_animation.random_skeleton``: other offsets, deep chains, several End Sites) and
-targets inside the reachable set, on its two boundaries, beyond it, on a joint and on a straight chain's
-axis.
+targets inside the reachable set, 1% inside its outer edge, beyond it, nearer than its inner bound, on a joint
+and on a straight chain's axis.
 """
 from __future__ import annotations
 
@@ -347,19 +347,26 @@ def _ik_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
 
 
 def _ik_hidden(rng: np.random.Generator) -> Iterator[CaseRow]:
-    """The hidden rows of CCD and DLS: unseen skeletons, every kind of target."""
-    # CCD and DLS creep toward a target at exactly full reach (the error falls like 1 / iterations on a
-    # deep chain): the deep chain's boundary target is just inside it
-    skeletons = (("an unseen skeleton, a chain of 3 bones", random_skeleton(rng, 8, end_sites=2), 4, 1.0),
-                 ("a deep chain of 8 bones", random_skeleton(rng, 14, chain=True), 9, 0.9),
-                 ("a chain of 2 bones", random_skeleton(rng, 6), 3, 1.0))
-    for label, skeleton, joints, edge in skeletons:
+    """The hidden rows of CCD and DLS: unseen skeletons, every kind of target, each kind once where its run is
+    long (a target at or beyond the edge of reach takes a solver's whole budget: the public rows hold those kinds
+    on the arm and on a deep chain)."""
+    # CCD and DLS creep toward a target at exactly full reach (the error falls like 1 / iterations) and spend every
+    # iteration there: the edge row is 1% inside it, where a DLS that never lowers its damping still misses by
+    # over 1 cm and the master settles in a sixth of the CPU. Each skeleton draws all three targets, those it is
+    # not asked included, so that the rows after them and the random rows are drawn as before.
+    skeletons = (("an unseen skeleton, a chain of 3 bones", random_skeleton(rng, 8, end_sites=2), 4,
+                  ("reachable", "edge", "beyond")),
+                 ("a deep chain of 8 bones", random_skeleton(rng, 14, chain=True), 9, ("reachable",)),
+                 ("a chain of 2 bones", random_skeleton(rng, 6), 3, ("reachable",)))
+    kinds = {"reachable": ("reachable", 0.6, ()), "edge": ("1% inside full reach", 0.99, ("boundary",)),
+             "beyond": ("beyond reach", 1.6, ("unreachable",))}
+    for label, skeleton, joints, asked in skeletons:
         chain = chain_of(skeleton, _leaves(skeleton)[0], joints)
         pose = random_pose(rng, skeleton)
-        for target_label, fraction, tags in (("reachable", 0.6, ()), ("at the edge of its reach", edge, ("boundary",)),
-                                             ("beyond reach", 1.6, ("unreachable",))):
-            yield CaseRow(f"{label}, {target_label}", (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, fraction)),
-                          tags=tags)
+        targets = {kind: _target_at(pose, skeleton, chain, rng, fraction) for kind, (_, fraction, _) in kinds.items()}
+        for kind in asked:
+            target_label, _, tags = kinds[kind]
+            yield CaseRow(f"{label}, {target_label}", (skeleton, pose, chain, targets[kind]), tags=tags)
         positions = fk_local(skeleton["parents"], *pose)[0]
         yield CaseRow(f"{label}, the target on a joint of the chain", (skeleton, pose, chain, positions[chain[1]]),
                       tags=("on_joint",))
@@ -367,8 +374,9 @@ def _ik_hidden(rng: np.random.Generator) -> Iterator[CaseRow]:
     chain = chain_of(skeleton, len(skeleton["names"]) - 1, 5)
     pose = random_pose(rng, skeleton)
     pose[0][chain[2]] *= 4.0 / np.linalg.norm(pose[0][chain[2]])   # one bone longer than all the others together
+    # 1 m from the first joint, well inside the 2.9 m the end never comes nearer than (nearer still, DLS creeps longer)
     yield CaseRow("one bone longer than the rest, the target too near", (skeleton, pose, chain,
-                                                                         _target_at(pose, skeleton, chain, rng, 0.05)),
+                                                                         _target_at(pose, skeleton, chain, rng, 0.2)),
                   tags=("unreachable", "inner"))
     straight = straight_chain(random_pose(rng, skeleton), chain, geo.random_unit(rng))
     positions = fk_local(skeleton["parents"], *straight)[0]
@@ -383,24 +391,26 @@ def _ik_hidden(rng: np.random.Generator) -> Iterator[CaseRow]:
                   tags=("singular",))
 
 
-def _straightened_rows() -> Iterator[CaseRow]:
-    """Chains of two bones, each target out of reach: the end must stay where the chain comes nearest once it is
+def _straightened_row() -> CaseRow:
+    """A chain of two bones, its target out of reach: the end must stay where the chain comes nearest once it is
     straight (a solver that keeps turning a straight chain off its line, or stops bent, ends too far)."""
     rng = np.random.default_rng(27)   # its own draws: the grading stream, and so the random rows, are as before
     found = 0
-    while found < 4:
+    while True:
         skeleton = random_skeleton(rng, 6)
         chain = chain_of(skeleton, _leaves(skeleton)[0], 3)
         pose = random_pose(rng, skeleton)
         if len(chain) == 3:
             found += 1
-            yield CaseRow(f"a chain of 2 bones, a target out of reach #{found}",
-                          (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, float(rng.uniform(1.2, 1.6)))),
-                          tags=("unreachable", "straightened"))
+            target = _target_at(pose, skeleton, chain, rng, float(rng.uniform(1.2, 1.6)))
+            # the second chain drawn: the first one's target a CCD that keeps turning a straight chain still reaches
+            if found == 2:
+                return CaseRow("a chain of 2 bones, a target out of reach", (skeleton, pose, chain, target),
+                               tags=("unreachable", "straightened"))
 
 
 def _ccd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
-    """CCD's fixed rows: the IK rows with one public row more, then out-of-reach targets for chains of two bones."""
+    """CCD's fixed rows: the IK rows with one public row more, then an out-of-reach target for a chain of two bones."""
     yield from _ik_public()
     # one bone, the target behind it on its line: CCD's turn there is a half turn about an axis across the bone
     # (DLS's Jacobian has no row along the bone: its step is 0, and it is not asked this)
@@ -409,7 +419,7 @@ def _ccd_fixed(rng: np.random.Generator, ctx: CaseContext) -> Iterator[CaseRow]:
     yield CaseRow("the wrist alone (one bone), the target on its line behind the wrist",
                   (ARM, pose, [3, 4], 2 * positions[3] - positions[4]), public=True, tags=("axis",))
     yield from _ik_hidden(rng)
-    yield from _straightened_rows()
+    yield _straightened_row()
 
 
 def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[CaseRow]:
@@ -420,8 +430,8 @@ def _ik_random(rng: np.random.Generator, n: int, ctx: CaseContext) -> Iterator[C
         if len(chain) < 2:
             continue
         pose = random_pose(rng, skeleton)
-        # not within 10% of full reach, where CCD converges like 1/iterations (the fixed rows' edge is at 0.9):
-        # a textbook solver would fail a random row there within the budget the contract gives
+        # not within 10% of full reach, where CCD converges like 1/iterations (the fixed edge row is 1% inside, on a
+        # chain of 3 bones): a textbook solver would fail a random row there within the budget the contract gives
         share = float(rng.uniform(0.2, 0.9) if rng.uniform() < 0.8 else rng.uniform(1.1, 1.3))
         yield CaseRow(f"random chain #{i}", (skeleton, pose, chain, _target_at(pose, skeleton, chain, rng, share)))
 
