@@ -593,13 +593,37 @@ def _textbook_ccd(skeleton: dict, pose: tuple, chain: list[int], target: Any, it
     return rotations
 
 
-def test_a_textbook_ccd_passes_the_out_of_reach_two_bone_rows():
-    """The rows that kill a CCD that keeps bending a straight chain are fair: plain CCD keeps the end as near
-    as the chain comes, on every one of them."""
+def _reach(case: Case) -> tuple[float, float]:
+    """(the target's distance from the chain's first joint over the chain's length, :func:`ik.reach_bound` of it)."""
+    skeleton, (translations, rotations), chain, target = case.args
+    start = ik.fk_local(skeleton["parents"], translations, rotations)[0][chain[0]]
+    distance, lengths = float(np.linalg.norm(np.asarray(target) - start)), ik.bone_lengths(translations, chain)
+    return distance / float(np.sum(lengths)), ik.reach_bound(distance, lengths)
+
+
+@pytest.mark.parametrize("function", ["ccd_ik", "jacobian_ik"])
+def test_the_hidden_ik_rows_ask_every_kind_of_target_on_unseen_skeletons(cases, function):
+    """Each kind of target, once at least, on skeletons that are not the notebook's arm: within reach, near the
+    edge of reach (1% inside it, where DLS that never lowers its damping misses), beyond it, nearer than the inner
+    bound, on a joint of the chain, on a straight chain's axis within and beyond reach and just off it."""
+    hidden = [c for c in cases[function] if not c.public and "random" not in c.tags]
+    assert hidden and all(c.args[0]["names"] != ik.ARM["names"] for c in hidden)
+    kinds: dict[str, list[tuple[float, float]]] = {}
+    for case in hidden:
+        for tag in case.tags or ("reachable",):
+            kinds.setdefault(tag, []).append(_reach(case))
+    assert {"reachable", "boundary", "unreachable", "inner", "on_joint", "axis", "singular"} <= set(kinds)
+    assert all(bound == 0 for _, bound in kinds["reachable"] + kinds["boundary"] + kinds["on_joint"])
+    assert all(0.98 <= share <= 1.0 for share, _ in kinds["boundary"])
+    assert all(bound > 0 for _, bound in kinds["unreachable"] + kinds["inner"])
+    assert any(share > 1 for share, _ in kinds["unreachable"]) and all(share < 1 for share, _ in kinds["inner"])
+
+
+def test_a_textbook_ccd_passes_the_out_of_reach_two_bone_row():
+    """The hidden row that kills a CCD that keeps bending a straight chain is fair: plain CCD keeps the end as near
+    as the chain comes."""
     rubric = _rubric("ik_pose", tol=0.01)
-    rows = list(ik._straightened_rows())
-    assert len(rows) == 4
-    for row in rows:
-        case = Case(row.label, row.args, tags=row.tags)
-        verdict = judge(case, np.zeros(np.shape(row.args[1][1])), _textbook_ccd(*row.args), rubric, ik.NOTEBOOK.comparators)
-        assert verdict.passed, (row.label, verdict.message)
+    row = ik._straightened_row()
+    case = Case(row.label, row.args, tags=row.tags)
+    verdict = judge(case, np.zeros(np.shape(row.args[1][1])), _textbook_ccd(*row.args), rubric, ik.NOTEBOOK.comparators)
+    assert verdict.passed, (row.label, verdict.message)
