@@ -619,6 +619,17 @@ def test_the_hidden_ik_rows_ask_every_kind_of_target_on_unseen_skeletons(cases, 
     assert any(share > 1 for share, _ in kinds["unreachable"]) and all(share < 1 for share, _ in kinds["inner"])
 
 
+def test_the_hidden_edge_row_fails_a_dls_that_never_lowers_its_damping(layout, notebook, ctx, cases):
+    """1% inside full reach (not at it, where every solver spends its whole budget) a DLS whose damping is raised
+    but never lowered again still misses by more than 1 cm, and the master does not: the row keeps the kill of the
+    audit's damping mutants, which no other case fails."""
+    edge = [c for c in cases["jacobian_ik"] if "boundary" in c.tags]
+    never_lowered = master_namespace(layout, (("rotations, lam = trial, max(damping, lam / 2)",
+                                               "rotations, lam = trial, max(damping, lam)"),))
+    assert edge and failed_cases(notebook, ctx, never_lowered, "jacobian_ik", edge) == [c.label for c in edge]
+    assert failed_cases(notebook, ctx, master_namespace(layout), "jacobian_ik", edge) == []
+
+
 def test_a_textbook_ccd_passes_the_out_of_reach_two_bone_row():
     """The hidden row that kills a CCD that keeps bending a straight chain is fair: plain CCD keeps the end as near
     as the chain comes."""
