@@ -22,13 +22,14 @@ IPython magics are translated to Python first, as the kernel would.
 from __future__ import annotations
 
 import ast
-import collections
 import functools
+import gc
 import sys
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import nbformat
 
@@ -165,25 +166,6 @@ def _catches_import(handlers: list[ast.ExceptHandler]) -> bool:
     return False
 
 
-def _walk(node: ast.AST, guarded: bool = False) -> Iterator[tuple[ast.AST, bool]]:
-    """Every node below ``node`` (itself included, in ``ast.walk``'s order), with whether it runs inside a
-    ``try`` that catches a failed import: the ``try``'s body does, its handlers and ``else``/``finally`` do
-    not, and neither does the body of a function defined there (it runs when called)."""
-    pending = collections.deque([(node, guarded)])
-    while pending:
-        node, guarded = pending.popleft()
-        yield node, guarded
-        if isinstance(node, ast.Try) or type(node).__name__ == "TryStar":  # TryStar: except* (Python 3.11)
-            inner = guarded or _catches_import(node.handlers)  # type: ignore[attr-defined]  # Try or TryStar
-            pending.extend((child, inner) for child in node.body)  # type: ignore[attr-defined]
-            pending.extend((child, guarded) for child in [*node.handlers, *node.orelse, *node.finalbody])  # type: ignore[attr-defined]
-        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            body = node.body if isinstance(node.body, list) else [node.body]
-            pending.extend((child, guarded and not any(child is b for b in body)) for child in ast.iter_child_nodes(node))
-        else:
-            pending.extend((child, guarded) for child in ast.iter_child_nodes(node))
-
-
 def _literal(node: ast.AST | None) -> str | None:
     return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
 
@@ -206,9 +188,9 @@ def _bound(node: ast.Import | ast.ImportFrom, names: tuple[str, ...]) -> dict[st
     return bound
 
 
-def _imported_by(call: ast.Call) -> str | None:
-    """The module a call to ``__import__`` or ``importlib.import_module`` with a literal name returns."""
-    callee, first = _dotted(call.func) or "", _literal(call.args[0]) if call.args else None
+def _imported_by(callee: str, call: ast.Call) -> str | None:
+    """The module a call to ``__import__`` or ``importlib.import_module`` (``callee``) with a literal name returns."""
+    first = _literal(call.args[0]) if call.args else None
     if callee not in _IMPORTERS or first is None:
         return None
     if callee != "__import__":
@@ -218,7 +200,218 @@ def _imported_by(call: ast.Call) -> str | None:
     return first.partition(".")[0] if empty else first  # __import__ returns the package unless given a fromlist
 
 
-def _aliases(trees: list[ast.AST], policy: ImportPolicy) -> tuple[dict[str, str], frozenset[str]]:
+#: The kinds of :attr:`_Uses.records`: a name read (a use when it is an alias), a dotted name used, modules
+#: imported, strings of code run (exec, eval, compile, magics).
+_NAME, _USE, _IMPORT, _CODE = range(4)
+_TRIES = tuple(t for t in (ast.Try, getattr(ast, "TryStar", None)) if t is not None)  # TryStar: except* (3.11)
+_FUNCTIONS = (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)
+_MAGICS = ("run_line_magic", "run_cell_magic")
+
+
+def _node_types(cls: type[ast.AST]) -> Iterator[type[ast.AST]]:
+    yield cls
+    for sub in cls.__subclasses__():
+        yield from _node_types(sub)
+
+
+#: Fields that hold no node, or only leaves the scan never looks into: a context (``Load``, ``Store``), an
+#: operator, the ``alias`` nodes of an import (read from the import itself), names, numbers and comments.
+_LEAVES = frozenset({"ctx", "op", "ops", "names", "id", "attr", "name", "asname", "arg", "module", "level",
+                     "type_comment", "kind", "conversion", "is_async", "simple", "tag", "kwd_attrs", "rest"})
+#: The fields of each node type that may hold nodes the scan must reach: all of ``ast.iter_child_nodes``'s but
+#: :data:`_LEAVES` and a constant's value.
+_CHILDREN: dict[type, tuple[str, ...]] = {
+    cls: () if cls is ast.Constant else tuple(f for f in cls._fields if f not in _LEAVES)
+    for cls in _node_types(ast.AST)}
+#: The types the walk looks at (besides a name, a ``try`` and a function).
+_LOOKED_AT = frozenset({ast.Attribute, ast.Call, ast.Subscript, ast.Import, ast.ImportFrom, ast.Assign})
+
+
+@dataclass
+class _Uses:
+    """What one parsed source holds that the policy looks at, from one walk of its tree (which is then dropped).
+
+    ``records`` are ``(kind, line, what)`` in the order of ``ast.walk`` (breadth first), the order the
+    findings keep; a record equal to an earlier one is left out, as it could find nothing new. For
+    :data:`_IMPORT` and :data:`_CODE` the modules and strings given are outside any guarding ``try``, or
+    ``what`` says whether they are. ``bindings`` are what each import binds, with whether it is guarded;
+    ``assignments`` are ``(names, text, is_call, guarded)`` of the assignments whose value may stand for a
+    module: ``text`` is the dotted value, or the module an import call returns."""
+
+    records: list[tuple[int, int, Any]]
+    bindings: list[tuple[dict[str, str], bool]]
+    assignments: list[tuple[list[str], str, bool, bool]]
+
+
+def _read(source: str, policy: ImportPolicy, guarded: bool = False, binds: bool = True) -> _Uses:
+    """``source`` parsed and walked once (:func:`_walk`), with the cyclic garbage collector paused: AST nodes
+    are tracked containers, and building a tree of a million of them set the collector off again and again
+    (half of ``ast.parse``'s time on a long cell); a tree holds no reference cycle, so it is freed without it.
+    Raises what ``ast.parse`` raises."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _walk(ast.parse(source), policy, guarded, binds)
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _walk(tree: ast.AST, policy: ImportPolicy, guarded: bool = False, binds: bool = True) -> _Uses:
+    """What ``tree`` holds that the policy looks at (:class:`_Uses`); ``guarded``: the whole tree runs inside a
+    ``try`` that catches a failed import; ``binds``: with its assignments (not of code in strings, whose names
+    the aliases do not follow).
+
+    One loop over a list it appends to, breadth first as ``ast.walk``, dispatching on the node's type. A node
+    runs guarded inside a ``try`` one of whose handlers catches a failed import: its body does, its handlers
+    and ``else``/``finally`` do not, and neither does the body of a function defined there (it runs when
+    called). The ids of the nodes that run guarded are kept in ``region``, empty in a tree without such a
+    ``try``, which then costs nothing more."""
+    records: list[tuple[int, int, Any]] = []
+    bindings: list[tuple[dict[str, str], bool]] = []
+    assignments: list[tuple[list[str], str, bool, bool]] = []
+    seen: set[tuple[int, Any]] = set()
+
+    def record(kind: int, line: int, what: Any) -> None:
+        if (kind, what) not in seen:  # the same use again finds the same modules, which are reported once
+            seen.add((kind, what))
+            records.append((kind, line, what))
+
+    # A dotted name longer than every refused one matches what its first `longest` characters match (and so does
+    # its alias's resolution), so the names of a long chain of attributes are cut there: a chain of n links
+    # then costs n, not n * n.
+    longest = max(map(len, policy.forbidden + policy.names), default=0) + 1
+    chains: dict[int, str | None] = {}  # the dotted names of the inner links of the chains met
+    region: set[int] = {id(tree)} if guarded else set()
+    queue: list[Any] = [tree]
+    for node in queue:  # appended to as it goes: ast.walk's order
+        kind = type(node)
+        fields = _CHILDREN.get(kind)
+        if fields is None:
+            continue  # a None: a dict's key (**spread), an absent part of a slice
+        if kind is ast.Name:
+            if (_NAME, node.id) not in seen:
+                record(_NAME, node.lineno, node.id)
+            continue
+        if not fields and kind not in _LOOKED_AT:
+            continue  # a constant, a pass: nothing to look at or below
+        inside = bool(region) and id(node) in region
+        if kind in _LOOKED_AT:
+            if kind is ast.Attribute:
+                dotted = chains.pop(id(node)) if id(node) in chains else _chain(node, chains, longest)
+                if dotted is not None:
+                    record(_USE, node.lineno, dotted)
+            elif kind is ast.Call:
+                _call(node, inside, record)
+            elif kind is ast.Subscript:
+                _subscript(node, record)
+            elif kind is ast.Assign:
+                if binds:
+                    _assignment(node, inside, assignments)
+            else:
+                _import(node, inside, policy, record, bindings)
+        start = len(queue)
+        for field in fields:
+            child = getattr(node, field)
+            if type(child) is list:
+                queue.extend(child)
+            elif isinstance(child, ast.AST):
+                queue.append(child)
+        if inside:
+            if kind in _FUNCTIONS:
+                body = {id(b) for b in (node.body if isinstance(node.body, list) else [node.body])}
+                region.update(id(child) for child in queue[start:] if id(child) not in body)
+            else:
+                region.update(map(id, queue[start:]))
+        elif kind in _TRIES and _catches_import(node.handlers):
+            region.update(map(id, node.body))
+    return _Uses(records, bindings, assignments)
+
+
+def _subscript(node: ast.Subscript, record: Callable[[int, int, Any], None]) -> None:
+    """``vars(m)["name"]`` and ``m.__dict__["name"]``: ``m.name``."""
+    key, owner = _literal(node.slice), node.value
+    if isinstance(owner, ast.Call) and _dotted(owner.func) == "vars" and len(owner.args) == 1:
+        dotted = _dotted(owner.args[0])
+    elif isinstance(owner, ast.Attribute) and owner.attr == "__dict__":
+        dotted = _dotted(owner.value)
+    else:
+        return
+    if key and dotted:
+        record(_USE, node.lineno, f"{dotted}.{key}")
+
+
+def _import(node: ast.Import | ast.ImportFrom, guarded: bool, policy: ImportPolicy,
+            record: Callable[[int, int, Any], None], bindings: list[tuple[dict[str, str], bool]]) -> None:
+    if isinstance(node, ast.Import):
+        modules = tuple(alias.name for alias in node.names)
+    elif node.module and not node.level:
+        modules = (node.module, *(f"{node.module}.{alias.name}" for alias in node.names))
+    else:
+        modules = ()
+    if modules and not guarded:
+        record(_IMPORT, node.lineno, modules)
+    bound = _bound(node, policy.names)
+    if bound:
+        bindings.append((bound, guarded))
+
+
+def _assignment(node: ast.Assign, guarded: bool, assignments: list[tuple[list[str], str, bool, bool]]) -> None:
+    """An assignment whose value may stand for a module (an import call, a dotted name) to names."""
+    targets = [t.id for t in node.targets if isinstance(t, ast.Name)]
+    value = node.value
+    if not targets:
+        return
+    if isinstance(value, ast.Call):
+        module = _imported_by(_dotted(value.func) or "", value)
+        if module is not None:
+            assignments.append((targets, module, True, guarded))
+    else:
+        dotted = _dotted(value)
+        if dotted is not None:
+            assignments.append((targets, dotted, False, guarded))
+
+
+def _chain(outer: ast.Attribute, chains: dict[int, str | None], longest: int) -> str | None:
+    """The dotted name of the chain of attributes ``outer`` ends (None unless it begins with a name), each cut
+    after the first attribute that makes its part after the root longer than ``longest``; those of its inner
+    links are put in ``chains``."""
+    links = []
+    node: ast.AST = outer
+    while isinstance(node, ast.Attribute):
+        links.append(node)
+        node = node.value
+    if not isinstance(node, ast.Name):
+        chains.update((id(link), None) for link in links[1:])
+        return None
+    rest = ""
+    for link in reversed(links):
+        if len(rest) <= longest:
+            rest = f"{rest}.{link.attr}" if rest else link.attr
+            dotted = f"{node.id}.{rest}"
+        chains[id(link)] = dotted
+    return chains.pop(id(outer))
+
+
+def _call(node: ast.Call, guarded: bool, record: Callable[[int, int, Any], None]) -> None:
+    """The records of a call: an import (``__import__``, ``import_module``), ``getattr`` with a constant name,
+    code in strings (``exec("...")``, and magics such as ``%time``, which IPython turns into calls)."""
+    callee = _dotted(node.func) or ""
+    imported = _imported_by(callee, node)
+    if imported is not None:
+        if not guarded:
+            record(_IMPORT, node.lineno, (_literal(node.args[0]) or imported,))
+    elif callee == "getattr" and len(node.args) >= 2:
+        dotted, name = _dotted(node.args[0]), _literal(node.args[1])
+        if dotted and name:
+            record(_USE, node.lineno, f"{dotted}.{name}")
+    elif callee in ("exec", "eval", "compile") or (isinstance(node.func, ast.Attribute) and node.func.attr in _MAGICS):
+        sources = tuple(source for source in map(_literal, node.args) if source is not None)
+        if sources:
+            record(_CODE, node.lineno, (sources, callee, guarded))
+
+
+def _aliases(cells: list[_Uses], policy: ImportPolicy) -> tuple[dict[str, str], frozenset[str]]:
     """What the notebook's names stand for, from its imports (``import a.b as x``, ``from a import b``, a star
     import of forbidden names) and the assignments of what those reach (``m = axes3d``,
     ``m = importlib.import_module("a.b")``); and apart, the names only guarded imports that ``policy``
@@ -229,37 +422,26 @@ def _aliases(trees: list[ast.AST], policy: ImportPolicy) -> tuple[dict[str, str]
 
     aliases: dict[str, str] = {}
     fallbacks: set[str] = set()
-    assignments: list[tuple[ast.Assign, bool]] = []
-    for tree in trees:
-        for node, inside in _walk(tree):
-            if isinstance(node, (ast.Import, ast.ImportFrom)):
-                for name, target in _bound(node, policy.names).items():
-                    if inside and refused(target):
-                        fallbacks.add(name)
-                    else:
-                        aliases[name] = target
-            elif isinstance(node, ast.Assign):
-                assignments.append((node, inside))
+    for uses in cells:
+        for bound, inside in uses.bindings:
+            for name, target in bound.items():
+                if inside and refused(target):
+                    fallbacks.add(name)
+                else:
+                    aliases[name] = target
+    assignments = [assignment for uses in cells for assignment in uses.assignments]
     for _ in range(3):  # an alias of an alias, whatever the order of the cells
-        for node, inside in assignments:
-            value = _stands_for(node.value, aliases)
+        for names, text, is_call, inside in assignments:
+            root, _, rest = text.partition(".")
+            value = text if is_call else (f"{aliases[root]}.{rest}" if rest else aliases[root]) if root in aliases else None
             if value is None:
                 continue
-            for name in (t.id for t in node.targets if isinstance(t, ast.Name)):
-                if inside and isinstance(node.value, ast.Call) and refused(value):  # m = import_module(...)
+            for name in names:
+                if inside and is_call and refused(value):  # m = import_module(...)
                     fallbacks.add(name)
                 else:
                     aliases[name] = value
     return aliases, frozenset(fallbacks - set(aliases))
-
-
-def _stands_for(value: ast.AST, aliases: dict[str, str]) -> str | None:
-    """The dotted name a value stands for: an imported module, or an alias and the attributes read from it."""
-    if isinstance(value, ast.Call):
-        return _imported_by(value)
-    dotted = _dotted(value)
-    root, _, rest = (dotted or "").partition(".")
-    return (f"{aliases[root]}.{rest}" if rest else aliases[root]) if root in aliases else None
 
 
 class _Scan:
@@ -271,64 +453,33 @@ class _Scan:
         #: (line, module or name, reason) of each use found
         self.found: list[tuple[int, str, str]] = []
 
-    def scan(self, tree: ast.AST, guarded: bool = False, depth: int = 0) -> None:
-        for node, inside in _walk(tree, guarded):
-            line = getattr(node, "lineno", 0)
-            if isinstance(node, ast.Import) and not inside:
-                self.imported(line, [alias.name for alias in node.names])
-            elif isinstance(node, ast.ImportFrom) and node.module and not node.level and not inside:
-                self.imported(line, [node.module] + [f"{node.module}.{alias.name}" for alias in node.names])
-            elif isinstance(node, ast.Attribute):
-                dotted = _dotted(node)
-                if dotted and "." in dotted:
-                    self.used(line, dotted)
-            elif isinstance(node, ast.Name) and node.id in self.aliases:
-                self.used(line, node.id)
-            elif isinstance(node, ast.Subscript):
-                self.subscripted(node, line)
-            elif isinstance(node, ast.Call):
-                self.called(node, line, inside, depth)
+    def scan(self, uses: _Uses, depth: int = 0) -> None:
+        for kind, line, what in uses.records:
+            if kind == _NAME:
+                if what in self.aliases:
+                    self.used(line, what)
+            elif kind == _USE:
+                self.used(line, what)
+            elif kind == _IMPORT:
+                self.imported(line, what)
+            elif depth < 3:
+                sources, callee, guarded = what
+                self.code(line, sources, callee, guarded, depth)
 
-    def subscripted(self, node: ast.Subscript, line: int) -> None:
-        """``vars(m)["name"]`` and ``m.__dict__["name"]``: ``m.name``."""
-        key, owner = _literal(node.slice), node.value
-        if isinstance(owner, ast.Call) and _dotted(owner.func) == "vars" and len(owner.args) == 1:
-            dotted = _dotted(owner.args[0])
-        elif isinstance(owner, ast.Attribute) and owner.attr == "__dict__":
-            dotted = _dotted(owner.value)
-        else:
-            return
-        if key and dotted:
-            self.used(line, f"{dotted}.{key}")
+    def code(self, line: int, sources: tuple[str, ...], callee: str, guarded: bool, depth: int) -> None:
+        """The code given to exec, eval, compile or a magic on ``line``: its uses are that line's."""
+        for source in sources:
+            try:
+                inner = _read(source, self.policy, guarded, binds=False)
+            except _UNPARSABLE:  # it fails in the kernel too, where the import block still holds
+                continue
+            except _TOO_DEEP as exc:
+                raise _too_deep(f"the code given to {callee or 'a magic'} on line {line}") from exc
+            before = len(self.found)
+            self.scan(inner, depth + 1)
+            self.found[before:] = [(line, m, r) for _, m, r in self.found[before:]]
 
-    def called(self, node: ast.Call, line: int, guarded: bool, depth: int) -> None:
-        callee = _dotted(node.func) or ""
-        imported = _imported_by(node)
-        if imported is not None:
-            if not guarded:
-                self.imported(line, [_literal(node.args[0]) or imported])
-        elif callee == "getattr" and len(node.args) >= 2:
-            dotted, name = _dotted(node.args[0]), _literal(node.args[1])
-            if dotted and name:
-                self.used(line, f"{dotted}.{name}")
-        elif depth < 3 and (callee in ("exec", "eval", "compile") or (
-                isinstance(node.func, ast.Attribute) and node.func.attr in ("run_line_magic", "run_cell_magic"))):
-            # code inside strings: exec("..."), and magics such as %time, which IPython turns into calls
-            for arg in node.args:
-                source = _literal(arg)
-                if source is None:
-                    continue
-                try:
-                    inner = ast.parse(source)
-                except _UNPARSABLE:  # it fails in the kernel too, where the import block still holds
-                    continue
-                except _TOO_DEEP as exc:
-                    raise _too_deep(f"the code given to {callee or 'a magic'} on line {node.lineno}") from exc
-                before = len(self.found)
-                self.scan(inner, guarded, depth + 1)
-                self.found[before:] = [(line, m, r) for _, m, r in self.found[before:]]
-
-    def imported(self, line: int, names: list[str]) -> None:
+    def imported(self, line: int, names: tuple[str, ...]) -> None:
         """Modules (and names in them) imported: against the forbidden lists, then the allowlist."""
         for name in names:
             refused = _matches(name, self.policy.forbidden) or _matches(name, self.policy.names)
@@ -395,27 +546,26 @@ def _as_python(source: str) -> str:
 
 def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> list[Violation]:
     """Every use of a module ``policy`` refuses in the notebook's code cells."""
-    trees: dict[int, ast.AST] = {}
+    cells: dict[int, _Uses] = {}
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
         try:
-            trees[index] = ast.parse(_as_python(cell.source))
+            cells[index] = _read(_as_python(cell.source), policy)
         except _UNPARSABLE:
             continue  # the cell will fail to run, which the kernel reports
         except _TOO_DEEP as exc:
             raise _too_deep(cell_name(nb, index)) from exc
-    aliases, guarded_roots = _aliases(list(trees.values()), policy)
+    aliases, guarded_roots = _aliases(list(cells.values()), policy)
     violations = []
-    for index, tree in trees.items():
+    for index, uses in cells.items():
         scan = _Scan(policy, aliases, guarded_roots)
         try:
-            scan.scan(tree)
+            scan.scan(uses)
         except NotebookInvalidError as exc:
             raise NotebookInvalidError(f"{cell_name(nb, index)}: {exc}") from exc
-        found = scan.found
         seen = set()
-        for line, module, reason in found:
+        for line, module, reason in scan.found:
             if module not in seen:
                 seen.add(module)
                 violations.append(Violation(index, line, module, cell_name(nb, index), reason))
