@@ -313,6 +313,10 @@ def test_the_scan_finds_what_the_reference_walk_finds(cells):
     ["try:\n    def f(a=__import__('pinocchio')):\n        import pinocchio\nexcept ImportError:\n    pass"],
     ["try:\n    exec('import pinocchio\\ndef g():\\n    import sklearn')\nexcept ImportError:\n    pass"],
     ["global a, b\nd = {**x, 'k': scipy.spatial.transform}\ny = z[::2]", "import scipy"],
+    # the same string of code, or cell, again: guarded or not, each finds what it finds, on its own line
+    ["exec('import pinocchio')", "try:\n    exec('import pinocchio')\nexcept ImportError:\n    pass",
+     "x = 1\n\nexec('import pinocchio')", "exec('import pinocchio')"],
+    ["%%writefile -a bulk.py\nimport sklearn\nx = 1\n"] * 3 + ["x = 1\nexec('exec(\"import sklearn\")')"] * 2,
 ])
 def test_cases_the_walk_takes_a_shortcut_on(cells):
     assert sorted(scanned(cells)) == sorted(reference(cells))

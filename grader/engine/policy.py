@@ -271,6 +271,7 @@ def _walk(tree: ast.AST, policy: ImportPolicy, guarded: bool = False, binds: boo
     bindings: list[tuple[dict[str, str], bool]] = []
     assignments: list[tuple[list[str], str, bool, bool]] = []
     seen: set[tuple[int, Any]] = set()
+    names: set[str] = set()  # of the names read: apart, the commonest node
 
     def record(kind: int, line: int, what: Any) -> None:
         if (kind, what) not in seen:  # the same use again finds the same modules, which are reported once
@@ -290,12 +291,13 @@ def _walk(tree: ast.AST, policy: ImportPolicy, guarded: bool = False, binds: boo
         if fields is None:
             continue  # a None: a dict's key (**spread), an absent part of a slice
         if kind is ast.Name:
-            if (_NAME, node.id) not in seen:
-                record(_NAME, node.lineno, node.id)
+            if node.id not in names:
+                names.add(node.id)
+                records.append((_NAME, node.lineno, node.id))
             continue
         if not fields and kind not in _LOOKED_AT:
             continue  # a constant, a pass: nothing to look at or below
-        inside = bool(region) and id(node) in region
+        inside = id(node) in region if region else False
         if kind in _LOOKED_AT:
             if kind is ast.Attribute:
                 dotted = chains.pop(id(node)) if id(node) in chains else _chain(node, chains, longest)
@@ -448,10 +450,14 @@ class _Scan:
     """The uses one cell makes of what ``policy`` refuses (and of the code given to exec, eval and magics
     in it, 3 levels deep), given the notebook's ``aliases`` and the names only guarded imports bind."""
 
-    def __init__(self, policy: ImportPolicy, aliases: dict[str, str], guarded_roots: frozenset[str]) -> None:
+    def __init__(self, policy: ImportPolicy, aliases: dict[str, str], guarded_roots: frozenset[str],
+                 code: dict[tuple[str, bool, int], list[tuple[str, str]]]) -> None:
         self.policy, self.aliases, self.guarded_roots = policy, aliases, guarded_roots
         #: (line, module or name, reason) of each use found
         self.found: list[tuple[int, str, str]] = []
+        #: What each string of code (guarded or not, at a depth) was found to use: a pure function of these, the
+        #: policy, the aliases and the guarded roots, which are the notebook's, so shared by its cells' scans.
+        self.code_found = code
 
     def scan(self, uses: _Uses, depth: int = 0) -> None:
         for kind, line, what in uses.records:
@@ -469,14 +475,19 @@ class _Scan:
     def code(self, line: int, sources: tuple[str, ...], callee: str, guarded: bool, depth: int) -> None:
         """The code given to exec, eval, compile or a magic on ``line``: its uses are that line's."""
         for source in sources:
+            known = self.code_found.get((source, guarded, depth))
+            if known is not None:  # the same string again (the same cell magic in many cells)
+                self.found.extend((line, m, r) for m, r in known)
+                continue
+            before = len(self.found)
             try:
                 inner = _read(source, self.policy, guarded, binds=False)
             except _UNPARSABLE:  # it fails in the kernel too, where the import block still holds
-                continue
+                inner = _Uses([], [], [])
             except _TOO_DEEP as exc:
                 raise _too_deep(f"the code given to {callee or 'a magic'} on line {line}") from exc
-            before = len(self.found)
             self.scan(inner, depth + 1)
+            self.code_found[(source, guarded, depth)] = [(m, r) for _, m, r in self.found[before:]]
             self.found[before:] = [(line, m, r) for _, m, r in self.found[before:]]
 
     def imported(self, line: int, names: tuple[str, ...]) -> None:
@@ -547,19 +558,22 @@ def _as_python(source: str) -> str:
 def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> list[Violation]:
     """Every use of a module ``policy`` refuses in the notebook's code cells."""
     cells: dict[int, _Uses] = {}
+    read: dict[str, _Uses] = {}  # by the cell's Python: what _read gives is a pure function of it and the policy
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
+        python = _as_python(cell.source)
         try:
-            cells[index] = _read(_as_python(cell.source), policy)
+            cells[index] = read[python] if python in read else read.setdefault(python, _read(python, policy))
         except _UNPARSABLE:
             continue  # the cell will fail to run, which the kernel reports
         except _TOO_DEEP as exc:
             raise _too_deep(cell_name(nb, index)) from exc
     aliases, guarded_roots = _aliases(list(cells.values()), policy)
     violations = []
+    code: dict[tuple[str, bool, int], list[tuple[str, str]]] = {}
     for index, uses in cells.items():
-        scan = _Scan(policy, aliases, guarded_roots)
+        scan = _Scan(policy, aliases, guarded_roots, code)
         try:
             scan.scan(uses)
         except NotebookInvalidError as exc:
