@@ -326,3 +326,48 @@ def test_cases_the_walk_takes_a_shortcut_on(cells):
 def test_code_in_a_string_nested_too_deeply_still_makes_the_notebook_invalid():
     with pytest.raises(NotebookInvalidError, match="the code given to exec on line 2"):
         scanned(["x = 1\nexec(" + repr("-" * 200_000 + "1") + ")"])
+
+
+EVERY_KIND = '''
+import a.b as c
+from .x import y as z
+global g
+async def f(p: int = 1, *q, r, **s) -> None:
+    nonlocal n
+    async with a as b, c:
+        async for i in j:
+            x: int = f"{a!r:>{w}}" + b"" @ (yield) @ (yield from z) @ (await q)
+    match v:
+        case {"k": 1, **rest} | [1, *others] | C(1, a=2) | None | (1 as w):
+            del d[1:2:3], e.f
+        case _ if not -a < b <= c is not d in e:
+            raise X from Y
+    return [k for k in l if k], {k: v async for k, v in m}, {s for s in t}, (g for g in h)
+class K(B, metaclass=M):
+    x = lambda a, /, b=1, *, c: a if b else c
+try:
+    assert a, b
+except* E as e:
+    pass
+while x := f():
+    break
+'''
+
+
+def test_the_fields_the_walk_skips_hold_no_node_it_must_reach():
+    """The walk skips some fields of every node (``_LEAVES``): on Python's own sources and every kind of statement,
+    they hold only names, numbers, strings and leaves without children (a context, an operator, an import's
+    alias), which the scan never looks into."""
+    import inspect
+    import json
+    import logging
+
+    from grader.engine import policy
+    leaves = (ast.expr_context, ast.operator, ast.unaryop, ast.cmpop, ast.boolop, ast.alias)
+    for source in (EVERY_KIND, inspect.getsource(ast), inspect.getsource(logging), inspect.getsource(json)):
+        for node in ast.walk(ast.parse(source)):
+            for field in set(node._fields) & policy._LEAVES:
+                value = getattr(node, field)
+                for item in value if isinstance(value, list) else [value]:
+                    assert not isinstance(item, ast.AST) or (isinstance(item, leaves) and not list(
+                        ast.iter_child_nodes(item))), (type(node).__name__, field)

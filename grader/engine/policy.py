@@ -271,7 +271,7 @@ def _walk(tree: ast.AST, policy: ImportPolicy, guarded: bool = False, binds: boo
     bindings: list[tuple[dict[str, str], bool]] = []
     assignments: list[tuple[list[str], str, bool, bool]] = []
     seen: set[tuple[int, Any]] = set()
-    names: set[str] = set()  # of the names read: apart, the commonest node
+    names: set[str] = set()  # the names recorded, apart from `seen`: a name is the commonest node
 
     def record(kind: int, line: int, what: Any) -> None:
         if (kind, what) not in seen:  # the same use again finds the same modules, which are reported once
