@@ -11,7 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fast_tier import pytest_runtest_makereport, pytest_runtest_protocol  # noqa: F401 (hooks: the fast tier's check)
-from helpers import EXAMPLES_ARGS, IN_PROCESS_ARGS, PROFILE, made_once, run_in_process, shared_folder, small_class
+from helpers import (
+    EXAMPLES_ARGS,
+    IN_PROCESS_ARGS,
+    PROFILE,
+    SMALL_CLASS_ARGS,
+    made_once,
+    run_in_process,
+    shared_folder,
+    small_class,
+)
 from hypothesis import settings
 from mistakes import MISTAKES, MISTAKES_SEED, mistake_notebook
 
@@ -156,11 +165,11 @@ def graded_examples(tmp_path_factory, layout, sandbox_option) -> Path:
 
 @pytest.fixture(scope="session")
 def graded_small_class(tmp_path_factory, layout, sandbox_option) -> Path:
-    """``helpers.small_class`` graded once per run like ``graded_examples`` (``EXAMPLES_ARGS``, real kernels):
+    """``helpers.small_class`` graded once per run like ``graded_examples`` (``SMALL_CLASS_ARGS``, real kernels):
     the undisturbed run that tests stopping or killing a batch of that class compare with (read it only)."""
     def grade(root: Path) -> Path:
         submissions = small_class(layout.examples, root / "submissions")
-        assert main(["grade", str(submissions), "--out", str(root / "grades"), *EXAMPLES_ARGS, *sandbox_option]) == 0
+        assert main(["grade", str(submissions), "--out", str(root / "grades"), *SMALL_CLASS_ARGS, *sandbox_option]) == 0
         return root / "grades"
     return made_once(shared_folder(tmp_path_factory, "graded-small-class"), grade)
 

@@ -30,11 +30,18 @@ from grader.notebooks import cell_name, code_cells
 from grader.rubric import DEFAULT_RUBRICS, NotebookRubric, load_rubric
 from grader.scratch import scratch_folder
 
-#: How the shared ``graded_examples`` fixture grades examples/submissions; a test that grades the
-#: examples again with these arguments must get the same files. The rubrics' own cell time limit
-#: applies (no --timeout).
+#: How the shared ``graded_small_class`` fixture grades its class, as the shipped scripts do (the rubrics' own cell
+#: time limit, no --timeout); a test that grades that class again with these arguments must get the same files.
 EXAMPLES_SEED = "examples-test"
-EXAMPLES_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
+SMALL_CLASS_ARGS = ("--jobs", "2", "--seed", EXAMPLES_SEED)
+#: The cell time limit (CPU seconds) ``graded_examples`` grades examples/submissions with: eve's endless loop runs to
+#: it in every run, and no honest cell of the examples comes near it (the in-process runs stop cells at 5 s too).
+#: Which limit stops the loop is no property of those tests; the rubrics' own limit is graded by ``make grade``
+#: (tests/test_make_grade.py) and the limit's enforcement by tests/test_cpu_limits.py.
+EXAMPLES_TIMEOUT = 5.0
+#: How ``graded_examples`` grades examples/submissions; a test that grades the examples again with these arguments
+#: must get the same files.
+EXAMPLES_ARGS = (*SMALL_CLASS_ARGS, "--timeout", f"{EXAMPLES_TIMEOUT:g}")
 #: The small example class (``small_class``, graded once as ``graded_small_class``): complete, untouched and
 #: buggy, each with :data:`SMALL_CLASS_NOTEBOOKS` only (6 notebooks, the others not submitted), for the tests that
 #: stop, kill or shard a batch. Their properties are the batch's (a stop or a kill lands while notebooks are in

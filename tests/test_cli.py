@@ -1,14 +1,21 @@
 """Exit statuses and messages of the command line."""
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
 
 import pytest
-from helpers import FULL_MARKS, MAX_TOTAL
+from helpers import FULL_MARKS, MAX_TOTAL, run_in_process
 
 from grader.cli import main
+from grader.rubric import DEFAULT_RUBRICS
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10
+    import tomli as tomllib
 
 
 def test_no_command_prints_help_and_exits_2(capsys):
@@ -108,3 +115,21 @@ def test_check_strict_exits_1_while_a_public_case_fails(layout, capsys):
     assert main(["check", str(layout.examples / "ada_complete" / "02_quaternions.ipynb"), "--strict"]) == 0
     out = capsys.readouterr().out
     assert "i j = k (public): the result is off by up to 2" in out and "expected: [0. 0. 0. 1.]" in out
+
+
+@pytest.mark.parametrize("timeout", [None, "7"])
+def test_a_cells_time_limit_is_its_rubrics_unless_timeout_gives_one(tmp_path, layout, timeout):
+    """The limit the runner gets for eve's notebook with the endless loop: her rubric's ``cell_timeout`` (read here
+    from the TOML file), or --timeout's. (tests/test_cpu_limits.py shows that a kernel's run stops a cell at the
+    limit it gets; the tests that grade the examples in kernels do with a shorter --timeout.)"""
+    limits = []
+
+    def runner(nb, rubric, *args):
+        limits.append(rubric.cell_timeout)  # the loop itself stopped after 1 s: its limit's value decides nothing here
+        return run_in_process(nb, dataclasses.replace(rubric, cell_timeout=1), *args)
+
+    notebook = layout.examples / "eve_loops" / "01_rotations.ipynb"
+    argv = ["grade", str(notebook), "--out", str(tmp_path / "out"), "--sandbox", "none"]
+    assert main([*argv, *(["--timeout", timeout] if timeout else [])], runner=runner) == 0
+    rubric = tomllib.loads((DEFAULT_RUBRICS / "01_rotations.toml").read_text())
+    assert limits == [float(timeout) if timeout else rubric["cell_timeout"]]

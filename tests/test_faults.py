@@ -10,13 +10,13 @@ import sys
 import time
 
 import pytest
-from helpers import EXAMPLES_ARGS, SMALL_CLASS, small_class, without_timing
+from helpers import SMALL_CLASS, SMALL_CLASS_ARGS, small_class, without_timing
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("leftovers")]
 
 
 def grade(layout, submissions, out, sandbox_option, **popen):
-    cmd = [sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), *EXAMPLES_ARGS,
+    cmd = [sys.executable, "-m", "grader", "grade", str(submissions), "--out", str(out), *SMALL_CLASS_ARGS,
            *sandbox_option]
     return subprocess.Popen(cmd, cwd=layout.root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
 

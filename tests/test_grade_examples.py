@@ -10,6 +10,7 @@ from helpers import (
     BONUS,
     EXAMPLES_ARGS,
     EXAMPLES_SEED,
+    EXAMPLES_TIMEOUT,
     FULL_MARKS,
     MAX_TOTAL,
     NOTEBOOKS,
@@ -199,12 +200,12 @@ def test_invalid_and_missing_notebooks(graded_examples):
     assert "was not submitted" in status["03_forward_kinematics"].message
 
 
-def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples, rubrics):
+def test_an_endless_loop_in_a_stray_cell_costs_only_that_cell(graded_examples):
     res = result(graded_examples, "eve_loops")
     status = {nb.name: nb for nb in res.notebooks}
     # eve's functions are right: the loop cell is interrupted, recorded, and the notebook goes on
     assert status["01_rotations"].status is Status.GRADED and status["01_rotations"].score == 104  # with its bonus
-    limit = rubrics["01_rotations"].cell_timeout
+    limit = EXAMPLES_TIMEOUT  # the run's --timeout (the rubric's own limit: test_make_grade)
     ((cell, message),) = [(e["cell"], e["evalue"]) for e in status["01_rotations"].cell_errors]
     # the CPU-time limit, or on a very busy machine the wall-clock one: interrupted either way
     named = "code cell 2 (`# wait until the plot looks right`)"  # as Jupyter shows it to eve

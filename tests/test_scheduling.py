@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import EXAMPLES_SEED, without_timing
+from helpers import EXAMPLES_SEED, EXAMPLES_TIMEOUT, without_timing
 
 from grader.batch import discover, grade_batch
 from grader.cli import main
@@ -55,7 +55,8 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
         student, tmp_path, layout, sandbox, sandbox_option, graded_examples):
     """A complete student and one whose stray loop is interrupted at its CPU limit (``SUBMITS``): graded alone
     with two workers, two processes grade the notebooks at once; the result is the one of grading them one
-    after the other in this process, and each notebook's the one of the whole class (``graded_examples``)."""
+    after the other in this process, and each notebook's the one of the whole class (``graded_examples``). All
+    three runs stop cells at ``EXAMPLES_TIMEOUT``: the loop runs to the limit in each, whichever it is."""
     submissions = tmp_path / "submissions"
     (submissions / student).mkdir(parents=True)
     course = load_course(layout)
@@ -63,7 +64,7 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
     for notebook in submitted:
         shutil.copyfile(layout.examples / student / f"{notebook}.ipynb", submissions / student / f"{notebook}.ipynb")
     log = tmp_path / "notebooks.jsonl"
-    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED))
+    ctx = GradingContext(course, GradingOptions(layout, sandbox, seed=EXAMPLES_SEED, cell_timeout=EXAMPLES_TIMEOUT))
     outcome = grade_batch(ctx, discover(submissions, course.names), tmp_path / "parallel", jobs=2,
                           worker_setup=functools.partial(record_notebooks, str(log)))
     assert outcome.graded == [student]
@@ -78,7 +79,7 @@ def test_one_students_notebooks_are_graded_side_by_side_with_the_results_of_one_
     assert {r[2] for r in first} == set(sizes[:2])
 
     assert main(["grade", str(submissions / student), "--out", str(tmp_path / "serial"), "--jobs", "1",
-                 "--seed", EXAMPLES_SEED, *sandbox_option]) == 0
+                 "--seed", EXAMPLES_SEED, "--timeout", f"{EXAMPLES_TIMEOUT:g}", *sandbox_option]) == 0
     parallel, serial = (without_timing(tmp_path / out / student / "result.json") for out in ("parallel", "serial"))
     assert parallel == serial
     whole_class = without_timing(graded_examples / student / "result.json")
