@@ -9,7 +9,6 @@ import shutil
 
 import nbformat
 import pytest
-from helpers import NOTEBOOKS
 from real_bugs import CLIPPED_ARCCOS, QUAT_TO_MATRIX_UNNORMALIZED, TF_EULER
 
 from grader.cli import main
@@ -61,10 +60,11 @@ def submissions(tmp_path_factory, layout):
         shutil.copytree(layout.examples / student, folder / student)
     planted = folder / "pia_planted"
     planted.mkdir()
-    for notebook in NOTEBOOKS:  # ada's work, a mistake planted in the notebooks PLANTED names
+    # ada's work with a mistake planted, in the notebooks PLANTED names only: the others would be ada's own, whose
+    # check and grade are compared already (05's solvers would only add a minute of kernels)
+    for notebook in PLANTED:
         nb = nbformat.read(layout.examples / "ada_complete" / f"{notebook}.ipynb", 4)
-        if notebook in PLANTED:
-            nb.cells.append(nbformat.v4.new_code_cell(PLANTED[notebook][0]))
+        nb.cells.append(nbformat.v4.new_code_cell(PLANTED[notebook][0]))
         nbformat.write(nb, planted / f"{notebook}.ipynb")
     return folder
 
@@ -97,7 +97,9 @@ def test_check_gives_each_function_the_verdict_and_points_grade_gives(student, s
     checked, summary = _checked(student, submissions, layout, tmp_path, sandbox_option)
     result = graded[student]
     compared = 0
-    for nb in result.notebooks:
+    submitted = {p.stem for p in (submissions / student).glob("*.ipynb")}
+    assert {nb.name for nb in result.notebooks if nb.status != Status.MISSING} == submitted
+    for nb in (nb for nb in result.notebooks if nb.name in submitted):
         if nb.status != Status.GRADED:  # a blank or unrunnable notebook: one row, its status, and the grade's 0
             assert f"| {nb.name} | ({nb.status}) |" in summary and nb.score == 0, (nb.name, nb.status)
             assert not [key for key in checked if key[0] == nb.name], nb.name

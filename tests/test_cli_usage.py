@@ -186,11 +186,11 @@ def test_stray_names_and_nested_folders_are_found_and_said(tmp_path, layout, cap
 def test_the_shipped_workflow_layout_seven_students_four_shards(tmp_path, layout, capsys):
     """What .github/workflows/grade-class.yml runs with its default input: examples/submissions in 4
     shards (one of them empty), then the merge of grades-0..3. Shards and merge are the subject: the notebooks
-    run in this process (test_scheduling grades in workers), eve's endless loop stopped after 10 s, and every
-    student hands in only their notebooks 01 and 02 (``helpers.class_copy``): the shards split the seven
-    students by name whatever they submitted, and the other notebooks (05's solvers) would only add minutes."""
-    common = ["--seed", "workflow", "--timeout", "10", "--jobs", "1", "--sandbox", "none"]
-    submissions = class_copy(layout.examples, tmp_path / "submissions")
+    run in this process (test_scheduling grades in workers), and every student hands in only their notebook 02
+    (``helpers.class_copy``; each of the seven submitted one): the shards split the seven students by name whatever
+    they submitted, and the other notebooks (eve's endless loop in 01, 05's solvers) would only add CPU time."""
+    common = ["--seed", "workflow", "--jobs", "1", "--sandbox", "none"]
+    submissions = class_copy(layout.examples, tmp_path / "submissions", notebooks=("02_quaternions",))
     for k in range(4):
         assert main(["grade", str(submissions), "--shard", f"{k}/4", "--out", str(tmp_path / f"grades-{k}"),
                      *common], runner=run_in_process) == 0
