@@ -251,9 +251,11 @@ def _quick(nb, rubric, *args):
     return run_in_process(nb, dataclasses.replace(rubric, cell_timeout=5), *args)
 
 
-#: The example class's notebooks the Gradescope class test grades: not 05, whose IK solvers took 25 to 45 s of each
-#: complete student in this process as in kernels, and whose upload and results are as any other notebook's.
-CLASS_NOTEBOOKS = tuple(n for n in NOTEBOOKS if n != "05_inverse_kinematics")
+#: The example class's notebooks the Gradescope class test grades: what each student's story needs (dan's invalid 01,
+#: eve's loop in 01, gil's copied 02, fay's 04 late past the grace period), not 03 (fay's is late within the grace
+#: period, which costs nothing) nor 05, whose IK solvers took 25 to 45 s of each complete student in this process as
+#: in kernels: their uploads and results are as any other notebook's.
+CLASS_NOTEBOOKS = ("01_rotations", "02_quaternions", "04_character_animation")
 
 
 @pytest.mark.slow  # kernel-free, but a class graded twice in this process
