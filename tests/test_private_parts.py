@@ -42,6 +42,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PINNED_FOR_BEHAVIOUR = ("pyzmq",)
 #: Underscored names that are public API.
 PUBLIC_UNDERSCORED = {"os._exit"}
+#: Underscored attributes that are public API on whatever has them: ``_fields``, documented on the ast module's
+#: node classes (the import scan reads it) and on named tuples.
+PUBLIC_UNDERSCORED_ATTRIBUTES = {"_fields"}
 #: How to make a real instance of a class whose attribute the kit reads (by the class's dotted path).
 INSTANCES: dict[str, Callable[[], object]] = {
     "jupyter_client.provisioning.local_provisioner.LocalProvisioner":
@@ -238,7 +241,8 @@ def private_uses(tree: ast.Module, defined: set[str]) -> list[tuple[tuple[str, .
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
             scope = (*scope, node.name)
         name = None
-        if isinstance(node, ast.Attribute) and is_private(node.attr) and ast.unparse(node) not in PUBLIC_UNDERSCORED:
+        if (isinstance(node, ast.Attribute) and is_private(node.attr) and node.attr not in PUBLIC_UNDERSCORED_ATTRIBUTES
+                and ast.unparse(node) not in PUBLIC_UNDERSCORED):
             name = node.attr
         elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
               and node.func.id in ("getattr", "hasattr", "setattr", "delattr") and len(node.args) >= 2
