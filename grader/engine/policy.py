@@ -434,8 +434,7 @@ def _aliases(cells: list[_Uses], policy: ImportPolicy) -> tuple[dict[str, str], 
     assignments = [assignment for uses in cells for assignment in uses.assignments]
     for _ in range(3):  # an alias of an alias, whatever the order of the cells
         for names, text, is_call, inside in assignments:
-            root, _, rest = text.partition(".")
-            value = text if is_call else (f"{aliases[root]}.{rest}" if rest else aliases[root]) if root in aliases else None
+            value = text if is_call else _resolved(text, aliases)
             if value is None:
                 continue
             for name in names:
@@ -444,6 +443,14 @@ def _aliases(cells: list[_Uses], policy: ImportPolicy) -> tuple[dict[str, str], 
                 else:
                     aliases[name] = value
     return aliases, frozenset(fallbacks - set(aliases))
+
+
+def _resolved(dotted: str, aliases: dict[str, str]) -> str | None:
+    """The dotted name ``dotted`` (an alias and the attributes read from it) stands for; None if its root is no alias."""
+    root, _, rest = dotted.partition(".")
+    if root not in aliases:
+        return None
+    return f"{aliases[root]}.{rest}" if rest else aliases[root]
 
 
 class _Scan:
@@ -502,11 +509,9 @@ class _Scan:
     def used(self, line: int, dotted: str) -> None:
         """A dotted name used (it may be a variable's, not a module's): against the forbidden lists, as written
         and resolved through the aliases; not when its root is a name only a guarded import binds."""
-        root, _, rest = dotted.partition(".")
-        if root in self.guarded_roots:
+        if dotted.partition(".")[0] in self.guarded_roots:
             return
-        resolved = self.aliases.get(root)
-        for name in {dotted, (f"{resolved}.{rest}" if rest else resolved) if resolved else dotted}:
+        for name in {dotted, _resolved(dotted, self.aliases) or dotted}:
             refused = _matches(name, self.policy.forbidden) or _matches(name, self.policy.names)
             if refused:
                 self.found.append((line, refused, "forbidden"))
@@ -564,7 +569,9 @@ def find_forbidden_imports(nb: nbformat.NotebookNode, policy: ImportPolicy) -> l
             continue
         python = _as_python(cell.source)
         try:
-            cells[index] = read[python] if python in read else read.setdefault(python, _read(python, policy))
+            if python not in read:
+                read[python] = _read(python, policy)
+            cells[index] = read[python]
         except _UNPARSABLE:
             continue  # the cell will fail to run, which the kernel reports
         except _TOO_DEEP as exc:
